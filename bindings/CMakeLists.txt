@@ -1,0 +1,24 @@
+find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG REQUIRED)
+
+# One module, composed of per-concept files (bind_*.cpp) registered in module.cpp.
+file(GLOB SQAM_BIND_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+pybind11_add_module(_core MODULE ${SQAM_BIND_SOURCES})
+target_link_libraries(_core PRIVATE sqam::sqam)
+target_compile_definitions(_core PRIVATE SQAM_VERSION_INFO="${PROJECT_VERSION}")
+install(TARGETS _core DESTINATION sqam_tools)
+
+if(SQAM_GENERATE_STUBS)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import pybind11_stubgen"
+                  RESULT_VARIABLE _stubgen_missing OUTPUT_QUIET ERROR_QUIET)
+  if(_stubgen_missing)
+    message(STATUS "pybind11-stubgen not found: no .pyi stubs generated")
+  else()
+    set(_stub_dir ${CMAKE_CURRENT_BINARY_DIR}/stubs)
+    add_custom_command(TARGET _core POST_BUILD
+      COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=$<TARGET_FILE_DIR:_core>
+              ${Python_EXECUTABLE} -m pybind11_stubgen _core -o ${_stub_dir} --numpy-array-use-type-var
+      COMMENT "Generating _core.pyi with pybind11-stubgen")
+    install(FILES ${_stub_dir}/_core.pyi DESTINATION sqam_tools OPTIONAL)
+  endif()
+endif()

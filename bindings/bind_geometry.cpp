@@ -1,0 +1,312 @@
+// Bindings of the superquadric kernels and proximity routines, vectorized over (N, d) arrays.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include <sqam/proximity.hpp>
+#include <sqam/superquadric.hpp>
+
+#include <cmath>
+#include <optional>
+
+#include "bind.hpp"
+
+namespace sqam::bind {
+namespace {
+
+using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+/// View an input as (N, d) rows; a 1-D input of length d is one row.
+struct Rows {
+  Arr arr;
+  py::ssize_t n = 0;
+  bool single = false;
+  const double* row(py::ssize_t i, int d) const { return arr.data() + i * d; }
+};
+
+Rows as_rows(const py::handle& obj, int d, const char* name) {
+  Rows r;
+  r.arr = Arr::ensure(obj);
+  if (!r.arr) throw py::type_error(std::string(name) + ": expected an array of floats");
+  if (r.arr.ndim() == 1 && r.arr.shape(0) == d) {
+    r.n = 1;
+    r.single = true;
+  } else if (r.arr.ndim() == 2 && r.arr.shape(1) == d) {
+    r.n = r.arr.shape(0);
+  } else {
+    std::ostringstream os;
+    os << name << ": expected shape (" << d << ",) or (N, " << d << "), got (";
+    for (py::ssize_t k = 0; k < r.arr.ndim(); ++k) os << (k ? ", " : "") << r.arr.shape(k);
+    os << ")";
+    throw py::value_error(os.str());
+  }
+  for (py::ssize_t i = 0; i < r.n * d; ++i)
+    if (!std::isfinite(r.arr.data()[i])) {
+      std::ostringstream os;
+      os << name << ": entry " << i << " is not finite (" << r.arr.data()[i] << ")";
+      throw py::value_error(os.str());
+    }
+  return r;
+}
+
+py::array_t<double> make(const std::vector<py::ssize_t>& shape) { return py::array_t<double>(shape); }
+
+/// Output of shape (N, tail...) or (tail...) for a single row.
+py::array_t<double> out_array(const Rows& r, std::vector<py::ssize_t> tail) {
+  if (!r.single) tail.insert(tail.begin(), r.n);
+  if (tail.empty()) return py::array_t<double>(std::vector<py::ssize_t>{});
+  return make(tail);
+}
+
+Pose2 pose2_from(const py::object& obj, const char* name) {
+  Pose2 p;
+  if (obj.is_none()) return p;
+  const Eigen::Matrix3d T = obj.cast<Eigen::Matrix3d>();
+  if (!all_finite(T)) throw py::value_error(std::string(name) + ": pose contains NaN or Inf");
+  if (std::fabs(T(2, 0)) > 1e-12 || std::fabs(T(2, 1)) > 1e-12 || std::fabs(T(2, 2) - 1.0) > 1e-12)
+    throw py::value_error(std::string(name) + ": last row of a 3x3 homogeneous pose must be [0, 0, 1]");
+  p.R = T.topLeftCorner<2, 2>();
+  p.t = T.topRightCorner<2, 1>();
+  raise_if(validate_pose(p), name);
+  return p;
+}
+
+Pose3 pose3_from(const py::object& obj, const char* name) {
+  Pose3 p;
+  if (obj.is_none()) return p;
+  const Eigen::Matrix4d T = obj.cast<Eigen::Matrix4d>();
+  if (!all_finite(T)) throw py::value_error(std::string(name) + ": pose contains NaN or Inf");
+  if (T.row(3).head<3>().cwiseAbs().maxCoeff() > 1e-12 || std::fabs(T(3, 3) - 1.0) > 1e-12)
+    throw py::value_error(std::string(name) + ": last row of a 4x4 homogeneous pose must be [0, 0, 0, 1]");
+  p.R = T.topLeftCorner<3, 3>();
+  p.t = T.topRightCorner<3, 1>();
+  raise_if(validate_pose(p), name);
+  return p;
+}
+
+template <class SQ>
+typename SQ::Pose pose_from(const py::object& obj, const char* name) {
+  if constexpr (SQ::Dim == 2) return pose2_from(obj, name);
+  else return pose3_from(obj, name);
+}
+
+/// eval over rows: returns (h, G, F, grad_h, hess_h); derivative arrays are None below `order`.
+template <class SQ>
+py::tuple eval_rows(const SQ& sq, const py::handle& pts, int order, const py::object& pose_obj) {
+  constexpr int D = SQ::Dim;
+  if (order < 0 || order > 2) throw py::value_error("order must be 0, 1 or 2");
+  const Rows r = as_rows(pts, D, "points");
+  const bool posed = !pose_obj.is_none();
+  const typename SQ::Pose pose = pose_from<SQ>(pose_obj, "pose");
+  py::array_t<double> h = out_array(r, {}), G = out_array(r, {}), F = out_array(r, {});
+  py::array_t<double> g = out_array(r, {D}), H = out_array(r, {D, D});
+  double *ph = h.mutable_data(), *pG = G.mutable_data(), *pF = F.mutable_data();
+  double *pg = g.mutable_data(), *pH = H.mutable_data();
+  typename SQ::Eval ev;
+  for (py::ssize_t i = 0; i < r.n; ++i) {
+    const Eigen::Map<const Eigen::Matrix<double, D, 1>> x(r.row(i, D));
+    if (posed) sq.eval_world(pose, x, ev, order);
+    else sq.eval(x, ev, order);
+    ph[i] = ev.h;
+    pG[i] = ev.G;
+    pF[i] = ev.F;
+    for (int k = 0; k < D; ++k) pg[i * D + k] = ev.grad_h[k];
+    for (int k = 0; k < D * D; ++k) pH[i * D * D + k] = ev.hess_h(k / D, k % D);
+  }
+  return py::make_tuple(h, G, F, order >= 1 ? py::object(g) : py::none(), order >= 2 ? py::object(H) : py::none());
+}
+
+template <class SQ, class Fn>
+py::array_t<double> map_rows(const py::handle& in, int din, int dout, const char* name, Fn fn) {
+  const Rows r = as_rows(in, din, name);
+  py::array_t<double> out = out_array(r, {dout});
+  double* po = out.mutable_data();
+  for (py::ssize_t i = 0; i < r.n; ++i) fn(r.row(i, din), po + i * dout);
+  return out;
+}
+
+template <class SQ>
+py::array_t<double> apply_pose(const typename SQ::Pose& p, py::array_t<double> pts, bool vectors) {
+  constexpr int D = SQ::Dim;
+  const py::ssize_t n = pts.size() / D;
+  double* d = pts.mutable_data();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    Eigen::Map<Eigen::Matrix<double, D, 1>> x(d + i * D);
+    x = vectors ? Eigen::Matrix<double, D, 1>(p.R * x) : Eigen::Matrix<double, D, 1>(p.R * x + p.t);
+  }
+  return pts;
+}
+
+template <class SQ>
+void bind_common(py::class_<SQ>& c) {
+  constexpr int D = SQ::Dim;
+  using Vec = Eigen::Matrix<double, D, 1>;
+  c.def("eval", &eval_rows<SQ>, py::arg("points"), py::arg("order") = 2, py::arg("pose") = py::none(),
+        "Evaluate at points (SQ frame, or world frame when `pose` is given). Returns (h, G, F, grad_h, hess_h).")
+      .def(
+          "surface_radial",
+          [](const SQ& sq, const py::handle& d, const py::object& pose) {
+            py::array_t<double> out = map_rows<SQ>(d, D, D, "directions", [&](const double* in, double* o) {
+              const Eigen::Map<const Vec> v(in);
+              if (v.squaredNorm() == 0.0) throw py::value_error("directions: a zero direction has no surface point");
+              Eigen::Map<Vec>{o} = sq.surface_radial(v);
+            });
+            return pose.is_none() ? out : apply_pose<SQ>(pose_from<SQ>(pose, "pose"), out, false);
+          },
+          py::arg("directions"), py::arg("pose") = py::none())
+      .def(
+          "normal",
+          [](const SQ& sq, const py::handle& x, const py::object& pose) {
+            const typename SQ::Pose p = pose_from<SQ>(pose, "pose");
+            return map_rows<SQ>(x, D, D, "points", [&](const double* in, double* o) {
+              const Vec local = p.R.transpose() * (Eigen::Map<const Vec>(in) - p.t);
+              Eigen::Map<Vec>{o} = p.R * sq.normal(local);
+            });
+          },
+          py::arg("points"), py::arg("pose") = py::none())
+      .def_property_readonly("a", [](const SQ& sq) { return Vec(sq.a()); })
+      .def_property_readonly("dim", [](const SQ&) { return D; });
+}
+
+template <class SQ>
+py::object closest_py(const SQ& a, const py::object& pa, const SQ& b, const py::object& pb,
+                      const py::object& warm, int max_iterations, double tolerance) {
+  constexpr int D = SQ::Dim;
+  ProximitySettings st;
+  st.max_iterations = max_iterations;
+  st.tolerance = tolerance;
+  if (max_iterations < 0) throw py::value_error("max_iterations must be >= 0");
+  if (!(tolerance > 0.0)) throw py::value_error("tolerance must be > 0");
+  ProximityWarmStart<D> w;
+  if (!warm.is_none()) {
+    const auto pair = warm.cast<std::pair<Eigen::Matrix<double, D, 1>, Eigen::Matrix<double, D, 1>>>();
+    w.dir_a = pair.first;
+    w.dir_b = pair.second;
+    w.valid = true;
+  }
+  const auto res = closest_points(a, pose_from<SQ>(pa, "pose_a"), b, pose_from<SQ>(pb, "pose_b"),
+                                  warm.is_none() ? nullptr : &w, st);
+  return py::cast(res);
+}
+
+template <class SQ>
+py::object proxy_py(const SQ& a, const py::object& pa, const SQ& b, const py::object& pb, const py::object& warm,
+                    int max_iterations, double tolerance) {
+  constexpr int D = SQ::Dim;
+  ProximitySettings st;
+  st.max_iterations = max_iterations;
+  st.tolerance = tolerance;
+  if (max_iterations < 0) throw py::value_error("max_iterations must be >= 0");
+  if (!(tolerance > 0.0)) throw py::value_error("tolerance must be > 0");
+  std::optional<Eigen::Matrix<double, D, 1>> w;
+  if (!warm.is_none()) w = warm.cast<Eigen::Matrix<double, D, 1>>();
+  const auto res = critical_proxy(a, pose_from<SQ>(pa, "pose_a"), b, pose_from<SQ>(pb, "pose_b"),
+                                  w ? &*w : nullptr, st);
+  return py::cast(res);
+}
+
+template <int D>
+void bind_results(py::module_& m, const char* cp_name, const char* px_name) {
+  using CP = ClosestPointsResult<D>;
+  using PX = CriticalProxyResult<D>;
+  py::class_<CP>(m, cp_name)
+      .def_readonly("status", &CP::status)
+      .def_readonly("error", &CP::error)
+      .def_readonly("distance", &CP::distance)
+      .def_readonly("penetration", &CP::penetration)
+      .def_readonly("point_a", &CP::point_a)
+      .def_readonly("point_b", &CP::point_b)
+      .def_readonly("normal", &CP::normal)
+      .def_readonly("iterations", &CP::iterations)
+      .def_property_readonly("warm_start", [](const CP& r) { return py::make_tuple(r.warm.dir_a, r.warm.dir_b); });
+  py::class_<PX>(m, px_name)
+      .def_readonly("status", &PX::status)
+      .def_readonly("error", &PX::error)
+      .def_readonly("h", &PX::h)
+      .def_readonly("point", &PX::point)
+      .def_readonly("point_local", &PX::point_local)
+      .def_readonly("point_in_b", &PX::point_in_b)
+      .def_readonly("gamma", &PX::gamma)
+      .def_readonly("iterations", &PX::iterations)
+      .def_readonly("decrement", &PX::decrement)
+      .def_property_readonly("warm_start", [](const PX& r) { return r.point_local; });
+}
+
+}  // namespace
+
+void bind_geometry(py::module_& m) {
+  m.attr("EPS_MIN") = kEpsMin;
+  m.attr("EPS_MAX") = kEpsMax;
+
+  py::class_<Superquadric2> s2(m, "Superquadric2", "2D superquadric (a1, a2, eps), eq. 3-4 in the plane");
+  s2.def(py::init([](const Vec2& a, double eps) {
+           Superquadric2 sq;
+           raise_if(sq.init(a, eps), "Superquadric2");
+           return sq;
+         }),
+         py::arg("a"), py::arg("eps"))
+      .def_property_readonly("eps", [](const Superquadric2& s) { return s.eps(); })
+      .def("surface",
+           [](const Superquadric2& sq, const py::handle& g) {
+             return map_rows<Superquadric2>(g, 1, 2, "gamma", [&](const double* in, double* o) {
+               Eigen::Map<Vec2>{o} = sq.surface(in[0]);
+             });
+           })
+      .def("surface_derivative",
+           [](const Superquadric2& sq, const py::handle& g) {
+             return map_rows<Superquadric2>(g, 1, 2, "gamma", [&](const double* in, double* o) {
+               Eigen::Map<Vec2>{o} = sq.surface_derivative(in[0]);
+             });
+           })
+      .def("gamma_of", [](const Superquadric2& sq, const py::handle& p) {
+        return map_rows<Superquadric2>(p, 2, 1, "points", [&](const double* in, double* o) {
+          o[0] = sq.gamma_of(Eigen::Map<const Vec2>(in));
+        });
+      });
+  bind_common(s2);
+
+  py::class_<Superquadric3> s3(m, "Superquadric3", "3D superquadric (a1, a2, a3, eps1, eps2), eq. 3-4");
+  s3.def(py::init([](const Vec3& a, double e1, double e2) {
+           Superquadric3 sq;
+           raise_if(sq.init(a, e1, e2), "Superquadric3");
+           return sq;
+         }),
+         py::arg("a"), py::arg("eps1"), py::arg("eps2"))
+      .def_property_readonly("eps", [](const Superquadric3& s) { return Vec2(s.eps1(), s.eps2()); })
+      .def("surface",
+           [](const Superquadric3& sq, const py::handle& g) {
+             return map_rows<Superquadric3>(g, 2, 3, "gamma", [&](const double* in, double* o) {
+               Eigen::Map<Vec3>{o} = sq.surface(Eigen::Map<const Vec2>(in));
+             });
+           })
+      .def("surface_derivative",
+           [](const Superquadric3& sq, const py::handle& g) {
+             return map_rows<Superquadric3>(g, 2, 6, "gamma", [&](const double* in, double* o) {
+               Eigen::Map<Eigen::Matrix<double, 3, 2, Eigen::RowMajor>>{o} = sq.surface_derivative(Eigen::Map<const Vec2>(in));
+             });
+           })
+      .def("gamma_of", [](const Superquadric3& sq, const py::handle& p) {
+        return map_rows<Superquadric3>(p, 3, 2, "points", [&](const double* in, double* o) {
+          Eigen::Map<Vec2>{o} = sq.gamma_of(Eigen::Map<const Vec3>(in));
+        });
+      });
+  bind_common(s3);
+
+  bind_results<2>(m, "ClosestPoints2", "CriticalProxy2");
+  bind_results<3>(m, "ClosestPoints3", "CriticalProxy3");
+
+  m.def("closest_points", &closest_py<Superquadric2>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
+        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+  m.def("closest_points", &closest_py<Superquadric3>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
+        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+  m.def("critical_proxy", &proxy_py<Superquadric2>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
+        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+  m.def("critical_proxy", &proxy_py<Superquadric3>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
+        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+}
+
+}  // namespace sqam::bind

@@ -1,0 +1,9 @@
+// sqam_tools._core: the pybind11 module. Each concept registers itself from its own file.
+#include "bind.hpp"
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "sqam real-time core (C++17/Eigen): superquadric kernels, proximity, model, control";
+  m.attr("__version__") = SQAM_VERSION_INFO;
+  sqam::bind::bind_status(m);
+  sqam::bind::bind_geometry(m);
+}

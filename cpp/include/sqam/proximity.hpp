@@ -1,0 +1,99 @@
+#pragma once
+/// \file proximity.hpp
+/// Proximity between two posed superquadrics (2D and 3D):
+///
+/// * `closest_points`  - separation distance and the two closest boundary points, with a
+///   disjointness certificate, or, when the bodies overlap, status Intersecting and a
+///   penetration measure.
+/// * `critical_proxy`  - the point of SQ A's surface that minimizes G_B (equivalently h_B);
+///   this is the proxy the controller's collision barrier evaluates (eq. 13-14). For convex
+///   SQs, h_B > 0 at the exact minimizer <=> no point of A's surface lies in B.
+///
+/// Method (both routines): every boundary point is represented through the smooth radial map
+/// r(d) = d / N(d), N = G^(eps1/2) the SQ's gauge (homogeneous of degree 1), so the unknown is a
+/// direction: 1 DOF per body in 2D, 2 in 3D (tangent-plane steps, re-based every iteration).
+/// Exact Newton steps (Hessian from the analytic second derivatives of the radial map and of
+/// h) with a Levenberg shift when the Hessian is not positive definite, and a backtracking
+/// line search. Iterations are capped; nothing allocates; every function is noexcept.
+///
+/// closest_points certificate: at a converged pair, the outward normals of A at x_A and of B
+/// at x_B must be aligned with x_B - x_A and x_A - x_B (cosine >= 1 - 1e-6). For convex bodies
+/// this proves disjointness (the two tangent planes separate them). If the certificate fails,
+/// the two critical proxies (A's surface in B, B's surface in A) classify the pair: any
+/// negative h means overlap (this also catches one body inside the other).
+///
+/// Penetration measure (when Intersecting): the radial depth of the deeper critical proxy,
+/// |x* - c| (1/N(x*) - 1), i.e. how far the deepest surface point of one body is from the
+/// other's surface along the ray from that body's centre [m]. `distance` is then minus it.
+
+#include <sqam/status.hpp>
+#include <sqam/superquadric.hpp>
+
+namespace sqam {
+
+/// Iteration controls shared by the proximity routines.
+struct ProximitySettings {
+  int max_iterations = 40;        ///< Newton iterations per solve [-]
+  double tolerance = 1e-12;       ///< relative tolerance on the Newton decrement [-]
+  int max_line_search = 30;       ///< backtracking halvings per iteration [-]
+};
+
+/// Warm start: the surface points (in each SQ's own frame) of a previous answer.
+template <int D>
+struct ProximityWarmStart {
+  Eigen::Matrix<double, D, 1> dir_a = Eigen::Matrix<double, D, 1>::Zero();  ///< A frame [m]
+  Eigen::Matrix<double, D, 1> dir_b = Eigen::Matrix<double, D, 1>::Zero();  ///< B frame [m]
+  bool valid = false;
+};
+
+template <int D>
+struct ClosestPointsResult {
+  using Vec = Eigen::Matrix<double, D, 1>;
+  Status status = Status::NotInitialized;
+  Error error = Error::None;
+  double distance = 0.0;        ///< separation [m]; negative (= -penetration) if Intersecting
+  double penetration = 0.0;     ///< >= 0; radial penetration depth when Intersecting [m]
+  Vec point_a = Vec::Zero();    ///< closest point on A's surface, world frame [m]
+  Vec point_b = Vec::Zero();    ///< closest point on B's surface, world frame [m]
+  Vec normal = Vec::Zero();     ///< unit vector from point_a to point_b (disjoint) [-]
+  int iterations = 0;           ///< Newton iterations used (all phases) [-]
+  ProximityWarmStart<D> warm;   ///< feed back to the next call
+};
+
+template <int D>
+struct CriticalProxyResult {
+  using Vec = Eigen::Matrix<double, D, 1>;
+  Status status = Status::NotInitialized;
+  Error error = Error::None;
+  double h = 0.0;                  ///< h_B at the proxy [-]; > 0 means outside B
+  Vec point = Vec::Zero();         ///< proxy on A's surface, world frame [m]
+  Vec point_local = Vec::Zero();   ///< proxy in A's own frame: p(gamma_A) of eq. 13 [m]
+  Vec point_in_b = Vec::Zero();    ///< proxy in B's frame: Delta X of eq. 13 [m]
+  Eigen::Matrix<double, D == 2 ? 1 : 2, 1> gamma;  ///< eq. 4 parameters of point_local
+  int iterations = 0;              ///< Newton iterations [-]
+  double decrement = 0.0;          ///< final Newton decrement (optimality measure) [-]
+};
+
+using ClosestPoints2 = ClosestPointsResult<2>;
+using ClosestPoints3 = ClosestPointsResult<3>;
+using CriticalProxy2 = CriticalProxyResult<2>;
+using CriticalProxy3 = CriticalProxyResult<3>;
+
+/// Closest points between posed SQs. `warm` may be nullptr (cold start from the centres).
+ClosestPoints2 closest_points(const Superquadric2& a, const Pose2& pa, const Superquadric2& b,
+                              const Pose2& pb, const ProximityWarmStart<2>* warm = nullptr,
+                              const ProximitySettings& settings = {}) noexcept;
+ClosestPoints3 closest_points(const Superquadric3& a, const Pose3& pa, const Superquadric3& b,
+                              const Pose3& pb, const ProximityWarmStart<3>* warm = nullptr,
+                              const ProximitySettings& settings = {}) noexcept;
+
+/// The point of A's surface minimizing h_B. `warm_local` is a previous point_local (or any
+/// nonzero direction in A's frame); nullptr for a cold start (best of 2D+1 seed directions).
+CriticalProxy2 critical_proxy(const Superquadric2& a, const Pose2& pa, const Superquadric2& b,
+                              const Pose2& pb, const Vec2* warm_local = nullptr,
+                              const ProximitySettings& settings = {}) noexcept;
+CriticalProxy3 critical_proxy(const Superquadric3& a, const Pose3& pa, const Superquadric3& b,
+                              const Pose3& pb, const Vec3* warm_local = nullptr,
+                              const ProximitySettings& settings = {}) noexcept;
+
+}  // namespace sqam

@@ -1,0 +1,435 @@
+// Proximity between posed superquadrics: critical proxy (min h_B over A's surface, used by the
+// collision HOCBF of eq. 13-14 and 21) and closest points. See proximity.hpp for the method.
+#include <sqam/proximity.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace sqam {
+namespace {
+
+template <class SQ>
+struct Types {
+  static constexpr int D = SQ::Dim;
+  static constexpr int T = D - 1;  // tangent dimension per body
+  using Vec = Eigen::Matrix<double, D, 1>;
+  using Mat = Eigen::Matrix<double, D, D>;
+  using Basis = Eigen::Matrix<double, D, T>;
+  using TVec = Eigen::Matrix<double, T, 1>;
+  using TMat = Eigen::Matrix<double, T, T>;
+};
+
+/// A boundary point r = d / N(d) with the derivatives of the radial map at d = r.
+template <class SQ>
+struct RadialPoint {
+  using Ty = Types<SQ>;
+  typename Ty::Vec r;        // surface point, local frame
+  typename Ty::Vec grad_n;   // grad N at r (N(r) = 1)
+  typename Ty::Mat hess_n;   // hess N at r
+  typename Ty::Mat jac;      // dr/dd at d = r:  I - r grad_n^T
+  typename Ty::Basis basis;  // orthonormal tangent basis of the direction sphere at r
+  typename SQ::Eval ev;      // h-level evaluation at r (grad_h, hess_h at r)
+};
+
+template <int D>
+Eigen::Matrix<double, D, D - 1> tangent_basis(const Eigen::Matrix<double, D, 1>& r) noexcept;
+
+template <>
+Eigen::Matrix<double, 2, 1> tangent_basis<2>(const Vec2& r) noexcept {
+  const Vec2 u = r.normalized();
+  return Vec2(-u[1], u[0]);
+}
+template <>
+Eigen::Matrix<double, 3, 2> tangent_basis<3>(const Vec3& r) noexcept {
+  const Vec3 u = r.normalized();
+  int k = 0;
+  if (std::fabs(u[1]) < std::fabs(u[k])) k = 1;
+  if (std::fabs(u[2]) < std::fabs(u[k])) k = 2;
+  const Vec3 b1 = u.cross(Vec3::Unit(k)).normalized();
+  Eigen::Matrix<double, 3, 2> B;
+  B.col(0) = b1;
+  B.col(1) = u.cross(b1);
+  return B;
+}
+
+/// Surface point along direction d (any positive scale), order 0 only.
+template <class SQ>
+typename Types<SQ>::Vec radial(const SQ& sq, const typename Types<SQ>::Vec& d) noexcept {
+  typename SQ::Eval ev;
+  sq.eval(d, ev, 0);
+  return d * std::exp(-sq.gauge_exponent() * ev.h);
+}
+
+/// Fill the radial point along d with all derivatives (one order-2 kernel call, rescaled by
+/// homogeneity: h(l x) = h(x) + (2/eps) ln l, so grad_h(r) = grad_h(d)/l, hess_h(r) = hess_h(d)/l^2).
+template <class SQ>
+void radial_point(const SQ& sq, const typename Types<SQ>::Vec& d, RadialPoint<SQ>& rp) noexcept {
+  using Ty = Types<SQ>;
+  const double c = sq.gauge_exponent();
+  sq.eval(d, rp.ev, 2);
+  const double lambda = std::exp(-c * rp.ev.h);
+  rp.r = lambda * d;
+  rp.ev.grad_h /= lambda;
+  rp.ev.hess_h /= (lambda * lambda);
+  rp.ev.h = 0.0;
+  rp.ev.G = 1.0;
+  rp.ev.F = 0.0;
+  rp.grad_n = c * rp.ev.grad_h;
+  rp.hess_n = c * (rp.ev.hess_h + c * rp.ev.grad_h * rp.ev.grad_h.transpose());
+  rp.jac = Ty::Mat::Identity() - rp.r * rp.grad_n.transpose();
+  rp.basis = tangent_basis<Ty::D>(rp.r);
+}
+
+/// sum_k w_k d2 r_k / dd dd at d = r (N(r) = 1).
+template <class SQ>
+typename Types<SQ>::Mat radial_curvature(const RadialPoint<SQ>& rp, const typename Types<SQ>::Vec& w) noexcept {
+  const double wr = w.dot(rp.r);
+  return -(w * rp.grad_n.transpose() + rp.grad_n * w.transpose()) - wr * rp.hess_n +
+         2.0 * wr * rp.grad_n * rp.grad_n.transpose();
+}
+
+/// Solve (H + mu I) s = -g with the smallest mu >= 0 that makes H + mu I positive definite.
+template <int n>
+Eigen::Matrix<double, n, 1> newton_step(const Eigen::Matrix<double, n, n>& H, const Eigen::Matrix<double, n, 1>& g,
+                                        double& decrement) noexcept {
+  using M = Eigen::Matrix<double, n, n>;
+  const double scale = std::max(H.diagonal().cwiseAbs().maxCoeff(), 1e-300);
+  double mu = 0.0;
+  for (int k = 0; k < 60; ++k) {
+    const M Hm = H + mu * M::Identity();
+    Eigen::LLT<M> llt(Hm);
+    if (llt.info() == Eigen::Success) {
+      const double dmin = (llt.matrixL().toDenseMatrix().diagonal().array().square()).minCoeff();
+      if (dmin > 1e-14 * scale) {
+        const Eigen::Matrix<double, n, 1> s = -llt.solve(g);
+        decrement = -g.dot(s);
+        return s;
+      }
+    }
+    mu = (mu == 0.0) ? 1e-10 * scale : mu * 10.0;
+  }
+  decrement = g.squaredNorm() / scale;
+  return -g / scale;
+}
+
+template <class SQ>
+bool finite_pose(const typename SQ::Pose& p) noexcept {
+  return all_finite(p.R) && all_finite(p.t);
+}
+
+// ----------------------------------------------------------------------------- critical proxy
+template <class SQ>
+CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                                 const typename SQ::Pose& pb,
+                                                 const typename Types<SQ>::Vec* warm,
+                                                 const ProximitySettings& st) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  using Mat = typename Ty::Mat;
+  constexpr int T = Ty::T;
+  using TVec = typename Ty::TVec;
+  using TMat = typename Ty::TMat;
+
+  CriticalProxyResult<SQ::Dim> res;
+  res.gamma.setZero();
+  if (!finite_pose<SQ>(pa) || !finite_pose<SQ>(pb) || (warm && !all_finite(*warm))) {
+    res.status = Status::InvalidInput;
+    res.error = Error::NonFiniteInput;
+    return res;
+  }
+  const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
+  const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
+  auto hb_of = [&](const Vec& r) {
+    typename SQ::Eval e;
+    b.eval(M * r + o, e, 0);
+    return e.h;
+  };
+
+  // Seed: the warm point, or the best of the direction to B's centre and the 2D axes.
+  Vec d;
+  if (warm && warm->squaredNorm() > 0.0) {
+    d = *warm;
+  } else {
+    Vec towards = M.transpose() * (-o);
+    if (towards.squaredNorm() == 0.0) towards = Vec::Unit(0);
+    d = towards;
+    double best = hb_of(radial(a, d));
+    for (int k = 0; k < 2 * Ty::D; ++k) {
+      Vec e = Vec::Zero();
+      e[k / 2] = (k % 2 == 0) ? a.a()[k / 2] : -a.a()[k / 2];
+      const double v = hb_of(radial(a, e));
+      if (v < best) {
+        best = v;
+        d = e;
+      }
+    }
+  }
+
+  RadialPoint<SQ> rp;
+  typename SQ::Eval eb;
+  radial_point(a, d, rp);
+  double psi = 0.0;
+  int it = 0;
+  Status status = Status::IterationLimit;
+  double dec = 0.0;
+  for (;; ++it) {
+    const Vec y = M * rp.r + o;
+    b.eval(y, eb, 2);
+    psi = eb.h;
+    const Eigen::Matrix<double, Ty::D, T> K = M * rp.jac * rp.basis;
+    const TVec g = K.transpose() * eb.grad_h;
+    const Vec w = M.transpose() * eb.grad_h;
+    const TMat H = K.transpose() * eb.hess_h * K + rp.basis.transpose() * radial_curvature(rp, w) * rp.basis;
+    TVec s = newton_step<T>(H, g, dec);
+    if (0.5 * dec <= st.tolerance * (1.0 + std::fabs(psi))) {
+      status = Status::Solved;
+      break;
+    }
+    if (it >= st.max_iterations) break;
+    const double rn = rp.r.norm();
+    const double sn = s.norm();
+    if (sn > 0.5 * rn) s *= 0.5 * rn / sn;
+    double alpha = 1.0;
+    const double slope = g.dot(s);
+    bool accepted = false;
+    Vec d_new;
+    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+      d_new = rp.r + alpha * (rp.basis * s);
+      const double v = hb_of(radial(a, d_new));
+      if (v <= psi + 1e-4 * alpha * slope) {
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) {  // no descent at machine precision: the point is optimal to rounding
+      status = Status::Solved;
+      break;
+    }
+    radial_point(a, d_new, rp);
+  }
+
+  res.status = status;
+  res.iterations = it;
+  res.decrement = dec;
+  res.h = psi;
+  res.point_local = rp.r;
+  res.point = pa.R * rp.r + pa.t;
+  res.point_in_b = M * rp.r + o;
+  if constexpr (SQ::Dim == 2) {
+    res.gamma[0] = a.gamma_of(rp.r);
+  } else {
+    res.gamma = a.gamma_of(rp.r);
+  }
+  return res;
+}
+
+// ----------------------------------------------------------------------------- closest points
+template <class SQ>
+struct DistanceSolve {
+  using Ty = Types<SQ>;
+  typename Ty::Vec ra, rb;  // local surface points
+  double dist = 0.0;
+  bool converged = false;
+  int iterations = 0;
+};
+
+template <class SQ>
+DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                  const typename SQ::Pose& pb, const typename Types<SQ>::Vec& da,
+                                  const typename Types<SQ>::Vec& db, const ProximitySettings& st) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  constexpr int T = Ty::T;
+  constexpr int N = 2 * T;
+  using NVec = Eigen::Matrix<double, N, 1>;
+  using NMat = Eigen::Matrix<double, N, N>;
+
+  DistanceSolve<SQ> out;
+  RadialPoint<SQ> A, B;
+  radial_point(a, da, A);
+  radial_point(b, db, B);
+  const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+  auto gap = [&](const Vec& ra, const Vec& rb) { return (pa.R * ra + pa.t) - (pb.R * rb + pb.t); };
+
+  int it = 0;
+  for (;; ++it) {
+    const Vec delta = gap(A.r, B.r);
+    const double f = 0.5 * delta.squaredNorm();
+    const Eigen::Matrix<double, Ty::D, T> KA = pa.R * A.jac * A.basis;
+    const Eigen::Matrix<double, Ty::D, T> KB = pb.R * B.jac * B.basis;
+    NVec g;
+    g.template head<T>() = KA.transpose() * delta;
+    g.template tail<T>() = -KB.transpose() * delta;
+    NMat H;
+    H.template topLeftCorner<T, T>() =
+        KA.transpose() * KA + A.basis.transpose() * radial_curvature(A, Vec(pa.R.transpose() * delta)) * A.basis;
+    H.template bottomRightCorner<T, T>() =
+        KB.transpose() * KB + B.basis.transpose() * radial_curvature(B, Vec(-(pb.R.transpose() * delta))) * B.basis;
+    H.template topRightCorner<T, T>() = -KA.transpose() * KB;
+    H.template bottomLeftCorner<T, T>() = -KB.transpose() * KA;
+    double dec = 0.0;
+    NVec s = newton_step<N>(H, g, dec);
+    const double dnow = std::sqrt(2.0 * f);
+    if (0.5 * dec <= st.tolerance * L * std::max(dnow, 1e-6 * L)) {
+      out.converged = true;
+      break;
+    }
+    if (it >= st.max_iterations) break;
+    // Keep each body's step within half its current radius (the radial map is global, but
+    // large steps waste line-search halvings).
+    const double sa = s.template head<T>().norm(), sb = s.template tail<T>().norm();
+    const double lim = std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
+    if (lim < 1.0) s *= lim;
+    const double slope = g.dot(s);
+    double alpha = 1.0;
+    bool accepted = false;
+    Vec na, nb;
+    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+      na = A.r + alpha * (A.basis * s.template head<T>());
+      nb = B.r + alpha * (B.basis * s.template tail<T>());
+      const double fn = 0.5 * gap(radial(a, na), radial(b, nb)).squaredNorm();
+      if (fn <= f + 1e-4 * alpha * slope) {
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) {
+      out.converged = true;  // stationary to rounding
+      break;
+    }
+    radial_point(a, na, A);
+    radial_point(b, nb, B);
+  }
+  out.ra = A.r;
+  out.rb = B.r;
+  out.dist = gap(A.r, B.r).norm();
+  out.iterations = it;
+  return out;
+}
+
+template <class SQ>
+ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                                 const typename SQ::Pose& pb,
+                                                 const ProximityWarmStart<SQ::Dim>* warm,
+                                                 const ProximitySettings& st) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  ClosestPointsResult<SQ::Dim> res;
+  if (!finite_pose<SQ>(pa) || !finite_pose<SQ>(pb) ||
+      (warm && warm->valid && (!all_finite(warm->dir_a) || !all_finite(warm->dir_b)))) {
+    res.status = Status::InvalidInput;
+    res.error = Error::NonFiniteInput;
+    return res;
+  }
+  const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+  Vec da, db;
+  if (warm && warm->valid && warm->dir_a.squaredNorm() > 0 && warm->dir_b.squaredNorm() > 0) {
+    da = warm->dir_a;
+    db = warm->dir_b;
+  } else {
+    const Vec c = pb.t - pa.t;
+    da = pa.R.transpose() * c;
+    db = -(pb.R.transpose() * c);
+    if (da.squaredNorm() == 0.0) {
+      da = Vec::Unit(0);
+      db = pb.R.transpose() * (-(pa.R * da));
+    }
+  }
+
+  auto certify = [&](const DistanceSolve<SQ>& ds, Vec& normal) {
+    const Vec xa = pa.R * ds.ra + pa.t, xb = pb.R * ds.rb + pb.t;
+    const Vec u = xb - xa;
+    const double n = u.norm();
+    if (!(n > 1e-12 * L)) return false;
+    normal = u / n;
+    const Vec na = (pa.R * a.normal(ds.ra));
+    const Vec nb = (pb.R * b.normal(ds.rb));
+    return na.dot(normal) >= 1.0 - 1e-6 && nb.dot(-normal) >= 1.0 - 1e-6;
+  };
+  auto fill = [&](const DistanceSolve<SQ>& ds) {
+    res.point_a = pa.R * ds.ra + pa.t;
+    res.point_b = pb.R * ds.rb + pb.t;
+    res.warm.dir_a = ds.ra;
+    res.warm.dir_b = ds.rb;
+    res.warm.valid = true;
+  };
+
+  DistanceSolve<SQ> ds = distance_newton(a, pa, b, pb, da, db, st);
+  res.iterations = ds.iterations;
+  Vec normal;
+  if (ds.converged && certify(ds, normal)) {
+    fill(ds);
+    res.status = Status::Solved;
+    res.distance = ds.dist;
+    res.normal = normal;
+    return res;
+  }
+
+  // Classify with the two critical proxies (A's surface in B, B's surface in A).
+  const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
+  const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
+  res.iterations += cab.iterations + cba.iterations;
+  if (cab.h < 0.0 || cba.h < 0.0) {
+    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x, double h) {
+      if (h >= 0.0) return 0.0;
+      const double n = std::exp(body.gauge_exponent() * h);  // gauge of x in body, < 1
+      return (x - pose.t).norm() * (1.0 / n - 1.0);
+    };
+    const double pen = std::max(depth(b, pb, cab.point, cab.h), depth(a, pa, cba.point, cba.h));
+    res.status = Status::Intersecting;
+    res.penetration = pen;
+    res.distance = -pen;
+    res.point_a = cab.point;
+    res.point_b = cba.point;
+    typename SQ::Eval e;
+    b.eval_world(pb, cab.point, e, 1);
+    res.normal = (e.grad_h.squaredNorm() > 0) ? Vec(-e.grad_h.normalized()) : Vec::Zero();
+    res.warm.dir_a = cab.point_local;
+    res.warm.dir_b = cba.point_local;
+    res.warm.valid = true;
+    return res;
+  }
+
+  // Disjoint (or touching) but the first solve did not certify: restart from the proxies.
+  DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, cab.point_local, cba.point_local, st);
+  res.iterations += ds2.iterations;
+  const DistanceSolve<SQ>& best = (ds2.dist < ds.dist || !ds.converged) ? ds2 : ds;
+  fill(best);
+  res.distance = best.dist;
+  if (certify(best, normal)) {
+    res.normal = normal;
+    res.status = best.converged ? Status::Solved : Status::IterationLimit;
+  } else if (best.dist <= 1e-9 * L) {  // touching: normals undefined, distance ~ 0
+    res.normal = pa.R * a.normal(best.ra);
+    res.status = Status::Solved;
+  } else {
+    res.normal = (res.point_b - res.point_a).normalized();
+    res.status = Status::IterationLimit;
+  }
+  return res;
+}
+
+}  // namespace
+
+ClosestPoints2 closest_points(const Superquadric2& a, const Pose2& pa, const Superquadric2& b, const Pose2& pb,
+                              const ProximityWarmStart<2>* warm, const ProximitySettings& st) noexcept {
+  return closest_points_impl(a, pa, b, pb, warm, st);
+}
+ClosestPoints3 closest_points(const Superquadric3& a, const Pose3& pa, const Superquadric3& b, const Pose3& pb,
+                              const ProximityWarmStart<3>* warm, const ProximitySettings& st) noexcept {
+  return closest_points_impl(a, pa, b, pb, warm, st);
+}
+CriticalProxy2 critical_proxy(const Superquadric2& a, const Pose2& pa, const Superquadric2& b, const Pose2& pb,
+                              const Vec2* warm, const ProximitySettings& st) noexcept {
+  return critical_proxy_impl(a, pa, b, pb, warm, st);
+}
+CriticalProxy3 critical_proxy(const Superquadric3& a, const Pose3& pa, const Superquadric3& b, const Pose3& pb,
+                              const Vec3* warm, const ProximitySettings& st) noexcept {
+  return critical_proxy_impl(a, pa, b, pb, warm, st);
+}
+
+}  // namespace sqam

@@ -1,0 +1,22 @@
+find_package(doctest REQUIRED)
+
+# One executable per area: every cpp/tests/test_*.cpp. Each accepts doctest's flags plus
+# --cases=N (seeded randomized property tests; default set per suite).
+set(SQAM_TEST_CASES "2000" CACHE STRING "Randomized cases per property test")
+file(GLOB SQAM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+foreach(src ${SQAM_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src} doctest_main.cpp)
+  target_link_libraries(${name} PRIVATE sqam::sqam doctest::doctest)
+  target_compile_options(${name} PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  add_test(NAME ${name} COMMAND ${name} --cases=${SQAM_TEST_CASES})
+endforeach()
+
+# A downstream project built against the *installed* package: find_package(sqam) must work.
+add_test(NAME install_consumer
+  COMMAND ${CMAKE_COMMAND}
+    -DSQAM_BINARY_DIR=${PROJECT_BINARY_DIR}
+    -DCONSUMER_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_check
+    -DCMAKE_GENERATOR=${CMAKE_GENERATOR}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)

@@ -1,0 +1,29 @@
+"""sqam_tools: planning, simulation and analysis around the sqam real-time core.
+
+The C++17 core is bound as :mod:`sqam_tools._core`; :mod:`sqam_tools.reference` holds the
+pure-numpy reference implementation the core is tested against.
+"""
+from ._core import __version__  # noqa: F401
+from ._core import Error, Status  # noqa: F401
+from .geometry import (  # noqa: F401
+    EPS_MAX,
+    EPS_MIN,
+    Superquadric,
+    closest_points,
+    critical_proxy,
+    pose2,
+    pose3,
+)
+
+__all__ = [
+    "__version__",
+    "Status",
+    "Error",
+    "EPS_MIN",
+    "EPS_MAX",
+    "Superquadric",
+    "closest_points",
+    "critical_proxy",
+    "pose2",
+    "pose3",
+]

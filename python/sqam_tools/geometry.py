@@ -1,0 +1,174 @@
+"""Superquadrics (paper eq. 3-4, 14) backed by the C++ kernels.
+
+``Superquadric(a, eps)`` is 2D for two semi-axes and one exponent, 3D for three semi-axes and
+two exponents. Every method accepts one point ``(d,)`` or many ``(N, d)``; a ``pose`` is a
+homogeneous transform (3x3 in 2D, 4x4 in 3D) mapping the SQ's frame to the world, and when it is
+given, points and results are in the world frame.
+
+The same class and functions, with the same signatures, exist in
+:mod:`sqam_tools.reference.geometry` (pure numpy).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+
+EPS_MIN = _core.EPS_MIN
+EPS_MAX = _core.EPS_MAX
+
+
+def pose2(x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> np.ndarray:
+    """3x3 homogeneous planar pose."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def pose3(position=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """4x4 homogeneous pose from a position and ZYX Euler angles (roll, pitch, yaw)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    R = np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = position
+    return T
+
+
+def _shape_args(a, eps):
+    a = np.asarray(a, dtype=float).reshape(-1)
+    eps = np.atleast_1d(np.asarray(eps, dtype=float)).reshape(-1)
+    if a.size == 2 and eps.size == 1:
+        return 2, a, eps
+    if a.size == 3 and eps.size == 2:
+        return 3, a, eps
+    raise ValueError(
+        f"Superquadric: a has {a.size} entries and eps has {eps.size}; "
+        "expected 2 semi-axes + 1 exponent (2D) or 3 semi-axes + 2 exponents (3D)"
+    )
+
+
+class Superquadric:
+    """A 2D (a1, a2, eps) or 3D (a1, a2, a3, eps1, eps2) superquadric."""
+
+    def __init__(self, a, eps):
+        self.dim, a, eps = _shape_args(a, eps)
+        if self.dim == 2:
+            self._impl = _core.Superquadric2(a, float(eps[0]))
+        else:
+            self._impl = _core.Superquadric3(a, float(eps[0]), float(eps[1]))
+        self.a = a.copy()
+        self.eps = eps.copy()
+
+    def __repr__(self) -> str:
+        return f"Superquadric(a={self.a.tolist()}, eps={self.eps.tolist()})"
+
+    # -- inside-outside function and its log form ---------------------------------------
+    def F(self, points, pose=None):
+        """Inside-outside function (eq. 3): < 0 inside, 0 on the surface, > 0 outside."""
+        return self._impl.eval(points, 0, pose)[2]
+
+    def G(self, points, pose=None):
+        """G = F + 1."""
+        return self._impl.eval(points, 0, pose)[1]
+
+    def h(self, points, pose=None):
+        """h = ln G (eq. 14): finite for every finite point."""
+        return self._impl.eval(points, 0, pose)[0]
+
+    def grad(self, points, pose=None, of: str = "F"):
+        """Gradient of F, G or h with respect to the point (world frame if posed)."""
+        h, G, F, g, _ = self._impl.eval(points, 1, pose)
+        if of == "h":
+            return g
+        if of in ("F", "G"):
+            return np.asarray(G)[..., None] * g
+        raise ValueError(f"of: expected 'F', 'G' or 'h', got {of!r}")
+
+    def hess(self, points, pose=None, of: str = "F"):
+        """Hessian of F, G or h with respect to the point (world frame if posed)."""
+        h, G, F, g, H = self._impl.eval(points, 2, pose)
+        if of == "h":
+            return H
+        if of in ("F", "G"):
+            return np.asarray(G)[..., None, None] * (H + g[..., :, None] * g[..., None, :])
+        raise ValueError(f"of: expected 'F', 'G' or 'h', got {of!r}")
+
+    def eval(self, points, order: int = 2, pose=None):
+        """(h, G, F, grad_h, hess_h) in one call."""
+        return self._impl.eval(points, order, pose)
+
+    # -- surface ----------------------------------------------------------------------
+    def surface(self, gamma, pose=None):
+        """Surface point p(gamma) of eq. 4 (signed powers; a2 erratum applied)."""
+        g = np.asarray(gamma, dtype=float)
+        if self.dim == 2:
+            g = g.reshape(-1, 1) if g.ndim >= 1 else g.reshape(1)
+        out = self._impl.surface(g)
+        if self.dim == 2 and np.ndim(gamma) == 0:
+            out = out.reshape(2)
+        return _apply(out, pose)
+
+    def surface_jacobian(self, gamma):
+        """d p / d gamma: (d,) in 2D, (3, 2) in 3D (per row)."""
+        g = np.asarray(gamma, dtype=float)
+        if self.dim == 2:
+            out = self._impl.surface_derivative(g.reshape(-1, 1) if g.ndim >= 1 else g.reshape(1))
+            return out.reshape(2) if g.ndim == 0 else out
+        out = self._impl.surface_derivative(g)
+        return out.reshape(out.shape[:-1] + (3, 2))
+
+    def surface_radial(self, directions, pose=None):
+        """Smooth surface point along each direction (SQ frame): d * G(d)^(-eps1/2)."""
+        return self._impl.surface_radial(directions, pose)
+
+    def gamma_of(self, points):
+        """eq. 4 parameters of surface points (SQ frame)."""
+        out = self._impl.gamma_of(points)
+        if self.dim == 2:
+            return out[..., 0]
+        return out
+
+    def normal(self, points, pose=None):
+        """Unit outward normal (world frame if posed)."""
+        return self._impl.normal(points, pose)
+
+
+def _apply(pts, pose):
+    if pose is None:
+        return pts
+    T = np.asarray(pose, dtype=float)
+    d = T.shape[0] - 1
+    return pts @ T[:d, :d].T + T[:d, d]
+
+
+def _check_pair(sq_a, sq_b):
+    for name, sq in (("sq_a", sq_a), ("sq_b", sq_b)):
+        if not isinstance(sq, Superquadric):
+            raise TypeError(f"{name}: expected sqam_tools.Superquadric, got {type(sq).__name__}")
+    if sq_a.dim != sq_b.dim:
+        raise ValueError(f"sq_a is {sq_a.dim}D but sq_b is {sq_b.dim}D")
+
+
+def closest_points(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: int = 40, tolerance: float = 1e-12):
+    """Closest points between two posed SQs.
+
+    Returns an object with ``distance`` (negative = -penetration when intersecting),
+    ``point_a``, ``point_b``, ``normal``, ``penetration``, ``status`` (``solved``,
+    ``iteration_limit`` or ``intersecting``), ``iterations`` and ``warm_start`` (pass it back
+    as ``warm_start=`` on the next call).
+    """
+    _check_pair(sq_a, sq_b)
+    return _core.closest_points(sq_a._impl, pose_a, sq_b._impl, pose_b, warm_start, max_iterations, tolerance)
+
+
+def critical_proxy(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: int = 40, tolerance: float = 1e-12):
+    """The point of SQ a's surface that minimizes G of SQ b, with its h value (eq. 13-14)."""
+    _check_pair(sq_a, sq_b)
+    return _core.critical_proxy(sq_a._impl, pose_a, sq_b._impl, pose_b, warm_start, max_iterations, tolerance)

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The whole test suite: C++ (doctest via CTest, incl. the install-consumer check), the
+# no-allocation build, colcon build + test, and pytest (C++ vs numpy reference, properties).
+# Exits non-zero on any failure and when no test ran.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/setup_env.sh"
+cd "$ROOT"
+JOBS="${SQAM_JOBS:-2}"
+
+echo "== C++: configure, build, ctest (Release)"
+cmake -S . -B build/ci -G Ninja -DCMAKE_BUILD_TYPE=Release -DSQAM_BUILD_TESTS=ON >/dev/null
+cmake --build build/ci -j "$JOBS"
+ctest --test-dir build/ci --output-on-failure --no-tests=error -j "$JOBS"
+
+echo "== C++: runtime no-malloc build (EIGEN_RUNTIME_NO_MALLOC, asserts on)"
+cmake -S . -B build/ci-nomalloc -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g" \
+      -DSQAM_BUILD_TESTS=ON -DSQAM_CHECK_RUNTIME_MALLOC=ON -DSQAM_TEST_CASES=300 >/dev/null
+cmake --build build/ci-nomalloc -j "$JOBS"
+ctest --test-dir build/ci-nomalloc --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
+
+echo "== colcon build + test in a scratch workspace holding the repository"
+WS="$ROOT/build/colcon_ws"
+rm -rf "$WS" && mkdir -p "$WS/src" && ln -s "$ROOT" "$WS/src/sqam"
+( cd "$WS" && colcon --log-base log build --base-paths src --cmake-args -DCMAKE_BUILD_TYPE=Release -DSQAM_TEST_CASES=300 \
+    --event-handlers console_cohesion- >/dev/null \
+  && colcon --log-base log test --base-paths src --event-handlers console_direct- >/dev/null \
+  && colcon --log-base log test-result --all --verbose )
+
+echo "== Python: pytest"
+set +e
+"$ROOT/.venv/bin/python" -m pytest -q -p no:cacheprovider python/tests "$@"
+rc=$?
+set -e
+if [ $rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi
+exit $rc
