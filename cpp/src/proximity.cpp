@@ -12,6 +12,11 @@
 namespace sqam {
 namespace {
 
+// Gradient norm (times the local radius) below which a stationary point is accepted [-].
+// A Newton decrement that vanishes while the gradient does not marks a kink of the radial map
+// (an SQ vertex for eps > 1); below this the gradient is rounding noise of the chain rule.
+constexpr double kGradientTolerance = 1e-6;
+
 template <class SQ>
 struct Types {
   static constexpr int D = SQ::Dim;
@@ -123,16 +128,102 @@ bool finite_pose(const typename SQ::Pose& p) noexcept {
 
 // ----------------------------------------------------------------------------- critical proxy
 template <class SQ>
+struct ProxyContext {
+  using Ty = Types<SQ>;
+  const SQ& a;
+  const SQ& b;
+  typename Ty::Mat M;  // A local -> B local rotation
+  typename Ty::Vec o;  // A's centre in B's frame
+  double hb(const typename Ty::Vec& r_local_a) const noexcept {
+    typename SQ::Eval e;
+    b.eval(M * r_local_a + o, e, 0);
+    return e.h;
+  }
+  /// Global optimality for convex A: at the minimizer of h_B over A, A's outward normal is
+  /// anti-parallel to grad h_B (KKT of the solid problem). Stationary points of the surface
+  /// problem on A's far side have them parallel instead.
+  bool certified(const RadialPoint<SQ>& rp) const noexcept {
+    typename SQ::Eval e;
+    b.eval(M * rp.r + o, e, 1);
+    const typename Ty::Vec n = M * rp.ev.grad_h;
+    const double nn = n.norm() * e.grad_h.norm();
+    return nn > 0.0 && n.dot(e.grad_h) <= -(1.0 - 1e-6) * nn;
+  }
+};
+
+template <class SQ>
+struct ProxySolve {
+  RadialPoint<SQ> rp;
+  double psi = 0.0;
+  double dec = 0.0;
+  int iterations = 0;
+  Status status = Status::IterationLimit;
+};
+
+/// Newton on the direction sphere of A for psi = h_B(M r_A(d) + o), from direction d.
+template <class SQ>
+void proxy_newton(const ProxyContext<SQ>& cx, const typename Types<SQ>::Vec& d0, int max_iterations,
+                  const ProximitySettings& st, ProxySolve<SQ>& out) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  constexpr int T = Ty::T;
+  using TVec = typename Ty::TVec;
+  using TMat = typename Ty::TMat;
+  RadialPoint<SQ>& rp = out.rp;
+  typename SQ::Eval eb;
+  radial_point(cx.a, d0, rp);
+  out.status = Status::IterationLimit;
+  int it = 0;
+  for (;; ++it) {
+    cx.b.eval(cx.M * rp.r + cx.o, eb, 2);
+    out.psi = eb.h;
+    const double psi = out.psi;
+    const Eigen::Matrix<double, Ty::D, T> K = cx.M * rp.jac * rp.basis;
+    const TVec g = K.transpose() * eb.grad_h;
+    const Vec w = cx.M.transpose() * eb.grad_h;
+    const TMat H = K.transpose() * eb.hess_h * K + rp.basis.transpose() * radial_curvature(rp, w) * rp.basis;
+    const TVec s = newton_step<T>(H, g, out.dec);
+    const double rn = rp.r.norm();
+    const bool flat = 0.5 * out.dec <= st.tolerance * (1.0 + std::fabs(psi));
+    const bool small_gradient = g.norm() * rn <= kGradientTolerance * (1.0 + std::fabs(psi));
+    if (flat && small_gradient) {
+      out.status = Status::Solved;
+      break;
+    }
+    if (it >= max_iterations) break;
+    Vec d_new;
+    auto try_step = [&](TVec step) {
+      const double sn = step.norm();
+      if (sn > 0.5 * rn) step *= 0.5 * rn / sn;
+      const double slope = g.dot(step);
+      double alpha = 1.0;
+      for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+        d_new = rp.r + alpha * (rp.basis * step);
+        if (cx.hb(radial(cx.a, d_new)) <= psi + 1e-4 * alpha * slope) return true;
+      }
+      return false;
+    };
+    // A vanishing Newton step with a non-vanishing gradient means a point where the radial
+    // map is not twice differentiable (an SQ vertex for eps > 1): probe along -g instead.
+    bool accepted = !flat && try_step(s);
+    if (!accepted && !small_gradient) accepted = try_step(TVec(-g * (0.01 * rn / g.norm())));
+    if (!accepted) {  // no descent at machine precision: optimal to rounding (or a kink minimum)
+      out.status = Status::Solved;
+      break;
+    }
+    radial_point(cx.a, d_new, rp);
+  }
+  out.iterations = it;
+}
+
+template <class SQ>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
                                                  const typename Types<SQ>::Vec* warm,
                                                  const ProximitySettings& st) noexcept {
   using Ty = Types<SQ>;
   using Vec = typename Ty::Vec;
-  using Mat = typename Ty::Mat;
-  constexpr int T = Ty::T;
-  using TVec = typename Ty::TVec;
-  using TMat = typename Ty::TMat;
+  constexpr int D = Ty::D;
 
   CriticalProxyResult<SQ::Dim> res;
   res.gamma.setZero();
@@ -141,84 +232,70 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     res.error = Error::NonFiniteInput;
     return res;
   }
-  const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
-  const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
-  auto hb_of = [&](const Vec& r) {
-    typename SQ::Eval e;
-    b.eval(M * r + o, e, 0);
-    return e.h;
-  };
+  const ProxyContext<SQ> cx{a, b, pb.R.transpose() * pa.R, pb.R.transpose() * (pa.t - pb.t)};
 
-  // Seed: the warm point, or the best of the direction to B's centre and the 2D axes.
-  Vec d;
+  ProxySolve<SQ> sol;
   if (warm && warm->squaredNorm() > 0.0) {
-    d = *warm;
+    proxy_newton(cx, *warm, st.max_iterations, st, sol);
   } else {
-    Vec towards = M.transpose() * (-o);
+    // Cold start: score the direction to B's centre, the +-axes and the diagonals (nudged off
+    // the coordinate planes: for eps > 1 the surface has vertices and edges there, where the
+    // radial map is not twice differentiable) and run Newton from the two best seeds.
+    constexpr int kSeeds = 1 + 2 * D + (1 << D);
+    Vec seeds[kSeeds];
+    double score[kSeeds];
+    Vec towards = cx.M.transpose() * (-cx.o);
     if (towards.squaredNorm() == 0.0) towards = Vec::Unit(0);
-    d = towards;
-    double best = hb_of(radial(a, d));
-    for (int k = 0; k < 2 * Ty::D; ++k) {
-      Vec e = Vec::Zero();
-      e[k / 2] = (k % 2 == 0) ? a.a()[k / 2] : -a.a()[k / 2];
-      const double v = hb_of(radial(a, e));
-      if (v < best) {
-        best = v;
-        d = e;
-      }
+    seeds[0] = towards;
+    for (int k = 0; k < 2 * D; ++k) {
+      Vec e = Vec::Constant(0.05);
+      e[k / 2] = (k % 2 == 0) ? 1.0 : -1.0;
+      seeds[1 + k] = e.cwiseProduct(a.a());
     }
+    for (int k = 0; k < (1 << D); ++k) {
+      Vec e;
+      for (int j = 0; j < D; ++j) e[j] = ((k >> j) & 1) ? a.a()[j] : -a.a()[j];
+      seeds[1 + 2 * D + k] = e;
+    }
+    // Newton from the seeds in order of score until the answer is certified globally optimal
+    // (for eps <= 1 the first run virtually always is).
+    for (int k = 0; k < kSeeds; ++k) score[k] = cx.hb(radial(a, seeds[k]));
+    typename SQ::Eval ec;
+    a.eval(-(cx.M.transpose() * cx.o), ec, 0);
+    const bool centre_b_in_a = ec.F < 0.0;
+    // With B's centre inside A the surface problem is multimodal and has no certificate:
+    // then every seed is run and the best kept.
+    const int max_starts = centre_b_in_a ? kSeeds : 4;
+    bool used[kSeeds] = {};
+    int total = 0;
+    bool have = false;
+    for (int start = 0; start < max_starts; ++start) {
+      int k0 = -1;
+      for (int k = 0; k < kSeeds; ++k) {
+        if (used[k]) continue;
+        if (k0 < 0 || score[k] < score[k0]) k0 = k;
+      }
+      used[k0] = true;
+      ProxySolve<SQ> trial;
+      proxy_newton(cx, seeds[k0], st.max_iterations, st, trial);
+      total += trial.iterations;
+      if (!have || trial.psi < sol.psi) {
+        sol = trial;
+        have = true;
+      }
+      if (!centre_b_in_a && cx.certified(trial.rp)) break;
+    }
+    sol.iterations = total;
   }
 
-  RadialPoint<SQ> rp;
-  typename SQ::Eval eb;
-  radial_point(a, d, rp);
-  double psi = 0.0;
-  int it = 0;
-  Status status = Status::IterationLimit;
-  double dec = 0.0;
-  for (;; ++it) {
-    const Vec y = M * rp.r + o;
-    b.eval(y, eb, 2);
-    psi = eb.h;
-    const Eigen::Matrix<double, Ty::D, T> K = M * rp.jac * rp.basis;
-    const TVec g = K.transpose() * eb.grad_h;
-    const Vec w = M.transpose() * eb.grad_h;
-    const TMat H = K.transpose() * eb.hess_h * K + rp.basis.transpose() * radial_curvature(rp, w) * rp.basis;
-    TVec s = newton_step<T>(H, g, dec);
-    if (0.5 * dec <= st.tolerance * (1.0 + std::fabs(psi))) {
-      status = Status::Solved;
-      break;
-    }
-    if (it >= st.max_iterations) break;
-    const double rn = rp.r.norm();
-    const double sn = s.norm();
-    if (sn > 0.5 * rn) s *= 0.5 * rn / sn;
-    double alpha = 1.0;
-    const double slope = g.dot(s);
-    bool accepted = false;
-    Vec d_new;
-    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
-      d_new = rp.r + alpha * (rp.basis * s);
-      const double v = hb_of(radial(a, d_new));
-      if (v <= psi + 1e-4 * alpha * slope) {
-        accepted = true;
-        break;
-      }
-    }
-    if (!accepted) {  // no descent at machine precision: the point is optimal to rounding
-      status = Status::Solved;
-      break;
-    }
-    radial_point(a, d_new, rp);
-  }
-
-  res.status = status;
-  res.iterations = it;
-  res.decrement = dec;
-  res.h = psi;
+  const RadialPoint<SQ>& rp = sol.rp;
+  res.status = sol.status;
+  res.iterations = sol.iterations;
+  res.decrement = sol.dec;
+  res.h = sol.psi;
   res.point_local = rp.r;
   res.point = pa.R * rp.r + pa.t;
-  res.point_in_b = M * rp.r + o;
+  res.point_in_b = cx.M * rp.r + cx.o;
   if constexpr (SQ::Dim == 2) {
     res.gamma[0] = a.gamma_of(rp.r);
   } else {
@@ -274,31 +351,34 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     double dec = 0.0;
     NVec s = newton_step<N>(H, g, dec);
     const double dnow = std::sqrt(2.0 * f);
-    if (0.5 * dec <= st.tolerance * L * std::max(dnow, 1e-6 * L)) {
+    const double fscale = L * std::max(dnow, 1e-6 * L);
+    const double rscale = std::max(A.r.norm(), B.r.norm());
+    const bool flat = 0.5 * dec <= st.tolerance * fscale;
+    const bool small_gradient = g.norm() * rscale <= kGradientTolerance * fscale;
+    if (flat && small_gradient) {
       out.converged = true;
       break;
     }
     if (it >= st.max_iterations) break;
-    // Keep each body's step within half its current radius (the radial map is global, but
-    // large steps waste line-search halvings).
-    const double sa = s.template head<T>().norm(), sb = s.template tail<T>().norm();
-    const double lim = std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
-    if (lim < 1.0) s *= lim;
-    const double slope = g.dot(s);
-    double alpha = 1.0;
-    bool accepted = false;
     Vec na, nb;
-    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
-      na = A.r + alpha * (A.basis * s.template head<T>());
-      nb = B.r + alpha * (B.basis * s.template tail<T>());
-      const double fn = 0.5 * gap(radial(a, na), radial(b, nb)).squaredNorm();
-      if (fn <= f + 1e-4 * alpha * slope) {
-        accepted = true;
-        break;
+    auto try_step = [&](NVec step) {
+      // Keep each body's step within half its current radius.
+      const double sa = step.template head<T>().norm(), sb = step.template tail<T>().norm();
+      const double lim = std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
+      if (lim < 1.0) step *= lim;
+      const double slope = g.dot(step);
+      double alpha = 1.0;
+      for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+        na = A.r + alpha * (A.basis * step.template head<T>());
+        nb = B.r + alpha * (B.basis * step.template tail<T>());
+        if (0.5 * gap(radial(a, na), radial(b, nb)).squaredNorm() <= f + 1e-4 * alpha * slope) return true;
       }
-    }
+      return false;
+    };
+    bool accepted = !flat && try_step(s);
+    if (!accepted && !small_gradient) accepted = try_step(NVec(-g * (0.01 * rscale / g.norm())));
     if (!accepted) {
-      out.converged = true;  // stationary to rounding
+      out.converged = true;  // stationary to rounding (or a kink minimum)
       break;
     }
     radial_point(a, na, A);
@@ -373,13 +453,26 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
   const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
   res.iterations += cab.iterations + cba.iterations;
-  if (cab.h < 0.0 || cba.h < 0.0) {
-    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x, double h) {
-      if (h >= 0.0) return 0.0;
-      const double n = std::exp(body.gauge_exponent() * h);  // gauge of x in body, < 1
-      return (x - pose.t).norm() * (1.0 / n - 1.0);
+  // A centre inside the other body is an interior point of both: overlap (this also covers one
+  // body wholly inside the other, where no surface point of either lies inside the other).
+  auto inside = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
+    typename SQ::Eval e;
+    body.eval_world(pose, x, e, 0);
+    return e.F < 0.0;
+  };
+  const bool centre_overlap = inside(a, pa, pb.t) || inside(b, pb, pa.t);
+  if (cab.h < 0.0 || cba.h < 0.0 || centre_overlap) {
+    // Radial depth of x in `body`: distance from x to body's surface along the ray from its centre.
+    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
+      const Vec d = pose.R.transpose() * (x - pose.t);
+      const double dn = d.norm();
+      if (!(dn > 0.0)) return body.a().minCoeff();
+      return std::max(0.0, body.surface_radial(d).norm() - dn);
     };
-    const double pen = std::max(depth(b, pb, cab.point, cab.h), depth(a, pa, cba.point, cba.h));
+    const double pen = std::max(std::max(depth(b, pb, cab.point), depth(a, pa, cba.point)),
+                                centre_overlap ? std::max(inside(a, pa, pb.t) ? depth(a, pa, pb.t) : 0.0,
+                                                          inside(b, pb, pa.t) ? depth(b, pb, pa.t) : 0.0)
+                                               : 0.0);
     res.status = Status::Intersecting;
     res.penetration = pen;
     res.distance = -pen;

@@ -1,0 +1,292 @@
+// Proximity: closest points and critical proxies against brute-force dense sampling.
+#include <doctest/doctest.h>
+
+#include <sqam/proximity.hpp>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "test_support.hpp"
+
+using namespace sqam;
+using sqam_test::uniform;
+
+namespace {
+
+// Smooth convex shapes (eps <= 1: boxes, cylinders, discs, ellipsoids - every shape the
+// planner and controller use) get strict checks; eps in (1, 2] (vertices, edges at 2) is
+// exercised separately with the weaker guarantees documented in proximity.hpp.
+double rand_eps(double emax = 1.0) {
+  const double u = uniform(0, 1);
+  if (u < 0.15) return kEpsMin;
+  if (u < 0.3) return emax;
+  return uniform(kEpsMin, emax);
+}
+
+Superquadric2 rand_sq2(double emax = 1.0) {
+  Superquadric2 s;
+  REQUIRE(s.init({uniform(0.05, 0.6), uniform(0.05, 0.6)}, rand_eps(emax)).ok());
+  return s;
+}
+Superquadric3 rand_sq3(double emax = 1.0) {
+  Superquadric3 s;
+  REQUIRE(s.init({uniform(0.05, 0.6), uniform(0.05, 0.6), uniform(0.05, 0.6)}, rand_eps(emax), rand_eps(emax)).ok());
+  return s;
+}
+Pose2 rand_pose2(double spread) {
+  Pose2 p;
+  const double a = uniform(-M_PI, M_PI);
+  p.R << std::cos(a), -std::sin(a), std::sin(a), std::cos(a);
+  p.t = Vec2(uniform(-spread, spread), uniform(-spread, spread));
+  return p;
+}
+Pose3 rand_pose3(double spread) {
+  Pose3 p;
+  Eigen::Quaterniond q(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+  q.normalize();
+  p.R = q.toRotationMatrix();
+  p.t = Vec3(uniform(-spread, spread), uniform(-spread, spread), uniform(-spread, spread));
+  return p;
+}
+
+// Dense boundary samples in world coordinates through the radial map (uniform in direction).
+std::vector<Vec2> sample2(const Superquadric2& s, const Pose2& p, int n) {
+  std::vector<Vec2> out;
+  for (int i = 0; i < n; ++i) {
+    const double t = 2 * M_PI * i / n;
+    out.push_back(p.R * s.surface_radial(Vec2(std::cos(t), std::sin(t))) + p.t);
+    out.push_back(p.R * s.surface(t) + p.t);  // eq. 4 samples crowd the corners: union of both
+  }
+  return out;
+}
+std::vector<Vec3> sample3(const Superquadric3& s, const Pose3& p, int n) {
+  std::vector<Vec3> out;
+  for (int i = 0; i < n; ++i) {
+    // Fibonacci sphere directions plus eq. 4 samples on a grid.
+    const double z = 1.0 - 2.0 * (i + 0.5) / n, r = std::sqrt(1 - z * z), ph = i * 2.399963229728653;
+    out.push_back(p.R * s.surface_radial(Vec3(r * std::cos(ph), r * std::sin(ph), z)) + p.t);
+  }
+  const int m = static_cast<int>(std::sqrt(n));
+  for (int i = 0; i <= m; ++i)
+    for (int j = 0; j < m; ++j)
+      out.push_back(p.R * s.surface(Vec2(-M_PI / 2 + M_PI * i / m, -M_PI + 2 * M_PI * j / m)) + p.t);
+  return out;
+}
+
+template <class V>
+double brute_min(const std::vector<V>& A, const std::vector<V>& B) {
+  double best = 1e300;
+  for (const V& a : A)
+    for (const V& b : B) best = std::min(best, (a - b).squaredNorm());
+  return std::sqrt(best);
+}
+template <class V>
+double spacing(const std::vector<V>& A) {  // largest nearest-neighbour gap: the resolution
+  double worst = 0;
+  for (size_t i = 0; i < A.size(); ++i) {
+    double best = 1e300;
+    for (size_t j = 0; j < A.size(); ++j)
+      if (j != i) best = std::min(best, (A[i] - A[j]).squaredNorm());
+    worst = std::max(worst, best);
+  }
+  return std::sqrt(worst);
+}
+
+template <class SQ, class V, class P>
+bool any_inside(const SQ& s, const P& p, const std::vector<V>& pts) {
+  typename SQ::Eval ev;
+  for (const V& x : pts) {
+    s.eval_world(p, x, ev, 0);
+    if (ev.F < 0) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+TEST_CASE("2D closest points agree with dense sampling; classification is correct") {
+  const int cases = std::max(50, sqam_test::g_cases / 10);
+  int disjoint = 0, intersecting = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric2 a = rand_sq2(), b = rand_sq2();
+    const Pose2 pa = rand_pose2(0.8), pb = rand_pose2(0.8);
+    const auto SA = sample2(a, pa, 720), SB = sample2(b, pb, 720);
+    const ClosestPoints2 r = closest_points(a, pa, b, pb);
+    const bool overlap = any_inside(a, pa, SB) || any_inside(b, pb, SA);
+    INFO("case ", c, " status ", std::string(to_string(r.status)), " d ", r.distance);
+    if (r.status == Status::Intersecting) {
+      ++intersecting;
+      CHECK(r.penetration > 0);
+      // Sampling may miss a very shallow overlap; a real one is found.
+      if (r.penetration > 2 * spacing(SA) + 2 * spacing(SB)) CHECK(overlap);
+    } else {
+      REQUIRE(r.status == Status::Solved);
+      ++disjoint;
+      CHECK_FALSE(overlap);
+      const double bf = brute_min(SA, SB);
+      const double res = spacing(SA) + spacing(SB);
+      CHECK(r.distance <= bf + 1e-12);  // sampled pairs are feasible: an upper bound
+      CHECK(r.distance >= bf - res);
+      CHECK(std::fabs((r.point_b - r.point_a).norm() - r.distance) <= 1e-9);
+      SQEval2 e;
+      a.eval_world(pa, r.point_a, e, 0);
+      CHECK(std::fabs(e.F) <= 1e-9);
+      b.eval_world(pb, r.point_b, e, 0);
+      CHECK(std::fabs(e.F) <= 1e-9);
+    }
+  }
+  CHECK(disjoint > cases / 10);
+  CHECK(intersecting > cases / 10);
+}
+
+TEST_CASE("3D closest points agree with dense sampling, cold and warm") {
+  const int cases = std::max(30, sqam_test::g_cases / 20);
+  int disjoint = 0, intersecting = 0;
+  std::vector<int> cold_its, warm_its;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 a = rand_sq3(), b = rand_sq3();
+    const Pose3 pa = rand_pose3(0.7), pb = rand_pose3(0.7);
+    const auto SA = sample3(a, pa, 3000), SB = sample3(b, pb, 3000);
+    const ClosestPoints3 r = closest_points(a, pa, b, pb);
+    const bool overlap = any_inside(a, pa, SB) || any_inside(b, pb, SA);
+    INFO("case ", c, " status ", std::string(to_string(r.status)), " d ", r.distance);
+    if (r.status == Status::Intersecting) {
+      ++intersecting;
+      CHECK(r.penetration > 0);
+      if (r.penetration > 0.05) CHECK(overlap);
+      continue;
+    }
+    REQUIRE(r.status == Status::Solved);
+    ++disjoint;
+    CHECK_FALSE(overlap);
+    const double bf = brute_min(SA, SB);
+    CHECK(r.distance <= bf + 1e-12);
+    CHECK(r.distance >= bf - 0.5 * (spacing(SA) + spacing(SB)) - 1e-9);
+    CHECK(std::fabs((r.point_b - r.point_a).norm() - r.distance) <= 1e-9);
+    // Warm start from this answer after a small motion of B: same answer as a cold solve.
+    Pose3 pb2 = pb;
+    pb2.t += Vec3(0.01, -0.005, 0.004);
+    const ClosestPoints3 cold = closest_points(a, pa, b, pb2);
+    const ClosestPoints3 warm = closest_points(a, pa, b, pb2, &r.warm);
+    if (cold.status == Status::Solved && warm.status == Status::Solved) {
+      CHECK(std::fabs(cold.distance - warm.distance) <= 1e-8);
+      cold_its.push_back(cold.iterations);
+      warm_its.push_back(warm.iterations);
+    } else {
+      CHECK(cold.status == warm.status);
+    }
+  }
+  CHECK(disjoint > cases / 10);
+  CHECK(intersecting > cases / 10);
+  // warm starts pay off: fewer iterations at the median than cold starts on the same problems
+  REQUIRE(cold_its.size() > 5);
+  std::sort(cold_its.begin(), cold_its.end());
+  std::sort(warm_its.begin(), warm_its.end());
+  CHECK(warm_its[warm_its.size() / 2] < cold_its[cold_its.size() / 2]);
+}
+
+TEST_CASE("critical proxy is the minimum of h_B over A's surface; h >= 0 means no penetration") {
+  const int cases = std::max(40, sqam_test::g_cases / 20);
+  int positive = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 a = rand_sq3(), b = rand_sq3();
+    const Pose3 pa = rand_pose3(0.8), pb = rand_pose3(0.8);
+    const CriticalProxy3 r = critical_proxy(a, pa, b, pb);
+    REQUIRE(r.status == Status::Solved);
+    const auto SA = sample3(a, pa, 3000);
+    double hmin = 1e300;
+    SQEval3 e;
+    for (const Vec3& x : SA) {
+      b.eval_world(pb, x, e, 0);
+      hmin = std::min(hmin, e.h);
+    }
+    INFO("case ", c, " h ", r.h, " sampled min ", hmin);
+    CHECK(r.h <= hmin + 1e-9);
+    b.eval_world(pb, r.point, e, 0);
+    CHECK(std::fabs(e.h - r.h) <= 1e-12 * (1 + std::fabs(r.h)));
+    a.eval_world(pa, r.point, e, 0);
+    CHECK(std::fabs(e.F) <= 1e-9);
+    CHECK((a.surface(r.gamma) - r.point_local).norm() <= 1e-8 * a.max_semi_axis());
+    if (r.h >= 0) {
+      ++positive;
+      // no surface sample of A, and no sample of A's interior (scaled surfaces), is inside B
+      CHECK_FALSE(any_inside(b, pb, SA));
+      for (double s : {0.25, 0.5, 0.75}) {
+        std::vector<Vec3> inner;
+        for (const Vec3& x : SA) inner.push_back(pa.t + s * (x - pa.t));
+        CHECK_FALSE(any_inside(b, pb, inner));
+      }
+    }
+    // warm start from the answer converges immediately
+    const CriticalProxy3 w = critical_proxy(a, pa, b, pb, &r.point_local);
+    CHECK(std::fabs(w.h - r.h) <= 1e-10 * (1 + std::fabs(r.h)));
+    CHECK(w.iterations <= 1);
+  }
+  CHECK(positive > 0);
+}
+
+TEST_CASE("2D critical proxy matches sampling") {
+  const int cases = std::max(100, sqam_test::g_cases / 5);
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric2 a = rand_sq2(), b = rand_sq2();
+    const Pose2 pa = rand_pose2(0.8), pb = rand_pose2(0.8);
+    const CriticalProxy2 r = critical_proxy(a, pa, b, pb);
+    REQUIRE(r.status == Status::Solved);
+    double hmin = 1e300;
+    SQEval2 e;
+    for (const Vec2& x : sample2(a, pa, 2000)) {
+      b.eval_world(pb, x, e, 0);
+      hmin = std::min(hmin, e.h);
+    }
+    INFO("case ", c, " h ", r.h, " sampled ", hmin);
+    CHECK(r.h <= hmin + 1e-9);
+  }
+}
+
+TEST_CASE("proximity rejects non-finite input with a status, never NaN") {
+  Superquadric3 a, b;
+  REQUIRE(a.init({0.2, 0.2, 0.2}, 1, 1).ok());
+  REQUIRE(b.init({0.2, 0.2, 0.2}, 1, 1).ok());
+  Pose3 pa, pb;
+  pb.t = Vec3(NAN, 0, 0);
+  const ClosestPoints3 r = closest_points(a, pa, b, pb);
+  CHECK(r.status == Status::InvalidInput);
+  CHECK(r.error == Error::NonFiniteInput);
+  const CriticalProxy3 c = critical_proxy(a, pa, b, pb);
+  CHECK(c.status == Status::InvalidInput);
+  // concentric identical bodies: intersecting, finite output
+  pb.t.setZero();
+  const ClosestPoints3 s = closest_points(a, pa, b, pb);
+  CHECK(s.status == Status::Intersecting);
+  CHECK(std::isfinite(s.distance));
+  CHECK(all_finite(s.point_a));
+}
+
+TEST_CASE("pointy shapes (1 < eps <= 2): finite, correctly classified, near the sampled optimum") {
+  // Vertices (eps > 1) and edges (eps = 2) make the radial map non-smooth; the solvers still
+  // return finite answers, classify overlap correctly and stay near the optimum in most cases.
+  const int cases = std::max(60, sqam_test::g_cases / 10);
+  int near = 0, total = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 a = rand_sq3(2.0), b = rand_sq3(2.0);
+    const Pose3 pa = rand_pose3(0.7), pb = rand_pose3(0.7);
+    const auto SA = sample3(a, pa, 3000), SB = sample3(b, pb, 3000);
+    const ClosestPoints3 r = closest_points(a, pa, b, pb);
+    CHECK(std::isfinite(r.distance));
+    CHECK(all_finite(r.point_a));
+    const bool overlap = any_inside(a, pa, SB) || any_inside(b, pb, SA);
+    if (overlap) CHECK(r.status == Status::Intersecting);
+    if (r.status == Status::Solved) {
+      CHECK_FALSE(overlap);
+      ++total;
+      const double bf = brute_min(SA, SB);
+      CHECK(r.distance <= bf + 1e-12);  // the reported points are real surface points
+      if (r.distance >= bf - 0.5 * (spacing(SA) + spacing(SB)) - 1e-9) ++near;
+    }
+  }
+  REQUIRE(total > 5);
+  CHECK(near >= 0.9 * total);
+}
