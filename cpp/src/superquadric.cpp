@@ -28,13 +28,18 @@ inline Lse2 lse2(double t0, double t1) noexcept {
   return {t1 + std::log1p(r), r * inv, inv};
 }
 
+// G = e^h and F = G - 1 with one transcendental: expm1 where F is the small quantity (near
+// the surface), exp where G is (near the centre, F ~ -1).
 inline void fill_values(double h, double& G, double& F) noexcept {
   if (h > kLogMax) {
     G = DBL_MAX;
     F = DBL_MAX;
-  } else {
+  } else if (h < -0.5) {
     G = std::exp(h);
+    F = G - 1.0;
+  } else {
     F = std::expm1(h);
+    G = 1.0 + F;
   }
 }
 

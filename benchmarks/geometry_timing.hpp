@@ -1,0 +1,74 @@
+#pragma once
+// Timing loops for the geometry benchmarks, shared by the C++ benchmark binary and the
+// Python benchmark (through sqam_tools._core). Timing never decides a test.
+#include <sqam/proximity.hpp>
+#include <sqam/superquadric.hpp>
+
+#include <chrono>
+#include <vector>
+
+namespace sqam::bench {
+
+using Clock = std::chrono::steady_clock;
+
+/// Per-evaluation time of F + grad F + hess F (order-2 kernel plus the F-level products),
+/// measured over blocks of `block` points; returns one sample [ns/eval] per block.
+template <class SQ>
+std::vector<double> time_eval(const SQ& sq, const std::vector<typename SQ::Vec>& pts, int block, double* sink) {
+  std::vector<double> out;
+  typename SQ::Eval ev;
+  double acc = 0.0;
+  for (size_t s = 0; s + block <= pts.size(); s += block) {
+    const auto t0 = Clock::now();
+    for (int i = 0; i < block; ++i) {
+      sq.eval(pts[s + i], ev, 2);
+      const typename SQ::Mat H = ev.hess_F();
+      acc += ev.F + ev.grad_F()[0] + H(0, 0);
+    }
+    const auto t1 = Clock::now();
+    out.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count() / block);
+  }
+  *sink += acc;
+  return out;
+}
+
+/// Warm-started critical-proxy tracking of A (fixed) against B moving along `poses_b`:
+/// one sample [ns] per update, the first (cold) solve excluded.
+template <class SQ>
+std::vector<double> time_proxy_tracking(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                        const std::vector<typename SQ::Pose>& poses_b, std::vector<int>* iters,
+                                        double* sink) {
+  std::vector<double> out;
+  CriticalProxyResult<SQ::Dim> r = critical_proxy(a, pa, b, poses_b.front());
+  for (size_t i = 1; i < poses_b.size(); ++i) {
+    const typename SQ::Vec warm = r.point_local;
+    const auto t0 = Clock::now();
+    r = critical_proxy(a, pa, b, poses_b[i], &warm);
+    const auto t1 = Clock::now();
+    out.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count());
+    if (iters) iters->push_back(r.iterations);
+    *sink += r.h;
+  }
+  return out;
+}
+
+/// Warm-started closest-point tracking, as above.
+template <class SQ>
+std::vector<double> time_closest_tracking(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                          const std::vector<typename SQ::Pose>& poses_b, std::vector<int>* iters,
+                                          double* sink) {
+  std::vector<double> out;
+  ClosestPointsResult<SQ::Dim> r = closest_points(a, pa, b, poses_b.front());
+  for (size_t i = 1; i < poses_b.size(); ++i) {
+    const ProximityWarmStart<SQ::Dim> warm = r.warm;
+    const auto t0 = Clock::now();
+    r = closest_points(a, pa, b, poses_b[i], &warm);
+    const auto t1 = Clock::now();
+    out.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count());
+    if (iters) iters->push_back(r.iterations);
+    *sink += r.distance;
+  }
+  return out;
+}
+
+}  // namespace sqam::bench
