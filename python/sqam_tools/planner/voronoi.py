@@ -1,0 +1,206 @@
+"""Global planner (paper sec. 3.2): SQ-proxy Voronoi cells and a shortest path on their boundaries.
+
+For each pair of (disjoint) obstacle SQs the 2D closest-point proxies p_i, p_j define the
+max-margin separating line HP_ij (the perpendicular bisector of p_i p_j). The cell of obstacle i
+is V_i = W ∩ {x : |x - p_i| <= |x - p_j| for all j != i}, a convex polygon (the workspace
+rectangle clipped by one half-plane per other obstacle). The cells' shared boundaries form a
+graph with Euclidean edge weights; start and goal are joined to it at their nearest edge and
+`scipy.sparse.csgraph.dijkstra` returns the shortest path.
+
+Choices (documented in docs/planner.md):
+* Boundary segments that lie on the workspace border are not Voronoi edges; they are left out
+  of the graph unless no path exists without them (then they are added with their length).
+* Overlapping obstacles have no bisector: ``build_voronoi`` raises ValueError naming the pair.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+
+@dataclass
+class VoronoiDiagram:
+    workspace: np.ndarray                  # [xmin, xmax, ymin, ymax]
+    proxies: dict                          # (i, j) -> (p_i, p_j): closest points, i < j
+    halfplanes: dict                       # (i, j) -> (n, c): cell i is n.x <= c (n = p_j - p_i)
+    cells: list                            # cell polygons (k x 2), counter-clockwise
+    edges: np.ndarray                      # (E, 2, 2) shared boundary segments
+    edge_cells: np.ndarray                 # (E, 2) the two cells each segment separates (-1 = W)
+
+
+@dataclass
+class GlobalPath:
+    points: np.ndarray                     # (K, 2) via points from start to goal
+    length: float
+    diagram: VoronoiDiagram
+    used_border: bool                      # True if workspace-border edges were needed
+
+
+def _clip(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
+    """Sutherland-Hodgman clip of a convex polygon to n.x <= c."""
+    if len(poly) == 0:
+        return poly
+    out = []
+    m = len(poly)
+    for k in range(m):
+        p, q = poly[k], poly[(k + 1) % m]
+        fp, fq = n @ p - c, n @ q - c
+        if fp <= 0:
+            out.append(p)
+        if fp * fq < 0:
+            t = fp / (fp - fq)
+            out.append(p + t * (q - p))
+    return np.array(out) if out else np.zeros((0, 2))
+
+
+def build_voronoi(shapes, poses, workspace, backend) -> VoronoiDiagram:
+    """Cells of the SQ-proxy Voronoi diagram.
+
+    shapes: list of 2D ``backend.Superquadric``; poses: matching 3x3 homogeneous poses;
+    backend: ``sqam_tools`` (C++ kernels) or ``sqam_tools.reference`` (numpy).
+    """
+    m = len(shapes)
+    ws = np.asarray(workspace, dtype=float)
+    proxies, halfplanes = {}, {}
+    for i in range(m):
+        for j in range(i + 1, m):
+            r = backend.closest_points(shapes[i], poses[i], shapes[j], poses[j])
+            if str(r.status) == "intersecting":
+                raise ValueError(f"obstacles {i} and {j} overlap (penetration {r.penetration:.4f} m): "
+                                 "the Voronoi planner needs pairwise disjoint obstacles")
+            pi, pj = np.asarray(r.point_a, float), np.asarray(r.point_b, float)
+            proxies[(i, j)] = (pi, pj)
+            n = pj - pi
+            c = 0.5 * (pj @ pj - pi @ pi)
+            halfplanes[(i, j)] = (n, c)
+    rect = np.array([[ws[0], ws[2]], [ws[1], ws[2]], [ws[1], ws[3]], [ws[0], ws[3]]])
+    cells = []
+    for i in range(m):
+        poly = rect.copy()
+        for j in range(m):
+            if j == i:
+                continue
+            n, c = halfplanes[(min(i, j), max(i, j))]
+            poly = _clip(poly, n, c) if i < j else _clip(poly, -n, -c)
+        cells.append(poly)
+    edges, edge_cells = _shared_edges(cells, halfplanes, ws)
+    return VoronoiDiagram(ws, proxies, halfplanes, cells, edges, edge_cells)
+
+
+def _shared_edges(cells, halfplanes, ws, tol=1e-9):
+    """Every cell side, labelled with the neighbouring cell (or -1 on the workspace border)."""
+    edges, labels = [], []
+    for i, poly in enumerate(cells):
+        k = len(poly)
+        for s in range(k):
+            p, q = poly[s], poly[(s + 1) % k]
+            if np.linalg.norm(q - p) < 1e-12:
+                continue
+            other = -1
+            for (a, b), (n, c) in halfplanes.items():
+                if i in (a, b):
+                    scale = max(np.linalg.norm(n), 1e-300) * max(1.0, np.abs(ws).max())
+                    if abs(n @ p - c) <= tol * scale and abs(n @ q - c) <= tol * scale:
+                        other = b if a == i else a
+                        break
+            edges.append((p, q))
+            labels.append((i, other))
+    return np.array(edges).reshape(-1, 2, 2), np.array(labels, dtype=int).reshape(-1, 2)
+
+
+def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
+    """Nodes (merged segment end points) and undirected segments between them.
+
+    Cells built from pairwise proxy bisectors need not meet at common vertices (three
+    bisectors are not concurrent in general), so a vertex of one cell can lie inside another
+    cell's side: such T-junctions are split so the graph is connected through them.
+    """
+    nodes: list[np.ndarray] = []
+
+    def node(x):
+        for k, y in enumerate(nodes):
+            if np.linalg.norm(x - y) <= tol:
+                return k
+        nodes.append(np.asarray(x, float))
+        return len(nodes) - 1
+
+    segs = []
+    for (p, q), (a, b) in zip(diagram.edges, diagram.edge_cells):
+        if b < 0 and not include_border:
+            continue
+        u, v = node(p), node(q)
+        if u != v:
+            segs.append((u, v))
+    P = np.array(nodes) if nodes else np.zeros((0, 2))
+    changed = True
+    while changed:
+        changed = False
+        for k, (u, v) in enumerate(segs):
+            d = P[v] - P[u]
+            L2 = d @ d
+            t = (P - P[u]) @ d / L2
+            off = np.abs((P[:, 0] - P[u, 0]) * d[1] - (P[:, 1] - P[u, 1]) * d[0]) / np.sqrt(L2)
+            inner = np.where((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
+            if inner.size:
+                w = int(inner[np.argmin(t[inner])])
+                segs[k] = (u, w)
+                segs.append((w, v))
+                changed = True
+                break
+    uniq = sorted({(min(u, v), max(u, v)) for u, v in segs})
+    return nodes, uniq
+
+
+def _attach(nodes, segs, x):
+    """Join point x to the graph at its nearest segment: split it there, link x to the foot."""
+    best = None
+    for k, (u, v) in enumerate(segs):
+        p, q = nodes[u], nodes[v]
+        d = q - p
+        t = float(np.clip((x - p) @ d / max(d @ d, 1e-300), 0.0, 1.0))
+        foot = p + t * d
+        dist = np.linalg.norm(x - foot)
+        if best is None or dist < best[0]:
+            best = (dist, k, foot)
+    if best is None:
+        raise ValueError("the Voronoi graph has no edges")
+    _, k, foot = best
+    u, v = segs.pop(k)
+    f = len(nodes)
+    nodes.append(foot)
+    segs += [(u, f), (f, v)]
+    xi = len(nodes)
+    nodes.append(np.asarray(x, float))
+    segs.append((f, xi))
+    return xi
+
+
+def shortest_path(diagram: VoronoiDiagram, start, goal) -> GlobalPath:
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    for include_border in (False, True):
+        nodes, segs = _graph(diagram, include_border)
+        segs = list(segs)
+        if not segs:
+            continue
+        s = _attach(nodes, segs, start)
+        g = _attach(nodes, segs, goal)
+        n = len(nodes)
+        P = np.array(nodes)
+        u = np.array([a for a, b in segs] + [b for a, b in segs])
+        v = np.array([b for a, b in segs] + [a for a, b in segs])
+        w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
+        G = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
+        dist, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
+        if np.isfinite(dist[g]):
+            path = [g]
+            while path[-1] != s:
+                path.append(pred[path[-1]])
+            pts = P[path[::-1]]
+            # drop repeated points (zero-length joins)
+            keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9]
+            pts = pts[keep]
+            return GlobalPath(pts, float(dist[g]), diagram, include_border)
+    raise ValueError("no path: start and goal are not connected in the Voronoi graph")

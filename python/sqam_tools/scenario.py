@@ -1,0 +1,245 @@
+"""Scenario files: obstacles, workspace, start, target (and simulation settings).
+
+``load_scenario(source)`` takes a path, a bundled name (``"lab"``, ``"tree"``, ``"pillars"``) or
+a dict and returns a validated :class:`Scenario`. Every error is a ``ValueError`` naming the
+file, the key path and the value, e.g. ``lab.yaml: obstacles[1].a[2] = -0.1 must be > 0``.
+
+Scenario keys (YAML):
+
+* ``name`` (str), ``robot`` (robot file; default the bundled ``am.yaml``; relative paths are
+  resolved next to the scenario, then in the bundled config directory)
+* ``workspace: [xmin, xmax, ymin, ymax]`` [m], ``altitude`` (h_t [m], eq. 11),
+  ``duration`` (T_d [s], default 30)
+* ``obstacles``: list of ``{name, a: [a1, a2, a3], eps: [eps1, eps2], position: [x, y, z], yaw}``
+* ``start: [x, y, psi, theta1, theta3]``, ``target: [x, y, heading]`` (end-effector, SE(2))
+* ``ring`` (optional): ``{center: [x, y, z], radius, axis_yaw}``
+* ``simulation`` (optional): ``mass_error``, ``inertia_error``, ``wind: [fx, fy, fz]``,
+  ``gust: {start, duration, peak: [fx, fy, fz]}``, ``noise: {position_std, attitude_std}``
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .geometry import EPS_MAX, EPS_MIN, Superquadric, pose2, pose3
+
+_HERE = Path(__file__).resolve().parent
+_CANDIDATE_CONFIG_DIRS = (_HERE / "data", _HERE.parents[1] / "config")
+
+
+def config_dir() -> Path:
+    """The bundled configuration directory (installed copy, else the source checkout's)."""
+    for d in _CANDIDATE_CONFIG_DIRS:
+        if (d / "scenarios").is_dir():
+            return d
+    raise FileNotFoundError("sqam: bundled config directory not found (looked in %s)" % ", ".join(map(str, _CANDIDATE_CONFIG_DIRS)))
+
+
+def bundled_scenarios() -> list[str]:
+    return sorted(p.stem for p in (config_dir() / "scenarios").glob("*.yaml"))
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    name: str
+    a: np.ndarray          # semi-axes [m]
+    eps: np.ndarray        # (eps1, eps2)
+    position: np.ndarray   # centre in F_W [m]
+    yaw: float             # [rad]
+
+    def sq3(self) -> Superquadric:
+        return Superquadric(self.a, self.eps)
+
+    def sq2(self) -> Superquadric:
+        """Top-view section through the centre: (a1, a2, eps2)."""
+        return Superquadric(self.a[:2], [self.eps[1]])
+
+    def pose3(self) -> np.ndarray:
+        return pose3(self.position, (0.0, 0.0, self.yaw))
+
+    def pose2(self) -> np.ndarray:
+        return pose2(self.position[0], self.position[1], self.yaw)
+
+
+@dataclass(frozen=True)
+class Ring:
+    center: np.ndarray
+    radius: float
+    axis_yaw: float
+
+
+@dataclass(frozen=True)
+class Gust:
+    start: float
+    duration: float
+    peak: np.ndarray
+
+
+@dataclass(frozen=True)
+class Simulation:
+    mass_error: float = 0.0
+    inertia_error: float = 0.0
+    wind: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gust: Gust | None = None
+    position_noise_std: float = 0.0
+    attitude_noise_std: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    robot: Path
+    workspace: np.ndarray      # [xmin, xmax, ymin, ymax]
+    altitude: float
+    duration: float
+    obstacles: tuple[Obstacle, ...]
+    start: np.ndarray          # z_sys
+    target: np.ndarray         # EEF [x, y, heading]
+    ring: Ring | None
+    simulation: Simulation
+    source: str = "<dict>"
+
+    def obstacle_shapes2(self) -> np.ndarray:
+        return np.array([[o.a[0], o.a[1], o.eps[1]] for o in self.obstacles])
+
+    def obstacle_poses2(self) -> np.ndarray:
+        return np.array([o.pose2() for o in self.obstacles])
+
+    def obstacle_shapes3(self) -> np.ndarray:
+        return np.array([[*o.a, *o.eps] for o in self.obstacles])
+
+    def obstacle_poses3(self) -> np.ndarray:
+        return np.array([o.pose3() for o in self.obstacles])
+
+
+class _Checker:
+    """Type and range checks that name the file, the key path and the value."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, path: str, value: Any, why: str):
+        raise ValueError(f"{self.source}: {path} = {value!r} {why}")
+
+    def mapping(self, d: Any, path: str, allowed: set[str], required: set[str]) -> dict:
+        if not isinstance(d, dict):
+            self.fail(path or "<top>", d, "must be a mapping")
+        for k in d:
+            if k not in allowed:
+                self.fail(f"{path + '.' if path else ''}{k}", d[k], f"is not a known key (known: {', '.join(sorted(allowed))})")
+        for k in sorted(required):
+            if k not in d:
+                raise ValueError(f"{self.source}: {path + '.' if path else ''}{k} is missing")
+        return d
+
+    def number(self, v: Any, path: str, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(path, v, "must be a number")
+        x = float(v)
+        if not math.isfinite(x):
+            self.fail(path, v, "must be finite")
+        if lo is not None and (x < lo or (lo_open and x == lo)):
+            self.fail(path, v, f"must be {'>' if lo_open else '>='} {lo}")
+        if hi is not None and x > hi:
+            self.fail(path, v, f"must be <= {hi}")
+        return x
+
+    def vector(self, v: Any, path: str, n: int, **kw) -> np.ndarray:
+        if not isinstance(v, (list, tuple)) or len(v) != n:
+            self.fail(path, v, f"must be a list of {n} numbers")
+        return np.array([self.number(x, f"{path}[{i}]", **kw) for i, x in enumerate(v)])
+
+    def string(self, v: Any, path: str) -> str:
+        if not isinstance(v, str) or not v:
+            self.fail(path, v, "must be a non-empty string")
+        return v
+
+
+def _resolve_robot(value: str, base: Path | None) -> Path:
+    p = Path(value)
+    candidates = [p] if p.is_absolute() else ([base / p] if base else []) + [config_dir() / p]
+    for c in candidates:
+        if c.is_file():
+            return c.resolve()
+    raise FileNotFoundError(f"robot file {value!r} not found (looked in {', '.join(map(str, candidates))})")
+
+
+def load_scenario(source: str | Path | dict) -> Scenario:
+    """Load and validate a scenario (path, bundled name or dict)."""
+    base: Path | None = None
+    if isinstance(source, dict):
+        raw, label = source, "<dict>"
+    else:
+        p = Path(source)
+        if not p.suffix and not p.exists():
+            p = config_dir() / "scenarios" / f"{source}.yaml"
+        if not p.is_file():
+            raise FileNotFoundError(f"scenario {str(source)!r} not found (bundled: {', '.join(bundled_scenarios())})")
+        label, base = p.name, p.parent
+        try:
+            raw = yaml.safe_load(p.read_text())
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{label}: malformed YAML: {exc}") from None
+    c = _Checker(label)
+    top = c.mapping(raw, "", {"name", "robot", "workspace", "altitude", "duration", "obstacles", "start",
+                              "target", "ring", "simulation"}, {"name", "workspace", "altitude", "obstacles", "start", "target"})
+    name = c.string(top["name"], "name")
+    ws = c.vector(top["workspace"], "workspace", 4)
+    if not (ws[0] < ws[1] and ws[2] < ws[3]):
+        c.fail("workspace", top["workspace"], "must be [xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax")
+    altitude = c.number(top["altitude"], "altitude", lo=0.0, lo_open=True)
+    duration = c.number(top.get("duration", 30.0), "duration", lo=0.0, lo_open=True)
+    if not isinstance(top["obstacles"], list) or not top["obstacles"]:
+        c.fail("obstacles", top["obstacles"], "must be a non-empty list")
+    obstacles = []
+    for i, o in enumerate(top["obstacles"]):
+        path = f"obstacles[{i}]"
+        o = c.mapping(o, path, {"name", "a", "eps", "position", "yaw"}, {"a", "eps", "position"})
+        ob = Obstacle(
+            name=c.string(o.get("name", f"obstacle_{i}"), f"{path}.name"),
+            a=c.vector(o["a"], f"{path}.a", 3, lo=0.0, lo_open=True),
+            eps=c.vector(o["eps"], f"{path}.eps", 2, lo=EPS_MIN, hi=EPS_MAX),
+            position=c.vector(o["position"], f"{path}.position", 3),
+            yaw=c.number(o.get("yaw", 0.0), f"{path}.yaw"),
+        )
+        obstacles.append(ob)
+    names = [o.name for o in obstacles]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        c.fail("obstacles[].name", sorted(dup), "must be unique")
+    start = c.vector(top["start"], "start", 5)
+    target = c.vector(top["target"], "target", 3)
+    for key, xy in (("start", start[:2]), ("target", target[:2])):
+        if not (ws[0] <= xy[0] <= ws[1] and ws[2] <= xy[1] <= ws[3]):
+            c.fail(key, top[key], f"lies outside the workspace {ws.tolist()}")
+    ring = None
+    if top.get("ring") is not None:
+        r = c.mapping(top["ring"], "ring", {"center", "radius", "axis_yaw"}, {"center", "radius"})
+        ring = Ring(c.vector(r["center"], "ring.center", 3), c.number(r["radius"], "ring.radius", lo=0.0, lo_open=True),
+                    c.number(r.get("axis_yaw", 0.0), "ring.axis_yaw"))
+    sim = Simulation()
+    if top.get("simulation") is not None:
+        s = c.mapping(top["simulation"], "simulation", {"mass_error", "inertia_error", "wind", "gust", "noise"}, set())
+        gust = None
+        if s.get("gust") is not None:
+            g = c.mapping(s["gust"], "simulation.gust", {"start", "duration", "peak"}, {"start", "duration", "peak"})
+            gust = Gust(c.number(g["start"], "simulation.gust.start", lo=0.0),
+                        c.number(g["duration"], "simulation.gust.duration", lo=0.0, lo_open=True),
+                        c.vector(g["peak"], "simulation.gust.peak", 3))
+        noise = c.mapping(s.get("noise") or {}, "simulation.noise", {"position_std", "attitude_std"}, set())
+        sim = Simulation(
+            mass_error=c.number(s.get("mass_error", 0.0), "simulation.mass_error", lo=-0.5, hi=0.5),
+            inertia_error=c.number(s.get("inertia_error", 0.0), "simulation.inertia_error", lo=-0.5, hi=0.5),
+            wind=c.vector(s.get("wind", [0.0, 0.0, 0.0]), "simulation.wind", 3),
+            gust=gust,
+            position_noise_std=c.number(noise.get("position_std", 0.0), "simulation.noise.position_std", lo=0.0),
+            attitude_noise_std=c.number(noise.get("attitude_std", 0.0), "simulation.noise.attitude_std", lo=0.0),
+        )
+    robot = _resolve_robot(c.string(top.get("robot", "am.yaml"), "robot"), base)
+    return Scenario(name, robot, ws, altitude, duration, tuple(obstacles), start, target, ring, sim, label)
