@@ -67,7 +67,10 @@ if(SQAM_BUILD_PYTHON)
 endif()
 
 # ---------------------------------------------------------------- install / export
-if(NOT DEFINED SKBUILD)
+if(DEFINED SKBUILD)
+  # The Python package ships the bundled robot and scenario files (sqam_tools/data).
+  install(DIRECTORY config/ DESTINATION sqam_tools/data)
+else()
   include(CMakePackageConfigHelpers)
   install(TARGETS sqam EXPORT sqamTargets
           ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -15,10 +15,12 @@ if(SQAM_GENERATE_STUBS)
     message(STATUS "pybind11-stubgen not found: no .pyi stubs generated")
   else()
     set(_stub_dir ${CMAKE_CURRENT_BINARY_DIR}/stubs)
+    # sys.path is extended in-process: the environment's PYTHONPATH (pip's isolated build
+    # environment lives there) must stay as it is.
     add_custom_command(TARGET _core POST_BUILD
-      COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=$<TARGET_FILE_DIR:_core>
-              ${Python_EXECUTABLE} -m pybind11_stubgen _core -o ${_stub_dir} --numpy-array-use-type-var
-      COMMENT "Generating _core.pyi with pybind11-stubgen")
+      COMMAND ${Python_EXECUTABLE} -c
+              "import sys; sys.path.insert(0, r'$<TARGET_FILE_DIR:_core>'); from pybind11_stubgen import main; sys.argv = ['pybind11-stubgen', '_core', '-o', r'${_stub_dir}', '--numpy-array-use-type-var']; main()"
+      COMMENT "Generating _core.pyi with pybind11-stubgen" VERBATIM)
     install(FILES ${_stub_dir}/_core.pyi DESTINATION sqam_tools OPTIONAL)
   endif()
 endif()
