@@ -1,0 +1,228 @@
+#pragma once
+/// \file dense_qp.hpp
+/// Small dense strictly convex QP, solved by a dual active-set method (Goldfarb-Idnani family):
+///
+///     min_x  1/2 x' P x + q' x
+///     s.t.   G x <= h                (m rows; rows flagged soft may be relaxed, see below)
+///            lb <= x <= ub           (optional simple bounds, +-inf = absent; always hard)
+///
+/// P is dense SPD (only its lower triangle is read), or diagonal (`diagonal_P`: only the
+/// diagonal is read, the factorization is a square root). This is the outer-loop QP of the
+/// controller (MATH.md §6, paper eq. 22): 9 variables, 12 hard thrust rows plus 8 soft
+/// collision rows per obstacle.
+///
+/// Method. With P = L L' and u = L' x + L^-1 q the problem is a least-distance problem
+/// min 1/2 |u|^2 s.t. M u <= d, M = G L^-T; every row is normalized to |m_i| = 1 so slacks are
+/// distances in the P-metric and the working-set Gram matrix has a unit diagonal. The dual,
+/// min_lambda 1/2 |M' lambda|^2 + d' lambda over lambda >= 0, is solved by an active-set
+/// method that keeps lambda dual feasible: solve the Gram system of the working set for the
+/// equality-constrained minimizer lambda*, step towards it until a multiplier hits a bound,
+/// and once there add the most violated primal row (DAQP's scheme). The Gram matrix is kept
+/// as an LDL' factor, appended in O(kn) and repaired from the removed position on removal.
+/// A row that is linearly dependent on the working set (squared distance to its span below
+/// `singular_tol`) is not factored: the dual objective is linear along the null direction, so
+/// the multipliers move along it until one leaves; if none can, the hard rows are infeasible
+/// (a Farkas certificate, `Status::Infeasible`).
+///
+/// Soft rows. Row i flagged soft is g_i x - s_i <= h_i, s_i >= 0, with cost
+/// rho1_i s_i + 1/2 rho2_i s_i^2. In the dual this bounds the multiplier: 0 <= y_i <= rho1_i
+/// while the row holds (s_i = 0), and y_i = rho1_i + rho2_i s_i once it is relaxed. A row at
+/// its bound leaves the working set with a fixed multiplier (pure l1, rho2 = 0) or, for rho2 > 0,
+/// joins the objective as a quadratic term (the P-metric is updated by rho2 g_i' g_i and
+/// refactored, an O(n^3) event that only happens while relaxing). The l1 part makes the penalty
+/// exact: if the problem with all rows hard is feasible and its multipliers are below rho1,
+/// every slack is 0 and the status is Solved; otherwise SolvedRelaxed and `slack` reports s.
+///
+/// Real-time contract: `solve()` is noexcept, does not allocate (checked by a counting test
+/// and by the EIGEN_RUNTIME_NO_MALLOC build), does no I/O and stops after
+/// `max_iterations` working-set changes. Capacities NMax (variables) and MMax (rows of G) are
+/// compile-time; the runtime sizes are Problem::n and Problem::m.
+
+#include <Eigen/Core>
+
+#include <sqam/status.hpp>
+
+#include <array>
+#include <cstdint>
+#include <limits>
+
+namespace sqam {
+
+/// Solver controls. Tolerances refer to the normalized rows (distances in the P-metric,
+/// i.e. in units of sqrt(cost)).
+struct DenseQPSettings {
+  int max_iterations = 200;      ///< cap on working-set changes per solve [-]
+  double primal_tol = 1e-10;     ///< accepted row violation at the solution [sqrt(cost)]
+  double dual_tol = 1e-12;       ///< accepted multiplier sign/bound violation [sqrt(cost)]
+  double singular_tol = 1e-11;   ///< squared distance of a new row to the working-set span
+                                 ///< (rows have unit norm) below which it counts as dependent [-]
+  double zero_row_tol = 1e-13;   ///< rows with |g_i L^-T| below this are treated as 0 x <= h [-]
+};
+
+/// Problem data, filled in place (the controller writes rows directly). Only the leading
+/// n x n / m x n / n / m blocks are read.
+template <int NMax, int MMax>
+struct DenseQPProblem {
+  static_assert(NMax > 0 && MMax >= 0, "capacities must be positive");
+  using VecN = Eigen::Matrix<double, NMax, 1>;
+  using MatN = Eigen::Matrix<double, NMax, NMax>;
+  using MatG = Eigen::Matrix<double, MMax == 0 ? 1 : MMax, NMax, Eigen::RowMajor>;
+  using VecM = Eigen::Matrix<double, MMax == 0 ? 1 : MMax, 1>;
+
+  int n = 0;                  ///< number of variables, 1 <= n <= NMax [-]
+  int m = 0;                  ///< number of rows of G, 0 <= m <= MMax [-]
+  bool diagonal_P = false;    ///< P is diagonal: only its diagonal is read (fast path)
+  bool has_bounds = false;    ///< lb / ub are read (entries may be -inf / +inf)
+  MatN P = MatN::Identity();  ///< Hessian, SPD; lower triangle read [cost / x^2]
+  VecN q = VecN::Zero();      ///< linear cost [cost / x]
+  MatG G = MatG::Zero();      ///< constraint rows [h / x]
+  VecM h = VecM::Zero();      ///< right-hand sides [h]
+  VecN lb = VecN::Constant(-std::numeric_limits<double>::infinity());  ///< lower bounds on x (-inf = none) [x]
+  VecN ub = VecN::Constant(std::numeric_limits<double>::infinity());   ///< upper bounds on x (+inf = none) [x]
+  std::array<bool, (MMax == 0 ? 1 : MMax)> soft{};  ///< row i may be relaxed
+  VecM rho_linear = VecM::Zero();     ///< l1 weight rho1 of a soft row's slack [cost / h]
+  VecM rho_quadratic = VecM::Zero();  ///< l2 weight rho2 of a soft row's slack [cost / h^2]
+};
+
+/// Working set of a solve, in the combined row numbering: i < m is row i of G,
+/// m + j is the upper bound of x_j, m + n + j the lower bound of x_j.
+template <int NMax, int MMax>
+struct DenseQPWarmStart {
+  static constexpr int kRowsMax = MMax + 2 * NMax;
+  int size = 0;                                   ///< entries in use [-]
+  std::array<std::int16_t, kRowsMax> rows{};      ///< combined row indices
+  std::array<bool, kRowsMax> relaxed{};           ///< soft row relaxed (multiplier >= rho1)
+};
+
+/// Diagnostics attached to every result.
+struct DenseQPInfo {
+  int iterations = 0;             ///< working-set changes and steps performed [-]
+  int active_set = 0;             ///< rows in the final working set (incl. relaxed) [-]
+  double max_slack = 0.0;         ///< largest soft-row slack s_i [h]
+  long long solve_time_ns = 0;    ///< wall time of solve(), steady_clock [ns]
+  double primal_residual = 0.0;   ///< max violation of hard rows and bounds [h], [x]
+  double dual_residual = 0.0;     ///< |P x + q + G' y + z|_inf [cost / x]
+  double complementarity = 0.0;   ///< max |y_i (g_i x - h_i - s_i)| over rows [cost]
+  double objective = 0.0;         ///< 1/2 x'Px + q'x + soft-slack penalties [cost]
+};
+
+/// Result of one solve. x is always finite: for Infeasible / IterationLimit it is the primal
+/// point of the last dual iterate; for InvalidInput it is zero.
+template <int NMax, int MMax>
+struct DenseQPResult {
+  using VecN = Eigen::Matrix<double, NMax, 1>;
+  using VecM = Eigen::Matrix<double, MMax == 0 ? 1 : MMax, 1>;
+  Status status = Status::NotInitialized;
+  ValidationError error;               ///< why the input was rejected (InvalidInput)
+  VecN x = VecN::Zero();               ///< solution [x]
+  VecM y = VecM::Zero();               ///< multipliers of G rows, >= 0 [cost / h]
+  VecN z = VecN::Zero();               ///< bound multipliers: >0 upper active, <0 lower [cost / x]
+  VecM slack = VecM::Zero();           ///< soft-row slacks s_i >= 0 (0 for hard rows) [h]
+  DenseQPInfo info;
+  DenseQPWarmStart<NMax, MMax> active_set;  ///< feed to the next solve() to warm-start
+};
+
+/// Check a problem without solving it: sizes, finiteness, signs of the penalties, lb <= ub,
+/// and positive definiteness of P (Cholesky). O(n^3 + m n); may be called from set-up code.
+template <int NMax, int MMax>
+ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
+
+/// The solver: problem data plus a fixed-size workspace (about 8 (MMax + 2 NMax)(NMax + 8)
+/// bytes). Not thread-safe; use one instance per thread.
+template <int NMax = 16, int MMax = 256>
+class DenseQP {
+ public:
+  static constexpr int kNMax = NMax;
+  static constexpr int kMMax = MMax;
+  static constexpr int kRowsMax = MMax + 2 * NMax;
+  /// Normalized multipliers beyond this mean the dual is (numerically) unbounded [sqrt(cost)].
+  static constexpr double kLambdaMax = 1e13;
+  using Problem = DenseQPProblem<NMax, MMax>;
+  using Result = DenseQPResult<NMax, MMax>;
+  using WarmStart = DenseQPWarmStart<NMax, MMax>;
+  using VecN = Eigen::Matrix<double, NMax, 1>;
+  using MatN = Eigen::Matrix<double, NMax, NMax>;
+
+  /// Set the sizes and settings and reset the data to P = I, everything else empty.
+  /// Returns InvalidDimension / InvalidParameter on misuse (the object is then unchanged).
+  ValidationError setup(int n, int m, const DenseQPSettings& settings = {}) noexcept;
+
+  Problem& problem() noexcept { return prob_; }
+  const Problem& problem() const noexcept { return prob_; }
+  const DenseQPSettings& settings() const noexcept { return set_; }
+  DenseQPSettings& settings() noexcept { return set_; }
+
+  /// Solve the current problem. `warm` (may alias out.active_set) seeds the working set; rows
+  /// of it that are out of range, disabled or dependent are skipped. Returns out.status.
+  Status solve(Result& out, const WarmStart* warm = nullptr) noexcept;
+  /// Solve warm-started from the working set of the previous solve() of this object.
+  Status solve_warm(Result& out) noexcept { return solve(out, &last_); }
+
+ private:
+  using MatR = Eigen::Matrix<double, kRowsMax, NMax, Eigen::RowMajor>;
+  using VecR = Eigen::Matrix<double, kRowsMax, 1>;
+  // One spare row/column: a candidate row is factored tentatively before it is accepted.
+  using MatK = Eigen::Matrix<double, NMax + 1, NMax + 1, Eigen::RowMajor>;
+  using MatNt = Eigen::Matrix<double, NMax + 1, NMax, Eigen::RowMajor>;
+  using VecK = Eigen::Matrix<double, NMax + 1, 1>;
+  static constexpr int kK = NMax + 1;
+  enum RowKind : std::uint8_t { kOff = 0, kHard, kSoft };
+  enum RowState : std::uint8_t { kInactive = 0, kFree, kAtBound, kRelaxedQuad };
+
+  Status solve_impl(Result& out, const WarmStart* warm) noexcept;
+  bool build(Result& out) noexcept;
+  void clear_working_set() noexcept;
+  void seed(const WarmStart& w) noexcept;
+  bool factor_metric() noexcept;
+  void refactor_working_set() noexcept;
+  void row_tilde(int i, double* out) const noexcept;
+  double append_column(int i, double* y) noexcept;
+  void append_row(int i, const double* y, double dpiv, double lam) noexcept;
+  void remove_position(int p) noexcept;
+  void ldl_solve(double* b) const noexcept;
+  void compute_u(const double* lam, double* u) const noexcept;
+  void finish(Result& out, Status st, int iters) noexcept;
+
+  Problem prob_;
+  DenseQPSettings set_;
+  WarmStart last_;
+  WarmStart seed_copy_;
+
+  // Per solve: the normalized least-distance form.
+  int n_ = 0, rows_ = 0;
+  MatN Lp_ = MatN::Identity();   // Cholesky factor of P (lower)
+  VecN v_ = VecN::Zero();        // L^-1 q
+  MatR M_ = MatR::Zero();        // normalized rows in u-space
+  VecR d_ = VecR::Zero();        // normalized right-hand sides
+  VecR w_ = VecR::Zero();        // |g_i L^-T|: y_i = lambda_i / w_i, s_i = w_i * normalized slack
+  VecR r1_ = VecR::Zero();       // normalized rho1
+  VecR r2_ = VecR::Zero();       // normalized rho2
+  VecR slack_ = VecR::Zero();    // d - M u
+  VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
+  std::array<std::uint8_t, kRowsMax> kind_{};
+  std::array<std::uint8_t, kRowsMax> state_{};
+  bool zero_row_relaxed_ = false;     // a soft 0 x <= h row with h < 0
+  bool zero_row_infeasible_ = false;  // a hard 0 x <= h row with h < 0
+
+  // Working set (free multipliers), in factor order.
+  int nf_ = 0;
+  std::array<int, NMax> fidx_{};
+  VecN lam_ = VecN::Zero();
+  MatK K_ = MatK::Zero();        // Gram matrix of the working set in the current metric
+  MatK Lf_ = MatK::Zero();       // unit lower LDL' factor of K_
+  VecK Df_ = VecK::Zero();
+  MatNt Nt_ = MatNt::Zero();      // rows C^-1 m_i of the working set (metric-transformed)
+
+  // Metric H = I + sum_relaxed rho2 m m' (Cholesky C) and the fixed part f of M'lambda.
+  bool metric_identity_ = true;
+  int n_quad_ = 0;
+  MatN C_ = MatN::Identity();
+  VecN f_ = VecN::Zero();
+  VecN ft_ = VecN::Zero();       // C^-1 f
+  VecN u_ = VecN::Zero();
+};
+
+extern template class DenseQP<16, 256>;
+extern template ValidationError validate<16, 256>(const DenseQPProblem<16, 256>&) noexcept;
+
+}  // namespace sqam

@@ -1,0 +1,771 @@
+#pragma once
+/// \file dense_qp_impl.hpp
+/// Definitions of DenseQP's members. dense_qp.cpp instantiates DenseQP<16, 256>; to use other
+/// capacities include this header in exactly one translation unit and write
+/// `template class sqam::DenseQP<N, M>;` there.
+
+#include <sqam/dense_qp.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#ifdef SQAM_QP_TRACE  // developer tracing of the working set; never in production builds
+#include <cstdio>
+#endif
+
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+#define SQAM_QP_NO_MALLOC_GUARD ::sqam::detail::QPNoMallocGuard sqam_qp_no_malloc_guard_
+#else
+#define SQAM_QP_NO_MALLOC_GUARD
+#endif
+
+namespace sqam {
+namespace detail {
+
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+/// Makes Eigen assert on heap use for the guarded scope (restored on every exit path).
+struct QPNoMallocGuard {
+  QPNoMallocGuard() noexcept { Eigen::internal::set_is_malloc_allowed(false); }
+  ~QPNoMallocGuard() { Eigen::internal::set_is_malloc_allowed(true); }
+};
+#endif
+
+inline double dot(const double* a, const double* b, int n) noexcept {
+  double s = 0.0;
+  for (int k = 0; k < n; ++k) s += a[k] * b[k];
+  return s;
+}
+
+inline bool finite(double v) noexcept { return std::isfinite(v); }
+
+/// Lower Cholesky P = L L' of the leading n x n block (lower triangle read). False if P is not
+/// numerically positive definite: a pivot below 1e-14 of its diagonal entry (condition ~1e14).
+template <class Mat>
+bool cholesky(const Mat& P, Mat& L, int n, bool diagonal) noexcept {
+  L.setZero();
+  if (diagonal) {
+    for (int j = 0; j < n; ++j) {
+      if (!(P(j, j) > 0.0)) return false;
+      L(j, j) = std::sqrt(P(j, j));
+    }
+    return true;
+  }
+  for (int j = 0; j < n; ++j) {
+    double a = P(j, j);
+    for (int k = 0; k < j; ++k) a -= L(j, k) * L(j, k);
+    if (!(a > 1e-14 * P(j, j)) || !(P(j, j) > 0.0)) return false;
+    const double ljj = std::sqrt(a);
+    L(j, j) = ljj;
+    for (int i = j + 1; i < n; ++i) {
+      double b = P(i, j);
+      for (int k = 0; k < j; ++k) b -= L(i, k) * L(j, k);
+      L(i, j) = b / ljj;
+    }
+  }
+  return true;
+}
+
+/// Solve L y = b in place (L lower, column-major fixed matrix), leading n entries.
+template <class Mat>
+void forward(const Mat& L, double* b, int n, bool diagonal) noexcept {
+  if (diagonal) {
+    for (int i = 0; i < n; ++i) b[i] /= L(i, i);
+    return;
+  }
+  for (int i = 0; i < n; ++i) {
+    double s = b[i];
+    for (int k = 0; k < i; ++k) s -= L(i, k) * b[k];
+    b[i] = s / L(i, i);
+  }
+}
+
+/// Solve L' y = b in place.
+template <class Mat>
+void backward(const Mat& L, double* b, int n, bool diagonal) noexcept {
+  if (diagonal) {
+    for (int i = 0; i < n; ++i) b[i] /= L(i, i);
+    return;
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    double s = b[i];
+    for (int k = i + 1; k < n; ++k) s -= L(k, i) * b[k];
+    b[i] = s / L(i, i);
+  }
+}
+
+}  // namespace detail
+
+template <int NMax, int MMax>
+ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept {
+  using VE = ValidationError;
+  if (p.n < 1 || p.n > NMax) return VE{Error::InvalidDimension, "n", -1, double(p.n)};
+  if (p.m < 0 || p.m > MMax) return VE{Error::InvalidDimension, "m", -1, double(p.m)};
+  const int n = p.n;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j <= i; ++j) {
+      if (p.diagonal_P && i != j) continue;
+      if (!detail::finite(p.P(i, j))) return VE{Error::NonFiniteInput, "P", i * n + j, p.P(i, j)};
+    }
+  for (int j = 0; j < n; ++j)
+    if (!detail::finite(p.q[j])) return VE{Error::NonFiniteInput, "q", j, p.q[j]};
+  for (int i = 0; i < p.m; ++i) {
+    for (int j = 0; j < n; ++j)
+      if (!detail::finite(p.G(i, j))) return VE{Error::NonFiniteInput, "G", i * n + j, p.G(i, j)};
+    if (!detail::finite(p.h[i])) return VE{Error::NonFiniteInput, "h", i, p.h[i]};
+    if (p.soft[i]) {
+      const double r1 = p.rho_linear[i], r2 = p.rho_quadratic[i];
+      if (!detail::finite(r1) || r1 < 0.0) return VE{Error::InvalidParameter, "rho_linear", i, r1};
+      if (!detail::finite(r2) || r2 < 0.0) return VE{Error::InvalidParameter, "rho_quadratic", i, r2};
+    }
+  }
+  if (p.has_bounds)
+    for (int j = 0; j < n; ++j) {
+      // -inf / +inf mean "no bound"; NaN and a bound on the wrong infinity are misuse.
+      if (std::isnan(p.lb[j]) || p.lb[j] == std::numeric_limits<double>::infinity())
+        return VE{Error::NonFiniteInput, "lb", j, p.lb[j]};
+      if (std::isnan(p.ub[j]) || p.ub[j] == -std::numeric_limits<double>::infinity())
+        return VE{Error::NonFiniteInput, "ub", j, p.ub[j]};
+    }
+  typename DenseQPProblem<NMax, MMax>::MatN L;
+  if (!detail::cholesky(p.P, L, n, p.diagonal_P)) {
+    int j = 0;
+    for (; j < n; ++j)
+      if (!(L(j, j) > 0.0)) break;
+    const int jj = std::min(j, n - 1);
+    return VE{Error::NotPositiveDefinite, "P", jj * n + jj, p.P(jj, jj)};
+  }
+  return VE{};
+}
+
+template <int NMax, int MMax>
+ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& s) noexcept {
+  if (n < 1 || n > NMax) return {Error::InvalidDimension, "n", -1, double(n)};
+  if (m < 0 || m > MMax) return {Error::InvalidDimension, "m", -1, double(m)};
+  if (s.max_iterations < 1) return {Error::InvalidParameter, "max_iterations", -1, double(s.max_iterations)};
+  if (!(s.primal_tol > 0.0) || !detail::finite(s.primal_tol)) return {Error::InvalidParameter, "primal_tol", -1, s.primal_tol};
+  if (!(s.dual_tol > 0.0) || !detail::finite(s.dual_tol)) return {Error::InvalidParameter, "dual_tol", -1, s.dual_tol};
+  if (!(s.singular_tol > 0.0) || !(s.singular_tol < 1.0)) return {Error::InvalidParameter, "singular_tol", -1, s.singular_tol};
+  if (!(s.zero_row_tol >= 0.0) || !detail::finite(s.zero_row_tol)) return {Error::InvalidParameter, "zero_row_tol", -1, s.zero_row_tol};
+  set_ = s;
+  prob_ = Problem{};
+  prob_.n = n;
+  prob_.m = m;
+  last_.size = 0;
+  return {};
+}
+
+// ------------------------------------------------------------------ per-solve transformation
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
+  const ValidationError e = validate(prob_);
+  if (!e.ok()) {
+    out.error = e;
+    return false;
+  }
+  out.error = ValidationError{};
+  const Problem& p = prob_;
+  const int n = p.n, m = p.m;
+  const bool diag = p.diagonal_P;
+  n_ = n;
+  rows_ = m + (p.has_bounds ? 2 * n : 0);
+  detail::cholesky(p.P, Lp_, n, diag);
+  for (int j = 0; j < n; ++j) v_[j] = p.q[j];
+  detail::forward(Lp_, v_.data(), n, diag);
+  zero_row_relaxed_ = false;
+  zero_row_infeasible_ = false;
+
+  auto finish_row = [&](int i, double hi, bool soft, double rho1, double rho2) {
+    double* mi = M_.data() + i * NMax;
+    detail::forward(Lp_, mi, n, diag);  // m_i' = L^-1 g_i'
+    const double nrm = std::sqrt(detail::dot(mi, mi, n));
+    state_[i] = kInactive;
+    if (!(nrm > set_.zero_row_tol)) {
+      // 0 x <= h: nothing to do if h >= 0, otherwise no x satisfies it.
+      kind_[i] = kOff;
+      w_[i] = 0.0;
+      if (hi < 0.0) (soft ? zero_row_relaxed_ : zero_row_infeasible_) = true;
+      return;
+    }
+    const double inv = 1.0 / nrm;
+    for (int k = 0; k < n; ++k) mi[k] *= inv;
+    d_[i] = (hi + nrm * detail::dot(mi, v_.data(), n)) * inv;
+    w_[i] = nrm;
+    kind_[i] = soft ? kSoft : kHard;
+    r1_[i] = soft ? rho1 * nrm : 0.0;
+    r2_[i] = soft ? rho2 * nrm * nrm : 0.0;
+  };
+  for (int i = 0; i < m; ++i) {
+    double* mi = M_.data() + i * NMax;
+    for (int k = 0; k < n; ++k) mi[k] = p.G(i, k);
+    finish_row(i, p.h[i], p.soft[i], p.rho_linear[i], p.rho_quadratic[i]);
+  }
+  if (p.has_bounds) {
+    const double inf = std::numeric_limits<double>::infinity();
+    for (int j = 0; j < n; ++j) {
+      for (int side = 0; side < 2; ++side) {
+        const int i = m + side * n + j;
+        const double b = side == 0 ? p.ub[j] : -p.lb[j];
+        double* mi = M_.data() + i * NMax;
+        state_[i] = kInactive;
+        if (b == inf) {
+          kind_[i] = kOff;
+          w_[i] = 0.0;
+          continue;
+        }
+        for (int k = 0; k < n; ++k) mi[k] = 0.0;
+        mi[j] = side == 0 ? 1.0 : -1.0;
+        finish_row(i, b, false, 0.0, 0.0);
+      }
+    }
+  }
+  return true;
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::clear_working_set() noexcept {
+  nf_ = 0;
+  n_quad_ = 0;
+  metric_identity_ = true;
+  f_.setZero();
+  ft_.setZero();
+  C_.setIdentity();
+}
+
+// ------------------------------------------------------------------ metric and factor upkeep
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::factor_metric() noexcept {
+  const int n = n_;
+  n_quad_ = 0;
+  MatN H = MatN::Identity();
+  for (int i = 0; i < rows_; ++i) {
+    if (state_[i] != kRelaxedQuad) continue;
+    ++n_quad_;
+    const double* mi = M_.data() + i * NMax;
+    const double r = r2_[i];
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b <= a; ++b) H(a, b) += r * mi[a] * mi[b];
+  }
+  metric_identity_ = n_quad_ == 0;
+  if (metric_identity_) {
+    C_.setIdentity();
+    return true;
+  }
+  // H >= I, so the factorization cannot fail.
+  return detail::cholesky(H, C_, n, false);
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::row_tilde(int i, double* out) const noexcept {
+  const double* mi = M_.data() + i * NMax;
+  for (int k = 0; k < n_; ++k) out[k] = mi[k];
+  if (!metric_identity_) detail::forward(C_, out, n_, false);
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::refactor_working_set() noexcept {
+  for (int k = 0; k < n_; ++k) ft_[k] = f_[k];
+  if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
+  const int nf = nf_;
+  nf_ = 0;
+  for (int p = 0; p < nf; ++p) {
+    const int i = fidx_[p];
+    const double lam = lam_[p];
+    double y[NMax];
+    double dpiv = append_column(i, y);
+    if (!(dpiv > 0.0)) dpiv = set_.singular_tol * K_(nf_, nf_);  // safeguard: set was independent
+    append_row(i, y, dpiv, lam);
+  }
+}
+
+// Gram column of row i against the working set, forward-solved: returns the new pivot.
+template <int NMax, int MMax>
+double DenseQP<NMax, MMax>::append_column(int i, double* y) noexcept {
+  const int k = nf_;
+  double* nt = Nt_.data() + k * NMax;
+  row_tilde(i, nt);
+  for (int p = 0; p < k; ++p) {
+    const double kp = detail::dot(Nt_.data() + p * NMax, nt, n_);
+    K_(k, p) = kp;
+    K_(p, k) = kp;
+    y[p] = kp;
+  }
+  const double kkk = detail::dot(nt, nt, n_);
+  K_(k, k) = kkk;
+  double dpiv = kkk;
+  for (int p = 0; p < k; ++p) {
+    double s = y[p];
+    const double* lp = Lf_.data() + p * kK;
+    for (int c = 0; c < p; ++c) s -= lp[c] * y[c];
+    y[p] = s;
+    dpiv -= s * s / Df_[p];
+  }
+  if (dpiv < 1e-4 * kkk && k > 0) {
+    // K_kk - sum y^2/D cancels badly when the working set is ill-conditioned: recompute the
+    // pivot as the squared distance of the row to the span, |nt - Nt' K^-1 kcol|^2.
+    double alpha[NMax];
+    for (int p = 0; p < k; ++p) alpha[p] = K_(k, p);
+    ldl_solve(alpha);
+    double r[NMax];
+    for (int c = 0; c < n_; ++c) r[c] = nt[c];
+    for (int p = 0; p < k; ++p) {
+      const double* np = Nt_.data() + p * NMax;
+      for (int c = 0; c < n_; ++c) r[c] -= alpha[p] * np[c];
+    }
+    dpiv = detail::dot(r, r, n_);
+  }
+  return dpiv;
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::append_row(int i, const double* y, double dpiv, double lam) noexcept {
+  const int k = nf_;
+  double* lk = Lf_.data() + k * kK;
+  for (int p = 0; p < k; ++p) lk[p] = y[p] / Df_[p];
+  Df_[k] = dpiv;
+  fidx_[k] = i;
+  lam_[k] = lam;
+  state_[i] = kFree;
+  ++nf_;
+}
+
+// Drop working-set position p; LDL' rows above p are unchanged, the rest is recomputed from K.
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::remove_position(int p) noexcept {
+  const int k = nf_ - 1;
+  const int n = n_;
+  for (int a = p; a < k; ++a) {
+    fidx_[a] = fidx_[a + 1];
+    lam_[a] = lam_[a + 1];
+    double* dst = Nt_.data() + a * NMax;
+    const double* src = dst + NMax;
+    for (int c = 0; c < n; ++c) dst[c] = src[c];
+    for (int c = 0; c < p; ++c) Lf_(a, c) = Lf_(a + 1, c);
+  }
+  for (int a = p; a < k; ++a) {
+    for (int b = 0; b <= k; ++b) K_(a, b) = K_(a + 1, b);
+  }
+  for (int b = p; b < k; ++b)
+    for (int a = 0; a < k; ++a) K_(a, b) = K_(a, b + 1);
+  nf_ = k;
+  for (int a = p; a < k; ++a) {
+    double* la = Lf_.data() + a * kK;
+    for (int c = p; c < a; ++c) {
+      double s = K_(a, c);
+      const double* lc = Lf_.data() + c * kK;
+      for (int l = 0; l < c; ++l) s -= la[l] * Df_[l] * lc[l];
+      la[c] = s / Df_[c];
+    }
+    double dd = K_(a, a);
+    for (int l = 0; l < a; ++l) dd -= la[l] * la[l] * Df_[l];
+    // A subset of independent rows stays independent; guard against round-off only.
+    Df_[a] = std::max(dd, set_.singular_tol * 1e-3 * K_(a, a));
+  }
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::ldl_solve(double* b) const noexcept {
+  const int k = nf_;
+  for (int a = 0; a < k; ++a) {
+    const double* la = Lf_.data() + a * kK;
+    double s = b[a];
+    for (int c = 0; c < a; ++c) s -= la[c] * b[c];
+    b[a] = s;
+  }
+  for (int a = 0; a < k; ++a) b[a] /= Df_[a];
+  for (int a = k - 1; a >= 0; --a) {
+    double s = b[a];
+    for (int r = a + 1; r < k; ++r) s -= Lf_(r, a) * b[r];
+    b[a] = s;
+  }
+}
+
+// u = -H^-1 (M_F' lambda + f) = -C^-T (Nt' lambda + ft).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::compute_u(const double* lam, double* u) const noexcept {
+  const int n = n_;
+  for (int c = 0; c < n; ++c) u[c] = ft_[c];
+  for (int p = 0; p < nf_; ++p) {
+    const double* nt = Nt_.data() + p * NMax;
+    const double l = lam[p];
+    for (int c = 0; c < n; ++c) u[c] += l * nt[c];
+  }
+  if (!metric_identity_) detail::backward(C_, u, n, false);
+  for (int c = 0; c < n; ++c) u[c] = -u[c];
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
+  // Relaxed rows first (they fix the metric), then the free rows with zero multipliers,
+  // which is dual feasible; dependent rows are skipped.
+  bool quad = false;
+  for (int k = 0; k < w.size && k < kRowsMax; ++k) {
+    const int i = w.rows[k];
+    if (i < 0 || i >= rows_ || kind_[i] != kSoft || !w.relaxed[k] || state_[i] != kInactive) continue;
+    const double* mi = M_.data() + i * NMax;
+    if (r2_[i] > 0.0) {
+      state_[i] = kRelaxedQuad;
+      quad = true;
+      for (int c = 0; c < n_; ++c) f_[c] += (r1_[i] - r2_[i] * d_[i]) * mi[c];
+    } else {
+      state_[i] = kAtBound;
+      for (int c = 0; c < n_; ++c) f_[c] += r1_[i] * mi[c];
+    }
+  }
+  if (quad) factor_metric();
+  for (int c = 0; c < n_; ++c) ft_[c] = f_[c];
+  if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
+  for (int k = 0; k < w.size && k < kRowsMax; ++k) {
+    const int i = w.rows[k];
+    if (i < 0 || i >= rows_ || kind_[i] == kOff || state_[i] != kInactive) continue;
+    if (nf_ >= n_) break;
+    double y[NMax];
+    const double dpiv = append_column(i, y);
+    if (dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(i, y, dpiv, 0.0);
+  }
+}
+
+// ------------------------------------------------------------------ the dual active-set loop
+template <int NMax, int MMax>
+Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
+  SQAM_QP_NO_MALLOC_GUARD;
+  const auto t0 = std::chrono::steady_clock::now();
+  const WarmStart* w = nullptr;
+  if (warm != nullptr) {
+    seed_copy_ = *warm;  // warm may alias out.active_set or last_, which finish() overwrites
+    w = &seed_copy_;
+  }
+  const Status st = solve_impl(out, w);
+  out.info.solve_time_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
+  return st;
+}
+
+template <int NMax, int MMax>
+Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexcept {
+  if (!build(out)) {
+    out.status = Status::InvalidInput;
+    out.x.setZero();
+    out.y.setZero();
+    out.z.setZero();
+    out.slack.setZero();
+    out.info = DenseQPInfo{};
+    out.active_set.size = 0;
+    return out.status;
+  }
+  clear_working_set();
+  if (warm != nullptr) seed(*warm);
+
+  const int n = n_;
+  const double ptol = set_.primal_tol, dtol = set_.dual_tol;
+  const double* Md = M_.data();
+  double lstar[NMax];
+  int iters = 0;
+  while (true) {
+    if (iters >= set_.max_iterations) {
+      finish(out, Status::IterationLimit, iters);
+      return out.status;
+    }
+    ++iters;
+#ifdef SQAM_QP_TRACE
+    std::printf("it %d nf %d:", iters, nf_);
+    for (int p = 0; p < nf_; ++p) std::printf(" %d(%.3g,D%.2g)", fidx_[p], lam_[p], Df_[p]);
+    std::printf("\n");
+#endif
+    // 1) Minimizer of the dual over the working set: K lambda* = -(d_F + Nt ft).
+    for (int p = 0; p < nf_; ++p)
+      lstar[p] = -(d_[fidx_[p]] + detail::dot(Nt_.data() + p * NMax, ft_.data(), n));
+    ldl_solve(lstar);
+    {
+      // A dual iterate this large only arises from an (almost) unbounded dual: the hard rows
+      // are infeasible, or so close to it that no meaningful x exists.
+      bool diverged = false;
+      for (int p = 0; p < nf_; ++p) diverged |= !(std::fabs(lstar[p]) <= kLambdaMax);
+      if (diverged) {
+        finish(out, Status::Infeasible, iters);
+        return out.status;
+      }
+    }
+    // 2) Ratio test: the first multiplier to reach 0 (or rho1 for soft rows) on the way.
+    double t = 1.0;
+    int blk = -1;
+    std::uint8_t blk_to = kInactive;
+    double most_neg = 0.0;
+    for (int p = 0; p < nf_; ++p) {
+      const int i = fidx_[p];
+      const double l = lam_[p], ls = lstar[p];
+      if (ls < -dtol) {
+        const double tp = std::max(0.0, l) / (std::max(0.0, l) - ls);
+        // Ties (typically t = 0 after a warm start) go to the most negative target.
+        if (tp < t || (tp == t && (blk < 0 || ls < most_neg))) {
+          t = tp;
+          blk = p;
+          blk_to = kInactive;
+          most_neg = ls;
+        }
+      } else if (kind_[i] == kSoft && ls > r1_[i] + dtol) {
+        const double tp = std::max(0.0, r1_[i] - l) / (ls - std::min(l, r1_[i]));
+        if (tp < t || (tp == t && blk < 0)) {
+          t = tp;
+          blk = p;
+          blk_to = kAtBound;
+        }
+      }
+    }
+    if (blk >= 0) {
+      for (int p = 0; p < nf_; ++p) lam_[p] += t * (lstar[p] - lam_[p]);
+      const int i = fidx_[blk];
+      lam_[blk] = blk_to == kAtBound ? r1_[i] : 0.0;
+      if (blk_to == kAtBound) {
+        state_[i] = kAtBound;
+        const double* mi = Md + i * NMax;
+        for (int c = 0; c < n; ++c) f_[c] += r1_[i] * mi[c];
+        const double* nt = Nt_.data() + blk * NMax;  // = C^-1 m_i
+        for (int c = 0; c < n; ++c) ft_[c] += r1_[i] * nt[c];
+      } else {
+        state_[i] = kInactive;
+      }
+      remove_position(blk);
+      continue;
+    }
+    for (int p = 0; p < nf_; ++p) lam_[p] = lstar[p];
+    // 3) Primal check: most violated inactive row, or an at-bound soft row that now holds.
+    compute_u(lam_.data(), u_.data());
+    int best = -1;
+    double worst = ptol;
+    for (int i = 0; i < rows_; ++i) {
+      const std::uint8_t kd = kind_[i];
+      if (kd == kOff) continue;
+      const double s = d_[i] - detail::dot(Md + i * NMax, u_.data(), n);
+      slack_[i] = s;
+      const std::uint8_t sti = state_[i];
+      double viol = 0.0;
+      if (sti == kInactive) viol = -s;
+      else if (sti == kAtBound) viol = s;
+      if (viol > worst) {
+        worst = viol;
+        best = i;
+      }
+    }
+    if (best < 0) {
+      // Rows with a quadratic slack weight: relaxed ones move into the metric and back.
+      bool changed = false;
+      for (int i = 0; i < rows_; ++i) {
+        if (kind_[i] != kSoft || !(r2_[i] > 0.0)) continue;
+        const double* mi = Md + i * NMax;
+        if (state_[i] == kAtBound && -slack_[i] > ptol) {
+          state_[i] = kRelaxedQuad;
+          for (int c = 0; c < n; ++c) f_[c] -= r2_[i] * d_[i] * mi[c];
+          changed = true;
+        } else if (state_[i] == kRelaxedQuad && slack_[i] > ptol) {
+          state_[i] = kAtBound;
+          for (int c = 0; c < n; ++c) f_[c] += r2_[i] * d_[i] * mi[c];
+          changed = true;
+        }
+      }
+      if (changed) {
+        factor_metric();
+        refactor_working_set();
+        continue;
+      }
+      finish(out, Status::Solved, iters);
+      return out.status;
+    }
+    // 4) Add row `best` to the working set.
+    const bool release = state_[best] == kAtBound;
+    const double sigma = release ? -1.0 : 1.0;
+    const double lam0 = release ? r1_[best] : 0.0;
+    const double* mb = Md + best * NMax;
+    if (release) {
+      for (int c = 0; c < n; ++c) f_[c] -= r1_[best] * mb[c];
+    }
+    double y[NMax];
+    double dpiv = append_column(best, y);
+    if (release) {
+      const double* nt = Nt_.data() + nf_ * NMax;
+      for (int c = 0; c < n; ++c) ft_[c] -= r1_[best] * nt[c];
+    }
+#ifdef SQAM_QP_TRACE
+    std::printf("  add %d viol %.3g dpiv %.3g release %d\n", best, worst, dpiv, int(release));
+#endif
+    if (nf_ < n_ && dpiv > set_.singular_tol * K_(nf_, nf_)) {
+      append_row(best, y, dpiv, lam0);
+      continue;
+    }
+    // Dependent row: m_best = sum alpha_p m_p. Along p = sigma (e_best - alpha) the dual is
+    // linear with slope -|violation| < 0 and u does not move: step until a multiplier leaves.
+    double alpha[NMax];
+    for (int p = 0; p < nf_; ++p) alpha[p] = K_(nf_, p);
+    ldl_solve(alpha);
+    double ts = std::numeric_limits<double>::infinity();
+    int sblk = -2;  // -2 none, -1 the new row itself, >= 0 a working-set position
+    std::uint8_t sto = kInactive;
+    // Coefficients at round-off level relative to the largest are not part of the dependency.
+    double amax = 0.0;
+    for (int p = 0; p < nf_; ++p) amax = std::max(amax, std::fabs(alpha[p]));
+    const double azero = 1e-9 * amax;
+    for (int p = 0; p < nf_; ++p) {
+      const int i = fidx_[p];
+      const double dp = -sigma * alpha[p];
+      if (dp < -azero) {
+        const double tp = std::max(0.0, lam_[p]) / -dp;
+        if (tp < ts) { ts = tp; sblk = p; sto = kInactive; }
+      } else if (dp > azero && kind_[i] == kSoft) {
+        const double tp = std::max(0.0, r1_[i] - lam_[p]) / dp;
+        if (tp < ts) { ts = tp; sblk = p; sto = kAtBound; }
+      }
+    }
+    if (kind_[best] == kSoft && r1_[best] < ts) {
+      ts = r1_[best];  // 0 -> rho1 (add) or rho1 -> 0 (release)
+      sblk = -1;
+      sto = release ? kInactive : kAtBound;
+    }
+    // A leaving multiplier only found after a step this long is round-off in a coefficient
+    // that is zero in exact arithmetic: the ray is unbounded.
+    if (sblk != -2 && ts * std::max(1.0, amax) > kLambdaMax) sblk = -2;
+    if (sblk == -2) {
+      // No multiplier can leave: sigma*(e_best - alpha) >= 0 is a Farkas certificate.
+      if (release) {
+        for (int c = 0; c < n; ++c) f_[c] += r1_[best] * mb[c];
+        for (int c = 0; c < n; ++c) ft_[c] = f_[c];
+        if (!metric_identity_) detail::forward(C_, ft_.data(), n, false);
+      }
+      finish(out, Status::Infeasible, iters);
+      return out.status;
+    }
+    for (int p = 0; p < nf_; ++p) lam_[p] += ts * (-sigma * alpha[p]);
+    const double lam_best = lam0 + sigma * ts;
+    if (sblk == -1) {
+      state_[best] = sto;
+      if (sto == kAtBound) {
+        for (int c = 0; c < n; ++c) f_[c] += r1_[best] * mb[c];
+        const double* nt = Nt_.data() + nf_ * NMax;
+        for (int c = 0; c < n; ++c) ft_[c] += r1_[best] * nt[c];
+      }
+      continue;
+    }
+    const int j = fidx_[sblk];
+    if (sto == kAtBound) {
+      state_[j] = kAtBound;
+      const double* mj = Md + j * NMax;
+      for (int c = 0; c < n; ++c) f_[c] += r1_[j] * mj[c];
+      const double* nt = Nt_.data() + sblk * NMax;
+      for (int c = 0; c < n; ++c) ft_[c] += r1_[j] * nt[c];
+    } else {
+      state_[j] = kInactive;
+    }
+    remove_position(sblk);
+    dpiv = append_column(best, y);
+    // Independent in exact arithmetic; if round-off says otherwise, drop the row's multiplier
+    // (a small dual perturbation; the primal check at the end still certifies the answer).
+    if (nf_ < n_ && dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(best, y, dpiv, lam_best);
+    else state_[best] = kInactive;
+  }
+}
+
+// ------------------------------------------------------------------ recovery and diagnostics
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters) noexcept {
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  compute_u(lam_.data(), u_.data());
+  // Multipliers of the normalized rows.
+  for (int i = 0; i < rows_; ++i) lam_row_[i] = 0.0;
+  for (int a = 0; a < nf_; ++a) lam_row_[fidx_[a]] = lam_[a];
+  const double* Md = M_.data();
+  for (int i = 0; i < rows_; ++i) {
+    if (state_[i] == kAtBound) lam_row_[i] = r1_[i];
+    if (state_[i] == kRelaxedQuad) {
+      const double s = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
+      lam_row_[i] = r1_[i] + r2_[i] * std::max(0.0, s);
+    }
+  }
+  // x = L^-T (u - v).
+  for (int c = 0; c < n; ++c) out.x[c] = u_[c] - v_[c];
+  detail::backward(Lp_, out.x.data(), n, p.diagonal_P);
+  for (int c = n; c < NMax; ++c) out.x[c] = 0.0;
+
+  DenseQPInfo& info = out.info;
+  info = DenseQPInfo{};
+  info.iterations = iters;
+  double grad[NMax];
+  for (int a = 0; a < n; ++a) {
+    double s = p.q[a];
+    if (p.diagonal_P) {
+      s += p.P(a, a) * out.x[a];
+    } else {
+      for (int b = 0; b < n; ++b) s += (a >= b ? p.P(a, b) : p.P(b, a)) * out.x[b];
+    }
+    grad[a] = s;
+  }
+  double obj = 0.0;
+  for (int a = 0; a < n; ++a) obj += 0.5 * (grad[a] + p.q[a]) * out.x[a];
+  bool relaxed = zero_row_relaxed_;
+  double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
+  for (int i = 0; i < m; ++i) {
+    const double gx = p.G.row(i).head(n).dot(out.x.head(n));
+    const double r = gx - p.h[i];
+    const double y = kind_[i] == kOff ? 0.0 : lam_row_[i] / w_[i];
+    out.y[i] = y;
+    for (int a = 0; a < n; ++a) grad[a] += y * p.G(i, a);
+    double s = 0.0;
+    if (p.soft[i]) {
+      // Only rows the solver relaxed carry slack: a held row's round-off is not a relaxation.
+      const bool rel = state_[i] == kAtBound || state_[i] == kRelaxedQuad;
+      s = rel ? std::max(0.0, r) : 0.0;
+      if (kind_[i] == kOff) s = std::max(0.0, -p.h[i]);
+      if (kind_[i] != kOff && s > set_.primal_tol * w_[i]) relaxed = true;
+      obj += p.rho_linear[i] * s + 0.5 * p.rho_quadratic[i] * s * s;
+      max_slack = std::max(max_slack, s);
+    } else {
+      primal = std::max(primal, r);
+    }
+    out.slack[i] = s;
+    compl_ = std::max(compl_, std::fabs(y * (r - s)));
+  }
+  for (int i = m; i < MMax; ++i) {
+    out.y[i] = 0.0;
+    out.slack[i] = 0.0;
+  }
+  out.z.setZero();
+  if (p.has_bounds) {
+    for (int j = 0; j < n; ++j) {
+      const int iu = m + j, il = m + n + j;
+      const double yu = kind_[iu] == kOff ? 0.0 : lam_row_[iu] / w_[iu];
+      const double yl = kind_[il] == kOff ? 0.0 : lam_row_[il] / w_[il];
+      out.z[j] = yu - yl;
+      grad[j] += yu - yl;
+      const double ru = out.x[j] - p.ub[j], rl = p.lb[j] - out.x[j];
+      primal = std::max(primal, std::max(ru, rl));
+      if (yu > 0.0) compl_ = std::max(compl_, std::fabs(yu * ru));
+      if (yl > 0.0) compl_ = std::max(compl_, std::fabs(yl * rl));
+    }
+  }
+  double dual = 0.0;
+  for (int a = 0; a < n; ++a) dual = std::max(dual, std::fabs(grad[a]));
+  info.max_slack = max_slack;
+  info.primal_residual = std::max(0.0, primal);
+  info.dual_residual = dual;
+  info.complementarity = compl_;
+  info.objective = obj;
+
+  // Working set for the next solve.
+  WarmStart& ws = out.active_set;
+  ws.size = 0;
+  for (int a = 0; a < nf_; ++a) {
+    ws.rows[ws.size] = static_cast<std::int16_t>(fidx_[a]);
+    ws.relaxed[ws.size++] = false;
+  }
+  for (int i = 0; i < rows_; ++i)
+    if (state_[i] == kAtBound || state_[i] == kRelaxedQuad) {
+      ws.rows[ws.size] = static_cast<std::int16_t>(i);
+      ws.relaxed[ws.size++] = true;
+    }
+  info.active_set = ws.size;
+  last_ = ws;
+
+  if (st == Status::Solved && zero_row_infeasible_) st = Status::Infeasible;
+  if (st == Status::Solved && relaxed) st = Status::SolvedRelaxed;
+  out.status = st;
+}
+
+}  // namespace sqam

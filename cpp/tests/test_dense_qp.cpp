@@ -1,0 +1,406 @@
+// Dense QP: KKT certificates on random and degenerate problems, infeasibility detection,
+// warm == cold, soft-row exactness and relaxation, input validation.
+#include <doctest/doctest.h>
+
+#include <Eigen/Dense>
+
+#include <sqam/dense_qp.hpp>
+
+#include <cmath>
+#include <memory>
+
+#include "qp_support.hpp"
+
+using namespace sqam;
+using namespace sqam_test;
+
+namespace {
+
+std::unique_ptr<QP> make_solver() {
+  auto s = std::make_unique<QP>();
+  REQUIRE(s->setup(1, 0).ok());
+  return s;
+}
+
+#define CHECK_KKT(p, r, tol)                                                                \
+  do {                                                                                      \
+    const Kkt k_ = kkt(p, r);                                                               \
+    INFO("stationarity " << k_.stationarity << " primal " << k_.primal << " dual " << k_.dual \
+                         << " compl " << k_.complementarity << " iters " << (r).info.iterations); \
+    CHECK(kkt_ok(k_, tol));                                                                 \
+  } while (0)
+
+double max_abs_diff(const QP::Result& a, const QP::Result& b, int n) {
+  return (a.x.head(n) - b.x.head(n)).cwiseAbs().maxCoeff();
+}
+
+}  // namespace
+
+TEST_CASE("controller-shaped QPs (9 vars, diagonal P, 12 + 24..96 rows) satisfy KKT") {
+  auto s = make_solver();
+  QP::Result r;
+  int active_seen = 0;
+  for (int c = 0; c < g_cases; ++c) {
+    controller_qp(s->problem(), uniform_int(0, 1) ? 24 : uniform_int(24, 96));
+    REQUIRE(s->solve(r) == Status::Solved);
+    CHECK_KKT(s->problem(), r, 1e-9);
+    CHECK(r.info.primal_residual <= 1e-9);
+    CHECK(r.info.dual_residual <= 1e-9 * (1 + s->problem().q.cwiseAbs().maxCoeff()));
+    active_seen += r.info.active_set > 0;
+  }
+  CHECK(active_seen > g_cases / 2);  // the generator must exercise active rows
+}
+
+TEST_CASE("general QPs: dense and diagonal P, n up to 16, m up to 256, bounds") {
+  auto s = make_solver();
+  QP::Result r;
+  for (int c = 0; c < g_cases; ++c) {
+    const int n = uniform_int(1, 16);
+    const int m = uniform_int(0, uniform_int(0, 1) ? 3 * n : 256);
+    const bool diag = uniform_int(0, 3) == 0;
+    general_qp(s->problem(), n, m, diag, uniform_int(0, 1) == 1, std::pow(10.0, uniform(0, 4)));
+    INFO("case " << c << " n " << n << " m " << m);
+    REQUIRE(s->solve(r) == Status::Solved);
+    CHECK_KKT(s->problem(), r, 1e-8);
+  }
+}
+
+TEST_CASE("unconstrained and trivially constrained problems") {
+  auto s = make_solver();
+  QP::Result r;
+  general_qp(s->problem(), 5, 0, false, false);
+  REQUIRE(s->solve(r) == Status::Solved);
+  Eigen::MatrixXd P = s->problem().P.topLeftCorner(5, 5);
+  Eigen::VectorXd xs = -P.ldlt().solve(s->problem().q.head(5));
+  CHECK((r.x.head(5) - xs).cwiseAbs().maxCoeff() <= 1e-10 * (1 + xs.cwiseAbs().maxCoeff()));
+  CHECK(r.info.active_set == 0);
+  // One row through the unconstrained optimum's far side: projection formula.
+  QP::Problem& p = s->problem();
+  p.m = 1;
+  p.G.row(0).head(5).setOnes();
+  p.h[0] = xs.sum() - 1.0;
+  REQUIRE(s->solve(r) == Status::Solved);
+  const Eigen::VectorXd g = Eigen::VectorXd::Ones(5);
+  const Eigen::VectorXd Pg = P.ldlt().solve(g);
+  const double y = 1.0 / g.dot(Pg);
+  CHECK((r.x.head(5) - (xs - y * Pg)).cwiseAbs().maxCoeff() <= 1e-10);
+  CHECK(r.y[0] == doctest::Approx(y).epsilon(1e-10));
+}
+
+TEST_CASE("degenerate rows: duplicates, parallel copies, zero rows, near-dependence, many active") {
+  auto s = make_solver();
+  QP::Result r;
+  for (int c = 0; c < g_cases; ++c) {
+    QP::Problem& p = s->problem();
+    const int n = uniform_int(2, 12);
+    const int base = uniform_int(1, 2 * n);
+    general_qp(p, n, base, uniform_int(0, 1) == 1, uniform_int(0, 3) == 0);
+    int m = base;
+    const int extra = uniform_int(1, 3 * n);
+    for (int e = 0; e < extra && m < 256; ++e, ++m) {
+      const int src = uniform_int(0, base - 1);
+      const int kind = uniform_int(0, 4);
+      if (kind == 0) {  // exact duplicate
+        p.G.row(m) = p.G.row(src);
+        p.h[m] = p.h[src];
+      } else if (kind == 1) {  // positive multiple
+        const double a = std::pow(10.0, uniform(-3, 3));
+        p.G.row(m) = a * p.G.row(src);
+        p.h[m] = a * p.h[src];
+      } else if (kind == 2) {  // zero row with h >= 0
+        p.G.row(m).setZero();
+        p.h[m] = uniform(0, 1) < 0.5 ? 0.0 : uniform(0, 1);
+      } else if (kind == 3) {  // nearly dependent: perturbed copy
+        p.G.row(m) = p.G.row(src);
+        for (int j = 0; j < n; ++j) p.G(m, j) += 1e-9 * gauss();
+        p.h[m] = p.h[src] + 1e-9 * std::fabs(gauss());
+      } else {  // combination of two rows (same point feasible: margins add)
+        const int s2 = uniform_int(0, base - 1);
+        const double a = uniform(0.1, 2), b = uniform(0.1, 2);
+        p.G.row(m) = a * p.G.row(src) + b * p.G.row(s2);
+        p.h[m] = a * p.h[src] + b * p.h[s2];
+      }
+    }
+    p.m = m;
+    INFO("case " << c << " n " << n << " m " << m);
+    const Status st = s->solve(r);
+    REQUIRE(st == Status::Solved);
+    CHECK(r.x.head(n).allFinite());
+    CHECK_KKT(p, r, 1e-7);
+  }
+}
+
+TEST_CASE("many rows active at one point (vertex degeneracy)") {
+  auto s = make_solver();
+  QP::Result r;
+  for (int c = 0; c < g_cases / 4 + 1; ++c) {
+    QP::Problem& p = s->problem();
+    const int n = uniform_int(2, 16);
+    const int m = uniform_int(n, 4 * n);
+    general_qp(p, n, m, uniform_int(0, 1) == 1, false);
+    // Every row passes through x0 and the cost pulls x into the cone: up to m rows tight.
+    Eigen::VectorXd x0(n);
+    for (int j = 0; j < n; ++j) x0[j] = uniform(-1, 1);
+    for (int i = 0; i < m; ++i) p.h[i] = p.G.row(i).head(n).dot(x0.transpose());
+    Eigen::VectorXd pull = Eigen::VectorXd::Zero(n);
+    for (int i = 0; i < m; ++i) pull += uniform(0, 1) * p.G.row(i).head(n).transpose();
+    Eigen::MatrixXd P = p.P.topLeftCorner(n, n);
+    if (p.diagonal_P) P = Eigen::MatrixXd(P.diagonal().asDiagonal());
+    else P = P.selfadjointView<Eigen::Lower>();
+    p.q.head(n) = -P * x0 - 10.0 * pull;
+    INFO("case " << c << " n " << n << " m " << m);
+    REQUIRE(s->solve(r) == Status::Solved);
+    CHECK((r.x.head(n) - x0).cwiseAbs().maxCoeff() <= 1e-7 * (1 + x0.cwiseAbs().maxCoeff()));
+    CHECK_KKT(p, r, 1e-7);
+  }
+}
+
+TEST_CASE("provably infeasible hard rows are detected") {
+  auto s = make_solver();
+  QP::Result r;
+  for (int c = 0; c < g_cases; ++c) {
+    QP::Problem& p = s->problem();
+    const int n = uniform_int(1, 12);
+    const int m = uniform_int(1, 3 * n);
+    general_qp(p, n, m, uniform_int(0, 1) == 1, false);
+    // Farkas: a positive combination of k rows with a zero left-hand side and a negative
+    // right-hand side: sum c_i g_i = 0 and sum c_i h_i < 0 cannot hold for any x.
+    const int k = uniform_int(1, std::min(m, n + 1));
+    Eigen::VectorXd gsum = Eigen::VectorXd::Zero(n);
+    double hsum = 0.0;
+    for (int i = 0; i < k; ++i) {
+      const double ci = uniform(0.1, 2.0);
+      gsum += ci * p.G.row(i).head(n).transpose();
+      hsum += ci * p.h[i];
+    }
+    const int mm = std::min(m + 1, 256);
+    const int row = mm - 1;
+    const double a = uniform(0.5, 2.0);
+    p.G.row(row).head(n) = -a * gsum.transpose();
+    p.h[row] = -a * hsum - uniform(1e-3, 1.0) * (1.0 + std::fabs(a * hsum));
+    p.m = mm;
+    if (gsum.norm() < 1e-9) continue;  // degenerate draw
+    INFO("case " << c << " n " << n << " m " << p.m << " k " << k);
+    CHECK(s->solve(r) == Status::Infeasible);
+    CHECK(r.x.head(n).allFinite());
+  }
+  // Conflicting bounds and a zero row with h < 0.
+  QP::Problem& p = s->problem();
+  general_qp(p, 3, 2, true, true);
+  p.lb[1] = 1.0;
+  p.ub[1] = 0.5;
+  CHECK(s->solve(r) == Status::Infeasible);
+  general_qp(p, 3, 2, false, false);
+  p.m = 3;
+  p.G.row(2).setZero();
+  p.h[2] = -1e-3;
+  CHECK(s->solve(r) == Status::Infeasible);
+  CHECK(r.x.head(3).allFinite());
+}
+
+TEST_CASE("warm-started sequences of slowly changing QPs give the cold answers") {
+  auto cold = make_solver();
+  auto warm = make_solver();
+  QP::Result rc, rw;
+  int fewer = 0, total = 0;
+  for (int seq = 0; seq < g_cases / 20 + 1; ++seq) {
+    QP::Problem base;
+    const bool ctrl = uniform_int(0, 1) == 1;
+    if (ctrl) controller_qp(base, uniform_int(24, 96));
+    else general_qp(base, uniform_int(2, 16), uniform_int(4, 64), uniform_int(0, 1) == 1, uniform_int(0, 1) == 1);
+    QP::Problem drift = base;
+    for (int j = 0; j < base.n; ++j) drift.q[j] = 0.05 * gauss();
+    for (int i = 0; i < base.m; ++i) drift.h[i] = 0.02 * gauss();
+    for (int step = 0; step < 40; ++step) {
+      QP::Problem p = base;
+      const double tt = 0.01 * step;
+      p.q.head(p.n) += tt * drift.q.head(p.n);
+      p.h.head(p.m) += tt * drift.h.head(p.m);
+      for (int i = 0; i < p.m; ++i)
+        for (int j = 0; j < p.n; ++j) p.G(i, j) *= 1.0 + 0.01 * tt * std::sin(i + 3.0 * j);
+      cold->problem() = p;
+      warm->problem() = p;
+      REQUIRE(cold->solve(rc) == Status::Solved);
+      REQUIRE(warm->solve_warm(rw) == Status::Solved);
+      CHECK(max_abs_diff(rc, rw, p.n) <= 1e-9 * (1 + rc.x.head(p.n).cwiseAbs().maxCoeff()));
+      CHECK_KKT(p, rw, 1e-8);
+      fewer += rw.info.iterations <= rc.info.iterations;
+      ++total;
+    }
+  }
+  CHECK(fewer > total * 9 / 10);  // warm start must pay off on slowly varying data
+}
+
+TEST_CASE("warm start from an arbitrary or stale working set still solves the problem") {
+  auto s = make_solver();
+  QP::Result r, rc;
+  for (int c = 0; c < g_cases / 2 + 1; ++c) {
+    general_qp(s->problem(), uniform_int(2, 16), uniform_int(4, 120), uniform_int(0, 1) == 1, uniform_int(0, 1) == 1);
+    QP::WarmStart w;
+    const QP::Problem& p = s->problem();
+    const int rows = p.m + (p.has_bounds ? 2 * p.n : 0);
+    w.size = uniform_int(0, 20);
+    for (int k = 0; k < w.size; ++k) {
+      w.rows[k] = static_cast<std::int16_t>(uniform_int(-3, rows + 3));  // some out of range
+      w.relaxed[k] = uniform_int(0, 3) == 0;
+    }
+    REQUIRE(s->solve(rc) == Status::Solved);
+    REQUIRE(s->solve(r, &w) == Status::Solved);
+    CHECK(max_abs_diff(rc, r, p.n) <= 1e-9 * (1 + rc.x.head(p.n).cwiseAbs().maxCoeff()));
+    CHECK_KKT(p, r, 1e-8);
+  }
+}
+
+TEST_CASE("soft rows: exact when all rows can hold, relaxed with reported slack otherwise") {
+  auto s = make_solver();
+  QP::Result rh, rs;
+  int relaxed_cases = 0;
+  for (int c = 0; c < g_cases; ++c) {
+    QP::Problem& p = s->problem();
+    controller_qp(p, uniform_int(24, 96));
+    REQUIRE(s->solve(rh) == Status::Solved);
+    const double ymax = rh.y.head(p.m).maxCoeff();
+    // Exactness: rho1 above the hard multipliers -> identical solution, zero slack.
+    for (int i = 12; i < p.m; ++i) {
+      p.soft[i] = true;
+      p.rho_linear[i] = 2.0 * ymax + 1.0;
+      p.rho_quadratic[i] = uniform_int(0, 1) ? 0.0 : uniform(0.0, 100.0);
+    }
+    REQUIRE(s->solve(rs) == Status::Solved);
+    CHECK(max_abs_diff(rh, rs, 9) <= 1e-9 * (1 + rh.x.head(9).cwiseAbs().maxCoeff()));
+    CHECK(rs.info.max_slack == 0.0);
+    CHECK_KKT(p, rs, 1e-8);
+    // Conflict: soft rows that the thrust rows cannot satisfy (x_0 >= far outside the box).
+    const int k = uniform_int(12, p.m - 1);
+    p.G.row(k).setZero();
+    p.G(k, uniform_int(0, 5)) = -1.0;
+    p.h[k] = -1e3;
+    p.rho_linear[k] = uniform(1.0, 1e6);
+    p.rho_quadratic[k] = uniform_int(0, 1) ? 0.0 : uniform(0.0, 1e3);
+    const Status st = s->solve(rs);
+    REQUIRE(st == Status::SolvedRelaxed);
+    ++relaxed_cases;
+    CHECK(rs.slack[k] > 0.0);
+    CHECK(rs.info.max_slack >= rs.slack[k]);
+    CHECK(rs.info.primal_residual <= 1e-9 * (1 + p.h.head(p.m).cwiseAbs().maxCoeff()));  // thrust rows stay hard
+    CHECK_KKT(p, rs, 1e-8);
+  }
+  CHECK(relaxed_cases > 0);
+}
+
+TEST_CASE("soft rows agree with the explicit slack formulation solved as a hard QP") {
+  auto s = make_solver();
+  auto aug = make_solver();
+  QP::Result r, ra;
+  for (int c = 0; c < g_cases / 2 + 1; ++c) {
+    const int n = uniform_int(1, 6);
+    const int m = uniform_int(1, 10);
+    QP::Problem& p = s->problem();
+    general_qp(p, n, m, uniform_int(0, 1) == 1, false);
+    for (int i = 0; i < m; ++i) p.h[i] -= uniform(0, 1) < 0.5 ? uniform(0, 3) : 0.0;  // maybe conflicting
+    std::array<int, 16> soft_idx{};
+    int ns = 0;
+    for (int i = 0; i < m && n + ns < 16; ++i) {
+      if (uniform_int(0, 2) == 0) continue;
+      p.soft[i] = true;
+      p.rho_linear[i] = uniform(0, 1) < 0.1 ? 0.0 : uniform(0.0, 20.0);
+      p.rho_quadratic[i] = uniform(0.1, 10.0);  // > 0: the slack QP is strictly convex
+      soft_idx[ns++] = i;
+    }
+    // Hard rows may themselves be infeasible after the shifts: keep them feasible.
+    for (int i = 0; i < m; ++i)
+      if (!p.soft[i]) p.h[i] = std::fabs(p.h[i]) + 0.1;
+    for (int j = 0; j < n; ++j) p.q[j] *= 0.1;
+    // Augmented: variables (x, s_soft), rows g x - s <= h, -s <= 0, cost rho1 s + rho2/2 s^2.
+    QP::Problem& a = aug->problem();
+    a = QP::Problem{};
+    a.n = n + ns;
+    a.m = m + ns;
+    a.diagonal_P = p.diagonal_P;
+    a.P.setZero();
+    a.P.topLeftCorner(n, n) = p.P.topLeftCorner(n, n);
+    a.q.head(n) = p.q.head(n);
+    for (int k = 0; k < ns; ++k) {
+      a.P(n + k, n + k) = p.rho_quadratic[soft_idx[k]];
+      a.q[n + k] = p.rho_linear[soft_idx[k]];
+    }
+    a.G.setZero();
+    for (int i = 0; i < m; ++i) {
+      a.G.row(i).head(n) = p.G.row(i).head(n);
+      a.h[i] = p.h[i];
+    }
+    for (int k = 0; k < ns; ++k) {
+      a.G(soft_idx[k], n + k) = -1.0;
+      a.G(m + k, n + k) = -1.0;
+      a.h[m + k] = 0.0;
+    }
+    INFO("case " << c << " n " << n << " m " << m << " soft " << ns);
+    const Status st = s->solve(r);
+    REQUIRE((st == Status::Solved || st == Status::SolvedRelaxed));
+    REQUIRE(aug->solve(ra) == Status::Solved);
+    const double sc = 1 + ra.x.head(n).cwiseAbs().maxCoeff();
+    CHECK((r.x.head(n) - ra.x.head(n)).cwiseAbs().maxCoeff() <= 1e-7 * sc);
+    for (int k = 0; k < ns; ++k) CHECK(std::fabs(r.slack[soft_idx[k]] - ra.x[n + k]) <= 1e-7 * (sc + ra.x[n + k]));
+    const double smax = ns > 0 ? ra.x.segment(n, ns).maxCoeff() : 0.0;
+    if (smax > 1e-6 * sc) CHECK(st == Status::SolvedRelaxed);
+    if (smax < 1e-12) CHECK(st == Status::Solved);
+    CHECK_KKT(p, r, 1e-7);
+  }
+}
+
+TEST_CASE("invalid input is reported, never solved") {
+  auto s = make_solver();
+  QP::Result r;
+  general_qp(s->problem(), 4, 6, false, true);
+  QP::Problem good = s->problem();
+  s->problem().q[2] = NAN;
+  CHECK(s->solve(r) == Status::InvalidInput);
+  CHECK(r.error.code == Error::NonFiniteInput);
+  CHECK(std::string(r.error.field) == "q");
+  CHECK(r.x.isZero());
+  s->problem() = good;
+  s->problem().G(3, 1) = INFINITY;
+  CHECK(s->solve(r) == Status::InvalidInput);
+  CHECK(std::string(r.error.field) == "G");
+  s->problem() = good;
+  s->problem().P(2, 2) = -1.0;
+  CHECK(s->solve(r) == Status::InvalidInput);
+  CHECK(r.error.code == Error::NotPositiveDefinite);
+  s->problem() = good;
+  s->problem().lb[0] = NAN;
+  CHECK(s->solve(r) == Status::InvalidInput);
+  s->problem() = good;
+  s->problem().soft[1] = true;
+  s->problem().rho_linear[1] = -1.0;
+  CHECK(s->solve(r) == Status::InvalidInput);
+  CHECK(r.error.code == Error::InvalidParameter);
+  s->problem() = good;
+  s->problem().n = 17;
+  CHECK(s->solve(r) == Status::InvalidInput);
+  CHECK(r.error.code == Error::InvalidDimension);
+  CHECK_FALSE(s->setup(17, 3).ok());
+  CHECK_FALSE(s->setup(3, 257).ok());
+  DenseQPSettings bad;
+  bad.max_iterations = 0;
+  CHECK(s->setup(3, 3, bad).code == Error::InvalidParameter);
+  s->problem() = good;
+  CHECK(s->solve(r) == Status::Solved);
+}
+
+TEST_CASE("iteration cap: IterationLimit with a finite iterate") {
+  auto s = make_solver();
+  DenseQPSettings st;
+  st.max_iterations = 1;
+  REQUIRE(s->setup(1, 0, st).ok());
+  QP::Result r;
+  int limited = 0;
+  for (int c = 0; c < 50; ++c) {
+    controller_qp(s->problem(), 96);
+    const Status res = s->solve(r);
+    CHECK((res == Status::IterationLimit || res == Status::Solved));
+    limited += res == Status::IterationLimit;
+    CHECK(r.x.head(9).allFinite());
+    CHECK(r.info.iterations <= 1);
+  }
+  CHECK(limited > 0);
+}
