@@ -14,6 +14,7 @@ from .geometry import (  # noqa: F401
     pose2,
     pose3,
 )
+from .qp import QP_MAX_ROWS, QP_MAX_VARIABLES, bench_qp, solve_qp  # noqa: F401
 
 __all__ = [
     "__version__",
@@ -26,4 +27,8 @@ __all__ = [
     "critical_proxy",
     "pose2",
     "pose3",
+    "solve_qp",
+    "bench_qp",
+    "QP_MAX_VARIABLES",
+    "QP_MAX_ROWS",
 ]
