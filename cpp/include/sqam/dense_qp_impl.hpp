@@ -95,8 +95,12 @@ void backward(const Mat& L, double* b, int n, bool diagonal) noexcept {
 
 }  // namespace detail
 
+namespace detail {
+/// validate() with the Cholesky factor as output; `rows` = false skips the O(mn) scan of G and
+/// h (solve() detects non-finite rows from their norms and only then rescans).
 template <int NMax, int MMax>
-ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept {
+ValidationError validate_core(const DenseQPProblem<NMax, MMax>& p, typename DenseQPProblem<NMax, MMax>::MatN& L,
+                              bool rows) noexcept {
   using VE = ValidationError;
   if (p.n < 1 || p.n > NMax) return VE{Error::InvalidDimension, "n", -1, double(p.n)};
   if (p.m < 0 || p.m > MMax) return VE{Error::InvalidDimension, "m", -1, double(p.m)};
@@ -109,9 +113,11 @@ ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept {
   for (int j = 0; j < n; ++j)
     if (!detail::finite(p.q[j])) return VE{Error::NonFiniteInput, "q", j, p.q[j]};
   for (int i = 0; i < p.m; ++i) {
-    for (int j = 0; j < n; ++j)
-      if (!detail::finite(p.G(i, j))) return VE{Error::NonFiniteInput, "G", i * n + j, p.G(i, j)};
-    if (!detail::finite(p.h[i])) return VE{Error::NonFiniteInput, "h", i, p.h[i]};
+    if (rows) {
+      for (int j = 0; j < n; ++j)
+        if (!detail::finite(p.G(i, j))) return VE{Error::NonFiniteInput, "G", i * n + j, p.G(i, j)};
+      if (!detail::finite(p.h[i])) return VE{Error::NonFiniteInput, "h", i, p.h[i]};
+    }
     if (p.soft[i]) {
       const double r1 = p.rho_linear[i], r2 = p.rho_quadratic[i];
       if (!detail::finite(r1) || r1 < 0.0) return VE{Error::InvalidParameter, "rho_linear", i, r1};
@@ -126,7 +132,6 @@ ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept {
       if (std::isnan(p.ub[j]) || p.ub[j] == -std::numeric_limits<double>::infinity())
         return VE{Error::NonFiniteInput, "ub", j, p.ub[j]};
     }
-  typename DenseQPProblem<NMax, MMax>::MatN L;
   if (!detail::cholesky(p.P, L, n, p.diagonal_P)) {
     int j = 0;
     for (; j < n; ++j)
@@ -135,6 +140,13 @@ ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept {
     return VE{Error::NotPositiveDefinite, "P", jj * n + jj, p.P(jj, jj)};
   }
   return VE{};
+}
+}  // namespace detail
+
+template <int NMax, int MMax>
+ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept {
+  typename DenseQPProblem<NMax, MMax>::MatN L;
+  return detail::validate_core(p, L, true);
 }
 
 template <int NMax, int MMax>
@@ -157,7 +169,7 @@ ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& 
 // ------------------------------------------------------------------ per-solve transformation
 template <int NMax, int MMax>
 bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
-  const ValidationError e = validate(prob_);
+  const ValidationError e = detail::validate_core(prob_, Lp_, false);
   if (!e.ok()) {
     out.error = e;
     return false;
@@ -168,17 +180,36 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   const bool diag = p.diagonal_P;
   n_ = n;
   rows_ = m + (p.has_bounds ? 2 * n : 0);
-  detail::cholesky(p.P, Lp_, n, diag);
+  double inv_diag[NMax];
+  for (int j = 0; j < n; ++j) inv_diag[j] = 1.0 / Lp_(j, j);
   for (int j = 0; j < n; ++j) v_[j] = p.q[j];
   detail::forward(Lp_, v_.data(), n, diag);
   zero_row_relaxed_ = false;
   zero_row_infeasible_ = false;
+  bool finite_rows = true;
 
-  auto finish_row = [&](int i, double hi, bool soft, double rho1, double rho2) {
+  // m_i' = L^-1 g_i', normalized; d_i = (h_i + m_i v) / |m_i|.
+  auto finish_row = [&](int i, const double* g, double hi, bool soft, double rho1, double rho2) {
     double* mi = M_.data() + i * NMax;
-    detail::forward(Lp_, mi, n, diag);  // m_i' = L^-1 g_i'
-    const double nrm = std::sqrt(detail::dot(mi, mi, n));
+    double nrm2 = 0.0;
+    if (diag) {
+      for (int k = 0; k < n; ++k) {
+        const double a = g[k] * inv_diag[k];
+        mi[k] = a;
+        nrm2 += a * a;
+      }
+    } else {
+      for (int k = 0; k < n; ++k) {
+        double a = g[k];
+        for (int l = 0; l < k; ++l) a -= Lp_(k, l) * mi[l];
+        a *= inv_diag[k];
+        mi[k] = a;
+        nrm2 += a * a;
+      }
+    }
     state_[i] = kInactive;
+    finite_rows &= detail::finite(nrm2) && detail::finite(hi);
+    const double nrm = std::sqrt(nrm2);
     if (!(nrm > set_.zero_row_tol)) {
       // 0 x <= h: nothing to do if h >= 0, otherwise no x satisfies it.
       kind_[i] = kOff;
@@ -187,34 +218,40 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
       return;
     }
     const double inv = 1.0 / nrm;
-    for (int k = 0; k < n; ++k) mi[k] *= inv;
-    d_[i] = (hi + nrm * detail::dot(mi, v_.data(), n)) * inv;
+    double mv = 0.0;
+    for (int k = 0; k < n; ++k) {
+      mi[k] *= inv;
+      mv += mi[k] * v_[k];
+    }
+    d_[i] = hi * inv + mv;
     w_[i] = nrm;
     kind_[i] = soft ? kSoft : kHard;
     r1_[i] = soft ? rho1 * nrm : 0.0;
-    r2_[i] = soft ? rho2 * nrm * nrm : 0.0;
+    r2_[i] = soft ? rho2 * nrm2 : 0.0;
   };
-  for (int i = 0; i < m; ++i) {
-    double* mi = M_.data() + i * NMax;
-    for (int k = 0; k < n; ++k) mi[k] = p.G(i, k);
-    finish_row(i, p.h[i], p.soft[i], p.rho_linear[i], p.rho_quadratic[i]);
+  for (int i = 0; i < m; ++i)
+    finish_row(i, p.G.data() + i * NMax, p.h[i], p.soft[i], p.rho_linear[i], p.rho_quadratic[i]);
+  if (!finite_rows) {
+    out.error = validate(prob_);  // names the offending entry
+    return false;
   }
   if (p.has_bounds) {
     const double inf = std::numeric_limits<double>::infinity();
+    double e_j[NMax];
+    for (int k = 0; k < n; ++k) e_j[k] = 0.0;
     for (int j = 0; j < n; ++j) {
       for (int side = 0; side < 2; ++side) {
         const int i = m + side * n + j;
         const double b = side == 0 ? p.ub[j] : -p.lb[j];
-        double* mi = M_.data() + i * NMax;
         state_[i] = kInactive;
         if (b == inf) {
           kind_[i] = kOff;
           w_[i] = 0.0;
           continue;
         }
-        for (int k = 0; k < n; ++k) mi[k] = 0.0;
-        mi[j] = side == 0 ? 1.0 : -1.0;
-        finish_row(i, b, false, 0.0, 0.0);
+        e_j[j] = side == 0 ? 1.0 : -1.0;
+        finish_row(i, e_j, b, false, 0.0, 0.0);
+        e_j[j] = 0.0;
       }
     }
   }
@@ -228,7 +265,7 @@ void DenseQP<NMax, MMax>::clear_working_set() noexcept {
   metric_identity_ = true;
   f_.setZero();
   ft_.setZero();
-  C_.setIdentity();
+  // C_ is only read while the metric is not the identity; factor_metric() sets it.
 }
 
 // ------------------------------------------------------------------ metric and factor upkeep
@@ -702,11 +739,12 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters) noexcept {
   bool relaxed = zero_row_relaxed_;
   double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
   for (int i = 0; i < m; ++i) {
-    const double gx = p.G.row(i).head(n).dot(out.x.head(n));
-    const double r = gx - p.h[i];
+    const double* gi = p.G.data() + i * NMax;
+    const double r = detail::dot(gi, out.x.data(), n) - p.h[i];
     const double y = kind_[i] == kOff ? 0.0 : lam_row_[i] / w_[i];
     out.y[i] = y;
-    for (int a = 0; a < n; ++a) grad[a] += y * p.G(i, a);
+    if (y != 0.0)
+      for (int a = 0; a < n; ++a) grad[a] += y * gi[a];
     double s = 0.0;
     if (p.soft[i]) {
       // Only rows the solver relaxed carry slack: a held row's round-off is not a relaxation.
