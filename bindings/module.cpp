@@ -7,4 +7,5 @@ PYBIND11_MODULE(_core, m) {
   sqam::bind::bind_status(m);
   sqam::bind::bind_geometry(m);
   sqam::bind::bind_bench(m);
+  sqam::bind::bind_qp(m);
 }
