@@ -7,6 +7,8 @@ pybind11_add_module(_core MODULE ${SQAM_BIND_SOURCES})
 target_link_libraries(_core PRIVATE sqam::sqam)
 target_compile_definitions(_core PRIVATE SQAM_VERSION_INFO="${PROJECT_VERSION}")
 install(TARGETS _core DESTINATION sqam_tools)
+# The robot description ships with the package (sqam_tools.config.DEFAULT_CONFIG).
+install(FILES ${PROJECT_SOURCE_DIR}/config/am.yaml DESTINATION sqam_tools/data)
 
 if(SQAM_GENERATE_STUBS)
   execute_process(COMMAND ${Python_EXECUTABLE} -c "import pybind11_stubgen"

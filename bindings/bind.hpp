@@ -14,6 +14,7 @@ namespace py = pybind11;
 
 void bind_status(py::module_& m);
 void bind_geometry(py::module_& m);
+void bind_model(py::module_& m);
 
 /// Raise ValueError naming the context, the field (with index) and the offending value.
 inline void raise_if(const ValidationError& e, const char* context) {

@@ -6,4 +6,5 @@ PYBIND11_MODULE(_core, m) {
   m.attr("__version__") = SQAM_VERSION_INFO;
   sqam::bind::bind_status(m);
   sqam::bind::bind_geometry(m);
+  sqam::bind::bind_model(m);
 }

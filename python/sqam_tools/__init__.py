@@ -5,6 +5,8 @@ pure-numpy reference implementation the core is tested against.
 """
 from ._core import __version__  # noqa: F401
 from ._core import Error, Status  # noqa: F401
+from .config import load_config, to_settings  # noqa: F401
+from .model import AerialManipulator, simulate  # noqa: F401
 from .geometry import (  # noqa: F401
     EPS_MAX,
     EPS_MIN,
@@ -26,4 +28,8 @@ __all__ = [
     "critical_proxy",
     "pose2",
     "pose3",
+    "load_config",
+    "to_settings",
+    "AerialManipulator",
+    "simulate",
 ]

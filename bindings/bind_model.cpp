@@ -1,0 +1,352 @@
+// Bindings of the aerial-manipulator model, kinematics, DOB inner loop, plant and closed loop.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include <sqam/am_model.hpp>
+#include <sqam/dob.hpp>
+#include <sqam/kinematics.hpp>
+#include <sqam/simulator.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "bind.hpp"
+
+namespace sqam::bind {
+namespace {
+
+using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+void raise_error(Error e, const char* context) {
+  if (e == Error::None) return;
+  std::ostringstream os;
+  os << context << ": " << to_string(e);
+  if (e == Error::GimbalLock) os << " (|cos(pitch)| below vehicle.gimbal_cos_min: Q(phi) is singular)";
+  throw py::value_error(os.str());
+}
+
+template <int N>
+Eigen::Matrix<double, N, 1> vec(const py::handle& h, const char* name) {
+  Arr a = Arr::ensure(h);
+  if (!a || a.ndim() != 1 || a.shape(0) != N) {
+    std::ostringstream os;
+    os << name << ": expected an array of shape (" << N << ",)";
+    throw py::value_error(os.str());
+  }
+  Eigen::Matrix<double, N, 1> v;
+  for (int k = 0; k < N; ++k) v[k] = a.data()[k];
+  return v;
+}
+template <int N>
+Eigen::Matrix<double, N, 1> finite_vec(const py::handle& h, const char* name) {
+  const auto v = vec<N>(h, name);
+  for (int k = 0; k < N; ++k)
+    if (!std::isfinite(v[k])) {
+      std::ostringstream os;
+      os << name << "[" << k << "] = " << v[k] << " is not finite (" << to_string(Error::NonFiniteInput) << ")";
+      throw py::value_error(os.str());
+    }
+  return v;
+}
+
+py::array_t<double> pose_array(const Pose3& p) {
+  py::array_t<double> out({4, 4});
+  auto m = out.mutable_unchecked<2>();
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) m(i, j) = i < 3 ? (j < 3 ? p.R(i, j) : p.t[i]) : (j == 3 ? 1.0 : 0.0);
+  return out;
+}
+
+RobotFrame frame_of(const py::object& f) {
+  if (py::isinstance<py::str>(f)) {
+    const std::string s = f.cast<std::string>();
+    if (s == "body") return RobotFrame::Body;
+    if (s == "link1") return RobotFrame::Link1;
+    if (s == "link2") return RobotFrame::Link2;
+    throw py::value_error("frame: expected 'body', 'link1' or 'link2', got '" + s + "'");
+  }
+  const int k = f.cast<int>();
+  if (k < 0 || k > 2) throw py::value_error("frame: expected 0 (body), 1 (link1) or 2 (link2)");
+  return static_cast<RobotFrame>(k);
+}
+
+#define SQAM_DEF_FIELD(name) cls.def_readwrite(#name, &T::name);
+#define SQAM_NAME_FIELD(name) names.append(#name);
+
+template <class T, class Fn>
+void bind_settings(py::module_& m, const char* pyname, const char* doc, Fn add_fields) {
+  py::class_<T> cls(m, pyname, doc);
+  cls.def(py::init<>());
+  py::list names;
+  add_fields(cls, names);
+  cls.attr("_fields") = py::tuple(names);
+}
+
+AerialManipulator make_am(const AMSettings& s) {
+  AerialManipulator am;
+  raise_if(am.init(s), "AMSettings");
+  return am;
+}
+
+struct PyLoop {
+  py::array_t<double> t, q, q_dot, q_meas, theta, theta_d, T_cmd, T, tau, d_hat, d_ext;
+  py::array_t<std::int32_t> status, error;
+};
+
+}  // namespace
+
+void bind_model(py::module_& m) {
+  bind_settings<VehicleSettings>(m, "VehicleSettings", "Multirotor settings (SI units, radians)", [](auto& cls, py::list& names) {
+    using T = VehicleSettings;
+    SQAM_VEHICLE_FIELDS(SQAM_DEF_FIELD)
+    SQAM_VEHICLE_FIELDS(SQAM_NAME_FIELD)
+  });
+  bind_settings<PropellerSettings>(m, "PropellerSettings", "Propeller-disc SQs", [](auto& cls, py::list& names) {
+    using T = PropellerSettings;
+    SQAM_PROPELLER_FIELDS(SQAM_DEF_FIELD)
+    SQAM_PROPELLER_FIELDS(SQAM_NAME_FIELD)
+  });
+  bind_settings<ArmSettings>(m, "ArmSettings", "3-DOF arm settings (radians)", [](auto& cls, py::list& names) {
+    using T = ArmSettings;
+    SQAM_ARM_FIELDS(SQAM_DEF_FIELD)
+    SQAM_ARM_FIELDS(SQAM_NAME_FIELD)
+  });
+  bind_settings<ControllerSettings>(m, "ControllerSettings", "Inner/outer-loop gains (Table 2)", [](auto& cls, py::list& names) {
+    using T = ControllerSettings;
+    SQAM_CONTROLLER_FIELDS(SQAM_DEF_FIELD)
+    SQAM_CONTROLLER_FIELDS(SQAM_NAME_FIELD)
+  });
+  bind_settings<PlannerSettings>(m, "PlannerSettings", "Planner parameters (Table 2)", [](auto& cls, py::list& names) {
+    using T = PlannerSettings;
+    SQAM_PLANNER_FIELDS(SQAM_DEF_FIELD)
+    SQAM_PLANNER_FIELDS(SQAM_NAME_FIELD)
+  });
+  bind_settings<PlantSettings>(m, "PlantSettings", "Simulated-robot properties", [](auto& cls, py::list& names) {
+    using T = PlantSettings;
+    SQAM_PLANT_FIELDS(SQAM_DEF_FIELD)
+    SQAM_PLANT_FIELDS(SQAM_NAME_FIELD)
+  });
+  bind_settings<Scenario>(m, "Scenario", "Simulation scenario: mismatch, disturbances, noise", [](auto& cls, py::list& names) {
+    using T = Scenario;
+    SQAM_SCENARIO_FIELDS(SQAM_DEF_FIELD)
+    SQAM_SCENARIO_FIELDS(SQAM_NAME_FIELD)
+  });
+  py::class_<AMSettings>(m, "AMSettings", "Everything config/am.yaml holds")
+      .def(py::init<>())
+      .def_readwrite("vehicle", &AMSettings::vehicle)
+      .def_readwrite("propellers", &AMSettings::propellers)
+      .def_readwrite("arm", &AMSettings::arm)
+      .def_readwrite("controller", &AMSettings::controller)
+      .def_readwrite("planner", &AMSettings::planner)
+      .def_readwrite("plant", &AMSettings::plant)
+      .def("validate", [](const AMSettings& s) { raise_if(validate(s), "AMSettings"); });
+  m.attr("AMSettings").attr("_fields") = py::make_tuple("vehicle", "propellers", "arm", "controller", "planner", "plant");
+
+  m.def("rotation_zyx", [](const py::handle& phi) { return Mat3(rotation_zyx(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
+  m.def("euler_rate_matrix", [](const py::handle& phi) { return Mat3(euler_rate_matrix(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
+  m.def("euler_rate_matrix_dot", [](const py::handle& phi, const py::handle& phid) {
+    return Mat3(euler_rate_matrix_dot(finite_vec<3>(phi, "phi"), finite_vec<3>(phid, "phi_dot")));
+  }, py::arg("phi"), py::arg("phi_dot"));
+
+  py::class_<AerialManipulator>(m, "AerialManipulatorCore", "Model of eq. 1-2 and the robot geometry")
+      .def(py::init(&make_am), py::arg("settings"))
+      .def_property_readonly("settings", &AerialManipulator::settings)
+      .def_property_readonly("mass", &AerialManipulator::mass)
+      .def_property_readonly("inertia", [](const AerialManipulator& a) { return Mat3(a.inertia()); })
+      .def_property_readonly("Xi", [](const AerialManipulator& a) { return Mat6(a.Xi()); })
+      .def_property_readonly("Xi_inv", [](const AerialManipulator& a) { return Mat6(a.Xi_inv()); })
+      .def("rotor_position", [](const AerialManipulator& a, int i) { return Vec3(a.rotor_position(i % 6)); })
+      .def("rotor_axis", [](const AerialManipulator& a, int i) { return Vec3(a.rotor_axis(i % 6)); })
+      .def("mass_matrix", [](const AerialManipulator& a, const py::handle& phi) { return Mat6(a.mass_matrix(finite_vec<3>(phi, "phi"))); }, py::arg("phi"))
+      .def("coriolis", [](const AerialManipulator& a, const py::handle& phi, const py::handle& phid) {
+        return Vec6(a.coriolis(finite_vec<3>(phi, "phi"), finite_vec<3>(phid, "phi_dot")));
+      }, py::arg("phi"), py::arg("phi_dot"))
+      .def("gravity", [](const AerialManipulator& a) { return Vec6(a.gravity()); })
+      .def("allocation", [](const AerialManipulator& a, const py::handle& phi) { return Mat6(a.allocation(finite_vec<3>(phi, "phi"))); }, py::arg("phi"))
+      .def("thrusts", [](const AerialManipulator& a, const py::handle& phi, const py::handle& tau) {
+        Vec6 T;
+        raise_error(a.thrusts(vec<3>(phi, "phi"), vec<6>(tau, "tau"), T), "thrusts");
+        return T;
+      }, py::arg("phi"), py::arg("tau"))
+      .def("solve_mass", [](const AerialManipulator& a, const py::handle& phi, const py::handle& tau) {
+        Vec6 out;
+        raise_error(a.solve_mass(vec<3>(phi, "phi"), vec<6>(tau, "tau"), out), "solve_mass");
+        return out;
+      }, py::arg("phi"), py::arg("tau"))
+      .def("body_poses", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
+        std::array<Pose3, kNumRobotSQs> P;
+        robot_sq_poses(a, finite_vec<6>(q, "q"), finite_vec<3>(th, "theta"), P);
+        py::array_t<double> out({kNumRobotSQs, 4, 4});
+        auto o = out.mutable_unchecked<3>();
+        for (int k = 0; k < kNumRobotSQs; ++k)
+          for (int i = 0; i < 4; ++i)
+            for (int j = 0; j < 4; ++j) o(k, i, j) = i < 3 ? (j < 3 ? P[k].R(i, j) : P[k].t[i]) : (j == 3 ? 1.0 : 0.0);
+        return out;
+      }, py::arg("q"), py::arg("theta"))
+      .def("eef_pose", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
+        return pose_array(eef_pose(a, finite_vec<6>(q, "q"), finite_vec<3>(th, "theta")));
+      }, py::arg("q"), py::arg("theta"))
+      .def("point_jacobian", [](const AerialManipulator& a, const py::object& frame, const py::handle& r, const py::handle& q,
+                                const py::handle& th, const py::handle& qd, const py::handle& thd) {
+        PointKinematics pk;
+        raise_error(point_kinematics(a, frame_of(frame), vec<3>(r, "r_local"), vec<6>(q, "q"), vec<3>(th, "theta"),
+                                     vec<6>(qd, "q_dot"), vec<3>(thd, "theta_dot"), pk), "point_jacobian");
+        return py::make_tuple(Vec3(pk.position), Mat39(pk.J), Vec3(pk.Jdot_xidot));
+      }, py::arg("frame"), py::arg("r_local"), py::arg("q"), py::arg("theta"), py::arg("q_dot"), py::arg("theta_dot"))
+      .def("planar_poses", [](const AerialManipulator& a, const py::handle& z) {
+        std::array<Pose2, kNumRobotSQs> P;
+        planar_poses(a, finite_vec<5>(z, "z_sys"), P);
+        py::array_t<double> out({kNumRobotSQs, 3, 3});
+        auto o = out.mutable_unchecked<3>();
+        for (int k = 0; k < kNumRobotSQs; ++k)
+          for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) o(k, i, j) = i < 2 ? (j < 2 ? P[k].R(i, j) : P[k].t[i]) : (j == 2 ? 1.0 : 0.0);
+        return out;
+      }, py::arg("z_sys"))
+      .def("planar_eef", [](const AerialManipulator& a, const py::handle& z) { return Vec3(planar_eef(a, finite_vec<5>(z, "z_sys"))); }, py::arg("z_sys"))
+      .def("planar_point_jacobian", [](const AerialManipulator& a, const py::object& frame, const py::handle& r, const py::handle& z) {
+        Vec2 pos;
+        Mat25 J;
+        planar_point(a, frame_of(frame), finite_vec<2>(r, "r_local"), finite_vec<5>(z, "z_sys"), pos, J);
+        return py::make_tuple(pos, J);
+      }, py::arg("frame"), py::arg("r_local"), py::arg("z_sys"));
+
+  py::class_<DobOutput>(m, "DobOutput")
+      .def_readonly("tau", &DobOutput::tau)
+      .def_readonly("thrust", &DobOutput::thrust)
+      .def_readonly("d_hat", &DobOutput::d_hat)
+      .def_readonly("status", &DobOutput::status)
+      .def_readonly("error", &DobOutput::error)
+      .def_readonly("saturated", &DobOutput::saturated);
+
+  py::class_<DobController>(m, "DobController", "DOB inner loop of eq. 15 (ZOH-discretized Q-filters)")
+      .def(py::init([](const AerialManipulator& a) {
+        DobController c;
+        raise_if(c.init(a), "DobController");
+        return c;
+      }), py::arg("model"))
+      .def("reset", [](DobController& c, const py::handle& q, const py::handle& qd) {
+        raise_error(c.reset(vec<6>(q, "q"), vec<6>(qd, "q_dot")), "DobController.reset");
+      }, py::arg("q"), py::arg("q_dot"))
+      .def("step", [](DobController& c, const py::handle& q, const py::handle& qd, const py::handle& q_d, const py::handle& qd_d, double dt) {
+        return c.step(vec<6>(q, "q"), vec<6>(qd, "q_dot"), vec<6>(q_d, "q_d"), vec<6>(qd_d, "q_dot_d"), dt);
+      }, py::arg("q"), py::arg("q_dot"), py::arg("q_d"), py::arg("q_dot_d"), py::arg("dt"))
+      .def_property("dob_enabled", &DobController::dob_enabled, &DobController::set_dob_enabled)
+      .def_property_readonly("dt", &DobController::dt)
+      .def("Phi", [](const DobController& c, int i) { return Mat2(c.Phi(i % 6)); })
+      .def("Gamma", [](const DobController& c, int i) { return Vec2(c.Gamma(i % 6)); })
+      .def_property_readonly("q_dob", &DobController::q_dob)
+      .def_property_readonly("p_dob", &DobController::p_dob);
+
+  py::class_<PlantState>(m, "PlantState")
+      .def(py::init<>())
+      .def_readwrite("p", &PlantState::p)
+      .def_readwrite("v", &PlantState::v)
+      .def_readwrite("quat", &PlantState::quat)
+      .def_readwrite("omega", &PlantState::omega)
+      .def_readwrite("theta", &PlantState::theta)
+      .def_readwrite("theta_dot", &PlantState::theta_dot)
+      .def_readwrite("thrust", &PlantState::thrust)
+      .def("to_vector", [](const PlantState& s) { return PlantVector(pack(s)); })
+      .def_static("from_vector", [](const py::handle& x) { return unpack(finite_vec<25>(x, "x")); });
+
+  py::class_<Plant>(m, "Plant", "Simulated aerial manipulator (RK4, arm reaction, motors, servos, wind)")
+      .def(py::init([](const AerialManipulator& a, const Scenario& sc) {
+        Plant p;
+        raise_if(p.init(a, sc), "Plant");
+        return p;
+      }), py::arg("model"), py::arg("scenario"))
+      .def("reset", &Plant::reset, py::arg("state"))
+      .def_property_readonly("state", &Plant::state)
+      .def_property_readonly("time", &Plant::time)
+      .def_property_readonly("base_mass", &Plant::base_mass)
+      .def_property_readonly("base_inertia", [](const Plant& p) { return Mat3(p.base_inertia()); })
+      .def("derivative", [](const Plant& p, const py::handle& x, const py::handle& T, const py::handle& th, double t) {
+        return PlantVector(p.derivative(finite_vec<25>(x, "x"), vec<6>(T, "T_cmd"), vec<3>(th, "theta_d"), t));
+      }, py::arg("x"), py::arg("T_cmd"), py::arg("theta_d"), py::arg("t"))
+      .def("step", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
+        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step: dt must be > 0 and substeps >= 1");
+        p.step(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
+      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1)
+      .def("measure", [](Plant& p) {
+        Vec6 q, qd;
+        p.measure(q, qd);
+        return py::make_tuple(q, qd);
+      })
+      .def("disturbance", &Plant::disturbance, py::arg("t"))
+      .def("energy", &Plant::energy, py::arg("state"))
+      .def("linear_momentum", &Plant::linear_momentum, py::arg("state"))
+      .def("angular_momentum", &Plant::angular_momentum, py::arg("state"))
+      .def("hover_thrust", [](const Plant& p, const py::handle& phi) { return Vec6(p.hover_thrust(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
+
+  m.def("run_closed_loop", [](Plant& plant, DobController& ctrl, const Arr& q_d, const Arr& qd_d, const Arr& th_d) {
+    const py::ssize_t n = q_d.ndim() == 2 ? q_d.shape(0) : -1;
+    if (n < 1 || q_d.shape(1) != 6) throw py::value_error("q_d: expected shape (n, 6)");
+    if (qd_d.ndim() != 2 || qd_d.shape(0) != n || qd_d.shape(1) != 6) throw py::value_error("q_dot_d: expected shape (n, 6)");
+    if (th_d.ndim() != 2 || th_d.shape(0) != n || th_d.shape(1) != 3) throw py::value_error("theta_d: expected shape (n, 3)");
+    for (const Arr* a : {&q_d, &qd_d, &th_d})
+      for (py::ssize_t i = 0; i < a->size(); ++i)
+        if (!std::isfinite(a->data()[i])) throw py::value_error("run_closed_loop: reference contains NaN or Inf");
+    PyLoop L;
+    L.t = py::array_t<double>(n);
+    auto m6 = [&] { return py::array_t<double>({n, py::ssize_t(6)}); };
+    auto m3 = [&] { return py::array_t<double>({n, py::ssize_t(3)}); };
+    L.q = m6(); L.q_dot = m6(); L.q_meas = m6(); L.theta = m3(); L.theta_d = m3();
+    L.T_cmd = m6(); L.T = m6(); L.tau = m6(); L.d_hat = m6(); L.d_ext = m3();
+    L.status = py::array_t<std::int32_t>(n);
+    L.error = py::array_t<std::int32_t>(n);
+    ClosedLoopLog log{L.t.mutable_data(), L.q.mutable_data(), L.q_dot.mutable_data(), L.q_meas.mutable_data(),
+                      L.theta.mutable_data(), L.theta_d.mutable_data(), L.T_cmd.mutable_data(), L.T.mutable_data(),
+                      L.tau.mutable_data(), L.d_hat.mutable_data(), L.d_ext.mutable_data(), L.status.mutable_data(),
+                      L.error.mutable_data()};
+    Status st;
+    {
+      py::gil_scoped_release nogil;
+      st = run_closed_loop(plant, ctrl, int(n), q_d.data(), qd_d.data(), th_d.data(), log);
+    }
+    py::dict d;
+    d["t"] = L.t; d["q"] = L.q; d["q_dot"] = L.q_dot; d["q_meas"] = L.q_meas; d["theta"] = L.theta;
+    d["theta_d"] = L.theta_d; d["T_cmd"] = L.T_cmd; d["T"] = L.T; d["tau"] = L.tau; d["d_hat"] = L.d_hat;
+    d["d_ext"] = L.d_ext; d["status"] = L.status; d["error"] = L.error; d["first_status"] = st;
+    return d;
+  }, py::arg("plant"), py::arg("controller"), py::arg("q_d"), py::arg("q_dot_d"), py::arg("theta_d"),
+     "Run the closed loop in C++ (one call); returns a dict of numpy logs.");
+
+  // Timing helpers (benchmarks only; no test depends on them).
+  m.def("bench_inner_loop", [](DobController& ctrl, int n) {
+    py::array_t<double> ns(n);
+    double* o = ns.mutable_data();
+    Vec6 q = Vec6::Zero(), qd = Vec6::Zero(), q_d = Vec6::Zero(), qdd = Vec6::Zero();
+    q[2] = 1.0;
+    ctrl.reset(q, qd);
+    const double dt = ctrl.dt();
+    volatile double sink = 0.0;
+    {
+      py::gil_scoped_release nogil;
+      for (int k = 0; k < n; ++k) {
+        q_d[0] = 0.05 * std::sin(1e-3 * k);
+        q[3] = 0.01 * std::cos(3e-3 * k);
+        const auto t0 = std::chrono::steady_clock::now();
+        const DobOutput out = ctrl.step(q, qd, q_d, qdd, dt);
+        const auto t1 = std::chrono::steady_clock::now();
+        sink = sink + out.thrust[0];
+        o[k] = std::chrono::duration<double, std::nano>(t1 - t0).count();
+      }
+    }
+    return ns;
+  }, py::arg("controller"), py::arg("n"), "Per-step wall time [ns] of DobController.step (DOB + allocation).");
+  m.def("bench_clock_overhead", [](int n) {
+    py::array_t<double> ns(n);
+    double* o = ns.mutable_data();
+    for (int k = 0; k < n; ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const auto t1 = std::chrono::steady_clock::now();
+      o[k] = std::chrono::duration<double, std::nano>(t1 - t0).count();
+    }
+    return ns;
+  }, py::arg("n"));
+}
+
+}  // namespace sqam::bind

@@ -1,0 +1,71 @@
+# sqam aerial manipulator: the single description of the robot, its controller and planner.
+# Loaded and validated by sqam_tools.config.load_config (unknown keys, wrong types and
+# out-of-range values are errors naming the key path). Units are SI unless the key says
+# otherwise (*_deg keys are degrees and are converted to radians by the loader).
+#
+# Conventions (docs/model.md): world z up, gravity along -z; q = [p; phi], phi = ZYX Euler
+# (roll, pitch, yaw), R = Rz(yaw) Ry(pitch) Rx(roll); omega_body = Q(phi) phi_dot (MATH.md 1).
+# Body frame: origin at the multirotor centre, x forward (towards the arm), z up.
+# "chosen" marks a value the paper does not give.
+
+vehicle:
+  mass: 3.5                     # m [kg] total vehicle mass used by the model M, G (paper)
+  inertia: [0.06, 0.06, 0.11]   # diag(J) [kg m^2] about the body axes, arm excluded (chosen)
+  gravity: 9.81                 # g [m/s^2]
+  arm_length: 0.278             # L [m] rotor distance from the centre (paper / MATH.md 3)
+  tilt_deg: 15.0                # alpha_p [deg] rotor tilt about the rotor's own arm (paper)
+  drag_coefficient: 0.016       # k_f [m] rotor drag torque per unit thrust (paper)
+  rotor_azimuth_deg: [330.0, 30.0, 90.0, 150.0, 210.0, 270.0]  # psi_i [deg] (MATH.md 3)
+  rotor_spin: [-1, 1, -1, 1, -1, 1]  # sigma_i [-] drag-torque sign per rotor (MATH.md 3)
+  thrust_min: 1.0               # T_min [N] per rotor (paper, Table 2)
+  thrust_max: 15.0              # T_max [N] per rotor (paper, Table 2)
+  gimbal_cos_min: 1.0e-3        # [-] |cos(pitch)| below this is gimbal lock (|pitch| > 89.94 deg) (chosen)
+
+propellers:                     # six flat 3D SQs, one per 9-inch propeller disc
+  semi_axes: [0.1143, 0.1143, 0.01]  # [m] disc radius 0.1143 (9 in / 2), half-thickness 0.01 (chosen)
+  eps: [0.1, 1.0]               # (eps1, eps2) [-]: flat top/bottom, round outline (chosen)
+  height: 0.03                  # [m] disc centre above the body x-y plane (chosen)
+
+arm:                            # 3-DOF arm (3x ROBOTIS XM430); geometry and masses chosen
+  mount: [0.0, 0.0, -0.12]      # r_m [m] joint-1/2 centre in the body frame (chosen)
+  link_lengths: [0.35, 0.30]    # l1, l2 [m] (chosen)
+  link_half_widths: [0.02, 0.015]  # [m] SQ semi-axes a2 = a3 of link 1, 2 (chosen)
+  link_eps: [0.2, 0.2]          # (eps1, eps2) [-] of both link SQs, box-like (chosen)
+  link_masses: [0.15, 0.10]     # [kg] point masses at the link midpoints (chosen)
+  eef_mass: 0.08                # [kg] point mass at the end-effector (chosen)
+  joint_min_deg: [-150.0, -90.0, -150.0]  # [deg] theta1..3 lower limits (chosen)
+  joint_max_deg: [150.0, 90.0, 150.0]     # [deg] theta1..3 upper limits (chosen)
+  joint_speed_max: [4.0, 4.0, 4.0]        # [rad/s] servo rate limit (XM430 no-load ~4.8; chosen)
+
+controller:                     # Table 2 gains (MATH.md 8) and the control rate
+  rate_hz: 1000.0               # [Hz] fixed inner-loop rate; the DOB is discretized for it (chosen)
+  Kp: [6.0, 6.0, 8.0, 80.0, 80.0, 35.0]  # diag K_p [1/s^2] on e = q_d - q (Table 2)
+  Kd: [5.0, 5.0, 6.0, 35.0, 35.0, 20.0]  # diag K_d [1/s] on e_dot (Table 2)
+  dob_a0: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # a_0 [-] Q-filter (Table 2)
+  dob_a1: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]  # a_1 [-] Q-filter (Table 2)
+  dob_eps: [0.95, 0.95, 0.95, 0.95, 0.95, 0.95]  # eps_dob [s] Q-filter time scale (Table 2)
+  # The paper states a0/a1^2 > 1/2 next to eq. 15, but its Table 2 (a0 = 1, a1 = 2) gives 1/4
+  # (a critically damped Q-filter, double pole at -1/eps_dob). true makes the stated condition an
+  # error; false (chosen) accepts Table 2. a0, a1 > 0 and 0 < eps_dob < 1 are always enforced.
+  dob_strict_conditions: false
+  alpha_co: 5.0                 # HOCBF class-K gain alpha_co [1/s] (Table 2)
+  sigma_co: 1.0                 # HOCBF margin sigma_co [-] (Table 2)
+  Q_q: [1.0, 1.0, 1.0, 3.0, 3.0, 3.0]  # diag Q_q [-] (Table 2, 6x6 per MATH.md 6 erratum)
+  Q_theta_ddot: [4.0, 4.0, 4.0]  # diag Q_theta_ddot [-] (Table 2)
+  Gamma_q: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0]  # diag Gamma_q [1/s] (Table 2)
+  Gamma_theta: [5.0, 5.0, 5.0]  # diag Gamma_theta [1/s] (Table 2)
+
+planner:                        # Table 2 planner parameters (MATH.md 7-8)
+  alpha: 20.0                   # proxy flow gain alpha [-] (Table 2)
+  T_d: 30.0                     # [s] duration of the planned motion, s(t) = t / T_d (Table 2)
+  d0: 1.0e-3                    # [m] d0 = 1.0 mm of the stiffness k(d) (Table 2)
+  k_min: 1.0e-7                 # [N/m] (Table 2)
+  k_max: 1000.0                 # [N/m] (Table 2)
+  K_tgt: [1600.0, 1600.0, 800.0]  # diag K_tgt = 800 diag{2, 2, 1} [N/m, N/m, N m/rad] (Table 2)
+  hover_height: 1.0             # h_t [m] flight height of the planar plan, eq. 11 (chosen)
+
+plant:                          # simulator-only properties of the real robot (chosen)
+  substeps: 2                   # [-] RK4 steps per control period (plant at 2 kHz for a 1 kHz controller)
+  motor_time_constant: 0.03     # [s] first-order rotor thrust lag
+  servo_gain: 20.0              # [1/s] servo position loop: theta_dot_cmd = gain (theta_d - theta), rate-limited
+  servo_time_constant: 0.02     # [s] servo velocity lag

@@ -1,0 +1,70 @@
+#pragma once
+/// \file kinematics.hpp
+/// Whole-body kinematics of the aerial manipulator (MATH.md 1, 5, 7).
+///
+/// 3D: from q = [p; phi] and theta, the world poses of the eight robot SQs (propellers 0..5,
+/// link 1, link 2), the end-effector, and for any point fixed to the body or to a link its
+/// world position, 3x9 Jacobian w.r.t. xi = [p; phi; theta] (Euler-angle columns: d/dphi of
+/// R(phi) s, not the angular-velocity Jacobian) and the acceleration bias J_dot xi_dot, so that
+/// x_ddot = J xi_ddot + J_dot xi_dot (needed by the HOCBF rows, MATH.md 5).
+///
+/// Frames attached to the robot:
+/// - Body: origin at the multirotor centre.
+/// - Link1: origin at the mount r_m, R_1 = Rz(theta1) Ry(theta2) in the body frame; x along the link.
+/// - Link2: origin at link 1's end r_m + R_1 [l1, 0, 0], R_2 = R_1 Rz(theta3); x along the link.
+/// Link SQs are centred at [l_k/2, 0, 0] in their link frame; the end-effector is [l2, 0, 0] in Link2.
+///
+/// Planar (MATH.md 7): z_sys = [x, y, psi, theta1, theta3], theta2 = 0; SE(2) poses of the
+/// eight 2D SQs and the end-effector [x, y, heading]; 2x5 Jacobian of an attached point.
+///
+/// All functions are noexcept and allocation-free.
+
+#include <sqam/am_model.hpp>
+
+namespace sqam {
+
+using Mat39 = Eigen::Matrix<double, 3, 9>;
+using Mat25 = Eigen::Matrix<double, 2, 5>;
+
+enum class RobotFrame : std::uint8_t { Body = 0, Link1 = 1, Link2 = 2 };
+
+/// World position of an attached point, its Jacobian and bias.
+struct PointKinematics {
+  Vec3 position = Vec3::Zero();  ///< x in F_W [m]
+  Mat39 J = Mat39::Zero();       ///< dx/d[p; phi; theta]
+  Vec3 Jdot_xidot = Vec3::Zero();  ///< J_dot [q_dot; theta_dot] [m/s^2]
+};
+
+/// Arm link frames in the body frame, with their angular velocities (body-frame components).
+struct ArmFrames {
+  Pose3 link[2];           ///< Link1, Link2 poses in F_b
+  Vec3 axis[3];            ///< joint axes in F_b: z, Rz(theta1) y, R_1 z
+};
+ArmFrames arm_frames(const AerialManipulator& am, const Vec3& theta) noexcept;
+
+/// World poses of the eight robot SQs (propellers 0..5, link 1, link 2).
+void robot_sq_poses(const AerialManipulator& am, const Vec6& q, const Vec3& theta,
+                    std::array<Pose3, kNumRobotSQs>& out) noexcept;
+/// End-effector pose (Link2 orientation, at link 2's tip) in F_W.
+Pose3 eef_pose(const AerialManipulator& am, const Vec6& q, const Vec3& theta) noexcept;
+
+/// Position of an attached point in the body frame, its 3x3 Jacobian w.r.t. theta and the
+/// bias ds_ddot at theta_ddot = 0. Used by point_kinematics and the plant's arm reaction model.
+void arm_point(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec3& theta,
+               const Vec3& theta_dot, Vec3& s, Mat3& Js, Vec3& bias) noexcept;
+
+/// World position, 3x9 Jacobian and J_dot xi_dot of a point r_local fixed in `frame`.
+/// Returns Error::NonFiniteInput (out untouched) for NaN/Inf input.
+Error point_kinematics(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec6& q,
+                       const Vec3& theta, const Vec6& q_dot, const Vec3& theta_dot, PointKinematics& out) noexcept;
+
+/// SE(2) poses of the eight 2D robot SQs from z_sys = [x, y, psi, theta1, theta3].
+void planar_poses(const AerialManipulator& am, const Vec5& z, std::array<Pose2, kNumRobotSQs>& out) noexcept;
+/// End-effector [x, y, heading] in the plane.
+Vec3 planar_eef(const AerialManipulator& am, const Vec5& z) noexcept;
+/// Planar world position of an attached point (r_local = its x-y coordinates in `frame`) and its
+/// 2x5 Jacobian w.r.t. z_sys.
+void planar_point(const AerialManipulator& am, RobotFrame frame, const Vec2& r_local, const Vec5& z, Vec2& position,
+                  Mat25& J) noexcept;
+
+}  // namespace sqam

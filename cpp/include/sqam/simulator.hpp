@@ -1,0 +1,140 @@
+#pragma once
+/// \file simulator.hpp
+/// A plant more faithful than the controller's model, and a closed loop around it.
+///
+/// Plant (integrated with classical RK4, `plant.substeps` steps per control period):
+/// - 6-DOF rigid body of the multirotor base: position p, world velocity v, attitude as a unit
+///   quaternion (renormalized after each RK4 step), body rate omega; base mass
+///   m_true - m_arm and inertia J_true, m_true = m (1 + mass_error), J_true = J (1 + inertia_error).
+/// - The arm as three point masses (link midpoints and end-effector) moved by the servos. Their
+///   motion acts on the base exactly (massless links): the base and the point masses obey
+///     [m_tot I, -S; S, J_b - sum m_k [s_k]x^2] [a; alpha] = [F_b + R^T f_ext - sum m_k w_k - m_b g_b;
+///                                                          tau_b - omega x J_b omega - sum m_k s_k x w_k]
+///   with S = sum m_k [s_k]x, w_k = omega x (omega x s_k) + 2 omega x s_dot_k + s_ddot_k + g_b,
+///   a = R^T p_ddot, alpha = omega_dot, g_b = R^T g e3. This is the shifted centre of mass and the
+///   reaction wrench of the moving links.
+/// - Servos: theta_dot_cmd = clamp(servo_gain (clamp(theta_d, limits) - theta), +-joint_speed_max),
+///   theta_ddot = (theta_dot_cmd - theta_dot) / servo_time_constant (rate limit and lag).
+/// - Rotors: T_dot = (clamp(T_cmd, T_min, T_max) - T) / motor_time_constant (saturation + lag);
+///   body wrench [F_b; tau_b] = Xi T.
+/// - Disturbances (world frame, applied at the base centre): a constant wind force, and a fan
+///   gust: f = gust_peak * w(t) * (1 + gust_turbulence * (sin(2 pi 0.7 t') + sin(2 pi 1.9 t' + 1)
+///   + sin(2 pi 4.3 t' + 2)) / 3) * gust_direction, t' = t - gust_start, with w(t) a smooth
+///   (cosine) ramp of length gust_rise up at gust_start and down at gust_start + gust_duration.
+/// - Measurement: q = [p; Euler(R)] with yaw unwrapped against the previous sample,
+///   q_dot = [v; Q^-1 omega], plus optional Gaussian noise (seeded, allocation-free).
+///
+/// All per-step functions are noexcept and allocation-free.
+
+#include <sqam/am_model.hpp>
+#include <sqam/dob.hpp>
+
+#include <cstdint>
+#include <random>
+
+namespace sqam {
+
+/// Scenario: model mismatch, disturbances, noise.
+struct Scenario {
+  double mass_error = 0.0;          ///< relative: m_true = m (1 + mass_error) [-]
+  Vec3 inertia_error = Vec3::Zero();  ///< relative, per axis: J_true = J (1 + e) [-]
+  Vec3 wind_force = Vec3::Zero();   ///< constant force in F_W [N]
+  Vec3 gust_direction = Vec3::UnitX();  ///< fan axis in F_W (normalized at init) [-]
+  double gust_peak = 0.0;           ///< mean force of the fan's jet [N]
+  double gust_start = 0.0;          ///< [s]
+  double gust_duration = 0.0;       ///< time between the start of the ramp up and of the ramp down [s]
+  double gust_rise = 0.5;           ///< ramp time [s]
+  double gust_turbulence = 0.3;     ///< relative fluctuation amplitude [-]
+  double noise_position = 0.0;      ///< std of position noise [m]
+  double noise_attitude = 0.0;      ///< std of Euler-angle noise [rad]
+  double noise_velocity = 0.0;      ///< std of velocity noise [m/s]
+  double noise_rate = 0.0;          ///< std of Euler-rate noise [rad/s]
+  std::uint64_t seed = 1;           ///< noise seed
+  bool arm_dynamics = true;         ///< false: arm masses lumped at the base centre, no reaction
+  bool gravity = true;              ///< false: no gravity (conservation tests)
+  bool motors = true;               ///< false: zero rotor wrench (conservation tests)
+};
+#define SQAM_SCENARIO_FIELDS(X)                                                                       \
+  X(mass_error) X(inertia_error) X(wind_force) X(gust_direction) X(gust_peak) X(gust_start) X(gust_duration) \
+  X(gust_rise) X(gust_turbulence) X(noise_position) X(noise_attitude) X(noise_velocity) X(noise_rate) X(seed) \
+  X(arm_dynamics) X(gravity) X(motors)
+
+/// Full plant state.
+struct PlantState {
+  Vec3 p = Vec3::Zero();          ///< base position in F_W [m]
+  Vec3 v = Vec3::Zero();          ///< base velocity in F_W [m/s]
+  Eigen::Vector4d quat{1, 0, 0, 0};  ///< attitude (w, x, y, z), body -> world
+  Vec3 omega = Vec3::Zero();      ///< body rate in F_b [rad/s]
+  Vec3 theta = Vec3::Zero();      ///< joint angles [rad]
+  Vec3 theta_dot = Vec3::Zero();  ///< joint rates [rad/s]
+  Vec6 thrust = Vec6::Zero();     ///< actual rotor thrusts [N]
+};
+using PlantVector = Eigen::Matrix<double, 25, 1>;
+PlantVector pack(const PlantState& s) noexcept;
+PlantState unpack(const PlantVector& x) noexcept;
+
+class Plant {
+ public:
+  ValidationError init(const AerialManipulator& model, const Scenario& scenario) noexcept;
+  /// Set the state; the thrusts start at the hover value when `hover_thrust` is true.
+  void reset(const PlantState& state) noexcept;
+  const PlantState& state() const noexcept { return x_; }
+  double time() const noexcept { return t_; }
+  /// Right-hand side dx/dt for commands held over the step (T_cmd, theta_d) at time t.
+  PlantVector derivative(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d, double t) const noexcept;
+  /// Advance by dt with `substeps` RK4 steps (commands held).
+  void step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
+  /// Measured q and q_dot (noise per scenario; yaw unwrapped).
+  void measure(Vec6& q, Vec6& q_dot) noexcept;
+  /// External force on the base at time t (wind + gust) [N].
+  Vec3 disturbance(double t) const noexcept;
+  /// Energy (kinetic + gravity potential if enabled) [J], linear [N s] and angular momentum
+  /// about the world origin [N m s], all bodies included.
+  double energy(const PlantState& s) const noexcept;
+  Vec3 linear_momentum(const PlantState& s) const noexcept;
+  Vec3 angular_momentum(const PlantState& s) const noexcept;
+  /// Thrusts that hold the true plant at rest at attitude phi with the arm at theta (for initial
+  /// states); falls back to the model hover when the lumped wrench is not reachable.
+  Vec6 hover_thrust(const Vec3& phi) const noexcept;
+  double base_mass() const noexcept { return m_b_; }
+  const Mat3& base_inertia() const noexcept { return J_b_; }
+
+ private:
+  void arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
+                  Vec3 sdd[3]) const noexcept;
+  AerialManipulator model_;
+  Scenario sc_;
+  double m_b_ = 1.0, m_k_[3] = {0, 0, 0};
+  Mat3 J_b_ = Mat3::Identity();
+  PlantState x_;
+  double t_ = 0.0;
+  double last_yaw_ = 0.0;
+  bool have_yaw_ = false;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> normal_{0.0, 1.0};
+};
+
+/// Logs written by run_closed_loop into caller-owned row-major arrays of n rows.
+struct ClosedLoopLog {
+  double* t = nullptr;        ///< (n) [s]
+  double* q = nullptr;        ///< (n, 6) true pose [p; Euler]
+  double* q_dot = nullptr;    ///< (n, 6) true [v; Euler rates]
+  double* q_meas = nullptr;   ///< (n, 6) measured pose
+  double* theta = nullptr;    ///< (n, 3)
+  double* theta_d = nullptr;  ///< (n, 3)
+  double* T_cmd = nullptr;    ///< (n, 6) commanded thrusts (controller output, unclipped)
+  double* T = nullptr;        ///< (n, 6) actual rotor thrusts
+  double* tau = nullptr;      ///< (n, 6)
+  double* d_hat = nullptr;    ///< (n, 6)
+  double* d_ext = nullptr;    ///< (n, 3) true external force (wind + gust) [N]
+  std::int32_t* status = nullptr;  ///< (n) Status of the controller step
+  std::int32_t* error = nullptr;   ///< (n) Error of the controller step
+};
+
+/// Run n control steps: measure, controller step (q_d[k], q_dot_d[k]), plant step with
+/// theta_d[k]. References are row-major (n, 6), (n, 6), (n, 3). Returns the first non-solved
+/// status (the loop continues with the held command) or Status::Solved.
+Status run_closed_loop(Plant& plant, DobController& ctrl, int n, const double* q_d, const double* q_dot_d,
+                       const double* theta_d, const ClosedLoopLog& log) noexcept;
+
+}  // namespace sqam

@@ -1,0 +1,180 @@
+// Whole-body forward kinematics, point Jacobians and J_dot xi_dot (MATH.md 5, 7).
+#include <sqam/kinematics.hpp>
+
+#include <cmath>
+
+namespace sqam {
+namespace {
+
+inline Mat3 rot_z(double a) noexcept {
+  const double c = std::cos(a), s = std::sin(a);
+  Mat3 R;
+  R << c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0;
+  return R;
+}
+inline Mat3 rot_y(double a) noexcept {
+  const double c = std::cos(a), s = std::sin(a);
+  Mat3 R;
+  R << c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c;
+  return R;
+}
+inline Mat2 rot2(double a) noexcept {
+  const double c = std::cos(a), s = std::sin(a);
+  Mat2 R;
+  R << c, -s, s, c;
+  return R;
+}
+
+}  // namespace
+
+ArmFrames arm_frames(const AerialManipulator& am, const Vec3& theta) noexcept {
+  const auto& a = am.settings().arm;
+  ArmFrames f;
+  const Mat3 Rz1 = rot_z(theta[0]);
+  f.link[0].R = Rz1 * rot_y(theta[1]);
+  f.link[0].t = a.mount;
+  f.link[1].R = f.link[0].R * rot_z(theta[2]);
+  f.link[1].t = a.mount + a.link_lengths[0] * f.link[0].R.col(0);
+  f.axis[0] = Vec3::UnitZ();
+  f.axis[1] = Rz1.col(1);
+  f.axis[2] = f.link[0].R.col(2);
+  return f;
+}
+
+void robot_sq_poses(const AerialManipulator& am, const Vec6& q, const Vec3& theta,
+                    std::array<Pose3, kNumRobotSQs>& out) noexcept {
+  const Mat3 R = rotation_zyx(q.tail<3>());
+  const Vec3 p = q.head<3>();
+  for (int i = 0; i < kNumRotors; ++i) {
+    const Pose3& b = am.propeller_pose_body(i);
+    out[i].R.noalias() = R * b.R;
+    out[i].t.noalias() = p + R * b.t;
+  }
+  const ArmFrames f = arm_frames(am, theta);
+  const auto& l = am.settings().arm.link_lengths;
+  for (int k = 0; k < 2; ++k) {
+    out[6 + k].R.noalias() = R * f.link[k].R;
+    out[6 + k].t.noalias() = p + R * (f.link[k].t + 0.5 * l[k] * f.link[k].R.col(0));
+  }
+}
+
+Pose3 eef_pose(const AerialManipulator& am, const Vec6& q, const Vec3& theta) noexcept {
+  const Mat3 R = rotation_zyx(q.tail<3>());
+  const ArmFrames f = arm_frames(am, theta);
+  Pose3 out;
+  out.R.noalias() = R * f.link[1].R;
+  out.t.noalias() = q.head<3>() + R * (f.link[1].t + am.settings().arm.link_lengths[1] * f.link[1].R.col(0));
+  return out;
+}
+
+void arm_point(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec3& theta,
+               const Vec3& theta_dot, Vec3& s, Mat3& Js, Vec3& bias) noexcept {
+  Js.setZero();
+  bias.setZero();
+  if (frame == RobotFrame::Body) {
+    s = r_local;
+    return;
+  }
+  const ArmFrames f = arm_frames(am, theta);
+  const int k = frame == RobotFrame::Link1 ? 0 : 1;
+  s.noalias() = f.link[k].t + f.link[k].R * r_local;
+  const Vec3 o1 = f.link[0].t, o2 = f.link[1].t;
+  // Joint twists about the body-fixed mount (joints 1, 2) and link 1's end (joint 3).
+  Js.col(0) = f.axis[0].cross(s - o1);
+  Js.col(1) = f.axis[1].cross(s - o1);
+  if (k == 1) Js.col(2) = f.axis[2].cross(s - o2);
+  // Accelerations at theta_ddot = 0: axis 2 turns with joint 1, axis 3 with link 1.
+  const Vec3 w1 = theta_dot[0] * f.axis[0] + theta_dot[1] * f.axis[1];   // link-1 angular velocity
+  const Vec3 a1 = theta_dot[1] * theta_dot[0] * f.axis[0].cross(f.axis[1]);  // link-1 angular accel.
+  if (k == 0) {
+    const Vec3 d = s - o1;
+    bias = a1.cross(d) + w1.cross(w1.cross(d));
+  } else {
+    const Vec3 d1 = o2 - o1, d2 = s - o2;
+    const Vec3 w2 = w1 + theta_dot[2] * f.axis[2];
+    const Vec3 a2 = a1 + theta_dot[2] * w1.cross(f.axis[2]);
+    bias = a1.cross(d1) + w1.cross(w1.cross(d1)) + a2.cross(d2) + w2.cross(w2.cross(d2));
+  }
+}
+
+Error point_kinematics(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec6& q,
+                       const Vec3& theta, const Vec6& q_dot, const Vec3& theta_dot, PointKinematics& out) noexcept {
+  if (!all_finite(r_local) || !all_finite(q) || !all_finite(theta) || !all_finite(q_dot) || !all_finite(theta_dot))
+    return Error::NonFiniteInput;
+  const Vec3 phi = q.tail<3>(), phi_dot = q_dot.tail<3>();
+  const Mat3 R = rotation_zyx(phi);
+  const Mat3 Q = euler_rate_matrix(phi);
+  Vec3 s, bias;
+  Mat3 Js;
+  arm_point(am, frame, r_local, theta, theta_dot, s, Js, bias);
+  out.position.noalias() = q.head<3>() + R * s;
+  out.J.leftCols<3>().setIdentity();
+  // d(R s)/dphi_k = R [Q e_k]x s  (because dR = R [Q dphi]x), i.e. -R [s]x Q.
+  out.J.middleCols<3>(3).noalias() = -R * skew(s) * Q;
+  out.J.rightCols<3>().noalias() = R * Js;
+  // J_dot xi_dot = x_ddot at xi_ddot = 0 = R (w_dot x s + w x (w x s) + 2 w x s_dot + s_ddot),
+  // with w = Q phi_dot, w_dot = Q_dot phi_dot, s_dot = Js theta_dot, s_ddot = bias.
+  const Vec3 w = Q * phi_dot;
+  const Vec3 wd = euler_rate_matrix_dot(phi, phi_dot) * phi_dot;
+  const Vec3 sd = Js * theta_dot;
+  out.Jdot_xidot.noalias() = R * (wd.cross(s) + w.cross(w.cross(s)) + 2.0 * w.cross(sd) + bias);
+  return Error::None;
+}
+
+void planar_poses(const AerialManipulator& am, const Vec5& z, std::array<Pose2, kNumRobotSQs>& out) noexcept {
+  const Mat2 R = rot2(z[2]);
+  const Vec2 p = z.head<2>();
+  for (int i = 0; i < kNumRotors; ++i) {
+    out[i].R = R;  // discs are round in the top view; keep the body heading
+    out[i].t.noalias() = p + R * am.rotor_position(i).head<2>();
+  }
+  const auto& a = am.settings().arm;
+  const Vec2 m = a.mount.head<2>();
+  const Mat2 R1 = rot2(z[2] + z[3]), R2 = rot2(z[2] + z[3] + z[4]);
+  const Vec2 o1 = p + R * m;
+  const Vec2 o2 = o1 + a.link_lengths[0] * R1.col(0);
+  out[6].R = R1;
+  out[6].t = o1 + 0.5 * a.link_lengths[0] * R1.col(0);
+  out[7].R = R2;
+  out[7].t = o2 + 0.5 * a.link_lengths[1] * R2.col(0);
+}
+
+Vec3 planar_eef(const AerialManipulator& am, const Vec5& z) noexcept {
+  const auto& a = am.settings().arm;
+  const double h1 = z[2] + z[3], h2 = h1 + z[4];
+  const Vec2 o1 = z.head<2>() + rot2(z[2]) * a.mount.head<2>();
+  const Vec2 e = o1 + a.link_lengths[0] * Vec2(std::cos(h1), std::sin(h1)) + a.link_lengths[1] * Vec2(std::cos(h2), std::sin(h2));
+  return {e.x(), e.y(), h2};
+}
+
+void planar_point(const AerialManipulator& am, RobotFrame frame, const Vec2& r_local, const Vec5& z, Vec2& position,
+                  Mat25& J) noexcept {
+  // x = p + Rot(psi) m + Rot(psi + t1) (l1 e1 [if link 2]) + Rot(heading of frame) r.
+  const auto& a = am.settings().arm;
+  const auto perp = [](const Vec2& v) { return Vec2(-v.y(), v.x()); };  // d Rot(a) v / da
+  J.setZero();
+  J.leftCols<2>().setIdentity();
+  if (frame == RobotFrame::Body) {
+    const Vec2 v = rot2(z[2]) * r_local;
+    position = z.head<2>() + v;
+    J.col(2) = perp(v);
+    return;
+  }
+  const Vec2 vm = rot2(z[2]) * a.mount.head<2>();
+  const Mat2 R1 = rot2(z[2] + z[3]);
+  if (frame == RobotFrame::Link1) {
+    const Vec2 v1 = R1 * r_local;
+    position = z.head<2>() + vm + v1;
+    J.col(2) = perp(vm + v1);
+    J.col(3) = perp(v1);
+    return;
+  }
+  const Vec2 v1 = a.link_lengths[0] * R1.col(0);
+  const Vec2 v2 = rot2(z[2] + z[3] + z[4]) * r_local;
+  position = z.head<2>() + vm + v1 + v2;
+  J.col(2) = perp(vm + v1 + v2);
+  J.col(3) = perp(v1 + v2);
+  J.col(4) = perp(v2);
+}
+
+}  // namespace sqam

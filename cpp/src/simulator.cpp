@@ -1,0 +1,310 @@
+// Plant (6-DOF base + moving point-mass arm, motors, servos, wind) and the closed loop.
+#include <sqam/simulator.hpp>
+
+#include <sqam/kinematics.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+
+#include <cmath>
+
+namespace sqam {
+namespace {
+
+inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept {
+  return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+}
+inline double clampd(double v, double lo, double hi) noexcept { return v < lo ? lo : (v > hi ? hi : v); }
+
+}  // namespace
+
+PlantVector pack(const PlantState& s) noexcept {
+  PlantVector x;
+  x << s.p, s.v, s.quat, s.omega, s.theta, s.theta_dot, s.thrust;
+  return x;
+}
+PlantState unpack(const PlantVector& x) noexcept {
+  PlantState s;
+  s.p = x.segment<3>(0);
+  s.v = x.segment<3>(3);
+  s.quat = x.segment<4>(6);
+  s.omega = x.segment<3>(10);
+  s.theta = x.segment<3>(13);
+  s.theta_dot = x.segment<3>(16);
+  s.thrust = x.segment<6>(19);
+  return s;
+}
+
+ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) noexcept {
+  const ValidationError v = validate(model.settings());
+  if (!v.ok()) return v;
+  if (!std::isfinite(sc.mass_error) || sc.mass_error <= -0.9 || sc.mass_error > 10.0)
+    return {Error::InvalidParameter, "scenario.mass_error", -1, sc.mass_error};
+  for (int k = 0; k < 3; ++k)
+    if (!std::isfinite(sc.inertia_error[k]) || sc.inertia_error[k] <= -0.9 || sc.inertia_error[k] > 10.0)
+      return {Error::InvalidParameter, "scenario.inertia_error", k, sc.inertia_error[k]};
+  if (!all_finite(sc.wind_force)) return {Error::NonFiniteInput, "scenario.wind_force", -1, 0.0};
+  if (!all_finite(sc.gust_direction) || sc.gust_direction.norm() < 1e-12)
+    return {Error::InvalidParameter, "scenario.gust_direction", -1, sc.gust_direction.norm()};
+  const double gust[] = {sc.gust_peak, sc.gust_start, sc.gust_duration, sc.gust_turbulence};
+  const char* names[] = {"scenario.gust_peak", "scenario.gust_start", "scenario.gust_duration", "scenario.gust_turbulence"};
+  for (int k = 0; k < 4; ++k)
+    if (!std::isfinite(gust[k]) || gust[k] < 0.0) return {Error::InvalidParameter, names[k], -1, gust[k]};
+  if (!(std::isfinite(sc.gust_rise) && sc.gust_rise > 0.0)) return {Error::InvalidParameter, "scenario.gust_rise", -1, sc.gust_rise};
+  const double nz[] = {sc.noise_position, sc.noise_attitude, sc.noise_velocity, sc.noise_rate};
+  const char* nn[] = {"scenario.noise_position", "scenario.noise_attitude", "scenario.noise_velocity", "scenario.noise_rate"};
+  for (int k = 0; k < 4; ++k)
+    if (!std::isfinite(nz[k]) || nz[k] < 0.0) return {Error::InvalidParameter, nn[k], -1, nz[k]};
+
+  model_ = model;
+  sc_ = sc;
+  sc_.gust_direction.normalize();
+  const auto& a = model.settings().arm;
+  const double m_tot = model.mass() * (1.0 + sc.mass_error);
+  m_k_[0] = a.link_masses[0];
+  m_k_[1] = a.link_masses[1];
+  m_k_[2] = a.eef_mass;
+  if (!sc.arm_dynamics) m_k_[0] = m_k_[1] = m_k_[2] = 0.0;
+  m_b_ = m_tot - (m_k_[0] + m_k_[1] + m_k_[2]);
+  if (!(m_b_ > 0.0)) return {Error::InvalidParameter, "scenario.mass_error (base mass <= 0)", -1, m_b_};
+  J_b_ = model.inertia().diagonal().cwiseProduct(Vec3::Ones() + sc.inertia_error).asDiagonal();
+  rng_.seed(sc.seed);
+  normal_.reset();
+  t_ = 0.0;
+  have_yaw_ = false;
+  PlantState s;
+  reset(s);
+  return {};
+}
+
+void Plant::reset(const PlantState& state) noexcept {
+  x_ = state;
+  x_.quat.normalize();
+  t_ = 0.0;
+  have_yaw_ = false;
+}
+
+Vec3 Plant::disturbance(double t) const noexcept {
+  Vec3 f = sc_.wind_force;
+  if (sc_.gust_peak > 0.0) {
+    const double t1 = t - sc_.gust_start, t2 = t - sc_.gust_start - sc_.gust_duration;
+    auto ramp = [&](double tt) {
+      if (tt <= 0.0) return 0.0;
+      if (tt >= sc_.gust_rise) return 1.0;
+      return 0.5 * (1.0 - std::cos(kPi * tt / sc_.gust_rise));
+    };
+    const double w = ramp(t1) - ramp(t2);
+    if (w != 0.0) {
+      const double turb = (std::sin(2 * kPi * 0.7 * t1) + std::sin(2 * kPi * 1.9 * t1 + 1.0) +
+                           std::sin(2 * kPi * 4.3 * t1 + 2.0)) / 3.0;
+      f += sc_.gust_peak * w * (1.0 + sc_.gust_turbulence * turb) * sc_.gust_direction;
+    }
+  }
+  return f;
+}
+
+void Plant::arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
+                       Vec3 sdd[3]) const noexcept {
+  const auto& l = model_.settings().arm.link_lengths;
+  const RobotFrame fr[3] = {RobotFrame::Link1, RobotFrame::Link2, RobotFrame::Link2};
+  const Vec3 rl[3] = {Vec3(0.5 * l[0], 0, 0), Vec3(0.5 * l[1], 0, 0), Vec3(l[1], 0, 0)};
+  for (int k = 0; k < 3; ++k) {
+    Mat3 Js;
+    Vec3 bias;
+    arm_point(model_, fr[k], rl[k], theta, theta_dot, s[k], Js, bias);
+    sd[k].noalias() = Js * theta_dot;
+    sdd[k].noalias() = Js * theta_ddot + bias;
+  }
+}
+
+PlantVector Plant::derivative(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d, double t) const noexcept {
+  const auto& st = model_.settings();
+  const Eigen::Vector4d qv = x.segment<4>(6);
+  const Mat3 R = quat_to_R(qv);
+  const Vec3 v = x.segment<3>(3), w = x.segment<3>(10);
+  const Vec3 th = x.segment<3>(13), thd = x.segment<3>(16);
+  const Vec6 T = x.segment<6>(19);
+  PlantVector dx;
+  // Servos: rate-limited position loop with a velocity lag.
+  Vec3 thdd;
+  for (int j = 0; j < 3; ++j) {
+    const double target = clampd(theta_d[j], st.arm.joint_min[j], st.arm.joint_max[j]);
+    const double vmax = st.arm.joint_speed_max[j];
+    const double vcmd = clampd(st.plant.servo_gain * (target - th[j]), -vmax, vmax);
+    thdd[j] = (vcmd - thd[j]) / st.plant.servo_time_constant;
+  }
+  // Rotors: saturation at the physical limits and a first-order lag.
+  for (int i = 0; i < 6; ++i) {
+    const double Tc = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
+    dx[19 + i] = (Tc - T[i]) / st.plant.motor_time_constant;
+  }
+  Vec6 wrench = Vec6::Zero();
+  if (sc_.motors) wrench.noalias() = model_.Xi() * T;
+  const double g = sc_.gravity ? st.vehicle.gravity : 0.0;
+  const Vec3 g_b = R.transpose() * Vec3(0.0, 0.0, g);
+  const Vec3 f_ext_b = R.transpose() * disturbance(t);
+
+  Vec3 s[3], sd[3], sdd[3];
+  arm_masses(th, thd, thdd, s, sd, sdd);
+  Mat6 A = Mat6::Zero();
+  double m_tot = m_b_;
+  Mat3 S = Mat3::Zero(), Jt = J_b_;
+  Vec3 rhs_f = wrench.head<3>() + f_ext_b - m_b_ * g_b;
+  Vec3 rhs_t = wrench.tail<3>() - w.cross(J_b_ * w);
+  for (int k = 0; k < 3; ++k) {
+    const double m = m_k_[k];
+    if (m == 0.0) continue;
+    const Mat3 Sk = skew(s[k]);
+    const Vec3 wk = w.cross(w.cross(s[k])) + 2.0 * w.cross(sd[k]) + sdd[k] + g_b;
+    m_tot += m;
+    S += m * Sk;
+    Jt -= m * Sk * Sk;
+    rhs_f -= m * wk;
+    rhs_t -= m * s[k].cross(wk);
+  }
+  A.topLeftCorner<3, 3>().diagonal().setConstant(m_tot);
+  A.topRightCorner<3, 3>() = -S;
+  A.bottomLeftCorner<3, 3>() = S;
+  A.bottomRightCorner<3, 3>() = Jt;
+  Vec6 rhs;
+  rhs << rhs_f, rhs_t;
+  // A = [[mI, S^T], [S, Jt]] is symmetric positive definite (S^T = -S).
+  const Vec6 acc = A.ldlt().solve(rhs);
+  dx.segment<3>(0) = v;
+  dx.segment<3>(3).noalias() = R * acc.head<3>();
+  const Eigen::Quaterniond qq(qv[0], qv[1], qv[2], qv[3]);
+  const Eigen::Quaterniond dq = qq * Eigen::Quaterniond(0.0, w.x(), w.y(), w.z());
+  dx.segment<4>(6) << 0.5 * dq.w(), 0.5 * dq.x(), 0.5 * dq.y(), 0.5 * dq.z();
+  dx.segment<3>(10) = acc.tail<3>();
+  dx.segment<3>(13) = thd;
+  dx.segment<3>(16) = thdd;
+  return dx;
+}
+
+void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept {
+  const double h = dt / substeps;
+  PlantVector x = pack(x_);
+  for (int k = 0; k < substeps; ++k) {
+    const double t = t_ + k * h;
+    const PlantVector k1 = derivative(x, T_cmd, theta_d, t);
+    const PlantVector k2 = derivative(x + 0.5 * h * k1, T_cmd, theta_d, t + 0.5 * h);
+    const PlantVector k3 = derivative(x + 0.5 * h * k2, T_cmd, theta_d, t + 0.5 * h);
+    const PlantVector k4 = derivative(x + h * k3, T_cmd, theta_d, t + h);
+    x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    x.segment<4>(6).normalize();
+  }
+  x_ = unpack(x);
+  t_ += dt;
+}
+
+void Plant::measure(Vec6& q, Vec6& q_dot) noexcept {
+  const Mat3 R = quat_to_R(x_.quat);
+  Vec3 phi = euler_zyx(R);
+  if (have_yaw_) phi[2] += 2.0 * kPi * std::round((last_yaw_ - phi[2]) / (2.0 * kPi));
+  last_yaw_ = phi[2];
+  have_yaw_ = true;
+  Mat3 Qinv;
+  Vec3 rates = Vec3::Zero();
+  if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * x_.omega;
+  q << x_.p, phi;
+  q_dot << x_.v, rates;
+  if (sc_.noise_position > 0.0)
+    for (int k = 0; k < 3; ++k) q[k] += sc_.noise_position * normal_(rng_);
+  if (sc_.noise_attitude > 0.0)
+    for (int k = 3; k < 6; ++k) q[k] += sc_.noise_attitude * normal_(rng_);
+  if (sc_.noise_velocity > 0.0)
+    for (int k = 0; k < 3; ++k) q_dot[k] += sc_.noise_velocity * normal_(rng_);
+  if (sc_.noise_rate > 0.0)
+    for (int k = 3; k < 6; ++k) q_dot[k] += sc_.noise_rate * normal_(rng_);
+}
+
+double Plant::energy(const PlantState& s) const noexcept {
+  const Mat3 R = quat_to_R(s.quat);
+  const double g = sc_.gravity ? model_.settings().vehicle.gravity : 0.0;
+  double E = 0.5 * m_b_ * s.v.squaredNorm() + 0.5 * s.omega.dot(J_b_ * s.omega) + m_b_ * g * s.p.z();
+  Vec3 sk[3], sd[3], sdd[3];
+  arm_masses(s.theta, s.theta_dot, Vec3::Zero(), sk, sd, sdd);
+  for (int k = 0; k < 3; ++k) {
+    const Vec3 xd = s.v + R * (s.omega.cross(sk[k]) + sd[k]);
+    E += 0.5 * m_k_[k] * xd.squaredNorm() + m_k_[k] * g * (s.p + R * sk[k]).z();
+  }
+  return E;
+}
+
+Vec3 Plant::linear_momentum(const PlantState& s) const noexcept {
+  const Mat3 R = quat_to_R(s.quat);
+  Vec3 P = m_b_ * s.v;
+  Vec3 sk[3], sd[3], sdd[3];
+  arm_masses(s.theta, s.theta_dot, Vec3::Zero(), sk, sd, sdd);
+  for (int k = 0; k < 3; ++k) P += m_k_[k] * (s.v + R * (s.omega.cross(sk[k]) + sd[k]));
+  return P;
+}
+
+Vec3 Plant::angular_momentum(const PlantState& s) const noexcept {
+  const Mat3 R = quat_to_R(s.quat);
+  Vec3 L = m_b_ * s.p.cross(s.v) + R * (J_b_ * s.omega);
+  Vec3 sk[3], sd[3], sdd[3];
+  arm_masses(s.theta, s.theta_dot, Vec3::Zero(), sk, sd, sdd);
+  for (int k = 0; k < 3; ++k) {
+    const Vec3 xk = s.p + R * sk[k];
+    const Vec3 xd = s.v + R * (s.omega.cross(sk[k]) + sd[k]);
+    L += m_k_[k] * xk.cross(xd);
+  }
+  return L;
+}
+
+Vec6 Plant::hover_thrust(const Vec3& phi) const noexcept {
+  const Mat3 R = rotation_zyx(phi);
+  const double g = sc_.gravity ? model_.settings().vehicle.gravity : 0.0;
+  const Vec3 g_b = R.transpose() * Vec3(0, 0, g);
+  Vec3 sk[3], sd[3], sdd[3];
+  arm_masses(x_.theta, Vec3::Zero(), Vec3::Zero(), sk, sd, sdd);
+  double m_tot = m_b_;
+  Vec3 torque = Vec3::Zero();
+  for (int k = 0; k < 3; ++k) {
+    m_tot += m_k_[k];
+    torque += m_k_[k] * sk[k].cross(g_b);
+  }
+  Vec6 w;
+  w << m_tot * g_b, torque;
+  return model_.Xi_inv() * w;
+}
+
+Status run_closed_loop(Plant& plant, DobController& ctrl, int n, const double* q_d, const double* q_dot_d,
+                       const double* theta_d, const ClosedLoopLog& log) noexcept {
+  const double dt = ctrl.dt();
+  const int sub = ctrl.model().settings().plant.substeps;
+  Status first = Status::Solved;
+  Vec6 q, qd;
+  for (int k = 0; k < n; ++k) {
+    plant.measure(q, qd);
+    const Eigen::Map<const Vec6> qdk(q_d + 6 * k), qddk(q_dot_d + 6 * k);
+    const Eigen::Map<const Vec3> thdk(theta_d + 3 * k);
+    const DobOutput out = ctrl.step(q, qd, qdk, qddk, dt);
+    if (out.status != Status::Solved && first == Status::Solved) first = out.status;
+    const PlantState& s = plant.state();
+    const Mat3 R = Eigen::Quaterniond(s.quat[0], s.quat[1], s.quat[2], s.quat[3]).toRotationMatrix();
+    Vec3 phi = euler_zyx(R);
+    phi[2] = q[2 + 3] + std::remainder(phi[2] - q[5], 2.0 * kPi);  // same branch as the measurement
+    Mat3 Qinv;
+    Vec3 rates = Vec3::Zero();
+    if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * s.omega;
+    if (log.t) log.t[k] = plant.time();
+    if (log.q) Eigen::Map<Vec6>(log.q + 6 * k) << s.p, phi;
+    if (log.q_dot) Eigen::Map<Vec6>(log.q_dot + 6 * k) << s.v, rates;
+    if (log.q_meas) Eigen::Map<Vec6>(log.q_meas + 6 * k) = q;
+    if (log.theta) Eigen::Map<Vec3>(log.theta + 3 * k) = s.theta;
+    if (log.theta_d) Eigen::Map<Vec3>(log.theta_d + 3 * k) = thdk;
+    if (log.T_cmd) Eigen::Map<Vec6>(log.T_cmd + 6 * k) = out.thrust;
+    if (log.T) Eigen::Map<Vec6>(log.T + 6 * k) = s.thrust;
+    if (log.tau) Eigen::Map<Vec6>(log.tau + 6 * k) = out.tau;
+    if (log.d_hat) Eigen::Map<Vec6>(log.d_hat + 6 * k) = out.d_hat;
+    if (log.d_ext) Eigen::Map<Vec3>(log.d_ext + 3 * k) = plant.disturbance(plant.time());
+    if (log.status) log.status[k] = static_cast<std::int32_t>(out.status);
+    if (log.error) log.error[k] = static_cast<std::int32_t>(out.error);
+    plant.step(out.thrust, thdk, dt, sub);
+  }
+  return first;
+}
+
+}  // namespace sqam

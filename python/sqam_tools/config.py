@@ -1,0 +1,212 @@
+"""Load and validate ``config/am.yaml`` into the C++ settings structs.
+
+``load_config(source)`` accepts a path (str / Path) or an already-parsed dict and returns the
+validated configuration as a nested dict in the YAML's units. ``to_settings(cfg)`` converts it
+to :class:`sqam_tools._core.AMSettings` (SI units, radians: ``*_deg`` keys are converted).
+
+One table, :data:`SCHEMA`, drives both: every entry names the YAML key, the C++ field it fills,
+its type and shape and its range. A test checks that the table covers every field the C++
+structs expose (``_fields``), so neither can drift. Errors are ``ValueError`` naming the file,
+the full key path and the value, e.g. ``am.yaml: arm.link_lengths[1] = -0.3 must be > 0``.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from . import _core
+
+# config/am.yaml is installed into the package (bindings/CMakeLists.txt); in a source checkout
+# the repository's copy is used.
+_PKG_CONFIG = Path(__file__).resolve().parent / "data" / "am.yaml"
+DEFAULT_CONFIG = _PKG_CONFIG if _PKG_CONFIG.exists() else Path(__file__).resolve().parents[2] / "config" / "am.yaml"
+
+
+@dataclass(frozen=True)
+class Field:
+    section: str
+    key: str  # YAML key
+    cpp: str  # C++ field name in the section's struct
+    size: int  # 0 = scalar
+    kind: str = "float"  # float | int | spin
+    check: str = "pos"  # pos | nonneg | finite | eps | unit
+    deg: bool = False  # YAML value in degrees, C++ in radians
+
+
+def _F(section, key, size=0, check="pos", kind="float", cpp=None, deg=False):
+    return Field(section, key, cpp or (key[:-4] if deg else key), size, kind, check, deg)
+
+
+SCHEMA: tuple[Field, ...] = (
+    _F("vehicle", "mass"),
+    _F("vehicle", "inertia", 3),
+    _F("vehicle", "gravity"),
+    _F("vehicle", "arm_length"),
+    _F("vehicle", "tilt_deg", check="finite", deg=True),
+    _F("vehicle", "drag_coefficient", check="nonneg"),
+    _F("vehicle", "rotor_azimuth_deg", 6, check="finite", deg=True),
+    _F("vehicle", "rotor_spin", 6, kind="spin", check="finite"),
+    _F("vehicle", "thrust_min", check="nonneg"),
+    _F("vehicle", "thrust_max"),
+    _F("vehicle", "gimbal_cos_min"),
+    _F("propellers", "semi_axes", 3),
+    _F("propellers", "eps", 2, check="eps"),
+    _F("propellers", "height", check="finite"),
+    _F("arm", "mount", 3, check="finite"),
+    _F("arm", "link_lengths", 2),
+    _F("arm", "link_half_widths", 2),
+    _F("arm", "link_eps", 2, check="eps"),
+    _F("arm", "link_masses", 2, check="nonneg"),
+    _F("arm", "eef_mass", check="nonneg"),
+    _F("arm", "joint_min_deg", 3, check="finite", deg=True),
+    _F("arm", "joint_max_deg", 3, check="finite", deg=True),
+    _F("arm", "joint_speed_max", 3),
+    _F("controller", "rate_hz"),
+    _F("controller", "Kp", 6),
+    _F("controller", "Kd", 6),
+    _F("controller", "dob_a0", 6),
+    _F("controller", "dob_a1", 6),
+    _F("controller", "dob_eps", 6, check="unit"),
+    _F("controller", "alpha_co"),
+    _F("controller", "sigma_co", check="nonneg"),
+    _F("controller", "Q_q", 6),
+    _F("controller", "Q_theta_ddot", 3),
+    _F("controller", "Gamma_q", 6),
+    _F("controller", "Gamma_theta", 3),
+    _F("controller", "dob_strict_conditions", kind="bool", check="finite"),
+    _F("planner", "alpha"),
+    _F("planner", "T_d"),
+    _F("planner", "d0"),
+    _F("planner", "k_min"),
+    _F("planner", "k_max"),
+    _F("planner", "K_tgt", 3),
+    _F("planner", "hover_height", check="finite"),
+    _F("plant", "substeps", kind="int"),
+    _F("plant", "motor_time_constant"),
+    _F("plant", "servo_gain"),
+    _F("plant", "servo_time_constant"),
+)
+SECTIONS = ("vehicle", "propellers", "arm", "controller", "planner", "plant")
+
+_CHECKS: dict[str, tuple[Callable[[float], bool], str]] = {
+    "pos": (lambda v: v > 0, "must be > 0"),
+    "nonneg": (lambda v: v >= 0, "must be >= 0"),
+    "finite": (lambda v: True, "must be finite"),
+    "eps": (lambda v: _core.EPS_MIN <= v <= _core.EPS_MAX, f"must be in [{0.1}, {2.0}]"),
+    "unit": (lambda v: 0 < v < 1, "must be in (0, 1)"),
+}
+
+
+def _fail(src: str, path: str, value: Any, msg: str):
+    raise ValueError(f"{src}: {path} = {value!r} {msg}")
+
+
+def _scalar(src, path, v, f: Field):
+    if f.kind == "bool":
+        if not isinstance(v, bool):
+            _fail(src, path, v, "must be true or false")
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        _fail(src, path, v, "must be a number")
+    if f.kind == "int":
+        if not isinstance(v, int):
+            _fail(src, path, v, "must be an integer")
+        if not 1 <= v <= 1000:
+            _fail(src, path, v, "must be in [1, 1000]")
+        return int(v)
+    v = float(v)
+    if not math.isfinite(v):
+        _fail(src, path, v, "must be finite")
+    if f.kind == "spin" and v not in (-1.0, 1.0):
+        _fail(src, path, v, "must be -1 or +1")
+    ok, msg = _CHECKS[f.check]
+    if not ok(v):
+        _fail(src, path, v, msg)
+    return v
+
+
+def load_config(source: str | os.PathLike | dict | None = None) -> dict:
+    """Validated configuration (nested dict, YAML units). ``None`` loads the packaged default."""
+    if source is None:
+        source = DEFAULT_CONFIG
+    if isinstance(source, dict):
+        raw, src = source, "config"
+    else:
+        p = Path(source)
+        src = p.name
+        with open(p, encoding="utf-8") as fh:
+            raw = yaml.safe_load(fh)
+    if not isinstance(raw, dict):
+        raise ValueError(f"{src}: top level must be a mapping of sections {SECTIONS}")
+    for sec in raw:
+        if sec not in SECTIONS:
+            raise ValueError(f"{src}: unknown key {sec!r} (expected one of {', '.join(SECTIONS)})")
+    out: dict[str, dict] = {}
+    for sec in SECTIONS:
+        body = raw.get(sec)
+        if not isinstance(body, dict):
+            raise ValueError(f"{src}: section {sec!r} is missing or not a mapping")
+        known = [f.key for f in SCHEMA if f.section == sec]
+        for k in body:
+            if k not in known:
+                raise ValueError(f"{src}: unknown key {sec}.{k} (expected one of {', '.join(known)})")
+        out[sec] = {}
+        for f in (f for f in SCHEMA if f.section == sec):
+            path = f"{sec}.{f.key}"
+            if f.key not in body:
+                raise ValueError(f"{src}: missing key {path}")
+            v = body[f.key]
+            if f.size == 0:
+                out[sec][f.key] = _scalar(src, path, v, f)
+            else:
+                if not isinstance(v, (list, tuple)) or len(v) != f.size:
+                    _fail(src, path, v, f"must be a list of {f.size} numbers")
+                out[sec][f.key] = [_scalar(src, f"{path}[{i}]", x, f) for i, x in enumerate(v)]
+    _cross_checks(src, out)
+    return out
+
+
+def _cross_checks(src: str, c: dict) -> None:
+    v, a, ctl = c["vehicle"], c["arm"], c["controller"]
+    if not v["thrust_max"] > v["thrust_min"]:
+        _fail(src, "vehicle.thrust_max", v["thrust_max"], f"must be > vehicle.thrust_min = {v['thrust_min']}")
+    if not v["gimbal_cos_min"] < 0.5:
+        _fail(src, "vehicle.gimbal_cos_min", v["gimbal_cos_min"], "must be < 0.5")
+    if not abs(v["tilt_deg"]) < 90:
+        _fail(src, "vehicle.tilt_deg", v["tilt_deg"], "must be in (-90, 90)")
+    for i in range(3):
+        if not a["joint_max_deg"][i] > a["joint_min_deg"][i]:
+            _fail(src, f"arm.joint_max_deg[{i}]", a["joint_max_deg"][i], f"must be > arm.joint_min_deg[{i}]")
+    m_arm = sum(a["link_masses"]) + a["eef_mass"]
+    if not m_arm < v["mass"]:
+        _fail(src, "arm.link_masses", a["link_masses"], f"(arm mass {m_arm}) must be < vehicle.mass = {v['mass']}")
+    for i in range(6):
+        r = ctl["dob_a0"][i] / ctl["dob_a1"][i] ** 2
+        if ctl["dob_strict_conditions"] and not r > 0.5:  # eq. 15 condition (Table 2 violates it)
+            _fail(src, f"controller.dob_a0[{i}]", ctl["dob_a0"][i],
+                  f"gives a0/a1^2 = {r:.4g}; eq. 15 needs a0/a1^2 > 1/2")
+
+
+def to_settings(cfg: dict | str | os.PathLike | None = None) -> "_core.AMSettings":
+    """C++ settings (SI units, radians) from a validated config (or anything load_config takes)."""
+    cfg = load_config(cfg)  # dicts are re-validated too: cheap and safe
+    s = _core.AMSettings()
+    for sec in SECTIONS:
+        sub = getattr(s, sec)
+        for f in (f for f in SCHEMA if f.section == sec):
+            val = cfg[sec][f.key]
+            if f.deg:
+                val = [math.radians(x) for x in val] if f.size else math.radians(val)
+            setattr(sub, f.cpp, val)
+        setattr(s, sec, sub)
+    s.validate()
+    return s
+
+
+def default_config_path() -> Path:
+    return DEFAULT_CONFIG

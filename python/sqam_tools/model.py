@@ -1,0 +1,181 @@
+"""The aerial manipulator (paper eq. 1-2, 15) backed by the C++ core, and the closed loop.
+
+``AerialManipulator(config)`` is built from config/am.yaml (a path, a dict, or None for the
+packaged default). Single states in, numpy arrays out; errors (gimbal lock, NaN) raise
+ValueError with the status text. The same names exist in :mod:`sqam_tools.reference.model`.
+
+``simulate(...)`` runs the whole closed loop (DOB inner loop + plant) in one C++ call and
+returns the logs as numpy arrays.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+from .config import load_config, to_settings
+
+FRAMES = ("body", "link1", "link2")
+
+
+class AerialManipulator:
+    """Model, allocation and whole-body kinematics of the aerial manipulator."""
+
+    def __init__(self, config=None):
+        self.config = load_config(config)
+        self.settings = to_settings(self.config)
+        self._core = _core.AerialManipulatorCore(self.settings)
+
+    # -- dynamics ------------------------------------------------------------------------
+    @property
+    def Xi(self) -> np.ndarray:
+        """6x6 allocation thrusts -> body wrench [f_b; tau_b] (MATH.md 3)."""
+        return self._core.Xi
+
+    @property
+    def mass(self) -> float:
+        return self._core.mass
+
+    @property
+    def inertia(self) -> np.ndarray:
+        return self._core.inertia
+
+    def mass_matrix(self, phi):
+        """M(phi) = blkdiag(m I3, Q^T J Q) (eq. 2)."""
+        return self._core.mass_matrix(phi)
+
+    def coriolis(self, phi, phi_dot):
+        """C(phi, phi_dot) (eq. 2), a 6-vector."""
+        return self._core.coriolis(phi, phi_dot)
+
+    def gravity(self):
+        """G = [m g e3; 0]."""
+        return self._core.gravity()
+
+    def allocation(self, phi):
+        """B(phi) = blkdiag(R, Q^T) Xi."""
+        return self._core.allocation(phi)
+
+    def thrusts(self, phi, tau):
+        """T = B^-1(phi) tau; ValueError on gimbal lock or NaN."""
+        return self._core.thrusts(phi, tau)
+
+    def solve_mass(self, phi, tau):
+        """M^-1(phi) tau; ValueError on gimbal lock or NaN."""
+        return self._core.solve_mass(phi, tau)
+
+    # -- kinematics ----------------------------------------------------------------------
+    def body_poses(self, q, theta):
+        """(8, 4, 4) world poses of the robot SQs: propellers 0..5, link 1, link 2."""
+        return self._core.body_poses(q, theta)
+
+    def eef_pose(self, q, theta):
+        """4x4 world pose of the end-effector."""
+        return self._core.eef_pose(q, theta)
+
+    def point_jacobian(self, frame, r_local, q, theta, q_dot=None, theta_dot=None):
+        """(x, J, J_dot xi_dot) of a point fixed in frame 'body' | 'link1' | 'link2'.
+
+        J is 3x9 w.r.t. [p; phi; theta] with Euler-angle columns; J_dot xi_dot uses
+        [q_dot; theta_dot] (zeros when omitted).
+        """
+        q_dot = np.zeros(6) if q_dot is None else q_dot
+        theta_dot = np.zeros(3) if theta_dot is None else theta_dot
+        return self._core.point_jacobian(frame, r_local, q, theta, q_dot, theta_dot)
+
+    def planar_poses(self, z_sys):
+        """(8, 3, 3) SE(2) poses of the 2D robot SQs from z_sys = [x, y, psi, theta1, theta3]."""
+        return self._core.planar_poses(z_sys)
+
+    def planar_eef(self, z_sys):
+        """End-effector [x, y, heading] in the plane."""
+        return self._core.planar_eef(z_sys)
+
+    def planar_point_jacobian(self, frame, r_local, z_sys):
+        """(x 2, J 2x5) of a planar point fixed in a frame, w.r.t. z_sys."""
+        return self._core.planar_point_jacobian(frame, r_local, z_sys)
+
+    def robot_superquadrics(self, planar: bool = False):
+        """The eight robot SQs (3D, or their 2D top views) as sqam_tools.Superquadric."""
+        from .geometry import Superquadric
+
+        c = self.config
+        pa, pe = c["propellers"]["semi_axes"], c["propellers"]["eps"]
+        out = []
+        for i in range(8):
+            if i < 6:
+                a, e = pa, pe
+            else:
+                k = i - 6
+                l, w = c["arm"]["link_lengths"][k], c["arm"]["link_half_widths"][k]
+                a, e = [l / 2, w, w], c["arm"]["link_eps"]
+            out.append(Superquadric(a[:2], e[1]) if planar else Superquadric(a, e))
+        return out
+
+
+def scenario_from(d: dict | None) -> "_core.Scenario":
+    """A _core.Scenario from a dict of its fields (unknown keys are errors)."""
+    sc = _core.Scenario()
+    for k, v in (d or {}).items():
+        if k not in _core.Scenario._fields:
+            raise ValueError(f"scenario: unknown key {k!r} (expected one of {', '.join(_core.Scenario._fields)})")
+        setattr(sc, k, v)
+    return sc
+
+
+def _sample(ref, t, width, name):
+    n = t.size
+    if ref is None:
+        return None
+    if callable(ref):
+        arr = np.array([np.asarray(ref(tk), float).reshape(width) for tk in t])
+    else:
+        arr = np.asarray(ref, float)
+        if arr.shape == (width,):
+            arr = np.tile(arr, (n, 1))
+    if arr.shape != (n, width):
+        raise ValueError(f"{name}: expected shape ({width},), ({n}, {width}) or a callable t -> ({width},); got {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None, theta0=None,
+             scenario=None, use_dob=True) -> dict:
+    """Run the DOB inner loop on the plant for `duration` seconds at controller.rate_hz.
+
+    q_d: (6,), (n, 6) or a callable t -> (6,), sampled at t_k = k dt before the C++ call.
+    theta_d: the same with 3 columns (default: theta0). q_dot_d: the same, default zeros (the
+    reference's rate is not differentiated numerically). q0 / theta0 default to the first
+    reference samples; the plant starts at rest there with its hover thrusts.
+    scenario: dict of _core.Scenario fields (mass_error, inertia_error, wind_force, gust_*,
+    noise_*, seed, arm_dynamics, gravity, motors). use_dob=False applies d^ = 0 (baseline).
+    Returns a dict of numpy arrays: t, q, q_dot (true), q_meas, theta, theta_d, T_cmd, T (actual),
+    tau, d_hat, d_ext, status, error (int codes of Status / Error), first_status.
+    """
+    am = config if isinstance(config, AerialManipulator) else AerialManipulator(config)
+    dt = 1.0 / am.config["controller"]["rate_hz"]
+    n = int(round(duration / dt))
+    if n < 1:
+        raise ValueError(f"duration = {duration!r} must cover at least one control period ({dt} s)")
+    t = np.arange(n) * dt
+    Q = _sample(q_d, t, 6, "q_d")
+    Qd = _sample(q_dot_d, t, 6, "q_dot_d")
+    if Qd is None:
+        Qd = np.zeros((n, 6))
+    q0 = Q[0].copy() if q0 is None else np.asarray(q0, float)
+    Th = _sample(theta_d, t, 3, "theta_d")
+    if Th is None:
+        Th = np.tile(np.zeros(3) if theta0 is None else np.asarray(theta0, float), (n, 1))
+    theta0 = Th[0].copy() if theta0 is None else np.asarray(theta0, float)
+    plant = _core.Plant(am._core, scenario_from(scenario))
+    st = _core.PlantState()
+    st.p = q0[:3]
+    R = _core.rotation_zyx(q0[3:])
+    w = np.sqrt(max(1e-12, 1 + np.trace(R))) / 2
+    st.quat = np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
+    st.theta = theta0
+    plant.reset(st)
+    st.thrust = np.clip(plant.hover_thrust(q0[3:]), am.config["vehicle"]["thrust_min"], am.config["vehicle"]["thrust_max"])
+    plant.reset(st)
+    ctrl = _core.DobController(am._core)
+    ctrl.dob_enabled = bool(use_dob)
+    ctrl.reset(q0, np.zeros(6))
+    return _core.run_closed_loop(plant, ctrl, Q, Qd, Th)
