@@ -227,9 +227,11 @@ void bind_model(py::module_& m) {
         raise_if(c.init(a), "DobController");
         return c;
       }), py::arg("model"))
-      .def("reset", [](DobController& c, const py::handle& q, const py::handle& qd) {
-        raise_error(c.reset(vec<6>(q, "q"), vec<6>(qd, "q_dot")), "DobController.reset");
-      }, py::arg("q"), py::arg("q_dot"))
+      .def("reset", [](DobController& c, const py::handle& q, const py::handle& qd, const py::object& hold) {
+        if (hold.is_none()) raise_error(c.reset(vec<6>(q, "q"), vec<6>(qd, "q_dot")), "DobController.reset");
+        else raise_error(c.reset(vec<6>(q, "q"), vec<6>(qd, "q_dot"), vec<6>(hold, "tau_hold")), "DobController.reset");
+      }, py::arg("q"), py::arg("q_dot"), py::arg("tau_hold") = py::none(),
+         "Filters at rest; with tau_hold, as after a long hold with that generalized force (warm start).")
       .def("step", [](DobController& c, const py::handle& q, const py::handle& qd, const py::handle& q_d, const py::handle& qd_d, double dt) {
         return c.step(vec<6>(q, "q"), vec<6>(qd, "q_dot"), vec<6>(q_d, "q_d"), vec<6>(qd_d, "q_dot_d"), dt);
       }, py::arg("q"), py::arg("q_dot"), py::arg("q_d"), py::arg("q_dot_d"), py::arg("dt"))

@@ -31,8 +31,12 @@ arm:                            # 3-DOF arm (3x ROBOTIS XM430); geometry and mas
   link_lengths: [0.35, 0.30]    # l1, l2 [m] (chosen)
   link_half_widths: [0.02, 0.015]  # [m] SQ semi-axes a2 = a3 of link 1, 2 (chosen)
   link_eps: [0.2, 0.2]          # (eps1, eps2) [-] of both link SQs, box-like (chosen)
-  link_masses: [0.15, 0.10]     # [kg] point masses at the link midpoints (chosen)
-  eef_mass: 0.08                # [kg] point mass at the end-effector (chosen)
+  # Arm masses (chosen): with J above, the Table 2 gains and 15 deg tilts, the vehicle's lateral
+  # force authority at hover is only ~3.8 N, so an uncompensated arm weight torque above ~0.5 N m
+  # (the PD-only baseline) tilts it past what it can hold. 0.15/0.10/0.08 kg makes even a
+  # DOB-controlled start from rest saturate; these lighter values keep the DOB loop well inside.
+  link_masses: [0.10, 0.06]     # [kg] point masses at the link midpoints (chosen)
+  eef_mass: 0.05                # [kg] point mass at the end-effector (chosen)
   joint_min_deg: [-150.0, -90.0, -150.0]  # [deg] theta1..3 lower limits (chosen)
   joint_max_deg: [150.0, 90.0, 150.0]     # [deg] theta1..3 upper limits (chosen)
   joint_speed_max: [4.0, 4.0, 4.0]        # [rad/s] servo rate limit (XM430 no-load ~4.8; chosen)

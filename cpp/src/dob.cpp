@@ -39,18 +39,24 @@ ValidationError DobController::init(const AerialManipulator& model) noexcept {
 }
 
 Error DobController::reset(const Vec6& q, const Vec6& q_dot) noexcept {
-  if (!ready_) return Error::InvalidParameter;
   if (!all_finite(q) || !all_finite(q_dot)) return Error::NonFiniteInput;
+  return reset(q, q_dot, model_.coriolis(q.tail<3>(), q_dot.tail<3>()) + model_.gravity());
+}
+
+Error DobController::reset(const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold) noexcept {
+  if (!ready_) return Error::InvalidParameter;
+  if (!all_finite(q) || !all_finite(q_dot) || !all_finite(tau_hold)) return Error::NonFiniteInput;
   const Vec3 phi = q.tail<3>();
-  Vec6 a;
-  const Error e = model_.solve_mass(phi, model_.coriolis(phi, q_dot.tail<3>()) + model_.gravity(), a);
+  Vec6 a, T;
+  Error e = model_.solve_mass(phi, tau_hold, a);
+  if (e == Error::None) e = model_.thrusts(phi, tau_hold, T);
   if (e != Error::None) return e;
   qx1_ = q;
   qx2_ = q_dot;
   px1_ = a;
   px2_.setZero();
-  last_tau_ = model_.coriolis(phi, q_dot.tail<3>()) + model_.gravity();
-  if (model_.thrusts(phi, last_tau_, last_T_) != Error::None) last_T_.setZero();
+  last_tau_ = tau_hold;
+  last_T_ = T;
   return Error::None;
 }
 

@@ -138,7 +138,7 @@ def _sample(ref, t, width, name):
 
 
 def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None, theta0=None,
-             scenario=None, use_dob=True) -> dict:
+             scenario=None, use_dob=True, dob_warm_start=True) -> dict:
     """Run the DOB inner loop on the plant for `duration` seconds at controller.rate_hz.
 
     q_d: (6,), (n, 6) or a callable t -> (6,), sampled at t_k = k dt before the C++ call.
@@ -147,6 +147,9 @@ def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None,
     reference samples; the plant starts at rest there with its hover thrusts.
     scenario: dict of _core.Scenario fields (mass_error, inertia_error, wind_force, gust_*,
     noise_*, seed, arm_dynamics, gravity, motors). use_dob=False applies d^ = 0 (baseline).
+    dob_warm_start=True starts the DOB converged on the plant's static hold wrench at q0 (as after
+    a long hover: the arm's weight torque and any mass error are already estimated); False starts
+    it at d^ = 0. Disturbances of the scenario (wind, gust) are never pre-estimated.
     Returns a dict of numpy arrays: t, q, q_dot (true), q_meas, theta, theta_d, T_cmd, T (actual),
     tau, d_hat, d_ext, status, error (int codes of Status / Error), first_status.
     """
@@ -173,9 +176,10 @@ def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None,
     st.quat = np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
     st.theta = theta0
     plant.reset(st)
-    st.thrust = np.clip(plant.hover_thrust(q0[3:]), am.config["vehicle"]["thrust_min"], am.config["vehicle"]["thrust_max"])
+    T_hold = plant.hover_thrust(q0[3:])
+    st.thrust = np.clip(T_hold, am.config["vehicle"]["thrust_min"], am.config["vehicle"]["thrust_max"])
     plant.reset(st)
     ctrl = _core.DobController(am._core)
     ctrl.dob_enabled = bool(use_dob)
-    ctrl.reset(q0, np.zeros(6))
+    ctrl.reset(q0, np.zeros(6), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)
     return _core.run_closed_loop(plant, ctrl, Q, Qd, Th)

@@ -43,6 +43,10 @@ class DobController {
   /// Filters at rest for the state (q, q_dot): q_dob = [q; q_dot], p_dob = [M^-1 (C + G); 0],
   /// so d^ = 0 at a hover.
   Error reset(const Vec6& q, const Vec6& q_dot) noexcept;
+  /// Warm start: filters at rest as after a long hold with the generalized force tau_hold
+  /// (p_dob = [M^-1 tau_hold; 0]), so d^ = C^ + G^ - tau_hold: the DOB has converged on the
+  /// static disturbance (e.g. the arm's weight torque) before the first step.
+  Error reset(const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold) noexcept;
   /// One control step; dt must equal the period set at init (relative tolerance 1e-9).
   DobOutput step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept;
 

@@ -59,6 +59,7 @@ def skew(v):
 
 
 def _homog(R, t):
+    R, t = np.asarray(R), np.asarray(t)
     T = np.eye(4, dtype=np.result_type(R, t, float))
     T[:3, :3] = R
     T[:3, 3] = t
