@@ -58,10 +58,37 @@ py::array_t<double> out_array(const Rows& r, std::vector<py::ssize_t> tail) {
   return make(tail);
 }
 
+/// A homogeneous pose as an n x n matrix; wrong shapes and non-numeric input raise ValueError /
+/// TypeError naming the argument (a bare pybind11 cast would raise an opaque RuntimeError).
+template <int n>
+Eigen::Matrix<double, n, n> homogeneous(const py::object& obj, const char* name) {
+  const Arr arr = Arr::ensure(obj);
+  if (!arr) throw py::type_error(std::string(name) + ": expected an array of floats");
+  if (arr.ndim() != 2 || arr.shape(0) != n || arr.shape(1) != n) {
+    std::ostringstream os;
+    os << name << ": expected a " << n << "x" << n << " homogeneous pose, got shape (";
+    for (py::ssize_t k = 0; k < arr.ndim(); ++k) os << (k ? ", " : "") << arr.shape(k);
+    os << (arr.ndim() == 1 ? ",)" : ")");
+    throw py::value_error(os.str());
+  }
+  Eigen::Matrix<double, n, n> T;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) T(i, j) = arr.data()[i * n + j];
+  return T;
+}
+
+/// One finite vector of length D, e.g. a warm start.
+template <int D>
+Eigen::Matrix<double, D, 1> as_vector(const py::handle& obj, const char* name) {
+  const Rows r = as_rows(obj, D, name);
+  if (!r.single) throw py::value_error(std::string(name) + ": expected shape (" + std::to_string(D) + ",)");
+  return Eigen::Map<const Eigen::Matrix<double, D, 1>>(r.row(0, D));
+}
+
 Pose2 pose2_from(const py::object& obj, const char* name) {
   Pose2 p;
   if (obj.is_none()) return p;
-  const Eigen::Matrix3d T = obj.cast<Eigen::Matrix3d>();
+  const Eigen::Matrix3d T = homogeneous<3>(obj, name);
   if (!all_finite(T)) throw py::value_error(std::string(name) + ": pose contains NaN or Inf");
   if (std::fabs(T(2, 0)) > 1e-12 || std::fabs(T(2, 1)) > 1e-12 || std::fabs(T(2, 2) - 1.0) > 1e-12)
     throw py::value_error(std::string(name) + ": last row of a 3x3 homogeneous pose must be [0, 0, 1]");
@@ -74,7 +101,7 @@ Pose2 pose2_from(const py::object& obj, const char* name) {
 Pose3 pose3_from(const py::object& obj, const char* name) {
   Pose3 p;
   if (obj.is_none()) return p;
-  const Eigen::Matrix4d T = obj.cast<Eigen::Matrix4d>();
+  const Eigen::Matrix4d T = homogeneous<4>(obj, name);
   if (!all_finite(T)) throw py::value_error(std::string(name) + ": pose contains NaN or Inf");
   if (T.row(3).head<3>().cwiseAbs().maxCoeff() > 1e-12 || std::fabs(T(3, 3) - 1.0) > 1e-12)
     throw py::value_error(std::string(name) + ": last row of a 4x4 homogeneous pose must be [0, 0, 0, 1]");
@@ -179,9 +206,12 @@ py::object closest_py(const SQ& a, const py::object& pa, const SQ& b, const py::
   if (!(tolerance > 0.0)) throw py::value_error("tolerance must be > 0");
   ProximityWarmStart<D> w;
   if (!warm.is_none()) {
-    const auto pair = warm.cast<std::pair<Eigen::Matrix<double, D, 1>, Eigen::Matrix<double, D, 1>>>();
-    w.dir_a = pair.first;
-    w.dir_b = pair.second;
+    // Validate here: a NaN warm start would otherwise come back as a silent invalid_input status.
+    if (!py::isinstance<py::sequence>(warm) || py::len(warm) != 2)
+      throw py::value_error("warm_start: expected a pair (dir_a, dir_b) as returned in .warm_start");
+    const py::sequence seq = warm;
+    w.dir_a = as_vector<D>(seq[0], "warm_start[0]");
+    w.dir_b = as_vector<D>(seq[1], "warm_start[1]");
     w.valid = true;
   }
   const auto res = closest_points(a, pose_from<SQ>(pa, "pose_a"), b, pose_from<SQ>(pb, "pose_b"),
@@ -199,7 +229,7 @@ py::object proxy_py(const SQ& a, const py::object& pa, const SQ& b, const py::ob
   if (max_iterations < 0) throw py::value_error("max_iterations must be >= 0");
   if (!(tolerance > 0.0)) throw py::value_error("tolerance must be > 0");
   std::optional<Eigen::Matrix<double, D, 1>> w;
-  if (!warm.is_none()) w = warm.cast<Eigen::Matrix<double, D, 1>>();
+  if (!warm.is_none()) w = as_vector<D>(warm, "warm_start");
   const auto res = critical_proxy(a, pose_from<SQ>(pa, "pose_a"), b, pose_from<SQ>(pb, "pose_b"),
                                   w ? &*w : nullptr, st);
   return py::cast(res);
@@ -246,12 +276,15 @@ void bind_geometry(py::module_& m) {
          }),
          py::arg("a"), py::arg("eps"))
       .def_property_readonly("eps", [](const Superquadric2& s) { return s.eps(); })
-      .def("surface",
-           [](const Superquadric2& sq, const py::handle& g) {
-             return map_rows<Superquadric2>(g, 1, 2, "gamma", [&](const double* in, double* o) {
-               Eigen::Map<Vec2>{o} = sq.surface(in[0]);
-             });
-           })
+      .def(
+          "surface",
+          [](const Superquadric2& sq, const py::handle& g, const py::object& pose) {
+            py::array_t<double> out = map_rows<Superquadric2>(g, 1, 2, "gamma", [&](const double* in, double* o) {
+              Eigen::Map<Vec2>{o} = sq.surface(in[0]);
+            });
+            return pose.is_none() ? out : apply_pose<Superquadric2>(pose2_from(pose, "pose"), out, false);
+          },
+          py::arg("gamma"), py::arg("pose") = py::none())
       .def("surface_derivative",
            [](const Superquadric2& sq, const py::handle& g) {
              return map_rows<Superquadric2>(g, 1, 2, "gamma", [&](const double* in, double* o) {
@@ -273,12 +306,15 @@ void bind_geometry(py::module_& m) {
          }),
          py::arg("a"), py::arg("eps1"), py::arg("eps2"))
       .def_property_readonly("eps", [](const Superquadric3& s) { return Vec2(s.eps1(), s.eps2()); })
-      .def("surface",
-           [](const Superquadric3& sq, const py::handle& g) {
-             return map_rows<Superquadric3>(g, 2, 3, "gamma", [&](const double* in, double* o) {
-               Eigen::Map<Vec3>{o} = sq.surface(Eigen::Map<const Vec2>(in));
-             });
-           })
+      .def(
+          "surface",
+          [](const Superquadric3& sq, const py::handle& g, const py::object& pose) {
+            py::array_t<double> out = map_rows<Superquadric3>(g, 2, 3, "gamma", [&](const double* in, double* o) {
+              Eigen::Map<Vec3>{o} = sq.surface(Eigen::Map<const Vec2>(in));
+            });
+            return pose.is_none() ? out : apply_pose<Superquadric3>(pose3_from(pose, "pose"), out, false);
+          },
+          py::arg("gamma"), py::arg("pose") = py::none())
       .def("surface_derivative",
            [](const Superquadric3& sq, const py::handle& g) {
              return map_rows<Superquadric3>(g, 2, 6, "gamma", [&](const double* in, double* o) {

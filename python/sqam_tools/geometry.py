@@ -110,10 +110,10 @@ class Superquadric:
         g = np.asarray(gamma, dtype=float)
         if self.dim == 2:
             g = g.reshape(-1, 1) if g.ndim >= 1 else g.reshape(1)
-        out = self._impl.surface(g)
+        out = self._impl.surface(g, pose)  # the C++ side validates the pose
         if self.dim == 2 and np.ndim(gamma) == 0:
             out = out.reshape(2)
-        return _apply(out, pose)
+        return out
 
     def surface_jacobian(self, gamma):
         """d p / d gamma: (d,) in 2D, (3, 2) in 3D (per row)."""
@@ -138,14 +138,6 @@ class Superquadric:
     def normal(self, points, pose=None):
         """Unit outward normal (world frame if posed)."""
         return self._impl.normal(points, pose)
-
-
-def _apply(pts, pose):
-    if pose is None:
-        return pts
-    T = np.asarray(pose, dtype=float)
-    d = T.shape[0] - 1
-    return pts @ T[:d, :d].T + T[:d, d]
 
 
 def _check_pair(sq_a, sq_b):
