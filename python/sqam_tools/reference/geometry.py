@@ -136,9 +136,14 @@ def _diag_factor(w, w_other, s2p1, p2):
     return np.where(w <= w_other, (p2 - 1.0) + w * (s2p1 - p2), (s2p1 - 1.0) + w_other * (p2 - s2p1))
 
 
+def _sgn(v):
+    """sign(v) with +0 for both zeros, like the C++ sgn() (np.sign(-0.0) is -0.0)."""
+    return np.sign(v) + 0.0
+
+
 def _spow(c, e):
     """Signed power sign(c) |c|^e."""
-    return np.sign(c) * np.abs(c) ** e
+    return _sgn(c) * np.abs(c) ** e
 
 
 def _dspow_abs(c, e):
@@ -209,7 +214,7 @@ class Superquadric:
         G, F = _fill_values(h)
         if order < 1:
             return h, G, F, None, None
-        sx, sy = np.sign(x[:, 0]), np.sign(x[:, 1])
+        sx, sy = _sgn(x[:, 0]), _sgn(x[:, 1])
         ix, iy = 1.0 / (ux * a[0]), 1.0 / (uy * a[1])  # 1 / floored |x_k|
         g = np.stack([sx * p * wu * ix, sy * p * wv * iy], axis=-1)
         if order < 2:
@@ -228,7 +233,7 @@ class Superquadric:
         G, F = _fill_values(h)
         if order < 1:
             return h, G, F, None, None
-        sx, sy, sz = np.sign(x[:, 0]), np.sign(x[:, 1]), np.sign(x[:, 2])
+        sx, sy, sz = _sgn(x[:, 0]), _sgn(x[:, 1]), _sgn(x[:, 2])
         ix, iy, iz = ia[0] / u[:, 0], ia[1] / u[:, 1], ia[2] / u[:, 2]
         gx, gy, gz = p1 * s1 * wu, p1 * s1 * wv, p1 * s2  # dh / d ln|x_k|
         g = np.stack([sx * gx * ix, sy * gy * iy, sz * gz * iz], axis=-1)
