@@ -121,55 +121,52 @@ bool finite_pose(const typename SQ::Pose& p) noexcept {
   return all_finite(p.R) && all_finite(p.t);
 }
 
-// ----------------------------------------------------------------------------- critical proxy
+/// Fixed cold-start directions of the critical proxy (unit; scaled by A's semi-axes by the caller).
+template <int D>
+Eigen::Matrix<double, D, 1> seed_direction(int k) noexcept;
+template <>
+Vec2 seed_direction<2>(int k) noexcept {
+  constexpr double kPi = 3.14159265358979323846;
+  const double th = k * (2.0 * kPi / 16.0);
+  return {std::cos(th), std::sin(th)};
+}
+template <>
+Vec3 seed_direction<3>(int k) noexcept {  // the 26 nonzero points of {-1, 0, 1}^3, normalized
+  int idx = 0;
+  for (int i = -1; i <= 1; ++i)
+    for (int j = -1; j <= 1; ++j)
+      for (int l = -1; l <= 1; ++l) {
+        if (i == 0 && j == 0 && l == 0) continue;
+        if (idx++ == k) return Vec3(i, j, l).normalized();
+      }
+  return Vec3::UnitX();
+}
+
 template <class SQ>
-CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
-                                                 const typename SQ::Pose& pb,
-                                                 const typename Types<SQ>::Vec* warm,
-                                                 const ProximitySettings& st) noexcept {
+struct ProxyLocal {
+  RadialPoint<SQ> rp;
+  double psi = 0.0;
+  Status status = Status::IterationLimit;
+  int it = 0;
+  double dec = 0.0;
+};
+
+/// Tangent-plane Newton for min h_B over A's surface, started from direction d.
+template <class SQ>
+void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+                 const typename Types<SQ>::Vec& d0, const ProximitySettings& st, ProxyLocal<SQ>& out) noexcept {
   using Ty = Types<SQ>;
   using Vec = typename Ty::Vec;
-  using Mat = typename Ty::Mat;
   constexpr int T = Ty::T;
   using TVec = typename Ty::TVec;
   using TMat = typename Ty::TMat;
-
-  CriticalProxyResult<SQ::Dim> res;
-  res.gamma.setZero();
-  if (!finite_pose<SQ>(pa) || !finite_pose<SQ>(pb) || (warm && !all_finite(*warm))) {
-    res.status = Status::InvalidInput;
-    res.error = Error::NonFiniteInput;
-    return res;
-  }
-  const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
-  const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
   auto hb_of = [&](const Vec& r) {
     typename SQ::Eval e;
     b.eval(M * r + o, e, 0);
     return e.h;
   };
-
-  // Seed: the warm point, or the best of the direction to B's centre and the 2D axes.
-  Vec d;
-  if (warm && warm->squaredNorm() > 0.0) {
-    d = *warm;
-  } else {
-    Vec towards = M.transpose() * (-o);
-    if (towards.squaredNorm() == 0.0) towards = Vec::Unit(0);
-    d = towards;
-    double best = hb_of(radial(a, d));
-    for (int k = 0; k < 2 * Ty::D; ++k) {
-      Vec e = Vec::Zero();
-      e[k / 2] = (k % 2 == 0) ? a.a()[k / 2] : -a.a()[k / 2];
-      const double v = hb_of(radial(a, e));
-      if (v < best) {
-        best = v;
-        d = e;
-      }
-    }
-  }
-
-  RadialPoint<SQ> rp;
+  const Vec d = d0;
+  RadialPoint<SQ>& rp = out.rp;
   typename SQ::Eval eb;
   radial_point(a, d, rp);
   double psi = 0.0;
@@ -211,6 +208,83 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     }
     radial_point(a, d_new, rp);
   }
+
+  out.psi = psi;
+  out.status = status;
+  out.it = it;
+  out.dec = dec;
+}
+
+// ----------------------------------------------------------------------------- critical proxy
+template <class SQ>
+CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                                 const typename SQ::Pose& pb,
+                                                 const typename Types<SQ>::Vec* warm,
+                                                 const ProximitySettings& st) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  using Mat = typename Ty::Mat;
+
+  CriticalProxyResult<SQ::Dim> res;
+  res.gamma.setZero();
+  if (!finite_pose<SQ>(pa) || !finite_pose<SQ>(pb) || (warm && !all_finite(*warm))) {
+    res.status = Status::InvalidInput;
+    res.error = Error::NonFiniteInput;
+    return res;
+  }
+  const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
+  const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
+  auto hb_of = [&](const Vec& r) {
+    typename SQ::Eval e;
+    b.eval(M * r + o, e, 0);
+    return e.h;
+  };
+
+  // Seeds: the warm point; cold, the direction to B's centre and a fixed ring (2D: 16
+  // directions) or cube (3D: 26 directions) of A-scaled directions. The local Newton runs from
+  // the kProxyStarts best seeds and the lowest h wins: min h_B over A's surface has several
+  // local minima when B is elongated (a thin B pointing at A: the far side of A is a second
+  // basin), which the earlier single start from the best of 2D+1 seeds fell into.
+  constexpr int kSeeds = Ty::D == 2 ? 16 : 26;
+  constexpr int kProxyStarts = 3;
+  Vec starts[kProxyStarts];
+  int n_starts = 0;
+  if (warm && warm->squaredNorm() > 0.0) {
+    starts[0] = *warm;
+    n_starts = 1;
+  } else {
+    double best[kProxyStarts];
+    auto offer = [&](const Vec& e) {  // keep the kProxyStarts lowest, earlier wins ties
+      const double v = hb_of(radial(a, e));
+      int pos = n_starts;
+      while (pos > 0 && v < best[pos - 1]) --pos;
+      if (pos >= kProxyStarts) return;
+      for (int k = std::min(n_starts, kProxyStarts - 1); k > pos; --k) {
+        best[k] = best[k - 1];
+        starts[k] = starts[k - 1];
+      }
+      best[pos] = v;
+      starts[pos] = e;
+      n_starts = std::min(n_starts + 1, kProxyStarts);
+    };
+    Vec towards = M.transpose() * (-o);
+    if (towards.squaredNorm() == 0.0) towards = Vec::Unit(0);
+    offer(towards);
+    for (int k = 0; k < kSeeds; ++k) offer(Vec(a.a().cwiseProduct(seed_direction<Ty::D>(k))));
+  }
+
+  ProxyLocal<SQ> best_run, run;
+  int it_total = 0;
+  for (int k = 0; k < n_starts; ++k) {
+    proxy_local(a, b, M, o, starts[k], st, run);
+    it_total += run.it;
+    if (k == 0 || run.psi < best_run.psi) best_run = run;
+  }
+  const RadialPoint<SQ>& rp = best_run.rp;
+  const double psi = best_run.psi;
+  const Status status = best_run.status;
+  const int it = it_total;
+  const double dec = best_run.dec;
 
   res.status = status;
   res.iterations = it;
@@ -397,7 +471,10 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   // Disjoint (or touching) but the first solve did not certify: restart from the proxies.
   DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, cab.point_local, cba.point_local, st);
   res.iterations += ds2.iterations;
-  const DistanceSolve<SQ>& best = (ds2.dist < ds.dist || !ds.converged) ? ds2 : ds;
+  // Both are distances between actual surface points, so the smaller is the better answer; the
+  // earlier rule also took ds2 whenever ds had not converged, even when ds2 was farther (seen:
+  // 0.590 instead of 0.454 for a near-diamond A whose first solve stalled at its vertex).
+  const DistanceSolve<SQ>& best = (ds2.dist < ds.dist) ? ds2 : ds;
   fill(best);
   res.distance = best.dist;
   if (certify(best, normal)) {

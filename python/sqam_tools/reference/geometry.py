@@ -374,7 +374,8 @@ class Superquadric:
         with np.errstate(divide="ignore"):
             lx = np.where(ux > 0.0, self._p2 * np.log(ux), -1e300)
             ly = np.where(uy > 0.0, self._p2 * np.log(uy), -1e300)
-        lA = np.where(lx >= ly, lx + np.log1p(np.exp(ly - lx)), ly + np.log1p(np.exp(lx - ly)))
+        hi, lo = np.maximum(lx, ly), np.minimum(lx, ly)
+        lA = hi + np.log1p(np.exp(lo - hi))
         cg1 = np.where((ux > 0.0) | (uy > 0.0), np.exp(lA * e2 / (2.0 * e1)), 0.0)
         g1 = np.arctan2(sz, cg1)
         g2 = np.arctan2(_spow(p[:, 1] * ia[1], 1.0 / e2), _spow(p[:, 0] * ia[0], 1.0 / e2))
@@ -474,6 +475,18 @@ def _tangent_basis(r):
     return np.stack([b1, np.cross(u, b1)], axis=-1)
 
 
+def _seed_directions(D):
+    """Cold-start seed directions of the critical proxy (scaled by the semi-axes before use)."""
+    if D == 2:
+        th = np.arange(SEEDS_2D) * (2 * np.pi / SEEDS_2D)
+        return np.stack([np.cos(th), np.sin(th)], axis=-1)
+    e = [np.array([i, j, k], dtype=float) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)]
+    return np.array([v / np.linalg.norm(v) for v in e])
+
+
+SEEDS_2D = 16
+
+
 def _newton_step(H, g):
     """Solve (H + mu I) s = -g with the smallest mu >= 0 (1e-10 scale, x10) making it PD."""
     n = g.shape[0]
@@ -509,29 +522,11 @@ def _check_pair(sq_a, sq_b):
         raise ValueError(f"sq_a is {sq_a.dim}D but sq_b is {sq_b.dim}D")
 
 
-def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
-    D = a.dim
-    M = Rb.T @ Ra  # A local -> B local
-    o = Rb.T @ (ta - tb)  # A's centre in B's frame
+PROXY_STARTS = 3
 
-    def hb_of(r):
-        return b._eval1(M @ r + o, 0)[0]
 
-    if warm is not None and float(warm @ warm) > 0.0:
-        d = warm.copy()
-    else:
-        towards = M.T @ (-o)
-        if float(towards @ towards) == 0.0:
-            towards = np.eye(D)[0]
-        d = towards
-        best = hb_of(a._radial1(d))
-        for k in range(2 * D):
-            e = np.zeros(D)
-            e[k // 2] = a.a[k // 2] if k % 2 == 0 else -a.a[k // 2]
-            v = hb_of(a._radial1(e))
-            if v < best:
-                best, d = v, e
-
+def _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls):
+    """Tangent-plane Newton for min h_B over A's surface from direction d."""
     rp = _RadialPoint(a, d)
     it, status, dec, psi = 0, "iteration_limit", 0.0, 0.0
     while True:
@@ -563,6 +558,36 @@ def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
         rp = _RadialPoint(a, d_new)
         it += 1
 
+    return rp, psi, status, it, dec
+
+
+def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
+    D = a.dim
+    M = Rb.T @ Ra  # A local -> B local
+    o = Rb.T @ (ta - tb)  # A's centre in B's frame
+
+    def hb_of(r):
+        return b._eval1(M @ r + o, 0)[0]
+
+    if warm is not None and float(warm @ warm) > 0.0:
+        starts = [warm.copy()]
+    else:
+        towards = M.T @ (-o)
+        if float(towards @ towards) == 0.0:
+            towards = np.eye(D)[0]
+        cands = [towards] + [a.a * e for e in _seed_directions(D)]
+        vals = [hb_of(a._radial1(e)) for e in cands]
+        order = np.argsort(vals, kind="stable")
+        starts = [cands[i] for i in order[:PROXY_STARTS]]
+    best = None
+    total_it = 0
+    for d in starts:
+        out = _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls)
+        total_it += out[3]
+        if best is None or out[1] < best[1]:
+            best = out
+    rp, psi, status, it, dec = best
+    it = total_it
     r = rp.r
     return CriticalProxyResult(
         status=status,
@@ -696,7 +721,7 @@ def closest_points(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: 
     # Disjoint (or touching) but the first solve did not certify: restart from the proxies.
     ra2, rb2, dist2, conv2, its2 = _distance_newton(a, Ra, ta, b, Rb, tb, cab.point_local, cba.point_local, max_it, tol, max_ls)
     res.iterations += its2
-    if dist2 < dist or not conv:
+    if dist2 < dist:  # both are distances between surface points: the smaller is the better answer
         ra, rb, dist, conv = ra2, rb2, dist2, conv2
     pa, pb = Ra @ ra + ta, Rb @ rb + tb
     normal = certify(ra, rb)
