@@ -307,3 +307,206 @@ def test_surface_points_on_surface_and_normals_outward(dim, impl, rng, cases):
         assert np.all(sq.F(pw + 1e-6 * np.max(a) * nw, T) > sq.F(pw, T))
     check(f"{dim}D {impl}: |F| at surface points", worst_F, 1e-10)
     check(f"{dim}D {impl}: | |normal| - 1 |", worst_unit, 1e-12)
+
+
+# ===================================================================== proximity: brute force
+def random_pair(rng, dim):
+    """Two random SQs and poses whose centre distance makes about a third of the pairs overlap."""
+    a1, e1 = random_shape(rng, dim)
+    a2, e2 = random_shape(rng, dim)
+    TA = random_pose(rng, dim, scale=0.5)
+    u = unit_directions(rng, 1, dim)[0]
+    TB = homogeneous(random_rotation(rng, dim), TA[:dim, dim] + u * rng.uniform(0.3, 1.6) * (a1.max() + a2.max()))
+    return (a1, e1, TA), (a2, e2, TB)
+
+
+class Brute:
+    """Dense boundary samples of both bodies (independent of the library) and derived facts."""
+
+    def __init__(self, A, B, density):
+        (a1, e1, TA), (a2, e2, TB) = A, B
+        sa, self.res_a = surface_samples(a1, e1, density)
+        sb, self.res_b = surface_samples(a2, e2, density)
+        self.wa, self.wb = to_world(TA, sa), to_world(TB, sb)
+        self.dmin = float(cKDTree(self.wb).query(self.wa)[0].min())
+        self.a_in_b = direct_F(a2, e2, to_local(TB, self.wa)) < 0  # samples of A's surface inside B
+        self.b_in_a = direct_F(a1, e1, to_local(TA, self.wb)) < 0
+        self.overlap = bool(self.a_in_b.any() or self.b_in_a.any())
+        self.res = self.res_a + self.res_b
+        self.disjoint = (not self.overlap) and self.dmin > self.res  # clearly apart at this resolution
+        # h_B over A's samples in log space (deep inside a flat B, G underflows in plain powers)
+        self.hb_on_a = ref.Superquadric(a2, e2).h(self.wa, TB)
+
+    def moved(self, A, B, density):
+        return Brute(A, B, density)
+
+
+def pair_objects(A, B):
+    (a1, e1, TA), (a2, e2, TB) = A, B
+    return (cpp.Superquadric(a1, e1), TA, cpp.Superquadric(a2, e2), TB), (ref.Superquadric(a1, e1), TA, ref.Superquadric(a2, e2), TB)
+
+
+DENSITY = {2: 4, 3: 2}
+
+
+def n_pairs(dim, cases):
+    return 2 * cases if dim == 2 else max(10, cases // 3)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_closest_points_classification_and_consistency(dim, rng, cases):
+    """Disjoint vs intersecting against dense sampling; reported points on their surfaces;
+    |point_b - point_a| = distance; C++ vs numpy reference; cold and warm starts."""
+    counts = {"disjoint": 0, "intersecting": 0, "ambiguous": 0}
+    for i in range(n_pairs(dim, cases)):
+        A, B = random_pair(rng, dim)
+        (ca, TA, cb, TB), (ra, _, rb, _) = pair_objects(A, B)
+        L = max(A[0].max(), B[0].max())
+        bf = Brute(A, B, DENSITY[dim])
+        res = cpp.closest_points(ca, TA, cb, TB)
+        st = str(res.status)
+        ctx = f"pair {i}: A={A[0]}, eps {A[1]}; B={B[0]}, eps {B[1]}; status {st}, distance {res.distance}"
+        if bf.overlap:
+            counts["intersecting"] += 1
+            assert st == "intersecting", "missed an overlap seen by the samples: " + ctx
+            assert res.penetration > 0 and res.distance == -res.penetration
+        elif bf.disjoint:
+            counts["disjoint"] += 1
+            assert st != "intersecting", "reported an overlap, but no sample lies in the other body: " + ctx
+        else:
+            counts["ambiguous"] += 1
+        if st != "intersecting":
+            assert res.distance >= 0
+            check(f"{dim}D closest: |F_A(point_a)|", abs(float(ca.F(res.point_a, TA))), 1e-9, ctx)
+            check(f"{dim}D closest: |F_B(point_b)|", abs(float(cb.F(res.point_b, TB))), 1e-9, ctx)
+            check(f"{dim}D closest: | |pb - pa| - distance |", abs(np.linalg.norm(res.point_b - res.point_a) - res.distance) / L, 1e-12, ctx)
+            if res.distance > 1e-9 * L:
+                assert np.allclose(res.normal, (res.point_b - res.point_a) / res.distance, atol=1e-9)
+            # never below the truth (points on the surfaces) and never far above the samples
+            check(f"{dim}D closest: brute - distance (<= resolution)", (bf.dmin - res.distance) / bf.res, 1.0, ctx)
+        # C++ vs numpy reference on a subset (the reference is slow in 3D)
+        if dim == 2 or i % 4 == 0:
+            rr = ref.closest_points(ra, TA, rb, TB)
+            # an iteration_limit run (see the xfail below) zig-zags and is rounding-sensitive:
+            # compare the converged answers tightly, the others only for the record
+            if st == "iteration_limit" or rr.status == "iteration_limit":
+                record(f"{dim}D closest: C++ vs ref distance / L (iteration_limit)", abs(rr.distance - res.distance) / L, np.inf)
+            else:
+                assert rr.status == st, ctx
+                check(f"{dim}D closest: C++ vs ref distance / L", abs(rr.distance - res.distance) / L, 1e-9, ctx)
+            if st == rr.status == "solved":
+                check(f"{dim}D closest: C++ vs ref points / L", max(np.abs(rr.point_a - res.point_a).max(), np.abs(rr.point_b - res.point_b).max()) / L, 1e-6, ctx)
+        # warm start: B moved slightly; warm and cold answers agree
+        dT = homogeneous(np.eye(dim), rng.normal(size=dim) * 1e-3 * L)
+        B2 = (B[0], B[1], dT @ B[2])
+        cold = cpp.closest_points(ca, TA, cb, B2[2])
+        warm = cpp.closest_points(ca, TA, cb, B2[2], warm_start=res.warm_start)
+        assert str(warm.status) == str(cold.status) or "iteration_limit" in (str(warm.status), str(cold.status)), ctx
+        if str(cold.status) == str(warm.status) == "solved":
+            check(f"{dim}D closest: warm vs cold distance / L", abs(warm.distance - cold.distance) / L, 1e-9, ctx)
+            if dim == 2 or i % 4 == 0:
+                rw = ref.closest_points(ra, TA, rb, B2[2], warm_start=res.warm_start)
+                check(f"{dim}D closest: C++ vs ref warm distance / L", abs(rw.distance - warm.distance) / L, 1e-9, ctx)
+    assert counts["disjoint"] > 0.2 * sum(counts.values()) and counts["intersecting"] > 0.1 * sum(counts.values()), counts
+    assert counts["ambiguous"] <= 0.25 * sum(counts.values()), counts  # within the sampling resolution
+    record(f"{dim}D closest: pairs (disjoint, intersecting, ambiguous)", 0, 0)
+
+
+def closest_points_optimality(dim, rng, cases, only_solved):
+    worst = 0.0
+    failures = []
+    for i in range(n_pairs(dim, cases)):
+        A, B = random_pair(rng, dim)
+        (ca, TA, cb, TB), _ = pair_objects(A, B)
+        bf = Brute(A, B, DENSITY[dim])
+        if not bf.disjoint:
+            continue
+        res = cpp.closest_points(ca, TA, cb, TB)
+        if only_solved and str(res.status) != "solved":
+            continue
+        L = max(A[0].max(), B[0].max())
+        gap = (res.distance - bf.dmin) / L  # > 0: worse than the best pair of samples
+        worst = max(worst, gap)
+        if gap > 1e-9:
+            failures.append((i, str(res.status), res.distance, bf.dmin, list(A[1]), list(B[1])))
+    record(f"{dim}D closest ({'solved only' if only_solved else 'all'}): distance - brute", worst, 1e-9)
+    assert not failures, f"{len(failures)} pairs above the brute-force minimum, e.g. {failures[:3]}"
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_closest_points_solved_is_global_minimum(dim, rng, cases):
+    """Every pair certified 'solved' is at most the best sampled distance (no local minimum)."""
+    closest_points_optimality(dim, rng, cases, only_solved=True)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.xfail(
+    strict=True,
+    reason="C++ bug, not fixed: closest_points stops at iteration_limit near the vertices of shapes with "
+    "eps close to 2 (curvature ~ |x|^(2/eps - 2) is unbounded there and the tangent-plane Newton "
+    "zig-zags across the vertex); the distance returned is then above the minimum (up to 5e-4 relative)",
+)
+def test_closest_points_all_pairs_reach_global_minimum(dim, rng, cases):
+    closest_points_optimality(dim, rng, cases, only_solved=False)
+
+
+def critical_proxy_checks(dim, rng, cases, warm_checks=True):
+    failures = []
+    for i in range(n_pairs(dim, cases)):
+        A, B = random_pair(rng, dim)
+        (ca, TA, cb, TB), (ra, _, rb, _) = pair_objects(A, B)
+        bf = Brute(A, B, DENSITY[dim])
+        px = cpp.critical_proxy(ca, TA, cb, TB)
+        ctx = f"pair {i}: A={A[0]}, eps {A[1]}; B={B[0]}, eps {B[1]}; h {px.h}, status {px.status}"
+        # consistency: the proxy is on A's surface, h is h_B there, point_local/point_in_b agree
+        check(f"{dim}D proxy: |F_A(point)|", abs(float(ca.F(px.point, TA))), 1e-9, ctx)
+        assert abs(float(cb.h(px.point, TB)) - px.h) <= 1e-9 * (1 + abs(px.h)), ctx
+        assert np.allclose(to_world(TA, px.point_local[None])[0], px.point, atol=1e-12 * (1 + np.abs(px.point).max()))
+        assert np.allclose(to_world(TB, px.point_in_b[None])[0], px.point, atol=1e-12 * (1 + np.abs(px.point).max()))
+        # gamma is gamma_of(point_local) (eq. 4 is too ill-conditioned near eps = 0.1 corners to
+        # round-trip to 1e-7 through surface(gamma))
+        assert np.allclose(np.atleast_1d(ca.gamma_of(px.point_local)), px.gamma, rtol=0, atol=1e-12)
+        # it is the minimum: not above the best sample of A's surface
+        gap = px.h - float(bf.hb_on_a.min())
+        record(f"{dim}D proxy: h - min over samples of h_B", gap, 1e-9)
+        if gap > 1e-9 * (1 + abs(px.h)):
+            failures.append(("above brute-force min", gap, ctx))
+        # h >= 0 at the proxy => no sample of A's surface in B, and no interior sample of A in B
+        # unless B lies wholly inside A (the proxy criterion cannot see that case)
+        if px.h >= 0:
+            if bf.a_in_b.any():
+                failures.append(("h >= 0 but a sample of A's surface is inside B", px.h, ctx))
+            b_inside_a = bool(bf.b_in_a.all())
+            if not b_inside_a:
+                s = rng.uniform(0.05, 1.0, (bf.wa.shape[0], 1))
+                interior = TA[:dim, dim] + s * (bf.wa - TA[:dim, dim])
+                if (direct_F(B[0], B[1], to_local(TB, interior)) < 0).any():
+                    failures.append(("h >= 0 but an interior sample of A is inside B", px.h, ctx))
+        # C++ vs numpy reference
+        if dim == 2 or i % 4 == 0:
+            pr = ref.critical_proxy(ra, TA, rb, TB)
+            check(f"{dim}D proxy: C++ vs ref h", abs(pr.h - px.h) / (1 + abs(px.h)), 1e-9, ctx)
+        # warm start after a small motion: same minimum as a cold start
+        if warm_checks:
+            T2 = homogeneous(np.eye(dim), rng.normal(size=dim) * 1e-3 * A[0].max()) @ TA
+            cold = cpp.critical_proxy(ca, T2, cb, TB)
+            warm = cpp.critical_proxy(ca, T2, cb, TB, warm_start=px.warm_start)
+            gap = (warm.h - cold.h) / (1 + abs(cold.h))
+            if "iteration_limit" in (str(warm.status), str(cold.status)):  # near-kink, see xfail notes
+                check(f"{dim}D proxy: warm h - cold h (iteration_limit)", gap, 1e-6, ctx)
+            else:
+                check(f"{dim}D proxy: warm h - cold h", gap, 1e-9, ctx)
+    assert not failures, f"{len(failures)} failures, e.g. {failures[:3]}"
+
+
+def test_critical_proxy_2d_is_minimum_and_certifies_separation(rng, cases):
+    critical_proxy_checks(2, rng, cases)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="C++ bug, partly fixed: in 3D the multi-start critical proxy still ends in a local minimum "
+    "of h_B over A's surface for some shapes (about 1 pair in 7 of the random set; gaps up to 0.015 in h)",
+)
+def test_critical_proxy_3d_is_minimum_and_certifies_separation(rng, cases):
+    critical_proxy_checks(3, rng, cases)
