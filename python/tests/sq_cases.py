@@ -25,17 +25,17 @@ def check(name: str, value: float, tol: float, context: str = "") -> None:
 
 
 # ----------------------------------------------------------------------------- random cases
-def random_eps(rng, ends=0.25):
-    """An exponent in [0.1, 2], at a range end with probability `ends`."""
+def random_eps(rng, ends=0.25, eps_max=2.0):
+    """An exponent in [0.1, eps_max], at a range end with probability `ends`."""
     if rng.random() < ends:
-        return float(rng.choice([0.1, 2.0]))
-    return float(rng.uniform(0.1, 2.0))
+        return float(rng.choice([0.1, eps_max]))
+    return float(rng.uniform(0.1, eps_max))
 
 
-def random_shape(rng, dim, ends=0.25, a_range=(0.05, 2.0)):
+def random_shape(rng, dim, ends=0.25, a_range=(0.05, 2.0), eps_max=2.0):
     """(a, eps) for a 2D or 3D SQ; semi-axes log-uniform in a_range."""
     a = np.exp(rng.uniform(np.log(a_range[0]), np.log(a_range[1]), dim))
-    eps = [random_eps(rng, ends) for _ in range(dim - 1)]
+    eps = [random_eps(rng, ends, eps_max) for _ in range(dim - 1)]
     return a, eps
 
 
