@@ -561,3 +561,213 @@ def test_critical_proxy_solved_is_minimum_and_certifies_separation(dim, rng, cas
 def test_critical_proxy_full_range_is_minimum(dim, rng):
     """Every result, eps over the whole supported range [0.1, 2]."""
     critical_proxy_checks(dim, rng, 3 * XFAIL_CASES if dim == 2 else XFAIL_CASES, minimum="all", shapes="full")
+
+
+# ============================================================================ invalid input
+@pytest.fixture(params=["cpp", "ref"])
+def mod(request):
+    return IMPLS[request.param]
+
+
+@pytest.mark.parametrize(
+    "a, eps, match",
+    [
+        ([1.0, -1.0, 1.0], [1.0, 1.0], r"Superquadric3: a\[1\] = -1 is invalid \(invalid_semi_axis\)"),
+        ([0.0, 1.0], 1.0, r"Superquadric2: a\[0\] = 0 is invalid \(invalid_semi_axis\)"),
+        ([1.0, np.nan, 1.0], [1.0, 1.0], r"a\[1\] = nan is invalid \(invalid_semi_axis\)"),
+        ([1.0, np.inf], 1.0, r"a\[1\] = inf is invalid"),
+        ([1.0, 1.0], 0.09, r"Superquadric2: eps = 0.09 is invalid \(invalid_exponent\); supported range is \[0.1, 2\]"),
+        ([1.0, 1.0], 2.01, r"eps = 2.01 is invalid"),
+        ([1.0, 1.0], np.nan, r"eps = nan is invalid"),
+        ([1.0, 1.0, 1.0], [1.0, 3.0], r"Superquadric3: eps\[1\] = 3 is invalid \(invalid_exponent\)"),
+        ([1.0, 1.0, 1.0], [0.0, 1.0], r"eps\[0\] = 0 is invalid"),
+        ([1.0, 1.0], [1.0, 1.0], r"a has 2 entries and eps has 2"),
+        ([1.0], 1.0, r"a has 1 entries"),
+    ],
+)
+def test_invalid_shapes_raise(mod, a, eps, match):
+    with pytest.raises(ValueError, match=match):
+        mod.Superquadric(a, eps)
+
+
+def test_invalid_points_and_poses_raise(mod):
+    sq2, sq3 = mod.Superquadric([1.0, 2.0], 0.5), mod.Superquadric([1.0, 2.0, 3.0], [0.5, 1.5])
+    bad_points = [
+        ([np.nan, 0.0], r"points: entry 0 is not finite"),
+        ([[0.0, 0.0], [0.0, np.inf]], r"points: entry 3 is not finite"),
+        ([1.0, 0.0, 0.0], r"points: expected shape \(2,\) or \(N, 2\)"),
+        (np.zeros((2, 2, 2)), r"expected shape"),
+        (np.zeros((3, 3)), r"expected shape"),
+        (1.0, r"expected shape"),
+    ]
+    for pts, match in bad_points:
+        for fn in (sq2.F, sq2.G, sq2.h, sq2.grad, sq2.hess, sq2.normal, sq2.gamma_of, sq2.eval):
+            with pytest.raises(ValueError, match=match):
+                fn(pts)
+    with pytest.raises(ValueError, match=r"directions: entry 0 is not finite"):
+        sq2.surface_radial([np.nan, 1.0])
+    with pytest.raises(ValueError, match=r"zero direction"):
+        sq3.surface_radial([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"gamma: entry 0 is not finite"):
+        sq3.surface([np.nan, 0.0])
+    with pytest.raises(ValueError, match=r"gamma: expected shape \(2,\)"):
+        sq3.surface([0.1])
+    with pytest.raises(ValueError, match=r"gamma: entry 0 is not finite"):
+        sq2.surface_jacobian(np.inf)
+    with pytest.raises(ValueError, match=r"of: expected 'F', 'G' or 'h'"):
+        sq2.grad([1.0, 0.0], of="x")
+    with pytest.raises(ValueError, match=r"order must be 0, 1 or 2"):
+        sq2.eval([1.0, 0.0], order=3)
+    with pytest.raises(TypeError, match=r"expected an array of floats"):
+        sq2.F(["a", "b"])
+    bad_poses = [
+        (np.diag([2.0, 2.0, 1.0]), r"pose(_[ab])?: pose.R \(orthonormality error\) = 3 is invalid \(invalid_pose\)"),
+        (np.diag([1.0, -1.0, 1.0]), r"pose(_[ab])?: pose.R \(determinant\) = -1 is invalid \(invalid_pose\)"),
+        (np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), r"orthonormality error"),
+        (np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 1.0]]), r"last row of a 3x3 homogeneous pose must be \[0, 0, 1\]"),
+        (np.full((3, 3), np.nan), r"pose(_[ab])?: pose contains NaN or Inf"),
+        (np.eye(4), r"pose(_[ab])?: expected a 3x3 homogeneous pose, got shape \(4, 4\)"),
+        (np.eye(2), r"expected a 3x3 homogeneous pose"),
+    ]
+    for T, match in bad_poses:
+        for call in (
+            lambda: sq2.F([1.0, 0.0], pose=T),
+            lambda: sq2.grad([1.0, 0.0], pose=T),
+            lambda: sq2.normal([1.0, 0.0], pose=T),
+            lambda: sq2.surface(0.3, pose=T),
+            lambda: sq2.surface_radial([1.0, 0.0], pose=T),
+            lambda: mod.closest_points(sq2, T, sq2, mod.pose2(3.0)),
+            lambda: mod.critical_proxy(sq2, mod.pose2(3.0), sq2, T),
+        ):
+            with pytest.raises(ValueError, match=match):
+                call()
+    T3 = mod.pose3((0, 0, 0), (0.1, 0.2, 0.3))
+    T3[3, 0] = 0.5
+    with pytest.raises(ValueError, match=r"last row of a 4x4 homogeneous pose must be \[0, 0, 0, 1\]"):
+        sq3.F([1.0, 0.0, 0.0], pose=T3)
+    with pytest.raises(ValueError, match=r"NaN or Inf"):
+        sq3.F([1.0, 0.0, 0.0], pose=mod.pose3((0, 0, 0), (np.nan, 0, 0)))
+    with pytest.raises(ValueError, match=r"expected a 4x4 homogeneous pose"):
+        sq3.F([1.0, 0.0, 0.0], pose=np.eye(3))
+
+
+def test_invalid_proximity_arguments_raise(mod):
+    sq2, sq3 = mod.Superquadric([1.0, 2.0], 0.5), mod.Superquadric([1.0, 2.0, 3.0], [0.5, 1.5])
+    far = mod.pose2(5.0)
+    with pytest.raises(ValueError, match=r"sq_a is 2D but sq_b is 3D"):
+        mod.closest_points(sq2, None, sq3, None)
+    with pytest.raises(ValueError, match=r"sq_a is 3D but sq_b is 2D"):
+        mod.critical_proxy(sq3, None, sq2, None)
+    with pytest.raises(TypeError, match=r"sq_a: expected"):
+        mod.closest_points(3, None, sq2, None)
+    for fn in (mod.closest_points, mod.critical_proxy):
+        with pytest.raises(ValueError, match=r"max_iterations must be >= 0"):
+            fn(sq2, None, sq2, far, max_iterations=-1)
+        for tol in (0.0, -1.0, np.nan):
+            with pytest.raises(ValueError, match=r"tolerance must be > 0"):
+                fn(sq2, None, sq2, far, tolerance=tol)
+    with pytest.raises(ValueError, match=r"warm_start\[0\]: entry 0 is not finite"):
+        mod.closest_points(sq2, None, sq2, far, warm_start=(np.array([np.nan, 0.0]), np.array([1.0, 0.0])))
+    with pytest.raises(ValueError, match=r"warm_start\[1\]: expected shape \(2,\)"):
+        mod.closest_points(sq2, None, sq2, far, warm_start=(np.array([1.0, 0.0]), np.array([1.0, 0.0, 0.0])))
+    with pytest.raises(ValueError, match=r"warm_start: expected a pair"):
+        mod.closest_points(sq2, None, sq2, far, warm_start=5)
+    with pytest.raises(ValueError, match=r"warm_start: entry 1 is not finite"):
+        mod.critical_proxy(sq2, None, sq2, far, warm_start=np.array([1.0, np.inf]))
+    with pytest.raises(ValueError, match=r"warm_start: expected shape"):
+        mod.critical_proxy(sq2, None, sq2, far, warm_start=np.zeros(3))
+    # a zero warm start means a cold start (documented), not an error
+    assert str(mod.critical_proxy(sq2, None, sq2, far, warm_start=np.zeros(2)).status) == "solved"
+    assert str(mod.closest_points(sq2, None, sq2, far, warm_start=(np.zeros(2), np.zeros(2))).status) == "solved"
+
+
+def test_results_have_the_documented_attributes():
+    for mod in (cpp, ref):
+        sq = mod.Superquadric([1.0, 0.5], 0.7)
+        r = mod.closest_points(sq, mod.pose2(), sq, mod.pose2(3.0, 0.2, 0.4))
+        for name in ("distance", "point_a", "point_b", "normal", "penetration", "status", "iterations", "warm_start"):
+            assert hasattr(r, name), name
+        assert str(r.status) in ("solved", "iteration_limit", "intersecting")
+        p = mod.critical_proxy(sq, mod.pose2(), sq, mod.pose2(3.0, 0.2, 0.4))
+        for name in ("h", "point", "point_local", "point_in_b", "gamma", "status", "iterations", "decrement", "warm_start"):
+            assert hasattr(p, name), name
+        r = mod.closest_points(sq, mod.pose2(), sq, mod.pose2(0.3))
+        assert str(r.status) == "intersecting" and r.penetration > 0
+    assert isinstance(ref.closest_points(ref.Superquadric([1, 1], 1), None, ref.Superquadric([1, 1], 1), ref.pose2(3)).status, str)
+    assert np.allclose(cpp.pose3((1, 2, 3), (0.1, 0.2, 0.3)), ref.pose3((1, 2, 3), (0.1, 0.2, 0.3)))
+    assert np.allclose(cpp.pose2(1, 2, 0.3), ref.pose2(1, 2, 0.3))
+
+
+# ====================================================================== hypothesis: garbage in
+hyp = pytest.importorskip("hypothesis")
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+finite = st.floats(min_value=-1e300, max_value=1e300, allow_nan=False, allow_infinity=False)
+
+
+def outcome(fn):
+    """('ok', value) or (exception type name,). Anything but ValueError / TypeError fails."""
+    try:
+        return ("ok", fn())
+    except (ValueError, TypeError) as e:
+        return (type(e).__name__,)
+
+
+@given(
+    a=st.lists(any_float, min_size=0, max_size=4),
+    eps=st.one_of(any_float, st.lists(any_float, min_size=0, max_size=3)),
+    pts=st.one_of(
+        st.lists(any_float, min_size=0, max_size=4),
+        st.lists(st.lists(any_float, min_size=2, max_size=3), min_size=1, max_size=3),
+        any_float,
+    ),
+)
+def test_garbage_never_crashes_and_both_agree_on_rejection(a, eps, pts):
+    results = {}
+    for name, mod in IMPLS.items():
+        sq = outcome(lambda: mod.Superquadric(a, eps))
+        if sq[0] != "ok":
+            results[name] = sq
+            continue
+        results[name] = outcome(lambda: sq[1].h(pts))
+    kinds = {k: v[0] for k, v in results.items()}
+    assert kinds["cpp"] == kinds["ref"], (results, a, eps, pts)
+    if kinds["cpp"] == "ok":
+        hc, hn = np.asarray(results["cpp"][1]), np.asarray(results["ref"][1])
+        assert np.all(np.isfinite(hc))
+        assert np.all(np.abs(hc - hn) <= 1e-12 * (1 + np.abs(hn)))
+
+
+@given(
+    a=st.lists(st.floats(min_value=1e-3, max_value=1e3), min_size=3, max_size=3),
+    eps=st.lists(st.floats(min_value=0.1, max_value=2.0), min_size=2, max_size=2),
+    x=st.lists(finite, min_size=3, max_size=3),
+)
+def test_kernels_agree_for_any_finite_point(a, eps, x):
+    """Any finite point, tiny (subnormal) to 1e300: h finite, C++ == numpy, G and F saturate."""
+    sc, sr = pair(np.array(a), eps)
+    hc, Gc, Fc, gc, Hc = sc.eval(x)
+    hn, Gn, Fn, gn, Hn = sr.eval(x)
+    assert np.isfinite(hc) and abs(hc - hn) <= 1e-12 * (1 + abs(hn))
+    assert np.isfinite(Gc) and np.isfinite(Fc) and Gc >= 0 and Fc >= -1
+    assert abs(Gc - Gn) <= 1e-12 * (1 + abs(hn)) * max(Gn, 1e-300) or Gc == Gn
+    assert np.all(np.isfinite(gc)) and np.all(np.isfinite(Hc))
+    gs = np.linalg.norm(gn)
+    assert np.linalg.norm(gc - gn) <= 1e-12 * gs or np.array_equal(gc, gn)
+
+
+@given(
+    T=st.lists(st.lists(any_float, min_size=3, max_size=3), min_size=3, max_size=3),
+    warm=st.one_of(st.none(), st.lists(any_float, min_size=2, max_size=2)),
+)
+def test_garbage_poses_and_warm_starts_never_crash(T, warm):
+    results = {}
+    for name, mod in IMPLS.items():
+        sq = mod.Superquadric([1.0, 0.5], 0.6)
+        r = outcome(lambda: mod.critical_proxy(sq, T, sq, mod.pose2(3.0), warm_start=warm))
+        results[name] = r if r[0] != "ok" else ("ok", r[1].h)
+    assert results["cpp"][0] == results["ref"][0], results
+    if results["cpp"][0] == "ok":
+        assert np.isfinite(results["cpp"][1])
