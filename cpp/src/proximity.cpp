@@ -121,6 +121,9 @@ bool finite_pose(const typename SQ::Pose& p) noexcept {
   return all_finite(p.R) && all_finite(p.t);
 }
 
+/// Newton steps shorter than this fraction of the radius also try the safeguard steps below.
+constexpr double kKinkStep = 1e-2;
+
 /// Fixed cold-start directions of the critical proxy (unit; scaled by A's semi-axes by the caller).
 template <int D>
 Eigen::Matrix<double, D, 1> seed_direction(int k) noexcept;
@@ -194,12 +197,34 @@ void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, con
     const double slope = g.dot(s);
     bool accepted = false;
     Vec d_new;
+    double v_new = 0.0;
     for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
       d_new = rp.r + alpha * (rp.basis * s);
       const double v = hb_of(radial(a, d_new));
       if (v <= psi + 1e-4 * alpha * slope) {
         accepted = true;
+        v_new = v;
         break;
+      }
+    }
+    const double gn = g.norm();
+    if ((!accepted || alpha * s.norm() < kKinkStep * rn) && gn > 0.0) {
+      // Newton failed or crawled: near a (near-)vertex of an eps -> 2 shape the curvature of the
+      // radial map is unbounded and Newton steps vanish. Try steepest descent too, keep the better.
+      const TVec sg = g * (-0.25 * rn / gn);
+      const double slope_g = g.dot(sg);
+      double al = 1.0;
+      for (int ls = 0; ls < st.max_line_search; ++ls, al *= 0.5) {
+        const Vec d2 = rp.r + al * (rp.basis * sg);
+        const double v2 = hb_of(radial(a, d2));
+        if (v2 <= psi + 1e-4 * al * slope_g) {
+          if (!accepted || v2 < v_new) {
+            accepted = true;
+            v_new = v2;
+            d_new = d2;
+          }
+          break;
+        }
       }
     }
     if (!accepted) {  // no descent at machine precision: the point is optimal to rounding
@@ -358,18 +383,47 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     const double sa = s.template head<T>().norm(), sb = s.template tail<T>().norm();
     const double lim = std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
     if (lim < 1.0) s *= lim;
-    const double slope = g.dot(s);
-    double alpha = 1.0;
     bool accepted = false;
     Vec na, nb;
-    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
-      na = A.r + alpha * (A.basis * s.template head<T>());
-      nb = B.r + alpha * (B.basis * s.template tail<T>());
-      const double fn = 0.5 * gap(radial(a, na), radial(b, nb)).squaredNorm();
-      if (fn <= f + 1e-4 * alpha * slope) {
-        accepted = true;
-        break;
+    double f_new = 0.0;
+    // Armijo backtracking along step `step`; keeps the trial if it is the best so far.
+    auto search = [&](const NVec& step, double& alpha) {
+      const double slope = g.dot(step);
+      alpha = 1.0;
+      for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+        const Vec ta = A.r + alpha * (A.basis * step.template head<T>());
+        const Vec tb = B.r + alpha * (B.basis * step.template tail<T>());
+        const double fn = 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
+        if (fn <= f + 1e-4 * alpha * slope) {
+          if (!accepted || fn < f_new) {
+            accepted = true;
+            f_new = fn;
+            na = ta;
+            nb = tb;
+          }
+          return;
+        }
       }
+    };
+    double alpha = 1.0;
+    search(s, alpha);
+    const double rmin = std::min(A.r.norm(), B.r.norm());
+    const double gn = g.norm();
+    if ((!accepted || alpha * s.norm() < kKinkStep * rmin) && gn > 0.0) {
+      // Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
+      // joint step. Also try steepest descent and a Newton step of each body alone.
+      double al = 1.0, dec_blk = 0.0;
+      search(NVec(g * (-0.25 * rmin / gn)), al);
+      NVec sa_only = NVec::Zero(), sb_only = NVec::Zero();
+      sa_only.template head<T>() =
+          newton_step<T>(H.template topLeftCorner<T, T>(), g.template head<T>(), dec_blk);
+      sb_only.template tail<T>() =
+          newton_step<T>(H.template bottomRightCorner<T, T>(), g.template tail<T>(), dec_blk);
+      const double na_len = sa_only.norm(), nb_len = sb_only.norm();
+      if (na_len > 0.5 * A.r.norm()) sa_only *= 0.5 * A.r.norm() / na_len;
+      if (nb_len > 0.5 * B.r.norm()) sb_only *= 0.5 * B.r.norm() / nb_len;
+      search(sa_only, al);
+      search(sb_only, al);
     }
     if (!accepted) {
       out.converged = true;  // stationary to rounding

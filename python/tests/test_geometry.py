@@ -418,10 +418,10 @@ def test_closest_points_classification_and_consistency(dim, rng, cases):
     record(f"{dim}D closest: pairs (disjoint, intersecting, ambiguous)", 0, 0)
 
 
-CLOSEST_KINK_REASON = (
-    "C++ bug, not fixed: closest_points stops at iteration_limit near (near-)vertices of shapes with "
-    "eps towards 2 (curvature ~ |x|^(2/eps - 2) is unbounded there; the tangent-plane Newton zig-zags "
-    "across the vertex); the distance returned is then above the minimum (up to 0.2 L seen)"
+CLOSEST_3D_REASON = (
+    "C++ bug, partly fixed: in 3D, closest_points still stops at iteration_limit above the minimum for "
+    "a few pairs (about 1 in 30 of the random set; gaps up to 0.13 L seen, e.g. eps (1.27, 0.1) vs "
+    "(1.24, 1.8)); the safeguard steps fixed every such 2D pair"
 )
 
 
@@ -460,9 +460,10 @@ XFAIL_CASES = 100
 @pytest.mark.parametrize(
     "dim, shapes",
     [
-        pytest.param(2, "smooth", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_KINK_REASON)),
-        pytest.param(2, "full", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_KINK_REASON)),
-        pytest.param(3, "full", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_KINK_REASON)),
+        (2, "smooth"),
+        (2, "full"),
+        pytest.param(3, "smooth", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_3D_REASON)),
+        pytest.param(3, "full", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_3D_REASON)),
     ],
 )
 def test_closest_points_all_pairs_reach_global_minimum(dim, shapes, rng):

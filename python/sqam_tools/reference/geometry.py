@@ -487,6 +487,25 @@ def _seed_directions(D):
 SEEDS_2D = 16
 
 
+KINK_STEP = 1e-2  # Newton steps shorter than this fraction of the radius also try steepest descent
+
+
+def _backtrack(trial, f0, slope, max_ls):
+    """Armijo backtracking: halve alpha from 1 until trial(alpha)[0] <= f0 + 1e-4 alpha slope.
+    Returns (accepted, value, payload, alpha)."""
+    alpha = 1.0
+    for _ in range(max_ls):
+        v, payload = trial(alpha)
+        if v <= f0 + 1e-4 * alpha * slope:
+            return True, v, payload, alpha
+        alpha *= 0.5
+    return False, None, None, alpha
+
+
+def _proxy_trial(a, hb_of, d):
+    return hb_of(a._radial1(d)), d
+
+
 def _newton_step(H, g):
     """Solve (H + mu I) s = -g with the smallest mu >= 0 (1e-10 scale, x10) making it PD."""
     n = g.shape[0]
@@ -545,13 +564,15 @@ def _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls):
         rn, sn = np.linalg.norm(rp.r), np.linalg.norm(s)
         if sn > 0.5 * rn:
             s = s * (0.5 * rn / sn)
-        alpha, slope, accepted = 1.0, float(g @ s), False
-        for _ in range(max_ls):
-            d_new = rp.r + alpha * (rp.basis @ s)
-            if hb_of(a._radial1(d_new)) <= psi + 1e-4 * alpha * slope:
-                accepted = True
-                break
-            alpha *= 0.5
+        accepted, v, d_new, alpha = _backtrack(lambda al: _proxy_trial(a, hb_of, rp.r + al * (rp.basis @ s)), psi, float(g @ s), max_ls)
+        gn = float(np.linalg.norm(g))
+        if (not accepted or alpha * np.linalg.norm(s) < KINK_STEP * rn) and gn > 0.0:
+            # Newton failed or crawled: near a (near-)vertex of an eps -> 2 shape the curvature is
+            # unbounded and Newton steps vanish; try a steepest-descent step too, keep the better.
+            sg = g * (-0.25 * rn / gn)
+            ok2, v2, d2, _ = _backtrack(lambda al: _proxy_trial(a, hb_of, rp.r + al * (rp.basis @ sg)), psi, float(g @ sg), max_ls)
+            if ok2 and (not accepted or v2 < v):
+                accepted, v, d_new = True, v2, d2
         if not accepted:  # no descent at machine precision: optimal to rounding
             status = "solved"
             break
@@ -635,19 +656,37 @@ def _distance_newton(a, Ra, ta, b, Rb, tb, da, db, max_it, tol, max_ls):
         lim = min(0.5 * np.linalg.norm(A.r) / sa if sa > 0 else 1e300, 0.5 * np.linalg.norm(B.r) / sb if sb > 0 else 1e300)
         if lim < 1.0:
             s = s * lim
-        slope, alpha, accepted = float(g @ s), 1.0, False
-        for _ in range(max_ls):
-            na = A.r + alpha * (A.basis @ s[:T])
-            nb = B.r + alpha * (B.basis @ s[T:])
-            dn = gap(a._radial1(na), b._radial1(nb))
-            if 0.5 * float(dn @ dn) <= f + 1e-4 * alpha * slope:
-                accepted = True
-                break
-            alpha *= 0.5
+        def trial(step):
+            def at(al):
+                na = A.r + al * (A.basis @ step[:T])
+                nb = B.r + al * (B.basis @ step[T:])
+                dn = gap(a._radial1(na), b._radial1(nb))
+                return 0.5 * float(dn @ dn), (na, nb)
+
+            return at
+
+        accepted, v, pts, alpha = _backtrack(trial(s), f, float(g @ s), max_ls)
+        rmin = min(np.linalg.norm(A.r), np.linalg.norm(B.r))
+        gn = float(np.linalg.norm(g))
+        if (not accepted or alpha * np.linalg.norm(s) < KINK_STEP * rmin) and gn > 0.0:
+            # Newton failed or crawled (near a vertex of an eps -> 2 shape one body's kink blocks
+            # the joint step): also try steepest descent and a Newton step of each body alone.
+            alts = [g * (-0.25 * rmin / gn)]
+            for blk, r_blk in ((slice(0, T), A.r), (slice(T, 2 * T), B.r)):
+                sb_ = np.zeros(2 * T)
+                sb_[blk], _ = _newton_step(H[blk, blk], g[blk])
+                nb_ = np.linalg.norm(sb_)
+                if nb_ > 0.5 * np.linalg.norm(r_blk):
+                    sb_ *= 0.5 * np.linalg.norm(r_blk) / nb_
+                alts.append(sb_)
+            for alt in alts:
+                ok2, v2, pts2, _ = _backtrack(trial(alt), f, float(g @ alt), max_ls)
+                if ok2 and (not accepted or v2 < v):
+                    accepted, v, pts = True, v2, pts2
         if not accepted:
             converged = True  # stationary to rounding
             break
-        A, B = _RadialPoint(a, na), _RadialPoint(b, nb)
+        A, B = _RadialPoint(a, pts[0]), _RadialPoint(b, pts[1])
         it += 1
     return A.r.copy(), B.r.copy(), float(np.linalg.norm(gap(A.r, B.r))), converged, it
 
