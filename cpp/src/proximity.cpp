@@ -124,26 +124,45 @@ bool finite_pose(const typename SQ::Pose& p) noexcept {
 /// Newton steps shorter than this fraction of the radius also try the safeguard steps below.
 constexpr double kKinkStep = 1e-2;
 
-/// Fixed cold-start directions of the critical proxy (unit; scaled by A's semi-axes by the caller).
+/// Cold-start seed grid of the critical proxy (unit directions, scaled by A's semi-axes by the
+/// caller): 2D a ring of 64; 3D a latitude x longitude grid of 8 x 16 (no poles).
+constexpr double kPi = 3.14159265358979323846;
+constexpr int kSeedRing = 64, kSeedLat = 8, kSeedLon = 16;
 template <int D>
-Eigen::Matrix<double, D, 1> seed_direction(int k) noexcept;
+struct SeedGrid;
 template <>
-Vec2 seed_direction<2>(int k) noexcept {
-  constexpr double kPi = 3.14159265358979323846;
-  const double th = k * (2.0 * kPi / 16.0);
-  return {std::cos(th), std::sin(th)};
-}
+struct SeedGrid<2> {
+  static constexpr int count = kSeedRing;
+  static Vec2 direction(int k) noexcept {
+    const double th = k * (2.0 * kPi / kSeedRing);
+    return {std::cos(th), std::sin(th)};
+  }
+  /// Neighbours of seed k on the grid; returns their number.
+  static int neighbours(int k, int* nb) noexcept {
+    nb[0] = (k + kSeedRing - 1) % kSeedRing;
+    nb[1] = (k + 1) % kSeedRing;
+    return 2;
+  }
+};
 template <>
-Vec3 seed_direction<3>(int k) noexcept {  // the 26 nonzero points of {-1, 0, 1}^3, normalized
-  int idx = 0;
-  for (int i = -1; i <= 1; ++i)
-    for (int j = -1; j <= 1; ++j)
-      for (int l = -1; l <= 1; ++l) {
-        if (i == 0 && j == 0 && l == 0) continue;
-        if (idx++ == k) return Vec3(i, j, l).normalized();
-      }
-  return Vec3::UnitX();
-}
+struct SeedGrid<3> {
+  static constexpr int count = kSeedLat * kSeedLon;
+  static Vec3 direction(int k) noexcept {
+    const int i = k / kSeedLon, j = k % kSeedLon;
+    const double lat = -kPi / 2 + kPi * (i + 0.5) / kSeedLat;
+    const double lon = j * (2.0 * kPi / kSeedLon);
+    return {std::cos(lat) * std::cos(lon), std::cos(lat) * std::sin(lon), std::sin(lat)};
+  }
+  static int neighbours(int k, int* nb) noexcept {  // 4-neighbourhood, longitude wraps
+    const int i = k / kSeedLon, j = k % kSeedLon;
+    int n = 0;
+    nb[n++] = i * kSeedLon + (j + kSeedLon - 1) % kSeedLon;
+    nb[n++] = i * kSeedLon + (j + 1) % kSeedLon;
+    if (i > 0) nb[n++] = (i - 1) * kSeedLon + j;
+    if (i < kSeedLat - 1) nb[n++] = (i + 1) * kSeedLon + j;
+    return n;
+  }
+};
 
 template <class SQ>
 struct ProxyLocal {
@@ -265,12 +284,12 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     return e.h;
   };
 
-  // Seeds: the warm point; cold, the direction to B's centre and a fixed ring (2D: 16
-  // directions) or cube (3D: 26 directions) of A-scaled directions. The local Newton runs from
-  // the kProxyStarts best seeds and the lowest h wins: min h_B over A's surface has several
-  // local minima when B is elongated (a thin B pointing at A: the far side of A is a second
-  // basin), which the earlier single start from the best of 2D+1 seeds fell into.
-  constexpr int kSeeds = Ty::D == 2 ? 16 : 26;
+  // Starts: the warm point; cold, the direction to B's centre and the discrete local minima of
+  // h_B over a seed grid of A-scaled directions (SeedGrid: one start per basin), best 3 first.
+  // min h_B over A's surface has several local minima when B is elongated or box-like (a thin B
+  // pointing at A makes the far side of A a second basin); the earlier single start from the
+  // best of 2D+1 seeds fell into them.
+  using Grid = SeedGrid<Ty::D>;
   constexpr int kProxyStarts = 3;
   Vec starts[kProxyStarts];
   int n_starts = 0;
@@ -279,8 +298,7 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     n_starts = 1;
   } else {
     double best[kProxyStarts];
-    auto offer = [&](const Vec& e) {  // keep the kProxyStarts lowest, earlier wins ties
-      const double v = hb_of(radial(a, e));
+    auto offer = [&](const Vec& e, double v) {  // keep the kProxyStarts lowest, earlier wins ties
       int pos = n_starts;
       while (pos > 0 && v < best[pos - 1]) --pos;
       if (pos >= kProxyStarts) return;
@@ -294,8 +312,16 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     };
     Vec towards = M.transpose() * (-o);
     if (towards.squaredNorm() == 0.0) towards = Vec::Unit(0);
-    offer(towards);
-    for (int k = 0; k < kSeeds; ++k) offer(Vec(a.a().cwiseProduct(seed_direction<Ty::D>(k))));
+    offer(towards, hb_of(radial(a, towards)));
+    double vals[Grid::count];
+    for (int k = 0; k < Grid::count; ++k) vals[k] = hb_of(radial(a, Vec(a.a().cwiseProduct(Grid::direction(k)))));
+    for (int k = 0; k < Grid::count; ++k) {
+      int nb[4];
+      const int n = Grid::neighbours(k, nb);
+      bool local_min = true;
+      for (int j = 0; j < n; ++j) local_min = local_min && vals[k] <= vals[nb[j]];
+      if (local_min) offer(Vec(a.a().cwiseProduct(Grid::direction(k))), vals[k]);
+    }
   }
 
   ProxyLocal<SQ> best_run, run;

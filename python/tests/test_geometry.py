@@ -462,7 +462,7 @@ XFAIL_CASES = 100
     [
         (2, "smooth"),
         (2, "full"),
-        pytest.param(3, "smooth", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_3D_REASON)),
+        (3, "smooth"),
         pytest.param(3, "full", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_3D_REASON)),
     ],
 )
@@ -533,28 +533,17 @@ def test_critical_proxy_consistency_reference_and_warm_start(dim, rng, cases):
 
 
 KINK_REASON = (
-    "C++ bug, not fixed: near the vertices of shapes with eps close to 2 (curvature ~ |x|^(2/eps - 2) "
-    "unbounded) the tangent-plane Newton zig-zags and stops at iteration_limit above the minimum"
+    "C++ bug, partly fixed: over the full exponent range the critical proxy still misses the minimum "
+    "for some pairs: near (near-)vertices / edges of eps -> 2 shapes (stops at iteration_limit, or "
+    "'solved' when no trial step descends across a 3D edge), and in 3D at local minima (about 1 pair "
+    "in 8 of the full-range random set, 1 in 250 with eps <= 1.8)"
 )
 
 
-@pytest.mark.parametrize(
-    "dim",
-    [
-        2,
-        pytest.param(
-            3,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="C++ bug, partly fixed: in 3D the multi-start proxy (27 seeds, 3 Newton runs) still "
-                "reports 'solved' at a local minimum of h_B over A's surface for some shapes",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("dim", [2, 3])
 def test_critical_proxy_solved_is_minimum_and_certifies_separation(dim, rng, cases):
     """Smooth shapes (eps <= 1.8): a 'solved' proxy is the minimum and h >= 0 certifies separation."""
-    critical_proxy_checks(dim, rng, cases if dim == 2 else XFAIL_CASES, minimum="solved", shapes="smooth")
+    critical_proxy_checks(dim, rng, cases, minimum="solved", shapes="smooth")
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -772,3 +761,34 @@ def test_garbage_poses_and_warm_starts_never_crash(T, warm):
     assert results["cpp"][0] == results["ref"][0], results
     if results["cpp"][0] == "ok":
         assert np.isfinite(results["cpp"][1])
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="C++ bug, not fixed: 3D critical proxy ends at a local minimum (h = -1.28 'solved'; dense samples "
+    "of A's surface reach h_B = -4.26). Found with seed 13, pair 85 of the smooth (eps <= 1.8) set.",
+)
+def test_critical_proxy_3d_known_local_minimum():
+    a_A, e_A = [1.2902899978003126, 0.07175505507912487, 1.5792765645957199], [0.6849428141730091, 0.1]
+    T_A = np.array(
+        [
+            [0.08864356801197315, 0.05233208670668962, 0.9946877251434393, 0.8353540161966497],
+            [0.3802514914906153, -0.9247652426454438, 0.014766489565087915, -0.29568474035692116],
+            [0.9206253967109909, 0.37692253673113907, -0.10187384470458505, 0.6624113574811468],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+    a_B, e_B = [0.05051387604526684, 0.642740176849106, 0.1694631709247124], [0.9849410700530358, 0.6260966438754128]
+    T_B = np.array(
+        [
+            [0.24873830852673484, -0.5213391949342883, 0.8162932669675323, 1.3251874755321553],
+            [-0.9623427744385251, -0.037604446608667796, 0.26922535185457147, -0.4645502726610926],
+            [-0.10966147161706719, -0.8525205859218439, -0.5110606737191339, 0.0450392524775568],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+    A, B = (np.array(a_A), e_A, T_A), (np.array(a_B), e_B, T_B)
+    bf = Brute(A, B, DENSITY[3])
+    for mod in (cpp, ref):
+        px = mod.critical_proxy(mod.Superquadric(a_A, e_A), T_A, mod.Superquadric(a_B, e_B), T_B)
+        assert px.h <= float(bf.hb_on_a.min()) + 1e-9, (mod.__name__, px.h, float(bf.hb_on_a.min()))

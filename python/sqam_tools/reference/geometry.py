@@ -475,19 +475,41 @@ def _tangent_basis(r):
     return np.stack([b1, np.cross(u, b1)], axis=-1)
 
 
+SEED_RING = 64  # 2D: directions on a ring
+SEED_LAT, SEED_LON = 8, 16  # 3D: latitude x longitude grid (no poles)
+
+
 def _seed_directions(D):
-    """Cold-start seed directions of the critical proxy (scaled by the semi-axes before use)."""
+    """Unit cold-start directions of the critical proxy (scaled by the semi-axes before use)."""
     if D == 2:
-        th = np.arange(SEEDS_2D) * (2 * np.pi / SEEDS_2D)
+        th = np.arange(SEED_RING) * (2 * np.pi / SEED_RING)
         return np.stack([np.cos(th), np.sin(th)], axis=-1)
-    e = [np.array([i, j, k], dtype=float) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)]
-    return np.array([v / np.linalg.norm(v) for v in e])
+    out = []
+    for i in range(SEED_LAT):
+        lat = -np.pi / 2 + np.pi * (i + 0.5) / SEED_LAT
+        for j in range(SEED_LON):
+            lon = j * (2 * np.pi / SEED_LON)
+            out.append([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+    return np.array(out)
 
 
-SEEDS_2D = 16
+def _seed_neighbours(D):
+    """Grid neighbours of each seed (ring in 2D; lat-long 4-neighbourhood, longitude wrapping)."""
+    if D == 2:
+        return [((k - 1) % SEED_RING, (k + 1) % SEED_RING) for k in range(SEED_RING)]
+    nb = []
+    for i in range(SEED_LAT):
+        for j in range(SEED_LON):
+            n = [i * SEED_LON + (j - 1) % SEED_LON, i * SEED_LON + (j + 1) % SEED_LON]
+            if i > 0:
+                n.append((i - 1) * SEED_LON + j)
+            if i < SEED_LAT - 1:
+                n.append((i + 1) * SEED_LON + j)
+            nb.append(tuple(n))
+    return nb
 
 
-KINK_STEP = 1e-2  # Newton steps shorter than this fraction of the radius also try steepest descent
+KINK_STEP = 1e-2  # Newton steps shorter than this fraction of the radius also try safeguard steps
 
 
 def _backtrack(trial, f0, slope, max_ls):
@@ -596,9 +618,16 @@ def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
         towards = M.T @ (-o)
         if float(towards @ towards) == 0.0:
             towards = np.eye(D)[0]
-        cands = [towards] + [a.a * e for e in _seed_directions(D)]
-        vals = [hb_of(a._radial1(e)) for e in cands]
-        order = np.argsort(vals, kind="stable")
+        seeds = _seed_directions(D)
+        vals = np.array([hb_of(a._radial1(a.a * e)) for e in seeds])
+        # starts: the direction to B's centre and the discrete local minima of h_B over the seed
+        # grid (one per basin), best first
+        cands, cvals = [towards], [hb_of(a._radial1(towards))]
+        for k, nbrs in enumerate(_seed_neighbours(D)):
+            if all(vals[k] <= vals[j] for j in nbrs):
+                cands.append(a.a * seeds[k])
+                cvals.append(vals[k])
+        order = np.argsort(cvals, kind="stable")
         starts = [cands[i] for i in order[:PROXY_STARTS]]
     best = None
     total_it = 0
