@@ -390,8 +390,8 @@ def test_closest_points_classification_and_consistency(dim, rng, cases):
                 assert np.allclose(res.normal, (res.point_b - res.point_a) / res.distance, atol=1e-9)
             # never below the truth (points on the surfaces) and never far above the samples
             check(f"{dim}D closest: brute - distance (<= resolution)", (bf.dmin - res.distance) / bf.res, 1.0, ctx)
-        # C++ vs numpy reference on a subset (the reference is slow in 3D)
-        if dim == 2 or i % 4 == 0:
+        # C++ vs numpy reference on a subset (the pure-Python solver loops are slow)
+        if i % (2 if dim == 2 else 4) == 0:
             rr = ref.closest_points(ra, TA, rb, TB)
             # an iteration_limit run (see the xfail below) zig-zags and is rounding-sensitive:
             # compare the converged answers tightly, the others only for the record
@@ -410,7 +410,7 @@ def test_closest_points_classification_and_consistency(dim, rng, cases):
         assert str(warm.status) == str(cold.status) or "iteration_limit" in (str(warm.status), str(cold.status)), ctx
         if str(cold.status) == str(warm.status) == "solved":
             check(f"{dim}D closest: warm vs cold distance / L", abs(warm.distance - cold.distance) / L, 1e-9, ctx)
-            if dim == 2 or i % 4 == 0:
+            if i % 4 == 0:
                 rw = ref.closest_points(ra, TA, rb, B2[2], warm_start=res.warm_start)
                 check(f"{dim}D closest: C++ vs ref warm distance / L", abs(rw.distance - warm.distance) / L, 1e-9, ctx)
     assert counts["disjoint"] > 0.2 * sum(counts.values()) and counts["intersecting"] > 0.1 * sum(counts.values()), counts
@@ -490,7 +490,7 @@ def critical_proxy_checks(dim, rng, cases, minimum=None, shapes="full"):
             # gamma is gamma_of(point_local) (eq. 4 is too ill-conditioned near eps = 0.1 corners
             # to round-trip to 1e-7 through surface(gamma))
             assert np.allclose(np.atleast_1d(ca.gamma_of(px.point_local)), px.gamma, rtol=0, atol=1e-12)
-            if dim == 2 or i % 4 == 0:
+            if i % (2 if dim == 2 else 4) == 0:
                 pr = ref.critical_proxy(ra, TA, rb, TB)
                 if "iteration_limit" in (str(px.status), pr.status):  # zig-zag runs: rounding-sensitive
                     record(f"{dim}D proxy: C++ vs ref h (iteration_limit)", abs(pr.h - px.h) / (1 + abs(px.h)), np.inf)
