@@ -14,7 +14,14 @@
 /// direction: 1 DOF per body in 2D, 2 in 3D (tangent-plane steps, re-based every iteration).
 /// Exact Newton steps (Hessian from the analytic second derivatives of the radial map and of
 /// h) with a Levenberg shift when the Hessian is not positive definite, and a backtracking
-/// line search. Iterations are capped; nothing allocates; every function is noexcept.
+/// line search. When the Newton step fails or is shorter than 1e-2 of the radius (near the
+/// (near-)vertices of eps -> 2 shapes, where the curvature is unbounded), a steepest-descent step
+/// and, for closest points, a Newton step of each body alone are tried too; the best is kept.
+/// Iterations are capped; nothing allocates; every function is noexcept.
+///
+/// Known limits (python/tests/test_geometry.py, xfail): in 3D the critical proxy can still end in
+/// a local minimum (rare for eps <= 1.8; more often with an exponent at 2, i.e. with edges), and
+/// closest_points can stop at IterationLimit above the minimum for shapes with an exponent at 2.
 ///
 /// closest_points certificate: at a converged pair, the outward normals of A at x_A and of B
 /// at x_B must be aligned with x_B - x_A and x_A - x_B (cosine >= 1 - 1e-6). For convex bodies
@@ -88,7 +95,9 @@ ClosestPoints3 closest_points(const Superquadric3& a, const Pose3& pa, const Sup
                               const ProximitySettings& settings = {}) noexcept;
 
 /// The point of A's surface minimizing h_B. `warm_local` is a previous point_local (or any
-/// nonzero direction in A's frame); nullptr for a cold start (best of 2D+1 seed directions).
+/// nonzero direction in A's frame); nullptr for a cold start: the direction to B's centre and the
+/// discrete local minima of h_B over a seed grid of A-scaled directions (2D: ring of 64; 3D: 8 x 16
+/// latitude-longitude), Newton from the best 3, lowest h kept.
 CriticalProxy2 critical_proxy(const Superquadric2& a, const Pose2& pa, const Superquadric2& b,
                               const Pose2& pb, const Vec2* warm_local = nullptr,
                               const ProximitySettings& settings = {}) noexcept;
