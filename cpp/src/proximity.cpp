@@ -12,11 +12,6 @@
 namespace sqam {
 namespace {
 
-// Gradient norm (times the local radius) below which a stationary point is accepted [-].
-// A Newton decrement that vanishes while the gradient does not marks a kink of the radial map
-// (an SQ vertex for eps > 1); below this the gradient is rounding noise of the chain rule.
-constexpr double kGradientTolerance = 1e-6;
-
 template <class SQ>
 struct Types {
   static constexpr int D = SQ::Dim;
@@ -126,96 +121,145 @@ bool finite_pose(const typename SQ::Pose& p) noexcept {
   return all_finite(p.R) && all_finite(p.t);
 }
 
-// ----------------------------------------------------------------------------- critical proxy
-template <class SQ>
-struct ProxyContext {
-  using Ty = Types<SQ>;
-  const SQ& a;
-  const SQ& b;
-  typename Ty::Mat M;  // A local -> B local rotation
-  typename Ty::Vec o;  // A's centre in B's frame
-  double hb(const typename Ty::Vec& r_local_a) const noexcept {
-    typename SQ::Eval e;
-    b.eval(M * r_local_a + o, e, 0);
-    return e.h;
+/// Newton steps shorter than this fraction of the radius also try the safeguard steps below.
+constexpr double kKinkStep = 1e-2;
+
+/// Cold-start seed grid of the critical proxy (unit directions, scaled by A's semi-axes by the
+/// caller): 2D a ring of 64; 3D a latitude x longitude grid of 8 x 16 (no poles).
+constexpr double kPi = 3.14159265358979323846;
+constexpr int kSeedRing = 64, kSeedLat = 8, kSeedLon = 16;
+template <int D>
+struct SeedGrid;
+template <>
+struct SeedGrid<2> {
+  static constexpr int count = kSeedRing;
+  static Vec2 direction(int k) noexcept {
+    const double th = k * (2.0 * kPi / kSeedRing);
+    return {std::cos(th), std::sin(th)};
   }
-  /// Global optimality for convex A: at the minimizer of h_B over A, A's outward normal is
-  /// anti-parallel to grad h_B (KKT of the solid problem). Stationary points of the surface
-  /// problem on A's far side have them parallel instead.
-  bool certified(const RadialPoint<SQ>& rp) const noexcept {
-    typename SQ::Eval e;
-    b.eval(M * rp.r + o, e, 1);
-    const typename Ty::Vec n = M * rp.ev.grad_h;
-    const double nn = n.norm() * e.grad_h.norm();
-    return nn > 0.0 && n.dot(e.grad_h) <= -(1.0 - 1e-6) * nn;
+  /// Neighbours of seed k on the grid; returns their number.
+  static int neighbours(int k, int* nb) noexcept {
+    nb[0] = (k + kSeedRing - 1) % kSeedRing;
+    nb[1] = (k + 1) % kSeedRing;
+    return 2;
+  }
+};
+template <>
+struct SeedGrid<3> {
+  static constexpr int count = kSeedLat * kSeedLon;
+  static Vec3 direction(int k) noexcept {
+    const int i = k / kSeedLon, j = k % kSeedLon;
+    const double lat = -kPi / 2 + kPi * (i + 0.5) / kSeedLat;
+    const double lon = j * (2.0 * kPi / kSeedLon);
+    return {std::cos(lat) * std::cos(lon), std::cos(lat) * std::sin(lon), std::sin(lat)};
+  }
+  static int neighbours(int k, int* nb) noexcept {  // 4-neighbourhood, longitude wraps
+    const int i = k / kSeedLon, j = k % kSeedLon;
+    int n = 0;
+    nb[n++] = i * kSeedLon + (j + kSeedLon - 1) % kSeedLon;
+    nb[n++] = i * kSeedLon + (j + 1) % kSeedLon;
+    if (i > 0) nb[n++] = (i - 1) * kSeedLon + j;
+    if (i < kSeedLat - 1) nb[n++] = (i + 1) * kSeedLon + j;
+    return n;
   }
 };
 
 template <class SQ>
-struct ProxySolve {
+struct ProxyLocal {
   RadialPoint<SQ> rp;
   double psi = 0.0;
-  double dec = 0.0;
-  int iterations = 0;
   Status status = Status::IterationLimit;
+  int it = 0;
+  double dec = 0.0;
 };
 
-/// Newton on the direction sphere of A for psi = h_B(M r_A(d) + o), from direction d.
+/// Tangent-plane Newton for min h_B over A's surface, started from direction d.
 template <class SQ>
-void proxy_newton(const ProxyContext<SQ>& cx, const typename Types<SQ>::Vec& d0, int max_iterations,
-                  const ProximitySettings& st, ProxySolve<SQ>& out) noexcept {
+void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+                 const typename Types<SQ>::Vec& d0, const ProximitySettings& st, ProxyLocal<SQ>& out) noexcept {
   using Ty = Types<SQ>;
   using Vec = typename Ty::Vec;
   constexpr int T = Ty::T;
   using TVec = typename Ty::TVec;
   using TMat = typename Ty::TMat;
+  auto hb_of = [&](const Vec& r) {
+    typename SQ::Eval e;
+    b.eval(M * r + o, e, 0);
+    return e.h;
+  };
+  const Vec d = d0;
   RadialPoint<SQ>& rp = out.rp;
   typename SQ::Eval eb;
-  radial_point(cx.a, d0, rp);
-  out.status = Status::IterationLimit;
+  radial_point(a, d, rp);
+  double psi = 0.0;
   int it = 0;
+  Status status = Status::IterationLimit;
+  double dec = 0.0;
   for (;; ++it) {
-    cx.b.eval(cx.M * rp.r + cx.o, eb, 2);
-    out.psi = eb.h;
-    const double psi = out.psi;
-    const Eigen::Matrix<double, Ty::D, T> K = cx.M * rp.jac * rp.basis;
+    const Vec y = M * rp.r + o;
+    b.eval(y, eb, 2);
+    psi = eb.h;
+    const Eigen::Matrix<double, Ty::D, T> K = M * rp.jac * rp.basis;
     const TVec g = K.transpose() * eb.grad_h;
-    const Vec w = cx.M.transpose() * eb.grad_h;
+    const Vec w = M.transpose() * eb.grad_h;
     const TMat H = K.transpose() * eb.hess_h * K + rp.basis.transpose() * radial_curvature(rp, w) * rp.basis;
-    const TVec s = newton_step<T>(H, g, out.dec);
+    TVec s = newton_step<T>(H, g, dec);
+    if (0.5 * dec <= st.tolerance * (1.0 + std::fabs(psi))) {
+      status = Status::Solved;
+      break;
+    }
+    if (it >= st.max_iterations) break;
     const double rn = rp.r.norm();
-    const bool flat = 0.5 * out.dec <= st.tolerance * (1.0 + std::fabs(psi));
-    const bool small_gradient = g.norm() * rn <= kGradientTolerance * (1.0 + std::fabs(psi));
-    if (flat && small_gradient) {
-      out.status = Status::Solved;
-      break;
-    }
-    if (it >= max_iterations) break;
+    const double sn = s.norm();
+    if (sn > 0.5 * rn) s *= 0.5 * rn / sn;
+    double alpha = 1.0;
+    const double slope = g.dot(s);
+    bool accepted = false;
     Vec d_new;
-    auto try_step = [&](TVec step) {
-      const double sn = step.norm();
-      if (sn > 0.5 * rn) step *= 0.5 * rn / sn;
-      const double slope = g.dot(step);
-      double alpha = 1.0;
-      for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
-        d_new = rp.r + alpha * (rp.basis * step);
-        if (cx.hb(radial(cx.a, d_new)) <= psi + 1e-4 * alpha * slope) return true;
+    double v_new = 0.0;
+    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+      d_new = rp.r + alpha * (rp.basis * s);
+      const double v = hb_of(radial(a, d_new));
+      if (v <= psi + 1e-4 * alpha * slope) {
+        accepted = true;
+        v_new = v;
+        break;
       }
-      return false;
-    };
-    // A vanishing Newton step with a non-vanishing gradient means a point where the radial
-    // map is not twice differentiable (an SQ vertex for eps > 1): probe along -g instead.
-    bool accepted = !flat && try_step(s);
-    if (!accepted && !small_gradient) accepted = try_step(TVec(-g * (0.01 * rn / g.norm())));
-    if (!accepted) {  // no descent at machine precision: optimal to rounding (or a kink minimum)
-      out.status = Status::Solved;
+    }
+    const double gn = g.norm();
+    if ((!accepted || alpha * s.norm() < kKinkStep * rn) && gn > 0.0) {
+      // Newton failed or crawled: near a (near-)vertex of an eps -> 2 shape the curvature of the
+      // radial map is unbounded and Newton steps vanish. Try steepest descent too, keep the better.
+      const TVec sg = g * (-0.25 * rn / gn);
+      const double slope_g = g.dot(sg);
+      double al = 1.0;
+      for (int ls = 0; ls < st.max_line_search; ++ls, al *= 0.5) {
+        const Vec d2 = rp.r + al * (rp.basis * sg);
+        const double v2 = hb_of(radial(a, d2));
+        if (v2 <= psi + 1e-4 * al * slope_g) {
+          if (!accepted || v2 < v_new) {
+            accepted = true;
+            v_new = v2;
+            d_new = d2;
+          }
+          break;
+        }
+      }
+    }
+    if (!accepted) {  // no descent at machine precision: the point is optimal to rounding
+      status = Status::Solved;
       break;
     }
-    radial_point(cx.a, d_new, rp);
+    radial_point(a, d_new, rp);
   }
-  out.iterations = it;
+
+  out.psi = psi;
+  out.status = status;
+  out.it = it;
+  out.dec = dec;
 }
 
+// ----------------------------------------------------------------------------- critical proxy
 template <class SQ>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
@@ -223,7 +267,7 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
                                                  const ProximitySettings& st) noexcept {
   using Ty = Types<SQ>;
   using Vec = typename Ty::Vec;
-  constexpr int D = Ty::D;
+  using Mat = typename Ty::Mat;
 
   CriticalProxyResult<SQ::Dim> res;
   res.gamma.setZero();
@@ -232,70 +276,74 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     res.error = Error::NonFiniteInput;
     return res;
   }
-  const ProxyContext<SQ> cx{a, b, pb.R.transpose() * pa.R, pb.R.transpose() * (pa.t - pb.t)};
+  const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
+  const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
+  auto hb_of = [&](const Vec& r) {
+    typename SQ::Eval e;
+    b.eval(M * r + o, e, 0);
+    return e.h;
+  };
 
-  ProxySolve<SQ> sol;
+  // Starts: the warm point; cold, the direction to B's centre and the discrete local minima of
+  // h_B over a seed grid of A-scaled directions (SeedGrid: one start per basin), best 3 first.
+  // min h_B over A's surface has several local minima when B is elongated or box-like (a thin B
+  // pointing at A makes the far side of A a second basin); the earlier single start from the
+  // best of 2D+1 seeds fell into them.
+  using Grid = SeedGrid<Ty::D>;
+  constexpr int kProxyStarts = 3;
+  Vec starts[kProxyStarts];
+  int n_starts = 0;
   if (warm && warm->squaredNorm() > 0.0) {
-    proxy_newton(cx, *warm, st.max_iterations, st, sol);
+    starts[0] = *warm;
+    n_starts = 1;
   } else {
-    // Cold start: score the direction to B's centre, the +-axes and the diagonals (nudged off
-    // the coordinate planes: for eps > 1 the surface has vertices and edges there, where the
-    // radial map is not twice differentiable) and run Newton from the two best seeds.
-    constexpr int kSeeds = 1 + 2 * D + (1 << D);
-    Vec seeds[kSeeds];
-    double score[kSeeds];
-    Vec towards = cx.M.transpose() * (-cx.o);
+    double best[kProxyStarts];
+    auto offer = [&](const Vec& e, double v) {  // keep the kProxyStarts lowest, earlier wins ties
+      int pos = n_starts;
+      while (pos > 0 && v < best[pos - 1]) --pos;
+      if (pos >= kProxyStarts) return;
+      for (int k = std::min(n_starts, kProxyStarts - 1); k > pos; --k) {
+        best[k] = best[k - 1];
+        starts[k] = starts[k - 1];
+      }
+      best[pos] = v;
+      starts[pos] = e;
+      n_starts = std::min(n_starts + 1, kProxyStarts);
+    };
+    Vec towards = M.transpose() * (-o);
     if (towards.squaredNorm() == 0.0) towards = Vec::Unit(0);
-    seeds[0] = towards;
-    for (int k = 0; k < 2 * D; ++k) {
-      Vec e = Vec::Constant(0.05);
-      e[k / 2] = (k % 2 == 0) ? 1.0 : -1.0;
-      seeds[1 + k] = e.cwiseProduct(a.a());
+    offer(towards, hb_of(radial(a, towards)));
+    double vals[Grid::count];
+    for (int k = 0; k < Grid::count; ++k) vals[k] = hb_of(radial(a, Vec(a.a().cwiseProduct(Grid::direction(k)))));
+    for (int k = 0; k < Grid::count; ++k) {
+      int nb[4];
+      const int n = Grid::neighbours(k, nb);
+      bool local_min = true;
+      for (int j = 0; j < n; ++j) local_min = local_min && vals[k] <= vals[nb[j]];
+      if (local_min) offer(Vec(a.a().cwiseProduct(Grid::direction(k))), vals[k]);
     }
-    for (int k = 0; k < (1 << D); ++k) {
-      Vec e;
-      for (int j = 0; j < D; ++j) e[j] = ((k >> j) & 1) ? a.a()[j] : -a.a()[j];
-      seeds[1 + 2 * D + k] = e;
-    }
-    // Newton from the seeds in order of score until the answer is certified globally optimal
-    // (for eps <= 1 the first run virtually always is).
-    for (int k = 0; k < kSeeds; ++k) score[k] = cx.hb(radial(a, seeds[k]));
-    typename SQ::Eval ec;
-    a.eval(-(cx.M.transpose() * cx.o), ec, 0);
-    const bool centre_b_in_a = ec.F < 0.0;
-    // With B's centre inside A the surface problem is multimodal and has no certificate:
-    // then every seed is run and the best kept.
-    const int max_starts = centre_b_in_a ? kSeeds : 4;
-    bool used[kSeeds] = {};
-    int total = 0;
-    bool have = false;
-    for (int start = 0; start < max_starts; ++start) {
-      int k0 = -1;
-      for (int k = 0; k < kSeeds; ++k) {
-        if (used[k]) continue;
-        if (k0 < 0 || score[k] < score[k0]) k0 = k;
-      }
-      used[k0] = true;
-      ProxySolve<SQ> trial;
-      proxy_newton(cx, seeds[k0], st.max_iterations, st, trial);
-      total += trial.iterations;
-      if (!have || trial.psi < sol.psi) {
-        sol = trial;
-        have = true;
-      }
-      if (!centre_b_in_a && cx.certified(trial.rp)) break;
-    }
-    sol.iterations = total;
   }
 
-  const RadialPoint<SQ>& rp = sol.rp;
-  res.status = sol.status;
-  res.iterations = sol.iterations;
-  res.decrement = sol.dec;
-  res.h = sol.psi;
+  ProxyLocal<SQ> best_run, run;
+  int it_total = 0;
+  for (int k = 0; k < n_starts; ++k) {
+    proxy_local(a, b, M, o, starts[k], st, run);
+    it_total += run.it;
+    if (k == 0 || run.psi < best_run.psi) best_run = run;
+  }
+  const RadialPoint<SQ>& rp = best_run.rp;
+  const double psi = best_run.psi;
+  const Status status = best_run.status;
+  const int it = it_total;
+  const double dec = best_run.dec;
+
+  res.status = status;
+  res.iterations = it;
+  res.decrement = dec;
+  res.h = psi;
   res.point_local = rp.r;
   res.point = pa.R * rp.r + pa.t;
-  res.point_in_b = cx.M * rp.r + cx.o;
+  res.point_in_b = M * rp.r + o;
   if constexpr (SQ::Dim == 2) {
     res.gamma[0] = a.gamma_of(rp.r);
   } else {
@@ -351,34 +399,60 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     double dec = 0.0;
     NVec s = newton_step<N>(H, g, dec);
     const double dnow = std::sqrt(2.0 * f);
-    const double fscale = L * std::max(dnow, 1e-6 * L);
-    const double rscale = std::max(A.r.norm(), B.r.norm());
-    const bool flat = 0.5 * dec <= st.tolerance * fscale;
-    const bool small_gradient = g.norm() * rscale <= kGradientTolerance * fscale;
-    if (flat && small_gradient) {
+    if (0.5 * dec <= st.tolerance * L * std::max(dnow, 1e-6 * L)) {
       out.converged = true;
       break;
     }
     if (it >= st.max_iterations) break;
+    // Keep each body's step within half its current radius (the radial map is global, but
+    // large steps waste line-search halvings).
+    const double sa = s.template head<T>().norm(), sb = s.template tail<T>().norm();
+    const double lim = std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
+    if (lim < 1.0) s *= lim;
+    bool accepted = false;
     Vec na, nb;
-    auto try_step = [&](NVec step) {
-      // Keep each body's step within half its current radius.
-      const double sa = step.template head<T>().norm(), sb = step.template tail<T>().norm();
-      const double lim = std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
-      if (lim < 1.0) step *= lim;
+    double f_new = 0.0;
+    // Armijo backtracking along step `step`; keeps the trial if it is the best so far.
+    auto search = [&](const NVec& step, double& alpha) {
       const double slope = g.dot(step);
-      double alpha = 1.0;
+      alpha = 1.0;
       for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
-        na = A.r + alpha * (A.basis * step.template head<T>());
-        nb = B.r + alpha * (B.basis * step.template tail<T>());
-        if (0.5 * gap(radial(a, na), radial(b, nb)).squaredNorm() <= f + 1e-4 * alpha * slope) return true;
+        const Vec ta = A.r + alpha * (A.basis * step.template head<T>());
+        const Vec tb = B.r + alpha * (B.basis * step.template tail<T>());
+        const double fn = 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
+        if (fn <= f + 1e-4 * alpha * slope) {
+          if (!accepted || fn < f_new) {
+            accepted = true;
+            f_new = fn;
+            na = ta;
+            nb = tb;
+          }
+          return;
+        }
       }
-      return false;
     };
-    bool accepted = !flat && try_step(s);
-    if (!accepted && !small_gradient) accepted = try_step(NVec(-g * (0.01 * rscale / g.norm())));
+    double alpha = 1.0;
+    search(s, alpha);
+    const double rmin = std::min(A.r.norm(), B.r.norm());
+    const double gn = g.norm();
+    if ((!accepted || alpha * s.norm() < kKinkStep * rmin) && gn > 0.0) {
+      // Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
+      // joint step. Also try steepest descent and a Newton step of each body alone.
+      double al = 1.0, dec_blk = 0.0;
+      search(NVec(g * (-0.25 * rmin / gn)), al);
+      NVec sa_only = NVec::Zero(), sb_only = NVec::Zero();
+      sa_only.template head<T>() =
+          newton_step<T>(H.template topLeftCorner<T, T>(), g.template head<T>(), dec_blk);
+      sb_only.template tail<T>() =
+          newton_step<T>(H.template bottomRightCorner<T, T>(), g.template tail<T>(), dec_blk);
+      const double na_len = sa_only.norm(), nb_len = sb_only.norm();
+      if (na_len > 0.5 * A.r.norm()) sa_only *= 0.5 * A.r.norm() / na_len;
+      if (nb_len > 0.5 * B.r.norm()) sb_only *= 0.5 * B.r.norm() / nb_len;
+      search(sa_only, al);
+      search(sb_only, al);
+    }
     if (!accepted) {
-      out.converged = true;  // stationary to rounding (or a kink minimum)
+      out.converged = true;  // stationary to rounding
       break;
     }
     radial_point(a, na, A);
@@ -453,26 +527,13 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
   const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
   res.iterations += cab.iterations + cba.iterations;
-  // A centre inside the other body is an interior point of both: overlap (this also covers one
-  // body wholly inside the other, where no surface point of either lies inside the other).
-  auto inside = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
-    typename SQ::Eval e;
-    body.eval_world(pose, x, e, 0);
-    return e.F < 0.0;
-  };
-  const bool centre_overlap = inside(a, pa, pb.t) || inside(b, pb, pa.t);
-  if (cab.h < 0.0 || cba.h < 0.0 || centre_overlap) {
-    // Radial depth of x in `body`: distance from x to body's surface along the ray from its centre.
-    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
-      const Vec d = pose.R.transpose() * (x - pose.t);
-      const double dn = d.norm();
-      if (!(dn > 0.0)) return body.a().minCoeff();
-      return std::max(0.0, body.surface_radial(d).norm() - dn);
+  if (cab.h < 0.0 || cba.h < 0.0) {
+    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x, double h) {
+      if (h >= 0.0) return 0.0;
+      const double n = std::exp(body.gauge_exponent() * h);  // gauge of x in body, < 1
+      return (x - pose.t).norm() * (1.0 / n - 1.0);
     };
-    const double pen = std::max(std::max(depth(b, pb, cab.point), depth(a, pa, cba.point)),
-                                centre_overlap ? std::max(inside(a, pa, pb.t) ? depth(a, pa, pb.t) : 0.0,
-                                                          inside(b, pb, pa.t) ? depth(b, pb, pa.t) : 0.0)
-                                               : 0.0);
+    const double pen = std::max(depth(b, pb, cab.point, cab.h), depth(a, pa, cba.point, cba.h));
     res.status = Status::Intersecting;
     res.penetration = pen;
     res.distance = -pen;
@@ -490,7 +551,10 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   // Disjoint (or touching) but the first solve did not certify: restart from the proxies.
   DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, cab.point_local, cba.point_local, st);
   res.iterations += ds2.iterations;
-  const DistanceSolve<SQ>& best = (ds2.dist < ds.dist || !ds.converged) ? ds2 : ds;
+  // Both are distances between actual surface points, so the smaller is the better answer; the
+  // earlier rule also took ds2 whenever ds had not converged, even when ds2 was farther (seen:
+  // 0.590 instead of 0.454 for a near-diamond A whose first solve stalled at its vertex).
+  const DistanceSolve<SQ>& best = (ds2.dist < ds.dist) ? ds2 : ds;
   fill(best);
   res.distance = best.dist;
   if (certify(best, normal)) {

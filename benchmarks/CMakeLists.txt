@@ -1,0 +1,5 @@
+# C++ micro-benchmarks (SQAM_BUILD_BENCHMARKS=ON). They print medians and percentiles; nothing
+# here is a test. The Python scripts next to them compare against the numpy reference and the
+# named peers (DAQP, OSQP) in the same run.
+add_executable(bench_geometry bench_geometry.cpp)
+target_link_libraries(bench_geometry PRIVATE sqam::sqam)

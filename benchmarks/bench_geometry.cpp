@@ -1,0 +1,67 @@
+// C++ geometry benchmark for flight-software users: kernel evaluation and warm-started
+// proximity tracking, medians and percentiles. Build with -DSQAM_BUILD_BENCHMARKS=ON and run
+// build/benchmarks/bench_geometry. The Python twin (bench_geometry.py) adds the numpy ratio.
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cstdio>
+#include <random>
+
+#include "geometry_timing.hpp"
+
+namespace {
+
+void report(const char* name, std::vector<double> v, const char* unit) {
+  std::sort(v.begin(), v.end());
+  auto pct = [&](double p) { return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1)))]; };
+  std::printf("%-44s median %9.1f  p90 %9.1f  p99 %9.1f  max %10.1f %s\n", name, pct(0.5), pct(0.9), pct(0.99),
+              v.back(), unit);
+}
+
+std::vector<sqam::Pose3> trajectory(int n) {
+  std::vector<sqam::Pose3> out(n);
+  for (int k = 0; k < n; ++k) {
+    const double t = 1e-3 * k;  // 1 kHz, 1 m/s relative motion, yawing at 0.3 rad/s
+    out[k].R = Eigen::AngleAxisd(0.3 * t, sqam::Vec3::UnitZ()).toRotationMatrix();
+    out[k].t = sqam::Vec3(0.8, -0.5 + t, 0.05);
+  }
+  return out;
+}
+
+}  // namespace
+
+int main() {
+  using namespace sqam;
+  double sink = 0.0;
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> U(-2.0, 2.0);
+  const struct {
+    const char* name;
+    Vec3 a;
+    double e1, e2;
+  } shapes[] = {{"box eps=(0.1,0.1)", {0.2, 0.155, 0.515}, 0.1, 0.1},
+                {"cylinder eps=(0.1,1)", {0.29, 0.29, 0.36}, 0.1, 1.0},
+                {"ellipsoid eps=(1,1)", {0.3, 0.2, 0.1}, 1.0, 1.0}};
+  for (const auto& s : shapes) {
+    Superquadric3 sq;
+    if (!sq.init(s.a, s.e1, s.e2).ok()) return 1;
+    std::vector<Vec3> pts(200000);
+    for (Vec3& p : pts) p = Vec3(U(rng), U(rng), U(rng)).cwiseProduct(s.a);
+    char label[96];
+    std::snprintf(label, sizeof label, "F+dF+d2F [%s]", s.name);
+    report(label, bench::time_eval(sq, pts, 256, &sink), "ns/eval");
+  }
+  Superquadric3 link, cuboid, disc, cyl;
+  link.init({0.175, 0.02, 0.02}, 0.2, 0.2);
+  cuboid.init({0.2, 0.155, 0.515}, 0.1, 0.1);
+  disc.init({0.1143, 0.1143, 0.01}, 0.1, 1.0);
+  cyl.init({0.29, 0.29, 0.36}, 0.1, 1.0);
+  const auto traj = trajectory(5000);
+  const Pose3 origin;
+  report("critical proxy warm [link box vs cuboid]", bench::time_proxy_tracking(link, origin, cuboid, traj, nullptr, &sink), "ns");
+  report("critical proxy warm [disc vs cylinder]", bench::time_proxy_tracking(disc, origin, cyl, traj, nullptr, &sink), "ns");
+  report("closest points warm [link box vs cuboid]", bench::time_closest_tracking(link, origin, cuboid, traj, nullptr, &sink), "ns");
+  report("closest points warm [disc vs cylinder]", bench::time_closest_tracking(disc, origin, cyl, traj, nullptr, &sink), "ns");
+  std::printf("(checksum %g)\n", sink);
+  return 0;
+}
