@@ -527,13 +527,25 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
   const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
   res.iterations += cab.iterations + cba.iterations;
-  if (cab.h < 0.0 || cba.h < 0.0) {
-    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x, double h) {
-      if (h >= 0.0) return 0.0;
-      const double n = std::exp(body.gauge_exponent() * h);  // gauge of x in body, < 1
-      return (x - pose.t).norm() * (1.0 / n - 1.0);
+  // A centre inside the other body is an interior point of both: overlap. This also covers one
+  // body wholly inside the other, where no surface point of either lies inside the other.
+  auto centre_in = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
+    typename SQ::Eval e;
+    body.eval_world(pose, x, e, 0);
+    return e.h < 0.0;
+  };
+  const bool b_centre_in_a = centre_in(a, pa, pb.t), a_centre_in_b = centre_in(b, pb, pa.t);
+  if (cab.h < 0.0 || cba.h < 0.0 || b_centre_in_a || a_centre_in_b) {
+    // Radial depth: distance from x to body's surface along the ray from body's centre.
+    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
+      const Vec d = pose.R.transpose() * (x - pose.t);
+      const double dn = d.norm();
+      if (!(dn > 0.0)) return body.a().minCoeff();
+      return std::max(0.0, body.surface_radial(d).norm() - dn);
     };
-    const double pen = std::max(depth(b, pb, cab.point, cab.h), depth(a, pa, cba.point, cba.h));
+    double pen = std::max(cab.h < 0.0 ? depth(b, pb, cab.point) : 0.0, cba.h < 0.0 ? depth(a, pa, cba.point) : 0.0);
+    if (b_centre_in_a) pen = std::max(pen, depth(a, pa, pb.t));
+    if (a_centre_in_b) pen = std::max(pen, depth(b, pb, pa.t));
     res.status = Status::Intersecting;
     res.penetration = pen;
     res.distance = -pen;

@@ -26,12 +26,13 @@
 /// closest_points certificate: at a converged pair, the outward normals of A at x_A and of B
 /// at x_B must be aligned with x_B - x_A and x_A - x_B (cosine >= 1 - 1e-6). For convex bodies
 /// this proves disjointness (the two tangent planes separate them). If the certificate fails,
-/// the two critical proxies (A's surface in B, B's surface in A) classify the pair: any
-/// negative h means overlap (this also catches one body inside the other).
+/// the two critical proxies (A's surface in B, B's surface in A) and a centre-in-body test
+/// classify the pair: a negative h, or a centre inside the other body (this catches one body
+/// wholly inside the other), means overlap.
 ///
-/// Penetration measure (when Intersecting): the radial depth of the deeper critical proxy,
-/// |x* - c| (1/N(x*) - 1), i.e. how far the deepest surface point of one body is from the
-/// other's surface along the ray from that body's centre [m]. `distance` is then minus it.
+/// Penetration measure (when Intersecting): the largest radial depth — distance from the deepest
+/// proxy (or the contained centre) to the other body's surface along the ray from that body's
+/// centre [m]. `distance` is then minus it.
 
 #include <sqam/status.hpp>
 #include <sqam/superquadric.hpp>

@@ -772,15 +772,24 @@ def closest_points(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: 
     cab = _proxy(a, Ra, ta, b, Rb, tb, None, max_it, tol, max_ls)
     cba = _proxy(b, Rb, tb, a, Ra, ta, None, max_it, tol, max_ls)
     res.iterations += cab.iterations + cba.iterations
-    if cab.h < 0.0 or cba.h < 0.0:
+    # a centre inside the other body is an interior point of both (also: one body inside the other)
+    b_in_a = a._eval1(Ra.T @ (tb - ta), 0)[0] < 0.0
+    a_in_b = b._eval1(Rb.T @ (ta - tb), 0)[0] < 0.0
+    if cab.h < 0.0 or cba.h < 0.0 or b_in_a or a_in_b:
 
-        def depth(body, t, x, h):
-            if h >= 0.0:
-                return 0.0
-            n = math.exp(body.gauge_exponent * h)  # gauge of x in body, < 1
-            return float(np.linalg.norm(x - t)) * (1.0 / n - 1.0)
+        def depth(body, R, t, x):
+            """Distance from x to body's surface along the ray from body's centre."""
+            d = R.T @ (x - t)
+            dn = float(np.linalg.norm(d))
+            if not dn > 0.0:
+                return float(np.min(body.a))
+            return max(0.0, float(np.linalg.norm(body.surface_radial(d))) - dn)
 
-        pen = max(depth(b, tb, cab.point, cab.h), depth(a, ta, cba.point, cba.h))
+        pen = max(depth(b, Rb, tb, cab.point) if cab.h < 0.0 else 0.0, depth(a, Ra, ta, cba.point) if cba.h < 0.0 else 0.0)
+        if b_in_a:
+            pen = max(pen, depth(a, Ra, ta, tb))
+        if a_in_b:
+            pen = max(pen, depth(b, Rb, tb, ta))
         gh = b._eval1(Rb.T @ (cab.point - tb), 1)[1] @ Rb.T
         nrm = -_normalized(gh) if float(gh @ gh) > 0 else np.zeros(D)
         res.penetration = pen
