@@ -9,7 +9,8 @@ Prints, beside the numpy reference (sqam_tools.reference) in the same run:
 - inner-loop step (DOB of eq. 15 + allocation T = B^-1 tau): p50 / p99 / max per step. The C++
   side is timed inside C++ (_core.bench_inner_loop, one steady_clock pair per step, so the
   figures include ~20-30 ns of clock overhead, printed too); goal <= 1 us median.
-- plant + inner loop real-time factor for a 1 kHz controller (one C++ call, logs included;
+- plant + inner loop real-time factor (wall clock, and thread CPU time, which is less sensitive
+  to other processes on a shared machine) for a 1 kHz controller (one C++ call, logs included;
   plant RK4 with plant.substeps per period, arm reaction, motors, servos, a fan gust and a
   moving arm); goal >= 500x.
 Timing never decides a test; this script only reports.
@@ -104,7 +105,7 @@ def main():
     n = int(duration * 1000)
     Th = np.array([theta_d(k * 1e-3) for k in range(n)])
     Q, Qd = np.tile(hover, (n, 1)), np.zeros((n, 6))
-    walls = []
+    walls, cpus = [], []
     for _ in range(3 if args.quick else 7):
         plant = _core.Plant(am._core, st.model.scenario_from(scen))
         s = _core.PlantState()
@@ -113,17 +114,19 @@ def main():
         plant.reset(s)
         c = _core.DobController(am._core)
         c.reset(hover, np.zeros(6))
-        t0 = time.perf_counter()
-        _core.run_closed_loop(plant, c, Q, Qd, Th)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        _core.run_closed_loop(plant, c, Q, Qd, Th)  # the C++ loop runs on this thread
         walls.append(time.perf_counter() - t0)
+        cpus.append(time.thread_time() - c0)
     rtf_cpp = duration / np.median(walls)
+    rtf_cpu = duration / np.median(cpus)
     d_ref = 0.1 if args.quick else 0.3
     t0 = time.perf_counter()
     ref_closed_loop(am_ref, d_ref, scen, theta_d)
     rtf_ref = d_ref / (time.perf_counter() - t0)
     sub = am.config["plant"]["substeps"]
     print(f"plant + inner loop, 1 kHz controller, RK4 x{sub} per period (plant at {sub} kHz)")
-    print(f"  C++   : real-time factor {rtf_cpp:9.0f}x   ({duration:.0f} s simulated, median of {len(walls)} runs, logs included)")
+    print(f"  C++   : real-time factor {rtf_cpp:9.0f}x wall, {rtf_cpu:.0f}x thread-CPU   ({duration:.0f} s simulated, median of {len(walls)} runs, logs included)")
     print(f"  numpy : real-time factor {rtf_ref:9.3f}x   ({d_ref} s simulated)")
     print(f"  ratio C++ / numpy: {rtf_cpp / rtf_ref:.0f}x    goal C++ >= 500x: {'met' if rtf_cpp >= 500 else 'NOT met'}")
 

@@ -6,14 +6,26 @@
 namespace sqam {
 namespace {
 
+// sin and cos of one angle in one call where the compiler offers it (the plant's RHS calls
+// these several times per evaluation).
+inline void sin_cos(double a, double& s, double& c) noexcept {
+#if defined(__GNUC__) && !defined(__clang__)
+  __builtin_sincos(a, &s, &c);
+#else
+  s = std::sin(a);
+  c = std::cos(a);
+#endif
+}
 inline Mat3 rot_z(double a) noexcept {
-  const double c = std::cos(a), s = std::sin(a);
+  double s, c;
+  sin_cos(a, s, c);
   Mat3 R;
   R << c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0;
   return R;
 }
 inline Mat3 rot_y(double a) noexcept {
-  const double c = std::cos(a), s = std::sin(a);
+  double s, c;
+  sin_cos(a, s, c);
   Mat3 R;
   R << c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c;
   return R;

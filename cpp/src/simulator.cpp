@@ -105,19 +105,39 @@ Vec3 Plant::disturbance(double t) const noexcept {
 
 void Plant::arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
                        Vec3 sdd[3]) const noexcept {
+  // Link-1 midpoint, link-2 midpoint, end-effector; the arm frames are computed once.
   const auto& l = model_.settings().arm.link_lengths;
-  const RobotFrame fr[3] = {RobotFrame::Link1, RobotFrame::Link2, RobotFrame::Link2};
-  const Vec3 rl[3] = {Vec3(0.5 * l[0], 0, 0), Vec3(0.5 * l[1], 0, 0), Vec3(l[1], 0, 0)};
+  const ArmFrames f = arm_frames(model_, theta);
+  const Vec3 o1 = f.link[0].t, o2 = f.link[1].t;
+  const Vec3 x1 = f.link[0].R.col(0), x2 = f.link[1].R.col(0);
+  const Vec3 w1 = theta_dot[0] * f.axis[0] + theta_dot[1] * f.axis[1];
+  const Vec3 w2 = w1 + theta_dot[2] * f.axis[2];
+  const Vec3 a1 = theta_dot[1] * theta_dot[0] * f.axis[0].cross(f.axis[1]) + theta_ddot[0] * f.axis[0] +
+                  theta_ddot[1] * f.axis[1];
+  const Vec3 a2 = a1 + theta_dot[2] * w1.cross(f.axis[2]) + theta_ddot[2] * f.axis[2];
+  const Vec3 d1 = l[0] * x1;  // o2 - o1
+  const Vec3 o2d = w1.cross(d1), o2dd = a1.cross(d1) + w1.cross(o2d);
+  const Vec3 r[3] = {0.5 * d1, 0.5 * l[1] * x2, l[1] * x2};  // from the link's origin
   for (int k = 0; k < 3; ++k) {
-    Mat3 Js;
-    Vec3 bias;
-    arm_point(model_, fr[k], rl[k], theta, theta_dot, s[k], Js, bias);
-    sd[k].noalias() = Js * theta_dot;
-    sdd[k].noalias() = Js * theta_ddot + bias;
+    if (k == 0) {
+      s[0] = o1 + r[0];
+      sd[0] = w1.cross(r[0]);
+      sdd[0] = a1.cross(r[0]) + w1.cross(sd[0]);
+    } else {
+      const Vec3 rd = w2.cross(r[k]);
+      s[k] = o2 + r[k];
+      sd[k] = o2d + rd;
+      sdd[k] = o2dd + a2.cross(r[k]) + w2.cross(rd);
+    }
   }
 }
 
 PlantVector Plant::derivative(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d, double t) const noexcept {
+  return derivative_with_force(x, T_cmd, theta_d, disturbance(t));
+}
+
+PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
+                                         const Vec3& f_ext) const noexcept {
   const auto& st = model_.settings();
   const Eigen::Vector4d qv = x.segment<4>(6);
   const Mat3 R = quat_to_R(qv);
@@ -142,40 +162,47 @@ PlantVector Plant::derivative(const PlantVector& x, const Vec6& T_cmd, const Vec
   if (sc_.motors) wrench.noalias() = model_.Xi() * T;
   const double g = sc_.gravity ? st.vehicle.gravity : 0.0;
   const Vec3 g_b = R.transpose() * Vec3(0.0, 0.0, g);
-  const Vec3 f_ext_b = R.transpose() * disturbance(t);
+  const Vec3 f_ext_b = R.transpose() * f_ext;
 
   Vec3 s[3], sd[3], sdd[3];
-  arm_masses(th, thd, thdd, s, sd, sdd);
-  Mat6 A = Mat6::Zero();
+  const bool arm = m_k_[0] + m_k_[1] + m_k_[2] > 0.0;
+  if (arm) arm_masses(th, thd, thdd, s, sd, sdd);
+  // With c = sum m_k s_k: S = [c]x, S S = c c^T - |c|^2 I, and -sum m_k [s_k]x^2 = sum m_k (|s_k|^2 I - s_k s_k^T).
   double m_tot = m_b_;
-  Mat3 S = Mat3::Zero(), Jt = J_b_;
+  Vec3 c = Vec3::Zero();
+  Mat3 Jt = J_b_;
   Vec3 rhs_f = wrench.head<3>() + f_ext_b - m_b_ * g_b;
   Vec3 rhs_t = wrench.tail<3>() - w.cross(J_b_ * w);
-  for (int k = 0; k < 3; ++k) {
+  for (int k = 0; k < 3 && arm; ++k) {
     const double m = m_k_[k];
     if (m == 0.0) continue;
-    const Mat3 Sk = skew(s[k]);
     const Vec3 wk = w.cross(w.cross(s[k])) + 2.0 * w.cross(sd[k]) + sdd[k] + g_b;
     m_tot += m;
-    S += m * Sk;
-    Jt -= m * Sk * Sk;
+    c += m * s[k];
+    Jt.noalias() -= (m * s[k]) * s[k].transpose();
+    Jt.diagonal().array() += m * s[k].squaredNorm();
     rhs_f -= m * wk;
     rhs_t -= m * s[k].cross(wk);
   }
-  A.topLeftCorner<3, 3>().diagonal().setConstant(m_tot);
-  A.topRightCorner<3, 3>() = -S;
-  A.bottomLeftCorner<3, 3>() = S;
-  A.bottomRightCorner<3, 3>() = Jt;
-  Vec6 rhs;
-  rhs << rhs_f, rhs_t;
-  // A = [[mI, S^T], [S, Jt]] is symmetric positive definite (S^T = -S).
-  const Vec6 acc = A.ldlt().solve(rhs);
+  // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S^T = -S):
+  // Schur complement on the rotational block, (Jt + S S / m) alpha = rhs_t - S rhs_f / m.
+  const double im = 1.0 / m_tot;
+  Mat3 K = Jt;
+  K.noalias() += (im * c) * c.transpose();
+  K.diagonal().array() -= im * c.squaredNorm();
+  // 3x3 SPD solve by the adjugate (K is well conditioned: J_b plus point-mass terms).
+  Mat3 adj;
+  adj.col(0) = K.col(1).cross(K.col(2));
+  adj.col(1) = K.col(2).cross(K.col(0));
+  adj.col(2) = K.col(0).cross(K.col(1));
+  const Vec3 alpha = (adj.transpose() * (rhs_t - im * c.cross(rhs_f))) / K.col(0).dot(adj.col(0));
+  const Vec3 a = im * (rhs_f + c.cross(alpha));
   dx.segment<3>(0) = v;
-  dx.segment<3>(3).noalias() = R * acc.head<3>();
+  dx.segment<3>(3).noalias() = R * a;
   const Eigen::Quaterniond qq(qv[0], qv[1], qv[2], qv[3]);
   const Eigen::Quaterniond dq = qq * Eigen::Quaterniond(0.0, w.x(), w.y(), w.z());
   dx.segment<4>(6) << 0.5 * dq.w(), 0.5 * dq.x(), 0.5 * dq.y(), 0.5 * dq.z();
-  dx.segment<3>(10) = acc.tail<3>();
+  dx.segment<3>(10) = alpha;
   dx.segment<3>(13) = thd;
   dx.segment<3>(16) = thdd;
   return dx;
@@ -186,10 +213,11 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
   PlantVector x = pack(x_);
   for (int k = 0; k < substeps; ++k) {
     const double t = t_ + k * h;
-    const PlantVector k1 = derivative(x, T_cmd, theta_d, t);
-    const PlantVector k2 = derivative(x + 0.5 * h * k1, T_cmd, theta_d, t + 0.5 * h);
-    const PlantVector k3 = derivative(x + 0.5 * h * k2, T_cmd, theta_d, t + 0.5 * h);
-    const PlantVector k4 = derivative(x + h * k3, T_cmd, theta_d, t + h);
+    const Vec3 f0 = disturbance(t), fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
+    const PlantVector k1 = derivative_with_force(x, T_cmd, theta_d, f0);
+    const PlantVector k2 = derivative_with_force(x + 0.5 * h * k1, T_cmd, theta_d, fm);
+    const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm);
+    const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
   }

@@ -412,3 +412,17 @@ def test_simulate_logs(am):
     # the servos respect the rate limit
     rate = np.diff(log["theta"], axis=0) / 1e-3
     assert np.abs(rate).max() <= 4.0 + 1e-6
+
+
+def test_docs_settings_table_lists_every_key():
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[2] / "docs" / "model.md"
+    if not doc.exists():
+        pytest.skip("docs/model.md not found next to the tests (installed tests)")
+    text = doc.read_text(encoding="utf-8")
+    rows = {line.split("|")[1].strip(): line.split("|")[2] for line in text.splitlines()
+            if line.startswith("| ") and line.split("|")[1].strip() in SECTIONS}
+    assert set(rows) == set(SECTIONS)
+    for f in SCHEMA:
+        assert f.key in [k.strip() for k in rows[f.section].split(",")], f"{f.section}.{f.key} missing from docs/model.md"

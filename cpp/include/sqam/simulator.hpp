@@ -100,6 +100,8 @@ class Plant {
   const Mat3& base_inertia() const noexcept { return J_b_; }
 
  private:
+  PlantVector derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
+                                    const Vec3& f_ext) const noexcept;
   void arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
                   Vec3 sdd[3]) const noexcept;
   AerialManipulator model_;
