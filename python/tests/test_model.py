@@ -319,6 +319,14 @@ def test_dob_matches_reference(am, am_ref):
         np.testing.assert_allclose(out.d_hat, d, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(c.q_dob, r.xq.T.reshape(-1), rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(c.p_dob, r.xp.T.reshape(-1), rtol=1e-10, atol=1e-10)
+    # warm start: d^ = C^ + G^ - tau_hold at rest
+    hold = am.gravity() + np.array([0.3, -0.2, 0.5, 0.05, -0.4, 0.02])
+    c.reset(HOVER, np.zeros(6), hold)
+    r.reset(HOVER, np.zeros(6), hold)
+    out = c.step(HOVER, np.zeros(6), HOVER, np.zeros(6), c.dt)
+    np.testing.assert_allclose(out.d_hat, am.gravity() - hold, atol=1e-12)
+    np.testing.assert_allclose(out.tau, hold, atol=1e-12)
+    np.testing.assert_allclose(out.d_hat, r.step(HOVER, np.zeros(6), HOVER, np.zeros(6), r.dt)[2], atol=1e-12)
 
 
 HOVER = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])

@@ -209,8 +209,10 @@ class AerialManipulator:
                 J[:, 8] = R @ _rz(th[0]) @ _ry(th[1]) @ dRz(th[2]) @ np.asarray(r)
         return J
 
-    def point_jacobian(self, frame, r_local, q, theta, q_dot, theta_dot):
+    def point_jacobian(self, frame, r_local, q, theta, q_dot=None, theta_dot=None):
         """(position, J 3x9, J_dot [q_dot; theta_dot])."""
+        q_dot = np.zeros(6) if q_dot is None else q_dot
+        theta_dot = np.zeros(3) if theta_dot is None else theta_dot
         f = self._frame(frame)
         xi = np.concatenate([q, theta]).astype(float)
         xid = np.concatenate([q_dot, theta_dot]).astype(float)
@@ -277,12 +279,13 @@ class DobController:
         self.dob_enabled = True
         self.reset(np.zeros(6), np.zeros(6))
 
-    def reset(self, q, q_dot):
+    def reset(self, q, q_dot, tau_hold=None):
+        """Filters at rest; with tau_hold, as after a long hold with that generalized force."""
         m = self.model
         q, q_dot = np.asarray(q, float), np.asarray(q_dot, float)
-        cg = m.coriolis(q[3:], q_dot[3:]) + m.gravity()
+        hold = m.coriolis(q[3:], q_dot[3:]) + m.gravity() if tau_hold is None else np.asarray(tau_hold, float)
         self.xq = np.stack([q, q_dot], axis=1)  # (6, 2): per axis [x1, x2]
-        self.xp = np.stack([m.solve_mass(q[3:], cg), np.zeros(6)], axis=1)
+        self.xp = np.stack([m.solve_mass(q[3:], hold), np.zeros(6)], axis=1)
 
     def step(self, q, q_dot, q_d, q_dot_d, dt):
         m = self.model
