@@ -33,8 +33,9 @@ arm:                            # 3-DOF arm (3x ROBOTIS XM430); geometry and mas
   link_eps: [0.2, 0.2]          # (eps1, eps2) [-] of both link SQs, box-like (chosen)
   # Arm masses (chosen): with J above, the Table 2 gains and 15 deg tilts, the vehicle's lateral
   # force authority at hover is only ~3.8 N, so an uncompensated arm weight torque above ~0.5 N m
-  # (the PD-only baseline) tilts it past what it can hold. 0.15/0.10/0.08 kg makes even a
-  # DOB-controlled start from rest saturate; these lighter values keep the DOB loop well inside.
+  # (PD-only baseline, or the DOB before it converges) tilts it past what it can hold. With
+  # 0.15/0.10/0.08 kg and the DOB started at d^ = 0, hovering with the arm extended saturated the
+  # rotors in simulation; these lighter values keep the DOB loop inside the limits.
   link_masses: [0.10, 0.06]     # [kg] point masses at the link midpoints (chosen)
   eef_mass: 0.05                # [kg] point mass at the end-effector (chosen)
   joint_min_deg: [-150.0, -90.0, -150.0]  # [deg] theta1..3 lower limits (chosen)

@@ -18,7 +18,11 @@
 
 #include "test_support.hpp"
 
-// Global allocation counter: the real-time functions must not touch the heap.
+// Global allocation counter: the real-time functions must not touch the heap. (GCC flags the
+// malloc/free pairing inside replaced operators as mismatched; it is not.)
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
 static std::atomic<long> g_news{0};
 void* operator new(std::size_t n) {
   ++g_news;

@@ -434,3 +434,14 @@ def test_docs_settings_table_lists_every_key():
     assert set(rows) == set(SECTIONS)
     for f in SCHEMA:
         assert f.key in [k.strip() for k in rows[f.section].split(",")], f"{f.section}.{f.key} missing from docs/model.md"
+
+
+def test_simulation_is_reproducible_with_a_seed(am):
+    scen = {"noise_position": 1e-3, "noise_attitude": 1e-3, "noise_velocity": 1e-3, "noise_rate": 1e-3, "seed": 7}
+    a = st.simulate(am, duration=0.3, q_d=HOVER, scenario=scen)
+    b = st.simulate(am, duration=0.3, q_d=HOVER, scenario=scen)
+    c = st.simulate(am, duration=0.3, q_d=HOVER, scenario={**scen, "seed": 8})
+    np.testing.assert_array_equal(a["q_meas"], b["q_meas"])
+    assert np.abs(a["q_meas"] - c["q_meas"]).max() > 1e-4
+    noise = a["q_meas"][:, :3] - a["q"][:, :3]
+    assert 0.5e-3 < noise.std() < 2e-3

@@ -76,7 +76,7 @@ PlantState unpack(const PlantVector& x) noexcept;
 class Plant {
  public:
   ValidationError init(const AerialManipulator& model, const Scenario& scenario) noexcept;
-  /// Set the state; the thrusts start at the hover value when `hover_thrust` is true.
+  /// Set the state (quaternion renormalized) and the time to 0.
   void reset(const PlantState& state) noexcept;
   const PlantState& state() const noexcept { return x_; }
   double time() const noexcept { return t_; }
@@ -93,8 +93,8 @@ class Plant {
   double energy(const PlantState& s) const noexcept;
   Vec3 linear_momentum(const PlantState& s) const noexcept;
   Vec3 angular_momentum(const PlantState& s) const noexcept;
-  /// Thrusts that hold the true plant at rest at attitude phi with the arm at theta (for initial
-  /// states); falls back to the model hover when the lumped wrench is not reachable.
+  /// Thrusts that hold the true plant at rest at attitude phi with the arm at the current
+  /// state's theta (true mass, arm weight torque; not clipped to the thrust limits).
   Vec6 hover_thrust(const Vec3& phi) const noexcept;
   double base_mass() const noexcept { return m_b_; }
   const Mat3& base_inertia() const noexcept { return J_b_; }
