@@ -236,6 +236,8 @@ void Plant::measure(Vec6& q, Vec6& q_dot) noexcept {
   if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * x_.omega;
   q << x_.p, phi;
   q_dot << x_.v, rates;
+  q_true_ = q;
+  q_dot_true_ = q_dot;
   if (sc_.noise_position > 0.0)
     for (int k = 0; k < 3; ++k) q[k] += sc_.noise_position * normal_(rng_);
   if (sc_.noise_attitude > 0.0)
@@ -311,15 +313,9 @@ Status run_closed_loop(Plant& plant, DobController& ctrl, int n, const double* q
     const DobOutput out = ctrl.step(q, qd, qdk, qddk, dt);
     if (out.status != Status::Solved && first == Status::Solved) first = out.status;
     const PlantState& s = plant.state();
-    const Mat3 R = Eigen::Quaterniond(s.quat[0], s.quat[1], s.quat[2], s.quat[3]).toRotationMatrix();
-    Vec3 phi = euler_zyx(R);
-    phi[2] = q[2 + 3] + std::remainder(phi[2] - q[5], 2.0 * kPi);  // same branch as the measurement
-    Mat3 Qinv;
-    Vec3 rates = Vec3::Zero();
-    if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * s.omega;
     if (log.t) log.t[k] = plant.time();
-    if (log.q) Eigen::Map<Vec6>(log.q + 6 * k) << s.p, phi;
-    if (log.q_dot) Eigen::Map<Vec6>(log.q_dot + 6 * k) << s.v, rates;
+    if (log.q) Eigen::Map<Vec6>(log.q + 6 * k) = plant.last_true_q();
+    if (log.q_dot) Eigen::Map<Vec6>(log.q_dot + 6 * k) = plant.last_true_q_dot();
     if (log.q_meas) Eigen::Map<Vec6>(log.q_meas + 6 * k) = q;
     if (log.theta) Eigen::Map<Vec3>(log.theta + 3 * k) = s.theta;
     if (log.theta_d) Eigen::Map<Vec3>(log.theta_d + 3 * k) = thdk;

@@ -86,6 +86,9 @@ class Plant {
   void step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
   /// Measured q and q_dot (noise per scenario; yaw unwrapped).
   void measure(Vec6& q, Vec6& q_dot) noexcept;
+  /// The noise-free q and q_dot of the last measure() call (same yaw branch).
+  const Vec6& last_true_q() const noexcept { return q_true_; }
+  const Vec6& last_true_q_dot() const noexcept { return q_dot_true_; }
   /// External force on the base at time t (wind + gust) [N].
   Vec3 disturbance(double t) const noexcept;
   /// Energy (kinetic + gravity potential if enabled) [J], linear [N s] and angular momentum
@@ -111,6 +114,7 @@ class Plant {
   PlantState x_;
   double t_ = 0.0;
   double last_yaw_ = 0.0;
+  Vec6 q_true_ = Vec6::Zero(), q_dot_true_ = Vec6::Zero();
   bool have_yaw_ = false;
   std::mt19937_64 rng_;
   std::normal_distribution<double> normal_{0.0, 1.0};
