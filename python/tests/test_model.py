@@ -319,6 +319,14 @@ def test_dob_matches_reference(am, am_ref):
         np.testing.assert_allclose(out.d_hat, d, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(c.q_dob, r.xq.T.reshape(-1), rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(c.p_dob, r.xp.T.reshape(-1), rtol=1e-10, atol=1e-10)
+    # warm start: d^ = C^ + G^ - tau_hold at rest
+    hold = am.gravity() + np.array([0.3, -0.2, 0.5, 0.05, -0.4, 0.02])
+    c.reset(HOVER, np.zeros(6), hold)
+    r.reset(HOVER, np.zeros(6), hold)
+    out = c.step(HOVER, np.zeros(6), HOVER, np.zeros(6), c.dt)
+    np.testing.assert_allclose(out.d_hat, am.gravity() - hold, atol=1e-12)
+    np.testing.assert_allclose(out.tau, hold, atol=1e-12)
+    np.testing.assert_allclose(out.d_hat, r.step(HOVER, np.zeros(6), HOVER, np.zeros(6), r.dt)[2], atol=1e-12)
 
 
 HOVER = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
@@ -412,3 +420,28 @@ def test_simulate_logs(am):
     # the servos respect the rate limit
     rate = np.diff(log["theta"], axis=0) / 1e-3
     assert np.abs(rate).max() <= 4.0 + 1e-6
+
+
+def test_docs_settings_table_lists_every_key():
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[2] / "docs" / "model.md"
+    if not doc.exists():
+        pytest.skip("docs/model.md not found next to the tests (installed tests)")
+    text = doc.read_text(encoding="utf-8")
+    rows = {line.split("|")[1].strip(): line.split("|")[2] for line in text.splitlines()
+            if line.startswith("| ") and line.split("|")[1].strip() in SECTIONS}
+    assert set(rows) == set(SECTIONS)
+    for f in SCHEMA:
+        assert f.key in [k.strip() for k in rows[f.section].split(",")], f"{f.section}.{f.key} missing from docs/model.md"
+
+
+def test_simulation_is_reproducible_with_a_seed(am):
+    scen = {"noise_position": 1e-3, "noise_attitude": 1e-3, "noise_velocity": 1e-3, "noise_rate": 1e-3, "seed": 7}
+    a = st.simulate(am, duration=0.3, q_d=HOVER, scenario=scen)
+    b = st.simulate(am, duration=0.3, q_d=HOVER, scenario=scen)
+    c = st.simulate(am, duration=0.3, q_d=HOVER, scenario={**scen, "seed": 8})
+    np.testing.assert_array_equal(a["q_meas"], b["q_meas"])
+    assert np.abs(a["q_meas"] - c["q_meas"]).max() > 1e-4
+    noise = a["q_meas"][:, :3] - a["q"][:, :3]
+    assert 0.5e-3 < noise.std() < 2e-3

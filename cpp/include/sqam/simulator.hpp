@@ -76,7 +76,7 @@ PlantState unpack(const PlantVector& x) noexcept;
 class Plant {
  public:
   ValidationError init(const AerialManipulator& model, const Scenario& scenario) noexcept;
-  /// Set the state; the thrusts start at the hover value when `hover_thrust` is true.
+  /// Set the state (quaternion renormalized) and the time to 0.
   void reset(const PlantState& state) noexcept;
   const PlantState& state() const noexcept { return x_; }
   double time() const noexcept { return t_; }
@@ -86,6 +86,9 @@ class Plant {
   void step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
   /// Measured q and q_dot (noise per scenario; yaw unwrapped).
   void measure(Vec6& q, Vec6& q_dot) noexcept;
+  /// The noise-free q and q_dot of the last measure() call (same yaw branch).
+  const Vec6& last_true_q() const noexcept { return q_true_; }
+  const Vec6& last_true_q_dot() const noexcept { return q_dot_true_; }
   /// External force on the base at time t (wind + gust) [N].
   Vec3 disturbance(double t) const noexcept;
   /// Energy (kinetic + gravity potential if enabled) [J], linear [N s] and angular momentum
@@ -93,13 +96,15 @@ class Plant {
   double energy(const PlantState& s) const noexcept;
   Vec3 linear_momentum(const PlantState& s) const noexcept;
   Vec3 angular_momentum(const PlantState& s) const noexcept;
-  /// Thrusts that hold the true plant at rest at attitude phi with the arm at theta (for initial
-  /// states); falls back to the model hover when the lumped wrench is not reachable.
+  /// Thrusts that hold the true plant at rest at attitude phi with the arm at the current
+  /// state's theta (true mass, arm weight torque; not clipped to the thrust limits).
   Vec6 hover_thrust(const Vec3& phi) const noexcept;
   double base_mass() const noexcept { return m_b_; }
   const Mat3& base_inertia() const noexcept { return J_b_; }
 
  private:
+  PlantVector derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
+                                    const Vec3& f_ext) const noexcept;
   void arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
                   Vec3 sdd[3]) const noexcept;
   AerialManipulator model_;
@@ -109,6 +114,7 @@ class Plant {
   PlantState x_;
   double t_ = 0.0;
   double last_yaw_ = 0.0;
+  Vec6 q_true_ = Vec6::Zero(), q_dot_true_ = Vec6::Zero();
   bool have_yaw_ = false;
   std::mt19937_64 rng_;
   std::normal_distribution<double> normal_{0.0, 1.0};
