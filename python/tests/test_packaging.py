@@ -67,3 +67,12 @@ def test_readme_starts_with_the_two_commands_and_ci_runs_the_test_one():
     cmds = [ln.split("#")[0].strip() for ln in block if ln.strip()]
     assert cmds == ["bash scripts/main.sh", "bash scripts/test.sh"]
     assert "bash scripts/test.sh" in (ROOT / ".ci" / "run").read_text()
+
+
+def test_readme_python_examples_run(capsys):
+    """The README's Python snippets are executed, so they cannot drift from the API."""
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert blocks
+    for b in blocks:
+        exec(compile(b, "README.md", "exec"), {})
+    assert "solved" in capsys.readouterr().out
