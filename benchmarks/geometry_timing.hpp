@@ -33,17 +33,19 @@ std::vector<double> time_eval(const SQ& sq, const std::vector<typename SQ::Vec>&
 }
 
 /// Warm-started critical-proxy tracking of A (fixed) against B moving along `poses_b`:
-/// one sample [ns] per update, the first (cold) solve excluded.
+/// one sample [ns] per update, the first (cold) solve excluded; gamma is not computed.
 template <class SQ>
 std::vector<double> time_proxy_tracking(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                         const std::vector<typename SQ::Pose>& poses_b, std::vector<int>* iters,
                                         double* sink) {
   std::vector<double> out;
   CriticalProxyResult<SQ::Dim> r = critical_proxy(a, pa, b, poses_b.front());
+  ProximitySettings st;
+  st.compute_gamma = false;  // the controller's use: it needs the point, not eq. 4's gamma
   for (size_t i = 1; i < poses_b.size(); ++i) {
     const typename SQ::Vec warm = r.point_local;
     const auto t0 = Clock::now();
-    r = critical_proxy(a, pa, b, poses_b[i], &warm);
+    r = critical_proxy(a, pa, b, poses_b[i], &warm, st);
     const auto t1 = Clock::now();
     out.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count());
     if (iters) iters->push_back(r.iterations);

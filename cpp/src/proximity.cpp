@@ -344,10 +344,12 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
   res.point_local = rp.r;
   res.point = pa.R * rp.r + pa.t;
   res.point_in_b = M * rp.r + o;
-  if constexpr (SQ::Dim == 2) {
-    res.gamma[0] = a.gamma_of(rp.r);
-  } else {
-    res.gamma = a.gamma_of(rp.r);
+  if (st.compute_gamma) {
+    if constexpr (SQ::Dim == 2) {
+      res.gamma[0] = a.gamma_of(rp.r);
+    } else {
+      res.gamma = a.gamma_of(rp.r);
+    }
   }
   return res;
 }

@@ -44,6 +44,7 @@ struct ProximitySettings {
   int max_iterations = 40;        ///< Newton iterations per solve [-]
   double tolerance = 1e-12;       ///< relative tolerance on the Newton decrement [-]
   int max_line_search = 30;       ///< backtracking halvings per iteration [-]
+  bool compute_gamma = true;      ///< fill CriticalProxyResult::gamma (eq. 4 parameters; ~8 transcendentals)
 };
 
 /// Warm start: the surface points (in each SQ's own frame) of a previous answer.
