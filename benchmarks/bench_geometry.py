@@ -63,7 +63,7 @@ def main() -> None:
     for label, (a, e) in shapes.items():
         cpp = sq.Superquadric(a, e)
         pts = rng.uniform(-2, 2, (n_pts, 3)) * np.asarray(a)
-        ns, _ = _core._bench.eval3(cpp._impl, pts, 256)
+        ns, _ = _core._bench_eval3(cpp._impl, pts, 256)
         s_cpp = stats(ns)
         rs = ref.Superquadric(a, e)
         samples = []
@@ -88,7 +88,7 @@ def main() -> None:
         RA, RB = ref.Superquadric(a1, e1), ref.Superquadric(a2, e2)
         pa = sq.pose3()
         traj = trajectory(n_traj, (0.8, -0.5, 0.05), (0.0, 1.0, 0.0))
-        ns, its = _core._bench.proxy_tracking3(A._impl, pa, B._impl, traj)
+        ns, its = _core._bench_proxy_tracking3(A._impl, pa, B._impl, traj)
         print(row(f"critical proxy warm C++  [{label}]", stats(ns)) + f"  (median {np.median(its):.0f} it)")
         m = min(200, n_traj)
         prev = ref.critical_proxy(RA, pa, RB, traj[0])
@@ -100,7 +100,7 @@ def main() -> None:
         s_np = stats(samples)
         print(row(f"critical proxy warm numpy[{label}]", s_np))
         print(f"{'':<46} ratio numpy/C++ (median): {s_np['median'] / stats(ns)['median']:.0f}x")
-        ns, its = _core._bench.closest_tracking3(A._impl, pa, B._impl, traj)
+        ns, its = _core._bench_closest_tracking3(A._impl, pa, B._impl, traj)
         print(row(f"closest points warm C++  [{label}]", stats(ns)) + f"  (median {np.median(its):.0f} it)")
         prev = ref.closest_points(RA, pa, RB, traj[0])
         samples = []

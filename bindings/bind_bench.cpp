@@ -27,8 +27,9 @@ std::vector<Pose3> poses3(const py::array_t<double, py::array::c_style | py::arr
 }  // namespace
 
 void bind_bench(py::module_& m) {
-  py::module_ b = m.def_submodule("_bench", "C++-side timing loops for the benchmarks");
-  b.def("eval3", [](const Superquadric3& sq, const py::array_t<double, py::array::c_style | py::array::forcecast>& pts,
+  // Top-level names (no submodule: pybind11-stubgen then writes one _core.pyi).
+  py::module_& b = m;
+  b.def("_bench_eval3", [](const Superquadric3& sq, const py::array_t<double, py::array::c_style | py::array::forcecast>& pts,
                     int block) {
     if (pts.ndim() != 2 || pts.shape(1) != 3) throw py::value_error("points: expected (N, 3)");
     std::vector<Vec3> v(pts.shape(0));
@@ -37,7 +38,7 @@ void bind_bench(py::module_& m) {
     auto t = bench::time_eval(sq, v, block, &sink);
     return py::make_tuple(py::array_t<double>(t.size(), t.data()), sink);
   });
-  b.def("proxy_tracking3", [](const Superquadric3& a, const Eigen::Matrix4d& pa, const Superquadric3& bq,
+  b.def("_bench_proxy_tracking3", [](const Superquadric3& a, const Eigen::Matrix4d& pa, const Superquadric3& bq,
                               const py::array_t<double, py::array::c_style | py::array::forcecast>& pb) {
     Pose3 p;
     p.R = pa.topLeftCorner<3, 3>();
@@ -47,7 +48,7 @@ void bind_bench(py::module_& m) {
     auto t = bench::time_proxy_tracking(a, p, bq, poses3(pb), &it, &sink);
     return py::make_tuple(py::array_t<double>(t.size(), t.data()), py::array_t<int>(it.size(), it.data()));
   });
-  b.def("closest_tracking3", [](const Superquadric3& a, const Eigen::Matrix4d& pa, const Superquadric3& bq,
+  b.def("_bench_closest_tracking3", [](const Superquadric3& a, const Eigen::Matrix4d& pa, const Superquadric3& bq,
                                 const py::array_t<double, py::array::c_style | py::array::forcecast>& pb) {
     Pose3 p;
     p.R = pa.topLeftCorner<3, 3>();

@@ -123,6 +123,9 @@ bool finite_pose(const typename SQ::Pose& p) noexcept {
 
 /// Newton steps shorter than this fraction of the radius also try the safeguard steps below.
 constexpr double kKinkStep = 1e-2;
+/// ... but only while the gradient is not small (relative, see the two uses): a converging
+/// Newton iteration also takes short steps, and must not pay for the safeguard searches.
+constexpr double kKinkGradient = 1e-4;
 
 /// Cold-start seed grid of the critical proxy (unit directions, scaled by A's semi-axes by the
 /// caller): 2D a ring of 64; 3D a latitude x longitude grid of 8 x 16 (no poles).
@@ -227,7 +230,8 @@ void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, con
       }
     }
     const double gn = g.norm();
-    if ((!accepted || alpha * s.norm() < kKinkStep * rn) && gn > 0.0) {
+    if ((!accepted || (alpha * s.norm() < kKinkStep * rn && gn * rn > kKinkGradient * (1.0 + std::fabs(psi)))) &&
+        gn > 0.0) {
       // Newton failed or crawled: near a (near-)vertex of an eps -> 2 shape the curvature of the
       // radial map is unbounded and Newton steps vanish. Try steepest descent too, keep the better.
       const TVec sg = g * (-0.25 * rn / gn);
@@ -437,7 +441,8 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     search(s, alpha);
     const double rmin = std::min(A.r.norm(), B.r.norm());
     const double gn = g.norm();
-    if ((!accepted || alpha * s.norm() < kKinkStep * rmin) && gn > 0.0) {
+    if ((!accepted || (alpha * s.norm() < kKinkStep * rmin && gn * rmin > kKinkGradient * L * std::max(dnow, 1e-6 * L))) &&
+        gn > 0.0) {
       // Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
       // joint step. Also try steepest descent and a Newton step of each body alone.
       double al = 1.0, dec_blk = 0.0;

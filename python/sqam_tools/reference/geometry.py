@@ -510,6 +510,7 @@ def _seed_neighbours(D):
 
 
 KINK_STEP = 1e-2  # Newton steps shorter than this fraction of the radius also try safeguard steps
+KINK_GRADIENT = 1e-4  # ... while the gradient is not small (a converging Newton also takes short steps)
 
 
 def _backtrack(trial, f0, slope, max_ls):
@@ -588,7 +589,8 @@ def _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls):
             s = s * (0.5 * rn / sn)
         accepted, v, d_new, alpha = _backtrack(lambda al: _proxy_trial(a, hb_of, rp.r + al * (rp.basis @ s)), psi, float(g @ s), max_ls)
         gn = float(np.linalg.norm(g))
-        if (not accepted or alpha * np.linalg.norm(s) < KINK_STEP * rn) and gn > 0.0:
+        crawl = alpha * np.linalg.norm(s) < KINK_STEP * rn and gn * rn > KINK_GRADIENT * (1.0 + abs(psi))
+        if (not accepted or crawl) and gn > 0.0:
             # Newton failed or crawled: near a (near-)vertex of an eps -> 2 shape the curvature is
             # unbounded and Newton steps vanish; try a steepest-descent step too, keep the better.
             sg = g * (-0.25 * rn / gn)
@@ -697,7 +699,8 @@ def _distance_newton(a, Ra, ta, b, Rb, tb, da, db, max_it, tol, max_ls):
         accepted, v, pts, alpha = _backtrack(trial(s), f, float(g @ s), max_ls)
         rmin = min(np.linalg.norm(A.r), np.linalg.norm(B.r))
         gn = float(np.linalg.norm(g))
-        if (not accepted or alpha * np.linalg.norm(s) < KINK_STEP * rmin) and gn > 0.0:
+        crawl = alpha * np.linalg.norm(s) < KINK_STEP * rmin and gn * rmin > KINK_GRADIENT * L * max(dnow, 1e-6 * L)
+        if (not accepted or crawl) and gn > 0.0:
             # Newton failed or crawled (near a vertex of an eps -> 2 shape one body's kink blocks
             # the joint step): also try steepest descent and a Newton step of each body alone.
             alts = [g * (-0.25 * rmin / gn)]
