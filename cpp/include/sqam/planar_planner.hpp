@@ -1,0 +1,149 @@
+#pragma once
+/// \file planar_planner.hpp
+/// Local planner on the equilibrium manifold (paper sec. 3.3-3.5, eq. 9-10; MATH.md 7).
+///
+/// The manipulation potential over z_sys = [x, y, psi, theta1, theta3] and the attracting pose
+/// u = [u_x, u_y, u_theta]:
+///
+///   W(z, u) = W_px(z) + W_tgt(z, u) + W_post(z)
+///   W_px    = sum_{i<8} sum_{j<m} 1/2 k(e_ij) |p_i - q_j|^2,   e_ij = d_ij - d'
+///   k(e)    = k_min + 1/2 (1 - tanh(e / d0)) k_max
+///   W_tgt   = 1/2 (u - z_EEF)^T K_tgt (u - z_EEF)   (heading error wrapped to (-pi, pi])
+///   W_post  = 1/2 k_post (theta1^2 + theta3^2)      (regularization, MATH.md 7)
+///
+/// Proxies (the alpha -> infinity limit of eq. 10c): every (robot SQ i, obstacle j) pair keeps
+/// its proxies at the warm-started 2D closest points of the two SQs at every evaluation. d_ij
+/// is the signed metric distance (closest_points: negative = radial penetration), n the unit
+/// normal from p_i towards the obstacle, the obstacle-side anchor p_j = p_i + d n and the
+/// margin-dilated proxy q_j = p_j - d' n. Derivatives are those of the pair potential with the
+/// proxies frozen (p_i attached to its robot frame at fixed local coordinates, p_j, n fixed):
+/// the gradient is then exactly that of sum 1/2 k(e) e^2 with e the true signed distance
+/// (envelope theorem); the Hessian adds the frozen spring's tangential stiffness k J^T J.
+///
+/// Culling: a pair whose bounding-circle lower bound on e exceeds `cull_distance` has
+/// k = k_min to relative 1e-40 and contributes at most 1/2 k_min |delta|^2 (~1e-7 J); it is
+/// skipped (not evaluated) by both this class and the numpy reference.
+///
+/// Integration of eq. 10a-b: s in [0, 1] by arc-length fraction of the via-point polyline;
+/// explicit Euler steps with step control (see LocalPlannerSettings), then a settling phase at
+/// the final u (Newton steps with du = 0) until |d_z W| <= settle_tolerance.
+///
+/// init() validates and may fail; evaluate() and run() are noexcept, allocation-free and
+/// bounded (fixed capacities below).
+
+#include <sqam/am_model.hpp>
+#include <sqam/kinematics.hpp>
+#include <sqam/proximity.hpp>
+
+#include <array>
+
+namespace sqam {
+
+constexpr int kPlannerMaxObstacles = 64;   ///< obstacles per planner [-]
+constexpr int kPlannerMaxVia = 2048;       ///< via points (attracting poses) per run [-]
+constexpr int kPlannerMaxSamples = 8192;   ///< stored integration samples per run [-]
+
+using Mat5 = Eigen::Matrix<double, 5, 5>;
+using Mat53 = Eigen::Matrix<double, 5, 3>;
+using Mat35 = Eigen::Matrix<double, 3, 5>;
+
+/// Settings of the local planner. Table 2 values come from PlannerSettings (config/am.yaml).
+struct LocalPlannerSettings {
+  double d0 = 1e-3;                    ///< stiffness transition scale [m] (Table 2)
+  double k_min = 1e-7;                 ///< [N/m] (Table 2)
+  double k_max = 1e3;                  ///< [N/m] (Table 2)
+  Vec3 K_tgt{1600.0, 1600.0, 800.0};   ///< diag K_tgt [N/m, N/m, N m/rad] (Table 2)
+  double margin = 0.04;                ///< d', safety margin dilating the obstacles [m]
+  double k_post = 2.0;                 ///< posture stiffness on theta1, theta3 [N m/rad]
+  double eta = 100.0;                  ///< correction gain of eq. 10b [1 / unit s]
+  double mu_min = 1e-6;                ///< smallest eigenvalue kept by the Levenberg shift [N/m]
+  double cull_distance = 0.05;         ///< pairs with a lower bound on e above this are skipped [m]
+  double max_point_step = 0.005;       ///< step control: max motion of any robot point per step [m]
+  int settle_max_steps = 400;          ///< settling-phase step cap [-]
+  double settle_tolerance = 1e-4;      ///< settling stops when |d_z W| <= this [N, N m]
+  int max_halvings = 12;               ///< step-control halvings per step (penetration / size) [-]
+};
+#define SQAM_LOCAL_PLANNER_FIELDS(X)                                                                  \
+  X(d0) X(k_min) X(k_max) X(K_tgt) X(margin) X(k_post) X(eta) X(mu_min) X(cull_distance) X(max_point_step) \
+  X(settle_max_steps) X(settle_tolerance) X(max_halvings)
+
+/// One (robot SQ, obstacle) proxy pair at the last evaluation.
+struct ProxyPair {
+  bool active = false;      ///< evaluated (not culled) at the last evaluation
+  double distance = 0.0;    ///< signed distance d [m]
+  Vec2 p_robot = Vec2::Zero();     ///< p_i, world [m]
+  Vec2 p_obstacle = Vec2::Zero();  ///< p_j = p_i + d n, world [m]
+  Vec2 normal = Vec2::Zero();      ///< n, unit, from p_i towards the obstacle [-]
+  Vec2 r_local = Vec2::Zero();     ///< p_i in its robot frame (body / link 1 / link 2 joint frame) [m]
+  ProximityWarmStart<2> warm;
+};
+
+/// W and its derivatives at (z, u).
+struct PotentialEval {
+  double W = 0.0, W_px = 0.0, W_tgt = 0.0, W_post = 0.0;  ///< [J]
+  Vec5 grad = Vec5::Zero();      ///< d_z W
+  Mat5 hess = Mat5::Zero();      ///< d2_zz W (frozen proxies)
+  Mat53 hess_zu = Mat53::Zero(); ///< d2_zu W = d/du d_z W
+  double min_distance = 0.0;     ///< smallest signed d_ij over evaluated pairs [m] (1e300 if none)
+  int active_pairs = 0;          ///< pairs evaluated [-]
+};
+
+struct LocalPlanInfo {
+  Status status = Status::NotInitialized;
+  int samples = 0;            ///< rows written [-]
+  int steps = 0;              ///< accepted integration steps (path phase) [-]
+  int settle_steps = 0;       ///< steps of the settling phase [-]
+  int evaluations = 0;        ///< potential evaluations [-]
+  int halvings = 0;           ///< step-control halvings [-]
+  int levenberg = 0;          ///< evaluations that needed the Levenberg shift [-]
+  double final_gradient = 0.0;  ///< |d_z W| at the end [N, N m]
+  double min_distance = 0.0;  ///< smallest signed proxy distance seen [m]
+};
+
+class PlanarPlanner {
+ public:
+  /// Robot geometry from `am` (copied), obstacles as 2D SQs with planar poses.
+  ValidationError init(const AerialManipulator& am, const LocalPlannerSettings& settings,
+                       const Superquadric2* obstacles, const Pose2* poses, int count) noexcept;
+
+  int obstacle_count() const noexcept { return m_; }
+  const LocalPlannerSettings& settings() const noexcept { return s_; }
+  const ProxyPair& pair(int robot_sq, int obstacle) const noexcept { return pairs_[robot_sq][obstacle]; }
+  /// Forget every warm start (next evaluation starts the proximity solves cold).
+  void reset() noexcept;
+
+  /// Update the proxies at z (warm-started closest points) and evaluate W, d_z W, d2_zz W,
+  /// d2_zu W at (z, u). order 0: W only; 1: + gradient; 2: + Hessians.
+  void evaluate(const Vec5& z, const Vec3& u, int order, PotentialEval& out) noexcept;
+  /// Evaluate at (z, u) with the proxies frozen as they are (no proximity update).
+  void evaluate_frozen(const Vec5& z, const Vec3& u, int order, PotentialEval& out) const noexcept;
+
+  /// Integrate eq. 10a-b through the via points u_via (n x 3, row-major) at path parameters
+  /// s_via (increasing, s_via[0] = 0, s_via[n-1] = 1) from z0, then settle. Writes up to
+  /// `capacity` rows of s (1), z (5), u (3). Returns InvalidInput for bad sizes or NaN.
+  LocalPlanInfo run(const Vec5& z0, const double* u_via, const double* s_via, int n_via, int capacity,
+                    double* s_out, double* z_out, double* u_out) noexcept;
+
+ private:
+  void update_proxies(const Vec5& z) noexcept;
+  void accumulate(const Vec5& z, const Vec3& u, int order, PotentialEval& out) const noexcept;
+  /// Newton-type direction: solve (H + mu I) v = rhs with the Levenberg shift.
+  bool solve(const Mat5& H, const Vec5& rhs, Vec5& v) noexcept;
+  double point_motion_bound(const Vec5& dz) const noexcept;
+
+  AerialManipulator am_;
+  LocalPlannerSettings s_;
+  int m_ = 0;
+  std::array<Superquadric2, kPlannerMaxObstacles> obs_{};
+  std::array<Pose2, kPlannerMaxObstacles> obs_pose_{};
+  std::array<double, kPlannerMaxObstacles> obs_radius_{};
+  std::array<double, kNumRobotSQs> robot_radius_{};
+  std::array<std::array<ProxyPair, kPlannerMaxObstacles>, kNumRobotSQs> pairs_{};
+  double reach_ = 1.0;  // largest distance of a robot point from the body centre [m]
+  int levenberg_count_ = 0;
+};
+
+/// Stiffness k(e) of the proxy springs and its first two derivatives w.r.t. e.
+void proxy_stiffness(const LocalPlannerSettings& s, double e, double& k, double& dk, double& ddk) noexcept;
+
+}  // namespace sqam
