@@ -3,6 +3,8 @@
 Sub-commands grow with the project; each prints a short summary and writes its artefacts.
 
     sqam demo [--out DIR]     geometry demo: SQ shapes, closest points, critical proxies
+    sqam plan SCENARIO [--json OUT.json] [--npz OUT.npz] [--plot OUT.png] [--backend cpp|numpy]
+                              whole-body plan (Voronoi + equilibrium manifold), Table-1 metrics
 """
 from __future__ import annotations
 
@@ -74,6 +76,39 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plan(args: argparse.Namespace) -> int:
+    from . import metrics
+    from .planner import plan
+
+    p = plan(args.scenario, backend=args.backend)
+    m = p.metrics
+    print(f"sqam plan {p.scenario.name}: {len(p.s)} samples, status {p.info['status']}, reached {m['reached']} "
+          f"(position error {m['final_position_error_m']:.4f} m, heading error {m['final_heading_error_rad']:.4f} rad)")
+    print(f"  planning time {1e3 * m['planning_time_s']:.2f} ms (global {1e3 * p.timing['global_s']:.2f}, local "
+          f"{1e3 * p.timing['local_s']:.2f}, checks {1e3 * p.timing['checks_s']:.2f})")
+    print(f"  min distance {m['min_distance_m']:.4f} m, arc length {m['arc_length_m']:.3f} m, jerkiness {m['jerkiness']:.4g}")
+    if args.json:
+        doc = {k: m[k] for k in ("planning_time_s", "min_distance_m", "arc_length_m", "jerkiness", "reached")}
+        doc.update({"scenario": p.scenario.name, "backend": args.backend, "definitions": metrics.DEFINITIONS,
+                    "details": {k: v for k, v in m.items() if k not in doc}, "timing": p.timing,
+                    "info": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in p.info.items()}})
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=2))
+        print(f"  wrote {args.json}")
+    if args.npz:
+        Path(args.npz).parent.mkdir(parents=True, exist_ok=True)
+        np.savez(args.npz, s=p.s, z_sys=p.z_sys, eef=p.eef, u=p.u, body_poses=p.body_poses, body_shapes=p.body_shapes,
+                 obstacle_poses=p.obstacle_poses, obstacle_shapes=p.obstacle_shapes)
+        print(f"  wrote {args.npz}")
+    if args.plot:
+        from .planner.figure import plot_plan
+
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        plot_plan(p, args.plot)
+        print(f"  wrote {args.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sqam", description="sqam: SQ whole-body planning and safety-critical control")
     ap.add_argument("--version", action="version", version=f"sqam {__version__}")
@@ -81,6 +116,13 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="geometry demo figure")
     d.add_argument("--out", default="out/demo", help="output directory")
     d.set_defaults(func=_demo)
+    pl = sub.add_parser("plan", help="whole-body plan of a scenario (Voronoi + equilibrium manifold)")
+    pl.add_argument("scenario", help="scenario YAML path or bundled name (lab, tree, pillars)")
+    pl.add_argument("--json", help="write the Table-1 metrics and their definitions")
+    pl.add_argument("--npz", help="write s, z_sys, eef, u, body/obstacle poses and shapes")
+    pl.add_argument("--plot", help="write the Fig. 4 style figure (PNG)")
+    pl.add_argument("--backend", default="cpp", choices=("cpp", "numpy"), help="local planner kernels")
+    pl.set_defaults(func=_plan)
     return ap
 
 

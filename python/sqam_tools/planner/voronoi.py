@@ -154,10 +154,13 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
     return nodes, uniq
 
 
-def _attach(nodes, segs, x):
-    """Join point x to the graph at its nearest segment: split it there, link x to the foot."""
+def _attach(nodes, segs, x, allowed=None):
+    """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
+    there, link x to the foot."""
     best = None
     for k, (u, v) in enumerate(segs):
+        if allowed is not None and not allowed[k]:
+            continue
         p, q = nodes[u], nodes[v]
         d = q - p
         t = float(np.clip((x - p) @ d / max(d @ d, 1e-300), 0.0, 1.0))
@@ -178,20 +181,85 @@ def _attach(nodes, segs, x):
     return xi
 
 
-def shortest_path(diagram: VoronoiDiagram, start, goal) -> GlobalPath:
+def _split(nodes, segs, piece):
+    """Subdivide every segment into pieces no longer than `piece` (new interior nodes)."""
+    out = []
+    for u, v in segs:
+        p, q = nodes[u], nodes[v]
+        k = max(1, int(np.ceil(np.linalg.norm(q - p) / piece)))
+        chain = [u]
+        for i in range(1, k):
+            nodes.append(p + (q - p) * (i / k))
+            chain.append(len(nodes) - 1)
+        chain.append(v)
+        out += list(zip(chain[:-1], chain[1:]))
+    return out
+
+
+def _on_border(P, u, v, ws, tol=1e-9):
+    """Segments lying on one side of the workspace rectangle."""
+    t = tol * max(1.0, np.abs(ws).max())
+    pu, pv = P[u], P[v]
+    out = np.zeros(len(u), bool)
+    for c, val in ((0, ws[0]), (0, ws[1]), (1, ws[2]), (1, ws[3])):
+        out |= (np.abs(pu[:, c] - val) < t) & (np.abs(pv[:, c] - val) < t)
+    return out
+
+
+@dataclass
+class PathCost:
+    """Body-aware weights of the global search (docs/planner.md).
+
+    A graph piece whose midpoint clearance (``clearance(points) -> distances``) is below
+    ``min_clearance`` (the vehicle's footprint radius) costs ``penalty`` x its length unless its
+    graph distance to the goal is at most ``arm_zone`` (where only the arm has to enter). Pieces
+    on the workspace border are in the graph and cost ``border_factor`` x their length.
+    """
+
+    clearance: object
+    min_clearance: float
+    arm_zone: float
+    penalty: float = 100.0
+    border_factor: float = 1.5
+    piece: float = 0.05
+
+
+def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = None) -> GlobalPath:
+    """Shortest path on the cell-boundary graph from start to goal.
+
+    With ``cost`` (:class:`PathCost`), segments are first split into pieces no longer than
+    ``cost.piece`` [m], the workspace-border segments are part of the graph, start and goal are
+    attached to their nearest Voronoi (non-border) segment, and the weights are body-aware.
+    """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
-    for include_border in (False, True):
+    ws = diagram.workspace
+    for include_border in ((True,) if cost is not None else (False, True)):
         nodes, segs = _graph(diagram, include_border)
         segs = list(segs)
         if not segs:
             continue
-        s = _attach(nodes, segs, start)
-        g = _attach(nodes, segs, goal)
+        if cost is not None:
+            segs = _split(nodes, segs, cost.piece)
+            P0 = np.array(nodes)
+            su, sv = np.array(segs).T
+            interior = ~_on_border(P0, su, sv, ws)
+            s = _attach(nodes, segs, start, interior if interior.any() else None)
+            interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
+            g = _attach(nodes, segs, goal, interior if interior.any() else None)
+        else:
+            s = _attach(nodes, segs, start)
+            g = _attach(nodes, segs, goal)
         n = len(nodes)
         P = np.array(nodes)
         u = np.array([a for a, b in segs] + [b for a, b in segs])
         v = np.array([b for a, b in segs] + [a for a, b in segs])
         w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
+        if cost is not None:
+            G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
+            dg = dijkstra(G0, directed=True, indices=g)
+            mid = 0.5 * (P[u] + P[v])
+            blocked = (np.asarray(cost.clearance(mid)) < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
+            w = w * np.where(blocked, cost.penalty, 1.0) * np.where(_on_border(P, u, v, ws), cost.border_factor, 1.0)
         G = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
         dist, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
         if np.isfinite(dist[g]):
@@ -202,5 +270,6 @@ def shortest_path(diagram: VoronoiDiagram, start, goal) -> GlobalPath:
             # drop repeated points (zero-length joins)
             keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9]
             pts = pts[keep]
-            return GlobalPath(pts, float(dist[g]), diagram, include_border)
+            length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+            return GlobalPath(pts, length, diagram, include_border)
     raise ValueError("no path: start and goal are not connected in the Voronoi graph")

@@ -1,0 +1,138 @@
+"""Local planner on the equilibrium manifold (paper sec. 3.3-3.5, eq. 9-10).
+
+* :func:`attracting_poses` turns the global Voronoi path into the via points u_i of eq. 10a:
+  the path is resampled every ``spacing`` metres, s is the arc-length fraction, and the heading
+  u_theta follows the path direction (the arm points along the passage: the end-effector leads,
+  the vehicle trails behind it). The first ``blend_length`` metres blend from the start
+  end-effector heading, the last ``blend_length`` metres into the scenario's target heading
+  (smoothstep weights).
+* :func:`local_settings` builds ``sqam_tools._core.LocalPlannerSettings`` from the robot file's
+  ``planner:`` section (Table 2: d0, k_min, k_max, K_tgt) and the planner options below.
+* :func:`run_local` integrates eq. 10a-b with the C++ planner (``backend="cpp"``) or with the
+  numpy kernels of :mod:`sqam_tools.reference.planner` (``backend="numpy"``, same algorithm).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .. import _core
+
+#: Options of the local planner that the paper does not fix (docs/planner.md).
+DEFAULTS = {
+    "margin": 0.04,          # d' [m]
+    "k_post": 2.0,           # [N m/rad]
+    "eta": 100.0,            # [1/unit s]
+    "mu_min": 1e-6,
+    "cull_distance": 0.05,   # [m]
+    "max_point_step": 0.005,  # [m]
+    "settle_max_steps": 400,
+    "settle_tolerance": 1e-4,
+    "max_halvings": 12,
+}
+
+
+@dataclass
+class ViaOptions:
+    spacing: float = 0.02          # [m] via-point spacing along the path
+    heading_window: float = 0.15   # [m] half-width of the chord giving the path direction
+    blend_length: float = 0.4      # [m] start / target heading blend lengths
+
+
+def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
+    p = cfg["planner"]
+    st = _core.LocalPlannerSettings()
+    st.d0, st.k_min, st.k_max = p["d0"], p["k_min"], p["k_max"]
+    st.K_tgt = np.asarray(p["K_tgt"], float)
+    for k, v in {**DEFAULTS, **overrides}.items():
+        if k not in _core.LocalPlannerSettings._fields:
+            raise ValueError(f"local planner: unknown setting {k!r} (known: {', '.join(_core.LocalPlannerSettings._fields)})")
+        setattr(st, k, v)
+    return st
+
+
+def reference_settings(st: "_core.LocalPlannerSettings"):
+    from ..reference.planner import Settings
+
+    return Settings(**{k: (np.array(getattr(st, k)) if k == "K_tgt" else getattr(st, k)) for k in _core.LocalPlannerSettings._fields})
+
+
+def _smoothstep(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def attracting_poses(points, eef_start, target, options: ViaOptions | None = None):
+    """Via points u_i (n x 3) and their path parameters s_i (arc-length fraction) from a polyline.
+
+    points: (K, 2) global path from the start end-effector position to the target position.
+    eef_start: start end-effector pose [x, y, heading]; target: [x, y, heading].
+    """
+    o = options or ViaOptions()
+    P = np.asarray(points, float)
+    keep = np.r_[True, np.linalg.norm(np.diff(P, axis=0), axis=1) > 1e-12]
+    P = P[keep]
+    if len(P) < 2:
+        P = np.vstack([P, P])
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    sig = np.r_[0.0, np.cumsum(seg)]
+    L = sig[-1]
+    if L <= 1e-9:
+        u = np.array([eef_start, target], float)
+        return u, np.array([0.0, 1.0])
+    n = max(2, int(np.ceil(L / o.spacing)) + 1)
+    sg = np.linspace(0.0, L, n)
+
+    def at(x):
+        x = np.clip(x, 0.0, L)
+        return np.c_[np.interp(x, sig, P[:, 0]), np.interp(x, sig, P[:, 1])]
+
+    xy = at(sg)
+    chord = at(sg + o.heading_window) - at(sg - o.heading_window)
+    th = np.unwrap(np.arctan2(chord[:, 1], chord[:, 0]))
+    h0 = th[0] + float(np.remainder(eef_start[2] - th[0] + np.pi, 2 * np.pi) - np.pi)
+    h1 = th[-1] + float(np.remainder(target[2] - th[-1] + np.pi, 2 * np.pi) - np.pi)
+    lb = min(o.blend_length, 0.5 * L)
+    w0 = 1.0 - _smoothstep(sg / lb)
+    w1 = _smoothstep((sg - (L - lb)) / lb)
+    heading = th + w0 * (h0 - th) + w1 * (h1 - th)
+    u = np.c_[xy, heading]
+    u[0] = [eef_start[0], eef_start[1], h0]
+    u[-1] = [target[0], target[1], h1]
+    return u, sg / L
+
+
+def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via, backend: str = "cpp",
+              settings: "_core.LocalPlannerSettings | None" = None, planner: "_core.PlanarPlanner | None" = None):
+    """Integrate eq. 10a-b; returns (s, z, u, info). ``am`` is a sqam_tools.AerialManipulator."""
+    st = settings or local_settings(cfg)
+    if backend == "cpp":
+        pl = planner or _core.PlanarPlanner(am._core, st, obstacle_shapes, obstacle_poses)
+        pl.reset()
+        s, z, u, info = pl.run(z0, u_via, s_via)
+        info["status"] = str(info["status"])
+        return s, z, u, info
+    if backend == "numpy":
+        from .. import reference
+        from ..reference import planner as rp
+
+        geom = rp.Geometry.from_config(cfg)
+        # Proximity: the numpy closest points of sqam_tools.reference when it provides them,
+        # else the C++ kernel (reported in info["proximity"]).
+        if hasattr(reference, "closest_points") and hasattr(reference, "Superquadric"):
+            geo, which = reference, "numpy"
+        else:
+            from .. import geometry as geo
+
+            which = "cpp"
+        robot = [geo.Superquadric(a[:2], [a[2]]) for a in geom.shapes]
+        obst = [geo.Superquadric(a[:2], [a[2]]) for a in np.asarray(obstacle_shapes)]
+        s, z, u, info = rp.run(geom, reference_settings(st), z0, u_via, s_via, robot, obst,
+                               np.asarray(obstacle_poses), geo.closest_points)
+        info["proximity"] = which
+        return s, z, u, info
+    raise ValueError(f"backend must be 'cpp' or 'numpy', got {backend!r}")
+
+
+__all__ = ["DEFAULTS", "ViaOptions", "attracting_poses", "local_settings", "run_local", "reference_settings", "asdict"]

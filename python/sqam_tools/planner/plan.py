@@ -1,0 +1,193 @@
+"""Whole-body plan of a scenario: global Voronoi path (sec. 3.2) + equilibrium-manifold local
+planner (sec. 3.3-3.5), the controller targets of eq. 11 and the Table-1 metrics.
+
+    from sqam_tools.planner import plan
+    p = plan("lab")                 # bundled name, path or Scenario
+    q_t, theta_t = p.targets(t)     # eq. 11, vectorized over t
+
+Errors (ValueError naming what and where): start in collision, target inside an obstacle,
+target out of the arm's reach from every collision-free body pose, no path.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _core, metrics
+from ..geometry import Superquadric, closest_points
+from ..model import AerialManipulator
+from ..scenario import Scenario, load_scenario
+from .local import ViaOptions, attracting_poses, local_settings, run_local
+from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
+
+ROBOT_SQ_NAMES = ("propeller_0", "propeller_1", "propeller_2", "propeller_3", "propeller_4", "propeller_5",
+                  "link_1", "link_2")
+
+
+@dataclass
+class Plan:
+    scenario: Scenario
+    s: np.ndarray              # (N,) path parameter
+    z_sys: np.ndarray          # (N, 5) [x, y, psi, theta1, theta3]
+    eef: np.ndarray            # (N, 3) end-effector [x, y, heading]
+    u: np.ndarray              # (N, 3) attracting pose
+    body_poses: np.ndarray     # (N, 8, 3, 3) planar poses of the robot SQs
+    body_shapes: np.ndarray    # (8, 3) a1, a2, eps
+    obstacle_poses: np.ndarray  # (m, 3, 3)
+    obstacle_shapes: np.ndarray  # (m, 3)
+    path: GlobalPath
+    u_via: np.ndarray
+    s_via: np.ndarray
+    info: dict
+    timing: dict
+    metrics: dict = field(default_factory=dict)
+    altitude: float = 1.0
+    duration: float = 30.0
+
+    def z_at(self, s):
+        """z_sys at path parameters s (linear interpolation of the samples)."""
+        s = np.clip(np.asarray(s, float), 0.0, 1.0)
+        return np.stack([np.interp(s, self.s, self.z_sys[:, c]) for c in range(5)], axis=-1)
+
+    def targets(self, t):
+        """eq. 11: q_t = [z1; z2; h_t; 0; 0; z3], theta_t = [z4; 0; z5] at s = t / T_d (clipped)."""
+        z = self.z_at(np.asarray(t, float) / self.duration)
+        zero = np.zeros(z.shape[:-1])
+        q = np.stack([z[..., 0], z[..., 1], np.full(z.shape[:-1], self.altitude), zero, zero, z[..., 2]], axis=-1)
+        th = np.stack([z[..., 3], zero, z[..., 4]], axis=-1)
+        return q, th
+
+
+def _robot(am: AerialManipulator) -> tuple[list, np.ndarray]:
+    sqs = am.robot_superquadrics(planar=True)
+    return sqs, np.array([[q.a[0], q.a[1], q.eps[0]] for q in sqs])
+
+
+def _obstacles(sc: Scenario):
+    shapes = sc.obstacle_shapes2()
+    return [Superquadric(s[:2], [s[2]]) for s in shapes], shapes, sc.obstacle_poses2()
+
+
+def _check_start(sc, am, robot, obst, obst_poses):
+    P = am.planar_poses(sc.start)
+    for i, rs in enumerate(robot):
+        for j, o in enumerate(obst):
+            r = closest_points(rs, P[i], o, obst_poses[j])
+            if r.distance <= 0.0:
+                raise ValueError(
+                    f"{sc.source}: start z_sys = {np.round(sc.start, 4).tolist()} is in collision: robot "
+                    f"{ROBOT_SQ_NAMES[i]} at {np.round(P[i][:2, 2], 3).tolist()} penetrates obstacle "
+                    f"'{sc.obstacles[j].name}' by {-r.distance:.4f} m")
+
+
+def _check_target(sc, obst, obst_poses):
+    x = np.asarray(sc.target[:2], float)
+    for j, o in enumerate(obst):
+        if o.F(x, obst_poses[j]) < 0.0:
+            raise ValueError(f"{sc.source}: target end-effector position {x.tolist()} lies inside obstacle "
+                             f"'{sc.obstacles[j].name}' at {sc.obstacles[j].position[:2].tolist()}")
+
+
+def body_pose_for_eef(cfg, eef, theta1, theta3):
+    """z_sys that puts the end-effector at eef = [x, y, heading] with the given joint angles."""
+    arm = cfg["arm"]
+    l1, l2 = arm["link_lengths"]
+    m = np.asarray(arm["mount"], float)[:2]
+    h = eef[2]
+    o2 = np.asarray(eef[:2]) - l2 * np.array([np.cos(h), np.sin(h)])
+    h1 = h - theta3
+    o1 = o2 - l1 * np.array([np.cos(h1), np.sin(h1)])
+    psi = h1 - theta1
+    c, s = np.cos(psi), np.sin(psi)
+    base = o1 - np.array([c * m[0] - s * m[1], s * m[0] + c * m[1]])
+    return np.array([base[0], base[1], psi, theta1, theta3])
+
+
+def _check_reach(sc, cfg, planner, grid: int = 13):
+    """Some collision-free body pose must put the end-effector on the target (joint-angle grid,
+    smallest |theta| first; stops at the first free pose)."""
+    lo, hi = np.deg2rad(cfg["arm"]["joint_min_deg"]), np.deg2rad(cfg["arm"]["joint_max_deg"])
+    t1 = np.linspace(lo[0], hi[0], grid)
+    t3 = np.linspace(lo[2], hi[2], grid)
+    cand = sorted(((a, b) for a in t1 for b in t3), key=lambda ab: ab[0] ** 2 + ab[1] ** 2)
+    for a, b in cand:
+        z = body_pose_for_eef(cfg, sc.target, a, b)
+        if planner.evaluate(z, sc.target, 0)["min_distance"] > 0.0:
+            planner.reset()
+            return z
+    planner.reset()
+    raise ValueError(f"{sc.source}: target {np.round(sc.target, 4).tolist()} is out of the arm's reach from any "
+                     f"collision-free body pose (checked a {grid}x{grid} grid of (theta1, theta3) within the joint limits)")
+
+
+def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, penalty: float = 100.0,
+                   border_factor: float = 1.5, n_boundary: int = 64) -> PathCost:
+    """The global search's body-aware cost (voronoi.PathCost): min clearance = the vehicle's
+    footprint radius (rotor distance + disc radius), arm zone = 1.2 x arm reach (graph distance
+    to the target within which only the arm has to enter), clearance from polygonized obstacle
+    boundaries."""
+    v, pr = cfg["vehicle"], cfg["propellers"]
+    r_body = v["arm_length"] + max(pr["semi_axes"][:2])
+    if arm_zone is None:
+        arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
+    pts = np.vstack([metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)])
+
+    def clearance(mid):
+        mid = np.asarray(mid, float)
+        return np.sqrt(((mid[:, None, :] - pts[None]) ** 2).sum(-1).min(axis=1))
+
+    return PathCost(clearance, r_body, arm_zone, penalty, border_factor)
+
+
+def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings: dict | None = None,
+         compute_metrics: bool = True, global_options: dict | None = None) -> Plan:
+    """Plan a scenario (bundled name, path, dict or Scenario). backend: 'cpp' or 'numpy' (local planner kernels)."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    am = AerialManipulator(str(sc.robot))
+    cfg = am.config
+    robot, body_shapes = _robot(am)
+    obst, obst_shapes, obst_poses = _obstacles(sc)
+    st = local_settings(cfg, **(settings or {}))
+
+    t0 = time.perf_counter()
+    _check_start(sc, am, robot, obst, obst_poses)
+    _check_target(sc, obst, obst_poses)
+    planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
+    _check_reach(sc, cfg, planner)
+    t_check = time.perf_counter()
+    import sqam_tools as backend_mod
+
+    diagram = build_voronoi(obst, obst_poses, sc.workspace, backend_mod)
+    eef0 = np.asarray(am.planar_eef(sc.start), float)
+    cost = body_path_cost(cfg, obst_shapes, obst_poses, **(global_options or {}))
+    try:
+        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost)
+    except ValueError as exc:
+        raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
+                         f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
+    u_via, s_via = attracting_poses(path.points, eef0, sc.target, via)
+    t_global = time.perf_counter()
+    s, z, u, info = run_local(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, backend, st, planner)
+    t_local = time.perf_counter()
+
+    # Path-phase samples (s < 1) and the final, settled state at s = 1: the settling samples
+    # (all at s = 1) collapse into it; settle_shift_m reports how far the settling moved the base.
+    idx = np.r_[np.nonzero(s < 1.0 - 1e-12)[0], len(s) - 1]
+    s_out, z_out, u_out = np.r_[s[idx[:-1]], 1.0], z[idx], u[idx]
+    n_path = len(s) - info["settle_steps"]
+    settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
+    eef = np.array([am.planar_eef(q) for q in z_out])
+    poses = np.array([am.planar_poses(q) for q in z_out])
+    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
+              "planning_s": t_local - t0}
+    info = dict(info)
+    info["settle_shift_m"] = settle_shift
+    p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
+             timing, altitude=sc.altitude, duration=sc.duration)
+    if compute_metrics:
+        p.metrics = metrics.compute(
+            s_out, eef, lambda su: np.array([am.planar_poses(q) for q in p.z_at(su)]), body_shapes, obst_poses,
+            obst_shapes, sc.target, timing["planning_s"])
+    return p
