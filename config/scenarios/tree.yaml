@@ -16,4 +16,4 @@ obstacles:
   - {name: branch_5, a: [0.40, 0.035, 0.25], eps: [0.2, 0.2], position: [1.285, -0.494, 1.0], yaw: 5.2360}
   - {name: bush,     a: [0.35, 0.25, 0.5], eps: [0.5, 1.0], position: [-0.6, 1.1, 0.5], yaw: 0.4}
 start: [-1.5, -1.3, 0.0, 0.0, 0.0]
-target: [1.2, 0.28, -2.14]   # heading points at the trunk: the arm reaches into the wedge
+target: [0.71, -0.08, 0.26]   # in the wedge between branch_3 and branch_4 (facing the start); heading points at the trunk

@@ -11,8 +11,9 @@
   values of s (body poses interpolated through z_sys); pairs whose bounding circles are further
   apart than ``near`` are not polygonized (their distance is > ``near``).
 * ``arc_length_m``: length of the end-effector's planar path (sum of segment lengths).
-* ``jerkiness``: mean over uniform s in [0, 1] (``n_jerk`` samples) of |d^3 p_EEF / ds^3|^2,
-  third finite differences of the end-effector position resampled to uniform s [m^2].
+* ``jerkiness``: mean over uniform time t = s T_d in [0, T_d] (201 samples) of
+  |d^3 p_EEF / dt^3|^2, third finite differences of the planar end-effector position resampled
+  to uniform s [m^2/s^6] (T_d = the scenario's duration, 30 s in Table 2).
 * ``reached``: final end-effector within ``pos_tol`` (1 cm) of the target position and
   ``heading_tol`` (0.05 rad) of the target heading.
 """
@@ -28,7 +29,8 @@ DEFINITIONS = {
     "min_distance_m": "min over uniform-s resampled poses and (robot SQ, obstacle SQ) pairs of the signed distance of "
                       "polygonized 2D SQ boundaries (negative = penetration depth), independent of the planner's proxies [m]",
     "arc_length_m": "length of the end-effector's planar path [m]",
-    "jerkiness": "mean over uniform s in [0, 1] of |d^3 p_EEF/ds^3|^2 (third finite differences, 201 samples) [m^2]",
+    "jerkiness": "mean over uniform t = s T_d of |d^3 p_EEF/dt^3|^2 (third finite differences of the planar "
+                 "end-effector position resampled to 201 uniform s) [m^2/s^6]",
     "reached": f"final end-effector within {POS_TOL} m and {HEADING_TOL} rad of the target",
 }
 
@@ -137,9 +139,9 @@ def arc_length(eef) -> float:
     return float(np.linalg.norm(np.diff(e, axis=0), axis=1).sum())
 
 
-def jerkiness(s, eef, n: int = 201) -> float:
+def jerkiness(s, eef, duration: float, n: int = 201) -> float:
     su, p = resample_uniform(s, np.asarray(eef, float)[:, :2], n)
-    h = su[1] - su[0]
+    h = (su[1] - su[0]) * duration
     if h <= 0:
         return 0.0
     j = np.diff(p, 3, axis=0) / h**3
@@ -154,7 +156,7 @@ def reached(eef_final, target, pos_tol: float = POS_TOL, heading_tol: float = HE
 
 
 def compute(s, eef, body_poses_fn, body_shapes, obstacle_poses, obstacle_shapes, target, planning_time_s,
-            n_samples: int = 400, n_boundary: int = 128) -> dict:
+            duration: float, n_samples: int = 400, n_boundary: int = 128) -> dict:
     """All Table-1 metrics. body_poses_fn(s_uniform) -> (n, 8, 3, 3) body poses at those s."""
     su = np.linspace(float(np.min(s)), float(np.max(s)), n_samples)
     D = signed_distances(body_poses_fn(su), body_shapes, obstacle_poses, obstacle_shapes, n_boundary)
@@ -165,7 +167,7 @@ def compute(s, eef, body_poses_fn, body_shapes, obstacle_poses, obstacle_shapes,
         "min_distance_m": float(D.min()),
         "min_distance_at": {"s": float(su[k]), "robot_sq": int(i), "obstacle": int(j)},
         "arc_length_m": arc_length(eef),
-        "jerkiness": jerkiness(s, eef),
+        "jerkiness": jerkiness(s, eef, duration),
         "reached": ok,
         "final_position_error_m": dp,
         "final_heading_error_rad": dh,

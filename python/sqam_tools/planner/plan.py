@@ -19,6 +19,7 @@ from .. import _core, metrics
 from ..geometry import Superquadric, closest_points
 from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
+from ..reference.planner import Geometry
 from .local import ViaOptions, attracting_poses, local_settings, run_local
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
@@ -123,7 +124,7 @@ def _check_reach(sc, cfg, planner, grid: int = 13):
 
 
 def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, penalty: float = 100.0,
-                   border_factor: float = 1.5, n_boundary: int = 64) -> PathCost:
+                   border_factor: float = 1.5, n_boundary: int = 32) -> PathCost:
     """The global search's body-aware cost (voronoi.PathCost): min clearance = the vehicle's
     footprint radius (rotor distance + disc radius), arm zone = 1.2 x arm reach (graph distance
     to the target within which only the arm has to enter), clearance from polygonized obstacle
@@ -178,8 +179,9 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     s_out, z_out, u_out = np.r_[s[idx[:-1]], 1.0], z[idx], u[idx]
     n_path = len(s) - info["settle_steps"]
     settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
-    eef = np.array([am.planar_eef(q) for q in z_out])
-    poses = np.array([am.planar_poses(q) for q in z_out])
+    geom = Geometry.from_config(cfg)
+    eef = geom.eef_many(z_out)
+    poses = geom.sq_poses_many(z_out)
     timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
               "planning_s": t_local - t0}
     info = dict(info)
@@ -188,6 +190,6 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
              timing, altitude=sc.altitude, duration=sc.duration)
     if compute_metrics:
         p.metrics = metrics.compute(
-            s_out, eef, lambda su: np.array([am.planar_poses(q) for q in p.z_at(su)]), body_shapes, obst_poses,
-            obst_shapes, sc.target, timing["planning_s"])
+            s_out, eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
+            obst_shapes, sc.target, timing["planning_s"], sc.duration)
     return p

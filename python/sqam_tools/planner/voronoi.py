@@ -119,12 +119,17 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
     cell's side: such T-junctions are split so the graph is connected through them.
     """
     nodes: list[np.ndarray] = []
+    grid: dict = {}  # hash grid of cell size tol: a merge candidate is in one of the 3x3 cells
 
     def node(x):
-        for k, y in enumerate(nodes):
-            if np.linalg.norm(x - y) <= tol:
-                return k
+        cx, cy = int(np.floor(x[0] / tol)), int(np.floor(x[1] / tol))
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for k in grid.get((cx + dx, cy + dy), ()):
+                    if np.hypot(x[0] - nodes[k][0], x[1] - nodes[k][1]) <= tol:
+                        return k
         nodes.append(np.asarray(x, float))
+        grid.setdefault((cx, cy), []).append(len(nodes) - 1)
         return len(nodes) - 1
 
     segs = []
@@ -135,21 +140,17 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
         if u != v:
             segs.append((u, v))
     P = np.array(nodes) if nodes else np.zeros((0, 2))
-    changed = True
-    while changed:
-        changed = False
-        for k, (u, v) in enumerate(segs):
-            d = P[v] - P[u]
-            L2 = d @ d
-            t = (P - P[u]) @ d / L2
-            off = np.abs((P[:, 0] - P[u, 0]) * d[1] - (P[:, 1] - P[u, 1]) * d[0]) / np.sqrt(L2)
-            inner = np.where((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
-            if inner.size:
-                w = int(inner[np.argmin(t[inner])])
-                segs[k] = (u, w)
-                segs.append((w, v))
-                changed = True
-                break
+    # Split every segment at the nodes lying inside it (one pass: splitting adds no nodes).
+    out = []
+    for u, v in segs:
+        d = P[v] - P[u]
+        L2 = d @ d
+        t = (P - P[u]) @ d / L2
+        off = np.abs((P[:, 0] - P[u, 0]) * d[1] - (P[:, 1] - P[u, 1]) * d[0]) / np.sqrt(L2)
+        inner = np.where((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
+        chain = [u] + [int(w) for w in inner[np.argsort(t[inner])]] + [v]
+        out += list(zip(chain[:-1], chain[1:]))
+    segs = out
     uniq = sorted({(min(u, v), max(u, v)) for u, v in segs})
     return nodes, uniq
 
@@ -157,20 +158,21 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
 def _attach(nodes, segs, x, allowed=None):
     """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
     there, link x to the foot."""
-    best = None
-    for k, (u, v) in enumerate(segs):
-        if allowed is not None and not allowed[k]:
-            continue
-        p, q = nodes[u], nodes[v]
-        d = q - p
-        t = float(np.clip((x - p) @ d / max(d @ d, 1e-300), 0.0, 1.0))
-        foot = p + t * d
-        dist = np.linalg.norm(x - foot)
-        if best is None or dist < best[0]:
-            best = (dist, k, foot)
-    if best is None:
+    if not segs:
         raise ValueError("the Voronoi graph has no edges")
-    _, k, foot = best
+    S = np.asarray(segs)
+    N = np.asarray(nodes)
+    p, q = N[S[:, 0]], N[S[:, 1]]
+    d = q - p
+    t = np.clip(np.einsum("ka,ka->k", x - p, d) / np.maximum(np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)
+    feet = p + t[:, None] * d
+    dist = np.linalg.norm(x - feet, axis=1)
+    if allowed is not None:
+        dist = np.where(np.asarray(allowed[:len(segs)], bool), dist, np.inf)
+    k = int(np.argmin(dist))
+    if not np.isfinite(dist[k]):
+        raise ValueError("the Voronoi graph has no edges")
+    foot = feet[k]
     u, v = segs.pop(k)
     f = len(nodes)
     nodes.append(foot)
@@ -221,7 +223,7 @@ class PathCost:
     arm_zone: float
     penalty: float = 100.0
     border_factor: float = 1.5
-    piece: float = 0.05
+    piece: float = 0.1
 
 
 def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = None) -> GlobalPath:
@@ -257,8 +259,10 @@ def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = 
         if cost is not None:
             G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
             dg = dijkstra(G0, directed=True, indices=g)
-            mid = 0.5 * (P[u] + P[v])
-            blocked = (np.asarray(cost.clearance(mid)) < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
+            half = len(segs)
+            clear = np.asarray(cost.clearance(0.5 * (P[u[:half]] + P[v[:half]])))
+            clear = np.r_[clear, clear]
+            blocked = (clear < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
             w = w * np.where(blocked, cost.penalty, 1.0) * np.where(_on_border(P, u, v, ws), cost.border_factor, 1.0)
         G = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
         dist, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)

@@ -94,6 +94,32 @@ class Geometry:
             out[6 + k, :2, 2] = j[1 + k] + 0.5 * self.lengths[k] * R[1 + k][:, 0]
         return out
 
+    def sq_poses_many(self, Z):
+        """(N, 8, 3, 3) planar poses of the robot SQs for N states (vectorized sq_poses)."""
+        Z = np.asarray(Z, float)
+        N = len(Z)
+        ang = [Z[:, 2], Z[:, 2] + Z[:, 3], Z[:, 2] + Z[:, 3] + Z[:, 4]]
+        R = [np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2) for a in ang]
+        j0 = Z[:, :2]
+        j1 = j0 + R[0] @ self.mount
+        j2 = j1 + self.lengths[0] * R[1][:, :, 0]
+        out = np.tile(np.eye(3), (N, 8, 1, 1))
+        for i in range(6):
+            out[:, i, :2, :2] = R[0]
+            out[:, i, :2, 2] = j0 + R[0] @ self.rotors[i]
+        out[:, 6, :2, :2] = R[1]
+        out[:, 6, :2, 2] = j1 + 0.5 * self.lengths[0] * R[1][:, :, 0]
+        out[:, 7, :2, :2] = R[2]
+        out[:, 7, :2, 2] = j2 + 0.5 * self.lengths[1] * R[2][:, :, 0]
+        return out
+
+    def eef_many(self, Z):
+        """(N, 3) end-effector poses for N states."""
+        Z = np.asarray(Z, float)
+        P = self.sq_poses_many(Z)
+        tip = P[:, 7, :2, 2] + 0.5 * self.lengths[1] * P[:, 7, :2, 0]
+        return np.c_[tip, Z[:, 2] + Z[:, 3] + Z[:, 4]]
+
     def eef(self, z):
         j, R = self.frames(z)
         p = j[2] + self.lengths[1] * R[2][:, 0]
