@@ -80,8 +80,8 @@ def test_voronoi_cells_do_not_overlap_and_leave_only_small_gaps(plans, name):
             inside &= (e[0] * (g[:, 1] - cell[s, 1]) - e[1] * (g[:, 0] - cell[s, 0])) >= -1e-12
         covered += inside
     assert covered.max() <= 2            # grid points on shared boundaries count twice at most
-    # triple-point gaps: measured 0 % (lab), 4.9 % (tree: the triangle between the bush's and
-    # two branches' cells), ~0.1 % (pillars) of the workspace
+    # triple-point gaps: measured 0.1 % (lab), 4.9 % (tree: the triangle between the bush's and
+    # two branches' cells), 0.1 % (pillars) of the workspace
     assert np.mean(covered == 0) < 0.08
 
 

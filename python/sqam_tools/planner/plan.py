@@ -133,11 +133,22 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     r_body = v["arm_length"] + max(pr["semi_axes"][:2])
     if arm_zone is None:
         arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
-    pts = np.vstack([metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)])
+    bnd = [metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)]
+    centres = np.asarray(obst_poses)[:, :2, 2]
+    radii = np.hypot(np.asarray(obst_shapes)[:, 0], np.asarray(obst_shapes)[:, 1])
 
     def clearance(mid):
+        """Distance to the nearest obstacle where it is below r_body (else a lower bound >= r_body)."""
         mid = np.asarray(mid, float)
-        return np.sqrt(((mid[:, None, :] - pts[None]) ** 2).sum(-1).min(axis=1))
+        out = np.full(len(mid), np.inf)
+        for c, r, b in zip(centres, radii, bnd):
+            lb = np.linalg.norm(mid - c, axis=1) - r   # bounding-circle lower bound
+            near = lb < r_body
+            out = np.minimum(out, np.where(near, np.inf, lb))
+            if near.any():
+                d = np.sqrt(((mid[near, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
+                out[near] = np.minimum(out[near], d)
+        return out
 
     return PathCost(clearance, r_body, arm_zone, penalty, border_factor)
 
@@ -152,7 +163,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     obst, obst_shapes, obst_poses = _obstacles(sc)
     st = local_settings(cfg, **(settings or {}))
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     _check_start(sc, am, robot, obst, obst_poses)
     _check_target(sc, obst, obst_poses)
     planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
@@ -171,7 +182,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     u_via, s_via = attracting_poses(path.points, eef0, sc.target, via)
     t_global = time.perf_counter()
     s, z, u, info = run_local(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, backend, st, planner)
-    t_local = time.perf_counter()
+    t_local, c_local = time.perf_counter(), time.thread_time()
 
     # Path-phase samples (s < 1) and the final, settled state at s = 1: the settling samples
     # (all at s = 1) collapse into it; settle_shift_m reports how far the settling moved the base.
@@ -183,7 +194,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     eef = geom.eef_many(z_out)
     poses = geom.sq_poses_many(z_out)
     timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
-              "planning_s": t_local - t0}
+              "planning_s": t_local - t0, "planning_cpu_s": c_local - c0}
     info = dict(info)
     info["settle_shift_m"] = settle_shift
     p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,

@@ -93,19 +93,27 @@ def build_voronoi(shapes, poses, workspace, backend) -> VoronoiDiagram:
 def _shared_edges(cells, halfplanes, ws, tol=1e-9):
     """Every cell side, labelled with the neighbouring cell (or -1 on the workspace border)."""
     edges, labels = [], []
+    wscale = max(1.0, np.abs(ws).max())
     for i, poly in enumerate(cells):
         k = len(poly)
+        if k == 0:
+            continue
+        # the bisectors HP_ij of cell i, in dict order (first match wins, as before)
+        keys = [(a, b) for (a, b) in halfplanes if i in (a, b)]
+        if keys:
+            N = np.array([halfplanes[key][0] for key in keys])
+            C = np.array([halfplanes[key][1] for key in keys])
+            scale = np.maximum(np.linalg.norm(N, axis=1), 1e-300) * wscale
         for s in range(k):
             p, q = poly[s], poly[(s + 1) % k]
             if np.linalg.norm(q - p) < 1e-12:
                 continue
             other = -1
-            for (a, b), (n, c) in halfplanes.items():
-                if i in (a, b):
-                    scale = max(np.linalg.norm(n), 1e-300) * max(1.0, np.abs(ws).max())
-                    if abs(n @ p - c) <= tol * scale and abs(n @ q - c) <= tol * scale:
-                        other = b if a == i else a
-                        break
+            if keys:
+                hit = np.nonzero((np.abs(N @ p - C) <= tol * scale) & (np.abs(N @ q - C) <= tol * scale))[0]
+                if hit.size:
+                    a, b = keys[int(hit[0])]
+                    other = b if a == i else a
             edges.append((p, q))
             labels.append((i, other))
     return np.array(edges).reshape(-1, 2, 2), np.array(labels, dtype=int).reshape(-1, 2)
