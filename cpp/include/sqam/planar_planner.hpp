@@ -58,7 +58,7 @@ struct LocalPlannerSettings {
   double eta = 100.0;                  ///< correction gain of eq. 10b [1 / unit s]
   double mu_min = 1e-6;                ///< smallest eigenvalue kept by the Levenberg shift [N/m]
   double cull_distance = 0.05;         ///< pairs with a lower bound on e above this are skipped [m]
-  double max_point_step = 0.005;       ///< step control: max motion of any robot point per step [m]
+  double max_point_step = 0.02;        ///< step control: max motion of any robot point per step [m]
   int settle_max_steps = 400;          ///< settling-phase step cap [-]
   double settle_tolerance = 1e-4;      ///< settling stops when |d_z W| <= this [N, N m]
   int max_halvings = 12;               ///< step-control halvings per step (penetration / size) [-]

@@ -26,7 +26,7 @@ DEFAULTS = {
     "eta": 100.0,            # [1/unit s]
     "mu_min": 1e-6,
     "cull_distance": 0.05,   # [m]
-    "max_point_step": 0.01,  # [m]
+    "max_point_step": 0.02,  # [m]
     "settle_max_steps": 400,
     "settle_tolerance": 1e-4,
     "max_halvings": 12,

@@ -154,7 +154,7 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
 
 
 def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings: dict | None = None,
-         compute_metrics: bool = True, global_options: dict | None = None) -> Plan:
+         compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05) -> Plan:
     """Plan a scenario (bundled name, path, dict or Scenario). backend: 'cpp' or 'numpy' (local planner kernels)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     am = AerialManipulator(str(sc.robot))
@@ -184,12 +184,17 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     s, z, u, info = run_local(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, backend, st, planner)
     t_local, c_local = time.perf_counter(), time.thread_time()
 
-    # Path-phase samples (s < 1) and the final, settled state at s = 1: the settling samples
-    # (all at s = 1) collapse into it; settle_shift_m reports how far the settling moved the base.
-    idx = np.r_[np.nonzero(s < 1.0 - 1e-12)[0], len(s) - 1]
-    s_out, z_out, u_out = np.r_[s[idx[:-1]], 1.0], z[idx], u[idx]
-    n_path = len(s) - info["settle_steps"]
+    # The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
+    # s, uniformly, so the controller's targets move continuously into the settled state; the
+    # path phase is compressed to [0, 1 - settle_fraction]. settle_shift_m: base motion while settling.
+    n_settle = int(info["settle_steps"])
+    n_path = len(s) - n_settle
     settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
+    s_out = np.asarray(s, float).copy()
+    if n_settle > 0:
+        s_out[:n_path] *= 1.0 - settle_fraction
+        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
+    z_out, u_out = z, u
     geom = Geometry.from_config(cfg)
     eef = geom.eef_many(z_out)
     poses = geom.sq_poses_many(z_out)

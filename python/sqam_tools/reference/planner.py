@@ -48,7 +48,7 @@ class Settings:
     eta: float = 100.0
     mu_min: float = 1e-6
     cull_distance: float = 0.05
-    max_point_step: float = 0.005
+    max_point_step: float = 0.02
     settle_max_steps: int = 400
     settle_tolerance: float = 1e-4
     max_halvings: int = 12
