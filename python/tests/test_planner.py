@@ -255,3 +255,22 @@ def test_cli_plan_writes_json_npz_png(tmp_path):
     assert z["z_sys"].shape == (N, 5) and z["eef"].shape == (N, 3) and z["body_poses"].shape == (N, 8, 3, 3)
     assert z["body_shapes"].shape == (8, 3) and z["obstacle_shapes"].shape == (4, 3) and z["obstacle_poses"].shape == (4, 3, 3)
     assert (tmp_path / "lab.png").stat().st_size > 10000
+
+
+def test_settings_defaults_agree_and_are_documented():
+    """One list of fields (SQAM_LOCAL_PLANNER_FIELDS): C++ defaults, the numpy mirror, the
+    Python DEFAULTS and the docs table agree."""
+    from pathlib import Path
+
+    from sqam_tools.planner.local import DEFAULTS
+
+    c, r = _core.LocalPlannerSettings(), rp.Settings()
+    for f in _core.LocalPlannerSettings._fields:
+        assert np.allclose(getattr(c, f), getattr(r, f)), f
+    for k, v in DEFAULTS.items():
+        assert np.isclose(getattr(c, k), v), k
+    doc = Path(__file__).resolve().parents[2] / "docs" / "planner.md"
+    if doc.exists():
+        text = doc.read_text()
+        for f in _core.LocalPlannerSettings._fields:
+            assert f in text, f

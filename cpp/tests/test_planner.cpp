@@ -1,0 +1,153 @@
+// Equilibrium-manifold local planner: derivatives vs finite differences, no heap use in run().
+#include <doctest/doctest.h>
+
+#include <sqam/planar_planner.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <new>
+#include <vector>
+
+#include "test_support.hpp"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}
+
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace sqam;
+
+namespace {
+
+/// The lab scene's two cuboids (top view) with a 0.6 m gap along y = 0.
+struct Scene {
+  Superquadric2 sq[2];
+  Pose2 pose[2];
+  Scene() {
+    sq[0].init({0.2, 0.155}, 0.1);
+    sq[1].init({0.24, 0.195}, 0.1);
+    for (int k = 0; k < 2; ++k) pose[k].R << 0.0, -1.0, 1.0, 0.0;
+    pose[0].t = {0.0, 0.5};
+    pose[1].t = {0.0, -0.54};
+  }
+};
+
+AerialManipulator make_am() {
+  AerialManipulator am;
+  REQUIRE(am.init(AMSettings{}).ok());
+  return am;
+}
+
+}  // namespace
+
+TEST_CASE("frozen-proxy gradient and Hessians match central differences") {
+  const AerialManipulator am = make_am();
+  Scene sc;
+  const int cases = std::max(20, sqam_test::g_cases / 50);
+  int checked = 0;
+  for (int c = 0; c < cases; ++c) {
+    Vec5 z(sqam_test::uniform(-0.6, -0.3), sqam_test::uniform(-0.08, 0.08), sqam_test::uniform(-0.3, 0.3),
+           sqam_test::uniform(-0.4, 0.4), sqam_test::uniform(-0.4, 0.4));
+    const Vec3 u(sqam_test::uniform(0.0, 0.4), sqam_test::uniform(-0.1, 0.1), sqam_test::uniform(-0.5, 0.5));
+    LocalPlannerSettings st;
+    PlanarPlanner pl;
+    REQUIRE(pl.init(am, st, sc.sq, sc.pose, 2).ok());
+    PotentialEval ev;
+    pl.evaluate(z, u, 2, ev);
+    if (ev.active_pairs == 0 || ev.min_distance <= 0.0) continue;
+    // move the closest pair into the stiffness transition (e = 0.4 d0)
+    st.margin = ev.min_distance - 0.4 * st.d0;
+    if (st.margin < 0.0) continue;
+    REQUIRE(pl.init(am, st, sc.sq, sc.pose, 2).ok());
+    pl.evaluate(z, u, 2, ev);
+    const double h = 1e-6;
+    Vec5 g_fd;
+    Mat5 H_fd;
+    Mat53 Hzu_fd;
+    PotentialEval a, b;
+    for (int k = 0; k < 5; ++k) {
+      const Vec5 dz = h * Vec5::Unit(k);
+      pl.evaluate_frozen(z + dz, u, 1, a);
+      pl.evaluate_frozen(z - dz, u, 1, b);
+      g_fd[k] = (a.W - b.W) / (2 * h);
+      H_fd.col(k) = (a.grad - b.grad) / (2 * h);
+    }
+    for (int k = 0; k < 3; ++k) {
+      pl.evaluate_frozen(z, u + h * Vec3::Unit(k), 1, a);
+      pl.evaluate_frozen(z, u - h * Vec3::Unit(k), 1, b);
+      Hzu_fd.col(k) = (a.grad - b.grad) / (2 * h);
+    }
+    const double sg = ev.grad.cwiseAbs().maxCoeff() + 1e-9, sH = ev.hess.cwiseAbs().maxCoeff();
+    CHECK((g_fd - ev.grad).cwiseAbs().maxCoeff() <= 1e-5 * sg);
+    CHECK((H_fd - ev.hess).cwiseAbs().maxCoeff() <= 1e-5 * sH);
+    CHECK((Hzu_fd - ev.hess_zu).cwiseAbs().maxCoeff() <= 1e-5 * ev.hess_zu.cwiseAbs().maxCoeff());
+    ++checked;
+  }
+  CHECK(checked >= cases / 4);
+}
+
+TEST_CASE("run() integrates through the gap without touching the heap") {
+  const AerialManipulator am = make_am();
+  Scene sc;
+  PlanarPlanner* pl = new PlanarPlanner;  // large object: set-up may allocate
+  REQUIRE(pl->init(am, LocalPlannerSettings{}, sc.sq, sc.pose, 2).ok());
+  const Vec5 z0(-1.2, 0.0, 0.0, 0.0, 0.0);
+  const Vec3 e0 = planar_eef(am, z0);
+  constexpr int n = 60;
+  std::vector<double> u(3 * n), s(n), so(kPlannerMaxSamples), zo(5 * kPlannerMaxSamples), uo(3 * kPlannerMaxSamples);
+  for (int k = 0; k < n; ++k) {
+    const double t = k / double(n - 1);
+    u[3 * k] = e0.x() + t * (0.30 - e0.x());
+    u[3 * k + 1] = 0.0;
+    u[3 * k + 2] = 0.0;
+    s[k] = t;
+  }
+  const long before = g_allocations.load();
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+  Eigen::internal::set_is_malloc_allowed(false);
+#endif
+  const LocalPlanInfo info = pl->run(z0, u.data(), s.data(), n, kPlannerMaxSamples, so.data(), zo.data(), uo.data());
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+  Eigen::internal::set_is_malloc_allowed(true);
+#endif
+  CHECK(g_allocations.load() == before);
+  CHECK(info.status == Status::Solved);
+  CHECK(info.min_distance > 0.0);
+  const int last = info.samples - 1;
+  Vec5 zf;
+  for (int c = 0; c < 5; ++c) zf[c] = zo[5 * last + c];
+  const Vec3 ef = planar_eef(am, zf);
+  CHECK(std::hypot(ef.x() - 0.30, ef.y()) < 1e-3);
+  // the vehicle stays west of the gap (0.78 m across its discs > 0.6 m): only the arm passes
+  CHECK(zf.x() < -0.3);
+  delete pl;
+}
+
+TEST_CASE("invalid settings and inputs are reported") {
+  const AerialManipulator am = make_am();
+  Scene sc;
+  PlanarPlanner pl;
+  LocalPlannerSettings st;
+  st.margin = -1.0;
+  CHECK(pl.init(am, st, sc.sq, sc.pose, 2).code == Error::InvalidParameter);
+  CHECK(pl.init(am, LocalPlannerSettings{}, sc.sq, sc.pose, kPlannerMaxObstacles + 1).code == Error::InvalidDimension);
+  REQUIRE(pl.init(am, LocalPlannerSettings{}, sc.sq, sc.pose, 2).ok());
+  double u[6] = {0, 0, 0, 1, 0, 0}, s[2] = {0.0, std::nan("")}, so[4], zo[20], uo[12];
+  CHECK(pl.run(Vec5::Zero(), u, s, 2, 4, so, zo, uo).status == Status::InvalidInput);
+}
