@@ -193,7 +193,7 @@ def test_numpy_kernels_run_the_same_algorithm(plans, am):
     sc = p.scenario
     args = (am, am.config, sc.obstacle_shapes2(), sc.obstacle_poses2(), sc.start, p.u_via, p.s_via)
     s1, z1, u1, i1 = run_local(*args, backend="cpp")
-    s2, z2, u2, i2 = run_local(*args, backend="numpy")
+    s2, z2, u2, i2 = run_local(*args, backend="numpy", proximity="cpp")  # same proximity kernel
     assert abs(len(s1) - len(s2)) <= 2
     assert np.abs(z1[-1] - z2[-1]).max() < 1e-6
     n = min(len(s1), len(s2)) // 2

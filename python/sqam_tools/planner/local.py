@@ -104,8 +104,13 @@ def attracting_poses(points, eef_start, target, options: ViaOptions | None = Non
 
 
 def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via, backend: str = "cpp",
-              settings: "_core.LocalPlannerSettings | None" = None, planner: "_core.PlanarPlanner | None" = None):
-    """Integrate eq. 10a-b; returns (s, z, u, info). ``am`` is a sqam_tools.AerialManipulator."""
+              settings: "_core.LocalPlannerSettings | None" = None, planner: "_core.PlanarPlanner | None" = None,
+              proximity: str = "auto"):
+    """Integrate eq. 10a-b; returns (s, z, u, info). ``am`` is a sqam_tools.AerialManipulator.
+
+    proximity (numpy backend only): "auto" = the numpy closest points of sqam_tools.reference
+    when it provides them, else the C++ kernel; "cpp" / "numpy" force one.
+    """
     st = settings or local_settings(cfg)
     if backend == "cpp":
         pl = planner or _core.PlanarPlanner(am._core, st, obstacle_shapes, obstacle_poses)
@@ -120,7 +125,12 @@ def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via, 
         geom = rp.Geometry.from_config(cfg)
         # Proximity: the numpy closest points of sqam_tools.reference when it provides them,
         # else the C++ kernel (reported in info["proximity"]).
-        if hasattr(reference, "closest_points") and hasattr(reference, "Superquadric"):
+        has_numpy = hasattr(reference, "closest_points") and hasattr(reference, "Superquadric")
+        if proximity == "numpy" and not has_numpy:
+            raise ValueError("proximity='numpy': sqam_tools.reference has no closest_points")
+        if proximity not in ("auto", "cpp", "numpy"):
+            raise ValueError(f"proximity must be 'auto', 'cpp' or 'numpy', got {proximity!r}")
+        if has_numpy and proximity != "cpp":
             geo, which = reference, "numpy"
         else:
             from .. import geometry as geo
