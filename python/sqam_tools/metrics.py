@@ -19,6 +19,8 @@
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 POS_TOL = 0.01        # [m]
@@ -47,6 +49,11 @@ def _log_g(shape, x):
 
 def boundary(shape, n: int = 256) -> np.ndarray:
     """(n, 2) boundary points of a 2D SQ (a1, a2, eps) in its frame, equally spaced in arc length."""
+    return _boundary(tuple(float(v) for v in shape), int(n)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _boundary(shape, n):
     t = np.linspace(-np.pi, np.pi, 8 * n, endpoint=False)
     d = np.c_[np.cos(t), np.sin(t)]
     r = d * np.exp(-0.5 * shape[2] * _log_g(shape, d))[:, None]

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _core, metrics
-from ..geometry import Superquadric, closest_points
+from ..geometry import Superquadric
 from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
 from ..reference.planner import Geometry
@@ -71,16 +71,19 @@ def _obstacles(sc: Scenario):
     return [Superquadric(s[:2], [s[2]]) for s in shapes], shapes, sc.obstacle_poses2()
 
 
-def _check_start(sc, am, robot, obst, obst_poses):
-    P = am.planar_poses(sc.start)
-    for i, rs in enumerate(robot):
-        for j, o in enumerate(obst):
-            r = closest_points(rs, P[i], o, obst_poses[j])
-            if r.distance <= 0.0:
-                raise ValueError(
-                    f"{sc.source}: start z_sys = {np.round(sc.start, 4).tolist()} is in collision: robot "
-                    f"{ROBOT_SQ_NAMES[i]} at {np.round(P[i][:2, 2], 3).tolist()} penetrates obstacle "
-                    f"'{sc.obstacles[j].name}' by {-r.distance:.4f} m")
+def _check_start(sc, planner):
+    """Every (robot SQ, obstacle) pair must be apart at the start (the planner's closest points;
+    culled pairs are farther apart than the cull distance)."""
+    planner.evaluate(sc.start, np.zeros(3), 0)
+    pr = planner.pairs()
+    d = np.where(pr["active"], pr["distance"], np.inf)
+    planner.reset()
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    if d[i, j] <= 0.0:
+        raise ValueError(
+            f"{sc.source}: start z_sys = {np.round(sc.start, 4).tolist()} is in collision: robot "
+            f"{ROBOT_SQ_NAMES[i]} at {np.round(pr['p_robot'][i, j], 3).tolist()} penetrates obstacle "
+            f"'{sc.obstacles[j].name}' by {-d[i, j]:.4f} m")
 
 
 def _check_target(sc, obst, obst_poses):
@@ -164,9 +167,9 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     st = local_settings(cfg, **(settings or {}))
 
     t0, c0 = time.perf_counter(), time.thread_time()
-    _check_start(sc, am, robot, obst, obst_poses)
-    _check_target(sc, obst, obst_poses)
     planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
+    _check_start(sc, planner)
+    _check_target(sc, obst, obst_poses)
     _check_reach(sc, cfg, planner)
     t_check = time.perf_counter()
     import sqam_tools as backend_mod

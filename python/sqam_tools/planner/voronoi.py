@@ -193,16 +193,28 @@ def _attach(nodes, segs, x, allowed=None):
 
 def _split(nodes, segs, piece):
     """Subdivide every segment into pieces no longer than `piece` (new interior nodes)."""
+    if not segs:
+        return segs
+    S = np.asarray(segs)
+    N = np.asarray(nodes)
+    p, q = N[S[:, 0]], N[S[:, 1]]
+    k = np.maximum(1, np.ceil(np.linalg.norm(q - p, axis=1) / piece).astype(int))
     out = []
-    for u, v in segs:
-        p, q = nodes[u], nodes[v]
-        k = max(1, int(np.ceil(np.linalg.norm(q - p) / piece)))
-        chain = [u]
-        for i in range(1, k):
-            nodes.append(p + (q - p) * (i / k))
-            chain.append(len(nodes) - 1)
-        chain.append(v)
+    base = len(nodes)
+    new = []
+    for e in range(len(S)):
+        ke = k[e]
+        if ke == 1:
+            out.append((int(S[e, 0]), int(S[e, 1])))
+            continue
+        t = np.arange(1, ke)[:, None] / ke
+        new.append(p[e] + t * (q[e] - p[e]))
+        ids = list(range(base, base + ke - 1))
+        base += ke - 1
+        chain = [int(S[e, 0])] + ids + [int(S[e, 1])]
         out += list(zip(chain[:-1], chain[1:]))
+    if new:
+        nodes.extend(np.vstack(new))
     return out
 
 
