@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _core, metrics
+from .. import _core, geometry, metrics
 from ..geometry import Superquadric
 from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
@@ -162,7 +162,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
-    robot, body_shapes = _robot(am)
+    _, body_shapes = _robot(am)
     obst, obst_shapes, obst_poses = _obstacles(sc)
     st = local_settings(cfg, **(settings or {}))
 
@@ -172,9 +172,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     _check_target(sc, obst, obst_poses)
     _check_reach(sc, cfg, planner)
     t_check = time.perf_counter()
-    import sqam_tools as backend_mod
-
-    diagram = build_voronoi(obst, obst_poses, sc.workspace, backend_mod)
+    diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
     eef0 = np.asarray(am.planar_eef(sc.start), float)
     cost = body_path_cost(cfg, obst_shapes, obst_poses, **(global_options or {}))
     try:
@@ -194,6 +192,8 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     n_path = len(s) - n_settle
     settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
     s_out = np.asarray(s, float).copy()
+    if info["status"] == "solved":
+        s_out[n_path - 1] = 1.0  # the path phase ends at s = 1 (exactly, not to rounding)
     if n_settle > 0:
         s_out[:n_path] *= 1.0 - settle_fraction
         s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
