@@ -93,19 +93,27 @@ def build_voronoi(shapes, poses, workspace, backend) -> VoronoiDiagram:
 def _shared_edges(cells, halfplanes, ws, tol=1e-9):
     """Every cell side, labelled with the neighbouring cell (or -1 on the workspace border)."""
     edges, labels = [], []
+    wscale = max(1.0, np.abs(ws).max())
     for i, poly in enumerate(cells):
         k = len(poly)
+        if k == 0:
+            continue
+        # the bisectors HP_ij of cell i, in dict order (first match wins, as before)
+        keys = [(a, b) for (a, b) in halfplanes if i in (a, b)]
+        if keys:
+            N = np.array([halfplanes[key][0] for key in keys])
+            C = np.array([halfplanes[key][1] for key in keys])
+            scale = np.maximum(np.linalg.norm(N, axis=1), 1e-300) * wscale
         for s in range(k):
             p, q = poly[s], poly[(s + 1) % k]
             if np.linalg.norm(q - p) < 1e-12:
                 continue
             other = -1
-            for (a, b), (n, c) in halfplanes.items():
-                if i in (a, b):
-                    scale = max(np.linalg.norm(n), 1e-300) * max(1.0, np.abs(ws).max())
-                    if abs(n @ p - c) <= tol * scale and abs(n @ q - c) <= tol * scale:
-                        other = b if a == i else a
-                        break
+            if keys:
+                hit = np.nonzero((np.abs(N @ p - C) <= tol * scale) & (np.abs(N @ q - C) <= tol * scale))[0]
+                if hit.size:
+                    a, b = keys[int(hit[0])]
+                    other = b if a == i else a
             edges.append((p, q))
             labels.append((i, other))
     return np.array(edges).reshape(-1, 2, 2), np.array(labels, dtype=int).reshape(-1, 2)
@@ -119,12 +127,17 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
     cell's side: such T-junctions are split so the graph is connected through them.
     """
     nodes: list[np.ndarray] = []
+    grid: dict = {}  # hash grid of cell size tol: a merge candidate is in one of the 3x3 cells
 
     def node(x):
-        for k, y in enumerate(nodes):
-            if np.linalg.norm(x - y) <= tol:
-                return k
+        cx, cy = int(np.floor(x[0] / tol)), int(np.floor(x[1] / tol))
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for k in grid.get((cx + dx, cy + dy), ()):
+                    if np.hypot(x[0] - nodes[k][0], x[1] - nodes[k][1]) <= tol:
+                        return k
         nodes.append(np.asarray(x, float))
+        grid.setdefault((cx, cy), []).append(len(nodes) - 1)
         return len(nodes) - 1
 
     segs = []
@@ -135,39 +148,39 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
         if u != v:
             segs.append((u, v))
     P = np.array(nodes) if nodes else np.zeros((0, 2))
-    changed = True
-    while changed:
-        changed = False
-        for k, (u, v) in enumerate(segs):
-            d = P[v] - P[u]
-            L2 = d @ d
-            t = (P - P[u]) @ d / L2
-            off = np.abs((P[:, 0] - P[u, 0]) * d[1] - (P[:, 1] - P[u, 1]) * d[0]) / np.sqrt(L2)
-            inner = np.where((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
-            if inner.size:
-                w = int(inner[np.argmin(t[inner])])
-                segs[k] = (u, w)
-                segs.append((w, v))
-                changed = True
-                break
+    # Split every segment at the nodes lying inside it (one pass: splitting adds no nodes).
+    out = []
+    for u, v in segs:
+        d = P[v] - P[u]
+        L2 = d @ d
+        t = (P - P[u]) @ d / L2
+        off = np.abs((P[:, 0] - P[u, 0]) * d[1] - (P[:, 1] - P[u, 1]) * d[0]) / np.sqrt(L2)
+        inner = np.where((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
+        chain = [u] + [int(w) for w in inner[np.argsort(t[inner])]] + [v]
+        out += list(zip(chain[:-1], chain[1:]))
+    segs = out
     uniq = sorted({(min(u, v), max(u, v)) for u, v in segs})
     return nodes, uniq
 
 
-def _attach(nodes, segs, x):
-    """Join point x to the graph at its nearest segment: split it there, link x to the foot."""
-    best = None
-    for k, (u, v) in enumerate(segs):
-        p, q = nodes[u], nodes[v]
-        d = q - p
-        t = float(np.clip((x - p) @ d / max(d @ d, 1e-300), 0.0, 1.0))
-        foot = p + t * d
-        dist = np.linalg.norm(x - foot)
-        if best is None or dist < best[0]:
-            best = (dist, k, foot)
-    if best is None:
+def _attach(nodes, segs, x, allowed=None):
+    """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
+    there, link x to the foot."""
+    if not segs:
         raise ValueError("the Voronoi graph has no edges")
-    _, k, foot = best
+    S = np.asarray(segs)
+    N = np.asarray(nodes)
+    p, q = N[S[:, 0]], N[S[:, 1]]
+    d = q - p
+    t = np.clip(np.einsum("ka,ka->k", x - p, d) / np.maximum(np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)
+    feet = p + t[:, None] * d
+    dist = np.linalg.norm(x - feet, axis=1)
+    if allowed is not None:
+        dist = np.where(np.asarray(allowed[:len(segs)], bool), dist, np.inf)
+    k = int(np.argmin(dist))
+    if not np.isfinite(dist[k]):
+        raise ValueError("the Voronoi graph has no edges")
+    foot = feet[k]
     u, v = segs.pop(k)
     f = len(nodes)
     nodes.append(foot)
@@ -178,20 +191,99 @@ def _attach(nodes, segs, x):
     return xi
 
 
-def shortest_path(diagram: VoronoiDiagram, start, goal) -> GlobalPath:
+def _split(nodes, segs, piece):
+    """Subdivide every segment into pieces no longer than `piece` (new interior nodes)."""
+    if not segs:
+        return segs
+    S = np.asarray(segs)
+    N = np.asarray(nodes)
+    p, q = N[S[:, 0]], N[S[:, 1]]
+    k = np.maximum(1, np.ceil(np.linalg.norm(q - p, axis=1) / piece).astype(int))
+    out = []
+    base = len(nodes)
+    new = []
+    for e in range(len(S)):
+        ke = k[e]
+        if ke == 1:
+            out.append((int(S[e, 0]), int(S[e, 1])))
+            continue
+        t = np.arange(1, ke)[:, None] / ke
+        new.append(p[e] + t * (q[e] - p[e]))
+        ids = list(range(base, base + ke - 1))
+        base += ke - 1
+        chain = [int(S[e, 0])] + ids + [int(S[e, 1])]
+        out += list(zip(chain[:-1], chain[1:]))
+    if new:
+        nodes.extend(np.vstack(new))
+    return out
+
+
+def _on_border(P, u, v, ws, tol=1e-9):
+    """Segments lying on one side of the workspace rectangle."""
+    t = tol * max(1.0, np.abs(ws).max())
+    pu, pv = P[u], P[v]
+    out = np.zeros(len(u), bool)
+    for c, val in ((0, ws[0]), (0, ws[1]), (1, ws[2]), (1, ws[3])):
+        out |= (np.abs(pu[:, c] - val) < t) & (np.abs(pv[:, c] - val) < t)
+    return out
+
+
+@dataclass
+class PathCost:
+    """Body-aware weights of the global search (docs/planner.md).
+
+    A graph piece whose midpoint clearance (``clearance(points) -> distances``) is below
+    ``min_clearance`` (the vehicle's footprint radius) costs ``penalty`` x its length unless its
+    graph distance to the goal is at most ``arm_zone`` (where only the arm has to enter). Pieces
+    on the workspace border are in the graph and cost ``border_factor`` x their length.
+    """
+
+    clearance: object
+    min_clearance: float
+    arm_zone: float
+    penalty: float = 100.0
+    border_factor: float = 1.5
+    piece: float = 0.1
+
+
+def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = None) -> GlobalPath:
+    """Shortest path on the cell-boundary graph from start to goal.
+
+    With ``cost`` (:class:`PathCost`), segments are first split into pieces no longer than
+    ``cost.piece`` [m], the workspace-border segments are part of the graph, start and goal are
+    attached to their nearest Voronoi (non-border) segment, and the weights are body-aware.
+    """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
-    for include_border in (False, True):
+    ws = diagram.workspace
+    for include_border in ((True,) if cost is not None else (False, True)):
         nodes, segs = _graph(diagram, include_border)
         segs = list(segs)
         if not segs:
             continue
-        s = _attach(nodes, segs, start)
-        g = _attach(nodes, segs, goal)
+        if cost is not None:
+            segs = _split(nodes, segs, cost.piece)
+            P0 = np.array(nodes)
+            su, sv = np.array(segs).T
+            interior = ~_on_border(P0, su, sv, ws)
+            s = _attach(nodes, segs, start, interior if interior.any() else None)
+            interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
+            g = _attach(nodes, segs, goal, interior if interior.any() else None)
+        else:
+            s = _attach(nodes, segs, start)
+            g = _attach(nodes, segs, goal)
         n = len(nodes)
         P = np.array(nodes)
         u = np.array([a for a, b in segs] + [b for a, b in segs])
         v = np.array([b for a, b in segs] + [a for a, b in segs])
         w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
+        if cost is not None:
+            G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
+            dg = dijkstra(G0, directed=True, indices=g)
+            half = len(segs)
+            clear = np.asarray(cost.clearance(0.5 * (P[u[:half]] + P[v[:half]])))
+            clear = np.r_[clear, clear]
+            blocked = (clear < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
+            w = w * np.where(blocked, cost.penalty, 1.0) * np.where(_on_border(P, u, v, ws), cost.border_factor, 1.0)
         G = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
         dist, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
         if np.isfinite(dist[g]):
@@ -202,5 +294,6 @@ def shortest_path(diagram: VoronoiDiagram, start, goal) -> GlobalPath:
             # drop repeated points (zero-length joins)
             keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9]
             pts = pts[keep]
-            return GlobalPath(pts, float(dist[g]), diagram, include_border)
+            length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+            return GlobalPath(pts, length, diagram, include_border)
     raise ValueError("no path: start and goal are not connected in the Voronoi graph")

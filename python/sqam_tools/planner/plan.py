@@ -1,0 +1,214 @@
+"""Whole-body plan of a scenario: global Voronoi path (sec. 3.2) + equilibrium-manifold local
+planner (sec. 3.3-3.5), the controller targets of eq. 11 and the Table-1 metrics.
+
+    from sqam_tools.planner import plan
+    p = plan("lab")                 # bundled name, path or Scenario
+    q_t, theta_t = p.targets(t)     # eq. 11, vectorized over t
+
+Errors (ValueError naming what and where): start in collision, target inside an obstacle,
+target out of the arm's reach from every collision-free body pose, no path.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _core, geometry, metrics
+from ..geometry import Superquadric
+from ..model import AerialManipulator
+from ..scenario import Scenario, load_scenario
+from ..reference.planner import Geometry
+from .local import ViaOptions, attracting_poses, local_settings, run_local
+from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
+
+ROBOT_SQ_NAMES = ("propeller_0", "propeller_1", "propeller_2", "propeller_3", "propeller_4", "propeller_5",
+                  "link_1", "link_2")
+
+
+@dataclass
+class Plan:
+    scenario: Scenario
+    s: np.ndarray              # (N,) path parameter
+    z_sys: np.ndarray          # (N, 5) [x, y, psi, theta1, theta3]
+    eef: np.ndarray            # (N, 3) end-effector [x, y, heading]
+    u: np.ndarray              # (N, 3) attracting pose
+    body_poses: np.ndarray     # (N, 8, 3, 3) planar poses of the robot SQs
+    body_shapes: np.ndarray    # (8, 3) a1, a2, eps
+    obstacle_poses: np.ndarray  # (m, 3, 3)
+    obstacle_shapes: np.ndarray  # (m, 3)
+    path: GlobalPath
+    u_via: np.ndarray
+    s_via: np.ndarray
+    info: dict
+    timing: dict
+    metrics: dict = field(default_factory=dict)
+    altitude: float = 1.0
+    duration: float = 30.0
+
+    def z_at(self, s):
+        """z_sys at path parameters s (linear interpolation of the samples)."""
+        s = np.clip(np.asarray(s, float), 0.0, 1.0)
+        return np.stack([np.interp(s, self.s, self.z_sys[:, c]) for c in range(5)], axis=-1)
+
+    def targets(self, t):
+        """eq. 11: q_t = [z1; z2; h_t; 0; 0; z3], theta_t = [z4; 0; z5] at s = t / T_d (clipped)."""
+        z = self.z_at(np.asarray(t, float) / self.duration)
+        zero = np.zeros(z.shape[:-1])
+        q = np.stack([z[..., 0], z[..., 1], np.full(z.shape[:-1], self.altitude), zero, zero, z[..., 2]], axis=-1)
+        th = np.stack([z[..., 3], zero, z[..., 4]], axis=-1)
+        return q, th
+
+
+def _robot(am: AerialManipulator) -> tuple[list, np.ndarray]:
+    sqs = am.robot_superquadrics(planar=True)
+    return sqs, np.array([[q.a[0], q.a[1], q.eps[0]] for q in sqs])
+
+
+def _obstacles(sc: Scenario):
+    shapes = sc.obstacle_shapes2()
+    return [Superquadric(s[:2], [s[2]]) for s in shapes], shapes, sc.obstacle_poses2()
+
+
+def _check_start(sc, planner):
+    """Every (robot SQ, obstacle) pair must be apart at the start (the planner's closest points;
+    culled pairs are farther apart than the cull distance)."""
+    planner.evaluate(sc.start, np.zeros(3), 0)
+    pr = planner.pairs()
+    d = np.where(pr["active"], pr["distance"], np.inf)
+    planner.reset()
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    if d[i, j] <= 0.0:
+        raise ValueError(
+            f"{sc.source}: start z_sys = {np.round(sc.start, 4).tolist()} is in collision: robot "
+            f"{ROBOT_SQ_NAMES[i]} at {np.round(pr['p_robot'][i, j], 3).tolist()} penetrates obstacle "
+            f"'{sc.obstacles[j].name}' by {-d[i, j]:.4f} m")
+
+
+def _check_target(sc, obst, obst_poses):
+    x = np.asarray(sc.target[:2], float)
+    for j, o in enumerate(obst):
+        if o.F(x, obst_poses[j]) < 0.0:
+            raise ValueError(f"{sc.source}: target end-effector position {x.tolist()} lies inside obstacle "
+                             f"'{sc.obstacles[j].name}' at {sc.obstacles[j].position[:2].tolist()}")
+
+
+def body_pose_for_eef(cfg, eef, theta1, theta3):
+    """z_sys that puts the end-effector at eef = [x, y, heading] with the given joint angles."""
+    arm = cfg["arm"]
+    l1, l2 = arm["link_lengths"]
+    m = np.asarray(arm["mount"], float)[:2]
+    h = eef[2]
+    o2 = np.asarray(eef[:2]) - l2 * np.array([np.cos(h), np.sin(h)])
+    h1 = h - theta3
+    o1 = o2 - l1 * np.array([np.cos(h1), np.sin(h1)])
+    psi = h1 - theta1
+    c, s = np.cos(psi), np.sin(psi)
+    base = o1 - np.array([c * m[0] - s * m[1], s * m[0] + c * m[1]])
+    return np.array([base[0], base[1], psi, theta1, theta3])
+
+
+def _check_reach(sc, cfg, planner, grid: int = 13):
+    """Some collision-free body pose must put the end-effector on the target (joint-angle grid,
+    smallest |theta| first; stops at the first free pose)."""
+    lo, hi = np.deg2rad(cfg["arm"]["joint_min_deg"]), np.deg2rad(cfg["arm"]["joint_max_deg"])
+    t1 = np.linspace(lo[0], hi[0], grid)
+    t3 = np.linspace(lo[2], hi[2], grid)
+    cand = sorted(((a, b) for a in t1 for b in t3), key=lambda ab: ab[0] ** 2 + ab[1] ** 2)
+    for a, b in cand:
+        z = body_pose_for_eef(cfg, sc.target, a, b)
+        if planner.evaluate(z, sc.target, 0)["min_distance"] > 0.0:
+            planner.reset()
+            return z
+    planner.reset()
+    raise ValueError(f"{sc.source}: target {np.round(sc.target, 4).tolist()} is out of the arm's reach from any "
+                     f"collision-free body pose (checked a {grid}x{grid} grid of (theta1, theta3) within the joint limits)")
+
+
+def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, penalty: float = 100.0,
+                   border_factor: float = 1.5, n_boundary: int = 32) -> PathCost:
+    """The global search's body-aware cost (voronoi.PathCost): min clearance = the vehicle's
+    footprint radius (rotor distance + disc radius), arm zone = 1.2 x arm reach (graph distance
+    to the target within which only the arm has to enter), clearance from polygonized obstacle
+    boundaries."""
+    v, pr = cfg["vehicle"], cfg["propellers"]
+    r_body = v["arm_length"] + max(pr["semi_axes"][:2])
+    if arm_zone is None:
+        arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
+    bnd = [metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)]
+    centres = np.asarray(obst_poses)[:, :2, 2]
+    radii = np.hypot(np.asarray(obst_shapes)[:, 0], np.asarray(obst_shapes)[:, 1])
+
+    def clearance(mid):
+        """Distance to the nearest obstacle where it is below r_body (else a lower bound >= r_body)."""
+        mid = np.asarray(mid, float)
+        out = np.full(len(mid), np.inf)
+        for c, r, b in zip(centres, radii, bnd):
+            lb = np.linalg.norm(mid - c, axis=1) - r   # bounding-circle lower bound
+            near = lb < r_body
+            out = np.minimum(out, np.where(near, np.inf, lb))
+            if near.any():
+                d = np.sqrt(((mid[near, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
+                out[near] = np.minimum(out[near], d)
+        return out
+
+    return PathCost(clearance, r_body, arm_zone, penalty, border_factor)
+
+
+def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings: dict | None = None,
+         compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05) -> Plan:
+    """Plan a scenario (bundled name, path, dict or Scenario). backend: 'cpp' or 'numpy' (local planner kernels)."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    am = AerialManipulator(str(sc.robot))
+    cfg = am.config
+    _, body_shapes = _robot(am)
+    obst, obst_shapes, obst_poses = _obstacles(sc)
+    st = local_settings(cfg, **(settings or {}))
+
+    t0, c0 = time.perf_counter(), time.thread_time()
+    planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
+    _check_start(sc, planner)
+    _check_target(sc, obst, obst_poses)
+    _check_reach(sc, cfg, planner)
+    t_check = time.perf_counter()
+    diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
+    eef0 = np.asarray(am.planar_eef(sc.start), float)
+    cost = body_path_cost(cfg, obst_shapes, obst_poses, **(global_options or {}))
+    try:
+        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost)
+    except ValueError as exc:
+        raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
+                         f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
+    u_via, s_via = attracting_poses(path.points, eef0, sc.target, via)
+    t_global = time.perf_counter()
+    s, z, u, info = run_local(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, backend, st, planner)
+    t_local, c_local = time.perf_counter(), time.thread_time()
+
+    # The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
+    # s, uniformly, so the controller's targets move continuously into the settled state; the
+    # path phase is compressed to [0, 1 - settle_fraction]. settle_shift_m: base motion while settling.
+    n_settle = int(info["settle_steps"])
+    n_path = len(s) - n_settle
+    settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
+    s_out = np.asarray(s, float).copy()
+    if info["status"] == "solved":
+        s_out[n_path - 1] = 1.0  # the path phase ends at s = 1 (exactly, not to rounding)
+    if n_settle > 0:
+        s_out[:n_path] *= 1.0 - settle_fraction
+        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
+    z_out, u_out = z, u
+    geom = Geometry.from_config(cfg)
+    eef = geom.eef_many(z_out)
+    poses = geom.sq_poses_many(z_out)
+    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
+              "planning_s": t_local - t0, "planning_cpu_s": c_local - c0}
+    info = dict(info)
+    info["settle_shift_m"] = settle_shift
+    p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
+             timing, altitude=sc.altitude, duration=sc.duration)
+    if compute_metrics:
+        p.metrics = metrics.compute(
+            s_out, eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
+            obst_shapes, sc.target, timing["planning_s"], sc.duration)
+    return p
