@@ -48,15 +48,17 @@
 
 namespace sqam {
 
-/// Solver controls. Tolerances refer to the normalized rows (distances in the P-metric,
-/// i.e. in units of sqrt(cost)).
+/// Solver controls.
 struct DenseQPSettings {
   int max_iterations = 200;      ///< cap on working-set changes per solve [-]
-  double primal_tol = 1e-10;     ///< accepted row violation at the solution [sqrt(cost)]
-  double dual_tol = 1e-12;       ///< accepted multiplier sign/bound violation [sqrt(cost)]
+  double primal_tol = 1e-10;     ///< accepted row violation at the solution, as a distance
+                                 ///< (h_i - g_i x) / |g_i| [x]; soft rows at their bound: in
+                                 ///< the P-metric [sqrt(cost)]
+  double dual_tol = 1e-12;       ///< accepted multiplier sign/bound violation, normalized rows
+                                 ///< (y_i |L^-1 g_i|) [sqrt(cost)]
   double singular_tol = 1e-11;   ///< squared distance of a new row to the working-set span
                                  ///< (rows have unit norm) below which it counts as dependent [-]
-  double zero_row_tol = 1e-13;   ///< rows with |g_i L^-T| below this are treated as 0 x <= h [-]
+  double zero_row_tol = 1e-13;   ///< rows with |g_i| below this are treated as 0 x <= h [h / x]
 };
 
 /// Problem data, filled in place (the controller writes rows directly). Only the leading
@@ -171,6 +173,8 @@ class DenseQP {
 
   Status solve_impl(Result& out, const WarmStart* warm) noexcept;
   bool build(Result& out) noexcept;
+  void transform(int i) noexcept;
+  void primal_residuals() noexcept;
   void clear_working_set() noexcept;
   void seed(const WarmStart& w) noexcept;
   bool factor_metric() noexcept;
@@ -181,7 +185,7 @@ class DenseQP {
   void remove_position(int p) noexcept;
   void ldl_solve(double* b) const noexcept;
   void compute_u(const double* lam, double* u) const noexcept;
-  void finish(Result& out, Status st, int iters) noexcept;
+  void finish(Result& out, Status st, int iters, bool residuals_current = false) noexcept;
 
   Problem prob_;
   DenseQPSettings set_;
@@ -197,7 +201,11 @@ class DenseQP {
   VecR w_ = VecR::Zero();        // |g_i L^-T|: y_i = lambda_i / w_i, s_i = w_i * normalized slack
   VecR r1_ = VecR::Zero();       // normalized rho1
   VecR r2_ = VecR::Zero();       // normalized rho2
-  VecR slack_ = VecR::Zero();    // d - M u
+  VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
+  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check
+  VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
+  VecN x_ = VecN::Zero();        // primal iterate
+  std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
   VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};

@@ -167,6 +167,9 @@ ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& 
 }
 
 // ------------------------------------------------------------------ per-solve transformation
+// Only the Cholesky factor and the x-space row norms are computed up front; a row is mapped to
+// the normalized least-distance form (transform()) the first time it enters the working set,
+// so rows that never become active cost one dot product per primal check.
 template <int NMax, int MMax>
 bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   const ValidationError e = detail::validate_core(prob_, Lp_, false);
@@ -177,85 +180,113 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   out.error = ValidationError{};
   const Problem& p = prob_;
   const int n = p.n, m = p.m;
-  const bool diag = p.diagonal_P;
   n_ = n;
   rows_ = m + (p.has_bounds ? 2 * n : 0);
-  double inv_diag[NMax];
-  for (int j = 0; j < n; ++j) inv_diag[j] = 1.0 / Lp_(j, j);
+  for (int j = 0; j < n; ++j) inv_diag_[j] = 1.0 / Lp_(j, j);
   for (int j = 0; j < n; ++j) v_[j] = p.q[j];
-  detail::forward(Lp_, v_.data(), n, diag);
+  detail::forward(Lp_, v_.data(), n, p.diagonal_P);
   zero_row_relaxed_ = false;
   zero_row_infeasible_ = false;
   bool finite_rows = true;
-
-  // m_i' = L^-1 g_i', normalized; d_i = (h_i + m_i v) / |m_i|.
-  auto finish_row = [&](int i, const double* g, double hi, bool soft, double rho1, double rho2) {
-    double* mi = M_.data() + i * NMax;
-    double nrm2 = 0.0;
-    if (diag) {
-      for (int k = 0; k < n; ++k) {
-        const double a = g[k] * inv_diag[k];
-        mi[k] = a;
-        nrm2 += a * a;
-      }
-    } else {
-      for (int k = 0; k < n; ++k) {
-        double a = g[k];
-        for (int l = 0; l < k; ++l) a -= Lp_(k, l) * mi[l];
-        a *= inv_diag[k];
-        mi[k] = a;
-        nrm2 += a * a;
-      }
-    }
+  const double zero2 = set_.zero_row_tol * set_.zero_row_tol;
+  for (int i = 0; i < m; ++i) {
+    const double* g = p.G.data() + i * NMax;
+    const double g2 = detail::dot(g, g, n);
+    finite_rows &= detail::finite(g2) && detail::finite(p.h[i]);
+    gn2_[i] = g2;
     state_[i] = kInactive;
-    finite_rows &= detail::finite(nrm2) && detail::finite(hi);
-    const double nrm = std::sqrt(nrm2);
-    if (!(nrm > set_.zero_row_tol)) {
+    ready_[i] = 0;
+    if (!(g2 > zero2)) {
       // 0 x <= h: nothing to do if h >= 0, otherwise no x satisfies it.
       kind_[i] = kOff;
-      w_[i] = 0.0;
-      if (hi < 0.0) (soft ? zero_row_relaxed_ : zero_row_infeasible_) = true;
-      return;
+      if (p.h[i] < 0.0) (p.soft[i] ? zero_row_relaxed_ : zero_row_infeasible_) = true;
+    } else {
+      kind_[i] = p.soft[i] ? kSoft : kHard;
     }
-    const double inv = 1.0 / nrm;
-    double mv = 0.0;
-    for (int k = 0; k < n; ++k) {
-      mi[k] *= inv;
-      mv += mi[k] * v_[k];
-    }
-    d_[i] = hi * inv + mv;
-    w_[i] = nrm;
-    kind_[i] = soft ? kSoft : kHard;
-    r1_[i] = soft ? rho1 * nrm : 0.0;
-    r2_[i] = soft ? rho2 * nrm2 : 0.0;
-  };
-  for (int i = 0; i < m; ++i)
-    finish_row(i, p.G.data() + i * NMax, p.h[i], p.soft[i], p.rho_linear[i], p.rho_quadratic[i]);
+  }
   if (!finite_rows) {
     out.error = validate(prob_);  // names the offending entry
     return false;
   }
   if (p.has_bounds) {
     const double inf = std::numeric_limits<double>::infinity();
-    double e_j[NMax];
-    for (int k = 0; k < n; ++k) e_j[k] = 0.0;
     for (int j = 0; j < n; ++j) {
-      for (int side = 0; side < 2; ++side) {
-        const int i = m + side * n + j;
-        const double b = side == 0 ? p.ub[j] : -p.lb[j];
-        state_[i] = kInactive;
-        if (b == inf) {
-          kind_[i] = kOff;
-          w_[i] = 0.0;
-          continue;
-        }
-        e_j[j] = side == 0 ? 1.0 : -1.0;
-        finish_row(i, e_j, b, false, 0.0, 0.0);
-        e_j[j] = 0.0;
-      }
+      const int iu = m + j, il = m + n + j;
+      kind_[iu] = p.ub[j] == inf ? kOff : kHard;
+      kind_[il] = p.lb[j] == -inf ? kOff : kHard;
+      state_[iu] = state_[il] = kInactive;
+      ready_[iu] = ready_[il] = 0;
+      gn2_[iu] = gn2_[il] = 1.0;
     }
   }
   return true;
+}
+
+// m_i' = L^-1 g_i', normalized to |m_i| = 1; d_i = (h_i + m_i v) / |m_i| (unnormalized m_i).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::transform(int i) noexcept {
+  if (ready_[i]) return;
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  double e_j[NMax];
+  const double* g;
+  double hi;
+  if (i < m) {
+    g = p.G.data() + i * NMax;
+    hi = p.h[i];
+  } else {
+    const bool upper = i < m + n;
+    const int j = upper ? i - m : i - m - n;
+    for (int k = 0; k < n; ++k) e_j[k] = 0.0;
+    e_j[j] = upper ? 1.0 : -1.0;
+    g = e_j;
+    hi = upper ? p.ub[j] : -p.lb[j];
+  }
+  double* mi = M_.data() + i * NMax;
+  double nrm2 = 0.0;
+  if (p.diagonal_P) {
+    for (int k = 0; k < n; ++k) {
+      const double a = g[k] * inv_diag_[k];
+      mi[k] = a;
+      nrm2 += a * a;
+    }
+  } else {
+    for (int k = 0; k < n; ++k) {
+      double a = g[k];
+      for (int l = 0; l < k; ++l) a -= Lp_(k, l) * mi[l];
+      a *= inv_diag_[k];
+      mi[k] = a;
+      nrm2 += a * a;
+    }
+  }
+  const double nrm = std::sqrt(nrm2);  // > 0: g != 0 and L is nonsingular
+  const double inv = 1.0 / nrm;
+  double mv = 0.0;
+  for (int k = 0; k < n; ++k) {
+    mi[k] *= inv;
+    mv += mi[k] * v_[k];
+  }
+  d_[i] = hi * inv + mv;
+  w_[i] = nrm;
+  const bool soft = kind_[i] == kSoft;
+  r1_[i] = soft ? p.rho_linear[i] * nrm : 0.0;
+  r2_[i] = soft ? p.rho_quadratic[i] * nrm2 : 0.0;
+  ready_[i] = 1;
+}
+
+// x = L^-T (u - v) and the residuals h_i - g_i x of every enabled row.
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::primal_residuals() noexcept {
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  for (int c = 0; c < n; ++c) x_[c] = u_[c] - v_[c];
+  detail::backward(Lp_, x_.data(), n, p.diagonal_P);
+  for (int i = 0; i < m; ++i) res_[i] = kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n);
+  if (p.has_bounds)
+    for (int j = 0; j < n; ++j) {
+      res_[m + j] = kind_[m + j] == kOff ? 0.0 : p.ub[j] - x_[j];
+      res_[m + n + j] = kind_[m + n + j] == kOff ? 0.0 : x_[j] - p.lb[j];
+    }
 }
 
 template <int NMax, int MMax>
@@ -317,6 +348,7 @@ void DenseQP<NMax, MMax>::refactor_working_set() noexcept {
 // Gram column of row i against the working set, forward-solved: returns the new pivot.
 template <int NMax, int MMax>
 double DenseQP<NMax, MMax>::append_column(int i, double* y) noexcept {
+  transform(i);
   const int k = nf_;
   double* nt = Nt_.data() + k * NMax;
   row_tilde(i, nt);
@@ -438,6 +470,7 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
   for (int k = 0; k < w.size && k < kRowsMax; ++k) {
     const int i = w.rows[k];
     if (i < 0 || i >= rows_ || kind_[i] != kSoft || !w.relaxed[k] || state_[i] != kInactive) continue;
+    transform(i);
     const double* mi = M_.data() + i * NMax;
     if (r2_[i] > 0.0) {
       state_[i] = kRelaxedQuad;
@@ -565,22 +598,33 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       continue;
     }
     for (int p = 0; p < nf_; ++p) lam_[p] = lstar[p];
-    // 3) Primal check: most violated inactive row, or an at-bound soft row that now holds.
+    // 3) Primal check in x-space: the most violated inactive row (distance |h - g x| / |g|),
+    //    or an at-bound soft row that now holds. Scores are compared as fractions num / den.
     compute_u(lam_.data(), u_.data());
+    primal_residuals();
     int best = -1;
-    double worst = ptol;
+    double best_num = 0.0, best_den = 1.0;
+    const double ptol2 = ptol * ptol;
     for (int i = 0; i < rows_; ++i) {
-      const std::uint8_t kd = kind_[i];
-      if (kd == kOff) continue;
-      const double s = d_[i] - detail::dot(Md + i * NMax, u_.data(), n);
-      slack_[i] = s;
+      if (kind_[i] == kOff) continue;
+      const double r = res_[i];
       const std::uint8_t sti = state_[i];
-      double viol = 0.0;
-      if (sti == kInactive) viol = -s;
-      else if (sti == kAtBound) viol = s;
-      if (viol > worst) {
-        worst = viol;
+      double num, den;
+      if (sti == kInactive) {
+        if (!(r < 0.0) || !(r * r > ptol2 * gn2_[i])) continue;
+        num = r * r;
+        den = gn2_[i];
+      } else if (sti == kAtBound) {
+        if (!(r > ptol * w_[i])) continue;
+        num = r * r;
+        den = w_[i] * w_[i];
+      } else {
+        continue;
+      }
+      if (best < 0 || num * best_den > best_num * den) {
         best = i;
+        best_num = num;
+        best_den = den;
       }
     }
     if (best < 0) {
@@ -589,11 +633,11 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       for (int i = 0; i < rows_; ++i) {
         if (kind_[i] != kSoft || !(r2_[i] > 0.0)) continue;
         const double* mi = Md + i * NMax;
-        if (state_[i] == kAtBound && -slack_[i] > ptol) {
+        if (state_[i] == kAtBound && -res_[i] > ptol * w_[i]) {
           state_[i] = kRelaxedQuad;
           for (int c = 0; c < n; ++c) f_[c] -= r2_[i] * d_[i] * mi[c];
           changed = true;
-        } else if (state_[i] == kRelaxedQuad && slack_[i] > ptol) {
+        } else if (state_[i] == kRelaxedQuad && res_[i] > ptol * w_[i]) {
           state_[i] = kAtBound;
           for (int c = 0; c < n; ++c) f_[c] += r2_[i] * d_[i] * mi[c];
           changed = true;
@@ -604,7 +648,7 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
         refactor_working_set();
         continue;
       }
-      finish(out, Status::Solved, iters);
+      finish(out, Status::Solved, iters, true);
       return out.status;
     }
     // 4) Add row `best` to the working set.
@@ -622,7 +666,7 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       for (int c = 0; c < n; ++c) ft_[c] -= r1_[best] * nt[c];
     }
 #ifdef SQAM_QP_TRACE
-    std::printf("  add %d viol %.3g dpiv %.3g release %d\n", best, worst, dpiv, int(release));
+    std::printf("  add %d viol2 %.3g dpiv %.3g release %d\n", best, best_num / best_den, dpiv, int(release));
 #endif
     if (nf_ < n_ && dpiv > set_.singular_tol * K_(nf_, nf_)) {
       append_row(best, y, dpiv, lam0);
@@ -701,24 +745,27 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
 
 // ------------------------------------------------------------------ recovery and diagnostics
 template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters) noexcept {
+void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residuals_current) noexcept {
   const Problem& p = prob_;
   const int n = n_, m = p.m;
-  compute_u(lam_.data(), u_.data());
-  // Multipliers of the normalized rows.
-  for (int i = 0; i < rows_; ++i) lam_row_[i] = 0.0;
-  for (int a = 0; a < nf_; ++a) lam_row_[fidx_[a]] = lam_[a];
+  if (!residuals_current) {
+    compute_u(lam_.data(), u_.data());
+    primal_residuals();
+  }
+  // Multipliers of the normalized rows (rows outside the working set have 0).
   const double* Md = M_.data();
   for (int i = 0; i < rows_; ++i) {
-    if (state_[i] == kAtBound) lam_row_[i] = r1_[i];
-    if (state_[i] == kRelaxedQuad) {
-      const double s = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
-      lam_row_[i] = r1_[i] + r2_[i] * std::max(0.0, s);
+    const std::uint8_t sti = state_[i];
+    double l = 0.0;
+    if (sti == kAtBound) l = r1_[i];
+    if (sti == kRelaxedQuad) {
+      const double sn = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
+      l = r1_[i] + r2_[i] * std::max(0.0, sn);
     }
+    lam_row_[i] = l;
   }
-  // x = L^-T (u - v).
-  for (int c = 0; c < n; ++c) out.x[c] = u_[c] - v_[c];
-  detail::backward(Lp_, out.x.data(), n, p.diagonal_P);
+  for (int a = 0; a < nf_; ++a) lam_row_[fidx_[a]] = lam_[a];
+  for (int c = 0; c < n; ++c) out.x[c] = x_[c];
   for (int c = n; c < NMax; ++c) out.x[c] = 0.0;
 
   DenseQPInfo& info = out.info;
@@ -740,8 +787,8 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters) noexcept {
   double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
   for (int i = 0; i < m; ++i) {
     const double* gi = p.G.data() + i * NMax;
-    const double r = detail::dot(gi, out.x.data(), n) - p.h[i];
-    const double y = kind_[i] == kOff ? 0.0 : lam_row_[i] / w_[i];
+    const double r = kind_[i] == kOff ? -p.h[i] : -res_[i];  // g_i x - h_i
+    const double y = state_[i] == kInactive ? 0.0 : lam_row_[i] / w_[i];
     out.y[i] = y;
     if (y != 0.0)
       for (int a = 0; a < n; ++a) grad[a] += y * gi[a];
@@ -768,8 +815,8 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters) noexcept {
   if (p.has_bounds) {
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      const double yu = kind_[iu] == kOff ? 0.0 : lam_row_[iu] / w_[iu];
-      const double yl = kind_[il] == kOff ? 0.0 : lam_row_[il] / w_[il];
+      const double yu = state_[iu] == kInactive ? 0.0 : lam_row_[iu] / w_[iu];
+      const double yl = state_[il] == kInactive ? 0.0 : lam_row_[il] / w_[il];
       out.z[j] = yu - yl;
       grad[j] += yu - yl;
       const double ru = out.x[j] - p.ub[j], rl = p.lb[j] - out.x[j];
