@@ -17,7 +17,8 @@ in Info). DAQP: its own reported ``solve_time`` (C timer, no Python overhead); f
 ``daqp.solve`` also reports ``setup_time`` (its factorization/normalization), shown as
 "setup+solve", which is the like-for-like figure. Warm: sqam warm-starts from the previous working
 set; DAQP uses ``daqp.Model.update`` + ``solve`` (its working set carries over; the update's
-re-normalization is not in DAQP's reported time). Every solution pair is checked to agree.
+refactorization/normalization is not in DAQP's reported time, so a second row adds the cold
+setup_time of the same problem as an estimate of it). Every solution pair is checked to agree.
 Timing noise: run on an idle machine; figures are per-solve percentiles over all repeats.
 """
 from __future__ import annotations
@@ -125,6 +126,7 @@ def main():
         P, q, G, h = cbf_sequence(rng, n_col, args.problems)
         print(f"\n9 variables, 12 thrust + {n_col} collision rows (m = {12 + n_col})")
         print(f"  {'solver':<34s} {'median':>8s} {'p90':>8s} {'p99':>8s} {'max':>8s}   iters")
+        setup_ns = None
         for warm in (False, True):
             ns, X, status, it = sqam_tools.bench_qp(P, q, G, h, repeats=args.repeats, warm=warm)
             assert np.all(status == int(sqam_tools.Status.solved)), "sqam did not solve every problem"
@@ -136,6 +138,9 @@ def main():
                     t, dX, d_it = daqp_warm(P, q, G, h)
                     d_ns.append(t)
                 ref = row("daqp warm solve_time", np.array(d_ns), d_it)
+                # DAQP does not time Model.update (its refactorization / normalization); the
+                # setup_time of the cold solve of the same problem stands in for it.
+                est = row("daqp warm solve + setup (estimate)", np.array(d_ns) + setup_ns[None, :])
             else:
                 d_ns, d_tot = [], []
                 for _ in range(args.repeats):
@@ -144,12 +149,15 @@ def main():
                     d_tot.append(tt)
                 ref = row("daqp cold solve_time", np.array(d_ns), d_it)
                 tot = row("daqp cold setup+solve", np.array(d_tot))
+                setup_ns = np.median(np.array(d_tot) - np.array(d_ns), axis=0)
             err = np.abs(X - dX).max() / (1 + np.abs(dX).max())
             print(f"  max |x_sqam - x_daqp| / (1 + |x|) = {err:.1e}")
             assert err < 1e-8, "solutions disagree"
             print(f"  ratio sqam/daqp solve_time: median {ours[0] / ref[0]:.2f}, p99 {ours[1] / ref[1]:.2f}")
             if not warm:
                 print(f"  ratio sqam/daqp setup+solve: median {ours[0] / tot[0]:.2f}, p99 {ours[1] / tot[1]:.2f}")
+            else:
+                print(f"  ratio sqam/daqp solve+setup estimate: median {ours[0] / est[0]:.2f}, p99 {ours[1] / est[1]:.2f}")
 
 
 if __name__ == "__main__":
