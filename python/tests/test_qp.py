@@ -370,3 +370,32 @@ def test_status_strings_and_info_fields():
     limited = solve_qp(*controller_qp(np.random.default_rng(0), 96), max_iterations=1)
     assert str(limited.status) in ("iteration_limit", "solved")
     assert np.all(np.isfinite(limited.x))
+
+
+def test_equalities_as_opposite_row_pairs_and_fixed_bounds():
+    """Equalities are given as g x <= h, -g x <= -h (or lb == ub); the dependent pair goes
+    through the degenerate-row path. Compared with DAQP's native equality rows."""
+    rng = np.random.default_rng(12)
+    for c in range(CASES // 10):
+        n = int(rng.integers(2, 12))
+        P, q, G, h = general_qp(rng, n, int(rng.integers(0, 2 * n)), diagonal=c % 2 == 0)
+        me = int(rng.integers(1, n))
+        A = rng.standard_normal((me, n))
+        b = A @ rng.uniform(-0.1, 0.1, n)
+        h = np.maximum(h, np.abs(G).sum(axis=1) * 0.2)  # x near 0 satisfies the inequalities
+        Gs, hs = np.vstack([G, A, -A]), np.r_[h, b, -b]
+        res = solve_qp(P, q, Gs, hs)
+        assert res.status == Status.solved
+        np.testing.assert_allclose(A @ res.x, b, atol=1e-9 * (1 + np.abs(b).max()))
+        sol = qpsolvers.solve_problem(qpsolvers.Problem(P, q, G if len(h) else None, h if len(h) else None, A, b),
+                                      solver="daqp", primal_tol=1e-12, dual_tol=1e-14)
+        assert sol.found
+        np.testing.assert_allclose(res.x, sol.x, atol=1e-8 * (1 + np.abs(sol.x).max()))
+        # The same through lb == ub on one variable.
+        j = int(rng.integers(0, n))
+        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+        lb[j] = ub[j] = 0.3
+        res_b = solve_qp(P, q, lb=lb, ub=ub)
+        assert res_b.status == Status.solved and abs(res_b.x[j] - 0.3) <= 1e-12
+        ref = qpsolvers.solve_qp(P, q, A=np.eye(n)[j:j + 1], b=np.array([0.3]), solver="quadprog")
+        np.testing.assert_allclose(res_b.x, ref, atol=1e-9 * (1 + np.abs(ref).max()))
