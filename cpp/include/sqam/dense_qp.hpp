@@ -17,7 +17,10 @@
 /// min_lambda 1/2 |M' lambda|^2 + d' lambda over lambda >= 0, is solved by an active-set
 /// method that keeps lambda dual feasible: solve the Gram system of the working set for the
 /// equality-constrained minimizer lambda*, step towards it until a multiplier hits a bound,
-/// and once there add the most violated primal row (DAQP's scheme). The Gram matrix is kept
+/// and once there add the most violated primal row (DAQP's scheme). The primal check runs in
+/// x-space on the caller's rows (violation (g_i x - h_i) / |g_i|); a row is mapped to the
+/// normalized form only when it first enters the working set, so inactive rows cost one dot
+/// product per check. The Gram matrix is kept
 /// as an LDL' factor, appended in O(kn) and repaired from the removed position on removal.
 /// A row that is linearly dependent on the working set (squared distance to its span below
 /// `singular_tol`) is not factored: the dual objective is linear along the null direction, so
@@ -91,6 +94,7 @@ struct DenseQPProblem {
 template <int NMax, int MMax>
 struct DenseQPWarmStart {
   static constexpr int kRowsMax = MMax + 2 * NMax;
+  static_assert(kRowsMax <= 32767, "row indices are stored as int16");
   int size = 0;                                   ///< entries in use [-]
   std::array<std::int16_t, kRowsMax> rows{};      ///< combined row indices
   std::array<bool, kRowsMax> relaxed{};           ///< soft row relaxed (multiplier >= rho1)
@@ -129,8 +133,9 @@ struct DenseQPResult {
 template <int NMax, int MMax>
 ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
 
-/// The solver: problem data plus a fixed-size workspace (about 8 (MMax + 2 NMax)(NMax + 8)
-/// bytes). Not thread-safe; use one instance per thread.
+/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 107 kB, of which the
+/// Problem is 41 kB; allocate it once, e.g. with std::make_unique, at set-up). Not thread-safe;
+/// use one instance per thread.
 template <int NMax = 16, int MMax = 256>
 class DenseQP {
  public:
