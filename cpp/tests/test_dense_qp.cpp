@@ -404,3 +404,39 @@ TEST_CASE("iteration cap: IterationLimit with a finite iterate") {
   }
   CHECK(limited > 0);
 }
+
+TEST_CASE("warm start through relaxed soft rows (l1 and l1 + l2) matches cold solves") {
+  auto cold = make_solver();
+  auto warm = make_solver();
+  QP::Result rc, rw;
+  int relaxed = 0, warm_relaxed_rows = 0;
+  for (int seq = 0; seq < g_cases / 20 + 1; ++seq) {
+    QP::Problem base;
+    controller_qp(base, uniform_int(24, 96));
+    const double r2 = uniform_int(0, 1) ? 0.0 : uniform(0.1, 50.0);
+    for (int i = 12; i < base.m; ++i) {
+      base.soft[i] = true;
+      base.rho_linear[i] = uniform(0.5, 20.0);
+      base.rho_quadratic[i] = r2;
+      base.h[i] -= uniform(0.0, 3.0);  // many rows conflict with the cost, some with each other
+    }
+    for (int step = 0; step < 30; ++step) {
+      QP::Problem p = base;
+      for (int j = 0; j < p.n; ++j) p.q[j] += 0.01 * step * std::sin(1.0 + j);
+      for (int i = 12; i < p.m; ++i) p.h[i] += 0.005 * step * std::cos(2.0 * i);
+      cold->problem() = p;
+      warm->problem() = p;
+      const Status sc = cold->solve(rc);
+      const Status sw = warm->solve_warm(rw);
+      REQUIRE((sc == Status::Solved || sc == Status::SolvedRelaxed));
+      CHECK(sw == sc);
+      CHECK(max_abs_diff(rc, rw, 9) <= 1e-8 * (1 + rc.x.head(9).cwiseAbs().maxCoeff()));
+      CHECK((rc.slack.head(p.m) - rw.slack.head(p.m)).cwiseAbs().maxCoeff() <= 1e-8 * (1 + rc.info.max_slack));
+      CHECK_KKT(p, rw, 1e-8);
+      relaxed += sc == Status::SolvedRelaxed;
+      for (int k = 0; k < rw.active_set.size; ++k) warm_relaxed_rows += rw.active_set.relaxed[k];
+    }
+  }
+  CHECK(relaxed > 0);
+  CHECK(warm_relaxed_rows > 0);  // the relaxed states really were carried over
+}
