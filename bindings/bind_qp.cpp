@@ -378,10 +378,10 @@ void bind_qp(py::module_& m) {
   m.def("solve_qp", &solve_qp_py, py::arg("P"), py::arg("q"), py::arg("G") = py::none(), py::arg("h") = py::none(),
         py::arg("lb") = py::none(), py::arg("ub") = py::none(), py::arg("soft") = py::none(),
         py::arg("rho_linear") = 1e6, py::arg("rho_quadratic") = 0.0, py::arg("warm_start") = py::none(),
-        py::arg("max_iterations") = 200,
+        py::arg("max_iterations") = 1000,
         "Dense strictly convex QP min 1/2 x'Px + q'x s.t. Gx <= h, lb <= x <= ub (dual active set).");
   m.def("bench_qp", &bench_qp_py, py::arg("P"), py::arg("q"), py::arg("G"), py::arg("h"), py::arg("repeats") = 1,
-        py::arg("warm") = false, py::arg("max_iterations") = 200,
+        py::arg("warm") = false, py::arg("max_iterations") = 1000,
         "Solve a sequence of K problems (leading axis optional) `repeats` times, timed in C++. "
         "Returns (ns per solve (repeats, K), x of the last pass (K, n), status codes (K,), iterations (repeats, K)).");
 }

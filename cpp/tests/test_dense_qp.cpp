@@ -202,7 +202,7 @@ TEST_CASE("warm-started sequences of slowly changing QPs give the cold answers")
   auto cold = make_solver();
   auto warm = make_solver();
   QP::Result rc, rw;
-  int fewer = 0, total = 0;
+  int fewer = 0, total = 0, solved = 0;
   for (int seq = 0; seq < g_cases / 20 + 1; ++seq) {
     QP::Problem base;
     const bool ctrl = uniform_int(0, 1) == 1;
@@ -220,15 +220,22 @@ TEST_CASE("warm-started sequences of slowly changing QPs give the cold answers")
         for (int j = 0; j < p.n; ++j) p.G(i, j) *= 1.0 + 0.01 * tt * std::sin(i + 3.0 * j);
       cold->problem() = p;
       warm->problem() = p;
-      REQUIRE(cold->solve(rc) == Status::Solved);
-      REQUIRE(warm->solve_warm(rw) == Status::Solved);
+      const Status sc = cold->solve(rc);
+      const Status sw = warm->solve_warm(rw);
+      CHECK(sw == sc);
+      // Drift can close a thin random polytope (checked against an LP once): then both must
+      // agree that it is infeasible.
+      REQUIRE((sc == Status::Solved || sc == Status::Infeasible));
+      ++total;
+      if (sc != Status::Solved) continue;
+      ++solved;
       CHECK(max_abs_diff(rc, rw, p.n) <= 1e-9 * (1 + rc.x.head(p.n).cwiseAbs().maxCoeff()));
       CHECK_KKT(p, rw, 1e-8);
       fewer += rw.info.iterations <= rc.info.iterations;
-      ++total;
     }
   }
-  CHECK(fewer > total * 9 / 10);  // warm start must pay off on slowly varying data
+  CHECK(solved > total * 95 / 100);
+  CHECK(fewer > solved * 9 / 10);  // warm start must pay off on slowly varying data
 }
 
 TEST_CASE("warm start from an arbitrary or stale working set still solves the problem") {

@@ -49,7 +49,7 @@ def solve_qp(
     rho_linear=1e6,
     rho_quadratic=0.0,
     warm_start=None,
-    max_iterations: int = 200,
+    max_iterations: int = 1000,
 ) -> QPResult:
     """Solve ``min 1/2 x'Px + q'x  s.t.  Gx <= h, lb <= x <= ub`` (soft rows may relax).
 
@@ -74,7 +74,7 @@ def solve_qp(
     )
 
 
-def bench_qp(P, q, G, h, repeats: int = 1, warm: bool = False, max_iterations: int = 200):
+def bench_qp(P, q, G, h, repeats: int = 1, warm: bool = False, max_iterations: int = 1000):
     """Solve a sequence of problems in C++ and time each solve (no Python overhead).
 
     ``P`` (K, n, n) or (n, n), ``q`` (K, n), ``G`` (K, m, n), ``h`` (K, m). Returns

@@ -53,7 +53,8 @@ namespace sqam {
 
 /// Solver controls.
 struct DenseQPSettings {
-  int max_iterations = 200;      ///< cap on working-set changes per solve [-]
+  int max_iterations = 1000;     ///< cap on working-set changes per solve [-] (a fully relaxed
+                                 ///< soft set needs about 2 per relaxed row)
   double primal_tol = 1e-10;     ///< accepted row violation at the solution, as a distance
                                  ///< (h_i - g_i x) / |g_i| [x]; soft rows at their bound: in
                                  ///< the P-metric [sqrt(cost)]
@@ -142,8 +143,11 @@ class DenseQP {
   static constexpr int kNMax = NMax;
   static constexpr int kMMax = MMax;
   static constexpr int kRowsMax = MMax + 2 * NMax;
-  /// Normalized multipliers beyond this mean the dual is (numerically) unbounded [sqrt(cost)].
+  /// Normalized multipliers beyond kLambdaMax times the problem's own scale (1 + max(|L^-1 q|,
+  /// |normalized h|)) mean the dual is (numerically) unbounded: reported as Infeasible.
   static constexpr double kLambdaMax = 1e13;
+  /// A null-space step of a dependent row longer than kRayMax times that scale is a Farkas ray.
+  static constexpr double kRayMax = 1e10;
   using Problem = DenseQPProblem<NMax, MMax>;
   using Result = DenseQPResult<NMax, MMax>;
   using WarmStart = DenseQPWarmStart<NMax, MMax>;
@@ -214,6 +218,7 @@ class DenseQP {
   VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};
+  double lam_scale_ = 1.0;            // natural size of the normalized multipliers
   bool zero_row_relaxed_ = false;     // a soft 0 x <= h row with h < 0
   bool zero_row_infeasible_ = false;  // a hard 0 x <= h row with h < 0
 

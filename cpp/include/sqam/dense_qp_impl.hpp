@@ -185,6 +185,8 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   for (int j = 0; j < n; ++j) inv_diag_[j] = 1.0 / Lp_(j, j);
   for (int j = 0; j < n; ++j) v_[j] = p.q[j];
   detail::forward(Lp_, v_.data(), n, p.diagonal_P);
+  lam_scale_ = 1.0;
+  for (int j = 0; j < n; ++j) lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(v_[j]));
   zero_row_relaxed_ = false;
   zero_row_infeasible_ = false;
   bool finite_rows = true;
@@ -267,6 +269,7 @@ void DenseQP<NMax, MMax>::transform(int i) noexcept {
     mv += mi[k] * v_[k];
   }
   d_[i] = hi * inv + mv;
+  lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
   w_[i] = nrm;
   const bool soft = kind_[i] == kSoft;
   r1_[i] = soft ? p.rho_linear[i] * nrm : 0.0;
@@ -549,7 +552,7 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       // A dual iterate this large only arises from an (almost) unbounded dual: the hard rows
       // are infeasible, or so close to it that no meaningful x exists.
       bool diverged = false;
-      for (int p = 0; p < nf_; ++p) diverged |= !(std::fabs(lstar[p]) <= kLambdaMax);
+      for (int p = 0; p < nf_; ++p) diverged |= !(std::fabs(lstar[p]) <= kLambdaMax * lam_scale_);
       if (diverged) {
         finish(out, Status::Infeasible, iters);
         return out.status;
@@ -701,8 +704,10 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       sto = release ? kInactive : kAtBound;
     }
     // A leaving multiplier only found after a step this long is round-off in a coefficient
-    // that is zero in exact arithmetic: the ray is unbounded.
-    if (sblk != -2 && ts * std::max(1.0, amax) > kLambdaMax) sblk = -2;
+    // that is zero in exact arithmetic: the ray is unbounded. Feasible problems keep the
+    // multipliers below ~scale / sqrt(singular_tol) (working sets are that well conditioned),
+    // orders of magnitude under kRayMax * scale.
+    if (sblk != -2 && ts * std::max(1.0, amax) > kRayMax * lam_scale_) sblk = -2;
     if (sblk == -2) {
       // No multiplier can leave: sigma*(e_best - alpha) >= 0 is a Farkas certificate.
       if (release) {
