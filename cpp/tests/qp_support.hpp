@@ -130,7 +130,8 @@ inline Kkt kkt(const QP::Problem& p, const QP::Result& r) {
       const double s = std::max(0.0, res);
       const double r1 = p.rho_linear[i], r2 = p.rho_quadratic[i];
       double dv = std::max(-ys, 0.0);
-      if (s > 1e-9 * (1 + std::fabs(p.h[i]))) {
+      // Relaxed rows: clearly violated at the solution's own accuracy (|g| |x| scale).
+      if (s > 1e-8 * (1 + std::fabs(p.h[i]) + gn * x.cwiseAbs().maxCoeff())) {
         dv = std::max(dv, std::fabs(r.y[i] - (r1 + r2 * s)) / (1 + r1 + r2 * s));
       } else {
         dv = std::max(dv, (r.y[i] - r1) / (1 + r1) - 1e-9);

@@ -215,6 +215,7 @@ class DenseQP {
   VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
   VecN x_ = VecN::Zero();        // primal iterate
   std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
+  std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
   VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};

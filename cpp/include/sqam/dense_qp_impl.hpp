@@ -198,6 +198,7 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
     gn2_[i] = g2;
     state_[i] = kInactive;
     ready_[i] = 0;
+    dep_[i] = 0;
     if (!(g2 > zero2)) {
       // 0 x <= h: nothing to do if h >= 0, otherwise no x satisfies it.
       kind_[i] = kOff;
@@ -218,6 +219,7 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
       kind_[il] = p.lb[j] == -inf ? kOff : kHard;
       state_[iu] = state_[il] = kInactive;
       ready_[iu] = ready_[il] = 0;
+      dep_[iu] = dep_[il] = 0;
       gn2_[iu] = gn2_[il] = 1.0;
     }
   }
@@ -533,6 +535,8 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
   const double* Md = M_.data();
   double lstar[NMax];
   int iters = 0;
+  int last_add = -1;            // row appended by the previous pass (regular add), else -1
+  bool last_add_release = false;
   while (true) {
     if (iters >= set_.max_iterations) {
       finish(out, Status::IterationLimit, iters);
@@ -553,11 +557,28 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       // are infeasible, or so close to it that no meaningful x exists.
       bool diverged = false;
       for (int p = 0; p < nf_; ++p) diverged |= !(std::fabs(lstar[p]) <= kLambdaMax * lam_scale_);
+      if (diverged && last_add >= 0 && nf_ > 0 && fidx_[nf_ - 1] == last_add) {
+        // The row just added passed the dependence test only narrowly: undo the add and let
+        // the next pass treat it as dependent (null-space step) instead.
+        const int i = last_add;
+        if (last_add_release) {
+          const double* mi = Md + i * NMax;
+          const double* nt = Nt_.data() + (nf_ - 1) * NMax;
+          for (int c = 0; c < n; ++c) f_[c] += r1_[i] * mi[c];
+          for (int c = 0; c < n; ++c) ft_[c] += r1_[i] * nt[c];
+        }
+        remove_position(nf_ - 1);
+        state_[i] = last_add_release ? kAtBound : kInactive;
+        dep_[i] = 1;
+        last_add = -1;
+        continue;
+      }
       if (diverged) {
         finish(out, Status::Infeasible, iters);
         return out.status;
       }
     }
+    last_add = -1;
     // 2) Ratio test: the first multiplier to reach 0 (or rho1 for soft rows) on the way.
     double t = 1.0;
     int blk = -1;
@@ -671,8 +692,10 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
 #ifdef SQAM_QP_TRACE
     std::printf("  add %d viol2 %.3g dpiv %.3g release %d\n", best, best_num / best_den, dpiv, int(release));
 #endif
-    if (nf_ < n_ && dpiv > set_.singular_tol * K_(nf_, nf_)) {
+    if (nf_ < n_ && !dep_[best] && dpiv > set_.singular_tol * K_(nf_, nf_)) {
       append_row(best, y, dpiv, lam0);
+      last_add = best;
+      last_add_release = release;
       continue;
     }
     // Dependent row: m_best = sum alpha_p m_p. Along p = sigma (e_best - alpha) the dual is
