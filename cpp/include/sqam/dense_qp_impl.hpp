@@ -652,20 +652,28 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       }
     }
     if (best < 0) {
-      // Rows with a quadratic slack weight: relaxed ones move into the metric and back.
+      // Rows with a quadratic slack weight: relaxed ones move into the metric and back, one
+      // row per pass (the most violated), which keeps the outer loop from oscillating.
       bool changed = false;
+      int qbest = -1;
+      double qworst = 0.0;
       for (int i = 0; i < rows_; ++i) {
         if (kind_[i] != kSoft || !(r2_[i] > 0.0)) continue;
-        const double* mi = Md + i * NMax;
-        if (state_[i] == kAtBound && -res_[i] > ptol * w_[i]) {
-          state_[i] = kRelaxedQuad;
-          for (int c = 0; c < n; ++c) f_[c] -= r2_[i] * d_[i] * mi[c];
-          changed = true;
-        } else if (state_[i] == kRelaxedQuad && res_[i] > ptol * w_[i]) {
-          state_[i] = kAtBound;
-          for (int c = 0; c < n; ++c) f_[c] += r2_[i] * d_[i] * mi[c];
-          changed = true;
+        double v = 0.0;
+        if (state_[i] == kAtBound) v = -res_[i] / w_[i];
+        else if (state_[i] == kRelaxedQuad) v = res_[i] / w_[i];
+        if (v > ptol && v > qworst) {
+          qworst = v;
+          qbest = i;
         }
+      }
+      if (qbest >= 0) {
+        const double* mi = Md + qbest * NMax;
+        const bool to_quad = state_[qbest] == kAtBound;
+        state_[qbest] = to_quad ? kRelaxedQuad : kAtBound;
+        const double sgn = to_quad ? -1.0 : 1.0;
+        for (int c = 0; c < n; ++c) f_[c] += sgn * r2_[qbest] * d_[qbest] * mi[c];
+        changed = true;
       }
       if (changed) {
         factor_metric();
