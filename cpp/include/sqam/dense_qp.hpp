@@ -17,7 +17,10 @@
 /// min_lambda 1/2 |M' lambda|^2 + d' lambda over lambda >= 0, is solved by an active-set
 /// method that keeps lambda dual feasible: solve the Gram system of the working set for the
 /// equality-constrained minimizer lambda*, step towards it until a multiplier hits a bound,
-/// and once there add the most violated primal row (DAQP's scheme). The Gram matrix is kept
+/// and once there add the most violated primal row (DAQP's scheme). The primal check runs in
+/// x-space on the caller's rows (violation (g_i x - h_i) / |g_i|); a row is mapped to the
+/// normalized form only when it first enters the working set, so inactive rows cost one dot
+/// product per check. The Gram matrix is kept
 /// as an LDL' factor, appended in O(kn) and repaired from the removed position on removal.
 /// A row that is linearly dependent on the working set (squared distance to its span below
 /// `singular_tol`) is not factored: the dual objective is linear along the null direction, so
@@ -48,15 +51,18 @@
 
 namespace sqam {
 
-/// Solver controls. Tolerances refer to the normalized rows (distances in the P-metric,
-/// i.e. in units of sqrt(cost)).
+/// Solver controls.
 struct DenseQPSettings {
-  int max_iterations = 200;      ///< cap on working-set changes per solve [-]
-  double primal_tol = 1e-10;     ///< accepted row violation at the solution [sqrt(cost)]
-  double dual_tol = 1e-12;       ///< accepted multiplier sign/bound violation [sqrt(cost)]
+  int max_iterations = 1000;     ///< cap on working-set changes per solve [-] (a fully relaxed
+                                 ///< soft set needs about 2 per relaxed row)
+  double primal_tol = 1e-10;     ///< accepted row violation at the solution, as a distance
+                                 ///< (h_i - g_i x) / |g_i| [x]; soft rows at their bound: in
+                                 ///< the P-metric [sqrt(cost)]
+  double dual_tol = 1e-12;       ///< accepted multiplier sign/bound violation, normalized rows
+                                 ///< (y_i |L^-1 g_i|) [sqrt(cost)]
   double singular_tol = 1e-11;   ///< squared distance of a new row to the working-set span
                                  ///< (rows have unit norm) below which it counts as dependent [-]
-  double zero_row_tol = 1e-13;   ///< rows with |g_i L^-T| below this are treated as 0 x <= h [-]
+  double zero_row_tol = 1e-13;   ///< rows with |g_i| below this are treated as 0 x <= h [h / x]
 };
 
 /// Problem data, filled in place (the controller writes rows directly). Only the leading
@@ -89,6 +95,7 @@ struct DenseQPProblem {
 template <int NMax, int MMax>
 struct DenseQPWarmStart {
   static constexpr int kRowsMax = MMax + 2 * NMax;
+  static_assert(kRowsMax <= 32767, "row indices are stored as int16");
   int size = 0;                                   ///< entries in use [-]
   std::array<std::int16_t, kRowsMax> rows{};      ///< combined row indices
   std::array<bool, kRowsMax> relaxed{};           ///< soft row relaxed (multiplier >= rho1)
@@ -127,16 +134,20 @@ struct DenseQPResult {
 template <int NMax, int MMax>
 ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
 
-/// The solver: problem data plus a fixed-size workspace (about 8 (MMax + 2 NMax)(NMax + 8)
-/// bytes). Not thread-safe; use one instance per thread.
+/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 107 kB, of which the
+/// Problem is 41 kB; allocate it once, e.g. with std::make_unique, at set-up). Not thread-safe;
+/// use one instance per thread.
 template <int NMax = 16, int MMax = 256>
 class DenseQP {
  public:
   static constexpr int kNMax = NMax;
   static constexpr int kMMax = MMax;
   static constexpr int kRowsMax = MMax + 2 * NMax;
-  /// Normalized multipliers beyond this mean the dual is (numerically) unbounded [sqrt(cost)].
+  /// Normalized multipliers beyond kLambdaMax times the problem's own scale (1 + max(|L^-1 q|,
+  /// |normalized h|)) mean the dual is (numerically) unbounded: reported as Infeasible.
   static constexpr double kLambdaMax = 1e13;
+  /// A null-space step of a dependent row longer than kRayMax times that scale is a Farkas ray.
+  static constexpr double kRayMax = 1e10;
   using Problem = DenseQPProblem<NMax, MMax>;
   using Result = DenseQPResult<NMax, MMax>;
   using WarmStart = DenseQPWarmStart<NMax, MMax>;
@@ -171,6 +182,8 @@ class DenseQP {
 
   Status solve_impl(Result& out, const WarmStart* warm) noexcept;
   bool build(Result& out) noexcept;
+  void transform(int i) noexcept;
+  void primal_residuals() noexcept;
   void clear_working_set() noexcept;
   void seed(const WarmStart& w) noexcept;
   bool factor_metric() noexcept;
@@ -181,7 +194,7 @@ class DenseQP {
   void remove_position(int p) noexcept;
   void ldl_solve(double* b) const noexcept;
   void compute_u(const double* lam, double* u) const noexcept;
-  void finish(Result& out, Status st, int iters) noexcept;
+  void finish(Result& out, Status st, int iters, bool residuals_current = false) noexcept;
 
   Problem prob_;
   DenseQPSettings set_;
@@ -197,10 +210,16 @@ class DenseQP {
   VecR w_ = VecR::Zero();        // |g_i L^-T|: y_i = lambda_i / w_i, s_i = w_i * normalized slack
   VecR r1_ = VecR::Zero();       // normalized rho1
   VecR r2_ = VecR::Zero();       // normalized rho2
-  VecR slack_ = VecR::Zero();    // d - M u
+  VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
+  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check
+  VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
+  VecN x_ = VecN::Zero();        // primal iterate
+  std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
+  std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
   VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};
+  double lam_scale_ = 1.0;            // natural size of the normalized multipliers
   bool zero_row_relaxed_ = false;     // a soft 0 x <= h row with h < 0
   bool zero_row_infeasible_ = false;  // a hard 0 x <= h row with h < 0
 
