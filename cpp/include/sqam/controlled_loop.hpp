@@ -1,0 +1,41 @@
+#pragma once
+/// \file controlled_loop.hpp
+/// Closed loop of the full safety-critical controller (controller.hpp) around the Plant of
+/// simulator.hpp: at each control period, measure, Controller::step with the sampled targets
+/// q_t[k], theta_t[k] (eq. 11), then advance the plant with the thrusts and theta_d held.
+/// Obstacles are those set on the controller (static). Disturbances come from the plant's
+/// Scenario. Logs go to caller-owned row-major arrays (nullptr = not logged).
+
+#include <sqam/controller.hpp>
+#include <sqam/simulator.hpp>
+
+#include <cstdint>
+
+namespace sqam {
+
+struct ControlledLoopLog {
+  double* t = nullptr;          ///< (n) time at the start of the period [s]
+  double* q = nullptr;          ///< (n, 6) true pose [p; Euler], yaw on the measurement's branch
+  double* q_dot = nullptr;      ///< (n, 6) true [v; Euler rates]
+  double* theta = nullptr;      ///< (n, 3) true joint angles [rad]
+  double* theta_dot = nullptr;  ///< (n, 3) [rad/s]
+  double* theta_d = nullptr;    ///< (n, 3) arm command [rad]
+  double* q_d = nullptr;        ///< (n, 6) internal desired pose after the step
+  double* q_dot_d = nullptr;    ///< (n, 6) QP solution
+  double* T_cmd = nullptr;      ///< (n, 6) commanded thrusts [N]
+  double* T = nullptr;          ///< (n, 6) actual rotor thrusts [N]
+  double* h_min = nullptr;      ///< (n) min h over the evaluated pairs [-]
+  std::int32_t* h_pair = nullptr;  ///< (n, 2) (robot SQ, obstacle) achieving h_min
+  double* slack = nullptr;      ///< (n) largest HOCBF slack [1/s^2]
+  std::int32_t* status = nullptr;  ///< (n) Status of the step
+  std::int32_t* error = nullptr;   ///< (n) Error of the step
+  std::int32_t* rows = nullptr;    ///< (n, 3) barrier rows, active rows, QP iterations
+  std::int64_t* timing = nullptr;  ///< (n, 5) ns: proxies, assembly, QP, inner loop, total
+};
+
+/// Run n control steps. Targets are row-major (n, 6) and (n, 3). Returns the first status that
+/// is neither Solved nor SolvedRelaxed, or the "worst" of those two.
+Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* q_t, const double* theta_t,
+                           const ControlledLoopLog& log) noexcept;
+
+}  // namespace sqam

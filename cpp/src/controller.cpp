@@ -1,0 +1,435 @@
+// Safety-critical controller: outer-loop QP (eq. 22) with thrust rows (eq. 18) and HOCBF rows
+// (eq. 21), then the DOB inner loop (eq. 15). See controller.hpp for the design.
+#include <sqam/controller.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+namespace sqam {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+inline long long ns_between(Clock::time_point a, Clock::time_point b) noexcept {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(b - a).count();
+}
+inline bool finite_d(double v) noexcept { return std::isfinite(v); }
+
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+struct StepNoMallocGuard {
+  StepNoMallocGuard() noexcept { Eigen::internal::set_is_malloc_allowed(false); }
+  ~StepNoMallocGuard() { Eigen::internal::set_is_malloc_allowed(true); }
+};
+#define SQAM_STEP_NO_MALLOC_GUARD StepNoMallocGuard sqam_step_no_malloc_guard_
+#else
+#define SQAM_STEP_NO_MALLOC_GUARD
+#endif
+
+}  // namespace
+
+ValidationError validate(const SafetySettings& s) noexcept {
+  using VE = ValidationError;
+  if (!finite_d(s.slack_l1) || !(s.slack_l1 > 0.0)) return VE{Error::InvalidParameter, "safety.slack_l1", -1, s.slack_l1};
+  if (!finite_d(s.slack_l2) || s.slack_l2 < 0.0) return VE{Error::InvalidParameter, "safety.slack_l2", -1, s.slack_l2};
+  if (s.proxy_iterations < 1 || s.proxy_iterations > 100)
+    return VE{Error::InvalidParameter, "safety.proxy_iterations", -1, double(s.proxy_iterations)};
+  if (s.proxy_cold_iterations < 1 || s.proxy_cold_iterations > 200)
+    return VE{Error::InvalidParameter, "safety.proxy_cold_iterations", -1, double(s.proxy_cold_iterations)};
+  if (s.qp_max_iterations < 1 || s.qp_max_iterations > 10000)
+    return VE{Error::InvalidParameter, "safety.qp_max_iterations", -1, double(s.qp_max_iterations)};
+  if (!finite_d(s.skip_horizon_factor) || s.skip_horizon_factor < 0.0)
+    return VE{Error::InvalidParameter, "safety.skip_horizon_factor", -1, s.skip_horizon_factor};
+  if (!finite_d(s.skip_accel_max) || s.skip_accel_max < 0.0)
+    return VE{Error::InvalidParameter, "safety.skip_accel_max", -1, s.skip_accel_max};
+  if (!finite_d(s.disturbance_bound) || s.disturbance_bound < 0.0)
+    return VE{Error::InvalidParameter, "safety.disturbance_bound", -1, s.disturbance_bound};
+  if (!finite_d(s.skip_h_keep) || s.skip_h_keep < 0.0 || s.skip_h_keep > 50.0)
+    return VE{Error::InvalidParameter, "safety.skip_h_keep", -1, s.skip_h_keep};
+  return {};
+}
+
+ValidationError Controller::init(const AMSettings& model, const SafetySettings& safety) noexcept {
+  ready_ = false;
+  ValidationError v = validate(safety);
+  if (!v.ok()) return v;
+  v = am_.init(model);
+  if (!v.ok()) return v;
+  v = dob_.init(am_);
+  if (!v.ok()) return v;
+  DenseQPSettings qs;
+  qs.max_iterations = safety.qp_max_iterations;
+  v = qp_.setup(kControlVars, kThrustRows + kNumRobotSQs * kMaxObstacles, qs);
+  if (!v.ok()) return v;
+  safety_ = safety;
+  const auto& c = model.controller;
+  dt_ = 1.0 / c.rate_hz;
+  for (int i = 0; i < 6; ++i) {
+    k0_[i] = c.dob_a0[i] / (c.dob_eps[i] * c.dob_eps[i]);
+    k1_[i] = c.dob_a1[i] / c.dob_eps[i];
+  }
+  // Robot SQ frames: where each SQ sits in the frame point_kinematics knows (header comment).
+  const auto& arm = model.arm;
+  reach_ = 0.0;
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    robot_rho_[i] = am_.robot_sq(i).a().norm();
+    if (i < kNumRotors) {
+      sq_in_frame_[i] = am_.propeller_pose_body(i);
+      sq_frame_[i] = RobotFrame::Body;
+      reach_ = std::max(reach_, sq_in_frame_[i].t.norm() + robot_rho_[i]);
+    } else {
+      const int k = i - kNumRotors;
+      sq_in_frame_[i].R.setIdentity();
+      sq_in_frame_[i].t = Vec3(0.5 * arm.link_lengths[k], 0.0, 0.0);
+      sq_frame_[i] = k == 0 ? RobotFrame::Link1 : RobotFrame::Link2;
+    }
+  }
+  reach_ = std::max(reach_, arm.mount.norm() + arm.link_lengths.sum() + std::max(robot_rho_[6], robot_rho_[7]));
+  n_obs_ = 0;
+  warm_valid_.fill(false);
+  pairs_.fill(PairTerms{});
+  qp_warm_ = false;
+  ready_ = true;
+  if (reset(Vec6::Zero(), Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) != Error::None) {
+    ready_ = false;
+    return {Error::InvalidParameter, "reset", -1, 0.0};
+  }
+  return {};
+}
+
+ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) noexcept {
+  if (count < 0 || count > kMaxObstacles) return {Error::InvalidDimension, "obstacles", -1, double(count)};
+  if (count > 0 && obstacles == nullptr) return {Error::InvalidDimension, "obstacles", -1, double(count)};
+  for (int j = 0; j < count; ++j) {
+    const ValidationError v = validate_pose(obstacles[j].pose);
+    if (!v.ok()) return {v.code, "obstacle.pose", j, v.value};
+    const Superquadric3& s = obstacles[j].shape;
+    const ValidationError vs = validate_superquadric(s.a(), s.eps1(), s.eps2());
+    if (!vs.ok()) return {vs.code, "obstacle.shape", j, vs.value};
+  }
+  for (int j = 0; j < count; ++j) {
+    obs_[j] = obstacles[j];
+    obs_rho_[j] = obs_[j].shape.a().norm();
+    obs_dh_[j] = std::expm1(0.5 * safety_.skip_h_keep * obs_[j].shape.eps1()) * obs_rho_[j];
+  }
+  n_obs_ = count;
+  warm_valid_.fill(false);
+  pairs_.fill(PairTerms{});
+  qp_warm_ = false;
+  return {};
+}
+
+Error Controller::reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, const Vec3& theta_dot,
+                        const Vec6* tau_hold) noexcept {
+  if (!ready_) return Error::InvalidParameter;
+  if (!all_finite(q) || !all_finite(q_dot) || !all_finite(theta) || !all_finite(theta_dot)) return Error::NonFiniteInput;
+  const Error e = tau_hold ? dob_.reset(q, q_dot, *tau_hold) : dob_.reset(q, q_dot);
+  if (e != Error::None) return e;
+  q_d_ = q;
+  theta_d_ = theta;
+  theta_dot_d_.setZero();
+  warm_valid_.fill(false);
+  qp_warm_ = false;
+  return Error::None;
+}
+
+Error Controller::set_references(const Vec6& q_d, const Vec3& theta_d, const Vec3& theta_dot_d) noexcept {
+  if (!all_finite(q_d) || !all_finite(theta_d) || !all_finite(theta_dot_d)) return Error::NonFiniteInput;
+  q_d_ = q_d;
+  theta_d_ = theta_d;
+  theta_dot_d_ = theta_dot_d;
+  return Error::None;
+}
+
+Vec6 Controller::safe_thrust(const Vec3& phi) const noexcept {
+  const auto& v = am_.settings().vehicle;
+  Vec6 T;
+  bool ok = all_finite(phi) && std::fabs(std::cos(phi[1])) >= v.gimbal_cos_min;
+  if (ok) ok = am_.thrusts(phi, am_.gravity(), T) == Error::None && all_finite(T);
+  if (!ok) T.setConstant(v.mass * v.gravity / (6.0 * std::cos(v.tilt)));
+  for (int i = 0; i < 6; ++i) T[i] = std::min(v.thrust_max, std::max(v.thrust_min, T[i]));
+  return T;
+}
+
+void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Error e) noexcept {
+  out.thrust = safe_thrust(in.q.tail<3>());
+  out.theta_d = theta_d_;
+  out.theta_dot_d.setZero();
+  out.theta_ddot_d.setZero();
+  out.q_d = q_d_;
+  out.q_dot_d.setZero();
+  out.tau.setZero();
+  out.d_hat.setZero();
+  out.info.status = st;
+  out.info.error = e;
+}
+
+Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
+  SQAM_STEP_NO_MALLOC_GUARD;
+  const Clock::time_point t0 = Clock::now();
+  out.info = ControlInfo{};
+  out.info.h_min = std::numeric_limits<double>::infinity();
+  if (!ready_) {
+    fail(in, out, Status::NotInitialized, Error::None);
+    return out.info.status;
+  }
+  // ------------------------------------------------------------------ validation
+  if (!all_finite(in.q) || !all_finite(in.q_dot) || !all_finite(in.theta) || !all_finite(in.theta_dot) ||
+      !all_finite(in.q_t) || !all_finite(in.theta_t)) {
+    fail(in, out, Status::InvalidInput, Error::NonFiniteInput);
+    return out.info.status;
+  }
+  if (in.obstacle_poses != nullptr) {
+    for (int j = 0; j < n_obs_; ++j)
+      if (!validate_pose(in.obstacle_poses[j]).ok()) {
+        fail(in, out, Status::InvalidInput, Error::InvalidPose);
+        return out.info.status;
+      }
+    for (int j = 0; j < n_obs_; ++j) obs_[j].pose = in.obstacle_poses[j];
+  }
+  const AMSettings& S = am_.settings();
+  const ControllerSettings& c = S.controller;
+  const Vec3 phi = in.q.tail<3>();
+  Mat3 Qinv;
+  if (euler_rate_matrix_inverse(phi, S.vehicle.gimbal_cos_min, Qinv) != Error::None) {
+    fail(in, out, Status::InvalidInput, Error::GimbalLock);
+    return out.info.status;
+  }
+
+  // ------------------------------------------------------------------ proxies (eq. 13-14)
+  Vec9 xi_dot;
+  xi_dot << in.q_dot, in.theta_dot;
+  std::array<Pose3, kNumRobotSQs> sq_pose;
+  robot_sq_poses(am_, in.q, in.theta, sq_pose);
+  const Vec3 omega = euler_rate_matrix(phi) * in.q_dot.tail<3>();
+  const double v_bound = in.q_dot.head<3>().norm() + (omega.norm() + in.theta_dot.cwiseAbs().sum()) * reach_;
+  const double T_h = safety_.skip_horizon_factor / c.alpha_co + dt_;
+  const double d_skip = v_bound * T_h + 0.5 * safety_.skip_accel_max * T_h * T_h;
+  last_skip_ = d_skip;
+  ProximitySettings ps_warm, ps_cold;
+  ps_warm.max_iterations = safety_.proxy_iterations;
+  ps_cold.max_iterations = safety_.proxy_cold_iterations;
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    for (int j = 0; j < n_obs_; ++j) {
+      const int k = i * kMaxObstacles + j;
+      PairTerms& pt = pairs_[k];
+      pt.evaluated = false;
+      pt.in_qp = false;
+      if (safety_.skip_far_pairs) {
+        const double gap = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
+        if (gap > d_skip + obs_dh_[j]) {
+          warm_valid_[k] = false;
+          continue;
+        }
+      }
+      const bool warm = warm_valid_[k];
+      const Vec3 seed = pt.point_local;
+      const CriticalProxy3 r = critical_proxy(am_.robot_sq(i), sq_pose[i], obs_[j].shape, obs_[j].pose,
+                                              warm ? &seed : nullptr, warm ? ps_warm : ps_cold);
+      if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) {
+        warm_valid_[k] = false;
+        continue;
+      }
+      out.info.proxy_iterations += r.iterations;
+      ++out.info.pairs_evaluated;
+      warm_valid_[k] = true;
+      pt.evaluated = true;
+      pt.point_local = r.point_local;
+      pt.delta_x = r.point_in_b;
+      // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (header comment).
+      const Vec3 r_frame = sq_in_frame_[i].R * r.point_local + sq_in_frame_[i].t;
+      PointKinematics pk;
+      if (point_kinematics(am_, sq_frame_[i], r_frame, in.q, in.theta, in.q_dot, in.theta_dot, pk) != Error::None) {
+        pt.evaluated = false;
+        continue;
+      }
+      const Mat3& Rj = obs_[j].pose.R;
+      pt.A_dx.noalias() = Rj.transpose() * pk.J;          // A_DX = R_j^T J_i
+      const Vec3 b_dx = Rj.transpose() * pk.Jdot_xidot;   // b_DX = R_j^T J_dot_i xi_dot
+      SQEval3 ev;
+      obs_[j].shape.eval(pt.delta_x, ev, 2);
+      pt.h = ev.h;
+      pt.grad_h = ev.grad_h;
+      const Vec3 dx_dot = pt.A_dx * xi_dot;
+      pt.h_dot = ev.grad_h.dot(dx_dot);
+      pt.h_ddot_bias = ev.grad_h.dot(b_dx) + dx_dot.dot(ev.hess_h * dx_dot);
+      if (pt.h < out.info.h_min) {
+        out.info.h_min = pt.h;
+        out.info.h_min_robot = i;
+        out.info.h_min_obstacle = j;
+      }
+    }
+  }
+  const Clock::time_point t1 = Clock::now();
+
+  // ------------------------------------------------------------------ assembly (eq. 18, 21, 22)
+  const Mat6 M = am_.mass_matrix(phi);
+  const Vec6 CG = am_.coriolis(phi, in.q_dot.tail<3>()) + am_.gravity();
+  // d^ exactly as DobController::step computes it from the filter states (eq. 15).
+  const Eigen::Matrix<double, 12, 1> qdob = dob_.q_dob(), pdob = dob_.p_dob();
+  const Vec6 qdd_f = k0_.cwiseProduct(in.q - qdob.head<6>()) - k1_.cwiseProduct(qdob.tail<6>());
+  const Vec6 d_hat = -M * (pdob.head<6>() - qdd_f) + CG;
+  const Vec6 d_applied = dob_.dob_enabled() ? d_hat : Vec6::Zero();
+  const Vec6 e = q_d_ - in.q;
+  const Vec6 u_q = -c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);  // q_ddot = K_d q_dot_d + u_q
+  const Vec6 c0 = M * u_q + CG - d_applied;
+  // B^-1 = Xi^-1 blkdiag(R^T, Q^-T) (am_model.hpp).
+  const Mat3 R = rotation_zyx(phi);
+  Mat6 Binv;
+  Binv.leftCols<3>().noalias() = am_.Xi_inv().leftCols<3>() * R.transpose();
+  Binv.rightCols<3>().noalias() = am_.Xi_inv().rightCols<3>() * Qinv.transpose();
+  Mat6 A_T;
+  A_T.noalias() = Binv * M;
+  A_T = A_T * c.Kd.asDiagonal();
+  const Vec6 T0 = Binv * c0;
+
+  ControlQP::Problem& P = qp_.problem();
+  P.n = kControlVars;
+  P.diagonal_P = true;
+  P.has_bounds = false;
+  Vec9 x_ref, w;
+  x_ref.head<6>() = c.Gamma_q.cwiseProduct(in.q_t - q_d_);
+  x_ref.tail<3>() = -2.0 * c.Gamma_theta.cwiseProduct(theta_dot_d_) +
+                    c.Gamma_theta.cwiseProduct(c.Gamma_theta).cwiseProduct(in.theta_t - theta_d_);
+  w << c.Q_q, c.Q_theta_ddot;
+  for (int k = 0; k < kControlVars; ++k) {
+    P.P(k, k) = w[k];
+    P.q[k] = -w[k] * x_ref[k];
+  }
+  const double Tmin = S.vehicle.thrust_min, Tmax = S.vehicle.thrust_max;
+  for (int r = 0; r < 6; ++r) {
+    for (int k = 0; k < 6; ++k) {
+      P.G(r, k) = A_T(r, k);
+      P.G(6 + r, k) = -A_T(r, k);
+    }
+    for (int k = 6; k < 9; ++k) P.G(r, k) = P.G(6 + r, k) = 0.0;
+    P.h[r] = Tmax - T0[r];
+    P.h[6 + r] = T0[r] - Tmin;
+    P.soft[r] = P.soft[6 + r] = false;
+  }
+  int m = kThrustRows;
+  std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
+  const double a = c.alpha_co;
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    for (int j = 0; j < n_obs_; ++j) {
+      const int k = i * kMaxObstacles + j;
+      new_row[k] = -1;
+      PairTerms& pt = pairs_[k];
+      if (!pt.evaluated) continue;
+      const Eigen::Matrix<double, 1, 9> g = pt.grad_h.transpose() * pt.A_dx;  // grad h A_DX
+      // b_co = grad h A_DX [u_q; 0] + grad h b_DX + DX_dot' hess h DX_dot + 2 a h_dot + a^2 h (eq. 21)
+      pt.b_co = g.head<6>().dot(u_q) + pt.h_ddot_bias + 2.0 * a * pt.h_dot + a * a * pt.h;
+      pt.A_co.head<6>() = -g.head<6>().cwiseProduct(c.Kd.transpose());
+      pt.A_co.tail<3>() = -g.tail<3>();
+      pt.sigma = std::max(c.sigma_co, g.head<6>().norm() * safety_.disturbance_bound);
+      if (!safety_.barrier_enabled) continue;
+      const double nrm = pt.A_co.norm();
+      const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
+      for (int kk = 0; kk < 9; ++kk) P.G(m, kk) = s * pt.A_co[kk];
+      P.h[m] = s * (pt.b_co - pt.sigma);
+      P.soft[m] = true;
+      P.rho_linear[m] = safety_.slack_l1;
+      P.rho_quadratic[m] = safety_.slack_l2;
+      row_norm_[m] = nrm > 1e-12 ? nrm : 1.0;
+      new_row[k] = static_cast<std::int16_t>(m);
+      row_pair_[m] = static_cast<std::int16_t>(k);
+      pt.in_qp = true;
+      ++m;
+    }
+  }
+  P.m = m;
+  out.info.barrier_rows = m - kThrustRows;
+  // Warm start: last working set, collision rows re-indexed by pair (rows shift as pairs come and go).
+  ControlQP::WarmStart ws;
+  ws.size = 0;
+  if (qp_warm_) {
+    const ControlQP::WarmStart& last = res_.active_set;
+    for (int p = 0; p < last.size; ++p) {
+      const int r = last.rows[p];
+      int nr = -1;
+      if (r < kThrustRows) nr = r;
+      else if (r < last_m_) nr = new_row[row_pair_prev_[r]];
+      if (nr < 0) continue;
+      ws.rows[ws.size] = static_cast<std::int16_t>(nr);
+      ws.relaxed[ws.size] = last.relaxed[p];
+      ++ws.size;
+    }
+  }
+  const Clock::time_point t2 = Clock::now();
+
+  // ------------------------------------------------------------------ QP (eq. 22)
+  Status st = qp_.solve(res_, qp_warm_ ? &ws : nullptr);
+  out.info.qp_status = st;
+  out.info.qp_iterations = res_.info.iterations;
+  Status step_status = st;
+  if (st != Status::Solved && st != Status::SolvedRelaxed) {
+    // Keep the thrust limits: re-solve with the thrust rows only (the barrier is lost this step).
+    P.m = kThrustRows;
+    const Status st2 = qp_.solve(res_, nullptr);
+    out.info.qp_iterations += res_.info.iterations;
+    P.m = m;
+    if (st2 != Status::Solved) {
+      qp_warm_ = false;
+      fail(in, out, st, Error::None);
+      out.info.t_proxy_ns = ns_between(t0, t1);
+      out.info.t_assembly_ns = ns_between(t1, t2);
+      out.info.t_total_ns = ns_between(t0, Clock::now());
+      return out.info.status;
+    }
+    qp_warm_ = false;
+  } else {
+    qp_warm_ = true;
+    last_m_ = m;
+    for (int r = kThrustRows; r < m; ++r) row_pair_prev_[r] = row_pair_[r];
+    for (int r = kThrustRows; r < m; ++r) {
+      const double s_raw = res_.slack[r] * row_norm_[r];
+      if (res_.slack[r] > 0.0) {
+        ++out.info.relaxed_rows;
+        out.info.slack = std::max(out.info.slack, s_raw);
+      }
+    }
+  }
+  out.info.active_rows = res_.info.active_set;
+  const Vec9 x = res_.x.head<9>();
+  const Clock::time_point t3 = Clock::now();
+
+  // ------------------------------------------------------------------ inner loop (eq. 15) + integration
+  const DobOutput o = dob_.step(in.q, in.q_dot, q_d_, x.head<6>(), dt_);
+  if (o.status != Status::Solved) {
+    fail(in, out, Status::InvalidInput, o.error);
+    return out.info.status;
+  }
+  q_d_ += dt_ * x.head<6>();
+  theta_dot_d_ += dt_ * x.tail<3>();
+  theta_d_ += dt_ * theta_dot_d_;
+  // Joint limits: the servos clamp theta_d (simulator.hpp); holding theta_d inside keeps the
+  // assumption theta_ddot ~ theta_ddot_d of eq. 21 honest.
+  for (int k = 0; k < 3; ++k) {
+    if (theta_d_[k] > S.arm.joint_max[k]) {
+      theta_d_[k] = S.arm.joint_max[k];
+      theta_dot_d_[k] = std::min(0.0, theta_dot_d_[k]);
+    } else if (theta_d_[k] < S.arm.joint_min[k]) {
+      theta_d_[k] = S.arm.joint_min[k];
+      theta_dot_d_[k] = std::max(0.0, theta_dot_d_[k]);
+    }
+  }
+  out.thrust = o.thrust;
+  out.tau = o.tau;
+  out.d_hat = d_hat;
+  out.q_dot_d = x.head<6>();
+  out.theta_ddot_d = x.tail<3>();
+  out.q_d = q_d_;
+  out.theta_d = theta_d_;
+  out.theta_dot_d = theta_dot_d_;
+  out.info.status = step_status;
+  out.info.error = Error::None;
+  const Clock::time_point t4 = Clock::now();
+  out.info.t_proxy_ns = ns_between(t0, t1);
+  out.info.t_assembly_ns = ns_between(t1, t2);
+  out.info.t_qp_ns = ns_between(t2, t3);
+  out.info.t_inner_ns = ns_between(t3, t4);
+  out.info.t_total_ns = ns_between(t0, t4);
+  return step_status;
+}
+
+}  // namespace sqam
