@@ -206,6 +206,10 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   const double T_h = safety_.skip_horizon_factor / c.alpha_co + dt_;
   const double d_skip = v_bound * T_h + 0.5 * safety_.skip_accel_max * T_h * T_h;
   last_skip_ = d_skip;
+  bool frame_ready[3] = {false, false, false};
+  PointKinematics frame_base[3];
+  Mat39 frame_dJ[3][3];
+  Vec3 frame_db[3][3];
   ProximitySettings ps_warm, ps_cold;
   ps_warm.max_iterations = safety_.proxy_iterations;
   ps_cold.max_iterations = safety_.proxy_cold_iterations;
@@ -237,15 +241,36 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
       pt.point_local = r.point_local;
       pt.delta_x = r.point_in_b;
       // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (header comment).
+      // x(r) = p + R(phi) (t_F(theta) + R_F(theta) r) is affine in the attached point r, hence
+      // so are J(r) and J_dot(r) xi_dot: J(r) = J(0) + sum_k r_k (J(e_k) - J(0)). The four
+      // point_kinematics evaluations per frame are done once per step, when first needed.
       const Vec3 r_frame = sq_in_frame_[i].R * r.point_local + sq_in_frame_[i].t;
-      PointKinematics pk;
-      if (point_kinematics(am_, sq_frame_[i], r_frame, in.q, in.theta, in.q_dot, in.theta_dot, pk) != Error::None) {
-        pt.evaluated = false;
-        continue;
+      const int f = static_cast<int>(sq_frame_[i]);
+      if (!frame_ready[f]) {
+        bool ok = point_kinematics(am_, sq_frame_[i], Vec3::Zero(), in.q, in.theta, in.q_dot, in.theta_dot,
+                                   frame_base[f]) == Error::None;
+        for (int kk = 0; kk < 3 && ok; ++kk) {
+          PointKinematics pe;
+          ok = point_kinematics(am_, sq_frame_[i], Vec3::Unit(kk), in.q, in.theta, in.q_dot, in.theta_dot, pe) ==
+               Error::None;
+          frame_dJ[f][kk] = pe.J - frame_base[f].J;
+          frame_db[f][kk] = pe.Jdot_xidot - frame_base[f].Jdot_xidot;
+        }
+        if (!ok) {
+          pt.evaluated = false;
+          continue;
+        }
+        frame_ready[f] = true;
+      }
+      Mat39 J = frame_base[f].J;
+      Vec3 jb = frame_base[f].Jdot_xidot;
+      for (int kk = 0; kk < 3; ++kk) {
+        J.noalias() += r_frame[kk] * frame_dJ[f][kk];
+        jb.noalias() += r_frame[kk] * frame_db[f][kk];
       }
       const Mat3& Rj = obs_[j].pose.R;
-      pt.A_dx.noalias() = Rj.transpose() * pk.J;          // A_DX = R_j^T J_i
-      const Vec3 b_dx = Rj.transpose() * pk.Jdot_xidot;   // b_DX = R_j^T J_dot_i xi_dot
+      pt.A_dx.noalias() = Rj.transpose() * J;    // A_DX = R_j^T J_i
+      const Vec3 b_dx = Rj.transpose() * jb;     // b_DX = R_j^T J_dot_i xi_dot
       SQEval3 ev;
       obs_[j].shape.eval(pt.delta_x, ev, 2);
       pt.h = ev.h;

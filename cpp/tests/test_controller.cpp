@@ -140,6 +140,20 @@ TEST_CASE("random states: thrust rows hard, HOCBF rows hold or are reported rela
         const PairTerms& p = ctrl->pair(i, j);
         if (!p.in_qp) continue;
         ++with_rows;
+        // A_DX = R_j^T J_i with J_i of the proxy fixed in SQ i's body/link frame (eq. 13, 21).
+        const AerialManipulator& am = ctrl->model();
+        Vec3 r;
+        RobotFrame f = RobotFrame::Body;
+        if (i < 6) r = am.propeller_pose_body(i).R * p.point_local + am.propeller_pose_body(i).t;
+        else {
+          r = p.point_local + Vec3(0.5 * am.settings().arm.link_lengths[i - 6], 0, 0);
+          f = i == 6 ? RobotFrame::Link1 : RobotFrame::Link2;
+        }
+        PointKinematics pk;
+        REQUIRE(point_kinematics(am, f, r, q, th, qd, thd, pk) == Error::None);
+        const Mat3& Rj = obs[j].pose.R;
+        CHECK((Rj.transpose() * pk.J - p.A_dx).cwiseAbs().maxCoeff() < 1e-9);
+        CHECK((Rj.transpose() * (pk.position - obs[j].pose.t) - p.delta_x).norm() < 1e-9);
         const double viol = (p.A_co.dot(x) + sigma - p.b_co) / p.A_co.norm();
         worst = std::max(worst, viol);
       }

@@ -82,7 +82,7 @@ struct SafetySettings {
   bool skip_far_pairs = true;      ///< skip pairs beyond d_skip (see file comment)
   double slack_l1 = 1e4;           ///< l1 penalty of a normalized HOCBF slack [cost / (x units)]
   double slack_l2 = 1e5;           ///< l2 penalty of a normalized HOCBF slack [cost / (x units)^2]
-  int proxy_iterations = 3;        ///< Newton iterations of a warm-started proxy [-]
+  int proxy_iterations = 2;        ///< Newton iterations of a warm-started proxy [-]
   int proxy_cold_iterations = 40;  ///< Newton iterations of a cold-started proxy [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
   double skip_horizon_factor = 2.0;  ///< T_h = factor / alpha_co + dt [-]

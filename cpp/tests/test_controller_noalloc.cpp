@@ -1,0 +1,107 @@
+// Controller real-time contract: step() performs no heap allocation. Global operator new /
+// delete are replaced by counting versions; set-up (init, set_obstacles, reset) is excluded.
+// Built with -DSQAM_CHECK_RUNTIME_MALLOC=ON, Eigen additionally asserts inside step().
+#include <doctest/doctest.h>
+
+#include <sqam/controller.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <cstdlib>
+#include <memory>
+#include <new>
+#include <vector>
+
+#include "test_support.hpp"
+
+namespace {
+std::atomic<long> g_news{0};
+std::atomic<bool> g_counting{false};
+void* counted_alloc(std::size_t n) {
+  if (g_counting.load()) ++g_news;
+  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
+  throw std::bad_alloc();
+}
+}  // namespace
+
+void* operator new(std::size_t n) { return counted_alloc(n); }
+void* operator new[](std::size_t n) { return counted_alloc(n); }
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  if (g_counting.load()) ++g_news;
+  return std::malloc(n == 0 ? 1 : n);
+}
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  if (g_counting.load()) ++g_news;
+  return std::malloc(n == 0 ? 1 : n);
+}
+void* operator new(std::size_t n, std::align_val_t a) {
+  if (g_counting.load()) ++g_news;
+  const std::size_t al = static_cast<std::size_t>(a);
+  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+using namespace sqam;
+using namespace sqam_test;
+
+TEST_CASE("the counter sees allocations") {
+  g_news = 0;
+  g_counting = true;
+  auto* v = new std::vector<int>(100);
+  g_counting = false;
+  delete v;
+  CHECK(g_news.load() >= 2);
+}
+
+TEST_CASE("Controller::step does not allocate: hover, approach, relaxed rows, invalid input") {
+  auto ctrl = std::make_unique<Controller>();
+  REQUIRE(ctrl->init(AMSettings{}).ok());
+  std::vector<Obstacle> obs(20);
+  for (int j = 0; j < 20; ++j) {
+    REQUIRE(obs[j].shape.init(Vec3(0.2, 0.155, 0.515), 0.1 + 0.05 * (j % 3), 0.1 + 0.4 * (j % 2)).ok());
+    const double a = 2.0 * kPi * j / 20.0, r = j < 3 ? 0.9 : 3.0 + 0.2 * j;
+    obs[j].pose.t = Vec3(r * std::cos(a), r * std::sin(a), 1.0);
+  }
+  REQUIRE(ctrl->set_obstacles(obs.data(), 20).ok());
+  Vec6 q0;
+  q0 << 0, 0, 1, 0, 0, 0;
+  REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) == Error::None);
+  std::vector<Pose3> poses(20);
+  for (int j = 0; j < 20; ++j) poses[j] = obs[j].pose;
+  ControlInput in;
+  ControlOutput out;
+  int solved = 0, relaxed = 0, invalid = 0;
+  const int steps = std::max(200, g_cases);
+  g_news = 0;
+  g_counting = true;
+  for (int k = 0; k < steps; ++k) {
+    in.q = q0;
+    in.q[0] = 0.4 * std::sin(1e-3 * k);
+    in.q_dot[0] = 0.4 * std::cos(1e-3 * k);
+    in.q_dot[1] = (k % 50 == 0) ? 3.0 : 0.0;  // occasional violent approach: relaxed rows
+    in.theta[0] = 0.8 * std::sin(3e-3 * k);
+    in.theta_dot[0] = 2.4 * std::cos(3e-3 * k);
+    in.q_t = q0;
+    in.q_t[1] = 0.8;
+    in.obstacle_poses = (k % 7 == 0) ? poses.data() : nullptr;
+    if (k % 97 == 0) in.q[2] = std::numeric_limits<double>::quiet_NaN();
+    if (k % 89 == 0) in.q[4] = kPi / 2;
+    const Status st = ctrl->step(in, out);
+    solved += st == Status::Solved;
+    relaxed += st == Status::SolvedRelaxed;
+    invalid += st == Status::InvalidInput;
+  }
+  g_counting = false;
+  MESSAGE("steps " << steps << ": solved " << solved << ", relaxed " << relaxed << ", invalid " << invalid);
+  CHECK(g_news.load() == 0);
+  CHECK(solved > 0);
+  CHECK(invalid > 0);
+}
