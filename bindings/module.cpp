@@ -9,4 +9,5 @@ PYBIND11_MODULE(_core, m) {
   sqam::bind::bind_bench(m);
   sqam::bind::bind_qp(m);
   sqam::bind::bind_model(m);
+  sqam::bind::bind_control(m);
 }

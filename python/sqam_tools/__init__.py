@@ -17,6 +17,7 @@ from .geometry import (  # noqa: F401
     pose3,
 )
 from .qp import QP_MAX_ROWS, QP_MAX_VARIABLES, bench_qp, solve_qp  # noqa: F401
+from .control import Controller, collision_depth, safety_settings, simulate_controlled  # noqa: F401
 
 __all__ = [
     "__version__",
@@ -37,4 +38,8 @@ __all__ = [
     "to_settings",
     "AerialManipulator",
     "simulate",
+    "Controller",
+    "simulate_controlled",
+    "collision_depth",
+    "safety_settings",
 ]

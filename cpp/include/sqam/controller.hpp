@@ -85,7 +85,7 @@ struct SafetySettings {
   int proxy_iterations = 2;        ///< Newton iterations of a warm-started proxy [-]
   int proxy_cold_iterations = 40;  ///< Newton iterations of a cold-started proxy [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
-  double skip_horizon_factor = 2.0;  ///< T_h = factor / alpha_co + dt [-]
+  double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
   double skip_accel_max = 40.0;    ///< bound on any robot point's acceleration [m/s^2]
   double skip_h_keep = 2.0;        ///< pairs with h <= h_keep are never skipped [-]
   /// Bound a_d on |M^-1 (d^ - d)| (the DOB's estimation error), used to size the margin of

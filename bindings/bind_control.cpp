@@ -1,0 +1,294 @@
+// Bindings of the safety-critical controller (controller.hpp) and its closed loop
+// (controlled_loop.hpp). Numpy in, numpy/dicts out; set-up errors raise ValueError.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include <sqam/controlled_loop.hpp>
+#include <sqam/controller.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include "bind.hpp"
+
+namespace sqam::bind {
+namespace {
+
+using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+template <int N>
+Eigen::Matrix<double, N, 1> vec_of(const py::handle& h, const char* name) {
+  Arr a = Arr::ensure(h);
+  if (!a || a.ndim() != 1 || a.shape(0) != N) {
+    std::ostringstream os;
+    os << name << ": expected an array of shape (" << N << ",)";
+    throw py::value_error(os.str());
+  }
+  Eigen::Matrix<double, N, 1> v;
+  for (int k = 0; k < N; ++k) v[k] = a.data()[k];
+  return v;  // may hold NaN: step() reports it as a status
+}
+
+Pose3 pose_of(const py::handle& h, const char* name) {
+  Arr a = Arr::ensure(h);
+  if (!a || a.ndim() != 2 || a.shape(0) != 4 || a.shape(1) != 4)
+    throw py::value_error(std::string(name) + ": expected a 4x4 homogeneous pose");
+  Pose3 p;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) p.R(i, j) = a.at(i, j);
+    p.t[i] = a.at(i, 3);
+  }
+  return p;
+}
+
+py::array_t<double> pose_arr(const Pose3& p) {
+  py::array_t<double> out({4, 4});
+  auto m = out.mutable_unchecked<2>();
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) m(i, j) = i < 3 ? (j < 3 ? p.R(i, j) : p.t[i]) : (j == 3 ? 1.0 : 0.0);
+  return out;
+}
+
+py::dict info_dict(const ControlInfo& i) {
+  py::dict d;
+  d["status"] = i.status;
+  d["error"] = i.error;
+  d["qp_status"] = i.qp_status;
+  d["h_min"] = i.h_min;
+  d["h_min_pair"] = py::make_tuple(i.h_min_robot, i.h_min_obstacle);
+  d["pairs_evaluated"] = i.pairs_evaluated;
+  d["barrier_rows"] = i.barrier_rows;
+  d["active_rows"] = i.active_rows;
+  d["relaxed_rows"] = i.relaxed_rows;
+  d["slack"] = i.slack;
+  d["qp_iterations"] = i.qp_iterations;
+  d["proxy_iterations"] = i.proxy_iterations;
+  py::dict t;
+  t["proxies"] = i.t_proxy_ns;
+  t["assembly"] = i.t_assembly_ns;
+  t["qp"] = i.t_qp_ns;
+  t["inner_loop"] = i.t_inner_ns;
+  t["total"] = i.t_total_ns;
+  d["timing_ns"] = t;
+  return d;
+}
+
+/// The controller plus the obstacle list, owned on the heap (the object is ~200 kB).
+struct PyController {
+  std::unique_ptr<Controller> c = std::make_unique<Controller>();
+};
+
+#define SQAM_DEF_SAFETY(name) cls.def_readwrite(#name, &SafetySettings::name);
+#define SQAM_NAME_SAFETY(name) names.append(#name);
+
+}  // namespace
+
+void bind_control(py::module_& m) {
+  {
+    py::class_<SafetySettings> cls(m, "SafetySettings", "Outer-loop settings beyond Table 2 (controller.hpp)");
+    cls.def(py::init<>());
+    py::list names;
+    SQAM_SAFETY_FIELDS(SQAM_DEF_SAFETY)
+    SQAM_SAFETY_FIELDS(SQAM_NAME_SAFETY)
+    cls.attr("_fields") = py::tuple(names);
+    cls.def("validate", [](const SafetySettings& s) { raise_if(validate(s), "SafetySettings"); });
+  }
+  m.attr("MAX_OBSTACLES") = kMaxObstacles;
+
+  py::class_<PyController>(m, "ControllerCore", "Safety-critical controller (eq. 15, 18, 21, 22)")
+      .def(py::init([](const AMSettings& s, const SafetySettings& safety) {
+        PyController p;
+        raise_if(p.c->init(s, safety), "Controller");
+        return p;
+      }), py::arg("settings"), py::arg("safety") = SafetySettings{})
+      .def("set_obstacles", [](PyController& p, const std::vector<std::pair<Superquadric3, py::object>>& obs) {
+        if (obs.size() > std::size_t(kMaxObstacles))
+          throw py::value_error("set_obstacles: at most " + std::to_string(kMaxObstacles) + " obstacles");
+        std::vector<Obstacle> o(obs.size());
+        for (std::size_t j = 0; j < obs.size(); ++j) {
+          o[j].shape = obs[j].first;
+          o[j].pose = pose_of(obs[j].second, "obstacle pose");
+        }
+        raise_if(p.c->set_obstacles(o.data(), int(o.size())), "set_obstacles");
+      }, py::arg("obstacles"), "List of (Superquadric3, 4x4 world pose).")
+      .def("reset", [](PyController& p, const py::handle& q, const py::handle& qd, const py::handle& th,
+                       const py::handle& thd, const py::object& hold) {
+        Vec6 tau;
+        const Vec6* ph = nullptr;
+        if (!hold.is_none()) {
+          tau = vec_of<6>(hold, "tau_hold");
+          ph = &tau;
+        }
+        const Error e = p.c->reset(vec_of<6>(q, "q"), vec_of<6>(qd, "q_dot"), vec_of<3>(th, "theta"),
+                                   vec_of<3>(thd, "theta_dot"), ph);
+        if (e != Error::None) throw py::value_error(std::string("Controller.reset: ") + to_string(e));
+      }, py::arg("q"), py::arg("q_dot"), py::arg("theta"), py::arg("theta_dot"), py::arg("tau_hold") = py::none())
+      .def("set_references", [](PyController& p, const py::handle& q_d, const py::handle& th_d, const py::handle& thd_d) {
+        const Error e = p.c->set_references(vec_of<6>(q_d, "q_d"), vec_of<3>(th_d, "theta_d"), vec_of<3>(thd_d, "theta_dot_d"));
+        if (e != Error::None) throw py::value_error(std::string("Controller.set_references: ") + to_string(e));
+      }, py::arg("q_d"), py::arg("theta_d"), py::arg("theta_dot_d"))
+      .def("step", [](PyController& p, const py::handle& q, const py::handle& qd, const py::handle& th,
+                      const py::handle& thd, const py::handle& q_t, const py::handle& th_t, const py::object& poses) {
+        ControlInput in;
+        in.q = vec_of<6>(q, "q");
+        in.q_dot = vec_of<6>(qd, "q_dot");
+        in.theta = vec_of<3>(th, "theta");
+        in.theta_dot = vec_of<3>(thd, "theta_dot");
+        in.q_t = vec_of<6>(q_t, "q_t");
+        in.theta_t = vec_of<3>(th_t, "theta_t");
+        std::vector<Pose3> P;
+        if (!poses.is_none()) {
+          for (const auto& h : poses) P.push_back(pose_of(h, "obstacle pose"));
+          if (int(P.size()) != p.c->num_obstacles()) throw py::value_error("obstacle_poses: one pose per obstacle");
+          in.obstacle_poses = P.data();
+        }
+        ControlOutput out;
+        p.c->step(in, out);
+        py::dict d;
+        d["thrust"] = Vec6(out.thrust);
+        d["theta_d"] = Vec3(out.theta_d);
+        d["theta_dot_d"] = Vec3(out.theta_dot_d);
+        d["theta_ddot_d"] = Vec3(out.theta_ddot_d);
+        d["q_d"] = Vec6(out.q_d);
+        d["q_dot_d"] = Vec6(out.q_dot_d);
+        d["tau"] = Vec6(out.tau);
+        d["d_hat"] = Vec6(out.d_hat);
+        d["info"] = info_dict(out.info);
+        return d;
+      }, py::arg("q"), py::arg("q_dot"), py::arg("theta"), py::arg("theta_dot"), py::arg("q_t"), py::arg("theta_t"),
+         py::arg("obstacle_poses") = py::none())
+      .def("pair", [](const PyController& p, int i, int j) {
+        if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= p.c->num_obstacles()) throw py::index_error("pair index");
+        const PairTerms& t = p.c->pair(i, j);
+        py::dict d;
+        d["evaluated"] = t.evaluated;
+        d["in_qp"] = t.in_qp;
+        d["h"] = t.h;
+        d["h_dot"] = t.h_dot;
+        d["h_ddot_bias"] = t.h_ddot_bias;
+        d["b_co"] = t.b_co;
+        d["sigma"] = t.sigma;
+        d["point_local"] = Vec3(t.point_local);
+        d["delta_x"] = Vec3(t.delta_x);
+        d["grad_h"] = Vec3(t.grad_h);
+        d["A_dx"] = Mat39(t.A_dx);
+        d["A_co"] = Eigen::Matrix<double, 1, 9>(t.A_co);
+        return d;
+      }, py::arg("robot_sq"), py::arg("obstacle"), "Terms of the pair's HOCBF row from the last step.")
+      .def("qp", [](const PyController& p) {
+        const auto& P = p.c->qp_problem();
+        const int n = P.n, mm = P.m;
+        Eigen::MatrixXd G = P.G.topLeftCorner(mm, n);
+        Eigen::VectorXd h = P.h.head(mm), r1 = P.rho_linear.head(mm), r2 = P.rho_quadratic.head(mm);
+        std::vector<bool> soft(P.soft.begin(), P.soft.begin() + mm);
+        std::vector<int> pairs(mm, -1);
+        for (int r = kThrustRows; r < mm; ++r) pairs[r] = p.c->row_pair(r);
+        py::dict d;
+        d["P_diag"] = Eigen::VectorXd(P.P.diagonal().head(n));
+        d["q"] = Eigen::VectorXd(P.q.head(n));
+        d["G"] = G;
+        d["h"] = h;
+        d["soft"] = soft;
+        d["rho_linear"] = r1;
+        d["rho_quadratic"] = r2;
+        d["row_pair"] = pairs;
+        return d;
+      }, "The QP of the last step: rows 0..11 thrust limits, then normalized HOCBF rows.")
+      .def("safe_thrust", [](const PyController& p, const py::handle& phi) { return Vec6(p.c->safe_thrust(vec_of<3>(phi, "phi"))); })
+      .def_property_readonly("dt", [](const PyController& p) { return p.c->dt(); })
+      .def_property_readonly("num_obstacles", [](const PyController& p) { return p.c->num_obstacles(); })
+      .def_property_readonly("model", [](const PyController& p) { return p.c->model(); })
+      .def_property_readonly("safety", [](const PyController& p) { return p.c->safety(); })
+      .def_property_readonly("skip_distance", [](const PyController& p) { return p.c->last_skip_distance(); })
+      .def_property("dob_enabled", [](const PyController& p) { return p.c->dob().dob_enabled(); },
+                    [](PyController& p, bool on) { p.c->dob().set_dob_enabled(on); })
+      .def("obstacle_pose", [](const PyController& p, int j) {
+        if (j < 0 || j >= p.c->num_obstacles()) throw py::index_error("obstacle index");
+        return pose_arr(p.c->obstacle(j).pose);
+      });
+
+  m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t) {
+    const py::ssize_t n = q_t.ndim() == 2 ? q_t.shape(0) : -1;
+    if (n < 1 || q_t.shape(1) != 6) throw py::value_error("q_t: expected shape (n, 6)");
+    if (th_t.ndim() != 2 || th_t.shape(0) != n || th_t.shape(1) != 3) throw py::value_error("theta_t: expected shape (n, 3)");
+    auto m6 = [&] { return py::array_t<double>({n, py::ssize_t(6)}); };
+    auto m3 = [&] { return py::array_t<double>({n, py::ssize_t(3)}); };
+    py::array_t<double> t(n), q = m6(), qd = m6(), th = m3(), thd = m3(), th_d = m3(), q_d = m6(), qd_d = m6(),
+                        T_cmd = m6(), T = m6(), h_min(n), slack(n);
+    py::array_t<std::int32_t> h_pair({n, py::ssize_t(2)}), status(n), error(n), rows({n, py::ssize_t(3)});
+    py::array_t<std::int64_t> timing({n, py::ssize_t(5)});
+    ControlledLoopLog log;
+    log.t = t.mutable_data();
+    log.q = q.mutable_data();
+    log.q_dot = qd.mutable_data();
+    log.theta = th.mutable_data();
+    log.theta_dot = thd.mutable_data();
+    log.theta_d = th_d.mutable_data();
+    log.q_d = q_d.mutable_data();
+    log.q_dot_d = qd_d.mutable_data();
+    log.T_cmd = T_cmd.mutable_data();
+    log.T = T.mutable_data();
+    log.h_min = h_min.mutable_data();
+    log.h_pair = h_pair.mutable_data();
+    log.slack = slack.mutable_data();
+    log.status = status.mutable_data();
+    log.error = error.mutable_data();
+    log.rows = rows.mutable_data();
+    log.timing = timing.mutable_data();
+    Status st;
+    {
+      py::gil_scoped_release nogil;
+      st = run_controlled_loop(plant, *pc.c, int(n), q_t.data(), th_t.data(), log);
+    }
+    py::dict d;
+    d["t"] = t; d["q"] = q; d["q_dot"] = qd; d["theta"] = th; d["theta_dot"] = thd; d["theta_d"] = th_d;
+    d["q_d"] = q_d; d["q_dot_d"] = qd_d; d["T_cmd"] = T_cmd; d["T"] = T; d["h_min"] = h_min; d["h_pair"] = h_pair;
+    d["slack"] = slack; d["status"] = status; d["error"] = error; d["rows"] = rows; d["timing_ns"] = timing;
+    d["worst_status"] = st;
+    return d;
+  }, py::arg("plant"), py::arg("controller"), py::arg("q_t"), py::arg("theta_t"),
+     "Plant + Controller.step at the control rate (one C++ call); dict of numpy logs.");
+
+  m.def("bench_controller", [](PyController& pc, int n, double amplitude) {
+    // A synthetic motion near hover (sway, arm swing), timed inside C++ (steady_clock).
+    py::array_t<std::int64_t> out({py::ssize_t(n), py::ssize_t(5)});
+    std::int64_t* o = out.mutable_data();
+    Controller& c = *pc.c;
+    Vec6 q0;
+    q0 << 0, 0, 1, 0, 0, 0;
+    c.reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero());
+    {
+      py::gil_scoped_release nogil;
+      ControlInput in;
+      ControlOutput res;
+      for (int k = 0; k < n; ++k) {
+        const double s = std::sin(1e-3 * k), co = std::cos(1e-3 * k);
+        in.q = q0;
+        in.q[0] = amplitude * s;
+        in.q_dot[0] = amplitude * co;
+        in.q[5] = 0.2 * s;
+        in.q_dot[5] = 0.2 * co;
+        in.theta[0] = 0.6 * std::sin(2e-3 * k);
+        in.theta_dot[0] = 1.2 * std::cos(2e-3 * k);
+        in.q_t = q0;
+        in.q_t[1] = amplitude;
+        const auto t0 = std::chrono::steady_clock::now();
+        c.step(in, res);
+        const auto t1 = std::chrono::steady_clock::now();
+        o[5 * k + 0] = res.info.t_proxy_ns;
+        o[5 * k + 1] = res.info.t_assembly_ns;
+        o[5 * k + 2] = res.info.t_qp_ns;
+        o[5 * k + 3] = res.info.t_inner_ns;
+        o[5 * k + 4] = std::chrono::duration_cast<std::chrono::nanoseconds>(t1 - t0).count();
+      }
+    }
+    return out;
+  }, py::arg("controller"), py::arg("n"), py::arg("amplitude") = 0.3,
+     "Per-step times [ns] (n, 5): proxies, assembly, QP, inner loop, whole step (outer clock).");
+}
+
+}  // namespace sqam::bind

@@ -1,0 +1,164 @@
+"""The safety-critical controller (paper sec. 5, eq. 15, 18, 21, 22) backed by the C++ core.
+
+``Controller(config, obstacles=[(Superquadric, pose4x4), ...], safety={...})`` wraps
+``sqam_tools._core.ControllerCore``: ``reset(...)`` then ``step(q, q_dot, theta, theta_dot, q_t,
+theta_t)`` returns a dict with the six thrusts, the arm command and the internal references, and
+``info`` (status, h_min and its pair, rows, slack, QP iterations, per-phase timing in ns).
+Invalid inputs do not raise: the status says ``invalid_input`` and the thrusts are the safe
+command (controller.hpp). ``safety`` holds the :class:`_core.SafetySettings` fields (pair
+skipping, slack penalties, proxy iterations, disturbance bound); Table 2 gains come from the
+config's ``controller:`` section.
+
+``simulate_controlled(...)`` runs plant + controller in one C++ call and returns numpy logs.
+The numpy + qpsolvers reference of one step is :mod:`sqam_tools.reference.control`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+from .geometry import Superquadric
+from .model import AerialManipulator, _sample, scenario_from
+
+ROBOT_SQ_NAMES = ("prop0", "prop1", "prop2", "prop3", "prop4", "prop5", "link1", "link2")
+
+
+def safety_settings(d: dict | None = None) -> "_core.SafetySettings":
+    """A _core.SafetySettings from a dict of its fields (unknown keys are errors)."""
+    s = _core.SafetySettings()
+    for k, v in (d or {}).items():
+        if k not in _core.SafetySettings._fields:
+            raise ValueError(f"safety: unknown key {k!r} (expected one of {', '.join(_core.SafetySettings._fields)})")
+        setattr(s, k, v)
+    s.validate()
+    return s
+
+
+def _obstacle_list(obstacles):
+    out = []
+    for k, item in enumerate(obstacles or ()):
+        sq, pose = item
+        if not isinstance(sq, Superquadric) or sq.dim != 3:
+            raise TypeError(f"obstacles[{k}]: expected a 3D sqam_tools.Superquadric")
+        out.append((sq._impl, np.asarray(pose, float)))
+    return out
+
+
+class Controller:
+    """Outer-loop QP + DOB inner loop; one object holds all state (C++ ControllerCore)."""
+
+    def __init__(self, config=None, obstacles=(), safety: dict | None = None):
+        self.am = config if isinstance(config, AerialManipulator) else AerialManipulator(config)
+        self.safety = safety_settings(safety)
+        self._core = _core.ControllerCore(self.am.settings, self.safety)
+        self.obstacles = list(obstacles or ())
+        self._core.set_obstacles(_obstacle_list(self.obstacles))
+
+    @property
+    def dt(self) -> float:
+        return self._core.dt
+
+    @property
+    def dob_enabled(self) -> bool:
+        return self._core.dob_enabled
+
+    @dob_enabled.setter
+    def dob_enabled(self, on: bool) -> None:
+        self._core.dob_enabled = bool(on)
+
+    def set_obstacles(self, obstacles) -> None:
+        self.obstacles = list(obstacles or ())
+        self._core.set_obstacles(_obstacle_list(self.obstacles))
+
+    def reset(self, q, q_dot=None, theta=None, theta_dot=None, tau_hold=None) -> None:
+        """References at the state (q_d = q, theta_d = theta, theta_dot_d = 0); DOB at rest or
+        converged on tau_hold."""
+        z6, z3 = np.zeros(6), np.zeros(3)
+        self._core.reset(np.asarray(q, float), z6 if q_dot is None else q_dot, z3 if theta is None else theta,
+                         z3 if theta_dot is None else theta_dot, None if tau_hold is None else np.asarray(tau_hold, float))
+
+    def set_references(self, q_d, theta_d, theta_dot_d) -> None:
+        self._core.set_references(q_d, theta_d, theta_dot_d)
+
+    def step(self, q, q_dot, theta, theta_dot, q_t, theta_t, obstacle_poses=None) -> dict:
+        """One control step; see controller.hpp. Returns thrust, theta_d, theta_dot_d, theta_ddot_d,
+        q_d, q_dot_d, tau, d_hat and info (a dict; info['status'] is a _core.Status)."""
+        return self._core.step(q, q_dot, theta, theta_dot, q_t, theta_t, obstacle_poses)
+
+    def pair(self, robot_sq: int, obstacle: int) -> dict:
+        """HOCBF terms of pair (robot SQ, obstacle) from the last step (h, h_dot, A_dx, ...)."""
+        return self._core.pair(robot_sq, obstacle)
+
+    def qp(self) -> dict:
+        """The QP of the last step (P_diag, q, G, h, soft, rho_linear, rho_quadratic, row_pair)."""
+        return self._core.qp()
+
+    def safe_thrust(self, phi) -> np.ndarray:
+        return self._core.safe_thrust(phi)
+
+
+def _quat_of(R):
+    w = np.sqrt(max(1e-12, 1 + np.trace(R))) / 2
+    return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
+
+
+def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(), q0=None, theta0=None,
+                        scenario=None, safety=None, use_dob=True, dob_warm_start=True, controller=None) -> dict:
+    """Run the full controller on the plant for `duration` s at controller.rate_hz.
+
+    q_t / theta_t: targets (eq. 11) as (6,)/(3,), (n, 6)/(n, 3) or callables t -> array, sampled at
+    t_k = k dt. obstacles: [(Superquadric, 4x4 pose), ...] (static). The plant starts at rest at
+    q0 (default q_t[0]) with theta0 (default theta_t[0]) and its hover thrusts; the DOB starts
+    converged on that hold force (dob_warm_start). scenario: dict of _core.Scenario fields (wind,
+    gust_*, mass_error, noise...). safety: dict of _core.SafetySettings fields.
+    Returns numpy logs: t, q, q_dot, theta, theta_dot, theta_d, q_d, q_dot_d, T_cmd, T, h_min,
+    h_pair, slack, status, error, rows (barrier rows, active rows, QP iterations), timing_ns
+    (proxies, assembly, QP, inner loop, total), worst_status, plus 'body_poses' helper inputs.
+    """
+    ctrl = controller or Controller(config, obstacles, safety)
+    am = ctrl.am
+    dt = ctrl.dt
+    n = int(round(duration / dt))
+    if n < 1:
+        raise ValueError(f"duration = {duration!r} must cover at least one control period ({dt} s)")
+    t = np.arange(n) * dt
+    Q = _sample(q_t, t, 6, "q_t")
+    q0 = Q[0].copy() if q0 is None else np.asarray(q0, float)
+    Th = _sample(theta_t, t, 3, "theta_t")
+    if Th is None:
+        Th = np.tile(np.zeros(3) if theta0 is None else np.asarray(theta0, float), (n, 1))
+    theta0 = Th[0].copy() if theta0 is None else np.asarray(theta0, float)
+    plant = _core.Plant(am._core, scenario_from(scenario))
+    st = _core.PlantState()
+    st.p = q0[:3]
+    st.quat = _quat_of(_core.rotation_zyx(q0[3:]))
+    st.theta = theta0
+    plant.reset(st)
+    T_hold = plant.hover_thrust(q0[3:])
+    st.thrust = np.clip(T_hold, am.config["vehicle"]["thrust_min"], am.config["vehicle"]["thrust_max"])
+    plant.reset(st)
+    ctrl.dob_enabled = bool(use_dob)
+    ctrl.reset(q0, np.zeros(6), theta0, np.zeros(3), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)
+    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th))
+    log["q_t"] = Q
+    log["theta_t"] = Th
+    return log
+
+
+def collision_depth(config, log: dict, obstacles, every: int = 10) -> dict:
+    """Independent collision check of a logged run: closest_points between the eight robot SQs at
+    the logged (q, theta) and each obstacle, every `every` samples. Returns min distance [m]
+    (negative = penetration depth), and the sample / pair where it occurs."""
+    from .geometry import closest_points
+
+    am = config if isinstance(config, AerialManipulator) else AerialManipulator(config)
+    robot = am.robot_superquadrics()
+    best = (np.inf, -1, -1, -1)
+    for k in range(0, log["q"].shape[0], every):
+        poses = am.body_poses(log["q"][k], log["theta"][k])
+        for i in range(8):
+            for j, (sq, pose) in enumerate(obstacles):
+                r = closest_points(robot[i], poses[i], sq, pose)
+                if r.distance < best[0]:
+                    best = (r.distance, k, i, j)
+    return {"min_distance": best[0], "sample": best[1], "robot_sq": best[2], "obstacle": best[3]}

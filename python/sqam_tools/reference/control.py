@@ -1,0 +1,181 @@
+"""Numpy + qpsolvers reference of one step of the safety-critical controller (controller.hpp).
+
+Same inputs as ``Controller.step`` plus the controller's internal state (q_d, theta_d,
+theta_dot_d and the DOB estimate d_hat), every QP row built with numpy from
+:mod:`sqam_tools.reference.model` (dynamics, allocation, point Jacobians) and a numpy superquadric
+kernel (:func:`sq_h_derivatives`, log-space, eq. 14), and the QP solved by qpsolvers (DAQP,
+quadprog or OSQP) with the soft rows' slacks as explicit variables. The one non-numpy kernel is
+the proxy point itself, taken from :func:`sqam_tools.critical_proxy` (cold start, converged), which
+has its own tests against dense sampling. No pair skipping (every pair gets a row).
+
+Readable first, fast second: the benchmark reports its cost next to the C++ step.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .model import AerialManipulator, euler_rate_matrix, rotation_zyx
+
+_N_ROBOT_SQ = 8
+
+
+def sq_h_derivatives(a, eps, x):
+    """h = ln G (eq. 14) of a 3D SQ at a local point x, its gradient and Hessian (log space).
+
+    With y_k = ln(|x_k| / a_k), p1 = 2/eps1, p2 = 2/eps2, r = eps2/eps1:
+    h = LSE(r LSE(p2 y1, p2 y2), p1 y3); derivatives w.r.t. y from the softmax weights, then
+    d/dx_k = (1/x_k) d/dy_k.
+    """
+    a = np.asarray(a, float)
+    e1, e2 = float(eps[0]), float(eps[1])
+    x = np.asarray(x, float).copy()
+    tiny = a * 1e-100
+    x = np.where(np.abs(x) < tiny, np.where(x < 0, -tiny, tiny), x)
+    y = np.log(np.abs(x) / a)
+    p1, p2, r = 2.0 / e1, 2.0 / e2, e2 / e1
+    lA = np.logaddexp(p2 * y[0], p2 * y[1])
+    h = np.logaddexp(r * lA, p1 * y[2])
+    w1, w2 = np.exp(p2 * y[0] - lA), np.exp(p2 * y[1] - lA)
+    v, v3 = np.exp(r * lA - h), np.exp(p1 * y[2] - h)
+    gy = np.array([p1 * v * w1, p1 * v * w2, p1 * v3])
+    Hy = np.empty((3, 3))
+    Hy[0, 0] = p1 * (v * v3 * p1 * w1 * w1 + v * p2 * w1 * w2)
+    Hy[1, 1] = p1 * (v * v3 * p1 * w2 * w2 + v * p2 * w1 * w2)
+    Hy[0, 1] = Hy[1, 0] = p1 * (v * v3 * p1 * w1 * w2 - v * p2 * w1 * w2)
+    Hy[0, 2] = Hy[2, 0] = -p1 * p1 * v * v3 * w1
+    Hy[1, 2] = Hy[2, 1] = -p1 * p1 * v * v3 * w2
+    Hy[2, 2] = p1 * p1 * v * v3
+    g = gy / x
+    H = Hy / np.outer(x, x) - np.diag(gy / x**2)
+    return float(h), g, H
+
+
+def _frame_point(model: AerialManipulator, i: int, q, theta, point_local):
+    """(frame, r): the proxy of robot SQ i fixed in its body (0) or link (1, 2) frame."""
+    if i < 6:
+        Tw = np.eye(4)
+        Tw[:3, :3] = rotation_zyx(q[3:])
+        Tw[:3, 3] = q[:3]
+        Tb = np.linalg.solve(Tw, model.body_poses(q, theta)[i])  # SQ pose in the body frame
+        return 0, Tb[:3, :3] @ point_local + Tb[:3, 3]
+    k = i - 6
+    return 1 + k, np.asarray(point_local) + np.array([model.l[k] / 2, 0.0, 0.0])
+
+
+def hocbf_terms(model: AerialManipulator, robot_sq, obstacle, q, q_dot, theta, theta_dot, i: int):
+    """h, grad h, hess h, A_DX, b_DX, Delta X, Delta X_dot of pair (robot SQ i, obstacle) (eq. 13-14, 21)."""
+    from ..geometry import critical_proxy
+
+    sq_j, pose_j = obstacle
+    poses = model.body_poses(q, theta)
+    pr = critical_proxy(robot_sq, poses[i], sq_j, pose_j)
+    frame, r = _frame_point(model, i, q, theta, np.asarray(pr.point_local, float))
+    x, J, Jd_xid = model.point_jacobian(frame, r, q, theta, q_dot, theta_dot)
+    Rj, tj = np.asarray(pose_j)[:3, :3], np.asarray(pose_j)[:3, 3]
+    dX = Rj.T @ (x - tj)
+    h, g, H = sq_h_derivatives(sq_j.a, sq_j.eps, dX)
+    A_dx, b_dx = Rj.T @ J, Rj.T @ Jd_xid
+    xi_dot = np.concatenate([q_dot, theta_dot])
+    return {"h": h, "grad_h": g, "hess_h": H, "A_dx": A_dx, "b_dx": b_dx, "delta_x": dX,
+            "delta_x_dot": A_dx @ xi_dot, "point_local": np.asarray(pr.point_local, float), "frame": frame, "r": r}
+
+
+def _solve(P, q, G, h, solver):
+    import qpsolvers
+
+    kw = {}
+    if solver == "osqp":
+        kw = dict(eps_abs=1e-12, eps_rel=1e-12, max_iter=200000, polish=True)
+    x = qpsolvers.solve_qp(P, q, G, h, solver=solver, **kw)
+    if x is None:
+        raise RuntimeError(f"reference QP: {solver} found no solution")
+    return x
+
+
+def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat,
+         safety=None, solver="daqp", model=None, robot_sqs=None) -> dict:
+    """One controller step in numpy. obstacles: [(Superquadric, 4x4 pose)]. d_hat: the DOB
+    estimate the C++ controller applies this step (e.g. C^ + G^ - tau_hold right after a reset).
+    safety: dict with barrier_enabled, slack_l1, slack_l2, disturbance_bound (C++ defaults).
+    Returns x = [q_dot_d; theta_ddot_d], thrust, tau, the next q_d / theta_d / theta_dot_d, the QP
+    (P_diag, q, G, h, soft) and per-pair terms."""
+    m = model or AerialManipulator(config)
+    c = m.config["controller"]
+    s = {"barrier_enabled": True, "slack_l1": 1e4, "slack_l2": 1e5, "disturbance_bound": 0.5}
+    s.update(safety or {})
+    if robot_sqs is None:
+        from ..model import AerialManipulator as CoreAM
+
+        robot_sqs = CoreAM(m.config).robot_superquadrics()
+    q, q_dot, theta, theta_dot = (np.asarray(v, float) for v in (q, q_dot, theta, theta_dot))
+    q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat = (np.asarray(v, float) for v in (q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat))
+    Kp, Kd = np.array(c["Kp"]), np.array(c["Kd"])
+    alpha, sigma_co = c["alpha_co"], c["sigma_co"]
+    dt = 1.0 / c["rate_hz"]
+    phi = q[3:]
+    M = m.mass_matrix(phi)
+    CG = m.coriolis(phi, q_dot[3:]) + m.gravity()
+    e = q_d - q
+    u_q = -Kd * q_dot + Kp * e
+    c0 = M @ u_q + CG - d_hat
+    Binv = np.linalg.inv(m.allocation(phi))
+    A_T = Binv @ M @ np.diag(Kd)
+    T0 = Binv @ c0
+    Tmin, Tmax = m.thrust_limits
+    # Cost (eq. 22, MATH.md 6): 1/2 x'Px + q'x, P = diag(Q_q, Q_theta_ddot), q = -P x_ref.
+    G_ = np.array(c["Gamma_theta"])
+    x_ref = np.concatenate([np.array(c["Gamma_q"]) * (q_t - q_d), -2 * G_ * theta_dot_d + G_**2 * (theta_t - theta_d)])
+    w = np.concatenate([c["Q_q"], c["Q_theta_ddot"]])
+    rows_G = [np.hstack([A_T, np.zeros((6, 3))]), np.hstack([-A_T, np.zeros((6, 3))])]
+    rows_h = [Tmax - T0, T0 - Tmin]
+    soft_G, soft_h, pairs = [], [], []
+    xi_dot = np.concatenate([q_dot, theta_dot])
+    for i in range(_N_ROBOT_SQ):
+        for j, ob in enumerate(obstacles):
+            t = hocbf_terms(m, robot_sqs[i], ob, q, q_dot, theta, theta_dot, i)
+            g = t["grad_h"] @ t["A_dx"]
+            h_dot = g @ xi_dot
+            bias = t["grad_h"] @ t["b_dx"] + t["delta_x_dot"] @ t["hess_h"] @ t["delta_x_dot"]
+            b_co = g[:6] @ u_q + bias + 2 * alpha * h_dot + alpha**2 * t["h"]  # eq. 21
+            A_co = -np.concatenate([g[:6] * Kd, g[6:]])
+            sig = max(sigma_co, np.linalg.norm(g[:6]) * s["disturbance_bound"])
+            t.update(h_dot=h_dot, h_ddot_bias=bias, b_co=b_co, A_co=A_co, sigma=sig, pair=(i, j))
+            pairs.append(t)
+            if s["barrier_enabled"]:
+                nrm = np.linalg.norm(A_co)
+                nrm = nrm if nrm > 1e-12 else 1.0
+                soft_G.append(A_co / nrm)
+                soft_h.append((b_co - sig) / nrm)
+    Gh = np.vstack(rows_G)
+    hh = np.concatenate(rows_h)
+    ns = len(soft_G)
+    # Soft rows with explicit slacks s >= 0: cost rho1 s + 1/2 rho2 s^2.
+    P = np.diag(np.concatenate([w, np.full(ns, s["slack_l2"])]))
+    qv = np.concatenate([-w * x_ref, np.full(ns, s["slack_l1"])])
+    G = np.vstack([np.hstack([Gh, np.zeros((12, ns))])] +
+                  ([np.hstack([np.array(soft_G), -np.eye(ns)]), np.hstack([np.zeros((ns, 9)), -np.eye(ns)])] if ns else []))
+    hv = np.concatenate([hh] + ([np.array(soft_h), np.zeros(ns)] if ns else []))
+    z = _solve(P, qv, G, hv, solver)
+    x, slack = z[:9], z[9:]
+    tau = M @ (Kd * (x[:6] - q_dot) + Kp * e) + CG - d_hat  # eq. 15 with the row's e
+    T = m.thrusts(phi, tau)
+    q_d_next = q_d + dt * x[:6]
+    thd_next = theta_dot_d + dt * x[6:]
+    th_next = theta_d + dt * thd_next
+    hi, lo = m.joint_max, m.joint_min
+    thd_next = np.where(th_next > hi, np.minimum(0.0, thd_next), np.where(th_next < lo, np.maximum(0.0, thd_next), thd_next))
+    th_next = np.clip(th_next, lo, hi)
+    return {"x": x, "q_dot_d": x[:6], "theta_ddot_d": x[6:], "thrust": T, "tau": tau, "q_d": q_d_next,
+            "theta_d": th_next, "theta_dot_d": thd_next, "slack": slack, "pairs": pairs,
+            "qp": {"P_diag": w, "q": -w * x_ref, "G": np.vstack([Gh] + ([np.array(soft_G)] if ns else [])),
+                   "h": np.concatenate([hh] + ([np.array(soft_h)] if ns else []))}}
+
+
+def predicted_h_derivatives(terms: dict, xi_ddot) -> tuple[float, float]:
+    """(h_dot, h_ddot) of a pair with gamma frozen: h_dot = grad h DX_dot, h_ddot = grad h
+    (A_DX xi_ddot + b_DX) + DX_dot' hess h DX_dot (sec. 5, the equations before eq. 20)."""
+    g, H, dXd = terms["grad_h"], terms["hess_h"], terms["delta_x_dot"]
+    return float(g @ dXd), float(g @ (terms["A_dx"] @ np.asarray(xi_ddot) + terms["b_dx"]) + dXd @ H @ dXd)
+
+
+__all__ = ["step", "hocbf_terms", "sq_h_derivatives", "predicted_h_derivatives", "euler_rate_matrix"]

@@ -1,0 +1,234 @@
+"""The safety-critical controller (controller.hpp) against its numpy + qpsolvers reference, the
+HOCBF terms against finite differences along a simulated trajectory, and the closed-loop
+guarantees: thrusts in [1, 15] N and no collision with the barrier, collision without it
+(checked independently with closest_points), under a fan gust and with a moving arm."""
+import numpy as np
+import pytest
+
+import sqam_tools as st
+from sqam_tools import _core
+from sqam_tools.reference import control as refc
+from sqam_tools.reference.model import AerialManipulator as RefAM
+from sqam_tools.reference.model import DobController as RefDob
+
+CUBOID_A = [0.2, 0.155, 0.515]  # the paper's 0.4 x 0.31 x 1.03 m cuboid (MATH.md 9)
+
+
+@pytest.fixture(scope="module")
+def am():
+    return st.AerialManipulator()
+
+
+@pytest.fixture(scope="module")
+def ref_am():
+    return RefAM()
+
+
+def _obstacles_scene():
+    box0 = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([0.0, 0.85, 1.0]))
+    box1 = (st.Superquadric([0.24, 0.195, 0.635], [0.1, 0.1]), st.pose3([0.55, -0.75, 1.0]))
+    # A third box 1.9 m ahead: at the edge of the skip distance (its pairs come and go).
+    box2 = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([1.9, 0.3, 1.0]))
+    return [box0, box1, box2]
+
+
+# ----------------------------------------------------------------------------- kernels
+def test_numpy_sq_kernel_matches_cpp():
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        a = rng.uniform(0.1, 0.6, 3)
+        eps = rng.uniform(0.1, 2.0, 2)
+        sq = st.Superquadric(a, eps)
+        x = rng.uniform(-1.5, 1.5, 3) * a * 1.5
+        h, g, H = refc.sq_h_derivatives(a, eps, x)
+        assert h == pytest.approx(float(sq.h(x)), rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(g, sq.grad(x, of="h"), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(H, sq.hess(x, of="h"), rtol=1e-8, atol=1e-8 * np.abs(H).max())
+
+
+# ----------------------------------------------------------------------------- one step vs reference
+def _random_case(rng):
+    q = np.array([*rng.uniform(-0.2, 0.2, 2), rng.uniform(0.9, 1.1), *rng.uniform(-0.2, 0.2, 2), rng.uniform(-1, 1)])
+    qd = rng.uniform(-0.3, 0.3, 6)
+    th = np.array([rng.uniform(-1, 1), rng.uniform(-0.3, 0.3), rng.uniform(-1, 1)])
+    thd = rng.uniform(-0.8, 0.8, 3)
+    obs = []
+    for _ in range(2):
+        a = rng.uniform(0.1, 0.4, 3)
+        eps = rng.uniform(0.3, 1.2, 2)
+        ang = rng.uniform(0, 2 * np.pi)
+        c = q[:3] + np.array([0.75 * np.cos(ang), 0.75 * np.sin(ang), rng.uniform(-0.3, 0.3)])
+        obs.append((st.Superquadric(a, eps), st.pose3(c, (0, 0, rng.uniform(-3, 3)))))
+    return q, qd, th, thd, obs
+
+
+def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
+    rng = np.random.default_rng(11)
+    robot = am.robot_superquadrics()
+    ref_dob = RefDob(ref_am)
+    compared = rows_seen = 0
+    for case in range(25):
+        q, qd, th, thd, obs = _random_case(rng)
+        ctrl = st.Controller(am, obs, safety={"skip_far_pairs": False})
+        T_hold = am.thrusts(q[3:], am.gravity() + rng.uniform(-0.5, 0.5, 6))
+        tau_hold = am.allocation(q[3:]) @ T_hold
+        ctrl.reset(q, qd, th, thd, tau_hold=tau_hold)
+        q_d = q + rng.uniform(-0.03, 0.03, 6)
+        th_d = th + rng.uniform(-0.05, 0.05, 3)
+        thd_d = rng.uniform(-0.5, 0.5, 3)
+        ctrl.set_references(q_d, th_d, thd_d)
+        q_t = q + rng.uniform(-0.5, 0.5, 6)
+        th_t = rng.uniform(-1.2, 1.2, 3)
+        out = ctrl.step(q, qd, th, thd, q_t, th_t)
+        assert out["info"]["status"] in (_core.Status.solved, _core.Status.solved_relaxed)
+        # d^ of the DOB right after reset(q, q_dot, tau_hold) (eq. 15): p_dob = [M^-1 tau_hold; 0],
+        # q_dob = [q; q_dot], so E2 q_dob_dot = -k1 q_dot.
+        M = ref_am.mass_matrix(q[3:])
+        d_hat = -M @ (ref_am.solve_mass(q[3:], tau_hold) + ref_dob.k1 * qd) + ref_am.coriolis(q[3:], qd[3:]) + ref_am.gravity()
+        np.testing.assert_allclose(out["d_hat"], d_hat, atol=1e-9)
+        ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th_t, q_d=q_d,
+                        theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot)
+        # The QP rows themselves.
+        qp = ctrl.qp()
+        np.testing.assert_allclose(qp["P_diag"], ref["qp"]["P_diag"])
+        np.testing.assert_allclose(qp["q"], ref["qp"]["q"], atol=1e-9)
+        assert qp["G"].shape == ref["qp"]["G"].shape
+        scale = np.maximum(1.0, np.abs(ref["qp"]["h"]))
+        np.testing.assert_allclose(qp["G"], ref["qp"]["G"], atol=1e-7)
+        np.testing.assert_allclose(qp["h"] / scale, ref["qp"]["h"] / scale, atol=1e-7)
+        rows_seen += qp["G"].shape[0] - 12
+        for p in ref["pairs"]:
+            c = ctrl.pair(*p["pair"])
+            assert c["h"] == pytest.approx(p["h"], rel=1e-9, abs=1e-9)
+            assert c["h_dot"] == pytest.approx(p["h_dot"], rel=1e-7, abs=1e-7)
+            assert c["b_co"] == pytest.approx(p["b_co"], rel=1e-7, abs=1e-6)
+        # The command.
+        np.testing.assert_allclose(out["q_dot_d"], ref["q_dot_d"], atol=1e-6)
+        np.testing.assert_allclose(out["theta_ddot_d"], ref["theta_ddot_d"], atol=1e-6)
+        np.testing.assert_allclose(out["thrust"], ref["thrust"], atol=1e-6)
+        np.testing.assert_allclose(out["q_d"], ref["q_d"], atol=1e-9)
+        np.testing.assert_allclose(out["theta_d"], ref["theta_d"], atol=1e-9)
+        assert np.all(out["thrust"] >= 1.0 - 1e-6) and np.all(out["thrust"] <= 15.0 + 1e-6)
+        compared += 1
+    assert compared == 25 and rows_seen == 25 * 16
+
+
+# ----------------------------------------------------------------------------- invalid input
+def test_invalid_input_gives_the_safe_command(am):
+    ctrl = st.Controller(am, _obstacles_scene())
+    q = np.array([0, 0, 1.0, 0, 0, 0])
+    ctrl.reset(q)
+    z3, z6 = np.zeros(3), np.zeros(6)
+    bad = q.copy()
+    bad[0] = np.nan
+    out = ctrl.step(bad, z6, z3, z3, q, z3)
+    assert out["info"]["status"] == _core.Status.invalid_input
+    assert out["info"]["error"] == _core.Error.non_finite_input
+    np.testing.assert_allclose(out["thrust"], np.clip(am.thrusts(q[3:], am.gravity()), 1, 15))
+    lock = q.copy()
+    lock[4] = np.pi / 2
+    out = ctrl.step(lock, z6, z3, z3, q, z3)
+    assert out["info"]["error"] == _core.Error.gimbal_lock
+    assert np.all(np.isfinite(out["thrust"])) and np.all(out["thrust"] >= 1) and np.all(out["thrust"] <= 15)
+    out = ctrl.step(q, z6, z3, z3, q, np.array([0, np.inf, 0]))
+    assert out["info"]["status"] == _core.Status.invalid_input
+    out = ctrl.step(q, z6, z3, z3, q, z3)
+    assert out["info"]["status"] == _core.Status.solved
+    with pytest.raises(ValueError, match="unknown key"):
+        st.Controller(am, safety={"no_such_key": 1})
+    with pytest.raises(ValueError, match="slack_l1"):
+        st.Controller(am, safety={"slack_l1": -1.0})
+
+
+# ----------------------------------------------------------------------------- closed loop
+DURATION = 10.0
+
+
+def _targets(t):
+    return np.array([0.0, min(0.6, 0.25 * t), 1.0, 0, 0, 0])
+
+
+def _arm(t):
+    return np.array([-1.5 * min(1.0, t / 10.0), 0.0, 0.0])
+
+
+GUST = {"gust_peak": 1.5, "gust_direction": [0, 1, 0], "gust_start": 3.0, "gust_duration": 3.0}
+
+
+@pytest.fixture(scope="module")
+def runs(am):
+    obs = _obstacles_scene()
+    out = {}
+    for name, safety in (("on", {}), ("off", {"barrier_enabled": False}), ("noskip", {"skip_far_pairs": False})):
+        out[name] = st.simulate_controlled(am, duration=DURATION, q_t=_targets, theta_t=_arm, obstacles=obs,
+                                           q0=[0, 0, 1, 0, 0, 0], scenario=GUST, safety=safety)
+    return obs, out
+
+
+def test_barrier_keeps_h_positive_and_thrusts_in_limits(am, runs):
+    obs, r = runs
+    on, off = r["on"], r["off"]
+    ok = (_core.Status.solved.value, _core.Status.solved_relaxed.value)
+    assert np.all(np.isin(on["status"], ok))
+    assert on["h_min"].min() > 0.0, on["h_min"].min()
+    assert on["T_cmd"].min() >= 1.0 - 1e-6 and on["T_cmd"].max() <= 15.0 + 1e-6
+    assert on["T"].min() >= 1.0 - 1e-9 and on["T"].max() <= 15.0 + 1e-9
+    # The target was reached where it was free (x, z) and the arm moved (theta1 towards -1.5).
+    assert abs(on["q"][-1, 0]) < 0.05 and abs(on["q"][-1, 2] - 1.0) < 0.05
+    assert on["theta"][-1, 0] < -1.0
+    # Without the barrier the same targets collide.
+    assert off["h_min"].min() < 0.0
+    assert off["T_cmd"].min() >= 1.0 - 1e-6 and off["T_cmd"].max() <= 15.0 + 1e-6
+
+
+def test_collisions_checked_independently(am, runs):
+    obs, r = runs
+    d_on = st.collision_depth(am, r["on"], obs, every=25)
+    d_off = st.collision_depth(am, r["off"], obs, every=25)
+    print(f"barrier on: min distance {d_on}; barrier off: {d_off}")
+    assert d_on["min_distance"] > 0.0
+    assert d_off["min_distance"] < -0.05  # a propeller disc deep in the box
+
+
+def test_skipped_pairs_were_never_needed(runs):
+    _, r = runs
+    on, noskip = r["on"], r["noskip"]
+    assert np.all(on["rows"][:, 0] <= noskip["rows"][:, 0])
+    assert on["rows"][:, 0].min() < noskip["rows"][:, 0].min() or on["rows"][:, 0].max() < 16
+    np.testing.assert_allclose(on["T_cmd"], noskip["T_cmd"], atol=1e-6)
+    np.testing.assert_allclose(on["h_min"], noskip["h_min"], atol=1e-6)
+
+
+def test_hocbf_terms_match_finite_differences(am, ref_am, runs):
+    """Along the simulated (barrier-on) trajectory, h at the frozen proxy point: the predicted
+    h_dot = grad h DX_dot and h_ddot = grad h (A_DX xi_ddot + b_DX) + DX_dot' hess h DX_dot match
+    central differences of h(t); h_dot also matches the moving proxy's h (envelope theorem)."""
+    obs, r = runs
+    log = r["on"]
+    robot = am.robot_superquadrics()
+    dt = log["t"][1] - log["t"][0]
+    checked = 0
+    for k in range(1500, 9000, 500):
+        i, j = (int(v) for v in log["h_pair"][k])
+        q, qd, th, thd = log["q"][k], log["q_dot"][k], log["theta"][k], log["theta_dot"][k]
+        terms = refc.hocbf_terms(ref_am, robot[i], obs[j], q, qd, th, thd, i)
+        xidd = (np.concatenate([log["q_dot"][k + 1], log["theta_dot"][k + 1]]) -
+                np.concatenate([log["q_dot"][k - 1], log["theta_dot"][k - 1]])) / (2 * dt)
+        hd_pred, hdd_pred = refc.predicted_h_derivatives(terms, xidd)
+        Rj, tj = obs[j][1][:3, :3], obs[j][1][:3, 3]
+
+        def h_frozen(kk):
+            x = ref_am.point_jacobian(terms["frame"], terms["r"], log["q"][kk], log["theta"][kk], np.zeros(6), np.zeros(3))[0]
+            return refc.sq_h_derivatives(obs[j][0].a, obs[j][0].eps, Rj.T @ (x - tj))[0]
+
+        hm, h0, hp = h_frozen(k - 1), h_frozen(k), h_frozen(k + 1)
+        assert h0 == pytest.approx(terms["h"], abs=1e-9)
+        hd_fd, hdd_fd = (hp - hm) / (2 * dt), (hp - 2 * h0 + hm) / dt**2
+        assert hd_pred == pytest.approx(hd_fd, rel=1e-3, abs=1e-4)
+        assert hdd_pred == pytest.approx(hdd_fd, rel=2e-2, abs=2e-2)
+        # The moving proxy: its h (the logged h_min) has the same first derivative.
+        hmin_fd = (log["h_min"][k + 1] - log["h_min"][k - 1]) / (2 * dt)
+        if log["h_pair"][k - 1].tolist() == log["h_pair"][k + 1].tolist() == [i, j]:
+            assert hd_pred == pytest.approx(hmin_fd, rel=2e-2, abs=2e-3)
+        checked += 1
+    assert checked >= 10
