@@ -36,6 +36,8 @@ ValidationError validate(const SafetySettings& s) noexcept {
     return VE{Error::InvalidParameter, "safety.proxy_iterations", -1, double(s.proxy_iterations)};
   if (s.proxy_cold_iterations < 1 || s.proxy_cold_iterations > 200)
     return VE{Error::InvalidParameter, "safety.proxy_cold_iterations", -1, double(s.proxy_cold_iterations)};
+  if (s.proxy_refresh_period < 1 || s.proxy_refresh_period > 1000)
+    return VE{Error::InvalidParameter, "safety.proxy_refresh_period", -1, double(s.proxy_refresh_period)};
   if (s.qp_max_iterations < 1 || s.qp_max_iterations > 10000)
     return VE{Error::InvalidParameter, "safety.qp_max_iterations", -1, double(s.qp_max_iterations)};
   if (!finite_d(s.skip_horizon_factor) || s.skip_horizon_factor < 0.0)
@@ -227,24 +229,34 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
         }
       }
       const bool warm = warm_valid_[k];
-      const Vec3 seed = pt.point_local;
-      const CriticalProxy3 r = critical_proxy(am_.robot_sq(i), sq_pose[i], obs_[j].shape, obs_[j].pose,
-                                              warm ? &seed : nullptr, warm ? ps_warm : ps_cold);
-      if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) {
-        warm_valid_[k] = false;
-        continue;
+      // Proxy refresh: every step while h <= h_keep; otherwise every proxy_refresh_period-th step
+      // (staggered by pair), the point p(gamma_i) being held in between (gamma frozen, the
+      // paper's own assumption for eq. 21) and h, Delta X evaluated at the current poses.
+      const bool refresh = !warm || pt.h <= safety_.skip_h_keep || safety_.proxy_refresh_period <= 1 ||
+                           (step_count_ + k) % safety_.proxy_refresh_period == 0;
+      if (refresh) {
+        const Vec3 seed = pt.point_local;
+        const CriticalProxy3 r = critical_proxy(am_.robot_sq(i), sq_pose[i], obs_[j].shape, obs_[j].pose,
+                                                warm ? &seed : nullptr, warm ? ps_warm : ps_cold);
+        if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) {
+          warm_valid_[k] = false;
+          continue;
+        }
+        out.info.proxy_iterations += r.iterations;
+        pt.point_local = r.point_local;
+        pt.delta_x = r.point_in_b;
+      } else {
+        pt.delta_x.noalias() =
+            obs_[j].pose.R.transpose() * (sq_pose[i].R * pt.point_local + sq_pose[i].t - obs_[j].pose.t);
       }
-      out.info.proxy_iterations += r.iterations;
       ++out.info.pairs_evaluated;
       warm_valid_[k] = true;
       pt.evaluated = true;
-      pt.point_local = r.point_local;
-      pt.delta_x = r.point_in_b;
       // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (header comment).
       // x(r) = p + R(phi) (t_F(theta) + R_F(theta) r) is affine in the attached point r, hence
       // so are J(r) and J_dot(r) xi_dot: J(r) = J(0) + sum_k r_k (J(e_k) - J(0)). The four
       // point_kinematics evaluations per frame are done once per step, when first needed.
-      const Vec3 r_frame = sq_in_frame_[i].R * r.point_local + sq_in_frame_[i].t;
+      const Vec3 r_frame = sq_in_frame_[i].R * pt.point_local + sq_in_frame_[i].t;
       const int f = static_cast<int>(sq_frame_[i]);
       if (!frame_ready[f]) {
         bool ok = point_kinematics(am_, sq_frame_[i], Vec3::Zero(), in.q, in.theta, in.q_dot, in.theta_dot,
@@ -454,6 +466,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   out.info.t_qp_ns = ns_between(t2, t3);
   out.info.t_inner_ns = ns_between(t3, t4);
   out.info.t_total_ns = ns_between(t0, t4);
+  ++step_count_;
   return step_status;
 }
 

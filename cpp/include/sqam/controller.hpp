@@ -10,7 +10,10 @@
 ///  2. Proxies: for every (robot SQ i, obstacle j) pair that is not skipped (see below), the
 ///     critical proxy of SQ i w.r.t. obstacle j (proximity.hpp), warm-started from the previous
 ///     step's point in SQ i's frame with `proxy_iterations` Newton iterations (cold start, full
-///     iterations, when the pair is new). h = ln G_j(Delta X) (eq. 14) and its derivatives.
+///     iterations, when the pair is new). Pairs with h > skip_h_keep (far from contact) refresh
+///     their proxy every `proxy_refresh_period` steps only, holding p(gamma_i) in between (the
+///     paper's "gamma slowly changes"); h and Delta X are always re-evaluated at the current
+///     poses. h = ln G_j(Delta X) (eq. 14) and its derivatives.
 ///  3. Assembly, x = [q_dot_d; theta_ddot_d] in R^9:
 ///     cost 1/2 x'Px + q'x with P = diag(Q_q, Q_theta_ddot), q = -P x_ref (the paper's
 ///     ||x - x_ref||^2_Q up to a factor 2 and a constant), x_ref = [Gamma_q (q_t - q_d);
@@ -82,8 +85,9 @@ struct SafetySettings {
   bool skip_far_pairs = true;      ///< skip pairs beyond d_skip (see file comment)
   double slack_l1 = 1e4;           ///< l1 penalty of a normalized HOCBF slack [cost / (x units)]
   double slack_l2 = 1e5;           ///< l2 penalty of a normalized HOCBF slack [cost / (x units)^2]
-  int proxy_iterations = 2;        ///< Newton iterations of a warm-started proxy [-]
+  int proxy_iterations = 1;        ///< Newton iterations of a warm-started proxy (tracks the moving minimizer) [-]
   int proxy_cold_iterations = 40;  ///< Newton iterations of a cold-started proxy [-]
+  int proxy_refresh_period = 4;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
   double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
   double skip_accel_max = 40.0;    ///< bound on any robot point's acceleration [m/s^2]
@@ -96,7 +100,7 @@ struct SafetySettings {
 };
 #define SQAM_SAFETY_FIELDS(X)                                                                  \
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
-  X(proxy_cold_iterations) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound)
+  X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound)
 
 ValidationError validate(const SafetySettings& s) noexcept;
 
@@ -232,6 +236,7 @@ class Controller {
   std::array<std::int16_t, 256> row_pair_prev_{};  // ... of the step the warm start comes from
   std::array<double, 256> row_norm_{};             // |A_co| of each HOCBF row
   int last_m_ = 0;
+  std::uint64_t step_count_ = 0;
   double last_skip_ = 0.0;
 
   // References (MATH.md 6).
