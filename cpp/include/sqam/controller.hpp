@@ -87,7 +87,7 @@ struct SafetySettings {
   double slack_l2 = 1e5;           ///< l2 penalty of a normalized HOCBF slack [cost / (x units)^2]
   int proxy_iterations = 1;        ///< Newton iterations of a warm-started proxy (tracks the moving minimizer) [-]
   int proxy_cold_iterations = 40;  ///< Newton iterations of a cold-started proxy [-]
-  int proxy_refresh_period = 4;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
+  int proxy_refresh_period = 8;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
   double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
   double skip_accel_max = 40.0;    ///< bound on any robot point's acceleration [m/s^2]
