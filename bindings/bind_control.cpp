@@ -104,7 +104,7 @@ void bind_control(py::module_& m) {
         PyController p;
         raise_if(p.c->init(s, safety), "Controller");
         return p;
-      }), py::arg("settings"), py::arg("safety") = SafetySettings{})
+      }), py::arg("settings"), py::arg_v("safety", SafetySettings{}, "SafetySettings()"))
       .def("set_obstacles", [](PyController& p, const std::vector<std::pair<Superquadric3, py::object>>& obs) {
         if (obs.size() > std::size_t(kMaxObstacles))
           throw py::value_error("set_obstacles: at most " + std::to_string(kMaxObstacles) + " obstacles");
