@@ -145,10 +145,11 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     return log
 
 
-def collision_depth(config, log: dict, obstacles, every: int = 10) -> dict:
+def collision_depth(config, log: dict, obstacles, every: int = 10, robot_sqs=range(8)) -> dict:
     """Independent collision check of a logged run: closest_points between the eight robot SQs at
     the logged (q, theta) and each obstacle, every `every` samples. Returns min distance [m]
-    (negative = penetration depth), and the sample / pair where it occurs."""
+    (negative = penetration depth), and the sample / pair where it occurs. robot_sqs: which
+    robot SQs to check (0..5 propellers, 6, 7 arm links)."""
     from .geometry import closest_points
 
     am = config if isinstance(config, AerialManipulator) else AerialManipulator(config)
@@ -156,7 +157,7 @@ def collision_depth(config, log: dict, obstacles, every: int = 10) -> dict:
     best = (np.inf, -1, -1, -1)
     for k in range(0, log["q"].shape[0], every):
         poses = am.body_poses(log["q"][k], log["theta"][k])
-        for i in range(8):
+        for i in robot_sqs:
             for j, (sq, pose) in enumerate(obstacles):
                 r = closest_points(robot[i], poses[i], sq, pose)
                 if r.distance < best[0]:

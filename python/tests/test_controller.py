@@ -26,7 +26,7 @@ def ref_am():
 
 def _obstacles_scene():
     box0 = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([0.0, 0.85, 1.0]))
-    box1 = (st.Superquadric([0.24, 0.195, 0.635], [0.1, 0.1]), st.pose3([0.55, -0.75, 1.0]))
+    box1 = (st.Superquadric([0.24, 0.195, 0.635], [0.1, 0.1]), st.pose3([0.5, -0.68, 1.0]))
     # A third box 1.9 m ahead: at the edge of the skip distance (its pairs come and go).
     box2 = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([1.9, 0.3, 1.0]))
     return [box0, box1, box2]
@@ -162,6 +162,9 @@ def runs(am):
     for name, safety in (("on", {}), ("off", {"barrier_enabled": False}), ("noskip", {"skip_far_pairs": False})):
         out[name] = st.simulate_controlled(am, duration=DURATION, q_t=_targets, theta_t=_arm, obstacles=obs,
                                            q0=[0, 0, 1, 0, 0, 0], scenario=GUST, safety=safety)
+    for name, safety in (("arm_on", {}), ("arm_off", {"barrier_enabled": False})):
+        out[name] = st.simulate_controlled(am, duration=DURATION, q_t=[0, 0, 1, 0, 0, 0], theta_t=_arm, obstacles=obs,
+                                           q0=[0, 0, 1, 0, 0, 0], safety=safety)
     return obs, out
 
 
@@ -188,6 +191,19 @@ def test_collisions_checked_independently(am, runs):
     print(f"barrier on: min distance {d_on}; barrier off: {d_off}")
     assert d_on["min_distance"] > 0.0
     assert d_off["min_distance"] < -0.05  # a propeller disc deep in the box
+
+
+def test_barrier_stops_the_swinging_arm(am, runs):
+    """Hovering at the origin, theta1 ramps to -1.5 rad: link 2 would sweep through box 1."""
+    obs, r = runs
+    on, off = r["arm_on"], r["arm_off"]
+    assert on["h_min"].min() > 0.0 and off["h_min"].min() < 0.0
+    assert on["T_cmd"].min() >= 1.0 - 1e-6 and on["T_cmd"].max() <= 15.0 + 1e-6
+    arm_on = st.collision_depth(am, on, obs, every=25, robot_sqs=(6, 7))
+    arm_off = st.collision_depth(am, off, obs, every=25, robot_sqs=(6, 7))
+    print(f"arm: barrier on {arm_on}; off {arm_off}")
+    assert arm_on["min_distance"] > 0.0
+    assert arm_off["min_distance"] < 0.0 and arm_off["obstacle"] == 1
 
 
 def test_skipped_pairs_were_never_needed(runs):
