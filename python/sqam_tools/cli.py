@@ -109,6 +109,28 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from .mission import run, save
+
+    res = run(args.scenario, settle=args.settle, seed=args.seed, progress=lambda m: print("  " + m, flush=True))
+    files = save(res, args.out)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res.summary, indent=2))
+    s = res.summary
+    print(f"sqam run {s['scenario']}: {'SAFE' if s['safe'] else 'NOT SAFE'}")
+    print(f"  min h_co {s['min_h']:.3f}   thrusts [{s['thrust_min_N']:.2f}, {s['thrust_max_N']:.2f}] N "
+          f"(limits {s['thrust_limits_N']})")
+    print(f"  min robot-obstacle distance {s['min_distance_m']:.4f} m (independent check)   "
+          f"max tracking error {s['max_tracking_error_m']:.3f} m")
+    c = s["controller_step_ns"]
+    print(f"  controller step p50 {c['p50'] / 1e3:.1f} us  p99 {c['p99'] / 1e3:.1f} us   statuses {s['statuses_seen']}")
+    print(f"  planning {s['planning_time_s'] * 1e3:.1f} ms, {s['simulated_s']:.0f} s simulated in {s['simulation_wall_s']:.2f} s")
+    for k, v in files.items():
+        print(f"  wrote {v}")
+    return 0 if s["safe"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sqam", description="sqam: SQ whole-body planning and safety-critical control")
     ap.add_argument("--version", action="version", version=f"sqam {__version__}")
@@ -123,6 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--plot", help="write the Fig. 4 style figure (PNG)")
     pl.add_argument("--backend", default="cpp", choices=("cpp", "numpy"), help="local planner kernels")
     pl.set_defaults(func=_plan)
+    r = sub.add_parser("run", help="plan and fly the safety-critical closed loop on the simulator")
+    r.add_argument("scenario", help="scenario YAML path or bundled name (lab, tree, pillars)")
+    r.add_argument("--out", default="out/run", help="output directory (npz, json, figures)")
+    r.add_argument("--json", help="also write the summary here")
+    r.add_argument("--settle", type=float, default=5.0, help="seconds of hold at the final target")
+    r.add_argument("--seed", type=int, default=1, help="noise seed")
+    r.set_defaults(func=_run)
     return ap
 
 
