@@ -58,6 +58,8 @@ int main() {
   cyl.init({0.29, 0.29, 0.36}, 0.1, 1.0);
   const auto traj = trajectory(5000);
   const Pose3 origin;
+  report("proxy 1-iteration update [link box vs cuboid]", bench::time_proxy_tracking(link, origin, cuboid, traj, nullptr, &sink, 1), "ns");
+  report("proxy 1-iteration update [disc vs cylinder]", bench::time_proxy_tracking(disc, origin, cyl, traj, nullptr, &sink, 1), "ns");
   report("critical proxy warm [link box vs cuboid]", bench::time_proxy_tracking(link, origin, cuboid, traj, nullptr, &sink), "ns");
   report("critical proxy warm [disc vs cylinder]", bench::time_proxy_tracking(disc, origin, cyl, traj, nullptr, &sink), "ns");
   report("closest points warm [link box vs cuboid]", bench::time_closest_tracking(link, origin, cuboid, traj, nullptr, &sink), "ns");

@@ -88,8 +88,10 @@ def main() -> None:
         RA, RB = ref.Superquadric(a1, e1), ref.Superquadric(a2, e2)
         pa = sq.pose3()
         traj = trajectory(n_traj, (0.8, -0.5, 0.05), (0.0, 1.0, 0.0))
+        ns1, _ = _core._bench_proxy_tracking3(A._impl, pa, B._impl, traj, 1)
+        print(row(f"proxy 1-iteration update C++ [{label}]", stats(ns1)) + "  (the controller's per-period update)")
         ns, its = _core._bench_proxy_tracking3(A._impl, pa, B._impl, traj)
-        print(row(f"critical proxy warm C++  [{label}]", stats(ns)) + f"  (median {np.median(its):.0f} it)")
+        print(row(f"critical proxy warm C++  [{label}]", stats(ns)) + f"  (median {np.median(its):.0f} it, converged)")
         m = min(200, n_traj)
         prev = ref.critical_proxy(RA, pa, RB, traj[0])
         samples = []

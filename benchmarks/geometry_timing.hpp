@@ -33,15 +33,17 @@ std::vector<double> time_eval(const SQ& sq, const std::vector<typename SQ::Vec>&
 }
 
 /// Warm-started critical-proxy tracking of A (fixed) against B moving along `poses_b`:
-/// one sample [ns] per update, the first (cold) solve excluded; gamma is not computed.
+/// one sample [ns] per update, the first (cold) solve excluded; gamma is not computed;
+/// max_iterations = 40 converges fully, 1 is the controller's per-period update.
 template <class SQ>
 std::vector<double> time_proxy_tracking(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                         const std::vector<typename SQ::Pose>& poses_b, std::vector<int>* iters,
-                                        double* sink) {
+                                        double* sink, int max_iterations = 40) {
   std::vector<double> out;
   CriticalProxyResult<SQ::Dim> r = critical_proxy(a, pa, b, poses_b.front());
   ProximitySettings st;
   st.compute_gamma = false;  // the controller's use: it needs the point, not eq. 4's gamma
+  st.max_iterations = max_iterations;  // the controller caps warm updates (1 per control period)
   for (size_t i = 1; i < poses_b.size(); ++i) {
     const typename SQ::Vec warm = r.point_local;
     const auto t0 = Clock::now();

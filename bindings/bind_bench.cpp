@@ -39,15 +39,16 @@ void bind_bench(py::module_& m) {
     return py::make_tuple(py::array_t<double>(t.size(), t.data()), sink);
   });
   b.def("_bench_proxy_tracking3", [](const Superquadric3& a, const Eigen::Matrix4d& pa, const Superquadric3& bq,
-                              const py::array_t<double, py::array::c_style | py::array::forcecast>& pb) {
+                              const py::array_t<double, py::array::c_style | py::array::forcecast>& pb,
+                              int max_iterations) {
     Pose3 p;
     p.R = pa.topLeftCorner<3, 3>();
     p.t = pa.topRightCorner<3, 1>();
     std::vector<int> it;
     double sink = 0.0;
-    auto t = bench::time_proxy_tracking(a, p, bq, poses3(pb), &it, &sink);
+    auto t = bench::time_proxy_tracking(a, p, bq, poses3(pb), &it, &sink, max_iterations);
     return py::make_tuple(py::array_t<double>(t.size(), t.data()), py::array_t<int>(it.size(), it.data()));
-  });
+  }, py::arg("a"), py::arg("pose_a"), py::arg("b"), py::arg("poses_b"), py::arg("max_iterations") = 40);
   b.def("_bench_closest_tracking3", [](const Superquadric3& a, const Eigen::Matrix4d& pa, const Superquadric3& bq,
                                 const py::array_t<double, py::array::c_style | py::array::forcecast>& pb) {
     Pose3 p;
