@@ -18,6 +18,7 @@ void bind_bench(py::module_& m);
 void bind_qp(py::module_& m);
 void bind_model(py::module_& m);
 void bind_planner(py::module_& m);
+void bind_baselines(py::module_& m);
 
 /// Raise ValueError naming the context, the field (with index) and the offending value.
 inline void raise_if(const ValidationError& e, const char* context) {

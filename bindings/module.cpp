@@ -10,4 +10,5 @@ PYBIND11_MODULE(_core, m) {
   sqam::bind::bind_qp(m);
   sqam::bind::bind_model(m);
   sqam::bind::bind_planner(m);
+  sqam::bind::bind_baselines(m);
 }

@@ -1,0 +1,97 @@
+// Bindings of the whole-body 2D collision check used by the benchmark baselines
+// (planar_collision.hpp): RRT*'s state validity and MPPI's collision cost.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+
+#include <sqam/planar_collision.hpp>
+
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "bind.hpp"
+
+namespace sqam::bind {
+namespace {
+
+using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+Arr finite_array(const py::handle& obj, int ndim, py::ssize_t last, const char* name) {
+  Arr a = Arr::ensure(obj);
+  if (!a || a.ndim() != ndim || a.shape(ndim - 1) != last)
+    throw py::value_error(std::string(name) + ": expected a float array with " + std::to_string(ndim) +
+                          " dimension(s), the last of size " + std::to_string(last));
+  for (py::ssize_t i = 0; i < a.size(); ++i)
+    if (!std::isfinite(a.data()[i])) throw py::value_error(std::string(name) + ": entry " + std::to_string(i) + " is not finite");
+  return a;
+}
+
+Vec5 vec5(const py::handle& obj, const char* name) {
+  Arr a = finite_array(obj, 1, 5, name);
+  return Eigen::Map<const Vec5>(a.data());
+}
+
+std::unique_ptr<PlanarCollisionChecker> make_checker(const AerialManipulator& am, const py::handle& shapes,
+                                                     const py::handle& poses) {
+  Arr sh = finite_array(shapes, 2, 3, "obstacle_shapes");
+  const int m = static_cast<int>(sh.shape(0));
+  Arr po = Arr::ensure(poses);
+  if (!po || po.ndim() != 3 || po.shape(0) != m || po.shape(1) != 3 || po.shape(2) != 3)
+    throw py::value_error("obstacle_poses: expected shape (m, 3, 3) with m = len(obstacle_shapes)");
+  if (m > kCollisionMaxObstacles)
+    throw py::value_error("PlanarCollisionChecker: at most " + std::to_string(kCollisionMaxObstacles) + " obstacles");
+  std::vector<Superquadric2> sq(m);
+  std::vector<Pose2> P(m);
+  for (int j = 0; j < m; ++j) {
+    const double* r = sh.data() + 3 * j;
+    ValidationError e = sq[j].init(Vec2(r[0], r[1]), r[2]);
+    if (!e.ok()) {
+      e.index = j;
+      raise_if(e, "PlanarCollisionChecker: obstacle_shapes");
+    }
+    const double* T = po.data() + 9 * j;
+    P[j].R << T[0], T[1], T[3], T[4];
+    P[j].t << T[2], T[5];
+  }
+  auto c = std::make_unique<PlanarCollisionChecker>();
+  raise_if(c->init(am, sq.data(), P.data(), m), "PlanarCollisionChecker");
+  return c;
+}
+
+}  // namespace
+
+void bind_baselines(py::module_& m) {
+  py::class_<PlanarCollisionChecker>(m, "PlanarCollisionChecker",
+                                     "Whole-body 2D SQ collision check over z_sys (benchmark baselines)")
+      .def(py::init(&make_checker), py::arg("am"), py::arg("obstacle_shapes"), py::arg("obstacle_poses"))
+      .def_property_readonly("obstacle_count", &PlanarCollisionChecker::obstacle_count)
+      .def("min_distance", [](const PlanarCollisionChecker& c, const py::handle& z, double cutoff) {
+        return c.min_distance(vec5(z, "z_sys"), cutoff);
+      }, py::arg("z_sys"), py::arg("cutoff") = 1e300,
+         "smallest signed robot-obstacle distance [m]; exact when <= cutoff, else a lower bound above it")
+      .def("min_distances", [](const PlanarCollisionChecker& c, const py::handle& z, double cutoff) {
+        Arr a = finite_array(z, 2, 5, "z_sys");
+        const py::ssize_t n = a.shape(0);
+        py::array_t<double> out(n);
+        double* o = out.mutable_data();
+        {
+          py::gil_scoped_release nogil;
+          for (py::ssize_t k = 0; k < n; ++k) o[k] = c.min_distance(Eigen::Map<const Vec5>(a.data() + 5 * k), cutoff);
+        }
+        return out;
+      }, py::arg("z_sys"), py::arg("cutoff") = 1e300, "min_distance of each row of z_sys (N, 5)")
+      .def("is_free", [](const PlanarCollisionChecker& c, const py::handle& z, double clearance) {
+        return c.is_free(vec5(z, "z_sys"), clearance);
+      }, py::arg("z_sys"), py::arg("clearance") = 0.0)
+      .def("segment_free", [](const PlanarCollisionChecker& c, const py::handle& za, const py::handle& zb,
+                              double clearance, double max_point_step) {
+        return c.segment_free(vec5(za, "z_a"), vec5(zb, "z_b"), clearance, max_point_step);
+      }, py::arg("z_a"), py::arg("z_b"), py::arg("clearance") = 0.0, py::arg("max_point_step") = 0.01,
+         "straight z_sys segment free at checks <= max_point_step [m] of robot-point motion apart")
+      .def("point_motion_bound", [](const PlanarCollisionChecker& c, const py::handle& dz) {
+        return c.point_motion_bound(vec5(dz, "dz"));
+      }, py::arg("dz"));
+}
+
+}  // namespace sqam::bind

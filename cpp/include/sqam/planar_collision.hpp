@@ -1,0 +1,53 @@
+#pragma once
+/// \file planar_collision.hpp
+/// Whole-body 2D collision check of the aerial manipulator against obstacle SQs, for the
+/// sampling- and rollout-based baselines of the paper's benchmark (sec. 4, Table 1): RRT*'s
+/// state validity and MPPI's collision cost call it once per state, so it lives in C++.
+///
+/// min_distance(z, cutoff): the smallest signed distance over all (robot SQ, obstacle) pairs at
+/// z_sys = [x, y, psi, theta1, theta3] (closest_points, cold-started: the samples of RRT* and
+/// MPPI are unrelated, so warm starts would not help). Pairs whose bounding-circle lower bound
+/// exceeds `cutoff` are not solved; their lower bound stands in, so the result is exact
+/// whenever it is <= cutoff and a lower bound above it. Negative = penetration (radial depth).
+///
+/// init() validates; the queries are noexcept, allocation-free and bounded.
+
+#include <sqam/am_model.hpp>
+#include <sqam/kinematics.hpp>
+#include <sqam/proximity.hpp>
+
+#include <array>
+
+namespace sqam {
+
+constexpr int kCollisionMaxObstacles = 64;  ///< obstacles per checker [-]
+
+class PlanarCollisionChecker {
+ public:
+  /// Robot geometry from `am` (copied), obstacles as 2D SQs with planar poses.
+  ValidationError init(const AerialManipulator& am, const Superquadric2* obstacles, const Pose2* poses,
+                       int count) noexcept;
+
+  int obstacle_count() const noexcept { return m_; }
+  /// Smallest signed robot-obstacle distance at z [m] (exact when <= cutoff, see file comment).
+  double min_distance(const Vec5& z, double cutoff) const noexcept;
+  /// Every pair farther apart than `clearance` [m] at z.
+  bool is_free(const Vec5& z, double clearance) const noexcept { return min_distance(z, clearance) > clearance; }
+  /// Straight segment za -> zb free at checks no more than `max_point_step` [m] of robot-point
+  /// motion apart (bound: |dx, dy| + reach |dpsi| + (l1 + l2) |dtheta1| + l2 |dtheta3|; psi is
+  /// interpolated along the shorter arc). At most 4096 checks; longer segments return false.
+  bool segment_free(const Vec5& za, const Vec5& zb, double clearance, double max_point_step) const noexcept;
+  /// Bound on the motion of any robot point for a z_sys increment dz [m].
+  double point_motion_bound(const Vec5& dz) const noexcept;
+
+ private:
+  AerialManipulator am_;
+  int m_ = 0;
+  std::array<Superquadric2, kCollisionMaxObstacles> obs_{};
+  std::array<Pose2, kCollisionMaxObstacles> obs_pose_{};
+  std::array<double, kCollisionMaxObstacles> obs_radius_{};
+  std::array<double, kNumRobotSQs> robot_radius_{};
+  double reach_ = 1.0;
+};
+
+}  // namespace sqam
