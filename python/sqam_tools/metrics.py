@@ -99,7 +99,7 @@ def _pair_distances(shape_a, poses_a, bnd_a, shape_b, pose_b, bnd_b, chunk: int 
         Aw = np.einsum("kab,nb->kna", P[:, :2, :2], bnd_a) + P[:, None, :2, 2]   # (k, n, 2)
         D = np.linalg.norm(Aw[:, :, None, :] - Bw[None, None, :, :], axis=3)   # (k, nA, nB)
         a_in_b = _log_g(shape_b, _to_local(pose_b, Aw)) < 0                    # (k, nA)
-        Bl = np.einsum("kba,kna->knb", P[:, :2, :2], Bw[None] - P[:, None, :2, 2])  # B in A's frames
+        Bl = np.einsum("kab,kna->knb", P[:, :2, :2], Bw[None] - P[:, None, :2, 2])  # B in A's frames: R^T (x - t)
         b_in_a = _log_g(shape_a, Bl) < 0                                       # (k, nB)
         dmin = D.min(axis=(1, 2))
         da = np.where(a_in_b, D.min(axis=2), 0.0).max(axis=1)
