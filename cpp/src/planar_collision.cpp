@@ -37,7 +37,10 @@ double PlanarCollisionChecker::min_distance(const Vec5& z, double cutoff) const 
   double best = 1e300;
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < m_; ++j) {
-      const double lb = (P[i].t - obs_pose_[j].t).norm() - robot_radius_[i] - obs_radius_[j];
+      // lower bound: the robot SQ's bounding circle against the obstacle's [-a1, a1] x [-a2, a2]
+      // box (every SQ lies in its box; tighter than two circles for elongated obstacles)
+      const Vec2 c = obs_pose_[j].R.transpose() * (P[i].t - obs_pose_[j].t);
+      const double lb = (c.cwiseAbs() - obs_[j].a()).cwiseMax(0.0).norm() - robot_radius_[i];
       if (lb > cutoff) {
         best = std::min(best, lb);
         continue;

@@ -5,6 +5,9 @@ Sub-commands grow with the project; each prints a short summary and writes its a
     sqam demo [--out DIR]     geometry demo: SQ shapes, closest points, critical proxies
     sqam plan SCENARIO [--json OUT.json] [--npz OUT.npz] [--plot OUT.png] [--backend cpp|numpy]
                               whole-body plan (Voronoi + equilibrium manifold), Table-1 metrics
+    sqam bench SCENARIO [...] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
+                              the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
+                              RRT* (OMPL), MPPI on each scenario
 """
 from __future__ import annotations
 
@@ -109,6 +112,42 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from .baselines import bench
+
+    methods = tuple(args.methods.split(",")) if args.methods else bench.METHODS
+    for m in methods:
+        if m not in bench.METHODS:
+            raise ValueError(f"--methods: unknown method {m!r} (known: {', '.join(bench.METHODS)})")
+    rrt = {"budget_s": args.rrt_budget if args.rrt_budget is not None else (None if args.rrt_iterations else 10.0)}
+    if args.rrt_iterations:
+        rrt["max_iterations"] = args.rrt_iterations
+    options = {"rrt_star": rrt, "mppi": {"max_steps": args.mppi_steps}}
+    progress = None if args.quiet else bench.default_progress
+    docs = []
+    for sc in args.scenarios:
+        doc = bench.bench_scenario(sc, args.seeds, methods, options, progress, keep_results=bool(args.plot))
+        docs.append(doc)
+        print(bench.format_table(doc))
+        print()
+    if args.json:
+        out = {"definitions": {**bench.metrics.DEFINITIONS, "success": "reached and min_distance_m > 0",
+                               "time_to_first_s": "RRT*: wall clock to its first exact solution [s]"},
+               "paper_table1": {m: dict(zip(bench.METRICS, v)) for m, v in bench.PAPER.items()},
+               "seeds": args.seeds, "options": options,
+               "scenarios": [{k: v for k, v in d.items() if not k.startswith("_")} for d in docs]}
+        if len(docs) == 1:
+            out["methods"] = out["scenarios"][0]["methods"]
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1))
+        print(f"wrote {args.json}")
+    if args.plot:
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        bench.plot(docs, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sqam", description="sqam: SQ whole-body planning and safety-critical control")
     ap.add_argument("--version", action="version", version=f"sqam {__version__}")
@@ -123,6 +162,17 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--plot", help="write the Fig. 4 style figure (PNG)")
     pl.add_argument("--backend", default="cpp", choices=("cpp", "numpy"), help="local planner kernels")
     pl.set_defaults(func=_plan)
+    b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
+    b.add_argument("scenarios", nargs="+", help="scenario YAML paths or bundled names")
+    b.add_argument("--seeds", type=int, default=3, help="runs per method (seeds 0..N-1)")
+    b.add_argument("--json", help="write methods -> per-method summary and per-seed metrics, info and trajectories")
+    b.add_argument("--plot", help="write the Fig. 5 style figure (PNG)")
+    b.add_argument("--methods", help="comma-separated subset of: proposed,ellipse,ellipse_circumscribed,rrt_star,mppi")
+    b.add_argument("--rrt-budget", type=float, default=None, help="RRT* wall-clock budget per run [s] (default 10)")
+    b.add_argument("--rrt-iterations", type=int, help="RRT* iteration budget (reproducible); with it the wall-clock budget applies only if --rrt-budget is given")
+    b.add_argument("--mppi-steps", type=int, default=1500, help="MPPI step cap")
+    b.add_argument("--quiet", action="store_true", help="no progress lines")
+    b.set_defaults(func=_bench)
     return ap
 
 

@@ -6,8 +6,8 @@
 ///
 /// min_distance(z, cutoff): the smallest signed distance over all (robot SQ, obstacle) pairs at
 /// z_sys = [x, y, psi, theta1, theta3] (closest_points, cold-started: the samples of RRT* and
-/// MPPI are unrelated, so warm starts would not help). Pairs whose bounding-circle lower bound
-/// exceeds `cutoff` are not solved; their lower bound stands in, so the result is exact
+/// MPPI are unrelated, so warm starts would not help). Pairs whose lower bound (the robot SQ's
+/// bounding circle against the obstacle's a1 x a2 box) exceeds `cutoff` are not solved; their lower bound stands in, so the result is exact
 /// whenever it is <= cutoff and a lower bound above it. Negative = penetration (radial depth).
 ///
 /// init() validates; the queries are noexcept, allocation-free and bounded.

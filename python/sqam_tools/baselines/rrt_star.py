@@ -33,7 +33,7 @@ import numpy as np
 
 from .common import Problem, Result, make_problem, s_by_distance
 
-DEFAULTS = {"budget_s": 10.0, "max_iterations": None, "range": 0.3, "goal_bias": 0.05, "clearance": 0.0,
+DEFAULTS = {"budget_s": 10.0, "max_iterations": None, "step_range": 0.3, "goal_bias": 0.05, "clearance": 0.0,
             "resolution": 0.005, "joint_weight": 0.5}
 
 
@@ -42,7 +42,7 @@ def _wrap(a):
 
 
 def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_iterations: int | None = None,
-          range: float = 0.3, goal_bias: float = 0.05, clearance: float = 0.0, resolution: float = 0.005,
+          step_range: float = 0.3, goal_bias: float = 0.05, clearance: float = 0.0, resolution: float = 0.005,
           joint_weight: float = 0.5, pos_tol: float | None = None, heading_tol: float | None = None) -> Result:
     """Run OMPL's RRT* in this process (seed with ompl.util.RNG.setSeed before any OMPL sampling)."""
     from ompl import base as ob, geometric as og, util as ou
@@ -68,7 +68,7 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
     se2.setBounds(b)
     joints = ob.RealVectorStateSpace(2)
     bj = ob.RealVectorBounds(2)
-    for k in range_(2):
+    for k in range(2):
         bj.setLow(k, float(problem.joint_lo[k])); bj.setHigh(k, float(problem.joint_hi[k]))
     joints.setBounds(bj)
     space.addSubspace(se2, 1.0)
@@ -130,7 +130,7 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
     pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
     planner = og.RRTstar(si)
     planner.setProblemDefinition(pdef)
-    planner.setRange(float(range))
+    planner.setRange(float(step_range))
     planner.setGoalBias(float(goal_bias))
     planner.setup()
 
@@ -139,10 +139,10 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
 
     def stop():
         now = time.perf_counter() - t0
-        if first["t"] is None and pdef.hasExactSolution():
-            first["t"] = now
-            first["iter"] = int(planner.numIterations())
-            first["cost"] = float(pdef.getSolutionPath().length())
+        if first["t"] is None:
+            c = float(planner.bestCost().value())   # infinite until the tree reaches the goal region
+            if math.isfinite(c):
+                first["t"], first["iter"], first["cost"] = now, int(planner.numIterations()), c
         if max_iterations is not None and planner.numIterations() >= max_iterations:
             return True
         return budget_s is not None and now >= budget_s
@@ -152,7 +152,7 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
     stop()  # a solution found in the last iteration
     info = {"status": str(status), "iterations": int(planner.numIterations()), "state_checks": int(n_checks[0]),
             "time_to_first_s": first["t"], "iterations_to_first": first["iter"], "first_cost": first["cost"],
-            "budget_s": budget_s, "max_iterations": max_iterations, "range": range, "goal_bias": goal_bias,
+            "budget_s": budget_s, "max_iterations": max_iterations, "step_range": step_range, "goal_bias": goal_bias,
             "clearance": clearance, "resolution": resolution}
     if not pdef.hasExactSolution():
         return Result("rrt_star", seed, None, None, elapsed, info=info,
@@ -161,12 +161,10 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
     info["final_cost"] = float(path.length())
     # densify at the validity resolution so the path is evaluated where it was checked
     path.interpolate(max(path.getStateCount(), int(math.ceil(path.length() / resolution)) + 1))
-    z = np.array([to_z(path.getState(k)) for k in range_(path.getStateCount())])
+    z = np.array([to_z(path.getState(k)) for k in range(path.getStateCount())])
     z[:, 2] = np.unwrap(z[:, 2])
     return Result("rrt_star", seed, s_by_distance(z), z, elapsed, info=info)
 
-
-range_ = range  # `range` is an option name of solve()
 
 
 def _worker(scenario_source, seed, options):

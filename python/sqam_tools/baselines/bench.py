@@ -1,0 +1,183 @@
+"""`sqam bench`: the paper's benchmark (sec. 4, Table 1, Fig. 5) on any scenario.
+
+Every method plans the same scenario (start, target, robot), is evaluated by the same metrics
+(:func:`common.evaluate`, against the true obstacle SQs) and runs once per seed.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+
+from .. import metrics
+from .common import Problem, Result, evaluate, make_problem
+from .ellipse import ellipse_scenario, run_ellipse, run_proposed
+from .mppi import DEFAULTS as MPPI_DEFAULTS, run_mppi
+from .rrt_star import DEFAULTS as RRT_DEFAULTS, run_rrt_star
+
+METHODS = ("proposed", "ellipse", "ellipse_circumscribed", "rrt_star", "mppi")
+LABELS = {"proposed": "Proposed (SQ)", "ellipse": "Ellipse (same axes)", "ellipse_circumscribed": "Ellipse (circumscr.)",
+          "rrt_star": "RRT* (OMPL)", "mppi": "MPPI (N=50)"}
+METRICS = ("planning_time_s", "min_distance_m", "arc_length_m", "jerkiness")
+# Table 1 of the paper (one scenario, its own robot and obstacles): time [s], min distance [m],
+# arc length [m], jerkiness.
+PAPER = {"proposed": (0.128, 0.0644, 1.375, 0.0016), "ellipse": (0.113, -0.0049, 1.383, 0.0001),
+         "rrt_star": (105.8, 0.0314, 1.565, 0.0032), "mppi": (0.552, 0.0039, 1.721, 0.0057)}
+
+
+def run_method(method: str, problem: Problem, seed: int, options: dict | None = None) -> Result:
+    """One seeded run of one method; options: {'rrt_star': {...}, 'mppi': {...}}."""
+    options = options or {}
+    if method == "proposed":
+        return run_proposed(problem, seed)
+    if method == "ellipse":
+        return run_ellipse(problem, seed, "same_axes")
+    if method == "ellipse_circumscribed":
+        return run_ellipse(problem, seed, "circumscribed")
+    if method == "rrt_star":
+        return run_rrt_star(problem, seed, **options.get("rrt_star", {}))
+    if method == "mppi":
+        return run_mppi(problem, seed, **options.get("mppi", {}))
+    raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, (np.floating, float)):
+        return None if not math.isfinite(float(v)) else float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    return v if isinstance(v, (int, str)) or v is None else str(v)
+
+
+def summarize(runs: list[dict]) -> dict:
+    """Median and [min, max] of each metric over the runs that produced a path; success count."""
+    out = {"runs": len(runs), "successes": int(sum(bool(r["metrics"].get("success")) for r in runs))}
+    for k in METRICS + ("time_to_first_s",):
+        v = np.array([x for x in (r["metrics"].get(k) if k in r["metrics"] else r["info"].get(k) for r in runs)
+                      if x is not None and np.isfinite(x)], float)
+        out[k] = {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max())} if v.size else None
+    return out
+
+
+def bench_scenario(scenario, seeds: int = 3, methods=METHODS, options: dict | None = None, progress=None,
+                   keep_results: bool = False) -> dict:
+    """Run every method on one scenario for seeds 0..seeds-1. Returns the JSON document part
+    {'scenario', 'methods': {m: {'summary', 'runs': [per seed: metrics, info, trajectory]}}}."""
+    problem = make_problem(scenario)
+    doc = {"scenario": problem.scenario.name, "source": problem.scenario.source, "methods": {}}
+    results = {}
+    total = len(methods) * seeds
+    k = 0
+    for m in methods:
+        runs = []
+        for seed in range(seeds):
+            k += 1
+            t0 = time.perf_counter()
+            r = run_method(m, problem, seed, options)
+            met = evaluate(problem, r)
+            if progress:
+                ok = "ok" if met.get("success") else ("failed: " + (r.error or "not reached / collision"))[:90]
+                progress(f"[{problem.scenario.name} {k}/{total}] {m} seed {seed}: {r.planning_time_s:.3f} s planning, "
+                         f"{time.perf_counter() - t0:.1f} s total, {ok}")
+            run = {"seed": seed, "metrics": met, "info": r.info, "error": r.error}
+            if r.z_sys is not None:
+                run["trajectory"] = {"s": r.s, "z_sys": r.z_sys}
+            runs.append(_jsonable(run))
+            results.setdefault(m, []).append(r)
+        doc["methods"][m] = {"summary": summarize(runs), "runs": runs}
+    if keep_results:
+        doc["_results"], doc["_problem"] = results, problem
+    return doc
+
+
+def _fmt(x, spec):
+    return "—" if x is None else format(x, spec)
+
+
+def format_table(doc: dict) -> str:
+    """The Table-1 analogue of one scenario: medians [min..max] over seeds, the paper's row beside."""
+    lines = [f"Benchmark on '{doc['scenario']}' (medians over seeds [min..max]; paper's Table 1 in parentheses, its own scenario)",
+             f"{'method':<22} {'ok':>5} {'time [s]':>22} {'first sol. [s]':>15} {'min dist [m]':>24} {'arc [m]':>16} {'jerkiness':>20}"]
+    for m, e in doc["methods"].items():
+        s = e["summary"]
+        p = PAPER.get(m)
+
+        def cell(key, spec, i):
+            v = s.get(key)
+            txt = "—" if v is None else (f"{format(v['median'], spec)}" +
+                                          (f" [{format(v['min'], spec)}..{format(v['max'], spec)}]" if v["max"] > v["min"] and key == "planning_time_s" else ""))
+            return txt + (f" ({p[i]:g})" if p is not None else "")
+
+        ttf = s.get("time_to_first_s")
+        lines.append(f"{LABELS.get(m, m):<22} {s['successes']:>2}/{s['runs']:<2} {cell('planning_time_s', '.4f', 0):>22} "
+                     f"{_fmt(ttf and ttf['median'], '.3f'):>15} {cell('min_distance_m', '.4f', 1):>24} "
+                     f"{cell('arc_length_m', '.3f', 2):>16} {cell('jerkiness', '.3g', 3):>20}")
+    return "\n".join(lines)
+
+
+def plot(docs: list[dict], out: str, seed: int = 0):
+    """Fig. 5 analogue: one row per scenario, one panel per method: the true obstacle SQs (grey),
+    the ellipses a variant planned around (dashed), the end-effector path of the given seed,
+    the robot at the start and at the end, the target."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..scenario import load_scenario
+
+    methods = list(docs[0]["methods"])
+    fig, axes = plt.subplots(len(docs), len(methods), figsize=(3.3 * len(methods), 3.4 * len(docs)), squeeze=False)
+    for row, doc in enumerate(docs):
+        problem = doc.get("_problem") or make_problem(doc["source"] if doc["source"] != "<dict>" else doc["scenario"])
+        sc = problem.scenario
+        for col, m in enumerate(methods):
+            ax = axes[row, col]
+            for sh, T in zip(problem.obstacle_shapes, problem.obstacle_poses):
+                b = metrics.boundary(sh, 128) @ T[:2, :2].T + T[:2, 2]
+                ax.fill(b[:, 0], b[:, 1], color="0.6", lw=0)
+            if m.startswith("ellipse"):
+                esc = ellipse_scenario(sc, "same_axes" if m == "ellipse" else "circumscribed")
+                for sh, T in zip(esc.obstacle_shapes2(), esc.obstacle_poses2()):
+                    b = metrics.boundary(sh, 128) @ T[:2, :2].T + T[:2, 2]
+                    ax.plot(*np.vstack([b, b[:1]]).T, "k--", lw=0.7)
+            runs = doc["methods"][m]["runs"]
+            run = next((r for r in runs if r["seed"] == seed), runs[0])
+            ax.plot(*problem.target[:2], "r*", ms=10)
+            title = LABELS.get(m, m)
+            if "trajectory" in run:
+                Z = np.asarray(run["trajectory"]["z_sys"], float)
+                E = problem.geom.eef_many(Z)
+                for z, c in ((Z[0], "tab:green"), (Z[-1], "tab:blue")):
+                    for sh, T in zip(problem.body_shapes, problem.geom.sq_poses_many(z[None])[0]):
+                        b = metrics.boundary(sh, 64) @ T[:2, :2].T + T[:2, 2]
+                        ax.plot(*np.vstack([b, b[:1]]).T, color=c, lw=0.6)
+                ax.plot(E[:, 0], E[:, 1], "m-", lw=1.2)
+                mt = run["metrics"]
+                title += f"\nd_min {mt['min_distance_m']:.3f} m, L {mt['arc_length_m']:.2f} m" + ("" if mt["success"] else " (fail)")
+            else:
+                title += "\n(no path: " + (run.get("error") or "")[:28] + ")"
+            ax.set_title(title, fontsize=8)
+            ws = sc.workspace
+            ax.set_xlim(ws[0], ws[1]); ax.set_ylim(ws[2], ws[3])
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=6)
+            if col == 0:
+                ax.set_ylabel(doc["scenario"])
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def default_progress(msg: str):
+    print(msg, file=sys.stderr, flush=True)
