@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--methods", help="comma-separated subset of: proposed,ellipse,ellipse_circumscribed,rrt_star,mppi")
     b.add_argument("--rrt-budget", type=float, default=None, help="RRT* wall-clock budget per run [s] (default 10)")
     b.add_argument("--rrt-iterations", type=int, help="RRT* iteration budget (reproducible); with it the wall-clock budget applies only if --rrt-budget is given")
-    b.add_argument("--mppi-steps", type=int, default=1500, help="MPPI step cap")
+    b.add_argument("--mppi-steps", type=int, default=800, help="MPPI step cap")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=_bench)
     return ap

@@ -29,10 +29,10 @@ from .. import metrics
 from .common import Problem, Result
 
 DEFAULTS = {
-    "rollouts": 50, "horizon": 25, "max_steps": 1500, "temperature": 0.05,
-    "sigma": (0.012, 0.012, 0.03, 0.05, 0.05),           # per-step noise std [m, m, rad, rad, rad]
-    "v_max": (0.025, 0.025, 0.06, 0.10, 0.10),           # per-step increment bound
-    "w_pos": 10.0, "w_head": 1.0, "w_terminal": 10.0, "w_smooth": 0.02, "w_effort": 0.005,
+    "rollouts": 50, "horizon": 20, "max_steps": 800, "temperature": 1.0,
+    "sigma": (0.015, 0.015, 0.02, 0.02, 0.02),           # per-step noise std [m, m, rad, rad, rad]
+    "v_max": (0.025, 0.025, 0.04, 0.05, 0.05),           # per-step increment bound
+    "w_pos": 10.0, "w_head": 1.0, "w_terminal": 10.0, "w_smooth": 1.0, "w_effort": 0.005,
     "w_col": 50.0, "w_hit": 1e3, "margin": 0.05,
 }
 
