@@ -60,10 +60,14 @@ def _jsonable(v):
 
 
 def summarize(runs: list[dict]) -> dict:
-    """Median and [min, max] of each metric over the runs that produced a path; success count."""
-    out = {"runs": len(runs), "successes": int(sum(bool(r["metrics"].get("success")) for r in runs))}
+    """Median and [min, max] of each metric; planning time over all runs, the path metrics over
+    the successful runs (over all runs that produced a path when none succeeded:
+    'over' says which); success count."""
+    ok = [r for r in runs if r["metrics"].get("success")]
+    out = {"runs": len(runs), "successes": len(ok), "over": "successful runs" if ok else "all runs"}
     for k in METRICS + ("time_to_first_s",):
-        v = np.array([x for x in (r["metrics"].get(k) if k in r["metrics"] else r["info"].get(k) for r in runs)
+        sel = runs if (k == "planning_time_s" or not ok) else ok
+        v = np.array([x for x in (r["metrics"].get(k) if k in r["metrics"] else r["info"].get(k) for r in sel)
                       if x is not None and np.isfinite(x)], float)
         out[k] = {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max())} if v.size else None
     return out
@@ -106,7 +110,8 @@ def _fmt(x, spec):
 
 def format_table(doc: dict) -> str:
     """The Table-1 analogue of one scenario: medians [min..max] over seeds, the paper's row beside."""
-    lines = [f"Benchmark on '{doc['scenario']}' (medians over seeds [min..max]; paper's Table 1 in parentheses, its own scenario)",
+    lines = [f"Benchmark on '{doc['scenario']}': medians over seeds, time [min..max] over all seeds, path metrics over the "
+             f"successful seeds (* = none succeeded: over all); paper's Table 1 in parentheses (its own scenario)",
              f"{'method':<22} {'ok':>5} {'time [s]':>22} {'first sol. [s]':>15} {'min dist [m]':>24} {'arc [m]':>16} {'jerkiness':>20}"]
     for m, e in doc["methods"].items():
         s = e["summary"]
@@ -119,7 +124,8 @@ def format_table(doc: dict) -> str:
             return txt + (f" ({p[i]:g})" if p is not None else "")
 
         ttf = s.get("time_to_first_s")
-        lines.append(f"{LABELS.get(m, m):<22} {s['successes']:>2}/{s['runs']:<2} {cell('planning_time_s', '.4f', 0):>22} "
+        star = "*" if s["successes"] == 0 else " "
+        lines.append(f"{LABELS.get(m, m):<22} {s['successes']:>2}/{s['runs']:<1}{star} {cell('planning_time_s', '.4f', 0):>22} "
                      f"{_fmt(ttf and ttf['median'], '.3f'):>15} {cell('min_distance_m', '.4f', 1):>24} "
                      f"{cell('arc_length_m', '.3f', 2):>16} {cell('jerkiness', '.3g', 3):>20}")
     return "\n".join(lines)
