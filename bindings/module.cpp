@@ -11,4 +11,5 @@ PYBIND11_MODULE(_core, m) {
   sqam::bind::bind_model(m);
   sqam::bind::bind_planner(m);
   sqam::bind::bind_control(m);
+  sqam::bind::bind_baselines(m);
 }
