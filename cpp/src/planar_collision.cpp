@@ -1,5 +1,6 @@
 // Whole-body 2D collision check for the benchmark baselines. See planar_collision.hpp.
 #include <sqam/planar_collision.hpp>
+#include <sqam/planar_scene.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -8,26 +9,15 @@ namespace sqam {
 
 ValidationError PlanarCollisionChecker::init(const AerialManipulator& am, const Superquadric2* obstacles,
                                              const Pose2* poses, int count) noexcept {
-  if (count < 0 || count > kCollisionMaxObstacles || (count > 0 && (!obstacles || !poses)))
-    return ValidationError{Error::InvalidDimension, "obstacles", -1, static_cast<double>(count)};
-  for (int j = 0; j < count; ++j) {
-    const ValidationError e = validate_pose(poses[j]);
-    if (!e.ok()) return ValidationError{e.code, "obstacle_poses", j, e.value};
-  }
+  const ValidationError ev = validate_planar_obstacles(obstacles, poses, count, kCollisionMaxObstacles);
+  if (!ev.ok()) return ev;
   am_ = am;
   m_ = count;
   for (int j = 0; j < count; ++j) {
     obs_[j] = obstacles[j];
     obs_pose_[j] = poses[j];
-    obs_radius_[j] = obstacles[j].a().norm();  // every SQ lies in its [-a1, a1] x [-a2, a2] box
   }
-  const auto& arm = am.settings().arm;
-  double reach = 0.0;
-  for (int i = 0; i < kNumRobotSQs; ++i) {
-    robot_radius_[i] = am.planar_sq(i).a().norm();
-    if (i < kNumRotors) reach = std::max(reach, am.rotor_position(i).head<2>().norm() + robot_radius_[i]);
-  }
-  reach_ = std::max(reach, arm.mount.head<2>().norm() + arm.link_lengths.sum() + arm.link_half_widths.maxCoeff());
+  planar_bounds(am, obstacles, count, obs_radius_.data(), robot_radius_.data(), reach_);
   return {};
 }
 

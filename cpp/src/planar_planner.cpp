@@ -1,5 +1,6 @@
 // Local planner on the equilibrium manifold (eq. 9-10). See planar_planner.hpp for the model.
 #include <sqam/planar_planner.hpp>
+#include <sqam/planar_scene.hpp>
 
 #include <Eigen/Eigenvalues>
 
@@ -83,25 +84,16 @@ ValidationError PlanarPlanner::init(const AerialManipulator& am, const LocalPlan
   if (st.settle_max_steps < 0) return bad("settle_max_steps", st.settle_max_steps);
   if (!(st.settle_tolerance > 0.0)) return bad("settle_tolerance", st.settle_tolerance);
   if (st.max_halvings < 0 || st.max_halvings > 60) return bad("max_halvings", st.max_halvings);
-  for (int j = 0; j < count; ++j) {
-    const ValidationError e = validate_pose(poses[j]);
-    if (!e.ok()) return ValidationError{e.code, "obstacle_poses", j, e.value};
-  }
+  const ValidationError ev = validate_planar_obstacles(obstacles, poses, count, kPlannerMaxObstacles);
+  if (!ev.ok()) return ev;
   am_ = am;
   s_ = st;
   m_ = count;
   for (int j = 0; j < count; ++j) {
     obs_[j] = obstacles[j];
     obs_pose_[j] = poses[j];
-    obs_radius_[j] = obstacles[j].a().norm();  // every SQ lies in its [-a1, a1] x [-a2, a2] box
   }
-  const auto& arm = am.settings().arm;
-  double reach = 0.0;
-  for (int i = 0; i < kNumRobotSQs; ++i) {
-    robot_radius_[i] = am.planar_sq(i).a().norm();
-    if (i < kNumRotors) reach = std::max(reach, am.rotor_position(i).head<2>().norm() + robot_radius_[i]);
-  }
-  reach_ = std::max(reach, arm.mount.head<2>().norm() + arm.link_lengths.sum() + arm.link_half_widths.maxCoeff());
+  planar_bounds(am, obstacles, count, obs_radius_.data(), robot_radius_.data(), reach_);
   reset();
   return {};
 }
