@@ -41,19 +41,9 @@ std::unique_ptr<PlanarCollisionChecker> make_checker(const AerialManipulator& am
     throw py::value_error("obstacle_poses: expected shape (m, 3, 3) with m = len(obstacle_shapes)");
   if (m > kCollisionMaxObstacles)
     throw py::value_error("PlanarCollisionChecker: at most " + std::to_string(kCollisionMaxObstacles) + " obstacles");
-  std::vector<Superquadric2> sq(m);
-  std::vector<Pose2> P(m);
-  for (int j = 0; j < m; ++j) {
-    const double* r = sh.data() + 3 * j;
-    ValidationError e = sq[j].init(Vec2(r[0], r[1]), r[2]);
-    if (!e.ok()) {
-      e.index = j;
-      raise_if(e, "PlanarCollisionChecker: obstacle_shapes");
-    }
-    const double* T = po.data() + 9 * j;
-    P[j].R << T[0], T[1], T[3], T[4];
-    P[j].t << T[2], T[5];
-  }
+  std::vector<Superquadric2> sq;
+  std::vector<Pose2> P;
+  planar_obstacles_from(sh.data(), po.data(), m, "PlanarCollisionChecker: obstacle_shapes", sq, P);
   auto c = std::make_unique<PlanarCollisionChecker>();
   raise_if(c->init(am, sq.data(), P.data(), m), "PlanarCollisionChecker");
   return c;

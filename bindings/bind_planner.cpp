@@ -62,19 +62,9 @@ std::unique_ptr<PlanarPlanner> make_planner(const AerialManipulator& am, const L
   const int m = static_cast<int>(sh.shape(0));
   Arr po = checked(poses, {m, 3, 3}, "obstacle_poses");
   if (m > kPlannerMaxObstacles) throw py::value_error("PlanarPlanner: at most " + std::to_string(kPlannerMaxObstacles) + " obstacles, got " + std::to_string(m));
-  std::vector<Superquadric2> sq(m);
-  std::vector<Pose2> P(m);
-  for (int j = 0; j < m; ++j) {
-    const double* r = sh.data() + 3 * j;
-    ValidationError e = sq[j].init(Vec2(r[0], r[1]), r[2]);
-    if (!e.ok()) {
-      e.index = j;
-      raise_if(e, "PlanarPlanner: obstacle_shapes");
-    }
-    const double* T = po.data() + 9 * j;
-    P[j].R << T[0], T[1], T[3], T[4];
-    P[j].t << T[2], T[5];
-  }
+  std::vector<Superquadric2> sq;
+  std::vector<Pose2> P;
+  planar_obstacles_from(sh.data(), po.data(), m, "PlanarPlanner: obstacle_shapes", sq, P);
   auto pl = std::make_unique<PlanarPlanner>();
   raise_if(pl->init(am, st, sq.data(), P.data(), m), "PlanarPlanner");
   return pl;
