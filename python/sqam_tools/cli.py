@@ -8,6 +8,11 @@ Sub-commands grow with the project; each prints a short summary and writes its a
     sqam bench SCENARIO [...] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
                               the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
                               RRT* (OMPL), MPPI on each scenario
+    sqam run SCENARIO [--out DIR] [--seed S]
+                              plan and fly the closed loop on the simulator, check it independently
+    sqam sweep SCENARIO --runs N [--seed0 S] [--workers K | --scheduler ADDRESS] [--out DIR] [--resume]
+                              Monte-Carlo safety campaign (perturbed scenes, mismatch, wind, gusts,
+                              noise); --only INDEX replays one run of it
 """
 from __future__ import annotations
 
@@ -170,6 +175,32 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from . import sweep
+
+    if args.only is not None:
+        if args.only < 0:
+            raise ValueError(f"--only = {args.only} must be a run index >= 0")
+        row = sweep.replay(args.scenario, args.only, seed0=args.seed0, ranges=args.ranges, duration=args.duration,
+                           settle=args.settle, check_every=args.check_every)
+        print(json.dumps(row, indent=1))
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(row, indent=1))
+        return 0 if row["outcome"] == "flown" and row["safe"] else 1
+    if args.runs is None:
+        raise ValueError("--runs is required (or --only INDEX to replay one run)")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers = {args.workers} must be >= 1")
+    progress = None if args.quiet else (lambda m: print(m, flush=True))
+    doc = sweep.sweep(args.scenario, args.runs, args.out, seed0=args.seed0, ranges=args.ranges, workers=args.workers,
+                      scheduler=args.scheduler, resume=args.resume, duration=args.duration, settle=args.settle,
+                      check_every=args.check_every, progress=progress)
+    print(sweep.format_summary(doc))
+    print(f"wrote {Path(args.out) / 'runs.csv'}, {Path(args.out) / 'summary.json'}, {Path(args.out) / 'histograms.png'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sqam", description="sqam: SQ whole-body planning and safety-critical control")
     ap.add_argument("--version", action="version", version=f"sqam {__version__}")
@@ -202,6 +233,22 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--mppi-steps", type=int, default=800, help="MPPI step cap")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=_bench)
+    sw = sub.add_parser("sweep", help="Monte-Carlo safety campaign over perturbed scenes, mismatch, wind, noise")
+    sw.add_argument("scenario", help="scenario YAML path or bundled name (lab, tree, pillars)")
+    sw.add_argument("--runs", type=int, help="number of runs (indices 0..N-1)")
+    sw.add_argument("--seed0", type=int, default=0, help="campaign seed; run i draws from Generator(seed0, i)")
+    sw.add_argument("--ranges", help="perturbation ranges YAML (default: the bundled sweeps/<scenario>.yaml)")
+    sw.add_argument("--workers", type=int, help="local process-pool size (default: the machine's cores)")
+    sw.add_argument("--scheduler", help="Dask distributed scheduler address (needs the 'sweep' extra)")
+    sw.add_argument("--out", default="out/sweep", help="output directory (runs.csv, summary.json, histograms.png)")
+    sw.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished runs")
+    sw.add_argument("--only", type=int, help="replay run INDEX alone and print its row (writes nothing in --out)")
+    sw.add_argument("--json", help="with --only: also write the row here")
+    sw.add_argument("--duration", type=float, help="override the scenario's T_d [s] (quick tests)")
+    sw.add_argument("--settle", type=float, help="override the ranges file's run.settle [s]")
+    sw.add_argument("--check-every", type=int, default=20, help="independent collision check every N control periods")
+    sw.add_argument("--quiet", action="store_true", help="no progress lines")
+    sw.set_defaults(func=_sweep)
     return ap
 
 

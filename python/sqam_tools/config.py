@@ -119,7 +119,10 @@ def _scalar(src, path, v, f: Field):
         if not 1 <= v <= 1000:
             _fail(src, path, v, "must be in [1, 1000]")
         return int(v)
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:  # an int beyond the double range
+        _fail(src, path, v, "must be finite")
     if not math.isfinite(v):
         _fail(src, path, v, "must be finite")
     if f.kind == "spin" and v not in (-1.0, 1.0):
@@ -139,8 +142,11 @@ def load_config(source: str | os.PathLike | dict | None = None) -> dict:
     else:
         p = Path(source)
         src = p.name
-        with open(p, encoding="utf-8") as fh:
-            raw = yaml.safe_load(fh)
+        try:
+            with open(p, encoding="utf-8") as fh:
+                raw = yaml.safe_load(fh)
+        except (yaml.YAMLError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{src}: malformed YAML: {exc}") from None
     if not isinstance(raw, dict):
         raise ValueError(f"{src}: top level must be a mapping of sections {SECTIONS}")
     for sec in raw:
@@ -184,12 +190,14 @@ def _cross_checks(src: str, c: dict) -> None:
             _fail(src, f"arm.joint_max_deg[{i}]", a["joint_max_deg"][i], f"must be > arm.joint_min_deg[{i}]")
     m_arm = sum(a["link_masses"]) + a["eef_mass"]
     if not m_arm < v["mass"]:
-        _fail(src, "arm.link_masses", a["link_masses"], f"(arm mass {m_arm}) must be < vehicle.mass = {v['mass']}")
+        _fail(src, "arm.link_masses", a["link_masses"],
+              f"with arm.eef_mass = {a['eef_mass']!r} (arm mass {m_arm!r}) must be < vehicle.mass = {v['mass']!r}")
     for i in range(6):
-        r = ctl["dob_a0"][i] / ctl["dob_a1"][i] ** 2
+        r = ctl["dob_a0"][i] / ctl["dob_a1"][i] / ctl["dob_a1"][i]  # no OverflowError for huge a1
         if ctl["dob_strict_conditions"] and not r > 0.5:  # eq. 15 condition (Table 2 violates it)
             _fail(src, f"controller.dob_a0[{i}]", ctl["dob_a0"][i],
-                  f"gives a0/a1^2 = {r:.4g}; eq. 15 needs a0/a1^2 > 1/2")
+                  f"with controller.dob_a1[{i}] = {ctl['dob_a1'][i]!r} gives a0/a1^2 = {r:.4g}; "
+                  "eq. 15 needs a0/a1^2 > 1/2")
 
 
 def to_settings(cfg: dict | str | os.PathLike | None = None) -> "_core.AMSettings":

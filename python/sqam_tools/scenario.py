@@ -141,7 +141,10 @@ class _Checker:
                lo_open: bool = False) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             self.fail(path, v, "must be a number")
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:  # an int beyond the double range
+            self.fail(path, v, "must be finite")
         if not math.isfinite(x):
             self.fail(path, v, "must be finite")
         if lo is not None and (x < lo or (lo_open and x == lo)):
@@ -232,7 +235,7 @@ def load_scenario(source: str | Path | dict) -> Scenario:
             gust = Gust(c.number(g["start"], "simulation.gust.start", lo=0.0),
                         c.number(g["duration"], "simulation.gust.duration", lo=0.0, lo_open=True),
                         c.vector(g["peak"], "simulation.gust.peak", 3))
-        noise = c.mapping(s.get("noise") or {}, "simulation.noise", {"position_std", "attitude_std"}, set())
+        noise = c.mapping({} if s.get("noise") is None else s["noise"], "simulation.noise", {"position_std", "attitude_std"}, set())
         sim = Simulation(
             mass_error=c.number(s.get("mass_error", 0.0), "simulation.mass_error", lo=-0.5, hi=0.5),
             inertia_error=c.number(s.get("inertia_error", 0.0), "simulation.inertia_error", lo=-0.5, hi=0.5),

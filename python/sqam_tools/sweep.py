@@ -1,0 +1,611 @@
+"""Monte-Carlo safety campaigns: ``sqam sweep SCENARIO --runs N``.
+
+Each run ``i`` draws, from its own ``numpy.random.Generator`` seeded by ``(seed0, i)``, a
+perturbed copy of the scenario (obstacle positions, yaw and sizes; start and target jitter),
+a model mismatch (mass, inertia), a constant wind and a fan gust (magnitude, direction, start,
+duration), sensor noise (and measurement latency when the simulator has it), then plans and
+flies the mission's closed loop (:func:`sqam_tools.mission.run`) and records one row:
+
+* ``min_h`` (min over the flight of the controller's h_co, eq. 18-21), the thrust margins
+  ``margin_low_N = min T - T_min`` and ``margin_high_N = T_max - max T`` (eq. 22 bounds),
+  the independent min robot-obstacle distance (``closest_points`` on the logged poses);
+* ``outcome``: ``flown``, ``plan_failed`` (the perturbed scene is infeasible for the planner:
+  a recorded outcome with its message, not a crash), ``invalid_scene`` or ``error``;
+* the planner's status, the controller statuses seen, the step timing p50/p99/max, wall time.
+
+The ranges come from a YAML file (``config/sweeps/<scenario>.yaml``, every range documented with
+its units there); :func:`load_ranges` validates it. Runs execute on a local spawn-safe process
+pool or, with ``scheduler``, on a Dask distributed cluster (tasks submitted with ``pure=False``
+so nothing is served from a cache). Every finished run is appended to ``runs.csv`` at once
+(flushed and fsync'ed), so an interrupted sweep loses no finished run; ``resume`` skips the run
+indices already in the file (a truncated last line, from a kill mid-write, is dropped and that
+run is flown again). :func:`summarize` turns the CSV into the safety figures.
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import json
+import math
+import os
+import shlex
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+import yaml
+
+from .scenario import config_dir, load_scenario
+
+# ---------------------------------------------------------------------------------------------
+# Perturbation ranges
+# ---------------------------------------------------------------------------------------------
+
+# (section, key): ("half", upper bound) -> a number w >= 0, draws U(-w, w) around the nominal;
+#                 ("interval", (lo, hi)) -> [a, b] with lo <= a <= b <= hi, draws U(a, b);
+#                 ("number", (lo, hi)) -> a plain setting.
+RANGE_SCHEMA: dict[tuple[str, str], tuple[str, Any]] = {
+    ("obstacles", "position_xy"): ("half", 1.0),
+    ("obstacles", "yaw"): ("half", math.pi),
+    ("obstacles", "size_rel"): ("half", 0.5),
+    ("start", "position_xy"): ("half", 1.0),
+    ("start", "yaw"): ("half", math.pi),
+    ("target", "position_xy"): ("half", 1.0),
+    ("target", "heading"): ("half", math.pi),
+    ("model", "mass_error"): ("interval", (-0.5, 0.5)),
+    ("model", "inertia_error"): ("interval", (-0.5, 0.5)),
+    ("wind", "force"): ("interval", (0.0, 20.0)),
+    ("gust", "peak"): ("interval", (0.0, 20.0)),
+    ("gust", "start"): ("interval", (0.0, 1e4)),
+    ("gust", "duration"): ("interval", (1e-3, 1e4)),
+    ("noise", "position_std"): ("interval", (0.0, 1.0)),
+    ("noise", "attitude_std"): ("interval", (0.0, 1.0)),
+    ("latency", "measurement_delay"): ("interval", (0.0, 1.0)),
+    ("run", "settle"): ("number", (0.0, 1e4)),
+    ("run", "success_tolerance"): ("number", (0.0, 10.0)),
+}
+
+
+def default_ranges_path(scenario_name: str) -> Path | None:
+    p = config_dir() / "sweeps" / f"{scenario_name}.yaml"
+    return p if p.is_file() else None
+
+
+def load_ranges(source: str | os.PathLike | dict) -> dict:
+    """Validated perturbation ranges (nested dict). Errors are ValueError naming the key and value."""
+    if isinstance(source, dict):
+        raw, label = source, "<ranges>"
+    else:
+        p = Path(source)
+        label = p.name
+        try:
+            raw = yaml.safe_load(p.read_text())
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{label}: malformed YAML: {exc}") from None
+    if not isinstance(raw, dict):
+        raise ValueError(f"{label}: top level = {raw!r} must be a mapping of sections")
+    sections = sorted({s for s, _ in RANGE_SCHEMA})
+    out: dict[str, dict] = {s: {} for s in sections}
+    for sec, body in raw.items():
+        if sec not in sections:
+            raise ValueError(f"{label}: {sec} is not a known section (known: {', '.join(sections)})")
+        if not isinstance(body, dict):
+            raise ValueError(f"{label}: {sec} = {body!r} must be a mapping")
+        for k in body:
+            if (sec, k) not in RANGE_SCHEMA:
+                known = ", ".join(k2 for s2, k2 in RANGE_SCHEMA if s2 == sec)
+                raise ValueError(f"{label}: {sec}.{k} is not a known key (known: {known})")
+    for (sec, key), (kind, bound) in RANGE_SCHEMA.items():
+        path = f"{sec}.{key}"
+        if key not in (raw.get(sec) or {}):
+            raise ValueError(f"{label}: {path} is missing")
+        v = raw[sec][key]
+
+        def num(x, where):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
+                raise ValueError(f"{label}: {where} = {x!r} must be a finite number")
+            return float(x)
+
+        if kind == "half":
+            w = num(v, path)
+            if not 0.0 <= w <= bound:
+                raise ValueError(f"{label}: {path} = {v!r} must be in [0, {bound:g}]")
+            out[sec][key] = w
+        elif kind == "interval":
+            if not isinstance(v, (list, tuple)) or len(v) != 2:
+                raise ValueError(f"{label}: {path} = {v!r} must be a list [low, high]")
+            a, b = num(v[0], f"{path}[0]"), num(v[1], f"{path}[1]")
+            lo, hi = bound
+            if not lo <= a <= b <= hi:
+                raise ValueError(f"{label}: {path} = {v!r} must satisfy {lo:g} <= low <= high <= {hi:g}")
+            out[sec][key] = [a, b]
+        else:
+            x = num(v, path)
+            lo, hi = bound
+            if not lo <= x <= hi:
+                raise ValueError(f"{label}: {path} = {v!r} must be in [{lo:g}, {hi:g}]")
+            out[sec][key] = x
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# One run
+# ---------------------------------------------------------------------------------------------
+
+def _supports_latency() -> bool:
+    from . import _core
+
+    return "measurement_delay" in getattr(_core.Scenario, "_fields", ())
+
+
+def perturb(raw: dict, ranges: dict, rng: np.random.Generator) -> tuple[dict, dict]:
+    """A perturbed copy of the scenario dict and the drawn parameters.
+
+    The draws happen in a fixed order and every range is drawn even when its width is zero, so
+    a run's stream never depends on the other ranges' values."""
+    sc = copy.deepcopy(raw)
+    r = ranges
+    p: dict[str, float] = {}
+    U = rng.uniform
+    w_xy, w_yaw, w_size = r["obstacles"]["position_xy"], r["obstacles"]["yaw"], r["obstacles"]["size_rel"]
+    shift = 0.0
+    for o in sc["obstacles"]:
+        dx, dy, dyaw = U(-w_xy, w_xy), U(-w_xy, w_xy), U(-w_yaw, w_yaw)
+        scale = [1.0 + U(-w_size, w_size) for _ in range(3)]
+        o["position"] = [float(o["position"][0]) + dx, float(o["position"][1]) + dy, float(o["position"][2])]
+        o["yaw"] = float(o.get("yaw", 0.0)) + dyaw
+        o["a"] = [float(a) * s for a, s in zip(o["a"], scale)]
+        shift = max(shift, math.hypot(dx, dy))
+    p["obstacle_max_shift_m"] = shift
+    w = r["start"]["position_xy"]
+    ds = [U(-w, w), U(-w, w), U(-r["start"]["yaw"], r["start"]["yaw"])]
+    start = [float(v) for v in sc["start"]]
+    sc["start"] = [start[0] + ds[0], start[1] + ds[1], start[2] + ds[2], *start[3:]]
+    p.update(start_dx_m=ds[0], start_dy_m=ds[1], start_dpsi_rad=ds[2])
+    w = r["target"]["position_xy"]
+    dt = [U(-w, w), U(-w, w), U(-r["target"]["heading"], r["target"]["heading"])]
+    tgt = [float(v) for v in sc["target"]]
+    sc["target"] = [tgt[0] + dt[0], tgt[1] + dt[1], tgt[2] + dt[2]]
+    if sc.get("ring") is not None:
+        c = [float(v) for v in sc["ring"]["center"]]
+        sc["ring"] = dict(sc["ring"], center=[c[0] + dt[0], c[1] + dt[1], c[2]])
+    p.update(target_dx_m=dt[0], target_dy_m=dt[1], target_dheading_rad=dt[2])
+    p["mass_error"] = U(*r["model"]["mass_error"])
+    p["inertia_error"] = U(*r["model"]["inertia_error"])
+    wind, wind_dir = U(*r["wind"]["force"]), U(0.0, 2 * math.pi)
+    gust, gust_dir = U(*r["gust"]["peak"]), U(0.0, 2 * math.pi)
+    gust_start, gust_dur = U(*r["gust"]["start"]), U(*r["gust"]["duration"])
+    p.update(wind_N=wind, wind_dir_rad=wind_dir, gust_peak_N=gust, gust_dir_rad=gust_dir,
+             gust_start_s=gust_start, gust_duration_s=gust_dur)
+    p["noise_position_std"] = U(*r["noise"]["position_std"])
+    p["noise_attitude_std"] = U(*r["noise"]["attitude_std"])
+    p["measurement_delay_s"] = U(*r["latency"]["measurement_delay"])
+    p["noise_seed"] = int(rng.integers(1, 2**62))
+    sim: dict[str, Any] = {
+        "mass_error": p["mass_error"], "inertia_error": p["inertia_error"],
+        "wind": [wind * math.cos(wind_dir), wind * math.sin(wind_dir), 0.0],
+        "noise": {"position_std": p["noise_position_std"], "attitude_std": p["noise_attitude_std"]},
+    }
+    if gust > 0:
+        sim["gust"] = {"start": gust_start, "duration": gust_dur,
+                       "peak": [gust * math.cos(gust_dir), gust * math.sin(gust_dir), 0.0]}
+    if p["measurement_delay_s"] > 0:
+        if not _supports_latency():
+            raise ValueError(f"latency.measurement_delay = {r['latency']['measurement_delay']!r}: this simulator "
+                             "has no measurement_delay field; set the range to [0, 0]")
+        sim["measurement_delay"] = p["measurement_delay_s"]
+    sc["simulation"] = sim
+    return sc, p
+
+
+PARAM_COLUMNS = ("obstacle_max_shift_m", "start_dx_m", "start_dy_m", "start_dpsi_rad", "target_dx_m", "target_dy_m",
+                 "target_dheading_rad", "mass_error", "inertia_error", "wind_N", "wind_dir_rad", "gust_peak_N",
+                 "gust_dir_rad", "gust_start_s", "gust_duration_s", "noise_position_std", "noise_attitude_std",
+                 "measurement_delay_s", "noise_seed")
+RESULT_COLUMNS = ("outcome", "message", "plan_status", "plan_reached", "success", "safe", "h_nonneg", "thrust_ok",
+                  "min_h", "thrust_min_N", "thrust_max_N", "margin_low_N", "margin_high_N", "min_distance_m",
+                  "plan_min_distance_m", "final_position_error_m", "max_tracking_error_m", "statuses")
+TIMING_COLUMNS = ("step_p50_ns", "step_p99_ns", "step_max_ns", "planning_time_s", "simulation_wall_s", "wall_s")
+COLUMNS = ("run", "seed0") + PARAM_COLUMNS + RESULT_COLUMNS + TIMING_COLUMNS
+BOOL_COLUMNS = {"plan_reached", "success", "safe", "h_nonneg", "thrust_ok"}
+INT_COLUMNS = {"run", "seed0", "noise_seed"}
+STR_COLUMNS = {"outcome", "message", "plan_status", "statuses"}
+
+
+def run_one(job: dict) -> dict:
+    """Fly run ``job['index']`` of a sweep; never raises for a bad draw (the row records it).
+
+    job: scenario (raw dict, robot path absolute), ranges (validated), seed0, index,
+    duration (T_d override or None), settle, check_every."""
+    from . import mission
+
+    t0 = time.perf_counter()
+    seed0, index = int(job["seed0"]), int(job["index"])
+    rng = np.random.default_rng([seed0, index])
+    raw, params = perturb(job["scenario"], job["ranges"], rng)
+    if job.get("duration") is not None:
+        raw["duration"] = float(job["duration"])
+    row: dict[str, Any] = {c: None for c in COLUMNS}
+    row.update(run=index, seed0=seed0, **params)
+    try:
+        sc = load_scenario(raw)
+    except ValueError as exc:
+        row.update(outcome="invalid_scene", message=str(exc), success=False)
+    else:
+        try:
+            res = mission.run(sc, settle=float(job["settle"]), seed=params["noise_seed"],
+                              check_every=int(job.get("check_every", 20)), progress=None)
+        except ValueError as exc:  # the planner's infeasibility reports (target unreachable, no path, ...)
+            row.update(outcome="plan_failed", message=str(exc), success=False)
+        except Exception as exc:  # noqa: BLE001 -- recorded, the campaign goes on
+            row.update(outcome="error", message=f"{type(exc).__name__}: {exc}", success=False)
+        else:
+            s = res.summary
+            lo, hi = s["thrust_limits_N"]
+            c = s["controller_step_ns"]
+            row.update(
+                outcome="flown", message="", plan_status=str(res.plan.info.get("status", "")),
+                plan_reached=bool(s["plan_reached"]), safe=bool(s["safe"]),
+                h_nonneg=bool(s["min_h"] >= 0.0), thrust_ok=bool(lo - 1e-9 <= s["thrust_min_N"] and s["thrust_max_N"] <= hi + 1e-9),
+                min_h=s["min_h"], thrust_min_N=s["thrust_min_N"], thrust_max_N=s["thrust_max_N"],
+                margin_low_N=s["thrust_min_N"] - lo, margin_high_N=hi - s["thrust_max_N"],
+                min_distance_m=s["min_distance_m"], plan_min_distance_m=s["plan_min_distance_m"],
+                final_position_error_m=s["final_position_error_m"], max_tracking_error_m=s["max_tracking_error_m"],
+                statuses="|".join(s["statuses_seen"]), step_p50_ns=c["p50"], step_p99_ns=c["p99"], step_max_ns=c["max"],
+                planning_time_s=s["planning_time_s"], simulation_wall_s=s["simulation_wall_s"])
+            row["success"] = bool(row["safe"] and row["plan_reached"]
+                                  and s["final_position_error_m"] <= float(job["success_tolerance"]))
+    row["message"] = " ".join(str(row["message"] or "").split())  # one CSV line per row
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+# ---------------------------------------------------------------------------------------------
+# CSV rows
+# ---------------------------------------------------------------------------------------------
+
+def format_row(row: dict) -> list[str]:
+    out = []
+    for c in COLUMNS:
+        v = row.get(c)
+        if v is None:
+            out.append("")
+        elif c in BOOL_COLUMNS:
+            out.append("1" if v else "0")
+        elif isinstance(v, float):
+            out.append(repr(v))  # round-trips exactly
+        else:
+            out.append(str(v))
+    return out
+
+
+def parse_row(fields: list[str]) -> dict:
+    row: dict[str, Any] = {}
+    for c, v in zip(COLUMNS, fields):
+        if v == "":
+            row[c] = None
+        elif c in BOOL_COLUMNS:
+            row[c] = v == "1"
+        elif c in INT_COLUMNS:
+            row[c] = int(v)
+        elif c in STR_COLUMNS:
+            row[c] = v
+        else:
+            row[c] = float(v)
+    return row
+
+
+def read_rows(path: str | os.PathLike, repair: bool = False) -> list[dict]:
+    """Rows of a sweep CSV (first row per run index). A last line without its newline is an
+    unfinished write: it is ignored and, with repair=True, cut from the file."""
+    p = Path(path)
+    if not p.exists():
+        return []
+    data = p.read_bytes()
+    end = data.rfind(b"\n") + 1
+    if end < len(data) and repair:
+        with open(p, "r+b") as fh:
+            fh.truncate(end)
+            fh.flush()
+            os.fsync(fh.fileno())
+    text = data[:end].decode("utf-8", errors="replace")
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header = next(reader, None)
+    if header is None:
+        return []
+    if tuple(header) != COLUMNS:
+        raise ValueError(f"{p}: header does not match this sqam version's sweep columns; use another --out")
+    rows, seen = [], set()
+    for fields in reader:
+        if len(fields) != len(COLUMNS):
+            continue
+        try:
+            row = parse_row(fields)
+        except ValueError:
+            continue
+        if row["run"] in seen:
+            continue
+        seen.add(row["run"])
+        rows.append(row)
+    return rows
+
+
+class RowWriter:
+    """Appends one CSV row per finished run: written, flushed and fsync'ed before returning."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self.fh = open(self.path, "a", newline="", encoding="utf-8")
+        self.w = csv.writer(self.fh, lineterminator="\n")
+        if new:
+            self.w.writerow(COLUMNS)
+            self._sync()
+
+    def _sync(self):
+        self.fh.flush()
+        os.fsync(self.fh.fileno())
+
+    def write(self, row: dict):
+        self.w.writerow(format_row(row))
+        self._sync()
+
+    def close(self):
+        self.fh.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# The campaign
+# ---------------------------------------------------------------------------------------------
+
+def prepare(scenario: str | os.PathLike, ranges: str | os.PathLike | dict | None = None) -> tuple[dict, dict, str]:
+    """(raw scenario dict with an absolute robot path, validated ranges, scenario label)."""
+    sc = load_scenario(scenario)  # validates the nominal scenario first
+    p = Path(scenario)
+    if not p.suffix and not p.exists():
+        p = config_dir() / "scenarios" / f"{scenario}.yaml"
+    raw = yaml.safe_load(p.read_text())
+    raw["robot"] = str(sc.robot)
+    if ranges is None:
+        ranges = default_ranges_path(sc.name)
+        if ranges is None:
+            raise ValueError(f"no perturbation ranges for scenario {sc.name!r}: pass --ranges FILE "
+                             f"(see {config_dir() / 'sweeps' / 'lab.yaml'})")
+    return raw, load_ranges(ranges), sc.name
+
+
+def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_every=20) -> list[dict]:
+    return [dict(scenario=raw, ranges=ranges, seed0=int(seed0), index=int(i), duration=duration,
+                 settle=float(ranges["run"]["settle"] if settle is None else settle),
+                 success_tolerance=ranges["run"]["success_tolerance"], check_every=int(check_every))
+            for i in indices]
+
+
+def _worker_env():
+    # one BLAS thread per worker process: the workers already fill the cores
+    for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(k, "1")
+
+
+def execute(jobs: list[dict], on_row: Callable[[dict], None], workers: int | None = None,
+            scheduler: str | None = None) -> None:
+    """Run the jobs, calling on_row(row) in this process as each finishes (any order)."""
+    if not jobs:
+        return
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise ValueError("--scheduler needs Dask distributed: pip install 'sqam-tools[sweep]' "
+                             "(or: pip install 'dask[distributed]')") from None
+        with Client(scheduler) as client:
+            futures = [client.submit(run_one, j, pure=False) for j in jobs]
+            try:
+                for fut in as_completed(futures):
+                    on_row(fut.result())
+            finally:
+                client.cancel(futures)
+        return
+    workers = workers or os.cpu_count() or 1
+    if workers == 1:
+        for j in jobs:
+            on_row(run_one(j))
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
+
+    _worker_env()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(run_one, j) for j in jobs]
+        try:
+            for fut in cf_completed(futures):
+                on_row(fut.result())
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+
+def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: int | None = None,
+          scheduler: str | None = None, resume: bool = False, duration: float | None = None,
+          settle: float | None = None, check_every: int = 20, progress=None) -> dict:
+    """Run (or resume) a campaign of `runs` runs; rows go to out_dir/runs.csv; returns the summary."""
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise ValueError(f"--runs = {runs!r} must be a positive integer")
+    raw, rng_cfg, name = prepare(scenario, ranges)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "runs.csv"
+    meta_path = out / "sweep.json"
+    meta = {"scenario": str(scenario), "scenario_name": name, "seed0": int(seed0), "ranges": rng_cfg,
+            "duration_override": duration, "settle_override": settle, "check_every": int(check_every)}
+    if csv_path.exists() and csv_path.stat().st_size > 0:
+        if not resume:
+            raise ValueError(f"{csv_path} exists: pass --resume to continue that sweep, or another --out")
+        if meta_path.exists():
+            old = json.loads(meta_path.read_text())
+            for k in ("scenario_name", "seed0", "ranges", "duration_override", "settle_override", "check_every"):
+                if old.get(k) != json.loads(json.dumps(meta[k])):
+                    raise ValueError(f"--resume: {k} = {meta[k]!r} differs from the interrupted sweep's "
+                                     f"{old.get(k)!r} ({meta_path})")
+    meta_path.write_text(json.dumps(meta, indent=1))
+    done = {r["run"] for r in read_rows(csv_path, repair=True)}
+    todo = [i for i in range(runs) if i not in done]
+    say = progress or (lambda m: None)
+    say(f"sweep {name}: {runs} runs, {len(done)} already done, {len(todo)} to fly -> {csv_path}")
+    writer = RowWriter(csv_path)
+    t0, count = time.perf_counter(), [0]
+
+    def on_row(row):
+        writer.write(row)
+        count[0] += 1
+        k = count[0]
+        if k == 1 or k % max(1, len(todo) // 20) == 0 or k == len(todo):
+            el = time.perf_counter() - t0
+            say(f"  {k}/{len(todo)} runs in {el:.0f} s (run {row['run']}: {row['outcome']}"
+                f"{', safe' if row.get('safe') else ''}; eta {el / k * (len(todo) - k):.0f} s)")
+
+    try:
+        execute(jobs_for(raw, rng_cfg, seed0, todo, duration, settle, check_every), on_row, workers, scheduler)
+    finally:
+        writer.close()
+    rows = [r for r in read_rows(csv_path) if r["run"] < runs]
+    summary = summarize(rows, replay=replay_command(scenario, seed0, ranges, duration, settle, check_every),
+                        expected_runs=runs)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    plot(rows, out / "histograms.png", title=f"sqam sweep {name}: {len(rows)} runs")
+    return summary
+
+
+def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, check_every=20) -> str:
+    parts = ["sqam", "sweep", str(scenario), "--seed0", str(int(seed0))]
+    if ranges is not None and not isinstance(ranges, dict):
+        parts += ["--ranges", str(ranges)]
+    if duration is not None:
+        parts += ["--duration", repr(float(duration))]
+    if settle is not None:
+        parts += ["--settle", repr(float(settle))]
+    if check_every != 20:
+        parts += ["--check-every", str(int(check_every))]
+    return " ".join(shlex.quote(p) for p in parts) + " --only {index}"
+
+
+def replay(scenario, index: int, seed0: int = 0, ranges=None, duration=None, settle=None, check_every=20) -> dict:
+    """The row of run `index` of a sweep, flown alone."""
+    raw, rng_cfg, _ = prepare(scenario, ranges)
+    return run_one(jobs_for(raw, rng_cfg, seed0, [index], duration, settle, check_every)[0])
+
+
+# ---------------------------------------------------------------------------------------------
+# Summary and histograms
+# ---------------------------------------------------------------------------------------------
+
+def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", expected_runs: int | None = None) -> dict:
+    n = len(rows)
+    flown = [r for r in rows if r["outcome"] == "flown"]
+    outcomes: dict[str, int] = {}
+    for r in rows:
+        outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+    statuses: dict[str, int] = {}
+    for r in flown:
+        for s in (r["statuses"] or "").split("|"):
+            if s:
+                statuses[s] = statuses.get(s, 0) + 1
+    plan_status: dict[str, int] = {}
+    for r in flown:
+        plan_status[r["plan_status"] or ""] = plan_status.get(r["plan_status"] or "", 0) + 1
+    safe_both = [r for r in flown if r["h_nonneg"] and r["thrust_ok"]]
+
+    def worst(col, fn=min):
+        cand = [r for r in flown if r[col] is not None]
+        if not cand:
+            return None
+        r = fn(cand, key=lambda x: x[col])
+        return {"value": r[col], "run": r["run"], "seed0": r["seed0"], "noise_seed": r["noise_seed"],
+                "replay": replay.format(index=r["run"])}
+
+    def share(k, d):
+        return k / d if d else None
+
+    failed_plan = [r for r in rows if r["outcome"] != "flown"]
+    doc = {
+        "runs": n,
+        "runs_requested": expected_runs,
+        "outcomes": outcomes,
+        "success_rate": share(sum(bool(r["success"]) for r in rows), n),
+        "success_definition": "flown, plan reached, min h > 0, independent min distance > 0, thrusts within "
+                              "limits, final base position error <= run.success_tolerance",
+        "share_h_nonneg_and_thrust_ok_of_flown": share(len(safe_both), len(flown)),
+        "share_h_nonneg_and_thrust_ok_of_all": share(len(safe_both), n),
+        "share_h_nonneg_of_flown": share(sum(bool(r["h_nonneg"]) for r in flown), len(flown)),
+        "share_thrust_ok_of_flown": share(sum(bool(r["thrust_ok"]) for r in flown), len(flown)),
+        "share_min_distance_positive_of_flown": share(sum(r["min_distance_m"] > 0 for r in flown), len(flown)),
+        "worst": {
+            "min_h": worst("min_h"),
+            "margin_low_N": worst("margin_low_N"),
+            "margin_high_N": worst("margin_high_N"),
+            "min_distance_m": worst("min_distance_m"),
+            "final_position_error_m": worst("final_position_error_m", max),
+            "step_p99_ns": worst("step_p99_ns", max),
+            "step_max_ns": worst("step_max_ns", max),
+        },
+        "controller_step_ns_median_of_p50": float(np.median([r["step_p50_ns"] for r in flown])) if flown else None,
+        "controller_step_ns_median_of_p99": float(np.median([r["step_p99_ns"] for r in flown])) if flown else None,
+        "statuses_seen_runs": statuses,
+        "plan_status_runs": plan_status,
+        "not_flown": [{"run": r["run"], "outcome": r["outcome"], "message": r["message"],
+                       "replay": replay.format(index=r["run"])} for r in failed_plan[:20]],
+        "wall_s_median": float(np.median([r["wall_s"] for r in rows])) if rows else None,
+        "replay": replay,
+    }
+    return doc
+
+
+def plot(rows: list[dict], path, title: str = "sqam sweep") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    flown = [r for r in rows if r["outcome"] == "flown"]
+    panels = [("min_h", "min h_co over the flight [-]"), ("margin_low_N", "min T - T_min [N]"),
+              ("margin_high_N", "T_max - max T [N]"), ("min_distance_m", "independent min distance [m]"),
+              ("final_position_error_m", "final base position error [m]"), ("step_p99_ns", "controller step p99 [us]")]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    for ax, (col, label) in zip(axes.ravel(), panels):
+        x = np.array([r[col] for r in flown if r[col] is not None], float)
+        if col == "step_p99_ns":
+            x = x / 1e3
+        if x.size:
+            ax.hist(x, bins=40, color="tab:blue")
+        if col in ("min_h", "margin_low_N", "margin_high_N", "min_distance_m"):
+            ax.axvline(0.0, color="r", ls="--", lw=1)
+        ax.set_xlabel(label)
+        ax.set_ylabel("runs")
+    fig.suptitle(f"{title} ({len(flown)} flown)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def format_summary(doc: dict) -> str:
+    def pct(x):
+        return "n/a" if x is None else f"{100 * x:.1f} %"
+
+    lines = [f"runs {doc['runs']} (outcomes {doc['outcomes']}), success rate {pct(doc['success_rate'])}",
+             f"h >= 0 throughout and thrusts within limits: {pct(doc['share_h_nonneg_and_thrust_ok_of_flown'])} of "
+             f"flown runs, {pct(doc['share_h_nonneg_and_thrust_ok_of_all'])} of all runs"]
+    for k, w in doc["worst"].items():
+        if w is not None:
+            lines.append(f"  worst {k:<24} {w['value']:.6g}  (run {w['run']}, seed0 {w['seed0']}): {w['replay']}")
+    lines.append(f"  statuses seen (runs): {doc['statuses_seen_runs']}   plan status (runs): {doc['plan_status_runs']}")
+    return "\n".join(lines)
+
+
+def rows_equal(a: dict, b: dict, ignore: Iterable[str] = TIMING_COLUMNS) -> bool:
+    """Same row except the wall-clock columns (compared as written to the CSV)."""
+    ig = set(ignore)
+    fa, fb = format_row(a), format_row(b)
+    return all(x == y for c, x, y in zip(COLUMNS, fa, fb) if c not in ig)

@@ -1,0 +1,226 @@
+"""``sqam sweep``: seeded runs are reproducible on the local pool, on Dask and alone; interrupted
+sweeps resume without duplicating or losing runs; infeasible draws are recorded outcomes."""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import shlex
+
+import numpy as np
+import pytest
+
+from sqam_tools import sweep
+from sqam_tools.cli import main as cli_main
+
+# A short T_d keeps each run to a few seconds; the draws are those of the real campaign.
+QUICK = dict(duration=3.0, settle=0.5, check_every=50)
+SEED0 = 7
+N = 3
+
+
+def _by_run(rows):
+    return {r["run"]: r for r in rows}
+
+
+def _assert_same_rows(a, b):
+    a, b = _by_run(a), _by_run(b)
+    assert sorted(a) == sorted(b)
+    for k in a:
+        assert sweep.rows_equal(a[k], b[k]), (k, sweep.format_row(a[k]), sweep.format_row(b[k]))
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """N runs of lab on a 2-process spawn pool."""
+    out = tmp_path_factory.mktemp("sweep_ref")
+    doc = sweep.sweep("lab", N, out, seed0=SEED0, workers=2, **QUICK)
+    rows = sweep.read_rows(out / "runs.csv")
+    return out, doc, rows
+
+
+def test_reference_sweep_writes_one_row_per_run_and_a_summary(reference):
+    out, doc, rows = reference
+    assert sorted(r["run"] for r in rows) == list(range(N))
+    assert doc["runs"] == N
+    assert (out / "histograms.png").stat().st_size > 0
+    assert json.loads((out / "summary.json").read_text())["runs"] == N
+    flown = [r for r in rows if r["outcome"] == "flown"]
+    assert flown, [r["message"] for r in rows]
+    from sqam_tools.config import load_config
+
+    veh = load_config()["vehicle"]
+    for r in flown:
+        # margins are what they claim to be: distances of the extreme thrusts to the config's limits
+        assert r["margin_low_N"] == pytest.approx(r["thrust_min_N"] - veh["thrust_min"], abs=1e-12)
+        assert r["margin_high_N"] == pytest.approx(veh["thrust_max"] - r["thrust_max_N"], abs=1e-12)
+        assert math.isfinite(r["min_h"]) and math.isfinite(r["min_distance_m"])
+        assert r["thrust_ok"] == (r["margin_low_N"] >= -1e-9 and r["margin_high_N"] >= -1e-9)
+        assert r["h_nonneg"] == (r["min_h"] >= 0)
+        assert r["step_p50_ns"] <= r["step_p99_ns"] <= r["step_max_ns"]
+        assert r["statuses"]
+    # the worst-case entries point at real rows and carry a replay command with their index
+    w = doc["worst"]["min_h"]
+    assert w["value"] == min(r["min_h"] for r in flown)
+    assert f"--only {w['run']}" in w["replay"] and f"--seed0 {SEED0}" in w["replay"]
+
+
+def test_rows_differ_between_runs(reference):
+    _, _, rows = reference
+    params = {tuple(sweep.format_row(r)[2:2 + len(sweep.PARAM_COLUMNS)]) for r in rows}
+    assert len(params) == N  # every run draws its own perturbation
+
+
+def test_dask_local_cluster_gives_the_same_rows(reference, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="the 'sweep' extra (dask[distributed]) is not installed")
+    _, _, ref = reference
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cl:
+        sweep.sweep("lab", N, tmp_path, seed0=SEED0, scheduler=cl.scheduler_address, **QUICK)
+    _assert_same_rows(sweep.read_rows(tmp_path / "runs.csv"), ref)
+
+
+def test_interrupted_sweep_resumes_without_duplicates_or_losses(reference, tmp_path):
+    _, _, ref = reference
+    sweep.sweep("lab", 1, tmp_path, seed0=SEED0, workers=1, **QUICK)  # "interrupted" after 1 run
+    with pytest.raises(ValueError, match="--resume"):
+        sweep.sweep("lab", N, tmp_path, seed0=SEED0, workers=1, **QUICK)
+    with pytest.raises(ValueError, match="seed0"):
+        sweep.sweep("lab", N, tmp_path, seed0=SEED0 + 1, resume=True, workers=1, **QUICK)
+    sweep.sweep("lab", N, tmp_path, seed0=SEED0, resume=True, workers=1, **QUICK)
+    lines = (tmp_path / "runs.csv").read_text().splitlines()
+    assert len(lines) == 1 + N
+    _assert_same_rows(sweep.read_rows(tmp_path / "runs.csv"), ref)
+
+
+def test_truncated_last_line_is_flown_again(reference, tmp_path):
+    out, _, ref = reference
+    text = (out / "runs.csv").read_text()
+    assert text.endswith("\n")
+    cut = text[: len(text) - 25]  # a kill in the middle of writing the last row
+    (tmp_path / "runs.csv").write_text(cut)
+    (tmp_path / "sweep.json").write_text((out / "sweep.json").read_text())
+    last = int(cut.rsplit("\n", 1)[1].split(",", 1)[0])
+    assert last not in _by_run(sweep.read_rows(tmp_path / "runs.csv"))
+    sweep.sweep("lab", N, tmp_path, seed0=SEED0, resume=True, workers=1, **QUICK)
+    lines = (tmp_path / "runs.csv").read_text().splitlines()
+    assert len(lines) == 1 + N and all(len(ln.split(",")) >= len(sweep.COLUMNS) for ln in lines[1:])
+    _assert_same_rows(sweep.read_rows(tmp_path / "runs.csv"), ref)
+
+
+def test_a_row_equals_the_replay_of_its_run_by_the_printed_command(reference, tmp_path):
+    _, doc, ref = reference
+    k = N - 1
+    cmd = doc["replay"].format(index=k)
+    argv = shlex.split(cmd)
+    assert argv[:2] == ["sqam", "sweep"]
+    rc = cli_main(argv[2:] + ["--json", str(tmp_path / "row.json")])
+    row = json.loads((tmp_path / "row.json").read_text())
+    assert rc == (0 if row["outcome"] == "flown" and row["safe"] else 1)
+    assert sweep.rows_equal(row, _by_run(ref)[k])
+
+
+def test_infeasible_draws_are_recorded_outcomes_not_crashes(tmp_path):
+    raw, ranges, _ = sweep.prepare("lab")
+    ranges = copy.deepcopy(ranges)
+    ranges["target"]["position_xy"] = 1.0  # targets inside obstacles, out of reach or out of the workspace
+    ranges["obstacles"]["size_rel"] = 0.5
+    rows = [sweep.run_one(j) for j in sweep.jobs_for(raw, ranges, 3, range(4), **QUICK)]
+    bad = [r for r in rows if r["outcome"] != "flown"]
+    assert bad, [r["outcome"] for r in rows]
+    for r in bad:
+        assert r["outcome"] in ("plan_failed", "invalid_scene") and r["message"] and r["success"] is False
+        assert r["min_h"] is None  # nothing flown, nothing invented
+    doc = sweep.summarize(rows)
+    assert sum(doc["outcomes"].values()) == 4 and doc["success_rate"] <= 1 - len(bad) / 4
+
+
+def test_draws_stay_inside_the_documented_ranges_and_depend_only_on_seed0_and_index():
+    raw, ranges, _ = sweep.prepare("lab")
+    for i in range(200):
+        sc, p = sweep.perturb(raw, ranges, np.random.default_rng([11, i]))
+        sc2, p2 = sweep.perturb(raw, ranges, np.random.default_rng([11, i]))
+        assert sc == sc2 and p == p2
+        for o, o0 in zip(sc["obstacles"], raw["obstacles"]):
+            d = np.subtract(o["position"], o0["position"])
+            assert np.all(np.abs(d[:2]) <= ranges["obstacles"]["position_xy"]) and d[2] == 0
+            assert abs(o["yaw"] - o0.get("yaw", 0.0)) <= ranges["obstacles"]["yaw"]
+            rel = np.divide(o["a"], o0["a"]) - 1
+            assert np.all(np.abs(rel) <= ranges["obstacles"]["size_rel"] + 1e-12)
+        assert np.all(np.abs(np.subtract(sc["start"][:3], raw["start"][:3]))
+                      <= [ranges["start"]["position_xy"]] * 2 + [ranges["start"]["yaw"]])
+        s = sc["simulation"]
+        for key in ("mass_error", "inertia_error"):
+            lo, hi = ranges["model"][key]
+            assert lo <= s[key] <= hi
+        lo, hi = ranges["wind"]["force"]
+        assert lo - 1e-12 <= math.hypot(*s["wind"][:2]) <= hi + 1e-12 and s["wind"][2] == 0
+        if "gust" in s:
+            lo, hi = ranges["gust"]["peak"]
+            assert lo - 1e-12 <= np.linalg.norm(s["gust"]["peak"]) <= hi + 1e-12
+            assert ranges["gust"]["start"][0] <= s["gust"]["start"] <= ranges["gust"]["start"][1]
+    a = sweep.perturb(raw, ranges, np.random.default_rng([11, 0]))[1]
+    b = sweep.perturb(raw, ranges, np.random.default_rng([12, 0]))[1]
+    assert a != b
+
+
+@pytest.mark.parametrize("edit, where", [
+    (lambda r: r["model"].pop("mass_error"), "model.mass_error is missing"),
+    (lambda r: r["model"].update(mass_error=[0.2, 0.1]), "model.mass_error"),
+    (lambda r: r["model"].update(mass_error=[-0.6, 0.1]), "model.mass_error"),
+    (lambda r: r["wind"].update(force=float("nan")), "wind.force"),
+    (lambda r: r["obstacles"].update(yaw=-0.1), "obstacles.yaw = -0.1"),
+    (lambda r: r["noise"].update(position_std=[0.0, float("inf")]), "noise.position_std[1]"),
+    (lambda r: r.update(extra={}), "extra is not a known section"),
+    (lambda r: r["gust"].update(speed=1), "gust.speed is not a known key"),
+    (lambda r: r["run"].update(settle="5"), "run.settle = '5'"),
+])
+def test_ranges_validation_names_the_field(edit, where):
+    raw = yaml_ranges()
+    edit(raw)
+    with pytest.raises(ValueError) as e:
+        sweep.load_ranges(raw)
+    assert where in str(e.value)
+
+
+def yaml_ranges():
+    import yaml
+
+    return yaml.safe_load(sweep.default_ranges_path("lab").read_text())
+
+
+def test_summary_worst_cases_and_shares_from_synthetic_rows():
+    base = {c: None for c in sweep.COLUMNS}
+
+    def row(i, h, lo, hi, ok=True):
+        r = dict(base, run=i, seed0=5, noise_seed=i + 100, outcome="flown", min_h=h, margin_low_N=lo,
+                 margin_high_N=hi, min_distance_m=0.1, final_position_error_m=0.01, step_p50_ns=1.0,
+                 step_p99_ns=2.0, step_max_ns=3.0, statuses="solved", plan_status="solved", wall_s=1.0,
+                 h_nonneg=h >= 0, thrust_ok=lo >= 0 and hi >= 0, success=ok)
+        return r
+
+    rows = [row(0, 0.3, 1.0, 2.0), row(1, -0.01, 0.5, 2.0, False), row(2, 0.2, -0.1, 0.1, False),
+            dict(base, run=3, seed0=5, outcome="plan_failed", message="no path", success=False, wall_s=0.1)]
+    doc = sweep.summarize(rows, replay="sqam sweep lab --seed0 5 --only {index}")
+    assert doc["worst"]["min_h"]["run"] == 1 and doc["worst"]["min_h"]["value"] == -0.01
+    assert doc["worst"]["margin_low_N"]["run"] == 2 and doc["worst"]["margin_high_N"]["value"] == 0.1
+    assert doc["worst"]["min_h"]["replay"] == "sqam sweep lab --seed0 5 --only 1"
+    assert doc["share_h_nonneg_and_thrust_ok_of_flown"] == pytest.approx(1 / 3)
+    assert doc["share_h_nonneg_and_thrust_ok_of_all"] == pytest.approx(1 / 4)
+    assert doc["success_rate"] == pytest.approx(1 / 4)
+    assert doc["outcomes"] == {"flown": 3, "plan_failed": 1}
+    assert doc["not_flown"][0]["run"] == 3
+
+
+def test_csv_round_trips_every_column_exactly():
+    rng = np.random.default_rng(0)
+    r = {c: float(rng.normal()) * 10.0 ** rng.integers(-12, 12) for c in sweep.COLUMNS}
+    r.update(run=4, seed0=2, noise_seed=2**61 + 3, outcome="flown", message='a "quoted", comma; line',
+             plan_status="solved", statuses="solved|solved_relaxed", plan_reached=True, success=False,
+             safe=True, h_nonneg=False, thrust_ok=True, min_h=None)
+    import csv
+    import io
+
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(sweep.format_row(r))
+    back = sweep.parse_row(next(csv.reader(io.StringIO(buf.getvalue()))))
+    assert back == r
