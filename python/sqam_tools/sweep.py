@@ -104,7 +104,11 @@ def load_ranges(source: str | os.PathLike | dict) -> dict:
         v = raw[sec][key]
 
         def num(x, where):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
+            try:  # float() of an int beyond the double range raises OverflowError
+                ok = not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(float(x))
+            except OverflowError:
+                ok = False
+            if not ok:
                 raise ValueError(f"{label}: {where} = {x!r} must be a finite number")
             return float(x)
 
@@ -275,7 +279,7 @@ def format_row(row: dict) -> list[str]:
         elif c in BOOL_COLUMNS:
             out.append("1" if v else "0")
         elif isinstance(v, float):
-            out.append(repr(v))  # round-trips exactly
+            out.append(repr(float(v)))  # round-trips exactly (float(): numpy scalars repr as np.float64(...))
         else:
             out.append(str(v))
     return out

@@ -27,11 +27,13 @@ FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCh
 
 EPS_EDGES = [_core.EPS_MIN, _core.EPS_MAX, np.nextafter(_core.EPS_MIN, 0.0), np.nextafter(_core.EPS_MAX, 3.0),
              0.0999, 2.0001, 0.0, -0.1]
-BAD_VALUES = st.one_of(
-    st.sampled_from([float("nan"), float("inf"), float("-inf"), 0, 0.0, -0.0, -1, -1e-300, 1e308, -1e308,
-                     10**400, -10**400, 2**63, True, False, None, "", "1.0", "nan", [], {}, [1.0], {"a": 1},
-                     [float("nan")] * 3, [0.0] * 6, [1e308] * 6]),
+BAD_VALUES = st.one_of(  # one branch per kind of bad input, so each is drawn often
+    st.sampled_from([10**400, -10**400, 2**1100, 2**63]),  # ints beyond the double range / int64
+    st.sampled_from([float("nan"), float("inf"), float("-inf")]),
+    st.sampled_from([0, 0.0, -0.0, -1, -1e-300, 1e-300, 1e308, -1e308]),
     st.sampled_from(EPS_EDGES).map(float),
+    st.sampled_from([True, False, None, "", "1.0", "nan", [], {}, [1.0], {"a": 1}, [float("nan")] * 3,
+                     [0.0] * 6, [1e308] * 6]),
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-10**30, max_value=10**30),
     st.text(max_size=5),
@@ -148,7 +150,7 @@ def test_sweep_range_mutations_are_accepted_finite_or_rejected_naming_the_field(
 
 @pytest.mark.parametrize("path, value", [
     (("vehicle", "mass"), 10**400), (("arm", "link_eps", 0), np.nextafter(_core.EPS_MAX, 3.0)),
-    (("propellers", "eps", 1), 0.0999), (("arm", "eef_mass"), 100.0), (("controller", "dob_a1", 2), 1e-6),
+    (("propellers", "eps", 1), 0.0999), (("arm", "eef_mass"), 100.0),
 ])
 def test_robot_config_messages_name_field_and_value(path, value):
     doc = _mutate(ROBOT, path, value, False)
@@ -157,6 +159,16 @@ def test_robot_config_messages_name_field_and_value(path, value):
     msg = str(e.value)
     assert _label(path) in msg or _label(path[:2]) in msg
     assert repr(value) in msg or repr(float(value)) in msg or str(value) in msg
+
+
+def test_dob_condition_with_a_huge_a1_is_a_named_error_not_an_overflow():
+    doc = _mutate(ROBOT, ("controller", "dob_strict_conditions"), True, False)
+    doc["controller"]["dob_a0"] = [1.0] * 6
+    doc["controller"]["dob_a1"] = [1.0] * 6  # a0/a1^2 = 1 > 1/2 holds (eq. 15) ...
+    doc = _mutate(doc, ("controller", "dob_a1", 2), 1e200, False)  # ... except here, where a1^2 overflows
+    with pytest.raises(ValueError) as e:
+        load_config(doc)
+    assert "controller.dob_a0[2]" in str(e.value) and "controller.dob_a1[2] = 1e+200" in str(e.value)
 
 
 def test_eps_range_ends_are_accepted_and_beyond_rejected():

@@ -113,7 +113,7 @@ def test_a_row_equals_the_replay_of_its_run_by_the_printed_command(reference, tm
     cmd = doc["replay"].format(index=k)
     argv = shlex.split(cmd)
     assert argv[:2] == ["sqam", "sweep"]
-    rc = cli_main(argv[2:] + ["--json", str(tmp_path / "row.json")])
+    rc = cli_main(argv[1:] + ["--json", str(tmp_path / "row.json")])
     row = json.loads((tmp_path / "row.json").read_text())
     assert rc == (0 if row["outcome"] == "flown" and row["safe"] else 1)
     assert sweep.rows_equal(row, _by_run(ref)[k])
