@@ -20,5 +20,5 @@ if [ ! -x "$ROOT/.venv/bin/python" ]; then
 fi
 VPY="$ROOT/.venv/bin/python"
 "$VPY" -m pip install -q --upgrade pip >/dev/null
-echo "[setup] pip install $ROOT[${SQAM_EXTRAS:-test,baselines}]"
-"$VPY" -m pip install -q "$ROOT[${SQAM_EXTRAS:-test,baselines}]"
+echo "[setup] pip install $ROOT[${SQAM_EXTRAS:-test,baselines,sweep}]"
+"$VPY" -m pip install -q "$ROOT[${SQAM_EXTRAS:-test,baselines,sweep}]"

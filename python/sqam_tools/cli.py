@@ -238,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--runs", type=int, help="number of runs (indices 0..N-1)")
     sw.add_argument("--seed0", type=int, default=0, help="campaign seed; run i draws from Generator(seed0, i)")
     sw.add_argument("--ranges", help="perturbation ranges YAML (default: the bundled sweeps/<scenario>.yaml)")
-    sw.add_argument("--workers", type=int, help="local process-pool size (default: the machine's cores)")
+    sw.add_argument("--workers", type=int, help="local process-pool size (default: the machine's cores; ignored with --scheduler)")
     sw.add_argument("--scheduler", help="Dask distributed scheduler address (needs the 'sweep' extra)")
     sw.add_argument("--out", default="out/sweep", help="output directory (runs.csv, summary.json, histograms.png)")
     sw.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished runs")

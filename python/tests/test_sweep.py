@@ -224,3 +224,17 @@ def test_csv_round_trips_every_column_exactly():
     csv.writer(buf, lineterminator="\n").writerow(sweep.format_row(r))
     back = sweep.parse_row(next(csv.reader(io.StringIO(buf.getvalue()))))
     assert back == r
+
+
+def test_cli_reports_bad_arguments_as_errors_not_tracebacks(tmp_path, capsys):
+    assert cli_main(["sweep", "lab", "--runs", "0", "--out", str(tmp_path / "a")]) == 2
+    assert "--runs = 0" in capsys.readouterr().err
+    assert cli_main(["sweep", "tree", "--runs", "1", "--out", str(tmp_path / "b")]) == 2
+    assert "no perturbation ranges for scenario 'tree'" in capsys.readouterr().err
+    bad = tmp_path / "r.yaml"
+    bad.write_text(sweep.default_ranges_path("lab").read_text().replace("mass_error: [-0.10, 0.10]",
+                                                                         "mass_error: [0.10, -0.10]"))
+    assert cli_main(["sweep", "lab", "--runs", "1", "--ranges", str(bad), "--out", str(tmp_path / "c")]) == 2
+    assert "r.yaml: model.mass_error = [0.1, -0.1]" in capsys.readouterr().err
+    assert cli_main(["sweep", "lab", "--only", "-1"]) == 2
+    assert not (tmp_path / "c" / "runs.csv").exists()
