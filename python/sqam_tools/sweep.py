@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import inspect
 import io
 import json
 import math
@@ -139,9 +140,14 @@ def load_ranges(source: str | os.PathLike | dict) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 def _supports_latency() -> bool:
-    from . import _core
+    """Latency needs the plant's measurement_delay field and a scenario key that carries it."""
+    import dataclasses
 
-    return "measurement_delay" in getattr(_core.Scenario, "_fields", ())
+    from . import _core
+    from .scenario import Simulation
+
+    return ("measurement_delay" in getattr(_core.Scenario, "_fields", ())
+            and "measurement_delay" in {f.name for f in dataclasses.fields(Simulation)})
 
 
 def perturb(raw: dict, ranges: dict, rng: np.random.Generator) -> tuple[dict, dict]:
@@ -239,8 +245,10 @@ def run_one(job: dict) -> dict:
         row.update(outcome="invalid_scene", message=str(exc), success=False)
     else:
         try:
-            res = mission.run(sc, settle=float(job["settle"]), seed=params["noise_seed"],
-                              check_every=int(job.get("check_every", 20)), progress=None)
+            kw = dict(settle=float(job["settle"]), seed=params["noise_seed"], progress=None)
+            if "check_every" in inspect.signature(mission.run).parameters:
+                kw["check_every"] = int(job.get("check_every", 20))
+            res = mission.run(sc, **kw)
         except ValueError as exc:  # the planner's infeasibility reports (target unreachable, no path, ...)
             row.update(outcome="plan_failed", message=str(exc), success=False)
         except Exception as exc:  # noqa: BLE001 -- recorded, the campaign goes on
@@ -377,7 +385,11 @@ def prepare(scenario: str | os.PathLike, ranges: str | os.PathLike | dict | None
         if ranges is None:
             raise ValueError(f"no perturbation ranges for scenario {sc.name!r}: pass --ranges FILE "
                              f"(see {config_dir() / 'sweeps' / 'lab.yaml'})")
-    return raw, load_ranges(ranges), sc.name
+    rng_cfg = load_ranges(ranges)
+    if rng_cfg["latency"]["measurement_delay"][1] > 0 and not _supports_latency():
+        raise ValueError(f"latency.measurement_delay = {rng_cfg['latency']['measurement_delay']!r}: this version's "
+                         "simulator / scenario has no measurement_delay; set the range to [0, 0]")
+    return raw, rng_cfg, sc.name
 
 
 def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_every=20) -> list[dict]:

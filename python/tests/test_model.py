@@ -96,7 +96,7 @@ def test_config_errors_name_the_key(tmp_path):
     # the paper's stated a0/a1^2 > 1/2 is enforced in strict mode; its own Table 2 gives 1/4
     raw = raw_config()
     raw["controller"]["dob_strict_conditions"] = True
-    with pytest.raises(ValueError, match=r"controller\.dob_a0\[0\] = 1\.0 gives a0/a1\^2 = 0\.25; eq\. 15 needs"):
+    with pytest.raises(ValueError, match=r"controller\.dob_a0\[0\] = 1\.0 with controller\.dob_a1\[0\] = 2\.0 gives a0/a1\^2 = 0\.25; eq\. 15 needs"):
         load_config(raw)
     raw["controller"]["dob_a1"] = [1.2] * 6
     load_config(raw)

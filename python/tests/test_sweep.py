@@ -238,3 +238,16 @@ def test_cli_reports_bad_arguments_as_errors_not_tracebacks(tmp_path, capsys):
     assert "r.yaml: model.mass_error = [0.1, -0.1]" in capsys.readouterr().err
     assert cli_main(["sweep", "lab", "--only", "-1"]) == 2
     assert not (tmp_path / "c" / "runs.csv").exists()
+
+
+def test_latency_range_is_refused_until_the_simulator_has_it(tmp_path):
+    if sweep._supports_latency():
+        pytest.skip("this build has measurement_delay: latency is drawn (covered by the sweep tests)")
+    r = yaml_ranges()
+    r["latency"]["measurement_delay"] = [0.0, 0.01]
+    p = tmp_path / "r.yaml"
+    import yaml
+
+    p.write_text(yaml.safe_dump(r))
+    with pytest.raises(ValueError, match=r"latency\.measurement_delay = \[0\.0, 0\.01\]"):
+        sweep.prepare("lab", p)
