@@ -171,6 +171,13 @@ def test_dob_condition_with_a_huge_a1_is_a_named_error_not_an_overflow():
     assert "controller.dob_a0[2]" in str(e.value) and "controller.dob_a1[2] = 1e+200" in str(e.value)
 
 
+@pytest.mark.parametrize("value", [0, [], "", False])
+def test_a_non_mapping_noise_block_is_an_error_not_silently_no_noise(value):
+    doc = _mutate(LAB, ("simulation", "noise"), value, False)
+    with pytest.raises(ValueError, match=r"simulation\.noise = .* must be a mapping"):
+        load_scenario(doc)
+
+
 def test_eps_range_ends_are_accepted_and_beyond_rejected():
     for e, ok in ((_core.EPS_MIN, True), (_core.EPS_MAX, True), (np.nextafter(_core.EPS_MIN, 0), False),
                   (np.nextafter(_core.EPS_MAX, 3), False)):
