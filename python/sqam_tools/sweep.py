@@ -573,10 +573,31 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         "plan_status_runs": plan_status,
         "not_flown": [{"run": r["run"], "outcome": r["outcome"], "message": r["message"],
                        "replay": replay.format(index=r["run"])} for r in failed_plan[:20]],
+        "safe_share_by": {c: breakdown(flown, c) for c in BREAKDOWN_COLUMNS},
         "wall_s_median": float(np.median([r["wall_s"] for r in rows])) if rows else None,
         "replay": replay,
     }
     return doc
+
+
+BREAKDOWN_COLUMNS = ("gust_peak_N", "wind_N", "mass_error", "inertia_error", "obstacle_max_shift_m",
+                     "noise_position_std")
+
+
+def breakdown(rows: list[dict], col: str, bins: int = 4) -> list[dict]:
+    """Share of runs with h >= 0 throughout and thrusts within limits, per quantile bin of a
+    drawn parameter: which disturbance drives the unsafe runs."""
+    x = np.array([r[col] for r in rows if r[col] is not None], float)
+    if x.size == 0:
+        return []
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
+    out = []
+    for k in range(len(edges) - 1):
+        lo, hi = edges[k], edges[k + 1]
+        sel = [r for r in rows if r[col] is not None and (lo <= r[col] < hi or (k == len(edges) - 2 and r[col] == hi))]
+        ok = sum(bool(r["h_nonneg"] and r["thrust_ok"]) for r in sel)
+        out.append({"range": [float(lo), float(hi)], "runs": len(sel), "share_safe": ok / len(sel) if sel else None})
+    return out
 
 
 def plot(rows: list[dict], path, title: str = "sqam sweep") -> None:
@@ -616,6 +637,10 @@ def format_summary(doc: dict) -> str:
     for k, w in doc["worst"].items():
         if w is not None:
             lines.append(f"  worst {k:<24} {w['value']:.6g}  (run {w['run']}, seed0 {w['seed0']}): {w['replay']}")
+    for c, bins in doc.get("safe_share_by", {}).items():
+        if bins:
+            lines.append(f"  h >= 0 and thrusts ok by {c}: " + ", ".join(
+                f"[{b['range'][0]:.3g}, {b['range'][1]:.3g}] {pct(b['share_safe'])} of {b['runs']}" for b in bins))
     lines.append(f"  statuses seen (runs): {doc['statuses_seen_runs']}   plan status (runs): {doc['plan_status_runs']}")
     return "\n".join(lines)
 

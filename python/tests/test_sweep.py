@@ -251,3 +251,13 @@ def test_latency_range_is_refused_until_the_simulator_has_it(tmp_path):
     p.write_text(yaml.safe_dump(r))
     with pytest.raises(ValueError, match=r"latency\.measurement_delay = \[0\.0, 0\.01\]"):
         sweep.prepare("lab", p)
+
+
+def test_breakdown_bins_partition_the_runs_and_count_the_safe_ones():
+    rows = [{"gust_peak_N": g, "h_nonneg": g < 2.0, "thrust_ok": True} for g in np.linspace(0.0, 2.5, 41)]
+    bins = sweep.breakdown(rows, "gust_peak_N", 4)
+    assert sum(b["runs"] for b in bins) == len(rows)
+    assert bins[0]["range"][0] == 0.0 and bins[-1]["range"][1] == 2.5
+    safe = sum(round(b["share_safe"] * b["runs"]) for b in bins)
+    assert safe == sum(r["h_nonneg"] for r in rows)
+    assert bins[0]["share_safe"] == 1.0 and bins[-1]["share_safe"] < 1.0
