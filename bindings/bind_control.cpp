@@ -115,6 +115,16 @@ void bind_control(py::module_& m) {
         }
         raise_if(p.c->set_obstacles(o.data(), int(o.size())), "set_obstacles");
       }, py::arg("obstacles"), "List of (Superquadric3, 4x4 world pose).")
+      .def("set_obstacle_enabled", [](PyController& p, int j, bool on) {
+        if (p.c->set_obstacle_enabled(j, on) != Error::None)
+          throw py::index_error("set_obstacle_enabled: obstacle index " + std::to_string(j) + " not in [0, " +
+                                std::to_string(p.c->num_obstacles()) + ")");
+      }, py::arg("obstacle"), py::arg("enabled"),
+         "Enable/disable an obstacle slot (real-time safe; a disabled obstacle is ignored by step()).")
+      .def("obstacle_enabled", [](const PyController& p, int j) {
+        if (j < 0 || j >= p.c->num_obstacles()) throw py::index_error("obstacle index");
+        return p.c->obstacle_enabled(j);
+      }, py::arg("obstacle"))
       .def("reset", [](PyController& p, const py::handle& q, const py::handle& qd, const py::handle& th,
                        const py::handle& thd, const py::object& hold) {
         Vec6 tau;
@@ -211,10 +221,22 @@ void bind_control(py::module_& m) {
         return pose_arr(p.c->obstacle(j).pose);
       });
 
-  m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t) {
+  m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t,
+                                  const py::object& appear) {
     const py::ssize_t n = q_t.ndim() == 2 ? q_t.shape(0) : -1;
     if (n < 1 || q_t.shape(1) != 6) throw py::value_error("q_t: expected shape (n, 6)");
     if (th_t.ndim() != 2 || th_t.shape(0) != n || th_t.shape(1) != 3) throw py::value_error("theta_t: expected shape (n, 3)");
+    std::vector<double> appear_time;
+    if (!appear.is_none()) {
+      Arr a = Arr::ensure(appear);
+      if (!a || a.ndim() != 1 || a.shape(0) != pc.c->num_obstacles())
+        throw py::value_error("appear_time: expected one time per obstacle (" + std::to_string(pc.c->num_obstacles()) + ")");
+      for (py::ssize_t j = 0; j < a.shape(0); ++j) {
+        if (std::isnan(a.data()[j]))
+          throw py::value_error("appear_time[" + std::to_string(j) + "] is NaN (use inf for never)");
+        appear_time.push_back(a.data()[j]);
+      }
+    }
     auto m6 = [&] { return py::array_t<double>({n, py::ssize_t(6)}); };
     auto m3 = [&] { return py::array_t<double>({n, py::ssize_t(3)}); };
     py::array_t<double> t(n), q = m6(), qd = m6(), th = m3(), thd = m3(), th_d = m3(), q_d = m6(), qd_d = m6(),
@@ -242,7 +264,8 @@ void bind_control(py::module_& m) {
     Status st;
     {
       py::gil_scoped_release nogil;
-      st = run_controlled_loop(plant, *pc.c, int(n), q_t.data(), th_t.data(), log);
+      st = run_controlled_loop(plant, *pc.c, int(n), q_t.data(), th_t.data(), log,
+                               appear_time.empty() ? nullptr : appear_time.data());
     }
     py::dict d;
     d["t"] = t; d["q"] = q; d["q_dot"] = qd; d["theta"] = th; d["theta_dot"] = thd; d["theta_d"] = th_d;
@@ -250,8 +273,9 @@ void bind_control(py::module_& m) {
     d["slack"] = slack; d["status"] = status; d["error"] = error; d["rows"] = rows; d["timing_ns"] = timing;
     d["worst_status"] = st;
     return d;
-  }, py::arg("plant"), py::arg("controller"), py::arg("q_t"), py::arg("theta_t"),
-     "Plant + Controller.step at the control rate (one C++ call); dict of numpy logs.");
+  }, py::arg("plant"), py::arg("controller"), py::arg("q_t"), py::arg("theta_t"), py::arg("appear_time") = py::none(),
+     "Plant + Controller.step at the control rate (one C++ call); dict of numpy logs. appear_time: one time "
+     "per obstacle [s] before which the controller does not see it (None: all from the start).");
 
   m.def("bench_controller", [](PyController& pc, int n, double amplitude) {
     // A synthetic motion near hover (sway, arm swing), timed inside C++ (steady_clock).

@@ -8,13 +8,16 @@
 namespace sqam {
 
 Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* q_t, const double* theta_t,
-                           const ControlledLoopLog& log) noexcept {
+                           const ControlledLoopLog& log, const double* appear_time) noexcept {
   const double dt = ctrl.dt();
   const int sub = ctrl.model().settings().plant.substeps;
   Status worst = Status::Solved;
   ControlInput in;
   ControlOutput out;
+  const int n_obs = ctrl.num_obstacles();
   for (int k = 0; k < n; ++k) {
+    if (appear_time)
+      for (int j = 0; j < n_obs; ++j) ctrl.set_obstacle_enabled(j, plant.time() >= appear_time[j]);
     plant.measure(in.q, in.q_dot);
     const PlantState& s = plant.state();
     in.theta = s.theta;

@@ -115,10 +115,19 @@ ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) 
     obs_dh_[j] = std::expm1(0.5 * safety_.skip_h_keep * obs_[j].shape.eps1()) * obs_rho_[j];
   }
   n_obs_ = count;
+  obs_enabled_.fill(true);
   warm_valid_.fill(false);
   pairs_.fill(PairTerms{});
   qp_warm_ = false;
   return {};
+}
+
+Error Controller::set_obstacle_enabled(int j, bool enabled) noexcept {
+  if (j < 0 || j >= n_obs_) return Error::InvalidDimension;
+  if (enabled && !obs_enabled_[j])
+    for (int i = 0; i < kNumRobotSQs; ++i) warm_valid_[i * kMaxObstacles + j] = false;  // cold start
+  obs_enabled_[j] = enabled;
+  return Error::None;
 }
 
 Error Controller::reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, const Vec3& theta_dot,
@@ -222,6 +231,10 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
       PairTerms& pt = pairs_[k];
       pt.evaluated = false;
       pt.in_qp = false;
+      if (!obs_enabled_[j]) {  // not seen yet (set_obstacle_enabled)
+        warm_valid_[k] = false;
+        continue;
+      }
       if (safety_.skip_far_pairs) {
         const double gap = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
         if (gap > d_skip + obs_dh_[j]) {

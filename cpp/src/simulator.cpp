@@ -56,8 +56,27 @@ ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) 
   for (int k = 0; k < 4; ++k)
     if (!std::isfinite(nz[k]) || nz[k] < 0.0) return {Error::InvalidParameter, nn[k], -1, nz[k]};
 
+  // Faults (simulator.hpp).
+  const double dt = 1.0 / model.settings().controller.rate_hz;
+  if (!std::isfinite(sc.measurement_delay) || sc.measurement_delay < 0.0 ||
+      std::round(sc.measurement_delay / dt) > kMaxMeasurementDelaySteps)
+    return {Error::InvalidParameter, "scenario.measurement_delay (>= 0, at most kMaxMeasurementDelaySteps periods)", -1,
+            sc.measurement_delay};
+  const double ft[] = {sc.dropout_start, sc.dropout_duration, sc.rotor_fault_time, sc.servo_stuck_time};
+  const char* fn[] = {"scenario.dropout_start", "scenario.dropout_duration", "scenario.rotor_fault_time",
+                      "scenario.servo_stuck_time"};
+  for (int k = 0; k < 4; ++k)
+    if (!std::isfinite(ft[k]) || ft[k] < 0.0) return {Error::InvalidParameter, fn[k], -1, ft[k]};
+  if (sc.rotor_fault_index < -1 || sc.rotor_fault_index >= kNumRotors)
+    return {Error::InvalidParameter, "scenario.rotor_fault_index (-1 or 0..5)", -1, double(sc.rotor_fault_index)};
+  if (!(sc.rotor_fault_efficiency >= 0.0 && sc.rotor_fault_efficiency <= 1.0))
+    return {Error::InvalidParameter, "scenario.rotor_fault_efficiency (in [0, 1])", -1, sc.rotor_fault_efficiency};
+  if (sc.servo_stuck_index < -1 || sc.servo_stuck_index > 2)
+    return {Error::InvalidParameter, "scenario.servo_stuck_index (-1 or 0..2)", -1, double(sc.servo_stuck_index)};
+
   model_ = model;
   sc_ = sc;
+  delay_steps_ = static_cast<int>(std::round(sc.measurement_delay / dt));
   sc_.gust_direction.normalize();
   const auto& a = model.settings().arm;
   const double m_tot = model.mass() * (1.0 + sc.mass_error);
@@ -82,6 +101,10 @@ void Plant::reset(const PlantState& state) noexcept {
   x_.quat.normalize();
   t_ = 0.0;
   have_yaw_ = false;
+  ring_head_ = -1;
+  ring_count_ = 0;
+  have_delivered_ = false;
+  rotor_fault_on_ = servo_stuck_on_ = false;
 }
 
 Vec3 Plant::disturbance(double t) const noexcept {
@@ -133,16 +156,19 @@ void Plant::arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& the
 }
 
 PlantVector Plant::derivative(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d, double t) const noexcept {
-  return derivative_with_force(x, T_cmd, theta_d, disturbance(t));
+  const bool rotor = sc_.rotor_fault_index >= 0 && t >= sc_.rotor_fault_time;
+  const bool servo = sc_.servo_stuck_index >= 0 && t >= sc_.servo_stuck_time;
+  return derivative_with_force(x, T_cmd, theta_d, disturbance(t), rotor, servo);
 }
 
 PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
-                                         const Vec3& f_ext) const noexcept {
+                                         const Vec3& f_ext, bool rotor_fault, bool servo_stuck) const noexcept {
   const auto& st = model_.settings();
   const Eigen::Vector4d qv = x.segment<4>(6);
   const Mat3 R = quat_to_R(qv);
   const Vec3 v = x.segment<3>(3), w = x.segment<3>(10);
-  const Vec3 th = x.segment<3>(13), thd = x.segment<3>(16);
+  const Vec3 th = x.segment<3>(13);
+  Vec3 thd = x.segment<3>(16);
   const Vec6 T = x.segment<6>(19);
   PlantVector dx;
   // Servos: rate-limited position loop with a velocity lag.
@@ -153,9 +179,14 @@ PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd
     const double vcmd = clampd(st.plant.servo_gain * (target - th[j]), -vmax, vmax);
     thdd[j] = (vcmd - thd[j]) / st.plant.servo_time_constant;
   }
+  if (servo_stuck) {  // fault: the joint does not move, whatever it is commanded
+    thd[sc_.servo_stuck_index] = 0.0;
+    thdd[sc_.servo_stuck_index] = 0.0;
+  }
   // Rotors: saturation at the physical limits and a first-order lag.
   for (int i = 0; i < 6; ++i) {
-    const double Tc = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
+    double Tc = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
+    if (rotor_fault && i == sc_.rotor_fault_index) Tc *= sc_.rotor_fault_efficiency;  // fault: lost thrust
     dx[19 + i] = (Tc - T[i]) / st.plant.motor_time_constant;
   }
   Vec6 wrench = Vec6::Zero();
@@ -208,16 +239,29 @@ PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd
   return dx;
 }
 
+void Plant::apply_faults(PlantVector& x, double t, double tol) noexcept {
+  if (!rotor_fault_on_ && sc_.rotor_fault_index >= 0 && t + tol >= sc_.rotor_fault_time) {
+    rotor_fault_on_ = true;
+    x[19 + sc_.rotor_fault_index] *= sc_.rotor_fault_efficiency;
+  }
+  if (!servo_stuck_on_ && sc_.servo_stuck_index >= 0 && t + tol >= sc_.servo_stuck_time) {
+    servo_stuck_on_ = true;
+    x[16 + sc_.servo_stuck_index] = 0.0;
+  }
+}
+
 void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept {
   const double h = dt / substeps;
   PlantVector x = pack(x_);
   for (int k = 0; k < substeps; ++k) {
     const double t = t_ + k * h;
+    apply_faults(x, t, 1e-6 * h);  // tolerance: t_ = sum of dt must not miss an instant on a boundary
+    const bool rf = rotor_fault_on_, ss = servo_stuck_on_;
     const Vec3 f0 = disturbance(t), fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
-    const PlantVector k1 = derivative_with_force(x, T_cmd, theta_d, f0);
-    const PlantVector k2 = derivative_with_force(x + 0.5 * h * k1, T_cmd, theta_d, fm);
-    const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm);
-    const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1);
+    const PlantVector k1 = derivative_with_force(x, T_cmd, theta_d, f0, rf, ss);
+    const PlantVector k2 = derivative_with_force(x + 0.5 * h * k1, T_cmd, theta_d, fm, rf, ss);
+    const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm, rf, ss);
+    const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1, rf, ss);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
   }
@@ -246,6 +290,22 @@ void Plant::measure(Vec6& q, Vec6& q_dot) noexcept {
     for (int k = 0; k < 3; ++k) q_dot[k] += sc_.noise_velocity * normal_(rng_);
   if (sc_.noise_rate > 0.0)
     for (int k = 3; k < 6; ++k) q_dot[k] += sc_.noise_rate * normal_(rng_);
+  if (delay_steps_ == 0 && !(sc_.dropout_duration > 0.0)) return;
+  // Delay line (simulator.hpp): push the sample, deliver the one taken delay_steps_ calls ago.
+  constexpr int cap = kMaxMeasurementDelaySteps + 1;
+  ring_head_ = (ring_head_ + 1) % cap;
+  ring_.col(ring_head_) << q, q_dot;
+  if (ring_count_ < cap) ++ring_count_;
+  const int d = delay_steps_ < ring_count_ - 1 ? delay_steps_ : ring_count_ - 1;
+  const int idx = (ring_head_ - d + cap) % cap;
+  // Dropout: hold the last delivered sample inside the window.
+  const bool lost = have_delivered_ && t_ >= sc_.dropout_start && t_ < sc_.dropout_start + sc_.dropout_duration;
+  if (!lost) {
+    delivered_ = ring_.col(idx);
+    have_delivered_ = true;
+  }
+  q = delivered_.head<6>();
+  q_dot = delivered_.tail<6>();
 }
 
 double Plant::energy(const PlantState& s) const noexcept {

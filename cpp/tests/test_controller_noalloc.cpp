@@ -3,6 +3,7 @@
 // Built with -DSQAM_CHECK_RUNTIME_MALLOC=ON, Eigen additionally asserts inside step().
 #include <doctest/doctest.h>
 
+#include <sqam/controlled_loop.hpp>
 #include <sqam/controller.hpp>
 
 #include <algorithm>
@@ -73,4 +74,54 @@ TEST_CASE("Controller::step does not allocate: hover, approach, relaxed rows, in
   CHECK(g_news.load() == 0);
   CHECK(solved > 0);
   CHECK(invalid > 0);
+}
+
+TEST_CASE("the faulted closed loop does not allocate: delay, dropout, rotor loss, stuck servo, late obstacle") {
+  auto ctrl = std::make_unique<Controller>();
+  REQUIRE(ctrl->init(AMSettings{}).ok());
+  Obstacle obs[2];
+  REQUIRE(obs[0].shape.init(Vec3(0.2, 0.155, 0.515), 0.1, 0.1).ok());
+  obs[0].pose.t = Vec3(0.0, 0.85, 1.0);
+  REQUIRE(obs[1].shape.init(Vec3(0.15, 0.15, 0.15), 1.0, 1.0).ok());
+  obs[1].pose.t = Vec3(0.6, 0.3, 1.0);
+  REQUIRE(ctrl->set_obstacles(obs, 2).ok());
+  Scenario sc;
+  sc.measurement_delay = 0.01;
+  sc.dropout_start = 0.05;
+  sc.dropout_duration = 0.05;
+  sc.rotor_fault_index = 1;
+  sc.rotor_fault_time = 0.1;
+  sc.rotor_fault_efficiency = 0.5;
+  sc.servo_stuck_index = 0;
+  sc.servo_stuck_time = 0.12;
+  sc.noise_position = 1e-3;
+  auto plant = std::make_unique<Plant>();
+  REQUIRE(plant->init(ctrl->model(), sc).ok());
+  PlantState x0;
+  x0.p = Vec3(0, 0, 1);
+  plant->reset(x0);
+  x0.thrust = plant->hover_thrust(Vec3::Zero());
+  plant->reset(x0);
+  const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
+  REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) == Error::None);
+  const int n = 300;
+  std::vector<double> qt(6 * n, 0.0), tht(3 * n, 0.0), T(6 * n);
+  for (int k = 0; k < n; ++k) {
+    qt[6 * k + 1] = 0.3;
+    qt[6 * k + 2] = 1.0;
+    tht[3 * k] = -0.5;
+  }
+  const double appear[2] = {0.0, 0.15};
+  ControlledLoopLog log;
+  log.T_cmd = T.data();
+  g_news = 0;
+  g_counting = true;
+  const Status st = run_controlled_loop(*plant, *ctrl, n, qt.data(), tht.data(), log, appear);
+  ctrl->set_obstacle_enabled(1, false);
+  ctrl->set_obstacle_enabled(1, true);
+  g_counting = false;
+  CHECK(g_news.load() == 0);
+  CHECK(plant->rotor_fault_active());
+  CHECK(plant->servo_stuck_active());
+  CHECK((st == Status::Solved || st == Status::SolvedRelaxed));
 }

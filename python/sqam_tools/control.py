@@ -103,14 +103,18 @@ def _quat_of(R):
 
 
 def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(), q0=None, theta0=None,
-                        scenario=None, safety=None, use_dob=True, dob_warm_start=True, controller=None) -> dict:
+                        scenario=None, safety=None, use_dob=True, dob_warm_start=True, controller=None,
+                        appear_times=None) -> dict:
     """Run the full controller on the plant for `duration` s at controller.rate_hz.
 
     q_t / theta_t: targets (eq. 11) as (6,)/(3,), (n, 6)/(n, 3) or callables t -> array, sampled at
     t_k = k dt. obstacles: [(Superquadric, 4x4 pose), ...] (static). The plant starts at rest at
     q0 (default q_t[0]) with theta0 (default theta_t[0]) and its hover thrusts; the DOB starts
     converged on that hold force (dob_warm_start). scenario: dict of _core.Scenario fields (wind,
-    gust_*, mass_error, noise...). safety: dict of _core.SafetySettings fields.
+    gust_*, mass_error, noise, and the faults measurement_delay, dropout_start/_duration,
+    rotor_fault_index/_time/_efficiency, servo_stuck_index/_time; simulator.hpp).
+    safety: dict of _core.SafetySettings fields. appear_times: one time [s] per obstacle before
+    which the controller does not see it (an obstacle appearing mid-flight; inf = never), or None.
     Returns numpy logs: t, q, q_dot, theta, theta_dot, theta_d, q_d, q_dot_d, T_cmd, T, h_min,
     h_pair, slack, status, error, rows (barrier rows, active rows, QP iterations), timing_ns
     (proxies, assembly, QP, inner loop, total), worst_status, plus 'body_poses' helper inputs.
@@ -139,7 +143,13 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     plant.reset(st)
     ctrl.dob_enabled = bool(use_dob)
     ctrl.reset(q0, np.zeros(6), theta0, np.zeros(3), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)
-    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th))
+    appear = None
+    if appear_times is not None:
+        appear = np.asarray(appear_times, float).reshape(-1)
+        if appear.shape != (ctrl._core.num_obstacles,):
+            raise ValueError(f"appear_times: expected {ctrl._core.num_obstacles} times (one per obstacle), "
+                             f"got {appear.size}")
+    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th), appear)
     log["q_t"] = Q
     log["theta_t"] = Th
     return log

@@ -3,8 +3,11 @@
 /// Closed loop of the full safety-critical controller (controller.hpp) around the Plant of
 /// simulator.hpp: at each control period, measure, Controller::step with the sampled targets
 /// q_t[k], theta_t[k] (eq. 11), then advance the plant with the thrusts and theta_d held.
-/// Obstacles are those set on the controller (static). Disturbances come from the plant's
-/// Scenario. Logs go to caller-owned row-major arrays (nullptr = not logged).
+/// Obstacles are those set on the controller (static poses). With `appear_time` (one time per
+/// obstacle slot [s]), slot j is disabled on the controller (Controller::set_obstacle_enabled)
+/// at every period starting before appear_time[j] and enabled from then on: an obstacle that
+/// appears mid-flight (a controller that learns of it late). Disturbances and faults come from
+/// the plant's Scenario. Logs go to caller-owned row-major arrays (nullptr = not logged).
 
 #include <sqam/controller.hpp>
 #include <sqam/simulator.hpp>
@@ -34,8 +37,9 @@ struct ControlledLoopLog {
 };
 
 /// Run n control steps. Targets are row-major (n, 6) and (n, 3). Returns the first status that
-/// is neither Solved nor SolvedRelaxed, or the "worst" of those two.
+/// is neither Solved nor SolvedRelaxed, or the "worst" of those two. appear_time: nullptr (all
+/// obstacles present throughout) or ctrl.num_obstacles() times [s] (+inf = never seen).
 Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* q_t, const double* theta_t,
-                           const ControlledLoopLog& log) noexcept;
+                           const ControlledLoopLog& log, const double* appear_time = nullptr) noexcept;
 
 }  // namespace sqam

@@ -56,6 +56,13 @@
 /// and not in gimbal lock; else equal thrusts m g / (6 cos alpha_p) clamped. theta_d is held,
 /// theta_dot_d = 0, q_d and the DOB are not advanced. Never NaN.
 ///
+/// Obstacles that appear mid-flight: set_obstacles() validates and copies every obstacle and
+/// cold-starts every pair (allocation-free but an O(kMaxPairs) reset and a step-time spike of
+/// cold proxies), so it belongs to set-up. Obstacles that become known later are set up in
+/// advance and switched with set_obstacle_enabled(j, on): noexcept, O(1), no allocation; a
+/// disabled slot is ignored by step() (no proxy, no row, as if absent), and enabling it
+/// cold-starts that obstacle's pairs only (the next step computes them from scratch).
+///
 /// Real time: init()/set_obstacles() validate and may fail; step() is noexcept, does no I/O and
 /// does not allocate (counted by test_controller_noalloc; with SQAM_CHECK_RUNTIME_MALLOC Eigen
 /// asserts on any heap use inside step()). Capacity: kMaxObstacles obstacle SQs, i.e. at most
@@ -179,6 +186,10 @@ class Controller {
   ValidationError init(const AMSettings& model, const SafetySettings& safety = {}) noexcept;
   /// Set the obstacle SQs (shapes and initial poses), at most kMaxObstacles. Resets warm starts.
   ValidationError set_obstacles(const Obstacle* obstacles, int count) noexcept;
+  /// Enable or disable obstacle slot j (0 <= j < num_obstacles()); real-time safe (file comment).
+  /// set_obstacles() enables every slot. Returns Error::InvalidDimension for a bad j.
+  Error set_obstacle_enabled(int j, bool enabled) noexcept;
+  bool obstacle_enabled(int j) const noexcept { return j >= 0 && j < n_obs_ && obs_enabled_[j]; }
   /// Reset the references to the state (q_d = q, theta_d = theta, theta_dot_d = 0) and the DOB
   /// (at rest, or converged on the hold force tau_hold when given, dob.hpp).
   Error reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, const Vec3& theta_dot,
@@ -225,6 +236,7 @@ class Controller {
   std::array<Obstacle, kMaxObstacles> obs_{};
   std::array<double, kMaxObstacles> obs_rho_{};     // bounding radius |a_j|
   std::array<double, kMaxObstacles> obs_dh_{};      // d_h of the file comment
+  std::array<bool, kMaxObstacles> obs_enabled_{};   // slot seen by step()
   std::array<double, kNumRobotSQs> robot_rho_{};
   std::array<Pose3, kNumRobotSQs> sq_in_frame_{};   // robot SQ pose in its body/link frame
   std::array<RobotFrame, kNumRobotSQs> sq_frame_{};

@@ -23,6 +23,19 @@
 ///   (cosine) ramp of length gust_rise up at gust_start and down at gust_start + gust_duration.
 /// - Measurement: q = [p; Euler(R)] with yaw unwrapped against the previous sample,
 ///   q_dot = [v; Q^-1 omega], plus optional Gaussian noise (seeded, allocation-free).
+/// - Faults (Scenario, all off by default), for fault-injection tests and sweeps:
+///   * measurement delay: measure() is called once per control period dt = 1 / controller.rate_hz
+///     (both closed loops do) and returns the sample taken d = round(measurement_delay / dt) calls
+///     earlier (a fixed ring buffer of kMaxMeasurementDelaySteps + 1 samples; before d samples
+///     exist, the first one). Noise is drawn when the sample is taken.
+///   * dropout (a lost link): while dropout_start <= t < dropout_start + dropout_duration the
+///     delivered measurement stays frozen at the last sample delivered before the window.
+///   * rotor fault: from the first RK4 substep starting at t >= rotor_fault_time, rotor
+///     rotor_fault_index produces rotor_fault_efficiency times its healthy thrust: its thrust
+///     state is scaled once at that instant and then lags towards efficiency * clamp(T_cmd).
+///   * stuck servo: from the first substep starting at t >= servo_stuck_time, joint
+///     servo_stuck_index stops dead (its rate is zeroed, the angle held whatever theta_d is).
+///   Faults act at substep resolution (dt / substeps); reset() re-arms them.
 ///
 /// All per-step functions are noexcept and allocation-free.
 
@@ -53,11 +66,23 @@ struct Scenario {
   bool arm_dynamics = true;         ///< false: arm masses lumped at the base centre, no reaction
   bool gravity = true;              ///< false: no gravity (conservation tests)
   bool motors = true;               ///< false: zero rotor wrench (conservation tests)
+  // Faults (file comment). Times in s from reset(); indices -1 = no fault.
+  double measurement_delay = 0.0;   ///< measurement latency, rounded to whole control periods [s]
+  double dropout_start = 0.0;       ///< start of the measurement dropout [s]
+  double dropout_duration = 0.0;    ///< length of the dropout (0 = none) [s]
+  int rotor_fault_index = -1;       ///< rotor losing thrust: -1 none, 0..5
+  double rotor_fault_time = 0.0;    ///< when the rotor fault occurs [s]
+  double rotor_fault_efficiency = 0.0;  ///< thrust scale of the faulty rotor from then on, in [0, 1] [-]
+  int servo_stuck_index = -1;       ///< joint whose servo sticks: -1 none, 0..2
+  double servo_stuck_time = 0.0;    ///< when the servo sticks [s]
 };
+/// Capacity of the measurement delay line [control periods] (255 ms at the 1 kHz default rate).
+constexpr int kMaxMeasurementDelaySteps = 255;
 #define SQAM_SCENARIO_FIELDS(X)                                                                       \
   X(mass_error) X(inertia_error) X(wind_force) X(gust_direction) X(gust_peak) X(gust_start) X(gust_duration) \
   X(gust_rise) X(gust_turbulence) X(noise_position) X(noise_attitude) X(noise_velocity) X(noise_rate) X(seed) \
-  X(arm_dynamics) X(gravity) X(motors)
+  X(arm_dynamics) X(gravity) X(motors) X(measurement_delay) X(dropout_start) X(dropout_duration)      \
+  X(rotor_fault_index) X(rotor_fault_time) X(rotor_fault_efficiency) X(servo_stuck_index) X(servo_stuck_time)
 
 /// Full plant state.
 struct PlantState {
@@ -84,9 +109,16 @@ class Plant {
   PlantVector derivative(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d, double t) const noexcept;
   /// Advance by dt with `substeps` RK4 steps (commands held).
   void step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
-  /// Measured q and q_dot (noise per scenario; yaw unwrapped).
+  /// Measured q and q_dot (noise per scenario; yaw unwrapped), delayed and held per the
+  /// scenario's delay and dropout (call once per control period).
   void measure(Vec6& q, Vec6& q_dot) noexcept;
-  /// The noise-free q and q_dot of the last measure() call (same yaw branch).
+  /// Delay of the measurement in control periods (round(measurement_delay * rate_hz)).
+  int measurement_delay_steps() const noexcept { return delay_steps_; }
+  /// Whether the rotor fault / the stuck servo have occurred (since reset()).
+  bool rotor_fault_active() const noexcept { return rotor_fault_on_; }
+  bool servo_stuck_active() const noexcept { return servo_stuck_on_; }
+  /// The noise-free, undelayed q and q_dot of the current state at the last measure() call
+  /// (same yaw branch as the sample taken then).
   const Vec6& last_true_q() const noexcept { return q_true_; }
   const Vec6& last_true_q_dot() const noexcept { return q_dot_true_; }
   /// External force on the base at time t (wind + gust) [N].
@@ -104,7 +136,9 @@ class Plant {
 
  private:
   PlantVector derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
-                                    const Vec3& f_ext) const noexcept;
+                                    const Vec3& f_ext, bool rotor_fault, bool servo_stuck) const noexcept;
+  /// Switch the rotor / servo faults on at the start of a substep at time t (once).
+  void apply_faults(PlantVector& x, double t, double tol) noexcept;
   void arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
                   Vec3 sdd[3]) const noexcept;
   AerialManipulator model_;
@@ -116,6 +150,13 @@ class Plant {
   double last_yaw_ = 0.0;
   Vec6 q_true_ = Vec6::Zero(), q_dot_true_ = Vec6::Zero();
   bool have_yaw_ = false;
+  // Faults: delay line of measured samples [q; q_dot], the last delivered one, switches.
+  int delay_steps_ = 0;
+  int ring_head_ = -1, ring_count_ = 0;
+  Eigen::Matrix<double, 12, kMaxMeasurementDelaySteps + 1> ring_;
+  Eigen::Matrix<double, 12, 1> delivered_ = Eigen::Matrix<double, 12, 1>::Zero();
+  bool have_delivered_ = false;
+  bool rotor_fault_on_ = false, servo_stuck_on_ = false;
   std::mt19937_64 rng_;
   std::normal_distribution<double> normal_{0.0, 1.0};
 };
