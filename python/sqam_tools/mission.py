@@ -44,6 +44,8 @@ def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
         "noise_attitude": float(s.attitude_noise_std),
         "seed": int(seed),
     }
+    if s.measurement_delay > 0:  # sensor latency (simulator.hpp: a ring buffer of measurements)
+        out["measurement_delay"] = float(s.measurement_delay)
     if s.gust is not None:
         peak = np.asarray(s.gust.peak, float)
         mag = float(np.linalg.norm(peak))

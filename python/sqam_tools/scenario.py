@@ -14,7 +14,8 @@ Scenario keys (YAML):
 * ``start: [x, y, psi, theta1, theta3]``, ``target: [x, y, heading]`` (end-effector, SE(2))
 * ``ring`` (optional): ``{center: [x, y, z], radius, axis_yaw}``
 * ``simulation`` (optional): ``mass_error``, ``inertia_error``, ``wind: [fx, fy, fz]``,
-  ``gust: {start, duration, peak: [fx, fy, fz]}``, ``noise: {position_std, attitude_std}``
+  ``gust: {start, duration, peak: [fx, fy, fz]}``, ``noise: {position_std, attitude_std}``,
+  ``measurement_delay`` (sensor latency [s], rounded to whole control periods by the plant)
 """
 from __future__ import annotations
 
@@ -88,6 +89,7 @@ class Simulation:
     gust: Gust | None = None
     position_noise_std: float = 0.0
     attitude_noise_std: float = 0.0
+    measurement_delay: float = 0.0  # [s]
 
 
 @dataclass(frozen=True)
@@ -228,7 +230,8 @@ def load_scenario(source: str | Path | dict) -> Scenario:
                     c.number(r.get("axis_yaw", 0.0), "ring.axis_yaw"))
     sim = Simulation()
     if top.get("simulation") is not None:
-        s = c.mapping(top["simulation"], "simulation", {"mass_error", "inertia_error", "wind", "gust", "noise"}, set())
+        s = c.mapping(top["simulation"], "simulation", {"mass_error", "inertia_error", "wind", "gust", "noise",
+                                                        "measurement_delay"}, set())
         gust = None
         if s.get("gust") is not None:
             g = c.mapping(s["gust"], "simulation.gust", {"start", "duration", "peak"}, {"start", "duration", "peak"})
@@ -243,6 +246,7 @@ def load_scenario(source: str | Path | dict) -> Scenario:
             gust=gust,
             position_noise_std=c.number(noise.get("position_std", 0.0), "simulation.noise.position_std", lo=0.0),
             attitude_noise_std=c.number(noise.get("attitude_std", 0.0), "simulation.noise.attitude_std", lo=0.0),
+            measurement_delay=c.number(s.get("measurement_delay", 0.0), "simulation.measurement_delay", lo=0.0, hi=1.0),
         )
     robot = _resolve_robot(c.string(top.get("robot", "am.yaml"), "robot"), base)
     return Scenario(name, robot, ws, altitude, duration, tuple(obstacles), start, target, ring, sim, label)

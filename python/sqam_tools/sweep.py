@@ -63,7 +63,7 @@ RANGE_SCHEMA: dict[tuple[str, str], tuple[str, Any]] = {
     ("gust", "duration"): ("interval", (1e-3, 1e4)),
     ("noise", "position_std"): ("interval", (0.0, 1.0)),
     ("noise", "attitude_std"): ("interval", (0.0, 1.0)),
-    ("latency", "measurement_delay"): ("interval", (0.0, 1.0)),
+    ("latency", "measurement_delay"): ("interval", (0.0, 0.25)),  # the plant buffers 255 periods (1 kHz)
     ("run", "settle"): ("number", (0.0, 1e4)),
     ("run", "success_tolerance"): ("number", (0.0, 10.0)),
 }

@@ -240,17 +240,41 @@ def test_cli_reports_bad_arguments_as_errors_not_tracebacks(tmp_path, capsys):
     assert not (tmp_path / "c" / "runs.csv").exists()
 
 
-def test_latency_range_is_refused_until_the_simulator_has_it(tmp_path):
-    if sweep._supports_latency():
-        pytest.skip("this build has measurement_delay: latency is drawn (covered by the sweep tests)")
-    r = yaml_ranges()
-    r["latency"]["measurement_delay"] = [0.0, 0.01]
-    p = tmp_path / "r.yaml"
-    import yaml
+def test_latency_is_drawn_reaches_the_plant_and_changes_the_flight():
+    from sqam_tools.mission import plant_scenario
+    from sqam_tools.scenario import load_scenario
 
-    p.write_text(yaml.safe_dump(r))
-    with pytest.raises(ValueError, match=r"latency\.measurement_delay = \[0\.0, 0\.01\]"):
-        sweep.prepare("lab", p)
+    assert sweep._supports_latency()
+    raw, ranges, _ = sweep.prepare("lab")
+    lat = copy.deepcopy(ranges)
+    lat["latency"]["measurement_delay"] = [0.02, 0.05]
+    sc, p = sweep.perturb(raw, lat, np.random.default_rng([SEED0, 0]))
+    assert 0.02 <= p["measurement_delay_s"] <= 0.05
+    assert plant_scenario(load_scenario(sc))["measurement_delay"] == p["measurement_delay_s"]
+    # the latency draw does not shift the other draws of the run
+    sc0, p0 = sweep.perturb(raw, ranges, np.random.default_rng([SEED0, 0]))
+    assert {k: v for k, v in p.items() if k != "measurement_delay_s"} == \
+        {k: v for k, v in p0.items() if k != "measurement_delay_s"}
+    assert "measurement_delay" not in sc0["simulation"]
+    a = sweep.run_one(sweep.jobs_for(raw, lat, SEED0, [0], **QUICK)[0])
+    b = sweep.run_one(sweep.jobs_for(raw, ranges, SEED0, [0], **QUICK)[0])
+    assert a["outcome"] == b["outcome"] == "flown"
+    assert a["measurement_delay_s"] == p["measurement_delay_s"] and b["measurement_delay_s"] == 0.0
+    assert a["min_h"] != b["min_h"] and a["max_tracking_error_m"] != b["max_tracking_error_m"]
+
+
+def test_scenario_measurement_delay_is_validated():
+    from sqam_tools.scenario import load_scenario
+
+    raw, _, _ = sweep.prepare("lab")
+    for bad in (-0.01, float("nan"), "0.1", 2.0):
+        d = copy.deepcopy(raw)
+        d["simulation"]["measurement_delay"] = bad
+        with pytest.raises(ValueError, match=r"simulation\.measurement_delay = "):
+            load_scenario(d)
+    d = copy.deepcopy(raw)
+    d["simulation"]["measurement_delay"] = 0.01
+    assert load_scenario(d).simulation.measurement_delay == 0.01
 
 
 def test_breakdown_bins_partition_the_runs_and_count_the_safe_ones():
