@@ -18,3 +18,7 @@ obstacles:
   - {name: p_se, a: [0.15, 0.15, 1.2], eps: [0.1, 0.1], position: [0.9, -0.9, 1.2], yaw: -0.3}
 start: [-1.8, -1.7, 0.0, 0.0, 0.0]
 target: [0.60, 0.45, 3.141592653589793]   # the arm reaches in through the gap between p_ne and p_e
+ring:                               # the ring the end-effector passes (in the gap between p_ne and p_e): at the target, at
+  center: [0.60, 0.45, 0.88]         # the arm's height (altitude + arm mount z), its axis along the target heading (chosen)
+  radius: 0.06                      # [m]
+  axis_yaw: 3.141592653589793       # [rad]

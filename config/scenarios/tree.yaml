@@ -17,3 +17,7 @@ obstacles:
   - {name: bush,     a: [0.35, 0.25, 0.5], eps: [0.5, 1.0], position: [-0.6, 1.1, 0.5], yaw: 0.4}
 start: [-1.5, -1.3, 0.0, 0.0, 0.0]
 target: [0.71, -0.08, 0.26]   # in the wedge between branch_3 and branch_4 (facing the start); heading points at the trunk
+ring:                               # the ring the end-effector passes (in the wedge, facing the trunk): at the target, at
+  center: [0.71, -0.08, 0.88]        # the arm's height (altitude + arm mount z), its axis along the target heading (chosen)
+  radius: 0.06                      # [m]
+  axis_yaw: 0.26                    # [rad]

@@ -1,27 +1,105 @@
 """The mission end to end: plan, fly the safety-critical closed loop, check it, show it.
 
-``run(scenario)`` plans the whole-body path (sec. 3), turns it into the controller's targets
-(eq. 11, s = t / T_d), flies them with the C++ ``Controller::step`` on the simulator plant with
-the scenario's model mismatch, wind, fan gust and noise (sec. 5), then checks the flight
-independently (``closest_points`` between the logged robot SQ poses and the obstacles) and
-returns the logs and a summary. ``sqam run`` is its CLI.
+``run(scenario)`` plans the whole-body path (sec. 3), builds the targets of the paper's
+object-picking experiment (sec. 6) around it, flies them with the C++ ``Controller::step`` on
+the simulator plant with the scenario's model mismatch, wind, fan gust and noise (sec. 5) in ONE
+call (``simulate_controlled``), then checks the flight independently and returns the logs and a
+summary. ``sqam run`` is its CLI; ``sqam_tools.run`` is the same function.
 
-Task sequence of this version: hover at h_t with the arm extended (theta = 0) at the plan's
-start pose, follow q_t(t), theta_t(t) for T_d, then hold the final target for ``settle`` s.
-Take-off, the ascent to grasp and the return leg of the paper's experiment are not flown yet.
+Task sequence (sec. 6: "takes off and deploys the robot arm to its fully extended configuration,
+... follows the generated trajectory, guides the end-effector through the ring affixed to the
+target, ascends to grasp it, and returns to the initial position"), as phases of the log:
+
+==========  ==========================================================================================
+takeoff     vertical rise from ``start_drop`` m below h_t to h_t at the plan's start (x, y, psi), the
+            arm stowed (theta = ``stowed``: link 2 folded back under the body in the horizontal
+            plane, inside the propeller footprint). There is no ground model: the plant starts
+            hovering at rest at the low point (chosen).
+deploy      arm from the stowed pose to the plan's start joint angles (theta = 0 on the bundled
+            scenarios), vehicle holding.
+approach    the plan's q_t(t), theta_t(t) (eq. 11) with s(t) = t / T_d between two cosine speed
+            ramps of ``ramp_s`` s (the target speed rises from and falls to zero; the middle is
+            eq. 11's s = t / T_d exactly, so the phase lasts T_d + ramp_s).
+insert      the end-effector pushed ``insert_depth`` m along the ring axis past the plan's end, so
+            the end-effector passes through the ring's disc (the plan ends with it at the centre).
+ascend      vertical rise of ``grasp_rise`` m with the end-effector in the ring (grasp).
+withdraw    back out by ``insert_depth`` along the axis, keeping the raised altitude.
+return      the plan reversed (s from 1 to 0, same ramps; the plan is collision-free, so is its
+            reverse), the grasp rise blended out over the leg: it ends at the start hover pose.
+hold        hold the start hover pose for ``settle`` s.
+==========  ==========================================================================================
+
+Every blend between phases is a minimum-jerk polynomial (10 x^3 - 15 x^4 + 6 x^5) or the cosine
+ramp, so targets and their first two derivatives are continuous: the controller is not kicked.
+
+Checks: ``min_distance_m`` by ``closest_points`` between the eight robot SQs at the logged true
+(q, theta) and every obstacle SQ; ``ring_passed``: the logged end-effector path crosses the
+ring's disc plane inside its radius (segment-plane intersection, :func:`ring_crossings`);
+``returned``: the final position is within ``return_tolerance_m`` of the start hover point.
 """
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
-from .control import collision_depth, simulate_controlled
+from .control import ROBOT_SQ_NAMES, simulate_controlled
 from .model import AerialManipulator
 from .scenario import Scenario, load_scenario
+
+#: Wall-clock fields of the summary (differ between two otherwise identical runs).
+TIMING_FIELDS = ("controller_step_ns", "simulation_wall_s", "planning_time_s", "check_wall_s")
+
+
+@dataclass
+class MissionOptions:
+    """The task sequence's free parameters (the paper gives none of them; all chosen)."""
+
+    start_drop: float = 0.5        # [m] take-off starts this far below h_t
+    takeoff_s: float = 5.0         # [s] take-off rise
+    stowed: tuple = (0.0, 0.0, 2.4)  # [rad] arm pose during take-off (link 2 folded back, 137.5 deg)
+    deploy_s: float = 3.0          # [s] stowed -> plan start joint angles
+    ramp_s: float = 2.0            # [s] cosine speed ramps at both ends of the approach / return legs
+    insert_depth: float = 0.04     # [m] end-effector travel past the ring centre along its axis
+    insert_s: float = 2.0          # [s] insert and withdraw durations
+    grasp_rise: float = 0.03       # [m] ascent with the end-effector in the ring (< ring radius 0.06)
+    ascend_s: float = 2.0          # [s]
+    return_s: float | None = None  # [s] T_d of the return leg (None: the scenario's T_d)
+    return_tolerance_m: float = 0.10  # [m] 'returned': final position error below this
+
+    def validate(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "stowed":
+                a = np.asarray(v, float)
+                if a.shape != (3,) or not np.all(np.isfinite(a)):
+                    raise ValueError(f"mission.stowed = {v!r}: expected 3 finite joint angles [rad]")
+                continue
+            if v is None and f.name == "return_s":
+                continue
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"mission.{f.name} = {v!r}: expected a finite number >= 0")
+        for name in ("takeoff_s", "deploy_s", "insert_s", "ascend_s", "return_tolerance_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"mission.{name} = {getattr(self, name)!r}: must be > 0")
+        if self.return_s is not None and self.return_s <= 0:
+            raise ValueError(f"mission.return_s = {self.return_s!r}: must be > 0")
+
+
+def mission_options(d: dict | MissionOptions | None) -> MissionOptions:
+    if isinstance(d, MissionOptions):
+        o = d
+    else:
+        known = {f.name for f in fields(MissionOptions)}
+        for k in (d or {}):
+            if k not in known:
+                raise ValueError(f"mission: unknown option {k!r} (expected one of {', '.join(sorted(known))})")
+        o = MissionOptions(**(d or {}))
+    o.validate()
+    return o
 
 
 @dataclass
@@ -31,6 +109,10 @@ class MissionResult:
     log: dict
     summary: dict
     obstacles: list = field(default_factory=list)
+    phases: list = field(default_factory=list)
+    eef: np.ndarray | None = None       # (N, 3) logged end-effector positions (every eef_every samples)
+    eef_t: np.ndarray | None = None
+    options: MissionOptions | None = None
 
 
 def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
@@ -59,61 +141,272 @@ def _percentiles(x) -> dict:
             "p99": float(np.percentile(x, 99)), "max": float(np.max(x))}
 
 
+# -- targets -----------------------------------------------------------------------------------
+
+def min_jerk(x):
+    """Minimum-jerk blend 10 x^3 - 15 x^4 + 6 x^5 on [0, 1] (clipped): zero rate and acceleration at both ends."""
+    x = np.clip(np.asarray(x, float), 0.0, 1.0)
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+
+
+def ramped_progress(tau, T_d: float, ramp: float):
+    """Path parameter s(tau) of a leg lasting T_d + ramp: ds/dtau rises from 0 to 1 / T_d as
+    (1 - cos(pi tau / ramp)) / 2 over `ramp` s, stays at 1 / T_d (eq. 11's s = t / T_d) and falls
+    back symmetrically; s goes from 0 to 1, C2 in tau."""
+    tau = np.asarray(tau, float)
+    T = T_d + ramp
+    if ramp <= 0.0:
+        return np.clip(tau / T_d, 0.0, 1.0)
+    if ramp > T_d:
+        raise ValueError(f"mission.ramp_s = {ramp!r} must not exceed the leg's T_d = {T_d!r}")
+
+    def up(x):  # integral of the ramp from 0 to x, x in [0, ramp]
+        return 0.5 * x - ramp / (2.0 * np.pi) * np.sin(np.pi * x / ramp)
+
+    tc = np.clip(tau, 0.0, T)
+    s = np.where(tc < ramp, up(np.minimum(tc, ramp)),
+                 np.where(tc <= T - ramp, 0.5 * ramp + (tc - ramp), T_d - up(np.clip(T - tc, 0.0, ramp))))
+    return np.clip(s / T_d, 0.0, 1.0)
+
+
+def _insert_direction(sc: Scenario, plan) -> np.ndarray:
+    """Unit horizontal direction the end-effector passes the ring in: the ring axis, signed along
+    the plan's final end-effector heading (the plan's heading without a ring)."""
+    h = float(plan.eef[-1, 2])
+    if sc.ring is None:
+        return np.array([np.cos(h), np.sin(h), 0.0])
+    a = float(sc.ring.axis_yaw)
+    d = np.array([np.cos(a), np.sin(a), 0.0])
+    return d if np.cos(h - a) >= 0.0 else -d
+
+
+def mission_targets(plan, sc: Scenario, opts: MissionOptions, dt: float, settle: float):
+    """Sampled targets of the task sequence: t (n,), q_t (n, 6), theta_t (n, 3) and the phases
+    [{'name', 't0', 't1'}] (see the module doc)."""
+    T_d = float(plan.duration)
+    T_r = float(opts.return_s if opts.return_s is not None else T_d)
+    q_start, th_start = (np.asarray(v, float)[0] for v in plan.targets(np.zeros(1)))
+    q_end, th_end = (np.asarray(v, float)[0] for v in plan.targets(np.full(1, T_d)))
+    stowed = np.asarray(opts.stowed, float)
+    d_ins = _insert_direction(sc, plan) * opts.insert_depth
+    rise = np.array([0.0, 0.0, opts.grasp_rise])
+    drop = np.array([0.0, 0.0, -opts.start_drop])
+
+    def plan_at(s):
+        q, th = plan.targets(np.asarray(s, float) * T_d)
+        return q, th
+
+    def hold(q, th):
+        return lambda tau: (np.tile(q, (len(tau), 1)), np.tile(th, (len(tau), 1)))
+
+    def blend_q(q0, dq, T, th):
+        return lambda tau: (q0 + min_jerk(tau / T)[:, None] * np.r_[dq, np.zeros(3)], np.tile(th, (len(tau), 1)))
+
+    def deploy(tau):
+        w = min_jerk(tau / opts.deploy_s)[:, None]
+        return np.tile(q_start, (len(tau), 1)), stowed + w * (th_start - stowed)
+
+    def approach(tau):
+        return plan_at(ramped_progress(tau, T_d, opts.ramp_s))
+
+    q_in = q_end + np.r_[d_ins, np.zeros(3)]
+    q_up = q_in + np.r_[rise, np.zeros(3)]
+
+    def ret(tau):
+        q, th = plan_at(1.0 - ramped_progress(tau, T_r, opts.ramp_s))
+        q[:, 2] += opts.grasp_rise * (1.0 - min_jerk(tau / (T_r + opts.ramp_s)))
+        return q, th
+
+    legs = [
+        ("takeoff", opts.takeoff_s, blend_q(q_start + np.r_[drop, np.zeros(3)], -drop, opts.takeoff_s, stowed)),
+        ("deploy", opts.deploy_s, deploy),
+        ("approach", T_d + opts.ramp_s, approach),
+        ("insert", opts.insert_s, blend_q(q_end, d_ins, opts.insert_s, th_end)),
+        ("ascend", opts.ascend_s, blend_q(q_in, rise, opts.ascend_s, th_end)),
+        ("withdraw", opts.insert_s, blend_q(q_up, -d_ins, opts.insert_s, th_end)),
+        ("return", T_r + opts.ramp_s, ret),
+        ("hold", max(float(settle), dt), hold(q_start, th_start)),
+    ]
+    total = sum(d for _, d, _ in legs)
+    n = int(round(total / dt))
+    t = np.arange(n) * dt
+    Q = np.empty((n, 6))
+    Th = np.empty((n, 3))
+    phases = []
+    t0 = 0.0
+    for k, (name, dur, f) in enumerate(legs):
+        t1 = t0 + dur
+        sel = (t >= t0 - 1e-9) & ((t < t1 - 1e-9) | (k == len(legs) - 1))
+        if sel.any():
+            Q[sel], Th[sel] = f(t[sel] - t0)
+        phases.append({"name": name, "t0": float(t0), "t1": float(min(t1, n * dt))})
+        t0 = t1
+    return t, Q, Th, phases
+
+
+# -- checks ------------------------------------------------------------------------------------
+
+def ring_crossings(points, center, radius, axis_yaw) -> dict:
+    """Where a polyline crosses the ring's disc (plane through `center` normal to the horizontal
+    axis at `axis_yaw`): each segment whose endpoints lie on opposite sides of the plane is cut at
+    the plane (linear interpolation) and the cut's distance from the centre is compared with the
+    radius. Returns passed (some cut inside the radius), the cuts' radial distances and sample
+    indices, and the closest approach of any cut."""
+    P = np.asarray(points, float)
+    c = np.asarray(center, float)
+    n = np.array([np.cos(axis_yaw), np.sin(axis_yaw), 0.0])
+    s = (P - c) @ n
+    k = np.nonzero(np.sign(s[:-1]) * np.sign(s[1:]) < 0)[0]
+    if len(k) == 0:
+        return {"passed": False, "crossings": 0, "radial_m": [], "index": [], "min_radial_m": float("inf")}
+    w = s[k] / (s[k] - s[k + 1])
+    cut = P[k] + w[:, None] * (P[k + 1] - P[k])
+    r = np.linalg.norm(cut - c, axis=1)
+    return {"passed": bool(np.any(r < radius)), "crossings": int(len(k)), "radial_m": r.tolist(),
+            "index": k.tolist(), "min_radial_m": float(r.min())}
+
+
+def eef_positions(am: AerialManipulator, q, theta, every: int = 1) -> np.ndarray:
+    """(N, 3) end-effector positions at the logged (q, theta), every `every` samples."""
+    return np.array([am.eef_pose(q[k], theta[k])[:3, 3] for k in range(0, len(q), every)])
+
+
+# -- the run -----------------------------------------------------------------------------------
+
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
-        check_every: int = 20, progress=None) -> MissionResult:
-    """Plan and fly `scenario` (bundled name, path, dict or Scenario)."""
+        check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
+        eef_every: int = 5) -> MissionResult:
+    """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
+
+    settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
+    False} drops the HOCBF rows). use_dob: False runs the outer loop without the disturbance
+    observer. mission: MissionOptions fields. check_every / eef_every: sample strides of the
+    independent collision check and of the end-effector path.
+    """
     from .planner import plan as make_plan
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    opts = mission_options(mission)
+    if not np.isfinite(settle) or settle < 0:
+        raise ValueError(f"settle = {settle!r}: expected a finite number >= 0 [s]")
     say = progress or (lambda msg: None)
     say(f"planning {sc.name} ...")
     p = make_plan(sc)
     am = AerialManipulator(sc.robot)
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
-    duration = sc.duration + settle
-    t = np.arange(int(round(duration / dt))) * dt
-    q_t, theta_t = p.targets(np.minimum(t, sc.duration))
+    t, q_t, theta_t, phases = mission_targets(p, sc, opts, dt, settle)
+    duration = len(t) * dt
     obstacles = [(o.sq3(), o.pose3()) for o in sc.obstacles]
-    say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz ...")
+    say("phases: " + ", ".join(f"{ph['name']} {ph['t0']:.0f}-{ph['t1']:.0f} s" for ph in phases))
+    say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz in one C++ call ...")
     t0 = time.perf_counter()
     log = simulate_controlled(am, duration=duration, q_t=q_t, theta_t=theta_t, obstacles=obstacles,
-                              scenario=plant_scenario(sc, seed), safety=safety)
+                              scenario=plant_scenario(sc, seed), safety=safety, use_dob=use_dob)
     sim_wall = time.perf_counter() - t0
-    say("checking the flight independently ...")
-    check = collision_depth(am, log, obstacles, every=check_every)
+    say(f"  {duration:.0f} s simulated in {sim_wall:.2f} s; checking the flight independently ...")
+    t1 = time.perf_counter()
+    c_idx, c_dist, c_pair = clearance_history(am, log, obstacles, every=check_every)
+    worst = int(np.argmin(c_dist)) if len(c_dist) else -1
+    q, theta = np.asarray(log["q"]), np.asarray(log["theta"])
+    eef = eef_positions(am, q, theta, eef_every)
+    eef_t = np.asarray(log["t"])[::eef_every]
+    check_wall = time.perf_counter() - t1
     T = np.asarray(log["T"])
-    track = np.linalg.norm(np.asarray(log["q"])[:, :3] - q_t[:, :3], axis=1)
+    track = np.linalg.norm(q[:, :3] - q_t[:, :3], axis=1)
     from . import _core
 
     statuses = sorted({str(_core.Status(int(v))) for v in np.unique(np.asarray(log["status"]))})
     vehicle = am.config["vehicle"]
+    home = q_t[-1, :3]
+    ret_err = float(np.linalg.norm(q[-1, :3] - home))
+    ring = None
+    if sc.ring is not None:
+        ring = ring_crossings(eef, sc.ring.center, sc.ring.radius, sc.ring.axis_yaw)
+    finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(T)))
     summary = {
         "scenario": sc.name,
+        "seed": int(seed),
+        "ablation": {"hocbf": bool((safety or {}).get("barrier_enabled", True)), "dob": bool(use_dob)},
         "min_h": float(np.min(log["h_min"])),
         "thrust_min_N": float(T.min()),
         "thrust_max_N": float(T.max()),
         "thrust_limits_N": [float(vehicle["thrust_min"]), float(vehicle["thrust_max"])],
-        "min_distance_m": float(check["min_distance"]),
+        "min_distance_m": float(c_dist[worst]) if worst >= 0 else float("inf"),
+        "min_distance_where": {"t": float(log["t"][c_idx[worst]]) if worst >= 0 else None,
+                               "robot_sq": ROBOT_SQ_NAMES[c_pair[worst, 0]] if worst >= 0 and c_pair[worst, 0] >= 0 else None,
+                               "obstacle": sc.obstacles[c_pair[worst, 1]].name if worst >= 0 and c_pair[worst, 1] >= 0 else None},
         "min_distance_check": "closest_points between the 8 logged robot SQ poses and every obstacle SQ, "
                               f"every {check_every} control periods",
+        "ring_passed": bool(ring["passed"]) if ring is not None else None,
+        "ring_min_radial_m": ring["min_radial_m"] if ring is not None else None,
+        "ring_radius_m": float(sc.ring.radius) if sc.ring is not None else None,
+        "returned": bool(finite and ret_err <= opts.return_tolerance_m),
+        "return_error_m": ret_err,
+        "return_tolerance_m": float(opts.return_tolerance_m),
         "max_tracking_error_m": float(track.max()),
+        "rms_tracking_error_m": float(np.sqrt(np.mean(track ** 2))),
         "final_position_error_m": float(track[-1]),
         "statuses_seen": statuses,
+        "phases": phases,
         "controller_step_ns": _percentiles(np.asarray(log["timing_ns"])[:, -1]),
         "simulated_s": float(duration),
         "simulation_wall_s": float(sim_wall),
+        "check_wall_s": float(check_wall),
         "planning_time_s": float(p.metrics["planning_time_s"]),
         "plan_min_distance_m": float(p.metrics["min_distance_m"]),
         "plan_reached": bool(p.metrics["reached"]),
+        "mission_options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opts).items()},
     }
-    summary["safe"] = bool(summary["min_h"] > 0 and summary["min_distance_m"] > 0
+    summary["safe"] = bool(finite and summary["min_h"] > 0 and summary["min_distance_m"] > 0
                            and summary["thrust_min_N"] >= vehicle["thrust_min"] - 1e-9
                            and summary["thrust_max_N"] <= vehicle["thrust_max"] + 1e-9)
-    return MissionResult(sc, p, log, summary, obstacles)
+    summary["task_completed"] = bool(summary["safe"] and summary["returned"] and summary["ring_passed"] is not False)
+    log["clearance_t"] = np.asarray(log["t"])[c_idx]
+    log["clearance_m"] = c_dist
+    return MissionResult(sc, p, log, summary, obstacles, phases, eef, eef_t, opts)
 
 
-def save(result: MissionResult, out_dir, every: int = 10) -> dict:
-    """trajectory.npz, summary.json and the Fig. 7 / Fig. 8 figures in out_dir."""
+def summary_without_timing(summary: dict) -> dict:
+    """The summary minus its wall-clock fields (TIMING_FIELDS): equal for equal runs."""
+    return {k: v for k, v in summary.items() if k not in TIMING_FIELDS}
+
+
+def clearance_history(am: AerialManipulator, log: dict, obstacles, every: int = 20, exact_below: float = 0.5):
+    """Min robot-obstacle distance [m] at every `every`-th logged sample: closest_points between
+    the eight robot SQs at the logged (q, theta) and each obstacle SQ. Pairs whose bounding-sphere
+    lower bound (centre distance - |a_robot| - |a_obstacle|; an SQ with eps <= 2 lies in its box)
+    exceeds `exact_below` are not solved, so a value is exact when it is <= exact_below and a lower
+    bound otherwise (pair -1 when a culled pair's bound is the value). Returns (sample indices, distances, (robot SQ, obstacle) of each)."""
+    from .geometry import closest_points
+
+    robot = am.robot_superquadrics()
+    r_rob = np.array([np.linalg.norm(s.a) for s in robot])
+    r_obs = np.array([np.linalg.norm(sq.a) for sq, _ in obstacles])
+    c_obs = np.array([np.asarray(T, float)[:3, 3] for _, T in obstacles])
+    idx = np.arange(0, len(log["q"]), every)
+    dist = np.full(len(idx), np.inf)
+    pair = np.full((len(idx), 2), -1, dtype=np.int32)
+    if not obstacles:
+        return idx, dist, pair
+    for n, k in enumerate(idx):
+        poses = am.body_poses(log["q"][k], log["theta"][k])
+        lb = np.linalg.norm(poses[:, None, :3, 3] - c_obs[None], axis=2) - r_rob[:, None] - r_obs[None]
+        culled = lb > exact_below
+        best = float(lb[culled].min()) if culled.any() else np.inf
+        for i, j in zip(*np.nonzero(~culled)):
+            d = closest_points(robot[i], poses[i], obstacles[j][0], obstacles[j][1]).distance
+            if d < best:
+                best = d
+                pair[n] = (i, j)
+        dist[n] = best
+    return idx, dist, pair
+
+
+# -- outputs -----------------------------------------------------------------------------------
+
+def save(result: MissionResult, out_dir, every: int = 10, animate: bool = False, progress=None) -> dict:
+    """trajectory.npz, summary.json, the Fig. 7 / Fig. 8 figures (and mission.gif) in out_dir."""
+    say = progress or (lambda msg: None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     am = AerialManipulator(result.scenario.robot)
@@ -121,23 +414,54 @@ def save(result: MissionResult, out_dir, every: int = 10) -> dict:
     idx = np.arange(0, len(log["t"]), every)
     poses = np.array([am.body_poses(log["q"][k], log["theta"][k]) for k in idx])
     robot = am.robot_superquadrics()
+    ph = result.phases
+    extra = {}
+    if result.eef is not None:
+        extra.update(eef=result.eef, eef_t=result.eef_t)
+    if "clearance_m" in log:
+        extra.update(clearance_t=log["clearance_t"], clearance_m=log["clearance_m"])
+    if result.scenario.ring is not None:
+        r = result.scenario.ring
+        extra.update(ring_center=np.asarray(r.center, float), ring_radius=float(r.radius), ring_axis_yaw=float(r.axis_yaw))
     np.savez_compressed(
         out / "trajectory.npz",
         t=np.asarray(log["t"]), q=np.asarray(log["q"]), theta=np.asarray(log["theta"]), T=np.asarray(log["T"]),
         h_min=np.asarray(log["h_min"]), q_t=np.asarray(log["q_t"]), theta_t=np.asarray(log["theta_t"]),
+        status=np.asarray(log["status"]),
         body_poses_t=np.asarray(log["t"])[idx], body_poses=poses,
         body_shapes=np.array([[*s.a, *s.eps] for s in robot]),
         obstacle_poses=result.scenario.obstacle_poses3(), obstacle_shapes=result.scenario.obstacle_shapes3(),
+        phase_names=np.array([p["name"] for p in ph]), phase_t0=np.array([p["t0"] for p in ph]),
+        phase_t1=np.array([p["t1"] for p in ph]), **extra,
     )
     (out / "summary.json").write_text(json.dumps(result.summary, indent=2))
+    files = {"npz": str(out / "trajectory.npz"), "json": str(out / "summary.json"),
+             "histories": str(out / "histories.png"), "top_view": str(out / "top_view.png")}
     plot_histories(result, out / "histories.png")
     plot_top_view(result, out / "top_view.png")
-    return {"npz": str(out / "trajectory.npz"), "json": str(out / "summary.json"),
-            "histories": str(out / "histories.png"), "top_view": str(out / "top_view.png")}
+    if animate:
+        say("rendering the animation ...")
+        files["animation"] = str(animate_mission(result, out / "mission.gif"))
+    return files
+
+
+def _phase_bands(ax, phases):
+    colours = {"takeoff": "0.93", "deploy": "0.88", "insert": "#fde0c5", "ascend": "#fcc89b", "withdraw": "#fde0c5",
+               "hold": "0.93"}
+    for p in phases:
+        if p["name"] in colours:
+            ax.axvspan(p["t0"], p["t1"], color=colours[p["name"]], lw=0, zorder=0)
+
+
+def _label_phases(ax, phases):
+    for p in phases:
+        ax.text(0.5 * (p["t0"] + p["t1"]), 1.02, p["name"], transform=ax.get_xaxis_transform(), fontsize=6,
+                ha="center", va="bottom", rotation=90 if p["t1"] - p["t0"] < 6 else 0)
 
 
 def plot_histories(result: MissionResult, path) -> None:
-    """Fig. 7: displacement, Euler angles, joint angles (with targets), min h_co, thrusts."""
+    """Fig. 7: displacement, Euler angles, joint angles (with targets), min h_co, thrusts; the
+    phases shaded (grey: take-off, deploy, hold; orange: insert, ascend, withdraw)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -146,7 +470,7 @@ def plot_histories(result: MissionResult, path) -> None:
     log = result.log
     t, q, qt = np.asarray(log["t"]), np.asarray(log["q"]), np.asarray(log["q_t"])
     th, tht = np.asarray(log["theta"]), np.asarray(log["theta_t"])
-    fig, ax = plt.subplots(5, 1, figsize=(8, 12), sharex=True)
+    fig, ax = plt.subplots(5, 1, figsize=(9, 12.5), sharex=True)
     for k, c in zip(range(3), "rgb"):
         ax[0].plot(t, q[:, k] - q[0, k], c, label=f"dq{k + 1}")
         ax[0].plot(t, qt[:, k] - q[0, k], c + "--", lw=0.8)
@@ -154,7 +478,7 @@ def plot_histories(result: MissionResult, path) -> None:
         ax[1].plot(t, qt[:, 3 + k], c + "--", lw=0.8)
         ax[2].plot(t, th[:, k], c, label=f"theta{k + 1}")
         ax[2].plot(t, tht[:, k], c + "--", lw=0.8)
-    ax[0].set_ylabel("displacement [m]")
+    ax[0].set_ylabel("displacement from t0 [m]")
     ax[1].set_ylabel("Euler angles [rad]")
     ax[2].set_ylabel("joint angles [rad]")
     ax[3].semilogy(t, np.maximum(np.asarray(log["h_min"]), 1e-6), "k")
@@ -166,6 +490,9 @@ def plot_histories(result: MissionResult, path) -> None:
         ax[4].axhline(v, color="r", ls="--", lw=0.8)
     ax[4].set_ylabel("thrusts [N]")
     ax[4].set_xlabel("t [s]  (dashed: targets / limits)")
+    for a in ax:
+        _phase_bands(a, result.phases)
+    _label_phases(ax[0], result.phases)
     for a in ax[:3]:
         a.legend(fontsize=7, loc="upper right")
     fig.suptitle(f"{result.scenario.name}: closed-loop histories")
@@ -174,38 +501,232 @@ def plot_histories(result: MissionResult, path) -> None:
     plt.close(fig)
 
 
+def _draw_obstacles_top(ax, sc):
+    from matplotlib.patches import Polygon
+
+    from .metrics import boundary
+
+    for o, shape, T in zip(sc.obstacles, sc.obstacle_shapes2(), sc.obstacle_poses2()):
+        b = boundary(shape, 200) @ T[:2, :2].T + T[:2, 2]
+        ax.add_patch(Polygon(b, closed=True, facecolor="0.35", edgecolor="k"))
+        ax.text(T[0, 2], T[1, 2], o.name, fontsize=6, ha="center", color="w")
+
+
 def plot_top_view(result: MissionResult, path) -> None:
     """Fig. 8: multirotor and end-effector trajectories over the obstacles (top view), the ring."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Polygon
+    from matplotlib.patches import Circle
 
-    from .metrics import boundary
+    sc = result.scenario
+    log = result.log
+    q = np.asarray(log["q"])
+    t = np.asarray(log["t"])
+    t_back = next((p["t0"] for p in result.phases if p["name"] == "withdraw"), t[-1])
+    fig, ax = plt.subplots(figsize=(7, 7))
+    _draw_obstacles_top(ax, sc)
+    go = t <= t_back
+    ax.plot(q[go, 0], q[go, 1], "b", lw=2, label="multirotor (take-off to grasp)")
+    ax.plot(q[~go, 0], q[~go, 1], "b:", lw=1.2, label="multirotor (return)")
+    if result.eef is not None:
+        e, et = result.eef, result.eef_t
+        ax.plot(e[et <= t_back, 0], e[et <= t_back, 1], "c", lw=1.5, label="end-effector")
+        ax.plot(e[et > t_back, 0], e[et > t_back, 1], "c:", lw=1.0, label="end-effector (return)")
+    ax.plot(result.plan.eef[:, 0], result.plan.eef[:, 1], "m--", lw=1, label="planned end-effector")
+    if sc.ring is not None:
+        r = sc.ring
+        ax.add_patch(Circle(r.center[:2], r.radius, fill=False, edgecolor="r", lw=1.5, label="ring (radius)"))
+        n = np.array([-np.sin(r.axis_yaw), np.cos(r.axis_yaw)]) * r.radius
+        ax.plot([r.center[0] - n[0], r.center[0] + n[0]], [r.center[1] - n[1], r.center[1] + n[1]], "r", lw=3)
+    ax.plot(*sc.target[:2], "r*", ms=10, label="target")
+    ax.set_aspect("equal")
+    ax.set_xlim(sc.workspace[0], sc.workspace[1])
+    ax.set_ylim(sc.workspace[2], sc.workspace[3])
+    ax.legend(fontsize=7, loc="lower left")
+    s = result.summary
+    ax.set_title(f"{sc.name}: top view  (ring passed: {s['ring_passed']}, returned: {s['returned']}, "
+                 f"{s['return_error_m'] * 100:.1f} cm)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def sq_surface_points(a, eps, n_eta: int = 9, n_omega: int = 16) -> np.ndarray:
+    """Points on a 3D SQ surface (eq. 1 parametrization with signed powers), (n_eta * n_omega, 3)."""
+    def spow(x, e):
+        return np.sign(x) * np.abs(x) ** e
+
+    eta = np.linspace(-np.pi / 2, np.pi / 2, n_eta)
+    om = np.linspace(-np.pi, np.pi, n_omega, endpoint=False)
+    E, O = np.meshgrid(eta, om, indexing="ij")
+    x = a[0] * spow(np.cos(E), eps[0]) * spow(np.cos(O), eps[1])
+    y = a[1] * spow(np.cos(E), eps[0]) * spow(np.sin(O), eps[1])
+    z = a[2] * spow(np.sin(E), eps[0])
+    return np.c_[x.ravel(), y.ravel(), z.ravel()]
+
+
+def _outline(points2):
+    """Convex outline of projected points (an SQ with eps <= 2 is convex, so is its projection)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return points2[ConvexHull(points2).vertices]
+    except (QhullError, ValueError):
+        return points2
+
+
+def animate_mission(result: MissionResult, path, max_frames: int = 120, fps: int = 10) -> Path:
+    """GIF of the flight: top view (x, y) and side view (x, z) of the robot SQs and the obstacles,
+    about `max_frames` frames evenly spaced in time (matplotlib + the pillow writer)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.patches import Polygon
 
     sc = result.scenario
     am = AerialManipulator(sc.robot)
     log = result.log
-    q, th = np.asarray(log["q"]), np.asarray(log["theta"])
-    idx = np.arange(0, len(q), 20)
-    eef = np.array([am.eef_pose(q[k], th[k])[:3, 3] for k in idx])
-    fig, ax = plt.subplots(figsize=(7, 7))
-    for o, shape, T in zip(sc.obstacles, sc.obstacle_shapes2(), sc.obstacle_poses2()):
-        b = boundary(shape, 200) @ T[:2, :2].T + T[:2, 2]
-        ax.add_patch(Polygon(b, closed=True, facecolor="0.35", edgecolor="k"))
-        ax.text(T[0, 2], T[1, 2], o.name, fontsize=7, ha="center", color="w")
-    ax.plot(q[:, 0], q[:, 1], "b", lw=2, label="multirotor")
-    ax.plot(eef[:, 0], eef[:, 1], "c", lw=1.5, label="end-effector")
-    ax.plot(result.plan.eef[:, 0], result.plan.eef[:, 1], "m--", lw=1, label="planned end-effector")
+    t, q, th = np.asarray(log["t"]), np.asarray(log["q"]), np.asarray(log["theta"])
+    frames = np.unique(np.linspace(0, len(t) - 1, max(2, int(max_frames))).astype(int))
+    robot = [sq_surface_points(s.a, s.eps) for s in am.robot_superquadrics()]
+    fig, (ax_t, ax_s) = plt.subplots(1, 2, figsize=(11, 5.2), gridspec_kw={"width_ratios": [1, 1]})
+    for o in sc.obstacles:
+        P = sq_surface_points(o.a, o.eps, 13, 32) @ o.pose3()[:3, :3].T + o.pose3()[:3, 3]
+        ax_t.add_patch(Polygon(_outline(P[:, :2]), closed=True, facecolor="0.45", edgecolor="k"))
+        ax_s.add_patch(Polygon(_outline(P[:, [0, 2]]), closed=True, facecolor="0.45", edgecolor="k", alpha=0.6))
     if sc.ring is not None:
-        ax.add_patch(Circle(sc.ring.center[:2], sc.ring.radius, fill=False, edgecolor="r", lw=2, label="ring"))
-    ax.plot(*sc.target[:2], "r*", ms=12, label="target")
-    ax.set_aspect("equal")
-    ax.set_xlim(sc.workspace[0], sc.workspace[1])
-    ax.set_ylim(sc.workspace[2], sc.workspace[3])
-    ax.legend(fontsize=8, loc="lower left")
-    ax.set_title(f"{sc.name}: top view")
+        r = sc.ring
+        ang = np.linspace(0, 2 * np.pi, 60)
+        u = np.array([-np.sin(r.axis_yaw), np.cos(r.axis_yaw), 0.0])
+        ring = r.center + r.radius * (np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * np.array([0, 0, 1.0]))
+        ax_t.plot(ring[:, 0], ring[:, 1], "r", lw=2)
+        ax_s.plot(ring[:, 0], ring[:, 2], "r", lw=2)
+    ws = sc.workspace
+    ax_t.set_xlim(ws[0], ws[1])
+    ax_t.set_ylim(ws[2], ws[3])
+    ax_s.set_xlim(ws[0], ws[1])
+    ax_s.set_ylim(0.0, max(1.6, sc.altitude + 0.6))
+    for a, lab in ((ax_t, ("x [m]", "y [m]")), (ax_s, ("x [m]", "z [m]"))):
+        a.set_aspect("equal")
+        a.set_xlabel(lab[0])
+        a.set_ylabel(lab[1])
+    ax_t.set_title("top view")
+    ax_s.set_title("side view")
+    colours = ["tab:blue"] * 6 + ["tab:orange", "tab:green"]
+    patches_t = [ax_t.add_patch(Polygon(np.zeros((3, 2)), closed=True, fc=c, ec="k", lw=0.4, alpha=0.8)) for c in colours]
+    patches_s = [ax_s.add_patch(Polygon(np.zeros((3, 2)), closed=True, fc=c, ec="k", lw=0.4, alpha=0.8)) for c in colours]
+    trail_t, = ax_t.plot([], [], "b-", lw=0.8)
+    trail_s, = ax_s.plot([], [], "b-", lw=0.8)
+    title = fig.suptitle("")
+
+    def phase_at(tk):
+        for p in result.phases:
+            if p["t0"] <= tk < p["t1"]:
+                return p["name"]
+        return result.phases[-1]["name"] if result.phases else ""
+
+    def draw(n):
+        k = frames[n]
+        poses = am.body_poses(q[k], th[k])
+        for i, (pts, pt, ps) in enumerate(zip(robot, patches_t, patches_s)):
+            W = pts @ poses[i][:3, :3].T + poses[i][:3, 3]
+            pt.set_xy(_outline(W[:, :2]))
+            ps.set_xy(_outline(W[:, [0, 2]]))
+        trail_t.set_data(q[: k + 1 : 20, 0], q[: k + 1 : 20, 1])
+        trail_s.set_data(q[: k + 1 : 20, 0], q[: k + 1 : 20, 2])
+        title.set_text(f"{sc.name}: t = {t[k]:5.1f} s   {phase_at(t[k])}")
+        return [*patches_t, *patches_s, trail_t, trail_s, title]
+
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps), dpi=70)
     plt.close(fig)
+    return Path(path)
+
+
+# -- ablations ---------------------------------------------------------------------------------
+
+#: Ablation name -> run() keyword arguments. 'hocbf': no HOCBF rows in the QP (eq. 21 dropped;
+#: the proxies are still evaluated, so h_min is still logged); 'dob': no disturbance observer
+#: (eq. 15's d^ stays 0: the outer loop alone against wind, gust and model mismatch).
+ABLATIONS = {"none": {}, "hocbf": {"safety": {"barrier_enabled": False}}, "dob": {"use_dob": False}}
+
+ABLATION_FIELDS = ("min_h", "min_distance_m", "max_tracking_error_m", "rms_tracking_error_m", "thrust_min_N",
+                   "thrust_max_N", "ring_passed", "returned", "return_error_m", "safe", "statuses_seen")
+
+
+def ablate(scenario, which=("hocbf", "dob"), base: MissionResult | None = None, settle: float = 5.0,
+           seed: int = 1, progress=None, mission: dict | MissionOptions | None = None) -> dict:
+    """The same mission (same seed: the same gust, wind, mismatch and noise) with the HOCBF rows
+    off and / or the DOB off, beside the full controller. base: a finished full run to reuse.
+    Returns {'table': {variant: ABLATION_FIELDS}, 'results': {variant: MissionResult}}."""
+    say = progress or (lambda msg: None)
+    for w in which:
+        if w not in ABLATIONS or w == "none":
+            raise ValueError(f"ablate: unknown ablation {w!r} (expected hocbf, dob)")
+    results = {}
+    if base is None:
+        say("ablation: full controller ...")
+        base = run(scenario, settle=settle, seed=seed, progress=progress, mission=mission)
+    results["full"] = base
+    for w in which:
+        say(f"ablation: {w} off ...")
+        results[f"{w}_off"] = run(base.scenario, settle=settle, seed=seed, progress=progress,
+                                  mission=mission if mission is not None else base.options, **ABLATIONS[w])
+    table = {k: {f: r.summary[f] for f in ABLATION_FIELDS} for k, r in results.items()}
+    return {"table": table, "results": results}
+
+
+def save_ablation(ab: dict, out_dir) -> dict:
+    """ablation.json (the table) and ablation.png (clearance, tracking error, thrust envelope)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    res = ab["results"]
+    base = res["full"]
+    doc = {"scenario": base.scenario.name, "seed": base.summary["seed"],
+           "disturbances": plant_scenario(base.scenario, base.summary["seed"]),
+           "variants": {"full": "HOCBF rows + DOB (the proposed controller)",
+                        "hocbf_off": "SafetySettings.barrier_enabled = false: no HOCBF rows",
+                        "dob_off": "Controller.dob_enabled = false: no disturbance observer"},
+           "table": ab["table"]}
+    (out / "ablation.json").write_text(json.dumps(doc, indent=2))
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    styles = {"full": "k", "hocbf_off": "tab:red", "dob_off": "tab:blue"}
+    for name, r in res.items():
+        log = r.log
+        t = np.asarray(log["t"])
+        c = styles.get(name, None)
+        ax[0].plot(log["clearance_t"], np.minimum(log["clearance_m"], 0.5), color=c, lw=1, label=name)
+        ax[1].semilogy(t, np.maximum(np.asarray(log["h_min"]), 1e-4), color=c, lw=0.8)
+        err = np.linalg.norm(np.asarray(log["q"])[:, :3] - np.asarray(log["q_t"])[:, :3], axis=1)
+        ax[2].plot(t, err, color=c, lw=0.8)
+        T = np.asarray(log["T"])
+        ax[3].fill_between(t[::10], T[::10].min(axis=1), T[::10].max(axis=1), color=c, alpha=0.25, lw=0)
+    ax[0].axhline(0.0, color="r", lw=0.8)
+    ax[0].set_ylabel("min distance [m]\n(independent check)")
+    ax[1].set_ylabel("min h_co (log)")
+    ax[2].set_ylabel("|p - p_t| [m]")
+    for v in base.summary["thrust_limits_N"]:
+        ax[3].axhline(v, color="r", ls="--", lw=0.8)
+    ax[3].set_ylabel("thrust range [N]")
+    ax[3].set_xlabel("t [s]")
+    g = base.scenario.simulation.gust
+    for a in ax:
+        _phase_bands(a, base.phases)
+        if g is not None:
+            a.axvspan(g.start, g.start + g.duration, color="tab:cyan", alpha=0.15, lw=0)
+    ax[0].legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"{base.scenario.name}: ablations under the same gust (cyan band)")
+    fig.tight_layout()
+    fig.savefig(out / "ablation.png", dpi=100)
+    plt.close(fig)
+    return {"ablation_json": str(out / "ablation.json"), "ablation_png": str(out / "ablation.png")}

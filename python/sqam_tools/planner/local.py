@@ -38,6 +38,12 @@ class ViaOptions:
     spacing: float = 0.02          # [m] via-point spacing along the path
     heading_window: float = 0.15   # [m] half-width of the chord giving the path direction
     blend_length: float = 0.4      # [m] start / target heading blend lengths
+    #: Keep the start heading along the path's first segment (the straight connector from the
+    #: start end-effector position to its attachment point on the Voronoi graph, which is not
+    #: a passage) and blend into the path direction over `blend_length` after it. False: the
+    #: heading follows the connector too (the connector can point back over the vehicle, e.g.
+    #: 2.1 rad on lab, and the vehicle then swings round the end-effector; docs/planner.md).
+    hold_start_heading: bool = True
 
 
 def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
@@ -91,10 +97,14 @@ def attracting_poses(points, eef_start, target, options: ViaOptions | None = Non
     xy = at(sg)
     chord = at(sg + o.heading_window) - at(sg - o.heading_window)
     th = np.unwrap(np.arctan2(chord[:, 1], chord[:, 0]))
-    h0 = th[0] + float(np.remainder(eef_start[2] - th[0] + np.pi, 2 * np.pi) - np.pi)
-    h1 = th[-1] + float(np.remainder(target[2] - th[-1] + np.pi, 2 * np.pi) - np.pi)
     lb = min(o.blend_length, 0.5 * L)
-    w0 = 1.0 - _smoothstep(sg / lb)
+    # Start blend: from the start heading to the path direction over lb, beginning at the graph
+    # entry (end of the connector P[0] -> P[1]) when hold_start_heading, else at the start.
+    entry = min(float(sig[1]), max(0.0, L - 2.0 * lb)) if (o.hold_start_heading and len(P) > 2) else 0.0
+    th_e = float(np.interp(entry, sg, th))
+    h0 = th_e + float(np.remainder(eef_start[2] - th_e + np.pi, 2 * np.pi) - np.pi)
+    h1 = th[-1] + float(np.remainder(target[2] - th[-1] + np.pi, 2 * np.pi) - np.pi)
+    w0 = 1.0 - _smoothstep((sg - entry) / lb)
     w1 = _smoothstep((sg - (L - lb)) / lb)
     heading = th + w0 * (h0 - th) + w1 * (h1 - th)
     u = np.c_[xy, heading]
