@@ -18,6 +18,7 @@ from .geometry import (  # noqa: F401
 )
 from .qp import QP_MAX_ROWS, QP_MAX_VARIABLES, bench_qp, solve_qp  # noqa: F401
 from .control import Controller, collision_depth, safety_settings, simulate_controlled  # noqa: F401
+from .mission import MissionOptions, MissionResult, ablate, run  # noqa: F401
 
 __all__ = [
     "__version__",
@@ -42,4 +43,8 @@ __all__ = [
     "simulate_controlled",
     "collision_depth",
     "safety_settings",
+    "run",
+    "ablate",
+    "MissionOptions",
+    "MissionResult",
 ]

@@ -5,6 +5,9 @@ Sub-commands grow with the project; each prints a short summary and writes its a
     sqam demo [--out DIR]     geometry demo: SQ shapes, closest points, critical proxies
     sqam plan SCENARIO [--json OUT.json] [--npz OUT.npz] [--plot OUT.png] [--backend cpp|numpy]
                               whole-body plan (Voronoi + equilibrium manifold), Table-1 metrics
+    sqam run SCENARIO [--out DIR] [--json OUT.json] [--animate] [--ablate hocbf,dob]
+                              the mission (sec. 6): take off, deploy, follow the plan on the
+                              safety-critical closed loop, pass the ring, grasp, return
     sqam bench SCENARIO [...] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
                               the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
                               RRT* (OMPL), MPPI on each scenario
@@ -112,26 +115,72 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run(args: argparse.Namespace) -> int:
-    from .mission import run, save
+def _ablations(text: str | None) -> tuple:
+    if text is None or text.strip() in ("", "none"):
+        return ()
+    out = tuple(w.strip() for w in text.split(",") if w.strip())
+    for w in out:
+        if w not in ("hocbf", "dob"):
+            raise ValueError(f"--ablate: unknown ablation {w!r} (expected hocbf, dob, a comma list of them, or none)")
+    return out
 
-    res = run(args.scenario, settle=args.settle, seed=args.seed, progress=lambda m: print("  " + m, flush=True))
-    files = save(res, args.out)
+
+def print_run_summary(s: dict, files: dict | None = None) -> None:
+    """The one-screen summary of a mission."""
+    print(f"sqam run {s['scenario']}: {'SAFE' if s['safe'] else 'NOT SAFE'}, task "
+          f"{'completed' if s['task_completed'] else 'NOT completed'}")
+    print("  phases  " + "  ".join(f"{p['name']} {p['t0']:.0f}-{p['t1']:.0f}" for p in s["phases"]) + " s")
+    print(f"  min h_co {s['min_h']:.3f}   thrusts [{s['thrust_min_N']:.2f}, {s['thrust_max_N']:.2f}] N "
+          f"(limits {s['thrust_limits_N']})")
+    w = s["min_distance_where"]
+    print(f"  min robot-obstacle distance {s['min_distance_m']:.4f} m (independent 3D check; {w['robot_sq']} - "
+          f"{w['obstacle']} at t = {w['t']:.1f} s)")
+    if s["control_lost_at_s"] is not None:
+        print(f"  CONTROL LOST at t = {s['control_lost_at_s']:.1f} s (position error > 1 m or tilt > 1 rad)")
+    if s["ring_passed"] is not None:
+        print(f"  ring passed {s['ring_passed']} (closest disc crossing {100 * s['ring_min_radial_m']:.1f} cm from the "
+              f"centre, radius {100 * s['ring_radius_m']:.0f} cm)")
+    print(f"  returned {s['returned']} (final position error {100 * s['return_error_m']:.2f} cm, tolerance "
+          f"{100 * s['return_tolerance_m']:.0f} cm)   max tracking error {s['max_tracking_error_m']:.3f} m "
+          f"(rms {s['rms_tracking_error_m']:.3f})")
+    c = s["controller_step_ns"]
+    print(f"  controller step p50 {c['p50'] / 1e3:.1f} us  p99 {c['p99'] / 1e3:.1f} us   statuses {s['statuses_seen']}")
+    print(f"  planning {s['planning_time_s'] * 1e3:.1f} ms, {s['simulated_s']:.0f} s simulated in "
+          f"{s['simulation_wall_s']:.2f} s")
+    for v in (files or {}).values():
+        print(f"  wrote {v}")
+
+
+def print_ablation_table(table: dict) -> None:
+    print(f"  {'variant':<10} {'min h':>7} {'min dist [m]':>12} {'max err [m]':>11} {'thrusts [N]':>13}  ring  home  safe"
+          "  lost control at")
+    for name, r in table.items():
+        lost = "-" if r["control_lost_at_s"] is None else f"{r['control_lost_at_s']:.1f} s"
+        print(f"  {name:<10} {r['min_h']:7.3f} {r['min_distance_m']:12.4f} {r['max_tracking_error_m']:11.3f} "
+              f"{r['thrust_min_N']:6.2f}-{r['thrust_max_N']:<6.2f}  {str(r['ring_passed'])[0]:>4}  "
+              f"{str(r['returned'])[0]:>4}  {str(r['safe'])[0]:>4}  {lost}")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .mission import ablate, run, save, save_ablation
+
+    which = _ablations(args.ablate)
+    say = (lambda m: print("  " + m, flush=True))
+    res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say)
+    files = save(res, args.out, animate=args.animate, progress=say)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(res.summary, indent=2))
-    s = res.summary
-    print(f"sqam run {s['scenario']}: {'SAFE' if s['safe'] else 'NOT SAFE'}")
-    print(f"  min h_co {s['min_h']:.3f}   thrusts [{s['thrust_min_N']:.2f}, {s['thrust_max_N']:.2f}] N "
-          f"(limits {s['thrust_limits_N']})")
-    print(f"  min robot-obstacle distance {s['min_distance_m']:.4f} m (independent check)   "
-          f"max tracking error {s['max_tracking_error_m']:.3f} m")
-    c = s["controller_step_ns"]
-    print(f"  controller step p50 {c['p50'] / 1e3:.1f} us  p99 {c['p99'] / 1e3:.1f} us   statuses {s['statuses_seen']}")
-    print(f"  planning {s['planning_time_s'] * 1e3:.1f} ms, {s['simulated_s']:.0f} s simulated in {s['simulation_wall_s']:.2f} s")
-    for k, v in files.items():
-        print(f"  wrote {v}")
-    return 0 if s["safe"] else 1
+        files["json_copy"] = args.json
+    ab = None
+    if which:
+        ab = ablate(res.scenario, which, base=res, settle=args.settle, seed=args.seed, progress=say)
+        files.update(save_ablation(ab, args.out))
+    print_run_summary(res.summary, files)
+    if ab is not None:
+        print("ablations (same seed, gust, wind, mismatch and noise):")
+        print_ablation_table(ab["table"])
+    return 0 if res.summary["safe"] else 1
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -190,6 +239,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", help="also write the summary here")
     r.add_argument("--settle", type=float, default=5.0, help="seconds of hold at the final target")
     r.add_argument("--seed", type=int, default=1, help="noise seed")
+    r.add_argument("--animate", action="store_true", help="also write DIR/mission.gif (top and side views)")
+    r.add_argument("--ablate", default=None, metavar="LIST",
+                   help="also fly the mission with 'hocbf' (no HOCBF rows) and/or 'dob' (no DOB) off, comma-separated "
+                        "(or 'none'); writes DIR/ablation.json and DIR/ablation.png")
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
     b.add_argument("scenarios", nargs="+", help="scenario YAML paths or bundled names")

@@ -50,6 +50,9 @@ from .control import ROBOT_SQ_NAMES, simulate_controlled
 from .model import AerialManipulator
 from .scenario import Scenario, load_scenario
 
+LOST_ERROR_M = 1.0   # [m] position error beyond which the flight counts as out of control (chosen)
+LOST_TILT_RAD = 1.0  # [rad] |roll| or |pitch| beyond which it does (chosen; ~57 deg)
+
 #: Wall-clock fields of the summary (differ between two otherwise identical runs).
 TIMING_FIELDS = ("controller_step_ns", "simulation_wall_s", "planning_time_s", "check_wall_s")
 
@@ -323,6 +326,10 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     if sc.ring is not None:
         ring = ring_crossings(eef, sc.ring.center, sc.ring.radius, sc.ring.axis_yaw)
     finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(T)))
+    # Loss of control (chosen bounds): position error above LOST_ERROR_M or roll / pitch above
+    # LOST_TILT_RAD; the first time it happens, or None.
+    lost = (track > LOST_ERROR_M) | np.any(np.abs(q[:, 3:5]) > LOST_TILT_RAD, axis=1) | ~np.isfinite(track)
+    lost_at = float(log["t"][int(np.argmax(lost))]) if lost.any() else None
     summary = {
         "scenario": sc.name,
         "seed": int(seed),
@@ -346,6 +353,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "max_tracking_error_m": float(track.max()),
         "rms_tracking_error_m": float(np.sqrt(np.mean(track ** 2))),
         "final_position_error_m": float(track[-1]),
+        "control_lost_at_s": lost_at,
         "statuses_seen": statuses,
         "phases": phases,
         "controller_step_ns": _percentiles(np.asarray(log["timing_ns"])[:, -1]),
@@ -357,7 +365,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "plan_reached": bool(p.metrics["reached"]),
         "mission_options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opts).items()},
     }
-    summary["safe"] = bool(finite and summary["min_h"] > 0 and summary["min_distance_m"] > 0
+    summary["safe"] = bool(finite and lost_at is None and summary["min_h"] > 0 and summary["min_distance_m"] > 0
                            and summary["thrust_min_N"] >= vehicle["thrust_min"] - 1e-9
                            and summary["thrust_max_N"] <= vehicle["thrust_max"] + 1e-9)
     summary["task_completed"] = bool(summary["safe"] and summary["returned"] and summary["ring_passed"] is not False)
@@ -656,7 +664,8 @@ def animate_mission(result: MissionResult, path, max_frames: int = 120, fps: int
 ABLATIONS = {"none": {}, "hocbf": {"safety": {"barrier_enabled": False}}, "dob": {"use_dob": False}}
 
 ABLATION_FIELDS = ("min_h", "min_distance_m", "max_tracking_error_m", "rms_tracking_error_m", "thrust_min_N",
-                   "thrust_max_N", "ring_passed", "returned", "return_error_m", "safe", "statuses_seen")
+                   "thrust_max_N", "ring_passed", "returned", "return_error_m", "control_lost_at_s", "safe",
+                   "statuses_seen", "min_distance_where")
 
 
 def ablate(scenario, which=("hocbf", "dob"), base: MissionResult | None = None, settle: float = 5.0,
@@ -708,13 +717,13 @@ def save_ablation(ab: dict, out_dir) -> dict:
         ax[0].plot(log["clearance_t"], np.minimum(log["clearance_m"], 0.5), color=c, lw=1, label=name)
         ax[1].semilogy(t, np.maximum(np.asarray(log["h_min"]), 1e-4), color=c, lw=0.8)
         err = np.linalg.norm(np.asarray(log["q"])[:, :3] - np.asarray(log["q_t"])[:, :3], axis=1)
-        ax[2].plot(t, err, color=c, lw=0.8)
+        ax[2].semilogy(t, np.maximum(err, 1e-4), color=c, lw=0.8)
         T = np.asarray(log["T"])
         ax[3].fill_between(t[::10], T[::10].min(axis=1), T[::10].max(axis=1), color=c, alpha=0.25, lw=0)
     ax[0].axhline(0.0, color="r", lw=0.8)
     ax[0].set_ylabel("min distance [m]\n(independent check)")
     ax[1].set_ylabel("min h_co (log)")
-    ax[2].set_ylabel("|p - p_t| [m]")
+    ax[2].set_ylabel("|p - p_t| [m] (log)")
     for v in base.summary["thrust_limits_N"]:
         ax[3].axhline(v, color="r", ls="--", lw=0.8)
     ax[3].set_ylabel("thrust range [N]")
