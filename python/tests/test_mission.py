@@ -256,3 +256,19 @@ def test_cli_summary_equals_the_api_summary(flights, tmp_path, capsys):
     expect = json.loads(json.dumps(mission.summary_without_timing(api)))
     assert mission.summary_without_timing(cli_s) == expect
     assert set(mission.TIMING_FIELDS) <= set(cli_s)
+
+
+def test_plan_holds_the_start_heading_along_the_start_connector():
+    """The lab plan's start connector points back over the vehicle (120 deg): following it made
+    psi swing to ~2.1 rad and back (docs/planner.md); holding the start heading along it keeps
+    psi small with the same end-effector path and clearance."""
+    from sqam_tools.planner import plan
+    from sqam_tools.planner.local import ViaOptions
+
+    held, follow = plan("lab"), plan("lab", via=ViaOptions(hold_start_heading=False))
+    assert held.path.points[1, 1] - held.path.points[0, 1] > 0.5      # the connector heads north-west
+    assert np.abs(held.z_sys[:, 2]).max() < 0.5
+    assert follow.z_sys[:, 2].max() > 1.5
+    for p in (held, follow):
+        assert p.metrics["reached"] and p.metrics["min_distance_m"] > 0.0
+    assert abs(held.metrics["arc_length_m"] - follow.metrics["arc_length_m"]) < 0.01 * follow.metrics["arc_length_m"]
