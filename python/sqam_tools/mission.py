@@ -586,14 +586,16 @@ def _outline(points2):
 
 
 def animate_mission(result: MissionResult, path, max_frames: int = 120, fps: int = 10) -> Path:
-    """GIF of the flight: top view (x, y) and side view (x, z) of the robot SQs and the obstacles,
-    about `max_frames` frames evenly spaced in time (matplotlib + the pillow writer)."""
+    """GIF of the flight: top view (x, y) and side view (x, z) of the robot SQs (convex outlines
+    of their projected surfaces) and the obstacles, `max_frames` frames evenly spaced in time.
+    Rendered with matplotlib (Agg): the static scene is drawn once and each frame redraws only
+    the robot, its trail and the title over it (blitting); pillow writes the GIF."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.patches import Polygon
+    from PIL import Image
 
     sc = result.scenario
     am = AerialManipulator(sc.robot)
@@ -601,7 +603,7 @@ def animate_mission(result: MissionResult, path, max_frames: int = 120, fps: int
     t, q, th = np.asarray(log["t"]), np.asarray(log["q"]), np.asarray(log["theta"])
     frames = np.unique(np.linspace(0, len(t) - 1, max(2, int(max_frames))).astype(int))
     robot = [sq_surface_points(s.a, s.eps) for s in am.robot_superquadrics()]
-    fig, (ax_t, ax_s) = plt.subplots(1, 2, figsize=(11, 5.2), gridspec_kw={"width_ratios": [1, 1]})
+    fig, (ax_t, ax_s) = plt.subplots(1, 2, figsize=(11, 5.2), dpi=70)
     for o in sc.obstacles:
         P = sq_surface_points(o.a, o.eps, 13, 32) @ o.pose3()[:3, :3].T + o.pose3()[:3, 3]
         ax_t.add_patch(Polygon(_outline(P[:, :2]), closed=True, facecolor="0.45", edgecolor="k"))
@@ -624,12 +626,17 @@ def animate_mission(result: MissionResult, path, max_frames: int = 120, fps: int
         a.set_ylabel(lab[1])
     ax_t.set_title("top view")
     ax_s.set_title("side view")
+    fig.suptitle(f"{sc.name}: t = 000.0 s  withdraw", color="w")  # reserves the title's space
+    fig.tight_layout()
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
     colours = ["tab:blue"] * 6 + ["tab:orange", "tab:green"]
-    patches_t = [ax_t.add_patch(Polygon(np.zeros((3, 2)), closed=True, fc=c, ec="k", lw=0.4, alpha=0.8)) for c in colours]
-    patches_s = [ax_s.add_patch(Polygon(np.zeros((3, 2)), closed=True, fc=c, ec="k", lw=0.4, alpha=0.8)) for c in colours]
-    trail_t, = ax_t.plot([], [], "b-", lw=0.8)
-    trail_s, = ax_s.plot([], [], "b-", lw=0.8)
-    title = fig.suptitle("")
+    kw = dict(closed=True, ec="k", lw=0.4, alpha=0.8, animated=True)
+    patches_t = [ax_t.add_patch(Polygon(np.zeros((3, 2)), fc=c, **kw)) for c in colours]
+    patches_s = [ax_s.add_patch(Polygon(np.zeros((3, 2)), fc=c, **kw)) for c in colours]
+    trail_t, = ax_t.plot([], [], "b-", lw=0.8, animated=True)
+    trail_s, = ax_s.plot([], [], "b-", lw=0.8, animated=True)
+    title = fig.text(0.5, 0.97, "", ha="center", va="top", fontsize=12, animated=True)
 
     def phase_at(tk):
         for p in result.phases:
@@ -637,22 +644,26 @@ def animate_mission(result: MissionResult, path, max_frames: int = 120, fps: int
                 return p["name"]
         return result.phases[-1]["name"] if result.phases else ""
 
-    def draw(n):
-        k = frames[n]
+    images = []
+    for k in frames:
+        fig.canvas.restore_region(background)
         poses = am.body_poses(q[k], th[k])
         for i, (pts, pt, ps) in enumerate(zip(robot, patches_t, patches_s)):
             W = pts @ poses[i][:3, :3].T + poses[i][:3, 3]
             pt.set_xy(_outline(W[:, :2]))
             ps.set_xy(_outline(W[:, [0, 2]]))
-        trail_t.set_data(q[: k + 1 : 20, 0], q[: k + 1 : 20, 1])
-        trail_s.set_data(q[: k + 1 : 20, 0], q[: k + 1 : 20, 2])
+            ax_t.draw_artist(pt)
+            ax_s.draw_artist(ps)
+        trail_t.set_data(q[: k + 1: 20, 0], q[: k + 1: 20, 1])
+        trail_s.set_data(q[: k + 1: 20, 0], q[: k + 1: 20, 2])
+        ax_t.draw_artist(trail_t)
+        ax_s.draw_artist(trail_s)
         title.set_text(f"{sc.name}: t = {t[k]:5.1f} s   {phase_at(t[k])}")
-        return [*patches_t, *patches_s, trail_t, trail_s, title]
-
-    fig.tight_layout()
-    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
-    anim.save(str(path), writer=PillowWriter(fps=fps), dpi=70)
+        fig.draw_artist(title)
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        images.append(Image.fromarray(rgba[..., :3].copy()).quantize(colors=64, method=Image.Quantize.MEDIANCUT))
     plt.close(fig)
+    images[0].save(str(path), save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0)
     return Path(path)
 
 

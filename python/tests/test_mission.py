@@ -233,7 +233,7 @@ def test_ablations_show_what_the_hocbf_and_the_dob_buy(flights, tmp_path):
     assert no_cbf["min_distance_m"] < full["min_distance_m"] - 0.005
     assert no_cbf["min_h"] < 0.5 * full["min_h"]
     # Without the DOB the PD outer loop cannot hold the extended arm's weight torque with the
-    # model mismatch: control is lost while the arm deploys, before the gust (measured ~8.6 s).
+    # model mismatch: control is lost while the arm deploys, before the gust starts at 12 s (measured: 9.0 s).
     assert no_dob["control_lost_at_s"] is not None and no_dob["control_lost_at_s"] < 12.0
     assert not no_dob["safe"] and not no_dob["returned"]
     assert no_dob["max_tracking_error_m"] > 10 * full["max_tracking_error_m"]
@@ -272,3 +272,17 @@ def test_plan_holds_the_start_heading_along_the_start_connector():
     for p in (held, follow):
         assert p.metrics["reached"] and p.metrics["min_distance_m"] > 0.0
     assert abs(held.metrics["arc_length_m"] - follow.metrics["arc_length_m"]) < 0.01 * follow.metrics["arc_length_m"]
+
+
+def test_animation_writes_a_gif_of_the_flight(flights, tmp_path):
+    from PIL import Image
+
+    res = flights["lab"][0]
+    path = mission.animate_mission(res, tmp_path / "m.gif", max_frames=6, fps=5)
+    with Image.open(path) as im:
+        assert im.format == "GIF" and im.n_frames == 6
+        im.seek(0)
+        first = np.asarray(im.convert("RGB"), float)
+        im.seek(5)
+        last = np.asarray(im.convert("RGB"), float)
+    assert np.abs(first - last).mean() > 0.1  # the robot moved between the first and last frame
