@@ -166,7 +166,12 @@ def _run(args: argparse.Namespace) -> int:
 
     which = _ablations(args.ablate)
     say = (lambda m: print("  " + m, flush=True))
-    res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say)
+    disturbance = {}
+    if args.gust_start is not None:
+        disturbance["gust_start"] = args.gust_start
+    if args.gust_duration is not None:
+        disturbance["gust_duration"] = args.gust_duration
+    res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None)
     files = save(res, args.out, animate=args.animate, progress=say)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -243,6 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--ablate", default=None, metavar="LIST",
                    help="also fly the mission with 'hocbf' (no HOCBF rows) and/or 'dob' (no DOB) off, comma-separated "
                         "(or 'none'); writes DIR/ablation.json and DIR/ablation.png")
+    r.add_argument("--gust-start", type=float, help="move the scenario's fan gust to start at this time [s]")
+    r.add_argument("--gust-duration", type=float, help="override the fan gust's duration [s]")
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
     b.add_argument("scenarios", nargs="+", help="scenario YAML paths or bundled names")

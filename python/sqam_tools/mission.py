@@ -278,13 +278,14 @@ def eef_positions(am: AerialManipulator, q, theta, every: int = 1) -> np.ndarray
 
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
         check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
-        eef_every: int = 5) -> MissionResult:
+        eef_every: int = 5, disturbance: dict | None = None) -> MissionResult:
     """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
 
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
     False} drops the HOCBF rows). use_dob: False runs the outer loop without the disturbance
     observer. mission: MissionOptions fields. check_every / eef_every: sample strides of the
-    independent collision check and of the end-effector path.
+    independent collision check and of the end-effector path. disturbance: _core.Scenario
+    fields that override the scenario's (e.g. {'gust_start': 38.0} moves the fan gust).
     """
     from .planner import plan as make_plan
 
@@ -303,8 +304,9 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     say("phases: " + ", ".join(f"{ph['name']} {ph['t0']:.0f}-{ph['t1']:.0f} s" for ph in phases))
     say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz in one C++ call ...")
     t0 = time.perf_counter()
+    plant = {**plant_scenario(sc, seed), **(disturbance or {})}
     log = simulate_controlled(am, duration=duration, q_t=q_t, theta_t=theta_t, obstacles=obstacles,
-                              scenario=plant_scenario(sc, seed), safety=safety, use_dob=use_dob)
+                              scenario=plant, safety=safety, use_dob=use_dob)
     sim_wall = time.perf_counter() - t0
     say(f"  {duration:.0f} s simulated in {sim_wall:.2f} s; checking the flight independently ...")
     t1 = time.perf_counter()
@@ -334,6 +336,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "scenario": sc.name,
         "seed": int(seed),
         "ablation": {"hocbf": bool((safety or {}).get("barrier_enabled", True)), "dob": bool(use_dob)},
+        "disturbance_overrides": dict(disturbance or {}),
         "min_h": float(np.min(log["h_min"])),
         "thrust_min_N": float(T.min()),
         "thrust_max_N": float(T.max()),
@@ -680,9 +683,11 @@ ABLATION_FIELDS = ("min_h", "min_distance_m", "max_tracking_error_m", "rms_track
 
 
 def ablate(scenario, which=("hocbf", "dob"), base: MissionResult | None = None, settle: float = 5.0,
-           seed: int = 1, progress=None, mission: dict | MissionOptions | None = None) -> dict:
+           seed: int = 1, progress=None, mission: dict | MissionOptions | None = None,
+           disturbance: dict | None = None, check_every: int = 20) -> dict:
     """The same mission (same seed: the same gust, wind, mismatch and noise) with the HOCBF rows
-    off and / or the DOB off, beside the full controller. base: a finished full run to reuse.
+    off and / or the DOB off, beside the full controller. base: a finished full run to reuse
+    (its disturbance overrides are reused too).
     Returns {'table': {variant: ABLATION_FIELDS}, 'results': {variant: MissionResult}}."""
     say = progress or (lambda msg: None)
     for w in which:
@@ -691,12 +696,17 @@ def ablate(scenario, which=("hocbf", "dob"), base: MissionResult | None = None, 
     results = {}
     if base is None:
         say("ablation: full controller ...")
-        base = run(scenario, settle=settle, seed=seed, progress=progress, mission=mission)
+        base = run(scenario, settle=settle, seed=seed, progress=progress, mission=mission, disturbance=disturbance,
+                   check_every=check_every)
+    else:
+        disturbance = base.summary.get("disturbance_overrides") or None
+        seed = base.summary["seed"]
     results["full"] = base
     for w in which:
         say(f"ablation: {w} off ...")
         results[f"{w}_off"] = run(base.scenario, settle=settle, seed=seed, progress=progress,
-                                  mission=mission if mission is not None else base.options, **ABLATIONS[w])
+                                  mission=mission if mission is not None else base.options, disturbance=disturbance,
+                                  check_every=check_every, **ABLATIONS[w])
     table = {k: {f: r.summary[f] for f in ABLATION_FIELDS} for k, r in results.items()}
     return {"table": table, "results": results}
 
@@ -713,7 +723,8 @@ def save_ablation(ab: dict, out_dir) -> dict:
     res = ab["results"]
     base = res["full"]
     doc = {"scenario": base.scenario.name, "seed": base.summary["seed"],
-           "disturbances": plant_scenario(base.scenario, base.summary["seed"]),
+           "disturbances": {**plant_scenario(base.scenario, base.summary["seed"]),
+                            **(base.summary.get("disturbance_overrides") or {})},
            "variants": {"full": "HOCBF rows + DOB (the proposed controller)",
                         "hocbf_off": "SafetySettings.barrier_enabled = false: no HOCBF rows",
                         "dob_off": "Controller.dob_enabled = false: no disturbance observer"},
@@ -739,11 +750,11 @@ def save_ablation(ab: dict, out_dir) -> dict:
         ax[3].axhline(v, color="r", ls="--", lw=0.8)
     ax[3].set_ylabel("thrust range [N]")
     ax[3].set_xlabel("t [s]")
-    g = base.scenario.simulation.gust
+    dist = doc["disturbances"]
     for a in ax:
         _phase_bands(a, base.phases)
-        if g is not None:
-            a.axvspan(g.start, g.start + g.duration, color="tab:cyan", alpha=0.15, lw=0)
+        if dist.get("gust_peak", 0.0) > 0.0:
+            a.axvspan(dist["gust_start"], dist["gust_start"] + dist["gust_duration"], color="tab:cyan", alpha=0.15, lw=0)
     ax[0].legend(fontsize=8, loc="upper right")
     fig.suptitle(f"{base.scenario.name}: ablations under the same gust (cyan band)")
     fig.tight_layout()

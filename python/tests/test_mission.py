@@ -286,3 +286,19 @@ def test_animation_writes_a_gif_of_the_flight(flights, tmp_path):
         im.seek(5)
         last = np.asarray(im.convert("RGB"), float)
     assert np.abs(first - last).mean() > 0.1  # the robot moved between the first and last frame
+
+
+def test_hocbf_keeps_the_vehicle_off_the_cuboid_under_a_gust_at_the_grasp(tmp_path):
+    """The 2 N fan gust moved to the grasp (38-46 s: the arm in the gap between the cuboids).
+    Measured on lab, seed 1: with the HOCBF rows the closest approach is 2.8 mm (h_co dips to
+    -0.29: the 2 N push exceeds the margin's disturbance bound, the soft rows relax, but the
+    bodies stay apart); without them a propeller enters cuboid_2 by 5.5 cm."""
+    gust = {"gust_start": 38.0, "gust_duration": 8.0}
+    ab = mission.ablate("lab", ("hocbf",), disturbance=gust, check_every=50)
+    full, off = ab["table"]["full"], ab["table"]["hocbf_off"]
+    assert full["min_distance_m"] > 0.0 and full["control_lost_at_s"] is None
+    assert off["min_distance_m"] < -0.02
+    assert off["min_h"] < full["min_h"]
+    assert ab["results"]["hocbf_off"].summary["disturbance_overrides"] == gust
+    doc = json.loads(Path(mission.save_ablation(ab, tmp_path)["ablation_json"]).read_text())
+    assert doc["disturbances"]["gust_start"] == 38.0
