@@ -312,6 +312,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     t1 = time.perf_counter()
     c_idx, c_dist, c_pair = clearance_history(am, log, obstacles, every=check_every)
     worst = int(np.argmin(c_dist)) if len(c_dist) else -1
+    solved_pair = worst >= 0 and c_pair[worst, 0] >= 0  # else the minimum is a culled pair's lower bound
     q, theta = np.asarray(log["q"]), np.asarray(log["theta"])
     eef = eef_positions(am, q, theta, eef_every)
     eef_t = np.asarray(log["t"])[::eef_every]
@@ -343,8 +344,8 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "thrust_limits_N": [float(vehicle["thrust_min"]), float(vehicle["thrust_max"])],
         "min_distance_m": float(c_dist[worst]) if worst >= 0 else float("inf"),
         "min_distance_where": {"t": float(log["t"][c_idx[worst]]) if worst >= 0 else None,
-                               "robot_sq": ROBOT_SQ_NAMES[c_pair[worst, 0]] if worst >= 0 and c_pair[worst, 0] >= 0 else None,
-                               "obstacle": sc.obstacles[c_pair[worst, 1]].name if worst >= 0 and c_pair[worst, 1] >= 0 else None},
+                               "robot_sq": ROBOT_SQ_NAMES[c_pair[worst, 0]] if solved_pair else None,
+                               "obstacle": sc.obstacles[c_pair[worst, 1]].name if solved_pair else None},
         "min_distance_check": "closest_points between the 8 logged robot SQ poses and every obstacle SQ, "
                               f"every {check_every} control periods",
         "ring_passed": bool(ring["passed"]) if ring is not None else None,
@@ -387,7 +388,8 @@ def clearance_history(am: AerialManipulator, log: dict, obstacles, every: int = 
     the eight robot SQs at the logged (q, theta) and each obstacle SQ. Pairs whose bounding-sphere
     lower bound (centre distance - |a_robot| - |a_obstacle|; an SQ with eps <= 2 lies in its box)
     exceeds `exact_below` are not solved, so a value is exact when it is <= exact_below and a lower
-    bound otherwise (pair -1 when a culled pair's bound is the value). Returns (sample indices, distances, (robot SQ, obstacle) of each)."""
+    bound otherwise (pair -1 when a culled pair's bound is the value). Returns (sample indices,
+    distances, (robot SQ, obstacle) of each)."""
     from .geometry import closest_points
 
     robot = am.robot_superquadrics()
@@ -433,7 +435,8 @@ def save(result: MissionResult, out_dir, every: int = 10, animate: bool = False,
         extra.update(clearance_t=log["clearance_t"], clearance_m=log["clearance_m"])
     if result.scenario.ring is not None:
         r = result.scenario.ring
-        extra.update(ring_center=np.asarray(r.center, float), ring_radius=float(r.radius), ring_axis_yaw=float(r.axis_yaw))
+        extra.update(ring_center=np.asarray(r.center, float), ring_radius=float(r.radius),
+                     ring_axis_yaw=float(r.axis_yaw))
     np.savez_compressed(
         out / "trajectory.npz",
         t=np.asarray(log["t"]), q=np.asarray(log["q"]), theta=np.asarray(log["theta"]), T=np.asarray(log["T"]),
@@ -754,7 +757,8 @@ def save_ablation(ab: dict, out_dir) -> dict:
     for a in ax:
         _phase_bands(a, base.phases)
         if dist.get("gust_peak", 0.0) > 0.0:
-            a.axvspan(dist["gust_start"], dist["gust_start"] + dist["gust_duration"], color="tab:cyan", alpha=0.15, lw=0)
+            g0, g1 = dist["gust_start"], dist["gust_start"] + dist["gust_duration"]
+            a.axvspan(g0, g1, color="tab:cyan", alpha=0.15, lw=0)
     ax[0].legend(fontsize=8, loc="upper right")
     fig.suptitle(f"{base.scenario.name}: ablations under the same gust (cyan band)")
     fig.tight_layout()
