@@ -242,6 +242,12 @@ def _sweep(args: argparse.Namespace) -> int:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
             Path(args.json).write_text(json.dumps(row, indent=1))
         return 0 if row["outcome"] == "flown" and row["safe"] else 1
+    if args.summarize:
+        doc = sweep.summarize_dir(args.out, args.runs)
+        print(sweep.format_summary(doc))
+        print(f"runs 0..{doc['complete_prefix'] - 1} all present; wrote {Path(args.out) / 'summary.json'}, "
+              f"{Path(args.out) / 'histograms.png'}")
+        return 0
     if args.runs is None:
         raise ValueError("--runs is required (or --only INDEX to replay one run)")
     if args.workers is not None and args.workers < 1:
@@ -302,6 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", help="Dask distributed scheduler address (needs the 'sweep' extra)")
     sw.add_argument("--out", default="out/sweep", help="output directory (runs.csv, summary.json, histograms.png)")
     sw.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished runs")
+    sw.add_argument("--summarize", action="store_true",
+                    help="only recompute summary.json and histograms.png from --out's runs.csv (first --runs runs)")
     sw.add_argument("--only", type=int, help="replay run INDEX alone and print its row (writes nothing in --out)")
     sw.add_argument("--json", help="with --only: also write the row here")
     sw.add_argument("--duration", type=float, help="override the scenario's T_d [s] (quick tests)")

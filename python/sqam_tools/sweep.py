@@ -215,11 +215,12 @@ PARAM_COLUMNS = ("obstacle_max_shift_m", "start_dx_m", "start_dy_m", "start_dpsi
                  "gust_dir_rad", "gust_start_s", "gust_duration_s", "noise_position_std", "noise_attitude_std",
                  "measurement_delay_s", "noise_seed")
 RESULT_COLUMNS = ("outcome", "message", "plan_status", "plan_reached", "success", "safe", "h_nonneg", "thrust_ok",
+                  "ring_passed", "returned", "task_completed",
                   "min_h", "thrust_min_N", "thrust_max_N", "margin_low_N", "margin_high_N", "min_distance_m",
                   "plan_min_distance_m", "final_position_error_m", "max_tracking_error_m", "statuses")
 TIMING_COLUMNS = ("step_p50_ns", "step_p99_ns", "step_max_ns", "planning_time_s", "simulation_wall_s", "wall_s")
 COLUMNS = ("run", "seed0") + PARAM_COLUMNS + RESULT_COLUMNS + TIMING_COLUMNS
-BOOL_COLUMNS = {"plan_reached", "success", "safe", "h_nonneg", "thrust_ok"}
+BOOL_COLUMNS = {"plan_reached", "success", "safe", "h_nonneg", "thrust_ok", "ring_passed", "returned", "task_completed"}
 INT_COLUMNS = {"run", "seed0", "noise_seed"}
 STR_COLUMNS = {"outcome", "message", "plan_status", "statuses"}
 
@@ -267,8 +268,13 @@ def run_one(job: dict) -> dict:
                 final_position_error_m=s["final_position_error_m"], max_tracking_error_m=s["max_tracking_error_m"],
                 statuses="|".join(s["statuses_seen"]), step_p50_ns=c["p50"], step_p99_ns=c["p99"], step_max_ns=c["max"],
                 planning_time_s=s["planning_time_s"], simulation_wall_s=s["simulation_wall_s"])
-            row["success"] = bool(row["safe"] and row["plan_reached"]
-                                  and s["final_position_error_m"] <= float(job["success_tolerance"]))
+            for k in ("ring_passed", "returned", "task_completed"):  # the task sequence's checks, when it has them
+                row[k] = None if s.get(k) is None else bool(s[k])
+            if row["task_completed"] is not None:  # safe, ring passed, back at the start
+                row["success"] = bool(row["task_completed"] and row["plan_reached"])
+            else:
+                row["success"] = bool(row["safe"] and row["plan_reached"]
+                                      and s["final_position_error_m"] <= float(job["success_tolerance"]))
     row["message"] = " ".join(str(row["message"] or "").split())  # one CSV line per row
     row["wall_s"] = time.perf_counter() - t0
     return row
@@ -309,9 +315,11 @@ def parse_row(fields: list[str]) -> dict:
     return row
 
 
-def read_rows(path: str | os.PathLike, repair: bool = False) -> list[dict]:
+def read_rows(path: str | os.PathLike, repair: bool = False, strict: bool = True) -> list[dict]:
     """Rows of a sweep CSV (first row per run index). A last line without its newline is an
-    unfinished write: it is ignored and, with repair=True, cut from the file."""
+    unfinished write: it is ignored and, with repair=True, cut from the file. strict=False reads
+    a file of an older sqam whose columns are a subset of today's (the missing ones are None);
+    appending (resume) needs strict."""
     p = Path(path)
     if not p.exists():
         return []
@@ -327,14 +335,16 @@ def read_rows(path: str | os.PathLike, repair: bool = False) -> list[dict]:
     header = next(reader, None)
     if header is None:
         return []
-    if tuple(header) != COLUMNS:
-        raise ValueError(f"{p}: header does not match this sqam version's sweep columns; use another --out")
+    if tuple(header) != COLUMNS and (strict or not set(header) <= set(COLUMNS)):
+        raise ValueError(f"{p}: header does not match this sqam version's sweep columns; use another --out"
+                         + ("" if strict else f" (unknown: {sorted(set(header) - set(COLUMNS))})"))
     rows, seen = [], set()
     for fields in reader:
-        if len(fields) != len(COLUMNS):
+        if len(fields) != len(header):
             continue
         try:
-            row = parse_row(fields)
+            named = dict(zip(header, fields))
+            row = parse_row([named.get(c, "") for c in COLUMNS])
         except ValueError:
             continue
         if row["run"] in seen:
@@ -495,6 +505,28 @@ def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: in
     return summary
 
 
+def summarize_dir(out_dir, runs: int | None = None) -> dict:
+    """Recompute summary.json and histograms.png of a sweep directory from its runs.csv (no
+    flight): after an interrupted sweep, or for a runs.csv of an older sqam."""
+    out = Path(out_dir)
+    meta_path = out / "sweep.json"
+    if not (out / "runs.csv").exists() or not meta_path.exists():
+        raise ValueError(f"--summarize: {out} holds no sweep (runs.csv and sweep.json)")
+    meta = json.loads(meta_path.read_text())
+    rows = read_rows(out / "runs.csv", strict=False)
+    if runs is not None:
+        rows = [r for r in rows if r["run"] < runs]
+    rows.sort(key=lambda r: r["run"])
+    cmd = replay_command(meta["scenario"], meta["seed0"], None, meta.get("duration_override"),
+                         meta.get("settle_override"), meta.get("check_every", 20))
+    doc = summarize(rows, replay=cmd, expected_runs=runs)
+    done = {r["run"] for r in rows}
+    doc["complete_prefix"] = next(i for i in range(len(done) + 1) if i not in done)  # runs 0..k-1 all present
+    (out / "summary.json").write_text(json.dumps(doc, indent=1))
+    plot(rows, out / "histograms.png", title=f"sqam sweep {meta.get('scenario_name', '')}: {len(rows)} runs")
+    return doc
+
+
 def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, check_every=20) -> str:
     parts = ["sqam", "sweep", str(scenario), "--seed0", str(int(seed0))]
     if ranges is not None and not isinstance(ranges, dict):
@@ -551,8 +583,10 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         "runs_requested": expected_runs,
         "outcomes": outcomes,
         "success_rate": share(sum(bool(r["success"]) for r in rows), n),
-        "success_definition": "flown, plan reached, min h > 0, independent min distance > 0, thrusts within "
-                              "limits, final base position error <= run.success_tolerance",
+        "success_definition": "flown, plan reached and the mission's task_completed (safe: min h > 0, independent "
+                              "min distance > 0, thrusts within limits; ring passed; returned to the start); for a "
+                              "mission without task checks: safe and final base position error <= "
+                              "run.success_tolerance",
         "share_h_nonneg_and_thrust_ok_of_flown": share(len(safe_both), len(flown)),
         "share_h_nonneg_and_thrust_ok_of_all": share(len(safe_both), n),
         "share_h_nonneg_of_flown": share(sum(bool(r["h_nonneg"]) for r in flown), len(flown)),

@@ -217,6 +217,9 @@ def test_csv_round_trips_every_column_exactly():
     r.update(run=4, seed0=2, noise_seed=2**61 + 3, outcome="flown", message='a "quoted", comma; line',
              plan_status="solved", statuses="solved|solved_relaxed", plan_reached=True, success=False,
              safe=True, h_nonneg=False, thrust_ok=True, min_h=None)
+    r.update({c: bool(k % 2) for k, c in enumerate(sorted(sweep.BOOL_COLUMNS - {"plan_reached", "success", "safe",
+                                                                              "h_nonneg", "thrust_ok"}))})
+    r["returned"] = None  # a mission without that check
     import csv
     import io
 
@@ -285,3 +288,26 @@ def test_breakdown_bins_partition_the_runs_and_count_the_safe_ones():
     safe = sum(round(b["share_safe"] * b["runs"]) for b in bins)
     assert safe == sum(r["h_nonneg"] for r in rows)
     assert bins[0]["share_safe"] == 1.0 and bins[-1]["share_safe"] < 1.0
+
+
+def test_summarize_reads_an_older_csv_without_flying_and_resume_refuses_it(reference, tmp_path):
+    out, _, ref = reference
+    import csv
+
+    new_cols = ("ring_passed", "returned", "task_completed")
+    with open(out / "runs.csv", newline="") as fh:
+        table = list(csv.reader(fh))
+    keep = [i for i, c in enumerate(table[0]) if c not in new_cols]
+    with open(tmp_path / "runs.csv", "w", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows([[r[i] for i in keep] for r in table])
+    (tmp_path / "sweep.json").write_text((out / "sweep.json").read_text())
+    doc = sweep.summarize_dir(tmp_path)
+    assert doc["runs"] == N and doc["complete_prefix"] == N
+    rows = _by_run(sweep.read_rows(tmp_path / "runs.csv", strict=False))
+    for k, r in _by_run(ref).items():
+        assert all(rows[k][c] is None for c in new_cols)
+        assert sweep.rows_equal(rows[k], r, ignore=sweep.TIMING_COLUMNS + new_cols)
+    assert json.loads((tmp_path / "summary.json").read_text())["worst"]["min_h"]["replay"].endswith(
+        f"--only {doc['worst']['min_h']['run']}")
+    with pytest.raises(ValueError, match="header does not match"):
+        sweep.sweep("lab", N + 1, tmp_path, seed0=SEED0, resume=True, workers=1, **QUICK)
