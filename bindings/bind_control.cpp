@@ -67,6 +67,9 @@ py::dict info_dict(const ControlInfo& i) {
   d["slack"] = i.slack;
   d["qp_iterations"] = i.qp_iterations;
   d["proxy_iterations"] = i.proxy_iterations;
+  d["reference_limited"] = i.reference_limited;
+  d["thrust_limits_active"] = i.thrust_limits_active;
+  d["outside_envelope"] = i.outside_envelope;
   py::dict t;
   t["proxies"] = i.t_proxy_ns;
   t["assembly"] = i.t_assembly_ns;

@@ -48,6 +48,11 @@ ValidationError validate(const SafetySettings& s) noexcept {
     return VE{Error::InvalidParameter, "safety.disturbance_bound", -1, s.disturbance_bound};
   if (!finite_d(s.skip_h_keep) || s.skip_h_keep < 0.0 || s.skip_h_keep > 50.0)
     return VE{Error::InvalidParameter, "safety.skip_h_keep", -1, s.skip_h_keep};
+  // Bounds of the reference: positive, +inf allowed (no bound); NaN fails the comparison.
+  if (!(s.ref_speed_max > 0.0)) return VE{Error::InvalidParameter, "safety.ref_speed_max", -1, s.ref_speed_max};
+  if (!(s.ref_rate_max > 0.0)) return VE{Error::InvalidParameter, "safety.ref_rate_max", -1, s.ref_rate_max};
+  if (!finite_d(s.tilt_max) || !(s.tilt_max > 0.0) || s.tilt_max > 1.5)
+    return VE{Error::InvalidParameter, "safety.tilt_max", -1, s.tilt_max};
   return {};
 }
 
@@ -201,9 +206,12 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   // ------------------------------------------------------------------ proxies (eq. 13-14)
   Vec9 xi_dot;
   xi_dot << in.q_dot, in.theta_dot;
+  // All the trigonometry of the kinematics once per step (kinematics.hpp KinematicsState).
+  KinematicsState ks;
+  kinematics_state(am_, in.q, in.theta, in.q_dot, in.theta_dot, ks);  // inputs validated above
   std::array<Pose3, kNumRobotSQs> sq_pose;
-  robot_sq_poses(am_, in.q, in.theta, sq_pose);
-  const Vec3 omega = euler_rate_matrix(phi) * in.q_dot.tail<3>();
+  robot_sq_poses(am_, ks, sq_pose);
+  const Vec3& omega = ks.w;
   const double v_bound = in.q_dot.head<3>().norm() + (omega.norm() + in.theta_dot.cwiseAbs().sum()) * reach_;
   const double T_h = safety_.skip_horizon_factor / c.alpha_co + dt_;
   const double d_skip = v_bound * T_h + 0.5 * safety_.skip_accel_max * T_h * T_h;
@@ -260,18 +268,12 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
       const Vec3 r_frame = sq_in_frame_[i].R * pt.point_local + sq_in_frame_[i].t;
       const int f = static_cast<int>(sq_frame_[i]);
       if (!frame_ready[f]) {
-        bool ok = point_kinematics(am_, sq_frame_[i], Vec3::Zero(), in.q, in.theta, in.q_dot, in.theta_dot,
-                                   frame_base[f]) == Error::None;
-        for (int kk = 0; kk < 3 && ok; ++kk) {
+        point_kinematics(ks, sq_frame_[i], Vec3::Zero(), frame_base[f]);
+        for (int kk = 0; kk < 3; ++kk) {
           PointKinematics pe;
-          ok = point_kinematics(am_, sq_frame_[i], Vec3::Unit(kk), in.q, in.theta, in.q_dot, in.theta_dot, pe) ==
-               Error::None;
+          point_kinematics(ks, sq_frame_[i], Vec3::Unit(kk), pe);
           frame_dJ[f][kk] = pe.J - frame_base[f].J;
           frame_db[f][kk] = pe.Jdot_xidot - frame_base[f].Jdot_xidot;
-        }
-        if (!ok) {
-          pt.evaluated = false;
-          continue;
         }
         frame_ready[f] = true;
       }
@@ -301,8 +303,13 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   const Clock::time_point t1 = Clock::now();
 
   // ------------------------------------------------------------------ assembly (eq. 18, 21, 22)
-  const Mat6 M = am_.mass_matrix(phi);
-  const Vec6 CG = am_.coriolis(phi, in.q_dot.tail<3>()) + am_.gravity();
+  // M^, C^ (MATH.md 3) from the step's Q(phi), omega and Q_dot phi_dot (the same products as
+  // AerialManipulator::mass_matrix / coriolis, without re-evaluating the trigonometry).
+  Mat6 M = Mat6::Zero();
+  M.topLeftCorner<3, 3>().diagonal().setConstant(S.vehicle.mass);
+  M.bottomRightCorner<3, 3>().noalias() = ks.Q.transpose() * am_.inertia() * ks.Q;
+  Vec6 CG = am_.gravity();
+  CG.tail<3>().noalias() = ks.Q.transpose() * (am_.inertia() * ks.wd + ks.w.cross(am_.inertia() * ks.w));
   // d^ exactly as DobController::step computes it from the filter states (eq. 15).
   const Eigen::Matrix<double, 12, 1> qdob = dob_.q_dob(), pdob = dob_.p_dob();
   const Vec6 qdd_f = k0_.cwiseProduct(in.q - qdob.head<6>()) - k1_.cwiseProduct(qdob.tail<6>());
@@ -312,7 +319,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   const Vec6 u_q = -c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);  // q_ddot = K_d q_dot_d + u_q
   const Vec6 c0 = M * u_q + CG - d_applied;
   // B^-1 = Xi^-1 blkdiag(R^T, Q^-T) (am_model.hpp).
-  const Mat3 R = rotation_zyx(phi);
+  const Mat3& R = ks.R;
   Mat6 Binv;
   Binv.leftCols<3>().noalias() = am_.Xi_inv().leftCols<3>() * R.transpose();
   Binv.rightCols<3>().noalias() = am_.Xi_inv().rightCols<3>() * Qinv.transpose();
@@ -326,7 +333,31 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   P.diagonal_P = true;
   P.has_bounds = false;
   Vec9 x_ref, w;
-  x_ref.head<6>() = c.Gamma_q.cwiseProduct(in.q_t - q_d_);
+  {
+    // Bounded reference (docs/controller.md "Far targets"): the target's tilt is limited and
+    // the velocity reference Gamma_q (q_t - q_d) of eq. 22 is scaled to at most ref_speed_max
+    // (translation) and ref_rate_max (rotation), direction kept. Without it a far target asks
+    // for accelerations the thrust rows cannot give, and the QP buys them with attitude.
+    Vec6 q_t = in.q_t;
+    bool limited = false;
+    for (int k = 3; k < 5; ++k) {
+      const double tk = std::min(safety_.tilt_max, std::max(-safety_.tilt_max, q_t[k]));
+      limited |= tk != q_t[k];
+      q_t[k] = tk;
+    }
+    x_ref.head<6>() = c.Gamma_q.cwiseProduct(q_t - q_d_);
+    const double vn = x_ref.head<3>().norm(), wn = x_ref.segment<3>(3).norm();
+    if (vn > safety_.ref_speed_max) {
+      x_ref.head<3>() *= safety_.ref_speed_max / vn;
+      limited = true;
+    }
+    if (wn > safety_.ref_rate_max) {
+      x_ref.segment<3>(3) *= safety_.ref_rate_max / wn;
+      limited = true;
+    }
+    out.info.reference_limited = limited;
+    out.info.outside_envelope = std::max(std::fabs(phi[0]), std::fabs(phi[1])) > safety_.tilt_max;
+  }
   x_ref.tail<3>() = -2.0 * c.Gamma_theta.cwiseProduct(theta_dot_d_) +
                     c.Gamma_theta.cwiseProduct(c.Gamma_theta).cwiseProduct(in.theta_t - theta_d_);
   w << c.Q_q, c.Q_theta_ddot;
@@ -345,9 +376,9 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     P.h[6 + r] = T0[r] - Tmin;
     P.soft[r] = P.soft[6 + r] = false;
   }
+  const double a = c.alpha_co;
   int m = kThrustRows;
   std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
-  const double a = c.alpha_co;
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < n_obs_; ++j) {
       const int k = i * kMaxObstacles + j;
@@ -428,6 +459,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     }
   }
   out.info.active_rows = res_.info.active_set;
+  for (int p = 0; p < res_.active_set.size; ++p) out.info.thrust_limits_active += res_.active_set.rows[p] < kThrustRows;
   const Vec9 x = res_.x.head<9>();
   const Clock::time_point t3 = Clock::now();
 

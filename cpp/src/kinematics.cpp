@@ -55,14 +55,22 @@ ArmFrames arm_frames(const AerialManipulator& am, const Vec3& theta) noexcept {
 
 void robot_sq_poses(const AerialManipulator& am, const Vec6& q, const Vec3& theta,
                     std::array<Pose3, kNumRobotSQs>& out) noexcept {
-  const Mat3 R = rotation_zyx(q.tail<3>());
-  const Vec3 p = q.head<3>();
+  KinematicsState ks;
+  ks.p = q.head<3>();
+  ks.R = rotation_zyx(q.tail<3>());
+  ks.arm = arm_frames(am, theta);
+  robot_sq_poses(am, ks, out);
+}
+
+void robot_sq_poses(const AerialManipulator& am, const KinematicsState& ks, std::array<Pose3, kNumRobotSQs>& out) noexcept {
+  const Mat3& R = ks.R;
+  const Vec3& p = ks.p;
   for (int i = 0; i < kNumRotors; ++i) {
     const Pose3& b = am.propeller_pose_body(i);
     out[i].R.noalias() = R * b.R;
     out[i].t.noalias() = p + R * b.t;
   }
-  const ArmFrames f = arm_frames(am, theta);
+  const ArmFrames& f = ks.arm;
   const auto& l = am.settings().arm.link_lengths;
   for (int k = 0; k < 2; ++k) {
     out[6 + k].R.noalias() = R * f.link[k].R;
@@ -81,13 +89,23 @@ Pose3 eef_pose(const AerialManipulator& am, const Vec6& q, const Vec3& theta) no
 
 void arm_point(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec3& theta,
                const Vec3& theta_dot, Vec3& s, Mat3& Js, Vec3& bias) noexcept {
+  if (frame == RobotFrame::Body) {
+    Js.setZero();
+    bias.setZero();
+    s = r_local;
+    return;
+  }
+  arm_point(arm_frames(am, theta), frame, r_local, theta_dot, s, Js, bias);
+}
+
+void arm_point(const ArmFrames& f, RobotFrame frame, const Vec3& r_local, const Vec3& theta_dot, Vec3& s, Mat3& Js,
+               Vec3& bias) noexcept {
   Js.setZero();
   bias.setZero();
   if (frame == RobotFrame::Body) {
     s = r_local;
     return;
   }
-  const ArmFrames f = arm_frames(am, theta);
   const int k = frame == RobotFrame::Link1 ? 0 : 1;
   s.noalias() = f.link[k].t + f.link[k].R * r_local;
   const Vec3 o1 = f.link[0].t, o2 = f.link[1].t;
@@ -109,27 +127,44 @@ void arm_point(const AerialManipulator& am, RobotFrame frame, const Vec3& r_loca
   }
 }
 
-Error point_kinematics(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec6& q,
-                       const Vec3& theta, const Vec6& q_dot, const Vec3& theta_dot, PointKinematics& out) noexcept {
-  if (!all_finite(r_local) || !all_finite(q) || !all_finite(theta) || !all_finite(q_dot) || !all_finite(theta_dot))
-    return Error::NonFiniteInput;
+Error kinematics_state(const AerialManipulator& am, const Vec6& q, const Vec3& theta, const Vec6& q_dot,
+                       const Vec3& theta_dot, KinematicsState& out) noexcept {
+  if (!all_finite(q) || !all_finite(theta) || !all_finite(q_dot) || !all_finite(theta_dot)) return Error::NonFiniteInput;
   const Vec3 phi = q.tail<3>(), phi_dot = q_dot.tail<3>();
-  const Mat3 R = rotation_zyx(phi);
-  const Mat3 Q = euler_rate_matrix(phi);
+  out.p = q.head<3>();
+  out.R = rotation_zyx(phi);
+  out.Q = euler_rate_matrix(phi);
+  out.w = out.Q * phi_dot;
+  out.wd = euler_rate_matrix_dot(phi, phi_dot) * phi_dot;
+  out.theta_dot = theta_dot;
+  out.arm = arm_frames(am, theta);
+  return Error::None;
+}
+
+void point_kinematics(const KinematicsState& ks, RobotFrame frame, const Vec3& r_local, PointKinematics& out) noexcept {
+  const Mat3& R = ks.R;
   Vec3 s, bias;
   Mat3 Js;
-  arm_point(am, frame, r_local, theta, theta_dot, s, Js, bias);
-  out.position.noalias() = q.head<3>() + R * s;
+  arm_point(ks.arm, frame, r_local, ks.theta_dot, s, Js, bias);
+  out.position.noalias() = ks.p + R * s;
   out.J.leftCols<3>().setIdentity();
   // d(R s)/dphi_k = R [Q e_k]x s  (because dR = R [Q dphi]x), i.e. -R [s]x Q.
-  out.J.middleCols<3>(3).noalias() = -R * skew(s) * Q;
+  out.J.middleCols<3>(3).noalias() = -R * skew(s) * ks.Q;
   out.J.rightCols<3>().noalias() = R * Js;
   // J_dot xi_dot = x_ddot at xi_ddot = 0 = R (w_dot x s + w x (w x s) + 2 w x s_dot + s_ddot),
   // with w = Q phi_dot, w_dot = Q_dot phi_dot, s_dot = Js theta_dot, s_ddot = bias.
-  const Vec3 w = Q * phi_dot;
-  const Vec3 wd = euler_rate_matrix_dot(phi, phi_dot) * phi_dot;
-  const Vec3 sd = Js * theta_dot;
-  out.Jdot_xidot.noalias() = R * (wd.cross(s) + w.cross(w.cross(s)) + 2.0 * w.cross(sd) + bias);
+  const Vec3& w = ks.w;
+  const Vec3 sd = Js * ks.theta_dot;
+  out.Jdot_xidot.noalias() = R * (ks.wd.cross(s) + w.cross(w.cross(s)) + 2.0 * w.cross(sd) + bias);
+}
+
+Error point_kinematics(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec6& q,
+                       const Vec3& theta, const Vec6& q_dot, const Vec3& theta_dot, PointKinematics& out) noexcept {
+  if (!all_finite(r_local)) return Error::NonFiniteInput;
+  KinematicsState ks;
+  const Error e = kinematics_state(am, q, theta, q_dot, theta_dot, ks);
+  if (e != Error::None) return e;
+  point_kinematics(ks, frame, r_local, out);
   return Error::None;
 }
 

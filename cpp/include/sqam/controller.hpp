@@ -97,10 +97,21 @@ struct SafetySettings {
   /// constant sigma_co. Default 0.5 (chosen: covers a ~1.5 N gust on
   /// the 3.5 kg vehicle while the DOB converges) [m/s^2 and rad/s^2, one bound for the 6-vector].
   double disturbance_bound = 0.5;
+  /// Bounded reference (docs/controller.md "Far targets"): the translational part of
+  /// x_ref = Gamma_q (q_t - q_d) is scaled to norm <= ref_speed_max and the rotational part to
+  /// norm <= ref_rate_max (direction kept; +inf = no bound). Chosen: 0.3 m/s (the speed the
+  /// HOCBF can still brake with the level vehicle's lateral authority, docs; the planner's
+  /// targets move at <= 0.28 m/s), 1 rad/s [m/s], [rad/s].
+  double ref_speed_max = 0.3;
+  double ref_rate_max = 1.0;
+  /// Roll/pitch of the target used in x_ref are limited to +-tilt_max; a measured |roll| or
+  /// |pitch| beyond it sets ControlInfo::outside_envelope [rad] (chosen: 0.35 rad = 20 deg).
+  double tilt_max = 0.35;
 };
 #define SQAM_SAFETY_FIELDS(X)                                                                  \
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
-  X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound)
+  X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
+  X(ref_speed_max) X(ref_rate_max) X(tilt_max)
 
 ValidationError validate(const SafetySettings& s) noexcept;
 
@@ -137,6 +148,11 @@ struct ControlInfo {
   double slack = 0.0;              ///< largest HOCBF slack, in the row's own units [1/s^2]
   int qp_iterations = 0;           ///< [-]
   int proxy_iterations = 0;        ///< Newton iterations summed over pairs [-]
+  /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
+  /// tracking law, docs/controller.md "Far targets"):
+  bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
+  int thrust_limits_active = 0;    ///< thrust rows in the QP's working set at the solution (0..6) [-]
+  bool outside_envelope = false;   ///< measured |roll| or |pitch| > tilt_max
   long long t_proxy_ns = 0;        ///< proxies + kinematics [ns]
   long long t_assembly_ns = 0;     ///< QP rows [ns]
   long long t_qp_ns = 0;           ///< QP solve(s) [ns]

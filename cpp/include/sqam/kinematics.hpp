@@ -53,10 +53,34 @@ Pose3 eef_pose(const AerialManipulator& am, const Vec6& q, const Vec3& theta) no
 void arm_point(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec3& theta,
                const Vec3& theta_dot, Vec3& s, Mat3& Js, Vec3& bias) noexcept;
 
+/// arm_point on precomputed arm frames (the same operations, so the same result bit for bit).
+void arm_point(const ArmFrames& f, RobotFrame frame, const Vec3& r_local, const Vec3& theta_dot, Vec3& s, Mat3& Js,
+               Vec3& bias) noexcept;
+
 /// World position, 3x9 Jacobian and J_dot xi_dot of a point r_local fixed in `frame`.
 /// Returns Error::NonFiniteInput (out untouched) for NaN/Inf input.
 Error point_kinematics(const AerialManipulator& am, RobotFrame frame, const Vec3& r_local, const Vec6& q,
                        const Vec3& theta, const Vec6& q_dot, const Vec3& theta_dot, PointKinematics& out) noexcept;
+
+/// The state-dependent part of point_kinematics (rotation, Euler-rate matrices, body rates and
+/// the arm frames: all the trigonometry), evaluated once per state so that any number of
+/// attached points cost only small matrix products (the controller attaches 12 per step).
+struct KinematicsState {
+  Vec3 p = Vec3::Zero();       ///< base position [m]
+  Mat3 R = Mat3::Identity();   ///< R(phi)
+  Mat3 Q = Mat3::Identity();   ///< omega = Q(phi) phi_dot
+  Vec3 w = Vec3::Zero();       ///< body rate Q phi_dot [rad/s]
+  Vec3 wd = Vec3::Zero();      ///< Q_dot(phi, phi_dot) phi_dot [rad/s^2]
+  Vec3 theta_dot = Vec3::Zero();
+  ArmFrames arm;
+};
+/// Fill `out` for (q, theta, q_dot, theta_dot). NonFiniteInput (out untouched) for NaN/Inf.
+Error kinematics_state(const AerialManipulator& am, const Vec6& q, const Vec3& theta, const Vec6& q_dot,
+                       const Vec3& theta_dot, KinematicsState& out) noexcept;
+/// point_kinematics of r_local in `frame` at a precomputed state (same result bit for bit).
+void point_kinematics(const KinematicsState& ks, RobotFrame frame, const Vec3& r_local, PointKinematics& out) noexcept;
+/// robot_sq_poses at a precomputed state (same result bit for bit).
+void robot_sq_poses(const AerialManipulator& am, const KinematicsState& ks, std::array<Pose3, kNumRobotSQs>& out) noexcept;
 
 /// SE(2) poses of the eight 2D robot SQs from z_sys = [x, y, psi, theta1, theta3].
 void planar_poses(const AerialManipulator& am, const Vec5& z, std::array<Pose2, kNumRobotSQs>& out) noexcept;

@@ -96,12 +96,14 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
          safety=None, solver="daqp", model=None, robot_sqs=None) -> dict:
     """One controller step in numpy. obstacles: [(Superquadric, 4x4 pose)]. d_hat: the DOB
     estimate the C++ controller applies this step (e.g. C^ + G^ - tau_hold right after a reset).
-    safety: dict with barrier_enabled, slack_l1, slack_l2, disturbance_bound (C++ defaults).
+    safety: dict with barrier_enabled, slack_l1, slack_l2, disturbance_bound, ref_speed_max,
+    ref_rate_max, tilt_max (C++ defaults).
     Returns x = [q_dot_d; theta_ddot_d], thrust, tau, the next q_d / theta_d / theta_dot_d, the QP
     (P_diag, q, G, h, soft) and per-pair terms."""
     m = model or AerialManipulator(config)
     c = m.config["controller"]
-    s = {"barrier_enabled": True, "slack_l1": 1e4, "slack_l2": 1e5, "disturbance_bound": 0.5}
+    s = {"barrier_enabled": True, "slack_l1": 1e4, "slack_l2": 1e5, "disturbance_bound": 0.5,
+         "ref_speed_max": 0.3, "ref_rate_max": 1.0, "tilt_max": 0.35}
     s.update(safety or {})
     if robot_sqs is None:
         from ..model import AerialManipulator as CoreAM
@@ -124,7 +126,16 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     Tmin, Tmax = m.thrust_limits
     # Cost (eq. 22, MATH.md 6): 1/2 x'Px + q'x, P = diag(Q_q, Q_theta_ddot), q = -P x_ref.
     G_ = np.array(c["Gamma_theta"])
-    x_ref = np.concatenate([np.array(c["Gamma_q"]) * (q_t - q_d), -2 * G_ * theta_dot_d + G_**2 * (theta_t - theta_d)])
+    # Bounded reference (docs/controller.md "Far targets"): target tilt limited, then the
+    # translational / rotational parts of Gamma_q (q_t - q_d) scaled to their norm bounds.
+    q_tb = q_t.copy()
+    q_tb[3:5] = np.clip(q_tb[3:5], -s["tilt_max"], s["tilt_max"])
+    v_ref = np.array(c["Gamma_q"]) * (q_tb - q_d)
+    for sl, vmax in ((slice(0, 3), s["ref_speed_max"]), (slice(3, 6), s["ref_rate_max"])):
+        nv = np.linalg.norm(v_ref[sl])
+        if nv > vmax:
+            v_ref[sl] *= vmax / nv
+    x_ref = np.concatenate([v_ref, -2 * G_ * theta_dot_d + G_**2 * (theta_t - theta_d)])
     w = np.concatenate([c["Q_q"], c["Q_theta_ddot"]])
     rows_G = [np.hstack([A_T, np.zeros((6, 3))]), np.hstack([-A_T, np.zeros((6, 3))])]
     rows_h = [Tmax - T0, T0 - Tmin]
