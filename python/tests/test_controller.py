@@ -248,3 +248,116 @@ def test_hocbf_terms_match_finite_differences(am, ref_am, runs):
             assert hd_pred == pytest.approx(hmin_fd, rel=2e-2, abs=2e-3)
         checked += 1
     assert checked >= 10
+
+
+# ----------------------------------------------------------------------------- far targets (issue 4)
+UNBOUNDED_REF = {"ref_speed_max": np.inf, "ref_rate_max": np.inf, "tilt_max": 1.5}
+
+
+@pytest.mark.parametrize("obstacle, target, duration", [
+    ([1.5, 0.0, 1.0], [4.0, 0.0, 1.0], 4.0),    # the target 2.5 m behind a box on the line of flight
+    ([0.0, 30.0, 1.0], [0.0, 10.0, 1.0], 6.0),  # a far target in free space (the box far away)
+])
+def test_far_target_does_not_run_away(am, obstacle, target, duration):
+    """The runaway of issue 4: with the unbounded reference x_ref = Gamma_q (q_t - q_d) (eq. 22)
+    a far target asks for ~Gamma |q_t - q_d| of speed; the thrust rows cannot give the
+    acceleration and the QP buys it with attitude: the vehicle pitches past 1 rad, the thrusts
+    saturate and it flies off (or into the box), all with status 'solved'. With the bounded
+    reference (docs/controller.md "Far targets") the same run stays level, stops short of the box
+    (h > 0) or cruises at ref_speed_max, and the info flags say the reference was limited."""
+    obs = [(st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3(obstacle))]
+    q_t = [*target, 0, 0, 0]
+    runs = {name: st.simulate_controlled(am, duration=duration, q_t=q_t, obstacles=obs, q0=[0, 0, 1, 0, 0, 0], safety=safety)
+            for name, safety in (("old", UNBOUNDED_REF), ("new", {}))}
+    old, new = runs["old"], runs["new"]
+    tilt = {k: np.abs(r["q"][:, 3:5]).max() for k, r in runs.items()}
+    print(f"max tilt: unbounded {tilt['old']:.3f} rad, bounded {tilt['new']:.3f} rad")
+    # The old behaviour, reproduced: extreme attitude, far off the line, yet 'solved' throughout.
+    assert tilt["old"] > 1.0
+    assert np.abs(old["q"][:, 2] - 1.0).max() > 1.0  # lost or gained > 1 m of height
+    ok = (_core.Status.solved.value, _core.Status.solved_relaxed.value)
+    assert np.all(np.isin(old["status"], ok))  # ... while the QP status said all was well
+    # Bounded: level flight, thrusts inside the limits, no collision, height held.
+    assert tilt["new"] < 0.1
+    assert np.abs(new["q"][:, 2] - 1.0).max() < 0.05
+    assert np.all(np.isin(new["status"], ok))
+    assert new["T_cmd"].min() >= 1.0 - 1e-6 and new["T_cmd"].max() <= 15.0 + 1e-6
+    assert new["h_min"].min() > 0.0
+    speed = np.linalg.norm(new["q_dot"][:, :3], axis=1)
+    assert speed.max() < 0.3 * 1.2  # ref_speed_max plus the tracking overshoot
+    d = st.collision_depth(am, new, obs, every=25)
+    assert d["min_distance"] > 0.0
+    # Truthful info: the step reports that the reference was limited (the target is far).
+    ctrl = st.Controller(am, obs)
+    q0 = np.array([0, 0, 1.0, 0, 0, 0])
+    ctrl.reset(q0)
+    z3, z6 = np.zeros(3), np.zeros(6)
+    info = ctrl.step(q0, z6, z3, z3, np.array(q_t, float), z3)["info"]
+    assert info["reference_limited"] and not info["outside_envelope"]
+    info = ctrl.step(q0, z6, z3, z3, q0 + [0.05, 0, 0, 0, 0, 0], z3)["info"]
+    assert not info["reference_limited"]
+    tilted = q0 + [0, 0, 0, 0, 0.5, 0]
+    ctrl.reset(tilted)
+    assert ctrl.step(tilted, z6, z3, z3, tilted, z3)["info"]["outside_envelope"]
+
+
+# ----------------------------------------------------------------------------- pair-skip bound (issue 4)
+@pytest.mark.parametrize("speed", [1.0, 3.0])
+def test_pair_skip_bound_under_fast_approach(am, speed):
+    """docs/controller.md "Pair skipping": a skipped pair cannot need its row before it
+    re-enters. The robot is driven (prescribed state, so both controllers see identical input)
+    straight at a box at `speed` m/s with the arm swinging, until a propeller is 5 cm from the
+    face. Skipping on and off give the same commands to round-off; every pair that was skipped
+    re-entered with h > skip_h_keep while its row was slack in the run without skipping
+    (b_co - sigma - A_co x > 0 at the solution x), and the barrier did become active later."""
+    box = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([0.0, 0.0, 1.0]))
+    x_face = -CUBOID_A[0]
+    reach = am.config["vehicle"]["arm_length"] + am.config["propellers"]["semi_axes"][0]
+    x_end = x_face - reach - 0.05
+    x0 = x_end - speed * 1.2 - 1.5  # start well outside the skip distance
+    # Converged proxies every step (20 warm Newton iterations, no frozen proxies), so that the two
+    # runs differ only in the skipping and not in the proxies' tracking histories.
+    ctrl = {k: st.Controller(am, [box], safety={"skip_far_pairs": k == "on", "proxy_iterations": 20,
+                                                "proxy_refresh_period": 1}) for k in ("on", "off")}
+    q_t = np.array([0.0, 0.0, 1.0, 0, 0, 0])  # the target is the box centre: the barrier must act
+    dt = ctrl["on"].dt
+    n = int(round((x_end - x0) / speed / dt))
+    for c in ctrl.values():
+        c.reset(np.array([x0, 0, 1.0, 0, 0, 0]), np.array([speed, 0, 0, 0, 0, 0]))
+    skipped = np.zeros(8, bool)
+    entered_h, max_active = {}, 0.0
+    for k in range(n):
+        t = k * dt
+        q = np.array([x0 + speed * t, 0.02 * np.sin(3 * t), 1.0, 0, 0, 0.1 * np.sin(2 * t)])
+        qd = np.array([speed, 0.06 * np.cos(3 * t), 0, 0, 0, 0.2 * np.cos(2 * t)])
+        th = np.array([0.8 * np.sin(2.5 * t), 0.0, 0.5 * np.sin(1.5 * t)])
+        thd = np.array([2.0 * np.cos(2.5 * t), 0.0, 0.75 * np.cos(1.5 * t)])
+        out = {name: c.step(q, qd, th, thd, q_t, np.zeros(3)) for name, c in ctrl.items()}
+        if out["off"]["info"]["status"] != _core.Status.solved:
+            # The prescribed motion does not brake: once the barrier needs slack the run has left
+            # the regime of the claim (deep in the barrier, far rows of the flat-faced SQs become
+            # active too and their proxies are not unique). Stop here.
+            break
+        for key in ("thrust", "q_dot_d", "theta_ddot_d"):
+            np.testing.assert_allclose(out["on"][key], out["off"][key], atol=1e-6, err_msg=f"step {k} {key}")
+        x = np.concatenate([out["off"]["q_dot_d"], out["off"]["theta_ddot_d"]])
+        for i in range(8):
+            p_on, p_off = ctrl["on"].pair(i, 0), ctrl["off"].pair(i, 0)
+            margin = p_off["b_co"] - p_off["sigma"] - p_off["A_co"] @ x  # >= 0 holds; ~0 = active
+            scale = 1.0 + abs(p_off["b_co"])
+            if not p_on["in_qp"]:
+                skipped[i] = True
+                # The row the skipping run left out was slack at the true solution.
+                assert margin > 1e-6 * scale, (k, i, margin)
+                assert p_off["h"] > ctrl["on"].safety.skip_h_keep
+            elif skipped[i] and i not in entered_h:
+                entered_h[i] = p_on["h"]
+                assert margin > 1e-6 * scale, (k, i, margin)
+            if p_off["in_qp"] and margin < 1e-6 * scale:
+                max_active = 1.0
+    print(f"speed {speed}: {k} of {n} steps, pairs re-entered with h = "
+          + ", ".join(f"{i}: {h:.2f}" for i, h in sorted(entered_h.items())))
+    assert skipped.all()  # every pair started out skipped ...
+    assert len(entered_h) >= 3  # ... the front propellers and the arm re-entered ...
+    assert min(entered_h.values()) > ctrl["on"].safety.skip_h_keep
+    assert max_active == 1.0  # ... and the barrier did act before the end
