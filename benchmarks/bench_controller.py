@@ -56,7 +56,13 @@ def main():
     ap.add_argument("--ref-steps", type=int, default=20, help="reference steps timed per scene")
     ap.add_argument("--solver", default="osqp", help="qpsolvers backend of the reference (osqp, daqp, quadprog)")
     ap.add_argument("--no-skip", action="store_true", help="disable pair skipping (every pair in the QP)")
+    ap.add_argument("--safety", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="SafetySettings overrides, e.g. ref_speed_max=inf (the unbounded reference of older versions)")
     a = ap.parse_args()
+    overrides = {}
+    for kv in a.safety:
+        k, v = kv.split("=", 1)
+        overrides[k] = v.lower() in ("1", "true") if v.lower() in ("0", "1", "true", "false") else float(v)
     am = st.AerialManipulator()
     ref_am = RefAM()
     robot = am.robot_superquadrics()
@@ -64,7 +70,7 @@ def main():
           f"{'proxies':>7} {'assembly':>8} {'QP':>6} {'inner':>6} [us p50] | {'ref p50 [us]':>12} {'ratio':>7}")
     for n_obs in a.obstacles:
         obs = scene(n_obs)
-        ctrl = st.Controller(am, obs, safety={"skip_far_pairs": not a.no_skip})
+        ctrl = st.Controller(am, obs, safety={"skip_far_pairs": not a.no_skip, **overrides})
         ns = _core.bench_controller(ctrl._core, a.steps, 0.3)
         p50, p99, mx = pct(ns[:, 4])
         phases = [np.percentile(ns[:, k], 50) / 1e3 for k in range(4)]

@@ -147,16 +147,17 @@ PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd
   PlantVector dx;
   // Servos: rate-limited position loop with a velocity lag.
   Vec3 thdd;
+  const double inv_servo_tc = 1.0 / st.plant.servo_time_constant, inv_motor_tc = 1.0 / st.plant.motor_time_constant;
   for (int j = 0; j < 3; ++j) {
     const double target = clampd(theta_d[j], st.arm.joint_min[j], st.arm.joint_max[j]);
     const double vmax = st.arm.joint_speed_max[j];
     const double vcmd = clampd(st.plant.servo_gain * (target - th[j]), -vmax, vmax);
-    thdd[j] = (vcmd - thd[j]) / st.plant.servo_time_constant;
+    thdd[j] = (vcmd - thd[j]) * inv_servo_tc;
   }
   // Rotors: saturation at the physical limits and a first-order lag.
   for (int i = 0; i < 6; ++i) {
     const double Tc = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
-    dx[19 + i] = (Tc - T[i]) / st.plant.motor_time_constant;
+    dx[19 + i] = (Tc - T[i]) * inv_motor_tc;
   }
   Vec6 wrench = Vec6::Zero();
   if (sc_.motors) wrench.noalias() = model_.Xi() * T;
@@ -211,15 +212,19 @@ PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd
 void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept {
   const double h = dt / substeps;
   PlantVector x = pack(x_);
+  // The disturbance at a substep's end is the next substep's start (one evaluation fewer per
+  // substep; the times agree to round-off).
+  Vec3 f0 = disturbance(t_);
   for (int k = 0; k < substeps; ++k) {
     const double t = t_ + k * h;
-    const Vec3 f0 = disturbance(t), fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
+    const Vec3 fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
     const PlantVector k1 = derivative_with_force(x, T_cmd, theta_d, f0);
     const PlantVector k2 = derivative_with_force(x + 0.5 * h * k1, T_cmd, theta_d, fm);
     const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm);
     const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
+    f0 = f1;
   }
   x_ = unpack(x);
   t_ += dt;

@@ -17,7 +17,9 @@
 ///  3. Assembly, x = [q_dot_d; theta_ddot_d] in R^9:
 ///     cost 1/2 x'Px + q'x with P = diag(Q_q, Q_theta_ddot), q = -P x_ref (the paper's
 ///     ||x - x_ref||^2_Q up to a factor 2 and a constant), x_ref = [Gamma_q (q_t - q_d);
-///     -2 Gamma_theta theta_dot_d + Gamma_theta^2 (theta_t - theta_d)] (eq. 22).
+///     -2 Gamma_theta theta_dot_d + Gamma_theta^2 (theta_t - theta_d)] (eq. 22), with the
+///     first part bounded (ref_speed_max, ref_rate_max, target tilt within tilt_max; docs
+///     "Far targets": without it a far target makes the QP buy acceleration with attitude).
 ///     Thrust rows (eq. 18): T = B^-1 M^ K_d q_dot_d + B^-1 c0, c0 = M^(-K_d q_dot + K_p e) +
 ///     C^ + G^ - d^, e = q_d - q; T_min <= T <= T_max: 12 hard rows.
 ///     HOCBF rows (eq. 21): A_co x + sigma <= b_co, sigma = max(sigma_co, |grad h A_DX,q| a_d)
@@ -48,8 +50,10 @@
 /// Why T_h ~ 1/alpha_co: the HOCBF (eq. 20) acts like a critically damped second-order filter
 /// on h with time constant 1/alpha_co; a pair is re-tested every step, so it joins the QP at
 /// least T_h before contact is kinematically possible, while its barrier is still inactive.
-/// The tests check that the skipped rows were never needed: a closed-loop run with skipping
-/// gives the same commands as the run with every pair in the QP.
+/// The argument (a skipped pair has h > h_keep at this and the next test; the row of a pair that
+/// re-enters is slack up to the approach speeds and accelerations tabulated there) is written out
+/// in docs/controller.md "Pair skipping"; the tests check that the skipped rows were never needed
+/// (same commands with and without skipping, closed loop and a fast prescribed approach).
 ///
 /// Safe command (invalid input, not initialized, internal failure): hover thrusts of the nominal
 /// model at the measured attitude, T = B^-1(phi) G^ clamped to [T_min, T_max], if phi is finite
