@@ -104,8 +104,8 @@ struct SafetySettings {
   /// Bounded reference (docs/controller.md "Far targets"): the translational part of
   /// x_ref = Gamma_q (q_t - q_d) is scaled to norm <= ref_speed_max and the rotational part to
   /// norm <= ref_rate_max (direction kept; +inf = no bound). Chosen: 0.3 m/s (the speed the
-  /// HOCBF can still brake with the level vehicle's lateral authority, docs; the planner's
-  /// targets move at <= 0.28 m/s), 1 rad/s [m/s], [rad/s].
+  /// HOCBF can still brake with the level vehicle's lateral authority, docs), 1 rad/s
+  /// [m/s], [rad/s].
   double ref_speed_max = 0.3;
   double ref_rate_max = 1.0;
   /// Roll/pitch of the target used in x_ref are limited to +-tilt_max; a measured |roll| or
