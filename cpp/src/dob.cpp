@@ -84,19 +84,45 @@ DobOutput DobController::step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d,
     out.error = Error::GimbalLock;
     return out;
   }
-  const Mat6 M = model_.mass_matrix(phi);
-  const Vec6 CG = model_.coriolis(phi, q_dot.tail<3>()) + model_.gravity();
+  // The attitude matrices once per step (the same products as AerialManipulator::mass_matrix,
+  // coriolis, thrusts and solve_mass, which would each re-evaluate the trigonometry).
+  const Mat3 Q = euler_rate_matrix(phi);
+  const Mat3 R = rotation_zyx(phi);
+  Mat3 Qinv;
+  if (euler_rate_matrix_inverse(phi, v.gimbal_cos_min, Qinv) != Error::None) {
+    out.error = Error::GimbalLock;
+    return out;
+  }
+  const Mat3& J = model_.inertia();
+  Mat6 M = Mat6::Zero();
+  M.topLeftCorner<3, 3>().diagonal().setConstant(v.mass);
+  M.bottomRightCorner<3, 3>().noalias() = Q.transpose() * J * Q;
+  Vec6 CG = model_.gravity();
+  {
+    const Vec3 phi_dot = q_dot.tail<3>();
+    const Vec3 w = Q * phi_dot;
+    const Mat3 Qd = euler_rate_matrix_dot(phi, phi_dot);
+    CG.tail<3>().noalias() = Q.transpose() * (J * (Qd * phi_dot) + w.cross(J * w));
+  }
   // Filtered q_ddot from the state equation: x2_dot = k0 (q - x1) - k1 x2.
   const Vec6 qdd_f = k0_.cwiseProduct(q - qx1_) - k1_.cwiseProduct(qx2_);
   const Vec6 d_hat = -M * (px1_ - qdd_f) + CG;  // eq. 15
   const Vec6 u = Kd_.cwiseProduct(q_dot_d - q_dot) + Kp_.cwiseProduct(q_d - q);
   Vec6 tau = M * u + CG;
   if (dob_enabled_) tau -= d_hat;
-  Vec6 T, Minv_tau;
-  Error e = model_.thrusts(phi, tau, T);
-  if (e == Error::None) e = model_.solve_mass(phi, tau, Minv_tau);
-  if (e != Error::None || !all_finite(T)) {
-    out.error = e == Error::None ? Error::NonFiniteInput : e;
+  if (!all_finite(tau)) {
+    out.error = Error::NonFiniteInput;
+    return out;
+  }
+  // T = B^-1 tau = Xi^-1 [R^T tau_p; Q^-T tau_phi]; M^-1 tau = [tau_p / m; Q^-1 J^-1 Q^-T tau_phi].
+  Vec6 wrench, T, Minv_tau;
+  wrench.head<3>().noalias() = R.transpose() * tau.head<3>();
+  wrench.tail<3>().noalias() = Qinv.transpose() * tau.tail<3>();
+  T.noalias() = model_.Xi_inv() * wrench;
+  Minv_tau.head<3>() = tau.head<3>() / v.mass;
+  Minv_tau.tail<3>().noalias() = Qinv * (model_.inertia_inverse() * (Qinv.transpose() * tau.tail<3>()));
+  if (!all_finite(T)) {
+    out.error = Error::NonFiniteInput;
     return out;
   }
   // ZOH update of both Q-filters (inputs held over [k dt, (k+1) dt)).

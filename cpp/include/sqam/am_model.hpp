@@ -162,6 +162,7 @@ class AerialManipulator {
   const AMSettings& settings() const noexcept { return s_; }
   double mass() const noexcept { return s_.vehicle.mass; }
   const Mat3& inertia() const noexcept { return J_; }
+  const Mat3& inertia_inverse() const noexcept { return J_inv_; }
   const Mat6& Xi() const noexcept { return Xi_; }
   const Mat6& Xi_inv() const noexcept { return Xi_inv_; }
   /// Rotor i's centre in the body frame, L [cos psi_i, sin psi_i, 0] [m].

@@ -38,6 +38,48 @@ inline double dot(const double* a, const double* b, int n) noexcept {
 
 inline bool finite(double v) noexcept { return std::isfinite(v); }
 
+/// Four dot products a_r . b (rows a + r * stride, r = 0..3) at once. Each sum runs in the same
+/// order as dot() (so the results are bit-identical to four dot() calls); interleaving the four
+/// independent dependency chains lets them overlap (the per-row chain of n additions is what
+/// bounds a one-row loop).
+inline void dot4(const double* a, int stride, const double* b, int n, double* out) noexcept {
+  const double* a0 = a;
+  const double* a1 = a + stride;
+  const double* a2 = a + 2 * stride;
+  const double* a3 = a + 3 * stride;
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const double bk = b[k];
+    s0 += a0[k] * bk;
+    s1 += a1[k] * bk;
+    s2 += a2[k] * bk;
+    s3 += a3[k] * bk;
+  }
+  out[0] = s0;
+  out[1] = s1;
+  out[2] = s2;
+  out[3] = s3;
+}
+
+/// Squared norms of four rows (same summation order as dot(a, a, n)).
+inline void norm4(const double* a, int stride, int n, double* out) noexcept {
+  const double* a0 = a;
+  const double* a1 = a + stride;
+  const double* a2 = a + 2 * stride;
+  const double* a3 = a + 3 * stride;
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  for (int k = 0; k < n; ++k) {
+    s0 += a0[k] * a0[k];
+    s1 += a1[k] * a1[k];
+    s2 += a2[k] * a2[k];
+    s3 += a3[k] * a3[k];
+  }
+  out[0] = s0;
+  out[1] = s1;
+  out[2] = s2;
+  out[3] = s3;
+}
+
 /// Lower Cholesky P = L L' of the leading n x n block (lower triangle read). False if P is not
 /// numerically positive definite: a pivot below 1e-14 of its diagonal entry (condition ~1e14).
 template <class Mat>
@@ -191,11 +233,14 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   zero_row_infeasible_ = false;
   bool finite_rows = true;
   const double zero2 = set_.zero_row_tol * set_.zero_row_tol;
+  {
+    int i = 0;
+    for (; i + 4 <= m; i += 4) detail::norm4(p.G.data() + i * NMax, NMax, n, gn2_.data() + i);
+    for (; i < m; ++i) gn2_[i] = detail::dot(p.G.data() + i * NMax, p.G.data() + i * NMax, n);
+  }
   for (int i = 0; i < m; ++i) {
-    const double* g = p.G.data() + i * NMax;
-    const double g2 = detail::dot(g, g, n);
+    const double g2 = gn2_[i];
     finite_rows &= detail::finite(g2) && detail::finite(p.h[i]);
-    gn2_[i] = g2;
     state_[i] = kInactive;
     ready_[i] = 0;
     dep_[i] = 0;
@@ -286,7 +331,13 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
   const int n = n_, m = p.m;
   for (int c = 0; c < n; ++c) x_[c] = u_[c] - v_[c];
   detail::backward(Lp_, x_.data(), n, p.diagonal_P);
-  for (int i = 0; i < m; ++i) res_[i] = kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n);
+  int i = 0;
+  for (; i + 4 <= m; i += 4) {
+    double gx[4];
+    detail::dot4(p.G.data() + i * NMax, NMax, x_.data(), n, gx);
+    for (int r = 0; r < 4; ++r) res_[i + r] = kind_[i + r] == kOff ? 0.0 : p.h[i + r] - gx[r];
+  }
+  for (; i < m; ++i) res_[i] = kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n);
   if (p.has_bounds)
     for (int j = 0; j < n; ++j) {
       res_[m + j] = kind_[m + j] == kOff ? 0.0 : p.ub[j] - x_[j];
@@ -357,11 +408,14 @@ double DenseQP<NMax, MMax>::append_column(int i, double* y) noexcept {
   const int k = nf_;
   double* nt = Nt_.data() + k * NMax;
   row_tilde(i, nt);
+  {
+    int p = 0;
+    for (; p + 4 <= k; p += 4) detail::dot4(Nt_.data() + p * NMax, NMax, nt, n_, y + p);
+    for (; p < k; ++p) y[p] = detail::dot(Nt_.data() + p * NMax, nt, n_);
+  }
   for (int p = 0; p < k; ++p) {
-    const double kp = detail::dot(Nt_.data() + p * NMax, nt, n_);
-    K_(k, p) = kp;
-    K_(p, k) = kp;
-    y[p] = kp;
+    K_(k, p) = y[p];
+    K_(p, k) = y[p];
   }
   const double kkk = detail::dot(nt, nt, n_);
   K_(k, k) = kkk;
@@ -549,8 +603,12 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
     std::printf("\n");
 #endif
     // 1) Minimizer of the dual over the working set: K lambda* = -(d_F + Nt ft).
-    for (int p = 0; p < nf_; ++p)
-      lstar[p] = -(d_[fidx_[p]] + detail::dot(Nt_.data() + p * NMax, ft_.data(), n));
+    {
+      int p = 0;
+      for (; p + 4 <= nf_; p += 4) detail::dot4(Nt_.data() + p * NMax, NMax, ft_.data(), n, lstar + p);
+      for (; p < nf_; ++p) lstar[p] = detail::dot(Nt_.data() + p * NMax, ft_.data(), n);
+      for (p = 0; p < nf_; ++p) lstar[p] = -(d_[fidx_[p]] + lstar[p]);
+    }
     ldl_solve(lstar);
     {
       // A dual iterate this large only arises from an (almost) unbounded dual: the hard rows
