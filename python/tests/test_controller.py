@@ -361,3 +361,42 @@ def test_pair_skip_bound_under_fast_approach(am, speed):
     assert len(entered_h) >= 3  # ... the front propellers and the arm re-entered ...
     assert min(entered_h.values()) > ctrl["on"].safety.skip_h_keep
     assert max_active == 1.0  # ... and the barrier did act before the end
+
+
+def test_pair_skip_bound_table_holds_for_the_defaults(am):
+    """The quantitative half of the skip argument (docs/controller.md "Pair skipping", item 2):
+    for the paper's cuboid, the distance at which a face-normal approach at speed v with nominal
+    acceleration a_n towards the face makes the HOCBF row bind (D_act, from the radial-gauge
+    inequality) is below the distance at which a skipped pair re-enters (d_skip(v) + d_h minus
+    one step of motion), with d_skip taken from the C++ controller itself (skip_distance at a
+    state moving at v). Guards the defaults (alpha_co, skip_accel_max, skip_horizon_factor,
+    skip_h_keep, disturbance_bound) against a change that would void the claim."""
+    from scipy.optimize import brentq
+
+    box = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([5.0, 0.0, 1.0]))
+    ctrl = st.Controller(am, [box])
+    s, c = ctrl.safety, am.config["controller"]
+    alpha, sigma_co, a_d, eps1 = c["alpha_co"], c["sigma_co"], s.disturbance_bound, 0.1
+    dt = ctrl.dt
+    rho = np.linalg.norm(CUBOID_A)
+    d_h = np.expm1(0.5 * s.skip_h_keep * eps1) * rho
+    q0 = np.array([0.0, 0.0, 1.0, 0, 0, 0])
+    z3 = np.zeros(3)
+
+    def slack(D, v, a_n, a_f):  # > 0: the row of eq. 21 is slack
+        u = a_f + D
+        return alpha**2 * np.log(u / a_f) - (v / u) ** 2 - (2 * alpha * v + a_n + a_d) / u - eps1 * sigma_co / 2
+
+    checked = 0
+    for v in (0.25, 0.5, 1.0, 2.0, 3.0, 5.0):
+        ctrl.reset(q0, np.array([v, 0, 0, 0, 0, 0]))
+        ctrl.step(q0, np.array([v, 0, 0, 0, 0, 0]), z3, z3, q0, z3)
+        d_skip = ctrl._core.skip_distance
+        assert d_skip == pytest.approx(v * (1 / alpha + dt) + 0.5 * s.skip_accel_max * (1 / alpha + dt) ** 2, rel=1e-9)
+        reentry = d_skip + d_h - v * dt - 0.5 * s.skip_accel_max * dt**2
+        for a_f, a_n_max in ((min(CUBOID_A), 40.0), (max(CUBOID_A), 20.0)):
+            for a_n in (0.0, 0.5 * a_n_max, a_n_max):
+                D_act = brentq(slack, 1e-9, 100.0, args=(v, a_n, a_f))
+                assert D_act < reentry, (v, a_f, a_n, D_act, reentry)
+                checked += 1
+    assert checked == 36
