@@ -138,6 +138,11 @@ def test_invalid_input_gives_the_safe_command(am):
         st.Controller(am, safety={"no_such_key": 1})
     with pytest.raises(ValueError, match="slack_l1"):
         st.Controller(am, safety={"slack_l1": -1.0})
+    for key, bad in (("ref_speed_max", 0.0), ("ref_speed_max", np.nan), ("ref_rate_max", -1.0),
+                     ("tilt_max", 0.0), ("tilt_max", 2.0), ("tilt_max", np.inf)):
+        with pytest.raises(ValueError, match=key):
+            st.Controller(am, safety={key: bad})
+    st.Controller(am, safety={"ref_speed_max": np.inf, "ref_rate_max": np.inf})  # inf = no bound
 
 
 # ----------------------------------------------------------------------------- closed loop
