@@ -389,9 +389,9 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     P.h[6 + r] = T0[r] - Tmin;
     P.soft[r] = P.soft[6 + r] = false;
   }
-  const double a = c.alpha_co;
   int m = kThrustRows;
   std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
+  const double a = c.alpha_co;
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < n_obs_; ++j) {
       const int k = i * kMaxObstacles + j;
