@@ -244,7 +244,8 @@ void bind_control(py::module_& m) {
     auto m3 = [&] { return py::array_t<double>({n, py::ssize_t(3)}); };
     py::array_t<double> t(n), q = m6(), qd = m6(), th = m3(), thd = m3(), th_d = m3(), q_d = m6(), qd_d = m6(),
                         T_cmd = m6(), T = m6(), h_min(n), slack(n);
-    py::array_t<std::int32_t> h_pair({n, py::ssize_t(2)}), status(n), error(n), rows({n, py::ssize_t(3)});
+    py::array_t<std::int32_t> h_pair({n, py::ssize_t(2)}), status(n), error(n), rows({n, py::ssize_t(3)}),
+        tracking({n, py::ssize_t(3)});
     py::array_t<std::int64_t> timing({n, py::ssize_t(5)});
     ControlledLoopLog log;
     log.t = t.mutable_data();
@@ -263,6 +264,7 @@ void bind_control(py::module_& m) {
     log.status = status.mutable_data();
     log.error = error.mutable_data();
     log.rows = rows.mutable_data();
+    log.tracking = tracking.mutable_data();
     log.timing = timing.mutable_data();
     Status st;
     {
@@ -273,7 +275,8 @@ void bind_control(py::module_& m) {
     py::dict d;
     d["t"] = t; d["q"] = q; d["q_dot"] = qd; d["theta"] = th; d["theta_dot"] = thd; d["theta_d"] = th_d;
     d["q_d"] = q_d; d["q_dot_d"] = qd_d; d["T_cmd"] = T_cmd; d["T"] = T; d["h_min"] = h_min; d["h_pair"] = h_pair;
-    d["slack"] = slack; d["status"] = status; d["error"] = error; d["rows"] = rows; d["timing_ns"] = timing;
+    d["slack"] = slack; d["status"] = status; d["error"] = error; d["rows"] = rows; d["tracking"] = tracking;
+    d["timing_ns"] = timing;
     d["worst_status"] = st;
     return d;
   }, py::arg("plant"), py::arg("controller"), py::arg("q_t"), py::arg("theta_t"), py::arg("appear_time") = py::none(),

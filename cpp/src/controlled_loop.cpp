@@ -58,6 +58,11 @@ Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* 
       log.rows[3 * k + 1] = out.info.active_rows;
       log.rows[3 * k + 2] = out.info.qp_iterations;
     }
+    if (log.tracking) {
+      log.tracking[3 * k] = out.info.reference_limited ? 1 : 0;
+      log.tracking[3 * k + 1] = out.info.thrust_limits_active;
+      log.tracking[3 * k + 2] = out.info.outside_envelope ? 1 : 0;
+    }
     if (log.timing) {
       std::int64_t* tm = log.timing + 5 * k;
       tm[0] = out.info.t_proxy_ns;

@@ -116,7 +116,8 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     safety: dict of _core.SafetySettings fields. appear_times: one time [s] per obstacle before
     which the controller does not see it (an obstacle appearing mid-flight; inf = never), or None.
     Returns numpy logs: t, q, q_dot, theta, theta_dot, theta_d, q_d, q_dot_d, T_cmd, T, h_min,
-    h_pair, slack, status, error, rows (barrier rows, active rows, QP iterations), timing_ns
+    h_pair, slack, status, error, rows (barrier rows, active rows, QP iterations), tracking
+    (reference_limited, thrust_limits_active, outside_envelope per step), timing_ns
     (proxies, assembly, QP, inner loop, total), worst_status, plus 'body_poses' helper inputs.
     """
     ctrl = controller or Controller(config, obstacles, safety)

@@ -292,6 +292,11 @@ def test_far_target_does_not_run_away(am, obstacle, target, duration):
     assert speed.max() < 0.3 * 1.2  # ref_speed_max plus the tracking overshoot
     d = st.collision_depth(am, new, obs, every=25)
     assert d["min_distance"] > 0.0
+    # The logs tell the truth: the unbounded run left the envelope (status notwithstanding); the
+    # bounded one never did, and it says its reference was limited (the target is far).
+    assert old["tracking"][:, 2].any() and not new["tracking"][:, 2].any()
+    assert new["tracking"][:, 0].mean() > 0.5
+    assert old["tracking"][:, 1].max() >= 1  # thrust rows active in the runaway
     # Truthful info: the step reports that the reference was limited (the target is far).
     ctrl = st.Controller(am, obs)
     q0 = np.array([0, 0, 1.0, 0, 0, 0])

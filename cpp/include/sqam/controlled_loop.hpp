@@ -33,6 +33,7 @@ struct ControlledLoopLog {
   std::int32_t* status = nullptr;  ///< (n) Status of the step
   std::int32_t* error = nullptr;   ///< (n) Error of the step
   std::int32_t* rows = nullptr;    ///< (n, 3) barrier rows, active rows, QP iterations
+  std::int32_t* tracking = nullptr;  ///< (n, 3) info.reference_limited, thrust_limits_active, outside_envelope
   std::int64_t* timing = nullptr;  ///< (n, 5) ns: proxies, assembly, QP, inner loop, total
 };
 
