@@ -28,7 +28,7 @@ noise:
   attitude_std: [0.0, 0.004]     # [rad] std of the Euler-angle measurement noise
 latency:
   measurement_delay: [0.0, 0.0]  # [s] sensor latency (<= 0.25: 255 periods at 1 kHz); 0 in the documented
-                                 # 1000-run campaign (docs/sweep.md), e.g. [0.0, 0.01] to draw it
+                                 # campaign (docs/sweep.md), e.g. [0.0, 0.01] to draw it
 run:
   settle: 5.0              # [s] hold at the final target after T_d
   success_tolerance: 0.05  # [m] final base position error for a run to count as a success
