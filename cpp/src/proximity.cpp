@@ -92,10 +92,11 @@ typename Types<SQ>::Mat radial_curvature(const RadialPoint<SQ>& rp, const typena
          2.0 * wr * rp.grad_n * rp.grad_n.transpose();
 }
 
-/// Solve (H + mu I) s = -g with the smallest mu >= 0 that makes H + mu I positive definite.
+/// Solve (H + mu I) s = -g with the smallest mu >= 0 that makes H + mu I positive definite;
+/// `shift` (optional) receives that mu.
 template <int n>
 Eigen::Matrix<double, n, 1> newton_step(const Eigen::Matrix<double, n, n>& H, const Eigen::Matrix<double, n, 1>& g,
-                                        double& decrement) noexcept {
+                                        double& decrement, double* shift = nullptr) noexcept {
   using M = Eigen::Matrix<double, n, n>;
   const double scale = std::max(H.diagonal().cwiseAbs().maxCoeff(), 1e-300);
   double mu = 0.0;
@@ -103,17 +104,39 @@ Eigen::Matrix<double, n, 1> newton_step(const Eigen::Matrix<double, n, n>& H, co
     const M Hm = H + mu * M::Identity();
     Eigen::LLT<M> llt(Hm);
     if (llt.info() == Eigen::Success) {
-      const double dmin = (llt.matrixL().toDenseMatrix().diagonal().array().square()).minCoeff();
+      const double dmin = (llt.matrixLLT().diagonal().array().square()).minCoeff();
       if (dmin > 1e-14 * scale) {
         const Eigen::Matrix<double, n, 1> s = -llt.solve(g);
         decrement = -g.dot(s);
+        if (shift) *shift = mu;
         return s;
       }
     }
     mu = (mu == 0.0) ? 1e-10 * scale : mu * 10.0;
   }
   decrement = g.squaredNorm() / scale;
+  if (shift) *shift = scale;
   return -g / scale;
+}
+
+/// A step of norm below `cap`: s = -(H + (shift + lambda) I)^-1 g with lambda = |g| / cap, where
+/// H + shift I is positive definite (newton_step), so |s| < |g| / lambda = cap. Unlike scaling
+/// the Newton step down, this keeps its components along well-curved directions and shortens
+/// those along nearly flat ones (a Levenberg-Marquardt / trust-region step): a warm start on
+/// the flat side wall of an eps1 = 0.1 disc has a near-singular H along the wall, and the
+/// uniformly scaled step left the well-conditioned (round) direction uncorrected.
+template <int n>
+Eigen::Matrix<double, n, 1> capped_step(const Eigen::Matrix<double, n, n>& H, const Eigen::Matrix<double, n, 1>& g,
+                                        double shift, double cap) noexcept {
+  using M = Eigen::Matrix<double, n, n>;
+  const double gn = g.norm();
+  if (!(gn > 0.0) || !(cap > 0.0)) return Eigen::Matrix<double, n, 1>::Zero();
+  Eigen::LLT<M> llt(H + (shift + gn / cap) * M::Identity());
+  if (llt.info() == Eigen::Success) {
+    const Eigen::Matrix<double, n, 1> s = -llt.solve(g);
+    if (s.norm() <= cap) return s;
+  }
+  return g * (-cap / gn);  // not reached for finite input; steepest descent of length cap
 }
 
 template <class SQ>
@@ -126,6 +149,16 @@ constexpr double kKinkStep = 1e-2;
 /// ... but only while the gradient is not small (relative, see the two uses): a converging
 /// Newton iteration also takes short steps, and must not pay for the safeguard searches.
 constexpr double kKinkGradient = 1e-4;
+
+/// Acceleration: when the Newton decrement falls by less than this factor per iteration the
+/// iteration converges linearly, i.e. the objective is flatter than quadratic along the step.
+/// That is the near-flat faces and rims of small-eps shapes: along a face of an eps = 0.1 box
+/// the distance varies like t^20, where Newton's step is 1/19 of the way to the minimum (seen:
+/// 8-12 iterations per warm update, the decrement falling by 0.3 per iteration). Then a full
+/// step accepted by the line search is followed by longer trial steps (x2, x4, ... up to
+/// kMaxExpand, within the step cap) as long as they keep decreasing the objective.
+constexpr double kLinearRate = 0.05;
+constexpr double kMaxExpand = 32.0;
 
 /// Cold-start seed grid of the critical proxy (unit directions, scaled by A's semi-axes by the
 /// caller): 2D a ring of 64; 3D a latitude x longitude grid of 8 x 16 (no poles).
@@ -197,7 +230,7 @@ void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, con
   double psi = 0.0;
   int it = 0;
   Status status = Status::IterationLimit;
-  double dec = 0.0;
+  double dec = 0.0, dec_prev = -1.0;
   for (;; ++it) {
     const Vec y = M * rp.r + o;
     b.eval(y, eb, 2);
@@ -206,15 +239,19 @@ void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, con
     const TVec g = K.transpose() * eb.grad_h;
     const Vec w = M.transpose() * eb.grad_h;
     const TMat H = K.transpose() * eb.hess_h * K + rp.basis.transpose() * radial_curvature(rp, w) * rp.basis;
-    TVec s = newton_step<T>(H, g, dec);
+    double shift = 0.0;
+    TVec s = newton_step<T>(H, g, dec, &shift);
     if (0.5 * dec <= st.tolerance * (1.0 + std::fabs(psi))) {
       status = Status::Solved;
       break;
     }
     if (it >= st.max_iterations) break;
     const double rn = rp.r.norm();
-    const double sn = s.norm();
-    if (sn > 0.5 * rn) s *= 0.5 * rn / sn;
+    double sn = s.norm();
+    if (sn > 0.5 * rn) {  // keep the step within half the radius
+      s = capped_step<T>(H, g, shift, 0.5 * rn);
+      sn = s.norm();
+    }
     double alpha = 1.0;
     const double slope = g.dot(s);
     bool accepted = false;
@@ -229,8 +266,22 @@ void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, con
         break;
       }
     }
+    if (accepted && alpha == 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
+      // Linear convergence (see kLinearRate): try longer steps while they keep decreasing h_B.
+      const double al_max = std::min(kMaxExpand, sn > 0.0 ? 0.5 * rn / sn : 1.0);
+      for (double al = 2.0; al <= al_max; al *= 2.0) {
+        const Vec d2 = rp.r + al * (rp.basis * s);
+        const double v2 = hb_of(radial(a, d2));
+        if (!(v2 < v_new)) break;
+        v_new = v2;
+        d_new = d2;
+      }
+    }
+    dec_prev = dec;
     const double gn = g.norm();
-    if ((!accepted || (alpha * s.norm() < kKinkStep * rn && gn * rn > kKinkGradient * (1.0 + std::fabs(psi)))) &&
+    // The crawl test starts at the second iteration: a short first step is what a good warm
+    // start gives (tracking), not a stall, and must not pay for the safeguard searches.
+    if ((!accepted || (it > 0 && alpha * s.norm() < kKinkStep * rn && gn * rn > kKinkGradient * (1.0 + std::fabs(psi)))) &&
         gn > 0.0) {
       // Newton failed or crawled: near a (near-)vertex of an eps -> 2 shape the curvature of the
       // radial map is unbounded and Newton steps vanish. Try steepest descent too, keep the better.
@@ -387,6 +438,7 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
   auto gap = [&](const Vec& ra, const Vec& rb) { return (pa.R * ra + pa.t) - (pb.R * rb + pb.t); };
 
   int it = 0;
+  double dec_prev = -1.0;
   for (;; ++it) {
     const Vec delta = gap(A.r, B.r);
     const double f = 0.5 * delta.squaredNorm();
@@ -403,7 +455,8 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     H.template topRightCorner<T, T>() = -KA.transpose() * KB;
     H.template bottomLeftCorner<T, T>() = -KB.transpose() * KA;
     double dec = 0.0;
-    NVec s = newton_step<N>(H, g, dec);
+    double shift = 0.0;
+    NVec s = newton_step<N>(H, g, dec, &shift);
     const double dnow = std::sqrt(2.0 * f);
     if (0.5 * dec <= st.tolerance * L * std::max(dnow, 1e-6 * L)) {
       out.converged = true;
@@ -412,9 +465,17 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     if (it >= st.max_iterations) break;
     // Keep each body's step within half its current radius (the radial map is global, but
     // large steps waste line-search halvings).
-    const double sa = s.template head<T>().norm(), sb = s.template tail<T>().norm();
-    const double lim = std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
-    if (lim < 1.0) s *= lim;
+    auto step_limit = [&](const NVec& st_) {  // largest multiple of st_ within the caps
+      const double sa = st_.template head<T>().norm(), sb = st_.template tail<T>().norm();
+      return std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
+    };
+    double lim = step_limit(s);
+    if (lim < 1.0) {
+      s = capped_step<N>(H, g, shift, 0.5 * std::min(A.r.norm(), B.r.norm()));
+      lim = step_limit(s);
+      if (lim < 1.0) s *= lim;  // not reached: capped_step satisfies both caps
+    }
+    const double al_max = std::min(kMaxExpand, lim);  // expansion stays within the caps
     bool accepted = false;
     Vec na, nb;
     double f_new = 0.0;
@@ -439,9 +500,23 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     };
     double alpha = 1.0;
     search(s, alpha);
+    if (accepted && alpha == 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
+      // Linear convergence (see kLinearRate): try longer steps while they keep decreasing f.
+      for (double al = 2.0; al <= al_max; al *= 2.0) {
+        const Vec ta = A.r + al * (A.basis * s.template head<T>());
+        const Vec tb = B.r + al * (B.basis * s.template tail<T>());
+        const double fn = 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
+        if (!(fn < f_new)) break;
+        f_new = fn;
+        na = ta;
+        nb = tb;
+      }
+    }
+    dec_prev = dec;
     const double rmin = std::min(A.r.norm(), B.r.norm());
     const double gn = g.norm();
-    if ((!accepted || (alpha * s.norm() < kKinkStep * rmin && gn * rmin > kKinkGradient * L * std::max(dnow, 1e-6 * L))) &&
+    // Crawl test from the second iteration on (see proxy_local).
+    if ((!accepted || (it > 0 && alpha * s.norm() < kKinkStep * rmin && gn * rmin > kKinkGradient * L * std::max(dnow, 1e-6 * L))) &&
         gn > 0.0) {
       // Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
       // joint step. Also try steepest descent and a Newton step of each body alone.

@@ -5,47 +5,91 @@
 
 #include <cfloat>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 namespace sqam {
 namespace {
 
 constexpr double kLogMax = 709.0;  // exp() overflows beyond ~709.78
 
-inline double sgn(double v) noexcept { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
+// Branch-free helpers: signs and orderings of the coordinates of successive points are
+// unpredictable, and a mispredicted branch costs about as much as an exp. (GCC turns
+// `double(v > 0)` into a branch, so these work on the bits.)
+inline std::uint64_t bits_of(double v) noexcept {
+  std::uint64_t b;
+  std::memcpy(&b, &v, sizeof b);
+  return b;
+}
+inline double double_of(std::uint64_t b) noexcept {
+  double v;
+  std::memcpy(&v, &b, sizeof v);
+  return v;
+}
+// c ? a : b without a branch.
+inline double select(bool c, double a, double b) noexcept {
+  const std::uint64_t m = std::uint64_t{0} - static_cast<std::uint64_t>(c);
+  return double_of((bits_of(a) & m) | (bits_of(b) & ~m));
+}
+// sign with sgn(+-0) = 0: +-1.0 carries the sign bit of v, zeroed when v is +-0.
+inline double sgn(double v) noexcept {
+  const std::uint64_t b = bits_of(v);
+  const std::uint64_t nonzero = std::uint64_t{0} - static_cast<std::uint64_t>((b << 1) != 0);
+  return double_of(nonzero & (0x3FF0000000000000ull | (b & 0x8000000000000000ull)));
+}
+// max(a, b) as one maxsd (std::fmax is a libm call); max(NaN, b) = b like std::fmax.
+inline double max2(double a, double b) noexcept { return a > b ? a : b; }
 
-// Max-shifted log-sum-exp of two terms with their softmax weights.
+// Max-shifted log-sum-exp of two terms with their softmax weights, branch-free: with
+// r = e^-|t0 - t1| in (0, 1], LSE = max + ln(1 + r) and the weights are 1/(1+r), r/(1+r).
+// ln(1 + r) instead of log1p(r): the absolute error stays ~1e-16, which is all h needs (its
+// own rounding is |h| 1e-16), and log is about twice as fast as log1p here.
 struct Lse2 {
   double value, w_first, w_second;
 };
 inline Lse2 lse2(double t0, double t1) noexcept {
-  if (t0 >= t1) {
-    const double r = std::exp(t1 - t0);
-    const double inv = 1.0 / (1.0 + r);
-    return {t0 + std::log1p(r), inv, r * inv};
-  }
-  const double r = std::exp(t0 - t1);
-  const double inv = 1.0 / (1.0 + r);
-  return {t1 + std::log1p(r), r * inv, inv};
+  const double d = t0 - t1;
+  const double r = std::exp(-std::fabs(d));
+  const double s = 1.0 + r;
+  const double w_big = 1.0 / s, w_small = r * w_big;
+  const bool first = d >= 0.0;  // t0 is the larger
+  return {max2(t0, t1) + std::log(s), select(first, w_big, w_small), select(first, w_small, w_big)};
 }
 
-// G = e^h and F = G - 1 with one transcendental: expm1 where F is the small quantity (near
-// the surface), exp where G is (near the centre, F ~ -1).
+// G = e^h and F = G - 1, saturated at the largest double past h = 709 (not representable).
+// F = G - 1 (not expm1): F's absolute error is then ~1e-16 G, the same as that of h.
 inline void fill_values(double h, double& G, double& F) noexcept {
   if (h > kLogMax) {
     G = DBL_MAX;
     F = DBL_MAX;
-  } else if (h < -0.5) {
+  } else {
     G = std::exp(h);
     F = G - 1.0;
-  } else {
-    F = std::expm1(h);
-    G = 1.0 + F;
   }
 }
 
+// b^n for a small integer n >= 1 by repeated squaring (relative error a few ulp).
+inline double ipow(double b, int n) noexcept {
+  double r = (n & 1) ? b : 1.0;
+  for (n >>= 1; n != 0; n >>= 1) {
+    b *= b;
+    if (n & 1) r *= b;
+  }
+  return r;
+}
+// u^p on the power path: repeated squaring when p is the integer n, else exp(p ln u).
+inline double term(double u, int n, double p) noexcept { return n > 0 ? ipow(u, n) : std::exp(p * std::log(u)); }
+// The exponent as an integer when the double p is one (and small), else 0.
+inline int integer_exponent(double p) noexcept {
+  return (p >= 1.0 && p <= 64.0 && p == std::floor(p)) ? static_cast<int>(p) : 0;
+}
+// Power-path range: every term stays below e^kPowLog and the sums stay normal (> e^-kPowLog).
+constexpr double kPowLog = 690.0;
+
 // w * (s*p1*w + p2*(1-w) - 1) without cancellation when w (or 1 - w) is tiny.
+// Both forms are computed and selected without a branch.
 inline double diag_factor(double w, double w_other, double s2p1, double p2) noexcept {
-  return (w <= w_other) ? (p2 - 1.0) + w * (s2p1 - p2) : (s2p1 - 1.0) + w_other * (p2 - s2p1);
+  return select(w <= w_other, (p2 - 1.0) + w * (s2p1 - p2), (s2p1 - 1.0) + w_other * (p2 - s2p1));
 }
 
 inline bool finite_pos(double v) noexcept { return std::isfinite(v) && v > 0.0; }
@@ -100,20 +144,37 @@ ValidationError Superquadric2::init(const Vec2& a, double eps) noexcept {
   inv_a_ = a.cwiseInverse();
   eps_ = eps;
   p_ = 2.0 / eps;
+  n_ = integer_exponent(p_);
+  // u^p <= e^kPowLog / 2 for the largest u; G >= (max u)^p normal.
+  u_hi_ = std::exp((kPowLog - std::log(2.0)) / p_);
+  u_lo_ = std::exp(-kPowLog / p_);
   return {};
 }
 
 void Superquadric2::eval(const Vec2& x, SQEval2& out, int order) const noexcept {
   const double ax = std::fabs(x[0]), ay = std::fabs(x[1]);
-  const double ux = std::fmax(ax * inv_a_[0], kAxisFloor);
-  const double uy = std::fmax(ay * inv_a_[1], kAxisFloor);
-  const Lse2 L = lse2(p_ * std::log(ux), p_ * std::log(uy));
-  out.h = L.value;
-  fill_values(out.h, out.G, out.F);
+  const double ux = max2(ax * inv_a_[0], kAxisFloor);
+  const double uy = max2(ay * inv_a_[1], kAxisFloor);
+  const double um = max2(ux, uy);
+  double wu, wv;
+  if (um >= u_lo_ && um <= u_hi_) {  // power path: G = u1^p + u2^p (eq. 3), h = ln G
+    const double ex = term(ux, n_, p_), ey = term(uy, n_, p_);
+    const double G = ex + ey, iG = 1.0 / G;
+    out.G = G;
+    out.F = G - 1.0;
+    out.h = std::log(G);
+    wu = ex * iG;
+    wv = ey * iG;
+  } else {  // log path
+    const Lse2 L = lse2(p_ * std::log(ux), p_ * std::log(uy));
+    out.h = L.value;
+    fill_values(out.h, out.G, out.F);
+    wu = L.w_first;
+    wv = L.w_second;
+  }
   if (order < 1) return;
   const double xc = ux * a_[0], yc = uy * a_[1];  // floored |x|, |y|
   const double sx = sgn(x[0]), sy = sgn(x[1]);
-  const double wu = L.w_first, wv = L.w_second;
   const double ix = 1.0 / xc, iy = 1.0 / yc;
   out.grad_h[0] = sx * p_ * wu * ix;
   out.grad_h[1] = sy * p_ * wv * iy;
@@ -161,19 +222,53 @@ ValidationError Superquadric3::init(const Vec3& a, double eps1, double eps2) noe
   p1_ = 2.0 / eps1;
   p2_ = 2.0 / eps2;
   ratio_ = eps2 / eps1;
+  n1_ = integer_exponent(p1_);
+  n2_ = integer_exponent(p2_);
+  nr_ = integer_exponent(ratio_);
+  // Transcendentals per point: log path 8 (3 ln u, 2 x (exp, ln) in the LSEs, exp for G);
+  // power path 1 (ln G) + 2 per non-integer term of u1^p2, u2^p2, u3^p1, A^ratio (ratio = 1
+  // is free). It wins unless both exponents are non-integers and eps1 != eps2.
+  power_path_ = n1_ > 0 || n2_ > 0 || ratio_ == 1.0;
+  // With m = max u_k: A <= 2 m^p2, A^ratio <= 2^ratio m^p1, u3^p1 <= m^p1; all below
+  // e^kPowLog / 2. G >= m^p1 and A >= max(u1, u2)^p2 must stay normal.
+  const double ln2 = std::log(2.0);
+  u_hi_ = std::exp(std::fmin((kPowLog - ln2) / p2_, (kPowLog - (1.0 + ratio_) * ln2) / p1_));
+  u_lo_ = std::exp(-kPowLog / p1_);
+  u_lo_xy_ = std::exp(-kPowLog / p2_);
   return {};
 }
 
 void Superquadric3::eval(const Vec3& x, SQEval3& out, int order) const noexcept {
-  const double ux = std::fmax(std::fabs(x[0]) * inv_a_[0], kAxisFloor);
-  const double uy = std::fmax(std::fabs(x[1]) * inv_a_[1], kAxisFloor);
-  const double uz = std::fmax(std::fabs(x[2]) * inv_a_[2], kAxisFloor);
-  const Lse2 A = lse2(p2_ * std::log(ux), p2_ * std::log(uy));   // ln A, weights wu, wv
-  const Lse2 L = lse2(ratio_ * A.value, p1_ * std::log(uz));     // ln G, weights s1, s2
-  out.h = L.value;
-  fill_values(out.h, out.G, out.F);
+  const double ux = max2(std::fabs(x[0]) * inv_a_[0], kAxisFloor);
+  const double uy = max2(std::fabs(x[1]) * inv_a_[1], kAxisFloor);
+  const double uz = max2(std::fabs(x[2]) * inv_a_[2], kAxisFloor);
+  const double uxy = max2(ux, uy), um = max2(uxy, uz);
+  double wu, wv, s1, s2;
+  if (power_path_ && um >= u_lo_ && um <= u_hi_ && uxy >= u_lo_xy_) {
+    // power path: A = u1^p2 + u2^p2, G = A^(eps2/eps1) + u3^p1 (eq. 3), h = ln G
+    const double ex = term(ux, n2_, p2_), ey = term(uy, n2_, p2_);
+    const double A = ex + ey, iA = 1.0 / A;
+    const double B = ratio_ == 1.0 ? A : (nr_ > 0 ? ipow(A, nr_) : std::exp(ratio_ * std::log(A)));
+    const double ez = term(uz, n1_, p1_);
+    const double G = B + ez, iG = 1.0 / G;
+    out.G = G;
+    out.F = G - 1.0;
+    out.h = std::log(G);
+    wu = ex * iA;
+    wv = ey * iA;
+    s1 = B * iG;
+    s2 = ez * iG;
+  } else {  // log path
+    const Lse2 A = lse2(p2_ * std::log(ux), p2_ * std::log(uy));  // ln A, weights wu, wv
+    const Lse2 L = lse2(ratio_ * A.value, p1_ * std::log(uz));    // ln G, weights s1, s2
+    out.h = L.value;
+    fill_values(out.h, out.G, out.F);
+    wu = A.w_first;
+    wv = A.w_second;
+    s1 = L.w_first;
+    s2 = L.w_second;
+  }
   if (order < 1) return;
-  const double wu = A.w_first, wv = A.w_second, s1 = L.w_first, s2 = L.w_second;
   const double sx = sgn(x[0]), sy = sgn(x[1]), sz = sgn(x[2]);
   const double ix = inv_a_[0] / ux, iy = inv_a_[1] / uy, iz = inv_a_[2] / uz;  // 1/floored|x_k|
   const double p1 = p1_, p2 = p2_;

@@ -4,13 +4,22 @@
 /// surface parameterizations and poses, for 2D SQs (a1, a2, eps) and 3D SQs
 /// (a1, a2, a3, eps1, eps2). Paper eq. 3 (F), eq. 4 (surface point), eq. 14 (h).
 ///
-/// Numerics: everything is computed in log space. With u_k = |x_k| / a_k,
-///   2D:  ln G = LSE(p ln u1, p ln u2),                       p = 2/eps
-///   3D:  ln A = LSE(p2 ln u1, p2 ln u2),  ln G = LSE((eps2/eps1) ln A, p1 ln u3),
-///        p1 = 2/eps1, p2 = 2/eps2,
-/// where LSE is a max-shifted log-sum-exp whose softmax weights give the gradient and
-/// Hessian of h in closed form. u_k is floored at kAxisFloor so points on the coordinate
-/// planes and at the centre give finite values; h is exact for every finite point.
+/// Numerics. With u_k = |x_k| / a_k (floored at kAxisFloor), p = 2/eps, p1 = 2/eps1,
+/// p2 = 2/eps2, the kernels need h and the softmax weights of the two sums of eq. 3
+///   2D:  G = u1^p + u2^p                   weights wu, wv
+///   3D:  A = u1^p2 + u2^p2, G = A^(eps2/eps1) + u3^p1,   weights wu, wv of A and s1, s2 of G,
+/// from which the gradient and Hessian of h follow in closed form (no further powers).
+/// Two ways to get them, chosen per point:
+/// * power path: the terms themselves, by repeated squaring when the exponent (the double
+///   2/eps) is an integer (eps = 0.1, 0.2, 0.5, 1, 2, ...: the robot's and the scenes' shapes)
+///   and by exp(p ln u) otherwise; h = ln G. Used when the largest u_k is in a range where no
+///   term overflows and G and A stay normal numbers (e.g. 1e-15 < u < 1e14 for eps = 0.1);
+///   used in 3D when an exponent is an integer or eps1 = eps2 (then it needs fewer
+///   transcendentals than the log path).
+/// * log path: ln A = LSE(p2 ln u1, p2 ln u2), ln G = LSE((eps2/eps1) ln A, p1 ln u3) with a
+///   max-shifted log-sum-exp; exact for every finite point, including the floored centre.
+/// Both are branch-free apart from the path choice; u_k is floored so points on the coordinate
+/// planes and at the centre give finite values.
 /// G = exp(h) and F = expm1(h) saturate at the largest double once h > ln(DBL_MAX) ~ 709
 /// (e.g. |x|/a > 1e15 with eps = 0.1): those values are not representable.
 ///
@@ -114,6 +123,8 @@ class Superquadric2 {
   Vec2 inv_a_{1.0, 1.0};
   double eps_ = 1.0;
   double p_ = 2.0;  // 2 / eps
+  int n_ = 2;       // p_ if it is an integer, else 0 (power path by repeated squaring)
+  double u_lo_ = 0.0, u_hi_ = 0.0;  // power path range of max_k u_k
 };
 
 /// 3D superquadric of eq. 3 with semi-axes a1, a2, a3 and exponents eps1 (latitude, z) and
@@ -156,6 +167,9 @@ class Superquadric3 {
   Vec3 inv_a_{1.0, 1.0, 1.0};
   double eps1_ = 1.0, eps2_ = 1.0;
   double p1_ = 2.0, p2_ = 2.0, ratio_ = 1.0;  // 2/eps1, 2/eps2, eps2/eps1
+  int n1_ = 2, n2_ = 2, nr_ = 1;  // p1_, p2_, ratio_ if integers, else 0
+  bool power_path_ = true;        // the power path is cheaper than the log path for this shape
+  double u_lo_ = 0.0, u_lo_xy_ = 0.0, u_hi_ = 0.0;  // power path range (max u_k, max(u1, u2))
 };
 
 /// Validate shape parameters without constructing (used by loaders).
