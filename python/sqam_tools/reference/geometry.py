@@ -491,6 +491,8 @@ def _seed_neighbours(D):
 
 KINK_STEP = 1e-2  # Newton steps shorter than this fraction of the radius also try safeguard steps
 KINK_GRADIENT = 1e-4  # ... while the gradient is not small (a converging Newton also takes short steps)
+LINEAR_RATE = 0.05  # decrement falling by less than this per iteration: linear convergence, expand steps
+MAX_EXPAND = 32.0  # longest expanded step (multiple of the Newton step)
 
 
 def _backtrack(trial, f0, slope, max_ls):
@@ -509,8 +511,14 @@ def _proxy_trial(a, hb_of, d):
     return hb_of(a._radial1(d)), d
 
 
-def _newton_step(H, g):
-    """Solve (H + mu I) s = -g with the smallest mu >= 0 (1e-10 scale, x10) making it PD."""
+def _newton_step(H, g, with_shift=False):
+    """Solve (H + mu I) s = -g with the smallest mu >= 0 (1e-10 scale, x10) making it PD.
+    Returns (s, decrement), or (s, decrement, mu) with with_shift."""
+    s, dec, mu = _newton_step_shift(H, g)
+    return (s, dec, mu) if with_shift else (s, dec)
+
+
+def _newton_step_shift(H, g):
     n = g.shape[0]
     scale = max(float(np.max(np.abs(np.diag(H)))), 1e-300)
     mu = 0.0
@@ -523,9 +531,39 @@ def _newton_step(H, g):
         if L is not None and np.all(np.isfinite(L)):
             if float(np.min(np.diag(L) ** 2)) > 1e-14 * scale:
                 s = -np.linalg.solve(L.T, np.linalg.solve(L, g))
-                return s, float(-(g @ s))
+                return s, float(-(g @ s)), mu
         mu = 1e-10 * scale if mu == 0.0 else mu * 10.0
-    return -g / scale, float(g @ g) / scale
+    return -g / scale, float(g @ g) / scale, scale
+
+
+def _capped_step(H, g, shift, cap):
+    """Step of norm below cap: -(H + (shift + |g|/cap) I)^-1 g (Levenberg-Marquardt / trust-region
+    step; keeps the well-curved components, shortens the nearly flat ones). See capped_step in
+    cpp/src/proximity.cpp."""
+    gn = float(np.linalg.norm(g))
+    if not (gn > 0.0) or not (cap > 0.0):
+        return np.zeros_like(g)
+    try:
+        L = np.linalg.cholesky(H + (shift + gn / cap) * np.eye(g.shape[0]))
+        s = -np.linalg.solve(L.T, np.linalg.solve(L, g))
+        if np.linalg.norm(s) <= cap:
+            return s
+    except np.linalg.LinAlgError:
+        pass
+    return g * (-cap / gn)
+
+
+def _expand(trial, v_best, payload, al_max):
+    """Longer trial steps (alpha = 2, 4, ... <= al_max) while they keep decreasing the objective
+    (after a full step was accepted during linear convergence; see kLinearRate in proximity.cpp)."""
+    al = 2.0
+    while al <= al_max:
+        v, pl = trial(al)
+        if not (v < v_best):
+            break
+        v_best, payload = v, pl
+        al *= 2.0
+    return v_best, payload
 
 
 def _settings(max_iterations, tolerance):
@@ -550,7 +588,7 @@ PROXY_STARTS = 3
 def _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls):
     """Tangent-plane Newton for min h_B over A's surface from direction d."""
     rp = _RadialPoint(a, d)
-    it, status, dec, psi = 0, "iteration_limit", 0.0, 0.0
+    it, status, dec, psi, dec_prev = 0, "iteration_limit", 0.0, 0.0, -1.0
     while True:
         y = M @ rp.r + o
         psi, gb, Hb = b._eval1(y, 2)
@@ -558,7 +596,7 @@ def _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls):
         g = K.T @ gb
         w = M.T @ gb
         H = K.T @ Hb @ K + rp.basis.T @ rp.curvature(w) @ rp.basis
-        s, dec = _newton_step(H, g)
+        s, dec, shift = _newton_step(H, g, with_shift=True)
         if 0.5 * dec <= tol * (1.0 + abs(psi)):
             status = "solved"
             break
@@ -566,10 +604,18 @@ def _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls):
             break
         rn, sn = np.linalg.norm(rp.r), np.linalg.norm(s)
         if sn > 0.5 * rn:
-            s = s * (0.5 * rn / sn)
-        accepted, v, d_new, alpha = _backtrack(lambda al: _proxy_trial(a, hb_of, rp.r + al * (rp.basis @ s)), psi, float(g @ s), max_ls)
+            s = _capped_step(H, g, shift, 0.5 * rn)
+            sn = np.linalg.norm(s)
+
+        def ptrial(al, s=s):
+            return _proxy_trial(a, hb_of, rp.r + al * (rp.basis @ s))
+
+        accepted, v, d_new, alpha = _backtrack(ptrial, psi, float(g @ s), max_ls)
+        if accepted and alpha == 1.0 and dec_prev > 0.0 and dec > LINEAR_RATE * dec_prev:
+            v, d_new = _expand(ptrial, v, d_new, min(MAX_EXPAND, 0.5 * rn / sn if sn > 0.0 else 1.0))
+        dec_prev = dec
         gn = float(np.linalg.norm(g))
-        crawl = alpha * np.linalg.norm(s) < KINK_STEP * rn and gn * rn > KINK_GRADIENT * (1.0 + abs(psi))
+        crawl = it > 0 and alpha * np.linalg.norm(s) < KINK_STEP * rn and gn * rn > KINK_GRADIENT * (1.0 + abs(psi))
         if (not accepted or crawl) and gn > 0.0:
             # Newton failed or crawled: near a (near-)vertex of an eps -> 2 shape the curvature is
             # unbounded and Newton steps vanish; try a steepest-descent step too, keep the better.
@@ -644,7 +690,7 @@ def _distance_newton(a, Ra, ta, b, Rb, tb, da, db, max_it, tol, max_ls):
     def gap(ra, rb):
         return (Ra @ ra + ta) - (Rb @ rb + tb)
 
-    it, converged = 0, False
+    it, converged, dec_prev = 0, False, -1.0
     while True:
         delta = gap(A.r, B.r)
         f = 0.5 * float(delta @ delta)
@@ -656,17 +702,25 @@ def _distance_newton(a, Ra, ta, b, Rb, tb, da, db, max_it, tol, max_ls):
         H[T:, T:] = KB.T @ KB + B.basis.T @ B.curvature(-(Rb.T @ delta)) @ B.basis
         H[:T, T:] = -KA.T @ KB
         H[T:, :T] = -KB.T @ KA
-        s, dec = _newton_step(H, g)
+        s, dec, shift = _newton_step(H, g, with_shift=True)
         dnow = math.sqrt(2.0 * f)
         if 0.5 * dec <= tol * L * max(dnow, 1e-6 * L):
             converged = True
             break
         if it >= max_it:
             break
-        sa, sb = np.linalg.norm(s[:T]), np.linalg.norm(s[T:])
-        lim = min(0.5 * np.linalg.norm(A.r) / sa if sa > 0 else 1e300, 0.5 * np.linalg.norm(B.r) / sb if sb > 0 else 1e300)
+
+        def step_limit(st_):
+            sa, sb = np.linalg.norm(st_[:T]), np.linalg.norm(st_[T:])
+            return min(0.5 * np.linalg.norm(A.r) / sa if sa > 0 else 1e300, 0.5 * np.linalg.norm(B.r) / sb if sb > 0 else 1e300)
+
+        lim = step_limit(s)
         if lim < 1.0:
-            s = s * lim
+            s = _capped_step(H, g, shift, 0.5 * min(np.linalg.norm(A.r), np.linalg.norm(B.r)))
+            lim = step_limit(s)
+            if lim < 1.0:
+                s = s * lim
+        al_max = min(MAX_EXPAND, lim)
         def trial(step):
             def at(al):
                 na = A.r + al * (A.basis @ step[:T])
@@ -677,9 +731,12 @@ def _distance_newton(a, Ra, ta, b, Rb, tb, da, db, max_it, tol, max_ls):
             return at
 
         accepted, v, pts, alpha = _backtrack(trial(s), f, float(g @ s), max_ls)
+        if accepted and alpha == 1.0 and dec_prev > 0.0 and dec > LINEAR_RATE * dec_prev:
+            v, pts = _expand(trial(s), v, pts, al_max)
+        dec_prev = dec
         rmin = min(np.linalg.norm(A.r), np.linalg.norm(B.r))
         gn = float(np.linalg.norm(g))
-        crawl = alpha * np.linalg.norm(s) < KINK_STEP * rmin and gn * rmin > KINK_GRADIENT * L * max(dnow, 1e-6 * L)
+        crawl = it > 0 and alpha * np.linalg.norm(s) < KINK_STEP * rmin and gn * rmin > KINK_GRADIENT * L * max(dnow, 1e-6 * L)
         if (not accepted or crawl) and gn > 0.0:
             # Newton failed or crawled (near a vertex of an eps -> 2 shape one body's kink blocks
             # the joint step): also try steepest descent and a Newton step of each body alone.
