@@ -2,7 +2,6 @@
 // collision HOCBF of eq. 13-14 and 21) and closest points. See proximity.hpp for the method.
 #include <sqam/proximity.hpp>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 
 #include <algorithm>
@@ -92,6 +91,46 @@ typename Types<SQ>::Mat radial_curvature(const RadialPoint<SQ>& rp, const typena
          2.0 * wr * rp.grad_n * rp.grad_n.transpose();
 }
 
+/// Cholesky factor of a small symmetric matrix (n <= 4: the tangent Hessians), written out
+/// because Eigen's generic LLT loop dominated a warm closest-point update (25 % of its time).
+/// Returns false unless every pivot is positive; min_pivot receives the smallest L(j, j)^2.
+template <int n>
+struct SmallCholesky {
+  Eigen::Matrix<double, n, n> L;
+  bool factor(const Eigen::Matrix<double, n, n>& A, double& min_pivot) noexcept {
+    min_pivot = std::numeric_limits<double>::infinity();
+    for (int j = 0; j < n; ++j) {
+      double d = A(j, j);
+      for (int k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
+      if (!(d > 0.0)) return false;  // also rejects NaN
+      min_pivot = std::min(min_pivot, d);
+      const double ljj = std::sqrt(d), inv = 1.0 / ljj;
+      L(j, j) = ljj;
+      for (int i = j + 1; i < n; ++i) {
+        double v = A(i, j);
+        for (int k = 0; k < j; ++k) v -= L(i, k) * L(j, k);
+        L(i, j) = v * inv;
+      }
+    }
+    return true;
+  }
+  /// x = A^-1 b
+  Eigen::Matrix<double, n, 1> solve(const Eigen::Matrix<double, n, 1>& b) const noexcept {
+    Eigen::Matrix<double, n, 1> y;
+    for (int i = 0; i < n; ++i) {
+      double v = b[i];
+      for (int k = 0; k < i; ++k) v -= L(i, k) * y[k];
+      y[i] = v / L(i, i);
+    }
+    for (int i = n - 1; i >= 0; --i) {
+      double v = y[i];
+      for (int k = i + 1; k < n; ++k) v -= L(k, i) * y[k];
+      y[i] = v / L(i, i);
+    }
+    return y;
+  }
+};
+
 /// Solve (H + mu I) s = -g with the smallest mu >= 0 that makes H + mu I positive definite;
 /// `shift` (optional) receives that mu.
 template <int n>
@@ -100,11 +139,11 @@ Eigen::Matrix<double, n, 1> newton_step(const Eigen::Matrix<double, n, n>& H, co
   using M = Eigen::Matrix<double, n, n>;
   const double scale = std::max(H.diagonal().cwiseAbs().maxCoeff(), 1e-300);
   double mu = 0.0;
+  SmallCholesky<n> llt;
   for (int k = 0; k < 60; ++k) {
     const M Hm = H + mu * M::Identity();
-    Eigen::LLT<M> llt(Hm);
-    if (llt.info() == Eigen::Success) {
-      const double dmin = (llt.matrixLLT().diagonal().array().square()).minCoeff();
+    double dmin = 0.0;
+    if (llt.factor(Hm, dmin)) {
       if (dmin > 1e-14 * scale) {
         const Eigen::Matrix<double, n, 1> s = -llt.solve(g);
         decrement = -g.dot(s);
@@ -131,8 +170,9 @@ Eigen::Matrix<double, n, 1> capped_step(const Eigen::Matrix<double, n, n>& H, co
   using M = Eigen::Matrix<double, n, n>;
   const double gn = g.norm();
   if (!(gn > 0.0) || !(cap > 0.0)) return Eigen::Matrix<double, n, 1>::Zero();
-  Eigen::LLT<M> llt(H + (shift + gn / cap) * M::Identity());
-  if (llt.info() == Eigen::Success) {
+  SmallCholesky<n> llt;
+  double dmin = 0.0;
+  if (llt.factor(H + (shift + gn / cap) * M::Identity(), dmin)) {
     const Eigen::Matrix<double, n, 1> s = -llt.solve(g);
     if (s.norm() <= cap) return s;
   }
@@ -414,6 +454,7 @@ template <class SQ>
 struct DistanceSolve {
   using Ty = Types<SQ>;
   typename Ty::Vec ra, rb;  // local surface points
+  typename Ty::Vec ga, gb;  // grad h of each body at its point, local frame (outward normals)
   double dist = 0.0;
   bool converged = false;
   int iterations = 0;
@@ -542,6 +583,8 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
   }
   out.ra = A.r;
   out.rb = B.r;
+  out.ga = A.ev.grad_h;
+  out.gb = B.ev.grad_h;
   out.dist = gap(A.r, B.r).norm();
   out.iterations = it;
   return out;
@@ -582,8 +625,9 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
     const double n = u.norm();
     if (!(n > 1e-12 * L)) return false;
     normal = u / n;
-    const Vec na = (pa.R * a.normal(ds.ra));
-    const Vec nb = (pb.R * b.normal(ds.rb));
+    // normals from the solver's last kernel evaluations (grad h at the points)
+    const Vec na = pa.R * ds.ga.normalized();
+    const Vec nb = pb.R * ds.gb.normalized();
     return na.dot(normal) >= 1.0 - 1e-6 && nb.dot(-normal) >= 1.0 - 1e-6;
   };
   auto fill = [&](const DistanceSolve<SQ>& ds) {

@@ -179,8 +179,8 @@ void Superquadric2::eval(const Vec2& x, SQEval2& out, int order) const noexcept 
   out.grad_h[0] = sx * p_ * wu * ix;
   out.grad_h[1] = sy * p_ * wv * iy;
   if (order < 2) return;
-  out.hess_h(0, 0) = p_ * wu * diag_factor(wu, wv, 0.0, p_) * ix * ix;
-  out.hess_h(1, 1) = p_ * wv * diag_factor(wv, wu, 0.0, p_) * iy * iy;
+  out.hess_h(0, 0) = p_ * wu * diag_factor(wu, wv, -p_, -1.0, p_) * ix * ix;
+  out.hess_h(1, 1) = p_ * wv * diag_factor(wv, wu, -p_, -1.0, p_) * iy * iy;
   out.hess_h(0, 1) = out.hess_h(1, 0) = -sx * sy * p_ * p_ * wu * wv * ix * iy;
 }
 
@@ -278,11 +278,18 @@ void Superquadric3::eval(const Vec3& x, SQEval3& out, int order) const noexcept 
   out.grad_h[2] = sz * gz * iz;
   if (order < 2) return;
   const double s2p1 = s2 * p1;
+  // s2 p1 - p2, s2 p1 - 1 and s1 p1 - 1 through the smaller of s1, s2 (s1 + s2 = 1): e.g. for
+  // eps1 = 2 (p1 = 1) on the z = 0 plane s1 - 1 is exactly -s2, which 1 - s1 rounds to 0 or to
+  // an ulp, and the z-z entry multiplies it by 1/z^2 (floored: 1e200 / a3^2).
+  const bool s1_small = s1 <= s2;
+  const double t = select(s1_small, (p1 - p2) - p1 * s1, s2p1 - p2);
+  const double u = select(s1_small, (p1 - 1.0) - p1 * s1, s2p1 - 1.0);
+  const double fz = select(s1_small, p1 * s1 - 1.0, (p1 - 1.0) - p1 * s2);
   Mat3& H = out.hess_h;
-  H(0, 0) = gx * diag_factor(wu, wv, s2p1, p2) * ix * ix;
-  H(1, 1) = gy * diag_factor(wv, wu, s2p1, p2) * iy * iy;
-  H(2, 2) = gz * (p1 * s1 - 1.0) * iz * iz;
-  H(0, 1) = H(1, 0) = sx * sy * gx * wv * (s2p1 - p2) * ix * iy;
+  H(0, 0) = gx * diag_factor(wu, wv, t, u, p2) * ix * ix;
+  H(1, 1) = gy * diag_factor(wv, wu, t, u, p2) * iy * iy;
+  H(2, 2) = gz * fz * iz * iz;
+  H(0, 1) = H(1, 0) = sx * sy * gx * wv * t * ix * iy;
   H(0, 2) = H(2, 0) = -sx * sz * gx * s2p1 * ix * iz;
   H(1, 2) = H(2, 1) = -sy * sz * gy * s2p1 * iy * iz;
 }

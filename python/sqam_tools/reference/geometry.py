@@ -111,9 +111,10 @@ def _fill_values(h):
     return np.where(big, _DBL_MAX, np.exp(hc)), np.where(big, _DBL_MAX, np.expm1(hc))
 
 
-def _diag_factor(w, w_other, s2p1, p2):
-    """w-weighted diagonal factor s2p1 w + p2 (1 - w) - 1 without cancellation."""
-    return np.where(w <= w_other, (p2 - 1.0) + w * (s2p1 - p2), (s2p1 - 1.0) + w_other * (p2 - s2p1))
+def _diag_factor(w, w_other, t, u, p2):
+    """w-weighted diagonal factor s2p1 w + p2 (1 - w) - 1 without cancellation, from
+    t = s2p1 - p2 and u = s2p1 - 1 (computed cancellation-free by the caller)."""
+    return np.where(w <= w_other, (p2 - 1.0) + w * t, u - w_other * t)
 
 
 def _sgn(v):
@@ -200,8 +201,8 @@ class Superquadric:
         if order < 2:
             return h, G, F, g, None
         H = np.empty((x.shape[0], 2, 2))
-        H[:, 0, 0] = p * wu * _diag_factor(wu, wv, 0.0, p) * ix * ix
-        H[:, 1, 1] = p * wv * _diag_factor(wv, wu, 0.0, p) * iy * iy
+        H[:, 0, 0] = p * wu * _diag_factor(wu, wv, -p, -1.0, p) * ix * ix
+        H[:, 1, 1] = p * wv * _diag_factor(wv, wu, -p, -1.0, p) * iy * iy
         H[:, 0, 1] = H[:, 1, 0] = -sx * sy * p * p * wu * wv * ix * iy
         return h, G, F, g, H
 
@@ -220,11 +221,17 @@ class Superquadric:
         if order < 2:
             return h, G, F, g, None
         s2p1 = s2 * p1
+        # s2 p1 - p2, s2 p1 - 1, s1 p1 - 1 through the smaller of s1, s2 (s1 + s2 = 1); e.g. for
+        # eps1 = 2 on the z = 0 plane s1 - 1 is exactly -s2, which 1 - s1 rounds away
+        s1_small = s1 <= s2
+        t = np.where(s1_small, (p1 - p2) - p1 * s1, s2p1 - p2)
+        u_ = np.where(s1_small, (p1 - 1.0) - p1 * s1, s2p1 - 1.0)
+        fz = np.where(s1_small, p1 * s1 - 1.0, (p1 - 1.0) - p1 * s2)
         H = np.empty((x.shape[0], 3, 3))
-        H[:, 0, 0] = gx * _diag_factor(wu, wv, s2p1, p2) * ix * ix
-        H[:, 1, 1] = gy * _diag_factor(wv, wu, s2p1, p2) * iy * iy
-        H[:, 2, 2] = gz * (p1 * s1 - 1.0) * iz * iz
-        H[:, 0, 1] = H[:, 1, 0] = sx * sy * gx * wv * (s2p1 - p2) * ix * iy
+        H[:, 0, 0] = gx * _diag_factor(wu, wv, t, u_, p2) * ix * ix
+        H[:, 1, 1] = gy * _diag_factor(wv, wu, t, u_, p2) * iy * iy
+        H[:, 2, 2] = gz * fz * iz * iz
+        H[:, 0, 1] = H[:, 1, 0] = sx * sy * gx * wv * t * ix * iy
         H[:, 0, 2] = H[:, 2, 0] = -sx * sz * gx * s2p1 * ix * iz
         H[:, 1, 2] = H[:, 2, 1] = -sy * sz * gy * s2p1 * iy * iz
         return h, G, F, g, H
