@@ -88,8 +88,9 @@ constexpr double kPowLog = 690.0;
 
 // w * (s*p1*w + p2*(1-w) - 1) without cancellation when w (or 1 - w) is tiny.
 // Both forms are computed and selected without a branch.
-inline double diag_factor(double w, double w_other, double s2p1, double p2) noexcept {
-  return select(w <= w_other, (p2 - 1.0) + w * (s2p1 - p2), (s2p1 - 1.0) + w_other * (p2 - s2p1));
+// t = s2p1 - p2 and u = s2p1 - 1 come in cancellation-free (see the 3D kernel).
+inline double diag_factor(double w, double w_other, double t, double u, double p2) noexcept {
+  return select(w <= w_other, (p2 - 1.0) + w * t, u - w_other * t);
 }
 
 inline bool finite_pos(double v) noexcept { return std::isfinite(v) && v > 0.0; }
