@@ -97,6 +97,7 @@ typename Types<SQ>::Mat radial_curvature(const RadialPoint<SQ>& rp, const typena
 template <int n>
 struct SmallCholesky {
   Eigen::Matrix<double, n, n> L;
+  Eigen::Matrix<double, n, 1> inv_diag;  // 1 / L(j, j)
   bool factor(const Eigen::Matrix<double, n, n>& A, double& min_pivot) noexcept {
     min_pivot = std::numeric_limits<double>::infinity();
     for (int j = 0; j < n; ++j) {
@@ -106,6 +107,7 @@ struct SmallCholesky {
       min_pivot = std::min(min_pivot, d);
       const double ljj = std::sqrt(d), inv = 1.0 / ljj;
       L(j, j) = ljj;
+      inv_diag[j] = inv;
       for (int i = j + 1; i < n; ++i) {
         double v = A(i, j);
         for (int k = 0; k < j; ++k) v -= L(i, k) * L(j, k);
@@ -120,12 +122,12 @@ struct SmallCholesky {
     for (int i = 0; i < n; ++i) {
       double v = b[i];
       for (int k = 0; k < i; ++k) v -= L(i, k) * y[k];
-      y[i] = v / L(i, i);
+      y[i] = v * inv_diag[i];
     }
     for (int i = n - 1; i >= 0; --i) {
       double v = y[i];
       for (int k = i + 1; k < n; ++k) v -= L(k, i) * y[k];
-      y[i] = v / L(i, i);
+      y[i] = v * inv_diag[i];
     }
     return y;
   }

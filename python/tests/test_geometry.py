@@ -535,10 +535,11 @@ def test_critical_proxy_consistency_reference_and_warm_start(dim, rng, cases):
 
 
 KINK_REASON = (
-    "C++ bug, partly fixed: over the full exponent range the critical proxy still misses the minimum "
+    "C++ bug, partly fixed: over the full exponent range the 3D critical proxy still misses the minimum "
     "for some pairs: near (near-)vertices / edges of eps -> 2 shapes (stops at iteration_limit, or "
-    "'solved' when no trial step descends across a 3D edge), and in 3D at local minima (about 1 pair "
-    "in 8 of the full-range random set, 1 in 250 with eps <= 1.8)"
+    "'solved' when no trial step descends across a 3D edge), and at local minima (about 1 pair "
+    "in 8 of the full-range random set, 1 in 250 with eps <= 1.8). 2D passes since the capped "
+    "(Levenberg-Marquardt) and expanded steps of the geospeed work."
 )
 
 
@@ -548,8 +549,7 @@ def test_critical_proxy_solved_is_minimum_and_certifies_separation(dim, rng, cas
     critical_proxy_checks(dim, rng, cases, minimum="solved", shapes="smooth")
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.xfail(strict=True, reason=KINK_REASON)
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.xfail(strict=True, reason=KINK_REASON))])
 def test_critical_proxy_full_range_is_minimum(dim, rng):
     """Every result, eps over the whole supported range [0.1, 2]."""
     critical_proxy_checks(dim, rng, 3 * XFAIL_CASES if dim == 2 else XFAIL_CASES, minimum="all", shapes="full")
@@ -765,12 +765,10 @@ def test_garbage_poses_and_warm_starts_never_crash(T, warm):
         assert np.isfinite(results["cpp"][1])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="C++ bug, not fixed: 3D critical proxy ends at a local minimum (h = -1.28 'solved'; dense samples "
-    "of A's surface reach h_B = -4.26). Found with seed 13, pair 85 of the smooth (eps <= 1.8) set.",
-)
 def test_critical_proxy_3d_known_local_minimum():
+    """Regression: this pair (seed 13, pair 85 of the smooth eps <= 1.8 set) ended 'solved' at a local
+    minimum, h = -1.28, where dense samples of A's surface reach h_B = -4.26 (a strict xfail until the
+    capped / expanded Newton steps of the geospeed work; both implementations now reach the minimum)."""
     a_A, e_A = [1.2902899978003126, 0.07175505507912487, 1.5792765645957199], [0.6849428141730091, 0.1]
     T_A = np.array(
         [
