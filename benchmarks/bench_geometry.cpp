@@ -41,7 +41,9 @@ int main() {
     double e1, e2;
   } shapes[] = {{"box eps=(0.1,0.1)", {0.2, 0.155, 0.515}, 0.1, 0.1},
                 {"cylinder eps=(0.1,1)", {0.29, 0.29, 0.36}, 0.1, 1.0},
-                {"ellipsoid eps=(1,1)", {0.3, 0.2, 0.1}, 1.0, 1.0}};
+                {"ellipsoid eps=(1,1)", {0.3, 0.2, 0.1}, 1.0, 1.0},
+                // non-integer 2/eps, eps1 != eps2: the log path (8 transcendentals)
+                {"generic eps=(0.7,1.3)", {0.3, 0.2, 0.1}, 0.7, 1.3}};
   for (const auto& s : shapes) {
     Superquadric3 sq;
     if (!sq.init(s.a, s.e1, s.e2).ok()) return 1;

@@ -59,7 +59,8 @@ def main() -> None:
     # ---- kernel: F + grad F + hess F ----------------------------------------------------
     shapes = {"box eps=(0.1,0.1)": ([0.2, 0.155, 0.515], [0.1, 0.1]),
               "cylinder eps=(0.1,1)": ([0.29, 0.29, 0.36], [0.1, 1.0]),
-              "ellipsoid eps=(1,1)": ([0.3, 0.2, 0.1], [1.0, 1.0])}
+              "ellipsoid eps=(1,1)": ([0.3, 0.2, 0.1], [1.0, 1.0]),
+              "generic eps=(0.7,1.3)": ([0.3, 0.2, 0.1], [0.7, 1.3])}  # log path (non-integer 2/eps)
     for label, (a, e) in shapes.items():
         cpp = sq.Superquadric(a, e)
         pts = rng.uniform(-2, 2, (n_pts, 3)) * np.asarray(a)
