@@ -182,3 +182,45 @@ TEST_CASE("invalid shapes are rejected with the field and value") {
   p.t[1] = NAN;
   CHECK(validate_pose(p).code == Error::NonFiniteInput);
 }
+
+// The two kernel paths (superquadric.cpp): the power path (terms by repeated squaring or
+// exp(p ln u), h = ln G) serves points with moderate max_k |x_k|/a_k; far points take the log
+// path. Homogeneity (h(l x) = h(x) + (2/eps1) ln l, grad h(l x) = grad h(x) / l,
+// hess h(l x) = hess h(x) / l^2) relates a point on one path to its scaled copy on the other.
+TEST_CASE("3D power path and log path agree through homogeneity") {
+  const double lambda = 1e17;  // |x|/a > 1e16: beyond the power-path range for every exponent
+  int checked = 0;
+  for (int c = 0; c < sqam_test::g_cases; ++c) {
+    Superquadric3 sq;
+    // integer 2/eps for both exponents (eps = 2/n, n = 1..20), or eps1 = eps2: the power path
+    const double e1 = 2.0 / std::floor(uniform(1, 21)), e2 = uniform(0, 1) < 0.3 ? e1 : 2.0 / std::floor(uniform(1, 21));
+    REQUIRE(sq.init({uniform(0.05, 2), uniform(0.05, 2), uniform(0.05, 2)}, e1, e2).ok());
+    const Vec3 x = random_point(sq.a(), 0.05, 2.0);
+    SQEval3 near, far;
+    sq.eval(x, near, 2);
+    sq.eval(lambda * x, far, 2);
+    const double p1 = 2.0 / e1;
+    CHECK(std::fabs((far.h - p1 * std::log(lambda)) - near.h) <= 1e-12 * (1.0 + std::fabs(far.h)));
+    CHECK((far.grad_h * lambda - near.grad_h).norm() <= 1e-12 * near.grad_h.norm());
+    CHECK((far.hess_h * (lambda * lambda) - near.hess_h).cwiseAbs().maxCoeff() <=
+          1e-11 * near.hess_h.cwiseAbs().maxCoeff());
+    ++checked;
+  }
+  CHECK(checked == sqam_test::g_cases);
+}
+
+TEST_CASE("3D Hessian on the z = 0 plane for eps1 = 2 has no cancellation") {
+  // h = ln(A^(eps2/2) + |z|/a3) with eps1 = 2: for z != 0, d2h/dz2 = -(1/(a3 G))^2 exactly. On the
+  // plane the kernel floors |z|/a3 at 1e-100; the z-z entry multiplies (s1 p1 - 1) by 1/z^2, so
+  // s1 p1 - 1 = -s2 must not be formed as 1 - s1 (which gave 0 or ~1e84 instead).
+  for (double e2 : {0.1, 0.6, 1.0, 2.0}) {
+    Superquadric3 sq;
+    REQUIRE(sq.init({0.3, 0.2, 0.5}, 2.0, e2).ok());
+    for (const Vec3& x : {Vec3(0.1, -0.25, 0.0), Vec3(-0.7, 0.05, 0.0), Vec3(0.02, 0.01, 1e-12)}) {
+      SQEval3 ev;
+      sq.eval(x, ev, 2);
+      const double expected = -1.0 / (0.5 * 0.5 * ev.G * ev.G);
+      CHECK(std::fabs(ev.hess_h(2, 2) - expected) <= 1e-12 * std::fabs(expected));
+    }
+  }
+}
