@@ -14,7 +14,11 @@
 /// direction: 1 DOF per body in 2D, 2 in 3D (tangent-plane steps, re-based every iteration).
 /// Exact Newton steps (Hessian from the analytic second derivatives of the radial map and of
 /// h) with a Levenberg shift when the Hessian is not positive definite, and a backtracking
-/// line search. When the Newton step fails or is shorter than 1e-2 of the radius (near the
+/// line search. A step longer than half the radius becomes a Levenberg-Marquardt step of at most
+/// that length (nearly flat directions shortened, well-curved ones kept); when the decrement falls
+/// by less than 20x per iteration (linear convergence on the near-flat faces of small-eps shapes)
+/// a full accepted step is followed by longer trials (x2 ... x32) while they descend. When the
+/// Newton step fails, or from the second iteration on is shorter than 1e-2 of the radius (near the
 /// (near-)vertices of eps -> 2 shapes, where the curvature is unbounded), a steepest-descent step
 /// and, for closest points, a Newton step of each body alone are tried too; the best is kept.
 /// Iterations are capped; nothing allocates; every function is noexcept.
