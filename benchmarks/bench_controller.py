@@ -80,14 +80,23 @@ def main():
         out = ctrl.step(q, np.r_[0.2, 0, 0, 0, 0, 0.1], np.r_[0.3, 0, 0], np.r_[0.5, 0, 0], np.r_[0, 0.3, 1, 0, 0, 0], np.zeros(3))
         info = out["info"]
         ref_ns = []
+        ref_failed = 0
         rng = np.random.default_rng(0)
         for _ in range(a.ref_steps):
             qq = q + np.r_[rng.uniform(-0.05, 0.05, 3), 0, 0, rng.uniform(-0.05, 0.05)]
             t0 = time.perf_counter_ns()
-            refc.step(None, obs, q=qq, q_dot=np.r_[0.2, 0, 0, 0, 0, 0.1], theta=np.r_[0.3, 0, 0], theta_dot=np.r_[0.5, 0, 0],
-                      q_t=np.r_[0, 0.3, 1, 0, 0, 0], theta_t=np.zeros(3), q_d=qq, theta_d=np.r_[0.3, 0, 0],
-                      theta_dot_d=np.zeros(3), d_hat=np.zeros(6), solver=a.solver, model=ref_am, robot_sqs=robot)
+            try:
+                refc.step(None, obs, q=qq, q_dot=np.r_[0.2, 0, 0, 0, 0, 0.1], theta=np.r_[0.3, 0, 0], theta_dot=np.r_[0.5, 0, 0],
+                          q_t=np.r_[0, 0.3, 1, 0, 0, 0], theta_t=np.zeros(3), q_d=qq, theta_d=np.r_[0.3, 0, 0],
+                          theta_dot_d=np.zeros(3), d_hat=np.zeros(6), solver=a.solver, model=ref_am, robot_sqs=robot)
+            except RuntimeError:  # the reference solver gave up (OSQP at 1e-12 on the larger QPs): not timed
+                ref_failed += 1
+                continue
             ref_ns.append(time.perf_counter_ns() - t0)
+        if ref_failed:
+            print(f"  ({ref_failed}/{a.ref_steps} reference steps failed in {a.solver} and are not timed)")
+        if not ref_ns:
+            ref_ns = [float("nan")]
         r50 = np.percentile(ref_ns, 50) / 1e3
         name = f"{n_obs} obstacles{' (no skip)' if a.no_skip else ''}"
         print(f"{name:>22} | {info['pairs_evaluated']:>5} {info['barrier_rows'] + 12:>4} | "
