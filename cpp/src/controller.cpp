@@ -421,7 +421,9 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     P.m = m;
     if (st2 != Status::Solved) {
       qp_warm_ = false;
-      fail(in, out, st, Error::None);
+      // The QP refuses non-finite data: a finite but absurd input (e.g. a rate of 1e300)
+      // overflowed in the rows. Say so rather than report an invalid input without a reason.
+      fail(in, out, st, st == Status::InvalidInput ? Error::NonFiniteInput : Error::None);
       out.info.t_proxy_ns = ns_between(t0, t1);
       out.info.t_assembly_ns = ns_between(t1, t2);
       out.info.t_total_ns = ns_between(t0, Clock::now());
