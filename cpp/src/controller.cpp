@@ -413,6 +413,16 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   out.info.qp_status = st;
   out.info.qp_iterations = res_.info.iterations;
   Status step_status = st;
+  if (st == Status::InvalidInput) {
+    // The QP refuses non-finite rows: a finite but absurd input (e.g. a rate of 1e300) overflowed
+    // in eq. 18 / 21. The thrust rows are not trustworthy either: the safe command, and say why.
+    qp_warm_ = false;
+    fail(in, out, st, Error::NonFiniteInput);
+    out.info.t_proxy_ns = ns_between(t0, t1);
+    out.info.t_assembly_ns = ns_between(t1, t2);
+    out.info.t_total_ns = ns_between(t0, Clock::now());
+    return out.info.status;
+  }
   if (st != Status::Solved && st != Status::SolvedRelaxed) {
     // Keep the thrust limits: re-solve with the thrust rows only (the barrier is lost this step).
     P.m = kThrustRows;
@@ -421,9 +431,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     P.m = m;
     if (st2 != Status::Solved) {
       qp_warm_ = false;
-      // The QP refuses non-finite data: a finite but absurd input (e.g. a rate of 1e300)
-      // overflowed in the rows. Say so rather than report an invalid input without a reason.
-      fail(in, out, st, st == Status::InvalidInput ? Error::NonFiniteInput : Error::None);
+      fail(in, out, st, Error::None);
       out.info.t_proxy_ns = ns_between(t0, t1);
       out.info.t_assembly_ns = ns_between(t1, t2);
       out.info.t_total_ns = ns_between(t0, Clock::now());

@@ -8,6 +8,9 @@ Sub-commands grow with the project; each prints a short summary and writes its a
     sqam bench SCENARIO [...] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
                               the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
                               RRT* (OMPL), MPPI on each scenario
+    sqam faults [--json OUT.json] [--quick] [--kinds rotor,delay,...]
+                              fault survival: the closed loop under rotor loss, measurement
+                              delay and dropout, stuck servos, late obstacles (docs/faults.md)
 """
 from __future__ import annotations
 
@@ -170,6 +173,32 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _faults(args: argparse.Namespace) -> int:
+    from . import faults
+
+    kinds = tuple(args.kinds.split(",")) if args.kinds else tuple(faults.SWEEPS)
+    for k in kinds:
+        if k not in faults.SWEEPS:
+            raise ValueError(f"--kinds: unknown sweep {k!r} (known: {', '.join(faults.SWEEPS)})")
+    print(f"sqam faults: {faults.DURATION:.0f} s flights, faults from t = {faults.FAULT_TIME} s "
+          f"(survives = h > 0, thrusts in limits, |p - p_t| <= {faults.TRACK_BOUND} m, tilt <= {faults.TILT_BOUND} rad, "
+          f"final error <= {faults.SETTLE_BOUND} m)")
+    rows = faults.survey(kinds, quick=args.quick, progress=lambda r: print("  " + faults.format_row(r), flush=True))
+    summary = faults.summarize(rows)
+    for kind, sm in summary.items():
+        print(f"  {kind:<8} survives {sm['field']} in {sm['survived']}; fails at {sm['failed']}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"criteria": {"track_bound_m": faults.TRACK_BOUND,
+                                                            "settle_bound_m": faults.SETTLE_BOUND,
+                                                            "tilt_bound_rad": faults.TILT_BOUND,
+                                                            "fault_time_s": faults.FAULT_TIME,
+                                                            "duration_s": faults.DURATION},
+                                               "rows": rows, "summary": summary}, indent=1))
+        print(f"wrote {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sqam", description="sqam: SQ whole-body planning and safety-critical control")
     ap.add_argument("--version", action="version", version=f"sqam {__version__}")
@@ -202,6 +231,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--mppi-steps", type=int, default=800, help="MPPI step cap")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=_bench)
+    f = sub.add_parser("faults", help="fault survival of the closed loop (rotor loss, delay, dropout, stuck servo, late obstacle)")
+    f.add_argument("--json", help="write every flight's figures and the per-sweep summary")
+    f.add_argument("--quick", action="store_true", help="a few values per sweep")
+    f.add_argument("--kinds", help="comma-separated subset of: rotor,delay,dropout,servo0,servo1,servo2,appear")
+    f.set_defaults(func=_faults)
     return ap
 
 

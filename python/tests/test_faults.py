@@ -123,3 +123,27 @@ def test_obstacle_appearing_mid_flight(am):
         st.simulate_controlled(am, appear_times=[0.0], **kw)
     with pytest.raises(ValueError, match="NaN"):
         st.simulate_controlled(am, appear_times=[0.0, np.nan], **kw)
+
+
+# ----------------------------------------------------------------------------- fault survival (faults.py)
+def test_fault_survival_criteria_separate_good_and_bad_flights(am):
+    from sqam_tools import faults
+
+    ok = faults.flight(am, {})
+    assert ok["survived"], ok["failed"]
+    assert ok["min_h"] > 0 and ok["min_distance_m"] > 0 and ok["max_tracking_error_m"] < faults.TRACK_BOUND
+    # A 1 s lost link mid-move: the vehicle drifts off (the tracking criteria catch it).
+    lost = faults.flight(am, {"dropout_start": faults.FAULT_TIME, "dropout_duration": 1.0})
+    assert not lost["survived"] and "track" in lost["failed"]
+    # The sphere seen only when it already touches the robot: a collision, found by both h and
+    # the independent closest-points check; the commands stay within limits all along.
+    late = faults.flight(am, {}, appear_time=2.5)
+    assert "h>0" in late["failed"] and late["min_distance_m"] < 0 and late["appear_gap_m"] < 0
+    assert "thrust" not in late["failed"]
+
+
+def test_sqam_faults_cli_rejects_unknown_sweeps(capsys):
+    from sqam_tools.cli import main
+
+    assert main(["faults", "--kinds", "rotor,bogus"]) == 2
+    assert "bogus" in capsys.readouterr().err

@@ -51,7 +51,8 @@
 /// The tests check that the skipped rows were never needed: a closed-loop run with skipping
 /// gives the same commands as the run with every pair in the QP.
 ///
-/// Safe command (invalid input, not initialized, internal failure): hover thrusts of the nominal
+/// Safe command (invalid input, not initialized, internal failure; also a finite input so large
+/// that the QP rows overflow, reported as InvalidInput / NonFiniteInput): hover thrusts of the nominal
 /// model at the measured attitude, T = B^-1(phi) G^ clamped to [T_min, T_max], if phi is finite
 /// and not in gimbal lock; else equal thrusts m g / (6 cos alpha_p) clamped. theta_d is held,
 /// theta_dot_d = 0, q_d and the DOB are not advanced. Never NaN.
