@@ -2,9 +2,8 @@
 pitch = +-pi/2, huge velocities), random obstacle sets (random SQs with exponents at the range
 ends, overlapping the robot), several steps per example (warm starts). Properties:
 
-* the thrusts are always finite and within [T_min, T_max]: to the rounding of eq. 18's terms
-  (_thrust_tol) for inputs up to 1e3 in magnitude, to 1e-4 N beyond (rates of 1e6 rad/s make the
-  QP's relaxed HOCBF rows huge and its thrust rows hold to ~3e-6 N only), the safe command exactly;
+* the thrusts are always finite and within [T_min, T_max]: to 1e-9 of eq. 18's cancelling terms
+  plus 1e-9 N (_thrust_tol; at a rate of 1e6 rad/s |T0| ~ 1e12 N), the safe command exactly;
 * the status is truthful: a non-finite input gives invalid_input / non_finite_input, a pitch in
   gimbal lock gives invalid_input / gimbal_lock, both with the documented safe command
   (Controller.safe_thrust); a valid input gives solved (every QP row of the step holds at the
@@ -68,20 +67,19 @@ def obstacles(draw):
 
 
 @pytest.fixture(scope="module")
-def ctrl():
-    return st.Controller()
+def am():
+    return st.AerialManipulator()
 
 
 def _thrust_tol(c, out):
-    """Rounding allowance of the thrust rows T = A_T q_dot_d + T0 (eq. 18): 1e-9 N plus 1e-9 of the
-    largest term that cancels (|T0| and |A_T q_dot_d| reach 1e4 N at 50 rad/s, 1e7 N for targets
-    1e6 away). The safe command is clamped exactly (no allowance)."""
+    """Allowance on [T_min, T_max]: 0 for the safe command (clamped exactly); else 1e-9 N plus 1e-9
+    of the largest term of eq. 18 that cancels (T = A_T q_dot_d + T0; at a rate of 1e6 rad/s
+    |T0| ~ 1e12 N and rounding alone leaves ~3e-4 N) -- the controller's own guard (step 4)."""
     if out["info"]["status"] not in (S.solved, S.solved_relaxed, S.iteration_limit, S.infeasible):
         return 0.0
     qp = c.qp()
-    G, h = qp["G"][:12], qp["h"][:12]
     x = np.r_[out["q_dot_d"], out["theta_ddot_d"]]
-    return 1e-9 * (1.0 + np.abs(h).max() + np.abs(G @ x).max())
+    return 1e-9 * (1.0 + np.abs(qp["h"][:12]).max() + np.abs(qp["G"][:12] @ x).max())
 
 
 def _check_rows(c, out):
@@ -95,9 +93,9 @@ def _check_rows(c, out):
 
 @settings(max_examples=200, deadline=None)
 @given(obs=obstacles(), steps=s.lists(states(), min_size=1, max_size=4), reset_first=s.booleans())
-def test_fuzz_controller_step(ctrl, obs, steps, reset_first):
-    ctrl.set_obstacles(obs)
-    ctrl.reset([0, 0, 1, 0, 0, 0])  # every example from the same controller state (reproducible)
+def test_fuzz_controller_step(am, obs, steps, reset_first):
+    ctrl = st.Controller(am, obs)  # a fresh controller per example: failures reproduce alone
+    ctrl.reset([0, 0, 1, 0, 0, 0])
     if reset_first:
         q, qd, th, thd = steps[0][:4]
         try:
@@ -111,8 +109,7 @@ def test_fuzz_controller_step(ctrl, obs, steps, reset_first):
         status = info["status"]
         event(f"status {status}")  # pytest --hypothesis-show-statistics: the mix of outcomes
         assert np.all(np.isfinite(T)), (status, T)
-        absurd = max(np.nanmax(np.abs(v)) if np.any(np.isfinite(v)) else 0.0 for v in (q, qd, th, thd, q_t, th_t)) > 1e3
-        tol = 1e-4 if absurd else _thrust_tol(ctrl, out)
+        tol = _thrust_tol(ctrl, out)
         assert T.min() >= T_MIN - tol and T.max() <= T_MAX + tol, (status, T)
         for k in ("theta_d", "q_d", "q_dot_d", "theta_ddot_d", "tau", "d_hat"):
             assert np.all(np.isfinite(out[k])), (k, status)
@@ -144,14 +141,34 @@ def test_fuzz_controller_step(ctrl, obs, steps, reset_first):
 
 @settings(max_examples=60, deadline=None)
 @given(a=s.lists(s.floats(0.01, 1.0), min_size=3, max_size=3), eps=s.lists(s.one_of(_eps, _eps_bad), min_size=2, max_size=2))
-def test_fuzz_exponents_at_and_beyond_the_range_ends(a, eps):
+def test_fuzz_exponents_at_and_beyond_the_range_ends(am, a, eps):
     ok = all(0.1 <= e <= 2.0 for e in eps)
     if ok:
         sq = st.Superquadric(a, eps)
-        c = st.Controller(obstacles=[(sq, st.pose3([0.0, 0.4, 1.0]))])
+        c = st.Controller(am, obstacles=[(sq, st.pose3([0.0, 0.4, 1.0]))])
         c.reset([0, 0, 1, 0, 0, 0])
         out = c.step([0, 0, 1, 0, 0, 0], np.zeros(6), np.zeros(3), np.zeros(3), [0, 0, 1, 0, 0, 0], np.zeros(3))
         assert np.all(np.isfinite(out["thrust"]))
     else:
         with pytest.raises(ValueError, match="eps"):
             st.Superquadric(a, eps)
+
+
+def test_thrust_rows_hold_next_to_huge_slack(am):
+    """Found by the fuzz: dense_qp returned solved_relaxed with its hard thrust rows violated by
+    6e-7 (as a distance; primal_tol 1e-10) next to a barrier slack of 1.5e6, so the commanded
+    thrusts left [T_min, T_max] by 1.4e-5 N. The controller now checks the thrust rows and falls
+    back to the thrust-only QP (controller.hpp, step 4)."""
+    R = np.array([[0.0707372, -0.57131699, -0.81767545], [0.99749499, 0.04051486, 0.05798533],
+                  [0.0, -0.81972888, 0.57275174]])
+    U, _, Vt = np.linalg.svd(R)
+    pose = np.eye(4)
+    pose[:3, :3] = U @ Vt
+    pose[0, 3] = -0.4375
+    c = st.Controller(am, [(st.Superquadric([1.0, 1.0, 0.01171875], [0.1, 0.1]), pose)])  # a plate through the robot
+    c.reset([0, 0, 1, 0, 0, 0])
+    out = c.step([0, 0, 1.25, 0.5, 0, 0], [0, 0, 13.0, 0, 0, 0], np.zeros(3), np.zeros(3), np.zeros(6), np.zeros(3))
+    assert out["info"]["status"] == S.solved_relaxed
+    T = np.asarray(out["thrust"])
+    assert T.min() >= T_MIN - 1e-9 and T.max() <= T_MAX + 1e-9, T
+    assert out["info"]["slack"] > 0 and out["info"]["relaxed_rows"] > 0
