@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite: C++ (doctest via CTest, incl. the install-consumer check), the
-# no-allocation build, colcon build + test, and pytest (C++ vs numpy reference, properties).
+# no-allocation build, the ASan + UBSan build, colcon build + test, and pytest (C++ vs numpy
+# reference, properties, fault injection, hypothesis fuzz of the controller).
 # Exits non-zero on any failure and when no test ran.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -18,6 +19,15 @@ cmake -S . -B build/ci-nomalloc -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMA
       -DSQAM_BUILD_TESTS=ON -DSQAM_CHECK_RUNTIME_MALLOC=ON -DSQAM_TEST_CASES=300 >/dev/null
 cmake --build build/ci-nomalloc -j "$JOBS"
 ctest --test-dir build/ci-nomalloc --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
+
+echo "== C++: AddressSanitizer + UndefinedBehaviorSanitizer build (SQAM_SANITIZE, stops at the first report)"
+# -O1 keeps the build and the run short; fewer randomized cases than the Release build.
+cmake -S . -B build/ci-sanitize -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" \
+      -DSQAM_BUILD_TESTS=ON -DSQAM_SANITIZE=ON -DSQAM_TEST_CASES=100 >/dev/null
+cmake --build build/ci-sanitize -j "$JOBS"
+ASAN_OPTIONS="halt_on_error=1:abort_on_error=1:detect_stack_use_after_return=1:strict_string_checks=1" \
+UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1" \
+  ctest --test-dir build/ci-sanitize --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
 
 echo "== colcon build + test in a scratch workspace holding the repository"
 WS="$ROOT/build/colcon_ws"

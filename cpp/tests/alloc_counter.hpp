@@ -7,6 +7,12 @@
 #include <cstdlib>
 #include <new>
 
+// GCC (notably with -fsanitize) flags the malloc/free pairing inside the replaced operators as
+// mismatched; it is not.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+
 namespace sqam_test {
 inline std::atomic<long> g_allocations{0};
 inline std::atomic<long> g_news{0};

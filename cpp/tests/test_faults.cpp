@@ -390,7 +390,9 @@ FaultFlight fly(const Scenario& sc, const std::vector<Obstacle>& obs, const std:
 }  // namespace
 
 TEST_CASE("closed loop under each fault: finite thrusts within limits and a truthful status") {
-  const int n = 3000;
+  // 3 s flights; 1.2 s (every fault and appearance has happened by 0.6 s) with few --cases
+  // (the sanitizer build runs --cases=100).
+  const int n = sqam_test::g_cases >= 1000 ? 3000 : 1200;
   const std::vector<Obstacle> boxes = {make_obstacle(Vec3(0.2, 0.155, 0.515), 0.1, 0.1, Vec3(0.0, 0.85, 1.0)),
                                        make_obstacle(Vec3(0.24, 0.195, 0.635), 0.1, 0.1, Vec3(0.55, -0.75, 1.0))};
   struct Case {
