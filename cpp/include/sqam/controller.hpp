@@ -17,7 +17,9 @@
 ///  3. Assembly, x = [q_dot_d; theta_ddot_d] in R^9:
 ///     cost 1/2 x'Px + q'x with P = diag(Q_q, Q_theta_ddot), q = -P x_ref (the paper's
 ///     ||x - x_ref||^2_Q up to a factor 2 and a constant), x_ref = [Gamma_q (q_t - q_d);
-///     -2 Gamma_theta theta_dot_d + Gamma_theta^2 (theta_t - theta_d)] (eq. 22).
+///     -2 Gamma_theta theta_dot_d + Gamma_theta^2 (theta_t - theta_d)] (eq. 22), with the
+///     first part bounded (ref_speed_max, ref_rate_max, target tilt within tilt_max; docs
+///     "Far targets": without it a far target makes the QP buy acceleration with attitude).
 ///     Thrust rows (eq. 18): T = B^-1 M^ K_d q_dot_d + B^-1 c0, c0 = M^(-K_d q_dot + K_p e) +
 ///     C^ + G^ - d^, e = q_d - q; T_min <= T <= T_max: 12 hard rows.
 ///     HOCBF rows (eq. 21): A_co x + sigma <= b_co, sigma = max(sigma_co, |grad h A_DX,q| a_d)
@@ -52,8 +54,10 @@
 /// Why T_h ~ 1/alpha_co: the HOCBF (eq. 20) acts like a critically damped second-order filter
 /// on h with time constant 1/alpha_co; a pair is re-tested every step, so it joins the QP at
 /// least T_h before contact is kinematically possible, while its barrier is still inactive.
-/// The tests check that the skipped rows were never needed: a closed-loop run with skipping
-/// gives the same commands as the run with every pair in the QP.
+/// The argument (a skipped pair has h > h_keep at this and the next test; the row of a pair that
+/// re-enters is slack up to the approach speeds and accelerations tabulated there) is written out
+/// in docs/controller.md "Pair skipping"; the tests check that the skipped rows were never needed
+/// (same commands with and without skipping, closed loop and a fast prescribed approach).
 ///
 /// Safe command (invalid input, not initialized, internal failure; also a finite input so large
 /// that the QP rows overflow, reported as InvalidInput / NonFiniteInput): hover thrusts of the nominal
@@ -109,10 +113,21 @@ struct SafetySettings {
   /// constant sigma_co. Default 0.5 (chosen: covers a ~1.5 N gust on
   /// the 3.5 kg vehicle while the DOB converges) [m/s^2 and rad/s^2, one bound for the 6-vector].
   double disturbance_bound = 0.5;
+  /// Bounded reference (docs/controller.md "Far targets"): the translational part of
+  /// x_ref = Gamma_q (q_t - q_d) is scaled to norm <= ref_speed_max and the rotational part to
+  /// norm <= ref_rate_max (direction kept; +inf = no bound). Chosen: 0.3 m/s (the speed the
+  /// HOCBF can still brake with the level vehicle's lateral authority, docs), 1 rad/s
+  /// [m/s], [rad/s].
+  double ref_speed_max = 0.3;
+  double ref_rate_max = 1.0;
+  /// Roll/pitch of the target used in x_ref are limited to +-tilt_max; a measured |roll| or
+  /// |pitch| beyond it sets ControlInfo::outside_envelope [rad] (chosen: 0.35 rad = 20 deg).
+  double tilt_max = 0.35;
 };
 #define SQAM_SAFETY_FIELDS(X)                                                                  \
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
-  X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound)
+  X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
+  X(ref_speed_max) X(ref_rate_max) X(tilt_max)
 
 ValidationError validate(const SafetySettings& s) noexcept;
 
@@ -149,6 +164,11 @@ struct ControlInfo {
   double slack = 0.0;              ///< largest HOCBF slack, in the row's own units [1/s^2]
   int qp_iterations = 0;           ///< [-]
   int proxy_iterations = 0;        ///< Newton iterations summed over pairs [-]
+  /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
+  /// tracking law, docs/controller.md "Far targets"):
+  bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
+  int thrust_limits_active = 0;    ///< thrust rows in the QP's working set at the solution (0..6) [-]
+  bool outside_envelope = false;   ///< measured |roll| or |pitch| > tilt_max
   long long t_proxy_ns = 0;        ///< proxies + kinematics [ns]
   long long t_assembly_ns = 0;     ///< QP rows [ns]
   long long t_qp_ns = 0;           ///< QP solve(s) [ns]
