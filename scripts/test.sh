@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite: C++ (doctest via CTest, incl. the install-consumer check), the
-# no-allocation build, the ASan + UBSan build, colcon build + test, and pytest (C++ vs numpy
+# no-allocation + ASan + UBSan build, colcon build + test, and pytest (C++ vs numpy
 # reference, properties, fault injection, hypothesis fuzz of the controller).
 # Exits non-zero on any failure and when no test ran.
 set -euo pipefail
@@ -14,20 +14,16 @@ cmake -S . -B build/ci -G Ninja -DCMAKE_BUILD_TYPE=Release -DSQAM_BUILD_TESTS=ON
 cmake --build build/ci -j "$JOBS"
 ctest --test-dir build/ci --output-on-failure --no-tests=error -j "$JOBS"
 
-echo "== C++: runtime no-malloc build (EIGEN_RUNTIME_NO_MALLOC, asserts on)"
-cmake -S . -B build/ci-nomalloc -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g" \
-      -DSQAM_BUILD_TESTS=ON -DSQAM_CHECK_RUNTIME_MALLOC=ON -DSQAM_TEST_CASES=300 >/dev/null
-cmake --build build/ci-nomalloc -j "$JOBS"
-ctest --test-dir build/ci-nomalloc --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
-
-echo "== C++: AddressSanitizer + UndefinedBehaviorSanitizer build (SQAM_SANITIZE, stops at the first report)"
-# -O1 keeps the build and the run short; fewer randomized cases than the Release build.
-cmake -S . -B build/ci-sanitize -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" \
-      -DSQAM_BUILD_TESTS=ON -DSQAM_SANITIZE=ON -DSQAM_TEST_CASES=100 >/dev/null
-cmake --build build/ci-sanitize -j "$JOBS"
+echo "== C++: checked build: EIGEN_RUNTIME_NO_MALLOC asserts + AddressSanitizer + UndefinedBehaviorSanitizer"
+# One build serves both checks (they are compatible): Eigen asserts on any heap use inside the
+# real-time paths, and ASan/UBSan stop at the first report. -O1 keeps build and run short;
+# fewer randomized cases than the Release build.
+cmake -S . -B build/ci-checked -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" \
+      -DSQAM_BUILD_TESTS=ON -DSQAM_CHECK_RUNTIME_MALLOC=ON -DSQAM_SANITIZE=ON -DSQAM_TEST_CASES=100 >/dev/null
+cmake --build build/ci-checked -j "$JOBS"
 ASAN_OPTIONS="halt_on_error=1:abort_on_error=1:detect_stack_use_after_return=1:strict_string_checks=1" \
 UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1" \
-  ctest --test-dir build/ci-sanitize --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
+  ctest --test-dir build/ci-checked --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
 
 echo "== colcon build + test in a scratch workspace holding the repository"
 WS="$ROOT/build/colcon_ws"
