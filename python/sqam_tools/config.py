@@ -133,6 +133,16 @@ def _scalar(src, path, v, f: Field):
     return v
 
 
+def read_yaml(path: str | os.PathLike):
+    """Parsed YAML of a file; a ValueError naming the file for malformed YAML or a non-UTF-8 file."""
+    p = Path(path)
+    try:
+        with open(p, encoding="utf-8") as fh:
+            return yaml.safe_load(fh)
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{p.name}: malformed YAML: {exc}") from None
+
+
 def load_config(source: str | os.PathLike | dict | None = None) -> dict:
     """Validated configuration (nested dict, YAML units). ``None`` loads the packaged default."""
     if source is None:
@@ -142,11 +152,7 @@ def load_config(source: str | os.PathLike | dict | None = None) -> dict:
     else:
         p = Path(source)
         src = p.name
-        try:
-            with open(p, encoding="utf-8") as fh:
-                raw = yaml.safe_load(fh)
-        except (yaml.YAMLError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{src}: malformed YAML: {exc}") from None
+        raw = read_yaml(p)
     if not isinstance(raw, dict):
         raise ValueError(f"{src}: top level must be a mapping of sections {SECTIONS}")
     for sec in raw:

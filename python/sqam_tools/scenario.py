@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from .config import read_yaml
 from .geometry import EPS_MAX, EPS_MIN, Superquadric, pose2, pose3
 
 _HERE = Path(__file__).resolve().parent
@@ -43,6 +43,14 @@ def config_dir() -> Path:
 
 def bundled_scenarios() -> list[str]:
     return sorted(p.stem for p in (config_dir() / "scenarios").glob("*.yaml"))
+
+
+def scenario_path(source: str | Path) -> Path:
+    """The file of a scenario given as a path, or as a bundled name without suffix ("lab")."""
+    p = Path(source)
+    if not p.suffix and not p.exists():
+        p = config_dir() / "scenarios" / f"{source}.yaml"
+    return p
 
 
 @dataclass(frozen=True)
@@ -181,16 +189,11 @@ def load_scenario(source: str | Path | dict) -> Scenario:
     if isinstance(source, dict):
         raw, label = source, "<dict>"
     else:
-        p = Path(source)
-        if not p.suffix and not p.exists():
-            p = config_dir() / "scenarios" / f"{source}.yaml"
+        p = scenario_path(source)
         if not p.is_file():
             raise FileNotFoundError(f"scenario {str(source)!r} not found (bundled: {', '.join(bundled_scenarios())})")
         label, base = p.name, p.parent
-        try:
-            raw = yaml.safe_load(p.read_text())
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{label}: malformed YAML: {exc}") from None
+        raw = read_yaml(p)
     c = _Checker(label)
     top = c.mapping(raw, "", {"name", "robot", "workspace", "altitude", "duration", "obstacles", "start",
                               "target", "ring", "simulation"}, {"name", "workspace", "altitude", "obstacles", "start", "target"})

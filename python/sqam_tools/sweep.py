@@ -36,9 +36,9 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 import numpy as np
-import yaml
 
-from .scenario import config_dir, load_scenario
+from .config import read_yaml
+from .scenario import config_dir, load_scenario, scenario_path
 
 # ---------------------------------------------------------------------------------------------
 # Perturbation ranges
@@ -81,10 +81,7 @@ def load_ranges(source: str | os.PathLike | dict) -> dict:
     else:
         p = Path(source)
         label = p.name
-        try:
-            raw = yaml.safe_load(p.read_text())
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{label}: malformed YAML: {exc}") from None
+        raw = read_yaml(p)
     if not isinstance(raw, dict):
         raise ValueError(f"{label}: top level = {raw!r} must be a mapping of sections")
     sections = sorted({s for s, _ in RANGE_SCHEMA})
@@ -385,10 +382,7 @@ class RowWriter:
 def prepare(scenario: str | os.PathLike, ranges: str | os.PathLike | dict | None = None) -> tuple[dict, dict, str]:
     """(raw scenario dict with an absolute robot path, validated ranges, scenario label)."""
     sc = load_scenario(scenario)  # validates the nominal scenario first
-    p = Path(scenario)
-    if not p.suffix and not p.exists():
-        p = config_dir() / "scenarios" / f"{scenario}.yaml"
-    raw = yaml.safe_load(p.read_text())
+    raw = read_yaml(scenario_path(scenario))
     raw["robot"] = str(sc.robot)
     if ranges is None:
         ranges = default_ranges_path(sc.name)
