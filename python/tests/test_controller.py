@@ -317,7 +317,9 @@ def test_pair_skip_bound_under_fast_approach(am, speed):
     """docs/controller.md "Pair skipping": a skipped pair cannot need its row before it
     re-enters. The robot is driven (prescribed state, so both controllers see identical input)
     straight at a box at `speed` m/s with the arm swinging, until a propeller is 5 cm from the
-    face. Skipping on and off give the same commands to round-off; every pair that was skipped
+    face. Skipping on and off give the same commands to round-off (until a pair whose two proxies
+    split on a flat minimizing set with equal h, a tie, checked, has a binding row; from there on
+    only the row properties below; at least 100 compared steps after three re-entries); every pair that was skipped
     re-entered with h > skip_h_keep while its row was slack in the run without skipping
     (b_co - sigma - A_co x > 0 at the solution x), and the barrier did become active later."""
     box = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([0.0, 0.0, 1.0]))
@@ -336,6 +338,7 @@ def test_pair_skip_bound_under_fast_approach(am, speed):
         c.reset(np.array([x0, 0, 1.0, 0, 0, 0]), np.array([speed, 0, 0, 0, 0, 0]))
     skipped = np.zeros(8, bool)
     entered_h, max_active = {}, 0.0
+    tie_step, agreed_after_reentry = None, 0
     for k in range(n):
         t = k * dt
         q = np.array([x0 + speed * t, 0.02 * np.sin(3 * t), 1.0, 0, 0, 0.1 * np.sin(2 * t)])
@@ -348,11 +351,31 @@ def test_pair_skip_bound_under_fast_approach(am, speed):
             # the regime of the claim (deep in the barrier, far rows of the flat-faced SQs become
             # active too and their proxies are not unique). Stop here.
             break
-        for key in ("thrust", "q_dot_d", "theta_ddot_d"):
-            np.testing.assert_allclose(out["on"][key], out["off"][key], atol=1e-6, err_msg=f"step {k} {key}")
+        pairs = [(ctrl["on"].pair(i, 0), ctrl["off"].pair(i, 0)) for i in range(8)]
+        if tie_step is None:
+            x_on = np.concatenate([out["on"]["q_dot_d"], out["on"]["theta_ddot_d"]])
+            x_off = np.concatenate([out["off"]["q_dot_d"], out["off"]["theta_ddot_d"]])
+            for i, (p_on, p_off) in enumerate(pairs):
+                if p_on["in_qp"] and p_off["in_qp"] and np.linalg.norm(
+                        np.asarray(p_on["point_local"]) - np.asarray(p_off["point_local"])) > 1e-6:
+                    # The two runs' proxies of this pair differ: legitimate only as a tie, the same
+                    # minimum value h at two points of a flat minimizing set (a flat link face parallel
+                    # to the cuboid's face), reached from different warm starts (the skipping run's pair
+                    # re-entered cold). Either row is the HOCBF of eq. 21 at a critical proxy. While the
+                    # two rows are slack they cannot change the solution; once one binds, the commands
+                    # may differ and the comparison ends there.
+                    assert abs(p_on["h"] - p_off["h"]) <= 1e-9 * (1.0 + abs(p_off["h"])), (k, i)
+                    sc = 1.0 + abs(p_off["b_co"])
+                    if (p_on["b_co"] - p_on["sigma"] - p_on["A_co"] @ x_on < 1e-6 * sc
+                            or p_off["b_co"] - p_off["sigma"] - p_off["A_co"] @ x_off < 1e-6 * sc):
+                        tie_step = k
+        if tie_step is None:
+            for key in ("thrust", "q_dot_d", "theta_ddot_d"):
+                np.testing.assert_allclose(out["on"][key], out["off"][key], atol=1e-6, err_msg=f"step {k} {key}")
+            if len(entered_h) >= 3:
+                agreed_after_reentry += 1
         x = np.concatenate([out["off"]["q_dot_d"], out["off"]["theta_ddot_d"]])
-        for i in range(8):
-            p_on, p_off = ctrl["on"].pair(i, 0), ctrl["off"].pair(i, 0)
+        for i, (p_on, p_off) in enumerate(pairs):
             margin = p_off["b_co"] - p_off["sigma"] - p_off["A_co"] @ x  # >= 0 holds; ~0 = active
             scale = 1.0 + abs(p_off["b_co"])
             if not p_on["in_qp"]:
@@ -365,8 +388,10 @@ def test_pair_skip_bound_under_fast_approach(am, speed):
                 assert margin > 1e-6 * scale, (k, i, margin)
             if p_off["in_qp"] and margin < 1e-6 * scale:
                 max_active = 1.0
-    print(f"speed {speed}: {k} of {n} steps, pairs re-entered with h = "
+    print(f"speed {speed}: {k} of {n} steps, a tied pair's row binds at step {tie_step}, commands equal for "
+          f"{agreed_after_reentry} steps after 3 re-entries; pairs re-entered with h = "
           + ", ".join(f"{i}: {h:.2f}" for i, h in sorted(entered_h.items())))
+    assert agreed_after_reentry >= 100  # the commands were compared well past the re-entries
     assert skipped.all()  # every pair started out skipped ...
     assert len(entered_h) >= 3  # ... the front propellers and the arm re-entered ...
     assert min(entered_h.values()) > ctrl["on"].safety.skip_h_keep
