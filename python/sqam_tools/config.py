@@ -143,16 +143,19 @@ def read_yaml(path: str | os.PathLike):
         raise ValueError(f"{p.name}: malformed YAML: {exc}") from None
 
 
+def read_source(source, dict_label: str):
+    """(raw data, label for messages) of a dict (labelled `dict_label`) or a YAML file (its name)."""
+    if isinstance(source, dict):
+        return source, dict_label
+    p = Path(source)
+    return read_yaml(p), p.name
+
+
 def load_config(source: str | os.PathLike | dict | None = None) -> dict:
     """Validated configuration (nested dict, YAML units). ``None`` loads the packaged default."""
     if source is None:
         source = DEFAULT_CONFIG
-    if isinstance(source, dict):
-        raw, src = source, "config"
-    else:
-        p = Path(source)
-        src = p.name
-        raw = read_yaml(p)
+    raw, src = read_source(source, "config")
     if not isinstance(raw, dict):
         raise ValueError(f"{src}: top level must be a mapping of sections {SECTIONS}")
     for sec in raw:

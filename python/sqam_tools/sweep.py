@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from .config import read_yaml
+from .config import read_source, read_yaml
 from .scenario import config_dir, load_scenario, scenario_path
 
 # ---------------------------------------------------------------------------------------------
@@ -76,12 +76,7 @@ def default_ranges_path(scenario_name: str) -> Path | None:
 
 def load_ranges(source: str | os.PathLike | dict) -> dict:
     """Validated perturbation ranges (nested dict). Errors are ValueError naming the key and value."""
-    if isinstance(source, dict):
-        raw, label = source, "<ranges>"
-    else:
-        p = Path(source)
-        label = p.name
-        raw = read_yaml(p)
+    raw, label = read_source(source, "<ranges>")
     if not isinstance(raw, dict):
         raise ValueError(f"{label}: top level = {raw!r} must be a mapping of sections")
     sections = sorted({s for s, _ in RANGE_SCHEMA})
