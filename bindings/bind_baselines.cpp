@@ -2,9 +2,11 @@
 // (planar_collision.hpp): RRT*'s state validity and MPPI's collision cost.
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
+#include <pybind11/stl.h>
 
 #include <sqam/planar_collision.hpp>
 
+#include <array>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -79,6 +81,19 @@ void bind_baselines(py::module_& m) {
         return c.segment_free(vec5(za, "z_a"), vec5(zb, "z_b"), clearance, max_point_step);
       }, py::arg("z_a"), py::arg("z_b"), py::arg("clearance") = 0.0, py::arg("max_point_step") = 0.01,
          "straight z_sys segment free at checks <= max_point_step [m] of robot-point motion apart")
+      .def("check_motion", [](const PlanarCollisionChecker& c, const std::array<double, 5>& za,
+                              const std::array<double, 5>& zb, double clearance, double xy_step, double yaw_step,
+                              double joint_step) {
+        // sequences of 5 floats (tuples are the cheapest: RRT*'s motion validator calls this once per motion)
+        const MotionCheck r = c.check_motion(Eigen::Map<const Vec5>(za.data()), Eigen::Map<const Vec5>(zb.data()), clearance,
+                                             MotionResolution{xy_step, yaw_step, joint_step});
+        raise_if(r.error, "PlanarCollisionChecker.check_motion");
+        return py::make_tuple(r.free, r.checks);
+      }, py::arg("z_a"), py::arg("z_b"), py::arg("clearance") = 0.0, py::arg("xy_step") = 0.005,
+         py::arg("yaw_step") = 0.005, py::arg("joint_step") = 0.005,
+         "OMPL discrete-motion-validator semantics in C++: (free, states checked) of the straight z_a -> z_b; "
+         "n = max(ceil(|dxy| / xy_step), ceil(|dpsi| / yaw_step), ceil(|dtheta| / joint_step)) segments, the end "
+         "state and the n - 1 interior states k / n checked (the start is assumed valid), psi along the shorter arc")
       .def("point_motion_bound", [](const PlanarCollisionChecker& c, const py::handle& dz) {
         return c.point_motion_bound(vec5(dz, "dz"));
       }, py::arg("dz"));

@@ -62,4 +62,47 @@ bool PlanarCollisionChecker::segment_free(const Vec5& za, const Vec5& zb, double
   return true;
 }
 
+MotionCheck PlanarCollisionChecker::check_motion(const Vec5& za, const Vec5& zb, double clearance,
+                                                 const MotionResolution& res) const noexcept {
+  MotionCheck out;
+  for (int i = 0; i < 5; ++i) {
+    if (!std::isfinite(za[i])) { out.error = {Error::NonFiniteInput, "z_a", i, za[i]}; return out; }
+    if (!std::isfinite(zb[i])) { out.error = {Error::NonFiniteInput, "z_b", i, zb[i]}; return out; }
+  }
+  if (!std::isfinite(clearance)) { out.error = {Error::NonFiniteInput, "clearance", -1, clearance}; return out; }
+  const double steps[3] = {res.xy, res.yaw, res.joints};
+  const char* names[3] = {"resolution.xy", "resolution.yaw", "resolution.joints"};
+  for (int i = 0; i < 3; ++i) {
+    if (!(steps[i] > 0.0) || !std::isfinite(steps[i])) {
+      out.error = {Error::InvalidParameter, names[i], -1, steps[i]};
+      return out;
+    }
+  }
+  Vec5 dz = zb - za;
+  dz[2] = std::remainder(dz[2], 2.0 * kPi);  // shorter arc, as OMPL's SO(2) distance and interpolation
+  // OMPL's compound space: the largest segment count of its components
+  const double nd = std::max({std::ceil(dz.head<2>().norm() / res.xy), std::ceil(std::fabs(dz[2]) / res.yaw),
+                              std::ceil(dz.tail<2>().norm() / res.joints)});
+  if (!(nd <= kMotionMaxSegments)) {
+    out.error = {Error::InvalidDimension, "segments", -1, nd};
+    return out;
+  }
+  const int n = static_cast<int>(nd);
+  out.segments = n;
+  ++out.checks;
+  if (!is_free(zb, clearance)) return out;
+  // interior states k / n, k = 1..n-1: stride = the largest power of two below n, then halving;
+  // at each stride the odd multiples (each k once: its largest power-of-two divisor is its stride)
+  int stride = 1;
+  while (2 * stride < n) stride *= 2;
+  for (; stride >= 1; stride /= 2) {
+    for (int k = stride; k < n; k += 2 * stride) {
+      ++out.checks;
+      if (!is_free(za + (static_cast<double>(k) / n) * dz, clearance)) return out;
+    }
+  }
+  out.free = true;
+  return out;
+}
+
 }  // namespace sqam

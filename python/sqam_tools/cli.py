@@ -204,6 +204,7 @@ def _bench(args: argparse.Namespace) -> int:
     rrt = {"budget_s": args.rrt_budget if args.rrt_budget is not None else (None if args.rrt_iterations else 10.0)}
     if args.rrt_iterations:
         rrt["max_iterations"] = args.rrt_iterations
+    rrt["motion_validator"] = args.rrt_motion_validator
     options = {"rrt_star": rrt, "mppi": {"max_steps": args.mppi_steps}}
     progress = None if args.quiet else bench.default_progress
     docs = []
@@ -214,7 +215,10 @@ def _bench(args: argparse.Namespace) -> int:
         print()
     if args.json:
         out = {"definitions": {**bench.metrics.DEFINITIONS, "success": "reached and min_distance_m > 0",
-                               "time_to_first_s": "RRT*: wall clock to its first exact solution [s]"},
+                               "time_to_first_s": "RRT*: wall clock to its first exact solution [s]",
+                               "time_to_within_10pct_s": "RRT*: wall clock until its best path cost is within 10 % of its cost at the end of the run (the budget) [s]",
+                               "time_to_within_1pct_s": "RRT*: the same within 1 % [s]",
+                               "speed_ratios": "per scenario: median time of RRT* (to the budget, first solution, within 10 % / 1 %) and MPPI over the proposed planner's median planning time"},
                "paper_table1": {m: dict(zip(bench.METRICS, v)) for m, v in bench.PAPER.items()},
                "seeds": args.seeds, "options": options,
                "scenarios": [{k: v for k, v in d.items() if not k.startswith("_")} for d in docs]}
@@ -323,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--methods", help="comma-separated subset of: proposed,ellipse,ellipse_circumscribed,rrt_star,mppi")
     b.add_argument("--rrt-budget", type=float, default=None, help="RRT* wall-clock budget per run [s] (default 10)")
     b.add_argument("--rrt-iterations", type=int, help="RRT* iteration budget (reproducible); with it the wall-clock budget applies only if --rrt-budget is given")
+    b.add_argument("--rrt-motion-validator", choices=("cpp", "ompl"), default="cpp",
+                   help="RRT* motion checks: one C++ call per motion (default) or OMPL's discrete validator with a Python call per state")
     b.add_argument("--mppi-steps", type=int, default=800, help="MPPI step cap")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=_bench)

@@ -184,3 +184,168 @@ def test_cli_bench_writes_table_json_and_plot(tmp_path, capsys):
     assert doc["methods"]["proposed"]["summary"]["min_distance_m"]["median"] is not None
     assert (tmp_path / "bench.png").stat().st_size > 10_000
     assert main(["bench", str(path), "--methods", "nope"]) == 2
+
+
+# --- RRT*'s C++ motion validator (one C++ call per motion) --------------------------------------
+
+def _ompl_space(problem, resolution=0.005):
+    from ompl import base as ob
+
+    from sqam_tools.baselines.rrt_star import motion_steps, state_space
+
+    space, se2, joints = state_space(problem, 0.5)
+    si = ob.SpaceInformation(space)
+    checked = []
+
+    def valid(st):   # records every state OMPL's own discrete motion validator checks
+        z = np.array([st[0].getX(), st[0].getY(), st[0].getYaw(), st[1][0], st[1][1]])
+        checked.append(z)
+        return bool(problem.checker.is_free(z, 0.0))
+
+    si.setStateValidityChecker(valid)
+    si.setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
+    si.setup()
+    return space, si, checked, motion_steps(space, se2, joints)
+
+
+def _random_segments(problem, rng, n):
+    """n segments from free states near the obstacles, up to ~0.7 m / 0.8 rad long (both outcomes
+    occur), every fourth across the psi = +-pi seam."""
+    out = []
+    centers = problem.obstacle_poses[:, :2, 2]
+    while len(out) < n:
+        c = centers[len(out) % len(centers)]
+        za = np.r_[c + rng.uniform(-0.9, 0.9, 2), rng.uniform(-np.pi, np.pi), rng.uniform(problem.joint_lo, problem.joint_hi)]
+        if not problem.checker.is_free(za, 0.0):
+            continue   # the validators assume a valid start
+        zb = za + rng.uniform(-1.0, 1.0, 5) * np.array([0.5, 0.5, 0.8, 0.8, 0.8])
+        if len(out) % 4 == 0:
+            zb[2] = za[2] + rng.choice([-1.0, 1.0]) * rng.uniform(2.8, 3.4)
+        zb[3:] = np.clip(zb[3:], problem.joint_lo, problem.joint_hi)
+        zb[2] = np.remainder(zb[2] + np.pi, 2 * np.pi) - np.pi
+        out.append((za, zb))
+    return out
+
+
+def test_cpp_motion_check_is_omplss_discrete_motion_validator(problem, rng):
+    """check_motion gives OMPL's DiscreteMotionValidator's answer and, on free motions, checks
+    exactly the states OMPL checks (same segment count, same interpolation across the psi seam)."""
+    from sqam_tools.baselines.rrt_star import set_z
+
+    space, si, checked, (sxy, syaw, sq) = _ompl_space(problem)
+    a, b = space.allocState(), space.allocState()
+    outcomes = {True: 0, False: 0}
+    for za, zb in _random_segments(problem, rng, 40):
+        set_z(a, za); set_z(b, zb)
+        checked.clear()
+        ref = bool(si.checkMotion(a, b))
+        free, n = problem.checker.check_motion(za, zb, 0.0, sxy, syaw, sq)
+        assert free == ref
+        outcomes[free] += 1
+        assert n >= 1
+        if free:
+            assert n == len(checked) == space.validSegmentCount(a, b)
+            # ours: the end state and the states k / n along the shorter psi arc
+            dz = zb - za
+            dz[2] = np.remainder(dz[2] + np.pi, 2 * np.pi) - np.pi
+            mine = za + np.arange(1, n + 1)[:, None] / n * dz
+            theirs = np.asarray(checked, float)
+            theirs[:, 2] = za[2] + np.remainder(theirs[:, 2] - za[2] + np.pi, 2 * np.pi) - np.pi   # psi next to za's
+            theirs = theirs[np.argsort((theirs - za) @ dz)]    # along the segment
+            np.testing.assert_allclose(theirs, mine, rtol=0, atol=1e-9)
+    assert outcomes[True] >= 5 and outcomes[False] >= 5, outcomes
+
+
+def test_cpp_motion_check_agrees_with_dense_is_free_sampling(problem, rng):
+    """A motion check with clearance c >= half the robot-point motion between its checked states
+    is free only if every state of a 10x denser sampling is free (the distance is 1-Lipschitz in
+    the robot-point motion); a blocked motion (clearance 0) has a dense state in collision."""
+    steps = (0.004, 0.003, 0.003)
+    outcomes = {True: 0, False: 0, "free with clearance": 0}
+    for za, zb in _random_segments(problem, rng, 60):
+        dz = zb - za
+        dz[2] = np.remainder(dz[2] + np.pi, 2 * np.pi) - np.pi
+        n = int(max(np.ceil(np.hypot(*dz[:2]) / steps[0]), np.ceil(abs(dz[2]) / steps[1]),
+                    np.ceil(np.hypot(*dz[3:]) / steps[2]), 1))
+        half_step_motion = 0.5 * problem.checker.point_motion_bound(dz / n)
+        dense = za + np.linspace(0.0, 1.0, 10 * n + 1)[:, None] * dz
+        dense_free = problem.checker.min_distances(dense, 0.0) > 0.0
+        free_c, _ = problem.checker.check_motion(za, zb, half_step_motion + 1e-9, *steps)
+        if free_c:
+            assert dense_free.all()
+        free0, _ = problem.checker.check_motion(za, zb, 0.0, *steps)
+        if not free0:
+            assert not dense_free.all()
+        if free_c:
+            assert free0
+            outcomes["free with clearance"] += 1
+        outcomes[free0] += 1
+    assert outcomes[True] >= 5 and outcomes[False] >= 5 and outcomes["free with clearance"] >= 5, outcomes
+
+
+WALL = {   # a wall between the start and the target: the straight motion collides
+    "name": "wall",
+    "workspace": [-2.0, 2.0, -2.0, 2.0],
+    "altitude": 1.0,
+    "obstacles": [{"name": "wall", "a": [0.1, 0.6, 0.5], "eps": [0.1, 0.1], "position": [0.0, 0.0, 0.5]}],
+    "start": [-1.2, 0.0, 0.0, 0.0, 0.0],
+    "target": [1.4, 0.0, 0.0],
+}
+
+
+def test_rrt_star_path_is_collision_free_by_dense_polygon_recheck():
+    """RRT* with the C++ motion validator (clearance 1 cm): the returned path, re-sampled to <= 2 mm
+    of robot-point motion, is collision-free by the numpy polygon distances of sqam_tools.metrics
+    (not the validator), while the straight start -> end motion is not."""
+    problem = make_problem(WALL)
+    r = run_method("rrt_star", problem, 0, {"rrt_star": {"budget_s": None, "max_iterations": 1500, "clearance": 0.01}})
+    assert r.error is None, r.error
+    assert r.info["motion_validator"] == "cpp" and r.info["motion_checks"] > 0
+    z = r.z_sys
+    ok, _, _ = metrics.reached(problem.geom.eef_many(z)[-1], problem.target)
+    assert ok
+
+    def dense(path, max_motion):
+        rows = [path[:1]]
+        for a, b in zip(path[:-1], path[1:]):
+            k = max(1, int(np.ceil(problem.checker.point_motion_bound(b - a) / max_motion)))
+            rows.append(a + np.arange(1, k + 1)[:, None] / k * (b - a))
+        return np.vstack(rows)
+
+    def polygon_min(zs):
+        # numpy pre-filter (a lower bound: each robot SQ's bounding circle against the obstacle's
+        # a1 x a2 box), then the polygon distances of the states that come within 2 cm
+        P = problem.geom.sq_poses_many(zs)                                   # (N, 8, 3, 3)
+        T = problem.obstacle_poses[0]
+        c = np.einsum("ba,nib->nia", T[:2, :2], P[:, :, :2, 2] - T[:2, 2])   # centres in the obstacle frame
+        gap = np.linalg.norm(np.maximum(np.abs(c) - problem.obstacle_shapes[0, :2], 0.0), axis=2)
+        lb = (gap - np.hypot(problem.body_shapes[:, 0], problem.body_shapes[:, 1])).min(axis=1)
+        near = lb < 0.02
+        if not near.any():
+            return float(lb.min())
+        D = metrics.signed_distances(P[near], problem.body_shapes, problem.obstacle_poses, problem.obstacle_shapes,
+                                     n_boundary=128, near=0.05)
+        return float(D.min())
+
+    zs = dense(z, 0.003)   # psi is unwrapped in the result: plain interpolation is the shorter arc
+    assert polygon_min(zs) > 0.0
+    assert polygon_min(dense(z[[0, -1]], 0.003)) < 0.0
+
+
+def test_cost_curve_and_convergence_times(doc):
+    from sqam_tools.baselines.rrt_star import convergence_times
+
+    info = doc["methods"]["rrt_star"]["runs"][0]["info"]
+    c = np.asarray(info["cost_curve"], float)
+    assert len(c) >= 1 and np.all(np.diff(c[:, 0]) >= 0) and np.all(np.diff(c[:, 2]) < 0)
+    assert c[0, 0] == info["time_to_first_s"] and c[-1, 2] == pytest.approx(info["final_cost"], rel=1e-9)
+    assert info["time_to_first_s"] <= info["time_to_within_10pct_s"] <= info["time_to_within_1pct_s"]
+    assert info["time_to_within_1pct_s"] <= doc["methods"]["rrt_star"]["runs"][0]["metrics"]["planning_time_s"]
+    t = convergence_times([[0.1, 5, 12.0], [0.2, 9, 10.5], [0.5, 20, 10.05], [2.0, 80, 10.0]])
+    assert (t["time_to_within_10pct_s"], t["time_to_within_1pct_s"]) == (0.2, 0.5)
+    assert (t["iterations_to_within_10pct"], t["iterations_to_within_1pct"]) == (9, 20)
+    assert convergence_times([])["time_to_within_1pct_s"] is None
+    r = doc["speed_ratios"]["rrt_star_over_proposed"]
+    prop = doc["methods"]["proposed"]["summary"]["planning_time_s"]["median"]
+    assert r["first_solution"] == pytest.approx(info["time_to_first_s"] / prop)
+    assert r["budget"] >= r["within_1pct"] >= r["within_10pct"] >= r["first_solution"] > 0

@@ -21,6 +21,10 @@ METHODS = ("proposed", "ellipse", "ellipse_circumscribed", "rrt_star", "mppi")
 LABELS = {"proposed": "Proposed (SQ)", "ellipse": "Ellipse (same axes)", "ellipse_circumscribed": "Ellipse (circumscr.)",
           "rrt_star": "RRT* (OMPL)", "mppi": "MPPI (N=50)"}
 METRICS = ("planning_time_s", "min_distance_m", "arc_length_m", "jerkiness")
+# RRT*'s anytime times (info): first exact solution, best cost within 10 % / 1 % of the cost at the budget
+RRT_TIMES = ("time_to_first_s", "time_to_within_10pct_s", "time_to_within_1pct_s")
+RATIO_KEYS = {"budget": "planning_time_s", "first_solution": "time_to_first_s",
+              "within_10pct": "time_to_within_10pct_s", "within_1pct": "time_to_within_1pct_s"}
 # Table 1 of the paper (one scenario, its own robot and obstacles): time [s], min distance [m],
 # arc length [m], jerkiness.
 PAPER = {"proposed": (0.128, 0.0644, 1.375, 0.0016), "ellipse": (0.113, -0.0049, 1.383, 0.0001),
@@ -65,7 +69,7 @@ def summarize(runs: list[dict]) -> dict:
     'over' says which); success count."""
     ok = [r for r in runs if r["metrics"].get("success")]
     out = {"runs": len(runs), "successes": len(ok), "over": "successful runs" if ok else "all runs"}
-    for k in METRICS + ("time_to_first_s",):
+    for k in METRICS + RRT_TIMES:
         sel = runs if (k == "planning_time_s" or not ok) else ok
         v = np.array([x for x in (r["metrics"].get(k) if k in r["metrics"] else r["info"].get(k) for r in sel)
                       if x is not None and np.isfinite(x)], float)
@@ -99,9 +103,29 @@ def bench_scenario(scenario, seeds: int = 3, methods=METHODS, options: dict | No
             runs.append(_jsonable(run))
             results.setdefault(m, []).append(r)
         doc["methods"][m] = {"summary": summarize(runs), "runs": runs}
+    doc["speed_ratios"] = speed_ratios(doc)
     if keep_results:
         doc["_results"], doc["_problem"] = results, problem
     return doc
+
+
+def speed_ratios(doc: dict) -> dict:
+    """How many times longer than the proposed planner (median planning time over its seeds) the
+    baselines take (their medians): RRT* to its budget, to its first solution and to a best
+    cost within 10 % / 1 % of its cost at the budget; MPPI to the end of its loop. None where
+    either side is missing."""
+    ms = doc["methods"]
+    prop = ms.get("proposed", {}).get("summary", {}).get("planning_time_s")
+    out = {"proposed_time_s": prop and prop["median"]}
+    if "rrt_star" in ms:
+        s = ms["rrt_star"]["summary"]
+        out["rrt_star_over_proposed"] = {
+            name: (s[key]["median"] / prop["median"] if prop and s.get(key) and prop["median"] > 0 else None)
+            for name, key in RATIO_KEYS.items()}
+    if "mppi" in ms:
+        s = ms["mppi"]["summary"]["planning_time_s"]
+        out["mppi_over_proposed"] = s["median"] / prop["median"] if prop and s and prop["median"] > 0 else None
+    return out
 
 
 def _fmt(x, spec):
@@ -112,7 +136,8 @@ def format_table(doc: dict) -> str:
     """The Table-1 analogue of one scenario: medians [min..max] over seeds, the paper's row beside."""
     lines = [f"Benchmark on '{doc['scenario']}': medians over seeds, time [min..max] over all seeds, path metrics over the "
              f"successful seeds (* = none succeeded: over all); paper's Table 1 in parentheses (its own scenario)",
-             f"{'method':<22} {'ok':>5} {'time [s]':>22} {'first sol. [s]':>15} {'min dist [m]':>24} {'arc [m]':>16} {'jerkiness':>20}"]
+             f"{'method':<22} {'ok':>5} {'time [s]':>22} {'first sol. [s]':>15} {'to 10 % [s]':>12} {'to 1 % [s]':>11} "
+             f"{'min dist [m]':>24} {'arc [m]':>16} {'jerkiness':>20}"]
     for m, e in doc["methods"].items():
         s = e["summary"]
         p = PAPER.get(m)
@@ -123,11 +148,20 @@ def format_table(doc: dict) -> str:
                                           (f" [{format(v['min'], spec)}..{format(v['max'], spec)}]" if v["max"] > v["min"] and key == "planning_time_s" else ""))
             return txt + (f" ({p[i]:g})" if p is not None else "")
 
-        ttf = s.get("time_to_first_s")
+        ttf, t10, t1 = (s.get(k) for k in RRT_TIMES)
         star = "*" if s["successes"] == 0 else " "
         lines.append(f"{LABELS.get(m, m):<22} {s['successes']:>2}/{s['runs']:<1}{star} {cell('planning_time_s', '.4f', 0):>22} "
-                     f"{_fmt(ttf and ttf['median'], '.3f'):>15} {cell('min_distance_m', '.4f', 1):>24} "
+                     f"{_fmt(ttf and ttf['median'], '.3f'):>15} {_fmt(t10 and t10['median'], '.3f'):>12} "
+                     f"{_fmt(t1 and t1['median'], '.3f'):>11} {cell('min_distance_m', '.4f', 1):>24} "
                      f"{cell('arc_length_m', '.3f', 2):>16} {cell('jerkiness', '.3g', 3):>20}")
+    r = doc.get("speed_ratios") or speed_ratios(doc)
+    rr = r.get("rrt_star_over_proposed")
+    if rr:
+        lines.append("RRT* time / proposed time (medians): " + ", ".join(
+            f"{name.replace('_', ' ').replace('pct', ' %')} {_fmt(v, '.0f')}x" for name, v in rr.items()) +
+            " (the 'within' times: best cost within 10 % / 1 % of RRT*'s cost at the budget)")
+    if r.get("mppi_over_proposed") is not None:
+        lines.append(f"MPPI time / proposed time (medians): {r['mppi_over_proposed']:.0f}x")
     return "\n".join(lines)
 
 
