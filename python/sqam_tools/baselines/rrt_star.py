@@ -10,7 +10,7 @@ Karaman & Frazzoli 2011) with OMPL's own ``geometric.RRTstar`` (the ``ompl`` whe
   as OMPL's discrete motion validator checks them with the checking fraction ``resolution`` /
   the space's maximum extent (default 5 mm): OMPL's compound space applies that fraction to
   each component's own extent (:func:`motion_steps`), so the steps are finer than 5 mm of the
-  compound distance, e.g. on the bundled tree 2.9 mm of |dxy|, 1.5 mrad of yaw, 2.7 mrad of
+  compound distance, e.g. on the bundled tree 2.7 mm of |dxy|, 1.4 mrad of yaw, 3.3 mrad of
   |dtheta| (``info['motion_steps']``). ``motion_validator="cpp"`` (default): a MotionValidator whose checkMotion
   makes one call per motion into ``PlanarCollisionChecker.check_motion``, which walks the
   segment in C++ with the semantics of OMPL's DiscreteMotionValidator (same states, same
@@ -235,13 +235,16 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
         return budget_s is not None and now >= budget_s
 
     n_checks[0] = 0
+    cpu0 = time.process_time()
     status = planner.solve(ob.PlannerTerminationCondition(stop))
     elapsed = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
     stop()  # a solution found in the last iteration
     first = curve[0] if curve else [None, None, None]
     info = {"status": str(status), "iterations": int(planner.numIterations()), "state_checks": int(n_checks[0]),
             "motion_checks": int(n_motions[0]) if motion_validator == "cpp" else None,
             "iterations_per_s": float(planner.numIterations()) / elapsed if elapsed > 0 else None,
+            "solve_cpu_s": cpu,   # process CPU time of the solve (less sensitive to other load than the wall clock)
             "time_to_first_s": first[0], "iterations_to_first": first[1], "first_cost": first[2],
             "cost_curve": curve, "motion_validator": motion_validator,
             "budget_s": budget_s, "max_iterations": max_iterations, "step_range": step_range, "goal_bias": goal_bias,
