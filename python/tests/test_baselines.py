@@ -349,3 +349,17 @@ def test_cost_curve_and_convergence_times(doc):
     prop = doc["methods"]["proposed"]["summary"]["planning_time_s"]["median"]
     assert r["first_solution"] == pytest.approx(info["time_to_first_s"] / prop)
     assert r["budget"] >= r["within_1pct"] >= r["within_10pct"] >= r["first_solution"] > 0
+
+
+def test_check_motion_rejects_bad_input(problem):
+    z = problem.start
+    with pytest.raises(ValueError, match="z_b"):
+        problem.checker.check_motion(z, np.r_[z[:4], np.nan])
+    with pytest.raises(ValueError, match="resolution.yaw"):
+        problem.checker.check_motion(z, z, 0.0, 0.005, 0.0, 0.005)
+    with pytest.raises(TypeError):
+        problem.checker.check_motion(z, z[:4])
+    with pytest.raises(ValueError, match="motion_validator"):
+        run_method("rrt_star", problem, 0, {"rrt_star": {"max_iterations": 10, "motion_validator": "python"}})
+    with pytest.raises(ValueError, match="unknown option"):
+        run_method("rrt_star", problem, 0, {"rrt_star": {"max_iterations": 10, "iterations": 5}})
