@@ -90,22 +90,36 @@ def pair_distance(shape_a, pose_a, shape_b, pose_b, n: int = 256, _cache=None) -
     return float(D.min())
 
 
-def _pair_distances(shape_a, poses_a, bnd_a, shape_b, pose_b, bnd_b, chunk: int = 32):
-    """Signed distances of body A at many poses (K, 3, 3) to body B at one pose (K,)."""
+def _pair_distances(shape_a, poses_a, bnd_a, shape_b, pose_b, bnd_b, chunk: int = 64):
+    """Signed distances of body A at many poses (K, 3, 3) to body B at one pose (K,).
+
+    The same polygon computation as :func:`pair_distance`, with the nearest-neighbour distances
+    of A's boundary points to B's (fixed) boundary from one k-d tree (exact Euclidean nearest
+    neighbours, so the result equals the all-pairs minimum); the reverse direction (B's points
+    inside A) is needed only for the few penetrating poses and is computed all-pairs there.
+    """
+    from scipy.spatial import cKDTree
+
     Bw = _to_world(pose_b, bnd_b)                       # (n, 2)
+    tree = cKDTree(Bw)
     out = np.empty(len(poses_a))
     for c in range(0, len(poses_a), chunk):
         P = poses_a[c:c + chunk]
+        k = len(P)
         Aw = np.einsum("kab,nb->kna", P[:, :2, :2], bnd_a) + P[:, None, :2, 2]   # (k, n, 2)
-        D = np.linalg.norm(Aw[:, :, None, :] - Bw[None, None, :, :], axis=3)   # (k, nA, nB)
+        dA = tree.query(Aw.reshape(-1, 2))[0].reshape(k, -1)                   # nearest B point of each A point
         a_in_b = _log_g(shape_b, _to_local(pose_b, Aw)) < 0                    # (k, nA)
         Bl = np.einsum("kab,kna->knb", P[:, :2, :2], Bw[None] - P[:, None, :2, 2])  # B in A's frames: R^T (x - t)
         b_in_a = _log_g(shape_a, Bl) < 0                                       # (k, nB)
-        dmin = D.min(axis=(1, 2))
-        da = np.where(a_in_b, D.min(axis=2), 0.0).max(axis=1)
-        db = np.where(b_in_a, D.min(axis=1), 0.0).max(axis=1)
-        pen = a_in_b.any(axis=1) | b_in_a.any(axis=1)
-        out[c:c + chunk] = np.where(pen, -np.maximum(da, db), dmin)
+        res = dA.min(axis=1)
+        da = np.where(a_in_b, dA, 0.0).max(axis=1)
+        for r in np.nonzero(a_in_b.any(axis=1) | b_in_a.any(axis=1))[0]:
+            db = 0.0
+            if b_in_a[r].any():
+                Din = np.linalg.norm(Aw[r][:, None, :] - Bw[b_in_a[r]][None, :, :], axis=2)
+                db = float(Din.min(axis=0).max())
+            res[r] = -max(float(da[r]), db)
+        out[c:c + k] = res
     return out
 
 

@@ -132,17 +132,21 @@ def test_checker_matches_polygonized_distances(problem, rng):
 
 
 def test_batched_signed_distance_matches_pairwise_for_rotated_bodies(problem, rng):
-    """Regression: the B-in-A test of metrics._pair_distances used R instead of R^T."""
-    for _ in range(20):
-        z = np.r_[0.35 + rng.uniform(-0.6, 0.6), 0.5 + rng.uniform(-0.6, 0.6), rng.uniform(-np.pi, np.pi),
-                  rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5)]
-        P = problem.geom.sq_poses_many(z[None])
-        D = metrics.signed_distances(P, problem.body_shapes, problem.obstacle_poses[:1], problem.obstacle_shapes[:1],
-                                     near=10.0)
+    """The batched signed distance (k-d tree nearest neighbours, all-pairs only where bodies
+    overlap) equals the all-pairs polygon distance of metrics.pair_distance, apart and
+    overlapping, over more poses than one chunk. Regression too: its B-in-A test once used R
+    instead of R^T."""
+    Z = np.array([np.r_[0.35 + rng.uniform(-0.6, 0.6), 0.5 + rng.uniform(-0.6, 0.6), rng.uniform(-np.pi, np.pi),
+                        rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5)] for _ in range(80)])
+    P = problem.geom.sq_poses_many(Z)
+    D = metrics.signed_distances(P, problem.body_shapes, problem.obstacle_poses[:1], problem.obstacle_shapes[:1],
+                                 near=10.0)
+    for k in range(len(Z)):
         for i in range(8):
-            ref = metrics.pair_distance(problem.body_shapes[i], P[0, i], problem.obstacle_shapes[0],
+            ref = metrics.pair_distance(problem.body_shapes[i], P[k, i], problem.obstacle_shapes[0],
                                         problem.obstacle_poses[0], 128)
-            assert D[0, i, 0] == pytest.approx(ref, abs=1e-12)
+            assert D[k, i, 0] == pytest.approx(ref, abs=1e-12)
+    assert (D < 0).sum() >= 5 and (D > 0).sum() >= 5   # both branches exercised
 
 
 @pytest.mark.parametrize("eps", [0.1, 0.2, 0.5, 1.0, 1.5])
