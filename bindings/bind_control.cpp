@@ -13,45 +13,11 @@
 #include <memory>
 #include <vector>
 
+#include "arrays.hpp"
 #include "bind.hpp"
 
 namespace sqam::bind {
 namespace {
-
-using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-template <int N>
-Eigen::Matrix<double, N, 1> vec_of(const py::handle& h, const char* name) {
-  Arr a = Arr::ensure(h);
-  if (!a || a.ndim() != 1 || a.shape(0) != N) {
-    std::ostringstream os;
-    os << name << ": expected an array of shape (" << N << ",)";
-    throw py::value_error(os.str());
-  }
-  Eigen::Matrix<double, N, 1> v;
-  for (int k = 0; k < N; ++k) v[k] = a.data()[k];
-  return v;  // may hold NaN: step() reports it as a status
-}
-
-Pose3 pose_of(const py::handle& h, const char* name) {
-  Arr a = Arr::ensure(h);
-  if (!a || a.ndim() != 2 || a.shape(0) != 4 || a.shape(1) != 4)
-    throw py::value_error(std::string(name) + ": expected a 4x4 homogeneous pose");
-  Pose3 p;
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) p.R(i, j) = a.at(i, j);
-    p.t[i] = a.at(i, 3);
-  }
-  return p;
-}
-
-py::array_t<double> pose_arr(const Pose3& p) {
-  py::array_t<double> out({4, 4});
-  auto m = out.mutable_unchecked<2>();
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j) m(i, j) = i < 3 ? (j < 3 ? p.R(i, j) : p.t[i]) : (j == 3 ? 1.0 : 0.0);
-  return out;
-}
 
 py::dict info_dict(const ControlInfo& i) {
   py::dict d;
@@ -133,26 +99,26 @@ void bind_control(py::module_& m) {
         Vec6 tau;
         const Vec6* ph = nullptr;
         if (!hold.is_none()) {
-          tau = vec_of<6>(hold, "tau_hold");
+          tau = vec<6>(hold, "tau_hold");
           ph = &tau;
         }
-        const Error e = p.c->reset(vec_of<6>(q, "q"), vec_of<6>(qd, "q_dot"), vec_of<3>(th, "theta"),
-                                   vec_of<3>(thd, "theta_dot"), ph);
+        const Error e = p.c->reset(vec<6>(q, "q"), vec<6>(qd, "q_dot"), vec<3>(th, "theta"),
+                                   vec<3>(thd, "theta_dot"), ph);
         if (e != Error::None) throw py::value_error(std::string("Controller.reset: ") + to_string(e));
       }, py::arg("q"), py::arg("q_dot"), py::arg("theta"), py::arg("theta_dot"), py::arg("tau_hold") = py::none())
       .def("set_references", [](PyController& p, const py::handle& q_d, const py::handle& th_d, const py::handle& thd_d) {
-        const Error e = p.c->set_references(vec_of<6>(q_d, "q_d"), vec_of<3>(th_d, "theta_d"), vec_of<3>(thd_d, "theta_dot_d"));
+        const Error e = p.c->set_references(vec<6>(q_d, "q_d"), vec<3>(th_d, "theta_d"), vec<3>(thd_d, "theta_dot_d"));
         if (e != Error::None) throw py::value_error(std::string("Controller.set_references: ") + to_string(e));
       }, py::arg("q_d"), py::arg("theta_d"), py::arg("theta_dot_d"))
       .def("step", [](PyController& p, const py::handle& q, const py::handle& qd, const py::handle& th,
                       const py::handle& thd, const py::handle& q_t, const py::handle& th_t, const py::object& poses) {
         ControlInput in;
-        in.q = vec_of<6>(q, "q");
-        in.q_dot = vec_of<6>(qd, "q_dot");
-        in.theta = vec_of<3>(th, "theta");
-        in.theta_dot = vec_of<3>(thd, "theta_dot");
-        in.q_t = vec_of<6>(q_t, "q_t");
-        in.theta_t = vec_of<3>(th_t, "theta_t");
+        in.q = vec<6>(q, "q");
+        in.q_dot = vec<6>(qd, "q_dot");
+        in.theta = vec<3>(th, "theta");
+        in.theta_dot = vec<3>(thd, "theta_dot");
+        in.q_t = vec<6>(q_t, "q_t");
+        in.theta_t = vec<3>(th_t, "theta_t");
         std::vector<Pose3> P;
         if (!poses.is_none()) {
           for (const auto& h : poses) P.push_back(pose_of(h, "obstacle pose"));
@@ -211,7 +177,7 @@ void bind_control(py::module_& m) {
         d["row_pair"] = pairs;
         return d;
       }, "The QP of the last step: rows 0..11 thrust limits, then normalized HOCBF rows.")
-      .def("safe_thrust", [](const PyController& p, const py::handle& phi) { return Vec6(p.c->safe_thrust(vec_of<3>(phi, "phi"))); })
+      .def("safe_thrust", [](const PyController& p, const py::handle& phi) { return Vec6(p.c->safe_thrust(vec<3>(phi, "phi"))); })
       .def_property_readonly("dt", [](const PyController& p) { return p.c->dt(); })
       .def_property_readonly("num_obstacles", [](const PyController& p) { return p.c->num_obstacles(); })
       .def_property_readonly("model", [](const PyController& p) { return p.c->model(); })
@@ -221,7 +187,7 @@ void bind_control(py::module_& m) {
                     [](PyController& p, bool on) { p.c->dob().set_dob_enabled(on); })
       .def("obstacle_pose", [](const PyController& p, int j) {
         if (j < 0 || j >= p.c->num_obstacles()) throw py::index_error("obstacle index");
-        return pose_arr(p.c->obstacle(j).pose);
+        return pose_array(p.c->obstacle(j).pose);
       });
 
   m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t,

@@ -9,12 +9,11 @@
 #include <cmath>
 #include <optional>
 
+#include "arrays.hpp"
 #include "bind.hpp"
 
 namespace sqam::bind {
 namespace {
-
-using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 /// View an input as (N, d) rows; a 1-D input of length d is one row.
 struct Rows {

@@ -12,12 +12,11 @@
 #include <chrono>
 #include <cmath>
 
+#include "arrays.hpp"
 #include "bind.hpp"
 
 namespace sqam::bind {
 namespace {
-
-using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 void raise_error(Error e, const char* context) {
   if (e == Error::None) return;
@@ -25,38 +24,6 @@ void raise_error(Error e, const char* context) {
   os << context << ": " << to_string(e);
   if (e == Error::GimbalLock) os << " (|cos(pitch)| below vehicle.gimbal_cos_min: Q(phi) is singular)";
   throw py::value_error(os.str());
-}
-
-template <int N>
-Eigen::Matrix<double, N, 1> vec(const py::handle& h, const char* name) {
-  Arr a = Arr::ensure(h);
-  if (!a || a.ndim() != 1 || a.shape(0) != N) {
-    std::ostringstream os;
-    os << name << ": expected an array of shape (" << N << ",)";
-    throw py::value_error(os.str());
-  }
-  Eigen::Matrix<double, N, 1> v;
-  for (int k = 0; k < N; ++k) v[k] = a.data()[k];
-  return v;
-}
-template <int N>
-Eigen::Matrix<double, N, 1> finite_vec(const py::handle& h, const char* name) {
-  const auto v = vec<N>(h, name);
-  for (int k = 0; k < N; ++k)
-    if (!std::isfinite(v[k])) {
-      std::ostringstream os;
-      os << name << "[" << k << "] = " << v[k] << " is not finite (" << to_string(Error::NonFiniteInput) << ")";
-      throw py::value_error(os.str());
-    }
-  return v;
-}
-
-py::array_t<double> pose_array(const Pose3& p) {
-  py::array_t<double> out({4, 4});
-  auto m = out.mutable_unchecked<2>();
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j) m(i, j) = i < 3 ? (j < 3 ? p.R(i, j) : p.t[i]) : (j == 3 ? 1.0 : 0.0);
-  return out;
 }
 
 RobotFrame frame_of(const py::object& f) {

@@ -10,12 +10,11 @@
 #include <memory>
 #include <vector>
 
+#include "arrays.hpp"
 #include "bind.hpp"
 
 namespace sqam::bind {
 namespace {
-
-using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 Arr checked(const py::handle& obj, std::vector<py::ssize_t> shape, const char* name) {
   Arr a = Arr::ensure(obj);
