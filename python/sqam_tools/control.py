@@ -19,6 +19,7 @@ import numpy as np
 from . import _core
 from .geometry import Superquadric
 from .model import AerialManipulator, _sample, scenario_from
+from .poses import quat_from_rotation
 
 ROBOT_SQ_NAMES = ("prop0", "prop1", "prop2", "prop3", "prop4", "prop5", "link1", "link2")
 
@@ -97,11 +98,6 @@ class Controller:
         return self._core.safe_thrust(phi)
 
 
-def _quat_of(R):
-    w = np.sqrt(max(1e-12, 1 + np.trace(R))) / 2
-    return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
-
-
 def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(), q0=None, theta0=None,
                         scenario=None, safety=None, use_dob=True, dob_warm_start=True, controller=None,
                         appear_times=None) -> dict:
@@ -136,7 +132,7 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     plant = _core.Plant(am._core, scenario_from(scenario))
     st = _core.PlantState()
     st.p = q0[:3]
-    st.quat = _quat_of(_core.rotation_zyx(q0[3:]))
+    st.quat = quat_from_rotation(_core.rotation_zyx(q0[3:]))
     st.theta = theta0
     plant.reset(st)
     T_hold = plant.hover_thrust(q0[3:])

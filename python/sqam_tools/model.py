@@ -13,6 +13,7 @@ import numpy as np
 
 from . import _core
 from .config import load_config, to_settings
+from .poses import quat_from_rotation
 
 FRAMES = ("body", "link1", "link2")
 
@@ -171,9 +172,7 @@ def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None,
     plant = _core.Plant(am._core, scenario_from(scenario))
     st = _core.PlantState()
     st.p = q0[:3]
-    R = _core.rotation_zyx(q0[3:])
-    w = np.sqrt(max(1e-12, 1 + np.trace(R))) / 2
-    st.quat = np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
+    st.quat = quat_from_rotation(_core.rotation_zyx(q0[3:]))
     st.theta = theta0
     plant.reset(st)
     T_hold = plant.hover_thrust(q0[3:])
