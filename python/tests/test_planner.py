@@ -200,6 +200,51 @@ def test_numpy_kernels_run_the_same_algorithm(plans, am):
     assert np.abs(z1[:n] - z2[:n]).max() < 1e-6
 
 
+def test_adaptive_margin_follows_the_target_clearance(plans):
+    """d' = clip(c_t - buffer, floor, cap) with c_t the whole-body clearance of the reach
+    check's target pose; c_t agrees with the independent polygonized distance of that pose."""
+    from sqam_tools.planner import AdaptiveMargin
+    from sqam_tools.planner.plan import _check_reach
+
+    am_ = AdaptiveMargin()
+    for name in SCENARIOS:
+        p = plans[name]
+        c_t, d = p.info["target_clearance_m"], p.info["margin_m"]
+        assert d == pytest.approx(min(max(c_t - am_.buffer, am_.floor), am_.cap), abs=1e-12)
+        cfg = st.AerialManipulator(str(p.scenario.robot)).config
+        pl = _core.PlanarPlanner(st.AerialManipulator(str(p.scenario.robot))._core, local_settings(cfg),
+                                 p.obstacle_shapes, p.obstacle_poses)
+        z_t = _check_reach(p.scenario, cfg, pl)
+        geom = rp.Geometry.from_config(cfg)
+        D = metrics.signed_distances(geom.sq_poses_many(z_t[None]), p.body_shapes, p.obstacle_poses, p.obstacle_shapes, 512)
+        assert c_t == pytest.approx(float(D.min()), abs=2e-3), name
+        # the settled state keeps (nearly) the margin: the whole plan cannot exceed c_t
+        assert p.metrics["min_distance_m"] <= c_t + 2e-3
+    # pillars: the target leaves 6.5 cm, so d' rises above the fixed 4 cm
+    assert plans["pillars"].info["margin_m"] > am_.floor + 0.01
+    assert plans["lab"].info["margin_m"] == am_.floor          # lab's target clearance is 4.7 cm
+
+
+def test_adaptive_margin_keeps_more_clearance_than_the_fixed_one(plans):
+    """Pillars: the fixed d' = 4 cm keeps 3.4 cm, the adaptive one (5.5 cm) 4.7 cm; both reach."""
+    fixed = plan("pillars", adaptive_margin=None)
+    assert fixed.info["margin_m"] == 0.04
+    pinned = plan("pillars", settings={"margin": 0.04})
+    assert pinned.info["margin_m"] == 0.04              # an explicit margin is not adapted
+    m_a, m_f = plans["pillars"].metrics, fixed.metrics
+    assert m_a["reached"] and m_f["reached"]
+    assert m_a["min_distance_m"] > m_f["min_distance_m"] + 0.008, (m_a["min_distance_m"], m_f["min_distance_m"])
+
+
+def test_adaptive_margin_options_are_validated():
+    from sqam_tools.planner import AdaptiveMargin
+
+    with pytest.raises(ValueError, match=r"AdaptiveMargin.buffer must be finite and >= 0, got nan"):
+        AdaptiveMargin(buffer=float("nan"))
+    with pytest.raises(ValueError, match=r"AdaptiveMargin.cap \(0.03\) must be >= floor \(0.04\)"):
+        AdaptiveMargin(cap=0.03)
+
+
 # ------------------------------------------------------------------------------ failures
 def test_start_in_collision():
     raw = _raw("lab")

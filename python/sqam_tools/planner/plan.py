@@ -20,7 +20,7 @@ from ..geometry import Superquadric
 from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
 from ..reference.planner import Geometry
-from .local import ViaOptions, attracting_poses, local_settings, run_local
+from .local import DEFAULTS, ViaOptions, attracting_poses, local_settings, run_local
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
 ROBOT_SQ_NAMES = ("propeller_0", "propeller_1", "propeller_2", "propeller_3", "propeller_4", "propeller_5",
@@ -111,7 +111,7 @@ def body_pose_for_eef(cfg, eef, theta1, theta3):
 
 def _check_reach(sc, cfg, planner, grid: int = 13):
     """Some collision-free body pose must put the end-effector on the target (joint-angle grid,
-    smallest |theta| first; stops at the first free pose)."""
+    smallest |theta| first; stops at the first free pose, which it returns)."""
     lo, hi = np.deg2rad(cfg["arm"]["joint_min_deg"]), np.deg2rad(cfg["arm"]["joint_max_deg"])
     t1 = np.linspace(lo[0], hi[0], grid)
     t3 = np.linspace(lo[2], hi[2], grid)
@@ -124,6 +124,42 @@ def _check_reach(sc, cfg, planner, grid: int = 13):
     planner.reset()
     raise ValueError(f"{sc.source}: target {np.round(sc.target, 4).tolist()} is out of the arm's reach from any "
                      f"collision-free body pose (checked a {grid}x{grid} grid of (theta1, theta3) within the joint limits)")
+
+
+@dataclass(frozen=True)
+class AdaptiveMargin:
+    """The margin d' of W_px (eq. 7) from the clearance the target allows (docs/planner.md).
+
+    Every path ends with the end-effector on the target, so no plan can keep more whole-body
+    clearance than the target pose allows. The target clearance c_t is the whole-body distance
+    (C++ ``PlanarCollisionChecker``, true obstacle SQs of the scenario) of the reach check's pose:
+    the free target pose with the smallest joint angles, the one W_post pulls the settled
+    state towards. The planner then uses d' = clip(c_t - buffer, floor, cap): where the scene
+    leaves room, W_px keeps the robot further out than the fixed floor margin, and at the target
+    the settled state stays `buffer` outside the margin band, so W_px does not fight W_tgt there.
+    An explicit ``settings={"margin": ...}`` in ``plan`` fixes d' instead.
+    """
+
+    floor: float = DEFAULTS["margin"]   # [m] the fixed margin (0.04 m; never less)
+    cap: float = 0.08                   # [m] never more (2 x floor)
+    buffer: float = 0.01                # [m] kept between the target clearance and d'
+
+    def __post_init__(self):
+        for k in ("floor", "cap", "buffer"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"AdaptiveMargin.{k} must be finite and >= 0, got {v!r}")
+        if self.cap < self.floor:
+            raise ValueError(f"AdaptiveMargin.cap ({self.cap}) must be >= floor ({self.floor})")
+
+    def margin(self, target_clearance: float) -> float:
+        return float(np.clip(target_clearance - self.buffer, self.floor, self.cap))
+
+
+def target_clearance(am, obst_shapes, obst_poses, z_target, cutoff: float = 1.0) -> float:
+    """Whole-body clearance [m] of the body pose z_target (true obstacle SQs, C++ check)."""
+    chk = _core.PlanarCollisionChecker(am._core, obst_shapes, obst_poses)
+    return float(chk.min_distances(np.asarray(z_target, float)[None], cutoff)[0])
 
 
 def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, penalty: float = 100.0,
@@ -157,8 +193,13 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
 
 
 def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings: dict | None = None,
-         compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05) -> Plan:
-    """Plan a scenario (bundled name, path, dict or Scenario). backend: 'cpp' or 'numpy' (local planner kernels)."""
+         compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
+         adaptive_margin: AdaptiveMargin | None = AdaptiveMargin()) -> Plan:
+    """Plan a scenario (bundled name, path, dict or Scenario). backend: 'cpp' or 'numpy' (local planner kernels).
+
+    adaptive_margin: d' from the target clearance (:class:`AdaptiveMargin`); None, or an explicit
+    ``settings={"margin": ...}``, keeps a fixed d'.
+    """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
@@ -170,7 +211,11 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
     _check_start(sc, planner)
     _check_target(sc, obst, obst_poses)
-    _check_reach(sc, cfg, planner)
+    z_reach = _check_reach(sc, cfg, planner)
+    c_t = target_clearance(am, obst_shapes, obst_poses, z_reach)
+    if adaptive_margin is not None and "margin" not in (settings or {}):
+        st = local_settings(cfg, **{**(settings or {}), "margin": adaptive_margin.margin(c_t)})
+        planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
     t_check = time.perf_counter()
     diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
     eef0 = np.asarray(am.planar_eef(sc.start), float)
@@ -205,6 +250,8 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
               "planning_s": t_local - t0, "planning_cpu_s": c_local - c0}
     info = dict(info)
     info["settle_shift_m"] = settle_shift
+    info["margin_m"] = float(st.margin)
+    info["target_clearance_m"] = c_t
     p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
              timing, altitude=sc.altitude, duration=sc.duration)
     if compute_metrics:
