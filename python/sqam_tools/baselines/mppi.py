@@ -4,36 +4,65 @@ trajectory smoothness"; Williams et al. 2017), in numpy.
 Receding horizon over z_sys = [x, y, psi, theta1, theta3] with the increments v_t = z_{t+1} - z_t
 as controls (one control step = one time step of the executed path):
 
-* sample N rollouts of H increments v = U + noise, noise ~ N(0, diag(sigma^2)), clipped to
-  |v_c| <= v_max_c; joints are clipped to their limits along the rollout;
-* cost of a rollout (per step t, then a terminal term at t = H):
-    target      w_pos |p_EEF - p_tgt|^2 + w_head wrap(h_EEF - h_tgt)^2   (x w_terminal at t = H)
+* sample N rollouts of H increments v = U + noise, clipped to |v_c| <= v_max_c; joints are
+  clipped to their limits along the rollout. The noise is time-correlated (AR(1) along the
+  horizon, coefficient ``noise_corr``, stationary std sigma): white noise makes every rollout
+  a random walk whose weighted mean still jitters from step to step. sigma is annealed with the
+  end-effector's distance to the target (x clip(dist / anneal_distance, anneal_min, 1)): wide
+  exploration far away, fine corrections near the 1 cm / 0.05 rad tolerance.
+* cost of a rollout (per step t, then a terminal term at t = H, x w_terminal):
+    target      w_pos |p_EEF - p_tgt|^2 + w_head wrap(h_EEF - h_tgt)^2
+    cost-to-go  w_ctg G(x, y)        (``cost_to_go``; see below)
     smoothness  w_smooth |v_t - v_{t-1}|^2 / |sigma|^2 + w_effort |v_t|^2 / |sigma|^2
     collision   w_col max(0, margin - d_t)^2 / margin^2 + w_hit [d_t <= 0]
   with d_t the whole-body SQ distance of the C++ checker (``min_distances``, pairs beyond the
-  margin not solved);
-* information-theoretic update U <- U + sum_k w_k noise_k, w_k ~ exp(-(S_k - min S) / lambda);
-* execute v = U_0 (the mean, not a noisy sample), shift U; stop when the end-effector is within
-  the metrics' tolerance of the target, or after ``max_steps``.
+  margin not solved).
+* cost-to-go (our addition, ``cost_to_go=True``): the target term alone is a straight-line
+  pull, and a local method with it stalls in front of anything the vehicle must go around (the
+  pillar lattice, the lab's gap narrower than the vehicle). G is the grid geodesic distance of
+  the vehicle base (x, y) to the base position of the *goal pose* (the collision-free body pose
+  with the end-effector on the target and the smallest joint angles: the same search over a
+  13 x 13 (theta1, theta3) grid as the planner's reach check), through the cells whose
+  clearance (polygonized obstacle boundaries) is at least the vehicle's footprint radius, or
+  the goal pose's own base clearance when that is smaller (so the goal cell is free). Built once
+  per run (counted in the planning time), looked up bilinearly.
+* information-theoretic update U <- U + sum_k w_k noise_k, w_k ~ exp(-(S_k - min S) / lambda)
+  with lambda = temperature x (mean S - min S) (the temperature relative to the rollouts' cost
+  spread, so one setting fits costs of any scale);
+* execute v = U_0 (the mean) if the state it leads to is collision-free, else the first
+  increment of the lowest-cost free rollout, else stay (``info['guarded_steps']`` counts the
+  fall-backs); shift U; stop when the end-effector is within the metrics' tolerance of the
+  target, or after ``max_steps``.
 
-Seeded (numpy Generator), deterministic. planning_time_s = wall clock of the whole loop (every
-step is an online optimization; the sum is the cost of producing the path).
+Seeded (numpy Generator), deterministic. planning_time_s = wall clock of the whole loop, the
+cost-to-go map included (every step is an online optimization; the sum is the cost of
+producing the path). ``cost_to_go=False, noise_corr=0, anneal_min=1, temperature_relative=False``
+with the old weights gives the plain MPPI of the paper's description (docs/benchmark.md).
 """
 from __future__ import annotations
 
 import time
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from .. import metrics
 from .common import Problem, Result
 
 DEFAULTS = {
     "rollouts": 50, "horizon": 20, "max_steps": 800, "temperature": 1.0,
+    "temperature_relative": False,                       # True: lambda = temperature x (mean S - min S)
     "sigma": (0.015, 0.015, 0.02, 0.02, 0.02),           # per-step noise std [m, m, rad, rad, rad]
     "v_max": (0.025, 0.025, 0.04, 0.05, 0.05),           # per-step increment bound
+    "noise_corr": 0.8,                                   # AR(1) coefficient of the noise along the horizon
+    "anneal_distance": 0.3, "anneal_clearance": 0.3, "anneal_min": 0.2,   # sigma x clip(min(dist_EEF, d) / 0.3 m, 0.2, 1)
     "w_pos": 10.0, "w_head": 1.0, "w_terminal": 10.0, "w_smooth": 1.0, "w_effort": 0.005,
     "w_col": 50.0, "w_hit": 1e3, "margin": 0.05,
+    "cost_to_go": True, "w_ctg": 2.0, "grid": 0.04,      # G weight [1/m], grid cell [m]
+    "r_near": 0.3,                                       # [m] end-effector pull saturation radius
+    "w_goal_pose": 1.0,                                  # (psi, theta1, theta3) towards the goal pose [1/rad^2]
 }
 
 
@@ -41,31 +70,142 @@ def _wrap(a):
     return np.remainder(a + np.pi, 2.0 * np.pi) - np.pi
 
 
+def goal_pose(problem: Problem, grid: int = 13) -> np.ndarray | None:
+    """The collision-free z_sys with the end-effector on the target and the smallest joint
+    angles (13 x 13 grid within the joint limits), or None if there is none."""
+    from ..planner.plan import body_pose_for_eef
+
+    t1 = np.linspace(problem.joint_lo[0], problem.joint_hi[0], grid)
+    t3 = np.linspace(problem.joint_lo[1], problem.joint_hi[1], grid)
+    cand = sorted(((a, b) for a in t1 for b in t3), key=lambda ab: ab[0] ** 2 + ab[1] ** 2)
+    for a, b in cand:
+        z = body_pose_for_eef(problem.cfg, problem.target, a, b)
+        if problem.checker.min_distance(z, 0.05) > 0.0:
+            return z
+    return None
+
+
+class CostToGo:
+    """Grid geodesic distance G(x, y) of the vehicle base to a goal base position (see module doc)."""
+
+    def __init__(self, problem: Problem, goal_xy, cell: float, radius: float):
+        ws = np.asarray(problem.scenario.workspace, float)
+        self.x0, self.y0, self.h = ws[0], ws[2], float(cell)
+        nx = int(np.ceil((ws[1] - ws[0]) / cell)) + 1
+        ny = int(np.ceil((ws[3] - ws[2]) / cell)) + 1
+        X, Y = np.meshgrid(ws[0] + cell * np.arange(nx), ws[2] + cell * np.arange(ny), indexing="ij")
+        P = np.c_[X.ravel(), Y.ravel()]
+        self.clear = self._clearance(problem, P).reshape(nx, ny)
+        goal_xy = np.asarray(goal_xy, float)
+        r_goal = float(self._clearance(problem, goal_xy[None])[0])
+        self.radius = min(float(radius), r_goal - 0.5 * cell)
+        free = self.clear >= self.radius
+        gi = np.clip(np.round((goal_xy - [self.x0, self.y0]) / cell).astype(int), 0, [nx - 1, ny - 1])
+        free[gi[0], gi[1]] = True
+        idx = -np.ones((nx, ny), int)
+        idx[free] = np.arange(int(free.sum()))
+        rows, cols, w = [], [], []
+        for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):   # 8-connected: each neighbour pair once
+            a = idx[0:nx - dx, max(0, -dy):ny - max(0, dy)]
+            b = idx[dx:nx, max(0, dy):ny - max(0, -dy)]
+            ok = (a >= 0) & (b >= 0)
+            rows.append(a[ok]); cols.append(b[ok]); w.append(np.full(int(ok.sum()), cell * np.hypot(dx, dy)))
+        r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
+        n = int(free.sum())
+        Gm = coo_matrix((np.r_[ww, ww], (np.r_[r, c], np.r_[c, r])), shape=(n, n)).tocsr()
+        g = dijkstra(Gm, directed=False, indices=int(idx[gi[0], gi[1]]))
+        G = np.full((nx, ny), np.inf)
+        G[free] = g
+        # Cells that are blocked or unreachable: the G of the nearest reachable cell plus the
+        # distance to it (a continuous extension; the collision cost handles real contact).
+        reach = np.isfinite(G)
+        dist, (ii, jj) = distance_transform_edt(~reach, sampling=cell, return_indices=True)
+        self.G = np.where(reach, G, G[ii, jj] + dist)
+
+    @staticmethod
+    def _clearance(problem: Problem, pts, n_boundary: int = 48, chunk: int = 4096):
+        out = np.full(len(pts), np.inf)
+        for sh, T in zip(problem.obstacle_shapes, problem.obstacle_poses):
+            b = metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2]
+            inside = metrics._log_g(sh, (pts - T[:2, 2]) @ T[:2, :2]) < 0
+            for c in range(0, len(pts), chunk):
+                d = np.sqrt(((pts[c:c + chunk, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
+                out[c:c + chunk] = np.minimum(out[c:c + chunk], np.where(inside[c:c + chunk], -d, d))
+        return out
+
+    def __call__(self, xy):
+        """Bilinear G at points (..., 2) (clamped to the grid)."""
+        nx, ny = self.G.shape
+        u = np.clip((xy[..., 0] - self.x0) / self.h, 0.0, nx - 1.000001)
+        v = np.clip((xy[..., 1] - self.y0) / self.h, 0.0, ny - 1.000001)
+        i, j = np.floor(u).astype(int), np.floor(v).astype(int)
+        fu, fv = u - i, v - j
+        G = self.G
+        return ((1 - fu) * (1 - fv) * G[i, j] + fu * (1 - fv) * G[i + 1, j]
+                + (1 - fu) * fv * G[i, j + 1] + fu * fv * G[i + 1, j + 1])
+
+
 def run_mppi(problem: Problem, seed: int = 0, **options) -> Result:
     o = dict(DEFAULTS)
-    o.update({k: v for k, v in options.items() if k in DEFAULTS})
+    unknown = set(options) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"mppi: unknown option(s) {sorted(unknown)} (known: {', '.join(DEFAULTS)})")
+    o.update(options)
     rng = np.random.default_rng(seed)
     N, H = int(o["rollouts"]), int(o["horizon"])
-    sig, vmax = np.asarray(o["sigma"], float), np.asarray(o["v_max"], float)
-    sig2 = float(sig @ sig)
+    sig0, vmax = np.asarray(o["sigma"], float), np.asarray(o["v_max"], float)
+    sig2 = float(sig0 @ sig0)
     lo, hi = problem.joint_lo, problem.joint_hi
     tgt, g, chk = problem.target, problem.geom, problem.checker
     margin = float(o["margin"])
+    a = float(o["noise_corr"])
+    if not 0.0 <= a < 1.0:
+        raise ValueError(f"mppi: noise_corr must be in [0, 1), got {a!r}")
+
+    t0 = time.perf_counter()
+    ctg, zg = None, None
+    if o["cost_to_go"]:
+        zg = goal_pose(problem)
+        if zg is not None:
+            v, pr = problem.cfg["vehicle"], problem.cfg["propellers"]
+            r_body = v["arm_length"] + max(pr["semi_axes"][:2])
+            ctg = CostToGo(problem, zg[:2], float(o["grid"]), r_body)
+            # the collision hinge must not exceed what the goal pose allows (else it walls the goal off)
+            margin = min(margin, max(0.01, chk.min_distance(zg, 1.0) - 0.01))
+    t_map = time.perf_counter() - t0
 
     def target_cost(Z):
         e = g.eef_many(Z.reshape(-1, 5)).reshape(Z.shape[:-1] + (3,))
         dp2 = np.sum((e[..., :2] - tgt[:2]) ** 2, axis=-1)
         dh = _wrap(e[..., 2] - tgt[2])
-        return o["w_pos"] * dp2 + o["w_head"] * dh * dh
+        if ctg is not None:
+            # far from the target the cost-to-go guides; the end-effector's straight-line pull
+            # saturates (Cauchy: quadratic within ~r_near, bounded by w_pos r_near^2 beyond)
+            r2 = o["r_near"] ** 2
+            dp2 = dp2 / (1.0 + dp2 / r2)
+        c = o["w_pos"] * dp2 + o["w_head"] * dh * dh
+        if ctg is not None:
+            c = c + o["w_ctg"] * ctg(Z[..., :2])
+            dq = Z[..., 2:] - zg[2:]
+            dq[..., 0] = _wrap(dq[..., 0])
+            c = c + o["w_goal_pose"] * np.sum(dq * dq, axis=-1)
+        return c
 
     z = problem.start.copy()
     U = np.zeros((H, 5))
     path = [z.copy()]
     status = "max_steps"
-    t0 = time.perf_counter()
-    n_dist = 0
+    n_dist, guarded = 0, 0
+    dist_eef = float(np.linalg.norm(g.eef_many(z[None])[0, :2] - tgt[:2]))
+    d_now = float(chk.min_distance(z, 1.0))
     for step in range(int(o["max_steps"])):
-        eps = rng.standard_normal((N, H, 5)) * sig
+        f = min(dist_eef / o["anneal_distance"], d_now / o["anneal_clearance"])
+        sig = sig0 * float(np.clip(f, o["anneal_min"], 1.0))
+        w_ = rng.standard_normal((N, H, 5))
+        if a > 0.0:
+            for t in range(1, H):
+                w_[:, t] = a * w_[:, t - 1] + np.sqrt(1.0 - a * a) * w_[:, t]
+        eps = w_ * sig
         V = np.clip(U[None] + eps, -vmax, vmax)
         eps = V - U[None]
         Z = z + np.cumsum(V, axis=1)
@@ -77,21 +217,33 @@ def run_mppi(problem: Problem, seed: int = 0, **options) -> Result:
         d = chk.min_distances(Z.reshape(-1, 5), margin).reshape(N, H)
         n_dist += N * H
         S += o["w_col"] * np.sum(np.maximum(0.0, margin - d) ** 2, axis=1) / margin**2 + o["w_hit"] * np.sum(d <= 0.0, axis=1)
-        w = np.exp(-(S - S.min()) / o["temperature"])
+        lam = float(o["temperature"])
+        if o["temperature_relative"]:
+            lam *= max(float(S.mean() - S.min()), 1e-12)
+        w = np.exp(-(S - S.min()) / lam)
         w /= w.sum()
-        U = U + np.einsum("k,khc->hc", w, eps)
-        U = np.clip(U, -vmax, vmax)
-        z = z + U[0]
-        z[3:] = np.clip(z[3:], lo, hi)
+        U = np.clip(U + np.einsum("k,khc->hc", w, eps), -vmax, vmax)
+        z_new = z + U[0]
+        z_new[3:] = np.clip(z_new[3:], lo, hi)
+        if chk.min_distance(z_new, 1.0) <= 0.0:
+            guarded += 1
+            free = np.nonzero(d[:, 0] > 0.0)[0]
+            z_new = Z[free[np.argmin(S[free])], 0].copy() if free.size else z.copy()
+        z = z_new
+        d_now = float(chk.min_distance(z, 1.0))
         path.append(z.copy())
         U = np.vstack([U[1:], U[-1:]])
-        ok, _, _ = metrics.reached(g.eef_many(z[None])[0], tgt)
+        e = g.eef_many(z[None])[0]
+        dist_eef = float(np.linalg.norm(e[:2] - tgt[:2]))
+        ok, _, _ = metrics.reached(e, tgt)
         if ok:
             status = "reached"
             break
     elapsed = time.perf_counter() - t0
     Zp = np.array(path)
     s = np.linspace(0.0, 1.0, len(Zp))        # one MPPI step = one time step
-    info = {"status": status, "steps": len(Zp) - 1, "distance_queries": n_dist,
+    info = {"status": status, "steps": len(Zp) - 1, "distance_queries": n_dist, "guarded_steps": guarded,
+            "cost_to_go_map_s": t_map, "cost_to_go_radius_m": (ctg.radius if ctg is not None else None),
+            "collision_margin_m": margin,
             **{k: (list(v) if isinstance(v, tuple) else v) for k, v in o.items()}}
     return Result("mppi", seed, s, Zp, elapsed, info=info)
