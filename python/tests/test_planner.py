@@ -245,6 +245,52 @@ def test_adaptive_margin_options_are_validated():
         AdaptiveMargin(cap=0.03)
 
 
+def test_straight_approach_along_the_target_heading(plans):
+    """The last approach_length metres of the via points lie on the line that ends at the target
+    along its heading (an independent line check), and the approach keeps more clearance than
+    the Voronoi end it replaces on lab (0.0315 -> 0.0467 m) and pillars."""
+    from sqam_tools.planner import ViaOptions
+
+    L = ViaOptions().approach_length
+    for name in SCENARIOS:
+        p = plans[name]
+        assert p.info["straight_approach"], name
+        tgt = p.scenario.target
+        dirn = np.array([np.cos(tgt[2]), np.sin(tgt[2])])
+        rel = p.u_via[:, :2] - tgt[:2]
+        back = np.r_[np.cumsum(np.linalg.norm(np.diff(rel[::-1], axis=0), axis=1))[::-1], 0.0]  # arc to the end
+        on = back <= L - 1e-9
+        along = rel @ dirn
+        assert on.sum() >= int(L / ViaOptions().spacing) - 1, name
+        cross = rel[on, 0] * dirn[1] - rel[on, 1] * dirn[0]
+        assert np.abs(cross).max() < 1e-9, name                     # on the line
+        assert np.all(along[on] <= 1e-9), name                      # behind the target
+    for name in ("lab", "pillars"):
+        off = plan(name, via=ViaOptions(approach_length=0.0))
+        assert not off.info["straight_approach"]
+        assert plans[name].metrics["min_distance_m"] > off.metrics["min_distance_m"] + 0.004, name
+        assert plans[name].metrics["reached"] and off.metrics["reached"]
+
+
+def test_approach_splice_falls_back_to_the_voronoi_end():
+    from sqam_tools.planner.local import approach_splice
+
+    P = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.5]])
+    tgt = np.array([1.0, 0.5, np.pi / 2])
+    far = lambda x: np.full(len(x), 1.0)  # noqa: E731
+    out, used = approach_splice(P, tgt, 0.3, far, lambda pts: True)
+    assert used and np.allclose(out[-2:], [[1.0, 0.2], [1.0, 0.5]]) and np.allclose(out[0], P[0])
+    out, used = approach_splice(P, tgt, 0.3, far, lambda pts: False)      # the body would not keep d'
+    assert not used and np.array_equal(out, P)
+    out, used = approach_splice(P, tgt, 0.0, far, lambda pts: True)       # disabled
+    assert not used and np.array_equal(out, P)
+    # a connector passing closer to an obstacle than the part it replaces is refused
+    tgt2 = np.array([1.0, 0.5, 0.0])                                      # approach from x = 0.7
+    near_line = lambda x: np.where(np.abs(x[:, 1] - 0.1) < 0.05, 0.01, 1.0)  # noqa: E731
+    out, used = approach_splice(P, tgt2, 0.3, near_line, lambda pts: True)
+    assert not used
+
+
 # ------------------------------------------------------------------------------ failures
 def test_start_in_collision():
     raw = _raw("lab")

@@ -44,6 +44,13 @@ class ViaOptions:
     #: heading follows the connector too (the connector can point back over the vehicle, e.g.
     #: 2.1 rad on lab, and the vehicle then swings round the end-effector; docs/planner.md).
     hold_start_heading: bool = True
+    #: Enter the target along its heading: the last `approach_length` metres of the path are
+    #: the straight line ending at the target along the target heading (the arm reaches in
+    #: straight and the vehicle trails on the line it ends on), spliced to the Voronoi path at
+    #: its point nearest the line's start. Kept only where that line and the splice keep at
+    #: least the end-effector clearance of the path part they replace (:func:`approach_splice`);
+    #: 0 disables it (docs/planner.md).
+    approach_length: float = 0.4
 
 
 def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
@@ -113,6 +120,48 @@ def attracting_poses(points, eef_start, target, options: ViaOptions | None = Non
     return u, sg / L
 
 
+def approach_splice(points, target, length: float, clearance, body_ok, step: float = 0.02):
+    """The path with its end replaced by the straight approach along the target heading.
+
+    points: (K, 2) path ending at the target; clearance(pts) -> distances of points to the
+    obstacles; body_ok(pts) -> True if the robot, end-effector at each of the points with the
+    target heading, keeps the margin (plan: the reach check's posture, whole-body check). The
+    approach starts at a = target - length (cos h, sin h); the path is cut at its point c
+    nearest to a and continues c -> a -> target. Returns (points, used): the original points
+    when length <= 0, when |c - a| > length, when the connector c -> a (sampled every `step`)
+    passes closer to an obstacle than the path part it replaces, or when body_ok fails on the
+    approach line.
+    """
+    P = np.asarray(points, float)
+    if length <= 0.0 or len(P) < 2:
+        return P, False
+    tgt = np.asarray(target, float)
+    h = float(tgt[2])
+    a = tgt[:2] - length * np.array([np.cos(h), np.sin(h)])
+    p, q = P[:-1], P[1:]
+    d = q - p
+    t = np.clip(np.einsum("ka,ka->k", a - p, d) / np.maximum(np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)
+    feet = p + t[:, None] * d
+    k = int(np.argmin(np.linalg.norm(feet - a, axis=1)))
+    c = feet[k]
+    if np.linalg.norm(c - a) > length:
+        return P, False
+
+    def sample(u, v):
+        n = max(1, int(np.ceil(np.linalg.norm(v - u) / step)))
+        return u + (np.arange(0, n + 1)[:, None] / n) * (v - u)
+
+    old = np.vstack([c, P[k + 1:]])
+    old_s = np.vstack([sample(u, v) for u, v in zip(old[:-1], old[1:])])
+    if float(np.min(clearance(sample(c, a)))) < float(np.min(clearance(old_s))) - 1e-9:
+        return P, False
+    if not body_ok(sample(a, tgt[:2])):
+        return P, False
+    pts = np.vstack([P[:k + 1], c, a, tgt[:2]])
+    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9]
+    return pts[keep], True
+
+
 def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via, backend: str = "cpp",
               settings: "_core.LocalPlannerSettings | None" = None, planner: "_core.PlanarPlanner | None" = None,
               proximity: str = "auto"):
@@ -155,4 +204,4 @@ def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via, 
     raise ValueError(f"backend must be 'cpp' or 'numpy', got {backend!r}")
 
 
-__all__ = ["DEFAULTS", "ViaOptions", "attracting_poses", "local_settings", "run_local", "reference_settings", "asdict"]
+__all__ = ["DEFAULTS", "ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "reference_settings", "asdict"]

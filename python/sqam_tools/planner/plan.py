@@ -20,7 +20,7 @@ from ..geometry import Superquadric
 from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
 from ..reference.planner import Geometry
-from .local import DEFAULTS, ViaOptions, attracting_poses, local_settings, run_local
+from .local import DEFAULTS, ViaOptions, approach_splice, attracting_poses, local_settings, run_local
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
 ROBOT_SQ_NAMES = ("propeller_0", "propeller_1", "propeller_2", "propeller_3", "propeller_4", "propeller_5",
@@ -225,7 +225,16 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     except ValueError as exc:
         raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
                          f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
-    u_via, s_via = attracting_poses(path.points, eef0, sc.target, via)
+    vo = via or ViaOptions()
+    chk = _core.PlanarCollisionChecker(am._core, obst_shapes, obst_poses)
+
+    def body_ok(pts):
+        """The robot in the reach check's posture, end-effector on pts with the target heading, keeps d'."""
+        Z = np.array([body_pose_for_eef(cfg, [x, y, sc.target[2]], z_reach[3], z_reach[4]) for x, y in pts])
+        return bool(chk.min_distances(Z, 2.0 * st.margin).min() >= st.margin)
+
+    points, approach = approach_splice(path.points, sc.target, vo.approach_length, cost.clearance, body_ok, 0.04)
+    u_via, s_via = attracting_poses(points, eef0, sc.target, vo)
     t_global = time.perf_counter()
     s, z, u, info = run_local(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, backend, st, planner)
     t_local, c_local = time.perf_counter(), time.thread_time()
@@ -251,6 +260,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     info = dict(info)
     info["settle_shift_m"] = settle_shift
     info["margin_m"] = float(st.margin)
+    info["straight_approach"] = bool(approach)
     info["target_clearance_m"] = c_t
     p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
              timing, altitude=sc.altitude, duration=sc.duration)
