@@ -226,7 +226,7 @@ def test_adaptive_margin_follows_the_target_clearance(plans):
 
 
 def test_adaptive_margin_keeps_more_clearance_than_the_fixed_one(plans):
-    """Pillars: the fixed d' = 4 cm keeps 3.4 cm, the adaptive one (5.5 cm) 4.7 cm; both reach."""
+    """Pillars: the fixed d' = 4 cm keeps 3.9 cm, the adaptive one (5.76 cm) 5.7 cm; both reach."""
     fixed = plan("pillars", adaptive_margin=None)
     assert fixed.info["margin_m"] == 0.04
     pinned = plan("pillars", settings={"margin": 0.04})

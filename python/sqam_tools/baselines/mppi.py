@@ -6,29 +6,34 @@ as controls (one control step = one time step of the executed path):
 
 * sample N rollouts of H increments v = U + noise, clipped to |v_c| <= v_max_c; joints are
   clipped to their limits along the rollout. The noise is time-correlated (AR(1) along the
-  horizon, coefficient ``noise_corr``, stationary std sigma): white noise makes every rollout
-  a random walk whose weighted mean still jitters from step to step. sigma is annealed with the
-  end-effector's distance to the target (x clip(dist / anneal_distance, anneal_min, 1)): wide
-  exploration far away, fine corrections near the 1 cm / 0.05 rad tolerance.
+  horizon, coefficient ``noise_corr``, stationary std sigma): with white noise every rollout is
+  a random walk and the weighted mean jitters from step to step. sigma is annealed,
+  x clip(min(dist_EEF / anneal_distance, d / anneal_clearance), anneal_min, 1) with dist_EEF
+  the end-effector's distance to the target and d the current whole-body clearance: wide
+  exploration in the open, fine moves in gaps (the lab's gap leaves 4.7 cm) and near the
+  1 cm / 0.05 rad tolerance.
 * cost of a rollout (per step t, then a terminal term at t = H, x w_terminal):
-    target      w_pos |p_EEF - p_tgt|^2 + w_head wrap(h_EEF - h_tgt)^2
-    cost-to-go  w_ctg G(x, y)        (``cost_to_go``; see below)
+    target      w_pos rho(|p_EEF - p_tgt|^2) + w_head wrap(h_EEF - h_tgt)^2
+    cost-to-go  w_ctg G(x, y) + w_goal_pose |(wrap(psi - psi_g), theta1 - theta1_g, theta3 - theta3_g)|^2
     smoothness  w_smooth |v_t - v_{t-1}|^2 / |sigma|^2 + w_effort |v_t|^2 / |sigma|^2
-    collision   w_col max(0, margin - d_t)^2 / margin^2 + w_hit [d_t <= 0]
+    collision   w_col max(0, m - d_t)^2 / m^2 + w_hit [d_t <= 0]
   with d_t the whole-body SQ distance of the C++ checker (``min_distances``, pairs beyond the
-  margin not solved).
+  margin not solved) and m = min(margin, clearance of the goal pose - 1 cm) (a hinge wider than
+  what the goal pose allows walls the goal off: lab).
 * cost-to-go (our addition, ``cost_to_go=True``): the target term alone is a straight-line
   pull, and a local method with it stalls in front of anything the vehicle must go around (the
   pillar lattice, the lab's gap narrower than the vehicle). G is the grid geodesic distance of
-  the vehicle base (x, y) to the base position of the *goal pose* (the collision-free body pose
-  with the end-effector on the target and the smallest joint angles: the same search over a
-  13 x 13 (theta1, theta3) grid as the planner's reach check), through the cells whose
-  clearance (polygonized obstacle boundaries) is at least the vehicle's footprint radius, or
-  the goal pose's own base clearance when that is smaller (so the goal cell is free). Built once
-  per run (counted in the planning time), looked up bilinearly.
-* information-theoretic update U <- U + sum_k w_k noise_k, w_k ~ exp(-(S_k - min S) / lambda)
-  with lambda = temperature x (mean S - min S) (the temperature relative to the rollouts' cost
-  spread, so one setting fits costs of any scale);
+  the vehicle base (x, y) to the base position of the *goal pose* z_g (the collision-free body
+  pose with the end-effector on the target and the smallest joint angles: the same search over
+  a 13 x 13 (theta1, theta3) grid as the planner's reach check and RRT*'s goal region), through
+  the cells whose clearance (polygonized obstacle boundaries) is at least the vehicle's
+  footprint radius, or the goal's own base clearance when that is smaller (so the goal cell is
+  free). Built once per run (counted in the planning time), looked up bilinearly. With it the
+  end-effector pull saturates, rho(x) = x / (1 + x / r_near^2) (quadratic within ~r_near,
+  bounded beyond), so far away G leads and the straight line into the lattice does not.
+* information-theoretic update U <- U + smooth(sum_k w_k noise_k), w_k ~ exp(-(S_k - min S) / lambda),
+  smooth = a moving average of ``smooth_window`` steps along the horizon (edges renormalized);
+  ``temperature_relative``: lambda = temperature x (mean S - min S) instead of temperature;
 * execute v = U_0 (the mean) if the state it leads to is collision-free, else the first
   increment of the lowest-cost free rollout, else stay (``info['guarded_steps']`` counts the
   fall-backs); shift U; stop when the end-effector is within the metrics' tolerance of the
@@ -36,8 +41,9 @@ as controls (one control step = one time step of the executed path):
 
 Seeded (numpy Generator), deterministic. planning_time_s = wall clock of the whole loop, the
 cost-to-go map included (every step is an online optimization; the sum is the cost of
-producing the path). ``cost_to_go=False, noise_corr=0, anneal_min=1, temperature_relative=False``
-with the old weights gives the plain MPPI of the paper's description (docs/benchmark.md).
+producing the path); ``distance_queries`` counts the rollout states. ``cost_to_go=False,
+noise_corr=0, anneal_min=1, smooth_window=1`` gives the plain MPPI of the paper's description
+(the benchmark's MPPI before this tuning, apart from the guarded execution; docs/benchmark.md).
 """
 from __future__ import annotations
 
@@ -56,8 +62,9 @@ DEFAULTS = {
     "temperature_relative": False,                       # True: lambda = temperature x (mean S - min S)
     "sigma": (0.015, 0.015, 0.02, 0.02, 0.02),           # per-step noise std [m, m, rad, rad, rad]
     "v_max": (0.025, 0.025, 0.04, 0.05, 0.05),           # per-step increment bound
+    "smooth_window": 3,                                  # moving average of the update along the horizon (1 = off)
     "noise_corr": 0.8,                                   # AR(1) coefficient of the noise along the horizon
-    "anneal_distance": 0.3, "anneal_clearance": 0.3, "anneal_min": 0.2,   # sigma x clip(min(dist_EEF, d) / 0.3 m, 0.2, 1)
+    "anneal_distance": 0.3, "anneal_clearance": 0.3, "anneal_min": 0.1,   # sigma x clip(min(dist_EEF, d) / 0.3 m, 0.1, 1)
     "w_pos": 10.0, "w_head": 1.0, "w_terminal": 10.0, "w_smooth": 1.0, "w_effort": 0.005,
     "w_col": 50.0, "w_hit": 1e3, "margin": 0.05,
     "cost_to_go": True, "w_ctg": 2.0, "grid": 0.04,      # G weight [1/m], grid cell [m]
@@ -162,6 +169,12 @@ def run_mppi(problem: Problem, seed: int = 0, **options) -> Result:
     if not 0.0 <= a < 1.0:
         raise ValueError(f"mppi: noise_corr must be in [0, 1), got {a!r}")
 
+    win = int(o["smooth_window"])
+    if win < 1 or win % 2 == 0:
+        raise ValueError(f"mppi: smooth_window must be an odd integer >= 1, got {o['smooth_window']!r}")
+    kernel = np.ones(win) / win if win > 1 else None
+    knorm = np.convolve(np.ones(H), kernel, mode="same") if kernel is not None else None
+
     t0 = time.perf_counter()
     ctg, zg = None, None
     if o["cost_to_go"]:
@@ -222,7 +235,10 @@ def run_mppi(problem: Problem, seed: int = 0, **options) -> Result:
             lam *= max(float(S.mean() - S.min()), 1e-12)
         w = np.exp(-(S - S.min()) / lam)
         w /= w.sum()
-        U = np.clip(U + np.einsum("k,khc->hc", w, eps), -vmax, vmax)
+        dU = np.einsum("k,khc->hc", w, eps)
+        if kernel is not None:   # smooth the update along the horizon (moving average, edges renormalized)
+            dU = np.stack([np.convolve(dU[:, c], kernel, mode="same") for c in range(5)], axis=1) / knorm[:, None]
+        U = np.clip(U + dU, -vmax, vmax)
         z_new = z + U[0]
         z_new[3:] = np.clip(z_new[3:], lo, hi)
         if chk.min_distance(z_new, 1.0) <= 0.0:

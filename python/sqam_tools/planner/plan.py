@@ -142,7 +142,7 @@ class AdaptiveMargin:
 
     floor: float = DEFAULTS["margin"]   # [m] the fixed margin (0.04 m; never less)
     cap: float = 0.08                   # [m] never more (2 x floor)
-    buffer: float = 0.01                # [m] kept between the target clearance and d'
+    buffer: float = 0.0075              # [m] kept between the target clearance and d' (7.5 d0)
 
     def __post_init__(self):
         for k in ("floor", "cap", "buffer"):
