@@ -53,6 +53,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from .. import metrics
 from .common import Problem, Result
@@ -130,14 +131,14 @@ class CostToGo:
         self.G = np.where(reach, G, G[ii, jj] + dist)
 
     @staticmethod
-    def _clearance(problem: Problem, pts, n_boundary: int = 48, chunk: int = 4096):
+    def _clearance(problem: Problem, pts, n_boundary: int = 48):
+        """Signed distance of points to the nearest polygonized obstacle boundary (k-d tree)."""
         out = np.full(len(pts), np.inf)
         for sh, T in zip(problem.obstacle_shapes, problem.obstacle_poses):
             b = metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2]
+            d, _ = cKDTree(b).query(pts)
             inside = metrics._log_g(sh, (pts - T[:2, 2]) @ T[:2, :2]) < 0
-            for c in range(0, len(pts), chunk):
-                d = np.sqrt(((pts[c:c + chunk, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
-                out[c:c + chunk] = np.minimum(out[c:c + chunk], np.where(inside[c:c + chunk], -d, d))
+            out = np.minimum(out, np.where(inside, -d, d))
         return out
 
     def __call__(self, xy):
