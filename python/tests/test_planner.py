@@ -284,6 +284,8 @@ def test_approach_splice_falls_back_to_the_voronoi_end():
     assert not used and np.array_equal(out, P)
     out, used = approach_splice(P, tgt, 0.0, far, lambda pts: True)       # disabled
     assert not used and np.array_equal(out, P)
+    with pytest.raises(ValueError, match=r"ViaOptions.approach_length must be finite and >= 0 \(0 = off\), got -0.1"):
+        approach_splice(P, tgt, -0.1, far, lambda pts: True)
     # a connector passing closer to an obstacle than the part it replaces is refused
     tgt2 = np.array([1.0, 0.5, 0.0])                                      # approach from x = 0.7
     near_line = lambda x: np.where(np.abs(x[:, 1] - 0.1) < 0.05, 0.01, 1.0)  # noqa: E731

@@ -133,7 +133,9 @@ def approach_splice(points, target, length: float, clearance, body_ok, step: flo
     approach line.
     """
     P = np.asarray(points, float)
-    if length <= 0.0 or len(P) < 2:
+    if not (np.isfinite(length) and length >= 0.0):
+        raise ValueError(f"ViaOptions.approach_length must be finite and >= 0 (0 = off), got {length!r}")
+    if length == 0.0 or len(P) < 2:
         return P, False
     tgt = np.asarray(target, float)
     h = float(tgt[2])
