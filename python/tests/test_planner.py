@@ -200,6 +200,99 @@ def test_numpy_kernels_run_the_same_algorithm(plans, am):
     assert np.abs(z1[:n] - z2[:n]).max() < 1e-6
 
 
+def test_adaptive_margin_follows_the_target_clearance(plans):
+    """d' = clip(c_t - buffer, floor, cap) with c_t the whole-body clearance of the reach
+    check's target pose; c_t agrees with the independent polygonized distance of that pose."""
+    from sqam_tools.planner import AdaptiveMargin
+    from sqam_tools.planner.plan import _check_reach
+
+    am_ = AdaptiveMargin()
+    for name in SCENARIOS:
+        p = plans[name]
+        c_t, d = p.info["target_clearance_m"], p.info["margin_m"]
+        assert d == pytest.approx(min(max(c_t - am_.buffer, am_.floor), am_.cap), abs=1e-12)
+        cfg = st.AerialManipulator(str(p.scenario.robot)).config
+        pl = _core.PlanarPlanner(st.AerialManipulator(str(p.scenario.robot))._core, local_settings(cfg),
+                                 p.obstacle_shapes, p.obstacle_poses)
+        z_t = _check_reach(p.scenario, cfg, pl)
+        geom = rp.Geometry.from_config(cfg)
+        D = metrics.signed_distances(geom.sq_poses_many(z_t[None]), p.body_shapes, p.obstacle_poses, p.obstacle_shapes, 512)
+        assert c_t == pytest.approx(float(D.min()), abs=2e-3), name
+        # the settled state keeps (nearly) the margin: the whole plan cannot exceed c_t
+        assert p.metrics["min_distance_m"] <= c_t + 2e-3
+    # pillars: the target leaves 6.5 cm, so d' rises above the fixed 4 cm
+    assert plans["pillars"].info["margin_m"] > am_.floor + 0.01
+    assert plans["lab"].info["margin_m"] == am_.floor          # lab's target clearance is 4.7 cm
+
+
+def test_adaptive_margin_keeps_more_clearance_than_the_fixed_one(plans):
+    """Pillars: the fixed d' = 4 cm keeps 3.9 cm, the adaptive one (5.76 cm) 5.7 cm; both reach."""
+    fixed = plan("pillars", adaptive_margin=None)
+    assert fixed.info["margin_m"] == 0.04
+    pinned = plan("pillars", settings={"margin": 0.04})
+    assert pinned.info["margin_m"] == 0.04              # an explicit margin is not adapted
+    m_a, m_f = plans["pillars"].metrics, fixed.metrics
+    assert m_a["reached"] and m_f["reached"]
+    assert m_a["min_distance_m"] > m_f["min_distance_m"] + 0.008, (m_a["min_distance_m"], m_f["min_distance_m"])
+
+
+def test_adaptive_margin_options_are_validated():
+    from sqam_tools.planner import AdaptiveMargin
+
+    with pytest.raises(ValueError, match=r"AdaptiveMargin.buffer must be finite and >= 0, got nan"):
+        AdaptiveMargin(buffer=float("nan"))
+    with pytest.raises(ValueError, match=r"AdaptiveMargin.cap \(0.03\) must be >= floor \(0.04\)"):
+        AdaptiveMargin(cap=0.03)
+
+
+def test_straight_approach_along_the_target_heading(plans):
+    """The last approach_length metres of the via points lie on the line that ends at the target
+    along its heading (an independent line check), and the approach keeps more clearance than
+    the Voronoi end it replaces on lab (0.0315 -> 0.0467 m) and pillars."""
+    from sqam_tools.planner import ViaOptions
+
+    L = ViaOptions().approach_length
+    for name in SCENARIOS:
+        p = plans[name]
+        assert p.info["straight_approach"], name
+        tgt = p.scenario.target
+        dirn = np.array([np.cos(tgt[2]), np.sin(tgt[2])])
+        rel = p.u_via[:, :2] - tgt[:2]
+        back = np.r_[np.cumsum(np.linalg.norm(np.diff(rel[::-1], axis=0), axis=1))[::-1], 0.0]  # arc to the end
+        on = back <= L - 1e-9
+        along = rel @ dirn
+        assert on.sum() >= int(L / ViaOptions().spacing) - 1, name
+        cross = rel[on, 0] * dirn[1] - rel[on, 1] * dirn[0]
+        assert np.abs(cross).max() < 1e-9, name                     # on the line
+        assert np.all(along[on] <= 1e-9), name                      # behind the target
+    for name in ("lab", "pillars"):
+        off = plan(name, via=ViaOptions(approach_length=0.0))
+        assert not off.info["straight_approach"]
+        assert plans[name].metrics["min_distance_m"] > off.metrics["min_distance_m"] + 0.004, name
+        assert plans[name].metrics["reached"] and off.metrics["reached"]
+
+
+def test_approach_splice_falls_back_to_the_voronoi_end():
+    from sqam_tools.planner.local import approach_splice
+
+    P = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.5]])
+    tgt = np.array([1.0, 0.5, np.pi / 2])
+    far = lambda x: np.full(len(x), 1.0)  # noqa: E731
+    out, used = approach_splice(P, tgt, 0.3, far, lambda pts: True)
+    assert used and np.allclose(out[-2:], [[1.0, 0.2], [1.0, 0.5]]) and np.allclose(out[0], P[0])
+    out, used = approach_splice(P, tgt, 0.3, far, lambda pts: False)      # the body would not keep d'
+    assert not used and np.array_equal(out, P)
+    out, used = approach_splice(P, tgt, 0.0, far, lambda pts: True)       # disabled
+    assert not used and np.array_equal(out, P)
+    with pytest.raises(ValueError, match=r"ViaOptions.approach_length must be finite and >= 0 \(0 = off\), got -0.1"):
+        approach_splice(P, tgt, -0.1, far, lambda pts: True)
+    # a connector passing closer to an obstacle than the part it replaces is refused
+    tgt2 = np.array([1.0, 0.5, 0.0])                                      # approach from x = 0.7
+    near_line = lambda x: np.where(np.abs(x[:, 1] - 0.1) < 0.05, 0.01, 1.0)  # noqa: E731
+    out, used = approach_splice(P, tgt2, 0.3, near_line, lambda pts: True)
+    assert not used
+
+
 # ------------------------------------------------------------------------------ failures
 def test_start_in_collision():
     raw = _raw("lab")
