@@ -184,6 +184,10 @@ class DenseQP {
   bool build(Result& out) noexcept;
   void transform(int i) noexcept;
   void primal_residuals() noexcept;
+  bool ensure_norm(int i) noexcept;
+  Status reject(Result& out) noexcept;
+  void refine_if_needed() noexcept;
+  void refine() noexcept;
   void clear_working_set() noexcept;
   void seed(const WarmStart& w) noexcept;
   bool factor_metric() noexcept;
@@ -211,11 +215,14 @@ class DenseQP {
   VecR r1_ = VecR::Zero();       // normalized rho1
   VecR r2_ = VecR::Zero();       // normalized rho2
   VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
-  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check
+  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check (lazy, normed_)
   VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
   VecN x_ = VecN::Zero();        // primal iterate
   std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
   std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
+  std::array<std::uint8_t, kRowsMax> normed_{}; // gn2_[i] and the zero-row test are current
+  bool input_bad_ = false;    // a non-finite row (or an overflowing product) was met
+  bool rows_checked_ = false; // the first residual pass of this solve checked every row
   VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};

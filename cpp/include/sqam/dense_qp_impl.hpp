@@ -209,9 +209,12 @@ ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& 
 }
 
 // ------------------------------------------------------------------ per-solve transformation
-// Only the Cholesky factor and the x-space row norms are computed up front; a row is mapped to
-// the normalized least-distance form (transform()) the first time it enters the working set,
-// so rows that never become active cost one dot product per primal check.
+// Only the Cholesky factor of P and L^-1 q are computed up front. Everything per row is lazy:
+// the x-space norm |g_i| (scale of the primal check, zero-row test) is computed the first time
+// row i is violated or seeded, and the normalized least-distance form (transform()) the first
+// time it enters the working set. A row that is never violated costs one dot product per
+// primal check and nothing else. Non-finite rows are caught by the first residual pass (a NaN
+// or Inf entry of G or h makes h_i - g_i x non-finite for any finite x) and by seed().
 template <int NMax, int MMax>
 bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   const ValidationError e = detail::validate_core(prob_, Lp_, false);
@@ -231,44 +234,73 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   for (int j = 0; j < n; ++j) lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(v_[j]));
   zero_row_relaxed_ = false;
   zero_row_infeasible_ = false;
-  bool finite_rows = true;
-  const double zero2 = set_.zero_row_tol * set_.zero_row_tol;
-  {
-    int i = 0;
-    for (; i + 4 <= m; i += 4) detail::norm4(p.G.data() + i * NMax, NMax, n, gn2_.data() + i);
-    for (; i < m; ++i) gn2_[i] = detail::dot(p.G.data() + i * NMax, p.G.data() + i * NMax, n);
-  }
-  for (int i = 0; i < m; ++i) {
-    const double g2 = gn2_[i];
-    finite_rows &= detail::finite(g2) && detail::finite(p.h[i]);
-    state_[i] = kInactive;
-    ready_[i] = 0;
-    dep_[i] = 0;
-    if (!(g2 > zero2)) {
-      // 0 x <= h: nothing to do if h >= 0, otherwise no x satisfies it.
-      kind_[i] = kOff;
-      if (p.h[i] < 0.0) (p.soft[i] ? zero_row_relaxed_ : zero_row_infeasible_) = true;
-    } else {
-      kind_[i] = p.soft[i] ? kSoft : kHard;
-    }
-  }
-  if (!finite_rows) {
-    out.error = validate(prob_);  // names the offending entry
-    return false;
-  }
+  input_bad_ = false;
+  rows_checked_ = false;
+  for (int i = 0; i < m; ++i) kind_[i] = p.soft[i] ? kSoft : kHard;
+  std::fill_n(state_.begin(), rows_, std::uint8_t(kInactive));
+  std::fill_n(ready_.begin(), rows_, std::uint8_t(0));
+  std::fill_n(dep_.begin(), rows_, std::uint8_t(0));
+  std::fill_n(normed_.begin(), m, std::uint8_t(0));
   if (p.has_bounds) {
     const double inf = std::numeric_limits<double>::infinity();
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
       kind_[iu] = p.ub[j] == inf ? kOff : kHard;
       kind_[il] = p.lb[j] == -inf ? kOff : kHard;
-      state_[iu] = state_[il] = kInactive;
-      ready_[iu] = ready_[il] = 0;
-      dep_[iu] = dep_[il] = 0;
       gn2_[iu] = gn2_[il] = 1.0;
+      normed_[iu] = normed_[il] = 1;
     }
   }
   return true;
+}
+
+// |g_i|^2 of row i < m on first use, and the zero-row test: 0 x <= h holds for every x if
+// h >= 0 and for none if h < 0 (hard: infeasible; soft: relaxed by -h). False if the row is
+// off (zero) or not finite (input_bad_).
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
+  if (normed_[i]) return kind_[i] != kOff;
+  normed_[i] = 1;
+  const Problem& p = prob_;
+  const double* g = p.G.data() + i * NMax;
+  const double g2 = detail::dot(g, g, n_);
+  gn2_[i] = g2;
+  if (!detail::finite(g2) || !detail::finite(p.h[i])) {
+    input_bad_ = true;
+    kind_[i] = kOff;
+    return false;
+  }
+  const double zero = set_.zero_row_tol;
+  if (!(g2 > zero * zero)) {
+    kind_[i] = kOff;
+    if (p.h[i] < 0.0) (p.soft[i] ? zero_row_relaxed_ : zero_row_infeasible_) = true;
+    return false;
+  }
+  return true;
+}
+
+// Why the rows were rejected: validate() names a NaN / Inf entry; a finite row whose product
+// with x overflows is named by its residual.
+template <int NMax, int MMax>
+Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
+  out.error = validate(prob_);
+  if (out.error.ok()) {
+    int bad = 0;
+    for (int i = 0; i < prob_.m; ++i)
+      if (!detail::finite(res_[i]) || (normed_[i] && !detail::finite(gn2_[i]))) {
+        bad = i;
+        break;
+      }
+    out.error = ValidationError{Error::NonFiniteInput, "G", bad * n_, res_[bad]};
+  }
+  out.status = Status::InvalidInput;
+  out.x.setZero();
+  out.y.setZero();
+  out.z.setZero();
+  out.slack.setZero();
+  out.info = DenseQPInfo{};
+  out.active_set.size = 0;
+  return out.status;
 }
 
 // m_i' = L^-1 g_i', normalized to |m_i| = 1; d_i = (h_i + m_i v) / |m_i| (unnormalized m_i).
@@ -338,6 +370,13 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
     for (int r = 0; r < 4; ++r) res_[i + r] = kind_[i + r] == kOff ? 0.0 : p.h[i + r] - gx[r];
   }
   for (; i < m; ++i) res_[i] = kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n);
+  if (!rows_checked_) {
+    // First pass of the solve: r - r is 0 for finite r and NaN for NaN / Inf.
+    rows_checked_ = true;
+    double acc = 0.0;
+    for (i = 0; i < m; ++i) acc += res_[i] - res_[i];
+    if (!(acc == 0.0)) input_bad_ = true;
+  }
   if (p.has_bounds)
     for (int j = 0; j < n; ++j) {
       res_[m + j] = kind_[m + j] == kOff ? 0.0 : p.ub[j] - x_[j];
@@ -521,15 +560,107 @@ void DenseQP<NMax, MMax>::compute_u(const double* lam, double* u) const noexcept
   for (int c = 0; c < n; ++c) u[c] = -u[c];
 }
 
+// ------------------------------------------------------------------ iterative refinement
+// The working-set point u = -H^-1 (M_F' lambda + f) is formed from terms that can be far larger
+// than u: with relaxed rows of large quadratic weight, f = sum (rho1 - rho2 d) m reaches 1e8 and
+// more while u stays O(10), so u (and x) carry an absolute error of eps |f| and the rows of the
+// working set, which hold exactly in exact arithmetic, are violated by up to ~1e-7 (found by the
+// controller fuzz next to relaxed barrier rows with slack 1e6). One step of iterative
+// refinement of the equality-constrained KKT system of the current working set fixes this:
+// the residuals are formed in x-space from the caller's data (the rows' residuals exactly to
+// rounding of g x - h), the correction is solved with the factors in hand (L of P, C of the
+// metric, LDL' of K), and the rows of F then hold to rounding of |g||x| + |h|:
+//   x-space stationarity s = P x + q + sum_F y_i g_i + sum_relaxed y_i g_i  (y as in finish())
+//   in u-space (u = L'x + L^-1 q): rho_u = L^-1 s, e_i = (g_i x - h_i) / w_i  (i in F)
+//   H du + M_F' dl = -rho_u,  M_F du = -e   =>   K dl = e - Nt C^-1 rho_u,
+//   du = -C^-T (C^-1 rho_u + Nt' dl).
+// Triggered when a working-set row is off by more than primal_tol (O(|F|) check per pass), and
+// every pass while rows are relaxed quadratically (the metric is not the identity).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::refine_if_needed() noexcept {
+  const double ptol2 = set_.primal_tol * set_.primal_tol;
+  for (int round = 0; round < 2; ++round) {
+    bool off = !metric_identity_ && round == 0;
+    for (int a = 0; a < nf_ && !off; ++a) {
+      const int i = fidx_[a];
+      const double r = res_[i];
+      off = r * r > ptol2 * gn2_[i];
+    }
+    if (!off) return;
+    refine();
+    primal_residuals();
+  }
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::refine() noexcept {
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  double s[NMax];
+  for (int a = 0; a < n; ++a) {
+    double v = p.q[a];
+    if (p.diagonal_P) {
+      v += p.P(a, a) * x_[a];
+    } else {
+      for (int b = 0; b < n; ++b) v += (a >= b ? p.P(a, b) : p.P(b, a)) * x_[b];
+    }
+    s[a] = v;
+  }
+  // Adds y * g_i (row i of G, or the signed unit row of a bound).
+  auto add_row = [&](int i, double y) {
+    if (i < m) {
+      const double* g = p.G.data() + i * NMax;
+      for (int a = 0; a < n; ++a) s[a] += y * g[a];
+    } else if (i < m + n) {
+      s[i - m] += y;
+    } else {
+      s[i - m - n] -= y;
+    }
+  };
+  for (int a = 0; a < nf_; ++a) add_row(fidx_[a], lam_[a] / w_[fidx_[a]]);
+  for (int i = 0; i < m; ++i) {
+    const std::uint8_t sti = state_[i];
+    if (sti == kAtBound) add_row(i, p.rho_linear[i]);
+    else if (sti == kRelaxedQuad) add_row(i, p.rho_linear[i] + p.rho_quadratic[i] * -res_[i]);
+  }
+  detail::forward(Lp_, s, n, p.diagonal_P);     // rho_u
+  if (!metric_identity_) detail::forward(C_, s, n, false);  // C^-1 rho_u
+  double dl[NMax];
+  for (int a = 0; a < nf_; ++a) {
+    const int i = fidx_[a];
+    dl[a] = -res_[i] / w_[i] - detail::dot(Nt_.data() + a * NMax, s, n);
+  }
+  ldl_solve(dl);
+  double du[NMax];
+  for (int c = 0; c < n; ++c) du[c] = s[c];
+  for (int a = 0; a < nf_; ++a) {
+    const double* nt = Nt_.data() + a * NMax;
+    for (int c = 0; c < n; ++c) du[c] += dl[a] * nt[c];
+  }
+  if (!metric_identity_) detail::backward(C_, du, n, false);
+  for (int c = 0; c < n; ++c) u_[c] -= du[c];
+  for (int a = 0; a < nf_; ++a) lam_[a] += dl[a];
+}
+
 template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
   // Relaxed rows first (they fix the metric), then the free rows with zero multipliers,
-  // which is dual feasible; dependent rows are skipped.
+  // which is dual feasible; dependent rows are skipped. A non-finite seeded row stops the
+  // seeding (input_bad_; solve_impl rejects the problem).
+  const int m = prob_.m;
   bool quad = false;
   for (int k = 0; k < w.size && k < kRowsMax; ++k) {
     const int i = w.rows[k];
-    if (i < 0 || i >= rows_ || kind_[i] != kSoft || !w.relaxed[k] || state_[i] != kInactive) continue;
+    if (i < 0 || i >= rows_ || !w.relaxed[k] || (i < m && !ensure_norm(i))) {
+      if (input_bad_) return;
+      continue;
+    }
+    if (kind_[i] != kSoft || state_[i] != kInactive) continue;
     transform(i);
+    if (!detail::finite(d_[i])) {
+      input_bad_ = true;
+      return;
+    }
     const double* mi = M_.data() + i * NMax;
     if (r2_[i] > 0.0) {
       state_[i] = kRelaxedQuad;
@@ -545,10 +676,18 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
   if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
   for (int k = 0; k < w.size && k < kRowsMax; ++k) {
     const int i = w.rows[k];
-    if (i < 0 || i >= rows_ || kind_[i] == kOff || state_[i] != kInactive) continue;
+    if (i < 0 || i >= rows_ || (i < m && !ensure_norm(i))) {
+      if (input_bad_) return;
+      continue;
+    }
+    if (kind_[i] == kOff || state_[i] != kInactive) continue;
     if (nf_ >= n_) break;
     double y[NMax];
     const double dpiv = append_column(i, y);
+    if (!detail::finite(d_[i])) {
+      input_bad_ = true;
+      return;
+    }
     if (dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(i, y, dpiv, 0.0);
   }
 }
@@ -583,6 +722,7 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
   }
   clear_working_set();
   if (warm != nullptr) seed(*warm);
+  if (input_bad_) return reject(out);
 
   const int n = n_;
   const double ptol = set_.primal_tol, dtol = set_.dual_tol;
@@ -684,16 +824,20 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
     //    or an at-bound soft row that now holds. Scores are compared as fractions num / den.
     compute_u(lam_.data(), u_.data());
     primal_residuals();
+    if (input_bad_) return reject(out);
+    const double ptol2 = ptol * ptol;
+    refine_if_needed();
     int best = -1;
     double best_num = 0.0, best_den = 1.0;
-    const double ptol2 = ptol * ptol;
     for (int i = 0; i < rows_; ++i) {
       if (kind_[i] == kOff) continue;
       const double r = res_[i];
       const std::uint8_t sti = state_[i];
       double num, den;
       if (sti == kInactive) {
-        if (!(r < 0.0) || !(r * r > ptol2 * gn2_[i])) continue;
+        if (!(r < 0.0)) continue;
+        if (!normed_[i] && !ensure_norm(i)) continue;  // a zero row: off from now on
+        if (!(r * r > ptol2 * gn2_[i])) continue;
         num = r * r;
         den = gn2_[i];
       } else if (sti == kAtBound) {
@@ -738,6 +882,10 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
         refactor_working_set();
         continue;
       }
+      // Zero rows with h < 0 hold for no x; one that was never violated along the way (only
+      // possible for |g| x of the order of |h|) is still found here.
+      for (int i = 0; i < prob_.m; ++i)
+        if (!normed_[i] && prob_.h[i] < 0.0) ensure_norm(i);
       finish(out, Status::Solved, iters, true);
       return out.status;
     }
