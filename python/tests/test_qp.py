@@ -297,6 +297,60 @@ def test_soft_rows_match_explicit_slack_qp():
     assert relaxed > CASES // 50
 
 
+def _explicit_slack_daqp(P, q, G, h, soft, r1, r2):
+    """The soft QP with explicit slack variables, solved by DAQP at tight tolerances."""
+    import daqp
+
+    n, m = q.size, h.size
+    idx = np.flatnonzero(soft)
+    ns = idx.size
+    Pa = np.zeros((n + ns, n + ns)); Pa[:n, :n] = P; Pa[n:, n:] = np.diag(r2[idx])
+    qa = np.r_[q, r1[idx]]
+    Ga = np.zeros((m + ns, n + ns)); Ga[:m, :n] = G
+    Ga[idx, n + np.arange(ns)] = -1.0
+    Ga[m + np.arange(ns), n + np.arange(ns)] = -1.0
+    ha = np.r_[h, np.zeros(ns)]
+    x, _, flag, _ = daqp.solve(Pa, qa, Ga, ha, np.full(m + ns, -1e30), np.zeros(m + ns, dtype=np.int32),
+                               primal_tol=1e-12, dual_tol=1e-14)
+    return x, flag
+
+
+def test_hard_rows_hold_next_to_heavily_relaxed_rows():
+    """Extreme scaling as in the controller fuzz case (test_fuzz_controller.py): thrust rows with
+    |g| ~ 25 and |h| ~ 50-300, barrier rows pushed up to 5e3 past their bound with rho1 = 1e4,
+    rho2 = 1e5. The working-set point is then formed from terms ~1e9 times larger than x; without
+    iterative refinement the hard rows were violated by up to 2e-6 (as a distance; primal_tol
+    1e-10) in 70 % of these cases. Now: hard rows to primal_tol, x equal to DAQP's explicit-slack
+    solution to 1e-10."""
+    rng = np.random.default_rng(41)
+    compared = 0
+    for _ in range(max(50, CASES // 10)):
+        n_col = int(rng.integers(4, 17))
+        P = np.diag(np.r_[np.ones(3), 3 * np.ones(3), 4 * np.ones(3)])
+        q = rng.uniform(-1, 1, 9)
+        A = 10 * (np.diag(rng.uniform(1, 2.5, 6)) + 0.5 * rng.standard_normal((6, 6)))
+        T0 = rng.uniform(-150, 150, 6)
+        G = np.zeros((12 + n_col, 9))
+        G[:6, :6] = A
+        G[6:12, :6] = -A
+        Gc = rng.standard_normal((n_col, 9)) * np.r_[np.ones(6), 0.05 * np.ones(3)]
+        G[12:] = Gc / np.linalg.norm(Gc, axis=1, keepdims=True)
+        h = np.r_[15 - T0, T0 - 1, -10 ** rng.uniform(0, 3.7, n_col)]
+        soft = np.r_[np.zeros(12, bool), np.ones(n_col, bool)]
+        r1, r2 = np.where(soft, 1e4, 0.0), np.where(soft, 1e5, 0.0)
+        res = solve_qp(P, q, G, h, soft=soft, rho_linear=r1, rho_quadratic=r2)
+        assert res.status == Status.solved_relaxed
+        viol = (G[:12] @ res.x - h[:12]) / np.linalg.norm(G[:12], axis=1)
+        assert viol.max() <= 1e-10, viol.max()
+        assert res.info.primal_residual <= 1e-10 * np.linalg.norm(G[:12], axis=1).max()
+        xr, flag = _explicit_slack_daqp(P, q, G, h, soft, r1, r2)
+        if flag != 1:
+            continue
+        compared += 1
+        np.testing.assert_allclose(res.x, xr[:9], rtol=0, atol=1e-10 * (1 + np.abs(xr[:9]).max()))
+    assert compared > 40
+
+
 def test_hard_rows_stay_hard_when_soft_rows_conflict():
     rng = np.random.default_rng(10)
     P, q, G, h = controller_qp(rng, 24)
