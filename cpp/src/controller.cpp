@@ -454,40 +454,22 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     out.info.t_total_ns = ns_between(t0, Clock::now());
     return out.info.status;
   }
-  // Guard on the hard thrust rows (eq. 18): next to enormous barrier slacks (e.g. a joint rate of
-  // 1e6 rad/s, found by the fuzz, python/tests/test_fuzz_controller.py) the QP has reported
-  // success with them violated. Then the barrier is dropped as below and the step says relaxed.
-  bool hard_ok = true;
-  if (st == Status::Solved || st == Status::SolvedRelaxed)
-    for (int r = 0; r < kThrustRows; ++r) {
-      const double gx = P.G.row(r).head<kControlVars>().dot(res_.x.head<kControlVars>());
-      if (gx - P.h[r] > 1e-9 * (1.0 + std::fabs(P.h[r]) + std::fabs(gx))) hard_ok = false;
-    }
-  if ((st != Status::Solved && st != Status::SolvedRelaxed) || !hard_ok) {
+  // The thrust rows (eq. 18) are hard rows of the QP: Solved / SolvedRelaxed means they hold to
+  // primal_tol at res_.x, also next to enormous barrier slacks (dense_qp refines its working-set
+  // point; python/tests/test_fuzz_controller.py::test_thrust_rows_hold_next_to_huge_slack).
+  if (st != Status::Solved && st != Status::SolvedRelaxed) {
     // Keep the thrust limits: re-solve with the thrust rows only (the barrier is lost this step).
     P.m = kThrustRows;
     const Status st2 = qp_.solve(res_, nullptr);
     out.info.qp_iterations += res_.info.iterations;
     P.m = m;
+    qp_warm_ = false;
     if (st2 != Status::Solved) {
-      qp_warm_ = false;
-      fail(in, out, hard_ok ? st : st2, Error::None);
+      fail(in, out, st, Error::None);
       out.info.t_proxy_ns = ns_between(t0, t1);
       out.info.t_assembly_ns = ns_between(t1, t2);
       out.info.t_total_ns = ns_between(t0, Clock::now());
       return out.info.status;
-    }
-    qp_warm_ = false;
-    if (!hard_ok) {  // truthful status: the HOCBF rows violated at this command count as relaxed
-      step_status = Status::Solved;
-      for (int r = kThrustRows; r < m; ++r) {
-        const double v = P.G.row(r).head<kControlVars>().dot(res_.x.head<kControlVars>()) - P.h[r];
-        if (v > 0.0) {
-          step_status = Status::SolvedRelaxed;
-          ++out.info.relaxed_rows;
-          out.info.slack = std::max(out.info.slack, v * row_norm_[r]);
-        }
-      }
     }
   } else {
     qp_warm_ = true;

@@ -74,7 +74,7 @@ def am():
 def _thrust_tol(c, out):
     """Allowance on [T_min, T_max]: 0 for the safe command (clamped exactly); else 1e-9 N plus 1e-9
     of the largest term of eq. 18 that cancels (T = A_T q_dot_d + T0; at a rate of 1e6 rad/s
-    |T0| ~ 1e12 N and rounding alone leaves ~3e-4 N) -- the controller's own guard (step 4)."""
+    |T0| ~ 1e12 N and rounding alone leaves ~3e-4 N)."""
     if out["info"]["status"] not in (S.solved, S.solved_relaxed, S.iteration_limit, S.infeasible):
         return 0.0
     qp = c.qp()
@@ -157,8 +157,10 @@ def test_fuzz_exponents_at_and_beyond_the_range_ends(am, a, eps):
 def test_thrust_rows_hold_next_to_huge_slack(am):
     """Found by the fuzz: dense_qp returned solved_relaxed with its hard thrust rows violated by
     6e-7 (as a distance; primal_tol 1e-10) next to a barrier slack of 1.5e6, so the commanded
-    thrusts left [T_min, T_max] by 1.4e-5 N. The controller now checks the thrust rows and falls
-    back to the thrust-only QP (controller.hpp, step 4)."""
+    thrusts left [T_min, T_max] by 1.4e-5 N. dense_qp now refines its working-set point (the
+    rows were formed from terms ~1e9 times larger than x), so the full QP's answer (barrier
+    rows included) is used and its thrust rows hold to primal_tol; the controller no longer
+    needs a thrust-row check with a thrust-only fallback."""
     R = np.array([[0.0707372, -0.57131699, -0.81767545], [0.99749499, 0.04051486, 0.05798533],
                   [0.0, -0.81972888, 0.57275174]])
     U, _, Vt = np.linalg.svd(R)
@@ -172,3 +174,13 @@ def test_thrust_rows_hold_next_to_huge_slack(am):
     T = np.asarray(out["thrust"])
     assert T.min() >= T_MIN - 1e-9 and T.max() <= T_MAX + 1e-9, T
     assert out["info"]["slack"] > 0 and out["info"]["relaxed_rows"] > 0
+    # The command is the full QP's solution (the HOCBF rows took part), not a thrust-only one.
+    qp = c.qp()
+    G, h = np.asarray(qp["G"]), np.asarray(qp["h"])
+    x = np.r_[out["q_dot_d"], out["theta_ddot_d"]]
+    ref = st.solve_qp(np.diag(qp["P_diag"]), qp["q"], G, h, soft=qp["soft"], rho_linear=qp["rho_linear"],
+                      rho_quadratic=qp["rho_quadratic"])
+    assert ref.status == S.solved_relaxed
+    np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-12 * (1 + np.abs(ref.x).max()))
+    viol = (G[:12] @ x - h[:12]) / np.linalg.norm(G[:12], axis=1)
+    assert viol.max() <= 1e-10, viol.max()

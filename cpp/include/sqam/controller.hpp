@@ -28,10 +28,8 @@
 ///     the penalty slack_l1 s + 1/2 slack_l2 s^2 (s in the normalized units, i.e. in units of x).
 ///  4. QP (dense_qp.hpp, warm-started from the previous working set). If it fails (iteration
 ///     limit), it is re-solved with the thrust rows only; if that fails too, the safe command.
-///     If it reports success but a thrust row is violated beyond 1e-9 of its terms (seen next to
-///     barrier slacks ~1e6 and more: absurd rates, thin plates through the robot), the thrust-only
-///     QP is used too and the step reports SolvedRelaxed with the HOCBF rows' violation at that
-///     command as slack (Solved if none is violated).
+///     Success means the thrust rows hold to the QP's primal_tol (1e-10 as a distance), also
+///     next to barrier slacks ~1e6 (dense_qp refines its working-set point for that case).
 ///  5. Inner loop with (q_d, q_dot_d), then q_d += dt q_dot_d; theta_dot_d += dt theta_ddot_d;
 ///     theta_d += dt theta_dot_d (MATH.md 6). The inner loop uses the e = q_d - q of the rows, so
 ///     the thrust rows are exactly the thrusts commanded.
