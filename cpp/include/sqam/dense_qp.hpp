@@ -199,6 +199,15 @@ class DenseQP {
   void ldl_solve(double* b) const noexcept;
   void compute_u(const double* lam, double* u) const noexcept;
   void finish(Result& out, Status st, int iters, bool residuals_current = false) noexcept;
+  /// Copies the entries in use only (the arrays hold kRowsMax).
+  static void copy_warm(const WarmStart& from, WarmStart& to) noexcept {
+    const int k = from.size < 0 ? 0 : (from.size > kRowsMax ? kRowsMax : from.size);
+    to.size = from.size;
+    for (int a = 0; a < k; ++a) {
+      to.rows[a] = from.rows[a];
+      to.relaxed[a] = from.relaxed[a];
+    }
+  }
 
   Problem prob_;
   DenseQPSettings set_;
@@ -221,6 +230,8 @@ class DenseQP {
   std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
   std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
   std::array<std::uint8_t, kRowsMax> normed_{}; // gn2_[i] and the zero-row test are current
+  std::array<std::int16_t, kRowsMax> cand_{};  // rows the primal check looks at (primal_residuals)
+  int nc_ = 0;
   bool input_bad_ = false;    // a non-finite row (or an overflowing product) was met
   bool rows_checked_ = false; // the first residual pass of this solve checked every row
   VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
@@ -237,6 +248,7 @@ class DenseQP {
   MatK K_ = MatK::Zero();        // Gram matrix of the working set in the current metric
   MatK Lf_ = MatK::Zero();       // unit lower LDL' factor of K_
   VecK Df_ = VecK::Zero();
+  VecK iDf_ = VecK::Zero();      // 1 / Df_ (the factor's solves multiply)
   MatNt Nt_ = MatNt::Zero();      // rows C^-1 m_i of the working set (metric-transformed)
 
   // Metric H = I + sum_relaxed rho2 m m' (Cholesky C) and the fixed part f of M'lambda.

@@ -9,6 +9,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #ifdef SQAM_QP_TRACE  // developer tracing of the working set; never in production builds
 #include <cstdio>
 #endif
@@ -30,55 +33,63 @@ struct QPNoMallocGuard {
 };
 #endif
 
+#if defined(__SSE2__)
+/// Dot product in two lanes (even / odd k), lanes added, then the odd tail entry: the same
+/// order in dot() and dot4(), so four dot() calls and one dot4() give identical bits.
 inline double dot(const double* a, const double* b, int n) noexcept {
-  double s = 0.0;
-  for (int k = 0; k < n; ++k) s += a[k] * b[k];
-  return s;
+  __m128d s = _mm_setzero_pd();
+  int k = 0;
+  for (; k + 2 <= n; k += 2) s = _mm_add_pd(s, _mm_mul_pd(_mm_loadu_pd(a + k), _mm_loadu_pd(b + k)));
+  double r = _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
+  if (k < n) r += a[k] * b[k];
+  return r;
 }
 
-inline bool finite(double v) noexcept { return std::isfinite(v); }
-
-/// Four dot products a_r . b (rows a + r * stride, r = 0..3) at once. Each sum runs in the same
-/// order as dot() (so the results are bit-identical to four dot() calls); interleaving the four
-/// independent dependency chains lets them overlap (the per-row chain of n additions is what
-/// bounds a one-row loop).
+/// Four dot products a_r . b (rows a + r * stride, r = 0..3) at once, each in dot()'s order;
+/// the four independent chains overlap (the row residual pass is the solver's main cost).
 inline void dot4(const double* a, int stride, const double* b, int n, double* out) noexcept {
   const double* a0 = a;
   const double* a1 = a + stride;
   const double* a2 = a + 2 * stride;
   const double* a3 = a + 3 * stride;
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  for (int k = 0; k < n; ++k) {
-    const double bk = b[k];
-    s0 += a0[k] * bk;
-    s1 += a1[k] * bk;
-    s2 += a2[k] * bk;
-    s3 += a3[k] * bk;
+  __m128d s0 = _mm_setzero_pd(), s1 = _mm_setzero_pd(), s2 = _mm_setzero_pd(), s3 = _mm_setzero_pd();
+  int k = 0;
+  for (; k + 2 <= n; k += 2) {
+    const __m128d bk = _mm_loadu_pd(b + k);
+    s0 = _mm_add_pd(s0, _mm_mul_pd(_mm_loadu_pd(a0 + k), bk));
+    s1 = _mm_add_pd(s1, _mm_mul_pd(_mm_loadu_pd(a1 + k), bk));
+    s2 = _mm_add_pd(s2, _mm_mul_pd(_mm_loadu_pd(a2 + k), bk));
+    s3 = _mm_add_pd(s3, _mm_mul_pd(_mm_loadu_pd(a3 + k), bk));
   }
-  out[0] = s0;
-  out[1] = s1;
-  out[2] = s2;
-  out[3] = s3;
+  __m128d r01 = _mm_add_pd(_mm_unpacklo_pd(s0, s1), _mm_unpackhi_pd(s0, s1));
+  __m128d r23 = _mm_add_pd(_mm_unpacklo_pd(s2, s3), _mm_unpackhi_pd(s2, s3));
+  if (k < n) {
+    const __m128d bk = _mm_set1_pd(b[k]);
+    r01 = _mm_add_pd(r01, _mm_mul_pd(_mm_set_pd(a1[k], a0[k]), bk));
+    r23 = _mm_add_pd(r23, _mm_mul_pd(_mm_set_pd(a3[k], a2[k]), bk));
+  }
+  _mm_storeu_pd(out, r01);
+  _mm_storeu_pd(out + 2, r23);
+}
+#else
+inline double dot(const double* a, const double* b, int n) noexcept {
+  double s0 = 0.0, s1 = 0.0;
+  int k = 0;
+  for (; k + 2 <= n; k += 2) {
+    s0 += a[k] * b[k];
+    s1 += a[k + 1] * b[k + 1];
+  }
+  double r = s0 + s1;
+  if (k < n) r += a[k] * b[k];
+  return r;
 }
 
-/// Squared norms of four rows (same summation order as dot(a, a, n)).
-inline void norm4(const double* a, int stride, int n, double* out) noexcept {
-  const double* a0 = a;
-  const double* a1 = a + stride;
-  const double* a2 = a + 2 * stride;
-  const double* a3 = a + 3 * stride;
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  for (int k = 0; k < n; ++k) {
-    s0 += a0[k] * a0[k];
-    s1 += a1[k] * a1[k];
-    s2 += a2[k] * a2[k];
-    s3 += a3[k] * a3[k];
-  }
-  out[0] = s0;
-  out[1] = s1;
-  out[2] = s2;
-  out[3] = s3;
+inline void dot4(const double* a, int stride, const double* b, int n, double* out) noexcept {
+  for (int r = 0; r < 4; ++r) out[r] = dot(a + r * stride, b, n);
 }
+#endif
+
+inline bool finite(double v) noexcept { return std::isfinite(v); }
 
 /// Lower Cholesky P = L L' of the leading n x n block (lower triangle read). False if P is not
 /// numerically positive definite: a pivot below 1e-14 of its diagonal entry (condition ~1e14).
@@ -363,25 +374,34 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
   const int n = n_, m = p.m;
   for (int c = 0; c < n; ++c) x_[c] = u_[c] - v_[c];
   detail::backward(Lp_, x_.data(), n, p.diagonal_P);
+  // Residuals, and the rows the primal check has to look at (in index order): violated ones
+  // (r < 0) and soft rows at their bound. Branch-free append: most rows hold.
+  int nc = 0;
+  double acc = 0.0;  // r - r: 0 for finite r, NaN for NaN / Inf
+  auto put = [&](int ii, double v) {
+    res_[ii] = v;
+    acc += v - v;
+    cand_[nc] = static_cast<std::int16_t>(ii);
+    nc += (v < 0.0) | (state_[ii] == kAtBound);
+  };
   int i = 0;
   for (; i + 4 <= m; i += 4) {
     double gx[4];
     detail::dot4(p.G.data() + i * NMax, NMax, x_.data(), n, gx);
-    for (int r = 0; r < 4; ++r) res_[i + r] = kind_[i + r] == kOff ? 0.0 : p.h[i + r] - gx[r];
+    for (int r = 0; r < 4; ++r) put(i + r, kind_[i + r] == kOff ? 0.0 : p.h[i + r] - gx[r]);
   }
-  for (; i < m; ++i) res_[i] = kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n);
+  for (; i < m; ++i) put(i, kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n));
   if (!rows_checked_) {
-    // First pass of the solve: r - r is 0 for finite r and NaN for NaN / Inf.
+    // First pass of the solve: a NaN / Inf entry of G or h shows as a non-finite residual.
     rows_checked_ = true;
-    double acc = 0.0;
-    for (i = 0; i < m; ++i) acc += res_[i] - res_[i];
     if (!(acc == 0.0)) input_bad_ = true;
   }
   if (p.has_bounds)
     for (int j = 0; j < n; ++j) {
-      res_[m + j] = kind_[m + j] == kOff ? 0.0 : p.ub[j] - x_[j];
-      res_[m + n + j] = kind_[m + n + j] == kOff ? 0.0 : x_[j] - p.lb[j];
+      put(m + j, kind_[m + j] == kOff ? 0.0 : p.ub[j] - x_[j]);
+      put(m + n + j, kind_[m + n + j] == kOff ? 0.0 : x_[j] - p.lb[j]);
     }
+  nc_ = nc;
 }
 
 template <int NMax, int MMax>
@@ -464,7 +484,7 @@ double DenseQP<NMax, MMax>::append_column(int i, double* y) noexcept {
     const double* lp = Lf_.data() + p * kK;
     for (int c = 0; c < p; ++c) s -= lp[c] * y[c];
     y[p] = s;
-    dpiv -= s * s / Df_[p];
+    dpiv -= s * s * iDf_[p];
   }
   if (dpiv < 1e-4 * kkk && k > 0) {
     // K_kk - sum y^2/D cancels badly when the working set is ill-conditioned: recompute the
@@ -487,8 +507,9 @@ template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::append_row(int i, const double* y, double dpiv, double lam) noexcept {
   const int k = nf_;
   double* lk = Lf_.data() + k * kK;
-  for (int p = 0; p < k; ++p) lk[p] = y[p] / Df_[p];
+  for (int p = 0; p < k; ++p) lk[p] = y[p] * iDf_[p];
   Df_[k] = dpiv;
+  iDf_[k] = 1.0 / dpiv;
   fidx_[k] = i;
   lam_[k] = lam;
   state_[i] = kFree;
@@ -520,12 +541,13 @@ void DenseQP<NMax, MMax>::remove_position(int p) noexcept {
       double s = K_(a, c);
       const double* lc = Lf_.data() + c * kK;
       for (int l = 0; l < c; ++l) s -= la[l] * Df_[l] * lc[l];
-      la[c] = s / Df_[c];
+      la[c] = s * iDf_[c];
     }
     double dd = K_(a, a);
     for (int l = 0; l < a; ++l) dd -= la[l] * la[l] * Df_[l];
     // A subset of independent rows stays independent; guard against round-off only.
     Df_[a] = std::max(dd, set_.singular_tol * 1e-3 * K_(a, a));
+    iDf_[a] = 1.0 / Df_[a];
   }
 }
 
@@ -538,7 +560,7 @@ void DenseQP<NMax, MMax>::ldl_solve(double* b) const noexcept {
     for (int c = 0; c < a; ++c) s -= la[c] * b[c];
     b[a] = s;
   }
-  for (int a = 0; a < k; ++a) b[a] /= Df_[a];
+  for (int a = 0; a < k; ++a) b[a] *= iDf_[a];
   for (int a = k - 1; a >= 0; --a) {
     double s = b[a];
     for (int r = a + 1; r < k; ++r) s -= Lf_(r, a) * b[r];
@@ -699,7 +721,7 @@ Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
   const auto t0 = std::chrono::steady_clock::now();
   const WarmStart* w = nullptr;
   if (warm != nullptr) {
-    seed_copy_ = *warm;  // warm may alias out.active_set or last_, which finish() overwrites
+    copy_warm(*warm, seed_copy_);  // warm may alias out.active_set or last_, which finish() overwrites
     w = &seed_copy_;
   }
   const Status st = solve_impl(out, w);
@@ -829,8 +851,9 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
     refine_if_needed();
     int best = -1;
     double best_num = 0.0, best_den = 1.0;
-    for (int i = 0; i < rows_; ++i) {
-      if (kind_[i] == kOff) continue;
+    for (int c = 0; c < nc_; ++c) {
+      // Candidates from primal_residuals(); off rows have r = 0 and never enter the working set.
+      const int i = cand_[c];
       const double r = res_[i];
       const std::uint8_t sti = state_[i];
       double num, den;
@@ -994,18 +1017,7 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
     compute_u(lam_.data(), u_.data());
     primal_residuals();
   }
-  // Multipliers of the normalized rows (rows outside the working set have 0).
   const double* Md = M_.data();
-  for (int i = 0; i < rows_; ++i) {
-    const std::uint8_t sti = state_[i];
-    double l = 0.0;
-    if (sti == kAtBound) l = r1_[i];
-    if (sti == kRelaxedQuad) {
-      const double sn = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
-      l = r1_[i] + r2_[i] * std::max(0.0, sn);
-    }
-    lam_row_[i] = l;
-  }
   for (int a = 0; a < nf_; ++a) lam_row_[fidx_[a]] = lam_[a];
   for (int c = 0; c < n; ++c) out.x[c] = x_[c];
   for (int c = n; c < NMax; ++c) out.x[c] = 0.0;
@@ -1027,20 +1039,40 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   for (int a = 0; a < n; ++a) obj += 0.5 * (grad[a] + p.q[a]) * out.x[a];
   bool relaxed = zero_row_relaxed_;
   double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
+  out.y.setZero();
+  out.slack.setZero();
+  // Rows outside the working set have y = 0 and no slack: only hard rows' feasibility is read
+  // (one pass); working-set, relaxed and zero rows take the full path.
+  std::int16_t relaxed_rows[kRowsMax];
+  int n_relaxed = 0;
   for (int i = 0; i < m; ++i) {
+    const std::uint8_t sti = state_[i], kd = kind_[i];
+    if (sti == kInactive && kd == kHard) {
+      primal = std::max(primal, -res_[i]);
+      continue;
+    }
+    if (sti == kInactive && kd == kSoft) continue;
     const double* gi = p.G.data() + i * NMax;
-    const double r = kind_[i] == kOff ? -p.h[i] : -res_[i];  // g_i x - h_i
-    const double y = state_[i] == kInactive ? 0.0 : lam_row_[i] / w_[i];
+    const double r = kd == kOff ? -p.h[i] : -res_[i];  // g_i x - h_i
+    double l = 0.0;  // normalized multiplier
+    if (sti == kFree) l = lam_row_[i];
+    else if (sti == kAtBound) l = r1_[i];
+    else if (sti == kRelaxedQuad) {
+      const double sn = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
+      l = r1_[i] + r2_[i] * std::max(0.0, sn);
+    }
+    if (sti == kAtBound || sti == kRelaxedQuad) relaxed_rows[n_relaxed++] = static_cast<std::int16_t>(i);
+    const double y = sti == kInactive ? 0.0 : l / w_[i];
     out.y[i] = y;
     if (y != 0.0)
       for (int a = 0; a < n; ++a) grad[a] += y * gi[a];
     double s = 0.0;
     if (p.soft[i]) {
       // Only rows the solver relaxed carry slack: a held row's round-off is not a relaxation.
-      const bool rel = state_[i] == kAtBound || state_[i] == kRelaxedQuad;
+      const bool rel = sti == kAtBound || sti == kRelaxedQuad;
       s = rel ? std::max(0.0, r) : 0.0;
-      if (kind_[i] == kOff) s = std::max(0.0, -p.h[i]);
-      if (kind_[i] != kOff && s > set_.primal_tol * w_[i]) relaxed = true;
+      if (kd == kOff) s = std::max(0.0, -p.h[i]);
+      if (kd != kOff && s > set_.primal_tol * w_[i]) relaxed = true;
       obj += p.rho_linear[i] * s + 0.5 * p.rho_quadratic[i] * s * s;
       max_slack = std::max(max_slack, s);
     } else {
@@ -1049,16 +1081,12 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
     out.slack[i] = s;
     compl_ = std::max(compl_, std::fabs(y * (r - s)));
   }
-  for (int i = m; i < MMax; ++i) {
-    out.y[i] = 0.0;
-    out.slack[i] = 0.0;
-  }
   out.z.setZero();
   if (p.has_bounds) {
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      const double yu = state_[iu] == kInactive ? 0.0 : lam_row_[iu] / w_[iu];
-      const double yl = state_[il] == kInactive ? 0.0 : lam_row_[il] / w_[il];
+      const double yu = state_[iu] == kFree ? lam_row_[iu] / w_[iu] : 0.0;
+      const double yl = state_[il] == kFree ? lam_row_[il] / w_[il] : 0.0;
       out.z[j] = yu - yl;
       grad[j] += yu - yl;
       const double ru = out.x[j] - p.ub[j], rl = p.lb[j] - out.x[j];
@@ -1075,20 +1103,19 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   info.complementarity = compl_;
   info.objective = obj;
 
-  // Working set for the next solve.
+  // Working set for the next solve: the free rows in factor order, then the relaxed ones.
   WarmStart& ws = out.active_set;
   ws.size = 0;
   for (int a = 0; a < nf_; ++a) {
     ws.rows[ws.size] = static_cast<std::int16_t>(fidx_[a]);
     ws.relaxed[ws.size++] = false;
   }
-  for (int i = 0; i < rows_; ++i)
-    if (state_[i] == kAtBound || state_[i] == kRelaxedQuad) {
-      ws.rows[ws.size] = static_cast<std::int16_t>(i);
-      ws.relaxed[ws.size++] = true;
-    }
+  for (int k = 0; k < n_relaxed; ++k) {
+    ws.rows[ws.size] = relaxed_rows[k];
+    ws.relaxed[ws.size++] = true;
+  }
   info.active_set = ws.size;
-  last_ = ws;
+  copy_warm(ws, last_);
 
   if (st == Status::Solved && zero_row_infeasible_) st = Status::Infeasible;
   if (st == Status::Solved && relaxed) st = Status::SolvedRelaxed;
