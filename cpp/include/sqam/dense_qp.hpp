@@ -188,6 +188,9 @@ class DenseQP {
   Status reject(Result& out) noexcept;
   void refine_if_needed() noexcept;
   void refine() noexcept;
+  bool cache_usable() const noexcept;
+  int cache_position(int i) const noexcept;
+  void save_cache() noexcept;
   void clear_working_set() noexcept;
   void seed(const WarmStart& w) noexcept;
   bool factor_metric() noexcept;
@@ -230,6 +233,14 @@ class DenseQP {
   std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
   std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
   std::array<std::uint8_t, kRowsMax> normed_{}; // gn2_[i] and the zero-row test are current
+  // The last solve's factor rows (a warm start reuses the leading positions whose rows are
+  // bit-identical, with the same P): row indices and copies of their G rows, and P.
+  int cache_n_ = 0;
+  int cache_vars_ = 0;
+  bool cache_diag_ = false;
+  std::array<std::int16_t, NMax> cache_rows_{};
+  Eigen::Matrix<double, NMax, NMax, Eigen::RowMajor> cache_g_ = Eigen::Matrix<double, NMax, NMax, Eigen::RowMajor>::Zero();
+  MatN cache_P_ = MatN::Zero();
   std::array<std::int16_t, kRowsMax> cand_{};  // rows the primal check looks at (primal_residuals)
   int nc_ = 0;
   bool input_bad_ = false;    // a non-finite row (or an overflowing product) was met

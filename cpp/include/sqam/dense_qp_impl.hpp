@@ -216,6 +216,7 @@ ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& 
   prob_.n = n;
   prob_.m = m;
   last_.size = 0;
+  cache_n_ = 0;
   return {};
 }
 
@@ -304,6 +305,7 @@ Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
       }
     out.error = ValidationError{Error::NonFiniteInput, "G", bad * n_, res_[bad]};
   }
+  cache_n_ = 0;
   out.status = Status::InvalidInput;
   out.x.setZero();
   out.y.setZero();
@@ -696,22 +698,120 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
   if (quad) factor_metric();
   for (int c = 0; c < n_; ++c) ft_[c] = f_[c];
   if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
-  for (int k = 0; k < w.size && k < kRowsMax; ++k) {
+  // Rows whose data did not change since the last solve keep their factor: the leading
+  // positions of the last factor are taken over as they are (only d_i, which depends on h_i
+  // and q, is recomputed), and the other unchanged rows are appended first so that they lead
+  // the factor next time. Rows that changed are appended after them.
+  const int k_end = std::min(w.size, kRowsMax);
+  std::uint8_t unchanged[kRowsMax];
+  const bool reuse = metric_identity_ && cache_usable();
+  for (int k = 0; k < k_end; ++k) {
     const int i = w.rows[k];
-    if (i < 0 || i >= rows_ || (i < m && !ensure_norm(i))) {
-      if (input_bad_) return;
-      continue;
-    }
-    if (kind_[i] == kOff || state_[i] != kInactive) continue;
-    if (nf_ >= n_) break;
-    double y[NMax];
-    const double dpiv = append_column(i, y);
-    if (!detail::finite(d_[i])) {
-      input_bad_ = true;
-      return;
-    }
-    if (dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(i, y, dpiv, 0.0);
+    unchanged[k] = reuse && !w.relaxed[k] && i >= 0 && i < m && cache_position(i) >= 0;
   }
+  if (reuse)
+    while (nf_ < cache_n_) {
+      // The next cached position must be the next unchanged free row in the seed's order.
+      int k = 0;
+      for (; k < k_end; ++k)
+        if (unchanged[k] && w.rows[k] == cache_rows_[nf_]) break;
+      if (k == k_end) break;
+      const int i = cache_rows_[nf_];
+      if (kind_[i] == kOff || state_[i] != kInactive) break;
+      unchanged[k] = 2;  // taken over
+      normed_[i] = 1;    // gn2_[i] is that of the identical row
+      const double* mi = M_.data() + i * NMax;
+      d_[i] = prob_.h[i] / w_[i] + detail::dot(mi, v_.data(), n_);
+      if (!detail::finite(d_[i])) {
+        input_bad_ = true;
+        return;
+      }
+      lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
+      const bool soft = kind_[i] == kSoft;
+      r1_[i] = soft ? prob_.rho_linear[i] * w_[i] : 0.0;
+      r2_[i] = soft ? prob_.rho_quadratic[i] * w_[i] * w_[i] : 0.0;
+      ready_[i] = 1;
+      state_[i] = kFree;
+      lam_[nf_] = 0.0;
+      ++nf_;
+    }
+  for (int pass = 0; pass < 2; ++pass)
+    for (int k = 0; k < k_end; ++k) {
+      if (unchanged[k] == 2 || (pass == 0) != (unchanged[k] == 1)) continue;
+      const int i = w.rows[k];
+      if (i < 0 || i >= rows_ || (i < m && !ensure_norm(i))) {
+        if (input_bad_) return;
+        continue;
+      }
+      if (kind_[i] == kOff || state_[i] != kInactive) continue;
+      if (nf_ >= n_) break;
+      double y[NMax];
+      const double dpiv = append_column(i, y);
+      if (!detail::finite(d_[i])) {
+        input_bad_ = true;
+        return;
+      }
+      if (dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(i, y, dpiv, 0.0);
+    }
+}
+
+// The factor of the last solve can be reused if P and n are the same (the rows' normalized
+// form depends on P only through its factor) and that factor was built in the identity metric.
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::cache_usable() const noexcept {
+  const Problem& p = prob_;
+  if (cache_n_ == 0 || cache_vars_ != p.n || cache_diag_ != p.diagonal_P) return false;
+  const int n = p.n;
+  if (p.diagonal_P) {
+    for (int j = 0; j < n; ++j)
+      if (!(cache_P_(j, j) == p.P(j, j))) return false;
+  } else {
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b <= a; ++b)
+        if (!(cache_P_(a, b) == p.P(a, b))) return false;
+  }
+  return true;
+}
+
+// Position of row i in the last factor if its G row is bit-identical to the cached copy, else -1.
+template <int NMax, int MMax>
+int DenseQP<NMax, MMax>::cache_position(int i) const noexcept {
+  for (int a = 0; a < cache_n_; ++a) {
+    if (cache_rows_[a] != i) continue;
+    const double* g = prob_.G.data() + i * NMax;
+    const double* c = cache_g_.data() + a * NMax;
+    for (int k = 0; k < n_; ++k)
+      if (!(g[k] == c[k])) return -1;
+    return a;
+  }
+  return -1;
+}
+
+// Remember the factor's rows (leading G rows only; a bound row ends the reusable prefix).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::save_cache() noexcept {
+  const Problem& p = prob_;
+  const int n = n_;
+  cache_n_ = 0;
+  if (!metric_identity_) return;
+  cache_vars_ = n;
+  cache_diag_ = p.diagonal_P;
+  if (p.diagonal_P) {
+    for (int j = 0; j < n; ++j) cache_P_(j, j) = p.P(j, j);
+  } else {
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b <= a; ++b) cache_P_(a, b) = p.P(a, b);
+  }
+  int a = 0;
+  for (; a < nf_; ++a) {
+    const int i = fidx_[a];
+    if (i >= p.m) break;
+    cache_rows_[a] = static_cast<std::int16_t>(i);
+    const double* g = p.G.data() + i * NMax;
+    double* c = cache_g_.data() + a * NMax;
+    for (int k = 0; k < n; ++k) c[k] = g[k];
+  }
+  cache_n_ = a;
 }
 
 // ------------------------------------------------------------------ the dual active-set loop
@@ -1116,6 +1216,7 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   }
   info.active_set = ws.size;
   copy_warm(ws, last_);
+  save_cache();
 
   if (st == Status::Solved && zero_row_infeasible_) st = Status::Infeasible;
   if (st == Status::Solved && relaxed) st = Status::SolvedRelaxed;
