@@ -377,33 +377,57 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
   for (int c = 0; c < n; ++c) x_[c] = u_[c] - v_[c];
   detail::backward(Lp_, x_.data(), n, p.diagonal_P);
   // Residuals, and the rows the primal check has to look at (in index order): violated ones
-  // (r < 0) and soft rows at their bound. Branch-free append: most rows hold.
+  // (r < 0) and soft rows at their bound. Branch-free append (most rows hold); the row's kind
+  // and state are read before the stores (byte arrays may alias them otherwise).
   int nc = 0;
-  double acc = 0.0;  // r - r: 0 for finite r, NaN for NaN / Inf
-  auto put = [&](int ii, double v) {
-    res_[ii] = v;
-    acc += v - v;
-    cand_[nc] = static_cast<std::int16_t>(ii);
-    nc += (v < 0.0) | (state_[ii] == kAtBound);
-  };
+  const double* G = p.G.data();
+  const double* h = p.h.data();
   int i = 0;
   for (; i + 4 <= m; i += 4) {
+    std::uint8_t kd[4], sa[4];
+    for (int r = 0; r < 4; ++r) {
+      kd[r] = kind_[i + r];
+      sa[r] = state_[i + r];
+    }
     double gx[4];
-    detail::dot4(p.G.data() + i * NMax, NMax, x_.data(), n, gx);
-    for (int r = 0; r < 4; ++r) put(i + r, kind_[i + r] == kOff ? 0.0 : p.h[i + r] - gx[r]);
+    detail::dot4(G + i * NMax, NMax, x_.data(), n, gx);
+    double v[4];
+    for (int r = 0; r < 4; ++r) v[r] = kd[r] == kOff ? 0.0 : h[i + r] - gx[r];
+    for (int r = 0; r < 4; ++r) res_[i + r] = v[r];
+    for (int r = 0; r < 4; ++r) {
+      cand_[nc] = static_cast<std::int16_t>(i + r);
+      nc += (v[r] < 0.0) | (sa[r] == kAtBound);
+    }
   }
-  for (; i < m; ++i) put(i, kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n));
-  if (!rows_checked_) {
-    // First pass of the solve: a NaN / Inf entry of G or h shows as a non-finite residual.
-    rows_checked_ = true;
-    if (!(acc == 0.0)) input_bad_ = true;
+  for (; i < m; ++i) {
+    const std::uint8_t kd = kind_[i], sa = state_[i];
+    const double v = kd == kOff ? 0.0 : h[i] - detail::dot(G + i * NMax, x_.data(), n);
+    res_[i] = v;
+    cand_[nc] = static_cast<std::int16_t>(i);
+    nc += (v < 0.0) | (sa == kAtBound);
   }
   if (p.has_bounds)
     for (int j = 0; j < n; ++j) {
-      put(m + j, kind_[m + j] == kOff ? 0.0 : p.ub[j] - x_[j]);
-      put(m + n + j, kind_[m + n + j] == kOff ? 0.0 : x_[j] - p.lb[j]);
+      const int iu = m + j, il = m + n + j;
+      res_[iu] = kind_[iu] == kOff ? 0.0 : p.ub[j] - x_[j];
+      res_[il] = kind_[il] == kOff ? 0.0 : x_[j] - p.lb[j];
+      cand_[nc] = static_cast<std::int16_t>(iu);
+      nc += res_[iu] < 0.0;
+      cand_[nc] = static_cast<std::int16_t>(il);
+      nc += res_[il] < 0.0;
     }
   nc_ = nc;
+  if (!rows_checked_) {
+    // First pass of the solve: a NaN / Inf entry of G or h shows as a non-finite residual
+    // (r - r is 0 for finite r, NaN otherwise); four sums keep the chain short.
+    rows_checked_ = true;
+    double acc[4] = {0.0, 0.0, 0.0, 0.0};
+    int k = 0;
+    for (; k + 4 <= m; k += 4)
+      for (int r = 0; r < 4; ++r) acc[r] += res_[k + r] - res_[k + r];
+    for (; k < m; ++k) acc[0] += res_[k] - res_[k];
+    if (!(acc[0] + acc[1] + acc[2] + acc[3] == 0.0)) input_bad_ = true;
+  }
 }
 
 template <int NMax, int MMax>
