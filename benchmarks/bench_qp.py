@@ -19,11 +19,14 @@ in Info). DAQP: its own reported ``solve_time`` (C timer, no Python overhead); f
 set; DAQP uses ``daqp.Model.update`` + ``solve`` (its working set carries over; the update's
 refactorization/normalization is not in DAQP's reported time, so a second row adds the cold
 setup_time of the same problem as an estimate of it). Every solution pair is checked to agree.
+The update is also timed from Python (perf_counter_ns): its wall time minus that of an update of
+the vectors only (same call path, nothing to refactor) is printed as a second estimate.
 Timing noise: run on an idle machine; figures are per-solve percentiles over all repeats.
 """
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 
@@ -87,15 +90,32 @@ def daqp_warm(P, q, G, h):
     sense = np.zeros(m, dtype=np.int32)
     d = daqp.Model()
     d.setup(P[0], q[0], G[0], h[0], blower, sense)
-    solve_t, X, iters = np.empty(K), np.empty((K, P.shape[1])), np.empty(K, int)
+    solve_t, upd_t, X, iters = np.empty(K), np.zeros(K), np.empty((K, P.shape[1])), np.empty(K, int)
     for k in range(K):
         if k:
+            t0 = time.perf_counter_ns()
             d.update(H=P[k], f=q[k], A=G[k], bupper=h[k])
+            upd_t[k] = time.perf_counter_ns() - t0
         x, _, flag, info = d.solve()
         assert flag == 1, f"DAQP exitflag {flag} on problem {k}"
         solve_t[k] = info["solve_time"] * 1e9
         X[k], iters[k] = x, info["iterations"]
-    return solve_t, X, iters
+    return solve_t, upd_t, X, iters
+
+
+def daqp_vector_update(P, q, G, h):
+    """Wall time of Model.update with the vectors only (f, bupper): the Python call and
+    conversion overhead of an update, with no refactorization to do. Subtracted from the full
+    update's wall time it estimates DAQP's untimed refactorization (H and A changed)."""
+    K, m = h.shape
+    d = daqp.Model()
+    d.setup(P[0], q[0], G[0], h[0], np.full(m, -1e30), np.zeros(m, dtype=np.int32))
+    t = np.zeros(K)
+    for k in range(1, K):
+        t0 = time.perf_counter_ns()
+        d.update(f=q[k], bupper=h[k])
+        t[k] = time.perf_counter_ns() - t0
+    return t
 
 
 def stats(ns):
@@ -133,14 +153,23 @@ def main():
             label = "warm" if warm else "cold"
             ours = row(f"sqam {label} (C++ timer)", ns, it)
             if warm:
-                d_ns, dX, d_it = [], None, None
+                d_ns, d_upd, d_vec, dX, d_it = [], [], [], None, None
                 for _ in range(args.repeats):
-                    t, dX, d_it = daqp_warm(P, q, G, h)
+                    t, tu, dX, d_it = daqp_warm(P, q, G, h)
                     d_ns.append(t)
+                    d_upd.append(tu[1:])
+                    d_vec.append(daqp_vector_update(P, q, G, h)[1:])
                 ref = row("daqp warm solve_time", np.array(d_ns), d_it)
                 # DAQP does not time Model.update (its refactorization / normalization); the
-                # setup_time of the cold solve of the same problem stands in for it.
+                # setup_time of the cold solve of the same problem stands in for it, and the
+                # update's wall time minus that of a vectors-only update measures it.
                 est = row("daqp warm solve + setup (estimate)", np.array(d_ns) + setup_ns[None, :])
+                upd = np.median(np.array(d_upd)) - np.median(np.array(d_vec))
+                print(f"  daqp update(H, A) wall - update(f, b) wall: median {upd / 1e3:.2f} us "
+                      f"(full update {np.median(np.array(d_upd)) / 1e3:.2f}, vectors only "
+                      f"{np.median(np.array(d_vec)) / 1e3:.2f}; Python-timed)")
+                print(f"  ratio sqam warm / (daqp solve_time + that update estimate): median "
+                      f"{ours[0] / (ref[0] + upd):.2f}")
             else:
                 d_ns, d_tot = [], []
                 for _ in range(args.repeats):

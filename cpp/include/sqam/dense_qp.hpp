@@ -114,7 +114,8 @@ struct DenseQPInfo {
 };
 
 /// Result of one solve. x is always finite: for Infeasible / IterationLimit it is the primal
-/// point of the last dual iterate; for InvalidInput it is zero.
+/// point of the last dual iterate; for InvalidInput it is zero. Only the leading m entries of
+/// y and slack (n of x, z) are results; a solve does not write y and slack beyond m.
 template <int NMax, int MMax>
 struct DenseQPResult {
   using VecN = Eigen::Matrix<double, NMax, 1>;

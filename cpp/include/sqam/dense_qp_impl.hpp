@@ -93,12 +93,16 @@ inline bool finite(double v) noexcept { return std::isfinite(v); }
 
 /// Lower Cholesky P = L L' of the leading n x n block (lower triangle read). False if P is not
 /// numerically positive definite: a pivot below 1e-14 of its diagonal entry (condition ~1e14).
+/// Only the lower triangle of L's leading block is written (only the diagonal for a diagonal
+/// P); the solves below read nothing else. On failure L(j, j) = 0 at the failing column j.
 template <class Mat>
 bool cholesky(const Mat& P, Mat& L, int n, bool diagonal) noexcept {
-  L.setZero();
   if (diagonal) {
     for (int j = 0; j < n; ++j) {
-      if (!(P(j, j) > 0.0)) return false;
+      if (!(P(j, j) > 0.0)) {
+        L(j, j) = 0.0;
+        return false;
+      }
       L(j, j) = std::sqrt(P(j, j));
     }
     return true;
@@ -106,7 +110,10 @@ bool cholesky(const Mat& P, Mat& L, int n, bool diagonal) noexcept {
   for (int j = 0; j < n; ++j) {
     double a = P(j, j);
     for (int k = 0; k < j; ++k) a -= L(j, k) * L(j, k);
-    if (!(a > 1e-14 * P(j, j)) || !(P(j, j) > 0.0)) return false;
+    if (!(a > 1e-14 * P(j, j)) || !(P(j, j) > 0.0)) {
+      L(j, j) = 0.0;
+      return false;
+    }
     const double ljj = std::sqrt(a);
     L(j, j) = ljj;
     for (int i = j + 1; i < n; ++i) {
@@ -1163,8 +1170,8 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   for (int a = 0; a < n; ++a) obj += 0.5 * (grad[a] + p.q[a]) * out.x[a];
   bool relaxed = zero_row_relaxed_;
   double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
-  out.y.setZero();
-  out.slack.setZero();
+  std::fill_n(out.y.data(), m, 0.0);  // entries beyond m are not written (see DenseQPResult)
+  std::fill_n(out.slack.data(), m, 0.0);
   // Rows outside the working set have y = 0 and no slack: only hard rows' feasibility is read
   // (one pass); working-set, relaxed and zero rows take the full path.
   std::int16_t relaxed_rows[kRowsMax];
