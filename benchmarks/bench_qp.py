@@ -93,8 +93,14 @@ def daqp_warm(P, q, G, h):
     solve_t, upd_t, X, iters = np.empty(K), np.zeros(K), np.empty((K, P.shape[1])), np.empty(K, int)
     for k in range(K):
         if k:
+            # Only what changed is passed (P is the same along a sequence, as in the controller),
+            # so DAQP refactors no more than it has to.
+            H = None if np.array_equal(P[k], P[k - 1]) else P[k]
             t0 = time.perf_counter_ns()
-            d.update(H=P[k], f=q[k], A=G[k], bupper=h[k])
+            if H is None:
+                d.update(f=q[k], A=G[k], bupper=h[k])
+            else:
+                d.update(H=H, f=q[k], A=G[k], bupper=h[k])
             upd_t[k] = time.perf_counter_ns() - t0
         x, _, flag, info = d.solve()
         assert flag == 1, f"DAQP exitflag {flag} on problem {k}"
@@ -106,7 +112,7 @@ def daqp_warm(P, q, G, h):
 def daqp_vector_update(P, q, G, h):
     """Wall time of Model.update with the vectors only (f, bupper): the Python call and
     conversion overhead of an update, with no refactorization to do. Subtracted from the full
-    update's wall time it estimates DAQP's untimed refactorization (H and A changed)."""
+    update's wall time it estimates DAQP's untimed refactorization (A changed)."""
     K, m = h.shape
     d = daqp.Model()
     d.setup(P[0], q[0], G[0], h[0], np.full(m, -1e30), np.zeros(m, dtype=np.int32))
@@ -165,7 +171,7 @@ def main():
                 # update's wall time minus that of a vectors-only update measures it.
                 est = row("daqp warm solve + setup (estimate)", np.array(d_ns) + setup_ns[None, :])
                 upd = np.median(np.array(d_upd)) - np.median(np.array(d_vec))
-                print(f"  daqp update(H, A) wall - update(f, b) wall: median {upd / 1e3:.2f} us "
+                print(f"  daqp update(A) wall - update(f, b) wall: median {upd / 1e3:.2f} us "
                       f"(full update {np.median(np.array(d_upd)) / 1e3:.2f}, vectors only "
                       f"{np.median(np.array(d_vec)) / 1e3:.2f}; Python-timed)")
                 print(f"  ratio sqam warm / (daqp solve_time + that update estimate): median "

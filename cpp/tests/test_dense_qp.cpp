@@ -454,3 +454,154 @@ TEST_CASE("warm start through relaxed soft rows (l1 and l1 + l2) matches cold so
   CHECK(relaxed > 0);
   CHECK(warm_relaxed_rows > 0);  // the relaxed states really were carried over
 }
+
+TEST_CASE("non-finite rows are refused cold and warm (seeded or not), naming G or h") {
+  auto s = make_solver();
+  QP::Result r;
+  for (int c = 0; c < 50; ++c) {
+    controller_qp(s->problem(), 24);
+    const QP::Problem good = s->problem();
+    REQUIRE(s->solve(r) == Status::Solved);
+    REQUIRE(r.active_set.size > 0);
+    const QP::WarmStart ws = r.active_set;
+    // A row of the working set (seeded by the warm start) and a row outside it.
+    const int in_ws = ws.rows[uniform_int(0, ws.size - 1)];
+    int out_ws = uniform_int(0, good.m - 1);
+    for (int k = 0; k < ws.size; ++k)
+      if (ws.rows[k] == out_ws) out_ws = (out_ws + 1) % good.m;
+    for (int row : {in_ws, out_ws})
+      for (int what = 0; what < 3; ++what) {
+        s->problem() = good;
+        if (what == 0) s->problem().G(row, uniform_int(0, 8)) = NAN;
+        if (what == 1) s->problem().G(row, uniform_int(0, 8)) = -INFINITY;
+        if (what == 2) s->problem().h[row] = INFINITY;
+        for (bool warm : {false, true}) {
+          INFO("case " << c << " row " << row << " what " << what << " warm " << warm);
+          CHECK(s->solve(r, warm ? &ws : nullptr) == Status::InvalidInput);
+          CHECK(r.error.code == Error::NonFiniteInput);
+          CHECK(std::string(r.error.field) == (what == 2 ? "h" : "G"));
+          CHECK(r.error.index == (what == 2 ? row : r.error.index));
+          CHECK(r.x.isZero());
+        }
+      }
+    s->problem() = good;
+    CHECK(s->solve(r, &ws) == Status::Solved);
+  }
+}
+
+TEST_CASE("hard rows hold to primal_tol next to heavily relaxed soft rows (extreme scaling)") {
+  // The controller fuzz case's scaling: thrust rows |g| ~ 25 with |h| ~ 50-300, barrier rows
+  // pushed up to 5e3 past their bound, rho1 = 1e4, rho2 = 1e5. The working-set point is formed
+  // from terms ~1e9 times larger than x; dense_qp refines it (dense_qp_impl.hpp, refine()).
+  // Before that, the thrust rows were violated by up to 2e-6 (as a distance) in 70 % of cases.
+  auto s = make_solver();
+  auto aug = make_solver();
+  auto warm = make_solver();
+  QP::Result r, ra, rw;
+  int compared = 0;
+  for (int c = 0; c < g_cases / 10 + 20; ++c) {
+    // Up to 7 barrier rows when the explicit-slack QP (n + nc variables <= 16) is compared.
+    const bool compare = c % 2 == 0;
+    const int n = 9, nc = compare ? uniform_int(4, 7) : uniform_int(4, 16), m = 12 + nc;
+    QP::Problem& p = s->problem();
+    p = QP::Problem{};
+    p.n = n;
+    p.m = m;
+    p.diagonal_P = true;
+    p.P.setZero();
+    for (int j = 0; j < n; ++j) {
+      p.P(j, j) = j < 3 ? 1.0 : (j < 6 ? 3.0 : 4.0);
+      p.q[j] = uniform(-1, 1);
+    }
+    Eigen::Matrix<double, 6, 6> A;
+    for (int a = 0; a < 6; ++a)
+      for (int b = 0; b < 6; ++b) A(a, b) = 10.0 * ((a == b ? uniform(1, 2.5) : 0.0) + 0.5 * gauss());
+    for (int a = 0; a < 6; ++a) {
+      const double T0 = uniform(-150, 150);
+      p.G.row(a).head(6) = A.row(a);
+      p.G.row(6 + a).head(6) = -A.row(a);
+      p.h[a] = 15.0 - T0;
+      p.h[6 + a] = T0 - 1.0;
+    }
+    for (int i = 12; i < m; ++i) {
+      Eigen::Matrix<double, 9, 1> g;
+      for (int j = 0; j < n; ++j) g[j] = gauss() * (j < 6 ? 1.0 : 0.05);
+      p.G.row(i).head(n) = g.normalized().transpose();
+      p.h[i] = -std::pow(10.0, uniform(0, 3.7));
+      p.soft[i] = true;
+      p.rho_linear[i] = 1e4;
+      p.rho_quadratic[i] = 1e5;
+    }
+    INFO("case " << c);
+    REQUIRE(s->solve(r) == Status::SolvedRelaxed);
+    double worst = 0.0;
+    for (int i = 0; i < 12; ++i) {
+      const double gi = p.G.row(i).head(n).norm();
+      worst = std::max(worst, (p.G.row(i).head(n).dot(r.x.head(n)) - p.h[i]) / gi);
+    }
+    CHECK(worst <= s->settings().primal_tol);
+    // Warm start from the solution (seeds relaxed rows into the metric) gives the same x.
+    warm->problem() = p;
+    QP::WarmStart ws = r.active_set;
+    REQUIRE(warm->solve(rw, &ws) == Status::SolvedRelaxed);
+    CHECK((rw.x.head(n) - r.x.head(n)).cwiseAbs().maxCoeff() <= 1e-10 * (1 + r.x.head(n).cwiseAbs().maxCoeff()));
+    // The explicit-slack QP (hard, no relaxation): the same x.
+    if (!compare) continue;
+    QP::Problem& a = aug->problem();
+    a = QP::Problem{};
+    a.n = n + nc;
+    a.m = m + nc;
+    a.diagonal_P = true;
+    a.P.setZero();
+    a.P.topLeftCorner(n, n) = p.P.topLeftCorner(n, n);
+    a.q.head(n) = p.q.head(n);
+    a.G.setZero();
+    for (int i = 0; i < m; ++i) {
+      a.G.row(i).head(n) = p.G.row(i).head(n);
+      a.h[i] = p.h[i];
+    }
+    for (int k = 0; k < nc; ++k) {
+      a.P(n + k, n + k) = 1e5;
+      a.q[n + k] = 1e4;
+      a.G(12 + k, n + k) = -1.0;
+      a.G(m + k, n + k) = -1.0;
+      a.h[m + k] = 0.0;
+    }
+    REQUIRE(aug->solve(ra) == Status::Solved);
+    ++compared;
+    CHECK((r.x.head(n) - ra.x.head(n)).cwiseAbs().maxCoeff() <= 1e-9 * (1 + ra.x.head(n).cwiseAbs().maxCoeff()));
+  }
+  CHECK(compared >= (g_cases / 10 + 20) / 2);
+}
+
+TEST_CASE("warm starts with unchanged rows reuse the factor and still give the cold answers") {
+  // Sequences where only q, h and some rows change (the bench's thrust rows stay fixed): the
+  // reused leading factor positions must give the same x as cold solves, also when P changes
+  // (no reuse) or the changed rows lead the working set.
+  auto cold = make_solver();
+  auto warm = make_solver();
+  QP::Result rc, rw;
+  int checked = 0;
+  for (int seq = 0; seq < g_cases / 40 + 5; ++seq) {
+    QP::Problem base;
+    controller_qp(base, uniform_int(24, 96));
+    for (int step = 0; step < 30; ++step) {
+      QP::Problem p = base;
+      const double tt = 0.01 * step;
+      for (int j = 0; j < p.n; ++j) p.q[j] += tt * std::sin(1.0 + j);
+      for (int i = 0; i < p.m; ++i) p.h[i] += 0.05 * tt * std::cos(2.0 * i);
+      // Rows with odd index >= 12 drift; the others (incl. the thrust rows) stay bit-identical.
+      for (int i = 13; i < p.m; i += 2)
+        for (int j = 0; j < p.n; ++j) p.G(i, j) *= 1.0 + 0.02 * tt * std::sin(i + 3.0 * j);
+      if (step == 15) p.P(0, 0) *= 1.5;  // a P change invalidates the cached factor
+      cold->problem() = p;
+      warm->problem() = p;
+      REQUIRE(cold->solve(rc) == Status::Solved);
+      REQUIRE(warm->solve_warm(rw) == Status::Solved);
+      CHECK(max_abs_diff(rc, rw, p.n) <= 1e-9 * (1 + rc.x.head(p.n).cwiseAbs().maxCoeff()));
+      CHECK_KKT(p, rw, 1e-8);
+      ++checked;
+    }
+  }
+  CHECK(checked > 100);
+}
