@@ -20,7 +20,12 @@
 /// and once there add the most violated primal row (DAQP's scheme). The primal check runs in
 /// x-space on the caller's rows (violation (g_i x - h_i) / |g_i|); a row is mapped to the
 /// normalized form only when it first enters the working set, so inactive rows cost one dot
-/// product per check. The Gram matrix is kept
+/// product per check (its norm |g_i| too is computed only once it is violated or seeded). When
+/// the working set's rows are off by more than primal_tol at its point (cancellation: relaxed
+/// rows with large quadratic weights make f ~1e9 |x|), one step of iterative refinement of the
+/// working set's KKT system, with residuals formed in x-space, restores them to rounding. A
+/// warm start keeps the factor positions of rows that are bit-identical to the last solve's
+/// (same P) and refactors the rest. The Gram matrix is kept
 /// as an LDL' factor, appended in O(kn) and repaired from the removed position on removal.
 /// A row that is linearly dependent on the working set (squared distance to its span below
 /// `singular_tol`) is not factored: the dual objective is linear along the null direction, so
@@ -135,7 +140,7 @@ struct DenseQPResult {
 template <int NMax, int MMax>
 ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
 
-/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 107 kB, of which the
+/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 112 kB, of which the
 /// Problem is 41 kB; allocate it once, e.g. with std::make_unique, at set-up). Not thread-safe;
 /// use one instance per thread.
 template <int NMax = 16, int MMax = 256>
