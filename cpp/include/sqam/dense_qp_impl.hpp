@@ -1013,8 +1013,8 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       bool changed = false;
       int qbest = -1;
       double qworst = 0.0;
-      for (int i = 0; i < rows_; ++i) {
-        if (kind_[i] != kSoft || !(r2_[i] > 0.0)) continue;
+      auto consider = [&](int i) {
+        if (kind_[i] != kSoft || !(r2_[i] > 0.0)) return;
         double v = 0.0;
         if (state_[i] == kAtBound) v = -res_[i] / w_[i];
         else if (state_[i] == kRelaxedQuad) v = res_[i] / w_[i];
@@ -1022,7 +1022,13 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
           qworst = v;
           qbest = i;
         }
-      }
+      };
+      // Without rows in the metric only at-bound rows can move, and they are all candidates
+      // (primal_residuals lists them in index order): no pass over every row.
+      if (n_quad_ > 0)
+        for (int i = 0; i < rows_; ++i) consider(i);
+      else
+        for (int c = 0; c < nc_; ++c) consider(cand_[c]);
       if (qbest >= 0) {
         const double* mi = Md + qbest * NMax;
         const bool to_quad = state_[qbest] == kAtBound;
