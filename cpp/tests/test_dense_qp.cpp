@@ -513,9 +513,16 @@ TEST_CASE("hard rows hold to primal_tol next to heavily relaxed soft rows (extre
       p.P(j, j) = j < 3 ? 1.0 : (j < 6 ? 3.0 : 4.0);
       p.q[j] = uniform(-1, 1);
     }
+    // A thrust map as well-conditioned as the controller's (B^-1 M K_d): with cond ~1e5 the
+    // relaxed optimum can lie at |x| ~ 1e8, where the dual is numerically unbounded.
     Eigen::Matrix<double, 6, 6> A;
-    for (int a = 0; a < 6; ++a)
-      for (int b = 0; b < 6; ++b) A(a, b) = 10.0 * ((a == b ? uniform(1, 2.5) : 0.0) + 0.5 * gauss());
+    do {
+      for (int a = 0; a < 6; ++a)
+        for (int b = 0; b < 6; ++b) A(a, b) = 10.0 * ((a == b ? uniform(1, 2.5) : 0.0) + 0.5 * gauss());
+    } while ([&] {
+      const Eigen::JacobiSVD<Eigen::Matrix<double, 6, 6>> svd(A);
+      return svd.singularValues()[0] > 100.0 * svd.singularValues()[5];
+    }());
     for (int a = 0; a < 6; ++a) {
       const double T0 = uniform(-150, 150);
       p.G.row(a).head(6) = A.row(a);
@@ -533,7 +540,9 @@ TEST_CASE("hard rows hold to primal_tol next to heavily relaxed soft rows (extre
       p.rho_quadratic[i] = 1e5;
     }
     INFO("case " << c);
-    REQUIRE(s->solve(r) == Status::SolvedRelaxed);
+    // Usually relaxed; Solved when every barrier row can hold with multipliers below rho1.
+    const Status st = s->solve(r);
+    REQUIRE((st == Status::SolvedRelaxed || st == Status::Solved));
     double worst = 0.0;
     for (int i = 0; i < 12; ++i) {
       const double gi = p.G.row(i).head(n).norm();
@@ -543,7 +552,7 @@ TEST_CASE("hard rows hold to primal_tol next to heavily relaxed soft rows (extre
     // Warm start from the solution (seeds relaxed rows into the metric) gives the same x.
     warm->problem() = p;
     QP::WarmStart ws = r.active_set;
-    REQUIRE(warm->solve(rw, &ws) == Status::SolvedRelaxed);
+    REQUIRE(warm->solve(rw, &ws) == st);
     CHECK((rw.x.head(n) - r.x.head(n)).cwiseAbs().maxCoeff() <= 1e-10 * (1 + r.x.head(n).cwiseAbs().maxCoeff()));
     // The explicit-slack QP (hard, no relaxation): the same x.
     if (!compare) continue;

@@ -321,14 +321,18 @@ def test_hard_rows_hold_next_to_heavily_relaxed_rows():
     rho2 = 1e5. The working-set point is then formed from terms ~1e9 times larger than x; without
     iterative refinement the hard rows were violated by up to 2e-6 (as a distance; primal_tol
     1e-10) in 70 % of these cases. Now: hard rows to primal_tol, x equal to DAQP's explicit-slack
-    solution to 1e-10."""
+    solution to 1e-10. (With an ill-conditioned thrust map, cond ~1e5, the relaxed optimum can lie
+    at |x| ~ 1e8, where both solvers report the problem infeasible: not generated here.)"""
     rng = np.random.default_rng(41)
     compared = 0
     for _ in range(max(50, CASES // 10)):
         n_col = int(rng.integers(4, 17))
         P = np.diag(np.r_[np.ones(3), 3 * np.ones(3), 4 * np.ones(3)])
         q = rng.uniform(-1, 1, 9)
-        A = 10 * (np.diag(rng.uniform(1, 2.5, 6)) + 0.5 * rng.standard_normal((6, 6)))
+        while True:  # a thrust map as well-conditioned as the controller's (B^-1 M K_d)
+            A = 10 * (np.diag(rng.uniform(1, 2.5, 6)) + 0.5 * rng.standard_normal((6, 6)))
+            if np.linalg.cond(A) < 100:
+                break
         T0 = rng.uniform(-150, 150, 6)
         G = np.zeros((12 + n_col, 9))
         G[:6, :6] = A
@@ -339,7 +343,8 @@ def test_hard_rows_hold_next_to_heavily_relaxed_rows():
         soft = np.r_[np.zeros(12, bool), np.ones(n_col, bool)]
         r1, r2 = np.where(soft, 1e4, 0.0), np.where(soft, 1e5, 0.0)
         res = solve_qp(P, q, G, h, soft=soft, rho_linear=r1, rho_quadratic=r2)
-        assert res.status == Status.solved_relaxed
+        # Usually relaxed; solved when every barrier row can hold with multipliers below rho1.
+        assert res.status in (Status.solved_relaxed, Status.solved)
         viol = (G[:12] @ res.x - h[:12]) / np.linalg.norm(G[:12], axis=1)
         assert viol.max() <= 1e-10, viol.max()
         assert res.info.primal_residual <= 1e-10 * np.linalg.norm(G[:12], axis=1).max()
