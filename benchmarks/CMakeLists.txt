@@ -3,3 +3,5 @@
 # named peers (DAQP, OSQP) in the same run.
 add_executable(bench_geometry bench_geometry.cpp)
 target_link_libraries(bench_geometry PRIVATE sqam::sqam)
+add_executable(bench_plant bench_plant.cpp)
+target_link_libraries(bench_plant PRIVATE sqam::sqam)

@@ -15,6 +15,29 @@ inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept {
   return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
 }
 inline double clampd(double v, double lo, double hi) noexcept { return v < lo ? lo : (v > hi ? hi : v); }
+// The rotation of q / |q| without the square root: R = I + (2 / |q|^2) (w [v]x + [v]x^2), v = (x, y, z).
+inline Mat3 quat_to_R_unnormalized(double w, double x, double y, double z) noexcept {
+  const double s = 2.0 / (w * w + x * x + y * y + z * z);
+  const double xs = x * s, ys = y * s, zs = z * s;
+  const double wx = w * xs, wy = w * ys, wz = w * zs, xx = x * xs, xy = x * ys, xz = x * zs, yy = y * ys,
+               yz = y * zs, zz = z * zs;
+  Mat3 R;
+  R << 1.0 - (yy + zz), xy - wz, xz + wy,  //
+      xy + wz, 1.0 - (xx + zz), yz - wx,   //
+      xz - wy, yz + wx, 1.0 - (xx + yy);
+  return R;
+}
+// sin and cos of one angle in one call where the compiler offers it.
+inline void sin_cos(double a, double& s, double& c) noexcept {
+#if defined(__GNUC__) && !defined(__clang__)
+  __builtin_sincos(a, &s, &c);
+#else
+  s = std::sin(a);
+  c = std::cos(a);
+#endif
+}
+// Largest stage increment of a joint angle for the series in Plant::joint_trig_shifted [rad].
+constexpr double kSmallAngle = 1.0 / 64.0;
 
 }  // namespace
 
@@ -84,7 +107,11 @@ ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) 
   m_k_[1] = a.link_masses[1];
   m_k_[2] = a.eef_mass;
   if (!sc.arm_dynamics) m_k_[0] = m_k_[1] = m_k_[2] = 0.0;
-  m_b_ = m_tot - (m_k_[0] + m_k_[1] + m_k_[2]);
+  m_arm_ = m_k_[0] + m_k_[1] + m_k_[2];
+  m_b_ = m_tot - m_arm_;
+  m_tot_ = m_b_ + m_k_[0] + m_k_[1] + m_k_[2];
+  inv_servo_tc_ = 1.0 / model.settings().plant.servo_time_constant;
+  inv_motor_tc_ = 1.0 / model.settings().plant.motor_time_constant;
   if (!(m_b_ > 0.0)) return {Error::InvalidParameter, "scenario.mass_error (base mass <= 0)", -1, m_b_};
   J_b_ = model.inertia().diagonal().cwiseProduct(Vec3::Ones() + sc.inertia_error).asDiagonal();
   rng_.seed(sc.seed);
@@ -163,58 +190,111 @@ PlantVector Plant::derivative(const PlantVector& x, const Vec6& T_cmd, const Vec
 
 PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
                                          const Vec3& f_ext, bool rotor_fault, bool servo_stuck) const noexcept {
+  Vec6 Tc;
+  Vec3 target;
+  limited_commands(T_cmd, theta_d, rotor_fault, Tc, target);
+  JointTrig tr;
+  joint_trig(x.segment<3>(13), tr);
+  return rhs(x, Tc, target, f_ext, servo_stuck, tr);
+}
+
+void Plant::limited_commands(const Vec6& T_cmd, const Vec3& theta_d, bool rotor_fault, Vec6& Tc,
+                             Vec3& target) const noexcept {
   const auto& st = model_.settings();
-  const Eigen::Vector4d qv = x.segment<4>(6);
-  const Mat3 R = quat_to_R(qv);
-  const Vec3 v = x.segment<3>(3), w = x.segment<3>(10);
+  for (int i = 0; i < 6; ++i) Tc[i] = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
+  if (rotor_fault) Tc[sc_.rotor_fault_index] *= sc_.rotor_fault_efficiency;  // fault: lost thrust
+  for (int j = 0; j < 3; ++j) target[j] = clampd(theta_d[j], st.arm.joint_min[j], st.arm.joint_max[j]);
+}
+
+void Plant::joint_trig(const Vec3& theta, JointTrig& tr) noexcept {
+  for (int j = 0; j < 3; ++j) sin_cos(theta[j], tr.s[j], tr.c[j]);
+}
+
+void Plant::joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const Vec3& theta,
+                               JointTrig& tr) noexcept {
+  for (int j = 0; j < 3; ++j) {
+    const double d = theta[j] - theta0[j];
+    if (!(std::abs(d) <= kSmallAngle)) {  // large (or NaN) increment: evaluate directly
+      sin_cos(theta[j], tr.s[j], tr.c[j]);
+      continue;
+    }
+    // Taylor series of sin d to d^7 and cos d to d^8: the first omitted terms are below
+    // (1/64)^9 / 9! ~ 1e-22, far under the round-off of the angle addition that follows.
+    const double d2 = d * d;
+    const double sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0))));
+    const double cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0))));
+    tr.s[j] = base.s[j] * cd + base.c[j] * sd;
+    tr.c[j] = base.c[j] * cd - base.s[j] * sd;
+  }
+}
+
+PlantVector Plant::rhs(const PlantVector& x, const Vec6& Tc, const Vec3& target, const Vec3& f_ext,
+                       bool servo_stuck, const JointTrig& tr) const noexcept {
+  const auto& st = model_.settings();
+  const double qw = x[6], qx = x[7], qy = x[8], qz = x[9];
+  const Mat3 R = quat_to_R_unnormalized(qw, qx, qy, qz);
+  const Vec3 w = x.segment<3>(10);
   const Vec3 th = x.segment<3>(13);
   Vec3 thd = x.segment<3>(16);
-  const Vec6 T = x.segment<6>(19);
   PlantVector dx;
   // Servos: rate-limited position loop with a velocity lag.
   Vec3 thdd;
-  const double inv_servo_tc = 1.0 / st.plant.servo_time_constant, inv_motor_tc = 1.0 / st.plant.motor_time_constant;
   for (int j = 0; j < 3; ++j) {
-    const double target = clampd(theta_d[j], st.arm.joint_min[j], st.arm.joint_max[j]);
     const double vmax = st.arm.joint_speed_max[j];
-    const double vcmd = clampd(st.plant.servo_gain * (target - th[j]), -vmax, vmax);
-    thdd[j] = (vcmd - thd[j]) * inv_servo_tc;
+    const double vcmd = clampd(st.plant.servo_gain * (target[j] - th[j]), -vmax, vmax);
+    thdd[j] = (vcmd - thd[j]) * inv_servo_tc_;
   }
   if (servo_stuck) {  // fault: the joint does not move, whatever it is commanded
     thd[sc_.servo_stuck_index] = 0.0;
     thdd[sc_.servo_stuck_index] = 0.0;
   }
-  // Rotors: saturation at the physical limits and a first-order lag.
-  for (int i = 0; i < 6; ++i) {
-    double Tc = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
-    if (rotor_fault && i == sc_.rotor_fault_index) Tc *= sc_.rotor_fault_efficiency;  // fault: lost thrust
-    dx[19 + i] = (Tc - T[i]) * inv_motor_tc;
-  }
+  // Rotors: saturation at the physical limits (in Tc) and a first-order lag.
+  const Vec6 T = x.segment<6>(19);
+  dx.segment<6>(19) = (Tc - T) * inv_motor_tc_;
   Vec6 wrench = Vec6::Zero();
   if (sc_.motors) wrench.noalias() = model_.Xi() * T;
   const double g = sc_.gravity ? st.vehicle.gravity : 0.0;
-  const Vec3 g_b = R.transpose() * Vec3(0.0, 0.0, g);
-  const Vec3 f_ext_b = R.transpose() * f_ext;
-
-  Vec3 s[3], sd[3], sdd[3];
-  const bool arm = m_k_[0] + m_k_[1] + m_k_[2] > 0.0;
-  if (arm) arm_masses(th, thd, thdd, s, sd, sdd);
-  // With c = sum m_k s_k: S = [c]x, S S = c c^T - |c|^2 I, and -sum m_k [s_k]x^2 = sum m_k (|s_k|^2 I - s_k s_k^T).
+  const Vec3 g_b = g * R.row(2).transpose();  // R^T g e3
+  Vec3 rhs_f = wrench.head<3>();
+  rhs_f.noalias() += R.transpose() * f_ext;
+  rhs_f -= m_b_ * g_b;
+  Vec3 rhs_t = wrench.tail<3>() - w.cross(J_b_.diagonal().cwiseProduct(w));
   double m_tot = m_b_;
   Vec3 c = Vec3::Zero();
   Mat3 Jt = J_b_;
-  Vec3 rhs_f = wrench.head<3>() + f_ext_b - m_b_ * g_b;
-  Vec3 rhs_t = wrench.tail<3>() - w.cross(J_b_ * w);
-  for (int k = 0; k < 3 && arm; ++k) {
-    const double m = m_k_[k];
-    if (m == 0.0) continue;
-    const Vec3 wk = w.cross(w.cross(s[k])) + 2.0 * w.cross(sd[k]) + sdd[k] + g_b;
-    m_tot += m;
-    c += m * s[k];
-    Jt.noalias() -= (m * s[k]) * s[k].transpose();
-    Jt.diagonal().array() += m * s[k].squaredNorm();
-    rhs_f -= m * wk;
-    rhs_t -= m * s[k].cross(wk);
+  if (m_arm_ > 0.0) {
+    // Arm point masses (link-1 midpoint, link-2 midpoint, end-effector) in F_b, with the arm
+    // frames of kinematics.cpp written out: R_1 = Rz(th1) Ry(th2), R_2 = R_1 Rz(th3); joint
+    // axes e_z, y_1 = R_1 e_y, z_1 = R_1 e_z.
+    const auto& l = st.arm.link_lengths;
+    const double c1 = tr.c[0], s1 = tr.s[0], c2 = tr.c[1], s2 = tr.s[1], c3 = tr.c[2], s3 = tr.s[2];
+    const Vec3 x1(c1 * c2, s1 * c2, -s2), y1(-s1, c1, 0.0), z1(c1 * s2, s1 * s2, c2);
+    const Vec3 x2 = c3 * x1 + s3 * y1;
+    const Vec3 ez = Vec3::UnitZ();
+    const Vec3 w1 = thd[0] * ez + thd[1] * y1;  // link-1 angular velocity
+    const Vec3 w2 = w1 + thd[2] * z1;
+    const Vec3 a1 = thd[1] * thd[0] * Vec3(-c1, -s1, 0.0) + thdd[0] * ez + thdd[1] * y1;  // e_z x y_1 = (-c1, -s1, 0)
+    const Vec3 a2 = a1 + thd[2] * w1.cross(z1) + thdd[2] * z1;
+    const Vec3 d1 = l[0] * x1;  // o2 - o1
+    const Vec3 o2 = st.arm.mount + d1;
+    const Vec3 o2d = w1.cross(d1), o2dd = a1.cross(d1) + w1.cross(o2d);
+    const Vec3 r1 = 0.5 * l[1] * x2;  // link-2 midpoint from o2; the end-effector is at 2 r1
+    const Vec3 r1d = w2.cross(r1), r1dd = a2.cross(r1) + w2.cross(r1d);
+    const Vec3 s[3] = {st.arm.mount + 0.5 * d1, o2 + r1, o2 + 2.0 * r1};
+    const Vec3 sd[3] = {0.5 * o2d, o2d + r1d, o2d + 2.0 * r1d};
+    const Vec3 sdd[3] = {0.5 * o2dd, o2dd + r1dd, o2dd + 2.0 * r1dd};
+    // With c = sum m_k s_k: S = [c]x, S S = c c^T - |c|^2 I, -sum m_k [s_k]x^2 = sum m_k (|s_k|^2 I - s_k s_k^T).
+    for (int k = 0; k < 3; ++k) {
+      const double m = m_k_[k];
+      const Vec3 wk = w.cross(w.cross(s[k]) + 2.0 * sd[k]) + sdd[k] + g_b;
+      const Vec3 ms = m * s[k];
+      c += ms;
+      Jt.noalias() -= ms * s[k].transpose();
+      Jt.diagonal().array() += ms.dot(s[k]);
+      rhs_f -= m * wk;
+      rhs_t -= ms.cross(wk);
+    }
+    m_tot = m_tot_;
   }
   // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S^T = -S):
   // Schur complement on the rotational block, (Jt + S S / m) alpha = rhs_t - S rhs_f / m.
@@ -229,11 +309,13 @@ PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd
   adj.col(2) = K.col(0).cross(K.col(1));
   const Vec3 alpha = (adj.transpose() * (rhs_t - im * c.cross(rhs_f))) / K.col(0).dot(adj.col(0));
   const Vec3 a = im * (rhs_f + c.cross(alpha));
-  dx.segment<3>(0) = v;
+  dx.segment<3>(0) = x.segment<3>(3);
   dx.segment<3>(3).noalias() = R * a;
-  const Eigen::Quaterniond qq(qv[0], qv[1], qv[2], qv[3]);
-  const Eigen::Quaterniond dq = qq * Eigen::Quaterniond(0.0, w.x(), w.y(), w.z());
-  dx.segment<4>(6) << 0.5 * dq.w(), 0.5 * dq.x(), 0.5 * dq.y(), 0.5 * dq.z();
+  // q_dot = q (x) [0; omega] / 2
+  dx[6] = 0.5 * (-qx * w[0] - qy * w[1] - qz * w[2]);
+  dx[7] = 0.5 * (qw * w[0] + qy * w[2] - qz * w[1]);
+  dx[8] = 0.5 * (qw * w[1] + qz * w[0] - qx * w[2]);
+  dx[9] = 0.5 * (qw * w[2] + qx * w[1] - qy * w[0]);
   dx.segment<3>(10) = alpha;
   dx.segment<3>(13) = thd;
   dx.segment<3>(16) = thdd;
@@ -257,15 +339,34 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
   // The disturbance at a substep's end is the next substep's start (one evaluation fewer per
   // substep; the times agree to round-off).
   Vec3 f0 = disturbance(t_);
+  Vec6 Tc;
+  Vec3 target;
+  bool rf = rotor_fault_on_;
+  limited_commands(T_cmd, theta_d, rf, Tc, target);
   for (int k = 0; k < substeps; ++k) {
     const double t = t_ + k * h;
     apply_faults(x, t, 1e-6 * h);  // tolerance: t_ = sum of dt must not miss an instant on a boundary
-    const bool rf = rotor_fault_on_, ss = servo_stuck_on_;
+    if (rotor_fault_on_ != rf) {
+      rf = rotor_fault_on_;
+      limited_commands(T_cmd, theta_d, rf, Tc, target);
+    }
+    const bool ss = servo_stuck_on_;
     const Vec3 fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
-    const PlantVector k1 = derivative_with_force(x, T_cmd, theta_d, f0, rf, ss);
-    const PlantVector k2 = derivative_with_force(x + 0.5 * h * k1, T_cmd, theta_d, fm, rf, ss);
-    const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm, rf, ss);
-    const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1, rf, ss);
+    // Classical RK4. The joint trig is evaluated once per substep; the stages shift it by their
+    // (small) angle increments exactly to round-off (joint_trig_shifted).
+    const Vec3 th0 = x.segment<3>(13);
+    JointTrig tr0, tr;
+    joint_trig(th0, tr0);
+    const PlantVector k1 = rhs(x, Tc, target, f0, ss, tr0);
+    PlantVector xs = x + (0.5 * h) * k1;
+    joint_trig_shifted(tr0, th0, xs.segment<3>(13), tr);
+    const PlantVector k2 = rhs(xs, Tc, target, fm, ss, tr);
+    xs = x + (0.5 * h) * k2;
+    joint_trig_shifted(tr0, th0, xs.segment<3>(13), tr);
+    const PlantVector k3 = rhs(xs, Tc, target, fm, ss, tr);
+    xs = x + h * k3;
+    joint_trig_shifted(tr0, th0, xs.segment<3>(13), tr);
+    const PlantVector k4 = rhs(xs, Tc, target, f1, ss, tr);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
     f0 = f1;

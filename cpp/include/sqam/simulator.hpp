@@ -135,8 +135,22 @@ class Plant {
   const Mat3& base_inertia() const noexcept { return J_b_; }
 
  private:
+  /// sin and cos of the three joint angles.
+  struct JointTrig {
+    double s[3], c[3];
+  };
   PlantVector derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
                                     const Vec3& f_ext, bool rotor_fault, bool servo_stuck) const noexcept;
+  /// The right-hand side for commands already limited (Tc: clamped thrust commands with the
+  /// rotor fault applied; target: theta_d clamped to the joint limits) and the joint trig of
+  /// x's theta (derivative_with_force and step() share it).
+  void limited_commands(const Vec6& T_cmd, const Vec3& theta_d, bool rotor_fault, Vec6& Tc, Vec3& target) const noexcept;
+  static void joint_trig(const Vec3& theta, JointTrig& tr) noexcept;
+  /// The trig of theta from that of theta0 (angle addition, Taylor series of the increment
+  /// when it is at most 1/64 rad, else evaluated directly).
+  static void joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const Vec3& theta, JointTrig& tr) noexcept;
+  PlantVector rhs(const PlantVector& x, const Vec6& Tc, const Vec3& target, const Vec3& f_ext, bool servo_stuck,
+                  const JointTrig& trig) const noexcept;
   /// Switch the rotor / servo faults on at the start of a substep at time t (once).
   void apply_faults(PlantVector& x, double t, double tol) noexcept;
   void arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
@@ -144,6 +158,8 @@ class Plant {
   AerialManipulator model_;
   Scenario sc_;
   double m_b_ = 1.0, m_k_[3] = {0, 0, 0};
+  double m_arm_ = 0.0, m_tot_ = 1.0;      // arm and whole-plant mass [kg]
+  double inv_servo_tc_ = 0.0, inv_motor_tc_ = 0.0;  // reciprocal lag time constants [1/s]
   Mat3 J_b_ = Mat3::Identity();
   PlantState x_;
   double t_ = 0.0;
