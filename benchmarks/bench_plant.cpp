@@ -11,6 +11,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
+#include <string>
 #include <vector>
 
 namespace {
@@ -42,8 +44,10 @@ sqam::Vec3 theta_d_of(double t) {
 
 }  // namespace
 
-int main() {
+int main(int argc, char** argv) {
   using namespace sqam;
+  // `bench_plant closed` runs only the closed loop (for profiling).
+  const bool only_closed = argc > 1 && std::string(argv[1]) == "closed";
   AerialManipulator am;
   if (!am.init(AMSettings{}).ok()) return 1;
   const Scenario sc = bench_scenario();
@@ -61,7 +65,7 @@ int main() {
 
   // One right-hand side (the public derivative(), disturbance included), blocks of 256 calls
   // over states along a moving-arm trajectory.
-  {
+  if (!only_closed) {
     std::vector<PlantVector> xs;
     for (int k = 0; k < 2000; ++k) {
       plant.step(T_h, theta_d_of(k * dt), dt, sub);
@@ -77,7 +81,7 @@ int main() {
     report("plant derivative (one RHS, gust on)", out, "ns");
   }
   // One control period of the plant alone (substeps RK4 steps), blocks of 100 periods.
-  {
+  if (!only_closed) {
     plant.reset(s0);
     std::vector<double> out;
     for (int b = 0; b < 400; ++b) {
@@ -107,7 +111,7 @@ int main() {
     std::vector<std::int32_t> status(n), error(n);
     ClosedLoopLog log{t.data(), q.data(), qd.data(), qm.data(), th.data(), thd.data(), Tc.data(),
                       T.data(), tau.data(), dh.data(), de.data(), status.data(), error.data()};
-    std::vector<double> per_period, rtf;
+    std::vector<double> per_period, rtf, rtf_cpu;
     for (int rep = 0; rep < 9; ++rep) {
       Plant p;
       if (!p.init(am, sc).ok()) return 1;
@@ -115,15 +119,19 @@ int main() {
       DobController c;
       if (!c.init(am).ok()) return 1;
       c.reset(Eigen::Map<const Vec6>(Q.data()), Vec6::Zero());
+      const std::clock_t c0 = std::clock();
       const auto t0 = Clock::now();
       run_closed_loop(p, c, n, Q.data(), Qd.data(), Th.data(), log);
       const double sec = std::chrono::duration<double>(Clock::now() - t0).count();
+      rtf_cpu.push_back(duration / (double(std::clock() - c0) / CLOCKS_PER_SEC));
       per_period.push_back(1e9 * sec / n);
       rtf.push_back(duration / sec);
       sink += q[6 * (n - 1) + 2];
     }
     report("closed loop per 1 kHz period (20 s, logs)", per_period, "ns");
     report("closed loop real-time factor (20 s, logs)", rtf, "x");
+    // Process CPU time (this benchmark is single-threaded): less sensitive to other processes.
+    report("closed loop real-time factor, CPU time", rtf_cpu, "x");
   }
   std::printf("(checksum %g)\n", sink);
   return 0;

@@ -110,6 +110,8 @@ ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) 
   m_arm_ = m_k_[0] + m_k_[1] + m_k_[2];
   m_b_ = m_tot - m_arm_;
   m_tot_ = m_b_ + m_k_[0] + m_k_[1] + m_k_[2];
+  mu_m_ = 0.5 * m_k_[0] + m_k_[1] + m_k_[2];
+  nu_m_ = m_k_[1] + 2.0 * m_k_[2];
   inv_servo_tc_ = 1.0 / model.settings().plant.servo_time_constant;
   inv_motor_tc_ = 1.0 / model.settings().plant.motor_time_constant;
   if (!(m_b_ > 0.0)) return {Error::InvalidParameter, "scenario.mass_error (base mass <= 0)", -1, m_b_};
@@ -257,8 +259,7 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& Tc, const Vec3& target,
   const Vec3 g_b = g * R.row(2).transpose();  // R^T g e3
   Vec3 rhs_f = wrench.head<3>();
   rhs_f.noalias() += R.transpose() * f_ext;
-  rhs_f -= m_b_ * g_b;
-  Vec3 rhs_t = wrench.tail<3>() - w.cross(J_b_.diagonal().cwiseProduct(w));
+  Vec3 rhs_t = wrench.tail<3>();
   double m_tot = m_b_;
   Vec3 c = Vec3::Zero();
   Mat3 Jt = J_b_;
@@ -270,32 +271,45 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& Tc, const Vec3& target,
     const double c1 = tr.c[0], s1 = tr.s[0], c2 = tr.c[1], s2 = tr.s[1], c3 = tr.c[2], s3 = tr.s[2];
     const Vec3 x1(c1 * c2, s1 * c2, -s2), y1(-s1, c1, 0.0), z1(c1 * s2, s1 * s2, c2);
     const Vec3 x2 = c3 * x1 + s3 * y1;
-    const Vec3 ez = Vec3::UnitZ();
-    const Vec3 w1 = thd[0] * ez + thd[1] * y1;  // link-1 angular velocity
+    const Vec3 w1(thd[1] * y1[0], thd[1] * y1[1], thd[0]);  // link-1 angular velocity: thd1 e_z + thd2 y_1
     const Vec3 w2 = w1 + thd[2] * z1;
-    const Vec3 a1 = thd[1] * thd[0] * Vec3(-c1, -s1, 0.0) + thdd[0] * ez + thdd[1] * y1;  // e_z x y_1 = (-c1, -s1, 0)
+    const double p01 = thd[1] * thd[0];  // e_z x y_1 = (-c1, -s1, 0)
+    const Vec3 a1(thdd[1] * y1[0] - p01 * c1, thdd[1] * y1[1] - p01 * s1, thdd[0]);
     const Vec3 a2 = a1 + thd[2] * w1.cross(z1) + thdd[2] * z1;
     const Vec3 d1 = l[0] * x1;  // o2 - o1
-    const Vec3 o2 = st.arm.mount + d1;
     const Vec3 o2d = w1.cross(d1), o2dd = a1.cross(d1) + w1.cross(o2d);
-    const Vec3 r1 = 0.5 * l[1] * x2;  // link-2 midpoint from o2; the end-effector is at 2 r1
+    const Vec3 r1 = (0.5 * l[1]) * x2;  // link-2 midpoint from o2; the end-effector is at 2 r1
     const Vec3 r1d = w2.cross(r1), r1dd = a2.cross(r1) + w2.cross(r1d);
-    const Vec3 s[3] = {st.arm.mount + 0.5 * d1, o2 + r1, o2 + 2.0 * r1};
+    // s_k, s_dot_k, s_ddot_k = (o1, 0, 0) + mu_k (d1, o2d, o2dd) + nu_k (r1, r1d, r1dd) with
+    // mu = (1/2, 1, 1), nu = (0, 1, 2).
+    const Vec3 s[3] = {st.arm.mount + 0.5 * d1, st.arm.mount + d1 + r1, st.arm.mount + d1 + 2.0 * r1};
     const Vec3 sd[3] = {0.5 * o2d, o2d + r1d, o2d + 2.0 * r1d};
-    const Vec3 sdd[3] = {0.5 * o2dd, o2dd + r1dd, o2dd + 2.0 * r1dd};
-    // With c = sum m_k s_k: S = [c]x, S S = c c^T - |c|^2 I, -sum m_k [s_k]x^2 = sum m_k (|s_k|^2 I - s_k s_k^T).
+    // The arm's reaction (simulator.hpp) summed over the masses with
+    // w_k = omega x (omega x s_k) + 2 omega x s_dot_k + s_ddot_k + g_b:
+    //   sum m_k w_k        = omega x (omega x c + 2 c_dot) + c_ddot + m_arm g_b,
+    //   sum m_k s_k x w_k  = omega x (J_arm omega) + 2 (omega sum m_k s_k.s_dot_k - sum m_k (s_k.omega) s_dot_k)
+    //                        + P x o2dd + N x r1dd + c x g_b,
+    // with c (dot, ddot) = sum m_k s_k (dot, ddot), J_arm = sum m_k (|s_k|^2 I - s_k s_k^T),
+    // P = sum mu_k m_k s_k and N = sum nu_k m_k s_k.
+    Vec3 ms[3];
+    double sig = 0.0;
+    Vec3 v_c = Vec3::Zero();
     for (int k = 0; k < 3; ++k) {
-      const double m = m_k_[k];
-      const Vec3 wk = w.cross(w.cross(s[k]) + 2.0 * sd[k]) + sdd[k] + g_b;
-      const Vec3 ms = m * s[k];
-      c += ms;
-      Jt.noalias() -= ms * s[k].transpose();
-      Jt.diagonal().array() += ms.dot(s[k]);
-      rhs_f -= m * wk;
-      rhs_t -= ms.cross(wk);
+      ms[k] = m_k_[k] * s[k];
+      c += ms[k];
+      Jt.noalias() -= ms[k] * s[k].transpose();
+      Jt.diagonal().array() += ms[k].dot(s[k]);
+      sig += ms[k].dot(sd[k]);
+      v_c += ms[k].dot(w) * sd[k];
     }
+    const Vec3 cd = mu_m_ * o2d + nu_m_ * r1d, cdd = mu_m_ * o2dd + nu_m_ * r1dd;
+    const Vec3 P = 0.5 * ms[0] + ms[1] + ms[2], N = ms[1] + 2.0 * ms[2];
+    rhs_f -= w.cross(w.cross(c) + 2.0 * cd) + cdd;
+    rhs_t -= 2.0 * (sig * w - v_c) + P.cross(o2dd) + N.cross(r1dd) + c.cross(g_b);
     m_tot = m_tot_;
   }
+  rhs_f -= m_tot * g_b;
+  rhs_t -= w.cross(Jt * w);  // base and arm gyroscopic terms
   // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S^T = -S):
   // Schur complement on the rotational block, (Jt + S S / m) alpha = rhs_t - S rhs_f / m.
   const double im = 1.0 / m_tot;

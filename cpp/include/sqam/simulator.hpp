@@ -159,6 +159,7 @@ class Plant {
   Scenario sc_;
   double m_b_ = 1.0, m_k_[3] = {0, 0, 0};
   double m_arm_ = 0.0, m_tot_ = 1.0;      // arm and whole-plant mass [kg]
+  double mu_m_ = 0.0, nu_m_ = 0.0;        // sum mu_k m_k, sum nu_k m_k of Plant::rhs [kg]
   double inv_servo_tc_ = 0.0, inv_motor_tc_ = 0.0;  // reciprocal lag time constants [1/s]
   Mat3 J_b_ = Mat3::Identity();
   PlantState x_;
