@@ -36,6 +36,9 @@ inline void sin_cos(double a, double& s, double& c) noexcept {
   c = std::cos(a);
 #endif
 }
+// The fan gust's turbulence: sin(2 pi f_i t' + phase_i) (simulator.hpp).
+constexpr double kGustFreq[3] = {0.7, 1.9, 4.3};    // [Hz]
+constexpr double kGustPhase[3] = {0.0, 1.0, 2.0};  // [rad]
 // Largest stage increment of a joint angle for the series in Plant::joint_trig_shifted [rad].
 constexpr double kSmallAngle = 1.0 / 64.0;
 
@@ -112,6 +115,7 @@ ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) 
   m_tot_ = m_b_ + m_k_[0] + m_k_[1] + m_k_[2];
   mu_m_ = 0.5 * m_k_[0] + m_k_[1] + m_k_[2];
   nu_m_ = m_k_[1] + 2.0 * m_k_[2];
+  lag_h_ = -1.0;  // step() recomputes its cached factors
   inv_servo_tc_ = 1.0 / model.settings().plant.servo_time_constant;
   inv_motor_tc_ = 1.0 / model.settings().plant.motor_time_constant;
   if (!(m_b_ > 0.0)) return {Error::InvalidParameter, "scenario.mass_error (base mass <= 0)", -1, m_b_};
@@ -136,20 +140,25 @@ void Plant::reset(const PlantState& state) noexcept {
   rotor_fault_on_ = servo_stuck_on_ = false;
 }
 
+double Plant::gust_envelope(double t) const noexcept {
+  const double t1 = t - sc_.gust_start, t2 = t - sc_.gust_start - sc_.gust_duration;
+  auto ramp = [&](double tt) {
+    if (tt <= 0.0) return 0.0;
+    if (tt >= sc_.gust_rise) return 1.0;
+    return 0.5 * (1.0 - std::cos(kPi * tt / sc_.gust_rise));
+  };
+  return ramp(t1) - ramp(t2);
+}
+
 Vec3 Plant::disturbance(double t) const noexcept {
   Vec3 f = sc_.wind_force;
   if (sc_.gust_peak > 0.0) {
-    const double t1 = t - sc_.gust_start, t2 = t - sc_.gust_start - sc_.gust_duration;
-    auto ramp = [&](double tt) {
-      if (tt <= 0.0) return 0.0;
-      if (tt >= sc_.gust_rise) return 1.0;
-      return 0.5 * (1.0 - std::cos(kPi * tt / sc_.gust_rise));
-    };
-    const double w = ramp(t1) - ramp(t2);
+    const double w = gust_envelope(t);
     if (w != 0.0) {
-      const double turb = (std::sin(2 * kPi * 0.7 * t1) + std::sin(2 * kPi * 1.9 * t1 + 1.0) +
-                           std::sin(2 * kPi * 4.3 * t1 + 2.0)) / 3.0;
-      f += sc_.gust_peak * w * (1.0 + sc_.gust_turbulence * turb) * sc_.gust_direction;
+      const double t1 = t - sc_.gust_start;
+      double sum = 0.0;
+      for (int i = 0; i < 3; ++i) sum += std::sin(2 * kPi * kGustFreq[i] * t1 + kGustPhase[i]);
+      f += sc_.gust_peak * w * (1.0 + sc_.gust_turbulence * (sum / 3.0)) * sc_.gust_direction;
     }
   }
   return f;
@@ -197,7 +206,12 @@ PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd
   limited_commands(T_cmd, theta_d, rotor_fault, Tc, target);
   JointTrig tr;
   joint_trig(x.segment<3>(13), tr);
-  return rhs(x, Tc, target, f_ext, servo_stuck, tr);
+  Vec6 wrench = Vec6::Zero();
+  if (sc_.motors) wrench.noalias() = model_.Xi() * x.segment<6>(19);
+  PlantVector dx = rhs(x, wrench, target, f_ext, servo_stuck, tr);
+  // Rotors: saturation at the physical limits (in Tc) and a first-order lag.
+  dx.segment<6>(19) = (Tc - x.segment<6>(19)) * inv_motor_tc_;
+  return dx;
 }
 
 void Plant::limited_commands(const Vec6& T_cmd, const Vec3& theta_d, bool rotor_fault, Vec6& Tc,
@@ -230,7 +244,7 @@ void Plant::joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const 
   }
 }
 
-PlantVector Plant::rhs(const PlantVector& x, const Vec6& Tc, const Vec3& target, const Vec3& f_ext,
+PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext,
                        bool servo_stuck, const JointTrig& tr) const noexcept {
   const auto& st = model_.settings();
   const double qw = x[6], qx = x[7], qy = x[8], qz = x[9];
@@ -250,11 +264,7 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& Tc, const Vec3& target,
     thd[sc_.servo_stuck_index] = 0.0;
     thdd[sc_.servo_stuck_index] = 0.0;
   }
-  // Rotors: saturation at the physical limits (in Tc) and a first-order lag.
-  const Vec6 T = x.segment<6>(19);
-  dx.segment<6>(19) = (Tc - T) * inv_motor_tc_;
-  Vec6 wrench = Vec6::Zero();
-  if (sc_.motors) wrench.noalias() = model_.Xi() * T;
+  dx.segment<6>(19).setZero();  // the rotor lag: derivative_with_force / step()
   const double g = sc_.gravity ? st.vehicle.gravity : 0.0;
   const Vec3 g_b = g * R.row(2).transpose();  // R^T g e3
   Vec3 rhs_f = wrench.head<3>();
@@ -349,14 +359,45 @@ void Plant::apply_faults(PlantVector& x, double t, double tol) noexcept {
 
 void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept {
   const double h = dt / substeps;
+  if (h != lag_h_) {  // exact rotor-lag factors, once per substep length
+    lag_h_ = h;
+    lag_half_ = std::exp(-0.5 * h * inv_motor_tc_);
+    lag_full_ = lag_half_ * lag_half_;
+    for (int i = 0; i < 3; ++i) sin_cos(kPi * kGustFreq[i] * h, gust_rot_s_[i], gust_rot_c_[i]);
+  }
   PlantVector x = pack(x_);
-  // The disturbance at a substep's end is the next substep's start (one evaluation fewer per
-  // substep; the times agree to round-off).
-  Vec3 f0 = disturbance(t_);
+  // The disturbance on the half-substep grid t_ + j h / 2 (RK4's stage times). Inside the gust
+  // window the three turbulence sines are evaluated at t_ and rotated by the fixed angles
+  // 2 pi f_i h / 2 from one grid point to the next (angle addition: round-off only, re-anchored
+  // every step); outside it the force is the constant wind.
+  const bool gust = sc_.gust_peak > 0.0 && t_ + dt > sc_.gust_start &&
+                    t_ < sc_.gust_start + sc_.gust_duration + sc_.gust_rise;
+  double gs[3] = {0, 0, 0}, gc[3] = {1, 1, 1};
+  if (gust)
+    for (int i = 0; i < 3; ++i) sin_cos(2 * kPi * kGustFreq[i] * (t_ - sc_.gust_start) + kGustPhase[i], gs[i], gc[i]);
+  auto force_at = [&](double t) -> Vec3 {  // at grid time t with the sines in gs
+    Vec3 f = sc_.wind_force;
+    if (!gust) return f;
+    const double w = gust_envelope(t);
+    if (w != 0.0)
+      f += sc_.gust_peak * w * (1.0 + sc_.gust_turbulence * ((gs[0] + gs[1] + gs[2]) / 3.0)) * sc_.gust_direction;
+    return f;
+  };
+  auto advance = [&]() {  // the sines to the next grid point
+    for (int i = 0; i < 3; ++i) {
+      const double s = gs[i] * gust_rot_c_[i] + gc[i] * gust_rot_s_[i];
+      gc[i] = gc[i] * gust_rot_c_[i] - gs[i] * gust_rot_s_[i];
+      gs[i] = s;
+    }
+  };
+  Vec3 f0 = force_at(t_);
   Vec6 Tc;
   Vec3 target;
   bool rf = rotor_fault_on_;
   limited_commands(T_cmd, theta_d, rf, Tc, target);
+  const Vec3 th_base = x.segment<3>(13);
+  JointTrig tr_base, tr;
+  joint_trig(th_base, tr_base);  // shifted to every stage's angles (joint_trig_shifted)
   for (int k = 0; k < substeps; ++k) {
     const double t = t_ + k * h;
     apply_faults(x, t, 1e-6 * h);  // tolerance: t_ = sum of dt must not miss an instant on a boundary
@@ -365,25 +406,57 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
       limited_commands(T_cmd, theta_d, rf, Tc, target);
     }
     const bool ss = servo_stuck_on_;
-    const Vec3 fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
-    // Classical RK4. The joint trig is evaluated once per substep; the stages shift it by their
-    // (small) angle increments exactly to round-off (joint_trig_shifted).
-    const Vec3 th0 = x.segment<3>(13);
-    JointTrig tr0, tr;
-    joint_trig(th0, tr0);
-    const PlantVector k1 = rhs(x, Tc, target, f0, ss, tr0);
+    if (gust) advance();
+    const Vec3 fm = force_at(t + 0.5 * h);
+    if (gust) advance();
+    const Vec3 f1 = force_at(t + h);
+    // Rotors: T_dot = (Tc - T) / tau is linear with Tc held, so T and the body wrench Xi T are
+    // integrated exactly: T(t + s) = Tc + (T(t) - Tc) e^(-s / tau); the RK4 stages of the other
+    // states see the exact wrench at their times t, t + h/2, t + h.
+    const Vec6 T0 = x.segment<6>(19);
+    Vec6 W0 = Vec6::Zero(), Wm = Vec6::Zero(), W1 = Vec6::Zero();
+    if (sc_.motors) {
+      const Vec6 Wc = model_.Xi() * Tc, dW = model_.Xi() * (T0 - Tc);
+      W0 = Wc + dW;
+      Wm = Wc + lag_half_ * dW;
+      W1 = Wc + lag_full_ * dW;
+    }
+    // Classical RK4 of the other 19 states (the rotor rows of rhs() are zero).
+    JointTrig& tk = tr;  // the stage's joint trig
+    joint_trig_shifted(tr_base, th_base, x.segment<3>(13), tk);
+    const PlantVector k1 = rhs(x, W0, target, f0, ss, tk);
     PlantVector xs = x + (0.5 * h) * k1;
-    joint_trig_shifted(tr0, th0, xs.segment<3>(13), tr);
-    const PlantVector k2 = rhs(xs, Tc, target, fm, ss, tr);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tk);
+    const PlantVector k2 = rhs(xs, Wm, target, fm, ss, tk);
     xs = x + (0.5 * h) * k2;
-    joint_trig_shifted(tr0, th0, xs.segment<3>(13), tr);
-    const PlantVector k3 = rhs(xs, Tc, target, fm, ss, tr);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tk);
+    const PlantVector k3 = rhs(xs, Wm, target, fm, ss, tk);
     xs = x + h * k3;
-    joint_trig_shifted(tr0, th0, xs.segment<3>(13), tr);
-    const PlantVector k4 = rhs(xs, Tc, target, f1, ss, tr);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tk);
+    const PlantVector k4 = rhs(xs, W1, target, f1, ss, tk);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
+    x.segment<6>(19) = Tc + lag_full_ * (T0 - Tc);
     f0 = f1;
+  }
+  x_ = unpack(x);
+  t_ += dt;
+}
+
+void Plant::step_rk4(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept {
+  const double h = dt / substeps;
+  PlantVector x = pack(x_);
+  for (int k = 0; k < substeps; ++k) {
+    const double t = t_ + k * h;
+    apply_faults(x, t, 1e-6 * h);
+    const bool rf = rotor_fault_on_, ss = servo_stuck_on_;
+    const Vec3 f0 = disturbance(t), fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
+    const PlantVector k1 = derivative_with_force(x, T_cmd, theta_d, f0, rf, ss);
+    const PlantVector k2 = derivative_with_force(x + 0.5 * h * k1, T_cmd, theta_d, fm, rf, ss);
+    const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm, rf, ss);
+    const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1, rf, ss);
+    x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    x.segment<4>(6).normalize();
   }
   x_ = unpack(x);
   t_ += dt;

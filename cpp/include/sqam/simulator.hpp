@@ -107,8 +107,12 @@ class Plant {
   double time() const noexcept { return t_; }
   /// Right-hand side dx/dt for commands held over the step (T_cmd, theta_d) at time t.
   PlantVector derivative(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d, double t) const noexcept;
-  /// Advance by dt with `substeps` RK4 steps (commands held).
+  /// Advance by dt with `substeps` steps (commands held): classical RK4 of the rigid body, arm
+  /// and servos, the linear rotor lag integrated exactly (file comment).
   void step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
+  /// The same with classical RK4 of all 25 states on derivative() (the integrator before
+  /// issue 3's speed work; a reference for the accuracy tests).
+  void step_rk4(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
   /// Measured q and q_dot (noise per scenario; yaw unwrapped), delayed and held per the
   /// scenario's delay and dropout (call once per control period).
   void measure(Vec6& q, Vec6& q_dot) noexcept;
@@ -141,16 +145,18 @@ class Plant {
   };
   PlantVector derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
                                     const Vec3& f_ext, bool rotor_fault, bool servo_stuck) const noexcept;
-  /// The right-hand side for commands already limited (Tc: clamped thrust commands with the
-  /// rotor fault applied; target: theta_d clamped to the joint limits) and the joint trig of
-  /// x's theta (derivative_with_force and step() share it).
+  /// The right-hand side of all but the rotor states (their rows are zero) for the body wrench
+  /// [F_b; tau_b] of the rotors, theta_d already clamped to the joint limits (target) and the
+  /// joint trig of x's theta (derivative_with_force and step() share it).
   void limited_commands(const Vec6& T_cmd, const Vec3& theta_d, bool rotor_fault, Vec6& Tc, Vec3& target) const noexcept;
   static void joint_trig(const Vec3& theta, JointTrig& tr) noexcept;
   /// The trig of theta from that of theta0 (angle addition, Taylor series of the increment
   /// when it is at most 1/64 rad, else evaluated directly).
   static void joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const Vec3& theta, JointTrig& tr) noexcept;
-  PlantVector rhs(const PlantVector& x, const Vec6& Tc, const Vec3& target, const Vec3& f_ext, bool servo_stuck,
+  PlantVector rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext, bool servo_stuck,
                   const JointTrig& trig) const noexcept;
+  /// The gust's ramp envelope w(t) in [0, 1] (file comment).
+  double gust_envelope(double t) const noexcept;
   /// Switch the rotor / servo faults on at the start of a substep at time t (once).
   void apply_faults(PlantVector& x, double t, double tol) noexcept;
   void arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
@@ -161,6 +167,8 @@ class Plant {
   double m_arm_ = 0.0, m_tot_ = 1.0;      // arm and whole-plant mass [kg]
   double mu_m_ = 0.0, nu_m_ = 0.0;        // sum mu_k m_k, sum nu_k m_k of Plant::rhs [kg]
   double inv_servo_tc_ = 0.0, inv_motor_tc_ = 0.0;  // reciprocal lag time constants [1/s]
+  double lag_h_ = -1.0, lag_half_ = 1.0, lag_full_ = 1.0;  // substep h, e^(-h / 2 tau), e^(-h / tau) of the rotor lag
+  double gust_rot_s_[3] = {0, 0, 0}, gust_rot_c_[3] = {1, 1, 1};  // sin, cos of 2 pi f_i h / 2 (gust turbulence)
   Mat3 J_b_ = Mat3::Identity();
   PlantState x_;
   double t_ = 0.0;
