@@ -36,6 +36,24 @@ inline void sin_cos(double a, double& s, double& c) noexcept {
   c = std::cos(a);
 #endif
 }
+// Plain 3-vectors and symmetric 3x3 matrices for Plant::rhs.
+struct V3 {
+  double x, y, z;
+};
+inline V3 operator+(const V3& a, const V3& b) noexcept { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+inline V3 operator-(const V3& a, const V3& b) noexcept { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+inline V3 operator*(double s, const V3& a) noexcept { return {s * a.x, s * a.y, s * a.z}; }
+inline double dot(const V3& a, const V3& b) noexcept { return a.x * b.x + a.y * b.y + a.z * b.z; }
+inline V3 cross(const V3& a, const V3& b) noexcept {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+struct S3 {
+  double xx, yy, zz, xy, xz, yz;
+};
+inline V3 operator*(const S3& m, const V3& v) noexcept {
+  return {m.xx * v.x + m.xy * v.y + m.xz * v.z, m.xy * v.x + m.yy * v.y + m.yz * v.z,
+          m.xz * v.x + m.yz * v.y + m.zz * v.z};
+}
 // The fan gust's turbulence: sin(2 pi f_i t' + phase_i) (simulator.hpp).
 constexpr double kGustFreq[3] = {0.7, 1.9, 4.3};    // [Hz]
 constexpr double kGustPhase[3] = {0.0, 1.0, 2.0};  // [rad]
@@ -246,54 +264,60 @@ void Plant::joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const 
 
 PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext,
                        bool servo_stuck, const JointTrig& tr) const noexcept {
+  // Written with plain scalar 3-vectors and symmetric 3x3 matrices (V3, S3): the compiler keeps
+  // them in registers, which the 3-element Eigen types of the earlier version did not allow.
   const auto& st = model_.settings();
   const double qw = x[6], qx = x[7], qy = x[8], qz = x[9];
-  const Mat3 R = quat_to_R_unnormalized(qw, qx, qy, qz);
-  const Vec3 w = x.segment<3>(10);
-  const Vec3 th = x.segment<3>(13);
-  Vec3 thd = x.segment<3>(16);
-  PlantVector dx;
+  // R = rotation of q / |q| (quat_to_R_unnormalized), by rows.
+  const double q2 = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz);
+  const double xs = qx * q2, ys = qy * q2, zs = qz * q2;
+  const double wx = qw * xs, wy = qw * ys, wz = qw * zs, xx = qx * xs, xy = qx * ys, xz = qx * zs, yy = qy * ys,
+               yz = qy * zs, zz = qz * zs;
+  const V3 R0{1.0 - (yy + zz), xy - wz, xz + wy}, R1{xy + wz, 1.0 - (xx + zz), yz - wx},
+      R2{xz - wy, yz + wx, 1.0 - (xx + yy)};
+  const V3 w{x[10], x[11], x[12]};
+  double thd[3] = {x[16], x[17], x[18]}, thdd[3];
   // Servos: rate-limited position loop with a velocity lag.
-  Vec3 thdd;
   for (int j = 0; j < 3; ++j) {
     const double vmax = st.arm.joint_speed_max[j];
-    const double vcmd = clampd(st.plant.servo_gain * (target[j] - th[j]), -vmax, vmax);
+    const double vcmd = clampd(st.plant.servo_gain * (target[j] - x[13 + j]), -vmax, vmax);
     thdd[j] = (vcmd - thd[j]) * inv_servo_tc_;
   }
   if (servo_stuck) {  // fault: the joint does not move, whatever it is commanded
     thd[sc_.servo_stuck_index] = 0.0;
     thdd[sc_.servo_stuck_index] = 0.0;
   }
-  dx.segment<6>(19).setZero();  // the rotor lag: derivative_with_force / step()
   const double g = sc_.gravity ? st.vehicle.gravity : 0.0;
-  const Vec3 g_b = g * R.row(2).transpose();  // R^T g e3
-  Vec3 rhs_f = wrench.head<3>();
-  rhs_f.noalias() += R.transpose() * f_ext;
-  Vec3 rhs_t = wrench.tail<3>();
+  const V3 g_b = g * R2;  // R^T g e3
+  const V3 fe{f_ext[0], f_ext[1], f_ext[2]};
+  // Right-hand sides of the Newton (body frame) and Euler rows: F_b + R^T f_ext, tau_b.
+  V3 rf = V3{wrench[0], wrench[1], wrench[2]} + fe.x * R0 + fe.y * R1 + fe.z * R2;
+  V3 rt{wrench[3], wrench[4], wrench[5]};
   double m_tot = m_b_;
-  Vec3 c = Vec3::Zero();
-  Mat3 Jt = J_b_;
+  V3 c{0.0, 0.0, 0.0};
+  S3 Jt{J_b_(0, 0), J_b_(1, 1), J_b_(2, 2), 0.0, 0.0, 0.0};
   if (m_arm_ > 0.0) {
     // Arm point masses (link-1 midpoint, link-2 midpoint, end-effector) in F_b, with the arm
     // frames of kinematics.cpp written out: R_1 = Rz(th1) Ry(th2), R_2 = R_1 Rz(th3); joint
     // axes e_z, y_1 = R_1 e_y, z_1 = R_1 e_z.
     const auto& l = st.arm.link_lengths;
+    const V3 mount{st.arm.mount[0], st.arm.mount[1], st.arm.mount[2]};
     const double c1 = tr.c[0], s1 = tr.s[0], c2 = tr.c[1], s2 = tr.s[1], c3 = tr.c[2], s3 = tr.s[2];
-    const Vec3 x1(c1 * c2, s1 * c2, -s2), y1(-s1, c1, 0.0), z1(c1 * s2, s1 * s2, c2);
-    const Vec3 x2 = c3 * x1 + s3 * y1;
-    const Vec3 w1(thd[1] * y1[0], thd[1] * y1[1], thd[0]);  // link-1 angular velocity: thd1 e_z + thd2 y_1
-    const Vec3 w2 = w1 + thd[2] * z1;
+    const V3 x1{c1 * c2, s1 * c2, -s2}, y1{-s1, c1, 0.0}, z1{c1 * s2, s1 * s2, c2};
+    const V3 x2 = c3 * x1 + s3 * y1;
+    const V3 w1{thd[1] * y1.x, thd[1] * y1.y, thd[0]};  // link-1 angular velocity: thd1 e_z + thd2 y_1
+    const V3 w2 = w1 + thd[2] * z1;
     const double p01 = thd[1] * thd[0];  // e_z x y_1 = (-c1, -s1, 0)
-    const Vec3 a1(thdd[1] * y1[0] - p01 * c1, thdd[1] * y1[1] - p01 * s1, thdd[0]);
-    const Vec3 a2 = a1 + thd[2] * w1.cross(z1) + thdd[2] * z1;
-    const Vec3 d1 = l[0] * x1;  // o2 - o1
-    const Vec3 o2d = w1.cross(d1), o2dd = a1.cross(d1) + w1.cross(o2d);
-    const Vec3 r1 = (0.5 * l[1]) * x2;  // link-2 midpoint from o2; the end-effector is at 2 r1
-    const Vec3 r1d = w2.cross(r1), r1dd = a2.cross(r1) + w2.cross(r1d);
+    const V3 a1{thdd[1] * y1.x - p01 * c1, thdd[1] * y1.y - p01 * s1, thdd[0]};
+    const V3 a2 = a1 + thd[2] * cross(w1, z1) + thdd[2] * z1;
+    const V3 d1 = l[0] * x1;  // o2 - o1
+    const V3 o2d = cross(w1, d1), o2dd = cross(a1, d1) + cross(w1, o2d);
+    const V3 r1 = (0.5 * l[1]) * x2;  // link-2 midpoint from o2; the end-effector is at 2 r1
+    const V3 r1d = cross(w2, r1), r1dd = cross(a2, r1) + cross(w2, r1d);
     // s_k, s_dot_k, s_ddot_k = (o1, 0, 0) + mu_k (d1, o2d, o2dd) + nu_k (r1, r1d, r1dd) with
     // mu = (1/2, 1, 1), nu = (0, 1, 2).
-    const Vec3 s[3] = {st.arm.mount + 0.5 * d1, st.arm.mount + d1 + r1, st.arm.mount + d1 + 2.0 * r1};
-    const Vec3 sd[3] = {0.5 * o2d, o2d + r1d, o2d + 2.0 * r1d};
+    const V3 s[3] = {mount + 0.5 * d1, mount + d1 + r1, mount + d1 + 2.0 * r1};
+    const V3 sd[3] = {0.5 * o2d, o2d + r1d, o2d + 2.0 * r1d};
     // The arm's reaction (simulator.hpp) summed over the masses with
     // w_k = omega x (omega x s_k) + 2 omega x s_dot_k + s_ddot_k + g_b:
     //   sum m_k w_k        = omega x (omega x c + 2 c_dot) + c_ddot + m_arm g_b,
@@ -301,48 +325,62 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
     //                        + P x o2dd + N x r1dd + c x g_b,
     // with c (dot, ddot) = sum m_k s_k (dot, ddot), J_arm = sum m_k (|s_k|^2 I - s_k s_k^T),
     // P = sum mu_k m_k s_k and N = sum nu_k m_k s_k.
-    Vec3 ms[3];
+    V3 ms[3];
     double sig = 0.0;
-    Vec3 v_c = Vec3::Zero();
+    V3 v_c{0.0, 0.0, 0.0};
     for (int k = 0; k < 3; ++k) {
       ms[k] = m_k_[k] * s[k];
-      c += ms[k];
-      Jt.noalias() -= ms[k] * s[k].transpose();
-      Jt.diagonal().array() += ms[k].dot(s[k]);
-      sig += ms[k].dot(sd[k]);
-      v_c += ms[k].dot(w) * sd[k];
+      c = c + ms[k];
+      Jt.xx += ms[k].y * s[k].y + ms[k].z * s[k].z;
+      Jt.yy += ms[k].x * s[k].x + ms[k].z * s[k].z;
+      Jt.zz += ms[k].x * s[k].x + ms[k].y * s[k].y;
+      Jt.xy -= ms[k].x * s[k].y;
+      Jt.xz -= ms[k].x * s[k].z;
+      Jt.yz -= ms[k].y * s[k].z;
+      sig += dot(ms[k], sd[k]);
+      v_c = v_c + dot(ms[k], w) * sd[k];
     }
-    const Vec3 cd = mu_m_ * o2d + nu_m_ * r1d, cdd = mu_m_ * o2dd + nu_m_ * r1dd;
-    const Vec3 P = 0.5 * ms[0] + ms[1] + ms[2], N = ms[1] + 2.0 * ms[2];
-    rhs_f -= w.cross(w.cross(c) + 2.0 * cd) + cdd;
-    rhs_t -= 2.0 * (sig * w - v_c) + P.cross(o2dd) + N.cross(r1dd) + c.cross(g_b);
+    const V3 cd = mu_m_ * o2d + nu_m_ * r1d, cdd = mu_m_ * o2dd + nu_m_ * r1dd;
+    const V3 P = 0.5 * ms[0] + ms[1] + ms[2], N = ms[1] + 2.0 * ms[2];
+    rf = rf - (cross(w, cross(w, c) + 2.0 * cd) + cdd);
+    rt = rt - (2.0 * (sig * w - v_c) + cross(P, o2dd) + cross(N, r1dd) + cross(c, g_b));
     m_tot = m_tot_;
   }
-  rhs_f -= m_tot * g_b;
-  rhs_t -= w.cross(Jt * w);  // base and arm gyroscopic terms
-  // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S^T = -S):
-  // Schur complement on the rotational block, (Jt + S S / m) alpha = rhs_t - S rhs_f / m.
+  rf = rf - m_tot * g_b;
+  rt = rt - cross(w, Jt * w);  // base and arm gyroscopic terms
+  // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S = [c]x):
+  // Schur complement on the rotational block, K alpha = rhs_t - c x rhs_f / m with
+  // K = Jt + S S / m = Jt - (|c|^2 I - c c^T) / m; then a = (rhs_f + c x alpha) / m.
   const double im = 1.0 / m_tot;
-  Mat3 K = Jt;
-  K.noalias() += (im * c) * c.transpose();
-  K.diagonal().array() -= im * c.squaredNorm();
-  // 3x3 SPD solve by the adjugate (K is well conditioned: J_b plus point-mass terms).
-  Mat3 adj;
-  adj.col(0) = K.col(1).cross(K.col(2));
-  adj.col(1) = K.col(2).cross(K.col(0));
-  adj.col(2) = K.col(0).cross(K.col(1));
-  const Vec3 alpha = (adj.transpose() * (rhs_t - im * c.cross(rhs_f))) / K.col(0).dot(adj.col(0));
-  const Vec3 a = im * (rhs_f + c.cross(alpha));
-  dx.segment<3>(0) = x.segment<3>(3);
-  dx.segment<3>(3).noalias() = R * a;
+  const V3 ci = im * c;
+  const S3 K{Jt.xx - (ci.y * c.y + ci.z * c.z), Jt.yy - (ci.x * c.x + ci.z * c.z), Jt.zz - (ci.x * c.x + ci.y * c.y),
+             Jt.xy + ci.x * c.y, Jt.xz + ci.x * c.z, Jt.yz + ci.y * c.z};
+  // 3x3 SPD solve by the (symmetric) adjugate; K is well conditioned: J_b plus point-mass terms.
+  const S3 A{K.yy * K.zz - K.yz * K.yz, K.xx * K.zz - K.xz * K.xz, K.xx * K.yy - K.xy * K.xy,
+             K.xz * K.yz - K.xy * K.zz, K.xy * K.yz - K.xz * K.yy, K.xy * K.xz - K.xx * K.yz};
+  const double det = K.xx * A.xx + K.xy * A.xy + K.xz * A.xz;
+  const V3 alpha = (1.0 / det) * (A * (rt - cross(ci, rf)));
+  const V3 a = im * rf + cross(ci, alpha);
+  PlantVector dx;
+  dx[0] = x[3];
+  dx[1] = x[4];
+  dx[2] = x[5];
+  dx[3] = dot(R0, a);
+  dx[4] = dot(R1, a);
+  dx[5] = dot(R2, a);
   // q_dot = q (x) [0; omega] / 2
-  dx[6] = 0.5 * (-qx * w[0] - qy * w[1] - qz * w[2]);
-  dx[7] = 0.5 * (qw * w[0] + qy * w[2] - qz * w[1]);
-  dx[8] = 0.5 * (qw * w[1] + qz * w[0] - qx * w[2]);
-  dx[9] = 0.5 * (qw * w[2] + qx * w[1] - qy * w[0]);
-  dx.segment<3>(10) = alpha;
-  dx.segment<3>(13) = thd;
-  dx.segment<3>(16) = thdd;
+  dx[6] = 0.5 * (-qx * w.x - qy * w.y - qz * w.z);
+  dx[7] = 0.5 * (qw * w.x + qy * w.z - qz * w.y);
+  dx[8] = 0.5 * (qw * w.y + qz * w.x - qx * w.z);
+  dx[9] = 0.5 * (qw * w.z + qx * w.y - qy * w.x);
+  dx[10] = alpha.x;
+  dx[11] = alpha.y;
+  dx[12] = alpha.z;
+  for (int j = 0; j < 3; ++j) {
+    dx[13 + j] = thd[j];
+    dx[16 + j] = thdd[j];
+  }
+  for (int i = 19; i < 25; ++i) dx[i] = 0.0;  // the rotor lag: derivative_with_force / step()
   return dx;
 }
 
