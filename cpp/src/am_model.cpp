@@ -111,28 +111,29 @@ ValidationError validate(const AMSettings& s) noexcept {
   return {};
 }
 
-Mat3 rotation_zyx(const Vec3& phi) noexcept {
-  const double cr = std::cos(phi[0]), sr = std::sin(phi[0]);
-  const double cp = std::cos(phi[1]), sp = std::sin(phi[1]);
-  const double cy = std::cos(phi[2]), sy = std::sin(phi[2]);
+EulerTrig::EulerTrig(const Vec3& phi) noexcept
+    : cr(std::cos(phi[0])), sr(std::sin(phi[0])), cp(std::cos(phi[1])), sp(std::sin(phi[1])),
+      cy(std::cos(phi[2])), sy(std::sin(phi[2])) {}
+
+Mat3 rotation_zyx(const EulerTrig& t) noexcept {
+  const double cr = t.cr, sr = t.sr, cp = t.cp, sp = t.sp, cy = t.cy, sy = t.sy;
   Mat3 R;
   R << cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,  //
       sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,   //
       -sp, cp * sr, cp * cr;
   return R;
 }
+Mat3 rotation_zyx(const Vec3& phi) noexcept { return rotation_zyx(EulerTrig(phi)); }
 
-Mat3 euler_rate_matrix(const Vec3& phi) noexcept {
-  const double cr = std::cos(phi[0]), sr = std::sin(phi[0]);
-  const double cp = std::cos(phi[1]), sp = std::sin(phi[1]);
+Mat3 euler_rate_matrix(const EulerTrig& t) noexcept {
   Mat3 Q;
-  Q << 1.0, 0.0, -sp, 0.0, cr, sr * cp, 0.0, -sr, cr * cp;
+  Q << 1.0, 0.0, -t.sp, 0.0, t.cr, t.sr * t.cp, 0.0, -t.sr, t.cr * t.cp;
   return Q;
 }
+Mat3 euler_rate_matrix(const Vec3& phi) noexcept { return euler_rate_matrix(EulerTrig(phi)); }
 
-Mat3 euler_rate_matrix_dot(const Vec3& phi, const Vec3& phi_dot) noexcept {
-  const double cr = std::cos(phi[0]), sr = std::sin(phi[0]);
-  const double cp = std::cos(phi[1]), sp = std::sin(phi[1]);
+Mat3 euler_rate_matrix_dot(const EulerTrig& t, const Vec3& phi_dot) noexcept {
+  const double cr = t.cr, sr = t.sr, cp = t.cp, sp = t.sp;
   const double dr = phi_dot[0], dp = phi_dot[1];
   Mat3 Qd;
   Qd << 0.0, 0.0, -cp * dp,  //
@@ -140,15 +141,23 @@ Mat3 euler_rate_matrix_dot(const Vec3& phi, const Vec3& phi_dot) noexcept {
       0.0, -cr * dr, -sr * cp * dr - cr * sp * dp;
   return Qd;
 }
+Mat3 euler_rate_matrix_dot(const Vec3& phi, const Vec3& phi_dot) noexcept {
+  return euler_rate_matrix_dot(EulerTrig(phi), phi_dot);
+}
 
-Error euler_rate_matrix_inverse(const Vec3& phi, double cos_min, Mat3& out) noexcept {
-  if (!all_finite(phi)) return Error::NonFiniteInput;
-  const double cp = std::cos(phi[1]);
+Error euler_rate_matrix_inverse(const EulerTrig& t, double cos_min, Mat3& out) noexcept {
+  if (!(std::isfinite(t.cr) && std::isfinite(t.sr) && std::isfinite(t.cp) && std::isfinite(t.sp)))
+    return Error::NonFiniteInput;
+  const double cp = t.cp;
   if (!(std::fabs(cp) >= cos_min)) return Error::GimbalLock;
-  const double cr = std::cos(phi[0]), sr = std::sin(phi[0]);
-  const double tp = std::sin(phi[1]) / cp, ic = 1.0 / cp;
+  const double cr = t.cr, sr = t.sr;
+  const double tp = t.sp / cp, ic = 1.0 / cp;
   out << 1.0, sr * tp, cr * tp, 0.0, cr, -sr, 0.0, sr * ic, cr * ic;
   return Error::None;
+}
+Error euler_rate_matrix_inverse(const Vec3& phi, double cos_min, Mat3& out) noexcept {
+  if (!all_finite(phi)) return Error::NonFiniteInput;
+  return euler_rate_matrix_inverse(EulerTrig(phi), cos_min, out);
 }
 
 Vec3 euler_zyx(const Mat3& R) noexcept {

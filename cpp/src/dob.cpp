@@ -80,16 +80,18 @@ DobOutput DobController::step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d,
   }
   const Vec3 phi = q.tail<3>();
   const auto& v = model_.settings().vehicle;
-  if (!(std::fabs(std::cos(phi[1])) >= v.gimbal_cos_min)) {
+  // The attitude trigonometry and matrices once per step (the same products as
+  // AerialManipulator::mass_matrix, coriolis, thrusts and solve_mass, which would each
+  // re-evaluate the trigonometry).
+  const EulerTrig trig(phi);
+  if (!(std::fabs(trig.cp) >= v.gimbal_cos_min)) {
     out.error = Error::GimbalLock;
     return out;
   }
-  // The attitude matrices once per step (the same products as AerialManipulator::mass_matrix,
-  // coriolis, thrusts and solve_mass, which would each re-evaluate the trigonometry).
-  const Mat3 Q = euler_rate_matrix(phi);
-  const Mat3 R = rotation_zyx(phi);
+  const Mat3 Q = euler_rate_matrix(trig);
+  const Mat3 R = rotation_zyx(trig);
   Mat3 Qinv;
-  if (euler_rate_matrix_inverse(phi, v.gimbal_cos_min, Qinv) != Error::None) {
+  if (euler_rate_matrix_inverse(trig, v.gimbal_cos_min, Qinv) != Error::None) {
     out.error = Error::GimbalLock;
     return out;
   }
@@ -101,7 +103,7 @@ DobOutput DobController::step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d,
   {
     const Vec3 phi_dot = q_dot.tail<3>();
     const Vec3 w = Q * phi_dot;
-    const Mat3 Qd = euler_rate_matrix_dot(phi, phi_dot);
+    const Mat3 Qd = euler_rate_matrix_dot(trig, phi_dot);
     CG.tail<3>().noalias() = Q.transpose() * (J * (Qd * phi_dot) + w.cross(J * w));
   }
   // Filtered q_ddot from the state equation: x2_dot = k0 (q - x1) - k1 x2.

@@ -144,6 +144,17 @@ Mat3 euler_rate_matrix(const Vec3& phi) noexcept;
 Mat3 euler_rate_matrix_dot(const Vec3& phi, const Vec3& phi_dot) noexcept;
 /// Analytic Q^-1; Error::GimbalLock when |cos pitch| < cos_min (out untouched).
 Error euler_rate_matrix_inverse(const Vec3& phi, double cos_min, Mat3& out) noexcept;
+/// The sines and cosines of phi = (roll, pitch, yaw), for callers that need several of the
+/// matrices above at one attitude (each phi overload re-evaluates them; results are identical).
+struct EulerTrig {
+  double cr, sr, cp, sp, cy, sy;
+  explicit EulerTrig(const Vec3& phi) noexcept;
+};
+Mat3 rotation_zyx(const EulerTrig& t) noexcept;
+Mat3 euler_rate_matrix(const EulerTrig& t) noexcept;
+Mat3 euler_rate_matrix_dot(const EulerTrig& t, const Vec3& phi_dot) noexcept;
+/// Error::NonFiniteInput when the trig is not finite, Error::GimbalLock as above.
+Error euler_rate_matrix_inverse(const EulerTrig& t, double cos_min, Mat3& out) noexcept;
 /// ZYX Euler angles of a rotation matrix (pitch in [-pi/2, pi/2]).
 Vec3 euler_zyx(const Mat3& R) noexcept;
 /// [v]x, the cross-product matrix.
