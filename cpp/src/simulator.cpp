@@ -58,7 +58,7 @@ inline V3 operator*(const S3& m, const V3& v) noexcept {
 constexpr double kGustFreq[3] = {0.7, 1.9, 4.3};    // [Hz]
 constexpr double kGustPhase[3] = {0.0, 1.0, 2.0};  // [rad]
 // Largest stage increment of a joint angle for the series in Plant::joint_trig_shifted [rad].
-constexpr double kSmallAngle = 1.0 / 64.0;
+constexpr double kSmallAngle = 1.0 / 128.0;
 
 }  // namespace
 
@@ -246,20 +246,29 @@ void Plant::joint_trig(const Vec3& theta, JointTrig& tr) noexcept {
 
 void Plant::joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const Vec3& theta,
                                JointTrig& tr) noexcept {
+  double d[3], sd[3], cd[3];
+  bool small = true;
   for (int j = 0; j < 3; ++j) {
-    const double d = theta[j] - theta0[j];
-    if (!(std::abs(d) <= kSmallAngle)) {  // large (or NaN) increment: evaluate directly
-      sin_cos(theta[j], tr.s[j], tr.c[j]);
-      continue;
-    }
-    // Taylor series of sin d to d^7 and cos d to d^8: the first omitted terms are below
-    // (1/64)^9 / 9! ~ 1e-22, far under the round-off of the angle addition that follows.
-    const double d2 = d * d;
-    const double sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0))));
-    const double cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0))));
-    tr.s[j] = base.s[j] * cd + base.c[j] * sd;
-    tr.c[j] = base.c[j] * cd - base.s[j] * sd;
+    d[j] = theta[j] - theta0[j];
+    small = small && std::abs(d[j]) <= kSmallAngle;  // false for NaN too
   }
+  if (!small) {  // a large increment (not within one control period of the servos): directly
+    joint_trig(theta, tr);
+    return;
+  }
+  // Taylor series of sin d to d^5 and cos d to d^6: the first omitted terms are below
+  // (1/128)^7 / 7! ~ 4e-19, far under the round-off of the angle addition that follows.
+  for (int j = 0; j < 3; ++j) {
+    const double d2 = d[j] * d[j];
+    sd[j] = d[j] * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0)));
+    cd[j] = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)));
+  }
+  JointTrig out;
+  for (int j = 0; j < 3; ++j) {
+    out.s[j] = base.s[j] * cd[j] + base.c[j] * sd[j];
+    out.c[j] = base.c[j] * cd[j] - base.s[j] * sd[j];
+  }
+  tr = out;
 }
 
 PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext,

@@ -150,8 +150,8 @@ class Plant {
   /// joint trig of x's theta (derivative_with_force and step() share it).
   void limited_commands(const Vec6& T_cmd, const Vec3& theta_d, bool rotor_fault, Vec6& Tc, Vec3& target) const noexcept;
   static void joint_trig(const Vec3& theta, JointTrig& tr) noexcept;
-  /// The trig of theta from that of theta0 (angle addition, Taylor series of the increment
-  /// when it is at most 1/64 rad, else evaluated directly).
+  /// The trig of theta from that of theta0 (angle addition, Taylor series of the increments
+  /// when all are at most 1/128 rad, else evaluated directly).
   static void joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const Vec3& theta, JointTrig& tr) noexcept;
   PlantVector rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext, bool servo_stuck,
                   const JointTrig& trig) const noexcept;
