@@ -271,7 +271,13 @@ void bind_model(py::module_& m) {
       .def("step", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
         if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step: dt must be > 0 and substeps >= 1");
         p.step(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
-      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1)
+      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
+         "Advance by dt: classical RK4 of the rigid body, arm and servos, the rotor lag exact")
+      .def("step_rk4", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
+        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step_rk4: dt must be > 0 and substeps >= 1");
+        p.step_rk4(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
+      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
+         "Advance by dt with classical RK4 of all 25 states on derivative() (accuracy reference)")
       .def("measure", [](Plant& p) {
         Vec6 q, qd;
         p.measure(q, qd);

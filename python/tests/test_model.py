@@ -299,6 +299,60 @@ def test_rigid_body_conserves_energy_and_momentum_to_rk4_order(am):
     assert lm < 1e-7 and pm < 1e-7
 
 
+def _closed_loop_states(am, method, substeps, duration=4.0):
+    """A realistic closed loop (DOB at 1 kHz): the arm swinging through its range, a 4 N fan
+    gust plus wind, mass/inertia mismatch and a set-point step; the plant advanced with
+    Plant.<method>(..., substeps). Returns the (n, 25) plant states after every period."""
+    scen = {"gust_peak": 4.0, "gust_start": 0.5, "gust_duration": 2.0, "gust_rise": 0.3, "gust_direction": [1, 0.5, 0],
+            "mass_error": 0.05, "inertia_error": [0.1, -0.1, 0.1], "wind_force": [0.3, 0.0, 0.0]}
+    target = np.array([0.1, -0.1, 1.1, 0.0, 0.0, 0.2])
+    plant = _core.Plant(am._core, st.model.scenario_from(scen))
+    s = _core.PlantState()
+    s.p = HOVER[:3]
+    s.thrust = plant.hover_thrust(np.zeros(3))
+    plant.reset(s)
+    c = _core.DobController(am._core)
+    c.reset(HOVER, np.zeros(6))
+    step = getattr(plant, method)
+    out = np.empty((int(round(duration * 1000)), 25))
+    for k in range(out.shape[0]):
+        t = k * c.dt
+        q, qd = plant.measure()
+        u = c.step(q, qd, HOVER if t < 0.3 else target, np.zeros(6), c.dt)
+        step(u.thrust, [1.2 * math.sin(0.8 * t), 0.5 * math.sin(1.3 * t), 1.0 * math.sin(1.1 * t)], c.dt, substeps)
+        out[k] = plant.state.to_vector()
+    return out
+
+
+def _state_errors(X, R):
+    """Max over time of the position [m], velocity [m/s], attitude angle [rad], body-rate
+    [rad/s] and thrust [N] differences of two state histories."""
+    qa, qb = X[:, 6:10], R[:, 6:10]
+    # rotation angle of qa^-1 qb from the vector part of the relative quaternion
+    vec = (qa[:, :1] * qb[:, 1:] - qb[:, :1] * qa[:, 1:] - np.cross(qa[:, 1:], qb[:, 1:]))
+    att = 2 * np.arcsin(np.minimum(1.0, np.linalg.norm(vec, axis=1)))
+    return np.array([np.abs(X[:, :3] - R[:, :3]).max(), np.abs(X[:, 3:6] - R[:, 3:6]).max(), att.max(),
+                     np.abs(X[:, 10:13] - R[:, 10:13]).max(), np.abs(X[:, 19:] - R[:, 19:]).max()])
+
+
+def test_plant_integrator_against_a_fine_step_reference(am):
+    # Reference: classical RK4 of all 25 states at 16 substeps per period (16 kHz). The plant's
+    # step() (RK4 at plant.substeps = 2, i.e. 2 kHz, rotor lag exact) must stay within the bound
+    # docs/model.md states, be at least as accurate as the all-state RK4 at the same rate (the
+    # integrator before issue 3's speed work), and converge at fourth order.
+    assert am.config["plant"]["substeps"] == 2
+    R = _closed_loop_states(am, "step_rk4", 16)
+    e2 = _state_errors(_closed_loop_states(am, "step", 2), R)
+    old2 = _state_errors(_closed_loop_states(am, "step_rk4", 2), R)
+    e4 = _state_errors(_closed_loop_states(am, "step", 4), R)
+    e1 = _state_errors(_closed_loop_states(am, "step", 1), R)
+    bound = np.array([2e-7, 5e-7, 1e-7, 5e-7, 1e-5])  # docs/model.md: p, v, attitude, omega, T
+    assert np.all(e2 < bound), (e2, bound)
+    assert np.all(e2 <= old2), (e2, old2)
+    assert np.all(e2 / e4 > 10), e2 / e4  # ~16 per halving of the step
+    assert not np.all(e1 < bound)  # one substep (1 kHz) would not meet the bound: a real check
+
+
 # ----------------------------------------------------------------------------- DOB
 def test_dob_matches_reference(am, am_ref):
     c, r = _core.DobController(am._core), ref.DobController(am_ref)
