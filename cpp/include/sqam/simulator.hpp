@@ -2,7 +2,9 @@
 /// \file simulator.hpp
 /// A plant more faithful than the controller's model, and a closed loop around it.
 ///
-/// Plant (integrated with classical RK4, `plant.substeps` steps per control period):
+/// Plant (`plant.substeps` classical RK4 steps per control period for the rigid body, the arm
+/// and the servos; the linear rotor lag, with the command held, integrated exactly; accuracy
+/// against a 16-substep reference in docs/model.md):
 /// - 6-DOF rigid body of the multirotor base: position p, world velocity v, attitude as a unit
 ///   quaternion (renormalized after each RK4 step), body rate omega; base mass
 ///   m_true - m_arm and inertia J_true, m_true = m (1 + mass_error), J_true = J (1 + inertia_error).
