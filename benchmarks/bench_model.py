@@ -13,12 +13,23 @@ Prints, beside the numpy reference (sqam_tools.reference) in the same run:
   to other processes on a shared machine) for a 1 kHz controller (one C++ call, logs included;
   plant RK4 with plant.substeps per period, arm reaction, motors, servos, a fan gust and a
   moving arm); goal >= 500x.
+
+Before/after in one run (e.g. issue 3's plant speed work): install the older tree elsewhere,
+    pip install --no-build-isolation --no-deps --target /tmp/base-site <older tree>
+    python benchmarks/bench_model.py --quick --baseline /tmp/base-site [--rounds 5]
+then, after the usual report, the closed loop of both installations runs alternately in
+subprocesses (PYTHONPATH=/tmp/base-site for the baseline) and the medians over the rounds and
+their ratio are printed.
 Timing never decides a test; this script only reports.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -65,9 +76,69 @@ def ref_closed_loop(am_ref, duration, scen, theta_d):
     return x
 
 
+SCENARIO = {"gust_peak": 4.0, "gust_start": 1.0, "gust_duration": 3.0, "gust_direction": [1, 0.5, 0],
+            "mass_error": 0.05, "inertia_error": [0.1, 0.1, 0.1]}
+HOVER = np.array([0, 0, 1.0, 0, 0, 0])
+
+
+def theta_d(t):
+    return np.array([1.2 * math.sin(0.8 * t), 0.5 * math.sin(1.3 * t), 1.0 * math.sin(1.1 * t)])
+
+
+def time_closed_loop(am, duration, runs):
+    """Wall and thread-CPU seconds of `runs` C++ closed loops of `duration` s (logs included)."""
+    n = int(duration * 1000)
+    Th = np.array([theta_d(k * 1e-3) for k in range(n)])
+    Q, Qd = np.tile(HOVER, (n, 1)), np.zeros((n, 6))
+    walls, cpus = [], []
+    for _ in range(runs):
+        plant = _core.Plant(am._core, st.model.scenario_from(SCENARIO))
+        s = _core.PlantState()
+        s.p = HOVER[:3]
+        s.thrust = plant.hover_thrust(np.zeros(3))
+        plant.reset(s)
+        c = _core.DobController(am._core)
+        c.reset(HOVER, np.zeros(6))
+        t0, c0 = time.perf_counter(), time.thread_time()
+        _core.run_closed_loop(plant, c, Q, Qd, Th)  # the C++ loop runs on this thread
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.thread_time() - c0)
+    return walls, cpus
+
+
+def compare_with_baseline(site, duration, runs, rounds):
+    """Closed loop of this installation and of the one in `site`, alternately in subprocesses."""
+    def one(pythonpath):
+        env = dict(os.environ)
+        if pythonpath:
+            env["PYTHONPATH"] = pythonpath + os.pathsep + env.get("PYTHONPATH", "")
+        out = subprocess.run([sys.executable, os.path.abspath(__file__), "--closed-loop-json", str(duration), str(runs)],
+                             env=env, check=True, capture_output=True, text=True, cwd="/").stdout
+        return json.loads(out.strip().splitlines()[-1])
+    res = {"baseline": [], "this": []}
+    for _ in range(rounds):
+        res["baseline"].append(one(site))
+        res["this"].append(one(None))
+    print(f"before/after, closed loop ({duration:.0f} s simulated, median of {runs} runs per round, {rounds} alternating rounds)")
+    med = {}
+    for name, rr in res.items():
+        wall = float(np.median([duration / np.median(r["wall"]) for r in rr]))
+        cpu = float(np.median([duration / np.median(r["cpu"]) for r in rr]))
+        med[name] = (wall, cpu)
+        where = site if name == "baseline" else rr[0]["module"]
+        print(f"  {name:8s}: real-time factor {wall:7.0f}x wall, {cpu:7.0f}x thread-CPU   ({where})")
+    print(f"  ratio this / baseline: {med['this'][0] / med['baseline'][0]:.2f} wall, {med['this'][1] / med['baseline'][1]:.2f} thread-CPU")
+
+
 def main():
+    if len(sys.argv) == 4 and sys.argv[1] == "--closed-loop-json":  # subprocess of --baseline
+        walls, cpus = time_closed_loop(st.AerialManipulator(), float(sys.argv[2]), int(sys.argv[3]))
+        print(json.dumps({"wall": walls, "cpu": cpus, "module": os.path.dirname(st.__file__)}))
+        return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--baseline", metavar="SITE_DIR", help="directory holding an older sqam_tools to compare the closed loop with")
+    ap.add_argument("--rounds", type=int, default=5, help="alternating rounds of --baseline (default 5)")
     args = ap.parse_args()
     n_cpp = 20000 if args.quick else 200000
     n_ref = 300 if args.quick else 2000
@@ -97,27 +168,9 @@ def main():
     print(f"  ratio numpy / C++ (p50): {r50 / c50:.0f}x    goal C++ p50 <= 1000 ns: {'met' if c50 <= 1000 else 'NOT met'}")
 
     # ---- closed loop
-    scen = {"gust_peak": 4.0, "gust_start": 1.0, "gust_duration": 3.0, "gust_direction": [1, 0.5, 0],
-            "mass_error": 0.05, "inertia_error": [0.1, 0.1, 0.1]}
-    theta_d = lambda t: np.array([1.2 * math.sin(0.8 * t), 0.5 * math.sin(1.3 * t), 1.0 * math.sin(1.1 * t)])
-    hover = np.array([0, 0, 1.0, 0, 0, 0])
+    scen = SCENARIO
     duration = 5.0 if args.quick else 20.0
-    n = int(duration * 1000)
-    Th = np.array([theta_d(k * 1e-3) for k in range(n)])
-    Q, Qd = np.tile(hover, (n, 1)), np.zeros((n, 6))
-    walls, cpus = [], []
-    for _ in range(3 if args.quick else 7):
-        plant = _core.Plant(am._core, st.model.scenario_from(scen))
-        s = _core.PlantState()
-        s.p = hover[:3]
-        s.thrust = plant.hover_thrust(np.zeros(3))
-        plant.reset(s)
-        c = _core.DobController(am._core)
-        c.reset(hover, np.zeros(6))
-        t0, c0 = time.perf_counter(), time.thread_time()
-        _core.run_closed_loop(plant, c, Q, Qd, Th)  # the C++ loop runs on this thread
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.thread_time() - c0)
+    walls, cpus = time_closed_loop(am, duration, 3 if args.quick else 7)
     rtf_cpp = duration / np.median(walls)
     rtf_cpu = duration / np.median(cpus)
     d_ref = 0.1 if args.quick else 0.3
@@ -125,10 +178,12 @@ def main():
     ref_closed_loop(am_ref, d_ref, scen, theta_d)
     rtf_ref = d_ref / (time.perf_counter() - t0)
     sub = am.config["plant"]["substeps"]
-    print(f"plant + inner loop, 1 kHz controller, RK4 x{sub} per period (plant at {sub} kHz)")
+    print(f"plant + inner loop, 1 kHz controller, RK4 x{sub} per period (plant at {sub} kHz, rotor lag exact)")
     print(f"  C++   : real-time factor {rtf_cpp:9.0f}x wall, {rtf_cpu:.0f}x thread-CPU   ({duration:.0f} s simulated, median of {len(walls)} runs, logs included)")
     print(f"  numpy : real-time factor {rtf_ref:9.3f}x   ({d_ref} s simulated)")
     print(f"  ratio C++ / numpy: {rtf_cpp / rtf_ref:.0f}x    goal C++ >= 500x: {'met' if rtf_cpp >= 500 else 'NOT met'}")
+    if args.baseline:
+        compare_with_baseline(args.baseline, duration, 3 if args.quick else 7, args.rounds)
 
 
 if __name__ == "__main__":

@@ -445,12 +445,15 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
   const Vec3 th_base = x.segment<3>(13);
   JointTrig tr_base, tr;
   joint_trig(th_base, tr_base);  // shifted to every stage's angles (joint_trig_shifted)
+  Vec6 Wc = Vec6::Zero(), dW = Vec6::Zero();  // Xi Tc and Xi (T - Tc) at the substep's start
+  bool wrench_ready = false;
   for (int k = 0; k < substeps; ++k) {
     const double t = t_ + k * h;
     apply_faults(x, t, 1e-6 * h);  // tolerance: t_ = sum of dt must not miss an instant on a boundary
     if (rotor_fault_on_ != rf) {
       rf = rotor_fault_on_;
       limited_commands(T_cmd, theta_d, rf, Tc, target);
+      wrench_ready = false;
     }
     const bool ss = servo_stuck_on_;
     if (gust) advance();
@@ -459,11 +462,16 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
     const Vec3 f1 = force_at(t + h);
     // Rotors: T_dot = (Tc - T) / tau is linear with Tc held, so T and the body wrench Xi T are
     // integrated exactly: T(t + s) = Tc + (T(t) - Tc) e^(-s / tau); the RK4 stages of the other
-    // states see the exact wrench at their times t, t + h/2, t + h.
+    // states see the exact wrench at their times t, t + h/2, t + h. Xi (T - Tc) decays by
+    // e^(-h / tau) per substep, so the products are formed once per period (and after a fault).
     const Vec6 T0 = x.segment<6>(19);
     Vec6 W0 = Vec6::Zero(), Wm = Vec6::Zero(), W1 = Vec6::Zero();
     if (sc_.motors) {
-      const Vec6 Wc = model_.Xi() * Tc, dW = model_.Xi() * (T0 - Tc);
+      if (!wrench_ready) {
+        Wc.noalias() = model_.Xi() * Tc;
+        dW.noalias() = model_.Xi() * (T0 - Tc);
+        wrench_ready = true;
+      }
       W0 = Wc + dW;
       Wm = Wc + lag_half_ * dW;
       W1 = Wc + lag_full_ * dW;
@@ -484,6 +492,7 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
     x.segment<6>(19) = Tc + lag_full_ * (T0 - Tc);
+    dW *= lag_full_;
     f0 = f1;
   }
   x_ = unpack(x);

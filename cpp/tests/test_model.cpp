@@ -260,6 +260,56 @@ TEST_CASE("plant: energy and angular momentum conserved without forces (RK4 orde
   CHECK(l3 < 1e-8);
 }
 
+TEST_CASE("plant: step() equals the all-state RK4 but for the exact rotor lag (shifted joint trig, gust grid)") {
+  // With the rotors producing no wrench, step() (joint trig shifted from the period's start,
+  // gust sines rotated along the stage grid, scalar RHS) and step_rk4() (classical RK4 of all
+  // 25 states on derivative()) integrate the same equations: they agree to round-off on every
+  // state but the thrusts, which step() integrates exactly.
+  const AerialManipulator am = make_am();
+  Scenario sc;
+  sc.motors = false;
+  sc.mass_error = 0.1;
+  sc.wind_force = Vec3(0.5, -0.3, 0.1);
+  sc.gust_peak = 3.0;
+  sc.gust_start = 0.0;
+  sc.gust_duration = 5.0;
+  sc.gust_direction = Vec3(1, 1, 0);
+  const double dt = 1e-3, tau = am.settings().plant.motor_time_constant;
+  for (int c = 0; c < sqam_test::g_cases; ++c) {
+    Plant a, b;
+    REQUIRE(a.init(am, sc).ok());
+    REQUIRE(b.init(am, sc).ok());
+    PlantState s;
+    s.p = rand_vec<3>(1.0);
+    s.v = rand_vec<3>(1.0);
+    s.quat = rand_vec<4>(1.0) + Eigen::Vector4d(2, 0, 0, 0);
+    s.omega = rand_vec<3>(2.0);
+    s.theta = rand_vec<3>(1.5);
+    // joint rates from slow (stage increments shifted by the series) to 400 rad/s (far beyond
+    // 1/128 rad per period: evaluated directly)
+    s.theta_dot = rand_vec<3>(c % 2 ? 400.0 : 3.0);
+    s.thrust = rand_vec<6>(8.0) + Vec6::Constant(8.0);
+    a.reset(s);
+    b.reset(s);
+    const Vec6 T_cmd = rand_vec<6>(10.0) + Vec6::Constant(8.0);
+    const Vec3 th_d = rand_vec<3>(2.0);
+    const int sub = 1 + c % 3;
+    for (int k = 0; k < 20; ++k) {
+      a.step(T_cmd, th_d, dt, sub);
+      b.step_rk4(T_cmd, th_d, dt, sub);
+    }
+    const PlantVector xa = pack(a.state()), xb = pack(b.state());
+    CHECK((xa.head<19>() - xb.head<19>()).cwiseAbs().maxCoeff() < 1e-11);
+    Vec6 T_exact;
+    for (int i = 0; i < 6; ++i) {
+      const double Tc = std::fmin(std::fmax(T_cmd[i], am.settings().vehicle.thrust_min), am.settings().vehicle.thrust_max);
+      T_exact[i] = Tc + (s.thrust[i] - Tc) * std::exp(-20 * dt / tau);
+    }
+    CHECK((a.state().thrust - T_exact).cwiseAbs().maxCoeff() < 1e-12);
+    CHECK((b.state().thrust - T_exact).cwiseAbs().maxCoeff() < 1e-6);  // RK4 of the lag: close, not exact
+  }
+}
+
 TEST_CASE("no heap allocation in the per-step functions") {
   const AerialManipulator am = make_am();
   DobController c;
@@ -286,6 +336,7 @@ TEST_CASE("no heap allocation in the per-step functions") {
   planar_poses(am, Vec5::Zero(), P2);
   (void)point_kinematics(am, RobotFrame::Link2, Vec3(0.1, 0, 0), q, Vec3(0.1, 0.2, 0.3), v, Vec3(1, 1, 1), pk);
   plant.step(out.thrust, Vec3::Zero(), c.dt(), 2);
+  plant.step_rk4(out.thrust, Vec3::Zero(), c.dt(), 2);
   plant.measure(q, v);
   (void)run_closed_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log);
   CHECK(g_news.load() - before == 0);
