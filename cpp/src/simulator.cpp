@@ -478,7 +478,10 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
     }
     // Classical RK4 of the other 19 states (the rotor rows of rhs() are zero).
     JointTrig& tk = tr;  // the stage's joint trig
-    joint_trig_shifted(tr_base, th_base, x.segment<3>(13), tk);
+    if (k == 0)
+      tk = tr_base;
+    else
+      joint_trig_shifted(tr_base, th_base, x.segment<3>(13), tk);
     const PlantVector k1 = rhs(x, W0, target, f0, ss, tk);
     PlantVector xs = x + (0.5 * h) * k1;
     joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tk);
@@ -524,9 +527,15 @@ void Plant::measure(Vec6& q, Vec6& q_dot) noexcept {
   if (have_yaw_) phi[2] += 2.0 * kPi * std::round((last_yaw_ - phi[2]) / (2.0 * kPi));
   last_yaw_ = phi[2];
   have_yaw_ = true;
-  Mat3 Qinv;
+  // Euler rates Q^-1 omega with Q^-1 (euler_rate_matrix_inverse) from R's last row, R(2, :) =
+  // (-sin p, cos p sin r, cos p cos r) with cos p >= 0 (pitch = asin): no trigonometry.
   Vec3 rates = Vec3::Zero();
-  if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * x_.omega;
+  const double cp = std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2));
+  if (cp >= 1e-9) {
+    const double ic = 1.0 / cp, sr = R(2, 1) * ic, cr = R(2, 2) * ic, tp = std::fmax(-1.0, std::fmin(1.0, -R(2, 0))) * ic;
+    const Vec3& w = x_.omega;
+    rates << w[0] + (sr * w[1] + cr * w[2]) * tp, cr * w[1] - sr * w[2], (sr * w[1] + cr * w[2]) * ic;
+  }
   q << x_.p, phi;
   q_dot << x_.v, rates;
   q_true_ = q;
