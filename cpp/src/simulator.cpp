@@ -263,12 +263,15 @@ void Plant::joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const 
     sd[j] = d[j] * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0)));
     cd[j] = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)));
   }
-  JointTrig out;
+  double s_out[3], c_out[3];
   for (int j = 0; j < 3; ++j) {
-    out.s[j] = base.s[j] * cd[j] + base.c[j] * sd[j];
-    out.c[j] = base.c[j] * cd[j] - base.s[j] * sd[j];
+    s_out[j] = base.s[j] * cd[j] + base.c[j] * sd[j];
+    c_out[j] = base.c[j] * cd[j] - base.s[j] * sd[j];
   }
-  tr = out;
+  for (int j = 0; j < 3; ++j) {  // element stores (rhs() reads elements)
+    tr.s[j] = s_out[j];
+    tr.c[j] = c_out[j];
+  }
 }
 
 PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext,
