@@ -11,8 +11,8 @@ Prints, beside the numpy reference (sqam_tools.reference) in the same run:
   figures include ~20-30 ns of clock overhead, printed too); goal <= 1 us median.
 - plant + inner loop real-time factor (wall clock, and thread CPU time, which is less sensitive
   to other processes on a shared machine) for a 1 kHz controller (one C++ call, logs included;
-  plant RK4 with plant.substeps per period, arm reaction, motors, servos, a fan gust and a
-  moving arm); goal >= 500x.
+  plant RK4 with plant.substeps per period and the exact rotor lag, arm reaction, motors,
+  servos, a fan gust and a moving arm); goal >= 500x.
 
 Before/after in one run (e.g. issue 3's plant speed work): install the older tree elsewhere,
     pip install --no-build-isolation --no-deps --target /tmp/base-site <older tree>
