@@ -15,18 +15,6 @@ inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept {
   return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
 }
 inline double clampd(double v, double lo, double hi) noexcept { return v < lo ? lo : (v > hi ? hi : v); }
-// The rotation of q / |q| without the square root: R = I + (2 / |q|^2) (w [v]x + [v]x^2), v = (x, y, z).
-inline Mat3 quat_to_R_unnormalized(double w, double x, double y, double z) noexcept {
-  const double s = 2.0 / (w * w + x * x + y * y + z * z);
-  const double xs = x * s, ys = y * s, zs = z * s;
-  const double wx = w * xs, wy = w * ys, wz = w * zs, xx = x * xs, xy = x * ys, xz = x * zs, yy = y * ys,
-               yz = y * zs, zz = z * zs;
-  Mat3 R;
-  R << 1.0 - (yy + zz), xy - wz, xz + wy,  //
-      xy + wz, 1.0 - (xx + zz), yz - wx,   //
-      xz - wy, yz + wx, 1.0 - (xx + yy);
-  return R;
-}
 // sin and cos of one angle in one call where the compiler offers it.
 inline void sin_cos(double a, double& s, double& c) noexcept {
 #if defined(__GNUC__) && !defined(__clang__)
@@ -280,7 +268,8 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
   // them in registers, which the 3-element Eigen types of the earlier version did not allow.
   const auto& st = model_.settings();
   const double qw = x[6], qx = x[7], qy = x[8], qz = x[9];
-  // R = rotation of q / |q| (quat_to_R_unnormalized), by rows.
+  // R = rotation of q / |q| without the square root, I + (2 / |q|^2) (w [v]x + [v]x^2),
+  // v = (x, y, z); by rows.
   const double q2 = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz);
   const double xs = qx * q2, ys = qy * q2, zs = qz * q2;
   const double wx = qw * xs, wy = qw * ys, wz = qw * zs, xx = qx * xs, xy = qx * ys, xz = qx * zs, yy = qy * ys,
@@ -446,7 +435,7 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
   bool rf = rotor_fault_on_;
   limited_commands(T_cmd, theta_d, rf, Tc, target);
   const Vec3 th_base = x.segment<3>(13);
-  JointTrig tr_base, tr;
+  JointTrig tr_base, tr;  // at the period's start, at the stage
   joint_trig(th_base, tr_base);  // shifted to every stage's angles (joint_trig_shifted)
   Vec6 Wc = Vec6::Zero(), dW = Vec6::Zero();  // Xi Tc and Xi (T - Tc) at the substep's start
   bool wrench_ready = false;
@@ -480,21 +469,20 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
       W1 = Wc + lag_full_ * dW;
     }
     // Classical RK4 of the other 19 states (the rotor rows of rhs() are zero).
-    JointTrig& tk = tr;  // the stage's joint trig
     if (k == 0)
-      tk = tr_base;
+      tr = tr_base;
     else
-      joint_trig_shifted(tr_base, th_base, x.segment<3>(13), tk);
-    const PlantVector k1 = rhs(x, W0, target, f0, ss, tk);
+      joint_trig_shifted(tr_base, th_base, x.segment<3>(13), tr);
+    const PlantVector k1 = rhs(x, W0, target, f0, ss, tr);
     PlantVector xs = x + (0.5 * h) * k1;
-    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tk);
-    const PlantVector k2 = rhs(xs, Wm, target, fm, ss, tk);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    const PlantVector k2 = rhs(xs, Wm, target, fm, ss, tr);
     xs = x + (0.5 * h) * k2;
-    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tk);
-    const PlantVector k3 = rhs(xs, Wm, target, fm, ss, tk);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    const PlantVector k3 = rhs(xs, Wm, target, fm, ss, tr);
     xs = x + h * k3;
-    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tk);
-    const PlantVector k4 = rhs(xs, W1, target, f1, ss, tk);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    const PlantVector k4 = rhs(xs, W1, target, f1, ss, tr);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
     x.segment<6>(19) = Tc + lag_full_ * (T0 - Tc);

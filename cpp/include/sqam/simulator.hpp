@@ -112,8 +112,8 @@ class Plant {
   /// Advance by dt with `substeps` steps (commands held): classical RK4 of the rigid body, arm
   /// and servos, the linear rotor lag integrated exactly (file comment).
   void step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
-  /// The same with classical RK4 of all 25 states on derivative() (the integrator before
-  /// issue 3's speed work; a reference for the accuracy tests).
+  /// The same with classical RK4 of all 25 states on derivative() (the scheme before issue 3's
+  /// speed work; the reference of the accuracy tests).
   void step_rk4(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
   /// Measured q and q_dot (noise per scenario; yaw unwrapped), delayed and held per the
   /// scenario's delay and dropout (call once per control period).
@@ -147,14 +147,16 @@ class Plant {
   };
   PlantVector derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
                                     const Vec3& f_ext, bool rotor_fault, bool servo_stuck) const noexcept;
-  /// The right-hand side of all but the rotor states (their rows are zero) for the body wrench
-  /// [F_b; tau_b] of the rotors, theta_d already clamped to the joint limits (target) and the
-  /// joint trig of x's theta (derivative_with_force and step() share it).
+  /// Thrust commands clamped to the thrust limits (rotor fault applied) and theta_d clamped to
+  /// the joint limits: constant over a step.
   void limited_commands(const Vec6& T_cmd, const Vec3& theta_d, bool rotor_fault, Vec6& Tc, Vec3& target) const noexcept;
   static void joint_trig(const Vec3& theta, JointTrig& tr) noexcept;
   /// The trig of theta from that of theta0 (angle addition, Taylor series of the increments
   /// when all are at most 1/128 rad, else evaluated directly).
   static void joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const Vec3& theta, JointTrig& tr) noexcept;
+  /// The right-hand side of all but the rotor states (their rows are zero) for the body wrench
+  /// [F_b; tau_b] of the rotors, theta_d already clamped to the joint limits (target) and the
+  /// joint trig of x's theta (derivative_with_force and step() share it).
   PlantVector rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext, bool servo_stuck,
                   const JointTrig& trig) const noexcept;
   /// The gust's ramp envelope w(t) in [0, 1] (file comment).
