@@ -15,6 +15,38 @@ inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept {
   return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
 }
 inline double clampd(double v, double lo, double hi) noexcept { return v < lo ? lo : (v > hi ? hi : v); }
+// sin and cos of one angle in one call where the compiler offers it.
+inline void sin_cos(double a, double& s, double& c) noexcept {
+#if defined(__GNUC__) && !defined(__clang__)
+  __builtin_sincos(a, &s, &c);
+#else
+  s = std::sin(a);
+  c = std::cos(a);
+#endif
+}
+// Plain 3-vectors and symmetric 3x3 matrices for Plant::rhs.
+struct V3 {
+  double x, y, z;
+};
+inline V3 operator+(const V3& a, const V3& b) noexcept { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+inline V3 operator-(const V3& a, const V3& b) noexcept { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+inline V3 operator*(double s, const V3& a) noexcept { return {s * a.x, s * a.y, s * a.z}; }
+inline double dot(const V3& a, const V3& b) noexcept { return a.x * b.x + a.y * b.y + a.z * b.z; }
+inline V3 cross(const V3& a, const V3& b) noexcept {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+struct S3 {
+  double xx, yy, zz, xy, xz, yz;
+};
+inline V3 operator*(const S3& m, const V3& v) noexcept {
+  return {m.xx * v.x + m.xy * v.y + m.xz * v.z, m.xy * v.x + m.yy * v.y + m.yz * v.z,
+          m.xz * v.x + m.yz * v.y + m.zz * v.z};
+}
+// The fan gust's turbulence: sin(2 pi f_i t' + phase_i) (simulator.hpp).
+constexpr double kGustFreq[3] = {0.7, 1.9, 4.3};    // [Hz]
+constexpr double kGustPhase[3] = {0.0, 1.0, 2.0};  // [rad]
+// Largest stage increment of a joint angle for the series in Plant::joint_trig_shifted [rad].
+constexpr double kSmallAngle = 1.0 / 128.0;
 
 }  // namespace
 
@@ -84,7 +116,14 @@ ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) 
   m_k_[1] = a.link_masses[1];
   m_k_[2] = a.eef_mass;
   if (!sc.arm_dynamics) m_k_[0] = m_k_[1] = m_k_[2] = 0.0;
-  m_b_ = m_tot - (m_k_[0] + m_k_[1] + m_k_[2]);
+  m_arm_ = m_k_[0] + m_k_[1] + m_k_[2];
+  m_b_ = m_tot - m_arm_;
+  m_tot_ = m_b_ + m_k_[0] + m_k_[1] + m_k_[2];
+  mu_m_ = 0.5 * m_k_[0] + m_k_[1] + m_k_[2];
+  nu_m_ = m_k_[1] + 2.0 * m_k_[2];
+  lag_h_ = -1.0;  // step() recomputes its cached factors
+  inv_servo_tc_ = 1.0 / model.settings().plant.servo_time_constant;
+  inv_motor_tc_ = 1.0 / model.settings().plant.motor_time_constant;
   if (!(m_b_ > 0.0)) return {Error::InvalidParameter, "scenario.mass_error (base mass <= 0)", -1, m_b_};
   J_b_ = model.inertia().diagonal().cwiseProduct(Vec3::Ones() + sc.inertia_error).asDiagonal();
   rng_.seed(sc.seed);
@@ -107,20 +146,25 @@ void Plant::reset(const PlantState& state) noexcept {
   rotor_fault_on_ = servo_stuck_on_ = false;
 }
 
+double Plant::gust_envelope(double t) const noexcept {
+  const double t1 = t - sc_.gust_start, t2 = t - sc_.gust_start - sc_.gust_duration;
+  auto ramp = [&](double tt) {
+    if (tt <= 0.0) return 0.0;
+    if (tt >= sc_.gust_rise) return 1.0;
+    return 0.5 * (1.0 - std::cos(kPi * tt / sc_.gust_rise));
+  };
+  return ramp(t1) - ramp(t2);
+}
+
 Vec3 Plant::disturbance(double t) const noexcept {
   Vec3 f = sc_.wind_force;
   if (sc_.gust_peak > 0.0) {
-    const double t1 = t - sc_.gust_start, t2 = t - sc_.gust_start - sc_.gust_duration;
-    auto ramp = [&](double tt) {
-      if (tt <= 0.0) return 0.0;
-      if (tt >= sc_.gust_rise) return 1.0;
-      return 0.5 * (1.0 - std::cos(kPi * tt / sc_.gust_rise));
-    };
-    const double w = ramp(t1) - ramp(t2);
+    const double w = gust_envelope(t);
     if (w != 0.0) {
-      const double turb = (std::sin(2 * kPi * 0.7 * t1) + std::sin(2 * kPi * 1.9 * t1 + 1.0) +
-                           std::sin(2 * kPi * 4.3 * t1 + 2.0)) / 3.0;
-      f += sc_.gust_peak * w * (1.0 + sc_.gust_turbulence * turb) * sc_.gust_direction;
+      const double t1 = t - sc_.gust_start;
+      double sum = 0.0;
+      for (int i = 0; i < 3; ++i) sum += std::sin(2 * kPi * kGustFreq[i] * t1 + kGustPhase[i]);
+      f += sc_.gust_peak * w * (1.0 + sc_.gust_turbulence * (sum / 3.0)) * sc_.gust_direction;
     }
   }
   return f;
@@ -163,80 +207,181 @@ PlantVector Plant::derivative(const PlantVector& x, const Vec6& T_cmd, const Vec
 
 PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd, const Vec3& theta_d,
                                          const Vec3& f_ext, bool rotor_fault, bool servo_stuck) const noexcept {
+  Vec6 Tc;
+  Vec3 target;
+  limited_commands(T_cmd, theta_d, rotor_fault, Tc, target);
+  JointTrig tr;
+  joint_trig(x.segment<3>(13), tr);
+  Vec6 wrench = Vec6::Zero();
+  if (sc_.motors) wrench.noalias() = model_.Xi() * x.segment<6>(19);
+  PlantVector dx = rhs(x, wrench, target, f_ext, servo_stuck, tr);
+  // Rotors: saturation at the physical limits (in Tc) and a first-order lag.
+  dx.segment<6>(19) = (Tc - x.segment<6>(19)) * inv_motor_tc_;
+  return dx;
+}
+
+void Plant::limited_commands(const Vec6& T_cmd, const Vec3& theta_d, bool rotor_fault, Vec6& Tc,
+                             Vec3& target) const noexcept {
   const auto& st = model_.settings();
-  const Eigen::Vector4d qv = x.segment<4>(6);
-  const Mat3 R = quat_to_R(qv);
-  const Vec3 v = x.segment<3>(3), w = x.segment<3>(10);
-  const Vec3 th = x.segment<3>(13);
-  Vec3 thd = x.segment<3>(16);
-  const Vec6 T = x.segment<6>(19);
-  PlantVector dx;
-  // Servos: rate-limited position loop with a velocity lag.
-  Vec3 thdd;
-  const double inv_servo_tc = 1.0 / st.plant.servo_time_constant, inv_motor_tc = 1.0 / st.plant.motor_time_constant;
+  for (int i = 0; i < 6; ++i) Tc[i] = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
+  if (rotor_fault) Tc[sc_.rotor_fault_index] *= sc_.rotor_fault_efficiency;  // fault: lost thrust
+  for (int j = 0; j < 3; ++j) target[j] = clampd(theta_d[j], st.arm.joint_min[j], st.arm.joint_max[j]);
+}
+
+void Plant::joint_trig(const Vec3& theta, JointTrig& tr) noexcept {
+  for (int j = 0; j < 3; ++j) sin_cos(theta[j], tr.s[j], tr.c[j]);
+}
+
+void Plant::joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const Vec3& theta,
+                               JointTrig& tr) noexcept {
+  double d[3], sd[3], cd[3];
+  bool small = true;
   for (int j = 0; j < 3; ++j) {
-    const double target = clampd(theta_d[j], st.arm.joint_min[j], st.arm.joint_max[j]);
+    d[j] = theta[j] - theta0[j];
+    small = small && std::abs(d[j]) <= kSmallAngle;  // false for NaN too
+  }
+  if (!small) {  // a large increment (not within one control period of the servos): directly
+    joint_trig(theta, tr);
+    return;
+  }
+  // Taylor series of sin d to d^5 and cos d to d^6: the first omitted terms are below
+  // (1/128)^7 / 7! ~ 4e-19, far under the round-off of the angle addition that follows.
+  for (int j = 0; j < 3; ++j) {
+    const double d2 = d[j] * d[j];
+    sd[j] = d[j] * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0)));
+    cd[j] = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)));
+  }
+  double s_out[3], c_out[3];
+  for (int j = 0; j < 3; ++j) {
+    s_out[j] = base.s[j] * cd[j] + base.c[j] * sd[j];
+    c_out[j] = base.c[j] * cd[j] - base.s[j] * sd[j];
+  }
+  for (int j = 0; j < 3; ++j) {  // element stores (rhs() reads elements)
+    tr.s[j] = s_out[j];
+    tr.c[j] = c_out[j];
+  }
+}
+
+PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext,
+                       bool servo_stuck, const JointTrig& tr) const noexcept {
+  // Written with plain scalar 3-vectors and symmetric 3x3 matrices (V3, S3): the compiler keeps
+  // them in registers, which the 3-element Eigen types of the earlier version did not allow.
+  const auto& st = model_.settings();
+  const double qw = x[6], qx = x[7], qy = x[8], qz = x[9];
+  // R = rotation of q / |q| without the square root, I + (2 / |q|^2) (w [v]x + [v]x^2),
+  // v = (x, y, z); by rows.
+  const double q2 = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz);
+  const double xs = qx * q2, ys = qy * q2, zs = qz * q2;
+  const double wx = qw * xs, wy = qw * ys, wz = qw * zs, xx = qx * xs, xy = qx * ys, xz = qx * zs, yy = qy * ys,
+               yz = qy * zs, zz = qz * zs;
+  const V3 R0{1.0 - (yy + zz), xy - wz, xz + wy}, R1{xy + wz, 1.0 - (xx + zz), yz - wx},
+      R2{xz - wy, yz + wx, 1.0 - (xx + yy)};
+  const V3 w{x[10], x[11], x[12]};
+  double thd[3] = {x[16], x[17], x[18]}, thdd[3];
+  // Servos: rate-limited position loop with a velocity lag.
+  for (int j = 0; j < 3; ++j) {
     const double vmax = st.arm.joint_speed_max[j];
-    const double vcmd = clampd(st.plant.servo_gain * (target - th[j]), -vmax, vmax);
-    thdd[j] = (vcmd - thd[j]) * inv_servo_tc;
+    const double vcmd = clampd(st.plant.servo_gain * (target[j] - x[13 + j]), -vmax, vmax);
+    thdd[j] = (vcmd - thd[j]) * inv_servo_tc_;
   }
   if (servo_stuck) {  // fault: the joint does not move, whatever it is commanded
     thd[sc_.servo_stuck_index] = 0.0;
     thdd[sc_.servo_stuck_index] = 0.0;
   }
-  // Rotors: saturation at the physical limits and a first-order lag.
-  for (int i = 0; i < 6; ++i) {
-    double Tc = clampd(T_cmd[i], st.vehicle.thrust_min, st.vehicle.thrust_max);
-    if (rotor_fault && i == sc_.rotor_fault_index) Tc *= sc_.rotor_fault_efficiency;  // fault: lost thrust
-    dx[19 + i] = (Tc - T[i]) * inv_motor_tc;
-  }
-  Vec6 wrench = Vec6::Zero();
-  if (sc_.motors) wrench.noalias() = model_.Xi() * T;
   const double g = sc_.gravity ? st.vehicle.gravity : 0.0;
-  const Vec3 g_b = R.transpose() * Vec3(0.0, 0.0, g);
-  const Vec3 f_ext_b = R.transpose() * f_ext;
-
-  Vec3 s[3], sd[3], sdd[3];
-  const bool arm = m_k_[0] + m_k_[1] + m_k_[2] > 0.0;
-  if (arm) arm_masses(th, thd, thdd, s, sd, sdd);
-  // With c = sum m_k s_k: S = [c]x, S S = c c^T - |c|^2 I, and -sum m_k [s_k]x^2 = sum m_k (|s_k|^2 I - s_k s_k^T).
+  const V3 g_b = g * R2;  // R^T g e3
+  const V3 fe{f_ext[0], f_ext[1], f_ext[2]};
+  // Right-hand sides of the Newton (body frame) and Euler rows: F_b + R^T f_ext, tau_b.
+  V3 rf = V3{wrench[0], wrench[1], wrench[2]} + fe.x * R0 + fe.y * R1 + fe.z * R2;
+  V3 rt{wrench[3], wrench[4], wrench[5]};
   double m_tot = m_b_;
-  Vec3 c = Vec3::Zero();
-  Mat3 Jt = J_b_;
-  Vec3 rhs_f = wrench.head<3>() + f_ext_b - m_b_ * g_b;
-  Vec3 rhs_t = wrench.tail<3>() - w.cross(J_b_ * w);
-  for (int k = 0; k < 3 && arm; ++k) {
-    const double m = m_k_[k];
-    if (m == 0.0) continue;
-    const Vec3 wk = w.cross(w.cross(s[k])) + 2.0 * w.cross(sd[k]) + sdd[k] + g_b;
-    m_tot += m;
-    c += m * s[k];
-    Jt.noalias() -= (m * s[k]) * s[k].transpose();
-    Jt.diagonal().array() += m * s[k].squaredNorm();
-    rhs_f -= m * wk;
-    rhs_t -= m * s[k].cross(wk);
+  V3 c{0.0, 0.0, 0.0};
+  S3 Jt{J_b_(0, 0), J_b_(1, 1), J_b_(2, 2), 0.0, 0.0, 0.0};
+  if (m_arm_ > 0.0) {
+    // Arm point masses (link-1 midpoint, link-2 midpoint, end-effector) in F_b, with the arm
+    // frames of kinematics.cpp written out: R_1 = Rz(th1) Ry(th2), R_2 = R_1 Rz(th3); joint
+    // axes e_z, y_1 = R_1 e_y, z_1 = R_1 e_z.
+    const auto& l = st.arm.link_lengths;
+    const V3 mount{st.arm.mount[0], st.arm.mount[1], st.arm.mount[2]};
+    const double c1 = tr.c[0], s1 = tr.s[0], c2 = tr.c[1], s2 = tr.s[1], c3 = tr.c[2], s3 = tr.s[2];
+    const V3 x1{c1 * c2, s1 * c2, -s2}, y1{-s1, c1, 0.0}, z1{c1 * s2, s1 * s2, c2};
+    const V3 x2 = c3 * x1 + s3 * y1;
+    const V3 w1{thd[1] * y1.x, thd[1] * y1.y, thd[0]};  // link-1 angular velocity: thd1 e_z + thd2 y_1
+    const V3 w2 = w1 + thd[2] * z1;
+    const double p01 = thd[1] * thd[0];  // e_z x y_1 = (-c1, -s1, 0)
+    const V3 a1{thdd[1] * y1.x - p01 * c1, thdd[1] * y1.y - p01 * s1, thdd[0]};
+    const V3 a2 = a1 + thd[2] * cross(w1, z1) + thdd[2] * z1;
+    const V3 d1 = l[0] * x1;  // o2 - o1
+    const V3 o2d = cross(w1, d1), o2dd = cross(a1, d1) + cross(w1, o2d);
+    const V3 r1 = (0.5 * l[1]) * x2;  // link-2 midpoint from o2; the end-effector is at 2 r1
+    const V3 r1d = cross(w2, r1), r1dd = cross(a2, r1) + cross(w2, r1d);
+    // s_k, s_dot_k, s_ddot_k = (o1, 0, 0) + mu_k (d1, o2d, o2dd) + nu_k (r1, r1d, r1dd) with
+    // mu = (1/2, 1, 1), nu = (0, 1, 2).
+    const V3 s[3] = {mount + 0.5 * d1, mount + d1 + r1, mount + d1 + 2.0 * r1};
+    const V3 sd[3] = {0.5 * o2d, o2d + r1d, o2d + 2.0 * r1d};
+    // The arm's reaction (simulator.hpp) summed over the masses with
+    // w_k = omega x (omega x s_k) + 2 omega x s_dot_k + s_ddot_k + g_b:
+    //   sum m_k w_k        = omega x (omega x c + 2 c_dot) + c_ddot + m_arm g_b,
+    //   sum m_k s_k x w_k  = omega x (J_arm omega) + 2 (omega sum m_k s_k.s_dot_k - sum m_k (s_k.omega) s_dot_k)
+    //                        + P x o2dd + N x r1dd + c x g_b,
+    // with c (dot, ddot) = sum m_k s_k (dot, ddot), J_arm = sum m_k (|s_k|^2 I - s_k s_k^T),
+    // P = sum mu_k m_k s_k and N = sum nu_k m_k s_k.
+    V3 ms[3];
+    double sig = 0.0;
+    V3 v_c{0.0, 0.0, 0.0};
+    for (int k = 0; k < 3; ++k) {
+      ms[k] = m_k_[k] * s[k];
+      c = c + ms[k];
+      Jt.xx += ms[k].y * s[k].y + ms[k].z * s[k].z;
+      Jt.yy += ms[k].x * s[k].x + ms[k].z * s[k].z;
+      Jt.zz += ms[k].x * s[k].x + ms[k].y * s[k].y;
+      Jt.xy -= ms[k].x * s[k].y;
+      Jt.xz -= ms[k].x * s[k].z;
+      Jt.yz -= ms[k].y * s[k].z;
+      sig += dot(ms[k], sd[k]);
+      v_c = v_c + dot(ms[k], w) * sd[k];
+    }
+    const V3 cd = mu_m_ * o2d + nu_m_ * r1d, cdd = mu_m_ * o2dd + nu_m_ * r1dd;
+    const V3 P = 0.5 * ms[0] + ms[1] + ms[2], N = ms[1] + 2.0 * ms[2];
+    rf = rf - (cross(w, cross(w, c) + 2.0 * cd) + cdd);
+    rt = rt - (2.0 * (sig * w - v_c) + cross(P, o2dd) + cross(N, r1dd) + cross(c, g_b));
+    m_tot = m_tot_;
   }
-  // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S^T = -S):
-  // Schur complement on the rotational block, (Jt + S S / m) alpha = rhs_t - S rhs_f / m.
+  rf = rf - m_tot * g_b;
+  rt = rt - cross(w, Jt * w);  // base and arm gyroscopic terms
+  // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S = [c]x):
+  // Schur complement on the rotational block, K alpha = rhs_t - c x rhs_f / m with
+  // K = Jt + S S / m = Jt - (|c|^2 I - c c^T) / m; then a = (rhs_f + c x alpha) / m.
   const double im = 1.0 / m_tot;
-  Mat3 K = Jt;
-  K.noalias() += (im * c) * c.transpose();
-  K.diagonal().array() -= im * c.squaredNorm();
-  // 3x3 SPD solve by the adjugate (K is well conditioned: J_b plus point-mass terms).
-  Mat3 adj;
-  adj.col(0) = K.col(1).cross(K.col(2));
-  adj.col(1) = K.col(2).cross(K.col(0));
-  adj.col(2) = K.col(0).cross(K.col(1));
-  const Vec3 alpha = (adj.transpose() * (rhs_t - im * c.cross(rhs_f))) / K.col(0).dot(adj.col(0));
-  const Vec3 a = im * (rhs_f + c.cross(alpha));
-  dx.segment<3>(0) = v;
-  dx.segment<3>(3).noalias() = R * a;
-  const Eigen::Quaterniond qq(qv[0], qv[1], qv[2], qv[3]);
-  const Eigen::Quaterniond dq = qq * Eigen::Quaterniond(0.0, w.x(), w.y(), w.z());
-  dx.segment<4>(6) << 0.5 * dq.w(), 0.5 * dq.x(), 0.5 * dq.y(), 0.5 * dq.z();
-  dx.segment<3>(10) = alpha;
-  dx.segment<3>(13) = thd;
-  dx.segment<3>(16) = thdd;
+  const V3 ci = im * c;
+  const S3 K{Jt.xx - (ci.y * c.y + ci.z * c.z), Jt.yy - (ci.x * c.x + ci.z * c.z), Jt.zz - (ci.x * c.x + ci.y * c.y),
+             Jt.xy + ci.x * c.y, Jt.xz + ci.x * c.z, Jt.yz + ci.y * c.z};
+  // 3x3 SPD solve by the (symmetric) adjugate; K is well conditioned: J_b plus point-mass terms.
+  const S3 A{K.yy * K.zz - K.yz * K.yz, K.xx * K.zz - K.xz * K.xz, K.xx * K.yy - K.xy * K.xy,
+             K.xz * K.yz - K.xy * K.zz, K.xy * K.yz - K.xz * K.yy, K.xy * K.xz - K.xx * K.yz};
+  const double det = K.xx * A.xx + K.xy * A.xy + K.xz * A.xz;
+  const V3 alpha = (1.0 / det) * (A * (rt - cross(ci, rf)));
+  const V3 a = im * rf + cross(ci, alpha);
+  PlantVector dx;
+  dx[0] = x[3];
+  dx[1] = x[4];
+  dx[2] = x[5];
+  dx[3] = dot(R0, a);
+  dx[4] = dot(R1, a);
+  dx[5] = dot(R2, a);
+  // q_dot = q (x) [0; omega] / 2
+  dx[6] = 0.5 * (-qx * w.x - qy * w.y - qz * w.z);
+  dx[7] = 0.5 * (qw * w.x + qy * w.z - qz * w.y);
+  dx[8] = 0.5 * (qw * w.y + qz * w.x - qx * w.z);
+  dx[9] = 0.5 * (qw * w.z + qx * w.y - qy * w.x);
+  dx[10] = alpha.x;
+  dx[11] = alpha.y;
+  dx[12] = alpha.z;
+  for (int j = 0; j < 3; ++j) {
+    dx[13 + j] = thd[j];
+    dx[16 + j] = thdd[j];
+  }
+  for (int i = 19; i < 25; ++i) dx[i] = 0.0;  // the rotor lag: derivative_with_force / step()
   return dx;
 }
 
@@ -253,22 +398,115 @@ void Plant::apply_faults(PlantVector& x, double t, double tol) noexcept {
 
 void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept {
   const double h = dt / substeps;
+  if (h != lag_h_) {  // exact rotor-lag factors, once per substep length
+    lag_h_ = h;
+    lag_half_ = std::exp(-0.5 * h * inv_motor_tc_);
+    lag_full_ = lag_half_ * lag_half_;
+    for (int i = 0; i < 3; ++i) sin_cos(kPi * kGustFreq[i] * h, gust_rot_s_[i], gust_rot_c_[i]);
+  }
   PlantVector x = pack(x_);
-  // The disturbance at a substep's end is the next substep's start (one evaluation fewer per
-  // substep; the times agree to round-off).
-  Vec3 f0 = disturbance(t_);
+  // The disturbance on the half-substep grid t_ + j h / 2 (RK4's stage times). Inside the gust
+  // window the three turbulence sines are evaluated at t_ and rotated by the fixed angles
+  // 2 pi f_i h / 2 from one grid point to the next (angle addition: round-off only, re-anchored
+  // every step); outside it the force is the constant wind.
+  const bool gust = sc_.gust_peak > 0.0 && t_ + dt > sc_.gust_start &&
+                    t_ < sc_.gust_start + sc_.gust_duration + sc_.gust_rise;
+  double gs[3] = {0, 0, 0}, gc[3] = {1, 1, 1};
+  if (gust)
+    for (int i = 0; i < 3; ++i) sin_cos(2 * kPi * kGustFreq[i] * (t_ - sc_.gust_start) + kGustPhase[i], gs[i], gc[i]);
+  auto force_at = [&](double t) -> Vec3 {  // at grid time t with the sines in gs
+    Vec3 f = sc_.wind_force;
+    if (!gust) return f;
+    const double w = gust_envelope(t);
+    if (w != 0.0)
+      f += sc_.gust_peak * w * (1.0 + sc_.gust_turbulence * ((gs[0] + gs[1] + gs[2]) / 3.0)) * sc_.gust_direction;
+    return f;
+  };
+  auto advance = [&]() {  // the sines to the next grid point
+    for (int i = 0; i < 3; ++i) {
+      const double s = gs[i] * gust_rot_c_[i] + gc[i] * gust_rot_s_[i];
+      gc[i] = gc[i] * gust_rot_c_[i] - gs[i] * gust_rot_s_[i];
+      gs[i] = s;
+    }
+  };
+  Vec3 f0 = force_at(t_);
+  Vec6 Tc;
+  Vec3 target;
+  bool rf = rotor_fault_on_;
+  limited_commands(T_cmd, theta_d, rf, Tc, target);
+  const Vec3 th_base = x.segment<3>(13);
+  JointTrig tr_base, tr;  // at the period's start, at the stage
+  joint_trig(th_base, tr_base);  // shifted to every stage's angles (joint_trig_shifted)
+  Vec6 Wc = Vec6::Zero(), dW = Vec6::Zero();  // Xi Tc and Xi (T - Tc) at the substep's start
+  bool wrench_ready = false;
   for (int k = 0; k < substeps; ++k) {
     const double t = t_ + k * h;
     apply_faults(x, t, 1e-6 * h);  // tolerance: t_ = sum of dt must not miss an instant on a boundary
+    if (rotor_fault_on_ != rf) {
+      rf = rotor_fault_on_;
+      limited_commands(T_cmd, theta_d, rf, Tc, target);
+      wrench_ready = false;
+    }
+    const bool ss = servo_stuck_on_;
+    if (gust) advance();
+    const Vec3 fm = force_at(t + 0.5 * h);
+    if (gust) advance();
+    const Vec3 f1 = force_at(t + h);
+    // Rotors: T_dot = (Tc - T) / tau is linear with Tc held, so T and the body wrench Xi T are
+    // integrated exactly: T(t + s) = Tc + (T(t) - Tc) e^(-s / tau); the RK4 stages of the other
+    // states see the exact wrench at their times t, t + h/2, t + h. Xi (T - Tc) decays by
+    // e^(-h / tau) per substep, so the products are formed once per period (and after a fault).
+    const Vec6 T0 = x.segment<6>(19);
+    Vec6 W0 = Vec6::Zero(), Wm = Vec6::Zero(), W1 = Vec6::Zero();
+    if (sc_.motors) {
+      if (!wrench_ready) {
+        Wc.noalias() = model_.Xi() * Tc;
+        dW.noalias() = model_.Xi() * (T0 - Tc);
+        wrench_ready = true;
+      }
+      W0 = Wc + dW;
+      Wm = Wc + lag_half_ * dW;
+      W1 = Wc + lag_full_ * dW;
+    }
+    // Classical RK4 of the other 19 states (the rotor rows of rhs() are zero).
+    if (k == 0)
+      tr = tr_base;
+    else
+      joint_trig_shifted(tr_base, th_base, x.segment<3>(13), tr);
+    const PlantVector k1 = rhs(x, W0, target, f0, ss, tr);
+    PlantVector xs = x + (0.5 * h) * k1;
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    const PlantVector k2 = rhs(xs, Wm, target, fm, ss, tr);
+    xs = x + (0.5 * h) * k2;
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    const PlantVector k3 = rhs(xs, Wm, target, fm, ss, tr);
+    xs = x + h * k3;
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    const PlantVector k4 = rhs(xs, W1, target, f1, ss, tr);
+    x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    x.segment<4>(6).normalize();
+    x.segment<6>(19) = Tc + lag_full_ * (T0 - Tc);
+    dW *= lag_full_;
+    f0 = f1;
+  }
+  x_ = unpack(x);
+  t_ += dt;
+}
+
+void Plant::step_rk4(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept {
+  const double h = dt / substeps;
+  PlantVector x = pack(x_);
+  for (int k = 0; k < substeps; ++k) {
+    const double t = t_ + k * h;
+    apply_faults(x, t, 1e-6 * h);
     const bool rf = rotor_fault_on_, ss = servo_stuck_on_;
-    const Vec3 fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
+    const Vec3 f0 = disturbance(t), fm = disturbance(t + 0.5 * h), f1 = disturbance(t + h);
     const PlantVector k1 = derivative_with_force(x, T_cmd, theta_d, f0, rf, ss);
     const PlantVector k2 = derivative_with_force(x + 0.5 * h * k1, T_cmd, theta_d, fm, rf, ss);
     const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm, rf, ss);
     const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1, rf, ss);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     x.segment<4>(6).normalize();
-    f0 = f1;
   }
   x_ = unpack(x);
   t_ += dt;
@@ -280,9 +518,15 @@ void Plant::measure(Vec6& q, Vec6& q_dot) noexcept {
   if (have_yaw_) phi[2] += 2.0 * kPi * std::round((last_yaw_ - phi[2]) / (2.0 * kPi));
   last_yaw_ = phi[2];
   have_yaw_ = true;
-  Mat3 Qinv;
+  // Euler rates Q^-1 omega with Q^-1 (euler_rate_matrix_inverse) from R's last row, R(2, :) =
+  // (-sin p, cos p sin r, cos p cos r) with cos p >= 0 (pitch = asin): no trigonometry.
   Vec3 rates = Vec3::Zero();
-  if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * x_.omega;
+  const double cp = std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2));
+  if (cp >= 1e-9) {
+    const double ic = 1.0 / cp, sr = R(2, 1) * ic, cr = R(2, 2) * ic, tp = std::fmax(-1.0, std::fmin(1.0, -R(2, 0))) * ic;
+    const Vec3& w = x_.omega;
+    rates << w[0] + (sr * w[1] + cr * w[2]) * tp, cr * w[1] - sr * w[2], (sr * w[1] + cr * w[2]) * ic;
+  }
   q << x_.p, phi;
   q_dot << x_.v, rates;
   q_true_ = q;
