@@ -14,6 +14,15 @@ using Clock = std::chrono::steady_clock;
 inline long long ns_between(Clock::time_point a, Clock::time_point b) noexcept {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(b - a).count();
 }
+
+// Per-phase timing of a step that returns before the inner loop (proxies and assembly done).
+inline void early_timing(ControlInfo& info, Clock::time_point t0, Clock::time_point t1,
+                         Clock::time_point t2) noexcept {
+  info.t_proxy_ns = ns_between(t0, t1);
+  info.t_assembly_ns = ns_between(t1, t2);
+  info.t_total_ns = ns_between(t0, Clock::now());
+}
+
 inline bool finite_d(double v) noexcept { return std::isfinite(v); }
 
 #ifdef EIGEN_RUNTIME_NO_MALLOC
@@ -449,9 +458,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     // in eq. 18 / 21. The thrust rows are not trustworthy either: the safe command, and say why.
     qp_warm_ = false;
     fail(in, out, st, Error::NonFiniteInput);
-    out.info.t_proxy_ns = ns_between(t0, t1);
-    out.info.t_assembly_ns = ns_between(t1, t2);
-    out.info.t_total_ns = ns_between(t0, Clock::now());
+    early_timing(out.info, t0, t1, t2);
     return out.info.status;
   }
   // The thrust rows (eq. 18) are hard rows of the QP: Solved / SolvedRelaxed means they hold to
@@ -466,9 +473,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     qp_warm_ = false;
     if (st2 != Status::Solved) {
       fail(in, out, st, Error::None);
-      out.info.t_proxy_ns = ns_between(t0, t1);
-      out.info.t_assembly_ns = ns_between(t1, t2);
-      out.info.t_total_ns = ns_between(t0, Clock::now());
+      early_timing(out.info, t0, t1, t2);
       return out.info.status;
     }
   } else {
@@ -492,6 +497,8 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   const DobOutput o = dob_.step(in.q, in.q_dot, q_d_, x.head<6>(), dt_);
   if (o.status != Status::Solved) {
     fail(in, out, Status::InvalidInput, o.error);
+    early_timing(out.info, t0, t1, t2);
+    out.info.t_qp_ns = ns_between(t2, t3);
     return out.info.status;
   }
   q_d_ += dt_ * x.head<6>();
