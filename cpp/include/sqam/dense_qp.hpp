@@ -20,7 +20,12 @@
 /// and once there add the most violated primal row (DAQP's scheme). The primal check runs in
 /// x-space on the caller's rows (violation (g_i x - h_i) / |g_i|); a row is mapped to the
 /// normalized form only when it first enters the working set, so inactive rows cost one dot
-/// product per check. The Gram matrix is kept
+/// product per check (its norm |g_i| too is computed only once it is violated or seeded). When
+/// the working set's rows are off by more than primal_tol at its point (cancellation: relaxed
+/// rows with large quadratic weights make f ~1e9 |x|), one step of iterative refinement of the
+/// working set's KKT system, with residuals formed in x-space, restores them to rounding. A
+/// warm start keeps the factor positions of rows that are bit-identical to the last solve's
+/// (same P) and refactors the rest. The Gram matrix is kept
 /// as an LDL' factor, appended in O(kn) and repaired from the removed position on removal.
 /// A row that is linearly dependent on the working set (squared distance to its span below
 /// `singular_tol`) is not factored: the dual objective is linear along the null direction, so
@@ -114,7 +119,8 @@ struct DenseQPInfo {
 };
 
 /// Result of one solve. x is always finite: for Infeasible / IterationLimit it is the primal
-/// point of the last dual iterate; for InvalidInput it is zero.
+/// point of the last dual iterate; for InvalidInput it is zero. Only the leading m entries of
+/// y and slack (n of x, z) are results; a solve does not write y and slack beyond m.
 template <int NMax, int MMax>
 struct DenseQPResult {
   using VecN = Eigen::Matrix<double, NMax, 1>;
@@ -134,7 +140,7 @@ struct DenseQPResult {
 template <int NMax, int MMax>
 ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
 
-/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 107 kB, of which the
+/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 112 kB, of which the
 /// Problem is 41 kB; allocate it once, e.g. with std::make_unique, at set-up). Not thread-safe;
 /// use one instance per thread.
 template <int NMax = 16, int MMax = 256>
@@ -184,6 +190,13 @@ class DenseQP {
   bool build(Result& out) noexcept;
   void transform(int i) noexcept;
   void primal_residuals() noexcept;
+  bool ensure_norm(int i) noexcept;
+  Status reject(Result& out) noexcept;
+  void refine_if_needed() noexcept;
+  void refine() noexcept;
+  bool cache_usable() const noexcept;
+  int cache_position(int i) const noexcept;
+  void save_cache() noexcept;
   void clear_working_set() noexcept;
   void seed(const WarmStart& w) noexcept;
   bool factor_metric() noexcept;
@@ -195,6 +208,15 @@ class DenseQP {
   void ldl_solve(double* b) const noexcept;
   void compute_u(const double* lam, double* u) const noexcept;
   void finish(Result& out, Status st, int iters, bool residuals_current = false) noexcept;
+  /// Copies the entries in use only (the arrays hold kRowsMax).
+  static void copy_warm(const WarmStart& from, WarmStart& to) noexcept {
+    const int k = from.size < 0 ? 0 : (from.size > kRowsMax ? kRowsMax : from.size);
+    to.size = from.size;
+    for (int a = 0; a < k; ++a) {
+      to.rows[a] = from.rows[a];
+      to.relaxed[a] = from.relaxed[a];
+    }
+  }
 
   Problem prob_;
   DenseQPSettings set_;
@@ -211,11 +233,24 @@ class DenseQP {
   VecR r1_ = VecR::Zero();       // normalized rho1
   VecR r2_ = VecR::Zero();       // normalized rho2
   VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
-  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check
+  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check (lazy, normed_)
   VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
   VecN x_ = VecN::Zero();        // primal iterate
   std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
   std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
+  std::array<std::uint8_t, kRowsMax> normed_{}; // gn2_[i] and the zero-row test are current
+  // The last solve's factor rows (a warm start reuses the leading positions whose rows are
+  // bit-identical, with the same P): row indices and copies of their G rows, and P.
+  int cache_n_ = 0;
+  int cache_vars_ = 0;
+  bool cache_diag_ = false;
+  std::array<std::int16_t, NMax> cache_rows_{};
+  Eigen::Matrix<double, NMax, NMax, Eigen::RowMajor> cache_g_ = Eigen::Matrix<double, NMax, NMax, Eigen::RowMajor>::Zero();
+  MatN cache_P_ = MatN::Zero();
+  std::array<std::int16_t, kRowsMax> cand_{};  // rows the primal check looks at (primal_residuals)
+  int nc_ = 0;
+  bool input_bad_ = false;    // a non-finite row (or an overflowing product) was met
+  bool rows_checked_ = false; // the first residual pass of this solve checked every row
   VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};
@@ -230,6 +265,7 @@ class DenseQP {
   MatK K_ = MatK::Zero();        // Gram matrix of the working set in the current metric
   MatK Lf_ = MatK::Zero();       // unit lower LDL' factor of K_
   VecK Df_ = VecK::Zero();
+  VecK iDf_ = VecK::Zero();      // 1 / Df_ (the factor's solves multiply)
   MatNt Nt_ = MatNt::Zero();      // rows C^-1 m_i of the working set (metric-transformed)
 
   // Metric H = I + sum_relaxed rho2 m m' (Cholesky C) and the fixed part f of M'lambda.

@@ -9,6 +9,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #ifdef SQAM_QP_TRACE  // developer tracing of the working set; never in production builds
 #include <cstdio>
 #endif
@@ -30,64 +33,76 @@ struct QPNoMallocGuard {
 };
 #endif
 
+#if defined(__SSE2__)
+/// Dot product in two lanes (even / odd k), lanes added, then the odd tail entry: the same
+/// order in dot() and dot4(), so four dot() calls and one dot4() give identical bits.
 inline double dot(const double* a, const double* b, int n) noexcept {
-  double s = 0.0;
-  for (int k = 0; k < n; ++k) s += a[k] * b[k];
-  return s;
+  __m128d s = _mm_setzero_pd();
+  int k = 0;
+  for (; k + 2 <= n; k += 2) s = _mm_add_pd(s, _mm_mul_pd(_mm_loadu_pd(a + k), _mm_loadu_pd(b + k)));
+  double r = _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
+  if (k < n) r += a[k] * b[k];
+  return r;
 }
 
-inline bool finite(double v) noexcept { return std::isfinite(v); }
-
-/// Four dot products a_r . b (rows a + r * stride, r = 0..3) at once. Each sum runs in the same
-/// order as dot() (so the results are bit-identical to four dot() calls); interleaving the four
-/// independent dependency chains lets them overlap (the per-row chain of n additions is what
-/// bounds a one-row loop).
+/// Four dot products a_r . b (rows a + r * stride, r = 0..3) at once, each in dot()'s order;
+/// the four independent chains overlap (the row residual pass is the solver's main cost).
 inline void dot4(const double* a, int stride, const double* b, int n, double* out) noexcept {
   const double* a0 = a;
   const double* a1 = a + stride;
   const double* a2 = a + 2 * stride;
   const double* a3 = a + 3 * stride;
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  for (int k = 0; k < n; ++k) {
-    const double bk = b[k];
-    s0 += a0[k] * bk;
-    s1 += a1[k] * bk;
-    s2 += a2[k] * bk;
-    s3 += a3[k] * bk;
+  __m128d s0 = _mm_setzero_pd(), s1 = _mm_setzero_pd(), s2 = _mm_setzero_pd(), s3 = _mm_setzero_pd();
+  int k = 0;
+  for (; k + 2 <= n; k += 2) {
+    const __m128d bk = _mm_loadu_pd(b + k);
+    s0 = _mm_add_pd(s0, _mm_mul_pd(_mm_loadu_pd(a0 + k), bk));
+    s1 = _mm_add_pd(s1, _mm_mul_pd(_mm_loadu_pd(a1 + k), bk));
+    s2 = _mm_add_pd(s2, _mm_mul_pd(_mm_loadu_pd(a2 + k), bk));
+    s3 = _mm_add_pd(s3, _mm_mul_pd(_mm_loadu_pd(a3 + k), bk));
   }
-  out[0] = s0;
-  out[1] = s1;
-  out[2] = s2;
-  out[3] = s3;
+  __m128d r01 = _mm_add_pd(_mm_unpacklo_pd(s0, s1), _mm_unpackhi_pd(s0, s1));
+  __m128d r23 = _mm_add_pd(_mm_unpacklo_pd(s2, s3), _mm_unpackhi_pd(s2, s3));
+  if (k < n) {
+    const __m128d bk = _mm_set1_pd(b[k]);
+    r01 = _mm_add_pd(r01, _mm_mul_pd(_mm_set_pd(a1[k], a0[k]), bk));
+    r23 = _mm_add_pd(r23, _mm_mul_pd(_mm_set_pd(a3[k], a2[k]), bk));
+  }
+  _mm_storeu_pd(out, r01);
+  _mm_storeu_pd(out + 2, r23);
+}
+#else
+inline double dot(const double* a, const double* b, int n) noexcept {
+  double s0 = 0.0, s1 = 0.0;
+  int k = 0;
+  for (; k + 2 <= n; k += 2) {
+    s0 += a[k] * b[k];
+    s1 += a[k + 1] * b[k + 1];
+  }
+  double r = s0 + s1;
+  if (k < n) r += a[k] * b[k];
+  return r;
 }
 
-/// Squared norms of four rows (same summation order as dot(a, a, n)).
-inline void norm4(const double* a, int stride, int n, double* out) noexcept {
-  const double* a0 = a;
-  const double* a1 = a + stride;
-  const double* a2 = a + 2 * stride;
-  const double* a3 = a + 3 * stride;
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  for (int k = 0; k < n; ++k) {
-    s0 += a0[k] * a0[k];
-    s1 += a1[k] * a1[k];
-    s2 += a2[k] * a2[k];
-    s3 += a3[k] * a3[k];
-  }
-  out[0] = s0;
-  out[1] = s1;
-  out[2] = s2;
-  out[3] = s3;
+inline void dot4(const double* a, int stride, const double* b, int n, double* out) noexcept {
+  for (int r = 0; r < 4; ++r) out[r] = dot(a + r * stride, b, n);
 }
+#endif
+
+inline bool finite(double v) noexcept { return std::isfinite(v); }
 
 /// Lower Cholesky P = L L' of the leading n x n block (lower triangle read). False if P is not
 /// numerically positive definite: a pivot below 1e-14 of its diagonal entry (condition ~1e14).
+/// Only the lower triangle of L's leading block is written (only the diagonal for a diagonal
+/// P); the solves below read nothing else. On failure L(j, j) = 0 at the failing column j.
 template <class Mat>
 bool cholesky(const Mat& P, Mat& L, int n, bool diagonal) noexcept {
-  L.setZero();
   if (diagonal) {
     for (int j = 0; j < n; ++j) {
-      if (!(P(j, j) > 0.0)) return false;
+      if (!(P(j, j) > 0.0)) {
+        L(j, j) = 0.0;
+        return false;
+      }
       L(j, j) = std::sqrt(P(j, j));
     }
     return true;
@@ -95,7 +110,10 @@ bool cholesky(const Mat& P, Mat& L, int n, bool diagonal) noexcept {
   for (int j = 0; j < n; ++j) {
     double a = P(j, j);
     for (int k = 0; k < j; ++k) a -= L(j, k) * L(j, k);
-    if (!(a > 1e-14 * P(j, j)) || !(P(j, j) > 0.0)) return false;
+    if (!(a > 1e-14 * P(j, j)) || !(P(j, j) > 0.0)) {
+      L(j, j) = 0.0;
+      return false;
+    }
     const double ljj = std::sqrt(a);
     L(j, j) = ljj;
     for (int i = j + 1; i < n; ++i) {
@@ -205,13 +223,17 @@ ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& 
   prob_.n = n;
   prob_.m = m;
   last_.size = 0;
+  cache_n_ = 0;
   return {};
 }
 
 // ------------------------------------------------------------------ per-solve transformation
-// Only the Cholesky factor and the x-space row norms are computed up front; a row is mapped to
-// the normalized least-distance form (transform()) the first time it enters the working set,
-// so rows that never become active cost one dot product per primal check.
+// Only the Cholesky factor of P and L^-1 q are computed up front. Everything per row is lazy:
+// the x-space norm |g_i| (scale of the primal check, zero-row test) is computed the first time
+// row i is violated or seeded, and the normalized least-distance form (transform()) the first
+// time it enters the working set. A row that is never violated costs one dot product per
+// primal check and nothing else. Non-finite rows are caught by the first residual pass (a NaN
+// or Inf entry of G or h makes h_i - g_i x non-finite for any finite x) and by seed().
 template <int NMax, int MMax>
 bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   const ValidationError e = detail::validate_core(prob_, Lp_, false);
@@ -231,44 +253,74 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   for (int j = 0; j < n; ++j) lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(v_[j]));
   zero_row_relaxed_ = false;
   zero_row_infeasible_ = false;
-  bool finite_rows = true;
-  const double zero2 = set_.zero_row_tol * set_.zero_row_tol;
-  {
-    int i = 0;
-    for (; i + 4 <= m; i += 4) detail::norm4(p.G.data() + i * NMax, NMax, n, gn2_.data() + i);
-    for (; i < m; ++i) gn2_[i] = detail::dot(p.G.data() + i * NMax, p.G.data() + i * NMax, n);
-  }
-  for (int i = 0; i < m; ++i) {
-    const double g2 = gn2_[i];
-    finite_rows &= detail::finite(g2) && detail::finite(p.h[i]);
-    state_[i] = kInactive;
-    ready_[i] = 0;
-    dep_[i] = 0;
-    if (!(g2 > zero2)) {
-      // 0 x <= h: nothing to do if h >= 0, otherwise no x satisfies it.
-      kind_[i] = kOff;
-      if (p.h[i] < 0.0) (p.soft[i] ? zero_row_relaxed_ : zero_row_infeasible_) = true;
-    } else {
-      kind_[i] = p.soft[i] ? kSoft : kHard;
-    }
-  }
-  if (!finite_rows) {
-    out.error = validate(prob_);  // names the offending entry
-    return false;
-  }
+  input_bad_ = false;
+  rows_checked_ = false;
+  for (int i = 0; i < m; ++i) kind_[i] = p.soft[i] ? kSoft : kHard;
+  std::fill_n(state_.begin(), rows_, std::uint8_t(kInactive));
+  std::fill_n(ready_.begin(), rows_, std::uint8_t(0));
+  std::fill_n(dep_.begin(), rows_, std::uint8_t(0));
+  std::fill_n(normed_.begin(), m, std::uint8_t(0));
   if (p.has_bounds) {
     const double inf = std::numeric_limits<double>::infinity();
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
       kind_[iu] = p.ub[j] == inf ? kOff : kHard;
       kind_[il] = p.lb[j] == -inf ? kOff : kHard;
-      state_[iu] = state_[il] = kInactive;
-      ready_[iu] = ready_[il] = 0;
-      dep_[iu] = dep_[il] = 0;
       gn2_[iu] = gn2_[il] = 1.0;
+      normed_[iu] = normed_[il] = 1;
     }
   }
   return true;
+}
+
+// |g_i|^2 of row i < m on first use, and the zero-row test: 0 x <= h holds for every x if
+// h >= 0 and for none if h < 0 (hard: infeasible; soft: relaxed by -h). False if the row is
+// off (zero) or not finite (input_bad_).
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
+  if (normed_[i]) return kind_[i] != kOff;
+  normed_[i] = 1;
+  const Problem& p = prob_;
+  const double* g = p.G.data() + i * NMax;
+  const double g2 = detail::dot(g, g, n_);
+  gn2_[i] = g2;
+  if (!detail::finite(g2) || !detail::finite(p.h[i])) {
+    input_bad_ = true;
+    kind_[i] = kOff;
+    return false;
+  }
+  const double zero = set_.zero_row_tol;
+  if (!(g2 > zero * zero)) {
+    kind_[i] = kOff;
+    if (p.h[i] < 0.0) (p.soft[i] ? zero_row_relaxed_ : zero_row_infeasible_) = true;
+    return false;
+  }
+  return true;
+}
+
+// Why the rows were rejected: validate() names a NaN / Inf entry; a finite row whose product
+// with x overflows is named by its residual.
+template <int NMax, int MMax>
+Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
+  out.error = validate(prob_);
+  if (out.error.ok()) {
+    int bad = 0;
+    for (int i = 0; i < prob_.m; ++i)
+      if (!detail::finite(res_[i]) || (normed_[i] && !detail::finite(gn2_[i]))) {
+        bad = i;
+        break;
+      }
+    out.error = ValidationError{Error::NonFiniteInput, "G", bad * n_, res_[bad]};
+  }
+  cache_n_ = 0;
+  out.status = Status::InvalidInput;
+  out.x.setZero();
+  out.y.setZero();
+  out.z.setZero();
+  out.slack.setZero();
+  out.info = DenseQPInfo{};
+  out.active_set.size = 0;
+  return out.status;
 }
 
 // m_i' = L^-1 g_i', normalized to |m_i| = 1; d_i = (h_i + m_i v) / |m_i| (unnormalized m_i).
@@ -331,18 +383,58 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
   const int n = n_, m = p.m;
   for (int c = 0; c < n; ++c) x_[c] = u_[c] - v_[c];
   detail::backward(Lp_, x_.data(), n, p.diagonal_P);
+  // Residuals, and the rows the primal check has to look at (in index order): violated ones
+  // (r < 0) and soft rows at their bound. Branch-free append (most rows hold); the row's kind
+  // and state are read before the stores (byte arrays may alias them otherwise).
+  int nc = 0;
+  const double* G = p.G.data();
+  const double* h = p.h.data();
   int i = 0;
   for (; i + 4 <= m; i += 4) {
+    std::uint8_t kd[4], sa[4];
+    for (int r = 0; r < 4; ++r) {
+      kd[r] = kind_[i + r];
+      sa[r] = state_[i + r];
+    }
     double gx[4];
-    detail::dot4(p.G.data() + i * NMax, NMax, x_.data(), n, gx);
-    for (int r = 0; r < 4; ++r) res_[i + r] = kind_[i + r] == kOff ? 0.0 : p.h[i + r] - gx[r];
+    detail::dot4(G + i * NMax, NMax, x_.data(), n, gx);
+    double v[4];
+    for (int r = 0; r < 4; ++r) v[r] = kd[r] == kOff ? 0.0 : h[i + r] - gx[r];
+    for (int r = 0; r < 4; ++r) res_[i + r] = v[r];
+    for (int r = 0; r < 4; ++r) {
+      cand_[nc] = static_cast<std::int16_t>(i + r);
+      nc += (v[r] < 0.0) | (sa[r] == kAtBound);
+    }
   }
-  for (; i < m; ++i) res_[i] = kind_[i] == kOff ? 0.0 : p.h[i] - detail::dot(p.G.data() + i * NMax, x_.data(), n);
+  for (; i < m; ++i) {
+    const std::uint8_t kd = kind_[i], sa = state_[i];
+    const double v = kd == kOff ? 0.0 : h[i] - detail::dot(G + i * NMax, x_.data(), n);
+    res_[i] = v;
+    cand_[nc] = static_cast<std::int16_t>(i);
+    nc += (v < 0.0) | (sa == kAtBound);
+  }
   if (p.has_bounds)
     for (int j = 0; j < n; ++j) {
-      res_[m + j] = kind_[m + j] == kOff ? 0.0 : p.ub[j] - x_[j];
-      res_[m + n + j] = kind_[m + n + j] == kOff ? 0.0 : x_[j] - p.lb[j];
+      const int iu = m + j, il = m + n + j;
+      res_[iu] = kind_[iu] == kOff ? 0.0 : p.ub[j] - x_[j];
+      res_[il] = kind_[il] == kOff ? 0.0 : x_[j] - p.lb[j];
+      cand_[nc] = static_cast<std::int16_t>(iu);
+      nc += res_[iu] < 0.0;
+      cand_[nc] = static_cast<std::int16_t>(il);
+      nc += res_[il] < 0.0;
     }
+  nc_ = nc;
+  if (!rows_checked_) {
+    // First pass of the solve: a NaN / Inf entry of G or h shows as a non-finite residual
+    // (r - r is 0 for finite r, NaN otherwise); four sums keep the chain short.
+    rows_checked_ = true;
+    double acc[4] = {0.0, 0.0, 0.0, 0.0};
+    int k = 0;
+    for (; k + 4 <= m; k += 4)
+      for (int r = 0; r < 4; ++r) acc[r] += res_[k + r] - res_[k + r];
+    for (; k < m; ++k) acc[0] += res_[k] - res_[k];
+    if (!(acc[0] + acc[1] + acc[2] + acc[3] == 0.0)) input_bad_ = true;
+  }
 }
 
 template <int NMax, int MMax>
@@ -425,7 +517,7 @@ double DenseQP<NMax, MMax>::append_column(int i, double* y) noexcept {
     const double* lp = Lf_.data() + p * kK;
     for (int c = 0; c < p; ++c) s -= lp[c] * y[c];
     y[p] = s;
-    dpiv -= s * s / Df_[p];
+    dpiv -= s * s * iDf_[p];
   }
   if (dpiv < 1e-4 * kkk && k > 0) {
     // K_kk - sum y^2/D cancels badly when the working set is ill-conditioned: recompute the
@@ -448,8 +540,9 @@ template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::append_row(int i, const double* y, double dpiv, double lam) noexcept {
   const int k = nf_;
   double* lk = Lf_.data() + k * kK;
-  for (int p = 0; p < k; ++p) lk[p] = y[p] / Df_[p];
+  for (int p = 0; p < k; ++p) lk[p] = y[p] * iDf_[p];
   Df_[k] = dpiv;
+  iDf_[k] = 1.0 / dpiv;
   fidx_[k] = i;
   lam_[k] = lam;
   state_[i] = kFree;
@@ -481,12 +574,13 @@ void DenseQP<NMax, MMax>::remove_position(int p) noexcept {
       double s = K_(a, c);
       const double* lc = Lf_.data() + c * kK;
       for (int l = 0; l < c; ++l) s -= la[l] * Df_[l] * lc[l];
-      la[c] = s / Df_[c];
+      la[c] = s * iDf_[c];
     }
     double dd = K_(a, a);
     for (int l = 0; l < a; ++l) dd -= la[l] * la[l] * Df_[l];
     // A subset of independent rows stays independent; guard against round-off only.
     Df_[a] = std::max(dd, set_.singular_tol * 1e-3 * K_(a, a));
+    iDf_[a] = 1.0 / Df_[a];
   }
 }
 
@@ -499,7 +593,7 @@ void DenseQP<NMax, MMax>::ldl_solve(double* b) const noexcept {
     for (int c = 0; c < a; ++c) s -= la[c] * b[c];
     b[a] = s;
   }
-  for (int a = 0; a < k; ++a) b[a] /= Df_[a];
+  for (int a = 0; a < k; ++a) b[a] *= iDf_[a];
   for (int a = k - 1; a >= 0; --a) {
     double s = b[a];
     for (int r = a + 1; r < k; ++r) s -= Lf_(r, a) * b[r];
@@ -521,15 +615,107 @@ void DenseQP<NMax, MMax>::compute_u(const double* lam, double* u) const noexcept
   for (int c = 0; c < n; ++c) u[c] = -u[c];
 }
 
+// ------------------------------------------------------------------ iterative refinement
+// The working-set point u = -H^-1 (M_F' lambda + f) is formed from terms that can be far larger
+// than u: with relaxed rows of large quadratic weight, f = sum (rho1 - rho2 d) m reaches 1e8 and
+// more while u stays O(10), so u (and x) carry an absolute error of eps |f| and the rows of the
+// working set, which hold exactly in exact arithmetic, are violated by up to ~1e-7 (found by the
+// controller fuzz next to relaxed barrier rows with slack 1e6). One step of iterative
+// refinement of the equality-constrained KKT system of the current working set fixes this:
+// the residuals are formed in x-space from the caller's data (the rows' residuals exactly to
+// rounding of g x - h), the correction is solved with the factors in hand (L of P, C of the
+// metric, LDL' of K), and the rows of F then hold to rounding of |g||x| + |h|:
+//   x-space stationarity s = P x + q + sum_F y_i g_i + sum_relaxed y_i g_i  (y as in finish())
+//   in u-space (u = L'x + L^-1 q): rho_u = L^-1 s, e_i = (g_i x - h_i) / w_i  (i in F)
+//   H du + M_F' dl = -rho_u,  M_F du = -e   =>   K dl = e - Nt C^-1 rho_u,
+//   du = -C^-T (C^-1 rho_u + Nt' dl).
+// Triggered when a working-set row is off by more than primal_tol (O(|F|) check per pass), and
+// every pass while rows are relaxed quadratically (the metric is not the identity).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::refine_if_needed() noexcept {
+  const double ptol2 = set_.primal_tol * set_.primal_tol;
+  for (int round = 0; round < 2; ++round) {
+    bool off = !metric_identity_ && round == 0;
+    for (int a = 0; a < nf_ && !off; ++a) {
+      const int i = fidx_[a];
+      const double r = res_[i];
+      off = r * r > ptol2 * gn2_[i];
+    }
+    if (!off) return;
+    refine();
+    primal_residuals();
+  }
+}
+
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::refine() noexcept {
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  double s[NMax];
+  for (int a = 0; a < n; ++a) {
+    double v = p.q[a];
+    if (p.diagonal_P) {
+      v += p.P(a, a) * x_[a];
+    } else {
+      for (int b = 0; b < n; ++b) v += (a >= b ? p.P(a, b) : p.P(b, a)) * x_[b];
+    }
+    s[a] = v;
+  }
+  // Adds y * g_i (row i of G, or the signed unit row of a bound).
+  auto add_row = [&](int i, double y) {
+    if (i < m) {
+      const double* g = p.G.data() + i * NMax;
+      for (int a = 0; a < n; ++a) s[a] += y * g[a];
+    } else if (i < m + n) {
+      s[i - m] += y;
+    } else {
+      s[i - m - n] -= y;
+    }
+  };
+  for (int a = 0; a < nf_; ++a) add_row(fidx_[a], lam_[a] / w_[fidx_[a]]);
+  for (int i = 0; i < m; ++i) {
+    const std::uint8_t sti = state_[i];
+    if (sti == kAtBound) add_row(i, p.rho_linear[i]);
+    else if (sti == kRelaxedQuad) add_row(i, p.rho_linear[i] + p.rho_quadratic[i] * -res_[i]);
+  }
+  detail::forward(Lp_, s, n, p.diagonal_P);     // rho_u
+  if (!metric_identity_) detail::forward(C_, s, n, false);  // C^-1 rho_u
+  double dl[NMax];
+  for (int a = 0; a < nf_; ++a) {
+    const int i = fidx_[a];
+    dl[a] = -res_[i] / w_[i] - detail::dot(Nt_.data() + a * NMax, s, n);
+  }
+  ldl_solve(dl);
+  double du[NMax];
+  for (int c = 0; c < n; ++c) du[c] = s[c];
+  for (int a = 0; a < nf_; ++a) {
+    const double* nt = Nt_.data() + a * NMax;
+    for (int c = 0; c < n; ++c) du[c] += dl[a] * nt[c];
+  }
+  if (!metric_identity_) detail::backward(C_, du, n, false);
+  for (int c = 0; c < n; ++c) u_[c] -= du[c];
+  for (int a = 0; a < nf_; ++a) lam_[a] += dl[a];
+}
+
 template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
   // Relaxed rows first (they fix the metric), then the free rows with zero multipliers,
-  // which is dual feasible; dependent rows are skipped.
+  // which is dual feasible; dependent rows are skipped. A non-finite seeded row stops the
+  // seeding (input_bad_; solve_impl rejects the problem).
+  const int m = prob_.m;
   bool quad = false;
   for (int k = 0; k < w.size && k < kRowsMax; ++k) {
     const int i = w.rows[k];
-    if (i < 0 || i >= rows_ || kind_[i] != kSoft || !w.relaxed[k] || state_[i] != kInactive) continue;
+    if (i < 0 || i >= rows_ || !w.relaxed[k] || (i < m && !ensure_norm(i))) {
+      if (input_bad_) return;
+      continue;
+    }
+    if (kind_[i] != kSoft || state_[i] != kInactive) continue;
     transform(i);
+    if (!detail::finite(d_[i])) {
+      input_bad_ = true;
+      return;
+    }
     const double* mi = M_.data() + i * NMax;
     if (r2_[i] > 0.0) {
       state_[i] = kRelaxedQuad;
@@ -543,14 +729,120 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
   if (quad) factor_metric();
   for (int c = 0; c < n_; ++c) ft_[c] = f_[c];
   if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
-  for (int k = 0; k < w.size && k < kRowsMax; ++k) {
+  // Rows whose data did not change since the last solve keep their factor: the leading
+  // positions of the last factor are taken over as they are (only d_i, which depends on h_i
+  // and q, is recomputed), and the other unchanged rows are appended first so that they lead
+  // the factor next time. Rows that changed are appended after them.
+  const int k_end = std::min(w.size, kRowsMax);
+  std::uint8_t unchanged[kRowsMax];
+  const bool reuse = metric_identity_ && cache_usable();
+  for (int k = 0; k < k_end; ++k) {
     const int i = w.rows[k];
-    if (i < 0 || i >= rows_ || kind_[i] == kOff || state_[i] != kInactive) continue;
-    if (nf_ >= n_) break;
-    double y[NMax];
-    const double dpiv = append_column(i, y);
-    if (dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(i, y, dpiv, 0.0);
+    unchanged[k] = reuse && !w.relaxed[k] && i >= 0 && i < m && cache_position(i) >= 0;
   }
+  if (reuse)
+    while (nf_ < cache_n_) {
+      // The next cached position must be the next unchanged free row in the seed's order.
+      int k = 0;
+      for (; k < k_end; ++k)
+        if (unchanged[k] && w.rows[k] == cache_rows_[nf_]) break;
+      if (k == k_end) break;
+      const int i = cache_rows_[nf_];
+      if (kind_[i] == kOff || state_[i] != kInactive) break;
+      unchanged[k] = 2;  // taken over
+      normed_[i] = 1;    // gn2_[i] is that of the identical row
+      const double* mi = M_.data() + i * NMax;
+      d_[i] = prob_.h[i] / w_[i] + detail::dot(mi, v_.data(), n_);
+      if (!detail::finite(d_[i])) {
+        input_bad_ = true;
+        return;
+      }
+      lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
+      const bool soft = kind_[i] == kSoft;
+      r1_[i] = soft ? prob_.rho_linear[i] * w_[i] : 0.0;
+      r2_[i] = soft ? prob_.rho_quadratic[i] * w_[i] * w_[i] : 0.0;
+      ready_[i] = 1;
+      state_[i] = kFree;
+      lam_[nf_] = 0.0;
+      ++nf_;
+    }
+  for (int pass = 0; pass < 2; ++pass)
+    for (int k = 0; k < k_end; ++k) {
+      if (unchanged[k] == 2 || (pass == 0) != (unchanged[k] == 1)) continue;
+      const int i = w.rows[k];
+      if (i < 0 || i >= rows_ || (i < m && !ensure_norm(i))) {
+        if (input_bad_) return;
+        continue;
+      }
+      if (kind_[i] == kOff || state_[i] != kInactive) continue;
+      if (nf_ >= n_) break;
+      double y[NMax];
+      const double dpiv = append_column(i, y);
+      if (!detail::finite(d_[i])) {
+        input_bad_ = true;
+        return;
+      }
+      if (dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(i, y, dpiv, 0.0);
+    }
+}
+
+// The factor of the last solve can be reused if P and n are the same (the rows' normalized
+// form depends on P only through its factor) and that factor was built in the identity metric.
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::cache_usable() const noexcept {
+  const Problem& p = prob_;
+  if (cache_n_ == 0 || cache_vars_ != p.n || cache_diag_ != p.diagonal_P) return false;
+  const int n = p.n;
+  if (p.diagonal_P) {
+    for (int j = 0; j < n; ++j)
+      if (!(cache_P_(j, j) == p.P(j, j))) return false;
+  } else {
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b <= a; ++b)
+        if (!(cache_P_(a, b) == p.P(a, b))) return false;
+  }
+  return true;
+}
+
+// Position of row i in the last factor if its G row is bit-identical to the cached copy, else -1.
+template <int NMax, int MMax>
+int DenseQP<NMax, MMax>::cache_position(int i) const noexcept {
+  for (int a = 0; a < cache_n_; ++a) {
+    if (cache_rows_[a] != i) continue;
+    const double* g = prob_.G.data() + i * NMax;
+    const double* c = cache_g_.data() + a * NMax;
+    for (int k = 0; k < n_; ++k)
+      if (!(g[k] == c[k])) return -1;
+    return a;
+  }
+  return -1;
+}
+
+// Remember the factor's rows (leading G rows only; a bound row ends the reusable prefix).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::save_cache() noexcept {
+  const Problem& p = prob_;
+  const int n = n_;
+  cache_n_ = 0;
+  if (!metric_identity_) return;
+  cache_vars_ = n;
+  cache_diag_ = p.diagonal_P;
+  if (p.diagonal_P) {
+    for (int j = 0; j < n; ++j) cache_P_(j, j) = p.P(j, j);
+  } else {
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b <= a; ++b) cache_P_(a, b) = p.P(a, b);
+  }
+  int a = 0;
+  for (; a < nf_; ++a) {
+    const int i = fidx_[a];
+    if (i >= p.m) break;
+    cache_rows_[a] = static_cast<std::int16_t>(i);
+    const double* g = p.G.data() + i * NMax;
+    double* c = cache_g_.data() + a * NMax;
+    for (int k = 0; k < n; ++k) c[k] = g[k];
+  }
+  cache_n_ = a;
 }
 
 // ------------------------------------------------------------------ the dual active-set loop
@@ -560,7 +852,7 @@ Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
   const auto t0 = std::chrono::steady_clock::now();
   const WarmStart* w = nullptr;
   if (warm != nullptr) {
-    seed_copy_ = *warm;  // warm may alias out.active_set or last_, which finish() overwrites
+    copy_warm(*warm, seed_copy_);  // warm may alias out.active_set or last_, which finish() overwrites
     w = &seed_copy_;
   }
   const Status st = solve_impl(out, w);
@@ -583,6 +875,7 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
   }
   clear_working_set();
   if (warm != nullptr) seed(*warm);
+  if (input_bad_) return reject(out);
 
   const int n = n_;
   const double ptol = set_.primal_tol, dtol = set_.dual_tol;
@@ -684,16 +977,21 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
     //    or an at-bound soft row that now holds. Scores are compared as fractions num / den.
     compute_u(lam_.data(), u_.data());
     primal_residuals();
+    if (input_bad_) return reject(out);
+    const double ptol2 = ptol * ptol;
+    refine_if_needed();
     int best = -1;
     double best_num = 0.0, best_den = 1.0;
-    const double ptol2 = ptol * ptol;
-    for (int i = 0; i < rows_; ++i) {
-      if (kind_[i] == kOff) continue;
+    for (int c = 0; c < nc_; ++c) {
+      // Candidates from primal_residuals(); off rows have r = 0 and never enter the working set.
+      const int i = cand_[c];
       const double r = res_[i];
       const std::uint8_t sti = state_[i];
       double num, den;
       if (sti == kInactive) {
-        if (!(r < 0.0) || !(r * r > ptol2 * gn2_[i])) continue;
+        if (!(r < 0.0)) continue;
+        if (!normed_[i] && !ensure_norm(i)) continue;  // a zero row: off from now on
+        if (!(r * r > ptol2 * gn2_[i])) continue;
         num = r * r;
         den = gn2_[i];
       } else if (sti == kAtBound) {
@@ -715,8 +1013,8 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       bool changed = false;
       int qbest = -1;
       double qworst = 0.0;
-      for (int i = 0; i < rows_; ++i) {
-        if (kind_[i] != kSoft || !(r2_[i] > 0.0)) continue;
+      auto consider = [&](int i) {
+        if (kind_[i] != kSoft || !(r2_[i] > 0.0)) return;
         double v = 0.0;
         if (state_[i] == kAtBound) v = -res_[i] / w_[i];
         else if (state_[i] == kRelaxedQuad) v = res_[i] / w_[i];
@@ -724,7 +1022,13 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
           qworst = v;
           qbest = i;
         }
-      }
+      };
+      // Without rows in the metric only at-bound rows can move, and they are all candidates
+      // (primal_residuals lists them in index order): no pass over every row.
+      if (n_quad_ > 0)
+        for (int i = 0; i < rows_; ++i) consider(i);
+      else
+        for (int c = 0; c < nc_; ++c) consider(cand_[c]);
       if (qbest >= 0) {
         const double* mi = Md + qbest * NMax;
         const bool to_quad = state_[qbest] == kAtBound;
@@ -738,6 +1042,10 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
         refactor_working_set();
         continue;
       }
+      // Zero rows with h < 0 hold for no x; one that was never violated along the way (only
+      // possible for |g| x of the order of |h|) is still found here.
+      for (int i = 0; i < prob_.m; ++i)
+        if (!normed_[i] && prob_.h[i] < 0.0) ensure_norm(i);
       finish(out, Status::Solved, iters, true);
       return out.status;
     }
@@ -846,18 +1154,7 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
     compute_u(lam_.data(), u_.data());
     primal_residuals();
   }
-  // Multipliers of the normalized rows (rows outside the working set have 0).
   const double* Md = M_.data();
-  for (int i = 0; i < rows_; ++i) {
-    const std::uint8_t sti = state_[i];
-    double l = 0.0;
-    if (sti == kAtBound) l = r1_[i];
-    if (sti == kRelaxedQuad) {
-      const double sn = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
-      l = r1_[i] + r2_[i] * std::max(0.0, sn);
-    }
-    lam_row_[i] = l;
-  }
   for (int a = 0; a < nf_; ++a) lam_row_[fidx_[a]] = lam_[a];
   for (int c = 0; c < n; ++c) out.x[c] = x_[c];
   for (int c = n; c < NMax; ++c) out.x[c] = 0.0;
@@ -879,20 +1176,40 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   for (int a = 0; a < n; ++a) obj += 0.5 * (grad[a] + p.q[a]) * out.x[a];
   bool relaxed = zero_row_relaxed_;
   double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
+  std::fill_n(out.y.data(), m, 0.0);  // entries beyond m are not written (see DenseQPResult)
+  std::fill_n(out.slack.data(), m, 0.0);
+  // Rows outside the working set have y = 0 and no slack: only hard rows' feasibility is read
+  // (one pass); working-set, relaxed and zero rows take the full path.
+  std::int16_t relaxed_rows[kRowsMax];
+  int n_relaxed = 0;
   for (int i = 0; i < m; ++i) {
+    const std::uint8_t sti = state_[i], kd = kind_[i];
+    if (sti == kInactive && kd == kHard) {
+      primal = std::max(primal, -res_[i]);
+      continue;
+    }
+    if (sti == kInactive && kd == kSoft) continue;
     const double* gi = p.G.data() + i * NMax;
-    const double r = kind_[i] == kOff ? -p.h[i] : -res_[i];  // g_i x - h_i
-    const double y = state_[i] == kInactive ? 0.0 : lam_row_[i] / w_[i];
+    const double r = kd == kOff ? -p.h[i] : -res_[i];  // g_i x - h_i
+    double l = 0.0;  // normalized multiplier
+    if (sti == kFree) l = lam_row_[i];
+    else if (sti == kAtBound) l = r1_[i];
+    else if (sti == kRelaxedQuad) {
+      const double sn = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
+      l = r1_[i] + r2_[i] * std::max(0.0, sn);
+    }
+    if (sti == kAtBound || sti == kRelaxedQuad) relaxed_rows[n_relaxed++] = static_cast<std::int16_t>(i);
+    const double y = sti == kInactive ? 0.0 : l / w_[i];
     out.y[i] = y;
     if (y != 0.0)
       for (int a = 0; a < n; ++a) grad[a] += y * gi[a];
     double s = 0.0;
     if (p.soft[i]) {
       // Only rows the solver relaxed carry slack: a held row's round-off is not a relaxation.
-      const bool rel = state_[i] == kAtBound || state_[i] == kRelaxedQuad;
+      const bool rel = sti == kAtBound || sti == kRelaxedQuad;
       s = rel ? std::max(0.0, r) : 0.0;
-      if (kind_[i] == kOff) s = std::max(0.0, -p.h[i]);
-      if (kind_[i] != kOff && s > set_.primal_tol * w_[i]) relaxed = true;
+      if (kd == kOff) s = std::max(0.0, -p.h[i]);
+      if (kd != kOff && s > set_.primal_tol * w_[i]) relaxed = true;
       obj += p.rho_linear[i] * s + 0.5 * p.rho_quadratic[i] * s * s;
       max_slack = std::max(max_slack, s);
     } else {
@@ -901,16 +1218,12 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
     out.slack[i] = s;
     compl_ = std::max(compl_, std::fabs(y * (r - s)));
   }
-  for (int i = m; i < MMax; ++i) {
-    out.y[i] = 0.0;
-    out.slack[i] = 0.0;
-  }
   out.z.setZero();
   if (p.has_bounds) {
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      const double yu = state_[iu] == kInactive ? 0.0 : lam_row_[iu] / w_[iu];
-      const double yl = state_[il] == kInactive ? 0.0 : lam_row_[il] / w_[il];
+      const double yu = state_[iu] == kFree ? lam_row_[iu] / w_[iu] : 0.0;
+      const double yl = state_[il] == kFree ? lam_row_[il] / w_[il] : 0.0;
       out.z[j] = yu - yl;
       grad[j] += yu - yl;
       const double ru = out.x[j] - p.ub[j], rl = p.lb[j] - out.x[j];
@@ -927,20 +1240,20 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   info.complementarity = compl_;
   info.objective = obj;
 
-  // Working set for the next solve.
+  // Working set for the next solve: the free rows in factor order, then the relaxed ones.
   WarmStart& ws = out.active_set;
   ws.size = 0;
   for (int a = 0; a < nf_; ++a) {
     ws.rows[ws.size] = static_cast<std::int16_t>(fidx_[a]);
     ws.relaxed[ws.size++] = false;
   }
-  for (int i = 0; i < rows_; ++i)
-    if (state_[i] == kAtBound || state_[i] == kRelaxedQuad) {
-      ws.rows[ws.size] = static_cast<std::int16_t>(i);
-      ws.relaxed[ws.size++] = true;
-    }
+  for (int k = 0; k < n_relaxed; ++k) {
+    ws.rows[ws.size] = relaxed_rows[k];
+    ws.relaxed[ws.size++] = true;
+  }
   info.active_set = ws.size;
-  last_ = ws;
+  copy_warm(ws, last_);
+  save_cache();
 
   if (st == Status::Solved && zero_row_infeasible_) st = Status::Infeasible;
   if (st == Status::Solved && relaxed) st = Status::SolvedRelaxed;
