@@ -12,12 +12,11 @@
 #include <string>
 #include <vector>
 
+#include "arrays.hpp"
 #include "bind.hpp"
 
 namespace sqam::bind {
 namespace {
-
-using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 Arr finite_array(const py::handle& obj, int ndim, py::ssize_t last, const char* name) {
   Arr a = Arr::ensure(obj);

@@ -11,13 +11,13 @@
 #include <memory>
 #include <vector>
 
+#include "arrays.hpp"
 #include "bind.hpp"
 
 namespace sqam::bind {
 namespace {
 
 using QP = DenseQP<16, 256>;
-using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 /// What Python receives: copies of the leading blocks of DenseQPResult.
 struct PyQPResult {
