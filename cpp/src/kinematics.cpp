@@ -3,19 +3,12 @@
 
 #include <cmath>
 
+#include "inline_math.hpp"
+
 namespace sqam {
 namespace {
 
-// sin and cos of one angle in one call where the compiler offers it (the plant's RHS calls
-// these several times per evaluation).
-inline void sin_cos(double a, double& s, double& c) noexcept {
-#if defined(__GNUC__) && !defined(__clang__)
-  __builtin_sincos(a, &s, &c);
-#else
-  s = std::sin(a);
-  c = std::cos(a);
-#endif
-}
+using detail::sin_cos;
 inline Mat3 rot_z(double a) noexcept {
   double s, c;
   sin_cos(a, s, c);

@@ -8,6 +8,8 @@
 
 #include <cmath>
 
+#include "inline_math.hpp"
+
 namespace sqam {
 namespace {
 
@@ -15,15 +17,7 @@ inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept {
   return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
 }
 inline double clampd(double v, double lo, double hi) noexcept { return v < lo ? lo : (v > hi ? hi : v); }
-// sin and cos of one angle in one call where the compiler offers it.
-inline void sin_cos(double a, double& s, double& c) noexcept {
-#if defined(__GNUC__) && !defined(__clang__)
-  __builtin_sincos(a, &s, &c);
-#else
-  s = std::sin(a);
-  c = std::cos(a);
-#endif
-}
+using detail::sin_cos;
 // Plain 3-vectors and symmetric 3x3 matrices for Plant::rhs.
 struct V3 {
   double x, y, z;

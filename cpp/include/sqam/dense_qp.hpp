@@ -192,6 +192,7 @@ class DenseQP {
   void primal_residuals() noexcept;
   bool ensure_norm(int i) noexcept;
   Status reject(Result& out) noexcept;
+  Status invalid_result(Result& out) noexcept;  // InvalidInput with a zero, finite result
   void refine_if_needed() noexcept;
   void refine() noexcept;
   bool cache_usable() const noexcept;

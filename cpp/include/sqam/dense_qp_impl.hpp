@@ -313,6 +313,11 @@ Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
     out.error = ValidationError{Error::NonFiniteInput, "G", bad * n_, res_[bad]};
   }
   cache_n_ = 0;
+  return invalid_result(out);
+}
+
+template <int NMax, int MMax>
+Status DenseQP<NMax, MMax>::invalid_result(Result& out) noexcept {
   out.status = Status::InvalidInput;
   out.x.setZero();
   out.y.setZero();
@@ -863,16 +868,7 @@ Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
 
 template <int NMax, int MMax>
 Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexcept {
-  if (!build(out)) {
-    out.status = Status::InvalidInput;
-    out.x.setZero();
-    out.y.setZero();
-    out.z.setZero();
-    out.slack.setZero();
-    out.info = DenseQPInfo{};
-    out.active_set.size = 0;
-    return out.status;
-  }
+  if (!build(out)) return invalid_result(out);
   clear_working_set();
   if (warm != nullptr) seed(*warm);
   if (input_bad_) return reject(out);
