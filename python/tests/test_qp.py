@@ -261,6 +261,20 @@ def test_soft_rows_exact_when_feasible():
             np.testing.assert_allclose(res.x, hard.x, atol=1e-9 * (1 + np.abs(hard.x).max()))
 
 
+def explicit_slack_qp(P, q, G, h, soft, r1, r2):
+    """The soft QP (penalty r1 s + 1/2 r2 s^2 on the soft rows) as a plain QP in (x, s):
+    G x - s <= h on soft rows, -s <= 0; returns (P, q, G, h) of the augmented problem."""
+    n, m = q.size, h.size
+    idx = np.flatnonzero(soft)
+    ns = idx.size
+    Pa = np.zeros((n + ns, n + ns)); Pa[:n, :n] = P; Pa[n:, n:] = np.diag(r2[idx])
+    qa = np.r_[q, r1[idx]]
+    Ga = np.zeros((m + ns, n + ns)); Ga[:m, :n] = G
+    Ga[idx, n + np.arange(ns)] = -1.0
+    Ga[m + np.arange(ns), n + np.arange(ns)] = -1.0
+    return Pa, qa, Ga, np.r_[h, np.zeros(ns)]
+
+
 def test_soft_rows_match_explicit_slack_qp():
     """Relaxed solutions equal the QP with explicit slack variables (solved by quadprog)."""
     rng = np.random.default_rng(9)
@@ -276,13 +290,7 @@ def test_soft_rows_match_explicit_slack_qp():
         res = solve_qp(P, q, G, h, soft=soft, rho_linear=r1, rho_quadratic=r2)
         idx = np.flatnonzero(soft)
         ns = idx.size
-        Pa = np.zeros((n + ns, n + ns)); Pa[:n, :n] = P; Pa[n:, n:] = np.diag(r2[idx])
-        qa = np.r_[q, r1[idx]]
-        Ga = np.zeros((m + ns, n + ns)); Ga[:m, :n] = G
-        Ga[idx, n + np.arange(ns)] = -1.0
-        Ga[m + np.arange(ns), n + np.arange(ns)] = -1.0
-        ha = np.r_[h, np.zeros(ns)]
-        ref = qpsolvers.solve_qp(Pa, qa, Ga, ha, solver="quadprog")
+        ref = qpsolvers.solve_qp(*explicit_slack_qp(P, q, G, h, soft, r1, r2), solver="quadprog")
         assert ref is not None
         sc = 1 + np.abs(ref[:n]).max()
         np.testing.assert_allclose(res.x, ref[:n], atol=1e-7 * sc)
@@ -301,15 +309,8 @@ def _explicit_slack_daqp(P, q, G, h, soft, r1, r2):
     """The soft QP with explicit slack variables, solved by DAQP at tight tolerances."""
     import daqp
 
-    n, m = q.size, h.size
-    idx = np.flatnonzero(soft)
-    ns = idx.size
-    Pa = np.zeros((n + ns, n + ns)); Pa[:n, :n] = P; Pa[n:, n:] = np.diag(r2[idx])
-    qa = np.r_[q, r1[idx]]
-    Ga = np.zeros((m + ns, n + ns)); Ga[:m, :n] = G
-    Ga[idx, n + np.arange(ns)] = -1.0
-    Ga[m + np.arange(ns), n + np.arange(ns)] = -1.0
-    ha = np.r_[h, np.zeros(ns)]
+    m, ns = h.size, int(np.count_nonzero(soft))
+    Pa, qa, Ga, ha = explicit_slack_qp(P, q, G, h, soft, r1, r2)
     x, _, flag, _ = daqp.solve(Pa, qa, Ga, ha, np.full(m + ns, -1e30), np.zeros(m + ns, dtype=np.int32),
                                primal_tol=1e-12, dual_tol=1e-14)
     return x, flag
