@@ -18,8 +18,7 @@ import numpy as np
 
 from . import _core
 from .geometry import Superquadric
-from .model import AerialManipulator, _sample, scenario_from
-from .poses import quat_from_rotation
+from .model import AerialManipulator, _sample, plant_at_rest
 
 ROBOT_SQ_NAMES = ("prop0", "prop1", "prop2", "prop3", "prop4", "prop5", "link1", "link2")
 
@@ -129,15 +128,7 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     if Th is None:
         Th = np.tile(np.zeros(3) if theta0 is None else np.asarray(theta0, float), (n, 1))
     theta0 = Th[0].copy() if theta0 is None else np.asarray(theta0, float)
-    plant = _core.Plant(am._core, scenario_from(scenario))
-    st = _core.PlantState()
-    st.p = q0[:3]
-    st.quat = quat_from_rotation(_core.rotation_zyx(q0[3:]))
-    st.theta = theta0
-    plant.reset(st)
-    T_hold = plant.hover_thrust(q0[3:])
-    st.thrust = np.clip(T_hold, am.config["vehicle"]["thrust_min"], am.config["vehicle"]["thrust_max"])
-    plant.reset(st)
+    plant, T_hold = plant_at_rest(am, scenario, q0, theta0)
     ctrl.dob_enabled = bool(use_dob)
     ctrl.reset(q0, np.zeros(6), theta0, np.zeros(3), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)
     appear = None

@@ -138,6 +138,23 @@ def _sample(ref, t, width, name):
     return np.ascontiguousarray(arr)
 
 
+def plant_at_rest(am: "AerialManipulator", scenario, q0, theta0=None):
+    """A C++ Plant built from `scenario` (dict of _core.Scenario fields or None), reset at rest at
+    q0 = [p, roll, pitch, yaw] with arm angles theta0 (default 0) and its rotors at the hover
+    thrusts of that attitude (held within the thrust limits). Returns (plant, hover thrusts)."""
+    q0 = np.asarray(q0, float)
+    plant = _core.Plant(am._core, scenario_from(scenario))
+    st = _core.PlantState()
+    st.p = q0[:3]
+    st.quat = quat_from_rotation(_core.rotation_zyx(q0[3:]))
+    st.theta = np.zeros(3) if theta0 is None else np.asarray(theta0, float)
+    plant.reset(st)
+    T_hold = plant.hover_thrust(q0[3:])
+    st.thrust = np.clip(T_hold, am.config["vehicle"]["thrust_min"], am.config["vehicle"]["thrust_max"])
+    plant.reset(st)
+    return plant, T_hold
+
+
 def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None, theta0=None,
              scenario=None, use_dob=True, dob_warm_start=True) -> dict:
     """Run the DOB inner loop on the plant for `duration` seconds at controller.rate_hz.
@@ -169,15 +186,7 @@ def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None,
     if Th is None:
         Th = np.tile(np.zeros(3) if theta0 is None else np.asarray(theta0, float), (n, 1))
     theta0 = Th[0].copy() if theta0 is None else np.asarray(theta0, float)
-    plant = _core.Plant(am._core, scenario_from(scenario))
-    st = _core.PlantState()
-    st.p = q0[:3]
-    st.quat = quat_from_rotation(_core.rotation_zyx(q0[3:]))
-    st.theta = theta0
-    plant.reset(st)
-    T_hold = plant.hover_thrust(q0[3:])
-    st.thrust = np.clip(T_hold, am.config["vehicle"]["thrust_min"], am.config["vehicle"]["thrust_max"])
-    plant.reset(st)
+    plant, T_hold = plant_at_rest(am, scenario, q0, theta0)
     ctrl = _core.DobController(am._core)
     ctrl.dob_enabled = bool(use_dob)
     ctrl.reset(q0, np.zeros(6), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)

@@ -4,7 +4,6 @@ checks, finite differences and bad input. Run from outside the tree:
 """
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -306,11 +305,7 @@ def _closed_loop_states(am, method, substeps, duration=4.0):
     scen = {"gust_peak": 4.0, "gust_start": 0.5, "gust_duration": 2.0, "gust_rise": 0.3, "gust_direction": [1, 0.5, 0],
             "mass_error": 0.05, "inertia_error": [0.1, -0.1, 0.1], "wind_force": [0.3, 0.0, 0.0]}
     target = np.array([0.1, -0.1, 1.1, 0.0, 0.0, 0.2])
-    plant = _core.Plant(am._core, st.model.scenario_from(scen))
-    s = _core.PlantState()
-    s.p = HOVER[:3]
-    s.thrust = plant.hover_thrust(np.zeros(3))
-    plant.reset(s)
+    plant, _ = st.model.plant_at_rest(am, scen, HOVER)
     c = _core.DobController(am._core)
     c.reset(HOVER, np.zeros(6))
     step = getattr(plant, method)
