@@ -28,11 +28,6 @@ Arr finite_array(const py::handle& obj, int ndim, py::ssize_t last, const char* 
   return a;
 }
 
-Vec5 vec5(const py::handle& obj, const char* name) {
-  Arr a = finite_array(obj, 1, 5, name);
-  return Eigen::Map<const Vec5>(a.data());
-}
-
 std::unique_ptr<PlanarCollisionChecker> make_checker(const AerialManipulator& am, const py::handle& shapes,
                                                      const py::handle& poses) {
   Arr sh = finite_array(shapes, 2, 3, "obstacle_shapes");
@@ -58,7 +53,7 @@ void bind_baselines(py::module_& m) {
       .def(py::init(&make_checker), py::arg("am"), py::arg("obstacle_shapes"), py::arg("obstacle_poses"))
       .def_property_readonly("obstacle_count", &PlanarCollisionChecker::obstacle_count)
       .def("min_distance", [](const PlanarCollisionChecker& c, const py::handle& z, double cutoff) {
-        return c.min_distance(vec5(z, "z_sys"), cutoff);
+        return c.min_distance(finite_vec<5>(z, "z_sys"), cutoff);
       }, py::arg("z_sys"), py::arg("cutoff") = 1e300,
          "smallest signed robot-obstacle distance [m]; exact when <= cutoff, else a lower bound above it")
       .def("min_distances", [](const PlanarCollisionChecker& c, const py::handle& z, double cutoff) {
@@ -73,11 +68,11 @@ void bind_baselines(py::module_& m) {
         return out;
       }, py::arg("z_sys"), py::arg("cutoff") = 1e300, "min_distance of each row of z_sys (N, 5)")
       .def("is_free", [](const PlanarCollisionChecker& c, const py::handle& z, double clearance) {
-        return c.is_free(vec5(z, "z_sys"), clearance);
+        return c.is_free(finite_vec<5>(z, "z_sys"), clearance);
       }, py::arg("z_sys"), py::arg("clearance") = 0.0)
       .def("segment_free", [](const PlanarCollisionChecker& c, const py::handle& za, const py::handle& zb,
                               double clearance, double max_point_step) {
-        return c.segment_free(vec5(za, "z_a"), vec5(zb, "z_b"), clearance, max_point_step);
+        return c.segment_free(finite_vec<5>(za, "z_a"), finite_vec<5>(zb, "z_b"), clearance, max_point_step);
       }, py::arg("z_a"), py::arg("z_b"), py::arg("clearance") = 0.0, py::arg("max_point_step") = 0.01,
          "straight z_sys segment free at checks <= max_point_step [m] of robot-point motion apart")
       .def("check_motion", [](const PlanarCollisionChecker& c, const std::array<double, 5>& za,
@@ -94,7 +89,7 @@ void bind_baselines(py::module_& m) {
          "n = max(ceil(|dxy| / xy_step), ceil(|dpsi| / yaw_step), ceil(|dtheta| / joint_step)) segments, the end "
          "state and the n - 1 interior states k / n checked (the start is assumed valid), psi along the shorter arc")
       .def("point_motion_bound", [](const PlanarCollisionChecker& c, const py::handle& dz) {
-        return c.point_motion_bound(vec5(dz, "dz"));
+        return c.point_motion_bound(finite_vec<5>(dz, "dz"));
       }, py::arg("dz"));
 }
 
