@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import inspect
 import io
 import json
 import math
@@ -238,10 +237,8 @@ def run_one(job: dict) -> dict:
         row.update(outcome="invalid_scene", message=str(exc), success=False)
     else:
         try:
-            kw = dict(settle=float(job["settle"]), seed=params["noise_seed"], progress=None)
-            if "check_every" in inspect.signature(mission.run).parameters:
-                kw["check_every"] = int(job.get("check_every", 20))
-            res = mission.run(sc, **kw)
+            res = mission.run(sc, settle=float(job["settle"]), seed=params["noise_seed"], progress=None,
+                              check_every=int(job.get("check_every", 20)))
         except ValueError as exc:  # the planner's infeasibility reports (target unreachable, no path, ...)
             row.update(outcome="plan_failed", message=str(exc), success=False)
         except Exception as exc:  # noqa: BLE001 -- recorded, the campaign goes on

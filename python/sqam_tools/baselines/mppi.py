@@ -81,16 +81,9 @@ def _wrap(a):
 def goal_pose(problem: Problem, grid: int = 13) -> np.ndarray | None:
     """The collision-free z_sys with the end-effector on the target and the smallest joint
     angles (13 x 13 grid within the joint limits), or None if there is none."""
-    from ..planner.plan import body_pose_for_eef
+    from ..planner.plan import reach_pose
 
-    t1 = np.linspace(problem.joint_lo[0], problem.joint_hi[0], grid)
-    t3 = np.linspace(problem.joint_lo[1], problem.joint_hi[1], grid)
-    cand = sorted(((a, b) for a in t1 for b in t3), key=lambda ab: ab[0] ** 2 + ab[1] ** 2)
-    for a, b in cand:
-        z = body_pose_for_eef(problem.cfg, problem.target, a, b)
-        if problem.checker.min_distance(z, 0.05) > 0.0:
-            return z
-    return None
+    return reach_pose(problem.cfg, problem.target, lambda z: problem.checker.min_distance(z, 0.05) > 0.0, grid)
 
 
 class CostToGo:
@@ -181,9 +174,9 @@ def run_mppi(problem: Problem, seed: int = 0, **options) -> Result:
     if o["cost_to_go"]:
         zg = goal_pose(problem)
         if zg is not None:
-            v, pr = problem.cfg["vehicle"], problem.cfg["propellers"]
-            r_body = v["arm_length"] + max(pr["semi_axes"][:2])
-            ctg = CostToGo(problem, zg[:2], float(o["grid"]), r_body)
+            from ..planner.plan import footprint_radius
+
+            ctg = CostToGo(problem, zg[:2], float(o["grid"]), footprint_radius(problem.cfg))
             # the collision hinge must not exceed what the goal pose allows (else it walls the goal off)
             margin = min(margin, max(0.01, chk.min_distance(zg, 1.0) - 0.01))
     t_map = time.perf_counter() - t0
@@ -242,12 +235,13 @@ def run_mppi(problem: Problem, seed: int = 0, **options) -> Result:
         U = np.clip(U + dU, -vmax, vmax)
         z_new = z + U[0]
         z_new[3:] = np.clip(z_new[3:], lo, hi)
-        if chk.min_distance(z_new, 1.0) <= 0.0:
+        d_new = float(chk.min_distance(z_new, 1.0))
+        if d_new <= 0.0:
             guarded += 1
             free = np.nonzero(d[:, 0] > 0.0)[0]
             z_new = Z[free[np.argmin(S[free])], 0].copy() if free.size else z.copy()
-        z = z_new
-        d_now = float(chk.min_distance(z, 1.0))
+            d_new = float(chk.min_distance(z_new, 1.0))
+        z, d_now = z_new, d_new
         path.append(z.copy())
         U = np.vstack([U[1:], U[-1:]])
         e = g.eef_many(z[None])[0]

@@ -109,21 +109,36 @@ def body_pose_for_eef(cfg, eef, theta1, theta3):
     return np.array([base[0], base[1], psi, theta1, theta3])
 
 
-def _check_reach(sc, cfg, planner, grid: int = 13):
-    """Some collision-free body pose must put the end-effector on the target (joint-angle grid,
-    smallest |theta| first; stops at the first free pose, which it returns)."""
+def reach_pose(cfg, target, is_free, grid: int = 13):
+    """The first body pose z_sys with the end-effector on `target` for which is_free(z) holds,
+    over a grid x grid set of (theta1, theta3) within the joint limits, smallest |theta| first;
+    None if there is none. Shared by the planner's reach check and the MPPI baseline's goal."""
     lo, hi = np.deg2rad(cfg["arm"]["joint_min_deg"]), np.deg2rad(cfg["arm"]["joint_max_deg"])
     t1 = np.linspace(lo[0], hi[0], grid)
     t3 = np.linspace(lo[2], hi[2], grid)
     cand = sorted(((a, b) for a in t1 for b in t3), key=lambda ab: ab[0] ** 2 + ab[1] ** 2)
     for a, b in cand:
-        z = body_pose_for_eef(cfg, sc.target, a, b)
-        if planner.evaluate(z, sc.target, 0)["min_distance"] > 0.0:
-            planner.reset()
+        z = body_pose_for_eef(cfg, target, a, b)
+        if is_free(z):
             return z
+    return None
+
+
+def _check_reach(sc, cfg, planner, grid: int = 13):
+    """Some collision-free body pose must put the end-effector on the target (joint-angle grid,
+    smallest |theta| first; stops at the first free pose, which it returns)."""
+    z = reach_pose(cfg, sc.target, lambda zz: planner.evaluate(zz, sc.target, 0)["min_distance"] > 0.0, grid)
     planner.reset()
-    raise ValueError(f"{sc.source}: target {np.round(sc.target, 4).tolist()} is out of the arm's reach from any "
-                     f"collision-free body pose (checked a {grid}x{grid} grid of (theta1, theta3) within the joint limits)")
+    if z is None:
+        raise ValueError(f"{sc.source}: target {np.round(sc.target, 4).tolist()} is out of the arm's reach from any "
+                         f"collision-free body pose (checked a {grid}x{grid} grid of (theta1, theta3) within the joint limits)")
+    return z
+
+
+def footprint_radius(cfg) -> float:
+    """The vehicle's footprint radius [m]: rotor distance + propeller-disc semi-axis."""
+    v, pr = cfg["vehicle"], cfg["propellers"]
+    return float(v["arm_length"] + max(pr["semi_axes"][:2]))
 
 
 @dataclass(frozen=True)
@@ -156,9 +171,9 @@ class AdaptiveMargin:
         return float(np.clip(target_clearance - self.buffer, self.floor, self.cap))
 
 
-def target_clearance(am, obst_shapes, obst_poses, z_target, cutoff: float = 1.0) -> float:
-    """Whole-body clearance [m] of the body pose z_target (true obstacle SQs, C++ check)."""
-    chk = _core.PlanarCollisionChecker(am._core, obst_shapes, obst_poses)
+def target_clearance(chk, z_target, cutoff: float = 1.0) -> float:
+    """Whole-body clearance [m] of the body pose z_target (chk: _core.PlanarCollisionChecker on
+    the true obstacle SQs)."""
     return float(chk.min_distances(np.asarray(z_target, float)[None], cutoff)[0])
 
 
@@ -168,8 +183,7 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     footprint radius (rotor distance + disc radius), arm zone = 1.2 x arm reach (graph distance
     to the target within which only the arm has to enter), clearance from polygonized obstacle
     boundaries."""
-    v, pr = cfg["vehicle"], cfg["propellers"]
-    r_body = v["arm_length"] + max(pr["semi_axes"][:2])
+    r_body = footprint_radius(cfg)
     if arm_zone is None:
         arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
     bnd = [metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)]
@@ -212,7 +226,8 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     _check_start(sc, planner)
     _check_target(sc, obst, obst_poses)
     z_reach = _check_reach(sc, cfg, planner)
-    c_t = target_clearance(am, obst_shapes, obst_poses, z_reach)
+    chk = _core.PlanarCollisionChecker(am._core, obst_shapes, obst_poses)
+    c_t = target_clearance(chk, z_reach)
     if adaptive_margin is not None and "margin" not in (settings or {}):
         st = local_settings(cfg, **{**(settings or {}), "margin": adaptive_margin.margin(c_t)})
         planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
@@ -226,7 +241,6 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
         raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
                          f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
     vo = via or ViaOptions()
-    chk = _core.PlanarCollisionChecker(am._core, obst_shapes, obst_poses)
 
     def body_ok(pts):
         """The robot in the reach check's posture, end-effector on pts with the target heading, keeps d'."""
