@@ -12,6 +12,8 @@ Scenario keys (YAML):
   ``duration`` (T_d [s], default 30)
 * ``obstacles``: list of ``{name, a: [a1, a2, a3], eps: [eps1, eps2], position: [x, y, z], yaw}``
 * ``start: [x, y, psi, theta1, theta3]``, ``target: [x, y, heading]`` (end-effector, SE(2))
+* ``timing`` (optional): ``feasible`` (default: the fastest timing within the robot file's
+  ``timing:`` limits, :mod:`sqam_tools.timing`) or ``paper`` (eq. 11's s = t / T_d)
 * ``ring`` (optional): ``{center: [x, y, z], radius, axis_yaw}``
 * ``simulation`` (optional): ``mass_error``, ``inertia_error``, ``wind: [fx, fy, fz]``,
   ``gust: {start, duration, peak: [fx, fy, fz]}``, ``noise: {position_std, attitude_std}``,
@@ -30,6 +32,8 @@ from .config import read_yaml
 from .geometry import EPS_MAX, EPS_MIN, Superquadric, pose2, pose3
 
 _HERE = Path(__file__).resolve().parent
+#: Timing of the planned path: the fastest within the limits (sqam_tools.timing) or eq. 11's s = t / T_d.
+TIMING_MODES = ("feasible", "paper")
 _CANDIDATE_CONFIG_DIRS = (_HERE / "data", _HERE.parents[1] / "config")
 
 
@@ -113,6 +117,7 @@ class Scenario:
     ring: Ring | None
     simulation: Simulation
     source: str = "<dict>"
+    timing: str = "feasible"   # 'feasible' (sqam_tools.timing) or 'paper' (s = t / T_d, eq. 11)
 
     def obstacle_shapes2(self) -> np.ndarray:
         return np.array([[o.a[0], o.a[1], o.eps[1]] for o in self.obstacles])
@@ -196,7 +201,7 @@ def load_scenario(source: str | Path | dict) -> Scenario:
         raw = read_yaml(p)
     c = _Checker(label)
     top = c.mapping(raw, "", {"name", "robot", "workspace", "altitude", "duration", "obstacles", "start",
-                              "target", "ring", "simulation"}, {"name", "workspace", "altitude", "obstacles", "start", "target"})
+                              "target", "ring", "simulation", "timing"}, {"name", "workspace", "altitude", "obstacles", "start", "target"})
     name = c.string(top["name"], "name")
     ws = c.vector(top["workspace"], "workspace", 4)
     if not (ws[0] < ws[1] and ws[2] < ws[3]):
@@ -251,5 +256,8 @@ def load_scenario(source: str | Path | dict) -> Scenario:
             attitude_noise_std=c.number(noise.get("attitude_std", 0.0), "simulation.noise.attitude_std", lo=0.0),
             measurement_delay=c.number(s.get("measurement_delay", 0.0), "simulation.measurement_delay", lo=0.0, hi=1.0),
         )
+    timing = top.get("timing", "feasible")
+    if timing not in TIMING_MODES:
+        c.fail("timing", timing, f"must be one of {', '.join(TIMING_MODES)}")
     robot = _resolve_robot(c.string(top.get("robot", "am.yaml"), "robot"), base)
-    return Scenario(name, robot, ws, altitude, duration, tuple(obstacles), start, target, ring, sim, label)
+    return Scenario(name, robot, ws, altitude, duration, tuple(obstacles), start, target, ring, sim, label, timing)
