@@ -217,21 +217,47 @@ ValidationError AerialManipulator::init(const AMSettings& settings) noexcept {
   return {};
 }
 
+namespace {
+
+// The formulas of eq. 2 and of T = B^-1 tau, written once for the per-function API and for
+// dynamics_terms (so both give the same result bit for bit).
+inline void mass_matrix_of(double mass, const Mat3& J, const Mat3& Q, Mat6& M) noexcept {
+  M.setZero();
+  M.topLeftCorner<3, 3>().diagonal().setConstant(mass);
+  M.bottomRightCorner<3, 3>().noalias() = Q.transpose() * J * Q;
+}
+// C's attitude part Q^T (J Q_dot phi_dot + w x J w), w = Q phi_dot, wd = Q_dot phi_dot.
+inline void coriolis_of(const Mat3& J, const Mat3& Q, const Vec3& w, const Vec3& wd, Vec6& C) noexcept {
+  C.tail<3>().noalias() = Q.transpose() * (J * wd + w.cross(J * w));
+}
+// T = Xi^-1 [R^T tau_p; Q^-T tau_phi].
+inline void thrusts_of(const Mat6& Xi_inv, const Mat3& R, const Mat3& Qinv, const Vec6& tau, Vec6& T) noexcept {
+  Vec6 w;  // body wrench [f_b; tau_b] = blkdiag(R^T, Q^-T) tau
+  w.head<3>().noalias() = R.transpose() * tau.head<3>();
+  w.tail<3>().noalias() = Qinv.transpose() * tau.tail<3>();
+  T.noalias() = Xi_inv * w;
+}
+// M^-1 tau = [tau_p / m; Q^-1 J^-1 Q^-T tau_phi].
+inline void solve_mass_of(double mass, const Mat3& J_inv, const Mat3& Qinv, const Vec6& tau, Vec6& out) noexcept {
+  out.head<3>() = tau.head<3>() / mass;
+  out.tail<3>().noalias() = Qinv * (J_inv * (Qinv.transpose() * tau.tail<3>()));
+}
+
+}  // namespace
+
 Mat6 AerialManipulator::mass_matrix(const Vec3& phi) const noexcept {
-  const Mat3 Q = euler_rate_matrix(phi);
-  Mat6 M = Mat6::Zero();
-  M.topLeftCorner<3, 3>().diagonal().setConstant(s_.vehicle.mass);
-  M.bottomRightCorner<3, 3>().noalias() = Q.transpose() * J_ * Q;
+  Mat6 M;
+  mass_matrix_of(s_.vehicle.mass, J_, euler_rate_matrix(phi), M);
   return M;
 }
 
 Vec6 AerialManipulator::coriolis(const Vec3& phi, const Vec3& phi_dot) const noexcept {
   const Mat3 Q = euler_rate_matrix(phi);
-  const Mat3 Qd = euler_rate_matrix_dot(phi, phi_dot);
+  const Vec3 wd = euler_rate_matrix_dot(phi, phi_dot) * phi_dot;
   const Vec3 w = Q * phi_dot;
   Vec6 C;
   C.head<3>().setZero();
-  C.tail<3>().noalias() = Q.transpose() * (J_ * (Qd * phi_dot) + w.cross(J_ * w));
+  coriolis_of(J_, Q, w, wd, C);
   return C;
 }
 
@@ -253,10 +279,7 @@ Error AerialManipulator::thrusts(const Vec3& phi, const Vec6& tau, Vec6& T) cons
   Mat3 Qinv;
   const Error e = euler_rate_matrix_inverse(phi, s_.vehicle.gimbal_cos_min, Qinv);
   if (e != Error::None) return e;
-  Vec6 w;  // body wrench [f_b; tau_b] = blkdiag(R^T, Q^-T) tau
-  w.head<3>().noalias() = rotation_zyx(phi).transpose() * tau.head<3>();
-  w.tail<3>().noalias() = Qinv.transpose() * tau.tail<3>();
-  T.noalias() = Xi_inv_ * w;
+  thrusts_of(Xi_inv_, rotation_zyx(phi), Qinv, tau, T);
   return Error::None;
 }
 
@@ -265,9 +288,34 @@ Error AerialManipulator::solve_mass(const Vec3& phi, const Vec6& tau, Vec6& out)
   Mat3 Qinv;
   const Error e = euler_rate_matrix_inverse(phi, s_.vehicle.gimbal_cos_min, Qinv);
   if (e != Error::None) return e;
-  out.head<3>() = tau.head<3>() / s_.vehicle.mass;
-  out.tail<3>().noalias() = Qinv * (J_inv_ * (Qinv.transpose() * tau.tail<3>()));
+  solve_mass_of(s_.vehicle.mass, J_inv_, Qinv, tau, out);
   return Error::None;
+}
+
+Error AerialManipulator::dynamics_terms(const Vec6& q, const Vec6& q_dot, DynamicsTerms& t) const noexcept {
+  if (!all_finite(q) || !all_finite(q_dot)) return Error::NonFiniteInput;
+  const Vec3 phi = q.tail<3>(), phi_dot = q_dot.tail<3>();
+  const EulerTrig trig(phi);
+  const Error e = euler_rate_matrix_inverse(trig, s_.vehicle.gimbal_cos_min, t.Qinv);
+  if (e != Error::None) return e;
+  t.R = rotation_zyx(trig);
+  t.Q = euler_rate_matrix(trig);
+  t.w = t.Q * phi_dot;
+  t.wd = euler_rate_matrix_dot(trig, phi_dot) * phi_dot;
+  mass_matrix_of(s_.vehicle.mass, J_, t.Q, t.M);
+  t.CG = gravity();
+  coriolis_of(J_, t.Q, t.w, t.wd, t.CG);
+  t.Binv.leftCols<3>().noalias() = Xi_inv_.leftCols<3>() * t.R.transpose();
+  t.Binv.rightCols<3>().noalias() = Xi_inv_.rightCols<3>() * t.Qinv.transpose();
+  return Error::None;
+}
+
+void AerialManipulator::thrusts(const DynamicsTerms& t, const Vec6& tau, Vec6& T) const noexcept {
+  thrusts_of(Xi_inv_, t.R, t.Qinv, tau, T);
+}
+
+void AerialManipulator::solve_mass(const DynamicsTerms& t, const Vec6& tau, Vec6& out) const noexcept {
+  solve_mass_of(s_.vehicle.mass, J_inv_, t.Qinv, tau, out);
 }
 
 }  // namespace sqam

@@ -15,13 +15,19 @@ inline long long ns_between(Clock::time_point a, Clock::time_point b) noexcept {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(b - a).count();
 }
 
-// Per-phase timing of a step that returns before the inner loop (proxies and assembly done).
-inline void early_timing(ControlInfo& info, Clock::time_point t0, Clock::time_point t1,
-                         Clock::time_point t2) noexcept {
-  info.t_proxy_ns = ns_between(t0, t1);
-  info.t_assembly_ns = ns_between(t1, t2);
-  info.t_total_ns = ns_between(t0, Clock::now());
-}
+// Per-phase wall times of one step (ControlInfo::t_*_ns): the marks are set as the phases end;
+// a step that returns early reports the phases it finished.
+struct StepTimer {
+  Clock::time_point t0 = Clock::now(), t1{}, t2{}, t3{};
+  void report(ControlInfo& info, int phases_done) const noexcept {
+    const Clock::time_point end = Clock::now();
+    info.t_proxy_ns = ns_between(t0, t1);
+    info.t_assembly_ns = ns_between(t1, t2);
+    info.t_total_ns = ns_between(t0, end);
+    if (phases_done >= 3) info.t_qp_ns = ns_between(t2, t3);
+    if (phases_done >= 4) info.t_inner_ns = ns_between(t3, end);
+  }
+};
 
 inline bool finite_d(double v) noexcept { return std::isfinite(v); }
 
@@ -80,10 +86,6 @@ ValidationError Controller::init(const AMSettings& model, const SafetySettings& 
   safety_ = safety;
   const auto& c = model.controller;
   dt_ = 1.0 / c.rate_hz;
-  for (int i = 0; i < 6; ++i) {
-    k0_[i] = c.dob_a0[i] / (c.dob_eps[i] * c.dob_eps[i]);
-    k1_[i] = c.dob_a1[i] / c.dob_eps[i];
-  }
   // Robot SQ frames: where each SQ sits in the frame point_kinematics knows (header comment).
   const auto& arm = model.arm;
   reach_ = 0.0;
@@ -148,7 +150,7 @@ Error Controller::reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, con
                         const Vec6* tau_hold) noexcept {
   if (!ready_) return Error::InvalidParameter;
   if (!all_finite(q) || !all_finite(q_dot) || !all_finite(theta) || !all_finite(theta_dot)) return Error::NonFiniteInput;
-  const Error e = tau_hold ? dob_.reset(q, q_dot, *tau_hold) : dob_.reset(q, q_dot);
+  const Error e = tau_hold ? dob_.reset(am_, q, q_dot, *tau_hold) : dob_.reset(am_, q, q_dot);
   if (e != Error::None) return e;
   q_d_ = q;
   theta_d_ = theta;
@@ -189,197 +191,223 @@ void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Err
   out.info.error = e;
 }
 
+// The attached-frame Jacobians of one step (controller.hpp "Proxy point -> link frame"):
+// x(r) = p + R(phi) (t_F(theta) + R_F(theta) r) is affine in the attached point r, hence so are
+// J(r) and J_dot(r) xi_dot: J(r) = J(0) + sum_k r_k (J(e_k) - J(0)). The four point_kinematics
+// evaluations per frame are done once per step, when first needed.
+struct Controller::FrameJacobians {
+  explicit FrameJacobians(const KinematicsState& state) noexcept : ks(state) {}
+  void at(RobotFrame frame, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
+    const int f = static_cast<int>(frame);
+    if (!ready[f]) {
+      point_kinematics(ks, frame, Vec3::Zero(), base[f]);
+      for (int kk = 0; kk < 3; ++kk) {
+        PointKinematics pe;
+        point_kinematics(ks, frame, Vec3::Unit(kk), pe);
+        dJ[f][kk] = pe.J - base[f].J;
+        db[f][kk] = pe.Jdot_xidot - base[f].Jdot_xidot;
+      }
+      ready[f] = true;
+    }
+    J = base[f].J;
+    jb = base[f].Jdot_xidot;
+    for (int kk = 0; kk < 3; ++kk) {
+      J.noalias() += r_frame[kk] * dJ[f][kk];
+      jb.noalias() += r_frame[kk] * db[f][kk];
+    }
+  }
+  const KinematicsState& ks;
+  bool ready[3] = {false, false, false};
+  PointKinematics base[3];
+  Mat39 dJ[3][3];
+  Vec3 db[3][3];
+};
+
 Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   SQAM_STEP_NO_MALLOC_GUARD;
-  const Clock::time_point t0 = Clock::now();
+  StepTimer timer;
   out.info = ControlInfo{};
   out.info.h_min = std::numeric_limits<double>::infinity();
-  if (!ready_) {
-    fail(in, out, Status::NotInitialized, Error::None);
+  DynamicsTerms dyn;  // M^, C^ + G^, R, Q^-1, B^-1 of this step, shared with the DOB
+  if (!accept_input(in, dyn, out)) return out.info.status;
+  KinematicsState ks;  // all the trigonometry of the kinematics once per step
+  kinematics_state(am_, dyn, in.q, in.theta, in.theta_dot, ks);
+  update_pairs(in, ks, out.info);  // eq. 13-14
+  timer.t1 = Clock::now();
+
+  const ControllerSettings& c = am_.settings().controller;
+  const Vec6 d_hat = dob_.d_hat(in.q, dyn);  // eq. 15, the value the inner loop applies below
+  const Vec6 e = q_d_ - in.q;
+  const Vec6 u_q = -c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);  // q_ddot = K_d q_dot_d + u_q
+  const Vec6 d_applied = dob_.dob_enabled() ? d_hat : Vec6::Zero();
+  const Vec6 c0 = dyn.M * u_q + dyn.CG - d_applied;
+  set_cost(in, out.info);  // eq. 22
+  thrust_rows(dyn, c0);    // eq. 18
+  std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
+  const int m = barrier_rows(u_q, new_row);     // eq. 21
+  out.info.barrier_rows = m - kThrustRows;
+  ControlQP::WarmStart ws;
+  warm_start(new_row, ws);
+  timer.t2 = Clock::now();
+
+  if (!solve_with_fallback(in, m, ws, out)) {  // eq. 22
+    timer.report(out.info, 2);
     return out.info.status;
   }
-  // ------------------------------------------------------------------ validation
+  const Vec9 x = res_.x.head<9>();
+  timer.t3 = Clock::now();
+
+  const DobOutput o = dob_.step(am_, dyn, in.q, in.q_dot, q_d_, x.head<6>(), dt_);  // eq. 15
+  if (o.status != Status::Solved) {
+    fail(in, out, Status::InvalidInput, o.error);
+    timer.report(out.info, 3);
+    return out.info.status;
+  }
+  integrate_references(x);
+  fill_output(o, x, out);
+  timer.report(out.info, 4);
+  ++step_count_;
+  return out.info.status;
+}
+
+bool Controller::accept_input(const ControlInput& in, DynamicsTerms& dyn, ControlOutput& out) noexcept {
+  if (!ready_) {
+    fail(in, out, Status::NotInitialized, Error::None);
+    return false;
+  }
   if (!all_finite(in.q) || !all_finite(in.q_dot) || !all_finite(in.theta) || !all_finite(in.theta_dot) ||
       !all_finite(in.q_t) || !all_finite(in.theta_t)) {
     fail(in, out, Status::InvalidInput, Error::NonFiniteInput);
-    return out.info.status;
+    return false;
   }
   if (in.obstacle_poses != nullptr) {
     for (int j = 0; j < n_obs_; ++j)
       if (!validate_pose(in.obstacle_poses[j]).ok()) {
         fail(in, out, Status::InvalidInput, Error::InvalidPose);
-        return out.info.status;
+        return false;
       }
     for (int j = 0; j < n_obs_; ++j) obs_[j].pose = in.obstacle_poses[j];
   }
-  const AMSettings& S = am_.settings();
-  const ControllerSettings& c = S.controller;
-  const Vec3 phi = in.q.tail<3>();
-  Mat3 Qinv;
-  if (euler_rate_matrix_inverse(phi, S.vehicle.gimbal_cos_min, Qinv) != Error::None) {
+  if (am_.dynamics_terms(in.q, in.q_dot, dyn) != Error::None) {  // inputs finite: only gimbal lock
     fail(in, out, Status::InvalidInput, Error::GimbalLock);
-    return out.info.status;
+    return false;
   }
+  return true;
+}
 
-  // ------------------------------------------------------------------ proxies (eq. 13-14)
+void Controller::update_pairs(const ControlInput& in, const KinematicsState& ks, ControlInfo& info) noexcept {
   Vec9 xi_dot;
   xi_dot << in.q_dot, in.theta_dot;
-  // All the trigonometry of the kinematics once per step (kinematics.hpp KinematicsState).
-  KinematicsState ks;
-  kinematics_state(am_, in.q, in.theta, in.q_dot, in.theta_dot, ks);  // inputs validated above
   std::array<Pose3, kNumRobotSQs> sq_pose;
   robot_sq_poses(am_, ks, sq_pose);
-  const Vec3& omega = ks.w;
-  const double v_bound = in.q_dot.head<3>().norm() + (omega.norm() + in.theta_dot.cwiseAbs().sum()) * reach_;
-  const double T_h = safety_.skip_horizon_factor / c.alpha_co + dt_;
+  // Skip distance d_skip without the per-obstacle d_h (file comment "Pair skipping").
+  const double v_bound = in.q_dot.head<3>().norm() + (ks.w.norm() + in.theta_dot.cwiseAbs().sum()) * reach_;
+  const double T_h = safety_.skip_horizon_factor / am_.settings().controller.alpha_co + dt_;
   const double d_skip = v_bound * T_h + 0.5 * safety_.skip_accel_max * T_h * T_h;
   last_skip_ = d_skip;
-  bool frame_ready[3] = {false, false, false};
-  PointKinematics frame_base[3];
-  Mat39 frame_dJ[3][3];
-  Vec3 frame_db[3][3];
-  ProximitySettings ps_warm, ps_cold;
-  ps_warm.max_iterations = safety_.proxy_iterations;
-  ps_cold.max_iterations = safety_.proxy_cold_iterations;
-  ps_warm.compute_gamma = ps_cold.compute_gamma = false;  // the rows need the point, not eq. 4's gamma
+  FrameJacobians frames(ks);
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < n_obs_; ++j) {
       const int k = i * kMaxObstacles + j;
       PairTerms& pt = pairs_[k];
       pt.evaluated = false;
       pt.in_qp = false;
-      if (!obs_enabled_[j]) {  // not seen yet (set_obstacle_enabled)
+      bool live = obs_enabled_[j];  // a disabled slot is not seen yet (set_obstacle_enabled)
+      if (live && safety_.skip_far_pairs) {
+        const double gap = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
+        live = !(gap > d_skip + obs_dh_[j]);
+      }
+      if (!live || !locate_proxy(i, j, sq_pose[i], info)) {
         warm_valid_[k] = false;
         continue;
       }
-      if (safety_.skip_far_pairs) {
-        const double gap = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-        if (gap > d_skip + obs_dh_[j]) {
-          warm_valid_[k] = false;
-          continue;
-        }
-      }
-      const bool warm = warm_valid_[k];
-      // Proxy refresh: every step while h <= h_keep; otherwise every proxy_refresh_period-th step
-      // (staggered by pair), the point p(gamma_i) being held in between (gamma frozen, the
-      // paper's own assumption for eq. 21) and h, Delta X evaluated at the current poses.
-      const bool refresh = !warm || pt.h <= safety_.skip_h_keep || safety_.proxy_refresh_period <= 1 ||
-                           (step_count_ + k) % safety_.proxy_refresh_period == 0;
-      if (refresh) {
-        const Vec3 seed = pt.point_local;
-        const CriticalProxy3 r = critical_proxy(am_.robot_sq(i), sq_pose[i], obs_[j].shape, obs_[j].pose,
-                                                warm ? &seed : nullptr, warm ? ps_warm : ps_cold);
-        if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) {
-          warm_valid_[k] = false;
-          continue;
-        }
-        out.info.proxy_iterations += r.iterations;
-        pt.point_local = r.point_local;
-        pt.delta_x = r.point_in_b;
-      } else {
-        pt.delta_x.noalias() =
-            obs_[j].pose.R.transpose() * (sq_pose[i].R * pt.point_local + sq_pose[i].t - obs_[j].pose.t);
-      }
-      ++out.info.pairs_evaluated;
+      ++info.pairs_evaluated;
       warm_valid_[k] = true;
       pt.evaluated = true;
-      // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (header comment).
-      // x(r) = p + R(phi) (t_F(theta) + R_F(theta) r) is affine in the attached point r, hence
-      // so are J(r) and J_dot(r) xi_dot: J(r) = J(0) + sum_k r_k (J(e_k) - J(0)). The four
-      // point_kinematics evaluations per frame are done once per step, when first needed.
-      const Vec3 r_frame = sq_in_frame_[i].R * pt.point_local + sq_in_frame_[i].t;
-      const int f = static_cast<int>(sq_frame_[i]);
-      if (!frame_ready[f]) {
-        point_kinematics(ks, sq_frame_[i], Vec3::Zero(), frame_base[f]);
-        for (int kk = 0; kk < 3; ++kk) {
-          PointKinematics pe;
-          point_kinematics(ks, sq_frame_[i], Vec3::Unit(kk), pe);
-          frame_dJ[f][kk] = pe.J - frame_base[f].J;
-          frame_db[f][kk] = pe.Jdot_xidot - frame_base[f].Jdot_xidot;
-        }
-        frame_ready[f] = true;
-      }
-      Mat39 J = frame_base[f].J;
-      Vec3 jb = frame_base[f].Jdot_xidot;
-      for (int kk = 0; kk < 3; ++kk) {
-        J.noalias() += r_frame[kk] * frame_dJ[f][kk];
-        jb.noalias() += r_frame[kk] * frame_db[f][kk];
-      }
-      const Mat3& Rj = obs_[j].pose.R;
-      pt.A_dx.noalias() = Rj.transpose() * J;    // A_DX = R_j^T J_i
-      const Vec3 b_dx = Rj.transpose() * jb;     // b_DX = R_j^T J_dot_i xi_dot
-      SQEval3 ev;
-      obs_[j].shape.eval(pt.delta_x, ev, 2);
-      pt.h = ev.h;
-      pt.grad_h = ev.grad_h;
-      const Vec3 dx_dot = pt.A_dx * xi_dot;
-      pt.h_dot = ev.grad_h.dot(dx_dot);
-      pt.h_ddot_bias = ev.grad_h.dot(b_dx) + dx_dot.dot(ev.hess_h * dx_dot);
-      if (pt.h < out.info.h_min) {
-        out.info.h_min = pt.h;
-        out.info.h_min_robot = i;
-        out.info.h_min_obstacle = j;
+      barrier_terms(i, j, xi_dot, frames, pt);
+      if (pt.h < info.h_min) {
+        info.h_min = pt.h;
+        info.h_min_robot = i;
+        info.h_min_obstacle = j;
       }
     }
   }
-  const Clock::time_point t1 = Clock::now();
+}
 
-  // ------------------------------------------------------------------ assembly (eq. 18, 21, 22)
-  // M^, C^ (MATH.md 3) from the step's Q(phi), omega and Q_dot phi_dot (the same products as
-  // AerialManipulator::mass_matrix / coriolis, without re-evaluating the trigonometry).
-  Mat6 M = Mat6::Zero();
-  M.topLeftCorner<3, 3>().diagonal().setConstant(S.vehicle.mass);
-  M.bottomRightCorner<3, 3>().noalias() = ks.Q.transpose() * am_.inertia() * ks.Q;
-  Vec6 CG = am_.gravity();
-  CG.tail<3>().noalias() = ks.Q.transpose() * (am_.inertia() * ks.wd + ks.w.cross(am_.inertia() * ks.w));
-  // d^ exactly as DobController::step computes it from the filter states (eq. 15).
-  const Eigen::Matrix<double, 12, 1> qdob = dob_.q_dob(), pdob = dob_.p_dob();
-  const Vec6 qdd_f = k0_.cwiseProduct(in.q - qdob.head<6>()) - k1_.cwiseProduct(qdob.tail<6>());
-  const Vec6 d_hat = -M * (pdob.head<6>() - qdd_f) + CG;
-  const Vec6 d_applied = dob_.dob_enabled() ? d_hat : Vec6::Zero();
-  const Vec6 e = q_d_ - in.q;
-  const Vec6 u_q = -c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);  // q_ddot = K_d q_dot_d + u_q
-  const Vec6 c0 = M * u_q + CG - d_applied;
-  // B^-1 = Xi^-1 blkdiag(R^T, Q^-T) (am_model.hpp).
-  const Mat3& R = ks.R;
-  Mat6 Binv;
-  Binv.leftCols<3>().noalias() = am_.Xi_inv().leftCols<3>() * R.transpose();
-  Binv.rightCols<3>().noalias() = am_.Xi_inv().rightCols<3>() * Qinv.transpose();
-  Mat6 A_T;
-  A_T.noalias() = Binv * M;
-  A_T = A_T * c.Kd.asDiagonal();
-  const Vec6 T0 = Binv * c0;
+bool Controller::locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept {
+  const int k = i * kMaxObstacles + j;
+  PairTerms& pt = pairs_[k];
+  const bool warm = warm_valid_[k];
+  // Proxy refresh: every step while h <= h_keep; otherwise every proxy_refresh_period-th step
+  // (staggered by pair), the point p(gamma_i) being held in between (gamma frozen, the
+  // paper's own assumption for eq. 21) and h, Delta X evaluated at the current poses.
+  const bool refresh = !warm || pt.h <= safety_.skip_h_keep || safety_.proxy_refresh_period <= 1 ||
+                       (step_count_ + k) % safety_.proxy_refresh_period == 0;
+  if (!refresh) {
+    pt.delta_x.noalias() = obs_[j].pose.R.transpose() * (sq_pose.R * pt.point_local + sq_pose.t - obs_[j].pose.t);
+    return true;
+  }
+  ProximitySettings ps;
+  ps.max_iterations = warm ? safety_.proxy_iterations : safety_.proxy_cold_iterations;
+  ps.compute_gamma = false;  // the rows need the point, not eq. 4's gamma
+  const Vec3 seed = pt.point_local;
+  const CriticalProxy3 r =
+      critical_proxy(am_.robot_sq(i), sq_pose, obs_[j].shape, obs_[j].pose, warm ? &seed : nullptr, ps);
+  if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) return false;
+  info.proxy_iterations += r.iterations;
+  pt.point_local = r.point_local;
+  pt.delta_x = r.point_in_b;
+  return true;
+}
 
+void Controller::barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) noexcept {
+  // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (file comment).
+  const Vec3 r_frame = sq_in_frame_[i].R * pt.point_local + sq_in_frame_[i].t;
+  Mat39 J;
+  Vec3 jb;
+  frames.at(sq_frame_[i], r_frame, J, jb);
+  const Mat3& Rj = obs_[j].pose.R;
+  pt.A_dx.noalias() = Rj.transpose() * J;  // A_DX = R_j^T J_i
+  const Vec3 b_dx = Rj.transpose() * jb;   // b_DX = R_j^T J_dot_i xi_dot
+  SQEval3 ev;
+  obs_[j].shape.eval(pt.delta_x, ev, 2);
+  pt.h = ev.h;  // eq. 14
+  pt.grad_h = ev.grad_h;
+  const Vec3 dx_dot = pt.A_dx * xi_dot;
+  pt.h_dot = ev.grad_h.dot(dx_dot);
+  pt.h_ddot_bias = ev.grad_h.dot(b_dx) + dx_dot.dot(ev.hess_h * dx_dot);
+}
+
+void Controller::set_cost(const ControlInput& in, ControlInfo& info) noexcept {
+  const ControllerSettings& c = am_.settings().controller;
   ControlQP::Problem& P = qp_.problem();
   P.n = kControlVars;
   P.diagonal_P = true;
   P.has_bounds = false;
   Vec9 x_ref, w;
-  {
-    // Bounded reference (docs/controller.md "Far targets"): the target's tilt is limited and
-    // the velocity reference Gamma_q (q_t - q_d) of eq. 22 is scaled to at most ref_speed_max
-    // (translation) and ref_rate_max (rotation), direction kept. Without it a far target asks
-    // for accelerations the thrust rows cannot give, and the QP buys them with attitude.
-    Vec6 q_t = in.q_t;
-    bool limited = false;
-    for (int k = 3; k < 5; ++k) {
-      const double tk = std::min(safety_.tilt_max, std::max(-safety_.tilt_max, q_t[k]));
-      limited |= tk != q_t[k];
-      q_t[k] = tk;
-    }
-    x_ref.head<6>() = c.Gamma_q.cwiseProduct(q_t - q_d_);
-    const double vn = x_ref.head<3>().norm(), wn = x_ref.segment<3>(3).norm();
-    if (vn > safety_.ref_speed_max) {
-      x_ref.head<3>() *= safety_.ref_speed_max / vn;
-      limited = true;
-    }
-    if (wn > safety_.ref_rate_max) {
-      x_ref.segment<3>(3) *= safety_.ref_rate_max / wn;
-      limited = true;
-    }
-    out.info.reference_limited = limited;
-    out.info.outside_envelope = std::max(std::fabs(phi[0]), std::fabs(phi[1])) > safety_.tilt_max;
+  // Bounded reference (docs/controller.md "Far targets"): the target's tilt is limited and
+  // the velocity reference Gamma_q (q_t - q_d) of eq. 22 is scaled to at most ref_speed_max
+  // (translation) and ref_rate_max (rotation), direction kept. Without it a far target asks
+  // for accelerations the thrust rows cannot give, and the QP buys them with attitude.
+  Vec6 q_t = in.q_t;
+  bool limited = false;
+  for (int k = 3; k < 5; ++k) {
+    const double tk = std::min(safety_.tilt_max, std::max(-safety_.tilt_max, q_t[k]));
+    limited |= tk != q_t[k];
+    q_t[k] = tk;
   }
+  x_ref.head<6>() = c.Gamma_q.cwiseProduct(q_t - q_d_);
+  const double vn = x_ref.head<3>().norm(), wn = x_ref.segment<3>(3).norm();
+  if (vn > safety_.ref_speed_max) {
+    x_ref.head<3>() *= safety_.ref_speed_max / vn;
+    limited = true;
+  }
+  if (wn > safety_.ref_rate_max) {
+    x_ref.segment<3>(3) *= safety_.ref_rate_max / wn;
+    limited = true;
+  }
+  info.reference_limited = limited;
+  info.outside_envelope = std::max(std::fabs(in.q[3]), std::fabs(in.q[4])) > safety_.tilt_max;
   x_ref.tail<3>() = -2.0 * c.Gamma_theta.cwiseProduct(theta_dot_d_) +
                     c.Gamma_theta.cwiseProduct(c.Gamma_theta).cwiseProduct(in.theta_t - theta_d_);
   w << c.Q_q, c.Q_theta_ddot;
@@ -387,6 +415,16 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     P.P(k, k) = w[k];
     P.q[k] = -w[k] * x_ref[k];
   }
+}
+
+void Controller::thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept {
+  // T = B^-1 M^ K_d q_dot_d + B^-1 c0, T_min <= T <= T_max (eq. 18): 12 hard rows.
+  const AMSettings& S = am_.settings();
+  Mat6 A_T;
+  A_T.noalias() = dyn.Binv * dyn.M;
+  A_T = A_T * S.controller.Kd.asDiagonal();
+  const Vec6 T0 = dyn.Binv * c0;
+  ControlQP::Problem& P = qp_.problem();
   const double Tmin = S.vehicle.thrust_min, Tmax = S.vehicle.thrust_max;
   for (int r = 0; r < 6; ++r) {
     for (int k = 0; k < 6; ++k) {
@@ -398,8 +436,12 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     P.h[6 + r] = T0[r] - Tmin;
     P.soft[r] = P.soft[6 + r] = false;
   }
+}
+
+int Controller::barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs>& new_row) noexcept {
+  const ControllerSettings& c = am_.settings().controller;
+  ControlQP::Problem& P = qp_.problem();
   int m = kThrustRows;
-  std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
   const double a = c.alpha_co;
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < n_obs_; ++j) {
@@ -429,37 +471,38 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     }
   }
   P.m = m;
-  out.info.barrier_rows = m - kThrustRows;
-  // Warm start: last working set, collision rows re-indexed by pair (rows shift as pairs come and go).
-  ControlQP::WarmStart ws;
-  ws.size = 0;
-  if (qp_warm_) {
-    const ControlQP::WarmStart& last = res_.active_set;
-    for (int p = 0; p < last.size; ++p) {
-      const int r = last.rows[p];
-      int nr = -1;
-      if (r < kThrustRows) nr = r;
-      else if (r < last_m_) nr = new_row[row_pair_prev_[r]];
-      if (nr < 0) continue;
-      ws.rows[ws.size] = static_cast<std::int16_t>(nr);
-      ws.relaxed[ws.size] = last.relaxed[p];
-      ++ws.size;
-    }
-  }
-  const Clock::time_point t2 = Clock::now();
+  return m;
+}
 
-  // ------------------------------------------------------------------ QP (eq. 22)
-  Status st = qp_.solve(res_, qp_warm_ ? &ws : nullptr);
+void Controller::warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept {
+  // The last working set, collision rows re-indexed by pair (rows shift as pairs come and go).
+  ws.size = 0;
+  if (!qp_warm_) return;
+  const ControlQP::WarmStart& last = res_.active_set;
+  for (int p = 0; p < last.size; ++p) {
+    const int r = last.rows[p];
+    int nr = -1;
+    if (r < kThrustRows) nr = r;
+    else if (r < last_m_) nr = new_row[row_pair_prev_[r]];
+    if (nr < 0) continue;
+    ws.rows[ws.size] = static_cast<std::int16_t>(nr);
+    ws.relaxed[ws.size] = last.relaxed[p];
+    ++ws.size;
+  }
+}
+
+bool Controller::solve_with_fallback(const ControlInput& in, int m, const ControlQP::WarmStart& ws,
+                                     ControlOutput& out) noexcept {
+  ControlQP::Problem& P = qp_.problem();
+  const Status st = qp_.solve(res_, qp_warm_ ? &ws : nullptr);
   out.info.qp_status = st;
   out.info.qp_iterations = res_.info.iterations;
-  Status step_status = st;
   if (st == Status::InvalidInput) {
     // The QP refuses non-finite rows: a finite but absurd input (e.g. a rate of 1e300) overflowed
     // in eq. 18 / 21. The thrust rows are not trustworthy either: the safe command, and say why.
     qp_warm_ = false;
     fail(in, out, st, Error::NonFiniteInput);
-    early_timing(out.info, t0, t1, t2);
-    return out.info.status;
+    return false;
   }
   // The thrust rows (eq. 18) are hard rows of the QP: Solved / SolvedRelaxed means they hold to
   // primal_tol at res_.x, also next to enormous barrier slacks (dense_qp refines its working-set
@@ -473,8 +516,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
     qp_warm_ = false;
     if (st2 != Status::Solved) {
       fail(in, out, st, Error::None);
-      early_timing(out.info, t0, t1, t2);
-      return out.info.status;
+      return false;
     }
   } else {
     qp_warm_ = true;
@@ -490,49 +532,39 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   }
   out.info.active_rows = res_.info.active_set;
   for (int p = 0; p < res_.active_set.size; ++p) out.info.thrust_limits_active += res_.active_set.rows[p] < kThrustRows;
-  const Vec9 x = res_.x.head<9>();
-  const Clock::time_point t3 = Clock::now();
+  return true;
+}
 
-  // ------------------------------------------------------------------ inner loop (eq. 15) + integration
-  const DobOutput o = dob_.step(in.q, in.q_dot, q_d_, x.head<6>(), dt_);
-  if (o.status != Status::Solved) {
-    fail(in, out, Status::InvalidInput, o.error);
-    early_timing(out.info, t0, t1, t2);
-    out.info.t_qp_ns = ns_between(t2, t3);
-    return out.info.status;
-  }
+void Controller::integrate_references(const Vec9& x) noexcept {
+  // q_d += dt q_dot_d; theta_dot_d += dt theta_ddot_d; theta_d += dt theta_dot_d (MATH.md 6).
+  const ArmSettings& arm = am_.settings().arm;
   q_d_ += dt_ * x.head<6>();
   theta_dot_d_ += dt_ * x.tail<3>();
   theta_d_ += dt_ * theta_dot_d_;
   // Joint limits: the servos clamp theta_d (simulator.hpp); holding theta_d inside keeps the
   // assumption theta_ddot ~ theta_ddot_d of eq. 21 honest.
   for (int k = 0; k < 3; ++k) {
-    if (theta_d_[k] > S.arm.joint_max[k]) {
-      theta_d_[k] = S.arm.joint_max[k];
+    if (theta_d_[k] > arm.joint_max[k]) {
+      theta_d_[k] = arm.joint_max[k];
       theta_dot_d_[k] = std::min(0.0, theta_dot_d_[k]);
-    } else if (theta_d_[k] < S.arm.joint_min[k]) {
-      theta_d_[k] = S.arm.joint_min[k];
+    } else if (theta_d_[k] < arm.joint_min[k]) {
+      theta_d_[k] = arm.joint_min[k];
       theta_dot_d_[k] = std::max(0.0, theta_dot_d_[k]);
     }
   }
+}
+
+void Controller::fill_output(const DobOutput& o, const Vec9& x, ControlOutput& out) const noexcept {
   out.thrust = o.thrust;
   out.tau = o.tau;
-  out.d_hat = d_hat;
+  out.d_hat = o.d_hat;
   out.q_dot_d = x.head<6>();
   out.theta_ddot_d = x.tail<3>();
   out.q_d = q_d_;
   out.theta_d = theta_d_;
   out.theta_dot_d = theta_dot_d_;
-  out.info.status = step_status;
+  out.info.status = out.info.qp_status;  // the outcome of the (first) solve
   out.info.error = Error::None;
-  const Clock::time_point t4 = Clock::now();
-  out.info.t_proxy_ns = ns_between(t0, t1);
-  out.info.t_assembly_ns = ns_between(t1, t2);
-  out.info.t_qp_ns = ns_between(t2, t3);
-  out.info.t_inner_ns = ns_between(t3, t4);
-  out.info.t_total_ns = ns_between(t0, t4);
-  ++step_count_;
-  return step_status;
 }
 
 }  // namespace sqam

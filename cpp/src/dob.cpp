@@ -7,11 +7,10 @@
 
 namespace sqam {
 
-ValidationError DobController::init(const AerialManipulator& model) noexcept {
+ValidationError DobInnerLoop::init(const AerialManipulator& model) noexcept {
   const ValidationError v = validate(model.settings());
   if (!v.ok()) return v;
   const auto& c = model.settings().controller;
-  model_ = model;
   dt_ = 1.0 / c.rate_hz;
   Kp_ = c.Kp;
   Kd_ = c.Kd;
@@ -34,22 +33,24 @@ ValidationError DobController::init(const AerialManipulator& model) noexcept {
     g1_[i] = E(1, 2);
   }
   ready_ = true;
-  return reset(Vec6::Zero(), Vec6::Zero()) == Error::None ? ValidationError{}
-                                                          : ValidationError{Error::InvalidParameter, "reset", -1, 0.0};
+  return reset(model, Vec6::Zero(), Vec6::Zero()) == Error::None
+             ? ValidationError{}
+             : ValidationError{Error::InvalidParameter, "reset", -1, 0.0};
 }
 
-Error DobController::reset(const Vec6& q, const Vec6& q_dot) noexcept {
+Error DobInnerLoop::reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot) noexcept {
   if (!all_finite(q) || !all_finite(q_dot)) return Error::NonFiniteInput;
-  return reset(q, q_dot, model_.coriolis(q.tail<3>(), q_dot.tail<3>()) + model_.gravity());
+  return reset(model, q, q_dot, model.coriolis(q.tail<3>(), q_dot.tail<3>()) + model.gravity());
 }
 
-Error DobController::reset(const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold) noexcept {
+Error DobInnerLoop::reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot,
+                          const Vec6& tau_hold) noexcept {
   if (!ready_) return Error::InvalidParameter;
   if (!all_finite(q) || !all_finite(q_dot) || !all_finite(tau_hold)) return Error::NonFiniteInput;
   const Vec3 phi = q.tail<3>();
   Vec6 a, T;
-  Error e = model_.solve_mass(phi, tau_hold, a);
-  if (e == Error::None) e = model_.thrusts(phi, tau_hold, T);
+  Error e = model.solve_mass(phi, tau_hold, a);
+  if (e == Error::None) e = model.thrusts(phi, tau_hold, T);
   if (e != Error::None) return e;
   qx1_ = q;
   qx2_ = q_dot;
@@ -60,69 +61,47 @@ Error DobController::reset(const Vec6& q, const Vec6& q_dot, const Vec6& tau_hol
   return Error::None;
 }
 
-DobOutput DobController::step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d,
-                              double dt) noexcept {
-  DobOutput out;
+Vec6 DobInnerLoop::d_hat(const Vec6& q, const DynamicsTerms& t) const noexcept {
+  // Filtered q_ddot from the state equation: x2_dot = k0 (q - x1) - k1 x2.
+  const Vec6 qdd_f = k0_.cwiseProduct(q - qx1_) - k1_.cwiseProduct(qx2_);
+  return -t.M * (px1_ - qdd_f) + t.CG;  // eq. 15
+}
+
+bool DobInnerLoop::accepts(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt,
+                           DobOutput& out) const noexcept {
   out.tau = last_tau_;
   out.thrust = last_T_;
   if (!ready_) {
     out.status = Status::NotInitialized;
-    return out;
+    return false;
   }
   out.status = Status::InvalidInput;
   if (!all_finite(q) || !all_finite(q_dot) || !all_finite(q_d) || !all_finite(q_dot_d) || !std::isfinite(dt)) {
     out.error = Error::NonFiniteInput;
-    return out;
+    return false;
   }
   if (std::fabs(dt - dt_) > 1e-9 * dt_) {
     out.error = Error::InvalidParameter;
-    return out;
+    return false;
   }
-  const Vec3 phi = q.tail<3>();
-  const auto& v = model_.settings().vehicle;
-  // The attitude trigonometry and matrices once per step (the same products as
-  // AerialManipulator::mass_matrix, coriolis, thrusts and solve_mass, which would each
-  // re-evaluate the trigonometry).
-  const EulerTrig trig(phi);
-  if (!(std::fabs(trig.cp) >= v.gimbal_cos_min)) {
-    out.error = Error::GimbalLock;
-    return out;
-  }
-  const Mat3 Q = euler_rate_matrix(trig);
-  const Mat3 R = rotation_zyx(trig);
-  Mat3 Qinv;
-  if (euler_rate_matrix_inverse(trig, v.gimbal_cos_min, Qinv) != Error::None) {
-    out.error = Error::GimbalLock;
-    return out;
-  }
-  const Mat3& J = model_.inertia();
-  Mat6 M = Mat6::Zero();
-  M.topLeftCorner<3, 3>().diagonal().setConstant(v.mass);
-  M.bottomRightCorner<3, 3>().noalias() = Q.transpose() * J * Q;
-  Vec6 CG = model_.gravity();
-  {
-    const Vec3 phi_dot = q_dot.tail<3>();
-    const Vec3 w = Q * phi_dot;
-    const Mat3 Qd = euler_rate_matrix_dot(trig, phi_dot);
-    CG.tail<3>().noalias() = Q.transpose() * (J * (Qd * phi_dot) + w.cross(J * w));
-  }
-  // Filtered q_ddot from the state equation: x2_dot = k0 (q - x1) - k1 x2.
-  const Vec6 qdd_f = k0_.cwiseProduct(q - qx1_) - k1_.cwiseProduct(qx2_);
-  const Vec6 d_hat = -M * (px1_ - qdd_f) + CG;  // eq. 15
+  return true;
+}
+
+DobOutput DobInnerLoop::step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& q,
+                             const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept {
+  DobOutput out;
+  if (!accepts(q, q_dot, q_d, q_dot_d, dt, out)) return out;  // out.status = InvalidInput until the end
+  const Vec6 d_hat = this->d_hat(q, t);
   const Vec6 u = Kd_.cwiseProduct(q_dot_d - q_dot) + Kp_.cwiseProduct(q_d - q);
-  Vec6 tau = M * u + CG;
+  Vec6 tau = t.M * u + t.CG;  // eq. 15
   if (dob_enabled_) tau -= d_hat;
   if (!all_finite(tau)) {
     out.error = Error::NonFiniteInput;
     return out;
   }
-  // T = B^-1 tau = Xi^-1 [R^T tau_p; Q^-T tau_phi]; M^-1 tau = [tau_p / m; Q^-1 J^-1 Q^-T tau_phi].
-  Vec6 wrench, T, Minv_tau;
-  wrench.head<3>().noalias() = R.transpose() * tau.head<3>();
-  wrench.tail<3>().noalias() = Qinv.transpose() * tau.tail<3>();
-  T.noalias() = model_.Xi_inv() * wrench;
-  Minv_tau.head<3>() = tau.head<3>() / v.mass;
-  Minv_tau.tail<3>().noalias() = Qinv * (model_.inertia_inverse() * (Qinv.transpose() * tau.tail<3>()));
+  Vec6 T, Minv_tau;
+  model.thrusts(t, tau, T);  // T = B^-1 tau
+  model.solve_mass(t, tau, Minv_tau);
   if (!all_finite(T)) {
     out.error = Error::NonFiniteInput;
     return out;
@@ -143,22 +122,44 @@ DobOutput DobController::step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d,
   out.d_hat = d_hat;
   out.status = Status::Solved;
   out.error = Error::None;
+  const auto& v = model.settings().vehicle;
   for (int i = 0; i < 6; ++i) out.saturated += (T[i] < v.thrust_min || T[i] > v.thrust_max) ? 1 : 0;
   return out;
 }
 
-Mat2 DobController::Phi(int i) const noexcept {
+ValidationError DobController::init(const AerialManipulator& model) noexcept {
+  const ValidationError v = loop_.init(model);
+  if (!v.ok()) return v;
+  model_ = model;
+  return {};
+}
+
+DobOutput DobController::step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d,
+                              double dt) noexcept {
+  DobOutput out;
+  if (!loop_.accepts(q, q_dot, q_d, q_dot_d, dt, out)) return out;
+  // The attitude trigonometry and every model term once per step (am_model.hpp DynamicsTerms).
+  DynamicsTerms t;
+  const Error e = model_.dynamics_terms(q, q_dot, t);
+  if (e != Error::None) {
+    out.error = e;  // GimbalLock (status InvalidInput, last command)
+    return out;
+  }
+  return loop_.step(model_, t, q, q_dot, q_d, q_dot_d, dt);
+}
+
+Mat2 DobInnerLoop::Phi(int i) const noexcept {
   Mat2 P;
   P << f00_[i], f01_[i], f10_[i], f11_[i];
   return P;
 }
-Vec2 DobController::Gamma(int i) const noexcept { return {g0_[i], g1_[i]}; }
-Eigen::Matrix<double, 12, 1> DobController::q_dob() const noexcept {
+Vec2 DobInnerLoop::Gamma(int i) const noexcept { return {g0_[i], g1_[i]}; }
+Eigen::Matrix<double, 12, 1> DobInnerLoop::q_dob() const noexcept {
   Eigen::Matrix<double, 12, 1> x;
   x << qx1_, qx2_;
   return x;
 }
-Eigen::Matrix<double, 12, 1> DobController::p_dob() const noexcept {
+Eigen::Matrix<double, 12, 1> DobInnerLoop::p_dob() const noexcept {
   Eigen::Matrix<double, 12, 1> x;
   x << px1_, px2_;
   return x;

@@ -134,6 +134,17 @@ Error kinematics_state(const AerialManipulator& am, const Vec6& q, const Vec3& t
   return Error::None;
 }
 
+void kinematics_state(const AerialManipulator& am, const DynamicsTerms& dyn, const Vec6& q, const Vec3& theta,
+                      const Vec3& theta_dot, KinematicsState& out) noexcept {
+  out.p = q.head<3>();
+  out.R = dyn.R;
+  out.Q = dyn.Q;
+  out.w = dyn.w;
+  out.wd = dyn.wd;
+  out.theta_dot = theta_dot;
+  out.arm = arm_frames(am, theta);
+}
+
 void point_kinematics(const KinematicsState& ks, RobotFrame frame, const Vec3& r_local, PointKinematics& out) noexcept {
   const Mat3& R = ks.R;
   Vec3 s, bias;

@@ -164,6 +164,20 @@ inline Mat3 skew(const Vec3& v) noexcept {
   return S;
 }
 
+/// Everything the model gives at one state (q, q_dot), computed once per control step by
+/// AerialManipulator::dynamics_terms and consumed by the controller's thrust rows (eq. 18), the
+/// DOB (eq. 15) and the kinematics (kinematics_state): nobody re-derives M, C + G or B^-1.
+struct DynamicsTerms {
+  Mat3 R = Mat3::Identity();     ///< R(phi), F_b -> F_W
+  Mat3 Q = Mat3::Identity();     ///< Q(phi): omega_body = Q phi_dot
+  Mat3 Qinv = Mat3::Identity();  ///< Q^-1(phi)
+  Vec3 w = Vec3::Zero();         ///< body rate Q phi_dot [rad/s]
+  Vec3 wd = Vec3::Zero();        ///< Q_dot(phi, phi_dot) phi_dot [rad/s^2]
+  Mat6 M = Mat6::Identity();     ///< M^(phi) = blkdiag(m I3, Q^T J Q) (eq. 2)
+  Vec6 CG = Vec6::Zero();        ///< C^(phi, phi_dot) + G^ (eq. 2) [N; N m]
+  Mat6 Binv = Mat6::Identity();  ///< B^-1(phi) = Xi^-1 blkdiag(R^T, Q^-T) (eq. 1): T = B^-1 tau
+};
+
 /// The model of eq. 1-2 plus the robot's geometry (rotor frames, robot SQs).
 class AerialManipulator {
  public:
@@ -199,6 +213,15 @@ class AerialManipulator {
   Error thrusts(const Vec3& phi, const Vec6& tau, Vec6& T) const noexcept;
   /// out = M^-1(phi) tau = [tau_p / m; Q^-1 J^-1 Q^-T tau_phi].
   Error solve_mass(const Vec3& phi, const Vec6& tau, Vec6& out) const noexcept;
+
+  /// The per-step terms at (q, q_dot): one evaluation of the attitude trigonometry. The same
+  /// products as mass_matrix, coriolis + gravity and allocation (bit for bit).
+  /// NonFiniteInput / GimbalLock leave `out` partly written.
+  Error dynamics_terms(const Vec6& q, const Vec6& q_dot, DynamicsTerms& out) const noexcept;
+  /// thrusts() and solve_mass() at precomputed terms (the same operations, same result bit for
+  /// bit): T = Xi^-1 [R^T tau_p; Q^-T tau_phi], out = [tau_p / m; Q^-1 J^-1 Q^-T tau_phi].
+  void thrusts(const DynamicsTerms& t, const Vec6& tau, Vec6& T) const noexcept;
+  void solve_mass(const DynamicsTerms& t, const Vec6& tau, Vec6& out) const noexcept;
 
  private:
   AMSettings s_;

@@ -5,34 +5,43 @@
 /// MATH.md 5), followed by the DOB inner loop (eq. 15, dob.hpp).
 ///
 /// One step, from the measured q, q_dot, theta, theta_dot, the planner targets q_t, theta_t
-/// (eq. 11) and the obstacle poses:
-///  1. d^ from the DOB filter states (the same value DobController::step then applies).
-///  2. Proxies: for every (robot SQ i, obstacle j) pair that is not skipped (see below), the
-///     critical proxy of SQ i w.r.t. obstacle j (proximity.hpp), warm-started from the previous
-///     step's point in SQ i's frame with `proxy_iterations` Newton iterations (cold start, full
-///     iterations, when the pair is new). Pairs with h > skip_h_keep (far from contact) refresh
-///     their proxy every `proxy_refresh_period` steps only, holding p(gamma_i) in between (the
-///     paper's "gamma slowly changes"); h and Delta X are always re-evaluated at the current
-///     poses. h = ln G_j(Delta X) (eq. 14) and its derivatives.
-///  3. Assembly, x = [q_dot_d; theta_ddot_d] in R^9:
-///     cost 1/2 x'Px + q'x with P = diag(Q_q, Q_theta_ddot), q = -P x_ref (the paper's
+/// (eq. 11) and the obstacle poses, is a short script over named phases (controller.cpp):
+///  1. accept_input: finite inputs and valid obstacle poses, then the step's DynamicsTerms
+///     (am_model.hpp): M^, C^ + G^, R, Q^-1, B^-1 from one evaluation of the attitude
+///     trigonometry (gimbal lock is rejected here). The kinematics, the thrust rows and the DOB
+///     all consume these terms; none re-derives them.
+///  2. update_pairs (eq. 13-14): for every (robot SQ i, obstacle j) pair that is not skipped (see
+///     below), locate_proxy finds the critical proxy of SQ i w.r.t. obstacle j (proximity.hpp),
+///     warm-started from the previous step's point in SQ i's frame with `proxy_iterations` Newton
+///     iterations (cold start, full iterations, when the pair is new). Pairs with h > skip_h_keep
+///     (far from contact) refresh their proxy every `proxy_refresh_period` steps only, holding
+///     p(gamma_i) in between (the paper's "gamma slowly changes"); h and Delta X are always
+///     re-evaluated at the current poses. barrier_terms: h = ln G_j(Delta X) (eq. 14), its
+///     derivatives, A_DX and the bias of h_ddot.
+///  3. d^ = dob().d_hat(q, terms) (eq. 15), from the DOB's filter states: the value the inner loop
+///     applies in phase 6.
+///  4. Assembly, x = [q_dot_d; theta_ddot_d] in R^9:
+///     set_cost: 1/2 x'Px + q'x with P = diag(Q_q, Q_theta_ddot), q = -P x_ref (the paper's
 ///     ||x - x_ref||^2_Q up to a factor 2 and a constant), x_ref = [Gamma_q (q_t - q_d);
 ///     -2 Gamma_theta theta_dot_d + Gamma_theta^2 (theta_t - theta_d)] (eq. 22), with the
 ///     first part bounded (ref_speed_max, ref_rate_max, target tilt within tilt_max; docs
 ///     "Far targets": without it a far target makes the QP buy acceleration with attitude).
-///     Thrust rows (eq. 18): T = B^-1 M^ K_d q_dot_d + B^-1 c0, c0 = M^(-K_d q_dot + K_p e) +
+///     thrust_rows (eq. 18): T = B^-1 M^ K_d q_dot_d + B^-1 c0, c0 = M^(-K_d q_dot + K_p e) +
 ///     C^ + G^ - d^, e = q_d - q; T_min <= T <= T_max: 12 hard rows.
-///     HOCBF rows (eq. 21): A_co x + sigma <= b_co, sigma = max(sigma_co, |grad h A_DX,q| a_d)
+///     barrier_rows, HOCBF (eq. 21): A_co x + sigma <= b_co, sigma = max(sigma_co, |grad h A_DX,q| a_d)
 ///     (the paper's sigma_co bounds |d_co| = |grad h A_DX [M^-1 (d^ - d); 0]|; with a bound a_d
 ///     on the estimation error the margin follows the row's own sensitivity), normalized to |A_co| = 1 and soft with
 ///     the penalty slack_l1 s + 1/2 slack_l2 s^2 (s in the normalized units, i.e. in units of x).
-///  4. QP (dense_qp.hpp, warm-started from the previous working set). If it fails (iteration
-///     limit), it is re-solved with the thrust rows only; if that fails too, the safe command.
+///     warm_start: the previous working set, barrier rows re-indexed by pair.
+///  5. solve_with_fallback, the QP (eq. 22; dense_qp.hpp). If it fails (iteration limit), it is
+///     re-solved with the thrust rows only; if that fails too, the safe command.
 ///     Success means the thrust rows hold to the QP's primal_tol (1e-10 as a distance), also
 ///     next to barrier slacks ~1e6 (dense_qp refines its working-set point for that case).
-///  5. Inner loop with (q_d, q_dot_d), then q_d += dt q_dot_d; theta_dot_d += dt theta_ddot_d;
-///     theta_d += dt theta_dot_d (MATH.md 6). The inner loop uses the e = q_d - q of the rows, so
-///     the thrust rows are exactly the thrusts commanded.
+///  6. Inner loop dob().step (eq. 15) with (q_d, q_dot_d) on the same terms, then
+///     integrate_references: q_d += dt q_dot_d; theta_dot_d += dt theta_ddot_d;
+///     theta_d += dt theta_dot_d (MATH.md 6), theta_d held within the joint limits; fill_output.
+///     The inner loop uses the e = q_d - q of the rows, so the thrust rows are exactly the
+///     thrusts commanded.
 ///
 /// Proxy point -> link frame: critical_proxy returns p(gamma_i) in SQ i's own frame. Propeller
 /// discs are posed in the body frame (r_b = R_pb p + t_pb); link SQs are centred at [l_k/2, 0, 0]
@@ -229,8 +238,9 @@ class Controller {
   const AerialManipulator& model() const noexcept { return am_; }
   const SafetySettings& safety() const noexcept { return safety_; }
   SafetySettings& safety() noexcept { return safety_; }
-  const DobController& dob() const noexcept { return dob_; }
-  DobController& dob() noexcept { return dob_; }
+  /// The DOB inner loop (eq. 15); it works on this controller's model and per-step terms.
+  const DobInnerLoop& dob() const noexcept { return dob_; }
+  DobInnerLoop& dob() noexcept { return dob_; }
   const Obstacle& obstacle(int j) const noexcept { return obs_[j]; }
   /// Terms of pair (robot SQ i, obstacle j) from the last step.
   const PairTerms& pair(int i, int j) const noexcept { return pairs_[i * kMaxObstacles + j]; }
@@ -244,11 +254,26 @@ class Controller {
   Vec6 safe_thrust(const Vec3& phi) const noexcept;
 
  private:
+  struct FrameJacobians;  // attached-frame Jacobians of one step (controller.cpp)
+
+  // The phases of step(), in order (file comment). accept_input and solve_with_fallback return
+  // false after fail() has written the safe command.
+  bool accept_input(const ControlInput& in, DynamicsTerms& dyn, ControlOutput& out) noexcept;
+  void update_pairs(const ControlInput& in, const KinematicsState& ks, ControlInfo& info) noexcept;
+  bool locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept;
+  void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) noexcept;
+  void set_cost(const ControlInput& in, ControlInfo& info) noexcept;
+  void thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept;
+  int barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs>& new_row) noexcept;
+  void warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept;
+  bool solve_with_fallback(const ControlInput& in, int m, const ControlQP::WarmStart& ws, ControlOutput& out) noexcept;
+  void integrate_references(const Vec9& x) noexcept;
+  void fill_output(const DobOutput& o, const Vec9& x, ControlOutput& out) const noexcept;
   void fail(const ControlInput& in, ControlOutput& out, Status st, Error e) noexcept;
 
-  AerialManipulator am_;
+  AerialManipulator am_;  // the one model: the DOB and the rows consume its DynamicsTerms
   SafetySettings safety_;
-  DobController dob_;
+  DobInnerLoop dob_;
   ControlQP qp_;
   ControlQP::Result res_;
   double dt_ = 0.0;
@@ -277,7 +302,6 @@ class Controller {
   // References (MATH.md 6).
   Vec6 q_d_ = Vec6::Zero();
   Vec3 theta_d_ = Vec3::Zero(), theta_dot_d_ = Vec3::Zero();
-  Vec6 k0_ = Vec6::Zero(), k1_ = Vec6::Zero();  // DOB a0/eps^2, a1/eps
 };
 
 }  // namespace sqam

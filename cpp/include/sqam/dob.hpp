@@ -35,25 +35,37 @@ struct DobOutput {
   int saturated = 0;           ///< number of rotors outside [T_min, T_max] (info only)
 };
 
-class DobController {
+/// The inner loop of eq. 15 without a model of its own: gains, ZOH matrices and filter states.
+/// Each step consumes the DynamicsTerms (M^, C^ + G^, R, Q^-1) that the caller's model computed
+/// for the step, and the model itself for T = B^-1 tau and M^-1 tau. The Controller shares its
+/// model and terms this way; DobController below owns a model for standalone use.
+class DobInnerLoop {
  public:
   /// Validates the controller gains (eq. 15 conditions) and precomputes the ZOH filters for
-  /// dt = 1 / controller.rate_hz. The model is copied (it is small and immutable).
+  /// dt = 1 / controller.rate_hz. The model is read, not kept.
   ValidationError init(const AerialManipulator& model) noexcept;
   /// Filters at rest for the state (q, q_dot): q_dob = [q; q_dot], p_dob = [M^-1 (C + G); 0],
   /// so d^ = 0 at a hover.
-  Error reset(const Vec6& q, const Vec6& q_dot) noexcept;
+  Error reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot) noexcept;
   /// Warm start: filters at rest as after a long hold with the generalized force tau_hold
   /// (p_dob = [M^-1 tau_hold; 0]), so d^ = C^ + G^ - tau_hold: the DOB has converged on the
   /// static disturbance (e.g. the arm's weight torque) before the first step.
-  Error reset(const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold) noexcept;
-  /// One control step; dt must equal the period set at init (relative tolerance 1e-9).
-  DobOutput step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept;
+  Error reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold) noexcept;
+  /// d^ = -M^ (E1 p_dob - E2 q_dob_dot) + C^ + G^ (eq. 15) from the filter states and the
+  /// measured q: the estimate the next step() computes (and applies when dob_enabled).
+  Vec6 d_hat(const Vec6& q, const DynamicsTerms& t) const noexcept;
+  /// The input checks of step(): false when not initialized, an input is not finite or dt is
+  /// not the period set at init (relative tolerance 1e-9); `out` then holds the last valid
+  /// command and the reason.
+  bool accepts(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt,
+               DobOutput& out) const noexcept;
+  /// One control step at the terms `t` of (q, q_dot), computed by `model`.
+  DobOutput step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& q, const Vec6& q_dot,
+                 const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept;
 
   void set_dob_enabled(bool on) noexcept { dob_enabled_ = on; }
   bool dob_enabled() const noexcept { return dob_enabled_; }
   double dt() const noexcept { return dt_; }
-  const AerialManipulator& model() const noexcept { return model_; }
   /// ZOH matrices of axis i: Phi (2x2) and Gamma (2x1).
   Mat2 Phi(int i) const noexcept;
   Vec2 Gamma(int i) const noexcept;
@@ -62,7 +74,6 @@ class DobController {
   Eigen::Matrix<double, 12, 1> p_dob() const noexcept;
 
  private:
-  AerialManipulator model_;
   double dt_ = 0.0;
   bool ready_ = false, dob_enabled_ = true;
   Vec6 Kp_ = Vec6::Zero(), Kd_ = Vec6::Zero();
@@ -70,6 +81,33 @@ class DobController {
   Vec6 f00_, f01_, f10_, f11_, g0_, g1_;        // per-axis ZOH Phi and Gamma
   Vec6 qx1_ = Vec6::Zero(), qx2_ = Vec6::Zero(), px1_ = Vec6::Zero(), px2_ = Vec6::Zero();
   Vec6 last_tau_ = Vec6::Zero(), last_T_ = Vec6::Zero();
+};
+
+/// The DOB inner loop on its own (the simulator's DOB-only loop, the bindings): a copy of the
+/// model (small and immutable) and a DobInnerLoop, which it feeds the model's terms each step.
+class DobController {
+ public:
+  ValidationError init(const AerialManipulator& model) noexcept;
+  Error reset(const Vec6& q, const Vec6& q_dot) noexcept { return loop_.reset(model_, q, q_dot); }
+  Error reset(const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold) noexcept {
+    return loop_.reset(model_, q, q_dot, tau_hold);
+  }
+  /// One control step; dt must equal the period set at init (relative tolerance 1e-9).
+  DobOutput step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept;
+
+  void set_dob_enabled(bool on) noexcept { loop_.set_dob_enabled(on); }
+  bool dob_enabled() const noexcept { return loop_.dob_enabled(); }
+  double dt() const noexcept { return loop_.dt(); }
+  const AerialManipulator& model() const noexcept { return model_; }
+  const DobInnerLoop& loop() const noexcept { return loop_; }
+  Mat2 Phi(int i) const noexcept { return loop_.Phi(i); }
+  Vec2 Gamma(int i) const noexcept { return loop_.Gamma(i); }
+  Eigen::Matrix<double, 12, 1> q_dob() const noexcept { return loop_.q_dob(); }
+  Eigen::Matrix<double, 12, 1> p_dob() const noexcept { return loop_.p_dob(); }
+
+ private:
+  AerialManipulator model_;
+  DobInnerLoop loop_;
 };
 
 }  // namespace sqam

@@ -77,6 +77,10 @@ struct KinematicsState {
 /// Fill `out` for (q, theta, q_dot, theta_dot). NonFiniteInput (out untouched) for NaN/Inf.
 Error kinematics_state(const AerialManipulator& am, const Vec6& q, const Vec3& theta, const Vec6& q_dot,
                        const Vec3& theta_dot, KinematicsState& out) noexcept;
+/// The same state from the step's DynamicsTerms (R, Q, omega, Q_dot phi_dot taken from it, not
+/// re-derived; same result bit for bit). Inputs must be finite (the controller validated them).
+void kinematics_state(const AerialManipulator& am, const DynamicsTerms& dyn, const Vec6& q, const Vec3& theta,
+                      const Vec3& theta_dot, KinematicsState& out) noexcept;
 /// point_kinematics of r_local in `frame` at a precomputed state (same result bit for bit).
 void point_kinematics(const KinematicsState& ks, RobotFrame frame, const Vec3& r_local, PointKinematics& out) noexcept;
 /// robot_sq_poses at a precomputed state (same result bit for bit).
