@@ -36,6 +36,9 @@ py::dict info_dict(const ControlInfo& i) {
   d["reference_limited"] = i.reference_limited;
   d["thrust_limits_active"] = i.thrust_limits_active;
   d["outside_envelope"] = i.outside_envelope;
+  d["error_bound"] = Vec6(i.error_bound);
+  d["mode"] = std::string(to_string(i.mode));
+  d["hold_reason"] = std::string(to_string(i.hold_reason));
   py::dict t;
   t["proxies"] = i.t_proxy_ns;
   t["assembly"] = i.t_assembly_ns;
@@ -67,6 +70,21 @@ void bind_control(py::module_& m) {
     cls.def("validate", [](const SafetySettings& s) { raise_if(validate(s), "SafetySettings"); });
   }
   m.attr("MAX_OBSTACLES") = kMaxObstacles;
+  m.def("dob_error_gain", [](double eps, double a0, double a1, double rate_max, double range, double dt) {
+    const double k = dob_error_gain(eps, a0, a1, rate_max, range, dt);
+    if (std::isnan(k))
+      throw py::value_error("dob_error_gain: eps, a0, a1, dt must be > 0 and rate_max, range >= 0 (got eps=" +
+                            std::to_string(eps) + ", a0=" + std::to_string(a0) + ", a1=" + std::to_string(a1) +
+                            ", rate_max=" + std::to_string(rate_max) + ", range=" + std::to_string(range) +
+                            ", dt=" + std::to_string(dt) + ")");
+    return k;
+  }, py::arg("eps"), py::arg("a0"), py::arg("a1"), py::arg("rate_max"), py::arg("range"), py::arg("dt"),
+     "kappa of the DOB error bound (dob_bound.hpp, MATH.md 11) for one axis.");
+  m.def("dob_error_l1", [](double eps, double a0, double a1) {
+    const double k = dob_error_l1(eps, a0, a1);
+    if (std::isnan(k)) throw py::value_error("dob_error_l1: eps, a0, a1 must be > 0");
+    return k;
+  }, py::arg("eps"), py::arg("a0"), py::arg("a1"), "||h||_1 of the DOB's error impulse response (one axis).");
 
   py::class_<PyController>(m, "ControllerCore", "Safety-critical controller (eq. 15, 18, 21, 22)")
       .def(py::init([](const AMSettings& s, const SafetySettings& safety) {
@@ -111,7 +129,9 @@ void bind_control(py::module_& m) {
         if (e != Error::None) throw py::value_error(std::string("Controller.set_references: ") + to_string(e));
       }, py::arg("q_d"), py::arg("theta_d"), py::arg("theta_dot_d"))
       .def("step", [](PyController& p, const py::handle& q, const py::handle& qd, const py::handle& th,
-                      const py::handle& thd, const py::handle& q_t, const py::handle& th_t, const py::object& poses) {
+                      const py::handle& thd, const py::handle& q_t, const py::handle& th_t, const py::object& poses,
+                      const py::object& q_dot_t, const py::object& q_ddot_t, const py::object& th_dot_t,
+                      const py::object& th_ddot_t) {
         ControlInput in;
         in.q = vec<6>(q, "q");
         in.q_dot = vec<6>(qd, "q_dot");
@@ -119,6 +139,10 @@ void bind_control(py::module_& m) {
         in.theta_dot = vec<3>(thd, "theta_dot");
         in.q_t = vec<6>(q_t, "q_t");
         in.theta_t = vec<3>(th_t, "theta_t");
+        if (!q_dot_t.is_none()) in.q_dot_t = vec<6>(q_dot_t, "q_dot_t");
+        if (!q_ddot_t.is_none()) in.q_ddot_t = vec<6>(q_ddot_t, "q_ddot_t");
+        if (!th_dot_t.is_none()) in.theta_dot_t = vec<3>(th_dot_t, "theta_dot_t");
+        if (!th_ddot_t.is_none()) in.theta_ddot_t = vec<3>(th_ddot_t, "theta_ddot_t");
         std::vector<Pose3> P;
         if (!poses.is_none()) {
           for (const auto& h : poses) P.push_back(pose_of(h, "obstacle pose"));
@@ -139,7 +163,8 @@ void bind_control(py::module_& m) {
         d["info"] = info_dict(out.info);
         return d;
       }, py::arg("q"), py::arg("q_dot"), py::arg("theta"), py::arg("theta_dot"), py::arg("q_t"), py::arg("theta_t"),
-         py::arg("obstacle_poses") = py::none())
+         py::arg("obstacle_poses") = py::none(), py::arg("q_dot_t") = py::none(), py::arg("q_ddot_t") = py::none(),
+         py::arg("theta_dot_t") = py::none(), py::arg("theta_ddot_t") = py::none())
       .def("pair", [](const PyController& p, int i, int j) {
         if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= p.c->num_obstacles()) throw py::index_error("pair index");
         const PairTerms& t = p.c->pair(i, j);
@@ -178,6 +203,12 @@ void bind_control(py::module_& m) {
         return d;
       }, "The QP of the last step: rows 0..11 thrust limits, then normalized HOCBF rows.")
       .def("safe_thrust", [](const PyController& p, const py::handle& phi) { return Vec6(p.c->safe_thrust(vec<3>(phi, "phi"))); })
+      .def_property_readonly("mode", [](const PyController& p) { return std::string(to_string(p.c->mode())); })
+      .def_property_readonly("hold_reason", [](const PyController& p) { return std::string(to_string(p.c->hold_reason())); })
+      .def_property_readonly("hold_pose", [](const PyController& p) { return Vec6(p.c->hold_pose()); })
+      .def("request_hold", [](PyController& p) { p.c->request_hold(); }, "Enter Hold at the next step.")
+      .def("resume", [](PyController& p) { p.c->resume(); }, "Leave Hold (references reset at the next step's state).")
+      .def_property_readonly("error_bound_kappa", [](const PyController& p) { return Vec6(p.c->error_bound().kappa()); })
       .def_property_readonly("dt", [](const PyController& p) { return p.c->dt(); })
       .def_property_readonly("num_obstacles", [](const PyController& p) { return p.c->num_obstacles(); })
       .def_property_readonly("model", [](const PyController& p) { return p.c->model(); })
@@ -191,10 +222,30 @@ void bind_control(py::module_& m) {
       });
 
   m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t,
-                                  const py::object& appear) {
+                                  const py::object& appear, const py::object& q_dot_t, const py::object& q_ddot_t,
+                                  const py::object& th_dot_t, const py::object& th_ddot_t) {
     const py::ssize_t n = q_t.ndim() == 2 ? q_t.shape(0) : -1;
     if (n < 1 || q_t.shape(1) != 6) throw py::value_error("q_t: expected shape (n, 6)");
     if (th_t.ndim() != 2 || th_t.shape(0) != n || th_t.shape(1) != 3) throw py::value_error("theta_t: expected shape (n, 3)");
+    // Optional feed-forward arrays: None = zero, else (n, 6) / (n, 3), finite.
+    auto ff_array = [&](const py::object& o, py::ssize_t w, const char* name) -> Arr {
+      if (o.is_none()) return Arr(std::vector<py::ssize_t>{0, w});
+      Arr a = Arr::ensure(o);
+      if (!a || a.ndim() != 2 || a.shape(0) != n || a.shape(1) != w)
+        throw py::value_error(std::string(name) + ": expected shape (" + std::to_string(n) + ", " + std::to_string(w) + ")");
+      for (py::ssize_t k = 0; k < n * w; ++k)
+        if (!std::isfinite(a.data()[k]))
+          throw py::value_error(std::string(name) + "[" + std::to_string(k / w) + ", " + std::to_string(k % w) +
+                                "] = " + std::to_string(a.data()[k]) + " is not finite");
+      return a;
+    };
+    const Arr f_qd = ff_array(q_dot_t, 6, "q_dot_t"), f_qdd = ff_array(q_ddot_t, 6, "q_ddot_t"),
+              f_thd = ff_array(th_dot_t, 3, "theta_dot_t"), f_thdd = ff_array(th_ddot_t, 3, "theta_ddot_t");
+    ControlledLoopFeedForward ff;
+    ff.q_dot_t = f_qd.size() ? f_qd.data() : nullptr;  // size 0: None
+    ff.q_ddot_t = f_qdd.size() ? f_qdd.data() : nullptr;
+    ff.theta_dot_t = f_thd.size() ? f_thd.data() : nullptr;
+    ff.theta_ddot_t = f_thdd.size() ? f_thdd.data() : nullptr;
     std::vector<double> appear_time;
     if (!appear.is_none()) {
       Arr a = Arr::ensure(appear);
@@ -213,6 +264,8 @@ void bind_control(py::module_& m) {
     py::array_t<std::int32_t> h_pair({n, py::ssize_t(2)}), status(n), error(n), rows({n, py::ssize_t(3)}),
         tracking({n, py::ssize_t(3)});
     py::array_t<std::int64_t> timing({n, py::ssize_t(5)});
+    py::array_t<std::int32_t> mode({n, py::ssize_t(2)});
+    py::array_t<double> ebound({n, py::ssize_t(6)});
     ControlledLoopLog log;
     log.t = t.mutable_data();
     log.q = q.mutable_data();
@@ -232,22 +285,29 @@ void bind_control(py::module_& m) {
     log.rows = rows.mutable_data();
     log.tracking = tracking.mutable_data();
     log.timing = timing.mutable_data();
+    log.mode = mode.mutable_data();
+    log.error_bound = ebound.mutable_data();
     Status st;
     {
       py::gil_scoped_release nogil;
       st = run_controlled_loop(plant, *pc.c, int(n), q_t.data(), th_t.data(), log,
-                               appear_time.empty() ? nullptr : appear_time.data());
+                               appear_time.empty() ? nullptr : appear_time.data(), &ff);
     }
     py::dict d;
     d["t"] = t; d["q"] = q; d["q_dot"] = qd; d["theta"] = th; d["theta_dot"] = thd; d["theta_d"] = th_d;
     d["q_d"] = q_d; d["q_dot_d"] = qd_d; d["T_cmd"] = T_cmd; d["T"] = T; d["h_min"] = h_min; d["h_pair"] = h_pair;
     d["slack"] = slack; d["status"] = status; d["error"] = error; d["rows"] = rows; d["tracking"] = tracking;
     d["timing_ns"] = timing;
+    d["mode"] = mode;
+    d["error_bound"] = ebound;
     d["worst_status"] = st;
     return d;
   }, py::arg("plant"), py::arg("controller"), py::arg("q_t"), py::arg("theta_t"), py::arg("appear_time") = py::none(),
+     py::arg("q_dot_t") = py::none(), py::arg("q_ddot_t") = py::none(), py::arg("theta_dot_t") = py::none(),
+     py::arg("theta_ddot_t") = py::none(),
      "Plant + Controller.step at the control rate (one C++ call); dict of numpy logs. appear_time: one time "
-     "per obstacle [s] before which the controller does not see it (None: all from the start).");
+     "per obstacle [s] before which the controller does not see it (None: all from the start). q_dot_t, "
+     "q_ddot_t (n, 6), theta_dot_t, theta_ddot_t (n, 3): the targets' feed-forward (None: zero).");
 
   m.def("bench_controller", [](PyController& pc, int n, double amplitude) {
     // A synthetic motion near hover (sway, arm swing), timed inside C++ (steady_clock).

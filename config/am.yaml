@@ -74,3 +74,19 @@ plant:                          # simulator-only properties of the real robot (c
   motor_time_constant: 0.03     # [s] first-order rotor thrust lag
   servo_gain: 20.0              # [1/s] servo position loop: theta_dot_cmd = gain (theta_d - theta), rate-limited
   servo_time_constant: 0.02     # [s] servo velocity lag
+
+timing:                         # limits of the planned trajectory's timing (sqam_tools.timing, MATH.md 10; all chosen)
+  # TOPP-RA finds the fastest s(t) along the planned whole-body path within these limits; the
+  # mission's other legs (take-off, deploy, insert, ascend, withdraw) are stretched to respect them.
+  base_speed_max: 0.2           # [m/s] horizontal speed of the base: 2/3 of the controller's ref_speed_max (0.3), so that
+                                # without feed-forward its reference keeps up (steady lag v / Gamma_q = 5 cm)
+  base_acceleration_max: 0.3    # [m/s^2] horizontal acceleration of the base (norm)
+  vertical_speed_max: 0.2       # [m/s] take-off and grasp legs
+  vertical_acceleration_max: 0.2  # [m/s^2]
+  yaw_rate_max: 0.5             # [rad/s]
+  yaw_acceleration_max: 0.5     # [rad/s^2]
+  joint_speed_max: [1.0, 1.0, 1.0]  # [rad/s] a quarter of the servos' 4 rad/s (arm.joint_speed_max, an upper bound here)
+  joint_acceleration_max: [2.0, 2.0, 2.0]  # [rad/s^2]
+  thrust_margin: 1.5            # m [N]: every rotor's planned thrust within [thrust_min + m, thrust_max - m]
+  grid_step: 0.015              # [m] TOPP-RA grid spacing along the path's arc length (metres of base travel
+                                # + 0.3 m per radian of yaw and joints); the path spline has a knot every 3 steps

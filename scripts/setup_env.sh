@@ -4,7 +4,8 @@
 # Sourced by scripts/main.sh and scripts/test.sh; safe to run again (it skips what is there).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-DEB_PKGS=(libeigen3-dev doctest-dev cmake g++ ninja-build colcon python3-colcon-cmake python3-colcon-ros python3-venv)
+DEB_PKGS=(libeigen3-dev doctest-dev cmake g++ ninja-build colcon python3-colcon-cmake python3-colcon-ros python3-venv
+          chromium)  # chromium: headless browser that the replay tests open replay.html in
 missing=()
 for p in "${DEB_PKGS[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

@@ -8,7 +8,8 @@
 namespace sqam {
 
 Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* q_t, const double* theta_t,
-                           const ControlledLoopLog& log, const double* appear_time) noexcept {
+                           const ControlledLoopLog& log, const double* appear_time,
+                           const ControlledLoopFeedForward* ff) noexcept {
   const double dt = ctrl.dt();
   const int sub = ctrl.model().settings().plant.substeps;
   Status worst = Status::Solved;
@@ -24,6 +25,12 @@ Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* 
     in.theta_dot = s.theta_dot;
     in.q_t = Eigen::Map<const Vec6>(q_t + 6 * k);
     in.theta_t = Eigen::Map<const Vec3>(theta_t + 3 * k);
+    if (ff) {
+      if (ff->q_dot_t) in.q_dot_t = Eigen::Map<const Vec6>(ff->q_dot_t + 6 * k);
+      if (ff->q_ddot_t) in.q_ddot_t = Eigen::Map<const Vec6>(ff->q_ddot_t + 6 * k);
+      if (ff->theta_dot_t) in.theta_dot_t = Eigen::Map<const Vec3>(ff->theta_dot_t + 3 * k);
+      if (ff->theta_ddot_t) in.theta_ddot_t = Eigen::Map<const Vec3>(ff->theta_ddot_t + 3 * k);
+    }
     const Status st = ctrl.step(in, out);
     if (st == Status::SolvedRelaxed && worst == Status::Solved) worst = st;
     if (st != Status::Solved && st != Status::SolvedRelaxed &&
@@ -71,6 +78,11 @@ Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* 
       tm[3] = out.info.t_inner_ns;
       tm[4] = out.info.t_total_ns;
     }
+    if (log.mode) {
+      log.mode[2 * k] = static_cast<std::int32_t>(out.info.mode);
+      log.mode[2 * k + 1] = static_cast<std::int32_t>(out.info.hold_reason);
+    }
+    if (log.error_bound) Eigen::Map<Vec6>(log.error_bound + 6 * k) = out.info.error_bound;
     plant.step(out.thrust, out.theta_d, dt, sub);
   }
   return worst;

@@ -68,6 +68,26 @@ ValidationError validate(const SafetySettings& s) noexcept {
   if (!(s.ref_rate_max > 0.0)) return VE{Error::InvalidParameter, "safety.ref_rate_max", -1, s.ref_rate_max};
   if (!finite_d(s.tilt_max) || !(s.tilt_max > 0.0) || s.tilt_max > 1.5)
     return VE{Error::InvalidParameter, "safety.tilt_max", -1, s.tilt_max};
+  // Disturbance envelope of the observer-error bound (rates and initial errors finite >= 0,
+  // ranges >= 0 with +inf allowed).
+  const double finite_nonneg[] = {s.disturbance_rate_trans, s.disturbance_rate_rot, s.dob_initial_error_trans,
+                                  s.dob_initial_error_rot};
+  const char* finite_names[] = {"safety.disturbance_rate_trans", "safety.disturbance_rate_rot",
+                                "safety.dob_initial_error_trans", "safety.dob_initial_error_rot"};
+  for (int k = 0; k < 4; ++k)
+    if (!finite_d(finite_nonneg[k]) || finite_nonneg[k] < 0.0) return VE{Error::InvalidParameter, finite_names[k], -1, finite_nonneg[k]};
+  if (!(s.disturbance_range_trans >= 0.0))
+    return VE{Error::InvalidParameter, "safety.disturbance_range_trans", -1, s.disturbance_range_trans};
+  if (!(s.disturbance_range_rot >= 0.0))
+    return VE{Error::InvalidParameter, "safety.disturbance_range_rot", -1, s.disturbance_range_rot};
+  // Supervisor thresholds: positive (+inf disables a trigger); the hold gains finite >= 0.
+  if (!(s.loc_saturation_time > 0.0)) return VE{Error::InvalidParameter, "safety.loc_saturation_time", -1, s.loc_saturation_time};
+  if (!(s.loc_tracking_error > 0.0)) return VE{Error::InvalidParameter, "safety.loc_tracking_error", -1, s.loc_tracking_error};
+  if (!(s.loc_tilt > 0.0)) return VE{Error::InvalidParameter, "safety.loc_tilt", -1, s.loc_tilt};
+  if (!finite_d(s.hold_weight_level) || !(s.hold_weight_level > 0.0))
+    return VE{Error::InvalidParameter, "safety.hold_weight_level", -1, s.hold_weight_level};
+  if (!finite_d(s.hold_lean_gain) || s.hold_lean_gain < 0.0 || s.hold_lean_gain > 2.0)
+    return VE{Error::InvalidParameter, "safety.hold_lean_gain", -1, s.hold_lean_gain};
   return {};
 }
 
@@ -86,6 +106,14 @@ ValidationError Controller::init(const AMSettings& model, const SafetySettings& 
   safety_ = safety;
   const auto& c = model.controller;
   dt_ = 1.0 / c.rate_hz;
+  {
+    DisturbanceEnvelope env;  // of the observer-error bound (dob_bound.hpp), per axis of q
+    env.rate_max << Vec3::Constant(safety.disturbance_rate_trans), Vec3::Constant(safety.disturbance_rate_rot);
+    env.range << Vec3::Constant(safety.disturbance_range_trans), Vec3::Constant(safety.disturbance_range_rot);
+    env.initial_error << Vec3::Constant(safety.dob_initial_error_trans), Vec3::Constant(safety.dob_initial_error_rot);
+    v = bound_.init(c, env);
+    if (!v.ok()) return v;
+  }
   // Robot SQ frames: where each SQ sits in the frame point_kinematics knows (header comment).
   const auto& arm = model.arm;
   reach_ = 0.0;
@@ -157,6 +185,12 @@ Error Controller::reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, con
   theta_dot_d_.setZero();
   warm_valid_.fill(false);
   qp_warm_ = false;
+  bound_.reset();
+  mode_ = FlightMode::Track;
+  hold_reason_ = HoldReason::None;
+  hold_requested_ = resume_requested_ = false;
+  saturated_s_ = 0.0;
+  lean_force_.setZero();
   return Error::None;
 }
 
@@ -189,6 +223,9 @@ void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Err
   out.d_hat.setZero();
   out.info.status = st;
   out.info.error = e;
+  out.info.mode = mode_;
+  out.info.hold_reason = hold_reason_;
+  out.info.error_bound = bound_.bound();
 }
 
 // The attached-frame Jacobians of one step (controller.hpp "Proxy point -> link frame"):
@@ -237,11 +274,16 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
 
   const ControllerSettings& c = am_.settings().controller;
   const Vec6 d_hat = dob_.d_hat(in.q, dyn);  // eq. 15, the value the inner loop applies below
+  ControlInput held;  // the targets of this step: the input's, or the held pose in Hold (supervisor)
+  const ControlInput& tin = supervised_input(in, held);
+  Vec6 v_ff, a_ff;  // the timed target's rate and acceleration (feed-forward)
+  feed_forward(tin, v_ff, a_ff);
   const Vec6 e = q_d_ - in.q;
-  const Vec6 u_q = -c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);  // q_ddot = K_d q_dot_d + u_q
+  // q_ddot = K_d q_dot_d + u_q (eq. 15 with the target's acceleration)
+  const Vec6 u_q = a_ff - c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);
   const Vec6 d_applied = dob_.dob_enabled() ? d_hat : Vec6::Zero();
   const Vec6 c0 = dyn.M * u_q + dyn.CG - d_applied;
-  set_cost(in, out.info);  // eq. 22
+  set_cost(tin, v_ff, out.info);  // eq. 22
   thrust_rows(dyn, c0);    // eq. 18
   std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
   const int m = barrier_rows(u_q, new_row);     // eq. 21
@@ -251,13 +293,14 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   timer.t2 = Clock::now();
 
   if (!solve_with_fallback(in, m, ws, out)) {  // eq. 22
+    if (out.info.status != Status::InvalidInput) hover_with_estimate(dyn, d_hat, out);
     timer.report(out.info, 2);
     return out.info.status;
   }
   const Vec9 x = res_.x.head<9>();
   timer.t3 = Clock::now();
 
-  const DobOutput o = dob_.step(am_, dyn, in.q, in.q_dot, q_d_, x.head<6>(), dt_);  // eq. 15
+  const DobOutput o = dob_.step(am_, dyn, in.q, in.q_dot, q_d_, x.head<6>(), dt_, a_ff);  // eq. 15
   if (o.status != Status::Solved) {
     fail(in, out, Status::InvalidInput, o.error);
     timer.report(out.info, 3);
@@ -265,6 +308,11 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   }
   integrate_references(x);
   fill_output(o, x, out);
+  out.info.error_bound = bound_.bound();  // the b that sized this step's margins
+  bound_.step();                          // ... advanced with the filters
+  supervise(in, out.info, o.tau);  // loss-of-control supervisor (controller_supervisor.cpp)
+  out.info.mode = mode_;
+  out.info.hold_reason = hold_reason_;
   timer.report(out.info, 4);
   ++step_count_;
   return out.info.status;
@@ -276,7 +324,8 @@ bool Controller::accept_input(const ControlInput& in, DynamicsTerms& dyn, Contro
     return false;
   }
   if (!all_finite(in.q) || !all_finite(in.q_dot) || !all_finite(in.theta) || !all_finite(in.theta_dot) ||
-      !all_finite(in.q_t) || !all_finite(in.theta_t)) {
+      !all_finite(in.q_t) || !all_finite(in.theta_t) || !all_finite(in.q_dot_t) || !all_finite(in.q_ddot_t) ||
+      !all_finite(in.theta_dot_t) || !all_finite(in.theta_ddot_t)) {
     fail(in, out, Status::InvalidInput, Error::NonFiniteInput);
     return false;
   }
@@ -378,7 +427,27 @@ void Controller::barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians&
   pt.h_ddot_bias = ev.grad_h.dot(b_dx) + dx_dot.dot(ev.hess_h * dx_dot);
 }
 
-void Controller::set_cost(const ControlInput& in, ControlInfo& info) noexcept {
+void Controller::feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept {
+  // A roll / pitch target limited to +-tilt_max (set_cost) is held there: no feed-forward.
+  v_ff = in.q_dot_t;
+  a_ff = in.q_ddot_t;
+  for (int k = 3; k < 5; ++k)
+    if (std::fabs(in.q_t[k]) > safety_.tilt_max) v_ff[k] = a_ff[k] = 0.0;
+}
+
+void Controller::hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, ControlOutput& out) const noexcept {
+  // Internal failure with a valid state: the inner loop that cancels d^ did not run, so the
+  // hover of the nominal model also rejects d^ (MATH.md 11), clamped to the thrust limits.
+  if (!dob_.dob_enabled()) return;
+  Vec6 T;
+  am_.thrusts(dyn, dyn.CG - d_hat, T);
+  if (!all_finite(T)) return;
+  const VehicleSettings& v = am_.settings().vehicle;
+  for (int i = 0; i < 6; ++i) T[i] = std::min(v.thrust_max, std::max(v.thrust_min, T[i]));
+  out.thrust = T;
+}
+
+void Controller::set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept {
   const ControllerSettings& c = am_.settings().controller;
   ControlQP::Problem& P = qp_.problem();
   P.n = kControlVars;
@@ -386,9 +455,10 @@ void Controller::set_cost(const ControlInput& in, ControlInfo& info) noexcept {
   P.has_bounds = false;
   Vec9 x_ref, w;
   // Bounded reference (docs/controller.md "Far targets"): the target's tilt is limited and
-  // the velocity reference Gamma_q (q_t - q_d) of eq. 22 is scaled to at most ref_speed_max
-  // (translation) and ref_rate_max (rotation), direction kept. Without it a far target asks
-  // for accelerations the thrust rows cannot give, and the QP buys them with attitude.
+  // the correction Gamma_q (q_t - q_d) of eq. 22 is scaled to at most ref_speed_max
+  // (translation) and ref_rate_max (rotation), direction kept; the target's own rate v_ff is
+  // added after (feed-forward: the bounds limit the correction only). Without the bounds a far
+  // target asks for accelerations the thrust rows cannot give, and the QP buys them with attitude.
   Vec6 q_t = in.q_t;
   bool limited = false;
   for (int k = 3; k < 5; ++k) {
@@ -406,11 +476,14 @@ void Controller::set_cost(const ControlInput& in, ControlInfo& info) noexcept {
     x_ref.segment<3>(3) *= safety_.ref_rate_max / wn;
     limited = true;
   }
+  x_ref.head<6>() += v_ff;
   info.reference_limited = limited;
   info.outside_envelope = std::max(std::fabs(in.q[3]), std::fabs(in.q[4])) > safety_.tilt_max;
-  x_ref.tail<3>() = -2.0 * c.Gamma_theta.cwiseProduct(theta_dot_d_) +
+  // The arm's reference with feed-forward: theta_ddot_t - 2 Gamma_theta (theta_dot_d - theta_dot_t)
+  // + Gamma_theta^2 (theta_t - theta_d) (eq. 22 as printed when the target's rates are zero).
+  x_ref.tail<3>() = in.theta_ddot_t - 2.0 * c.Gamma_theta.cwiseProduct(theta_dot_d_ - in.theta_dot_t) +
                     c.Gamma_theta.cwiseProduct(c.Gamma_theta).cwiseProduct(in.theta_t - theta_d_);
-  w << c.Q_q, c.Q_theta_ddot;
+  w << supervised_weights(), c.Q_theta_ddot;  // Q_q, re-weighted in Hold
   for (int k = 0; k < kControlVars; ++k) {
     P.P(k, k) = w[k];
     P.q[k] = -w[k] * x_ref[k];
@@ -443,6 +516,9 @@ int Controller::barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs
   ControlQP::Problem& P = qp_.problem();
   int m = kThrustRows;
   const double a = c.alpha_co;
+  // Margin of eq. 21 (MATH.md 11): |grad h A_DX,q M^-1 (d - d^)| <= sum_i |g_i| b_i with b the
+  // observer-error bound of this step (dob_bound.hpp), and <= |g_q| a_d for a fixed norm bound.
+  const Vec6 b_err = bound_.bound();
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < n_obs_; ++j) {
       const int k = i * kMaxObstacles + j;
@@ -454,7 +530,8 @@ int Controller::barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs
       pt.b_co = g.head<6>().dot(u_q) + pt.h_ddot_bias + 2.0 * a * pt.h_dot + a * a * pt.h;
       pt.A_co.head<6>() = -g.head<6>().cwiseProduct(c.Kd.transpose());
       pt.A_co.tail<3>() = -g.tail<3>();
-      pt.sigma = std::max(c.sigma_co, g.head<6>().norm() * safety_.disturbance_bound);
+      pt.sigma = std::max(c.sigma_co, std::max(g.head<6>().norm() * safety_.disturbance_bound,
+                                               g.head<6>().cwiseAbs().dot(b_err)));
       if (!safety_.barrier_enabled) continue;
       const double nrm = pt.A_co.norm();
       const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;

@@ -88,11 +88,16 @@ bool DobInnerLoop::accepts(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, co
 }
 
 DobOutput DobInnerLoop::step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& q,
-                             const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept {
+                             const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt,
+                             const Vec6& q_ddot_ff) noexcept {
   DobOutput out;
   if (!accepts(q, q_dot, q_d, q_dot_d, dt, out)) return out;  // out.status = InvalidInput until the end
+  if (!all_finite(q_ddot_ff)) {
+    out.error = Error::NonFiniteInput;
+    return out;
+  }
   const Vec6 d_hat = this->d_hat(q, t);
-  const Vec6 u = Kd_.cwiseProduct(q_dot_d - q_dot) + Kp_.cwiseProduct(q_d - q);
+  const Vec6 u = q_ddot_ff + Kd_.cwiseProduct(q_dot_d - q_dot) + Kp_.cwiseProduct(q_d - q);
   Vec6 tau = t.M * u + t.CG;  // eq. 15
   if (dob_enabled_) tau -= d_hat;
   if (!all_finite(tau)) {

@@ -4,8 +4,10 @@ Sub-commands grow with the project; each prints a short summary and writes its a
 
     sqam demo [--out DIR]     geometry demo: SQ shapes, closest points, critical proxies
     sqam plan SCENARIO [--json OUT.json] [--npz OUT.npz] [--plot OUT.png] [--backend cpp|numpy]
-                              whole-body plan (Voronoi + equilibrium manifold), Table-1 metrics
-    sqam run SCENARIO [--out DIR] [--json OUT.json] [--animate] [--ablate hocbf,dob]
+                   [--timing feasible|paper] [--html [OUT.html]]
+                              whole-body plan (Voronoi + equilibrium manifold), Table-1 metrics,
+                              the approach's timing (speed profile in the plot)
+    sqam run SCENARIO [--out DIR] [--json OUT.json] [--animate] [--html] [--mcap] [--ablate hocbf,dob]
                               the mission (sec. 6): take off, deploy, follow the plan on the
                               safety-critical closed loop, pass the ring, grasp, return
     sqam bench SCENARIO [...] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
@@ -16,7 +18,8 @@ Sub-commands grow with the project; each prints a short summary and writes its a
                               delay and dropout, stuck servos, late obstacles (docs/faults.md)
     sqam sweep SCENARIO --runs N [--seed0 S] [--workers K | --scheduler ADDRESS] [--out DIR] [--resume]
                               Monte-Carlo safety campaign (perturbed scenes, mismatch, wind, gusts,
-                              noise); --only INDEX replays one run of it
+                              noise); --only INDEX replays one run of it; --summarize [--html]
+                              re-summarizes (summary.html: histograms + the worst runs' 3D replays)
 """
 from __future__ import annotations
 
@@ -91,19 +94,33 @@ def _demo(args: argparse.Namespace) -> int:
 def _plan(args: argparse.Namespace) -> int:
     from . import metrics
     from .planner import plan
+    from .timing import plan_timing
 
     p = plan(args.scenario, backend=args.backend)
     m = p.metrics
+    timed = plan_timing(p, args.timing)
+    c = timed["check"]
     print(f"sqam plan {p.scenario.name}: {len(p.s)} samples, status {p.info['status']}, reached {m['reached']} "
           f"(position error {m['final_position_error_m']:.4f} m, heading error {m['final_heading_error_rad']:.4f} rad)")
     print(f"  planning time {1e3 * m['planning_time_s']:.2f} ms (global {1e3 * p.timing['global_s']:.2f}, local "
           f"{1e3 * p.timing['local_s']:.2f}, checks {1e3 * p.timing['checks_s']:.2f})")
     print(f"  min distance {m['min_distance_m']:.4f} m, arc length {m['arc_length_m']:.3f} m, jerkiness {m['jerkiness']:.4g}")
+    print(f"  timing {timed['timing']}: approach {timed['duration_s']:.2f} s, timed in {1e3 * timed['timing_wall_s']:.2f} ms "
+          f"(planning {1e3 * m['planning_time_s']:.2f} ms); peak base speed {c['base_speed']:.3f} m/s, yaw rate "
+          f"{c['yaw_rate']:.3f} rad/s, joint speed {max(c['joint_speed']):.3f} rad/s, thrusts "
+          f"[{c['thrust_min']:.2f}, {c['thrust_max']:.2f}] N (margin {c['thrust_margin']:.2f} N)")
+    lo, hi = p.info["flight_band_m"]
+    unions = [" + ".join(g) for g in p.info["groups"] if len(g) > 1]
+    print(f"  flight band [{lo:.3f}, {hi:.3f}] m: {len(p.info['obstacles_in_plane'])} obstacles in the plane"
+          f"{' (unions: ' + '; '.join(unions) + ')' if unions else ''}, out of it: "
+          f"{', '.join(p.info['obstacles_out_of_plane']) or 'none'}")
     if args.json:
         doc = {k: m[k] for k in ("planning_time_s", "min_distance_m", "arc_length_m", "jerkiness", "reached")}
         doc.update({"scenario": p.scenario.name, "backend": args.backend, "definitions": metrics.DEFINITIONS,
                     "details": {k: v for k, v in m.items() if k not in doc}, "timing": p.timing,
-                    "info": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in p.info.items()}})
+                    "info": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in p.info.items()},
+                    "trajectory_timing": {"timing": timed["timing"], "approach_duration_s": timed["duration_s"],
+                                          "timing_wall_s": timed["timing_wall_s"], "check": timed["check"]}})
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(doc, indent=2))
         print(f"  wrote {args.json}")
@@ -116,8 +133,12 @@ def _plan(args: argparse.Namespace) -> int:
         from .planner.figure import plot_plan
 
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        plot_plan(p, args.plot)
+        plot_plan(p, args.plot, timed=timed)
         print(f"  wrote {args.plot}")
+    if args.html:
+        from .replay import write_plan_replay
+
+        print(f"  wrote {write_plan_replay(p, args.html)}")
     return 0
 
 
@@ -177,8 +198,17 @@ def _run(args: argparse.Namespace) -> int:
         disturbance["gust_start"] = args.gust_start
     if args.gust_duration is not None:
         disturbance["gust_duration"] = args.gust_duration
-    res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None)
+    res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None,
+              timing=args.timing)
     files = save(res, args.out, animate=args.animate, progress=say)
+    if args.html:
+        from .replay import write_run_replay
+
+        files["replay"] = str(write_run_replay(res, args.out))
+    if args.mcap:
+        from .export import write_run_mcap
+
+        files["mcap"] = str(write_run_mcap(res, args.out))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(res.summary, indent=2))
@@ -241,7 +271,7 @@ def _sweep(args: argparse.Namespace) -> int:
         if args.only < 0:
             raise ValueError(f"--only = {args.only} must be a run index >= 0")
         row = sweep.replay(args.scenario, args.only, seed0=args.seed0, ranges=args.ranges, duration=args.duration,
-                           settle=args.settle, check_every=args.check_every)
+                           settle=args.settle, check_every=args.check_every, timing=args.timing)
         print(json.dumps(row, indent=1))
         if args.json:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -252,6 +282,10 @@ def _sweep(args: argparse.Namespace) -> int:
         print(sweep.format_summary(doc))
         print(f"runs 0..{doc['complete_prefix'] - 1} all present; wrote {Path(args.out) / 'summary.json'}, "
               f"{Path(args.out) / 'histograms.png'}")
+        if args.html:
+            from .replay_sweep import write_summary_html
+
+            print(f"wrote {write_summary_html(args.out, doc, progress=None if args.quiet else print)}")
         return 0
     if args.runs is None:
         raise ValueError("--runs is required (or --only INDEX to replay one run)")
@@ -260,7 +294,7 @@ def _sweep(args: argparse.Namespace) -> int:
     progress = None if args.quiet else (lambda m: print(m, flush=True))
     doc = sweep.sweep(args.scenario, args.runs, args.out, seed0=args.seed0, ranges=args.ranges, workers=args.workers,
                       scheduler=args.scheduler, resume=args.resume, duration=args.duration, settle=args.settle,
-                      check_every=args.check_every, progress=progress)
+                      check_every=args.check_every, progress=progress, timing=args.timing)
     print(sweep.format_summary(doc))
     print(f"wrote {Path(args.out) / 'runs.csv'}, {Path(args.out) / 'summary.json'}, {Path(args.out) / 'histograms.png'}")
     return 0
@@ -292,6 +326,12 @@ def _faults(args: argparse.Namespace) -> int:
     return 0
 
 
+def _timing_arg(parser) -> None:
+    parser.add_argument("--timing", choices=("feasible", "paper"), default=None,
+                        help="timing of the planned path: the fastest within the robot's timing: limits (feasible), "
+                             "or the paper's s = t / T_d (paper); default: the scenario's timing key, else feasible")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sqam", description="sqam: SQ whole-body planning and safety-critical control")
     ap.add_argument("--version", action="version", version=f"sqam {__version__}")
@@ -305,6 +345,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--npz", help="write s, z_sys, eef, u, body/obstacle poses and shapes")
     pl.add_argument("--plot", help="write the Fig. 4 style figure (PNG)")
     pl.add_argument("--backend", default="cpp", choices=("cpp", "numpy"), help="local planner kernels")
+    _timing_arg(pl)
+    pl.add_argument("--html", nargs="?", const="replay.html", metavar="OUT.html",
+                    help="write the interactive 3D replay of the plan (default replay.html; docs/replay.md)")
     pl.set_defaults(func=_plan)
     r = sub.add_parser("run", help="plan and fly the safety-critical closed loop on the simulator")
     r.add_argument("scenario", help="scenario YAML path or bundled name (lab, tree, pillars)")
@@ -313,11 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--settle", type=float, default=5.0, help="seconds of hold at the final target")
     r.add_argument("--seed", type=int, default=1, help="noise seed")
     r.add_argument("--animate", action="store_true", help="also write DIR/mission.gif (top and side views)")
+    r.add_argument("--html", action="store_true", help="also write DIR/replay.html, the interactive 3D replay")
+    r.add_argument("--mcap", action="store_true", help="also write DIR/flight.mcap (ROS 2 messages; docs/replay.md)")
     r.add_argument("--ablate", default=None, metavar="LIST",
                    help="also fly the mission with 'hocbf' (no HOCBF rows) and/or 'dob' (no DOB) off, comma-separated "
                         "(or 'none'); writes DIR/ablation.json and DIR/ablation.png")
     r.add_argument("--gust-start", type=float, help="move the scenario's fan gust to start at this time [s]")
     r.add_argument("--gust-duration", type=float, help="override the fan gust's duration [s]")
+    _timing_arg(r)
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
     b.add_argument("scenarios", nargs="+", help="scenario YAML paths or bundled names")
@@ -343,12 +389,15 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished runs")
     sw.add_argument("--summarize", action="store_true",
                     help="only recompute summary.json and histograms.png from --out's runs.csv (first --runs runs)")
+    sw.add_argument("--html", action="store_true",
+                    help="with --summarize: also write summary.html with the worst runs' replays (flies them again)")
     sw.add_argument("--only", type=int, help="replay run INDEX alone and print its row (writes nothing in --out)")
     sw.add_argument("--json", help="with --only: also write the row here")
     sw.add_argument("--duration", type=float, help="override the scenario's T_d [s] (quick tests)")
     sw.add_argument("--settle", type=float, help="override the ranges file's run.settle [s]")
     sw.add_argument("--check-every", type=int, default=20, help="independent collision check every N control periods")
     sw.add_argument("--quiet", action="store_true", help="no progress lines")
+    _timing_arg(sw)
     sw.set_defaults(func=_sweep)
     f = sub.add_parser("faults", help="fault survival of the closed loop (rotor loss, delay, dropout, stuck servo, late obstacle)")
     f.add_argument("--json", help="write every flight's figures and the per-sweep summary")

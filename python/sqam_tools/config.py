@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -93,6 +94,23 @@ SCHEMA: tuple[Field, ...] = (
 )
 SECTIONS = ("vehicle", "propellers", "arm", "controller", "planner", "plant")
 
+#: The ``timing:`` section (limits of the trajectory timing, sqam_tools.timing; MATH.md 10). No
+#: C++ struct holds it (the timing runs offline in Python), so it is kept apart from SCHEMA, whose
+#: coverage of the C++ fields a test checks; it is validated by the same rules.
+TIMING_SCHEMA: tuple[Field, ...] = (
+    _F("timing", "base_speed_max"),
+    _F("timing", "base_acceleration_max"),
+    _F("timing", "vertical_speed_max"),
+    _F("timing", "vertical_acceleration_max"),
+    _F("timing", "yaw_rate_max"),
+    _F("timing", "yaw_acceleration_max"),
+    _F("timing", "joint_speed_max", 3),
+    _F("timing", "joint_acceleration_max", 3),
+    _F("timing", "thrust_margin", check="nonneg"),
+    _F("timing", "grid_step"),
+)
+PY_SECTIONS = ("timing",)
+
 _CHECKS: dict[str, tuple[Callable[[float], bool], str]] = {
     "pos": (lambda v: v > 0, "must be > 0"),
     "nonneg": (lambda v: v >= 0, "must be >= 0"),
@@ -133,12 +151,36 @@ def _scalar(src, path, v, f: Field):
     return v
 
 
+class NumberLoader(yaml.SafeLoader):
+    """SafeLoader that also reads ``1e308``, ``1e-3``, ``-2E+5`` (no dot) as floats.
+
+    YAML 1.1's float pattern (PyYAML's resolver) needs a dot and a signed exponent, so those
+    plain scalars would load as strings; YAML 1.2 (core schema) and every programming language
+    read them as numbers. Quoted scalars stay strings; ``.inf`` / ``.nan`` load as before (the
+    validators reject non-finite values naming the field)."""
+
+
+# Resolvers are tried in insertion order per first character; the extra float pattern only
+# matches what YAML 1.1 leaves as a string (digits, optional dot, mandatory exponent).
+NumberLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+NumberLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def parse_yaml(text: str):
+    """Parsed YAML text with :class:`NumberLoader` (raises yaml.YAMLError when malformed)."""
+    return yaml.load(text, Loader=NumberLoader)
+
+
 def read_yaml(path: str | os.PathLike):
-    """Parsed YAML of a file; a ValueError naming the file for malformed YAML or a non-UTF-8 file."""
+    """Parsed YAML of a file (:class:`NumberLoader`: ``1e-3`` is a number); a ValueError naming
+    the file for malformed YAML or a non-UTF-8 file."""
     p = Path(path)
     try:
         with open(p, encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
+            return yaml.load(fh, Loader=NumberLoader)
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise ValueError(f"{p.name}: malformed YAML: {exc}") from None
 
@@ -159,19 +201,20 @@ def load_config(source: str | os.PathLike | dict | None = None) -> dict:
     if not isinstance(raw, dict):
         raise ValueError(f"{src}: top level must be a mapping of sections {SECTIONS}")
     for sec in raw:
-        if sec not in SECTIONS:
-            raise ValueError(f"{src}: unknown key {sec!r} (expected one of {', '.join(SECTIONS)})")
+        if sec not in SECTIONS + PY_SECTIONS:
+            raise ValueError(f"{src}: unknown key {sec!r} (expected one of {', '.join(SECTIONS + PY_SECTIONS)})")
     out: dict[str, dict] = {}
-    for sec in SECTIONS:
+    for sec in SECTIONS + PY_SECTIONS:
         body = raw.get(sec)
         if not isinstance(body, dict):
             raise ValueError(f"{src}: section {sec!r} is missing or not a mapping")
-        known = [f.key for f in SCHEMA if f.section == sec]
+        fields = [f for f in SCHEMA + TIMING_SCHEMA if f.section == sec]
+        known = [f.key for f in fields]
         for k in body:
             if k not in known:
                 raise ValueError(f"{src}: unknown key {sec}.{k} (expected one of {', '.join(known)})")
         out[sec] = {}
-        for f in (f for f in SCHEMA if f.section == sec):
+        for f in fields:
             path = f"{sec}.{f.key}"
             if f.key not in body:
                 raise ValueError(f"{src}: missing key {path}")
@@ -197,6 +240,15 @@ def _cross_checks(src: str, c: dict) -> None:
     for i in range(3):
         if not a["joint_max_deg"][i] > a["joint_min_deg"][i]:
             _fail(src, f"arm.joint_max_deg[{i}]", a["joint_max_deg"][i], f"must be > arm.joint_min_deg[{i}]")
+    tm = c["timing"]
+    for i in range(3):
+        if not tm["joint_speed_max"][i] <= a["joint_speed_max"][i]:
+            _fail(src, f"timing.joint_speed_max[{i}]", tm["joint_speed_max"][i],
+                  f"must be <= arm.joint_speed_max[{i}] = {a['joint_speed_max'][i]!r} (the servo's rate limit)")
+    if not 2.0 * tm["thrust_margin"] < v["thrust_max"] - v["thrust_min"]:
+        _fail(src, "timing.thrust_margin", tm["thrust_margin"],
+              f"must be < half the thrust range (vehicle.thrust_max - vehicle.thrust_min = "
+              f"{v['thrust_max'] - v['thrust_min']!r})")
     m_arm = sum(a["link_masses"]) + a["eef_mass"]
     if not m_arm < v["mass"]:
         _fail(src, "arm.link_masses", a["link_masses"],

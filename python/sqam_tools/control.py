@@ -80,10 +80,30 @@ class Controller:
     def set_references(self, q_d, theta_d, theta_dot_d) -> None:
         self._core.set_references(q_d, theta_d, theta_dot_d)
 
-    def step(self, q, q_dot, theta, theta_dot, q_t, theta_t, obstacle_poses=None) -> dict:
-        """One control step; see controller.hpp. Returns thrust, theta_d, theta_dot_d, theta_ddot_d,
-        q_d, q_dot_d, tau, d_hat and info (a dict; info['status'] is a _core.Status)."""
-        return self._core.step(q, q_dot, theta, theta_dot, q_t, theta_t, obstacle_poses)
+    def step(self, q, q_dot, theta, theta_dot, q_t, theta_t, obstacle_poses=None, *, q_dot_t=None, q_ddot_t=None,
+             theta_dot_t=None, theta_ddot_t=None) -> dict:
+        """One control step; see controller.hpp. q_dot_t, q_ddot_t, theta_dot_t, theta_ddot_t: the
+        target's rates and accelerations (feed-forward; None = zero). Returns thrust, theta_d,
+        theta_dot_d, theta_ddot_d, q_d, q_dot_d, tau, d_hat and info (a dict; info['status'] is a
+        _core.Status, info['mode'] / info['hold_reason'] the supervisor's, info['error_bound'] the
+        margin's per-axis bound)."""
+        return self._core.step(q, q_dot, theta, theta_dot, q_t, theta_t, obstacle_poses, q_dot_t, q_ddot_t,
+                               theta_dot_t, theta_ddot_t)
+
+    @property
+    def mode(self) -> str:
+        """Supervisor mode: 'track' or 'hold' (latched; controller.hpp)."""
+        return self._core.mode
+
+    @property
+    def hold_reason(self) -> str:
+        return self._core.hold_reason
+
+    def request_hold(self) -> None:
+        self._core.request_hold()
+
+    def resume(self) -> None:
+        self._core.resume()
 
     def pair(self, robot_sq: int, obstacle: int) -> dict:
         """HOCBF terms of pair (robot SQ, obstacle) from the last step (h, h_dot, A_dx, ...)."""
@@ -99,11 +119,12 @@ class Controller:
 
 def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(), q0=None, theta0=None,
                         scenario=None, safety=None, use_dob=True, dob_warm_start=True, controller=None,
-                        appear_times=None) -> dict:
+                        appear_times=None, q_dot_t=None, q_ddot_t=None, theta_dot_t=None, theta_ddot_t=None) -> dict:
     """Run the full controller on the plant for `duration` s at controller.rate_hz.
 
     q_t / theta_t: targets (eq. 11) as (6,)/(3,), (n, 6)/(n, 3) or callables t -> array, sampled at
-    t_k = k dt. obstacles: [(Superquadric, 4x4 pose), ...] (static). The plant starts at rest at
+    t_k = k dt. q_dot_t, q_ddot_t / theta_dot_t, theta_ddot_t: the targets' rates and accelerations
+    (feed-forward, ControlInput) in the same forms; None = zero (eq. 22 as printed). obstacles: [(Superquadric, 4x4 pose), ...] (static). The plant starts at rest at
     q0 (default q_t[0]) with theta0 (default theta_t[0]) and its hover thrusts; the DOB starts
     converged on that hold force (dob_warm_start). scenario: dict of _core.Scenario fields (wind,
     gust_*, mass_error, noise, and the faults measurement_delay, dropout_start/_duration,
@@ -113,7 +134,8 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     Returns numpy logs: t, q, q_dot, theta, theta_dot, theta_d, q_d, q_dot_d, T_cmd, T, h_min,
     h_pair, slack, status, error, rows (barrier rows, active rows, QP iterations), tracking
     (reference_limited, thrust_limits_active, outside_envelope per step), timing_ns
-    (proxies, assembly, QP, inner loop, total), worst_status, plus 'body_poses' helper inputs.
+    (proxies, assembly, QP, inner loop, total), mode (supervisor mode 0 track / 1 hold and the
+    HoldReason code per step), error_bound (the margin's per-axis bound), worst_status.
     """
     ctrl = controller or Controller(config, obstacles, safety)
     am = ctrl.am
@@ -137,9 +159,13 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
         if appear.shape != (ctrl._core.num_obstacles,):
             raise ValueError(f"appear_times: expected {ctrl._core.num_obstacles} times (one per obstacle), "
                              f"got {appear.size}")
-    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th), appear)
+    ff = [_sample(v, t, w, name) for v, w, name in ((q_dot_t, 6, "q_dot_t"), (q_ddot_t, 6, "q_ddot_t"),
+                                                    (theta_dot_t, 3, "theta_dot_t"), (theta_ddot_t, 3, "theta_ddot_t"))]
+    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th), appear, *ff)
     log["q_t"] = Q
     log["theta_t"] = Th
+    if ff[0] is not None:
+        log["q_dot_t"] = ff[0]
     return log
 
 

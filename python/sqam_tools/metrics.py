@@ -182,7 +182,12 @@ def compute(s, eef, body_poses_fn, body_shapes, obstacle_poses, obstacle_shapes,
     su = np.linspace(float(np.min(s)), float(np.max(s)), n_samples)
     D = signed_distances(body_poses_fn(su), body_shapes, obstacle_poses, obstacle_shapes, n_boundary)
     ok, dp, dh = reached(np.asarray(eef)[-1], target)
+    none = D.size == 0  # no obstacle in the plane: min distance inf, pair -1
+    if none:
+        D = np.full((len(su), 1, 1), np.inf)
     k, i, j = np.unravel_index(int(np.argmin(D)), D.shape)
+    if none:
+        i = j = -1
     return {
         "planning_time_s": float(planning_time_s),
         "min_distance_m": float(D.min()),

@@ -40,6 +40,7 @@ ring's disc plane inside its radius (segment-plane intersection, :func:`ring_cro
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -52,9 +53,13 @@ from .scenario import Scenario, load_scenario
 
 LOST_ERROR_M = 1.0   # [m] position error beyond which the flight counts as out of control (chosen)
 LOST_TILT_RAD = 1.0  # [rad] |roll| or |pitch| beyond which it does (chosen; ~57 deg)
+HOLD_RADIUS_M = 0.5  # [m] a stop counts as held safely when the vehicle stays this close to where it stopped (issue 13)
+
+#: HoldReason codes of the controller's log (controller.hpp), by value.
+HOLD_REASONS = ("none", "thrust_saturation", "tracking_error", "tilt", "requested")
 
 #: Wall-clock fields of the summary (differ between two otherwise identical runs).
-TIMING_FIELDS = ("controller_step_ns", "simulation_wall_s", "planning_time_s", "check_wall_s")
+TIMING_FIELDS = ("controller_step_ns", "simulation_wall_s", "planning_time_s", "check_wall_s", "approach_timing_s")
 
 
 @dataclass
@@ -116,6 +121,7 @@ class MissionResult:
     eef: np.ndarray | None = None       # (N, 3) logged end-effector positions (every eef_every samples)
     eef_t: np.ndarray | None = None
     options: MissionOptions | None = None
+    targets: "MissionTargets | None" = None   # the timed targets flown (velocities, timing info)
 
 
 def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
@@ -185,68 +191,142 @@ def _insert_direction(sc: Scenario, plan) -> np.ndarray:
     return d if np.cos(h - a) >= 0.0 else -d
 
 
-def mission_targets(plan, sc: Scenario, opts: MissionOptions, dt: float, settle: float):
-    """Sampled targets of the task sequence: t (n,), q_t (n, 6), theta_t (n, 3) and the phases
-    [{'name', 't0', 't1'}] (see the module doc)."""
+@dataclass
+class MissionTargets:
+    """Sampled targets of the task sequence at t_k = k dt, with their velocities and
+    accelerations from the timing (analytic: the legs' blends and the path's derivatives times
+    s_dot, s_ddot; sqam_tools.timing), the phases and how the path was timed."""
+
+    t: np.ndarray            # (n,) [s]
+    q: np.ndarray            # (n, 6) q_t
+    theta: np.ndarray        # (n, 3) theta_t
+    q_dot: np.ndarray        # (n, 6)
+    theta_dot: np.ndarray    # (n, 3)
+    q_ddot: np.ndarray       # (n, 6)
+    theta_ddot: np.ndarray   # (n, 3)
+    phases: list             # [{'name', 't0', 't1'}]
+    timing: str              # 'feasible' or 'paper'
+    info: dict               # the approach's timing (TOPP-RA time, duration), leg durations
+
+    def __iter__(self):  # t, q_t, theta_t, phases = mission_targets(...) as before
+        return iter((self.t, self.q, self.theta, self.phases))
+
+    @property
+    def xi(self):
+        return np.c_[self.q, self.theta], np.c_[self.q_dot, self.theta_dot], np.c_[self.q_ddot, self.theta_ddot]
+
+
+def _blend(xi0, dxi, T):
+    """Minimum-jerk blend xi0 -> xi0 + dxi over T s, with its rate and acceleration (analytic)."""
+    xi0, dxi = np.asarray(xi0, float), np.asarray(dxi, float)
+
+    def f(tau):
+        x = np.clip(np.asarray(tau, float) / T, 0.0, 1.0)[:, None]
+        w = x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+        w1 = 30.0 * x * x * (1.0 - x) ** 2 / T
+        w2 = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T)
+        return xi0 + w * dxi, w1 * dxi, w2 * dxi
+
+    return f
+
+
+def _blend_duration(dxi, T, lim) -> float:
+    """The shortest duration >= T of a minimum-jerk blend of dxi within the timing limits (peak
+    rate 1.875 d / T, peak acceleration 10 / sqrt(3) d / T^2 for a displacement d)."""
+    d = np.abs(np.asarray(dxi, float))
+    pairs = [(float(np.hypot(d[0], d[1])), lim.base_speed_max, lim.base_acceleration_max),
+             (float(d[2]), lim.vertical_speed_max, lim.vertical_acceleration_max),
+             (float(d[5]), lim.yaw_rate_max, lim.yaw_acceleration_max)]
+    pairs += [(float(d[6 + j]), lim.joint_speed_max[j], lim.joint_acceleration_max[j]) for j in range(3)]
+    out = float(T)
+    for dist, v, a in pairs:
+        out = max(out, 1.875 * dist / v, math.sqrt(10.0 / math.sqrt(3.0) * dist / a))
+    return out
+
+
+def mission_targets(plan, sc: Scenario, opts: MissionOptions, dt: float, settle: float, timing: str = "paper",
+                    am: AerialManipulator | None = None) -> MissionTargets:
+    """Targets of the task sequence (see the module doc) as :class:`MissionTargets`.
+
+    timing 'paper': the approach is eq. 11's s = t / T_d between cosine ramps on the plan's
+    samples joined linearly (Plan.targets), the other legs last what `opts` says. 'feasible':
+    the approach is the TOPP-RA timing of the spline through the plan's samples within the robot
+    file's ``timing:`` limits (sqam_tools.timing), the return its time reversal, and every other
+    leg is stretched (never shortened) until its blend keeps the same limits; `am` is the model
+    (default: the scenario's robot)."""
+    from . import timing as tm
+
+    if timing not in tm.TIMINGS:
+        raise ValueError(f"timing = {timing!r} must be one of {', '.join(tm.TIMINGS)}")
+    am = am or AerialManipulator(sc.robot)
     T_d = float(plan.duration)
     T_r = float(opts.return_s if opts.return_s is not None else T_d)
-    q_start, th_start = (np.asarray(v, float)[0] for v in plan.targets(np.zeros(1)))
-    q_end, th_end = (np.asarray(v, float)[0] for v in plan.targets(np.full(1, T_d)))
+    info: dict = {"timing": timing}
+    if timing == "paper":
+        path = tm.WholeBodyPath.from_plan(plan, "linear")
+        go, back = tm.RampedProgress(T_d, opts.ramp_s), tm.Reversed(tm.RampedProgress(T_r, opts.ramp_s))
+        lim = None
+    else:
+        lim = tm.TimingLimits.from_config(am.config)
+        path = tm.WholeBodyPath.from_plan(plan, "cubic", lim)
+        res = tm.time_path(am, path, lim)
+        go, back = res.progress, tm.Reversed(res.progress)
+        info.update({f"approach_{k}": v for k, v in res.info.items()})
+    xi_start, xi_end = path(0.0)[0], path(1.0)[0]
     stowed = np.asarray(opts.stowed, float)
-    d_ins = _insert_direction(sc, plan) * opts.insert_depth
-    rise = np.array([0.0, 0.0, opts.grasp_rise])
-    drop = np.array([0.0, 0.0, -opts.start_drop])
+    d_ins = np.r_[_insert_direction(sc, plan) * opts.insert_depth, np.zeros(6)]
+    rise = np.r_[0.0, 0.0, opts.grasp_rise, np.zeros(6)]
+    drop = np.r_[0.0, 0.0, -opts.start_drop, np.zeros(6)]
+    xi_low = xi_start + drop
+    xi_low[6:] = stowed
+    xi_deployed = xi_start.copy()
+    xi_stowed = xi_start.copy()
+    xi_stowed[6:] = stowed
 
-    def plan_at(s):
-        q, th = plan.targets(np.asarray(s, float) * T_d)
-        return q, th
+    def dur(dxi, T):
+        return float(T) if lim is None else _blend_duration(dxi, T, lim)
 
-    def hold(q, th):
-        return lambda tau: (np.tile(q, (len(tau), 1)), np.tile(th, (len(tau), 1)))
+    def along(prog):
+        return lambda tau: tm.sample(path, prog, tau)
 
-    def blend_q(q0, dq, T, th):
-        return lambda tau: (q0 + min_jerk(tau / T)[:, None] * np.r_[dq, np.zeros(3)], np.tile(th, (len(tau), 1)))
-
-    def deploy(tau):
-        w = min_jerk(tau / opts.deploy_s)[:, None]
-        return np.tile(q_start, (len(tau), 1)), stowed + w * (th_start - stowed)
-
-    def approach(tau):
-        return plan_at(ramped_progress(tau, T_d, opts.ramp_s))
-
-    q_in = q_end + np.r_[d_ins, np.zeros(3)]
-    q_up = q_in + np.r_[rise, np.zeros(3)]
+    T_back = back.duration
 
     def ret(tau):
-        q, th = plan_at(1.0 - ramped_progress(tau, T_r, opts.ramp_s))
-        q[:, 2] += opts.grasp_rise * (1.0 - min_jerk(tau / (T_r + opts.ramp_s)))
-        return q, th
+        xi, xd, xdd = tm.sample(path, back, tau)
+        x = np.clip(np.asarray(tau, float) / T_back, 0.0, 1.0)
+        xi[:, 2] += opts.grasp_rise * (1.0 - min_jerk(x))   # the grasp rise blended out over the leg
+        xd[:, 2] -= opts.grasp_rise * 30.0 * x * x * (1.0 - x) ** 2 / T_back
+        xdd[:, 2] -= opts.grasp_rise * 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / T_back ** 2
+        return xi, xd, xdd
 
-    legs = [
-        ("takeoff", opts.takeoff_s, blend_q(q_start + np.r_[drop, np.zeros(3)], -drop, opts.takeoff_s, stowed)),
-        ("deploy", opts.deploy_s, deploy),
-        ("approach", T_d + opts.ramp_s, approach),
-        ("insert", opts.insert_s, blend_q(q_end, d_ins, opts.insert_s, th_end)),
-        ("ascend", opts.ascend_s, blend_q(q_in, rise, opts.ascend_s, th_end)),
-        ("withdraw", opts.insert_s, blend_q(q_up, -d_ins, opts.insert_s, th_end)),
-        ("return", T_r + opts.ramp_s, ret),
-        ("hold", max(float(settle), dt), hold(q_start, th_start)),
-    ]
+    def hold(xi):
+        return lambda tau: (np.tile(xi, (len(tau), 1)), np.zeros((len(tau), 9)), np.zeros((len(tau), 9)))
+
+    blends = [("takeoff", xi_low, xi_stowed - xi_low, opts.takeoff_s),
+              ("deploy", xi_stowed, xi_deployed - xi_stowed, opts.deploy_s),
+              ("insert", xi_end, d_ins, opts.insert_s),
+              ("ascend", xi_end + d_ins, rise, opts.ascend_s),
+              ("withdraw", xi_end + d_ins + rise, -d_ins, opts.insert_s)]
+    legs_b = {name: (dur(dx, T), _blend(x0, dx, dur(dx, T))) for name, x0, dx, T in blends}
+    legs = [("takeoff", *legs_b["takeoff"]), ("deploy", *legs_b["deploy"]),
+            ("approach", go.duration, along(go)), ("insert", *legs_b["insert"]), ("ascend", *legs_b["ascend"]),
+            ("withdraw", *legs_b["withdraw"]), ("return", T_back, ret),
+            ("hold", max(float(settle), dt), hold(xi_start))]
+    info["leg_durations_s"] = {name: float(d) for name, d, _ in legs}
     total = sum(d for _, d, _ in legs)
     n = int(round(total / dt))
     t = np.arange(n) * dt
-    Q = np.empty((n, 6))
-    Th = np.empty((n, 3))
+    X, Xd, Xdd = np.empty((n, 9)), np.empty((n, 9)), np.empty((n, 9))
     phases = []
     t0 = 0.0
-    for k, (name, dur, f) in enumerate(legs):
-        t1 = t0 + dur
+    for k, (name, d, f) in enumerate(legs):
+        t1 = t0 + d
         sel = (t >= t0 - 1e-9) & ((t < t1 - 1e-9) | (k == len(legs) - 1))
         if sel.any():
-            Q[sel], Th[sel] = f(t[sel] - t0)
+            X[sel], Xd[sel], Xdd[sel] = f(t[sel] - t0)
         phases.append({"name": name, "t0": float(t0), "t1": float(min(t1, n * dt))})
         t0 = t1
-    return t, Q, Th, phases
+    return MissionTargets(t, X[:, :6], X[:, 6:], Xd[:, :6], Xd[:, 6:], Xdd[:, :6], Xdd[:, 6:], phases, timing, info)
 
 
 # -- checks ------------------------------------------------------------------------------------
@@ -280,7 +360,7 @@ def eef_positions(am: AerialManipulator, q, theta, every: int = 1) -> np.ndarray
 
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
         check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
-        eef_every: int = 5, disturbance: dict | None = None) -> MissionResult:
+        eef_every: int = 5, disturbance: dict | None = None, timing: str | None = None) -> MissionResult:
     """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
 
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
@@ -288,6 +368,8 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     observer. mission: MissionOptions fields. check_every / eef_every: sample strides of the
     independent collision check and of the end-effector path. disturbance: _core.Scenario
     fields that override the scenario's (e.g. {'gust_start': 38.0} moves the fan gust).
+    timing: 'feasible' or 'paper' (default: the scenario's ``timing``, itself 'feasible' by
+    default; :func:`mission_targets`).
     """
     from .planner import plan as make_plan
 
@@ -300,15 +382,22 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     p = make_plan(sc)
     am = AerialManipulator(sc.robot)
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
-    t, q_t, theta_t, phases = mission_targets(p, sc, opts, dt, settle)
+    timing = sc.timing if timing is None else timing
+    tg = mission_targets(p, sc, opts, dt, settle, timing, am)
+    t, q_t, theta_t, phases = tg
     duration = len(t) * dt
     obstacles = [(o.sq3(), o.pose3()) for o in sc.obstacles]
+    plant = {**plant_scenario(sc, seed), **(disturbance or {})}
+    pre = preflight_check(am, sc, theta_t, plant)
+    say(("pre-flight: " if pre.ok else "PRE-FLIGHT WARNING: ") + pre.message)
     say("phases: " + ", ".join(f"{ph['name']} {ph['t0']:.0f}-{ph['t1']:.0f} s" for ph in phases))
     say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz in one C++ call ...")
     t0 = time.perf_counter()
-    plant = {**plant_scenario(sc, seed), **(disturbance or {})}
+    # feed-forward (issue 13 item 3): the targets' analytic rates and accelerations from the timing
     log = simulate_controlled(am, duration=duration, q_t=q_t, theta_t=theta_t, obstacles=obstacles,
-                              scenario=plant, safety=safety, use_dob=use_dob)
+                              scenario=plant, safety=safety, use_dob=use_dob,
+                              q_dot_t=tg.q_dot, q_ddot_t=tg.q_ddot, theta_dot_t=tg.theta_dot,
+                              theta_ddot_t=tg.theta_ddot)
     sim_wall = time.perf_counter() - t0
     say(f"  {duration:.0f} s simulated in {sim_wall:.2f} s; checking the flight independently ...")
     t1 = time.perf_counter()
@@ -331,9 +420,15 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     if sc.ring is not None:
         ring = ring_crossings(eef, sc.ring.center, sc.ring.radius, sc.ring.axis_yaw)
     finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(T)))
+    hold = hold_report(log, c_idx, c_dist)
     # Loss of control (chosen bounds): position error above LOST_ERROR_M or roll / pitch above
-    # LOST_TILT_RAD; the first time it happens, or None.
-    lost = (track > LOST_ERROR_M) | np.any(np.abs(q[:, 3:5]) > LOST_TILT_RAD, axis=1) | ~np.isfinite(track)
+    # LOST_TILT_RAD; the first time it happens, or None. After the controller stopped and held
+    # (supervisor), the error is taken against the held pose, not the mission's targets.
+    err_eff = track.copy()
+    if hold["stopped"]:
+        k0 = hold["index"]
+        err_eff[k0:] = np.linalg.norm(q[k0:, :3] - np.asarray(hold["position"]), axis=1)
+    lost = (err_eff > LOST_ERROR_M) | np.any(np.abs(q[:, 3:5]) > LOST_TILT_RAD, axis=1) | ~np.isfinite(track)
     lost_at = float(log["t"][int(np.argmax(lost))]) if lost.any() else None
     summary = {
         "scenario": sc.name,
@@ -360,6 +455,9 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "rms_tracking_error_m": float(np.sqrt(np.mean(track ** 2))),
         "final_position_error_m": float(track[-1]),
         "control_lost_at_s": lost_at,
+        "stopped": hold["stopped"],
+        "hold": {k: v for k, v in hold.items() if k != "index"},
+        "preflight": pre.as_dict(),
         "statuses_seen": statuses,
         "phases": phases,
         "controller_step_ns": _percentiles(np.asarray(log["timing_ns"])[:, -1]),
@@ -370,14 +468,84 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "plan_min_distance_m": float(p.metrics["min_distance_m"]),
         "plan_reached": bool(p.metrics["reached"]),
         "mission_options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opts).items()},
+        **timing_summary(am, tg, log),
     }
     summary["safe"] = bool(finite and lost_at is None and summary["min_h"] > 0 and summary["min_distance_m"] > 0
                            and summary["thrust_min_N"] >= vehicle["thrust_min"] - 1e-9
                            and summary["thrust_max_N"] <= vehicle["thrust_max"] + 1e-9)
-    summary["task_completed"] = bool(summary["safe"] and summary["returned"] and summary["ring_passed"] is not False)
+    summary["task_completed"] = bool(summary["safe"] and not hold["stopped"] and summary["returned"]
+                                     and summary["ring_passed"] is not False)
     log["clearance_t"] = np.asarray(log["t"])[c_idx]
     log["clearance_m"] = c_dist
-    return MissionResult(sc, p, log, summary, obstacles, phases, eef, eef_t, opts)
+    log["q_dot_t"], log["theta_dot_t"] = tg.q_dot, tg.theta_dot
+    return MissionResult(sc, p, log, summary, obstacles, phases, eef, eef_t, opts, tg)
+
+
+def timing_summary(am: AerialManipulator, tg: MissionTargets, log: dict, stride_s: float = 0.02) -> dict:
+    """Summary fields of the timing (issue 13 item 6): the mission duration and timing used, the
+    peaks of the timed plan (base speed, yaw rate, joint speed) and of the flight, the min thrust
+    margin to either vehicle limit of the timed plan (its thrusts from the model rows of
+    sqam_tools.timing, sampled every `stride_s` s) and of the flight."""
+    from . import timing as tm
+
+    v = am.config["vehicle"]
+    lo, hi = float(v["thrust_min"]), float(v["thrust_max"])
+    dt = float(tg.t[1] - tg.t[0]) if len(tg.t) > 1 else 1.0
+    k = np.arange(0, len(tg.t), max(1, int(round(stride_s / dt))))
+    xi, xd, xdd = (x[k] for x in tg.xi)
+    T_plan = tm.thrusts_along(am, xi, xd, xdd)
+    T = np.asarray(log["T"])
+    qd, thd = np.asarray(log["q_dot"]), np.asarray(log["theta_dot"])
+    return {
+        "timing": tg.timing,
+        "mission_duration_s": float(len(tg.t) * dt),
+        "leg_durations_s": tg.info["leg_durations_s"],
+        "approach_timing_s": tg.info.get("approach_total_s"),
+        "plan_peak_base_speed_mps": float(np.hypot(tg.q_dot[:, 0], tg.q_dot[:, 1]).max()),
+        "plan_peak_yaw_rate_radps": float(np.abs(tg.q_dot[:, 5]).max()),
+        "plan_peak_joint_speed_radps": float(np.abs(tg.theta_dot).max()),
+        "plan_thrust_margin_N": float(min(T_plan.min() - lo, hi - T_plan.max())),
+        "flight_peak_base_speed_mps": float(np.hypot(qd[:, 0], qd[:, 1]).max()),
+        "flight_peak_yaw_rate_radps": float(np.abs(qd[:, 5]).max()),
+        "flight_peak_joint_speed_radps": float(np.abs(thd).max()),
+        "flight_thrust_margin_N": float(min(T.min() - lo, hi - T.max())),
+    }
+
+
+def preflight_check(am: AerialManipulator, sc: Scenario, theta_t, plant: dict):
+    """The scenario's disturbances (the plant's wind, gust peak and mass error) against the level
+    vehicle's lateral authority at the mission's arm targets (sqam_tools.envelope)."""
+    from .envelope import preflight
+
+    wind = np.asarray(plant.get("wind_force", [0.0, 0.0, 0.0]), float)
+    gust = float(plant.get("gust_peak", 0.0)) * np.asarray(plant.get("gust_direction", [1.0, 0.0, 0.0]), float)
+    thetas = np.asarray(theta_t, float)[:: max(1, len(theta_t) // 400)]
+    return preflight(am, thetas, wind=wind, gust_peak=gust, mass_error=float(plant.get("mass_error", 0.0)),
+                     yaws=np.linspace(0.0, np.pi / 3, 4))
+
+
+def hold_report(log: dict, clear_idx=None, clear_dist=None, radius: float = HOLD_RADIUS_M) -> dict:
+    """The supervisor's stop in a logged flight (controller log 'mode'): when and why it stopped,
+    where (the held position), the largest distance from it afterwards, the independent minimum
+    clearance afterwards (when given) and whether it held safely (drift <= radius, clearance > 0)."""
+    mode = np.asarray(log.get("mode", np.zeros((len(log["t"]), 2), np.int32)))
+    held = np.nonzero(mode[:, 0] == 1)[0]
+    if len(held) == 0:
+        return {"stopped": False, "index": None, "t_s": None, "reason": None, "position": None, "drift_m": None,
+                "min_distance_after_m": None, "held_safely": None}
+    k = int(held[0])
+    q = np.asarray(log["q"])
+    pos = q[k, :3]
+    drift = float(np.max(np.linalg.norm(q[k:, :3] - pos, axis=1)))
+    dmin = None
+    if clear_idx is not None and len(clear_idx):
+        after = np.asarray(clear_idx) >= k
+        dmin = float(np.min(np.asarray(clear_dist)[after])) if after.any() else None
+    code = int(mode[k, 1])
+    return {"stopped": True, "index": k, "t_s": float(log["t"][k]),
+            "reason": HOLD_REASONS[code] if 0 <= code < len(HOLD_REASONS) else str(code),
+            "position": pos.tolist(), "drift_m": drift, "min_distance_after_m": dmin,
+            "held_safely": bool(drift <= radius and (dmin is None or dmin > 0.0))}
 
 
 def summary_without_timing(summary: dict) -> dict:
@@ -435,6 +603,13 @@ def save(result: MissionResult, out_dir, every: int = 10, animate: bool = False,
         extra.update(eef=result.eef, eef_t=result.eef_t)
     if "clearance_m" in log:
         extra.update(clearance_t=log["clearance_t"], clearance_m=log["clearance_m"])
+    if "q_dot_t" in log:  # the timed targets' rates (analytic, sqam_tools.timing)
+        extra.update(q_dot_t=np.asarray(log["q_dot_t"]), theta_dot_t=np.asarray(log["theta_dot_t"]))
+    s = result.summary
+    for k in ("timing", "mission_duration_s", "plan_thrust_margin_N", "flight_thrust_margin_N", "max_tracking_error_m",
+              "plan_peak_base_speed_mps", "plan_peak_yaw_rate_radps", "plan_peak_joint_speed_radps"):
+        if k in s:
+            extra[k] = np.asarray(s[k])
     if result.scenario.ring is not None:
         r = result.scenario.ring
         extra.update(ring_center=np.asarray(r.center, float), ring_radius=float(r.radius),
@@ -689,10 +864,10 @@ ABLATION_FIELDS = ("min_h", "min_distance_m", "max_tracking_error_m", "rms_track
 
 def ablate(scenario, which=("hocbf", "dob"), base: MissionResult | None = None, settle: float = 5.0,
            seed: int = 1, progress=None, mission: dict | MissionOptions | None = None,
-           disturbance: dict | None = None, check_every: int = 20) -> dict:
+           disturbance: dict | None = None, check_every: int = 20, timing: str | None = None) -> dict:
     """The same mission (same seed: the same gust, wind, mismatch and noise) with the HOCBF rows
     off and / or the DOB off, beside the full controller. base: a finished full run to reuse
-    (its disturbance overrides are reused too).
+    (its disturbance overrides and timing are reused too). timing: as in :func:`run`.
     Returns {'table': {variant: ABLATION_FIELDS}, 'results': {variant: MissionResult}}."""
     say = progress or (lambda msg: None)
     for w in which:
@@ -702,16 +877,17 @@ def ablate(scenario, which=("hocbf", "dob"), base: MissionResult | None = None, 
     if base is None:
         say("ablation: full controller ...")
         base = run(scenario, settle=settle, seed=seed, progress=progress, mission=mission, disturbance=disturbance,
-                   check_every=check_every)
+                   check_every=check_every, timing=timing)
     else:
         disturbance = base.summary.get("disturbance_overrides") or None
         seed = base.summary["seed"]
+        timing = base.summary.get("timing", timing)
     results["full"] = base
     for w in which:
         say(f"ablation: {w} off ...")
         results[f"{w}_off"] = run(base.scenario, settle=settle, seed=seed, progress=progress,
                                   mission=mission if mission is not None else base.options, disturbance=disturbance,
-                                  check_every=check_every, **ABLATIONS[w])
+                                  check_every=check_every, timing=timing, **ABLATIONS[w])
     table = {k: {f: r.summary[f] for f in ABLATION_FIELDS} for k, r in results.items()}
     return {"table": table, "results": results}
 

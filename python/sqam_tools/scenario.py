@@ -120,16 +120,16 @@ class Scenario:
     timing: str = "feasible"   # 'feasible' (sqam_tools.timing) or 'paper' (s = t / T_d, eq. 11)
 
     def obstacle_shapes2(self) -> np.ndarray:
-        return np.array([[o.a[0], o.a[1], o.eps[1]] for o in self.obstacles])
+        return np.array([[o.a[0], o.a[1], o.eps[1]] for o in self.obstacles]).reshape(-1, 3)
 
     def obstacle_poses2(self) -> np.ndarray:
-        return np.array([o.pose2() for o in self.obstacles])
+        return np.array([o.pose2() for o in self.obstacles]).reshape(-1, 3, 3)
 
     def obstacle_shapes3(self) -> np.ndarray:
-        return np.array([[*o.a, *o.eps] for o in self.obstacles])
+        return np.array([[*o.a, *o.eps] for o in self.obstacles]).reshape(-1, 5)
 
     def obstacle_poses3(self) -> np.ndarray:
-        return np.array([o.pose3() for o in self.obstacles])
+        return np.array([o.pose3() for o in self.obstacles]).reshape(-1, 4, 4)
 
 
 class _Checker:
@@ -208,8 +208,8 @@ def load_scenario(source: str | Path | dict) -> Scenario:
         c.fail("workspace", top["workspace"], "must be [xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax")
     altitude = c.number(top["altitude"], "altitude", lo=0.0, lo_open=True)
     duration = c.number(top.get("duration", 30.0), "duration", lo=0.0, lo_open=True)
-    if not isinstance(top["obstacles"], list) or not top["obstacles"]:
-        c.fail("obstacles", top["obstacles"], "must be a non-empty list")
+    if not isinstance(top["obstacles"], list):
+        c.fail("obstacles", top["obstacles"], "must be a list (may be empty: [])")
     obstacles = []
     for i, o in enumerate(top["obstacles"]):
         path = f"obstacles[{i}]"

@@ -14,9 +14,10 @@ end-effector pose [x, y, heading] with a ring at the arm's height, in front of a
 ``narrow_gap``  a wall across the line of flight (two long boxes) with one gap 0.95-1.25 m
                 wide (the vehicle is 0.78 m across its propeller discs), offset sideways, plus
                 1-2 cylinders before or after it.
-``forest``      two staggered rows of trunks (cylinders) and rotated crates (boxes), the items
-                of a row closer than the vehicle is wide, each row with one opening on
-                alternating sides: the path has to turn sharply twice.
+``forest``      two staggered rows of trunks (cylinders) and rotated crates (boxes) across the
+                line of flight, the items of a row closer than the vehicle is wide, each row
+                with one opening on alternating sides and reaching the workspace's edges: the
+                path has to turn sharply twice.
 ``stand``       the target on its stand in open space with 1-3 obstacles, the target heading
                 up to 1.2 rad off the line of flight (the approach turns at the end).
 ==============  ================================================================================
@@ -71,15 +72,16 @@ def _radius(o) -> float:
 class _Layout:
     """The frame of one scene: start at the origin, target at distance D along direction beta."""
 
-    def __init__(self, rng, heading_spread=0.6):
+    def __init__(self, rng, heading_spread=0.6, beta_max=0.3):
         self.D = float(rng.uniform(4.6, 5.4))
-        self.beta = float(rng.uniform(-0.3, 0.3))
+        self.beta = float(rng.uniform(-beta_max, beta_max))
         self.e = np.array([math.cos(self.beta), math.sin(self.beta)])   # along the line of flight
         self.n = np.array([-self.e[1], self.e[0]])                      # to its left
         self.target_xy = self.D * self.e
         self.heading = self.beta + float(rng.uniform(-heading_spread, heading_spread))
         self.h = np.array([math.cos(self.heading), math.sin(self.heading)])
         self.obstacles: list[dict] = []
+        self.lateral: float | None = None   # |y| bound of the workspace (rows reaching its edges), or None
 
     def point(self, along, side):
         return along * self.e + side * self.n
@@ -140,6 +142,8 @@ class _Layout:
         xs = [0.0, tgt[0]] + [o["position"][0] for o in self.obstacles]
         ys = [0.0, tgt[1]] + [o["position"][1] for o in self.obstacles]
         ws = [min(xs) - 1.5, max(xs) + 1.5, min(ys) - 1.5, max(ys) + 1.5]
+        if self.lateral is not None:  # the rows span the workspace: no way round their ends
+            ws[2], ws[3] = -self.lateral, self.lateral
         return {
             "name": name,
             "robot": "am.yaml",
@@ -178,6 +182,9 @@ def _forest(rng, L: _Layout, gap: float):
     side = 1.2 * (1.0 if rng.uniform() < 0.5 else -1.0)
     for k, frac in enumerate((0.33, 0.62)):
         L.row(rng, frac * L.D, side * (1 if k == 0 else -1), float(rng.uniform(1.05, 1.3)), prefix=f"row{k}")
+    # the workspace ends at the outermost items' centres: less room than the vehicle's width
+    # between a row's end and the border, so the openings are the only ways through
+    L.lateral = max(abs(o["position"][1]) for o in L.obstacles)
     return True
 
 
@@ -186,8 +193,9 @@ def _stand(rng, L: _Layout, gap: float):
     return True
 
 
-_BUILDERS = {"cluttered": (_cluttered, 0.6), "narrow_gap": (_narrow_gap, 0.5), "forest": (_forest, 0.5),
-             "stand": (_stand, 1.2)}
+#: kind -> (builder, target heading spread [rad], max angle of the line of flight [rad])
+_BUILDERS = {"cluttered": (_cluttered, 0.6, 0.3), "narrow_gap": (_narrow_gap, 0.5, 0.3), "forest": (_forest, 0.5, 0.0),
+             "stand": (_stand, 1.2, 0.3)}
 
 
 def _disturbance(seed: int, kind: str, L: _Layout) -> dict:
@@ -225,13 +233,13 @@ def generate_dict(kind: str, seed: int, gap: float = 1.0, disturbance: bool = Fa
         raise ValueError(f"scenes: seed = {seed!r} must be an integer >= 0")
     if not (isinstance(gap, (int, float)) and math.isfinite(gap) and gap > 0):
         raise ValueError(f"scenes: gap = {gap!r} must be a number > 0 [m]")
-    build, spread = _BUILDERS[kind]
+    build, spread, beta_max = _BUILDERS[kind]
     from .config import load_config
 
     mount_z = float(load_config(config_dir() / "am.yaml")["arm"]["mount"][2])
     for attempt in range(MAX_ATTEMPTS):
         rng = np.random.default_rng([int(seed), KINDS.index(kind), attempt])
-        L = _Layout(rng, spread)
+        L = _Layout(rng, spread, beta_max)
         if not build(rng, L, gap):
             continue
         L.obstacles.append(L.stand(rng))

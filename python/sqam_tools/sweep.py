@@ -208,12 +208,32 @@ PARAM_COLUMNS = ("obstacle_max_shift_m", "start_dx_m", "start_dy_m", "start_dpsi
 RESULT_COLUMNS = ("outcome", "message", "plan_status", "plan_reached", "success", "safe", "h_nonneg", "thrust_ok",
                   "ring_passed", "returned", "task_completed",
                   "min_h", "thrust_min_N", "thrust_max_N", "margin_low_N", "margin_high_N", "min_distance_m",
-                  "plan_min_distance_m", "final_position_error_m", "max_tracking_error_m", "statuses")
+                  "plan_min_distance_m", "final_position_error_m", "max_tracking_error_m", "statuses",
+                  "stopped", "hold_reason", "hold_at_s", "hold_drift_m", "held_safely", "preflight_ok",
+                  "preflight_disturbance_N", "preflight_authority_N")
 TIMING_COLUMNS = ("step_p50_ns", "step_p99_ns", "step_max_ns", "planning_time_s", "simulation_wall_s", "wall_s")
 COLUMNS = ("run", "seed0") + PARAM_COLUMNS + RESULT_COLUMNS + TIMING_COLUMNS
-BOOL_COLUMNS = {"plan_reached", "success", "safe", "h_nonneg", "thrust_ok", "ring_passed", "returned", "task_completed"}
+BOOL_COLUMNS = {"plan_reached", "success", "safe", "h_nonneg", "thrust_ok", "ring_passed", "returned", "task_completed",
+                "stopped", "held_safely", "preflight_ok"}
 INT_COLUMNS = {"run", "seed0", "noise_seed"}
-STR_COLUMNS = {"outcome", "message", "plan_status", "statuses"}
+STR_COLUMNS = {"outcome", "message", "plan_status", "statuses", "hold_reason"}
+
+
+def job_scenario(job: dict) -> tuple[dict, dict]:
+    """The perturbed scenario dict of run ``job['index']`` (with the job's T_d and timing
+    overrides) and its drawn parameters: Generator(seed0, index)'s draws."""
+    raw, params = perturb(job["scenario"], job["ranges"], np.random.default_rng([int(job["seed0"]), int(job["index"])]))
+    if job.get("duration") is not None:
+        raw["duration"] = float(job["duration"])
+    if job.get("timing") is not None:
+        raw["timing"] = job["timing"]
+    return raw, params
+
+
+def run_kwargs(job: dict, params: dict) -> dict:
+    """mission.run's keyword arguments (besides the scenario) for a job and its draws."""
+    return dict(settle=float(job["settle"]), seed=params["noise_seed"], progress=None,
+                check_every=int(job.get("check_every", 20)), safety=job.get("safety"))
 
 
 def run_one(job: dict) -> dict:
@@ -225,10 +245,7 @@ def run_one(job: dict) -> dict:
 
     t0 = time.perf_counter()
     seed0, index = int(job["seed0"]), int(job["index"])
-    rng = np.random.default_rng([seed0, index])
-    raw, params = perturb(job["scenario"], job["ranges"], rng)
-    if job.get("duration") is not None:
-        raw["duration"] = float(job["duration"])
+    raw, params = job_scenario(job)
     row: dict[str, Any] = {c: None for c in COLUMNS}
     row.update(run=index, seed0=seed0, **params)
     try:
@@ -237,8 +254,7 @@ def run_one(job: dict) -> dict:
         row.update(outcome="invalid_scene", message=str(exc), success=False)
     else:
         try:
-            res = mission.run(sc, settle=float(job["settle"]), seed=params["noise_seed"], progress=None,
-                              check_every=int(job.get("check_every", 20)))
+            res = mission.run(sc, **run_kwargs(job, params))
         except ValueError as exc:  # the planner's infeasibility reports (target unreachable, no path, ...)
             row.update(outcome="plan_failed", message=str(exc), success=False)
         except Exception as exc:  # noqa: BLE001 -- recorded, the campaign goes on
@@ -257,6 +273,17 @@ def run_one(job: dict) -> dict:
                 final_position_error_m=s["final_position_error_m"], max_tracking_error_m=s["max_tracking_error_m"],
                 statuses="|".join(s["statuses_seen"]), step_p50_ns=c["p50"], step_p99_ns=c["p99"], step_max_ns=c["max"],
                 planning_time_s=s["planning_time_s"], simulation_wall_s=s["simulation_wall_s"])
+            hold, pre = s.get("hold") or {}, s.get("preflight") or {}
+            row.update(stopped=bool(s.get("stopped", False)), hold_reason=hold.get("reason") or "",
+                       hold_at_s=hold.get("t_s"), hold_drift_m=hold.get("drift_m"), held_safely=hold.get("held_safely"),
+                       preflight_ok=pre.get("ok"), preflight_disturbance_N=pre.get("disturbance_N"),
+                       preflight_authority_N=pre.get("authority_N"))
+            notes = []
+            if row["stopped"]:
+                notes.append(f"stopped and held at t = {hold['t_s']:.2f} s ({hold['reason']}), drift {hold['drift_m']:.3f} m")
+            if pre and not pre.get("ok", True):
+                notes.append("pre-flight: " + pre.get("message", ""))
+            row["message"] = "; ".join(notes)
             for k in ("ring_passed", "returned", "task_completed"):  # the task sequence's checks, when it has them
                 row[k] = None if s.get(k) is None else bool(s[k])
             if row["task_completed"] is not None:  # safe, ring passed, back at the start
@@ -388,10 +415,14 @@ def prepare(scenario: str | os.PathLike, ranges: str | os.PathLike | dict | None
     return raw, rng_cfg, sc.name
 
 
-def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_every=20) -> list[dict]:
-    return [dict(scenario=raw, ranges=ranges, seed0=int(seed0), index=int(i), duration=duration,
+def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_every=20, timing=None,
+             safety=None) -> list[dict]:
+    """One job per run index; timing: 'feasible' / 'paper' for every run (None: the scenario's);
+    safety: _core.SafetySettings overrides for every run (None: defaults)."""
+    return [dict(scenario=raw, ranges=ranges, seed0=int(seed0), index=int(i), duration=duration, timing=timing,
                  settle=float(ranges["run"]["settle"] if settle is None else settle),
-                 success_tolerance=ranges["run"]["success_tolerance"], check_every=int(check_every))
+                 success_tolerance=ranges["run"]["success_tolerance"], check_every=int(check_every),
+                 safety=dict(safety) if safety else None)
             for i in indices]
 
 
@@ -442,8 +473,9 @@ def execute(jobs: list[dict], on_row: Callable[[dict], None], workers: int | Non
 
 def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: int | None = None,
           scheduler: str | None = None, resume: bool = False, duration: float | None = None,
-          settle: float | None = None, check_every: int = 20, progress=None) -> dict:
-    """Run (or resume) a campaign of `runs` runs; rows go to out_dir/runs.csv; returns the summary."""
+          settle: float | None = None, check_every: int = 20, progress=None, timing: str | None = None) -> dict:
+    """Run (or resume) a campaign of `runs` runs; rows go to out_dir/runs.csv; returns the summary.
+    timing: 'feasible' or 'paper' for every run (None: the scenario's)."""
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ValueError(f"--runs = {runs!r} must be a positive integer")
     raw, rng_cfg, name = prepare(scenario, ranges)
@@ -452,13 +484,15 @@ def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: in
     csv_path = out / "runs.csv"
     meta_path = out / "sweep.json"
     meta = {"scenario": str(scenario), "scenario_name": name, "seed0": int(seed0), "ranges": rng_cfg,
-            "duration_override": duration, "settle_override": settle, "check_every": int(check_every)}
+            "duration_override": duration, "settle_override": settle, "check_every": int(check_every),
+            "timing_override": timing}
     if csv_path.exists() and csv_path.stat().st_size > 0:
         if not resume:
             raise ValueError(f"{csv_path} exists: pass --resume to continue that sweep, or another --out")
         if meta_path.exists():
             old = json.loads(meta_path.read_text())
-            for k in ("scenario_name", "seed0", "ranges", "duration_override", "settle_override", "check_every"):
+            for k in ("scenario_name", "seed0", "ranges", "duration_override", "settle_override", "check_every",
+                      "timing_override"):
                 if old.get(k) != json.loads(json.dumps(meta[k])):
                     raise ValueError(f"--resume: {k} = {meta[k]!r} differs from the interrupted sweep's "
                                      f"{old.get(k)!r} ({meta_path})")
@@ -480,11 +514,11 @@ def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: in
                 f"{', safe' if row.get('safe') else ''}; eta {el / k * (len(todo) - k):.0f} s)")
 
     try:
-        execute(jobs_for(raw, rng_cfg, seed0, todo, duration, settle, check_every), on_row, workers, scheduler)
+        execute(jobs_for(raw, rng_cfg, seed0, todo, duration, settle, check_every, timing), on_row, workers, scheduler)
     finally:
         writer.close()
     rows = [r for r in read_rows(csv_path) if r["run"] < runs]
-    summary = summarize(rows, replay=replay_command(scenario, seed0, ranges, duration, settle, check_every),
+    summary = summarize(rows, replay=replay_command(scenario, seed0, ranges, duration, settle, check_every, timing),
                         expected_runs=runs)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     plot(rows, out / "histograms.png", title=f"sqam sweep {name}: {len(rows)} runs")
@@ -504,7 +538,7 @@ def summarize_dir(out_dir, runs: int | None = None) -> dict:
         rows = [r for r in rows if r["run"] < runs]
     rows.sort(key=lambda r: r["run"])
     cmd = replay_command(meta["scenario"], meta["seed0"], None, meta.get("duration_override"),
-                         meta.get("settle_override"), meta.get("check_every", 20))
+                         meta.get("settle_override"), meta.get("check_every", 20), meta.get("timing_override"))
     doc = summarize(rows, replay=cmd, expected_runs=runs)
     done = {r["run"] for r in rows}
     doc["complete_prefix"] = next(i for i in range(len(done) + 1) if i not in done)  # runs 0..k-1 all present
@@ -513,7 +547,7 @@ def summarize_dir(out_dir, runs: int | None = None) -> dict:
     return doc
 
 
-def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, check_every=20) -> str:
+def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, check_every=20, timing=None) -> str:
     parts = ["sqam", "sweep", str(scenario), "--seed0", str(int(seed0))]
     if ranges is not None and not isinstance(ranges, dict):
         parts += ["--ranges", str(ranges)]
@@ -523,13 +557,16 @@ def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, che
         parts += ["--settle", repr(float(settle))]
     if check_every != 20:
         parts += ["--check-every", str(int(check_every))]
+    if timing is not None:
+        parts += ["--timing", str(timing)]
     return " ".join(shlex.quote(p) for p in parts) + " --only {index}"
 
 
-def replay(scenario, index: int, seed0: int = 0, ranges=None, duration=None, settle=None, check_every=20) -> dict:
+def replay(scenario, index: int, seed0: int = 0, ranges=None, duration=None, settle=None, check_every=20,
+           timing=None) -> dict:
     """The row of run `index` of a sweep, flown alone."""
     raw, rng_cfg, _ = prepare(scenario, ranges)
-    return run_one(jobs_for(raw, rng_cfg, seed0, [index], duration, settle, check_every)[0])
+    return run_one(jobs_for(raw, rng_cfg, seed0, [index], duration, settle, check_every, timing)[0])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -587,6 +624,11 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
             "step_p99_ns": worst("step_p99_ns", max),
             "step_max_ns": worst("step_max_ns", max),
         },
+        "stopped_runs": sum(bool(r.get("stopped")) for r in flown),
+        "stopped_held_safely_runs": sum(bool(r.get("stopped")) and bool(r.get("held_safely")) for r in flown),
+        "hold_reasons": {k: sum(r.get("hold_reason") == k for r in flown)
+                         for k in sorted({r.get("hold_reason") for r in flown if r.get("hold_reason")})},
+        "preflight_exceeded_runs": sum(r.get("preflight_ok") is False for r in flown),
         "controller_step_ns_median_of_p50": float(np.median([r["step_p50_ns"] for r in flown])) if flown else None,
         "controller_step_ns_median_of_p99": float(np.median([r["step_p99_ns"] for r in flown])) if flown else None,
         "statuses_seen_runs": statuses,
@@ -661,6 +703,12 @@ def format_summary(doc: dict) -> str:
         if bins:
             lines.append(f"  h >= 0 and thrusts ok by {c}: " + ", ".join(
                 f"[{b['range'][0]:.3g}, {b['range'][1]:.3g}] {pct(b['share_safe'])} of {b['runs']}" for b in bins))
+    if doc.get("stopped_runs"):
+        lines.append(f"  stopped and held: {doc['stopped_runs']} runs ({doc['stopped_held_safely_runs']} safely), "
+                     f"reasons {doc['hold_reasons']}")
+    if doc.get("preflight_exceeded_runs"):
+        lines.append(f"  pre-flight: the disturbance envelope exceeded the lateral authority in "
+                     f"{doc['preflight_exceeded_runs']} runs")
     lines.append(f"  statuses seen (runs): {doc['statuses_seen_runs']}   plan status (runs): {doc['plan_status_runs']}")
     return "\n".join(lines)
 

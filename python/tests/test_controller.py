@@ -87,7 +87,8 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
         d_hat = -M @ (ref_am.solve_mass(q[3:], tau_hold) + ref_dob.k1 * qd) + ref_am.coriolis(q[3:], qd[3:]) + ref_am.gravity()
         np.testing.assert_allclose(out["d_hat"], d_hat, atol=1e-9)
         ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th_t, q_d=q_d,
-                        theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot)
+                        theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot,
+                        error_bound=out["info"]["error_bound"])
         # The QP rows themselves.
         qp = ctrl.qp()
         np.testing.assert_allclose(qp["P_diag"], ref["qp"]["P_diag"])
@@ -256,7 +257,9 @@ def test_hocbf_terms_match_finite_differences(am, ref_am, runs):
 
 
 # ----------------------------------------------------------------------------- far targets (issue 4)
-UNBOUNDED_REF = {"ref_speed_max": np.inf, "ref_rate_max": np.inf, "tilt_max": 1.5}
+# The runaway reproduced needs the loss-of-control supervisor off too (it would stop the flight
+# in Hold, issue 13); the bounded run keeps every default.
+UNBOUNDED_REF = {"ref_speed_max": np.inf, "ref_rate_max": np.inf, "tilt_max": 1.5, "supervisor_enabled": False}
 
 
 @pytest.mark.parametrize("obstacle, target, duration", [
@@ -411,7 +414,10 @@ def test_pair_skip_bound_table_holds_for_the_defaults(am):
     box = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([5.0, 0.0, 1.0]))
     ctrl = st.Controller(am, [box])
     s, c = ctrl.safety, am.config["controller"]
-    alpha, sigma_co, a_d, eps1 = c["alpha_co"], c["sigma_co"], s.disturbance_bound, 0.1
+    # The margin's disturbance term: the fixed norm bound a_d, or the observer-error bound after
+    # its initial transient (|sum_i g_i b_i| <= |g| |kappa|, dob_bound.hpp), whichever is larger.
+    a_d = max(s.disturbance_bound, float(np.linalg.norm(ctrl._core.error_bound_kappa)))
+    alpha, sigma_co, eps1 = c["alpha_co"], c["sigma_co"], 0.1
     dt = ctrl.dt
     rho = np.linalg.norm(CUBOID_A)
     d_h = np.expm1(0.5 * s.skip_h_keep * eps1) * rho

@@ -63,6 +63,17 @@ def test_h_positive_and_thrusts_within_limits_throughout(flights, name):
     assert s["control_lost_at_s"] is None and s["safe"] and s["task_completed"]
 
 
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_bundled_missions_never_stop_and_pass_preflight(flights, name):
+    """The supervisor never trips on the bundled missions (no false loss-of-control), and their
+    disturbances are inside the level vehicle's lateral authority (envelope.py)."""
+    s = flights[name][0].summary
+    assert s["stopped"] is False and s["hold"]["reason"] is None
+    assert s["preflight"]["ok"] and 0 < s["preflight"]["disturbance_N"] < s["preflight"]["authority_N"]
+    mode = np.asarray(flights[name][0].log["mode"])
+    assert np.all(mode == 0)
+
+
 def _bounding_radius(shape):
     return float(np.linalg.norm(shape[:3]))  # an SQ with eps <= 2 lies inside its box
 
@@ -169,14 +180,17 @@ def test_phases_cover_the_flight_in_order_and_targets_do_not_jump(flights):
         edges = np.searchsorted(data["t"], t0[1:])
         around = np.abs(a[np.clip(np.r_[edges - 2, edges - 1, edges], 0, len(a) - 1)]).max()
         assert around < 5.0, key
-    # the approach follows eq. 11 with s = t / T_d between the ramps
-    ta, tb = _phase(data, "approach")
+    # with timing 'paper' the approach follows eq. 11 with s = t / T_d between the ramps (the
+    # flight above uses the default 'feasible' timing, docs/timing.md)
+    paper = mission.mission_targets(res.plan, res.scenario, res.options, dt, 5.0, "paper")
+    ph = {p["name"]: (p["t0"], p["t1"]) for p in paper.phases}
+    ta, tb = ph["approach"]
     T_d, ramp = res.scenario.duration, res.options.ramp_s
-    mid = (data["t"] >= ta + ramp + 0.5) & (data["t"] <= tb - ramp - 0.5)
-    s = (data["t"][mid] - ta - 0.5 * ramp) / T_d
+    mid = (paper.t >= ta + ramp + 0.5) & (paper.t <= tb - ramp - 0.5)
+    s = (paper.t[mid] - ta - 0.5 * ramp) / T_d
     q_plan, th_plan = res.plan.targets(s * T_d)
-    assert np.abs(data["q_t"][mid] - q_plan).max() < 1e-9
-    assert np.abs(data["theta_t"][mid] - th_plan).max() < 1e-9
+    assert np.abs(paper.q[mid] - q_plan).max() < 1e-9
+    assert np.abs(paper.theta[mid] - th_plan).max() < 1e-9
 
 
 def test_ramped_progress_and_min_jerk():
@@ -294,7 +308,8 @@ def test_hocbf_keeps_the_vehicle_off_the_cuboid_under_a_gust_at_the_grasp(tmp_pa
     -0.29: the 2 N push exceeds the margin's disturbance bound, the soft rows relax, but the
     bodies stay apart); without them a propeller enters cuboid_2 by 5.5 cm."""
     gust = {"gust_start": 38.0, "gust_duration": 8.0}
-    ab = mission.ablate("lab", ("hocbf",), disturbance=gust, check_every=50)
+    # the paper's timing (38-46 s is its grasp; the feasible timing reaches the ring sooner)
+    ab = mission.ablate("lab", ("hocbf",), disturbance=gust, check_every=50, timing="paper")
     full, off = ab["table"]["full"], ab["table"]["hocbf_off"]
     assert full["min_distance_m"] > 0.0 and full["control_lost_at_s"] is None
     assert off["min_distance_m"] < -0.02

@@ -9,7 +9,7 @@ import yaml
 
 import sqam_tools as st
 from sqam_tools import _core, metrics
-from sqam_tools.planner import plan
+from sqam_tools.planner import ViaOptions, plan
 from sqam_tools.planner.local import local_settings, reference_settings, run_local
 from sqam_tools.reference import planner as rp
 from sqam_tools.scenario import config_dir, load_scenario
@@ -226,12 +226,15 @@ def test_adaptive_margin_follows_the_target_clearance(plans):
 
 
 def test_adaptive_margin_keeps_more_clearance_than_the_fixed_one(plans):
-    """Pillars: the fixed d' = 4 cm keeps 3.9 cm, the adaptive one (5.76 cm) 5.7 cm; both reach."""
-    fixed = plan("pillars", adaptive_margin=None)
+    """Pillars: the fixed d' = 4 cm keeps 3.9 cm, the adaptive one (5.76 cm) 5.7 cm; both reach.
+    Compared without the heading smoothing (ViaOptions.heading_smoothing = 0): with it the fixed
+    margin's plan keeps 6.5 cm as well, so the margin is no longer what binds there."""
+    raw = ViaOptions(heading_smoothing=0.0)
+    fixed = plan("pillars", adaptive_margin=None, via=raw)
     assert fixed.info["margin_m"] == 0.04
     pinned = plan("pillars", settings={"margin": 0.04})
     assert pinned.info["margin_m"] == 0.04              # an explicit margin is not adapted
-    m_a, m_f = plans["pillars"].metrics, fixed.metrics
+    m_a, m_f = plan("pillars", via=raw).metrics, fixed.metrics
     assert m_a["reached"] and m_f["reached"]
     assert m_a["min_distance_m"] > m_f["min_distance_m"] + 0.008, (m_a["min_distance_m"], m_f["min_distance_m"])
 

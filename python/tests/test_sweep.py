@@ -220,6 +220,7 @@ def test_csv_round_trips_every_column_exactly():
     r.update({c: bool(k % 2) for k, c in enumerate(sorted(sweep.BOOL_COLUMNS - {"plan_reached", "success", "safe",
                                                                               "h_nonneg", "thrust_ok"}))})
     r["returned"] = None  # a mission without that check
+    r.update({c: f"text of {c}" for c in sweep.STR_COLUMNS - {"outcome", "message", "plan_status", "statuses"}})
     import csv
     import io
 

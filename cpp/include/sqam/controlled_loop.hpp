@@ -2,7 +2,8 @@
 /// \file controlled_loop.hpp
 /// Closed loop of the full safety-critical controller (controller.hpp) around the Plant of
 /// simulator.hpp: at each control period, measure, Controller::step with the sampled targets
-/// q_t[k], theta_t[k] (eq. 11), then advance the plant with the thrusts and theta_d held.
+/// q_t[k], theta_t[k] (eq. 11) and, when given, their rates and accelerations (feed-forward,
+/// ControlInput), then advance the plant with the thrusts and theta_d held.
 /// Obstacles are those set on the controller (static poses). With `appear_time` (one time per
 /// obstacle slot [s]), slot j is disabled on the controller (Controller::set_obstacle_enabled)
 /// at every period starting before appear_time[j] and enabled from then on: an obstacle that
@@ -35,12 +36,23 @@ struct ControlledLoopLog {
   std::int32_t* rows = nullptr;    ///< (n, 3) barrier rows, active rows, QP iterations
   std::int32_t* tracking = nullptr;  ///< (n, 3) info.reference_limited, thrust_limits_active, outside_envelope
   std::int64_t* timing = nullptr;  ///< (n, 5) ns: proxies, assembly, QP, inner loop, total
+  std::int32_t* mode = nullptr;    ///< (n, 2) info.mode (0 track, 1 hold), info.hold_reason (HoldReason)
+  double* error_bound = nullptr;   ///< (n, 6) info.error_bound [m/s^2; rad/s^2]
+};
+
+/// Optional feed-forward of the timed targets, row-major like the targets (nullptr = zero).
+struct ControlledLoopFeedForward {
+  const double* q_dot_t = nullptr;       ///< (n, 6) [m/s; rad/s]
+  const double* q_ddot_t = nullptr;      ///< (n, 6) [m/s^2; rad/s^2]
+  const double* theta_dot_t = nullptr;   ///< (n, 3) [rad/s]
+  const double* theta_ddot_t = nullptr;  ///< (n, 3) [rad/s^2]
 };
 
 /// Run n control steps. Targets are row-major (n, 6) and (n, 3). Returns the first status that
 /// is neither Solved nor SolvedRelaxed, or the "worst" of those two. appear_time: nullptr (all
 /// obstacles present throughout) or ctrl.num_obstacles() times [s] (+inf = never seen).
 Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* q_t, const double* theta_t,
-                           const ControlledLoopLog& log, const double* appear_time = nullptr) noexcept;
+                           const ControlledLoopLog& log, const double* appear_time = nullptr,
+                           const ControlledLoopFeedForward* ff = nullptr) noexcept;
 
 }  // namespace sqam

@@ -19,18 +19,23 @@
 ///     re-evaluated at the current poses. barrier_terms: h = ln G_j(Delta X) (eq. 14), its
 ///     derivatives, A_DX and the bias of h_ddot.
 ///  3. d^ = dob().d_hat(q, terms) (eq. 15), from the DOB's filter states: the value the inner loop
-///     applies in phase 6.
+///     applies in phase 6. supervised_input: the targets of the step (the input's, or in Hold the
+///     held pose, controller_supervisor.cpp); feed_forward: the target's q_dot_t, q_ddot_t (dropped
+///     on a tilt-limited roll / pitch axis).
 ///  4. Assembly, x = [q_dot_d; theta_ddot_d] in R^9:
 ///     set_cost: 1/2 x'Px + q'x with P = diag(Q_q, Q_theta_ddot), q = -P x_ref (the paper's
-///     ||x - x_ref||^2_Q up to a factor 2 and a constant), x_ref = [Gamma_q (q_t - q_d);
-///     -2 Gamma_theta theta_dot_d + Gamma_theta^2 (theta_t - theta_d)] (eq. 22), with the
-///     first part bounded (ref_speed_max, ref_rate_max, target tilt within tilt_max; docs
+///     ||x - x_ref||^2_Q up to a factor 2 and a constant), x_ref = [q_dot_t + Gamma_q (q_t - q_d);
+///     theta_ddot_t - 2 Gamma_theta (theta_dot_d - theta_dot_t) + Gamma_theta^2 (theta_t - theta_d)]
+///     (eq. 22 with feed-forward; zero target rates give the paper's), the correction
+///     Gamma_q (q_t - q_d) bounded (ref_speed_max, ref_rate_max, target tilt within tilt_max; docs
 ///     "Far targets": without it a far target makes the QP buy acceleration with attitude).
-///     thrust_rows (eq. 18): T = B^-1 M^ K_d q_dot_d + B^-1 c0, c0 = M^(-K_d q_dot + K_p e) +
-///     C^ + G^ - d^, e = q_d - q; T_min <= T <= T_max: 12 hard rows.
-///     barrier_rows, HOCBF (eq. 21): A_co x + sigma <= b_co, sigma = max(sigma_co, |grad h A_DX,q| a_d)
-///     (the paper's sigma_co bounds |d_co| = |grad h A_DX [M^-1 (d^ - d); 0]|; with a bound a_d
-///     on the estimation error the margin follows the row's own sensitivity), normalized to |A_co| = 1 and soft with
+///     thrust_rows (eq. 18): T = B^-1 M^ K_d q_dot_d + B^-1 c0, c0 = M^ u_q + C^ + G^ - d^,
+///     u_q = q_ddot_t - K_d q_dot + K_p e, e = q_d - q; T_min <= T <= T_max: 12 hard rows.
+///     barrier_rows, HOCBF (eq. 21): A_co x + sigma <= b_co, sigma = max(sigma_co, |g_q| a_d,
+///     sum_i |g_i| b_i), g = grad h A_DX,q: the paper's sigma_co bounds |d_co| = |grad h A_DX
+///     [M^-1 (d - d^); 0]|, and b is the bound on the DOB's estimation error that follows the
+///     observer (dob_bound.hpp, MATH.md 11; d^ itself is cancelled by the inner loop and never
+///     enters the rows), normalized to |A_co| = 1 and soft with
 ///     the penalty slack_l1 s + 1/2 slack_l2 s^2 (s in the normalized units, i.e. in units of x).
 ///     warm_start: the previous working set, barrier rows re-indexed by pair.
 ///  5. solve_with_fallback, the QP (eq. 22; dense_qp.hpp). If it fails (iteration limit), it is
@@ -40,8 +45,9 @@
 ///  6. Inner loop dob().step (eq. 15) with (q_d, q_dot_d) on the same terms, then
 ///     integrate_references: q_d += dt q_dot_d; theta_dot_d += dt theta_ddot_d;
 ///     theta_d += dt theta_dot_d (MATH.md 6), theta_d held within the joint limits; fill_output.
-///     The inner loop uses the e = q_d - q of the rows, so the thrust rows are exactly the
-///     thrusts commanded.
+///     The inner loop uses the e = q_d - q and the q_ddot_t of the rows, so the thrust rows are
+///     exactly the thrusts commanded. Then the observer-error bound advances and the supervisor
+///     (SafetySettings "Loss-of-control supervisor") updates the mode.
 ///
 /// Proxy point -> link frame: critical_proxy returns p(gamma_i) in SQ i's own frame. Propeller
 /// discs are posed in the body frame (r_b = R_pb p + t_pb); link SQs are centred at [l_k/2, 0, 0]
@@ -87,6 +93,7 @@
 #include <sqam/am_model.hpp>
 #include <sqam/dense_qp.hpp>
 #include <sqam/dob.hpp>
+#include <sqam/dob_bound.hpp>
 #include <sqam/kinematics.hpp>
 #include <sqam/proximity.hpp>
 
@@ -115,11 +122,26 @@ struct SafetySettings {
   double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
   double skip_accel_max = 40.0;    ///< bound on any robot point's acceleration [m/s^2]
   double skip_h_keep = 2.0;        ///< pairs with h <= h_keep are never skipped [-]
-  /// Bound a_d on |M^-1 (d^ - d)| (the DOB's estimation error), used to size the margin of
-  /// eq. 21 per row: sigma = max(sigma_co, |grad h A_DX,q| a_d) >= |d_co|. 0 = the paper's
-  /// constant sigma_co. Default 0.5 (chosen: covers a ~1.5 N gust on
-  /// the 3.5 kg vehicle while the DOB converges) [m/s^2 and rad/s^2, one bound for the 6-vector].
-  double disturbance_bound = 0.5;
+  /// Fixed bound a_d on |M^-1 (d^ - d)| (the DOB's estimation error, one norm bound for the
+  /// 6-vector): sigma >= |grad h A_DX,q| a_d. 0 (default): the margin comes from the bound that
+  /// follows the observer (dob_bound.hpp, the disturbance_* fields below) alone. The version
+  /// before that bound used a_d = 0.5 [m/s^2 and rad/s^2].
+  double disturbance_bound = 0.0;
+  /// Disturbance envelope of the observer-error bound b (dob_bound.hpp, MATH.md 11): the HOCBF
+  /// margin is sigma = max(sigma_co, |grad h A_DX,q| a_d, sum_i |(grad h A_DX,q)_i| b_i), b_i =
+  /// e0_i |h_i(t - t_reset)| + kappa_i(r_i, Delta_i). Translational axes (per axis of p):
+  /// rate r [m/s^3], range Delta [m/s^2], initial error e0 [m/s^2]; rotational axes (per Euler
+  /// angle) in rad/s^3, rad/s^2. Defaults (docs/controller.md "Robust barrier"): the sweep
+  /// envelope config/sweeps/lab.yaml on the 3.5 kg vehicle, a gust of <= 2.5 N with the plant's
+  /// 30 % turbulence: range 2.5 * 1.3 / 3.5 = 0.93 -> 1.0 m/s^2, rate <= 8.4 * 2.5 / 3.5 = 6 m/s^3
+  /// (cosine ramp of 0.5 s plus the turbulence's three sines); rotational: chosen (the arm's
+  /// reaction, measured in docs); e0: the DOB is warm-started on the hold force.
+  double disturbance_rate_trans = 6.0;
+  double disturbance_range_trans = 1.0;
+  double dob_initial_error_trans = 0.3;
+  double disturbance_rate_rot = 5.0;
+  double disturbance_range_rot = 0.5;
+  double dob_initial_error_rot = 0.5;
   /// Bounded reference (docs/controller.md "Far targets"): the translational part of
   /// x_ref = Gamma_q (q_t - q_d) is scaled to norm <= ref_speed_max and the rotational part to
   /// norm <= ref_rate_max (direction kept; +inf = no bound). Chosen: 0.3 m/s (the speed the
@@ -130,13 +152,56 @@ struct SafetySettings {
   /// Roll/pitch of the target used in x_ref are limited to +-tilt_max; a measured |roll| or
   /// |pitch| beyond it sets ControlInfo::outside_envelope [rad] (chosen: 0.35 rad = 20 deg).
   double tilt_max = 0.35;
+  /// Loss-of-control supervisor (docs/controller.md "Loss of control"): a latched Hold mode
+  /// entered when, while tracking, the thrust rows stay active for loc_saturation_time, the
+  /// inner loop's position error |p_d - p| exceeds loc_tracking_error, or the measured |roll| or
+  /// |pitch| exceeds loc_tilt. In Hold the targets are replaced by the pose where it stopped
+  /// (leaning into the commanded horizontal force, which carries -d^, by at most tilt_max), the arm
+  /// holds its command, the feed-forward is dropped, the barrier stays, and the QP weights favour
+  /// attitude and altitude (Q_q scaled by hold_weight_level on z, roll, pitch).
+  bool supervisor_enabled = true;
+  double loc_saturation_time = 0.5;  ///< [s] (chosen)
+  double loc_tracking_error = 0.3;   ///< [m] (chosen)
+  double loc_tilt = 0.6;             ///< [rad] (chosen; ~34 deg, > tilt_max)
+  double hold_weight_level = 10.0;   ///< [-] Q_q factor on z, roll, pitch in Hold (chosen)
+  double hold_lean_gain = 1.0;       ///< [-] fraction of the commanded horizontal force taken by leaning in Hold (chosen; 0: stay level)
 };
 #define SQAM_SAFETY_FIELDS(X)                                                                  \
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
   X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
-  X(ref_speed_max) X(ref_rate_max) X(tilt_max)
+  X(disturbance_rate_trans) X(disturbance_range_trans) X(dob_initial_error_trans) X(disturbance_rate_rot)        \
+  X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max)               \
+  X(supervisor_enabled) X(loc_saturation_time) X(loc_tracking_error) X(loc_tilt) X(hold_weight_level)           \
+  X(hold_lean_gain)
 
 ValidationError validate(const SafetySettings& s) noexcept;
+
+/// Supervisor mode (SafetySettings "Loss-of-control supervisor").
+enum class FlightMode : std::uint8_t {
+  Track = 0,  ///< following the targets
+  Hold,       ///< latched: holding the pose where it stopped (until resume())
+};
+/// Why the supervisor entered Hold.
+enum class HoldReason : std::uint8_t {
+  None = 0,
+  ThrustSaturation,  ///< thrust rows active for loc_saturation_time
+  TrackingError,     ///< |p_d - p| > loc_tracking_error
+  Tilt,              ///< |roll| or |pitch| > loc_tilt
+  Requested,         ///< request_hold()
+};
+constexpr const char* to_string(FlightMode m) noexcept {
+  return m == FlightMode::Track ? "track" : m == FlightMode::Hold ? "hold" : "unknown";
+}
+constexpr const char* to_string(HoldReason r) noexcept {
+  switch (r) {
+    case HoldReason::None: return "none";
+    case HoldReason::ThrustSaturation: return "thrust_saturation";
+    case HoldReason::TrackingError: return "tracking_error";
+    case HoldReason::Tilt: return "tilt";
+    case HoldReason::Requested: return "requested";
+  }
+  return "unknown";
+}
 
 /// One obstacle SQ with its world pose.
 struct Obstacle {
@@ -152,6 +217,16 @@ struct ControlInput {
   Vec3 theta_dot = Vec3::Zero();    ///< measured joint rates [rad/s]
   Vec6 q_t = Vec6::Zero();          ///< target pose from the planner (eq. 11) [m; rad]
   Vec3 theta_t = Vec3::Zero();      ///< target joint angles (eq. 11) [rad]
+  /// Feed-forward of the timed target (zero: eq. 22 as printed). The velocity reference becomes
+  /// q_dot_t + Gamma_q (q_t - q_d) with ref_speed_max / ref_rate_max bounding the correction only;
+  /// q_ddot_t enters the inner loop (eq. 15: M^(q_ddot_t + K_d e_dot + K_p e) + ...); the arm's
+  /// reference becomes theta_ddot_t - 2 Gamma_theta (theta_dot_d - theta_dot_t) + Gamma_theta^2
+  /// (theta_t - theta_d). On a roll / pitch axis whose target is limited to tilt_max the target's
+  /// rate and acceleration are dropped.
+  Vec6 q_dot_t = Vec6::Zero();      ///< target rate [m/s; rad/s (Euler rates)]
+  Vec6 q_ddot_t = Vec6::Zero();     ///< target acceleration [m/s^2; rad/s^2]
+  Vec3 theta_dot_t = Vec3::Zero();  ///< target joint rates [rad/s]
+  Vec3 theta_ddot_t = Vec3::Zero(); ///< target joint accelerations [rad/s^2]
   /// num_obstacles() world poses for this step, or nullptr to keep the previous ones.
   const Pose3* obstacle_poses = nullptr;
 };
@@ -176,6 +251,9 @@ struct ControlInfo {
   bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
   int thrust_limits_active = 0;    ///< thrust rows in the QP's working set at the solution (0..6) [-]
   bool outside_envelope = false;   ///< measured |roll| or |pitch| > tilt_max
+  Vec6 error_bound = Vec6::Zero(); ///< b: per-axis bound on |M^-1 (d - d^)| used by the margin [m/s^2; rad/s^2]
+  FlightMode mode = FlightMode::Track;     ///< supervisor mode after this step (latched Hold)
+  HoldReason hold_reason = HoldReason::None;  ///< why Hold was entered (None while tracking)
   long long t_proxy_ns = 0;        ///< proxies + kinematics [ns]
   long long t_assembly_ns = 0;     ///< QP rows [ns]
   long long t_qp_ns = 0;           ///< QP solve(s) [ns]
@@ -229,6 +307,17 @@ class Controller {
   /// Set the internal references explicitly (tests, hand-over from another controller).
   Error set_references(const Vec6& q_d, const Vec3& theta_d, const Vec3& theta_dot_d) noexcept;
 
+  /// Supervisor (SafetySettings): current mode, reason, and the held pose [p; phi] / arm angles.
+  FlightMode mode() const noexcept { return mode_; }
+  HoldReason hold_reason() const noexcept { return hold_reason_; }
+  const Vec6& hold_pose() const noexcept { return hold_q_; }
+  /// Enter Hold at the next step (reason Requested), e.g. from a mission supervisor. noexcept.
+  void request_hold() noexcept { hold_requested_ = true; }
+  /// Leave Hold: back to Track with the references reset at the state of the next step.
+  void resume() noexcept;
+  /// The observer-error bound of the margin (dob_bound.hpp).
+  const DobErrorBound& error_bound() const noexcept { return bound_; }
+
   /// One control step (see the file comment). noexcept, allocation-free, bounded.
   Status step(const ControlInput& in, ControlOutput& out) noexcept;
 
@@ -262,7 +351,9 @@ class Controller {
   void update_pairs(const ControlInput& in, const KinematicsState& ks, ControlInfo& info) noexcept;
   bool locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept;
   void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) noexcept;
-  void set_cost(const ControlInput& in, ControlInfo& info) noexcept;
+  void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
+  void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
+  void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, ControlOutput& out) const noexcept;
   void thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept;
   int barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs>& new_row) noexcept;
   void warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept;
@@ -270,6 +361,11 @@ class Controller {
   void integrate_references(const Vec9& x) noexcept;
   void fill_output(const DobOutput& o, const Vec9& x, ControlOutput& out) const noexcept;
   void fail(const ControlInput& in, ControlOutput& out, Status st, Error e) noexcept;
+  // Supervisor (controller_supervisor.cpp): the targets of this step (in, or the held pose in
+  // Hold, leaning into d^), the QP weight on q, and the mode update after a solved step.
+  const ControlInput& supervised_input(const ControlInput& in, ControlInput& held) noexcept;
+  Vec6 supervised_weights() const noexcept;
+  void supervise(const ControlInput& in, const ControlInfo& info, const Vec6& tau) noexcept;
 
   AerialManipulator am_;  // the one model: the DOB and the rows consume its DynamicsTerms
   SafetySettings safety_;
@@ -298,6 +394,16 @@ class Controller {
   int last_m_ = 0;
   std::uint64_t step_count_ = 0;
   double last_skip_ = 0.0;
+
+  // Supervisor and the observer-error bound.
+  DobErrorBound bound_;
+  FlightMode mode_ = FlightMode::Track;
+  HoldReason hold_reason_ = HoldReason::None;
+  bool hold_requested_ = false, resume_requested_ = false;
+  double saturated_s_ = 0.0;      // time the thrust rows have been active without a break [s]
+  Vec6 hold_q_ = Vec6::Zero();    // pose held in Hold [m; rad]
+  Vec3 hold_theta_ = Vec3::Zero();
+  Vec2 lean_force_ = Vec2::Zero();  // commanded horizontal world force, low-passed [N]
 
   // References (MATH.md 6).
   Vec6 q_d_ = Vec6::Zero();

@@ -59,9 +59,11 @@ class DobInnerLoop {
   /// command and the reason.
   bool accepts(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt,
                DobOutput& out) const noexcept;
-  /// One control step at the terms `t` of (q, q_dot), computed by `model`.
+  /// One control step at the terms `t` of (q, q_dot), computed by `model`. q_ddot_ff: the
+  /// acceleration feed-forward of a timed target (ControlInput::q_ddot_t), finite:
+  /// tau = M^(q_ddot_ff + K_d e_dot + K_p e) + C^ + G^ - d^; zero is eq. 15 as printed.
   DobOutput step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& q, const Vec6& q_dot,
-                 const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept;
+                 const Vec6& q_d, const Vec6& q_dot_d, double dt, const Vec6& q_ddot_ff = Vec6::Zero()) noexcept;
 
   void set_dob_enabled(bool on) noexcept { dob_enabled_ = on; }
   bool dob_enabled() const noexcept { return dob_enabled_; }

@@ -6,14 +6,21 @@ import numpy as np
 from ..metrics import boundary
 
 
-def plot_plan(p, out_path, footprints: int = 8):
+def plot_plan(p, out_path, footprints: int = 8, timed: dict | None = None):
+    """The plan's top view; with `timed` (sqam_tools.timing.plan_timing) also the approach's speed
+    profile (base speed, yaw rate, joint speeds with their limits) and its thrusts."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
 
-    fig, ax = plt.subplots(figsize=(7.5, 7.5))
+    if timed is None:
+        fig, ax = plt.subplots(figsize=(7.5, 7.5))
+    else:
+        fig = plt.figure(figsize=(14, 7.5))
+        ax = fig.add_subplot(1, 2, 1)
+        _plot_profile(fig.add_subplot(2, 2, 2), fig.add_subplot(2, 2, 4), timed)
     d = p.path.diagram
     for k, cell in enumerate(d.cells):
         if len(cell):
@@ -54,3 +61,25 @@ def plot_plan(p, out_path, footprints: int = 8):
     fig.tight_layout()
     fig.savefig(out_path, dpi=110)
     plt.close(fig)
+
+
+def _plot_profile(ax_v, ax_T, timed: dict) -> None:
+    lim = timed["limits"]
+    t = timed["t"]
+    ax_v.plot(t, timed["base_speed"], "b", label="base speed [m/s]")
+    ax_v.plot(t, np.abs(timed["yaw_rate"]), "r", label="|yaw rate| [rad/s]")
+    ax_v.plot(t, np.abs(timed["joint_speed"][:, 0]), "g", lw=0.8, label="|theta1 rate| [rad/s]")
+    ax_v.plot(t, np.abs(timed["joint_speed"][:, 1]), "c", lw=0.8, label="|theta3 rate| [rad/s]")
+    for v, c in ((lim.base_speed_max, "b"), (lim.yaw_rate_max, "r")):
+        ax_v.axhline(v, color=c, ls="--", lw=0.8)
+    ax_v.set_ylabel("speed profile")
+    ax_v.set_title(f"approach, timing '{timed['timing']}': {timed['duration_s']:.1f} s "
+                   f"(timed in {1e3 * timed['timing_wall_s']:.1f} ms)", fontsize=10)
+    ax_v.legend(fontsize=7, loc="upper right")
+    ax_T.plot(t, timed["thrusts"], lw=0.8)
+    for v in (lim.thrust_min, lim.thrust_max):
+        ax_T.axhline(v, color="r", ls="--", lw=0.8)
+    for v in lim.thrust_bounds:
+        ax_T.axhline(v, color="0.5", ls=":", lw=0.8)
+    ax_T.set_ylabel("planned rotor thrusts [N]")
+    ax_T.set_xlabel("t [s] (dashed: limits; dotted: limits less the margin)")

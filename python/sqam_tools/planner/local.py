@@ -51,6 +51,13 @@ class ViaOptions:
     #: least the end-effector clearance of the path part they replace (:func:`approach_splice`);
     #: 0 disables it (docs/planner.md).
     approach_length: float = 0.4
+    #: Std [m] of the Gaussian smoothing of the path direction along the arc length before it
+    #: becomes the heading of u (0: off). The Voronoi path is a polyline: its direction turns by
+    #: up to 90 deg within 2 x heading_window at a corner, the body (0.65 m behind the
+    #: end-effector) then swings round it and the local planner answers with theta1 / theta3
+    #: reversals (issue 13 item 2); spreading the turn over ~ +-2 std bounds the heading rate
+    #: per metre (docs/planner.md).
+    heading_smoothing: float = 0.25
 
 
 def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
@@ -69,6 +76,15 @@ def reference_settings(st: "_core.LocalPlannerSettings"):
     from ..reference.planner import Settings
 
     return Settings(**{k: (np.array(getattr(st, k)) if k == "K_tgt" else getattr(st, k)) for k in _core.LocalPlannerSettings._fields})
+
+
+def _smooth(x, sigma: float):
+    """Gaussian smoothing of a sampled signal (std `sigma` samples), edges held (nearest)."""
+    if not (np.isfinite(sigma) and sigma > 0.0) or len(x) < 3:
+        return x
+    from scipy.ndimage import gaussian_filter1d
+
+    return gaussian_filter1d(x, sigma, mode="nearest")
 
 
 def _smoothstep(x):
@@ -103,7 +119,7 @@ def attracting_poses(points, eef_start, target, options: ViaOptions | None = Non
 
     xy = at(sg)
     chord = at(sg + o.heading_window) - at(sg - o.heading_window)
-    th = np.unwrap(np.arctan2(chord[:, 1], chord[:, 0]))
+    th = _smooth(np.unwrap(np.arctan2(chord[:, 1], chord[:, 0])), o.heading_smoothing / (sg[1] - sg[0]))
     lb = min(o.blend_length, 0.5 * L)
     # Start blend: from the start heading to the path direction over lb, beginning at the graph
     # entry (end of the connector P[0] -> P[1]) when hold_start_heading, else at the start.

@@ -20,6 +20,7 @@ from ..geometry import Superquadric
 from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
 from ..reference.planner import Geometry
+from .flight_level import FlightLevel, PlanarObstacles, planar_obstacles
 from .local import DEFAULTS, ViaOptions, approach_splice, attracting_poses, local_settings, run_local
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
@@ -66,14 +67,20 @@ def _robot(am: AerialManipulator) -> tuple[list, np.ndarray]:
     return sqs, np.array([[q.a[0], q.a[1], q.eps[0]] for q in sqs])
 
 
-def _obstacles(sc: Scenario):
-    shapes = sc.obstacle_shapes2()
-    return [Superquadric(s[:2], [s[2]]) for s in shapes], shapes, sc.obstacle_poses2()
+def _group_note(po: PlanarObstacles, groups, j: int) -> str:
+    """' (one obstacle with a, b, c)' when planar obstacle j is part of a union, else ''.
+    groups: a callable returning the groups (built only when a message needs them)."""
+    for g in (groups() if groups else ()):
+        if j in g and len(g) > 1:
+            return f" (one obstacle with {', '.join(repr(po.names[k]) for k in g if k != j)})"
+    return ""
 
 
-def _check_start(sc, planner):
+def _check_start(sc, planner, po: PlanarObstacles, groups=None):
     """Every (robot SQ, obstacle) pair must be apart at the start (the planner's closest points;
     culled pairs are farther apart than the cull distance)."""
+    if len(po.index) == 0:
+        return
     planner.evaluate(sc.start, np.zeros(3), 0)
     pr = planner.pairs()
     d = np.where(pr["active"], pr["distance"], np.inf)
@@ -83,15 +90,16 @@ def _check_start(sc, planner):
         raise ValueError(
             f"{sc.source}: start z_sys = {np.round(sc.start, 4).tolist()} is in collision: robot "
             f"{ROBOT_SQ_NAMES[i]} at {np.round(pr['p_robot'][i, j], 3).tolist()} penetrates obstacle "
-            f"'{sc.obstacles[j].name}' by {-d[i, j]:.4f} m")
+            f"'{po.names[j]}'{_group_note(po, groups, j)} by {-d[i, j]:.4f} m")
 
 
-def _check_target(sc, obst, obst_poses):
+def _check_target(sc, obst, obst_poses, po: PlanarObstacles, groups=None):
     x = np.asarray(sc.target[:2], float)
     for j, o in enumerate(obst):
         if o.F(x, obst_poses[j]) < 0.0:
+            ob = sc.obstacles[po.index[j]]
             raise ValueError(f"{sc.source}: target end-effector position {x.tolist()} lies inside obstacle "
-                             f"'{sc.obstacles[j].name}' at {sc.obstacles[j].position[:2].tolist()}")
+                             f"'{ob.name}'{_group_note(po, groups, j)} at {ob.position[:2].tolist()}")
 
 
 def body_pose_for_eef(cfg, eef, theta1, theta3):
@@ -187,19 +195,25 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     if arm_zone is None:
         arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
     bnd = [metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)]
-    centres = np.asarray(obst_poses)[:, :2, 2]
-    radii = np.hypot(np.asarray(obst_shapes)[:, 0], np.asarray(obst_shapes)[:, 1])
+    sqs = [Superquadric(sh[:2], [sh[2]]) for sh in np.asarray(obst_shapes).reshape(-1, 3)]
+    centres = np.asarray(obst_poses).reshape(-1, 3, 3)[:, :2, 2]
+    radii = np.hypot(np.asarray(obst_shapes).reshape(-1, 3)[:, 0], np.asarray(obst_shapes).reshape(-1, 3)[:, 1])
 
     def clearance(mid):
-        """Distance to the nearest obstacle where it is below r_body (else a lower bound >= r_body)."""
+        """Distance to the nearest obstacle where it is below r_body (else a lower bound >= r_body);
+        -1 inside an obstacle (a bisector between unions of SQs can cross a member: the global
+        search drops such pieces)."""
         mid = np.asarray(mid, float)
         out = np.full(len(mid), np.inf)
-        for c, r, b in zip(centres, radii, bnd):
+        for c, r, b, sq, T in zip(centres, radii, bnd, sqs, obst_poses):
             lb = np.linalg.norm(mid - c, axis=1) - r   # bounding-circle lower bound
             near = lb < r_body
             out = np.minimum(out, np.where(near, np.inf, lb))
             if near.any():
                 d = np.sqrt(((mid[near, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
+                inner = lb[near] < 0.0  # only points inside the bounding circle can be inside
+                if inner.any():
+                    d[inner] = np.where(sq.F(mid[near][inner], T) < 0.0, -1.0, d[inner])
                 out[near] = np.minimum(out[near], d)
         return out
 
@@ -208,23 +222,30 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
 
 def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
-         adaptive_margin: AdaptiveMargin | None = AdaptiveMargin()) -> Plan:
+         adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
+         flight_level: FlightLevel = FlightLevel()) -> Plan:
     """Plan a scenario (bundled name, path, dict or Scenario). backend: 'cpp' or 'numpy' (local planner kernels).
 
     adaptive_margin: d' from the target clearance (:class:`AdaptiveMargin`); None, or an explicit
-    ``settings={"margin": ...}``, keeps a fixed d'.
+    ``settings={"margin": ...}``, keeps a fixed d'. flight_level: the robot's vertical band
+    (:class:`FlightLevel`); the planner sees each obstacle's largest section inside it.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
     _, body_shapes = _robot(am)
-    obst, obst_shapes, obst_poses = _obstacles(sc)
+    po = planar_obstacles(sc, am, flight_level)
+    obst, obst_shapes, obst_poses = po.superquadrics(), po.shapes, po.poses
     st = local_settings(cfg, **(settings or {}))
 
     t0, c0 = time.perf_counter(), time.thread_time()
     planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
-    _check_start(sc, planner)
-    _check_target(sc, obst, obst_poses)
+
+    def groups():
+        return build_voronoi(obst, obst_poses, sc.workspace, geometry).groups
+
+    _check_start(sc, planner, po, groups)
+    _check_target(sc, obst, obst_poses, po, groups)
     z_reach = _check_reach(sc, cfg, planner)
     chk = _core.PlanarCollisionChecker(am._core, obst_shapes, obst_poses)
     c_t = target_clearance(chk, z_reach)
@@ -276,6 +297,10 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     info["margin_m"] = float(st.margin)
     info["straight_approach"] = bool(approach)
     info["target_clearance_m"] = c_t
+    info["flight_band_m"] = po.band
+    info["obstacles_in_plane"] = po.names
+    info["obstacles_out_of_plane"] = po.dropped
+    info["groups"] = tuple(tuple(po.names[k] for k in g) for g in diagram.groups)
     p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
              timing, altitude=sc.altitude, duration=sc.duration)
     if compute_metrics:

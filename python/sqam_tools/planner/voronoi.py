@@ -7,10 +7,22 @@ rectangle clipped by one half-plane per other obstacle). The cells' shared bound
 graph with Euclidean edge weights; start and goal are joined to it at their nearest edge and
 `scipy.sparse.csgraph.dijkstra` returns the shortest path.
 
+Unions of SQs: obstacles may touch and overlap. ``build_voronoi`` groups them into connected
+components (two SQs are connected when their 2D closest-point distance is <= ``touch_tolerance``,
+penetrating pairs included) and each *group* is one site of the diagram: the distance to a group
+is the min over its members, its cell is the union of its members' cells (the sides between
+two members only join the graph where they lie in free space), and the bisectors between two
+groups are those of their members' closest-point proxies (so a concave union, a
+U-shaped shelf, keeps edges inside its opening). The local planner and the controller still see
+every member SQ.
+
 Choices (documented in docs/planner.md):
 * Boundary segments that lie on the workspace border are not Voronoi edges; they are left out
   of the graph unless no path exists without them (then they are added with their length).
-* Overlapping obstacles have no bisector: ``build_voronoi`` raises ValueError naming the pair.
+* With fewer than two groups there is no bisector between sites; the workspace sides then act
+  as sites (the bisector between the group's extreme point towards a side and its foot on the
+  side), so a single obstacle gets a ring of edges around it. No obstacle at all: the path is
+  the straight segment from start to goal.
 """
 from __future__ import annotations
 
@@ -24,11 +36,14 @@ from scipy.sparse.csgraph import dijkstra
 @dataclass
 class VoronoiDiagram:
     workspace: np.ndarray                  # [xmin, xmax, ymin, ymax]
-    proxies: dict                          # (i, j) -> (p_i, p_j): closest points, i < j
+    proxies: dict                          # (i, j) -> (p_i, p_j): closest points, i < j in different groups
     halfplanes: dict                       # (i, j) -> (n, c): cell i is n.x <= c (n = p_j - p_i)
-    cells: list                            # cell polygons (k x 2), counter-clockwise
+    cells: list                            # cell polygons (k x 2), counter-clockwise, one per member
     edges: np.ndarray                      # (E, 2, 2) shared boundary segments
-    edge_cells: np.ndarray                 # (E, 2) the two cells each segment separates (-1 = W)
+    edge_cells: np.ndarray                 # (E, 2) the two cells each segment separates
+    #                                        (-1 = workspace border, WALL - k = bisector with side k)
+    groups: list = None                    # member obstacle indices of each group (site)
+    inner: np.ndarray = None               # (E,) edge between two members of one group
 
 
 @dataclass
@@ -56,38 +71,105 @@ def _clip(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
     return np.array(out) if out else np.zeros((0, 2))
 
 
-def build_voronoi(shapes, poses, workspace, backend) -> VoronoiDiagram:
-    """Cells of the SQ-proxy Voronoi diagram.
+WALL = -2  # edge label of the bisector with workspace side k: WALL - k (k = 0..3: xmin, xmax, ymin, ymax)
+TOUCH_TOLERANCE = 0.01  # [m] SQs closer than this are one site (no robot part passes a 1 cm slot)
+
+
+def _components(m: int, links) -> list[list[int]]:
+    """Connected components (sorted member lists, ordered by their smallest member) of the graph
+    on 0..m-1 with the edges `links` (union-find)."""
+    parent = list(range(m))
+
+    def root(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for a, b in links:
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    comps: dict = {}
+    for a in range(m):
+        comps.setdefault(root(a), []).append(a)
+    return sorted(comps.values(), key=lambda g: g[0])
+
+
+def _wall_halfplanes(shapes, poses, ws, n_boundary: int = 64) -> dict:
+    """Bisectors between a lone group and the four workspace sides: the group's extreme point
+    towards side k (polygonized member boundaries) and its foot on the side."""
+    from .. import metrics
+
+    pts = np.vstack([metrics.boundary([*np.asarray(sq.a, float)[:2], float(np.asarray(sq.eps, float).ravel()[0])],
+                                      n_boundary) @ np.asarray(T)[:2, :2].T + np.asarray(T)[:2, 2]
+                     for sq, T in zip(shapes, poses)])
+    out = {}
+    for k, (axis, sign) in enumerate(((0, -1.0), (0, 1.0), (1, -1.0), (1, 1.0))):
+        p = pts[np.argmax(sign * pts[:, axis])]
+        q = p.copy()
+        q[axis] = ws[k]
+        n = q - p
+        if sign * n[axis] <= 0.0:  # the group reaches the side: no room between them
+            continue
+        out[(0, WALL - k)] = (n, 0.5 * (q @ q - p @ p))
+    return out
+
+
+def build_voronoi(shapes, poses, workspace, backend, touch_tolerance: float = TOUCH_TOLERANCE) -> VoronoiDiagram:
+    """Cells of the SQ-proxy Voronoi diagram of the groups of touching obstacles.
 
     shapes: list of 2D ``backend.Superquadric``; poses: matching 3x3 homogeneous poses;
-    backend: ``sqam_tools`` (C++ kernels) or ``sqam_tools.reference`` (numpy).
+    backend: ``sqam_tools`` (C++ kernels) or ``sqam_tools.reference`` (numpy). Obstacles whose
+    closest-point distance is <= touch_tolerance [m] (overlapping ones included) are one group.
+
+    Every member SQ has a cell (the workspace clipped by one half-plane per other member); the
+    cell of a group is the union of its members' cells. Between members of different groups the
+    half-plane is the proxy bisector HP_ij; between members of one group (no separating line in
+    general) it is the line normal to their centre offset through the midpoint of their witness
+    points: it splits the group's cell among its members, which decides whose proxy bisectors
+    apply where. Its sides (``inner``) stay in the graph where they lie in free space (cells of
+    non-concurrent bisectors leave slivers, and these sides keep the graph connected round
+    them); the search drops their pieces inside the union or in the slot between two members.
     """
     m = len(shapes)
     ws = np.asarray(workspace, dtype=float)
-    proxies, halfplanes = {}, {}
+    pair = {}
     for i in range(m):
         for j in range(i + 1, m):
             r = backend.closest_points(shapes[i], poses[i], shapes[j], poses[j])
-            if str(r.status) == "intersecting":
-                raise ValueError(f"obstacles {i} and {j} overlap (penetration {r.penetration:.4f} m): "
-                                 "the Voronoi planner needs pairwise disjoint obstacles")
-            pi, pj = np.asarray(r.point_a, float), np.asarray(r.point_b, float)
+            d = -float(r.penetration) if str(r.status) == "intersecting" else float(r.distance)
+            pair[(i, j)] = (d, np.asarray(r.point_a, float), np.asarray(r.point_b, float))
+    groups = _components(m, [ij for ij, (d, _, _) in pair.items() if d <= touch_tolerance])
+    gid = np.empty(m, int)
+    for g, members in enumerate(groups):
+        gid[members] = g
+    proxies, halfplanes = {}, {}
+    for (i, j), (d, pi, pj) in pair.items():
+        if gid[i] != gid[j]:
             proxies[(i, j)] = (pi, pj)
-            n = pj - pi
-            c = 0.5 * (pj @ pj - pi @ pi)
-            halfplanes[(i, j)] = (n, c)
+            halfplanes[(i, j)] = (pj - pi, 0.5 * (pj @ pj - pi @ pi))
+        else:
+            n = np.asarray(poses[j], float)[:2, 2] - np.asarray(poses[i], float)[:2, 2]
+            halfplanes[(i, j)] = (n, float(n @ (0.5 * (pi + pj))))
+    if len(groups) == 1:
+        ring = _wall_halfplanes(shapes, poses, ws)
+        for i in range(m):
+            for (_, k), hp in ring.items():
+                halfplanes[(i, k)] = hp
     rect = np.array([[ws[0], ws[2]], [ws[1], ws[2]], [ws[1], ws[3]], [ws[0], ws[3]]])
     cells = []
     for i in range(m):
         poly = rect.copy()
-        for j in range(m):
-            if j == i:
-                continue
-            n, c = halfplanes[(min(i, j), max(i, j))]
-            poly = _clip(poly, n, c) if i < j else _clip(poly, -n, -c)
+        for (a, b), (n, c) in halfplanes.items():
+            if a == i:
+                poly = _clip(poly, n, c)
+            elif b == i:
+                poly = _clip(poly, -n, -c)
         cells.append(poly)
     edges, edge_cells = _shared_edges(cells, halfplanes, ws)
-    return VoronoiDiagram(ws, proxies, halfplanes, cells, edges, edge_cells)
+    inner = (edge_cells[:, 1] >= 0) & (gid[edge_cells[:, 0]] == gid[np.maximum(edge_cells[:, 1], 0)])
+    return VoronoiDiagram(ws, proxies, halfplanes, cells, edges, edge_cells, groups, inner)
 
 
 def _shared_edges(cells, halfplanes, ws, tol=1e-9):
@@ -120,7 +202,8 @@ def _shared_edges(cells, halfplanes, ws, tol=1e-9):
 
 
 def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
-    """Nodes (merged segment end points) and undirected segments between them.
+    """Nodes (merged segment end points), undirected segments between them and, per segment,
+    whether it lies on a side between two members of one group (``diagram.inner``).
 
     Cells built from pairwise proxy bisectors need not meet at common vertices (three
     bisectors are not concurrent in general), so a vertex of one cell can lie inside another
@@ -140,17 +223,19 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
         grid.setdefault((cx, cy), []).append(len(nodes) - 1)
         return len(nodes) - 1
 
-    segs = []
-    for (p, q), (a, b) in zip(diagram.edges, diagram.edge_cells):
-        if b < 0 and not include_border:
+    segs, flags = [], []
+    inner = diagram.inner if diagram.inner is not None else np.zeros(len(diagram.edges), bool)
+    for (p, q), (a, b), fl in zip(diagram.edges, diagram.edge_cells, inner):
+        if b == -1 and not include_border:
             continue
         u, v = node(p), node(q)
         if u != v:
             segs.append((u, v))
+            flags.append(bool(fl))
     P = np.array(nodes) if nodes else np.zeros((0, 2))
     # Split every segment at the nodes lying inside it (one pass: splitting adds no nodes).
-    out = []
-    for u, v in segs:
+    out, out_flags = [], []
+    for (u, v), fl in zip(segs, flags):
         d = P[v] - P[u]
         L2 = d @ d
         t = (P - P[u]) @ d / L2
@@ -158,14 +243,27 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
         inner = np.where((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
         chain = [u] + [int(w) for w in inner[np.argsort(t[inner])]] + [v]
         out += list(zip(chain[:-1], chain[1:]))
-    segs = out
-    uniq = sorted({(min(u, v), max(u, v)) for u, v in segs})
-    return nodes, uniq
+        out_flags += [fl] * (len(chain) - 1)
+    inner_of: dict = {}  # a segment is inner only if every copy of it is
+    for (u, v), fl in zip(out, out_flags):
+        key = (min(u, v), max(u, v))
+        inner_of[key] = inner_of.get(key, True) and fl
+    uniq = sorted(inner_of)
+    return nodes, uniq, np.array([inner_of[k] for k in uniq], bool)
 
 
-def _attach(nodes, segs, x, allowed=None):
+def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: int = 16, tie: float = 1e-3):
     """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
-    there, link x to the foot."""
+    there, link x to the foot.
+
+    free(x, foot) -> bool (optional): whether the straight connector is collision-free. When
+    the nearest connector is not (it crosses an obstacle, e.g. a wall between x and its nearest
+    edge), x is joined instead to the k_alt nearest segments with a free connector (any segment,
+    workspace border included), each connector split into pieces <= `piece` so the body-aware
+    cost weighs it; the graph search picks among them. Likewise when another segment is as near
+    as the nearest, to `tie` [m], at a different place (feet more than `piece` apart: a target
+    midway between two edges, as in a shelf), x is joined to all of them (otherwise the order of
+    the segments would decide). Returns the node index of x."""
     if not segs:
         raise ValueError("the Voronoi graph has no edges")
     S = np.asarray(segs)
@@ -174,27 +272,56 @@ def _attach(nodes, segs, x, allowed=None):
     d = q - p
     t = np.clip(np.einsum("ka,ka->k", x - p, d) / np.maximum(np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)
     feet = p + t[:, None] * d
-    dist = np.linalg.norm(x - feet, axis=1)
+    dist_all = np.linalg.norm(x - feet, axis=1)
+    dist = dist_all
     if allowed is not None:
         dist = np.where(np.asarray(allowed[:len(segs)], bool), dist, np.inf)
     k = int(np.argmin(dist))
     if not np.isfinite(dist[k]):
         raise ValueError("the Voronoi graph has no edges")
-    foot = feet[k]
-    u, v = segs.pop(k)
-    f = len(nodes)
-    nodes.append(foot)
-    segs += [(u, f), (f, v)]
+    # other attachments as near (to `tie`) at a different place (not a piece sharing the foot)
+    near = np.nonzero((dist <= dist[k] + tie) & (np.linalg.norm(feet - feet[k], axis=1) > piece))[0]
+    near = np.r_[k, near]
+    if free is None or (len(near) == 1 and free(x, feet[k])):
+        foot = feet[k]
+        u, v = segs.pop(k)
+        f = len(nodes)
+        nodes.append(foot)
+        segs += [(u, f), (f, v)]
+        xi = len(nodes)
+        nodes.append(np.asarray(x, float))
+        segs.append((f, xi))
+        return xi
+    cands = []
+    # free connectors: to the segments (allowed ones) as near as the nearest one, or, when
+    # its connector is blocked, to the k_alt nearest of any segment
+    pool = near if free(x, feet[k]) else np.argsort(dist_all)
+    for kk in pool:
+        if free(x, feet[kk]):
+            cands.append(int(kk))
+            if len(cands) == k_alt:
+                break
+    if not cands:
+        raise ValueError(f"no collision-free straight connection from {np.round(x, 3).tolist()} to the Voronoi graph")
     xi = len(nodes)
     nodes.append(np.asarray(x, float))
-    segs.append((f, xi))
+    drop = set(cands)
+    out = [sg for i, sg in enumerate(segs) if i not in drop]
+    for kk in cands:
+        u, v = segs[kk]
+        f = len(nodes)
+        nodes.append(feet[kk])
+        out += [(u, f), (f, v)]
+        _chain(nodes, out, xi, f, piece)
+    segs[:] = out
     return xi
 
 
-def _split(nodes, segs, piece):
-    """Subdivide every segment into pieces no longer than `piece` (new interior nodes)."""
+def _split(nodes, segs, piece, flags=None):
+    """Subdivide every segment into pieces no longer than `piece` (new interior nodes); with
+    `flags` (one per segment) also returns the flag of every piece."""
     if not segs:
-        return segs
+        return (segs, np.zeros(0, bool)) if flags is not None else segs
     S = np.asarray(segs)
     N = np.asarray(nodes)
     p, q = N[S[:, 0]], N[S[:, 1]]
@@ -215,7 +342,7 @@ def _split(nodes, segs, piece):
         out += list(zip(chain[:-1], chain[1:]))
     if new:
         nodes.extend(np.vstack(new))
-    return out
+    return (out, np.repeat(np.asarray(flags, bool), k)) if flags is not None else out
 
 
 def _on_border(P, u, v, ws, tol=1e-9):
@@ -232,8 +359,8 @@ def _on_border(P, u, v, ws, tol=1e-9):
 class PathCost:
     """Body-aware weights of the global search (docs/planner.md).
 
-    A graph piece whose midpoint clearance (``clearance(points) -> distances``) is below
-    ``min_clearance`` (the vehicle's footprint radius) costs ``penalty`` x its length unless its
+    A graph piece whose midpoint clearance (``clearance(points) -> distances``, negative inside an
+    obstacle: such pieces are dropped) is below ``min_clearance`` (the vehicle's footprint radius) costs ``penalty`` x its length unless its
     graph distance to the goal is at most ``arm_zone`` (where only the arm has to enter). Pieces
     on the workspace border are in the graph and cost ``border_factor`` x their length.
     """
@@ -246,6 +373,26 @@ class PathCost:
     piece: float = 0.1
 
 
+def _chain(nodes, segs, a: int, b: int, piece: float) -> None:
+    """Append the straight segment between nodes a and b, split into pieces <= `piece`."""
+    x, y = np.asarray(nodes[a], float), np.asarray(nodes[b], float)
+    n = max(1, int(np.ceil(np.linalg.norm(y - x) / piece)))
+    ids = list(range(len(nodes), len(nodes) + n - 1))
+    nodes.extend(x + (np.arange(1, n)[:, None] / n) * (y - x))
+    chain = [a] + ids + [b]
+    segs += list(zip(chain[:-1], chain[1:]))
+
+
+def _connector_check(cost: PathCost, step: float = 0.02):
+    """free(x, foot): no point of the straight connector (every `step` m) inside an obstacle
+    (cost.clearance < 0 there)."""
+    def free(x, foot):
+        n = max(2, int(np.ceil(np.linalg.norm(foot - x) / step)) + 1)
+        pts = x + np.linspace(0.0, 1.0, n)[:, None] * (foot - x)
+        return bool(np.all(np.asarray(cost.clearance(pts)) >= 0.0))
+    return free
+
+
 def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = None) -> GlobalPath:
     """Shortest path on the cell-boundary graph from start to goal.
 
@@ -255,19 +402,32 @@ def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = 
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     ws = diagram.workspace
+    if not diagram.groups:  # no obstacle: the straight segment
+        pts = np.array([start, goal])
+        return GlobalPath(pts, float(np.linalg.norm(goal - start)), diagram, False)
     for include_border in ((True,) if cost is not None else (False, True)):
-        nodes, segs = _graph(diagram, include_border)
+        nodes, segs, inner = _graph(diagram, include_border)
         segs = list(segs)
         if not segs:
             continue
         if cost is not None:
-            segs = _split(nodes, segs, cost.piece)
+            segs, inner = _split(nodes, segs, cost.piece, inner)
             P0 = np.array(nodes)
             su, sv = np.array(segs).T
-            interior = ~_on_border(P0, su, sv, ws)
-            s = _attach(nodes, segs, start, interior if interior.any() else None)
-            interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
-            g = _attach(nodes, segs, goal, interior if interior.any() else None)
+            # start and goal join Voronoi edges: not the border, not a side between two members
+            interior = ~_on_border(P0, su, sv, ws) & ~inner
+            free = _connector_check(cost)
+            n_before = len(segs)
+            inner_set = {sg for sg, fl in zip(segs, inner) if fl}
+            s = _attach(nodes, segs, start, interior if interior.any() else None, free, cost.piece)
+            if len(segs) == n_before + 2:
+                interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
+            else:  # joined at several segments: the masks of the new list
+                su, sv = np.array(segs).T
+                interior = ~_on_border(np.array(nodes), su, sv, ws) & ~np.array([sg in inner_set for sg in segs])
+            g = _attach(nodes, segs, goal, interior if interior.any() else None, free, cost.piece)
+            if len(diagram.groups or ()) == 1:  # lone site: the straight segment is a candidate too
+                _chain(nodes, segs, s, g, cost.piece)
         else:
             s = _attach(nodes, segs, start)
             g = _attach(nodes, segs, goal)
@@ -284,6 +444,10 @@ def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = 
             clear = np.r_[clear, clear]
             blocked = (clear < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
             w = w * np.where(blocked, cost.penalty, 1.0) * np.where(_on_border(P, u, v, ws), cost.border_factor, 1.0)
+            # pieces inside an obstacle (a bisector crossing a member of a concave union) or in a
+            # slot narrower than the touch tolerance (between two members of one group) are dropped
+            inside = clear < 0.5 * TOUCH_TOLERANCE
+            u, v, w = u[~inside], v[~inside], w[~inside]
         G = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
         dist, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
         if np.isfinite(dist[g]):

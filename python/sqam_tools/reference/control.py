@@ -93,16 +93,22 @@ def _solve(P, q, G, h, solver):
 
 
 def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat,
+         q_dot_t=None, q_ddot_t=None, theta_dot_t=None, theta_ddot_t=None, error_bound=None,
          safety=None, solver="daqp", model=None, robot_sqs=None) -> dict:
     """One controller step in numpy. obstacles: [(Superquadric, 4x4 pose)]. d_hat: the DOB
     estimate the C++ controller applies this step (e.g. C^ + G^ - tau_hold right after a reset).
+    q_dot_t, q_ddot_t, theta_dot_t, theta_ddot_t: the target's rates and accelerations (feed-
+    forward, default zero = eq. 22 as printed). error_bound: per-axis bound b (6,) on
+    |M^-1 (d - d^)| that sizes the HOCBF margin (MATH.md 11; the C++ controller's
+    ``info['error_bound']`` of the same step; None: zero); the margin is
+    max(sigma_co, |g_q| disturbance_bound, sum_i |g_i| b_i).
     safety: dict with barrier_enabled, slack_l1, slack_l2, disturbance_bound, ref_speed_max,
     ref_rate_max, tilt_max (C++ defaults).
     Returns x = [q_dot_d; theta_ddot_d], thrust, tau, the next q_d / theta_d / theta_dot_d, the QP
     (P_diag, q, G, h, soft) and per-pair terms."""
     m = model or AerialManipulator(config)
     c = m.config["controller"]
-    s = {"barrier_enabled": True, "slack_l1": 1e4, "slack_l2": 1e5, "disturbance_bound": 0.5,
+    s = {"barrier_enabled": True, "slack_l1": 1e4, "slack_l2": 1e5, "disturbance_bound": 0.0,
          "ref_speed_max": 0.3, "ref_rate_max": 1.0, "tilt_max": 0.35}
     s.update(safety or {})
     if robot_sqs is None:
@@ -111,6 +117,9 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
         robot_sqs = CoreAM(m.config).robot_superquadrics()
     q, q_dot, theta, theta_dot = (np.asarray(v, float) for v in (q, q_dot, theta, theta_dot))
     q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat = (np.asarray(v, float) for v in (q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat))
+    z6, z3 = np.zeros(6), np.zeros(3)
+    q_dot_t, q_ddot_t = (z6 if v is None else np.asarray(v, float) for v in (q_dot_t, q_ddot_t))
+    theta_dot_t, theta_ddot_t = (z3 if v is None else np.asarray(v, float) for v in (theta_dot_t, theta_ddot_t))
     Kp, Kd = np.array(c["Kp"]), np.array(c["Kd"])
     alpha, sigma_co = c["alpha_co"], c["sigma_co"]
     dt = 1.0 / c["rate_hz"]
@@ -118,7 +127,15 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     M = m.mass_matrix(phi)
     CG = m.coriolis(phi, q_dot[3:]) + m.gravity()
     e = q_d - q
-    u_q = -Kd * q_dot + Kp * e
+    # Target tilt limited to +-tilt_max (docs/controller.md "Far targets"); on a limited axis the
+    # target is held there, so its feed-forward rate and acceleration are dropped.
+    q_tb = q_t.copy()
+    q_tb[3:5] = np.clip(q_tb[3:5], -s["tilt_max"], s["tilt_max"])
+    held = np.zeros(6, bool)
+    held[3:5] = q_tb[3:5] != q_t[3:5]
+    v_ff = np.where(held, 0.0, q_dot_t)
+    a_ff = np.where(held, 0.0, q_ddot_t)
+    u_q = a_ff - Kd * q_dot + Kp * e  # q_ddot = K_d q_dot_d + u_q (eq. 15 with the target's acceleration)
     c0 = M @ u_q + CG - d_hat
     Binv = np.linalg.inv(m.allocation(phi))
     A_T = Binv @ M @ np.diag(Kd)
@@ -126,16 +143,17 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     Tmin, Tmax = m.thrust_limits
     # Cost (eq. 22, MATH.md 6): 1/2 x'Px + q'x, P = diag(Q_q, Q_theta_ddot), q = -P x_ref.
     G_ = np.array(c["Gamma_theta"])
-    # Bounded reference (docs/controller.md "Far targets"): target tilt limited, then the
-    # translational / rotational parts of Gamma_q (q_t - q_d) scaled to their norm bounds.
-    q_tb = q_t.copy()
-    q_tb[3:5] = np.clip(q_tb[3:5], -s["tilt_max"], s["tilt_max"])
+    # Bounded reference (docs/controller.md "Far targets"): the correction Gamma_q (q_t - q_d)
+    # scaled to its translational / rotational norm bounds, then the target's own rate added
+    # (feed-forward, eq. 22 with q_dot_t): the bounds limit only the correction.
     v_ref = np.array(c["Gamma_q"]) * (q_tb - q_d)
     for sl, vmax in ((slice(0, 3), s["ref_speed_max"]), (slice(3, 6), s["ref_rate_max"])):
         nv = np.linalg.norm(v_ref[sl])
         if nv > vmax:
             v_ref[sl] *= vmax / nv
-    x_ref = np.concatenate([v_ref, -2 * G_ * theta_dot_d + G_**2 * (theta_t - theta_d)])
+    v_ref = v_ref + v_ff
+    # The arm's analogue: theta_ddot_t - 2 Gamma_theta (theta_dot_d - theta_dot_t) + Gamma_theta^2 (theta_t - theta_d).
+    x_ref = np.concatenate([v_ref, theta_ddot_t - 2 * G_ * (theta_dot_d - theta_dot_t) + G_**2 * (theta_t - theta_d)])
     w = np.concatenate([c["Q_q"], c["Q_theta_ddot"]])
     rows_G = [np.hstack([A_T, np.zeros((6, 3))]), np.hstack([-A_T, np.zeros((6, 3))])]
     rows_h = [Tmax - T0, T0 - Tmin]
@@ -149,7 +167,10 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
             bias = t["grad_h"] @ t["b_dx"] + t["delta_x_dot"] @ t["hess_h"] @ t["delta_x_dot"]
             b_co = g[:6] @ u_q + bias + 2 * alpha * h_dot + alpha**2 * t["h"]  # eq. 21
             A_co = -np.concatenate([g[:6] * Kd, g[6:]])
-            sig = max(sigma_co, np.linalg.norm(g[:6]) * s["disturbance_bound"])
+            # Margin: |grad h A_DX,q M^-1 (d - d^)| <= sum_i |g_i| b_i (per-axis bound, MATH.md 11)
+            # or |g_q| a_d (a norm bound a_d on the 6-vector).
+            b = np.zeros(6) if error_bound is None else np.asarray(error_bound, float)
+            sig = max(sigma_co, np.linalg.norm(g[:6]) * s["disturbance_bound"], np.abs(g[:6]) @ b)
             t.update(h_dot=h_dot, h_ddot_bias=bias, b_co=b_co, A_co=A_co, sigma=sig, pair=(i, j))
             pairs.append(t)
             if s["barrier_enabled"]:
@@ -168,7 +189,7 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     hv = np.concatenate([hh] + ([np.array(soft_h), np.zeros(ns)] if ns else []))
     z = _solve(P, qv, G, hv, solver)
     x, slack = z[:9], z[9:]
-    tau = M @ (Kd * (x[:6] - q_dot) + Kp * e) + CG - d_hat  # eq. 15 with the row's e
+    tau = M @ (a_ff + Kd * (x[:6] - q_dot) + Kp * e) + CG - d_hat  # eq. 15 with the row's e (+ feed-forward)
     T = m.thrusts(phi, tau)
     q_d_next = q_d + dt * x[:6]
     thd_next = theta_dot_d + dt * x[6:]
@@ -182,6 +203,42 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
                    "h": np.concatenate([hh] + ([np.array(soft_h)] if ns else []))}}
 
 
+def dob_error_response(eps, a0, a1, tau):
+    """(h, h') of the DOB's estimation error e = (1 - Q(s)) a per unit impulse of a_dot, i.e. the
+    impulse response of H(s) = (s + k1) / (s^2 + k1 s + k0), k0 = a0/eps^2, k1 = a1/eps (MATH.md
+    11), at the times tau; closed form from the roots l1, l2 of s^2 + k1 s + k0 (complex for an
+    underdamped filter): h = (l1 e^(l2 t) - l2 e^(l1 t)) / (l1 - l2), h' = -k0 (e^(l1 t) - e^(l2 t)) /
+    (l1 - l2); for a double root l: h = (1 - l t) e^(l t), h' = -k0 t e^(l t)."""
+    k0, k1 = a0 / eps**2, a1 / eps
+    t = np.atleast_1d(np.asarray(tau, float))
+    disc = k1 * k1 - 4.0 * k0
+    if abs(disc) <= 1e-12 * k1 * k1:
+        lam = -0.5 * k1
+        e = np.exp(lam * t)
+        return (1.0 - lam * t) * e, -k0 * t * e
+    r = np.sqrt(complex(disc))
+    l1, l2 = (-k1 + r) / 2.0, (-k1 - r) / 2.0
+    e1, e2 = np.exp(l1 * t), np.exp(l2 * t)
+    return np.real((l1 * e2 - l2 * e1) / (l1 - l2)), np.real(-k0 * (e1 - e2) / (l1 - l2))
+
+
+def dob_error_gain(eps, a0, a1, rate_max, range_=np.inf, dt=0.0) -> float:
+    """kappa: the driven part of the bound |e| <= e0 |h(t)| + kappa for |a_dot| <= rate_max and
+    |a(t) - a(s)| <= range_ (MATH.md 11, dob_bound.hpp): min(r ||h||_1, int |h'| min(r tau, Delta))
+    + min(r dt, Delta) (one sample of delay). Integrals by scipy.integrate.quad."""
+    from scipy.integrate import quad
+
+    if rate_max == 0.0 or range_ == 0.0:
+        return 0.0
+    T = 80.0 * eps / a1
+    h = lambda t: abs(dob_error_response(eps, a0, a1, t)[0][0])  # noqa: E731
+    hd = lambda t: abs(dob_error_response(eps, a0, a1, t)[1][0]) * min(rate_max * t, range_)  # noqa: E731
+    pts = [min(range_ / rate_max, T)] if np.isfinite(range_) else None
+    l1 = quad(h, 0.0, T, limit=400, epsabs=1e-12, epsrel=1e-10)[0]
+    bp = quad(hd, 0.0, T, limit=400, points=pts, epsabs=1e-12, epsrel=1e-10)[0]
+    return float(min(rate_max * l1, bp) + min(rate_max * dt, range_))
+
+
 def predicted_h_derivatives(terms: dict, xi_ddot) -> tuple[float, float]:
     """(h_dot, h_ddot) of a pair with gamma frozen: h_dot = grad h DX_dot, h_ddot = grad h
     (A_DX xi_ddot + b_DX) + DX_dot' hess h DX_dot (sec. 5, the equations before eq. 20)."""
@@ -189,4 +246,5 @@ def predicted_h_derivatives(terms: dict, xi_ddot) -> tuple[float, float]:
     return float(g @ dXd), float(g @ (terms["A_dx"] @ np.asarray(xi_ddot) + terms["b_dx"]) + dXd @ H @ dXd)
 
 
-__all__ = ["step", "hocbf_terms", "sq_h_derivatives", "predicted_h_derivatives", "euler_rate_matrix"]
+__all__ = ["step", "hocbf_terms", "sq_h_derivatives", "predicted_h_derivatives", "euler_rate_matrix",
+           "dob_error_response", "dob_error_gain"]

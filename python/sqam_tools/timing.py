@@ -1,0 +1,548 @@
+"""Timing of the planned whole-body path under the vehicle's limits (MATH.md 10).
+
+The planner gives a geometric path z_sys(s), s in [0, 1]; eq. 11 lifts it to the whole-body path
+xi(s) = [q(s); theta(s)] = [x, y, h_t, 0, 0, psi; theta1, 0, theta3]. A timing s(t) makes it a
+trajectory, xi_dot = xi' s_dot and xi_ddot = xi' s_ddot + xi'' s_dot^2. Two timings:
+
+* ``paper``: eq. 11's s = t / T_d between two cosine speed ramps (:class:`RampedProgress`),
+  on the plan's samples joined linearly (``Plan.targets``, exactly as the paper flies them);
+* ``feasible`` (default): the fastest rest-to-rest s(t) along a cubic spline through the same
+  samples within the limits of the robot file's ``timing:`` section (:class:`TimingLimits`),
+  found by TOPP-RA (reachability analysis, the ``toppra`` package) on a uniform s grid:
+
+  - base speed |(x_dot, y_dot)| <= v, vertical speed, yaw rate, joint speeds: bounds on
+    x = s_dot^2 at every grid point;
+  - base acceleration |(x_ddot, y_ddot)| <= a (an inscribed octagon: four rows n . p_ddot
+    within +-a cos(pi/8)), vertical, yaw and joint accelerations: rows linear in (u, x),
+    u = s_ddot;
+  - the rotor thrusts T = B^-1(phi) tau(u, x) within [T_min + m, T_max - m], tau the
+    generalized base force of eq. 1-2 **with the arm's reaction on the base**: the base rows of
+    the coupled model, M q_ddot + C q_dot + G + w_arm, w_arm = the force and moment the arm's
+    three point masses (link midpoints, end-effector; the simulator plant's arm model) need,
+    from the model's point Jacobians (:func:`base_force_rows`). tau is linear in (u, x):
+    tau = A u + B x + c, A = M q' + w_arm(xi', 0), B = M q'' + C(q, q') q' + w_arm(xi'', xi'),
+    c = G + w_arm(0, 0): the a, b, c of MATH.md 10 after B^-1(phi). The margin m (``thrust_margin``)
+    is kept for what the plan does not know: disturbances and the tracking corrections.
+
+  The rows hold at every grid point and, with TOPP-RA's interpolation discretization, at the
+  start and end of every segment for the segment's constant u; between grid points the path's
+  shape changes, so the limits are met to the grid's resolution. :func:`check` samples a timed
+  trajectory and reports every limit's worst value (the tests recompute the thrusts with the
+  numpy reference simulator instead).
+
+The timed s(t) is piecewise constant in s_ddot (TOPP-RA's output on its grid), so
+:meth:`TimedProgress.progress` returns s, s_dot and s_ddot exactly at any t, and the target
+velocities and accelerations follow analytically from the spline's derivatives.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+#: The arm's point masses (the simulator plant's arm model, simulator.hpp / reference plant):
+#: (frame, position in the frame as a fraction of the link length, mass key).
+ARM_POINTS = (("link1", 0, 0.5, "link_masses", 0), ("link2", 1, 0.5, "link_masses", 1),
+              ("link2", 1, 1.0, "eef_mass", None))
+
+TIMINGS = ("feasible", "paper")
+_WEIGHTS = np.r_[np.ones(3), np.full(6, 0.3)]  # ANGLE_SCALE on the 6 angle coordinates (roll, pitch, yaw, joints)
+
+
+@dataclass(frozen=True)
+class TimingLimits:
+    """The ``timing:`` section of the robot file, SI units (see config/am.yaml)."""
+
+    base_speed_max: float            # [m/s]
+    base_acceleration_max: float     # [m/s^2]
+    vertical_speed_max: float        # [m/s]
+    vertical_acceleration_max: float  # [m/s^2]
+    yaw_rate_max: float              # [rad/s]
+    yaw_acceleration_max: float      # [rad/s^2]
+    joint_speed_max: tuple           # [rad/s] x 3
+    joint_acceleration_max: tuple    # [rad/s^2] x 3
+    thrust_margin: float             # m [N]
+    grid_step: float                 # [m] of weighted arc length
+    thrust_min: float                # T_min [N] (vehicle)
+    thrust_max: float                # T_max [N] (vehicle)
+
+    @classmethod
+    def from_config(cls, cfg: dict, **overrides) -> "TimingLimits":
+        """From a validated config (load_config); overrides are validated by the same rules."""
+        from .config import load_config
+
+        if overrides:
+            import copy
+
+            cfg = copy.deepcopy(cfg)
+            for k, v in overrides.items():
+                if k not in cfg["timing"]:
+                    raise ValueError(f"timing: unknown limit {k!r} (known: {', '.join(cfg['timing'])})")
+                cfg["timing"][k] = list(v) if isinstance(v, (tuple, np.ndarray)) else v
+            cfg = load_config(cfg)
+        t, v = cfg["timing"], cfg["vehicle"]
+        return cls(float(t["base_speed_max"]), float(t["base_acceleration_max"]), float(t["vertical_speed_max"]),
+                   float(t["vertical_acceleration_max"]), float(t["yaw_rate_max"]), float(t["yaw_acceleration_max"]),
+                   tuple(float(x) for x in t["joint_speed_max"]), tuple(float(x) for x in t["joint_acceleration_max"]),
+                   float(t["thrust_margin"]), float(t["grid_step"]), float(v["thrust_min"]), float(v["thrust_max"]))
+
+    @property
+    def thrust_bounds(self) -> tuple[float, float]:
+        return self.thrust_min + self.thrust_margin, self.thrust_max - self.thrust_margin
+
+
+# -- the whole-body path ---------------------------------------------------------------------
+
+#: Angles count ANGLE_SCALE metres per radian in the path's arc length (about the arm's half
+#: reach; chosen), so one parameter measures base travel, yaw and joint motion together.
+ANGLE_SCALE = 0.3      # [m/rad]
+KNOT_EVERY = 3         # grid steps per spline knot interval
+TIGHTEN = 0.02         # relative tightening of the rows handed to TOPP-RA (discretization allowance)
+MAX_GRID = 2000        # grid points at most (longer paths get a coarser grid)
+
+
+class WholeBodyPath:
+    """xi(s) = [q (6); theta (3)], s in [0, 1].
+
+    kind 'linear': the plan's samples joined linearly over the plan's own s (Plan.targets: what
+    the paper's timing flies). kind 'cubic' (the feasible timing): a least-squares cubic spline
+    over the weighted arc length of the samples (metres of base travel plus ANGLE_SCALE per
+    radian), normalized to [0, 1], with uniform knots every `knot_step` metres and both ends
+    pinned (weights). The plan's own s is not used there: the local planner can advance s by
+    1e-11 while the state moves centimetres (its step halvings), so xi(s) would have unbounded
+    derivatives; arc length bounds |dxi/ds|. Knots no denser than the timing grid (a knot every
+    KNOT_EVERY grid steps) keep xi'' from changing between grid points faster than the grid
+    resolves, and filter the samples' ripple. ``deviation`` is the largest distance of the
+    spline from the samples (base position [m], angles [rad])."""
+
+    def __init__(self, s, xi, kind: str = "cubic", knot_step: float = 0.045):
+        self.kind = kind
+        xi = np.asarray(xi, float)
+        if kind == "linear":
+            self.s, self.xi = np.asarray(s, float), xi
+            self.length = float(np.linalg.norm(np.diff(xi * _WEIGHTS, axis=0), axis=1).sum())
+            self.deviation = {"position_m": 0.0, "angle_rad": 0.0}
+            return
+        if kind != "cubic":
+            raise ValueError(f"WholeBodyPath: kind = {kind!r} must be 'cubic' or 'linear'")
+        if not (math.isfinite(knot_step) and knot_step > 0):
+            raise ValueError(f"WholeBodyPath: knot_step = {knot_step!r} must be > 0 [m]")
+        from scipy.interpolate import make_lsq_spline
+
+        y = xi * _WEIGHTS
+        step = np.linalg.norm(np.diff(y, axis=0), axis=1)
+        keep = np.r_[True, step > 1e-9]
+        y = y[keep]
+        sig = np.r_[0.0, np.cumsum(step[keep[1:]])]
+        self.length = float(sig[-1])        # weighted arc length [m]
+        if len(y) < 4 or self.length <= 1e-9:
+            raise ValueError(f"WholeBodyPath: a path of {len(y)} distinct samples ({self.length:.3g} m) cannot be timed")
+        u = sig / self.length
+        weights = np.ones(len(u))
+        weights[[0, -1]] = 1e3               # pin both ends (the start pose and the pose at the ring)
+        n_int = max(1, int(round(self.length / knot_step)))
+        while True:
+            inner = np.linspace(0.0, 1.0, n_int + 1)[1:-1]
+            t = np.r_[np.zeros(4), inner, np.ones(4)]
+            try:
+                self._spline = make_lsq_spline(u, y, t, k=3, w=weights)
+                break
+            except (np.linalg.LinAlgError, ValueError):  # a knot interval without samples
+                if n_int == 1:
+                    raise
+                n_int = max(1, n_int // 2)
+        # a clamped B-spline's end values are its first and last coefficients: set them to the
+        # end samples, so the path starts and ends exactly where the plan does
+        self._spline.c[0], self._spline.c[-1] = y[0], y[-1]
+        self.knot_intervals = n_int
+        self.s = u
+        self.xi = xi[keep]
+        err = self(u) - self.xi
+        self.deviation = {"position_m": float(np.linalg.norm(err[:, :3], axis=1).max()),
+                          "angle_rad": float(np.abs(err[:, 3:]).max())}
+
+    @classmethod
+    def from_plan(cls, plan, kind: str = "cubic", limits: "TimingLimits | None" = None) -> "WholeBodyPath":
+        """eq. 11's lift of the plan's z_sys samples; the knots every KNOT_EVERY x limits.grid_step."""
+        z = np.asarray(plan.z_sys, float)
+        n = len(z)
+        zero = np.zeros(n)
+        xi = np.c_[z[:, 0], z[:, 1], np.full(n, plan.altitude), zero, zero, z[:, 2], z[:, 3], zero, z[:, 4]]
+        if kind == "linear" or limits is None:
+            return cls(plan.s, xi, kind)
+        return cls(plan.s, xi, kind, KNOT_EVERY * limits.grid_step)
+
+    def __call__(self, s, order: int = 0) -> np.ndarray:
+        """xi (order 0), xi' (1) or xi'' (2) at s (clipped to [0, 1]), shape (len(s), 9)."""
+        s = np.clip(np.atleast_1d(np.asarray(s, float)), self.s[0], self.s[-1])
+        if self.kind == "cubic":
+            return self._spline(s, order) / _WEIGHTS
+        if order == 0:
+            return np.stack([np.interp(s, self.s, self.xi[:, c]) for c in range(9)], axis=-1)
+        if order == 1:
+            k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
+            return (self.xi[k + 1] - self.xi[k]) / (self.s[k + 1] - self.s[k])[:, None]
+        return np.zeros((len(s), 9))  # piecewise linear: xi'' is zero between the samples
+
+
+# -- timings s(t) ----------------------------------------------------------------------------
+
+class RampedProgress:
+    """eq. 11's s = t / T_d between two cosine speed ramps of `ramp` s (the leg lasts T_d + ramp;
+    sqam_tools.mission.ramped_progress is its s)."""
+
+    def __init__(self, T_d: float, ramp: float):
+        if ramp > T_d:
+            raise ValueError(f"mission.ramp_s = {ramp!r} must not exceed the leg's T_d = {T_d!r}")
+        self.T_d, self.ramp = float(T_d), float(ramp)
+        self.duration = self.T_d + self.ramp
+
+    def progress(self, tau):
+        """(s, s_dot, s_ddot) at times tau in [0, duration] (clipped)."""
+        tau = np.clip(np.asarray(tau, float), 0.0, self.duration)
+        T, r, Td = self.duration, self.ramp, self.T_d
+        if r <= 0.0:
+            return tau / Td, np.full_like(tau, 1.0 / Td), np.zeros_like(tau)
+
+        def up(x):  # integral of the ramp from 0 to x, x in [0, r]
+            return 0.5 * x - r / (2.0 * np.pi) * np.sin(np.pi * x / r)
+
+        lo, hi = tau < r, tau > T - r
+        x_lo, x_hi = np.minimum(tau, r), np.clip(T - tau, 0.0, r)
+        s = np.where(lo, up(x_lo), np.where(hi, Td - up(x_hi), 0.5 * r + (tau - r)))
+        sd = np.where(lo, 0.5 * (1 - np.cos(np.pi * x_lo / r)), np.where(hi, 0.5 * (1 - np.cos(np.pi * x_hi / r)), 1.0))
+        sdd = np.where(lo, 0.5 * np.pi / r * np.sin(np.pi * x_lo / r),
+                       np.where(hi, -0.5 * np.pi / r * np.sin(np.pi * x_hi / r), 0.0))
+        return np.clip(s / Td, 0.0, 1.0), sd / Td, sdd / Td
+
+
+class TimedProgress:
+    """s(t) from TOPP-RA's grid solution: s_i and s_dot_i at the grid points, constant s_ddot
+    u_i = (s_dot_{i+1}^2 - s_dot_i^2) / (2 (s_{i+1} - s_i)) on each segment."""
+
+    def __init__(self, s_grid, sd_grid):
+        self.s = np.asarray(s_grid, float)
+        self.sd = np.maximum(np.asarray(sd_grid, float), 0.0)
+        ds = np.diff(self.s)
+        self.u = (self.sd[1:] ** 2 - self.sd[:-1] ** 2) / (2.0 * ds)
+        self.dt = 2.0 * ds / (self.sd[1:] + self.sd[:-1])
+        self.t = np.r_[0.0, np.cumsum(self.dt)]
+        self.duration = float(self.t[-1])
+
+    def progress(self, tau):
+        tau = np.clip(np.asarray(tau, float), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.t, tau, side="right") - 1, 0, len(self.u) - 1)
+        r = tau - self.t[k]
+        sd = np.maximum(self.sd[k] + self.u[k] * r, 0.0)
+        s = np.minimum(self.s[k] + self.sd[k] * r + 0.5 * self.u[k] * r * r, self.s[k + 1])
+        return s, sd, self.u[k].copy()
+
+
+class Reversed:
+    """The time reversal of a progress: sigma(tau) = s(T - tau), from s = 1 back to 0. The thrusts
+    of a reversed trajectory equal the forward ones (q_ddot and the quadratic Coriolis terms are
+    unchanged by t -> T - t), so the reversed TOPP-RA timing meets the same limits."""
+
+    def __init__(self, prog):
+        self.inner = prog
+        self.duration = prog.duration
+
+    def progress(self, tau):
+        s, sd, sdd = self.inner.progress(self.duration - np.asarray(tau, float))
+        return s, -sd, sdd
+
+
+def sample(path: WholeBodyPath, prog, tau):
+    """(xi, xi_dot, xi_ddot), each (len(tau), 9), of a path under a progress at times tau."""
+    s, sd, sdd = prog.progress(np.atleast_1d(np.asarray(tau, float)))
+    d1, d2 = path(s, 1), path(s, 2)
+    return path(s, 0), d1 * sd[:, None], d1 * sdd[:, None] + d2 * (sd * sd)[:, None]
+
+
+# -- the model rows ----------------------------------------------------------------------------
+
+def _arm_points(cfg):
+    a = cfg["arm"]
+    out = []
+    for frame, link, frac, key, idx in ARM_POINTS:
+        m = a[key] if idx is None else a[key][idx]
+        out.append((frame, np.array([frac * a["link_lengths"][link], 0.0, 0.0]), float(m)))
+    return out
+
+
+def base_force_rows(am, xi, d1, d2):
+    """Generalized base force of the coupled model along a path, tau = A u + B x + c (MATH.md 10).
+
+    xi, d1, d2: (n, 9) path points and their first and second s-derivatives. Returns A, B, c,
+    each (n, 6), with tau = M q_ddot + C(q, q_dot) q_dot + G + w_arm for xi_dot = d1 s_dot,
+    xi_ddot = d1 u + d2 x (x = s_dot^2), where w_arm is the arm's reaction on the base rows:
+    with the arm point masses m_k at x_k = p + R s_k (world), x_k_ddot = J_k xi_ddot + J_k_dot xi_dot
+    (the model's point Jacobians), the base must supply sum m_k (x_k_ddot - p_ddot) on top of the
+    m p_ddot of M (M holds the total mass) and the moment Q^T sum s_k x R^T m_k (x_k_ddot + g e3)
+    (the plant's arm model). The bias J_dot xi_dot and C q_dot are quadratic in xi_dot, so
+    evaluating them at d1 gives their x coefficients. Per point, only the model's own calls
+    (M, C, G, R, Q, point Jacobians); the algebra is batched."""
+    from . import _core
+
+    cfg = am.config
+    g = float(cfg["vehicle"]["gravity"])
+    pts = [p for p in _arm_points(cfg) if p[2] > 0.0]
+    xi, d1, d2 = (np.asarray(v, float) for v in (xi, d1, d2))
+    n = len(xi)
+    M = np.empty((n, 6, 6))
+    C = np.empty((n, 6))
+    Rt = np.empty((n, 3, 3))
+    Qt = np.empty((n, 3, 3))
+    X = np.empty((len(pts), n, 3))
+    J = np.empty((len(pts), n, 3, 9))
+    bias = np.empty((len(pts), n, 3))
+    core = am._core
+    for k in range(n):
+        q, th = xi[k, :6], xi[k, 6:]
+        phi = q[3:]
+        M[k] = core.mass_matrix(phi)
+        C[k] = core.coriolis(phi, d1[k, 3:6])
+        Rt[k] = _core.rotation_zyx(phi).T
+        Qt[k] = _core.euler_rate_matrix(phi).T
+        for i, (frame, r, _) in enumerate(pts):
+            X[i, k], J[i, k], bias[i, k] = core.point_jacobian(frame, r, q, th, d1[k, :6], d1[k, 6:])
+    A = np.einsum("nij,nj->ni", M, d1[:, :6])
+    B = np.einsum("nij,nj->ni", M, d2[:, :6]) + C
+    c = np.tile(np.asarray(core.gravity(), float), (n, 1))
+    ge3 = np.broadcast_to(np.array([0.0, 0.0, g]), (n, 3))
+    for i, (_, _, m) in enumerate(pts):
+        s_b = np.einsum("nij,nj->ni", Rt, X[i] - xi[:, :3])       # body-frame position of the mass
+        acc_a = np.einsum("nij,nj->ni", J[i], d1)                  # x_k_ddot per unit u
+        acc_b = np.einsum("nij,nj->ni", J[i], d2) + bias[i]        # ... per unit x
+        A[:, :3] += m * (acc_a - d1[:, :3])
+        B[:, :3] += m * (acc_b - d2[:, :3])
+        for out, acc in ((A, acc_a), (B, acc_b), (c, ge3)):
+            mom = np.cross(s_b, np.einsum("nij,nj->ni", Rt, acc))
+            out[:, 3:] += m * np.einsum("nij,nj->ni", Qt, mom)
+    return A, B, c
+
+
+def thrust_rows(am, xi, d1, d2):
+    """(a, b, c), each (n, 6): the rotor thrusts T = a u + b x + c along the path (MATH.md 10)."""
+    A, B, c = base_force_rows(am, xi, d1, d2)
+    alloc = np.array([am._core.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
+    sol = np.linalg.solve(alloc, np.stack([A, B, c], axis=-1))   # (n, 6, 3)
+    return sol[..., 0], sol[..., 1], sol[..., 2]
+
+
+def thrusts_along(am, xi, xi_dot, xi_ddot):
+    """Rotor thrusts [N], (n, 6), of sampled states: B^-1(phi) (M q_ddot + C q_dot + G + w_arm).
+    (base_force_rows with d1 = xi_dot, d2 = xi_ddot gives tau = B + c at u = 0, x = 1.)"""
+    _, B, c = base_force_rows(am, xi, xi_dot, xi_ddot)
+    alloc = np.array([am._core.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
+    return np.linalg.solve(alloc, (B + c)[..., None])[..., 0]
+
+
+# -- TOPP-RA -------------------------------------------------------------------------------------
+
+_OCTAGON = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(4)])  # 4 rows, +- bounds
+
+
+def limit_rows(am, path: WholeBodyPath, s, lim: TimingLimits):
+    """The linear rows v = a u + b x + c with lo <= v <= hi and the bound x <= x_max at the path
+    parameters s (MATH.md 10). Rows: 6 thrusts, 4 octagon rows of the horizontal acceleration,
+    vertical, yaw and 3 joint accelerations. Returns a, b, c (n, 15), lo, hi (15,), x_max (n,),
+    and the rows' names."""
+    xi, d1, d2 = path(s, 0), path(s, 1), path(s, 2)
+    aT, bT, cT = thrust_rows(am, xi, d1, d2)
+    n = len(s)
+    acc_a = np.c_[d1[:, :2] @ _OCTAGON.T, d1[:, 2], d1[:, 5], d1[:, [6, 7, 8]]]
+    acc_b = np.c_[d2[:, :2] @ _OCTAGON.T, d2[:, 2], d2[:, 5], d2[:, [6, 7, 8]]]
+    a = np.c_[aT, acc_a]
+    b = np.c_[bT, acc_b]
+    c = np.c_[cT, np.zeros((n, acc_a.shape[1]))]
+    t_lo, t_hi = lim.thrust_bounds
+    r = lim.base_acceleration_max * math.cos(math.pi / 8)  # octagon inscribed in the circle of radius a
+    ja = np.asarray(lim.joint_acceleration_max)
+    hi = np.r_[np.full(6, t_hi), np.full(4, r), lim.vertical_acceleration_max, lim.yaw_acceleration_max, ja]
+    lo = np.r_[np.full(6, t_lo), -hi[6:]]
+    # velocity limits: |dv/ds| s_dot <= v_max  <=>  x <= v_max^2 / |dv/ds|^2
+    tiny = 1e-12
+    speeds = [(np.hypot(d1[:, 0], d1[:, 1]), lim.base_speed_max), (np.abs(d1[:, 2]), lim.vertical_speed_max),
+              (np.abs(d1[:, 5]), lim.yaw_rate_max)]
+    speeds += [(np.abs(d1[:, 6 + j]), lim.joint_speed_max[j]) for j in range(3)]
+    x_max = np.full(n, np.inf)
+    for rate, vmax in speeds:
+        x_max = np.minimum(x_max, vmax * vmax / np.maximum(rate * rate, tiny))
+    names = [f"thrust_{i}" for i in range(6)] + [f"base_acceleration_{k * 45}deg" for k in range(4)] + \
+        ["vertical_acceleration", "yaw_acceleration", "joint_acceleration_0", "joint_acceleration_1", "joint_acceleration_2"]
+    return a, b, c, lo, hi, x_max, names
+
+
+def _toppra_constraint(a, b, c, lo, hi, x_max, grid):
+    """One toppra LinearConstraint holding all rows (interpolation discretization)."""
+    import toppra.constraint as tc
+    from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+
+    m = a.shape[1]
+    F = np.vstack([np.eye(m), -np.eye(m)])
+    g = np.r_[hi, -lo]
+    xbound = np.c_[np.zeros(len(grid)), x_max]
+
+    class Rows(tc.LinearConstraint):
+        def __init__(self):
+            super().__init__()
+            self.identical = True
+            self.discretization_type = tc.DiscretizationType.Interpolation
+            self.n_extra_vars = 0
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            rows = canlinear_colloc_to_interpolate(a, b, c, F, g, None, None, gridpoints, identical=True)
+            return (*rows[:5], None, xbound)  # (a, b, c, F, g, ubound, xbound)
+
+    return Rows()
+
+
+@dataclass
+class TimingResult:
+    """A timed path: the TOPP-RA progress, the path, and what bounded it."""
+
+    path: WholeBodyPath
+    progress: TimedProgress
+    limits: TimingLimits
+    info: dict
+
+    @property
+    def duration(self) -> float:
+        return self.progress.duration
+
+
+def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | None = None,
+              check_factor: int = 3) -> TimingResult:
+    """The fastest rest-to-rest timing of `path` within `lim`: TOPP-RA on a uniform grid of
+    about path.length / lim.grid_step points (at least KNOT_EVERY per knot interval, at most
+    MAX_GRID; or `grid_points`), then a check of every row at `check_factor` x as many points
+    between the grid points, and, where a row is exceeded there (the grid's discretization
+    error), the whole timing slowed uniformly by the factor that restores it (t -> lambda t
+    divides the rates by lambda and the dynamic part of every row by lambda^2; info['stretch']).
+    Raises ValueError when no timing is feasible (e.g. a thrust bound that even hovering
+    violates), naming the row and where."""
+    import toppra.algorithm as ta_algo
+
+    t0 = time.perf_counter()
+    # the grid holds every knot of the spline (xi'' is linear between knots, so the rows' extremes
+    # sit at knots or are resolved between them), KNOT_EVERY steps per knot interval
+    n_int = getattr(path, "knot_intervals", None) or max(1, math.ceil(path.length / (KNOT_EVERY * lim.grid_step)))
+    n = grid_points or int(min(MAX_GRID, KNOT_EVERY * n_int + 1))
+    grid = np.linspace(path.s[0], path.s[-1], int(n))
+    a, b, c, lo, hi, x_max, names = limit_rows(am, path, grid, lim)
+    # at rest (x = u = 0) every row must already hold: the hover thrusts with the arm's weight
+    bad = np.nonzero((c < lo - 1e-12) | (c > hi + 1e-12))
+    if len(bad[0]):
+        k, j = int(bad[0][0]), int(bad[1][0])
+        raise ValueError(f"timing: {names[j]} = {c[k, j]:.4g} at rest at s = {grid[k]:.4f} lies outside "
+                         f"[{lo[j]:.4g}, {hi[j]:.4g}] (timing.thrust_margin = {lim.thrust_margin!r} too large "
+                         f"for the hover thrusts with the arm's weight?)")
+    t_rows = time.perf_counter()
+    # TOPP-RA gets the limits tightened by TIGHTEN (the rows between its grid points differ from
+    # those at them by about that); the check below restores the exact limits where needed
+    room = hi - lo
+    lo_t = np.where(np.arange(len(lo)) < 6, lo + TIGHTEN * room, lo * (1.0 - TIGHTEN))
+    hi_t = np.where(np.arange(len(hi)) < 6, hi - TIGHTEN * room, hi * (1.0 - TIGHTEN))
+    inst = ta_algo.TOPPRA([_toppra_constraint(a, b, c, lo_t, hi_t, x_max * (1.0 - TIGHTEN) ** 2, grid)], _PathAdapter(path),
+                          gridpoints=grid, solver_wrapper="seidel")
+    sdd, sd, _ = inst.compute_parameterization(0.0, 0.0)
+    t_solve = time.perf_counter()
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise ValueError(f"timing: TOPP-RA found no feasible timing ({inst.problem_data.return_code})")
+    stretch = _stretch_needed(am, path, TimedProgress(grid, sd), lim, check_factor, TIGHTEN)
+    prog = TimedProgress(grid, sd / stretch)
+    t_end = time.perf_counter()
+    info = {"grid_points": int(n), "rows_s": t_rows - t0, "toppra_s": t_solve - t_rows, "check_s": t_end - t_solve,
+            "total_s": t_end - t0, "duration_s": prog.duration, "stretch": float(stretch),
+            "path_length_m": path.length, "path_deviation": path.deviation}
+    return TimingResult(path, prog, lim, info)
+
+
+def _stretch_needed(am, path, prog, lim: TimingLimits, factor: int, tighten: float = 0.0) -> float:
+    """The smallest lambda >= 1 such that the timing slowed by lambda keeps every row, tightened
+    by `tighten` as for TOPP-RA, at the grid points and `factor` - 1 points evenly between each
+    pair (the tightening then covers the rows' variation between those points)."""
+    g = prog.s
+    s = np.r_[(g[:-1, None] + np.diff(g)[:, None] * (np.arange(factor) / factor)[None]).ravel(), g[-1]]
+    a, b, c, lo, hi, x_max, _ = limit_rows(am, path, s, lim)
+    room = hi - lo
+    lo = np.where(np.arange(len(lo)) < 6, lo + tighten * room, lo * (1.0 - tighten))
+    hi = np.where(np.arange(len(hi)) < 6, hi - tighten * room, hi * (1.0 - tighten))
+    x_max = x_max * (1.0 - tighten) ** 2
+    k = np.clip(np.searchsorted(prog.s, s, side="right") - 1, 0, len(prog.u) - 1)
+    x = np.interp(s, prog.s, prog.sd ** 2)  # x = s_dot^2 is linear in s on a constant-u segment
+    u = prog.u[k]
+    lam2 = 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam2 = max(lam2, float(np.nanmax(np.where(x_max > 0, x / x_max, 1.0))))
+        dyn = a * u[:, None] + b * x[:, None]   # the part that scales with 1 / lambda^2
+        room = np.where(dyn > 0, hi - c, c - lo)
+        ratio = np.where(np.abs(dyn) > 1e-12, np.abs(dyn) / np.maximum(room, 1e-12), 0.0)
+    lam2 = max(lam2, float(ratio.max()))
+    return math.sqrt(lam2) * (1.0 + 1e-9) if lam2 > 1.0 else 1.0
+
+
+class _PathAdapter:
+    """Not used by the constraint (it carries its own rows); TOPP-RA only needs the interval."""
+
+    def __init__(self, path):
+        self.path = path
+        self.dof = 9
+        self.path_interval = np.array([path.s[0], path.s[-1]])
+
+    def __call__(self, s, order=0):
+        return self.path(s, order)
+
+
+# -- the independent-of-toppra check ---------------------------------------------------------------
+
+def check(am, xi, xi_dot, xi_ddot, lim: TimingLimits) -> dict:
+    """Worst value of every limit over sampled states (n, 9) each: peak base speed and
+    acceleration, vertical, yaw and joint rates and accelerations, min / max thrust (the product's
+    model rows, thrusts_along) and the min thrust margin to the *vehicle's* limits."""
+    T = thrusts_along(am, xi, xi_dot, xi_ddot)
+    return {
+        "base_speed": float(np.hypot(xi_dot[:, 0], xi_dot[:, 1]).max()),
+        "base_acceleration": float(np.hypot(xi_ddot[:, 0], xi_ddot[:, 1]).max()),
+        "vertical_speed": float(np.abs(xi_dot[:, 2]).max()),
+        "vertical_acceleration": float(np.abs(xi_ddot[:, 2]).max()),
+        "yaw_rate": float(np.abs(xi_dot[:, 5]).max()),
+        "yaw_acceleration": float(np.abs(xi_ddot[:, 5]).max()),
+        "joint_speed": np.abs(xi_dot[:, 6:]).max(axis=0).tolist(),
+        "joint_acceleration": np.abs(xi_ddot[:, 6:]).max(axis=0).tolist(),
+        "thrust_min": float(T.min()),
+        "thrust_max": float(T.max()),
+        "thrust_margin": float(min(T.min() - lim.thrust_min, lim.thrust_max - T.max())),
+    }
+
+
+# -- the approach leg of a plan, for `sqam plan` -----------------------------------------------------
+
+def plan_timing(plan, mode: str | None = None, am=None, ramp: float = 2.0, samples: int = 400) -> dict:
+    """The approach leg of `plan` timed by `mode` ('feasible' or 'paper'; None: the scenario's):
+    duration, the timing's own wall time, and `samples` profiles over t (base speed, yaw rate,
+    joint speeds, thrusts) plus their :func:`check` figures. ramp: the paper timing's ramps [s]
+    (MissionOptions.ramp_s)."""
+    from .model import AerialManipulator
+
+    mode = plan.scenario.timing if mode is None else mode
+    if mode not in TIMINGS:
+        raise ValueError(f"timing = {mode!r} must be one of {', '.join(TIMINGS)}")
+    am = am or AerialManipulator(plan.scenario.robot)
+    lim = TimingLimits.from_config(am.config)
+    t0 = time.perf_counter()
+    if mode == "paper":
+        path, prog, info = WholeBodyPath.from_plan(plan, "linear"), RampedProgress(plan.duration, ramp), {}
+    else:
+        res = time_path(am, WholeBodyPath.from_plan(plan, "cubic", lim), lim)
+        path, prog, info = res.path, res.progress, res.info
+    wall = info.get("total_s", time.perf_counter() - t0)  # the timing itself (not the first toppra import)
+    t = np.linspace(0.0, prog.duration, samples)
+    xi, xd, xdd = sample(path, prog, t)
+    T = thrusts_along(am, xi, xd, xdd)
+    return {"timing": mode, "duration_s": float(prog.duration), "timing_wall_s": float(wall), "info": info,
+            "t": t, "base_speed": np.hypot(xd[:, 0], xd[:, 1]), "yaw_rate": xd[:, 5], "joint_speed": xd[:, [6, 8]],
+            "thrusts": T, "check": check(am, xi, xd, xdd, lim), "limits": lim}
