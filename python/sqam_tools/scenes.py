@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import Scenario, config_dir, load_scenario
+from .scenario import Scenario, config_dir, load_scenario, scenario_dict  # noqa: F401 (scenario_dict: re-exported)
 
 KINDS = ("cluttered", "narrow_gap", "forest", "stand")
 
@@ -252,46 +252,6 @@ def generate(kind: str, seed: int, gap: float = 1.0, disturbance: bool = False, 
     the planner check (draws may then be infeasible; for tests of the generator itself).
     """
     return load_scenario(generate_dict(kind, seed, gap, disturbance, validate))
-
-
-def scenario_dict(sc: Scenario) -> dict:
-    """A Scenario as the plain dict of its YAML keys (load_scenario(scenario_dict(sc)) == sc)."""
-    robot = Path(sc.robot)
-    bundled = (config_dir() / robot.name).resolve()
-    d = {
-        "name": sc.name,
-        "robot": robot.name if bundled == robot.resolve() else str(robot),
-        "workspace": [float(v) for v in sc.workspace],
-        "altitude": float(sc.altitude),
-        "duration": float(sc.duration),
-        "obstacles": [{"name": o.name, "a": [float(v) for v in o.a], "eps": [float(v) for v in o.eps],
-                       "position": [float(v) for v in o.position], "yaw": float(o.yaw)} for o in sc.obstacles],
-        "start": [float(v) for v in sc.start],
-        "target": [float(v) for v in sc.target],
-    }
-    if sc.timing != "feasible":
-        d["timing"] = sc.timing
-    if sc.ring is not None:
-        d["ring"] = {"center": [float(v) for v in sc.ring.center], "radius": float(sc.ring.radius),
-                     "axis_yaw": float(sc.ring.axis_yaw)}
-    s = sc.simulation
-    sim = {}
-    if s.mass_error:
-        sim["mass_error"] = float(s.mass_error)
-    if s.inertia_error:
-        sim["inertia_error"] = float(s.inertia_error)
-    if np.any(np.asarray(s.wind) != 0):
-        sim["wind"] = [float(v) for v in s.wind]
-    if s.gust is not None:
-        sim["gust"] = {"start": float(s.gust.start), "duration": float(s.gust.duration),
-                       "peak": [float(v) for v in s.gust.peak]}
-    if s.position_noise_std or s.attitude_noise_std:
-        sim["noise"] = {"position_std": float(s.position_noise_std), "attitude_std": float(s.attitude_noise_std)}
-    if s.measurement_delay:
-        sim["measurement_delay"] = float(s.measurement_delay)
-    if sim:
-        d["simulation"] = sim
-    return d
 
 
 def to_yaml(sc: Scenario | dict, path: str | Path | None = None) -> str:
