@@ -257,7 +257,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   const Vec9 x = res_.x.head<9>();
   timer.t3 = Clock::now();
 
-  const DobOutput o = dob_.step(am_, dyn, in.q, in.q_dot, q_d_, x.head<6>(), dt_);  // eq. 15
+  const DobOutput o = dob_.step(am_, dyn, d_hat, in.q, in.q_dot, q_d_, x.head<6>(), dt_);  // eq. 15
   if (o.status != Status::Solved) {
     fail(in, out, Status::InvalidInput, o.error);
     timer.report(out.info, 3);

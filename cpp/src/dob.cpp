@@ -87,11 +87,11 @@ bool DobInnerLoop::accepts(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, co
   return true;
 }
 
-DobOutput DobInnerLoop::step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& q,
-                             const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept {
+DobOutput DobInnerLoop::step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& d_hat,
+                             const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d,
+                             double dt) noexcept {
   DobOutput out;
   if (!accepts(q, q_dot, q_d, q_dot_d, dt, out)) return out;  // out.status = InvalidInput until the end
-  const Vec6 d_hat = this->d_hat(q, t);
   const Vec6 u = Kd_.cwiseProduct(q_dot_d - q_dot) + Kp_.cwiseProduct(q_d - q);
   Vec6 tau = t.M * u + t.CG;  // eq. 15
   if (dob_enabled_) tau -= d_hat;
@@ -145,7 +145,7 @@ DobOutput DobController::step(const Vec6& q, const Vec6& q_dot, const Vec6& q_d,
     out.error = e;  // GimbalLock (status InvalidInput, last command)
     return out;
   }
-  return loop_.step(model_, t, q, q_dot, q_d, q_dot_d, dt);
+  return loop_.step(model_, t, loop_.d_hat(q, t), q, q_dot, q_d, q_dot_d, dt);
 }
 
 Mat2 DobInnerLoop::Phi(int i) const noexcept {

@@ -59,9 +59,11 @@ class DobInnerLoop {
   /// command and the reason.
   bool accepts(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt,
                DobOutput& out) const noexcept;
-  /// One control step at the terms `t` of (q, q_dot), computed by `model`.
-  DobOutput step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& q, const Vec6& q_dot,
-                 const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept;
+  /// One control step at the terms `t` of (q, q_dot), computed by `model`; d_hat is this step's
+  /// estimate, d_hat(q, t), which the caller has already computed (the Controller needs it for
+  /// the thrust rows before the inner loop runs).
+  DobOutput step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& d_hat, const Vec6& q,
+                 const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt) noexcept;
 
   void set_dob_enabled(bool on) noexcept { dob_enabled_ = on; }
   bool dob_enabled() const noexcept { return dob_enabled_; }
