@@ -4,10 +4,14 @@ find_package(doctest REQUIRED)
 # --cases=N (seeded randomized property tests; default set per suite).
 set(SQAM_TEST_CASES "2000" CACHE STRING "Randomized cases per property test")
 file(GLOB SQAM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+# doctest's implementation and the shared main are compiled once (an object library) and linked
+# into every suite: it is the heaviest translation unit, and CI builds the suites three times.
+add_library(sqam_doctest_main OBJECT doctest_main.cpp)
+target_link_libraries(sqam_doctest_main PUBLIC sqam::sqam doctest::doctest)
 foreach(src ${SQAM_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
-  add_executable(${name} ${src} doctest_main.cpp)
-  target_link_libraries(${name} PRIVATE sqam::sqam doctest::doctest)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE sqam_doctest_main sqam::sqam doctest::doctest)
   target_compile_options(${name} PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
   add_test(NAME ${name} COMMAND ${name} --cases=${SQAM_TEST_CASES})
 endforeach()
