@@ -492,7 +492,7 @@ TEST_CASE("non-finite rows are refused cold and warm (seeded or not), naming G o
 TEST_CASE("hard rows hold to primal_tol next to heavily relaxed soft rows (extreme scaling)") {
   // The controller fuzz case's scaling: thrust rows |g| ~ 25 with |h| ~ 50-300, barrier rows
   // pushed up to 5e3 past their bound, rho1 = 1e4, rho2 = 1e5. The working-set point is formed
-  // from terms ~1e9 times larger than x; dense_qp refines it (dense_qp_impl.hpp, refine()).
+  // from terms ~1e9 times larger than x; dense_qp refines it (detail/dense_qp_impl.hpp, refine()).
   // Before that, the thrust rows were violated by up to 2e-6 (as a distance) in 70 % of cases.
   auto s = make_solver();
   auto aug = make_solver();

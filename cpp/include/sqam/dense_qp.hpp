@@ -45,6 +45,9 @@
 /// and by the EIGEN_RUNTIME_NO_MALLOC build), does no I/O and stops after
 /// `max_iterations` working-set changes. Capacities NMax (variables) and MMax (rows of G) are
 /// compile-time; the runtime sizes are Problem::n and Problem::m.
+///
+/// This header is the API; the member definitions are in detail/dense_qp_impl.hpp (compiled once
+/// in dense_qp.cpp for DenseQP<16, 256>).
 
 #include <Eigen/Core>
 
@@ -187,6 +190,19 @@ class DenseQP {
   enum RowState : std::uint8_t { kInactive = 0, kFree, kAtBound, kRelaxedQuad };
 
   Status solve_impl(Result& out, const WarmStart* warm) noexcept;
+  // The phases of solve_impl's loop (detail/dense_qp_impl.hpp).
+  enum class DualCheck : std::uint8_t { kBounded, kUndone, kUnbounded };
+  enum class AddOutcome : std::uint8_t { kAdded, kStepped, kFarkas };
+  void stationary_point(double* lstar) const noexcept;
+  DualCheck dual_unbounded(const double* lstar, int last_add, bool last_add_release) noexcept;
+  bool remove_blocking(const double* lstar) noexcept;
+  void leave_working_set(int p, std::uint8_t to) noexcept;
+  int most_violated() noexcept;
+  bool move_quadratic_row() noexcept;
+  AddOutcome add_constraint(int best) noexcept;
+  bool dependent_step(int best, bool release, double* y) noexcept;
+  void add_fixed(int i, double a, const double* nt) noexcept;
+  void sync_ft() noexcept;
   bool build(Result& out) noexcept;
   void transform(int i) noexcept;
   void primal_residuals() noexcept;

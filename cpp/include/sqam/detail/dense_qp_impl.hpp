@@ -1,8 +1,14 @@
 #pragma once
-/// \file dense_qp_impl.hpp
-/// Definitions of DenseQP's members. dense_qp.cpp instantiates DenseQP<16, 256>; to use other
-/// capacities include this header in exactly one translation unit and write
-/// `template class sqam::DenseQP<N, M>;` there.
+/// \file detail/dense_qp_impl.hpp
+/// Definitions of DenseQP's members (the API and the method are in dense_qp.hpp). dense_qp.cpp
+/// instantiates DenseQP<16, 256>; to use other capacities include this header in exactly one
+/// translation unit and write `template class sqam::DenseQP<N, M>;` there.
+///
+/// Reading order: solve() -> solve_impl(), the dual active-set loop over named phases
+/// (stationary_point, dual_unbounded, remove_blocking, most_violated, move_quadratic_row,
+/// add_constraint / dependent_step); build(), transform() and seed() set a solve up; the LDL'
+/// upkeep of the working set (append_column, append_row, remove_position) and finish(), which
+/// writes the result and its certificate, surround it.
 
 #include <sqam/dense_qp.hpp>
 
@@ -484,8 +490,7 @@ void DenseQP<NMax, MMax>::row_tilde(int i, double* out) const noexcept {
 
 template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::refactor_working_set() noexcept {
-  for (int k = 0; k < n_; ++k) ft_[k] = f_[k];
-  if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
+  sync_ft();
   const int nf = nf_;
   nf_ = 0;
   for (int p = 0; p < nf; ++p) {
@@ -721,19 +726,17 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
       input_bad_ = true;
       return;
     }
-    const double* mi = M_.data() + i * NMax;
     if (r2_[i] > 0.0) {
       state_[i] = kRelaxedQuad;
       quad = true;
-      for (int c = 0; c < n_; ++c) f_[c] += (r1_[i] - r2_[i] * d_[i]) * mi[c];
+      add_fixed(i, r1_[i] - r2_[i] * d_[i], nullptr);
     } else {
       state_[i] = kAtBound;
-      for (int c = 0; c < n_; ++c) f_[c] += r1_[i] * mi[c];
+      add_fixed(i, r1_[i], nullptr);
     }
   }
   if (quad) factor_metric();
-  for (int c = 0; c < n_; ++c) ft_[c] = f_[c];
-  if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
+  sync_ft();
   // Rows whose data did not change since the last solve keep their factor: the leading
   // positions of the last factor are taken over as they are (only d_i, which depends on h_i
   // and q, is recomputed), and the other unchanged rows are appended first so that they lead
@@ -866,19 +869,23 @@ Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
   return st;
 }
 
+// The loop (one working-set change or step per iteration, like DAQP's daqp_ldp):
+//   1. stationary_point: the minimizer lambda* of the dual over the working set;
+//      dual_unbounded: a diverging lambda* undoes a narrow add or reports Infeasible;
+//   2. remove_blocking: step towards lambda* up to the first multiplier that leaves;
+//   3. most_violated: at lambda*, the primal check picks the row to add; none left: a quadratic
+//      slack row moves in or out of the metric (move_quadratic_row), else Solved;
+//   4. add_constraint: add the row, or for a dependent row the null-space step
+//      (dependent_step), which finds a leaving multiplier or a Farkas certificate.
 template <int NMax, int MMax>
 Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexcept {
   if (!build(out)) return invalid_result(out);
   clear_working_set();
   if (warm != nullptr) seed(*warm);
   if (input_bad_) return reject(out);
-
-  const int n = n_;
-  const double ptol = set_.primal_tol, dtol = set_.dual_tol;
-  const double* Md = M_.data();
   double lstar[NMax];
   int iters = 0;
-  int last_add = -1;            // row appended by the previous pass (regular add), else -1
+  int last_add = -1;  // row appended by the previous pass (regular add), else -1
   bool last_add_release = false;
   while (true) {
     if (iters >= set_.max_iterations) {
@@ -891,153 +898,23 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
     for (int p = 0; p < nf_; ++p) std::printf(" %d(%.3g,D%.2g)", fidx_[p], lam_[p], Df_[p]);
     std::printf("\n");
 #endif
-    // 1) Minimizer of the dual over the working set: K lambda* = -(d_F + Nt ft).
-    {
-      int p = 0;
-      for (; p + 4 <= nf_; p += 4) detail::dot4(Nt_.data() + p * NMax, NMax, ft_.data(), n, lstar + p);
-      for (; p < nf_; ++p) lstar[p] = detail::dot(Nt_.data() + p * NMax, ft_.data(), n);
-      for (p = 0; p < nf_; ++p) lstar[p] = -(d_[fidx_[p]] + lstar[p]);
-    }
-    ldl_solve(lstar);
-    {
-      // A dual iterate this large only arises from an (almost) unbounded dual: the hard rows
-      // are infeasible, or so close to it that no meaningful x exists.
-      bool diverged = false;
-      for (int p = 0; p < nf_; ++p) diverged |= !(std::fabs(lstar[p]) <= kLambdaMax * lam_scale_);
-      if (diverged && last_add >= 0 && nf_ > 0 && fidx_[nf_ - 1] == last_add) {
-        // The row just added passed the dependence test only narrowly: undo the add and let
-        // the next pass treat it as dependent (null-space step) instead.
-        const int i = last_add;
-        if (last_add_release) {
-          const double* mi = Md + i * NMax;
-          const double* nt = Nt_.data() + (nf_ - 1) * NMax;
-          for (int c = 0; c < n; ++c) f_[c] += r1_[i] * mi[c];
-          for (int c = 0; c < n; ++c) ft_[c] += r1_[i] * nt[c];
-        }
-        remove_position(nf_ - 1);
-        state_[i] = last_add_release ? kAtBound : kInactive;
-        dep_[i] = 1;
-        last_add = -1;
-        continue;
-      }
-      if (diverged) {
-        finish(out, Status::Infeasible, iters);
-        return out.status;
-      }
-    }
+    stationary_point(lstar);
+    const DualCheck dc = dual_unbounded(lstar, last_add, last_add_release);
     last_add = -1;
-    // 2) Ratio test: the first multiplier to reach 0 (or rho1 for soft rows) on the way.
-    double t = 1.0;
-    int blk = -1;
-    std::uint8_t blk_to = kInactive;
-    double most_neg = 0.0;
-    for (int p = 0; p < nf_; ++p) {
-      const int i = fidx_[p];
-      const double l = lam_[p], ls = lstar[p];
-      if (ls < -dtol) {
-        const double tp = std::max(0.0, l) / (std::max(0.0, l) - ls);
-        // Ties (typically t = 0 after a warm start) go to the most negative target.
-        if (tp < t || (tp == t && (blk < 0 || ls < most_neg))) {
-          t = tp;
-          blk = p;
-          blk_to = kInactive;
-          most_neg = ls;
-        }
-      } else if (kind_[i] == kSoft && ls > r1_[i] + dtol) {
-        const double tp = std::max(0.0, r1_[i] - l) / (ls - std::min(l, r1_[i]));
-        if (tp < t || (tp == t && blk < 0)) {
-          t = tp;
-          blk = p;
-          blk_to = kAtBound;
-        }
-      }
+    if (dc == DualCheck::kUndone) continue;
+    if (dc == DualCheck::kUnbounded) {
+      finish(out, Status::Infeasible, iters);
+      return out.status;
     }
-    if (blk >= 0) {
-      for (int p = 0; p < nf_; ++p) lam_[p] += t * (lstar[p] - lam_[p]);
-      const int i = fidx_[blk];
-      lam_[blk] = blk_to == kAtBound ? r1_[i] : 0.0;
-      if (blk_to == kAtBound) {
-        state_[i] = kAtBound;
-        const double* mi = Md + i * NMax;
-        for (int c = 0; c < n; ++c) f_[c] += r1_[i] * mi[c];
-        const double* nt = Nt_.data() + blk * NMax;  // = C^-1 m_i
-        for (int c = 0; c < n; ++c) ft_[c] += r1_[i] * nt[c];
-      } else {
-        state_[i] = kInactive;
-      }
-      remove_position(blk);
-      continue;
-    }
+    if (remove_blocking(lstar)) continue;
     for (int p = 0; p < nf_; ++p) lam_[p] = lstar[p];
-    // 3) Primal check in x-space: the most violated inactive row (distance |h - g x| / |g|),
-    //    or an at-bound soft row that now holds. Scores are compared as fractions num / den.
     compute_u(lam_.data(), u_.data());
     primal_residuals();
     if (input_bad_) return reject(out);
-    const double ptol2 = ptol * ptol;
     refine_if_needed();
-    int best = -1;
-    double best_num = 0.0, best_den = 1.0;
-    for (int c = 0; c < nc_; ++c) {
-      // Candidates from primal_residuals(); off rows have r = 0 and never enter the working set.
-      const int i = cand_[c];
-      const double r = res_[i];
-      const std::uint8_t sti = state_[i];
-      double num, den;
-      if (sti == kInactive) {
-        if (!(r < 0.0)) continue;
-        if (!normed_[i] && !ensure_norm(i)) continue;  // a zero row: off from now on
-        if (!(r * r > ptol2 * gn2_[i])) continue;
-        num = r * r;
-        den = gn2_[i];
-      } else if (sti == kAtBound) {
-        if (!(r > ptol * w_[i])) continue;
-        num = r * r;
-        den = w_[i] * w_[i];
-      } else {
-        continue;
-      }
-      if (best < 0 || num * best_den > best_num * den) {
-        best = i;
-        best_num = num;
-        best_den = den;
-      }
-    }
+    const int best = most_violated();
     if (best < 0) {
-      // Rows with a quadratic slack weight: relaxed ones move into the metric and back, one
-      // row per pass (the most violated), which keeps the outer loop from oscillating.
-      bool changed = false;
-      int qbest = -1;
-      double qworst = 0.0;
-      auto consider = [&](int i) {
-        if (kind_[i] != kSoft || !(r2_[i] > 0.0)) return;
-        double v = 0.0;
-        if (state_[i] == kAtBound) v = -res_[i] / w_[i];
-        else if (state_[i] == kRelaxedQuad) v = res_[i] / w_[i];
-        if (v > ptol && v > qworst) {
-          qworst = v;
-          qbest = i;
-        }
-      };
-      // Without rows in the metric only at-bound rows can move, and they are all candidates
-      // (primal_residuals lists them in index order): no pass over every row.
-      if (n_quad_ > 0)
-        for (int i = 0; i < rows_; ++i) consider(i);
-      else
-        for (int c = 0; c < nc_; ++c) consider(cand_[c]);
-      if (qbest >= 0) {
-        const double* mi = Md + qbest * NMax;
-        const bool to_quad = state_[qbest] == kAtBound;
-        state_[qbest] = to_quad ? kRelaxedQuad : kAtBound;
-        const double sgn = to_quad ? -1.0 : 1.0;
-        for (int c = 0; c < n; ++c) f_[c] += sgn * r2_[qbest] * d_[qbest] * mi[c];
-        changed = true;
-      }
-      if (changed) {
-        factor_metric();
-        refactor_working_set();
-        continue;
-      }
+      if (move_quadratic_row()) continue;
       // Zero rows with h < 0 hold for no x; one that was never violated along the way (only
       // possible for |g| x of the order of |h|) is still found here.
       for (int i = 0; i < prob_.m; ++i)
@@ -1045,100 +922,266 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       finish(out, Status::Solved, iters, true);
       return out.status;
     }
-    // 4) Add row `best` to the working set.
     const bool release = state_[best] == kAtBound;
-    const double sigma = release ? -1.0 : 1.0;
-    const double lam0 = release ? r1_[best] : 0.0;
-    const double* mb = Md + best * NMax;
-    if (release) {
-      for (int c = 0; c < n; ++c) f_[c] -= r1_[best] * mb[c];
-    }
-    double y[NMax];
-    double dpiv = append_column(best, y);
-    if (release) {
-      const double* nt = Nt_.data() + nf_ * NMax;
-      for (int c = 0; c < n; ++c) ft_[c] -= r1_[best] * nt[c];
-    }
-#ifdef SQAM_QP_TRACE
-    std::printf("  add %d viol2 %.3g dpiv %.3g release %d\n", best, best_num / best_den, dpiv, int(release));
-#endif
-    if (nf_ < n_ && !dep_[best] && dpiv > set_.singular_tol * K_(nf_, nf_)) {
-      append_row(best, y, dpiv, lam0);
-      last_add = best;
-      last_add_release = release;
-      continue;
-    }
-    // Dependent row: m_best = sum alpha_p m_p. Along p = sigma (e_best - alpha) the dual is
-    // linear with slope -|violation| < 0 and u does not move: step until a multiplier leaves.
-    double alpha[NMax];
-    for (int p = 0; p < nf_; ++p) alpha[p] = K_(nf_, p);
-    ldl_solve(alpha);
-    double ts = std::numeric_limits<double>::infinity();
-    int sblk = -2;  // -2 none, -1 the new row itself, >= 0 a working-set position
-    std::uint8_t sto = kInactive;
-    // Coefficients at round-off level relative to the largest are not part of the dependency.
-    double amax = 0.0;
-    for (int p = 0; p < nf_; ++p) amax = std::max(amax, std::fabs(alpha[p]));
-    const double azero = 1e-9 * amax;
-    for (int p = 0; p < nf_; ++p) {
-      const int i = fidx_[p];
-      const double dp = -sigma * alpha[p];
-      if (dp < -azero) {
-        const double tp = std::max(0.0, lam_[p]) / -dp;
-        if (tp < ts) { ts = tp; sblk = p; sto = kInactive; }
-      } else if (dp > azero && kind_[i] == kSoft) {
-        const double tp = std::max(0.0, r1_[i] - lam_[p]) / dp;
-        if (tp < ts) { ts = tp; sblk = p; sto = kAtBound; }
-      }
-    }
-    if (kind_[best] == kSoft && r1_[best] < ts) {
-      ts = r1_[best];  // 0 -> rho1 (add) or rho1 -> 0 (release)
-      sblk = -1;
-      sto = release ? kInactive : kAtBound;
-    }
-    // A leaving multiplier only found after a step this long is round-off in a coefficient
-    // that is zero in exact arithmetic: the ray is unbounded. Feasible problems keep the
-    // multipliers below ~scale / sqrt(singular_tol) (working sets are that well conditioned),
-    // orders of magnitude under kRayMax * scale.
-    if (sblk != -2 && ts * std::max(1.0, amax) > kRayMax * lam_scale_) sblk = -2;
-    if (sblk == -2) {
-      // No multiplier can leave: sigma*(e_best - alpha) >= 0 is a Farkas certificate.
-      if (release) {
-        for (int c = 0; c < n; ++c) f_[c] += r1_[best] * mb[c];
-        for (int c = 0; c < n; ++c) ft_[c] = f_[c];
-        if (!metric_identity_) detail::forward(C_, ft_.data(), n, false);
-      }
+    const AddOutcome ao = add_constraint(best);
+    if (ao == AddOutcome::kFarkas) {
       finish(out, Status::Infeasible, iters);
       return out.status;
     }
-    for (int p = 0; p < nf_; ++p) lam_[p] += ts * (-sigma * alpha[p]);
-    const double lam_best = lam0 + sigma * ts;
-    if (sblk == -1) {
-      state_[best] = sto;
-      if (sto == kAtBound) {
-        for (int c = 0; c < n; ++c) f_[c] += r1_[best] * mb[c];
-        const double* nt = Nt_.data() + nf_ * NMax;
-        for (int c = 0; c < n; ++c) ft_[c] += r1_[best] * nt[c];
+    if (ao == AddOutcome::kAdded) {
+      last_add = best;
+      last_add_release = release;
+    }
+  }
+}
+
+// f += a m_i and, with nt = C^-1 m_i (row i's Nt_ row), ft += a nt: the fixed part f of M' lambda
+// when row i's multiplier is pinned (a = rho1 at the bound, rho1 - rho2 d_i relaxed in the
+// metric) or unpinned (a negative).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::add_fixed(int i, double a, const double* nt) noexcept {
+  const double* mi = M_.data() + i * NMax;
+  for (int c = 0; c < n_; ++c) f_[c] += a * mi[c];
+  if (nt != nullptr)
+    for (int c = 0; c < n_; ++c) ft_[c] += a * nt[c];
+}
+
+// ft = C^-1 f after f or the metric changed as a whole.
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::sync_ft() noexcept {
+  for (int c = 0; c < n_; ++c) ft_[c] = f_[c];
+  if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
+}
+
+// 1) Minimizer of the dual over the working set: K lambda* = -(d_F + Nt ft).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::stationary_point(double* lstar) const noexcept {
+  int p = 0;
+  for (; p + 4 <= nf_; p += 4) detail::dot4(Nt_.data() + p * NMax, NMax, ft_.data(), n_, lstar + p);
+  for (; p < nf_; ++p) lstar[p] = detail::dot(Nt_.data() + p * NMax, ft_.data(), n_);
+  for (p = 0; p < nf_; ++p) lstar[p] = -(d_[fidx_[p]] + lstar[p]);
+  ldl_solve(lstar);
+}
+
+// A dual iterate this large only arises from an (almost) unbounded dual: the hard rows are
+// infeasible, or so close to it that no meaningful x exists.
+template <int NMax, int MMax>
+typename DenseQP<NMax, MMax>::DualCheck DenseQP<NMax, MMax>::dual_unbounded(const double* lstar, int last_add,
+                                                                            bool last_add_release) noexcept {
+  bool diverged = false;
+  for (int p = 0; p < nf_; ++p) diverged |= !(std::fabs(lstar[p]) <= kLambdaMax * lam_scale_);
+  if (!diverged) return DualCheck::kBounded;
+  if (last_add < 0 || nf_ == 0 || fidx_[nf_ - 1] != last_add) return DualCheck::kUnbounded;
+  // The row just added passed the dependence test only narrowly: undo the add and let the
+  // next pass treat it as dependent (null-space step) instead.
+  const int i = last_add;
+  if (last_add_release) add_fixed(i, r1_[i], Nt_.data() + (nf_ - 1) * NMax);
+  remove_position(nf_ - 1);
+  state_[i] = last_add_release ? kAtBound : kInactive;
+  dep_[i] = 1;
+  return DualCheck::kUndone;
+}
+
+// 2) Ratio test: the first multiplier to reach 0 (or rho1 for soft rows) on the way to
+// lambda*; if one does, step there and drop it from the working set.
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
+  const double dtol = set_.dual_tol;
+  double t = 1.0;
+  int blk = -1;
+  std::uint8_t blk_to = kInactive;
+  double most_neg = 0.0;
+  for (int p = 0; p < nf_; ++p) {
+    const int i = fidx_[p];
+    const double l = lam_[p], ls = lstar[p];
+    if (ls < -dtol) {
+      const double tp = std::max(0.0, l) / (std::max(0.0, l) - ls);
+      // Ties (typically t = 0 after a warm start) go to the most negative target.
+      if (tp < t || (tp == t && (blk < 0 || ls < most_neg))) {
+        t = tp;
+        blk = p;
+        blk_to = kInactive;
+        most_neg = ls;
       }
+    } else if (kind_[i] == kSoft && ls > r1_[i] + dtol) {
+      const double tp = std::max(0.0, r1_[i] - l) / (ls - std::min(l, r1_[i]));
+      if (tp < t || (tp == t && blk < 0)) {
+        t = tp;
+        blk = p;
+        blk_to = kAtBound;
+      }
+    }
+  }
+  if (blk < 0) return false;
+  for (int p = 0; p < nf_; ++p) lam_[p] += t * (lstar[p] - lam_[p]);
+  leave_working_set(blk, blk_to);
+  return true;
+}
+
+// Working-set position p leaves: to kInactive (multiplier 0) or to kAtBound (multiplier
+// pinned at rho1, which moves into f).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::leave_working_set(int p, std::uint8_t to) noexcept {
+  const int i = fidx_[p];
+  lam_[p] = to == kAtBound ? r1_[i] : 0.0;
+  state_[i] = to;
+  if (to == kAtBound) add_fixed(i, r1_[i], Nt_.data() + p * NMax);
+  remove_position(p);
+}
+
+// 3) Primal check in x-space: the most violated inactive row (distance |h - g x| / |g|), or an
+// at-bound soft row that now holds; -1 if none. Scores are compared as fractions num / den.
+template <int NMax, int MMax>
+int DenseQP<NMax, MMax>::most_violated() noexcept {
+  const double ptol = set_.primal_tol, ptol2 = ptol * ptol;
+  int best = -1;
+  double best_num = 0.0, best_den = 1.0;
+  for (int c = 0; c < nc_; ++c) {
+    // Candidates from primal_residuals(); off rows have r = 0 and never enter the working set.
+    const int i = cand_[c];
+    const double r = res_[i];
+    const std::uint8_t sti = state_[i];
+    double num, den;
+    if (sti == kInactive) {
+      if (!(r < 0.0)) continue;
+      if (!normed_[i] && !ensure_norm(i)) continue;  // a zero row: off from now on
+      if (!(r * r > ptol2 * gn2_[i])) continue;
+      num = r * r;
+      den = gn2_[i];
+    } else if (sti == kAtBound) {
+      if (!(r > ptol * w_[i])) continue;
+      num = r * r;
+      den = w_[i] * w_[i];
+    } else {
       continue;
     }
-    const int j = fidx_[sblk];
-    if (sto == kAtBound) {
-      state_[j] = kAtBound;
-      const double* mj = Md + j * NMax;
-      for (int c = 0; c < n; ++c) f_[c] += r1_[j] * mj[c];
-      const double* nt = Nt_.data() + sblk * NMax;
-      for (int c = 0; c < n; ++c) ft_[c] += r1_[j] * nt[c];
-    } else {
-      state_[j] = kInactive;
+    if (best < 0 || num * best_den > best_num * den) {
+      best = i;
+      best_num = num;
+      best_den = den;
     }
-    remove_position(sblk);
-    dpiv = append_column(best, y);
-    // Independent in exact arithmetic; if round-off says otherwise, drop the row's multiplier
-    // (a small dual perturbation; the primal check at the end still certifies the answer).
-    if (nf_ < n_ && dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(best, y, dpiv, lam_best);
-    else state_[best] = kInactive;
   }
+#ifdef SQAM_QP_TRACE
+  if (best >= 0) std::printf("  most violated %d viol2 %.3g\n", best, best_num / best_den);
+#endif
+  return best;
+}
+
+// Rows with a quadratic slack weight: relaxed ones move into the metric and back, one row per
+// pass (the most violated), which keeps the outer loop from oscillating. True if one moved.
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::move_quadratic_row() noexcept {
+  const double ptol = set_.primal_tol;
+  int qbest = -1;
+  double qworst = 0.0;
+  auto consider = [&](int i) {
+    if (kind_[i] != kSoft || !(r2_[i] > 0.0)) return;
+    double v = 0.0;
+    if (state_[i] == kAtBound) v = -res_[i] / w_[i];
+    else if (state_[i] == kRelaxedQuad) v = res_[i] / w_[i];
+    if (v > ptol && v > qworst) {
+      qworst = v;
+      qbest = i;
+    }
+  };
+  // Without rows in the metric only at-bound rows can move, and they are all candidates
+  // (primal_residuals lists them in index order): no pass over every row.
+  if (n_quad_ > 0)
+    for (int i = 0; i < rows_; ++i) consider(i);
+  else
+    for (int c = 0; c < nc_; ++c) consider(cand_[c]);
+  if (qbest < 0) return false;
+  const bool to_quad = state_[qbest] == kAtBound;
+  state_[qbest] = to_quad ? kRelaxedQuad : kAtBound;
+  const double sgn = to_quad ? -1.0 : 1.0;
+  add_fixed(qbest, sgn * r2_[qbest] * d_[qbest], nullptr);
+  factor_metric();
+  refactor_working_set();
+  return true;
+}
+
+// 4) Add row `best` to the working set (an at-bound row is released: its pinned multiplier
+// leaves f and becomes free). A row dependent on the working set takes the null-space step.
+template <int NMax, int MMax>
+typename DenseQP<NMax, MMax>::AddOutcome DenseQP<NMax, MMax>::add_constraint(int best) noexcept {
+  const bool release = state_[best] == kAtBound;
+  const double lam0 = release ? r1_[best] : 0.0;
+  double y[NMax];
+  const double dpiv = append_column(best, y);
+  if (release) add_fixed(best, -r1_[best], Nt_.data() + nf_ * NMax);
+#ifdef SQAM_QP_TRACE
+  std::printf("  add %d dpiv %.3g release %d\n", best, dpiv, int(release));
+#endif
+  if (nf_ < n_ && !dep_[best] && dpiv > set_.singular_tol * K_(nf_, nf_)) {
+    append_row(best, y, dpiv, lam0);
+    return AddOutcome::kAdded;
+  }
+  return dependent_step(best, release, y) ? AddOutcome::kStepped : AddOutcome::kFarkas;
+}
+
+// Dependent row: m_best = sum alpha_p m_p. Along p = sigma (e_best - alpha) the dual is linear
+// with slope -|violation| < 0 and u does not move: step until a multiplier leaves (true), or
+// find that none can (a Farkas certificate: false, the release undone).
+template <int NMax, int MMax>
+bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noexcept {
+  const double sigma = release ? -1.0 : 1.0;
+  const double lam0 = release ? r1_[best] : 0.0;
+  double alpha[NMax];
+  for (int p = 0; p < nf_; ++p) alpha[p] = K_(nf_, p);
+  ldl_solve(alpha);
+  double ts = std::numeric_limits<double>::infinity();
+  int sblk = -2;  // -2 none, -1 the new row itself, >= 0 a working-set position
+  std::uint8_t sto = kInactive;
+  // Coefficients at round-off level relative to the largest are not part of the dependency.
+  double amax = 0.0;
+  for (int p = 0; p < nf_; ++p) amax = std::max(amax, std::fabs(alpha[p]));
+  const double azero = 1e-9 * amax;
+  for (int p = 0; p < nf_; ++p) {
+    const int i = fidx_[p];
+    const double dp = -sigma * alpha[p];
+    if (dp < -azero) {
+      const double tp = std::max(0.0, lam_[p]) / -dp;
+      if (tp < ts) { ts = tp; sblk = p; sto = kInactive; }
+    } else if (dp > azero && kind_[i] == kSoft) {
+      const double tp = std::max(0.0, r1_[i] - lam_[p]) / dp;
+      if (tp < ts) { ts = tp; sblk = p; sto = kAtBound; }
+    }
+  }
+  if (kind_[best] == kSoft && r1_[best] < ts) {
+    ts = r1_[best];  // 0 -> rho1 (add) or rho1 -> 0 (release)
+    sblk = -1;
+    sto = release ? kInactive : kAtBound;
+  }
+  // A leaving multiplier only found after a step this long is round-off in a coefficient
+  // that is zero in exact arithmetic: the ray is unbounded. Feasible problems keep the
+  // multipliers below ~scale / sqrt(singular_tol) (working sets are that well conditioned),
+  // orders of magnitude under kRayMax * scale.
+  if (sblk != -2 && ts * std::max(1.0, amax) > kRayMax * lam_scale_) sblk = -2;
+  if (sblk == -2) {
+    // No multiplier can leave: sigma*(e_best - alpha) >= 0 is a Farkas certificate.
+    if (release) {
+      add_fixed(best, r1_[best], nullptr);
+      sync_ft();
+    }
+    return false;
+  }
+  for (int p = 0; p < nf_; ++p) lam_[p] += ts * (-sigma * alpha[p]);
+  const double lam_best = lam0 + sigma * ts;
+  if (sblk == -1) {
+    state_[best] = sto;
+    if (sto == kAtBound) add_fixed(best, r1_[best], Nt_.data() + nf_ * NMax);
+    return true;
+  }
+  const int j = fidx_[sblk];
+  state_[j] = sto;
+  if (sto == kAtBound) add_fixed(j, r1_[j], Nt_.data() + sblk * NMax);
+  remove_position(sblk);
+  const double dpiv = append_column(best, y);
+  // Independent in exact arithmetic; if round-off says otherwise, drop the row's multiplier
+  // (a small dual perturbation; the primal check at the end still certifies the answer).
+  if (nf_ < n_ && dpiv > set_.singular_tol * K_(nf_, nf_)) append_row(best, y, dpiv, lam_best);
+  else state_[best] = kInactive;
+  return true;
 }
 
 // ------------------------------------------------------------------ recovery and diagnostics
