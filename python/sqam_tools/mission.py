@@ -560,7 +560,7 @@ def clearance_history(am: AerialManipulator, log: dict, obstacles, every: int = 
     exceeds `exact_below` are not solved, so a value is exact when it is <= exact_below and a lower
     bound otherwise (pair -1 when a culled pair's bound is the value). Returns (sample indices,
     distances, (robot SQ, obstacle) of each)."""
-    from .geometry import closest_points_many
+    from .geometry import closest_points
 
     robot = am.robot_superquadrics()
     r_rob = np.array([np.linalg.norm(s.a) for s in robot])
@@ -569,22 +569,19 @@ def clearance_history(am: AerialManipulator, log: dict, obstacles, every: int = 
     idx = np.arange(0, len(log["q"]), every)
     dist = np.full(len(idx), np.inf)
     pair = np.full((len(idx), 2), -1, dtype=np.int32)
-    if not obstacles or not len(idx):
+    if not obstacles:
         return idx, dist, pair
-    P = np.array([am.body_poses(log["q"][k], log["theta"][k]) for k in idx])  # (n, 8, 4, 4)
-    lb = np.linalg.norm(P[:, :, None, :3, 3] - c_obs[None, None], axis=3) - r_rob[None, :, None] - r_obs[None, None]
-    culled = lb > exact_below
-    d = np.where(culled, lb, np.inf)
-    for i in range(len(robot)):  # one batched call per (robot SQ, obstacle) over the samples
-        for j in range(len(obstacles)):
-            ks = np.nonzero(~culled[:, i, j])[0]
-            if ks.size:
-                d[ks, i, j] = closest_points_many(robot[i], P[ks, i], obstacles[j][0], obstacles[j][1]).distance
-    flat = d.reshape(len(idx), -1)
-    arg = flat.argmin(axis=1)
-    dist = flat[np.arange(len(idx)), arg]
-    exact = ~culled.reshape(len(idx), -1)[np.arange(len(idx)), arg]
-    pair[exact] = np.stack(np.unravel_index(arg[exact], d.shape[1:]), axis=1)
+    for n, k in enumerate(idx):
+        poses = am.body_poses(log["q"][k], log["theta"][k])
+        lb = np.linalg.norm(poses[:, None, :3, 3] - c_obs[None], axis=2) - r_rob[:, None] - r_obs[None]
+        culled = lb > exact_below
+        best = float(lb[culled].min()) if culled.any() else np.inf
+        for i, j in zip(*np.nonzero(~culled)):
+            d = closest_points(robot[i], poses[i], obstacles[j][0], obstacles[j][1]).distance
+            if d < best:
+                best = d
+                pair[n] = (i, j)
+        dist[n] = best
     return idx, dist, pair
 
 
