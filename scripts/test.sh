@@ -26,9 +26,12 @@ UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1" \
   ctest --test-dir build/ci-checked --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
 
 echo "== colcon build + test in a scratch workspace holding the repository"
+# This stage checks the ROS packaging (package.xml, colcon build/test/test-result, the installed
+# package found by a downstream CMake project); the stages above run every suite, so colcon builds
+# the consumer check and two suites only (SQAM_TEST_SUITES), not the whole set a third time.
 WS="$ROOT/build/colcon_ws"
 rm -rf "$WS" && mkdir -p "$WS/src" && ln -s "$ROOT" "$WS/src/sqam"
-( cd "$WS" && colcon --log-base log build --base-paths src --cmake-args -DCMAKE_BUILD_TYPE=Release -DSQAM_TEST_CASES=300 \
+( cd "$WS" && colcon --log-base log build --base-paths src --cmake-args -DCMAKE_BUILD_TYPE=Release -DSQAM_TEST_CASES=300 "-DSQAM_TEST_SUITES=test_model;test_controller_noalloc" \
     --event-handlers console_cohesion- >/dev/null \
   && colcon --log-base log test --base-paths src --event-handlers console_direct- >/dev/null \
   && colcon --log-base log test-result --all --verbose )

@@ -8,8 +8,14 @@ file(GLOB SQAM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*
 # into every suite: it is the heaviest translation unit, and CI builds the suites three times.
 add_library(sqam_doctest_main OBJECT doctest_main.cpp)
 target_link_libraries(sqam_doctest_main PUBLIC sqam::sqam doctest::doctest)
+# A subset of the suites (e.g. the colcon stage of scripts/test.sh, which checks the ROS packaging
+# while the Release and checked stages run every suite): empty = all.
+set(SQAM_TEST_SUITES "" CACHE STRING "Semicolon list of the test suites to build (empty: every test_*.cpp)")
 foreach(src ${SQAM_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
+  if(SQAM_TEST_SUITES AND NOT name IN_LIST SQAM_TEST_SUITES)
+    continue()
+  endif()
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE sqam_doctest_main sqam::sqam doctest::doctest)
   target_compile_options(${name} PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
