@@ -60,3 +60,19 @@ def pytest_terminal_summary(terminalreporter):
     for name in sorted(sq_cases.WORST):
         value, tol = sq_cases.WORST[name]
         terminalreporter.write_line(f"{name:<58s} {value:10.3e}  (tolerance {tol:.1e})")
+
+
+@pytest.fixture(scope="module")
+def am():
+    """The bundled flight model (C++, config/am.yaml)."""
+    from sqam_tools import AerialManipulator
+
+    return AerialManipulator()
+
+
+@pytest.fixture(scope="module")
+def ref_am():
+    """The numpy reference's model of the same file."""
+    from sqam_tools.reference.model import AerialManipulator
+
+    return AerialManipulator()

@@ -8,20 +8,9 @@ import pytest
 import sqam_tools as st
 from sqam_tools import _core
 from sqam_tools.reference import control as refc
-from sqam_tools.reference.model import AerialManipulator as RefAM
 from sqam_tools.reference.model import DobController as RefDob
 
 CUBOID_A = [0.2, 0.155, 0.515]  # the paper's 0.4 x 0.31 x 1.03 m cuboid (MATH.md 9)
-
-
-@pytest.fixture(scope="module")
-def am():
-    return st.AerialManipulator()
-
-
-@pytest.fixture(scope="module")
-def ref_am():
-    return RefAM()
 
 
 def _obstacles_scene():

@@ -14,11 +14,6 @@ FAULT_FIELDS = ("measurement_delay", "dropout_start", "dropout_duration", "rotor
 OK = (_core.Status.solved.value, _core.Status.solved_relaxed.value)
 
 
-@pytest.fixture(scope="module")
-def am():
-    return st.AerialManipulator()
-
-
 def test_fault_fields_are_bound():
     for f in FAULT_FIELDS:
         assert f in _core.Scenario._fields

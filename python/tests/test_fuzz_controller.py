@@ -66,11 +66,6 @@ def obstacles(draw):
     return out
 
 
-@pytest.fixture(scope="module")
-def am():
-    return st.AerialManipulator()
-
-
 def _thrust_tol(c, out):
     """Allowance on [T_min, T_max]: 0 for the safe command (clamped exactly); else 1e-9 N plus 1e-9
     of the largest term of eq. 18 that cancels (T = A_T q_dot_d + T0; at a rate of 1e6 rad/s

@@ -20,11 +20,6 @@ N_RANDOM = 200
 
 
 @pytest.fixture(scope="module")
-def am():
-    return st.AerialManipulator()
-
-
-@pytest.fixture(scope="module")
 def am_ref():
     return ref.AerialManipulator()
 

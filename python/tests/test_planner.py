@@ -22,11 +22,6 @@ def plans():
     return {n: plan(n) for n in SCENARIOS}
 
 
-@pytest.fixture(scope="module")
-def am():
-    return st.AerialManipulator()
-
-
 def _raw(name):
     return yaml.safe_load((config_dir() / "scenarios" / f"{name}.yaml").read_text())
 

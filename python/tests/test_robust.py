@@ -15,18 +15,7 @@ import pytest
 import sqam_tools as st
 from sqam_tools import _core
 from sqam_tools.reference import control as refc
-from sqam_tools.reference.model import AerialManipulator as RefAM
 from sqam_tools.reference.model import DobController as RefDob
-
-
-@pytest.fixture(scope="module")
-def am():
-    return st.AerialManipulator()
-
-
-@pytest.fixture(scope="module")
-def ref_am():
-    return RefAM()
 
 
 # ----------------------------------------------------------------------------- feed-forward

@@ -21,11 +21,6 @@ from sqam_tools.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
-def am():
-    return AerialManipulator()
-
-
-@pytest.fixture(scope="module")
 def refm():
     return ref.AerialManipulator()
 
