@@ -51,8 +51,7 @@ class Controller:
         self.am = config if isinstance(config, AerialManipulator) else AerialManipulator(config)
         self.safety = safety_settings(safety)
         self._core = _core.ControllerCore(self.am.settings, self.safety)
-        self.obstacles = list(obstacles or ())
-        self._core.set_obstacles(_obstacle_list(self.obstacles))
+        self.set_obstacles(obstacles)
 
     @property
     def dt(self) -> float:
