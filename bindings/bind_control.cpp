@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <tuple>
 #include <vector>
 
 #include "arrays.hpp"
@@ -223,7 +224,8 @@ void bind_control(py::module_& m) {
 
   m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t,
                                   const py::object& appear, const py::object& q_dot_t, const py::object& q_ddot_t,
-                                  const py::object& th_dot_t, const py::object& th_ddot_t) {
+                                  const py::object& th_dot_t, const py::object& th_ddot_t,
+                                  const py::object& governor) {
     const py::ssize_t n = q_t.ndim() == 2 ? q_t.shape(0) : -1;
     if (n < 1 || q_t.shape(1) != 6) throw py::value_error("q_t: expected shape (n, 6)");
     if (th_t.ndim() != 2 || th_t.shape(0) != n || th_t.shape(1) != 3) throw py::value_error("theta_t: expected shape (n, 3)");
@@ -257,15 +259,33 @@ void bind_control(py::module_& m) {
         appear_time.push_back(a.data()[j]);
       }
     }
-    auto m6 = [&] { return py::array_t<double>({n, py::ssize_t(6)}); };
-    auto m3 = [&] { return py::array_t<double>({n, py::ssize_t(3)}); };
-    py::array_t<double> t(n), q = m6(), qd = m6(), th = m3(), thd = m3(), th_d = m3(), q_d = m6(), qd_d = m6(),
-                        T_cmd = m6(), T = m6(), h_min(n), slack(n);
-    py::array_t<std::int32_t> h_pair({n, py::ssize_t(2)}), status(n), error(n), rows({n, py::ssize_t(3)}),
-        tracking({n, py::ssize_t(3)});
-    py::array_t<std::int64_t> timing({n, py::ssize_t(5)});
-    py::array_t<std::int32_t> mode({n, py::ssize_t(2)});
-    py::array_t<double> ebound({n, py::ssize_t(6)});
+    // Optional governor (error_full, error_stop, n_max): the logs hold n_max rows, trimmed to the steps run.
+    ControlledLoopGovernor gov;
+    const bool governed = !governor.is_none();
+    if (governed) {
+      auto g = governor.cast<std::tuple<double, double, int>>();
+      gov.error_full = std::get<0>(g);
+      gov.error_stop = std::get<1>(g);
+      gov.n_max = std::get<2>(g);
+      if (!(gov.error_full >= 0.0) || !std::isfinite(gov.error_full))
+        throw py::value_error("governor error_full = " + std::to_string(gov.error_full) + ": expected a finite value >= 0 [m]");
+      if (!(gov.error_stop > gov.error_full) || !std::isfinite(gov.error_stop))
+        throw py::value_error("governor error_stop = " + std::to_string(gov.error_stop) + ": expected finite and > error_full [m]");
+      if (gov.n_max < n)
+        throw py::value_error("governor n_max = " + std::to_string(gov.n_max) + ": expected >= the " + std::to_string(n) + " target samples");
+    }
+    const py::ssize_t n_rows = governed ? py::ssize_t(gov.n_max) : n;
+    py::array_t<double> tau_log(n_rows);
+    gov.tau = tau_log.mutable_data();
+    auto m6 = [&] { return py::array_t<double>({n_rows, py::ssize_t(6)}); };
+    auto m3 = [&] { return py::array_t<double>({n_rows, py::ssize_t(3)}); };
+    py::array_t<double> t(n_rows), q = m6(), qd = m6(), th = m3(), thd = m3(), th_d = m3(), q_d = m6(), qd_d = m6(),
+                        T_cmd = m6(), T = m6(), h_min(n_rows), slack(n_rows);
+    py::array_t<std::int32_t> h_pair({n_rows, py::ssize_t(2)}), status(n_rows), error(n_rows),
+        rows({n_rows, py::ssize_t(3)}), tracking({n_rows, py::ssize_t(3)});
+    py::array_t<std::int64_t> timing({n_rows, py::ssize_t(5)});
+    py::array_t<std::int32_t> mode({n_rows, py::ssize_t(2)});
+    py::array_t<double> ebound({n_rows, py::ssize_t(6)});
     ControlledLoopLog log;
     log.t = t.mutable_data();
     log.q = q.mutable_data();
@@ -291,7 +311,7 @@ void bind_control(py::module_& m) {
     {
       py::gil_scoped_release nogil;
       st = run_controlled_loop(plant, *pc.c, int(n), q_t.data(), th_t.data(), log,
-                               appear_time.empty() ? nullptr : appear_time.data(), &ff);
+                               appear_time.empty() ? nullptr : appear_time.data(), &ff, governed ? &gov : nullptr);
     }
     py::dict d;
     d["t"] = t; d["q"] = q; d["q_dot"] = qd; d["theta"] = th; d["theta_dot"] = thd; d["theta_d"] = th_d;
@@ -301,13 +321,19 @@ void bind_control(py::module_& m) {
     d["mode"] = mode;
     d["error_bound"] = ebound;
     d["worst_status"] = st;
+    if (governed) {
+      d["target_index"] = tau_log;
+      d["steps"] = gov.steps;  // rows beyond are unset: the caller trims to [:steps]
+    }
     return d;
   }, py::arg("plant"), py::arg("controller"), py::arg("q_t"), py::arg("theta_t"), py::arg("appear_time") = py::none(),
      py::arg("q_dot_t") = py::none(), py::arg("q_ddot_t") = py::none(), py::arg("theta_dot_t") = py::none(),
-     py::arg("theta_ddot_t") = py::none(),
+     py::arg("theta_ddot_t") = py::none(), py::arg("governor") = py::none(),
      "Plant + Controller.step at the control rate (one C++ call); dict of numpy logs. appear_time: one time "
      "per obstacle [s] before which the controller does not see it (None: all from the start). q_dot_t, "
-     "q_ddot_t (n, 6), theta_dot_t, theta_ddot_t (n, 3): the targets' feed-forward (None: zero).");
+     "q_ddot_t (n, 6), theta_dot_t, theta_ddot_t (n, 3): the targets' feed-forward (None: zero). governor: "
+     "None or (error_full [m], error_stop [m], n_max): the targets' time governor (controlled_loop.hpp); then "
+     "the logs have n_max rows of which the first d['steps'] are set, and d['target_index'] is tau.");
 
   m.def("bench_controller", [](PyController& pc, int n, double amplitude) {
     // A synthetic motion near hover (sway, arm swing), timed inside C++ (steady_clock).

@@ -162,6 +162,13 @@ void bind_model(py::module_& m) {
                                      vec<6>(qd, "q_dot"), vec<3>(thd, "theta_dot"), pk), "point_jacobian");
         return py::make_tuple(Vec3(pk.position), Mat39(pk.J), Vec3(pk.Jdot_xidot));
       }, py::arg("frame"), py::arg("r_local"), py::arg("q"), py::arg("theta"), py::arg("q_dot"), py::arg("theta_dot"))
+      .def("arm_weight_wrench", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
+        KinematicsState ks;
+        raise_error(kinematics_state(a, vec<6>(q, "q"), vec<3>(th, "theta"), Vec6::Zero(), Vec3::Zero(), ks),
+                    "arm_weight_wrench");
+        return Vec6(arm_weight_wrench(a, ks));
+      }, py::arg("q"), py::arg("theta"),
+         "Generalized force [N; N m, Euler-angle coordinates] holding the arm's weight (kinematics.hpp).")
       .def("planar_poses", [](const AerialManipulator& a, const py::handle& z) {
         std::array<Pose2, kNumRobotSQs> P;
         planar_poses(a, finite_vec<5>(z, "z_sys"), P);

@@ -3,33 +3,52 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <cmath>
 
 namespace sqam {
 
 Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* q_t, const double* theta_t,
                            const ControlledLoopLog& log, const double* appear_time,
-                           const ControlledLoopFeedForward* ff) noexcept {
+                           const ControlledLoopFeedForward* ff, ControlledLoopGovernor* gov) noexcept {
   const double dt = ctrl.dt();
+  if (gov && !(gov->error_full >= 0.0 && gov->error_stop > gov->error_full && gov->n_max >= n)) return Status::InvalidInput;
+  const int n_run = gov ? gov->n_max : n;
+  double tau = 0.0;   // governed target index (== k without a governor or while on track)
+  double rate = 1.0;  // the governor's g of the last step: the targets' clock rate
   const int sub = ctrl.model().settings().plant.substeps;
   Status worst = Status::Solved;
   ControlInput in;
   ControlOutput out;
   const int n_obs = ctrl.num_obstacles();
-  for (int k = 0; k < n; ++k) {
+  int k = 0;
+  for (; k < n_run; ++k) {
     if (appear_time)
       for (int j = 0; j < n_obs; ++j) ctrl.set_obstacle_enabled(j, plant.time() >= appear_time[j]);
     plant.measure(in.q, in.q_dot);
     const PlantState& s = plant.state();
     in.theta = s.theta;
     in.theta_dot = s.theta_dot;
-    in.q_t = Eigen::Map<const Vec6>(q_t + 6 * k);
-    in.theta_t = Eigen::Map<const Vec3>(theta_t + 3 * k);
+    // Targets at tau: sample i0 blended with i1 by f (f = 0 on track: exactly sample k).
+    const int i0 = static_cast<int>(tau);
+    const int i1 = i0 + 1 < n ? i0 + 1 : n - 1;
+    const double f = tau - i0;
+    auto at6 = [&](const double* a) -> Vec6 {
+      const Vec6 a0 = Eigen::Map<const Vec6>(a + 6 * i0);
+      return f > 0.0 ? Vec6((1.0 - f) * a0 + f * Eigen::Map<const Vec6>(a + 6 * i1)) : a0;
+    };
+    auto at3 = [&](const double* a) -> Vec3 {
+      const Vec3 a0 = Eigen::Map<const Vec3>(a + 3 * i0);
+      return f > 0.0 ? Vec3((1.0 - f) * a0 + f * Eigen::Map<const Vec3>(a + 3 * i1)) : a0;
+    };
+    in.q_t = at6(q_t);
+    in.theta_t = at3(theta_t);
     if (ff) {
-      if (ff->q_dot_t) in.q_dot_t = Eigen::Map<const Vec6>(ff->q_dot_t + 6 * k);
-      if (ff->q_ddot_t) in.q_ddot_t = Eigen::Map<const Vec6>(ff->q_ddot_t + 6 * k);
-      if (ff->theta_dot_t) in.theta_dot_t = Eigen::Map<const Vec3>(ff->theta_dot_t + 3 * k);
-      if (ff->theta_ddot_t) in.theta_ddot_t = Eigen::Map<const Vec3>(ff->theta_ddot_t + 3 * k);
+      const double g = rate;
+      if (ff->q_dot_t) in.q_dot_t = g * at6(ff->q_dot_t);
+      if (ff->q_ddot_t) in.q_ddot_t = (g * g) * at6(ff->q_ddot_t);
+      if (ff->theta_dot_t) in.theta_dot_t = g * at3(ff->theta_dot_t);
+      if (ff->theta_ddot_t) in.theta_ddot_t = (g * g) * at3(ff->theta_ddot_t);
     }
     const Status st = ctrl.step(in, out);
     if (st == Status::SolvedRelaxed && worst == Status::Solved) worst = st;
@@ -84,7 +103,21 @@ Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* 
     }
     if (log.error_bound) Eigen::Map<Vec6>(log.error_bound + 6 * k) = out.info.error_bound;
     plant.step(out.thrust, out.theta_d, dt, sub);
+    if (!gov) {
+      tau += 1.0;
+      continue;
+    }
+    if (gov->tau) gov->tau[k] = tau;
+    const double e = (in.q_t.head<3>() - in.q.head<3>()).norm();
+    rate = std::min(1.0, std::max(0.0, (gov->error_stop - e) / (gov->error_stop - gov->error_full)));
+    if (!std::isfinite(rate)) rate = 0.0;  // a NaN measurement stops the clock
+    if (k >= n - 1 && tau >= n - 1) {
+      ++k;
+      break;
+    }
+    tau = std::min(tau + rate, static_cast<double>(n - 1));
   }
+  if (gov) gov->steps = k;
   return worst;
 }
 

@@ -83,6 +83,7 @@ ValidationError validate(const SafetySettings& s) noexcept {
   // Supervisor thresholds: positive (+inf disables a trigger); the hold gains finite >= 0.
   if (!(s.loc_saturation_time > 0.0)) return VE{Error::InvalidParameter, "safety.loc_saturation_time", -1, s.loc_saturation_time};
   if (!(s.loc_tracking_error > 0.0)) return VE{Error::InvalidParameter, "safety.loc_tracking_error", -1, s.loc_tracking_error};
+  if (!(s.loc_target_error > 0.0)) return VE{Error::InvalidParameter, "safety.loc_target_error", -1, s.loc_target_error};
   if (!(s.loc_tilt > 0.0)) return VE{Error::InvalidParameter, "safety.loc_tilt", -1, s.loc_tilt};
   if (!finite_d(s.hold_weight_level) || !(s.hold_weight_level > 0.0))
     return VE{Error::InvalidParameter, "safety.hold_weight_level", -1, s.hold_weight_level};
@@ -178,7 +179,15 @@ Error Controller::reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, con
                         const Vec6* tau_hold) noexcept {
   if (!ready_) return Error::InvalidParameter;
   if (!all_finite(q) || !all_finite(q_dot) || !all_finite(theta) || !all_finite(theta_dot)) return Error::NonFiniteInput;
-  const Error e = tau_hold ? dob_.reset(am_, q, q_dot, *tau_hold) : dob_.reset(am_, q, q_dot);
+  Error e = Error::None;
+  if (tau_hold) {  // the DOB converged on tau_hold; with the arm's weight fed forward, on the rest of it
+    KinematicsState ks;
+    e = kinematics_state(am_, q, theta, q_dot, theta_dot, ks);
+    const Vec6 w0 = (e == Error::None && safety_.arm_weight_feedforward) ? arm_weight_wrench(am_, ks) : Vec6::Zero();
+    if (e == Error::None) e = dob_.reset(am_, q, q_dot, *tau_hold, w0);
+  } else {
+    e = dob_.reset(am_, q, q_dot);
+  }
   if (e != Error::None) return e;
   q_d_ = q;
   theta_d_ = theta;
@@ -282,7 +291,9 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   // q_ddot = K_d q_dot_d + u_q (eq. 15 with the target's acceleration)
   const Vec6 u_q = a_ff - c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);
   const Vec6 d_applied = dob_.dob_enabled() ? d_hat : Vec6::Zero();
-  const Vec6 c0 = dyn.M * u_q + dyn.CG - d_applied;
+  // The arm's weight wrench, fed forward (SafetySettings::arm_weight_feedforward, dob.hpp w_model).
+  const Vec6 w_arm = safety_.arm_weight_feedforward ? arm_weight_wrench(am_, ks) : Vec6::Zero();
+  const Vec6 c0 = dyn.M * u_q + dyn.CG + w_arm - d_applied;
   set_cost(tin, v_ff, out.info);  // eq. 22
   thrust_rows(dyn, c0);    // eq. 18
   std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
@@ -293,14 +304,14 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   timer.t2 = Clock::now();
 
   if (!solve_with_fallback(in, m, ws, out)) {  // eq. 22
-    if (out.info.status != Status::InvalidInput) hover_with_estimate(dyn, d_hat, out);
+    if (out.info.status != Status::InvalidInput) hover_with_estimate(dyn, d_hat, w_arm, out);
     timer.report(out.info, 2);
     return out.info.status;
   }
   const Vec9 x = res_.x.head<9>();
   timer.t3 = Clock::now();
 
-  const DobOutput o = dob_.step(am_, dyn, d_hat, in.q, in.q_dot, q_d_, x.head<6>(), dt_, a_ff);  // eq. 15
+  const DobOutput o = dob_.step(am_, dyn, d_hat, in.q, in.q_dot, q_d_, x.head<6>(), dt_, a_ff, w_arm);  // eq. 15
   if (o.status != Status::Solved) {
     fail(in, out, Status::InvalidInput, o.error);
     timer.report(out.info, 3);
@@ -435,12 +446,13 @@ void Controller::feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) co
     if (std::fabs(in.q_t[k]) > safety_.tilt_max) v_ff[k] = a_ff[k] = 0.0;
 }
 
-void Controller::hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, ControlOutput& out) const noexcept {
+void Controller::hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm,
+                                     ControlOutput& out) const noexcept {
   // Internal failure with a valid state: the inner loop that cancels d^ did not run, so the
   // hover of the nominal model also rejects d^ (MATH.md 11), clamped to the thrust limits.
   if (!dob_.dob_enabled()) return;
   Vec6 T;
-  am_.thrusts(dyn, dyn.CG - d_hat, T);
+  am_.thrusts(dyn, dyn.CG + w_arm - d_hat, T);
   if (!all_finite(T)) return;
   const VehicleSettings& v = am_.settings().vehicle;
   for (int i = 0; i < 6; ++i) T[i] = std::min(v.thrust_max, std::max(v.thrust_min, T[i]));

@@ -75,6 +75,7 @@ void Controller::supervise(const ControlInput& in, const ControlInfo& info, cons
   if (std::max(std::fabs(in.q[3]), std::fabs(in.q[4])) > safety_.loc_tilt) why = HoldReason::Tilt;
   else if ((q_d_.head<3>() - in.q.head<3>()).norm() > safety_.loc_tracking_error) why = HoldReason::TrackingError;
   else if (saturated_s_ >= safety_.loc_saturation_time) why = HoldReason::ThrustSaturation;
+  else if ((in.q_t.head<3>() - in.q.head<3>()).norm() > safety_.loc_target_error) why = HoldReason::Blocked;
   if (why == HoldReason::None) return;
   mode_ = FlightMode::Hold;
   hold_reason_ = why;

@@ -45,11 +45,16 @@ Error DobInnerLoop::reset(const AerialManipulator& model, const Vec6& q, const V
 
 Error DobInnerLoop::reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot,
                           const Vec6& tau_hold) noexcept {
+  return reset(model, q, q_dot, tau_hold, Vec6::Zero());
+}
+
+Error DobInnerLoop::reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold,
+                          const Vec6& w0) noexcept {
   if (!ready_) return Error::InvalidParameter;
-  if (!all_finite(q) || !all_finite(q_dot) || !all_finite(tau_hold)) return Error::NonFiniteInput;
+  if (!all_finite(q) || !all_finite(q_dot) || !all_finite(tau_hold) || !all_finite(w0)) return Error::NonFiniteInput;
   const Vec3 phi = q.tail<3>();
   Vec6 a, T;
-  Error e = model.solve_mass(phi, tau_hold, a);
+  Error e = model.solve_mass(phi, tau_hold - w0, a);
   if (e == Error::None) e = model.thrusts(phi, tau_hold, T);
   if (e != Error::None) return e;
   qx1_ = q;
@@ -89,15 +94,16 @@ bool DobInnerLoop::accepts(const Vec6& q, const Vec6& q_dot, const Vec6& q_d, co
 
 DobOutput DobInnerLoop::step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& d_hat,
                              const Vec6& q, const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d,
-                             double dt, const Vec6& q_ddot_ff) noexcept {
+                             double dt, const Vec6& q_ddot_ff, const Vec6& w_model) noexcept {
   DobOutput out;
   if (!accepts(q, q_dot, q_d, q_dot_d, dt, out)) return out;  // out.status = InvalidInput until the end
-  if (!all_finite(q_ddot_ff)) {
+  if (!all_finite(q_ddot_ff) || !all_finite(w_model)) {
     out.error = Error::NonFiniteInput;
     return out;
   }
   const Vec6 u = q_ddot_ff + Kd_.cwiseProduct(q_dot_d - q_dot) + Kp_.cwiseProduct(q_d - q);
   Vec6 tau = t.M * u + t.CG;  // eq. 15
+  tau += w_model;
   if (dob_enabled_) tau -= d_hat;
   if (!all_finite(tau)) {
     out.error = Error::NonFiniteInput;
@@ -105,7 +111,7 @@ DobOutput DobInnerLoop::step(const AerialManipulator& model, const DynamicsTerms
   }
   Vec6 T, Minv_tau;
   model.thrusts(t, tau, T);  // T = B^-1 tau
-  model.solve_mass(t, tau, Minv_tau);
+  model.solve_mass(t, tau - w_model, Minv_tau);  // the filter sees what the model with w_model does not give
   if (!all_finite(T)) {
     out.error = Error::NonFiniteInput;
     return out;

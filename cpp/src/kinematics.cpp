@@ -120,6 +120,28 @@ void arm_point(const ArmFrames& f, RobotFrame frame, const Vec3& r_local, const 
   }
 }
 
+Vec6 arm_weight_wrench(const AerialManipulator& am, const KinematicsState& ks) noexcept {
+  const auto& a = am.settings().arm;
+  const Vec3 down_body = ks.R.transpose().col(2) * am.settings().vehicle.gravity;  // R^T g e3
+  const Vec3 zero3 = Vec3::Zero();
+  const struct {
+    RobotFrame frame;
+    double x, m;
+  } pts[3] = {{RobotFrame::Link1, 0.5 * a.link_lengths[0], a.link_masses[0]},
+              {RobotFrame::Link2, 0.5 * a.link_lengths[1], a.link_masses[1]},
+              {RobotFrame::Link2, a.link_lengths[1], a.eef_mass}};
+  Vec3 tau_body = Vec3::Zero();
+  Vec3 s, bias;
+  Mat3 Js;
+  for (const auto& p : pts) {
+    arm_point(ks.arm, p.frame, Vec3(p.x, 0.0, 0.0), zero3, s, Js, bias);
+    tau_body += p.m * s.cross(down_body);
+  }
+  Vec6 w = Vec6::Zero();
+  w.tail<3>().noalias() = ks.Q.transpose() * tau_body;
+  return w;
+}
+
 Error kinematics_state(const AerialManipulator& am, const Vec6& q, const Vec3& theta, const Vec6& q_dot,
                        const Vec3& theta_dot, KinematicsState& out) noexcept {
   if (!all_finite(q) || !all_finite(theta) || !all_finite(q_dot) || !all_finite(theta_dot)) return Error::NonFiniteInput;

@@ -90,10 +90,17 @@ TEST_CASE("not initialized, NaN and gimbal lock give the documented safe command
   in.q[3] = std::numeric_limits<double>::quiet_NaN();  // attitude unusable
   CHECK(ctrl->step(in, out) == Status::InvalidInput);
   CHECK(all_finite(out.thrust));
-  // A valid step afterwards works and holds the hover.
+  // A valid step afterwards works and holds the hover: the nominal model's hover plus the arm's
+  // weight torque, fed forward (SafetySettings::arm_weight_feedforward; the arm is out along x).
   in.q << 0, 0, 1, 0, 0, 0;
   CHECK(ctrl->step(in, out) == Status::Solved);
-  for (int i = 0; i < 6; ++i) CHECK(out.thrust[i] == doctest::Approx(5.924).epsilon(1e-3));
+  KinematicsState ks;
+  REQUIRE(kinematics_state(ctrl->model(), in.q, in.theta, Vec6::Zero(), Vec3::Zero(), ks) == Error::None);
+  const Vec6 w_arm = arm_weight_wrench(ctrl->model(), ks);
+  CHECK(w_arm.tail<3>().norm() > 0.1);  // the extended arm's weight torque [N m]
+  Vec6 T_hover;
+  REQUIRE(ctrl->model().thrusts(in.q.tail<3>(), ctrl->model().gravity() + w_arm, T_hover) == Error::None);
+  for (int i = 0; i < 6; ++i) CHECK(out.thrust[i] == doctest::Approx(T_hover[i]).epsilon(1e-3));
 }
 
 TEST_CASE("random states: thrust rows hard, HOCBF rows hold or are reported relaxed") {

@@ -118,7 +118,8 @@ class Controller:
 
 def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(), q0=None, theta0=None,
                         scenario=None, safety=None, use_dob=True, dob_warm_start=True, controller=None,
-                        appear_times=None, q_dot_t=None, q_ddot_t=None, theta_dot_t=None, theta_ddot_t=None) -> dict:
+                        appear_times=None, q_dot_t=None, q_ddot_t=None, theta_dot_t=None, theta_ddot_t=None,
+                        governor=None) -> dict:
     """Run the full controller on the plant for `duration` s at controller.rate_hz.
 
     q_t / theta_t: targets (eq. 11) as (6,)/(3,), (n, 6)/(n, 3) or callables t -> array, sampled at
@@ -130,6 +131,13 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     rotor_fault_index/_time/_efficiency, servo_stuck_index/_time; simulator.hpp).
     safety: dict of _core.SafetySettings fields. appear_times: one time [s] per obstacle before
     which the controller does not see it (an obstacle appearing mid-flight; inf = never), or None.
+    governor: None (target k at step k, `duration` s) or (error_full [m], error_stop [m], extra_s
+    [s]): the targets' time governor (controlled_loop.hpp): the targets are read at a governed
+    time that slows down while the measured position is more than error_full from its target
+    and stops at error_stop, so that a vehicle pushed off (a gust) or held off (the barrier) is
+    waited for; the flight then lasts until the governed time has reached the last target, at
+    most extra_s longer. The logs then have that many rows, ``target_time`` is the governed time
+    [s] and q_t / theta_t / q_dot_t are the targets as flown (interpolated at it).
     Returns numpy logs: t, q, q_dot, theta, theta_dot, theta_d, q_d, q_dot_d, T_cmd, T, h_min,
     h_pair, slack, status, error, rows (barrier rows, active rows, QP iterations), tracking
     (reference_limited, thrust_limits_active, outside_envelope per step), timing_ns
@@ -160,12 +168,37 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
                              f"got {appear.size}")
     ff = [_sample(v, t, w, name) for v, w, name in ((q_dot_t, 6, "q_dot_t"), (q_ddot_t, 6, "q_ddot_t"),
                                                     (theta_dot_t, 3, "theta_dot_t"), (theta_ddot_t, 3, "theta_ddot_t"))]
-    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th), appear, *ff)
-    log["q_t"] = Q
-    log["theta_t"] = Th
+    gov = None
+    if governor is not None:
+        e_full, e_stop, extra = (float(v) for v in governor)
+        if not (np.isfinite(extra) and extra >= 0):
+            raise ValueError(f"governor extra_s = {extra!r}: expected a finite time >= 0 [s]")
+        gov = (e_full, e_stop, int(n + round(extra / dt)))
+    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th), appear, *ff, governor=gov)
+    if gov is None:
+        log["q_t"] = Q
+        log["theta_t"] = Th
+        if ff[0] is not None:
+            log["q_dot_t"] = ff[0]
+        return log
+    steps = int(log.pop("steps"))
+    for k, v in list(log.items()):
+        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == gov[2]:
+            log[k] = v[:steps]
+    tau = log.pop("target_index")
+    log["target_time"] = tau * dt
+    log["q_t"], log["theta_t"] = _at_index(Q, tau), _at_index(Th, tau)
     if ff[0] is not None:
-        log["q_dot_t"] = ff[0]
+        log["q_dot_t"] = _at_index(ff[0], tau)  # the path's rates at tau (not scaled by the clock's rate)
     return log
+
+
+def _at_index(a, tau):
+    """Rows of `a` at fractional indices `tau`, blended linearly as controlled_loop.cpp does."""
+    i0 = np.floor(tau).astype(int)
+    i1 = np.minimum(i0 + 1, len(a) - 1)
+    f = (tau - i0)[:, None]
+    return np.where(f > 0, (1.0 - f) * a[i0] + f * a[i1], a[i0])
 
 
 def collision_depth(config, log: dict, obstacles, every: int = 10, robot_sqs=range(8)) -> dict:

@@ -133,3 +133,170 @@ def preflight(am: AerialManipulator, thetas, wind=(0.0, 0.0, 0.0), gust_peak=(0.
                + (f"; {along:.2f} N along the gust" if along is not None else "")
                + "): the controller cannot reject it level and will stop and hold, leaning into it")
     return Preflight(ok, dist, float(worst), along, float(thrust_margin), worst_th, msg)
+
+
+#: What the barrier's observer-error bound covers when the scenario declares no disturbance (chosen,
+#: not derived): the lumped acceleration's range [m/s^2], rate [m/s^3] and the DOB's error at reset
+#: [m/s^2]. It stands for what every flight has without wind or gusts and the model does not
+#: predict: the arm's reaction on the base beyond its point masses, the rotor lag, the mass error
+#: times the commanded acceleration (5 % x 0.3 m/s^2), sensor noise through the observer. 0.15 m/s^2
+#: is 0.5 N on the 3.5 kg vehicle; docs/controller.md "Barrier envelope" has the flights it was
+#: checked on.
+ENVELOPE_FLOOR = {"range": 0.15, "rate": 1.0, "initial": 0.05}
+
+#: The plant's gust turbulence frequencies [Hz] (simulator.hpp): the rate bound's fluctuation term.
+_GUST_FREQS_HZ = (0.7, 1.9, 4.3)
+
+
+def barrier_envelope(am: AerialManipulator, plant: dict | None, floor: dict | None = None) -> dict:
+    """The translational disturbance envelope of the HOCBF margin (SafetySettings
+    disturbance_range_trans, disturbance_rate_trans, dob_initial_error_trans; MATH.md 11,
+    docs/controller.md "Robust barrier") from a disturbance description in the plant's terms
+    (the dict of _core.Scenario fields that mission.plant_scenario makes from a scenario's
+    ``simulation:`` block, or a sweep's worst case): the one place the envelope is derived.
+
+    With the fan gust f = P w(t) (1 + tau (three sines)/3) of the plant (simulator.hpp), the
+    lumped acceleration a = f / m ranges over (1 + tau) P / m (range Delta) and changes at most
+    at P ((1 + tau) pi / (2 t_rise) + tau 2 pi (0.7 + 1.9 + 4.3) / 3) / m (rate r: the cosine
+    ramp's steepest slope plus the three sines'); the DOB starts converged on the hold force of
+    the plant at rest without the wind, so its error at reset is |wind| / m (e0). Each gets
+    the floor (ENVELOPE_FLOOR) added. The rotational axes are not derived (the arm's reaction and
+    the inertia error; SafetySettings defaults)."""
+    fl = {**ENVELOPE_FLOOR, **(floor or {})}
+    p = plant or {}
+    m = float(am.mass)
+    P = float(p.get("gust_peak", 0.0))
+    if P < 0 or not np.isfinite(P):
+        raise ValueError(f"gust_peak = {P!r}: expected a finite force >= 0 [N]")
+    rise = float(p.get("gust_rise", 0.5))
+    tau = float(p.get("gust_turbulence", GUST_TURBULENCE))
+    if not rise > 0:
+        raise ValueError(f"gust_rise = {rise!r}: expected > 0 [s]")
+    wind = float(np.linalg.norm(np.asarray(p.get("wind_force", [0.0, 0.0, 0.0]), float)))
+    rate = P * ((1.0 + tau) * np.pi / (2.0 * rise) + tau * 2.0 * np.pi * sum(_GUST_FREQS_HZ) / 3.0) / m
+    return {"disturbance_range_trans": float((1.0 + tau) * P / m + fl["range"]),
+            "disturbance_rate_trans": float(rate + fl["rate"]),
+            "dob_initial_error_trans": float(wind / m + fl["initial"])}
+
+
+@dataclass
+class BarrierPreflight:
+    """Where the robust barrier will hold the robot off its timed targets (``barrier_preflight``)."""
+
+    ok: bool                 # nowhere held off by more than `tolerance_m`
+    blocked: bool            # somewhere squeezed from opposite sides: the vehicle cannot follow the plan
+    standoff_m: float        # largest steady standoff the margin asks of any near pair along the targets
+    max_shift_m: float       # largest shortfall of the targets' clearance below the standoff
+    shift_at_s: float | None
+    shift_pair: list | None  # [robot SQ index, obstacle index] of max_shift_m
+    blocked_at_s: float | None
+    blocked_pairs: list | None  # [[i, j], [i, j]] the two opposite pairs where it is blocked
+    samples: int
+    message: str
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obstacles, stride_s: float = 0.25,
+                      near_m: float = 0.3, tolerance_m: float = 0.05) -> BarrierPreflight:
+    """Check the mission's timed targets (t, q_t, theta_t: (n,), (n, 6), (n, 3)) against the
+    standoff that the robust HOCBF margin asks of every (robot SQ, obstacle) pair, from the model
+    and the envelope `safety` (SafetySettings fields; missing ones take the C++ defaults).
+
+    At rest on a target the pair's row (eq. 21) reads alpha^2 h >= sigma with sigma =
+    max(sigma_co, sum_i |(grad h A_DX,q)_i| kappa_i) (MATH.md 11; the e0 term has decayed), so the
+    barrier keeps h >= h* = sigma / alpha^2: a standoff of (h* - h) / |grad h| metres beyond the
+    target's pose where the target's h is below h*. Evaluated every `stride_s` s on pairs whose
+    bounding spheres are closer than `near_m` (the standoff stays below ~0.1 m on this vehicle),
+    with the numpy reference's SQ kernel (reference.control.sq_h_derivatives) at the pair's
+    critical proxy, not through the controller's code. The robot can give way to one side (it is shifted
+    off the plan by the shortfall, ``max_shift_m``); it is ``blocked`` where two pairs with opposite
+    normals (n_a . n_b < -0.5) both fall short by more than the other has to spare. ``ok``: no
+    shift above `tolerance_m` and not blocked."""
+    from . import _core
+    from .geometry import critical_proxy
+    from .reference.control import dob_error_gain, sq_h_derivatives
+    from .reference.model import rotation_zyx
+
+    s = {f: getattr(_core.SafetySettings(), f) for f in ("disturbance_rate_trans", "disturbance_range_trans",
+                                                          "disturbance_rate_rot", "disturbance_range_rot")}
+    s.update({k: v for k, v in (safety or {}).items() if k in s})
+    c = am.config["controller"]
+    dt = 1.0 / float(c["rate_hz"])
+    kap = []
+    for ax, (r, D) in ((0, ("disturbance_rate_trans", "disturbance_range_trans")),
+                       (3, ("disturbance_rate_rot", "disturbance_range_rot"))):
+        kap.append(dob_error_gain(float(c["dob_eps"][ax]), float(c["dob_a0"][ax]), float(c["dob_a1"][ax]),
+                                  float(s[r]), float(s[D]), dt))
+    kappa = np.r_[[kap[0]] * 3, [kap[1]] * 3]
+    alpha, sigma_co = float(c["alpha_co"]), float(c["sigma_co"])
+    link_l = np.asarray(am.config["arm"]["link_lengths"], float)
+    robot = am.robot_superquadrics()
+    r_rob = [float(np.linalg.norm(sq.a)) for sq in robot]
+    r_obs = [float(np.linalg.norm(sq.a)) for sq, _ in obstacles]
+    t = np.asarray(t, float)
+    k_all = np.arange(0, len(t), max(1, int(round(stride_s / (t[1] - t[0])))) if len(t) > 1 else 1)
+    standoff, worst = 0.0, (0.0, None, None)
+    blocked = None
+    for k in k_all:
+        q, th = np.asarray(q_t[k], float), np.asarray(theta_t[k], float)
+        poses = am.body_poses(q, th)
+        Tw = np.eye(4)
+        Tw[:3, :3], Tw[:3, 3] = rotation_zyx(q[3:]), q[:3]
+        near = []
+        for i, sq in enumerate(robot):
+            for j, (sq_j, pose_j) in enumerate(obstacles):
+                pose_j = np.asarray(pose_j, float)
+                gap = np.linalg.norm(poses[i][:3, 3] - pose_j[:3, 3]) - r_rob[i] - r_obs[j]
+                if gap > near_m:  # the bounding spheres' gap is a lower bound on the distance
+                    continue
+                # The pair's h and its gradient at the critical proxy (eq. 13-14, 21), as the
+                # numpy reference assembles them (reference.control.hocbf_terms), on C++ kinematics.
+                pl = np.asarray(critical_proxy(sq, poses[i], sq_j, pose_j).point_local, float)
+                if i < 6:
+                    Tb = np.linalg.solve(Tw, poses[i])
+                    frame, r_loc = "body", Tb[:3, :3] @ pl + Tb[:3, 3]
+                else:
+                    frame, r_loc = f"link{i - 5}", pl + np.array([link_l[i - 6] / 2, 0.0, 0.0])
+                x, J, _ = am.point_jacobian(frame, r_loc, q, th)
+                Rj, tj = pose_j[:3, :3], pose_j[:3, 3]
+                h, gx, _ = sq_h_derivatives(sq_j.a, sq_j.eps, Rj.T @ (np.asarray(x) - tj))
+                gn = float(np.linalg.norm(gx))
+                if not gn > 0:
+                    continue
+                g = gx @ (Rj.T @ np.asarray(J))
+                sigma = max(sigma_co, float(np.abs(g[:6]) @ kappa))
+                h_req = sigma / alpha**2
+                standoff = max(standoff, h_req / gn)
+                slack = (float(h) - h_req) / gn  # [m] (first order): < 0 = held off the target
+                n = Rj @ gx / gn
+                near.append((slack, n, (i, j)))
+                if -slack > worst[0]:
+                    worst = (-slack, float(t[k]), [i, j])
+        if blocked is None:
+            for sa, na, pa in near:
+                if sa >= 0:
+                    continue
+                for sb, nb, pb in near:
+                    if pb != pa and float(na @ nb) < -0.5 and sa + sb < 0:
+                        blocked = (float(t[k]), [list(pa), list(pb)])
+                        break
+                if blocked:
+                    break
+    shift, at, pair = worst
+    ok = blocked is None and shift <= tolerance_m
+    if blocked is not None:
+        msg = (f"the robust barrier (standoff up to {standoff:.3f} m under this disturbance envelope) cannot follow "
+               f"the plan at t = {blocked[0]:.1f} s: robot SQ {blocked[1][0][0]} / obstacle {blocked[1][0][1]} and "
+               f"robot SQ {blocked[1][1][0]} / obstacle {blocked[1][1][1]} squeeze it from opposite sides "
+               "(a passage narrower than the robot plus the standoff on both sides)")
+    elif shift > tolerance_m:
+        msg = (f"the robust barrier will hold the robot up to {shift:.3f} m off the plan (t = {at:.1f} s, robot SQ "
+               f"{pair[0]} / obstacle {pair[1]}; standoff up to {standoff:.3f} m under this disturbance envelope)")
+    else:
+        msg = (f"the plan keeps the robust barrier's standoff (up to {standoff:.3f} m) within {tolerance_m:.2f} m "
+               f"everywhere (largest shortfall {shift:.3f} m)")
+    return BarrierPreflight(bool(ok), blocked is not None, float(standoff), float(shift), at, pair,
+                            None if blocked is None else blocked[0], None if blocked is None else blocked[1],
+                            int(len(k_all)), msg)

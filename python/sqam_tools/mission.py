@@ -53,13 +53,23 @@ from .scenario import Scenario, load_scenario
 
 LOST_ERROR_M = 1.0   # [m] position error beyond which the flight counts as out of control (chosen)
 LOST_TILT_RAD = 1.0  # [rad] |roll| or |pitch| beyond which it does (chosen; ~57 deg)
+LOC_TARGET_ERROR_M = 0.5  # [m] SafetySettings.loc_target_error of the mission's flights (controller.hpp)
 HOLD_RADIUS_M = 0.5  # [m] a stop counts as held safely when the vehicle stays this close to where it stopped (issue 13)
 
 #: HoldReason codes of the controller's log (controller.hpp), by value.
-HOLD_REASONS = ("none", "thrust_saturation", "tracking_error", "tilt", "requested")
+HOLD_REASONS = ("none", "thrust_saturation", "tracking_error", "tilt", "requested", "blocked")
 
 #: Wall-clock fields of the summary (differ between two otherwise identical runs).
 TIMING_FIELDS = ("controller_step_ns", "simulation_wall_s", "planning_time_s", "check_wall_s", "approach_timing_s")
+
+
+class PreflightRefused(ValueError):
+    """mission.run would not fly: the pre-flight check found that the robust barrier cannot
+    follow the plan (``report``: sqam_tools.envelope.BarrierPreflight as a dict)."""
+
+    def __init__(self, message: str, report: dict):
+        super().__init__(message)
+        self.report = report
 
 
 @dataclass
@@ -77,6 +87,14 @@ class MissionOptions:
     ascend_s: float = 2.0          # [s]
     return_s: float | None = None  # [s] T_d of the return leg (None: the scenario's T_d)
     return_tolerance_m: float = 0.10  # [m] 'returned': final position error below this
+    # Time governor of the targets (controlled_loop.hpp): their clock slows while the vehicle is
+    # more than governor_full_m from its target and stops at governor_stop_m, so a gust or the
+    # barrier makes the mission wait instead of leaving the vehicle behind a target that runs on
+    # (which then asks for the plan's lateral and yaw motion at the wrong place along the path).
+    governor: bool = True
+    governor_full_m: float = 0.05  # [m] full rate at or below (the 5 cm tracking bar of issue 13)
+    governor_stop_m: float = 0.25  # [m] stopped at or above (half the supervisor's loc_target_error)
+    governor_extra_s: float = 60.0  # [s] the flight may last this much longer than the timed mission
 
     def validate(self) -> None:
         for f in fields(self):
@@ -95,6 +113,11 @@ class MissionOptions:
                 raise ValueError(f"mission.{name} = {getattr(self, name)!r}: must be > 0")
         if self.return_s is not None and self.return_s <= 0:
             raise ValueError(f"mission.return_s = {self.return_s!r}: must be > 0")
+        if not isinstance(self.governor, bool):
+            raise ValueError(f"mission.governor = {self.governor!r}: expected true or false")
+        if not self.governor_stop_m > self.governor_full_m:
+            raise ValueError(f"mission.governor_stop_m = {self.governor_stop_m!r}: must be > governor_full_m "
+                             f"({self.governor_full_m!r})")
 
 
 def mission_options(d: dict | MissionOptions | None) -> MissionOptions:
@@ -360,7 +383,8 @@ def eef_positions(am: AerialManipulator, q, theta, every: int = 1) -> np.ndarray
 
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
         check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
-        eef_every: int = 5, disturbance: dict | None = None, timing: str | None = None) -> MissionResult:
+        eef_every: int = 5, disturbance: dict | None = None, timing: str | None = None,
+        envelope: dict | None = None, refuse_blocked: bool = True) -> MissionResult:
     """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
 
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
@@ -369,7 +393,14 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     independent collision check and of the end-effector path. disturbance: _core.Scenario
     fields that override the scenario's (e.g. {'gust_start': 38.0} moves the fan gust).
     timing: 'feasible' or 'paper' (default: the scenario's ``timing``, itself 'feasible' by
-    default; :func:`mission_targets`).
+    default; :func:`mission_targets`). envelope: the disturbance the barrier is sized for, in the
+    plant's terms (gust_peak, gust_rise, gust_turbulence, wind_force; a sweep passes its ranges'
+    worst case); default: the flown plant's (the scenario's ``simulation:`` block with the
+    `disturbance` overrides). The HOCBF margin's translational envelope comes from it
+    (:func:`sqam_tools.envelope.barrier_envelope`) unless `safety` sets those fields itself.
+    refuse_blocked: raise :class:`PreflightRefused` instead of flying when the pre-flight check
+    (:func:`sqam_tools.envelope.barrier_preflight`) finds a passage the barrier cannot follow the
+    plan through under this envelope (False: fly anyway; the supervisor stops it, 'blocked').
     """
     from .planner import plan as make_plan
 
@@ -388,8 +419,18 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     duration = len(t) * dt
     obstacles = [(o.sq3(), o.pose3()) for o in sc.obstacles]
     plant = {**plant_scenario(sc, seed), **(disturbance or {})}
+    safety, env_info = barrier_safety(am, plant if envelope is None else envelope, safety)
+    # the targets are a timed trajectory: held off it by more than this, the controller stops ('blocked')
+    safety.setdefault("loc_target_error", LOC_TARGET_ERROR_M)
     pre = preflight_check(am, sc, theta_t, plant)
     say(("pre-flight: " if pre.ok else "PRE-FLIGHT WARNING: ") + pre.message)
+    from .envelope import barrier_preflight
+
+    pre_b = barrier_preflight(am, safety, t, q_t, theta_t, obstacles) if safety.get("barrier_enabled", True) else None
+    if pre_b is not None:
+        say(("pre-flight: " if pre_b.ok else "PRE-FLIGHT WARNING: ") + pre_b.message)
+        if pre_b.blocked and refuse_blocked:
+            raise PreflightRefused(f"{sc.name}: refused before flight: {pre_b.message}", pre_b.as_dict())
     say("phases: " + ", ".join(f"{ph['name']} {ph['t0']:.0f}-{ph['t1']:.0f} s" for ph in phases))
     say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz in one C++ call ...")
     t0 = time.perf_counter()
@@ -397,7 +438,9 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     log = simulate_controlled(am, duration=duration, q_t=q_t, theta_t=theta_t, obstacles=obstacles,
                               scenario=plant, safety=safety, use_dob=use_dob,
                               q_dot_t=tg.q_dot, q_ddot_t=tg.q_ddot, theta_dot_t=tg.theta_dot,
-                              theta_ddot_t=tg.theta_ddot)
+                              theta_ddot_t=tg.theta_ddot,
+                              governor=(opts.governor_full_m, opts.governor_stop_m, opts.governor_extra_s)
+                              if opts.governor else None)
     sim_wall = time.perf_counter() - t0
     say(f"  {duration:.0f} s simulated in {sim_wall:.2f} s; checking the flight independently ...")
     t1 = time.perf_counter()
@@ -409,6 +452,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     eef_t = np.asarray(log["t"])[::eef_every]
     check_wall = time.perf_counter() - t1
     T = np.asarray(log["T"])
+    q_t = np.asarray(log["q_t"])  # the targets as flown (at the governor's time)
     track = np.linalg.norm(q[:, :3] - q_t[:, :3], axis=1)
     from . import _core
 
@@ -435,6 +479,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "seed": int(seed),
         "ablation": {"hocbf": bool((safety or {}).get("barrier_enabled", True)), "dob": bool(use_dob)},
         "disturbance_overrides": dict(disturbance or {}),
+        "barrier_envelope": env_info,
         "min_h": float(np.min(log["h_min"])),
         "thrust_min_N": float(T.min()),
         "thrust_max_N": float(T.max()),
@@ -454,14 +499,16 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "max_tracking_error_m": float(track.max()),
         "rms_tracking_error_m": float(np.sqrt(np.mean(track ** 2))),
         "final_position_error_m": float(track[-1]),
+        "governor": governor_report(log, tg, opts),
         "control_lost_at_s": lost_at,
         "stopped": hold["stopped"],
         "hold": {k: v for k, v in hold.items() if k != "index"},
         "preflight": pre.as_dict(),
+        "preflight_barrier": pre_b.as_dict() if pre_b is not None else None,
         "statuses_seen": statuses,
         "phases": phases,
         "controller_step_ns": _percentiles(np.asarray(log["timing_ns"])[:, -1]),
-        "simulated_s": float(duration),
+        "simulated_s": float(len(log["t"]) * dt),
         "simulation_wall_s": float(sim_wall),
         "check_wall_s": float(check_wall),
         "planning_time_s": float(p.metrics["planning_time_s"]),
@@ -477,7 +524,13 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
                                      and summary["ring_passed"] is not False)
     log["clearance_t"] = np.asarray(log["t"])[c_idx]
     log["clearance_m"] = c_dist
-    log["q_dot_t"], log["theta_dot_t"] = tg.q_dot, tg.theta_dot
+    if "target_time" in log:  # the targets' rates as flown (at the governor's time)
+        from .control import _at_index
+
+        tau = np.asarray(log["target_time"]) / dt
+        log["q_dot_t"], log["theta_dot_t"] = _at_index(tg.q_dot, tau), _at_index(tg.theta_dot, tau)
+    else:
+        log["q_dot_t"], log["theta_dot_t"] = tg.q_dot, tg.theta_dot
     return MissionResult(sc, p, log, summary, obstacles, phases, eef, eef_t, opts, tg)
 
 
@@ -510,6 +563,41 @@ def timing_summary(am: AerialManipulator, tg: MissionTargets, log: dict, stride_
         "flight_peak_joint_speed_radps": float(np.abs(thd).max()),
         "flight_thrust_margin_N": float(min(T.min() - lo, hi - T.max())),
     }
+
+
+def governor_report(log: dict, tg: MissionTargets, opts: MissionOptions) -> dict:
+    """How much the targets' time governor held the mission back: the flight's extra duration,
+    the largest lag of the governed time behind the clock, the time it spent stopped and whether
+    the timed mission was finished (the governed time reached its last target)."""
+    if "target_time" not in log:
+        return {"enabled": False}
+    t, tau = np.asarray(log["t"]), np.asarray(log["target_time"])
+    dt = float(tg.t[1] - tg.t[0]) if len(tg.t) > 1 else 1.0
+    rate = np.diff(tau, append=tau[-1] + dt) / dt
+    return {"enabled": True, "error_full_m": float(opts.governor_full_m), "error_stop_m": float(opts.governor_stop_m),
+            "extra_s": float(len(t) * dt - len(tg.t) * dt), "max_lag_s": float(np.max(t - tau)),
+            "stopped_s": float(np.sum(rate < 1e-9) * dt), "slowed_s": float(np.sum(rate < 1.0 - 1e-9) * dt),
+            "finished": bool(tau[-1] >= tg.t[-1] - 1e-9)}
+
+
+def barrier_safety(am: AerialManipulator, envelope: dict, safety: dict | None) -> tuple[dict, dict]:
+    """(the SafetySettings overrides to fly with, the envelope report): the translational
+    disturbance envelope derived from `envelope` (sqam_tools.envelope.barrier_envelope), each
+    field unless `safety` sets it (then the caller's value stays, source 'safety')."""
+    from .envelope import barrier_envelope
+
+    derived = barrier_envelope(am, envelope)
+    out = dict(safety or {})
+    info = {}
+    for k, v in derived.items():
+        if k in out:
+            info[k] = {"value": float(out[k]), "source": "safety"}
+        else:
+            out[k] = v
+            info[k] = {"value": v, "source": "envelope"}
+    info["gust_peak_N"] = float(envelope.get("gust_peak", 0.0))
+    info["wind_N"] = float(np.linalg.norm(np.asarray(envelope.get("wind_force", [0.0, 0.0, 0.0]), float)))
+    return out, info
 
 
 def preflight_check(am: AerialManipulator, sc: Scenario, theta_t, plant: dict):

@@ -83,6 +83,11 @@ class AerialManipulator:
         theta_dot = np.zeros(3) if theta_dot is None else theta_dot
         return self._core.point_jacobian(frame, r_local, q, theta, q_dot, theta_dot)
 
+    def arm_weight_wrench(self, q, theta):
+        """Generalized force [N; N m, Euler-angle coordinates] holding the arm's weight at (q, theta)
+        (kinematics.hpp; the controller's feed-forward, SafetySettings.arm_weight_feedforward)."""
+        return self._core.arm_weight_wrench(q, theta)
+
     def planar_poses(self, z_sys):
         """(8, 3, 3) SE(2) poses of the 2D robot SQs from z_sys = [x, y, psi, theta1, theta3]."""
         return self._core.planar_poses(z_sys)

@@ -10,7 +10,11 @@ flies the mission's closed loop (:func:`sqam_tools.mission.run`) and records one
   ``margin_low_N = min T - T_min`` and ``margin_high_N = T_max - max T`` (eq. 22 bounds),
   the independent min robot-obstacle distance (``closest_points`` on the logged poses);
 * ``outcome``: ``flown``, ``plan_failed`` (the perturbed scene is infeasible for the planner:
-  a recorded outcome with its message, not a crash), ``invalid_scene`` or ``error``;
+  a recorded outcome with its message, not a crash), ``refused`` (the pre-flight check found a
+  passage that the robust barrier cannot follow the plan through under the campaign's
+  envelope; mission.PreflightRefused), ``invalid_scene`` or ``error``;
+* the controller's barrier is sized for the campaign's worst case (the ranges' largest gust and
+  wind, :func:`campaign_envelope`), the same for every run: a run's own draw is not known to it;
 * the planner's status, the controller statuses seen, the step timing p50/p99/max, wall time.
 
 The ranges come from a YAML file (``config/sweeps/<scenario>.yaml``, every range documented with
@@ -233,7 +237,14 @@ def job_scenario(job: dict) -> tuple[dict, dict]:
 def run_kwargs(job: dict, params: dict) -> dict:
     """mission.run's keyword arguments (besides the scenario) for a job and its draws."""
     return dict(settle=float(job["settle"]), seed=params["noise_seed"], progress=None,
-                check_every=int(job.get("check_every", 20)), safety=job.get("safety"))
+                check_every=int(job.get("check_every", 20)), safety=job.get("safety"),
+                envelope=campaign_envelope(job["ranges"]))
+
+
+def campaign_envelope(ranges: dict) -> dict:
+    """The disturbance the controller's barrier is sized for in a campaign (plant terms, for
+    sqam_tools.envelope.barrier_envelope): the largest gust peak and wind force of the ranges."""
+    return {"gust_peak": float(ranges["gust"]["peak"][1]), "wind_force": [float(ranges["wind"]["force"][1]), 0.0, 0.0]}
 
 
 def run_one(job: dict) -> dict:
@@ -255,6 +266,8 @@ def run_one(job: dict) -> dict:
     else:
         try:
             res = mission.run(sc, **run_kwargs(job, params))
+        except mission.PreflightRefused as exc:
+            row.update(outcome="refused", message=str(exc), success=False)
         except ValueError as exc:  # the planner's infeasibility reports (target unreachable, no path, ...)
             row.update(outcome="plan_failed", message=str(exc), success=False)
         except Exception as exc:  # noqa: BLE001 -- recorded, the campaign goes on

@@ -73,7 +73,10 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
         # d^ of the DOB right after reset(q, q_dot, tau_hold) (eq. 15): p_dob = [M^-1 tau_hold; 0],
         # q_dob = [q; q_dot], so E2 q_dob_dot = -k1 q_dot.
         M = ref_am.mass_matrix(q[3:])
-        d_hat = -M @ (ref_am.solve_mass(q[3:], tau_hold) + ref_dob.k1 * qd) + ref_am.coriolis(q[3:], qd[3:]) + ref_am.gravity()
+        # with the arm's weight fed forward the filter starts at M^-1 (tau_hold - w0) (dob.hpp w_model)
+        w0 = ref_am.arm_weight_wrench(q, th)
+        d_hat = (-M @ (ref_am.solve_mass(q[3:], tau_hold - w0) + ref_dob.k1 * qd) + ref_am.coriolis(q[3:], qd[3:])
+                 + ref_am.gravity())
         np.testing.assert_allclose(out["d_hat"], d_hat, atol=1e-9)
         ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th_t, q_d=q_d,
                         theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot,

@@ -173,7 +173,10 @@ def test_phases_cover_the_flight_in_order_and_targets_do_not_jump(flights):
     assert names == ["takeoff", "deploy", "approach", "insert", "ascend", "withdraw", "return", "hold"]
     t0, t1 = data["phase_t0"], data["phase_t1"]
     assert t0[0] == 0.0 and np.allclose(t0[1:], t1[:-1]) and np.all(t1 > t0)
-    assert abs(t1[-1] - (data["t"][-1] + (data["t"][1] - data["t"][0]))) < 1e-6
+    # the flight ends with the phases plus the time the targets' governor waited (docs/mission.md)
+    extra = res.summary["governor"]["extra_s"]
+    assert 0.0 <= extra < 5.0
+    assert abs(t1[-1] + extra - (data["t"][-1] + (data["t"][1] - data["t"][0]))) < 1e-6
     dt = data["t"][1] - data["t"][0]
     for key in ("q_t", "theta_t"):
         x = data[key].copy()
@@ -253,11 +256,11 @@ def test_ablations_show_what_the_hocbf_and_the_dob_buy(flights, tmp_path):
     # on lab, seed 1: 2.0 cm with them, 0.8 cm without) and h_co drops well below its minimum.
     assert no_cbf["min_distance_m"] < full["min_distance_m"] - 0.005
     assert no_cbf["min_h"] < 0.5 * full["min_h"]
-    # Without the DOB the PD outer loop cannot hold the extended arm's weight torque with the
-    # model mismatch: control is lost while the arm deploys, before the gust starts at 12 s (measured: 9.0 s).
-    assert no_dob["control_lost_at_s"] is not None and no_dob["control_lost_at_s"] < 12.0
-    assert not no_dob["safe"] and not no_dob["returned"]
-    assert no_dob["max_tracking_error_m"] > 10 * full["max_tracking_error_m"]
+    # Without the DOB the PD outer loop is left with the mass error, the wind and the gust (the
+    # arm's weight torque is fed forward, docs/controller.md; before that, control was lost at
+    # 9.0 s as the arm deployed): measured max / rms tracking error 0.117 / 0.069 m vs 0.064 / 0.020 m.
+    assert no_dob["rms_tracking_error_m"] > 2.0 * full["rms_tracking_error_m"]
+    assert no_dob["max_tracking_error_m"] > 1.4 * full["max_tracking_error_m"]
     files = mission.save_ablation(ab, tmp_path)
     doc = json.loads(Path(files["ablation_json"]).read_text())
     assert set(doc["table"]) == {"full", "hocbf_off", "dob_off"}

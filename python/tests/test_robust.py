@@ -58,7 +58,10 @@ def test_feedforward_step_matches_numpy_reference(am, ref_am):
         assert out["info"]["status"] in (_core.Status.solved, _core.Status.solved_relaxed)
         capped += bool(out["info"]["reference_limited"])
         M = ref_am.mass_matrix(q[3:])
-        d_hat = -M @ (ref_am.solve_mass(q[3:], tau_hold) + ref_dob.k1 * qd) + ref_am.coriolis(q[3:], qd[3:]) + ref_am.gravity()
+        # with the arm's weight fed forward the filter starts at M^-1 (tau_hold - w0) (dob.hpp w_model)
+        w0 = ref_am.arm_weight_wrench(q, th)
+        d_hat = (-M @ (ref_am.solve_mass(q[3:], tau_hold - w0) + ref_dob.k1 * qd) + ref_am.coriolis(q[3:], qd[3:])
+                 + ref_am.gravity())
         ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th_t, q_d=q_d,
                         theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot,
                         error_bound=out["info"]["error_bound"], **ff)

@@ -128,7 +128,8 @@ def test_infeasible_draws_are_recorded_outcomes_not_crashes(tmp_path):
     bad = [r for r in rows if r["outcome"] != "flown"]
     assert bad, [r["outcome"] for r in rows]
     for r in bad:
-        assert r["outcome"] in ("plan_failed", "invalid_scene") and r["message"] and r["success"] is False
+        # refused: the pre-flight check found a passage the robust barrier cannot follow the plan through
+        assert r["outcome"] in ("plan_failed", "invalid_scene", "refused") and r["message"] and r["success"] is False
         assert r["min_h"] is None  # nothing flown, nothing invented
     doc = sweep.summarize(rows)
     assert sum(doc["outcomes"].values()) == 4 and doc["success_rate"] <= 1 - len(bad) / 4

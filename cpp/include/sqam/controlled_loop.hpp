@@ -48,11 +48,31 @@ struct ControlledLoopFeedForward {
   const double* theta_ddot_t = nullptr;  ///< (n, 3) [rad/s^2]
 };
 
+/// Optional time governor of the targets (a path-progress coupling, the mission layer's, not the
+/// controller's): the targets are read at a governed index tau instead of k, tau_0 = 0,
+/// tau_{k+1} = min(tau_k + g_k, n - 1), g_k = clamp((error_stop - e_k) / (error_stop - error_full), 0, 1)
+/// with e_k = |p_t(tau_k) - p_k| (the measured position), the target linearly interpolated
+/// between samples and its feed-forward scaled by g (rates) and g^2 (accelerations). While the
+/// vehicle keeps within error_full of its target the clock runs at full rate (tau = k exactly:
+/// the same run as without a governor); pushed off by a gust or held by the barrier, the targets
+/// wait for it instead of running away. The loop runs until tau has reached n - 1 (at k >= n - 1)
+/// or n_max steps.
+struct ControlledLoopGovernor {
+  double error_full = 0.05;  ///< [m] target error at or below which the clock runs at full rate
+  double error_stop = 0.25;  ///< [m] target error at or above which it stops (> error_full)
+  int n_max = 0;             ///< steps at most (>= n); the logs must hold n_max rows
+  double* tau = nullptr;     ///< (n_max) log of the governed target index tau_k (nullptr = not logged)
+  int steps = 0;             ///< out: steps run (n .. n_max)
+};
+
 /// Run n control steps. Targets are row-major (n, 6) and (n, 3). Returns the first status that
 /// is neither Solved nor SolvedRelaxed, or the "worst" of those two. appear_time: nullptr (all
 /// obstacles present throughout) or ctrl.num_obstacles() times [s] (+inf = never seen).
+/// gov: nullptr (targets by k, n steps) or a governor (targets by tau, gov->steps steps; an
+/// invalid governor, error_stop <= error_full or n_max < n, returns InvalidInput and runs nothing).
 Status run_controlled_loop(Plant& plant, Controller& ctrl, int n, const double* q_t, const double* theta_t,
                            const ControlledLoopLog& log, const double* appear_time = nullptr,
-                           const ControlledLoopFeedForward* ff = nullptr) noexcept;
+                           const ControlledLoopFeedForward* ff = nullptr,
+                           ControlledLoopGovernor* gov = nullptr) noexcept;
 
 }  // namespace sqam

@@ -99,6 +99,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 
 namespace sqam {
 
@@ -162,17 +163,31 @@ struct SafetySettings {
   bool supervisor_enabled = true;
   double loc_saturation_time = 0.5;  ///< [s] (chosen)
   double loc_tracking_error = 0.3;   ///< [m] (chosen)
+  /// [m] |p_t - p| (the target against the measured position) beyond it -> Hold, reason Blocked:
+  /// the vehicle is held off a timed trajectory (by the barrier where the plan's clearance is
+  /// below the robust margin's standoff, or by a disturbance) while its own reference q_d may
+  /// still follow it within loc_tracking_error. Default +inf (off): a far set-point is a valid
+  /// input (the bounded reference flies to it, "Far targets"); sqam_tools.mission, whose targets
+  /// are a timed trajectory, sets 0.5 m (10x the 5 cm tracking bar, half the 1 m loss bound).
+  double loc_target_error = std::numeric_limits<double>::infinity();
   double loc_tilt = 0.6;             ///< [rad] (chosen; ~34 deg, > tilt_max)
   double hold_weight_level = 10.0;   ///< [-] Q_q factor on z, roll, pitch in Hold (chosen)
   double hold_lean_gain = 1.0;       ///< [-] fraction of the commanded horizontal force taken by leaning in Hold (chosen; 0: stay level)
+  /// Feed the arm's weight wrench (kinematics.hpp arm_weight_wrench, at the measured theta)
+  /// forward in the inner loop and the thrust rows, and out of the DOB's input (dob.hpp
+  /// w_model): the DOB then estimates only what the model with the arm's weight misses, and a
+  /// moving arm's changing weight torque reaches the rotors at once instead of through the
+  /// Q-filter (eps_dob = 0.95 s). false: eq. 15 as printed (the DOB carries the arm's weight).
+  /// Chosen: true (docs/controller.md "Arm weight feed-forward").
+  bool arm_weight_feedforward = true;
 };
 #define SQAM_SAFETY_FIELDS(X)                                                                  \
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
   X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
   X(disturbance_rate_trans) X(disturbance_range_trans) X(dob_initial_error_trans) X(disturbance_rate_rot)        \
   X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max)               \
-  X(supervisor_enabled) X(loc_saturation_time) X(loc_tracking_error) X(loc_tilt) X(hold_weight_level)           \
-  X(hold_lean_gain)
+  X(supervisor_enabled) X(loc_saturation_time) X(loc_tracking_error) X(loc_target_error) X(loc_tilt) X(hold_weight_level)           \
+  X(hold_lean_gain) X(arm_weight_feedforward)
 
 ValidationError validate(const SafetySettings& s) noexcept;
 
@@ -188,6 +203,7 @@ enum class HoldReason : std::uint8_t {
   TrackingError,     ///< |p_d - p| > loc_tracking_error
   Tilt,              ///< |roll| or |pitch| > loc_tilt
   Requested,         ///< request_hold()
+  Blocked,           ///< |p_t - p| > loc_target_error: held off the mission's targets
 };
 constexpr const char* to_string(FlightMode m) noexcept {
   return m == FlightMode::Track ? "track" : m == FlightMode::Hold ? "hold" : "unknown";
@@ -199,6 +215,7 @@ constexpr const char* to_string(HoldReason r) noexcept {
     case HoldReason::TrackingError: return "tracking_error";
     case HoldReason::Tilt: return "tilt";
     case HoldReason::Requested: return "requested";
+    case HoldReason::Blocked: return "blocked";
   }
   return "unknown";
 }
@@ -353,7 +370,7 @@ class Controller {
   void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
   void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
-  void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, ControlOutput& out) const noexcept;
+  void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm, ControlOutput& out) const noexcept;
   void thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept;
   int barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs>& new_row) noexcept;
   void warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept;

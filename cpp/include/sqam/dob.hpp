@@ -51,6 +51,10 @@ class DobInnerLoop {
   /// (p_dob = [M^-1 tau_hold; 0]), so d^ = C^ + G^ - tau_hold: the DOB has converged on the
   /// static disturbance (e.g. the arm's weight torque) before the first step.
   Error reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold) noexcept;
+  /// The same with a known model wrench w0 at the reset state (step()'s w_model): p_dob =
+  /// [M^-1 (tau_hold - w0); 0], so d^ = C^ + G^ + w0 - tau_hold.
+  Error reset(const AerialManipulator& model, const Vec6& q, const Vec6& q_dot, const Vec6& tau_hold,
+              const Vec6& w0) noexcept;
   /// d^ = -M^ (E1 p_dob - E2 q_dob_dot) + C^ + G^ (eq. 15) from the filter states and the
   /// measured q: the estimate the next step() computes (and applies when dob_enabled).
   Vec6 d_hat(const Vec6& q, const DynamicsTerms& t) const noexcept;
@@ -63,10 +67,15 @@ class DobInnerLoop {
   /// estimate, d_hat(q, t), which the caller has already computed (the Controller needs it for
   /// the thrust rows before the inner loop runs). q_ddot_ff: the acceleration feed-forward of a
   /// timed target (ControlInput::q_ddot_t), finite:
-  /// tau = M^(q_ddot_ff + K_d e_dot + K_p e) + C^ + G^ - d^; zero is eq. 15 as printed.
+  /// tau = M^(q_ddot_ff + K_d e_dot + K_p e) + C^ + G^ + w_model - d^; zero is eq. 15 as printed.
+  /// w_model: a wrench the model knows beyond M^, C^, G^ (the Controller's arm weight wrench,
+  /// kinematics.hpp), finite: fed forward, and taken out of the filter's input (p_dob filters
+  /// M^-1 (tau - w_model)), so d^ estimates only what the model with w_model misses and a fast
+  /// change of w_model (the arm moving) reaches tau at once instead of through the Q-filter.
+  /// Zero: the same operations as without it, bit for bit.
   DobOutput step(const AerialManipulator& model, const DynamicsTerms& t, const Vec6& d_hat, const Vec6& q,
                  const Vec6& q_dot, const Vec6& q_d, const Vec6& q_dot_d, double dt,
-                 const Vec6& q_ddot_ff = Vec6::Zero()) noexcept;
+                 const Vec6& q_ddot_ff = Vec6::Zero(), const Vec6& w_model = Vec6::Zero()) noexcept;
 
   void set_dob_enabled(bool on) noexcept { dob_enabled_ = on; }
   bool dob_enabled() const noexcept { return dob_enabled_; }

@@ -86,6 +86,14 @@ void point_kinematics(const KinematicsState& ks, RobotFrame frame, const Vec3& r
 /// robot_sq_poses at a precomputed state (same result bit for bit).
 void robot_sq_poses(const AerialManipulator& am, const KinematicsState& ks, std::array<Pose3, kNumRobotSQs>& out) noexcept;
 
+/// The generalized force [N; N m, Euler-angle coordinates] that holds the arm's weight: its
+/// point masses m_k (link midpoints, end-effector; ArmSettings) at body positions s_k give
+/// w = [0; Q^T sum_k s_k x R^T (m_k g e3)]. The force rows are zero because M^ and G^ carry the
+/// total mass. It is the gradient of the arm's potential energy sum_k m_k g z_k w.r.t. the Euler
+/// angles (tested against finite differences) and the static part of the arm's reaction that the
+/// plant simulates and that the inner loop otherwise leaves to the DOB.
+Vec6 arm_weight_wrench(const AerialManipulator& am, const KinematicsState& ks) noexcept;
+
 /// SE(2) poses of the eight 2D robot SQs from z_sys = [x, y, psi, theta1, theta3].
 void planar_poses(const AerialManipulator& am, const Vec5& z, std::array<Pose2, kNumRobotSQs>& out) noexcept;
 /// End-effector [x, y, heading] in the plane.

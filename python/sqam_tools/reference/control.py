@@ -109,7 +109,7 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     m = model or AerialManipulator(config)
     c = m.config["controller"]
     s = {"barrier_enabled": True, "slack_l1": 1e4, "slack_l2": 1e5, "disturbance_bound": 0.0,
-         "ref_speed_max": 0.3, "ref_rate_max": 1.0, "tilt_max": 0.35}
+         "ref_speed_max": 0.3, "ref_rate_max": 1.0, "tilt_max": 0.35, "arm_weight_feedforward": True}
     s.update(safety or {})
     if robot_sqs is None:
         from ..model import AerialManipulator as CoreAM
@@ -136,7 +136,9 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     v_ff = np.where(held, 0.0, q_dot_t)
     a_ff = np.where(held, 0.0, q_ddot_t)
     u_q = a_ff - Kd * q_dot + Kp * e  # q_ddot = K_d q_dot_d + u_q (eq. 15 with the target's acceleration)
-    c0 = M @ u_q + CG - d_hat
+    # the arm's weight wrench fed forward (SafetySettings.arm_weight_feedforward; dob.hpp w_model)
+    w_arm = m.arm_weight_wrench(q, theta) if s["arm_weight_feedforward"] else np.zeros(6)
+    c0 = M @ u_q + CG + w_arm - d_hat
     Binv = np.linalg.inv(m.allocation(phi))
     A_T = Binv @ M @ np.diag(Kd)
     T0 = Binv @ c0
@@ -189,7 +191,7 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     hv = np.concatenate([hh] + ([np.array(soft_h), np.zeros(ns)] if ns else []))
     z = _solve(P, qv, G, hv, solver)
     x, slack = z[:9], z[9:]
-    tau = M @ (a_ff + Kd * (x[:6] - q_dot) + Kp * e) + CG - d_hat  # eq. 15 with the row's e (+ feed-forward)
+    tau = M @ (a_ff + Kd * (x[:6] - q_dot) + Kp * e) + CG + w_arm - d_hat  # eq. 15 with the row's e (+ feed-forward, arm weight)
     T = m.thrusts(phi, tau)
     q_d_next = q_d + dt * x[:6]
     thd_next = theta_dot_d + dt * x[6:]

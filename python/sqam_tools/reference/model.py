@@ -188,6 +188,17 @@ class AerialManipulator:
     def _position(self, frame, r, xi):
         return xi[:3] + rotation_zyx(xi[3:6]) @ self._s(frame, r, xi[6:9])
 
+    def arm_weight_wrench(self, q, theta):
+        """Generalized force holding the arm's weight (kinematics.hpp arm_weight_wrench):
+        [0; Q^T sum_k s_k x R^T (m_k g e3)], s_k the body positions of the link midpoints and the
+        end-effector, m_k their point masses."""
+        q, theta = np.asarray(q, float), np.asarray(theta, float)
+        R = rotation_zyx(q[3:])
+        down = R.T @ np.array([0.0, 0.0, self.g])
+        pts = ((1, [self.l[0] / 2, 0, 0]), (2, [self.l[1] / 2, 0, 0]), (2, [self.l[1], 0, 0]))
+        tau = sum(mk * np.cross(self._s(f, r, theta), down) for mk, (f, r) in zip(self.arm_masses, pts))
+        return np.r_[np.zeros(3), euler_rate_matrix(q[3:]).T @ tau]
+
     def _jacobian(self, frame, r, xi):
         """Analytic 3x9 Jacobian from derivative matrices dR/dangle (complex-safe)."""
         dRx = lambda a: np.array([[0, 0, 0], [0, -np.sin(a), -np.cos(a)], [0, np.cos(a), -np.sin(a)]])
