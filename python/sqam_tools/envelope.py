@@ -179,6 +179,17 @@ def barrier_envelope(am: AerialManipulator, plant: dict | None, floor: dict | No
             "dob_initial_error_trans": float(wind / m + fl["initial"])}
 
 
+def _level_offset(sq, x0, n, h0: float, level: float) -> float:
+    """Normal offset [m] from x0 (on the level set h = h0 of the obstacle's h = ln G, eq. 14,
+    obstacle frame, n the unit outward normal there) to the level set h = level. h is exactly
+    linear in ln(scale) along rays from the SQ's centre (G(lambda x) = lambda^(2/eps1) G(x)), so
+    the level-h surface is the SQ scaled by exp(h eps1 / 2); the normal distance between two
+    scaled copies at x0 is (lambda_level / lambda_0 - 1) (n . x0): exact on flat faces (boxes),
+    first order in the curvature elsewhere. Positive: the level lies outward of x0."""
+    e1 = float(sq.eps[0])
+    return float((np.exp((level - h0) * e1 / 2.0) - 1.0) * float(n @ x0))
+
+
 @dataclass
 class BarrierPreflight:
     """Where the robust barrier will hold the robot off its timed targets (``barrier_preflight``)."""
@@ -206,14 +217,17 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
 
     At rest on a target the pair's row (eq. 21) reads alpha^2 h >= sigma with sigma =
     max(sigma_co, sum_i |(grad h A_DX,q)_i| kappa_i) (MATH.md 11; the e0 term has decayed), so the
-    barrier keeps h >= h* = sigma / alpha^2: a standoff of (h* - h) / |grad h| metres beyond the
-    target's pose where the target's h is below h*. Evaluated every `stride_s` s on pairs whose
+    barrier keeps h >= h* = sigma / alpha^2: where the target's h is below h*, the vehicle stays
+    off the target by the normal offset to the level h* (``_level_offset``: the SQ's scaling law,
+    not a linearization of h). Evaluated every `stride_s` s on pairs whose
     bounding spheres are closer than `near_m` (the standoff stays below ~0.1 m on this vehicle),
     with the numpy reference's SQ kernel (reference.control.sq_h_derivatives) at the pair's
     critical proxy, not through the controller's code. The robot can give way to one side (it is shifted
     off the plan by the shortfall, ``max_shift_m``); it is ``blocked`` where two pairs with opposite
-    normals (n_a . n_b < -0.5) both fall short by more than the other has to spare. ``ok``: no
-    shift above `tolerance_m` and not blocked."""
+    normals (n_a . n_b < -0.5) both fall short by more than the other has to spare: there the
+    rows cannot all hold at h*, they relax (soft rows, slack), and the certificate against the
+    whole envelope is lost, though h >= 0 may still hold (the sweep's lab runs fly such passages
+    safely). ``ok``: no shift above `tolerance_m` and not blocked."""
     from . import _core
     from .geometry import critical_proxy
     from .reference.control import dob_error_gain, sq_h_derivatives
@@ -261,16 +275,22 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
                     frame, r_loc = f"link{i - 5}", pl + np.array([link_l[i - 6] / 2, 0.0, 0.0])
                 x, J, _ = am.point_jacobian(frame, r_loc, q, th)
                 Rj, tj = pose_j[:3, :3], pose_j[:3, 3]
-                h, gx, _ = sq_h_derivatives(sq_j.a, sq_j.eps, Rj.T @ (np.asarray(x) - tj))
+                dX = Rj.T @ (np.asarray(x) - tj)
+                h, gx, _ = sq_h_derivatives(sq_j.a, sq_j.eps, dX)
                 gn = float(np.linalg.norm(gx))
                 if not gn > 0:
                     continue
                 g = gx @ (Rj.T @ np.asarray(J))
                 sigma = max(sigma_co, float(np.abs(g[:6]) @ kappa))
                 h_req = sigma / alpha**2
-                standoff = max(standoff, h_req / gn)
-                slack = (float(h) - h_req) / gn  # [m] (first order): < 0 = held off the target
-                n = Rj @ gx / gn
+                # The normal offsets to the levels h* and 0 (the surface) from the SQ's scaling
+                # law: h grows much faster than linearly off a box face (eps 0.1), so a first-order
+                # (h* - h) / |grad h| would overstate the shortfall.
+                u = gx / gn
+                s_req = _level_offset(sq_j, dX, u, float(h), h_req)
+                standoff = max(standoff, s_req - _level_offset(sq_j, dX, u, float(h), 0.0))
+                slack = -s_req  # [m]: < 0 = held off the target by that much
+                n = Rj @ u
                 near.append((slack, n, (i, j)))
                 if -slack > worst[0]:
                     worst = (-slack, float(t[k]), [i, j])
@@ -287,10 +307,11 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
     shift, at, pair = worst
     ok = blocked is None and shift <= tolerance_m
     if blocked is not None:
-        msg = (f"the robust barrier (standoff up to {standoff:.3f} m under this disturbance envelope) cannot follow "
-               f"the plan at t = {blocked[0]:.1f} s: robot SQ {blocked[1][0][0]} / obstacle {blocked[1][0][1]} and "
+        msg = (f"the robust barrier's standoff (up to {standoff:.3f} m under this disturbance envelope) cannot be kept "
+               f"on both sides at t = {blocked[0]:.1f} s: robot SQ {blocked[1][0][0]} / obstacle {blocked[1][0][1]} and "
                f"robot SQ {blocked[1][1][0]} / obstacle {blocked[1][1][1]} squeeze it from opposite sides "
-               "(a passage narrower than the robot plus the standoff on both sides)")
+               "(a passage narrower than the robot plus the standoff on both sides): there the soft HOCBF rows "
+               "relax and the margin's certificate does not cover the whole envelope")
     elif shift > tolerance_m:
         msg = (f"the robust barrier will hold the robot up to {shift:.3f} m off the plan (t = {at:.1f} s, robot SQ "
                f"{pair[0]} / obstacle {pair[1]}; standoff up to {standoff:.3f} m under this disturbance envelope)")

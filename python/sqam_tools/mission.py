@@ -64,8 +64,8 @@ TIMING_FIELDS = ("controller_step_ns", "simulation_wall_s", "planning_time_s", "
 
 
 class PreflightRefused(ValueError):
-    """mission.run would not fly: the pre-flight check found that the robust barrier cannot
-    follow the plan (``report``: sqam_tools.envelope.BarrierPreflight as a dict)."""
+    """mission.run(refuse_blocked=True) would not fly: the pre-flight check found a passage where
+    the robust standoff cannot be kept on both sides (``report``: envelope.BarrierPreflight as a dict)."""
 
     def __init__(self, message: str, report: dict):
         super().__init__(message)
@@ -384,7 +384,7 @@ def eef_positions(am: AerialManipulator, q, theta, every: int = 1) -> np.ndarray
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
         check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
         eef_every: int = 5, disturbance: dict | None = None, timing: str | None = None,
-        envelope: dict | None = None, refuse_blocked: bool = True) -> MissionResult:
+        envelope: dict | None = None, refuse_blocked: bool = False) -> MissionResult:
     """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
 
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
@@ -399,8 +399,9 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     `disturbance` overrides). The HOCBF margin's translational envelope comes from it
     (:func:`sqam_tools.envelope.barrier_envelope`) unless `safety` sets those fields itself.
     refuse_blocked: raise :class:`PreflightRefused` instead of flying when the pre-flight check
-    (:func:`sqam_tools.envelope.barrier_preflight`) finds a passage the barrier cannot follow the
-    plan through under this envelope (False: fly anyway; the supervisor stops it, 'blocked').
+    (:func:`sqam_tools.envelope.barrier_preflight`) finds a passage where the robust standoff
+    cannot be kept on both sides under this envelope (default False: fly with the warning; the
+    soft rows relax there, the governor and the supervisor handle a vehicle held off its plan).
     """
     from .planner import plan as make_plan
 

@@ -10,9 +10,10 @@ flies the mission's closed loop (:func:`sqam_tools.mission.run`) and records one
   ``margin_low_N = min T - T_min`` and ``margin_high_N = T_max - max T`` (eq. 22 bounds),
   the independent min robot-obstacle distance (``closest_points`` on the logged poses);
 * ``outcome``: ``flown``, ``plan_failed`` (the perturbed scene is infeasible for the planner:
-  a recorded outcome with its message, not a crash), ``refused`` (the pre-flight check found a
-  passage that the robust barrier cannot follow the plan through under the campaign's
-  envelope; mission.PreflightRefused), ``invalid_scene`` or ``error``;
+  a recorded outcome with its message, not a crash), ``refused`` (only for a job with
+  ``refuse_blocked``: the pre-flight check found a passage where the robust standoff cannot be
+  kept on both sides under the campaign's envelope; mission.PreflightRefused), ``invalid_scene``
+  or ``error``;
 * the controller's barrier is sized for the campaign's worst case (the ranges' largest gust and
   wind, :func:`campaign_envelope`), the same for every run: a run's own draw is not known to it;
 * the planner's status, the controller statuses seen, the step timing p50/p99/max, wall time.
@@ -238,7 +239,7 @@ def run_kwargs(job: dict, params: dict) -> dict:
     """mission.run's keyword arguments (besides the scenario) for a job and its draws."""
     return dict(settle=float(job["settle"]), seed=params["noise_seed"], progress=None,
                 check_every=int(job.get("check_every", 20)), safety=job.get("safety"),
-                envelope=campaign_envelope(job["ranges"]))
+                envelope=campaign_envelope(job["ranges"]), refuse_blocked=bool(job.get("refuse_blocked", False)))
 
 
 def campaign_envelope(ranges: dict) -> dict:

@@ -105,7 +105,7 @@ def test_barrier_preflight_flies_a_wide_gap_and_blocks_a_narrow_one(am):
     assert tight.blocked and not tight.ok, tight.message
     assert tight.blocked_at_s is not None and 3.0 < tight.blocked_at_s < 7.0  # at the wall (x = 1.5 at t = 5 s)
     assert {p[1] for p in tight.blocked_pairs} == {0, 1}  # squeezed between the two wall pieces
-    assert "cannot follow" in tight.message
+    assert "cannot be kept on both sides" in tight.message
     assert loose.standoff_m < tight.standoff_m
     assert not loose.blocked, loose.message  # the floor envelope's standoff fits the 3 cm per side
     assert 0.02 < tight.standoff_m < 0.15
@@ -194,10 +194,12 @@ def test_mission_refuses_a_blocked_plan_before_flying(monkeypatch):
     monkeypatch.setattr(envelope, "barrier_preflight", blocked)
     monkeypatch.setattr(mission, "simulate_controlled", fly)
     with pytest.raises(mission.PreflightRefused, match="squeezed") as exc:
-        mission.run("lab")
+        mission.run("lab", refuse_blocked=True)
     assert exc.value.report["blocked"] and calls["fly"] == 0
     from sqam_tools import sweep
 
     raw, ranges, _ = sweep.prepare("lab")
-    row = sweep.run_one(sweep.jobs_for(raw, ranges, 1, [0])[0])
+    job = sweep.jobs_for(raw, ranges, 1, [0])[0]
+    job["refuse_blocked"] = True
+    row = sweep.run_one(job)
     assert row["outcome"] == "refused" and "squeezed" in row["message"]
