@@ -284,8 +284,9 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
                 sigma = max(sigma_co, float(np.abs(g[:6]) @ kappa))
                 h_req = sigma / alpha**2
                 # The normal offsets to the levels h* and 0 (the surface) from the SQ's scaling
-                # law: h grows much faster than linearly off a box face (eps 0.1), so a first-order
-                # (h* - h) / |grad h| would overstate the shortfall.
+                # law: h grows faster than linearly off a box face (eps 0.1), and a first-order
+                # (h* - h) / |grad h| misstates the offsets (lab's standoff: 0.064 m linearized,
+                # 0.052 m exact; docs/controller.md).
                 u = gx / gn
                 s_req = _level_offset(sq_j, dX, u, float(h), h_req)
                 standoff = max(standoff, s_req - _level_offset(sq_j, dX, u, float(h), 0.0))
