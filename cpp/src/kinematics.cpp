@@ -123,20 +123,14 @@ void arm_point(const ArmFrames& f, RobotFrame frame, const Vec3& r_local, const 
 Vec6 arm_weight_wrench(const AerialManipulator& am, const KinematicsState& ks) noexcept {
   const auto& a = am.settings().arm;
   const Vec3 down_body = ks.R.transpose().col(2) * am.settings().vehicle.gravity;  // R^T g e3
-  const Vec3 zero3 = Vec3::Zero();
-  const struct {
-    RobotFrame frame;
-    double x, m;
-  } pts[3] = {{RobotFrame::Link1, 0.5 * a.link_lengths[0], a.link_masses[0]},
-              {RobotFrame::Link2, 0.5 * a.link_lengths[1], a.link_masses[1]},
-              {RobotFrame::Link2, a.link_lengths[1], a.eef_mass}};
-  Vec3 tau_body = Vec3::Zero();
-  Vec3 s, bias;
-  Mat3 Js;
-  for (const auto& p : pts) {
-    arm_point(ks.arm, p.frame, Vec3(p.x, 0.0, 0.0), zero3, s, Js, bias);
-    tau_body += p.m * s.cross(down_body);
-  }
+  // Body positions of the three point masses from the arm frames (position only: the Jacobian
+  // and bias of arm_point are not needed here).
+  const Pose3& l1 = ks.arm.link[0];
+  const Pose3& l2 = ks.arm.link[1];
+  const Vec3 tau_body = (a.link_masses[0] * (l1.t + (0.5 * a.link_lengths[0]) * l1.R.col(0)) +
+                         a.link_masses[1] * (l2.t + (0.5 * a.link_lengths[1]) * l2.R.col(0)) +
+                         a.eef_mass * (l2.t + a.link_lengths[1] * l2.R.col(0)))
+                            .cross(down_body);
   Vec6 w = Vec6::Zero();
   w.tail<3>().noalias() = ks.Q.transpose() * tau_body;
   return w;

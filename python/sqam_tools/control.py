@@ -176,10 +176,10 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
         gov = (e_full, e_stop, int(n + round(extra / dt)))
     log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th), appear, *ff, governor=gov)
     if gov is None:
-        log["q_t"] = Q
-        log["theta_t"] = Th
-        if ff[0] is not None:
-            log["q_dot_t"] = ff[0]
+        log["q_t"], log["theta_t"] = Q, Th
+        for k, v in (("q_dot_t", ff[0]), ("theta_dot_t", ff[2])):
+            if v is not None:
+                log[k] = v
         return log
     steps = int(log.pop("steps"))
     for k, v in list(log.items()):
@@ -188,8 +188,9 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     tau = log.pop("target_index")
     log["target_time"] = tau * dt
     log["q_t"], log["theta_t"] = _at_index(Q, tau), _at_index(Th, tau)
-    if ff[0] is not None:
-        log["q_dot_t"] = _at_index(ff[0], tau)  # the path's rates at tau (not scaled by the clock's rate)
+    for k, v in (("q_dot_t", ff[0]), ("theta_dot_t", ff[2])):
+        if v is not None:  # the path's rates at tau (not scaled by the clock's rate)
+            log[k] = _at_index(v, tau)
     return log
 
 

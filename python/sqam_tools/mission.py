@@ -525,13 +525,6 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
                                      and summary["ring_passed"] is not False)
     log["clearance_t"] = np.asarray(log["t"])[c_idx]
     log["clearance_m"] = c_dist
-    if "target_time" in log:  # the targets' rates as flown (at the governor's time)
-        from .control import _at_index
-
-        tau = np.asarray(log["target_time"]) / dt
-        log["q_dot_t"], log["theta_dot_t"] = _at_index(tg.q_dot, tau), _at_index(tg.theta_dot, tau)
-    else:
-        log["q_dot_t"], log["theta_dot_t"] = tg.q_dot, tg.theta_dot
     return MissionResult(sc, p, log, summary, obstacles, phases, eef, eef_t, opts, tg)
 
 

@@ -19,15 +19,12 @@ import pytest
 from sqam_tools import envelope, mission
 from sqam_tools.control import collision_depth, simulate_controlled
 from sqam_tools.geometry import Superquadric
+from sqam_tools.poses import pose3
 from sqam_tools.reference.model import gust_force
 
 
-def _box(center, half, yaw=0.0):
-    c, s = np.cos(yaw), np.sin(yaw)
-    T = np.eye(4)
-    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    T[:3, 3] = center
-    return Superquadric(list(half), [0.1, 0.1]), T
+def _box(center, half):
+    return Superquadric(list(half), [0.1, 0.1]), pose3(center)
 
 
 @pytest.mark.parametrize("rise,turb", [(0.5, 0.3), (0.2, 0.0), (1.0, 0.5), (0.35, 0.15)])
