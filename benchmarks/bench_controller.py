@@ -64,7 +64,7 @@ def main():
         k, v = kv.split("=", 1)
         overrides[k] = v.lower() in ("1", "true") if v.lower() in ("0", "1", "true", "false") else float(v)
     am = st.AerialManipulator()
-    ref_am = RefAM()
+    ref_am = RefAM(am.config)
     robot = am.robot_superquadrics()
     print(f"{'scene':>22} | {'pairs':>5} {'rows':>4} | {'C++ step p50 / p99 / max [us]':>30} | "
           f"{'proxies':>7} {'assembly':>8} {'QP':>6} {'inner':>6} [us p50] | {'ref p50 [us]':>12} {'ratio':>7}")

@@ -144,7 +144,7 @@ def main():
     n_ref = 300 if args.quick else 2000
 
     am = st.AerialManipulator()
-    am_ref = ref.AerialManipulator()
+    am_ref = ref.AerialManipulator(am.config)
     ctrl = _core.DobController(am._core)
 
     # ---- inner loop

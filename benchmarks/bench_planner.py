@@ -5,16 +5,17 @@ Run (after installing the package into a venv)::
     python benchmarks/bench_planner.py                    # lab, tree, pillars; 30 / 3 repeats
     python benchmarks/bench_planner.py --repeats 50 --numpy-repeats 5 --scenarios lab
 
-What is timed: ``sqam_tools.planner.plan(scenario, backend=..., compute_metrics=False)``'s own
+What is timed: ``sqam_tools.planner.plan(scenario, local_planner=..., compute_metrics=False)``'s own
 wall-clock ``timing["planning_s"]`` = the validity checks (start collision, target inside an
 obstacle, reachability) + the global planner (SQ-proxy Voronoi cells, boundary graph, Dijkstra,
 via points) + the local planner (eq. 10a-b integration and settling). Loading the YAML files and
 the metrics are outside the timer. The robot and scenario files are parsed once per run.
 
 Peer in the same run: the same planner with the local planner's potential, derivatives and
-integration loop in numpy (``sqam_tools.reference.planner``, ``backend="numpy"``); its proximity
-queries use ``sqam_tools.reference.closest_points`` when that numpy kernel exists, else the C++
-kernel (printed as "proximity"). The global planner is the same Python code in both columns.
+integration loop in numpy (``sqam_tools.reference.planner`` through the tests' parity adapter
+``parity.run_local_numpy`` passed as ``local_planner``); its proximity queries use
+``sqam_tools.reference.closest_points`` (printed as "proximity"). The global planner is the same
+Python code in both columns.
 
 Output: wall-clock p50 / p90 / max per scenario and backend (ms), the global / local split,
 the thread-CPU p50 (insensitive to other processes on shared cores) and the numpy / C++ ratio
@@ -24,12 +25,19 @@ Timing noise: run on an idle machine (the figures scale with the load of shared 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from sqam_tools.planner import plan
 from sqam_tools.scenario import load_scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python" / "tests"))
+from parity import run_local_numpy  # noqa: E402  (the numpy planner stays out of the product)
+
+LOCAL = {"cpp": None, "numpy": run_local_numpy}
 
 
 def _stats(x):
@@ -51,7 +59,7 @@ def main(argv=None):
         for backend, reps in (("cpp", args.repeats), ("numpy", args.numpy_repeats)):
             tot, glob, loc, cpu, note = [], [], [], [], ""
             for _ in range(reps):
-                p = plan(sc, backend=backend, compute_metrics=False)
+                p = plan(sc, local_planner=LOCAL[backend], compute_metrics=False)
                 tot.append(p.timing["planning_s"])
                 glob.append(p.timing["global_s"])
                 loc.append(p.timing["local_s"])

@@ -3,7 +3,7 @@
 Sub-commands grow with the project; each prints a short summary and writes its artefacts.
 
     sqam demo [--out DIR]     geometry demo: SQ shapes, closest points, critical proxies
-    sqam plan SCENARIO [--json OUT.json] [--npz OUT.npz] [--plot OUT.png] [--backend cpp|numpy]
+    sqam plan SCENARIO [--json OUT.json] [--npz OUT.npz] [--plot OUT.png]
                    [--timing feasible|paper] [--html [OUT.html]]
                               whole-body plan (Voronoi + equilibrium manifold), Table-1 metrics,
                               the approach's timing (speed profile in the plot)
@@ -96,7 +96,7 @@ def _plan(args: argparse.Namespace) -> int:
     from .planner import plan
     from .timing import plan_timing
 
-    p = plan(args.scenario, backend=args.backend)
+    p = plan(args.scenario)
     m = p.metrics
     timed = plan_timing(p, args.timing)
     c = timed["check"]
@@ -116,7 +116,8 @@ def _plan(args: argparse.Namespace) -> int:
           f"{', '.join(p.info['obstacles_out_of_plane']) or 'none'}")
     if args.json:
         doc = {k: m[k] for k in ("planning_time_s", "min_distance_m", "arc_length_m", "jerkiness", "reached")}
-        doc.update({"scenario": p.scenario.name, "backend": args.backend, "definitions": metrics.DEFINITIONS,
+        doc.update({"scenario": p.scenario.name, "backend": "cpp",  # the C++ local planner (the numpy one is the tests' oracle)
+                    "definitions": metrics.DEFINITIONS,
                     "details": {k: v for k, v in m.items() if k not in doc}, "timing": p.timing,
                     "info": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in p.info.items()},
                     "trajectory_timing": {"timing": timed["timing"], "approach_duration_s": timed["duration_s"],
@@ -344,7 +345,6 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--json", help="write the Table-1 metrics and their definitions")
     pl.add_argument("--npz", help="write s, z_sys, eef, u, body/obstacle poses and shapes")
     pl.add_argument("--plot", help="write the Fig. 4 style figure (PNG)")
-    pl.add_argument("--backend", default="cpp", choices=("cpp", "numpy"), help="local planner kernels")
     _timing_arg(pl)
     pl.add_argument("--html", nargs="?", const="replay.html", metavar="OUT.html",
                     help="write the interactive 3D replay of the plan (default replay.html; docs/replay.md)")

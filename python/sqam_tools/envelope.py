@@ -221,8 +221,8 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
     off the target by the normal offset to the level h* (``_level_offset``: the SQ's scaling law,
     not a linearization of h). Evaluated every `stride_s` s on pairs whose
     bounding spheres are closer than `near_m` (the standoff stays below ~0.1 m on this vehicle),
-    with the numpy reference's SQ kernel (reference.control.sq_h_derivatives) at the pair's
-    critical proxy, not through the controller's code. The robot can give way to one side (it is shifted
+    with the SQ kernel (``Superquadric.h`` / ``grad``) at the pair's critical proxy and kappa from
+    ``_core.dob_error_gain`` (the controller's own error bound), not through the controller's step. The robot can give way to one side (it is shifted
     off the plan by the shortfall, ``max_shift_m``); it is ``blocked`` where two pairs with opposite
     normals (n_a . n_b < -0.5) both fall short by more than the other has to spare: there the
     rows cannot all hold at h*, they relax (soft rows, slack), and the certificate against the
@@ -230,8 +230,6 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
     safely). ``ok``: no shift above `tolerance_m` and not blocked."""
     from . import _core
     from .geometry import critical_proxy
-    from .reference.control import dob_error_gain, sq_h_derivatives
-    from .reference.model import rotation_zyx
 
     s = {f: getattr(_core.SafetySettings(), f) for f in ("disturbance_rate_trans", "disturbance_range_trans",
                                                           "disturbance_rate_rot", "disturbance_range_rot")}
@@ -241,7 +239,7 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
     kap = []
     for ax, (r, D) in ((0, ("disturbance_rate_trans", "disturbance_range_trans")),
                        (3, ("disturbance_rate_rot", "disturbance_range_rot"))):
-        kap.append(dob_error_gain(float(c["dob_eps"][ax]), float(c["dob_a0"][ax]), float(c["dob_a1"][ax]),
+        kap.append(_core.dob_error_gain(float(c["dob_eps"][ax]), float(c["dob_a0"][ax]), float(c["dob_a1"][ax]),
                                   float(s[r]), float(s[D]), dt))
     kappa = np.r_[[kap[0]] * 3, [kap[1]] * 3]
     alpha, sigma_co = float(c["alpha_co"]), float(c["sigma_co"])
@@ -257,7 +255,7 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
         q, th = np.asarray(q_t[k], float), np.asarray(theta_t[k], float)
         poses = am.body_poses(q, th)
         Tw = np.eye(4)
-        Tw[:3, :3], Tw[:3, 3] = rotation_zyx(q[3:]), q[:3]
+        Tw[:3, :3], Tw[:3, 3] = _core.rotation_zyx(q[3:]), q[:3]
         near = []
         for i, sq in enumerate(robot):
             for j, (sq_j, pose_j) in enumerate(obstacles):
@@ -265,8 +263,8 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
                 gap = np.linalg.norm(poses[i][:3, 3] - pose_j[:3, 3]) - r_rob[i] - r_obs[j]
                 if gap > near_m:  # the bounding spheres' gap is a lower bound on the distance
                     continue
-                # The pair's h and its gradient at the critical proxy (eq. 13-14, 21), as the
-                # numpy reference assembles them (reference.control.hocbf_terms), on C++ kinematics.
+                # The pair's h and its gradient at the critical proxy (eq. 13-14, 21), assembled
+                # as in the controller's barrier rows (MATH.md 11), on C++ kinematics.
                 pl = np.asarray(critical_proxy(sq, poses[i], sq_j, pose_j).point_local, float)
                 if i < 6:
                     Tb = np.linalg.solve(Tw, poses[i])
@@ -276,7 +274,7 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
                 x, J, _ = am.point_jacobian(frame, r_loc, q, th)
                 Rj, tj = pose_j[:3, :3], pose_j[:3, 3]
                 dX = Rj.T @ (np.asarray(x) - tj)
-                h, gx, _ = sq_h_derivatives(sq_j.a, sq_j.eps, dX)
+                h, gx = float(sq_j.h(dX)), np.asarray(sq_j.grad(dX, of="h"), float)
                 gn = float(np.linalg.norm(gx))
                 if not gn > 0:
                     continue

@@ -73,6 +73,7 @@ def am():
 @pytest.fixture(scope="module")
 def ref_am():
     """The numpy reference's model of the same file."""
+    from sqam_tools.config import load_config
     from sqam_tools.reference.model import AerialManipulator
 
-    return AerialManipulator()
+    return AerialManipulator(load_config())  # the reference takes the validated dict

@@ -21,7 +21,7 @@ N_RANDOM = 200
 
 @pytest.fixture(scope="module")
 def am_ref():
-    return ref.AerialManipulator()
+    return ref.AerialManipulator(load_config())
 
 
 def rand_phi(rng=RNG, pitch=1.3):

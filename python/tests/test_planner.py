@@ -10,8 +10,11 @@ import yaml
 import sqam_tools as st
 from sqam_tools import _core, metrics
 from sqam_tools.planner import ViaOptions, plan
-from sqam_tools.planner.local import local_settings, reference_settings, run_local
+from sqam_tools.planner.kinematics import PlanarKinematics
+from sqam_tools.planner.local import local_settings, run_local
 from sqam_tools.reference import planner as rp
+
+from parity import reference_settings, run_local_numpy  # noqa: E402  (tests/ is on sys.path)
 from sqam_tools.scenario import config_dir, load_scenario
 
 SCENARIOS = ["lab", "tree", "pillars"]
@@ -153,6 +156,27 @@ def test_settings_are_validated(am):
         local_settings(am.config, margine=0.1)
 
 
+def _ref_poses(geom, Z):
+    """(N, 8, 3, 3) robot SQ poses from the numpy reference, one state at a time."""
+    return np.stack([geom.sq_poses(z) for z in np.asarray(Z, float)])
+
+
+def test_vectorized_planar_kinematics_match_the_model_and_the_reference(am):
+    """PlanarKinematics (plan outputs, metrics, baselines) against the C++ model's planar_poses /
+    planar_eef and the reference's chain of frames, on random states."""
+    kin, geom = PlanarKinematics.from_config(am.config), rp.Geometry.from_config(am.config)
+    rng = np.random.default_rng(7)
+    Z = np.c_[rng.uniform(-3, 3, (40, 2)), rng.uniform(-np.pi, np.pi, 40), rng.uniform(-1.5, 1.5, (40, 2))]
+    P, E = kin.sq_poses_many(Z), kin.eef_many(Z)
+    assert P.shape == (40, 8, 3, 3) and E.shape == (40, 3)
+    for z, Pk, Ek in zip(Z, P, E):
+        np.testing.assert_allclose(Pk, am.planar_poses(z), atol=1e-12)
+        np.testing.assert_allclose(Pk, geom.sq_poses(z), atol=1e-12)
+        np.testing.assert_allclose(Ek[:2], am.planar_eef(z)[:2], atol=1e-12)
+        np.testing.assert_allclose(Ek, geom.eef(z), atol=1e-12)
+        assert np.isclose(np.cos(Ek[2] - am.planar_eef(z)[2]), 1.0, atol=1e-12)
+
+
 # ------------------------------------------------------------------------------ scenarios
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_scenario_reaches_the_target_without_collision(plans, name):
@@ -165,7 +189,7 @@ def test_scenario_reaches_the_target_without_collision(plans, name):
     k = m["min_distance_at"]["s"]
     su = np.clip(np.linspace(k - 0.02, k + 0.02, 81), 0, 1)
     geom = rp.Geometry.from_config(st.AerialManipulator(str(p.scenario.robot)).config)
-    D = metrics.signed_distances(geom.sq_poses_many(p.z_at(su)), p.body_shapes, p.obstacle_poses, p.obstacle_shapes, 256)
+    D = metrics.signed_distances(_ref_poses(geom, p.z_at(su)), p.body_shapes, p.obstacle_poses, p.obstacle_shapes, 256)
     assert D.min() > 0.0
     assert np.all(np.diff(p.s) > 0) and p.s[0] == 0.0 and p.s[-1] == 1.0
     assert np.allclose(p.z_sys[0], p.scenario.start)
@@ -187,8 +211,8 @@ def test_numpy_kernels_run_the_same_algorithm(plans, am):
     p = plans["lab"]
     sc = p.scenario
     args = (am, am.config, sc.obstacle_shapes2(), sc.obstacle_poses2(), sc.start, p.u_via, p.s_via)
-    s1, z1, u1, i1 = run_local(*args, backend="cpp")
-    s2, z2, u2, i2 = run_local(*args, backend="numpy", proximity="cpp")  # same proximity kernel
+    s1, z1, u1, i1 = run_local(*args)
+    s2, z2, u2, i2 = run_local_numpy(*args, proximity="cpp")  # same proximity kernel
     assert abs(len(s1) - len(s2)) <= 2
     assert np.abs(z1[-1] - z2[-1]).max() < 1e-6
     n = min(len(s1), len(s2)) // 2
@@ -211,7 +235,7 @@ def test_adaptive_margin_follows_the_target_clearance(plans):
                                  p.obstacle_shapes, p.obstacle_poses)
         z_t = _check_reach(p.scenario, cfg, pl)
         geom = rp.Geometry.from_config(cfg)
-        D = metrics.signed_distances(geom.sq_poses_many(z_t[None]), p.body_shapes, p.obstacle_poses, p.obstacle_shapes, 512)
+        D = metrics.signed_distances(_ref_poses(geom, z_t[None]), p.body_shapes, p.obstacle_poses, p.obstacle_shapes, 512)
         assert c_t == pytest.approx(float(D.min()), abs=2e-3), name
         # the settled state keeps (nearly) the margin: the whole plan cannot exceed c_t
         assert p.metrics["min_distance_m"] <= c_t + 2e-3

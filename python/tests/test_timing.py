@@ -22,7 +22,7 @@ from sqam_tools.scenario import load_scenario
 
 @pytest.fixture(scope="module")
 def refm():
-    return ref.AerialManipulator()
+    return ref.AerialManipulator(load_config())
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import _core, metrics
 from ..model import AerialManipulator
-from ..reference.planner import Geometry
+from ..planner.kinematics import PlanarKinematics
 from ..scenario import Scenario, load_scenario
 
 
@@ -23,7 +23,7 @@ class Problem:
     scenario: Scenario
     am: AerialManipulator
     cfg: dict
-    geom: Geometry
+    geom: PlanarKinematics
     body_shapes: np.ndarray        # (8, 3) robot 2D SQs (a1, a2, eps)
     obstacle_shapes: np.ndarray    # (m, 3) true obstacle 2D SQs
     obstacle_poses: np.ndarray     # (m, 3, 3)
@@ -50,7 +50,7 @@ def make_problem(scenario) -> Problem:
     checker = _core.PlanarCollisionChecker(am._core, shapes, poses)
     lo = np.deg2rad(np.asarray(cfg["arm"]["joint_min_deg"], float))[[0, 2]]
     hi = np.deg2rad(np.asarray(cfg["arm"]["joint_max_deg"], float))[[0, 2]]
-    return Problem(sc, am, cfg, Geometry.from_config(cfg), body_shapes, shapes, poses, checker, lo, hi)
+    return Problem(sc, am, cfg, PlanarKinematics.from_config(cfg), body_shapes, shapes, poses, checker, lo, hi)
 
 
 @dataclass

@@ -8,8 +8,10 @@
   (smoothstep weights).
 * :func:`local_settings` builds ``sqam_tools._core.LocalPlannerSettings`` from the robot file's
   ``planner:`` section (Table 2: d0, k_min, k_max, K_tgt) and the planner options below.
-* :func:`run_local` integrates eq. 10a-b with the C++ planner (``backend="cpp"``) or with the
-  numpy kernels of :mod:`sqam_tools.reference.planner` (``backend="numpy"``, same algorithm).
+* :func:`run_local` integrates eq. 10a-b with the C++ planner. The numpy reference of the same
+  algorithm (``sqam_tools.reference.planner.run``) is not reachable from here: the product never
+  imports the reference; the tests (python/tests/parity.py) adapt it to :func:`run_local`'s
+  signature and pass it to :func:`sqam_tools.planner.plan` as ``local_planner``.
 """
 from __future__ import annotations
 
@@ -70,12 +72,6 @@ def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
             raise ValueError(f"local planner: unknown setting {k!r} (known: {', '.join(_core.LocalPlannerSettings._fields)})")
         setattr(st, k, v)
     return st
-
-
-def reference_settings(st: "_core.LocalPlannerSettings"):
-    from ..reference.planner import Settings
-
-    return Settings(**{k: (np.array(getattr(st, k)) if k == "K_tgt" else getattr(st, k)) for k in _core.LocalPlannerSettings._fields})
 
 
 def _smooth(x, sigma: float):
@@ -180,46 +176,17 @@ def approach_splice(points, target, length: float, clearance, body_ok, step: flo
     return pts[keep], True
 
 
-def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via, backend: str = "cpp",
-              settings: "_core.LocalPlannerSettings | None" = None, planner: "_core.PlanarPlanner | None" = None,
-              proximity: str = "auto"):
-    """Integrate eq. 10a-b; returns (s, z, u, info). ``am`` is a sqam_tools.AerialManipulator.
-
-    proximity (numpy backend only): "auto" = the numpy closest points of sqam_tools.reference
-    when it provides them, else the C++ kernel; "cpp" / "numpy" force one.
-    """
+def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via,
+              settings: "_core.LocalPlannerSettings | None" = None, planner: "_core.PlanarPlanner | None" = None):
+    """Integrate eq. 10a-b with the C++ planner; returns (s, z, u, info). ``am`` is a
+    sqam_tools.AerialManipulator; ``planner`` a PlanarPlanner to reuse (reset first), else one is
+    built on the obstacles with ``settings`` (default :func:`local_settings` of cfg)."""
     st = settings or local_settings(cfg)
-    if backend == "cpp":
-        pl = planner or _core.PlanarPlanner(am._core, st, obstacle_shapes, obstacle_poses)
-        pl.reset()
-        s, z, u, info = pl.run(z0, u_via, s_via)
-        info["status"] = str(info["status"])
-        return s, z, u, info
-    if backend == "numpy":
-        from .. import reference
-        from ..reference import planner as rp
-
-        geom = rp.Geometry.from_config(cfg)
-        # Proximity: the numpy closest points of sqam_tools.reference when it provides them,
-        # else the C++ kernel (reported in info["proximity"]).
-        has_numpy = hasattr(reference, "closest_points") and hasattr(reference, "Superquadric")
-        if proximity == "numpy" and not has_numpy:
-            raise ValueError("proximity='numpy': sqam_tools.reference has no closest_points")
-        if proximity not in ("auto", "cpp", "numpy"):
-            raise ValueError(f"proximity must be 'auto', 'cpp' or 'numpy', got {proximity!r}")
-        if has_numpy and proximity != "cpp":
-            geo, which = reference, "numpy"
-        else:
-            from .. import geometry as geo
-
-            which = "cpp"
-        robot = [geo.Superquadric(a[:2], [a[2]]) for a in geom.shapes]
-        obst = [geo.Superquadric(a[:2], [a[2]]) for a in np.asarray(obstacle_shapes)]
-        s, z, u, info = rp.run(geom, reference_settings(st), z0, u_via, s_via, robot, obst,
-                               np.asarray(obstacle_poses), geo.closest_points)
-        info["proximity"] = which
-        return s, z, u, info
-    raise ValueError(f"backend must be 'cpp' or 'numpy', got {backend!r}")
+    pl = planner or _core.PlanarPlanner(am._core, st, obstacle_shapes, obstacle_poses)
+    pl.reset()
+    s, z, u, info = pl.run(z0, u_via, s_via)
+    info["status"] = str(info["status"])
+    return s, z, u, info
 
 
-__all__ = ["DEFAULTS", "ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "reference_settings", "asdict"]
+__all__ = ["DEFAULTS", "ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "asdict"]

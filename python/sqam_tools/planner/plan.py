@@ -19,8 +19,8 @@ from .. import _core, geometry, metrics
 from ..geometry import Superquadric
 from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
-from ..reference.planner import Geometry
 from .flight_level import FlightLevel, PlanarObstacles, planar_obstacles
+from .kinematics import PlanarKinematics
 from .local import DEFAULTS, ViaOptions, approach_splice, attracting_poses, local_settings, run_local
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
@@ -220,11 +220,15 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     return PathCost(clearance, r_body, arm_zone, penalty, border_factor)
 
 
-def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings: dict | None = None,
+def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
          adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
          flight_level: FlightLevel = FlightLevel()) -> Plan:
-    """Plan a scenario (bundled name, path, dict or Scenario). backend: 'cpp' or 'numpy' (local planner kernels).
+    """Plan a scenario (bundled name, path, dict or Scenario).
+
+    local_planner: the integration of eq. 10a-b, a callable with :func:`~.local.run_local`'s
+    signature (None: run_local, the C++ planner); the tests and benchmarks/bench_planner.py pass
+    the numpy reference's loop through it (python/tests/parity.py).
 
     adaptive_margin: d' from the target clearance (:class:`AdaptiveMargin`); None, or an explicit
     ``settings={"margin": ...}``, keeps a fixed d'. flight_level: the robot's vertical band
@@ -271,7 +275,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
     points, approach = approach_splice(path.points, sc.target, vo.approach_length, cost.clearance, body_ok, 0.04)
     u_via, s_via = attracting_poses(points, eef0, sc.target, vo)
     t_global = time.perf_counter()
-    s, z, u, info = run_local(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, backend, st, planner)
+    s, z, u, info = (local_planner or run_local)(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, st, planner)
     t_local, c_local = time.perf_counter(), time.thread_time()
 
     # The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
@@ -287,7 +291,7 @@ def plan(scenario, backend: str = "cpp", via: ViaOptions | None = None, settings
         s_out[:n_path] *= 1.0 - settle_fraction
         s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
     z_out, u_out = z, u
-    geom = Geometry.from_config(cfg)
+    geom = PlanarKinematics.from_config(cfg)
     eef = geom.eef_many(z_out)
     poses = geom.sq_poses_many(z_out)
     timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,

@@ -4,9 +4,11 @@ Same inputs as ``Controller.step`` plus the controller's internal state (q_d, th
 theta_dot_d and the DOB estimate d_hat), every QP row built with numpy from
 :mod:`sqam_tools.reference.model` (dynamics, allocation, point Jacobians) and a numpy superquadric
 kernel (:func:`sq_h_derivatives`, log-space, eq. 14), and the QP solved by qpsolvers (DAQP,
-quadprog or OSQP) with the soft rows' slacks as explicit variables. The one non-numpy kernel is
-the proxy point itself, taken from :func:`sqam_tools.critical_proxy` (cold start, converged), which
-has its own tests against dense sampling. No pair skipping (every pair gets a row).
+quadprog or OSQP) with the soft rows' slacks as explicit variables. The proxy point is the
+reference's own :func:`sqam_tools.reference.geometry.critical_proxy` (cold start, converged; it
+has its own tests against the C++ kernel and dense sampling). Shapes may be any objects with
+``a`` and ``eps`` (e.g. sqam_tools.Superquadric); they are rebuilt as reference Superquadrics.
+No pair skipping (every pair gets a row).
 
 Readable first, fast second: the benchmark reports its cost next to the C++ step.
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import Superquadric, critical_proxy
 from .model import AerialManipulator, euler_rate_matrix, rotation_zyx
 
 _N_ROBOT_SQ = 8
@@ -50,6 +53,11 @@ def sq_h_derivatives(a, eps, x):
     return float(h), g, H
 
 
+def _as_reference(sq) -> Superquadric:
+    """A reference Superquadric with the shape of `sq` (anything with ``a`` and ``eps``)."""
+    return sq if isinstance(sq, Superquadric) else Superquadric(np.asarray(sq.a, float), np.asarray(sq.eps, float))
+
+
 def _frame_point(model: AerialManipulator, i: int, q, theta, point_local):
     """(frame, r): the proxy of robot SQ i fixed in its body (0) or link (1, 2) frame."""
     if i < 6:
@@ -64,11 +72,9 @@ def _frame_point(model: AerialManipulator, i: int, q, theta, point_local):
 
 def hocbf_terms(model: AerialManipulator, robot_sq, obstacle, q, q_dot, theta, theta_dot, i: int):
     """h, grad h, hess h, A_DX, b_DX, Delta X, Delta X_dot of pair (robot SQ i, obstacle) (eq. 13-14, 21)."""
-    from ..geometry import critical_proxy
-
     sq_j, pose_j = obstacle
     poses = model.body_poses(q, theta)
-    pr = critical_proxy(robot_sq, poses[i], sq_j, pose_j)
+    pr = critical_proxy(_as_reference(robot_sq), poses[i], _as_reference(sq_j), pose_j)
     frame, r = _frame_point(model, i, q, theta, np.asarray(pr.point_local, float))
     x, J, Jd_xid = model.point_jacobian(frame, r, q, theta, q_dot, theta_dot)
     Rj, tj = np.asarray(pose_j)[:3, :3], np.asarray(pose_j)[:3, 3]
@@ -112,9 +118,7 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
          "ref_speed_max": 0.3, "ref_rate_max": 1.0, "tilt_max": 0.35, "arm_weight_feedforward": True}
     s.update(safety or {})
     if robot_sqs is None:
-        from ..model import AerialManipulator as CoreAM
-
-        robot_sqs = CoreAM(m.config).robot_superquadrics()
+        robot_sqs = m.robot_superquadrics()
     q, q_dot, theta, theta_dot = (np.asarray(v, float) for v in (q, q_dot, theta, theta_dot))
     q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat = (np.asarray(v, float) for v in (q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat))
     z6, z3 = np.zeros(6), np.zeros(3)

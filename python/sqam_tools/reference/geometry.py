@@ -37,7 +37,27 @@ def _invalid(context, field_name, index, value, code):
 
 
 # ----------------------------------------------------------------------------------- poses
-from ..poses import pose2, pose3  # noqa: E402,F401  (pure numpy, shared)
+def pose2(x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> np.ndarray:
+    """3x3 homogeneous planar pose (the reference's own; test_geometry compares it with sqam_tools.pose2)."""
+    T = np.eye(3)
+    T[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+    T[:2, 2] = x, y
+    return T
+
+
+def pose3(position=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """4x4 homogeneous pose from a position and ZYX Euler angles: R = Rz(yaw) Ry(pitch) Rx(roll),
+    built as the product of the three elementary rotations."""
+    T = np.eye(4)
+    for axis, angle in ((2, rpy[2]), (1, rpy[1]), (0, rpy[0])):
+        E = np.eye(3)
+        i, j = [k for k in range(3) if k != axis]
+        c, s = math.cos(angle), math.sin(angle)
+        E[i, i], E[j, j] = c, c
+        E[i, j], E[j, i] = (-s, s) if axis != 1 else (s, -s)
+        T[:3, :3] = T[:3, :3] @ E
+    T[:3, 3] = position
+    return T
 
 
 def _float_array(obj, name):

@@ -4,7 +4,9 @@ Written independently of the C++ where it can be: Xi is MATH.md 3's explicit tab
 builds it from the rotor geometry), B^-1 tau is a dense solve (the C++ uses the structure),
 poses come from chains of 4x4 transforms, Q_dot and J_dot xi_dot come from complex-step
 derivatives (exact to rounding) of Q and of the analytic Jacobian, and the plant's RHS is
-assembled in the world frame. Same names and signatures as :mod:`sqam_tools.model`.
+assembled in the world frame. Same names and signatures as :mod:`sqam_tools.model`, except that
+the configuration is a plain dict (the tests load and validate config/am.yaml with
+``sqam_tools.load_config`` and pass the result): the reference reads no files.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ import math
 import numpy as np
 import scipy.linalg
 
-from ..config import load_config
+from .geometry import Superquadric
 
 _H = 1e-30  # complex-step size
 
@@ -69,8 +71,11 @@ def _homog(R, t):
 class AerialManipulator:
     """Numpy reference with the same surface as :class:`sqam_tools.AerialManipulator`."""
 
-    def __init__(self, config=None):
-        c = load_config(config)
+    def __init__(self, config: dict):
+        if not isinstance(config, dict):
+            raise TypeError("reference AerialManipulator: config must be the configuration dict "
+                            f"(e.g. sqam_tools.load_config()), got {type(config).__name__}")
+        c = config
         self.config = c
         v, a = c["vehicle"], c["arm"]
         self.m = v["mass"]
@@ -230,6 +235,15 @@ class AerialManipulator:
         J = self._jacobian(f, r_local, xi)
         Jd = self._jacobian(f, r_local, xi + 1j * _H * xid).imag / _H
         return self._position(f, np.asarray(r_local, float), xi), J, Jd @ xid
+
+    def robot_superquadrics(self, planar: bool = False):
+        """The eight robot SQs as reference Superquadrics: six propeller discs, then the links
+        (semi-axes l_k / 2 along the link and its half width across it); ``planar``: top views."""
+        arm, pr = self.config["arm"], self.config["propellers"]
+        discs = [(np.asarray(pr["semi_axes"], float), np.asarray(pr["eps"], float))] * 6
+        links = [(np.array([0.5 * L, w, w]), np.asarray(arm["link_eps"], float))
+                 for L, w in zip(arm["link_lengths"], arm["link_half_widths"])]
+        return [Superquadric(a[:2], e[1:]) if planar else Superquadric(a, e) for a, e in discs + links]
 
     # ------------------------------------------------------------------ planar (MATH.md 7)
     @staticmethod

@@ -9,7 +9,8 @@ Same model as ``cpp/include/sqam/planar_planner.hpp`` (see docs/planner.md):
   points of every (robot SQ, obstacle) pair that the bounding-circle test does not cull.
 * ``run(...)``: the same integration loop as ``PlanarPlanner::run`` (Euler steps of eq. 10b with
   eta h <= 1, point-motion step bound, halving on penetration, settling) with these numpy
-  kernels; used by benchmarks/bench_planner.py as the peer of the C++ planner.
+  kernels; the peer of the C++ planner in test_planner and benchmarks/bench_planner.py, which
+  reach it through the adapter in python/tests/parity.py (the product never imports this file).
 """
 from __future__ import annotations
 
@@ -56,7 +57,8 @@ class Settings:
 
 @dataclass
 class Geometry:
-    """Planar robot geometry (MATH.md 7) from a validated config dict (sqam_tools.load_config)."""
+    """Planar robot geometry (MATH.md 7) from a validated config dict (the tests pass
+    ``sqam_tools.load_config()``); one state at a time, as chains of frames."""
 
     rotors: np.ndarray        # (6, 2) rotor centres in the body frame [m]
     mount: np.ndarray         # (2,) joint-1 centre in the body frame [m]
@@ -93,32 +95,6 @@ class Geometry:
             out[6 + k, :2, :2] = R[1 + k]
             out[6 + k, :2, 2] = j[1 + k] + 0.5 * self.lengths[k] * R[1 + k][:, 0]
         return out
-
-    def sq_poses_many(self, Z):
-        """(N, 8, 3, 3) planar poses of the robot SQs for N states (vectorized sq_poses)."""
-        Z = np.asarray(Z, float)
-        N = len(Z)
-        ang = [Z[:, 2], Z[:, 2] + Z[:, 3], Z[:, 2] + Z[:, 3] + Z[:, 4]]
-        R = [np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2) for a in ang]
-        j0 = Z[:, :2]
-        j1 = j0 + R[0] @ self.mount
-        j2 = j1 + self.lengths[0] * R[1][:, :, 0]
-        out = np.tile(np.eye(3), (N, 8, 1, 1))
-        for i in range(6):
-            out[:, i, :2, :2] = R[0]
-            out[:, i, :2, 2] = j0 + R[0] @ self.rotors[i]
-        out[:, 6, :2, :2] = R[1]
-        out[:, 6, :2, 2] = j1 + 0.5 * self.lengths[0] * R[1][:, :, 0]
-        out[:, 7, :2, :2] = R[2]
-        out[:, 7, :2, 2] = j2 + 0.5 * self.lengths[1] * R[2][:, :, 0]
-        return out
-
-    def eef_many(self, Z):
-        """(N, 3) end-effector poses for N states."""
-        Z = np.asarray(Z, float)
-        P = self.sq_poses_many(Z)
-        tip = P[:, 7, :2, 2] + 0.5 * self.lengths[1] * P[:, 7, :2, 0]
-        return np.c_[tip, Z[:, 2] + Z[:, 3] + Z[:, 4]]
 
     def eef(self, z):
         j, R = self.frames(z)
