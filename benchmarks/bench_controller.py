@@ -14,15 +14,17 @@ sinusoids, arm joint 1 swinging +-0.6 rad) with the target offset in y, so the Q
 
 Timing. sqam: per step, steady_clock around Controller::step inside C++ (``bench_controller``),
 with the per-phase split the step itself reports (proxies / assembly / QP / inner loop).
-Reference: wall time of one numpy + qpsolvers step in Python (all pairs, cold proxies), on a
-sample of the same states; its ratio to the C++ median is printed. Goals (2-core machine, idle):
+Reference: wall time of one numpy + qpsolvers step in Python (all pairs, cold proxies from the
+C++ kernel through python/tests/parity.py, as before the layering split), on a sample of the same states; its ratio to the C++ median is printed. Goals (2-core machine, idle):
 3 obstacles <= 10 us median, 20 obstacles <= 40 us. Figures are p50 / p99 / max over all steps;
 a loaded machine inflates them (run it idle).
 """
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -30,6 +32,9 @@ import sqam_tools as st
 from sqam_tools import _core
 from sqam_tools.reference import control as refc
 from sqam_tools.reference.model import AerialManipulator as RefAM
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python" / "tests"))
+from parity import cpp_critical_proxy  # noqa: E402  (the adapter stays out of the product)
 
 
 def scene(n_obs):
@@ -88,7 +93,8 @@ def main():
             try:
                 refc.step(None, obs, q=qq, q_dot=np.r_[0.2, 0, 0, 0, 0, 0.1], theta=np.r_[0.3, 0, 0], theta_dot=np.r_[0.5, 0, 0],
                           q_t=np.r_[0, 0.3, 1, 0, 0, 0], theta_t=np.zeros(3), q_d=qq, theta_d=np.r_[0.3, 0, 0],
-                          theta_dot_d=np.zeros(3), d_hat=np.zeros(6), solver=a.solver, model=ref_am, robot_sqs=robot)
+                          theta_dot_d=np.zeros(3), d_hat=np.zeros(6), solver=a.solver, model=ref_am, robot_sqs=robot,
+                          proxy=cpp_critical_proxy)
             except RuntimeError:  # the reference solver gave up (OSQP at 1e-12 on the larger QPs): not timed
                 ref_failed += 1
                 continue

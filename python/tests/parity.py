@@ -14,6 +14,17 @@ from sqam_tools.planner.local import local_settings
 from sqam_tools.reference import planner as rp
 
 
+def _cpp_sq(sq) -> "sqam_tools.Superquadric":
+    return sq if isinstance(sq, sqam_tools.Superquadric) else sqam_tools.Superquadric(sq.a, sq.eps)
+
+
+def cpp_critical_proxy(sq_a, pose_a, sq_b, pose_b):
+    """The C++ critical proxy as the proxy solver of ``reference.control.step`` / ``hocbf_terms``
+    (``proxy=``): shapes with ``a`` and ``eps`` of either side, cold start. The numpy reference's
+    own solver gives the same point (test_geometry) at ~0.1 s a pair, too slow for the step tests."""
+    return sqam_tools.critical_proxy(_cpp_sq(sq_a), pose_a, _cpp_sq(sq_b), pose_b)
+
+
 def reference_settings(st: "_core.LocalPlannerSettings") -> rp.Settings:
     """The reference's planner settings with the values of the C++ ones (every field)."""
     return rp.Settings(**{k: (np.array(getattr(st, k)) if k == "K_tgt" else getattr(st, k))

@@ -10,6 +10,8 @@ from sqam_tools import _core
 from sqam_tools.reference import control as refc
 from sqam_tools.reference.model import DobController as RefDob
 
+from parity import cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
+
 CUBOID_A = [0.2, 0.155, 0.515]  # the paper's 0.4 x 0.31 x 1.03 m cuboid (MATH.md 9)
 
 
@@ -79,7 +81,7 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
                  + ref_am.gravity())
         np.testing.assert_allclose(out["d_hat"], d_hat, atol=1e-9)
         ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th_t, q_d=q_d,
-                        theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot,
+                        theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot, proxy=cpp_critical_proxy,
                         error_bound=out["info"]["error_bound"])
         # The QP rows themselves.
         qp = ctrl.qp()
@@ -225,7 +227,7 @@ def test_hocbf_terms_match_finite_differences(am, ref_am, runs):
     for k in range(1500, 9000, 500):
         i, j = (int(v) for v in log["h_pair"][k])
         q, qd, th, thd = log["q"][k], log["q_dot"][k], log["theta"][k], log["theta_dot"][k]
-        terms = refc.hocbf_terms(ref_am, robot[i], obs[j], q, qd, th, thd, i)
+        terms = refc.hocbf_terms(ref_am, robot[i], obs[j], q, qd, th, thd, i, cpp_critical_proxy)
         xidd = (np.concatenate([log["q_dot"][k + 1], log["theta_dot"][k + 1]]) -
                 np.concatenate([log["q_dot"][k - 1], log["theta_dot"][k - 1]])) / (2 * dt)
         hd_pred, hdd_pred = refc.predicted_h_derivatives(terms, xidd)

@@ -17,6 +17,8 @@ from sqam_tools import _core
 from sqam_tools.reference import control as refc
 from sqam_tools.reference.model import DobController as RefDob
 
+from parity import cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
+
 
 # ----------------------------------------------------------------------------- feed-forward
 def _case(rng):
@@ -63,7 +65,7 @@ def test_feedforward_step_matches_numpy_reference(am, ref_am):
         d_hat = (-M @ (ref_am.solve_mass(q[3:], tau_hold - w0) + ref_dob.k1 * qd) + ref_am.coriolis(q[3:], qd[3:])
                  + ref_am.gravity())
         ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th_t, q_d=q_d,
-                        theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot,
+                        theta_d=th_d, theta_dot_d=thd_d, d_hat=d_hat, model=ref_am, robot_sqs=robot, proxy=cpp_critical_proxy,
                         error_bound=out["info"]["error_bound"], **ff)
         qp = ctrl.qp()
         np.testing.assert_allclose(qp["q"], ref["qp"]["q"], atol=1e-9)

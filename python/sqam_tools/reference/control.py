@@ -4,11 +4,16 @@ Same inputs as ``Controller.step`` plus the controller's internal state (q_d, th
 theta_dot_d and the DOB estimate d_hat), every QP row built with numpy from
 :mod:`sqam_tools.reference.model` (dynamics, allocation, point Jacobians) and a numpy superquadric
 kernel (:func:`sq_h_derivatives`, log-space, eq. 14), and the QP solved by qpsolvers (DAQP,
-quadprog or OSQP) with the soft rows' slacks as explicit variables. The proxy point is the
-reference's own :func:`sqam_tools.reference.geometry.critical_proxy` (cold start, converged; it
-has its own tests against the C++ kernel and dense sampling). Shapes may be any objects with
-``a`` and ``eps`` (e.g. sqam_tools.Superquadric); they are rebuilt as reference Superquadrics.
-No pair skipping (every pair gets a row).
+quadprog or OSQP) with the soft rows' slacks as explicit variables. No pair skipping (every pair
+gets a row).
+
+The proxy point is an input: ``proxy`` (a ``critical_proxy(sq_a, pose_a, sq_b, pose_b)`` whose
+result has ``point_local``) defaults to the reference's own
+:func:`sqam_tools.reference.geometry.critical_proxy` (cold start, converged; ~0.1 s a pair in
+Python), with the shapes (any objects with ``a`` and ``eps``, e.g. sqam_tools.Superquadric)
+rebuilt as reference Superquadrics. The parity tests pass the C++ kernel instead
+(python/tests/parity.py ``cpp_critical_proxy``; it has its own tests against this one and dense
+sampling), as the step test did before the layering split, so a step comparison costs seconds.
 
 Readable first, fast second: the benchmark reports its cost next to the C++ step.
 """
@@ -70,11 +75,16 @@ def _frame_point(model: AerialManipulator, i: int, q, theta, point_local):
     return 1 + k, np.asarray(point_local) + np.array([model.l[k] / 2, 0.0, 0.0])
 
 
-def hocbf_terms(model: AerialManipulator, robot_sq, obstacle, q, q_dot, theta, theta_dot, i: int):
-    """h, grad h, hess h, A_DX, b_DX, Delta X, Delta X_dot of pair (robot SQ i, obstacle) (eq. 13-14, 21)."""
+def _reference_proxy(sq_a, pose_a, sq_b, pose_b):
+    return critical_proxy(_as_reference(sq_a), pose_a, _as_reference(sq_b), pose_b)
+
+
+def hocbf_terms(model: AerialManipulator, robot_sq, obstacle, q, q_dot, theta, theta_dot, i: int, proxy=None):
+    """h, grad h, hess h, A_DX, b_DX, Delta X, Delta X_dot of pair (robot SQ i, obstacle) (eq. 13-14, 21).
+    proxy: the critical-proxy solver (module doc; None: the reference's)."""
     sq_j, pose_j = obstacle
     poses = model.body_poses(q, theta)
-    pr = critical_proxy(_as_reference(robot_sq), poses[i], _as_reference(sq_j), pose_j)
+    pr = (proxy or _reference_proxy)(robot_sq, poses[i], sq_j, pose_j)
     frame, r = _frame_point(model, i, q, theta, np.asarray(pr.point_local, float))
     x, J, Jd_xid = model.point_jacobian(frame, r, q, theta, q_dot, theta_dot)
     Rj, tj = np.asarray(pose_j)[:3, :3], np.asarray(pose_j)[:3, 3]
@@ -100,7 +110,7 @@ def _solve(P, q, G, h, solver):
 
 def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, theta_d, theta_dot_d, d_hat,
          q_dot_t=None, q_ddot_t=None, theta_dot_t=None, theta_ddot_t=None, error_bound=None,
-         safety=None, solver="daqp", model=None, robot_sqs=None) -> dict:
+         safety=None, solver="daqp", model=None, robot_sqs=None, proxy=None) -> dict:
     """One controller step in numpy. obstacles: [(Superquadric, 4x4 pose)]. d_hat: the DOB
     estimate the C++ controller applies this step (e.g. C^ + G^ - tau_hold right after a reset).
     q_dot_t, q_ddot_t, theta_dot_t, theta_ddot_t: the target's rates and accelerations (feed-
@@ -109,7 +119,8 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     ``info['error_bound']`` of the same step; None: zero); the margin is
     max(sigma_co, |g_q| disturbance_bound, sum_i |g_i| b_i).
     safety: dict with barrier_enabled, slack_l1, slack_l2, disturbance_bound, ref_speed_max,
-    ref_rate_max, tilt_max (C++ defaults).
+    ref_rate_max, tilt_max (C++ defaults). proxy: the critical-proxy solver (module doc; None: the
+    reference's own).
     Returns x = [q_dot_d; theta_ddot_d], thrust, tau, the next q_d / theta_d / theta_dot_d, the QP
     (P_diag, q, G, h, soft) and per-pair terms."""
     m = model or AerialManipulator(config)
@@ -167,7 +178,7 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     xi_dot = np.concatenate([q_dot, theta_dot])
     for i in range(_N_ROBOT_SQ):
         for j, ob in enumerate(obstacles):
-            t = hocbf_terms(m, robot_sqs[i], ob, q, q_dot, theta, theta_dot, i)
+            t = hocbf_terms(m, robot_sqs[i], ob, q, q_dot, theta, theta_dot, i, proxy)
             g = t["grad_h"] @ t["A_dx"]
             h_dot = g @ xi_dot
             bias = t["grad_h"] @ t["b_dx"] + t["delta_x_dot"] @ t["hess_h"] @ t["delta_x_dot"]
