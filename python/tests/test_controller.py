@@ -108,6 +108,21 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
     assert compared == 25 and rows_seen == 25 * 16
 
 
+def test_reference_terms_with_its_own_proxy_match_the_cpp_proxy(am, ref_am):
+    """reference.control with its own numpy critical proxy (the default, no product code) gives
+    the HOCBF terms it gives on the C++ proxy point that the step tests feed it (a few pairs:
+    the numpy proxy takes ~0.1 s each)."""
+    rng = np.random.default_rng(5)
+    robot = am.robot_superquadrics()
+    for i in (0, 4, 6, 7):
+        q, qd, th, thd, obs = _random_case(rng)
+        mine = refc.hocbf_terms(ref_am, robot[i], obs[0], q, qd, th, thd, i)
+        fed = refc.hocbf_terms(ref_am, robot[i], obs[0], q, qd, th, thd, i, cpp_critical_proxy)
+        assert mine["h"] == pytest.approx(fed["h"], rel=1e-9, abs=1e-9)
+        np.testing.assert_allclose(mine["grad_h"], fed["grad_h"], rtol=1e-6, atol=1e-6 * np.abs(fed["grad_h"]).max())
+        np.testing.assert_allclose(mine["A_dx"], fed["A_dx"], atol=1e-6)
+
+
 # ----------------------------------------------------------------------------- invalid input
 def test_invalid_input_gives_the_safe_command(am):
     ctrl = st.Controller(am, _obstacles_scene())

@@ -199,6 +199,22 @@ def test_kinematics_match_reference(am, am_ref):
             np.testing.assert_allclose(a, b, atol=1e-12)
 
 
+def test_reference_takes_a_config_dict_and_builds_the_same_robot_sqs(am, am_ref):
+    """The reference reads no files (CONTRIBUTING.md "Layers"): a path or None is refused by
+    name; its own robot SQs (3D and planar) have the product's shapes."""
+    with pytest.raises(TypeError, match="config must be the configuration dict"):
+        ref.AerialManipulator(str(default_config_path()))
+    with pytest.raises(TypeError, match="got NoneType"):
+        ref.AerialManipulator(None)
+    for planar in (False, True):
+        mine, theirs = am_ref.robot_superquadrics(planar), am.robot_superquadrics(planar)
+        assert len(mine) == len(theirs) == 8
+        for a, b in zip(mine, theirs):
+            assert isinstance(a, ref.Superquadric) and a.dim == b.dim == (2 if planar else 3)
+            np.testing.assert_array_equal(a.a, b.a)
+            np.testing.assert_array_equal(a.eps, b.eps)
+
+
 def test_jacobians_match_finite_differences(am):
     h = 1e-6
     for _ in range(60):
