@@ -222,8 +222,9 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
     not a linearization of h). Evaluated every `stride_s` s on pairs whose
     bounding spheres are closer than `near_m` (the standoff stays below ~0.1 m on this vehicle),
     with the SQ kernel (``Superquadric.h`` / ``grad``) at the pair's critical proxy and kappa from
-    ``_core.dob_error_gain`` (the controller's own error bound), not through the controller's step. The robot can give way to one side (it is shifted
-    off the plan by the shortfall, ``max_shift_m``); it is ``blocked`` where two pairs with opposite
+    ``_core.dob_error_gain`` (the controller's own error bound), not through the controller's
+    step. The robot can give way to one side (it is shifted off the plan by the shortfall,
+    ``max_shift_m``); it is ``blocked`` where two pairs with opposite
     normals (n_a . n_b < -0.5) both fall short by more than the other has to spare: there the
     rows cannot all hold at h*, they relax (soft rows, slack), and the certificate against the
     whole envelope is lost, though h >= 0 may still hold (the sweep's lab runs fly such passages
