@@ -17,6 +17,74 @@ namespace py = pybind11;
 
 using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
+/// View an input as (N, d) rows; a 1-D input of length d is one row.
+struct Rows {
+  Arr arr;
+  py::ssize_t n = 0;
+  bool single = false;
+  const double* row(py::ssize_t i, int d) const { return arr.data() + i * d; }
+};
+
+inline Rows as_rows(const py::handle& obj, int d, const char* name) {
+  Rows r;
+  r.arr = Arr::ensure(obj);
+  if (!r.arr) throw py::type_error(std::string(name) + ": expected an array of floats");
+  if (r.arr.ndim() == 1 && r.arr.shape(0) == d) {
+    r.n = 1;
+    r.single = true;
+  } else if (r.arr.ndim() == 2 && r.arr.shape(1) == d) {
+    r.n = r.arr.shape(0);
+  } else {
+    std::ostringstream os;
+    os << name << ": expected shape (" << d << ",) or (N, " << d << "), got (";
+    for (py::ssize_t k = 0; k < r.arr.ndim(); ++k) os << (k ? ", " : "") << r.arr.shape(k);
+    os << ")";
+    throw py::value_error(os.str());
+  }
+  for (py::ssize_t i = 0; i < r.n * d; ++i)
+    if (!std::isfinite(r.arr.data()[i])) {
+      std::ostringstream os;
+      os << name << ": entry " << i << " is not finite (" << r.arr.data()[i] << ")";
+      throw py::value_error(os.str());
+    }
+  return r;
+}
+
+/// exact_below of the clearance functions: >= 0 (+inf allowed: always exact), never NaN.
+inline void check_exact_below(double v, const char* context) {
+  if (!(v >= 0.0)) throw py::value_error(std::string(context) + ": exact_below must be >= 0, got " + std::to_string(v));
+}
+
+/// The per-frame results of set_clearance / robot_clearance as numpy arrays.
+struct ClearanceArrays {
+  explicit ClearanceArrays(py::ssize_t n)
+      : distance(n), pair({n, py::ssize_t(2)}), point_a({n, py::ssize_t(3)}), point_b({n, py::ssize_t(3)}), exact(n) {}
+  template <class R>
+  void set(py::ssize_t k, const R& c) {
+    distance.mutable_at(k) = c.distance;
+    pair.mutable_at(k, 0) = c.a;
+    pair.mutable_at(k, 1) = c.b;
+    for (int i = 0; i < 3; ++i) {
+      point_a.mutable_at(k, i) = c.point_a[i];
+      point_b.mutable_at(k, i) = c.point_b[i];
+    }
+    exact.mutable_at(k) = c.exact;
+  }
+  py::dict dict(const char* a = "point_robot", const char* b = "point_obstacle") const {
+    py::dict d;
+    d["distance"] = distance;
+    d["pair"] = pair;
+    d[a] = point_a;
+    d[b] = point_b;
+    d["exact"] = exact;
+    return d;
+  }
+  py::array_t<double> distance;
+  py::array_t<int> pair;
+  py::array_t<double> point_a, point_b;
+  py::array_t<bool> exact;
+};
+
 /// A length-N vector; may hold NaN (the real-time functions report it as a status).
 template <int N>
 Eigen::Matrix<double, N, 1> vec(const py::handle& h, const char* name) {

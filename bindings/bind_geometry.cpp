@@ -15,39 +15,6 @@
 namespace sqam::bind {
 namespace {
 
-/// View an input as (N, d) rows; a 1-D input of length d is one row.
-struct Rows {
-  Arr arr;
-  py::ssize_t n = 0;
-  bool single = false;
-  const double* row(py::ssize_t i, int d) const { return arr.data() + i * d; }
-};
-
-Rows as_rows(const py::handle& obj, int d, const char* name) {
-  Rows r;
-  r.arr = Arr::ensure(obj);
-  if (!r.arr) throw py::type_error(std::string(name) + ": expected an array of floats");
-  if (r.arr.ndim() == 1 && r.arr.shape(0) == d) {
-    r.n = 1;
-    r.single = true;
-  } else if (r.arr.ndim() == 2 && r.arr.shape(1) == d) {
-    r.n = r.arr.shape(0);
-  } else {
-    std::ostringstream os;
-    os << name << ": expected shape (" << d << ",) or (N, " << d << "), got (";
-    for (py::ssize_t k = 0; k < r.arr.ndim(); ++k) os << (k ? ", " : "") << r.arr.shape(k);
-    os << ")";
-    throw py::value_error(os.str());
-  }
-  for (py::ssize_t i = 0; i < r.n * d; ++i)
-    if (!std::isfinite(r.arr.data()[i])) {
-      std::ostringstream os;
-      os << name << ": entry " << i << " is not finite (" << r.arr.data()[i] << ")";
-      throw py::value_error(os.str());
-    }
-  return r;
-}
-
 py::array_t<double> make(const std::vector<py::ssize_t>& shape) { return py::array_t<double>(shape); }
 
 /// Output of shape (N, tail...) or (tail...) for a single row.
@@ -330,6 +297,38 @@ void bind_geometry(py::module_& m) {
   bind_results<2>(m, "ClosestPoints2", "CriticalProxy2");
   bind_results<3>(m, "ClosestPoints3", "CriticalProxy3");
 
+  m.def("set_clearance", [](const std::vector<Superquadric3>& A, const py::handle& poses_a,
+                            const std::vector<std::pair<Superquadric3, py::object>>& B, double exact_below) {
+    // set_clearance at each frame k: A[i] at poses_a[k, i] (K, len(A), 4, 4) against the fixed B
+    check_exact_below(exact_below, "set_clearance");
+    const Arr P = Arr::ensure(poses_a);
+    const py::ssize_t na = py::ssize_t(A.size());
+    if (!P || P.ndim() != 4 || P.shape(1) != na || P.shape(2) != 4 || P.shape(3) != 4)
+      throw py::value_error("set_clearance: poses_a must have shape (K, " + std::to_string(na) + ", 4, 4)");
+    std::vector<Superquadric3> SB;
+    std::vector<Pose3> PB;
+    for (const auto& o : B) {
+      SB.push_back(o.first);
+      PB.push_back(pose_of(o.second, "set_clearance: pose of B"));
+    }
+    const py::ssize_t K = P.shape(0);
+    ClearanceArrays out(K);
+    std::vector<Pose3> PA(A.size());
+    for (py::ssize_t k = 0; k < K; ++k) {
+      for (py::ssize_t i = 0; i < na; ++i) {
+        for (int r = 0; r < 3; ++r) {
+          for (int c = 0; c < 3; ++c) PA[i].R(r, c) = P.at(k, i, r, c);
+          PA[i].t[r] = P.at(k, i, r, 3);
+        }
+        if (!PA[i].R.allFinite() || !PA[i].t.allFinite())
+          throw py::value_error("set_clearance: poses_a[" + std::to_string(k) + ", " + std::to_string(i) + "] is not finite");
+        raise_if(validate_pose(PA[i]), "set_clearance: poses_a");
+      }
+      out.set(k, set_clearance(A.data(), PA.data(), int(na), SB.data(), PB.data(), int(SB.size()), exact_below));
+    }
+    return out.dict("point_a", "point_b");
+  }, py::arg("A"), py::arg("poses_a"), py::arg("B"), py::arg("exact_below"),
+     "set_clearance (proximity.hpp) per frame: dict of distance (K,), pair (K, 2), point_a / point_b (K, 3), exact (K,)");
   m.def("closest_points", &closest_py<Superquadric2>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
         py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
         py::arg("tolerance") = 1e-12);

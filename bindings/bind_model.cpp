@@ -152,6 +152,26 @@ void bind_model(py::module_& m) {
             for (int j = 0; j < 4; ++j) o(k, i, j) = i < 3 ? (j < 3 ? P[k].R(i, j) : P[k].t[i]) : (j == 3 ? 1.0 : 0.0);
         return out;
       }, py::arg("q"), py::arg("theta"))
+      .def("clearance", [](const AerialManipulator& a, const py::handle& q, const py::handle& th,
+                           const std::vector<std::pair<Superquadric3, py::object>>& obs, double exact_below) {
+        // robot_clearance at each row of q (N, 6), theta (N, 3)
+        const Rows rq = as_rows(q, 6, "q"), rt = as_rows(th, 3, "theta");
+        if (rq.n != rt.n) throw py::value_error("clearance: q has " + std::to_string(rq.n) + " rows, theta " + std::to_string(rt.n));
+        check_exact_below(exact_below, "clearance");
+        std::vector<Superquadric3> S;
+        std::vector<Pose3> P;
+        for (const auto& o : obs) {
+          S.push_back(o.first);
+          P.push_back(pose_of(o.second, "obstacle pose"));
+        }
+        ClearanceArrays out(rq.n);
+        for (py::ssize_t k = 0; k < rq.n; ++k)
+          out.set(k, robot_clearance(a, Eigen::Map<const Vec6>(rq.row(k, 6)), Eigen::Map<const Vec3>(rt.row(k, 3)),
+                                     S.data(), P.data(), int(S.size()), exact_below));
+        return out.dict();
+      }, py::arg("q"), py::arg("theta"), py::arg("obstacles"), py::arg("exact_below"),
+         "robot_clearance (kinematics.hpp) at each row: dict of distance (N,), pair (N, 2: robot SQ, obstacle; "
+         "-1 where a culled bound is the value), point_robot / point_obstacle (N, 3), exact (N,)")
       .def("eef_pose", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
         return pose_array(eef_pose(a, finite_vec<6>(q, "q"), finite_vec<3>(th, "theta")));
       }, py::arg("q"), py::arg("theta"))

@@ -90,3 +90,7 @@ timing:                         # limits of the planned trajectory's timing (sqa
   thrust_margin: 1.5            # m [N]: every rotor's planned thrust within [thrust_min + m, thrust_max - m]
   grid_step: 0.015              # [m] TOPP-RA grid spacing along the path's arc length (metres of base travel
                                 # + 0.3 m per radian of yaw and joints); the path spline has a knot every 3 steps
+  near_clearance: 0.15          # [m] where the robot's distance to the scene along the path is below this ...
+  near_speed_max: 0.1           # [m/s] ... the base speed is capped here (near_clearance 0: no cap). Chosen: at 0.2 m/s the
+                                # barrier's braking in a 1 m gap (8 cm per side) asked for ~4.4 N lateral, more than
+                                # the tilted rotors give (generated narrow_gap_301: thrusts at 1.0 N; at 0.1 m/s 2.7 N margin)

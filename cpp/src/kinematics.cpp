@@ -244,4 +244,14 @@ void planar_point(const AerialManipulator& am, RobotFrame frame, const Vec2& r_l
   J.col(4) = perp(v2);
 }
 
+RobotClearance robot_clearance(const AerialManipulator& am, const Vec6& q, const Vec3& theta,
+                               const Superquadric3* obstacles, const Pose3* obstacle_poses, int n,
+                               double exact_below) noexcept {
+  std::array<Pose3, kNumRobotSQs> P;
+  robot_sq_poses(am, q, theta, P);
+  std::array<Superquadric3, kNumRobotSQs> S;
+  for (int i = 0; i < kNumRobotSQs; ++i) S[i] = am.robot_sq(i);
+  return set_clearance(S.data(), P.data(), kNumRobotSQs, obstacles, obstacle_poses, n, exact_below);
+}
+
 }  // namespace sqam

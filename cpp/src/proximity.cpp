@@ -729,4 +729,68 @@ CriticalProxy3 critical_proxy(const Superquadric3& a, const Pose3& pa, const Sup
   return critical_proxy_impl(a, pa, b, pb, warm, st);
 }
 
+double box_distance_bound(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb) noexcept {
+  const Vec3 d = pb.t - pa.t;
+  double lb = d.norm() - a.norm() - b.norm();
+  const Mat3 C = pa.R.transpose() * pb.R;  // B's axes in A's frame
+  const Vec3 dA = pa.R.transpose() * d, dB = pb.R.transpose() * d;
+  for (int k = 0; k < 3; ++k) {
+    lb = std::max(lb, std::fabs(dA[k]) - a[k] - C.row(k).cwiseAbs().dot(b));  // A's face normal k
+    lb = std::max(lb, std::fabs(dB[k]) - b[k] - C.col(k).cwiseAbs().dot(a));  // B's face normal k
+  }
+  return lb;
+}
+
+SetClearance set_clearance(const Superquadric3* A, const Pose3* pa, int na, const Superquadric3* B,
+                           const Pose3* pb, int nb, double exact_below) noexcept {
+  SetClearance out;
+  out.distance = std::numeric_limits<double>::infinity();
+  if (na <= 0 || nb <= 0) return out;
+  auto bound = [&](int i, int j) { return box_distance_bound(A[i].a(), pa[i], B[j].a(), pb[j]); };
+  auto solve = [&](int i, int j) {
+    const ClosestPoints3 c = closest_points(A[i], pa[i], B[j], pb[j]);
+    ++out.solved_pairs;
+    if (c.status != Status::Solved && c.status != Status::Intersecting) out.exact = false;
+    if (c.distance < out.distance) {
+      out.distance = c.distance;
+      out.a = i;
+      out.b = j;
+      out.point_a = c.point_a;
+      out.point_b = c.point_b;
+    }
+  };
+  // The smallest bound first: a good incumbent prunes most of the others.
+  int i0 = 0, j0 = 0;
+  double lb0 = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < na; ++i)
+    for (int j = 0; j < nb; ++j) {
+      const double lb = bound(i, j);
+      if (lb < lb0) {
+        lb0 = lb;
+        i0 = i;
+        j0 = j;
+      }
+    }
+  if (lb0 > exact_below) {  // every pair culled: the smallest bound is the value
+    out.distance = lb0;
+    return out;
+  }
+  solve(i0, j0);
+  for (int i = 0; i < na; ++i)
+    for (int j = 0; j < nb; ++j) {
+      if (i == i0 && j == j0) continue;
+      const double lb = bound(i, j);
+      // Cannot be closer: its distance is >= lb. Not for lb <= 0: an overlapping pair's signed distance is
+      // -penetration (a radial depth, proximity.hpp), which its bound does not limit from below.
+      if (lb > 0.0 && lb >= out.distance) continue;
+      if (lb > exact_below) {            // culled: its bound is the value unless a solved pair is closer
+        out.distance = lb;
+        out.a = out.b = -1;
+        continue;
+      }
+      solve(i, j);
+    }
+  return out;
+}
+
 }  // namespace sqam

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "test_support.hpp"
@@ -76,22 +77,78 @@ std::vector<Vec3> sample3(const Superquadric3& s, const Pose3& p, int n) {
   return out;
 }
 
+// Exact nearest neighbours of sampled point sets (the reference for closest_points and the
+// sampling resolution): a k-d tree on an index permutation, median split on the widest axis, so
+// the brute-force answers below are the all-pairs minima at O(n log n) rather than O(n^2) (the
+// all-pairs loops made this suite ~8 min under the sanitizers).
 template <class V>
-double brute_min(const std::vector<V>& A, const std::vector<V>& B) {
+class KdTree {
+ public:
+  explicit KdTree(const std::vector<V>& pts) : p_(pts), idx_(pts.size()), axis_(pts.size(), 0) {
+    for (size_t i = 0; i < idx_.size(); ++i) idx_[i] = i;
+    build(0, idx_.size());
+  }
+  /// Squared distance from x to the nearest point whose index is not `skip`.
+  double nearest_sq(const V& x, size_t skip = size_t(-1)) const {
+    double best = 1e300;
+    query(0, idx_.size(), x, skip, best);
+    return best;
+  }
+
+ private:
+  static constexpr size_t kLeaf = 12;
+  void build(size_t lo, size_t hi) {
+    if (hi - lo <= kLeaf) return;
+    V mn = p_[idx_[lo]], mx = mn;
+    for (size_t k = lo; k < hi; ++k) {
+      mn = mn.cwiseMin(p_[idx_[k]]);
+      mx = mx.cwiseMax(p_[idx_[k]]);
+    }
+    int ax = 0;
+    (mx - mn).maxCoeff(&ax);
+    const size_t mid = lo + (hi - lo) / 2;
+    std::nth_element(idx_.begin() + lo, idx_.begin() + mid, idx_.begin() + hi,
+                     [&](size_t a, size_t b) { return p_[a][ax] < p_[b][ax]; });
+    axis_[mid] = ax;
+    build(lo, mid);
+    build(mid + 1, hi);
+  }
+  void visit(size_t k, const V& x, size_t skip, double& best) const {
+    if (idx_[k] != skip) best = std::min(best, (p_[idx_[k]] - x).squaredNorm());
+  }
+  void query(size_t lo, size_t hi, const V& x, size_t skip, double& best) const {
+    if (hi - lo <= kLeaf) {
+      for (size_t k = lo; k < hi; ++k) visit(k, x, skip, best);
+      return;
+    }
+    const size_t mid = lo + (hi - lo) / 2;
+    const double diff = x[axis_[mid]] - p_[idx_[mid]][axis_[mid]];
+    visit(mid, x, skip, best);
+    if (diff < 0) {
+      query(lo, mid, x, skip, best);
+      if (diff * diff < best) query(mid + 1, hi, x, skip, best);
+    } else {
+      query(mid + 1, hi, x, skip, best);
+      if (diff * diff < best) query(lo, mid, x, skip, best);
+    }
+  }
+  const std::vector<V>& p_;
+  std::vector<size_t> idx_;
+  std::vector<int> axis_;
+};
+
+template <class V>
+double brute_min(const std::vector<V>& A, const std::vector<V>& B) {  // min over all pairs |a - b|
+  const KdTree<V> tree(B);
   double best = 1e300;
-  for (const V& a : A)
-    for (const V& b : B) best = std::min(best, (a - b).squaredNorm());
+  for (const V& a : A) best = std::min(best, tree.nearest_sq(a));
   return std::sqrt(best);
 }
 template <class V>
 double spacing(const std::vector<V>& A) {  // largest nearest-neighbour gap: the resolution
+  const KdTree<V> tree(A);
   double worst = 0;
-  for (size_t i = 0; i < A.size(); ++i) {
-    double best = 1e300;
-    for (size_t j = 0; j < A.size(); ++j)
-      if (j != i) best = std::min(best, (A[i] - A[j]).squaredNorm());
-    worst = std::max(worst, best);
-  }
+  for (size_t i = 0; i < A.size(); ++i) worst = std::max(worst, tree.nearest_sq(A[i], i));
   return std::sqrt(worst);
 }
 
@@ -289,4 +346,89 @@ TEST_CASE("pointy shapes (1 < eps <= 2): finite, correctly classified, near the 
   }
   REQUIRE(total > 5);
   CHECK(near >= 0.9 * total);
+}
+
+TEST_CASE("box_distance_bound is a lower bound; set_clearance is the all-pairs minimum") {
+  const int cases = std::max(30, sqam_test::g_cases / 20);
+  int bounded = 0, pruned = 0, culled_checked = 0;
+  for (int c = 0; c < cases; ++c) {
+    // a set of 3 robot-like SQs against 4 obstacles, spread so that some pairs are far apart
+    Superquadric3 A[3], B[4];
+    Pose3 PA[3], PB[4];
+    for (int i = 0; i < 3; ++i) {
+      A[i] = rand_sq3();
+      PA[i] = rand_pose3(1.0);
+    }
+    for (int j = 0; j < 4; ++j) {
+      B[j] = rand_sq3();
+      PB[j] = rand_pose3(1.5);
+    }
+    double best = std::numeric_limits<double>::infinity();
+    int bi = -1, bj = -1;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 4; ++j) {
+        const ClosestPoints3 r = closest_points(A[i], PA[i], B[j], PB[j]);
+        const double lb = box_distance_bound(A[i].a(), PA[i], B[j].a(), PB[j]);
+        INFO("case ", c, " pair ", i, ",", j, " status ", std::string(to_string(r.status)), " d ", r.distance, " lb ", lb);
+        if (r.status == Status::Solved) {
+          CHECK(lb <= r.distance + 1e-12);
+          ++bounded;
+        } else if (r.status == Status::Intersecting) {
+          CHECK(lb <= 0.0);  // overlapping shapes have overlapping boxes
+        }
+        if (r.distance < best) {
+          best = r.distance;
+          bi = i;
+          bj = j;
+        }
+      }
+    const SetClearance s = set_clearance(A, PA, 3, B, PB, 4, std::numeric_limits<double>::infinity());
+    INFO("case ", c, " best ", best, " set ", s.distance);
+    CHECK(s.distance == best);  // the same closest_points call on the same pair: bit for bit
+    CHECK(s.a == bi);
+    CHECK(s.b == bj);
+    CHECK(s.solved_pairs >= 1);
+    if (s.solved_pairs < 12) ++pruned;
+    const ClosestPoints3 r = closest_points(A[bi], PA[bi], B[bj], PB[bj]);
+    CHECK((s.point_a - r.point_a).norm() == 0.0);
+    CHECK((s.point_b - r.point_b).norm() == 0.0);
+    // with culling: a lower bound everywhere, exact where it is <= exact_below
+    const double cut = 0.2;
+    const SetClearance t = set_clearance(A, PA, 3, B, PB, 4, cut);
+    CHECK(t.distance <= best + 1e-12);
+    if (best <= cut) {
+      CHECK(t.distance == best);
+    } else {
+      CHECK(t.distance > cut);
+      ++culled_checked;
+    }
+  }
+  CHECK(bounded > cases);     // most pairs disjoint: the bound was checked many times
+  CHECK(pruned > cases / 4);  // branch and bound skipped pairs
+  CHECK(culled_checked > 0);
+  // empty sets: +inf, no pair
+  const Superquadric3 one = rand_sq3();
+  const Pose3 p = rand_pose3(0.5);
+  const SetClearance e = set_clearance(&one, &p, 1, nullptr, nullptr, 0, 0.5);
+  CHECK(std::isinf(e.distance));
+  CHECK(e.a == -1);
+}
+
+TEST_CASE("the k-d tree reference equals the all-pairs minima") {
+  for (int c = 0; c < 20; ++c) {
+    const Superquadric3 a = rand_sq3(), b = rand_sq3();
+    const Pose3 pa = rand_pose3(0.7), pb = rand_pose3(0.7);
+    const auto SA = sample3(a, pa, 200 + 37 * c), SB = sample3(b, pb, 150 + 23 * c);
+    double all = 1e300, gap = 0;
+    for (const Vec3& x : SA)
+      for (const Vec3& y : SB) all = std::min(all, (x - y).squaredNorm());
+    for (size_t i = 0; i < SA.size(); ++i) {
+      double nn = 1e300;
+      for (size_t j = 0; j < SA.size(); ++j)
+        if (j != i) nn = std::min(nn, (SA[i] - SA[j]).squaredNorm());
+      gap = std::max(gap, nn);
+    }
+    CHECK(brute_min(SA, SB) == std::sqrt(all));  // the same minimum of the same sums: bit for bit
+    CHECK(spacing(SA) == std::sqrt(gap));
+  }
 }

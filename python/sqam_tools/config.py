@@ -108,6 +108,8 @@ TIMING_SCHEMA: tuple[Field, ...] = (
     _F("timing", "joint_acceleration_max", 3),
     _F("timing", "thrust_margin", check="nonneg"),
     _F("timing", "grid_step"),
+    _F("timing", "near_clearance", check="nonneg"),
+    _F("timing", "near_speed_max"),
 )
 PY_SECTIONS = ("timing",)
 

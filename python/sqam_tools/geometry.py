@@ -10,6 +10,8 @@ The same class and functions, with the same signatures, exist in
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import _core
@@ -142,3 +144,18 @@ def critical_proxy(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: 
     """The point of SQ a's surface that minimizes G of SQ b, with its h value (eq. 13-14)."""
     _check_pair(sq_a, sq_b)
     return _core.critical_proxy(sq_a._impl, pose_a, sq_b._impl, pose_b, warm_start, max_iterations, tolerance)
+
+
+def set_clearance(shapes_a, poses_a, obstacles, exact_below: float = math.inf) -> dict:
+    """The smallest distance between a set of 3D SQs `shapes_a` at poses_a (K, len(shapes_a), 4, 4)
+    (one frame per row) and the fixed posed SQs `obstacles` [(Superquadric, 4x4)], per frame: C++
+    set_clearance (proximity.hpp), branch and bound on the boxes' separations, closest_points on the
+    pairs that can be the closest. Pairs whose lower bound exceeds `exact_below` are not solved, so a
+    distance is exact where <= exact_below (always, by default) and a lower bound above it.
+    Returns a dict of distance (K,), pair (K, 2; -1 where a culled bound is the value), point_a,
+    point_b (K, 3) and exact (K,: False if a solved pair stopped at its iteration limit)."""
+    for sq in list(shapes_a) + [sq for sq, _ in obstacles]:
+        if sq.dim != 3:
+            raise ValueError("set_clearance: 3D superquadrics only")
+    return _core.set_clearance([sq._impl for sq in shapes_a], np.asarray(poses_a, float),
+                               [(sq._impl, np.asarray(T, float)) for sq, T in obstacles], float(exact_below))

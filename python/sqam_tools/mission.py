@@ -292,7 +292,8 @@ def mission_targets(plan, sc: Scenario, opts: MissionOptions, dt: float, settle:
     else:
         lim = tm.TimingLimits.from_config(am.config)
         path = tm.WholeBodyPath.from_plan(plan, "cubic", lim)
-        res = tm.time_path(am, path, lim)
+        obstacles = [(o.sq3(), o.pose3()) for o in sc.obstacles]
+        res = tm.time_path(am, path, lim, clearance=tm.path_clearance(am, path, obstacles) if obstacles else None)
         go, back = res.progress, tm.Reversed(res.progress)
         info.update({f"approach_{k}": v for k, v in res.info.items()})
     xi_start, xi_end = path(0.0)[0], path(1.0)[0]
@@ -636,34 +637,11 @@ def summary_without_timing(summary: dict) -> dict:
 
 
 def clearance_history(am: AerialManipulator, log: dict, obstacles, every: int = 20, exact_below: float = 0.5):
-    """Min robot-obstacle distance [m] at every `every`-th logged sample: closest_points between
-    the eight robot SQs at the logged (q, theta) and each obstacle SQ. Pairs whose bounding-sphere
-    lower bound (centre distance - |a_robot| - |a_obstacle|; an SQ with eps <= 2 lies in its box)
-    exceeds `exact_below` are not solved, so a value is exact when it is <= exact_below and a lower
-    bound otherwise (pair -1 when a culled pair's bound is the value). Returns (sample indices,
-    distances, (robot SQ, obstacle) of each)."""
-    from .geometry import closest_points
-
-    robot = am.robot_superquadrics()
-    r_rob = np.array([np.linalg.norm(s.a) for s in robot])
-    r_obs = np.array([np.linalg.norm(sq.a) for sq, _ in obstacles])
-    c_obs = np.array([np.asarray(T, float)[:3, 3] for _, T in obstacles])
+    """Min robot-obstacle distance [m] at every `every`-th logged sample (AerialManipulator.clearance
+    at the logged (q, theta): exact where <= exact_below, a lower bound above; pair -1 when a culled
+    pair's bound is the value). Returns (sample indices, distances, (robot SQ, obstacle) of each)."""
     idx = np.arange(0, len(log["q"]), every)
-    dist = np.full(len(idx), np.inf)
-    pair = np.full((len(idx), 2), -1, dtype=np.int32)
-    if not obstacles:
-        return idx, dist, pair
-    for n, k in enumerate(idx):
-        poses = am.body_poses(log["q"][k], log["theta"][k])
-        lb = np.linalg.norm(poses[:, None, :3, 3] - c_obs[None], axis=2) - r_rob[:, None] - r_obs[None]
-        culled = lb > exact_below
-        best = float(lb[culled].min()) if culled.any() else np.inf
-        for i, j in zip(*np.nonzero(~culled)):
-            d = closest_points(robot[i], poses[i], obstacles[j][0], obstacles[j][1]).distance
-            if d < best:
-                best = d
-                pair[n] = (i, j)
-        dist[n] = best
+    dist, pair = am.clearance(np.asarray(log["q"])[idx], np.asarray(log["theta"])[idx], obstacles, exact_below)
     return idx, dist, pair
 
 

@@ -117,6 +117,36 @@ class AerialManipulator:
             out.append(Superquadric(a[:2], e[1]) if planar else Superquadric(a, e))
         return out
 
+    def clearance(self, q, theta, obstacles, exact_below: float = 0.5):
+        """The robot's smallest distance [m] to the scene at configurations q (N, 6), theta (N, 3):
+        closest_points between the eight robot SQs and each obstacle ([(Superquadric, 4x4 pose)]).
+        Branch and bound (geometry.set_clearance): pairs whose distance lower bound (an SQ lies in
+        its box: the boxes' face-normal separations) exceeds `exact_below` are not solved, so a value is exact
+        where it is <= exact_below and a lower bound above it. Returns (distances (N,), the
+        (robot SQ, obstacle) of each minimum (N, 2), -1 where a culled pair's bound is the value);
+        +inf with no obstacles. One C++ call (kinematics.hpp robot_clearance)."""
+        q = np.atleast_2d(np.asarray(q, float))
+        theta = np.atleast_2d(np.asarray(theta, float))
+        r = self._core.clearance(q, theta, [(getattr(sq, "_impl", sq), np.asarray(T, float)) for sq, T in obstacles],
+                                 float(exact_below))
+        return r["distance"], r["pair"]
+        robot = self.robot_superquadrics()
+        r_rob = np.array([np.linalg.norm(s.a) for s in robot])
+        r_obs = np.array([np.linalg.norm(sq.a) for sq, _ in obstacles])
+        c_obs = np.array([np.asarray(T, float)[:3, 3] for _, T in obstacles])
+        for n in range(len(q)):
+            poses = self.body_poses(q[n], theta[n])
+            lb = np.linalg.norm(poses[:, None, :3, 3] - c_obs[None], axis=2) - r_rob[:, None] - r_obs[None]
+            culled = lb > exact_below
+            best = float(lb[culled].min()) if culled.any() else np.inf
+            for i, j in zip(*np.nonzero(~culled)):
+                d = closest_points(robot[i], poses[i], obstacles[j][0], obstacles[j][1]).distance
+                if d < best:
+                    best = d
+                    pair[n] = (i, j)
+            dist[n] = best
+        return dist, pair
+
 
 def scenario_from(d: dict | None) -> "_core.Scenario":
     """A _core.Scenario from a dict of its fields (unknown keys are errors)."""

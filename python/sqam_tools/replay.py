@@ -81,38 +81,21 @@ def grid_triangles(n_eta: int, n_omega: int) -> np.ndarray:
 
 
 def closest_pairs(rep: Replay) -> dict:
-    """The closest (robot SQ, obstacle) pair at every frame, exactly: pairs in increasing order of
-    their bounding-sphere lower bound (centre distance - |a_robot| - |a_obstacle|; an SQ with
-    eps <= 2 lies in its box) are solved with ``closest_points`` until the next bound exceeds the
-    best distance found. Returns robot (K,), obstacle (K,), p_robot, p_obstacle (K, 3), distance (K,)
-    (index -1 and inf without obstacles)."""
-    from .geometry import Superquadric, closest_points
+    """The closest (robot SQ, obstacle) pair at every frame, exactly (geometry.set_clearance: branch
+    and bound on the SQs' boxes, closest_points on the pairs that can be the closest). Returns robot
+    (K,), obstacle (K,), p_robot, p_obstacle (K, 3), distance (K,) (index -1 and inf without
+    obstacles)."""
+    from .geometry import Superquadric, set_clearance
 
     K, m = len(rep.t), len(rep.obstacle_shapes)
-    out = {"robot": np.full(K, -1), "obstacle": np.full(K, -1), "p_robot": np.zeros((K, 3)),
-           "p_obstacle": np.zeros((K, 3)), "distance": np.full(K, np.inf)}
     if m == 0:
-        return out
+        return {"robot": np.full(K, -1), "obstacle": np.full(K, -1), "p_robot": np.zeros((K, 3)),
+                "p_obstacle": np.zeros((K, 3)), "distance": np.full(K, np.inf)}
     robot = [Superquadric(s[:3], s[3:]) for s in rep.robot_shapes]
-    obst = [Superquadric(s[:3], s[3:]) for s in rep.obstacle_shapes]
-    r_rob = np.linalg.norm(rep.robot_shapes[:, :3], axis=1)
-    r_obs = np.linalg.norm(rep.obstacle_shapes[:, :3], axis=1)
-    c_obs = rep.obstacle_poses[:, :3, 3]
-    for k in range(K):
-        P = rep.body_poses[k]
-        lb = np.linalg.norm(P[:, None, :3, 3] - c_obs[None], axis=2) - r_rob[:, None] - r_obs[None]
-        best = np.inf
-        for flat in np.argsort(lb, axis=None):
-            i, j = divmod(int(flat), m)
-            if lb[i, j] > best:
-                break
-            cp = closest_points(robot[i], P[i], obst[j], rep.obstacle_poses[j])
-            if cp.distance < best:
-                best = cp.distance
-                out["robot"][k], out["obstacle"][k] = i, j
-                out["p_robot"][k], out["p_obstacle"][k] = cp.point_a, cp.point_b
-        out["distance"][k] = best
-    return out
+    obst = [(Superquadric(s[:3], s[3:]), T) for s, T in zip(rep.obstacle_shapes, rep.obstacle_poses)]
+    r = set_clearance(robot, rep.body_poses, obst)
+    return {"robot": r["pair"][:, 0].astype(int), "obstacle": r["pair"][:, 1].astype(int), "p_robot": r["point_a"],
+            "p_obstacle": r["point_b"], "distance": r["distance"]}
 
 
 # -- builders ----------------------------------------------------------------------------------

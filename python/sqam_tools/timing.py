@@ -67,6 +67,8 @@ class TimingLimits:
     grid_step: float                 # [m] of weighted arc length
     thrust_min: float                # T_min [N] (vehicle)
     thrust_max: float                # T_max [N] (vehicle)
+    near_clearance: float = 0.0      # [m] the base speed is capped to near_speed_max where the robot is closer
+    near_speed_max: float = math.inf  # [m/s]   to the scene than this (time_path's clearance; 0: no cap)
 
     @classmethod
     def from_config(cls, cfg: dict, **overrides) -> "TimingLimits":
@@ -86,7 +88,8 @@ class TimingLimits:
         return cls(float(t["base_speed_max"]), float(t["base_acceleration_max"]), float(t["vertical_speed_max"]),
                    float(t["vertical_acceleration_max"]), float(t["yaw_rate_max"]), float(t["yaw_acceleration_max"]),
                    tuple(float(x) for x in t["joint_speed_max"]), tuple(float(x) for x in t["joint_acceleration_max"]),
-                   float(t["thrust_margin"]), float(t["grid_step"]), float(v["thrust_min"]), float(v["thrust_max"]))
+                   float(t["thrust_margin"]), float(t["grid_step"]), float(v["thrust_min"]), float(v["thrust_max"]),
+                   float(t.get("near_clearance", 0.0)), float(t.get("near_speed_max", math.inf)))
 
     @property
     def thrust_bounds(self) -> tuple[float, float]:
@@ -345,7 +348,7 @@ def thrusts_along(am, xi, xi_dot, xi_ddot):
 _OCTAGON = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(4)])  # 4 rows, +- bounds
 
 
-def limit_rows(am, path: WholeBodyPath, s, lim: TimingLimits):
+def limit_rows(am, path: WholeBodyPath, s, lim: TimingLimits, clearance=None):
     """The linear rows v = a u + b x + c with lo <= v <= hi and the bound x <= x_max at the path
     parameters s (MATH.md 10). Rows: 6 thrusts, 4 octagon rows of the horizontal acceleration,
     vertical, yaw and 3 joint accelerations. Returns a, b, c (n, 15), lo, hi (15,), x_max (n,),
@@ -365,7 +368,11 @@ def limit_rows(am, path: WholeBodyPath, s, lim: TimingLimits):
     lo = np.r_[np.full(6, t_lo), -hi[6:]]
     # velocity limits: |dv/ds| s_dot <= v_max  <=>  x <= v_max^2 / |dv/ds|^2
     tiny = 1e-12
-    speeds = [(np.hypot(d1[:, 0], d1[:, 1]), lim.base_speed_max), (np.abs(d1[:, 2]), lim.vertical_speed_max),
+    v_base = np.full(n, lim.base_speed_max)
+    if clearance is not None and lim.near_clearance > 0:  # the cap near the scene (TimingLimits.near_*)
+        v_base = np.where(np.asarray(clearance(s), float) < lim.near_clearance,
+                          min(lim.base_speed_max, lim.near_speed_max), v_base)
+    speeds = [(np.hypot(d1[:, 0], d1[:, 1]), v_base), (np.abs(d1[:, 2]), lim.vertical_speed_max),
               (np.abs(d1[:, 5]), lim.yaw_rate_max)]
     speeds += [(np.abs(d1[:, 6 + j]), lim.joint_speed_max[j]) for j in range(3)]
     x_max = np.full(n, np.inf)
@@ -414,8 +421,24 @@ class TimingResult:
         return self.progress.duration
 
 
+def path_clearance(am, path: WholeBodyPath, obstacles, exact_below: float | None = None):
+    """s -> the robot's smallest distance [m] to the obstacles ([(Superquadric, 4x4 pose)]) at the
+    path's points (AerialManipulator.clearance): the clearance TimingLimits.near_* caps the speed
+    by. Only whether it is below near_clearance matters, so pairs whose bounding spheres are farther
+    apart than `exact_below` (default: the robot file's near_clearance) are not solved (their lower
+    bound is returned, which is >= exact_below)."""
+    if exact_below is None:
+        exact_below = TimingLimits.from_config(am.config).near_clearance
+
+    def f(s):
+        xi = path(np.asarray(s, float), 0)
+        return am.clearance(xi[:, :6], xi[:, 6:], obstacles, exact_below)[0]
+
+    return f
+
+
 def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | None = None,
-              check_factor: int = 3) -> TimingResult:
+              check_factor: int = 3, clearance=None) -> TimingResult:
     """The fastest rest-to-rest timing of `path` within `lim`: TOPP-RA on a uniform grid of
     about path.length / lim.grid_step points (at least KNOT_EVERY per knot interval, at most
     MAX_GRID; or `grid_points`), then a check of every row at `check_factor` x as many points
@@ -432,7 +455,7 @@ def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | Non
     n_int = getattr(path, "knot_intervals", None) or max(1, math.ceil(path.length / (KNOT_EVERY * lim.grid_step)))
     n = grid_points or int(min(MAX_GRID, KNOT_EVERY * n_int + 1))
     grid = np.linspace(path.s[0], path.s[-1], int(n))
-    a, b, c, lo, hi, x_max, names = limit_rows(am, path, grid, lim)
+    a, b, c, lo, hi, x_max, names = limit_rows(am, path, grid, lim, clearance)
     # at rest (x = u = 0) every row must already hold: the hover thrusts with the arm's weight
     bad = np.nonzero((c < lo - 1e-12) | (c > hi + 1e-12))
     if len(bad[0]):
@@ -452,7 +475,7 @@ def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | Non
     t_solve = time.perf_counter()
     if sd is None or not np.all(np.isfinite(sd)):
         raise ValueError(f"timing: TOPP-RA found no feasible timing ({inst.problem_data.return_code})")
-    stretch = _stretch_needed(am, path, TimedProgress(grid, sd), lim, check_factor, TIGHTEN)
+    stretch = _stretch_needed(am, path, TimedProgress(grid, sd), lim, check_factor, TIGHTEN, clearance)
     prog = TimedProgress(grid, sd / stretch)
     t_end = time.perf_counter()
     info = {"grid_points": int(n), "rows_s": t_rows - t0, "toppra_s": t_solve - t_rows, "check_s": t_end - t_solve,
@@ -461,13 +484,13 @@ def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | Non
     return TimingResult(path, prog, lim, info)
 
 
-def _stretch_needed(am, path, prog, lim: TimingLimits, factor: int, tighten: float = 0.0) -> float:
+def _stretch_needed(am, path, prog, lim: TimingLimits, factor: int, tighten: float = 0.0, clearance=None) -> float:
     """The smallest lambda >= 1 such that the timing slowed by lambda keeps every row, tightened
     by `tighten` as for TOPP-RA, at the grid points and `factor` - 1 points evenly between each
     pair (the tightening then covers the rows' variation between those points)."""
     g = prog.s
     s = np.r_[(g[:-1, None] + np.diff(g)[:, None] * (np.arange(factor) / factor)[None]).ravel(), g[-1]]
-    a, b, c, lo, hi, x_max, _ = limit_rows(am, path, s, lim)
+    a, b, c, lo, hi, x_max, _ = limit_rows(am, path, s, lim, clearance)
     room = hi - lo
     lo = np.where(np.arange(len(lo)) < 6, lo + tighten * room, lo * (1.0 - tighten))
     hi = np.where(np.arange(len(hi)) < 6, hi - tighten * room, hi * (1.0 - tighten))

@@ -20,6 +20,7 @@
 /// All functions are noexcept and allocation-free.
 
 #include <sqam/am_model.hpp>
+#include <sqam/proximity.hpp>
 
 namespace sqam {
 
@@ -45,6 +46,12 @@ ArmFrames arm_frames(const AerialManipulator& am, const Vec3& theta) noexcept;
 /// World poses of the eight robot SQs (propellers 0..5, link 1, link 2).
 void robot_sq_poses(const AerialManipulator& am, const Vec6& q, const Vec3& theta,
                     std::array<Pose3, kNumRobotSQs>& out) noexcept;
+/// The robot's clearance at (q, theta): set_clearance (proximity.hpp) between the eight robot SQs and
+/// the n obstacles (RobotClearance::a is the robot SQ, ::b the obstacle), exact where <= exact_below.
+using RobotClearance = SetClearance;
+RobotClearance robot_clearance(const AerialManipulator& am, const Vec6& q, const Vec3& theta,
+                               const Superquadric3* obstacles, const Pose3* obstacle_poses, int n,
+                               double exact_below) noexcept;
 /// End-effector pose (Link2 orientation, at link 2's tip) in F_W.
 Pose3 eef_pose(const AerialManipulator& am, const Vec6& q, const Vec3& theta) noexcept;
 

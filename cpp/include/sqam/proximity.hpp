@@ -100,6 +100,32 @@ ClosestPoints3 closest_points(const Superquadric3& a, const Pose3& pa, const Sup
                               const Pose3& pb, const ProximityWarmStart<3>* warm = nullptr,
                               const ProximitySettings& settings = {}) noexcept;
 
+/// A lower bound [m] on the distance between two SQs (any eps <= 2: each lies inside its box of
+/// half-extents a): the larger of the bounding spheres' gap and the boxes' separations along their six
+/// face normals (a separation along any unit axis bounds the distance from below). Negative if the boxes
+/// may overlap.
+double box_distance_bound(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb) noexcept;
+
+/// The smallest distance between two sets of posed SQs (set_clearance).
+struct SetClearance {
+  double distance = 0.0;          ///< [m]; negative (= -penetration) if the closest pair intersects; +inf if a set is empty
+  int a = -1, b = -1;             ///< the pair attaining it; -1 when a culled pair's lower bound is the value
+  Vec3 point_a = Vec3::Zero();    ///< its closest points (world) when a >= 0 [m]
+  Vec3 point_b = Vec3::Zero();
+  int solved_pairs = 0;           ///< closest_points calls made
+  bool exact = true;              ///< false if a solved pair ended without a certified answer (iteration limit)
+};
+
+/// min over (i, j) of the distance between A[i] and B[j], by branch and bound on box_distance_bound:
+/// the pair with the smallest bound is solved first, then only pairs whose bound is below the best
+/// distance found (and every pair whose boxes may overlap: an intersecting pair's -penetration is not
+/// bounded by the box separation). Pairs whose bound exceeds exact_below are not solved (their bound counts), so the
+/// result is exact where it is <= exact_below and a lower bound above it (exact_below = +inf: always
+/// exact). For analysis (flight checks, the timing's speed cap, the replay), not the control step: up to
+/// na * nb closest_points solves.
+SetClearance set_clearance(const Superquadric3* A, const Pose3* pa, int na, const Superquadric3* B,
+                           const Pose3* pb, int nb, double exact_below) noexcept;
+
 /// The point of A's surface minimizing h_B. `warm_local` is a previous point_local (or any
 /// nonzero direction in A's frame); nullptr for a cold start: the direction to B's centre and the
 /// discrete local minima of h_B over a seed grid of A-scaled directions (2D: ring of 64; 3D: 8 x 16
