@@ -56,6 +56,7 @@ endif()
 if(SQAM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(cpp/tests)
+  add_subdirectory(examples)  # the firmware loop example, run as a test
 endif()
 
 if(SQAM_BUILD_BENCHMARKS)

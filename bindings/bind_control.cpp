@@ -25,6 +25,7 @@ py::dict info_dict(const ControlInfo& i) {
   d["status"] = i.status;
   d["error"] = i.error;
   d["qp_status"] = i.qp_status;
+  d["source"] = std::string(to_string(i.source));
   d["h_min"] = i.h_min;
   d["h_min_pair"] = py::make_tuple(i.h_min_robot, i.h_min_obstacle);
   d["pairs_evaluated"] = i.pairs_evaluated;
@@ -214,9 +215,11 @@ void bind_control(py::module_& m) {
       .def_property_readonly("num_obstacles", [](const PyController& p) { return p.c->num_obstacles(); })
       .def_property_readonly("model", [](const PyController& p) { return p.c->model(); })
       .def_property_readonly("safety", [](const PyController& p) { return p.c->safety(); })
+      .def("set_safety", [](PyController& p, const SafetySettings& s) { raise_if(p.c->set_safety(s), "set_safety"); },
+           py::arg("safety"), "Replace the safety settings (validated; re-derives the QP cap, the error bound, the skip distances).")
       .def_property_readonly("skip_distance", [](const PyController& p) { return p.c->last_skip_distance(); })
       .def_property("dob_enabled", [](const PyController& p) { return p.c->dob().dob_enabled(); },
-                    [](PyController& p, bool on) { p.c->dob().set_dob_enabled(on); })
+                    [](PyController& p, bool on) { p.c->set_dob_enabled(on); })
       .def("obstacle_pose", [](const PyController& p, int j) {
         if (j < 0 || j >= p.c->num_obstacles()) throw py::index_error("obstacle index");
         return pose_array(p.c->obstacle(j).pose);

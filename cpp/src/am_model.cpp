@@ -1,6 +1,7 @@
 // Rigid-body model of the aerial manipulator: eq. 1-2 and the allocation of MATH.md 3.
 #include <sqam/am_model.hpp>
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 
 #include <cmath>
@@ -163,6 +164,25 @@ Error euler_rate_matrix_inverse(const Vec3& phi, double cos_min, Mat3& out) noex
 Vec3 euler_zyx(const Mat3& R) noexcept {
   const double sp = std::fmax(-1.0, std::fmin(1.0, -R(2, 0)));
   return {std::atan2(R(2, 1), R(2, 2)), std::asin(sp), std::atan2(R(1, 0), R(0, 0))};
+}
+
+Mat3 rotation_from_quaternion(const Eigen::Vector4d& q) noexcept {
+  return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+}
+
+void euler_state(const Mat3& R, const Vec3& omega, const double* prev_yaw, Vec3& phi, Vec3& phi_dot) noexcept {
+  phi = euler_zyx(R);
+  constexpr double two_pi = 6.283185307179586476925286766559;
+  if (prev_yaw) phi[2] += two_pi * std::round((*prev_yaw - phi[2]) / two_pi);
+  // Q^-1 omega (euler_rate_matrix_inverse) from R's last row, R(2, :) = (-sin p, cos p sin r,
+  // cos p cos r) with cos p >= 0 (pitch = asin).
+  phi_dot.setZero();
+  const double cp = std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2));
+  if (cp >= 1e-9) {
+    const double ic = 1.0 / cp, sr = R(2, 1) * ic, cr = R(2, 2) * ic, tp = std::fmax(-1.0, std::fmin(1.0, -R(2, 0))) * ic;
+    const Vec3& w = omega;
+    phi_dot << w[0] + (sr * w[1] + cr * w[2]) * tp, cr * w[1] - sr * w[2], (sr * w[1] + cr * w[2]) * ic;
+  }
 }
 
 ValidationError AerialManipulator::init(const AMSettings& settings) noexcept {

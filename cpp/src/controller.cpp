@@ -92,6 +92,41 @@ ValidationError validate(const SafetySettings& s) noexcept {
   return {};
 }
 
+namespace {
+
+// The observer-error bound of the HOCBF margin (dob_bound.hpp) from the safety settings' envelope,
+// per axis of q.
+ValidationError init_error_bound(const ControllerSettings& c, const SafetySettings& s, DobErrorBound& out) noexcept {
+  DisturbanceEnvelope env;
+  env.rate_max << Vec3::Constant(s.disturbance_rate_trans), Vec3::Constant(s.disturbance_rate_rot);
+  env.range << Vec3::Constant(s.disturbance_range_trans), Vec3::Constant(s.disturbance_range_rot);
+  env.initial_error << Vec3::Constant(s.dob_initial_error_trans), Vec3::Constant(s.dob_initial_error_rot);
+  return out.init(c, env);
+}
+
+}  // namespace
+
+ValidationError Controller::set_safety(const SafetySettings& safety) noexcept {
+  if (!ready_) return {Error::InvalidParameter, "controller (init() first)", -1, 0.0};
+  ValidationError v = validate(safety);
+  if (!v.ok()) return v;
+  DobErrorBound bound;
+  v = init_error_bound(am_.settings().controller, safety, bound);
+  if (!v.ok()) return v;
+  safety_ = safety;
+  bound_ = bound;
+  qp_.settings().max_iterations = safety.qp_max_iterations;
+  for (int j = 0; j < n_obs_; ++j) set_skip_distance(j);
+  warm_valid_.fill(false);
+  qp_warm_ = false;
+  return {};
+}
+
+void Controller::set_skip_distance(int j) noexcept {
+  obs_rho_[j] = obs_[j].shape.a().norm();
+  obs_dh_[j] = std::expm1(0.5 * safety_.skip_h_keep * obs_[j].shape.eps1()) * obs_rho_[j];
+}
+
 ValidationError Controller::init(const AMSettings& model, const SafetySettings& safety) noexcept {
   ready_ = false;
   ValidationError v = validate(safety);
@@ -107,14 +142,8 @@ ValidationError Controller::init(const AMSettings& model, const SafetySettings& 
   safety_ = safety;
   const auto& c = model.controller;
   dt_ = 1.0 / c.rate_hz;
-  {
-    DisturbanceEnvelope env;  // of the observer-error bound (dob_bound.hpp), per axis of q
-    env.rate_max << Vec3::Constant(safety.disturbance_rate_trans), Vec3::Constant(safety.disturbance_rate_rot);
-    env.range << Vec3::Constant(safety.disturbance_range_trans), Vec3::Constant(safety.disturbance_range_rot);
-    env.initial_error << Vec3::Constant(safety.dob_initial_error_trans), Vec3::Constant(safety.dob_initial_error_rot);
-    v = bound_.init(c, env);
-    if (!v.ok()) return v;
-  }
+  v = init_error_bound(c, safety, bound_);
+  if (!v.ok()) return v;
   // Robot SQ frames: where each SQ sits in the frame point_kinematics knows (header comment).
   const auto& arm = model.arm;
   reach_ = 0.0;
@@ -156,8 +185,7 @@ ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) 
   }
   for (int j = 0; j < count; ++j) {
     obs_[j] = obstacles[j];
-    obs_rho_[j] = obs_[j].shape.a().norm();
-    obs_dh_[j] = std::expm1(0.5 * safety_.skip_h_keep * obs_[j].shape.eps1()) * obs_rho_[j];
+    set_skip_distance(j);
   }
   n_obs_ = count;
   obs_enabled_.fill(true);
@@ -223,6 +251,7 @@ Vec6 Controller::safe_thrust(const Vec3& phi) const noexcept {
 
 void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Error e) noexcept {
   out.thrust = safe_thrust(in.q.tail<3>());
+  out.info.source = CommandSource::SafeThrust;
   out.theta_d = theta_d_;
   out.theta_dot_d.setZero();
   out.theta_ddot_d.setZero();
@@ -457,6 +486,7 @@ void Controller::hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat
   const VehicleSettings& v = am_.settings().vehicle;
   for (int i = 0; i < 6; ++i) T[i] = std::min(v.thrust_max, std::max(v.thrust_min, T[i]));
   out.thrust = T;
+  out.info.source = CommandSource::HoverWithEstimate;
 }
 
 void Controller::set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept {
@@ -654,6 +684,9 @@ void Controller::fill_output(const DobOutput& o, const Vec9& x, ControlOutput& o
   out.theta_dot_d = theta_dot_d_;
   out.info.status = out.info.qp_status;  // the outcome of the (first) solve
   out.info.error = Error::None;
+  out.info.source = (out.info.qp_status == Status::Solved || out.info.qp_status == Status::SolvedRelaxed)
+                        ? CommandSource::Qp
+                        : CommandSource::ThrustOnlyQp;
 }
 
 }  // namespace sqam

@@ -13,9 +13,7 @@
 namespace sqam {
 namespace {
 
-inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept {
-  return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
-}
+inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept { return rotation_from_quaternion(q); }
 inline double clampd(double v, double lo, double hi) noexcept { return v < lo ? lo : (v > hi ? hi : v); }
 using detail::sin_cos;
 // Plain 3-vectors and symmetric 3x3 matrices for Plant::rhs.
@@ -507,20 +505,10 @@ void Plant::step_rk4(const Vec6& T_cmd, const Vec3& theta_d, double dt, int subs
 }
 
 void Plant::measure(Vec6& q, Vec6& q_dot) noexcept {
-  const Mat3 R = quat_to_R(x_.quat);
-  Vec3 phi = euler_zyx(R);
-  if (have_yaw_) phi[2] += 2.0 * kPi * std::round((last_yaw_ - phi[2]) / (2.0 * kPi));
+  Vec3 phi, rates;
+  euler_state(quat_to_R(x_.quat), x_.omega, have_yaw_ ? &last_yaw_ : nullptr, phi, rates);
   last_yaw_ = phi[2];
   have_yaw_ = true;
-  // Euler rates Q^-1 omega with Q^-1 (euler_rate_matrix_inverse) from R's last row, R(2, :) =
-  // (-sin p, cos p sin r, cos p cos r) with cos p >= 0 (pitch = asin): no trigonometry.
-  Vec3 rates = Vec3::Zero();
-  const double cp = std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2));
-  if (cp >= 1e-9) {
-    const double ic = 1.0 / cp, sr = R(2, 1) * ic, cr = R(2, 2) * ic, tp = std::fmax(-1.0, std::fmin(1.0, -R(2, 0))) * ic;
-    const Vec3& w = x_.omega;
-    rates << w[0] + (sr * w[1] + cr * w[2]) * tp, cr * w[1] - sr * w[2], (sr * w[1] + cr * w[2]) * ic;
-  }
   q << x_.p, phi;
   q_dot << x_.v, rates;
   q_true_ = q;

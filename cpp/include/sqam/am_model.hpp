@@ -157,6 +157,14 @@ Mat3 euler_rate_matrix_dot(const EulerTrig& t, const Vec3& phi_dot) noexcept;
 Error euler_rate_matrix_inverse(const EulerTrig& t, double cos_min, Mat3& out) noexcept;
 /// ZYX Euler angles of a rotation matrix (pitch in [-pi/2, pi/2]).
 Vec3 euler_zyx(const Mat3& R) noexcept;
+/// Rotation of a unit quaternion (w, x, y, z), normalized first.
+Mat3 rotation_from_quaternion(const Eigen::Vector4d& q) noexcept;
+/// The model's attitude coordinates of a rotation R (body -> world) and a body rate omega (F_b):
+/// phi = euler_zyx(R), its yaw unwrapped to the branch nearest *prev_yaw (when not nullptr), and the
+/// Euler rates phi_dot = Q^-1 omega (Q^-1 from R's last row, no trigonometry; zero within 1e-9 of
+/// gimbal lock, where they are undefined: callers that need them check the pitch first). The plant's
+/// measurement and the firmware interface (flight_interface.hpp) both use it.
+void euler_state(const Mat3& R, const Vec3& omega, const double* prev_yaw, Vec3& phi, Vec3& phi_dot) noexcept;
 /// [v]x, the cross-product matrix.
 inline Mat3 skew(const Vec3& v) noexcept {
   Mat3 S;

@@ -220,6 +220,24 @@ constexpr const char* to_string(HoldReason r) noexcept {
   return "unknown";
 }
 
+/// Which law produced ControlOutput::thrust (the status -> action table of docs/flight_interface.md).
+enum class CommandSource : std::uint8_t {
+  Qp = 0,            ///< the full QP of eq. 22 (thrust rows + HOCBF rows), then the DOB inner loop (eq. 15)
+  ThrustOnlyQp,      ///< the full QP failed (status IterationLimit / Infeasible): re-solved with the thrust
+                     ///< rows only, then the inner loop: tracking kept, the barrier lost this step
+  HoverWithEstimate, ///< both QPs failed: the nominal hover thrust rejecting d^ (MATH.md 11), clamped
+  SafeThrust,        ///< invalid input or no usable estimate: safe_thrust at the measured attitude
+};
+constexpr const char* to_string(CommandSource s) noexcept {
+  switch (s) {
+    case CommandSource::Qp: return "qp";
+    case CommandSource::ThrustOnlyQp: return "thrust_only_qp";
+    case CommandSource::HoverWithEstimate: return "hover_with_estimate";
+    case CommandSource::SafeThrust: return "safe_thrust";
+  }
+  return "unknown";
+}
+
 /// One obstacle SQ with its world pose.
 struct Obstacle {
   Superquadric3 shape;
@@ -253,6 +271,7 @@ struct ControlInfo {
   Status status = Status::NotInitialized;  ///< Solved, SolvedRelaxed, IterationLimit, InvalidInput, ...
   Error error = Error::None;       ///< why the input was rejected
   Status qp_status = Status::NotInitialized;  ///< status of the (first) QP solve
+  CommandSource source = CommandSource::SafeThrust;  ///< which law produced the thrust command
   double h_min = 0.0;              ///< min h over the evaluated pairs (+inf if none) [-]
   int h_min_robot = -1;            ///< robot SQ of the pair achieving h_min (0..7)
   int h_min_obstacle = -1;         ///< obstacle of that pair
@@ -343,10 +362,15 @@ class Controller {
   int num_obstacles() const noexcept { return n_obs_; }
   const AerialManipulator& model() const noexcept { return am_; }
   const SafetySettings& safety() const noexcept { return safety_; }
-  SafetySettings& safety() noexcept { return safety_; }
+  /// Replace the safety settings (a setup call, between flights): validated like init(); on
+  /// success everything derived from them is re-derived (the QP's iteration cap, the observer-error
+  /// bound, restarted; the per-obstacle skip distances) and warm starts are dropped. On error
+  /// nothing changes. The settings are read-only otherwise (no mutable accessor bypasses this).
+  ValidationError set_safety(const SafetySettings& safety) noexcept;
+  /// Switch the DOB on or off (eq. 15 with / without d^); real-time safe.
+  void set_dob_enabled(bool on) noexcept { dob_.set_dob_enabled(on); }
   /// The DOB inner loop (eq. 15); it works on this controller's model and per-step terms.
   const DobInnerLoop& dob() const noexcept { return dob_; }
-  DobInnerLoop& dob() noexcept { return dob_; }
   const Obstacle& obstacle(int j) const noexcept { return obs_[j]; }
   /// Terms of pair (robot SQ i, obstacle j) from the last step.
   const PairTerms& pair(int i, int j) const noexcept { return pairs_[i * kMaxObstacles + j]; }
@@ -378,6 +402,7 @@ class Controller {
   void integrate_references(const Vec9& x) noexcept;
   void fill_output(const DobOutput& o, const Vec9& x, ControlOutput& out) const noexcept;
   void fail(const ControlInput& in, ControlOutput& out, Status st, Error e) noexcept;
+  void set_skip_distance(int j) noexcept;  // obs_rho_[j], obs_dh_[j] from the shape and safety_.skip_h_keep
   // Supervisor (controller_supervisor.cpp): the targets of this step (in, or the held pose in
   // Hold, leaning into d^), the QP weight on q, and the mode update after a solved step.
   const ControlInput& supervised_input(const ControlInput& in, ControlInput& held) noexcept;

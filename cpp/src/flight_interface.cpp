@@ -1,0 +1,312 @@
+// The firmware-facing front end of Controller (flight_interface.hpp).
+#include <sqam/flight_interface.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace sqam {
+
+ValidationError validate(const FlightInterfaceSettings& s, const AMSettings& model) noexcept {
+  if (s.frame != FrameConvention::FluEnu && s.frame != FrameConvention::FrdNed)
+    return {Error::InvalidParameter, "flight.frame", -1, double(static_cast<int>(s.frame))};
+  if (s.max_state_age_us == 0) return {Error::InvalidParameter, "flight.max_state_age_us", -1, 0.0};
+  if (s.max_setpoint_age_us == 0) return {Error::InvalidParameter, "flight.max_setpoint_age_us", -1, 0.0};
+  if (!(s.dt_tolerance > 0.0 && s.dt_tolerance < 1.0))
+    return {Error::InvalidParameter, "flight.dt_tolerance", -1, s.dt_tolerance};
+  if (!(s.quaternion_tolerance > 0.0 && s.quaternion_tolerance < 0.5))
+    return {Error::InvalidParameter, "flight.quaternion_tolerance", -1, s.quaternion_tolerance};
+  if (s.failure_latch_steps < 1)
+    return {Error::InvalidParameter, "flight.failure_latch_steps", -1, double(s.failure_latch_steps)};
+  if (!(s.thrust_full == 0.0 || (std::isfinite(s.thrust_full) && s.thrust_full >= model.vehicle.thrust_max)))
+    return {Error::InvalidParameter, "flight.thrust_full", -1, s.thrust_full};
+  if (!(s.thrust_model_factor >= 0.0 && s.thrust_model_factor <= 1.0))
+    return {Error::InvalidParameter, "flight.thrust_model_factor", -1, s.thrust_model_factor};
+  return {};
+}
+
+ValidationError FlightInterface::init(const AMSettings& model, const SafetySettings& safety,
+                                      const FlightInterfaceSettings& settings) noexcept {
+  ready_ = false;
+  ValidationError v = ctrl_.init(model, safety);
+  if (!v.ok()) return v;
+  v = validate(settings, model);
+  if (!v.ok()) return v;
+  set_ = settings;
+  thrust_full_ = settings.thrust_full > 0.0 ? settings.thrust_full : model.vehicle.thrust_max;
+  latched_ = have_state_ = have_yaw_ = hold_by_setpoint_ = false;
+  counters_ = FlightCounters{};
+  last_phi_.setZero();
+  ready_ = true;
+  return {};
+}
+
+ValidationError FlightInterface::set_settings(const FlightInterfaceSettings& settings) noexcept {
+  if (!ready_) return {Error::InvalidParameter, "flight interface (init() first)", -1, 0.0};
+  const ValidationError v = validate(settings, ctrl_.model().settings());
+  if (!v.ok()) return v;
+  const bool frame_changed = settings.frame != set_.frame;
+  set_ = settings;
+  thrust_full_ = settings.thrust_full > 0.0 ? settings.thrust_full : ctrl_.model().settings().vehicle.thrust_max;
+  if (frame_changed) have_yaw_ = false;  // the yaw history was in the other convention
+  return {};
+}
+
+ValidationError FlightInterface::set_obstacles(const Obstacle* obstacles, int count) noexcept {
+  if (!ready_) return {Error::InvalidParameter, "flight interface (init() first)", -1, 0.0};
+  if (count < 0 || count > kMaxObstacles) return {Error::InvalidDimension, "obstacles", -1, double(count)};
+  if (count > 0 && obstacles == nullptr) return {Error::InvalidDimension, "obstacles", -1, double(count)};
+  Obstacle conv[kMaxObstacles];
+  for (int j = 0; j < count; ++j) {
+    conv[j] = obstacles[j];
+    if (set_.frame == FrameConvention::FrdNed) {  // the obstacle's own frame is kept: R = T R_ned
+      world_vec(obstacles[j].pose.t, conv[j].pose.t);
+      for (int c = 0; c < 3; ++c) {
+        const Vec3 col = obstacles[j].pose.R.col(c);
+        Vec3 out;
+        world_vec(col, out);
+        conv[j].pose.R.col(c) = out;
+      }
+    }
+  }
+  return ctrl_.set_obstacles(conv, count);
+}
+
+// NED -> ENU: (x, y, z) -> (y, x, -z); identity for FluEnu.
+void FlightInterface::world_vec(const Vec3& in, Vec3& out) const noexcept {
+  if (set_.frame == FrameConvention::FrdNed) out = Vec3(in[1], in[0], -in[2]);
+  else out = in;
+}
+// FRD -> FLU: (x, y, z) -> (x, -y, -z).
+void FlightInterface::body_vec(const Vec3& in, Vec3& out) const noexcept {
+  if (set_.frame == FrameConvention::FrdNed) out = Vec3(in[0], -in[1], -in[2]);
+  else out = in;
+}
+
+bool FlightInterface::rotation(const Eigen::Vector4d& quat, Mat3& R) const noexcept {
+  if (!all_finite(quat) || std::fabs(quat.norm() - 1.0) > set_.quaternion_tolerance) return false;
+  const Mat3 Rin = rotation_from_quaternion(quat);
+  if (set_.frame == FrameConvention::FrdNed) {
+    // R = T R_ned D: rows of R_ned swapped (x <-> y) and the third negated; columns 2, 3 negated.
+    Mat3 Rt;
+    Rt.row(0) = Rin.row(1);
+    Rt.row(1) = Rin.row(0);
+    Rt.row(2) = -Rin.row(2);
+    Rt.col(1) = -Rt.col(1);
+    Rt.col(2) = -Rt.col(2);
+    R = Rt;
+  } else {
+    R = Rin;
+  }
+  return true;
+}
+
+bool FlightInterface::to_model(const VehicleState& s, Vec6& q, Vec6& q_dot, Vec3& theta, Vec3& theta_dot,
+                               Error& e) const noexcept {
+  if (!all_finite(s.position) || !all_finite(s.velocity) || !all_finite(s.body_rates) || !all_finite(s.joint_angles) ||
+      !all_finite(s.joint_rates)) {
+    e = Error::NonFiniteInput;
+    return false;
+  }
+  Mat3 R;
+  if (!rotation(s.attitude, R)) {
+    e = all_finite(s.attitude) ? Error::InvalidParameter : Error::NonFiniteInput;
+    return false;
+  }
+  // Gimbal lock of the model's ZYX coordinates: |cos pitch| = |(R(2,1), R(2,2))|.
+  if (std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2)) < ctrl_.model().settings().vehicle.gimbal_cos_min) {
+    e = Error::GimbalLock;
+    return false;
+  }
+  Vec3 p, v, w, phi, phi_dot;
+  world_vec(s.position, p);
+  world_vec(s.velocity, v);
+  body_vec(s.body_rates, w);
+  euler_state(R, w, have_yaw_ ? &last_yaw_ : nullptr, phi, phi_dot);
+  q << p, phi;
+  q_dot << v, phi_dot;
+  theta = s.joint_angles;
+  theta_dot = s.joint_rates;
+  return true;
+}
+
+bool FlightInterface::setpoint_to_model(const WholeBodySetpoint& sp, double yaw_near, ControlInput& in,
+                                        Error& e) const noexcept {
+  if (!all_finite(sp.position) || !all_finite(sp.velocity) || !all_finite(sp.acceleration) || !all_finite(sp.angular_velocity) ||
+      !all_finite(sp.angular_acceleration) || !all_finite(sp.joint_angles) || !all_finite(sp.joint_rates) ||
+      !all_finite(sp.joint_accelerations)) {
+    e = Error::NonFiniteInput;
+    return false;
+  }
+  Mat3 R;
+  if (!rotation(sp.attitude, R)) {
+    e = all_finite(sp.attitude) ? Error::InvalidParameter : Error::NonFiniteInput;
+    return false;
+  }
+  const double cos_min = ctrl_.model().settings().vehicle.gimbal_cos_min;
+  if (std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2)) < cos_min) {
+    e = Error::GimbalLock;
+    return false;
+  }
+  Vec3 p, v, a, w, w_dot, phi, phi_dot;
+  world_vec(sp.position, p);
+  world_vec(sp.velocity, v);
+  world_vec(sp.acceleration, a);
+  body_vec(sp.angular_velocity, w);
+  body_vec(sp.angular_acceleration, w_dot);
+  euler_state(R, w, &yaw_near, phi, phi_dot);
+  // omega = Q phi_dot  =>  phi_ddot = Q^-1 (omega_dot - Q_dot phi_dot)
+  Mat3 Q_inv;
+  if (euler_rate_matrix_inverse(phi, cos_min, Q_inv) != Error::None) {
+    e = Error::GimbalLock;
+    return false;
+  }
+  const Vec3 phi_ddot = Q_inv * (w_dot - euler_rate_matrix_dot(phi, phi_dot) * phi_dot);
+  in.q_t << p, phi;
+  in.q_dot_t << v, phi_dot;
+  in.q_ddot_t << a, phi_ddot;
+  in.theta_t = sp.joint_angles;
+  in.theta_dot_t = sp.joint_rates;
+  in.theta_ddot_t = sp.joint_accelerations;
+  return true;
+}
+
+double FlightInterface::normalized_command(double thrust) const noexcept {
+  const double f = set_.thrust_model_factor;
+  const double r = std::min(1.0, std::max(0.0, thrust / thrust_full_));  // T / T_full
+  if (!(f > 0.0) || !(r > 0.0)) return r;  // linear, or zero thrust (the root formula is 0/0 at f = 1)
+  // f u^2 + (1 - f) u - r = 0, the root in [0, 1] (written to avoid cancellation at small r)
+  const double b = 1.0 - f;
+  return 2.0 * r / (b + std::sqrt(b * b + 4.0 * f * r));
+}
+
+double FlightInterface::thrust_of_command(double u) const noexcept {
+  const double f = set_.thrust_model_factor, uc = std::min(1.0, std::max(0.0, u));
+  return thrust_full_ * ((1.0 - f) * uc + f * uc * uc);
+}
+
+void FlightInterface::normalize(ActuatorCommand& out) const noexcept {
+  for (int i = 0; i < 6; ++i) out.normalized[i] = normalized_command(out.thrust[i]);
+}
+
+void FlightInterface::safe_command(std::uint64_t now_us, ActuatorCommand& out) const noexcept {
+  // The hover thrust of the nominal model at the last valid attitude (Controller::safe_thrust),
+  // the arm held where it was last commanded.
+  out.timestamp_us = now_us;
+  out.thrust = ctrl_.safe_thrust(last_phi_);
+  out.joint_angles = ctl_out_.theta_d;
+  out.joint_rates.setZero();
+  out.source = CommandSource::SafeThrust;
+  out.mode = ctrl_.mode();
+  normalize(out);
+}
+
+FlightStatus FlightInterface::finish(FlightStatus st, ActuatorCommand& out) noexcept {
+  ++counters_.steps;
+  const bool failed = !(st == FlightStatus::Ok ||
+                        (st == FlightStatus::Degraded && out.source == CommandSource::Qp));
+  counters_.consecutive_failures = failed ? counters_.consecutive_failures + 1 : 0;
+  if (failed && static_cast<int>(counters_.consecutive_failures) >= set_.failure_latch_steps) latched_ = true;
+  if (latched_ && st != FlightStatus::NotInitialized) st = FlightStatus::Failsafe;
+  ++counters_.by_status[static_cast<int>(st)];
+  out.status = st;
+  out.action = st == FlightStatus::Ok ? FlightAction::Continue
+               : (st == FlightStatus::Failsafe || st == FlightStatus::NotInitialized) ? FlightAction::Failsafe
+                                                                                      : FlightAction::Warn;
+  return st;
+}
+
+FlightStatus FlightInterface::reset(const VehicleState& state) noexcept {
+  if (!ready_) return FlightStatus::NotInitialized;
+  have_state_ = have_yaw_ = false;
+  Vec6 q, q_dot;
+  Vec3 theta, theta_dot;
+  Error e = Error::None;
+  if (!to_model(state, q, q_dot, theta, theta_dot, e)) return FlightStatus::InvalidInput;
+  if (ctrl_.reset(q, q_dot, theta, theta_dot) != Error::None) return FlightStatus::InvalidInput;
+  have_state_ = have_yaw_ = true;
+  last_state_us_ = state.timestamp_us;
+  last_yaw_ = q[5];
+  last_phi_ = q.tail<3>();
+  latched_ = hold_by_setpoint_ = false;
+  counters_ = FlightCounters{};
+  ctl_out_ = ControlOutput{};
+  ctl_out_.theta_d = theta;
+  return FlightStatus::Ok;
+}
+
+FlightStatus FlightInterface::step(const VehicleState& state, const WholeBodySetpoint& setpoint,
+                                   std::uint64_t now_us, ActuatorCommand& out) noexcept {
+  out = ActuatorCommand{};
+  out.timestamp_us = now_us;
+  if (!ready_) {
+    out.thrust = ctrl_.safe_thrust(Vec3::Zero());
+    normalize(out);
+    out.status = FlightStatus::NotInitialized;
+    out.action = FlightAction::Failsafe;
+    return out.status;
+  }
+  if (latched_) {
+    safe_command(now_us, out);
+    return finish(FlightStatus::Failsafe, out);
+  }
+  // Timing: the state's age, then its interval from the previous accepted state.
+  if (state.timestamp_us > now_us || now_us - state.timestamp_us > set_.max_state_age_us) {
+    safe_command(now_us, out);
+    return finish(FlightStatus::StaleState, out);
+  }
+  if (have_state_) {
+    const double dt = ctrl_.dt();
+    const double dt_state = state.timestamp_us > last_state_us_ ? 1e-6 * double(state.timestamp_us - last_state_us_) : 0.0;
+    if (std::fabs(dt_state - dt) > set_.dt_tolerance * dt) {
+      safe_command(now_us, out);
+      // A sample far past the previous one restarts the interval (the next one is judged from it);
+      // a repeated or early one is dropped.
+      if (state.timestamp_us > last_state_us_) last_state_us_ = state.timestamp_us;
+      return finish(FlightStatus::TimingError, out);
+    }
+  }
+  // The sample is on time: the cadence advances even if its content is rejected below (the
+  // controller then skips a period, as for a dropped sample).
+  have_state_ = true;
+  last_state_us_ = state.timestamp_us;
+  ControlInput& in = ctl_in_;
+  Error e = Error::None;
+  if (!to_model(state, in.q, in.q_dot, in.theta, in.theta_dot, e) ||
+      !setpoint_to_model(setpoint, in.q[5], in, e)) {
+    safe_command(now_us, out);
+    out.error = e;
+    return finish(FlightStatus::InvalidInput, out);
+  }
+  have_yaw_ = true;
+  last_yaw_ = in.q[5];
+  last_phi_ = in.q.tail<3>();
+  // A stale setpoint: hold where the vehicle is (the barrier kept) until a fresh one arrives.
+  const bool sp_stale = setpoint.timestamp_us > now_us || now_us - setpoint.timestamp_us > set_.max_setpoint_age_us;
+  if (sp_stale && ctrl_.mode() == FlightMode::Track) {
+    ctrl_.request_hold();
+    hold_by_setpoint_ = true;
+  } else if (!sp_stale && hold_by_setpoint_ && ctrl_.hold_reason() == HoldReason::Requested) {
+    ctrl_.resume();
+    hold_by_setpoint_ = false;
+  }
+  in.obstacle_poses = nullptr;
+  const Status st = ctrl_.step(in, ctl_out_);
+  out.thrust = ctl_out_.thrust;
+  out.joint_angles = ctl_out_.theta_d;
+  out.joint_rates = ctl_out_.theta_dot_d;
+  out.source = ctl_out_.info.source;
+  out.controller_status = st;
+  out.error = ctl_out_.info.error;
+  out.mode = ctl_out_.info.mode;
+  normalize(out);
+  FlightStatus fs;
+  if (st == Status::InvalidInput || st == Status::NotInitialized) fs = FlightStatus::InvalidInput;
+  else if (out.source == CommandSource::HoverWithEstimate || out.source == CommandSource::SafeThrust)
+    fs = FlightStatus::ControllerFailure;
+  else if (st == Status::Solved && out.source == CommandSource::Qp && out.mode == FlightMode::Track)
+    fs = FlightStatus::Ok;
+  else fs = FlightStatus::Degraded;
+  return finish(fs, out);
+}
+
+}  // namespace sqam
