@@ -23,6 +23,15 @@ option(SQAM_BUILD_BENCHMARKS "Build the C++ micro-benchmarks" OFF)
 option(SQAM_CHECK_RUNTIME_MALLOC "Define EIGEN_RUNTIME_NO_MALLOC so Eigen asserts on heap use inside guarded real-time sections" OFF)
 option(SQAM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(SQAM_GENERATE_STUBS "Generate .pyi stubs for the extension with pybind11-stubgen" ON)
+# Flight-software builds (docs/firmware.md, scripts/cross_build.sh).
+option(SQAM_RT_ONLY "Build the real-time core only: no simulator, closed loops, planar planner/collision checker, Python module or benchmarks" OFF)
+option(SQAM_STRICT_WARNINGS "Compile the real-time core with PX4's warning set and -Werror" OFF)
+option(SQAM_STACK_USAGE "Compile the real-time core with -fstack-usage -fcallgraph-info=su (scripts/stack_usage.py reads them)" OFF)
+option(SQAM_BUILD_FIRMWARE_CHECKS "Build cpp/firmware: a small image that links init/set_obstacles/step (sizes, link proof)" OFF)
+if(SQAM_RT_ONLY AND (SQAM_BUILD_PYTHON OR SQAM_BUILD_BENCHMARKS))
+  message(FATAL_ERROR "SQAM_RT_ONLY=ON builds no simulator, which the Python module and the benchmarks need: "
+                      "set SQAM_BUILD_PYTHON=OFF and SQAM_BUILD_BENCHMARKS=OFF")
+endif()
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -33,17 +42,52 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 configure_file(cmake/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/sqam/version.hpp @ONLY)
 
+# The real-time core is cpp/src/*.cpp less the sources below: the plant and the closed loops
+# around it (simulation), and the planar collision checker and local planner (the benchmark's
+# planning baselines, run before flight). They stay in sqam::sqam unless SQAM_RT_ONLY.
 file(GLOB SQAM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cpp)
+set(SQAM_NON_RT_NAMES simulator controlled_loop planar_collision planar_planner)
+if(SQAM_RT_ONLY)
+  foreach(name ${SQAM_NON_RT_NAMES})
+    list(REMOVE_ITEM SQAM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
+  endforeach()
+endif()
+
+# PX4's warning set (-Werror) under SQAM_STRICT_WARNINGS, on the real-time core's sources only;
+# Eigen comes in as an imported target, so its headers are system headers and not checked.
+set(SQAM_WARNINGS -Wall -Wextra -Wpedantic -Wshadow)
+if(SQAM_STRICT_WARNINGS)
+  list(APPEND SQAM_WARNINGS -Wfloat-equal -Wdouble-promotion -Werror)
+endif()
+
 add_library(sqam STATIC ${SQAM_SOURCES})
 add_library(sqam::sqam ALIAS sqam)
 target_compile_features(sqam PUBLIC cxx_std_17)
-set_target_properties(sqam PROPERTIES CXX_EXTENSIONS OFF POSITION_INDEPENDENT_CODE ON)
+# Position-independent so the Python module can link it; a bare-metal image is linked at fixed
+# addresses, where -fPIC would only add GOT indirections.
+if(CMAKE_SYSTEM_NAME STREQUAL "Generic")
+  set(_sqam_pic OFF)
+else()
+  set(_sqam_pic ON)
+endif()
+set_target_properties(sqam PROPERTIES CXX_EXTENSIONS OFF POSITION_INDEPENDENT_CODE ${_sqam_pic})
 target_include_directories(sqam PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(sqam PUBLIC Eigen3::Eigen)
-target_compile_options(sqam PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow>)
+target_compile_options(sqam PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:${SQAM_WARNINGS}>)
+if(SQAM_STRICT_WARNINGS AND NOT SQAM_RT_ONLY)
+  # The simulation and planning sources are not flight code: the strict set is not asked of them.
+  foreach(name ${SQAM_NON_RT_NAMES})
+    set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp PROPERTIES
+      COMPILE_OPTIONS "-Wno-error;-Wno-float-equal;-Wno-double-promotion")
+  endforeach()
+endif()
+if(SQAM_STACK_USAGE)
+  # GCC writes <object>.su (frame per function) and <object>.ci (call graph with the frames).
+  target_compile_options(sqam PRIVATE -fstack-usage -fcallgraph-info=su)
+endif()
 if(SQAM_CHECK_RUNTIME_MALLOC)
   # Must be seen before the first Eigen include of every translation unit: PUBLIC definition.
   target_compile_definitions(sqam PUBLIC EIGEN_RUNTIME_NO_MALLOC SQAM_CHECK_RUNTIME_MALLOC)
@@ -66,6 +110,10 @@ if(SQAM_BUILD_PYTHON)
   add_subdirectory(bindings)
 endif()
 
+if(SQAM_BUILD_FIRMWARE_CHECKS)
+  add_subdirectory(cpp/firmware)
+endif()
+
 # ---------------------------------------------------------------- install / export
 if(DEFINED SKBUILD)
   # The Python package ships the bundled robot and scenario files (sqam_tools/data).
@@ -76,7 +124,14 @@ else()
           ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
           LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
           INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-  install(DIRECTORY cpp/include/sqam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  # An RT-only install carries only the headers of what it built.
+  set(_sqam_header_excludes)
+  if(SQAM_RT_ONLY)
+    foreach(name simulator controlled_loop planar_collision planar_planner planar_scene)
+      list(APPEND _sqam_header_excludes PATTERN ${name}.hpp EXCLUDE)
+    endforeach()
+  endif()
+  install(DIRECTORY cpp/include/sqam DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} ${_sqam_header_excludes})
   install(FILES ${CMAKE_CURRENT_BINARY_DIR}/generated/sqam/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/sqam)
   install(EXPORT sqamTargets NAMESPACE sqam:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sqam)
   configure_package_config_file(cmake/sqamConfig.cmake.in

@@ -1,5 +1,6 @@
 // Rigid-body model of the aerial manipulator: eq. 1-2 and the allocation of MATH.md 3.
 #include <sqam/am_model.hpp>
+#include <sqam/detail/float_compare.hpp>
 
 #include <Eigen/LU>
 
@@ -42,7 +43,7 @@ ValidationError validate(const AMSettings& s) noexcept {
     return {Error::InvalidParameter, "vehicle.drag_coefficient", -1, v.drag_coefficient};
   SQAM_TRY(all_finite_v(v.rotor_azimuth, "vehicle.rotor_azimuth"));
   for (int k = 0; k < 6; ++k)
-    if (v.rotor_spin[k] != 1.0 && v.rotor_spin[k] != -1.0)
+    if (!detail::exactly_equal(v.rotor_spin[k], 1.0) && !detail::exactly_equal(v.rotor_spin[k], -1.0))  // sigma_i = +-1
       return {Error::InvalidParameter, "vehicle.rotor_spin", k, v.rotor_spin[k]};
   if (!fin(v.thrust_min) || v.thrust_min < 0.0) return {Error::InvalidParameter, "vehicle.thrust_min", -1, v.thrust_min};
   if (!fin(v.thrust_max) || v.thrust_max <= v.thrust_min)

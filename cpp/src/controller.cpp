@@ -475,7 +475,7 @@ void Controller::set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo&
   bool limited = false;
   for (int k = 3; k < 5; ++k) {
     const double tk = std::min(safety_.tilt_max, std::max(-safety_.tilt_max, q_t[k]));
-    limited |= tk != q_t[k];
+    limited |= std::fabs(q_t[k]) > safety_.tilt_max;  // the clamp moved it (q_t is finite here)
     q_t[k] = tk;
   }
   x_ref.head<6>() = c.Gamma_q.cwiseProduct(q_t - q_d_);

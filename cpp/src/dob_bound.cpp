@@ -57,7 +57,7 @@ double dob_error_gain(double eps, double a0, double a1, double rate_max, double 
   if (!valid_filter(eps, a0, a1) || !(rate_max >= 0.0) || !std::isfinite(rate_max) || !(range >= 0.0) ||
       !(dt > 0.0) || !std::isfinite(dt))
     return std::numeric_limits<double>::quiet_NaN();
-  if (rate_max == 0.0 || range == 0.0) return 0.0;
+  if (rate_max <= 0.0 || range <= 0.0) return 0.0;  // both >= 0 here: no rate or no range, no error
   double l1 = 0.0, bp = 0.0;
   integrals(eps, a0, a1, rate_max, range, l1, bp);
   return std::min(rate_max * l1, bp) + std::min(rate_max * dt, range);

@@ -153,7 +153,7 @@ Eigen::Matrix<double, n, 1> newton_step(const Eigen::Matrix<double, n, n>& H, co
         return s;
       }
     }
-    mu = (mu == 0.0) ? 1e-10 * scale : mu * 10.0;
+    mu = mu > 0.0 ? mu * 10.0 : 1e-10 * scale;  // mu starts at 0 and only grows
   }
   decrement = g.squaredNorm() / scale;
   if (shift) *shift = scale;
@@ -308,7 +308,8 @@ void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, con
         break;
       }
     }
-    if (accepted && alpha == 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
+    // alpha >= 1: the full step was accepted (the line search only halves it).
+    if (accepted && alpha >= 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
       // Linear convergence (see kLinearRate): try longer steps while they keep decreasing h_B.
       const double al_max = std::min(kMaxExpand, sn > 0.0 ? 0.5 * rn / sn : 1.0);
       for (double al = 2.0; al <= al_max; al *= 2.0) {
@@ -408,7 +409,7 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
       n_starts = std::min(n_starts + 1, kProxyStarts);
     };
     Vec towards = M.transpose() * (-o);
-    if (towards.squaredNorm() == 0.0) towards = Vec::Unit(0);
+    if (towards.squaredNorm() <= 0.0) towards = Vec::Unit(0);  // a squared norm is >= 0 or NaN
     offer(towards, hb_of(radial(a, towards)));
     double vals[Grid::count];
     for (int k = 0; k < Grid::count; ++k) vals[k] = hb_of(radial(a, Vec(a.a().cwiseProduct(Grid::direction(k)))));
@@ -543,7 +544,8 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
     };
     double alpha = 1.0;
     search(s, alpha);
-    if (accepted && alpha == 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
+    // alpha >= 1: the full step was accepted (the line search only halves it).
+    if (accepted && alpha >= 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
       // Linear convergence (see kLinearRate): try longer steps while they keep decreasing f.
       for (double al = 2.0; al <= al_max; al *= 2.0) {
         const Vec ta = A.r + al * (A.basis * s.template head<T>());
@@ -615,7 +617,7 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
     const Vec c = pb.t - pa.t;
     da = pa.R.transpose() * c;
     db = -(pb.R.transpose() * c);
-    if (da.squaredNorm() == 0.0) {
+    if (da.squaredNorm() <= 0.0) {  // coincident centres (a squared norm is >= 0 or NaN)
       da = Vec::Unit(0);
       db = pb.R.transpose() * (-(pa.R * da));
     }

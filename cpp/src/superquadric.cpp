@@ -1,5 +1,6 @@
 // Superquadric kernels: eq. 3 (F), eq. 4 (surface), eq. 14 (h = ln G) in log space.
 #include <sqam/superquadric.hpp>
+#include <sqam/detail/float_compare.hpp>
 
 #include <Eigen/LU>
 
@@ -81,7 +82,7 @@ inline double ipow(double b, int n) noexcept {
 inline double term(double u, int n, double p) noexcept { return n > 0 ? ipow(u, n) : std::exp(p * std::log(u)); }
 // The exponent as an integer when the double p is one (and small), else 0.
 inline int integer_exponent(double p) noexcept {
-  return (p >= 1.0 && p <= 64.0 && p == std::floor(p)) ? static_cast<int>(p) : 0;
+  return (p >= 1.0 && p <= 64.0 && detail::exactly_equal(p, std::floor(p))) ? static_cast<int>(p) : 0;
 }
 // Power-path range: every term stays below e^kPowLog and the sums stay normal (> e^-kPowLog).
 constexpr double kPowLog = 690.0;
@@ -229,7 +230,7 @@ ValidationError Superquadric3::init(const Vec3& a, double eps1, double eps2) noe
   // Transcendentals per point: log path 8 (3 ln u, 2 x (exp, ln) in the LSEs, exp for G);
   // power path 1 (ln G) + 2 per non-integer term of u1^p2, u2^p2, u3^p1, A^ratio (ratio = 1
   // is free). It wins unless both exponents are non-integers and eps1 != eps2.
-  power_path_ = n1_ > 0 || n2_ > 0 || ratio_ == 1.0;
+  power_path_ = n1_ > 0 || n2_ > 0 || nr_ == 1;  // nr_ == 1 <=> ratio_ is exactly 1
   // With m = max u_k: A <= 2 m^p2, A^ratio <= 2^ratio m^p1, u3^p1 <= m^p1; all below
   // e^kPowLog / 2. G >= m^p1 and A >= max(u1, u2)^p2 must stay normal.
   const double ln2 = std::log(2.0);
@@ -249,7 +250,7 @@ void Superquadric3::eval(const Vec3& x, SQEval3& out, int order) const noexcept 
     // power path: A = u1^p2 + u2^p2, G = A^(eps2/eps1) + u3^p1 (eq. 3), h = ln G
     const double ex = term(ux, n2_, p2_), ey = term(uy, n2_, p2_);
     const double A = ex + ey, iA = 1.0 / A;
-    const double B = ratio_ == 1.0 ? A : (nr_ > 0 ? ipow(A, nr_) : std::exp(ratio_ * std::log(A)));
+    const double B = nr_ == 1 ? A : (nr_ > 0 ? ipow(A, nr_) : std::exp(ratio_ * std::log(A)));  // A^1 = A
     const double ez = term(uz, n1_, p1_);
     const double G = B + ez, iG = 1.0 / G;
     out.G = G;

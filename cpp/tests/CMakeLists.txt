@@ -11,10 +11,18 @@ target_link_libraries(sqam_doctest_main PUBLIC sqam::sqam doctest::doctest)
 # A subset of the suites (e.g. the colcon stage of scripts/test.sh, which checks the ROS packaging
 # while the Release and checked stages run every suite): empty = all.
 set(SQAM_TEST_SUITES "" CACHE STRING "Semicolon list of the test suites to build (empty: every test_*.cpp)")
+# SQAM_RT_ONLY builds no simulator, closed loop or planar planner/collision checker: a suite that
+# includes one of their headers is left out there.
 foreach(src ${SQAM_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   if(SQAM_TEST_SUITES AND NOT name IN_LIST SQAM_TEST_SUITES)
     continue()
+  endif()
+  if(SQAM_RT_ONLY)
+    file(STRINGS ${src} _non_rt_includes REGEX "^#include <sqam/(simulator|controlled_loop|planar_[a-z]+)\\.hpp>")
+    if(_non_rt_includes)
+      continue()
+    endif()
   endif()
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE sqam_doctest_main sqam::sqam doctest::doctest)
@@ -23,10 +31,13 @@ foreach(src ${SQAM_TEST_SOURCES})
 endforeach()
 
 # A downstream project built against the *installed* package: find_package(sqam) must work.
-add_test(NAME install_consumer
-  COMMAND ${CMAKE_COMMAND}
-    -DSQAM_BINARY_DIR=${PROJECT_BINARY_DIR}
-    -DCONSUMER_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
-    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_check
-    -DCMAKE_GENERATOR=${CMAKE_GENERATOR}
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+# It builds and runs with the host's compiler, so a cross build does not register it.
+if(NOT CMAKE_CROSSCOMPILING)
+  add_test(NAME install_consumer
+    COMMAND ${CMAKE_COMMAND}
+      -DSQAM_BINARY_DIR=${PROJECT_BINARY_DIR}
+      -DCONSUMER_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+      -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_check
+      -DCMAKE_GENERATOR=${CMAKE_GENERATOR}
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+endif()

@@ -11,6 +11,7 @@
 /// writes the result and its certificate, surround it.
 
 #include <sqam/dense_qp.hpp>
+#include <sqam/detail/float_compare.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -193,9 +194,9 @@ ValidationError validate_core(const DenseQPProblem<NMax, MMax>& p, typename Dens
   if (p.has_bounds)
     for (int j = 0; j < n; ++j) {
       // -inf / +inf mean "no bound"; NaN and a bound on the wrong infinity are misuse.
-      if (std::isnan(p.lb[j]) || p.lb[j] == std::numeric_limits<double>::infinity())
+      if (!(p.lb[j] < std::numeric_limits<double>::infinity()))  // NaN or +inf
         return VE{Error::NonFiniteInput, "lb", j, p.lb[j]};
-      if (std::isnan(p.ub[j]) || p.ub[j] == -std::numeric_limits<double>::infinity())
+      if (!(p.ub[j] > -std::numeric_limits<double>::infinity()))  // NaN or -inf
         return VE{Error::NonFiniteInput, "ub", j, p.ub[j]};
     }
   if (!detail::cholesky(p.P, L, n, p.diagonal_P)) {
@@ -270,8 +271,8 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
     const double inf = std::numeric_limits<double>::infinity();
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      kind_[iu] = p.ub[j] == inf ? kOff : kHard;
-      kind_[il] = p.lb[j] == -inf ? kOff : kHard;
+      kind_[iu] = p.ub[j] >= inf ? kOff : kHard;  // ub = +inf: no upper bound
+      kind_[il] = p.lb[j] <= -inf ? kOff : kHard;
       gn2_[iu] = gn2_[il] = 1.0;
       normed_[iu] = normed_[il] = 1;
     }
@@ -444,7 +445,7 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
     for (; k + 4 <= m; k += 4)
       for (int r = 0; r < 4; ++r) acc[r] += res_[k + r] - res_[k + r];
     for (; k < m; ++k) acc[0] += res_[k] - res_[k];
-    if (!(acc[0] + acc[1] + acc[2] + acc[3] == 0.0)) input_bad_ = true;
+    if (std::isnan(acc[0] + acc[1] + acc[2] + acc[3])) input_bad_ = true;  // the sum is 0 or NaN
   }
 }
 
@@ -803,11 +804,11 @@ bool DenseQP<NMax, MMax>::cache_usable() const noexcept {
   const int n = p.n;
   if (p.diagonal_P) {
     for (int j = 0; j < n; ++j)
-      if (!(cache_P_(j, j) == p.P(j, j))) return false;
+      if (!detail::exactly_equal(cache_P_(j, j), p.P(j, j))) return false;
   } else {
     for (int a = 0; a < n; ++a)
       for (int b = 0; b <= a; ++b)
-        if (!(cache_P_(a, b) == p.P(a, b))) return false;
+        if (!detail::exactly_equal(cache_P_(a, b), p.P(a, b))) return false;
   }
   return true;
 }
@@ -820,7 +821,7 @@ int DenseQP<NMax, MMax>::cache_position(int i) const noexcept {
     const double* g = prob_.G.data() + i * NMax;
     const double* c = cache_g_.data() + a * NMax;
     for (int k = 0; k < n_; ++k)
-      if (!(g[k] == c[k])) return -1;
+      if (!detail::exactly_equal(g[k], c[k])) return -1;
     return a;
   }
   return -1;
@@ -997,7 +998,7 @@ bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
     if (ls < -dtol) {
       const double tp = std::max(0.0, l) / (std::max(0.0, l) - ls);
       // Ties (typically t = 0 after a warm start) go to the most negative target.
-      if (tp < t || (tp == t && (blk < 0 || ls < most_neg))) {
+      if (tp < t || (detail::exactly_equal(tp, t) && (blk < 0 || ls < most_neg))) {
         t = tp;
         blk = p;
         blk_to = kInactive;
@@ -1005,7 +1006,7 @@ bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
       }
     } else if (kind_[i] == kSoft && ls > r1_[i] + dtol) {
       const double tp = std::max(0.0, r1_[i] - l) / (ls - std::min(l, r1_[i]));
-      if (tp < t || (tp == t && blk < 0)) {
+      if (tp < t || (detail::exactly_equal(tp, t) && blk < 0)) {
         t = tp;
         blk = p;
         blk_to = kAtBound;
@@ -1240,7 +1241,7 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
     if (sti == kAtBound || sti == kRelaxedQuad) relaxed_rows[n_relaxed++] = static_cast<std::int16_t>(i);
     const double y = sti == kInactive ? 0.0 : l / w_[i];
     out.y[i] = y;
-    if (y != 0.0)
+    if (!detail::exactly_equal(y, 0.0))  // inactive rows (y = 0) add nothing, not even -0.0 -> +0.0
       for (int a = 0; a < n; ++a) grad[a] += y * gi[a];
     double s = 0.0;
     if (p.soft[i]) {
