@@ -3,6 +3,9 @@ find_package(doctest REQUIRED)
 # One executable per area: every cpp/tests/test_*.cpp. Each accepts doctest's flags plus
 # --cases=N (seeded randomized property tests; default set per suite).
 set(SQAM_TEST_CASES "2000" CACHE STRING "Randomized cases per property test")
+# doctest test cases left out of every suite (doctest's --test-case-exclude: comma-separated
+# wildcards), e.g. the dense-sampling oracles of test_proximity under qemu (scripts/cross_build.sh).
+set(SQAM_TEST_EXCLUDE "" CACHE STRING "doctest --test-case-exclude patterns for every suite (empty: none)")
 file(GLOB SQAM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 # doctest's implementation and the shared main are compiled once (an object library) and linked
 # into every suite: it is the heaviest translation unit, and CI builds the suites three times.
@@ -27,7 +30,11 @@ foreach(src ${SQAM_TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE sqam_doctest_main sqam::sqam doctest::doctest)
   target_compile_options(${name} PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
-  add_test(NAME ${name} COMMAND ${name} --cases=${SQAM_TEST_CASES})
+  if(SQAM_TEST_EXCLUDE)
+    add_test(NAME ${name} COMMAND ${name} --cases=${SQAM_TEST_CASES} "--test-case-exclude=${SQAM_TEST_EXCLUDE}")
+  else()
+    add_test(NAME ${name} COMMAND ${name} --cases=${SQAM_TEST_CASES})
+  endif()
 endforeach()
 
 # A downstream project built against the *installed* package: find_package(sqam) must work.
