@@ -5,7 +5,7 @@
 #            newlib-nano); prints .text/.data/.bss, sizeof(Controller) and the stack bound of the
 #            real-time entry points against issue 14's limits.
 #   aarch64  aarch64 Linux (cmake/toolchains/aarch64-linux-gnu.cmake): SQAM_RT_ONLY with PX4's
-#            warnings and -Werror, -O1; the core's C++ suites under qemu-aarch64 through CTest's
+#            warnings and -Werror, -O1; three of the core's C++ suites under qemu-aarch64 through CTest's
 #            CMAKE_CROSSCOMPILING_EMULATOR with SQAM_AARCH64_CASES randomized cases.
 # Usage: bash scripts/cross_build.sh [m7] [aarch64]   (both when no argument is given)
 # The stack limits (step <= 4 KiB, init <= 8 KiB) are printed with their verdict but not
@@ -35,10 +35,10 @@ m7() {
   arm-none-eabi-size -t "$B/libsqam.a" | sed 's|(ex [^)]*)||'
   echo "-- linked image: init + set_obstacles + reset + one step (cpp/firmware/link_check.cpp)"
   arm-none-eabi-size "$B/cpp/firmware/sqam_link_check"
-  local bytes
-  bytes=$(arm-none-eabi-nm -S -C "$B/cpp/firmware/sqam_link_check" | awk '$4 ~ /g_controller$/ {print strtonum("0x" $2)}')
-  [ -n "$bytes" ] || { echo "g_controller not found in the image"; exit 1; }
-  echo "sizeof(Controller) on Cortex-M7: $bytes B (issue 14: <= 65536 B)"
+  local hex
+  hex=$(arm-none-eabi-nm -S -C "$B/cpp/firmware/sqam_link_check" | awk '/g_controller$/ {print $2}')
+  [ -n "$hex" ] || { echo "g_controller not found in the image"; exit 1; }
+  echo "sizeof(Controller) on Cortex-M7: $((16#$hex)) B (issue 14: <= 65536 B)"
   echo "-- stack bound (GCC -fcallgraph-info=su, Cortex-M7 -O2; library callees charged 0 B)"
   python3 scripts/stack_usage.py "$B/CMakeFiles/sqam.dir" "${STACK_ROOTS[@]}" "${STACK_LIMITS[@]}"
 }
@@ -46,12 +46,16 @@ m7() {
 aarch64() {
   local B=build/ci-aarch64
   echo "== aarch64 Linux (g++-aarch64-linux-gnu, -O1): real-time core suites under qemu-aarch64, PX4 warnings + -Werror"
+  # Suites: the QP (on x86-64 its dot products take an SSE2 path, so the portable path is tested
+  # only here), proximity and the SQ kernels. The allocation-counting suites are not
+  # architecture-specific and run natively; the controller's suites need the simulator.
   # test_proximity's dense-sampling oracles cost minutes under qemu at their minimum case
   # counts; its other cases run here, and all of them run natively in the Release stage.
   cmake -S . -B "$B" -G Ninja -DCMAKE_TOOLCHAIN_FILE=cmake/toolchains/aarch64-linux-gnu.cmake \
         -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -DNDEBUG" -DSQAM_RT_ONLY=ON \
         -DSQAM_BUILD_TESTS=ON -DSQAM_STRICT_WARNINGS=ON -DSQAM_TEST_CASES="${SQAM_AARCH64_CASES:-50}" \
-        "-DSQAM_TEST_EXCLUDE=*dense sampling*,pointy shapes*,critical proxy is the minimum*" >/dev/null
+        "-DSQAM_TEST_SUITES=test_dense_qp;test_proximity;test_superquadric" \
+        "-DSQAM_TEST_EXCLUDE=*dense sampling*,pointy shapes*" >/dev/null
   cmake --build "$B" -j "$JOBS"
   ctest --test-dir "$B" --output-on-failure --no-tests=error -j "$JOBS"
 }

@@ -5,7 +5,9 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 DEB_PKGS=(libeigen3-dev doctest-dev cmake g++ ninja-build colcon python3-colcon-cmake python3-colcon-ros python3-venv
-          chromium)  # chromium: headless browser that the replay tests open replay.html in
+          chromium  # chromium: headless browser that the replay tests open replay.html in
+          # cross builds of the real-time core (scripts/cross_build.sh, docs/firmware.md)
+          gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib g++-aarch64-linux-gnu qemu-user)
 missing=()
 for p in "${DEB_PKGS[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite: C++ (doctest via CTest, incl. the install-consumer check), the
-# no-allocation + ASan + UBSan build, colcon build + test, and pytest (C++ vs numpy
+# no-allocation + ASan + UBSan build, the Cortex-M7 and aarch64 cross builds of the real-time
+# core (scripts/cross_build.sh), colcon build + test, and pytest (C++ vs numpy
 # reference, properties, fault injection, hypothesis fuzz of the controller).
 # Exits non-zero on any failure and when no test ran.
 set -euo pipefail
@@ -24,6 +25,10 @@ cmake --build build/ci-checked -j "$JOBS"
 ASAN_OPTIONS="halt_on_error=1:abort_on_error=1:detect_stack_use_after_return=1:strict_string_checks=1" \
 UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1" \
   ctest --test-dir build/ci-checked --output-on-failure --no-tests=error -j "$JOBS" -E install_consumer
+
+# Cortex-M7 (sizes, sizeof(Controller), stack bound) and aarch64 (three core suites under
+# qemu-aarch64), both with PX4's warnings and -Werror on the core; it prints its own headers.
+bash "$ROOT/scripts/cross_build.sh" m7 aarch64
 
 echo "== colcon build + test in a scratch workspace holding the repository"
 # This stage checks the ROS packaging (package.xml, colcon build/test/test-result, the installed
