@@ -3,7 +3,8 @@
 #   m7       Cortex-M7 bare metal (cmake/toolchains/cortex-m7.cmake): SQAM_RT_ONLY with PX4's
 #            warnings and -Werror; links cpp/firmware's image (init + set_obstacles + step against
 #            newlib-nano); prints .text/.data/.bss, sizeof(Controller) and the stack bound of the
-#            real-time entry points against issue 14's limits.
+#            real-time entry points against issue 14's limits; asserts that their call graphs
+#            reach no allocator.
 #   aarch64  aarch64 Linux (cmake/toolchains/aarch64-linux-gnu.cmake): SQAM_RT_ONLY with PX4's
 #            warnings and -Werror, -O1; three of the core's C++ suites under qemu-aarch64 through CTest's
 #            CMAKE_CROSSCOMPILING_EMULATOR with SQAM_AARCH64_CASES randomized cases.
@@ -22,6 +23,11 @@ STACK_ROOTS=(--root 'step=sqam::Controller::step\(' --root 'init=sqam::Controlle
              --root 'qp_solve=sqam::DenseQP<[^>]*>::solve\(' --root 'dob_step=sqam::DobController::step\(')
 STACK_LIMITS=(--limit step=4096 --limit init=8192)
 [ "${SQAM_STACK_ASSERT:-0}" = 1 ] || STACK_LIMITS+=(--warn-only)
+# Asserted: no call chain of the real-time entry points (error branches included) reaches the
+# allocator. The graph is GCC's after inlining, so Eigen's std::malloc path counts; set-up
+# (init) does reach it (Eigen's blocked triangular solve in an LU) and is not checked.
+ALLOC='(\bmalloc|\bcalloc|\brealloc|\bfree|_malloc_r|_free_r|memalign|aligned_alloc|sbrk|operator new|operator delete|__cxa_allocate_exception)\b'
+NO_ALLOC=(--forbid "step=$ALLOC" --forbid "qp_solve=$ALLOC" --forbid "dob_step=$ALLOC")
 
 m7() {
   local B=build/ci-m7
@@ -40,7 +46,7 @@ m7() {
   [ -n "$hex" ] || { echo "g_controller not found in the image"; exit 1; }
   echo "sizeof(Controller) on Cortex-M7: $((16#$hex)) B (issue 14: <= 65536 B)"
   echo "-- stack bound (GCC -fcallgraph-info=su, Cortex-M7 -O2; library callees charged 0 B)"
-  python3 scripts/stack_usage.py "$B/CMakeFiles/sqam.dir" "${STACK_ROOTS[@]}" "${STACK_LIMITS[@]}"
+  python3 scripts/stack_usage.py "$B/CMakeFiles/sqam.dir" "${STACK_ROOTS[@]}" "${STACK_LIMITS[@]}" "${NO_ALLOC[@]}"
 }
 
 aarch64() {

@@ -12,6 +12,8 @@ tree and, for each root, computes the worst-case cumulative stack
 and prints it with the path that attains it. What the graphs cannot bound is reported, never
 silently dropped: calls into code outside the tree (libm, libc, libstdc++: counted with
 ``--external-frame`` bytes each, 0 by default), indirect calls, recursion and dynamic frames.
+``--forbid NAME=REGEX`` fails when a root reaches a library callee matching REGEX (the allocator:
+the graph then shows that the root's code, error branches included, never calls it directly).
 With ``--limit NAME=BYTES`` the script fails (exit 1) when a root exceeds its limit or its
 bound is not closed (indirect call, recursion, unbounded dynamic frame); with ``--warn-only``
 it prints the same verdicts and exits 0 (CI, until the footprint work meets issue 14's limits).
@@ -177,6 +179,9 @@ def main(argv=None) -> int:
     ap.add_argument("--external-frame", type=int, default=0, metavar="BYTES",
                     help="stack charged for each call into a library outside the tree (default 0)")
     ap.add_argument("--warn-only", action="store_true", help="print the --limit verdicts but exit 0")
+    ap.add_argument("--forbid", action="append", default=[], metavar="NAME=REGEX",
+                    help="fail when root NAME reaches a library callee whose signature matches REGEX "
+                         "(e.g. the allocator); always asserted, also with --warn-only")
     ap.add_argument("--path", action="store_true", help="print the whole worst path")
     args = ap.parse_args(argv)
 
@@ -185,6 +190,10 @@ def main(argv=None) -> int:
     for item in args.limit:
         name, _, value = item.partition("=")
         limits[name] = int(value)
+    forbid = {}
+    for item in args.forbid:
+        name, _, pattern = item.partition("=")
+        forbid[name] = re.compile(pattern)
     failed = False
     for item in args.root:
         name, _, pattern = item.partition("=")
@@ -213,9 +222,19 @@ def main(argv=None) -> int:
                 note = " (not asserted: --warn-only)" if args.warn_only and not ok else ""
                 print(f"  limit {limits[name]} B: {verdict}{note}")
                 failed |= not ok and not args.warn_only
-    unknown = set(limits) - {r.partition("=")[0] for r in args.root}
+            if name in forbid:
+                hits = sorted(short(n) for n in b.externals if forbid[name].search(n))
+                if b.indirect:
+                    print("  forbidden callees: cannot tell (indirect calls)")
+                    failed = True
+                elif hits:
+                    print("  FORBIDDEN callees reached: " + ", ".join(hits))
+                    failed = True
+                else:
+                    print("  forbidden callees: none reached")
+    unknown = (set(limits) | set(forbid)) - {r.partition("=")[0] for r in args.root}
     if unknown:
-        print("stack: --limit for unknown roots: " + ", ".join(sorted(unknown)))
+        print("stack: --limit/--forbid for unknown roots: " + ", ".join(sorted(unknown)))
         failed = True
     return 1 if failed else 0
 

@@ -21,7 +21,9 @@ set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
 # need no guards. Sections per function/object so the image drops what it does not reach.
 set(_sqam_m7 "-mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb --specs=nano.specs")
 set(CMAKE_C_FLAGS_INIT "${_sqam_m7} -ffunction-sections -fdata-sections")
-set(CMAKE_CXX_FLAGS_INIT "${_sqam_m7} -ffunction-sections -fdata-sections -fno-exceptions -fno-rtti -fno-threadsafe-statics")
+# -Wno-psabi: GCC's note that passing some aggregates changed ABI in GCC 7.1 (matters only when
+# mixing objects of older compilers; everything here is built by one).
+set(CMAKE_CXX_FLAGS_INIT "${_sqam_m7} -ffunction-sections -fdata-sections -fno-exceptions -fno-rtti -fno-threadsafe-statics -Wno-psabi")
 set(CMAKE_EXE_LINKER_FLAGS_INIT "--specs=nosys.specs -Wl,--gc-sections")
 
 # Header-only dependencies (Eigen) are found on the host; libraries and programs on the target.

@@ -105,6 +105,17 @@ def test_limits_are_opt_in_and_fail_when_exceeded(tmp_path, capsys):
     assert "limit 599 B: EXCEEDED (not asserted: --warn-only)" in capsys.readouterr().out
 
 
+def test_forbidden_library_callees_are_found_through_the_graph(tmp_path, capsys):
+    d = str(write_graph(tmp_path))
+    # step -> shared -> sin: sin is reached two calls down, helper/leaf reach no library
+    assert stack.main([d, "--root", r"step=int step\(", "--forbid", r"step=\bsin\("]) == 1
+    assert "FORBIDDEN callees reached: double sin(double)" in capsys.readouterr().out
+    assert stack.main([d, "--root", r"step=int step\(", "--forbid", r"step=malloc", "--warn-only"]) == 0
+    assert stack.main([d, "--root", r"p=int phase2\(", "--forbid", r"p=\bsin\("]) == 0
+    # an indirect call could reach anything: not provable
+    assert stack.main([d, "--root", r"cb=int cb\(", "--forbid", r"cb=malloc"]) == 1
+
+
 @pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
 def test_a_real_gcc_call_graph(tmp_path):
     src = tmp_path / "t.cpp"
