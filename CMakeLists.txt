@@ -100,7 +100,9 @@ endif()
 if(SQAM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(cpp/tests)
-  add_subdirectory(examples)  # the firmware loop example, run as a test
+  if(NOT SQAM_RT_ONLY)
+    add_subdirectory(examples)  # the firmware loop example (it flies the simulator), run as a test
+  endif()
 endif()
 
 if(SQAM_BUILD_BENCHMARKS)

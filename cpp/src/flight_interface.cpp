@@ -17,7 +17,9 @@ ValidationError validate(const FlightInterfaceSettings& s, const AMSettings& mod
     return {Error::InvalidParameter, "flight.quaternion_tolerance", -1, s.quaternion_tolerance};
   if (s.failure_latch_steps < 1)
     return {Error::InvalidParameter, "flight.failure_latch_steps", -1, double(s.failure_latch_steps)};
-  if (!(s.thrust_full == 0.0 || (std::isfinite(s.thrust_full) && s.thrust_full >= model.vehicle.thrust_max)))
+  // 0 (the default: vehicle.thrust_max) or a finite thrust at full command of at least thrust_max
+  const bool unset = s.thrust_full >= 0.0 && s.thrust_full <= 0.0;
+  if (!(unset || (std::isfinite(s.thrust_full) && s.thrust_full >= model.vehicle.thrust_max)))
     return {Error::InvalidParameter, "flight.thrust_full", -1, s.thrust_full};
   if (!(s.thrust_model_factor >= 0.0 && s.thrust_model_factor <= 1.0))
     return {Error::InvalidParameter, "flight.thrust_model_factor", -1, s.thrust_model_factor};
