@@ -220,7 +220,7 @@ constexpr const char* to_string(HoldReason r) noexcept {
   return "unknown";
 }
 
-/// Which law produced ControlOutput::thrust (the status -> action table of docs/flight_interface.md).
+/// Which law produced ControlOutput::thrust (the status -> action table of docs/firmware.md).
 enum class CommandSource : std::uint8_t {
   Qp = 0,            ///< the full QP of eq. 22 (thrust rows + HOCBF rows), then the DOB inner loop (eq. 15)
   ThrustOnlyQp,      ///< the full QP failed (status IterationLimit / Infeasible): re-solved with the thrust

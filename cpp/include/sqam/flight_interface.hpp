@@ -26,7 +26,7 @@
 /// - Output: per-rotor thrusts [N] (the model's rotor order, docs/model.md) and the normalized
 ///   commands u in [0, 1] through the thrust curve T = T_full ((1 - f) u + f u^2) (PX4's
 ///   THR_MDL_FAC = f), and the arm's servo setpoints.
-/// - Status -> action (docs/flight_interface.md has the table): every step returns a FlightStatus,
+/// - Status -> action (docs/firmware.md has the table): every step returns a FlightStatus,
 ///   the CommandSource that produced the thrusts and a FlightAction for the host; failed steps
 ///   (anything but Ok / Degraded with the full QP) are counted, and failure_latch_steps consecutive
 ///   ones latch Failsafe (safe thrusts only) until reset().
