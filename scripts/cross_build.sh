@@ -20,14 +20,15 @@ targets=("$@")
 
 STACK_ROOTS=(--root 'step=sqam::Controller::step\(' --root 'init=sqam::Controller::init\('
              --root 'set_obstacles=sqam::Controller::set_obstacles\('
-             --root 'qp_solve=sqam::DenseQP<[^>]*>::solve\(' --root 'dob_step=sqam::DobController::step\(')
+             --root 'qp_solve=sqam::DenseQP<[^>]*>::solve\(' --root 'dob_step=sqam::DobController::step\('
+             --root 'flight_step=sqam::FlightInterface::step\(')
 STACK_LIMITS=(--limit step=4096 --limit init=8192)
 [ "${SQAM_STACK_ASSERT:-0}" = 1 ] || STACK_LIMITS+=(--warn-only)
 # Asserted: no call chain of the real-time entry points (error branches included) reaches the
 # allocator. The graph is GCC's after inlining, so Eigen's std::malloc path counts; set-up
 # (init) does reach it (Eigen's blocked triangular solve in an LU) and is not checked.
 ALLOC='(\bmalloc|\bcalloc|\brealloc|\bfree|_malloc_r|_free_r|memalign|aligned_alloc|sbrk|operator new|operator delete|__cxa_allocate_exception)\b'
-NO_ALLOC=(--forbid "step=$ALLOC" --forbid "qp_solve=$ALLOC" --forbid "dob_step=$ALLOC")
+NO_ALLOC=(--forbid "step=$ALLOC" --forbid "qp_solve=$ALLOC" --forbid "dob_step=$ALLOC" --forbid "flight_step=$ALLOC")
 
 m7() {
   local B=build/ci-m7
