@@ -77,6 +77,7 @@ Obstacle box(const Vec3& half, const Vec3& centre, FrameConvention frame) {
 class WholeBodyControlModule {
  public:
   bool init(FrameConvention frame) {
+    good_steps_ = 0;
     FlightInterfaceSettings fs;
     fs.frame = frame;
     fs.thrust_model_factor = 0.3;  // a quadratic-ish ESC/propeller curve (PX4 THR_MDL_FAC)
@@ -127,7 +128,7 @@ int fly(FrameConvention frame) {
   sc.gust_direction = Vec3(0, 1, 0);
   sc.gust_start = 3.0;
   sc.gust_duration = 3.0;
-  WholeBodyControlModule module;
+  static WholeBodyControlModule module;  // ~236 kB (the controller's QP workspace): static, as on a flight computer
   if (!module.init(frame)) return std::printf("module init failed\n"), 1;
   // The reference: Controller::step with the plant's Euler-angle measurement (model frames).
   static Controller euler;  // large (the QP workspace): static, as on a flight computer

@@ -35,7 +35,7 @@ ValidationError FlightInterface::init(const AMSettings& model, const SafetySetti
   if (!v.ok()) return v;
   set_ = settings;
   thrust_full_ = settings.thrust_full > 0.0 ? settings.thrust_full : model.vehicle.thrust_max;
-  latched_ = have_state_ = have_yaw_ = hold_by_setpoint_ = false;
+  latched_ = armed_ = have_state_ = have_yaw_ = hold_by_setpoint_ = false;
   counters_ = FlightCounters{};
   last_phi_.setZero();
   ready_ = true;
@@ -46,10 +46,8 @@ ValidationError FlightInterface::set_settings(const FlightInterfaceSettings& set
   if (!ready_) return {Error::InvalidParameter, "flight interface (init() first)", -1, 0.0};
   const ValidationError v = validate(settings, ctrl_.model().settings());
   if (!v.ok()) return v;
-  const bool frame_changed = settings.frame != set_.frame;
   set_ = settings;
   thrust_full_ = settings.thrust_full > 0.0 ? settings.thrust_full : ctrl_.model().settings().vehicle.thrust_max;
-  if (frame_changed) have_yaw_ = false;  // the yaw history was in the other convention
   return {};
 }
 
@@ -173,6 +171,7 @@ bool FlightInterface::setpoint_to_model(const WholeBodySetpoint& sp, double yaw_
 }
 
 double FlightInterface::normalized_command(double thrust) const noexcept {
+  if (!(thrust_full_ > 0.0)) return 0.0;  // not initialized: no curve, motors off
   const double f = set_.thrust_model_factor;
   const double r = std::min(1.0, std::max(0.0, thrust / thrust_full_));  // T / T_full
   if (!(f > 0.0) || !(r > 0.0)) return r;  // linear, or zero thrust (the root formula is 0/0 at f = 1)
@@ -219,12 +218,16 @@ FlightStatus FlightInterface::finish(FlightStatus st, ActuatorCommand& out) noex
 
 FlightStatus FlightInterface::reset(const VehicleState& state) noexcept {
   if (!ready_) return FlightStatus::NotInitialized;
-  have_state_ = have_yaw_ = false;
   Vec6 q, q_dot;
   Vec3 theta, theta_dot;
   Error e = Error::None;
-  if (!to_model(state, q, q_dot, theta, theta_dot, e)) return FlightStatus::InvalidInput;
-  if (ctrl_.reset(q, q_dot, theta, theta_dot) != Error::None) return FlightStatus::InvalidInput;
+  // Converted without a yaw history (a fresh start); nothing changes unless the reset succeeds.
+  const bool had_yaw = have_yaw_;
+  have_yaw_ = false;
+  const bool ok = to_model(state, q, q_dot, theta, theta_dot, e) && ctrl_.reset(q, q_dot, theta, theta_dot) == Error::None;
+  have_yaw_ = had_yaw;
+  if (!ok) return FlightStatus::InvalidInput;
+  armed_ = true;
   have_state_ = have_yaw_ = true;
   last_state_us_ = state.timestamp_us;
   last_yaw_ = q[5];
@@ -240,9 +243,9 @@ FlightStatus FlightInterface::step(const VehicleState& state, const WholeBodySet
                                    std::uint64_t now_us, ActuatorCommand& out) noexcept {
   out = ActuatorCommand{};
   out.timestamp_us = now_us;
-  if (!ready_) {
-    out.thrust = ctrl_.safe_thrust(Vec3::Zero());
-    normalize(out);
+  if (!ready_ || !armed_) {  // no model, or no reset() from a measured state yet: motors off
+    out.thrust.setZero();
+    out.normalized.setZero();
     out.status = FlightStatus::NotInitialized;
     out.action = FlightAction::Failsafe;
     return out.status;
@@ -256,6 +259,8 @@ FlightStatus FlightInterface::step(const VehicleState& state, const WholeBodySet
     safe_command(now_us, out);
     return finish(FlightStatus::StaleState, out);
   }
+  // A previous sample later than now: the host's clock went back (restarted); its interval restarts.
+  if (have_state_ && last_state_us_ > now_us) have_state_ = false;
   if (have_state_) {
     const double dt = ctrl_.dt();
     const double dt_state = state.timestamp_us > last_state_us_ ? 1e-6 * double(state.timestamp_us - last_state_us_) : 0.0;
@@ -273,8 +278,21 @@ FlightStatus FlightInterface::step(const VehicleState& state, const WholeBodySet
   last_state_us_ = state.timestamp_us;
   ControlInput& in = ctl_in_;
   Error e = Error::None;
-  if (!to_model(state, in.q, in.q_dot, in.theta, in.theta_dot, e) ||
-      !setpoint_to_model(setpoint, in.q[5], in, e)) {
+  // A stale setpoint is not read (its content may be unset): Hold overrides the targets with the
+  // pose where the vehicle stopped; they are set to the state only to be finite.
+  const bool sp_stale = setpoint.timestamp_us > now_us || now_us - setpoint.timestamp_us > set_.max_setpoint_age_us;
+  bool ok = to_model(state, in.q, in.q_dot, in.theta, in.theta_dot, e);
+  if (ok && !sp_stale) {
+    ok = setpoint_to_model(setpoint, in.q[5], in, e);
+  } else if (ok) {
+    in.q_t = in.q;
+    in.theta_t = in.theta;
+    in.q_dot_t.setZero();
+    in.q_ddot_t.setZero();
+    in.theta_dot_t.setZero();
+    in.theta_ddot_t.setZero();
+  }
+  if (!ok) {
     safe_command(now_us, out);
     out.error = e;
     return finish(FlightStatus::InvalidInput, out);
@@ -282,8 +300,6 @@ FlightStatus FlightInterface::step(const VehicleState& state, const WholeBodySet
   have_yaw_ = true;
   last_yaw_ = in.q[5];
   last_phi_ = in.q.tail<3>();
-  // A stale setpoint: hold where the vehicle is (the barrier kept) until a fresh one arrives.
-  const bool sp_stale = setpoint.timestamp_us > now_us || now_us - setpoint.timestamp_us > set_.max_setpoint_age_us;
   if (sp_stale && ctrl_.mode() == FlightMode::Track) {
     ctrl_.request_hold();
     hold_by_setpoint_ = true;
@@ -299,7 +315,7 @@ FlightStatus FlightInterface::step(const VehicleState& state, const WholeBodySet
   out.source = ctl_out_.info.source;
   out.controller_status = st;
   out.error = ctl_out_.info.error;
-  out.mode = ctl_out_.info.mode;
+  out.mode = ctrl_.mode();
   normalize(out);
   FlightStatus fs;
   if (st == Status::InvalidInput || st == Status::NotInitialized) fs = FlightStatus::InvalidInput;

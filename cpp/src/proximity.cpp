@@ -748,6 +748,9 @@ SetClearance set_clearance(const Superquadric3* A, const Pose3* pa, int na, cons
   SetClearance out;
   out.distance = std::numeric_limits<double>::infinity();
   if (na <= 0 || nb <= 0) return out;
+  // A pair whose boxes may overlap (bound <= 0) is always solved: an intersecting pair's -penetration
+  // is not bounded by its box separation, so it may not be culled either.
+  exact_below = std::max(exact_below, 0.0);
   auto bound = [&](int i, int j) { return box_distance_bound(A[i].a(), pa[i], B[j].a(), pb[j]); };
   auto solve = [&](int i, int j) {
     const ClosestPoints3 c = closest_points(A[i], pa[i], B[j], pb[j]);

@@ -410,3 +410,90 @@ TEST_CASE("FlightInterface::step does not allocate") {
   sqam_test::g_counting = false;
   CHECK(sqam_test::g_news.load() == 0);
 }
+
+TEST_CASE("not initialized or not armed: motors off, Failsafe; a failed reset changes nothing") {
+  FlightInterface none;  // never initialized
+  ActuatorCommand out;
+  const TwinState s = random_state(0);
+  CHECK(none.step(s.enu, hover_setpoint(s.enu.position, 0.0, 0, false), 0, out) == FlightStatus::NotInitialized);
+  CHECK(out.action == FlightAction::Failsafe);
+  CHECK(out.thrust.norm() == 0.0);
+  CHECK(out.normalized.norm() == 0.0);
+  auto fi = make(FrameConvention::FluEnu);  // initialized, not armed
+  CHECK(fi->step(s.enu, hover_setpoint(s.enu.position, 0.0, 0, false), 0, out) == FlightStatus::NotInitialized);
+  CHECK(out.normalized.norm() == 0.0);
+  VehicleState bad = s.enu;
+  bad.velocity[2] = std::nan("");
+  CHECK(fi->reset(bad) == FlightStatus::InvalidInput);
+  CHECK(fi->step(s.enu, hover_setpoint(s.enu.position, 0.0, 0, false), 0, out) == FlightStatus::NotInitialized);
+  REQUIRE(fi->reset(s.enu) == FlightStatus::Ok);
+  VehicleState v = s.enu;
+  v.timestamp_us = kDtUs;
+  CHECK(fi->step(v, hover_setpoint(s.enu.position, 0.0, kDtUs, false), kDtUs, out) != FlightStatus::NotInitialized);
+}
+
+TEST_CASE("FRD/NED fixed values: PX4's identity attitude faces north (model yaw pi/2); pitch up stays pitch up") {
+  auto fi = make(FrameConvention::FrdNed);
+  VehicleState v;
+  v.position = Vec3(1.0, 2.0, -3.0);  // 1 m north, 2 m east, 3 m up
+  v.velocity = Vec3(0.5, 0.0, 0.0);   // northwards
+  v.body_rates = Vec3(0.0, 0.0, 0.2); // FRD z down: yawing clockwise seen from above
+  REQUIRE(fi->reset(v) == FlightStatus::Ok);
+  v.timestamp_us = kDtUs;
+  ActuatorCommand out;
+  fi->step(v, hover_setpoint(Vec3(2, 1, 3), 0.0, kDtUs, false), kDtUs, out);  // setpoint given in ENU numbers
+  const ControlInput& in = fi->last_input();
+  CHECK((in.q.head<3>() - Vec3(2.0, 1.0, 3.0)).norm() == 0.0);   // ENU: east 2, north 1, up 3
+  CHECK((in.q_dot.head<3>() - Vec3(0.0, 0.5, 0.0)).norm() == 0.0);
+  CHECK(std::fabs(in.q[5] - 0.5 * kPi) <= 1e-12);                 // facing north = ENU yaw +90 deg
+  CHECK(std::fabs(in.q_dot[5] + 0.2) <= 1e-12);                   // clockwise: ENU yaw rate negative
+  // PX4 pitch +0.3 (nose up, FRD y right) with roll +0.2 (right wing down), facing north
+  const Eigen::Quaterniond qn = Eigen::AngleAxisd(0.0, Eigen::Vector3d::UnitZ()) *
+                                Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()) *
+                                Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitX());
+  v.attitude << qn.w(), qn.x(), qn.y(), qn.z();
+  v.body_rates.setZero();
+  v.timestamp_us = 2 * kDtUs;
+  fi->step(v, hover_setpoint(Vec3(2, 1, 3), 0.0, 2 * kDtUs, false), 2 * kDtUs, out);
+  // in the model's FLU/ENU ZYX angles: roll unchanged (right wing down is positive about x forward
+  // in both), pitch negated (FLU pitch + is nose down), yaw pi/2 - psi
+  CHECK(std::fabs(fi->last_input().q[3] - 0.2) <= 1e-12);
+  CHECK(std::fabs(fi->last_input().q[4] + 0.3) <= 1e-12);
+  CHECK(std::fabs(fi->last_input().q[5] - 0.5 * kPi) <= 1e-12);
+}
+
+TEST_CASE("a stale setpoint is not read: unset (NaN) fields while stale give Hold, not InvalidInput") {
+  auto fi = make(FrameConvention::FluEnu);
+  VehicleState v;
+  v.position = Vec3(0, 0, 1);
+  REQUIRE(fi->reset(v) == FlightStatus::Ok);
+  WholeBodySetpoint unset;  // never published: timestamp 0, fields NaN
+  unset.position = Vec3::Constant(std::nan(""));
+  ActuatorCommand out;
+  std::uint64_t t = 600000;  // the clock runs from 0.6 s: the setpoint (t = 0) is stale
+  REQUIRE(fi->reset([&] { VehicleState w = v; w.timestamp_us = t; return w; }()) == FlightStatus::Ok);
+  for (int k = 0; k < 60; ++k) {
+    t += kDtUs;
+    VehicleState w = v;
+    w.timestamp_us = t;
+    CHECK(fi->step(w, unset, t, out) == FlightStatus::Degraded);
+  }
+  CHECK(fi->controller().mode() == FlightMode::Hold);
+  CHECK_FALSE(fi->latched());
+  CHECK(out.source == CommandSource::Qp);
+}
+
+TEST_CASE("a clock that goes back restarts the interval instead of failing forever") {
+  auto fi = make(FrameConvention::FluEnu);
+  VehicleState v;
+  v.position = Vec3(0, 0, 1);
+  v.timestamp_us = 10000000;
+  REQUIRE(fi->reset(v) == FlightStatus::Ok);
+  ActuatorCommand out;
+  // the host restarts its clock at 0
+  for (std::uint64_t t = kDtUs; t <= 5 * kDtUs; t += kDtUs) {
+    v.timestamp_us = t;
+    const FlightStatus st = fi->step(v, hover_setpoint(Vec3(0, 0, 1), 0.0, t, false), t, out);
+    CHECK((st == FlightStatus::Ok || st == FlightStatus::Degraded));
+  }
+}

@@ -22,7 +22,9 @@
 ///   a sample outside is rejected, never integrated with the wrong dt; an on-time sample whose
 ///   content is rejected still advances the cadence, the controller skipping that period). A setpoint older than
 ///   max_setpoint_age_us puts the controller in Hold (request_hold: the pose where it stopped, the
-///   barrier kept) until a fresh one arrives.
+///   barrier kept) until a fresh one arrives; its content is not read while stale. Skipped periods
+///   are not replayed into the DOB: its filters resume from the last accepted state (negligible for
+///   a few periods; after a long gap call reset()). A clock that goes back restarts the interval.
 /// - Output: per-rotor thrusts [N] (the model's rotor order, docs/model.md) and the normalized
 ///   commands u in [0, 1] through the thrust curve T = T_full ((1 - f) u + f u^2) (PX4's
 ///   THR_MDL_FAC = f), and the arm's servo setpoints.
@@ -68,7 +70,7 @@ enum class FlightStatus : std::uint8_t {
   InvalidInput,      ///< NaN, a non-unit quaternion, gimbal lock, a bad setpoint: safe command
   ControllerFailure, ///< the controller ran but could not solve (hover with the estimate or safe thrust)
   Failsafe,          ///< latched after failure_latch_steps failed steps: safe command until reset()
-  NotInitialized,    ///< init() has not succeeded: safe (constant hover) command
+  NotInitialized,    ///< init() has not succeeded, or no reset() from a measured state yet: motors off (zero)
 };
 /// What the host should do with the command.
 enum class FlightAction : std::uint8_t {
@@ -152,8 +154,10 @@ class FlightInterface {
   ValidationError set_settings(const FlightInterfaceSettings& settings) noexcept;
   /// Replace the safety settings (Controller::set_safety).
   ValidationError set_safety(const SafetySettings& safety) noexcept { return ctrl_.set_safety(safety); }
-  /// Start (again) from a measured state: the controller's references and DOB at that state,
-  /// the counters and the Failsafe latch cleared. InvalidInput for a bad state.
+  /// Arm: start (again) from a measured state: the controller's references and DOB at that state,
+  /// the counters and the Failsafe latch cleared. Required before step() (which returns
+  /// NotInitialized with the motors off until then); the first step's sample comes one period
+  /// after this one. InvalidInput for a bad state (nothing changes then).
   FlightStatus reset(const VehicleState& state) noexcept;
 
   /// One control period at time now_us (the host's clock, same as the timestamps). noexcept,
@@ -191,6 +195,7 @@ class FlightInterface {
   double thrust_full_ = 0.0;
   bool ready_ = false;
   bool latched_ = false;
+  bool armed_ = false;            // reset() succeeded from a measured state
   bool have_state_ = false;       // a previous on-time sample (its timestamp)
   bool have_yaw_ = false;         // a previous valid attitude (the yaw unwrap's reference)
   std::uint64_t last_state_us_ = 0;
