@@ -30,9 +30,7 @@ using namespace sqam;
 namespace {
 
 // ---- what the autopilot's estimator publishes, in the module's convention ----------------------
-// NED/FRD from the model's ENU/FLU: p_ned = T p, R_ned_frd = T R D (T, D are their own inverses).
-Vec3 enu_to_ned(const Vec3& v) { return Vec3(v[1], v[0], -v[2]); }
-Vec3 flu_to_frd(const Vec3& v) { return Vec3(v[0], -v[1], -v[2]); }
+// NED/FRD from the model's ENU/FLU with the interface's own frame maps (each is its own inverse).
 
 VehicleState estimator_output(const PlantState& x, std::uint64_t t_us, FrameConvention frame) {
   VehicleState s;
@@ -46,17 +44,10 @@ VehicleState estimator_output(const PlantState& x, std::uint64_t t_us, FrameConv
     s.body_rates = x.omega;
     return s;
   }
-  s.position = enu_to_ned(x.p);
-  s.velocity = enu_to_ned(x.v);
-  s.body_rates = flu_to_frd(x.omega);
-  const Mat3 R = Eigen::Quaterniond(x.quat[0], x.quat[1], x.quat[2], x.quat[3]).normalized().toRotationMatrix();
-  Mat3 Rn;
-  Rn.row(0) = R.row(1);
-  Rn.row(1) = R.row(0);
-  Rn.row(2) = -R.row(2);
-  Rn.col(1) = -Rn.col(1);
-  Rn.col(2) = -Rn.col(2);
-  const Eigen::Quaterniond qn(Rn);
+  s.position = ned_enu(x.p);
+  s.velocity = ned_enu(x.v);
+  s.body_rates = frd_flu(x.omega);
+  const Eigen::Quaterniond qn(Mat3(ned_frd_enu_flu(rotation_from_quaternion(x.quat))));
   s.attitude << qn.w(), qn.x(), qn.y(), qn.z();
   return s;
 }
@@ -67,7 +58,7 @@ Obstacle box(const Vec3& half, const Vec3& centre, FrameConvention frame) {
   o.pose.R.setIdentity();
   o.pose.t = centre;
   if (frame == FrameConvention::FrdNed) {  // the map is published in NED: the same box
-    o.pose.t = enu_to_ned(centre);
+    o.pose.t = ned_enu(centre);
     o.pose.R << 0, 1, 0, 1, 0, 0, 0, 0, -1;  // its axes as seen from NED (T, a proper rotation)
   }
   return o;
@@ -111,7 +102,7 @@ void target(int k, FrameConvention frame, WholeBodySetpoint& sp, Vec6& q_t, Vec3
   theta_t << th1, 0, 0;
   sp = WholeBodySetpoint{};
   sp.timestamp_us = t_us;
-  sp.position = frame == FrameConvention::FluEnu ? Vec3(0, y, 1) : enu_to_ned(Vec3(0, y, 1));
+  sp.position = frame == FrameConvention::FluEnu ? Vec3(0, y, 1) : ned_enu(Vec3(0, y, 1));
   // level, yaw 0 in ENU (facing east); in NED that is yaw 90 deg: R_ned = T I D
   if (frame == FrameConvention::FrdNed) {
     Mat3 Rn;

@@ -59,43 +59,32 @@ ValidationError FlightInterface::set_obstacles(const Obstacle* obstacles, int co
   for (int j = 0; j < count; ++j) {
     conv[j] = obstacles[j];
     if (set_.frame == FrameConvention::FrdNed) {  // the obstacle's own frame is kept: R = T R_ned
-      world_vec(obstacles[j].pose.t, conv[j].pose.t);
-      for (int c = 0; c < 3; ++c) {
-        const Vec3 col = obstacles[j].pose.R.col(c);
-        Vec3 out;
-        world_vec(col, out);
-        conv[j].pose.R.col(c) = out;
-      }
+      conv[j].pose.t = ned_enu(obstacles[j].pose.t);
+      for (int c = 0; c < 3; ++c) conv[j].pose.R.col(c) = ned_enu(obstacles[j].pose.R.col(c));
     }
   }
   return ctrl_.set_obstacles(conv, count);
 }
 
-// NED -> ENU: (x, y, z) -> (y, x, -z); identity for FluEnu.
 void FlightInterface::world_vec(const Vec3& in, Vec3& out) const noexcept {
-  if (set_.frame == FrameConvention::FrdNed) out = Vec3(in[1], in[0], -in[2]);
-  else out = in;
+  out = set_.frame == FrameConvention::FrdNed ? ned_enu(in) : in;
 }
-// FRD -> FLU: (x, y, z) -> (x, -y, -z).
 void FlightInterface::body_vec(const Vec3& in, Vec3& out) const noexcept {
-  if (set_.frame == FrameConvention::FrdNed) out = Vec3(in[0], -in[1], -in[2]);
-  else out = in;
+  out = set_.frame == FrameConvention::FrdNed ? frd_flu(in) : in;
 }
 
-bool FlightInterface::rotation(const Eigen::Vector4d& quat, Mat3& R) const noexcept {
-  if (!all_finite(quat) || std::fabs(quat.norm() - 1.0) > set_.quaternion_tolerance) return false;
+// The model's rotation of an input quaternion: a unit quaternion (within quaternion_tolerance), in the
+// model's frames, away from the ZYX gimbal lock (|cos pitch| = |(R(2,1), R(2,2))|); else the error.
+bool FlightInterface::attitude(const Eigen::Vector4d& quat, Mat3& R, Error& e) const noexcept {
+  if (!all_finite(quat) || std::fabs(quat.norm() - 1.0) > set_.quaternion_tolerance) {
+    e = all_finite(quat) ? Error::InvalidParameter : Error::NonFiniteInput;
+    return false;
+  }
   const Mat3 Rin = rotation_from_quaternion(quat);
-  if (set_.frame == FrameConvention::FrdNed) {
-    // R = T R_ned D: rows of R_ned swapped (x <-> y) and the third negated; columns 2, 3 negated.
-    Mat3 Rt;
-    Rt.row(0) = Rin.row(1);
-    Rt.row(1) = Rin.row(0);
-    Rt.row(2) = -Rin.row(2);
-    Rt.col(1) = -Rt.col(1);
-    Rt.col(2) = -Rt.col(2);
-    R = Rt;
-  } else {
-    R = Rin;
+  R = set_.frame == FrameConvention::FrdNed ? ned_frd_enu_flu(Rin) : Rin;
+  if (std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2)) < ctrl_.model().settings().vehicle.gimbal_cos_min) {
+    e = Error::GimbalLock;
+    return false;
   }
   return true;
 }
@@ -108,15 +97,7 @@ bool FlightInterface::to_model(const VehicleState& s, Vec6& q, Vec6& q_dot, Vec3
     return false;
   }
   Mat3 R;
-  if (!rotation(s.attitude, R)) {
-    e = all_finite(s.attitude) ? Error::InvalidParameter : Error::NonFiniteInput;
-    return false;
-  }
-  // Gimbal lock of the model's ZYX coordinates: |cos pitch| = |(R(2,1), R(2,2))|.
-  if (std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2)) < ctrl_.model().settings().vehicle.gimbal_cos_min) {
-    e = Error::GimbalLock;
-    return false;
-  }
+  if (!attitude(s.attitude, R, e)) return false;
   Vec3 p, v, w, phi, phi_dot;
   world_vec(s.position, p);
   world_vec(s.velocity, v);
@@ -138,15 +119,8 @@ bool FlightInterface::setpoint_to_model(const WholeBodySetpoint& sp, double yaw_
     return false;
   }
   Mat3 R;
-  if (!rotation(sp.attitude, R)) {
-    e = all_finite(sp.attitude) ? Error::InvalidParameter : Error::NonFiniteInput;
-    return false;
-  }
+  if (!attitude(sp.attitude, R, e)) return false;
   const double cos_min = ctrl_.model().settings().vehicle.gimbal_cos_min;
-  if (std::sqrt(R(2, 1) * R(2, 1) + R(2, 2) * R(2, 2)) < cos_min) {
-    e = Error::GimbalLock;
-    return false;
-  }
   Vec3 p, v, a, w, w_dot, phi, phi_dot;
   world_vec(sp.position, p);
   world_vec(sp.velocity, v);

@@ -41,6 +41,19 @@
 
 namespace sqam {
 
+/// The frame changes between the conventions (file comment), each its own inverse: NED <-> ENU on
+/// world vectors (x <-> y, z negated), FRD <-> FLU on body vectors (y, z negated), and a rotation
+/// body -> world R -> T R D. Hosts converting their own data use these too (examples/firmware_loop.cpp).
+inline Vec3 ned_enu(const Vec3& v) noexcept { return Vec3(v[1], v[0], -v[2]); }
+inline Vec3 frd_flu(const Vec3& v) noexcept { return Vec3(v[0], -v[1], -v[2]); }
+inline Mat3 ned_frd_enu_flu(const Mat3& R) noexcept {
+  Mat3 out;
+  out << R(1, 0), -R(1, 1), -R(1, 2),
+         R(0, 0), -R(0, 1), -R(0, 2),
+        -R(2, 0), R(2, 1), R(2, 2);
+  return out;
+}
+
 /// Body and world frames of the interface's inputs.
 enum class FrameConvention : std::uint8_t {
   FluEnu = 0,  ///< body x forward, y left, z up; world x east, y north, z up (the model's frames)
@@ -185,7 +198,7 @@ class FlightInterface {
   bool setpoint_to_model(const WholeBodySetpoint& sp, double yaw_near, ControlInput& in, Error& e) const noexcept;
   void world_vec(const Vec3& in, Vec3& out) const noexcept;
   void body_vec(const Vec3& in, Vec3& out) const noexcept;
-  bool rotation(const Eigen::Vector4d& quat, Mat3& R) const noexcept;
+  bool attitude(const Eigen::Vector4d& quat, Mat3& R, Error& e) const noexcept;
   void safe_command(std::uint64_t now_us, ActuatorCommand& out) const noexcept;
   FlightStatus finish(FlightStatus st, ActuatorCommand& out) noexcept;
   void normalize(ActuatorCommand& out) const noexcept;
