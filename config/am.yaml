@@ -94,3 +94,10 @@ timing:                         # limits of the planned trajectory's timing (sqa
   near_speed_max: 0.1           # [m/s] ... the base speed is capped here (near_clearance 0: no cap). Chosen: at 0.2 m/s the
                                 # barrier's braking in a 1 m gap (8 cm per side) asked for ~4.4 N lateral, more than
                                 # the tilted rotors give (generated narrow_gap_301: thrusts at 1.0 N; at 0.1 m/s 2.7 N margin)
+
+barrier:                        # how the controller's HOCBF sees the scene (sqam_tools.mission; Python only; chosen)
+  obstacle_max_aspect: 3.0      # [-] an obstacle whose horizontal semi-axes differ by more than this (box-like section) is
+                                # given to the controller as three SQs (ends of half-length 3 x the short semi-axis, a
+                                # middle piece; their union contains it): near the end of a long thin SQ the robust
+                                # margin's standoff h >= sigma / alpha^2 reaches ~ (aspect x the metric standoff) along
+                                # the long axis, into the gap beside it (docs/controller.md "Elongated obstacles")

@@ -35,7 +35,7 @@ class Field:
     cpp: str  # C++ field name in the section's struct
     size: int  # 0 = scalar
     kind: str = "float"  # float | int | spin
-    check: str = "pos"  # pos | nonneg | finite | eps | unit
+    check: str = "pos"  # pos | nonneg | finite | eps | unit | ge1
     deg: bool = False  # YAML value in degrees, C++ in radians
 
 
@@ -94,9 +94,10 @@ SCHEMA: tuple[Field, ...] = (
 )
 SECTIONS = ("vehicle", "propellers", "arm", "controller", "planner", "plant")
 
-#: The ``timing:`` section (limits of the trajectory timing, sqam_tools.timing; MATH.md 10). No
-#: C++ struct holds it (the timing runs offline in Python), so it is kept apart from SCHEMA, whose
-#: coverage of the C++ fields a test checks; it is validated by the same rules.
+#: The Python-only sections: ``timing:`` (limits of the trajectory timing, sqam_tools.timing; MATH.md
+#: 10) and ``barrier:`` (how the mission gives the scene to the controller). No C++ struct holds
+#: them, so they are kept apart from SCHEMA, whose coverage of the C++ fields a test checks; they
+#: are validated by the same rules.
 TIMING_SCHEMA: tuple[Field, ...] = (
     _F("timing", "base_speed_max"),
     _F("timing", "base_acceleration_max"),
@@ -110,8 +111,10 @@ TIMING_SCHEMA: tuple[Field, ...] = (
     _F("timing", "grid_step"),
     _F("timing", "near_clearance", check="nonneg"),
     _F("timing", "near_speed_max"),
+    # barrier: how the controller's HOCBF sees the scene (sqam_tools.geometry.barrier_pieces; Python only)
+    _F("barrier", "obstacle_max_aspect", check="ge1"),
 )
-PY_SECTIONS = ("timing",)
+PY_SECTIONS = ("timing", "barrier")
 
 _CHECKS: dict[str, tuple[Callable[[float], bool], str]] = {
     "pos": (lambda v: v > 0, "must be > 0"),
@@ -119,6 +122,7 @@ _CHECKS: dict[str, tuple[Callable[[float], bool], str]] = {
     "finite": (lambda v: True, "must be finite"),
     "eps": (lambda v: _core.EPS_MIN <= v <= _core.EPS_MAX, f"must be in [{0.1}, {2.0}]"),
     "unit": (lambda v: 0 < v < 1, "must be in (0, 1)"),
+    "ge1": (lambda v: v >= 1, "must be >= 1"),
 }
 
 

@@ -159,3 +159,78 @@ def set_clearance(shapes_a, poses_a, obstacles, exact_below: float = math.inf) -
             raise ValueError("set_clearance: 3D superquadrics only")
     return _core.set_clearance([sq._impl for sq in shapes_a], np.asarray(poses_a, float),
                                [(sq._impl, np.asarray(T, float)) for sq, T in obstacles], float(exact_below))
+
+
+def _cover_scale(eps, pieces, a_long: float) -> float:
+    """The factor lambda >= 1 by which pieces of an SQ split along its local x-axis must scale
+    their two other semi-axes so that their union contains the SQ (semi-axis a_long along x;
+    `pieces`: [(centre x, half-length)]). With X = (x/a)^(2/eps2), Y = (y/b)^(2/eps2), p =
+    eps2/eps1 and Z = (z/c)^(2/eps1), a point is inside when (X + Y)^p + Z <= 1 (eq. 3); the worst
+    points have Z = 1 - (X + Y)^p. A piece scaled by lambda holds it when
+    (X_m + Y lambda^(-2/eps2))^p + Z lambda^(-2/eps1) <= 1. Bisection on lambda over a grid of
+    (x, Y): exact on the grid, the grid's resolution covered by a 1e-3 safety factor."""
+    e1, e2 = float(eps[0]), float(eps[1])
+    p = e2 / e1
+    x = np.linspace(0.0, a_long, 801)
+    X = (x / a_long) ** (2.0 / e2)
+    Xm = np.stack([np.where(np.abs(x - c) <= L * (1.0 + 1e-12), np.minimum(np.abs(x - c) / L, 1.0) ** (2.0 / e2), np.inf)
+                   for c, L in pieces])
+    f = np.linspace(0.0, 1.0, 401)
+
+    def worst(lam):
+        Y = f[None, :] * (1.0 - X[:, None])               # (x, Y) with X + Y <= 1
+        Z = np.clip(1.0 - (X[:, None] + Y) ** p, 0.0, None)
+        G = (Xm[:, :, None] + Y[None] * lam ** (-2.0 / e2)) ** p + Z[None] * lam ** (-2.0 / e1)
+        return float(np.max(np.min(G, axis=0)))
+
+    lo, hi = 1.0, 1.5
+    if worst(lo) <= 1.0:
+        return 1.0
+    if worst(hi) > 1.0:
+        raise ValueError("barrier_pieces: the pieces do not overlap enough to cover the SQ")
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if worst(mid) <= 1.0 else (mid, hi)
+    return hi * (1.0 + 1e-3)
+
+
+#: barrier_pieces splits only SQs whose horizontal section is box-like (eps2 at most this): the
+#: ghost standoff below comes from the section's corners; a round section has none.
+BOX_EPS_MAX = 0.5
+
+
+def barrier_pieces(a, eps, max_aspect: float, overlap: float = 0.5) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A 3D SQ as the controller's barrier sees it: itself when the ratio of its horizontal
+    semi-axes is at most `max_aspect` or its section is round (eps2 > BOX_EPS_MAX); else three SQs along its long horizontal axis whose union
+    contains it: two end pieces of half-length max_aspect * (short semi-axis) that keep its ends,
+    and a middle piece reaching `overlap` of an end piece's half-length into each (two end
+    pieces only when those meet), with the other two semi-axes scaled by :func:`_cover_scale`
+    (about 1 % for eps = 0.1). Why: the robust margin sigma is proportional to |grad h| (MATH.md
+    11), and near an end of a long SQ the short axis's steep gradient meets level sets of h that
+    are the SQ scaled (h = ln G), so there the barrier's standoff h >= sigma / alpha^2 reaches
+    about (aspect x the metric standoff) out along the long axis, into a gap beside the end
+    (docs/controller.md "Elongated obstacles"). Returns [(semi-axes (3,), centre (3,) in the SQ's
+    frame)]; the pieces keep its exponents and orientation."""
+    a = np.asarray(a, float).reshape(3)
+    if not (isinstance(max_aspect, (int, float)) and math.isfinite(max_aspect) and max_aspect >= 1.0):
+        raise ValueError(f"barrier_pieces: max_aspect = {max_aspect!r} must be a finite number >= 1")
+    i = 0 if a[0] >= a[1] else 1
+    a_l, a_s = float(a[i]), float(a[1 - i])
+    if a_l <= max_aspect * a_s or float(eps[1]) > BOX_EPS_MAX:  # short, or a round section (no corners)
+        return [(a.copy(), np.zeros(3))]
+    L_e = max_aspect * a_s
+    if 2.0 * L_e * (1.0 - overlap / 2.0) >= a_l:      # two pieces meet: halves with the overlap
+        L_e = 0.5 * a_l * (1.0 + overlap / 2.0)
+        pieces = [(a_l - L_e, L_e), (-(a_l - L_e), L_e)]
+    else:
+        L_m = a_l - 2.0 * L_e + overlap * L_e
+        pieces = [(a_l - L_e, L_e), (-(a_l - L_e), L_e), (0.0, L_m)]
+    lam = _cover_scale(eps, [(abs(c), L) for c, L in pieces] + [(-abs(c), L) for c, L in pieces], a_l)
+    out = []
+    for c, L in pieces:
+        ap = a * lam
+        ap[i] = L
+        centre = np.zeros(3)
+        centre[i] = c
+        out.append((ap, centre))
+    return out

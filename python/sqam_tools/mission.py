@@ -420,6 +420,8 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     t, q_t, theta_t, phases = tg
     duration = len(t) * dt
     obstacles = [(o.sq3(), o.pose3()) for o in sc.obstacles]
+    # the controller's (and its pre-flight model's) view: long thin SQs as pieces (barrier_obstacles)
+    ctrl_obstacles = barrier_obstacles(sc, float(am.config["barrier"]["obstacle_max_aspect"]))
     plant = {**plant_scenario(sc, seed), **(disturbance or {})}
     safety, env_info = barrier_safety(am, plant if envelope is None else envelope, safety)
     # the targets are a timed trajectory: held off it by more than this, the controller stops ('blocked')
@@ -428,7 +430,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     say(("pre-flight: " if pre.ok else "PRE-FLIGHT WARNING: ") + pre.message)
     from .envelope import barrier_preflight
 
-    pre_b = barrier_preflight(am, safety, t, q_t, theta_t, obstacles) if safety.get("barrier_enabled", True) else None
+    pre_b = barrier_preflight(am, safety, t, q_t, theta_t, ctrl_obstacles) if safety.get("barrier_enabled", True) else None
     if pre_b is not None:
         say(("pre-flight: " if pre_b.ok else "PRE-FLIGHT WARNING: ") + pre_b.message)
         if pre_b.blocked and refuse_blocked:
@@ -437,7 +439,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz in one C++ call ...")
     t0 = time.perf_counter()
     # feed-forward (issue 13 item 3): the targets' analytic rates and accelerations from the timing
-    log = simulate_controlled(am, duration=duration, q_t=q_t, theta_t=theta_t, obstacles=obstacles,
+    log = simulate_controlled(am, duration=duration, q_t=q_t, theta_t=theta_t, obstacles=ctrl_obstacles,
                               scenario=plant, safety=safety, use_dob=use_dob,
                               q_dot_t=tg.q_dot, q_ddot_t=tg.q_ddot, theta_dot_t=tg.theta_dot,
                               theta_ddot_t=tg.theta_ddot,
@@ -527,6 +529,29 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     log["clearance_t"] = np.asarray(log["t"])[c_idx]
     log["clearance_m"] = c_dist
     return MissionResult(sc, p, log, summary, obstacles, phases, eef, eef_t, opts, tg)
+
+
+def barrier_obstacles(sc: Scenario, max_aspect: float) -> list:
+    """The scene's obstacles as the controller's HOCBF sees them: [(Superquadric, 4x4 pose)], each
+    obstacle as :func:`sqam_tools.geometry.barrier_pieces` gives it (long thin box-like SQs as
+    three pieces whose union contains the obstacle; robot file ``barrier.obstacle_max_aspect``).
+    The planner, the timing and the independent checks keep the scene's own obstacles. Raises
+    ValueError when the pieces exceed the controller's capacity (_core.MAX_OBSTACLES)."""
+    from . import _core
+    from .geometry import Superquadric, barrier_pieces
+
+    out = []
+    for o in sc.obstacles:
+        T = o.pose3()
+        for a, c in barrier_pieces(o.a, o.eps, max_aspect):
+            P = T.copy()
+            P[:3, 3] = T[:3, :3] @ c + T[:3, 3]
+            out.append((Superquadric(a, o.eps), P))
+    cap = int(_core.MAX_OBSTACLES)
+    if len(out) > cap:
+        raise ValueError(f"{sc.name}: {len(sc.obstacles)} obstacles give {len(out)} barrier SQs with "
+                         f"barrier.obstacle_max_aspect = {max_aspect!r}, more than the controller's {cap}")
+    return out
 
 
 def timing_summary(am: AerialManipulator, tg: MissionTargets, log: dict, stride_s: float = 0.02) -> dict:
