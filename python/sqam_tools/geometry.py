@@ -168,27 +168,26 @@ def _cover_scale(eps, pieces, a_long: float) -> float:
     eps2/eps1 and Z = (z/c)^(2/eps1), a point is inside when (X + Y)^p + Z <= 1 (eq. 3); the worst
     points have Z = 1 - (X + Y)^p. A piece scaled by lambda holds it when
     (X_m + Y lambda^(-2/eps2))^p + Z lambda^(-2/eps1) <= 1. Bisection on lambda over a grid of
-    (x, Y): exact on the grid, the grid's resolution covered by a 1e-3 safety factor."""
+    (x, Y), the grid's resolution covered by a 1e-3 safety factor (the cover is tested on random
+    points, test_barrier_pieces.py)."""
     e1, e2 = float(eps[0]), float(eps[1])
     p = e2 / e1
-    x = np.linspace(0.0, a_long, 801)
+    x = np.linspace(0.0, a_long, max(401, math.ceil(200.0 * a_long / min(L for _, L in pieces)) + 1))  # 200 per piece
     X = (x / a_long) ** (2.0 / e2)
-    Xm = np.stack([np.where(np.abs(x - c) <= L * (1.0 + 1e-12), np.minimum(np.abs(x - c) / L, 1.0) ** (2.0 / e2), np.inf)
-                   for c, L in pieces])
-    f = np.linspace(0.0, 1.0, 401)
+    Xm = np.min([np.where(np.abs(x - c) <= L * (1.0 + 1e-12), np.minimum(np.abs(x - c) / L, 1.0) ** (2.0 / e2), np.inf)
+                 for c, L in pieces], axis=0)  # the best piece at each x: X_m is all that differs between them
+    Y = np.linspace(0.0, 1.0, 201)[None, :] * (1.0 - X[:, None])   # (x, Y) with X + Y <= 1
+    Z = np.clip(1.0 - (X[:, None] + Y) ** p, 0.0, None)
 
     def worst(lam):
-        Y = f[None, :] * (1.0 - X[:, None])               # (x, Y) with X + Y <= 1
-        Z = np.clip(1.0 - (X[:, None] + Y) ** p, 0.0, None)
-        G = (Xm[:, :, None] + Y[None] * lam ** (-2.0 / e2)) ** p + Z[None] * lam ** (-2.0 / e1)
-        return float(np.max(np.min(G, axis=0)))
+        return float(np.max((Xm[:, None] + Y * lam ** (-2.0 / e2)) ** p + Z * lam ** (-2.0 / e1)))
 
     lo, hi = 1.0, 1.5
     if worst(lo) <= 1.0:
         return 1.0
     if worst(hi) > 1.0:
         raise ValueError("barrier_pieces: the pieces do not overlap enough to cover the SQ")
-    for _ in range(40):
+    for _ in range(30):
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if worst(mid) <= 1.0 else (mid, hi)
     return hi * (1.0 + 1e-3)
@@ -212,8 +211,8 @@ def barrier_pieces(a, eps, max_aspect: float, overlap: float = 0.5) -> list[tupl
     (docs/controller.md "Elongated obstacles"). Returns [(semi-axes (3,), centre (3,) in the SQ's
     frame)]; the pieces keep its exponents and orientation."""
     a = np.asarray(a, float).reshape(3)
-    if not (isinstance(max_aspect, (int, float)) and math.isfinite(max_aspect) and max_aspect >= 1.0):
-        raise ValueError(f"barrier_pieces: max_aspect = {max_aspect!r} must be a finite number >= 1")
+    if isinstance(max_aspect, bool) or not isinstance(max_aspect, (int, float)) or not max_aspect >= 1.0:
+        raise ValueError(f"barrier_pieces: max_aspect = {max_aspect!r} must be a number >= 1 (inf: never split)")
     i = 0 if a[0] >= a[1] else 1
     a_l, a_s = float(a[i]), float(a[1 - i])
     if a_l <= max_aspect * a_s or float(eps[1]) > BOX_EPS_MAX:  # short, or a round section (no corners)
