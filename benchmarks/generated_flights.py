@@ -5,7 +5,7 @@ Run (after installing the package into a venv)::
     python benchmarks/generated_flights.py                    # 20 scenes, no disturbance
     python benchmarks/generated_flights.py --scenes 20 --disturbance --json out/flights.json
 
-Scene i is family KINDS[i % 4] with seed i // 4 + seed0. Each scene is flown twice by
+Scene i is family KINDS[i % 4] with seed i // 4 + seed0 (``--kinds`` flies only some families). Each scene is flown twice by
 ``sqam_tools.mission.run`` (same seed): ``timing='paper'`` (eq. 11's s = t / T_d) and
 ``timing='feasible'`` (TOPP-RA within the robot file's timing: limits). Per flight: the max
 tracking error |p - p_t| against the flown (timed) targets, the min thrust margin to either
@@ -35,14 +35,22 @@ def main(argv=None):
     ap.add_argument("--seed0", type=int, default=100)
     ap.add_argument("--disturbance", action="store_true", help="the generator's gust / wind / mismatch / latency block")
     ap.add_argument("--timings", default="paper,feasible")
+    ap.add_argument("--kinds", default=",".join(scenes.KINDS),
+                    help="fly only these families (scene i is still KINDS[i %% 4] with seed seed0 + i // 4)")
     ap.add_argument("--json", help="write every flight's figures here")
     args = ap.parse_args(argv)
     timings = args.timings.split(",")
     rows = []
     print(f"{'scene':<16} {'timing':<9} {'max err [m]':>11} {'margin [N]':>10} {'plan margin':>11} "
           f"{'yaw rate plan/flight':>20} {'duration':>8} {'wait':>5}  done")
+    kinds = args.kinds.split(",")
+    for k in kinds:
+        if k not in scenes.KINDS:
+            ap.error(f"--kinds: {k!r} is not a family ({', '.join(scenes.KINDS)})")
     for i in range(args.scenes):
         kind = scenes.KINDS[i % len(scenes.KINDS)]
+        if kind not in kinds:
+            continue
         sc = scenes.generate(kind, args.seed0 + i // len(scenes.KINDS), disturbance=args.disturbance)
         for timing in timings:
             try:
