@@ -17,12 +17,13 @@ inline long long ns_between(Clock::time_point a, Clock::time_point b) noexcept {
 
 // Per-phase wall times of one step (ControlInfo::t_*_ns): the marks are set as the phases end;
 // a step that returns early reports the phases it finished.
+// ta: cost and thrust rows done, t1: proxies and barrier rows, t2: warm start, t3: QP.
 struct StepTimer {
-  Clock::time_point t0 = Clock::now(), t1{}, t2{}, t3{};
+  Clock::time_point t0 = Clock::now(), ta{}, t1{}, t2{}, t3{};
   void report(ControlInfo& info, int phases_done) const noexcept {
     const Clock::time_point end = Clock::now();
-    info.t_proxy_ns = ns_between(t0, t1);
-    info.t_assembly_ns = ns_between(t1, t2);
+    info.t_proxy_ns = ns_between(ta, t1);
+    info.t_assembly_ns = ns_between(t0, ta) + ns_between(t1, t2);
     info.t_total_ns = ns_between(t0, end);
     if (phases_done >= 3) info.t_qp_ns = ns_between(t2, t3);
     if (phases_done >= 4) info.t_inner_ns = ns_between(t3, end);
@@ -117,7 +118,7 @@ ValidationError Controller::set_safety(const SafetySettings& safety) noexcept {
   bound_ = bound;
   qp_.settings().max_iterations = safety.qp_max_iterations;
   for (int j = 0; j < n_obs_; ++j) set_skip_distance(j);
-  warm_valid_.fill(false);
+  pairs_.fill(PairState{});  // cold starts; the last step's terms were those of the old settings
   qp_warm_ = false;
   return {};
 }
@@ -162,8 +163,7 @@ ValidationError Controller::init(const AMSettings& model, const SafetySettings& 
   }
   reach_ = std::max(reach_, arm.mount.norm() + arm.link_lengths.sum() + std::max(robot_rho_[6], robot_rho_[7]));
   n_obs_ = 0;
-  warm_valid_.fill(false);
-  pairs_.fill(PairTerms{});
+  pairs_.fill(PairState{});
   qp_warm_ = false;
   ready_ = true;
   if (reset(Vec6::Zero(), Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) != Error::None) {
@@ -189,8 +189,7 @@ ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) 
   }
   n_obs_ = count;
   obs_enabled_.fill(true);
-  warm_valid_.fill(false);
-  pairs_.fill(PairTerms{});
+  pairs_.fill(PairState{});
   qp_warm_ = false;
   return {};
 }
@@ -198,7 +197,7 @@ ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) 
 Error Controller::set_obstacle_enabled(int j, bool enabled) noexcept {
   if (j < 0 || j >= n_obs_) return Error::InvalidDimension;
   if (enabled && !obs_enabled_[j])
-    for (int i = 0; i < kNumRobotSQs; ++i) warm_valid_[i * kMaxObstacles + j] = false;  // cold start
+    for (int i = 0; i < kNumRobotSQs; ++i) pairs_[i * kMaxObstacles + j].warm = false;  // cold start
   obs_enabled_[j] = enabled;
   return Error::None;
 }
@@ -220,7 +219,7 @@ Error Controller::reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, con
   q_d_ = q;
   theta_d_ = theta;
   theta_dot_d_.setZero();
-  warm_valid_.fill(false);
+  for (PairState& ps : pairs_) ps.warm = false;
   qp_warm_ = false;
   bound_.reset();
   mode_ = FlightMode::Track;
@@ -307,8 +306,6 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   if (!accept_input(in, dyn, out)) return out.info.status;
   KinematicsState ks;  // all the trigonometry of the kinematics once per step
   kinematics_state(am_, dyn, in.q, in.theta, in.theta_dot, ks);
-  update_pairs(in, ks, out.info);  // eq. 13-14
-  timer.t1 = Clock::now();
 
   const ControllerSettings& c = am_.settings().controller;
   const Vec6 d_hat = dob_.d_hat(in.q, dyn);  // eq. 15, the value the inner loop applies below
@@ -325,9 +322,11 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   const Vec6 c0 = dyn.M * u_q + dyn.CG + w_arm - d_applied;
   set_cost(tin, v_ff, out.info);  // eq. 22
   thrust_rows(dyn, c0);    // eq. 18
+  timer.ta = Clock::now();
   std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
-  const int m = barrier_rows(u_q, new_row);     // eq. 21
+  const int m = barrier_rows(in, ks, u_q, new_row, out.info);  // eq. 13-14, 21
   out.info.barrier_rows = m - kThrustRows;
+  timer.t1 = Clock::now();
   ControlQP::WarmStart ws;
   warm_start(new_row, ws);
   timer.t2 = Clock::now();
@@ -378,13 +377,17 @@ bool Controller::accept_input(const ControlInput& in, DynamicsTerms& dyn, Contro
     for (int j = 0; j < n_obs_; ++j) obs_[j].pose = in.obstacle_poses[j];
   }
   if (am_.dynamics_terms(in.q, in.q_dot, dyn) != Error::None) {  // inputs finite: only gimbal lock
+    // The obstacle poses may have moved: the last step's pair terms no longer recompute (pair()).
+    if (in.obstacle_poses != nullptr)
+      for (PairState& ps : pairs_) ps.evaluated = ps.in_qp = false;
     fail(in, out, Status::InvalidInput, Error::GimbalLock);
     return false;
   }
   return true;
 }
 
-void Controller::update_pairs(const ControlInput& in, const KinematicsState& ks, ControlInfo& info) noexcept {
+int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, const Vec6& u_q,
+                             std::array<std::int16_t, kMaxPairs>& new_row, ControlInfo& info) noexcept {
   Vec9 xi_dot;
   xi_dot << in.q_dot, in.theta_dot;
   std::array<Pose3, kNumRobotSQs> sq_pose;
@@ -394,39 +397,85 @@ void Controller::update_pairs(const ControlInput& in, const KinematicsState& ks,
   const double T_h = safety_.skip_horizon_factor / am_.settings().controller.alpha_co + dt_;
   const double d_skip = v_bound * T_h + 0.5 * safety_.skip_accel_max * T_h * T_h;
   last_skip_ = d_skip;
+  // Margin of eq. 21 (MATH.md 11) from the observer-error bound of this step (dob_bound.hpp).
+  const Vec6 b_err = bound_.bound();
+  // The context pair() recomputes the terms from ("Footprint").
+  last_ks_ = ks;
+  last_xi_dot_ = xi_dot;
+  last_u_q_ = u_q;
+  last_b_err_ = b_err;
   FrameJacobians frames(ks);
+  ControlQP::Problem& P = qp_.problem();
+  int m = kThrustRows;
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < n_obs_; ++j) {
       const int k = i * kMaxObstacles + j;
-      PairTerms& pt = pairs_[k];
-      pt.evaluated = false;
-      pt.in_qp = false;
+      new_row[k] = -1;
+      PairState& ps = pairs_[k];
+      ps.evaluated = false;
+      ps.in_qp = false;
       bool live = obs_enabled_[j];  // a disabled slot is not seen yet (set_obstacle_enabled)
       if (live && safety_.skip_far_pairs) {
         const double gap = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
         live = !(gap > d_skip + obs_dh_[j]);
       }
-      if (!live || !locate_proxy(i, j, sq_pose[i], info)) {
-        warm_valid_[k] = false;
+      if (!live || !locate_proxy(i, j, sq_pose[i], info)) {  // eq. 13-14
+        ps.warm = false;
         continue;
       }
       ++info.pairs_evaluated;
-      warm_valid_[k] = true;
-      pt.evaluated = true;
+      ps.warm = true;
+      ps.evaluated = true;
+      PairTerms pt;  // this step's terms of the pair, not kept (file comment "Footprint")
+      pt.point_local = ps.point_local;
+      pt.delta_x = ps.delta_x;
       barrier_terms(i, j, xi_dot, frames, pt);
+      row_terms(u_q, b_err, pt);
+      ps.h = pt.h;
       if (pt.h < info.h_min) {
         info.h_min = pt.h;
         info.h_min_robot = i;
         info.h_min_obstacle = j;
       }
+      if (!safety_.barrier_enabled) continue;
+      const double nrm = pt.A_co.norm();
+      const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
+      for (int kk = 0; kk < 9; ++kk) P.G(m, kk) = s * pt.A_co[kk];
+      P.h[m] = s * (pt.b_co - pt.sigma);
+      P.soft[m] = true;
+      P.rho_linear[m] = safety_.slack_l1;
+      P.rho_quadratic[m] = safety_.slack_l2;
+      row_norm_[m] = nrm > 1e-12 ? nrm : 1.0;
+      new_row[k] = static_cast<std::int16_t>(m);
+      row_pair_[m] = static_cast<std::int16_t>(k);
+      ps.in_qp = true;
+      ++m;
     }
   }
+  P.m = m;
+  return m;
+}
+
+PairTerms Controller::pair(int i, int j) const noexcept {
+  PairTerms pt;
+  if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= kMaxObstacles) return pt;
+  const PairState& ps = pairs_[i * kMaxObstacles + j];
+  pt.evaluated = ps.evaluated;
+  pt.in_qp = ps.in_qp;
+  pt.h = ps.h;
+  pt.point_local = ps.point_local;
+  pt.delta_x = ps.delta_x;
+  if (!ps.evaluated) return pt;
+  FrameJacobians frames(last_ks_);
+  barrier_terms(i, j, last_xi_dot_, frames, pt);
+  row_terms(last_u_q_, last_b_err_, pt);
+  return pt;
 }
 
 bool Controller::locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept {
   const int k = i * kMaxObstacles + j;
-  PairTerms& pt = pairs_[k];
-  const bool warm = warm_valid_[k];
+  PairState& pt = pairs_[k];
+  const bool warm = pt.warm;
   // Proxy refresh: every step while h <= h_keep; otherwise every proxy_refresh_period-th step
   // (staggered by pair), the point p(gamma_i) being held in between (gamma frozen, the
   // paper's own assumption for eq. 21) and h, Delta X evaluated at the current poses.
@@ -449,7 +498,7 @@ bool Controller::locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& i
   return true;
 }
 
-void Controller::barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) noexcept {
+void Controller::barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
   // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (file comment).
   const Vec3 r_frame = sq_in_frame_[i].R * pt.point_local + sq_in_frame_[i].t;
   Mat39 J;
@@ -553,44 +602,18 @@ void Controller::thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept 
   }
 }
 
-int Controller::barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs>& new_row) noexcept {
+void Controller::row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept {
   const ControllerSettings& c = am_.settings().controller;
-  ControlQP::Problem& P = qp_.problem();
-  int m = kThrustRows;
   const double a = c.alpha_co;
-  // Margin of eq. 21 (MATH.md 11): |grad h A_DX,q M^-1 (d - d^)| <= sum_i |g_i| b_i with b the
-  // observer-error bound of this step (dob_bound.hpp), and <= |g_q| a_d for a fixed norm bound.
-  const Vec6 b_err = bound_.bound();
-  for (int i = 0; i < kNumRobotSQs; ++i) {
-    for (int j = 0; j < n_obs_; ++j) {
-      const int k = i * kMaxObstacles + j;
-      new_row[k] = -1;
-      PairTerms& pt = pairs_[k];
-      if (!pt.evaluated) continue;
-      const Eigen::Matrix<double, 1, 9> g = pt.grad_h.transpose() * pt.A_dx;  // grad h A_DX
-      // b_co = grad h A_DX [u_q; 0] + grad h b_DX + DX_dot' hess h DX_dot + 2 a h_dot + a^2 h (eq. 21)
-      pt.b_co = g.head<6>().dot(u_q) + pt.h_ddot_bias + 2.0 * a * pt.h_dot + a * a * pt.h;
-      pt.A_co.head<6>() = -g.head<6>().cwiseProduct(c.Kd.transpose());
-      pt.A_co.tail<3>() = -g.tail<3>();
-      pt.sigma = std::max(c.sigma_co, std::max(g.head<6>().norm() * safety_.disturbance_bound,
-                                               g.head<6>().cwiseAbs().dot(b_err)));
-      if (!safety_.barrier_enabled) continue;
-      const double nrm = pt.A_co.norm();
-      const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
-      for (int kk = 0; kk < 9; ++kk) P.G(m, kk) = s * pt.A_co[kk];
-      P.h[m] = s * (pt.b_co - pt.sigma);
-      P.soft[m] = true;
-      P.rho_linear[m] = safety_.slack_l1;
-      P.rho_quadratic[m] = safety_.slack_l2;
-      row_norm_[m] = nrm > 1e-12 ? nrm : 1.0;
-      new_row[k] = static_cast<std::int16_t>(m);
-      row_pair_[m] = static_cast<std::int16_t>(k);
-      pt.in_qp = true;
-      ++m;
-    }
-  }
-  P.m = m;
-  return m;
+  const Eigen::Matrix<double, 1, 9> g = pt.grad_h.transpose() * pt.A_dx;  // grad h A_DX
+  // b_co = grad h A_DX [u_q; 0] + grad h b_DX + DX_dot' hess h DX_dot + 2 a h_dot + a^2 h (eq. 21)
+  pt.b_co = g.head<6>().dot(u_q) + pt.h_ddot_bias + 2.0 * a * pt.h_dot + a * a * pt.h;
+  pt.A_co.head<6>() = -g.head<6>().cwiseProduct(c.Kd.transpose());
+  pt.A_co.tail<3>() = -g.tail<3>();
+  // Margin (MATH.md 11): |grad h A_DX,q M^-1 (d - d^)| <= sum_i |g_i| b_i with b the observer-error
+  // bound of this step (dob_bound.hpp), and <= |g_q| a_d for a fixed norm bound.
+  pt.sigma = std::max(c.sigma_co, std::max(g.head<6>().norm() * safety_.disturbance_bound,
+                                           g.head<6>().cwiseAbs().dot(b_err)));
 }
 
 void Controller::warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept {

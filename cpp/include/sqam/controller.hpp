@@ -88,7 +88,13 @@
 /// Real time: init()/set_obstacles() validate and may fail; step() is noexcept, does no I/O and
 /// does not allocate (counted by test_controller_noalloc; with SQAM_CHECK_RUNTIME_MALLOC Eigen
 /// asserts on any heap use inside step()). Capacity: kMaxObstacles obstacle SQs, i.e. at most
-/// 12 + 8 kMaxObstacles = 252 rows, within the QP's 256.
+/// kMaxRows = 12 + 8 kMaxObstacles = 252 rows and 9 variables: the QP is sized to exactly that.
+///
+/// Footprint: between steps each pair keeps only what the next step needs (PairState: the proxy
+/// point, Delta X, h and the flags, 64 B); the per-step terms of a pair (Jacobian A_DX, grad h,
+/// A_co, b_co, sigma) are computed while its QP row is written and not stored. pair(i, j)
+/// recomputes them for diagnostics from the last step's kinematic state with the same function,
+/// so they are the terms of the row the QP saw.
 
 #include <sqam/am_model.hpp>
 #include <sqam/dense_qp.hpp>
@@ -107,7 +113,8 @@ constexpr int kMaxObstacles = 30;                          ///< obstacle SQs per
 constexpr int kMaxPairs = kNumRobotSQs * kMaxObstacles;    ///< (robot SQ, obstacle) pairs
 constexpr int kControlVars = 9;                            ///< x = [q_dot_d; theta_ddot_d]
 constexpr int kThrustRows = 12;
-using ControlQP = DenseQP<16, 256>;
+constexpr int kMaxRows = kThrustRows + kMaxPairs;          ///< QP rows: thrust + one per pair
+using ControlQP = DenseQP<kControlVars, kMaxRows>;
 using Vec9 = Eigen::Matrix<double, 9, 1>;
 
 /// Outer-loop settings beyond Table 2 (ControllerSettings holds the paper's gains).
@@ -290,8 +297,8 @@ struct ControlInfo {
   Vec6 error_bound = Vec6::Zero(); ///< b: per-axis bound on |M^-1 (d - d^)| used by the margin [m/s^2; rad/s^2]
   FlightMode mode = FlightMode::Track;     ///< supervisor mode after this step (latched Hold)
   HoldReason hold_reason = HoldReason::None;  ///< why Hold was entered (None while tracking)
-  long long t_proxy_ns = 0;        ///< proxies + kinematics [ns]
-  long long t_assembly_ns = 0;     ///< QP rows [ns]
+  long long t_proxy_ns = 0;        ///< proxies and the HOCBF rows [ns]
+  long long t_assembly_ns = 0;     ///< input checks, kinematics, cost, thrust rows, warm start [ns]
   long long t_qp_ns = 0;           ///< QP solve(s) [ns]
   long long t_inner_ns = 0;        ///< DOB inner loop + integration [ns]
   long long t_total_ns = 0;        ///< whole step [ns]
@@ -310,7 +317,8 @@ struct ControlOutput {
   ControlInfo info;
 };
 
-/// Per-pair terms of the last step (tests, diagnostics). Valid for `evaluated` pairs.
+/// Per-pair terms of the last step (tests, diagnostics; Controller::pair recomputes them). Valid
+/// for `evaluated` pairs.
 struct PairTerms {
   bool evaluated = false;   ///< proxy computed this step
   bool in_qp = false;       ///< row added to the QP
@@ -372,8 +380,10 @@ class Controller {
   /// The DOB inner loop (eq. 15); it works on this controller's model and per-step terms.
   const DobInnerLoop& dob() const noexcept { return dob_; }
   const Obstacle& obstacle(int j) const noexcept { return obs_[j]; }
-  /// Terms of pair (robot SQ i, obstacle j) from the last step.
-  const PairTerms& pair(int i, int j) const noexcept { return pairs_[i * kMaxObstacles + j]; }
+  /// Terms of pair (robot SQ i, obstacle j) from the last step, recomputed from the stored proxy
+  /// and the last step's kinematic state by the code that wrote the row (diagnostics: it costs a
+  /// few point Jacobians). Default terms (evaluated = false) for an index out of range.
+  PairTerms pair(int i, int j) const noexcept;
   /// The QP of the last step (rows 0..11 thrust, then HOCBF rows in pair order).
   const ControlQP::Problem& qp_problem() const noexcept { return qp_.problem(); }
   /// Pair index (i * kMaxObstacles + j) of QP row r >= 12.
@@ -389,14 +399,16 @@ class Controller {
   // The phases of step(), in order (file comment). accept_input and solve_with_fallback return
   // false after fail() has written the safe command.
   bool accept_input(const ControlInput& in, DynamicsTerms& dyn, ControlOutput& out) noexcept;
-  void update_pairs(const ControlInput& in, const KinematicsState& ks, ControlInfo& info) noexcept;
   bool locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept;
-  void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) noexcept;
+  void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
+  void row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
   void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
   void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm, ControlOutput& out) const noexcept;
   void thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept;
-  int barrier_rows(const Vec6& u_q, std::array<std::int16_t, kMaxPairs>& new_row) noexcept;
+  // Proxies (eq. 13-14) and the HOCBF rows (eq. 21) of every live pair, in pair order.
+  int barrier_rows(const ControlInput& in, const KinematicsState& ks, const Vec6& u_q,
+                   std::array<std::int16_t, kMaxPairs>& new_row, ControlInfo& info) noexcept;
   void warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept;
   bool solve_with_fallback(const ControlInput& in, int m, const ControlQP::WarmStart& ws, ControlOutput& out) noexcept;
   void integrate_references(const Vec9& x) noexcept;
@@ -428,11 +440,24 @@ class Controller {
   std::array<RobotFrame, kNumRobotSQs> sq_frame_{};
   double reach_ = 0.0;
 
-  std::array<PairTerms, kMaxPairs> pairs_{};
-  std::array<bool, kMaxPairs> warm_valid_{};
-  std::array<std::int16_t, 256> row_pair_{};       // QP row -> pair, this step
-  std::array<std::int16_t, 256> row_pair_prev_{};  // ... of the step the warm start comes from
-  std::array<double, 256> row_norm_{};             // |A_co| of each HOCBF row
+  // What a pair keeps between steps (file comment "Footprint").
+  struct PairState {
+    Vec3 point_local = Vec3::Zero();  // p(gamma_i) in SQ i's frame [m]
+    Vec3 delta_x = Vec3::Zero();      // Delta X in obstacle j's frame [m]
+    double h = 0.0;                   // eq. 14 at the proxy [-]
+    bool evaluated = false;           // proxy computed in the last step
+    bool in_qp = false;               // its row was in the last step's QP
+    bool warm = false;                // point_local seeds the next proxy solve
+  };
+  std::array<PairState, kMaxPairs> pairs_{};
+  std::array<std::int16_t, kMaxRows> row_pair_{};       // QP row -> pair, this step
+  std::array<std::int16_t, kMaxRows> row_pair_prev_{};  // ... of the step the warm start comes from
+  std::array<double, kMaxRows> row_norm_{};             // |A_co| of each HOCBF row
+  // The last step's context of the rows, for pair()'s recomputation.
+  KinematicsState last_ks_;
+  Vec9 last_xi_dot_ = Vec9::Zero();
+  Vec6 last_u_q_ = Vec6::Zero();
+  Vec6 last_b_err_ = Vec6::Zero();
   int last_m_ = 0;
   std::uint64_t step_count_ = 0;
   double last_skip_ = 0.0;

@@ -1,7 +1,7 @@
 #pragma once
 /// \file detail/dense_qp_impl.hpp
 /// Definitions of DenseQP's members (the API and the method are in dense_qp.hpp). dense_qp.cpp
-/// instantiates DenseQP<16, 256>; to use other capacities include this header in exactly one
+/// instantiates DenseQP<16, 256> and DenseQP<9, 252>; to use other capacities include this header in exactly one
 /// translation unit and write `template class sqam::DenseQP<N, M>;` there.
 ///
 /// Reading order: solve() -> solve_impl(), the dual active-set loop over named phases
