@@ -94,3 +94,17 @@ def test_generated_gap_is_flown_on_plan_under_the_gust_margin():
     assert log["T"].min() >= v["thrust_min"] + band and log["T"].max() <= v["thrust_max"] - band
     assert collision_depth(am, log, scene_obstacles, every=100)["min_distance"] > 0.0
     assert out[math.inf][0] > 0.2   # the whole walls: held back at the wall's end (the defect)
+
+
+def test_obstacle_max_aspect_is_validated():
+    import copy
+
+    from sqam_tools.config import load_config
+
+    cfg = copy.deepcopy(load_config())
+    cfg["barrier"]["obstacle_max_aspect"] = 0.5
+    with pytest.raises(ValueError, match=r"barrier.obstacle_max_aspect = 0.5 must be >= 1"):
+        load_config(cfg)
+    del cfg["barrier"]["obstacle_max_aspect"]
+    with pytest.raises(ValueError, match="missing key barrier.obstacle_max_aspect"):
+        load_config(cfg)
