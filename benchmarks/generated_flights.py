@@ -5,7 +5,8 @@ Run (after installing the package into a venv)::
     python benchmarks/generated_flights.py                    # 20 scenes, no disturbance
     python benchmarks/generated_flights.py --scenes 20 --disturbance --json out/flights.json
 
-Scene i is family KINDS[i % 4] with seed i // 4 + seed0 (``--kinds`` flies only some families). Each scene is flown twice by
+Scene i is family KINDS[i % 4] with seed i // 4 + seed0 (``--kinds``: only those families). Each
+scene is flown twice by
 ``sqam_tools.mission.run`` (same seed): ``timing='paper'`` (eq. 11's s = t / T_d) and
 ``timing='feasible'`` (TOPP-RA within the robot file's timing: limits). Per flight: the max
 tracking error |p - p_t| against the flown (timed) targets, the min thrust margin to either

@@ -200,16 +200,17 @@ BOX_EPS_MAX = 0.5
 
 def barrier_pieces(a, eps, max_aspect: float, overlap: float = 0.5) -> list[tuple[np.ndarray, np.ndarray]]:
     """A 3D SQ as the controller's barrier sees it: itself when the ratio of its horizontal
-    semi-axes is at most `max_aspect` or its section is round (eps2 > BOX_EPS_MAX); else three SQs along its long horizontal axis whose union
-    contains it: two end pieces of half-length max_aspect * (short semi-axis) that keep its ends,
-    and a middle piece reaching `overlap` of an end piece's half-length into each (two end
-    pieces only when those meet), with the other two semi-axes scaled by :func:`_cover_scale`
-    (about 1 % for eps = 0.1). Why: the robust margin sigma is proportional to |grad h| (MATH.md
-    11), and near an end of a long SQ the short axis's steep gradient meets level sets of h that
-    are the SQ scaled (h = ln G), so there the barrier's standoff h >= sigma / alpha^2 reaches
-    about (aspect x the metric standoff) out along the long axis, into a gap beside the end
-    (docs/controller.md "Elongated obstacles"). Returns [(semi-axes (3,), centre (3,) in the SQ's
-    frame)]; the pieces keep its exponents and orientation."""
+    semi-axes is at most `max_aspect` or its section is round (eps2 > BOX_EPS_MAX); else three SQs
+    along its long horizontal axis whose union contains it: two end pieces of half-length
+    max_aspect * (short semi-axis) that keep its ends, and a middle piece reaching `overlap` of
+    an end piece's half-length into each (two end pieces only when those meet), with the other
+    two semi-axes scaled by :func:`_cover_scale` (about 1 % for eps = 0.1). Why: the robust
+    margin sigma is proportional to |grad h| (MATH.md 11), and near an end of a long SQ the
+    short axis's steep gradient meets level sets of h that are the SQ scaled (h = ln G), so
+    there the barrier's standoff h >= sigma / alpha^2 reaches about (aspect x the metric
+    standoff) out along the long axis, into a gap beside the end (docs/controller.md "Elongated
+    obstacles"). Returns [(semi-axes (3,), centre (3,) in the SQ's frame)]; the pieces keep its
+    exponents and orientation."""
     a = np.asarray(a, float).reshape(3)
     if isinstance(max_aspect, bool) or not isinstance(max_aspect, (int, float)) or not max_aspect >= 1.0:
         raise ValueError(f"barrier_pieces: max_aspect = {max_aspect!r} must be a number >= 1 (inf: never split)")
