@@ -35,6 +35,8 @@ py::dict info_dict(const ControlInfo& i) {
   d["slack"] = i.slack;
   d["qp_iterations"] = i.qp_iterations;
   d["proxy_iterations"] = i.proxy_iterations;
+  d["proxy_cold_solves"] = i.proxy_cold_solves;
+  d["proxy_warm_solves"] = i.proxy_warm_solves;
   d["reference_limited"] = i.reference_limited;
   d["thrust_limits_active"] = i.thrust_limits_active;
   d["outside_envelope"] = i.outside_envelope;

@@ -238,6 +238,17 @@ Error Controller::set_references(const Vec6& q_d, const Vec3& theta_d, const Vec
   return Error::None;
 }
 
+StepWorkBound Controller::work_bound() const noexcept {
+  StepWorkBound b;
+  int enabled = 0;
+  for (int j = 0; j < n_obs_; ++j) enabled += obs_enabled_[j] ? 1 : 0;
+  const int pairs = kNumRobotSQs * enabled;
+  b.proxy_solves = pairs;
+  b.proxy_iterations = pairs * std::max(kCriticalProxyColdStarts * safety_.proxy_cold_iterations, safety_.proxy_iterations);
+  b.qp_iterations = 2 * safety_.qp_max_iterations;
+  return b;
+}
+
 Vec6 Controller::safe_thrust(const Vec3& phi) const noexcept {
   const auto& v = am_.settings().vehicle;
   Vec6 T;
@@ -493,6 +504,8 @@ bool Controller::locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& i
       critical_proxy(am_.robot_sq(i), sq_pose, obs_[j].shape, obs_[j].pose, warm ? &seed : nullptr, ps);
   if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) return false;
   info.proxy_iterations += r.iterations;
+  if (warm) ++info.proxy_warm_solves;
+  else ++info.proxy_cold_solves;
   pt.point_local = r.point_local;
   pt.delta_x = r.point_in_b;
   return true;

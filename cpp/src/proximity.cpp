@@ -388,7 +388,7 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
   // pointing at A makes the far side of A a second basin); the earlier single start from the
   // best of 2D+1 seeds fell into them.
   using Grid = SeedGrid<Ty::D>;
-  constexpr int kProxyStarts = 3;
+  constexpr int kProxyStarts = kCriticalProxyColdStarts;
   Vec starts[kProxyStarts];
   int n_starts = 0;
   if (warm && warm->squaredNorm() > 0.0) {

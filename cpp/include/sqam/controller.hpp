@@ -85,6 +85,16 @@
 /// disabled slot is ignored by step() (no proxy, no row, as if absent), and enabling it
 /// cold-starts that obstacle's pairs only (the next step computes them from scratch).
 ///
+/// Work bound: a step does at most one critical-proxy solve per pair of an enabled obstacle
+/// (8 per obstacle), each at most kCriticalProxyColdStarts x proxy_cold_iterations Newton
+/// iterations when cold (new pair, after set_obstacles / reset / set_safety / enabling, or back
+/// from skipping) and proxy_iterations when warm (each iteration at most max_line_search + a few
+/// doubling h evaluations), and at most 2 qp_max_iterations QP working-set changes (the first
+/// solve and, when it fails, the thrust-only fallback). work_bound() returns these figures;
+/// ControlInfo counts what the step did (proxy_cold_solves, proxy_warm_solves,
+/// proxy_iterations, qp_iterations). Without a cold-solve budget the first step after
+/// set_obstacles() does all cold solves at once (benchmarks/bench_wcet.cpp measures it).
+///
 /// Real time: init()/set_obstacles() validate and may fail; step() is noexcept, does no I/O and
 /// does not allocate (counted by test_controller_noalloc; with SQAM_CHECK_RUNTIME_MALLOC Eigen
 /// asserts on any heap use inside step()). Capacity: kMaxObstacles obstacle SQs, i.e. at most
@@ -289,6 +299,8 @@ struct ControlInfo {
   double slack = 0.0;              ///< largest HOCBF slack, in the row's own units [1/s^2]
   int qp_iterations = 0;           ///< [-]
   int proxy_iterations = 0;        ///< Newton iterations summed over pairs [-]
+  int proxy_cold_solves = 0;       ///< critical proxies solved from a cold start this step [-]
+  int proxy_warm_solves = 0;       ///< ... from the previous step's point (refreshes) [-]
   /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
   /// tracking law, docs/controller.md "Far targets"):
   bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
@@ -302,6 +314,14 @@ struct ControlInfo {
   long long t_qp_ns = 0;           ///< QP solve(s) [ns]
   long long t_inner_ns = 0;        ///< DOB inner loop + integration [ns]
   long long t_total_ns = 0;        ///< whole step [ns]
+};
+
+/// Worst-case work of one step, from the caps (controller.hpp "Work bound"); ControlInfo's
+/// counters of every step are within it.
+struct StepWorkBound {
+  int proxy_solves = 0;      ///< critical-proxy solves (cold + warm) [-]
+  int proxy_iterations = 0;  ///< Newton iterations over all proxy solves [-]
+  int qp_iterations = 0;     ///< QP working-set changes (first solve + thrust-only fallback) [-]
 };
 
 /// Command and internal references after one step.
@@ -364,6 +384,9 @@ class Controller {
 
   /// One control step (see the file comment). noexcept, allocation-free, bounded.
   Status step(const ControlInput& in, ControlOutput& out) noexcept;
+
+  /// The work bound of a step with the current obstacles and settings ("Work bound").
+  StepWorkBound work_bound() const noexcept;
 
   bool initialized() const noexcept { return ready_; }
   double dt() const noexcept { return dt_; }

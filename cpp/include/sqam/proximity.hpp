@@ -43,6 +43,11 @@
 
 namespace sqam {
 
+/// Local solves of a cold-started critical_proxy (no seed): the best of this many starts, each
+/// at most ProximitySettings::max_iterations Newton iterations; a warm start runs one. The
+/// controller's work bound (controller.hpp "Work bound") is derived from it.
+constexpr int kCriticalProxyColdStarts = 3;
+
 /// Iteration controls shared by the proximity routines.
 struct ProximitySettings {
   int max_iterations = 40;        ///< Newton iterations per solve [-]
