@@ -45,6 +45,7 @@ struct StepEvent {
   int index;           ///< step within the sequence
   bool first_cold;     ///< the first step after set_obstacles() / reset() / enabling
   const ControlOutput* out;
+  const ControlInput* in;  ///< the step's input
 };
 
 /// Steady hover-and-sway input at step k (the bench_controller motion).
@@ -71,7 +72,7 @@ bool run_sequences(Controller& c, int steady_steps, Visit&& visit, Timed&& timed
     for (int k = 0; k < n; ++k) {
       const ControlInput in = input(k);
       timed([&] { c.step(in, out); });
-      visit(StepEvent{name, k, cold_first && k == 0, &out});
+      visit(StepEvent{name, k, cold_first && k == 0, &out, &in});
     }
   };
   if (!c.set_obstacles(obs.data(), int(obs.size())).ok()) return false;

@@ -52,6 +52,8 @@ ValidationError validate(const SafetySettings& s) noexcept {
     return VE{Error::InvalidParameter, "safety.proxy_iterations", -1, double(s.proxy_iterations)};
   if (s.proxy_cold_iterations < 1 || s.proxy_cold_iterations > 200)
     return VE{Error::InvalidParameter, "safety.proxy_cold_iterations", -1, double(s.proxy_cold_iterations)};
+  if (s.proxy_cold_budget < 1 || s.proxy_cold_budget > kMaxPairs)
+    return VE{Error::InvalidParameter, "safety.proxy_cold_budget", -1, double(s.proxy_cold_budget)};
   if (s.proxy_refresh_period < 1 || s.proxy_refresh_period > 1000)
     return VE{Error::InvalidParameter, "safety.proxy_refresh_period", -1, double(s.proxy_refresh_period)};
   if (s.qp_max_iterations < 1 || s.qp_max_iterations > 10000)
@@ -243,8 +245,9 @@ StepWorkBound Controller::work_bound() const noexcept {
   int enabled = 0;
   for (int j = 0; j < n_obs_; ++j) enabled += obs_enabled_[j] ? 1 : 0;
   const int pairs = kNumRobotSQs * enabled;
+  const int cold = std::min(pairs, safety_.proxy_cold_budget);
   b.proxy_solves = pairs;
-  b.proxy_iterations = pairs * std::max(kCriticalProxyColdStarts * safety_.proxy_cold_iterations, safety_.proxy_iterations);
+  b.proxy_iterations = cold * kCriticalProxyColdStarts * safety_.proxy_cold_iterations + (pairs - cold) * safety_.proxy_iterations;
   b.qp_iterations = 2 * safety_.qp_max_iterations;
   return b;
 }
@@ -290,6 +293,7 @@ struct Controller::FrameJacobians {
         PointKinematics pe;
         point_kinematics(ks, frame, Vec3::Unit(kk), pe);
         dJ[f][kk] = pe.J - base[f].J;
+        dx[f][kk] = pe.position - base[f].position;
         db[f][kk] = pe.Jdot_xidot - base[f].Jdot_xidot;
       }
       ready[f] = true;
@@ -301,11 +305,19 @@ struct Controller::FrameJacobians {
       jb.noalias() += r_frame[kk] * db[f][kk];
     }
   }
+  // x(r) in F_W (after at() for the frame): affine in r like J.
+  Vec3 position(RobotFrame frame, const Vec3& r_frame) const noexcept {
+    const int f = static_cast<int>(frame);
+    Vec3 x = base[f].position;
+    for (int kk = 0; kk < 3; ++kk) x.noalias() += r_frame[kk] * dx[f][kk];
+    return x;
+  }
   const KinematicsState& ks;
   bool ready[3] = {false, false, false};
   PointKinematics base[3];
   Mat39 dJ[3][3];
   Vec3 db[3][3];
+  Vec3 dx[3][3];
 };
 
 Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
@@ -417,6 +429,31 @@ int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, 
   last_b_err_ = b_err;
   FrameJacobians frames(ks);
   ControlQP::Problem& P = qp_.problem();
+  // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
+  // proxy_cold_budget the smallest bounding-ball gaps are solved, the others wait (SafetySettings).
+  enum : std::uint8_t { kDead = 0, kSolve, kWait };
+  std::array<std::uint8_t, kMaxPairs> what;
+  std::array<std::int16_t, kMaxPairs> cold;
+  std::array<double, kMaxPairs>& gap = gap_;
+  int n_cold = 0;
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    for (int j = 0; j < n_obs_; ++j) {
+      const int k = i * kMaxObstacles + j;
+      what[k] = kDead;
+      if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
+      gap[k] = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
+      if (safety_.skip_far_pairs && gap[k] > d_skip + obs_dh_[j]) continue;
+      what[k] = kSolve;
+      if (!pairs_[k].warm) cold[n_cold++] = static_cast<std::int16_t>(k);
+    }
+  }
+  if (n_cold > safety_.proxy_cold_budget) {
+    const int b = safety_.proxy_cold_budget;
+    std::nth_element(cold.begin(), cold.begin() + b, cold.begin() + n_cold, [&gap](std::int16_t x, std::int16_t y) {
+      return gap[x] < gap[y] || (!(gap[y] < gap[x]) && x < y);
+    });
+    for (int p = b; p < n_cold; ++p) what[cold[p]] = kWait;
+  }
   int m = kThrustRows;
   for (int i = 0; i < kNumRobotSQs; ++i) {
     for (int j = 0; j < n_obs_; ++j) {
@@ -425,29 +462,32 @@ int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, 
       PairState& ps = pairs_[k];
       ps.evaluated = false;
       ps.in_qp = false;
-      bool live = obs_enabled_[j];  // a disabled slot is not seen yet (set_obstacle_enabled)
-      if (live && safety_.skip_far_pairs) {
-        const double gap = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-        live = !(gap > d_skip + obs_dh_[j]);
-      }
-      if (!live || !locate_proxy(i, j, sq_pose[i], info)) {  // eq. 13-14
+      ps.conservative = false;
+      if (what[k] == kDead) {
         ps.warm = false;
         continue;
       }
-      ++info.pairs_evaluated;
-      ps.warm = true;
-      ps.evaluated = true;
       PairTerms pt;  // this step's terms of the pair, not kept (file comment "Footprint")
-      pt.point_local = ps.point_local;
-      pt.delta_x = ps.delta_x;
-      barrier_terms(i, j, xi_dot, frames, pt);
-      row_terms(u_q, b_err, pt);
-      ps.h = pt.h;
-      if (pt.h < info.h_min) {
-        info.h_min = pt.h;
-        info.h_min_robot = i;
-        info.h_min_obstacle = j;
+      if (what[k] == kSolve && locate_proxy(i, j, sq_pose[i], info)) {  // eq. 13-14
+        ++info.pairs_evaluated;
+        ps.warm = true;
+        ps.evaluated = true;
+        pt.point_local = ps.point_local;
+        pt.delta_x = ps.delta_x;
+        barrier_terms(i, j, xi_dot, frames, pt);
+        ps.h = pt.h;
+        if (pt.h < info.h_min) {
+          info.h_min = pt.h;
+          info.h_min_robot = i;
+          info.h_min_obstacle = j;
+        }
+      } else {  // waiting for its cold solve, or the proxy failed: the conservative row
+        ps.warm = false;
+        ps.conservative = true;
+        ++info.pairs_waiting;
+        ball_terms(i, j, xi_dot, frames, pt);
       }
+      row_terms(u_q, b_err, pt);
       if (!safety_.barrier_enabled) continue;
       const double nrm = pt.A_co.norm();
       const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
@@ -476,11 +516,37 @@ PairTerms Controller::pair(int i, int j) const noexcept {
   pt.h = ps.h;
   pt.point_local = ps.point_local;
   pt.delta_x = ps.delta_x;
-  if (!ps.evaluated) return pt;
+  if (!ps.evaluated && !ps.conservative) return pt;
   FrameJacobians frames(last_ks_);
-  barrier_terms(i, j, last_xi_dot_, frames, pt);
+  pt.conservative = ps.conservative;
+  if (ps.conservative) ball_terms(i, j, last_xi_dot_, frames, pt);
+  else barrier_terms(i, j, last_xi_dot_, frames, pt);
   row_terms(last_u_q_, last_b_err_, pt);
   return pt;
+}
+
+void Controller::ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
+  // The HOCBF of h = |Delta X_c| - rho_i - rho_j, Delta X_c the centre of robot SQ i in obstacle
+  // j's frame: SQ i lies in the ball (c_i, rho_i) and obstacle j in (t_j, rho_j), so h is a lower
+  // bound of their distance and h >= 0 keeps them apart (SafetySettings::proxy_cold_budget).
+  // grad h = n = Delta X_c / |Delta X_c|, hess h = (I - n n') / |Delta X_c|; the rows as eq. 21's.
+  const Vec3 r_frame = sq_in_frame_[i].t;
+  Mat39 J;
+  Vec3 jb;
+  frames.at(sq_frame_[i], r_frame, J, jb);
+  const Mat3& Rj = obs_[j].pose.R;
+  pt.A_dx.noalias() = Rj.transpose() * J;
+  const Vec3 b_dx = Rj.transpose() * jb;
+  pt.point_local.setZero();  // the centre of SQ i
+  pt.delta_x.noalias() = Rj.transpose() * (frames.position(sq_frame_[i], r_frame) - obs_[j].pose.t);
+  const double r = pt.delta_x.norm();
+  const Vec3 n = r > 1e-12 ? Vec3(pt.delta_x / r) : Vec3::UnitZ();
+  const double inv_r = r > 1e-12 ? 1.0 / r : 0.0;
+  pt.h = r - robot_rho_[i] - obs_rho_[j];
+  pt.grad_h = n;
+  const Vec3 dx_dot = pt.A_dx * xi_dot;
+  pt.h_dot = n.dot(dx_dot);
+  pt.h_ddot_bias = n.dot(b_dx) + inv_r * (dx_dot.squaredNorm() - pt.h_dot * pt.h_dot);
 }
 
 bool Controller::locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept {

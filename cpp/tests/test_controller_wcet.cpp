@@ -6,6 +6,8 @@
 #include <doctest/doctest.h>
 
 #include <sqam/controller.hpp>
+#include <sqam/kinematics.hpp>
+#include <sqam/proximity.hpp>
 
 #include <algorithm>
 #include <memory>
@@ -85,4 +87,81 @@ TEST_CASE("the bound follows the settings and the enabled obstacles") {
   b = c->work_bound();
   CHECK(b.proxy_iterations == 4 * kNumRobotSQs * kCriticalProxyColdStarts * 10);
   CHECK(b.qp_iterations == 14);
+}
+
+TEST_CASE("a cold-solve budget: at most B cold solves per step, the others wait on conservative rows") {
+  for (const int budget : {1, 4, 16}) {
+    auto c = std::make_unique<Controller>();
+    SafetySettings s;
+    s.proxy_cold_budget = budget;
+    REQUIRE(c->init(AMSettings{}, s).ok());
+    int steps = 0, waiting_steps = 0, first_waiting = -1, last_cold_start_waiting = -1, cold_start_steps = 0;
+    int checked = 0, solved_with_waiting = 0;
+    double worst_viol = -1e300, worst_ball_over_distance = -1e300;
+    const bool ok = sqam_wcet::run_sequences(*c, 400, [&](const sqam_wcet::StepEvent& ev) {
+      const ControlInfo& i = ev.out->info;
+      const StepWorkBound b = c->work_bound();
+      ++steps;
+      CHECK(i.proxy_cold_solves <= budget);
+      CHECK(i.proxy_iterations <= b.proxy_iterations);
+      CHECK(i.qp_iterations <= b.qp_iterations);
+      waiting_steps += i.pairs_waiting > 0;
+      const std::string seq = ev.sequence;
+      if (seq == "cold_start") {
+        if (ev.index == 0) first_waiting = i.pairs_waiting;
+        // Amortized: the waiting pairs are served B per step (the live set is ~constant here).
+        if (ev.index >= 1 && i.pairs_waiting > 0) last_cold_start_waiting = ev.index;
+        ++cold_start_steps;
+      }
+      if (i.status != Status::Solved && i.status != Status::SolvedRelaxed) return;
+      Vec9 x;
+      x << ev.out->q_dot_d, ev.out->theta_ddot_d;
+      // Every waiting pair's row: h_ball <= the true distance of the two SQs (an independent
+      // computation: closest_points at the step's measured state), and a Solved step satisfies it.
+      std::array<Pose3, kNumRobotSQs> poses;
+      robot_sq_poses(c->model(), ev.in->q, ev.in->theta, poses);
+      for (int ii = 0; ii < kNumRobotSQs; ++ii)
+        for (int j = 0; j < c->num_obstacles(); ++j) {
+          const PairTerms p = c->pair(ii, j);
+          if (!p.conservative) continue;
+          REQUIRE(p.in_qp);
+          CHECK(!p.evaluated);
+          if (checked < 3000) {  // the distances: a sample (closest_points is a cold solve each)
+            const ClosestPoints3 cp = closest_points(c->model().robot_sq(ii), poses[ii], c->obstacle(j).shape,
+                                                     c->obstacle(j).pose);
+            if (cp.status == Status::Solved) {
+              worst_ball_over_distance = std::max(worst_ball_over_distance, p.h - cp.distance);
+              ++checked;
+            }
+          }
+          if (i.status == Status::Solved) {
+            worst_viol = std::max(worst_viol, (p.A_co.dot(x) + p.sigma - p.b_co) / p.A_co.norm());
+            ++solved_with_waiting;
+          }
+        }
+    }, [](auto&& f) { f(); });
+    REQUIRE(ok);
+    MESSAGE("budget " << budget << ": " << steps << " steps, " << waiting_steps << " with waiting pairs; "
+                      << first_waiting << " waiting after the first cold step, the last waiting at cold_start step "
+                      << last_cold_start_waiting << "; ball h - distance max " << worst_ball_over_distance << " over "
+                      << checked << " checks; worst Solved row violation " << worst_viol << " over "
+                      << solved_with_waiting);
+    CHECK(first_waiting > 0);
+    // 240 pairs at most, B per step: all served within ceil(240 / B) + 1 steps.
+    CHECK(last_cold_start_waiting <= (kMaxPairs + budget - 1) / budget + 1);
+    CHECK(checked > 0);
+    CHECK(worst_ball_over_distance <= 1e-9);  // never optimistic
+    if (solved_with_waiting > 0) CHECK(worst_viol <= 1e-7);
+  }
+}
+
+TEST_CASE("proxy_cold_budget is validated") {
+  auto c = std::make_unique<Controller>();
+  SafetySettings s;
+  for (const int bad : {0, -1, kMaxPairs + 1}) {
+    s.proxy_cold_budget = bad;
+    const ValidationError v = c->init(AMSettings{}, s);
+    CHECK(!v.ok());
+    CHECK(std::string(v.field) == "safety.proxy_cold_budget");
+  }
 }

@@ -93,7 +93,9 @@
 /// solve and, when it fails, the thrust-only fallback). work_bound() returns these figures;
 /// ControlInfo counts what the step did (proxy_cold_solves, proxy_warm_solves,
 /// proxy_iterations, qp_iterations). Without a cold-solve budget the first step after
-/// set_obstacles() does all cold solves at once (benchmarks/bench_wcet.cpp measures it).
+/// set_obstacles() does all cold solves at once (benchmarks/bench_wcet.cpp measures it); with
+/// proxy_cold_budget = B at most B cold solves per step, the rest waiting on conservative rows
+/// (SafetySettings), so the bound on cold solves becomes B.
 ///
 /// Real time: init()/set_obstacles() validate and may fail; step() is noexcept, does no I/O and
 /// does not allocate (counted by test_controller_noalloc; with SQAM_CHECK_RUNTIME_MALLOC Eigen
@@ -135,6 +137,12 @@ struct SafetySettings {
   double slack_l2 = 1e5;           ///< l2 penalty of a normalized HOCBF slack [cost / (x units)^2]
   int proxy_iterations = 1;        ///< Newton iterations of a warm-started proxy (tracks the moving minimizer) [-]
   int proxy_cold_iterations = 40;  ///< Newton iterations of a cold-started proxy [-]
+  /// Cold proxy solves per step at most ("Work bound"): beyond it the cold pairs with the
+  /// smallest bounding-ball gap are solved first and the others wait on a conservative row, the
+  /// HOCBF of the distance between the two bounding balls (never optimistic: that distance is a
+  /// lower bound of the pair's). Default kMaxPairs: every cold pair solved in the step that needs
+  /// it (no waiting rows) [-]
+  int proxy_cold_budget = kMaxPairs;
   int proxy_refresh_period = 8;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
   double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
@@ -200,7 +208,7 @@ struct SafetySettings {
 };
 #define SQAM_SAFETY_FIELDS(X)                                                                  \
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
-  X(proxy_cold_iterations) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
+  X(proxy_cold_iterations) X(proxy_cold_budget) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
   X(disturbance_rate_trans) X(disturbance_range_trans) X(dob_initial_error_trans) X(disturbance_rate_rot)        \
   X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max)               \
   X(supervisor_enabled) X(loc_saturation_time) X(loc_tracking_error) X(loc_target_error) X(loc_tilt) X(hold_weight_level)           \
@@ -301,6 +309,8 @@ struct ControlInfo {
   int proxy_iterations = 0;        ///< Newton iterations summed over pairs [-]
   int proxy_cold_solves = 0;       ///< critical proxies solved from a cold start this step [-]
   int proxy_warm_solves = 0;       ///< ... from the previous step's point (refreshes) [-]
+  int pairs_waiting = 0;           ///< live cold pairs beyond proxy_cold_budget (or whose proxy failed) on a
+                                   ///< conservative bounding-ball row this step (not in h_min) [-]
   /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
   /// tracking law, docs/controller.md "Far targets"):
   bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
@@ -342,6 +352,9 @@ struct ControlOutput {
 struct PairTerms {
   bool evaluated = false;   ///< proxy computed this step
   bool in_qp = false;       ///< row added to the QP
+  /// waiting (proxy_cold_budget): the row is the conservative one, h = |c_i - c_j| - rho_i - rho_j
+  /// [m] between the bounding balls, Delta X = the centre of SQ i in obstacle j's frame
+  bool conservative = false;
   double h = 0.0;           ///< eq. 14 at the proxy [-]
   double h_dot = 0.0;       ///< grad h Delta X_dot [1/s]
   double h_ddot_bias = 0.0; ///< grad h b_DX + Delta X_dot' hess h Delta X_dot [1/s^2]
@@ -425,6 +438,7 @@ class Controller {
   bool locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept;
   void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept;
+  void ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
   void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
   void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm, ControlOutput& out) const noexcept;
@@ -471,6 +485,7 @@ class Controller {
     bool evaluated = false;           // proxy computed in the last step
     bool in_qp = false;               // its row was in the last step's QP
     bool warm = false;                // point_local seeds the next proxy solve
+    bool conservative = false;        // its row was the bounding-ball one (waiting)
   };
   std::array<PairState, kMaxPairs> pairs_{};
   std::array<std::int16_t, kMaxRows> row_pair_{};       // QP row -> pair, this step
@@ -481,6 +496,7 @@ class Controller {
   Vec9 last_xi_dot_ = Vec9::Zero();
   Vec6 last_u_q_ = Vec6::Zero();
   Vec6 last_b_err_ = Vec6::Zero();
+  std::array<double, kMaxPairs> gap_{};  // bounding-ball gap of each live pair, this step (budget order)
   int last_m_ = 0;
   std::uint64_t step_count_ = 0;
   double last_skip_ = 0.0;
