@@ -37,6 +37,7 @@ py::dict info_dict(const ControlInfo& i) {
   d["proxy_iterations"] = i.proxy_iterations;
   d["proxy_cold_solves"] = i.proxy_cold_solves;
   d["proxy_warm_solves"] = i.proxy_warm_solves;
+  d["pairs_waiting"] = i.pairs_waiting;
   d["reference_limited"] = i.reference_limited;
   d["thrust_limits_active"] = i.thrust_limits_active;
   d["outside_envelope"] = i.outside_envelope;
@@ -175,6 +176,7 @@ void bind_control(py::module_& m) {
         py::dict d;
         d["evaluated"] = t.evaluated;
         d["in_qp"] = t.in_qp;
+        d["conservative"] = t.conservative;
         d["h"] = t.h;
         d["h_dot"] = t.h_dot;
         d["h_ddot_bias"] = t.h_ddot_bias;
