@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <random>
+#include <utility>
 #include <vector>
 
 #include "test_support.hpp"
@@ -431,4 +433,102 @@ TEST_CASE("the k-d tree reference equals the all-pairs minima") {
     CHECK(brute_min(SA, SB) == std::sqrt(all));  // the same minimum of the same sums: bit for bit
     CHECK(spacing(SA) == std::sqrt(gap));
   }
+}
+
+namespace {
+// Independent global minimum of h_B over A's surface: a dense latitude x longitude grid of A's
+// surface (radial map of A-scaled directions, 64 x 128 = 8192 points; far denser than the
+// solver's cold-start grid), then local refinement, the proxy warm-started from the grid's best 8
+// discrete local minima (each refined value is a real surface point, re-evaluated here).
+double global_min_h(const Superquadric3& a, const Pose3& pa, const Superquadric3& b, const Pose3& pb) {
+  constexpr int kLat = 64, kLon = 128;
+  std::vector<double> h(kLat * kLon);
+  std::vector<Vec3> dirs(kLat * kLon);
+  SQEval3 e;
+  double best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < kLat; ++i)
+    for (int j = 0; j < kLon; ++j) {
+      const double lat = -M_PI / 2 + M_PI * (i + 0.5) / kLat, lon = 2 * M_PI * j / kLon;
+      const Vec3 d = a.a().cwiseProduct(Vec3(std::cos(lat) * std::cos(lon), std::cos(lat) * std::sin(lon), std::sin(lat)));
+      const Vec3 x = a.surface_radial(d);
+      dirs[i * kLon + j] = x;
+      b.eval_world(pb, pa.R * x + pa.t, e, 0);
+      h[i * kLon + j] = e.h;
+      best = std::min(best, e.h);
+    }
+  std::vector<std::pair<double, int>> minima;
+  for (int i = 0; i < kLat; ++i)
+    for (int j = 0; j < kLon; ++j) {
+      const double v = h[i * kLon + j];
+      bool m = v <= h[i * kLon + (j + 1) % kLon] && v <= h[i * kLon + (j + kLon - 1) % kLon];
+      if (i > 0) m = m && v <= h[(i - 1) * kLon + j];
+      if (i < kLat - 1) m = m && v <= h[(i + 1) * kLon + j];
+      if (m) minima.emplace_back(v, i * kLon + j);
+    }
+  std::sort(minima.begin(), minima.end());
+  for (size_t k = 0; k < minima.size() && k < 8; ++k) {
+    const CriticalProxy3 r = critical_proxy(a, pa, b, pb, &dirs[minima[k].second]);
+    a.eval_world(pa, r.point, e, 0);
+    if (!(std::fabs(e.F) <= 1e-9)) continue;
+    b.eval_world(pb, r.point, e, 0);
+    best = std::min(best, e.h);
+  }
+  return best;
+}
+}  // namespace
+
+TEST_CASE("cold critical proxy reaches the global minimum over the whole exponent range") {
+  // Seeded pairs, a third each with eps in [0.1, 1], [0.1, 1.8], [0.1, 2] (the end values in a quarter of
+  // the draws), semi-axes
+  // 0.05-0.6, centres 0.2-1.6 x (sum of the largest semi-axes) apart: overlapping and separated.
+  // An h above the true minimum is optimistic for the barrier, so a miss of more than 1e-6 (1 + |h|)
+  // fails. Own generator: the stream does not depend on the tests above.
+  std::mt19937_64 g(16016ULL);
+  auto U = [&](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(g); };
+  double emax = kEpsMax;
+  auto eps = [&]() { return U(0, 1) < 0.25 ? (U(0, 1) < 0.5 ? kEpsMin : emax) : U(kEpsMin, emax); };
+  auto shape = [&]() {
+    Superquadric3 s;
+    const double a0 = U(0.05, 0.6), a1 = U(0.05, 0.6), a2 = U(0.05, 0.6), e1 = eps(), e2 = eps();
+    REQUIRE(s.init({a0, a1, a2}, e1, e2).ok());
+    return s;
+  };
+  auto rotation = [&]() {
+    Eigen::Quaterniond q(U(-1, 1), U(-1, 1), U(-1, 1), U(-1, 1));
+    return Mat3(q.normalized().toRotationMatrix());
+  };
+  const int cases = std::max(300, sqam_test::g_cases / 4);
+  // misses / pairs by the largest exponent of the pair (<= 1, <= 1.8, <= 2) and by overlap
+  int pairs[3][2] = {}, missed[3][2] = {}, worst_it = 0;
+  for (int c = 0; c < cases; ++c) {
+    emax = (c % 3 == 0) ? 1.0 : (c % 3 == 1) ? 1.8 : kEpsMax;  // a third of the pairs per range
+    const Superquadric3 a = shape(), b = shape();
+    Pose3 pa, pb;
+    pa.R = rotation();
+    pa.t = Vec3(U(-0.5, 0.5), U(-0.5, 0.5), U(-0.5, 0.5));
+    pb.R = rotation();
+    const Vec3 u = Vec3(U(-1, 1), U(-1, 1), U(-1, 1)).normalized();
+    pb.t = pa.t + u * U(0.0, 1.6) * (a.max_semi_axis() + b.max_semi_axis());
+    const CriticalProxy3 r = critical_proxy(a, pa, b, pb);
+    const double hmin = global_min_h(a, pa, b, pb);
+    const double emax = std::max({a.eps1(), a.eps2(), b.eps1(), b.eps2()});
+    const int bin = emax <= 1.0 ? 0 : emax <= 1.8 ? 1 : 2, ov = hmin < 0;
+    worst_it = std::max(worst_it, r.iterations);
+    INFO("case ", c, " eps A ", a.eps1(), ",", a.eps2(), " B ", b.eps1(), ",", b.eps2(), " h ", r.h, " global min ", hmin,
+         " status ", std::string(to_string(r.status)));
+    const bool miss = r.h > hmin + 1e-6 * (1 + std::fabs(hmin));
+    ++pairs[bin][ov];
+    missed[bin][ov] += miss;
+    CHECK_FALSE(miss);
+  }
+  const std::string names[3] = {"max eps <= 1", "max eps (1, 1.8]", "max eps (1.8, 2]"};
+  int overlapping = 0;
+  for (int k = 0; k < 3; ++k) {
+    MESSAGE("cold proxy misses, ", names[k], ": separated ", missed[k][0], " of ", pairs[k][0], ", overlapping ",
+            missed[k][1], " of ", pairs[k][1]);
+    overlapping += pairs[k][1];
+  }
+  MESSAGE("cold proxy: worst iterations (all starts) ", worst_it);
+  CHECK(overlapping > cases / 5);
+  CHECK(cases - overlapping > cases / 5);
 }
