@@ -357,6 +357,82 @@ void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, con
   out.dec = dec;
 }
 
+/// The kN lowest-valued items offered (earlier wins ties); values must not be NaN (+inf is skipped).
+template <class V, int kN>
+struct BestStarts {
+  V item[kN];
+  double value[kN];
+  int n = 0;
+  void offer(const V& e, double v) noexcept {
+    if (!(v < std::numeric_limits<double>::infinity())) return;
+    int pos = n;
+    while (pos > 0 && v < value[pos - 1]) --pos;
+    if (pos >= kN) return;
+    for (int k = std::min(n, kN - 1); k > pos; --k) {
+      value[k] = value[k - 1];
+      item[k] = item[k - 1];
+    }
+    value[pos] = v;
+    item[pos] = e;
+    n = std::min(n + 1, kN);
+  }
+};
+
+/// Offer the discrete local minima of vals over the seed grid (one start per basin).
+template <class Grid, class V, int kN>
+void offer_grid_minima(const double* vals, const V* dirs, BestStarts<V, kN>& best) noexcept {
+  for (int k = 0; k < Grid::count; ++k) {
+    int nb[4];
+    const int n = Grid::neighbours(k, nb);
+    bool local_min = true;
+    for (int j = 0; j < n; ++j) local_min = local_min && vals[k] <= vals[nb[j]];
+    if (local_min) best.offer(dirs[k], vals[k]);
+  }
+}
+
+/// The gauge N = G^(eps1/2) of sq at x (homogeneous of degree 1; N = 1 on the surface).
+template <class SQ>
+double gauge(const SQ& sq, const typename Types<SQ>::Vec& x) noexcept {
+  typename SQ::Eval ev;
+  sq.eval(x, ev, 0);
+  return std::exp(sq.gauge_exponent() * ev.h);
+}
+
+/// Newton iterations of ray_crossing (each one order-1 kernel call): quadratic convergence once
+/// close, and a seed needs only the crossing's neighbourhood (the proxy's Newton polishes it).
+constexpr int kRayIterations = 6;
+
+/// First crossing y = c + t w (t > 0) of a ray with the surface of `a` (all in a's frame), by
+/// Newton on phi(t) = N(c + t w), which is convex (N is a gauge). `n_c` = N(c). Inside (n_c < 1):
+/// from t = (1 + n_c) / N(w) >= the root (the triangle inequality of the gauge), the iterates
+/// decrease monotonically to it. Outside: from t = 0 they increase monotonically to the first
+/// crossing while phi' < 0; phi' >= 0 above the surface means the ray misses (returns false).
+/// After kRayIterations the last iterate is returned (a seed, not an answer).
+template <class SQ>
+bool ray_crossing(const SQ& a, const typename Types<SQ>::Vec& c, const typename Types<SQ>::Vec& w, double n_c,
+                  typename Types<SQ>::Vec& y) noexcept {
+  const double k = a.gauge_exponent();
+  double t = 0.0;
+  if (n_c < 1.0) {
+    const double n_w = gauge(a, w);
+    if (!(n_w > 0.0)) return false;
+    t = (1.0 + n_c) / n_w;
+  }
+  typename SQ::Eval ev;
+  for (int it = 0; it < kRayIterations; ++it) {
+    const typename Types<SQ>::Vec x = c + t * w;
+    a.eval(x, ev, 1);
+    const double phi = std::exp(k * ev.h);
+    const double dphi = k * phi * ev.grad_h.dot(w);
+    if (!(std::fabs(phi - 1.0) > 1e-12)) break;
+    if (phi > 1.0 && n_c >= 1.0 && !(dphi < 0.0)) return false;  // outside and not approaching
+    if (!(dphi != 0.0)) break;
+    t -= (phi - 1.0) / dphi;
+  }
+  y = c + t * w;
+  return all_finite(y) && y.squaredNorm() > 0.0;
+}
+
 // ----------------------------------------------------------------------------- critical proxy
 template <class SQ>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
@@ -382,43 +458,53 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     return e.h;
   };
 
-  // Starts: the warm point; cold, the direction to B's centre and the discrete local minima of
-  // h_B over a seed grid of A-scaled directions (SeedGrid: one start per basin), best 3 first.
+  // Starts: the warm point; cold, two families of seeds, each ranked by h_B at its surface point:
+  //  * A-centred: the direction to B's centre and the discrete local minima of h_B over a seed grid
+  //    of A-scaled directions (SeedGrid: one start per basin), best kProxyStarts;
+  //  * B-centred: rays from B's centre along a grid of B-scaled directions, each to its first
+  //    crossing with A's surface (ray_crossing), discrete local minima, best kRayStarts.
   // min h_B over A's surface has several local minima when B is elongated or box-like (a thin B
   // pointing at A makes the far side of A a second basin); the earlier single start from the
-  // best of 2D+1 seeds fell into them.
+  // best of 2D+1 seeds fell into them. The A-centred grid alone misses a basin narrower than its
+  // spacing: a thin B whose centre lies in A (a deep overlap) dips into A's surface only around
+  // where its long axis leaves A (seen: h -1.74 vs -2.67 at eps <= 1). Along a ray from B's centre
+  // h_B grows monotonically, so the global minimizer is the first crossing of some ray: the
+  // B-centred grid samples exactly the part of A's surface where it can lie, at B's own scale.
   using Grid = SeedGrid<Ty::D>;
-  constexpr int kProxyStarts = 3;
-  Vec starts[kProxyStarts];
+  constexpr int kProxyStarts = 3, kRayStarts = 2, kMaxStarts = kProxyStarts + kRayStarts;
+  Vec starts[kMaxStarts];
   int n_starts = 0;
   if (warm && warm->squaredNorm() > 0.0) {
     starts[0] = *warm;
     n_starts = 1;
   } else {
-    double best[kProxyStarts];
-    auto offer = [&](const Vec& e, double v) {  // keep the kProxyStarts lowest, earlier wins ties
-      int pos = n_starts;
-      while (pos > 0 && v < best[pos - 1]) --pos;
-      if (pos >= kProxyStarts) return;
-      for (int k = std::min(n_starts, kProxyStarts - 1); k > pos; --k) {
-        best[k] = best[k - 1];
-        starts[k] = starts[k - 1];
-      }
-      best[pos] = v;
-      starts[pos] = e;
-      n_starts = std::min(n_starts + 1, kProxyStarts);
-    };
-    Vec towards = M.transpose() * (-o);
-    if (towards.squaredNorm() <= 0.0) towards = Vec::Unit(0);  // a squared norm is >= 0 or NaN
-    offer(towards, hb_of(radial(a, towards)));
+    const Vec centre_b = M.transpose() * (-o);  // B's centre in A's frame
+    Vec towards = centre_b;
+    if (!(towards.squaredNorm() > 0.0)) towards = Vec::Unit(0);  // concentric
+    // A-centred family
+    BestStarts<Vec, kProxyStarts> fam_a;
+    fam_a.offer(towards, hb_of(radial(a, towards)));
     double vals[Grid::count];
-    for (int k = 0; k < Grid::count; ++k) vals[k] = hb_of(radial(a, Vec(a.a().cwiseProduct(Grid::direction(k)))));
+    Vec dirs[Grid::count];
     for (int k = 0; k < Grid::count; ++k) {
-      int nb[4];
-      const int n = Grid::neighbours(k, nb);
-      bool local_min = true;
-      for (int j = 0; j < n; ++j) local_min = local_min && vals[k] <= vals[nb[j]];
-      if (local_min) offer(Vec(a.a().cwiseProduct(Grid::direction(k))), vals[k]);
+      dirs[k] = a.a().cwiseProduct(Grid::direction(k));
+      vals[k] = hb_of(radial(a, dirs[k]));
+    }
+    offer_grid_minima<Grid>(vals, dirs, fam_a);
+    // B-centred family (rays from B's centre; a ray that misses A gets +inf)
+    BestStarts<Vec, kRayStarts> fam_b;
+    const double n_c = gauge(a, centre_b);
+    for (int k = 0; k < Grid::count; ++k) {
+      const Vec w = M.transpose() * b.a().cwiseProduct(Grid::direction(k));
+      vals[k] = ray_crossing(a, centre_b, w, n_c, dirs[k]) ? hb_of(radial(a, dirs[k]))
+                                                           : std::numeric_limits<double>::infinity();
+    }
+    offer_grid_minima<Grid>(vals, dirs, fam_b);
+    for (int k = 0; k < fam_a.n; ++k) starts[n_starts++] = fam_a.item[k];
+    for (int k = 0; k < fam_b.n; ++k) {  // skip a ray seed on the ray of an A-centred start
+      bool dup = false;
+      for (int j = 0; j < fam_a.n; ++j) dup = dup || (fam_b.item[k].normalized() - starts[j].normalized()).norm() < 1e-6;
+      if (!dup) starts[n_starts++] = fam_b.item[k];
     }
   }
 

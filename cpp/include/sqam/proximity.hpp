@@ -23,8 +23,8 @@
 /// and, for closest points, a Newton step of each body alone are tried too; the best is kept.
 /// Iterations are capped; nothing allocates; every function is noexcept.
 ///
-/// Known limits (python/tests/test_geometry.py, xfail): in 3D the critical proxy can still end in
-/// a local minimum (rare for eps <= 1.8; more often with an exponent at 2, i.e. with edges), and
+/// Known limits (python/tests/test_geometry.py, xfail): in 3D the critical proxy can still stop
+/// short of the minimum with an exponent near 2 (edges: the local Newton stalls there), and
 /// closest_points can stop at IterationLimit above the minimum for shapes with an exponent at 2.
 ///
 /// closest_points certificate: at a converged pair, the outward normals of A at x_A and of B
@@ -127,9 +127,13 @@ SetClearance set_clearance(const Superquadric3* A, const Pose3* pa, int na, cons
                            const Pose3* pb, int nb, double exact_below) noexcept;
 
 /// The point of A's surface minimizing h_B. `warm_local` is a previous point_local (or any
-/// nonzero direction in A's frame); nullptr for a cold start: the direction to B's centre and the
-/// discrete local minima of h_B over a seed grid of A-scaled directions (2D: ring of 64; 3D: 8 x 16
-/// latitude-longitude), Newton from the best 3, lowest h kept.
+/// nonzero direction in A's frame): one Newton run. nullptr for a cold start (multi-start, lowest h
+/// kept): Newton from the best 3 of the direction to B's centre and the discrete local minima of h_B
+/// over a seed grid of A-scaled directions (2D: ring of 64; 3D: 8 x 16 latitude-longitude), and from
+/// the best 2 local minima over the same grid of B-scaled rays from B's centre, each taken to its first
+/// crossing with A's surface (at most 6 gauge Newton steps a ray). Cost bound of a cold call: 2 x 64
+/// (2D) / 2 x 128 (3D) seed evaluations of h_B, as many rays, and at most 5 Newton runs of
+/// settings.max_iterations each (iterations <= 5 x 40 = 200 with the defaults; a warm call <= 40).
 CriticalProxy2 critical_proxy(const Superquadric2& a, const Pose2& pa, const Superquadric2& b,
                               const Pose2& pb, const Vec2* warm_local = nullptr,
                               const ProximitySettings& settings = {}) noexcept;

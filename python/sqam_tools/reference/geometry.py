@@ -659,6 +659,53 @@ def _proxy_local(a, b, M, o, d, hb_of, max_it, tol, max_ls):
     return rp, psi, status, it, dec
 
 
+RAY_STARTS = 2  # B-centred ray seeds run besides the PROXY_STARTS A-centred ones
+RAY_ITERATIONS = 6  # Newton iterations per ray crossing (a seed, not an answer)
+
+
+def _best_starts(items, values, n):
+    """The n lowest-valued items (stable: earlier wins ties; +inf values are dropped)."""
+    order = [i for i in np.argsort(values, kind="stable") if values[i] < math.inf]
+    return [items[i] for i in order[:n]]
+
+
+def _grid_minima(vals, dirs, nbrs):
+    """(items, values) of the discrete local minima of vals over the seed grid."""
+    idx = [k for k, nb in enumerate(nbrs) if all(vals[k] <= vals[j] for j in nb)]
+    return [dirs[k] for k in idx], [vals[k] for k in idx]
+
+
+def _gauge(sq, x):
+    """N = G^(eps1/2) at x (homogeneous of degree 1, 1 on the surface)."""
+    return math.exp(sq.gauge_exponent * sq._eval1(x, 0)[0])
+
+
+def _ray_crossing(a, c, w, n_c):
+    """First crossing c + t w (t > 0) of a ray with a's surface by Newton on the convex gauge
+    phi(t) = N(c + t w): from t = (1 + n_c) / N(w) inside (n_c < 1), from t = 0 outside; None when
+    the ray misses. See ray_crossing in cpp/src/proximity.cpp."""
+    k = a.gauge_exponent
+    t = 0.0
+    if n_c < 1.0:
+        n_w = _gauge(a, w)
+        if not (n_w > 0.0):
+            return None
+        t = (1.0 + n_c) / n_w
+    for _ in range(RAY_ITERATIONS):
+        h, g, _ = a._eval1(c + t * w, 1)
+        phi = math.exp(k * h)
+        dphi = k * phi * float(g @ w)
+        if not (abs(phi - 1.0) > 1e-12):
+            break
+        if phi > 1.0 and n_c >= 1.0 and not (dphi < 0.0):
+            return None
+        if not (dphi != 0.0):
+            break
+        t -= (phi - 1.0) / dphi
+    y = c + t * w
+    return y if bool(np.all(np.isfinite(y))) and float(y @ y) > 0.0 else None
+
+
 def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
     D = a.dim
     M = Rb.T @ Ra  # A local -> B local
@@ -670,20 +717,30 @@ def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
     if warm is not None and float(warm @ warm) > 0.0:
         starts = [warm.copy()]
     else:
-        towards = M.T @ (-o)
-        if float(towards @ towards) == 0.0:
-            towards = np.eye(D)[0]
+        # two seed families, each ranked by h_B at its surface point (see critical_proxy_impl in
+        # cpp/src/proximity.cpp): A-centred (the direction to B's centre and the local minima of
+        # h_B over A-scaled grid directions) and B-centred (rays from B's centre along B-scaled grid
+        # directions to their first crossing with A's surface; h_B grows along such a ray, so the
+        # global minimizer is the first crossing of some ray)
+        centre_b = M.T @ (-o)  # B's centre in A's frame
+        towards = centre_b if float(centre_b @ centre_b) > 0.0 else np.eye(D)[0]  # concentric
         seeds = _seed_directions(D)
-        vals = np.array([hb_of(a._radial1(a.a * e)) for e in seeds])
-        # starts: the direction to B's centre and the discrete local minima of h_B over the seed
-        # grid (one per basin), best first
-        cands, cvals = [towards], [hb_of(a._radial1(towards))]
-        for k, nbrs in enumerate(_seed_neighbours(D)):
-            if all(vals[k] <= vals[j] for j in nbrs):
-                cands.append(a.a * seeds[k])
-                cvals.append(vals[k])
-        order = np.argsort(cvals, kind="stable")
-        starts = [cands[i] for i in order[:PROXY_STARTS]]
+        nbrs = _seed_neighbours(D)
+        dirs = [a.a * e for e in seeds]
+        vals = [hb_of(a._radial1(d)) for d in dirs]
+        min_dirs, min_vals = _grid_minima(vals, dirs, nbrs)
+        fam_a = _best_starts([towards] + min_dirs, [hb_of(a._radial1(towards))] + min_vals, PROXY_STARTS)
+        n_c = _gauge(a, centre_b)
+        dirs_b, vals_b = [], []
+        for e in seeds:
+            y = _ray_crossing(a, centre_b, M.T @ (b.a * e), n_c)
+            dirs_b.append(y)
+            vals_b.append(math.inf if y is None else hb_of(a._radial1(y)))
+        fam_b = _best_starts(*_grid_minima(vals_b, dirs_b, nbrs), RAY_STARTS)
+        starts = list(fam_a)
+        for d in fam_b:  # skip a ray seed on the ray of an A-centred start
+            if all(np.linalg.norm(_normalized(d) - _normalized(s)) >= 1e-6 for s in fam_a):
+                starts.append(d)
     best = None
     total_it = 0
     for d in starts:
@@ -888,7 +945,7 @@ def _fill_closest(res, status, distance, pa, pb, normal, warm):
 def critical_proxy(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: int = 40, tolerance: float = 1e-12):
     """The point of SQ a's surface that minimizes G of SQ b, with its h value (eq. 13-14).
 
-    Cold start: the best of the direction to B's centre and A's 2d axis tips; warm start: a
+    Cold start: multi-start from A-centred and B-centred seeds (see _proxy); warm start: a
     previous ``point_local`` (any nonzero direction in A's frame; zero means cold).
     """
     _check_pair(sq_a, sq_b)
