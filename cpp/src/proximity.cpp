@@ -378,15 +378,16 @@ struct BestStarts {
   }
 };
 
-/// Offer the discrete local minima of vals over the seed grid (one start per basin).
-template <class Grid, class V, int kN>
-void offer_grid_minima(const double* vals, const V* dirs, BestStarts<V, kN>& best) noexcept {
+/// Offer the discrete local minima of vals over the seed grid (one start per basin); item(k) is the
+/// start of grid point k (recomputed for the minima only: no array of Grid::count vectors on the stack).
+template <class Grid, class V, int kN, class Item>
+void offer_grid_minima(const double* vals, const Item& item, BestStarts<V, kN>& best) noexcept {
   for (int k = 0; k < Grid::count; ++k) {
     int nb[4];
     const int n = Grid::neighbours(k, nb);
     bool local_min = true;
     for (int j = 0; j < n; ++j) local_min = local_min && vals[k] <= vals[nb[j]];
-    if (local_min) best.offer(dirs[k], vals[k]);
+    if (local_min) best.offer(item(k), vals[k]);
   }
 }
 
@@ -410,7 +411,7 @@ constexpr int kRayIterations = 6;
 /// After kRayIterations the last iterate is returned (a seed, not an answer).
 template <class SQ>
 bool ray_crossing(const SQ& a, const typename Types<SQ>::Vec& c, const typename Types<SQ>::Vec& w, double n_c,
-                  typename Types<SQ>::Vec& y) noexcept {
+                  double& t_out) noexcept {
   const double k = a.gauge_exponent();
   double t = 0.0;
   if (n_c < 1.0) {
@@ -429,7 +430,8 @@ bool ray_crossing(const SQ& a, const typename Types<SQ>::Vec& c, const typename 
     if (!(dphi != 0.0)) break;
     t -= (phi - 1.0) / dphi;
   }
-  y = c + t * w;
+  t_out = t;
+  const typename Types<SQ>::Vec y = c + t * w;
   return all_finite(y) && y.squaredNorm() > 0.0;
 }
 
@@ -484,22 +486,20 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     // A-centred family
     BestStarts<Vec, kProxyStarts> fam_a;
     fam_a.offer(towards, hb_of(radial(a, towards)));
-    double vals[Grid::count];
-    Vec dirs[Grid::count];
-    for (int k = 0; k < Grid::count; ++k) {
-      dirs[k] = a.a().cwiseProduct(Grid::direction(k));
-      vals[k] = hb_of(radial(a, dirs[k]));
-    }
-    offer_grid_minima<Grid>(vals, dirs, fam_a);
+    double vals[Grid::count], ts[Grid::count];
+    auto dir_a = [&](int k) { return Vec(a.a().cwiseProduct(Grid::direction(k))); };
+    for (int k = 0; k < Grid::count; ++k) vals[k] = hb_of(radial(a, dir_a(k)));
+    offer_grid_minima<Grid>(vals, dir_a, fam_a);
     // B-centred family (rays from B's centre; a ray that misses A gets +inf)
     BestStarts<Vec, kRayStarts> fam_b;
     const double n_c = gauge(a, centre_b);
+    auto ray = [&](int k) { return Vec(M.transpose() * b.a().cwiseProduct(Grid::direction(k))); };
+    auto crossing = [&](int k) { return Vec(centre_b + ts[k] * ray(k)); };
     for (int k = 0; k < Grid::count; ++k) {
-      const Vec w = M.transpose() * b.a().cwiseProduct(Grid::direction(k));
-      vals[k] = ray_crossing(a, centre_b, w, n_c, dirs[k]) ? hb_of(radial(a, dirs[k]))
-                                                           : std::numeric_limits<double>::infinity();
+      vals[k] = ray_crossing(a, centre_b, ray(k), n_c, ts[k]) ? hb_of(radial(a, crossing(k)))
+                                                              : std::numeric_limits<double>::infinity();
     }
-    offer_grid_minima<Grid>(vals, dirs, fam_b);
+    offer_grid_minima<Grid>(vals, crossing, fam_b);
     for (int k = 0; k < fam_a.n; ++k) starts[n_starts++] = fam_a.item[k];
     for (int k = 0; k < fam_b.n; ++k) {  // skip a ray seed on the ray of an A-centred start
       bool dup = false;
