@@ -18,6 +18,7 @@ from sq_cases import (
     homogeneous,
     independent_surface,
     local_points,
+    random_eps,
     random_pose,
     random_rotation,
     random_shape,
@@ -792,3 +793,78 @@ def test_critical_proxy_3d_known_local_minimum():
     for mod in (cpp, ref):
         px = mod.critical_proxy(mod.Superquadric(a_A, e_A), T_A, mod.Superquadric(a_B, e_B), T_B)
         assert px.h <= float(bf.hb_on_a.min()) + 1e-9, (mod.__name__, px.h, float(bf.hb_on_a.min()))
+
+
+# ============================================================= cold critical proxy: global minimum
+def global_min_h(A, B, n_refine=8):
+    """Independent min of h_B over A's surface: a 60 x 120 grid of A's surface points from eq. 3 by
+    homogeneity (sq_cases, no library code), h_B on them by the reference, then refinement by the C++
+    proxy warm-started from the grid's best discrete local minima (each result re-checked to lie on
+    A's surface by eq. 3 and re-evaluated by the reference)."""
+    (a1, e1, TA), (a2, e2, TB) = A, B
+    p, _ = surface_samples(a1, e1, 2)
+    rb = ref.Superquadric(a2, e2)
+    H = rb.h(to_world(TA, p), TB)
+    best = float(H.min())
+    G = H.reshape(60, 120)
+    mins = np.ones(G.shape, bool)
+    for sh in (-1, 1):
+        mins &= G <= np.roll(G, sh, axis=1)  # longitude wraps
+    mins[1:] &= G[1:] <= G[:-1]
+    mins[:-1] &= G[:-1] <= G[1:]
+    idx = np.flatnonzero(mins.ravel())
+    ca, cb = cpp.Superquadric(a1, e1), cpp.Superquadric(a2, e2)
+    for k in idx[np.argsort(H[idx])][:n_refine]:
+        px = cpp.critical_proxy(ca, TA, cb, TB, warm_start=p[k])
+        if abs(float(direct_F(a1, e1, px.point_local[None])[0])) <= 1e-9:
+            best = min(best, float(rb.h(px.point[None], TB)[0]))
+    return best
+
+
+def test_critical_proxy_cold_start_reaches_global_minimum(rng):
+    """Issue 16: a cold-started proxy must not end in a local minimum (an h above the true minimum is
+    optimistic for the barrier). 200 seeded pairs, eps <= 1 and <= 1.8 alternately, thin shapes
+    (semi-axes 0.02-0.6), centres 0-1.2 x (sum of the largest semi-axes) apart (deep overlaps
+    included). main's A-centred seed grid alone missed such pairs (cpp/tests/test_proximity.cpp)."""
+    misses, overlapping = [], 0
+    for i in range(200):
+        shapes = []
+        for _ in range(2):
+            a = np.exp(rng.uniform(np.log(0.02), np.log(0.6), 3))
+            shapes.append((a, [random_eps(rng, eps_max=1.0 if i % 2 == 0 else 1.8) for _ in range(2)]))
+        (a1, e1), (a2, e2) = shapes
+        TA = random_pose(rng, 3, scale=0.25)
+        u = unit_directions(rng, 1, 3)[0]
+        TB = homogeneous(random_rotation(rng, 3), TA[:3, 3] + u * rng.uniform(0.0, 1.2) * (a1.max() + a2.max()))
+        px = cpp.critical_proxy(cpp.Superquadric(a1, e1), TA, cpp.Superquadric(a2, e2), TB)
+        hmin = global_min_h((a1, e1, TA), (a2, e2, TB))
+        overlapping += hmin < 0
+        gap = px.h - hmin
+        record("3D cold proxy: h - independent global min", gap / (1 + abs(hmin)), 1e-6)
+        if gap > 1e-6 * (1 + abs(hmin)):
+            misses.append((i, px.h, hmin, e1, e2))
+    assert 40 < overlapping < 160, overlapping
+    assert not misses, f"{len(misses)} of 200 cold proxies above the global minimum, e.g. {misses[:3]}"
+
+
+def test_critical_proxy_cold_start_deep_overlap_thin_b():
+    """Regression (issue 16): B thin (0.09) with its centre inside A; the A-centred seed grid had one
+    basin only (h -1.745, cpp/tests/test_proximity.cpp's critical-proxy test with a shifted random
+    stream) where A's surface reaches h_B = -2.72 around B's long axis. Both implementations."""
+    a_A, e_A = [0.26225547768991175, 0.30577435291593569, 0.55539103516081512], [0.98822088549059417, 0.12887469063257714]
+    a_B, e_B = [0.50469540611174479, 0.092607618609302195, 0.20570581949766592], [0.98615728312925133, 0.67892406349174705]
+    T_A, T_B = np.eye(4), np.eye(4)
+    T_A[:3, :3] = [[-0.4030151197027716, 0.22384160082392215, 0.88739717772344973],
+                   [-0.50189915086692971, 0.75675660826001634, -0.4188277428894257],
+                   [-0.7652947508313479, -0.61417780291653312, -0.19263844568155308]]
+    T_A[:3, 3] = [-0.40190998662080696, -0.22295429367712483, -0.42498800291945948]
+    T_B[:3, :3] = [[-0.25649168853558169, 0.22422071419066608, -0.94017928345608304],
+                   [-0.86078171997875597, 0.38943899821145178, 0.32770733470960861],
+                   [0.43962125092240567, 0.893343348326884, 0.093117225783046043]]
+    T_B[:3, 3] = [-0.137827684143911, -0.35513036032218903, -0.2647244237317069]
+    A, B = (np.array(a_A), e_A, T_A), (np.array(a_B), e_B, T_B)
+    hmin = global_min_h(A, B)
+    assert hmin < -2.7
+    for mod in (cpp, ref):
+        px = mod.critical_proxy(mod.Superquadric(a_A, e_A), T_A, mod.Superquadric(a_B, e_B), T_B)
+        assert px.h <= hmin + 1e-9 * (1 + abs(hmin)), (mod.__name__, px.h, hmin)
