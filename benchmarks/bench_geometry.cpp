@@ -4,6 +4,7 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <random>
 
@@ -64,6 +65,22 @@ int main() {
   report("proxy 1-iteration update [disc vs cylinder]", bench::time_proxy_tracking(disc, origin, cyl, traj, nullptr, &sink, 1), "ns");
   report("critical proxy warm [link box vs cuboid]", bench::time_proxy_tracking(link, origin, cuboid, traj, nullptr, &sink), "ns");
   report("critical proxy warm [disc vs cylinder]", bench::time_proxy_tracking(disc, origin, cyl, traj, nullptr, &sink), "ns");
+  // Cold solves (no seed: the controller's first step on a pair), every 10th pose of the trajectory.
+  auto time_cold = [&](const Superquadric3& a, const Superquadric3& b) {
+    std::vector<double> out;
+    ProximitySettings st;
+    st.compute_gamma = false;
+    for (size_t i = 0; i < traj.size(); i += 10) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const CriticalProxy3 r = critical_proxy(a, origin, b, traj[i], nullptr, st);
+      const auto t1 = std::chrono::steady_clock::now();
+      out.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count());
+      sink += r.h;
+    }
+    return out;
+  };
+  report("critical proxy cold [link box vs cuboid]", time_cold(link, cuboid), "ns");
+  report("critical proxy cold [disc vs cylinder]", time_cold(disc, cyl), "ns");
   report("closest points warm [link box vs cuboid]", bench::time_closest_tracking(link, origin, cuboid, traj, nullptr, &sink), "ns");
   report("closest points warm [disc vs cylinder]", bench::time_closest_tracking(disc, origin, cyl, traj, nullptr, &sink), "ns");
   std::printf("(checksum %g)\n", sink);
