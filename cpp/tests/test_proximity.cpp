@@ -482,7 +482,7 @@ TEST_CASE("cold critical proxy reaches the global minimum (eps <= 1.8, deep over
   // draws), semi-axes log-uniform in 0.02-0.6 (thin shapes), centres 0-1.2 x (sum of the largest
   // semi-axes) apart: deep overlaps, shallow ones and separated pairs. An h above the true minimum is
   // optimistic for the barrier, so a miss of more than 1e-6 (1 + |h|) fails. main's A-centred seed
-  // grid alone missed MAINMISSES of these pairs. eps in (1.8, 2] (edges) is not asserted here: there the
+  // grid alone missed 2 of these 400 pairs (1 separated). eps in (1.8, 2] (edges) is not asserted here: there the
   // local Newton itself can stop short at an edge (benchmarks/proxy_cold_sweep.py measures it).
   // Own generator: the stream does not depend on the tests above.
   std::mt19937_64 g(16016ULL);
