@@ -473,7 +473,7 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
   // h_B grows monotonically, so the global minimizer is the first crossing of some ray: the
   // B-centred grid samples exactly the part of A's surface where it can lie, at B's own scale.
   using Grid = SeedGrid<Ty::D>;
-  constexpr int kProxyStarts = 3, kRayStarts = 2, kMaxStarts = kProxyStarts + kRayStarts;
+  constexpr int kProxyStarts = 3, kMaxStarts = kCriticalProxyColdStarts, kRayStarts = kMaxStarts - kProxyStarts;
   Vec starts[kMaxStarts];
   int n_starts = 0;
   if (warm && warm->squaredNorm() > 0.0) {
