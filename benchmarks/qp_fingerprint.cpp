@@ -93,7 +93,7 @@ void random_problem(Rng& r, sqam::DenseQP<N, M>& qp, int& n, int& m) {
     }
     double gx = 0.0;
     for (int j = 0; j < n; ++j) gx += p.G(i, j) * xf[j];
-    p.h[i] = gx + (r.coin(0.2) ? 0.0 : r.uni(0.0, 2.0)) - (r.coin(0.01) ? r.uni(0.0, 1.0) : 0.0);
+    p.h[i] = gx + (r.coin(0.03) ? 0.0 : r.uni(0.0, 2.0)) - (r.coin(0.01) ? r.uni(0.0, 1.0) : 0.0);
     p.soft[i] = r.coin(0.3);
     if (p.soft[i]) {
       p.rho_linear[i] = std::pow(10.0, r.uni(-2.0, 3.0));
