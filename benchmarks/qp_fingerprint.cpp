@@ -3,8 +3,8 @@
 //
 // Build it against two source trees and compare the outputs line by line:
 //
-//   g++ -std=c++17 -O2 -I<tree>/cpp/include -I/usr/include/eigen3 \
-//       benchmarks/qp_fingerprint.cpp -o qp_fp && ./qp_fp 3000 > fp.txt
+//   g++ -std=c++17 -O2 -I<tree>/cpp/include -I/usr/include/eigen3 benchmarks/qp_fingerprint.cpp -o fp
+//   ./fp 4000 > fp_<tree>.txt     (cases [4000], seed [1])
 //   diff fp_before.txt fp_after.txt && echo identical
 //
 // One line per solve: case, solve index, status, iterations, active-set size and a 64-bit FNV-1a

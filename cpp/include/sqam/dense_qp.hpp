@@ -179,7 +179,6 @@ class DenseQP {
   Status solve_warm(Result& out) noexcept { return solve(out, &last_); }
 
  private:
-  using MatR = Eigen::Matrix<double, kRowsMax, NMax, Eigen::RowMajor>;
   using VecR = Eigen::Matrix<double, kRowsMax, 1>;
   // One spare row/column: a candidate row is factored tentatively before it is accepted.
   using MatK = Eigen::Matrix<double, NMax + 1, NMax + 1, Eigen::RowMajor>;
@@ -188,6 +187,8 @@ class DenseQP {
   static constexpr int kK = NMax + 1;
   enum RowKind : std::uint8_t { kOff = 0, kHard, kSoft };
   enum RowState : std::uint8_t { kInactive = 0, kFree, kAtBound, kRelaxedQuad };
+  // ready_: how row i's w_ / d_ were formed this solve (rho2() rounds accordingly).
+  enum RowReady : std::uint8_t { kNotReady = 0, kReadyTransformed, kReadyReused };
 
   Status solve_impl(Result& out, const WarmStart* warm) noexcept;
   // The phases of solve_impl's loop (detail/dense_qp_impl.hpp).
@@ -205,6 +206,14 @@ class DenseQP {
   void sync_ft() noexcept;
   bool build(Result& out) noexcept;
   void transform(int i) noexcept;
+  double row_raw(int i, double* a) const noexcept;
+  double row_m(int i, double* mi) const noexcept;
+  double rho2(int i, double nrm2) const noexcept;
+  double rho2(int i) const noexcept;
+  /// Normalized rho1 of a transform()ed row (0 unless soft): rho1_i w_i.
+  double rho1(int i) const noexcept { return kind_[i] == kSoft ? prob_.rho_linear[i] * w_[i] : 0.0; }
+  /// |g_i|^2 in x-space (1 for a bound row): the scale of the primal check.
+  double gn2(int i) const noexcept;
   void primal_residuals() noexcept;
   bool ensure_norm(int i) noexcept;
   Status reject(Result& out) noexcept;
@@ -244,18 +253,16 @@ class DenseQP {
   int n_ = 0, rows_ = 0;
   MatN Lp_ = MatN::Identity();   // Cholesky factor of P (lower)
   VecN v_ = VecN::Zero();        // L^-1 q
-  MatR M_ = MatR::Zero();        // normalized rows in u-space
+  // Per row only what cannot be recomputed cheaply: the normalized rows m_i = g_i L^-T / w_i
+  // (row_m), rho1 w_i, rho2 w_i^2 and |g_i|^2 are recomputed where they are read.
   VecR d_ = VecR::Zero();        // normalized right-hand sides
   VecR w_ = VecR::Zero();        // |g_i L^-T|: y_i = lambda_i / w_i, s_i = w_i * normalized slack
-  VecR r1_ = VecR::Zero();       // normalized rho1
-  VecR r2_ = VecR::Zero();       // normalized rho2
   VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
-  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check (lazy, normed_)
   VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
   VecN x_ = VecN::Zero();        // primal iterate
   std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
   std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
-  std::array<std::uint8_t, kRowsMax> normed_{}; // gn2_[i] and the zero-row test are current
+  std::array<std::uint8_t, kRowsMax> normed_{}; // row i passed the zero-row test (ensure_norm)
   // The last solve's factor rows (a warm start reuses the leading positions whose rows are
   // bit-identical, with the same P): row indices and copies of their G rows, and P.
   int cache_n_ = 0;
@@ -268,7 +275,6 @@ class DenseQP {
   int nc_ = 0;
   bool input_bad_ = false;    // a non-finite row (or an overflowing product) was met
   bool rows_checked_ = false; // the first residual pass of this solve checked every row
-  VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};
   double lam_scale_ = 1.0;            // natural size of the normalized multipliers

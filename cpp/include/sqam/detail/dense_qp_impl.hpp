@@ -226,9 +226,22 @@ ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& 
   if (!(s.singular_tol > 0.0) || !(s.singular_tol < 1.0)) return {Error::InvalidParameter, "singular_tol", -1, s.singular_tol};
   if (!(s.zero_row_tol >= 0.0) || !detail::finite(s.zero_row_tol)) return {Error::InvalidParameter, "zero_row_tol", -1, s.zero_row_tol};
   set_ = s;
-  prob_ = Problem{};
-  prob_.n = n;
-  prob_.m = m;
+  // The fields are reset in place to DenseQPProblem's defaults: `prob_ = Problem{}` would build
+  // a whole Problem (25 kB at <9, 252>) on the caller's stack first.
+  Problem& p = prob_;
+  p.n = n;
+  p.m = m;
+  p.diagonal_P = false;
+  p.has_bounds = false;
+  p.P.setIdentity();
+  p.q.setZero();
+  p.G.setZero();
+  p.h.setZero();
+  p.lb.setConstant(-std::numeric_limits<double>::infinity());
+  p.ub.setConstant(std::numeric_limits<double>::infinity());
+  p.soft.fill(false);
+  p.rho_linear.setZero();
+  p.rho_quadratic.setZero();
   last_.size = 0;
   cache_n_ = 0;
   return {};
@@ -273,8 +286,7 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
       const int iu = m + j, il = m + n + j;
       kind_[iu] = p.ub[j] >= inf ? kOff : kHard;  // ub = +inf: no upper bound
       kind_[il] = p.lb[j] <= -inf ? kOff : kHard;
-      gn2_[iu] = gn2_[il] = 1.0;
-      normed_[iu] = normed_[il] = 1;
+      normed_[iu] = normed_[il] = 1;  // |g|^2 = 1 (gn2())
     }
   }
   return true;
@@ -290,7 +302,6 @@ bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
   const Problem& p = prob_;
   const double* g = p.G.data() + i * NMax;
   const double g2 = detail::dot(g, g, n_);
-  gn2_[i] = g2;
   if (!detail::finite(g2) || !detail::finite(p.h[i])) {
     input_bad_ = true;
     kind_[i] = kOff;
@@ -305,6 +316,13 @@ bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
   return true;
 }
 
+template <int NMax, int MMax>
+double DenseQP<NMax, MMax>::gn2(int i) const noexcept {
+  if (i >= prob_.m) return 1.0;
+  const double* g = prob_.G.data() + i * NMax;
+  return detail::dot(g, g, n_);  // the same sum as ensure_norm()'s
+}
+
 // Why the rows were rejected: validate() names a NaN / Inf entry; a finite row whose product
 // with x overflows is named by its residual.
 template <int NMax, int MMax>
@@ -313,7 +331,7 @@ Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
   if (out.error.ok()) {
     int bad = 0;
     for (int i = 0; i < prob_.m; ++i)
-      if (!detail::finite(res_[i]) || (normed_[i] && !detail::finite(gn2_[i]))) {
+      if (!detail::finite(res_[i]) || (normed_[i] && !detail::finite(gn2(i)))) {
         bad = i;
         break;
       }
@@ -335,43 +353,87 @@ Status DenseQP<NMax, MMax>::invalid_result(Result& out) noexcept {
   return out.status;
 }
 
-// m_i' = L^-1 g_i', normalized to |m_i| = 1; d_i = (h_i + m_i v) / |m_i| (unnormalized m_i).
+// Row i in u-space, unnormalized: a = L^-1 g_i' (g_i of a bound row is +-e_j); returns |a|^2.
+// transform() and every later reader of the normalized row m_i = a / |a| (row_m) go through
+// here, so the row is recomputed with the same operations in the same order (same bits).
 template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::transform(int i) noexcept {
-  if (ready_[i]) return;
+double DenseQP<NMax, MMax>::row_raw(int i, double* a) const noexcept {
   const Problem& p = prob_;
   const int n = n_, m = p.m;
   double e_j[NMax];
   const double* g;
-  double hi;
   if (i < m) {
     g = p.G.data() + i * NMax;
-    hi = p.h[i];
   } else {
     const bool upper = i < m + n;
     const int j = upper ? i - m : i - m - n;
     for (int k = 0; k < n; ++k) e_j[k] = 0.0;
     e_j[j] = upper ? 1.0 : -1.0;
     g = e_j;
-    hi = upper ? p.ub[j] : -p.lb[j];
   }
-  double* mi = M_.data() + i * NMax;
   double nrm2 = 0.0;
   if (p.diagonal_P) {
     for (int k = 0; k < n; ++k) {
-      const double a = g[k] * inv_diag_[k];
-      mi[k] = a;
-      nrm2 += a * a;
+      const double ak = g[k] * inv_diag_[k];
+      a[k] = ak;
+      nrm2 += ak * ak;
     }
   } else {
     for (int k = 0; k < n; ++k) {
-      double a = g[k];
-      for (int l = 0; l < k; ++l) a -= Lp_(k, l) * mi[l];
-      a *= inv_diag_[k];
-      mi[k] = a;
-      nrm2 += a * a;
+      double ak = g[k];
+      for (int l = 0; l < k; ++l) ak -= Lp_(k, l) * a[l];
+      ak *= inv_diag_[k];
+      a[k] = ak;
+      nrm2 += ak * ak;
     }
   }
+  return nrm2;
+}
+
+// The normalized row m_i (|m_i| = 1) of a transform()ed row: a * (1 / w_i), w_i = |a|. Returns
+// |a|^2. O(n) for a diagonal P, O(n^2 / 2) for a dense one; nothing per row is stored.
+template <int NMax, int MMax>
+double DenseQP<NMax, MMax>::row_m(int i, double* mi) const noexcept {
+  const double nrm2 = row_raw(i, mi);
+  const double inv = 1.0 / w_[i];
+  for (int k = 0; k < n_; ++k) mi[k] *= inv;
+  return nrm2;
+}
+
+// Normalized rho2 of a transform()ed row (0 unless soft): rho2_i w_i^2, rounded as it was
+// first formed (transform(): rho2 |a|^2 with nrm2 = |a|^2 from row_raw / row_m; a row taken over
+// from the last factor in seed(): rho2 w w). rho2(i) recomputes |a|^2 when it is needed.
+template <int NMax, int MMax>
+double DenseQP<NMax, MMax>::rho2(int i, double nrm2) const noexcept {
+  if (kind_[i] != kSoft) return 0.0;
+  const double r = prob_.rho_quadratic[i];
+  return ready_[i] == kReadyReused ? r * w_[i] * w_[i] : r * nrm2;
+}
+
+template <int NMax, int MMax>
+double DenseQP<NMax, MMax>::rho2(int i) const noexcept {
+  if (kind_[i] != kSoft) return 0.0;
+  if (ready_[i] == kReadyReused) return rho2(i, 0.0);
+  double a[NMax];
+  return rho2(i, row_raw(i, a));
+}
+
+// m_i' = L^-1 g_i', normalized to |m_i| = 1; d_i = (h_i + m_i v) / |m_i| (unnormalized m_i).
+template <int NMax, int MMax>
+void DenseQP<NMax, MMax>::transform(int i) noexcept {
+  if (ready_[i]) return;
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  double hi;
+  if (i < m) {
+    hi = p.h[i];
+  } else {
+    const bool upper = i < m + n;
+    const int j = upper ? i - m : i - m - n;
+    hi = upper ? p.ub[j] : -p.lb[j];
+  }
+  double mi[NMax];
+  const double nrm2 = row_raw(i, mi);
   const double nrm = std::sqrt(nrm2);  // > 0: g != 0 and L is nonsingular
   const double inv = 1.0 / nrm;
   double mv = 0.0;
@@ -382,10 +444,7 @@ void DenseQP<NMax, MMax>::transform(int i) noexcept {
   d_[i] = hi * inv + mv;
   lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
   w_[i] = nrm;
-  const bool soft = kind_[i] == kSoft;
-  r1_[i] = soft ? p.rho_linear[i] * nrm : 0.0;
-  r2_[i] = soft ? p.rho_quadratic[i] * nrm2 : 0.0;
-  ready_[i] = 1;
+  ready_[i] = kReadyTransformed;
 }
 
 // x = L^-T (u - v) and the residuals h_i - g_i x of every enabled row.
@@ -468,8 +527,8 @@ bool DenseQP<NMax, MMax>::factor_metric() noexcept {
   for (int i = 0; i < rows_; ++i) {
     if (state_[i] != kRelaxedQuad) continue;
     ++n_quad_;
-    const double* mi = M_.data() + i * NMax;
-    const double r = r2_[i];
+    double mi[NMax];
+    const double r = rho2(i, row_m(i, mi));
     for (int a = 0; a < n; ++a)
       for (int b = 0; b <= a; ++b) H(a, b) += r * mi[a] * mi[b];
   }
@@ -484,8 +543,7 @@ bool DenseQP<NMax, MMax>::factor_metric() noexcept {
 
 template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::row_tilde(int i, double* out) const noexcept {
-  const double* mi = M_.data() + i * NMax;
-  for (int k = 0; k < n_; ++k) out[k] = mi[k];
+  row_m(i, out);
   if (!metric_identity_) detail::forward(C_, out, n_, false);
 }
 
@@ -650,7 +708,7 @@ void DenseQP<NMax, MMax>::refine_if_needed() noexcept {
     for (int a = 0; a < nf_ && !off; ++a) {
       const int i = fidx_[a];
       const double r = res_[i];
-      off = r * r > ptol2 * gn2_[i];
+      off = r * r > ptol2 * gn2(i);
     }
     if (!off) return;
     refine();
@@ -727,13 +785,14 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
       input_bad_ = true;
       return;
     }
-    if (r2_[i] > 0.0) {
+    const double r2 = rho2(i);
+    if (r2 > 0.0) {
       state_[i] = kRelaxedQuad;
       quad = true;
-      add_fixed(i, r1_[i] - r2_[i] * d_[i], nullptr);
+      add_fixed(i, rho1(i) - r2 * d_[i], nullptr);
     } else {
       state_[i] = kAtBound;
-      add_fixed(i, r1_[i], nullptr);
+      add_fixed(i, rho1(i), nullptr);
     }
   }
   if (quad) factor_metric();
@@ -759,18 +818,16 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
       const int i = cache_rows_[nf_];
       if (kind_[i] == kOff || state_[i] != kInactive) break;
       unchanged[k] = 2;  // taken over
-      normed_[i] = 1;    // gn2_[i] is that of the identical row
-      const double* mi = M_.data() + i * NMax;
+      normed_[i] = 1;    // the row is identical: its norm passed ensure_norm() last time
+      // In the identity metric the factor's row nf_ (kept from the last solve) is m_i itself.
+      const double* mi = Nt_.data() + nf_ * NMax;
       d_[i] = prob_.h[i] / w_[i] + detail::dot(mi, v_.data(), n_);
       if (!detail::finite(d_[i])) {
         input_bad_ = true;
         return;
       }
       lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
-      const bool soft = kind_[i] == kSoft;
-      r1_[i] = soft ? prob_.rho_linear[i] * w_[i] : 0.0;
-      r2_[i] = soft ? prob_.rho_quadratic[i] * w_[i] * w_[i] : 0.0;
-      ready_[i] = 1;
+      ready_[i] = kReadyReused;  // w_[i] is that of the identical row
       state_[i] = kFree;
       lam_[nf_] = 0.0;
       ++nf_;
@@ -941,7 +998,13 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
 // metric) or unpinned (a negative).
 template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::add_fixed(int i, double a, const double* nt) noexcept {
-  const double* mi = M_.data() + i * NMax;
+  // In the identity metric nt is m_i (row_tilde() copies it), else m_i is recomputed.
+  double buf[NMax];
+  const double* mi = nt;
+  if (nt == nullptr || !metric_identity_) {
+    row_m(i, buf);
+    mi = buf;
+  }
   for (int c = 0; c < n_; ++c) f_[c] += a * mi[c];
   if (nt != nullptr)
     for (int c = 0; c < n_; ++c) ft_[c] += a * nt[c];
@@ -976,7 +1039,7 @@ typename DenseQP<NMax, MMax>::DualCheck DenseQP<NMax, MMax>::dual_unbounded(cons
   // The row just added passed the dependence test only narrowly: undo the add and let the
   // next pass treat it as dependent (null-space step) instead.
   const int i = last_add;
-  if (last_add_release) add_fixed(i, r1_[i], Nt_.data() + (nf_ - 1) * NMax);
+  if (last_add_release) add_fixed(i, rho1(i), Nt_.data() + (nf_ - 1) * NMax);
   remove_position(nf_ - 1);
   state_[i] = last_add_release ? kAtBound : kInactive;
   dep_[i] = 1;
@@ -1004,8 +1067,8 @@ bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
         blk_to = kInactive;
         most_neg = ls;
       }
-    } else if (kind_[i] == kSoft && ls > r1_[i] + dtol) {
-      const double tp = std::max(0.0, r1_[i] - l) / (ls - std::min(l, r1_[i]));
+    } else if (kind_[i] == kSoft && ls > rho1(i) + dtol) {
+      const double tp = std::max(0.0, rho1(i) - l) / (ls - std::min(l, rho1(i)));
       if (tp < t || (detail::exactly_equal(tp, t) && blk < 0)) {
         t = tp;
         blk = p;
@@ -1024,9 +1087,9 @@ bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
 template <int NMax, int MMax>
 void DenseQP<NMax, MMax>::leave_working_set(int p, std::uint8_t to) noexcept {
   const int i = fidx_[p];
-  lam_[p] = to == kAtBound ? r1_[i] : 0.0;
+  lam_[p] = to == kAtBound ? rho1(i) : 0.0;
   state_[i] = to;
-  if (to == kAtBound) add_fixed(i, r1_[i], Nt_.data() + p * NMax);
+  if (to == kAtBound) add_fixed(i, rho1(i), Nt_.data() + p * NMax);
   remove_position(p);
 }
 
@@ -1046,9 +1109,10 @@ int DenseQP<NMax, MMax>::most_violated() noexcept {
     if (sti == kInactive) {
       if (!(r < 0.0)) continue;
       if (!normed_[i] && !ensure_norm(i)) continue;  // a zero row: off from now on
-      if (!(r * r > ptol2 * gn2_[i])) continue;
+      const double g2 = gn2(i);
+      if (!(r * r > ptol2 * g2)) continue;
       num = r * r;
-      den = gn2_[i];
+      den = g2;
     } else if (sti == kAtBound) {
       if (!(r > ptol * w_[i])) continue;
       num = r * r;
@@ -1076,11 +1140,12 @@ bool DenseQP<NMax, MMax>::move_quadratic_row() noexcept {
   int qbest = -1;
   double qworst = 0.0;
   auto consider = [&](int i) {
-    if (kind_[i] != kSoft || !(r2_[i] > 0.0)) return;
+    if (kind_[i] != kSoft) return;
     double v = 0.0;
     if (state_[i] == kAtBound) v = -res_[i] / w_[i];
     else if (state_[i] == kRelaxedQuad) v = res_[i] / w_[i];
-    if (v > ptol && v > qworst) {
+    else return;
+    if (v > ptol && v > qworst && rho2(i) > 0.0) {
       qworst = v;
       qbest = i;
     }
@@ -1095,7 +1160,7 @@ bool DenseQP<NMax, MMax>::move_quadratic_row() noexcept {
   const bool to_quad = state_[qbest] == kAtBound;
   state_[qbest] = to_quad ? kRelaxedQuad : kAtBound;
   const double sgn = to_quad ? -1.0 : 1.0;
-  add_fixed(qbest, sgn * r2_[qbest] * d_[qbest], nullptr);
+  add_fixed(qbest, sgn * rho2(qbest) * d_[qbest], nullptr);
   factor_metric();
   refactor_working_set();
   return true;
@@ -1106,10 +1171,10 @@ bool DenseQP<NMax, MMax>::move_quadratic_row() noexcept {
 template <int NMax, int MMax>
 typename DenseQP<NMax, MMax>::AddOutcome DenseQP<NMax, MMax>::add_constraint(int best) noexcept {
   const bool release = state_[best] == kAtBound;
-  const double lam0 = release ? r1_[best] : 0.0;
+  const double lam0 = release ? rho1(best) : 0.0;
   double y[NMax];
   const double dpiv = append_column(best, y);
-  if (release) add_fixed(best, -r1_[best], Nt_.data() + nf_ * NMax);
+  if (release) add_fixed(best, -rho1(best), Nt_.data() + nf_ * NMax);
 #ifdef SQAM_QP_TRACE
   std::printf("  add %d dpiv %.3g release %d\n", best, dpiv, int(release));
 #endif
@@ -1126,7 +1191,7 @@ typename DenseQP<NMax, MMax>::AddOutcome DenseQP<NMax, MMax>::add_constraint(int
 template <int NMax, int MMax>
 bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noexcept {
   const double sigma = release ? -1.0 : 1.0;
-  const double lam0 = release ? r1_[best] : 0.0;
+  const double lam0 = release ? rho1(best) : 0.0;
   double alpha[NMax];
   for (int p = 0; p < nf_; ++p) alpha[p] = K_(nf_, p);
   ldl_solve(alpha);
@@ -1144,12 +1209,12 @@ bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noex
       const double tp = std::max(0.0, lam_[p]) / -dp;
       if (tp < ts) { ts = tp; sblk = p; sto = kInactive; }
     } else if (dp > azero && kind_[i] == kSoft) {
-      const double tp = std::max(0.0, r1_[i] - lam_[p]) / dp;
+      const double tp = std::max(0.0, rho1(i) - lam_[p]) / dp;
       if (tp < ts) { ts = tp; sblk = p; sto = kAtBound; }
     }
   }
-  if (kind_[best] == kSoft && r1_[best] < ts) {
-    ts = r1_[best];  // 0 -> rho1 (add) or rho1 -> 0 (release)
+  if (kind_[best] == kSoft && rho1(best) < ts) {
+    ts = rho1(best);  // 0 -> rho1 (add) or rho1 -> 0 (release)
     sblk = -1;
     sto = release ? kInactive : kAtBound;
   }
@@ -1161,7 +1226,7 @@ bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noex
   if (sblk == -2) {
     // No multiplier can leave: sigma*(e_best - alpha) >= 0 is a Farkas certificate.
     if (release) {
-      add_fixed(best, r1_[best], nullptr);
+      add_fixed(best, rho1(best), nullptr);
       sync_ft();
     }
     return false;
@@ -1170,12 +1235,12 @@ bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noex
   const double lam_best = lam0 + sigma * ts;
   if (sblk == -1) {
     state_[best] = sto;
-    if (sto == kAtBound) add_fixed(best, r1_[best], Nt_.data() + nf_ * NMax);
+    if (sto == kAtBound) add_fixed(best, rho1(best), Nt_.data() + nf_ * NMax);
     return true;
   }
   const int j = fidx_[sblk];
   state_[j] = sto;
-  if (sto == kAtBound) add_fixed(j, r1_[j], Nt_.data() + sblk * NMax);
+  if (sto == kAtBound) add_fixed(j, rho1(j), Nt_.data() + sblk * NMax);
   remove_position(sblk);
   const double dpiv = append_column(best, y);
   // Independent in exact arithmetic; if round-off says otherwise, drop the row's multiplier
@@ -1194,8 +1259,6 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
     compute_u(lam_.data(), u_.data());
     primal_residuals();
   }
-  const double* Md = M_.data();
-  for (int a = 0; a < nf_; ++a) lam_row_[fidx_[a]] = lam_[a];
   for (int c = 0; c < n; ++c) out.x[c] = x_[c];
   for (int c = n; c < NMax; ++c) out.x[c] = 0.0;
 
@@ -1218,9 +1281,19 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
   std::fill_n(out.y.data(), m, 0.0);  // entries beyond m are not written (see DenseQPResult)
   std::fill_n(out.slack.data(), m, 0.0);
+  // The working set's normalized multipliers, by row: G rows in out.y (replaced by y_i below),
+  // bound rows in lam_b (upper bounds at j, lower at n + j).
+  double lam_b[2 * NMax];
+  if (p.has_bounds) std::fill_n(lam_b, 2 * n, 0.0);
+  for (int a = 0; a < nf_; ++a) {
+    const int i = fidx_[a];
+    if (i < m) out.y[i] = lam_[a];
+    else lam_b[i - m] = lam_[a];
+  }
   // Rows outside the working set have y = 0 and no slack: only hard rows' feasibility is read
-  // (one pass); working-set, relaxed and zero rows take the full path.
-  std::int16_t relaxed_rows[kRowsMax];
+  // (one pass); working-set, relaxed and zero rows take the full path. The relaxed rows are
+  // listed in the returned working set after its nf_ free rows.
+  WarmStart& ws = out.active_set;
   int n_relaxed = 0;
   for (int i = 0; i < m; ++i) {
     const std::uint8_t sti = state_[i], kd = kind_[i];
@@ -1232,13 +1305,18 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
     const double* gi = p.G.data() + i * NMax;
     const double r = kd == kOff ? -p.h[i] : -res_[i];  // g_i x - h_i
     double l = 0.0;  // normalized multiplier
-    if (sti == kFree) l = lam_row_[i];
-    else if (sti == kAtBound) l = r1_[i];
+    if (sti == kFree) l = out.y[i];
+    else if (sti == kAtBound) l = rho1(i);
     else if (sti == kRelaxedQuad) {
-      const double sn = detail::dot(Md + i * NMax, u_.data(), n) - d_[i];
-      l = r1_[i] + r2_[i] * std::max(0.0, sn);
+      double mi[NMax];
+      const double r2 = rho2(i, row_m(i, mi));
+      const double sn = detail::dot(mi, u_.data(), n) - d_[i];
+      l = rho1(i) + r2 * std::max(0.0, sn);
     }
-    if (sti == kAtBound || sti == kRelaxedQuad) relaxed_rows[n_relaxed++] = static_cast<std::int16_t>(i);
+    if (sti == kAtBound || sti == kRelaxedQuad) {
+      ws.rows[nf_ + n_relaxed] = static_cast<std::int16_t>(i);
+      ws.relaxed[nf_ + n_relaxed++] = true;
+    }
     const double y = sti == kInactive ? 0.0 : l / w_[i];
     out.y[i] = y;
     if (!detail::exactly_equal(y, 0.0))  // inactive rows (y = 0) add nothing, not even -0.0 -> +0.0
@@ -1262,8 +1340,8 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   if (p.has_bounds) {
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      const double yu = state_[iu] == kFree ? lam_row_[iu] / w_[iu] : 0.0;
-      const double yl = state_[il] == kFree ? lam_row_[il] / w_[il] : 0.0;
+      const double yu = state_[iu] == kFree ? lam_b[j] / w_[iu] : 0.0;
+      const double yl = state_[il] == kFree ? lam_b[n + j] / w_[il] : 0.0;
       out.z[j] = yu - yl;
       grad[j] += yu - yl;
       const double ru = out.x[j] - p.ub[j], rl = p.lb[j] - out.x[j];
@@ -1281,16 +1359,11 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   info.objective = obj;
 
   // Working set for the next solve: the free rows in factor order, then the relaxed ones.
-  WarmStart& ws = out.active_set;
-  ws.size = 0;
   for (int a = 0; a < nf_; ++a) {
-    ws.rows[ws.size] = static_cast<std::int16_t>(fidx_[a]);
-    ws.relaxed[ws.size++] = false;
+    ws.rows[a] = static_cast<std::int16_t>(fidx_[a]);
+    ws.relaxed[a] = false;
   }
-  for (int k = 0; k < n_relaxed; ++k) {
-    ws.rows[ws.size] = relaxed_rows[k];
-    ws.relaxed[ws.size++] = true;
-  }
+  ws.size = nf_ + n_relaxed;
   info.active_set = ws.size;
   copy_warm(ws, last_);
   save_cache();
