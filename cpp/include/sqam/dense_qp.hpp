@@ -247,7 +247,6 @@ class DenseQP {
   Problem prob_;
   DenseQPSettings set_;
   WarmStart last_;
-  WarmStart seed_copy_;
 
   // Per solve: the normalized least-distance form.
   int n_ = 0, rows_ = 0;

@@ -802,11 +802,14 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
   // and q, is recomputed), and the other unchanged rows are appended first so that they lead
   // the factor next time. Rows that changed are appended after them.
   const int k_end = std::min(w.size, kRowsMax);
-  std::uint8_t unchanged[kRowsMax];
+  // unchanged[k]: 1 if seed entry k is a free row whose data did not change, 2 once taken
+  // over. Kept in cand_, which is free until primal_residuals() rebuilds it (no kRowsMax-sized
+  // local on the stack).
+  std::int16_t* unchanged = cand_.data();
   const bool reuse = metric_identity_ && cache_usable();
   for (int k = 0; k < k_end; ++k) {
     const int i = w.rows[k];
-    unchanged[k] = reuse && !w.relaxed[k] && i >= 0 && i < m && cache_position(i) >= 0;
+    unchanged[k] = reuse && !w.relaxed[k] && i >= 0 && i < m && cache_position(i) >= 0 ? 1 : 0;
   }
   if (reuse)
     while (nf_ < cache_n_) {
@@ -916,12 +919,9 @@ template <int NMax, int MMax>
 Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
   SQAM_QP_NO_MALLOC_GUARD;
   const auto t0 = std::chrono::steady_clock::now();
-  const WarmStart* w = nullptr;
-  if (warm != nullptr) {
-    copy_warm(*warm, seed_copy_);  // warm may alias out.active_set or last_, which finish() overwrites
-    w = &seed_copy_;
-  }
-  const Status st = solve_impl(out, w);
+  // `warm` may alias out.active_set or last_: it is read by seed() only, before finish() (or
+  // reject()) writes either.
+  const Status st = solve_impl(out, warm);
   out.info.solve_time_ns =
       std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
   return st;
