@@ -614,3 +614,74 @@ TEST_CASE("warm starts with unchanged rows reuse the factor and still give the c
   }
   CHECK(checked > 100);
 }
+
+TEST_CASE("setup() resets every problem field to DenseQPProblem's defaults, in place") {
+  auto s = make_solver();
+  general_qp(s->problem(), 5, 7, false, true);
+  QP::Problem& p = s->problem();
+  p.diagonal_P = true;
+  p.soft[3] = true;
+  p.rho_linear[3] = 2.0;
+  p.rho_quadratic[3] = 3.0;
+  p.soft[255] = true;
+  p.G(255, 15) = 1.0;
+  REQUIRE(s->setup(4, 9).ok());
+  const auto ref = std::make_unique<QP::Problem>();  // the defaults (41 kB: not on the stack)
+  CHECK(p.n == 4);
+  CHECK(p.m == 9);
+  CHECK(p.diagonal_P == ref->diagonal_P);
+  CHECK(p.has_bounds == ref->has_bounds);
+  CHECK(p.P == ref->P);
+  CHECK(p.q == ref->q);
+  CHECK(p.G == ref->G);
+  CHECK(p.h == ref->h);
+  CHECK(p.lb == ref->lb);
+  CHECK(p.ub == ref->ub);
+  CHECK(p.soft == ref->soft);
+  CHECK(p.rho_linear == ref->rho_linear);
+  CHECK(p.rho_quadratic == ref->rho_quadratic);
+}
+
+TEST_CASE("DenseQP<9, 252> (the controller's capacities) gives DenseQP<16, 256>'s results") {
+  using QP9 = DenseQP<9, 252>;
+  auto big = make_solver();
+  auto small = std::make_unique<QP9>();
+  QP::Result rb;
+  auto rs = std::make_unique<QP9::Result>();
+  for (int c = 0; c < 60; ++c) {
+    const int n_col = c % 3 == 0 ? 240 : uniform_int(0, 96);
+    controller_qp(big->problem(), n_col);
+    const QP::Problem& p = big->problem();
+    if (c % 4 == 1)  // some barrier rows soft (l1, or l1 + l2), as in the controller
+      for (int i = 12; i < p.m; ++i) {
+        big->problem().soft[i] = true;
+        big->problem().rho_linear[i] = 10.0;
+        big->problem().rho_quadratic[i] = c % 8 == 1 ? 0.0 : 100.0;
+        big->problem().h[i] -= 1.0;
+      }
+    REQUIRE(small->setup(p.n, p.m).ok());
+    QP9::Problem& q = small->problem();
+    q.diagonal_P = p.diagonal_P;
+    q.P = p.P.topLeftCorner<9, 9>();
+    q.q = p.q.head<9>();
+    q.G.topRows(p.m) = p.G.topLeftCorner(p.m, 9);
+    q.h.head(p.m) = p.h.head(p.m);
+    for (int i = 0; i < p.m; ++i) q.soft[i] = p.soft[i];
+    q.rho_linear.head(p.m) = p.rho_linear.head(p.m);
+    q.rho_quadratic.head(p.m) = p.rho_quadratic.head(p.m);
+    for (int k = 0; k < 3; ++k) {
+      const Status sb = k == 0 ? big->solve(rb) : big->solve_warm(rb);
+      const Status ss = k == 0 ? small->solve(*rs) : small->solve_warm(*rs);
+      CHECK_KKT(p, rb, 1e-8);
+      CHECK(ss == sb);
+      CHECK(rs->info.iterations == rb.info.iterations);
+      CHECK(rs->info.active_set == rb.info.active_set);
+      CHECK((rs->x - rb.x.head<9>()).cwiseAbs().maxCoeff() <= 1e-12 * (1.0 + rb.x.cwiseAbs().maxCoeff()));
+      CHECK((rs->y.head(p.m) - rb.y.head(p.m)).cwiseAbs().maxCoeff() <= 1e-9 * (1.0 + rb.y.cwiseAbs().maxCoeff()));
+      for (int i = 0; i < p.m; ++i) {  // drift, as between two control steps
+        big->problem().h[i] += 1e-3 * gauss();
+        q.h[i] = p.h[i];
+      }
+    }
+  }
+}

@@ -301,5 +301,7 @@ class DenseQP {
 
 extern template class DenseQP<16, 256>;
 extern template ValidationError validate<16, 256>(const DenseQPProblem<16, 256>&) noexcept;
+extern template class DenseQP<9, 252>;
+extern template ValidationError validate<9, 252>(const DenseQPProblem<9, 252>&) noexcept;
 
 }  // namespace sqam
