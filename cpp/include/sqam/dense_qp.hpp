@@ -20,7 +20,10 @@
 /// and once there add the most violated primal row (DAQP's scheme). The primal check runs in
 /// x-space on the caller's rows (violation (g_i x - h_i) / |g_i|); a row is mapped to the
 /// normalized form only when it first enters the working set, so inactive rows cost one dot
-/// product per check (its norm |g_i| too is computed only once it is violated or seeded). When
+/// product per check (its norm |g_i| is computed only while it is violated or seeded). Per row
+/// only w_i = |L^-1 g_i|, d_i and the residual are stored: m_i and |g_i|^2 are recomputed from
+/// G and L where they are read (n multiplies for a diagonal P) with the operations that first
+/// formed them, so the results are those of a solver that stores M. When
 /// the working set's rows are off by more than primal_tol at its point (cancellation: relaxed
 /// rows with large quadratic weights make f ~1e9 |x|), one step of iterative refinement of the
 /// working set's KKT system, with residuals formed in x-space, restores them to rounding. A
@@ -47,7 +50,7 @@
 /// compile-time; the runtime sizes are Problem::n and Problem::m.
 ///
 /// This header is the API; the member definitions are in detail/dense_qp_impl.hpp (compiled once
-/// in dense_qp.cpp for DenseQP<16, 256>).
+/// in dense_qp.cpp for DenseQP<16, 256> and DenseQP<9, 252>).
 
 #include <Eigen/Core>
 
@@ -143,9 +146,10 @@ struct DenseQPResult {
 template <int NMax, int MMax>
 ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
 
-/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 112 kB, of which the
-/// Problem is 41 kB; allocate it once, e.g. with std::make_unique, at set-up). Not thread-safe;
-/// use one instance per thread.
+/// The solver: problem data plus a fixed-size workspace. sizeof (x86-64 and Cortex-M7 alike):
+/// DenseQP<9, 252>, the controller's, 40,256 B of which the Problem is 25,328 B and the Result
+/// (a separate object) 5,104 B; DenseQP<16, 256> 67,792 B, Problem 41,616 B. Allocate it once,
+/// e.g. with std::make_unique, at set-up. Not thread-safe; use one instance per thread.
 template <int NMax = 16, int MMax = 256>
 class DenseQP {
  public:
