@@ -20,10 +20,10 @@
 /// and once there add the most violated primal row (DAQP's scheme). The primal check runs in
 /// x-space on the caller's rows (violation (g_i x - h_i) / |g_i|); a row is mapped to the
 /// normalized form only when it first enters the working set, so inactive rows cost one dot
-/// product per check (its norm |g_i| is computed only while it is violated or seeded). Per row
-/// only w_i = |L^-1 g_i|, d_i and the residual are stored: m_i and |g_i|^2 are recomputed from
-/// G and L where they are read (n multiplies for a diagonal P) with the operations that first
-/// formed them, so the results are those of a solver that stores M. When
+/// product per check (its norm |g_i| too is computed only once it is violated or seeded). Per
+/// row only w_i = |L^-1 g_i|, d_i, |g_i|^2 and the residual are stored: m_i is recomputed from
+/// G and L where it is read (n multiplies for a diagonal P) with the operations that first
+/// formed it, so the results are those of a solver that stores M. When
 /// the working set's rows are off by more than primal_tol at its point (cancellation: relaxed
 /// rows with large quadratic weights make f ~1e9 |x|), one step of iterative refinement of the
 /// working set's KKT system, with residuals formed in x-space, restores them to rounding. A
@@ -216,8 +216,6 @@ class DenseQP {
   double rho2(int i) const noexcept;
   /// Normalized rho1 of a transform()ed row (0 unless soft): rho1_i w_i.
   double rho1(int i) const noexcept { return kind_[i] == kSoft ? prob_.rho_linear[i] * w_[i] : 0.0; }
-  /// |g_i|^2 in x-space (1 for a bound row): the scale of the primal check.
-  double gn2(int i) const noexcept;
   void primal_residuals() noexcept;
   bool ensure_norm(int i) noexcept;
   Status reject(Result& out) noexcept;
@@ -257,15 +255,18 @@ class DenseQP {
   MatN Lp_ = MatN::Identity();   // Cholesky factor of P (lower)
   VecN v_ = VecN::Zero();        // L^-1 q
   // Per row only what cannot be recomputed cheaply: the normalized rows m_i = g_i L^-T / w_i
-  // (row_m), rho1 w_i, rho2 w_i^2 and |g_i|^2 are recomputed where they are read.
+  // (row_m), rho1 w_i and rho2 w_i^2 are recomputed where they are read. |g_i|^2 is kept:
+  // recomputing it for every violated candidate of every primal check cost ~10% of a cold
+  // controller-shaped solve.
   VecR d_ = VecR::Zero();        // normalized right-hand sides
   VecR w_ = VecR::Zero();        // |g_i L^-T|: y_i = lambda_i / w_i, s_i = w_i * normalized slack
   VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
+  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check (lazy, normed_)
   VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
   VecN x_ = VecN::Zero();        // primal iterate
   std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
   std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
-  std::array<std::uint8_t, kRowsMax> normed_{}; // row i passed the zero-row test (ensure_norm)
+  std::array<std::uint8_t, kRowsMax> normed_{}; // gn2_[i] and the zero-row test are current
   // The last solve's factor rows (a warm start reuses the leading positions whose rows are
   // bit-identical, with the same P): row indices and copies of their G rows, and P.
   int cache_n_ = 0;

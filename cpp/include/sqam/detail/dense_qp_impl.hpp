@@ -286,7 +286,8 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
       const int iu = m + j, il = m + n + j;
       kind_[iu] = p.ub[j] >= inf ? kOff : kHard;  // ub = +inf: no upper bound
       kind_[il] = p.lb[j] <= -inf ? kOff : kHard;
-      normed_[iu] = normed_[il] = 1;  // |g|^2 = 1 (gn2())
+      gn2_[iu] = gn2_[il] = 1.0;
+      normed_[iu] = normed_[il] = 1;
     }
   }
   return true;
@@ -302,6 +303,7 @@ bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
   const Problem& p = prob_;
   const double* g = p.G.data() + i * NMax;
   const double g2 = detail::dot(g, g, n_);
+  gn2_[i] = g2;
   if (!detail::finite(g2) || !detail::finite(p.h[i])) {
     input_bad_ = true;
     kind_[i] = kOff;
@@ -316,13 +318,6 @@ bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
   return true;
 }
 
-template <int NMax, int MMax>
-double DenseQP<NMax, MMax>::gn2(int i) const noexcept {
-  if (i >= prob_.m) return 1.0;
-  const double* g = prob_.G.data() + i * NMax;
-  return detail::dot(g, g, n_);  // the same sum as ensure_norm()'s
-}
-
 // Why the rows were rejected: validate() names a NaN / Inf entry; a finite row whose product
 // with x overflows is named by its residual.
 template <int NMax, int MMax>
@@ -331,7 +326,7 @@ Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
   if (out.error.ok()) {
     int bad = 0;
     for (int i = 0; i < prob_.m; ++i)
-      if (!detail::finite(res_[i]) || (normed_[i] && !detail::finite(gn2(i)))) {
+      if (!detail::finite(res_[i]) || (normed_[i] && !detail::finite(gn2_[i]))) {
         bad = i;
         break;
       }
@@ -708,7 +703,7 @@ void DenseQP<NMax, MMax>::refine_if_needed() noexcept {
     for (int a = 0; a < nf_ && !off; ++a) {
       const int i = fidx_[a];
       const double r = res_[i];
-      off = r * r > ptol2 * gn2(i);
+      off = r * r > ptol2 * gn2_[i];
     }
     if (!off) return;
     refine();
@@ -821,7 +816,7 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
       const int i = cache_rows_[nf_];
       if (kind_[i] == kOff || state_[i] != kInactive) break;
       unchanged[k] = 2;  // taken over
-      normed_[i] = 1;    // the row is identical: its norm passed ensure_norm() last time
+      normed_[i] = 1;    // gn2_[i] is that of the identical row
       // In the identity metric the factor's row nf_ (kept from the last solve) is m_i itself.
       const double* mi = Nt_.data() + nf_ * NMax;
       d_[i] = prob_.h[i] / w_[i] + detail::dot(mi, v_.data(), n_);
@@ -1109,7 +1104,7 @@ int DenseQP<NMax, MMax>::most_violated() noexcept {
     if (sti == kInactive) {
       if (!(r < 0.0)) continue;
       if (!normed_[i] && !ensure_norm(i)) continue;  // a zero row: off from now on
-      const double g2 = gn2(i);
+      const double g2 = gn2_[i];
       if (!(r * r > ptol2 * g2)) continue;
       num = r * r;
       den = g2;
