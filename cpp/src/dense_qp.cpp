@@ -1,5 +1,6 @@
-// Explicit instantiation of the dense QP solver at the default capacities (16 variables,
-// 256 rows), which the Python bindings use, and at the controller's (9 variables, 252 rows).
+// Explicit instantiations of the dense QP solver: the default capacities (16 variables, 256
+// rows; the Python bindings and the tests) and the controller's (9 variables, 12 thrust rows +
+// 240 barrier rows).
 #include <sqam/detail/dense_qp_impl.hpp>
 
 namespace sqam {

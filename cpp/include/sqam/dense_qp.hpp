@@ -20,7 +20,10 @@
 /// and once there add the most violated primal row (DAQP's scheme). The primal check runs in
 /// x-space on the caller's rows (violation (g_i x - h_i) / |g_i|); a row is mapped to the
 /// normalized form only when it first enters the working set, so inactive rows cost one dot
-/// product per check (its norm |g_i| too is computed only once it is violated or seeded). When
+/// product per check (its norm |g_i| too is computed only once it is violated or seeded). Per
+/// row only w_i = |L^-1 g_i|, d_i, |g_i|^2 and the residual are stored: m_i is recomputed from
+/// G and L where it is read (n multiplies for a diagonal P) with the operations that first
+/// formed it, so the results are those of a solver that stores M. When
 /// the working set's rows are off by more than primal_tol at its point (cancellation: relaxed
 /// rows with large quadratic weights make f ~1e9 |x|), one step of iterative refinement of the
 /// working set's KKT system, with residuals formed in x-space, restores them to rounding. A
@@ -47,7 +50,7 @@
 /// compile-time; the runtime sizes are Problem::n and Problem::m.
 ///
 /// This header is the API; the member definitions are in detail/dense_qp_impl.hpp (compiled once
-/// in dense_qp.cpp for DenseQP<16, 256>).
+/// in dense_qp.cpp for DenseQP<16, 256> and DenseQP<9, 252>).
 
 #include <Eigen/Core>
 
@@ -143,9 +146,10 @@ struct DenseQPResult {
 template <int NMax, int MMax>
 ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
 
-/// The solver: problem data plus a fixed-size workspace (DenseQP<16, 256>: 112 kB, of which the
-/// Problem is 41 kB; allocate it once, e.g. with std::make_unique, at set-up). Not thread-safe;
-/// use one instance per thread.
+/// The solver: problem data plus a fixed-size workspace. sizeof (x86-64 and Cortex-M7 alike):
+/// DenseQP<9, 252>, the controller's, 42,416 B of which the Problem is 25,328 B and the Result
+/// (a separate object) 5,104 B; DenseQP<16, 256> 70,096 B, Problem 41,616 B. Allocate it once,
+/// e.g. with std::make_unique, at set-up. Not thread-safe; use one instance per thread.
 template <int NMax = 16, int MMax = 256>
 class DenseQP {
  public:
@@ -179,7 +183,6 @@ class DenseQP {
   Status solve_warm(Result& out) noexcept { return solve(out, &last_); }
 
  private:
-  using MatR = Eigen::Matrix<double, kRowsMax, NMax, Eigen::RowMajor>;
   using VecR = Eigen::Matrix<double, kRowsMax, 1>;
   // One spare row/column: a candidate row is factored tentatively before it is accepted.
   using MatK = Eigen::Matrix<double, NMax + 1, NMax + 1, Eigen::RowMajor>;
@@ -188,6 +191,8 @@ class DenseQP {
   static constexpr int kK = NMax + 1;
   enum RowKind : std::uint8_t { kOff = 0, kHard, kSoft };
   enum RowState : std::uint8_t { kInactive = 0, kFree, kAtBound, kRelaxedQuad };
+  // ready_: how row i's w_ / d_ were formed this solve (rho2() rounds accordingly).
+  enum RowReady : std::uint8_t { kNotReady = 0, kReadyTransformed, kReadyReused };
 
   Status solve_impl(Result& out, const WarmStart* warm) noexcept;
   // The phases of solve_impl's loop (detail/dense_qp_impl.hpp).
@@ -205,6 +210,12 @@ class DenseQP {
   void sync_ft() noexcept;
   bool build(Result& out) noexcept;
   void transform(int i) noexcept;
+  double row_raw(int i, double* a) const noexcept;
+  double row_m(int i, double* mi) const noexcept;
+  double rho2(int i, double nrm2) const noexcept;
+  double rho2(int i) const noexcept;
+  /// Normalized rho1 of a transform()ed row (0 unless soft): rho1_i w_i.
+  double rho1(int i) const noexcept { return kind_[i] == kSoft ? prob_.rho_linear[i] * w_[i] : 0.0; }
   void primal_residuals() noexcept;
   bool ensure_norm(int i) noexcept;
   Status reject(Result& out) noexcept;
@@ -238,17 +249,17 @@ class DenseQP {
   Problem prob_;
   DenseQPSettings set_;
   WarmStart last_;
-  WarmStart seed_copy_;
 
   // Per solve: the normalized least-distance form.
   int n_ = 0, rows_ = 0;
   MatN Lp_ = MatN::Identity();   // Cholesky factor of P (lower)
   VecN v_ = VecN::Zero();        // L^-1 q
-  MatR M_ = MatR::Zero();        // normalized rows in u-space
+  // Per row only what cannot be recomputed cheaply: the normalized rows m_i = g_i L^-T / w_i
+  // (row_m), rho1 w_i and rho2 w_i^2 are recomputed where they are read. |g_i|^2 is kept:
+  // recomputing it for every violated candidate of every primal check cost ~10% of a cold
+  // controller-shaped solve.
   VecR d_ = VecR::Zero();        // normalized right-hand sides
   VecR w_ = VecR::Zero();        // |g_i L^-T|: y_i = lambda_i / w_i, s_i = w_i * normalized slack
-  VecR r1_ = VecR::Zero();       // normalized rho1
-  VecR r2_ = VecR::Zero();       // normalized rho2
   VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
   VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check (lazy, normed_)
   VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
@@ -268,7 +279,6 @@ class DenseQP {
   int nc_ = 0;
   bool input_bad_ = false;    // a non-finite row (or an overflowing product) was met
   bool rows_checked_ = false; // the first residual pass of this solve checked every row
-  VecR lam_row_ = VecR::Zero();  // multipliers per row at the end
   std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};
   double lam_scale_ = 1.0;            // natural size of the normalized multipliers
