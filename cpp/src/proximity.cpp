@@ -1,6 +1,7 @@
 // Proximity between posed superquadrics: critical proxy (min h_B over A's surface, used by the
 // collision HOCBF of eq. 13-14 and 21) and closest points. See proximity.hpp for the method.
 #include <sqam/proximity.hpp>
+#include <sqam/detail/float_compare.hpp>
 
 #include <Eigen/Geometry>
 
@@ -427,7 +428,7 @@ bool ray_crossing(const SQ& a, const typename Types<SQ>::Vec& c, const typename 
     const double dphi = k * phi * ev.grad_h.dot(w);
     if (!(std::fabs(phi - 1.0) > 1e-12)) break;
     if (phi > 1.0 && n_c >= 1.0 && !(dphi < 0.0)) return false;  // outside and not approaching
-    if (!(dphi != 0.0)) break;
+    if (detail::exactly_equal(dphi, 0.0)) break;  // a zero slope (NaN goes on, as before)
     t -= (phi - 1.0) / dphi;
   }
   t_out = t;
