@@ -193,7 +193,9 @@ void bind_control(py::module_& m) {
         const auto& P = p.c->qp_problem();
         const int n = P.n, mm = P.m;
         Eigen::MatrixXd G = P.G.topLeftCorner(mm, n);
-        Eigen::VectorXd h = P.h.head(mm), r1 = P.rho_linear.head(mm), r2 = P.rho_quadratic.head(mm);
+        Eigen::VectorXd h = P.h.head(mm), r1 = Eigen::VectorXd::Zero(mm), r2 = Eigen::VectorXd::Zero(mm);
+        for (int r = 0; r < mm; ++r)  // the controller's rows share one penalty pair (ControlQP)
+          if (P.soft[r]) r1[r] = P.penalty_l1(r), r2[r] = P.penalty_l2(r);
         std::vector<bool> soft(P.soft.begin(), P.soft.begin() + mm);
         std::vector<int> pairs(mm, -1);
         for (int r = kThrustRows; r < mm; ++r) pairs[r] = p.c->row_pair(r);

@@ -1,6 +1,7 @@
 // Safety-critical controller: outer-loop QP (eq. 22) with thrust rows (eq. 18) and HOCBF rows
 // (eq. 21), then the DOB inner loop (eq. 15). See controller.hpp for the design.
 #include <sqam/controller.hpp>
+#include <sqam/detail/noinline.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -9,6 +10,8 @@
 
 namespace sqam {
 namespace {
+
+enum : std::uint8_t { kPairDead = 0, kPairSolve, kPairWait };  // PairState::todo
 
 using Clock = std::chrono::steady_clock;
 inline long long ns_between(Clock::time_point a, Clock::time_point b) noexcept {
@@ -120,7 +123,8 @@ ValidationError Controller::set_safety(const SafetySettings& safety) noexcept {
   bound_ = bound;
   qp_.settings().max_iterations = safety.qp_max_iterations;
   for (int j = 0; j < n_obs_; ++j) set_skip_distance(j);
-  pairs_.fill(PairState{});  // cold starts; the last step's terms were those of the old settings
+  pairs_.fill(PairState{});
+  pair_point_.fill(Vec3::Zero());  // cold starts (pairs_); the last step's terms were those of the old settings
   qp_warm_ = false;
   return {};
 }
@@ -153,19 +157,19 @@ ValidationError Controller::init(const AMSettings& model, const SafetySettings& 
   for (int i = 0; i < kNumRobotSQs; ++i) {
     robot_rho_[i] = am_.robot_sq(i).a().norm();
     if (i < kNumRotors) {
-      sq_in_frame_[i] = am_.propeller_pose_body(i);
       sq_frame_[i] = RobotFrame::Body;
-      reach_ = std::max(reach_, sq_in_frame_[i].t.norm() + robot_rho_[i]);
+      reach_ = std::max(reach_, sq_in_frame(i).t.norm() + robot_rho_[i]);
     } else {
       const int k = i - kNumRotors;
-      sq_in_frame_[i].R.setIdentity();
-      sq_in_frame_[i].t = Vec3(0.5 * arm.link_lengths[k], 0.0, 0.0);
+      link_sq_in_frame_[k].R.setIdentity();
+      link_sq_in_frame_[k].t = Vec3(0.5 * arm.link_lengths[k], 0.0, 0.0);
       sq_frame_[i] = k == 0 ? RobotFrame::Link1 : RobotFrame::Link2;
     }
   }
   reach_ = std::max(reach_, arm.mount.norm() + arm.link_lengths.sum() + std::max(robot_rho_[6], robot_rho_[7]));
   n_obs_ = 0;
   pairs_.fill(PairState{});
+  pair_point_.fill(Vec3::Zero());
   qp_warm_ = false;
   ready_ = true;
   if (reset(Vec6::Zero(), Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) != Error::None) {
@@ -192,6 +196,7 @@ ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) 
   n_obs_ = count;
   obs_enabled_.fill(true);
   pairs_.fill(PairState{});
+  pair_point_.fill(Vec3::Zero());
   qp_warm_ = false;
   return {};
 }
@@ -282,91 +287,94 @@ void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Err
 // The attached-frame Jacobians of one step (controller.hpp "Proxy point -> link frame"):
 // x(r) = p + R(phi) (t_F(theta) + R_F(theta) r) is affine in the attached point r, hence so are
 // J(r) and J_dot(r) xi_dot: J(r) = J(0) + sum_k r_k (J(e_k) - J(0)). The four point_kinematics
-// evaluations per frame are done once per step, when first needed.
-struct Controller::FrameJacobians {
-  explicit FrameJacobians(const KinematicsState& state) noexcept : ks(state) {}
-  void at(RobotFrame frame, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
-    const int f = static_cast<int>(frame);
-    if (!ready[f]) {
-      point_kinematics(ks, frame, Vec3::Zero(), base[f]);
-      for (int kk = 0; kk < 3; ++kk) {
-        PointKinematics pe;
-        point_kinematics(ks, frame, Vec3::Unit(kk), pe);
-        dJ[f][kk] = pe.J - base[f].J;
-        dx[f][kk] = pe.position - base[f].position;
-        db[f][kk] = pe.Jdot_xidot - base[f].Jdot_xidot;
-      }
-      ready[f] = true;
-    }
-    J = base[f].J;
-    jb = base[f].Jdot_xidot;
+// evaluations of a frame are done when the frame is first needed (once per step: pairs run in
+// frame order, controller.hpp).
+void Controller::FrameJacobians::at(RobotFrame f, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
+  if (frame != static_cast<int>(f)) {
+    point_kinematics(*ks, f, Vec3::Zero(), base);
     for (int kk = 0; kk < 3; ++kk) {
-      J.noalias() += r_frame[kk] * dJ[f][kk];
-      jb.noalias() += r_frame[kk] * db[f][kk];
+      PointKinematics pe;
+      point_kinematics(*ks, f, Vec3::Unit(kk), pe);
+      dJ[kk] = pe.J - base.J;
+      dx[kk] = pe.position - base.position;
+      db[kk] = pe.Jdot_xidot - base.Jdot_xidot;
     }
+    frame = static_cast<int>(f);
   }
-  // x(r) in F_W (after at() for the frame): affine in r like J.
-  Vec3 position(RobotFrame frame, const Vec3& r_frame) const noexcept {
-    const int f = static_cast<int>(frame);
-    Vec3 x = base[f].position;
-    for (int kk = 0; kk < 3; ++kk) x.noalias() += r_frame[kk] * dx[f][kk];
-    return x;
+  J = base.J;
+  jb = base.Jdot_xidot;
+  for (int kk = 0; kk < 3; ++kk) {
+    J.noalias() += r_frame[kk] * dJ[kk];
+    jb.noalias() += r_frame[kk] * db[kk];
   }
-  const KinematicsState& ks;
-  bool ready[3] = {false, false, false};
-  PointKinematics base[3];
-  Mat39 dJ[3][3];
-  Vec3 db[3][3];
-  Vec3 dx[3][3];
-};
+}
 
+Vec3 Controller::FrameJacobians::position(const Vec3& r_frame) const noexcept {
+  Vec3 x = base.position;
+  for (int kk = 0; kk < 3; ++kk) x.noalias() += r_frame[kk] * dx[kk];
+  return x;
+}
+
+// step() keeps its own frame small: the phases with large locals are SQAM_NOINLINE functions,
+// so only the proxies' chain (barrier_rows) is stacked on it (docs/firmware.md "Stack").
 Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   SQAM_STEP_NO_MALLOC_GUARD;
   StepTimer timer;
   out.info = ControlInfo{};
   out.info.h_min = std::numeric_limits<double>::infinity();
-  DynamicsTerms dyn;  // M^, C^ + G^, R, Q^-1, B^-1 of this step, shared with the DOB
-  if (!accept_input(in, dyn, out)) return out.info.status;
-  KinematicsState ks;  // all the trigonometry of the kinematics once per step
-  kinematics_state(am_, dyn, in.q, in.theta, in.theta_dot, ks);
-
-  const ControllerSettings& c = am_.settings().controller;
-  const Vec6 d_hat = dob_.d_hat(in.q, dyn);  // eq. 15, the value the inner loop applies below
-  ControlInput held;  // the targets of this step: the input's, or the held pose in Hold (supervisor)
-  const ControlInput& tin = supervised_input(in, held);
-  Vec6 v_ff, a_ff;  // the timed target's rate and acceleration (feed-forward)
-  feed_forward(tin, v_ff, a_ff);
-  const Vec6 e = q_d_ - in.q;
-  // q_ddot = K_d q_dot_d + u_q (eq. 15 with the target's acceleration)
-  const Vec6 u_q = a_ff - c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);
-  const Vec6 d_applied = dob_.dob_enabled() ? d_hat : Vec6::Zero();
-  // The arm's weight wrench, fed forward (SafetySettings::arm_weight_feedforward, dob.hpp w_model).
-  const Vec6 w_arm = safety_.arm_weight_feedforward ? arm_weight_wrench(am_, ks) : Vec6::Zero();
-  const Vec6 c0 = dyn.M * u_q + dyn.CG + w_arm - d_applied;
-  set_cost(tin, v_ff, out.info);  // eq. 22
-  thrust_rows(dyn, c0);    // eq. 18
+  if (!accept_input(in, dyn_, out)) return out.info.status;
+  // All the trigonometry of the kinematics once per step (kept for pair()).
+  kinematics_state(am_, dyn_, in.q, in.theta, in.theta_dot, last_ks_);
+  Vec6 d_hat, u_q, w_arm, a_ff;
+  prepare(in, d_hat, u_q, w_arm, a_ff, out.info);  // d^, targets, cost (eq. 22), thrust rows (eq. 18)
   timer.ta = Clock::now();
-  std::array<std::int16_t, kMaxPairs> new_row;  // pair -> row (or -1), for the warm start
-  const int m = barrier_rows(in, ks, u_q, new_row, out.info);  // eq. 13-14, 21
+  const int m = barrier_rows(in, u_q, out.info);  // eq. 13-14, 21
   out.info.barrier_rows = m - kThrustRows;
   timer.t1 = Clock::now();
-  ControlQP::WarmStart ws;
-  warm_start(new_row, ws);
+  warm_start();
   timer.t2 = Clock::now();
 
-  if (!solve_with_fallback(in, m, ws, out)) {  // eq. 22
-    if (out.info.status != Status::InvalidInput) hover_with_estimate(dyn, d_hat, w_arm, out);
+  if (!solve_with_fallback(in, m, out)) {  // eq. 22
+    if (out.info.status != Status::InvalidInput) hover_with_estimate(dyn_, d_hat, w_arm, out);
     timer.report(out.info, 2);
     return out.info.status;
   }
-  const Vec9 x = res_.x.head<9>();
   timer.t3 = Clock::now();
-
-  const DobOutput o = dob_.step(am_, dyn, d_hat, in.q, in.q_dot, q_d_, x.head<6>(), dt_, a_ff, w_arm);  // eq. 15
-  if (o.status != Status::Solved) {
-    fail(in, out, Status::InvalidInput, o.error);
+  if (!inner_loop(in, d_hat, w_arm, a_ff, out)) {
     timer.report(out.info, 3);
     return out.info.status;
+  }
+  timer.report(out.info, 4);
+  ++step_count_;
+  return out.info.status;
+}
+
+SQAM_NOINLINE void Controller::prepare(const ControlInput& in, Vec6& d_hat, Vec6& u_q, Vec6& w_arm, Vec6& a_ff,
+                                       ControlInfo& info) noexcept {
+  const ControllerSettings& c = am_.settings().controller;
+  d_hat = dob_.d_hat(in.q, dyn_);  // eq. 15, the value the inner loop applies
+  ControlInput held;  // the targets of this step: the input's, or the held pose in Hold (supervisor)
+  const ControlInput& tin = supervised_input(in, held);
+  Vec6 v_ff;  // the timed target's rate and acceleration (feed-forward)
+  feed_forward(tin, v_ff, a_ff);
+  const Vec6 e = q_d_ - in.q;
+  // q_ddot = K_d q_dot_d + u_q (eq. 15 with the target's acceleration)
+  u_q = a_ff - c.Kd.cwiseProduct(in.q_dot) + c.Kp.cwiseProduct(e);
+  const Vec6 d_applied = dob_.dob_enabled() ? d_hat : Vec6::Zero();
+  // The arm's weight wrench, fed forward (SafetySettings::arm_weight_feedforward, dob.hpp w_model).
+  w_arm = safety_.arm_weight_feedforward ? arm_weight_wrench(am_, last_ks_) : Vec6::Zero();
+  const Vec6 c0 = dyn_.M * u_q + dyn_.CG + w_arm - d_applied;
+  set_cost(tin, v_ff, info);  // eq. 22
+  thrust_rows(dyn_, c0);      // eq. 18
+}
+
+SQAM_NOINLINE bool Controller::inner_loop(const ControlInput& in, const Vec6& d_hat, const Vec6& w_arm, const Vec6& a_ff,
+                                          ControlOutput& out) noexcept {
+  const Vec9 x = res_.x.head<9>();
+  const DobOutput o = dob_.step(am_, dyn_, d_hat, in.q, in.q_dot, q_d_, x.head<6>(), dt_, a_ff, w_arm);  // eq. 15
+  if (o.status != Status::Solved) {
+    fail(in, out, Status::InvalidInput, o.error);
+    return false;
   }
   integrate_references(x);
   fill_output(o, x, out);
@@ -375,12 +383,10 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   supervise(in, out.info, o.tau);  // loss-of-control supervisor (controller_supervisor.cpp)
   out.info.mode = mode_;
   out.info.hold_reason = hold_reason_;
-  timer.report(out.info, 4);
-  ++step_count_;
-  return out.info.status;
+  return true;
 }
 
-bool Controller::accept_input(const ControlInput& in, DynamicsTerms& dyn, ControlOutput& out) noexcept {
+SQAM_NOINLINE bool Controller::accept_input(const ControlInput& in, DynamicsTerms& dyn, ControlOutput& out) noexcept {
   if (!ready_) {
     fail(in, out, Status::NotInitialized, Error::None);
     return false;
@@ -409,12 +415,8 @@ bool Controller::accept_input(const ControlInput& in, DynamicsTerms& dyn, Contro
   return true;
 }
 
-int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, const Vec6& u_q,
-                             std::array<std::int16_t, kMaxPairs>& new_row, ControlInfo& info) noexcept {
-  Vec9 xi_dot;
-  xi_dot << in.q_dot, in.theta_dot;
-  std::array<Pose3, kNumRobotSQs> sq_pose;
-  robot_sq_poses(am_, ks, sq_pose);
+int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInfo& info) noexcept {
+  const KinematicsState& ks = last_ks_;
   // Skip distance d_skip without the per-obstacle d_h (file comment "Pair skipping").
   const double v_bound = in.q_dot.head<3>().norm() + (ks.w.norm() + in.theta_dot.cwiseAbs().sum()) * reach_;
   const double T_h = safety_.skip_horizon_factor / am_.settings().controller.alpha_co + dt_;
@@ -423,106 +425,146 @@ int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, 
   // Margin of eq. 21 (MATH.md 11) from the observer-error bound of this step (dob_bound.hpp).
   const Vec6 b_err = bound_.bound();
   // The context pair() recomputes the terms from ("Footprint").
-  last_ks_ = ks;
-  last_xi_dot_ = xi_dot;
+  last_xi_dot_ << in.q_dot, in.theta_dot;
   last_u_q_ = u_q;
   last_b_err_ = b_err;
-  FrameJacobians frames(ks);
+  frames_.reset(ks);
   ControlQP::Problem& P = qp_.problem();
-  // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
-  // proxy_cold_budget the smallest bounding-ball gaps are solved, the others wait (SafetySettings).
-  enum : std::uint8_t { kDead = 0, kSolve, kWait };
-  std::array<std::uint8_t, kMaxPairs> what;
-  std::array<std::int16_t, kMaxPairs> cold;
-  std::array<double, kMaxPairs>& gap = gap_;
-  int n_cold = 0;
-  for (int i = 0; i < kNumRobotSQs; ++i) {
-    for (int j = 0; j < n_obs_; ++j) {
-      const int k = i * kMaxObstacles + j;
-      what[k] = kDead;
-      if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
-      gap[k] = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-      if (safety_.skip_far_pairs && gap[k] > d_skip + obs_dh_[j]) continue;
-      what[k] = kSolve;
-      if (!pairs_[k].warm) cold[n_cold++] = static_cast<std::int16_t>(k);
-    }
-  }
-  if (n_cold > safety_.proxy_cold_budget) {
-    const int b = safety_.proxy_cold_budget;
-    std::nth_element(cold.begin(), cold.begin() + b, cold.begin() + n_cold, [&gap](std::int16_t x, std::int16_t y) {
-      return gap[x] < gap[y] || (!(gap[y] < gap[x]) && x < y);
-    });
-    for (int p = b; p < n_cold; ++p) what[cold[p]] = kWait;
-  }
+  P.rho_linear[0] = safety_.slack_l1;  // every HOCBF row's slack penalties (ControlQP: shared)
+  P.rho_quadratic[0] = safety_.slack_l2;
+  mark_live_pairs(d_skip);
   int m = kThrustRows;
   for (int i = 0; i < kNumRobotSQs; ++i) {
-    for (int j = 0; j < n_obs_; ++j) {
-      const int k = i * kMaxObstacles + j;
-      new_row[k] = -1;
-      PairState& ps = pairs_[k];
-      ps.evaluated = false;
-      ps.in_qp = false;
-      ps.conservative = false;
-      if (what[k] == kDead) {
-        ps.warm = false;
-        continue;
-      }
-      PairTerms pt;  // this step's terms of the pair, not kept (file comment "Footprint")
-      if (what[k] == kSolve && locate_proxy(i, j, sq_pose[i], info)) {  // eq. 13-14
-        ++info.pairs_evaluated;
-        ps.warm = true;
-        ps.evaluated = true;
-        pt.point_local = ps.point_local;
-        pt.delta_x = ps.delta_x;
-        barrier_terms(i, j, xi_dot, frames, pt);
-        ps.h = pt.h;
-        if (pt.h < info.h_min) {
-          info.h_min = pt.h;
-          info.h_min_robot = i;
-          info.h_min_obstacle = j;
-        }
-      } else {  // waiting for its cold solve, or the proxy failed: the conservative row
-        ps.warm = false;
-        ps.conservative = true;
-        ++info.pairs_waiting;
-        ball_terms(i, j, xi_dot, frames, pt);
-      }
-      row_terms(u_q, b_err, pt);
-      if (!safety_.barrier_enabled) continue;
-      const double nrm = pt.A_co.norm();
-      const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
-      for (int kk = 0; kk < 9; ++kk) P.G(m, kk) = s * pt.A_co[kk];
-      P.h[m] = s * (pt.b_co - pt.sigma);
-      P.soft[m] = true;
-      P.rho_linear[m] = safety_.slack_l1;
-      P.rho_quadratic[m] = safety_.slack_l2;
-      row_norm_[m] = nrm > 1e-12 ? nrm : 1.0;
-      new_row[k] = static_cast<std::int16_t>(m);
-      row_pair_[m] = static_cast<std::int16_t>(k);
-      ps.in_qp = true;
-      ++m;
-    }
+    robot_sq_pose(am_, ks, i, sq_pose_);
+    for (int j = 0; j < n_obs_; ++j)
+      if (pair_row(i, j, m, u_q, b_err, info)) ++m;
   }
   P.m = m;
   return m;
 }
 
+SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
+  // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
+  // proxy_cold_budget the smallest bounding-ball gaps are solved, the others wait (SafetySettings).
+  // The gap is recomputed where the order needs it (the same expression, so the same value).
+  std::array<Vec3, kNumRobotSQs> centre;
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    Pose3 pose;
+    robot_sq_pose(am_, last_ks_, i, pose);
+    centre[i] = pose.t;
+  }
+  auto gap = [this, &centre](int k) {
+    const int i = k / kMaxObstacles, j = k % kMaxObstacles;
+    return (centre[i] - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
+  };
+  std::array<std::int16_t, kMaxPairs> cold;
+  int n_cold = 0;
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    for (int j = 0; j < n_obs_; ++j) {
+      const int k = i * kMaxObstacles + j;
+      PairState& ps = pairs_[k];
+      ps.todo = kPairDead;
+      if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
+      if (safety_.skip_far_pairs && gap(k) > d_skip + obs_dh_[j]) continue;
+      ps.todo = kPairSolve;
+      if (!ps.warm) cold[n_cold++] = static_cast<std::int16_t>(k);
+    }
+  }
+  if (n_cold > safety_.proxy_cold_budget) {
+    const int b = safety_.proxy_cold_budget;
+    std::nth_element(cold.begin(), cold.begin() + b, cold.begin() + n_cold, [&gap](std::int16_t x, std::int16_t y) {
+      const double gx = gap(x), gy = gap(y);
+      return gx < gy || (!(gy < gx) && x < y);
+    });
+    for (int p = b; p < n_cold; ++p) pairs_[cold[p]].todo = kPairWait;
+  }
+}
+
+// One pair of barrier_rows: its proxy (the deep call chain: this frame and locate_proxy's are
+// the only ones of the controller on it), then the row (write_row, its own frame).
+bool Controller::pair_row(int i, int j, int m, const Vec6& u_q, const Vec6& b_err, ControlInfo& info) noexcept {
+  PairState& ps = pairs_[i * kMaxObstacles + j];
+  ps.evaluated = false;
+  ps.in_qp = false;
+  ps.conservative = false;
+  ps.solved = false;
+  if (ps.todo == kPairDead) {
+    ps.warm = false;
+    return false;
+  }
+  Vec3 delta_x;
+  const bool located = ps.todo == kPairSolve && locate_proxy(i, j, delta_x, info);  // eq. 13-14
+  return write_row(i, j, m, located, delta_x, u_q, b_err, info);
+}
+
+SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, const Vec3& delta_x, const Vec6& u_q,
+                                         const Vec6& b_err, ControlInfo& info) noexcept {
+  const int k = i * kMaxObstacles + j;
+  PairState& ps = pairs_[k];
+  PairTerms pt;  // this step's terms of the pair, not kept (file comment "Footprint")
+  if (located) {
+    ++info.pairs_evaluated;
+    ps.warm = true;
+    ps.evaluated = true;
+    pt.point_local = pair_point_[k];
+    pt.delta_x = delta_x;
+    barrier_terms(i, j, last_xi_dot_, frames_, pt);
+    ps.near = pt.h <= safety_.skip_h_keep;
+    if (pt.h < info.h_min) {
+      info.h_min = pt.h;
+      info.h_min_robot = i;
+      info.h_min_obstacle = j;
+    }
+  } else {  // waiting for its cold solve, or the proxy failed: the conservative row
+    ps.warm = false;
+    ps.solved = false;
+    ps.conservative = true;
+    ++info.pairs_waiting;
+    ball_terms(i, j, last_xi_dot_, frames_, pt);
+  }
+  row_terms(u_q, b_err, pt);
+  if (!safety_.barrier_enabled) return false;
+  ControlQP::Problem& P = qp_.problem();
+  const double nrm = pt.A_co.norm();
+  const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
+  for (int kk = 0; kk < 9; ++kk) P.G(m, kk) = s * pt.A_co[kk];
+  P.h[m] = s * (pt.b_co - pt.sigma);
+  P.soft[m] = true;  // penalties: the shared pair (barrier_rows)
+  row_pair_[m] = static_cast<std::int16_t>(k);
+  ps.in_qp = true;
+  return true;
+}
+
 PairTerms Controller::pair(int i, int j) const noexcept {
   PairTerms pt;
   if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= kMaxObstacles) return pt;
-  const PairState& ps = pairs_[i * kMaxObstacles + j];
+  Pose3 pa;
+  robot_sq_pose(am_, last_ks_, i, pa);
+  FrameJacobians frames;
+  frames.reset(last_ks_);
+  recompute_terms(i, j, pa, frames, pt);
+  return pt;
+}
+
+void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt) const noexcept {
+  const int k = i * kMaxObstacles + j;
+  const PairState& ps = pairs_[k];
   pt.evaluated = ps.evaluated;
   pt.in_qp = ps.in_qp;
-  pt.h = ps.h;
-  pt.point_local = ps.point_local;
-  pt.delta_x = ps.delta_x;
-  if (!ps.evaluated && !ps.conservative) return pt;
-  FrameJacobians frames(last_ks_);
+  pt.point_local = pair_point_[k];
+  const Pose3& pb = obs_[j].pose;
+  if (ps.solved) {  // the proxy solver's Delta X (critical_proxy_impl, proximity.cpp): M r + o
+    const Mat3 M = pb.R.transpose() * pa.R;
+    const Vec3 o = pb.R.transpose() * (pa.t - pb.t);
+    pt.delta_x = M * pt.point_local + o;
+  } else {  // the held point at the step's poses (locate_proxy)
+    pt.delta_x.noalias() = pb.R.transpose() * (pa.R * pt.point_local + pa.t - pb.t);
+  }
+  if (!ps.evaluated && !ps.conservative) return;
   pt.conservative = ps.conservative;
   if (ps.conservative) ball_terms(i, j, last_xi_dot_, frames, pt);
   else barrier_terms(i, j, last_xi_dot_, frames, pt);
   row_terms(last_u_q_, last_b_err_, pt);
-  return pt;
 }
 
 void Controller::ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
@@ -530,7 +572,7 @@ void Controller::ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& fr
   // j's frame: SQ i lies in the ball (c_i, rho_i) and obstacle j in (t_j, rho_j), so h is a lower
   // bound of their distance and h >= 0 keeps them apart (SafetySettings::proxy_cold_budget).
   // grad h = n = Delta X_c / |Delta X_c|, hess h = (I - n n') / |Delta X_c|; the rows as eq. 21's.
-  const Vec3 r_frame = sq_in_frame_[i].t;
+  const Vec3 r_frame = sq_in_frame(i).t;
   Mat39 J;
   Vec3 jb;
   frames.at(sq_frame_[i], r_frame, J, jb);
@@ -538,7 +580,7 @@ void Controller::ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& fr
   pt.A_dx.noalias() = Rj.transpose() * J;
   const Vec3 b_dx = Rj.transpose() * jb;
   pt.point_local.setZero();  // the centre of SQ i
-  pt.delta_x.noalias() = Rj.transpose() * (frames.position(sq_frame_[i], r_frame) - obs_[j].pose.t);
+  pt.delta_x.noalias() = Rj.transpose() * (frames.position(r_frame) - obs_[j].pose.t);
   const double r = pt.delta_x.norm();
   const Vec3 n = r > 1e-12 ? Vec3(pt.delta_x / r) : Vec3::UnitZ();
   const double inv_r = r > 1e-12 ? 1.0 / r : 0.0;
@@ -549,37 +591,41 @@ void Controller::ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& fr
   pt.h_ddot_bias = n.dot(b_dx) + inv_r * (dx_dot.squaredNorm() - pt.h_dot * pt.h_dot);
 }
 
-bool Controller::locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept {
+SQAM_NOINLINE bool Controller::locate_proxy(int i, int j, Vec3& delta_x, ControlInfo& info) noexcept {
   const int k = i * kMaxObstacles + j;
+  const Pose3& sq_pose = sq_pose_;
   PairState& pt = pairs_[k];
+  Vec3& point = pair_point_[k];
   const bool warm = pt.warm;
   // Proxy refresh: every step while h <= h_keep; otherwise every proxy_refresh_period-th step
   // (staggered by pair), the point p(gamma_i) being held in between (gamma frozen, the
   // paper's own assumption for eq. 21) and h, Delta X evaluated at the current poses.
-  const bool refresh = !warm || pt.h <= safety_.skip_h_keep || safety_.proxy_refresh_period <= 1 ||
+  const bool refresh = !warm || pt.near || safety_.proxy_refresh_period <= 1 ||
                        (step_count_ + k) % safety_.proxy_refresh_period == 0;
   if (!refresh) {
-    pt.delta_x.noalias() = obs_[j].pose.R.transpose() * (sq_pose.R * pt.point_local + sq_pose.t - obs_[j].pose.t);
+    delta_x.noalias() = obs_[j].pose.R.transpose() * (sq_pose.R * point + sq_pose.t - obs_[j].pose.t);
     return true;
   }
   ProximitySettings ps;
   ps.max_iterations = warm ? safety_.proxy_iterations : safety_.proxy_cold_iterations;
   ps.compute_gamma = false;  // the rows need the point, not eq. 4's gamma
-  const Vec3 seed = pt.point_local;
+  const Vec3 seed = point;
   const CriticalProxy3 r =
       critical_proxy(am_.robot_sq(i), sq_pose, obs_[j].shape, obs_[j].pose, warm ? &seed : nullptr, ps);
   if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) return false;
   info.proxy_iterations += r.iterations;
   if (warm) ++info.proxy_warm_solves;
   else ++info.proxy_cold_solves;
-  pt.point_local = r.point_local;
-  pt.delta_x = r.point_in_b;
+  point = r.point_local;
+  pt.solved = true;
+  delta_x = r.point_in_b;
   return true;
 }
 
 void Controller::barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
   // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (file comment).
-  const Vec3 r_frame = sq_in_frame_[i].R * pt.point_local + sq_in_frame_[i].t;
+  const Pose3& in_frame = sq_in_frame(i);
+  const Vec3 r_frame = in_frame.R * pt.point_local + in_frame.t;
   Mat39 J;
   Vec3 jb;
   frames.at(sq_frame_[i], r_frame, J, jb);
@@ -695,27 +741,38 @@ void Controller::row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) co
                                            g.head<6>().cwiseAbs().dot(b_err)));
 }
 
-void Controller::warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept {
-  // The last working set, collision rows re-indexed by pair (rows shift as pairs come and go).
-  ws.size = 0;
-  if (!qp_warm_) return;
-  const ControlQP::WarmStart& last = res_.active_set;
-  for (int p = 0; p < last.size; ++p) {
-    const int r = last.rows[p];
-    int nr = -1;
-    if (r < kThrustRows) nr = r;
-    else if (r < last_m_) nr = new_row[row_pair_prev_[r]];
-    if (nr < 0) continue;
-    ws.rows[ws.size] = static_cast<std::int16_t>(nr);
-    ws.relaxed[ws.size] = last.relaxed[p];
-    ++ws.size;
-  }
+int Controller::new_row(int k) const noexcept {
+  // This step's rows are in pair order (barrier_rows): a binary search for pair k.
+  const std::int16_t* first = row_pair_.data() + kThrustRows;
+  const std::int16_t* last = row_pair_.data() + qp_.problem().m;
+  const std::int16_t* it = std::lower_bound(first, last, static_cast<std::int16_t>(k));
+  return (it != last && *it == k) ? static_cast<int>(it - row_pair_.data()) : -1;
 }
 
-bool Controller::solve_with_fallback(const ControlInput& in, int m, const ControlQP::WarmStart& ws,
-                                     ControlOutput& out) noexcept {
+void Controller::warm_start() noexcept {
+  // The last working set, collision rows re-indexed by pair (rows shift as pairs come and go),
+  // compacted in place (entry p moves to <= p). After a solve, solve_with_fallback stored the
+  // collision rows as kThrustRows + pair index.
+  ControlQP::WarmStart& ws = res_.active_set;
+  if (!qp_warm_) {
+    ws.size = 0;
+    return;
+  }
+  int n = 0;
+  for (int p = 0; p < ws.size; ++p) {
+    const int r = ws.rows[p];
+    const int nr = r < kThrustRows ? r : new_row(r - kThrustRows);
+    if (nr < 0) continue;
+    ws.rows[n] = static_cast<std::int16_t>(nr);
+    ws.relaxed[n] = ws.relaxed[p];
+    ++n;
+  }
+  ws.size = n;
+}
+
+SQAM_NOINLINE bool Controller::solve_with_fallback(const ControlInput& in, int m, ControlOutput& out) noexcept {
   ControlQP::Problem& P = qp_.problem();
-  const Status st = qp_.solve(res_, qp_warm_ ? &ws : nullptr);
+  const Status st = qp_.solve(res_, qp_warm_ ? &res_.active_set : nullptr);
   out.info.qp_status = st;
   out.info.qp_iterations = res_.info.iterations;
   if (st == Status::InvalidInput) {
@@ -741,18 +798,30 @@ bool Controller::solve_with_fallback(const ControlInput& in, int m, const Contro
     }
   } else {
     qp_warm_ = true;
-    last_m_ = m;
-    for (int r = kThrustRows; r < m; ++r) row_pair_prev_[r] = row_pair_[r];
+    // The largest slack in its row's own units: s |A_co|, the norm recomputed for the relaxed rows
+    // only (recompute_terms gives the row's terms bit for bit; rows are in robot SQ order).
+    Pose3 pa;
+    int pose_of = -1;
     for (int r = kThrustRows; r < m; ++r) {
-      const double s_raw = res_.slack[r] * row_norm_[r];
-      if (res_.slack[r] > 0.0) {
-        ++out.info.relaxed_rows;
-        out.info.slack = std::max(out.info.slack, s_raw);
-      }
+      if (!(res_.slack[r] > 0.0)) continue;
+      ++out.info.relaxed_rows;
+      const int k = row_pair_[r], i = k / kMaxObstacles;
+      if (i != pose_of) robot_sq_pose(am_, last_ks_, i, pa), pose_of = i;
+      PairTerms pt;
+      recompute_terms(i, k % kMaxObstacles, pa, frames_, pt);
+      const double nrm = pt.A_co.norm();
+      out.info.slack = std::max(out.info.slack, res_.slack[r] * (nrm > 1e-12 ? nrm : 1.0));
     }
   }
   out.info.active_rows = res_.info.active_set;
   for (int p = 0; p < res_.active_set.size; ++p) out.info.thrust_limits_active += res_.active_set.rows[p] < kThrustRows;
+  if (qp_warm_) {  // the working set by pair for the next step's warm start (warm_start)
+    ControlQP::WarmStart& ws = res_.active_set;
+    for (int p = 0; p < ws.size; ++p) {
+      const int r = ws.rows[p];
+      if (r >= kThrustRows) ws.rows[p] = static_cast<std::int16_t>(r < m ? kThrustRows + row_pair_[r] : -1);
+    }
+  }
   return true;
 }
 

@@ -56,19 +56,23 @@ void robot_sq_poses(const AerialManipulator& am, const Vec6& q, const Vec3& thet
 }
 
 void robot_sq_poses(const AerialManipulator& am, const KinematicsState& ks, std::array<Pose3, kNumRobotSQs>& out) noexcept {
+  for (int i = 0; i < kNumRobotSQs; ++i) robot_sq_pose(am, ks, i, out[i]);
+}
+
+void robot_sq_pose(const AerialManipulator& am, const KinematicsState& ks, int i, Pose3& out) noexcept {
   const Mat3& R = ks.R;
   const Vec3& p = ks.p;
-  for (int i = 0; i < kNumRotors; ++i) {
+  if (i < kNumRotors) {
     const Pose3& b = am.propeller_pose_body(i);
-    out[i].R.noalias() = R * b.R;
-    out[i].t.noalias() = p + R * b.t;
+    out.R.noalias() = R * b.R;
+    out.t.noalias() = p + R * b.t;
+    return;
   }
+  const int k = i - kNumRotors;
   const ArmFrames& f = ks.arm;
   const auto& l = am.settings().arm.link_lengths;
-  for (int k = 0; k < 2; ++k) {
-    out[6 + k].R.noalias() = R * f.link[k].R;
-    out[6 + k].t.noalias() = p + R * (f.link[k].t + 0.5 * l[k] * f.link[k].R.col(0));
-  }
+  out.R.noalias() = R * f.link[k].R;
+  out.t.noalias() = p + R * (f.link[k].t + 0.5 * l[k] * f.link[k].R.col(0));
 }
 
 Pose3 eef_pose(const AerialManipulator& am, const Vec6& q, const Vec3& theta) noexcept {

@@ -1,6 +1,7 @@
 // Proximity between posed superquadrics: critical proxy (min h_B over A's surface, used by the
 // collision HOCBF of eq. 13-14 and 21) and closest points. See proximity.hpp for the method.
 #include <sqam/proximity.hpp>
+#include <sqam/detail/noinline.hpp>
 #include <sqam/detail/float_compare.hpp>
 
 #include <Eigen/Geometry>
@@ -388,7 +389,7 @@ void offer_grid_minima(const double* vals, const Item& item, BestStarts<V, kN>& 
     const int n = Grid::neighbours(k, nb);
     bool local_min = true;
     for (int j = 0; j < n; ++j) local_min = local_min && vals[k] <= vals[nb[j]];
-    if (local_min) best.offer(item(k), vals[k]);
+    if (local_min && vals[k] < std::numeric_limits<double>::infinity()) best.offer(item(k), vals[k]);  // offer skips +inf
   }
 }
 
@@ -436,6 +437,59 @@ bool ray_crossing(const SQ& a, const typename Types<SQ>::Vec& c, const typename 
   return all_finite(y) && y.squaredNorm() > 0.0;
 }
 
+/// The cold starts of critical_proxy_impl (see the comment there), at most kCriticalProxyColdStarts,
+/// written to `starts`; returns their number. Its own frame (the seed grid's values), not the
+/// proxy solver's: the two are never on the stack together (docs/firmware.md "Stack").
+template <class SQ>
+SQAM_NOINLINE int cold_starts(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+                              typename Types<SQ>::Vec* starts) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  auto hb_of = [&](const Vec& r) {
+    typename SQ::Eval e;
+    b.eval(M * r + o, e, 0);
+    return e.h;
+  };
+  using Grid = SeedGrid<Ty::D>;
+  constexpr int kProxyStarts = 3, kMaxStarts = kCriticalProxyColdStarts, kRayStarts = kMaxStarts - kProxyStarts;
+  static_assert(kRayStarts > 0, "both seed families");
+  int n_starts = 0;
+  const Vec centre_b = M.transpose() * (-o);  // B's centre in A's frame
+  Vec towards = centre_b;
+  if (!(towards.squaredNorm() > 0.0)) towards = Vec::Unit(0);  // concentric
+  // A-centred family
+  BestStarts<Vec, kProxyStarts> fam_a;
+  fam_a.offer(towards, hb_of(radial(a, towards)));
+  double vals[Grid::count];  // reused by both families (the stack of a real-time step: docs/firmware.md)
+  auto dir_a = [&](int k) { return Vec(a.a().cwiseProduct(Grid::direction(k))); };
+  for (int k = 0; k < Grid::count; ++k) vals[k] = hb_of(radial(a, dir_a(k)));
+  offer_grid_minima<Grid>(vals, dir_a, fam_a);
+  // B-centred family (rays from B's centre; a ray that misses A gets +inf)
+  BestStarts<Vec, kRayStarts> fam_b;
+  const double n_c = gauge(a, centre_b);
+  auto ray = [&](int k) { return Vec(M.transpose() * b.a().cwiseProduct(Grid::direction(k))); };
+  // The crossing of ray k, recomputed for the grid's minima only (the same iteration, so the
+  // same point) rather than kept for every ray.
+  auto crossing = [&](int k) {
+    double t = 0.0;
+    ray_crossing(a, centre_b, ray(k), n_c, t);
+    return Vec(centre_b + t * ray(k));
+  };
+  for (int k = 0; k < Grid::count; ++k) {
+    double t = 0.0;
+    vals[k] = ray_crossing(a, centre_b, ray(k), n_c, t) ? hb_of(radial(a, Vec(centre_b + t * ray(k))))
+                                                        : std::numeric_limits<double>::infinity();
+  }
+  offer_grid_minima<Grid>(vals, crossing, fam_b);
+  for (int k = 0; k < fam_a.n; ++k) starts[n_starts++] = fam_a.item[k];
+  for (int k = 0; k < fam_b.n; ++k) {  // skip a ray seed on the ray of an A-centred start
+    bool dup = false;
+    for (int j = 0; j < fam_a.n; ++j) dup = dup || (fam_b.item[k].normalized() - starts[j].normalized()).norm() < 1e-6;
+    if (!dup) starts[n_starts++] = fam_b.item[k];
+  }
+  return n_starts;
+}
+
 // ----------------------------------------------------------------------------- critical proxy
 template <class SQ>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
@@ -455,11 +509,6 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
   }
   const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
   const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
-  auto hb_of = [&](const Vec& r) {
-    typename SQ::Eval e;
-    b.eval(M * r + o, e, 0);
-    return e.h;
-  };
 
   // Starts: the warm point; cold, two families of seeds, each ranked by h_B at its surface point:
   //  * A-centred: the direction to B's centre and the discrete local minima of h_B over a seed grid
@@ -473,67 +522,46 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
   // where its long axis leaves A (seen: h -1.74 vs -2.67 at eps <= 1). Along a ray from B's centre
   // h_B grows monotonically, so the global minimizer is the first crossing of some ray: the
   // B-centred grid samples exactly the part of A's surface where it can lie, at B's own scale.
-  using Grid = SeedGrid<Ty::D>;
-  constexpr int kProxyStarts = 3, kMaxStarts = kCriticalProxyColdStarts, kRayStarts = kMaxStarts - kProxyStarts;
+  constexpr int kMaxStarts = kCriticalProxyColdStarts;
   Vec starts[kMaxStarts];
   int n_starts = 0;
   if (warm && warm->squaredNorm() > 0.0) {
     starts[0] = *warm;
     n_starts = 1;
   } else {
-    const Vec centre_b = M.transpose() * (-o);  // B's centre in A's frame
-    Vec towards = centre_b;
-    if (!(towards.squaredNorm() > 0.0)) towards = Vec::Unit(0);  // concentric
-    // A-centred family
-    BestStarts<Vec, kProxyStarts> fam_a;
-    fam_a.offer(towards, hb_of(radial(a, towards)));
-    double vals[Grid::count], ts[Grid::count];
-    auto dir_a = [&](int k) { return Vec(a.a().cwiseProduct(Grid::direction(k))); };
-    for (int k = 0; k < Grid::count; ++k) vals[k] = hb_of(radial(a, dir_a(k)));
-    offer_grid_minima<Grid>(vals, dir_a, fam_a);
-    // B-centred family (rays from B's centre; a ray that misses A gets +inf)
-    BestStarts<Vec, kRayStarts> fam_b;
-    const double n_c = gauge(a, centre_b);
-    auto ray = [&](int k) { return Vec(M.transpose() * b.a().cwiseProduct(Grid::direction(k))); };
-    auto crossing = [&](int k) { return Vec(centre_b + ts[k] * ray(k)); };
-    for (int k = 0; k < Grid::count; ++k) {
-      vals[k] = ray_crossing(a, centre_b, ray(k), n_c, ts[k]) ? hb_of(radial(a, crossing(k)))
-                                                              : std::numeric_limits<double>::infinity();
-    }
-    offer_grid_minima<Grid>(vals, crossing, fam_b);
-    for (int k = 0; k < fam_a.n; ++k) starts[n_starts++] = fam_a.item[k];
-    for (int k = 0; k < fam_b.n; ++k) {  // skip a ray seed on the ray of an A-centred start
-      bool dup = false;
-      for (int j = 0; j < fam_a.n; ++j) dup = dup || (fam_b.item[k].normalized() - starts[j].normalized()).norm() < 1e-6;
-      if (!dup) starts[n_starts++] = fam_b.item[k];
-    }
+    n_starts = cold_starts(a, b, M, o, starts);
   }
 
-  ProxyLocal<SQ> best_run, run;
+  // The best run keeps only what the result reads (its point, not the whole RadialPoint).
+  ProxyLocal<SQ> run;
+  Vec best_r = Vec::Zero();
+  double psi = 0.0, dec = 0.0;
+  Status status = Status::IterationLimit;
   int it_total = 0;
   for (int k = 0; k < n_starts; ++k) {
     proxy_local(a, b, M, o, starts[k], st, run);
     it_total += run.it;
-    if (k == 0 || run.psi < best_run.psi) best_run = run;
+    if (k == 0 || run.psi < psi) {
+      best_r = run.rp.r;
+      psi = run.psi;
+      status = run.status;
+      dec = run.dec;
+    }
   }
-  const RadialPoint<SQ>& rp = best_run.rp;
-  const double psi = best_run.psi;
-  const Status status = best_run.status;
   const int it = it_total;
-  const double dec = best_run.dec;
 
   res.status = status;
   res.iterations = it;
   res.decrement = dec;
   res.h = psi;
-  res.point_local = rp.r;
-  res.point = pa.R * rp.r + pa.t;
-  res.point_in_b = M * rp.r + o;
+  res.point_local = best_r;
+  res.point = pa.R * best_r + pa.t;
+  res.point_in_b = M * best_r + o;
   if (st.compute_gamma) {
     if constexpr (SQ::Dim == 2) {
-      res.gamma[0] = a.gamma_of(rp.r);
+      res.gamma[0] = a.gamma_of(best_r);
     } else {
-      res.gamma = a.gamma_of(rp.r);
+      res.gamma = a.gamma_of(best_r);
     }
   }
   return res;

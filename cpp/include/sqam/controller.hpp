@@ -126,7 +126,7 @@ constexpr int kMaxPairs = kNumRobotSQs * kMaxObstacles;    ///< (robot SQ, obsta
 constexpr int kControlVars = 9;                            ///< x = [q_dot_d; theta_ddot_d]
 constexpr int kThrustRows = 12;
 constexpr int kMaxRows = kThrustRows + kMaxPairs;          ///< QP rows: thrust + one per pair
-using ControlQP = DenseQP<kControlVars, kMaxRows>;
+using ControlQP = DenseQP<kControlVars, kMaxRows, 1>;  ///< one penalty pair for every HOCBF row (slack_l1, slack_l2)
 using Vec9 = Eigen::Matrix<double, 9, 1>;
 
 /// Outer-loop settings beyond Table 2 (ControllerSettings holds the paper's gains).
@@ -430,24 +430,51 @@ class Controller {
   Vec6 safe_thrust(const Vec3& phi) const noexcept;
 
  private:
-  struct FrameJacobians;  // attached-frame Jacobians of one step (controller.cpp)
+  // Attached-frame Jacobians of one step (controller.cpp): the frame of the pairs being written,
+  // recomputed when the frame changes (pairs run robot SQ by robot SQ: the body's six discs, then
+  // link 1, then link 2, so each frame is computed once per step, when first needed).
+  struct FrameJacobians {
+    void reset(const KinematicsState& state) noexcept {
+      ks = &state;
+      frame = -1;
+    }
+    void at(RobotFrame f, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept;
+    Vec3 position(const Vec3& r_frame) const noexcept;  // x(r) in F_W of the frame of the last at()
+    const KinematicsState* ks = nullptr;
+    int frame = -1;
+    PointKinematics base;
+    Mat39 dJ[3];
+    Vec3 db[3];
+    Vec3 dx[3];
+  };
 
   // The phases of step(), in order (file comment). accept_input and solve_with_fallback return
   // false after fail() has written the safe command.
   bool accept_input(const ControlInput& in, DynamicsTerms& dyn, ControlOutput& out) noexcept;
-  bool locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept;
+  void prepare(const ControlInput& in, Vec6& d_hat, Vec6& u_q, Vec6& w_arm, Vec6& a_ff, ControlInfo& info) noexcept;
+  bool inner_loop(const ControlInput& in, const Vec6& d_hat, const Vec6& w_arm, const Vec6& a_ff, ControlOutput& out) noexcept;
+  bool locate_proxy(int i, int j, Vec3& delta_x, ControlInfo& info) noexcept;
   void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept;
   void ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
+  // The last step's terms of pair (i, j) (pair(), the norms of relaxed rows), pa = SQ i's pose.
+  void recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
   void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
   void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm, ControlOutput& out) const noexcept;
   void thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept;
   // Proxies (eq. 13-14) and the HOCBF rows (eq. 21) of every live pair, in pair order.
-  int barrier_rows(const ControlInput& in, const KinematicsState& ks, const Vec6& u_q,
-                   std::array<std::int16_t, kMaxPairs>& new_row, ControlInfo& info) noexcept;
-  void warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept;
-  bool solve_with_fallback(const ControlInput& in, int m, const ControlQP::WarmStart& ws, ControlOutput& out) noexcept;
+  int barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInfo& info) noexcept;
+  void mark_live_pairs(double d_skip) noexcept;  // PairState::todo, the cold budget
+  bool pair_row(int i, int j, int m, const Vec6& u_q, const Vec6& b_err, ControlInfo& info) noexcept;  // one pair of barrier_rows
+  bool write_row(int i, int j, int m, bool solved, const Vec3& delta_x, const Vec6& u_q, const Vec6& b_err,
+                 ControlInfo& info) noexcept;
+  int new_row(int k) const noexcept;  // this step's row of pair k, or -1
+  const Pose3& sq_in_frame(int i) const noexcept {  // robot SQ i's pose in its body/link frame
+    return i < kNumRotors ? am_.propeller_pose_body(i) : link_sq_in_frame_[i - kNumRotors];
+  }
+  void warm_start() noexcept;  // the last working set, re-indexed, in place in res_.active_set
+  bool solve_with_fallback(const ControlInput& in, int m, ControlOutput& out) noexcept;
   void integrate_references(const Vec9& x) noexcept;
   void fill_output(const DobOutput& o, const Vec9& x, ControlOutput& out) const noexcept;
   void fail(const ControlInput& in, ControlOutput& out, Status st, Error e) noexcept;
@@ -473,31 +500,38 @@ class Controller {
   std::array<double, kMaxObstacles> obs_dh_{};      // d_h of the file comment
   std::array<bool, kMaxObstacles> obs_enabled_{};   // slot seen by step()
   std::array<double, kNumRobotSQs> robot_rho_{};
-  std::array<Pose3, kNumRobotSQs> sq_in_frame_{};   // robot SQ pose in its body/link frame
+  std::array<Pose3, 2> link_sq_in_frame_{};        // link SQ k's pose in its link frame (discs: the model's)
   std::array<RobotFrame, kNumRobotSQs> sq_frame_{};
   double reach_ = 0.0;
 
-  // What a pair keeps between steps (file comment "Footprint").
+  // What a pair keeps between steps (file comment "Footprint"): its proxy point (pair_point_)
+  // and these flags, 25 B. Neither Delta X nor h nor the row's norm is kept: the step computes
+  // them while it writes the pair's row and pair() recomputes them (Delta X by the same
+  // expression: the proxy solver's M r + o after a solve, the held point's pose otherwise); the
+  // refresh rule needs only whether h <= skip_h_keep.
   struct PairState {
-    Vec3 point_local = Vec3::Zero();  // p(gamma_i) in SQ i's frame [m]
-    Vec3 delta_x = Vec3::Zero();      // Delta X in obstacle j's frame [m]
-    double h = 0.0;                   // eq. 14 at the proxy [-]
-    bool evaluated = false;           // proxy computed in the last step
-    bool in_qp = false;               // its row was in the last step's QP
-    bool warm = false;                // point_local seeds the next proxy solve
-    bool conservative = false;        // its row was the bounding-ball one (waiting)
+    bool near : 1;          // h <= skip_h_keep at the last evaluation (refresh every step)
+    bool evaluated : 1;     // proxy computed in the last step
+    bool in_qp : 1;         // its row was in the last step's QP
+    bool warm : 1;          // the point seeds the next proxy solve
+    bool conservative : 1;  // its row was the bounding-ball one (waiting)
+    bool solved : 1;        // the last step solved the proxy (Delta X = the solver's)
+    std::uint8_t todo : 2;  // this step: dead / solve / wait (barrier_rows)
   };
   std::array<PairState, kMaxPairs> pairs_{};
+  std::array<Vec3, kMaxPairs> pair_point_{};  // p(gamma_i) in SQ i's frame [m]
   std::array<std::int16_t, kMaxRows> row_pair_{};       // QP row -> pair, this step
-  std::array<std::int16_t, kMaxRows> row_pair_prev_{};  // ... of the step the warm start comes from
-  std::array<double, kMaxRows> row_norm_{};             // |A_co| of each HOCBF row
-  // The last step's context of the rows, for pair()'s recomputation.
+  // The last step's context of the rows, for pair()'s recomputation; step() computes its
+  // kinematic state here (not on the stack).
   KinematicsState last_ks_;
   Vec9 last_xi_dot_ = Vec9::Zero();
   Vec6 last_u_q_ = Vec6::Zero();
   Vec6 last_b_err_ = Vec6::Zero();
-  std::array<double, kMaxPairs> gap_{};  // bounding-ball gap of each live pair, this step (budget order)
-  int last_m_ = 0;
+  // Per-step scratch, kept in the object so that step()'s stack stays small (docs/firmware.md
+  // "Stack"); no meaning between steps.
+  DynamicsTerms dyn_;   // M^, C^ + G^, R, Q^-1, B^-1 of this step, shared with the DOB
+  Pose3 sq_pose_;       // robot SQ i's pose in F_W while barrier_rows writes its pairs
+  FrameJacobians frames_;
   std::uint64_t step_count_ = 0;
   double last_skip_ = 0.0;
 

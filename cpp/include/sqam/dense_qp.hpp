@@ -77,14 +77,18 @@ struct DenseQPSettings {
 };
 
 /// Problem data, filled in place (the controller writes rows directly). Only the leading
-/// n x n / m x n / n / m blocks are read.
-template <int NMax, int MMax>
+/// n x n / m x n / n / m blocks are read. RhoRows: MMax (default), a penalty pair per row; 1,
+/// one pair for every soft row (rho_linear[0], rho_quadratic[0]: the controller's, whose soft rows
+/// share the safety settings' penalties; 4 kB less at <9, 252>).
+template <int NMax, int MMax, int RhoRows = MMax>
 struct DenseQPProblem {
   static_assert(NMax > 0 && MMax >= 0, "capacities must be positive");
+  static_assert(RhoRows == MMax || RhoRows == 1, "penalties per row (RhoRows = MMax) or shared (RhoRows = 1)");
   using VecN = Eigen::Matrix<double, NMax, 1>;
   using MatN = Eigen::Matrix<double, NMax, NMax>;
   using MatG = Eigen::Matrix<double, MMax == 0 ? 1 : MMax, NMax, Eigen::RowMajor>;
   using VecM = Eigen::Matrix<double, MMax == 0 ? 1 : MMax, 1>;
+  using VecRho = Eigen::Matrix<double, RhoRows == 0 ? 1 : RhoRows, 1>;
 
   int n = 0;                  ///< number of variables, 1 <= n <= NMax [-]
   int m = 0;                  ///< number of rows of G, 0 <= m <= MMax [-]
@@ -97,8 +101,11 @@ struct DenseQPProblem {
   VecN lb = VecN::Constant(-std::numeric_limits<double>::infinity());  ///< lower bounds on x (-inf = none) [x]
   VecN ub = VecN::Constant(std::numeric_limits<double>::infinity());   ///< upper bounds on x (+inf = none) [x]
   std::array<bool, (MMax == 0 ? 1 : MMax)> soft{};  ///< row i may be relaxed
-  VecM rho_linear = VecM::Zero();     ///< l1 weight rho1 of a soft row's slack [cost / h]
-  VecM rho_quadratic = VecM::Zero();  ///< l2 weight rho2 of a soft row's slack [cost / h^2]
+  VecRho rho_linear = VecRho::Zero();     ///< l1 weight rho1 of a soft row's slack [cost / h]
+  VecRho rho_quadratic = VecRho::Zero();  ///< l2 weight rho2 of a soft row's slack [cost / h^2]
+  /// The penalties of row i (the shared pair when RhoRows = 1).
+  double penalty_l1(int i) const noexcept { return rho_linear[RhoRows == 1 ? 0 : i]; }
+  double penalty_l2(int i) const noexcept { return rho_quadratic[RhoRows == 1 ? 0 : i]; }
 };
 
 /// Working set of a solve, in the combined row numbering: i < m is row i of G,
@@ -143,14 +150,14 @@ struct DenseQPResult {
 
 /// Check a problem without solving it: sizes, finiteness, signs of the penalties, lb <= ub,
 /// and positive definiteness of P (Cholesky). O(n^3 + m n); may be called from set-up code.
-template <int NMax, int MMax>
-ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept;
+template <int NMax, int MMax, int RhoRows>
+ValidationError validate(const DenseQPProblem<NMax, MMax, RhoRows>& p) noexcept;
 
 /// The solver: problem data plus a fixed-size workspace. sizeof (x86-64 and Cortex-M7 alike):
 /// DenseQP<9, 252>, the controller's, 42,416 B of which the Problem is 25,328 B and the Result
 /// (a separate object) 5,104 B; DenseQP<16, 256> 70,096 B, Problem 41,616 B. Allocate it once,
 /// e.g. with std::make_unique, at set-up. Not thread-safe; use one instance per thread.
-template <int NMax = 16, int MMax = 256>
+template <int NMax = 16, int MMax = 256, int RhoRows = MMax>
 class DenseQP {
  public:
   static constexpr int kNMax = NMax;
@@ -161,7 +168,7 @@ class DenseQP {
   static constexpr double kLambdaMax = 1e13;
   /// A null-space step of a dependent row longer than kRayMax times that scale is a Farkas ray.
   static constexpr double kRayMax = 1e10;
-  using Problem = DenseQPProblem<NMax, MMax>;
+  using Problem = DenseQPProblem<NMax, MMax, RhoRows>;
   using Result = DenseQPResult<NMax, MMax>;
   using WarmStart = DenseQPWarmStart<NMax, MMax>;
   using VecN = Eigen::Matrix<double, NMax, 1>;
@@ -191,7 +198,7 @@ class DenseQP {
   static constexpr int kK = NMax + 1;
   enum RowKind : std::uint8_t { kOff = 0, kHard, kSoft };
   enum RowState : std::uint8_t { kInactive = 0, kFree, kAtBound, kRelaxedQuad };
-  // ready_: how row i's w_ / d_ were formed this solve (rho2() rounds accordingly).
+  // rb_[i].ready: how row i's w_ / d_ were formed this solve (rho2() rounds accordingly).
   enum RowReady : std::uint8_t { kNotReady = 0, kReadyTransformed, kReadyReused };
 
   Status solve_impl(Result& out, const WarmStart* warm) noexcept;
@@ -215,7 +222,7 @@ class DenseQP {
   double rho2(int i, double nrm2) const noexcept;
   double rho2(int i) const noexcept;
   /// Normalized rho1 of a transform()ed row (0 unless soft): rho1_i w_i.
-  double rho1(int i) const noexcept { return kind_[i] == kSoft ? prob_.rho_linear[i] * w_[i] : 0.0; }
+  double rho1(int i) const noexcept { return rb_[i].kind == kSoft ? prob_.penalty_l1(i) * w_[i] : 0.0; }
   void primal_residuals() noexcept;
   bool ensure_norm(int i) noexcept;
   Status reject(Result& out) noexcept;
@@ -261,12 +268,19 @@ class DenseQP {
   VecR d_ = VecR::Zero();        // normalized right-hand sides
   VecR w_ = VecR::Zero();        // |g_i L^-T|: y_i = lambda_i / w_i, s_i = w_i * normalized slack
   VecR res_ = VecR::Zero();      // h_i - g_i x at the current iterate (x-space)
-  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check (lazy, normed_)
+  VecR gn2_ = VecR::Zero();      // |g_i|^2 (x-space), scales the primal check (lazy, rb_[i].normed)
   VecN inv_diag_ = VecN::Zero(); // 1 / L_jj
   VecN x_ = VecN::Zero();        // primal iterate
-  std::array<std::uint8_t, kRowsMax> ready_{};  // row i has been transform()ed this solve
-  std::array<std::uint8_t, kRowsMax> dep_{};    // row i is treated as dependent this solve
-  std::array<std::uint8_t, kRowsMax> normed_{}; // gn2_[i] and the zero-row test are current
+  // Per-row flags in one byte (sizeof: 1 B a row instead of 4): kind (RowKind), ready (how row i
+  // was transform()ed this solve, RowReady), dep (treated as dependent this solve), normed (gn2_[i]
+  // and the zero-row test are current).
+  struct RowBits {
+    std::uint8_t kind : 2;
+    std::uint8_t ready : 2;
+    std::uint8_t dep : 1;
+    std::uint8_t normed : 1;
+  };
+  std::array<RowBits, kRowsMax> rb_{};
   // The last solve's factor rows (a warm start reuses the leading positions whose rows are
   // bit-identical, with the same P): row indices and copies of their G rows, and P.
   int cache_n_ = 0;
@@ -279,7 +293,6 @@ class DenseQP {
   int nc_ = 0;
   bool input_bad_ = false;    // a non-finite row (or an overflowing product) was met
   bool rows_checked_ = false; // the first residual pass of this solve checked every row
-  std::array<std::uint8_t, kRowsMax> kind_{};
   std::array<std::uint8_t, kRowsMax> state_{};
   double lam_scale_ = 1.0;            // natural size of the normalized multipliers
   bool zero_row_relaxed_ = false;     // a soft 0 x <= h row with h < 0
@@ -308,5 +321,7 @@ extern template class DenseQP<16, 256>;
 extern template ValidationError validate<16, 256>(const DenseQPProblem<16, 256>&) noexcept;
 extern template class DenseQP<9, 252>;
 extern template ValidationError validate<9, 252>(const DenseQPProblem<9, 252>&) noexcept;
+extern template class DenseQP<9, 252, 1>;
+extern template ValidationError validate<9, 252, 1>(const DenseQPProblem<9, 252, 1>&) noexcept;
 
 }  // namespace sqam

@@ -92,6 +92,8 @@ void kinematics_state(const AerialManipulator& am, const DynamicsTerms& dyn, con
 void point_kinematics(const KinematicsState& ks, RobotFrame frame, const Vec3& r_local, PointKinematics& out) noexcept;
 /// robot_sq_poses at a precomputed state (same result bit for bit).
 void robot_sq_poses(const AerialManipulator& am, const KinematicsState& ks, std::array<Pose3, kNumRobotSQs>& out) noexcept;
+/// Robot SQ i's pose alone (0 <= i < kNumRobotSQs), the same bits as robot_sq_poses' entry i.
+void robot_sq_pose(const AerialManipulator& am, const KinematicsState& ks, int i, Pose3& out) noexcept;
 
 /// The generalized force [N; N m, Euler-angle coordinates] that holds the arm's weight: its
 /// point masses m_k (link midpoints, end-effector; ArmSettings) at body positions s_k give

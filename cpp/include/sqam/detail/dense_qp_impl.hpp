@@ -165,8 +165,8 @@ void backward(const Mat& L, double* b, int n, bool diagonal) noexcept {
 namespace detail {
 /// validate() with the Cholesky factor as output; `rows` = false skips the O(mn) scan of G and
 /// h (solve() detects non-finite rows from their norms and only then rescans).
-template <int NMax, int MMax>
-ValidationError validate_core(const DenseQPProblem<NMax, MMax>& p, typename DenseQPProblem<NMax, MMax>::MatN& L,
+template <int NMax, int MMax, int RhoRows>
+ValidationError validate_core(const DenseQPProblem<NMax, MMax, RhoRows>& p, typename DenseQPProblem<NMax, MMax, RhoRows>::MatN& L,
                               bool rows) noexcept {
   using VE = ValidationError;
   if (p.n < 1 || p.n > NMax) return VE{Error::InvalidDimension, "n", -1, double(p.n)};
@@ -186,7 +186,7 @@ ValidationError validate_core(const DenseQPProblem<NMax, MMax>& p, typename Dens
       if (!detail::finite(p.h[i])) return VE{Error::NonFiniteInput, "h", i, p.h[i]};
     }
     if (p.soft[i]) {
-      const double r1 = p.rho_linear[i], r2 = p.rho_quadratic[i];
+      const double r1 = p.penalty_l1(i), r2 = p.penalty_l2(i);
       if (!detail::finite(r1) || r1 < 0.0) return VE{Error::InvalidParameter, "rho_linear", i, r1};
       if (!detail::finite(r2) || r2 < 0.0) return VE{Error::InvalidParameter, "rho_quadratic", i, r2};
     }
@@ -210,14 +210,14 @@ ValidationError validate_core(const DenseQPProblem<NMax, MMax>& p, typename Dens
 }
 }  // namespace detail
 
-template <int NMax, int MMax>
-ValidationError validate(const DenseQPProblem<NMax, MMax>& p) noexcept {
-  typename DenseQPProblem<NMax, MMax>::MatN L;
+template <int NMax, int MMax, int RhoRows>
+ValidationError validate(const DenseQPProblem<NMax, MMax, RhoRows>& p) noexcept {
+  typename DenseQPProblem<NMax, MMax, RhoRows>::MatN L;
   return detail::validate_core(p, L, true);
 }
 
-template <int NMax, int MMax>
-ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& s) noexcept {
+template <int NMax, int MMax, int RhoRows>
+ValidationError DenseQP<NMax, MMax, RhoRows>::setup(int n, int m, const DenseQPSettings& s) noexcept {
   if (n < 1 || n > NMax) return {Error::InvalidDimension, "n", -1, double(n)};
   if (m < 0 || m > MMax) return {Error::InvalidDimension, "m", -1, double(m)};
   if (s.max_iterations < 1) return {Error::InvalidParameter, "max_iterations", -1, double(s.max_iterations)};
@@ -254,8 +254,8 @@ ValidationError DenseQP<NMax, MMax>::setup(int n, int m, const DenseQPSettings& 
 // time it enters the working set. A row that is never violated costs one dot product per
 // primal check and nothing else. Non-finite rows are caught by the first residual pass (a NaN
 // or Inf entry of G or h makes h_i - g_i x non-finite for any finite x) and by seed().
-template <int NMax, int MMax>
-bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
+template <int NMax, int MMax, int RhoRows>
+bool DenseQP<NMax, MMax, RhoRows>::build(Result& out) noexcept {
   const ValidationError e = detail::validate_core(prob_, Lp_, false);
   if (!e.ok()) {
     out.error = e;
@@ -275,19 +275,21 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
   zero_row_infeasible_ = false;
   input_bad_ = false;
   rows_checked_ = false;
-  for (int i = 0; i < m; ++i) kind_[i] = p.soft[i] ? kSoft : kHard;
+  for (int i = 0; i < m; ++i) rb_[i].kind = p.soft[i] ? kSoft : kHard;
   std::fill_n(state_.begin(), rows_, std::uint8_t(kInactive));
-  std::fill_n(ready_.begin(), rows_, std::uint8_t(0));
-  std::fill_n(dep_.begin(), rows_, std::uint8_t(0));
-  std::fill_n(normed_.begin(), m, std::uint8_t(0));
+  for (int i = 0; i < rows_; ++i) {
+    rb_[i].ready = kNotReady;
+    rb_[i].dep = 0;
+    if (i < m) rb_[i].normed = 0;
+  }
   if (p.has_bounds) {
     const double inf = std::numeric_limits<double>::infinity();
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      kind_[iu] = p.ub[j] >= inf ? kOff : kHard;  // ub = +inf: no upper bound
-      kind_[il] = p.lb[j] <= -inf ? kOff : kHard;
+      rb_[iu].kind = p.ub[j] >= inf ? kOff : kHard;  // ub = +inf: no upper bound
+      rb_[il].kind = p.lb[j] <= -inf ? kOff : kHard;
       gn2_[iu] = gn2_[il] = 1.0;
-      normed_[iu] = normed_[il] = 1;
+      rb_[iu].normed = rb_[il].normed = 1;
     }
   }
   return true;
@@ -296,22 +298,22 @@ bool DenseQP<NMax, MMax>::build(Result& out) noexcept {
 // |g_i|^2 of row i < m on first use, and the zero-row test: 0 x <= h holds for every x if
 // h >= 0 and for none if h < 0 (hard: infeasible; soft: relaxed by -h). False if the row is
 // off (zero) or not finite (input_bad_).
-template <int NMax, int MMax>
-bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
-  if (normed_[i]) return kind_[i] != kOff;
-  normed_[i] = 1;
+template <int NMax, int MMax, int RhoRows>
+bool DenseQP<NMax, MMax, RhoRows>::ensure_norm(int i) noexcept {
+  if (rb_[i].normed) return rb_[i].kind != kOff;
+  rb_[i].normed = 1;
   const Problem& p = prob_;
   const double* g = p.G.data() + i * NMax;
   const double g2 = detail::dot(g, g, n_);
   gn2_[i] = g2;
   if (!detail::finite(g2) || !detail::finite(p.h[i])) {
     input_bad_ = true;
-    kind_[i] = kOff;
+    rb_[i].kind = kOff;
     return false;
   }
   const double zero = set_.zero_row_tol;
   if (!(g2 > zero * zero)) {
-    kind_[i] = kOff;
+    rb_[i].kind = kOff;
     if (p.h[i] < 0.0) (p.soft[i] ? zero_row_relaxed_ : zero_row_infeasible_) = true;
     return false;
   }
@@ -320,13 +322,13 @@ bool DenseQP<NMax, MMax>::ensure_norm(int i) noexcept {
 
 // Why the rows were rejected: validate() names a NaN / Inf entry; a finite row whose product
 // with x overflows is named by its residual.
-template <int NMax, int MMax>
-Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
+template <int NMax, int MMax, int RhoRows>
+Status DenseQP<NMax, MMax, RhoRows>::reject(Result& out) noexcept {
   out.error = validate(prob_);
   if (out.error.ok()) {
     int bad = 0;
     for (int i = 0; i < prob_.m; ++i)
-      if (!detail::finite(res_[i]) || (normed_[i] && !detail::finite(gn2_[i]))) {
+      if (!detail::finite(res_[i]) || (rb_[i].normed && !detail::finite(gn2_[i]))) {
         bad = i;
         break;
       }
@@ -336,8 +338,8 @@ Status DenseQP<NMax, MMax>::reject(Result& out) noexcept {
   return invalid_result(out);
 }
 
-template <int NMax, int MMax>
-Status DenseQP<NMax, MMax>::invalid_result(Result& out) noexcept {
+template <int NMax, int MMax, int RhoRows>
+Status DenseQP<NMax, MMax, RhoRows>::invalid_result(Result& out) noexcept {
   out.status = Status::InvalidInput;
   out.x.setZero();
   out.y.setZero();
@@ -351,8 +353,8 @@ Status DenseQP<NMax, MMax>::invalid_result(Result& out) noexcept {
 // Row i in u-space, unnormalized: a = L^-1 g_i' (g_i of a bound row is +-e_j); returns |a|^2.
 // transform() and every later reader of the normalized row m_i = a / |a| (row_m) go through
 // here, so the row is recomputed with the same operations in the same order (same bits).
-template <int NMax, int MMax>
-double DenseQP<NMax, MMax>::row_raw(int i, double* a) const noexcept {
+template <int NMax, int MMax, int RhoRows>
+double DenseQP<NMax, MMax, RhoRows>::row_raw(int i, double* a) const noexcept {
   const Problem& p = prob_;
   const int n = n_, m = p.m;
   double e_j[NMax];
@@ -387,8 +389,8 @@ double DenseQP<NMax, MMax>::row_raw(int i, double* a) const noexcept {
 
 // The normalized row m_i (|m_i| = 1) of a transform()ed row: a * (1 / w_i), w_i = |a|. Returns
 // |a|^2. O(n) for a diagonal P, O(n^2 / 2) for a dense one; nothing per row is stored.
-template <int NMax, int MMax>
-double DenseQP<NMax, MMax>::row_m(int i, double* mi) const noexcept {
+template <int NMax, int MMax, int RhoRows>
+double DenseQP<NMax, MMax, RhoRows>::row_m(int i, double* mi) const noexcept {
   const double nrm2 = row_raw(i, mi);
   const double inv = 1.0 / w_[i];
   for (int k = 0; k < n_; ++k) mi[k] *= inv;
@@ -398,25 +400,25 @@ double DenseQP<NMax, MMax>::row_m(int i, double* mi) const noexcept {
 // Normalized rho2 of a transform()ed row (0 unless soft): rho2_i w_i^2, rounded as it was
 // first formed (transform(): rho2 |a|^2 with nrm2 = |a|^2 from row_raw / row_m; a row taken over
 // from the last factor in seed(): rho2 w w). rho2(i) recomputes |a|^2 when it is needed.
-template <int NMax, int MMax>
-double DenseQP<NMax, MMax>::rho2(int i, double nrm2) const noexcept {
-  if (kind_[i] != kSoft) return 0.0;
-  const double r = prob_.rho_quadratic[i];
-  return ready_[i] == kReadyReused ? r * w_[i] * w_[i] : r * nrm2;
+template <int NMax, int MMax, int RhoRows>
+double DenseQP<NMax, MMax, RhoRows>::rho2(int i, double nrm2) const noexcept {
+  if (rb_[i].kind != kSoft) return 0.0;
+  const double r = prob_.penalty_l2(i);
+  return rb_[i].ready == kReadyReused ? r * w_[i] * w_[i] : r * nrm2;
 }
 
-template <int NMax, int MMax>
-double DenseQP<NMax, MMax>::rho2(int i) const noexcept {
-  if (kind_[i] != kSoft) return 0.0;
-  if (ready_[i] == kReadyReused) return rho2(i, 0.0);
+template <int NMax, int MMax, int RhoRows>
+double DenseQP<NMax, MMax, RhoRows>::rho2(int i) const noexcept {
+  if (rb_[i].kind != kSoft) return 0.0;
+  if (rb_[i].ready == kReadyReused) return rho2(i, 0.0);
   double a[NMax];
   return rho2(i, row_raw(i, a));
 }
 
 // m_i' = L^-1 g_i', normalized to |m_i| = 1; d_i = (h_i + m_i v) / |m_i| (unnormalized m_i).
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::transform(int i) noexcept {
-  if (ready_[i]) return;
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::transform(int i) noexcept {
+  if (rb_[i].ready) return;
   const Problem& p = prob_;
   const int n = n_, m = p.m;
   double hi;
@@ -439,12 +441,12 @@ void DenseQP<NMax, MMax>::transform(int i) noexcept {
   d_[i] = hi * inv + mv;
   lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
   w_[i] = nrm;
-  ready_[i] = kReadyTransformed;
+  rb_[i].ready = kReadyTransformed;
 }
 
 // x = L^-T (u - v) and the residuals h_i - g_i x of every enabled row.
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::primal_residuals() noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::primal_residuals() noexcept {
   const Problem& p = prob_;
   const int n = n_, m = p.m;
   for (int c = 0; c < n; ++c) x_[c] = u_[c] - v_[c];
@@ -459,7 +461,7 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
   for (; i + 4 <= m; i += 4) {
     std::uint8_t kd[4], sa[4];
     for (int r = 0; r < 4; ++r) {
-      kd[r] = kind_[i + r];
+      kd[r] = rb_[i + r].kind;
       sa[r] = state_[i + r];
     }
     double gx[4];
@@ -473,7 +475,7 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
     }
   }
   for (; i < m; ++i) {
-    const std::uint8_t kd = kind_[i], sa = state_[i];
+    const std::uint8_t kd = rb_[i].kind, sa = state_[i];
     const double v = kd == kOff ? 0.0 : h[i] - detail::dot(G + i * NMax, x_.data(), n);
     res_[i] = v;
     cand_[nc] = static_cast<std::int16_t>(i);
@@ -482,8 +484,8 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
   if (p.has_bounds)
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      res_[iu] = kind_[iu] == kOff ? 0.0 : p.ub[j] - x_[j];
-      res_[il] = kind_[il] == kOff ? 0.0 : x_[j] - p.lb[j];
+      res_[iu] = rb_[iu].kind == kOff ? 0.0 : p.ub[j] - x_[j];
+      res_[il] = rb_[il].kind == kOff ? 0.0 : x_[j] - p.lb[j];
       cand_[nc] = static_cast<std::int16_t>(iu);
       nc += res_[iu] < 0.0;
       cand_[nc] = static_cast<std::int16_t>(il);
@@ -503,8 +505,8 @@ void DenseQP<NMax, MMax>::primal_residuals() noexcept {
   }
 }
 
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::clear_working_set() noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::clear_working_set() noexcept {
   nf_ = 0;
   n_quad_ = 0;
   metric_identity_ = true;
@@ -514,8 +516,8 @@ void DenseQP<NMax, MMax>::clear_working_set() noexcept {
 }
 
 // ------------------------------------------------------------------ metric and factor upkeep
-template <int NMax, int MMax>
-bool DenseQP<NMax, MMax>::factor_metric() noexcept {
+template <int NMax, int MMax, int RhoRows>
+bool DenseQP<NMax, MMax, RhoRows>::factor_metric() noexcept {
   const int n = n_;
   n_quad_ = 0;
   MatN H = MatN::Identity();
@@ -536,14 +538,14 @@ bool DenseQP<NMax, MMax>::factor_metric() noexcept {
   return detail::cholesky(H, C_, n, false);
 }
 
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::row_tilde(int i, double* out) const noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::row_tilde(int i, double* out) const noexcept {
   row_m(i, out);
   if (!metric_identity_) detail::forward(C_, out, n_, false);
 }
 
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::refactor_working_set() noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::refactor_working_set() noexcept {
   sync_ft();
   const int nf = nf_;
   nf_ = 0;
@@ -558,8 +560,8 @@ void DenseQP<NMax, MMax>::refactor_working_set() noexcept {
 }
 
 // Gram column of row i against the working set, forward-solved: returns the new pivot.
-template <int NMax, int MMax>
-double DenseQP<NMax, MMax>::append_column(int i, double* y) noexcept {
+template <int NMax, int MMax, int RhoRows>
+double DenseQP<NMax, MMax, RhoRows>::append_column(int i, double* y) noexcept {
   transform(i);
   const int k = nf_;
   double* nt = Nt_.data() + k * NMax;
@@ -600,8 +602,8 @@ double DenseQP<NMax, MMax>::append_column(int i, double* y) noexcept {
   return dpiv;
 }
 
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::append_row(int i, const double* y, double dpiv, double lam) noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::append_row(int i, const double* y, double dpiv, double lam) noexcept {
   const int k = nf_;
   double* lk = Lf_.data() + k * kK;
   for (int p = 0; p < k; ++p) lk[p] = y[p] * iDf_[p];
@@ -614,8 +616,8 @@ void DenseQP<NMax, MMax>::append_row(int i, const double* y, double dpiv, double
 }
 
 // Drop working-set position p; LDL' rows above p are unchanged, the rest is recomputed from K.
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::remove_position(int p) noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::remove_position(int p) noexcept {
   const int k = nf_ - 1;
   const int n = n_;
   for (int a = p; a < k; ++a) {
@@ -648,8 +650,8 @@ void DenseQP<NMax, MMax>::remove_position(int p) noexcept {
   }
 }
 
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::ldl_solve(double* b) const noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::ldl_solve(double* b) const noexcept {
   const int k = nf_;
   for (int a = 0; a < k; ++a) {
     const double* la = Lf_.data() + a * kK;
@@ -666,8 +668,8 @@ void DenseQP<NMax, MMax>::ldl_solve(double* b) const noexcept {
 }
 
 // u = -H^-1 (M_F' lambda + f) = -C^-T (Nt' lambda + ft).
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::compute_u(const double* lam, double* u) const noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::compute_u(const double* lam, double* u) const noexcept {
   const int n = n_;
   for (int c = 0; c < n; ++c) u[c] = ft_[c];
   for (int p = 0; p < nf_; ++p) {
@@ -695,8 +697,8 @@ void DenseQP<NMax, MMax>::compute_u(const double* lam, double* u) const noexcept
 //   du = -C^-T (C^-1 rho_u + Nt' dl).
 // Triggered when a working-set row is off by more than primal_tol (O(|F|) check per pass), and
 // every pass while rows are relaxed quadratically (the metric is not the identity).
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::refine_if_needed() noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::refine_if_needed() noexcept {
   const double ptol2 = set_.primal_tol * set_.primal_tol;
   for (int round = 0; round < 2; ++round) {
     bool off = !metric_identity_ && round == 0;
@@ -711,8 +713,8 @@ void DenseQP<NMax, MMax>::refine_if_needed() noexcept {
   }
 }
 
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::refine() noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::refine() noexcept {
   const Problem& p = prob_;
   const int n = n_, m = p.m;
   double s[NMax];
@@ -739,8 +741,8 @@ void DenseQP<NMax, MMax>::refine() noexcept {
   for (int a = 0; a < nf_; ++a) add_row(fidx_[a], lam_[a] / w_[fidx_[a]]);
   for (int i = 0; i < m; ++i) {
     const std::uint8_t sti = state_[i];
-    if (sti == kAtBound) add_row(i, p.rho_linear[i]);
-    else if (sti == kRelaxedQuad) add_row(i, p.rho_linear[i] + p.rho_quadratic[i] * -res_[i]);
+    if (sti == kAtBound) add_row(i, p.penalty_l1(i));
+    else if (sti == kRelaxedQuad) add_row(i, p.penalty_l1(i) + p.penalty_l2(i) * -res_[i]);
   }
   detail::forward(Lp_, s, n, p.diagonal_P);     // rho_u
   if (!metric_identity_) detail::forward(C_, s, n, false);  // C^-1 rho_u
@@ -761,8 +763,8 @@ void DenseQP<NMax, MMax>::refine() noexcept {
   for (int a = 0; a < nf_; ++a) lam_[a] += dl[a];
 }
 
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::seed(const WarmStart& w) noexcept {
   // Relaxed rows first (they fix the metric), then the free rows with zero multipliers,
   // which is dual feasible; dependent rows are skipped. A non-finite seeded row stops the
   // seeding (input_bad_; solve_impl rejects the problem).
@@ -774,7 +776,7 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
       if (input_bad_) return;
       continue;
     }
-    if (kind_[i] != kSoft || state_[i] != kInactive) continue;
+    if (rb_[i].kind != kSoft || state_[i] != kInactive) continue;
     transform(i);
     if (!detail::finite(d_[i])) {
       input_bad_ = true;
@@ -814,9 +816,9 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
         if (unchanged[k] && w.rows[k] == cache_rows_[nf_]) break;
       if (k == k_end) break;
       const int i = cache_rows_[nf_];
-      if (kind_[i] == kOff || state_[i] != kInactive) break;
+      if (rb_[i].kind == kOff || state_[i] != kInactive) break;
       unchanged[k] = 2;  // taken over
-      normed_[i] = 1;    // gn2_[i] is that of the identical row
+      rb_[i].normed = 1;    // gn2_[i] is that of the identical row
       // In the identity metric the factor's row nf_ (kept from the last solve) is m_i itself.
       const double* mi = Nt_.data() + nf_ * NMax;
       d_[i] = prob_.h[i] / w_[i] + detail::dot(mi, v_.data(), n_);
@@ -825,7 +827,7 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
         return;
       }
       lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
-      ready_[i] = kReadyReused;  // w_[i] is that of the identical row
+      rb_[i].ready = kReadyReused;  // w_[i] is that of the identical row
       state_[i] = kFree;
       lam_[nf_] = 0.0;
       ++nf_;
@@ -838,7 +840,7 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
         if (input_bad_) return;
         continue;
       }
-      if (kind_[i] == kOff || state_[i] != kInactive) continue;
+      if (rb_[i].kind == kOff || state_[i] != kInactive) continue;
       if (nf_ >= n_) break;
       double y[NMax];
       const double dpiv = append_column(i, y);
@@ -852,8 +854,8 @@ void DenseQP<NMax, MMax>::seed(const WarmStart& w) noexcept {
 
 // The factor of the last solve can be reused if P and n are the same (the rows' normalized
 // form depends on P only through its factor) and that factor was built in the identity metric.
-template <int NMax, int MMax>
-bool DenseQP<NMax, MMax>::cache_usable() const noexcept {
+template <int NMax, int MMax, int RhoRows>
+bool DenseQP<NMax, MMax, RhoRows>::cache_usable() const noexcept {
   const Problem& p = prob_;
   if (cache_n_ == 0 || cache_vars_ != p.n || cache_diag_ != p.diagonal_P) return false;
   const int n = p.n;
@@ -869,8 +871,8 @@ bool DenseQP<NMax, MMax>::cache_usable() const noexcept {
 }
 
 // Position of row i in the last factor if its G row is bit-identical to the cached copy, else -1.
-template <int NMax, int MMax>
-int DenseQP<NMax, MMax>::cache_position(int i) const noexcept {
+template <int NMax, int MMax, int RhoRows>
+int DenseQP<NMax, MMax, RhoRows>::cache_position(int i) const noexcept {
   for (int a = 0; a < cache_n_; ++a) {
     if (cache_rows_[a] != i) continue;
     const double* g = prob_.G.data() + i * NMax;
@@ -883,8 +885,8 @@ int DenseQP<NMax, MMax>::cache_position(int i) const noexcept {
 }
 
 // Remember the factor's rows (leading G rows only; a bound row ends the reusable prefix).
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::save_cache() noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::save_cache() noexcept {
   const Problem& p = prob_;
   const int n = n_;
   cache_n_ = 0;
@@ -910,8 +912,8 @@ void DenseQP<NMax, MMax>::save_cache() noexcept {
 }
 
 // ------------------------------------------------------------------ the dual active-set loop
-template <int NMax, int MMax>
-Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
+template <int NMax, int MMax, int RhoRows>
+Status DenseQP<NMax, MMax, RhoRows>::solve(Result& out, const WarmStart* warm) noexcept {
   SQAM_QP_NO_MALLOC_GUARD;
   const auto t0 = std::chrono::steady_clock::now();
   // `warm` may alias out.active_set or last_: it is read by seed() only, before finish() (or
@@ -930,8 +932,8 @@ Status DenseQP<NMax, MMax>::solve(Result& out, const WarmStart* warm) noexcept {
 //      slack row moves in or out of the metric (move_quadratic_row), else Solved;
 //   4. add_constraint: add the row, or for a dependent row the null-space step
 //      (dependent_step), which finds a leaving multiplier or a Farkas certificate.
-template <int NMax, int MMax>
-Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexcept {
+template <int NMax, int MMax, int RhoRows>
+Status DenseQP<NMax, MMax, RhoRows>::solve_impl(Result& out, const WarmStart* warm) noexcept {
   if (!build(out)) return invalid_result(out);
   clear_working_set();
   if (warm != nullptr) seed(*warm);
@@ -971,7 +973,7 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
       // Zero rows with h < 0 hold for no x; one that was never violated along the way (only
       // possible for |g| x of the order of |h|) is still found here.
       for (int i = 0; i < prob_.m; ++i)
-        if (!normed_[i] && prob_.h[i] < 0.0) ensure_norm(i);
+        if (!rb_[i].normed && prob_.h[i] < 0.0) ensure_norm(i);
       finish(out, Status::Solved, iters, true);
       return out.status;
     }
@@ -991,8 +993,8 @@ Status DenseQP<NMax, MMax>::solve_impl(Result& out, const WarmStart* warm) noexc
 // f += a m_i and, with nt = C^-1 m_i (row i's Nt_ row), ft += a nt: the fixed part f of M' lambda
 // when row i's multiplier is pinned (a = rho1 at the bound, rho1 - rho2 d_i relaxed in the
 // metric) or unpinned (a negative).
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::add_fixed(int i, double a, const double* nt) noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::add_fixed(int i, double a, const double* nt) noexcept {
   // In the identity metric nt is m_i (row_tilde() copies it), else m_i is recomputed.
   double buf[NMax];
   const double* mi = nt;
@@ -1006,15 +1008,15 @@ void DenseQP<NMax, MMax>::add_fixed(int i, double a, const double* nt) noexcept 
 }
 
 // ft = C^-1 f after f or the metric changed as a whole.
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::sync_ft() noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::sync_ft() noexcept {
   for (int c = 0; c < n_; ++c) ft_[c] = f_[c];
   if (!metric_identity_) detail::forward(C_, ft_.data(), n_, false);
 }
 
 // 1) Minimizer of the dual over the working set: K lambda* = -(d_F + Nt ft).
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::stationary_point(double* lstar) const noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::stationary_point(double* lstar) const noexcept {
   int p = 0;
   for (; p + 4 <= nf_; p += 4) detail::dot4(Nt_.data() + p * NMax, NMax, ft_.data(), n_, lstar + p);
   for (; p < nf_; ++p) lstar[p] = detail::dot(Nt_.data() + p * NMax, ft_.data(), n_);
@@ -1024,8 +1026,8 @@ void DenseQP<NMax, MMax>::stationary_point(double* lstar) const noexcept {
 
 // A dual iterate this large only arises from an (almost) unbounded dual: the hard rows are
 // infeasible, or so close to it that no meaningful x exists.
-template <int NMax, int MMax>
-typename DenseQP<NMax, MMax>::DualCheck DenseQP<NMax, MMax>::dual_unbounded(const double* lstar, int last_add,
+template <int NMax, int MMax, int RhoRows>
+typename DenseQP<NMax, MMax, RhoRows>::DualCheck DenseQP<NMax, MMax, RhoRows>::dual_unbounded(const double* lstar, int last_add,
                                                                             bool last_add_release) noexcept {
   bool diverged = false;
   for (int p = 0; p < nf_; ++p) diverged |= !(std::fabs(lstar[p]) <= kLambdaMax * lam_scale_);
@@ -1037,14 +1039,14 @@ typename DenseQP<NMax, MMax>::DualCheck DenseQP<NMax, MMax>::dual_unbounded(cons
   if (last_add_release) add_fixed(i, rho1(i), Nt_.data() + (nf_ - 1) * NMax);
   remove_position(nf_ - 1);
   state_[i] = last_add_release ? kAtBound : kInactive;
-  dep_[i] = 1;
+  rb_[i].dep = 1;
   return DualCheck::kUndone;
 }
 
 // 2) Ratio test: the first multiplier to reach 0 (or rho1 for soft rows) on the way to
 // lambda*; if one does, step there and drop it from the working set.
-template <int NMax, int MMax>
-bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
+template <int NMax, int MMax, int RhoRows>
+bool DenseQP<NMax, MMax, RhoRows>::remove_blocking(const double* lstar) noexcept {
   const double dtol = set_.dual_tol;
   double t = 1.0;
   int blk = -1;
@@ -1062,7 +1064,7 @@ bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
         blk_to = kInactive;
         most_neg = ls;
       }
-    } else if (kind_[i] == kSoft && ls > rho1(i) + dtol) {
+    } else if (rb_[i].kind == kSoft && ls > rho1(i) + dtol) {
       const double tp = std::max(0.0, rho1(i) - l) / (ls - std::min(l, rho1(i)));
       if (tp < t || (detail::exactly_equal(tp, t) && blk < 0)) {
         t = tp;
@@ -1079,8 +1081,8 @@ bool DenseQP<NMax, MMax>::remove_blocking(const double* lstar) noexcept {
 
 // Working-set position p leaves: to kInactive (multiplier 0) or to kAtBound (multiplier
 // pinned at rho1, which moves into f).
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::leave_working_set(int p, std::uint8_t to) noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::leave_working_set(int p, std::uint8_t to) noexcept {
   const int i = fidx_[p];
   lam_[p] = to == kAtBound ? rho1(i) : 0.0;
   state_[i] = to;
@@ -1090,8 +1092,8 @@ void DenseQP<NMax, MMax>::leave_working_set(int p, std::uint8_t to) noexcept {
 
 // 3) Primal check in x-space: the most violated inactive row (distance |h - g x| / |g|), or an
 // at-bound soft row that now holds; -1 if none. Scores are compared as fractions num / den.
-template <int NMax, int MMax>
-int DenseQP<NMax, MMax>::most_violated() noexcept {
+template <int NMax, int MMax, int RhoRows>
+int DenseQP<NMax, MMax, RhoRows>::most_violated() noexcept {
   const double ptol = set_.primal_tol, ptol2 = ptol * ptol;
   int best = -1;
   double best_num = 0.0, best_den = 1.0;
@@ -1103,7 +1105,7 @@ int DenseQP<NMax, MMax>::most_violated() noexcept {
     double num, den;
     if (sti == kInactive) {
       if (!(r < 0.0)) continue;
-      if (!normed_[i] && !ensure_norm(i)) continue;  // a zero row: off from now on
+      if (!rb_[i].normed && !ensure_norm(i)) continue;  // a zero row: off from now on
       const double g2 = gn2_[i];
       if (!(r * r > ptol2 * g2)) continue;
       num = r * r;
@@ -1129,13 +1131,13 @@ int DenseQP<NMax, MMax>::most_violated() noexcept {
 
 // Rows with a quadratic slack weight: relaxed ones move into the metric and back, one row per
 // pass (the most violated), which keeps the outer loop from oscillating. True if one moved.
-template <int NMax, int MMax>
-bool DenseQP<NMax, MMax>::move_quadratic_row() noexcept {
+template <int NMax, int MMax, int RhoRows>
+bool DenseQP<NMax, MMax, RhoRows>::move_quadratic_row() noexcept {
   const double ptol = set_.primal_tol;
   int qbest = -1;
   double qworst = 0.0;
   auto consider = [&](int i) {
-    if (kind_[i] != kSoft) return;
+    if (rb_[i].kind != kSoft) return;
     double v = 0.0;
     if (state_[i] == kAtBound) v = -res_[i] / w_[i];
     else if (state_[i] == kRelaxedQuad) v = res_[i] / w_[i];
@@ -1163,8 +1165,8 @@ bool DenseQP<NMax, MMax>::move_quadratic_row() noexcept {
 
 // 4) Add row `best` to the working set (an at-bound row is released: its pinned multiplier
 // leaves f and becomes free). A row dependent on the working set takes the null-space step.
-template <int NMax, int MMax>
-typename DenseQP<NMax, MMax>::AddOutcome DenseQP<NMax, MMax>::add_constraint(int best) noexcept {
+template <int NMax, int MMax, int RhoRows>
+typename DenseQP<NMax, MMax, RhoRows>::AddOutcome DenseQP<NMax, MMax, RhoRows>::add_constraint(int best) noexcept {
   const bool release = state_[best] == kAtBound;
   const double lam0 = release ? rho1(best) : 0.0;
   double y[NMax];
@@ -1173,7 +1175,7 @@ typename DenseQP<NMax, MMax>::AddOutcome DenseQP<NMax, MMax>::add_constraint(int
 #ifdef SQAM_QP_TRACE
   std::printf("  add %d dpiv %.3g release %d\n", best, dpiv, int(release));
 #endif
-  if (nf_ < n_ && !dep_[best] && dpiv > set_.singular_tol * K_(nf_, nf_)) {
+  if (nf_ < n_ && !rb_[best].dep && dpiv > set_.singular_tol * K_(nf_, nf_)) {
     append_row(best, y, dpiv, lam0);
     return AddOutcome::kAdded;
   }
@@ -1183,8 +1185,8 @@ typename DenseQP<NMax, MMax>::AddOutcome DenseQP<NMax, MMax>::add_constraint(int
 // Dependent row: m_best = sum alpha_p m_p. Along p = sigma (e_best - alpha) the dual is linear
 // with slope -|violation| < 0 and u does not move: step until a multiplier leaves (true), or
 // find that none can (a Farkas certificate: false, the release undone).
-template <int NMax, int MMax>
-bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noexcept {
+template <int NMax, int MMax, int RhoRows>
+bool DenseQP<NMax, MMax, RhoRows>::dependent_step(int best, bool release, double* y) noexcept {
   const double sigma = release ? -1.0 : 1.0;
   const double lam0 = release ? rho1(best) : 0.0;
   double alpha[NMax];
@@ -1203,12 +1205,12 @@ bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noex
     if (dp < -azero) {
       const double tp = std::max(0.0, lam_[p]) / -dp;
       if (tp < ts) { ts = tp; sblk = p; sto = kInactive; }
-    } else if (dp > azero && kind_[i] == kSoft) {
+    } else if (dp > azero && rb_[i].kind == kSoft) {
       const double tp = std::max(0.0, rho1(i) - lam_[p]) / dp;
       if (tp < ts) { ts = tp; sblk = p; sto = kAtBound; }
     }
   }
-  if (kind_[best] == kSoft && rho1(best) < ts) {
+  if (rb_[best].kind == kSoft && rho1(best) < ts) {
     ts = rho1(best);  // 0 -> rho1 (add) or rho1 -> 0 (release)
     sblk = -1;
     sto = release ? kInactive : kAtBound;
@@ -1246,8 +1248,8 @@ bool DenseQP<NMax, MMax>::dependent_step(int best, bool release, double* y) noex
 }
 
 // ------------------------------------------------------------------ recovery and diagnostics
-template <int NMax, int MMax>
-void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residuals_current) noexcept {
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::finish(Result& out, Status st, int iters, bool residuals_current) noexcept {
   const Problem& p = prob_;
   const int n = n_, m = p.m;
   if (!residuals_current) {
@@ -1291,7 +1293,7 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
   WarmStart& ws = out.active_set;
   int n_relaxed = 0;
   for (int i = 0; i < m; ++i) {
-    const std::uint8_t sti = state_[i], kd = kind_[i];
+    const std::uint8_t sti = state_[i], kd = rb_[i].kind;
     if (sti == kInactive && kd == kHard) {
       primal = std::max(primal, -res_[i]);
       continue;
@@ -1323,7 +1325,7 @@ void DenseQP<NMax, MMax>::finish(Result& out, Status st, int iters, bool residua
       s = rel ? std::max(0.0, r) : 0.0;
       if (kd == kOff) s = std::max(0.0, -p.h[i]);
       if (kd != kOff && s > set_.primal_tol * w_[i]) relaxed = true;
-      obj += p.rho_linear[i] * s + 0.5 * p.rho_quadratic[i] * s * s;
+      obj += p.penalty_l1(i) * s + 0.5 * p.penalty_l2(i) * s * s;
       max_slack = std::max(max_slack, s);
     } else {
       primal = std::max(primal, r);
