@@ -27,6 +27,15 @@ option(SQAM_GENERATE_STUBS "Generate .pyi stubs for the extension with pybind11-
 option(SQAM_RT_ONLY "Build the real-time core only: no simulator, closed loops, planar planner/collision checker, Python module or benchmarks" OFF)
 option(SQAM_STRICT_WARNINGS "Compile the real-time core with PX4's warning set and -Werror" OFF)
 option(SQAM_STACK_USAGE "Compile the real-time core with -fstack-usage -fcallgraph-info=su (scripts/stack_usage.py reads them)" OFF)
+# Phase timers of Controller::step (ControlInfo::t_*_ns) and DenseQP::solve (solve_time_ns): ON
+# reads the clock injected with Controller::set_phase_clock, else steady_clock; OFF compiles them
+# out (no clock call, the fields stay 0). Default OFF on bare metal (no steady_clock behind newlib).
+if(CMAKE_SYSTEM_NAME STREQUAL "Generic")
+  set(_sqam_default_timers OFF)
+else()
+  set(_sqam_default_timers ON)
+endif()
+option(SQAM_PHASE_TIMERS "Phase timers in Controller::step and DenseQP::solve (docs/firmware.md)" ${_sqam_default_timers})
 option(SQAM_BUILD_FIRMWARE_CHECKS "Build cpp/firmware: a small image that links init/set_obstacles/step (sizes, link proof)" OFF)
 if(SQAM_RT_ONLY AND (SQAM_BUILD_PYTHON OR SQAM_BUILD_BENCHMARKS))
   message(FATAL_ERROR "SQAM_RT_ONLY=ON builds no simulator, which the Python module and the benchmarks need: "
@@ -87,6 +96,11 @@ endif()
 if(SQAM_STACK_USAGE)
   # GCC writes <object>.su (frame per function) and <object>.ci (call graph with the frames).
   target_compile_options(sqam PRIVATE -fstack-usage -fcallgraph-info=su)
+endif()
+if(SQAM_PHASE_TIMERS)
+  target_compile_definitions(sqam PRIVATE SQAM_PHASE_TIMERS=1)
+else()
+  target_compile_definitions(sqam PRIVATE SQAM_PHASE_TIMERS=0)
 endif()
 if(SQAM_CHECK_RUNTIME_MALLOC)
   # Must be seen before the first Eigen include of every translation unit: PUBLIC definition.

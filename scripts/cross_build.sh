@@ -9,8 +9,10 @@
 #            warnings and -Werror, -O1; three of the core's C++ suites under qemu-aarch64 through CTest's
 #            CMAKE_CROSSCOMPILING_EMULATOR with SQAM_AARCH64_CASES randomized cases.
 # Usage: bash scripts/cross_build.sh [m7] [aarch64]   (both when no argument is given)
-# The stack limits (step <= 4 KiB, init <= 8 KiB) are printed with their verdict but not
-# asserted until the footprint work meets them; SQAM_STACK_ASSERT=1 asserts them.
+# Asserted (issue 14): sizeof(Controller) <= 64 KiB with 30 obstacles, and closed stack bounds
+# step <= 4 KiB, init <= 8 KiB (an unbounded dynamic frame, an indirect call or recursion on a
+# path fails; each call into libm/libc is charged SQAM_EXTERNAL_FRAME bytes, default 256).
+# SQAM_STACK_ASSERT=0 prints the same verdicts without failing (local experiments).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -22,8 +24,10 @@ STACK_ROOTS=(--root 'step=sqam::Controller::step\(' --root 'init=sqam::Controlle
              --root 'set_obstacles=sqam::Controller::set_obstacles\('
              --root 'qp_solve=sqam::DenseQP<[^>]*>::solve\(' --root 'dob_step=sqam::DobController::step\('
              --root 'flight_step=sqam::FlightInterface::step\(')
-STACK_LIMITS=(--limit step=4096 --limit init=8192)
-[ "${SQAM_STACK_ASSERT:-0}" = 1 ] || STACK_LIMITS+=(--warn-only)
+STACK_LIMITS=(--limit step=4096 --limit init=8192 --external-frame "${SQAM_EXTERNAL_FRAME:-256}")
+ASSERT="${SQAM_STACK_ASSERT:-1}"
+[ "$ASSERT" = 1 ] || STACK_LIMITS+=(--warn-only)
+CONTROLLER_MAX=65536
 # Asserted: no call chain of the real-time entry points (error branches included) reaches the
 # allocator. The graph is GCC's after inlining, so Eigen's std::malloc path counts; set-up
 # (init) does reach it (Eigen's blocked triangular solve in an LU) and is not checked.
@@ -45,7 +49,14 @@ m7() {
   local hex
   hex=$(arm-none-eabi-nm -S -C "$B/cpp/firmware/sqam_link_check" | awk '/g_controller$/ {print $2}')
   [ -n "$hex" ] || { echo "g_controller not found in the image"; exit 1; }
-  echo "sizeof(Controller) on Cortex-M7: $((16#$hex)) B (issue 14: <= 65536 B)"
+  local size=$((16#$hex))
+  if [ "$size" -le "$CONTROLLER_MAX" ]; then
+    echo "sizeof(Controller) on Cortex-M7: $size B (issue 14: <= $CONTROLLER_MAX B): ok"
+  elif [ "$ASSERT" = 1 ]; then
+    echo "sizeof(Controller) on Cortex-M7: $size B (issue 14: <= $CONTROLLER_MAX B): EXCEEDED"; exit 1
+  else
+    echo "sizeof(Controller) on Cortex-M7: $size B (issue 14: <= $CONTROLLER_MAX B): EXCEEDED (not asserted)"
+  fi
   echo "-- stack bound (GCC -fcallgraph-info=su, Cortex-M7 -O2; library callees charged 0 B)"
   python3 scripts/stack_usage.py "$B/CMakeFiles/sqam.dir" "${STACK_ROOTS[@]}" "${STACK_LIMITS[@]}" "${NO_ALLOC[@]}"
 }

@@ -4,7 +4,12 @@
 #include <sqam/detail/noinline.hpp>
 
 #include <algorithm>
+#ifndef SQAM_PHASE_TIMERS  // CMake option of the same name (docs/firmware.md); hosted default on
+#define SQAM_PHASE_TIMERS 1
+#endif
+#if SQAM_PHASE_TIMERS
 #include <chrono>
+#endif
 #include <cmath>
 #include <limits>
 
@@ -13,24 +18,30 @@ namespace {
 
 enum : std::uint8_t { kPairDead = 0, kPairSolve, kPairWait };  // PairState::todo
 
-using Clock = std::chrono::steady_clock;
-inline long long ns_between(Clock::time_point a, Clock::time_point b) noexcept {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(b - a).count();
-}
-
-// Per-phase wall times of one step (ControlInfo::t_*_ns): the marks are set as the phases end;
-// a step that returns early reports the phases it finished.
+// Per-phase times of one step (ControlInfo::t_*_ns): the marks are set as the phases end; a step
+// that returns early reports the phases it finished. The clock: the injected one
+// (Controller::set_phase_clock) or steady_clock; with SQAM_PHASE_TIMERS=0 none (all 0).
 // ta: cost and thrust rows done, t1: proxies and barrier rows, t2: warm start, t3: QP.
 struct StepTimer {
-  Clock::time_point t0 = Clock::now(), ta{}, t1{}, t2{}, t3{};
-  void report(ControlInfo& info, int phases_done) const noexcept {
-    const Clock::time_point end = Clock::now();
-    info.t_proxy_ns = ns_between(ta, t1);
-    info.t_assembly_ns = ns_between(t0, ta) + ns_between(t1, t2);
-    info.t_total_ns = ns_between(t0, end);
-    if (phases_done >= 3) info.t_qp_ns = ns_between(t2, t3);
-    if (phases_done >= 4) info.t_inner_ns = ns_between(t3, end);
+  explicit StepTimer(PhaseClock c) noexcept : clock(c), t0(now()) {}
+  long long now() const noexcept {
+#if SQAM_PHASE_TIMERS
+    if (clock) return clock();
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+#else
+    return 0;
+#endif
   }
+  void report(ControlInfo& info, int phases_done) const noexcept {
+    const long long end = now();
+    info.t_proxy_ns = t1 - ta;
+    info.t_assembly_ns = (ta - t0) + (t2 - t1);
+    info.t_total_ns = end - t0;
+    if (phases_done >= 3) info.t_qp_ns = t3 - t2;
+    if (phases_done >= 4) info.t_inner_ns = end - t3;
+  }
+  PhaseClock clock;
+  long long t0, ta = 0, t1 = 0, t2 = 0, t3 = 0;
 };
 
 inline bool finite_d(double v) noexcept { return std::isfinite(v); }
@@ -319,7 +330,7 @@ Vec3 Controller::FrameJacobians::position(const Vec3& r_frame) const noexcept {
 // so only the proxies' chain (barrier_rows) is stacked on it (docs/firmware.md "Stack").
 Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   SQAM_STEP_NO_MALLOC_GUARD;
-  StepTimer timer;
+  StepTimer timer(phase_clock_);
   out.info = ControlInfo{};
   out.info.h_min = std::numeric_limits<double>::infinity();
   if (!accept_input(in, dyn_, out)) return out.info.status;
@@ -327,19 +338,19 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   kinematics_state(am_, dyn_, in.q, in.theta, in.theta_dot, last_ks_);
   Vec6 d_hat, u_q, w_arm, a_ff;
   prepare(in, d_hat, u_q, w_arm, a_ff, out.info);  // d^, targets, cost (eq. 22), thrust rows (eq. 18)
-  timer.ta = Clock::now();
+  timer.ta = timer.now();
   const int m = barrier_rows(in, u_q, out.info);  // eq. 13-14, 21
   out.info.barrier_rows = m - kThrustRows;
-  timer.t1 = Clock::now();
+  timer.t1 = timer.now();
   warm_start();
-  timer.t2 = Clock::now();
+  timer.t2 = timer.now();
 
   if (!solve_with_fallback(in, m, out)) {  // eq. 22
     if (out.info.status != Status::InvalidInput) hover_with_estimate(dyn_, d_hat, w_arm, out);
     timer.report(out.info, 2);
     return out.info.status;
   }
-  timer.t3 = Clock::now();
+  timer.t3 = timer.now();
   if (!inner_loop(in, d_hat, w_arm, a_ff, out)) {
     timer.report(out.info, 3);
     return out.info.status;

@@ -253,9 +253,10 @@ struct ProxyLocal {
   double dec = 0.0;
 };
 
-/// Tangent-plane Newton for min h_B over A's surface, started from direction d.
+/// Tangent-plane Newton for min h_B over A's surface, started from direction d. Not inlined: its
+/// frame and cold_starts' are never on the stack together (docs/firmware.md "Stack").
 template <class SQ>
-void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+SQAM_NOINLINE void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
                  const typename Types<SQ>::Vec& d0, const ProximitySettings& st, ProxyLocal<SQ>& out) noexcept {
   using Ty = Types<SQ>;
   using Vec = typename Ty::Vec;

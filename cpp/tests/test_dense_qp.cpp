@@ -643,12 +643,17 @@ TEST_CASE("setup() resets every problem field to DenseQPProblem's defaults, in p
 }
 
 TEST_CASE("DenseQP<9, 252> (the controller's capacities) gives DenseQP<16, 256>'s results") {
+  // ... and DenseQP<9, 252, 1> (the controller's ControlQP: one penalty pair shared by the soft
+  // rows, as the barrier rows here) gives DenseQP<9, 252>'s bit for bit.
   using QP9 = DenseQP<9, 252>;
+  using QP9s = DenseQP<9, 252, 1>;
   auto big = make_solver();
   auto small = std::make_unique<QP9>();
+  auto shared = std::make_unique<QP9s>();
   QP::Result rb;
   auto rs = std::make_unique<QP9::Result>();
-  int solved = 0;
+  auto rh = std::make_unique<QP9s::Result>();
+  int solved = 0, compared = 0;
   for (int c = 0; c < 60; ++c) {
     const int n_col = c % 3 == 0 ? 240 : uniform_int(0, 96);
     controller_qp(big->problem(), n_col);
@@ -670,9 +675,36 @@ TEST_CASE("DenseQP<9, 252> (the controller's capacities) gives DenseQP<16, 256>'
     for (int i = 0; i < p.m; ++i) q.soft[i] = p.soft[i];
     q.rho_linear.head(p.m) = p.rho_linear.head(p.m);
     q.rho_quadratic.head(p.m) = p.rho_quadratic.head(p.m);
+    REQUIRE(shared->setup(p.n, p.m).ok());
+    QP9s::Problem& u = shared->problem();
+    u.diagonal_P = q.diagonal_P;
+    u.P = q.P;
+    u.q = q.q;
+    u.G = q.G;
+    u.h = q.h;
+    u.soft = q.soft;
+    // The soft rows' pair (hard rows ignore it); compared only when every soft row has it.
+    bool uniform = true;
+    for (int i = 0; i < p.m; ++i)
+      if (p.soft[i]) {
+        u.rho_linear[0] = p.rho_linear[i];
+        u.rho_quadratic[0] = p.rho_quadratic[i];
+      }
+    for (int i = 0; i < p.m; ++i)
+      if (p.soft[i]) uniform = uniform && p.rho_linear[i] == u.rho_linear[0] && p.rho_quadratic[i] == u.rho_quadratic[0];
+    compared += uniform ? 1 : 0;
     for (int k = 0; k < 3; ++k) {
       const Status sb = k == 0 ? big->solve(rb) : big->solve_warm(rb);
       const Status ss = k == 0 ? small->solve(*rs) : small->solve_warm(*rs);
+      if (uniform) {
+        const Status sh = k == 0 ? shared->solve(*rh) : shared->solve_warm(*rh);
+        CHECK(sh == ss);
+        CHECK(rh->info.iterations == rs->info.iterations);
+        CHECK(rh->x == rs->x);
+        CHECK(rh->y.head(p.m) == rs->y.head(p.m));
+        CHECK(rh->slack.head(p.m) == rs->slack.head(p.m));
+        CHECK(rh->info.objective == rs->info.objective);
+      }
       if (sb == Status::Solved || sb == Status::SolvedRelaxed) CHECK_KKT(p, rb, 1e-8);
       else CHECK(sb == Status::IterationLimit);  // 240 relaxed rows can take > 1000 changes
       solved += sb != Status::IterationLimit;
@@ -684,8 +716,10 @@ TEST_CASE("DenseQP<9, 252> (the controller's capacities) gives DenseQP<16, 256>'
       for (int i = 0; i < p.m; ++i) {  // drift, as between two control steps
         big->problem().h[i] += 1e-3 * gauss();
         q.h[i] = p.h[i];
+        u.h[i] = p.h[i];
       }
     }
   }
   CHECK(solved >= 150);
+  CHECK(compared >= 50);  // the cases give every soft row the same pair
 }

@@ -319,12 +319,18 @@ struct ControlInfo {
   Vec6 error_bound = Vec6::Zero(); ///< b: per-axis bound on |M^-1 (d - d^)| used by the margin [m/s^2; rad/s^2]
   FlightMode mode = FlightMode::Track;     ///< supervisor mode after this step (latched Hold)
   HoldReason hold_reason = HoldReason::None;  ///< why Hold was entered (None while tracking)
+  /// Phase times, from the clock of Controller::set_phase_clock (steady_clock when none is set);
+  /// all 0 in a build with SQAM_PHASE_TIMERS=0 (the default on bare metal: docs/firmware.md).
   long long t_proxy_ns = 0;        ///< proxies and the HOCBF rows [ns]
   long long t_assembly_ns = 0;     ///< input checks, kinematics, cost, thrust rows, warm start [ns]
   long long t_qp_ns = 0;           ///< QP solve(s) [ns]
   long long t_inner_ns = 0;        ///< DOB inner loop + integration [ns]
   long long t_total_ns = 0;        ///< whole step [ns]
 };
+
+/// A monotonic clock for the phase timers (ControlInfo::t_*_ns): nanoseconds from any fixed
+/// origin, noexcept, callable from the control loop (e.g. a cycle counter scaled by the core clock).
+using PhaseClock = long long (*)() noexcept;
 
 /// Worst-case work of one step, from the caps (controller.hpp "Work bound"); ControlInfo's
 /// counters of every step are within it.
@@ -411,6 +417,10 @@ class Controller {
   /// bound, restarted; the per-obstacle skip distances) and warm starts are dropped. On error
   /// nothing changes. The settings are read-only otherwise (no mutable accessor bypasses this).
   ValidationError set_safety(const SafetySettings& safety) noexcept;
+  /// The clock of the phase timers (ControlInfo::t_*_ns), e.g. the firmware's cycle counter;
+  /// nullptr (default): std::chrono::steady_clock. Read only in a build with SQAM_PHASE_TIMERS=1
+  /// (CMake option; without it step() makes no clock call). Set it at set-up.
+  void set_phase_clock(PhaseClock clock) noexcept { phase_clock_ = clock; }
   /// Switch the DOB on or off (eq. 15 with / without d^); real-time safe.
   void set_dob_enabled(bool on) noexcept { dob_.set_dob_enabled(on); }
   /// The DOB inner loop (eq. 15); it works on this controller's model and per-step terms.
@@ -491,6 +501,7 @@ class Controller {
   ControlQP qp_;
   ControlQP::Result res_;
   double dt_ = 0.0;
+  PhaseClock phase_clock_ = nullptr;  // set_phase_clock
   bool ready_ = false;
   bool qp_warm_ = false;
 

@@ -124,7 +124,7 @@ struct DenseQPInfo {
   int iterations = 0;             ///< working-set changes and steps performed [-]
   int active_set = 0;             ///< rows in the final working set (incl. relaxed) [-]
   double max_slack = 0.0;         ///< largest soft-row slack s_i [h]
-  long long solve_time_ns = 0;    ///< wall time of solve(), steady_clock [ns]
+  long long solve_time_ns = 0;    ///< wall time of solve(), steady_clock; 0 with SQAM_PHASE_TIMERS=0 [ns]
   double primal_residual = 0.0;   ///< max violation of hard rows and bounds [h], [x]
   double dual_residual = 0.0;     ///< |P x + q + G' y + z|_inf [cost / x]
   double complementarity = 0.0;   ///< max |y_i (g_i x - h_i - s_i)| over rows [cost]

@@ -14,7 +14,12 @@
 #include <sqam/detail/float_compare.hpp>
 
 #include <algorithm>
+#ifndef SQAM_PHASE_TIMERS  // CMake option of the same name (docs/firmware.md); hosted default on
+#define SQAM_PHASE_TIMERS 1
+#endif
+#if SQAM_PHASE_TIMERS
 #include <chrono>
+#endif
 #include <cmath>
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -915,12 +920,18 @@ void DenseQP<NMax, MMax, RhoRows>::save_cache() noexcept {
 template <int NMax, int MMax, int RhoRows>
 Status DenseQP<NMax, MMax, RhoRows>::solve(Result& out, const WarmStart* warm) noexcept {
   SQAM_QP_NO_MALLOC_GUARD;
+#if SQAM_PHASE_TIMERS
   const auto t0 = std::chrono::steady_clock::now();
+#endif
   // `warm` may alias out.active_set or last_: it is read by seed() only, before finish() (or
   // reject()) writes either.
   const Status st = solve_impl(out, warm);
+#if SQAM_PHASE_TIMERS
   out.info.solve_time_ns =
       std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
+#else
+  out.info.solve_time_ns = 0;  // SQAM_PHASE_TIMERS=0: no clock call
+#endif
   return st;
 }
 
