@@ -98,9 +98,9 @@ if(SQAM_STACK_USAGE)
   target_compile_options(sqam PRIVATE -fstack-usage -fcallgraph-info=su)
 endif()
 if(SQAM_PHASE_TIMERS)
-  target_compile_definitions(sqam PRIVATE SQAM_PHASE_TIMERS=1)
+  target_compile_definitions(sqam PUBLIC SQAM_PHASE_TIMERS=1)  # PUBLIC: dense_qp_impl.hpp and the tests read it
 else()
-  target_compile_definitions(sqam PRIVATE SQAM_PHASE_TIMERS=0)
+  target_compile_definitions(sqam PUBLIC SQAM_PHASE_TIMERS=0)
 endif()
 if(SQAM_CHECK_RUNTIME_MALLOC)
   # Must be seen before the first Eigen include of every translation unit: PUBLIC definition.

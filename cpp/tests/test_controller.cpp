@@ -248,3 +248,34 @@ TEST_CASE("closed loop: the barrier stops a propeller and the swinging arm; a gu
     else CHECK(hm < 0.0);
   }
 }
+
+namespace {
+long long g_fake_ns = 0;
+long long fake_clock() noexcept { return g_fake_ns += 1000; }  // 1 us per reading
+}  // namespace
+
+TEST_CASE("phase timers read the injected clock (Controller::set_phase_clock)") {
+  auto ctrl = make_controller();
+  const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
+  REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) == Error::None);
+  ctrl->set_phase_clock(&fake_clock);
+  ControlOutput out;
+  const long long before = g_fake_ns;
+  REQUIRE(ctrl->step(hover_input(q0), out) == Status::Solved);
+#if SQAM_PHASE_TIMERS
+  // One reading at the start, one per phase mark (ta, t1, t2, t3), one at the end: each phase
+  // between two consecutive readings is one tick.
+  CHECK(g_fake_ns - before == 6000);
+  CHECK(out.info.t_proxy_ns == 1000);
+  CHECK(out.info.t_qp_ns == 1000);
+  CHECK(out.info.t_inner_ns == 1000);
+  CHECK(out.info.t_assembly_ns == 2000);
+  CHECK(out.info.t_total_ns == 5000);
+#else
+  CHECK(g_fake_ns == before);  // compiled out: no clock call at all
+  CHECK(out.info.t_total_ns == 0);
+#endif
+  ctrl->set_phase_clock(nullptr);  // back to steady_clock
+  REQUIRE(ctrl->step(hover_input(q0), out) == Status::Solved);
+  CHECK(out.info.t_total_ns >= 0);
+}
