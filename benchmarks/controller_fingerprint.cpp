@@ -6,12 +6,13 @@
 //
 //   cmake -S <tree> -B <build> -G Ninja -DCMAKE_BUILD_TYPE=Release -DSQAM_BUILD_BENCHMARKS=ON
 //   cmake --build <build> --target controller_fingerprint
-//   <build>/benchmarks/controller_fingerprint [steps=3000] [seeds=5] [budget=240] > fp_<tree>.txt
+//   <build>/benchmarks/controller_fingerprint [steps=3000] [seeds=5] [budget=240] [gust=1.5] > fp_<tree>.txt
 //   diff fp_before.txt fp_after.txt && echo identical
 //   python3 benchmarks/compare_fingerprint.py fp_before.txt fp_after.txt   (max relative thrust change)
 //
 // Per seed: 30 seeded obstacles around the hover point (wcet_sequences.hpp's scene), the target
-// ramping 0.6 m sideways, the arm swinging 1.5 rad and a 1.5 N fan gust from t = 1 s. One line per
+// ramping 0.6 m sideways, the arm swinging 1.5 rad and a fan gust (1.5 N) from t = 1 s; budget < 240
+// exercises the waiting (conservative) rows, a strong gust (e.g. 6 N) relaxed rows. One line per
 // step: seed, step, status, QP iterations, a 64-bit FNV-1a hash of the thrusts, the QP solution,
 // d^, the references, the info counters and the terms of every evaluated pair
 // (Controller::pair(i, j)), then the six thrusts in %a (exact).
@@ -43,7 +44,7 @@ struct Hash {
   }
 };
 
-int run(unsigned seed, int steps, int budget) {
+int run(unsigned seed, int steps, int budget, double gust) {
   SafetySettings s;
   s.proxy_cold_budget = budget;
   auto ctrl = std::make_unique<Controller>();
@@ -51,7 +52,7 @@ int run(unsigned seed, int steps, int budget) {
   const std::vector<Obstacle> obs = sqam_wcet::scene(kMaxObstacles, seed);
   if (!ctrl->set_obstacles(obs.data(), int(obs.size())).ok()) return 1;
   Scenario sc;
-  sc.gust_peak = 1.5;
+  sc.gust_peak = gust;
   sc.gust_direction = Vec3(0, 1, 0);
   sc.gust_start = 1.0;
   sc.gust_duration = 1.0;
@@ -125,8 +126,9 @@ int main(int argc, char** argv) {
   const int steps = argc > 1 ? std::atoi(argv[1]) : 3000;
   const int seeds = argc > 2 ? std::atoi(argv[2]) : 5;
   const int budget = argc > 3 ? std::atoi(argv[3]) : kMaxPairs;
+  const double gust = argc > 4 ? std::atof(argv[4]) : 1.5;
   for (int s = 1; s <= seeds; ++s)
-    if (run(unsigned(s), steps, budget) != 0) {
+    if (run(unsigned(s), steps, budget, gust) != 0) {
       std::fprintf(stderr, "controller_fingerprint: set-up failed for seed %d\n", s);
       return 1;
     }

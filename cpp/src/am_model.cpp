@@ -1,4 +1,5 @@
 // Rigid-body model of the aerial manipulator: eq. 1-2 and the allocation of MATH.md 3.
+#include <sqam/detail/no_alloca.hpp>  // first, before Eigen: init()'s stack has a static bound
 #include <sqam/am_model.hpp>
 #include <sqam/detail/float_compare.hpp>
 
@@ -229,11 +230,7 @@ ValidationError AerialManipulator::init(const AMSettings& settings) noexcept {
   J_ = v.inertia.asDiagonal();
   J_inv_ = v.inertia.cwiseInverse().asDiagonal();
   Xi_ = Xi;
-  // Xi^-1 column by column (FullPivLU::solve of a vector): Eigen's inverse() solves the 6 columns
-  // at once by its blocked triangular solver, whose frame is dynamic (alloca), so init()'s stack
-  // would have no bound (docs/firmware.md "Stack"); the vector solves have fixed frames. The
-  // result differs from inverse()'s in the last bits only (docs/firmware.md).
-  for (int k = 0; k < 6; ++k) Xi_inv_.col(k) = lu.solve(Vec6::Unit(k));
+  Xi_inv_ = lu.inverse();
   rotor_r_ = rr;
   rotor_n_ = nn;
   prop_body_ = pb;

@@ -1,4 +1,5 @@
 // DOB-based inner loop (eq. 15) with exactly discretized (ZOH) Q-filters.
+#include <sqam/detail/no_alloca.hpp>  // first, before Eigen: init()'s stack has a static bound
 #include <sqam/dob.hpp>
 
 #include <unsupported/Eigen/MatrixFunctions>

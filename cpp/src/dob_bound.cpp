@@ -1,4 +1,5 @@
 // Bound on the DOB's estimation error (MATH.md 11); see dob_bound.hpp for the derivation.
+#include <sqam/detail/no_alloca.hpp>  // first, before Eigen: init()'s stack has a static bound
 #include <sqam/dob_bound.hpp>
 
 #include <unsupported/Eigen/MatrixFunctions>

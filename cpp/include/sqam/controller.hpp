@@ -102,11 +102,13 @@
 /// asserts on any heap use inside step()). Capacity: kMaxObstacles obstacle SQs, i.e. at most
 /// kMaxRows = 12 + 8 kMaxObstacles = 252 rows and 9 variables: the QP is sized to exactly that.
 ///
-/// Footprint: between steps each pair keeps only what the next step needs (PairState: the proxy
-/// point, Delta X, h and the flags, 64 B); the per-step terms of a pair (Jacobian A_DX, grad h,
-/// A_co, b_co, sigma) are computed while its QP row is written and not stored. pair(i, j)
-/// recomputes them for diagnostics from the last step's kinematic state with the same function,
-/// so they are the terms of the row the QP saw.
+/// Footprint: between steps each pair keeps only what the next step needs (its proxy point, 24 B,
+/// and one byte of flags); the per-step terms of a pair (Delta X, h, Jacobian A_DX, grad h, A_co,
+/// b_co, sigma, the row's norm) are computed while its QP row is written and not stored. pair(i,
+/// j) recomputes them for diagnostics from the last step's kinematic state with the same
+/// functions and expressions, so they are the terms of the row the QP saw (bit for bit where the
+/// compiler evaluates the same expression the same way; benchmarks/controller_fingerprint.cpp).
+/// sizeof(Controller) = 65,392 B with kMaxObstacles = 30 (docs/firmware.md).
 
 #include <sqam/am_model.hpp>
 #include <sqam/dense_qp.hpp>

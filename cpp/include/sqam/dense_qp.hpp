@@ -154,8 +154,9 @@ template <int NMax, int MMax, int RhoRows>
 ValidationError validate(const DenseQPProblem<NMax, MMax, RhoRows>& p) noexcept;
 
 /// The solver: problem data plus a fixed-size workspace. sizeof (x86-64 and Cortex-M7 alike):
-/// DenseQP<9, 252>, the controller's, 42,416 B of which the Problem is 25,328 B and the Result
-/// (a separate object) 5,104 B; DenseQP<16, 256> 70,096 B, Problem 41,616 B. Allocate it once,
+/// DenseQP<9, 252, 1>, the controller's (shared penalties), 37,584 B of which the Problem is
+/// 21,312 B and the Result (a separate object) 5,104 B; DenseQP<9, 252> 41,600 B; DenseQP<16, 256>
+/// 69,232 B, Problem 41,616 B. Allocate it once,
 /// e.g. with std::make_unique, at set-up. Not thread-safe; use one instance per thread.
 template <int NMax = 16, int MMax = 256, int RhoRows = MMax>
 class DenseQP {
