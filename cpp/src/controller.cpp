@@ -457,26 +457,20 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
 SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
   // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
   // proxy_cold_budget the smallest bounding-ball gaps are solved, the others wait (SafetySettings).
-  // The gap is recomputed where the order needs it (the same expression, so the same value).
-  std::array<Vec3, kNumRobotSQs> centre;
-  for (int i = 0; i < kNumRobotSQs; ++i) {
-    Pose3 pose;
-    robot_sq_pose(am_, last_ks_, i, pose);
-    centre[i] = pose.t;
-  }
-  auto gap = [this, &centre](int k) {
-    const int i = k / kMaxObstacles, j = k % kMaxObstacles;
-    return (centre[i] - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-  };
+  // The gaps and the order live in this frame, which is not on the proxies' call chain.
+  std::array<double, kMaxPairs> gap;
   std::array<std::int16_t, kMaxPairs> cold;
   int n_cold = 0;
   for (int i = 0; i < kNumRobotSQs; ++i) {
+    Pose3 sq_pose;
+    robot_sq_pose(am_, last_ks_, i, sq_pose);
     for (int j = 0; j < n_obs_; ++j) {
       const int k = i * kMaxObstacles + j;
       PairState& ps = pairs_[k];
       ps.todo = kPairDead;
       if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
-      if (safety_.skip_far_pairs && gap(k) > d_skip + obs_dh_[j]) continue;
+      gap[k] = (sq_pose.t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
+      if (safety_.skip_far_pairs && gap[k] > d_skip + obs_dh_[j]) continue;
       ps.todo = kPairSolve;
       if (!ps.warm) cold[n_cold++] = static_cast<std::int16_t>(k);
     }
@@ -484,8 +478,7 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
   if (n_cold > safety_.proxy_cold_budget) {
     const int b = safety_.proxy_cold_budget;
     std::nth_element(cold.begin(), cold.begin() + b, cold.begin() + n_cold, [&gap](std::int16_t x, std::int16_t y) {
-      const double gx = gap(x), gy = gap(y);
-      return gx < gy || (!(gy < gx) && x < y);
+      return gap[x] < gap[y] || (!(gap[y] < gap[x]) && x < y);
     });
     for (int p = b; p < n_cold; ++p) pairs_[cold[p]].todo = kPairWait;
   }
