@@ -379,7 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=_bench)
     sw = sub.add_parser("sweep", help="Monte-Carlo safety campaign over perturbed scenes, mismatch, wind, noise")
-    sw.add_argument("scenario", help="scenario YAML path or bundled name (lab, tree, pillars)")
+    sw.add_argument("scenario", help="scenario YAML path or bundled name (lab, tree, pillars), or generated[:KIND,...] "
+                    "for the seeded scene families (run i: family i %% k, seed seed0 + i // k)")
     sw.add_argument("--runs", type=int, help="number of runs (indices 0..N-1)")
     sw.add_argument("--seed0", type=int, default=0, help="campaign seed; run i draws from Generator(seed0, i)")
     sw.add_argument("--ranges", help="perturbation ranges YAML (default: the bundled sweeps/<scenario>.yaml)")

@@ -25,6 +25,13 @@ so nothing is served from a cache). Every finished run is appended to ``runs.csv
 (flushed and fsync'ed), so an interrupted sweep loses no finished run; ``resume`` skips the run
 indices already in the file (a truncated last line, from a kill mid-write, is dropped and that
 run is flown again). :func:`summarize` turns the CSV into the safety figures.
+
+``SCENARIO`` may also be ``generated`` (or ``generated:KIND[,KIND...]``): a campaign over the
+seeded scene families of :mod:`sqam_tools.scenes` instead of one perturbed scene. Run ``i``
+flies the scene ``scenes.generate(KINDS[i % k], seed0 + i // k)`` (``k`` families; the same
+scene as ``benchmarks/generated_flights.py --seed0 seed0``'s scene ``i``), perturbed and
+disturbed by the ranges (default ``config/sweeps/generated.yaml``) with the same draws as above;
+the row's ``scene`` column names it.
 """
 from __future__ import annotations
 
@@ -217,22 +224,42 @@ RESULT_COLUMNS = ("outcome", "message", "plan_status", "plan_reached", "success"
                   "stopped", "hold_reason", "hold_at_s", "hold_drift_m", "held_safely", "preflight_ok",
                   "preflight_disturbance_N", "preflight_authority_N")
 TIMING_COLUMNS = ("step_p50_ns", "step_p99_ns", "step_max_ns", "planning_time_s", "simulation_wall_s", "wall_s")
-COLUMNS = ("run", "seed0") + PARAM_COLUMNS + RESULT_COLUMNS + TIMING_COLUMNS
+COLUMNS = ("run", "seed0", "scene") + PARAM_COLUMNS + RESULT_COLUMNS + TIMING_COLUMNS
 BOOL_COLUMNS = {"plan_reached", "success", "safe", "h_nonneg", "thrust_ok", "ring_passed", "returned", "task_completed",
                 "stopped", "held_safely", "preflight_ok"}
 INT_COLUMNS = {"run", "seed0", "noise_seed"}
-STR_COLUMNS = {"outcome", "message", "plan_status", "statuses", "hold_reason"}
+STR_COLUMNS = {"scene", "outcome", "message", "plan_status", "statuses", "hold_reason"}
 
 
 def job_scenario(job: dict) -> tuple[dict, dict]:
     """The perturbed scenario dict of run ``job['index']`` (with the job's T_d and timing
-    overrides) and its drawn parameters: Generator(seed0, index)'s draws."""
-    raw, params = perturb(job["scenario"], job["ranges"], np.random.default_rng([int(job["seed0"]), int(job["index"])]))
+    overrides) and its drawn parameters: Generator(seed0, index)'s draws.
+
+    A ``generated`` campaign's run builds its scene first (:func:`generated_scene`); a family
+    that yields no valid scene for that seed raises ValueError (the row: ``invalid_scene``)."""
+    base = job["scenario"]
+    if GENERATED in base:
+        base = generated_scene(base[GENERATED], int(job["seed0"]), int(job["index"]))
+    raw, params = perturb(base, job["ranges"], np.random.default_rng([int(job["seed0"]), int(job["index"])]))
+    params["scene"] = str(raw.get("name", ""))
     if job.get("duration") is not None:
         raw["duration"] = float(job["duration"])
     if job.get("timing") is not None:
         raw["timing"] = job["timing"]
     return raw, params
+
+
+def generated_scene(kinds, seed0: int, index: int) -> dict:
+    """Scene ``index`` of a generated campaign: family ``kinds[index % len(kinds)]``, seed
+    ``seed0 + index // len(kinds)`` (as benchmarks/generated_flights.py numbers its scenes)."""
+    from . import scenes
+
+    kind = kinds[index % len(kinds)]
+    seed = int(seed0) + index // len(kinds)
+    try:
+        return scenes.generate_dict(kind, seed)
+    except RuntimeError as exc:  # no valid draw of that family for the seed
+        raise ValueError(str(exc)) from None
 
 
 def run_kwargs(job: dict, params: dict) -> dict:
@@ -257,10 +284,11 @@ def run_one(job: dict) -> dict:
 
     t0 = time.perf_counter()
     seed0, index = int(job["seed0"]), int(job["index"])
-    raw, params = job_scenario(job)
     row: dict[str, Any] = {c: None for c in COLUMNS}
-    row.update(run=index, seed0=seed0, **params)
+    row.update(run=index, seed0=seed0)
     try:
+        raw, params = job_scenario(job)
+        row.update(**params)
         sc = load_scenario(raw)
     except ValueError as exc:
         row.update(outcome="invalid_scene", message=str(exc), success=False)
@@ -412,21 +440,46 @@ class RowWriter:
 # The campaign
 # ---------------------------------------------------------------------------------------------
 
+GENERATED = "generated"
+
+
+def generated_kinds(scenario) -> tuple[str, ...] | None:
+    """The scene families of a ``generated[:KIND,...]`` campaign, or None for a scenario."""
+    from . import scenes
+
+    name = str(scenario)
+    if name != GENERATED and not name.startswith(GENERATED + ":"):
+        return None
+    kinds = tuple(k for k in name[len(GENERATED) + 1:].split(",") if k) or scenes.KINDS
+    for k in kinds:
+        if k not in scenes.KINDS:
+            raise ValueError(f"scenario = {name!r}: {k!r} is not a scene family (known: {', '.join(scenes.KINDS)})")
+    return kinds
+
+
 def prepare(scenario: str | os.PathLike, ranges: str | os.PathLike | dict | None = None) -> tuple[dict, dict, str]:
-    """(raw scenario dict with an absolute robot path, validated ranges, scenario label)."""
-    sc = load_scenario(scenario)  # validates the nominal scenario first
-    raw = read_yaml(scenario_path(scenario))
-    raw["robot"] = str(sc.robot)
+    """(raw scenario dict with an absolute robot path, validated ranges, scenario label).
+
+    For ``generated[:KIND,...]`` the raw dict is ``{"generated": [KIND, ...]}``: each job builds
+    its own scene (:func:`job_scenario`)."""
+    kinds = generated_kinds(scenario)
+    if kinds is not None:
+        raw, name = {GENERATED: list(kinds)}, GENERATED
+    else:
+        sc = load_scenario(scenario)  # validates the nominal scenario first
+        raw = read_yaml(scenario_path(scenario))
+        raw["robot"] = str(sc.robot)
+        name = sc.name
     if ranges is None:
-        ranges = default_ranges_path(sc.name)
+        ranges = default_ranges_path(name)
         if ranges is None:
-            raise ValueError(f"no perturbation ranges for scenario {sc.name!r}: pass --ranges FILE "
+            raise ValueError(f"no perturbation ranges for scenario {name!r}: pass --ranges FILE "
                              f"(see {config_dir() / 'sweeps' / 'lab.yaml'})")
     rng_cfg = load_ranges(ranges)
     if rng_cfg["latency"]["measurement_delay"][1] > 0 and not _supports_latency():
         raise ValueError(f"latency.measurement_delay = {rng_cfg['latency']['measurement_delay']!r}: this version's "
                          "simulator / scenario has no measurement_delay; set the range to [0, 0]")
-    return raw, rng_cfg, sc.name
+    return raw, rng_cfg, name
 
 
 def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_every=20, timing=None,

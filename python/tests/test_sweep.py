@@ -313,3 +313,43 @@ def test_summarize_reads_an_older_csv_without_flying_and_resume_refuses_it(refer
         f"--only {doc['worst']['min_h']['run']}")
     with pytest.raises(ValueError, match="header does not match"):
         sweep.sweep("lab", N + 1, tmp_path, seed0=SEED0, resume=True, workers=1, **QUICK)
+
+
+def test_generated_campaign_runs_are_the_generated_scenes_with_drawn_disturbances():
+    """``sqam sweep generated[:KIND,...]``: run i is scene KINDS[i % k] with seed seed0 + i // k
+    (unjittered: the bundled generated.yaml's scene widths are 0), disturbed by the ranges' draws;
+    the same job gives the same scenario; an unknown family is an error naming it."""
+    from sqam_tools import scenes
+
+    raw, ranges, name = sweep.prepare("generated:narrow_gap,stand")
+    assert name == "generated" and raw == {"generated": ["narrow_gap", "stand"]}
+    assert ranges["gust"]["peak"][1] <= 2.0 and ranges["latency"]["measurement_delay"][1] == pytest.approx(0.01)
+    seen = set()
+    for i in range(4):
+        job = sweep.jobs_for(raw, ranges, 11, [i])[0]
+        sc, p = sweep.job_scenario(job)
+        kind, seed = ("narrow_gap", "stand")[i % 2], 11 + i // 2
+        ref = scenes.generate_dict(kind, seed)
+        assert p["scene"] == ref["name"] == f"{kind}_{seed}"
+        assert [o["position"] for o in sc["obstacles"]] == [o["position"] for o in ref["obstacles"]]
+        assert [o["a"] for o in sc["obstacles"]] == [o["a"] for o in ref["obstacles"]]
+        assert sc["target"] == ref["target"]
+        sim = sc["simulation"]
+        assert 0.0 <= p["gust_peak_N"] <= 2.0 and 0.0 <= p["wind_N"] <= 0.5
+        assert 0.0 <= sim["measurement_delay"] <= 0.01 if "measurement_delay" in sim else p["measurement_delay_s"] == 0
+        assert sweep.job_scenario(job) == (sc, p)
+        seen.add(p["noise_seed"])
+    assert len(seen) == 4  # each run its own stream
+    with pytest.raises(ValueError, match="'pillars' is not a scene family"):
+        sweep.prepare("generated:pillars")
+
+
+def test_generated_campaign_row_names_its_scene_and_flies(tmp_path):
+    """One run of a generated campaign, replayed by its printed command's arguments: flown, with
+    the scene in the row and the row's figures finite."""
+    row = sweep.replay("generated:stand", 0, seed0=5, check_every=50)
+    assert row["scene"] == "stand_5", row
+    assert row["outcome"] == "flown", row["message"]
+    assert math.isfinite(row["min_h"]) and math.isfinite(row["max_tracking_error_m"])
+    cmd = sweep.replay_command("generated:stand", 5, check_every=50)
+    assert cmd.startswith("sqam sweep generated:stand --seed0 5")
