@@ -668,6 +668,7 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         return k / d if d else None
 
     failed_plan = [r for r in rows if r["outcome"] != "flown"]
+    margin = {r["run"]: limit_margin_fraction(r) for r in flown}
     doc = {
         "runs": n,
         "runs_requested": expected_runs,
@@ -688,9 +689,13 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
             "margin_high_N": worst("margin_high_N"),
             "min_distance_m": worst("min_distance_m"),
             "final_position_error_m": worst("final_position_error_m", max),
+            "max_tracking_error_m": worst("max_tracking_error_m", max),
             "step_p99_ns": worst("step_p99_ns", max),
             "step_max_ns": worst("step_max_ns", max),
         },
+        "limit_touched_runs": sum(m is not None and m <= TOUCH_FRACTION for m in margin.values()),
+        "limit_within_10pct_runs": sum(m is not None and m < 0.1 for m in margin.values()),
+        "by_scene_family": by_family(flown, rows),
         "stopped_runs": sum(bool(r.get("stopped")) for r in flown),
         "stopped_held_safely_runs": sum(bool(r.get("stopped")) and bool(r.get("held_safely")) for r in flown),
         "hold_reasons": {k: sum(r.get("hold_reason") == k for r in flown)
@@ -707,6 +712,45 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         "replay": replay,
     }
     return doc
+
+
+#: A run "touches" a thrust limit when its extreme thrust comes within this fraction of the range
+#: T_max - T_min of T_min or T_max (0.1 % = 0.014 N on the bundled vehicle).
+TOUCH_FRACTION = 1e-3
+
+
+def limit_margin_fraction(r: dict) -> float | None:
+    """The run's smaller thrust margin to either limit, as a fraction of the range T_max - T_min
+    (None for a row without thrust figures)."""
+    if any(r.get(k) is None for k in ("thrust_min_N", "thrust_max_N", "margin_low_N", "margin_high_N")):
+        return None
+    span = (r["thrust_max_N"] + r["margin_high_N"]) - (r["thrust_min_N"] - r["margin_low_N"])
+    return min(r["margin_low_N"], r["margin_high_N"]) / span
+
+
+def scene_family(r: dict) -> str:
+    """The family of a row's scene: its name without the trailing ``_SEED`` of a generated scene."""
+    name = r.get("scene") or ""
+    head, _, tail = name.rpartition("_")
+    return head if head and tail.isdigit() else name
+
+
+def by_family(flown: list[dict], rows: list[dict]) -> dict:
+    """Per scene family: runs, flown, h >= 0 and thrusts ok, limit touched, worst tracking error."""
+    out: dict[str, dict] = {}
+    for r in rows:
+        d = out.setdefault(scene_family(r), {"runs": 0, "flown": 0, "h_nonneg_and_thrust_ok": 0, "limit_touched": 0,
+                                             "max_tracking_error_m": None})
+        d["runs"] += 1
+    for r in flown:
+        d = out[scene_family(r)]
+        d["flown"] += 1
+        d["h_nonneg_and_thrust_ok"] += bool(r["h_nonneg"] and r["thrust_ok"])
+        m = limit_margin_fraction(r)
+        d["limit_touched"] += m is not None and m <= TOUCH_FRACTION
+        if r["max_tracking_error_m"] is not None:
+            d["max_tracking_error_m"] = max(d["max_tracking_error_m"] or 0.0, r["max_tracking_error_m"])
+    return out
 
 
 BREAKDOWN_COLUMNS = ("gust_peak_N", "wind_N", "mass_error", "inertia_error", "obstacle_max_shift_m",
@@ -770,6 +814,15 @@ def format_summary(doc: dict) -> str:
         if bins:
             lines.append(f"  h >= 0 and thrusts ok by {c}: " + ", ".join(
                 f"[{b['range'][0]:.3g}, {b['range'][1]:.3g}] {pct(b['share_safe'])} of {b['runs']}" for b in bins))
+    if "limit_touched_runs" in doc:
+        lines.append(f"  thrust limit touched (within {100 * TOUCH_FRACTION:g} % of the range): "
+                     f"{doc['limit_touched_runs']} flown runs; within 10 %: {doc['limit_within_10pct_runs']}")
+    fam = doc.get("by_scene_family") or {}
+    if len(fam) > 1:
+        for k, d in sorted(fam.items()):
+            trk = "n/a" if d["max_tracking_error_m"] is None else f"{d['max_tracking_error_m']:.3f} m"
+            lines.append(f"  {k:<12} {d['flown']}/{d['runs']} flown, {d['h_nonneg_and_thrust_ok']} h >= 0 and thrusts "
+                         f"ok, {d['limit_touched']} touched a limit, worst tracking {trk}")
     if doc.get("stopped_runs"):
         lines.append(f"  stopped and held: {doc['stopped_runs']} runs ({doc['stopped_held_safely_runs']} safely), "
                      f"reasons {doc['hold_reasons']}")

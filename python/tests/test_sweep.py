@@ -212,6 +212,32 @@ def test_summary_worst_cases_and_shares_from_synthetic_rows():
     assert doc["not_flown"][0]["run"] == 3
 
 
+def test_summary_counts_limit_touches_and_splits_generated_families():
+    """Thrust-limit touches are counted from the row's own thrusts and margins (fraction of the
+    range); a generated campaign's rows are grouped by family (the scene name without its seed)."""
+    base = {c: None for c in sweep.COLUMNS}
+
+    def row(i, scene, lo, hi, trk, h=1.0):  # T_min = 1, T_max = 15: range 14 N
+        return dict(base, run=i, seed0=0, noise_seed=i, scene=scene, outcome="flown", min_h=h, min_distance_m=0.1,
+                    thrust_min_N=1.0 + lo, thrust_max_N=15.0 - hi, margin_low_N=lo, margin_high_N=hi,
+                    max_tracking_error_m=trk, final_position_error_m=0.0, step_p50_ns=1.0, step_p99_ns=1.0,
+                    step_max_ns=1.0, statuses="solved", plan_status="solved", wall_s=1.0, h_nonneg=h >= 0,
+                    thrust_ok=lo >= 0 and hi >= 0, success=True)
+
+    rows = [row(0, "narrow_gap_7", 0.0, 3.0, 0.2), row(1, "forest_7", 2.0, 0.01, 0.05),
+            row(2, "narrow_gap_8", 1.0, 3.0, 0.03), row(3, "stand_7", 2.0, 2.0, 0.01, h=-0.1)]
+    doc = sweep.summarize(rows)
+    assert doc["limit_touched_runs"] == 2  # 0 N and 0.01 N <= 0.1 % of 14 N; 1 N is not
+    assert doc["limit_within_10pct_runs"] == 3  # 1 N < 1.4 N
+    assert doc["worst"]["max_tracking_error_m"]["run"] == 0
+    fam = doc["by_scene_family"]
+    assert set(fam) == {"narrow_gap", "forest", "stand"}
+    assert fam["narrow_gap"]["runs"] == 2 and fam["narrow_gap"]["limit_touched"] == 1
+    assert fam["narrow_gap"]["max_tracking_error_m"] == 0.2 and fam["stand"]["h_nonneg_and_thrust_ok"] == 0
+    assert "narrow_gap" in sweep.format_summary(doc)
+    assert sweep.scene_family({"scene": "lab"}) == "lab"
+
+
 def test_csv_round_trips_every_column_exactly():
     rng = np.random.default_rng(0)
     r = {c: float(rng.normal()) * 10.0 ** rng.integers(-12, 12) for c in sweep.COLUMNS}
