@@ -131,7 +131,8 @@ def preflight(am: AerialManipulator, thetas, wind=(0.0, 0.0, 0.0), gust_peak=(0.
         msg = (f"disturbance envelope {dist:.2f} N exceeds the level vehicle's lateral authority {worst:.2f} N "
                f"(worst direction, arm at {np.round(worst_th, 2).tolist()}"
                + (f"; {along:.2f} N along the gust" if along is not None else "")
-               + "): where the peak meets the saturated rotors the controller cannot reject it level and stops and holds, leaning into it (docs/controller.md, Loss of control)")
+               + "): it cannot be rejected level; if the rotors saturate, the controller stops and holds, "
+                 "leaning into it")
     return Preflight(ok, dist, float(worst), along, float(thrust_margin), worst_th, msg)
 
 
