@@ -25,6 +25,13 @@ so nothing is served from a cache). Every finished run is appended to ``runs.csv
 (flushed and fsync'ed), so an interrupted sweep loses no finished run; ``resume`` skips the run
 indices already in the file (a truncated last line, from a kill mid-write, is dropped and that
 run is flown again). :func:`summarize` turns the CSV into the safety figures.
+
+``SCENARIO`` may also be ``generated`` (or ``generated:KIND[,KIND...]``): a campaign over the
+seeded scene families of :mod:`sqam_tools.scenes` instead of one perturbed scene. Run ``i``
+flies the scene ``scenes.generate(KINDS[i % k], seed0 + i // k)`` (``k`` families; the same
+scene as ``benchmarks/generated_flights.py --seed0 seed0``'s scene ``i``), perturbed and
+disturbed by the ranges (default ``config/sweeps/generated.yaml``) with the same draws as above;
+the row's ``scene`` column names it.
 """
 from __future__ import annotations
 
@@ -217,22 +224,42 @@ RESULT_COLUMNS = ("outcome", "message", "plan_status", "plan_reached", "success"
                   "stopped", "hold_reason", "hold_at_s", "hold_drift_m", "held_safely", "preflight_ok",
                   "preflight_disturbance_N", "preflight_authority_N")
 TIMING_COLUMNS = ("step_p50_ns", "step_p99_ns", "step_max_ns", "planning_time_s", "simulation_wall_s", "wall_s")
-COLUMNS = ("run", "seed0") + PARAM_COLUMNS + RESULT_COLUMNS + TIMING_COLUMNS
+COLUMNS = ("run", "seed0", "scene") + PARAM_COLUMNS + RESULT_COLUMNS + TIMING_COLUMNS
 BOOL_COLUMNS = {"plan_reached", "success", "safe", "h_nonneg", "thrust_ok", "ring_passed", "returned", "task_completed",
                 "stopped", "held_safely", "preflight_ok"}
 INT_COLUMNS = {"run", "seed0", "noise_seed"}
-STR_COLUMNS = {"outcome", "message", "plan_status", "statuses", "hold_reason"}
+STR_COLUMNS = {"scene", "outcome", "message", "plan_status", "statuses", "hold_reason"}
 
 
 def job_scenario(job: dict) -> tuple[dict, dict]:
     """The perturbed scenario dict of run ``job['index']`` (with the job's T_d and timing
-    overrides) and its drawn parameters: Generator(seed0, index)'s draws."""
-    raw, params = perturb(job["scenario"], job["ranges"], np.random.default_rng([int(job["seed0"]), int(job["index"])]))
+    overrides) and its drawn parameters: Generator(seed0, index)'s draws.
+
+    A ``generated`` campaign's run builds its scene first (:func:`generated_scene`); a family
+    that yields no valid scene for that seed raises ValueError (the row: ``invalid_scene``)."""
+    base = job["scenario"]
+    if GENERATED in base:
+        base = generated_scene(base[GENERATED], int(job["seed0"]), int(job["index"]))
+    raw, params = perturb(base, job["ranges"], np.random.default_rng([int(job["seed0"]), int(job["index"])]))
+    params["scene"] = str(raw.get("name", ""))
     if job.get("duration") is not None:
         raw["duration"] = float(job["duration"])
     if job.get("timing") is not None:
         raw["timing"] = job["timing"]
     return raw, params
+
+
+def generated_scene(kinds, seed0: int, index: int) -> dict:
+    """Scene ``index`` of a generated campaign: family ``kinds[index % len(kinds)]``, seed
+    ``seed0 + index // len(kinds)`` (as benchmarks/generated_flights.py numbers its scenes)."""
+    from . import scenes
+
+    kind = kinds[index % len(kinds)]
+    seed = int(seed0) + index // len(kinds)
+    try:
+        return scenes.generate_dict(kind, seed)
+    except RuntimeError as exc:  # no valid draw of that family for the seed
+        raise ValueError(str(exc)) from None
 
 
 def run_kwargs(job: dict, params: dict) -> dict:
@@ -257,10 +284,11 @@ def run_one(job: dict) -> dict:
 
     t0 = time.perf_counter()
     seed0, index = int(job["seed0"]), int(job["index"])
-    raw, params = job_scenario(job)
     row: dict[str, Any] = {c: None for c in COLUMNS}
-    row.update(run=index, seed0=seed0, **params)
+    row.update(run=index, seed0=seed0)
     try:
+        raw, params = job_scenario(job)
+        row.update(**params)
         sc = load_scenario(raw)
     except ValueError as exc:
         row.update(outcome="invalid_scene", message=str(exc), success=False)
@@ -412,21 +440,46 @@ class RowWriter:
 # The campaign
 # ---------------------------------------------------------------------------------------------
 
+GENERATED = "generated"
+
+
+def generated_kinds(scenario) -> tuple[str, ...] | None:
+    """The scene families of a ``generated[:KIND,...]`` campaign, or None for a scenario."""
+    from . import scenes
+
+    name = str(scenario)
+    if name != GENERATED and not name.startswith(GENERATED + ":"):
+        return None
+    kinds = tuple(k for k in name[len(GENERATED) + 1:].split(",") if k) or scenes.KINDS
+    for k in kinds:
+        if k not in scenes.KINDS:
+            raise ValueError(f"scenario = {name!r}: {k!r} is not a scene family (known: {', '.join(scenes.KINDS)})")
+    return kinds
+
+
 def prepare(scenario: str | os.PathLike, ranges: str | os.PathLike | dict | None = None) -> tuple[dict, dict, str]:
-    """(raw scenario dict with an absolute robot path, validated ranges, scenario label)."""
-    sc = load_scenario(scenario)  # validates the nominal scenario first
-    raw = read_yaml(scenario_path(scenario))
-    raw["robot"] = str(sc.robot)
+    """(raw scenario dict with an absolute robot path, validated ranges, scenario label).
+
+    For ``generated[:KIND,...]`` the raw dict is ``{"generated": [KIND, ...]}``: each job builds
+    its own scene (:func:`job_scenario`)."""
+    kinds = generated_kinds(scenario)
+    if kinds is not None:
+        raw, name = {GENERATED: list(kinds)}, GENERATED
+    else:
+        sc = load_scenario(scenario)  # validates the nominal scenario first
+        raw = read_yaml(scenario_path(scenario))
+        raw["robot"] = str(sc.robot)
+        name = sc.name
     if ranges is None:
-        ranges = default_ranges_path(sc.name)
+        ranges = default_ranges_path(name)
         if ranges is None:
-            raise ValueError(f"no perturbation ranges for scenario {sc.name!r}: pass --ranges FILE "
+            raise ValueError(f"no perturbation ranges for scenario {name!r}: pass --ranges FILE "
                              f"(see {config_dir() / 'sweeps' / 'lab.yaml'})")
     rng_cfg = load_ranges(ranges)
     if rng_cfg["latency"]["measurement_delay"][1] > 0 and not _supports_latency():
         raise ValueError(f"latency.measurement_delay = {rng_cfg['latency']['measurement_delay']!r}: this version's "
                          "simulator / scenario has no measurement_delay; set the range to [0, 0]")
-    return raw, rng_cfg, sc.name
+    return raw, rng_cfg, name
 
 
 def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_every=20, timing=None,
@@ -615,6 +668,7 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         return k / d if d else None
 
     failed_plan = [r for r in rows if r["outcome"] != "flown"]
+    margin = {r["run"]: limit_margin_fraction(r) for r in flown}
     doc = {
         "runs": n,
         "runs_requested": expected_runs,
@@ -635,9 +689,13 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
             "margin_high_N": worst("margin_high_N"),
             "min_distance_m": worst("min_distance_m"),
             "final_position_error_m": worst("final_position_error_m", max),
+            "max_tracking_error_m": worst("max_tracking_error_m", max),
             "step_p99_ns": worst("step_p99_ns", max),
             "step_max_ns": worst("step_max_ns", max),
         },
+        "limit_touched_runs": sum(m is not None and m <= TOUCH_FRACTION for m in margin.values()),
+        "limit_within_10pct_runs": sum(m is not None and m < 0.1 for m in margin.values()),
+        "by_scene_family": by_family(flown, rows),
         "stopped_runs": sum(bool(r.get("stopped")) for r in flown),
         "stopped_held_safely_runs": sum(bool(r.get("stopped")) and bool(r.get("held_safely")) for r in flown),
         "hold_reasons": {k: sum(r.get("hold_reason") == k for r in flown)
@@ -654,6 +712,45 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         "replay": replay,
     }
     return doc
+
+
+#: A run "touches" a thrust limit when its extreme thrust comes within this fraction of the range
+#: T_max - T_min of T_min or T_max (0.1 % = 0.014 N on the bundled vehicle).
+TOUCH_FRACTION = 1e-3
+
+
+def limit_margin_fraction(r: dict) -> float | None:
+    """The run's smaller thrust margin to either limit, as a fraction of the range T_max - T_min
+    (None for a row without thrust figures)."""
+    if any(r.get(k) is None for k in ("thrust_min_N", "thrust_max_N", "margin_low_N", "margin_high_N")):
+        return None
+    span = (r["thrust_max_N"] + r["margin_high_N"]) - (r["thrust_min_N"] - r["margin_low_N"])
+    return min(r["margin_low_N"], r["margin_high_N"]) / span
+
+
+def scene_family(r: dict) -> str:
+    """The family of a row's scene: its name without the trailing ``_SEED`` of a generated scene."""
+    name = r.get("scene") or ""
+    head, _, tail = name.rpartition("_")
+    return head if head and tail.isdigit() else name
+
+
+def by_family(flown: list[dict], rows: list[dict]) -> dict:
+    """Per scene family: runs, flown, h >= 0 and thrusts ok, limit touched, worst tracking error."""
+    out: dict[str, dict] = {}
+    for r in rows:
+        d = out.setdefault(scene_family(r), {"runs": 0, "flown": 0, "h_nonneg_and_thrust_ok": 0, "limit_touched": 0,
+                                             "max_tracking_error_m": None})
+        d["runs"] += 1
+    for r in flown:
+        d = out[scene_family(r)]
+        d["flown"] += 1
+        d["h_nonneg_and_thrust_ok"] += bool(r["h_nonneg"] and r["thrust_ok"])
+        m = limit_margin_fraction(r)
+        d["limit_touched"] += m is not None and m <= TOUCH_FRACTION
+        if r["max_tracking_error_m"] is not None:
+            d["max_tracking_error_m"] = max(d["max_tracking_error_m"] or 0.0, r["max_tracking_error_m"])
+    return out
 
 
 BREAKDOWN_COLUMNS = ("gust_peak_N", "wind_N", "mass_error", "inertia_error", "obstacle_max_shift_m",
@@ -717,6 +814,15 @@ def format_summary(doc: dict) -> str:
         if bins:
             lines.append(f"  h >= 0 and thrusts ok by {c}: " + ", ".join(
                 f"[{b['range'][0]:.3g}, {b['range'][1]:.3g}] {pct(b['share_safe'])} of {b['runs']}" for b in bins))
+    if "limit_touched_runs" in doc:
+        lines.append(f"  thrust limit touched (within {100 * TOUCH_FRACTION:g} % of the range): "
+                     f"{doc['limit_touched_runs']} flown runs; within 10 %: {doc['limit_within_10pct_runs']}")
+    fam = doc.get("by_scene_family") or {}
+    if len(fam) > 1:
+        for k, d in sorted(fam.items()):
+            trk = "n/a" if d["max_tracking_error_m"] is None else f"{d['max_tracking_error_m']:.3f} m"
+            lines.append(f"  {k:<12} {d['flown']}/{d['runs']} flown, {d['h_nonneg_and_thrust_ok']} h >= 0 and thrusts "
+                         f"ok, {d['limit_touched']} touched a limit, worst tracking {trk}")
     if doc.get("stopped_runs"):
         lines.append(f"  stopped and held: {doc['stopped_runs']} runs ({doc['stopped_held_safely_runs']} safely), "
                      f"reasons {doc['hold_reasons']}")
