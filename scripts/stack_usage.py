@@ -16,7 +16,7 @@ silently dropped: calls into code outside the tree (libm, libc, libstdc++: count
 the graph then shows that the root's code, error branches included, never calls it directly).
 With ``--limit NAME=BYTES`` the script fails (exit 1) when a root exceeds its limit or its
 bound is not closed (indirect call, recursion, unbounded dynamic frame); with ``--warn-only``
-it prints the same verdicts and exits 0 (CI, until the footprint work meets issue 14's limits).
+it prints the same verdicts and exits 0 (SQAM_STACK_ASSERT=0 in scripts/cross_build.sh; CI asserts).
 
 What the figure is: the largest sum of frames along one call chain of the graph GCC emitted,
 i.e. an upper bound on the stack of the code compiled here (every branch counted, whether or

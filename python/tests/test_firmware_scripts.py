@@ -100,7 +100,7 @@ def test_limits_are_opt_in_and_fail_when_exceeded(tmp_path, capsys):
     assert stack.main([d, "--root", r"cb=int cb\(", "--limit", "cb=4096"]) == 1  # bound not closed
     assert stack.main([d, "--root", r"none=no_such_function\("]) == 1
     assert "EXCEEDED" in capsys.readouterr().out
-    # --warn-only: the same verdict printed, exit 0 (CI until issue 14's limits hold)
+    # --warn-only: the same verdict printed, exit 0 (SQAM_STACK_ASSERT=0 in scripts/cross_build.sh)
     assert stack.main([d, "--root", r"step=int step\(", "--limit", "step=599", "--warn-only"]) == 0
     assert "limit 599 B: EXCEEDED (not asserted: --warn-only)" in capsys.readouterr().out
 
