@@ -3,7 +3,7 @@
 // gimbal-lock neighbourhood, skip churn), each step timed by its thread CPU time
 // (CLOCK_THREAD_CPUTIME_ID, so other processes' load does not count), printing per sequence the
 // MAX, p50 and p99 of the time and the MAX of the work counters beside the bound the caps give
-// (Controller::work_bound()), with proxy_cold_budget 2 and 8 and the unbudgeted default as the
+// (Controller::work_bound()), with proxy_cold_budget 1, 2, 4 and 8 and the unbudgeted controller as the
 // named peer in the same run. The first step after set_obstacles() (every pair cold) is printed
 // as a ratio to the same sequence's steady p99 (issue 14 asks for <= 2).
 //
@@ -42,11 +42,16 @@ double pct(std::vector<long long> v, double p) {
 struct Series {
   std::vector<long long> t, steady, cold, newton, qp, wait;
   long long first = -1;  // slowest first step (every pair cold) over the repeats
+  ControlInfo first_info;  // that step's info (phase times, counters)
 };
 
 long long vmax(const std::vector<long long>& v) { return v.empty() ? 0LL : *std::max_element(v.begin(), v.end()); }
 
-void run(const char* label, int budget, int steady, int repeats) {
+struct ColdStart {
+  double first_us = 0.0, steady_p99_us = 0.0;
+};
+
+ColdStart run(const char* label, int budget, int steady, int repeats) {
   std::map<std::string, Series> by;
   std::vector<std::string> order;
   StepWorkBound bound;
@@ -61,9 +66,13 @@ void run(const char* label, int budget, int steady, int repeats) {
       if (!by.count(name)) order.push_back(name);
       Series& S = by[name];
       const ControlInfo& i = ev.out->info;
-      if (ev.first_cold) S.first = std::max(S.first, dt);
+      if (ev.first_cold && dt > S.first) {
+        S.first = dt;
+        S.first_info = i;
+      }
       S.t.push_back(dt);
-      if (ev.index >= 10) S.steady.push_back(dt);  // after the cold transient
+      // Steady: from the 10th step on, no pair waiting (the budget's amortization is over).
+      if (ev.index >= 10 && i.pairs_waiting == 0) S.steady.push_back(dt);
       S.cold.push_back(i.proxy_cold_solves);
       S.newton.push_back(i.proxy_iterations);
       S.qp.push_back(i.qp_iterations);
@@ -88,6 +97,18 @@ void run(const char* label, int budget, int steady, int repeats) {
                 vmax(S.cold), vmax(S.newton), vmax(S.qp), vmax(S.wait),
                 S.first < 0 || p99s <= 0.0 ? 0.0 : double(S.first) / p99s);
   }
+  for (const std::string& n : order) {
+    const Series& S = by[n];
+    if (S.first < 0) continue;
+    const ControlInfo& f = S.first_info;
+    std::printf("  %s first step: %d live pairs, %d cold solves, %d waiting; proxies + rows %.1f us, QP %.1f us "
+                "(%d iterations), steady p99 (no pair waiting) %.1f us over %zu steps\n",
+                n.c_str(), f.pairs_evaluated + f.pairs_waiting, f.proxy_cold_solves, f.pairs_waiting,
+                double(f.t_proxy_ns) * 1e-3, double(f.t_qp_ns) * 1e-3, f.qp_iterations, pct(S.steady, 0.99) * 1e-3,
+                S.steady.size());
+  }
+  const Series& C = by["cold_start"];
+  return {double(C.first) * 1e-3, pct(C.steady, 0.99) * 1e-3};
 }
 
 }  // namespace
@@ -97,9 +118,19 @@ int main(int argc, char** argv) {
   const int repeats = argc > 2 ? std::atoi(argv[2]) : 3;
   std::printf("bench_wcet: %d obstacles (%d pairs), steady_steps %d, %d repeats; thread CPU time per step\n",
               kMaxObstacles, kMaxPairs, steady, repeats);
-  run("budget 2", 2, steady, repeats);
-  run("budget 8", 8, steady, repeats);
-  run("unbudgeted peer (the default)", kMaxPairs, steady, repeats);
-  std::printf("* the first step (every pair cold) over the p99 of the same sequence's steps from the 10th on\n");
+  const int budgets[] = {1, 2, 4, 8};
+  ColdStart cs[4];
+  for (int b = 0; b < 4; ++b) cs[b] = run(("budget " + std::to_string(budgets[b])).c_str(), budgets[b], steady, repeats);
+  const ColdStart peer = run("unbudgeted peer", kMaxPairs, steady, repeats);
+  std::printf("\ncold_start, first step after set_obstacles() (%d obstacles) against the steady p99:\n", kMaxObstacles);
+  std::printf("%-12s %10s %16s %8s %20s %8s\n", "budget", "first us", "own steady p99", "ratio", "peer's steady p99",
+              "ratio");
+  for (int b = 0; b < 4; ++b)
+    std::printf("%-12d %10.1f %16.1f %8.2f %20.1f %8.2f\n", budgets[b], cs[b].first_us, cs[b].steady_p99_us,
+                cs[b].first_us / cs[b].steady_p99_us, peer.steady_p99_us, cs[b].first_us / peer.steady_p99_us);
+  std::printf("%-12s %10.1f %16.1f %8.2f\n", "off (peer)", peer.first_us, peer.steady_p99_us,
+              peer.first_us / peer.steady_p99_us);
+  std::printf("* the first step (every pair cold) over the p99 of the same sequence's steady steps (from the 10th "
+              "on, no pair waiting)\n");
   return 0;
 }

@@ -286,6 +286,32 @@ void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Err
 struct Controller::FrameJacobians {
   explicit FrameJacobians(const KinematicsState& state) noexcept : ks(state) {}
   void at(RobotFrame frame, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
+    const int f = prepare(frame);
+    J = base[f].J;
+    jb = base[f].Jdot_xidot;
+    for (int kk = 0; kk < 3; ++kk) {
+      J.noalias() += r_frame[kk] * dJ[f][kk];
+      jb.noalias() += r_frame[kk] * db[f][kk];
+    }
+  }
+  // x(r) in F_W: affine in r like J.
+  Vec3 position(RobotFrame frame, const Vec3& r_frame) noexcept {
+    const int f = prepare(frame);
+    Vec3 x = base[f].position;
+    for (int kk = 0; kk < 3; ++kk) x.noalias() += r_frame[kk] * dx[f][kk];
+    return x;
+  }
+  // The world pose of a body posed by `in_frame` in the frame: x(r) = x(0) + R_F r, R_F = [x(e_k) - x(0)].
+  Pose3 pose(RobotFrame frame, const Pose3& in_frame) noexcept {
+    const int f = prepare(frame);
+    Mat3 R_F;
+    for (int kk = 0; kk < 3; ++kk) R_F.col(kk) = dx[f][kk];
+    Pose3 p;
+    p.R.noalias() = R_F * in_frame.R;
+    p.t = position(frame, in_frame.t);
+    return p;
+  }
+  int prepare(RobotFrame frame) noexcept {
     const int f = static_cast<int>(frame);
     if (!ready[f]) {
       point_kinematics(ks, frame, Vec3::Zero(), base[f]);
@@ -298,19 +324,7 @@ struct Controller::FrameJacobians {
       }
       ready[f] = true;
     }
-    J = base[f].J;
-    jb = base[f].Jdot_xidot;
-    for (int kk = 0; kk < 3; ++kk) {
-      J.noalias() += r_frame[kk] * dJ[f][kk];
-      jb.noalias() += r_frame[kk] * db[f][kk];
-    }
-  }
-  // x(r) in F_W (after at() for the frame): affine in r like J.
-  Vec3 position(RobotFrame frame, const Vec3& r_frame) const noexcept {
-    const int f = static_cast<int>(frame);
-    Vec3 x = base[f].position;
-    for (int kk = 0; kk < 3; ++kk) x.noalias() += r_frame[kk] * dx[f][kk];
-    return x;
+    return f;
   }
   const KinematicsState& ks;
   bool ready[3] = {false, false, false};
@@ -430,7 +444,7 @@ int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, 
   FrameJacobians frames(ks);
   ControlQP::Problem& P = qp_.problem();
   // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
-  // proxy_cold_budget the smallest bounding-ball gaps are solved, the others wait (SafetySettings).
+  // proxy_cold_budget the smallest gaps (box separations) are solved, the others wait (SafetySettings).
   enum : std::uint8_t { kDead = 0, kSolve, kWait };
   std::array<std::uint8_t, kMaxPairs> what;
   std::array<std::int16_t, kMaxPairs> cold;
@@ -441,8 +455,13 @@ int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, 
       const int k = i * kMaxObstacles + j;
       what[k] = kDead;
       if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
+      // The gap d_ij, a lower bound of the pair's distance: the bounding balls' (cheap), and when
+      // that does not skip the pair, the boxes' separation (box_separation, >= the balls' gap).
+      const double far = d_skip + obs_dh_[j];
       gap[k] = (sq_pose[i].t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-      if (safety_.skip_far_pairs && gap[k] > d_skip + obs_dh_[j]) continue;
+      if (safety_.skip_far_pairs && gap[k] > far) continue;
+      gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose[i], obs_[j].shape.a(), obs_[j].pose).distance;
+      if (safety_.skip_far_pairs && gap[k] > far) continue;
       what[k] = kSolve;
       if (!pairs_[k].warm) cold[n_cold++] = static_cast<std::int16_t>(k);
     }
@@ -485,7 +504,7 @@ int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, 
         ps.warm = false;
         ps.conservative = true;
         ++info.pairs_waiting;
-        ball_terms(i, j, xi_dot, frames, pt);
+        box_terms(i, j, xi_dot, frames, pt);
       }
       row_terms(u_q, b_err, pt);
       if (!safety_.barrier_enabled) continue;
@@ -519,34 +538,43 @@ PairTerms Controller::pair(int i, int j) const noexcept {
   if (!ps.evaluated && !ps.conservative) return pt;
   FrameJacobians frames(last_ks_);
   pt.conservative = ps.conservative;
-  if (ps.conservative) ball_terms(i, j, last_xi_dot_, frames, pt);
+  if (ps.conservative) box_terms(i, j, last_xi_dot_, frames, pt);
   else barrier_terms(i, j, last_xi_dot_, frames, pt);
   row_terms(last_u_q_, last_b_err_, pt);
   return pt;
 }
 
-void Controller::ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
-  // The HOCBF of h = |Delta X_c| - rho_i - rho_j, Delta X_c the centre of robot SQ i in obstacle
-  // j's frame: SQ i lies in the ball (c_i, rho_i) and obstacle j in (t_j, rho_j), so h is a lower
-  // bound of their distance and h >= 0 keeps them apart (SafetySettings::proxy_cold_budget).
-  // grad h = n = Delta X_c / |Delta X_c|, hess h = (I - n n') / |Delta X_c|; the rows as eq. 21's.
-  const Vec3 r_frame = sq_in_frame_[i].t;
+void Controller::box_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
+  // The conservative row of a pair without a proxy (waiting for its cold solve, or the solve
+  // failed): the HOCBF (eq. 21's form) of a lower bound of the pair's distance [m], the
+  // separating-axis gap of the two SQs' oriented boxes (proximity.hpp box_separation) along this
+  // step's best axis m (a fixed unit vector of obstacle j's frame, from the obstacle towards SQ i):
+  //     h = m.Delta X_v - s_j(m),   Delta X_v = SQ i's box vertex v lowest along m, in j's frame,
+  // s_j(m) = sum_k a_jk |m_k| the obstacle box's support. Obstacle j lies in {y : m.y <= s_j(m)}
+  // and SQ i's box in {y : m.y >= m.Delta X_v}, so h <= the distance, for every state (the
+  // bound, not an approximation of it); h >= 0 keeps the pair apart. Derivatives: v is a point
+  // fixed in SQ i's body/link frame, m and s_j fixed (obstacles static between steps, A1 of
+  // "Pair skipping"), so grad h = m, hess h = 0, h_dot = m.A_DX xi_dot and the row's bias m.b_DX
+  // are the exact derivatives of h while v stays the lowest vertex: the same point-Jacobian
+  // terms as a proxy row (barrier_terms), with the vertex in place of the proxy. docs/firmware.md
+  // "The conservative row" gives the argument, including the vertex switch.
+  const Pose3 sq = frames.pose(sq_frame_[i], sq_in_frame_[i]);
+  const Pose3& obs = obs_[j].pose;
+  const BoxSeparation sep = box_separation(am_.robot_sq(i).a(), sq, obs_[j].shape.a(), obs);
+  const Vec3 r_frame = sq_in_frame_[i].R * sep.vertex_a + sq_in_frame_[i].t;
   Mat39 J;
   Vec3 jb;
   frames.at(sq_frame_[i], r_frame, J, jb);
-  const Mat3& Rj = obs_[j].pose.R;
+  const Mat3& Rj = obs.R;
   pt.A_dx.noalias() = Rj.transpose() * J;
   const Vec3 b_dx = Rj.transpose() * jb;
-  pt.point_local.setZero();  // the centre of SQ i
-  pt.delta_x.noalias() = Rj.transpose() * (frames.position(sq_frame_[i], r_frame) - obs_[j].pose.t);
-  const double r = pt.delta_x.norm();
-  const Vec3 n = r > 1e-12 ? Vec3(pt.delta_x / r) : Vec3::UnitZ();
-  const double inv_r = r > 1e-12 ? 1.0 / r : 0.0;
-  pt.h = r - robot_rho_[i] - obs_rho_[j];
-  pt.grad_h = n;
-  const Vec3 dx_dot = pt.A_dx * xi_dot;
-  pt.h_dot = n.dot(dx_dot);
-  pt.h_ddot_bias = n.dot(b_dx) + inv_r * (dx_dot.squaredNorm() - pt.h_dot * pt.h_dot);
+  const Vec3 m = Rj.transpose() * sep.axis;
+  pt.point_local = sep.vertex_a;  // the vertex, in SQ i's frame
+  pt.delta_x.noalias() = Rj.transpose() * (frames.position(sq_frame_[i], r_frame) - obs.t);
+  pt.h = m.dot(pt.delta_x) - box_support(obs_[j].shape.a(), m);
+  pt.grad_h = m;
+  pt.h_dot = m.dot(pt.A_dx * xi_dot);
+  pt.h_ddot_bias = m.dot(b_dx);
 }
 
 bool Controller::locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept {

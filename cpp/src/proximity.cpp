@@ -830,6 +830,31 @@ double box_distance_bound(const Vec3& a, const Pose3& pa, const Vec3& b, const P
   return lb;
 }
 
+BoxSeparation box_separation(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb) noexcept {
+  const Vec3 d = pa.t - pb.t;
+  BoxSeparation out;
+  out.distance = -std::numeric_limits<double>::infinity();
+  // The gap along a unit axis n (world): |n.d| - s_A(n) - s_B(n), the supports in each box's frame.
+  auto consider = [&](const Vec3& n) {
+    const Vec3 na = pa.R.transpose() * n, nb = pb.R.transpose() * n;
+    const double nd = n.dot(d);
+    const double gap = std::fabs(nd) - box_support(a, na) - box_support(b, nb);
+    if (gap > out.distance) {
+      out.distance = gap;
+      out.axis = nd < 0.0 ? Vec3(-n) : n;
+    }
+  };
+  for (int k = 0; k < 3; ++k) {
+    consider(pa.R.col(k));
+    consider(pb.R.col(k));
+  }
+  const double dn = d.norm();
+  if (dn > 1e-12) consider(d / dn);
+  const Vec3 na = pa.R.transpose() * out.axis;
+  for (int k = 0; k < 3; ++k) out.vertex_a[k] = na[k] > 0.0 ? -a[k] : a[k];
+  return out;
+}
+
 SetClearance set_clearance(const Superquadric3* A, const Pose3* pa, int na, const Superquadric3* B,
                            const Pose3* pb, int nb, double exact_below) noexcept {
   SetClearance out;

@@ -96,8 +96,8 @@ TEST_CASE("a cold-solve budget: at most B cold solves per step, the others wait 
     s.proxy_cold_budget = budget;
     REQUIRE(c->init(AMSettings{}, s).ok());
     int steps = 0, waiting_steps = 0, first_waiting = -1, last_cold_start_waiting = -1, cold_start_steps = 0;
-    int checked = 0, solved_with_waiting = 0;
-    double worst_viol = -1e300, worst_ball_over_distance = -1e300;
+    int checked = 0, solved_with_waiting = 0, fd_checked = 0;
+    double worst_viol = -1e300, worst_bound_over_distance = -1e300, worst_sep = 0.0, worst_fd = 0.0;
     const bool ok = sqam_wcet::run_sequences(*c, 400, [&](const sqam_wcet::StepEvent& ev) {
       const ControlInfo& i = ev.out->info;
       const StepWorkBound b = c->work_bound();
@@ -116,23 +116,44 @@ TEST_CASE("a cold-solve budget: at most B cold solves per step, the others wait 
       if (i.status != Status::Solved && i.status != Status::SolvedRelaxed) return;
       Vec9 x;
       x << ev.out->q_dot_d, ev.out->theta_ddot_d;
-      // Every waiting pair's row: h_ball <= the true distance of the two SQs (an independent
-      // computation: closest_points at the step's measured state), and a Solved step satisfies it.
+      // Every waiting pair's row: its h is the boxes' separation at the step's measured state
+      // (box_separation on robot_sq_poses, independent of the controller's frame Jacobians) and at
+      // most the true distance of the two SQs (closest_points); its h_dot and h_ddot_bias are the
+      // derivatives of that bound's function (the vertex against the plane, axis fixed) along the
+      // motion at the measured rates (central differences); a Solved step satisfies the row.
       std::array<Pose3, kNumRobotSQs> poses;
       robot_sq_poses(c->model(), ev.in->q, ev.in->theta, poses);
+      auto plane_h = [&](int ii, int j, const PairTerms& p, double dt) {
+        std::array<Pose3, kNumRobotSQs> pz;
+        robot_sq_poses(c->model(), ev.in->q + dt * ev.in->q_dot, ev.in->theta + dt * ev.in->theta_dot, pz);
+        const Pose3& o = c->obstacle(j).pose;
+        const Vec3 dx = o.R.transpose() * (pz[ii].R * p.point_local + pz[ii].t - o.t);
+        return p.grad_h.dot(dx) - box_support(c->obstacle(j).shape.a(), p.grad_h);
+      };
       for (int ii = 0; ii < kNumRobotSQs; ++ii)
         for (int j = 0; j < c->num_obstacles(); ++j) {
           const PairTerms p = c->pair(ii, j);
           if (!p.conservative) continue;
           REQUIRE(p.in_qp);
           CHECK(!p.evaluated);
+          const BoxSeparation sep =
+              box_separation(c->model().robot_sq(ii).a(), poses[ii], c->obstacle(j).shape.a(), c->obstacle(j).pose);
+          worst_sep = std::max(worst_sep, std::fabs(sep.distance - p.h));
           if (checked < 3000) {  // the distances: a sample (closest_points is a cold solve each)
             const ClosestPoints3 cp = closest_points(c->model().robot_sq(ii), poses[ii], c->obstacle(j).shape,
                                                      c->obstacle(j).pose);
             if (cp.status == Status::Solved) {
-              worst_ball_over_distance = std::max(worst_ball_over_distance, p.h - cp.distance);
+              worst_bound_over_distance = std::max(worst_bound_over_distance, p.h - cp.distance);
               ++checked;
             }
+          }
+          if (fd_checked < 2000) {
+            const double e = 1e-4, hp = plane_h(ii, j, p, e), h0 = plane_h(ii, j, p, 0.0), hm = plane_h(ii, j, p, -e);
+            worst_fd = std::max(worst_fd, std::fabs(h0 - p.h) / (1.0 + std::fabs(p.h)));
+            worst_fd = std::max(worst_fd, std::fabs((hp - hm) / (2 * e) - p.h_dot) / (1.0 + std::fabs(p.h_dot)));
+            worst_fd = std::max(worst_fd, std::fabs((hp - 2 * h0 + hm) / (e * e) - p.h_ddot_bias) /
+                                              (1.0 + std::fabs(p.h_ddot_bias)));
+            ++fd_checked;
           }
           if (i.status == Status::Solved) {
             worst_viol = std::max(worst_viol, (p.A_co.dot(x) + p.sigma - p.b_co) / p.A_co.norm());
@@ -143,14 +164,18 @@ TEST_CASE("a cold-solve budget: at most B cold solves per step, the others wait 
     REQUIRE(ok);
     MESSAGE("budget " << budget << ": " << steps << " steps, " << waiting_steps << " with waiting pairs; "
                       << first_waiting << " waiting after the first cold step, the last waiting at cold_start step "
-                      << last_cold_start_waiting << "; ball h - distance max " << worst_ball_over_distance << " over "
-                      << checked << " checks; worst Solved row violation " << worst_viol << " over "
-                      << solved_with_waiting);
+                      << last_cold_start_waiting << "; box h - distance max " << worst_bound_over_distance << " over "
+                      << checked << " checks; |h - box_separation| max " << worst_sep << "; derivatives vs central "
+                      << "differences (relative) " << worst_fd << " over " << fd_checked << "; worst Solved row violation "
+                      << worst_viol << " over " << solved_with_waiting);
     CHECK(first_waiting > 0);
     // 240 pairs at most, B per step: all served within ceil(240 / B) + 1 steps.
     CHECK(last_cold_start_waiting <= (kMaxPairs + budget - 1) / budget + 1);
     CHECK(checked > 0);
-    CHECK(worst_ball_over_distance <= 1e-9);  // never optimistic
+    CHECK(worst_bound_over_distance <= 1e-9);  // never optimistic
+    CHECK(worst_sep <= 1e-9);
+    CHECK(fd_checked > 100);
+    CHECK(worst_fd <= 1e-5);
     if (solved_with_waiting > 0) CHECK(worst_viol <= 1e-7);
   }
 }

@@ -416,6 +416,67 @@ TEST_CASE("box_distance_bound is a lower bound; set_clearance is the all-pairs m
   CHECK(e.a == -1);
 }
 
+TEST_CASE("box_separation is a lower bound of the distance, with a separating plane and its lowest vertex") {
+  // The controller's conservative row (controller.cpp box_terms): random SQs with eps up to 2 and
+  // named shapes (boxes, cylinders, ellipsoids, eps = 2 double pyramids), rotated, near and far.
+  const int cases = std::max(200, sqam_test::g_cases / 2);
+  auto named = [](int kind) {
+    Superquadric3 s;
+    const Vec3 a(uniform(0.05, 0.6), uniform(0.05, 0.6), uniform(0.05, 0.6));
+    const double e[5][2] = {{kEpsMin, kEpsMin}, {kEpsMin, 1.0}, {1.0, 1.0}, {2.0, 2.0}, {2.0, 1.0}};
+    if (kind < 5) REQUIRE(s.init(a, e[kind][0], e[kind][1]).ok());
+    else s = rand_sq3(2.0);
+    return s;
+  };
+  int solved = 0, intersecting = 0, separated = 0;
+  double worst_cp = -1e300, worst_plane = -1e300, sum_ratio = 0.0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 A = named(c % 7), B = named((c / 7) % 7);
+    const Pose3 pa = rand_pose3(0.2 + 0.8 * (c % 4)), pb = rand_pose3(0.3);
+    const BoxSeparation sep = box_separation(A.a(), pa, B.a(), pb);
+    INFO("case ", c, " distance bound ", sep.distance);
+    REQUIRE(std::isfinite(sep.distance));
+    CHECK(std::fabs(sep.axis.norm() - 1.0) < 1e-12);
+    CHECK(sep.axis.dot(pa.t - pb.t) >= 0.0);
+    // at least as tight as the balls' gap and the face-normal bound
+    CHECK(sep.distance >= box_distance_bound(A.a(), pa, B.a(), pb) - 1e-12);
+    // The vertex realizes it and is the lowest of A's 8 box vertices along the axis.
+    const double sB = box_support(B.a(), pb.R.transpose() * sep.axis);
+    CHECK(std::fabs(sep.axis.dot(pa.t + pa.R * sep.vertex_a - pb.t) - sB - sep.distance) < 1e-12);
+    for (int v = 0; v < 8; ++v) {
+      const Vec3 w((v & 1 ? 1 : -1) * A.a()[0], (v & 2 ? 1 : -1) * A.a()[1], (v & 4 ? 1 : -1) * A.a()[2]);
+      CHECK(sep.axis.dot(pa.R * w) >= sep.axis.dot(pa.R * sep.vertex_a) - 1e-12);
+    }
+    // The plane certificate on dense surface samples (any eps): B below axis.(y - t_B) = s_B, A at
+    // least `distance` above it, so |x - y| >= axis.(x - y) >= distance for every x in A, y in B.
+    for (const Vec3& y : sample3(B, pb, 400)) worst_plane = std::max(worst_plane, sep.axis.dot(y - pb.t) - sB);
+    for (const Vec3& x : sample3(A, pa, 400))
+      worst_plane = std::max(worst_plane, sB + sep.distance - sep.axis.dot(x - pb.t));
+    // Against closest_points where it answers (its distance is that of two surface points).
+    const ClosestPoints3 r = closest_points(A, pa, B, pb);
+    if (r.status == Status::Solved) {
+      ++solved;
+      worst_cp = std::max(worst_cp, sep.distance - r.distance);
+      if (sep.distance > 0.0) {
+        ++separated;
+        sum_ratio += sep.distance / r.distance;
+      }
+    } else if (r.status == Status::Intersecting) {
+      ++intersecting;
+      CHECK(sep.distance <= 0.0);  // overlapping shapes have overlapping boxes along every axis
+    }
+  }
+  MESSAGE("box_separation: " << solved << " solved (" << separated << " with a positive bound, mean bound / distance "
+                             << (separated ? sum_ratio / separated : 0.0) << "), " << intersecting
+                             << " intersecting; worst bound - distance " << worst_cp << ", worst plane violation "
+                             << worst_plane);
+  CHECK(worst_cp <= 1e-12);
+  CHECK(worst_plane <= 1e-12);
+  CHECK(solved > cases / 5);  // the rest: intersecting, or closest_points at its limit on eps = 2 shapes
+  CHECK(intersecting > 0);
+  CHECK(separated > cases / 5);
+}
+
 TEST_CASE("the k-d tree reference equals the all-pairs minima") {
   for (int c = 0; c < 20; ++c) {
     const Superquadric3 a = rand_sq3(), b = rand_sq3();

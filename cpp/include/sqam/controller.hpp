@@ -54,9 +54,10 @@
 /// of their link frame with the same axes (r_k = p + [l_k/2, 0, 0]). point_kinematics of that
 /// fixed point gives J_i (3x9) and J_dot_i xi_dot; A_DX = R_j^T J_i, b_DX = R_j^T J_dot_i xi_dot.
 ///
-/// Pair skipping (optional, `skip_far_pairs`). With bounding spheres (every supported SQ lies in
-/// its box [-a, a], so in the ball of radius |a|) the gap d_ij = |c_i - c_j| - rho_i - rho_j is a
-/// lower bound of the surface distance. A pair is skipped when
+/// Pair skipping (optional, `skip_far_pairs`). Every SQ lies in its box [-a, a], so the boxes'
+/// separating-axis gap d_ij (proximity.hpp box_separation; at least the bounding balls' gap
+/// |c_i - c_j| - rho_i - rho_j, which is tested first because it is cheaper) is a lower bound of
+/// the surface distance. A pair is skipped when
 ///     d_ij > d_skip = v T_h + 1/2 a_max T_h^2 + d_h,
 /// with v an upper bound of the speed of any robot point (|p_dot| + (|omega| + sum|theta_dot_k|)
 /// R_reach, R_reach the robot's radius about its centre), a_max the acceleration bound
@@ -138,10 +139,11 @@ struct SafetySettings {
   int proxy_iterations = 1;        ///< Newton iterations of a warm-started proxy (tracks the moving minimizer) [-]
   int proxy_cold_iterations = 40;  ///< Newton iterations of a cold-started proxy [-]
   /// Cold proxy solves per step at most ("Work bound"): beyond it the cold pairs with the
-  /// smallest bounding-ball gap are solved first and the others wait on a conservative row, the
-  /// HOCBF of the distance between the two bounding balls (never optimistic: that distance is a
-  /// lower bound of the pair's). Default kMaxPairs: every cold pair solved in the step that needs
-  /// it (no waiting rows) [-]
+  /// smallest gap d_ij (box separation, "Pair skipping") are solved first and the others wait on
+  /// a conservative row, the HOCBF of the separating-axis gap of the two SQs' boxes (never
+  /// optimistic: that gap is a lower bound of the pair's distance; Controller::box_terms,
+  /// docs/firmware.md "The conservative row"). Default kMaxPairs: every cold pair solved in the
+  /// step that needs it (no waiting rows) [-]
   int proxy_cold_budget = kMaxPairs;
   int proxy_refresh_period = 8;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
@@ -310,7 +312,7 @@ struct ControlInfo {
   int proxy_cold_solves = 0;       ///< critical proxies solved from a cold start this step [-]
   int proxy_warm_solves = 0;       ///< ... from the previous step's point (refreshes) [-]
   int pairs_waiting = 0;           ///< live cold pairs beyond proxy_cold_budget (or whose proxy failed) on a
-                                   ///< conservative bounding-ball row this step (not in h_min) [-]
+                                   ///< conservative box-separation row this step (not in h_min) [-]
   /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
   /// tracking law, docs/controller.md "Far targets"):
   bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
@@ -352,8 +354,9 @@ struct ControlOutput {
 struct PairTerms {
   bool evaluated = false;   ///< proxy computed this step
   bool in_qp = false;       ///< row added to the QP
-  /// waiting (proxy_cold_budget): the row is the conservative one, h = |c_i - c_j| - rho_i - rho_j
-  /// [m] between the bounding balls, Delta X = the centre of SQ i in obstacle j's frame
+  /// waiting (proxy_cold_budget): the row is the conservative one, h = the boxes' separating-axis
+  /// gap [m] (Controller::box_terms), point_local = SQ i's box vertex lowest along the axis (SQ
+  /// i's frame), Delta X = that vertex in obstacle j's frame, grad_h = the axis (j's frame)
   bool conservative = false;
   double h = 0.0;           ///< eq. 14 at the proxy [-]
   double h_dot = 0.0;       ///< grad h Delta X_dot [1/s]
@@ -438,7 +441,7 @@ class Controller {
   bool locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept;
   void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept;
-  void ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
+  void box_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
   void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
   void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm, ControlOutput& out) const noexcept;
@@ -485,7 +488,7 @@ class Controller {
     bool evaluated = false;           // proxy computed in the last step
     bool in_qp = false;               // its row was in the last step's QP
     bool warm = false;                // point_local seeds the next proxy solve
-    bool conservative = false;        // its row was the bounding-ball one (waiting)
+    bool conservative = false;        // its row was the box-separation one (waiting)
   };
   std::array<PairState, kMaxPairs> pairs_{};
   std::array<std::int16_t, kMaxRows> row_pair_{};       // QP row -> pair, this step
@@ -496,7 +499,7 @@ class Controller {
   Vec9 last_xi_dot_ = Vec9::Zero();
   Vec6 last_u_q_ = Vec6::Zero();
   Vec6 last_b_err_ = Vec6::Zero();
-  std::array<double, kMaxPairs> gap_{};  // bounding-ball gap of each live pair, this step (budget order)
+  std::array<double, kMaxPairs> gap_{};  // gap d_ij of each live pair, this step (budget order)
   int last_m_ = 0;
   std::uint64_t step_count_ = 0;
   double last_skip_ = 0.0;

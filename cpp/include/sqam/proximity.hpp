@@ -112,6 +112,25 @@ ClosestPoints3 closest_points(const Superquadric3& a, const Pose3& pa, const Sup
 /// may overlap.
 double box_distance_bound(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb) noexcept;
 
+/// A separating-axis lower bound on the distance between two posed SQs, with the axis attaining it
+/// (the controller's conservative HOCBF row, controller.hpp "Work bound"). Every SQ lies in its box of
+/// half-extents a (any eps: G <= 1 bounds each coordinate), and for any unit axis n the gap of the boxes'
+/// projections, |n.d| - s_A(n) - s_B(n) with d = t_A - t_B and s(n) = sum_k a_k |n.R e_k| (a box's support
+/// half-width), is at most the distance of the boxes, hence of the SQs. Candidates: A's and B's three face
+/// normals and the centre direction d/|d| (whose gap is >= the bounding balls' |d| - |a_A| - |a_B| by
+/// Cauchy-Schwarz); the largest wins. Negative when the boxes may overlap along every candidate.
+struct BoxSeparation {
+  double distance = 0.0;      ///< max over the candidates of the projection gap; <= the SQs' distance [m]
+  Vec3 axis = Vec3::UnitZ();  ///< that candidate, unit, world frame, signed from B towards A (axis.d >= 0) [-]
+  /// A's box vertex lowest along axis, in A's frame (v_k = -a_k sign(axis.R_A e_k), +a_k at a tie) [m]:
+  /// distance = axis.(t_A + R_A v - t_B) - s_B(axis), i.e. how far that vertex is from the plane
+  /// {x : axis.(x - t_B) = s_B(axis)} that bounds B's box.
+  Vec3 vertex_a = Vec3::Zero();
+};
+BoxSeparation box_separation(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb) noexcept;
+/// s(n) = sum_k a_k |n.R e_k| for n in the box's own frame: sum_k a_k |n_k| [m].
+inline double box_support(const Vec3& a, const Vec3& n_local) noexcept { return a.dot(n_local.cwiseAbs()); }
+
 /// The smallest distance between two sets of posed SQs (set_clearance).
 struct SetClearance {
   double distance = 0.0;          ///< [m]; negative (= -penetration) if the closest pair intersects; +inf if a set is empty
