@@ -286,32 +286,6 @@ void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Err
 struct Controller::FrameJacobians {
   explicit FrameJacobians(const KinematicsState& state) noexcept : ks(state) {}
   void at(RobotFrame frame, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
-    const int f = prepare(frame);
-    J = base[f].J;
-    jb = base[f].Jdot_xidot;
-    for (int kk = 0; kk < 3; ++kk) {
-      J.noalias() += r_frame[kk] * dJ[f][kk];
-      jb.noalias() += r_frame[kk] * db[f][kk];
-    }
-  }
-  // x(r) in F_W: affine in r like J.
-  Vec3 position(RobotFrame frame, const Vec3& r_frame) noexcept {
-    const int f = prepare(frame);
-    Vec3 x = base[f].position;
-    for (int kk = 0; kk < 3; ++kk) x.noalias() += r_frame[kk] * dx[f][kk];
-    return x;
-  }
-  // The world pose of a body posed by `in_frame` in the frame: x(r) = x(0) + R_F r, R_F = [x(e_k) - x(0)].
-  Pose3 pose(RobotFrame frame, const Pose3& in_frame) noexcept {
-    const int f = prepare(frame);
-    Mat3 R_F;
-    for (int kk = 0; kk < 3; ++kk) R_F.col(kk) = dx[f][kk];
-    Pose3 p;
-    p.R.noalias() = R_F * in_frame.R;
-    p.t = position(frame, in_frame.t);
-    return p;
-  }
-  int prepare(RobotFrame frame) noexcept {
     const int f = static_cast<int>(frame);
     if (!ready[f]) {
       point_kinematics(ks, frame, Vec3::Zero(), base[f]);
@@ -324,7 +298,19 @@ struct Controller::FrameJacobians {
       }
       ready[f] = true;
     }
-    return f;
+    J = base[f].J;
+    jb = base[f].Jdot_xidot;
+    for (int kk = 0; kk < 3; ++kk) {
+      J.noalias() += r_frame[kk] * dJ[f][kk];
+      jb.noalias() += r_frame[kk] * db[f][kk];
+    }
+  }
+  // x(r) in F_W (after at() for the frame): affine in r like J.
+  Vec3 position(RobotFrame frame, const Vec3& r_frame) const noexcept {
+    const int f = static_cast<int>(frame);
+    Vec3 x = base[f].position;
+    for (int kk = 0; kk < 3; ++kk) x.noalias() += r_frame[kk] * dx[f][kk];
+    return x;
   }
   const KinematicsState& ks;
   bool ready[3] = {false, false, false};
@@ -504,7 +490,7 @@ int Controller::barrier_rows(const ControlInput& in, const KinematicsState& ks, 
         ps.warm = false;
         ps.conservative = true;
         ++info.pairs_waiting;
-        box_terms(i, j, xi_dot, frames, pt);
+        box_terms(i, j, sq_pose[i], xi_dot, frames, pt);
       }
       row_terms(u_q, b_err, pt);
       if (!safety_.barrier_enabled) continue;
@@ -538,13 +524,19 @@ PairTerms Controller::pair(int i, int j) const noexcept {
   if (!ps.evaluated && !ps.conservative) return pt;
   FrameJacobians frames(last_ks_);
   pt.conservative = ps.conservative;
-  if (ps.conservative) box_terms(i, j, last_xi_dot_, frames, pt);
-  else barrier_terms(i, j, last_xi_dot_, frames, pt);
+  if (ps.conservative) {
+    std::array<Pose3, kNumRobotSQs> sq_pose;
+    robot_sq_poses(am_, last_ks_, sq_pose);
+    box_terms(i, j, sq_pose[i], last_xi_dot_, frames, pt);
+  } else {
+    barrier_terms(i, j, last_xi_dot_, frames, pt);
+  }
   row_terms(last_u_q_, last_b_err_, pt);
   return pt;
 }
 
-void Controller::box_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
+void Controller::box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, FrameJacobians& frames,
+                           PairTerms& pt) const noexcept {
   // The conservative row of a pair without a proxy (waiting for its cold solve, or the solve
   // failed): the HOCBF (eq. 21's form) of a lower bound of the pair's distance [m], the
   // separating-axis gap of the two SQs' oriented boxes (proximity.hpp box_separation) along this
@@ -556,9 +548,8 @@ void Controller::box_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& fra
   // fixed in SQ i's body/link frame, m and s_j fixed (obstacles static between steps, A1 of
   // "Pair skipping"), so grad h = m, hess h = 0, h_dot = m.A_DX xi_dot and the row's bias m.b_DX
   // are the exact derivatives of h while v stays the lowest vertex: the same point-Jacobian
-  // terms as a proxy row (barrier_terms), with the vertex in place of the proxy. docs/firmware.md
-  // "The conservative row" gives the argument, including the vertex switch.
-  const Pose3 sq = frames.pose(sq_frame_[i], sq_in_frame_[i]);
+  // terms as a proxy row (barrier_terms), with the vertex in place of the proxy. sq: SQ i's world
+  // pose. docs/firmware.md "The conservative row" gives the argument, including the vertex switch.
   const Pose3& obs = obs_[j].pose;
   const BoxSeparation sep = box_separation(am_.robot_sq(i).a(), sq, obs_[j].shape.a(), obs);
   const Vec3 r_frame = sq_in_frame_[i].R * sep.vertex_a + sq_in_frame_[i].t;

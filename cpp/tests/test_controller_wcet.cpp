@@ -19,7 +19,9 @@ using namespace sqam;
 
 TEST_CASE("the work bound holds on every step of the adversarial sequences") {
   auto c = std::make_unique<Controller>();
-  REQUIRE(c->init(AMSettings{}).ok());
+  SafetySettings unbudgeted;
+  unbudgeted.proxy_cold_budget = kMaxPairs;  // every cold pair solved in its first step (the budget: below)
+  REQUIRE(c->init(AMSettings{}, unbudgeted).ok());
   int steps = 0, capped = 0, invalid = 0, cold_steps = 0, max_cold = 0, max_iters = 0, max_qp = 0;
   int first_cold = -1, live_first = -1;
   std::string worst;
@@ -70,7 +72,9 @@ TEST_CASE("the work bound holds on every step of the adversarial sequences") {
 
 TEST_CASE("the bound follows the settings and the enabled obstacles") {
   auto c = std::make_unique<Controller>();
-  REQUIRE(c->init(AMSettings{}).ok());
+  SafetySettings unbudgeted;
+  unbudgeted.proxy_cold_budget = kMaxPairs;
+  REQUIRE(c->init(AMSettings{}, unbudgeted).ok());
   CHECK(c->work_bound().proxy_solves == 0);
   const std::vector<Obstacle> obs = sqam_wcet::scene(5);
   REQUIRE(c->set_obstacles(obs.data(), 5).ok());
@@ -87,6 +91,13 @@ TEST_CASE("the bound follows the settings and the enabled obstacles") {
   b = c->work_bound();
   CHECK(b.proxy_iterations == 4 * kNumRobotSQs * kCriticalProxyColdStarts * 10);
   CHECK(b.qp_iterations == 14);
+  // With the budget (the default's 2): B cold solves, the other pairs warm (one iteration each).
+  s.proxy_cold_budget = 2;
+  REQUIRE(c->set_safety(s).ok());
+  b = c->work_bound();
+  CHECK(b.proxy_solves == 4 * kNumRobotSQs);
+  CHECK(b.proxy_iterations == 2 * kCriticalProxyColdStarts * 10 + (4 * kNumRobotSQs - 2) * s.proxy_iterations);
+  CHECK(SafetySettings{}.proxy_cold_budget == 2);
 }
 
 TEST_CASE("a cold-solve budget: at most B cold solves per step, the others wait on conservative rows") {

@@ -142,9 +142,12 @@ struct SafetySettings {
   /// smallest gap d_ij (box separation, "Pair skipping") are solved first and the others wait on
   /// a conservative row, the HOCBF of the separating-axis gap of the two SQs' boxes (never
   /// optimistic: that gap is a lower bound of the pair's distance; Controller::box_terms,
-  /// docs/firmware.md "The conservative row"). Default kMaxPairs: every cold pair solved in the
-  /// step that needs it (no waiting rows) [-]
-  int proxy_cold_budget = kMaxPairs;
+  /// docs/firmware.md "The conservative row"). kMaxPairs: every cold pair solved in the step that
+  /// needs it (no waiting rows). Chosen: 2, the largest budget whose first step after
+  /// set_obstacles() (30 obstacles) stays within 2x the steady p99 in benchmarks/bench_wcet.cpp
+  /// (one cold solve costs about half a steady step's p99); closed loops unchanged
+  /// (benchmarks/cold_budget_flights.py, docs/firmware.md) [-]
+  int proxy_cold_budget = 2;
   int proxy_refresh_period = 8;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
   double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
@@ -441,7 +444,7 @@ class Controller {
   bool locate_proxy(int i, int j, const Pose3& sq_pose, ControlInfo& info) noexcept;
   void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept;
-  void box_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
+  void box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
   void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
   void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm, ControlOutput& out) const noexcept;
