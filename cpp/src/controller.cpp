@@ -32,6 +32,10 @@ struct StepTimer {
 
 inline bool finite_d(double v) noexcept { return std::isfinite(v); }
 
+// |axis . SQ axis k| at or below this: the box vertices on both sides of k are tied (box_terms);
+// they differ in h by at most 2 a_k kBoxTie (< 2e-9 m).
+constexpr double kBoxTie = 1e-9;
+
 #ifdef EIGEN_RUNTIME_NO_MALLOC
 struct StepNoMallocGuard {
   StepNoMallocGuard() noexcept { Eigen::internal::set_is_malloc_allowed(false); }
@@ -550,17 +554,41 @@ void Controller::box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, Fr
   // are the exact derivatives of h while v stays the lowest vertex: the same point-Jacobian
   // terms as a proxy row (barrier_terms), with the vertex in place of the proxy. sq: SQ i's world
   // pose. docs/firmware.md "The conservative row" gives the argument, including the vertex switch.
+  // Ties: when the axis is (nearly) normal to SQ i's axis k (always so for two k when the axis is
+  // one of SQ i's own face normals) the vertices on both sides of k are equally low, and which one
+  // the sign of a rounding-level component picks would decide the row; of the tied vertices the
+  // one approaching the plane fastest (least m.x_dot, Danskin: the min's derivative) is taken,
+  // so the choice is the conservative one and does not flip on rounding.
   const Pose3& obs = obs_[j].pose;
   const BoxSeparation sep = box_separation(am_.robot_sq(i).a(), sq, obs_[j].shape.a(), obs);
-  const Vec3 r_frame = sq_in_frame_[i].R * sep.vertex_a + sq_in_frame_[i].t;
+  const Vec3 na = sq.R.transpose() * sep.axis;
+  const Mat3& Rj = obs.R;
+  const Vec3 m = Rj.transpose() * sep.axis;
+  Vec3 v = sep.vertex_a;
+  double best = std::numeric_limits<double>::infinity();
   Mat39 J;
   Vec3 jb;
+  for (int flips = 0; flips < 8; ++flips) {
+    Vec3 w = sep.vertex_a;
+    bool tied = true;
+    for (int kk = 0; kk < 3; ++kk) {
+      if (!(flips & (1 << kk))) continue;
+      tied = tied && std::fabs(na[kk]) <= kBoxTie;
+      w[kk] = -w[kk];
+    }
+    if (!tied) continue;
+    frames.at(sq_frame_[i], sq_in_frame_[i].R * w + sq_in_frame_[i].t, J, jb);
+    const double rate = sep.axis.dot(J * xi_dot);
+    if (rate < best - 1e-12) {
+      best = rate;
+      v = w;
+    }
+  }
+  const Vec3 r_frame = sq_in_frame_[i].R * v + sq_in_frame_[i].t;
   frames.at(sq_frame_[i], r_frame, J, jb);
-  const Mat3& Rj = obs.R;
   pt.A_dx.noalias() = Rj.transpose() * J;
   const Vec3 b_dx = Rj.transpose() * jb;
-  const Vec3 m = Rj.transpose() * sep.axis;
-  pt.point_local = sep.vertex_a;  // the vertex, in SQ i's frame
+  pt.point_local = v;  // the vertex, in SQ i's frame
   pt.delta_x.noalias() = Rj.transpose() * (frames.position(sq_frame_[i], r_frame) - obs.t);
   pt.h = m.dot(pt.delta_x) - box_support(obs_[j].shape.a(), m);
   pt.grad_h = m;

@@ -14,6 +14,12 @@ from sqam_tools.planner.local import local_settings
 from sqam_tools.reference import planner as rp
 
 
+# The numpy reference controller (sqam_tools.reference.control) puts every pair's row in the QP,
+# each from the pair's critical proxy: the C++ controller compared with it skips no pair and solves
+# every cold proxy in the step that needs it (no cold-solve budget: docs/firmware.md "Work bound").
+REFERENCE_SAFETY = {"skip_far_pairs": False, "proxy_cold_budget": 8 * _core.MAX_OBSTACLES}
+
+
 def _cpp_sq(sq) -> "sqam_tools.Superquadric":
     return sq if isinstance(sq, sqam_tools.Superquadric) else sqam_tools.Superquadric(sq.a, sq.eps)
 

@@ -10,7 +10,7 @@ from sqam_tools import _core
 from sqam_tools.reference import control as refc
 from sqam_tools.reference.model import DobController as RefDob
 
-from parity import cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
+from parity import REFERENCE_SAFETY, cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
 
 CUBOID_A = [0.2, 0.155, 0.515]  # the paper's 0.4 x 0.31 x 1.03 m cuboid (MATH.md 9)
 
@@ -60,7 +60,7 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
     compared = rows_seen = 0
     for case in range(25):
         q, qd, th, thd, obs = _random_case(rng)
-        ctrl = st.Controller(am, obs, safety={"skip_far_pairs": False})
+        ctrl = st.Controller(am, obs, safety=REFERENCE_SAFETY)
         T_hold = am.thrusts(q[3:], am.gravity() + rng.uniform(-0.5, 0.5, 6))
         tau_hold = am.allocation(q[3:]) @ T_hold
         ctrl.reset(q, qd, th, thd, tau_hold=tau_hold)

@@ -17,7 +17,7 @@ from sqam_tools import _core
 from sqam_tools.reference import control as refc
 from sqam_tools.reference.model import DobController as RefDob
 
-from parity import cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
+from parity import REFERENCE_SAFETY, cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
 
 
 # ----------------------------------------------------------------------------- feed-forward
@@ -44,7 +44,7 @@ def test_feedforward_step_matches_numpy_reference(am, ref_am):
     capped = tilted = 0
     for case in range(16):
         q, qd, th, thd, obs = _case(rng)
-        ctrl = st.Controller(am, obs, safety={"skip_far_pairs": False})
+        ctrl = st.Controller(am, obs, safety=REFERENCE_SAFETY)
         tau_hold = am.allocation(q[3:]) @ am.thrusts(q[3:], am.gravity())
         ctrl.reset(q, qd, th, thd, tau_hold=tau_hold)
         q_d, th_d, thd_d = q + rng.uniform(-0.03, 0.03, 6), th + rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.5, 0.5, 3)
