@@ -91,13 +91,13 @@ TEST_CASE("the bound follows the settings and the enabled obstacles") {
   b = c->work_bound();
   CHECK(b.proxy_iterations == 4 * kNumRobotSQs * kCriticalProxyColdStarts * 10);
   CHECK(b.qp_iterations == 14);
-  // With the budget (the default's 2): B cold solves, the other pairs warm (one iteration each).
+  // With a budget: B cold solves, the other pairs warm (one iteration each).
   s.proxy_cold_budget = 2;
   REQUIRE(c->set_safety(s).ok());
   b = c->work_bound();
   CHECK(b.proxy_solves == 4 * kNumRobotSQs);
   CHECK(b.proxy_iterations == 2 * kCriticalProxyColdStarts * 10 + (4 * kNumRobotSQs - 2) * s.proxy_iterations);
-  CHECK(SafetySettings{}.proxy_cold_budget == 2);
+  CHECK(SafetySettings{}.proxy_cold_budget == 1);  // the default (controller.hpp: why)
 }
 
 TEST_CASE("a cold-solve budget: at most B cold solves per step, the others wait on conservative rows") {

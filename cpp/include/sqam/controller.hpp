@@ -143,11 +143,11 @@ struct SafetySettings {
   /// a conservative row, the HOCBF of the separating-axis gap of the two SQs' boxes (never
   /// optimistic: that gap is a lower bound of the pair's distance; Controller::box_terms,
   /// docs/firmware.md "The conservative row"). kMaxPairs: every cold pair solved in the step that
-  /// needs it (no waiting rows). Chosen: 2, the largest budget whose first step after
-  /// set_obstacles() (30 obstacles) stays within 2x the steady p99 in benchmarks/bench_wcet.cpp
-  /// (one cold solve costs about half a steady step's p99); closed loops unchanged
-  /// (benchmarks/cold_budget_flights.py, docs/firmware.md) [-]
-  int proxy_cold_budget = 2;
+  /// needs it (no waiting rows). Chosen: 1: one cold solve costs about half a steady step's p99,
+  /// so the first step after set_obstacles() (30 obstacles) is ~1.5x the steady p99 in
+  /// benchmarks/bench_wcet.cpp (2 gives ~1.9x, at the edge of issue 14's 2x); closed loops
+  /// unchanged (benchmarks/cold_budget_flights.py, docs/firmware.md) [-]
+  int proxy_cold_budget = 1;
   int proxy_refresh_period = 8;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
   double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
