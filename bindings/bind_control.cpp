@@ -39,6 +39,7 @@ py::dict info_dict(const ControlInfo& i) {
   d["proxy_warm_solves"] = i.proxy_warm_solves;
   d["pairs_waiting"] = i.pairs_waiting;
   d["reference_limited"] = i.reference_limited;
+  d["bands_released"] = i.bands_released;
   d["thrust_limits_active"] = i.thrust_limits_active;
   d["outside_envelope"] = i.outside_envelope;
   d["error_bound"] = Vec6(i.error_bound);

@@ -71,6 +71,10 @@ ValidationError validate(const SafetySettings& s) noexcept {
   if (!(s.ref_rate_max > 0.0)) return VE{Error::InvalidParameter, "safety.ref_rate_max", -1, s.ref_rate_max};
   if (!finite_d(s.tilt_max) || !(s.tilt_max > 0.0) || s.tilt_max > 1.5)
     return VE{Error::InvalidParameter, "safety.tilt_max", -1, s.tilt_max};
+  if (!(s.attitude_rate_band >= 0.0))  // NaN fails too; +inf = off
+    return VE{Error::InvalidParameter, "safety.attitude_rate_band", -1, s.attitude_rate_band};
+  if (!(s.altitude_rate_band >= 0.0))
+    return VE{Error::InvalidParameter, "safety.altitude_rate_band", -1, s.altitude_rate_band};
   // Disturbance envelope of the observer-error bound (rates and initial errors finite >= 0,
   // ranges >= 0 with +inf allowed).
   const double finite_nonneg[] = {s.disturbance_rate_trans, s.disturbance_rate_rot, s.dob_initial_error_trans,
@@ -248,7 +252,7 @@ StepWorkBound Controller::work_bound() const noexcept {
   const int cold = std::min(pairs, safety_.proxy_cold_budget);
   b.proxy_solves = pairs;
   b.proxy_iterations = cold * kCriticalProxyColdStarts * safety_.proxy_cold_iterations + (pairs - cold) * safety_.proxy_iterations;
-  b.qp_iterations = 2 * safety_.qp_max_iterations;
+  b.qp_iterations = 3 * safety_.qp_max_iterations;  // with bands, without them, thrust rows only
   return b;
 }
 
@@ -351,7 +355,7 @@ Status Controller::step(const ControlInput& in, ControlOutput& out) noexcept {
   out.info.barrier_rows = m - kThrustRows;
   timer.t1 = Clock::now();
   ControlQP::WarmStart ws;
-  warm_start(new_row, ws);
+  warm_start(new_row, m, ws);
   timer.t2 = Clock::now();
 
   if (!solve_with_fallback(in, m, ws, out)) {  // eq. 22
@@ -622,7 +626,6 @@ void Controller::set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo&
   ControlQP::Problem& P = qp_.problem();
   P.n = kControlVars;
   P.diagonal_P = true;
-  P.has_bounds = false;
   Vec9 x_ref, w;
   // Bounded reference (docs/controller.md "Far targets"): the target's tilt is limited and
   // the correction Gamma_q (q_t - q_d) of eq. 22 is scaled to at most ref_speed_max
@@ -657,6 +660,18 @@ void Controller::set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo&
   for (int k = 0; k < kControlVars; ++k) {
     P.P(k, k) = w[k];
     P.q[k] = -w[k] * x_ref[k];
+  }
+  // Attitude and altitude first: z, roll and pitch of q_dot_d within x_ref +- band (hard bounds
+  // of the QP; SafetySettings::attitude_rate_band, altitude_rate_band).
+  const double inf = std::numeric_limits<double>::infinity();
+  P.has_bounds = std::isfinite(safety_.attitude_rate_band) || std::isfinite(safety_.altitude_rate_band);
+  P.lb.setConstant(-inf);
+  P.ub.setConstant(inf);
+  for (int k = 2; k < 5 && P.has_bounds; ++k) {
+    const double band = k == 2 ? safety_.altitude_rate_band : safety_.attitude_rate_band;
+    if (!std::isfinite(band)) continue;
+    P.lb[k] = x_ref[k] - band;
+    P.ub[k] = x_ref[k] + band;
   }
 }
 
@@ -695,8 +710,9 @@ void Controller::row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) co
                                            g.head<6>().cwiseAbs().dot(b_err)));
 }
 
-void Controller::warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept {
-  // The last working set, collision rows re-indexed by pair (rows shift as pairs come and go).
+void Controller::warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, int m, ControlQP::WarmStart& ws) const noexcept {
+  // The last working set, collision rows re-indexed by pair (rows shift as pairs come and go);
+  // a bound of x (dense_qp.hpp: index m + j) keeps its j.
   ws.size = 0;
   if (!qp_warm_) return;
   const ControlQP::WarmStart& last = res_.active_set;
@@ -705,6 +721,7 @@ void Controller::warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, 
     int nr = -1;
     if (r < kThrustRows) nr = r;
     else if (r < last_m_) nr = new_row[row_pair_prev_[r]];
+    else nr = m + (r - last_m_);
     if (nr < 0) continue;
     ws.rows[ws.size] = static_cast<std::int16_t>(nr);
     ws.relaxed[ws.size] = last.relaxed[p];
@@ -715,9 +732,18 @@ void Controller::warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, 
 bool Controller::solve_with_fallback(const ControlInput& in, int m, const ControlQP::WarmStart& ws,
                                      ControlOutput& out) noexcept {
   ControlQP::Problem& P = qp_.problem();
-  const Status st = qp_.solve(res_, qp_warm_ ? &ws : nullptr);
-  out.info.qp_status = st;
+  Status st = qp_.solve(res_, qp_warm_ ? &ws : nullptr);
   out.info.qp_iterations = res_.info.iterations;
+  if (st == Status::Infeasible && P.has_bounds) {
+    // Attitude and altitude first cannot hold together with the hard thrust rows (a state far
+    // from its reference, e.g. a large vertical speed): this step is eq. 22 as printed.
+    P.has_bounds = false;
+    st = qp_.solve(res_, nullptr);
+    out.info.qp_iterations += res_.info.iterations;
+    out.info.bands_released = true;
+    qp_warm_ = false;
+  }
+  out.info.qp_status = st;
   if (st == Status::InvalidInput) {
     // The QP refuses non-finite rows: a finite but absurd input (e.g. a rate of 1e300) overflowed
     // in eq. 18 / 21. The thrust rows are not trustworthy either: the safe command, and say why.

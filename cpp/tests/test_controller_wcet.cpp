@@ -36,7 +36,7 @@ TEST_CASE("the work bound holds on every step of the adversarial sequences") {
     CHECK(i.proxy_iterations <= b.proxy_iterations);
     CHECK(i.qp_iterations <= b.qp_iterations);
     const bool fallback = i.qp_status == Status::IterationLimit || i.qp_status == Status::Infeasible;
-    CHECK(i.qp_iterations <= (fallback ? 2 : 1) * s.qp_max_iterations);
+    CHECK(i.qp_iterations <= ((fallback ? 2 : 1) + (i.bands_released ? 1 : 0)) * s.qp_max_iterations);
     CHECK(i.barrier_rows <= kMaxPairs);
     capped += i.qp_status == Status::IterationLimit;
     invalid += i.status == Status::InvalidInput;
@@ -78,7 +78,7 @@ TEST_CASE("the bound follows the settings and the enabled obstacles") {
   StepWorkBound b = c->work_bound();
   CHECK(b.proxy_solves == 5 * kNumRobotSQs);
   CHECK(b.proxy_iterations == 5 * kNumRobotSQs * kCriticalProxyColdStarts * s.proxy_cold_iterations);
-  CHECK(b.qp_iterations == 2 * s.qp_max_iterations);
+  CHECK(b.qp_iterations == 3 * s.qp_max_iterations);
   REQUIRE(c->set_obstacle_enabled(2, false) == Error::None);
   CHECK(c->work_bound().proxy_solves == 4 * kNumRobotSQs);
   s.proxy_cold_iterations = 10;
@@ -86,7 +86,7 @@ TEST_CASE("the bound follows the settings and the enabled obstacles") {
   REQUIRE(c->set_safety(s).ok());
   b = c->work_bound();
   CHECK(b.proxy_iterations == 4 * kNumRobotSQs * kCriticalProxyColdStarts * 10);
-  CHECK(b.qp_iterations == 14);
+  CHECK(b.qp_iterations == 21);
 }
 
 TEST_CASE("a cold-solve budget: at most B cold solves per step, the others wait on conservative rows") {

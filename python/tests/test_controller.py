@@ -108,6 +108,53 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
     assert compared == 25 and rows_seen == 25 * 16
 
 
+@pytest.mark.parametrize("band", [0.0, 0.02, np.inf])
+def test_attitude_and_altitude_bands_bound_the_reference_rate_and_match_the_reference(am, ref_am, band):
+    """Attitude and altitude first (docs/controller.md): z, roll and pitch of q_dot_d stay within
+    x_ref +- band (x_ref = -q / P of the QP's cost), the thrusts within their limits, and the step
+    agrees with the numpy reference with the same bounds; +inf is eq. 22 as printed."""
+    rng = np.random.default_rng(29)
+    robot = am.robot_superquadrics()
+    safety = {"skip_far_pairs": False, "attitude_rate_band": band, "altitude_rate_band": band}
+    moved = 0
+    for case in range(12):
+        q, qd, th, thd, obs = _random_case(rng)
+        ctrl = st.Controller(am, obs, safety=safety)
+        T_hold = am.thrusts(q[3:], am.gravity() + rng.uniform(-2.0, 2.0, 6))  # large d^: rows may bind
+        tau_hold = am.allocation(q[3:]) @ T_hold
+        ctrl.reset(q, qd, th, thd, tau_hold=tau_hold)
+        q_d = q + rng.uniform(-0.03, 0.03, 6)
+        ctrl.set_references(q_d, th, np.zeros(3))
+        q_t = q + rng.uniform(-0.5, 0.5, 6)
+        out = ctrl.step(q, qd, th, thd, q_t, th)
+        assert out["info"]["status"] in (_core.Status.solved, _core.Status.solved_relaxed)
+        qp = ctrl.qp()
+        x_ref = -qp["q"] / qp["P_diag"]
+        dev = np.abs(out["q_dot_d"][2:5] - x_ref[2:5])
+        if np.isfinite(band):
+            assert np.all(dev <= band + 1e-9), (case, dev)
+        moved += bool(np.any(dev > 0.02 - 1e-9))  # at (band 0.02) or beyond (no band) the 0.02 bound
+        d_hat = out["d_hat"]
+        ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th, q_d=q_d,
+                        theta_d=th, theta_dot_d=np.zeros(3), d_hat=d_hat, model=ref_am, robot_sqs=robot,
+                        proxy=cpp_critical_proxy, error_bound=out["info"]["error_bound"],
+                        safety={"attitude_rate_band": band, "altitude_rate_band": band})
+        np.testing.assert_allclose(out["q_dot_d"], ref["q_dot_d"], atol=1e-6)
+        np.testing.assert_allclose(out["thrust"], ref["thrust"], atol=1e-6)
+        assert np.all(out["thrust"] >= 1.0 - 1e-6) and np.all(out["thrust"] <= 15.0 + 1e-6)
+    if band > 0.0:
+        # some case pushes z / roll / pitch off x_ref by 0.02 or more without a band, and onto the
+        # bound with band 0.02 (otherwise the test would prove nothing)
+        assert moved, band
+
+
+@pytest.mark.parametrize("field,value", [("attitude_rate_band", -0.1), ("attitude_rate_band", float("nan")),
+                                         ("altitude_rate_band", -1.0)])
+def test_bad_band_is_an_error_naming_the_field(am, field, value):
+    with pytest.raises(ValueError, match=f"safety.{field}"):
+        st.Controller(am, [], safety={field: value})
+
+
 def test_reference_terms_with_its_own_proxy_match_the_cpp_proxy(am, ref_am):
     """reference.control with its own numpy critical proxy (the default, no product code) gives
     the HOCBF terms it gives on the C++ proxy point that the step tests feed it (a few pairs:
@@ -268,7 +315,8 @@ def test_hocbf_terms_match_finite_differences(am, ref_am, runs):
 # ----------------------------------------------------------------------------- far targets (issue 4)
 # The runaway reproduced needs the loss-of-control supervisor off too (it would stop the flight
 # in Hold, issue 13); the bounded run keeps every default.
-UNBOUNDED_REF = {"ref_speed_max": np.inf, "ref_rate_max": np.inf, "tilt_max": 1.5, "supervisor_enabled": False}
+UNBOUNDED_REF = {"ref_speed_max": np.inf, "ref_rate_max": np.inf, "tilt_max": 1.5, "supervisor_enabled": False,
+                 "attitude_rate_band": np.inf, "altitude_rate_band": np.inf}  # eq. 22 as printed
 
 
 @pytest.mark.parametrize("obstacle, target, duration", [

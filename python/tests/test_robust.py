@@ -267,13 +267,7 @@ def _push_at_obstacle(am, sc, gust_peak, safety=None, duration=7.0):
     return log, obs
 
 
-_OPEN = pytest.mark.xfail(strict=False, reason="failed in the last session's run (pre-split build), not yet "
-                          "diagnosed: h_co < 0 or contact under the 2.5 N push, or a start pose too close to a "
-                          "second obstacle; see the robust branch report")
-
-
-@pytest.mark.parametrize("kind,seed", [pytest.param("cluttered", 1, marks=_OPEN), pytest.param("forest", 2, marks=_OPEN),
-                                       ("narrow_gap", 3)])
+@pytest.mark.parametrize("kind,seed", [("cluttered", 1), ("forest", 2), ("narrow_gap", 3)])
 def test_barrier_holds_under_envelope_gusts_on_generated_scenes(am, kind, seed):
     """Generated scenes (sqam_tools.scenes, no setting tuned on them): pushed at the nearest
     obstacle by the sweep envelope's largest gust (2.5 N) on top of the approach, h_co >= 0
@@ -299,10 +293,9 @@ def _gust_run(am, peak, supervisor=True, duration=7.0):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "known defect (#13 item 5, measured on the integration of robust into the split step): under a 7 N gust "
-    "the hard thrust rows (eq. 18) are met by a growing pitch-rate reference (+1.9 -> +3.8 rad/s from t = 1.4 s, "
-    "with or without the supervisor), the vehicle pitches past 1.3 rad, flips and is carried off; Hold's "
-    "level weights act on the cost only and cannot override the rows"))
+    "known defect (#13 item 5): under a 7 N gust (~2.5x the level vehicle's authority) the vehicle no longer "
+    "flips (attitude first: |tilt| <= 0.35 rad) but is pushed through the box 1.3 m away (drift 6.4 m): Hold "
+    "leans as fast as d^ grows (Q-filter eps 0.95 s), too late for a 7 N step (docs/controller.md)"))
 def test_out_of_envelope_gust_stops_and_holds(am):
     """A 7 N gust (about twice the level vehicle's lateral authority, envelope.py) towards a box
     1.3 m away: the supervisor latches Hold (thrust saturation), the vehicle leans into the gust

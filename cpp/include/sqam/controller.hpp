@@ -178,6 +178,15 @@ struct SafetySettings {
   /// Roll/pitch of the target used in x_ref are limited to +-tilt_max; a measured |roll| or
   /// |pitch| beyond it sets ControlInfo::outside_envelope [rad] (chosen: 0.35 rad = 20 deg).
   double tilt_max = 0.35;
+  /// Attitude and altitude first (docs/controller.md "Attitude and altitude first"): the roll and
+  /// pitch components of the QP's reference rate q_dot_d are hard-bounded to x_ref +-
+  /// attitude_rate_band [rad/s], the z component to x_ref +- altitude_rate_band [m/s], so neither
+  /// the thrust rows (eq. 18) nor the barrier rows (eq. 21) can buy a lateral force or a clearance
+  /// with a growing tilt or a climb: q_d's roll, pitch and z stay within band / Gamma_q of the
+  /// (tilt-limited) target, and when the rotors saturate the lateral motion gives way. +inf: eq. 22
+  /// as printed (free in the QP).
+  double attitude_rate_band = 0.1;
+  double altitude_rate_band = 0.1;
   /// Loss-of-control supervisor (docs/controller.md "Loss of control"): a latched Hold mode
   /// entered when, while tracking, the thrust rows stay active for loc_saturation_time, the
   /// inner loop's position error |p_d - p| exceeds loc_tracking_error, or the measured |roll| or
@@ -210,7 +219,7 @@ struct SafetySettings {
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
   X(proxy_cold_iterations) X(proxy_cold_budget) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
   X(disturbance_rate_trans) X(disturbance_range_trans) X(dob_initial_error_trans) X(disturbance_rate_rot)        \
-  X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max)               \
+  X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max) X(attitude_rate_band) X(altitude_rate_band) \
   X(supervisor_enabled) X(loc_saturation_time) X(loc_tracking_error) X(loc_target_error) X(loc_tilt) X(hold_weight_level)           \
   X(hold_lean_gain) X(arm_weight_feedforward)
 
@@ -314,6 +323,7 @@ struct ControlInfo {
   /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
   /// tracking law, docs/controller.md "Far targets"):
   bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
+  bool bands_released = false;     ///< the attitude / altitude bands made the QP infeasible: solved without them (eq. 22)
   int thrust_limits_active = 0;    ///< thrust rows in the QP's working set at the solution (0..6) [-]
   bool outside_envelope = false;   ///< measured |roll| or |pitch| > tilt_max
   Vec6 error_bound = Vec6::Zero(); ///< b: per-axis bound on |M^-1 (d - d^)| used by the margin [m/s^2; rad/s^2]
@@ -331,7 +341,7 @@ struct ControlInfo {
 struct StepWorkBound {
   int proxy_solves = 0;      ///< critical-proxy solves (cold + warm) [-]
   int proxy_iterations = 0;  ///< Newton iterations over all proxy solves [-]
-  int qp_iterations = 0;     ///< QP working-set changes (first solve + thrust-only fallback) [-]
+  int qp_iterations = 0;     ///< QP working-set changes (first solve, without the bands, thrust-only fallback) [-]
 };
 
 /// Command and internal references after one step.
@@ -446,7 +456,7 @@ class Controller {
   // Proxies (eq. 13-14) and the HOCBF rows (eq. 21) of every live pair, in pair order.
   int barrier_rows(const ControlInput& in, const KinematicsState& ks, const Vec6& u_q,
                    std::array<std::int16_t, kMaxPairs>& new_row, ControlInfo& info) noexcept;
-  void warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, ControlQP::WarmStart& ws) const noexcept;
+  void warm_start(const std::array<std::int16_t, kMaxPairs>& new_row, int m, ControlQP::WarmStart& ws) const noexcept;
   bool solve_with_fallback(const ControlInput& in, int m, const ControlQP::WarmStart& ws, ControlOutput& out) noexcept;
   void integrate_references(const Vec9& x) noexcept;
   void fill_output(const DobOutput& o, const Vec9& x, ControlOutput& out) const noexcept;

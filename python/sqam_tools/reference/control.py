@@ -96,13 +96,13 @@ def hocbf_terms(model: AerialManipulator, robot_sq, obstacle, q, q_dot, theta, t
             "delta_x_dot": A_dx @ xi_dot, "point_local": np.asarray(pr.point_local, float), "frame": frame, "r": r}
 
 
-def _solve(P, q, G, h, solver):
+def _solve(P, q, G, h, solver, lb=None, ub=None):
     import qpsolvers
 
     kw = {}
     if solver == "osqp":
         kw = dict(eps_abs=1e-12, eps_rel=1e-12, max_iter=200000, polish=True)
-    x = qpsolvers.solve_qp(P, q, G, h, solver=solver, **kw)
+    x = qpsolvers.solve_qp(P, q, G, h, lb=lb, ub=ub, solver=solver, **kw)
     if x is None:
         raise RuntimeError(f"reference QP: {solver} found no solution")
     return x
@@ -119,14 +119,15 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     ``info['error_bound']`` of the same step; None: zero); the margin is
     max(sigma_co, |g_q| disturbance_bound, sum_i |g_i| b_i).
     safety: dict with barrier_enabled, slack_l1, slack_l2, disturbance_bound, ref_speed_max,
-    ref_rate_max, tilt_max (C++ defaults). proxy: the critical-proxy solver (module doc; None: the
+    ref_rate_max, tilt_max, attitude_rate_band, altitude_rate_band (C++ defaults). proxy: the critical-proxy solver (module doc; None: the
     reference's own).
     Returns x = [q_dot_d; theta_ddot_d], thrust, tau, the next q_d / theta_d / theta_dot_d, the QP
     (P_diag, q, G, h, soft) and per-pair terms."""
     m = model or AerialManipulator(config)
     c = m.config["controller"]
     s = {"barrier_enabled": True, "slack_l1": 1e4, "slack_l2": 1e5, "disturbance_bound": 0.0,
-         "ref_speed_max": 0.3, "ref_rate_max": 1.0, "tilt_max": 0.35, "arm_weight_feedforward": True}
+         "ref_speed_max": 0.3, "ref_rate_max": 1.0, "tilt_max": 0.35, "attitude_rate_band": 0.1, "altitude_rate_band": 0.1,
+         "arm_weight_feedforward": True}
     s.update(safety or {})
     if robot_sqs is None:
         robot_sqs = m.robot_superquadrics()
@@ -204,7 +205,18 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     G = np.vstack([np.hstack([Gh, np.zeros((12, ns))])] +
                   ([np.hstack([np.array(soft_G), -np.eye(ns)]), np.hstack([np.zeros((ns, 9)), -np.eye(ns)])] if ns else []))
     hv = np.concatenate([hh] + ([np.array(soft_h), np.zeros(ns)] if ns else []))
-    z = _solve(P, qv, G, hv, solver)
+    lb = ub = None
+    band = np.array([s["altitude_rate_band"], s["attitude_rate_band"], s["attitude_rate_band"]], float)
+    if np.isfinite(band).any():  # attitude and altitude first: z, roll, pitch of q_dot_d within x_ref +- band
+        lb, ub = np.full(9 + ns, -np.inf), np.full(9 + ns, np.inf)
+        lb[2:5], ub[2:5] = x_ref[2:5] - band, x_ref[2:5] + band  # inf - inf does not occur: x_ref is finite
+    try:
+        z = _solve(P, qv, G, hv, solver, lb, ub)
+    except RuntimeError:
+        if lb is None:
+            raise
+        lb = ub = None  # the bands made it infeasible: eq. 22 as printed (controller.cpp bands_released)
+        z = _solve(P, qv, G, hv, solver)
     x, slack = z[:9], z[9:]
     tau = M @ (a_ff + Kd * (x[:6] - q_dot) + Kp * e) + CG + w_arm - d_hat  # eq. 15 with the row's e (+ feed-forward, arm weight)
     T = m.thrusts(phi, tau)
@@ -217,7 +229,8 @@ def step(config, obstacles, *, q, q_dot, theta, theta_dot, q_t, theta_t, q_d, th
     return {"x": x, "q_dot_d": x[:6], "theta_ddot_d": x[6:], "thrust": T, "tau": tau, "q_d": q_d_next,
             "theta_d": th_next, "theta_dot_d": thd_next, "slack": slack, "pairs": pairs,
             "qp": {"P_diag": w, "q": -w * x_ref, "G": np.vstack([Gh] + ([np.array(soft_G)] if ns else [])),
-                   "h": np.concatenate([hh] + ([np.array(soft_h)] if ns else []))}}
+                   "h": np.concatenate([hh] + ([np.array(soft_h)] if ns else [])),
+                   "lb": None if lb is None else lb[:9], "ub": None if ub is None else ub[:9]}}
 
 
 def dob_error_response(eps, a0, a1, tau):
