@@ -19,7 +19,7 @@ endif()
 
 option(SQAM_BUILD_TESTS "Build the C++ doctest suites and register them with CTest" ${_sqam_default_tests})
 option(SQAM_BUILD_PYTHON "Build the pybind11 extension sqam_tools._core" ${_sqam_default_python})
-option(SQAM_BUILD_BENCHMARKS "Build the C++ micro-benchmarks" OFF)
+option(SQAM_BUILD_BENCHMARKS "Build the C++ micro-benchmarks (and, with SQAM_BUILD_PYTHON, the timing module sqam_tools._bench)" OFF)
 option(SQAM_CHECK_RUNTIME_MALLOC "Define EIGEN_RUNTIME_NO_MALLOC so Eigen asserts on heap use inside guarded real-time sections" OFF)
 option(SQAM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(SQAM_GENERATE_STUBS "Generate .pyi stubs for the extension with pybind11-stubgen" ON)
@@ -42,11 +42,18 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 configure_file(cmake/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/sqam/version.hpp @ONLY)
 
-# The real-time core is cpp/src/*.cpp less the sources below: the plant and the closed loops
-# around it (simulation), and the planar collision checker and local planner (the benchmark's
-# planning baselines, run before flight). They stay in sqam::sqam unless SQAM_RT_ONLY.
+# The real-time core is cpp/src/*.cpp less the sources below. The simulation (the plant and the
+# closed loops around it) is its own library, sqam_sim (sqam::sim), which links the core; the core
+# never depends on it. The planar collision checker and local planner (the benchmark's planning
+# baselines, run before flight) stay in sqam::sqam unless SQAM_RT_ONLY, which builds neither.
 file(GLOB SQAM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cpp)
-set(SQAM_NON_RT_NAMES simulator controlled_loop planar_collision planar_planner)
+set(SQAM_SIM_NAMES simulator controlled_loop)
+set(SQAM_NON_RT_NAMES planar_collision planar_planner)
+set(SQAM_SIM_SOURCES)
+foreach(name ${SQAM_SIM_NAMES})
+  list(REMOVE_ITEM SQAM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
+  list(APPEND SQAM_SIM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
+endforeach()
 if(SQAM_RT_ONLY)
   foreach(name ${SQAM_NON_RT_NAMES})
     list(REMOVE_ITEM SQAM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
@@ -97,6 +104,16 @@ if(SQAM_SANITIZE)
   target_link_options(sqam PUBLIC -fsanitize=address,undefined)
 endif()
 
+# The simulation library (simulator.hpp, controlled_loop.hpp; the headers stay in cpp/include/sqam).
+# Not flight code: the base warning set only, never SQAM_STRICT_WARNINGS' -Werror set.
+if(NOT SQAM_RT_ONLY)
+  add_library(sqam_sim STATIC ${SQAM_SIM_SOURCES})
+  add_library(sqam::sim ALIAS sqam_sim)
+  set_target_properties(sqam_sim PROPERTIES CXX_EXTENSIONS OFF POSITION_INDEPENDENT_CODE ${_sqam_pic} EXPORT_NAME sim)
+  target_link_libraries(sqam_sim PUBLIC sqam)
+  target_compile_options(sqam_sim PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow>)
+endif()
+
 if(SQAM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(cpp/tests)
@@ -105,12 +122,14 @@ if(SQAM_BUILD_TESTS)
   endif()
 endif()
 
-if(SQAM_BUILD_BENCHMARKS)
-  add_subdirectory(benchmarks)
-endif()
-
 if(SQAM_BUILD_PYTHON)
   add_subdirectory(bindings)
+endif()
+
+# After bindings/: with SQAM_BUILD_PYTHON the benchmarks add the optional module sqam_tools._bench
+# (pybind11 is found there). Off by default and in the wheel.
+if(SQAM_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
 endif()
 
 if(SQAM_BUILD_FIRMWARE_CHECKS)
@@ -123,7 +142,11 @@ if(DEFINED SKBUILD)
   install(DIRECTORY config/ DESTINATION sqam_tools/data)
 else()
   include(CMakePackageConfigHelpers)
-  install(TARGETS sqam EXPORT sqamTargets
+  set(_sqam_install_targets sqam)
+  if(NOT SQAM_RT_ONLY)
+    list(APPEND _sqam_install_targets sqam_sim)
+  endif()
+  install(TARGETS ${_sqam_install_targets} EXPORT sqamTargets
           ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
           LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
           INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -76,7 +76,7 @@ def main():
     for n_obs in a.obstacles:
         obs = scene(n_obs)
         ctrl = st.Controller(am, obs, safety={"skip_far_pairs": not a.no_skip, **overrides})
-        ns = _core.bench_controller(ctrl._core, a.steps, 0.3)
+        ns = _core.bench_controller(ctrl.core, a.steps, 0.3)
         p50, p99, mx = pct(ns[:, 4])
         phases = [np.percentile(ns[:, k], 50) / 1e3 for k in range(4)]
         # Rows / pairs of a representative step, and the states for the reference.

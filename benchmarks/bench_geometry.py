@@ -1,7 +1,9 @@
 """Geometry benchmark: SQ kernel evaluation and warm-started proximity updates, C++ vs numpy.
 
-Run (after `bash scripts/test.sh` or `bash scripts/main.sh` created .venv):
+The C++ timing loops are in the optional module ``sqam_tools._bench`` (benchmarks/bench_module.cpp),
+which the wheel does not ship: install the package with it once,
 
+    .venv/bin/python -m pip install -q --no-deps . -C cmake.define.SQAM_BUILD_BENCHMARKS=ON
     .venv/bin/python benchmarks/bench_geometry.py            # full run (~1 min)
     .venv/bin/python benchmarks/bench_geometry.py --quick    # smoke run
 
@@ -18,8 +20,13 @@ import time
 import numpy as np
 
 import sqam_tools as sq
-from sqam_tools import _core
 from sqam_tools import reference as ref
+
+try:
+    from sqam_tools import _bench
+except ImportError as e:  # the wheel's default build has no benchmark module
+    raise SystemExit("bench_geometry.py needs sqam_tools._bench: reinstall with "
+                     "`pip install . -C cmake.define.SQAM_BUILD_BENCHMARKS=ON` (docs/benchmark.md)") from e
 
 
 def stats(ns: np.ndarray) -> dict:
@@ -64,7 +71,7 @@ def main() -> None:
     for label, (a, e) in shapes.items():
         cpp = sq.Superquadric(a, e)
         pts = rng.uniform(-2, 2, (n_pts, 3)) * np.asarray(a)
-        ns, _ = _core._bench_eval3(cpp._impl, pts, 256)
+        ns, _ = _bench.eval3(cpp, pts, 256)
         s_cpp = stats(ns)
         rs = ref.Superquadric(a, e)
         samples = []
@@ -89,9 +96,9 @@ def main() -> None:
         RA, RB = ref.Superquadric(a1, e1), ref.Superquadric(a2, e2)
         pa = sq.pose3()
         traj = trajectory(n_traj, (0.8, -0.5, 0.05), (0.0, 1.0, 0.0))
-        ns1, _ = _core._bench_proxy_tracking3(A._impl, pa, B._impl, traj, 1)
+        ns1, _ = _bench.proxy_tracking3(A, pa, B, traj, 1)
         print(row(f"proxy 1-iteration update C++ [{label}]", stats(ns1)) + "  (the controller's per-period update)")
-        ns, its = _core._bench_proxy_tracking3(A._impl, pa, B._impl, traj)
+        ns, its = _bench.proxy_tracking3(A, pa, B, traj)
         print(row(f"critical proxy warm C++  [{label}]", stats(ns)) + f"  (median {np.median(its):.0f} it, converged)")
         m = min(200, n_traj)
         prev = ref.critical_proxy(RA, pa, RB, traj[0])
@@ -103,7 +110,7 @@ def main() -> None:
         s_np = stats(samples)
         print(row(f"critical proxy warm numpy[{label}]", s_np))
         print(f"{'':<46} ratio numpy/C++ (median): {s_np['median'] / stats(ns)['median']:.0f}x")
-        ns, its = _core._bench_closest_tracking3(A._impl, pa, B._impl, traj)
+        ns, its = _bench.closest_tracking3(A, pa, B, traj)
         print(row(f"closest points warm C++  [{label}]", stats(ns)) + f"  (median {np.median(its):.0f} it)")
         prev = ref.closest_points(RA, pa, RB, traj[0])
         samples = []

@@ -92,12 +92,12 @@ def time_closed_loop(am, duration, runs):
     Q, Qd = np.tile(HOVER, (n, 1)), np.zeros((n, 6))
     walls, cpus = [], []
     for _ in range(runs):
-        plant = _core.Plant(am._core, st.model.scenario_from(SCENARIO))
+        plant = _core.Plant(am.core, st.model.scenario_from(SCENARIO))
         s = _core.PlantState()
         s.p = HOVER[:3]
         s.thrust = plant.hover_thrust(np.zeros(3))
         plant.reset(s)
-        c = _core.DobController(am._core)
+        c = _core.DobController(am.core)
         c.reset(HOVER, np.zeros(6))
         t0, c0 = time.perf_counter(), time.thread_time()
         _core.run_closed_loop(plant, c, Q, Qd, Th)  # the C++ loop runs on this thread
@@ -145,7 +145,7 @@ def main():
 
     am = st.AerialManipulator()
     am_ref = ref.AerialManipulator(am.config)
-    ctrl = _core.DobController(am._core)
+    ctrl = _core.DobController(am.core)
 
     # ---- inner loop
     _core.bench_inner_loop(ctrl, 2000)  # warm-up

@@ -1,6 +1,6 @@
 #pragma once
 // Timing loops for the geometry benchmarks, shared by the C++ benchmark binary and the
-// Python benchmark (through sqam_tools._core). Timing never decides a test.
+// Python benchmark (through the optional module sqam_tools._bench, bench_module.cpp). Timing never decides a test.
 #include <sqam/proximity.hpp>
 #include <sqam/superquadric.hpp>
 

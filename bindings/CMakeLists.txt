@@ -4,7 +4,7 @@ find_package(pybind11 CONFIG REQUIRED)
 # One module, composed of per-concept files (bind_*.cpp) registered in module.cpp.
 file(GLOB SQAM_BIND_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 pybind11_add_module(_core MODULE ${SQAM_BIND_SOURCES})
-target_link_libraries(_core PRIVATE sqam::sqam)
+target_link_libraries(_core PRIVATE sqam::sim sqam::sqam)
 target_compile_definitions(_core PRIVATE SQAM_VERSION_INFO="${PROJECT_VERSION}")
 install(TARGETS _core DESTINATION sqam_tools)
 # The robot description ships with the package (sqam_tools.config.DEFAULT_CONFIG).

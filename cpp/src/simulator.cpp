@@ -254,6 +254,28 @@ void Plant::joint_trig_shifted(const JointTrig& base, const Vec3& theta0, const 
   }
 }
 
+namespace {
+
+/// The base's accelerations of Plant::rhs: [[m I, -S], [S, Jt]] [a; alpha] = [rf; rt] (symmetric
+/// positive definite, S = [c]x), by the Schur complement on the rotational block,
+/// K alpha = rt - c x rf / m with K = Jt + S S / m = Jt - (|c|^2 I - c c^T) / m; then
+/// a = (rf + c x alpha) / m.
+inline void solve_base_accelerations(double m_tot, const V3& c, const S3& Jt, const V3& rf, const V3& rt, V3& a,
+                                     V3& alpha) noexcept {
+  const double im = 1.0 / m_tot;
+  const V3 ci = im * c;
+  const S3 K{Jt.xx - (ci.y * c.y + ci.z * c.z), Jt.yy - (ci.x * c.x + ci.z * c.z), Jt.zz - (ci.x * c.x + ci.y * c.y),
+             Jt.xy + ci.x * c.y, Jt.xz + ci.x * c.z, Jt.yz + ci.y * c.z};
+  // 3x3 SPD solve by the (symmetric) adjugate; K is well conditioned: J_b plus point-mass terms.
+  const S3 A{K.yy * K.zz - K.yz * K.yz, K.xx * K.zz - K.xz * K.xz, K.xx * K.yy - K.xy * K.xy,
+             K.xz * K.yz - K.xy * K.zz, K.xy * K.yz - K.xz * K.yy, K.xy * K.xz - K.xx * K.yz};
+  const double det = K.xx * A.xx + K.xy * A.xy + K.xz * A.xz;
+  alpha = (1.0 / det) * (A * (rt - cross(ci, rf)));
+  a = im * rf + cross(ci, alpha);
+}
+
+}  // namespace
+
 PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& target, const Vec3& f_ext,
                        bool servo_stuck, const JointTrig& tr) const noexcept {
   // Written with plain scalar 3-vectors and symmetric 3x3 matrices (V3, S3): the compiler keeps
@@ -341,19 +363,8 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
   }
   rf = rf - m_tot * g_b;
   rt = rt - cross(w, Jt * w);  // base and arm gyroscopic terms
-  // [[m I, -S], [S, Jt]] [a; alpha] = [rhs_f; rhs_t] (symmetric positive definite, S = [c]x):
-  // Schur complement on the rotational block, K alpha = rhs_t - c x rhs_f / m with
-  // K = Jt + S S / m = Jt - (|c|^2 I - c c^T) / m; then a = (rhs_f + c x alpha) / m.
-  const double im = 1.0 / m_tot;
-  const V3 ci = im * c;
-  const S3 K{Jt.xx - (ci.y * c.y + ci.z * c.z), Jt.yy - (ci.x * c.x + ci.z * c.z), Jt.zz - (ci.x * c.x + ci.y * c.y),
-             Jt.xy + ci.x * c.y, Jt.xz + ci.x * c.z, Jt.yz + ci.y * c.z};
-  // 3x3 SPD solve by the (symmetric) adjugate; K is well conditioned: J_b plus point-mass terms.
-  const S3 A{K.yy * K.zz - K.yz * K.yz, K.xx * K.zz - K.xz * K.xz, K.xx * K.yy - K.xy * K.xy,
-             K.xz * K.yz - K.xy * K.zz, K.xy * K.yz - K.xz * K.yy, K.xy * K.xz - K.xx * K.yz};
-  const double det = K.xx * A.xx + K.xy * A.xy + K.xz * A.xz;
-  const V3 alpha = (1.0 / det) * (A * (rt - cross(ci, rf)));
-  const V3 a = im * rf + cross(ci, alpha);
+  V3 a, alpha;
+  solve_base_accelerations(m_tot, c, Jt, rf, rt, a, alpha);
   PlantVector dx;
   dx[0] = x[3];
   dx[1] = x[4];

@@ -40,7 +40,7 @@ def _obstacle_list(obstacles):
         sq, pose = item
         if not isinstance(sq, Superquadric) or sq.dim != 3:
             raise TypeError(f"obstacles[{k}]: expected a 3D sqam_tools.Superquadric")
-        out.append((sq._impl, np.asarray(pose, float)))
+        out.append((sq.core, np.asarray(pose, float)))
     return out
 
 
@@ -52,6 +52,17 @@ class Controller:
         self.safety = safety_settings(safety)
         self._core = _core.ControllerCore(self.am.settings, self.safety)
         self.set_obstacles(obstacles)
+
+    @property
+    def core(self) -> "_core.ControllerCore":
+        """The bound C++ controller (``_core.ControllerCore``), for the C++ drivers that run it
+        (``_core.run_controlled_loop``, the benchmarks' timing loops)."""
+        return self._core
+
+    @property
+    def num_obstacles(self) -> int:
+        """Obstacle slots set on the controller (the barrier pieces, ``set_obstacles``)."""
+        return self._core.num_obstacles
 
     @property
     def dt(self) -> float:
@@ -163,8 +174,8 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     appear = None
     if appear_times is not None:
         appear = np.asarray(appear_times, float).reshape(-1)
-        if appear.shape != (ctrl._core.num_obstacles,):
-            raise ValueError(f"appear_times: expected {ctrl._core.num_obstacles} times (one per obstacle), "
+        if appear.shape != (ctrl.num_obstacles,):
+            raise ValueError(f"appear_times: expected {ctrl.num_obstacles} times (one per obstacle), "
                              f"got {appear.size}")
     ff = [_sample(v, t, w, name) for v, w, name in ((q_dot_t, 6, "q_dot_t"), (q_ddot_t, 6, "q_ddot_t"),
                                                     (theta_dot_t, 3, "theta_dot_t"), (theta_ddot_t, 3, "theta_ddot_t"))]
@@ -174,7 +185,7 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
         if not (np.isfinite(extra) and extra >= 0):
             raise ValueError(f"governor extra_s = {extra!r}: expected a finite time >= 0 [s]")
         gov = (e_full, e_stop, int(n + round(extra / dt)))
-    log = _core.run_controlled_loop(plant, ctrl._core, Q, np.ascontiguousarray(Th), appear, *ff, governor=gov)
+    log = _core.run_controlled_loop(plant, ctrl.core, Q, np.ascontiguousarray(Th), appear, *ff, governor=gov)
     if gov is None:
         log["q_t"], log["theta_t"] = Q, Th
         for k, v in (("q_dot_t", ff[0]), ("theta_dot_t", ff[2])):

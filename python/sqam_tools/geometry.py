@@ -49,6 +49,12 @@ class Superquadric:
     def __repr__(self) -> str:
         return f"Superquadric(a={self.a.tolist()}, eps={self.eps.tolist()})"
 
+    @property
+    def core(self):
+        """The bound C++ shape (``_core.Superquadric2`` / ``_core.Superquadric3``) that the C++
+        entry points taking shapes (proximity, clearance, the controller's obstacles) accept."""
+        return self._impl
+
     # -- inside-outside function and its log form ---------------------------------------
     def F(self, points, pose=None):
         """Inside-outside function (eq. 3): < 0 inside, 0 on the surface, > 0 outside."""
@@ -137,13 +143,13 @@ def closest_points(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: 
     as ``warm_start=`` on the next call).
     """
     _check_pair(sq_a, sq_b)
-    return _core.closest_points(sq_a._impl, pose_a, sq_b._impl, pose_b, warm_start, max_iterations, tolerance)
+    return _core.closest_points(sq_a.core, pose_a, sq_b.core, pose_b, warm_start, max_iterations, tolerance)
 
 
 def critical_proxy(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: int = 40, tolerance: float = 1e-12):
     """The point of SQ a's surface that minimizes G of SQ b, with its h value (eq. 13-14)."""
     _check_pair(sq_a, sq_b)
-    return _core.critical_proxy(sq_a._impl, pose_a, sq_b._impl, pose_b, warm_start, max_iterations, tolerance)
+    return _core.critical_proxy(sq_a.core, pose_a, sq_b.core, pose_b, warm_start, max_iterations, tolerance)
 
 
 def set_clearance(shapes_a, poses_a, obstacles, exact_below: float = math.inf) -> dict:
@@ -157,8 +163,8 @@ def set_clearance(shapes_a, poses_a, obstacles, exact_below: float = math.inf) -
     for sq in list(shapes_a) + [sq for sq, _ in obstacles]:
         if sq.dim != 3:
             raise ValueError("set_clearance: 3D superquadrics only")
-    return _core.set_clearance([sq._impl for sq in shapes_a], np.asarray(poses_a, float),
-                               [(sq._impl, np.asarray(T, float)) for sq, T in obstacles], float(exact_below))
+    return _core.set_clearance([sq.core for sq in shapes_a], np.asarray(poses_a, float),
+                               [(sq.core, np.asarray(T, float)) for sq, T in obstacles], float(exact_below))
 
 
 def _cover_scale(eps, pieces, a_long: float) -> float:

@@ -403,22 +403,67 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     (:func:`sqam_tools.envelope.barrier_preflight`) finds a passage where the robust standoff
     cannot be kept on both sides under this envelope (default False: fly with the warning; the
     soft rows relax there, the governor and the supervisor handle a vehicle held off its plan).
-    """
-    from .planner import plan as make_plan
 
+    The phases, in order: :func:`_prepare_run` (plan, targets, plant, barrier settings),
+    :func:`_preflight_run` (the pre-flight checks), :func:`_fly_run` (the closed loop in one C++
+    call), :func:`_check_run` (the independent clearance check) and :func:`_summarize_run`.
+    """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     opts = mission_options(mission)
     if not np.isfinite(settle) or settle < 0:
         raise ValueError(f"settle = {settle!r}: expected a finite number >= 0 [s]")
     say = progress or (lambda msg: None)
+    r = _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say)
+    _preflight_run(r, refuse_blocked, say)
+    _fly_run(r, use_dob, say)
+    _check_run(r, check_every, eef_every)
+    summary = _summarize_run(r, seed, use_dob, disturbance, check_every)
+    log = r.log
+    log["clearance_t"] = np.asarray(log["t"])[r.c_idx]
+    log["clearance_m"] = r.c_dist
+    return MissionResult(sc, r.plan, log, summary, r.obstacles, r.phases, r.eef, r.eef_t, opts, r.targets)
+
+
+@dataclass
+class _Run:
+    """What the phases of :func:`run` hand each other (filled in as they go)."""
+    sc: Scenario
+    opts: MissionOptions
+    plan: object
+    am: AerialManipulator
+    dt: float
+    targets: MissionTargets
+    obstacles: list            # the scene's obstacles [(Superquadric, 4x4)]: planner, timing, checks
+    ctrl_obstacles: list       # the controller's view (barrier_obstacles)
+    plant: dict                # the plant's Scenario fields
+    safety: dict               # SafetySettings fields of the flight
+    env_info: dict             # the barrier envelope (barrier_safety)
+    pre: object = None         # envelope.Preflight
+    pre_b: object = None       # envelope.BarrierPreflight, None without the HOCBF rows
+    log: dict | None = None
+    sim_wall: float = 0.0
+    c_idx: np.ndarray | None = None
+    c_dist: np.ndarray | None = None
+    c_pair: np.ndarray | None = None
+    eef: np.ndarray | None = None
+    eef_t: np.ndarray | None = None
+    check_wall: float = 0.0
+
+    @property
+    def phases(self):
+        return self.targets.phases
+
+
+def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say) -> _Run:
+    """Plan the scene, time the mission's targets, and size the barrier for the plant."""
+    from .planner import plan as make_plan
+
     say(f"planning {sc.name} ...")
     p = make_plan(sc)
     am = AerialManipulator(sc.robot)
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
     timing = sc.timing if timing is None else timing
     tg = mission_targets(p, sc, opts, dt, settle, timing, am)
-    t, q_t, theta_t, phases = tg
-    duration = len(t) * dt
     obstacles = [(o.sq3(), o.pose3()) for o in sc.obstacles]
     # the controller's (and its pre-flight model's) view: long thin SQs as pieces (barrier_obstacles)
     ctrl_obstacles = barrier_obstacles(sc, float(am.config["barrier"]["obstacle_max_aspect"]))
@@ -426,64 +471,92 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     safety, env_info = barrier_safety(am, plant if envelope is None else envelope, safety)
     # the targets are a timed trajectory: held off it by more than this, the controller stops ('blocked')
     safety.setdefault("loc_target_error", LOC_TARGET_ERROR_M)
-    pre = preflight_check(am, sc, theta_t, plant)
-    say(("pre-flight: " if pre.ok else "PRE-FLIGHT WARNING: ") + pre.message)
+    return _Run(sc, opts, p, am, dt, tg, obstacles, ctrl_obstacles, plant, safety, env_info)
+
+
+def _preflight_run(r: _Run, refuse_blocked: bool, say) -> None:
+    """The pre-flight checks (thrust authority; the barrier's standoff along the targets)."""
     from .envelope import barrier_preflight
 
-    pre_b = barrier_preflight(am, safety, t, q_t, theta_t, ctrl_obstacles) if safety.get("barrier_enabled", True) else None
-    if pre_b is not None:
-        say(("pre-flight: " if pre_b.ok else "PRE-FLIGHT WARNING: ") + pre_b.message)
-        if pre_b.blocked and refuse_blocked:
-            raise PreflightRefused(f"{sc.name}: refused before flight: {pre_b.message}", pre_b.as_dict())
+    t, q_t, theta_t, phases = r.targets
+    r.pre = preflight_check(r.am, r.sc, theta_t, r.plant)
+    say(("pre-flight: " if r.pre.ok else "PRE-FLIGHT WARNING: ") + r.pre.message)
+    r.pre_b = barrier_preflight(r.am, r.safety, t, q_t, theta_t, r.ctrl_obstacles) \
+        if r.safety.get("barrier_enabled", True) else None
+    if r.pre_b is not None:
+        say(("pre-flight: " if r.pre_b.ok else "PRE-FLIGHT WARNING: ") + r.pre_b.message)
+        if r.pre_b.blocked and refuse_blocked:
+            raise PreflightRefused(f"{r.sc.name}: refused before flight: {r.pre_b.message}", r.pre_b.as_dict())
     say("phases: " + ", ".join(f"{ph['name']} {ph['t0']:.0f}-{ph['t1']:.0f} s" for ph in phases))
+
+
+def _fly_run(r: _Run, use_dob: bool, say) -> None:
+    """The closed loop (controller + plant) over the timed targets, in one C++ call."""
+    tg, opts, dt = r.targets, r.opts, r.dt
+    duration = len(tg.t) * dt
     say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz in one C++ call ...")
     t0 = time.perf_counter()
     # feed-forward (issue 13 item 3): the targets' analytic rates and accelerations from the timing
-    log = simulate_controlled(am, duration=duration, q_t=q_t, theta_t=theta_t, obstacles=ctrl_obstacles,
-                              scenario=plant, safety=safety, use_dob=use_dob,
-                              q_dot_t=tg.q_dot, q_ddot_t=tg.q_ddot, theta_dot_t=tg.theta_dot,
-                              theta_ddot_t=tg.theta_ddot,
-                              governor=(opts.governor_full_m, opts.governor_stop_m, opts.governor_extra_s)
-                              if opts.governor else None)
-    sim_wall = time.perf_counter() - t0
-    say(f"  {duration:.0f} s simulated in {sim_wall:.2f} s; checking the flight independently ...")
-    t1 = time.perf_counter()
-    c_idx, c_dist, c_pair = clearance_history(am, log, obstacles, every=check_every)
-    worst = int(np.argmin(c_dist)) if len(c_dist) else -1
-    solved_pair = worst >= 0 and c_pair[worst, 0] >= 0  # else the minimum is a culled pair's lower bound
-    q, theta = np.asarray(log["q"]), np.asarray(log["theta"])
-    eef = eef_positions(am, q, theta, eef_every)
-    eef_t = np.asarray(log["t"])[::eef_every]
-    check_wall = time.perf_counter() - t1
-    T = np.asarray(log["T"])
-    q_t = np.asarray(log["q_t"])  # the targets as flown (at the governor's time)
-    track = np.linalg.norm(q[:, :3] - q_t[:, :3], axis=1)
-    from . import _core
+    r.log = simulate_controlled(r.am, duration=duration, q_t=tg.q, theta_t=tg.theta, obstacles=r.ctrl_obstacles,
+                                scenario=r.plant, safety=r.safety, use_dob=use_dob,
+                                q_dot_t=tg.q_dot, q_ddot_t=tg.q_ddot, theta_dot_t=tg.theta_dot,
+                                theta_ddot_t=tg.theta_ddot,
+                                governor=(opts.governor_full_m, opts.governor_stop_m, opts.governor_extra_s)
+                                if opts.governor else None)
+    r.sim_wall = time.perf_counter() - t0
+    say(f"  {duration:.0f} s simulated in {r.sim_wall:.2f} s; checking the flight independently ...")
 
-    statuses = sorted({str(_core.Status(int(v))) for v in np.unique(np.asarray(log["status"]))})
-    vehicle = am.config["vehicle"]
-    home = q_t[-1, :3]
-    ret_err = float(np.linalg.norm(q[-1, :3] - home))
-    ring = None
-    if sc.ring is not None:
-        ring = ring_crossings(eef, sc.ring.center, sc.ring.radius, sc.ring.axis_yaw)
-    finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(T)))
-    hold = hold_report(log, c_idx, c_dist)
-    # Loss of control (chosen bounds): position error above LOST_ERROR_M or roll / pitch above
-    # LOST_TILT_RAD; the first time it happens, or None. After the controller stopped and held
-    # (supervisor), the error is taken against the held pose, not the mission's targets.
+
+def _check_run(r: _Run, check_every: int, eef_every: int) -> None:
+    """The independent check of the flight: clearance of the logged poses, end-effector path."""
+    t1 = time.perf_counter()
+    r.c_idx, r.c_dist, r.c_pair = clearance_history(r.am, r.log, r.obstacles, every=check_every)
+    q, theta = np.asarray(r.log["q"]), np.asarray(r.log["theta"])
+    r.eef = eef_positions(r.am, q, theta, eef_every)
+    r.eef_t = np.asarray(r.log["t"])[::eef_every]
+    r.check_wall = time.perf_counter() - t1
+
+
+def _lost_control_at(log: dict, q, track, hold: dict):
+    """Loss of control (chosen bounds): position error above LOST_ERROR_M or roll / pitch above
+    LOST_TILT_RAD; the first time it happens, or None. After the controller stopped and held
+    (supervisor), the error is taken against the held pose, not the mission's targets."""
     err_eff = track.copy()
     if hold["stopped"]:
         k0 = hold["index"]
         err_eff[k0:] = np.linalg.norm(q[k0:, :3] - np.asarray(hold["position"]), axis=1)
     lost = (err_eff > LOST_ERROR_M) | np.any(np.abs(q[:, 3:5]) > LOST_TILT_RAD, axis=1) | ~np.isfinite(track)
-    lost_at = float(log["t"][int(np.argmax(lost))]) if lost.any() else None
+    return float(log["t"][int(np.argmax(lost))]) if lost.any() else None
+
+
+def _summarize_run(r: _Run, seed: int, use_dob: bool, disturbance, check_every: int) -> dict:
+    """The mission summary (module doc: the outcome, the flight's figures, the checks)."""
+    from . import _core
+
+    sc, log, opts, safety, p, dt = r.sc, r.log, r.opts, r.safety, r.plan, r.dt
+    c_idx, c_dist, c_pair = r.c_idx, r.c_dist, r.c_pair
+    worst = int(np.argmin(c_dist)) if len(c_dist) else -1
+    solved_pair = worst >= 0 and c_pair[worst, 0] >= 0  # else the minimum is a culled pair's lower bound
+    q = np.asarray(log["q"])
+    T = np.asarray(log["T"])
+    q_t = np.asarray(log["q_t"])  # the targets as flown (at the governor's time)
+    track = np.linalg.norm(q[:, :3] - q_t[:, :3], axis=1)
+    statuses = sorted({str(_core.Status(int(v))) for v in np.unique(np.asarray(log["status"]))})
+    vehicle = r.am.config["vehicle"]
+    home = q_t[-1, :3]
+    ret_err = float(np.linalg.norm(q[-1, :3] - home))
+    ring = None
+    if sc.ring is not None:
+        ring = ring_crossings(r.eef, sc.ring.center, sc.ring.radius, sc.ring.axis_yaw)
+    finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(T)))
+    hold = hold_report(log, c_idx, c_dist)
+    lost_at = _lost_control_at(log, q, track, hold)
     summary = {
         "scenario": sc.name,
         "seed": int(seed),
         "ablation": {"hocbf": bool((safety or {}).get("barrier_enabled", True)), "dob": bool(use_dob)},
         "disturbance_overrides": dict(disturbance or {}),
-        "barrier_envelope": env_info,
+        "barrier_envelope": r.env_info,
         "min_h": float(np.min(log["h_min"])),
         "thrust_min_N": float(T.min()),
         "thrust_max_N": float(T.max()),
@@ -503,32 +576,30 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
         "max_tracking_error_m": float(track.max()),
         "rms_tracking_error_m": float(np.sqrt(np.mean(track ** 2))),
         "final_position_error_m": float(track[-1]),
-        "governor": governor_report(log, tg, opts),
+        "governor": governor_report(log, r.targets, opts),
         "control_lost_at_s": lost_at,
         "stopped": hold["stopped"],
         "hold": {k: v for k, v in hold.items() if k != "index"},
-        "preflight": pre.as_dict(),
-        "preflight_barrier": pre_b.as_dict() if pre_b is not None else None,
+        "preflight": r.pre.as_dict(),
+        "preflight_barrier": r.pre_b.as_dict() if r.pre_b is not None else None,
         "statuses_seen": statuses,
-        "phases": phases,
+        "phases": r.phases,
         "controller_step_ns": _percentiles(np.asarray(log["timing_ns"])[:, -1]),
         "simulated_s": float(len(log["t"]) * dt),
-        "simulation_wall_s": float(sim_wall),
-        "check_wall_s": float(check_wall),
+        "simulation_wall_s": float(r.sim_wall),
+        "check_wall_s": float(r.check_wall),
         "planning_time_s": float(p.metrics["planning_time_s"]),
         "plan_min_distance_m": float(p.metrics["min_distance_m"]),
         "plan_reached": bool(p.metrics["reached"]),
         "mission_options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opts).items()},
-        **timing_summary(am, tg, log),
+        **timing_summary(r.am, r.targets, log),
     }
     summary["safe"] = bool(finite and lost_at is None and summary["min_h"] > 0 and summary["min_distance_m"] > 0
                            and summary["thrust_min_N"] >= vehicle["thrust_min"] - 1e-9
                            and summary["thrust_max_N"] <= vehicle["thrust_max"] + 1e-9)
     summary["task_completed"] = bool(summary["safe"] and not hold["stopped"] and summary["returned"]
                                      and summary["ring_passed"] is not False)
-    log["clearance_t"] = np.asarray(log["t"])[c_idx]
-    log["clearance_m"] = c_dist
-    return MissionResult(sc, p, log, summary, obstacles, phases, eef, eef_t, opts, tg)
+    return summary
 
 
 def barrier_obstacles(sc: Scenario, max_aspect: float) -> list:

@@ -26,6 +26,12 @@ class AerialManipulator:
         self.settings = to_settings(self.config)
         self._core = _core.AerialManipulatorCore(self.settings)
 
+    @property
+    def core(self) -> "_core.AerialManipulatorCore":
+        """The bound C++ model, for the C++ objects built on it (``_core.Plant``,
+        ``_core.DobController``, ``_core.PlanarPlanner``, ``_core.PlanarCollisionChecker``)."""
+        return self._core
+
     # -- dynamics ------------------------------------------------------------------------
     @property
     def Xi(self) -> np.ndarray:
@@ -125,9 +131,11 @@ class AerialManipulator:
         where it is <= exact_below and a lower bound above it. Returns (distances (N,), the
         (robot SQ, obstacle) of each minimum (N, 2), -1 where a culled pair's bound is the value);
         +inf with no obstacles. One C++ call (kinematics.hpp robot_clearance)."""
+        from .geometry import Superquadric
+
         q = np.atleast_2d(np.asarray(q, float))
         theta = np.atleast_2d(np.asarray(theta, float))
-        r = self._core.clearance(q, theta, [(getattr(sq, "_impl", sq), np.asarray(T, float)) for sq, T in obstacles],
+        r = self._core.clearance(q, theta, [(sq.core if isinstance(sq, Superquadric) else sq, np.asarray(T, float)) for sq, T in obstacles],
                                  float(exact_below))
         return r["distance"], r["pair"]
         robot = self.robot_superquadrics()
@@ -178,7 +186,7 @@ def plant_at_rest(am: "AerialManipulator", scenario, q0, theta0=None):
     q0 = [p, roll, pitch, yaw] with arm angles theta0 (default 0) and its rotors at the hover
     thrusts of that attitude (held within the thrust limits). Returns (plant, hover thrusts)."""
     q0 = np.asarray(q0, float)
-    plant = _core.Plant(am._core, scenario_from(scenario))
+    plant = _core.Plant(am.core, scenario_from(scenario))
     st = _core.PlantState()
     st.p = q0[:3]
     st.quat = quat_from_rotation(_core.rotation_zyx(q0[3:]))
@@ -222,7 +230,7 @@ def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None,
         Th = np.tile(np.zeros(3) if theta0 is None else np.asarray(theta0, float), (n, 1))
     theta0 = Th[0].copy() if theta0 is None else np.asarray(theta0, float)
     plant, T_hold = plant_at_rest(am, scenario, q0, theta0)
-    ctrl = _core.DobController(am._core)
+    ctrl = _core.DobController(am.core)
     ctrl.dob_enabled = bool(use_dob)
     ctrl.reset(q0, np.zeros(6), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)
     return _core.run_closed_loop(plant, ctrl, Q, Qd, Th)

@@ -301,7 +301,7 @@ def base_force_rows(am, xi, d1, d2):
     X = np.empty((len(pts), n, 3))
     J = np.empty((len(pts), n, 3, 9))
     bias = np.empty((len(pts), n, 3))
-    core = am._core
+    core = am.core
     for k in range(n):
         q, th = xi[k, :6], xi[k, 6:]
         phi = q[3:]
@@ -330,7 +330,7 @@ def base_force_rows(am, xi, d1, d2):
 def thrust_rows(am, xi, d1, d2):
     """(a, b, c), each (n, 6): the rotor thrusts T = a u + b x + c along the path (MATH.md 10)."""
     A, B, c = base_force_rows(am, xi, d1, d2)
-    alloc = np.array([am._core.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
+    alloc = np.array([am.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
     sol = np.linalg.solve(alloc, np.stack([A, B, c], axis=-1))   # (n, 6, 3)
     return sol[..., 0], sol[..., 1], sol[..., 2]
 
@@ -339,7 +339,7 @@ def thrusts_along(am, xi, xi_dot, xi_ddot):
     """Rotor thrusts [N], (n, 6), of sampled states: B^-1(phi) (M q_ddot + C q_dot + G + w_arm).
     (base_force_rows with d1 = xi_dot, d2 = xi_ddot gives tau = B + c at u = 0, x = 1.)"""
     _, B, c = base_force_rows(am, xi, xi_dot, xi_ddot)
-    alloc = np.array([am._core.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
+    alloc = np.array([am.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
     return np.linalg.solve(alloc, (B + c)[..., None])[..., 0]
 
 

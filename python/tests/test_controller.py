@@ -425,7 +425,7 @@ def test_pair_skip_bound_table_holds_for_the_defaults(am):
     s, c = ctrl.safety, am.config["controller"]
     # The margin's disturbance term: the fixed norm bound a_d, or the observer-error bound after
     # its initial transient (|sum_i g_i b_i| <= |g| |kappa|, dob_bound.hpp), whichever is larger.
-    a_d = max(s.disturbance_bound, float(np.linalg.norm(ctrl._core.error_bound_kappa)))
+    a_d = max(s.disturbance_bound, float(np.linalg.norm(ctrl.core.error_bound_kappa)))
     alpha, sigma_co, eps1 = c["alpha_co"], c["sigma_co"], 0.1
     dt = ctrl.dt
     rho = np.linalg.norm(CUBOID_A)
@@ -441,7 +441,7 @@ def test_pair_skip_bound_table_holds_for_the_defaults(am):
     for v in (0.25, 0.5, 1.0, 2.0, 3.0, 5.0):
         ctrl.reset(q0, np.array([v, 0, 0, 0, 0, 0]))
         ctrl.step(q0, np.array([v, 0, 0, 0, 0, 0]), z3, z3, q0, z3)
-        d_skip = ctrl._core.skip_distance
+        d_skip = ctrl.core.skip_distance
         assert d_skip == pytest.approx(v * (1 / alpha + dt) + 0.5 * s.skip_accel_max * (1 / alpha + dt) ** 2, rel=1e-9)
         reentry = d_skip + d_h - v * dt - 0.5 * s.skip_accel_max * dt**2
         for a_f, a_n_max in ((min(CUBOID_A), 40.0), (max(CUBOID_A), 20.0)):

@@ -6,10 +6,15 @@ of ``sqam_tools``) never imports the reference. Parity adapters between the two 
 tests. Checked with ``ast`` over the source of every module, imports inside functions included,
 relative imports resolved against the importing module's package, plus ``importlib.import_module``
 / ``__import__`` calls with a literal name.
+
+Also here: no module reaches into another object's bound C++ object (``X._core`` / ``X._impl``
+with X not ``self``; the owners expose ``.core``), and nothing shipped (cpp/src, cpp/include,
+bindings/) includes from benchmarks/ (benchmark hooks live in the optional ``sqam_tools._bench``).
 """
 from __future__ import annotations
 
 import ast
+import re
 import sys
 from pathlib import Path
 
@@ -131,3 +136,110 @@ def test_the_checker_catches_each_kind_of_import():
 def test_layering(path, module, is_pkg):
     bad = violations(path.read_text(), module, is_pkg)
     assert not bad, "\n".join(bad)
+
+
+# -- no reach-throughs into another object's bound C++ object ------------------------------------
+#: The private attribute under which each wrapper class keeps its bound C++ object
+#: (AerialManipulator, Controller: ``_core``; Superquadric: ``_impl``). Everyone else goes through
+#: the owner's public accessor (``.core``).
+BOUND_ATTRS = {"_core", "_impl"}
+
+
+def reach_throughs(source: str) -> list[str]:
+    """Every ``X._core`` / ``X._impl`` in `source` where X is not ``self`` (line: expression)."""
+    bad = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and node.attr in BOUND_ATTRS:
+            if not (isinstance(node.value, ast.Name) and node.value.id == "self"):
+                bad.append(f"line {node.lineno}: {ast.unparse(node)}")
+    return bad
+
+
+def test_the_reach_through_check_catches_each_form():
+    caught = ["am._core.allocation(phi)", "x = getattr(sq, 'q').a._impl", "f(sq_a._impl, pose)",
+              "[s._impl for s in shapes]", "ctrl._core.num_obstacles", "self.am._core", "obj()._core"]
+    for src in caught:
+        assert reach_throughs(src), src
+    allowed = ["self._core = _core.ControllerCore(s)", "self._impl.eval(p, 0, None)", "from . import _core",
+               "_core.Plant(am.core, sc)", "sq.core", "'am._core in a string'"]
+    for src in allowed:
+        assert not reach_throughs(src), src
+
+
+@pytest.mark.parametrize("path,module,is_pkg", _modules(), ids=[m for _, m, _ in _modules()])
+def test_no_reach_through_bound_objects(path, module, is_pkg):
+    bad = reach_throughs(path.read_text())
+    assert not bad, f"{module} reaches into another object's bound C++ object (use its .core):\n" + "\n".join(bad)
+
+
+# -- nothing shipped includes from benchmarks/ ---------------------------------------------------
+ROOT = PKG_DIR.parents[1]
+#: The sources of the library and of the shipped extension module _core.
+SHIPPED_SOURCES = ("cpp/src", "cpp/include", "bindings")
+_INCLUDE = re.compile(r'^[ \t]*#[ \t]*include[ \t]*([<"])([^">]+)[">]', re.M)
+
+
+def benchmark_includes(path: Path, text: str) -> list[str]:
+    """The #include lines of `text` (the file at `path`) that reach into benchmarks/."""
+    bench = (ROOT / "benchmarks").resolve()
+    bad = []
+    for m in _INCLUDE.finditer(text):
+        name = m.group(2)
+        targets = [(path.parent / name).resolve()] if m.group(1) == '"' else []
+        targets.append((ROOT / name).resolve())  # a path from the repository root, either form
+        if any(t == bench or bench in t.parents for t in targets) or name.startswith("benchmarks/"):
+            bad.append(m.group(0).strip())
+    return bad
+
+
+def _shipped_sources():
+    return [p for d in SHIPPED_SOURCES for p in sorted((ROOT / d).rglob("*"))
+            if p.suffix in (".cpp", ".hpp", ".h", ".cc", ".in")]
+
+
+def test_the_include_check_catches_benchmark_includes():
+    b = ROOT / "bindings" / "x.cpp"
+    assert benchmark_includes(b, '#include "../benchmarks/geometry_timing.hpp"\n')
+    assert benchmark_includes(b, '  #  include <benchmarks/wcet_sequences.hpp>\n')
+    assert benchmark_includes(ROOT / "cpp" / "src" / "x.cpp", '#include "../../benchmarks/a.hpp"\n')
+    assert not benchmark_includes(b, '#include "bind.hpp"\n#include <sqam/proximity.hpp>\n// "../benchmarks/x"\n')
+
+
+def test_nothing_shipped_includes_from_benchmarks():
+    files = _shipped_sources()
+    assert any(p.name == "module.cpp" for p in files) and any(p.name == "controller.cpp" for p in files)
+    bad = [f"{p.relative_to(ROOT)}: {line}" for p in files for line in benchmark_includes(p, p.read_text())]
+    assert not bad, "shipped sources include from benchmarks/ (benchmark hooks go in sqam_tools._bench):\n" + \
+        "\n".join(bad)
+
+
+def test_the_wheel_builds_no_benchmark_module():
+    """The wheel's CMake defines leave SQAM_BUILD_BENCHMARKS off (its default), and _core's sources
+    are the bindings/ folder only."""
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+
+    defines = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["scikit-build"]["cmake"]["define"]
+    assert str(defines.get("SQAM_BUILD_BENCHMARKS", "OFF")).upper() in ("OFF", "FALSE", "0")
+    assert re.search(r'option\(SQAM_BUILD_BENCHMARKS "[^"]*" OFF\)', (ROOT / "CMakeLists.txt").read_text())
+    bind_cmake = (ROOT / "bindings" / "CMakeLists.txt").read_text()
+    assert "benchmarks" not in bind_cmake
+
+
+# -- the real-time core does not depend on the simulation library ---------------------------------
+#: The sources of sqam_sim (sqam::sim); everything else in cpp/src and cpp/include/sqam is the core
+#: (or the planar planning code, which the core does not include either).
+SIM_NAMES = ("simulator", "controlled_loop")
+_SIM_INCLUDE = re.compile(r'^[ \t]*#[ \t]*include[ \t]*[<"](?:sqam/)?(simulator|controlled_loop)\.hpp[">]', re.M)
+
+
+def test_the_core_includes_no_simulation_header():
+    core = [p for d in ("cpp/src", "cpp/include") for p in sorted((ROOT / d).rglob("*"))
+            if p.suffix in (".cpp", ".hpp") and p.stem not in SIM_NAMES]
+    assert any(p.name == "controller.cpp" for p in core) and any(p.name == "dense_qp.hpp" for p in core)
+    assert _SIM_INCLUDE.search('#include <sqam/simulator.hpp>\n') and _SIM_INCLUDE.search('#include "controlled_loop.hpp"')
+    bad = [str(p.relative_to(ROOT)) for p in core if _SIM_INCLUDE.search(p.read_text())]
+    assert not bad, f"core sources include the simulation library's headers: {bad}"
+    cmake = (ROOT / "CMakeLists.txt").read_text()
+    assert re.search(r"add_library\(sqam_sim STATIC \$\{SQAM_SIM_SOURCES\}\)", cmake)
+    assert re.search(r"target_link_libraries\(sqam_sim PUBLIC sqam\)", cmake)
+    assert not re.search(r"target_link_libraries\(sqam\b[^)]*sqam_sim", cmake)

@@ -161,7 +161,7 @@ def test_coriolis_is_euler_lagrange(am):
 
 def test_model_matches_newton_euler_of_the_plant(am):
     """Rigid body (arm lumped): M q_dd + C + G = B T agrees with the plant's Newton-Euler RHS."""
-    plant = _core.Plant(am._core, st.model.scenario_from({"arm_dynamics": False}))
+    plant = _core.Plant(am.core, st.model.scenario_from({"arm_dynamics": False}))
     for _ in range(50):
         phi, phid = rand_phi(pitch=1.2), RNG.normal(size=3)
         T = RNG.uniform(1, 15, 6)
@@ -272,7 +272,7 @@ def random_plant_state(rng=RNG):
 def test_plant_rhs_matches_reference(am, am_ref):
     scen = {"mass_error": 0.1, "inertia_error": [0.2, -0.1, 0.05], "wind_force": [1.0, -0.5, 0.2], "gust_peak": 3.0,
             "gust_start": 0.2, "gust_duration": 1.0, "gust_rise": 0.3, "gust_direction": [1, 1, 0]}
-    plant = _core.Plant(am._core, st.model.scenario_from(scen))
+    plant = _core.Plant(am.core, st.model.scenario_from(scen))
     for _ in range(60):
         s = random_plant_state()
         T, thd, t = RNG.uniform(0, 16, 6), RNG.uniform(-3, 3, 3), RNG.uniform(0, 2)
@@ -283,7 +283,7 @@ def test_plant_rhs_matches_reference(am, am_ref):
 
 
 def _conservation_run(am, dt, moving_arm, duration=2.0):
-    plant = _core.Plant(am._core, st.model.scenario_from({"gravity": False, "motors": False}))
+    plant = _core.Plant(am.core, st.model.scenario_from({"gravity": False, "motors": False}))
     s = _core.PlantState()
     s.v = [0.3, -0.2, 0.1]
     s.omega = [1.0, -2.0, 3.0]
@@ -317,7 +317,7 @@ def _closed_loop_states(am, method, substeps, duration=4.0):
             "mass_error": 0.05, "inertia_error": [0.1, -0.1, 0.1], "wind_force": [0.3, 0.0, 0.0]}
     target = np.array([0.1, -0.1, 1.1, 0.0, 0.0, 0.2])
     plant, _ = st.model.plant_at_rest(am, scen, HOVER)
-    c = _core.DobController(am._core)
+    c = _core.DobController(am.core)
     c.reset(HOVER, np.zeros(6))
     step = getattr(plant, method)
     out = np.empty((int(round(duration * 1000)), 25))
@@ -361,7 +361,7 @@ def test_plant_integrator_against_a_fine_step_reference(am):
 
 # ----------------------------------------------------------------------------- DOB
 def test_dob_matches_reference(am, am_ref):
-    c, r = _core.DobController(am._core), ref.DobController(am_ref)
+    c, r = _core.DobController(am.core), ref.DobController(am_ref)
     for i in range(6):
         np.testing.assert_allclose(c.Phi(i), r.Phi[i], atol=1e-14)
         np.testing.assert_allclose(c.Gamma(i), r.Gamma[i], atol=1e-14)
@@ -452,7 +452,7 @@ def test_bad_inputs_give_clear_errors_and_never_nan_thrusts(am):
         am.thrusts([0.0, 0.0, 0.0], [0, 0, float("nan"), 0, 0, 0])
     with pytest.raises(ValueError, match="not finite"):
         am.mass_matrix([float("nan"), 0, 0])
-    c = _core.DobController(am._core)
+    c = _core.DobController(am.core)
     c.reset(HOVER, np.zeros(6))
     ok = c.step(HOVER, np.zeros(6), HOVER, np.zeros(6), c.dt)
     for q, err in [(np.array([0, 0, 1, 0, math.pi / 2, 0.0]), _core.Error.gimbal_lock),

@@ -105,13 +105,13 @@ def test_gradient_and_hessians_match_finite_differences_and_the_numpy_reference(
     z = _near_state(p) + np.array([0.003, -0.002, 0.01, 0.02, -0.03])
     u = p.u[len(p.u) // 2] + np.array([0.05, -0.03, 0.1])
     sc = p.scenario
-    base = _core.PlanarPlanner(am._core, local_settings(am.config), sc.obstacle_shapes2(), sc.obstacle_poses2())
+    base = _core.PlanarPlanner(am.core, local_settings(am.config), sc.obstacle_shapes2(), sc.obstacle_poses2())
     base.evaluate(z, u)
     pr = base.pairs()
     dmin = pr["distance"][pr["active"]].min()
     # put the closest pair in the stiffness transition: e = d - d' = 0.5 d0
     cfg_st = local_settings(am.config, margin=float(dmin - 0.5e-3))
-    pl = _core.PlanarPlanner(am._core, cfg_st, sc.obstacle_shapes2(), sc.obstacle_poses2())
+    pl = _core.PlanarPlanner(am.core, cfg_st, sc.obstacle_shapes2(), sc.obstacle_poses2())
     ev = pl.evaluate(z, u)
     pairs = pl.pairs()
     assert pairs["active"].sum() >= 3
@@ -151,7 +151,7 @@ def test_gradient_and_hessians_match_finite_differences_and_the_numpy_reference(
 def test_settings_are_validated(am):
     sc = load_scenario("lab")
     with pytest.raises(ValueError, match="margin"):
-        _core.PlanarPlanner(am._core, local_settings(am.config, margin=-0.1), sc.obstacle_shapes2(), sc.obstacle_poses2())
+        _core.PlanarPlanner(am.core, local_settings(am.config, margin=-0.1), sc.obstacle_shapes2(), sc.obstacle_poses2())
     with pytest.raises(ValueError, match="unknown setting"):
         local_settings(am.config, margine=0.1)
 
@@ -231,7 +231,7 @@ def test_adaptive_margin_follows_the_target_clearance(plans):
         c_t, d = p.info["target_clearance_m"], p.info["margin_m"]
         assert d == pytest.approx(min(max(c_t - am_.buffer, am_.floor), am_.cap), abs=1e-12)
         cfg = st.AerialManipulator(str(p.scenario.robot)).config
-        pl = _core.PlanarPlanner(st.AerialManipulator(str(p.scenario.robot))._core, local_settings(cfg),
+        pl = _core.PlanarPlanner(st.AerialManipulator(str(p.scenario.robot)).core, local_settings(cfg),
                                  p.obstacle_shapes, p.obstacle_poses)
         z_t = _check_reach(p.scenario, cfg, pl)
         geom = rp.Geometry.from_config(cfg)

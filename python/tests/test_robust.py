@@ -137,7 +137,7 @@ def test_controller_margin_bound_follows_the_filter(am):
     D = [s.disturbance_range_trans] * 3 + [s.disturbance_range_rot] * 3
     e0 = [s.dob_initial_error_trans] * 3 + [s.dob_initial_error_rot] * 3
     kappa = np.array([refc.dob_error_gain(c["dob_eps"][i], c["dob_a0"][i], c["dob_a1"][i], r[i], D[i], dt) for i in range(6)])
-    np.testing.assert_allclose(ctrl._core.error_bound_kappa, kappa, rtol=1e-5)
+    np.testing.assert_allclose(ctrl.core.error_bound_kappa, kappa, rtol=1e-5)
     for k in range(1500):
         out = ctrl.step(q, z6, z3, z3, q, z3)
         if k in (0, 1, 700, 1499):
@@ -151,7 +151,7 @@ def _dob_on_translation(am, a_of_t, n, e0_jump=0.0):
     (attitude held at 0), PD to q_d = q0; returns (a, a^) per step for the x axis. a(t) is
     integrated with 10 sub-steps per period (tau held, ZOH)."""
     dt = 1e-3
-    ctrl = _core.DobController(am._core)
+    ctrl = _core.DobController(am.core)
     q = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     v = np.zeros(6)
     g = am.config["vehicle"]["gravity"]

@@ -47,7 +47,7 @@ def make_problem(scenario) -> Problem:
     sqs = am.robot_superquadrics(planar=True)
     body_shapes = np.array([[q.a[0], q.a[1], q.eps[0]] for q in sqs])
     shapes, poses = sc.obstacle_shapes2(), sc.obstacle_poses2()
-    checker = _core.PlanarCollisionChecker(am._core, shapes, poses)
+    checker = _core.PlanarCollisionChecker(am.core, shapes, poses)
     lo = np.deg2rad(np.asarray(cfg["arm"]["joint_min_deg"], float))[[0, 2]]
     hi = np.deg2rad(np.asarray(cfg["arm"]["joint_max_deg"], float))[[0, 2]]
     return Problem(sc, am, cfg, PlanarKinematics.from_config(cfg), body_shapes, shapes, poses, checker, lo, hi)

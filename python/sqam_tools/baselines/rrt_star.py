@@ -102,16 +102,7 @@ def set_z(st, z):
     st[1][0] = float(z[3]); st[1][1] = float(z[4])
 
 
-def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_iterations: int | None = None,
-          step_range: float = 0.3, goal_bias: float = 0.05, clearance: float = 0.0, resolution: float = 0.005,
-          joint_weight: float = 0.5, pos_tol: float | None = None, heading_tol: float | None = None,
-          motion_validator: str = "cpp") -> Result:
-    """Run OMPL's RRT* in this process (seed with ompl.util.RNG.setSeed before any OMPL sampling)."""
-    from ompl import base as ob, geometric as og, util as ou
-
-    from .. import metrics
-    from ..planner.plan import body_pose_for_eef
-
+def _check_solve_args(budget_s, max_iterations, motion_validator, resolution, joint_weight) -> None:
     if budget_s is None and max_iterations is None:
         raise ValueError("RRT*: give budget_s and/or max_iterations")
     if motion_validator not in MOTION_VALIDATORS:
@@ -120,60 +111,69 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
         raise ValueError(f"RRT*: resolution must be finite and > 0, got {resolution!r}")
     if not (joint_weight > 0.0 and math.isfinite(joint_weight)):
         raise ValueError(f"RRT*: joint_weight must be finite and > 0, got {joint_weight!r}")
-    pos_tol = metrics.POS_TOL if pos_tol is None else pos_tol
-    heading_tol = metrics.HEADING_TOL if heading_tol is None else heading_tol
-    ou.setLogLevel(ou.LOG_WARN)
-    ou.RNG.setSeed(int(seed) + 1)   # OMPL rejects seed 0
-    rng = np.random.default_rng(seed)
-    sc, chk, am, cfg = problem.scenario, problem.checker, problem.am, problem.cfg
-    ws = np.asarray(sc.workspace, float)
-    target = problem.target
 
-    space, se2, joints = state_space(problem, joint_weight)
-    si = ob.SpaceInformation(space)
 
-    n_checks = [0]
+class _Validity:
+    """State and motion validity of :func:`solve` on a SpaceInformation, with their counts.
+    ``motion_validator`` (kept referenced here for as long as OMPL uses it) is the C++ walk
+    (``"cpp"``) or None (OMPL's DiscreteMotionValidator over ``valid``)."""
 
-    def valid(st):
-        n_checks[0] += 1
-        return bool(si.satisfiesBounds(st)) and chk.is_free(to_z(st), clearance)
+    def __init__(self, problem: Problem, si, space, clearance: float, resolution: float, motion_validator: str):
+        from ompl import base as ob
 
-    si.setStateValidityChecker(valid)
-    si.setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
-    lo = (ws[0], ws[2], float(problem.joint_lo[0]), float(problem.joint_lo[1]))
-    hi = (ws[1], ws[3], float(problem.joint_hi[0]), float(problem.joint_hi[1]))
-    check_motion = chk.check_motion
-    n_motions = [0]
-    steps = [math.nan] * 3   # xy [m], yaw [rad], joints [rad]; set after si.setup()
+        chk = problem.checker
+        ws = np.asarray(problem.scenario.workspace, float)
+        self.n_checks = [0]
+        self.n_motions = [0]
+        self.steps = [math.nan] * 3   # xy [m], yaw [rad], joints [rad]; set after si.setup()
+        n_checks, n_motions, steps = self.n_checks, self.n_motions, self.steps
 
-    class CppMotionValidator(ob.MotionValidator):
-        """checkMotion(s1, s2): one C++ call per motion (s1 is assumed valid, as in OMPL)."""
+        def valid(st):
+            n_checks[0] += 1
+            return bool(si.satisfiesBounds(st)) and chk.is_free(to_z(st), clearance)
 
-        def checkMotion(self, s1, s2):
-            xy_step, yaw_step, joint_step = steps
-            a0, a1 = s1[0], s1[1]
-            b0, b1 = s2[0], s2[1]
-            zb = (b0.getX(), b0.getY(), b0.getYaw(), b1[0], b1[1])
-            n_motions[0] += 1
-            # the bounds part of OMPL's isValid(s2) (interior states of a motion between in-bound
-            # states are in bounds: the bounds are a box, yaw is SO(2))
-            if not (lo[0] <= zb[0] <= hi[0] and lo[1] <= zb[1] <= hi[1] and lo[2] <= zb[3] <= hi[2]
-                    and lo[3] <= zb[4] <= hi[3]):
-                n_checks[0] += 1
-                return False
-            ok, n = check_motion((a0.getX(), a0.getY(), a0.getYaw(), a1[0], a1[1]), zb, clearance, xy_step, yaw_step,
-                                 joint_step)
-            n_checks[0] += n
-            return ok
+        self.valid = valid
+        si.setStateValidityChecker(valid)
+        si.setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
+        lo = (ws[0], ws[2], float(problem.joint_lo[0]), float(problem.joint_lo[1]))
+        hi = (ws[1], ws[3], float(problem.joint_hi[0]), float(problem.joint_hi[1]))
+        check_motion = chk.check_motion
 
-    if motion_validator == "cpp":
-        mv = CppMotionValidator(si)
-        si.setMotionValidator(mv)
-    si.setup()
-    # OMPL's compound space splits a motion into max over its components (R^2, SO(2), joints' R^2)
-    # of ceil(component distance / (component's maximum extent x the checking fraction)) segments
-    # (the subspace weights do not enter): the same steps for the C++ walk
-    steps[:] = motion_steps(space, se2, joints)
+        class CppMotionValidator(ob.MotionValidator):
+            """checkMotion(s1, s2): one C++ call per motion (s1 is assumed valid, as in OMPL)."""
+
+            def checkMotion(self, s1, s2):
+                xy_step, yaw_step, joint_step = steps
+                a0, a1 = s1[0], s1[1]
+                b0, b1 = s2[0], s2[1]
+                zb = (b0.getX(), b0.getY(), b0.getYaw(), b1[0], b1[1])
+                n_motions[0] += 1
+                # the bounds part of OMPL's isValid(s2) (interior states of a motion between in-bound
+                # states are in bounds: the bounds are a box, yaw is SO(2))
+                if not (lo[0] <= zb[0] <= hi[0] and lo[1] <= zb[1] <= hi[1] and lo[2] <= zb[3] <= hi[2]
+                        and lo[3] <= zb[4] <= hi[3]):
+                    n_checks[0] += 1
+                    return False
+                ok, n = check_motion((a0.getX(), a0.getY(), a0.getYaw(), a1[0], a1[1]), zb, clearance, xy_step,
+                                     yaw_step, joint_step)
+                n_checks[0] += n
+                return ok
+
+        self.motion_validator = None
+        if motion_validator == "cpp":
+            self.motion_validator = CppMotionValidator(si)
+            si.setMotionValidator(self.motion_validator)
+
+
+def _eef_goal(si, problem: Problem, rng, clearance: float, pos_tol: float, heading_tol: float):
+    """The goal region of :func:`solve`: end-effector within pos_tol / heading_tol of the target,
+    sampled by inverse kinematics (module doc)."""
+    from ompl import base as ob
+
+    from ..planner.plan import body_pose_for_eef
+
+    chk, am, cfg, target = problem.checker, problem.am, problem.cfg, problem.target
+    ws = np.asarray(problem.scenario.workspace, float)
 
     def eef_error(z):
         e = np.asarray(am.planar_eef(z), float)
@@ -202,20 +202,14 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
         def maxSampleCount(self):
             return 1 << 30
 
-    start = space.allocState()
-    set_z(start, problem.start)
-    if not valid(start):
-        raise ValueError(f"{sc.source}: RRT*: the start z_sys is in collision or out of bounds")
-    pdef = ob.ProblemDefinition(si)
-    pdef.addStartState(start)
-    goal = EefGoal(si)
-    pdef.setGoal(goal)
-    pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
-    planner = og.RRTstar(si)
-    planner.setProblemDefinition(pdef)
-    planner.setRange(float(step_range))
-    planner.setGoalBias(float(goal_bias))
-    planner.setup()
+    return EefGoal(si)
+
+
+def _solve_to_budget(planner, budget_s, max_iterations):
+    """planner.solve until the budget, polling the best cost once per iteration (OMPL's RRT*
+    evaluates the termination condition once per iteration). Returns (status, cost curve
+    [[t, iteration, best cost]] at every improvement, wall clock [s], process CPU time [s])."""
+    from ompl import base as ob
 
     curve = []   # [t, iteration, best cost] at every improvement
     best = [math.inf]
@@ -223,7 +217,6 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
     best_cost, num_iterations = planner.bestCost, planner.numIterations
 
     def stop():
-        # OMPL's RRT* evaluates the termination condition once per iteration: poll the best cost
         now = time.perf_counter() - t0
         c = best_cost().value()   # infinite until the tree reaches the goal region
         it = num_iterations()
@@ -234,15 +227,61 @@ def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_it
             return True
         return budget_s is not None and now >= budget_s
 
-    n_checks[0] = 0
     cpu0 = time.process_time()
     status = planner.solve(ob.PlannerTerminationCondition(stop))
     elapsed = time.perf_counter() - t0
     cpu = time.process_time() - cpu0
     stop()  # a solution found in the last iteration
+    return status, curve, elapsed, cpu
+
+
+def solve(problem: Problem, seed: int = 0, budget_s: float | None = 10.0, max_iterations: int | None = None,
+          step_range: float = 0.3, goal_bias: float = 0.05, clearance: float = 0.0, resolution: float = 0.005,
+          joint_weight: float = 0.5, pos_tol: float | None = None, heading_tol: float | None = None,
+          motion_validator: str = "cpp") -> Result:
+    """Run OMPL's RRT* in this process (seed with ompl.util.RNG.setSeed before any OMPL sampling)."""
+    from ompl import base as ob, geometric as og, util as ou
+
+    from .. import metrics
+
+    _check_solve_args(budget_s, max_iterations, motion_validator, resolution, joint_weight)
+    pos_tol = metrics.POS_TOL if pos_tol is None else pos_tol
+    heading_tol = metrics.HEADING_TOL if heading_tol is None else heading_tol
+    ou.setLogLevel(ou.LOG_WARN)
+    ou.RNG.setSeed(int(seed) + 1)   # OMPL rejects seed 0
+    rng = np.random.default_rng(seed)
+    sc = problem.scenario
+
+    space, se2, joints = state_space(problem, joint_weight)
+    si = ob.SpaceInformation(space)
+    vd = _Validity(problem, si, space, clearance, resolution, motion_validator)
+    si.setup()
+    # OMPL's compound space splits a motion into max over its components (R^2, SO(2), joints' R^2)
+    # of ceil(component distance / (component's maximum extent x the checking fraction)) segments
+    # (the subspace weights do not enter): the same steps for the C++ walk
+    steps = vd.steps
+    steps[:] = motion_steps(space, se2, joints)
+
+    start = space.allocState()
+    set_z(start, problem.start)
+    if not vd.valid(start):
+        raise ValueError(f"{sc.source}: RRT*: the start z_sys is in collision or out of bounds")
+    pdef = ob.ProblemDefinition(si)
+    pdef.addStartState(start)
+    goal = _eef_goal(si, problem, rng, clearance, pos_tol, heading_tol)
+    pdef.setGoal(goal)
+    pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    planner = og.RRTstar(si)
+    planner.setProblemDefinition(pdef)
+    planner.setRange(float(step_range))
+    planner.setGoalBias(float(goal_bias))
+    planner.setup()
+
+    vd.n_checks[0] = 0
+    status, curve, elapsed, cpu = _solve_to_budget(planner, budget_s, max_iterations)
     first = curve[0] if curve else [None, None, None]
-    info = {"status": str(status), "iterations": int(planner.numIterations()), "state_checks": int(n_checks[0]),
-            "motion_checks": int(n_motions[0]) if motion_validator == "cpp" else None,
+    info = {"status": str(status), "iterations": int(planner.numIterations()), "state_checks": int(vd.n_checks[0]),
+            "motion_checks": int(vd.n_motions[0]) if motion_validator == "cpp" else None,
             "iterations_per_s": float(planner.numIterations()) / elapsed if elapsed > 0 else None,
             "solve_cpu_s": cpu,   # process CPU time of the solve (less sensitive to other load than the wall clock)
             "time_to_first_s": first[0], "iterations_to_first": first[1], "first_cost": first[2],

@@ -182,7 +182,7 @@ def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via,
     sqam_tools.AerialManipulator; ``planner`` a PlanarPlanner to reuse (reset first), else one is
     built on the obstacles with ``settings`` (default :func:`local_settings` of cfg)."""
     st = settings or local_settings(cfg)
-    pl = planner or _core.PlanarPlanner(am._core, st, obstacle_shapes, obstacle_poses)
+    pl = planner or _core.PlanarPlanner(am.core, st, obstacle_shapes, obstacle_poses)
     pl.reset()
     s, z, u, info = pl.run(z0, u_via, s_via)
     info["status"] = str(info["status"])

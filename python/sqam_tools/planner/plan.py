@@ -243,7 +243,7 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     st = local_settings(cfg, **(settings or {}))
 
     t0, c0 = time.perf_counter(), time.thread_time()
-    planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
+    planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
 
     def groups():
         return build_voronoi(obst, obst_poses, sc.workspace, geometry).groups
@@ -251,11 +251,11 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     _check_start(sc, planner, po, groups)
     _check_target(sc, obst, obst_poses, po, groups)
     z_reach = _check_reach(sc, cfg, planner)
-    chk = _core.PlanarCollisionChecker(am._core, obst_shapes, obst_poses)
+    chk = _core.PlanarCollisionChecker(am.core, obst_shapes, obst_poses)
     c_t = target_clearance(chk, z_reach)
     if adaptive_margin is not None and "margin" not in (settings or {}):
         st = local_settings(cfg, **{**(settings or {}), "margin": adaptive_margin.margin(c_t)})
-        planner = _core.PlanarPlanner(am._core, st, obst_shapes, obst_poses)
+        planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
     t_check = time.perf_counter()
     diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
     eef0 = np.asarray(am.planar_eef(sc.start), float)
