@@ -122,14 +122,14 @@ if(SQAM_BUILD_TESTS)
   endif()
 endif()
 
-if(SQAM_BUILD_PYTHON)
-  add_subdirectory(bindings)
-endif()
-
-# After bindings/: with SQAM_BUILD_PYTHON the benchmarks add the optional module sqam_tools._bench
-# (pybind11 is found there). Off by default and in the wheel.
+# With SQAM_BUILD_PYTHON the benchmarks also build the optional module sqam_tools._bench.
+# Off by default and in the wheel.
 if(SQAM_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+
+if(SQAM_BUILD_PYTHON)
+  add_subdirectory(bindings)
 endif()
 
 if(SQAM_BUILD_FIRMWARE_CHECKS)

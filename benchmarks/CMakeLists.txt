@@ -12,6 +12,8 @@ target_link_libraries(bench_wcet PRIVATE sqam::sqam)
 # extension module next to _core. Only with SQAM_BUILD_PYTHON; never part of the default wheel
 # (pip install . -C cmake.define.SQAM_BUILD_BENCHMARKS=ON installs it, docs/benchmark.md).
 if(SQAM_BUILD_PYTHON)
+  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
   pybind11_add_module(_bench MODULE bench_module.cpp)
   target_link_libraries(_bench PRIVATE sqam::sqam)
   install(TARGETS _bench DESTINATION sqam_tools)

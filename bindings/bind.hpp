@@ -16,7 +16,6 @@ namespace py = pybind11;
 
 void bind_status(py::module_& m);
 void bind_geometry(py::module_& m);
-void bind_bench(py::module_& m);
 void bind_qp(py::module_& m);
 void bind_model(py::module_& m);
 void bind_planner(py::module_& m);

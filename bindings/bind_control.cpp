@@ -62,9 +62,10 @@ struct PyController {
 #define SQAM_DEF_SAFETY(name) cls.def_readwrite(#name, &SafetySettings::name);
 #define SQAM_NAME_SAFETY(name) names.append(#name);
 
-}  // namespace
+// Registration in pieces, called in this order by bind_control.
 
-void bind_control(py::module_& m) {
+/// SafetySettings, the obstacle capacity and the DOB error-bound functions (dob_bound.hpp).
+void bind_safety(py::module_& m) {
   {
     py::class_<SafetySettings> cls(m, "SafetySettings", "Outer-loop settings beyond Table 2 (controller.hpp)");
     cls.def(py::init<>());
@@ -90,8 +91,11 @@ void bind_control(py::module_& m) {
     if (std::isnan(k)) throw py::value_error("dob_error_l1: eps, a0, a1 must be > 0");
     return k;
   }, py::arg("eps"), py::arg("a0"), py::arg("a1"), "||h||_1 of the DOB's error impulse response (one axis).");
+}
 
-  py::class_<PyController>(m, "ControllerCore", "Safety-critical controller (eq. 15, 18, 21, 22)")
+/// ControllerCore: construction, obstacles, reset, references and the step.
+void def_controller_step(py::class_<PyController>& cls) {
+  cls
       .def(py::init([](const AMSettings& s, const SafetySettings& safety) {
         PyController p;
         raise_if(p.c->init(s, safety), "Controller");
@@ -169,7 +173,12 @@ void bind_control(py::module_& m) {
         return d;
       }, py::arg("q"), py::arg("q_dot"), py::arg("theta"), py::arg("theta_dot"), py::arg("q_t"), py::arg("theta_t"),
          py::arg("obstacle_poses") = py::none(), py::arg("q_dot_t") = py::none(), py::arg("q_ddot_t") = py::none(),
-         py::arg("theta_dot_t") = py::none(), py::arg("theta_ddot_t") = py::none())
+         py::arg("theta_dot_t") = py::none(), py::arg("theta_ddot_t") = py::none());
+}
+
+/// ControllerCore: the pairs, the QP, the supervisor's state and the settings (introspection).
+void def_controller_state(py::class_<PyController>& cls) {
+  cls
       .def("pair", [](const PyController& p, int i, int j) {
         if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= p.c->num_obstacles()) throw py::index_error("pair index");
         const PairTerms& t = p.c->pair(i, j);
@@ -228,7 +237,10 @@ void bind_control(py::module_& m) {
         if (j < 0 || j >= p.c->num_obstacles()) throw py::index_error("obstacle index");
         return pose_array(p.c->obstacle(j).pose);
       });
+}
 
+/// The full controller's closed loop around the plant (controlled_loop.hpp).
+void bind_controlled_loop(py::module_& m) {
   m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t,
                                   const py::object& appear, const py::object& q_dot_t, const py::object& q_ddot_t,
                                   const py::object& th_dot_t, const py::object& th_ddot_t,
@@ -341,7 +353,10 @@ void bind_control(py::module_& m) {
      "q_ddot_t (n, 6), theta_dot_t, theta_ddot_t (n, 3): the targets' feed-forward (None: zero). governor: "
      "None or (error_full [m], error_stop [m], n_max): the targets' time governor (controlled_loop.hpp); then "
      "the logs have n_max rows of which the first d['steps'] are set, and d['target_index'] is tau.");
+}
 
+/// Timing helper of benchmarks/bench_controller.py.
+void bind_controller_timing(py::module_& m) {
   m.def("bench_controller", [](PyController& pc, int n, double amplitude) {
     // A synthetic motion near hover (sway, arm swing), timed inside C++ (steady_clock).
     py::array_t<std::int64_t> out({py::ssize_t(n), py::ssize_t(5)});
@@ -378,6 +393,17 @@ void bind_control(py::module_& m) {
     return out;
   }, py::arg("controller"), py::arg("n"), py::arg("amplitude") = 0.3,
      "Per-step times [ns] (n, 5): proxies, assembly, QP, inner loop, whole step (outer clock).");
+}
+
+}  // namespace
+
+void bind_control(py::module_& m) {
+  bind_safety(m);
+  py::class_<PyController> cls(m, "ControllerCore", "Safety-critical controller (eq. 15, 18, 21, 22)");
+  def_controller_step(cls);
+  def_controller_state(cls);
+  bind_controlled_loop(m);
+  bind_controller_timing(m);
 }
 
 }  // namespace sqam::bind

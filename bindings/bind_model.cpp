@@ -62,9 +62,10 @@ struct PyLoop {
   py::array_t<std::int32_t> status, error;
 };
 
-}  // namespace
+// Registration in pieces, called in this order by bind_model.
 
-void bind_model(py::module_& m) {
+/// The settings structs of config/am.yaml (one class per section) and AMSettings.
+void bind_model_settings(py::module_& m) {
   bind_settings<VehicleSettings>(m, "VehicleSettings", "Multirotor settings (SI units, radians)", [](auto& cls, py::list& names) {
     using T = VehicleSettings;
     SQAM_VEHICLE_FIELDS(SQAM_DEF_FIELD)
@@ -110,7 +111,10 @@ void bind_model(py::module_& m) {
       .def_readwrite("plant", &AMSettings::plant)
       .def("validate", [](const AMSettings& s) { raise_if(validate(s), "AMSettings"); });
   m.attr("AMSettings").attr("_fields") = py::make_tuple("vehicle", "propellers", "arm", "controller", "planner", "plant");
+}
 
+/// Rotation helpers and the model (AerialManipulatorCore).
+void bind_am_model(py::module_& m) {
   m.def("rotation_zyx", [](const py::handle& phi) { return Mat3(rotation_zyx(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
   m.def("euler_rate_matrix", [](const py::handle& phi) { return Mat3(euler_rate_matrix(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
   m.def("euler_rate_matrix_dot", [](const py::handle& phi, const py::handle& phid) {
@@ -206,7 +210,10 @@ void bind_model(py::module_& m) {
         planar_point(a, frame_of(frame), finite_vec<2>(r, "r_local"), finite_vec<5>(z, "z_sys"), pos, J);
         return py::make_tuple(pos, J);
       }, py::arg("frame"), py::arg("r_local"), py::arg("z_sys"));
+}
 
+/// The DOB inner loop on its own (DobController).
+void bind_dob(py::module_& m) {
   py::class_<DobOutput>(m, "DobOutput")
       .def_readonly("tau", &DobOutput::tau)
       .def_readonly("thrust", &DobOutput::thrust)
@@ -235,7 +242,10 @@ void bind_model(py::module_& m) {
       .def("Gamma", [](const DobController& c, int i) { return Vec2(c.Gamma(i % 6)); })
       .def_property_readonly("q_dob", &DobController::q_dob)
       .def_property_readonly("p_dob", &DobController::p_dob);
+}
 
+/// The simulated plant.
+void bind_plant(py::module_& m) {
   py::class_<PlantState>(m, "PlantState")
       .def(py::init<>())
       .def_readwrite("p", &PlantState::p)
@@ -282,7 +292,10 @@ void bind_model(py::module_& m) {
       .def("linear_momentum", &Plant::linear_momentum, py::arg("state"))
       .def("angular_momentum", &Plant::angular_momentum, py::arg("state"))
       .def("hover_thrust", [](const Plant& p, const py::handle& phi) { return Vec6(p.hover_thrust(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
+}
 
+/// The DOB-only closed loop around the plant (simulator.hpp run_closed_loop).
+void bind_closed_loop(py::module_& m) {
   m.def("run_closed_loop", [](Plant& plant, DobController& ctrl, const Arr& q_d, const Arr& qd_d, const Arr& th_d) {
     const py::ssize_t n = q_d.ndim() == 2 ? q_d.shape(0) : -1;
     if (n < 1 || q_d.shape(1) != 6) throw py::value_error("q_d: expected shape (n, 6)");
@@ -315,8 +328,10 @@ void bind_model(py::module_& m) {
     return d;
   }, py::arg("plant"), py::arg("controller"), py::arg("q_d"), py::arg("q_dot_d"), py::arg("theta_d"),
      "Run the closed loop in C++ (one call); returns a dict of numpy logs.");
+}
 
-  // Timing helpers (benchmarks only; no test depends on them).
+/// Timing helpers (benchmarks only; no test depends on them).
+void bind_model_timing(py::module_& m) {
   m.def("bench_inner_loop", [](DobController& ctrl, int n) {
     py::array_t<double> ns(n);
     double* o = ns.mutable_data();
@@ -349,6 +364,17 @@ void bind_model(py::module_& m) {
     }
     return ns;
   }, py::arg("n"));
+}
+
+}  // namespace
+
+void bind_model(py::module_& m) {
+  bind_model_settings(m);
+  bind_am_model(m);
+  bind_dob(m);
+  bind_plant(m);
+  bind_closed_loop(m);
+  bind_model_timing(m);
 }
 
 }  // namespace sqam::bind

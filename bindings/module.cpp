@@ -6,7 +6,6 @@ PYBIND11_MODULE(_core, m) {
   m.attr("__version__") = SQAM_VERSION_INFO;
   sqam::bind::bind_status(m);
   sqam::bind::bind_geometry(m);
-  sqam::bind::bind_bench(m);
   sqam::bind::bind_qp(m);
   sqam::bind::bind_model(m);
   sqam::bind::bind_planner(m);
