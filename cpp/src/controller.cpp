@@ -46,6 +46,10 @@ struct StepTimer {
 
 inline bool finite_d(double v) noexcept { return std::isfinite(v); }
 
+// |axis . SQ axis k| at or below this: the box vertices on both sides of k are tied (box_terms);
+// they differ in h by at most 2 a_k kBoxTie (< 2e-9 m).
+constexpr double kBoxTie = 1e-9;
+
 #ifdef EIGEN_RUNTIME_NO_MALLOC
 struct StepNoMallocGuard {
   StepNoMallocGuard() noexcept { Eigen::internal::set_is_malloc_allowed(false); }
@@ -85,6 +89,10 @@ ValidationError validate(const SafetySettings& s) noexcept {
   if (!(s.ref_rate_max > 0.0)) return VE{Error::InvalidParameter, "safety.ref_rate_max", -1, s.ref_rate_max};
   if (!finite_d(s.tilt_max) || !(s.tilt_max > 0.0) || s.tilt_max > 1.5)
     return VE{Error::InvalidParameter, "safety.tilt_max", -1, s.tilt_max};
+  if (!(s.attitude_rate_band >= 0.0))  // NaN fails too; +inf = off
+    return VE{Error::InvalidParameter, "safety.attitude_rate_band", -1, s.attitude_rate_band};
+  if (!(s.altitude_rate_band >= 0.0))
+    return VE{Error::InvalidParameter, "safety.altitude_rate_band", -1, s.altitude_rate_band};
   // Disturbance envelope of the observer-error bound (rates and initial errors finite >= 0,
   // ranges >= 0 with +inf allowed).
   const double finite_nonneg[] = {s.disturbance_rate_trans, s.disturbance_rate_rot, s.dob_initial_error_trans,
@@ -264,7 +272,7 @@ StepWorkBound Controller::work_bound() const noexcept {
   const int cold = std::min(pairs, safety_.proxy_cold_budget);
   b.proxy_solves = pairs;
   b.proxy_iterations = cold * kCriticalProxyColdStarts * safety_.proxy_cold_iterations + (pairs - cold) * safety_.proxy_iterations;
-  b.qp_iterations = 2 * safety_.qp_max_iterations;
+  b.qp_iterations = 3 * safety_.qp_max_iterations;  // with bands, without them, thrust rows only
   return b;
 }
 
@@ -469,8 +477,13 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
       PairState& ps = pairs_[k];
       ps.todo = kPairDead;
       if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
+      // The gap d_ij, a lower bound of the pair's distance: the bounding balls' (cheap), and when
+      // that does not skip the pair, the boxes' separation (box_separation, >= the balls' gap).
+      const double far = d_skip + obs_dh_[j];
       gap[k] = (sq_pose.t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-      if (safety_.skip_far_pairs && gap[k] > d_skip + obs_dh_[j]) continue;
+      if (safety_.skip_far_pairs && gap[k] > far) continue;
+      gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose).distance;
+      if (safety_.skip_far_pairs && gap[k] > far) continue;
       ps.todo = kPairSolve;
       if (!ps.warm) cold[n_cold++] = static_cast<std::int16_t>(k);
     }
@@ -524,7 +537,7 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
     ps.solved = false;
     ps.conservative = true;
     ++info.pairs_waiting;
-    ball_terms(i, j, last_xi_dot_, frames_, pt);
+    box_terms(i, j, sq_pose_, last_xi_dot_, frames_, pt);
   }
   row_terms(u_q, b_err, pt);
   if (!safety_.barrier_enabled) return false;
@@ -566,33 +579,66 @@ void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& 
   }
   if (!ps.evaluated && !ps.conservative) return;
   pt.conservative = ps.conservative;
-  if (ps.conservative) ball_terms(i, j, last_xi_dot_, frames, pt);
+  if (ps.conservative) box_terms(i, j, pa, last_xi_dot_, frames, pt);
   else barrier_terms(i, j, last_xi_dot_, frames, pt);
   row_terms(last_u_q_, last_b_err_, pt);
 }
 
-void Controller::ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
-  // The HOCBF of h = |Delta X_c| - rho_i - rho_j, Delta X_c the centre of robot SQ i in obstacle
-  // j's frame: SQ i lies in the ball (c_i, rho_i) and obstacle j in (t_j, rho_j), so h is a lower
-  // bound of their distance and h >= 0 keeps them apart (SafetySettings::proxy_cold_budget).
-  // grad h = n = Delta X_c / |Delta X_c|, hess h = (I - n n') / |Delta X_c|; the rows as eq. 21's.
-  const Vec3 r_frame = sq_in_frame(i).t;
+void Controller::box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, FrameJacobians& frames,
+                           PairTerms& pt) const noexcept {
+  // The conservative row of a pair without a proxy (waiting for its cold solve, or the solve
+  // failed): the HOCBF (eq. 21's form) of a lower bound of the pair's distance [m], the
+  // separating-axis gap of the two SQs' oriented boxes (proximity.hpp box_separation) along this
+  // step's best axis m (a fixed unit vector of obstacle j's frame, from the obstacle towards SQ i):
+  //     h = m.Delta X_v - s_j(m),   Delta X_v = SQ i's box vertex v lowest along m, in j's frame,
+  // s_j(m) = sum_k a_jk |m_k| the obstacle box's support. Obstacle j lies in {y : m.y <= s_j(m)}
+  // and SQ i's box in {y : m.y >= m.Delta X_v}, so h <= the distance, for every state (the
+  // bound, not an approximation of it); h >= 0 keeps the pair apart. Derivatives: v is a point
+  // fixed in SQ i's body/link frame, m and s_j fixed (obstacles static between steps, A1 of
+  // "Pair skipping"), so grad h = m, hess h = 0, h_dot = m.A_DX xi_dot and the row's bias m.b_DX
+  // are the exact derivatives of h while v stays the lowest vertex: the same point-Jacobian
+  // terms as a proxy row (barrier_terms), with the vertex in place of the proxy. sq: SQ i's world
+  // pose. docs/firmware.md "The conservative row" gives the argument, including the vertex switch.
+  // Ties: when the axis is (nearly) normal to SQ i's axis k (always so for two k when the axis is
+  // one of SQ i's own face normals) the vertices on both sides of k are equally low, and which one
+  // the sign of a rounding-level component picks would decide the row; of the tied vertices the
+  // one approaching the plane fastest (least m.x_dot, Danskin: the min's derivative) is taken,
+  // so the choice is the conservative one and does not flip on rounding.
+  const Pose3& obs = obs_[j].pose;
+  const BoxSeparation sep = box_separation(am_.robot_sq(i).a(), sq, obs_[j].shape.a(), obs);
+  const Vec3 na = sq.R.transpose() * sep.axis;
+  const Mat3& Rj = obs.R;
+  const Vec3 m = Rj.transpose() * sep.axis;
+  Vec3 v = sep.vertex_a;
+  double best = std::numeric_limits<double>::infinity();
   Mat39 J;
   Vec3 jb;
+  for (int flips = 0; flips < 8; ++flips) {
+    Vec3 w = sep.vertex_a;
+    bool tied = true;
+    for (int kk = 0; kk < 3; ++kk) {
+      if (!(flips & (1 << kk))) continue;
+      tied = tied && std::fabs(na[kk]) <= kBoxTie;
+      w[kk] = -w[kk];
+    }
+    if (!tied) continue;
+    frames.at(sq_frame_[i], sq_in_frame(i).R * w + sq_in_frame(i).t, J, jb);
+    const double rate = sep.axis.dot(J * xi_dot);
+    if (rate < best - 1e-12) {
+      best = rate;
+      v = w;
+    }
+  }
+  const Vec3 r_frame = sq_in_frame(i).R * v + sq_in_frame(i).t;
   frames.at(sq_frame_[i], r_frame, J, jb);
-  const Mat3& Rj = obs_[j].pose.R;
   pt.A_dx.noalias() = Rj.transpose() * J;
   const Vec3 b_dx = Rj.transpose() * jb;
-  pt.point_local.setZero();  // the centre of SQ i
-  pt.delta_x.noalias() = Rj.transpose() * (frames.position(r_frame) - obs_[j].pose.t);
-  const double r = pt.delta_x.norm();
-  const Vec3 n = r > 1e-12 ? Vec3(pt.delta_x / r) : Vec3::UnitZ();
-  const double inv_r = r > 1e-12 ? 1.0 / r : 0.0;
-  pt.h = r - robot_rho_[i] - obs_rho_[j];
-  pt.grad_h = n;
-  const Vec3 dx_dot = pt.A_dx * xi_dot;
-  pt.h_dot = n.dot(dx_dot);
-  pt.h_ddot_bias = n.dot(b_dx) + inv_r * (dx_dot.squaredNorm() - pt.h_dot * pt.h_dot);
+  pt.point_local = v;  // the vertex, in SQ i's frame
+  pt.delta_x.noalias() = Rj.transpose() * (frames.position(r_frame) - obs.t);
+  pt.h = m.dot(pt.delta_x) - box_support(obs_[j].shape.a(), m);
+  pt.grad_h = m;
+  pt.h_dot = m.dot(pt.A_dx * xi_dot);
+  pt.h_ddot_bias = m.dot(b_dx);
 }
 
 SQAM_NOINLINE bool Controller::locate_proxy(int i, int j, Vec3& delta_x, ControlInfo& info) noexcept {
@@ -672,7 +718,6 @@ void Controller::set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo&
   ControlQP::Problem& P = qp_.problem();
   P.n = kControlVars;
   P.diagonal_P = true;
-  P.has_bounds = false;
   Vec9 x_ref, w;
   // Bounded reference (docs/controller.md "Far targets"): the target's tilt is limited and
   // the correction Gamma_q (q_t - q_d) of eq. 22 is scaled to at most ref_speed_max
@@ -707,6 +752,18 @@ void Controller::set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo&
   for (int k = 0; k < kControlVars; ++k) {
     P.P(k, k) = w[k];
     P.q[k] = -w[k] * x_ref[k];
+  }
+  // Attitude and altitude first: z, roll and pitch of q_dot_d within x_ref +- band (hard bounds
+  // of the QP; SafetySettings::attitude_rate_band, altitude_rate_band).
+  const double inf = std::numeric_limits<double>::infinity();
+  P.has_bounds = std::isfinite(safety_.attitude_rate_band) || std::isfinite(safety_.altitude_rate_band);
+  P.lb.setConstant(-inf);
+  P.ub.setConstant(inf);
+  for (int k = 2; k < 5 && P.has_bounds; ++k) {
+    const double band = k == 2 ? safety_.altitude_rate_band : safety_.attitude_rate_band;
+    if (!std::isfinite(band)) continue;
+    P.lb[k] = x_ref[k] - band;
+    P.ub[k] = x_ref[k] + band;
   }
 }
 
@@ -765,7 +822,8 @@ void Controller::warm_start() noexcept {
   int n = 0;
   for (int p = 0; p < ws.size; ++p) {
     const int r = ws.rows[p];
-    const int nr = r < kThrustRows ? r : new_row(r - kThrustRows);
+    const int m = qp_.problem().m;  // a bound of x (dense_qp.hpp: index m + j) keeps its j
+    const int nr = r < kThrustRows ? r : r < kMaxRows ? new_row(r - kThrustRows) : m + (r - kMaxRows);
     if (nr < 0) continue;
     ws.rows[n] = static_cast<std::int16_t>(nr);
     ws.relaxed[n] = ws.relaxed[p];
@@ -776,9 +834,18 @@ void Controller::warm_start() noexcept {
 
 SQAM_NOINLINE bool Controller::solve_with_fallback(const ControlInput& in, int m, ControlOutput& out) noexcept {
   ControlQP::Problem& P = qp_.problem();
-  const Status st = qp_.solve(res_, qp_warm_ ? &res_.active_set : nullptr);
-  out.info.qp_status = st;
+  Status st = qp_.solve(res_, qp_warm_ ? &res_.active_set : nullptr);
   out.info.qp_iterations = res_.info.iterations;
+  if (st == Status::Infeasible && P.has_bounds) {
+    // Attitude and altitude first cannot hold together with the hard thrust rows (a state far
+    // from its reference, e.g. a large vertical speed): this step is eq. 22 as printed.
+    P.has_bounds = false;
+    st = qp_.solve(res_, nullptr);
+    out.info.qp_iterations += res_.info.iterations;
+    out.info.bands_released = true;
+    qp_warm_ = false;
+  }
+  out.info.qp_status = st;
   if (st == Status::InvalidInput) {
     // The QP refuses non-finite rows: a finite but absurd input (e.g. a rate of 1e300) overflowed
     // in eq. 18 / 21. The thrust rows are not trustworthy either: the safe command, and say why.
@@ -823,7 +890,8 @@ SQAM_NOINLINE bool Controller::solve_with_fallback(const ControlInput& in, int m
     ControlQP::WarmStart& ws = res_.active_set;
     for (int p = 0; p < ws.size; ++p) {
       const int r = ws.rows[p];
-      if (r >= kThrustRows) ws.rows[p] = static_cast<std::int16_t>(r < m ? kThrustRows + row_pair_[r] : -1);
+      // collision row -> kThrustRows + pair; bound j of x (row m + j) -> kMaxRows + j
+      if (r >= kThrustRows) ws.rows[p] = static_cast<std::int16_t>(r < m ? kThrustRows + row_pair_[r] : kMaxRows + (r - m));
     }
   }
   return true;

@@ -10,7 +10,7 @@ from sqam_tools import _core
 from sqam_tools.reference import control as refc
 from sqam_tools.reference.model import DobController as RefDob
 
-from parity import cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
+from parity import REFERENCE_SAFETY, cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
 
 CUBOID_A = [0.2, 0.155, 0.515]  # the paper's 0.4 x 0.31 x 1.03 m cuboid (MATH.md 9)
 
@@ -60,7 +60,7 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
     compared = rows_seen = 0
     for case in range(25):
         q, qd, th, thd, obs = _random_case(rng)
-        ctrl = st.Controller(am, obs, safety={"skip_far_pairs": False})
+        ctrl = st.Controller(am, obs, safety=REFERENCE_SAFETY)
         T_hold = am.thrusts(q[3:], am.gravity() + rng.uniform(-0.5, 0.5, 6))
         tau_hold = am.allocation(q[3:]) @ T_hold
         ctrl.reset(q, qd, th, thd, tau_hold=tau_hold)
@@ -106,6 +106,53 @@ def test_step_matches_numpy_qpsolvers_reference(am, ref_am):
         assert np.all(out["thrust"] >= 1.0 - 1e-6) and np.all(out["thrust"] <= 15.0 + 1e-6)
         compared += 1
     assert compared == 25 and rows_seen == 25 * 16
+
+
+@pytest.mark.parametrize("band", [0.0, 0.02, np.inf])
+def test_attitude_and_altitude_bands_bound_the_reference_rate_and_match_the_reference(am, ref_am, band):
+    """Attitude and altitude first (docs/controller.md): z, roll and pitch of q_dot_d stay within
+    x_ref +- band (x_ref = -q / P of the QP's cost), the thrusts within their limits, and the step
+    agrees with the numpy reference with the same bounds; +inf is eq. 22 as printed."""
+    rng = np.random.default_rng(29)
+    robot = am.robot_superquadrics()
+    safety = dict(REFERENCE_SAFETY, attitude_rate_band=band, altitude_rate_band=band)
+    moved = 0
+    for case in range(12):
+        q, qd, th, thd, obs = _random_case(rng)
+        ctrl = st.Controller(am, obs, safety=safety)
+        T_hold = am.thrusts(q[3:], am.gravity() + rng.uniform(-2.0, 2.0, 6))  # large d^: rows may bind
+        tau_hold = am.allocation(q[3:]) @ T_hold
+        ctrl.reset(q, qd, th, thd, tau_hold=tau_hold)
+        q_d = q + rng.uniform(-0.03, 0.03, 6)
+        ctrl.set_references(q_d, th, np.zeros(3))
+        q_t = q + rng.uniform(-0.5, 0.5, 6)
+        out = ctrl.step(q, qd, th, thd, q_t, th)
+        assert out["info"]["status"] in (_core.Status.solved, _core.Status.solved_relaxed)
+        qp = ctrl.qp()
+        x_ref = -qp["q"] / qp["P_diag"]
+        dev = np.abs(out["q_dot_d"][2:5] - x_ref[2:5])
+        if np.isfinite(band):
+            assert np.all(dev <= band + 1e-9), (case, dev)
+        moved += bool(np.any(dev > 0.02 - 1e-9))  # at (band 0.02) or beyond (no band) the 0.02 bound
+        d_hat = out["d_hat"]
+        ref = refc.step(None, obs, q=q, q_dot=qd, theta=th, theta_dot=thd, q_t=q_t, theta_t=th, q_d=q_d,
+                        theta_d=th, theta_dot_d=np.zeros(3), d_hat=d_hat, model=ref_am, robot_sqs=robot,
+                        proxy=cpp_critical_proxy, error_bound=out["info"]["error_bound"],
+                        safety={"attitude_rate_band": band, "altitude_rate_band": band})
+        np.testing.assert_allclose(out["q_dot_d"], ref["q_dot_d"], atol=1e-6)
+        np.testing.assert_allclose(out["thrust"], ref["thrust"], atol=1e-6)
+        assert np.all(out["thrust"] >= 1.0 - 1e-6) and np.all(out["thrust"] <= 15.0 + 1e-6)
+    if band > 0.0:
+        # some case pushes z / roll / pitch off x_ref by 0.02 or more without a band, and onto the
+        # bound with band 0.02 (otherwise the test would prove nothing)
+        assert moved, band
+
+
+@pytest.mark.parametrize("field,value", [("attitude_rate_band", -0.1), ("attitude_rate_band", float("nan")),
+                                         ("altitude_rate_band", -1.0)])
+def test_bad_band_is_an_error_naming_the_field(am, field, value):
+    with pytest.raises(ValueError, match=f"safety.{field}"):
+        st.Controller(am, [], safety={field: value})
 
 
 def test_reference_terms_with_its_own_proxy_match_the_cpp_proxy(am, ref_am):
@@ -268,7 +315,8 @@ def test_hocbf_terms_match_finite_differences(am, ref_am, runs):
 # ----------------------------------------------------------------------------- far targets (issue 4)
 # The runaway reproduced needs the loss-of-control supervisor off too (it would stop the flight
 # in Hold, issue 13); the bounded run keeps every default.
-UNBOUNDED_REF = {"ref_speed_max": np.inf, "ref_rate_max": np.inf, "tilt_max": 1.5, "supervisor_enabled": False}
+UNBOUNDED_REF = {"ref_speed_max": np.inf, "ref_rate_max": np.inf, "tilt_max": 1.5, "supervisor_enabled": False,
+                 "attitude_rate_band": np.inf, "altitude_rate_band": np.inf}  # eq. 22 as printed
 
 
 @pytest.mark.parametrize("obstacle, target, duration", [
@@ -425,7 +473,7 @@ def test_pair_skip_bound_table_holds_for_the_defaults(am):
     s, c = ctrl.safety, am.config["controller"]
     # The margin's disturbance term: the fixed norm bound a_d, or the observer-error bound after
     # its initial transient (|sum_i g_i b_i| <= |g| |kappa|, dob_bound.hpp), whichever is larger.
-    a_d = max(s.disturbance_bound, float(np.linalg.norm(ctrl._core.error_bound_kappa)))
+    a_d = max(s.disturbance_bound, float(np.linalg.norm(ctrl.core.error_bound_kappa)))
     alpha, sigma_co, eps1 = c["alpha_co"], c["sigma_co"], 0.1
     dt = ctrl.dt
     rho = np.linalg.norm(CUBOID_A)
@@ -441,7 +489,7 @@ def test_pair_skip_bound_table_holds_for_the_defaults(am):
     for v in (0.25, 0.5, 1.0, 2.0, 3.0, 5.0):
         ctrl.reset(q0, np.array([v, 0, 0, 0, 0, 0]))
         ctrl.step(q0, np.array([v, 0, 0, 0, 0, 0]), z3, z3, q0, z3)
-        d_skip = ctrl._core.skip_distance
+        d_skip = ctrl.core.skip_distance
         assert d_skip == pytest.approx(v * (1 / alpha + dt) + 0.5 * s.skip_accel_max * (1 / alpha + dt) ** 2, rel=1e-9)
         reentry = d_skip + d_h - v * dt - 0.5 * s.skip_accel_max * dt**2
         for a_f, a_n_max in ((min(CUBOID_A), 40.0), (max(CUBOID_A), 20.0)):

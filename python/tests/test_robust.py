@@ -17,7 +17,7 @@ from sqam_tools import _core
 from sqam_tools.reference import control as refc
 from sqam_tools.reference.model import DobController as RefDob
 
-from parity import cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
+from parity import REFERENCE_SAFETY, cpp_critical_proxy  # noqa: E402  (tests/ is on sys.path)
 
 
 # ----------------------------------------------------------------------------- feed-forward
@@ -44,7 +44,7 @@ def test_feedforward_step_matches_numpy_reference(am, ref_am):
     capped = tilted = 0
     for case in range(16):
         q, qd, th, thd, obs = _case(rng)
-        ctrl = st.Controller(am, obs, safety={"skip_far_pairs": False})
+        ctrl = st.Controller(am, obs, safety=REFERENCE_SAFETY)
         tau_hold = am.allocation(q[3:]) @ am.thrusts(q[3:], am.gravity())
         ctrl.reset(q, qd, th, thd, tau_hold=tau_hold)
         q_d, th_d, thd_d = q + rng.uniform(-0.03, 0.03, 6), th + rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.5, 0.5, 3)
@@ -137,7 +137,7 @@ def test_controller_margin_bound_follows_the_filter(am):
     D = [s.disturbance_range_trans] * 3 + [s.disturbance_range_rot] * 3
     e0 = [s.dob_initial_error_trans] * 3 + [s.dob_initial_error_rot] * 3
     kappa = np.array([refc.dob_error_gain(c["dob_eps"][i], c["dob_a0"][i], c["dob_a1"][i], r[i], D[i], dt) for i in range(6)])
-    np.testing.assert_allclose(ctrl._core.error_bound_kappa, kappa, rtol=1e-5)
+    np.testing.assert_allclose(ctrl.core.error_bound_kappa, kappa, rtol=1e-5)
     for k in range(1500):
         out = ctrl.step(q, z6, z3, z3, q, z3)
         if k in (0, 1, 700, 1499):
@@ -151,7 +151,7 @@ def _dob_on_translation(am, a_of_t, n, e0_jump=0.0):
     (attitude held at 0), PD to q_d = q0; returns (a, a^) per step for the x axis. a(t) is
     integrated with 10 sub-steps per period (tau held, ZOH)."""
     dt = 1e-3
-    ctrl = _core.DobController(am._core)
+    ctrl = _core.DobController(am.core)
     q = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     v = np.zeros(6)
     g = am.config["vehicle"]["gravity"]
@@ -267,13 +267,7 @@ def _push_at_obstacle(am, sc, gust_peak, safety=None, duration=7.0):
     return log, obs
 
 
-_OPEN = pytest.mark.xfail(strict=False, reason="failed in the last session's run (pre-split build), not yet "
-                          "diagnosed: h_co < 0 or contact under the 2.5 N push, or a start pose too close to a "
-                          "second obstacle; see the robust branch report")
-
-
-@pytest.mark.parametrize("kind,seed", [pytest.param("cluttered", 1, marks=_OPEN), pytest.param("forest", 2, marks=_OPEN),
-                                       ("narrow_gap", 3)])
+@pytest.mark.parametrize("kind,seed", [("cluttered", 1), ("forest", 2), ("narrow_gap", 3)])
 def test_barrier_holds_under_envelope_gusts_on_generated_scenes(am, kind, seed):
     """Generated scenes (sqam_tools.scenes, no setting tuned on them): pushed at the nearest
     obstacle by the sweep envelope's largest gust (2.5 N) on top of the approach, h_co >= 0
@@ -299,10 +293,9 @@ def _gust_run(am, peak, supervisor=True, duration=7.0):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "known defect (#13 item 5, measured on the integration of robust into the split step): under a 7 N gust "
-    "the hard thrust rows (eq. 18) are met by a growing pitch-rate reference (+1.9 -> +3.8 rad/s from t = 1.4 s, "
-    "with or without the supervisor), the vehicle pitches past 1.3 rad, flips and is carried off; Hold's "
-    "level weights act on the cost only and cannot override the rows"))
+    "known defect (#13 item 5): under a 7 N gust (~2.5x the level vehicle's authority) the vehicle no longer "
+    "flips (attitude first: |tilt| <= 0.35 rad) but is pushed through the box 1.3 m away (drift 6.4 m): Hold "
+    "leans as fast as d^ grows (Q-filter eps 0.95 s), too late for a 7 N step (docs/controller.md)"))
 def test_out_of_envelope_gust_stops_and_holds(am):
     """A 7 N gust (about twice the level vehicle's lateral authority, envelope.py) towards a box
     1.3 m away: the supervisor latches Hold (thrust saturation), the vehicle leans into the gust

@@ -54,9 +54,10 @@
 /// of their link frame with the same axes (r_k = p + [l_k/2, 0, 0]). point_kinematics of that
 /// fixed point gives J_i (3x9) and J_dot_i xi_dot; A_DX = R_j^T J_i, b_DX = R_j^T J_dot_i xi_dot.
 ///
-/// Pair skipping (optional, `skip_far_pairs`). With bounding spheres (every supported SQ lies in
-/// its box [-a, a], so in the ball of radius |a|) the gap d_ij = |c_i - c_j| - rho_i - rho_j is a
-/// lower bound of the surface distance. A pair is skipped when
+/// Pair skipping (optional, `skip_far_pairs`). Every SQ lies in its box [-a, a], so the boxes'
+/// separating-axis gap d_ij (proximity.hpp box_separation; at least the bounding balls' gap
+/// |c_i - c_j| - rho_i - rho_j, which is tested first because it is cheaper) is a lower bound of
+/// the surface distance. A pair is skipped when
 ///     d_ij > d_skip = v T_h + 1/2 a_max T_h^2 + d_h,
 /// with v an upper bound of the speed of any robot point (|p_dot| + (|omega| + sum|theta_dot_k|)
 /// R_reach, R_reach the robot's radius about its centre), a_max the acceleration bound
@@ -140,11 +141,15 @@ struct SafetySettings {
   int proxy_iterations = 1;        ///< Newton iterations of a warm-started proxy (tracks the moving minimizer) [-]
   int proxy_cold_iterations = 40;  ///< Newton iterations of a cold-started proxy [-]
   /// Cold proxy solves per step at most ("Work bound"): beyond it the cold pairs with the
-  /// smallest bounding-ball gap are solved first and the others wait on a conservative row, the
-  /// HOCBF of the distance between the two bounding balls (never optimistic: that distance is a
-  /// lower bound of the pair's). Default kMaxPairs: every cold pair solved in the step that needs
-  /// it (no waiting rows) [-]
-  int proxy_cold_budget = kMaxPairs;
+  /// smallest gap d_ij (box separation, "Pair skipping") are solved first and the others wait on
+  /// a conservative row, the HOCBF of the separating-axis gap of the two SQs' boxes (never
+  /// optimistic: that gap is a lower bound of the pair's distance; Controller::box_terms,
+  /// docs/firmware.md "The conservative row"). kMaxPairs: every cold pair solved in the step that
+  /// needs it (no waiting rows). Chosen: 1: one cold solve costs about half a steady step's p99,
+  /// so the first step after set_obstacles() (30 obstacles) is ~1.5x the steady p99 in
+  /// benchmarks/bench_wcet.cpp (2 gives ~1.9x, at the edge of issue 14's 2x); closed loops
+  /// unchanged (benchmarks/cold_budget_flights.py, docs/firmware.md) [-]
+  int proxy_cold_budget = 1;
   int proxy_refresh_period = 8;    ///< pairs with h > skip_h_keep re-solve their proxy every N steps [-]
   int qp_max_iterations = 100;     ///< QP working-set changes per step [-]
   double skip_horizon_factor = 1.0;  ///< T_h = factor / alpha_co + dt [-]
@@ -180,6 +185,15 @@ struct SafetySettings {
   /// Roll/pitch of the target used in x_ref are limited to +-tilt_max; a measured |roll| or
   /// |pitch| beyond it sets ControlInfo::outside_envelope [rad] (chosen: 0.35 rad = 20 deg).
   double tilt_max = 0.35;
+  /// Attitude and altitude first (docs/controller.md "Attitude and altitude first"): the roll and
+  /// pitch components of the QP's reference rate q_dot_d are hard-bounded to x_ref +-
+  /// attitude_rate_band [rad/s], the z component to x_ref +- altitude_rate_band [m/s], so neither
+  /// the thrust rows (eq. 18) nor the barrier rows (eq. 21) can buy a lateral force or a clearance
+  /// with a growing tilt or a climb: q_d's roll, pitch and z stay within band / Gamma_q of the
+  /// (tilt-limited) target, and when the rotors saturate the lateral motion gives way. +inf: eq. 22
+  /// as printed (free in the QP).
+  double attitude_rate_band = 0.1;
+  double altitude_rate_band = 0.1;
   /// Loss-of-control supervisor (docs/controller.md "Loss of control"): a latched Hold mode
   /// entered when, while tracking, the thrust rows stay active for loc_saturation_time, the
   /// inner loop's position error |p_d - p| exceeds loc_tracking_error, or the measured |roll| or
@@ -212,7 +226,7 @@ struct SafetySettings {
   X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
   X(proxy_cold_iterations) X(proxy_cold_budget) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
   X(disturbance_rate_trans) X(disturbance_range_trans) X(dob_initial_error_trans) X(disturbance_rate_rot)        \
-  X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max)               \
+  X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max) X(attitude_rate_band) X(altitude_rate_band) \
   X(supervisor_enabled) X(loc_saturation_time) X(loc_tracking_error) X(loc_target_error) X(loc_tilt) X(hold_weight_level)           \
   X(hold_lean_gain) X(arm_weight_feedforward)
 
@@ -312,10 +326,11 @@ struct ControlInfo {
   int proxy_cold_solves = 0;       ///< critical proxies solved from a cold start this step [-]
   int proxy_warm_solves = 0;       ///< ... from the previous step's point (refreshes) [-]
   int pairs_waiting = 0;           ///< live cold pairs beyond proxy_cold_budget (or whose proxy failed) on a
-                                   ///< conservative bounding-ball row this step (not in h_min) [-]
+                                   ///< conservative box-separation row this step (not in h_min) [-]
   /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
   /// tracking law, docs/controller.md "Far targets"):
   bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
+  bool bands_released = false;     ///< the attitude / altitude bands made the QP infeasible: solved without them (eq. 22)
   int thrust_limits_active = 0;    ///< thrust rows in the QP's working set at the solution (0..6) [-]
   bool outside_envelope = false;   ///< measured |roll| or |pitch| > tilt_max
   Vec6 error_bound = Vec6::Zero(); ///< b: per-axis bound on |M^-1 (d - d^)| used by the margin [m/s^2; rad/s^2]
@@ -339,7 +354,7 @@ using PhaseClock = long long (*)() noexcept;
 struct StepWorkBound {
   int proxy_solves = 0;      ///< critical-proxy solves (cold + warm) [-]
   int proxy_iterations = 0;  ///< Newton iterations over all proxy solves [-]
-  int qp_iterations = 0;     ///< QP working-set changes (first solve + thrust-only fallback) [-]
+  int qp_iterations = 0;     ///< QP working-set changes (first solve, without the bands, thrust-only fallback) [-]
 };
 
 /// Command and internal references after one step.
@@ -360,8 +375,9 @@ struct ControlOutput {
 struct PairTerms {
   bool evaluated = false;   ///< proxy computed this step
   bool in_qp = false;       ///< row added to the QP
-  /// waiting (proxy_cold_budget): the row is the conservative one, h = |c_i - c_j| - rho_i - rho_j
-  /// [m] between the bounding balls, Delta X = the centre of SQ i in obstacle j's frame
+  /// waiting (proxy_cold_budget): the row is the conservative one, h = the boxes' separating-axis
+  /// gap [m] (Controller::box_terms), point_local = SQ i's box vertex lowest along the axis (SQ
+  /// i's frame), Delta X = that vertex in obstacle j's frame, grad_h = the axis (j's frame)
   bool conservative = false;
   double h = 0.0;           ///< eq. 14 at the proxy [-]
   double h_dot = 0.0;       ///< grad h Delta X_dot [1/s]
@@ -468,7 +484,7 @@ class Controller {
   bool locate_proxy(int i, int j, Vec3& delta_x, ControlInfo& info) noexcept;
   void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept;
-  void ball_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
+  void box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   // The last step's terms of pair (i, j) (pair(), the norms of relaxed rows), pa = SQ i's pose.
   void recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt) const noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
