@@ -109,7 +109,7 @@
 /// j) recomputes them for diagnostics from the last step's kinematic state with the same
 /// functions and expressions, so they are the terms of the row the QP saw (bit for bit where the
 /// compiler evaluates the same expression the same way; benchmarks/controller_fingerprint.cpp).
-/// sizeof(Controller) = 65,392 B with kMaxObstacles = 30 (docs/firmware.md).
+/// sizeof(Controller) = 65,408 B with kMaxObstacles = 30 (docs/firmware.md).
 
 #include <sqam/am_model.hpp>
 #include <sqam/dense_qp.hpp>
