@@ -79,7 +79,7 @@ def cpp_functions(source: str):
                     continue
                 elif _HEAD.search(head) or _INIT_LIST.search(head):
                     first = text.count("\n", 0, start + (len(text[start:i]) - len(text[start:i].lstrip()))) + 1
-                    fn_open, depth_fn = (" ".join(head.split())[:80], first), len(stack)
+                    fn_open, depth_fn = (" ".join(head.split())[:240], first), len(stack)  # long template heads: the name comes last
                     stack.append("fn")
                 else:
                     stack.append("other")
