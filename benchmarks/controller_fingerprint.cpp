@@ -18,6 +18,7 @@
 // (Controller::pair(i, j)), then the six thrusts in %a (exact).
 #include "wcet_sequences.hpp"
 
+#include "fnv_hash.hpp"
 #include <sqam/simulator.hpp>
 
 #include <cinttypes>
@@ -29,20 +30,7 @@ namespace {
 
 using namespace sqam;
 
-struct Hash {
-  std::uint64_t h = 1469598103934665603ull;
-  void bytes(const void* p, std::size_t k) {
-    const auto* b = static_cast<const unsigned char*>(p);
-    for (std::size_t i = 0; i < k; ++i) h = (h ^ b[i]) * 1099511628211ull;
-  }
-  void d(double v) { bytes(&v, sizeof v); }
-  void i(long long v) { bytes(&v, sizeof v); }
-  template <class M>
-  void m(const M& a) {
-    for (Eigen::Index r = 0; r < a.rows(); ++r)
-      for (Eigen::Index c = 0; c < a.cols(); ++c) d(a(r, c));
-  }
-};
+using Hash = sqam_bench::FnvHash;
 
 int run(unsigned seed, int steps, int budget, double gust) {
   SafetySettings s;

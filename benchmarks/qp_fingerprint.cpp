@@ -14,6 +14,7 @@
 // parallel and zero rows, infeasible hard rows, iteration caps, NaN rows, and sequences of warm
 // starts (solve_warm on slowly drifting data with some rows unchanged, so the factor is reused,
 // and arbitrary user working sets with out-of-range, duplicate and relaxed entries).
+#include "fnv_hash.hpp"
 #include <sqam/detail/dense_qp_impl.hpp>
 
 #include <cinttypes>
@@ -45,15 +46,7 @@ struct Rng {
   }
 };
 
-struct Hash {
-  std::uint64_t h = 1469598103934665603ull;
-  void bytes(const void* p, std::size_t k) {
-    const auto* b = static_cast<const unsigned char*>(p);
-    for (std::size_t i = 0; i < k; ++i) h = (h ^ b[i]) * 1099511628211ull;
-  }
-  void d(double v) { bytes(&v, sizeof v); }
-  void i(long long v) { bytes(&v, sizeof v); }
-};
+using Hash = sqam_bench::FnvHash;
 
 template <int N, int M>
 void random_problem(Rng& r, sqam::DenseQP<N, M>& qp, int& n, int& m) {
