@@ -695,7 +695,7 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         },
         "limit_touched_runs": sum(m is not None and m <= TOUCH_FRACTION for m in margin.values()),
         "limit_within_10pct_runs": sum(m is not None and m < 0.1 for m in margin.values()),
-        "by_scene_family": by_family(flown, rows),
+        "by_scene_family": by_family(flown, rows, margin),
         "stopped_runs": sum(bool(r.get("stopped")) for r in flown),
         "stopped_held_safely_runs": sum(bool(r.get("stopped")) and bool(r.get("held_safely")) for r in flown),
         "hold_reasons": {k: sum(r.get("hold_reason") == k for r in flown)
@@ -735,8 +735,9 @@ def scene_family(r: dict) -> str:
     return head if head and tail.isdigit() else name
 
 
-def by_family(flown: list[dict], rows: list[dict]) -> dict:
-    """Per scene family: runs, flown, h >= 0 and thrusts ok, limit touched, worst tracking error."""
+def by_family(flown: list[dict], rows: list[dict], margin: dict[int, float | None]) -> dict:
+    """Per scene family: runs, flown, h >= 0 and thrusts ok, limit touched, worst tracking error.
+    margin: run -> limit_margin_fraction of the flown rows."""
     out: dict[str, dict] = {}
     for r in rows:
         d = out.setdefault(scene_family(r), {"runs": 0, "flown": 0, "h_nonneg_and_thrust_ok": 0, "limit_touched": 0,
@@ -746,7 +747,7 @@ def by_family(flown: list[dict], rows: list[dict]) -> dict:
         d = out[scene_family(r)]
         d["flown"] += 1
         d["h_nonneg_and_thrust_ok"] += bool(r["h_nonneg"] and r["thrust_ok"])
-        m = limit_margin_fraction(r)
+        m = margin[r["run"]]
         d["limit_touched"] += m is not None and m <= TOUCH_FRACTION
         if r["max_tracking_error_m"] is not None:
             d["max_tracking_error_m"] = max(d["max_tracking_error_m"] or 0.0, r["max_tracking_error_m"])
