@@ -427,7 +427,7 @@ SQAM_NOINLINE bool Controller::accept_input(const ControlInput& in, DynamicsTerm
   if (am_.dynamics_terms(in.q, in.q_dot, dyn) != Error::None) {  // inputs finite: only gimbal lock
     // The obstacle poses may have moved: the last step's pair terms no longer recompute (pair()).
     if (in.obstacle_poses != nullptr)
-      for (PairState& ps : pairs_) ps.evaluated = ps.in_qp = false;
+      for (PairState& ps : pairs_) ps.evaluated = ps.in_qp = ps.conservative = ps.solved = false;
     fail(in, out, Status::InvalidInput, Error::GimbalLock);
     return false;
   }
@@ -464,7 +464,7 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
 
 SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
   // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
-  // proxy_cold_budget the smallest bounding-ball gaps are solved, the others wait (SafetySettings).
+  // proxy_cold_budget the smallest box-separation gaps are solved, the others wait (SafetySettings).
   // The gaps and the order live in this frame, which is not on the proxies' call chain.
   std::array<double, kMaxPairs> gap;
   std::array<std::int16_t, kMaxPairs> cold;
@@ -843,7 +843,6 @@ SQAM_NOINLINE bool Controller::solve_with_fallback(const ControlInput& in, int m
     st = qp_.solve(res_, nullptr);
     out.info.qp_iterations += res_.info.iterations;
     out.info.bands_released = true;
-    qp_warm_ = false;
   }
   out.info.qp_status = st;
   if (st == Status::InvalidInput) {
@@ -859,8 +858,17 @@ SQAM_NOINLINE bool Controller::solve_with_fallback(const ControlInput& in, int m
   if (st != Status::Solved && st != Status::SolvedRelaxed) {
     // Keep the thrust limits: re-solve with the thrust rows only (the barrier is lost this step).
     P.m = kThrustRows;
-    const Status st2 = qp_.solve(res_, nullptr);
+    Status st2 = qp_.solve(res_, nullptr);
     out.info.qp_iterations += res_.info.iterations;
+    if (st2 == Status::Infeasible && P.has_bounds) {
+      // The first solve stopped at its cap before the release above could see that the bands
+      // and the thrust rows exclude each other: release them here (the step's third solve at
+      // most, as work_bound() counts: the release above did not run on this path).
+      P.has_bounds = false;
+      out.info.bands_released = true;
+      st2 = qp_.solve(res_, nullptr);
+      out.info.qp_iterations += res_.info.iterations;
+    }
     P.m = m;
     qp_warm_ = false;
     if (st2 != Status::Solved) {

@@ -90,8 +90,9 @@
 /// (8 per obstacle), each at most kCriticalProxyColdStarts x proxy_cold_iterations Newton
 /// iterations when cold (new pair, after set_obstacles / reset / set_safety / enabling, or back
 /// from skipping) and proxy_iterations when warm (each iteration at most max_line_search + a few
-/// doubling h evaluations), and at most 2 qp_max_iterations QP working-set changes (the first
-/// solve and, when it fails, the thrust-only fallback). work_bound() returns these figures;
+/// doubling h evaluations), and at most 3 qp_max_iterations QP working-set changes (the first
+/// solve, the same QP without the attitude / altitude bands when they made it infeasible, and,
+/// when it fails, the thrust-only fallback). work_bound() returns these figures;
 /// ControlInfo counts what the step did (proxy_cold_solves, proxy_warm_solves,
 /// proxy_iterations, qp_iterations). Without a cold-solve budget the first step after
 /// set_obstacles() does all cold solves at once (benchmarks/bench_wcet.cpp measures it); with
@@ -311,7 +312,7 @@ struct ControlInput {
 struct ControlInfo {
   Status status = Status::NotInitialized;  ///< Solved, SolvedRelaxed, IterationLimit, InvalidInput, ...
   Error error = Error::None;       ///< why the input was rejected
-  Status qp_status = Status::NotInitialized;  ///< status of the (first) QP solve
+  Status qp_status = Status::NotInitialized;  ///< status of the full QP's solve (after a release of the bands: of that re-solve)
   CommandSource source = CommandSource::SafeThrust;  ///< which law produced the thrust command
   double h_min = 0.0;              ///< min h over the evaluated pairs (+inf if none) [-]
   int h_min_robot = -1;            ///< robot SQ of the pair achieving h_min (0..7)
@@ -543,7 +544,7 @@ class Controller {
     bool evaluated : 1;     // proxy computed in the last step
     bool in_qp : 1;         // its row was in the last step's QP
     bool warm : 1;          // the point seeds the next proxy solve
-    bool conservative : 1;  // its row was the bounding-ball one (waiting)
+    bool conservative : 1;  // its row was the conservative box-separation one (waiting)
     bool solved : 1;        // the last step solved the proxy (Delta X = the solver's)
     std::uint8_t todo : 2;  // this step: dead / solve / wait (barrier_rows)
   };
