@@ -498,3 +498,21 @@ def test_pair_skip_bound_table_holds_for_the_defaults(am):
                 assert D_act < reentry, (v, a_f, a_n, D_act, reentry)
                 checked += 1
     assert checked == 36
+
+
+def test_thrust_only_fallback_releases_the_bands_it_cannot_meet(am):
+    """Review F1: a first solve stopped at its cap (qp_max_iterations 8) while the vehicle falls or
+    climbs at 3-5 m/s: the thrust rows and the z band (x_ref_z +- 0.1 m/s) exclude each other, so
+    the thrust-only fallback must drop the bands too (bands_released) and command a thrust-limited
+    QP solution, not the hover-with-estimate last resort (what main gave before the fix)."""
+    box = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([0.6, 0.0, 1.0]))
+    for vz in (-3.0, -5.0, 3.0):
+        c = st.Controller(am, [box], safety={"qp_max_iterations": 8})
+        c.reset([0, 0, 1, 0, 0, 0])
+        out = c.step([0, 0, 1, 0, 0, 0], [0.3, 0, vz, 0, 0, 0], np.zeros(3), np.zeros(3),
+                     np.array([1.0, 0, 1, 0, 0, 0]), np.zeros(3))
+        info = out["info"]
+        assert info["qp_status"] == _core.Status.iteration_limit, (vz, info["qp_status"])
+        assert str(info["source"]) == "thrust_only_qp" and info["bands_released"], (vz, info["source"])
+        assert np.all(out["thrust"] >= 1.0 - 1e-9) and np.all(out["thrust"] <= 15.0 + 1e-9)
+        assert info["qp_iterations"] <= 3 * 8  # the work bound: full QP, thrust rows with and without the bands
