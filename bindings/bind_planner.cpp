@@ -88,6 +88,8 @@ void bind_planner(py::module_& m) {
 #undef SQAM_NAME_FIELD
     return f;
   });
+  st.def("validate", [](const LocalPlannerSettings& s) { raise_if(validate(s), "LocalPlannerSettings"); },
+         "Raise ValueError naming the first invalid field (as config/am.yaml spells it)");
 
   m.def("proxy_stiffness", [](const LocalPlannerSettings& s, double e) {
     double k, dk, ddk;

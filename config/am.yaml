@@ -62,12 +62,12 @@ controller:                     # Table 2 gains (MATH.md 8) and the control rate
 
 planner:                        # Table 2 planner parameters (MATH.md 7-8)
   alpha: 20.0                   # proxy flow gain alpha [-] (Table 2)
-  T_d: 30.0                     # [s] duration of the planned motion, s(t) = t / T_d (Table 2)
+  T_d: 30.0                     # [s] duration of the planned motion, s(t) = t / T_d (Table 2); a scenario without `duration` uses it
   d0: 1.0e-3                    # [m] d0 = 1.0 mm of the stiffness k(d) (Table 2)
   k_min: 1.0e-7                 # [N/m] (Table 2)
   k_max: 1000.0                 # [N/m] (Table 2)
   K_tgt: [1600.0, 1600.0, 800.0]  # diag K_tgt = 800 diag{2, 2, 1} [N/m, N/m, N m/rad] (Table 2)
-  hover_height: 1.0             # h_t [m] flight height of the planar plan, eq. 11 (chosen)
+  hover_height: 1.0             # h_t [m] flight height of the planar plan, eq. 11 (chosen); a scenario without `altitude` uses it
 
 plant:                          # simulator-only properties of the real robot (chosen)
   substeps: 2                   # [-] RK4 steps per control period (plant at 2 kHz for a 1 kHz controller)
@@ -101,3 +101,53 @@ barrier:                        # how the controller's HOCBF sees the scene (sqa
                                 # middle piece; their union contains it): near the end of a long thin SQ the robust
                                 # margin's standoff h >= sigma / alpha^2 reaches ~ (aspect x the metric standoff) along
                                 # the long axis, into the gap beside it (docs/controller.md "Elongated obstacles")
+
+local_planner:                  # equilibrium-manifold local planner beyond Table 2 (planar_planner.hpp LocalPlannerSettings;
+                                # d0, k_min, k_max, K_tgt are the planner: section's). Every key optional: a missing one keeps
+                                # its C++ default; the values below are those defaults (a test keeps them equal; all chosen)
+  margin: 0.04                  # d' [m]: the obstacles' dilation of W_px; the smallest margin the adaptive one (planner/plan.py) uses
+  k_post: 2.0                   # [N m/rad] posture stiffness on theta1, theta3
+  eta: 100.0                    # [1/unit s] correction gain of eq. 10b
+  mu_min: 1.0e-6                # [N/m] smallest eigenvalue kept by the Levenberg shift
+  cull_distance: 0.05           # [m] pairs whose lower bound on e is above this are skipped
+  max_point_step: 0.02          # [m] step control: largest motion of any robot point per step
+  settle_max_steps: 400         # [-] settling-phase step cap
+  settle_tolerance: 1.0e-4      # [N, N m] settling stops when |d_z W| <= this
+  max_halvings: 12              # [-] step-control halvings per step
+
+safety:                         # the controller's settings beyond Table 2 (controller.hpp SafetySettings: the meaning, unit and
+                                # reason of each is documented there and in docs/controller.md). Every key optional: a missing
+                                # one keeps its C++ default; the values below are those defaults (a test keeps them equal), so
+                                # the simulator flies what the firmware build flies. Ranges: SafetySettings validate().
+  barrier_enabled: true         # HOCBF rows (eq. 21) in the QP
+  skip_far_pairs: true          # skip pairs that cannot become active within the horizon ("Pair skipping")
+  slack_l1: 10000.0             # l1 penalty of a normalized HOCBF slack
+  slack_l2: 100000.0            # l2 penalty of a normalized HOCBF slack
+  proxy_iterations: 1           # Newton iterations of a warm-started proxy per step
+  proxy_cold_iterations: 40     # Newton iterations of a cold-started proxy
+  proxy_cold_budget: 1          # cold proxy solves per step at most (the others wait on a conservative box row)
+  proxy_refresh_period: 8       # pairs with h > skip_h_keep re-solve every N steps
+  qp_max_iterations: 100        # QP working-set changes per step
+  skip_horizon_factor: 1.0      # T_h = factor / alpha_co + dt
+  skip_accel_max: 40.0          # [m/s^2] bound on any robot point's acceleration
+  skip_h_keep: 2.0              # pairs with h <= this are never skipped
+  disturbance_bound: 0.0        # fixed bound a_d on the DOB's error [m/s^2, rad/s^2] (0: the observer-error bound alone)
+  disturbance_rate_trans: 6.0   # [m/s^3] disturbance envelope of the observer-error bound (MATH.md 11; mission.run
+  disturbance_range_trans: 1.0  # [m/s^2]  derives its flights' from the scenario's disturbances unless its safety= sets them)
+  dob_initial_error_trans: 0.3  # [m/s^2]
+  disturbance_rate_rot: 5.0     # [rad/s^3]
+  disturbance_range_rot: 0.5    # [rad/s^2]
+  dob_initial_error_rot: 0.5    # [rad/s^2]
+  ref_speed_max: 0.3            # [m/s] bound on eq. 22's translational correction
+  ref_rate_max: 1.0             # [rad/s] bound on its rotational correction
+  tilt_max: 0.35                # [rad] roll/pitch of the target used in the reference
+  attitude_rate_band: 0.1       # [rad/s] roll/pitch of q_dot_d within x_ref +- this (.inf: eq. 22 as printed)
+  altitude_rate_band: 0.1       # [m/s] z of q_dot_d within x_ref +- this
+  supervisor_enabled: true      # loss-of-control supervisor (Hold)
+  loc_saturation_time: 0.5      # [s] thrust rows active this long -> Hold
+  loc_tracking_error: 0.3       # [m] |p_d - p| beyond this -> Hold
+  loc_target_error: .inf        # [m] |p_t - p| beyond this -> Hold (blocked); the mission's flights use 0.5 unless set here
+  loc_tilt: 0.6                 # [rad] |roll| or |pitch| beyond this -> Hold
+  hold_weight_level: 10.0       # [-] Q_q factor on z, roll, pitch in Hold
+  hold_lean_gain: 1.0           # [-] fraction of the commanded horizontal force taken by leaning in Hold
+  arm_weight_feedforward: true  # feed the arm's weight wrench forward (false: eq. 15 as printed)

@@ -63,6 +63,27 @@ void proxy_stiffness(const LocalPlannerSettings& s, double e, double& k, double&
   ddk = s.k_max * sech2 * t / (s.d0 * s.d0);
 }
 
+ValidationError validate(const LocalPlannerSettings& st) noexcept {
+  auto bad = [](const char* field, double v, int idx = -1) {
+    return ValidationError{Error::InvalidParameter, field, idx, v};
+  };
+  if (!(st.d0 > 0.0) || !std::isfinite(st.d0)) return bad("planner.d0", st.d0);
+  if (!(st.k_min >= 0.0) || !std::isfinite(st.k_min)) return bad("planner.k_min", st.k_min);
+  if (!(st.k_max >= 0.0) || !std::isfinite(st.k_max)) return bad("planner.k_max", st.k_max);
+  for (int i = 0; i < 3; ++i)
+    if (!(st.K_tgt[i] > 0.0) || !std::isfinite(st.K_tgt[i])) return bad("planner.K_tgt", st.K_tgt[i], i);
+  if (!(st.margin >= 0.0) || !std::isfinite(st.margin)) return bad("local_planner.margin", st.margin);
+  if (!(st.k_post >= 0.0) || !std::isfinite(st.k_post)) return bad("local_planner.k_post", st.k_post);
+  if (!(st.eta > 0.0) || !std::isfinite(st.eta)) return bad("local_planner.eta", st.eta);
+  if (!(st.mu_min > 0.0) || !std::isfinite(st.mu_min)) return bad("local_planner.mu_min", st.mu_min);
+  if (!(st.cull_distance > 0.0)) return bad("local_planner.cull_distance", st.cull_distance);
+  if (!(st.max_point_step > 0.0) || !std::isfinite(st.max_point_step)) return bad("local_planner.max_point_step", st.max_point_step);
+  if (st.settle_max_steps < 0) return bad("local_planner.settle_max_steps", st.settle_max_steps);
+  if (!(st.settle_tolerance > 0.0)) return bad("local_planner.settle_tolerance", st.settle_tolerance);
+  if (st.max_halvings < 0 || st.max_halvings > 60) return bad("local_planner.max_halvings", st.max_halvings);
+  return {};
+}
+
 ValidationError PlanarPlanner::init(const AerialManipulator& am, const LocalPlannerSettings& st,
                                     const Superquadric2* obstacles, const Pose2* poses, int count) noexcept {
   auto bad = [](const char* field, double v, int idx = -1, Error code = Error::InvalidParameter) {
@@ -70,20 +91,8 @@ ValidationError PlanarPlanner::init(const AerialManipulator& am, const LocalPlan
   };
   if (count < 0 || count > kPlannerMaxObstacles) return bad("obstacles", count, -1, Error::InvalidDimension);
   if (count > 0 && (!obstacles || !poses)) return bad("obstacles", count, -1, Error::InvalidDimension);
-  if (!(st.d0 > 0.0) || !std::isfinite(st.d0)) return bad("d0", st.d0);
-  if (!(st.k_min >= 0.0) || !std::isfinite(st.k_min)) return bad("k_min", st.k_min);
-  if (!(st.k_max >= 0.0) || !std::isfinite(st.k_max)) return bad("k_max", st.k_max);
-  for (int i = 0; i < 3; ++i)
-    if (!(st.K_tgt[i] > 0.0) || !std::isfinite(st.K_tgt[i])) return bad("K_tgt", st.K_tgt[i], i);
-  if (!(st.margin >= 0.0) || !std::isfinite(st.margin)) return bad("margin", st.margin);
-  if (!(st.k_post >= 0.0) || !std::isfinite(st.k_post)) return bad("k_post", st.k_post);
-  if (!(st.eta > 0.0) || !std::isfinite(st.eta)) return bad("eta", st.eta);
-  if (!(st.mu_min > 0.0) || !std::isfinite(st.mu_min)) return bad("mu_min", st.mu_min);
-  if (!(st.cull_distance > 0.0)) return bad("cull_distance", st.cull_distance);
-  if (!(st.max_point_step > 0.0) || !std::isfinite(st.max_point_step)) return bad("max_point_step", st.max_point_step);
-  if (st.settle_max_steps < 0) return bad("settle_max_steps", st.settle_max_steps);
-  if (!(st.settle_tolerance > 0.0)) return bad("settle_tolerance", st.settle_tolerance);
-  if (st.max_halvings < 0 || st.max_halvings > 60) return bad("max_halvings", st.max_halvings);
+  const ValidationError es = validate(st);
+  if (!es.ok()) return es;
   const ValidationError ev = validate_planar_obstacles(obstacles, poses, count, kPlannerMaxObstacles);
   if (!ev.ok()) return ev;
   am_ = am;

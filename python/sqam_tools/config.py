@@ -116,6 +116,17 @@ TIMING_SCHEMA: tuple[Field, ...] = (
 )
 PY_SECTIONS = ("timing", "barrier")
 
+#: Sections that fill a bound C++ settings struct field by field: ``safety:`` (the controller's
+#: SafetySettings, controller.hpp) and ``local_planner:`` (LocalPlannerSettings,
+#: planar_planner.hpp; its Table 2 fields d0, k_min, k_max, K_tgt come from ``planner:``). Every
+#: key is optional: a missing one keeps the struct's C++ default, read from the binding and never
+#: restated in Python. A value's type follows its default (bool, integer, number, 3-vector); the
+#: ranges are the C++ ``validate()``'s, whose message names the field as the YAML spells it.
+STRUCT_SECTIONS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "safety": ("SafetySettings", ()),
+    "local_planner": ("LocalPlannerSettings", ("d0", "k_min", "k_max", "K_tgt")),
+}
+
 _CHECKS: dict[str, tuple[Callable[[float], bool], str]] = {
     "pos": (lambda v: v > 0, "must be > 0"),
     "nonneg": (lambda v: v >= 0, "must be >= 0"),
@@ -130,23 +141,31 @@ def _fail(src: str, path: str, value: Any, msg: str):
     raise ValueError(f"{src}: {path} = {value!r} {msg}")
 
 
+def _number(src, path, v, int_range: tuple[int, int] | None, overflow_msg: str):
+    """A YAML number: an int within `int_range` when given, else a float (an int beyond the double
+    range fails with `overflow_msg`); bools and strings are refused."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        _fail(src, path, v, "must be a number")
+    if int_range is not None:
+        if not isinstance(v, int):
+            _fail(src, path, v, "must be an integer")
+        if not int_range[0] <= v <= int_range[1]:
+            _fail(src, path, v, f"must be in [{int_range[0]}, {int_range[1]}]")
+        return int(v)
+    try:
+        return float(v)
+    except OverflowError:
+        _fail(src, path, v, overflow_msg)
+
+
 def _scalar(src, path, v, f: Field):
     if f.kind == "bool":
         if not isinstance(v, bool):
             _fail(src, path, v, "must be true or false")
         return v
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        _fail(src, path, v, "must be a number")
+    v = _number(src, path, v, (1, 1000) if f.kind == "int" else None, "must be finite")
     if f.kind == "int":
-        if not isinstance(v, int):
-            _fail(src, path, v, "must be an integer")
-        if not 1 <= v <= 1000:
-            _fail(src, path, v, "must be in [1, 1000]")
-        return int(v)
-    try:
-        v = float(v)
-    except OverflowError:  # an int beyond the double range
-        _fail(src, path, v, "must be finite")
+        return v
     if not math.isfinite(v):
         _fail(src, path, v, "must be finite")
     if f.kind == "spin" and v not in (-1.0, 1.0):
@@ -206,9 +225,10 @@ def load_config(source: str | os.PathLike | dict | None = None) -> dict:
     raw, src = read_source(source, "config")
     if not isinstance(raw, dict):
         raise ValueError(f"{src}: top level must be a mapping of sections {SECTIONS}")
+    allowed = SECTIONS + PY_SECTIONS + tuple(STRUCT_SECTIONS)
     for sec in raw:
-        if sec not in SECTIONS + PY_SECTIONS:
-            raise ValueError(f"{src}: unknown key {sec!r} (expected one of {', '.join(SECTIONS + PY_SECTIONS)})")
+        if sec not in allowed:
+            raise ValueError(f"{src}: unknown key {sec!r} (expected one of {', '.join(allowed)})")
     out: dict[str, dict] = {}
     for sec in SECTIONS + PY_SECTIONS:
         body = raw.get(sec)
@@ -231,8 +251,67 @@ def load_config(source: str | os.PathLike | dict | None = None) -> dict:
                 if not isinstance(v, (list, tuple)) or len(v) != f.size:
                     _fail(src, path, v, f"must be a list of {f.size} numbers")
                 out[sec][f.key] = [_scalar(src, f"{path}[{i}]", x, f) for i, x in enumerate(v)]
+    for sec in STRUCT_SECTIONS:
+        out[sec] = _struct_section(src, sec, raw.get(sec))
     _cross_checks(src, out)
     return out
+
+
+def struct_defaults(section: str) -> dict:
+    """The C++ defaults of a :data:`STRUCT_SECTIONS` section's keys (from the binding)."""
+    cls_name, excluded = STRUCT_SECTIONS[section]
+    st = getattr(_core, cls_name)()
+    return {k: _plain(getattr(st, k)) for k in getattr(_core, cls_name)._fields if k not in excluded}
+
+
+def _plain(v):
+    if isinstance(v, (bool, int, float)):
+        return v
+    return [float(x) for x in v]  # a fixed-size Eigen vector
+
+
+def _struct_section(src: str, sec: str, body) -> dict:
+    """A STRUCT_SECTIONS section: the C++ defaults, with the YAML's keys (type-checked) over them."""
+    cls_name, excluded = STRUCT_SECTIONS[sec]
+    out = struct_defaults(sec)
+    if body is None:
+        return out
+    if not isinstance(body, dict):
+        raise ValueError(f"{src}: section {sec!r} must be a mapping of {cls_name} fields")
+    for k, v in body.items():
+        if k in excluded:
+            raise ValueError(f"{src}: {sec}.{k} is set in the planner: section (Table 2), not here")
+        if k not in out:
+            raise ValueError(f"{src}: unknown key {sec}.{k} (expected one of {', '.join(out)})")
+        out[k] = _struct_value(src, f"{sec}.{k}", v, out[k])
+    st = getattr(_core, cls_name)()
+    for k, v in out.items():
+        setattr(st, k, v)
+    try:
+        st.validate()
+    except ValueError as exc:
+        raise ValueError(f"{src}: {exc}") from None
+    return out
+
+
+def _struct_value(src: str, path: str, v, default):
+    """A struct field's YAML value, typed like its C++ default: bool, int, a number (NaN is
+    refused here; infinities and ranges are left to the C++ validate()), or a list of numbers."""
+    if isinstance(default, bool):
+        if not isinstance(v, bool):
+            _fail(src, path, v, "must be true or false")
+        return v
+    if isinstance(default, list):
+        if not isinstance(v, (list, tuple)) or len(v) != len(default):
+            _fail(src, path, v, f"must be a list of {len(default)} numbers")
+        return [_struct_value(src, f"{path}[{i}]", x, 0.0) for i, x in enumerate(v)]
+    v = _number(src, path, v, (-2**31, 2**31 - 1) if isinstance(default, int) else None,
+                "must be a finite number or .inf")
+    if isinstance(default, int):
+        return v
+    if math.isnan(v):
+        _fail(src, path, v, "must be a number (not .nan)")
+    return v
 
 
 def _cross_checks(src: str, c: dict) -> None:

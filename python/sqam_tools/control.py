@@ -49,7 +49,8 @@ class Controller:
 
     def __init__(self, config=None, obstacles=(), safety: dict | None = None):
         self.am = config if isinstance(config, AerialManipulator) else AerialManipulator(config)
-        self.safety = safety_settings(safety)
+        # the config's safety: section (C++ defaults where it is silent), then the caller's fields
+        self.safety = safety_settings({**self.am.config["safety"], **(safety or {})})
         self._core = _core.ControllerCore(self.am.settings, self.safety)
         self.set_obstacles(obstacles)
 

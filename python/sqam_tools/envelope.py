@@ -214,7 +214,7 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
                       near_m: float = 0.3, tolerance_m: float = 0.05) -> BarrierPreflight:
     """Check the mission's timed targets (t, q_t, theta_t: (n,), (n, 6), (n, 3)) against the
     standoff that the robust HOCBF margin asks of every (robot SQ, obstacle) pair, from the model
-    and the envelope `safety` (SafetySettings fields; missing ones take the C++ defaults).
+    and the envelope `safety` (SafetySettings fields; missing ones take am.yaml's safety: section).
 
     At rest on a target the pair's row (eq. 21) reads alpha^2 h >= sigma with sigma =
     max(sigma_co, sum_i |(grad h A_DX,q)_i| kappa_i) (MATH.md 11; the e0 term has decayed), so the
@@ -233,8 +233,8 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
     from . import _core
     from .geometry import critical_proxy
 
-    s = {f: getattr(_core.SafetySettings(), f) for f in ("disturbance_rate_trans", "disturbance_range_trans",
-                                                          "disturbance_rate_rot", "disturbance_range_rot")}
+    s = {f: am.config["safety"][f] for f in ("disturbance_rate_trans", "disturbance_range_trans",
+                                             "disturbance_rate_rot", "disturbance_range_rot")}
     s.update({k: v for k, v in (safety or {}).items() if k in s})
     c = am.config["controller"]
     dt = 1.0 / float(c["rate_hz"])

@@ -470,7 +470,8 @@ def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, 
     plant = {**plant_scenario(sc, seed), **(disturbance or {})}
     safety, env_info = barrier_safety(am, plant if envelope is None else envelope, safety)
     # the targets are a timed trajectory: held off it by more than this, the controller stops ('blocked')
-    safety.setdefault("loc_target_error", LOC_TARGET_ERROR_M)
+    if not math.isfinite(am.config["safety"]["loc_target_error"]):  # am.yaml's safety: sets none
+        safety.setdefault("loc_target_error", LOC_TARGET_ERROR_M)
     return _Run(sc, opts, p, am, dt, tg, obstacles, ctrl_obstacles, plant, safety, env_info)
 
 

@@ -8,8 +8,8 @@ Scenario keys (YAML):
 
 * ``name`` (str), ``robot`` (robot file; default the bundled ``am.yaml``; relative paths are
   resolved next to the scenario, then in the bundled config directory)
-* ``workspace: [xmin, xmax, ymin, ymax]`` [m], ``altitude`` (h_t [m], eq. 11),
-  ``duration`` (T_d [s], default 30)
+* ``workspace: [xmin, xmax, ymin, ymax]`` [m], ``altitude`` (h_t [m], eq. 11; default the robot
+  file's ``planner.hover_height``), ``duration`` (T_d [s]; default its ``planner.T_d``, 30 s)
 * ``obstacles``: list of ``{name, a: [a1, a2, a3], eps: [eps1, eps2], position: [x, y, z], yaw}``
 * ``start: [x, y, psi, theta1, theta3]``, ``target: [x, y, heading]`` (end-effector, SE(2))
 * ``timing`` (optional): ``feasible`` (default: the fastest timing within the robot file's
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import read_yaml
+from .config import load_config, read_yaml
 from .geometry import EPS_MAX, EPS_MIN, Superquadric, pose2, pose3
 
 _HERE = Path(__file__).resolve().parent
@@ -201,13 +201,15 @@ def load_scenario(source: str | Path | dict) -> Scenario:
         raw = read_yaml(p)
     c = _Checker(label)
     top = c.mapping(raw, "", {"name", "robot", "workspace", "altitude", "duration", "obstacles", "start",
-                              "target", "ring", "simulation", "timing"}, {"name", "workspace", "altitude", "obstacles", "start", "target"})
+                              "target", "ring", "simulation", "timing"}, {"name", "workspace", "obstacles", "start", "target"})
+    robot = _resolve_robot(c.string(top.get("robot", "am.yaml"), "robot"), base)
+    planner_cfg = load_config(robot)["planner"]  # altitude and duration default to the robot's h_t and T_d
     name = c.string(top["name"], "name")
     ws = c.vector(top["workspace"], "workspace", 4)
     if not (ws[0] < ws[1] and ws[2] < ws[3]):
         c.fail("workspace", top["workspace"], "must be [xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax")
-    altitude = c.number(top["altitude"], "altitude", lo=0.0, lo_open=True)
-    duration = c.number(top.get("duration", 30.0), "duration", lo=0.0, lo_open=True)
+    altitude = c.number(top.get("altitude", planner_cfg["hover_height"]), "altitude", lo=0.0, lo_open=True)
+    duration = c.number(top.get("duration", planner_cfg["T_d"]), "duration", lo=0.0, lo_open=True)
     if not isinstance(top["obstacles"], list):
         c.fail("obstacles", top["obstacles"], "must be a list (may be empty: [])")
     obstacles = []
@@ -259,7 +261,6 @@ def load_scenario(source: str | Path | dict) -> Scenario:
     timing = top.get("timing", "feasible")
     if timing not in TIMING_MODES:
         c.fail("timing", timing, f"must be one of {', '.join(TIMING_MODES)}")
-    robot = _resolve_robot(c.string(top.get("robot", "am.yaml"), "robot"), base)
     return Scenario(name, robot, ws, altitude, duration, tuple(obstacles), start, target, ring, sim, label, timing)
 
 

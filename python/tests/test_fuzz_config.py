@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sqam_tools import _core
-from sqam_tools.config import SCHEMA, default_config_path, load_config, to_settings
+from sqam_tools.config import SCHEMA, STRUCT_SECTIONS, default_config_path, load_config, to_settings
 from sqam_tools.scenario import config_dir, load_scenario
 from sqam_tools.sweep import default_ranges_path, load_ranges
 
@@ -81,6 +81,14 @@ def _finite_numbers(node):
     return True
 
 
+def _has_nan(node):
+    if isinstance(node, dict):
+        return any(_has_nan(v) for v in node.values())
+    if isinstance(node, (list, tuple)):
+        return any(_has_nan(v) for v in node)
+    return isinstance(node, float) and math.isnan(node)
+
+
 def _names_the_path(msg: str, path) -> bool:
     """The message names the mutated key, or (for a mutation a cross-check catches) a path that
     shares its section and key name; the container's path counts when a whole list was replaced."""
@@ -106,7 +114,10 @@ def test_robot_config_mutations_are_accepted_finite_or_rejected_naming_the_field
     except ValueError as exc:
         assert _names_the_path(str(exc), path), (path, value, str(exc))
         return
-    assert _finite_numbers(cfg), (path, value)
+    # the struct sections (safety:, local_planner:) may hold +inf where the C++ validate() takes it
+    # as "off" (e.g. safety.loc_target_error); NaN never passes
+    assert _finite_numbers({k: v for k, v in cfg.items() if k not in STRUCT_SECTIONS}), (path, value)
+    assert not _has_nan({k: cfg[k] for k in STRUCT_SECTIONS}), (path, value)
     for f in SCHEMA:
         if f.check == "eps":
             assert all(_core.EPS_MIN <= e <= _core.EPS_MAX for e in cfg[f.section][f.key])
@@ -214,3 +225,22 @@ def test_fuzzed_config_still_builds_the_nominal_settings():
     to_settings(load_config(copy.deepcopy(ROBOT)))
     load_scenario(copy.deepcopy(LAB))
     load_ranges(copy.deepcopy(RANGES))
+
+
+def test_scenario_altitude_and_duration_default_to_the_robot_files_planner_section(tmp_path):
+    """A scene without `altitude` / `duration` flies at the robot file's planner.hover_height and
+    lasts its planner.T_d (eq. 11's h_t and T_d): those keys are read, not only validated."""
+    doc = copy.deepcopy(LAB)
+    del doc["altitude"], doc["duration"]
+    sc = load_scenario(doc)
+    robot = load_config(sc.robot)["planner"]
+    assert (sc.altitude, sc.duration) == (robot["hover_height"], robot["T_d"]) == (1.0, 30.0)
+    raw = copy.deepcopy(ROBOT)
+    raw["planner"]["hover_height"], raw["planner"]["T_d"] = 1.3, 20.0
+    (tmp_path / "am_high.yaml").write_text(yaml.safe_dump(raw))
+    doc["robot"] = str(tmp_path / "am_high.yaml")
+    sc = load_scenario(doc)
+    assert (sc.altitude, sc.duration) == (1.3, 20.0)
+    doc["altitude"], doc["duration"] = 0.9, 25.0          # the scene's own values win
+    sc = load_scenario(doc)
+    assert (sc.altitude, sc.duration) == (0.9, 25.0)

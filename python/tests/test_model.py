@@ -100,6 +100,54 @@ def test_config_errors_name_the_key(tmp_path):
         load_config(raw)
 
 
+def test_struct_sections_are_the_cpp_defaults_and_are_validated(tmp_path):
+    """safety: and local_planner: fill the bound C++ structs: the bundled file states their C++
+    defaults (so the simulator flies what the firmware build flies), every key is optional,
+    typos, wrong types and out-of-range values are errors naming the key, and a set value
+    reaches the controller and the local planner."""
+    from sqam_tools.config import STRUCT_SECTIONS, struct_defaults
+    from sqam_tools.control import Controller
+    from sqam_tools.planner.local import local_settings
+
+    cfg = load_config()
+    for sec, (cls, excluded) in STRUCT_SECTIONS.items():
+        assert set(cfg[sec]) == set(getattr(_core, cls)._fields) - set(excluded), sec
+        assert cfg[sec] == struct_defaults(sec), sec                      # bundled = C++ defaults
+        assert set(raw_config()[sec]) == set(cfg[sec]), sec               # ... and states every key
+    raw = raw_config()
+    del raw["safety"], raw["local_planner"]
+    assert load_config(raw)["safety"] == struct_defaults("safety")        # optional sections
+    for sec, key, val, pat in [
+        ("safety", "slack_l", 1.0, r"unknown key safety\.slack_l \(expected one of barrier_enabled"),
+        ("safety", "barrier_enabled", 1, r"safety\.barrier_enabled = 1 must be true or false"),
+        ("safety", "qp_max_iterations", 10.5, r"safety\.qp_max_iterations = 10\.5 must be an integer"),
+        ("safety", "slack_l1", "big", r"safety\.slack_l1 = 'big' must be a number"),
+        ("safety", "slack_l1", float("nan"), r"safety\.slack_l1 = nan must be a number \(not \.nan\)"),
+        ("safety", "slack_l1", -1.0, r"^config: SafetySettings: safety\.slack_l1 = -1 is invalid"),
+        ("local_planner", "margin", -0.01, r"LocalPlannerSettings: local_planner\.margin = -0\.01 is invalid"),
+        ("local_planner", "max_halvings", 61, r"local_planner\.max_halvings = 61 is invalid"),
+        ("local_planner", "d0", 1e-3, r"local_planner\.d0 is set in the planner: section"),
+    ]:
+        raw = raw_config()
+        raw[sec][key] = val
+        with pytest.raises(ValueError, match=pat):
+            load_config(raw)
+    raw = raw_config()
+    raw["safety"] = [1, 2]
+    with pytest.raises(ValueError, match=r"section 'safety' must be a mapping of SafetySettings fields"):
+        load_config(raw)
+    # set values reach the C++ structs; a caller's safety= still wins over the file
+    raw = raw_config()
+    raw["safety"]["ref_speed_max"] = 0.25
+    raw["safety"]["attitude_rate_band"] = float("inf")
+    raw["local_planner"]["k_post"] = 3.0
+    c = Controller(raw)
+    assert c.safety.ref_speed_max == 0.25 and c.safety.attitude_rate_band == float("inf")
+    assert Controller(raw, safety={"ref_speed_max": 0.2}).safety.ref_speed_max == 0.2
+    assert local_settings(load_config(raw)).k_post == 3.0
+    assert local_settings(load_config(raw), k_post=1.0).k_post == 1.0
+
+
 def test_cpp_validation_rejects_bad_settings():
     s = st.to_settings(None)
     s.vehicle.mass = -1.0

@@ -374,16 +374,17 @@ def test_cli_plan_writes_json_npz_png(tmp_path):
 
 def test_settings_defaults_agree_and_are_documented():
     """One list of fields (SQAM_LOCAL_PLANNER_FIELDS): C++ defaults, the numpy mirror, the
-    Python DEFAULTS and the docs table agree."""
+    bundled config/am.yaml (local_planner: beside planner:'s Table 2 fields) and the docs table agree."""
     from pathlib import Path
 
-    from sqam_tools.planner.local import DEFAULTS
+    from sqam_tools.config import load_config
 
     c, r = _core.LocalPlannerSettings(), rp.Settings()
     for f in _core.LocalPlannerSettings._fields:
         assert np.allclose(getattr(c, f), getattr(r, f)), f
-    for k, v in DEFAULTS.items():
-        assert np.isclose(getattr(c, k), v), k
+    cfg = load_config()
+    for k, v in {**cfg["local_planner"], **{k: cfg["planner"][k] for k in ("d0", "k_min", "k_max", "K_tgt")}}.items():
+        assert np.allclose(getattr(c, k), v), k
     doc = Path(__file__).resolve().parents[2] / "docs" / "planner.md"
     if doc.exists():
         text = doc.read_text()

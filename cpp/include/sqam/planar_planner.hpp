@@ -67,6 +67,10 @@ struct LocalPlannerSettings {
   X(d0) X(k_min) X(k_max) X(K_tgt) X(margin) X(k_post) X(eta) X(mu_min) X(cull_distance) X(max_point_step) \
   X(settle_max_steps) X(settle_tolerance) X(max_halvings)
 
+/// Checks every field (finite where a number, in range); the field is named as config/am.yaml
+/// spells it ("planner.d0", "local_planner.margin"). Called by PlanarPlanner::init.
+ValidationError validate(const LocalPlannerSettings& s) noexcept;
+
 /// One (robot SQ, obstacle) proxy pair at the last evaluation.
 struct ProxyPair {
   bool active = false;      ///< evaluated (not culled) at the last evaluation

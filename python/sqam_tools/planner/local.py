@@ -22,19 +22,6 @@ import numpy as np
 from .. import _core
 
 #: Options of the local planner that the paper does not fix (docs/planner.md).
-DEFAULTS = {
-    "margin": 0.04,          # d' [m]
-    "k_post": 2.0,           # [N m/rad]
-    "eta": 100.0,            # [1/unit s]
-    "mu_min": 1e-6,
-    "cull_distance": 0.05,   # [m]
-    "max_point_step": 0.02,  # [m]
-    "settle_max_steps": 400,
-    "settle_tolerance": 1e-4,
-    "max_halvings": 12,
-}
-
-
 @dataclass
 class ViaOptions:
     spacing: float = 0.02          # [m] via-point spacing along the path
@@ -63,11 +50,14 @@ class ViaOptions:
 
 
 def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
+    """The C++ LocalPlannerSettings of a validated config: Table 2's d0, k_min, k_max, K_tgt from
+    its ``planner:`` section, the rest from ``local_planner:`` (C++ defaults where the YAML is
+    silent, sqam_tools.config.STRUCT_SECTIONS), then `overrides`."""
     p = cfg["planner"]
     st = _core.LocalPlannerSettings()
     st.d0, st.k_min, st.k_max = p["d0"], p["k_min"], p["k_max"]
     st.K_tgt = np.asarray(p["K_tgt"], float)
-    for k, v in {**DEFAULTS, **overrides}.items():
+    for k, v in {**cfg.get("local_planner", {}), **overrides}.items():
         if k not in _core.LocalPlannerSettings._fields:
             raise ValueError(f"local planner: unknown setting {k!r} (known: {', '.join(_core.LocalPlannerSettings._fields)})")
         setattr(st, k, v)
@@ -189,4 +179,4 @@ def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via,
     return s, z, u, info
 
 
-__all__ = ["DEFAULTS", "ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "asdict"]
+__all__ = ["ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "asdict"]

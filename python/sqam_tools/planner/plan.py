@@ -21,7 +21,7 @@ from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
 from .flight_level import FlightLevel, PlanarObstacles, planar_obstacles
 from .kinematics import PlanarKinematics
-from .local import DEFAULTS, ViaOptions, approach_splice, attracting_poses, local_settings, run_local
+from .local import ViaOptions, approach_splice, attracting_poses, local_settings, run_local
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
 ROBOT_SQ_NAMES = ("propeller_0", "propeller_1", "propeller_2", "propeller_3", "propeller_4", "propeller_5",
@@ -163,11 +163,17 @@ class AdaptiveMargin:
     An explicit ``settings={"margin": ...}`` in ``plan`` fixes d' instead.
     """
 
-    floor: float = DEFAULTS["margin"]   # [m] the fixed margin (0.04 m; never less)
-    cap: float = 0.08                   # [m] never more (2 x floor)
+    floor: float | None = None          # [m] never less; None: the config's local_planner.margin (0.04 m)
+    cap: float = 0.08                   # [m] never more (2 x floor; a floor above it wins)
     buffer: float = 0.0075              # [m] kept between the target clearance and d' (7.5 d0)
+    #: True when `floor` was left unset: :func:`plan` then uses the config's local_planner.margin
+    #: (``floor`` shows the C++ default until then).
+    floor_from_config: bool = field(init=False, default=False)
 
     def __post_init__(self):
+        if self.floor is None:
+            object.__setattr__(self, "floor_from_config", True)
+            object.__setattr__(self, "floor", float(_core.LocalPlannerSettings().margin))
         for k in ("floor", "cap", "buffer"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v >= 0.0):
@@ -175,8 +181,11 @@ class AdaptiveMargin:
         if self.cap < self.floor:
             raise ValueError(f"AdaptiveMargin.cap ({self.cap}) must be >= floor ({self.floor})")
 
-    def margin(self, target_clearance: float) -> float:
-        return float(np.clip(target_clearance - self.buffer, self.floor, self.cap))
+    def margin(self, target_clearance: float, floor: float | None = None) -> float:
+        """d' for a target clearance; `floor` (plan: the config's local_planner.margin) replaces
+        an unset ``self.floor``. A floor above `cap` wins (d' is never below it)."""
+        lo = floor if (self.floor_from_config and floor is not None) else self.floor
+        return float(np.clip(target_clearance - self.buffer, lo, max(self.cap, lo)))
 
 
 def target_clearance(chk, z_target, cutoff: float = 1.0) -> float:
@@ -254,7 +263,7 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     chk = _core.PlanarCollisionChecker(am.core, obst_shapes, obst_poses)
     c_t = target_clearance(chk, z_reach)
     if adaptive_margin is not None and "margin" not in (settings or {}):
-        st = local_settings(cfg, **{**(settings or {}), "margin": adaptive_margin.margin(c_t)})
+        st = local_settings(cfg, **{**(settings or {}), "margin": adaptive_margin.margin(c_t, cfg["local_planner"]["margin"])})
         planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
     t_check = time.perf_counter()
     diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
