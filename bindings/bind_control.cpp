@@ -218,8 +218,12 @@ void def_controller_state(py::class_<PyController>& cls) {
         d["rho_linear"] = r1;
         d["rho_quadratic"] = r2;
         d["row_pair"] = pairs;
+        d["has_bounds"] = P.has_bounds;  // the attitude / altitude bands (hard, on q_dot_d's z, roll, pitch)
+        d["lb"] = Eigen::VectorXd(P.lb.head(n));
+        d["ub"] = Eigen::VectorXd(P.ub.head(n));
         return d;
-      }, "The QP of the last step: rows 0..11 thrust limits, then normalized HOCBF rows.")
+      }, "The QP of the last step: rows 0..11 thrust limits, then normalized HOCBF rows; simple bounds "
+         "lb <= x <= ub when has_bounds (the attitude / altitude bands).")
       .def("safe_thrust", [](const PyController& p, const py::handle& phi) { return Vec6(p.c->safe_thrust(vec<3>(phi, "phi"))); })
       .def_property_readonly("mode", [](const PyController& p) { return std::string(to_string(p.c->mode())); })
       .def_property_readonly("hold_reason", [](const PyController& p) { return std::string(to_string(p.c->hold_reason())); })

@@ -131,6 +131,13 @@ def test_attitude_and_altitude_bands_bound_the_reference_rate_and_match_the_refe
         qp = ctrl.qp()
         x_ref = -qp["q"] / qp["P_diag"]
         dev = np.abs(out["q_dot_d"][2:5] - x_ref[2:5])
+        # the bands are the QP's simple bounds (Controller.qp(): lb, ub, has_bounds), on z, roll, pitch only
+        assert qp["has_bounds"] == bool(np.isfinite(band))
+        if np.isfinite(band):
+            np.testing.assert_allclose(qp["lb"][2:5], x_ref[2:5] - band, atol=1e-12)
+            np.testing.assert_allclose(qp["ub"][2:5], x_ref[2:5] + band, atol=1e-12)
+        free = np.r_[0, 1, 5:9]
+        assert np.all(qp["lb"][free] == -np.inf) and np.all(qp["ub"][free] == np.inf)
         if np.isfinite(band):
             assert np.all(dev <= band + 1e-9), (case, dev)
         moved += bool(np.any(dev > 0.02 - 1e-9))  # at (band 0.02) or beyond (no band) the 0.02 bound
