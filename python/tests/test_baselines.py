@@ -367,3 +367,27 @@ def test_check_motion_rejects_bad_input(problem):
         run_method("rrt_star", problem, 0, {"rrt_star": {"max_iterations": 10, "motion_validator": "python"}})
     with pytest.raises(ValueError, match="unknown option"):
         run_method("rrt_star", problem, 0, {"rrt_star": {"max_iterations": 10, "iterations": 5}})
+
+
+def test_ellipse_ablation_cuts_the_corners_of_the_bundled_corners_scene():
+    """Paper sec. 4, Table 1 row "Ellipse": with each crate replaced by its inscribed ellipse the
+    planner flies into the 0.70 m corner slot (it sees 1.03 m) and its plan's true minimum distance
+    is negative; the SQ planner goes round through the wide passage with positive clearance. The
+    minimum is computed twice, independently: the polygonized metrics and the C++ whole-body
+    checker on the true SQs."""
+    problem = make_problem("corners")
+    res = {m: run_method(m, problem, 0) for m in ("proposed", "ellipse", "ellipse_circumscribed")}
+    met = {m: evaluate(problem, r) for m, r in res.items()}
+    for m, r in res.items():
+        cpp = float(problem.checker.min_distances(np.asarray(r.z_sys, float), 1.0).min())
+        # the polygons are inscribed (128 boundary samples): at a box corner they read up to ~2 mm long
+        assert cpp == pytest.approx(met[m]["min_distance_m"], abs=3e-3), m
+    assert met["proposed"]["success"] and met["proposed"]["min_distance_m"] > 0.03
+    assert met["ellipse"]["reached"] and met["ellipse"]["min_distance_m"] < -0.01   # into the corners
+    assert not met["ellipse"]["success"]
+    # the ellipse's path is the straight one through the slot, the SQ planner's the way round
+    assert np.abs(np.asarray(res["ellipse"].z_sys)[:, 1]).max() < 0.5
+    assert np.asarray(res["proposed"].z_sys)[:, 1].max() > 1.8
+    assert met["ellipse"]["arc_length_m"] < met["proposed"]["arc_length_m"]
+    # the conservative variant (circumscribed ellipses, ours) does not collide
+    assert met["ellipse_circumscribed"]["min_distance_m"] > 0.0 or res["ellipse_circumscribed"].error is not None
