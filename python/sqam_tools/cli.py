@@ -10,9 +10,9 @@ Sub-commands grow with the project; each prints a short summary and writes its a
     sqam run SCENARIO [--out DIR] [--json OUT.json] [--animate] [--html] [--mcap] [--ablate hocbf,dob]
                               the mission (sec. 6): take off, deploy, follow the plan on the
                               safety-critical closed loop, pass the ring, grasp, return
-    sqam bench SCENARIO [...] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
+    sqam bench SCENARIO [...] [--generated N --seed S] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
                               the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
-                              RRT* (OMPL), MPPI on each scenario
+                              RRT* (OMPL), MPPI on each scenario, and on N held-out generated scenes
     sqam faults [--json OUT.json] [--quick] [--kinds rotor,delay,...]
                               fault survival: the closed loop under rotor loss, measurement
                               delay and dropout, stuck servos, late obstacles (docs/faults.md)
@@ -238,12 +238,28 @@ def _bench(args: argparse.Namespace) -> int:
     rrt["motion_validator"] = args.rrt_motion_validator
     options = {"rrt_star": rrt, "mppi": {"max_steps": args.mppi_steps}}
     progress = None if args.quiet else bench.default_progress
+    scenarios = list(args.scenarios)
+    if args.generated:
+        from .scenes import KINDS
+        from .sweep import generated_scene
+
+        kinds = tuple(args.kinds.split(",")) if args.kinds else KINDS
+        for k in kinds:
+            if k not in KINDS:
+                raise ValueError(f"--kinds: unknown family {k!r} (known: {', '.join(KINDS)})")
+        scenarios += [generated_scene(kinds, args.seed, i) for i in range(args.generated)]
+    if not scenarios:
+        raise ValueError("sqam bench: give scenarios, or --generated N")
     docs = []
-    for sc in args.scenarios:
+    for sc in scenarios:
         doc = bench.bench_scenario(sc, args.seeds, methods, options, progress, keep_results=bool(args.plot))
         docs.append(doc)
-        print(bench.format_table(doc))
-        print()
+        if not args.generated or not args.quiet:
+            print(bench.format_table(doc))
+            print()
+    held = bench.held_out_summary(docs[len(args.scenarios):]) if args.generated else None
+    if held:
+        print(bench.format_held_out(held))
     if args.json:
         out = {"definitions": {**bench.metrics.DEFINITIONS, "success": "reached and min_distance_m > 0",
                                "time_to_first_s": "RRT*: wall clock to its first exact solution [s]",
@@ -252,6 +268,8 @@ def _bench(args: argparse.Namespace) -> int:
                                "speed_ratios": "per scenario: median time of RRT* (to the budget, first solution, within 10 % / 1 %) and MPPI over the proposed planner's median planning time"},
                "paper_table1": {m: dict(zip(bench.METRICS, v)) for m, v in bench.PAPER.items()},
                "seeds": args.seeds, "options": options,
+               "generated": ({"scenes": args.generated, "seed": args.seed, "kinds": args.kinds or "all",
+                              "held_out": held} if held else None),
                "scenarios": [{k: v for k, v in d.items() if not k.startswith("_")} for d in docs]}
         if len(docs) == 1:
             out["methods"] = out["scenarios"][0]["methods"]
@@ -366,7 +384,13 @@ def build_parser() -> argparse.ArgumentParser:
     _timing_arg(r)
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
-    b.add_argument("scenarios", nargs="+", help="scenario YAML paths or bundled names")
+    b.add_argument("scenarios", nargs="*", help="scenario YAML paths or bundled names")
+    b.add_argument("--generated", type=int, default=0, metavar="N",
+                   help="also bench N held-out generated scenes (scene i: family i %% k, seed SEED + i // k, as "
+                        "`sqam sweep generated`) and print Table 1 over them with the share of scenes where each of "
+                        "the paper's orderings holds")
+    b.add_argument("--seed", type=int, default=0, help="first seed of the generated scenes")
+    b.add_argument("--kinds", help="comma-separated generated families (default: all)")
     b.add_argument("--seeds", type=int, default=3, help="runs per method (seeds 0..N-1)")
     b.add_argument("--json", help="write methods -> per-method summary and per-seed metrics, info and trajectories")
     b.add_argument("--plot", help="write the Fig. 5 style figure (PNG)")

@@ -190,6 +190,46 @@ def test_cli_bench_writes_table_json_and_plot(tmp_path, capsys):
     assert main(["bench", str(path), "--methods", "nope"]) == 2
 
 
+def test_cli_bench_on_held_out_generated_scenes(tmp_path, capsys):
+    """`sqam bench --generated N --seed S`: N seeded scenes (numbered as `sqam sweep generated`),
+    a held-out Table 1 and the share of scenes where each of the paper's orderings holds; the
+    shares are recomputed here from the per-scene medians in the JSON."""
+    from sqam_tools.sweep import generated_scene
+
+    out = tmp_path / "held.json"
+    rc = main(["bench", "--generated", "2", "--seed", "11", "--seeds", "1", "--methods", "proposed,ellipse,mppi",
+               "--mppi-steps", "60", "--json", str(out), "--quiet"])
+    assert rc == 0
+    assert "held-out scenes" in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    g = doc["generated"]
+    assert g["scenes"] == 2 and g["seed"] == 11
+    names = [s["scenario"] for s in doc["scenarios"]]
+    assert names == [generated_scene(("cluttered", "narrow_gap", "forest", "stand"), 11, i)["name"] for i in range(2)]
+    h = g["held_out"]
+
+    def med(sc, m, k):
+        v = sc["methods"][m]["summary"][k]
+        return None if v is None else v["median"]
+
+    for name, check in (
+            ("ellipse_closer", lambda sc: med(sc, "ellipse", "min_distance_m") < med(sc, "proposed", "min_distance_m")),
+            ("proposed_largest_clearance", lambda sc: all(med(sc, "proposed", "min_distance_m") >= med(sc, m, "min_distance_m")
+                                                          for m in ("ellipse", "mppi") if med(sc, m, "min_distance_m") is not None)),
+            ("mppi_slower_and_longer", lambda sc: med(sc, "mppi", "planning_time_s") > med(sc, "proposed", "planning_time_s")
+             and med(sc, "mppi", "arc_length_m") > med(sc, "proposed", "arc_length_m"))):
+        defined = [sc for sc in doc["scenarios"] if all(med(sc, m, "min_distance_m") is not None for m in ("proposed",))
+                   and (name != "ellipse_closer" or med(sc, "ellipse", "min_distance_m") is not None)
+                   and (name != "mppi_slower_and_longer" or med(sc, "mppi", "arc_length_m") is not None)]
+        assert h["orderings"][name]["of"] == len(defined), name
+        assert h["orderings"][name]["holds"] == sum(bool(check(sc)) for sc in defined), name
+    assert h["orderings"]["rrt_first_100x_slower"]["of"] == 0          # RRT* not run
+    props = [med(sc, "proposed", "planning_time_s") for sc in doc["scenarios"]]
+    assert h["methods"]["proposed"]["planning_time_s"] == pytest.approx(float(np.median(props)))
+    assert main(["bench"]) == 2                                          # neither scenarios nor --generated
+    assert main(["bench", "--generated", "1", "--kinds", "swamp"]) == 2
+
+
 # --- RRT*'s C++ motion validator (one C++ call per motion) --------------------------------------
 
 def _ompl_space(problem, resolution=0.005):

@@ -128,6 +128,85 @@ def speed_ratios(doc: dict) -> dict:
     return out
 
 
+#: The orderings of the paper's Table 1 checked per scene on held-out (generated) scenes: name ->
+#: (the methods it needs, what it says). Each is evaluated on the per-scene medians over seeds.
+ORDERINGS = {
+    "proposed_largest_clearance": (("proposed",), "proposed's min distance >= that of every other method with a path"),
+    "rrt_first_100x_slower": (("proposed", "rrt_star"), "RRT*'s time to its first solution >= 100 x proposed's planning time"),
+    "rrt_budget_100x_slower": (("proposed", "rrt_star"), "RRT*'s time to its budget >= 100 x proposed's planning time"),
+    "mppi_slower_and_longer": (("proposed", "mppi"), "MPPI's planning time and arc length > proposed's"),
+    "ellipse_closer": (("proposed", "ellipse"), "the same-axes ellipse's min distance < proposed's (it cuts corners)"),
+}
+
+
+def _median(doc: dict, m: str, key: str):
+    v = (doc["methods"].get(m) or {}).get("summary", {}).get(key)
+    return None if v is None else v["median"]
+
+
+def scene_orderings(doc: dict) -> dict:
+    """{ordering: True / False / None (a method missing or without a path)} of one scene's doc."""
+    md = {m: _median(doc, m, "min_distance_m") for m in doc["methods"]}
+    t = {m: _median(doc, m, "planning_time_s") for m in doc["methods"]}
+    L = {m: _median(doc, m, "arc_length_m") for m in doc["methods"]}
+    ttf = _median(doc, "rrt_star", "time_to_first_s")
+    out = {}
+    for name, (needs, _) in ORDERINGS.items():
+        if any(m not in doc["methods"] for m in needs) or md.get("proposed") is None:
+            out[name] = None
+        elif name == "proposed_largest_clearance":
+            others = [v for m, v in md.items() if m != "proposed" and v is not None]
+            out[name] = all(md["proposed"] >= v for v in others) if others else None
+        elif name == "rrt_first_100x_slower":
+            out[name] = None if ttf is None or not t["proposed"] else bool(ttf >= 100.0 * t["proposed"])
+        elif name == "rrt_budget_100x_slower":
+            out[name] = None if t.get("rrt_star") is None or not t["proposed"] else bool(t["rrt_star"] >= 100.0 * t["proposed"])
+        elif name == "mppi_slower_and_longer":
+            out[name] = None if L.get("mppi") is None or L.get("proposed") is None else \
+                bool(t["mppi"] > t["proposed"] and L["mppi"] > L["proposed"])
+        elif name == "ellipse_closer":
+            out[name] = None if md.get("ellipse") is None else bool(md["ellipse"] < md["proposed"])
+    return out
+
+
+def held_out_summary(docs: list[dict]) -> dict:
+    """Table 1 on held-out scenes: per method the median over scenes of the per-scene medians
+    (and the successes), and per ordering of the paper the share of scenes where it holds (over
+    the scenes where it is defined)."""
+    methods = list(dict.fromkeys(m for d in docs for m in d["methods"]))
+    per_method = {}
+    for m in methods:
+        row = {"scenes": sum(m in d["methods"] for d in docs),
+               "successes": sum(d["methods"][m]["summary"]["successes"] for d in docs if m in d["methods"]),
+               "runs": sum(d["methods"][m]["summary"]["runs"] for d in docs if m in d["methods"])}
+        for k in METRICS + RRT_TIMES:
+            v = [x for x in (_median(d, m, k) for d in docs if m in d["methods"]) if x is not None]
+            row[k] = float(np.median(v)) if v else None
+        per_method[m] = row
+    rows = [{"scene": d["scenario"], **scene_orderings(d)} for d in docs]
+    shares = {}
+    for name in ORDERINGS:
+        v = [r[name] for r in rows if r[name] is not None]
+        shares[name] = {"holds": int(sum(v)), "of": len(v), "share": (sum(v) / len(v)) if v else None}
+    return {"scenes": len(docs), "methods": per_method, "orderings": shares, "per_scene": rows,
+            "definitions": {k: v[1] for k, v in ORDERINGS.items()}}
+
+
+def format_held_out(h: dict) -> str:
+    lines = [f"Table 1 on {h['scenes']} held-out scenes (medians over scenes of the per-scene medians; path metrics over "
+             f"each scene's successful seeds)",
+             f"{'method':<22} {'ok':>9} {'time [s]':>10} {'first sol. [s]':>15} {'min dist [m]':>13} {'arc [m]':>8} {'jerkiness':>10}"]
+    for m, r in h["methods"].items():
+        lines.append(f"{LABELS.get(m, m):<22} {r['successes']:>4}/{r['runs']:<4} {_fmt(r['planning_time_s'], '.4f'):>10} "
+                     f"{_fmt(r['time_to_first_s'], '.3f'):>15} {_fmt(r['min_distance_m'], '.4f'):>13} "
+                     f"{_fmt(r['arc_length_m'], '.3f'):>8} {_fmt(r['jerkiness'], '.3g'):>10}")
+    lines.append("The paper's orderings, share of scenes where each holds:")
+    for name, s in h["orderings"].items():
+        share = "—" if s["share"] is None else f"{100 * s['share']:.0f} %"
+        lines.append(f"  {name:<28} {s['holds']:>3}/{s['of']:<3} {share:>6}  ({h['definitions'][name]})")
+    return "\n".join(lines)
+
+
 def _fmt(x, spec):
     return "—" if x is None else format(x, spec)
 
