@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from sqam_tools import control, mission, scenes
+from sqam_tools.model import AerialManipulator
 
 OFF = 240  # kMaxPairs: no budget
 FIELDS = ("max_tracking_error_m", "flight_thrust_margin_N", "min_h", "min_distance_m", "task_completed",
@@ -24,7 +25,7 @@ def waiting(res, budget, steps=1000):
     """Replays the flight's first `steps` logged states (open loop) through a controller with the
     flight's obstacles and the budget: (live pairs, waiting pairs) at the first step, the steps with
     a waiting pair, the most waiting at once after the first step."""
-    am = mission.AerialManipulator(res.scenario.robot)
+    am = AerialManipulator(res.scenario.robot)
     obstacles = mission.barrier_obstacles(res.scenario, float(am.config["barrier"]["obstacle_max_aspect"]))
     ctrl = control.Controller(am, obstacles, safety={"proxy_cold_budget": budget})
     L = res.log

@@ -18,7 +18,8 @@ from sqam_tools.mission import save
 
 
 def main(argv=None):
-    """Run the mission; returns the sqam_tools.MissionResult (its .summary is the CLI's summary.json)."""
+    """Run the mission; returns the sqam_tools.MissionResult (its .summary, a MissionSummary, is the
+    CLI's summary.json)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="lab", help="bundled name or YAML path")
     ap.add_argument("--out", default="out/example", help="output directory")
@@ -30,15 +31,15 @@ def main(argv=None):
     result = sqam_tools.run(args.scenario, settle=args.settle, seed=args.seed, progress=print)
     s = result.summary
     files = save(result, args.out, every=args.pose_every)
-    print(f"{s['scenario']}: safe {s['safe']}, ring passed {s['ring_passed']}, returned {s['returned']} "
-          f"({100 * s['return_error_m']:.2f} cm)")
-    print(f"  min h_co {s['min_h']:.3f}, min distance {s['min_distance_m']:.4f} m, thrusts "
-          f"[{s['thrust_min_N']:.2f}, {s['thrust_max_N']:.2f}] N, max tracking error {s['max_tracking_error_m']:.3f} m")
-    for phase in s["phases"]:
+    print(f"{s.scenario}: safe {s.safe}, ring passed {s.ring_passed}, returned {s.returned} "
+          f"({100 * s.return_error_m:.2f} cm)")
+    print(f"  min h_co {s.min_h:.3f}, min distance {s.min_distance_m:.4f} m, thrusts "
+          f"[{s.thrust_min_N:.2f}, {s.thrust_max_N:.2f}] N, max tracking error {s.max_tracking_error_m:.3f} m")
+    for phase in s.phases:
         print(f"  {phase['name']:<9} {phase['t0']:6.1f} - {phase['t1']:6.1f} s")
     print("  wrote " + ", ".join(files.values()))
     return result
 
 
 if __name__ == "__main__":
-    sys.exit(0 if main().summary["task_completed"] else 1)
+    sys.exit(0 if main().summary.task_completed else 1)

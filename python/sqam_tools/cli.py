@@ -153,28 +153,28 @@ def _ablations(text: str | None) -> tuple:
     return out
 
 
-def print_run_summary(s: dict, files: dict | None = None) -> None:
-    """The one-screen summary of a mission."""
-    print(f"sqam run {s['scenario']}: {'SAFE' if s['safe'] else 'NOT SAFE'}, task "
-          f"{'completed' if s['task_completed'] else 'NOT completed'}")
-    print("  phases  " + "  ".join(f"{p['name']} {p['t0']:.0f}-{p['t1']:.0f}" for p in s["phases"]) + " s")
-    print(f"  min h_co {s['min_h']:.3f}   thrusts [{s['thrust_min_N']:.2f}, {s['thrust_max_N']:.2f}] N "
-          f"(limits {s['thrust_limits_N']})")
-    w = s["min_distance_where"]
-    print(f"  min robot-obstacle distance {s['min_distance_m']:.4f} m (independent 3D check; {w['robot_sq']} - "
-          f"{w['obstacle']} at t = {w['t']:.1f} s)")
-    if s["control_lost_at_s"] is not None:
-        print(f"  CONTROL LOST at t = {s['control_lost_at_s']:.1f} s (position error > 1 m or tilt > 1 rad)")
-    if s["ring_passed"] is not None:
-        print(f"  ring passed {s['ring_passed']} (closest disc crossing {100 * s['ring_min_radial_m']:.1f} cm from the "
-              f"centre, radius {100 * s['ring_radius_m']:.0f} cm)")
-    print(f"  returned {s['returned']} (final position error {100 * s['return_error_m']:.2f} cm, tolerance "
-          f"{100 * s['return_tolerance_m']:.0f} cm)   max tracking error {s['max_tracking_error_m']:.3f} m "
-          f"(rms {s['rms_tracking_error_m']:.3f})")
-    c = s["controller_step_ns"]
-    print(f"  controller step p50 {c['p50'] / 1e3:.1f} us  p99 {c['p99'] / 1e3:.1f} us   statuses {s['statuses_seen']}")
-    print(f"  planning {s['planning_time_s'] * 1e3:.1f} ms, {s['simulated_s']:.0f} s simulated in "
-          f"{s['simulation_wall_s']:.2f} s")
+def print_run_summary(s, files: dict | None = None) -> None:
+    """The one-screen summary of a mission (`s`: its mission.MissionSummary)."""
+    print(f"sqam run {s.scenario}: {'SAFE' if s.safe else 'NOT SAFE'}, task "
+          f"{'completed' if s.task_completed else 'NOT completed'}")
+    print("  phases  " + "  ".join(f"{p['name']} {p['t0']:.0f}-{p['t1']:.0f}" for p in s.phases) + " s")
+    print(f"  min h_co {s.min_h:.3f}   thrusts [{s.thrust_min_N:.2f}, {s.thrust_max_N:.2f}] N "
+          f"(limits {list(s.thrust_limits_N)})")
+    w = s.min_distance_where
+    print(f"  min robot-obstacle distance {s.min_distance_m:.4f} m (independent 3D check; {w.robot_sq} - "
+          f"{w.obstacle} at t = {w.t:.1f} s)")
+    if s.control_lost_at_s is not None:
+        print(f"  CONTROL LOST at t = {s.control_lost_at_s:.1f} s (position error > 1 m or tilt > 1 rad)")
+    if s.ring_passed is not None:
+        print(f"  ring passed {s.ring_passed} (closest disc crossing {100 * s.ring_min_radial_m:.1f} cm from the "
+              f"centre, radius {100 * s.ring_radius_m:.0f} cm)")
+    print(f"  returned {s.returned} (final position error {100 * s.return_error_m:.2f} cm, tolerance "
+          f"{100 * s.return_tolerance_m:.0f} cm)   max tracking error {s.max_tracking_error_m:.3f} m "
+          f"(rms {s.rms_tracking_error_m:.3f})")
+    c = s.controller_step_ns
+    print(f"  controller step p50 {c.p50 / 1e3:.1f} us  p99 {c.p99 / 1e3:.1f} us   statuses {list(s.statuses_seen)}")
+    print(f"  planning {s.planning_time_s * 1e3:.1f} ms, {s.simulated_s:.0f} s simulated in "
+          f"{s.simulation_wall_s:.2f} s")
     for v in (files or {}).values():
         print(f"  wrote {v}")
 
@@ -212,7 +212,7 @@ def _run(args: argparse.Namespace) -> int:
         files["mcap"] = str(write_run_mcap(res, args.out))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res.summary, indent=2))
+        Path(args.json).write_text(json.dumps(res.summary.to_dict(), indent=2))
         files["json_copy"] = args.json
     ab = None
     if which:
@@ -222,7 +222,7 @@ def _run(args: argparse.Namespace) -> int:
     if ab is not None:
         print("ablations (same seed, gust, wind, mismatch and noise):")
         print_ablation_table(ab["table"])
-    return 0 if res.summary["safe"] else 1
+    return 0 if res.summary.safe else 1
 
 
 def _bench(args: argparse.Namespace) -> int:

@@ -242,4 +242,4 @@ def write_run_mcap(result, out_dir) -> Path:
     """out_dir/flight.mcap of a saved mission (after :func:`sqam_tools.mission.save`)."""
     out = Path(out_dir)
     return write_mcap(out / "trajectory.npz", out / "flight.mcap",
-                      obstacle_names=[o.name for o in result.scenario.obstacles], summary=result.summary)
+                      obstacle_names=[o.name for o in result.scenario.obstacles], summary=result.summary.to_dict())

@@ -148,15 +148,15 @@ def from_mission(result, npz_path, fps: float = DEFAULT_FPS) -> Replay:
     ring = None
     if "ring_center" in d:
         ring = {"center": d["ring_center"], "radius": float(d["ring_radius"]), "axis_yaw": float(d["ring_axis_yaw"])}
-    w = s.get("min_distance_where") or {}
-    info = [f"{'SAFE' if s['safe'] else 'NOT SAFE'}, task {'completed' if s['task_completed'] else 'NOT completed'}; "
-            f"min h_co {s['min_h']:.3f}; thrusts [{s['thrust_min_N']:.2f}, {s['thrust_max_N']:.2f}] N "
-            f"(limits {s['thrust_limits_N'][0]:g}-{s['thrust_limits_N'][1]:g})",
-            f"min robot-obstacle distance {s['min_distance_m']:.4f} m ({w.get('robot_sq')} - {w.get('obstacle')} "
-            f"at t = {w.get('t') or 0:.1f} s); ring passed {s['ring_passed']}; returned {s['returned']} "
-            f"({100 * s['return_error_m']:.1f} cm); seed {s['seed']}"]
-    if s.get("control_lost_at_s") is not None:
-        info.append(f"CONTROL LOST at t = {s['control_lost_at_s']:.1f} s")
+    w = s.min_distance_where
+    info = [f"{'SAFE' if s.safe else 'NOT SAFE'}, task {'completed' if s.task_completed else 'NOT completed'}; "
+            f"min h_co {s.min_h:.3f}; thrusts [{s.thrust_min_N:.2f}, {s.thrust_max_N:.2f}] N "
+            f"(limits {s.thrust_limits_N[0]:g}-{s.thrust_limits_N[1]:g})",
+            f"min robot-obstacle distance {s.min_distance_m:.4f} m ({w.robot_sq} - {w.obstacle} "
+            f"at t = {w.t or 0:.1f} s); ring passed {s.ring_passed}; returned {s.returned} "
+            f"({100 * s.return_error_m:.1f} cm); seed {s.seed}"]
+    if s.control_lost_at_s is not None:
+        info.append(f"CONTROL LOST at t = {s.control_lost_at_s:.1f} s")
     rep = Replay(
         title=f"sqam run {sc.name}", t=t, body_poses=d["body_poses"][sel], robot_shapes=d["body_shapes"],
         robot_names=_robot_names(), obstacle_shapes=d["obstacle_shapes"].reshape(-1, 5),
@@ -165,7 +165,7 @@ def from_mission(result, npz_path, fps: float = DEFAULT_FPS) -> Replay:
         target=None if sc.ring is not None else _eef_path(am, *result.plan.targets(np.full(1, result.plan.duration)))[0],
         phases=[{"name": str(n), "t0": float(a), "t1": float(b)}
                 for n, a, b in zip(d["phase_names"], d["phase_t0"], d["phase_t1"])],
-        h_min=d["h_min"][k_log], thrusts=d["T"][k_log], thrust_limits=tuple(s["thrust_limits_N"]),
+        h_min=d["h_min"][k_log], thrusts=d["T"][k_log], thrust_limits=tuple(s.thrust_limits_N),
         series={"t": t_log[::ns], "h_min": _window_reduce(d["h_min"], ns, np.minimum),
                 "T": d["T"][::ns]},
         info=info)

@@ -21,10 +21,8 @@ from .replay import json_script, plotly_js
 #: summary.json 'worst' entries whose runs get a replay (safety metrics; timing is not).
 WORST_KEYS = ("min_h", "min_distance_m", "margin_low_N", "margin_high_N", "final_position_error_m")
 
-#: The histogram panels (the same as sweep.plot's).
-PANELS = (("min_h", "min h_co over the flight [-]"), ("margin_low_N", "min T - T_min [N]"),
-          ("margin_high_N", "T_max - max T [N]"), ("min_distance_m", "independent min distance [m]"),
-          ("final_position_error_m", "final base position error [m]"), ("step_p99_ns", "controller step p99 [us]"))
+#: The histogram panels (sweep.plot's).
+PANELS = sweep.PANELS
 
 
 #: Summary fields of a re-flown run compared with its runs.csv row (same names in both).
@@ -69,7 +67,7 @@ def write_summary_html(out_dir, doc: dict | None = None, worst_keys=WORST_KEYS, 
         d = out / "replays" / f"run_{i}"
         save(res, d)
         write_run_replay(res, d)
-        replays[i] = {"href": f"replays/run_{i}/replay.html", "safe": bool(res.summary["safe"]),
+        replays[i] = {"href": f"replays/run_{i}/replay.html", "safe": res.summary.safe,
                       "reproduced": i in rows and all(rows[i].get(c) == res.summary[c] for c in CHECKED)}
     page = _page(meta, doc, list(rows.values()), worst, worst_keys, replays)
     path = out / "summary.html"

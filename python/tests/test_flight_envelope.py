@@ -189,7 +189,7 @@ def test_mission_refuses_a_blocked_plan_before_flying(monkeypatch):
         raise AssertionError("flown")
 
     monkeypatch.setattr(envelope, "barrier_preflight", blocked)
-    monkeypatch.setattr(mission, "simulate_controlled", fly)
+    monkeypatch.setattr(mission.flight, "simulate_controlled", fly)  # where mission.run looks it up
     with pytest.raises(mission.PreflightRefused, match="squeezed") as exc:
         mission.run("lab", refuse_blocked=True)
     assert exc.value.report["blocked"] and calls["fly"] == 0

@@ -275,7 +275,6 @@ def test_latency_is_drawn_reaches_the_plant_and_changes_the_flight():
     from sqam_tools.mission import plant_scenario
     from sqam_tools.scenario import load_scenario
 
-    assert sweep._supports_latency()
     raw, ranges, _ = sweep.prepare("lab")
     lat = copy.deepcopy(ranges)
     lat["latency"]["measurement_delay"] = [0.02, 0.05]
