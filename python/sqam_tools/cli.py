@@ -200,7 +200,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.gust_duration is not None:
         disturbance["gust_duration"] = args.gust_duration
     res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None,
-              timing=args.timing)
+              timing=args.timing, mission={"dob_start": args.dob_start})
     files = save(res, args.out, animate=args.animate, progress=say)
     if args.html:
         from .replay import write_run_replay
@@ -381,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(or 'none'); writes DIR/ablation.json and DIR/ablation.png")
     r.add_argument("--gust-start", type=float, help="move the scenario's fan gust to start at this time [s]")
     r.add_argument("--gust-duration", type=float, help="override the fan gust's duration [s]")
+    r.add_argument("--dob-start", choices=("converged", "zero"), default="converged",
+                   help="the DOB's initial state: at rest on the hold wrench (default) or d^ = 0")
     _timing_arg(r)
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")

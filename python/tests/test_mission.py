@@ -327,3 +327,24 @@ def test_hocbf_keeps_the_vehicle_off_the_cuboid_under_a_gust_at_the_grasp(tmp_pa
     assert ab["results"]["hocbf_off"].summary["disturbance_overrides"] == gust
     doc = json.loads(Path(mission.save_ablation(ab, tmp_path)["ablation_json"]).read_text())
     assert doc["disturbances"]["gust_start"] == 38.0
+
+
+def test_mission_flies_from_a_zero_dob_start(flights):
+    """MissionOptions.dob_start = 'zero' (issue 18: the DOB's initial state an option): the
+    filters start at d^ = 0 instead of converged on the hold wrench; the take-off then carries the
+    estimation transient, and the mission still completes safely."""
+    base = flights["lab"][0]
+    cold = mission.run("lab", settle=1.0, mission={"dob_start": "zero"})
+    s0, s1 = base.summary, cold.summary
+    assert s1.mission_options["dob_start"] == "zero" and s0.mission_options["dob_start"] == "converged"
+    assert s1.safe and s1.task_completed and s1.min_h >= 0.0
+    def takeoff_error(res):
+        t1 = next(p["t1"] for p in res.phases if p["name"] == "takeoff")
+        k = np.asarray(res.log["t"]) < t1
+        return np.linalg.norm(np.asarray(res.log["q"])[k, :3] - np.asarray(res.log["q_t"])[k, :3], axis=1).max()
+
+    err_cold, err_base = takeoff_error(cold), takeoff_error(base)
+    assert err_cold > 2.0 * err_base, (err_cold, err_base)   # the transient is real ...
+    assert s1.max_tracking_error_m < 0.15                     # ... and bounded
+    with pytest.raises(ValueError, match=r"mission.dob_start = 'cold': expected one of converged, zero"):
+        mission.mission_options({"dob_start": "cold"})

@@ -186,7 +186,7 @@ def _fly_run(r: _Run, use_dob: bool, say) -> None:
     r.log = simulate_controlled(r.am, duration=duration, q_t=tg.q, theta_t=tg.theta, obstacles=r.ctrl_obstacles,
                                 scenario=r.plant, safety=r.safety, use_dob=use_dob,
                                 q_dot_t=tg.q_dot, q_ddot_t=tg.q_ddot, theta_dot_t=tg.theta_dot,
-                                theta_ddot_t=tg.theta_ddot,
+                                theta_ddot_t=tg.theta_ddot, dob_warm_start=opts.dob_start == "converged",
                                 governor=(opts.governor_full_m, opts.governor_stop_m, opts.governor_extra_s)
                                 if opts.governor else None)
     r.sim_wall = time.perf_counter() - t0

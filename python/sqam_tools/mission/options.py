@@ -6,6 +6,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 
+#: MissionOptions.dob_start values.
+DOB_STARTS = ("converged", "zero")
+
+
 @dataclass
 class MissionOptions:
     """The task sequence's free parameters (the paper gives none of them; all chosen)."""
@@ -29,6 +33,12 @@ class MissionOptions:
     governor_full_m: float = 0.05  # [m] full rate at or below (the 5 cm tracking bar of issue 13)
     governor_stop_m: float = 0.25  # [m] stopped at or above (half the supervisor's loc_target_error)
     governor_extra_s: float = 60.0  # [s] the flight may last this much longer than the timed mission
+    #: The DOB's initial state (eq. 15's filters; issue 18): 'converged' (default) starts them at
+    #: rest on the plant's hold wrench at the start pose, as after a long hover on the ground or
+    #: in the air (the arm's weight torque and any mass error already estimated); 'zero' starts
+    #: them at d^ = 0, so the first seconds of the take-off carry the estimation transient
+    #: (docs/model.md "Stability of the DOB loop").
+    dob_start: str = "converged"
 
     def validate(self) -> None:
         for f in fields(self):
@@ -39,6 +49,10 @@ class MissionOptions:
                     raise ValueError(f"mission.stowed = {v!r}: expected 3 finite joint angles [rad]")
                 continue
             if v is None and f.name == "return_s":
+                continue
+            if f.name == "dob_start":
+                if v not in DOB_STARTS:
+                    raise ValueError(f"mission.dob_start = {v!r}: expected one of {', '.join(DOB_STARTS)}")
                 continue
             if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"mission.{f.name} = {v!r}: expected a finite number >= 0")
