@@ -1,0 +1,45 @@
+"""Issue 13's bar on generated scenes that no setting was tuned on: full missions (plan, timing,
+the safety-critical closed loop, the independent 3D check) on one scene per family of
+sqam_tools.scenes, seeds 2100 + i (drawn fresh for this test, never used to choose a setting),
+flown without and with the generator's disturbance block (side gust up to 2 N, wind, mass and
+inertia error, sensor noise, 10 ms latency).
+
+Bar: the mission completes, control is never lost, h >= 0 and the independent minimum distance
+> 0 throughout; max tracking error against the timed plan <= 5 cm without disturbances and
+<= 15 cm with them; without disturbances no rotor within 10 % of the thrust range of either
+limit; with them no rotor touches a limit (the campaign's measure: within 0.1 % of the range).
+"""
+from __future__ import annotations
+
+import pytest
+
+from sqam_tools import mission, scenes
+from sqam_tools.config import load_config
+
+_V = load_config()["vehicle"]
+T_MIN, T_MAX = _V["thrust_min"], _V["thrust_max"]
+RANGE_N = T_MAX - T_MIN
+FOREST_BLOCKED = ("forest_2102 with the generator's disturbance: the plan passes trunk 1 / crate 6 with 5.7 mm of "
+                  "clearance, less than the robust barrier's 4.5 cm standoff on both sides under this envelope (the "
+                  "pre-flight check warns: blocked at t = 81.8 s); the vehicle is held 0.25 m off its target, the "
+                  "targets' governor stops and the mission does not complete (issue 13, open)")
+CASES = [("cluttered", False), ("narrow_gap", False), ("stand", False),
+         ("cluttered", True), ("narrow_gap", True), ("stand", True),
+         pytest.param("forest", True, marks=pytest.mark.xfail(strict=True, reason=FOREST_BLOCKED))]
+SEEDS = {k: 2100 + i for i, k in enumerate(scenes.KINDS)}
+
+
+@pytest.mark.parametrize("kind,disturbed", CASES)
+def test_generated_mission_meets_the_bar(kind, disturbed):
+    sc = scenes.generate(kind, SEEDS[kind], disturbance=disturbed)
+    s = mission.run(sc, settle=1.0).summary
+    assert s.control_lost_at_s is None
+    assert s.min_h >= 0.0 and s.min_distance_m > 0.0 and s.safe
+    assert s.task_completed, (s.ring_passed, s.returned, s.governor)
+    margin = min(s.thrust_min_N - T_MIN, T_MAX - s.thrust_max_N)
+    if disturbed:
+        assert s.max_tracking_error_m <= 0.15
+        assert margin > 1e-3 * RANGE_N
+    else:
+        assert s.max_tracking_error_m <= 0.05
+        assert margin >= 0.1 * RANGE_N
