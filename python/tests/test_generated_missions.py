@@ -21,11 +21,11 @@ T_MIN, T_MAX = _V["thrust_min"], _V["thrust_max"]
 RANGE_N = T_MAX - T_MIN
 FOREST_BLOCKED = ("forest_2102 with the generator's disturbance: the plan passes trunk 1 / crate 6 with 5.7 mm of "
                   "clearance, less than the robust barrier's 4.5 cm standoff on both sides under this envelope (the "
-                  "pre-flight check warns: blocked at t = 81.8 s); the vehicle is held 0.25 m off its target, the "
-                  "targets' governor stops and the mission does not complete (issue 13, open)")
+                  "pre-flight check warns: blocked at t = 81.8 s); the vehicle is held off its target, the targets' "
+                  "clock stalls and the mission stops (reason blocked, held safely) instead of completing (issue 13, open)")
+KNOWN_BLOCKED = {("forest", True)}
 CASES = [("cluttered", False), ("narrow_gap", False), ("stand", False),
-         ("cluttered", True), ("narrow_gap", True), ("stand", True),
-         pytest.param("forest", True, marks=pytest.mark.xfail(strict=True, reason=FOREST_BLOCKED))]
+         ("cluttered", True), ("narrow_gap", True), ("stand", True), ("forest", True)]
 SEEDS = {k: 2100 + i for i, k in enumerate(scenes.KINDS)}
 
 
@@ -35,6 +35,10 @@ def test_generated_mission_meets_the_bar(kind, disturbed):
     s = mission.run(sc, settle=1.0).summary
     assert s.control_lost_at_s is None
     assert s.min_h >= 0.0 and s.min_distance_m > 0.0 and s.safe
+    if not s.task_completed:  # never a flyaway: a mission that does not complete stops and holds safely
+        assert s.stopped and s.hold.reason is not None and s.hold.held_safely, s.hold
+        if (kind, disturbed) in KNOWN_BLOCKED:
+            pytest.xfail(FOREST_BLOCKED)
     assert s.task_completed, (s.ring_passed, s.returned, s.governor)
     margin = min(s.thrust_min_N - T_MIN, T_MAX - s.thrust_max_N)
     if disturbed:

@@ -348,3 +348,30 @@ def test_mission_flies_from_a_zero_dob_start(flights):
     assert s1.max_tracking_error_m < 0.15                     # ... and bounded
     with pytest.raises(ValueError, match=r"mission.dob_start = 'cold': expected one of converged, zero"):
         mission.mission_options({"dob_start": "cold"})
+
+
+def test_a_stalled_governor_is_reported_as_a_blocked_stop():
+    """The targets' clock stopped for MissionOptions.governor_stall_s in a row (the vehicle held
+    off its targets: the supervisor's loc_target_error cannot see it, the governor keeps the
+    targets within governor_stop_m) counts as a stop, reason 'blocked', detected by the governor;
+    a shorter wait does not; the supervisor's own Hold, when earlier, wins."""
+    from sqam_tools.mission.checks import governor_stall, hold_report
+
+    dt = 1e-3
+    t = np.arange(30000) * dt
+    tau = t.copy()
+    tau[5000:17000] = tau[5000]              # stalled 12 s from t = 5 s
+    tau[17000:] = tau[5000] + (t[17000:] - t[17000])
+    q = np.zeros((len(t), 6))
+    q[:, 0] = np.minimum(t, 5.0) * 0.1       # it moved, then stayed
+    log = {"t": t, "target_time": tau, "q": q, "mode": np.zeros((len(t), 2), np.int32)}
+    assert governor_stall(log, 10.0) == 5000 and governor_stall(log, 14.0) is None and governor_stall(log, 0.0) is None
+    creep = dict(log, target_time=np.where((t >= 5.0) & (t < 17.0), tau + 0.02 * (t - 5.0), tau))  # 2 % of the rate
+    assert governor_stall(creep, 10.0) == 5000
+    h = hold_report(log, stall_s=10.0)
+    assert h.stopped and h.reason == "blocked" and h.detected_by == "governor" and h.t_s == pytest.approx(5.0)
+    assert h.drift_m == pytest.approx(0.0) and h.held_safely
+    assert not hold_report(log, stall_s=0.0).stopped
+    log["mode"][3000:, 0], log["mode"][3000:, 1] = 1, 2    # the supervisor held first (tracking_error)
+    h = hold_report(log, stall_s=10.0)
+    assert h.detected_by == "supervisor" and h.reason == "tracking_error" and h.t_s == pytest.approx(3.0)

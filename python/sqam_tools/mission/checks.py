@@ -93,21 +93,15 @@ class HoldReport:
     drift_m: float | None = None        # [m] largest distance from it afterwards
     min_distance_after_m: float | None = None  # [m] independent min clearance afterwards (None: not checked)
     held_safely: bool | None = None     # drift <= HOLD_RADIUS_M and the clearance stayed > 0
+    detected_by: str | None = None      # 'supervisor' (the controller's Hold) or 'governor' (the targets' clock stalled)
 
     def to_dict(self) -> dict:
         """summary.json's ``hold`` (without the log index)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "index"}
 
 
-def hold_report(log: dict, clear_idx=None, clear_dist=None, radius: float = HOLD_RADIUS_M) -> HoldReport:
-    """The supervisor's stop in a logged flight (controller log 'mode'): when and why it stopped,
-    where (the held position), the largest distance from it afterwards, the independent minimum
-    clearance afterwards (when given) and whether it held safely (drift <= radius, clearance > 0)."""
-    mode = np.asarray(log.get("mode", np.zeros((len(log["t"]), 2), np.int32)))
-    held = np.nonzero(mode[:, 0] == 1)[0]
-    if len(held) == 0:
-        return HoldReport(False)
-    k = int(held[0])
+def _held(log: dict, k: int, reason: str, by: str, clear_idx, clear_dist, radius: float) -> HoldReport:
+    """The HoldReport of a stop at log sample k: where, the drift and the clearance afterwards."""
     q = np.asarray(log["q"])
     pos = q[k, :3]
     drift = float(np.max(np.linalg.norm(q[k:, :3] - pos, axis=1)))
@@ -115,11 +109,56 @@ def hold_report(log: dict, clear_idx=None, clear_dist=None, radius: float = HOLD
     if clear_idx is not None and len(clear_idx):
         after = np.asarray(clear_idx) >= k
         dmin = float(np.min(np.asarray(clear_dist)[after])) if after.any() else None
-    code = int(mode[k, 1])
-    return HoldReport(True, index=k, t_s=float(log["t"][k]),
-                      reason=HOLD_REASONS[code] if 0 <= code < len(HOLD_REASONS) else str(code),
-                      position=pos.tolist(), drift_m=drift, min_distance_after_m=dmin,
-                      held_safely=bool(drift <= radius and (dmin is None or dmin > 0.0)))
+    return HoldReport(True, index=k, t_s=float(log["t"][k]), reason=reason, position=pos.tolist(), drift_m=drift,
+                      min_distance_after_m=dmin, held_safely=bool(drift <= radius and (dmin is None or dmin > 0.0)),
+                      detected_by=by)
+
+
+#: A stall: the governed target time advances by less than this fraction of the wall time over
+#: MissionOptions.governor_stall_s (the clock creeps where sensor noise moves the tracking error
+#: across the governor's error_stop, so "constant" would never be seen).
+STALL_RATE = 0.05
+
+
+def governor_stall(log: dict, stall_s: float) -> int | None:
+    """First log sample k such that the governed target time (log 'target_time') advances by less
+    than STALL_RATE x stall_s over [t_k, t_k + stall_s], or None (no governor, stall_s <= 0, or no
+    such window)."""
+    if "target_time" not in log or not stall_s > 0:
+        return None
+    t, tau = np.asarray(log["t"]), np.asarray(log["target_time"])
+    if len(t) < 2:
+        return None
+    w = int(round(stall_s / float(t[1] - t[0])))
+    if w < 1 or w >= len(t):
+        return None
+    slow = np.nonzero(tau[w:] - tau[:-w] < STALL_RATE * stall_s)[0]
+    if not len(slow):
+        return None
+    k = int(slow[0])  # the window's start; the stall itself starts where the clock's rate drops
+    dt = float(t[1] - t[0])
+    slow_rate = np.nonzero(np.diff(tau[k:k + w + 1]) < STALL_RATE * dt)[0]
+    return k + int(slow_rate[0]) if len(slow_rate) else k
+
+
+def hold_report(log: dict, clear_idx=None, clear_dist=None, radius: float = HOLD_RADIUS_M,
+                stall_s: float = 0.0) -> HoldReport:
+    """The stop in a logged flight: the supervisor's (controller log 'mode') or, with `stall_s`,
+    the targets' clock stalled for stall_s seconds (:func:`governor_stall`, reason 'blocked'),
+    whichever comes first: when and why it stopped, where (the position then), the largest
+    distance from it afterwards, the independent minimum clearance afterwards (when given) and
+    whether it held safely (drift <= radius, clearance > 0)."""
+    mode = np.asarray(log.get("mode", np.zeros((len(log["t"]), 2), np.int32)))
+    held = np.nonzero(mode[:, 0] == 1)[0]
+    k_stall = governor_stall(log, stall_s)
+    if len(held) and (k_stall is None or held[0] <= k_stall):
+        k = int(held[0])
+        code = int(mode[k, 1])
+        return _held(log, k, HOLD_REASONS[code] if 0 <= code < len(HOLD_REASONS) else str(code), "supervisor",
+                     clear_idx, clear_dist, radius)
+    if k_stall is not None:  # the targets' clock stopped: the vehicle is held off them ('blocked')
+        return _held(log, k_stall, "blocked", "governor", clear_idx, clear_dist, radius)
+    return HoldReport(False)
 
 
 def lost_control_at(log: dict, q, track, hold: HoldReport) -> float | None:

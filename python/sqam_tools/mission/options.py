@@ -33,6 +33,10 @@ class MissionOptions:
     governor_full_m: float = 0.05  # [m] full rate at or below (the 5 cm tracking bar of issue 13)
     governor_stop_m: float = 0.25  # [m] stopped at or above (half the supervisor's loc_target_error)
     governor_extra_s: float = 60.0  # [s] the flight may last this much longer than the timed mission
+    # The targets' clock stopped this long in a row: the mission counts as stopped, reason
+    # 'blocked' (found by the governor; the supervisor's loc_target_error never sees it, since
+    # the governor keeps the targets within governor_stop_m of the vehicle). 0: never.
+    governor_stall_s: float = 10.0  # [s]
     #: The DOB's initial state (eq. 15's filters; issue 18): 'converged' (default) starts them at
     #: rest on the plant's hold wrench at the start pose, as after a long hover on the ground or
     #: in the air (the arm's weight torque and any mass error already estimated); 'zero' starts

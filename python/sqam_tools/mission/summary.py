@@ -199,7 +199,7 @@ def summarize_run(r, seed: int, use_dob: bool, disturbance, check_every: int) ->
         ring = ring_crossings(r.eef, sc.ring.center, sc.ring.radius, sc.ring.axis_yaw)
     ring_passed = bool(ring["passed"]) if ring is not None else None
     finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(T)))
-    hold = hold_report(log, c_idx, c_dist)
+    hold = hold_report(log, c_idx, c_dist, stall_s=opts.governor_stall_s if opts.governor else 0.0)
     lost_at = lost_control_at(log, q, track, hold)
     min_h, min_distance = float(np.min(log["h_min"])), float(c_dist[worst]) if worst >= 0 else float("inf")
     thrust_min, thrust_max = float(T.min()), float(T.max())
