@@ -26,8 +26,16 @@ All obstacles are pairwise disjoint (bounding circles apart), reach from the gro
 flight band, and keep clear of the start pose and of the target's approach. A scene counts as
 valid when the planner accepts it and its plan reaches the target collision-free
 (:func:`sqam_tools.planner.plan`: start free, target free and within the arm's reach, a path
-found, ``metrics['reached']`` and ``metrics['min_distance_m'] > 0``); an invalid draw is redrawn
-from the next derived seed ``(seed, kind, attempt)``, so a seed always gives the same scene.
+found, ``metrics['reached']`` and ``metrics['min_distance_m'] > 0``) and the mission can be
+flown: the pre-flight check of the robust barrier (:func:`sqam_tools.mission.preflight`, the
+mission's timed targets under :data:`FLIGHT_ENVELOPE`, the largest disturbance of these families
+and of ``config/sweeps/generated.yaml``) finds no passage *blocked*, i.e. narrower than the robot
+plus the barrier's standoff on both sides (a forest's channel between its rows can be: seed 2102's
+first draw leaves 0.775 m between a trunk and a crate for a robot 0.71 m across its rotor discs and
+a 5 cm standoff each side; the controller would stop in front of it and hold, as
+``python/tests/test_generated_missions.py`` shows). An invalid draw is redrawn from the next
+derived seed ``(seed, kind, attempt)``, so a seed always gives the same scene, with and without
+the disturbance.
 
 ``disturbance=True`` adds a ``simulation:`` block (MissionOptions-independent, mission time):
 a side gust perpendicular to the line of flight of 1-2 N peak, a constant horizontal wind up to
@@ -45,6 +53,10 @@ import numpy as np
 from .scenario import Scenario, config_dir, load_scenario, scenario_dict  # noqa: F401 (scenario_dict: re-exported)
 
 KINDS = ("cluttered", "narrow_gap", "forest", "stand")
+#: The disturbance a generated scene must be flyable under (plant terms, mission.preflight's
+#: `envelope`): the largest side gust and wind that ``disturbance=True`` draws (and the maxima of
+#: config/sweeps/generated.yaml, tested).
+FLIGHT_ENVELOPE = {"gust_peak": 2.0, "wind_force": [0.5, 0.0, 0.0]}
 
 ALTITUDE = 1.0          # [m] h_t of every generated scene (the bundled scenes' value)
 STAND_OFFSET = 0.25     # [m] stand centre behind the target along the target heading (the lab scene's)
@@ -216,13 +228,18 @@ def _disturbance(seed: int, kind: str, L: _Layout) -> dict:
 
 
 def _valid(sc: Scenario) -> bool:
+    """The plan reaches the target collision-free and no passage is blocked for the robust
+    barrier under FLIGHT_ENVELOPE (module doc)."""
+    from .mission import preflight
     from .planner import plan
 
     try:
         p = plan(sc)
     except ValueError:
         return False
-    return bool(p.metrics["reached"]) and float(p.metrics["min_distance_m"]) > 0.0
+    if not (bool(p.metrics["reached"]) and float(p.metrics["min_distance_m"]) > 0.0):
+        return False
+    return preflight(sc, envelope=FLIGHT_ENVELOPE, plan=p, thrust=False).flyable
 
 
 def generate_dict(kind: str, seed: int, gap: float = 1.0, disturbance: bool = False, validate: bool = True) -> dict:
@@ -257,7 +274,8 @@ def generate(kind: str, seed: int, gap: float = 1.0, disturbance: bool = False, 
 
     gap: minimum distance [m] between the obstacles' bounding circles (cluttered, stand, and the
     extra cylinders of narrow_gap). disturbance: add the simulation block. validate: False skips
-    the planner check (draws may then be infeasible; for tests of the generator itself).
+    the planner and pre-flight checks and returns the first draw (it may then be infeasible or
+    unflyable; for tests of the generator and of the mission's refusals).
     """
     return load_scenario(generate_dict(kind, seed, gap, disturbance, validate))
 

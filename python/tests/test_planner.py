@@ -390,3 +390,27 @@ def test_settings_defaults_agree_and_are_documented():
         text = doc.read_text()
         for f in _core.LocalPlannerSettings._fields:
             assert f in text, f
+
+
+def test_start_joins_every_nearby_edge_not_only_its_nearest():
+    """forest 2102's first draw (issue 13): the start end-effector's nearest Voronoi edge is the
+    bisector of two trunks 0.61 m apart (less than the vehicle), so with that edge alone
+    (attach_reach = 0, the old join) the route went back behind the start and round the workspace
+    border to the row's opening (12.2 m for a target 4.7 m away). Joined to every edge within
+    1.5 m by a free connector, it heads for the opening. Checked: the route stays ahead of the
+    start, is much shorter, and every point of it (connectors included) is outside every obstacle
+    (inside-outside function, not the planner's clearance)."""
+    from sqam_tools import scenes
+
+    d = scenes.generate_dict("forest", 2102, validate=False)
+    new, old = plan(d), plan(d, global_options={"attach_reach": 0.0})
+    assert old.path.points[:, 0].min() < -1.0            # the old route: behind the start (x < 0)
+    assert new.path.points[:, 0].min() > 0.0
+    assert new.path.length < 0.75 * old.path.length
+    assert new.metrics["reached"] and new.metrics["arc_length_m"] < old.metrics["arc_length_m"]
+    P = new.path.points
+    dense = np.vstack([P[k] + np.linspace(0, 1, 20)[:, None] * (P[k + 1] - P[k]) for k in range(len(P) - 1)])
+    for o, T in zip(new.obstacle_shapes, new.obstacle_poses):
+        assert np.all(st.Superquadric(o[:2], [o[2]]).F(dense, T) > 0.0)
+    with pytest.raises(ValueError, match="attach_reach"):
+        plan(d, global_options={"attach_reach": -1.0})

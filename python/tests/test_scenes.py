@@ -77,3 +77,37 @@ def test_validation_names_the_argument():
         scenes.generate("forest", -1)
     with pytest.raises(ValueError, match="gap = 0"):
         scenes.generate("forest", 1, gap=0)
+
+
+def test_flight_envelope_covers_every_disturbance_draw():
+    """FLIGHT_ENVELOPE (what a generated scene must be flyable under) is the largest gust and
+    wind of the disturbance draws and of the generated campaign's ranges."""
+    from sqam_tools.sweep import campaign_envelope, default_ranges_path, load_ranges
+
+    env = scenes.FLIGHT_ENVELOPE
+    assert campaign_envelope(load_ranges(default_ranges_path("generated"))) == env
+    for seed in range(40):
+        sim = scenes.generate_dict(scenes.KINDS[seed % 4], seed, disturbance=True, validate=False)["simulation"]
+        assert np.linalg.norm(sim["gust"]["peak"]) <= env["gust_peak"] + 1e-9
+        assert np.linalg.norm(sim["wind"]) <= np.linalg.norm(env["wind_force"]) + 1e-9
+
+
+def test_a_passage_narrower_than_robot_and_standoff_is_redrawn():
+    """forest 2102's first draw leaves a trunk and a crate of its rows closer than the robot plus
+    the robust standoff on both sides: the pre-flight check finds it blocked (an independent 2D
+    closest-point distance confirms the passage is that narrow), so the generator redraws; the
+    scene it returns is flyable under the same envelope."""
+    from sqam_tools import mission
+
+    first = scenes.generate_dict("forest", 2102, validate=False)
+    pre = mission.preflight(first, envelope=scenes.FLIGHT_ENVELOPE, thrust=False)
+    assert not pre.flyable and pre.barrier.blocked
+    sc = load_scenario(first)
+    (_, j), (_, k) = pre.barrier.blocked_pairs   # the obstacles squeezing the robot from both sides
+    a, b = sc.obstacles[j], sc.obstacles[k]
+    gap = closest_points(a.sq2(), a.pose2(), b.sq2(), b.pose2()).distance
+    # the rotor discs span 2 (L cos 30 deg + r) = 0.71 m across the hexagon's flats
+    assert 0.0 < gap < 0.71 + 2 * pre.barrier.standoff_m, (a.name, b.name, gap)
+    kept = scenes.generate_dict("forest", 2102)
+    assert kept["obstacles"] != first["obstacles"]
+    assert mission.preflight(kept, envelope=scenes.FLIGHT_ENVELOPE, thrust=False).flyable

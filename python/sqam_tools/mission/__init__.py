@@ -49,8 +49,8 @@ from .ablation import ABLATION_FIELDS, ABLATIONS, ablate, save_ablation
 from .checks import (HOLD_RADIUS_M, HOLD_REASONS, LOST_ERROR_M, LOST_TILT_RAD, GovernorReport, HoldReport,
                      clearance_history, eef_positions, governor_report, hold_report, lost_control_at,
                      ring_crossings)
-from .flight import (LOC_TARGET_ERROR_M, MissionResult, PreflightRefused, barrier_obstacles, barrier_safety,
-                     plant_scenario, preflight_check, run)
+from .flight import (LOC_TARGET_ERROR_M, MissionResult, PreflightRefused, PreflightResult, barrier_obstacles,
+                     barrier_safety, plant_scenario, preflight, preflight_check, run)
 from .io import save
 from .options import MissionOptions, mission_options
 from .plots import animate_mission, plot_histories, plot_top_view, sq_surface_points
@@ -61,10 +61,10 @@ from .targets import MissionTargets, min_jerk, mission_targets, ramped_progress
 __all__ = [
     "ABLATIONS", "ABLATION_FIELDS", "ClosestApproach", "GovernorReport", "HOLD_RADIUS_M", "HOLD_REASONS",
     "HoldReport", "LOC_TARGET_ERROR_M", "LOST_ERROR_M", "LOST_TILT_RAD", "MissionOptions", "MissionResult",
-    "MissionSummary", "MissionTargets", "PreflightRefused", "StepTimes", "TIMING_FIELDS", "ablate",
+    "MissionSummary", "MissionTargets", "PreflightRefused", "PreflightResult", "StepTimes", "TIMING_FIELDS", "ablate",
     "animate_mission", "barrier_obstacles", "barrier_safety", "clearance_history", "eef_positions",
     "governor_report", "hold_report", "lost_control_at", "min_jerk", "mission_options", "mission_targets",
-    "plant_scenario", "plot_histories", "plot_top_view", "preflight_check", "ramped_progress", "ring_crossings",
+    "plant_scenario", "plot_histories", "plot_top_view", "preflight", "preflight_check", "ramped_progress", "ring_crossings",
     "run", "save", "save_ablation", "sq_surface_points", "summarize_run", "summary_without_timing",
     "timing_summary",
 ]

@@ -109,6 +109,38 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     return MissionResult(sc, r.plan, log, summary, r.obstacles, r.phases, r.eef, r.eef_t, opts, r.targets)
 
 
+@dataclass(frozen=True)
+class PreflightResult:
+    """:func:`preflight`: the plan, its timed targets and the two pre-flight checks of a mission
+    (``thrust``: envelope.Preflight, the disturbance envelope against the lateral authority;
+    ``barrier``: envelope.BarrierPreflight, the robust standoff along the targets, None with the
+    HOCBF rows off). ``flyable``: the barrier check found no blocked passage."""
+
+    plan: object
+    targets: MissionTargets
+    thrust: object
+    barrier: object
+
+    @property
+    def flyable(self) -> bool:
+        return self.barrier is None or not self.barrier.blocked
+
+
+def preflight(scenario, settle: float = 5.0, safety: dict | None = None, mission: dict | MissionOptions | None = None,
+              timing: str | None = None, envelope: dict | None = None, plan=None,
+              thrust: bool = True) -> PreflightResult:
+    """The checks :func:`run` makes before it flies, without flying: plan `scenario` (or take
+    `plan`, a planner.Plan of it), time the mission's targets and check them against the
+    barrier's robust standoff under `envelope` (plant terms, as in :func:`run`; default: the
+    scenario's ``simulation:`` block). The arguments are :func:`run`'s; ``thrust=False`` skips the
+    thrust-authority check (``thrust`` is then None)."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    r = _prepare_run(sc, mission_options(mission), settle, safety, 1, None, timing, envelope, lambda msg: None,
+                     plan=plan)
+    _preflight_run(r, False, lambda msg: None, thrust=thrust)
+    return PreflightResult(r.plan, r.targets, r.pre, r.pre_b)
+
+
 @dataclass
 class _Run:
     """What the phases of :func:`run` hand each other (filled in as they go)."""
@@ -139,12 +171,13 @@ class _Run:
         return self.targets.phases
 
 
-def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say) -> _Run:
-    """Plan the scene, time the mission's targets, and size the barrier for the plant."""
+def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, plan=None) -> _Run:
+    """Plan the scene (unless `plan` is given), time the mission's targets, and size the barrier
+    for the plant."""
     from ..planner import plan as make_plan
 
     say(f"planning {sc.name} ...")
-    p = make_plan(sc)
+    p = make_plan(sc) if plan is None else plan
     am = AerialManipulator(sc.robot)
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
     timing = sc.timing if timing is None else timing
@@ -160,13 +193,14 @@ def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, 
     return _Run(sc, opts, p, am, dt, tg, obstacles, ctrl_obstacles, plant, safety, env_info)
 
 
-def _preflight_run(r: _Run, refuse_blocked: bool, say) -> None:
+def _preflight_run(r: _Run, refuse_blocked: bool, say, thrust: bool = True) -> None:
     """The pre-flight checks (thrust authority; the barrier's standoff along the targets)."""
     from ..envelope import barrier_preflight
 
     t, q_t, theta_t, phases = r.targets
-    r.pre = preflight_check(r.am, r.sc, theta_t, r.plant)
-    say(("pre-flight: " if r.pre.ok else "PRE-FLIGHT WARNING: ") + r.pre.message)
+    if thrust:
+        r.pre = preflight_check(r.am, r.sc, theta_t, r.plant)
+        say(("pre-flight: " if r.pre.ok else "PRE-FLIGHT WARNING: ") + r.pre.message)
     r.pre_b = barrier_preflight(r.am, r.safety, t, q_t, theta_t, r.ctrl_obstacles) \
         if r.safety.get("barrier_enabled", True) else None
     if r.pre_b is not None:

@@ -195,11 +195,19 @@ def target_clearance(chk, z_target, cutoff: float = 1.0) -> float:
 
 
 def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, penalty: float = 100.0,
-                   border_factor: float = 1.5, n_boundary: int = 32) -> PathCost:
+                   border_factor: float = 1.5, n_boundary: int = 32, attach_reach: float = 1.5, avoid=()) -> PathCost:
     """The global search's body-aware cost (voronoi.PathCost): min clearance = the vehicle's
     footprint radius (rotor distance + disc radius), arm zone = 1.2 x arm reach (graph distance
     to the target within which only the arm has to enter), clearance from polygonized obstacle
-    boundaries."""
+    boundaries; start and goal join every Voronoi edge within `attach_reach` [m] by a free
+    connector (0: their nearest edge only). avoid: discs (x, y, r) [m] whose graph pieces cost as
+    if the body did not fit there (:func:`plan`'s route repair round a place where the local
+    planner stalled)."""
+    if not (np.isfinite(attach_reach) and attach_reach >= 0.0):
+        raise ValueError(f"global_options.attach_reach = {attach_reach!r}: expected a finite distance >= 0 [m]")
+    avoid = np.asarray(list(avoid), float).reshape(-1, 3)
+    if not np.all(np.isfinite(avoid)) or np.any(avoid[:, 2] <= 0):
+        raise ValueError(f"global_options.avoid = {avoid.tolist()!r}: expected discs (x, y, r) [m] with r > 0")
     r_body = footprint_radius(cfg)
     if arm_zone is None:
         arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
@@ -224,9 +232,53 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
                 if inner.any():
                     d[inner] = np.where(sq.F(mid[near][inner], T) < 0.0, -1.0, d[inner])
                 out[near] = np.minimum(out[near], d)
+        for x, y, r in avoid:  # below the footprint (penalized), never negative (not dropped)
+            inside = np.hypot(mid[:, 0] - x, mid[:, 1] - y) < r
+            out[inside] = np.minimum(out[inside], 0.5 * r_body)
         return out
 
-    return PathCost(clearance, r_body, arm_zone, penalty, border_factor)
+    return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach))
+
+
+ROUTE_REPAIRS = 2          # re-routes round a place where the local planner stalled
+ROUTE_REPAIR_RADIUS = 0.6  # [m] radius of the disc whose graph pieces a repair costs as blocked
+
+
+class _Attempt:
+    """A route and the local planner's run along it, ranked by :meth:`rank`."""
+
+    def __init__(self, opts, path, approach, u_via, s_via, s, z, u, info, geom, target, margin):
+        self.opts, self.path, self.approach, self.u_via, self.s_via = opts, path, approach, u_via, s_via
+        self.s, self.z, self.u, self.info = s, z, u, info
+        eef = geom.eef_many(z)
+        self.end = eef[-1]
+        ok, self.end_error, _ = metrics.reached(self.end, target)
+        self.min_distance = float(info["min_distance"])
+        self.ok = bool(ok and str(info["status"]) == "solved" and self.min_distance > 0.0)
+        self.clear = self.ok and self.min_distance >= margin
+        self._margin = margin
+        self.length = float(np.linalg.norm(np.diff(eef[:, :2], axis=0), axis=1).sum())
+
+    def rank(self):
+        """Reaching collision-free first, then the local planner's min distance up to d', then
+        the shorter end-effector path; failed attempts by how near the target they end."""
+        if self.ok:
+            return (1, min(self.min_distance, self._margin), -self.length)
+        return (0, -self.end_error, 0.0)
+
+
+def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok):
+    """The global route (body-aware Dijkstra on the Voronoi graph, global_options `opts`), its
+    straight approach and the via points of eq. 10a."""
+    cost = body_path_cost(cfg, obst_shapes, obst_poses, **opts)
+    try:
+        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost)
+    except ValueError as exc:
+        raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
+                         f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
+    points, approach = approach_splice(path.points, sc.target, vo.approach_length, cost.clearance, body_ok, 0.04)
+    u_via, s_via = attracting_poses(points, eef0, sc.target, vo)
+    return path, approach, u_via, s_via
 
 
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
@@ -268,24 +320,51 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     t_check = time.perf_counter()
     diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
     eef0 = np.asarray(am.planar_eef(sc.start), float)
-    cost = body_path_cost(cfg, obst_shapes, obst_poses, **(global_options or {}))
-    try:
-        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost)
-    except ValueError as exc:
-        raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
-                         f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
     vo = via or ViaOptions()
+    geom = PlanarKinematics.from_config(cfg)
 
     def body_ok(pts):
         """The robot in the reach check's posture, end-effector on pts with the target heading, keeps d'."""
         Z = np.array([body_pose_for_eef(cfg, [x, y, sc.target[2]], z_reach[3], z_reach[4]) for x, y in pts])
         return bool(chk.min_distances(Z, 2.0 * st.margin).min() >= st.margin)
 
-    points, approach = approach_splice(path.points, sc.target, vo.approach_length, cost.clearance, body_ok, 0.04)
-    u_via, s_via = attracting_poses(points, eef0, sc.target, vo)
-    t_global = time.perf_counter()
-    s, z, u, info = (local_planner or run_local)(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, st, planner)
-    t_local, c_local = time.perf_counter(), time.thread_time()
+    spent = [0.0, 0.0]  # wall time of the global routes and of the local planner runs [s]
+
+    def attempt(opts):
+        """One global route (global_options `opts`) and the local planner along it."""
+        ta = time.perf_counter()
+        path, approach, u_via, s_via = _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok)
+        tb = time.perf_counter()
+        s, z, u, info = (local_planner or run_local)(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, st,
+                                                     planner)
+        spent[0] += tb - ta
+        spent[1] += time.perf_counter() - tb
+        return _Attempt(opts, path, approach, u_via, s_via, np.array(s), np.array(z), np.array(u), info, geom,
+                        sc.target, float(st.margin))
+
+    # Candidate routes (docs/planner.md "Route selection"): start and goal joined to every edge
+    # near them (the default) and, unless that plan reaches the target keeping d', joined to their
+    # nearest edge only; the better plan wins (reaching the target collision-free first, then
+    # clearance up to d', then the shorter end-effector path). Where neither reaches the target
+    # because the local planner stalls away from it, the graph pieces round the stall are costed
+    # as blocked and the search runs again (route repair, up to ROUTE_REPAIRS times).
+    base = dict(global_options or {})
+    best = attempt(base)
+    tries = 1
+    if not best.clear and base.get("attach_reach", 1.0) > 0.0:
+        best = max(best, attempt({**base, "attach_reach": 0.0}), key=_Attempt.rank)
+        tries += 1
+    for _ in range(ROUTE_REPAIRS):
+        if best.ok or best.end_error <= ROUTE_REPAIR_RADIUS:
+            break
+        stall = (float(best.end[0]), float(best.end[1]), ROUTE_REPAIR_RADIUS)
+        best = max(best, attempt({**best.opts, "avoid": [*best.opts.get("avoid", ()), stall]}), key=_Attempt.rank)
+        tries += 1
+    path, approach, u_via, s_via, s, z, u, info = (best.path, best.approach, best.u_via, best.s_via, best.s, best.z,
+                                                   best.u, best.info)
+    t_global = t_check + spent[0]
+    t_local = t_global + spent[1]
+    c_local = time.thread_time()
 
     # The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
     # s, uniformly, so the controller's targets move continuously into the settled state; the
@@ -300,7 +379,6 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
         s_out[:n_path] *= 1.0 - settle_fraction
         s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
     z_out, u_out = z, u
-    geom = PlanarKinematics.from_config(cfg)
     eef = geom.eef_many(z_out)
     poses = geom.sq_poses_many(z_out)
     timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
@@ -309,6 +387,8 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     info["settle_shift_m"] = settle_shift
     info["margin_m"] = float(st.margin)
     info["straight_approach"] = bool(approach)
+    info["route_options"] = {k: v for k, v in best.opts.items() if k in ("attach_reach", "avoid")}
+    info["route_tries"] = tries
     info["target_clearance_m"] = c_t
     info["flight_band_m"] = po.band
     info["obstacles_in_plane"] = po.names

@@ -252,9 +252,33 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
     return nodes, uniq, np.array([inner_of[k] for k in uniq], bool)
 
 
-def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: int = 16, tie: float = 1e-3):
+def _edge_feet(nodes, segs, x, reach: float, allowed=None) -> np.ndarray:
+    """The closest point of x on every graph segment (the unsplit Voronoi edges; `allowed`: a
+    mask) within `reach` [m] of x: (k, 2), nearest first."""
+    if not segs or reach <= 0.0:
+        return np.zeros((0, 2))
+    S = np.asarray(segs)
+    N = np.asarray(nodes)
+    p, d = N[S[:, 0]], N[S[:, 1]] - N[S[:, 0]]
+    t = np.clip(np.einsum("ka,ka->k", x - p, d) / np.maximum(np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)
+    feet = p + t[:, None] * d
+    dist = np.linalg.norm(feet - x, axis=1)
+    keep = dist <= reach
+    if allowed is not None:
+        keep &= np.asarray(allowed, bool)
+    order = np.nonzero(keep)[0]
+    return feet[order[np.argsort(dist[order])]]
+
+
+def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: int = 16, tie: float = 1e-3,
+            extra=None):
     """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
     there, link x to the foot.
+
+    extra ((k, 2) points on the graph, e.g. :func:`_edge_feet` of the unsplit edges): x is also
+    joined, by a free straight connector, to the segment holding each of them (at that point),
+    so the search can leave x towards every edge near it and not only along its nearest one
+    (a start between two rows of trunks, its nearest edge leading back between them).
 
     free(x, foot) -> bool (optional): whether the straight connector is collision-free. When
     the nearest connector is not (it crosses an obstacle, e.g. a wall between x and its nearest
@@ -282,7 +306,14 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     # other attachments as near (to `tie`) at a different place (not a piece sharing the foot)
     near = np.nonzero((dist <= dist[k] + tie) & (np.linalg.norm(feet - feet[k], axis=1) > piece))[0]
     near = np.r_[k, near]
-    if free is None or (len(near) == 1 and free(x, feet[k])):
+    via = []  # the segments holding the `extra` points (x's foot on such a segment is that point)
+    for f in (np.zeros((0, 2)) if extra is None else np.asarray(extra, float).reshape(-1, 2)):
+        off = np.linalg.norm(p + np.clip(np.einsum("ka,ka->k", f - p, d) / np.maximum(
+            np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)[:, None] * d - f, axis=1)
+        hold = [int(kk) for kk in np.nonzero(off <= 1e-7)[0] if np.linalg.norm(feet[kk] - f) <= 1e-6]
+        if hold and hold[0] not in near and hold[0] not in via:
+            via.append(hold[0])
+    if free is None or (len(near) == 1 and not via and free(x, feet[k])):
         foot = feet[k]
         u, v = segs.pop(k)
         f = len(nodes)
@@ -301,6 +332,7 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
             cands.append(int(kk))
             if len(cands) == k_alt:
                 break
+    cands += [kk for kk in via if kk not in cands and free(x, feet[kk])]
     if not cands:
         raise ValueError(f"no collision-free straight connection from {np.round(x, 3).tolist()} to the Voronoi graph")
     xi = len(nodes)
@@ -371,6 +403,9 @@ class PathCost:
     penalty: float = 100.0
     border_factor: float = 1.5
     piece: float = 0.1
+    #: [m] start and goal are also joined to every Voronoi edge within this distance whose
+    #: straight connector is free (:func:`_attach` ``extra``), not only to their nearest edge
+    attach_reach: float = 1.5
 
 
 def _chain(nodes, segs, a: int, b: int, piece: float) -> None:
@@ -411,6 +446,11 @@ def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = 
         if not segs:
             continue
         if cost is not None:
+            P0 = np.array(nodes)
+            su, sv = np.array(segs).T
+            edge_ok = ~_on_border(P0, su, sv, ws) & ~inner
+            extra_s = _edge_feet(nodes, segs, start, cost.attach_reach, edge_ok)
+            extra_g = _edge_feet(nodes, segs, goal, cost.attach_reach, edge_ok)
             segs, inner = _split(nodes, segs, cost.piece, inner)
             P0 = np.array(nodes)
             su, sv = np.array(segs).T
@@ -419,13 +459,13 @@ def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = 
             free = _connector_check(cost)
             n_before = len(segs)
             inner_set = {sg for sg, fl in zip(segs, inner) if fl}
-            s = _attach(nodes, segs, start, interior if interior.any() else None, free, cost.piece)
+            s = _attach(nodes, segs, start, interior if interior.any() else None, free, cost.piece, extra=extra_s)
             if len(segs) == n_before + 2:
                 interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
             else:  # joined at several segments: the masks of the new list
                 su, sv = np.array(segs).T
                 interior = ~_on_border(np.array(nodes), su, sv, ws) & ~np.array([sg in inner_set for sg in segs])
-            g = _attach(nodes, segs, goal, interior if interior.any() else None, free, cost.piece)
+            g = _attach(nodes, segs, goal, interior if interior.any() else None, free, cost.piece, extra=extra_g)
             if len(diagram.groups or ()) == 1:  # lone site: the straight segment is a candidate too
                 _chain(nodes, segs, s, g, cost.piece)
         else:
