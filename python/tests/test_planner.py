@@ -270,7 +270,8 @@ def test_adaptive_margin_options_are_validated():
 def test_straight_approach_along_the_target_heading(plans):
     """The last approach_length metres of the via points lie on the line that ends at the target
     along its heading (an independent line check), and the approach keeps more clearance than
-    the Voronoi end it replaces on lab (0.0315 -> 0.0467 m) and pillars."""
+    the Voronoi end it replaces on pillars (0.046 -> 0.065 m) and no less on lab (the goal joined
+    to every edge near it, its Voronoi end is already this line's clearance: 0.0467 m both)."""
     from sqam_tools.planner import ViaOptions
 
     L = ViaOptions().approach_length
@@ -287,10 +288,10 @@ def test_straight_approach_along_the_target_heading(plans):
         cross = rel[on, 0] * dirn[1] - rel[on, 1] * dirn[0]
         assert np.abs(cross).max() < 1e-9, name                     # on the line
         assert np.all(along[on] <= 1e-9), name                      # behind the target
-    for name in ("lab", "pillars"):
+    for name, gain in (("lab", -1e-9), ("pillars", 0.004)):
         off = plan(name, via=ViaOptions(approach_length=0.0))
         assert not off.info["straight_approach"]
-        assert plans[name].metrics["min_distance_m"] > off.metrics["min_distance_m"] + 0.004, name
+        assert plans[name].metrics["min_distance_m"] > off.metrics["min_distance_m"] + gain, name
         assert plans[name].metrics["reached"] and off.metrics["reached"]
 
 
