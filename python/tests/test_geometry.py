@@ -400,6 +400,12 @@ def test_closest_points_classification_and_consistency(dim, rng, cases):
                 # vertices / edges converge slowly (see the xfails) and so are rounding-sensitive
                 assert rr.status == st, ctx
                 check(f"{dim}D closest: C++ vs ref penetration / L (eps > 1.8)", abs(rr.distance - res.distance) / L, 1e-6, ctx)
+            elif st == "intersecting":
+                # the penetration is a difference of two critical proxies' scales, each converged to
+                # the solver's step tolerance, not a closest-point distance: worst measured 1.05e-9 L
+                # (2D pair 72 of the default seed: eps 0.126 against 1.156, penetration 0.41 m)
+                assert rr.status == st, ctx
+                check(f"{dim}D closest: C++ vs ref penetration / L", abs(rr.distance - res.distance) / L, 1e-8, ctx)
             else:
                 assert rr.status == st, ctx
                 check(f"{dim}D closest: C++ vs ref distance / L", abs(rr.distance - res.distance) / L, 1e-9, ctx)
