@@ -176,7 +176,9 @@ def test_phases_cover_the_flight_in_order_and_targets_do_not_jump(flights):
     # the flight ends with the phases plus the time the targets' governor waited (docs/mission.md)
     extra = res.summary["governor"]["extra_s"]
     assert 0.0 <= extra < 5.0
-    assert abs(t1[-1] + extra - (data["t"][-1] + (data["t"][1] - data["t"][0]))) < 1e-6
+    # (the timed mission has round(total / dt) samples: its end is within dt / 2 of the phases')
+    dt = data["t"][1] - data["t"][0]
+    assert abs(t1[-1] + extra - (data["t"][-1] + dt)) <= 0.5 * dt + 1e-9
     dt = data["t"][1] - data["t"][0]
     for key in ("q_t", "theta_t"):
         x = data[key].copy()
@@ -283,13 +285,16 @@ def test_cli_summary_equals_the_api_summary(flights, tmp_path, capsys):
 
 
 def test_plan_holds_the_start_heading_along_the_start_connector():
-    """The lab plan's start connector points back over the vehicle (120 deg): following it made
-    psi swing to ~2.1 rad and back (docs/planner.md); holding the start heading along it keeps
-    psi small with the same end-effector path and clearance."""
+    """Joined to its nearest edge only (attach_reach = 0, the join before issue 13's route work),
+    the lab plan's start connector points back over the vehicle (120 deg): following it made psi
+    swing to ~2.1 rad and back (docs/planner.md); holding the start heading along it keeps psi
+    small with the same end-effector path and clearance."""
     from sqam_tools.planner import plan
     from sqam_tools.planner.local import ViaOptions
 
-    held, follow = plan("lab"), plan("lab", via=ViaOptions(hold_start_heading=False))
+    nearest = {"attach_reach": 0.0}
+    held = plan("lab", global_options=nearest)
+    follow = plan("lab", via=ViaOptions(hold_start_heading=False), global_options=nearest)
     assert held.path.points[1, 1] - held.path.points[0, 1] > 0.5      # the connector heads north-west
     assert np.abs(held.z_sys[:, 2]).max() < 0.5
     assert follow.z_sys[:, 2].max() > 1.5

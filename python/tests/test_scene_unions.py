@@ -295,8 +295,9 @@ def _path_min_F(p):
 def test_start_behind_a_wall_joins_the_graph_without_crossing_it(monkeypatch):
     """The window scene without its column: the start's nearest edge is the bisector between
     the wall and the ring stand, behind the wall; its straight connector would cross the wall
-    (checked: with every connector declared free the path does), so the start joins the graph
-    at the nearest free connectors instead."""
+    (checked: with every connector declared free and the start joined to its nearest edge only,
+    attach_reach = 0, the path does), so the start joins the graph at the nearest free
+    connectors instead."""
     raw = _raw("window")
     raw["obstacles"] = [o for o in raw["obstacles"] if o["name"] != "column"]
     p = plan(raw)
@@ -305,7 +306,7 @@ def test_start_behind_a_wall_joins_the_graph_without_crossing_it(monkeypatch):
     from sqam_tools.planner import voronoi
 
     monkeypatch.setattr(voronoi, "_connector_check", lambda cost, step=0.02: (lambda x, foot: True))
-    assert _path_min_F(plan(raw, compute_metrics=False)) < 0.0
+    assert _path_min_F(plan(raw, compute_metrics=False, global_options={"attach_reach": 0.0})) < 0.0
 
 
 def test_target_midway_between_two_edges_joins_both(union_plans):
