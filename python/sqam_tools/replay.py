@@ -255,20 +255,25 @@ def page_data(rep: Replay) -> tuple[dict, dict, dict]:
     fig = go.Figure()
     traces = {"obstacles": [], "robot": [], "closest": None}
     light = dict(ambient=0.55, diffuse=0.8, specular=0.15, roughness=0.6)
-    for name, V in zip(rep.obstacle_names, obs_world):
+    c = rep.closest or closest_pairs(rep)
+    i0, j0 = int(c["robot"][0]), int(c["obstacle"][0])  # the figure shows frame 0 as the script would draw it
+    for o, (name, V) in enumerate(zip(rep.obstacle_names, obs_world)):
         traces["obstacles"].append(len(fig.data))
         fig.add_trace(go.Mesh3d(x=_r(V[:, 0]), y=_r(V[:, 1]), z=_r(V[:, 2]), i=obs_tri[:, 0].tolist(),
-                                j=obs_tri[:, 1].tolist(), k=obs_tri[:, 2].tolist(), color=OBSTACLE_COLOUR,
+                                j=obs_tri[:, 1].tolist(), k=obs_tri[:, 2].tolist(),
+                                color=HIGHLIGHT_OBSTACLE if o == j0 else OBSTACLE_COLOUR,
                                 flatshading=False, lighting=light, name=name, hoverinfo="name", showlegend=False))
     P0 = rep.body_poses[0]
     for b, (name, V) in enumerate(zip(rep.robot_names, robot_local)):
         W = V @ P0[b, :3, :3].T + P0[b, :3, 3]
         traces["robot"].append(len(fig.data))
         fig.add_trace(go.Mesh3d(x=_r(W[:, 0]), y=_r(W[:, 1]), z=_r(W[:, 2]), i=tri[:, 0].tolist(),
-                                j=tri[:, 1].tolist(), k=tri[:, 2].tolist(), color=ROBOT_COLOURS[b],
+                                j=tri[:, 1].tolist(), k=tri[:, 2].tolist(),
+                                color=HIGHLIGHT_ROBOT if b == i0 else ROBOT_COLOURS[b],
                                 flatshading=False, lighting=light, name=name, hoverinfo="name", showlegend=False))
     traces["closest"] = len(fig.data)
-    fig.add_trace(go.Scatter3d(x=[None, None], y=[None, None], z=[None, None], mode="lines+markers",
+    seg = np.array([c["p_robot"][0], c["p_obstacle"][0]]) if i0 >= 0 else np.full((2, 3), np.nan)
+    fig.add_trace(go.Scatter3d(x=_r(seg[:, 0]), y=_r(seg[:, 1]), z=_r(seg[:, 2]), mode="lines+markers",
                                line=dict(color=HIGHLIGHT_ROBOT, width=6), marker=dict(size=3, color=HIGHLIGHT_ROBOT),
                                name="closest pair", hoverinfo="name"))
     for pth in rep.paths:
@@ -294,7 +299,6 @@ def page_data(rep: Replay) -> tuple[dict, dict, dict]:
                    aspectratio=dict(x=1.0, y=span[1] / span[0], z=span[2] / span[0]),
                    camera=dict(eye=dict(x=-0.95, y=-1.1, z=0.7))))
     hist = _history_figure(rep)
-    c = rep.closest or closest_pairs(rep)
     poses = np.concatenate([rep.body_poses[:, :, :3, :3].reshape(len(rep.t), 8, 9),
                             rep.body_poses[:, :, :3, 3]], axis=2)
     data = {
@@ -366,9 +370,14 @@ def plotly_js() -> str:
 
 def render_html(rep: Replay) -> str:
     """The self-contained page (plotly.js embedded, nothing fetched)."""
+    import base64
+
     data, fig3, fig2 = page_data(rep)
+    png = base64.b64encode(preview_png(fig3)).decode("ascii")
+    img = (f'<img id="preview" alt="the scene at t = {float(rep.t[0]):.2f} s: a static preview while the interactive '
+           f'view loads" src="data:image/png;base64,{png}">')
     html = _TEMPLATE
-    for key, value in (("@@TITLE@@", _escape(rep.title)), ("@@PLOTLYJS@@", plotly_js()),
+    for key, value in (("@@TITLE@@", _escape(rep.title)), ("@@PREVIEW@@", img), ("@@PLOTLYJS@@", plotly_js()),
                        ("@@DATA@@", json_script(data)), ("@@FIG3D@@", json_script(fig3)),
                        ("@@FIG2D@@", json_script(fig2 if fig2 is not None else "null")), ("@@SCRIPT@@", _SCRIPT)):
         html = html.replace(key, value, 1)
@@ -405,6 +414,90 @@ def body_poses_of(data: dict) -> np.ndarray:
     return T
 
 
+# -- the static preview (the page's first paint) ------------------------------------------------
+
+PREVIEW_PX = (1160, 620)   # [px] size of the preview image: the scene's area in a 1400 x 950 window
+PREVIEW_EYE_FOV = 45.0     # [deg] vertical field of view of plotly's 3D camera (gl3d's perspective)
+PREVIEW_ZOOM = 1.4         # matplotlib's box zoom that frames the scene about as plotly's camera does
+
+
+def preview_png(fig3: dict, px=PREVIEW_PX) -> bytes:
+    """A static picture of the 3D figure dict ``fig3`` (as :func:`page_data` builds it: frame 0),
+    drawn by matplotlib's 3D axes, shown until plotly has drawn the interactive scene.
+
+    Why: plotly.js is 4.8 MB of JavaScript and its WebGL scene renders in software on a GPU-less
+    machine; together they take seconds before anything of the scene shows (docs/replay.md,
+    measured). The preview is drawn from the same figure (mesh traces with their colours, the line
+    traces, the axis ranges, aspect ratio and camera), so it shows what the interactive view will.
+    Faces are shaded like a Lambert surface lit from the camera and depth-sorted by matplotlib
+    (one collection, so the sort is global)."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from matplotlib.colors import to_rgb
+
+    sc = fig3["layout"]["scene"]
+    rng = [sc[a]["range"] for a in ("xaxis", "yaxis", "zaxis")]
+    ar = sc["aspectratio"]
+    eye = np.array([sc["camera"]["eye"][a] for a in "xyz"], float)
+    dpi = 100
+    fig = plt.figure(figsize=(px[0] / dpi, px[1] / dpi), dpi=dpi)
+    ax = fig.add_axes([0, 0, 1, 1], projection="3d")
+    ax.set_proj_type("persp", focal_length=1.0 / np.tan(np.radians(PREVIEW_EYE_FOV) / 2))
+    ax.view_init(elev=np.degrees(np.arctan2(eye[2], np.hypot(eye[0], eye[1]))),
+                 azim=np.degrees(np.arctan2(eye[1], eye[0])))
+    ax.set_box_aspect((ar["x"], ar["y"], ar["z"]), zoom=PREVIEW_ZOOM)
+    light = eye / np.linalg.norm(eye)
+    polys, colours = [], []
+    for tr in fig3["data"]:
+        if tr.get("type") != "mesh3d":
+            continue
+        V = np.c_[tr["x"], tr["y"], tr["z"]].astype(float)
+        F = np.c_[tr["i"], tr["j"], tr["k"]]
+        P = V[F]                                       # (F, 3, 3) triangles
+        n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+        n *= np.sign(np.sum(n * (P.mean(axis=1) - V.mean(axis=0)), axis=1))[:, None]  # outward (convex SQ)
+        ln = np.linalg.norm(n, axis=1)
+        keep = ln > 1e-12                              # the grid's poles give degenerate triangles
+        n = n[keep] / ln[keep, None]
+        shade = np.clip(0.55 + 0.6 * np.clip(n @ light, 0.0, 1.0), 0.0, 1.15)
+        polys.append(P[keep])
+        colours.append(np.clip(np.array(to_rgb(tr["color"]))[None, :] * shade[:, None], 0.0, 1.0))
+    if polys:
+        c = np.concatenate(colours)  # edges in the face colour: no seams between the triangles
+        ax.add_collection3d(Poly3DCollection(np.concatenate(polys), facecolors=c, edgecolors=c, linewidths=0.3))
+    for tr in fig3["data"]:
+        if tr.get("type") != "scatter3d":
+            continue
+        x, y, z = (np.array([np.nan if v is None else v for v in tr[a]], float) for a in "xyz")
+        line = tr.get("line", {})
+        style = {"solid": "-", "dot": ":", "dash": "--"}.get(line.get("dash", "solid"), "-")
+        label = tr.get("name") if tr.get("showlegend", True) else None
+        if "lines" in tr.get("mode", "lines"):
+            ax.plot(x, y, z, style, color=line.get("color", "k"), lw=0.5 * line.get("width", 2), label=label)
+            label = None
+        if "markers" in tr.get("mode", ""):
+            ax.plot(x, y, z, "o", color=tr.get("marker", {}).get("color", "k"), ms=4, label=label)
+    ax.set_xlim(*rng[0])
+    ax.set_ylim(*rng[1])
+    ax.set_zlim(*rng[2])
+    for a, name in zip((ax.xaxis, ax.yaxis, ax.zaxis), ("xaxis", "yaxis", "zaxis")):
+        a.set_pane_color((0.898, 0.925, 0.965, 1.0))   # plotly's default scene background
+        a.label.set_text(sc[name].get("title", {}).get("text", "") if isinstance(sc[name].get("title"), dict)
+                         else sc[name].get("title", ""))
+    ax.tick_params(labelsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", fontsize=8, frameon=False)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, facecolor="white")
+    plt.close(fig)
+    return buf.getvalue()
+
+
 _TEMPLATE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>@@TITLE@@ - sqam replay</title>
 <style>
@@ -414,7 +507,10 @@ _TEMPLATE = """<!DOCTYPE html>
  header h1 { font-size: 17px; margin: 0 0 2px 0; }
  header p { font-size: 12px; margin: 0; color: #444; }
  #main { display: flex; flex: 1 1 auto; min-height: 300px; }
- #scene { flex: 1 1 auto; min-width: 0; }
+ #view { flex: 1 1 auto; min-width: 0; position: relative; }
+ #scene { position: absolute; inset: 0; }
+ #preview { position: absolute; inset: 0; width: 100%; height: 100%; object-fit: contain; background: white; }
+ #loading { position: absolute; left: 10px; bottom: 8px; font-size: 12px; color: #666; background: rgba(255,255,255,0.8); }
  #panel { flex: 0 0 240px; padding: 8px 10px; font-size: 13px; border-left: 1px solid #ddd; overflow: auto; }
  #panel table { border-collapse: collapse; width: 100%; }
  #panel p { margin: 8px 0 2px 0; }
@@ -426,10 +522,10 @@ _TEMPLATE = """<!DOCTYPE html>
  .bar { display: inline-block; height: 8px; background: #1f77b4; vertical-align: middle; }
  .warn { color: #d62728; font-weight: bold; }
 </style>
-<script type="text/javascript">@@PLOTLYJS@@</script>
 </head><body>
 <header><h1 id="title"></h1><div id="info"></div></header>
-<div id="main"><div id="scene"></div><div id="panel"></div></div>
+<div id="main"><div id="view"><div id="scene"></div>@@PREVIEW@@<div id="loading">loading the interactive 3D view&hellip;</div></div>
+<div id="panel"></div></div>
 <div id="controls"><button id="play" type="button">Play</button>
  <input id="slider" type="range" min="0" max="0" value="0" step="1" aria-label="time">
  <span id="time"></span>
@@ -440,22 +536,27 @@ _TEMPLATE = """<!DOCTYPE html>
 <script type="application/json" id="replay-fig3d">@@FIG3D@@</script>
 <script type="application/json" id="replay-fig2d">@@FIG2D@@</script>
 <script type="text/javascript">@@SCRIPT@@</script>
+<script type="text/plain" id="plotly-js">@@PLOTLYJS@@</script>
 </body></html>
 """
 
-# The page's script: transforms the shared local vertices by the frame's body poses (w = R v + p)
-# and restyles the robot traces, the closest-pair segment and the highlight colours; moves the
-# history plot's cursor; fills the panel. window.sqamReplay is its interface (tests use it).
+# The page's script. It first fills the header, the panel and the slider from the embedded data
+# (no plotly needed: the page is readable, with the static preview of frame 0, before plotly.js is
+# even compiled), then loads plotly.js from its inert <script type="text/plain"> element, draws the
+# 3D scene (built at frame 0 with frame 0's closest pair, so nothing is restyled to show it), then
+# the history plot. On a frame change it transforms the shared local vertices by the frame's body
+# poses (w = R v + p) and restyles the robot traces, the closest-pair segment and the highlight
+# colours; moves the history plot's cursor; fills the panel. window.sqamReplay is its interface
+# (tests and benchmarks/bench_replay.py use it): `ready` once both plots are drawn at the current
+# frame, `sceneReady` once the 3D scene is, `marks` the times [ms] of each step.
 _SCRIPT = r"""
 (function () {
   'use strict';
   const D = JSON.parse(document.getElementById('replay-data').textContent);
-  const F3 = JSON.parse(document.getElementById('replay-fig3d').textContent);
-  const F2 = JSON.parse(document.getElementById('replay-fig2d').textContent);
   const K = D.t.length, NB = D.robot_names.length;
   const scene = document.getElementById('scene'), hist = document.getElementById('history');
   const slider = document.getElementById('slider'), playBtn = document.getElementById('play');
-  const api = { data: D, frame: -1, ready: false, renders: 0 };
+  const api = { data: D, frame: -1, ready: false, sceneReady: false, renders: 0, marks: { script: performance.now() } };
   window.sqamReplay = api;
   document.getElementById('title').textContent = D.title;
   document.getElementById('info').innerHTML = D.info.map(function (s) {
@@ -504,27 +605,35 @@ _SCRIPT = r"""
     document.getElementById('panel').innerHTML = html;
   }
 
-  let pending = null, busy = false, shownPair = [-2, -2];
-  function render(k) {
+  // What each plot shows now: the figures are built at frame 0 (poses, closest pair, cursor).
+  const c0 = D.closest;
+  let sceneOn = false, histOn = false, sceneFrame = 0, histFrame = 0, shownPair = [c0.robot[0], c0.obstacle[0]];
+  let pending = null, busy = false;
+  function render(k) {  // draws frame k where it is not drawn yet; cheap when all is in sync
     busy = true;
-    const xs = [], ys = [], zs = [], idx = [];
-    for (let b = 0; b < NB; b++) { const w = worldVertices(k, b); xs.push(w[0]); ys.push(w[1]); zs.push(w[2]); idx.push(D.traces.robot[b]); }
+    const done = [];
     const c = D.closest, i = c.robot[k], j = c.obstacle[k];
-    if (i >= 0) {
-      xs.push([c.p_robot[k][0], c.p_obstacle[k][0]]); ys.push([c.p_robot[k][1], c.p_obstacle[k][1]]);
-      zs.push([c.p_robot[k][2], c.p_obstacle[k][2]]); idx.push(D.traces.closest);
+    if (sceneOn && sceneFrame !== k) {
+      const xs = [], ys = [], zs = [], idx = [];
+      for (let b = 0; b < NB; b++) { const w = worldVertices(k, b); xs.push(w[0]); ys.push(w[1]); zs.push(w[2]); idx.push(D.traces.robot[b]); }
+      if (i >= 0) {
+        xs.push([c.p_robot[k][0], c.p_obstacle[k][0]]); ys.push([c.p_robot[k][1], c.p_obstacle[k][1]]);
+        zs.push([c.p_robot[k][2], c.p_obstacle[k][2]]); idx.push(D.traces.closest);
+      }
+      done.push(Plotly.restyle(scene, { x: xs, y: ys, z: zs }, idx));
+      sceneFrame = k;
     }
-    const done = [Plotly.restyle(scene, { x: xs, y: ys, z: zs }, idx)];
-    if (i !== shownPair[0] || j !== shownPair[1]) {  // recolour only when the closest pair changes
+    if (sceneOn && (i !== shownPair[0] || j !== shownPair[1])) {  // recolour only when the closest pair changes
       const colours = [], cidx = [];
       for (let b = 0; b < NB; b++) { colours.push(b === i ? D.highlight.robot : D.robot_colours[b]); cidx.push(D.traces.robot[b]); }
       D.traces.obstacles.forEach(function (ti, o) { colours.push(o === j ? D.highlight.obstacle : D.obstacle_colour); cidx.push(ti); });
       done.push(Plotly.restyle(scene, { color: colours }, cidx));
       shownPair = [i, j];
     }
-    if (F2 && D.history_cursor_shape !== null) {
+    if (histOn && histFrame !== k && D.history_cursor_shape !== null) {
       const s = 'shapes[' + D.history_cursor_shape + ']', u = {}; u[s + '.x0'] = D.t[k]; u[s + '.x1'] = D.t[k];
       done.push(Plotly.relayout(hist, u));
+      histFrame = k;
     }
     panel(k);
     slider.value = String(k);
@@ -532,7 +641,7 @@ _SCRIPT = r"""
     api.frame = k;
     return Promise.all(done).then(function () {
       api.renders++; busy = false;
-      if (pending !== null) { const n = pending; pending = null; if (n !== api.frame) return render(n); }
+      if (pending !== null) { const n = pending; pending = null; return render(n); }
     });
   }
   function setFrame(k) {
@@ -573,14 +682,58 @@ _SCRIPT = r"""
     if (e.key === 'ArrowLeft') { stop(); setFrame(api.frame - 1); }
   });
 
-  const config = { responsive: true, displaylogo: false };
-  const made = [Plotly.newPlot(scene, F3.data, F3.layout, config)];
-  if (F2) made.push(Plotly.newPlot(hist, F2.data, F2.layout, config));
-  else hist.style.display = 'none';
-  Promise.all(made).then(function () {
-    if (F2) hist.on('plotly_click', function (ev) { if (ev.points.length) { stop(); setFrame(frameAt(ev.points[0].x)); } });
-    return setFrame(0);
-  }).then(function () { api.ready = true; api.readyAt = performance.now(); });
+  setFrame(0);  // the panel, the slider and the time: readable before plotly.js is loaded
+  api.marks.panel = performance.now();
+
+  function nextFrame() {  // after the browser has painted (rAF, or a timer where rAF is paused)
+    return new Promise(function (resolve) {
+      requestAnimationFrame(function () { setTimeout(resolve, 0); });
+      setTimeout(resolve, 100);
+    });
+  }
+  function loadPlotly() {  // plotly.js from its inert element, run as a classic script
+    const src = document.getElementById('plotly-js');
+    if (!window.Plotly && src && src.textContent) {
+      const s = document.createElement('script');
+      s.text = src.textContent;
+      document.head.appendChild(s);
+    }
+    api.marks.plotly = performance.now();
+    if (!window.Plotly) {
+      document.getElementById('loading').textContent = 'this file lacks plotly.js: the 3D view and the history plot are not shown';
+      return Promise.reject(new Error('no plotly.js'));
+    }
+    return Promise.resolve();
+  }
+  // plotGlPixelRatio: plotly draws its WebGL scene at 2x the screen's pixels by default; at the
+  // screen's own ratio (antialiased all the same) a software renderer draws a quarter of the pixels
+  const config = { responsive: true, displaylogo: false, plotGlPixelRatio: Math.max(1, Math.min(4, window.devicePixelRatio || 1)) };
+  function drawScene() {
+    const F3 = JSON.parse(document.getElementById('replay-fig3d').textContent);
+    return Plotly.newPlot(scene, F3.data, F3.layout, config).then(function () {
+      sceneOn = true; api.sceneReady = true; api.marks.scene = performance.now();
+      return setFrame(api.frame);  // the frame the user moved to meanwhile, if any
+    });
+  }
+  function dropPreview() {  // once the canvas has drawn
+    ['preview', 'loading'].forEach(function (id) { const e = document.getElementById(id); if (e) e.remove(); });
+    api.marks.painted = performance.now();
+  }
+  function drawHistory() {
+    const F2 = JSON.parse(document.getElementById('replay-fig2d').textContent);
+    if (!F2) { hist.style.display = 'none'; return Promise.resolve(); }
+    return Plotly.newPlot(hist, F2.data, F2.layout, config).then(function () {
+      histOn = true; api.marks.history = performance.now();
+      hist.on('plotly_click', function (ev) { if (ev.points.length) { stop(); setFrame(frameAt(ev.points[0].x)); } });
+      return setFrame(api.frame);
+    });
+  }
+  function start() {
+    nextFrame().then(loadPlotly).then(drawScene).then(nextFrame).then(dropPreview).then(drawHistory)
+      .then(function () { api.ready = true; api.readyAt = api.marks.ready = performance.now(); },
+            function (e) { if (e.message !== 'no plotly.js') throw e; });
+  }
+  if (document.readyState === 'loading') document.addEventListener('DOMContentLoaded', start); else start();
 })();
 """
 
