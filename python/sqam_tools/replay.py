@@ -13,6 +13,14 @@ list shared by all robot bodies and all frames); a frame carries only the eight 
 vertices when the slider moves (``w = R v + p``) and restyles the eight robot traces. Frames are
 the logged body poses decimated to ``fps`` per second of flight.
 
+How it opens fast (docs/replay.md, measured by benchmarks/bench_replay.py): plotly.js (4.8 MB) and
+its WebGL scene, rendered in software on a GPU-less machine, take seconds before anything of the
+scene shows. So the page paints first without them: the header, the panel at frame 0, the slider
+and a static picture of the frame-0 scene (:func:`preview_png`, drawn by matplotlib from the same
+3D figure). plotly.js sits in an inert ``<script type="text/plain">`` element and runs after that
+paint; the 3D scene is built at frame 0 (closest pair highlighted) so nothing is restyled to show
+it, and replaces the picture; the history plot comes last.
+
 The page's data lives in one ``<script type="application/json" id="replay-data">`` element
 (:func:`read_embedded`), so tests and tools read exactly what the browser shows.
 """

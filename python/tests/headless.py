@@ -32,7 +32,11 @@ def chromium_path() -> str | None:
 class Browser:
     """One headless Chromium with one page. Use as a context manager."""
 
-    def __init__(self, width: int = 1400, height: int = 950, timeout: float = 60.0):
+    def __init__(self, width: int = 1400, height: int = 950, timeout: float = 60.0, inspect: bool = True):
+        """inspect: enable the DevTools Runtime and Log domains (console errors, exceptions). A
+        benchmark passes False: with them on, V8 collects source positions for every function
+        it compiles (for stack traces), which a user's browser does not; it adds about a second
+        to plotly.js's start-up here (docs/replay.md). Evaluating JavaScript works either way."""
         import websocket  # websocket-client
 
         exe = chromium_path()
@@ -64,7 +68,8 @@ class Browser:
         self._id = 0
         self.timeout = timeout
         self.events: list[dict] = []
-        for m in ("Runtime.enable", "Log.enable", "Page.enable"):
+        self.inspect = inspect
+        for m in ("Runtime.enable", "Log.enable", "Page.enable") if inspect else ("Page.enable",):
             self.call(m)
 
     def call(self, method: str, **params) -> dict:
@@ -108,6 +113,8 @@ class Browser:
 
     def errors(self) -> list[str]:
         """Console errors, uncaught exceptions and error log entries seen so far."""
+        if not self.inspect:
+            raise RuntimeError("errors() needs Browser(inspect=True)")
         self.call("Runtime.evaluate", expression="0")  # drain pending events
         out = []
         for e in self.events:

@@ -4,7 +4,9 @@ Checked from the files, against the saved trajectory.npz and independent geometr
 embedded poses equal the npz's at its frames; its closest pair is the brute-force closest pair;
 its meshes lie on the SQ surfaces. The page is opened in a real headless Chromium (DevTools
 protocol): no console error, no request outside the file, the scene rendered (WebGL canvas,
-traces, a screenshot that is not blank), and moving the slider moves the robot to the npz pose.
+traces, a screenshot that is not blank), and moving the slider moves the robot to the npz pose;
+without plotly.js the page still paints its panel, slider and static preview of the scene (what
+a user sees before plotly.js has run).
 flight.mcap is read back with mcap's reader and mcap_ros2's CDR decoder (not the writer's
 rosbags): its transforms compose to the npz poses, propellers are rigid on base_link, the
 scene meshes lie on the obstacle surfaces.
@@ -194,6 +196,21 @@ def test_replay_renders_in_headless_chromium_and_the_slider_moves_the_robot(flig
     assert info["slider_max"] == len(data["t"]) - 1 and info["frame"] == 0
     assert info["history"] == 1 + 6
     assert "takeoff" in info["panel"] and "min h_co" in info["panel"]
+    # the page painted before plotly.js ran, the 3D scene came before the history plot, and the
+    # static preview is gone once the scene has drawn
+    marks = browser.evaluate("sqamReplay.marks")
+    assert marks["panel"] < marks["plotly"] < marks["scene"] <= marks["painted"] <= marks["history"] <= marks["ready"], marks
+    assert browser.evaluate("document.getElementById('preview') === null && document.getElementById('loading') === null")
+    # frame 0 as the figure was built: the closest pair highlighted, the segment between its points
+    c = data["closest"]
+    i0, j0 = c["robot"][0], c["obstacle"][0]
+    colours = browser.evaluate("(function(){const g=document.getElementById('scene'), t=sqamReplay.data.traces;"
+                               " return {robot: t.robot.map(i => g.data[i].color), obstacles: t.obstacles.map(i => g.data[i].color)};})()")
+    assert colours["robot"] == [replay.HIGHLIGHT_ROBOT if b == i0 else replay.ROBOT_COLOURS[b] for b in range(8)]
+    assert colours["obstacles"] == [replay.HIGHLIGHT_OBSTACLE if o == j0 else replay.OBSTACLE_COLOUR for o in range(m)]
+    seg0 = np.array(browser.evaluate("(function(){const d=document.getElementById('scene').data[sqamReplay.data.traces.closest];"
+                                     " return [d.x, d.y, d.z];})()")).T
+    assert np.allclose(seg0, [c["p_robot"][0], c["p_obstacle"][0]], atol=1e-9)
     shot0 = browser.screenshot(tmp_path / "replay_0.png")
     s = _not_blank(shot0)
     assert s["non_white"] > 0.05 and s["blue"] > 30 and s["grey"] > 500 and s["colours"] > 40, s
@@ -232,6 +249,64 @@ def test_replay_renders_in_headless_chromium_and_the_slider_moves_the_robot(flig
     _wait(browser, "sqamReplay.frame > 5", timeout=60.0)  # however slow the machine, it moves on
     browser.evaluate("document.getElementById('play').click()")
     assert browser.evaluate("document.getElementById('play').textContent") == "Play"
+    assert browser.errors() == []
+
+
+def _preview(html: Path):
+    import base64
+    import io
+
+    from PIL import Image
+
+    text = html.read_text(encoding="utf-8")
+    i = text.index('<img id="preview"')
+    src = text[i:text.index(">", i)].split('src="data:image/png;base64,', 1)[1].split('"', 1)[0]
+    return Image.open(io.BytesIO(base64.b64decode(src)))
+
+
+def test_replay_preview_is_a_picture_of_the_scene(flight):
+    im = _preview(flight["html"])
+    assert im.size == replay.PREVIEW_PX
+    a = np.asarray(im.convert("RGB")).astype(int)
+    blue = np.sum((a[..., 2] > a[..., 0] + 40) & (a[..., 2] > 90) & (a[..., 0] < 80))  # the propellers (#1f77b4)
+    grey = np.sum((np.abs(a[..., 0] - a[..., 1]) < 8) & (np.abs(a[..., 1] - a[..., 2]) < 8) & (a[..., 0] > 60) & (a[..., 0] < 200))
+    assert blue > 200 and grey > 2000, (blue, grey)
+
+
+def _without_plotly(html: Path, out: Path) -> Path:
+    text = html.read_text(encoding="utf-8")
+    tag = '<script type="text/plain" id="plotly-js">'
+    i = text.index(tag) + len(tag)
+    out.write_text(text[:i] + text[text.index("</script>", i):], encoding="utf-8")
+    return out
+
+
+def test_replay_is_readable_before_plotly_runs(flight, browser, tmp_path):
+    """The first paint needs no plotly.js: with the file's plotly.js removed the page still shows
+    the header, the panel at frame 0, the slider (which moves the panel) and the static preview of
+    the scene, without a JavaScript error; it says the interactive views are missing."""
+    page = _without_plotly(flight["html"], tmp_path / "no_plotly.html")
+    data = replay.read_embedded(page)
+    browser.events.clear()
+    browser.open(page, "window.sqamReplay && window.sqamReplay.marks.plotly !== undefined")
+    _wait(browser, "document.getElementById('preview').complete")
+    assert browser.errors() == [] and browser.requests_outside() == []
+    info = browser.evaluate("(function(){const p=document.getElementById('preview');"
+                            " return {w: p.naturalWidth, shown: p.getBoundingClientRect().width,"
+                            " loading: document.getElementById('loading').textContent,"
+                            " panel: document.getElementById('panel').textContent, title: document.getElementById('title').textContent,"
+                            " ready: sqamReplay.ready, scene: sqamReplay.sceneReady, plotly: typeof Plotly};})()")
+    assert info["w"] == replay.PREVIEW_PX[0] and info["shown"] > 300
+    assert "lacks plotly.js" in info["loading"] and info["plotly"] == "undefined"
+    assert not info["ready"] and not info["scene"]
+    assert "takeoff" in info["panel"] and "min h_co" in info["panel"] and info["title"] == data["title"]
+    s = _not_blank(browser.screenshot(tmp_path / "no_plotly.png"))
+    assert s["blue"] > 30 and s["grey"] > 500, s  # the preview's propellers and obstacles
+    k = len(data["t"]) // 2
+    browser.evaluate(f"(function(){{const s=document.getElementById('slider'); s.value='{k}';"
+                     " s.dispatchEvent(new Event('input', {bubbles: true}));})()")
+    _wait(browser, f"sqamReplay.frame === {k}")
+    assert f"{data['t'][k]:.2f} s" in browser.evaluate("document.getElementById('panel').textContent")
     assert browser.errors() == []
 
 
