@@ -425,7 +425,7 @@ def body_poses_of(data: dict) -> np.ndarray:
 # -- the static preview (the page's first paint) ------------------------------------------------
 
 PREVIEW_PX = (1160, 620)   # [px] size of the preview image: the scene's area in a 1400 x 950 window
-PREVIEW_EYE_FOV = 45.0     # [deg] vertical field of view of plotly's 3D camera (gl3d's perspective)
+PREVIEW_EYE_FOV = 45.0     # [deg] vertical field of view of plotly's 3D camera (gl-plot3d's fovy = pi / 4)
 PREVIEW_ZOOM = 1.4         # matplotlib's box zoom that frames the scene about as plotly's camera does
 
 
@@ -495,8 +495,8 @@ def preview_png(fig3: dict, px=PREVIEW_PX) -> bytes:
     ax.set_zlim(*rng[2])
     for a, name in zip((ax.xaxis, ax.yaxis, ax.zaxis), ("xaxis", "yaxis", "zaxis")):
         a.set_pane_color((0.898, 0.925, 0.965, 1.0))   # plotly's default scene background
-        a.label.set_text(sc[name].get("title", {}).get("text", "") if isinstance(sc[name].get("title"), dict)
-                         else sc[name].get("title", ""))
+        title = sc[name].get("title", "")               # plotly's JSON: {"text": ...}
+        a.set_label_text(title.get("text", "") if isinstance(title, dict) else title)
     ax.tick_params(labelsize=8)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize=8, frameon=False)
