@@ -186,6 +186,29 @@ void bind_am_model(py::module_& m) {
                                      vec<6>(qd, "q_dot"), vec<3>(thd, "theta_dot"), pk), "point_jacobian");
         return py::make_tuple(Vec3(pk.position), Mat39(pk.J), Vec3(pk.Jdot_xidot));
       }, py::arg("frame"), py::arg("r_local"), py::arg("q"), py::arg("theta"), py::arg("q_dot"), py::arg("theta_dot"))
+      .def("path_rows", [](const AerialManipulator& a, const py::handle& xi, const py::handle& d1, const py::handle& d2,
+                           const std::string& of) {
+        // path_force_rows / path_thrust_rows (kinematics.hpp) at each row of xi, d1, d2 (N, 9)
+        if (of != "force" && of != "thrust") throw py::value_error("path_rows: of = '" + of + "' must be 'force' or 'thrust'");
+        const Rows r0 = as_rows(xi, 9, "xi"), r1 = as_rows(d1, 9, "d1"), r2 = as_rows(d2, 9, "d2");
+        if (r1.n != r0.n || r2.n != r0.n)
+          throw py::value_error("path_rows: xi, d1, d2 have " + std::to_string(r0.n) + ", " + std::to_string(r1.n) +
+                                ", " + std::to_string(r2.n) + " rows");
+        py::array_t<double> A({r0.n, py::ssize_t(6)}), B({r0.n, py::ssize_t(6)}), C({r0.n, py::ssize_t(6)});
+        double *pa = A.mutable_data(), *pb = B.mutable_data(), *pc = C.mutable_data();
+        for (py::ssize_t k = 0; k < r0.n; ++k) {
+          Vec6 ra, rb, rc;
+          const Eigen::Map<const Vec9> x(r0.row(k, 9)), y(r1.row(k, 9)), z(r2.row(k, 9));
+          const Error e = of == "force" ? path_force_rows(a, x, y, z, ra, rb, rc) : path_thrust_rows(a, x, y, z, ra, rb, rc);
+          if (e != Error::None) raise_error(e, ("path_rows (row " + std::to_string(k) + ")").c_str());
+          Eigen::Map<Vec6>(pa + 6 * k) = ra;
+          Eigen::Map<Vec6>(pb + 6 * k) = rb;
+          Eigen::Map<Vec6>(pc + 6 * k) = rc;
+        }
+        return py::make_tuple(A, B, C);
+      }, py::arg("xi"), py::arg("d1"), py::arg("d2"), py::arg("of") = "thrust",
+         "The timing's rows along a path (kinematics.hpp path_force_rows / path_thrust_rows): (A, B, c), each "
+         "(N, 6), with the base force (of='force') or the rotor thrusts (of='thrust') = A u + B x + c")
       .def("arm_weight_wrench", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
         KinematicsState ks;
         raise_error(kinematics_state(a, vec<6>(q, "q"), vec<3>(th, "theta"), Vec6::Zero(), Vec3::Zero(), ks),

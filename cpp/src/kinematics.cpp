@@ -192,6 +192,54 @@ Error point_kinematics(const AerialManipulator& am, RobotFrame frame, const Vec3
   return Error::None;
 }
 
+Error path_force_rows(const AerialManipulator& am, const Vec9& xi, const Vec9& d1, const Vec9& d2, Vec6& A, Vec6& B,
+                      Vec6& c) noexcept {
+  if (!all_finite(d2)) return Error::NonFiniteInput;
+  const Vec6 q = xi.head<6>(), q1 = d1.head<6>(), q2 = d2.head<6>();
+  const Vec3 theta = xi.tail<3>(), theta1 = d1.tail<3>();
+  KinematicsState ks;  // the state with xi_dot = d1 (the biases' x coefficients)
+  const Error e = kinematics_state(am, q, theta, q1, theta1, ks);
+  if (e != Error::None) return e;
+  const Vec3 phi = q.tail<3>();
+  const Mat6 M = am.mass_matrix(phi);
+  A.noalias() = M * q1;
+  B.noalias() = M * q2;
+  B += am.coriolis(phi, q1.tail<3>());
+  c = am.gravity();
+  const auto& arm = am.settings().arm;
+  const Mat3 Rt = ks.R.transpose(), Qt = ks.Q.transpose();
+  const Vec3 ge3(0.0, 0.0, am.settings().vehicle.gravity);
+  struct PointMass { RobotFrame frame; double x; double m; };
+  const PointMass pts[3] = {{RobotFrame::Link1, 0.5 * arm.link_lengths[0], arm.link_masses[0]},
+                            {RobotFrame::Link2, 0.5 * arm.link_lengths[1], arm.link_masses[1]},
+                            {RobotFrame::Link2, arm.link_lengths[1], arm.eef_mass}};
+  for (const PointMass& pm : pts) {
+    if (!(pm.m > 0.0)) continue;
+    PointKinematics pk;
+    point_kinematics(ks, pm.frame, Vec3(pm.x, 0.0, 0.0), pk);
+    const Vec3 s_b = Rt * (pk.position - ks.p);  // body-frame position of the mass
+    const Vec3 acc_a = pk.J * d1;                 // x_k_ddot per unit u
+    const Vec3 acc_b = pk.J * d2 + pk.Jdot_xidot;  // ... per unit x
+    A.head<3>() += pm.m * (acc_a - d1.head<3>());
+    B.head<3>() += pm.m * (acc_b - d2.head<3>());
+    A.tail<3>() += pm.m * (Qt * s_b.cross(Rt * acc_a));
+    B.tail<3>() += pm.m * (Qt * s_b.cross(Rt * acc_b));
+    c.tail<3>() += pm.m * (Qt * s_b.cross(Rt * ge3));
+  }
+  return Error::None;
+}
+
+Error path_thrust_rows(const AerialManipulator& am, const Vec9& xi, const Vec9& d1, const Vec9& d2, Vec6& a, Vec6& b,
+                       Vec6& c) noexcept {
+  Vec6 A, B, C;
+  Error e = path_force_rows(am, xi, d1, d2, A, B, C);
+  const Vec3 phi = xi.segment<3>(3);
+  if (e == Error::None) e = am.thrusts(phi, A, a);
+  if (e == Error::None) e = am.thrusts(phi, B, b);
+  if (e == Error::None) e = am.thrusts(phi, C, c);
+  return e;
+}
+
 void planar_poses(const AerialManipulator& am, const Vec5& z, std::array<Pose2, kNumRobotSQs>& out) noexcept {
   const Mat2 R = rot2(z[2]);
   const Vec2 p = z.head<2>();

@@ -42,11 +42,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: The arm's point masses (the simulator plant's arm model, simulator.hpp / reference plant):
-#: (frame, position in the frame as a fraction of the link length, mass key).
-ARM_POINTS = (("link1", 0, 0.5, "link_masses", 0), ("link2", 1, 0.5, "link_masses", 1),
-              ("link2", 1, 1.0, "eef_mass", None))
-
 TIMINGS = ("feasible", "paper")
 _WEIGHTS = np.r_[np.ones(3), np.full(6, 0.3)]  # ANGLE_SCALE on the 6 angle coordinates (roll, pitch, yaw, joints)
 
@@ -266,81 +261,28 @@ def sample(path: WholeBodyPath, prog, tau):
 
 # -- the model rows ----------------------------------------------------------------------------
 
-def _arm_points(cfg):
-    a = cfg["arm"]
-    out = []
-    for frame, link, frac, key, idx in ARM_POINTS:
-        m = a[key] if idx is None else a[key][idx]
-        out.append((frame, np.array([frac * a["link_lengths"][link], 0.0, 0.0]), float(m)))
-    return out
-
-
 def base_force_rows(am, xi, d1, d2):
     """Generalized base force of the coupled model along a path, tau = A u + B x + c (MATH.md 10).
 
     xi, d1, d2: (n, 9) path points and their first and second s-derivatives. Returns A, B, c,
     each (n, 6), with tau = M q_ddot + C(q, q_dot) q_dot + G + w_arm for xi_dot = d1 s_dot,
-    xi_ddot = d1 u + d2 x (x = s_dot^2), where w_arm is the arm's reaction on the base rows:
-    with the arm point masses m_k at x_k = p + R s_k (world), x_k_ddot = J_k xi_ddot + J_k_dot xi_dot
-    (the model's point Jacobians), the base must supply sum m_k (x_k_ddot - p_ddot) on top of the
-    m p_ddot of M (M holds the total mass) and the moment Q^T sum s_k x R^T m_k (x_k_ddot + g e3)
-    (the plant's arm model). The bias J_dot xi_dot and C q_dot are quadratic in xi_dot, so
-    evaluating them at d1 gives their x coefficients. Per point, only the model's own calls
-    (M, C, G, R, Q, point Jacobians); the algebra is batched."""
-    from . import _core
-
-    cfg = am.config
-    g = float(cfg["vehicle"]["gravity"])
-    pts = [p for p in _arm_points(cfg) if p[2] > 0.0]
-    xi, d1, d2 = (np.asarray(v, float) for v in (xi, d1, d2))
-    n = len(xi)
-    M = np.empty((n, 6, 6))
-    C = np.empty((n, 6))
-    Rt = np.empty((n, 3, 3))
-    Qt = np.empty((n, 3, 3))
-    X = np.empty((len(pts), n, 3))
-    J = np.empty((len(pts), n, 3, 9))
-    bias = np.empty((len(pts), n, 3))
-    core = am.core
-    for k in range(n):
-        q, th = xi[k, :6], xi[k, 6:]
-        phi = q[3:]
-        M[k] = core.mass_matrix(phi)
-        C[k] = core.coriolis(phi, d1[k, 3:6])
-        Rt[k] = _core.rotation_zyx(phi).T
-        Qt[k] = _core.euler_rate_matrix(phi).T
-        for i, (frame, r, _) in enumerate(pts):
-            X[i, k], J[i, k], bias[i, k] = core.point_jacobian(frame, r, q, th, d1[k, :6], d1[k, 6:])
-    A = np.einsum("nij,nj->ni", M, d1[:, :6])
-    B = np.einsum("nij,nj->ni", M, d2[:, :6]) + C
-    c = np.tile(np.asarray(core.gravity(), float), (n, 1))
-    ge3 = np.broadcast_to(np.array([0.0, 0.0, g]), (n, 3))
-    for i, (_, _, m) in enumerate(pts):
-        s_b = np.einsum("nij,nj->ni", Rt, X[i] - xi[:, :3])       # body-frame position of the mass
-        acc_a = np.einsum("nij,nj->ni", J[i], d1)                  # x_k_ddot per unit u
-        acc_b = np.einsum("nij,nj->ni", J[i], d2) + bias[i]        # ... per unit x
-        A[:, :3] += m * (acc_a - d1[:, :3])
-        B[:, :3] += m * (acc_b - d2[:, :3])
-        for out, acc in ((A, acc_a), (B, acc_b), (c, ge3)):
-            mom = np.cross(s_b, np.einsum("nij,nj->ni", Rt, acc))
-            out[:, 3:] += m * np.einsum("nij,nj->ni", Qt, mom)
-    return A, B, c
+    xi_ddot = d1 u + d2 x (x = s_dot^2), w_arm the arm point masses' reaction on the base (the
+    plant's arm model). One C++ call (``path_force_rows``, kinematics.hpp, where the algebra is
+    written out)."""
+    return am.core.path_rows(np.asarray(xi, float), np.asarray(d1, float), np.asarray(d2, float), "force")
 
 
 def thrust_rows(am, xi, d1, d2):
-    """(a, b, c), each (n, 6): the rotor thrusts T = a u + b x + c along the path (MATH.md 10)."""
-    A, B, c = base_force_rows(am, xi, d1, d2)
-    alloc = np.array([am.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
-    sol = np.linalg.solve(alloc, np.stack([A, B, c], axis=-1))   # (n, 6, 3)
-    return sol[..., 0], sol[..., 1], sol[..., 2]
+    """(a, b, c), each (n, 6): the rotor thrusts T = a u + b x + c along the path (MATH.md 10):
+    base_force_rows through B(phi)^-1, in one C++ call (``path_thrust_rows``)."""
+    return am.core.path_rows(np.asarray(xi, float), np.asarray(d1, float), np.asarray(d2, float), "thrust")
 
 
 def thrusts_along(am, xi, xi_dot, xi_ddot):
     """Rotor thrusts [N], (n, 6), of sampled states: B^-1(phi) (M q_ddot + C q_dot + G + w_arm).
-    (base_force_rows with d1 = xi_dot, d2 = xi_ddot gives tau = B + c at u = 0, x = 1.)"""
-    _, B, c = base_force_rows(am, xi, xi_dot, xi_ddot)
-    alloc = np.array([am.allocation(phi) for phi in np.asarray(xi, float)[:, 3:6]])
-    return np.linalg.solve(alloc, (B + c)[..., None])[..., 0]
+    (thrust_rows with d1 = xi_dot, d2 = xi_ddot gives T = b + c at u = 0, x = 1.)"""
+    _, b, c = thrust_rows(am, xi, xi_dot, xi_ddot)
+    return b + c
 
 
 # -- TOPP-RA -------------------------------------------------------------------------------------

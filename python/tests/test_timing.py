@@ -71,6 +71,29 @@ def _samples(res, n):
     return (t, *tm.sample(res.path, res.progress, t))
 
 
+def test_thrust_rows_are_affine_in_u_and_x_against_the_reference_plant(timed, refm, am):
+    """The C++ rows (path_thrust_rows) at random points of a timed path and random (u, x): a u + b x
+    + c equals the thrusts the numpy reference plant needs for xi_dot = d1 sqrt(x), xi_ddot =
+    d1 u + d2 x (an independent dynamics), and the force rows through B(phi) give the same."""
+    rng = np.random.default_rng(7)
+    p, res = timed["gap"]
+    s = np.sort(rng.uniform(res.path.s[0], res.path.s[-1], 12))
+    xi, d1, d2 = res.path(s, 0), res.path(s, 1), res.path(s, 2)
+    a, b, c = tm.thrust_rows(am, xi, d1, d2)
+    A, B, C = tm.base_force_rows(am, xi, d1, d2)
+    u, x = rng.uniform(-0.02, 0.02, len(s)), rng.uniform(0.0, 0.01, len(s))
+    T = a * u[:, None] + b * x[:, None] + c
+    T_ref = reference_thrusts(refm, xi, d1 * np.sqrt(x)[:, None], d1 * u[:, None] + d2 * x[:, None])
+    np.testing.assert_allclose(T, T_ref, atol=1e-8)
+    alloc = np.array([am.allocation(phi) for phi in xi[:, 3:6]])
+    tau = A * u[:, None] + B * x[:, None] + C
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", alloc, T), tau, atol=1e-9)
+    with pytest.raises(ValueError, match="xi, d1, d2 have 12, 11, 12 rows"):
+        tm.thrust_rows(am, xi, d1[:-1], d2)
+    with pytest.raises(ValueError, match="of = 'torque'"):
+        am.core.path_rows(xi, d1, d2, "torque")
+
+
 @pytest.mark.parametrize("name", ["gap", "lab"])
 def test_timed_path_keeps_every_limit_checked_from_samples(timed, refm, am, name):
     p, res = timed[name]

@@ -103,6 +103,25 @@ void robot_sq_pose(const AerialManipulator& am, const KinematicsState& ks, int i
 /// plant simulates and that the inner loop otherwise leaves to the DOB.
 Vec6 arm_weight_wrench(const AerialManipulator& am, const KinematicsState& ks) noexcept;
 
+/// [p; phi; theta]: a whole-body state or one of its path derivatives.
+using Vec9 = Eigen::Matrix<double, 9, 1>;
+
+/// The rows of the path timing (MATH.md 10): along a path xi(s) with derivatives d1 = xi',
+/// d2 = xi'', the generalized base force tau = M q_ddot + C(q, q_dot) q_dot + G + w_arm is affine
+/// in (u, x) = (s_ddot, s_dot^2): tau = A u + B x + c, since xi_dot = d1 s_dot and
+/// xi_ddot = d1 u + d2 x. w_arm is the arm's reaction on the base, from its point masses m_k
+/// (link midpoints, end-effector) at world positions x_k with x_k_ddot = J_k xi_ddot +
+/// J_k_dot xi_dot: the force rows get sum m_k (x_k_ddot - p_ddot) on top of M's total mass, the
+/// angle rows Q^T sum_k s_k x R^T m_k (x_k_ddot + g e3) (s_k: body-frame position; the plant's
+/// arm model). The bias terms J_dot xi_dot and C q_dot are quadratic in xi_dot, so evaluated at
+/// d1 they are x's coefficients. The Python reference is sqam_tools.reference.timing.
+Error path_force_rows(const AerialManipulator& am, const Vec9& xi, const Vec9& d1, const Vec9& d2, Vec6& A, Vec6& B,
+                      Vec6& c) noexcept;
+
+/// The rotor thrusts along the path, T = a u + b x + c: path_force_rows through B(phi)^-1.
+Error path_thrust_rows(const AerialManipulator& am, const Vec9& xi, const Vec9& d1, const Vec9& d2, Vec6& a, Vec6& b,
+                       Vec6& c) noexcept;
+
 /// SE(2) poses of the eight 2D robot SQs from z_sys = [x, y, psi, theta1, theta3].
 void planar_poses(const AerialManipulator& am, const Vec5& z, std::array<Pose2, kNumRobotSQs>& out) noexcept;
 /// End-effector [x, y, heading] in the plane.
