@@ -31,4 +31,3 @@ latency:
   measurement_delay: [0.0, 0.01] # [s] sensor latency
 run:
   settle: 5.0              # [s] hold at the final target after the mission
-  success_tolerance: 0.05  # [m] final base position error for a run to count as a success

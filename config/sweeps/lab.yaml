@@ -31,4 +31,3 @@ latency:
                                  # campaign (docs/sweep.md), e.g. [0.0, 0.01] to draw it
 run:
   settle: 5.0              # [s] hold at the final target after T_d
-  success_tolerance: 0.05  # [m] final base position error for a run to count as a success

@@ -174,6 +174,7 @@ def test_draws_stay_inside_the_documented_ranges_and_depend_only_on_seed0_and_in
     (lambda r: r.update(extra={}), "extra is not a known section"),
     (lambda r: r["gust"].update(speed=1), "gust.speed is not a known key"),
     (lambda r: r["run"].update(settle="5"), "run.settle = '5'"),
+    (lambda r: r["run"].update(success_tolerance=0.05), "run.success_tolerance is no longer used"),
 ])
 def test_ranges_validation_names_the_field(edit, where):
     raw = yaml_ranges()

@@ -58,7 +58,7 @@ def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_ever
     safety: _core.SafetySettings overrides for every run (None: defaults)."""
     return [dict(scenario=raw, ranges=ranges, seed0=int(seed0), index=int(i), duration=duration, timing=timing,
                  settle=float(ranges["run"]["settle"] if settle is None else settle),
-                 success_tolerance=ranges["run"]["success_tolerance"], check_every=int(check_every),
+                 check_every=int(check_every),
                  safety=dict(safety) if safety else None)
             for i in indices]
 

@@ -34,8 +34,10 @@ RANGE_SCHEMA: dict[tuple[str, str], tuple[str, Any]] = {
     ("noise", "attitude_std"): ("interval", (0.0, 1.0)),
     ("latency", "measurement_delay"): ("interval", (0.0, 0.25)),  # the plant buffers 255 periods (1 kHz)
     ("run", "settle"): ("number", (0.0, 1e4)),
-    ("run", "success_tolerance"): ("number", (0.0, 10.0)),
 }
+#: Keys that earlier versions read and this one does not: named in the error, with what replaced them.
+REMOVED_KEYS = {("run", "success_tolerance"): "a run's success is the mission's own task_completed (ring passed, "
+                                              "returned, safe), not a final position tolerance"}
 
 
 def default_ranges_path(scenario_name: str) -> Path | None:
@@ -56,6 +58,8 @@ def load_ranges(source: str | os.PathLike | dict) -> dict:
         if not isinstance(body, dict):
             raise ValueError(f"{label}: {sec} = {body!r} must be a mapping")
         for k in body:
+            if (sec, k) in REMOVED_KEYS:
+                raise ValueError(f"{label}: {sec}.{k} is no longer used ({REMOVED_KEYS[(sec, k)]}): remove it")
             if (sec, k) not in RANGE_SCHEMA:
                 known = ", ".join(k2 for s2, k2 in RANGE_SCHEMA if s2 == sec)
                 raise ValueError(f"{label}: {sec}.{k} is not a known key (known: {known})")

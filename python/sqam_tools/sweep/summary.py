@@ -46,9 +46,7 @@ def summarize(rows: list[dict], replay: str = "sqam sweep ... --only {index}", e
         "outcomes": outcomes,
         "success_rate": share(sum(bool(r["success"]) for r in rows), n),
         "success_definition": "flown, plan reached and the mission's task_completed (safe: min h > 0, independent "
-                              "min distance > 0, thrusts within limits; ring passed; returned to the start); for a "
-                              "mission without task checks: safe and final base position error <= "
-                              "run.success_tolerance",
+                              "min distance > 0, thrusts within limits; ring passed; returned to the start)",
         "share_h_nonneg_and_thrust_ok_of_flown": share(len(safe_both), len(flown)),
         "share_h_nonneg_and_thrust_ok_of_all": share(len(safe_both), n),
         "share_h_nonneg_of_flown": share(sum(bool(r["h_nonneg"]) for r in flown), len(flown)),
