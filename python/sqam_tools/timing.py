@@ -24,9 +24,12 @@ trajectory, xi_dot = xi' s_dot and xi_ddot = xi' s_ddot + xi'' s_dot^2. Two timi
     c = G + w_arm(0, 0): the a, b, c of MATH.md 10 after B^-1(phi). The margin m (``thrust_margin``)
     is kept for what the plan does not know: disturbances and the tracking corrections.
 
-  The rows hold at every grid point and, with TOPP-RA's interpolation discretization, at the
-  start and end of every segment for the segment's constant u; between grid points the path's
-  shape changes, so the limits are met to the grid's resolution. :func:`check` samples a timed
+  The rows hold at every point of a fine grid (KNOT_EVERY points per spline knot interval):
+  TOPP-RA's stages (at most MAX_STAGES, so its per-stage cost stays bounded on long paths) span
+  several fine points each, and since u is constant on a stage and x linear, every fine point's
+  row is an exact linear row of the stage's (u, x) (:func:`_stage_rows`; one fine interval per
+  stage is TOPP-RA's interpolation discretization). Between fine points the path's shape
+  changes, so the limits are met to the fine grid's resolution and then verified. :func:`check` samples a timed
   trajectory and reports every limit's worst value (the tests recompute the thrusts with the
   numpy reference simulator instead).
 
@@ -98,7 +101,9 @@ class TimingLimits:
 ANGLE_SCALE = 0.3      # [m/rad]
 KNOT_EVERY = 3         # grid steps per spline knot interval
 TIGHTEN = 0.02         # relative tightening of the rows handed to TOPP-RA (discretization allowance)
-MAX_GRID = 2000        # grid points at most (longer paths get a coarser grid)
+SAMPLES_PER_KNOT = 2   # path samples per spline knot interval at least (WholeBodyPath)
+MAX_GRID = 2000        # fine grid points at most (longer paths get a coarser grid)
+MAX_STAGES = 241       # TOPP-RA stages at most: a longer fine grid puts several fine points in one stage
 
 
 class WholeBodyPath:
@@ -140,7 +145,9 @@ class WholeBodyPath:
         u = sig / self.length
         weights = np.ones(len(u))
         weights[[0, -1]] = 1e3               # pin both ends (the start pose and the pose at the ring)
-        n_int = max(1, int(round(self.length / knot_step)))
+        # at most one knot interval per SAMPLES_PER_KNOT samples: a least-squares spline with about
+        # one sample per interval interpolates and rings (|xi'| 50x the path's length at the ends)
+        n_int = max(1, min(int(round(self.length / knot_step)), (len(y) - 1) // SAMPLES_PER_KNOT))
         while True:
             inner = np.linspace(0.0, 1.0, n_int + 1)[1:-1]
             t = np.r_[np.zeros(4), inner, np.ones(4)]
@@ -298,11 +305,10 @@ def limit_rows(am, path: WholeBodyPath, s, lim: TimingLimits, clearance=None):
     xi, d1, d2 = path(s, 0), path(s, 1), path(s, 2)
     aT, bT, cT = thrust_rows(am, xi, d1, d2)
     n = len(s)
-    acc_a = np.c_[d1[:, :2] @ _OCTAGON.T, d1[:, 2], d1[:, 5], d1[:, [6, 7, 8]]]
-    acc_b = np.c_[d2[:, :2] @ _OCTAGON.T, d2[:, 2], d2[:, 5], d2[:, [6, 7, 8]]]
-    a = np.c_[aT, acc_a]
-    b = np.c_[bT, acc_b]
-    c = np.c_[cT, np.zeros((n, acc_a.shape[1]))]
+    pick = [2, 5, 6, 7, 8]   # vertical, yaw, joints
+    a = np.hstack([aT, d1[:, :2] @ _OCTAGON.T, d1[:, pick]])
+    b = np.hstack([bT, d2[:, :2] @ _OCTAGON.T, d2[:, pick]])
+    c = np.hstack([cT, np.zeros((n, 4 + len(pick)))])
     t_lo, t_hi = lim.thrust_bounds
     r = lim.base_acceleration_max * math.cos(math.pi / 8)  # octagon inscribed in the circle of radius a
     ja = np.asarray(lim.joint_acceleration_max)
@@ -325,26 +331,53 @@ def limit_rows(am, path: WholeBodyPath, s, lim: TimingLimits, clearance=None):
     return a, b, c, lo, hi, x_max, names
 
 
-def _toppra_constraint(a, b, c, lo, hi, x_max, grid):
-    """One toppra LinearConstraint holding all rows (interpolation discretization)."""
-    import toppra.constraint as tc
-    from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
-
+def _stage_rows(a, b, c, lo, hi, x_max, s_fine, stage):
+    """The rows of TOPP-RA's stages when stage i spans the fine grid points
+    stage[i] .. stage[i + 1] of s_fine (at most `sub` intervals): on a stage, u is constant and
+    x = s_dot^2 grows linearly, x(s) = x_i + 2 (s - s_i) u, so a row at a fine point s_f of the
+    stage, a(s_f) u + b(s_f) x(s_f) + c(s_f), is the exact row
+    (a(s_f) + 2 (s_f - s_i) b(s_f)) u + b(s_f) x_i + c(s_f) of the stage's own (u, x_i) (one
+    interval per stage: toppra's interpolation discretization). The speed bounds at the fine
+    points after s_i become the rows (2 (s_f - s_i) u + x_i) / x_max(s_f) <= 1.
+    Returns a, b, c (N + 1, m (sub + 1) + sub), F, g (identical at every stage), xbound (N + 1, 2)."""
     m = a.shape[1]
-    F = np.vstack([np.eye(m), -np.eye(m)])
-    g = np.r_[hi, -lo]
-    xbound = np.c_[np.zeros(len(grid)), x_max]
+    sub = int(np.diff(stage).max())
+    nxt = np.r_[stage[1:], stage[-1]]
+    f = np.minimum(stage[:, None] + np.arange(sub + 1)[None], nxt[:, None])     # (N + 1, sub + 1)
+    delta = (s_fine[f] - s_fine[f[:, :1]])[..., None]                           # s_f - s_i
+    n_st = len(stage)
+    a_st = (a[f] + 2.0 * delta * b[f]).reshape(n_st, -1)
+    b_st = b[f].reshape(n_st, -1)
+    c_st = c[f].reshape(n_st, -1)
+    inner = f[:, 1:]
+    inv = np.where(np.isfinite(x_max[inner]), 1.0 / x_max[inner], 0.0)          # (N + 1, sub)
+    a_st = np.hstack([a_st, 2.0 * delta[:, 1:, 0] * inv])
+    b_st = np.hstack([b_st, inv])
+    c_st = np.hstack([c_st, np.zeros_like(inv)])
+    M = m * (sub + 1)
+    F = np.zeros((2 * M + sub, M + sub))
+    F[:M, :M] = np.eye(M)
+    F[M:2 * M, :M] = -np.eye(M)
+    F[2 * M:, M:] = np.eye(sub)
+    g = np.r_[np.tile(hi, sub + 1), -np.tile(lo, sub + 1), np.ones(sub)]
+    xbound = np.column_stack([np.zeros(n_st), x_max[stage]])
+    return a_st, b_st, c_st, F, g, xbound
+
+
+def _toppra_constraint(a, b, c, F, g, xbound):
+    """One toppra LinearConstraint holding every stage's rows (from _stage_rows; the
+    discretization is already in them, so toppra takes them as collocation rows)."""
+    import toppra.constraint as tc
 
     class Rows(tc.LinearConstraint):
         def __init__(self):
             super().__init__()
             self.identical = True
-            self.discretization_type = tc.DiscretizationType.Interpolation
+            self.discretization_type = tc.DiscretizationType.Collocation
             self.n_extra_vars = 0
 
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-            rows = canlinear_colloc_to_interpolate(a, b, c, F, g, None, None, gridpoints, identical=True)
-            return (*rows[:5], None, xbound)  # (a, b, c, F, g, ubound, xbound)
+            return a, b, c, F, g, None, xbound  # (a, b, c, F, g, ubound, xbound)
 
     return Rows()
 
@@ -381,10 +414,11 @@ def path_clearance(am, path: WholeBodyPath, obstacles, exact_below: float | None
 
 def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | None = None,
               check_factor: int = 3, clearance=None) -> TimingResult:
-    """The fastest rest-to-rest timing of `path` within `lim`: TOPP-RA on a uniform grid of
-    about path.length / lim.grid_step points (at least KNOT_EVERY per knot interval, at most
-    MAX_GRID; or `grid_points`), then a check of every row at `check_factor` x as many points
-    between the grid points, and, where a row is exceeded there (the grid's discretization
+    """The fastest rest-to-rest timing of `path` within `lim`: TOPP-RA keeping every row on a
+    uniform fine grid of about path.length / lim.grid_step points (KNOT_EVERY per knot interval,
+    at most MAX_GRID; or `grid_points`) in at most MAX_STAGES stages, then a check of every row
+    at `check_factor` - 1 points between each pair of fine points, and, where a row is exceeded
+    there (the fine grid's discretization
     error), the whole timing slowed uniformly by the factor that restores it (t -> lambda t
     divides the rates by lambda and the dynamic part of every row by lambda^2; info['stretch']).
     Raises ValueError when no timing is feasible (e.g. a thrust bound that even hovering
@@ -392,46 +426,51 @@ def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | Non
     import toppra.algorithm as ta_algo
 
     t0 = time.perf_counter()
-    # the grid holds every knot of the spline (xi'' is linear between knots, so the rows' extremes
-    # sit at knots or are resolved between them), KNOT_EVERY steps per knot interval
+    # the fine grid holds every knot of the spline (xi'' is linear between knots, so the rows'
+    # extremes sit at knots or are resolved between them), KNOT_EVERY steps per knot interval;
+    # TOPP-RA's stages span `sub` fine intervals each (at most MAX_STAGES stages) and keep every
+    # fine point's rows exactly (_stage_rows)
     n_int = getattr(path, "knot_intervals", None) or max(1, math.ceil(path.length / (KNOT_EVERY * lim.grid_step)))
-    n = grid_points or int(min(MAX_GRID, KNOT_EVERY * n_int + 1))
-    grid = np.linspace(path.s[0], path.s[-1], int(n))
-    a, b, c, lo, hi, x_max, names = limit_rows(am, path, grid, lim, clearance)
+    n_f = int(grid_points or min(MAX_GRID, KNOT_EVERY * n_int + 1))
+    fine = np.linspace(path.s[0], path.s[-1], n_f)
+    sub = max(1, math.ceil((n_f - 1) / (MAX_STAGES - 1)))
+    stage = np.r_[np.arange(0, n_f - 1, sub), n_f - 1]
+    grid = fine[stage]
+    a, b, c, lo, hi, x_max, names = limit_rows(am, path, fine, lim, clearance)
     # at rest (x = u = 0) every row must already hold: the hover thrusts with the arm's weight
     bad = np.nonzero((c < lo - 1e-12) | (c > hi + 1e-12))
     if len(bad[0]):
         k, j = int(bad[0][0]), int(bad[1][0])
-        raise ValueError(f"timing: {names[j]} = {c[k, j]:.4g} at rest at s = {grid[k]:.4f} lies outside "
+        raise ValueError(f"timing: {names[j]} = {c[k, j]:.4g} at rest at s = {fine[k]:.4f} lies outside "
                          f"[{lo[j]:.4g}, {hi[j]:.4g}] (timing.thrust_margin = {lim.thrust_margin!r} too large "
                          f"for the hover thrusts with the arm's weight?)")
-    t_rows = time.perf_counter()
-    # TOPP-RA gets the limits tightened by TIGHTEN (the rows between its grid points differ from
+    # TOPP-RA gets the limits tightened by TIGHTEN (the rows between the fine points differ from
     # those at them by about that); the check below restores the exact limits where needed
     room = hi - lo
     lo_t = np.where(np.arange(len(lo)) < 6, lo + TIGHTEN * room, lo * (1.0 - TIGHTEN))
     hi_t = np.where(np.arange(len(hi)) < 6, hi - TIGHTEN * room, hi * (1.0 - TIGHTEN))
-    inst = ta_algo.TOPPRA([_toppra_constraint(a, b, c, lo_t, hi_t, x_max * (1.0 - TIGHTEN) ** 2, grid)], _PathAdapter(path),
-                          gridpoints=grid, solver_wrapper="seidel")
+    rows = _stage_rows(a, b, c, lo_t, hi_t, x_max * (1.0 - TIGHTEN) ** 2, fine, stage)
+    t_rows = time.perf_counter()
+    inst = ta_algo.TOPPRA([_toppra_constraint(*rows)], _PathAdapter(path), gridpoints=grid, solver_wrapper="seidel")
     sdd, sd, _ = inst.compute_parameterization(0.0, 0.0)
     t_solve = time.perf_counter()
     if sd is None or not np.all(np.isfinite(sd)):
         raise ValueError(f"timing: TOPP-RA found no feasible timing ({inst.problem_data.return_code})")
-    stretch = _stretch_needed(am, path, TimedProgress(grid, sd), lim, check_factor, TIGHTEN, clearance)
+    between = (fine[:-1, None] + np.diff(fine)[:, None] * (np.arange(1, check_factor) / check_factor)[None]).ravel()
+    stretch = _stretch_needed(am, path, TimedProgress(grid, sd), lim, between, TIGHTEN, clearance)
     prog = TimedProgress(grid, sd / stretch)
     t_end = time.perf_counter()
-    info = {"grid_points": int(n), "rows_s": t_rows - t0, "toppra_s": t_solve - t_rows, "check_s": t_end - t_solve,
+    info = {"grid_points": int(n_f), "stages": len(stage), "rows_s": t_rows - t0, "toppra_s": t_solve - t_rows, "check_s": t_end - t_solve,
             "total_s": t_end - t0, "duration_s": prog.duration, "stretch": float(stretch),
             "path_length_m": path.length, "path_deviation": path.deviation}
     return TimingResult(path, prog, lim, info)
 
 
-def _stretch_needed(am, path, prog, lim: TimingLimits, factor: int, tighten: float = 0.0, clearance=None) -> float:
+def _stretch_needed(am, path, prog, lim: TimingLimits, s, tighten: float = 0.0, clearance=None) -> float:
     """The smallest lambda >= 1 such that the timing slowed by lambda keeps every row, tightened
-    by `tighten` as for TOPP-RA, at the grid points and `factor` - 1 points evenly between each
-    pair (the tightening then covers the rows' variation between those points)."""
-    g = prog.s
-    s = np.r_[(g[:-1, None] + np.diff(g)[:, None] * (np.arange(factor) / factor)[None]).ravel(), g[-1]]
+    by `tighten` as for TOPP-RA, at the path parameters s (time_path: `check_factor` - 1 points
+    evenly between each pair of fine grid points, whose own rows TOPP-RA keeps exactly; the
+    tightening then covers the rows' variation between those points)."""
     a, b, c, lo, hi, x_max, _ = limit_rows(am, path, s, lim, clearance)
     room = hi - lo
     lo = np.where(np.arange(len(lo)) < 6, lo + tighten * room, lo * (1.0 - tighten))

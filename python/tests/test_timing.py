@@ -218,3 +218,55 @@ def test_an_infeasible_margin_is_reported_not_flown(timed, am):
     lim = tm.TimingLimits.from_config(cfg, thrust_margin=6.5)  # hover needs ~5.9 N a rotor: T_min + 6.5 > hover
     with pytest.raises(ValueError, match=r"thrust_\d = .* at rest .*timing.thrust_margin = 6.5"):
         tm.time_path(am, tm.WholeBodyPath.from_plan(p, "cubic", lim), lim)
+
+
+@pytest.fixture(scope="module")
+def long_path(am):
+    """A generated forest path: long enough that TOPP-RA's stages span several fine grid points."""
+    lim = tm.TimingLimits.from_config(am.config)
+    return tm.WholeBodyPath.from_plan(plan(scenes.generate("forest", 1), compute_metrics=False), "cubic", lim), lim
+
+
+def test_coarse_stages_keep_every_fine_grid_row_exactly(long_path, am):
+    """With several fine grid points per TOPP-RA stage (timing.MAX_STAGES), the solution before
+    the stretch keeps every row at every fine point: u is constant on a stage and x = s_dot^2
+    linear, so the rows of _stage_rows are the fine points' own rows, not an approximation."""
+    path, lim = long_path
+    res = tm.time_path(am, path, lim)
+    n_f, n_st = res.info["grid_points"], res.info["stages"]
+    assert n_st <= tm.MAX_STAGES and (n_f - 1) / (n_st - 1) >= 3, (n_f, n_st)
+    prog = tm.TimedProgress(res.progress.s, res.progress.sd * res.info["stretch"])  # TOPP-RA's own solution
+    fine = np.linspace(path.s[0], path.s[-1], n_f)
+    assert np.all(np.isin(prog.s, fine))
+    a, b, c, lo, hi, x_max, _ = tm.limit_rows(am, path, fine, lim)
+    k = np.clip(np.searchsorted(prog.s, fine, side="right") - 1, 0, len(prog.u) - 1)
+    u = prog.u[k]
+    x = prog.sd[k] ** 2 + 2.0 * (fine - prog.s[k]) * u   # exact on a constant-u stage
+    np.testing.assert_allclose(np.interp(fine, prog.s, prog.sd ** 2), x, atol=1e-9)
+    v = a * u[:, None] + b * x[:, None] + c
+    room = hi - lo
+    first6 = np.arange(len(lo)) < 6
+    lo_t = np.where(first6, lo + tm.TIGHTEN * room, lo * (1 - tm.TIGHTEN))
+    hi_t = np.where(first6, hi - tm.TIGHTEN * room, hi * (1 - tm.TIGHTEN))
+    tol = 1e-6 * np.maximum(1.0, np.abs(hi_t))
+    assert np.all(v >= lo_t - tol) and np.all(v <= hi_t + tol), (np.min(v - lo_t), np.min(hi_t - v))
+    assert np.all(x <= x_max * (1 - tm.TIGHTEN) ** 2 * (1 + 1e-6) + 1e-12)
+    # and the stretched timing keeps the real limits on a dense sample (every 10 ms)
+    t = np.linspace(0.0, res.duration, int(res.duration / 0.01) + 1)
+    T = tm.thrusts_along(am, *tm.sample(res.path, res.progress, t))
+    t_lo, t_hi = lim.thrust_bounds
+    assert T.min() >= t_lo - 1e-9 and T.max() <= t_hi + 1e-9
+
+
+def test_a_sparsely_sampled_path_does_not_ring(long_path):
+    """400 samples of a 17 m path (about one per 45 mm knot interval) fitted as they come made the
+    least-squares spline interpolate and ring (|xi'| 50x the path's at the ends); the spline keeps
+    at least timing.SAMPLES_PER_KNOT samples per knot interval."""
+    path, lim = long_path
+    s = np.linspace(0.0, 1.0, 400)
+    sparse = tm.WholeBodyPath(s, path(s), "cubic", tm.KNOT_EVERY * lim.grid_step)
+    assert sparse.knot_intervals <= (400 - 1) // tm.SAMPLES_PER_KNOT
+    dense = np.linspace(0.0, 1.0, 20001)
+    peak, ref_peak = np.abs(sparse(dense, 1)).max(axis=0), np.abs(path(dense, 1)).max(axis=0)
+    assert np.all(peak <= 1.25 * ref_peak + 1e-6), (peak, ref_peak)
+    assert sparse.deviation["position_m"] < 0.02
