@@ -19,7 +19,6 @@ MAX_LINES = 120
 #: breaks the rule is listed here by (file, name) so that the list can only shrink: an entry that
 #: no longer violates fails the test too.
 KNOWN = {
-    ("cpp/include/sqam/detail/dense_qp_impl.hpp", "DenseQP::finish"),  # the QP's (branch fwmem / fwcold)
     ("cpp/src/proximity.cpp", "distance_newton"),                      # proximity's (branch fwmem / fwcold)
 }
 

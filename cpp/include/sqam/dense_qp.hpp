@@ -244,6 +244,15 @@ class DenseQP {
   void ldl_solve(double* b) const noexcept;
   void compute_u(const double* lam, double* u) const noexcept;
   void finish(Result& out, Status st, int iters, bool residuals_current = false) noexcept;
+  // finish()'s phases and what they accumulate (detail/dense_qp_impl.hpp).
+  struct KktTally {
+    double grad[NMax];  // P x + q + G'y + z
+    double obj = 0.0, max_slack = 0.0, primal = 0.0, compl_ = 0.0;
+    bool relaxed = false;
+  };
+  void objective_gradient(const double* x, KktTally& t) const noexcept;
+  int row_duals(Result& out, KktTally& t) noexcept;
+  void bound_duals(Result& out, const double* lam_b, KktTally& t) const noexcept;
   /// Copies the entries in use only (the arrays hold kRowsMax).
   static void copy_warm(const WarmStart& from, WarmStart& to) noexcept {
     const int k = from.size < 0 ? 0 : (from.size > kRowsMax ? kRowsMax : from.size);

@@ -1259,6 +1259,10 @@ bool DenseQP<NMax, MMax, RhoRows>::dependent_step(int best, bool release, double
 }
 
 // ------------------------------------------------------------------ recovery and diagnostics
+// finish() reports the solve: x, the multipliers y / z and slacks in the user's scaling, the
+// KKT residuals and objective in Info, the working set for the next warm start, the status. Its
+// phases accumulate into one KktTally (the operations and their order are those of the single
+// function it was: benchmarks/qp_fingerprint.cpp is bit-identical across the split).
 template <int NMax, int MMax, int RhoRows>
 void DenseQP<NMax, MMax, RhoRows>::finish(Result& out, Status st, int iters, bool residuals_current) noexcept {
   const Problem& p = prob_;
@@ -1269,28 +1273,17 @@ void DenseQP<NMax, MMax, RhoRows>::finish(Result& out, Status st, int iters, boo
   }
   for (int c = 0; c < n; ++c) out.x[c] = x_[c];
   for (int c = n; c < NMax; ++c) out.x[c] = 0.0;
-
   DenseQPInfo& info = out.info;
   info = DenseQPInfo{};
   info.iterations = iters;
-  double grad[NMax];
-  for (int a = 0; a < n; ++a) {
-    double s = p.q[a];
-    if (p.diagonal_P) {
-      s += p.P(a, a) * out.x[a];
-    } else {
-      for (int b = 0; b < n; ++b) s += (a >= b ? p.P(a, b) : p.P(b, a)) * out.x[b];
-    }
-    grad[a] = s;
-  }
-  double obj = 0.0;
-  for (int a = 0; a < n; ++a) obj += 0.5 * (grad[a] + p.q[a]) * out.x[a];
-  bool relaxed = zero_row_relaxed_;
-  double max_slack = 0.0, primal = 0.0, compl_ = 0.0;
+
+  KktTally t;
+  objective_gradient(out.x.data(), t);
+  t.relaxed = zero_row_relaxed_;
   std::fill_n(out.y.data(), m, 0.0);  // entries beyond m are not written (see DenseQPResult)
   std::fill_n(out.slack.data(), m, 0.0);
-  // The working set's normalized multipliers, by row: G rows in out.y (replaced by y_i below),
-  // bound rows in lam_b (upper bounds at j, lower at n + j).
+  // The working set's normalized multipliers, by row: G rows in out.y (replaced by y_i in
+  // row_duals), bound rows in lam_b (upper bounds at j, lower at n + j).
   double lam_b[2 * NMax];
   if (p.has_bounds) std::fill_n(lam_b, 2 * n, 0.0);
   for (int a = 0; a < nf_; ++a) {
@@ -1298,15 +1291,68 @@ void DenseQP<NMax, MMax, RhoRows>::finish(Result& out, Status st, int iters, boo
     if (i < m) out.y[i] = lam_[a];
     else lam_b[i - m] = lam_[a];
   }
-  // Rows outside the working set have y = 0 and no slack: only hard rows' feasibility is read
-  // (one pass); working-set, relaxed and zero rows take the full path. The relaxed rows are
-  // listed in the returned working set after its nf_ free rows.
+  const int n_relaxed = row_duals(out, t);
+  out.z.setZero();
+  if (p.has_bounds) bound_duals(out, lam_b, t);
+  double dual = 0.0;
+  for (int a = 0; a < n; ++a) dual = std::max(dual, std::fabs(t.grad[a]));
+  info.max_slack = t.max_slack;
+  info.primal_residual = std::max(0.0, t.primal);
+  info.dual_residual = dual;
+  info.complementarity = t.compl_;
+  info.objective = t.obj;
+
+  // Working set for the next solve: the free rows in factor order, then the relaxed ones
+  // (row_duals listed those after position nf_).
+  WarmStart& ws = out.active_set;
+  for (int a = 0; a < nf_; ++a) {
+    ws.rows[a] = static_cast<std::int16_t>(fidx_[a]);
+    ws.relaxed[a] = false;
+  }
+  ws.size = nf_ + n_relaxed;
+  info.active_set = ws.size;
+  copy_warm(ws, last_);
+  save_cache();
+
+  if (st == Status::Solved && zero_row_infeasible_) st = Status::Infeasible;
+  if (st == Status::Solved && t.relaxed) st = Status::SolvedRelaxed;
+  out.status = st;
+}
+
+/// grad = P x + q and the quadratic part of the objective, 1/2 x'P x + q'x.
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::objective_gradient(const double* x, KktTally& t) const noexcept {
+  const Problem& p = prob_;
+  const int n = n_;
+  for (int a = 0; a < n; ++a) {
+    double s = p.q[a];
+    if (p.diagonal_P) {
+      s += p.P(a, a) * x[a];
+    } else {
+      for (int b = 0; b < n; ++b) s += (a >= b ? p.P(a, b) : p.P(b, a)) * x[b];
+    }
+    t.grad[a] = s;
+  }
+  double obj = 0.0;
+  for (int a = 0; a < n; ++a) obj += 0.5 * (t.grad[a] + p.q[a]) * x[a];
+  t.obj = obj;
+}
+
+/// The G rows: y_i and the slack of each row (out.y holds the working set's normalized
+/// multipliers on entry), their terms in grad, the soft rows' penalties in the objective, the
+/// primal residual and complementarity. Rows outside the working set have y = 0 and no slack:
+/// only hard rows' feasibility is read (one pass); working-set, relaxed and zero rows take the
+/// full path. Lists the relaxed rows in out.active_set after its nf_ free rows; returns how many.
+template <int NMax, int MMax, int RhoRows>
+int DenseQP<NMax, MMax, RhoRows>::row_duals(Result& out, KktTally& t) noexcept {
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
   WarmStart& ws = out.active_set;
   int n_relaxed = 0;
   for (int i = 0; i < m; ++i) {
     const std::uint8_t sti = state_[i], kd = rb_[i].kind;
     if (sti == kInactive && kd == kHard) {
-      primal = std::max(primal, -res_[i]);
+      t.primal = std::max(t.primal, -res_[i]);
       continue;
     }
     if (sti == kInactive && kd == kSoft) continue;
@@ -1328,57 +1374,42 @@ void DenseQP<NMax, MMax, RhoRows>::finish(Result& out, Status st, int iters, boo
     const double y = sti == kInactive ? 0.0 : l / w_[i];
     out.y[i] = y;
     if (!detail::exactly_equal(y, 0.0))  // inactive rows (y = 0) add nothing, not even -0.0 -> +0.0
-      for (int a = 0; a < n; ++a) grad[a] += y * gi[a];
+      for (int a = 0; a < n; ++a) t.grad[a] += y * gi[a];
     double s = 0.0;
     if (p.soft[i]) {
       // Only rows the solver relaxed carry slack: a held row's round-off is not a relaxation.
       const bool rel = sti == kAtBound || sti == kRelaxedQuad;
       s = rel ? std::max(0.0, r) : 0.0;
       if (kd == kOff) s = std::max(0.0, -p.h[i]);
-      if (kd != kOff && s > set_.primal_tol * w_[i]) relaxed = true;
-      obj += p.penalty_l1(i) * s + 0.5 * p.penalty_l2(i) * s * s;
-      max_slack = std::max(max_slack, s);
+      if (kd != kOff && s > set_.primal_tol * w_[i]) t.relaxed = true;
+      t.obj += p.penalty_l1(i) * s + 0.5 * p.penalty_l2(i) * s * s;
+      t.max_slack = std::max(t.max_slack, s);
     } else {
-      primal = std::max(primal, r);
+      t.primal = std::max(t.primal, r);
     }
     out.slack[i] = s;
-    compl_ = std::max(compl_, std::fabs(y * (r - s)));
+    t.compl_ = std::max(t.compl_, std::fabs(y * (r - s)));
   }
-  out.z.setZero();
-  if (p.has_bounds) {
-    for (int j = 0; j < n; ++j) {
-      const int iu = m + j, il = m + n + j;
-      const double yu = state_[iu] == kFree ? lam_b[j] / w_[iu] : 0.0;
-      const double yl = state_[il] == kFree ? lam_b[n + j] / w_[il] : 0.0;
-      out.z[j] = yu - yl;
-      grad[j] += yu - yl;
-      const double ru = out.x[j] - p.ub[j], rl = p.lb[j] - out.x[j];
-      primal = std::max(primal, std::max(ru, rl));
-      if (yu > 0.0) compl_ = std::max(compl_, std::fabs(yu * ru));
-      if (yl > 0.0) compl_ = std::max(compl_, std::fabs(yl * rl));
-    }
-  }
-  double dual = 0.0;
-  for (int a = 0; a < n; ++a) dual = std::max(dual, std::fabs(grad[a]));
-  info.max_slack = max_slack;
-  info.primal_residual = std::max(0.0, primal);
-  info.dual_residual = dual;
-  info.complementarity = compl_;
-  info.objective = obj;
+  return n_relaxed;
+}
 
-  // Working set for the next solve: the free rows in factor order, then the relaxed ones.
-  for (int a = 0; a < nf_; ++a) {
-    ws.rows[a] = static_cast<std::int16_t>(fidx_[a]);
-    ws.relaxed[a] = false;
+/// The bound rows: z = y_upper - y_lower from their normalized multipliers lam_b (upper at j,
+/// lower at n + j), their terms in grad, the bounds' primal residual and complementarity.
+template <int NMax, int MMax, int RhoRows>
+void DenseQP<NMax, MMax, RhoRows>::bound_duals(Result& out, const double* lam_b, KktTally& t) const noexcept {
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  for (int j = 0; j < n; ++j) {
+    const int iu = m + j, il = m + n + j;
+    const double yu = state_[iu] == kFree ? lam_b[j] / w_[iu] : 0.0;
+    const double yl = state_[il] == kFree ? lam_b[n + j] / w_[il] : 0.0;
+    out.z[j] = yu - yl;
+    t.grad[j] += yu - yl;
+    const double ru = out.x[j] - p.ub[j], rl = p.lb[j] - out.x[j];
+    t.primal = std::max(t.primal, std::max(ru, rl));
+    if (yu > 0.0) t.compl_ = std::max(t.compl_, std::fabs(yu * ru));
+    if (yl > 0.0) t.compl_ = std::max(t.compl_, std::fabs(yl * rl));
   }
-  ws.size = nf_ + n_relaxed;
-  info.active_set = ws.size;
-  copy_warm(ws, last_);
-  save_cache();
-
-  if (st == Status::Solved && zero_row_infeasible_) st = Status::Infeasible;
-  if (st == Status::Solved && relaxed) st = Status::SolvedRelaxed;
-  out.status = st;
 }
 
 }  // namespace sqam
