@@ -51,18 +51,15 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 configure_file(cmake/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/sqam/version.hpp @ONLY)
 
-# The real-time core is cpp/src/*.cpp less the sources below. The simulation (the plant and the
-# closed loops around it) is its own library, sqam_sim (sqam::sim), which links the core; the core
-# never depends on it. The planar collision checker and local planner (the benchmark's planning
-# baselines, run before flight) stay in sqam::sqam unless SQAM_RT_ONLY, which builds neither.
+# The real-time core is cpp/src/*.cpp (that folder's top level) less the planar sources below. The
+# simulation (the plant and the closed loop around it, namespace sqam::sim) lives in its own folders,
+# cpp/src/sim and cpp/include/sqam/sim, and is its own library, sqam_sim (sqam::sim), which links
+# the core; the core never depends on it. The planar collision checker and local planner (the
+# benchmark's planning baselines, run before flight) stay in sqam::sqam unless SQAM_RT_ONLY, which
+# builds neither.
 file(GLOB SQAM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cpp)
-set(SQAM_SIM_NAMES simulator controlled_loop)
+file(GLOB SQAM_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/sim/*.cpp)
 set(SQAM_NON_RT_NAMES planar_collision planar_planner)
-set(SQAM_SIM_SOURCES)
-foreach(name ${SQAM_SIM_NAMES})
-  list(REMOVE_ITEM SQAM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
-  list(APPEND SQAM_SIM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
-endforeach()
 if(SQAM_RT_ONLY)
   foreach(name ${SQAM_NON_RT_NAMES})
     list(REMOVE_ITEM SQAM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
@@ -118,8 +115,7 @@ if(SQAM_SANITIZE)
   target_link_options(sqam PUBLIC -fsanitize=address,undefined)
 endif()
 
-# The simulation library (simulator.hpp, controlled_loop.hpp; the headers stay in cpp/include/sqam).
-# Not flight code: the base warning set only, never SQAM_STRICT_WARNINGS' -Werror set.
+# The simulation library (sim/plant.hpp, sim/closed_loop.hpp). Not flight code: the base warning set only, never SQAM_STRICT_WARNINGS' -Werror set.
 if(NOT SQAM_RT_ONLY)
   add_library(sqam_sim STATIC ${SQAM_SIM_SOURCES})
   add_library(sqam::sim ALIAS sqam_sim)
@@ -164,10 +160,11 @@ else()
           ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
           LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
           INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-  # An RT-only install carries only the headers of what it built.
+  # An RT-only install carries only the headers of what it built (no sim/ folder).
   set(_sqam_header_excludes)
   if(SQAM_RT_ONLY)
-    foreach(name simulator controlled_loop planar_collision planar_planner planar_scene)
+    list(APPEND _sqam_header_excludes PATTERN sim EXCLUDE)
+    foreach(name planar_collision planar_planner planar_scene)
       list(APPEND _sqam_header_excludes PATTERN ${name}.hpp EXCLUDE)
     endforeach()
   endif()

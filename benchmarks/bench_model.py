@@ -100,7 +100,7 @@ def time_closed_loop(am, duration, runs):
         c = _core.DobController(am.core)
         c.reset(HOVER, np.zeros(6))
         t0, c0 = time.perf_counter(), time.thread_time()
-        _core.run_closed_loop(plant, c, Q, Qd, Th)  # the C++ loop runs on this thread
+        _core.run_dob_loop(plant, c, Q, Qd, Th)  # the C++ loop runs on this thread
         walls.append(time.perf_counter() - t0)
         cpus.append(time.thread_time() - c0)
     return walls, cpus

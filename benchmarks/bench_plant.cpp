@@ -1,11 +1,12 @@
-// C++ benchmark of the simulator plant (issue 3): one plant right-hand side, one 1 kHz plant
+// C++ benchmark of the simulator plant (issue 3; sqam::sim): one plant right-hand side, one 1 kHz plant
 // period (plant.substeps RK4 steps) and the closed loop (measure + DOB inner loop + plant, logs
 // included), with the real-time factor for a 1 kHz controller. Medians and percentiles; nothing
 // here is a test. Build with -DSQAM_BUILD_BENCHMARKS=ON and run build/benchmarks/bench_plant.
-// It uses only the plant's public API, so the same source builds against an older tree for a
-// before/after comparison with compare_bench.py (docs/model.md).
+// It uses only the simulator's public API (sim/plant.hpp, sim/closed_loop.hpp); for a before/after
+// comparison build the older tree's own copy of this file (docs/model.md, compare_bench.py).
 #include <sqam/dob.hpp>
-#include <sqam/simulator.hpp>
+#include <sqam/sim/closed_loop.hpp>
+#include <sqam/sim/plant.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -28,8 +29,8 @@ void report(const char* name, std::vector<double> v, const char* unit) {
 
 // The closed loop of bench_model.py: 5 % mass and 10 % inertia mismatch, a 4 N fan gust from
 // 1 s to 4 s (plus ramps), the arm swinging through its workspace, hover at 1 m.
-sqam::Scenario bench_scenario() {
-  sqam::Scenario sc;
+sqam::sim::PlantConditions bench_scenario() {
+  sqam::sim::PlantConditions sc;
   sc.mass_error = 0.05;
   sc.inertia_error = sqam::Vec3::Constant(0.1);
   sc.gust_peak = 4.0;
@@ -46,11 +47,12 @@ sqam::Vec3 theta_d_of(double t) {
 
 int main(int argc, char** argv) {
   using namespace sqam;
+  using namespace sqam::sim;
   // `bench_plant closed` runs only the closed loop (for profiling).
   const bool only_closed = argc > 1 && std::string(argv[1]) == "closed";
   AerialManipulator am;
   if (!am.init(AMSettings{}).ok()) return 1;
-  const Scenario sc = bench_scenario();
+  const PlantConditions sc = bench_scenario();
   const int sub = am.settings().plant.substeps;
   const double dt = 1.0 / am.settings().controller.rate_hz;
   double sink = 0.0;
@@ -109,8 +111,20 @@ int main(int argc, char** argv) {
     std::vector<double> t(n), q(6 * n), qd(6 * n), qm(6 * n), th(3 * n), thd(3 * n), Tc(6 * n), T(6 * n),
         tau(6 * n), dh(6 * n), de(3 * n);
     std::vector<std::int32_t> status(n), error(n);
-    ClosedLoopLog log{t.data(), q.data(), qd.data(), qm.data(), th.data(), thd.data(), Tc.data(),
-                      T.data(), tau.data(), dh.data(), de.data(), status.data(), error.data()};
+    LoopLog log;  // the columns of Python's simulate()
+    log.t = t.data();
+    log.q = q.data();
+    log.q_dot = qd.data();
+    log.q_meas = qm.data();
+    log.theta = th.data();
+    log.theta_d = thd.data();
+    log.T_cmd = Tc.data();
+    log.T = T.data();
+    log.tau = tau.data();
+    log.d_hat = dh.data();
+    log.d_ext = de.data();
+    log.status = status.data();
+    log.error = error.data();
     std::vector<double> per_period, rtf, rtf_cpu;
     for (int rep = 0; rep < 9; ++rep) {
       Plant p;
@@ -121,7 +135,7 @@ int main(int argc, char** argv) {
       c.reset(Eigen::Map<const Vec6>(Q.data()), Vec6::Zero());
       const std::clock_t c0 = std::clock();
       const auto t0 = Clock::now();
-      run_closed_loop(p, c, n, Q.data(), Qd.data(), Th.data(), log);
+      run_dob_loop(p, c, n, Q.data(), Qd.data(), Th.data(), log);
       const double sec = std::chrono::duration<double>(Clock::now() - t0).count();
       rtf_cpu.push_back(duration / (double(std::clock() - c0) / CLOCKS_PER_SEC));
       per_period.push_back(1e9 * sec / n);

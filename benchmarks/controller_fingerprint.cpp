@@ -19,7 +19,7 @@
 #include "wcet_sequences.hpp"
 
 #include "fnv_hash.hpp"
-#include <sqam/simulator.hpp>
+#include <sqam/sim/plant.hpp>
 
 #include <cinttypes>
 #include <cstdio>
@@ -29,6 +29,7 @@
 namespace {
 
 using namespace sqam;
+using namespace sqam::sim;
 
 using Hash = sqam_bench::FnvHash;
 
@@ -39,7 +40,7 @@ int run(unsigned seed, int steps, int budget, double gust) {
   if (!ctrl->init(AMSettings{}, s).ok()) return 1;
   const std::vector<Obstacle> obs = sqam_wcet::scene(kMaxObstacles, seed);
   if (!ctrl->set_obstacles(obs.data(), int(obs.size())).ok()) return 1;
-  Scenario sc;
+  PlantConditions sc;
   sc.gust_peak = gust;
   sc.gust_direction = Vec3(0, 1, 0);
   sc.gust_start = 1.0;

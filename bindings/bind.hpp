@@ -21,6 +21,21 @@ void bind_model(py::module_& m);
 void bind_planner(py::module_& m);
 void bind_control(py::module_& m);
 void bind_baselines(py::module_& m);
+void bind_sim(py::module_& m);
+
+/// A settings struct as a Python class with its fields (read-write) and the tuple `_fields` of their
+/// names; add_fields(cls, names) applies the struct's field-list macro with the two below.
+#define SQAM_DEF_FIELD(name) cls.def_readwrite(#name, &T::name);
+#define SQAM_NAME_FIELD(name) names.append(#name);
+
+template <class T, class Fn>
+void bind_settings(py::module_& m, const char* pyname, const char* doc, Fn add_fields) {
+  py::class_<T> cls(m, pyname, doc);
+  cls.def(py::init<>());
+  py::list names;
+  add_fields(cls, names);
+  cls.attr("_fields") = py::tuple(names);
+}
 
 /// Raise ValueError naming the context, the field (with index) and the offending value.
 inline void raise_if(const ValidationError& e, const char* context) {

@@ -1,10 +1,9 @@
-// Bindings of the safety-critical controller (controller.hpp) and its closed loop
-// (controlled_loop.hpp). Numpy in, numpy/dicts out; set-up errors raise ValueError.
+// Bindings of the safety-critical controller (controller.hpp; its closed loop around the plant:
+// bind_sim.cpp). Numpy in, numpy/dicts out; set-up errors raise ValueError.
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
 
-#include <sqam/controlled_loop.hpp>
 #include <sqam/controller.hpp>
 
 #include <algorithm>
@@ -16,6 +15,7 @@
 
 #include "arrays.hpp"
 #include "bind.hpp"
+#include "py_controller.hpp"
 
 namespace sqam::bind {
 namespace {
@@ -54,11 +54,6 @@ py::dict info_dict(const ControlInfo& i) {
   d["timing_ns"] = t;
   return d;
 }
-
-/// The controller plus the obstacle list, owned on the heap (the object is ~200 kB).
-struct PyController {
-  std::unique_ptr<Controller> c = std::make_unique<Controller>();
-};
 
 #define SQAM_DEF_SAFETY(name) cls.def_readwrite(#name, &SafetySettings::name);
 #define SQAM_NAME_SAFETY(name) names.append(#name);
@@ -246,122 +241,6 @@ void def_controller_state(py::class_<PyController>& cls) {
       });
 }
 
-/// The full controller's closed loop around the plant (controlled_loop.hpp).
-void bind_controlled_loop(py::module_& m) {
-  m.def("run_controlled_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t,
-                                  const py::object& appear, const py::object& q_dot_t, const py::object& q_ddot_t,
-                                  const py::object& th_dot_t, const py::object& th_ddot_t,
-                                  const py::object& governor) {
-    const py::ssize_t n = q_t.ndim() == 2 ? q_t.shape(0) : -1;
-    if (n < 1 || q_t.shape(1) != 6) throw py::value_error("q_t: expected shape (n, 6)");
-    if (th_t.ndim() != 2 || th_t.shape(0) != n || th_t.shape(1) != 3) throw py::value_error("theta_t: expected shape (n, 3)");
-    // Optional feed-forward arrays: None = zero, else (n, 6) / (n, 3), finite.
-    auto ff_array = [&](const py::object& o, py::ssize_t w, const char* name) -> Arr {
-      if (o.is_none()) return Arr(std::vector<py::ssize_t>{0, w});
-      Arr a = Arr::ensure(o);
-      if (!a || a.ndim() != 2 || a.shape(0) != n || a.shape(1) != w)
-        throw py::value_error(std::string(name) + ": expected shape (" + std::to_string(n) + ", " + std::to_string(w) + ")");
-      for (py::ssize_t k = 0; k < n * w; ++k)
-        if (!std::isfinite(a.data()[k]))
-          throw py::value_error(std::string(name) + "[" + std::to_string(k / w) + ", " + std::to_string(k % w) +
-                                "] = " + std::to_string(a.data()[k]) + " is not finite");
-      return a;
-    };
-    const Arr f_qd = ff_array(q_dot_t, 6, "q_dot_t"), f_qdd = ff_array(q_ddot_t, 6, "q_ddot_t"),
-              f_thd = ff_array(th_dot_t, 3, "theta_dot_t"), f_thdd = ff_array(th_ddot_t, 3, "theta_ddot_t");
-    ControlledLoopFeedForward ff;
-    ff.q_dot_t = f_qd.size() ? f_qd.data() : nullptr;  // size 0: None
-    ff.q_ddot_t = f_qdd.size() ? f_qdd.data() : nullptr;
-    ff.theta_dot_t = f_thd.size() ? f_thd.data() : nullptr;
-    ff.theta_ddot_t = f_thdd.size() ? f_thdd.data() : nullptr;
-    std::vector<double> appear_time;
-    if (!appear.is_none()) {
-      Arr a = Arr::ensure(appear);
-      if (!a || a.ndim() != 1 || a.shape(0) != pc.c->num_obstacles())
-        throw py::value_error("appear_time: expected one time per obstacle (" + std::to_string(pc.c->num_obstacles()) + ")");
-      for (py::ssize_t j = 0; j < a.shape(0); ++j) {
-        if (std::isnan(a.data()[j]))
-          throw py::value_error("appear_time[" + std::to_string(j) + "] is NaN (use inf for never)");
-        appear_time.push_back(a.data()[j]);
-      }
-    }
-    // Optional governor (error_full, error_stop, n_max): the logs hold n_max rows, trimmed to the steps run.
-    ControlledLoopGovernor gov;
-    const bool governed = !governor.is_none();
-    if (governed) {
-      auto g = governor.cast<std::tuple<double, double, int>>();
-      gov.error_full = std::get<0>(g);
-      gov.error_stop = std::get<1>(g);
-      gov.n_max = std::get<2>(g);
-      if (!(gov.error_full >= 0.0) || !std::isfinite(gov.error_full))
-        throw py::value_error("governor error_full = " + std::to_string(gov.error_full) + ": expected a finite value >= 0 [m]");
-      if (!(gov.error_stop > gov.error_full) || !std::isfinite(gov.error_stop))
-        throw py::value_error("governor error_stop = " + std::to_string(gov.error_stop) + ": expected finite and > error_full [m]");
-      if (gov.n_max < n)
-        throw py::value_error("governor n_max = " + std::to_string(gov.n_max) + ": expected >= the " + std::to_string(n) + " target samples");
-    }
-    const py::ssize_t n_rows = governed ? py::ssize_t(gov.n_max) : n;
-    py::array_t<double> tau_log(n_rows);
-    gov.tau = tau_log.mutable_data();
-    auto m6 = [&] { return py::array_t<double>({n_rows, py::ssize_t(6)}); };
-    auto m3 = [&] { return py::array_t<double>({n_rows, py::ssize_t(3)}); };
-    py::array_t<double> t(n_rows), q = m6(), qd = m6(), th = m3(), thd = m3(), th_d = m3(), q_d = m6(), qd_d = m6(),
-                        T_cmd = m6(), T = m6(), h_min(n_rows), slack(n_rows);
-    py::array_t<std::int32_t> h_pair({n_rows, py::ssize_t(2)}), status(n_rows), error(n_rows),
-        rows({n_rows, py::ssize_t(3)}), tracking({n_rows, py::ssize_t(3)});
-    py::array_t<std::int64_t> timing({n_rows, py::ssize_t(5)});
-    py::array_t<std::int32_t> mode({n_rows, py::ssize_t(2)});
-    py::array_t<double> ebound({n_rows, py::ssize_t(6)});
-    ControlledLoopLog log;
-    log.t = t.mutable_data();
-    log.q = q.mutable_data();
-    log.q_dot = qd.mutable_data();
-    log.theta = th.mutable_data();
-    log.theta_dot = thd.mutable_data();
-    log.theta_d = th_d.mutable_data();
-    log.q_d = q_d.mutable_data();
-    log.q_dot_d = qd_d.mutable_data();
-    log.T_cmd = T_cmd.mutable_data();
-    log.T = T.mutable_data();
-    log.h_min = h_min.mutable_data();
-    log.h_pair = h_pair.mutable_data();
-    log.slack = slack.mutable_data();
-    log.status = status.mutable_data();
-    log.error = error.mutable_data();
-    log.rows = rows.mutable_data();
-    log.tracking = tracking.mutable_data();
-    log.timing = timing.mutable_data();
-    log.mode = mode.mutable_data();
-    log.error_bound = ebound.mutable_data();
-    Status st;
-    {
-      py::gil_scoped_release nogil;
-      st = run_controlled_loop(plant, *pc.c, int(n), q_t.data(), th_t.data(), log,
-                               appear_time.empty() ? nullptr : appear_time.data(), &ff, governed ? &gov : nullptr);
-    }
-    py::dict d;
-    d["t"] = t; d["q"] = q; d["q_dot"] = qd; d["theta"] = th; d["theta_dot"] = thd; d["theta_d"] = th_d;
-    d["q_d"] = q_d; d["q_dot_d"] = qd_d; d["T_cmd"] = T_cmd; d["T"] = T; d["h_min"] = h_min; d["h_pair"] = h_pair;
-    d["slack"] = slack; d["status"] = status; d["error"] = error; d["rows"] = rows; d["tracking"] = tracking;
-    d["timing_ns"] = timing;
-    d["mode"] = mode;
-    d["error_bound"] = ebound;
-    d["worst_status"] = st;
-    if (governed) {
-      d["target_index"] = tau_log;
-      d["steps"] = gov.steps;  // rows beyond are unset: the caller trims to [:steps]
-    }
-    return d;
-  }, py::arg("plant"), py::arg("controller"), py::arg("q_t"), py::arg("theta_t"), py::arg("appear_time") = py::none(),
-     py::arg("q_dot_t") = py::none(), py::arg("q_ddot_t") = py::none(), py::arg("theta_dot_t") = py::none(),
-     py::arg("theta_ddot_t") = py::none(), py::arg("governor") = py::none(),
-     "Plant + Controller.step at the control rate (one C++ call); dict of numpy logs. appear_time: one time "
-     "per obstacle [s] before which the controller does not see it (None: all from the start). q_dot_t, "
-     "q_ddot_t (n, 6), theta_dot_t, theta_ddot_t (n, 3): the targets' feed-forward (None: zero). governor: "
-     "None or (error_full [m], error_stop [m], n_max): the targets' time governor (controlled_loop.hpp); then "
-     "the logs have n_max rows of which the first d['steps'] are set, and d['target_index'] is tau.");
-}
-
 /// Timing helper of benchmarks/bench_controller.py.
 void bind_controller_timing(py::module_& m) {
   m.def("bench_controller", [](PyController& pc, int n, double amplitude) {
@@ -409,7 +288,6 @@ void bind_control(py::module_& m) {
   py::class_<PyController> cls(m, "ControllerCore", "Safety-critical controller (eq. 15, 18, 21, 22)");
   def_controller_step(cls);
   def_controller_state(cls);
-  bind_controlled_loop(m);
   bind_controller_timing(m);
 }
 

@@ -1,4 +1,5 @@
-// Bindings of the aerial-manipulator model, kinematics, DOB inner loop, plant and closed loop.
+// Bindings of the aerial-manipulator model, kinematics and DOB inner loop (the plant and the
+// closed loops around it: bind_sim.cpp).
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
@@ -6,7 +7,6 @@
 #include <sqam/am_model.hpp>
 #include <sqam/dob.hpp>
 #include <sqam/kinematics.hpp>
-#include <sqam/simulator.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -39,28 +39,11 @@ RobotFrame frame_of(const py::object& f) {
   return static_cast<RobotFrame>(k);
 }
 
-#define SQAM_DEF_FIELD(name) cls.def_readwrite(#name, &T::name);
-#define SQAM_NAME_FIELD(name) names.append(#name);
-
-template <class T, class Fn>
-void bind_settings(py::module_& m, const char* pyname, const char* doc, Fn add_fields) {
-  py::class_<T> cls(m, pyname, doc);
-  cls.def(py::init<>());
-  py::list names;
-  add_fields(cls, names);
-  cls.attr("_fields") = py::tuple(names);
-}
-
 AerialManipulator make_am(const AMSettings& s) {
   AerialManipulator am;
   raise_if(am.init(s), "AMSettings");
   return am;
 }
-
-struct PyLoop {
-  py::array_t<double> t, q, q_dot, q_meas, theta, theta_d, T_cmd, T, tau, d_hat, d_ext;
-  py::array_t<std::int32_t> status, error;
-};
 
 // Registration in pieces, called in this order by bind_model.
 
@@ -95,11 +78,6 @@ void bind_model_settings(py::module_& m) {
     using T = PlantSettings;
     SQAM_PLANT_FIELDS(SQAM_DEF_FIELD)
     SQAM_PLANT_FIELDS(SQAM_NAME_FIELD)
-  });
-  bind_settings<Scenario>(m, "Scenario", "Simulation scenario: mismatch, disturbances, noise", [](auto& cls, py::list& names) {
-    using T = Scenario;
-    SQAM_SCENARIO_FIELDS(SQAM_DEF_FIELD)
-    SQAM_SCENARIO_FIELDS(SQAM_NAME_FIELD)
   });
   py::class_<AMSettings>(m, "AMSettings", "Everything config/am.yaml holds")
       .def(py::init<>())
@@ -244,92 +222,6 @@ void bind_dob(py::module_& m) {
       .def_property_readonly("p_dob", &DobController::p_dob);
 }
 
-/// The simulated plant.
-void bind_plant(py::module_& m) {
-  py::class_<PlantState>(m, "PlantState")
-      .def(py::init<>())
-      .def_readwrite("p", &PlantState::p)
-      .def_readwrite("v", &PlantState::v)
-      .def_readwrite("quat", &PlantState::quat)
-      .def_readwrite("omega", &PlantState::omega)
-      .def_readwrite("theta", &PlantState::theta)
-      .def_readwrite("theta_dot", &PlantState::theta_dot)
-      .def_readwrite("thrust", &PlantState::thrust)
-      .def("to_vector", [](const PlantState& s) { return PlantVector(pack(s)); })
-      .def_static("from_vector", [](const py::handle& x) { return unpack(finite_vec<25>(x, "x")); });
-
-  py::class_<Plant>(m, "Plant", "Simulated aerial manipulator (RK4, arm reaction, motors, servos, wind)")
-      .def(py::init([](const AerialManipulator& a, const Scenario& sc) {
-        Plant p;
-        raise_if(p.init(a, sc), "Plant");
-        return p;
-      }), py::arg("model"), py::arg("scenario"))
-      .def("reset", &Plant::reset, py::arg("state"))
-      .def_property_readonly("state", &Plant::state)
-      .def_property_readonly("time", &Plant::time)
-      .def_property_readonly("base_mass", &Plant::base_mass)
-      .def_property_readonly("base_inertia", [](const Plant& p) { return Mat3(p.base_inertia()); })
-      .def("derivative", [](const Plant& p, const py::handle& x, const py::handle& T, const py::handle& th, double t) {
-        return PlantVector(p.derivative(finite_vec<25>(x, "x"), vec<6>(T, "T_cmd"), vec<3>(th, "theta_d"), t));
-      }, py::arg("x"), py::arg("T_cmd"), py::arg("theta_d"), py::arg("t"))
-      .def("step", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
-        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step: dt must be > 0 and substeps >= 1");
-        p.step(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
-      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
-         "Advance by dt: classical RK4 of the rigid body, arm and servos, the rotor lag exact")
-      .def("step_rk4", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
-        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step_rk4: dt must be > 0 and substeps >= 1");
-        p.step_rk4(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
-      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
-         "Advance by dt with classical RK4 of all 25 states on derivative() (accuracy reference)")
-      .def("measure", [](Plant& p) {
-        Vec6 q, qd;
-        p.measure(q, qd);
-        return py::make_tuple(q, qd);
-      })
-      .def("disturbance", &Plant::disturbance, py::arg("t"))
-      .def("energy", &Plant::energy, py::arg("state"))
-      .def("linear_momentum", &Plant::linear_momentum, py::arg("state"))
-      .def("angular_momentum", &Plant::angular_momentum, py::arg("state"))
-      .def("hover_thrust", [](const Plant& p, const py::handle& phi) { return Vec6(p.hover_thrust(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
-}
-
-/// The DOB-only closed loop around the plant (simulator.hpp run_closed_loop).
-void bind_closed_loop(py::module_& m) {
-  m.def("run_closed_loop", [](Plant& plant, DobController& ctrl, const Arr& q_d, const Arr& qd_d, const Arr& th_d) {
-    const py::ssize_t n = q_d.ndim() == 2 ? q_d.shape(0) : -1;
-    if (n < 1 || q_d.shape(1) != 6) throw py::value_error("q_d: expected shape (n, 6)");
-    if (qd_d.ndim() != 2 || qd_d.shape(0) != n || qd_d.shape(1) != 6) throw py::value_error("q_dot_d: expected shape (n, 6)");
-    if (th_d.ndim() != 2 || th_d.shape(0) != n || th_d.shape(1) != 3) throw py::value_error("theta_d: expected shape (n, 3)");
-    for (const Arr* a : {&q_d, &qd_d, &th_d})
-      for (py::ssize_t i = 0; i < a->size(); ++i)
-        if (!std::isfinite(a->data()[i])) throw py::value_error("run_closed_loop: reference contains NaN or Inf");
-    PyLoop L;
-    L.t = py::array_t<double>(n);
-    auto m6 = [&] { return py::array_t<double>({n, py::ssize_t(6)}); };
-    auto m3 = [&] { return py::array_t<double>({n, py::ssize_t(3)}); };
-    L.q = m6(); L.q_dot = m6(); L.q_meas = m6(); L.theta = m3(); L.theta_d = m3();
-    L.T_cmd = m6(); L.T = m6(); L.tau = m6(); L.d_hat = m6(); L.d_ext = m3();
-    L.status = py::array_t<std::int32_t>(n);
-    L.error = py::array_t<std::int32_t>(n);
-    ClosedLoopLog log{L.t.mutable_data(), L.q.mutable_data(), L.q_dot.mutable_data(), L.q_meas.mutable_data(),
-                      L.theta.mutable_data(), L.theta_d.mutable_data(), L.T_cmd.mutable_data(), L.T.mutable_data(),
-                      L.tau.mutable_data(), L.d_hat.mutable_data(), L.d_ext.mutable_data(), L.status.mutable_data(),
-                      L.error.mutable_data()};
-    Status st;
-    {
-      py::gil_scoped_release nogil;
-      st = run_closed_loop(plant, ctrl, int(n), q_d.data(), qd_d.data(), th_d.data(), log);
-    }
-    py::dict d;
-    d["t"] = L.t; d["q"] = L.q; d["q_dot"] = L.q_dot; d["q_meas"] = L.q_meas; d["theta"] = L.theta;
-    d["theta_d"] = L.theta_d; d["T_cmd"] = L.T_cmd; d["T"] = L.T; d["tau"] = L.tau; d["d_hat"] = L.d_hat;
-    d["d_ext"] = L.d_ext; d["status"] = L.status; d["error"] = L.error; d["first_status"] = st;
-    return d;
-  }, py::arg("plant"), py::arg("controller"), py::arg("q_d"), py::arg("q_dot_d"), py::arg("theta_d"),
-     "Run the closed loop in C++ (one call); returns a dict of numpy logs.");
-}
-
 /// Timing helpers (benchmarks only; no test depends on them).
 void bind_model_timing(py::module_& m) {
   m.def("bench_inner_loop", [](DobController& ctrl, int n) {
@@ -372,8 +264,6 @@ void bind_model(py::module_& m) {
   bind_model_settings(m);
   bind_am_model(m);
   bind_dob(m);
-  bind_plant(m);
-  bind_closed_loop(m);
   bind_model_timing(m);
 }
 

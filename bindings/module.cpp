@@ -10,5 +10,6 @@ PYBIND11_MODULE(_core, m) {
   sqam::bind::bind_model(m);
   sqam::bind::bind_planner(m);
   sqam::bind::bind_control(m);
+  sqam::bind::bind_sim(m);  // after the model and the controller, whose classes its functions take
   sqam::bind::bind_baselines(m);
 }

@@ -15,7 +15,7 @@
 // Run: build with -DSQAM_BUILD_TESTS=ON (CTest runs it), then `examples/firmware_loop [flu_enu|frd_ned]`.
 #include <sqam/controller.hpp>
 #include <sqam/flight_interface.hpp>
-#include <sqam/simulator.hpp>
+#include <sqam/sim/plant.hpp>
 
 #include <Eigen/Geometry>
 
@@ -26,6 +26,7 @@
 #include <cstring>
 
 using namespace sqam;
+using namespace sqam::sim;
 
 namespace {
 
@@ -114,7 +115,7 @@ void target(int k, FrameConvention frame, WholeBodySetpoint& sp, Vec6& q_t, Vec3
 }
 
 int fly(FrameConvention frame) {
-  Scenario sc;
+  PlantConditions sc;
   sc.gust_peak = 1.5;
   sc.gust_direction = Vec3(0, 1, 0);
   sc.gust_start = 3.0;

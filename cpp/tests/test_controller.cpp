@@ -3,8 +3,8 @@
 // is stopped by the barrier (controlled_loop.hpp).
 #include <doctest/doctest.h>
 
-#include <sqam/controlled_loop.hpp>
 #include <sqam/controller.hpp>
+#include <sqam/sim/closed_loop.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -16,6 +16,7 @@
 #include "test_support.hpp"
 
 using namespace sqam;
+using namespace sqam::sim;
 using namespace sqam_test;
 
 namespace {
@@ -210,7 +211,7 @@ TEST_CASE("closed loop: the barrier stops a propeller and the swinging arm; a gu
     Obstacle box[2] = {make_obstacle(Vec3(0.2, 0.155, 0.515), 0.1, 0.1, Vec3(0.0, 0.85, 1.0)),
                        make_obstacle(Vec3(0.24, 0.195, 0.635), 0.1, 0.1, Vec3(0.55, -0.75, 1.0))};
     REQUIRE(ctrl->set_obstacles(box, 2).ok());
-    Scenario sc;
+    PlantConditions sc;
     sc.gust_peak = 1.5;
     sc.gust_direction = Vec3(0, 1, 0);
     sc.gust_start = 3.0;
@@ -232,10 +233,10 @@ TEST_CASE("closed loop: the barrier stops a propeller and the swinging arm; a gu
       qt[6 * k + 2] = 1.0;
       tht[3 * k] = -1.5 * std::min(1.0, 1e-4 * k);
     }
-    ControlledLoopLog log;
+    LoopLog log;
     log.h_min = hmin.data();
     log.T_cmd = T.data();
-    const Status st = run_controlled_loop(plant, *ctrl, n, qt.data(), tht.data(), log);
+    const Status st = run_safety_loop(plant, *ctrl, n, qt.data(), tht.data(), log);
     double hm = 1e300, Tlo = 1e300, Thi = -1e300;
     for (int k = 0; k < n; ++k) hm = std::min(hm, hmin[k]);
     for (double v : T) Tlo = std::min(Tlo, v), Thi = std::max(Thi, v);

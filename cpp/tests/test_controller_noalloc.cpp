@@ -3,8 +3,8 @@
 // Built with -DSQAM_CHECK_RUNTIME_MALLOC=ON, Eigen additionally asserts inside step().
 #include <doctest/doctest.h>
 
-#include <sqam/controlled_loop.hpp>
 #include <sqam/controller.hpp>
+#include <sqam/sim/closed_loop.hpp>
 
 #include <algorithm>
 #include <atomic>
@@ -20,6 +20,7 @@
 #include "alloc_counter.hpp"
 
 using namespace sqam;
+using namespace sqam::sim;
 using namespace sqam_test;
 
 TEST_CASE("the counter sees allocations") {
@@ -85,7 +86,7 @@ TEST_CASE("the faulted closed loop does not allocate: delay, dropout, rotor loss
   REQUIRE(obs[1].shape.init(Vec3(0.15, 0.15, 0.15), 1.0, 1.0).ok());
   obs[1].pose.t = Vec3(0.6, 0.3, 1.0);
   REQUIRE(ctrl->set_obstacles(obs, 2).ok());
-  Scenario sc;
+  PlantConditions sc;
   sc.measurement_delay = 0.01;
   sc.dropout_start = 0.05;
   sc.dropout_duration = 0.05;
@@ -112,11 +113,11 @@ TEST_CASE("the faulted closed loop does not allocate: delay, dropout, rotor loss
     tht[3 * k] = -0.5;
   }
   const double appear[2] = {0.0, 0.15};
-  ControlledLoopLog log;
+  LoopLog log;
   log.T_cmd = T.data();
   g_news = 0;
   g_counting = true;
-  const Status st = run_controlled_loop(*plant, *ctrl, n, qt.data(), tht.data(), log, appear);
+  const Status st = run_safety_loop(*plant, *ctrl, n, qt.data(), tht.data(), log, appear);
   ctrl->set_obstacle_enabled(1, false);
   ctrl->set_obstacle_enabled(1, true);
   g_counting = false;

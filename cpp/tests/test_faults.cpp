@@ -4,9 +4,9 @@
 // [T_min, T_max] with a truthful status (Solved only when every HOCBF row of eq. 21 holds).
 #include <doctest/doctest.h>
 
-#include <sqam/controlled_loop.hpp>
 #include <sqam/controller.hpp>
-#include <sqam/simulator.hpp>
+#include <sqam/sim/closed_loop.hpp>
+#include <sqam/sim/plant.hpp>
 
 #include <Eigen/Geometry>
 
@@ -21,6 +21,7 @@
 #include "test_support.hpp"
 
 using namespace sqam;
+using namespace sqam::sim;
 
 namespace {
 
@@ -68,7 +69,7 @@ TEST_CASE("fault fields are validated, naming the field and the value") {
   const AerialManipulator am = make_am();
   Plant p;
   auto bad = [&](auto set, const char* name, double value) {
-    Scenario sc;
+    PlantConditions sc;
     set(sc);
     const ValidationError v = p.init(am, sc);
     INFO(name);
@@ -77,20 +78,20 @@ TEST_CASE("fault fields are validated, naming the field and the value") {
     else CHECK(!std::isfinite(v.value));
   };
   constexpr double nan = std::numeric_limits<double>::quiet_NaN();
-  bad([](Scenario& s) { s.measurement_delay = -0.001; }, "scenario.measurement_delay", -0.001);
-  bad([](Scenario& s) { s.measurement_delay = nan; }, "scenario.measurement_delay", nan);
-  bad([](Scenario& s) { s.measurement_delay = 0.3; }, "scenario.measurement_delay", 0.3);  // > 255 periods
-  bad([](Scenario& s) { s.dropout_start = -1.0; }, "scenario.dropout_start", -1.0);
-  bad([](Scenario& s) { s.dropout_duration = nan; }, "scenario.dropout_duration", nan);
-  bad([](Scenario& s) { s.rotor_fault_index = 6; }, "scenario.rotor_fault_index", 6);
-  bad([](Scenario& s) { s.rotor_fault_index = -2; }, "scenario.rotor_fault_index", -2);
-  bad([](Scenario& s) { s.rotor_fault_time = -0.5; }, "scenario.rotor_fault_time", -0.5);
-  bad([](Scenario& s) { s.rotor_fault_efficiency = 1.5; }, "scenario.rotor_fault_efficiency", 1.5);
-  bad([](Scenario& s) { s.rotor_fault_efficiency = nan; }, "scenario.rotor_fault_efficiency", nan);
-  bad([](Scenario& s) { s.servo_stuck_index = 3; }, "scenario.servo_stuck_index", 3);
-  bad([](Scenario& s) { s.servo_stuck_time = std::numeric_limits<double>::infinity(); }, "scenario.servo_stuck_time",
+  bad([](PlantConditions& s) { s.measurement_delay = -0.001; }, "scenario.measurement_delay", -0.001);
+  bad([](PlantConditions& s) { s.measurement_delay = nan; }, "scenario.measurement_delay", nan);
+  bad([](PlantConditions& s) { s.measurement_delay = 0.3; }, "scenario.measurement_delay", 0.3);  // > 255 periods
+  bad([](PlantConditions& s) { s.dropout_start = -1.0; }, "scenario.dropout_start", -1.0);
+  bad([](PlantConditions& s) { s.dropout_duration = nan; }, "scenario.dropout_duration", nan);
+  bad([](PlantConditions& s) { s.rotor_fault_index = 6; }, "scenario.rotor_fault_index", 6);
+  bad([](PlantConditions& s) { s.rotor_fault_index = -2; }, "scenario.rotor_fault_index", -2);
+  bad([](PlantConditions& s) { s.rotor_fault_time = -0.5; }, "scenario.rotor_fault_time", -0.5);
+  bad([](PlantConditions& s) { s.rotor_fault_efficiency = 1.5; }, "scenario.rotor_fault_efficiency", 1.5);
+  bad([](PlantConditions& s) { s.rotor_fault_efficiency = nan; }, "scenario.rotor_fault_efficiency", nan);
+  bad([](PlantConditions& s) { s.servo_stuck_index = 3; }, "scenario.servo_stuck_index", 3);
+  bad([](PlantConditions& s) { s.servo_stuck_time = std::numeric_limits<double>::infinity(); }, "scenario.servo_stuck_time",
       std::numeric_limits<double>::infinity());
-  Scenario ok;
+  PlantConditions ok;
   ok.measurement_delay = kMaxMeasurementDelaySteps * kDt;  // exactly the capacity
   ok.rotor_fault_index = 5;
   ok.rotor_fault_efficiency = 1.0;
@@ -103,7 +104,7 @@ TEST_CASE("measurement delay shifts the samples by exactly round(delay / dt) per
   const AerialManipulator am = make_am();
   for (const double delay : {0.0004, 0.001, 0.0124, 0.05, kMaxMeasurementDelaySteps * kDt}) {
     const int d = int(std::lround(delay / kDt));
-    Scenario sc;
+    PlantConditions sc;
     sc.noise_position = 1e-3;  // noise travels with its sample (drawn when the sample is taken)
     sc.noise_rate = 1e-2;
     Plant ref, del;
@@ -141,7 +142,7 @@ TEST_CASE("measurement delay shifts the samples by exactly round(delay / dt) per
 TEST_CASE("dropout freezes the measurement at the last delivered sample") {
   const AerialManipulator am = make_am();
   for (const double delay : {0.0, 0.01}) {
-    Scenario sc;
+    PlantConditions sc;
     sc.measurement_delay = delay;
     Plant ref, drop;
     REQUIRE(ref.init(am, sc).ok());
@@ -177,7 +178,7 @@ TEST_CASE("dropout freezes the measurement at the last delivered sample") {
 TEST_CASE("rotor fault: the rotor's thrust is scaled from the fault on, and so is its wrench") {
   const AerialManipulator am = make_am();
   for (const double eff : {0.0, 0.35, 1.0}) {
-    Scenario sc;
+    PlantConditions sc;
     sc.arm_dynamics = false;  // lumped arm: a = F / m and alpha = J^-1 (tau - w x J w) exactly
     sc.rotor_fault_index = 2;
     sc.rotor_fault_time = 0.2;
@@ -223,7 +224,7 @@ TEST_CASE("rotor fault: the rotor's thrust is scaled from the fault on, and so i
 TEST_CASE("stuck servo: the joint stops dead at the fault time and holds its angle") {
   const AerialManipulator am = make_am();
   for (int j = 0; j < 3; ++j) {
-    Scenario sc;
+    PlantConditions sc;
     sc.servo_stuck_index = j;
     sc.servo_stuck_time = 0.08;
     Plant p, ref;
@@ -308,8 +309,8 @@ struct FaultFlight {
 
 // The closed loop of controlled_loop.hpp written out, with a certificate check of every step:
 // status Solved => every HOCBF row in the QP holds at the returned x (eq. 21, normalized);
-// SolvedRelaxed => slack reported. Also checks that run_controlled_loop gives the same thrusts.
-FaultFlight fly(const Scenario& sc, const std::vector<Obstacle>& obs, const std::vector<double>& appear, int n) {
+// SolvedRelaxed => slack reported. Also checks that run_safety_loop gives the same thrusts.
+FaultFlight fly(const PlantConditions& sc, const std::vector<Obstacle>& obs, const std::vector<double>& appear, int n) {
   SafetySettings ss;
   auto ctrl = std::make_unique<Controller>(), ctrl2 = std::make_unique<Controller>();
   REQUIRE(ctrl->init(AMSettings{}, ss).ok());
@@ -380,9 +381,9 @@ FaultFlight fly(const Scenario& sc, const std::vector<Obstacle>& obs, const std:
   }
   // The library loop with appear_time does the same thing, bit for bit.
   std::vector<double> T2(6 * n);
-  ControlledLoopLog log;
+  LoopLog log;
   log.T_cmd = T2.data();
-  run_controlled_loop(plant2, *ctrl2, n, qt.data(), tht.data(), log, appear.data());
+  run_safety_loop(plant2, *ctrl2, n, qt.data(), tht.data(), log, appear.data());
   CHECK(T2 == T_manual);
   return f;
 }
@@ -397,13 +398,13 @@ TEST_CASE("closed loop under each fault: finite thrusts within limits and a trut
                                        make_obstacle(Vec3(0.24, 0.195, 0.635), 0.1, 0.1, Vec3(0.55, -0.75, 1.0))};
   struct Case {
     const char* name;
-    Scenario sc;
+    PlantConditions sc;
     std::vector<Obstacle> obs;
     std::vector<double> appear;
   };
   std::vector<Case> cases;
   auto add = [&](const char* name, auto set) {
-    Case c{name, Scenario{}, boxes, {0.0, 0.0}};
+    Case c{name, PlantConditions{}, boxes, {0.0, 0.0}};
     set(c);
     cases.push_back(c);
   };

@@ -5,7 +5,8 @@
 #include <sqam/am_model.hpp>
 #include <sqam/dob.hpp>
 #include <sqam/kinematics.hpp>
-#include <sqam/simulator.hpp>
+#include <sqam/sim/closed_loop.hpp>
+#include <sqam/sim/plant.hpp>
 
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -33,6 +34,7 @@ void operator delete(void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 using namespace sqam;
+using namespace sqam::sim;
 using sqam_test::uniform;
 
 namespace {
@@ -104,7 +106,7 @@ TEST_CASE("gimbal lock and NaN are errors, never divisions by ~0") {
 
 TEST_CASE("M and C agree with a Newton-Euler computation of the same rigid body") {
   const AerialManipulator am = make_am();
-  Scenario sc;
+  PlantConditions sc;
   sc.arm_dynamics = false;  // arm lumped at the centre: the plant is the model's rigid body
   Plant plant;
   REQUIRE(plant.init(am, sc).ok());
@@ -203,7 +205,7 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   const AerialManipulator am = make_am();
   DobController c;
   REQUIRE(c.init(am).ok());
-  Scenario sc;
+  PlantConditions sc;
   sc.arm_dynamics = false;
   sc.wind_force = Vec3(2.0, -1.0, 1.5);
   Plant plant;
@@ -220,9 +222,9 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   std::vector<double> qd(6 * n), qdd(6 * n, 0.0), thd(3 * n, 0.0), dh(6 * n);
   for (int k = 0; k < n; ++k)
     for (int j = 0; j < 6; ++j) qd[6 * k + j] = q0[j];
-  ClosedLoopLog log;
+  LoopLog log;
   log.d_hat = dh.data();
-  REQUIRE(run_closed_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log) == Status::Solved);
+  REQUIRE(run_dob_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log) == Status::Solved);
   double worst = 0.0;
   for (int k = 0; k < n; ++k) {
     const double t = k * c.dt(), y = 1.0 - (1.0 + t / 0.95) * std::exp(-t / 0.95);
@@ -233,7 +235,7 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
 
 TEST_CASE("plant: energy and angular momentum conserved without forces (RK4 order)") {
   const AerialManipulator am = make_am();
-  Scenario sc;
+  PlantConditions sc;
   sc.gravity = false;
   sc.motors = false;
   auto run = [&](double dt, const Vec3& th_d, double& dE, double& dL) {
@@ -266,7 +268,7 @@ TEST_CASE("plant: step() equals the all-state RK4 but for the exact rotor lag (s
   // 25 states on derivative()) integrate the same equations: they agree to round-off on every
   // state but the thrusts, which step() integrates exactly.
   const AerialManipulator am = make_am();
-  Scenario sc;
+  PlantConditions sc;
   sc.motors = false;
   sc.mass_error = 0.1;
   sc.wind_force = Vec3(0.5, -0.3, 0.1);
@@ -314,14 +316,14 @@ TEST_CASE("no heap allocation in the per-step functions") {
   const AerialManipulator am = make_am();
   DobController c;
   REQUIRE(c.init(am).ok());
-  Scenario sc;
+  PlantConditions sc;
   sc.noise_position = 1e-3;
   sc.gust_peak = 2.0;
   Plant plant;
   REQUIRE(plant.init(am, sc).ok());
   const int n = 50;
   std::vector<double> qd(6 * n, 0.0), qdd(6 * n, 0.0), thd(3 * n, 0.1), buf(6 * n), buf3(3 * n);
-  ClosedLoopLog log;
+  LoopLog log;
   log.q = buf.data();
   log.theta = buf3.data();
   Vec6 q = Vec6::Zero(), v = Vec6::Zero();
@@ -338,6 +340,6 @@ TEST_CASE("no heap allocation in the per-step functions") {
   plant.step(out.thrust, Vec3::Zero(), c.dt(), 2);
   plant.step_rk4(out.thrust, Vec3::Zero(), c.dt(), 2);
   plant.measure(q, v);
-  (void)run_closed_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log);
+  (void)run_dob_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log);
   CHECK(g_news.load() - before == 0);
 }

@@ -57,7 +57,7 @@ class Controller:
     @property
     def core(self) -> "_core.ControllerCore":
         """The bound C++ controller (``_core.ControllerCore``), for the C++ drivers that run it
-        (``_core.run_controlled_loop``, the benchmarks' timing loops)."""
+        (``_core.run_safety_loop``, the benchmarks' timing loops)."""
         return self._core
 
     @property
@@ -138,13 +138,13 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     t_k = k dt. q_dot_t, q_ddot_t / theta_dot_t, theta_ddot_t: the targets' rates and accelerations
     (feed-forward, ControlInput) in the same forms; None = zero (eq. 22 as printed). obstacles: [(Superquadric, 4x4 pose), ...] (static). The plant starts at rest at
     q0 (default q_t[0]) with theta0 (default theta_t[0]) and its hover thrusts; the DOB starts
-    converged on that hold force (dob_warm_start). scenario: dict of _core.Scenario fields (wind,
+    converged on that hold force (dob_warm_start). scenario: dict of _core.PlantConditions fields (wind,
     gust_*, mass_error, noise, and the faults measurement_delay, dropout_start/_duration,
-    rotor_fault_index/_time/_efficiency, servo_stuck_index/_time; simulator.hpp).
+    rotor_fault_index/_time/_efficiency, servo_stuck_index/_time; sim/plant.hpp).
     safety: dict of _core.SafetySettings fields. appear_times: one time [s] per obstacle before
     which the controller does not see it (an obstacle appearing mid-flight; inf = never), or None.
     governor: None (target k at step k, `duration` s) or (error_full [m], error_stop [m], extra_s
-    [s]): the targets' time governor (controlled_loop.hpp): the targets are read at a governed
+    [s]): the targets' time governor (sim/closed_loop.hpp): the targets are read at a governed
     time that slows down while the measured position is more than error_full from its target
     and stops at error_stop, so that a vehicle pushed off (a gust) or held off (the barrier) is
     waited for; the flight then lasts until the governed time has reached the last target, at
@@ -186,7 +186,7 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
         if not (np.isfinite(extra) and extra >= 0):
             raise ValueError(f"governor extra_s = {extra!r}: expected a finite time >= 0 [s]")
         gov = (e_full, e_stop, int(n + round(extra / dt)))
-    log = _core.run_controlled_loop(plant, ctrl.core, Q, np.ascontiguousarray(Th), appear, *ff, governor=gov)
+    log = _core.run_safety_loop(plant, ctrl.core, Q, np.ascontiguousarray(Th), appear, *ff, governor=gov)
     if gov is None:
         log["q_t"], log["theta_t"] = Q, Th
         for k, v in (("q_dot_t", ff[0]), ("theta_dot_t", ff[2])):
@@ -207,7 +207,7 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
 
 
 def _at_index(a, tau):
-    """Rows of `a` at fractional indices `tau`, blended linearly as controlled_loop.cpp does."""
+    """Rows of `a` at fractional indices `tau`, blended linearly as sim/closed_loop.cpp does."""
     i0 = np.floor(tau).astype(int)
     i1 = np.minimum(i0 + 1, len(a) - 1)
     f = (tau - i0)[:, None]

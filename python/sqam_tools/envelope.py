@@ -26,7 +26,7 @@ import numpy as np
 
 from .model import AerialManipulator
 
-#: The plant's default relative gust fluctuation (simulator.hpp ``gust_turbulence``).
+#: The plant's default relative gust fluctuation (sim/plant.hpp ``gust_turbulence``).
 GUST_TURBULENCE = 0.3
 
 
@@ -145,7 +145,7 @@ def preflight(am: AerialManipulator, thetas, wind=(0.0, 0.0, 0.0), gust_peak=(0.
 #: checked on.
 ENVELOPE_FLOOR = {"range": 0.15, "rate": 1.0, "initial": 0.05}
 
-#: The plant's gust turbulence frequencies [Hz] (simulator.hpp): the rate bound's fluctuation term.
+#: The plant's gust turbulence frequencies [Hz] (sim/plant.hpp): the rate bound's fluctuation term.
 _GUST_FREQS_HZ = (0.7, 1.9, 4.3)
 
 
@@ -153,10 +153,10 @@ def barrier_envelope(am: AerialManipulator, plant: dict | None, floor: dict | No
     """The translational disturbance envelope of the HOCBF margin (SafetySettings
     disturbance_range_trans, disturbance_rate_trans, dob_initial_error_trans; MATH.md 11,
     docs/controller.md "Robust barrier") from a disturbance description in the plant's terms
-    (the dict of _core.Scenario fields that mission.plant_scenario makes from a scenario's
+    (the dict of _core.PlantConditions fields that mission.plant_scenario makes from a scenario's
     ``simulation:`` block, or a sweep's worst case): the one place the envelope is derived.
 
-    With the fan gust f = P w(t) (1 + tau (three sines)/3) of the plant (simulator.hpp), the
+    With the fan gust f = P w(t) (1 + tau (three sines)/3) of the plant (sim/plant.hpp), the
     lumped acceleration a = f / m ranges over (1 + tau) P / m (range Delta) and changes at most
     at P ((1 + tau) pi / (2 t_rise) + tau 2 pi (0.7 + 1.9 + 4.3) / 3) / m (rate r: the cosine
     ramp's steepest slope plus the three sines'); the DOB starts converged on the hold force of

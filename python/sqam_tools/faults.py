@@ -6,7 +6,7 @@ simulator plant at 1 kHz) starts hovering at p = (0, 0, 1) m, then tracks a late
 ``MOVE`` m along +y (a cosine-smoothed ramp from 0.5 s to 2.5 s) while the arm swings to
 theta = ``ARM`` = (-1.0, 0.4, -0.4) rad, next to a 0.40 x 0.31 x 1.03 m box (the paper's cuboid) whose face is
 ``BOX_GAP`` m past the final position of the nearest rotor disc; then it holds. Faults
-(simulator.hpp) start at ``FAULT_TIME`` s, during the move:
+(sim/plant.hpp) start at ``FAULT_TIME`` s, during the move:
 
 * rotor: rotor ``ROTOR`` produces efficiency e of its thrust, e = 1.0 ... 0.0;
 * delay: every measurement arrives d = 0 ... 50 ms late;
@@ -95,7 +95,7 @@ def scene(am: AerialManipulator):
 
 def flight(am: AerialManipulator | None = None, fault: dict | None = None, appear_time: float | None = None,
            duration: float = DURATION, seed: int = 1) -> dict:
-    """One flight under `fault` (dict of _core.Scenario fault fields); returns its figures."""
+    """One flight under `fault` (dict of _core.PlantConditions fault fields); returns its figures."""
     am = am or AerialManipulator()
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
     n = int(round(duration / dt))

@@ -156,12 +156,12 @@ class AerialManipulator:
         return dist, pair
 
 
-def scenario_from(d: dict | None) -> "_core.Scenario":
-    """A _core.Scenario from a dict of its fields (unknown keys are errors)."""
-    sc = _core.Scenario()
+def scenario_from(d: dict | None) -> "_core.PlantConditions":
+    """A _core.PlantConditions from a dict of its fields (unknown keys are errors)."""
+    sc = _core.PlantConditions()
     for k, v in (d or {}).items():
-        if k not in _core.Scenario._fields:
-            raise ValueError(f"scenario: unknown key {k!r} (expected one of {', '.join(_core.Scenario._fields)})")
+        if k not in _core.PlantConditions._fields:
+            raise ValueError(f"scenario: unknown key {k!r} (expected one of {', '.join(_core.PlantConditions._fields)})")
         setattr(sc, k, v)
     return sc
 
@@ -182,8 +182,8 @@ def _sample(ref, t, width, name):
 
 
 def plant_at_rest(am: "AerialManipulator", scenario, q0, theta0=None):
-    """A C++ Plant built from `scenario` (dict of _core.Scenario fields or None), reset at rest at
-    q0 = [p, roll, pitch, yaw] with arm angles theta0 (default 0) and its rotors at the hover
+    """A C++ Plant built from `scenario` (dict of _core.PlantConditions fields or None), reset at
+    rest at q0 = [p, roll, pitch, yaw] with arm angles theta0 (default 0) and its rotors at the hover
     thrusts of that attitude (held within the thrust limits). Returns (plant, hover thrusts)."""
     q0 = np.asarray(q0, float)
     plant = _core.Plant(am.core, scenario_from(scenario))
@@ -206,7 +206,7 @@ def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None,
     theta_d: the same with 3 columns (default: theta0). q_dot_d: the same, default zeros (the
     reference's rate is not differentiated numerically). q0 / theta0 default to the first
     reference samples; the plant starts at rest there with its hover thrusts.
-    scenario: dict of _core.Scenario fields (mass_error, inertia_error, wind_force, gust_*,
+    scenario: dict of _core.PlantConditions fields (mass_error, inertia_error, wind_force, gust_*,
     noise_*, seed, arm_dynamics, gravity, motors). use_dob=False applies d^ = 0 (baseline).
     dob_warm_start=True starts the DOB converged on the plant's static hold wrench at q0 (as after
     a long hover: the arm's weight torque and any mass error are already estimated); False starts
@@ -233,4 +233,4 @@ def simulate(config=None, *, duration, q_d, theta_d=None, q_dot_d=None, q0=None,
     ctrl = _core.DobController(am.core)
     ctrl.dob_enabled = bool(use_dob)
     ctrl.reset(q0, np.zeros(6), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)
-    return _core.run_closed_loop(plant, ctrl, Q, Qd, Th)
+    return _core.run_dob_loop(plant, ctrl, Q, Qd, Th)

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: The arm's point masses (the simulator plant's arm model, simulator.hpp / reference plant):
+#: The arm's point masses (the simulator plant's arm model, sim/plant.hpp / reference plant):
 #: (frame, position in the frame as a fraction of the link length, mass key).
 ARM_POINTS = (("link1", 0, 0.5, "link_masses", 0), ("link2", 1, 0.5, "link_masses", 1),
               ("link2", 1, 1.0, "eef_mass", None))

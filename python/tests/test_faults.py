@@ -1,4 +1,4 @@
-"""Fault injection through the bindings (simulator.hpp): the Scenario fault fields, their
+"""Fault injection through the bindings (sim/plant.hpp): the PlantConditions fault fields, their
 validation naming the field, each fault's effect on the plant, obstacles that appear mid-flight
 (appear_times), and the closed loop under each fault: finite thrusts in [T_min, T_max] and a
 status that is one of the documented outcomes (with slack reported whenever it says relaxed)."""
@@ -16,9 +16,10 @@ OK = (_core.Status.solved.value, _core.Status.solved_relaxed.value)
 
 def test_fault_fields_are_bound():
     for f in FAULT_FIELDS:
-        assert f in _core.Scenario._fields
-    sc = _core.Scenario()
+        assert f in _core.PlantConditions._fields
+    sc = _core.PlantConditions()
     assert sc.rotor_fault_index == -1 and sc.servo_stuck_index == -1 and sc.measurement_delay == 0.0
+    assert _core.Scenario is _core.PlantConditions  # the deprecated name, until sweep.py reads the new one
 
 
 @pytest.mark.parametrize("field,value", [("measurement_delay", -0.01), ("measurement_delay", 0.5),

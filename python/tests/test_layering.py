@@ -226,20 +226,26 @@ def test_the_wheel_builds_no_benchmark_module():
 
 
 # -- the real-time core does not depend on the simulation library ---------------------------------
-#: The sources of sqam_sim (sqam::sim); everything else in cpp/src and cpp/include/sqam is the core
-#: (or the planar planning code, which the core does not include either).
-SIM_NAMES = ("simulator", "controlled_loop")
-_SIM_INCLUDE = re.compile(r'^[ \t]*#[ \t]*include[ \t]*[<"](?:sqam/)?(simulator|controlled_loop)\.hpp[">]', re.M)
+#: The sources of sqam_sim (sqam::sim) are the sim/ folders; everything else in cpp/src and
+#: cpp/include/sqam is the core (or the planar planning code, which the core does not include either).
+SIM_DIRS = ("cpp/src/sim", "cpp/include/sqam/sim")
+_SIM_INCLUDE = re.compile(r'^[ \t]*#[ \t]*include[ \t]*[<"](?:\.\./)*(?:sqam/)?sim/[A-Za-z0-9_]+\.hpp[">]', re.M)
 
 
 def test_the_core_includes_no_simulation_header():
+    sim_dirs = [ROOT / d for d in SIM_DIRS]
+    assert all(d.is_dir() for d in sim_dirs) and (ROOT / "cpp/include/sqam/sim/plant.hpp").exists()
     core = [p for d in ("cpp/src", "cpp/include") for p in sorted((ROOT / d).rglob("*"))
-            if p.suffix in (".cpp", ".hpp") and p.stem not in SIM_NAMES]
+            if p.suffix in (".cpp", ".hpp") and not any(d in p.parents for d in sim_dirs)]
     assert any(p.name == "controller.cpp" for p in core) and any(p.name == "dense_qp.hpp" for p in core)
-    assert _SIM_INCLUDE.search('#include <sqam/simulator.hpp>\n') and _SIM_INCLUDE.search('#include "controlled_loop.hpp"')
+    assert not any(p.name in ("plant.cpp", "closed_loop.hpp") for p in core)
+    assert _SIM_INCLUDE.search('#include <sqam/sim/plant.hpp>\n') and _SIM_INCLUDE.search('#include "../sim/closed_loop.hpp"')
     bad = [str(p.relative_to(ROOT)) for p in core if _SIM_INCLUDE.search(p.read_text())]
     assert not bad, f"core sources include the simulation library's headers: {bad}"
     cmake = (ROOT / "CMakeLists.txt").read_text()
     assert re.search(r"add_library\(sqam_sim STATIC \$\{SQAM_SIM_SOURCES\}\)", cmake)
+    # the core's sources are cpp/src's top level (not recursive), the simulation's cpp/src/sim
+    assert re.search(r"file\(GLOB SQAM_SOURCES CONFIGURE_DEPENDS \$\{CMAKE_CURRENT_SOURCE_DIR\}/cpp/src/\*\.cpp\)", cmake)
+    assert re.search(r"file\(GLOB SQAM_SIM_SOURCES CONFIGURE_DEPENDS \$\{CMAKE_CURRENT_SOURCE_DIR\}/cpp/src/sim/\*\.cpp\)", cmake)
     assert re.search(r"target_link_libraries\(sqam_sim PUBLIC sqam\)", cmake)
     assert not re.search(r"target_link_libraries\(sqam\b[^)]*sqam_sim", cmake)

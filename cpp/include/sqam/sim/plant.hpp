@@ -1,6 +1,8 @@
 #pragma once
-/// \file simulator.hpp
-/// A plant more faithful than the controller's model, and a closed loop around it.
+/// \file plant.hpp
+/// The simulation library (sqam::sim, target sqam_sim): a plant more faithful than the
+/// controller's model. The closed loops around it are in sim/closed_loop.hpp. Flight code
+/// (the sqam target) never includes this folder.
 ///
 /// Plant (`plant.substeps` classical RK4 steps per control period for the rigid body, the arm
 /// and the servos; the linear rotor lag, with the command held, integrated exactly; accuracy
@@ -25,9 +27,9 @@
 ///   (cosine) ramp of length gust_rise up at gust_start and down at gust_start + gust_duration.
 /// - Measurement: q = [p; Euler(R)] with yaw unwrapped against the previous sample,
 ///   q_dot = [v; Q^-1 omega], plus optional Gaussian noise (seeded, allocation-free).
-/// - Faults (Scenario, all off by default), for fault-injection tests and sweeps:
+/// - Faults (PlantConditions, all off by default), for fault-injection tests and sweeps:
 ///   * measurement delay: measure() is called once per control period dt = 1 / controller.rate_hz
-///     (both closed loops do) and returns the sample taken d = round(measurement_delay / dt) calls
+///     (the closed loop of sim/closed_loop.hpp does) and returns the sample taken d = round(measurement_delay / dt) calls
 ///     earlier (a fixed ring buffer of kMaxMeasurementDelaySteps + 1 samples; before d samples
 ///     exist, the first one). Noise is drawn when the sample is taken.
 ///   * dropout (a lost link): while dropout_start <= t < dropout_start + dropout_duration the
@@ -47,10 +49,11 @@
 #include <cstdint>
 #include <random>
 
-namespace sqam {
+namespace sqam::sim {
 
-/// Scenario: model mismatch, disturbances, noise.
-struct Scenario {
+/// The conditions the plant flies in: model mismatch, disturbances, noise and faults (the
+/// Python scene, sqam_tools.scenario.Scenario, is something else: obstacles, start, target).
+struct PlantConditions {
   double mass_error = 0.0;          ///< relative: m_true = m (1 + mass_error) [-]
   Vec3 inertia_error = Vec3::Zero();  ///< relative, per axis: J_true = J (1 + e) [-]
   Vec3 wind_force = Vec3::Zero();   ///< constant force in F_W [N]
@@ -80,7 +83,7 @@ struct Scenario {
 };
 /// Capacity of the measurement delay line [control periods] (255 ms at the 1 kHz default rate).
 constexpr int kMaxMeasurementDelaySteps = 255;
-#define SQAM_SCENARIO_FIELDS(X)                                                                       \
+#define SQAM_PLANT_CONDITIONS_FIELDS(X)                                                                     \
   X(mass_error) X(inertia_error) X(wind_force) X(gust_direction) X(gust_peak) X(gust_start) X(gust_duration) \
   X(gust_rise) X(gust_turbulence) X(noise_position) X(noise_attitude) X(noise_velocity) X(noise_rate) X(seed) \
   X(arm_dynamics) X(gravity) X(motors) X(measurement_delay) X(dropout_start) X(dropout_duration)      \
@@ -96,13 +99,29 @@ struct PlantState {
   Vec3 theta_dot = Vec3::Zero();  ///< joint rates [rad/s]
   Vec6 thrust = Vec6::Zero();     ///< actual rotor thrusts [N]
 };
-using PlantVector = Eigen::Matrix<double, 25, 1>;
+/// Offsets of PlantState's fields in the state vector PlantVector (pack / unpack).
+struct PlantIndex {
+  static constexpr int p = 0;           ///< 3: position
+  static constexpr int v = 3;           ///< 3: velocity
+  static constexpr int quat = 6;        ///< 4: quaternion (w, x, y, z)
+  static constexpr int omega = 10;      ///< 3: body rate
+  static constexpr int theta = 13;      ///< 3: joint angles
+  static constexpr int theta_dot = 16;  ///< 3: joint rates
+  static constexpr int thrust = 19;     ///< 6: rotor thrusts
+  static constexpr int size = 25;
+};
+using PlantVector = Eigen::Matrix<double, PlantIndex::size, 1>;
 PlantVector pack(const PlantState& s) noexcept;
 PlantState unpack(const PlantVector& x) noexcept;
 
+/// The model's coordinates of a plant state: q = [p; phi] with phi = euler_zyx(R) and its yaw on
+/// the 2 pi branch nearest yaw_near, q_dot = [v; Q(phi)^-1 omega] (zero rates within 1e-9 of
+/// gimbal lock). What the closed loop logs as the true state (yaw_near: the measured yaw).
+void state_coordinates(const PlantState& s, double yaw_near, Vec6& q, Vec6& q_dot) noexcept;
+
 class Plant {
  public:
-  ValidationError init(const AerialManipulator& model, const Scenario& scenario) noexcept;
+  ValidationError init(const AerialManipulator& model, const PlantConditions& conditions) noexcept;
   /// Set the state (quaternion renormalized) and the time to 0.
   void reset(const PlantState& state) noexcept;
   const PlantState& state() const noexcept { return x_; }
@@ -115,8 +134,8 @@ class Plant {
   /// The same with classical RK4 of all 25 states on derivative() (the scheme before issue 3's
   /// speed work; the reference of the accuracy tests).
   void step_rk4(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps) noexcept;
-  /// Measured q and q_dot (noise per scenario; yaw unwrapped), delayed and held per the
-  /// scenario's delay and dropout (call once per control period).
+  /// Measured q and q_dot (noise per the conditions; yaw unwrapped), delayed and held per the
+  /// conditions' delay and dropout (call once per control period).
   void measure(Vec6& q, Vec6& q_dot) noexcept;
   /// Delay of the measurement in control periods (round(measurement_delay * rate_hz)).
   int measurement_delay_steps() const noexcept { return delay_steps_; }
@@ -166,7 +185,7 @@ class Plant {
   void arm_masses(const Vec3& theta, const Vec3& theta_dot, const Vec3& theta_ddot, Vec3 s[3], Vec3 sd[3],
                   Vec3 sdd[3]) const noexcept;
   AerialManipulator model_;
-  Scenario sc_;
+  PlantConditions sc_;
   double m_b_ = 1.0, m_k_[3] = {0, 0, 0};
   double m_arm_ = 0.0, m_tot_ = 1.0;      // arm and whole-plant mass [kg]
   double mu_m_ = 0.0, nu_m_ = 0.0;        // sum mu_k m_k, sum nu_k m_k of Plant::rhs [kg]
@@ -190,27 +209,4 @@ class Plant {
   std::normal_distribution<double> normal_{0.0, 1.0};
 };
 
-/// Logs written by run_closed_loop into caller-owned row-major arrays of n rows.
-struct ClosedLoopLog {
-  double* t = nullptr;        ///< (n) [s]
-  double* q = nullptr;        ///< (n, 6) true pose [p; Euler]
-  double* q_dot = nullptr;    ///< (n, 6) true [v; Euler rates]
-  double* q_meas = nullptr;   ///< (n, 6) measured pose
-  double* theta = nullptr;    ///< (n, 3)
-  double* theta_d = nullptr;  ///< (n, 3)
-  double* T_cmd = nullptr;    ///< (n, 6) commanded thrusts (controller output, unclipped)
-  double* T = nullptr;        ///< (n, 6) actual rotor thrusts
-  double* tau = nullptr;      ///< (n, 6)
-  double* d_hat = nullptr;    ///< (n, 6)
-  double* d_ext = nullptr;    ///< (n, 3) true external force (wind + gust) [N]
-  std::int32_t* status = nullptr;  ///< (n) Status of the controller step
-  std::int32_t* error = nullptr;   ///< (n) Error of the controller step
-};
-
-/// Run n control steps: measure, controller step (q_d[k], q_dot_d[k]), plant step with
-/// theta_d[k]. References are row-major (n, 6), (n, 6), (n, 3). Returns the first non-solved
-/// status (the loop continues with the held command) or Status::Solved.
-Status run_closed_loop(Plant& plant, DobController& ctrl, int n, const double* q_d, const double* q_dot_d,
-                       const double* theta_d, const ClosedLoopLog& log) noexcept;
-
-}  // namespace sqam
+}  // namespace sqam::sim

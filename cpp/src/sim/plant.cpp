@@ -1,5 +1,5 @@
-// Plant (6-DOF base + moving point-mass arm, motors, servos, wind) and the closed loop.
-#include <sqam/simulator.hpp>
+// Plant (6-DOF base + moving point-mass arm, motors, servos, wind).
+#include <sqam/sim/plant.hpp>
 
 #include <sqam/kinematics.hpp>
 
@@ -8,9 +8,9 @@
 
 #include <cmath>
 
-#include "inline_math.hpp"
+#include "../inline_math.hpp"
 
-namespace sqam {
+namespace sqam::sim {
 namespace {
 
 inline Mat3 quat_to_R(const Eigen::Vector4d& q) noexcept { return rotation_from_quaternion(q); }
@@ -34,11 +34,17 @@ inline V3 operator*(const S3& m, const V3& v) noexcept {
   return {m.xx * v.x + m.xy * v.y + m.xz * v.z, m.xy * v.x + m.yy * v.y + m.yz * v.z,
           m.xz * v.x + m.yz * v.y + m.zz * v.z};
 }
-// The fan gust's turbulence: sin(2 pi f_i t' + phase_i) (simulator.hpp).
+// The fan gust's turbulence: sin(2 pi f_i t' + phase_i) (plant.hpp).
 constexpr double kGustFreq[3] = {0.7, 1.9, 4.3};    // [Hz]
 constexpr double kGustPhase[3] = {0.0, 1.0, 2.0};  // [rad]
 // Largest stage increment of a joint angle for the series in Plant::joint_trig_shifted [rad].
 constexpr double kSmallAngle = 1.0 / 128.0;
+// The state vector's blocks, in PlantState's order (pack / unpack).
+using I = PlantIndex;
+static_assert(I::p == 0 && I::v == I::p + 3 && I::quat == I::v + 3 && I::omega == I::quat + 4 &&
+                  I::theta == I::omega + 3 && I::theta_dot == I::theta + 3 && I::thrust == I::theta_dot + 3 &&
+                  I::size == I::thrust + kNumRotors,
+              "PlantIndex: the blocks of PlantState, contiguous and in order");
 
 }  // namespace
 
@@ -49,17 +55,28 @@ PlantVector pack(const PlantState& s) noexcept {
 }
 PlantState unpack(const PlantVector& x) noexcept {
   PlantState s;
-  s.p = x.segment<3>(0);
-  s.v = x.segment<3>(3);
-  s.quat = x.segment<4>(6);
-  s.omega = x.segment<3>(10);
-  s.theta = x.segment<3>(13);
-  s.theta_dot = x.segment<3>(16);
-  s.thrust = x.segment<6>(19);
+  s.p = x.segment<3>(I::p);
+  s.v = x.segment<3>(I::v);
+  s.quat = x.segment<4>(I::quat);
+  s.omega = x.segment<3>(I::omega);
+  s.theta = x.segment<3>(I::theta);
+  s.theta_dot = x.segment<3>(I::theta_dot);
+  s.thrust = x.segment<6>(I::thrust);
   return s;
 }
 
-ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) noexcept {
+void state_coordinates(const PlantState& s, double yaw_near, Vec6& q, Vec6& q_dot) noexcept {
+  const Mat3 R = Eigen::Quaterniond(s.quat[0], s.quat[1], s.quat[2], s.quat[3]).toRotationMatrix();
+  Vec3 phi = euler_zyx(R);
+  phi[2] = yaw_near + std::remainder(phi[2] - yaw_near, 2.0 * kPi);
+  Mat3 Qinv;
+  Vec3 rates = Vec3::Zero();
+  if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * s.omega;
+  q << s.p, phi;
+  q_dot << s.v, rates;
+}
+
+ValidationError Plant::init(const AerialManipulator& model, const PlantConditions& sc) noexcept {
   const ValidationError v = validate(model.settings());
   if (!v.ok()) return v;
   if (!std::isfinite(sc.mass_error) || sc.mass_error <= -0.9 || sc.mass_error > 10.0)
@@ -80,7 +97,7 @@ ValidationError Plant::init(const AerialManipulator& model, const Scenario& sc) 
   for (int k = 0; k < 4; ++k)
     if (!std::isfinite(nz[k]) || nz[k] < 0.0) return {Error::InvalidParameter, nn[k], -1, nz[k]};
 
-  // Faults (simulator.hpp).
+  // Faults (plant.hpp).
   const double dt = 1.0 / model.settings().controller.rate_hz;
   if (!std::isfinite(sc.measurement_delay) || sc.measurement_delay < 0.0 ||
       std::round(sc.measurement_delay / dt) > kMaxMeasurementDelaySteps)
@@ -203,12 +220,12 @@ PlantVector Plant::derivative_with_force(const PlantVector& x, const Vec6& T_cmd
   Vec3 target;
   limited_commands(T_cmd, theta_d, rotor_fault, Tc, target);
   JointTrig tr;
-  joint_trig(x.segment<3>(13), tr);
+  joint_trig(x.segment<3>(I::theta), tr);
   Vec6 wrench = Vec6::Zero();
-  if (sc_.motors) wrench.noalias() = model_.Xi() * x.segment<6>(19);
+  if (sc_.motors) wrench.noalias() = model_.Xi() * x.segment<6>(I::thrust);
   PlantVector dx = rhs(x, wrench, target, f_ext, servo_stuck, tr);
   // Rotors: saturation at the physical limits (in Tc) and a first-order lag.
-  dx.segment<6>(19) = (Tc - x.segment<6>(19)) * inv_motor_tc_;
+  dx.segment<6>(I::thrust) = (Tc - x.segment<6>(I::thrust)) * inv_motor_tc_;
   return dx;
 }
 
@@ -281,7 +298,7 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
   // Written with plain scalar 3-vectors and symmetric 3x3 matrices (V3, S3): the compiler keeps
   // them in registers, which the 3-element Eigen types of the earlier version did not allow.
   const auto& st = model_.settings();
-  const double qw = x[6], qx = x[7], qy = x[8], qz = x[9];
+  const double qw = x[I::quat], qx = x[I::quat + 1], qy = x[I::quat + 2], qz = x[I::quat + 3];
   // R = rotation of q / |q| without the square root, I + (2 / |q|^2) (w [v]x + [v]x^2),
   // v = (x, y, z); by rows.
   const double q2 = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz);
@@ -290,12 +307,12 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
                yz = qy * zs, zz = qz * zs;
   const V3 R0{1.0 - (yy + zz), xy - wz, xz + wy}, R1{xy + wz, 1.0 - (xx + zz), yz - wx},
       R2{xz - wy, yz + wx, 1.0 - (xx + yy)};
-  const V3 w{x[10], x[11], x[12]};
-  double thd[3] = {x[16], x[17], x[18]}, thdd[3];
+  const V3 w{x[I::omega], x[I::omega + 1], x[I::omega + 2]};
+  double thd[3] = {x[I::theta_dot], x[I::theta_dot + 1], x[I::theta_dot + 2]}, thdd[3];
   // Servos: rate-limited position loop with a velocity lag.
   for (int j = 0; j < 3; ++j) {
     const double vmax = st.arm.joint_speed_max[j];
-    const double vcmd = clampd(st.plant.servo_gain * (target[j] - x[13 + j]), -vmax, vmax);
+    const double vcmd = clampd(st.plant.servo_gain * (target[j] - x[I::theta + j]), -vmax, vmax);
     thdd[j] = (vcmd - thd[j]) * inv_servo_tc_;
   }
   if (servo_stuck) {  // fault: the joint does not move, whatever it is commanded
@@ -333,7 +350,7 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
     // mu = (1/2, 1, 1), nu = (0, 1, 2).
     const V3 s[3] = {mount + 0.5 * d1, mount + d1 + r1, mount + d1 + 2.0 * r1};
     const V3 sd[3] = {0.5 * o2d, o2d + r1d, o2d + 2.0 * r1d};
-    // The arm's reaction (simulator.hpp) summed over the masses with
+    // The arm's reaction (plant.hpp) summed over the masses with
     // w_k = omega x (omega x s_k) + 2 omega x s_dot_k + s_ddot_k + g_b:
     //   sum m_k w_k        = omega x (omega x c + 2 c_dot) + c_ddot + m_arm g_b,
     //   sum m_k s_k x w_k  = omega x (J_arm omega) + 2 (omega sum m_k s_k.s_dot_k - sum m_k (s_k.omega) s_dot_k)
@@ -366,36 +383,34 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
   V3 a, alpha;
   solve_base_accelerations(m_tot, c, Jt, rf, rt, a, alpha);
   PlantVector dx;
-  dx[0] = x[3];
-  dx[1] = x[4];
-  dx[2] = x[5];
-  dx[3] = dot(R0, a);
-  dx[4] = dot(R1, a);
-  dx[5] = dot(R2, a);
+  for (int i = 0; i < 3; ++i) dx[I::p + i] = x[I::v + i];
+  dx[I::v] = dot(R0, a);
+  dx[I::v + 1] = dot(R1, a);
+  dx[I::v + 2] = dot(R2, a);
   // q_dot = q (x) [0; omega] / 2
-  dx[6] = 0.5 * (-qx * w.x - qy * w.y - qz * w.z);
-  dx[7] = 0.5 * (qw * w.x + qy * w.z - qz * w.y);
-  dx[8] = 0.5 * (qw * w.y + qz * w.x - qx * w.z);
-  dx[9] = 0.5 * (qw * w.z + qx * w.y - qy * w.x);
-  dx[10] = alpha.x;
-  dx[11] = alpha.y;
-  dx[12] = alpha.z;
+  dx[I::quat] = 0.5 * (-qx * w.x - qy * w.y - qz * w.z);
+  dx[I::quat + 1] = 0.5 * (qw * w.x + qy * w.z - qz * w.y);
+  dx[I::quat + 2] = 0.5 * (qw * w.y + qz * w.x - qx * w.z);
+  dx[I::quat + 3] = 0.5 * (qw * w.z + qx * w.y - qy * w.x);
+  dx[I::omega] = alpha.x;
+  dx[I::omega + 1] = alpha.y;
+  dx[I::omega + 2] = alpha.z;
   for (int j = 0; j < 3; ++j) {
-    dx[13 + j] = thd[j];
-    dx[16 + j] = thdd[j];
+    dx[I::theta + j] = thd[j];
+    dx[I::theta_dot + j] = thdd[j];
   }
-  for (int i = 19; i < 25; ++i) dx[i] = 0.0;  // the rotor lag: derivative_with_force / step()
+  for (int i = 0; i < kNumRotors; ++i) dx[I::thrust + i] = 0.0;  // the rotor lag: derivative_with_force / step()
   return dx;
 }
 
 void Plant::apply_faults(PlantVector& x, double t, double tol) noexcept {
   if (!rotor_fault_on_ && sc_.rotor_fault_index >= 0 && t + tol >= sc_.rotor_fault_time) {
     rotor_fault_on_ = true;
-    x[19 + sc_.rotor_fault_index] *= sc_.rotor_fault_efficiency;
+    x[I::thrust + sc_.rotor_fault_index] *= sc_.rotor_fault_efficiency;
   }
   if (!servo_stuck_on_ && sc_.servo_stuck_index >= 0 && t + tol >= sc_.servo_stuck_time) {
     servo_stuck_on_ = true;
-    x[16 + sc_.servo_stuck_index] = 0.0;
+    x[I::theta_dot + sc_.servo_stuck_index] = 0.0;
   }
 }
 
@@ -437,7 +452,7 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
   Vec3 target;
   bool rf = rotor_fault_on_;
   limited_commands(T_cmd, theta_d, rf, Tc, target);
-  const Vec3 th_base = x.segment<3>(13);
+  const Vec3 th_base = x.segment<3>(I::theta);
   JointTrig tr_base, tr;  // at the period's start, at the stage
   joint_trig(th_base, tr_base);  // shifted to every stage's angles (joint_trig_shifted)
   Vec6 Wc = Vec6::Zero(), dW = Vec6::Zero();  // Xi Tc and Xi (T - Tc) at the substep's start
@@ -459,7 +474,7 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
     // integrated exactly: T(t + s) = Tc + (T(t) - Tc) e^(-s / tau); the RK4 stages of the other
     // states see the exact wrench at their times t, t + h/2, t + h. Xi (T - Tc) decays by
     // e^(-h / tau) per substep, so the products are formed once per period (and after a fault).
-    const Vec6 T0 = x.segment<6>(19);
+    const Vec6 T0 = x.segment<6>(I::thrust);
     Vec6 W0 = Vec6::Zero(), Wm = Vec6::Zero(), W1 = Vec6::Zero();
     if (sc_.motors) {
       if (!wrench_ready) {
@@ -475,20 +490,20 @@ void Plant::step(const Vec6& T_cmd, const Vec3& theta_d, double dt, int substeps
     if (k == 0)
       tr = tr_base;
     else
-      joint_trig_shifted(tr_base, th_base, x.segment<3>(13), tr);
+      joint_trig_shifted(tr_base, th_base, x.segment<3>(I::theta), tr);
     const PlantVector k1 = rhs(x, W0, target, f0, ss, tr);
     PlantVector xs = x + (0.5 * h) * k1;
-    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(I::theta), tr);
     const PlantVector k2 = rhs(xs, Wm, target, fm, ss, tr);
     xs = x + (0.5 * h) * k2;
-    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(I::theta), tr);
     const PlantVector k3 = rhs(xs, Wm, target, fm, ss, tr);
     xs = x + h * k3;
-    joint_trig_shifted(tr_base, th_base, xs.segment<3>(13), tr);
+    joint_trig_shifted(tr_base, th_base, xs.segment<3>(I::theta), tr);
     const PlantVector k4 = rhs(xs, W1, target, f1, ss, tr);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-    x.segment<4>(6).normalize();
-    x.segment<6>(19) = Tc + lag_full_ * (T0 - Tc);
+    x.segment<4>(I::quat).normalize();
+    x.segment<6>(I::thrust) = Tc + lag_full_ * (T0 - Tc);
     dW *= lag_full_;
     f0 = f1;
   }
@@ -509,7 +524,7 @@ void Plant::step_rk4(const Vec6& T_cmd, const Vec3& theta_d, double dt, int subs
     const PlantVector k3 = derivative_with_force(x + 0.5 * h * k2, T_cmd, theta_d, fm, rf, ss);
     const PlantVector k4 = derivative_with_force(x + h * k3, T_cmd, theta_d, f1, rf, ss);
     x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-    x.segment<4>(6).normalize();
+    x.segment<4>(I::quat).normalize();
   }
   x_ = unpack(x);
   t_ += dt;
@@ -602,35 +617,4 @@ Vec6 Plant::hover_thrust(const Vec3& phi) const noexcept {
   return model_.Xi_inv() * w;
 }
 
-Status run_closed_loop(Plant& plant, DobController& ctrl, int n, const double* q_d, const double* q_dot_d,
-                       const double* theta_d, const ClosedLoopLog& log) noexcept {
-  const double dt = ctrl.dt();
-  const int sub = ctrl.model().settings().plant.substeps;
-  Status first = Status::Solved;
-  Vec6 q, qd;
-  for (int k = 0; k < n; ++k) {
-    plant.measure(q, qd);
-    const Eigen::Map<const Vec6> qdk(q_d + 6 * k), qddk(q_dot_d + 6 * k);
-    const Eigen::Map<const Vec3> thdk(theta_d + 3 * k);
-    const DobOutput out = ctrl.step(q, qd, qdk, qddk, dt);
-    if (out.status != Status::Solved && first == Status::Solved) first = out.status;
-    const PlantState& s = plant.state();
-    if (log.t) log.t[k] = plant.time();
-    if (log.q) Eigen::Map<Vec6>(log.q + 6 * k) = plant.last_true_q();
-    if (log.q_dot) Eigen::Map<Vec6>(log.q_dot + 6 * k) = plant.last_true_q_dot();
-    if (log.q_meas) Eigen::Map<Vec6>(log.q_meas + 6 * k) = q;
-    if (log.theta) Eigen::Map<Vec3>(log.theta + 3 * k) = s.theta;
-    if (log.theta_d) Eigen::Map<Vec3>(log.theta_d + 3 * k) = thdk;
-    if (log.T_cmd) Eigen::Map<Vec6>(log.T_cmd + 6 * k) = out.thrust;
-    if (log.T) Eigen::Map<Vec6>(log.T + 6 * k) = s.thrust;
-    if (log.tau) Eigen::Map<Vec6>(log.tau + 6 * k) = out.tau;
-    if (log.d_hat) Eigen::Map<Vec6>(log.d_hat + 6 * k) = out.d_hat;
-    if (log.d_ext) Eigen::Map<Vec3>(log.d_ext + 3 * k) = plant.disturbance(plant.time());
-    if (log.status) log.status[k] = static_cast<std::int32_t>(out.status);
-    if (log.error) log.error[k] = static_cast<std::int32_t>(out.error);
-    plant.step(out.thrust, thdk, dt, sub);
-  }
-  return first;
-}
-
-}  // namespace sqam
+}  // namespace sqam::sim
