@@ -255,6 +255,48 @@ long long g_fake_ns = 0;
 long long fake_clock() noexcept { return g_fake_ns += 1000; }  // 1 us per reading
 }  // namespace
 
+TEST_CASE("safety loop: the logged true state is the noise-free measurement, yaw continuous through pi") {
+  // The one driver (sim/closed_loop.hpp) logs q by state_coordinates for every controller; the
+  // plant's measurement (euler_state) is an independent derivation. A yaw target ramp through pi.
+  auto ctrl = make_controller();
+  Plant plant;
+  REQUIRE(plant.init(ctrl->model(), PlantConditions{}).ok());
+  PlantState x0;
+  x0.p = Vec3(0, 0, 1);
+  plant.reset(x0);
+  x0.thrust = plant.hover_thrust(Vec3::Zero());
+  plant.reset(x0);
+  const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
+  const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * x0.thrust;
+  REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero(), &hold) == Error::None);
+  const int n = 8000;
+  std::vector<double> qt(6 * n, 0.0), tht(3 * n, 0.0), q(6 * n), qm(6 * n), tau(6 * n), dh(6 * n);
+  for (int k = 0; k < n; ++k) {
+    qt[6 * k + 2] = 1.0;
+    qt[6 * k + 5] = std::min(4.0, 0.7e-3 * k);
+  }
+  LoopLog log;
+  log.q = q.data();
+  log.q_meas = qm.data();
+  log.tau = tau.data();
+  log.d_hat = dh.data();
+  const Status st = run_safety_loop(plant, *ctrl, n, qt.data(), tht.data(), log);
+  CHECK((st == Status::Solved || st == Status::SolvedRelaxed));
+  double worst = 0.0, jump = 0.0;
+  for (int k = 0; k < n; ++k) {
+    for (int j = 0; j < 6; ++j) worst = std::max(worst, std::fabs(q[6 * k + j] - qm[6 * k + j]));
+    if (k > 0) jump = std::max(jump, std::fabs(q[6 * k + 5] - q[6 * (k - 1) + 5]));
+  }
+  MESSAGE("max |q - q_meas| " << worst << ", largest yaw step " << jump << ", final yaw " << q[6 * (n - 1) + 5]);
+  CHECK(worst < 1e-12);
+  CHECK(jump < 0.01);
+  CHECK(std::fabs(q[6 * (n - 1) + 5] - 4.0) < 0.1);
+  // tau and d_hat are the controller's: the hover's DOB estimate is finite and tau holds the weight
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < 6; ++j) REQUIRE((std::isfinite(tau[6 * k + j]) && std::isfinite(dh[6 * k + j])));
+  CHECK(tau[2] > 0.5 * 9.81 * ctrl->model().mass());
+}
+
 TEST_CASE("phase timers read the injected clock (Controller::set_phase_clock)") {
   auto ctrl = make_controller();
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();

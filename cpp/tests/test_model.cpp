@@ -233,6 +233,50 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   CHECK(worst < 0.1);
 }
 
+TEST_CASE("DOB loop: the logged true state is the noise-free measurement, yaw continuous through pi") {
+  // state_coordinates (the loop's log) and Plant::measure (euler_state) derive q independently:
+  // they agree to rounding, and a yaw ramp from 0 to 4 rad stays on one continuous branch.
+  const AerialManipulator am = make_am();
+  DobController c;
+  REQUIRE(c.init(am).ok());
+  Plant plant;
+  REQUIRE(plant.init(am, PlantConditions{}).ok());
+  PlantState s = state_at(Vec3::Zero());
+  s.p.z() = 1.0;
+  plant.reset(s);
+  s.thrust = plant.hover_thrust(Vec3::Zero());
+  plant.reset(s);
+  Vec6 q0 = Vec6::Zero();
+  q0[2] = 1.0;
+  const Vec6 hold = am.allocation(Vec3::Zero()) * s.thrust;
+  REQUIRE(c.reset(q0, Vec6::Zero(), hold) == Error::None);
+  const int n = 8000;
+  const double rate = 4.0 / 6.0;  // [rad/s] for 6 s, then held
+  std::vector<double> qd(6 * n, 0.0), qdd(6 * n, 0.0), thd(3 * n, 0.0), q(6 * n), qm(6 * n), qv(6 * n);
+  for (int k = 0; k < n; ++k) {
+    const double t = k * c.dt();
+    qd[6 * k + 2] = 1.0;
+    qd[6 * k + 5] = rate * std::min(t, 6.0);
+    qdd[6 * k + 5] = t < 6.0 ? rate : 0.0;
+  }
+  LoopLog log;
+  log.q = q.data();
+  log.q_meas = qm.data();
+  log.q_dot = qv.data();
+  REQUIRE(run_dob_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log) == Status::Solved);
+  double worst = 0.0, jump = 0.0, yaw_max = -1e300;
+  for (int k = 0; k < n; ++k) {
+    for (int j = 0; j < 6; ++j) worst = std::fmax(worst, std::fabs(q[6 * k + j] - qm[6 * k + j]));
+    if (k > 0) jump = std::fmax(jump, std::fabs(q[6 * k + 5] - q[6 * (k - 1) + 5]));
+    yaw_max = std::fmax(yaw_max, q[6 * k + 5]);
+  }
+  MESSAGE("max |q - q_meas| " << worst << ", largest yaw step " << jump << " rad, max yaw " << yaw_max);
+  CHECK(worst < 1e-12);
+  CHECK(jump < 0.01);
+  CHECK(yaw_max > 3.9);
+  CHECK(std::fabs(qv[6 * (n / 2) + 5] - rate) < 0.05);  // the logged yaw rate follows the ramp
+}
+
 TEST_CASE("plant: energy and angular momentum conserved without forces (RK4 order)") {
   const AerialManipulator am = make_am();
   PlantConditions sc;
