@@ -911,7 +911,7 @@ void Controller::integrate_references(const Vec9& x) noexcept {
   q_d_ += dt_ * x.head<6>();
   theta_dot_d_ += dt_ * x.tail<3>();
   theta_d_ += dt_ * theta_dot_d_;
-  // Joint limits: the servos clamp theta_d (simulator.hpp); holding theta_d inside keeps the
+  // Joint limits: the servos clamp theta_d (sim/plant.hpp); holding theta_d inside keeps the
   // assumption theta_ddot ~ theta_ddot_d of eq. 21 honest.
   for (int k = 0; k < 3; ++k) {
     if (theta_d_[k] > arm.joint_max[k]) {

@@ -1,6 +1,6 @@
 // Safety-critical controller (controller.hpp): validation, safe command, certificates of the
 // QP solution on random states (thrust limits, HOCBF rows of eq. 21), and a closed loop that
-// is stopped by the barrier (controlled_loop.hpp).
+// is stopped by the barrier (sim/closed_loop.hpp).
 #include <doctest/doctest.h>
 
 #include <sqam/controller.hpp>

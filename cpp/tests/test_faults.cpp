@@ -1,4 +1,4 @@
-// Fault injection (simulator.hpp: measurement delay, dropout, rotor thrust loss, stuck servo;
+// Fault injection (sim/plant.hpp: measurement delay, dropout, rotor thrust loss, stuck servo;
 // controller.hpp: obstacles enabled mid-flight) and the controller's behaviour under each:
 // every fault does exactly what it says, and the closed loop keeps returning finite thrusts in
 // [T_min, T_max] with a truthful status (Solved only when every HOCBF row of eq. 21 holds).
@@ -307,7 +307,7 @@ struct FaultFlight {
   double Tlo = 1e300, Thi = -1e300, h_min = 1e300, worst_solved_violation = -1e300;
 };
 
-// The closed loop of controlled_loop.hpp written out, with a certificate check of every step:
+// The closed loop of sim/closed_loop.hpp written out, with a certificate check of every step:
 // status Solved => every HOCBF row in the QP holds at the returned x (eq. 21, normalized);
 // SolvedRelaxed => slack reported. Also checks that run_safety_loop gives the same thrusts.
 FaultFlight fly(const PlantConditions& sc, const std::vector<Obstacle>& obs, const std::vector<double>& appear, int n) {

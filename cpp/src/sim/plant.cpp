@@ -548,7 +548,7 @@ void Plant::measure(Vec6& q, Vec6& q_dot) noexcept {
   if (sc_.noise_rate > 0.0)
     for (int k = 3; k < 6; ++k) q_dot[k] += sc_.noise_rate * normal_(rng_);
   if (delay_steps_ == 0 && !(sc_.dropout_duration > 0.0)) return;
-  // Delay line (simulator.hpp): push the sample, deliver the one taken delay_steps_ calls ago.
+  // Delay line (plant.hpp): push the sample, deliver the one taken delay_steps_ calls ago.
   constexpr int cap = kMaxMeasurementDelaySteps + 1;
   ring_head_ = (ring_head_ + 1) % cap;
   ring_.col(ring_head_) << q, q_dot;
