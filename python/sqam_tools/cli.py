@@ -10,9 +10,9 @@ Sub-commands grow with the project; each prints a short summary and writes its a
     sqam run SCENARIO [--out DIR] [--json OUT.json] [--animate] [--html] [--mcap] [--ablate hocbf,dob]
                               the mission (sec. 6): take off, deploy, follow the plan on the
                               safety-critical closed loop, pass the ring, grasp, return
-    sqam bench SCENARIO [...] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
+    sqam bench SCENARIO [...] [--generated N --seed S] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
                               the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
-                              RRT* (OMPL), MPPI on each scenario
+                              RRT* (OMPL), MPPI on each scenario, and on N held-out generated scenes
     sqam faults [--json OUT.json] [--quick] [--kinds rotor,delay,...]
                               fault survival: the closed loop under rotor loss, measurement
                               delay and dropout, stuck servos, late obstacles (docs/faults.md)
@@ -153,28 +153,28 @@ def _ablations(text: str | None) -> tuple:
     return out
 
 
-def print_run_summary(s: dict, files: dict | None = None) -> None:
-    """The one-screen summary of a mission."""
-    print(f"sqam run {s['scenario']}: {'SAFE' if s['safe'] else 'NOT SAFE'}, task "
-          f"{'completed' if s['task_completed'] else 'NOT completed'}")
-    print("  phases  " + "  ".join(f"{p['name']} {p['t0']:.0f}-{p['t1']:.0f}" for p in s["phases"]) + " s")
-    print(f"  min h_co {s['min_h']:.3f}   thrusts [{s['thrust_min_N']:.2f}, {s['thrust_max_N']:.2f}] N "
-          f"(limits {s['thrust_limits_N']})")
-    w = s["min_distance_where"]
-    print(f"  min robot-obstacle distance {s['min_distance_m']:.4f} m (independent 3D check; {w['robot_sq']} - "
-          f"{w['obstacle']} at t = {w['t']:.1f} s)")
-    if s["control_lost_at_s"] is not None:
-        print(f"  CONTROL LOST at t = {s['control_lost_at_s']:.1f} s (position error > 1 m or tilt > 1 rad)")
-    if s["ring_passed"] is not None:
-        print(f"  ring passed {s['ring_passed']} (closest disc crossing {100 * s['ring_min_radial_m']:.1f} cm from the "
-              f"centre, radius {100 * s['ring_radius_m']:.0f} cm)")
-    print(f"  returned {s['returned']} (final position error {100 * s['return_error_m']:.2f} cm, tolerance "
-          f"{100 * s['return_tolerance_m']:.0f} cm)   max tracking error {s['max_tracking_error_m']:.3f} m "
-          f"(rms {s['rms_tracking_error_m']:.3f})")
-    c = s["controller_step_ns"]
-    print(f"  controller step p50 {c['p50'] / 1e3:.1f} us  p99 {c['p99'] / 1e3:.1f} us   statuses {s['statuses_seen']}")
-    print(f"  planning {s['planning_time_s'] * 1e3:.1f} ms, {s['simulated_s']:.0f} s simulated in "
-          f"{s['simulation_wall_s']:.2f} s")
+def print_run_summary(s, files: dict | None = None) -> None:
+    """The one-screen summary of a mission (`s`: its mission.MissionSummary)."""
+    print(f"sqam run {s.scenario}: {'SAFE' if s.safe else 'NOT SAFE'}, task "
+          f"{'completed' if s.task_completed else 'NOT completed'}")
+    print("  phases  " + "  ".join(f"{p['name']} {p['t0']:.0f}-{p['t1']:.0f}" for p in s.phases) + " s")
+    print(f"  min h_co {s.min_h:.3f}   thrusts [{s.thrust_min_N:.2f}, {s.thrust_max_N:.2f}] N "
+          f"(limits {list(s.thrust_limits_N)})")
+    w = s.min_distance_where
+    print(f"  min robot-obstacle distance {s.min_distance_m:.4f} m (independent 3D check; {w.robot_sq} - "
+          f"{w.obstacle} at t = {w.t:.1f} s)")
+    if s.control_lost_at_s is not None:
+        print(f"  CONTROL LOST at t = {s.control_lost_at_s:.1f} s (position error > 1 m or tilt > 1 rad)")
+    if s.ring_passed is not None:
+        print(f"  ring passed {s.ring_passed} (closest disc crossing {100 * s.ring_min_radial_m:.1f} cm from the "
+              f"centre, radius {100 * s.ring_radius_m:.0f} cm)")
+    print(f"  returned {s.returned} (final position error {100 * s.return_error_m:.2f} cm, tolerance "
+          f"{100 * s.return_tolerance_m:.0f} cm)   max tracking error {s.max_tracking_error_m:.3f} m "
+          f"(rms {s.rms_tracking_error_m:.3f})")
+    c = s.controller_step_ns
+    print(f"  controller step p50 {c.p50 / 1e3:.1f} us  p99 {c.p99 / 1e3:.1f} us   statuses {list(s.statuses_seen)}")
+    print(f"  planning {s.planning_time_s * 1e3:.1f} ms, {s.simulated_s:.0f} s simulated in "
+          f"{s.simulation_wall_s:.2f} s")
     for v in (files or {}).values():
         print(f"  wrote {v}")
 
@@ -200,7 +200,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.gust_duration is not None:
         disturbance["gust_duration"] = args.gust_duration
     res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None,
-              timing=args.timing)
+              timing=args.timing, mission={"dob_start": args.dob_start})
     files = save(res, args.out, animate=args.animate, progress=say)
     if args.html:
         from .replay import write_run_replay
@@ -212,7 +212,7 @@ def _run(args: argparse.Namespace) -> int:
         files["mcap"] = str(write_run_mcap(res, args.out))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res.summary, indent=2))
+        Path(args.json).write_text(json.dumps(res.summary.to_dict(), indent=2))
         files["json_copy"] = args.json
     ab = None
     if which:
@@ -222,7 +222,7 @@ def _run(args: argparse.Namespace) -> int:
     if ab is not None:
         print("ablations (same seed, gust, wind, mismatch and noise):")
         print_ablation_table(ab["table"])
-    return 0 if res.summary["safe"] else 1
+    return 0 if res.summary.safe else 1
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -238,12 +238,28 @@ def _bench(args: argparse.Namespace) -> int:
     rrt["motion_validator"] = args.rrt_motion_validator
     options = {"rrt_star": rrt, "mppi": {"max_steps": args.mppi_steps}}
     progress = None if args.quiet else bench.default_progress
+    scenarios = list(args.scenarios)
+    if args.generated:
+        from .scenes import KINDS
+        from .sweep import generated_scene
+
+        kinds = tuple(args.kinds.split(",")) if args.kinds else KINDS
+        for k in kinds:
+            if k not in KINDS:
+                raise ValueError(f"--kinds: unknown family {k!r} (known: {', '.join(KINDS)})")
+        scenarios += [generated_scene(kinds, args.seed, i) for i in range(args.generated)]
+    if not scenarios:
+        raise ValueError("sqam bench: give scenarios, or --generated N")
     docs = []
-    for sc in args.scenarios:
+    for sc in scenarios:
         doc = bench.bench_scenario(sc, args.seeds, methods, options, progress, keep_results=bool(args.plot))
         docs.append(doc)
-        print(bench.format_table(doc))
-        print()
+        if not args.generated or not args.quiet:
+            print(bench.format_table(doc))
+            print()
+    held = bench.held_out_summary(docs[len(args.scenarios):]) if args.generated else None
+    if held:
+        print(bench.format_held_out(held))
     if args.json:
         out = {"definitions": {**bench.metrics.DEFINITIONS, "success": "reached and min_distance_m > 0",
                                "time_to_first_s": "RRT*: wall clock to its first exact solution [s]",
@@ -252,6 +268,8 @@ def _bench(args: argparse.Namespace) -> int:
                                "speed_ratios": "per scenario: median time of RRT* (to the budget, first solution, within 10 % / 1 %) and MPPI over the proposed planner's median planning time"},
                "paper_table1": {m: dict(zip(bench.METRICS, v)) for m, v in bench.PAPER.items()},
                "seeds": args.seeds, "options": options,
+               "generated": ({"scenes": args.generated, "seed": args.seed, "kinds": args.kinds or "all",
+                              "held_out": held} if held else None),
                "scenarios": [{k: v for k, v in d.items() if not k.startswith("_")} for d in docs]}
         if len(docs) == 1:
             out["methods"] = out["scenarios"][0]["methods"]
@@ -363,10 +381,18 @@ def build_parser() -> argparse.ArgumentParser:
                         "(or 'none'); writes DIR/ablation.json and DIR/ablation.png")
     r.add_argument("--gust-start", type=float, help="move the scenario's fan gust to start at this time [s]")
     r.add_argument("--gust-duration", type=float, help="override the fan gust's duration [s]")
+    r.add_argument("--dob-start", choices=("converged", "zero"), default="converged",
+                   help="the DOB's initial state: at rest on the hold wrench (default) or d^ = 0")
     _timing_arg(r)
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
-    b.add_argument("scenarios", nargs="+", help="scenario YAML paths or bundled names")
+    b.add_argument("scenarios", nargs="*", help="scenario YAML paths or bundled names")
+    b.add_argument("--generated", type=int, default=0, metavar="N",
+                   help="also bench N held-out generated scenes (scene i: family i %% k, seed SEED + i // k, as "
+                        "`sqam sweep generated`) and print Table 1 over them with the share of scenes where each of "
+                        "the paper's orderings holds")
+    b.add_argument("--seed", type=int, default=0, help="first seed of the generated scenes")
+    b.add_argument("--kinds", help="comma-separated generated families (default: all)")
     b.add_argument("--seeds", type=int, default=3, help="runs per method (seeds 0..N-1)")
     b.add_argument("--json", help="write methods -> per-method summary and per-seed metrics, info and trajectories")
     b.add_argument("--plot", help="write the Fig. 5 style figure (PNG)")

@@ -190,6 +190,46 @@ def test_cli_bench_writes_table_json_and_plot(tmp_path, capsys):
     assert main(["bench", str(path), "--methods", "nope"]) == 2
 
 
+def test_cli_bench_on_held_out_generated_scenes(tmp_path, capsys):
+    """`sqam bench --generated N --seed S`: N seeded scenes (numbered as `sqam sweep generated`),
+    a held-out Table 1 and the share of scenes where each of the paper's orderings holds; the
+    shares are recomputed here from the per-scene medians in the JSON."""
+    from sqam_tools.sweep import generated_scene
+
+    out = tmp_path / "held.json"
+    rc = main(["bench", "--generated", "2", "--seed", "11", "--seeds", "1", "--methods", "proposed,ellipse,mppi",
+               "--mppi-steps", "60", "--json", str(out), "--quiet"])
+    assert rc == 0
+    assert "held-out scenes" in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    g = doc["generated"]
+    assert g["scenes"] == 2 and g["seed"] == 11
+    names = [s["scenario"] for s in doc["scenarios"]]
+    assert names == [generated_scene(("cluttered", "narrow_gap", "forest", "stand"), 11, i)["name"] for i in range(2)]
+    h = g["held_out"]
+
+    def med(sc, m, k):
+        v = sc["methods"][m]["summary"][k]
+        return None if v is None else v["median"]
+
+    for name, check in (
+            ("ellipse_closer", lambda sc: med(sc, "ellipse", "min_distance_m") < med(sc, "proposed", "min_distance_m")),
+            ("proposed_largest_clearance", lambda sc: all(med(sc, "proposed", "min_distance_m") >= med(sc, m, "min_distance_m")
+                                                          for m in ("ellipse", "mppi") if med(sc, m, "min_distance_m") is not None)),
+            ("mppi_slower_and_longer", lambda sc: med(sc, "mppi", "planning_time_s") > med(sc, "proposed", "planning_time_s")
+             and med(sc, "mppi", "arc_length_m") > med(sc, "proposed", "arc_length_m"))):
+        defined = [sc for sc in doc["scenarios"] if all(med(sc, m, "min_distance_m") is not None for m in ("proposed",))
+                   and (name != "ellipse_closer" or med(sc, "ellipse", "min_distance_m") is not None)
+                   and (name != "mppi_slower_and_longer" or med(sc, "mppi", "arc_length_m") is not None)]
+        assert h["orderings"][name]["of"] == len(defined), name
+        assert h["orderings"][name]["holds"] == sum(bool(check(sc)) for sc in defined), name
+    assert h["orderings"]["rrt_first_100x_slower"]["of"] == 0          # RRT* not run
+    props = [med(sc, "proposed", "planning_time_s") for sc in doc["scenarios"]]
+    assert h["methods"]["proposed"]["planning_time_s"] == pytest.approx(float(np.median(props)))
+    assert main(["bench"]) == 2                                          # neither scenarios nor --generated
+    assert main(["bench", "--generated", "1", "--kinds", "swamp"]) == 2
+
+
 # --- RRT*'s C++ motion validator (one C++ call per motion) --------------------------------------
 
 def _ompl_space(problem, resolution=0.005):
@@ -367,3 +407,27 @@ def test_check_motion_rejects_bad_input(problem):
         run_method("rrt_star", problem, 0, {"rrt_star": {"max_iterations": 10, "motion_validator": "python"}})
     with pytest.raises(ValueError, match="unknown option"):
         run_method("rrt_star", problem, 0, {"rrt_star": {"max_iterations": 10, "iterations": 5}})
+
+
+def test_ellipse_ablation_cuts_the_corners_of_the_bundled_corners_scene():
+    """Paper sec. 4, Table 1 row "Ellipse": with each crate replaced by its inscribed ellipse the
+    planner flies into the 0.70 m corner slot (it sees 1.03 m) and its plan's true minimum distance
+    is negative; the SQ planner goes round through the wide passage with positive clearance. The
+    minimum is computed twice, independently: the polygonized metrics and the C++ whole-body
+    checker on the true SQs."""
+    problem = make_problem("corners")
+    res = {m: run_method(m, problem, 0) for m in ("proposed", "ellipse", "ellipse_circumscribed")}
+    met = {m: evaluate(problem, r) for m, r in res.items()}
+    for m, r in res.items():
+        cpp = float(problem.checker.min_distances(np.asarray(r.z_sys, float), 1.0).min())
+        # the polygons are inscribed (128 boundary samples): at a box corner they read up to ~2 mm long
+        assert cpp == pytest.approx(met[m]["min_distance_m"], abs=3e-3), m
+    assert met["proposed"]["success"] and met["proposed"]["min_distance_m"] > 0.03
+    assert met["ellipse"]["reached"] and met["ellipse"]["min_distance_m"] < -0.01   # into the corners
+    assert not met["ellipse"]["success"]
+    # the ellipse's path is the straight one through the slot, the SQ planner's the way round
+    assert np.abs(np.asarray(res["ellipse"].z_sys)[:, 1]).max() < 0.5
+    assert np.asarray(res["proposed"].z_sys)[:, 1].max() > 1.8
+    assert met["ellipse"]["arc_length_m"] < met["proposed"]["arc_length_m"]
+    # the conservative variant (circumscribed ellipses, ours) does not collide
+    assert met["ellipse_circumscribed"]["min_distance_m"] > 0.0 or res["ellipse_circumscribed"].error is not None
