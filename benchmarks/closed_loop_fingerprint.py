@@ -23,7 +23,7 @@ import sys
 import numpy as np
 
 SKIP = {"timing_ns", "sim_wall"}
-MISSIONS = ("lab", "pillars", "shelf", "table", "tree", "window")
+MISSIONS = ("lab", "corners", "pillars", "shelf", "table", "tree", "window")
 
 
 def _cases(missions):

@@ -36,7 +36,7 @@ void bind_plant(py::module_& m) {
                                    SQAM_PLANT_CONDITIONS_FIELDS(SQAM_DEF_FIELD)
                                    SQAM_PLANT_CONDITIONS_FIELDS(SQAM_NAME_FIELD)
                                  });
-  m.attr("Scenario") = m.attr("PlantConditions");  // deprecated name (sweep.py still reads it)
+  m.attr("Scenario") = m.attr("PlantConditions");  // deprecated name, for callers outside the package (nothing in it reads it)
 
   py::class_<PlantState>(m, "PlantState")
       .def(py::init<>())

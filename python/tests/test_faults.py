@@ -19,7 +19,7 @@ def test_fault_fields_are_bound():
         assert f in _core.PlantConditions._fields
     sc = _core.PlantConditions()
     assert sc.rotor_fault_index == -1 and sc.servo_stuck_index == -1 and sc.measurement_delay == 0.0
-    assert _core.Scenario is _core.PlantConditions  # the deprecated name, until sweep.py reads the new one
+    assert _core.Scenario is _core.PlantConditions  # the deprecated name: an alias, not a second class
 
 
 @pytest.mark.parametrize("field,value", [("measurement_delay", -0.01), ("measurement_delay", 0.5),

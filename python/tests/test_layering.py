@@ -249,3 +249,12 @@ def test_the_core_includes_no_simulation_header():
     assert re.search(r"file\(GLOB SQAM_SIM_SOURCES CONFIGURE_DEPENDS \$\{CMAKE_CURRENT_SOURCE_DIR\}/cpp/src/sim/\*\.cpp\)", cmake)
     assert re.search(r"target_link_libraries\(sqam_sim PUBLIC sqam\)", cmake)
     assert not re.search(r"target_link_libraries\(sqam\b[^)]*sqam_sim", cmake)
+
+
+def test_the_package_reads_plant_conditions_not_the_deprecated_scenario():
+    # _core.Scenario is kept for outside callers only (an alias of _core.PlantConditions); the
+    # package itself uses the name that says what it holds (issue 15 item 8).
+    old = re.compile(r"\b_core\s*\.\s*Scenario\b")
+    assert old.search("x = _core.Scenario()") and not old.search("_core.PlantConditions()")
+    bad = [str(p.relative_to(ROOT)) for p in sorted(PKG_DIR.rglob("*.py")) if old.search(p.read_text())]
+    assert not bad, f"modules still use the deprecated _core.Scenario: {bad}"
