@@ -48,13 +48,8 @@ int run(unsigned seed, int steps, int budget, double gust) {
   sc.seed = seed;
   Plant plant;
   if (!plant.init(ctrl->model(), sc).ok()) return 1;
-  PlantState x0;
-  x0.p = Vec3(0, 0, 1);
-  plant.reset(x0);
-  x0.thrust = plant.hover_thrust(Vec3::Zero());
-  plant.reset(x0);
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
-  const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * x0.thrust;
+  const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
   if (ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero(), &hold) != Error::None) return 1;
   const int sub = ctrl->model().settings().plant.substeps;
   ControlInput in;

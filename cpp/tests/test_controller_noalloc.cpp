@@ -98,12 +98,8 @@ TEST_CASE("the faulted closed loop does not allocate: delay, dropout, rotor loss
   sc.noise_position = 1e-3;
   auto plant = std::make_unique<Plant>();
   REQUIRE(plant->init(ctrl->model(), sc).ok());
-  PlantState x0;
-  x0.p = Vec3(0, 0, 1);
-  plant->reset(x0);
-  x0.thrust = plant->hover_thrust(Vec3::Zero());
-  plant->reset(x0);
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
+  plant->reset_at_rest(q0);
   REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) == Error::None);
   const int n = 300;
   std::vector<double> qt(6 * n, 0.0), tht(3 * n, 0.0), T(6 * n);

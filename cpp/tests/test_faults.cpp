@@ -43,13 +43,7 @@ Obstacle make_obstacle(const Vec3& a, double e1, double e2, const Vec3& c) {
 }
 
 // A plant at rest at p = (0, 0, 1) with its hover thrusts.
-void start_hover(Plant& plant) {
-  PlantState x0;
-  x0.p = Vec3(0, 0, 1);
-  plant.reset(x0);
-  x0.thrust = plant.hover_thrust(Vec3::Zero());
-  plant.reset(x0);
-}
+void start_hover(Plant& plant) { plant.reset_at_rest((Vec6() << 0, 0, 1, 0, 0, 0).finished()); }
 
 bool field_is(const ValidationError& v, const char* name) {
   return v.code == Error::InvalidParameter && std::strncmp(v.field, name, std::strlen(name)) == 0;

@@ -210,13 +210,9 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   sc.wind_force = Vec3(2.0, -1.0, 1.5);
   Plant plant;
   REQUIRE(plant.init(am, sc).ok());
-  PlantState s = state_at(Vec3::Zero());
-  s.p.z() = 1.0;
-  plant.reset(s);
-  s.thrust = plant.hover_thrust(Vec3::Zero());
-  plant.reset(s);
   Vec6 q0 = Vec6::Zero();
   q0[2] = 1.0;
+  plant.reset_at_rest(q0);
   REQUIRE(c.reset(q0, Vec6::Zero()) == Error::None);
   const int n = 6000;
   std::vector<double> qd(6 * n), qdd(6 * n, 0.0), thd(3 * n, 0.0), dh(6 * n);
@@ -233,6 +229,43 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   CHECK(worst < 0.1);
 }
 
+TEST_CASE("plant: reset_at_rest holds a tilted hover with the arm out (zero accelerations)") {
+  // The start of every closed-loop test and of model.plant_at_rest: at q0 with the arm at theta0
+  // and the rotors at hover_thrust(phi), the true plant (arm coupling included) is in equilibrium.
+  const AerialManipulator am = make_am();
+  Plant plant;
+  REQUIRE(plant.init(am, PlantConditions{}).ok());
+  const Vec6 q0 = (Vec6() << 0.3, -0.2, 1.1, 0.05, -0.03, 2.5).finished();
+  const Vec3 theta0(0.3, 0.2, -0.4);
+  const Vec6 hover = plant.reset_at_rest(q0, theta0);
+  const PlantState& s = plant.state();
+  const VehicleSettings& v = am.settings().vehicle;
+  REQUIRE(hover.minCoeff() > v.thrust_min);  // within the thrust limits here: not clamped
+  REQUIRE(hover.maxCoeff() < v.thrust_max);
+  CHECK(s.thrust == hover);
+  CHECK(s.theta == theta0);
+  CHECK((rotation_from_quaternion(s.quat) - rotation_zyx(q0.tail<3>())).cwiseAbs().maxCoeff() < 1e-15);
+  CHECK(s.v.norm() == 0.0);
+  CHECK(s.omega.norm() == 0.0);
+  CHECK(plant.time() == 0.0);
+  const PlantVector xd = plant.derivative(pack(s), s.thrust, theta0, 0.0);
+  MESSAGE("|a| " << xd.segment<3>(PlantIndex::v).norm() << " m/s^2, |alpha| " << xd.segment<3>(PlantIndex::omega).norm()
+                 << " rad/s^2");
+  CHECK(xd.segment<3>(PlantIndex::v).norm() < 1e-12);
+  CHECK(xd.segment<3>(PlantIndex::omega).norm() < 1e-12);
+  CHECK(xd.segment<3>(PlantIndex::theta_dot).norm() < 1e-12);
+  Vec6 q, q_dot;
+  plant.measure(q, q_dot);
+  CHECK((q - q0).cwiseAbs().maxCoeff() < 1e-14);
+  CHECK(q_dot.norm() == 0.0);
+  // Tilted further, one rotor would have to go below T_min: the state holds the clamped
+  // thrusts, the return value the unclamped ones.
+  const Vec6 q1 = (Vec6() << 0, 0, 1, 0.1, -0.05, 0).finished();
+  const Vec6 hover1 = plant.reset_at_rest(q1, theta0);
+  CHECK(hover1.minCoeff() < v.thrust_min);
+  CHECK(plant.state().thrust == hover1.cwiseMax(v.thrust_min).cwiseMin(v.thrust_max));
+}
+
 TEST_CASE("DOB loop: the logged true state is the noise-free measurement, yaw continuous through pi") {
   // state_coordinates (the loop's log) and Plant::measure (euler_state) derive q independently:
   // they agree to rounding, and a yaw ramp from 0 to 4 rad stays on one continuous branch.
@@ -241,14 +274,9 @@ TEST_CASE("DOB loop: the logged true state is the noise-free measurement, yaw co
   REQUIRE(c.init(am).ok());
   Plant plant;
   REQUIRE(plant.init(am, PlantConditions{}).ok());
-  PlantState s = state_at(Vec3::Zero());
-  s.p.z() = 1.0;
-  plant.reset(s);
-  s.thrust = plant.hover_thrust(Vec3::Zero());
-  plant.reset(s);
   Vec6 q0 = Vec6::Zero();
   q0[2] = 1.0;
-  const Vec6 hold = am.allocation(Vec3::Zero()) * s.thrust;
+  const Vec6 hold = am.allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
   REQUIRE(c.reset(q0, Vec6::Zero(), hold) == Error::None);
   const int n = 8000;
   const double rate = 4.0 / 6.0;  // [rad/s] for 6 s, then held

@@ -155,6 +155,20 @@ void Plant::reset(const PlantState& state) noexcept {
   rotor_fault_on_ = servo_stuck_on_ = false;
 }
 
+Vec6 Plant::reset_at_rest(const Vec6& q0, const Vec3& theta0) noexcept {
+  PlantState s;
+  s.p = q0.head<3>();
+  const Eigen::Quaterniond qr(rotation_zyx(q0.tail<3>()));
+  s.quat << qr.w(), qr.x(), qr.y(), qr.z();
+  s.theta = theta0;
+  reset(s);  // hover_thrust reads the arm angles of the current state
+  const Vec6 hover = hover_thrust(q0.tail<3>());
+  const VehicleSettings& v = model_.settings().vehicle;
+  for (int i = 0; i < 6; ++i) s.thrust[i] = clampd(hover[i], v.thrust_min, v.thrust_max);
+  reset(s);
+  return hover;
+}
+
 double Plant::gust_envelope(double t) const noexcept {
   const double t1 = t - sc_.gust_start, t2 = t - sc_.gust_start - sc_.gust_duration;
   auto ramp = [&](double tt) {

@@ -124,6 +124,10 @@ class Plant {
   ValidationError init(const AerialManipulator& model, const PlantConditions& conditions) noexcept;
   /// Set the state (quaternion renormalized) and the time to 0.
   void reset(const PlantState& state) noexcept;
+  /// reset() at rest at q0 = [p; ZYX Euler phi] with the arm at theta0 and the rotors at
+  /// hover_thrust(phi) clamped to [thrust_min, thrust_max]; returns the unclamped hover thrusts
+  /// (model.plant_at_rest is the Python side's set-up of the same start).
+  Vec6 reset_at_rest(const Vec6& q0, const Vec3& theta0 = Vec3::Zero()) noexcept;
   const PlantState& state() const noexcept { return x_; }
   double time() const noexcept { return t_; }
   /// Right-hand side dx/dt for commands held over the step (T_cmd, theta_d) at time t.
