@@ -251,8 +251,9 @@ long long fake_clock() noexcept { return g_fake_ns += 1000; }  // 1 us per readi
 }  // namespace
 
 TEST_CASE("safety loop: the logged true state is the noise-free measurement, yaw continuous through pi") {
-  // The one driver (sim/closed_loop.hpp) logs q by state_coordinates for every controller; the
-  // plant's measurement (euler_state) is an independent derivation. A yaw target ramp through pi.
+  // The one driver (sim/closed_loop.hpp) logs the measurement's noise-free coordinates for every
+  // controller: without noise or delay the logged true pose is the measured one, to the bit. A
+  // yaw target ramp through pi: the logged yaw stays on one continuous branch.
   auto ctrl = make_controller();
   Plant plant;
   REQUIRE(plant.init(ctrl->model(), PlantConditions{}).ok());
@@ -278,7 +279,7 @@ TEST_CASE("safety loop: the logged true state is the noise-free measurement, yaw
     if (k > 0) jump = std::max(jump, std::fabs(q[6 * k + 5] - q[6 * (k - 1) + 5]));
   }
   MESSAGE("max |q - q_meas| " << worst << ", largest yaw step " << jump << ", final yaw " << q[6 * (n - 1) + 5]);
-  CHECK(worst < 1e-12);
+  CHECK(worst == 0.0);
   CHECK(jump < 0.01);
   CHECK(std::fabs(q[6 * (n - 1) + 5] - 4.0) < 0.1);
   // tau and d_hat are the controller's: the hover's DOB estimate is finite and tau holds the weight

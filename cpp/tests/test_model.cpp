@@ -266,14 +266,20 @@ TEST_CASE("plant: reset_at_rest holds a tilted hover with the arm out (zero acce
   CHECK(plant.state().thrust == hover1.cwiseMax(v.thrust_min).cwiseMin(v.thrust_max));
 }
 
-TEST_CASE("DOB loop: the logged true state is the noise-free measurement, yaw continuous through pi") {
-  // state_coordinates (the loop's log) and Plant::measure (euler_state) derive q independently:
-  // they agree to rounding, and a yaw ramp from 0 to 4 rad stays on one continuous branch.
+TEST_CASE("DOB loop: the logged true state is the undelayed measurement, yaw continuous through pi") {
+  // The loop logs the measurement's noise-free, undelayed coordinates (Plant::last_true_q): with
+  // a 5-period sensor delay the measured row k is exactly the true row k - 5. A yaw ramp from 0
+  // to 4 rad stays on one continuous branch, and the logged rates are the derivative of the
+  // logged pose (q from the attitude, q_dot from the body rate: two derivations that must agree).
   const AerialManipulator am = make_am();
   DobController c;
   REQUIRE(c.init(am).ok());
+  PlantConditions sc;
+  sc.measurement_delay = 0.005;
   Plant plant;
-  REQUIRE(plant.init(am, PlantConditions{}).ok());
+  REQUIRE(plant.init(am, sc).ok());
+  const int d = plant.measurement_delay_steps();
+  REQUIRE(d == 5);
   Vec6 q0 = Vec6::Zero();
   q0[2] = 1.0;
   const Vec6 hold = am.allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
@@ -292,14 +298,20 @@ TEST_CASE("DOB loop: the logged true state is the noise-free measurement, yaw co
   log.q_meas = qm.data();
   log.q_dot = qv.data();
   REQUIRE(run_dob_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log) == Status::Solved);
-  double worst = 0.0, jump = 0.0, yaw_max = -1e300;
+  double worst = 0.0, jump = 0.0, yaw_max = -1e300, rate_err = 0.0;
   for (int k = 0; k < n; ++k) {
-    for (int j = 0; j < 6; ++j) worst = std::fmax(worst, std::fabs(q[6 * k + j] - qm[6 * k + j]));
+    const int k_taken = std::max(0, k - d);  // before d samples exist: the first one
+    for (int j = 0; j < 6; ++j) worst = std::fmax(worst, std::fabs(q[6 * k_taken + j] - qm[6 * k + j]));
     if (k > 0) jump = std::fmax(jump, std::fabs(q[6 * k + 5] - q[6 * (k - 1) + 5]));
     yaw_max = std::fmax(yaw_max, q[6 * k + 5]);
+    if (k > 0 && k + 1 < n)
+      for (int j = 0; j < 6; ++j)
+        rate_err = std::fmax(rate_err, std::fabs((q[6 * (k + 1) + j] - q[6 * (k - 1) + j]) / (2 * c.dt()) - qv[6 * k + j]));
   }
-  MESSAGE("max |q - q_meas| " << worst << ", largest yaw step " << jump << " rad, max yaw " << yaw_max);
-  CHECK(worst < 1e-12);
+  MESSAGE("max |q[k - d] - q_meas[k]| " << worst << ", largest yaw step " << jump << " rad, max yaw " << yaw_max
+                                        << ", max |central difference of q - q_dot| " << rate_err);
+  CHECK(worst == 0.0);
+  CHECK(rate_err < 1e-3);
   CHECK(jump < 0.01);
   CHECK(yaw_max > 3.9);
   CHECK(std::fabs(qv[6 * (n / 2) + 5] - rate) < 0.05);  // the logged yaw rate follows the ramp

@@ -18,12 +18,9 @@ void log_row(int k, const Plant& plant, const Vec6& q_meas, const Vec6& T_cmd, c
              const Vec6& tau, const Vec6& d_hat, Status status, Error error, const LoopLog& log) noexcept {
   const PlantState& s = plant.state();
   if (log.t) log.t[k] = plant.time();
-  if (log.q || log.q_dot) {
-    Vec6 q, q_dot;
-    state_coordinates(s, q_meas[5], q, q_dot);
-    put(log.q, k, q);
-    put(log.q_dot, k, q_dot);
-  }
+  // The true state as the measurement derived it this period (before noise and delay).
+  put(log.q, k, plant.last_true_q());
+  put(log.q_dot, k, plant.last_true_q_dot());
   put(log.q_meas, k, q_meas);
   put(log.theta, k, s.theta);
   put(log.theta_dot, k, s.theta_dot);

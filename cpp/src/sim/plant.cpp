@@ -65,17 +65,6 @@ PlantState unpack(const PlantVector& x) noexcept {
   return s;
 }
 
-void state_coordinates(const PlantState& s, double yaw_near, Vec6& q, Vec6& q_dot) noexcept {
-  const Mat3 R = Eigen::Quaterniond(s.quat[0], s.quat[1], s.quat[2], s.quat[3]).toRotationMatrix();
-  Vec3 phi = euler_zyx(R);
-  phi[2] = yaw_near + std::remainder(phi[2] - yaw_near, 2.0 * kPi);
-  Mat3 Qinv;
-  Vec3 rates = Vec3::Zero();
-  if (euler_rate_matrix_inverse(phi, 1e-9, Qinv) == Error::None) rates = Qinv * s.omega;
-  q << s.p, phi;
-  q_dot << s.v, rates;
-}
-
 ValidationError Plant::init(const AerialManipulator& model, const PlantConditions& sc) noexcept {
   const ValidationError v = validate(model.settings());
   if (!v.ok()) return v;

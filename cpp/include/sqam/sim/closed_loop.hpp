@@ -4,9 +4,10 @@
 /// run_loop<Ctrl> runs, at each control period dt = ctrl.dt(): measure (Plant::measure), the
 /// controller's step, the logs, then plant.substeps RK4 steps of the plant with the thrusts and
 /// theta_d held. What differs per controller (its references, its step, its own log columns, when
-/// the loop ends) is its LoopAdapter<Ctrl>; the measurement, the logged true state
-/// (state_coordinates, yaw on the measurement's branch), the status and the plant columns are the
-/// driver's. The two entry points:
+/// the loop ends) is its LoopAdapter<Ctrl>; the measurement, the logged true state (the
+/// measurement's noise-free, undelayed coordinates, Plant::last_true_q: one derivation of the
+/// Euler angles, not a second one in the log), the status and the plant columns are the driver's.
+/// The two entry points:
 /// - run_dob_loop: the DOB inner loop alone (DobController, eq. 15) tracking the references
 ///   q_d[k], q_dot_d[k]; theta_d[k] goes to the servos as given.
 /// - run_safety_loop: the full safety-critical controller (Controller, controller.hpp) with the
@@ -32,8 +33,8 @@ namespace sqam::sim {
 struct LoopLog {
   // The plant (both loops).
   double* t = nullptr;          ///< (n) time at the start of the period [s]
-  double* q = nullptr;          ///< (n, 6) true pose [p; Euler] (state_coordinates), yaw on the measurement's branch
-  double* q_dot = nullptr;      ///< (n, 6) true [v; Euler rates]
+  double* q = nullptr;          ///< (n, 6) true pose [p; Euler] (Plant::last_true_q: noise-free, undelayed; yaw unwrapped)
+  double* q_dot = nullptr;      ///< (n, 6) true [v; Euler rates] (Plant::last_true_q_dot)
   double* q_meas = nullptr;     ///< (n, 6) measured pose (noise, delay, dropout)
   double* theta = nullptr;      ///< (n, 3) true joint angles [rad]
   double* theta_dot = nullptr;  ///< (n, 3) true joint rates [rad/s]
@@ -170,7 +171,8 @@ class LoopAdapter<Controller> {
 };
 
 /// The plant's columns and the controller's common ones (t, q, q_dot, q_meas, theta, theta_dot, T,
-/// d_ext, theta_d, T_cmd, tau, d_hat, status, error) of row k; q_meas is the measurement.
+/// d_ext, theta_d, T_cmd, tau, d_hat, status, error) of row k; q_meas is the measurement, q and
+/// q_dot its noise-free, undelayed coordinates (Plant::last_true_q, last_true_q_dot).
 void log_row(int k, const Plant& plant, const Vec6& q_meas, const Vec6& T_cmd, const Vec3& theta_d,
              const Vec6& tau, const Vec6& d_hat, Status status, Error error, const LoopLog& log) noexcept;
 

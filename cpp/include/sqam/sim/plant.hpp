@@ -114,11 +114,6 @@ using PlantVector = Eigen::Matrix<double, PlantIndex::size, 1>;
 PlantVector pack(const PlantState& s) noexcept;
 PlantState unpack(const PlantVector& x) noexcept;
 
-/// The model's coordinates of a plant state: q = [p; phi] with phi = euler_zyx(R) and its yaw on
-/// the 2 pi branch nearest yaw_near, q_dot = [v; Q(phi)^-1 omega] (zero rates within 1e-9 of
-/// gimbal lock). What the closed loop logs as the true state (yaw_near: the measured yaw).
-void state_coordinates(const PlantState& s, double yaw_near, Vec6& q, Vec6& q_dot) noexcept;
-
 class Plant {
  public:
   ValidationError init(const AerialManipulator& model, const PlantConditions& conditions) noexcept;
@@ -147,7 +142,7 @@ class Plant {
   bool rotor_fault_active() const noexcept { return rotor_fault_on_; }
   bool servo_stuck_active() const noexcept { return servo_stuck_on_; }
   /// The noise-free, undelayed q and q_dot of the current state at the last measure() call
-  /// (same yaw branch as the sample taken then).
+  /// (same yaw branch as the sample taken then): what the closed loops log as the true state.
   const Vec6& last_true_q() const noexcept { return q_true_; }
   const Vec6& last_true_q_dot() const noexcept { return q_dot_true_; }
   /// External force on the base at time t (wind + gust) [N].
