@@ -46,7 +46,7 @@ def eef_positions(am: AerialManipulator, q, theta, every: int = 1) -> np.ndarray
 
 @dataclass(frozen=True)
 class GovernorReport:
-    """How much the targets' time governor (controlled_loop.hpp) held the mission back; every
+    """How much the targets' time governor (sim/closed_loop.hpp) held the mission back; every
     field but ``enabled`` is None for a flight without the governor."""
 
     enabled: bool

@@ -46,7 +46,7 @@ class MissionResult:
 
 
 def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
-    """The scenario's simulation block as the plant's Scenario fields."""
+    """The scenario's simulation block as the plant's PlantConditions fields."""
     s = sc.simulation
     out = {
         "mass_error": float(s.mass_error),
@@ -56,7 +56,7 @@ def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
         "noise_attitude": float(s.attitude_noise_std),
         "seed": int(seed),
     }
-    if s.measurement_delay > 0:  # sensor latency (simulator.hpp: a ring buffer of measurements)
+    if s.measurement_delay > 0:  # sensor latency (sim/plant.hpp: a ring buffer of measurements)
         out["measurement_delay"] = float(s.measurement_delay)
     if s.gust is not None:
         peak = np.asarray(s.gust.peak, float)
@@ -76,7 +76,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
     False} drops the HOCBF rows). use_dob: False runs the outer loop without the disturbance
     observer. mission: MissionOptions fields. check_every / eef_every: sample strides of the
-    independent collision check and of the end-effector path. disturbance: _core.Scenario
+    independent collision check and of the end-effector path. disturbance: _core.PlantConditions
     fields that override the scenario's (e.g. {'gust_start': 38.0} moves the fan gust).
     timing: 'feasible' or 'paper' (default: the scenario's ``timing``, itself 'feasible' by
     default; :func:`mission_targets`). envelope: the disturbance the barrier is sized for, in the
@@ -152,7 +152,7 @@ class _Run:
     targets: MissionTargets
     obstacles: list            # the scene's obstacles [(Superquadric, 4x4)]: planner, timing, checks
     ctrl_obstacles: list       # the controller's view (barrier_obstacles)
-    plant: dict                # the plant's Scenario fields
+    plant: dict                # the plant's PlantConditions fields
     safety: dict               # SafetySettings fields of the flight
     env_info: dict             # the barrier envelope (barrier_safety)
     pre: object = None         # envelope.Preflight

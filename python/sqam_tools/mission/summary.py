@@ -77,7 +77,7 @@ class MissionSummary(Mapping):
     scenario: str                     # the scenario's name
     seed: int                         # the plant's noise seed
     ablation: dict                    # {'hocbf': HOCBF rows on, 'dob': disturbance observer on}
-    disturbance_overrides: dict       # _core.Scenario fields that overrode the scenario's
+    disturbance_overrides: dict       # _core.PlantConditions fields that overrode the scenario's
     barrier_envelope: dict            # the HOCBF margin's disturbance envelope and where each field came from
     min_h: float                      # [-] min over the flight of the controller's h_co (eq. 18-21)
     thrust_min_N: float               # [N] smallest rotor thrust flown
