@@ -53,12 +53,12 @@ int main(int argc, char** argv) {
   AerialManipulator am;
   if (!am.init(AMSettings{}).ok()) return 1;
   const PlantConditions sc = bench_scenario();
-  const int sub = am.settings().plant.substeps;
+  const int sub = PlantSettings{}.substeps;
   const double dt = 1.0 / am.settings().controller.rate_hz;
   double sink = 0.0;
 
   Plant plant;
-  if (!plant.init(am, sc).ok()) return 1;
+  if (!plant.init(am, PlantSettings{}, sc).ok()) return 1;
   PlantState s0;
   s0.p = Vec3(0, 0, 1);
   s0.thrust = plant.hover_thrust(Vec3::Zero());
@@ -128,7 +128,7 @@ int main(int argc, char** argv) {
     std::vector<double> per_period, rtf, rtf_cpu;
     for (int rep = 0; rep < 9; ++rep) {
       Plant p;
-      if (!p.init(am, sc).ok()) return 1;
+      if (!p.init(am, PlantSettings{}, sc).ok()) return 1;
       p.reset(s0);
       DobController c;
       if (!c.init(am).ok()) return 1;

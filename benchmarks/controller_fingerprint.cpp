@@ -47,11 +47,11 @@ int run(unsigned seed, int steps, int budget, double gust) {
   sc.gust_duration = 1.0;
   sc.seed = seed;
   Plant plant;
-  if (!plant.init(ctrl->model(), sc).ok()) return 1;
+  if (!plant.init(ctrl->model(), PlantSettings{}, sc).ok()) return 1;
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
   const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
   if (ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero(), &hold) != Error::None) return 1;
-  const int sub = ctrl->model().settings().plant.substeps;
+  const int sub = plant.settings().substeps;
   ControlInput in;
   ControlOutput out;
   for (int k = 0; k < steps; ++k) {

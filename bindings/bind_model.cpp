@@ -74,11 +74,6 @@ void bind_model_settings(py::module_& m) {
     SQAM_PLANNER_FIELDS(SQAM_DEF_FIELD)
     SQAM_PLANNER_FIELDS(SQAM_NAME_FIELD)
   });
-  bind_settings<PlantSettings>(m, "PlantSettings", "Simulated-robot properties", [](auto& cls, py::list& names) {
-    using T = PlantSettings;
-    SQAM_PLANT_FIELDS(SQAM_DEF_FIELD)
-    SQAM_PLANT_FIELDS(SQAM_NAME_FIELD)
-  });
   py::class_<AMSettings>(m, "AMSettings", "Everything config/am.yaml holds")
       .def(py::init<>())
       .def_readwrite("vehicle", &AMSettings::vehicle)
@@ -86,9 +81,8 @@ void bind_model_settings(py::module_& m) {
       .def_readwrite("arm", &AMSettings::arm)
       .def_readwrite("controller", &AMSettings::controller)
       .def_readwrite("planner", &AMSettings::planner)
-      .def_readwrite("plant", &AMSettings::plant)
       .def("validate", [](const AMSettings& s) { raise_if(validate(s), "AMSettings"); });
-  m.attr("AMSettings").attr("_fields") = py::make_tuple("vehicle", "propellers", "arm", "controller", "planner", "plant");
+  m.attr("AMSettings").attr("_fields") = py::make_tuple("vehicle", "propellers", "arm", "controller", "planner");
 }
 
 /// Rotation helpers and the model (AerialManipulatorCore).

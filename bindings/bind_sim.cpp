@@ -24,6 +24,7 @@ namespace {
 using sim::LoopLog;
 using sim::Plant;
 using sim::PlantConditions;
+using sim::PlantSettings;
 using sim::PlantState;
 using sim::PlantVector;
 
@@ -36,6 +37,13 @@ void bind_plant(py::module_& m) {
                                    SQAM_PLANT_CONDITIONS_FIELDS(SQAM_DEF_FIELD)
                                    SQAM_PLANT_CONDITIONS_FIELDS(SQAM_NAME_FIELD)
                                  });
+  bind_settings<PlantSettings>(m, "PlantSettings", "Simulated-robot properties: the robot file's plant: section (sim/plant.hpp)",
+                               [](auto& cls, py::list& names) {
+                                 using T = PlantSettings;
+                                 SQAM_PLANT_FIELDS(SQAM_DEF_FIELD)
+                                 SQAM_PLANT_FIELDS(SQAM_NAME_FIELD)
+                                 cls.def("validate", [](const T& s) { raise_if(sim::validate(s), "PlantSettings"); });
+                               });
   m.attr("Scenario") = m.attr("PlantConditions");  // deprecated name, for callers outside the package (nothing in it reads it)
 
   py::class_<PlantState>(m, "PlantState")
@@ -51,11 +59,12 @@ void bind_plant(py::module_& m) {
       .def_static("from_vector", [](const py::handle& x) { return sim::unpack(finite_vec<sim::PlantIndex::size>(x, "x")); });
 
   py::class_<Plant>(m, "Plant", "Simulated aerial manipulator (RK4, arm reaction, motors, servos, wind)")
-      .def(py::init([](const AerialManipulator& a, const PlantConditions& sc) {
+      .def(py::init([](const AerialManipulator& a, const PlantSettings& ps, const PlantConditions& sc) {
         Plant p;
-        raise_if(p.init(a, sc), "Plant");
+        raise_if(p.init(a, ps, sc), "Plant");
         return p;
-      }), py::arg("model"), py::arg("conditions"))
+      }), py::arg("model"), py::arg("settings"), py::arg("conditions"))
+      .def_property_readonly("settings", &Plant::settings)
       .def("reset", &Plant::reset, py::arg("state"))
       .def_property_readonly("state", &Plant::state)
       .def_property_readonly("time", &Plant::time)

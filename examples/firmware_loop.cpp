@@ -129,13 +129,14 @@ int fly(FrameConvention frame) {
                            box(Vec3(0.24, 0.195, 0.635), Vec3(0.55, -0.75, 1.0), FrameConvention::FluEnu)};
   if (!euler.set_obstacles(obs, 2).ok()) return 1;
   Plant pa, pb;
-  if (!pa.init(euler.model(), sc).ok() || !pb.init(euler.model(), sc).ok()) return 1;
+  const PlantSettings ps;  // the simulated robot's motor and servo dynamics (am.yaml's plant: defaults)
+  if (!pa.init(euler.model(), ps, sc).ok() || !pb.init(euler.model(), ps, sc).ok()) return 1;
   PlantState x0;
   x0.p = Vec3(0, 0, 1);
   x0.thrust = pa.hover_thrust(Vec3::Zero());
   pa.reset(x0);
   pb.reset(x0);
-  const int substeps = euler.model().settings().plant.substeps;
+  const int substeps = pa.settings().substeps;
   const double dt = euler.dt();
   const std::uint64_t dt_us = static_cast<std::uint64_t>(std::llround(1e6 * dt));
   if (!module.arm(estimator_output(pa.state(), 0, frame))) return std::printf("arm failed\n"), 1;

@@ -105,12 +105,6 @@ ValidationError validate(const AMSettings& s) noexcept {
   if (!pos(pl.k_max)) return {Error::InvalidParameter, "planner.k_max", -1, pl.k_max};
   SQAM_TRY(all_positive(pl.K_tgt, "planner.K_tgt"));
   if (!fin(pl.hover_height)) return {Error::NonFiniteInput, "planner.hover_height", -1, pl.hover_height};
-
-  const auto& pt = s.plant;
-  if (pt.substeps < 1 || pt.substeps > 1000) return {Error::InvalidParameter, "plant.substeps", -1, double(pt.substeps)};
-  if (!pos(pt.motor_time_constant)) return {Error::InvalidParameter, "plant.motor_time_constant", -1, pt.motor_time_constant};
-  if (!pos(pt.servo_gain)) return {Error::InvalidParameter, "plant.servo_gain", -1, pt.servo_gain};
-  if (!pos(pt.servo_time_constant)) return {Error::InvalidParameter, "plant.servo_time_constant", -1, pt.servo_time_constant};
   return {};
 }
 

@@ -217,7 +217,7 @@ TEST_CASE("closed loop: the barrier stops a propeller and the swinging arm; a gu
     sc.gust_start = 3.0;
     sc.gust_duration = 3.0;
     Plant plant;
-    REQUIRE(plant.init(ctrl->model(), sc).ok());
+    REQUIRE(plant.init(ctrl->model(), PlantSettings{}, sc).ok());
     const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
     const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
     REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero(), &hold) == Error::None);
@@ -256,7 +256,7 @@ TEST_CASE("safety loop: the logged true state is the noise-free measurement, yaw
   // yaw target ramp through pi: the logged yaw stays on one continuous branch.
   auto ctrl = make_controller();
   Plant plant;
-  REQUIRE(plant.init(ctrl->model(), PlantConditions{}).ok());
+  REQUIRE(plant.init(ctrl->model(), PlantSettings{}, PlantConditions{}).ok());
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
   const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
   REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero(), &hold) == Error::None);

@@ -97,7 +97,7 @@ TEST_CASE("the faulted closed loop does not allocate: delay, dropout, rotor loss
   sc.servo_stuck_time = 0.12;
   sc.noise_position = 1e-3;
   auto plant = std::make_unique<Plant>();
-  REQUIRE(plant->init(ctrl->model(), sc).ok());
+  REQUIRE(plant->init(ctrl->model(), PlantSettings{}, sc).ok());
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
   plant->reset_at_rest(q0);
   REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) == Error::None);

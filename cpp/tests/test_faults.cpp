@@ -65,7 +65,7 @@ TEST_CASE("fault fields are validated, naming the field and the value") {
   auto bad = [&](auto set, const char* name, double value) {
     PlantConditions sc;
     set(sc);
-    const ValidationError v = p.init(am, sc);
+    const ValidationError v = p.init(am, PlantSettings{}, sc);
     INFO(name);
     CHECK(field_is(v, name));
     if (std::isfinite(value)) CHECK(v.value == value);
@@ -90,7 +90,7 @@ TEST_CASE("fault fields are validated, naming the field and the value") {
   ok.rotor_fault_index = 5;
   ok.rotor_fault_efficiency = 1.0;
   ok.servo_stuck_index = 2;
-  CHECK(p.init(am, ok).ok());
+  CHECK(p.init(am, PlantSettings{}, ok).ok());
   CHECK(p.measurement_delay_steps() == kMaxMeasurementDelaySteps);
 }
 
@@ -102,9 +102,9 @@ TEST_CASE("measurement delay shifts the samples by exactly round(delay / dt) per
     sc.noise_position = 1e-3;  // noise travels with its sample (drawn when the sample is taken)
     sc.noise_rate = 1e-2;
     Plant ref, del;
-    REQUIRE(ref.init(am, sc).ok());
+    REQUIRE(ref.init(am, PlantSettings{}, sc).ok());
     sc.measurement_delay = delay;
-    REQUIRE(del.init(am, sc).ok());
+    REQUIRE(del.init(am, PlantSettings{}, sc).ok());
     CHECK(del.measurement_delay_steps() == d);
     start_hover(ref);
     start_hover(del);
@@ -139,10 +139,10 @@ TEST_CASE("dropout freezes the measurement at the last delivered sample") {
     PlantConditions sc;
     sc.measurement_delay = delay;
     Plant ref, drop;
-    REQUIRE(ref.init(am, sc).ok());
+    REQUIRE(ref.init(am, PlantSettings{}, sc).ok());
     sc.dropout_start = 0.1005;  // periods start at k dt: samples 101..150 are lost
     sc.dropout_duration = 0.05;
-    REQUIRE(drop.init(am, sc).ok());
+    REQUIRE(drop.init(am, PlantSettings{}, sc).ok());
     start_hover(ref);
     start_hover(drop);
     const Vec6 T_h = ref.state().thrust;
@@ -178,13 +178,13 @@ TEST_CASE("rotor fault: the rotor's thrust is scaled from the fault on, and so i
     sc.rotor_fault_time = 0.2;
     sc.rotor_fault_efficiency = eff;
     Plant p;
-    REQUIRE(p.init(am, sc).ok());
+    REQUIRE(p.init(am, PlantSettings{}, sc).ok());
     start_hover(p);
     const Vec6 T_h = p.state().thrust;
     const Vec3 th = Vec3::Zero();
     // The derivative sees the fault from its time on: the lag pulls towards eff * T_cmd.
     const PlantVector x = pack(p.state());
-    const double tau_m = am.settings().plant.motor_time_constant;
+    const double tau_m = PlantSettings{}.motor_time_constant;
     Vec6 Tc = T_h;
     Tc[2] += 1.0;
     CHECK(p.derivative(x, Tc, th, 0.1)[21] == doctest::Approx((Tc[2] - T_h[2]) / tau_m));
@@ -222,9 +222,9 @@ TEST_CASE("stuck servo: the joint stops dead at the fault time and holds its ang
     sc.servo_stuck_index = j;
     sc.servo_stuck_time = 0.08;
     Plant p, ref;
-    REQUIRE(p.init(am, sc).ok());
+    REQUIRE(p.init(am, PlantSettings{}, sc).ok());
     sc.servo_stuck_index = -1;
-    REQUIRE(ref.init(am, sc).ok());
+    REQUIRE(ref.init(am, PlantSettings{}, sc).ok());
     start_hover(p);
     start_hover(ref);
     const Vec6 T_h = p.state().thrust;
@@ -312,8 +312,8 @@ FaultFlight fly(const PlantConditions& sc, const std::vector<Obstacle>& obs, con
   REQUIRE(ctrl->set_obstacles(obs.data(), int(obs.size())).ok());
   REQUIRE(ctrl2->set_obstacles(obs.data(), int(obs.size())).ok());
   Plant plant, plant2;
-  REQUIRE(plant.init(ctrl->model(), sc).ok());
-  REQUIRE(plant2.init(ctrl->model(), sc).ok());
+  REQUIRE(plant.init(ctrl->model(), PlantSettings{}, sc).ok());
+  REQUIRE(plant2.init(ctrl->model(), PlantSettings{}, sc).ok());
   start_hover(plant);
   start_hover(plant2);
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
@@ -371,7 +371,7 @@ FaultFlight fly(const PlantConditions& sc, const std::vector<Obstacle>& obs, con
     } else {
       ++f.other;
     }
-    plant.step(out.thrust, out.theta_d, ctrl->dt(), ctrl->model().settings().plant.substeps);
+    plant.step(out.thrust, out.theta_d, ctrl->dt(), plant.settings().substeps);
   }
   // The library loop with appear_time does the same thing, bit for bit.
   std::vector<double> T2(6 * n);

@@ -109,7 +109,7 @@ TEST_CASE("M and C agree with a Newton-Euler computation of the same rigid body"
   PlantConditions sc;
   sc.arm_dynamics = false;  // arm lumped at the centre: the plant is the model's rigid body
   Plant plant;
-  REQUIRE(plant.init(am, sc).ok());
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
   for (int c = 0; c < sqam_test::g_cases; ++c) {
     const Vec3 phi = rand_phi(1.2), phid = rand_vec<3>(2.0);
     const Vec6 T = rand_vec<6>(7.0) + Vec6::Constant(8.0);
@@ -209,7 +209,7 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   sc.arm_dynamics = false;
   sc.wind_force = Vec3(2.0, -1.0, 1.5);
   Plant plant;
-  REQUIRE(plant.init(am, sc).ok());
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
   Vec6 q0 = Vec6::Zero();
   q0[2] = 1.0;
   plant.reset_at_rest(q0);
@@ -234,7 +234,7 @@ TEST_CASE("plant: reset_at_rest holds a tilted hover with the arm out (zero acce
   // and the rotors at hover_thrust(phi), the true plant (arm coupling included) is in equilibrium.
   const AerialManipulator am = make_am();
   Plant plant;
-  REQUIRE(plant.init(am, PlantConditions{}).ok());
+  REQUIRE(plant.init(am, PlantSettings{}, PlantConditions{}).ok());
   const Vec6 q0 = (Vec6() << 0.3, -0.2, 1.1, 0.05, -0.03, 2.5).finished();
   const Vec3 theta0(0.3, 0.2, -0.4);
   const Vec6 hover = plant.reset_at_rest(q0, theta0);
@@ -277,7 +277,7 @@ TEST_CASE("DOB loop: the logged true state is the undelayed measurement, yaw con
   PlantConditions sc;
   sc.measurement_delay = 0.005;
   Plant plant;
-  REQUIRE(plant.init(am, sc).ok());
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
   const int d = plant.measurement_delay_steps();
   REQUIRE(d == 5);
   Vec6 q0 = Vec6::Zero();
@@ -324,7 +324,7 @@ TEST_CASE("plant: energy and angular momentum conserved without forces (RK4 orde
   sc.motors = false;
   auto run = [&](double dt, const Vec3& th_d, double& dE, double& dL) {
     Plant p;
-    REQUIRE(p.init(am, sc).ok());
+    REQUIRE(p.init(am, PlantSettings{}, sc).ok());
     PlantState s;
     s.v = Vec3(0.3, -0.2, 0.1);
     s.omega = Vec3(1.0, -2.0, 3.0);
@@ -360,11 +360,11 @@ TEST_CASE("plant: step() equals the all-state RK4 but for the exact rotor lag (s
   sc.gust_start = 0.0;
   sc.gust_duration = 5.0;
   sc.gust_direction = Vec3(1, 1, 0);
-  const double dt = 1e-3, tau = am.settings().plant.motor_time_constant;
+  const double dt = 1e-3, tau = PlantSettings{}.motor_time_constant;
   for (int c = 0; c < sqam_test::g_cases; ++c) {
     Plant a, b;
-    REQUIRE(a.init(am, sc).ok());
-    REQUIRE(b.init(am, sc).ok());
+    REQUIRE(a.init(am, PlantSettings{}, sc).ok());
+    REQUIRE(b.init(am, PlantSettings{}, sc).ok());
     PlantState s;
     s.p = rand_vec<3>(1.0);
     s.v = rand_vec<3>(1.0);
@@ -404,7 +404,7 @@ TEST_CASE("no heap allocation in the per-step functions") {
   sc.noise_position = 1e-3;
   sc.gust_peak = 2.0;
   Plant plant;
-  REQUIRE(plant.init(am, sc).ok());
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
   const int n = 50;
   std::vector<double> qd(6 * n, 0.0), qdd(6 * n, 0.0), thd(3 * n, 0.1), buf(6 * n), buf3(3 * n);
   LoopLog log;

@@ -346,18 +346,32 @@ def _cross_checks(src: str, c: dict) -> None:
                   "eq. 15 needs a0/a1^2 > 1/2")
 
 
+def _fill(sub, cfg: dict, sec: str):
+    """The C++ struct `sub` with the validated section `sec` of `cfg` (SI units, radians)."""
+    for f in (f for f in SCHEMA if f.section == sec):
+        val = cfg[sec][f.key]
+        if f.deg:
+            val = [math.radians(x) for x in val] if f.size else math.radians(val)
+        setattr(sub, f.cpp, val)
+    return sub
+
+
 def to_settings(cfg: dict | str | os.PathLike | None = None) -> "_core.AMSettings":
-    """C++ settings (SI units, radians) from a validated config (or anything load_config takes)."""
+    """The flight model's C++ settings (SI units, radians) from a validated config (or anything
+    load_config takes): every section but ``plant:`` (:func:`plant_settings`)."""
     cfg = load_config(cfg)  # dicts are re-validated too: cheap and safe
     s = _core.AMSettings()
-    for sec in SECTIONS:
-        sub = getattr(s, sec)
-        for f in (f for f in SCHEMA if f.section == sec):
-            val = cfg[sec][f.key]
-            if f.deg:
-                val = [math.radians(x) for x in val] if f.size else math.radians(val)
-            setattr(sub, f.cpp, val)
-        setattr(s, sec, sub)
+    for sec in s._fields:
+        setattr(s, sec, _fill(getattr(s, sec), cfg, sec))
+    s.validate()
+    return s
+
+
+def plant_settings(cfg: dict | str | os.PathLike | None = None) -> "_core.PlantSettings":
+    """The simulator's C++ ``PlantSettings`` from the config's ``plant:`` section (motor and
+    servo dynamics, RK4 substeps: what the simulated robot has and the flight model does not)."""
+    cfg = load_config(cfg)
+    s = _fill(_core.PlantSettings(), cfg, "plant")
     s.validate()
     return s
 

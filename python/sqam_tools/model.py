@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
-from .config import load_config, to_settings
+from .config import load_config, plant_settings, to_settings
 from .poses import quat_from_rotation
 
 FRAMES = ("body", "link1", "link2")
@@ -24,6 +24,8 @@ class AerialManipulator:
     def __init__(self, config=None):
         self.config = load_config(config)
         self.settings = to_settings(self.config)
+        #: the robot file's plant: section, for the simulator (``_core.Plant``): not part of the flight model
+        self.plant_settings = plant_settings(self.config)
         self._core = _core.AerialManipulatorCore(self.settings)
 
     @property
@@ -186,7 +188,7 @@ def plant_at_rest(am: "AerialManipulator", scenario, q0, theta0=None):
     rest at q0 = [p, roll, pitch, yaw] with arm angles theta0 (default 0) and its rotors at the hover
     thrusts of that attitude (held within the thrust limits). Returns (plant, hover thrusts)."""
     q0 = np.asarray(q0, float)
-    plant = _core.Plant(am.core, scenario_from(scenario))
+    plant = _core.Plant(am.core, am.plant_settings, scenario_from(scenario))
     st = _core.PlantState()
     st.p = q0[:3]
     st.quat = quat_from_rotation(_core.rotation_zyx(q0[3:]))

@@ -29,11 +29,11 @@ def test_fault_fields_are_bound():
                                          ("servo_stuck_time", -0.1)])
 def test_bad_fault_values_name_the_field(am, field, value):
     with pytest.raises(ValueError, match=f"scenario.{field}"):
-        _core.Plant(am.core, scenario_from({field: value}))
+        _core.Plant(am.core, am.plant_settings, scenario_from({field: value}))
 
 
 def _hover_plant(am, **faults):
-    p = _core.Plant(am.core, scenario_from(faults))
+    p = _core.Plant(am.core, am.plant_settings, scenario_from(faults))
     s = _core.PlantState()
     s.p = [0, 0, 1]
     p.reset(s)

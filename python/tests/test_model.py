@@ -43,12 +43,13 @@ def raw_config():
 def test_default_config_loads_and_covers_every_cpp_field():
     cfg = load_config()
     assert cfg["vehicle"]["mass"] == 3.5
-    s = st.to_settings(cfg)
+    s, ps = st.to_settings(cfg), st.config.plant_settings(cfg)
     for sec in SECTIONS:
-        cpp_fields = set(getattr(_core, type(getattr(s, sec)).__name__)._fields)
+        struct = ps if sec == "plant" else getattr(s, sec)  # plant: the simulator's, not the flight model's
+        cpp_fields = set(getattr(_core, type(struct).__name__)._fields)
         schema_fields = {f.cpp for f in SCHEMA if f.section == sec}
         assert cpp_fields == schema_fields, sec
-    assert set(_core.AMSettings._fields) == set(SECTIONS)
+    assert set(_core.AMSettings._fields) == set(SECTIONS) - {"plant"}
     assert s.vehicle.tilt == pytest.approx(math.radians(15))
     assert s.controller.Kp.tolist() == [6, 6, 8, 80, 80, 35]
     assert s.controller.Kd.tolist() == [5, 5, 6, 35, 35, 20]
@@ -148,6 +149,31 @@ def test_struct_sections_are_the_cpp_defaults_and_are_validated(tmp_path):
     assert local_settings(load_config(raw), k_post=1.0).k_post == 1.0
 
 
+def test_the_plant_section_reaches_the_simulator_not_the_flight_model():
+    raw = raw_config()
+    raw["plant"]["motor_time_constant"] = 0.05
+    raw["plant"]["substeps"] = 3
+    am = st.AerialManipulator(raw)
+    assert not hasattr(am.settings, "plant")
+    plant = _core.Plant(am.core, am.plant_settings, st.model.scenario_from({}))
+    assert (plant.settings.motor_time_constant, plant.settings.substeps) == (0.05, 3)
+    # the lag it simulates is the file's: a step in the command relaxes with exp(-t / 0.05)
+    T0 = plant.hover_thrust([0.0, 0.0, 0.0])
+    state = _core.PlantState()
+    state.p = [0.0, 0.0, 1.0]
+    state.thrust = T0
+    plant.reset(state)
+    dT = np.full(6, 1.0)
+    plant.step(T0 + dT, [0.0, 0.0, 0.0], 0.01, 3)
+    np.testing.assert_allclose(plant.state.thrust - T0, dT * (1.0 - math.exp(-0.01 / 0.05)), rtol=1e-9)
+    bad = _core.PlantSettings()
+    bad.substeps = 0
+    with pytest.raises(ValueError, match=r"plant.substeps = 0"):
+        bad.validate()
+    with pytest.raises(ValueError, match=r"plant.substeps = 0"):
+        _core.Plant(am.core, bad, st.model.scenario_from({}))
+
+
 def test_cpp_validation_rejects_bad_settings():
     s = st.to_settings(None)
     s.vehicle.mass = -1.0
@@ -209,7 +235,7 @@ def test_coriolis_is_euler_lagrange(am):
 
 def test_model_matches_newton_euler_of_the_plant(am):
     """Rigid body (arm lumped): M q_dd + C + G = B T agrees with the plant's Newton-Euler RHS."""
-    plant = _core.Plant(am.core, st.model.scenario_from({"arm_dynamics": False}))
+    plant = _core.Plant(am.core, am.plant_settings, st.model.scenario_from({"arm_dynamics": False}))
     for _ in range(50):
         phi, phid = rand_phi(pitch=1.2), RNG.normal(size=3)
         T = RNG.uniform(1, 15, 6)
@@ -320,7 +346,7 @@ def random_plant_state(rng=RNG):
 def test_plant_rhs_matches_reference(am, am_ref):
     scen = {"mass_error": 0.1, "inertia_error": [0.2, -0.1, 0.05], "wind_force": [1.0, -0.5, 0.2], "gust_peak": 3.0,
             "gust_start": 0.2, "gust_duration": 1.0, "gust_rise": 0.3, "gust_direction": [1, 1, 0]}
-    plant = _core.Plant(am.core, st.model.scenario_from(scen))
+    plant = _core.Plant(am.core, am.plant_settings, st.model.scenario_from(scen))
     for _ in range(60):
         s = random_plant_state()
         T, thd, t = RNG.uniform(0, 16, 6), RNG.uniform(-3, 3, 3), RNG.uniform(0, 2)
@@ -331,7 +357,7 @@ def test_plant_rhs_matches_reference(am, am_ref):
 
 
 def _conservation_run(am, dt, moving_arm, duration=2.0):
-    plant = _core.Plant(am.core, st.model.scenario_from({"gravity": False, "motors": False}))
+    plant = _core.Plant(am.core, am.plant_settings, st.model.scenario_from({"gravity": False, "motors": False}))
     s = _core.PlantState()
     s.v = [0.3, -0.2, 0.1]
     s.omega = [1.0, -2.0, 3.0]

@@ -113,23 +113,14 @@ struct PlannerSettings {
 };
 #define SQAM_PLANNER_FIELDS(X) X(alpha) X(T_d) X(d0) X(k_min) X(k_max) X(K_tgt) X(hover_height)
 
-/// Properties of the simulated robot that the controller's model does not have.
-struct PlantSettings {
-  int substeps = 2;                   ///< RK4 steps per control period [-]
-  double motor_time_constant = 0.03;  ///< first-order rotor thrust lag [s]
-  double servo_gain = 20.0;           ///< servo position loop gain [1/s]
-  double servo_time_constant = 0.02;  ///< servo velocity lag [s]
-};
-#define SQAM_PLANT_FIELDS(X) X(substeps) X(motor_time_constant) X(servo_gain) X(servo_time_constant)
-
-/// Everything config/am.yaml holds.
+/// What the flight model needs of config/am.yaml (its `plant:` section, the simulated robot's
+/// motor and servo dynamics, is sim::PlantSettings: the flight code never reads it).
 struct AMSettings {
   VehicleSettings vehicle;
   PropellerSettings propellers;
   ArmSettings arm;
   ControllerSettings controller;
   PlannerSettings planner;
-  PlantSettings plant;
 };
 
 /// Check every field's documented range; the first failure names "section.field" and index.

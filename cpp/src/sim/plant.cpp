@@ -65,9 +65,20 @@ PlantState unpack(const PlantVector& x) noexcept {
   return s;
 }
 
-ValidationError Plant::init(const AerialManipulator& model, const PlantConditions& sc) noexcept {
+ValidationError validate(const PlantSettings& pt) noexcept {
+  const auto pos = [](double x) { return std::isfinite(x) && x > 0.0; };
+  if (pt.substeps < 1 || pt.substeps > 1000) return {Error::InvalidParameter, "plant.substeps", -1, double(pt.substeps)};
+  if (!pos(pt.motor_time_constant)) return {Error::InvalidParameter, "plant.motor_time_constant", -1, pt.motor_time_constant};
+  if (!pos(pt.servo_gain)) return {Error::InvalidParameter, "plant.servo_gain", -1, pt.servo_gain};
+  if (!pos(pt.servo_time_constant)) return {Error::InvalidParameter, "plant.servo_time_constant", -1, pt.servo_time_constant};
+  return {};
+}
+
+ValidationError Plant::init(const AerialManipulator& model, const PlantSettings& ps, const PlantConditions& sc) noexcept {
   const ValidationError v = validate(model.settings());
   if (!v.ok()) return v;
+  const ValidationError vp = validate(ps);
+  if (!vp.ok()) return vp;
   if (!std::isfinite(sc.mass_error) || sc.mass_error <= -0.9 || sc.mass_error > 10.0)
     return {Error::InvalidParameter, "scenario.mass_error", -1, sc.mass_error};
   for (int k = 0; k < 3; ++k)
@@ -120,8 +131,9 @@ ValidationError Plant::init(const AerialManipulator& model, const PlantCondition
   mu_m_ = 0.5 * m_k_[0] + m_k_[1] + m_k_[2];
   nu_m_ = m_k_[1] + 2.0 * m_k_[2];
   lag_h_ = -1.0;  // step() recomputes its cached factors
-  inv_servo_tc_ = 1.0 / model.settings().plant.servo_time_constant;
-  inv_motor_tc_ = 1.0 / model.settings().plant.motor_time_constant;
+  ps_ = ps;
+  inv_servo_tc_ = 1.0 / ps.servo_time_constant;
+  inv_motor_tc_ = 1.0 / ps.motor_time_constant;
   if (!(m_b_ > 0.0)) return {Error::InvalidParameter, "scenario.mass_error (base mass <= 0)", -1, m_b_};
   J_b_ = model.inertia().diagonal().cwiseProduct(Vec3::Ones() + sc.inertia_error).asDiagonal();
   rng_.seed(sc.seed);
@@ -315,7 +327,7 @@ PlantVector Plant::rhs(const PlantVector& x, const Vec6& wrench, const Vec3& tar
   // Servos: rate-limited position loop with a velocity lag.
   for (int j = 0; j < 3; ++j) {
     const double vmax = st.arm.joint_speed_max[j];
-    const double vcmd = clampd(st.plant.servo_gain * (target[j] - x[I::theta + j]), -vmax, vmax);
+    const double vcmd = clampd(ps_.servo_gain * (target[j] - x[I::theta + j]), -vmax, vmax);
     thdd[j] = (vcmd - thd[j]) * inv_servo_tc_;
   }
   if (servo_stuck) {  // fault: the joint does not move, whatever it is commanded

@@ -195,7 +195,7 @@ Status run_loop(Plant& plant, Ctrl& ctrl, const typename LoopAdapter<Ctrl>::Inpu
   const int n_max = a.steps();
   if (n_max < 1) return Status::InvalidInput;
   const double dt = ctrl.dt();
-  const int substeps = ctrl.model().settings().plant.substeps;
+  const int substeps = plant.settings().substeps;
   Status worst = Status::Solved;
   Vec6 q, q_dot;
   int k = 0;

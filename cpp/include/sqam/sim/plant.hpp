@@ -51,6 +51,19 @@
 
 namespace sqam::sim {
 
+/// Properties of the simulated robot that the controller's model does not have: the robot
+/// file's `plant:` section (config/am.yaml; sqam_tools.config.plant_settings).
+struct PlantSettings {
+  int substeps = 2;                   ///< RK4 steps per control period [-]
+  double motor_time_constant = 0.03;  ///< first-order rotor thrust lag [s]
+  double servo_gain = 20.0;           ///< servo position loop gain [1/s]
+  double servo_time_constant = 0.02;  ///< servo velocity lag [s]
+};
+#define SQAM_PLANT_FIELDS(X) X(substeps) X(motor_time_constant) X(servo_gain) X(servo_time_constant)
+
+/// Check every field's range; the failure names "plant.field".
+ValidationError validate(const PlantSettings& s) noexcept;
+
 /// The conditions the plant flies in: model mismatch, disturbances, noise and faults (the
 /// Python scene, sqam_tools.scenario.Scenario, is something else: obstacles, start, target).
 struct PlantConditions {
@@ -116,7 +129,9 @@ PlantState unpack(const PlantVector& x) noexcept;
 
 class Plant {
  public:
-  ValidationError init(const AerialManipulator& model, const PlantConditions& conditions) noexcept;
+  ValidationError init(const AerialManipulator& model, const PlantSettings& settings,
+                       const PlantConditions& conditions) noexcept;
+  const PlantSettings& settings() const noexcept { return ps_; }
   /// Set the state (quaternion renormalized) and the time to 0.
   void reset(const PlantState& state) noexcept;
   /// reset() at rest at q0 = [p; ZYX Euler phi] with the arm at theta0 and the rotors at
@@ -188,6 +203,7 @@ class Plant {
   double m_b_ = 1.0, m_k_[3] = {0, 0, 0};
   double m_arm_ = 0.0, m_tot_ = 1.0;      // arm and whole-plant mass [kg]
   double mu_m_ = 0.0, nu_m_ = 0.0;        // sum mu_k m_k, sum nu_k m_k of Plant::rhs [kg]
+  PlantSettings ps_;
   double inv_servo_tc_ = 0.0, inv_motor_tc_ = 0.0;  // reciprocal lag time constants [1/s]
   double lag_h_ = -1.0, lag_half_ = 1.0, lag_full_ = 1.0;  // substep h, e^(-h / 2 tau), e^(-h / tau) of the rotor lag
   double gust_rot_s_[3] = {0, 0, 0}, gust_rot_c_[3] = {1, 1, 1};  // sin, cos of 2 pi f_i h / 2 (gust turbulence)
