@@ -15,6 +15,11 @@ Scenario keys (YAML):
 * ``timing`` (optional): ``feasible`` (default: the fastest timing within the robot file's
   ``timing:`` limits, :mod:`sqam_tools.timing`) or ``paper`` (eq. 11's s = t / T_d)
 * ``ring`` (optional): ``{center: [x, y, z], radius, axis_yaw}``
+* ``planner`` (optional): ``2d`` (default: the planar planner of sec. 3), ``3d`` (the 3D
+  whole-body planner: vehicle height and the arm's pitch joint, docs/planner.md) or ``auto``
+  (3D unless the scene is prismatic); ``sqam plan/run --planner`` overrides it
+* ``target_height`` (optional): the end-effector's target height [m] for the 3D planner
+  (default: the ring's centre, else altitude + the arm mount's z)
 * ``simulation`` (optional): ``mass_error``, ``inertia_error``, ``wind: [fx, fy, fz]``,
   ``gust: {start, duration, peak: [fx, fy, fz]}``, ``noise: {position_std, attitude_std}``,
   ``measurement_delay`` (sensor latency [s], rounded to whole control periods by the plant)
@@ -34,6 +39,8 @@ from .geometry import EPS_MAX, EPS_MIN, Superquadric, pose2, pose3
 _HERE = Path(__file__).resolve().parent
 #: Timing of the planned path: the fastest within the limits (sqam_tools.timing) or eq. 11's s = t / T_d.
 TIMING_MODES = ("feasible", "paper")
+#: The planners a scenario may ask for (sqam_tools.planner.plan).
+PLANNER_MODES = ("2d", "3d", "auto")
 _CANDIDATE_CONFIG_DIRS = (_HERE / "data", _HERE.parents[1] / "config")
 
 
@@ -118,6 +125,8 @@ class Scenario:
     simulation: Simulation
     source: str = "<dict>"
     timing: str = "feasible"   # 'feasible' (sqam_tools.timing) or 'paper' (s = t / T_d, eq. 11)
+    planner: str = "2d"        # '2d', '3d' or 'auto' (sqam_tools.planner.plan)
+    target_height: float | None = None  # [m] end-effector target height (3D planner; None: ring centre / flight level)
 
     def obstacle_shapes2(self) -> np.ndarray:
         return np.array([[o.a[0], o.a[1], o.eps[1]] for o in self.obstacles]).reshape(-1, 3)
@@ -201,7 +210,7 @@ def load_scenario(source: str | Path | dict) -> Scenario:
         raw = read_yaml(p)
     c = _Checker(label)
     top = c.mapping(raw, "", {"name", "robot", "workspace", "altitude", "duration", "obstacles", "start",
-                              "target", "ring", "simulation", "timing"}, {"name", "workspace", "obstacles", "start", "target"})
+                              "target", "ring", "simulation", "timing", "planner", "target_height"}, {"name", "workspace", "obstacles", "start", "target"})
     robot = _resolve_robot(c.string(top.get("robot", "am.yaml"), "robot"), base)
     planner_cfg = load_config(robot)["planner"]  # altitude and duration default to the robot's h_t and T_d
     name = c.string(top["name"], "name")
@@ -261,7 +270,12 @@ def load_scenario(source: str | Path | dict) -> Scenario:
     timing = top.get("timing", "feasible")
     if timing not in TIMING_MODES:
         c.fail("timing", timing, f"must be one of {', '.join(TIMING_MODES)}")
-    return Scenario(name, robot, ws, altitude, duration, tuple(obstacles), start, target, ring, sim, label, timing)
+    planner = top.get("planner", "2d")
+    if planner not in PLANNER_MODES:
+        c.fail("planner", planner, f"must be one of {', '.join(PLANNER_MODES)}")
+    t_height = None if top.get("target_height") is None else c.number(top["target_height"], "target_height", lo=0.0)
+    return Scenario(name, robot, ws, altitude, duration, tuple(obstacles), start, target, ring, sim, label, timing,
+                    planner, t_height)
 
 
 def scenario_dict(sc: Scenario) -> dict:
@@ -281,6 +295,10 @@ def scenario_dict(sc: Scenario) -> dict:
     }
     if sc.timing != "feasible":
         d["timing"] = sc.timing
+    if sc.planner != "2d":
+        d["planner"] = sc.planner
+    if sc.target_height is not None:
+        d["target_height"] = float(sc.target_height)
     if sc.ring is not None:
         d["ring"] = {"center": [float(v) for v in sc.ring.center], "radius": float(sc.ring.radius),
                      "axis_yaw": float(sc.ring.axis_yaw)}

@@ -24,6 +24,7 @@ from .kinematics import PlanarKinematics
 from .local import ViaOptions, approach_splice, attracting_poses, local_settings, run_local
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
+PLANNERS = ("2d", "3d", "auto")  # plan(planner=...), the scenario's planner key, sqam plan/run --planner
 ROBOT_SQ_NAMES = ("propeller_0", "propeller_1", "propeller_2", "propeller_3", "propeller_4", "propeller_5",
                   "link_1", "link_2")
 
@@ -47,19 +48,38 @@ class Plan:
     metrics: dict = field(default_factory=dict)
     altitude: float = 1.0
     duration: float = 30.0
+    #: The 3D planner's extra coordinates of each sample (planner="3d"; None for a planar plan,
+    #: whose height is `altitude` and theta2 = 0 throughout, eq. 11): vehicle height [m], pitch
+    #: joint theta2 [rad], end-effector height [m].
+    height: np.ndarray | None = None
+    theta2: np.ndarray | None = None
+    eef_height: np.ndarray | None = None
+    planner: str = "2d"
+    route3: np.ndarray | None = None   # (K, 3) the 3D global route of the end-effector (3D plans)
 
     def z_at(self, s):
         """z_sys at path parameters s (linear interpolation of the samples)."""
         s = np.clip(np.asarray(s, float), 0.0, 1.0)
         return np.stack([np.interp(s, self.s, self.z_sys[:, c]) for c in range(5)], axis=-1)
 
+    def whole_body(self) -> np.ndarray:
+        """(N, 9) the samples as whole-body poses xi = [x, y, h, 0, 0, psi, theta1, theta2, theta3]
+        (eq. 11's lift: h = the altitude and theta2 = 0 for a planar plan, the planned height and
+        pitch joint for a 3D one)."""
+        z = np.asarray(self.z_sys, float)
+        n = len(z)
+        h = np.full(n, self.altitude) if self.height is None else np.asarray(self.height, float)
+        t2 = np.zeros(n) if self.theta2 is None else np.asarray(self.theta2, float)
+        zero = np.zeros(n)
+        return np.c_[z[:, 0], z[:, 1], h, zero, zero, z[:, 2], z[:, 3], t2, z[:, 4]]
+
     def targets(self, t):
-        """eq. 11: q_t = [z1; z2; h_t; 0; 0; z3], theta_t = [z4; 0; z5] at s = t / T_d (clipped)."""
-        z = self.z_at(np.asarray(t, float) / self.duration)
-        zero = np.zeros(z.shape[:-1])
-        q = np.stack([z[..., 0], z[..., 1], np.full(z.shape[:-1], self.altitude), zero, zero, z[..., 2]], axis=-1)
-        th = np.stack([z[..., 3], zero, z[..., 4]], axis=-1)
-        return q, th
+        """eq. 11: q_t = [z1; z2; h_t; 0; 0; z3], theta_t = [z4; 0; z5] at s = t / T_d (clipped);
+        a 3D plan's height and theta2 in place of h_t and 0."""
+        s = np.clip(np.asarray(t, float) / self.duration, 0.0, 1.0)
+        xi = self.whole_body()
+        out = np.stack([np.interp(s, self.s, xi[:, c]) for c in range(9)], axis=-1)
+        return out[..., :6], out[..., 6:]
 
 
 def _robot(am: AerialManipulator) -> tuple[list, np.ndarray]:
@@ -284,8 +304,14 @@ def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok):
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
          adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
-         flight_level: FlightLevel = FlightLevel()) -> Plan:
+         flight_level: FlightLevel = FlightLevel(), planner: str | None = None, route=None) -> Plan:
     """Plan a scenario (bundled name, path, dict or Scenario).
+
+    planner: '2d' (the planar planner of sec. 3), '3d' (:mod:`.plan3d`: vehicle height and the
+    pitch joint in the state, layered route with a reach edge), 'auto' (3D unless the scene is
+    prismatic, :func:`.plan3d.is_prismatic`) or None (the scenario's ``planner`` key, default
+    '2d'). route: the 3D route's :class:`.plan3d.Route3Options`. The 3D planner ignores
+    `local_planner` and `global_options` (planar-only hooks).
 
     local_planner: the integration of eq. 10a-b, a callable with :func:`~.local.run_local`'s
     signature (None: run_local, the C++ planner); the tests and benchmarks/bench_planner.py pass
@@ -296,6 +322,16 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     (:class:`FlightLevel`); the planner sees each obstacle's largest section inside it.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    which = planner if planner is not None else sc.planner
+    if which not in PLANNERS:
+        raise ValueError(f"planner = {which!r} must be one of {', '.join(PLANNERS)}")
+    if which != "2d":
+        from . import plan3d
+
+        if which == "3d" or not plan3d.is_prismatic(sc, AerialManipulator(str(sc.robot)), flight_level):
+            return plan3d.plan_3d(sc, via=via, settings=settings, compute_metrics=compute_metrics,
+                                  settle_fraction=settle_fraction, adaptive_margin=adaptive_margin,
+                                  flight_level=flight_level, route=route or plan3d.Route3Options())
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
     _, body_shapes = _robot(am)
