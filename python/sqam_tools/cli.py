@@ -91,12 +91,19 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _planner_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--planner", choices=("2d", "3d", "auto"), default=None,
+                   help="2d: the planar planner; 3d: the 3D whole-body planner (height and the pitch joint, layered "
+                        "route with a reach edge); auto: 3D unless the scene is prismatic (default: the scenario's "
+                        "planner key, itself 2d by default; docs/planner.md)")
+
+
 def _plan(args: argparse.Namespace) -> int:
     from . import metrics
     from .planner import plan
     from .timing import plan_timing
 
-    p = plan(args.scenario)
+    p = plan(args.scenario, planner=args.planner)
     m = p.metrics
     timed = plan_timing(p, args.timing)
     c = timed["check"]
@@ -109,6 +116,11 @@ def _plan(args: argparse.Namespace) -> int:
           f"(planning {1e3 * m['planning_time_s']:.2f} ms); peak base speed {c['base_speed']:.3f} m/s, yaw rate "
           f"{c['yaw_rate']:.3f} rad/s, joint speed {max(c['joint_speed']):.3f} rad/s, thrusts "
           f"[{c['thrust_min']:.2f}, {c['thrust_max']:.2f}] N (margin {c['thrust_margin']:.2f} N)")
+    if p.planner == "3d":
+        ri = p.info["route_info"]
+        print(f"  3D planner: route '{ri['kind']}' in the layer at {ri['layer_altitude_m']:.3f} m (layers tried "
+              f"{[round(h, 3) for h in p.info['layers_m']]}), height [{p.height.min():.3f}, {p.height.max():.3f}] m, "
+              f"|theta2| <= {np.abs(p.theta2).max():.3f} rad, end-effector height {p.eef_height[-1]:.3f} m")
     lo, hi = p.info["flight_band_m"]
     unions = [" + ".join(g) for g in p.info["groups"] if len(g) > 1]
     print(f"  flight band [{lo:.3f}, {hi:.3f}] m: {len(p.info['obstacles_in_plane'])} obstacles in the plane"
@@ -200,7 +212,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.gust_duration is not None:
         disturbance["gust_duration"] = args.gust_duration
     res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None,
-              timing=args.timing, mission={"dob_start": args.dob_start})
+              timing=args.timing, mission={"dob_start": args.dob_start}, planner=args.planner)
     files = save(res, args.out, animate=args.animate, progress=say)
     if args.html:
         from .replay import write_run_replay
@@ -364,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--npz", help="write s, z_sys, eef, u, body/obstacle poses and shapes")
     pl.add_argument("--plot", help="write the Fig. 4 style figure (PNG)")
     _timing_arg(pl)
+    _planner_arg(pl)
     pl.add_argument("--html", nargs="?", const="replay.html", metavar="OUT.html",
                     help="write the interactive 3D replay of the plan (default replay.html; docs/replay.md)")
     pl.set_defaults(func=_plan)
@@ -384,6 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dob-start", choices=("converged", "zero"), default="converged",
                    help="the DOB's initial state: at rest on the hold wrench (default) or d^ = 0")
     _timing_arg(r)
+    _planner_arg(r)
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
     b.add_argument("scenarios", nargs="*", help="scenario YAML paths or bundled names")

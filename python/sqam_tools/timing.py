@@ -1,7 +1,8 @@
 """Timing of the planned whole-body path under the vehicle's limits (MATH.md 10).
 
 The planner gives a geometric path z_sys(s), s in [0, 1]; eq. 11 lifts it to the whole-body path
-xi(s) = [q(s); theta(s)] = [x, y, h_t, 0, 0, psi; theta1, 0, theta3]. A timing s(t) makes it a
+xi(s) = [q(s); theta(s)] = [x, y, h_t, 0, 0, psi; theta1, 0, theta3] (the 3D planner's samples
+carry their own height h(s) and theta2(s): ``Plan.whole_body``). A timing s(t) makes it a
 trajectory, xi_dot = xi' s_dot and xi_ddot = xi' s_ddot + xi'' s_dot^2. Two timings:
 
 * ``paper``: eq. 11's s = t / T_d between two cosine speed ramps (:class:`RampedProgress`),
@@ -170,11 +171,10 @@ class WholeBodyPath:
 
     @classmethod
     def from_plan(cls, plan, kind: str = "cubic", limits: "TimingLimits | None" = None) -> "WholeBodyPath":
-        """eq. 11's lift of the plan's z_sys samples; the knots every KNOT_EVERY x limits.grid_step."""
-        z = np.asarray(plan.z_sys, float)
-        n = len(z)
-        zero = np.zeros(n)
-        xi = np.c_[z[:, 0], z[:, 1], np.full(n, plan.altitude), zero, zero, z[:, 2], z[:, 3], zero, z[:, 4]]
+        """The plan's whole-body samples (``Plan.whole_body``: eq. 11's lift of z_sys at the
+        altitude with theta2 = 0 for a planar plan, the planned height and theta2 for a 3D one);
+        the knots every KNOT_EVERY x limits.grid_step."""
+        xi = np.asarray(plan.whole_body(), float)
         if kind == "linear" or limits is None:
             return cls(plan.s, xi, kind)
         return cls(plan.s, xi, kind, KNOT_EVERY * limits.grid_step)

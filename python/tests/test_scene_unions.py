@@ -21,7 +21,13 @@ UNION_SCENES = ["table", "shelf", "window"]
 
 
 def _raw(name):
-    return yaml.safe_load((config_dir() / "scenarios" / f"{name}.yaml").read_text())
+    raw = yaml.safe_load((config_dir() / "scenarios" / f"{name}.yaml").read_text())
+    if name == "window":
+        # The bundled window is a 3D scene (the arm reaches the ring through the opening; the
+        # planar planner cannot: test_planner3d.py). The union and wall tests here fly its wall
+        # with the planar planner to a target behind it, reached round the wall's end.
+        raw.update(planner="2d", target=[0.55, 0.0, float(np.pi)], ring=None)
+    return raw
 
 
 def _box(name, a, pos, eps=(0.1, 0.1), yaw=0.0):
@@ -149,7 +155,7 @@ def test_touching_obstacles_form_one_group_with_bisectors_only_between_groups():
 
 @pytest.fixture(scope="module")
 def union_plans():
-    return {n: plan(n) for n in UNION_SCENES}
+    return {n: plan(_raw(n)) for n in UNION_SCENES}
 
 
 @pytest.mark.parametrize("name", UNION_SCENES)

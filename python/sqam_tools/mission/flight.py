@@ -70,7 +70,7 @@ def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
         check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
         eef_every: int = 5, disturbance: dict | None = None, timing: str | None = None,
-        envelope: dict | None = None, refuse_blocked: bool = False) -> MissionResult:
+        envelope: dict | None = None, refuse_blocked: bool = False, planner: str | None = None) -> MissionResult:
     """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
 
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
@@ -88,6 +88,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     (:func:`sqam_tools.envelope.barrier_preflight`) finds a passage where the robust standoff
     cannot be kept on both sides under this envelope (default False: fly with the warning; the
     soft rows relax there, the governor and the supervisor handle a vehicle held off its plan).
+    planner: '2d', '3d' or 'auto' (sqam_tools.planner.plan; None: the scenario's ``planner``).
 
     The phases, in order: :func:`_prepare_run` (plan, targets, plant, barrier settings),
     :func:`_preflight_run` (the pre-flight checks), :func:`_fly_run` (the closed loop in one C++
@@ -98,7 +99,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     if not np.isfinite(settle) or settle < 0:
         raise ValueError(f"settle = {settle!r}: expected a finite number >= 0 [s]")
     say = progress or (lambda msg: None)
-    r = _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say)
+    r = _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, planner=planner)
     _preflight_run(r, refuse_blocked, say)
     _fly_run(r, use_dob, say)
     _check_run(r, check_every, eef_every)
@@ -171,13 +172,14 @@ class _Run:
         return self.targets.phases
 
 
-def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, plan=None) -> _Run:
+def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, plan=None,
+                 planner: str | None = None) -> _Run:
     """Plan the scene (unless `plan` is given), time the mission's targets, and size the barrier
     for the plant."""
     from ..planner import plan as make_plan
 
     say(f"planning {sc.name} ...")
-    p = make_plan(sc) if plan is None else plan
+    p = make_plan(sc, planner=planner) if plan is None else plan
     am = AerialManipulator(sc.robot)
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
     timing = sc.timing if timing is None else timing

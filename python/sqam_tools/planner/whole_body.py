@@ -49,6 +49,12 @@ class WholeBodyOptions:
     max_steps: int = 6000     # [-] path-phase steps at most
 
 
+def _cross(a, B):
+    """a x B[k] for a (3,) and B (P, 3) (np.cross is slow on small arrays)."""
+    return np.stack([a[1] * B[:, 2] - a[2] * B[:, 1], a[2] * B[:, 0] - a[0] * B[:, 2],
+                     a[0] * B[:, 1] - a[1] * B[:, 0]], axis=-1)
+
+
 def wrap(a):
     return np.remainder(a + np.pi, 2.0 * np.pi) - np.pi
 
@@ -89,37 +95,37 @@ class Chain:
         e = j2 + self.l2 * R2[:, 0]
         return p, m, j2, e, R1, R2, Rz1[:, 1], R1[:, 2]
 
-    def point_jacobians(self, z, pts, frames, J=None):
-        """(P, 3, 7) Jacobians of world points `pts` (P, 3) attached to `frames` (0 body, 1 link 1, 2 link 2)."""
-        p, m, j2, _, _, _, a2, a3 = self.joints(z)
+    def point_jacobians(self, z, pts, frames, jt=None):
+        """(P, 3, 7) Jacobians of world points `pts` (P, 3) attached to `frames` (0 body, 1 link 1,
+        2 link 2); jt: :meth:`joints` of z (computed if None)."""
+        p, m, j2, _, _, _, a2, a3 = self.joints(z) if jt is None else jt
         P = len(pts)
         J = np.zeros((P, 3, 7))
         J[:, 0, 0] = J[:, 1, 1] = J[:, 2, 2] = 1.0
-        r = pts - p
-        J[:, 0, 3], J[:, 1, 3] = -r[:, 1], r[:, 0]               # psi: e_z x (x - p)
+        J[:, 0, 3], J[:, 1, 3] = p[1] - pts[:, 1], pts[:, 0] - p[0]   # psi: e_z x (x - p)
         arm = frames >= 1
         if arm.any():
             rm = pts[arm] - m
-            J[arm, 0, 4], J[arm, 1, 4] = -rm[:, 1], rm[:, 0]     # theta1: e_z x (x - m)
-            J[arm, :, 5] = np.cross(a2, rm)                      # theta2: a2 x (x - m)
+            J[arm, 0, 4], J[arm, 1, 4] = -rm[:, 1], rm[:, 0]          # theta1: e_z x (x - m)
+            J[arm, :, 5] = _cross(a2, rm)                             # theta2: a2 x (x - m)
         l2 = frames == 2
         if l2.any():
-            J[l2, :, 6] = np.cross(a3, pts[l2] - j2)             # theta3: a3 x (x - j2)
+            J[l2, :, 6] = _cross(a3, pts[l2] - j2)                    # theta3: a3 x (x - j2)
         return J
 
-    def eef(self, z):
+    def eef(self, z, jt=None):
         """End-effector [x, y, z, heading] (heading: psi + theta1 + theta3)."""
-        e = self.joints(z)[3]
+        e = (self.joints(z) if jt is None else jt)[3]
         return np.array([e[0], e[1], e[2], z[3] + z[4] + z[6]])
 
     def eef_many(self, Z):
         return np.array([self.eef(z) for z in np.asarray(Z, float)])
 
-    def eef_jacobian(self, z):
+    def eef_jacobian(self, z, jt=None):
         """(4, 7) Jacobian of eef(z)."""
-        e = self.joints(z)[3]
+        jt = self.joints(z) if jt is None else jt
         J = np.zeros((4, 7))
-        J[:3] = self.point_jacobians(z, e[None], np.array([2]))[0]
+        J[:3] = self.point_jacobians(z, jt[3][None], np.array([2]), jt)[0]
         J[3, [3, 4, 6]] = 1.0
         return J
 
@@ -187,6 +193,7 @@ class WholeBodyPotential:
         """(W, grad (7), hess (7x7), hess_zu (7x4), min distance) at z with the given proxies."""
         st, ch = self.st, self.chain
         z = np.asarray(z, float)
+        jt = ch.joints(z)
         W = 0.0
         g = np.zeros(7)
         H = np.zeros((7, 7))
@@ -202,13 +209,13 @@ class WholeBodyPotential:
             ddk = st.k_max * sech2 * t / (st.d0 * st.d0)
             W += float(np.sum(0.5 * k * e * e))
             if order >= 1:
-                J = ch.point_jacobians(z, pa, _FRAME[ii])
+                J = ch.point_jacobians(z, pa, _FRAME[ii], jt)
                 nJ = np.einsum("pa,pab->pb", nn, J)
                 g += -((0.5 * dk * e * e + k * e)[:, None] * nJ).sum(0)
                 if order >= 2:
                     H += np.einsum("p,pa,pb->ab", 0.5 * ddk * e * e + 2.0 * dk * e, nJ, nJ)
                     H += np.einsum("p,pca,pcb->ab", k, J, J)
-        ze = ch.eef(z)
+        ze = ch.eef(z, jt)
         r = np.asarray(u, float) - ze
         r[3] = wrap(r[3])
         Kr = self.K * r
@@ -217,7 +224,7 @@ class WholeBodyPotential:
         W += 0.5 * float(kp @ (z[4:] ** 2))
         if order < 1:
             return W, None, None, None, dmin
-        Je = ch.eef_jacobian(z)
+        Je = ch.eef_jacobian(z, jt)
         g -= Je.T @ Kr
         g[4:] += kp * z[4:]
         if order < 2:
