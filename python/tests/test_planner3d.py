@@ -101,7 +101,7 @@ def test_frozen_proxy_gradient_is_the_gradient_of_w_with_resolved_proxies():
     am = st.AerialManipulator(str(sc.robot))
     from sqam_tools.planner.local import local_settings
 
-    s = local_settings(am.config, margin=0.06, d0=0.02)  # a smooth stiffness: finite differences resolve it
+    s = local_settings(am.config, margin=0.1, d0=0.02)  # a smooth stiffness: finite differences resolve it
     pot = WholeBodyPotential(am, s, [(o.sq3(), o.pose3()) for o in sc.obstacles])
     z = np.array([-0.50, 0.05, 1.22, 0.1, -0.1, 0.05, 0.1])
     u = np.array([0.10, 0.0, 1.08, 0.0])
