@@ -301,6 +301,35 @@ def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok):
     return path, approach, u_via, s_via
 
 
+def _uses_3d(sc, planner, flight_level) -> bool:
+    """Whether plan() hands `sc` to the 3D planner: planner (or the scenario's ``planner`` key)
+    '3d', or 'auto' on a scene that is not prismatic (:func:`.plan3d.is_prismatic`)."""
+    which = planner if planner is not None else sc.planner
+    if which not in PLANNERS:
+        raise ValueError(f"planner = {which!r} must be one of {', '.join(PLANNERS)}")
+    if which == "2d":
+        return False
+    from . import plan3d
+
+    return which == "3d" or not plan3d.is_prismatic(sc, AerialManipulator(str(sc.robot)), flight_level)
+
+
+def _settle_schedule(s, z, info, settle_fraction):
+    """The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
+    s, uniformly, so the controller's targets move continuously into the settled state; the path
+    phase is compressed to [0, 1 - settle_fraction]. Returns (s, the base motion while settling [m])."""
+    n_settle = int(info["settle_steps"])
+    n_path = len(s) - n_settle
+    settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
+    s_out = np.asarray(s, float).copy()
+    if info["status"] == "solved":
+        s_out[n_path - 1] = 1.0  # the path phase ends at s = 1 (exactly, not to rounding)
+    if n_settle > 0:
+        s_out[:n_path] *= 1.0 - settle_fraction
+        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
+    return s_out, settle_shift
+
+
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
          adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
@@ -322,16 +351,12 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     (:class:`FlightLevel`); the planner sees each obstacle's largest section inside it.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    which = planner if planner is not None else sc.planner
-    if which not in PLANNERS:
-        raise ValueError(f"planner = {which!r} must be one of {', '.join(PLANNERS)}")
-    if which != "2d":
+    if _uses_3d(sc, planner, flight_level):
         from . import plan3d
 
-        if which == "3d" or not plan3d.is_prismatic(sc, AerialManipulator(str(sc.robot)), flight_level):
-            return plan3d.plan_3d(sc, via=via, settings=settings, compute_metrics=compute_metrics,
-                                  settle_fraction=settle_fraction, adaptive_margin=adaptive_margin,
-                                  flight_level=flight_level, route=route or plan3d.Route3Options())
+        return plan3d.plan_3d(sc, via=via, settings=settings, compute_metrics=compute_metrics,
+                              settle_fraction=settle_fraction, adaptive_margin=adaptive_margin,
+                              flight_level=flight_level, route=route or plan3d.Route3Options())
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
     _, body_shapes = _robot(am)
@@ -402,21 +427,9 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     t_local = t_global + spent[1]
     c_local = time.thread_time()
 
-    # The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
-    # s, uniformly, so the controller's targets move continuously into the settled state; the
-    # path phase is compressed to [0, 1 - settle_fraction]. settle_shift_m: base motion while settling.
-    n_settle = int(info["settle_steps"])
-    n_path = len(s) - n_settle
-    settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
-    s_out = np.asarray(s, float).copy()
-    if info["status"] == "solved":
-        s_out[n_path - 1] = 1.0  # the path phase ends at s = 1 (exactly, not to rounding)
-    if n_settle > 0:
-        s_out[:n_path] *= 1.0 - settle_fraction
-        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
-    z_out, u_out = z, u
-    eef = geom.eef_many(z_out)
-    poses = geom.sq_poses_many(z_out)
+    s_out, settle_shift = _settle_schedule(s, z, info, settle_fraction)
+    eef = geom.eef_many(z)
+    poses = geom.sq_poses_many(z)
     timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
               "planning_s": t_local - t0, "planning_cpu_s": c_local - c0}
     info = dict(info)
@@ -430,7 +443,7 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     info["obstacles_in_plane"] = po.names
     info["obstacles_out_of_plane"] = po.dropped
     info["groups"] = tuple(tuple(po.names[k] for k in g) for g in diagram.groups)
-    p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
+    p = Plan(sc, s_out, z, eef, u, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
              timing, altitude=sc.altitude, duration=sc.duration)
     if compute_metrics:
         p.metrics = metrics.compute(
