@@ -180,3 +180,19 @@ def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via,
 
 
 __all__ = ["ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "asdict"]
+
+
+def settle_schedule(s, n_path: int, solved: bool, settle_fraction: float) -> np.ndarray:
+    """Path parameters of a plan's samples: the settling samples after the first `n_path` (all at
+    s = 1 from the integrator) get the last `settle_fraction` of s, uniformly, so the controller's
+    targets move continuously into the settled state; the path phase is compressed to
+    [0, 1 - settle_fraction] and, when the plan solved, ends at s = 1 exactly (not to rounding).
+    Shared by the planar and the 3D planner."""
+    s_out = np.asarray(s, float).copy()
+    n_settle = len(s_out) - n_path
+    if solved:
+        s_out[n_path - 1] = 1.0
+    if n_settle > 0:
+        s_out[:n_path] *= 1.0 - settle_fraction
+        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
+    return s_out

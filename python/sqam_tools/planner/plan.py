@@ -21,7 +21,7 @@ from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
 from .flight_level import FlightLevel, PlanarObstacles, planar_obstacles
 from .kinematics import PlanarKinematics
-from .local import ViaOptions, approach_splice, attracting_poses, local_settings, run_local
+from .local import ViaOptions, approach_splice, attracting_poses, local_settings, run_local, settle_schedule
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
 PLANNERS = ("2d", "3d", "auto")  # plan(planner=...), the scenario's planner key, sqam plan/run --planner
@@ -315,19 +315,11 @@ def _uses_3d(sc, planner, flight_level) -> bool:
 
 
 def _settle_schedule(s, z, info, settle_fraction):
-    """The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
-    s, uniformly, so the controller's targets move continuously into the settled state; the path
-    phase is compressed to [0, 1 - settle_fraction]. Returns (s, the base motion while settling [m])."""
-    n_settle = int(info["settle_steps"])
-    n_path = len(s) - n_settle
+    """The planar plan's settling schedule (:func:`.local.settle_schedule`) and the base motion
+    while settling [m]."""
+    n_path = len(s) - int(info["settle_steps"])
     settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
-    s_out = np.asarray(s, float).copy()
-    if info["status"] == "solved":
-        s_out[n_path - 1] = 1.0  # the path phase ends at s = 1 (exactly, not to rounding)
-    if n_settle > 0:
-        s_out[:n_path] *= 1.0 - settle_fraction
-        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
-    return s_out, settle_shift
+    return settle_schedule(s, n_path, info["status"] == "solved", settle_fraction), settle_shift
 
 
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,

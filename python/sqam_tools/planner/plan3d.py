@@ -35,7 +35,7 @@ from ..model import AerialManipulator
 from ..scenario import Scenario
 from .flight_level import FlightLevel, planar_obstacles, robot_band
 from .kinematics import PlanarKinematics
-from .local import ViaOptions, _smooth, _smoothstep, approach_splice, local_settings
+from .local import ViaOptions, _smooth, _smoothstep, approach_splice, local_settings, settle_schedule
 from .voronoi import build_voronoi, shortest_path
 from .whole_body import WholeBodyOptions, WholeBodyPotential, run_whole_body, wrap, xi_of
 
@@ -435,13 +435,7 @@ def plan_3d(sc: Scenario, via: ViaOptions | None = None, settings: dict | None =
     run = best.run
     z7, info = run.z, dict(run.info)
     n_path = int(info["path_samples"])
-    n_settle = len(z7) - n_path
-    s_out = run.s.copy()
-    if info["status"] == "solved":
-        s_out[n_path - 1] = 1.0
-    if n_settle > 0:
-        s_out[:n_path] *= 1.0 - settle_fraction
-        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
+    s_out = settle_schedule(run.s, n_path, info["status"] == "solved", settle_fraction)
     z_sys = z7[:, [0, 1, 3, 4, 6]]
     geom = PlanarKinematics.from_config(cfg)
     eef4 = best.eef
