@@ -446,10 +446,8 @@ def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | Non
                          f"for the hover thrusts with the arm's weight?)")
     # TOPP-RA gets the limits tightened by TIGHTEN (the rows between the fine points differ from
     # those at them by about that); the check below restores the exact limits where needed
-    room = hi - lo
-    lo_t = np.where(np.arange(len(lo)) < 6, lo + TIGHTEN * room, lo * (1.0 - TIGHTEN))
-    hi_t = np.where(np.arange(len(hi)) < 6, hi - TIGHTEN * room, hi * (1.0 - TIGHTEN))
-    rows = _stage_rows(a, b, c, lo_t, hi_t, x_max * (1.0 - TIGHTEN) ** 2, fine, stage)
+    lo_t, hi_t, x_max_t = _tightened(lo, hi, x_max, TIGHTEN)
+    rows = _stage_rows(a, b, c, lo_t, hi_t, x_max_t, fine, stage)
     t_rows = time.perf_counter()
     inst = ta_algo.TOPPRA([_toppra_constraint(*rows)], _PathAdapter(path), gridpoints=grid, solver_wrapper="seidel")
     sdd, sd, _ = inst.compute_parameterization(0.0, 0.0)
@@ -466,16 +464,23 @@ def time_path(am, path: WholeBodyPath, lim: TimingLimits, grid_points: int | Non
     return TimingResult(path, prog, lim, info)
 
 
+def _tightened(lo, hi, x_max, tighten: float):
+    """The limits tightened by the relative `tighten`: the 6 thrust rows by that share of their
+    range from both ends, the symmetric rows (and the speeds, x_max = v^2 / |v'|^2) by that share
+    of their bound."""
+    room = hi - lo
+    thrust = np.arange(len(lo)) < 6
+    return (np.where(thrust, lo + tighten * room, lo * (1.0 - tighten)),
+            np.where(thrust, hi - tighten * room, hi * (1.0 - tighten)), x_max * (1.0 - tighten) ** 2)
+
+
 def _stretch_needed(am, path, prog, lim: TimingLimits, s, tighten: float = 0.0, clearance=None) -> float:
     """The smallest lambda >= 1 such that the timing slowed by lambda keeps every row, tightened
     by `tighten` as for TOPP-RA, at the path parameters s (time_path: `check_factor` - 1 points
     evenly between each pair of fine grid points, whose own rows TOPP-RA keeps exactly; the
     tightening then covers the rows' variation between those points)."""
     a, b, c, lo, hi, x_max, _ = limit_rows(am, path, s, lim, clearance)
-    room = hi - lo
-    lo = np.where(np.arange(len(lo)) < 6, lo + tighten * room, lo * (1.0 - tighten))
-    hi = np.where(np.arange(len(hi)) < 6, hi - tighten * room, hi * (1.0 - tighten))
-    x_max = x_max * (1.0 - tighten) ** 2
+    lo, hi, x_max = _tightened(lo, hi, x_max, tighten)
     k = np.clip(np.searchsorted(prog.s, s, side="right") - 1, 0, len(prog.u) - 1)
     x = np.interp(s, prog.s, prog.sd ** 2)  # x = s_dot^2 is linear in s on a constant-u segment
     u = prog.u[k]
