@@ -1,14 +1,7 @@
 #pragma once
-// Shared declarations of the per-concept binding files that make up sqam_tools._core.
+// Shared declarations of the per-concept binding files that make up sqam_tools._core (their numpy
+// conversions and error path: arrays.hpp).
 #include <pybind11/pybind11.h>
-
-#include <sqam/status.hpp>
-#include <sqam/superquadric.hpp>
-
-#include <sstream>
-#include <stdexcept>
-#include <string>
-#include <vector>
 
 namespace sqam::bind {
 
@@ -35,37 +28,6 @@ void bind_settings(py::module_& m, const char* pyname, const char* doc, Fn add_f
   py::list names;
   add_fields(cls, names);
   cls.attr("_fields") = py::tuple(names);
-}
-
-/// Raise ValueError naming the context, the field (with index) and the offending value.
-inline void raise_if(const ValidationError& e, const char* context) {
-  if (e.ok()) return;
-  std::ostringstream os;
-  os << context << ": " << e.field;
-  if (e.index >= 0) os << "[" << e.index << "]";
-  os << " = " << e.value << " is invalid (" << to_string(e.code) << ")";
-  if (e.code == Error::InvalidExponent) os << "; supported range is [" << 0.1 << ", " << 2.0 << "]";
-  if (e.code == Error::InvalidSemiAxis) os << "; semi-axes must be finite and > 0";
-  throw py::value_error(os.str());
-}
-
-/// 2D obstacles from row-major (m, 3) shapes [a1, a2, eps] and (m, 3, 3) homogeneous poses;
-/// a bad shape raises ValueError naming `context`, the obstacle index and the value.
-inline void planar_obstacles_from(const double* shapes, const double* poses, int m, const char* context,
-                                  std::vector<Superquadric2>& sq, std::vector<Pose2>& P) {
-  sq.assign(m, Superquadric2{});
-  P.assign(m, Pose2{});
-  for (int j = 0; j < m; ++j) {
-    const double* r = shapes + 3 * j;
-    ValidationError e = sq[j].init(Vec2(r[0], r[1]), r[2]);
-    if (!e.ok()) {
-      e.index = j;
-      raise_if(e, context);
-    }
-    const double* T = poses + 9 * j;
-    P[j].R << T[0], T[1], T[3], T[4];
-    P[j].t << T[2], T[5];
-  }
 }
 
 }  // namespace sqam::bind

@@ -7,10 +7,7 @@
 #include <sqam/planar_collision.hpp>
 
 #include <array>
-#include <cmath>
 #include <memory>
-#include <string>
-#include <vector>
 
 #include "arrays.hpp"
 #include "bind.hpp"
@@ -18,30 +15,11 @@
 namespace sqam::bind {
 namespace {
 
-Arr finite_array(const py::handle& obj, int ndim, py::ssize_t last, const char* name) {
-  Arr a = Arr::ensure(obj);
-  if (!a || a.ndim() != ndim || a.shape(ndim - 1) != last)
-    throw py::value_error(std::string(name) + ": expected a float array with " + std::to_string(ndim) +
-                          " dimension(s), the last of size " + std::to_string(last));
-  for (py::ssize_t i = 0; i < a.size(); ++i)
-    if (!std::isfinite(a.data()[i])) throw py::value_error(std::string(name) + ": entry " + std::to_string(i) + " is not finite");
-  return a;
-}
-
 std::unique_ptr<PlanarCollisionChecker> make_checker(const AerialManipulator& am, const py::handle& shapes,
                                                      const py::handle& poses) {
-  Arr sh = finite_array(shapes, 2, 3, "obstacle_shapes");
-  const int m = static_cast<int>(sh.shape(0));
-  Arr po = Arr::ensure(poses);
-  if (!po || po.ndim() != 3 || po.shape(0) != m || po.shape(1) != 3 || po.shape(2) != 3)
-    throw py::value_error("obstacle_poses: expected shape (m, 3, 3) with m = len(obstacle_shapes)");
-  if (m > kCollisionMaxObstacles)
-    throw py::value_error("PlanarCollisionChecker: at most " + std::to_string(kCollisionMaxObstacles) + " obstacles");
-  std::vector<Superquadric2> sq;
-  std::vector<Pose2> P;
-  planar_obstacles_from(sh.data(), po.data(), m, "PlanarCollisionChecker: obstacle_shapes", sq, P);
+  const PlanarObstacles o = planar_obstacles(shapes, poses, kCollisionMaxObstacles, "PlanarCollisionChecker");
   auto c = std::make_unique<PlanarCollisionChecker>();
-  raise_if(c->init(am, sq.data(), P.data(), m), "PlanarCollisionChecker");
+  raise_if(c->init(am, o.shapes.data(), o.poses.data(), o.count()), "PlanarCollisionChecker");
   return c;
 }
 
@@ -57,7 +35,7 @@ void bind_baselines(py::module_& m) {
       }, py::arg("z_sys"), py::arg("cutoff") = 1e300,
          "smallest signed robot-obstacle distance [m]; exact when <= cutoff, else a lower bound above it")
       .def("min_distances", [](const PlanarCollisionChecker& c, const py::handle& z, double cutoff) {
-        Arr a = finite_array(z, 2, 5, "z_sys");
+        const Arr a = array_of(z, "z_sys", {kAny, 5});
         const py::ssize_t n = a.shape(0);
         py::array_t<double> out(n);
         double* o = out.mutable_data();

@@ -55,36 +55,29 @@ py::dict info_dict(const ControlInfo& i) {
   return d;
 }
 
-#define SQAM_DEF_SAFETY(name) cls.def_readwrite(#name, &SafetySettings::name);
-#define SQAM_NAME_SAFETY(name) names.append(#name);
-
 // Registration in pieces, called in this order by bind_control.
 
 /// SafetySettings, the obstacle capacity and the DOB error-bound functions (dob_bound.hpp).
 void bind_safety(py::module_& m) {
-  {
-    py::class_<SafetySettings> cls(m, "SafetySettings", "Outer-loop settings beyond Table 2 (controller.hpp)");
-    cls.def(py::init<>());
-    py::list names;
-    SQAM_SAFETY_FIELDS(SQAM_DEF_SAFETY)
-    SQAM_SAFETY_FIELDS(SQAM_NAME_SAFETY)
-    cls.attr("_fields") = py::tuple(names);
-    cls.def("validate", [](const SafetySettings& s) { raise_if(validate(s), "SafetySettings"); });
-  }
+  bind_settings<SafetySettings>(m, "SafetySettings", "Outer-loop settings beyond Table 2 (controller.hpp)",
+                                [](auto& cls, py::list& names) {
+                                  using T = SafetySettings;
+                                  SQAM_SAFETY_FIELDS(SQAM_DEF_FIELD)
+                                  SQAM_SAFETY_FIELDS(SQAM_NAME_FIELD)
+                                  cls.def("validate", [](const T& s) { raise_if(validate(s), "SafetySettings"); });
+                                });
   m.attr("MAX_OBSTACLES") = kMaxObstacles;
   m.def("dob_error_gain", [](double eps, double a0, double a1, double rate_max, double range, double dt) {
     const double k = dob_error_gain(eps, a0, a1, rate_max, range, dt);
     if (std::isnan(k))
-      throw py::value_error("dob_error_gain: eps, a0, a1, dt must be > 0 and rate_max, range >= 0 (got eps=" +
-                            std::to_string(eps) + ", a0=" + std::to_string(a0) + ", a1=" + std::to_string(a1) +
-                            ", rate_max=" + std::to_string(rate_max) + ", range=" + std::to_string(range) +
-                            ", dt=" + std::to_string(dt) + ")");
+      fail("dob_error_gain: eps, a0, a1, dt must be > 0 and rate_max, range >= 0 (got eps=", eps, ", a0=", a0,
+           ", a1=", a1, ", rate_max=", rate_max, ", range=", range, ", dt=", dt, ")");
     return k;
   }, py::arg("eps"), py::arg("a0"), py::arg("a1"), py::arg("rate_max"), py::arg("range"), py::arg("dt"),
      "kappa of the DOB error bound (dob_bound.hpp, MATH.md 11) for one axis.");
   m.def("dob_error_l1", [](double eps, double a0, double a1) {
     const double k = dob_error_l1(eps, a0, a1);
-    if (std::isnan(k)) throw py::value_error("dob_error_l1: eps, a0, a1 must be > 0");
+    if (std::isnan(k)) fail("dob_error_l1: eps, a0, a1 must be > 0 (got eps=", eps, ", a0=", a0, ", a1=", a1, ")");
     return k;
   }, py::arg("eps"), py::arg("a0"), py::arg("a1"), "||h||_1 of the DOB's error impulse response (one axis).");
 }
@@ -98,23 +91,21 @@ void def_controller_step(py::class_<PyController>& cls) {
         return p;
       }), py::arg("settings"), py::arg_v("safety", SafetySettings{}, "SafetySettings()"))
       .def("set_obstacles", [](PyController& p, const std::vector<std::pair<Superquadric3, py::object>>& obs) {
-        if (obs.size() > std::size_t(kMaxObstacles))
-          throw py::value_error("set_obstacles: at most " + std::to_string(kMaxObstacles) + " obstacles");
+        if (obs.size() > std::size_t(kMaxObstacles)) fail("set_obstacles: at most ", kMaxObstacles, " obstacles, got ", obs.size());
         std::vector<Obstacle> o(obs.size());
         for (std::size_t j = 0; j < obs.size(); ++j) {
           o[j].shape = obs[j].first;
-          o[j].pose = pose_of(obs[j].second, "obstacle pose");
+          o[j].pose = pose_of<3>(obs[j].second, "set_obstacles: obstacles", {py::ssize_t(j)});
         }
         raise_if(p.c->set_obstacles(o.data(), int(o.size())), "set_obstacles");
       }, py::arg("obstacles"), "List of (Superquadric3, 4x4 world pose).")
       .def("set_obstacle_enabled", [](PyController& p, int j, bool on) {
         if (p.c->set_obstacle_enabled(j, on) != Error::None)
-          throw py::index_error("set_obstacle_enabled: obstacle index " + std::to_string(j) + " not in [0, " +
-                                std::to_string(p.c->num_obstacles()) + ")");
+          fail<py::index_error>("set_obstacle_enabled: obstacle index ", j, " not in [0, ", p.c->num_obstacles(), ")");
       }, py::arg("obstacle"), py::arg("enabled"),
          "Enable/disable an obstacle slot (real-time safe; a disabled obstacle is ignored by step()).")
       .def("obstacle_enabled", [](const PyController& p, int j) {
-        if (j < 0 || j >= p.c->num_obstacles()) throw py::index_error("obstacle index");
+        if (j < 0 || j >= p.c->num_obstacles()) fail<py::index_error>("obstacle index ", j, " not in [0, ", p.c->num_obstacles(), ")");
         return p.c->obstacle_enabled(j);
       }, py::arg("obstacle"))
       .def("reset", [](PyController& p, const py::handle& q, const py::handle& qd, const py::handle& th,
@@ -125,13 +116,12 @@ void def_controller_step(py::class_<PyController>& cls) {
           tau = vec<6>(hold, "tau_hold");
           ph = &tau;
         }
-        const Error e = p.c->reset(vec<6>(q, "q"), vec<6>(qd, "q_dot"), vec<3>(th, "theta"),
-                                   vec<3>(thd, "theta_dot"), ph);
-        if (e != Error::None) throw py::value_error(std::string("Controller.reset: ") + to_string(e));
+        raise_error(p.c->reset(vec<6>(q, "q"), vec<6>(qd, "q_dot"), vec<3>(th, "theta"), vec<3>(thd, "theta_dot"), ph),
+                    "Controller.reset");
       }, py::arg("q"), py::arg("q_dot"), py::arg("theta"), py::arg("theta_dot"), py::arg("tau_hold") = py::none())
       .def("set_references", [](PyController& p, const py::handle& q_d, const py::handle& th_d, const py::handle& thd_d) {
-        const Error e = p.c->set_references(vec<6>(q_d, "q_d"), vec<3>(th_d, "theta_d"), vec<3>(thd_d, "theta_dot_d"));
-        if (e != Error::None) throw py::value_error(std::string("Controller.set_references: ") + to_string(e));
+        raise_error(p.c->set_references(vec<6>(q_d, "q_d"), vec<3>(th_d, "theta_d"), vec<3>(thd_d, "theta_dot_d")),
+                    "Controller.set_references");
       }, py::arg("q_d"), py::arg("theta_d"), py::arg("theta_dot_d"))
       .def("step", [](PyController& p, const py::handle& q, const py::handle& qd, const py::handle& th,
                       const py::handle& thd, const py::handle& q_t, const py::handle& th_t, const py::object& poses,
@@ -150,8 +140,9 @@ void def_controller_step(py::class_<PyController>& cls) {
         if (!th_ddot_t.is_none()) in.theta_ddot_t = vec<3>(th_ddot_t, "theta_ddot_t");
         std::vector<Pose3> P;
         if (!poses.is_none()) {
-          for (const auto& h : poses) P.push_back(pose_of(h, "obstacle pose"));
-          if (int(P.size()) != p.c->num_obstacles()) throw py::value_error("obstacle_poses: one pose per obstacle");
+          for (const auto& h : poses) P.push_back(unchecked_pose3(h, "obstacle_poses", py::ssize_t(P.size())));
+          if (int(P.size()) != p.c->num_obstacles())
+            fail("obstacle_poses: one pose per obstacle (", p.c->num_obstacles(), "), got ", P.size());
           in.obstacle_poses = P.data();
         }
         ControlOutput out;
@@ -176,7 +167,8 @@ void def_controller_step(py::class_<PyController>& cls) {
 void def_controller_state(py::class_<PyController>& cls) {
   cls
       .def("pair", [](const PyController& p, int i, int j) {
-        if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= p.c->num_obstacles()) throw py::index_error("pair index");
+        if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= p.c->num_obstacles())
+          fail<py::index_error>("pair index (", i, ", ", j, ") not in [0, ", kNumRobotSQs, ") x [0, ", p.c->num_obstacles(), ")");
         const PairTerms& t = p.c->pair(i, j);
         py::dict d;
         d["evaluated"] = t.evaluated;
@@ -236,7 +228,7 @@ void def_controller_state(py::class_<PyController>& cls) {
       .def_property("dob_enabled", [](const PyController& p) { return p.c->dob().dob_enabled(); },
                     [](PyController& p, bool on) { p.c->set_dob_enabled(on); })
       .def("obstacle_pose", [](const PyController& p, int j) {
-        if (j < 0 || j >= p.c->num_obstacles()) throw py::index_error("obstacle index");
+        if (j < 0 || j >= p.c->num_obstacles()) fail<py::index_error>("obstacle index ", j, " not in [0, ", p.c->num_obstacles(), ")");
         return pose_array(p.c->obstacle(j).pose);
       });
 }

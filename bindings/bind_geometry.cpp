@@ -24,70 +24,18 @@ py::array_t<double> out_array(const Rows& r, std::vector<py::ssize_t> tail) {
   return make(tail);
 }
 
-/// A homogeneous pose as an n x n matrix; wrong shapes and non-numeric input raise ValueError /
-/// TypeError naming the argument (a bare pybind11 cast would raise an opaque RuntimeError).
-template <int n>
-Eigen::Matrix<double, n, n> homogeneous(const py::object& obj, const char* name) {
-  const Arr arr = Arr::ensure(obj);
-  if (!arr) throw py::type_error(std::string(name) + ": expected an array of floats");
-  if (arr.ndim() != 2 || arr.shape(0) != n || arr.shape(1) != n) {
-    std::ostringstream os;
-    os << name << ": expected a " << n << "x" << n << " homogeneous pose, got shape (";
-    for (py::ssize_t k = 0; k < arr.ndim(); ++k) os << (k ? ", " : "") << arr.shape(k);
-    os << (arr.ndim() == 1 ? ",)" : ")");
-    throw py::value_error(os.str());
-  }
-  Eigen::Matrix<double, n, n> T;
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) T(i, j) = arr.data()[i * n + j];
-  return T;
-}
-
-/// One finite vector of length D, e.g. a warm start.
-template <int D>
-Eigen::Matrix<double, D, 1> as_vector(const py::handle& obj, const char* name) {
-  const Rows r = as_rows(obj, D, name);
-  if (!r.single) throw py::value_error(std::string(name) + ": expected shape (" + std::to_string(D) + ",)");
-  return Eigen::Map<const Eigen::Matrix<double, D, 1>>(r.row(0, D));
-}
-
-Pose2 pose2_from(const py::object& obj, const char* name) {
-  Pose2 p;
-  if (obj.is_none()) return p;
-  const Eigen::Matrix3d T = homogeneous<3>(obj, name);
-  if (!all_finite(T)) throw py::value_error(std::string(name) + ": pose contains NaN or Inf");
-  if (std::fabs(T(2, 0)) > 1e-12 || std::fabs(T(2, 1)) > 1e-12 || std::fabs(T(2, 2) - 1.0) > 1e-12)
-    throw py::value_error(std::string(name) + ": last row of a 3x3 homogeneous pose must be [0, 0, 1]");
-  p.R = T.topLeftCorner<2, 2>();
-  p.t = T.topRightCorner<2, 1>();
-  raise_if(validate_pose(p), name);
-  return p;
-}
-
-Pose3 pose3_from(const py::object& obj, const char* name) {
-  Pose3 p;
-  if (obj.is_none()) return p;
-  const Eigen::Matrix4d T = homogeneous<4>(obj, name);
-  if (!all_finite(T)) throw py::value_error(std::string(name) + ": pose contains NaN or Inf");
-  if (T.row(3).head<3>().cwiseAbs().maxCoeff() > 1e-12 || std::fabs(T(3, 3) - 1.0) > 1e-12)
-    throw py::value_error(std::string(name) + ": last row of a 4x4 homogeneous pose must be [0, 0, 0, 1]");
-  p.R = T.topLeftCorner<3, 3>();
-  p.t = T.topRightCorner<3, 1>();
-  raise_if(validate_pose(p), name);
-  return p;
-}
-
+/// A pose argument: None is the identity; otherwise checked (arrays.hpp pose_of).
 template <class SQ>
 typename SQ::Pose pose_from(const py::object& obj, const char* name) {
-  if constexpr (SQ::Dim == 2) return pose2_from(obj, name);
-  else return pose3_from(obj, name);
+  if (obj.is_none()) return typename SQ::Pose{};
+  return pose_of<SQ::Dim>(obj, name);
 }
 
 /// eval over rows: returns (h, G, F, grad_h, hess_h); derivative arrays are None below `order`.
 template <class SQ>
 py::tuple eval_rows(const SQ& sq, const py::handle& pts, int order, const py::object& pose_obj) {
   constexpr int D = SQ::Dim;
-  if (order < 0 || order > 2) throw py::value_error("order must be 0, 1 or 2");
+  if (order < 0 || order > 2) fail("order must be 0, 1 or 2, got ", order);
   const Rows r = as_rows(pts, D, "points");
   const bool posed = !pose_obj.is_none();
   const typename SQ::Pose pose = pose_from<SQ>(pose_obj, "pose");
@@ -141,7 +89,7 @@ void bind_common(py::class_<SQ>& c) {
           [](const SQ& sq, const py::handle& d, const py::object& pose) {
             py::array_t<double> out = map_rows<SQ>(d, D, D, "directions", [&](const double* in, double* o) {
               const Eigen::Map<const Vec> v(in);
-              if (v.squaredNorm() == 0.0) throw py::value_error("directions: a zero direction has no surface point");
+              if (v.squaredNorm() == 0.0) fail("directions: a zero direction has no surface point");
               Eigen::Map<Vec>{o} = sq.surface_radial(v);
             });
             return pose.is_none() ? out : apply_pose<SQ>(pose_from<SQ>(pose, "pose"), out, false);
@@ -161,23 +109,28 @@ void bind_common(py::class_<SQ>& c) {
       .def_property_readonly("dim", [](const SQ&) { return D; });
 }
 
+ProximitySettings proximity_settings(int max_iterations, double tolerance) {
+  if (max_iterations < 0) fail("max_iterations must be >= 0, got ", max_iterations);
+  if (!(tolerance > 0.0)) fail("tolerance must be > 0, got ", tolerance);
+  ProximitySettings st;
+  st.max_iterations = max_iterations;
+  st.tolerance = tolerance;
+  return st;
+}
+
 template <class SQ>
 py::object closest_py(const SQ& a, const py::object& pa, const SQ& b, const py::object& pb,
                       const py::object& warm, int max_iterations, double tolerance) {
   constexpr int D = SQ::Dim;
-  ProximitySettings st;
-  st.max_iterations = max_iterations;
-  st.tolerance = tolerance;
-  if (max_iterations < 0) throw py::value_error("max_iterations must be >= 0");
-  if (!(tolerance > 0.0)) throw py::value_error("tolerance must be > 0");
+  const ProximitySettings st = proximity_settings(max_iterations, tolerance);
   ProximityWarmStart<D> w;
   if (!warm.is_none()) {
     // Validate here: a NaN warm start would otherwise come back as a silent invalid_input status.
     if (!py::isinstance<py::sequence>(warm) || py::len(warm) != 2)
-      throw py::value_error("warm_start: expected a pair (dir_a, dir_b) as returned in .warm_start");
+      fail("warm_start: expected a pair (dir_a, dir_b) as returned in .warm_start, got ", py::repr(warm).cast<std::string>());
     const py::sequence seq = warm;
-    w.dir_a = as_vector<D>(seq[0], "warm_start[0]");
-    w.dir_b = as_vector<D>(seq[1], "warm_start[1]");
+    w.dir_a = finite_vec<D>(seq[0], "warm_start[0]");
+    w.dir_b = finite_vec<D>(seq[1], "warm_start[1]");
     w.valid = true;
   }
   const auto res = closest_points(a, pose_from<SQ>(pa, "pose_a"), b, pose_from<SQ>(pb, "pose_b"),
@@ -189,13 +142,9 @@ template <class SQ>
 py::object proxy_py(const SQ& a, const py::object& pa, const SQ& b, const py::object& pb, const py::object& warm,
                     int max_iterations, double tolerance) {
   constexpr int D = SQ::Dim;
-  ProximitySettings st;
-  st.max_iterations = max_iterations;
-  st.tolerance = tolerance;
-  if (max_iterations < 0) throw py::value_error("max_iterations must be >= 0");
-  if (!(tolerance > 0.0)) throw py::value_error("tolerance must be > 0");
+  const ProximitySettings st = proximity_settings(max_iterations, tolerance);
   std::optional<Eigen::Matrix<double, D, 1>> w;
-  if (!warm.is_none()) w = as_vector<D>(warm, "warm_start");
+  if (!warm.is_none()) w = finite_vec<D>(warm, "warm_start");
   const auto res = critical_proxy(a, pose_from<SQ>(pa, "pose_a"), b, pose_from<SQ>(pb, "pose_b"),
                                   w ? &*w : nullptr, st);
   return py::cast(res);
@@ -228,6 +177,25 @@ void bind_results(py::module_& m, const char* cp_name, const char* px_name) {
       .def_property_readonly("warm_start", [](const PX& r) { return r.point_local; });
 }
 
+/// set_clearance at each frame k: A[i] at poses_a[k, i] (K, len(A), 4, 4) against the fixed B.
+py::dict set_clearance_py(const std::vector<Superquadric3>& A, const py::handle& poses_a,
+                          const std::vector<std::pair<Superquadric3, py::object>>& B, double exact_below) {
+  check_exact_below(exact_below, "set_clearance");
+  const py::ssize_t na = py::ssize_t(A.size());
+  const Arr P = array_of(poses_a, "set_clearance: poses_a", {kAny, na, 4, 4}, Entries::Any);
+  std::vector<Superquadric3> SB;
+  std::vector<Pose3> PB;
+  obstacles_of(B, "set_clearance: B", SB, PB);
+  const py::ssize_t K = P.shape(0);
+  ClearanceArrays out(K);
+  std::vector<Pose3> PA(A.size());
+  for (py::ssize_t k = 0; k < K; ++k) {
+    for (py::ssize_t i = 0; i < na; ++i) PA[i] = pose_at<3>(P.data() + 16 * (k * na + i), "set_clearance: poses_a", {k, i});
+    out.set(k, set_clearance(A.data(), PA.data(), int(na), SB.data(), PB.data(), int(SB.size()), exact_below));
+  }
+  return out.dict("point_a", "point_b");
+}
+
 }  // namespace
 
 void bind_geometry(py::module_& m) {
@@ -248,7 +216,7 @@ void bind_geometry(py::module_& m) {
             py::array_t<double> out = map_rows<Superquadric2>(g, 1, 2, "gamma", [&](const double* in, double* o) {
               Eigen::Map<Vec2>{o} = sq.surface(in[0]);
             });
-            return pose.is_none() ? out : apply_pose<Superquadric2>(pose2_from(pose, "pose"), out, false);
+            return pose.is_none() ? out : apply_pose<Superquadric2>(pose_of<2>(pose, "pose"), out, false);
           },
           py::arg("gamma"), py::arg("pose") = py::none())
       .def("surface_derivative",
@@ -278,7 +246,7 @@ void bind_geometry(py::module_& m) {
             py::array_t<double> out = map_rows<Superquadric3>(g, 2, 3, "gamma", [&](const double* in, double* o) {
               Eigen::Map<Vec3>{o} = sq.surface(Eigen::Map<const Vec2>(in));
             });
-            return pose.is_none() ? out : apply_pose<Superquadric3>(pose3_from(pose, "pose"), out, false);
+            return pose.is_none() ? out : apply_pose<Superquadric3>(pose_of<3>(pose, "pose"), out, false);
           },
           py::arg("gamma"), py::arg("pose") = py::none())
       .def("surface_derivative",
@@ -297,38 +265,8 @@ void bind_geometry(py::module_& m) {
   bind_results<2>(m, "ClosestPoints2", "CriticalProxy2");
   bind_results<3>(m, "ClosestPoints3", "CriticalProxy3");
 
-  m.def("set_clearance", [](const std::vector<Superquadric3>& A, const py::handle& poses_a,
-                            const std::vector<std::pair<Superquadric3, py::object>>& B, double exact_below) {
-    // set_clearance at each frame k: A[i] at poses_a[k, i] (K, len(A), 4, 4) against the fixed B
-    check_exact_below(exact_below, "set_clearance");
-    const Arr P = Arr::ensure(poses_a);
-    const py::ssize_t na = py::ssize_t(A.size());
-    if (!P || P.ndim() != 4 || P.shape(1) != na || P.shape(2) != 4 || P.shape(3) != 4)
-      throw py::value_error("set_clearance: poses_a must have shape (K, " + std::to_string(na) + ", 4, 4)");
-    std::vector<Superquadric3> SB;
-    std::vector<Pose3> PB;
-    for (const auto& o : B) {
-      SB.push_back(o.first);
-      PB.push_back(pose_of(o.second, "set_clearance: pose of B"));
-    }
-    const py::ssize_t K = P.shape(0);
-    ClearanceArrays out(K);
-    std::vector<Pose3> PA(A.size());
-    for (py::ssize_t k = 0; k < K; ++k) {
-      for (py::ssize_t i = 0; i < na; ++i) {
-        for (int r = 0; r < 3; ++r) {
-          for (int c = 0; c < 3; ++c) PA[i].R(r, c) = P.at(k, i, r, c);
-          PA[i].t[r] = P.at(k, i, r, 3);
-        }
-        if (!PA[i].R.allFinite() || !PA[i].t.allFinite())
-          throw py::value_error("set_clearance: poses_a[" + std::to_string(k) + ", " + std::to_string(i) + "] is not finite");
-        raise_if(validate_pose(PA[i]), "set_clearance: poses_a");
-      }
-      out.set(k, set_clearance(A.data(), PA.data(), int(na), SB.data(), PB.data(), int(SB.size()), exact_below));
-    }
-    return out.dict("point_a", "point_b");
-  }, py::arg("A"), py::arg("poses_a"), py::arg("B"), py::arg("exact_below"),
-     "set_clearance (proximity.hpp) per frame: dict of distance (K,), pair (K, 2), point_a / point_b (K, 3), exact (K,)");
+  m.def("set_clearance", &set_clearance_py, py::arg("A"), py::arg("poses_a"), py::arg("B"), py::arg("exact_below"),
+        "set_clearance (proximity.hpp) per frame: dict of distance (K,), pair (K, 2), point_a / point_b (K, 3), exact (K,)");
   m.def("closest_points", &closest_py<Superquadric2>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
         py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
         py::arg("tolerance") = 1e-12);

@@ -18,24 +18,16 @@
 namespace sqam::bind {
 namespace {
 
-void raise_error(Error e, const char* context) {
-  if (e == Error::None) return;
-  std::ostringstream os;
-  os << context << ": " << to_string(e);
-  if (e == Error::GimbalLock) os << " (|cos(pitch)| below vehicle.gimbal_cos_min: Q(phi) is singular)";
-  throw py::value_error(os.str());
-}
-
 RobotFrame frame_of(const py::object& f) {
   if (py::isinstance<py::str>(f)) {
     const std::string s = f.cast<std::string>();
     if (s == "body") return RobotFrame::Body;
     if (s == "link1") return RobotFrame::Link1;
     if (s == "link2") return RobotFrame::Link2;
-    throw py::value_error("frame: expected 'body', 'link1' or 'link2', got '" + s + "'");
+    fail("frame: expected 'body', 'link1' or 'link2', got '", s, "'");
   }
   const int k = f.cast<int>();
-  if (k < 0 || k > 2) throw py::value_error("frame: expected 0 (body), 1 (link1) or 2 (link2)");
+  if (k < 0 || k > 2) fail("frame: expected 0 (body), 1 (link1) or 2 (link2), got ", k);
   return static_cast<RobotFrame>(k);
 }
 
@@ -85,16 +77,18 @@ void bind_model_settings(py::module_& m) {
   m.attr("AMSettings").attr("_fields") = py::make_tuple("vehicle", "propellers", "arm", "controller", "planner");
 }
 
-/// Rotation helpers and the model (AerialManipulatorCore).
-void bind_am_model(py::module_& m) {
+/// The rotation helpers (Euler angles ZYX).
+void bind_rotations(py::module_& m) {
   m.def("rotation_zyx", [](const py::handle& phi) { return Mat3(rotation_zyx(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
   m.def("euler_rate_matrix", [](const py::handle& phi) { return Mat3(euler_rate_matrix(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
   m.def("euler_rate_matrix_dot", [](const py::handle& phi, const py::handle& phid) {
     return Mat3(euler_rate_matrix_dot(finite_vec<3>(phi, "phi"), finite_vec<3>(phid, "phi_dot")));
   }, py::arg("phi"), py::arg("phi_dot"));
+}
 
-  py::class_<AerialManipulator>(m, "AerialManipulatorCore", "Model of eq. 1-2 and the robot geometry")
-      .def(py::init(&make_am), py::arg("settings"))
+/// AerialManipulatorCore: construction, the model's parameters and its dynamics (am_model.hpp).
+void def_dynamics(py::class_<AerialManipulator>& cls) {
+  cls.def(py::init(&make_am), py::arg("settings"))
       .def_property_readonly("settings", &AerialManipulator::settings)
       .def_property_readonly("mass", &AerialManipulator::mass)
       .def_property_readonly("inertia", [](const AerialManipulator& a) { return Mat3(a.inertia()); })
@@ -117,29 +111,26 @@ void bind_am_model(py::module_& m) {
         Vec6 out;
         raise_error(a.solve_mass(vec<3>(phi, "phi"), vec<6>(tau, "tau"), out), "solve_mass");
         return out;
-      }, py::arg("phi"), py::arg("tau"))
+      }, py::arg("phi"), py::arg("tau"));
+}
+
+/// AerialManipulatorCore: the kinematics (kinematics.hpp) and the planar model (planar_kinematics).
+void def_kinematics(py::class_<AerialManipulator>& cls) {
+  cls
       .def("body_poses", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
         std::array<Pose3, kNumRobotSQs> P;
         robot_sq_poses(a, finite_vec<6>(q, "q"), finite_vec<3>(th, "theta"), P);
-        py::array_t<double> out({kNumRobotSQs, 4, 4});
-        auto o = out.mutable_unchecked<3>();
-        for (int k = 0; k < kNumRobotSQs; ++k)
-          for (int i = 0; i < 4; ++i)
-            for (int j = 0; j < 4; ++j) o(k, i, j) = i < 3 ? (j < 3 ? P[k].R(i, j) : P[k].t[i]) : (j == 3 ? 1.0 : 0.0);
-        return out;
+        return pose_stack(P.data(), kNumRobotSQs);
       }, py::arg("q"), py::arg("theta"))
       .def("clearance", [](const AerialManipulator& a, const py::handle& q, const py::handle& th,
                            const std::vector<std::pair<Superquadric3, py::object>>& obs, double exact_below) {
         // robot_clearance at each row of q (N, 6), theta (N, 3)
         const Rows rq = as_rows(q, 6, "q"), rt = as_rows(th, 3, "theta");
-        if (rq.n != rt.n) throw py::value_error("clearance: q has " + std::to_string(rq.n) + " rows, theta " + std::to_string(rt.n));
+        if (rq.n != rt.n) fail("clearance: q has ", rq.n, " rows, theta ", rt.n);
         check_exact_below(exact_below, "clearance");
         std::vector<Superquadric3> S;
         std::vector<Pose3> P;
-        for (const auto& o : obs) {
-          S.push_back(o.first);
-          P.push_back(pose_of(o.second, "obstacle pose"));
-        }
+        obstacles_of(obs, "clearance: obstacles", S, P);
         ClearanceArrays out(rq.n);
         for (py::ssize_t k = 0; k < rq.n; ++k)
           out.set(k, robot_clearance(a, Eigen::Map<const Vec6>(rq.row(k, 6)), Eigen::Map<const Vec3>(rt.row(k, 3)),
@@ -161,11 +152,10 @@ void bind_am_model(py::module_& m) {
       .def("path_rows", [](const AerialManipulator& a, const py::handle& xi, const py::handle& d1, const py::handle& d2,
                            const std::string& of) {
         // path_force_rows / path_thrust_rows (kinematics.hpp) at each row of xi, d1, d2 (N, 9)
-        if (of != "force" && of != "thrust") throw py::value_error("path_rows: of = '" + of + "' must be 'force' or 'thrust'");
+        if (of != "force" && of != "thrust") fail("path_rows: of = '", of, "' must be 'force' or 'thrust'");
         const Rows r0 = as_rows(xi, 9, "xi"), r1 = as_rows(d1, 9, "d1"), r2 = as_rows(d2, 9, "d2");
         if (r1.n != r0.n || r2.n != r0.n)
-          throw py::value_error("path_rows: xi, d1, d2 have " + std::to_string(r0.n) + ", " + std::to_string(r1.n) +
-                                ", " + std::to_string(r2.n) + " rows");
+          fail("path_rows: xi, d1, d2 have ", r0.n, ", ", r1.n, ", ", r2.n, " rows");
         py::array_t<double> A({r0.n, py::ssize_t(6)}), B({r0.n, py::ssize_t(6)}), C({r0.n, py::ssize_t(6)});
         double *pa = A.mutable_data(), *pb = B.mutable_data(), *pc = C.mutable_data();
         for (py::ssize_t k = 0; k < r0.n; ++k) {
@@ -191,12 +181,7 @@ void bind_am_model(py::module_& m) {
       .def("planar_poses", [](const AerialManipulator& a, const py::handle& z) {
         std::array<Pose2, kNumRobotSQs> P;
         planar_poses(a, finite_vec<5>(z, "z_sys"), P);
-        py::array_t<double> out({kNumRobotSQs, 3, 3});
-        auto o = out.mutable_unchecked<3>();
-        for (int k = 0; k < kNumRobotSQs; ++k)
-          for (int i = 0; i < 3; ++i)
-            for (int j = 0; j < 3; ++j) o(k, i, j) = i < 2 ? (j < 2 ? P[k].R(i, j) : P[k].t[i]) : (j == 2 ? 1.0 : 0.0);
-        return out;
+        return pose_stack(P.data(), kNumRobotSQs);
       }, py::arg("z_sys"))
       .def("planar_eef", [](const AerialManipulator& a, const py::handle& z) { return Vec3(planar_eef(a, finite_vec<5>(z, "z_sys"))); }, py::arg("z_sys"))
       .def("planar_point_jacobian", [](const AerialManipulator& a, const py::object& frame, const py::handle& r, const py::handle& z) {
@@ -279,7 +264,10 @@ void bind_model_timing(py::module_& m) {
 
 void bind_model(py::module_& m) {
   bind_model_settings(m);
-  bind_am_model(m);
+  bind_rotations(m);
+  py::class_<AerialManipulator> cls(m, "AerialManipulatorCore", "Model of eq. 1-2 and the robot geometry");
+  def_dynamics(cls);
+  def_kinematics(cls);
   bind_dob(m);
   bind_model_timing(m);
 }

@@ -16,31 +16,6 @@
 namespace sqam::bind {
 namespace {
 
-Arr checked(const py::handle& obj, std::vector<py::ssize_t> shape, const char* name) {
-  Arr a = Arr::ensure(obj);
-  if (!a) throw py::type_error(std::string(name) + ": expected an array of floats");
-  bool ok = a.ndim() == static_cast<py::ssize_t>(shape.size());
-  for (size_t k = 0; ok && k < shape.size(); ++k) ok = shape[k] < 0 || a.shape(k) == shape[k];
-  if (!ok) {
-    std::ostringstream os;
-    os << name << ": expected shape (";
-    for (size_t k = 0; k < shape.size(); ++k) os << (k ? ", " : "") << (shape[k] < 0 ? std::string("N") : std::to_string(shape[k]));
-    os << "), got (";
-    for (py::ssize_t k = 0; k < a.ndim(); ++k) os << (k ? ", " : "") << a.shape(k);
-    os << ")";
-    throw py::value_error(os.str());
-  }
-  for (py::ssize_t i = 0; i < a.size(); ++i)
-    if (!std::isfinite(a.data()[i])) throw py::value_error(std::string(name) + ": entry " + std::to_string(i) + " is not finite");
-  return a;
-}
-
-template <int N>
-Eigen::Matrix<double, N, 1> vecn(const py::handle& obj, const char* name) {
-  Arr a = checked(obj, {N}, name);
-  return Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data());
-}
-
 py::dict eval_dict(const PotentialEval& e) {
   py::dict d;
   d["W"] = e.W;
@@ -57,16 +32,77 @@ py::dict eval_dict(const PotentialEval& e) {
 
 std::unique_ptr<PlanarPlanner> make_planner(const AerialManipulator& am, const LocalPlannerSettings& st,
                                             const py::handle& shapes, const py::handle& poses) {
-  Arr sh = checked(shapes, {-1, 3}, "obstacle_shapes");
-  const int m = static_cast<int>(sh.shape(0));
-  Arr po = checked(poses, {m, 3, 3}, "obstacle_poses");
-  if (m > kPlannerMaxObstacles) throw py::value_error("PlanarPlanner: at most " + std::to_string(kPlannerMaxObstacles) + " obstacles, got " + std::to_string(m));
-  std::vector<Superquadric2> sq;
-  std::vector<Pose2> P;
-  planar_obstacles_from(sh.data(), po.data(), m, "PlanarPlanner: obstacle_shapes", sq, P);
+  const PlanarObstacles o = planar_obstacles(shapes, poses, kPlannerMaxObstacles, "PlanarPlanner");
   auto pl = std::make_unique<PlanarPlanner>();
-  raise_if(pl->init(am, st, sq.data(), P.data(), m), "PlanarPlanner");
+  raise_if(pl->init(am, st, o.shapes.data(), o.poses.data(), o.count()), "PlanarPlanner");
   return pl;
+}
+
+/// The proxy pairs of the last evaluation as (8, m[, 2]) arrays.
+py::dict pairs_dict(const PlanarPlanner& p) {
+  const int m = p.obstacle_count();
+  py::array_t<bool> active({kNumRobotSQs, m});
+  py::array_t<double> dist({kNumRobotSQs, m}), pr({kNumRobotSQs, m, 2}), pj({kNumRobotSQs, m, 2}),
+      n({kNumRobotSQs, m, 2}), rl({kNumRobotSQs, m, 2});
+  auto a = active.mutable_unchecked<2>();
+  auto d = dist.mutable_unchecked<2>();
+  auto o1 = pr.mutable_unchecked<3>(), o2 = pj.mutable_unchecked<3>(), o3 = n.mutable_unchecked<3>(), o4 = rl.mutable_unchecked<3>();
+  for (int i = 0; i < kNumRobotSQs; ++i)
+    for (int j = 0; j < m; ++j) {
+      const ProxyPair& q = p.pair(i, j);
+      a(i, j) = q.active;
+      d(i, j) = q.distance;
+      for (int c = 0; c < 2; ++c) {
+        o1(i, j, c) = q.p_robot[c];
+        o2(i, j, c) = q.p_obstacle[c];
+        o3(i, j, c) = q.normal[c];
+        o4(i, j, c) = q.r_local[c];
+      }
+    }
+  py::dict out;
+  out["active"] = active;
+  out["distance"] = dist;
+  out["p_robot"] = pr;
+  out["p_obstacle"] = pj;
+  out["normal"] = n;
+  out["r_local"] = rl;
+  return out;
+}
+
+/// PlanarPlanner.run: eq. 10a-b through the via points, then settle; (s, z, u, info).
+py::tuple run_py(PlanarPlanner& p, const py::handle& z0, const py::handle& u_via, const py::handle& s_via, int capacity) {
+  const Arr U = array_of(u_via, "u_via", {kAny, 3});
+  const int n = static_cast<int>(U.shape(0));
+  const Arr S = array_of(s_via, "s_via", {n});
+  if (n < 2 || n > kPlannerMaxVia) fail("run: need 2..", kPlannerMaxVia, " via points, got ", n);
+  if (capacity < 2 || capacity > kPlannerMaxSamples) fail("run: capacity must be in [2, ", kPlannerMaxSamples, "], got ", capacity);
+  std::vector<double> s(capacity), z(5 * capacity), u(3 * capacity);
+  const Vec5 z_start = finite_vec<5>(z0, "z0");
+  const auto t0 = std::chrono::steady_clock::now();
+  LocalPlanInfo info;
+  {
+    py::gil_scoped_release release;
+    info = p.run(z_start, U.data(), S.data(), n, capacity, s.data(), z.data(), u.data());
+  }
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (info.status == Status::InvalidInput) fail("PlanarPlanner.run: invalid input (s_via must be non-decreasing, all finite)");
+  const int k = info.samples;
+  py::array_t<double> so({k}), zo({k, 5}), uo({k, 3});
+  std::copy(s.begin(), s.begin() + k, so.mutable_data());
+  std::copy(z.begin(), z.begin() + 5 * k, zo.mutable_data());
+  std::copy(u.begin(), u.begin() + 3 * k, uo.mutable_data());
+  py::dict d;
+  d["status"] = info.status;
+  d["samples"] = info.samples;
+  d["steps"] = info.steps;
+  d["settle_steps"] = info.settle_steps;
+  d["evaluations"] = info.evaluations;
+  d["halvings"] = info.halvings;
+  d["levenberg"] = info.levenberg;
+  d["final_gradient"] = info.final_gradient;
+  d["min_distance"] = info.min_distance;
+  d["solve_time_s"] = secs;
+  return py::make_tuple(so, zo, uo, d);
 }
 
 }  // namespace
@@ -76,20 +112,14 @@ void bind_planner(py::module_& m) {
   m.attr("PLANNER_MAX_VIA") = kPlannerMaxVia;
   m.attr("PLANNER_MAX_SAMPLES") = kPlannerMaxSamples;
 
-  py::class_<LocalPlannerSettings> st(m, "LocalPlannerSettings", "Settings of the equilibrium-manifold local planner");
-  st.def(py::init<>());
-#define SQAM_BIND_FIELD(f) st.def_readwrite(#f, &LocalPlannerSettings::f);
-  SQAM_LOCAL_PLANNER_FIELDS(SQAM_BIND_FIELD)
-#undef SQAM_BIND_FIELD
-  st.def_property_readonly_static("_fields", [](py::object) {
-    std::vector<std::string> f;
-#define SQAM_NAME_FIELD(x) f.push_back(#x);
-    SQAM_LOCAL_PLANNER_FIELDS(SQAM_NAME_FIELD)
-#undef SQAM_NAME_FIELD
-    return f;
-  });
-  st.def("validate", [](const LocalPlannerSettings& s) { raise_if(validate(s), "LocalPlannerSettings"); },
-         "Raise ValueError naming the first invalid field (as config/am.yaml spells it)");
+  bind_settings<LocalPlannerSettings>(m, "LocalPlannerSettings", "Settings of the equilibrium-manifold local planner",
+                                      [](auto& cls, py::list& names) {
+                                        using T = LocalPlannerSettings;
+                                        SQAM_LOCAL_PLANNER_FIELDS(SQAM_DEF_FIELD)
+                                        SQAM_LOCAL_PLANNER_FIELDS(SQAM_NAME_FIELD)
+                                        cls.def("validate", [](const T& s) { raise_if(validate(s), "LocalPlannerSettings"); },
+                                                "Raise ValueError naming the first invalid field (as config/am.yaml spells it)");
+                                      });
 
   m.def("proxy_stiffness", [](const LocalPlannerSettings& s, double e) {
     double k, dk, ddk;
@@ -103,76 +133,15 @@ void bind_planner(py::module_& m) {
       .def_property_readonly("settings", &PlanarPlanner::settings)
       .def("reset", &PlanarPlanner::reset)
       .def("evaluate", [](PlanarPlanner& p, const py::handle& z, const py::handle& u, int order, bool update) {
-        if (order < 0 || order > 2) throw py::value_error("order must be 0, 1 or 2");
+        if (order < 0 || order > 2) fail("order must be 0, 1 or 2, got ", order);
         PotentialEval e;
-        if (update) p.evaluate(vecn<5>(z, "z_sys"), vecn<3>(u, "u"), order, e);
-        else p.evaluate_frozen(vecn<5>(z, "z_sys"), vecn<3>(u, "u"), order, e);
+        if (update) p.evaluate(finite_vec<5>(z, "z_sys"), finite_vec<3>(u, "u"), order, e);
+        else p.evaluate_frozen(finite_vec<5>(z, "z_sys"), finite_vec<3>(u, "u"), order, e);
         return eval_dict(e);
       }, py::arg("z_sys"), py::arg("u"), py::arg("order") = 2, py::arg("update_proxies") = true,
          "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies frozen")
-      .def("pairs", [](const PlanarPlanner& p) {
-        const int m = p.obstacle_count();
-        py::array_t<bool> active({kNumRobotSQs, m});
-        py::array_t<double> dist({kNumRobotSQs, m}), pr({kNumRobotSQs, m, 2}), pj({kNumRobotSQs, m, 2}),
-            n({kNumRobotSQs, m, 2}), rl({kNumRobotSQs, m, 2});
-        auto a = active.mutable_unchecked<2>();
-        auto d = dist.mutable_unchecked<2>();
-        auto o1 = pr.mutable_unchecked<3>(), o2 = pj.mutable_unchecked<3>(), o3 = n.mutable_unchecked<3>(), o4 = rl.mutable_unchecked<3>();
-        for (int i = 0; i < kNumRobotSQs; ++i)
-          for (int j = 0; j < m; ++j) {
-            const ProxyPair& q = p.pair(i, j);
-            a(i, j) = q.active;
-            d(i, j) = q.distance;
-            for (int c = 0; c < 2; ++c) {
-              o1(i, j, c) = q.p_robot[c];
-              o2(i, j, c) = q.p_obstacle[c];
-              o3(i, j, c) = q.normal[c];
-              o4(i, j, c) = q.r_local[c];
-            }
-          }
-        py::dict out;
-        out["active"] = active;
-        out["distance"] = dist;
-        out["p_robot"] = pr;
-        out["p_obstacle"] = pj;
-        out["normal"] = n;
-        out["r_local"] = rl;
-        return out;
-      }, "the proxy pairs of the last evaluation (8 x m)")
-      .def("run", [](PlanarPlanner& p, const py::handle& z0, const py::handle& u_via, const py::handle& s_via, int capacity) {
-        Arr U = checked(u_via, {-1, 3}, "u_via");
-        const int n = static_cast<int>(U.shape(0));
-        Arr S = checked(s_via, {n}, "s_via");
-        if (n < 2 || n > kPlannerMaxVia) throw py::value_error("run: need 2.." + std::to_string(kPlannerMaxVia) + " via points, got " + std::to_string(n));
-        if (capacity < 2 || capacity > kPlannerMaxSamples) throw py::value_error("run: capacity must be in [2, " + std::to_string(kPlannerMaxSamples) + "]");
-        std::vector<double> s(capacity), z(5 * capacity), u(3 * capacity);
-        const Vec5 z_start = vecn<5>(z0, "z0");
-        const auto t0 = std::chrono::steady_clock::now();
-        LocalPlanInfo info;
-        {
-          py::gil_scoped_release release;
-          info = p.run(z_start, U.data(), S.data(), n, capacity, s.data(), z.data(), u.data());
-        }
-        const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        if (info.status == Status::InvalidInput) throw py::value_error("PlanarPlanner.run: invalid input (s_via must be non-decreasing, all finite)");
-        const int k = info.samples;
-        py::array_t<double> so({k}), zo({k, 5}), uo({k, 3});
-        std::copy(s.begin(), s.begin() + k, so.mutable_data());
-        std::copy(z.begin(), z.begin() + 5 * k, zo.mutable_data());
-        std::copy(u.begin(), u.begin() + 3 * k, uo.mutable_data());
-        py::dict d;
-        d["status"] = info.status;
-        d["samples"] = info.samples;
-        d["steps"] = info.steps;
-        d["settle_steps"] = info.settle_steps;
-        d["evaluations"] = info.evaluations;
-        d["halvings"] = info.halvings;
-        d["levenberg"] = info.levenberg;
-        d["final_gradient"] = info.final_gradient;
-        d["min_distance"] = info.min_distance;
-        d["solve_time_s"] = secs;
-        return py::make_tuple(so, zo, uo, d);
-      }, py::arg("z0"), py::arg("u_via"), py::arg("s_via"), py::arg("capacity") = kPlannerMaxSamples,
+      .def("pairs", &pairs_dict, "the proxy pairs of the last evaluation (8 x m)")
+      .def("run", &run_py, py::arg("z0"), py::arg("u_via"), py::arg("s_via"), py::arg("capacity") = kPlannerMaxSamples,
          "integrate eq. 10a-b through the via points, then settle; returns (s, z, u, info)");
 }
 

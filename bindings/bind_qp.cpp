@@ -28,34 +28,17 @@ struct PyQPResult {
   std::vector<bool> active_relaxed;
 };
 
-std::string shape_of(const Arr& a) {
-  std::ostringstream os;
-  os << "(";
-  for (py::ssize_t k = 0; k < a.ndim(); ++k) os << (k ? ", " : "") << a.shape(k) << (a.ndim() == 1 ? "," : "");
-  os << ")";
-  return os.str();
-}
-
 [[noreturn]] void bad_shape(const char* name, const std::string& expected, const Arr& a) {
-  throw py::value_error(std::string("solve_qp: ") + name + " must have shape " + expected + ", got " + shape_of(a));
+  fail("solve_qp: ", name, " must have shape ", expected, ", got ", shape_str(a));
 }
 
-Arr as_array(const py::handle& obj, const char* name) {
-  Arr a = Arr::ensure(obj);
-  if (!a) throw py::type_error(std::string("solve_qp: ") + name + " must be an array of floats");
-  return a;
-}
+/// An input of solve_qp / bench_qp (TypeError if numpy cannot read it as floats).
+Arr as_array(const py::handle& obj, const char* name) { return array_of(obj, ("solve_qp: " + std::string(name)).c_str()); }
 
+/// NaN (and +-inf unless allow_inf) refused, in solve_qp's words.
 void check_finite(const Arr& a, const char* name, bool allow_inf = false) {
-  const double* d = a.data();
-  for (py::ssize_t i = 0; i < a.size(); ++i) {
-    const double v = d[i];
-    if (std::isnan(v) || (!allow_inf && std::isinf(v))) {
-      std::ostringstream os;
-      os << "solve_qp: " << name << " has a non-finite entry " << v << " at flat index " << i;
-      throw py::value_error(os.str());
-    }
-  }
+  const py::ssize_t i = first_bad(a, allow_inf ? Entries::NoNaN : Entries::Finite);
+  if (i >= 0) fail("solve_qp: ", name, " has a non-finite entry ", a.data()[i], " at flat index ", i);
 }
 
 /// Fill a problem from numpy inputs (one problem: P (n,n), q (n,), G (m,n), h (m,)).
@@ -94,7 +77,6 @@ void fill_problem(QP::Problem& p, const double* P, const double* q, const double
 void raise_validation(const ValidationError& e, int n) {
   if (e.ok()) return;
   std::ostringstream os;
-  os << "solve_qp: ";
   if (e.code == Error::NotPositiveDefinite) {
     const int j = e.index >= 0 ? e.index / std::max(n, 1) : 0;
     os << "P is not positive definite (Cholesky pivot " << j << " fails; P[" << j << ", " << j << "] = " << e.value
@@ -106,7 +88,7 @@ void raise_validation(const ValidationError& e, int n) {
     if (e.index >= 0) os << " (flat index " << e.index << ")";
     os << " = " << e.value << " is invalid (" << to_string(e.code) << ")";
   }
-  throw py::value_error(os.str());
+  fail("solve_qp: ", os.str());
 }
 
 PyQPResult to_py(const QP::Result& r, int n, int m) {
@@ -143,15 +125,11 @@ Inputs parse(const py::object& P, const py::object& q, const py::object& G, cons
   const py::ssize_t K = pd ? in.P.shape(0) : 1;
   if (count) *count = K;
   const py::ssize_t n = in.P.shape(pd);
-  if (n < 1 || n > QP::kNMax) {
-    std::ostringstream os;
-    os << "solve_qp: P has n = " << n << " variables; this solver supports 1 <= n <= " << QP::kNMax;
-    throw py::value_error(os.str());
-  }
+  if (n < 1 || n > QP::kNMax) fail("solve_qp: P has n = ", n, " variables; this solver supports 1 <= n <= ", QP::kNMax);
   const std::string nn = std::to_string(n);
   if (in.q.ndim() != 1 + pd || in.q.shape(pd) != n || (pd && in.q.shape(0) != K))
     bad_shape("q", pd ? "(K, " + nn + ")" : "(" + nn + ",)", in.q);
-  if (G.is_none() != h.is_none()) throw py::value_error("solve_qp: G and h must be given together");
+  if (G.is_none() != h.is_none()) fail("solve_qp: G and h must be given together (G is ", G.is_none() ? "None" : "given", ")");
   py::ssize_t m = 0;
   if (!G.is_none()) {
     in.G = as_array(G, "G");
@@ -162,11 +140,7 @@ Inputs parse(const py::object& P, const py::object& q, const py::object& G, cons
     const std::string mm = std::to_string(m);
     if (in.h.ndim() != 1 + pd || in.h.shape(pd) != m || (pd && in.h.shape(0) != K))
       bad_shape("h", pd ? "(K, " + mm + ")" : "(" + mm + ",)", in.h);
-    if (m > QP::kMMax) {
-      std::ostringstream os;
-      os << "solve_qp: G has m = " << m << " rows; this solver supports m <= " << QP::kMMax;
-      throw py::value_error(os.str());
-    }
+    if (m > QP::kMMax) fail("solve_qp: G has m = ", m, " rows; this solver supports m <= ", QP::kMMax);
   } else {
     in.G = Arr(std::vector<py::ssize_t>{0});
     in.h = Arr(std::vector<py::ssize_t>{0});
@@ -183,12 +157,8 @@ Inputs parse(const py::object& P, const py::object& q, const py::object& G, cons
     for (py::ssize_t i = 0; i < n; ++i)
       for (py::ssize_t j = 0; j < i; ++j) {
         const double a = Pk[i * n + j], b = Pk[j * n + i];
-        if (std::fabs(a - b) > 1e-12 * (1.0 + std::fabs(a) + std::fabs(b))) {
-          std::ostringstream os;
-          os << "solve_qp: P must be symmetric; P[" << i << ", " << j << "] = " << a << " but P[" << j << ", " << i
-             << "] = " << b;
-          throw py::value_error(os.str());
-        }
+        if (std::fabs(a - b) > 1e-12 * (1.0 + std::fabs(a) + std::fabs(b)))
+          fail("solve_qp: P must be symmetric; P[", i, ", ", j, "] = ", a, " but P[", j, ", ", i, "] = ", b);
       }
   }
   auto bound = [&](const py::object& o, const char* name, Arr& dst, bool& has) {
@@ -202,12 +172,8 @@ Inputs parse(const py::object& P, const py::object& q, const py::object& G, cons
   bound(ub, "ub", in.ub, in.has_ub);
   if (!soft.is_none()) {
     auto s = py::array_t<bool, py::array::c_style | py::array::forcecast>::ensure(soft);
-    if (!s || s.ndim() != 1 || s.shape(0) != m) {
-      std::ostringstream os;
-      os << "solve_qp: soft must be a boolean array of shape (" << m << ",)";
-      if (s) os << ", got " << shape_of(Arr::ensure(soft));
-      throw py::value_error(os.str());
-    }
+    if (!s || s.ndim() != 1 || s.shape(0) != m)
+      fail("solve_qp: soft must be a boolean array of shape (", m, ",)", s ? ", got " + tuple_str(s.shape(), s.ndim()) : "");
     in.soft.assign(s.data(), s.data() + m);
     in.has_soft = true;
     auto rho = [&](const py::object& o, const char* name, Arr& dst) {
@@ -215,11 +181,8 @@ Inputs parse(const py::object& P, const py::object& q, const py::object& G, cons
       if (!(dst.size() == 1 || (dst.ndim() == 1 && dst.shape(0) == m)))
         bad_shape(name, "() or (" + std::to_string(m) + ",)", dst);
       for (py::ssize_t i = 0; i < dst.size(); ++i)
-        if (!std::isfinite(dst.data()[i]) || dst.data()[i] < 0.0) {
-          std::ostringstream os;
-          os << "solve_qp: " << name << " must be finite and >= 0, got " << dst.data()[i] << " at index " << i;
-          throw py::value_error(os.str());
-        }
+        if (!std::isfinite(dst.data()[i]) || dst.data()[i] < 0.0)
+          fail("solve_qp: ", name, " must be finite and >= 0, got ", dst.data()[i], " at index ", i);
     };
     rho(rho_linear, "rho_linear", in.r1);
     rho(rho_quadratic, "rho_quadratic", in.r2);
@@ -236,7 +199,7 @@ void fill_from(QP::Problem& p, const Inputs& in, py::ssize_t k) {
 
 DenseQPSettings settings_from(int max_iterations) {
   DenseQPSettings s;
-  if (max_iterations < 1) throw py::value_error("solve_qp: max_iterations must be >= 1, got " + std::to_string(max_iterations));
+  if (max_iterations < 1) fail("solve_qp: max_iterations must be >= 1, got ", max_iterations);
   s.max_iterations = max_iterations;
   return s;
 }
@@ -250,21 +213,18 @@ void set_warm(QP::WarmStart& w, const py::object& warm, int rows_total) {
     rel_obj = warm.cast<py::tuple>()[1];
   }
   auto rows = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(rows_obj);
-  if (!rows || rows.ndim() != 1) throw py::value_error("solve_qp: warm_start must be (rows, relaxed) or an integer array of row indices");
-  if (rows.shape(0) > QP::kRowsMax) throw py::value_error("solve_qp: warm_start has more rows than the solver capacity");
+  if (!rows || rows.ndim() != 1)
+    fail("solve_qp: warm_start must be (rows, relaxed) or an integer array of row indices, got ", py::repr(warm).cast<std::string>());
+  if (rows.shape(0) > QP::kRowsMax) fail("solve_qp: warm_start has ", rows.shape(0), " rows, more than the solver capacity ", QP::kRowsMax);
   py::array_t<bool, py::array::c_style | py::array::forcecast> rel;
   if (!rel_obj.is_none()) {
     rel = py::array_t<bool, py::array::c_style | py::array::forcecast>::ensure(rel_obj);
     if (!rel || rel.ndim() != 1 || rel.shape(0) != rows.shape(0))
-      throw py::value_error("solve_qp: warm_start relaxed flags must match the rows array in length");
+      fail("solve_qp: warm_start relaxed flags must match the rows array in length (", rows.shape(0), ")");
   }
   for (py::ssize_t k = 0; k < rows.shape(0); ++k) {
     const long long i = rows.data()[k];
-    if (i < 0 || i >= rows_total) {
-      std::ostringstream os;
-      os << "solve_qp: warm_start row " << i << " is out of range [0, " << rows_total << ")";
-      throw py::value_error(os.str());
-    }
+    if (i < 0 || i >= rows_total) fail("solve_qp: warm_start row ", i, " is out of range [0, ", rows_total, ")");
     w.rows[w.size] = static_cast<std::int16_t>(i);
     w.relaxed[w.size++] = rel_obj.is_none() ? false : rel.data()[k];
   }
@@ -293,7 +253,7 @@ py::tuple bench_qp_py(const py::object& P, const py::object& q, const py::object
                       int repeats, bool warm, int max_iterations) {
   py::ssize_t K = 1;
   const Inputs in = parse(P, q, G, h, py::none(), py::none(), py::none(), py::none(), py::none(), true, &K);
-  if (repeats < 1) throw py::value_error("bench_qp: repeats must be >= 1");
+  if (repeats < 1) fail("bench_qp: repeats must be >= 1, got ", repeats);
   // Problems are converted up front so the timed loop only copies fixed-size data.
   std::vector<std::unique_ptr<QP::Problem>> probs;
   for (py::ssize_t k = 0; k < K; ++k) {

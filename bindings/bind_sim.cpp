@@ -28,6 +28,10 @@ using sim::PlantSettings;
 using sim::PlantState;
 using sim::PlantVector;
 
+void check_step(const char* context, double dt, int substeps) {
+  if (!(dt > 0.0) || substeps < 1) fail(context, ": dt must be > 0 and substeps >= 1, got dt = ", dt, ", substeps = ", substeps);
+}
+
 /// PlantConditions (and its deprecated name Scenario), PlantState and Plant.
 void bind_plant(py::module_& m) {
   bind_settings<PlantConditions>(m, "PlantConditions",
@@ -74,12 +78,12 @@ void bind_plant(py::module_& m) {
         return PlantVector(p.derivative(finite_vec<sim::PlantIndex::size>(x, "x"), vec<6>(T, "T_cmd"), vec<3>(th, "theta_d"), t));
       }, py::arg("x"), py::arg("T_cmd"), py::arg("theta_d"), py::arg("t"))
       .def("step", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
-        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step: dt must be > 0 and substeps >= 1");
+        check_step("Plant.step", dt, sub);
         p.step(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
       }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
          "Advance by dt: classical RK4 of the rigid body, arm and servos, the rotor lag exact")
       .def("step_rk4", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
-        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step_rk4: dt must be > 0 and substeps >= 1");
+        check_step("Plant.step_rk4", dt, sub);
         p.step_rk4(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
       }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
          "Advance by dt with classical RK4 of all 25 states on derivative() (accuracy reference)")
@@ -108,26 +112,19 @@ struct LogColumns {
   }
 };
 
-/// A reference / target array of shape (n, width), finite: ValueError naming it otherwise.
-void check_rows(const Arr& a, py::ssize_t n, py::ssize_t width, const char* name) {
-  if (a.ndim() != 2 || a.shape(0) != n || a.shape(1) != width)
-    throw py::value_error(std::string(name) + ": expected shape (" + std::to_string(n) + ", " + std::to_string(width) + ")");
-  for (py::ssize_t k = 0; k < n * width; ++k)
-    if (!std::isfinite(a.data()[k]))
-      throw py::value_error(std::string(name) + "[" + std::to_string(k / width) + ", " + std::to_string(k % width) +
-                            "] = " + std::to_string(a.data()[k]) + " is not finite");
+/// The number of samples n of a loop's (n, width) first input, n >= 1.
+py::ssize_t sample_count(const Arr& a, const char* name, py::ssize_t width) {
+  if (!has_shape(a, {kAny, width}) || a.shape(0) < 1) fail(name, ": expected shape (n, ", width, ") with n >= 1, got ", shape_str(a));
+  return a.shape(0);
 }
 
 /// The DOB-only closed loop (sim/closed_loop.hpp run_dob_loop).
 void bind_dob_loop(py::module_& m) {
   m.def("run_dob_loop", [](Plant& plant, DobController& ctrl, const Arr& q_d, const Arr& qd_d, const Arr& th_d) {
-    const py::ssize_t n = q_d.ndim() == 2 ? q_d.shape(0) : -1;
-    if (n < 1 || q_d.shape(1) != 6) throw py::value_error("q_d: expected shape (n, 6)");
-    if (qd_d.ndim() != 2 || qd_d.shape(0) != n || qd_d.shape(1) != 6) throw py::value_error("q_dot_d: expected shape (n, 6)");
-    if (th_d.ndim() != 2 || th_d.shape(0) != n || th_d.shape(1) != 3) throw py::value_error("theta_d: expected shape (n, 3)");
-    for (const Arr* a : {&q_d, &qd_d, &th_d})
-      for (py::ssize_t i = 0; i < a->size(); ++i)
-        if (!std::isfinite(a->data()[i])) throw py::value_error("run_dob_loop: reference contains NaN or Inf");
+    const py::ssize_t n = sample_count(q_d, "q_d", 6);
+    check_entries(q_d, "q_d", Entries::Finite);
+    check_array(qd_d, "q_dot_d", {n, 6});
+    check_array(th_d, "theta_d", {n, 3});
     LogColumns L{n, {}};
     LoopLog log;
     L.col("t", 0, log.t);
@@ -171,10 +168,7 @@ SafetyOptions safety_options(const PyController& pc, py::ssize_t n, const py::ob
   SafetyOptions o;
   auto ff_array = [&](const py::object& v, py::ssize_t w, const char* name) -> Arr {
     if (v.is_none()) return Arr(std::vector<py::ssize_t>{0, w});
-    Arr a = Arr::ensure(v);
-    if (!a) throw py::value_error(std::string(name) + ": expected an array of floats");
-    check_rows(a, n, w, name);
-    return a;
+    return array_of(v, name, {n, w});
   };
   o.f_qd = ff_array(q_dot_t, 6, "q_dot_t");
   o.f_qdd = ff_array(q_ddot_t, 6, "q_ddot_t");
@@ -185,13 +179,8 @@ SafetyOptions safety_options(const PyController& pc, py::ssize_t n, const py::ob
   o.ff.theta_dot_t = o.f_thd.size() ? o.f_thd.data() : nullptr;
   o.ff.theta_ddot_t = o.f_thdd.size() ? o.f_thdd.data() : nullptr;
   if (!appear.is_none()) {
-    Arr a = Arr::ensure(appear);
-    if (!a || a.ndim() != 1 || a.shape(0) != pc.c->num_obstacles())
-      throw py::value_error("appear_time: expected one time per obstacle (" + std::to_string(pc.c->num_obstacles()) + ")");
-    for (py::ssize_t j = 0; j < a.shape(0); ++j) {
-      if (std::isnan(a.data()[j])) throw py::value_error("appear_time[" + std::to_string(j) + "] is NaN (use inf for never)");
-      o.appear_time.push_back(a.data()[j]);
-    }
+    const Arr a = array_of(appear, "appear_time", {pc.c->num_obstacles()}, Entries::NoNaN);  // one time per obstacle; inf: never
+    o.appear_time.assign(a.data(), a.data() + a.size());
   }
   o.governed = !governor.is_none();
   if (o.governed) {
@@ -200,11 +189,11 @@ SafetyOptions safety_options(const PyController& pc, py::ssize_t n, const py::ob
     o.gov.error_stop = std::get<1>(g);
     o.gov.n_max = std::get<2>(g);
     if (!(o.gov.error_full >= 0.0) || !std::isfinite(o.gov.error_full))
-      throw py::value_error("governor error_full = " + std::to_string(o.gov.error_full) + ": expected a finite value >= 0 [m]");
+      fail("governor error_full = ", o.gov.error_full, ": expected a finite value >= 0 [m]");
     if (!(o.gov.error_stop > o.gov.error_full) || !std::isfinite(o.gov.error_stop))
-      throw py::value_error("governor error_stop = " + std::to_string(o.gov.error_stop) + ": expected finite and > error_full [m]");
+      fail("governor error_stop = ", o.gov.error_stop, ": expected finite and > error_full (", o.gov.error_full, ") [m]");
     if (o.gov.n_max < n)
-      throw py::value_error("governor n_max = " + std::to_string(o.gov.n_max) + ": expected >= the " + std::to_string(n) + " target samples");
+      fail("governor n_max = ", o.gov.n_max, ": expected >= the ", n, " target samples");
   }
   return o;
 }
@@ -214,9 +203,8 @@ void bind_safety_loop(py::module_& m) {
   m.def("run_safety_loop", [](Plant& plant, PyController& pc, const Arr& q_t, const Arr& th_t, const py::object& appear,
                               const py::object& q_dot_t, const py::object& q_ddot_t, const py::object& th_dot_t,
                               const py::object& th_ddot_t, const py::object& governor) {
-    const py::ssize_t n = q_t.ndim() == 2 ? q_t.shape(0) : -1;
-    if (n < 1 || q_t.shape(1) != 6) throw py::value_error("q_t: expected shape (n, 6)");
-    if (th_t.ndim() != 2 || th_t.shape(0) != n || th_t.shape(1) != 3) throw py::value_error("theta_t: expected shape (n, 3)");
+    const py::ssize_t n = sample_count(q_t, "q_t", 6);
+    check_array(th_t, "theta_t", {n, 3}, Entries::Any);  // the loop reports a non-finite target as a status
     SafetyOptions o = safety_options(pc, n, appear, q_dot_t, q_ddot_t, th_dot_t, th_ddot_t, governor);
     LogColumns L{o.governed ? py::ssize_t(o.gov.n_max) : n, {}};  // governed: trimmed to [:steps] by the caller
     LoopLog log;

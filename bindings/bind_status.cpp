@@ -1,3 +1,5 @@
+#include <sqam/status.hpp>
+
 #include "bind.hpp"
 
 namespace sqam::bind {
