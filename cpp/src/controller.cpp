@@ -399,7 +399,7 @@ SQAM_NOINLINE bool Controller::inner_loop(const ControlInput& in, const Vec6& d_
   fill_output(o, x, out);
   out.info.error_bound = bound_.bound();  // the b that sized this step's margins
   bound_.step();                          // ... advanced with the filters
-  supervise(in, out.info, o.tau);  // loss-of-control supervisor (controller_supervisor.cpp)
+  supervise(in, out.info, o.tau, o.d_hat);  // loss-of-control supervisor (controller_supervisor.cpp)
   out.info.mode = mode_;
   out.info.hold_reason = hold_reason_;
   return true;

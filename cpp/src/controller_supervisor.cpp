@@ -37,10 +37,10 @@ const ControlInput& Controller::supervised_input(const ControlInput& in, Control
   held.q_ddot_t.setZero();
   held.theta_dot_t.setZero();
   held.theta_ddot_t.setZero();
-  // Lean into the horizontal force the controller commands: the level vehicle produces it with
+  // Lean into the horizontal force the hold pose demands: the level vehicle produces it with
   // its rotors' tilt only (envelope.py), which saturates first; tilting the thrust vector by
-  // (roll, pitch) gives m g (R e3)_xy of it. With f = lambda * (the commanded world force
-  // tau_xy = m (K_d e_dot + K_p e)_xy - d^_xy, low-passed, lean_force_) in the yaw frame and small
+  // (roll, pitch) gives m g (R e3)_xy of it. With f = lambda * (the demanded world force
+  // m (K_p (p_hold - p) - K_d p_dot)_xy - d^_xy, low-passed, lean_force_; supervise()) in the yaw frame and small
   // angles: pitch = f_x / (m g), roll = -f_y / (m g). d^ enters here because the saturated level
   // inner loop cannot cancel it; the barrier rows never see it (MATH.md 11). The allocation B(phi)
   // still produces tau exactly: leaning changes how the rotors share it, not the force.
@@ -65,10 +65,21 @@ Vec6 Controller::supervised_weights() const noexcept {
   return w;
 }
 
-void Controller::supervise(const ControlInput& in, const ControlInfo& info, const Vec6& tau) noexcept {
-  // The commanded horizontal force, low-passed (time constant kLeanTau) for the Hold lean.
+void Controller::supervise(const ControlInput& in, const ControlInfo& info, const Vec6& tau, const Vec6& d_hat) noexcept {
+  // The horizontal force to lean into, low-passed (time constant kLeanTau): in Track the
+  // commanded tau_xy; in Hold the force the hold pose demands, m (K_p (p_hold - p) - K_d p_dot)_xy
+  // - d^_xy (the inner loop's law on the hold error). Not tau_xy there: the QP limits tau to what
+  // the rotors give at the current attitude, so a lean sized by it grows only as fast as the lean
+  // itself adds authority (under a 7 N step, ~0.08 rad per filter time constant) and the vehicle
+  // was pushed 6.4 m first.
   constexpr double kLeanTau = 0.2;  // [s] (chosen: well below the DOB's eps, above the attitude loop's)
-  lean_force_ += (dt_ / (kLeanTau + dt_)) * (tau.head<2>() - lean_force_);
+  Vec2 f = tau.head<2>();
+  if (mode_ == FlightMode::Hold) {
+    const auto& c = am_.settings().controller;
+    for (int k = 0; k < 2; ++k)
+      f[k] = dyn_.M(k, k) * (c.Kp[k] * (hold_q_[k] - in.q[k]) - c.Kd[k] * in.q_dot[k]) - d_hat[k];
+  }
+  lean_force_ += (dt_ / (kLeanTau + dt_)) * (f - lean_force_);
   if (!safety_.supervisor_enabled || mode_ == FlightMode::Hold) return;
   saturated_s_ = info.thrust_limits_active > 0 ? saturated_s_ + dt_ : 0.0;
   HoldReason why = HoldReason::None;

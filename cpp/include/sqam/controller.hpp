@@ -512,7 +512,7 @@ class Controller {
   // Hold, leaning into d^), the QP weight on q, and the mode update after a solved step.
   const ControlInput& supervised_input(const ControlInput& in, ControlInput& held) noexcept;
   Vec6 supervised_weights() const noexcept;
-  void supervise(const ControlInput& in, const ControlInfo& info, const Vec6& tau) noexcept;
+  void supervise(const ControlInput& in, const ControlInfo& info, const Vec6& tau, const Vec6& d_hat) noexcept;
 
   AerialManipulator am_;  // the one model: the DOB and the rows consume its DynamicsTerms
   SafetySettings safety_;
