@@ -144,7 +144,7 @@ safety:                         # the controller's settings beyond Table 2 (cont
   attitude_rate_band: 0.1       # [rad/s] roll/pitch of q_dot_d within x_ref +- this (.inf: eq. 22 as printed)
   altitude_rate_band: 0.1       # [m/s] z of q_dot_d within x_ref +- this
   supervisor_enabled: true      # loss-of-control supervisor (Hold)
-  loc_saturation_time: 0.5      # [s] thrust rows active this long -> Hold
+  loc_saturation_time: 0.3      # [s] thrust rows active this long -> Hold
   loc_tracking_error: 0.3       # [m] |p_d - p| beyond this -> Hold
   loc_target_error: .inf        # [m] |p_t - p| beyond this -> Hold (blocked); the mission's flights use 0.5 unless set here
   loc_tilt: 0.6                 # [rad] |roll| or |pitch| beyond this -> Hold

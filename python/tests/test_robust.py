@@ -292,11 +292,6 @@ def _gust_run(am, peak, supervisor=True, duration=7.0):
     return log, [box]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect (#13 item 5): under a 7 N gust (~2.5x the level vehicle's authority) Hold now leans on the "
-    "hold pose's demand and stops within 0.44 m (was 6.4 m), but it latches 0.5 s after the rotors saturate "
-    "(loc_saturation_time), at 0.8 m/s, and the arm reaches the box 1.3 m away (min distance -0.145 m); with "
-    "loc_saturation_time = 0.3 s it stops clear (0.043 m), not yet adopted (docs/controller.md)"))
 def test_out_of_envelope_gust_stops_and_holds(am):
     """A 7 N gust (about twice the level vehicle's lateral authority, envelope.py) towards a box
     1.3 m away: the supervisor latches Hold (thrust saturation), the vehicle leans into the gust

@@ -203,7 +203,7 @@ struct SafetySettings {
   /// holds its command, the feed-forward is dropped, the barrier stays, and the QP weights favour
   /// attitude and altitude (Q_q scaled by hold_weight_level on z, roll, pitch).
   bool supervisor_enabled = true;
-  double loc_saturation_time = 0.5;  ///< [s] (chosen)
+  double loc_saturation_time = 0.3;  ///< [s] (chosen: 0.5 let a 7 N gust carry the vehicle into a box 1.3 m away; docs/controller.md)
   double loc_tracking_error = 0.3;   ///< [m] (chosen)
   /// [m] |p_t - p| (the target against the measured position) beyond it -> Hold, reason Blocked:
   /// the vehicle is held off a timed trajectory (by the barrier where the plan's clearance is
