@@ -176,8 +176,11 @@ def _scalar(src, path, v, f: Field):
     return v
 
 
-class NumberLoader(yaml.SafeLoader):
-    """SafeLoader that also reads ``1e308``, ``1e-3``, ``-2E+5`` (no dot) as floats.
+class NumberLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """SafeLoader that also reads ``1e308``, ``1e-3``, ``-2E+5`` (no dot) as floats. On libyaml's
+    parser (PyYAML's CSafeLoader, the same documents ~10x faster: config/am.yaml 51 -> 4.8 ms)
+    where PyYAML was built with it, the pure-Python SafeLoader otherwise; the resolvers below are
+    Python either way.
 
     YAML 1.1's float pattern (PyYAML's resolver) needs a dot and a signed exponent, so those
     plain scalars would load as strings; YAML 1.2 (core schema) and every programming language
