@@ -114,7 +114,8 @@ void bind_planner(py::module_& m) {
         const int m = p.obstacle_count();
         py::array_t<bool> active({kNumRobotSQs, m});
         py::array_t<double> dist({kNumRobotSQs, m}), pr({kNumRobotSQs, m, 2}), pj({kNumRobotSQs, m, 2}),
-            n({kNumRobotSQs, m, 2}), rl({kNumRobotSQs, m, 2});
+            n({kNumRobotSQs, m, 2}), rl({kNumRobotSQs, m, 2}), gr({kNumRobotSQs, m}), go({kNumRobotSQs, m});
+        auto g1 = gr.mutable_unchecked<2>(), g2 = go.mutable_unchecked<2>();
         auto a = active.mutable_unchecked<2>();
         auto d = dist.mutable_unchecked<2>();
         auto o1 = pr.mutable_unchecked<3>(), o2 = pj.mutable_unchecked<3>(), o3 = n.mutable_unchecked<3>(), o4 = rl.mutable_unchecked<3>();
@@ -123,6 +124,8 @@ void bind_planner(py::module_& m) {
             const ProxyPair& q = p.pair(i, j);
             a(i, j) = q.active;
             d(i, j) = q.distance;
+            g1(i, j) = q.gamma_robot;
+            g2(i, j) = q.gamma_obstacle;
             for (int c = 0; c < 2; ++c) {
               o1(i, j, c) = q.p_robot[c];
               o2(i, j, c) = q.p_obstacle[c];
@@ -137,8 +140,19 @@ void bind_planner(py::module_& m) {
         out["p_obstacle"] = pj;
         out["normal"] = n;
         out["r_local"] = rl;
+        out["gamma_robot"] = gr;
+        out["gamma_obstacle"] = go;
         return out;
-      }, "the proxy pairs of the last evaluation (8 x m)")
+      }, "the proxy pairs of the last evaluation (8 x m); gamma_*: the proxy parameters of eq. 10c (proxy_flow)")
+      .def("init_proxies", [](PlanarPlanner& p, const py::handle& z) { p.init_proxies(vecn<5>(z, "z_sys")); },
+           py::arg("z_sys"), "proxy_flow: every pair's proxies at its closest points at z (run() does this at z0)")
+      .def("flow_proxies", [](PlanarPlanner& p, const py::handle& z, double ds) {
+        if (!std::isfinite(ds) || ds < 0.0) throw py::value_error("flow_proxies: ds = " + std::to_string(ds) + " must be finite and >= 0");
+        if (!p.settings().proxy_flow) throw py::value_error("flow_proxies: the settings have proxy_flow = False");
+        int capped = 0;
+        const int n = p.flow_proxies(vecn<5>(z, "z_sys"), ds, capped);
+        return py::make_tuple(n, capped);
+      }, py::arg("z_sys"), py::arg("ds"), "eq. 10c over ds at z held; returns (sub-steps, pairs cut short)")
       .def("run", [](PlanarPlanner& p, const py::handle& z0, const py::handle& u_via, const py::handle& s_via, int capacity) {
         Arr U = checked(u_via, {-1, 3}, "u_via");
         const int n = static_cast<int>(U.shape(0));
@@ -170,6 +184,8 @@ void bind_planner(py::module_& m) {
         d["levenberg"] = info.levenberg;
         d["final_gradient"] = info.final_gradient;
         d["min_distance"] = info.min_distance;
+        d["proxy_substeps"] = info.proxy_substeps;
+        d["proxy_capped"] = info.proxy_capped;
         d["solve_time_s"] = secs;
         return py::make_tuple(so, zo, uo, d);
       }, py::arg("z0"), py::arg("u_via"), py::arg("s_via"), py::arg("capacity") = kPlannerMaxSamples,

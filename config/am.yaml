@@ -61,7 +61,7 @@ controller:                     # Table 2 gains (MATH.md 8) and the control rate
   Gamma_theta: [5.0, 5.0, 5.0]  # diag Gamma_theta [1/s] (Table 2)
 
 planner:                        # Table 2 planner parameters (MATH.md 7-8)
-  alpha: 20.0                   # proxy flow gain alpha [-] (Table 2)
+  alpha: 20.0                   # proxy flow gain alpha of eq. 10c [-] (Table 2; read with local_planner.proxy_flow)
   T_d: 30.0                     # [s] duration of the planned motion, s(t) = t / T_d (Table 2); a scenario without `duration` uses it
   d0: 1.0e-3                    # [m] d0 = 1.0 mm of the stiffness k(d) (Table 2)
   k_min: 1.0e-7                 # [N/m] (Table 2)
@@ -114,6 +114,10 @@ local_planner:                  # equilibrium-manifold local planner beyond Tabl
   settle_max_steps: 400         # [-] settling-phase step cap
   settle_tolerance: 1.0e-4      # [N, N m] settling stops when |d_z W| <= this
   max_halvings: 12              # [-] step-control halvings per step
+  paper_potential: false        # true: W_px = 1/2 k(d_ij - d') |p_i - p_j|^2 with d_ij = F_j (the paper's; margin and d0 in F's units)
+  proxy_flow: false             # true: proxies by eq. 10c, dGamma/ds = -alpha d_gamma W (planner.alpha; needs paper_potential)
+  proxy_point_step: 0.002       # [m] eq. 10c sub-step: largest motion of a proxy point
+  proxy_substeps: 64            # [-] eq. 10c sub-steps per pair and integration step at most
 
 safety:                         # the controller's settings beyond Table 2 (controller.hpp SafetySettings: the meaning, unit and
                                 # reason of each is documented there and in docs/controller.md). Every key optional: a missing
@@ -121,6 +125,7 @@ safety:                         # the controller's settings beyond Table 2 (cont
                                 # the simulator flies what the firmware build flies. Ranges: SafetySettings validate().
   barrier_enabled: true         # HOCBF rows (eq. 21) in the QP
   skip_far_pairs: true          # skip pairs that cannot become active within the horizon ("Pair skipping")
+  barrier_hard: false           # hard HOCBF rows (eq. 21 as printed; infeasible -> thrust-only QP, status infeasible)
   slack_l1: 10000.0             # l1 penalty of a normalized HOCBF slack
   slack_l2: 100000.0            # l2 penalty of a normalized HOCBF slack
   proxy_iterations: 1           # Newton iterations of a warm-started proxy per step

@@ -546,7 +546,7 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
   const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
   for (int kk = 0; kk < 9; ++kk) P.G(m, kk) = s * pt.A_co[kk];
   P.h[m] = s * (pt.b_co - pt.sigma);
-  P.soft[m] = true;  // penalties: the shared pair (barrier_rows)
+  P.soft[m] = !safety_.barrier_hard;  // soft: penalties of the shared pair (barrier_rows); hard: eq. 21 as printed
   row_pair_[m] = static_cast<std::int16_t>(k);
   ps.in_qp = true;
   return true;

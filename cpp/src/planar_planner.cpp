@@ -53,6 +53,37 @@ void add_point_curvature(const Joints& J, RobotFrame frame, const Vec2& p, const
     for (int b = 2; b <= last; ++b) H(a, b) -= w.dot(p - J.j[std::max(a, b) - 2]);
 }
 
+void paper_pair(const LocalPlannerSettings& s_, const Superquadric2& obs, const Pose2& obs_pose, const Joints& Jt,
+                RobotFrame frame, const ProxyPair& pp, const Vec2& p, const Mat25& J, int order,
+                PotentialEval& out) noexcept {
+  // The paper's pair potential (sec. 3.4 (1)): W_ij = k(e) b, e = F_j(p_i) - d', b = |p_i - p_j|^2 / 2,
+  // p_i at its frozen place in its robot frame, p_j fixed. With g = J^T grad F, dJ = J^T delta:
+  //   d_z W  = k' b g + k dJ
+  //   d2_zz W = k'' b g g^T + k' (g dJ^T + dJ g^T) + k' b J^T hess F J + k J^T J + sum_c w_c d2p_c/dz2,
+  //   w = k delta + k' b grad F
+  SQEval2 ev;
+  obs.eval_world(obs_pose, p, ev, std::min(order, 2));
+  const Vec2 delta = p - pp.p_obstacle;
+  const double r = delta.norm();
+  const double d = s_.proxy_flow ? (ev.F < 0.0 ? -r : r) : pp.normal.dot(pp.p_obstacle - p);
+  out.min_distance = std::min(out.min_distance, d);
+  const double b = 0.5 * r * r;
+  double k, dk, ddk;
+  proxy_stiffness(s_, ev.F - s_.margin, k, dk, ddk);
+  out.W_px += k * b;
+  if (order < 1) return;
+  const Vec2 gF = ev.grad_F();
+  const Vec5 g = J.transpose() * gF;
+  const Vec5 dJ = J.transpose() * delta;
+  out.grad.noalias() += (dk * b) * g + k * dJ;
+  if (order < 2) return;
+  out.hess.noalias() += (ddk * b) * g * g.transpose();
+  out.hess.noalias() += dk * (g * dJ.transpose() + dJ * g.transpose());
+  out.hess.noalias() += (dk * b) * J.transpose() * ev.hess_F() * J;
+  out.hess.noalias() += k * J.transpose() * J;
+  add_point_curvature(Jt, frame, p, k * delta + (dk * b) * gF, out.hess);
+}
+
 }  // namespace
 
 void proxy_stiffness(const LocalPlannerSettings& s, double e, double& k, double& dk, double& ddk) noexcept {
@@ -81,6 +112,12 @@ ValidationError validate(const LocalPlannerSettings& st) noexcept {
   if (st.settle_max_steps < 0) return bad("local_planner.settle_max_steps", st.settle_max_steps);
   if (!(st.settle_tolerance > 0.0)) return bad("local_planner.settle_tolerance", st.settle_tolerance);
   if (st.max_halvings < 0 || st.max_halvings > 60) return bad("local_planner.max_halvings", st.max_halvings);
+  if (!(st.alpha > 0.0) || !std::isfinite(st.alpha)) return bad("planner.alpha", st.alpha);
+  if (!(st.proxy_point_step > 0.0) || !std::isfinite(st.proxy_point_step))
+    return bad("local_planner.proxy_point_step", st.proxy_point_step);
+  if (st.proxy_substeps < 1 || st.proxy_substeps > 100000) return bad("local_planner.proxy_substeps", st.proxy_substeps);
+  if (st.proxy_flow && !st.paper_potential)
+    return bad("local_planner.proxy_flow (eq. 10c needs local_planner.paper_potential = true)", 1.0);
   return {};
 }
 
@@ -113,6 +150,53 @@ void PlanarPlanner::reset() noexcept {
   levenberg_count_ = 0;
 }
 
+bool PlanarPlanner::culled(double lb, int j) const noexcept {
+  if (!s_.paper_potential) return lb - s_.margin > s_.cull_distance;
+  // F_j >= (1 + lb / rho_j)^(2 / eps_j) - 1 at every point of the robot SQ (header comment)
+  if (!(lb > 0.0)) return false;
+  const double F_lb = std::expm1((2.0 / obs_[j].eps()) * std::log1p(lb / obs_radius_[j]));
+  return F_lb - s_.margin > s_.cull_distance;
+}
+
+namespace {
+/// d p / d gamma of eq. 4 (2D) with |cos|, |sin| floored at 1e-12: the signed power's derivative
+/// is unbounded at cos = 0 or sin = 0 for eps < 1; the floor keeps the flow's sub-steps finite
+/// (the positions come from the exact surface()).
+Vec2 flow_tangent(const Superquadric2& sq, double g) noexcept {
+  const double c = std::cos(g), sn = std::sin(g), e = sq.eps();
+  const double ac = std::max(std::fabs(c), 1e-12), as = std::max(std::fabs(sn), 1e-12);
+  return Vec2(-sq.a()[0] * e * std::pow(ac, e - 1.0) * sn, sq.a()[1] * e * std::pow(as, e - 1.0) * c);
+}
+}  // namespace
+
+void PlanarPlanner::place_flow_proxy(ProxyPair& pp, int i, int j, const Pose2& P_i, const Vec2& joint,
+                                     const Mat2& R_f) const noexcept {
+  pp.p_robot = P_i.R * am_.planar_sq(i).surface(pp.gamma_robot) + P_i.t;
+  pp.p_obstacle = obs_pose_[j].R * obs_[j].surface(pp.gamma_obstacle) + obs_pose_[j].t;
+  const Vec2 dlt = pp.p_obstacle - pp.p_robot;
+  SQEval2 ev;
+  obs_[j].eval_world(obs_pose_[j], pp.p_robot, ev, 0);
+  const double r = dlt.norm();
+  pp.distance = ev.F < 0.0 ? -r : r;  // sign(F_j(p_i)) |p_i - p_j| (header comment)
+  pp.normal = r > 0.0 ? Vec2(dlt / r) : Vec2::UnitX();
+  if (ev.F < 0.0) pp.normal = -pp.normal;
+  pp.r_local = R_f.transpose() * (pp.p_robot - joint);
+}
+
+void PlanarPlanner::init_proxies(const Vec5& z) noexcept {
+  std::array<Pose2, kNumRobotSQs> P;
+  planar_poses(am_, z, P);
+  for (int i = 0; i < kNumRobotSQs; ++i)
+    for (int j = 0; j < m_; ++j) {
+      ProxyPair& pp = pairs_[i][j];
+      const ClosestPoints2 r = closest_points(am_.planar_sq(i), P[i], obs_[j], obs_pose_[j], nullptr);
+      pp.gamma_robot = am_.planar_sq(i).gamma_of(P[i].R.transpose() * (r.point_a - P[i].t));
+      pp.gamma_obstacle = obs_[j].gamma_of(obs_pose_[j].R.transpose() * (r.point_b - obs_pose_[j].t));
+      pp.gamma_valid = true;
+    }
+  update_proxies(z);
+}
+
 void PlanarPlanner::update_proxies(const Vec5& z) noexcept {
   std::array<Pose2, kNumRobotSQs> P;
   planar_poses(am_, z, P);
@@ -123,8 +207,19 @@ void PlanarPlanner::update_proxies(const Vec5& z) noexcept {
     for (int j = 0; j < m_; ++j) {
       ProxyPair& pp = pairs_[i][j];
       const double lb = (P[i].t - obs_pose_[j].t).norm() - robot_radius_[i] - obs_radius_[j];
-      if (lb - s_.margin > s_.cull_distance) {
+      if (culled(lb, j)) {
         pp.active = false;
+        continue;
+      }
+      if (s_.proxy_flow) {  // eq. 10c: the proxies are state; place them at z
+        if (!pp.gamma_valid) {  // first evaluation of this pair (outside run(), which initializes all)
+          const ClosestPoints2 r = closest_points(sq, P[i], obs_[j], obs_pose_[j], nullptr);
+          pp.gamma_robot = sq.gamma_of(P[i].R.transpose() * (r.point_a - P[i].t));
+          pp.gamma_obstacle = obs_[j].gamma_of(obs_pose_[j].R.transpose() * (r.point_b - obs_pose_[j].t));
+          pp.gamma_valid = true;
+        }
+        pp.active = true;
+        place_flow_proxy(pp, i, j, P[i], J.j[f], J.R[f]);
         continue;
       }
       const ClosestPoints2 r = closest_points(sq, P[i], obs_[j], obs_pose_[j], pp.warm.valid ? &pp.warm : nullptr);
@@ -144,6 +239,70 @@ void PlanarPlanner::update_proxies(const Vec5& z) noexcept {
   }
 }
 
+double PlanarPlanner::flow_energy(int i, int j, const Pose2& P_i, double gi, double gj) const noexcept {
+  const Vec2 pi = P_i.R * am_.planar_sq(i).surface(gi) + P_i.t;
+  const Vec2 pj = obs_pose_[j].R * obs_[j].surface(gj) + obs_pose_[j].t;
+  SQEval2 ev;
+  obs_[j].eval_world(obs_pose_[j], pi, ev, 0);
+  double k, dk, ddk;
+  proxy_stiffness(s_, ev.F - s_.margin, k, dk, ddk);
+  return 0.5 * k * (pi - pj).squaredNorm();
+}
+
+int PlanarPlanner::flow_proxies(const Vec5& z, double ds, int& capped) noexcept {
+  // eq. 10c, dGamma/ds = -alpha d_gamma W with W_px = 1/2 k(F_j(p_i) - d') |p_i - p_j|^2 (z held):
+  //   dW/dgamma_i = (k' b grad F_j(p_i) + k delta) . dp_i/dgamma_i,  dW/dgamma_j = -k delta . dp_j/dgamma_j
+  // (delta = p_i - p_j, b = |delta|^2 / 2); W_tgt and W_post do not depend on Gamma.
+  int taken = 0;
+  if (!s_.proxy_flow || !(ds > 0.0)) return taken;
+  std::array<Pose2, kNumRobotSQs> P;
+  planar_poses(am_, z, P);
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    const Superquadric2& sq = am_.planar_sq(i);
+    for (int j = 0; j < m_; ++j) {
+      ProxyPair& pp = pairs_[i][j];
+      if (!pp.active || !pp.gamma_valid) continue;  // culled: k = k_min, its flow is negligible
+      double rem = ds;
+      int n = 0;
+      for (; rem > 0.0 && n < s_.proxy_substeps; ++n) {
+        const Vec2 pi = P[i].R * sq.surface(pp.gamma_robot) + P[i].t;
+        const Vec2 ti = P[i].R * flow_tangent(sq, pp.gamma_robot);
+        const Vec2 pj = obs_pose_[j].R * obs_[j].surface(pp.gamma_obstacle) + obs_pose_[j].t;
+        const Vec2 tj = obs_pose_[j].R * flow_tangent(obs_[j], pp.gamma_obstacle);
+        SQEval2 ev;
+        obs_[j].eval_world(obs_pose_[j], pi, ev, 1);
+        double k, dk, ddk;
+        proxy_stiffness(s_, ev.F - s_.margin, k, dk, ddk);
+        const Vec2 delta = pi - pj;
+        const double b = 0.5 * delta.squaredNorm();
+        const Vec2 gF = ev.grad_F();
+        const double ri = -s_.alpha * (dk * b * gF + k * delta).dot(ti);
+        const double rj = s_.alpha * k * delta.dot(tj);
+        const double motion = std::max(std::fabs(ri) * ti.norm(), std::fabs(rj) * tj.norm());  // [m per unit s]
+        double h = rem;
+        if (motion * h > s_.proxy_point_step) h = s_.proxy_point_step / motion;
+        if (!std::isfinite(h) || !std::isfinite(ri) || !std::isfinite(rj)) break;
+        // Descent safeguard of the explicit step (a gradient flow never raises W): halve h until
+        // the pair's W does not increase; a pair stationary to round-off stops for this step.
+        const double W0 = k * b;
+        bool ok = false;
+        for (int half = 0; half <= 8 && !ok; ++half, h *= 0.5)
+          ok = flow_energy(i, j, P[i], wrap_pi(pp.gamma_robot + h * ri), wrap_pi(pp.gamma_obstacle + h * rj)) <=
+               W0 + 1e-14 * std::fabs(W0);
+        if (!ok) break;
+        h *= 2.0;  // undo the loop's last halving
+        pp.gamma_robot = wrap_pi(pp.gamma_robot + h * ri);
+        pp.gamma_obstacle = wrap_pi(pp.gamma_obstacle + h * rj);
+        rem -= h;
+      }
+      taken += n;
+      if (rem > 0.0) ++capped;
+    }
+  }
+  update_proxies(z);
+  return taken;
+}
+
 void PlanarPlanner::accumulate(const Vec5& z, const Vec3& u, int order, PotentialEval& out) const noexcept {
   out = PotentialEval{};
   out.min_distance = 1e300;
@@ -158,6 +317,10 @@ void PlanarPlanner::accumulate(const Vec5& z, const Vec3& u, int order, Potentia
       if (!pp.active) continue;
       ++out.active_pairs;
       planar_point(am_, frame, pp.r_local, z, p, J);
+      if (s_.paper_potential) {
+        paper_pair(s_, obs_[j], obs_pose_[j], Jt, frame, pp, p, J, order, out);
+        continue;
+      }
       const Vec2& n = pp.normal;
       const double d = n.dot(pp.p_obstacle - p);
       out.min_distance = std::min(out.min_distance, d);
@@ -229,6 +392,44 @@ double PlanarPlanner::point_motion_bound(const Vec5& dz) const noexcept {
          arm.link_lengths[1] * std::fabs(dz[4]);
 }
 
+bool PlanarPlanner::settle_step(Vec5& z, const Vec3& uf, PotentialEval& ev, LocalPlanInfo& info) noexcept {
+  // One Newton step (eta h = 1, du = 0) with the path phase's step bound, accepted only if W does
+  // not increase and nothing penetrates (halving up to max_halvings times).
+  Vec5 v;
+  if (!solve(ev.hess, -ev.grad, v)) return false;
+  double t = 1.0;
+  const double bound = point_motion_bound(v);
+  if (bound > s_.max_point_step) t = s_.max_point_step / bound;
+  PotentialEval en;
+  Vec5 zn = z + t * v;
+  bool accepted = false;
+  for (int halv = 0; halv <= s_.max_halvings; ++halv) {
+    evaluate(zn, uf, 2, en);
+    ++info.evaluations;
+    if (en.min_distance >= 0.0 && en.W <= ev.W + 1e-12 * (1.0 + std::fabs(ev.W))) {
+      accepted = true;
+      break;
+    }
+    t *= 0.5;
+    zn = z + t * v;
+    ++info.halvings;
+  }
+  if (!accepted) {
+    evaluate(z, uf, 2, ev);  // restore the proxies of z
+    return false;
+  }
+  z = zn;
+  ev = en;
+  if (s_.proxy_flow) {  // a settling step is eta h = t of eq. 10b: the proxies flow over h = t / eta (eq. 10c)
+    info.proxy_substeps += flow_proxies(z, t / s_.eta, info.proxy_capped);
+    evaluate(z, uf, 2, ev);
+    ++info.evaluations;
+  }
+  ++info.settle_steps;
+  info.min_distance = std::min(info.min_distance, ev.min_distance);
+  return true;
+}
+
 LocalPlanInfo PlanarPlanner::run(const Vec5& z0, const double* u_via, const double* s_via, int n_via, int capacity,
                                  double* s_out, double* z_out, double* u_out) noexcept {
   LocalPlanInfo info;
@@ -261,7 +462,8 @@ LocalPlanInfo PlanarPlanner::run(const Vec5& z0, const double* u_via, const doub
   store(s_via[0], z, via(0));
   const double h_max = 1.0 / s_.eta;  // eta h <= 1: the correction never overshoots (Newton at eta h = 1)
   bool full = false;
-  update_proxies(z);
+  if (s_.proxy_flow) init_proxies(z);  // Gamma(0): the closest points of every pair at z0
+  else update_proxies(z);
   // -- path phase: eq. 10a-b along each via-point segment
   for (int k = 0; k + 1 < n_via && !full; ++k) {
     const double ds = s_via[k + 1] - s_via[k];
@@ -296,6 +498,8 @@ LocalPlanInfo PlanarPlanner::run(const Vec5& z0, const double* u_via, const doub
         ++info.halvings;
       }
       z = zn;
+      // eq. 10c over the same step, z held (the proxies then sit at z for the next step)
+      if (s_.proxy_flow) info.proxy_substeps += flow_proxies(z, hk, info.proxy_capped);
       s += hk;
       ++info.steps;
       info.min_distance = std::min(info.min_distance, ev.min_distance);
@@ -308,33 +512,7 @@ LocalPlanInfo PlanarPlanner::run(const Vec5& z0, const double* u_via, const doub
   evaluate(z, uf, 2, ev);
   ++info.evaluations;
   for (int it = 0; it < s_.settle_max_steps && ev.grad.norm() > s_.settle_tolerance; ++it) {
-    Vec5 v;
-    if (!solve(ev.hess, -ev.grad, v)) break;
-    double t = 1.0;
-    const double bound = point_motion_bound(v);
-    if (bound > s_.max_point_step) t = s_.max_point_step / bound;
-    PotentialEval en;
-    Vec5 zn = z + t * v;
-    bool accepted = false;
-    for (int halv = 0; halv <= s_.max_halvings; ++halv) {
-      evaluate(zn, uf, 2, en);
-      ++info.evaluations;
-      if (en.min_distance >= 0.0 && en.W <= ev.W + 1e-12 * (1.0 + std::fabs(ev.W))) {
-        accepted = true;
-        break;
-      }
-      t *= 0.5;
-      zn = z + t * v;
-      ++info.halvings;
-    }
-    if (!accepted) {
-      evaluate(z, uf, 2, ev);  // restore the proxies of z
-      break;
-    }
-    z = zn;
-    ev = en;
-    ++info.settle_steps;
-    info.min_distance = std::min(info.min_distance, ev.min_distance);
+    if (!settle_step(z, uf, ev, info)) break;
     if (!store(1.0, z, uf)) {
       full = true;
       break;

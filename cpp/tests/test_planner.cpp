@@ -39,6 +39,36 @@ AerialManipulator make_am() {
   return am;
 }
 
+/// run() from z0 = (-1.2, 0, 0, 0, 0) along n via points straight to the end-effector at (0.30, 0)
+/// (through the gap), counting heap allocations; the outputs' rows in zo.
+struct GapRun {
+  LocalPlanInfo info;
+  long allocations = 0;
+  std::vector<double> so, zo, uo;
+  GapRun(PlanarPlanner& pl, const AerialManipulator& am, int n)
+      : so(kPlannerMaxSamples), zo(5 * kPlannerMaxSamples), uo(3 * kPlannerMaxSamples) {
+    const Vec5 z0(-1.2, 0.0, 0.0, 0.0, 0.0);
+    const Vec3 e0 = planar_eef(am, z0);
+    std::vector<double> u(3 * n), s(n);
+    for (int k = 0; k < n; ++k) {
+      const double t = k / double(n - 1);
+      u[3 * k] = e0.x() + t * (0.30 - e0.x());
+      u[3 * k + 1] = 0.0;
+      u[3 * k + 2] = 0.0;
+      s[k] = t;
+    }
+    const long before = g_allocations.load();
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+    Eigen::internal::set_is_malloc_allowed(false);
+#endif
+    info = pl.run(z0, u.data(), s.data(), n, kPlannerMaxSamples, so.data(), zo.data(), uo.data());
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+    Eigen::internal::set_is_malloc_allowed(true);
+#endif
+    allocations = g_allocations.load() - before;
+  }
+};
+
 }  // namespace
 
 TEST_CASE("frozen-proxy gradient and Hessians match central differences") {
@@ -92,26 +122,10 @@ TEST_CASE("run() integrates through the gap without touching the heap") {
   Scene sc;
   PlanarPlanner* pl = new PlanarPlanner;  // large object: set-up may allocate
   REQUIRE(pl->init(am, LocalPlannerSettings{}, sc.sq, sc.pose, 2).ok());
-  const Vec5 z0(-1.2, 0.0, 0.0, 0.0, 0.0);
-  const Vec3 e0 = planar_eef(am, z0);
-  constexpr int n = 60;
-  std::vector<double> u(3 * n), s(n), so(kPlannerMaxSamples), zo(5 * kPlannerMaxSamples), uo(3 * kPlannerMaxSamples);
-  for (int k = 0; k < n; ++k) {
-    const double t = k / double(n - 1);
-    u[3 * k] = e0.x() + t * (0.30 - e0.x());
-    u[3 * k + 1] = 0.0;
-    u[3 * k + 2] = 0.0;
-    s[k] = t;
-  }
-  const long before = g_allocations.load();
-#ifdef EIGEN_RUNTIME_NO_MALLOC
-  Eigen::internal::set_is_malloc_allowed(false);
-#endif
-  const LocalPlanInfo info = pl->run(z0, u.data(), s.data(), n, kPlannerMaxSamples, so.data(), zo.data(), uo.data());
-#ifdef EIGEN_RUNTIME_NO_MALLOC
-  Eigen::internal::set_is_malloc_allowed(true);
-#endif
-  CHECK(g_allocations.load() == before);
+  const GapRun r(*pl, am, 60);
+  const LocalPlanInfo& info = r.info;
+  const std::vector<double>& zo = r.zo;
+  CHECK(r.allocations == 0);
   CHECK(info.status == Status::Solved);
   CHECK(info.min_distance > 0.0);
   const int last = info.samples - 1;
@@ -135,4 +149,39 @@ TEST_CASE("invalid settings and inputs are reported") {
   REQUIRE(pl.init(am, LocalPlannerSettings{}, sc.sq, sc.pose, 2).ok());
   double u[6] = {0, 0, 0, 1, 0, 0}, s[2] = {0.0, std::nan("")}, so[4], zo[20], uo[12];
   CHECK(pl.run(Vec5::Zero(), u, s, 2, 4, so, zo, uo).status == Status::InvalidInput);
+}
+
+TEST_CASE("the paper's W_px and eq. 10c: run() touches no heap, the flow moves the proxies, inputs validated") {
+  const AerialManipulator am = make_am();
+  Scene sc;
+  LocalPlannerSettings st;
+  st.paper_potential = true;
+  st.proxy_flow = true;
+  st.k_post = 0.0;
+  PlanarPlanner* pl = new PlanarPlanner;
+  REQUIRE(pl->init(am, st, sc.sq, sc.pose, 2).ok());
+  const GapRun r(*pl, am, 40);
+  const LocalPlanInfo& info = r.info;
+  const std::vector<double>& zo = r.zo;
+  CHECK(r.allocations == 0);
+  CHECK(info.status != Status::InvalidInput);
+  CHECK(info.samples > 2);
+  CHECK(info.proxy_substeps > 0);
+  bool finite = true;
+  for (int k = 0; k < 5 * info.samples; ++k) finite = finite && std::isfinite(zo[k]);
+  CHECK(finite);
+  // a flowing pair keeps its gammas on the parameter range (eq. 4)
+  for (int i = 0; i < kNumRobotSQs; ++i)
+    for (int j = 0; j < 2; ++j) {
+      CHECK(std::fabs(pl->pair(i, j).gamma_robot) <= kPi + 1e-12);
+      CHECK(std::fabs(pl->pair(i, j).gamma_obstacle) <= kPi + 1e-12);
+    }
+  delete pl;
+  LocalPlannerSettings bad;
+  bad.proxy_flow = true;  // eq. 10c is the flow of the paper's W_px
+  PlanarPlanner p2;
+  CHECK(p2.init(am, bad, sc.sq, sc.pose, 2).code == Error::InvalidParameter);
+  bad.paper_potential = true;
+  bad.alpha = 0.0;
+  CHECK(p2.init(am, bad, sc.sq, sc.pose, 2).code == Error::InvalidParameter);
 }

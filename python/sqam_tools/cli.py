@@ -4,15 +4,18 @@ Sub-commands grow with the project; each prints a short summary and writes its a
 
     sqam demo [--out DIR]     geometry demo: SQ shapes, closest points, critical proxies
     sqam plan SCENARIO [--json OUT.json] [--npz OUT.npz] [--plot OUT.png]
-                   [--timing feasible|paper] [--html [OUT.html]]
+                   [--timing feasible|paper] [--variant default|paper] [--html [OUT.html]]
                               whole-body plan (Voronoi + equilibrium manifold), Table-1 metrics,
                               the approach's timing (speed profile in the plot)
     sqam run SCENARIO [--out DIR] [--json OUT.json] [--animate] [--html] [--mcap] [--ablate hocbf,dob]
+                   [--variant default|paper]
                               the mission (sec. 6): take off, deploy, follow the plan on the
                               safety-critical closed loop, pass the ring, grasp, return
     sqam bench SCENARIO [...] [--generated N --seed S] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
                               the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
                               RRT* (OMPL), MPPI on each scenario, and on N held-out generated scenes
+    sqam fidelity [--generated N --seed S] [--scenes ...] [--revert KEYS] [--json F] [--md F]
+                              every deviation of the default from the paper, measured (docs/fidelity.md)
     sqam faults [--json OUT.json] [--quick] [--kinds rotor,delay,...]
                               fault survival: the closed loop under rotor loss, measurement
                               delay and dropout, stuck servos, late obstacles (docs/faults.md)
@@ -96,11 +99,12 @@ def _plan(args: argparse.Namespace) -> int:
     from .planner import plan
     from .timing import plan_timing
 
-    p = plan(args.scenario)
+    p = plan(args.scenario, variant=args.variant)
     m = p.metrics
-    timed = plan_timing(p, args.timing)
+    timed = plan_timing(p, args.timing if args.timing or args.variant == "default" else "paper")
     c = timed["check"]
-    print(f"sqam plan {p.scenario.name}: {len(p.s)} samples, status {p.info['status']}, reached {m['reached']} "
+    print(f"sqam plan {p.scenario.name}{'' if args.variant == 'default' else ' (variant ' + args.variant + ')'}: "
+          f"{len(p.s)} samples, status {p.info['status']}, reached {m['reached']} "
           f"(position error {m['final_position_error_m']:.4f} m, heading error {m['final_heading_error_rad']:.4f} rad)")
     print(f"  planning time {1e3 * m['planning_time_s']:.2f} ms (global {1e3 * p.timing['global_s']:.2f}, local "
           f"{1e3 * p.timing['local_s']:.2f}, checks {1e3 * p.timing['checks_s']:.2f})")
@@ -116,7 +120,7 @@ def _plan(args: argparse.Namespace) -> int:
           f"{', '.join(p.info['obstacles_out_of_plane']) or 'none'}")
     if args.json:
         doc = {k: m[k] for k in ("planning_time_s", "min_distance_m", "arc_length_m", "jerkiness", "reached")}
-        doc.update({"scenario": p.scenario.name, "backend": "cpp",  # the C++ local planner (the numpy one is the tests' oracle)
+        doc.update({"scenario": p.scenario.name, "variant": args.variant, "backend": "cpp",  # the C++ local planner (the numpy one is the tests' oracle)
                     "definitions": metrics.DEFINITIONS,
                     "details": {k: v for k, v in m.items() if k not in doc}, "timing": p.timing,
                     "info": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in p.info.items()},
@@ -155,8 +159,8 @@ def _ablations(text: str | None) -> tuple:
 
 def print_run_summary(s, files: dict | None = None) -> None:
     """The one-screen summary of a mission (`s`: its mission.MissionSummary)."""
-    print(f"sqam run {s.scenario}: {'SAFE' if s.safe else 'NOT SAFE'}, task "
-          f"{'completed' if s.task_completed else 'NOT completed'}")
+    print(f"sqam run {s.scenario}{'' if s.variant == 'default' else ' (variant ' + s.variant + ')'}: "
+          f"{'SAFE' if s.safe else 'NOT SAFE'}, task {'completed' if s.task_completed else 'NOT completed'}")
     print("  phases  " + "  ".join(f"{p['name']} {p['t0']:.0f}-{p['t1']:.0f}" for p in s.phases) + " s")
     print(f"  min h_co {s.min_h:.3f}   thrusts [{s.thrust_min_N:.2f}, {s.thrust_max_N:.2f}] N "
           f"(limits {list(s.thrust_limits_N)})")
@@ -172,7 +176,8 @@ def print_run_summary(s, files: dict | None = None) -> None:
           f"{100 * s.return_tolerance_m:.0f} cm)   max tracking error {s.max_tracking_error_m:.3f} m "
           f"(rms {s.rms_tracking_error_m:.3f})")
     c = s.controller_step_ns
-    print(f"  controller step p50 {c.p50 / 1e3:.1f} us  p99 {c.p99 / 1e3:.1f} us   statuses {list(s.statuses_seen)}")
+    print(f"  controller step p50 {c.p50 / 1e3:.1f} us  p99 {c.p99 / 1e3:.1f} us   statuses {list(s.statuses_seen)}"
+          + (f"  ({s.fallback_steps} steps on the thrust-only fallback)" if s.fallback_steps else ""))
     print(f"  planning {s.planning_time_s * 1e3:.1f} ms, {s.simulated_s:.0f} s simulated in "
           f"{s.simulation_wall_s:.2f} s")
     for v in (files or {}).values():
@@ -200,7 +205,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.gust_duration is not None:
         disturbance["gust_duration"] = args.gust_duration
     res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None,
-              timing=args.timing, mission={"dob_start": args.dob_start})
+              timing=args.timing, mission={"dob_start": args.dob_start}, variant=args.variant)
     files = save(res, args.out, animate=args.animate, progress=say)
     if args.html:
         from .replay import write_run_replay
@@ -290,7 +295,8 @@ def _sweep(args: argparse.Namespace) -> int:
         if args.only < 0:
             raise ValueError(f"--only = {args.only} must be a run index >= 0")
         row = sweep.replay(args.scenario, args.only, seed0=args.seed0, ranges=args.ranges, duration=args.duration,
-                           settle=args.settle, check_every=args.check_every, timing=args.timing)
+                           settle=args.settle, check_every=args.check_every, timing=args.timing,
+                           variant=args.variant)
         print(json.dumps(row, indent=1))
         if args.json:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -313,7 +319,7 @@ def _sweep(args: argparse.Namespace) -> int:
     progress = None if args.quiet else (lambda m: print(m, flush=True))
     doc = sweep.sweep(args.scenario, args.runs, args.out, seed0=args.seed0, ranges=args.ranges, workers=args.workers,
                       scheduler=args.scheduler, resume=args.resume, duration=args.duration, settle=args.settle,
-                      check_every=args.check_every, progress=progress, timing=args.timing)
+                      check_every=args.check_every, progress=progress, timing=args.timing, variant=args.variant)
     print(sweep.format_summary(doc))
     print(f"wrote {Path(args.out) / 'runs.csv'}, {Path(args.out) / 'summary.json'}, {Path(args.out) / 'histograms.png'}")
     return 0
@@ -345,10 +351,37 @@ def _faults(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fidelity(args: argparse.Namespace) -> int:
+    from . import fidelity, variant
+
+    keys = None if args.revert in (None, "all") else tuple(k.strip() for k in args.revert.split(",") if k.strip())
+    for k in keys or ():
+        variant.deviation(k)
+    bundled = fidelity.BUNDLED if args.scenes is None else tuple(s.strip() for s in args.scenes.split(",") if s.strip())
+    cmd = "sqam fidelity" + (f" --generated {args.generated}" if args.generated != 4 else "") + \
+        (f" --seed {args.seed}" if args.seed != fidelity.GENERATED_SEED else "") + \
+        (f" --scenes {args.scenes}" if args.scenes else "") + (f" --revert {args.revert}" if args.revert else "")
+    if args.render_only:
+        doc = json.loads(Path(args.json).read_text())
+    else:
+        print(f"sqam fidelity: {len(bundled)} bundled + {args.generated} generated scenes (seed {args.seed}), "
+              f"{len(fidelity.configurations(keys))} configurations -> {args.json}", flush=True)
+        doc = fidelity.run(args.json, args.generated, args.seed, bundled, keys, progress=lambda m: print(m, flush=True))
+    print(f"wrote {fidelity.write(doc, args.md, args.json, None if args.render_only else cmd)} "
+          f"({len(doc['flights'])} flights in {args.json})")
+    return 0
+
+
 def _timing_arg(parser) -> None:
     parser.add_argument("--timing", choices=("feasible", "paper"), default=None,
                         help="timing of the planned path: the fastest within the robot's timing: limits (feasible), "
                              "or the paper's s = t / T_d (paper); default: the scenario's timing key, else feasible")
+
+
+def _variant_arg(parser) -> None:
+    parser.add_argument("--variant", choices=("default", "paper"), default="default",
+                        help="the method: sqam's default, or the paper's as written (eq. 10c proxy flow, the paper's "
+                             "W_px, sigma_co margin, hard HOCBF rows, unbounded eq. 22, s = t / T_d; docs/fidelity.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -364,6 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--npz", help="write s, z_sys, eef, u, body/obstacle poses and shapes")
     pl.add_argument("--plot", help="write the Fig. 4 style figure (PNG)")
     _timing_arg(pl)
+    _variant_arg(pl)
     pl.add_argument("--html", nargs="?", const="replay.html", metavar="OUT.html",
                     help="write the interactive 3D replay of the plan (default replay.html; docs/replay.md)")
     pl.set_defaults(func=_plan)
@@ -384,6 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dob-start", choices=("converged", "zero"), default="converged",
                    help="the DOB's initial state: at rest on the hold wrench (default) or d^ = 0")
     _timing_arg(r)
+    _variant_arg(r)
     r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="the paper's benchmark (Table 1, Fig. 5) against RRT*, MPPI and ellipses")
     b.add_argument("scenarios", nargs="*", help="scenario YAML paths or bundled names")
@@ -425,12 +460,22 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--check-every", type=int, default=20, help="independent collision check every N control periods")
     sw.add_argument("--quiet", action="store_true", help="no progress lines")
     _timing_arg(sw)
+    _variant_arg(sw)
     sw.set_defaults(func=_sweep)
     f = sub.add_parser("faults", help="fault survival of the closed loop (rotor loss, delay, dropout, stuck servo, late obstacle)")
     f.add_argument("--json", help="write every flight's figures and the per-sweep summary")
     f.add_argument("--quick", action="store_true", help="a few values per sweep")
     f.add_argument("--kinds", help="comma-separated subset of: rotor,delay,dropout,servo0,servo1,servo2,appear")
     f.set_defaults(func=_faults)
+    fi = sub.add_parser("fidelity", help="the default against the paper variant, deviation by deviation (docs/fidelity.md)")
+    fi.add_argument("--json", default="docs/fidelity.json", help="flight records (resumed: flights present are kept)")
+    fi.add_argument("--md", default="docs/fidelity.md", help="the page rendered from them")
+    fi.add_argument("--generated", type=int, default=4, help="generated scenes (family i %% 4, seed SEED + i // 4)")
+    fi.add_argument("--seed", type=int, default=9100, help="first seed of the generated scenes")
+    fi.add_argument("--scenes", help="comma-separated bundled scenes (default: all seven)")
+    fi.add_argument("--revert", help="comma-separated deviation keys to revert one at a time (default: all)")
+    fi.add_argument("--render-only", action="store_true", help="only render --md from --json")
+    fi.set_defaults(func=_fidelity)
     return ap
 
 

@@ -124,7 +124,7 @@ PY_SECTIONS = ("timing", "barrier")
 #: ranges are the C++ ``validate()``'s, whose message names the field as the YAML spells it.
 STRUCT_SECTIONS: dict[str, tuple[str, tuple[str, ...]]] = {
     "safety": ("SafetySettings", ()),
-    "local_planner": ("LocalPlannerSettings", ("d0", "k_min", "k_max", "K_tgt")),
+    "local_planner": ("LocalPlannerSettings", ("d0", "k_min", "k_max", "K_tgt", "alpha")),
 }
 
 _CHECKS: dict[str, tuple[Callable[[float], bool], str]] = {

@@ -523,3 +523,47 @@ def test_thrust_only_fallback_releases_the_bands_it_cannot_meet(am):
         assert str(info["source"]) == "thrust_only_qp" and info["bands_released"], (vz, info["source"])
         assert np.all(out["thrust"] >= 1.0 - 1e-9) and np.all(out["thrust"] <= 15.0 + 1e-9)
         assert info["qp_iterations"] <= 3 * 8  # the work bound: full QP, thrust rows with and without the bands
+
+
+# ----------------------------------------------------------------------------- hard barrier rows (issue 18)
+def test_hard_barrier_rows_hold_or_fall_back_with_a_reported_status(am):
+    """safety.barrier_hard (eq. 21 as a constraint of eq. 22, the paper variant): where the soft
+    QP needed no slack the hard QP gives the same command and every barrier row holds at the
+    solution (G x <= h, no slack); where the hard rows and the thrust rows exclude each other (a
+    propeller 2 cm from the cuboid's face, closing at 3 m/s) the step reports status infeasible,
+    source thrust_only_qp, and keeps the thrusts within limits."""
+    rng = np.random.default_rng(11)
+    hard_safety = dict(REFERENCE_SAFETY, barrier_hard=True)
+    compared = 0
+    for _ in range(12):
+        q, qd, th, thd, obs = _random_case(rng)
+        q_t = q + rng.uniform(-0.5, 0.5, 6)
+        th_t = rng.uniform(-1.2, 1.2, 3)
+        outs = {}
+        for name, safety in (("soft", REFERENCE_SAFETY), ("hard", hard_safety)):
+            ctrl = st.Controller(am, obs, safety=safety)
+            ctrl.reset(q, qd, th, thd)
+            outs[name] = (ctrl.step(q, qd, th, thd, q_t, th_t), ctrl.qp())
+        (soft, _), (hard, qp) = outs["soft"], outs["hard"]
+        if soft["info"]["relaxed_rows"]:
+            continue
+        assert hard["info"]["status"] == _core.Status.solved and hard["info"]["source"] == "qp"
+        assert not np.any(qp["soft"][12:])                                   # hard rows
+        x = np.r_[hard["q_dot_d"], hard["theta_ddot_d"]]
+        assert np.all(qp["G"] @ x <= qp["h"] + 1e-9 * np.maximum(1.0, np.abs(qp["h"])))  # primal feasibility
+        np.testing.assert_allclose(hard["thrust"], soft["thrust"], atol=1e-9)
+        compared += 1
+    assert compared >= 8
+    box = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([0.0, 0.85, 1.0]))
+    face = 0.85 - CUBOID_A[1]
+    reach = float(am.config["vehicle"]["arm_length"] + am.config["propellers"]["semi_axes"][0])
+    q = np.array([0.0, face - reach - 0.02, 1.0, 0.0, 0.0, 0.0])
+    qd = np.array([0.0, 3.0, 0.0, 0.0, 0.0, 0.0])
+    for barrier_hard, status, source in ((False, _core.Status.solved_relaxed, "qp"),
+                                         (True, _core.Status.infeasible, "thrust_only_qp")):
+        ctrl = st.Controller(am, [box], safety=dict(REFERENCE_SAFETY, barrier_hard=barrier_hard))
+        ctrl.reset(q, qd, np.zeros(3), np.zeros(3))
+        out = ctrl.step(q, qd, np.zeros(3), np.zeros(3), q, np.zeros(3))
+        assert out["info"]["status"] == status and out["info"]["source"] == source, barrier_hard
+        assert out["info"]["h_min"] > 0.0
+        assert np.all(out["thrust"] >= 1.0 - 1e-9) and np.all(out["thrust"] <= 15.0 + 1e-9)

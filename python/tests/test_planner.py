@@ -384,7 +384,7 @@ def test_settings_defaults_agree_and_are_documented():
     for f in _core.LocalPlannerSettings._fields:
         assert np.allclose(getattr(c, f), getattr(r, f)), f
     cfg = load_config()
-    for k, v in {**cfg["local_planner"], **{k: cfg["planner"][k] for k in ("d0", "k_min", "k_max", "K_tgt")}}.items():
+    for k, v in {**cfg["local_planner"], **{k: cfg["planner"][k] for k in ("d0", "k_min", "k_max", "K_tgt", "alpha")}}.items():
         assert np.allclose(getattr(c, k), v), k
     doc = Path(__file__).resolve().parents[2] / "docs" / "planner.md"
     if doc.exists():
@@ -415,3 +415,166 @@ def test_start_joins_every_nearby_edge_not_only_its_nearest():
         assert np.all(st.Superquadric(o[:2], [o[2]]).F(dense, T) > 0.0)
     with pytest.raises(ValueError, match="attach_reach"):
         plan(d, global_options={"attach_reach": -1.0})
+
+
+# ------------------------------------------------------------------------------ the paper variant (issue 18)
+def _paper_planner(am, sc, **kw):
+    s = local_settings(am.config, paper_potential=True, **kw)
+    return _core.PlanarPlanner(am.core, s, sc.obstacle_shapes2(), sc.obstacle_poses2()), s
+
+
+def _pair_F(sc, pairs):
+    """F_j at each active pair's robot proxy (the C++ SQ kernel): (8, m), inf where inactive."""
+    shapes, poses = sc.obstacle_shapes2(), sc.obstacle_poses2()
+    F = np.full(pairs["active"].shape, np.inf)
+    for i, j in zip(*np.nonzero(pairs["active"])):
+        F[i, j] = float(st.Superquadric(shapes[j][:2], [shapes[j][2]]).F(pairs["p_robot"][i, j], poses[j]))
+    return F
+
+
+def test_paper_potential_matches_finite_differences_and_the_numpy_reference(plans, am):
+    """W_px = sum 1/2 k(F_j(p_i) - d') |p_i - p_j|^2 (paper sec. 3.4 (1)): the C++ gradient and
+    Hessians with frozen proxies against central differences and the numpy reference, with the
+    closest pair inside k's transition (e = F - d' = 0.5 d0, F's units)."""
+    p = plans["lab"]
+    sc = p.scenario
+    z = _near_state(p) + np.array([0.003, -0.002, 0.01, 0.02, -0.03])
+    u = p.u[len(p.u) // 2] + np.array([0.05, -0.03, 0.1])
+    probe, _ = _paper_planner(am, sc, margin=5.0)  # a wide margin: every near pair evaluated
+    probe.evaluate(z, u)
+    F = _pair_F(sc, probe.pairs())
+    pl, s = _paper_planner(am, sc, margin=float(F.min() - 0.5e-3))
+    ev = pl.evaluate(z, u)
+    pairs = pl.pairs()
+    assert pairs["active"].sum() >= 3
+    k = _core.proxy_stiffness(s, 0.5e-3)
+    assert 0.2 * s.k_max < k[0] < 0.8 * s.k_max   # the transition
+
+    def W(zz, uu):
+        return pl.evaluate(zz, uu, 0, update_proxies=False)["W"]
+
+    def grad(zz, uu):
+        return pl.evaluate(zz, uu, 1, update_proxies=False)["grad"]
+
+    E5, E3 = np.eye(5), np.eye(3)
+    h1, h2 = 1e-8, 1e-9  # k changes over d0 / |grad F| ~ 1e-5 m here
+    g_fd = np.array([(W(z + h1 * e, u) - W(z - h1 * e, u)) / (2 * h1) for e in E5])
+    H_fd = np.array([(grad(z + h2 * e, u) - grad(z - h2 * e, u)) / (2 * h2) for e in E5])
+    Hzu_fd = np.array([(grad(z, u + h1 * e) - grad(z, u - h1 * e)) / (2 * h1) for e in E3]).T
+    sg, sH = np.abs(ev["grad"]).max(), np.abs(ev["hess"]).max()
+    assert np.abs(g_fd - ev["grad"]).max() <= 1e-5 * sg
+    assert np.abs(H_fd - ev["hess"]).max() <= 1e-5 * sH
+    assert np.abs(Hzu_fd - ev["hess_zu"]).max() <= 1e-6 * np.abs(ev["hess_zu"]).max()
+    assert np.allclose(ev["hess"], ev["hess"].T, atol=1e-9 * sH)
+    ref = rp.potential(rp.Geometry.from_config(am.config), reference_settings(s), z, u, pairs,
+                       obstacles=(sc.obstacle_shapes2(), sc.obstacle_poses2()))
+    assert abs(ref["W"] - ev["W"]) <= 1e-9 * abs(ev["W"])
+    assert np.abs(ref["grad"] - ev["grad"]).max() <= 1e-9 * sg
+    assert np.abs(ref["hess"] - ev["hess"]).max() <= 1e-9 * sH
+    assert np.abs(ref["hess_zu"] - ev["hess_zu"]).max() <= 1e-9 * np.abs(ev["hess_zu"]).max()
+    with pytest.raises(ValueError, match="needs obstacles"):
+        rp.potential(rp.Geometry.from_config(am.config), reference_settings(s), z, u, pairs)
+
+
+def _reference_backend(am, sc):
+    geom = rp.Geometry.from_config(am.config)
+    robot = [st.Superquadric(a[:2], [a[2]]) for a in geom.shapes]
+    obst = [st.Superquadric(a[:2], [a[2]]) for a in sc.obstacle_shapes2()]
+    return geom, robot, obst, sc.obstacle_poses2()
+
+
+def test_proxy_flow_of_eq_10c_matches_the_numpy_reference(plans, am):
+    """eq. 10c, dGamma/ds = -alpha d_gamma W: Gamma(0) at the closest points of a state near the
+    lab's gap, then the robot moved (the proxies are no longer stationary) and the C++ flow over
+    several steps of s at the new state against the reference's (same closest-point kernel for
+    Gamma(0)); the flow is a descent of W_px in Gamma at z held."""
+    p = plans["lab"]
+    sc = p.scenario
+    z = _near_state(p)
+    u = p.u[len(p.u) // 2]
+    probe, _ = _paper_planner(am, sc, margin=1e3)
+    probe.evaluate(z, u)
+    F = _pair_F(sc, probe.pairs())
+    # d' above every near pair's F: k ~ k_max, the springs pull the proxies (a band wider than any plan's)
+    pl, s = _paper_planner(am, sc, proxy_flow=True, margin=float(F[np.isfinite(F)].max() + 1.0))
+    pl.init_proxies(z)
+    pr0 = pl.pairs()
+    geom, robot, obst, poses = _reference_backend(am, sc)
+    rs = reference_settings(s)
+    pairs = rp.Pairs(len(obst))
+    rp.init_pairs(geom, rs, z, robot, obst, poses, st.closest_points, pairs)
+    act = pr0["active"]
+    assert act.sum() >= 3 and np.array_equal(act, pairs.active)
+    np.testing.assert_allclose(pairs.gamma_robot[act], pr0["gamma_robot"][act], atol=1e-12)
+    np.testing.assert_allclose(pairs.gamma_obstacle[act], pr0["gamma_obstacle"][act], atol=1e-12)
+    z = z + np.array([0.01, -0.01, 0.05, 0.08, -0.08])
+    pl.evaluate(z, u, 0)                                       # the proxies placed at the moved state
+    rp.update_pairs(geom, rs, z, robot, obst, poses, st.closest_points, pairs)
+    W = [pl.evaluate(z, u, 0, update_proxies=False)["W_px"]]
+    moved = 0.0
+    for _ in range(3):
+        n_c, capped_c = pl.flow_proxies(z, 2e-3)
+        n_r, capped_r = rp.flow_pairs(geom, rs, z, robot, obst, poses, st.closest_points, pairs, 2e-3)
+        pr = pl.pairs()
+        assert (n_c, capped_c) == (n_r, capped_r) and n_c > 0
+        np.testing.assert_allclose(pairs.gamma_robot[act], pr["gamma_robot"][act], atol=1e-9)
+        np.testing.assert_allclose(pairs.gamma_obstacle[act], pr["gamma_obstacle"][act], atol=1e-9)
+        # the signed power maps a 1e-10 rad difference to ~1e-8 m near a box's face centre (eps = 0.1)
+        np.testing.assert_allclose(pairs.p_robot[act], pr["p_robot"][act], atol=1e-6)
+        W.append(pl.evaluate(z, u, 0, update_proxies=False)["W_px"])
+        moved = max(moved, float(np.abs(pr["gamma_robot"] - pr0["gamma_robot"])[act].max()))
+    assert moved > 1e-6                                  # the proxies did flow
+    assert np.all(np.diff(W) <= 1e-12 * (1.0 + abs(W[0])))  # and W_px did not increase
+
+
+def test_paper_local_planner_runs_the_same_algorithm_as_the_reference(plans, am):
+    """The C++ run() with the paper's W_px and eq. 10c against the numpy reference's loop on 40
+    via points of the lab plan before its closest approach (same closest-point kernel), started
+    from the default plan's state there."""
+    from parity import run_local_numpy
+
+    p = plans["lab"]
+    sc = p.scenario
+    _, s = _paper_planner(am, sc, proxy_flow=True, k_post=0.0, settle_max_steps=10, margin=2.0)
+    s_close = p.metrics["min_distance_at"]["s"] / 0.95          # the path phase is s in [0, 0.95]
+    k0 = max(0, int(np.searchsorted(p.s_via, s_close)) - 30)
+    k1 = k0 + 40
+    z0 = p.z_at(p.s_via[k0] * 0.95)
+    args = (am, am.config, sc.obstacle_shapes2(), sc.obstacle_poses2(), z0, p.u_via[k0:k1],
+            p.s_via[k0:k1] - p.s_via[k0], s)
+    s1, z1, u1, i1 = run_local(*args)
+    s2, z2, u2, i2 = run_local_numpy(*args, proximity="cpp")
+    assert i1["proxy_substeps"] == i2["proxy_substeps"] > 0
+    n = min(len(s1), len(s2))
+    assert n > 20 and abs(len(s1) - len(s2)) <= 2
+    assert np.abs(z1[:n // 2] - z2[:n // 2]).max() < 1e-6
+
+
+def test_paper_settings_are_validated(am):
+    sc = load_scenario("lab")
+    with pytest.raises(ValueError, match="proxy_flow"):   # eq. 10c needs the paper's W_px
+        _core.PlanarPlanner(am.core, local_settings(am.config, proxy_flow=True), sc.obstacle_shapes2(),
+                            sc.obstacle_poses2())
+    for key, bad in (("alpha", 0.0), ("proxy_point_step", -1.0), ("proxy_substeps", 0)):
+        with pytest.raises(ValueError, match=key):
+            _core.PlanarPlanner(am.core, local_settings(am.config, paper_potential=True, **{key: bad}),
+                                sc.obstacle_shapes2(), sc.obstacle_poses2())
+    assert local_settings(am.config).alpha == am.config["planner"]["alpha"] == 20.0   # Table 2, now read
+
+
+def test_paper_variant_plans_every_bundled_scene_with_the_paper_settings():
+    """plan(variant='paper') is the same planner with the paper's settings: eq. 10c with alpha,
+    the paper's W_px, no posture term, fixed d', Euclidean graph search, one route; the plan
+    reports what it reverted and, where it reaches the target, the independent metrics are finite."""
+    from sqam_tools import variant
+
+    for name in ("lab", "tree"):
+        pp = plan(name, variant="paper")
+        assert pp.info["variant"] == "paper" and pp.info["reverted"] == variant.KEYS
+        assert pp.info["route_tries"] == 1 and not pp.info["straight_approach"]
+        assert pp.info["margin_m"] == 0.04 and pp.info["proxy_substeps"] > 0
+        assert np.isfinite(pp.metrics["min_distance_m"]) and np.all(np.isfinite(pp.z_sys))
+    with pytest.raises(ValueError, match="variant"):
+        plan("lab", variant="papr")
+    with pytest.raises(ValueError, match="unknown deviation"):
+        plan("lab", revert=("margine",))

@@ -2,7 +2,7 @@
 /// \file controller.hpp
 /// The safety-critical controller of paper sec. 5: the outer-loop QP (eq. 22, MATH.md 6) with
 /// hard thrust-limit rows (eq. 16 -> 18) and soft collision HOCBF rows (eq. 13-14, 19-21,
-/// MATH.md 5), followed by the DOB inner loop (eq. 15, dob.hpp).
+/// MATH.md 5; hard with SafetySettings::barrier_hard), followed by the DOB inner loop (eq. 15, dob.hpp).
 ///
 /// One step, from the measured q, q_dot, theta, theta_dot, the planner targets q_t, theta_t
 /// (eq. 11) and the obstacle poses, is a short script over named phases (controller.cpp):
@@ -137,6 +137,11 @@ using Vec9 = Eigen::Matrix<double, 9, 1>;
 struct SafetySettings {
   bool barrier_enabled = true;     ///< false: no HOCBF rows (proxies still evaluated for info)
   bool skip_far_pairs = true;      ///< skip pairs beyond d_skip (see file comment)
+  /// Hard HOCBF rows (eq. 21 as printed: a constraint of eq. 22, no slack). When the thrust rows
+  /// and the barrier rows exclude each other the QP reports Infeasible and the step falls back to
+  /// the thrust-only QP (ControlInfo status Infeasible, source ThrustOnlyQp: the barrier is lost
+  /// for that step). false (default): soft rows with the slack penalties below (MATH.md 6).
+  bool barrier_hard = false;
   double slack_l1 = 1e4;           ///< l1 penalty of a normalized HOCBF slack [cost / (x units)]
   double slack_l2 = 1e5;           ///< l2 penalty of a normalized HOCBF slack [cost / (x units)^2]
   int proxy_iterations = 1;        ///< Newton iterations of a warm-started proxy (tracks the moving minimizer) [-]
@@ -224,7 +229,7 @@ struct SafetySettings {
   bool arm_weight_feedforward = true;
 };
 #define SQAM_SAFETY_FIELDS(X)                                                                  \
-  X(barrier_enabled) X(skip_far_pairs) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
+  X(barrier_enabled) X(skip_far_pairs) X(barrier_hard) X(slack_l1) X(slack_l2) X(proxy_iterations)             \
   X(proxy_cold_iterations) X(proxy_cold_budget) X(proxy_refresh_period) X(qp_max_iterations) X(skip_horizon_factor) X(skip_accel_max) X(skip_h_keep) X(disturbance_bound) \
   X(disturbance_rate_trans) X(disturbance_range_trans) X(dob_initial_error_trans) X(disturbance_rate_rot)        \
   X(disturbance_range_rot) X(dob_initial_error_rot) X(ref_speed_max) X(ref_rate_max) X(tilt_max) X(attitude_rate_band) X(altitude_rate_band) \

@@ -11,6 +11,19 @@
 ///   W_tgt   = 1/2 (u - z_EEF)^T K_tgt (u - z_EEF)   (heading error wrapped to (-pi, pi])
 ///   W_post  = 1/2 k_post (theta1^2 + theta3^2)      (regularization, MATH.md 7)
 ///
+/// The paper's W_px (`paper_potential`, sec. 3.4 (1)): W_px = sum 1/2 k(d_ij - d') |p_i - p_j|^2
+/// with d_ij = F_j(^j p_i) (eq. 3 of obstacle j at the robot proxy, dimensionless): d' (`margin`)
+/// and d0 are then read in F's units, with the numbers as given (Table 2's d0 = 1.0 mm -> 1e-3;
+/// the paper gives d' no value: the same number as the metric margin). p_j is the obstacle-side
+/// proxy itself (no margin shift): inside the band 0 < F < d' the spring pulls p_i towards the
+/// obstacle's surface and the wall is k'(e) at F = d'. The proxies are the closest points as
+/// below, or (`proxy_flow`) follow eq. 10c: dGamma/ds = -alpha d_gamma W, one (gamma_i, gamma_j)
+/// per pair on the signed-power parameterization of eq. 4 (2D), initialized at the closest
+/// points of every pair at the start of run() and integrated after each step of eq. 10b with z
+/// held (explicit Euler sub-steps that move no proxy point more than proxy_point_step and do not
+/// raise the pair's W, halving up to 8 times, at most proxy_substeps per pair and step). With the flow, d_ij for the step control and min_distance
+/// is sign(F_j(p_i)) |p_i - p_j| [m].
+///
 /// Proxies (the alpha -> infinity limit of eq. 10c): every (robot SQ i, obstacle j) pair keeps
 /// its proxies at the warm-started 2D closest points of the two SQs at every evaluation. d_ij
 /// is the signed metric distance (closest_points: negative = radial penetration), n the unit
@@ -22,7 +35,10 @@
 ///
 /// Culling: a pair whose bounding-circle lower bound on e exceeds `cull_distance` has
 /// k = k_min to relative 1e-40 and contributes at most 1/2 k_min |delta|^2 (~1e-7 J); it is
-/// skipped (not evaluated) by both this class and the numpy reference.
+/// skipped (not evaluated) by both this class and the numpy reference. With paper_potential the
+/// bound on e is in F's units: every point of robot SQ i is at least lb (the bounding circles'
+/// gap) from obstacle j, so F_j >= (1 + lb / rho_j)^(2 / eps_j) - 1 (rho_j the bounding radius;
+/// the gauge G^(eps/2) is homogeneous of degree 1, docs/controller.md "Pair skipping").
 ///
 /// Integration of eq. 10a-b: s in [0, 1] by arc-length fraction of the via-point polyline;
 /// explicit Euler steps with step control (see LocalPlannerSettings), then a settling phase at
@@ -62,10 +78,19 @@ struct LocalPlannerSettings {
   int settle_max_steps = 400;          ///< settling-phase step cap [-]
   double settle_tolerance = 1e-4;      ///< settling stops when |d_z W| <= this [N, N m]
   int max_halvings = 12;               ///< step-control halvings per step (penetration / size) [-]
+  /// W_px as the paper writes it (file comment): d_ij = F_j(^j p_i), margin and d0 in F's units.
+  /// false (default): the metric form above (docs/planner.md "Potential").
+  bool paper_potential = false;
+  /// Proxies by eq. 10c (needs paper_potential) instead of re-solved closest points [-].
+  bool proxy_flow = false;
+  double alpha = 20.0;                 ///< proxy flow gain of eq. 10c [-] (Table 2: planner.alpha)
+  double proxy_point_step = 2e-3;      ///< eq. 10c sub-step: largest motion of a proxy point [m]
+  int proxy_substeps = 64;             ///< eq. 10c sub-steps per pair and integration step at most [-]
 };
 #define SQAM_LOCAL_PLANNER_FIELDS(X)                                                                  \
   X(d0) X(k_min) X(k_max) X(K_tgt) X(margin) X(k_post) X(eta) X(mu_min) X(cull_distance) X(max_point_step) \
-  X(settle_max_steps) X(settle_tolerance) X(max_halvings)
+  X(settle_max_steps) X(settle_tolerance) X(max_halvings) X(paper_potential) X(proxy_flow) X(alpha)           \
+  X(proxy_point_step) X(proxy_substeps)
 
 /// Checks every field (finite where a number, in range); the field is named as config/am.yaml
 /// spells it ("planner.d0", "local_planner.margin"). Called by PlanarPlanner::init.
@@ -79,6 +104,9 @@ struct ProxyPair {
   Vec2 p_obstacle = Vec2::Zero();  ///< p_j = p_i + d n, world [m]
   Vec2 normal = Vec2::Zero();      ///< n, unit, from p_i towards the obstacle [-]
   Vec2 r_local = Vec2::Zero();     ///< p_i in its robot frame (body / link 1 / link 2 joint frame) [m]
+  double gamma_robot = 0.0;        ///< proxy_flow: gamma_i of eq. 4 on robot SQ i [rad]
+  double gamma_obstacle = 0.0;     ///< proxy_flow: gamma_j on obstacle j [rad]
+  bool gamma_valid = false;        ///< proxy_flow: gammas initialized (run(), or the first evaluation)
   ProximityWarmStart<2> warm;
 };
 
@@ -102,6 +130,8 @@ struct LocalPlanInfo {
   int levenberg = 0;          ///< evaluations that needed the Levenberg shift [-]
   double final_gradient = 0.0;  ///< |d_z W| at the end [N, N m]
   double min_distance = 0.0;  ///< smallest signed proxy distance seen [m]
+  int proxy_substeps = 0;     ///< proxy_flow: eq. 10c sub-steps taken, all pairs [-]
+  int proxy_capped = 0;       ///< proxy_flow: pair steps cut short by proxy_substeps [-]
 };
 
 class PlanarPlanner {
@@ -121,6 +151,11 @@ class PlanarPlanner {
   void evaluate(const Vec5& z, const Vec3& u, int order, PotentialEval& out) noexcept;
   /// Evaluate at (z, u) with the proxies frozen as they are (no proximity update).
   void evaluate_frozen(const Vec5& z, const Vec3& u, int order, PotentialEval& out) const noexcept;
+  /// proxy_flow: integrate eq. 10c over ds at z held (sub-steps as in the file comment), then
+  /// place the proxies at z. Returns the sub-steps taken; `capped` counts pairs cut short.
+  int flow_proxies(const Vec5& z, double ds, int& capped) noexcept;
+  /// proxy_flow: (re)initialize every pair's gammas at the closest points at z (run() does it at z0).
+  void init_proxies(const Vec5& z) noexcept;
 
   /// Integrate eq. 10a-b through the via points u_via (n x 3, row-major) at path parameters
   /// s_via (increasing, s_via[0] = 0, s_via[n-1] = 1) from z0, then settle. Writes up to
@@ -130,10 +165,15 @@ class PlanarPlanner {
 
  private:
   void update_proxies(const Vec5& z) noexcept;
+  bool culled(double lb, int j) const noexcept;  // the pair's contribution is below k_min's (file comment)
+  void place_flow_proxy(ProxyPair& pp, int i, int j, const Pose2& P_i, const Vec2& joint, const Mat2& R_f) const noexcept;
+  double flow_energy(int i, int j, const Pose2& P_i, double gi, double gj) const noexcept;  // W_ij at (gamma_i, gamma_j)
   void accumulate(const Vec5& z, const Vec3& u, int order, PotentialEval& out) const noexcept;
   /// Newton-type direction: solve (H + mu I) v = rhs with the Levenberg shift.
   bool solve(const Mat5& H, const Vec5& rhs, Vec5& v) noexcept;
   double point_motion_bound(const Vec5& dz) const noexcept;
+  /// One step of the settling phase at the final u; false when it stops (no descent step).
+  bool settle_step(Vec5& z, const Vec3& uf, PotentialEval& ev, LocalPlanInfo& info) noexcept;
 
   AerialManipulator am_;
   LocalPlannerSettings s_;

@@ -70,7 +70,8 @@ def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
         check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
         eef_every: int = 5, disturbance: dict | None = None, timing: str | None = None,
-        envelope: dict | None = None, refuse_blocked: bool = False) -> MissionResult:
+        envelope: dict | None = None, refuse_blocked: bool = False, variant: str = "default",
+        revert=()) -> MissionResult:
     """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
 
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
@@ -88,17 +89,21 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     (:func:`sqam_tools.envelope.barrier_preflight`) finds a passage where the robust standoff
     cannot be kept on both sides under this envelope (default False: fly with the warning; the
     soft rows relax there, the governor and the supervisor handle a vehicle held off its plan).
+    variant: 'default' or 'paper' (the published method as written, :mod:`sqam_tools.variant`);
+    revert: deviation keys (:data:`sqam_tools.variant.KEYS`) reverted on top of it. The variant's
+    settings apply under the caller's (`safety` and `mission` keys win, an explicit `timing` wins).
 
     The phases, in order: :func:`_prepare_run` (plan, targets, plant, barrier settings),
     :func:`_preflight_run` (the pre-flight checks), :func:`_fly_run` (the closed loop in one C++
     call), :func:`_check_run` (the independent clearance check) and :func:`summary.summarize_run`.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    opts = mission_options(mission)
+    vr = _variant_run(variant, revert)
+    opts = mission_options(_merged_mission(vr, mission))
     if not np.isfinite(settle) or settle < 0:
         raise ValueError(f"settle = {settle!r}: expected a finite number >= 0 [s]")
     say = progress or (lambda msg: None)
-    r = _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say)
+    r = _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, vr=vr)
     _preflight_run(r, refuse_blocked, say)
     _fly_run(r, use_dob, say)
     _check_run(r, check_every, eef_every)
@@ -128,15 +133,16 @@ class PreflightResult:
 
 def preflight(scenario, settle: float = 5.0, safety: dict | None = None, mission: dict | MissionOptions | None = None,
               timing: str | None = None, envelope: dict | None = None, plan=None,
-              thrust: bool = True) -> PreflightResult:
+              thrust: bool = True, variant: str = "default", revert=()) -> PreflightResult:
     """The checks :func:`run` makes before it flies, without flying: plan `scenario` (or take
     `plan`, a planner.Plan of it), time the mission's targets and check them against the
     barrier's robust standoff under `envelope` (plant terms, as in :func:`run`; default: the
     scenario's ``simulation:`` block). The arguments are :func:`run`'s; ``thrust=False`` skips the
     thrust-authority check (``thrust`` is then None)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    r = _prepare_run(sc, mission_options(mission), settle, safety, 1, None, timing, envelope, lambda msg: None,
-                     plan=plan)
+    vr = _variant_run(variant, revert)
+    r = _prepare_run(sc, mission_options(_merged_mission(vr, mission)), settle, safety, 1, None, timing, envelope,
+                     lambda msg: None, plan=plan, vr=vr)
     _preflight_run(r, False, lambda msg: None, thrust=thrust)
     return PreflightResult(r.plan, r.targets, r.pre, r.pre_b)
 
@@ -155,6 +161,7 @@ class _Run:
     plant: dict                # the plant's Scenario fields
     safety: dict               # SafetySettings fields of the flight
     env_info: dict             # the barrier envelope (barrier_safety)
+    vr: dict = None            # the variant's run options (sqam_tools.variant.run_options, + variant, reverted)
     pre: object = None         # envelope.Preflight
     pre_b: object = None       # envelope.BarrierPreflight, None without the HOCBF rows
     log: dict | None = None
@@ -171,26 +178,47 @@ class _Run:
         return self.targets.phases
 
 
-def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, plan=None) -> _Run:
+def _variant_run(variant: str, revert) -> dict:
+    """The run options of a variant (sqam_tools.variant.run_options) with its name and reverted keys."""
+    from .. import variant as variants
+
+    out = variants.run_options(variant, revert)
+    out.update(variant=variant, reverted=variants.reverted(variant, revert))
+    return out
+
+
+def _merged_mission(vr: dict, mission):
+    """The variant's mission options under the caller's (a dict or MissionOptions)."""
+    if isinstance(mission, MissionOptions) or not vr["mission"]:
+        return mission
+    return {**vr["mission"], **(mission or {})}
+
+
+def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, plan=None, vr=None) -> _Run:
     """Plan the scene (unless `plan` is given), time the mission's targets, and size the barrier
-    for the plant."""
+    for the plant (`vr`: the variant's run options, :func:`_variant_run`; None: the default)."""
     from ..planner import plan as make_plan
 
-    say(f"planning {sc.name} ...")
-    p = make_plan(sc) if plan is None else plan
+    vr = vr or _variant_run("default", ())
+    say(f"planning {sc.name} ..." + (f" (variant {vr['variant']}, reverted: {', '.join(vr['reverted'])})"
+                                     if vr["reverted"] else ""))
+    p = make_plan(sc, **vr["plan"]) if plan is None else plan
     am = AerialManipulator(sc.robot)
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
-    timing = sc.timing if timing is None else timing
+    timing = (vr["timing"] or sc.timing) if timing is None else timing
     tg = mission_targets(p, sc, opts, dt, settle, timing, am)
     obstacles = [(o.sq3(), o.pose3()) for o in sc.obstacles]
-    # the controller's (and its pre-flight model's) view: long thin SQs as pieces (barrier_obstacles)
-    ctrl_obstacles = barrier_obstacles(sc, float(am.config["barrier"]["obstacle_max_aspect"]))
+    # the controller's (and its pre-flight model's) view: long thin SQs as pieces (barrier_obstacles),
+    # or the scene's own SQs (the paper: one row per pair of the scene)
+    aspect = float(am.config["barrier"]["obstacle_max_aspect"]) if vr["barrier_pieces"] else math.inf
+    ctrl_obstacles = barrier_obstacles(sc, aspect)
     plant = {**plant_scenario(sc, seed), **(disturbance or {})}
+    safety = {**vr["safety"], **(safety or {})} if vr["safety"] else safety
     safety, env_info = barrier_safety(am, plant if envelope is None else envelope, safety)
     # the targets are a timed trajectory: held off it by more than this, the controller stops ('blocked')
     if not math.isfinite(am.config["safety"]["loc_target_error"]):  # am.yaml's safety: sets none
         safety.setdefault("loc_target_error", LOC_TARGET_ERROR_M)
-    return _Run(sc, opts, p, am, dt, tg, obstacles, ctrl_obstacles, plant, safety, env_info)
+    return _Run(sc, opts, p, am, dt, tg, obstacles, ctrl_obstacles, plant, safety, env_info, vr=vr)
 
 
 def _preflight_run(r: _Run, refuse_blocked: bool, say, thrust: bool = True) -> None:
@@ -217,10 +245,13 @@ def _fly_run(r: _Run, use_dob: bool, say) -> None:
     say(f"flying {duration:.0f} s of closed loop at {1 / dt:.0f} Hz in one C++ call ...")
     t0 = time.perf_counter()
     # feed-forward (issue 13 item 3): the targets' analytic rates and accelerations from the timing
+    # (none: eq. 22 and eq. 15 as printed, the paper's)
+    ff = r.vr is None or r.vr["feedforward"]
     r.log = simulate_controlled(r.am, duration=duration, q_t=tg.q, theta_t=tg.theta, obstacles=r.ctrl_obstacles,
                                 scenario=r.plant, safety=r.safety, use_dob=use_dob,
-                                q_dot_t=tg.q_dot, q_ddot_t=tg.q_ddot, theta_dot_t=tg.theta_dot,
-                                theta_ddot_t=tg.theta_ddot, dob_warm_start=opts.dob_start == "converged",
+                                q_dot_t=tg.q_dot if ff else None, q_ddot_t=tg.q_ddot if ff else None,
+                                theta_dot_t=tg.theta_dot if ff else None,
+                                theta_ddot_t=tg.theta_ddot if ff else None, dob_warm_start=opts.dob_start == "converged",
                                 governor=(opts.governor_full_m, opts.governor_stop_m, opts.governor_extra_s)
                                 if opts.governor else None)
     r.sim_wall = time.perf_counter() - t0

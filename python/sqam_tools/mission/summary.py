@@ -102,6 +102,9 @@ class MissionSummary(Mapping):
     preflight: Preflight              # thrust authority against the plant's disturbances (envelope.preflight)
     preflight_barrier: BarrierPreflight | None  # the barrier's standoff along the targets (None: HOCBF off)
     statuses_seen: tuple              # controller Status names logged (sorted)
+    fallback_steps: int               # steps whose full QP failed (iteration_limit / infeasible: thrust-only QP or hover)
+    variant: str                      # 'default' or 'paper' (sqam_tools.variant)
+    reverted: tuple                   # deviation keys reverted (sqam_tools.variant.KEYS; all of them: 'paper')
     phases: list                      # [{'name', 't0', 't1'}] of the timed mission [s]
     controller_step_ns: StepTimes     # [ns]
     simulated_s: float                # [s] flight duration
@@ -189,7 +192,9 @@ def summarize_run(r, seed: int, use_dob: bool, disturbance, check_every: int) ->
     T = np.asarray(log["T"])
     q_t = np.asarray(log["q_t"])  # the targets as flown (at the governor's time)
     track = np.linalg.norm(q[:, :3] - q_t[:, :3], axis=1)
-    statuses = sorted({str(_core.Status(int(v))) for v in np.unique(np.asarray(log["status"]))})
+    st_log = np.asarray(log["status"]).astype(int)
+    statuses = sorted({str(_core.Status(int(v))) for v in np.unique(st_log)})
+    failed = np.isin(st_log, [int(_core.Status.iteration_limit), int(_core.Status.infeasible)])
     vehicle = r.am.config["vehicle"]
     limits = (float(vehicle["thrust_min"]), float(vehicle["thrust_max"]))
     home = q_t[-1, :3]
@@ -238,6 +243,9 @@ def summarize_run(r, seed: int, use_dob: bool, disturbance, check_every: int) ->
         preflight=r.pre,
         preflight_barrier=r.pre_b,
         statuses_seen=tuple(statuses),
+        fallback_steps=int(np.count_nonzero(failed)),
+        variant=str((r.vr or {}).get("variant", "default")),
+        reverted=tuple((r.vr or {}).get("reverted", ())),
         phases=r.phases,
         controller_step_ns=StepTimes.of(np.asarray(log["timing_ns"])[:, -1]),
         simulated_s=float(len(log["t"]) * dt),

@@ -50,12 +50,12 @@ class ViaOptions:
 
 
 def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
-    """The C++ LocalPlannerSettings of a validated config: Table 2's d0, k_min, k_max, K_tgt from
+    """The C++ LocalPlannerSettings of a validated config: Table 2's d0, k_min, k_max, K_tgt, alpha from
     its ``planner:`` section, the rest from ``local_planner:`` (C++ defaults where the YAML is
     silent, sqam_tools.config.STRUCT_SECTIONS), then `overrides`."""
     p = cfg["planner"]
     st = _core.LocalPlannerSettings()
-    st.d0, st.k_min, st.k_max = p["d0"], p["k_min"], p["k_max"]
+    st.d0, st.k_min, st.k_max, st.alpha = p["d0"], p["k_min"], p["k_max"], p["alpha"]
     st.K_tgt = np.asarray(p["K_tgt"], float)
     for k, v in {**cfg.get("local_planner", {}), **overrides}.items():
         if k not in _core.LocalPlannerSettings._fields:

@@ -267,12 +267,13 @@ class _Attempt:
         return (0, -self.end_error, 0.0)
 
 
-def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok):
-    """The global route (body-aware Dijkstra on the Voronoi graph, global_options `opts`), its
+def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok, body_aware=True):
+    """The global route (body-aware Dijkstra on the Voronoi graph, global_options `opts`; with
+    body_aware False the paper's search, Euclidean weights on the Voronoi boundaries), its
     straight approach and the via points of eq. 10a."""
     cost = body_path_cost(cfg, obst_shapes, obst_poses, **opts)
     try:
-        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost)
+        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost if body_aware else None)
     except ValueError as exc:
         raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
                          f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
@@ -284,7 +285,8 @@ def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok):
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
          adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
-         flight_level: FlightLevel = FlightLevel()) -> Plan:
+         flight_level: FlightLevel = FlightLevel(), body_aware: bool = True, route_selection: bool = True,
+         variant: str = "default", revert=()) -> Plan:
     """Plan a scenario (bundled name, path, dict or Scenario).
 
     local_planner: the integration of eq. 10a-b, a callable with :func:`~.local.run_local`'s
@@ -294,7 +296,17 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     adaptive_margin: d' from the target clearance (:class:`AdaptiveMargin`); None, or an explicit
     ``settings={"margin": ...}``, keeps a fixed d'. flight_level: the robot's vertical band
     (:class:`FlightLevel`); the planner sees each obstacle's largest section inside it.
+    body_aware: False searches the Voronoi graph with Euclidean weights (sec. 3.2 as printed)
+    instead of the body-aware cost; route_selection: False keeps the first route (no second
+    candidate, no repair).
+
+    variant: 'default' or 'paper' (the published method, :mod:`sqam_tools.variant`); revert:
+    deviation keys of :data:`sqam_tools.variant.DEVIATIONS` reverted on top of it. Their options
+    apply where the caller leaves the argument at its default (``settings`` are merged, the
+    caller's keys winning).
     """
+    reverted, settings, via, adaptive_margin, body_aware, route_selection = _variant_options(
+        variant, revert, settings, via, adaptive_margin, body_aware, route_selection)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
@@ -304,7 +316,10 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     st = local_settings(cfg, **(settings or {}))
 
     t0, c0 = time.perf_counter(), time.thread_time()
-    planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
+    # The checks below evaluate the planner at unrelated states: with eq. 10c's flowing proxies
+    # (state of the run) they use the closest points instead.
+    planner = _core.PlanarPlanner(am.core, local_settings(cfg, **{**(settings or {}), "proxy_flow": False}),
+                                  obst_shapes, obst_poses)
 
     def groups():
         return build_voronoi(obst, obst_poses, sc.workspace, geometry).groups
@@ -316,6 +331,8 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     c_t = target_clearance(chk, z_reach)
     if adaptive_margin is not None and "margin" not in (settings or {}):
         st = local_settings(cfg, **{**(settings or {}), "margin": adaptive_margin.margin(c_t, cfg["local_planner"]["margin"])})
+        planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
+    elif st.proxy_flow:
         planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
     t_check = time.perf_counter()
     diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
@@ -333,7 +350,8 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     def attempt(opts):
         """One global route (global_options `opts`) and the local planner along it."""
         ta = time.perf_counter()
-        path, approach, u_via, s_via = _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok)
+        path, approach, u_via, s_via = _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok,
+                                              body_aware)
         tb = time.perf_counter()
         s, z, u, info = (local_planner or run_local)(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, st,
                                                      planner)
@@ -351,20 +369,52 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     base = dict(global_options or {})
     best = attempt(base)
     tries = 1
-    if not best.clear and base.get("attach_reach", 1.0) > 0.0:
+    if route_selection and body_aware and not best.clear and base.get("attach_reach", 1.0) > 0.0:
         best = max(best, attempt({**base, "attach_reach": 0.0}), key=_Attempt.rank)
         tries += 1
-    for _ in range(ROUTE_REPAIRS):
+    for _ in range(ROUTE_REPAIRS if route_selection and body_aware else 0):
         if best.ok or best.end_error <= ROUTE_REPAIR_RADIUS:
             break
         stall = (float(best.end[0]), float(best.end[1]), ROUTE_REPAIR_RADIUS)
         best = max(best, attempt({**best.opts, "avoid": [*best.opts.get("avoid", ()), stall]}), key=_Attempt.rank)
         tries += 1
-    path, approach, u_via, s_via, s, z, u, info = (best.path, best.approach, best.u_via, best.s_via, best.s, best.z,
-                                                   best.u, best.info)
     t_global = t_check + spent[0]
     t_local = t_global + spent[1]
-    c_local = time.thread_time()
+    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
+              "planning_s": t_local - t0, "planning_cpu_s": time.thread_time() - c0}
+    info = {"margin_m": float(st.margin), "route_tries": tries, "target_clearance_m": c_t, "flight_band_m": po.band,
+            "obstacles_in_plane": po.names, "obstacles_out_of_plane": po.dropped,
+            "groups": tuple(tuple(po.names[k] for k in g) for g in diagram.groups), "variant": variant,
+            "reverted": reverted}
+    p = _finish_plan(sc, best, geom, settle_fraction, timing, info, body_shapes, obst_poses, obst_shapes)
+    if compute_metrics:
+        p.metrics = metrics.compute(
+            p.s, p.eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
+            obst_shapes, sc.target, timing["planning_s"], sc.duration)
+    return p
+
+
+def _variant_options(variant, revert, settings, via, adaptive_margin, body_aware, route_selection):
+    """plan()'s arguments with a variant's options (sqam_tools.variant) where the caller left the
+    defaults; returns (reverted keys, settings, via, adaptive_margin, body_aware, route_selection)."""
+    from .. import variant as variants
+
+    reverted = variants.reverted(variant, revert)
+    if reverted:
+        vo = variants.plan_options(variant, revert)
+        settings = {**vo.get("settings", {}), **(settings or {})}
+        via = via or vo.get("via")
+        if "adaptive_margin" in vo:
+            adaptive_margin = None
+        body_aware = body_aware and vo.get("body_aware", True)
+        route_selection = route_selection and vo.get("route_selection", True)
+    return reverted, settings, via, adaptive_margin, body_aware, route_selection
+
+
+def _finish_plan(sc, best, geom, settle_fraction, timing, extra_info, body_shapes, obst_poses, obst_shapes) -> Plan:
+    """The Plan of the winning attempt: settling samples spread over the last `settle_fraction` of s."""
+    path, approach, u_via, s_via, s, z, u, info = (best.path, best.approach, best.u_via, best.s_via, best.s, best.z,
+                                                   best.u, best.info)
 
     # The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
     # s, uniformly, so the controller's targets move continuously into the settled state; the
@@ -381,23 +431,10 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     z_out, u_out = z, u
     eef = geom.eef_many(z_out)
     poses = geom.sq_poses_many(z_out)
-    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
-              "planning_s": t_local - t0, "planning_cpu_s": c_local - c0}
     info = dict(info)
     info["settle_shift_m"] = settle_shift
-    info["margin_m"] = float(st.margin)
     info["straight_approach"] = bool(approach)
     info["route_options"] = {k: v for k, v in best.opts.items() if k in ("attach_reach", "avoid")}
-    info["route_tries"] = tries
-    info["target_clearance_m"] = c_t
-    info["flight_band_m"] = po.band
-    info["obstacles_in_plane"] = po.names
-    info["obstacles_out_of_plane"] = po.dropped
-    info["groups"] = tuple(tuple(po.names[k] for k in g) for g in diagram.groups)
-    p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
-             timing, altitude=sc.altitude, duration=sc.duration)
-    if compute_metrics:
-        p.metrics = metrics.compute(
-            s_out, eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
-            obst_shapes, sc.target, timing["planning_s"], sc.duration)
-    return p
+    info.update(extra_info)
+    return Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
+                timing, altitude=sc.altitude, duration=sc.duration)

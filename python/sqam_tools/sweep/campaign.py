@@ -62,9 +62,11 @@ def execute(jobs: list[dict], on_row: Callable[[dict], None], workers: int | Non
 
 def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: int | None = None,
           scheduler: str | None = None, resume: bool = False, duration: float | None = None,
-          settle: float | None = None, check_every: int = 20, progress=None, timing: str | None = None) -> dict:
+          settle: float | None = None, check_every: int = 20, progress=None, timing: str | None = None,
+          variant: str = "default") -> dict:
     """Run (or resume) a campaign of `runs` runs; rows go to out_dir/runs.csv; returns the summary.
-    timing: 'feasible' or 'paper' for every run (None: the scenario's)."""
+    timing: 'feasible' or 'paper' for every run (None: the scenario's); variant: 'default' or
+    'paper' for every run (sqam_tools.variant)."""
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ValueError(f"--runs = {runs!r} must be a positive integer")
     raw, rng_cfg, name = prepare(scenario, ranges)
@@ -74,15 +76,15 @@ def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: in
     meta_path = out / "sweep.json"
     meta = {"scenario": str(scenario), "scenario_name": name, "seed0": int(seed0), "ranges": rng_cfg,
             "duration_override": duration, "settle_override": settle, "check_every": int(check_every),
-            "timing_override": timing}
+            "timing_override": timing, "variant": variant}
     if csv_path.exists() and csv_path.stat().st_size > 0:
         if not resume:
             raise ValueError(f"{csv_path} exists: pass --resume to continue that sweep, or another --out")
         if meta_path.exists():
             old = json.loads(meta_path.read_text())
             for k in ("scenario_name", "seed0", "ranges", "duration_override", "settle_override", "check_every",
-                      "timing_override"):
-                if old.get(k) != json.loads(json.dumps(meta[k])):
+                      "timing_override", "variant"):
+                if old.get(k, "default" if k == "variant" else None) != json.loads(json.dumps(meta[k])):
                     raise ValueError(f"--resume: {k} = {meta[k]!r} differs from the interrupted sweep's "
                                      f"{old.get(k)!r} ({meta_path})")
     meta_path.write_text(json.dumps(meta, indent=1))
@@ -103,12 +105,13 @@ def sweep(scenario, runs: int, out_dir, seed0: int = 0, ranges=None, workers: in
                 f"{', safe' if row.get('safe') else ''}; eta {el / k * (len(todo) - k):.0f} s)")
 
     try:
-        execute(jobs_for(raw, rng_cfg, seed0, todo, duration, settle, check_every, timing), on_row, workers, scheduler)
+        execute(jobs_for(raw, rng_cfg, seed0, todo, duration, settle, check_every, timing, variant=variant), on_row,
+                workers, scheduler)
     finally:
         writer.close()
     rows = [r for r in read_rows(csv_path) if r["run"] < runs]
-    summary = summarize(rows, replay=replay_command(scenario, seed0, ranges, duration, settle, check_every, timing),
-                        expected_runs=runs)
+    summary = summarize(rows, replay=replay_command(scenario, seed0, ranges, duration, settle, check_every, timing,
+                                                    variant), expected_runs=runs)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     plot(rows, out / "histograms.png", title=f"sqam sweep {name}: {len(rows)} runs")
     return summary
@@ -127,7 +130,8 @@ def summarize_dir(out_dir, runs: int | None = None) -> dict:
         rows = [r for r in rows if r["run"] < runs]
     rows.sort(key=lambda r: r["run"])
     cmd = replay_command(meta["scenario"], meta["seed0"], None, meta.get("duration_override"),
-                         meta.get("settle_override"), meta.get("check_every", 20), meta.get("timing_override"))
+                         meta.get("settle_override"), meta.get("check_every", 20), meta.get("timing_override"),
+                         meta.get("variant", "default"))
     doc = summarize(rows, replay=cmd, expected_runs=runs)
     done = {r["run"] for r in rows}
     doc["complete_prefix"] = next(i for i in range(len(done) + 1) if i not in done)  # runs 0..k-1 all present
@@ -136,7 +140,8 @@ def summarize_dir(out_dir, runs: int | None = None) -> dict:
     return doc
 
 
-def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, check_every=20, timing=None) -> str:
+def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, check_every=20, timing=None,
+                   variant: str = "default") -> str:
     parts = ["sqam", "sweep", str(scenario), "--seed0", str(int(seed0))]
     if ranges is not None and not isinstance(ranges, dict):
         parts += ["--ranges", str(ranges)]
@@ -148,11 +153,13 @@ def replay_command(scenario, seed0, ranges=None, duration=None, settle=None, che
         parts += ["--check-every", str(int(check_every))]
     if timing is not None:
         parts += ["--timing", str(timing)]
+    if variant != "default":
+        parts += ["--variant", str(variant)]
     return " ".join(shlex.quote(p) for p in parts) + " --only {index}"
 
 
 def replay(scenario, index: int, seed0: int = 0, ranges=None, duration=None, settle=None, check_every=20,
-           timing=None) -> dict:
+           timing=None, variant: str = "default") -> dict:
     """The row of run `index` of a sweep, flown alone."""
     raw, rng_cfg, _ = prepare(scenario, ranges)
-    return run_one(jobs_for(raw, rng_cfg, seed0, [index], duration, settle, check_every, timing)[0])
+    return run_one(jobs_for(raw, rng_cfg, seed0, [index], duration, settle, check_every, timing, variant=variant)[0])

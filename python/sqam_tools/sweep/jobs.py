@@ -53,13 +53,17 @@ def prepare(scenario: str | os.PathLike, ranges: str | os.PathLike | dict | None
 
 
 def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_every=20, timing=None,
-             safety=None) -> list[dict]:
+             safety=None, variant: str = "default") -> list[dict]:
     """One job per run index; timing: 'feasible' / 'paper' for every run (None: the scenario's);
-    safety: _core.SafetySettings overrides for every run (None: defaults)."""
+    safety: _core.SafetySettings overrides for every run (None: defaults); variant: 'default' or
+    'paper' (sqam_tools.variant) for every run."""
+    from ..variant import reverted
+
+    reverted(variant)  # validated before any run
     return [dict(scenario=raw, ranges=ranges, seed0=int(seed0), index=int(i), duration=duration, timing=timing,
                  settle=float(ranges["run"]["settle"] if settle is None else settle),
                  success_tolerance=ranges["run"]["success_tolerance"], check_every=int(check_every),
-                 safety=dict(safety) if safety else None)
+                 safety=dict(safety) if safety else None, variant=variant)
             for i in indices]
 
 
@@ -98,7 +102,8 @@ def run_kwargs(job: dict, params: dict) -> dict:
     """mission.run's keyword arguments (besides the scenario) for a job and its draws."""
     return dict(settle=float(job["settle"]), seed=params["noise_seed"], progress=None,
                 check_every=int(job.get("check_every", 20)), safety=job.get("safety"),
-                envelope=campaign_envelope(job["ranges"]), refuse_blocked=bool(job.get("refuse_blocked", False)))
+                envelope=campaign_envelope(job["ranges"]), refuse_blocked=bool(job.get("refuse_blocked", False)),
+                variant=job.get("variant", "default"))
 
 
 def campaign_envelope(ranges: dict) -> dict:
