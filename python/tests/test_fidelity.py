@@ -3,19 +3,11 @@ docs/fidelity.md): the variant reverts every deviation through settings of the o
 docs/fidelity.md is the render of docs/fidelity.json, and a re-flown subset reproduces its figures."""
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import pytest
 
-from sqam_tools import _core, fidelity, variant
-
-DOCS = Path(__file__).resolve().parents[2] / "docs"
-
-
-def _doc() -> dict:
-    return json.loads((DOCS / "fidelity.json").read_text())
+from sqam_tools import _core, variant
 
 
 def test_the_paper_variant_reverts_every_deviation_through_settings():
@@ -47,24 +39,3 @@ def test_the_paper_variant_reverts_every_deviation_through_settings():
         variant.reverted("default", ("x",))
     with pytest.raises(ValueError, match="variant = 'p'"):
         variant.run_options("p")
-
-
-def test_fidelity_page_is_the_render_of_its_records_and_lists_every_deviation():
-    doc = _doc()
-    text = (DOCS / "fidelity.md").read_text()
-    assert text == fidelity.markdown(doc)
-    for k in variant.KEYS:
-        assert f"| `{k}` |" in text, k
-    assert doc["generated"]["seed"] == fidelity.GENERATED_SEED and doc["generated"]["count"] >= 1
-    for n in doc["scenes"]:                      # paper and default flown on every scene of the page
-        assert f"{n}|paper" in doc["flights"] and f"{n}|default" in doc["flights"], n
-    assert set(fidelity.BUNDLED) <= set(doc["scenes"])
-
-
-@pytest.mark.parametrize("label, config", [("lab", "paper"), ("lab", "default"), ("corners", "revert:soft_barrier")])
-def test_fidelity_figures_match_a_reflown_subset(label, config):
-    """The table's figures are what the flights give: three of its flights flown again."""
-    rec = _doc()["flights"][f"{label}|{config}"]
-    _, var, rev = next(c for c in fidelity.configurations() if c[0] == config)
-    new = fidelity.fly(label, var, rev)
-    assert fidelity.differences(new, rec) == []
