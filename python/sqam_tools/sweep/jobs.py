@@ -62,7 +62,7 @@ def jobs_for(raw, ranges, seed0, indices, duration=None, settle=None, check_ever
     reverted(variant)  # validated before any run
     return [dict(scenario=raw, ranges=ranges, seed0=int(seed0), index=int(i), duration=duration, timing=timing,
                  settle=float(ranges["run"]["settle"] if settle is None else settle),
-                 success_tolerance=ranges["run"]["success_tolerance"], check_every=int(check_every),
+                 check_every=int(check_every),
                  safety=dict(safety) if safety else None, variant=variant)
             for i in indices]
 
