@@ -69,6 +69,61 @@ std::unique_ptr<PlanarPlanner> make_planner(const AerialManipulator& am, const L
   return pl;
 }
 
+/// The proxy pairs of the planner's last evaluation as numpy arrays (8 x m).
+py::dict pairs_dict(const PlanarPlanner& p) {
+  const int m = p.obstacle_count();
+  py::array_t<bool> active({kNumRobotSQs, m});
+  py::array_t<double> dist({kNumRobotSQs, m}), pr({kNumRobotSQs, m, 2}), pj({kNumRobotSQs, m, 2}),
+      n({kNumRobotSQs, m, 2}), rl({kNumRobotSQs, m, 2}), gr({kNumRobotSQs, m}), go({kNumRobotSQs, m});
+  auto g1 = gr.mutable_unchecked<2>(), g2 = go.mutable_unchecked<2>();
+  auto a = active.mutable_unchecked<2>();
+  auto d = dist.mutable_unchecked<2>();
+  auto o1 = pr.mutable_unchecked<3>(), o2 = pj.mutable_unchecked<3>(), o3 = n.mutable_unchecked<3>(), o4 = rl.mutable_unchecked<3>();
+  for (int i = 0; i < kNumRobotSQs; ++i)
+    for (int j = 0; j < m; ++j) {
+      const ProxyPair& q = p.pair(i, j);
+      a(i, j) = q.active;
+      d(i, j) = q.distance;
+      g1(i, j) = q.gamma_robot;
+      g2(i, j) = q.gamma_obstacle;
+      for (int c = 0; c < 2; ++c) {
+        o1(i, j, c) = q.p_robot[c];
+        o2(i, j, c) = q.p_obstacle[c];
+        o3(i, j, c) = q.normal[c];
+        o4(i, j, c) = q.r_local[c];
+      }
+    }
+  py::dict out;
+  out["active"] = active;
+  out["distance"] = dist;
+  out["p_robot"] = pr;
+  out["p_obstacle"] = pj;
+  out["normal"] = n;
+  out["r_local"] = rl;
+  out["gamma_robot"] = gr;
+  out["gamma_obstacle"] = go;
+  return out;
+}
+
+/// run()'s info as a dict (secs: the wall-clock solve time).
+py::dict info_dict(const LocalPlanInfo& info, double secs) {
+  py::dict d;
+  d["status"] = info.status;
+  d["samples"] = info.samples;
+  d["steps"] = info.steps;
+  d["settle_steps"] = info.settle_steps;
+  d["evaluations"] = info.evaluations;
+  d["halvings"] = info.halvings;
+  d["levenberg"] = info.levenberg;
+  d["final_gradient"] = info.final_gradient;
+  d["min_distance"] = info.min_distance;
+  d["proxy_substeps"] = info.proxy_substeps;
+  d["proxy_capped"] = info.proxy_capped;
+  d["stalled"] = info.stalled;
+  d["solve_time_s"] = secs;
+  return d;
+}
+
 }  // namespace
 
 void bind_planner(py::module_& m) {
@@ -110,40 +165,7 @@ void bind_planner(py::module_& m) {
         return eval_dict(e);
       }, py::arg("z_sys"), py::arg("u"), py::arg("order") = 2, py::arg("update_proxies") = true,
          "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies frozen")
-      .def("pairs", [](const PlanarPlanner& p) {
-        const int m = p.obstacle_count();
-        py::array_t<bool> active({kNumRobotSQs, m});
-        py::array_t<double> dist({kNumRobotSQs, m}), pr({kNumRobotSQs, m, 2}), pj({kNumRobotSQs, m, 2}),
-            n({kNumRobotSQs, m, 2}), rl({kNumRobotSQs, m, 2}), gr({kNumRobotSQs, m}), go({kNumRobotSQs, m});
-        auto g1 = gr.mutable_unchecked<2>(), g2 = go.mutable_unchecked<2>();
-        auto a = active.mutable_unchecked<2>();
-        auto d = dist.mutable_unchecked<2>();
-        auto o1 = pr.mutable_unchecked<3>(), o2 = pj.mutable_unchecked<3>(), o3 = n.mutable_unchecked<3>(), o4 = rl.mutable_unchecked<3>();
-        for (int i = 0; i < kNumRobotSQs; ++i)
-          for (int j = 0; j < m; ++j) {
-            const ProxyPair& q = p.pair(i, j);
-            a(i, j) = q.active;
-            d(i, j) = q.distance;
-            g1(i, j) = q.gamma_robot;
-            g2(i, j) = q.gamma_obstacle;
-            for (int c = 0; c < 2; ++c) {
-              o1(i, j, c) = q.p_robot[c];
-              o2(i, j, c) = q.p_obstacle[c];
-              o3(i, j, c) = q.normal[c];
-              o4(i, j, c) = q.r_local[c];
-            }
-          }
-        py::dict out;
-        out["active"] = active;
-        out["distance"] = dist;
-        out["p_robot"] = pr;
-        out["p_obstacle"] = pj;
-        out["normal"] = n;
-        out["r_local"] = rl;
-        out["gamma_robot"] = gr;
-        out["gamma_obstacle"] = go;
-        return out;
-      }, "the proxy pairs of the last evaluation (8 x m); gamma_*: the proxy parameters of eq. 10c (proxy_flow)")
+      .def("pairs", &pairs_dict, "the proxy pairs of the last evaluation (8 x m); gamma_*: the proxy parameters of eq. 10c (proxy_flow)")
       .def("init_proxies", [](PlanarPlanner& p, const py::handle& z) { p.init_proxies(vecn<5>(z, "z_sys")); },
            py::arg("z_sys"), "proxy_flow: every pair's proxies at its closest points at z (run() does this at z0)")
       .def("flow_proxies", [](PlanarPlanner& p, const py::handle& z, double ds) {
@@ -174,20 +196,7 @@ void bind_planner(py::module_& m) {
         std::copy(s.begin(), s.begin() + k, so.mutable_data());
         std::copy(z.begin(), z.begin() + 5 * k, zo.mutable_data());
         std::copy(u.begin(), u.begin() + 3 * k, uo.mutable_data());
-        py::dict d;
-        d["status"] = info.status;
-        d["samples"] = info.samples;
-        d["steps"] = info.steps;
-        d["settle_steps"] = info.settle_steps;
-        d["evaluations"] = info.evaluations;
-        d["halvings"] = info.halvings;
-        d["levenberg"] = info.levenberg;
-        d["final_gradient"] = info.final_gradient;
-        d["min_distance"] = info.min_distance;
-        d["proxy_substeps"] = info.proxy_substeps;
-        d["proxy_capped"] = info.proxy_capped;
-        d["solve_time_s"] = secs;
-        return py::make_tuple(so, zo, uo, d);
+        return py::make_tuple(so, zo, uo, info_dict(info, secs));
       }, py::arg("z0"), py::arg("u_via"), py::arg("s_via"), py::arg("capacity") = kPlannerMaxSamples,
          "integrate eq. 10a-b through the via points, then settle; returns (s, z, u, info)");
 }

@@ -430,6 +430,70 @@ bool PlanarPlanner::settle_step(Vec5& z, const Vec3& uf, PotentialEval& ev, Loca
   return true;
 }
 
+bool PlanarPlanner::Samples::store(double s_row, const Vec5& z_row, const Vec3& u_row) noexcept {
+  if (count >= capacity) return false;
+  s[count] = s_row;
+  for (int c = 0; c < 5; ++c) z[5 * count + c] = z_row[c];
+  for (int c = 0; c < 3; ++c) u[3 * count + c] = u_row[c];
+  ++count;
+  return true;
+}
+
+Status PlanarPlanner::integrate_segment(Vec5& z, const Vec3& u0, const Vec3& u1, double s0, double ds, Samples& out,
+                                        LocalPlanInfo& info) noexcept {
+  const Vec3 du = (u1 - u0) / ds;  // eq. 10a
+  const double h_max = 1.0 / s_.eta;  // eta h <= 1: the correction never overshoots (Newton at eta h = 1)
+  PotentialEval ev;
+  double s = 0.0, h = h_max;
+  while (s < ds * (1.0 - 1e-12)) {
+    h = std::min(h, ds - s);
+    const Vec3 u = u0 + s * du;
+    accumulate(z, u, 2, ev);  // the proxies are at z (updated by the step check)
+    // eq. 10b
+    Vec5 v;
+    if (!solve(ev.hess, -(ev.hess_zu * du + s_.eta * ev.grad), v)) return Status::InvalidInput;
+    // Step control: bound the motion of every robot point, then reject steps that make a
+    // proxy pair penetrate (d < 0) by halving.
+    double hk = h;
+    const double bound = point_motion_bound(v) * hk;
+    if (bound > s_.max_point_step) hk *= s_.max_point_step / bound;
+    Vec5 zn = z + hk * v;
+    for (int halv = 0; halv < s_.max_halvings; ++halv) {
+      update_proxies(zn);
+      PotentialEval e0;
+      accumulate(zn, u + hk * du, 0, e0);
+      ++info.evaluations;
+      if (e0.min_distance >= 0.0) break;
+      hk *= 0.5;
+      zn = z + hk * v;
+      ++info.halvings;
+    }
+    // A state that penetrates whatever the step (every halving rejected) shrinks h by 2^11 per
+    // step: once s no longer advances the path phase stops (stalled; no settling).
+    if (!(s0 + (s + hk) > s0 + s)) {
+      info.stalled = true;
+      return Status::IterationLimit;
+    }
+    z = zn;
+    // eq. 10c over the same step, z held (the proxies then sit at z for the next step)
+    if (s_.proxy_flow) info.proxy_substeps += flow_proxies(z, hk, info.proxy_capped);
+    s += hk;
+    ++info.steps;
+    info.min_distance = std::min(info.min_distance, ev.min_distance);
+    h = std::min(h_max, 2.0 * hk);
+    if (!out.store(s0 + s, z, u0 + s * du)) return Status::IterationLimit;
+  }
+  return Status::Solved;
+}
+
+bool PlanarPlanner::settle(Vec5& z, const Vec3& uf, PotentialEval& ev, Samples& out, LocalPlanInfo& info) noexcept {
+  for (int it = 0; it < s_.settle_max_steps && ev.grad.norm() > s_.settle_tolerance; ++it) {
+    if (!settle_step(z, uf, ev, info)) break;
+    if (!out.store(1.0, z, uf)) return false;
+  }
+  return true;
+}
+
 LocalPlanInfo PlanarPlanner::run(const Vec5& z0, const double* u_via, const double* s_via, int n_via, int capacity,
                                  double* s_out, double* z_out, double* u_out) noexcept {
   LocalPlanInfo info;
@@ -447,81 +511,35 @@ LocalPlanInfo PlanarPlanner::run(const Vec5& z0, const double* u_via, const doub
     }
   }
   auto via = [&](int k) { return Vec3(u_via[3 * k], u_via[3 * k + 1], u_via[3 * k + 2]); };
-  auto store = [&](double s, const Vec5& z, const Vec3& u) {
-    if (info.samples >= capacity) return false;
-    s_out[info.samples] = s;
-    for (int c = 0; c < 5; ++c) z_out[5 * info.samples + c] = z[c];
-    for (int c = 0; c < 3; ++c) u_out[3 * info.samples + c] = u[c];
-    ++info.samples;
-    return true;
-  };
-
+  Samples out{s_out, z_out, u_out, capacity};
   Vec5 z = z0;
-  PotentialEval ev;
   info.min_distance = 1e300;
-  store(s_via[0], z, via(0));
-  const double h_max = 1.0 / s_.eta;  // eta h <= 1: the correction never overshoots (Newton at eta h = 1)
-  bool full = false;
+  out.store(s_via[0], z, via(0));
   if (s_.proxy_flow) init_proxies(z);  // Gamma(0): the closest points of every pair at z0
   else update_proxies(z);
   // -- path phase: eq. 10a-b along each via-point segment
-  for (int k = 0; k + 1 < n_via && !full; ++k) {
+  Status path = Status::Solved;
+  for (int k = 0; k + 1 < n_via && path == Status::Solved; ++k) {
     const double ds = s_via[k + 1] - s_via[k];
-    if (!(ds > 0.0)) continue;
-    const Vec3 u0 = via(k), du = (via(k + 1) - u0) / ds;  // eq. 10a
-    double s = 0.0, h = h_max;
-    while (s < ds * (1.0 - 1e-12) && !full) {
-      h = std::min(h, ds - s);
-      const Vec3 u = u0 + s * du;
-      accumulate(z, u, 2, ev);  // the proxies are at z (updated by the step check)
-      // eq. 10b
-      Vec5 v;
-      if (!solve(ev.hess, -(ev.hess_zu * du + s_.eta * ev.grad), v)) {
-        info.status = Status::InvalidInput;
-        return info;
-      }
-      // Step control: bound the motion of every robot point, then reject steps that make a
-      // proxy pair penetrate (d < 0) by halving.
-      double hk = h;
-      const double bound = point_motion_bound(v) * hk;
-      if (bound > s_.max_point_step) hk *= s_.max_point_step / bound;
-      Vec5 zn = z + hk * v;
-      int halv = 0;
-      for (; halv < s_.max_halvings; ++halv) {
-        update_proxies(zn);
-        PotentialEval e0;
-        accumulate(zn, u + hk * du, 0, e0);
-        ++info.evaluations;
-        if (e0.min_distance >= 0.0) break;
-        hk *= 0.5;
-        zn = z + hk * v;
-        ++info.halvings;
-      }
-      z = zn;
-      // eq. 10c over the same step, z held (the proxies then sit at z for the next step)
-      if (s_.proxy_flow) info.proxy_substeps += flow_proxies(z, hk, info.proxy_capped);
-      s += hk;
-      ++info.steps;
-      info.min_distance = std::min(info.min_distance, ev.min_distance);
-      h = std::min(h_max, 2.0 * hk);
-      full = !store(s_via[k] + s, z, u0 + s * du);
-    }
+    if (ds > 0.0) path = integrate_segment(z, via(k), via(k + 1), s_via[k], ds, out, info);
   }
-  // -- settling phase at the final u: Newton steps (eta h = 1, du = 0) with the same step control
+  info.samples = out.count;
+  if (path == Status::InvalidInput) {  // no Newton direction (non-finite W)
+    info.status = Status::InvalidInput;
+    return info;
+  }
+  bool full = path != Status::Solved;  // the samples are full, or the path stalled
+  // -- settling phase at the final u (none after a stall: its state penetrates)
   const Vec3 uf = via(n_via - 1);
+  PotentialEval ev;
   evaluate(z, uf, 2, ev);
   ++info.evaluations;
-  for (int it = 0; it < s_.settle_max_steps && ev.grad.norm() > s_.settle_tolerance; ++it) {
-    if (!settle_step(z, uf, ev, info)) break;
-    if (!store(1.0, z, uf)) {
-      full = true;
-      break;
-    }
-  }
+  if (!full) full = !settle(z, uf, ev, out, info);
+  info.samples = out.count;
   info.final_gradient = ev.grad.norm();
   info.levenberg = levenberg_count_;
-  info.status = full ? Status::IterationLimit
-                     : (info.final_gradient <= s_.settle_tolerance ? Status::Solved : Status::IterationLimit);
+  info.status = (full || info.stalled || info.final_gradient > s_.settle_tolerance) ? Status::IterationLimit
+                                                                                    : Status::Solved;
   return info;
 }
 

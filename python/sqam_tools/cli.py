@@ -205,7 +205,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.gust_duration is not None:
         disturbance["gust_duration"] = args.gust_duration
     res = run(args.scenario, settle=args.settle, seed=args.seed, progress=say, disturbance=disturbance or None,
-              timing=args.timing, mission={"dob_start": args.dob_start}, variant=args.variant)
+              timing=args.timing, mission={"dob_start": args.dob_start} if args.dob_start else None, variant=args.variant)
     files = save(res, args.out, animate=args.animate, progress=say)
     if args.html:
         from .replay import write_run_replay
@@ -415,8 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(or 'none'); writes DIR/ablation.json and DIR/ablation.png")
     r.add_argument("--gust-start", type=float, help="move the scenario's fan gust to start at this time [s]")
     r.add_argument("--gust-duration", type=float, help="override the fan gust's duration [s]")
-    r.add_argument("--dob-start", choices=("converged", "zero"), default="converged",
-                   help="the DOB's initial state: at rest on the hold wrench (default) or d^ = 0")
+    r.add_argument("--dob-start", choices=("converged", "zero"), default=None,
+                   help="the DOB's initial state: at rest on the hold wrench or d^ = 0 (default: the variant's, "
+                        "converged for default, zero for paper)")
     _timing_arg(r)
     _variant_arg(r)
     r.set_defaults(func=_run)

@@ -113,6 +113,13 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "eq. 11: s(t) = t / T_d whatever the tracking",
         {"mission": {"governor": False}}),
     Deviation(
+        "dob_start", "mission",
+        "the DOB's filters start converged on the plant's hold wrench at the start pose (mission.dob_start)",
+        "eq. 15's filters from rest: d^ = 0 at t = 0",
+        {"mission": {"dob_start": "zero"}},
+        "the paper does not say how its simulations start the observer; a filter's literal initial "
+        "state is zero (docs/model.md 'Stability of the DOB loop')."),
+    Deviation(
         "feedforward", "controller",
         "the timed target's rates and accelerations fed forward (eq. 22's reference and eq. 15)",
         "eq. 22: q_dot_d,ref = Gamma_q (q_t - q_d); eq. 15 without q_ddot_t",
@@ -169,8 +176,6 @@ NOT_REVERTED: tuple[tuple[str, str], ...] = (
     ("settling", "the local planner ends with Newton steps at the final u (eq. 10b with du = 0) until "
                  "|d_z W| <= 1e-4; the paper does not say how the integration ends"),
     ("Levenberg floor", "mu_min = 1e-6 on d2_zz W (see 'posture')"),
-    ("DOB start", "both variants start the DOB converged on the hold wrench (mission.dob_start); the "
-                  "paper does not say"),
     ("DOB Q-filter", "Table 2's a0 = 1, a1 = 2 are used although they violate the stated a0/a1^2 > 1/2 "
                      "(MATH.md 4; config dob_strict_conditions)"),
 )

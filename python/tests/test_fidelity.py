@@ -22,7 +22,7 @@ def test_the_paper_variant_reverts_every_deviation_through_settings():
     assert s["barrier_hard"] and not s["supervisor_enabled"] and not s["arm_weight_feedforward"]
     assert math.isinf(s["ref_speed_max"]) and math.isinf(s["ref_rate_max"]) and math.isinf(s["attitude_rate_band"])
     assert s["disturbance_range_trans"] == s["dob_initial_error_rot"] == s["disturbance_bound"] == 0.0
-    assert o["timing"] == "paper" and o["mission"] == {"governor": False, "ramp_s": 0.0}
+    assert o["timing"] == "paper" and o["mission"] == {"governor": False, "ramp_s": 0.0, "dob_start": "zero"}
     assert not o["feedforward"] and not o["barrier_pieces"]
     assert variant.run_options("default") == {"plan": {}, "safety": {}, "mission": {}, "timing": None,
                                               "feedforward": True, "barrier_pieces": True}

@@ -132,6 +132,7 @@ struct LocalPlanInfo {
   double min_distance = 0.0;  ///< smallest signed proxy distance seen [m]
   int proxy_substeps = 0;     ///< proxy_flow: eq. 10c sub-steps taken, all pairs [-]
   int proxy_capped = 0;       ///< proxy_flow: pair steps cut short by proxy_substeps [-]
+  bool stalled = false;       ///< the path phase stopped: penetrating whatever the step, s no longer advanced
 };
 
 class PlanarPlanner {
@@ -174,6 +175,24 @@ class PlanarPlanner {
   double point_motion_bound(const Vec5& dz) const noexcept;
   /// One step of the settling phase at the final u; false when it stops (no descent step).
   bool settle_step(Vec5& z, const Vec3& uf, PotentialEval& ev, LocalPlanInfo& info) noexcept;
+
+  /// run()'s output rows (s 1, z 5, u 3 per row) in the caller's buffers.
+  struct Samples {
+    double* s;
+    double* z;
+    double* u;
+    int capacity;
+    int count = 0;
+    bool store(double s_row, const Vec5& z_row, const Vec3& u_row) noexcept;  ///< false when full
+  };
+  /// Path phase on one via segment (eq. 10a-b): u from u0 to u1 over s in [s0, s0 + ds], with
+  /// the step control of the file comment. Solved: segment done; IterationLimit: the samples are
+  /// full or the path stalled (info.stalled); InvalidInput: no Newton direction.
+  Status integrate_segment(Vec5& z, const Vec3& u0, const Vec3& u1, double s0, double ds, Samples& out,
+                           LocalPlanInfo& info) noexcept;
+  /// Settling phase at the final u from ev = W at z: settle_step until |d_z W| <= settle_tolerance,
+  /// settle_max_steps or no descent step; ev holds W at z on return. False when the samples are full.
+  bool settle(Vec5& z, const Vec3& uf, PotentialEval& ev, Samples& out, LocalPlanInfo& info) noexcept;
 
   AerialManipulator am_;
   LocalPlannerSettings s_;

@@ -463,7 +463,8 @@ def run(geom: Geometry, s: Settings, z0, u_via, s_via, robot_sqs, obstacles, obs
     pairs = Pairs(len(obstacles))
     reach = geom.reach()
     S, Z, U = [s_via[0]], [z.copy()], [u_via[0].copy()]
-    info = {"steps": 0, "settle_steps": 0, "halvings": 0, "min_distance": 1e300, "proxy_substeps": 0, "proxy_capped": 0}
+    info = {"steps": 0, "settle_steps": 0, "halvings": 0, "min_distance": 1e300, "proxy_substeps": 0, "proxy_capped": 0,
+            "stalled": False}
     h_max = 1.0 / s.eta
     obst = (np.array([_shape_of(o) for o in obstacles]).reshape(-1, 3), np.asarray(obstacle_poses))
     args = (robot_sqs, obstacles, obstacle_poses, closest_points, pairs)
@@ -485,6 +486,8 @@ def run(geom: Geometry, s: Settings, z0, u_via, s_via, robot_sqs, obstacles, obs
         ds = s_via[k + 1] - s_via[k]
         if not ds > 0:
             continue
+        if info["stalled"]:
+            break
         u0 = u_via[k]
         du = (u_via[k + 1] - u0) / ds
         sk, h = 0.0, h_max
@@ -505,6 +508,9 @@ def run(geom: Geometry, s: Settings, z0, u_via, s_via, robot_sqs, obstacles, obs
                 hk *= 0.5
                 zn = z + hk * v
                 info["halvings"] += 1
+            if not s_via[k] + (sk + hk) > s_via[k] + sk:  # penetrating whatever the step: stalled
+                info["stalled"] = True
+                break
             z = zn
             if s.proxy_flow:
                 flow(z, hk)
@@ -517,7 +523,7 @@ def run(geom: Geometry, s: Settings, z0, u_via, s_via, robot_sqs, obstacles, obs
             U.append(u0 + sk * du)
     uf = u_via[-1]
     ev = evaluate(z, uf, 2)
-    for _ in range(s.settle_max_steps):
+    for _ in range(0 if info["stalled"] else s.settle_max_steps):
         if np.linalg.norm(ev["grad"]) <= s.settle_tolerance or len(S) >= capacity:
             break
         v = _solve(s, ev["hess"], -ev["grad"])
@@ -546,5 +552,5 @@ def run(geom: Geometry, s: Settings, z0, u_via, s_via, robot_sqs, obstacles, obs
         U.append(uf.copy())
     info["final_gradient"] = float(np.linalg.norm(ev["grad"]))
     info["samples"] = len(S)
-    info["status"] = "solved" if info["final_gradient"] <= s.settle_tolerance else "iteration_limit"
+    info["status"] = "solved" if info["final_gradient"] <= s.settle_tolerance and not info["stalled"] else "iteration_limit"
     return np.array(S), np.array(Z), np.array(U), info
