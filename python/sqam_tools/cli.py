@@ -14,7 +14,7 @@ Sub-commands grow with the project; each prints a short summary and writes its a
     sqam bench SCENARIO [...] [--generated N --seed S] [--seeds N] [--json OUT.json] [--plot OUT.png] [--methods ...]
                               the paper's benchmark (Table 1, Fig. 5): proposed, ellipse ablation,
                               RRT* (OMPL), MPPI on each scenario, and on N held-out generated scenes
-    sqam fidelity [--generated N --seed S] [--scenes ...] [--revert KEYS] [--json F] [--md F]
+    sqam fidelity [--generated N --seed S] [--scenes ...] [--revert KEYS] [--json F] [--md F] [--workers K]
                               every deviation of the default from the paper, measured (docs/fidelity.md)
     sqam faults [--json OUT.json] [--quick] [--kinds rotor,delay,...]
                               fault survival: the closed loop under rotor loss, measurement
@@ -358,7 +358,7 @@ def _fidelity(args: argparse.Namespace) -> int:
     for k in keys or ():
         variant.deviation(k)
     bundled = fidelity.BUNDLED if args.scenes is None else tuple(s.strip() for s in args.scenes.split(",") if s.strip())
-    cmd = "sqam fidelity" + (f" --generated {args.generated}" if args.generated != 4 else "") + \
+    cmd = "sqam fidelity" + (f" --generated {args.generated}" if args.generated != fidelity.GENERATED_COUNT else "") + \
         (f" --seed {args.seed}" if args.seed != fidelity.GENERATED_SEED else "") + \
         (f" --scenes {args.scenes}" if args.scenes else "") + (f" --revert {args.revert}" if args.revert else "")
     if args.render_only:
@@ -366,7 +366,8 @@ def _fidelity(args: argparse.Namespace) -> int:
     else:
         print(f"sqam fidelity: {len(bundled)} bundled + {args.generated} generated scenes (seed {args.seed}), "
               f"{len(fidelity.configurations(keys))} configurations -> {args.json}", flush=True)
-        doc = fidelity.run(args.json, args.generated, args.seed, bundled, keys, progress=lambda m: print(m, flush=True))
+        doc = fidelity.run(args.json, args.generated, args.seed, bundled, keys, progress=lambda m: print(m, flush=True),
+                           workers=args.workers)
     print(f"wrote {fidelity.write(doc, args.md, args.json, None if args.render_only else cmd)} "
           f"({len(doc['flights'])} flights in {args.json})")
     return 0
@@ -471,10 +472,11 @@ def build_parser() -> argparse.ArgumentParser:
     fi = sub.add_parser("fidelity", help="the default against the paper variant, deviation by deviation (docs/fidelity.md)")
     fi.add_argument("--json", default="docs/fidelity.json", help="flight records (resumed: flights present are kept)")
     fi.add_argument("--md", default="docs/fidelity.md", help="the page rendered from them")
-    fi.add_argument("--generated", type=int, default=4, help="generated scenes (family i %% 4, seed SEED + i // 4)")
+    fi.add_argument("--generated", type=int, default=8, help="generated scenes (family i %% 4, seed SEED + i // 4)")
     fi.add_argument("--seed", type=int, default=9100, help="first seed of the generated scenes")
     fi.add_argument("--scenes", help="comma-separated bundled scenes (default: all seven)")
     fi.add_argument("--revert", help="comma-separated deviation keys to revert one at a time (default: all)")
+    fi.add_argument("--workers", type=int, default=1, help="flights in parallel processes (the figures do not depend on it)")
     fi.add_argument("--render-only", action="store_true", help="only render --md from --json")
     fi.set_defaults(func=_fidelity)
     return ap

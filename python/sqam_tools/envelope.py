@@ -311,8 +311,10 @@ def barrier_preflight(am: AerialManipulator, safety: dict, t, q_t, theta_t, obst
         msg = (f"the robust barrier's standoff (up to {standoff:.3f} m under this disturbance envelope) cannot be kept "
                f"on both sides at t = {blocked[0]:.1f} s: robot SQ {blocked[1][0][0]} / obstacle {blocked[1][0][1]} and "
                f"robot SQ {blocked[1][1][0]} / obstacle {blocked[1][1][1]} squeeze it from opposite sides "
-               "(a passage narrower than the robot plus the standoff on both sides): there the soft HOCBF rows "
-               "relax and the margin's certificate does not cover the whole envelope")
+               "(a passage narrower than the robot plus the standoff on both sides): there the "
+               + ("hard HOCBF rows can exclude each other (the step falls back to the thrust-only QP)"
+                  if safety.get("barrier_hard") else "soft HOCBF rows relax")
+               + " and the margin's certificate does not cover the whole envelope")
     elif shift > tolerance_m:
         msg = (f"the robust barrier will hold the robot up to {shift:.3f} m off the plan (t = {at:.1f} s, robot SQ "
                f"{pair[0]} / obstacle {pair[1]}; standoff up to {standoff:.3f} m under this disturbance envelope)")

@@ -22,6 +22,8 @@ from . import variant as variants
 
 #: The bundled scenes (config/scenarios).
 BUNDLED = ("corners", "lab", "pillars", "shelf", "table", "tree", "window")
+#: Generated scenes flown by default (two of each family of sqam_tools.scenes.KINDS).
+GENERATED_COUNT = 8
 #: The generated family's first seed (scene i: family i % 4, seed SEED + i // 4, as `sqam sweep
 #: generated`); no setting of sqam was tuned on these seeds (route selection: 3000-3029, its
 #: held-out check 5000-5024; the tests use seeds below 3000).
@@ -42,7 +44,8 @@ def configurations(keys=None) -> list[tuple[str, str, tuple]]:
     return [("paper", "paper", ()), ("default", "default", ())] + [(f"revert:{k}", "default", (k,)) for k in keys]
 
 
-def scenes(generated: int = 4, seed: int = GENERATED_SEED, bundled=BUNDLED) -> list[tuple[str, object]]:
+def scenes(generated: int = GENERATED_COUNT, seed: int = GENERATED_SEED,
+           bundled=BUNDLED) -> list[tuple[str, object]]:
     """(label, scenario name or dict) of the bundled scenes and `generated` scenes of the family."""
     from .scenes import KINDS
     from .sweep import generated_scene
@@ -82,9 +85,10 @@ def _num(v) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def run(out_json, generated: int = 4, seed: int = GENERATED_SEED, bundled=BUNDLED, keys=None, progress=None,
-        scene_list=None) -> dict:
-    """Fly every (scene, configuration) not yet in `out_json` and return the whole document."""
+def run(out_json, generated: int = GENERATED_COUNT, seed: int = GENERATED_SEED, bundled=BUNDLED, keys=None, progress=None,
+        scene_list=None, workers: int = 1) -> dict:
+    """Fly every (scene, configuration) not yet in `out_json` and return the whole document.
+    workers > 1: that many processes (the records do not depend on the order they finish in)."""
     path = Path(out_json)
     doc = json.loads(path.read_text()) if path.exists() else {}
     doc.setdefault("generated", {"count": generated, "seed": seed})
@@ -93,19 +97,30 @@ def run(out_json, generated: int = 4, seed: int = GENERATED_SEED, bundled=BUNDLE
     todo = scene_list if scene_list is not None else scenes(generated, seed, bundled)
     doc["scenes"] = sorted(set(doc.get("scenes", [])) | {label for label, _ in todo},
                            key=lambda n: (n not in BUNDLED, n))
-    for name, var, rev in configurations(keys):   # a configuration on every scene, then the next
-        for label, scene in todo:
-            key = f"{label}|{name}"
-            if key in doc["flights"]:
-                continue
-            rec = fly(scene, var, rev)
-            doc["flights"][key] = rec
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(doc, indent=1, sort_keys=True))
-            say(f"  {label:<18} {name:<26} {'ok ' if rec['success'] else 'FAIL'} "
-                f"min dist {_fmt(rec['min_distance_m'], '.4f')}  h_min {_fmt(rec['min_h'], '.3f')}  "
-                f"track {_fmt(rec['max_tracking_error_m'], '.3f')}  ({rec['wall_s']:.0f} s)"
-                + (f"  {rec['error']}" if rec.get("error") else ""))
+    jobs = [(f"{label}|{name}", scene, var, rev)            # a configuration on every scene, then the next
+            for name, var, rev in configurations(keys) for label, scene in todo
+            if f"{label}|{name}" not in doc["flights"]]
+
+    def done(key, rec):
+        doc["flights"][key] = rec
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(doc, indent=1, sort_keys=True))
+        label, name = key.split("|", 1)
+        say(f"  {label:<18} {name:<26} {'ok ' if rec['success'] else 'FAIL'} "
+            f"min dist {_fmt(rec['min_distance_m'], '.4f')}  h_min {_fmt(rec['min_h'], '.3f')}  "
+            f"track {_fmt(rec['max_tracking_error_m'], '.3f')}  ({rec['wall_s']:.0f} s)"
+            + (f"  {rec['error']}" if rec.get("error") else ""))
+
+    if workers <= 1:
+        for key, scene, var, rev in jobs:
+            done(key, fly(scene, var, rev))
+        return doc
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=int(workers)) as pool:
+        futures = {pool.submit(fly, scene, var, rev): key for key, scene, var, rev in jobs}
+        for f in as_completed(futures):
+            done(futures[f], f.result())
     return doc
 
 
@@ -146,6 +161,38 @@ def _agg_cells(a: dict) -> list[str]:
             _fmt(a["min_h"], ".3f"), _fmt(a["median_tracking_error_m"], ".3f"), _fmt(a["median_planning_s"], "ms")]
 
 
+def _verdict(r: dict) -> str:
+    """A flight in one word: ok, collided (independent distance < 0), unsafe, or not completed."""
+    if r.get("error"):
+        return "error"
+    if r["success"]:
+        return "ok"
+    if r.get("min_distance_m") is not None and r["min_distance_m"] < 0.0:
+        return "collided"
+    return "unsafe" if not r["safe"] else "not completed"
+
+
+def effects(doc: dict, labels) -> list[str]:
+    """Markdown lines: per configuration, the scenes whose verdict differs from the default's
+    (``scene: default -> this``) and the change of the median min distance (this - default)."""
+    lines = ["", "## What changes against the default", "",
+             "Scenes whose outcome differs from the default's (ok / collided: independent distance < 0 / unsafe: "
+             "h_co < 0 or thrust or control lost / not completed: safe but the task not done) and the change of "
+             "the median min distance over all scenes (this configuration minus the default).", "",
+             "| configuration | outcome changed on | median min distance change [m] |", "|---|---|---|"]
+    base = aggregate(doc, "default", labels)["median_min_distance_m"]
+    for name in ["paper"] + [f"revert:{k}" for k in variants.KEYS]:
+        changed = []
+        for n in labels:
+            r, d = doc["flights"].get(f"{n}|{name}"), doc["flights"].get(f"{n}|default")
+            if r is not None and d is not None and _verdict(r) != _verdict(d):
+                changed.append(f"{n}: {_verdict(d)} -> {_verdict(r)}")
+        med = aggregate(doc, name, labels)["median_min_distance_m"]
+        delta = "-" if med is None or base is None else f"{med - base:+.4f}"
+        lines.append(f"| {name.replace('revert:', 'reverted: ')} | {'; '.join(changed) or 'none'} | {delta} |")
+    return lines
+
+
 def markdown(doc: dict, command: str | None = None) -> str:
     """docs/fidelity.md from the document of :func:`run` (`command`: default doc['command'])."""
     command = command or doc.get("command", "sqam fidelity")
@@ -183,6 +230,7 @@ def markdown(doc: dict, command: str | None = None) -> str:
         row = [name.replace("revert:", "default, reverted: ")] + _agg_cells(aggregate(doc, name, bundled)) + \
             _agg_cells(aggregate(doc, name, family))
         lines.append("| " + " | ".join(row) + " |")
+    lines += effects(doc, labels)
     if doc.get("notes"):
         lines += ["", "## Reading the table", "", doc["notes"].rstrip()]
     lines += ["", "## The deviations", "",
@@ -237,5 +285,5 @@ def differences(new: dict, old: dict) -> list[str]:
     return out
 
 
-__all__ = ["BUNDLED", "FIGURES", "GENERATED_SEED", "aggregate", "configurations", "differences", "fly", "markdown",
-           "run", "scenes", "write"]
+__all__ = ["BUNDLED", "FIGURES", "GENERATED_COUNT", "GENERATED_SEED", "aggregate", "configurations", "differences",
+           "effects", "fly", "markdown", "run", "scenes", "write"]

@@ -3,11 +3,13 @@ docs/fidelity.md): the variant reverts every deviation through settings of the o
 docs/fidelity.md is the render of docs/fidelity.json, and a re-flown subset reproduces its figures."""
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import pytest
 
-from sqam_tools import _core, variant
+from sqam_tools import _core, fidelity, variant
 
 
 def test_the_paper_variant_reverts_every_deviation_through_settings():
@@ -39,3 +41,55 @@ def test_the_paper_variant_reverts_every_deviation_through_settings():
         variant.reverted("default", ("x",))
     with pytest.raises(ValueError, match="variant = 'p'"):
         variant.run_options("p")
+
+
+# -- docs/fidelity.json / docs/fidelity.md (sqam fidelity) -----------------------------------------
+ROOT = Path(__file__).resolve().parents[2]
+DOC = ROOT / "docs" / "fidelity.json"
+
+
+def _doc() -> dict:
+    return json.loads(DOC.read_text())
+
+
+def test_fidelity_md_is_the_render_of_fidelity_json():
+    assert (ROOT / "docs" / "fidelity.md").read_text() == fidelity.markdown(_doc())
+
+
+def test_fidelity_json_flies_every_configuration_on_every_scene():
+    """Every deviation of variant.DEVIATIONS reverted on every scene, plus paper and default; the
+    scenes are the bundled ones and the generated family of the recorded command."""
+    doc = _doc()
+    g = doc["generated"]
+    labels = [label for label, _ in fidelity.scenes(g["count"], g["seed"])]
+    assert sorted(doc["scenes"]) == sorted(labels) and g["count"] >= fidelity.GENERATED_COUNT
+    names = [n for n, _, _ in fidelity.configurations()]
+    assert len(names) == 2 + len(variant.DEVIATIONS)
+    missing = [f"{n}|{c}" for n in labels for c in names if f"{n}|{c}" not in doc["flights"]]
+    assert not missing
+    assert len(doc["flights"]) == len(labels) * len(names)
+    assert doc["command"].startswith("sqam fidelity")
+
+
+#: Re-flown records: the paper variant where it collides (corners) and where it completes (table),
+#: the default, single reverts that change the outcome, and a generated scene.
+REFLOWN = ("corners|paper", "table|paper", "lab|default", "corners|revert:global_cost", "tree|revert:soft_barrier",
+           "narrow_gap_9100|paper")
+
+
+@pytest.mark.parametrize("key", REFLOWN)
+def test_a_reflown_flight_reproduces_its_record_in_fidelity_json(key):
+    doc = _doc()
+    label, name = key.split("|", 1)
+    scene = dict(fidelity.scenes(doc["generated"]["count"], doc["generated"]["seed"]))[label]
+    var, rev = {n: (v, r) for n, v, r in fidelity.configurations()}[name]
+    rec = fidelity.fly(scene, var, rev)
+    assert fidelity.differences(rec, doc["flights"][key]) == []
+
+
+def test_differences_compare_to_the_tables_last_digit():
+    a = {"success": True, "safe": True, "min_distance_m": 0.10004, "min_h": 1.0, "max_tracking_error_m": 0.01,
+         "planning_time_s": 0.01, "plan_min_distance_m": 0.1, "plan_reached": True, "fallback_steps": 0}
+    assert fidelity.differences(dict(a, planning_time_s=9.0, min_distance_m=0.10010), a) == []  # wall clock, 1e-4
+    assert fidelity.differences(dict(a, min_distance_m=0.1003), a) == ["min_distance_m: 0.1003 != 0.10004"]
+    assert fidelity.differences(dict(a, success=False), a) == ["success: False != True"]
