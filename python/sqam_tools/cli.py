@@ -368,7 +368,7 @@ def _fidelity(args: argparse.Namespace) -> int:
               f"{len(fidelity.configurations(keys))} configurations -> {args.json}", flush=True)
         doc = fidelity.run(args.json, args.generated, args.seed, bundled, keys, progress=lambda m: print(m, flush=True),
                            workers=args.workers)
-    print(f"wrote {fidelity.write(doc, args.md, args.json, None if args.render_only else cmd)} "
+    print(f"wrote {fidelity.write(doc, args.md, args.json, doc.get('command', cmd) if args.render_only else cmd)} "
           f"({len(doc['flights'])} flights in {args.json})")
     return 0
 
@@ -472,7 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
     fi = sub.add_parser("fidelity", help="the default against the paper variant, deviation by deviation (docs/fidelity.md)")
     fi.add_argument("--json", default="docs/fidelity.json", help="flight records (resumed: flights present are kept)")
     fi.add_argument("--md", default="docs/fidelity.md", help="the page rendered from them")
-    fi.add_argument("--generated", type=int, default=8, help="generated scenes (family i %% 4, seed SEED + i // 4)")
+    fi.add_argument("--generated", type=int, default=4, help="generated scenes (family i %% 4, seed SEED + i // 4)")
     fi.add_argument("--seed", type=int, default=9100, help="first seed of the generated scenes")
     fi.add_argument("--scenes", help="comma-separated bundled scenes (default: all seven)")
     fi.add_argument("--revert", help="comma-separated deviation keys to revert one at a time (default: all)")

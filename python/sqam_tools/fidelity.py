@@ -22,8 +22,9 @@ from . import variant as variants
 
 #: The bundled scenes (config/scenarios).
 BUNDLED = ("corners", "lab", "pillars", "shelf", "table", "tree", "window")
-#: Generated scenes flown by default (two of each family of sqam_tools.scenes.KINDS).
-GENERATED_COUNT = 8
+#: Generated scenes flown by default (one of each family of sqam_tools.scenes.KINDS; more with
+#: --generated N: 22 flights a scene, ~10 s each on an idle core).
+GENERATED_COUNT = 4
 #: The generated family's first seed (scene i: family i % 4, seed SEED + i // 4, as `sqam sweep
 #: generated`); no setting of sqam was tuned on these seeds (route selection: 3000-3029, its
 #: held-out check 5000-5024; the tests use seeds below 3000).
@@ -161,6 +162,17 @@ def _agg_cells(a: dict) -> list[str]:
             _fmt(a["min_h"], ".3f"), _fmt(a["median_tracking_error_m"], ".3f"), _fmt(a["median_planning_s"], "ms")]
 
 
+def unflown(doc: dict) -> list[tuple[str, int]]:
+    """(configuration, scenes flown) of every configuration not flown on every scene of `doc`."""
+    labels = doc["scenes"]
+    out = []
+    for name, _, _ in configurations():
+        k = sum(f"{n}|{name}" in doc["flights"] for n in labels)
+        if k < len(labels):
+            out.append((name, k))
+    return out
+
+
 def _verdict(r: dict) -> str:
     """A flight in one word: ok, collided (independent distance < 0), unsafe, or not completed."""
     if r.get("error"):
@@ -182,15 +194,23 @@ def effects(doc: dict, labels) -> list[str]:
              "| configuration | outcome changed on | median min distance change [m] |", "|---|---|---|"]
     base = aggregate(doc, "default", labels)["median_min_distance_m"]
     for name in ["paper"] + [f"revert:{k}" for k in variants.KEYS]:
-        changed = []
+        flown = sum(f"{n}|{name}" in doc["flights"] for n in labels)
+        if not flown:
+            continue
+        changed = [] if flown == len(labels) else [f"(flown on {flown}/{len(labels)} scenes)"]
         for n in labels:
             r, d = doc["flights"].get(f"{n}|{name}"), doc["flights"].get(f"{n}|default")
             if r is not None and d is not None and _verdict(r) != _verdict(d):
                 changed.append(f"{n}: {_verdict(d)} -> {_verdict(r)}")
         med = aggregate(doc, name, labels)["median_min_distance_m"]
-        delta = "-" if med is None or base is None else f"{med - base:+.4f}"
+        delta = "-" if med is None or base is None else f"{med - base + 0.0:+.4f}".replace("-0.0000", "+0.0000")
         lines.append(f"| {name.replace('revert:', 'reverted: ')} | {'; '.join(changed) or 'none'} | {delta} |")
     return lines
+
+
+def _cell(text: str) -> str:
+    """`text` in a Markdown table cell (| escaped)."""
+    return text.replace("|", "\\|")
 
 
 def markdown(doc: dict, command: str | None = None) -> str:
@@ -230,13 +250,17 @@ def markdown(doc: dict, command: str | None = None) -> str:
         row = [name.replace("revert:", "default, reverted: ")] + _agg_cells(aggregate(doc, name, bundled)) + \
             _agg_cells(aggregate(doc, name, family))
         lines.append("| " + " | ".join(row) + " |")
+    missing = unflown(doc)
+    if missing:
+        lines += ["", f"**Not flown yet** (`{command}` resumes the study where it stopped and re-renders this "
+                      "page): " + ", ".join(f"`{n}` ({k}/{len(labels)} scenes)" for n, k in missing) + "."]
     lines += effects(doc, labels)
     if doc.get("notes"):
         lines += ["", "## Reading the table", "", doc["notes"].rstrip()]
     lines += ["", "## The deviations", "",
               "| key | default | paper | note |", "|---|---|---|---|"]
     for d in variants.DEVIATIONS:
-        lines.append(f"| `{d.key}` | {d.default} | {d.paper} | {d.note or '-'} |")
+        lines.append(f"| `{d.key}` | {_cell(d.default)} | {_cell(d.paper)} | {_cell(d.note or '-')} |")
     lines += ["", "Not reverted (no alternative implemented, or no change of the method):", ""]
     lines += [f"* **{k}**: {v}" for k, v in variants.NOT_REVERTED]
     lines += ["", "## Per scene", ""]
@@ -286,4 +310,4 @@ def differences(new: dict, old: dict) -> list[str]:
 
 
 __all__ = ["BUNDLED", "FIGURES", "GENERATED_COUNT", "GENERATED_SEED", "aggregate", "configurations", "differences",
-           "effects", "fly", "markdown", "run", "scenes", "write"]
+           "effects", "fly", "markdown", "run", "scenes", "unflown", "write"]

@@ -56,25 +56,30 @@ def test_fidelity_md_is_the_render_of_fidelity_json():
     assert (ROOT / "docs" / "fidelity.md").read_text() == fidelity.markdown(_doc())
 
 
-def test_fidelity_json_flies_every_configuration_on_every_scene():
-    """Every deviation of variant.DEVIATIONS reverted on every scene, plus paper and default; the
-    scenes are the bundled ones and the generated family of the recorded command."""
+def test_fidelity_json_flies_its_configurations_on_every_scene():
+    """The scenes are the bundled ones and the generated family of the recorded command; every
+    configuration (paper, default, each deviation of variant.DEVIATIONS reverted) is flown on every
+    scene or named on the page as not flown yet (an interrupted study resumes; docs/fidelity.md)."""
     doc = _doc()
     g = doc["generated"]
     labels = [label for label, _ in fidelity.scenes(g["count"], g["seed"])]
     assert sorted(doc["scenes"]) == sorted(labels) and g["count"] >= fidelity.GENERATED_COUNT
     names = [n for n, _, _ in fidelity.configurations()]
     assert len(names) == 2 + len(variant.DEVIATIONS)
-    missing = [f"{n}|{c}" for n in labels for c in names if f"{n}|{c}" not in doc["flights"]]
-    assert not missing
-    assert len(doc["flights"]) == len(labels) * len(names)
+    assert {k.split("|", 1)[1] for k in doc["flights"]} <= set(names)
+    assert {k.split("|", 1)[0] for k in doc["flights"]} == set(labels)
+    flown = [n for n in names if all(f"{s}|{n}" in doc["flights"] for s in labels)]
+    assert flown[:2] == ["paper", "default"]
+    md = (ROOT / "docs" / "fidelity.md").read_text()
+    for n, k in fidelity.unflown(doc):
+        assert f"`{n}` ({k}/{len(labels)} scenes)" in md
     assert doc["command"].startswith("sqam fidelity")
 
 
-#: Re-flown records: the paper variant where it collides (corners) and where it completes (table),
-#: the default, single reverts that change the outcome, and a generated scene.
-REFLOWN = ("corners|paper", "table|paper", "lab|default", "corners|revert:global_cost", "tree|revert:soft_barrier",
-           "narrow_gap_9100|paper")
+#: Re-flown records: the paper variant where it collides (corners, stand_9100) and where it completes
+#: (table), the default, and single reverts that change the clearance (corners) or the outcome (forest_9100).
+REFLOWN = ("corners|paper", "table|paper", "lab|default", "corners|revert:potential", "stand_9100|paper",
+           "forest_9100|revert:potential")
 
 
 @pytest.mark.parametrize("key", REFLOWN)
