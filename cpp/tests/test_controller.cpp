@@ -1,10 +1,10 @@
 // Safety-critical controller (controller.hpp): validation, safe command, certificates of the
 // QP solution on random states (thrust limits, HOCBF rows of eq. 21), and a closed loop that
-// is stopped by the barrier (controlled_loop.hpp).
+// is stopped by the barrier (sim/closed_loop.hpp).
 #include <doctest/doctest.h>
 
-#include <sqam/controlled_loop.hpp>
 #include <sqam/controller.hpp>
+#include <sqam/sim/closed_loop.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -16,6 +16,7 @@
 #include "test_support.hpp"
 
 using namespace sqam;
+using namespace sqam::sim;
 using namespace sqam_test;
 
 namespace {
@@ -210,20 +211,15 @@ TEST_CASE("closed loop: the barrier stops a propeller and the swinging arm; a gu
     Obstacle box[2] = {make_obstacle(Vec3(0.2, 0.155, 0.515), 0.1, 0.1, Vec3(0.0, 0.85, 1.0)),
                        make_obstacle(Vec3(0.24, 0.195, 0.635), 0.1, 0.1, Vec3(0.55, -0.75, 1.0))};
     REQUIRE(ctrl->set_obstacles(box, 2).ok());
-    Scenario sc;
+    PlantConditions sc;
     sc.gust_peak = 1.5;
     sc.gust_direction = Vec3(0, 1, 0);
     sc.gust_start = 3.0;
     sc.gust_duration = 3.0;
     Plant plant;
-    REQUIRE(plant.init(ctrl->model(), sc).ok());
-    PlantState x0;
-    x0.p = Vec3(0, 0, 1);
-    plant.reset(x0);
-    x0.thrust = plant.hover_thrust(Vec3::Zero());
-    plant.reset(x0);
+    REQUIRE(plant.init(ctrl->model(), PlantSettings{}, sc).ok());
     const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
-    const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * x0.thrust;
+    const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
     REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero(), &hold) == Error::None);
     const int n = 10000;
     std::vector<double> qt(6 * n, 0.0), tht(3 * n, 0.0), hmin(n), T(6 * n);
@@ -232,10 +228,10 @@ TEST_CASE("closed loop: the barrier stops a propeller and the swinging arm; a gu
       qt[6 * k + 2] = 1.0;
       tht[3 * k] = -1.5 * std::min(1.0, 1e-4 * k);
     }
-    ControlledLoopLog log;
+    LoopLog log;
     log.h_min = hmin.data();
     log.T_cmd = T.data();
-    const Status st = run_controlled_loop(plant, *ctrl, n, qt.data(), tht.data(), log);
+    const Status st = run_safety_loop(plant, *ctrl, n, qt.data(), tht.data(), log);
     double hm = 1e300, Tlo = 1e300, Thi = -1e300;
     for (int k = 0; k < n; ++k) hm = std::min(hm, hmin[k]);
     for (double v : T) Tlo = std::min(Tlo, v), Thi = std::max(Thi, v);
@@ -253,6 +249,44 @@ namespace {
 long long g_fake_ns = 0;
 long long fake_clock() noexcept { return g_fake_ns += 1000; }  // 1 us per reading
 }  // namespace
+
+TEST_CASE("safety loop: the logged true state is the noise-free measurement, yaw continuous through pi") {
+  // The one driver (sim/closed_loop.hpp) logs the measurement's noise-free coordinates for every
+  // controller: without noise or delay the logged true pose is the measured one, to the bit. A
+  // yaw target ramp through pi: the logged yaw stays on one continuous branch.
+  auto ctrl = make_controller();
+  Plant plant;
+  REQUIRE(plant.init(ctrl->model(), PlantSettings{}, PlantConditions{}).ok());
+  const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
+  const Vec6 hold = ctrl->model().allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
+  REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero(), &hold) == Error::None);
+  const int n = 8000;
+  std::vector<double> qt(6 * n, 0.0), tht(3 * n, 0.0), q(6 * n), qm(6 * n), tau(6 * n), dh(6 * n);
+  for (int k = 0; k < n; ++k) {
+    qt[6 * k + 2] = 1.0;
+    qt[6 * k + 5] = std::min(4.0, 0.7e-3 * k);
+  }
+  LoopLog log;
+  log.q = q.data();
+  log.q_meas = qm.data();
+  log.tau = tau.data();
+  log.d_hat = dh.data();
+  const Status st = run_safety_loop(plant, *ctrl, n, qt.data(), tht.data(), log);
+  CHECK((st == Status::Solved || st == Status::SolvedRelaxed));
+  double worst = 0.0, jump = 0.0;
+  for (int k = 0; k < n; ++k) {
+    for (int j = 0; j < 6; ++j) worst = std::max(worst, std::fabs(q[6 * k + j] - qm[6 * k + j]));
+    if (k > 0) jump = std::max(jump, std::fabs(q[6 * k + 5] - q[6 * (k - 1) + 5]));
+  }
+  MESSAGE("max |q - q_meas| " << worst << ", largest yaw step " << jump << ", final yaw " << q[6 * (n - 1) + 5]);
+  CHECK(worst == 0.0);
+  CHECK(jump < 0.01);
+  CHECK(std::fabs(q[6 * (n - 1) + 5] - 4.0) < 0.1);
+  // tau and d_hat are the controller's: the hover's DOB estimate is finite and tau holds the weight
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < 6; ++j) REQUIRE((std::isfinite(tau[6 * k + j]) && std::isfinite(dh[6 * k + j])));
+  CHECK(tau[2] > 0.5 * 9.81 * ctrl->model().mass());
+}
 
 TEST_CASE("phase timers read the injected clock (Controller::set_phase_clock)") {
   auto ctrl = make_controller();

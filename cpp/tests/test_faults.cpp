@@ -1,12 +1,12 @@
-// Fault injection (simulator.hpp: measurement delay, dropout, rotor thrust loss, stuck servo;
+// Fault injection (sim/plant.hpp: measurement delay, dropout, rotor thrust loss, stuck servo;
 // controller.hpp: obstacles enabled mid-flight) and the controller's behaviour under each:
 // every fault does exactly what it says, and the closed loop keeps returning finite thrusts in
 // [T_min, T_max] with a truthful status (Solved only when every HOCBF row of eq. 21 holds).
 #include <doctest/doctest.h>
 
-#include <sqam/controlled_loop.hpp>
 #include <sqam/controller.hpp>
-#include <sqam/simulator.hpp>
+#include <sqam/sim/closed_loop.hpp>
+#include <sqam/sim/plant.hpp>
 
 #include <Eigen/Geometry>
 
@@ -21,6 +21,7 @@
 #include "test_support.hpp"
 
 using namespace sqam;
+using namespace sqam::sim;
 
 namespace {
 
@@ -42,13 +43,7 @@ Obstacle make_obstacle(const Vec3& a, double e1, double e2, const Vec3& c) {
 }
 
 // A plant at rest at p = (0, 0, 1) with its hover thrusts.
-void start_hover(Plant& plant) {
-  PlantState x0;
-  x0.p = Vec3(0, 0, 1);
-  plant.reset(x0);
-  x0.thrust = plant.hover_thrust(Vec3::Zero());
-  plant.reset(x0);
-}
+void start_hover(Plant& plant) { plant.reset_at_rest((Vec6() << 0, 0, 1, 0, 0, 0).finished()); }
 
 bool field_is(const ValidationError& v, const char* name) {
   return v.code == Error::InvalidParameter && std::strncmp(v.field, name, std::strlen(name)) == 0;
@@ -68,34 +63,34 @@ TEST_CASE("fault fields are validated, naming the field and the value") {
   const AerialManipulator am = make_am();
   Plant p;
   auto bad = [&](auto set, const char* name, double value) {
-    Scenario sc;
+    PlantConditions sc;
     set(sc);
-    const ValidationError v = p.init(am, sc);
+    const ValidationError v = p.init(am, PlantSettings{}, sc);
     INFO(name);
     CHECK(field_is(v, name));
     if (std::isfinite(value)) CHECK(v.value == value);
     else CHECK(!std::isfinite(v.value));
   };
   constexpr double nan = std::numeric_limits<double>::quiet_NaN();
-  bad([](Scenario& s) { s.measurement_delay = -0.001; }, "scenario.measurement_delay", -0.001);
-  bad([](Scenario& s) { s.measurement_delay = nan; }, "scenario.measurement_delay", nan);
-  bad([](Scenario& s) { s.measurement_delay = 0.3; }, "scenario.measurement_delay", 0.3);  // > 255 periods
-  bad([](Scenario& s) { s.dropout_start = -1.0; }, "scenario.dropout_start", -1.0);
-  bad([](Scenario& s) { s.dropout_duration = nan; }, "scenario.dropout_duration", nan);
-  bad([](Scenario& s) { s.rotor_fault_index = 6; }, "scenario.rotor_fault_index", 6);
-  bad([](Scenario& s) { s.rotor_fault_index = -2; }, "scenario.rotor_fault_index", -2);
-  bad([](Scenario& s) { s.rotor_fault_time = -0.5; }, "scenario.rotor_fault_time", -0.5);
-  bad([](Scenario& s) { s.rotor_fault_efficiency = 1.5; }, "scenario.rotor_fault_efficiency", 1.5);
-  bad([](Scenario& s) { s.rotor_fault_efficiency = nan; }, "scenario.rotor_fault_efficiency", nan);
-  bad([](Scenario& s) { s.servo_stuck_index = 3; }, "scenario.servo_stuck_index", 3);
-  bad([](Scenario& s) { s.servo_stuck_time = std::numeric_limits<double>::infinity(); }, "scenario.servo_stuck_time",
+  bad([](PlantConditions& s) { s.measurement_delay = -0.001; }, "scenario.measurement_delay", -0.001);
+  bad([](PlantConditions& s) { s.measurement_delay = nan; }, "scenario.measurement_delay", nan);
+  bad([](PlantConditions& s) { s.measurement_delay = 0.3; }, "scenario.measurement_delay", 0.3);  // > 255 periods
+  bad([](PlantConditions& s) { s.dropout_start = -1.0; }, "scenario.dropout_start", -1.0);
+  bad([](PlantConditions& s) { s.dropout_duration = nan; }, "scenario.dropout_duration", nan);
+  bad([](PlantConditions& s) { s.rotor_fault_index = 6; }, "scenario.rotor_fault_index", 6);
+  bad([](PlantConditions& s) { s.rotor_fault_index = -2; }, "scenario.rotor_fault_index", -2);
+  bad([](PlantConditions& s) { s.rotor_fault_time = -0.5; }, "scenario.rotor_fault_time", -0.5);
+  bad([](PlantConditions& s) { s.rotor_fault_efficiency = 1.5; }, "scenario.rotor_fault_efficiency", 1.5);
+  bad([](PlantConditions& s) { s.rotor_fault_efficiency = nan; }, "scenario.rotor_fault_efficiency", nan);
+  bad([](PlantConditions& s) { s.servo_stuck_index = 3; }, "scenario.servo_stuck_index", 3);
+  bad([](PlantConditions& s) { s.servo_stuck_time = std::numeric_limits<double>::infinity(); }, "scenario.servo_stuck_time",
       std::numeric_limits<double>::infinity());
-  Scenario ok;
+  PlantConditions ok;
   ok.measurement_delay = kMaxMeasurementDelaySteps * kDt;  // exactly the capacity
   ok.rotor_fault_index = 5;
   ok.rotor_fault_efficiency = 1.0;
   ok.servo_stuck_index = 2;
-  CHECK(p.init(am, ok).ok());
+  CHECK(p.init(am, PlantSettings{}, ok).ok());
   CHECK(p.measurement_delay_steps() == kMaxMeasurementDelaySteps);
 }
 
@@ -103,13 +98,13 @@ TEST_CASE("measurement delay shifts the samples by exactly round(delay / dt) per
   const AerialManipulator am = make_am();
   for (const double delay : {0.0004, 0.001, 0.0124, 0.05, kMaxMeasurementDelaySteps * kDt}) {
     const int d = int(std::lround(delay / kDt));
-    Scenario sc;
+    PlantConditions sc;
     sc.noise_position = 1e-3;  // noise travels with its sample (drawn when the sample is taken)
     sc.noise_rate = 1e-2;
     Plant ref, del;
-    REQUIRE(ref.init(am, sc).ok());
+    REQUIRE(ref.init(am, PlantSettings{}, sc).ok());
     sc.measurement_delay = delay;
-    REQUIRE(del.init(am, sc).ok());
+    REQUIRE(del.init(am, PlantSettings{}, sc).ok());
     CHECK(del.measurement_delay_steps() == d);
     start_hover(ref);
     start_hover(del);
@@ -141,13 +136,13 @@ TEST_CASE("measurement delay shifts the samples by exactly round(delay / dt) per
 TEST_CASE("dropout freezes the measurement at the last delivered sample") {
   const AerialManipulator am = make_am();
   for (const double delay : {0.0, 0.01}) {
-    Scenario sc;
+    PlantConditions sc;
     sc.measurement_delay = delay;
     Plant ref, drop;
-    REQUIRE(ref.init(am, sc).ok());
+    REQUIRE(ref.init(am, PlantSettings{}, sc).ok());
     sc.dropout_start = 0.1005;  // periods start at k dt: samples 101..150 are lost
     sc.dropout_duration = 0.05;
-    REQUIRE(drop.init(am, sc).ok());
+    REQUIRE(drop.init(am, PlantSettings{}, sc).ok());
     start_hover(ref);
     start_hover(drop);
     const Vec6 T_h = ref.state().thrust;
@@ -177,19 +172,19 @@ TEST_CASE("dropout freezes the measurement at the last delivered sample") {
 TEST_CASE("rotor fault: the rotor's thrust is scaled from the fault on, and so is its wrench") {
   const AerialManipulator am = make_am();
   for (const double eff : {0.0, 0.35, 1.0}) {
-    Scenario sc;
+    PlantConditions sc;
     sc.arm_dynamics = false;  // lumped arm: a = F / m and alpha = J^-1 (tau - w x J w) exactly
     sc.rotor_fault_index = 2;
     sc.rotor_fault_time = 0.2;
     sc.rotor_fault_efficiency = eff;
     Plant p;
-    REQUIRE(p.init(am, sc).ok());
+    REQUIRE(p.init(am, PlantSettings{}, sc).ok());
     start_hover(p);
     const Vec6 T_h = p.state().thrust;
     const Vec3 th = Vec3::Zero();
     // The derivative sees the fault from its time on: the lag pulls towards eff * T_cmd.
     const PlantVector x = pack(p.state());
-    const double tau_m = am.settings().plant.motor_time_constant;
+    const double tau_m = PlantSettings{}.motor_time_constant;
     Vec6 Tc = T_h;
     Tc[2] += 1.0;
     CHECK(p.derivative(x, Tc, th, 0.1)[21] == doctest::Approx((Tc[2] - T_h[2]) / tau_m));
@@ -223,13 +218,13 @@ TEST_CASE("rotor fault: the rotor's thrust is scaled from the fault on, and so i
 TEST_CASE("stuck servo: the joint stops dead at the fault time and holds its angle") {
   const AerialManipulator am = make_am();
   for (int j = 0; j < 3; ++j) {
-    Scenario sc;
+    PlantConditions sc;
     sc.servo_stuck_index = j;
     sc.servo_stuck_time = 0.08;
     Plant p, ref;
-    REQUIRE(p.init(am, sc).ok());
+    REQUIRE(p.init(am, PlantSettings{}, sc).ok());
     sc.servo_stuck_index = -1;
-    REQUIRE(ref.init(am, sc).ok());
+    REQUIRE(ref.init(am, PlantSettings{}, sc).ok());
     start_hover(p);
     start_hover(ref);
     const Vec6 T_h = p.state().thrust;
@@ -306,10 +301,10 @@ struct FaultFlight {
   double Tlo = 1e300, Thi = -1e300, h_min = 1e300, worst_solved_violation = -1e300;
 };
 
-// The closed loop of controlled_loop.hpp written out, with a certificate check of every step:
+// The closed loop of sim/closed_loop.hpp written out, with a certificate check of every step:
 // status Solved => every HOCBF row in the QP holds at the returned x (eq. 21, normalized);
-// SolvedRelaxed => slack reported. Also checks that run_controlled_loop gives the same thrusts.
-FaultFlight fly(const Scenario& sc, const std::vector<Obstacle>& obs, const std::vector<double>& appear, int n) {
+// SolvedRelaxed => slack reported. Also checks that run_safety_loop gives the same thrusts.
+FaultFlight fly(const PlantConditions& sc, const std::vector<Obstacle>& obs, const std::vector<double>& appear, int n) {
   SafetySettings ss;
   auto ctrl = std::make_unique<Controller>(), ctrl2 = std::make_unique<Controller>();
   REQUIRE(ctrl->init(AMSettings{}, ss).ok());
@@ -317,8 +312,8 @@ FaultFlight fly(const Scenario& sc, const std::vector<Obstacle>& obs, const std:
   REQUIRE(ctrl->set_obstacles(obs.data(), int(obs.size())).ok());
   REQUIRE(ctrl2->set_obstacles(obs.data(), int(obs.size())).ok());
   Plant plant, plant2;
-  REQUIRE(plant.init(ctrl->model(), sc).ok());
-  REQUIRE(plant2.init(ctrl->model(), sc).ok());
+  REQUIRE(plant.init(ctrl->model(), PlantSettings{}, sc).ok());
+  REQUIRE(plant2.init(ctrl->model(), PlantSettings{}, sc).ok());
   start_hover(plant);
   start_hover(plant2);
   const Vec6 q0 = (Vec6() << 0, 0, 1, 0, 0, 0).finished();
@@ -376,13 +371,13 @@ FaultFlight fly(const Scenario& sc, const std::vector<Obstacle>& obs, const std:
     } else {
       ++f.other;
     }
-    plant.step(out.thrust, out.theta_d, ctrl->dt(), ctrl->model().settings().plant.substeps);
+    plant.step(out.thrust, out.theta_d, ctrl->dt(), plant.settings().substeps);
   }
   // The library loop with appear_time does the same thing, bit for bit.
   std::vector<double> T2(6 * n);
-  ControlledLoopLog log;
+  LoopLog log;
   log.T_cmd = T2.data();
-  run_controlled_loop(plant2, *ctrl2, n, qt.data(), tht.data(), log, appear.data());
+  run_safety_loop(plant2, *ctrl2, n, qt.data(), tht.data(), log, appear.data());
   CHECK(T2 == T_manual);
   return f;
 }
@@ -397,13 +392,13 @@ TEST_CASE("closed loop under each fault: finite thrusts within limits and a trut
                                        make_obstacle(Vec3(0.24, 0.195, 0.635), 0.1, 0.1, Vec3(0.55, -0.75, 1.0))};
   struct Case {
     const char* name;
-    Scenario sc;
+    PlantConditions sc;
     std::vector<Obstacle> obs;
     std::vector<double> appear;
   };
   std::vector<Case> cases;
   auto add = [&](const char* name, auto set) {
-    Case c{name, Scenario{}, boxes, {0.0, 0.0}};
+    Case c{name, PlantConditions{}, boxes, {0.0, 0.0}};
     set(c);
     cases.push_back(c);
   };

@@ -5,7 +5,8 @@
 #include <sqam/am_model.hpp>
 #include <sqam/dob.hpp>
 #include <sqam/kinematics.hpp>
-#include <sqam/simulator.hpp>
+#include <sqam/sim/closed_loop.hpp>
+#include <sqam/sim/plant.hpp>
 
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -33,6 +34,7 @@ void operator delete(void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 using namespace sqam;
+using namespace sqam::sim;
 using sqam_test::uniform;
 
 namespace {
@@ -104,10 +106,10 @@ TEST_CASE("gimbal lock and NaN are errors, never divisions by ~0") {
 
 TEST_CASE("M and C agree with a Newton-Euler computation of the same rigid body") {
   const AerialManipulator am = make_am();
-  Scenario sc;
+  PlantConditions sc;
   sc.arm_dynamics = false;  // arm lumped at the centre: the plant is the model's rigid body
   Plant plant;
-  REQUIRE(plant.init(am, sc).ok());
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
   for (int c = 0; c < sqam_test::g_cases; ++c) {
     const Vec3 phi = rand_phi(1.2), phid = rand_vec<3>(2.0);
     const Vec6 T = rand_vec<6>(7.0) + Vec6::Constant(8.0);
@@ -203,26 +205,22 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   const AerialManipulator am = make_am();
   DobController c;
   REQUIRE(c.init(am).ok());
-  Scenario sc;
+  PlantConditions sc;
   sc.arm_dynamics = false;
   sc.wind_force = Vec3(2.0, -1.0, 1.5);
   Plant plant;
-  REQUIRE(plant.init(am, sc).ok());
-  PlantState s = state_at(Vec3::Zero());
-  s.p.z() = 1.0;
-  plant.reset(s);
-  s.thrust = plant.hover_thrust(Vec3::Zero());
-  plant.reset(s);
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
   Vec6 q0 = Vec6::Zero();
   q0[2] = 1.0;
+  plant.reset_at_rest(q0);
   REQUIRE(c.reset(q0, Vec6::Zero()) == Error::None);
   const int n = 6000;
   std::vector<double> qd(6 * n), qdd(6 * n, 0.0), thd(3 * n, 0.0), dh(6 * n);
   for (int k = 0; k < n; ++k)
     for (int j = 0; j < 6; ++j) qd[6 * k + j] = q0[j];
-  ClosedLoopLog log;
+  LoopLog log;
   log.d_hat = dh.data();
-  REQUIRE(run_closed_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log) == Status::Solved);
+  REQUIRE(run_dob_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log) == Status::Solved);
   double worst = 0.0;
   for (int k = 0; k < n; ++k) {
     const double t = k * c.dt(), y = 1.0 - (1.0 + t / 0.95) * std::exp(-t / 0.95);
@@ -231,14 +229,102 @@ TEST_CASE("DOB step: a constant force is estimated with the Q-filter's step resp
   CHECK(worst < 0.1);
 }
 
+TEST_CASE("plant: reset_at_rest holds a tilted hover with the arm out (zero accelerations)") {
+  // The start of every closed-loop test and of model.plant_at_rest: at q0 with the arm at theta0
+  // and the rotors at hover_thrust(phi), the true plant (arm coupling included) is in equilibrium.
+  const AerialManipulator am = make_am();
+  Plant plant;
+  REQUIRE(plant.init(am, PlantSettings{}, PlantConditions{}).ok());
+  const Vec6 q0 = (Vec6() << 0.3, -0.2, 1.1, 0.05, -0.03, 2.5).finished();
+  const Vec3 theta0(0.3, 0.2, -0.4);
+  const Vec6 hover = plant.reset_at_rest(q0, theta0);
+  const PlantState& s = plant.state();
+  const VehicleSettings& v = am.settings().vehicle;
+  REQUIRE(hover.minCoeff() > v.thrust_min);  // within the thrust limits here: not clamped
+  REQUIRE(hover.maxCoeff() < v.thrust_max);
+  CHECK(s.thrust == hover);
+  CHECK(s.theta == theta0);
+  CHECK((rotation_from_quaternion(s.quat) - rotation_zyx(q0.tail<3>())).cwiseAbs().maxCoeff() < 1e-15);
+  CHECK(s.v.norm() == 0.0);
+  CHECK(s.omega.norm() == 0.0);
+  CHECK(plant.time() == 0.0);
+  const PlantVector xd = plant.derivative(pack(s), s.thrust, theta0, 0.0);
+  MESSAGE("|a| " << xd.segment<3>(PlantIndex::v).norm() << " m/s^2, |alpha| " << xd.segment<3>(PlantIndex::omega).norm()
+                 << " rad/s^2");
+  CHECK(xd.segment<3>(PlantIndex::v).norm() < 1e-12);
+  CHECK(xd.segment<3>(PlantIndex::omega).norm() < 1e-12);
+  CHECK(xd.segment<3>(PlantIndex::theta_dot).norm() < 1e-12);
+  Vec6 q, q_dot;
+  plant.measure(q, q_dot);
+  CHECK((q - q0).cwiseAbs().maxCoeff() < 1e-14);
+  CHECK(q_dot.norm() == 0.0);
+  // Tilted further, one rotor would have to go below T_min: the state holds the clamped
+  // thrusts, the return value the unclamped ones.
+  const Vec6 q1 = (Vec6() << 0, 0, 1, 0.1, -0.05, 0).finished();
+  const Vec6 hover1 = plant.reset_at_rest(q1, theta0);
+  CHECK(hover1.minCoeff() < v.thrust_min);
+  CHECK(plant.state().thrust == hover1.cwiseMax(v.thrust_min).cwiseMin(v.thrust_max));
+}
+
+TEST_CASE("DOB loop: the logged true state is the undelayed measurement, yaw continuous through pi") {
+  // The loop logs the measurement's noise-free, undelayed coordinates (Plant::last_true_q): with
+  // a 5-period sensor delay the measured row k is exactly the true row k - 5. A yaw ramp from 0
+  // to 4 rad stays on one continuous branch, and the logged rates are the derivative of the
+  // logged pose (q from the attitude, q_dot from the body rate: two derivations that must agree).
+  const AerialManipulator am = make_am();
+  DobController c;
+  REQUIRE(c.init(am).ok());
+  PlantConditions sc;
+  sc.measurement_delay = 0.005;
+  Plant plant;
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
+  const int d = plant.measurement_delay_steps();
+  REQUIRE(d == 5);
+  Vec6 q0 = Vec6::Zero();
+  q0[2] = 1.0;
+  const Vec6 hold = am.allocation(Vec3::Zero()) * plant.reset_at_rest(q0);
+  REQUIRE(c.reset(q0, Vec6::Zero(), hold) == Error::None);
+  const int n = 8000;
+  const double rate = 4.0 / 6.0;  // [rad/s] for 6 s, then held
+  std::vector<double> qd(6 * n, 0.0), qdd(6 * n, 0.0), thd(3 * n, 0.0), q(6 * n), qm(6 * n), qv(6 * n);
+  for (int k = 0; k < n; ++k) {
+    const double t = k * c.dt();
+    qd[6 * k + 2] = 1.0;
+    qd[6 * k + 5] = rate * std::min(t, 6.0);
+    qdd[6 * k + 5] = t < 6.0 ? rate : 0.0;
+  }
+  LoopLog log;
+  log.q = q.data();
+  log.q_meas = qm.data();
+  log.q_dot = qv.data();
+  REQUIRE(run_dob_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log) == Status::Solved);
+  double worst = 0.0, jump = 0.0, yaw_max = -1e300, rate_err = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const int k_taken = std::max(0, k - d);  // before d samples exist: the first one
+    for (int j = 0; j < 6; ++j) worst = std::fmax(worst, std::fabs(q[6 * k_taken + j] - qm[6 * k + j]));
+    if (k > 0) jump = std::fmax(jump, std::fabs(q[6 * k + 5] - q[6 * (k - 1) + 5]));
+    yaw_max = std::fmax(yaw_max, q[6 * k + 5]);
+    if (k > 0 && k + 1 < n)
+      for (int j = 0; j < 6; ++j)
+        rate_err = std::fmax(rate_err, std::fabs((q[6 * (k + 1) + j] - q[6 * (k - 1) + j]) / (2 * c.dt()) - qv[6 * k + j]));
+  }
+  MESSAGE("max |q[k - d] - q_meas[k]| " << worst << ", largest yaw step " << jump << " rad, max yaw " << yaw_max
+                                        << ", max |central difference of q - q_dot| " << rate_err);
+  CHECK(worst == 0.0);
+  CHECK(rate_err < 1e-3);
+  CHECK(jump < 0.01);
+  CHECK(yaw_max > 3.9);
+  CHECK(std::fabs(qv[6 * (n / 2) + 5] - rate) < 0.05);  // the logged yaw rate follows the ramp
+}
+
 TEST_CASE("plant: energy and angular momentum conserved without forces (RK4 order)") {
   const AerialManipulator am = make_am();
-  Scenario sc;
+  PlantConditions sc;
   sc.gravity = false;
   sc.motors = false;
   auto run = [&](double dt, const Vec3& th_d, double& dE, double& dL) {
     Plant p;
-    REQUIRE(p.init(am, sc).ok());
+    REQUIRE(p.init(am, PlantSettings{}, sc).ok());
     PlantState s;
     s.v = Vec3(0.3, -0.2, 0.1);
     s.omega = Vec3(1.0, -2.0, 3.0);
@@ -266,7 +352,7 @@ TEST_CASE("plant: step() equals the all-state RK4 but for the exact rotor lag (s
   // 25 states on derivative()) integrate the same equations: they agree to round-off on every
   // state but the thrusts, which step() integrates exactly.
   const AerialManipulator am = make_am();
-  Scenario sc;
+  PlantConditions sc;
   sc.motors = false;
   sc.mass_error = 0.1;
   sc.wind_force = Vec3(0.5, -0.3, 0.1);
@@ -274,11 +360,11 @@ TEST_CASE("plant: step() equals the all-state RK4 but for the exact rotor lag (s
   sc.gust_start = 0.0;
   sc.gust_duration = 5.0;
   sc.gust_direction = Vec3(1, 1, 0);
-  const double dt = 1e-3, tau = am.settings().plant.motor_time_constant;
+  const double dt = 1e-3, tau = PlantSettings{}.motor_time_constant;
   for (int c = 0; c < sqam_test::g_cases; ++c) {
     Plant a, b;
-    REQUIRE(a.init(am, sc).ok());
-    REQUIRE(b.init(am, sc).ok());
+    REQUIRE(a.init(am, PlantSettings{}, sc).ok());
+    REQUIRE(b.init(am, PlantSettings{}, sc).ok());
     PlantState s;
     s.p = rand_vec<3>(1.0);
     s.v = rand_vec<3>(1.0);
@@ -314,14 +400,14 @@ TEST_CASE("no heap allocation in the per-step functions") {
   const AerialManipulator am = make_am();
   DobController c;
   REQUIRE(c.init(am).ok());
-  Scenario sc;
+  PlantConditions sc;
   sc.noise_position = 1e-3;
   sc.gust_peak = 2.0;
   Plant plant;
-  REQUIRE(plant.init(am, sc).ok());
+  REQUIRE(plant.init(am, PlantSettings{}, sc).ok());
   const int n = 50;
   std::vector<double> qd(6 * n, 0.0), qdd(6 * n, 0.0), thd(3 * n, 0.1), buf(6 * n), buf3(3 * n);
-  ClosedLoopLog log;
+  LoopLog log;
   log.q = buf.data();
   log.theta = buf3.data();
   Vec6 q = Vec6::Zero(), v = Vec6::Zero();
@@ -338,6 +424,6 @@ TEST_CASE("no heap allocation in the per-step functions") {
   plant.step(out.thrust, Vec3::Zero(), c.dt(), 2);
   plant.step_rk4(out.thrust, Vec3::Zero(), c.dt(), 2);
   plant.measure(q, v);
-  (void)run_closed_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log);
+  (void)run_dob_loop(plant, c, n, qd.data(), qdd.data(), thd.data(), log);
   CHECK(g_news.load() - before == 0);
 }

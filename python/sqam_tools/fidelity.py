@@ -20,8 +20,11 @@ import numpy as np
 
 from . import variant as variants
 
-#: The bundled scenes (config/scenarios).
-BUNDLED = ("corners", "lab", "pillars", "shelf", "table", "tree", "window")
+#: The bundled scenes (config/scenarios). window, hurdle and beam are planned in 3D (planner: 3d,
+#: issue 19), which the paper's planar method of sec. 3 does not do: there the paper variant plans
+#: with the planar planner (the literal reading) and a reverted planner-side deviation does not
+#: apply (the 3D planner has no paper counterpart; recorded as not applicable, not flown).
+BUNDLED = ("corners", "lab", "pillars", "shelf", "table", "tree", "window", "hurdle", "beam")
 #: Generated scenes flown by default (one of each family of sqam_tools.scenes.KINDS; more with
 #: --generated N: 22 flights a scene, ~10 s each on an idle core).
 GENERATED_COUNT = 4
@@ -63,11 +66,19 @@ def fly(scene, variant: str, revert=(), settle: float = 5.0, seed: int = 1) -> d
     from . import mission
     from .scenario import load_scenario
 
+    from .planner.plan import uses_3d
+
     t0 = time.perf_counter()
     rec = {k: None for k, _, _ in FIGURES}
     try:
         sc = load_scenario(scene)
-        res = mission.run(sc, settle=settle, seed=seed, variant=variant, revert=revert)
+        planner = None
+        if uses_3d(sc) and variants.plan_options(variant, revert):
+            if variant != "paper":
+                return {**rec, "success": None, "safe": None, "applicable": False, "error": None,
+                        "wall_s": time.perf_counter() - t0}
+            planner = "2d"  # the paper's method is the planar planner of sec. 3
+        res = mission.run(sc, settle=settle, seed=seed, variant=variant, revert=revert, planner=planner)
     except Exception as exc:  # noqa: BLE001 -- recorded: a variant that cannot plan or fly is a result
         rec.update(success=False, safe=False, error=f"{type(exc).__name__}: {' '.join(str(exc).split())}")
     else:
@@ -138,7 +149,7 @@ def _fmt(v, f: str) -> str:
 def aggregate(doc: dict, config: str, labels) -> dict:
     """Over the scenes `labels`: success count, medians of the figures, the smallest min distance and h_min."""
     recs = [doc["flights"].get(f"{n}|{config}") for n in labels]
-    recs = [r for r in recs if r is not None]
+    recs = [r for r in recs if r is not None and r.get("applicable", True)]
 
     def med(k):
         v = [r[k] for r in recs if r.get(k) is not None]
@@ -174,7 +185,10 @@ def unflown(doc: dict) -> list[tuple[str, int]]:
 
 
 def _verdict(r: dict) -> str:
-    """A flight in one word: ok, collided (independent distance < 0), unsafe, or not completed."""
+    """A flight in one word: ok, collided (independent distance < 0), unsafe, not completed, or n/a
+    (a planner-side deviation on a scene planned in 3D: not flown)."""
+    if not r.get("applicable", True):
+        return "n/a"
     if r.get("error"):
         return "error"
     if r["success"]:
@@ -200,7 +214,7 @@ def effects(doc: dict, labels) -> list[str]:
         changed = [] if flown == len(labels) else [f"(flown on {flown}/{len(labels)} scenes)"]
         for n in labels:
             r, d = doc["flights"].get(f"{n}|{name}"), doc["flights"].get(f"{n}|default")
-            if r is not None and d is not None and _verdict(r) != _verdict(d):
+            if r is not None and d is not None and r.get("applicable", True) and _verdict(r) != _verdict(d):
                 changed.append(f"{n}: {_verdict(d)} -> {_verdict(r)}")
         med = aggregate(doc, name, labels)["median_min_distance_m"]
         delta = "-" if med is None or base is None else f"{med - base + 0.0:+.4f}".replace("-0.0000", "+0.0000")
@@ -274,6 +288,8 @@ def markdown(doc: dict, command: str | None = None) -> str:
             r = doc["flights"][f"{n}|{name}"]
             cells = [_fmt(r.get(k), f) for k, _, f in FIGURES]
             note = r.get("error") or ("stopped (hold)" if r.get("stopped") else "")
+            if not r.get("applicable", True):
+                note = "not applicable: a planner-side deviation, and the scene is planned in 3D (no paper counterpart)"
             lines.append(f"| {n} | " + " | ".join(cells) + f" | {note} |")
         lines.append("")
     return "\n".join(lines) + "\n"

@@ -98,3 +98,23 @@ def test_differences_compare_to_the_tables_last_digit():
     assert fidelity.differences(dict(a, planning_time_s=9.0, min_distance_m=0.10010), a) == []  # wall clock, 1e-4
     assert fidelity.differences(dict(a, min_distance_m=0.1003), a) == ["min_distance_m: 0.1003 != 0.10004"]
     assert fidelity.differences(dict(a, success=False), a) == ["success: False != True"]
+
+
+def test_planner_side_deviations_do_not_apply_to_scenes_planned_in_3d():
+    """window is planned in 3D (issue 19): plan() refuses a planner-side variant there (naming the way
+    out), the study records such a revert as not applicable without flying it, and the paper variant
+    flies the planar planner of sec. 3 on it, whose refusal is the recorded result."""
+    from sqam_tools.planner import plan
+
+    with pytest.raises(ValueError, match=r"variant = 'paper'.*planned in 3D.*planner='2d'"):
+        plan("window", variant="paper")
+    with pytest.raises(ValueError, match=r"reverted: potential"):
+        plan("window", revert=("potential",))
+    rec = fidelity.fly("window", "default", ("potential",))
+    assert rec["applicable"] is False and rec["success"] is None
+    assert fidelity._verdict(rec) == "n/a"
+    doc = {"scenes": ["window"], "flights": {"window|revert:potential": rec}}
+    assert fidelity.aggregate(doc, "revert:potential", ["window"])["n"] == 0
+    paper = fidelity.fly("window", "paper")
+    assert paper["success"] is False and paper.get("applicable", True)
+    assert paper["error"] and "window" in paper["error"]

@@ -46,7 +46,7 @@ class MissionResult:
 
 
 def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
-    """The scenario's simulation block as the plant's Scenario fields."""
+    """The scenario's simulation block as the plant's PlantConditions fields."""
     s = sc.simulation
     out = {
         "mass_error": float(s.mass_error),
@@ -56,7 +56,7 @@ def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
         "noise_attitude": float(s.attitude_noise_std),
         "seed": int(seed),
     }
-    if s.measurement_delay > 0:  # sensor latency (simulator.hpp: a ring buffer of measurements)
+    if s.measurement_delay > 0:  # sensor latency (sim/plant.hpp: a ring buffer of measurements)
         out["measurement_delay"] = float(s.measurement_delay)
     if s.gust is not None:
         peak = np.asarray(s.gust.peak, float)
@@ -70,14 +70,14 @@ def plant_scenario(sc: Scenario, seed: int = 1) -> dict:
 def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1,
         check_every: int = 20, progress=None, use_dob: bool = True, mission: dict | MissionOptions | None = None,
         eef_every: int = 5, disturbance: dict | None = None, timing: str | None = None,
-        envelope: dict | None = None, refuse_blocked: bool = False, variant: str = "default",
-        revert=()) -> MissionResult:
+        envelope: dict | None = None, refuse_blocked: bool = False, planner: str | None = None,
+        variant: str = "default", revert=()) -> MissionResult:
     """Plan and fly `scenario` (bundled name, path, dict or Scenario) through the task sequence.
 
     settle: hold at the end [s]. safety: _core.SafetySettings fields (e.g. {'barrier_enabled':
     False} drops the HOCBF rows). use_dob: False runs the outer loop without the disturbance
     observer. mission: MissionOptions fields. check_every / eef_every: sample strides of the
-    independent collision check and of the end-effector path. disturbance: _core.Scenario
+    independent collision check and of the end-effector path. disturbance: _core.PlantConditions
     fields that override the scenario's (e.g. {'gust_start': 38.0} moves the fan gust).
     timing: 'feasible' or 'paper' (default: the scenario's ``timing``, itself 'feasible' by
     default; :func:`mission_targets`). envelope: the disturbance the barrier is sized for, in the
@@ -89,6 +89,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     (:func:`sqam_tools.envelope.barrier_preflight`) finds a passage where the robust standoff
     cannot be kept on both sides under this envelope (default False: fly with the warning; the
     soft rows relax there, the governor and the supervisor handle a vehicle held off its plan).
+    planner: '2d', '3d' or 'auto' (sqam_tools.planner.plan; None: the scenario's ``planner``).
     variant: 'default' or 'paper' (the published method as written, :mod:`sqam_tools.variant`);
     revert: deviation keys (:data:`sqam_tools.variant.KEYS`) reverted on top of it. The variant's
     settings apply under the caller's (`safety` and `mission` keys win, an explicit `timing` wins).
@@ -103,7 +104,7 @@ def run(scenario, settle: float = 5.0, safety: dict | None = None, seed: int = 1
     if not np.isfinite(settle) or settle < 0:
         raise ValueError(f"settle = {settle!r}: expected a finite number >= 0 [s]")
     say = progress or (lambda msg: None)
-    r = _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, vr=vr)
+    r = _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, vr=vr, planner=planner)
     _preflight_run(r, refuse_blocked, say)
     _fly_run(r, use_dob, say)
     _check_run(r, check_every, eef_every)
@@ -133,7 +134,7 @@ class PreflightResult:
 
 def preflight(scenario, settle: float = 5.0, safety: dict | None = None, mission: dict | MissionOptions | None = None,
               timing: str | None = None, envelope: dict | None = None, plan=None,
-              thrust: bool = True, variant: str = "default", revert=()) -> PreflightResult:
+              thrust: bool = True, variant: str = "default", revert=(), planner: str | None = None) -> PreflightResult:
     """The checks :func:`run` makes before it flies, without flying: plan `scenario` (or take
     `plan`, a planner.Plan of it), time the mission's targets and check them against the
     barrier's robust standoff under `envelope` (plant terms, as in :func:`run`; default: the
@@ -142,7 +143,7 @@ def preflight(scenario, settle: float = 5.0, safety: dict | None = None, mission
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     vr = _variant_run(variant, revert)
     r = _prepare_run(sc, mission_options(_merged_mission(vr, mission)), settle, safety, 1, None, timing, envelope,
-                     lambda msg: None, plan=plan, vr=vr)
+                     lambda msg: None, plan=plan, vr=vr, planner=planner)
     _preflight_run(r, False, lambda msg: None, thrust=thrust)
     return PreflightResult(r.plan, r.targets, r.pre, r.pre_b)
 
@@ -158,7 +159,7 @@ class _Run:
     targets: MissionTargets
     obstacles: list            # the scene's obstacles [(Superquadric, 4x4)]: planner, timing, checks
     ctrl_obstacles: list       # the controller's view (barrier_obstacles)
-    plant: dict                # the plant's Scenario fields
+    plant: dict                # the plant's PlantConditions fields
     safety: dict               # SafetySettings fields of the flight
     env_info: dict             # the barrier envelope (barrier_safety)
     vr: dict = None            # the variant's run options (sqam_tools.variant.run_options, + variant, reverted)
@@ -194,7 +195,8 @@ def _merged_mission(vr: dict, mission):
     return {**vr["mission"], **(mission or {})}
 
 
-def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, plan=None, vr=None) -> _Run:
+def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, say, plan=None, vr=None,
+                 planner: str | None = None) -> _Run:
     """Plan the scene (unless `plan` is given), time the mission's targets, and size the barrier
     for the plant (`vr`: the variant's run options, :func:`_variant_run`; None: the default)."""
     from ..planner import plan as make_plan
@@ -202,7 +204,7 @@ def _prepare_run(sc, opts, settle, safety, seed, disturbance, timing, envelope, 
     vr = vr or _variant_run("default", ())
     say(f"planning {sc.name} ..." + (f" (variant {vr['variant']}, reverted: {', '.join(vr['reverted'])})"
                                      if vr["reverted"] else ""))
-    p = make_plan(sc, **vr["plan"]) if plan is None else plan
+    p = make_plan(sc, planner=planner, **vr["plan"]) if plan is None else plan
     am = AerialManipulator(sc.robot)
     dt = 1.0 / float(am.config["controller"]["rate_hz"])
     timing = (vr["timing"] or sc.timing) if timing is None else timing

@@ -25,7 +25,7 @@ class MissionOptions:
     ascend_s: float = 2.0          # [s]
     return_s: float | None = None  # [s] T_d of the return leg (None: the scenario's T_d)
     return_tolerance_m: float = 0.10  # [m] 'returned': final position error below this
-    # Time governor of the targets (controlled_loop.hpp): their clock slows while the vehicle is
+    # Time governor of the targets (sim/closed_loop.hpp): their clock slows while the vehicle is
     # more than governor_full_m from its target and stops at governor_stop_m, so a gust or the
     # barrier makes the mission wait instead of leaving the vehicle behind a target that runs on
     # (which then asks for the plan's lateral and yaw motion at the wrong place along the path).
