@@ -292,10 +292,6 @@ def _gust_run(am, peak, supervisor=True, duration=7.0):
     return log, [box]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect (#13 item 5): under a 7 N gust (~2.5x the level vehicle's authority) the vehicle no longer "
-    "flips (attitude first: |tilt| <= 0.35 rad) but is pushed through the box 1.3 m away (drift 6.4 m): Hold "
-    "leans as fast as d^ grows (Q-filter eps 0.95 s), too late for a 7 N step (docs/controller.md)"))
 def test_out_of_envelope_gust_stops_and_holds(am):
     """A 7 N gust (about twice the level vehicle's lateral authority, envelope.py) towards a box
     1.3 m away: the supervisor latches Hold (thrust saturation), the vehicle leans into the gust
