@@ -118,7 +118,8 @@ def run(out_json, generated: int = GENERATED_COUNT, seed: int = GENERATED_SEED, 
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(doc, indent=1, sort_keys=True))
         label, name = key.split("|", 1)
-        say(f"  {label:<18} {name:<26} {'ok ' if rec['success'] else 'FAIL'} "
+        verdict = "ok  " if rec["success"] else "FAIL" if rec.get("applicable", True) else "n/a "
+        say(f"  {label:<18} {name:<26} {verdict} "
             f"min dist {_fmt(rec['min_distance_m'], '.4f')}  h_min {_fmt(rec['min_h'], '.3f')}  "
             f"track {_fmt(rec['max_tracking_error_m'], '.3f')}  ({rec['wall_s']:.0f} s)"
             + (f"  {rec['error']}" if rec.get("error") else ""))
@@ -204,10 +205,12 @@ def effects(doc: dict, labels) -> list[str]:
     lines = ["", "## What changes against the default", "",
              "Scenes whose outcome differs from the default's (ok / collided: independent distance < 0 / unsafe: "
              "h_co < 0 or thrust or control lost / not completed: safe but the task not done) and the change of "
-             "the median min distance over all scenes (this configuration minus the default).", "",
+             "the median min distance over the scenes it applies to (this configuration minus the default "
+             "on the same scenes).", "",
              "| configuration | outcome changed on | median min distance change [m] |", "|---|---|---|"]
-    base = aggregate(doc, "default", labels)["median_min_distance_m"]
     for name in ["paper"] + [f"revert:{k}" for k in variants.KEYS]:
+        same = [n for n in labels if doc["flights"].get(f"{n}|{name}", {}).get("applicable", True)]
+        base = aggregate(doc, "default", same)["median_min_distance_m"]
         flown = sum(f"{n}|{name}" in doc["flights"] for n in labels)
         if not flown:
             continue
@@ -216,7 +219,7 @@ def effects(doc: dict, labels) -> list[str]:
             r, d = doc["flights"].get(f"{n}|{name}"), doc["flights"].get(f"{n}|default")
             if r is not None and d is not None and r.get("applicable", True) and _verdict(r) != _verdict(d):
                 changed.append(f"{n}: {_verdict(d)} -> {_verdict(r)}")
-        med = aggregate(doc, name, labels)["median_min_distance_m"]
+        med = aggregate(doc, name, same)["median_min_distance_m"]
         delta = "-" if med is None or base is None else f"{med - base + 0.0:+.4f}".replace("-0.0000", "+0.0000")
         lines.append(f"| {name.replace('revert:', 'reverted: ')} | {'; '.join(changed) or 'none'} | {delta} |")
     return lines

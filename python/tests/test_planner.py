@@ -550,14 +550,14 @@ def test_paper_local_planner_runs_the_same_algorithm_as_the_reference(plans, am)
     assert np.abs(z1[:n // 2] - z2[:n // 2]).max() < 1e-6
 
 
-def test_paper_local_planner_stalls_on_window_as_the_reference_does(am):
-    """The paper's W_px lets the target pull the robot into the window's frame: every halving of
+def test_paper_local_planner_stalls_on_pillars_as_the_reference_does(am):
+    """The paper's W_px lets the target pull the robot into a pillar: every halving of
     the step then penetrates, s stops advancing and run() stops (info['stalled'], status
     iteration_limit, no settling) instead of filling its buffer with copies of one state; the
     numpy reference stops at the same step and state."""
     from parity import run_local_numpy
 
-    pp = plan("window", variant="paper")
+    pp = plan("pillars", variant="paper")
     assert pp.info["stalled"] and pp.info["status"] == "iteration_limit" and not pp.metrics["reached"]
     sc = pp.scenario
     s = local_settings(am.config, paper_potential=True, proxy_flow=True, k_post=0.0, margin=pp.info["margin_m"])
@@ -566,7 +566,9 @@ def test_paper_local_planner_stalls_on_window_as_the_reference_does(am):
     s2, z2, _, i2 = run_local_numpy(*args, proximity="cpp")
     assert i1["stalled"] and i2["stalled"] and i1["status"] == i2["status"] == "iteration_limit"
     assert i1["steps"] == i2["steps"] and i1["settle_steps"] == i2["settle_steps"] == 0
-    assert len(s1) == len(s2) == i1["steps"] + 1 < 200 and s1[-1] == pytest.approx(s2[-1], abs=1e-12)
+    # 143 steps: the two implementations' rounding drifts apart by ~4e-10 in s (1e-12 held on the
+    # planar window scene of before issue 19, which stalled after fewer steps)
+    assert len(s1) == len(s2) == i1["steps"] + 1 < 200 and s1[-1] == pytest.approx(s2[-1], abs=1e-8)
     assert s1[-1] < 0.9 and np.abs(z1 - z2).max() < 1e-6
 
 

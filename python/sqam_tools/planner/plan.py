@@ -323,6 +323,19 @@ def _settle_schedule(s, z, info, settle_fraction):
     return settle_schedule(s, n_path, info["status"] == "solved", settle_fraction), settle_shift
 
 
+def _plan_3d(sc, planner, variant, revert, reverted, route=None, **kw) -> Plan:
+    """plan() of a scene planned in 3D (:func:`.plan3d.plan_3d`); a variant that changes the
+    planar planner of sec. 3 has no 3D counterpart and is refused, naming the way out."""
+    from . import plan3d
+    from .. import variant as variants
+
+    if variants.plan_options(variant, revert):
+        raise ValueError(f"variant = {variant!r} (reverted: {', '.join(reverted) or 'none'}) changes the planar "
+                         f"planner of sec. 3, but scene {sc.name!r} is planned in 3D (planner "
+                         f"{planner or sc.planner!r}): pass planner='2d' for the published method's planner")
+    return plan3d.plan_3d(sc, route=route or plan3d.Route3Options(), **kw)
+
+
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
          adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
@@ -356,17 +369,9 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
         variant, revert, settings, via, adaptive_margin, body_aware, route_selection)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if uses_3d(sc, planner, flight_level):
-        from . import plan3d
-        from .. import variant as variants
-
-        if variants.plan_options(variant, revert):
-            raise ValueError(f"variant = {variant!r} (reverted: {', '.join(reverted) or 'none'}) changes the planar "
-                             f"planner of sec. 3, but scene {sc.name!r} is planned in 3D (planner "
-                             f"{planner or sc.planner!r}): pass planner='2d' for the published method's planner")
-
-        return plan3d.plan_3d(sc, via=via, settings=settings, compute_metrics=compute_metrics,
-                              settle_fraction=settle_fraction, adaptive_margin=adaptive_margin,
-                              flight_level=flight_level, route=route or plan3d.Route3Options())
+        return _plan_3d(sc, planner, variant, revert, reverted, via=via, settings=settings,
+                        compute_metrics=compute_metrics, settle_fraction=settle_fraction,
+                        adaptive_margin=adaptive_margin, flight_level=flight_level, route=route)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
     _, body_shapes = _robot(am)
