@@ -118,8 +118,7 @@ def run(out_json, generated: int = GENERATED_COUNT, seed: int = GENERATED_SEED, 
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(doc, indent=1, sort_keys=True))
         label, name = key.split("|", 1)
-        verdict = "ok  " if rec["success"] else "FAIL" if rec.get("applicable", True) else "n/a "
-        say(f"  {label:<18} {name:<26} {verdict} "
+        say(f"  {label:<18} {name:<26} {_verdict(rec):<13} "
             f"min dist {_fmt(rec['min_distance_m'], '.4f')}  h_min {_fmt(rec['min_h'], '.3f')}  "
             f"track {_fmt(rec['max_tracking_error_m'], '.3f')}  ({rec['wall_s']:.0f} s)"
             + (f"  {rec['error']}" if rec.get("error") else ""))
