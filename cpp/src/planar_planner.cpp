@@ -2,7 +2,7 @@
 #include <sqam/planar_planner.hpp>
 #include <sqam/planar_scene.hpp>
 
-#include <Eigen/Eigenvalues>
+#include <sqam/detail/levenberg.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -212,15 +212,10 @@ void PlanarPlanner::evaluate_frozen(const Vec5& z, const Vec3& u, int order, Pot
 }
 
 bool PlanarPlanner::solve(const Mat5& H, const Vec5& rhs, Vec5& v) noexcept {
-  Eigen::SelfAdjointEigenSolver<Mat5> es(H);
-  if (es.info() != Eigen::Success) return false;
-  Vec5 lam = es.eigenvalues();
-  if (lam[0] < s_.mu_min) {  // Levenberg shift: H + mu I with mu = mu_min - lambda_min
-    lam.array() += s_.mu_min - lam[0];
-    ++levenberg_count_;
-  }
-  v.noalias() = es.eigenvectors() * (es.eigenvectors().transpose() * rhs).cwiseQuotient(lam);
-  return v.allFinite();
+  bool shifted = false;  // Levenberg shift: H + mu I with mu = mu_min - lambda_min
+  const bool ok = detail::levenberg_direction(H, rhs, s_.mu_min, v, shifted);
+  if (shifted) ++levenberg_count_;
+  return ok;
 }
 
 double PlanarPlanner::point_motion_bound(const Vec5& dz) const noexcept {

@@ -14,7 +14,7 @@ target_link_libraries(sqam_doctest_main PUBLIC sqam::sqam doctest::doctest)
 # A subset of the suites (e.g. the colcon stage of scripts/test.sh, which checks the ROS packaging
 # while the Release and checked stages run every suite): empty = all.
 set(SQAM_TEST_SUITES "" CACHE STRING "Semicolon list of the test suites to build (empty: every test_*.cpp)")
-# SQAM_RT_ONLY builds no simulator, closed loop or planar planner/collision checker: a suite that
+# SQAM_RT_ONLY builds no simulator, closed loop, planar planner/collision checker or 3D local planner: a suite that
 # includes one of their headers is left out there.
 foreach(src ${SQAM_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
@@ -23,7 +23,7 @@ foreach(src ${SQAM_TEST_SOURCES})
   endif()
   file(STRINGS ${src} _sim_includes REGEX "^#include <sqam/sim/[a-z_]+\\.hpp>")
   if(SQAM_RT_ONLY)
-    file(STRINGS ${src} _non_rt_includes REGEX "^#include <sqam/(sim/[a-z_]+|planar_[a-z]+)\\.hpp>")
+    file(STRINGS ${src} _non_rt_includes REGEX "^#include <sqam/(sim/[a-z_]+|planar_[a-z]+|whole_body_planner)\\.hpp>")
     if(_non_rt_includes)
       continue()
     endif()

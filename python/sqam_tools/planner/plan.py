@@ -257,7 +257,19 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
             out[inside] = np.minimum(out[inside], 0.5 * r_body)
         return out
 
-    return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach))
+    def inside(pts):
+        """clearance(pts) < 0 without the distances (the connector checks): inside an obstacle's
+        bounding circle and F < 0 there (the same points and F evaluations as clearance's)."""
+        pts = np.asarray(pts, float)
+        out = np.zeros(len(pts), bool)
+        for c, r, sq, T in zip(centres, radii, sqs, obst_poses):
+            cand = np.linalg.norm(pts - c, axis=1) - r < 0.0
+            if cand.any():
+                out[cand] |= sq.F(pts[cand], T) < 0.0
+        return out
+
+    return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach),
+                    inside=inside)
 
 
 ROUTE_REPAIRS = 2          # re-routes round a place where the local planner stalled
@@ -324,15 +336,15 @@ def _settle_schedule(s, z, info, settle_fraction):
 
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
-         adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
-         flight_level: FlightLevel = FlightLevel(), planner: str | None = None, route=None) -> Plan:
+         adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(), flight_level: FlightLevel = FlightLevel(),
+         planner: str | None = None, route=None, local_planner_3d=None) -> Plan:
     """Plan a scenario (bundled name, path, dict or Scenario).
 
     planner: '2d' (the planar planner of sec. 3), '3d' (:mod:`.plan3d`: vehicle height and the
     pitch joint in the state, layered route with a reach edge), 'auto' (3D unless the scene is
     prismatic, :func:`.plan3d.is_prismatic`) or None (the scenario's ``planner`` key, default
-    '2d'). route: the 3D route's :class:`.plan3d.Route3Options`. The 3D planner ignores
-    `local_planner` and `global_options` (planar-only hooks).
+    '2d'). route, local_planner_3d: the 3D route's :class:`.plan3d.Route3Options`, local planner
+    (plan_3d's ``local_planner``); the 3D planner ignores the planar-only `local_planner`, `global_options`.
 
     local_planner: the integration of eq. 10a-b, a callable with :func:`~.local.run_local`'s
     signature (None: run_local, the C++ planner); the tests and benchmarks/bench_planner.py pass
@@ -348,7 +360,7 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
 
         return plan3d.plan_3d(sc, via=via, settings=settings, compute_metrics=compute_metrics,
                               settle_fraction=settle_fraction, adaptive_margin=adaptive_margin,
-                              flight_level=flight_level, route=route or plan3d.Route3Options())
+                              flight_level=flight_level, route=route or plan3d.Route3Options(), local_planner=local_planner_3d)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
     _, body_shapes = _robot(am)

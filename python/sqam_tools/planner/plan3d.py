@@ -36,8 +36,8 @@ from ..scenario import Scenario
 from .flight_level import FlightLevel, planar_obstacles, robot_band
 from .kinematics import PlanarKinematics
 from .local import ViaOptions, _smooth, _smoothstep, approach_splice, local_settings, settle_schedule
-from .voronoi import build_voronoi, shortest_path
-from .whole_body import WholeBodyOptions, WholeBodyPotential, run_whole_body, wrap, xi_of
+from .voronoi import PathSearch, build_voronoi
+from .whole_body import CppWholeBody, WholeBodyOptions, wrap, xi_of
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,7 @@ class Layer:
     obstacles: object       # flight_level.PlanarObstacles
     diagram: object
     cost: object            # voronoi.PathCost
+    search: object = None   # voronoi.PathSearch from the start (Planner3D._search), or its ValueError
 
 
 @dataclass
@@ -291,6 +292,18 @@ class Planner3D:
         diagram = build_voronoi(po.superquadrics(), po.poses, self.sc.workspace, geometry)
         return Layer(h, po.names, po, diagram, self.body_cost(po.shapes, po.poses))
 
+    def _search(self, lay: Layer, start) -> PathSearch:
+        """The layer's body-aware search from the start (voronoi.PathSearch: its graph, pieces and
+        start attachment made once for all the layer's ends); its ValueError again for every end."""
+        if lay.search is None:
+            try:
+                lay.search = PathSearch(lay.diagram, start, lay.cost)
+            except ValueError as exc:
+                lay.search = exc
+        if isinstance(lay.search, ValueError):
+            raise lay.search
+        return lay.search
+
     def routes(self, z_reach) -> list[Route3]:
         sc, ro = self.sc, self.ro
         z0 = self.start_state()
@@ -325,7 +338,7 @@ class Planner3D:
                 if abs(down) > 1e-9 and not self._column_free(self.z_of_eef(np.r_[g[:2], ze, tgt[3]], t1, t3), down):
                     continue
                 try:
-                    path = shortest_path(lay.diagram, e0[:2], g[:2], cost=lay.cost)
+                    path = self._search(lay, e0[:2]).to(g[:2])
                 except ValueError:
                     continue
                 pts2 = path.points
@@ -351,13 +364,15 @@ class Planner3D:
                                    "final_height_change_m": down, "kind": kind, "reach_length_m": L_reach}))
         return sorted(out, key=lambda r: r.cost)
 
-    def attempt(self, route: Route3, pot) -> Attempt3:
+    def attempt(self, route: Route3, local) -> Attempt3:
+        """The local planner `local` (``run``, ``eef_many``: whole_body.CppWholeBody or
+        PythonWholeBody) along `route`."""
         z0 = self.start_state()
         e0 = self.am.eef_pose(*xi_of(z0))[:3, 3]
         eef_start = np.r_[e0, z0[3] + z0[4] + z0[6]]
         u_via, s_via = attracting_poses_3d(route.points, eef_start, self.target4, route.entry, self.via)
-        r = run_whole_body(pot, z0, u_via, s_via)
-        eef = pot.chain.eef_many(r.z)
+        r = local.run(z0, u_via, s_via)
+        eef = local.eef_many(r.z)
         err = float(np.linalg.norm(eef[-1, :3] - self.target4[:3]))
         dh = float(abs(wrap(eef[-1, 3] - self.target4[3])))
         ok = err <= metrics.POS_TOL and dh <= metrics.HEADING_TOL and r.info["status"] == "solved" \
@@ -397,9 +412,15 @@ def metrics_3d(s, z7, eef4, clearance, target4, planning_time_s: float, duration
 
 def plan_3d(sc: Scenario, via: ViaOptions | None = None, settings: dict | None = None, compute_metrics: bool = True,
             settle_fraction: float = 0.05, adaptive_margin=None, flight_level: FlightLevel = FlightLevel(),
-            route: Route3Options = Route3Options(), whole_body: WholeBodyOptions = WholeBodyOptions()):
+            route: Route3Options = Route3Options(), whole_body: WholeBodyOptions = WholeBodyOptions(),
+            local_planner=None):
     """The 3D plan of a loaded scenario (module doc); returns a planner.Plan whose samples carry
-    the height and theta2 (``Plan.height``, ``Plan.theta2``)."""
+    the height and theta2 (``Plan.height``, ``Plan.theta2``).
+
+    local_planner: the 3D local planner, a factory ``(am, settings, obstacles, whole_body) ->``
+    an object with ``run(z0, u_via, s_via) -> whole_body.WholeBodyRun`` and ``eef_many(Z)``;
+    None: :class:`.whole_body.CppWholeBody` (C++). :class:`.whole_body.PythonWholeBody` is the
+    Python implementation it is tested against (tests, benchmarks/bench_planner3d.py)."""
     from .plan import Plan, body_path_cost, body_pose_for_eef, reach_pose
 
     am = AerialManipulator(str(sc.robot))
@@ -423,10 +444,10 @@ def plan_3d(sc: Scenario, via: ViaOptions | None = None, settings: dict | None =
         raise ValueError(f"{sc.source}: no 3D route from the start to the target (layers at "
                          f"{[round(l.altitude, 3) for l in lays]} m; no free column or layer path)")
     t_global = time.perf_counter()
-    pot = WholeBodyPotential(am, st, pl.obstacles, whole_body)
+    local = (local_planner or CppWholeBody)(am, st, pl.obstacles, whole_body)
     best, tries = None, 0
     for r in cands[:route.max_candidates]:
-        a = pl.attempt(r, pot)
+        a = pl.attempt(r, local)
         tries += 1
         best = a if best is None or a.rank() > best.rank() else best
         if best.clear:

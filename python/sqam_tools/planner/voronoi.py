@@ -313,7 +313,8 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
         hold = [int(kk) for kk in np.nonzero(off <= 1e-7)[0] if np.linalg.norm(feet[kk] - f) <= 1e-6]
         if hold and hold[0] not in near and hold[0] not in via:
             via.append(hold[0])
-    if free is None or (len(near) == 1 and not via and free(x, feet[k])):
+    free_k = free is not None and free(x, feet[k])
+    if free is None or (len(near) == 1 and not via and free_k):
         foot = feet[k]
         u, v = segs.pop(k)
         f = len(nodes)
@@ -323,16 +324,11 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
         nodes.append(np.asarray(x, float))
         segs.append((f, xi))
         return xi
-    cands = []
     # free connectors: to the segments (allowed ones) as near as the nearest one, or, when
     # its connector is blocked, to the k_alt nearest of any segment
-    pool = near if free(x, feet[k]) else np.argsort(dist_all)
-    for kk in pool:
-        if free(x, feet[kk]):
-            cands.append(int(kk))
-            if len(cands) == k_alt:
-                break
-    cands += [kk for kk in via if kk not in cands and free(x, feet[kk])]
+    cands = _first_free(free, x, feet, near if free_k else np.argsort(dist_all), k_alt)
+    rest = [kk for kk in via if kk not in cands]
+    cands += _first_free(free, x, feet, rest, len(rest))
     if not cands:
         raise ValueError(f"no collision-free straight connection from {np.round(x, 3).tolist()} to the Voronoi graph")
     xi = len(nodes)
@@ -347,6 +343,30 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
         _chain(nodes, out, xi, f, piece)
     segs[:] = out
     return xi
+
+
+def _first_free(free, x, feet, pool, limit: int) -> list:
+    """The first `limit` segments of `pool` (in order) whose connector x -> feet[kk] is free:
+    free(x, foot) per connector, or free.many(x, feet) (one bool a connector) on batches of
+    `limit`, 2 `limit`, 4 `limit`, ... when the check has it (the same answer, fewer calls)."""
+    out = []
+    if limit <= 0:
+        return out
+    many = getattr(free, "many", None)
+    pool = [int(kk) for kk in pool]
+    a, step = 0, (limit if many is not None else 1)
+    while a < len(pool):
+        idx = pool[a:a + step]
+        ok = many(x, feet[idx]) if many is not None else [free(x, feet[kk]) for kk in idx]
+        for kk, fr in zip(idx, ok):
+            if fr:
+                out.append(kk)
+                if len(out) == limit:
+                    return out
+        a += len(idx)
+        if many is not None:
+            step *= 2  # a long blocked stretch (a goal behind a wall): fewer, larger batches
+    return out
 
 
 def _split(nodes, segs, piece, flags=None):
@@ -406,6 +426,9 @@ class PathCost:
     #: [m] start and goal are also joined to every Voronoi edge within this distance whose
     #: straight connector is free (:func:`_attach` ``extra``), not only to their nearest edge
     attach_reach: float = 1.5
+    #: inside(points) -> bool per point: exactly ``clearance(points) < 0`` (inside an obstacle),
+    #: cheaper (no distances); None: from `clearance` (the connector checks use it)
+    inside: object = None
 
 
 def _chain(nodes, segs, a: int, b: int, piece: float) -> None:
@@ -420,12 +443,140 @@ def _chain(nodes, segs, a: int, b: int, piece: float) -> None:
 
 def _connector_check(cost: PathCost, step: float = 0.02):
     """free(x, foot): no point of the straight connector (every `step` m) inside an obstacle
-    (cost.clearance < 0 there)."""
-    def free(x, foot):
+    (cost.clearance < 0 there; ``cost.inside``, when the cost has it, answers that alone).
+    ``free.many(x, feet)``: the same for several connectors in one call."""
+    def points(x, foot):
         n = max(2, int(np.ceil(np.linalg.norm(foot - x) / step)) + 1)
-        pts = x + np.linspace(0.0, 1.0, n)[:, None] * (foot - x)
-        return bool(np.all(np.asarray(cost.clearance(pts)) >= 0.0))
+        return x + np.linspace(0.0, 1.0, n)[:, None] * (foot - x)
+
+    def blocked(pts):
+        if cost.inside is not None:
+            return np.asarray(cost.inside(pts), bool)
+        return np.asarray(cost.clearance(pts)) < 0.0
+
+    def free(x, foot):
+        return not bool(np.any(blocked(points(x, foot))))
+
+    def many(x, feet):
+        """free(x, f) for every f of feet (k, 2): the same points (linspace's arithmetic), one call."""
+        feet = np.asarray(feet, float).reshape(-1, 2)
+        if not len(feet):
+            return []
+        n = np.array([max(2, int(np.ceil(np.linalg.norm(f - x) / step)) + 1) for f in feet])
+        first = np.r_[0, np.cumsum(n)[:-1]]
+        k = np.arange(n.sum()) - np.repeat(first, n)
+        t = k * np.repeat(1.0 / (n - 1), n)  # np.linspace(0, 1, n): arange(n) * (1 / (n - 1)), ends at 1
+        t[first + n - 1] = 1.0
+        hit = blocked(x + t[:, None] * np.repeat(feet - x, n, axis=0))
+        return [not h for h in np.logical_or.reduceat(hit, first).tolist()]
+
+    free.many = many
     return free
+
+
+class PathSearch:
+    """Body-aware shortest paths (:func:`shortest_path` with a cost) from one start on one diagram
+    to any number of goals: the graph, its pieces, the start's attachment and the clearance of
+    every piece are made once, each goal adds its own attachment and the two Dijkstra searches.
+    ``PathSearch(d, start, cost).to(goal)`` is ``shortest_path(d, start, goal, cost)`` (the same
+    operations on the same numbers). Raises ValueError as shortest_path does (no edges, no free
+    connector from the start)."""
+
+    def __init__(self, diagram: VoronoiDiagram, start, cost: PathCost):
+        self.diagram, self.cost = diagram, cost
+        self.start = np.asarray(start, float)
+        if not diagram.groups:  # no obstacle: the straight segment
+            return
+        ws = diagram.workspace
+        nodes, segs, inner = _graph(diagram, True)
+        segs = list(segs)
+        if not segs:
+            raise ValueError("no path: start and goal are not connected in the Voronoi graph")
+        P0 = np.array(nodes)
+        su, sv = np.array(segs).T
+        edge_ok = ~_on_border(P0, su, sv, ws) & ~inner
+        self._edges = (P0, list(segs), edge_ok)  # the unsplit Voronoi edges (the goal's `extra`)
+        extra_s = _edge_feet(nodes, segs, self.start, cost.attach_reach, edge_ok)
+        segs, inner = _split(nodes, segs, cost.piece, inner)
+        P0 = np.array(nodes)
+        su, sv = np.array(segs).T
+        # start and goal join Voronoi edges: not the border, not a side between two members
+        interior = ~_on_border(P0, su, sv, ws) & ~inner
+        self.free = _connector_check(cost)
+        n_before = len(segs)
+        inner_set = {sg for sg, fl in zip(segs, inner) if fl}
+        self.s = _attach(nodes, segs, self.start, interior if interior.any() else None, self.free, cost.piece,
+                         extra=extra_s)
+        if len(segs) == n_before + 2:
+            interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
+        else:  # joined at several segments: the masks of the new list
+            su, sv = np.array(segs).T
+            interior = ~_on_border(np.array(nodes), su, sv, ws) & ~np.array([sg in inner_set for sg in segs])
+        self.nodes, self.segs, self.interior = nodes, segs, interior
+        S = np.array(segs)
+        P = np.array(nodes)
+        clear = np.asarray(cost.clearance(0.5 * (P[S[:, 0]] + P[S[:, 1]])))
+        self._clear = dict(zip(segs, clear.tolist()))  # a piece's clearance (midpoint: its two nodes)
+
+    def _clearance(self, P, S, segs):
+        """cost.clearance at the pieces' midpoints; the start graph's pieces from the table."""
+        known = np.array([sg in self._clear for sg in segs], bool)
+        out = np.empty(len(segs))
+        out[known] = [self._clear[sg] for sg, k in zip(segs, known) if k]
+        if not known.all():
+            new = S[~known]
+            out[~known] = np.asarray(self.cost.clearance(0.5 * (P[new[:, 0]] + P[new[:, 1]])))
+        return out
+
+    def to(self, goal) -> GlobalPath:
+        goal = np.asarray(goal, float)
+        d, cost = self.diagram, self.cost
+        if not d.groups:
+            return GlobalPath(np.array([self.start, goal]), float(np.linalg.norm(goal - self.start)), d, False)
+        P0, segs0, edge_ok = self._edges
+        extra_g = _edge_feet(P0, segs0, goal, cost.attach_reach, edge_ok)
+        nodes, segs, s = list(self.nodes), list(self.segs), self.s
+        g = _attach(nodes, segs, goal, self.interior if self.interior.any() else None, self.free, cost.piece,
+                    extra=extra_g)
+        if len(d.groups or ()) == 1:  # lone site: the straight segment is a candidate too
+            _chain(nodes, segs, s, g, cost.piece)
+        n = len(nodes)
+        P = np.array(nodes)
+        S = np.array(segs)
+        u, v = np.r_[S[:, 0], S[:, 1]], np.r_[S[:, 1], S[:, 0]]
+        w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
+        G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
+        dg = dijkstra(G0, directed=True, indices=g)
+        clear = self._clearance(P, S, segs)
+        clear = np.r_[clear, clear]
+        blocked = (clear < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
+        w = w * np.where(blocked, cost.penalty, 1.0) * np.where(_on_border(P, u, v, d.workspace), cost.border_factor, 1.0)
+        # pieces inside an obstacle (a bisector crossing a member of a concave union) or in a
+        # slot narrower than the touch tolerance (between two members of one group) are dropped
+        inside = clear < 0.5 * TOUCH_TOLERANCE
+        u, v, w = u[~inside], v[~inside], w[~inside]
+        path = _dijkstra_path(P, u, v, w, s, g, d, True)
+        if path is None:
+            raise ValueError("no path: start and goal are not connected in the Voronoi graph")
+        return path
+
+
+def _dijkstra_path(P, u, v, w, s: int, g: int, diagram, used_border: bool):
+    """The shortest path s -> g on the directed edges (u, v, w) over nodes P; None if there is none."""
+    n = len(P)
+    G = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
+    dist, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
+    if not np.isfinite(dist[g]):
+        return None
+    path = [g]
+    while path[-1] != s:
+        path.append(pred[path[-1]])
+    pts = P[path[::-1]]
+    # drop repeated points (zero-length joins)
+    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9]
+    pts = pts[keep]
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    return GlobalPath(pts, length, diagram, used_border)
 
 
 def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = None) -> GlobalPath:
@@ -433,71 +584,27 @@ def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = 
 
     With ``cost`` (:class:`PathCost`), segments are first split into pieces no longer than
     ``cost.piece`` [m], the workspace-border segments are part of the graph, start and goal are
-    attached to their nearest Voronoi (non-border) segment, and the weights are body-aware.
+    attached to their nearest Voronoi (non-border) segment, and the weights are body-aware
+    (:class:`PathSearch`, which also serves several goals from one start).
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
-    ws = diagram.workspace
     if not diagram.groups:  # no obstacle: the straight segment
         pts = np.array([start, goal])
         return GlobalPath(pts, float(np.linalg.norm(goal - start)), diagram, False)
-    for include_border in ((True,) if cost is not None else (False, True)):
-        nodes, segs, inner = _graph(diagram, include_border)
+    if cost is not None:
+        return PathSearch(diagram, start, cost).to(goal)
+    for include_border in (False, True):
+        nodes, segs, _ = _graph(diagram, include_border)
         segs = list(segs)
         if not segs:
             continue
-        if cost is not None:
-            P0 = np.array(nodes)
-            su, sv = np.array(segs).T
-            edge_ok = ~_on_border(P0, su, sv, ws) & ~inner
-            extra_s = _edge_feet(nodes, segs, start, cost.attach_reach, edge_ok)
-            extra_g = _edge_feet(nodes, segs, goal, cost.attach_reach, edge_ok)
-            segs, inner = _split(nodes, segs, cost.piece, inner)
-            P0 = np.array(nodes)
-            su, sv = np.array(segs).T
-            # start and goal join Voronoi edges: not the border, not a side between two members
-            interior = ~_on_border(P0, su, sv, ws) & ~inner
-            free = _connector_check(cost)
-            n_before = len(segs)
-            inner_set = {sg for sg, fl in zip(segs, inner) if fl}
-            s = _attach(nodes, segs, start, interior if interior.any() else None, free, cost.piece, extra=extra_s)
-            if len(segs) == n_before + 2:
-                interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
-            else:  # joined at several segments: the masks of the new list
-                su, sv = np.array(segs).T
-                interior = ~_on_border(np.array(nodes), su, sv, ws) & ~np.array([sg in inner_set for sg in segs])
-            g = _attach(nodes, segs, goal, interior if interior.any() else None, free, cost.piece, extra=extra_g)
-            if len(diagram.groups or ()) == 1:  # lone site: the straight segment is a candidate too
-                _chain(nodes, segs, s, g, cost.piece)
-        else:
-            s = _attach(nodes, segs, start)
-            g = _attach(nodes, segs, goal)
-        n = len(nodes)
+        s = _attach(nodes, segs, start)
+        g = _attach(nodes, segs, goal)
         P = np.array(nodes)
         u = np.array([a for a, b in segs] + [b for a, b in segs])
         v = np.array([b for a, b in segs] + [a for a, b in segs])
         w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
-        if cost is not None:
-            G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
-            dg = dijkstra(G0, directed=True, indices=g)
-            half = len(segs)
-            clear = np.asarray(cost.clearance(0.5 * (P[u[:half]] + P[v[:half]])))
-            clear = np.r_[clear, clear]
-            blocked = (clear < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
-            w = w * np.where(blocked, cost.penalty, 1.0) * np.where(_on_border(P, u, v, ws), cost.border_factor, 1.0)
-            # pieces inside an obstacle (a bisector crossing a member of a concave union) or in a
-            # slot narrower than the touch tolerance (between two members of one group) are dropped
-            inside = clear < 0.5 * TOUCH_TOLERANCE
-            u, v, w = u[~inside], v[~inside], w[~inside]
-        G = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
-        dist, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
-        if np.isfinite(dist[g]):
-            path = [g]
-            while path[-1] != s:
-                path.append(pred[path[-1]])
-            pts = P[path[::-1]]
-            # drop repeated points (zero-length joins)
-            keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9]
-            pts = pts[keep]
-            length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-            return GlobalPath(pts, length, diagram, include_border)
+        path = _dijkstra_path(P, u, v, w, s, g, diagram, include_border)
+        if path is not None:
+            return path
     raise ValueError("no path: start and goal are not connected in the Voronoi graph")

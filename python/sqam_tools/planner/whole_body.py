@@ -343,4 +343,48 @@ def run_whole_body(pot: WholeBodyPotential, z0, u_via, s_via) -> WholeBodyRun:
     return WholeBodyRun(np.array(S), np.array(Z), np.array(U), info)
 
 
-__all__ = ["Chain", "WholeBodyOptions", "WholeBodyPotential", "WholeBodyRun", "run_whole_body", "xi_of", "wrap"]
+class PythonWholeBody:
+    """The local planner of this module (:class:`WholeBodyPotential` + :func:`run_whole_body`, the
+    reference of the C++ one) behind the interface :func:`.plan3d.plan_3d` takes as
+    ``local_planner``: built once per plan on the scene, ``run(z0, u_via, s_via)`` per route,
+    ``eef_many(Z)``. ``info["evaluations"]`` counts the run's own proxy updates."""
+
+    def __init__(self, am, st, obstacles, options: WholeBodyOptions = WholeBodyOptions()):
+        self.pot = WholeBodyPotential(am, st, obstacles, options)
+
+    def run(self, z0, u_via, s_via) -> WholeBodyRun:
+        before = self.pot.evaluations
+        r = run_whole_body(self.pot, z0, u_via, s_via)
+        r.info["evaluations"] = self.pot.evaluations - before
+        return r
+
+    def eef_many(self, Z):
+        return self.pot.chain.eef_many(Z)
+
+
+def whole_body_settings(options: WholeBodyOptions = WholeBodyOptions()) -> "_core.WholeBodySettings":
+    """The C++ WholeBodySettings of the options (validated: ValueError naming the field)."""
+    wb = _core.WholeBodySettings()
+    wb.k_pitch, wb.max_steps = float(options.k_pitch), int(options.max_steps)
+    wb.validate()
+    return wb
+
+
+class CppWholeBody:
+    """The C++ 3D local planner (``_core.WholeBodyPlanner``, cpp/include/sqam/whole_body_planner.hpp):
+    the same algorithm as :class:`PythonWholeBody`, the default of :func:`.plan3d.plan_3d`."""
+
+    def __init__(self, am, st, obstacles, options: WholeBodyOptions = WholeBodyOptions()):
+        obs = [(sq.core if hasattr(sq, "core") else sq, np.asarray(T, float)) for sq, T in obstacles]
+        self.planner = _core.WholeBodyPlanner(am.core, st, whole_body_settings(options), obs)
+
+    def run(self, z0, u_via, s_via) -> WholeBodyRun:
+        s, z, u, info = self.planner.run(np.asarray(z0, float), np.asarray(u_via, float), np.asarray(s_via, float))
+        return WholeBodyRun(s, z, u, info)
+
+    def eef_many(self, Z):
+        return self.planner.eef(np.asarray(Z, float).reshape(-1, 7))
+
+
+__all__ = ["Chain", "CppWholeBody", "PythonWholeBody", "WholeBodyOptions", "WholeBodyPotential", "WholeBodyRun",
+           "run_whole_body", "whole_body_settings", "xi_of", "wrap"]
