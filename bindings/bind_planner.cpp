@@ -41,20 +41,6 @@ Eigen::Matrix<double, N, 1> vecn(const py::handle& obj, const char* name) {
   return Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data());
 }
 
-py::dict eval_dict(const PotentialEval& e) {
-  py::dict d;
-  d["W"] = e.W;
-  d["W_px"] = e.W_px;
-  d["W_tgt"] = e.W_tgt;
-  d["W_post"] = e.W_post;
-  d["grad"] = Vec5(e.grad);
-  d["hess"] = Mat5(e.hess);
-  d["hess_zu"] = Mat53(e.hess_zu);
-  d["min_distance"] = e.min_distance;
-  d["active_pairs"] = e.active_pairs;
-  return d;
-}
-
 std::unique_ptr<PlanarPlanner> make_planner(const AerialManipulator& am, const LocalPlannerSettings& st,
                                             const py::handle& shapes, const py::handle& poses) {
   Arr sh = checked(shapes, {-1, 3}, "obstacle_shapes");
@@ -107,7 +93,7 @@ void bind_planner(py::module_& m) {
         PotentialEval e;
         if (update) p.evaluate(vecn<5>(z, "z_sys"), vecn<3>(u, "u"), order, e);
         else p.evaluate_frozen(vecn<5>(z, "z_sys"), vecn<3>(u, "u"), order, e);
-        return eval_dict(e);
+        return potential_dict(e);
       }, py::arg("z_sys"), py::arg("u"), py::arg("order") = 2, py::arg("update_proxies") = true,
          "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies frozen")
       .def("pairs", [](const PlanarPlanner& p) {

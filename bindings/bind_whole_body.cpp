@@ -34,20 +34,6 @@ std::unique_ptr<WholeBodyPlanner> make_whole_body(const AerialManipulator& am, c
   return pl;
 }
 
-py::dict eval_dict(const WholeBodyEval& e) {
-  py::dict d;
-  d["W"] = e.W;
-  d["W_px"] = e.W_px;
-  d["W_tgt"] = e.W_tgt;
-  d["W_post"] = e.W_post;
-  d["grad"] = Vec7(e.grad);
-  d["hess"] = Mat7(e.hess);
-  d["hess_zu"] = Mat74(e.hess_zu);
-  d["min_distance"] = e.min_distance;
-  d["active_pairs"] = e.active_pairs;
-  return d;
-}
-
 /// The proxy pairs as the reference's tuple (robot SQs, obstacles, distances, points, normals).
 py::tuple pairs_tuple(const WholeBodyPlanner& p) {
   const py::ssize_t n = p.pair_count();
@@ -127,7 +113,7 @@ void bind_whole_body(py::module_& m) {
         WholeBodyEval e;
         if (update) p.evaluate(finite_vec<7>(z, "z"), finite_vec<4>(u, "u"), order, e);
         else p.evaluate_frozen(finite_vec<7>(z, "z"), finite_vec<4>(u, "u"), order, e);
-        return eval_dict(e);
+        return potential_dict(e);
       }, py::arg("z"), py::arg("u"), py::arg("order") = 2, py::arg("update_proxies") = true,
          "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies as they are")
       .def("pairs", &pairs_tuple, "the proxy pairs of the last update: (robot SQ, obstacle, distance, point, normal)")

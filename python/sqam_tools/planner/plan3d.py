@@ -118,14 +118,14 @@ def route_cost(points, cost, goal_zone: float) -> float:
     if not len(seg):
         return 0.0
     n = np.maximum(1, np.ceil(seg / cost.piece).astype(int))
-    mids, lens, togo = [], [], []
     rest = np.r_[np.cumsum(seg[::-1])[::-1][1:], 0.0]
-    for a, b, L, k, r in zip(P[:-1], P[1:], seg, n, rest):
-        t = (np.arange(k) + 0.5) / k
-        mids.append(a + t[:, None] * (b - a))
-        lens.append(np.full(k, L / k))
-        togo.append(r + (1.0 - t) * L)
-    M, Ls, G = np.vstack(mids), np.concatenate(lens), np.concatenate(togo)
+    # piece i of segment (a, b) with k pieces: midpoint at t = (i + 0.5) / k, length L / k, to go
+    # r + (1 - t) L (all segments at once)
+    t = (np.arange(n.sum()) - np.repeat(np.r_[0, np.cumsum(n)[:-1]], n) + 0.5) / np.repeat(n, n)
+    a = np.repeat(P[:-1], n, axis=0)
+    M = a + t[:, None] * (np.repeat(P[1:], n, axis=0) - a)
+    Ls = np.repeat(seg / n, n)
+    G = np.repeat(rest, n) + (1.0 - t) * np.repeat(seg, n)
     clear = np.asarray(cost.clearance(M[:, :2]))
     blocked = (clear < cost.min_clearance) & (G > goal_zone)
     return float(np.sum(Ls * np.where(blocked, cost.penalty, 1.0)))

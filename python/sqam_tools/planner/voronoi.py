@@ -462,7 +462,8 @@ def _connector_check(cost: PathCost, step: float = 0.02):
         feet = np.asarray(feet, float).reshape(-1, 2)
         if not len(feet):
             return []
-        n = np.array([max(2, int(np.ceil(np.linalg.norm(f - x) / step)) + 1) for f in feet])
+        # the rows' norms are those of np.linalg.norm(f - x) bit for bit (both sqrt of x0^2 + x1^2)
+        n = np.maximum(2, np.ceil(np.linalg.norm(feet - x, axis=1) / step).astype(int) + 1)
         first = np.r_[0, np.cumsum(n)[:-1]]
         k = np.arange(n.sum()) - np.repeat(first, n)
         t = k * np.repeat(1.0 / (n - 1), n)  # np.linspace(0, 1, n): arange(n) * (1 / (n - 1)), ends at 1
