@@ -18,9 +18,10 @@ Global route: **layers of the 2D diagram** joined vertically, plus a **reach edg
   it keeps d'. Only the arm enters an opening there (the window); the layers do not see the
   opening at all (in the vehicle's band the wall is solid).
 * The routes are ranked by length (vertical travel counted, body-aware penalty applied), the
-  3D local planner (:mod:`.whole_body`) runs on the best, and on the next ones (up to
-  ``max_candidates``) unless it reaches the target keeping d'; the best run wins (the planar
-  planner's rank: reaching collision-free, then clearance up to d', then the shorter path).
+  3D local planner (C++ ``WholeBodyPlanner``; its Python reference :mod:`.whole_body`) runs on
+  the best, and on the next ones (up to ``max_candidates``) unless it reaches the target keeping
+  d'; the best run wins (the planar planner's rank: reaching collision-free, then clearance up to
+  d', then the shorter path). One :class:`.voronoi.PathSearch` per layer serves all its ends.
 """
 from __future__ import annotations
 

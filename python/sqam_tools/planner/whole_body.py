@@ -26,8 +26,11 @@ the Levenberg floor and the step control carry the difference):
 
 The integrator is eq. 10a-b in the planar planner's form (``cpp/src/planar_planner.cpp``):
 explicit Euler with eta h <= 1, a bound on any robot point's motion per step, halving on
-penetration, then Newton settling at the final u. Pure Python over the bound C++ geometry: the
-planner is offline; one proxy solve per step.
+penetration, then Newton settling at the final u. Python over the bound C++ geometry, one proxy
+solve per step: the reference of the C++ port (``_core.WholeBodyPlanner``,
+cpp/include/sqam/whole_body_planner.hpp), which :func:`.plan3d.plan_3d` runs by default
+(:class:`CppWholeBody`; this module's planner behind the same interface: :class:`PythonWholeBody`;
+agreement: python/tests/test_whole_body_cpp.py).
 """
 from __future__ import annotations
 
