@@ -438,24 +438,7 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
         return _Attempt(opts, path, approach, u_via, s_via, np.array(s), np.array(z), np.array(u), info, geom,
                         sc.target, float(st.margin))
 
-    # Candidate routes (docs/planner.md "Route selection"): start and goal joined to every edge
-    # near them (the default) and, unless that plan reaches the target keeping d', joined to their
-    # nearest edge only; the better plan wins (reaching the target collision-free first, then
-    # clearance up to d', then the shorter end-effector path). Where neither reaches the target
-    # because the local planner stalls away from it, the graph pieces round the stall are costed
-    # as blocked and the search runs again (route repair, up to ROUTE_REPAIRS times).
-    base = dict(global_options or {})
-    best = attempt(base)
-    tries = 1
-    if route_selection and body_aware and not best.clear and base.get("attach_reach", 1.0) > 0.0:
-        best = max(best, attempt({**base, "attach_reach": 0.0}), key=_Attempt.rank)
-        tries += 1
-    for _ in range(ROUTE_REPAIRS if route_selection and body_aware else 0):
-        if best.ok or best.end_error <= ROUTE_REPAIR_RADIUS:
-            break
-        stall = (float(best.end[0]), float(best.end[1]), ROUTE_REPAIR_RADIUS)
-        best = max(best, attempt({**best.opts, "avoid": [*best.opts.get("avoid", ()), stall]}), key=_Attempt.rank)
-        tries += 1
+    best, tries = _select_route(attempt, dict(global_options or {}), route_selection and body_aware)
     t_global = t_check + spent[0]
     t_local = t_global + spent[1]
     timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
@@ -470,6 +453,30 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
             p.s, p.eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
             obst_shapes, sc.target, timing["planning_s"], sc.duration)
     return p
+
+
+def _select_route(attempt, base: dict, select: bool):
+    """(best attempt, attempts made) over the candidate routes (docs/planner.md "Route selection").
+
+    Start and goal joined to every edge near them (the default) and, unless that plan reaches the
+    target keeping d', joined to their nearest edge only; the better plan wins (reaching the target
+    collision-free first, then clearance up to d', then the shorter end-effector path). Where neither
+    reaches the target because the local planner stalls away from it, the graph pieces round the
+    stall are costed as blocked and the search runs again (route repair, up to ROUTE_REPAIRS times).
+    select: False keeps the first route.
+    """
+    best = attempt(base)
+    tries = 1
+    if select and not best.clear and base.get("attach_reach", 1.0) > 0.0:
+        best = max(best, attempt({**base, "attach_reach": 0.0}), key=_Attempt.rank)
+        tries += 1
+    for _ in range(ROUTE_REPAIRS if select else 0):
+        if best.ok or best.end_error <= ROUTE_REPAIR_RADIUS:
+            break
+        stall = (float(best.end[0]), float(best.end[1]), ROUTE_REPAIR_RADIUS)
+        best = max(best, attempt({**best.opts, "avoid": [*best.opts.get("avoid", ()), stall]}), key=_Attempt.rank)
+        tries += 1
+    return best, tries
 
 
 def _variant_options(variant, revert, settings, via, adaptive_margin, body_aware, route_selection):
