@@ -257,7 +257,19 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
             out[inside] = np.minimum(out[inside], 0.5 * r_body)
         return out
 
-    return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach))
+    def inside(pts):
+        """clearance(pts) < 0 without the distances (the connector checks): inside an obstacle's
+        bounding circle and F < 0 there (the same points and F evaluations as clearance's)."""
+        pts = np.asarray(pts, float)
+        out = np.zeros(len(pts), bool)
+        for c, r, sq, T in zip(centres, radii, sqs, obst_poses):
+            cand = np.linalg.norm(pts - c, axis=1) - r < 0.0
+            if cand.any():
+                out[cand] |= sq.F(pts[cand], T) < 0.0
+        return out
+
+    return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach),
+                    inside=inside)
 
 
 ROUTE_REPAIRS = 2          # re-routes round a place where the local planner stalled
@@ -340,14 +352,15 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
          adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
          flight_level: FlightLevel = FlightLevel(), planner: str | None = None, route=None,
-         body_aware: bool = True, route_selection: bool = True, variant: str = "default", revert=()) -> Plan:
+         body_aware: bool = True, route_selection: bool = True, variant: str = "default", revert=(),
+         local_planner_3d=None) -> Plan:
     """Plan a scenario (bundled name, path, dict or Scenario).
 
     planner: '2d' (the planar planner of sec. 3), '3d' (:mod:`.plan3d`: vehicle height and the
     pitch joint in the state, layered route with a reach edge), 'auto' (3D unless the scene is
     prismatic, :func:`.plan3d.is_prismatic`) or None (the scenario's ``planner`` key, default
-    '2d'). route: the 3D route's :class:`.plan3d.Route3Options`. The 3D planner ignores
-    `local_planner` and `global_options` (planar-only hooks).
+    '2d'). route, local_planner_3d: the 3D route's :class:`.plan3d.Route3Options`, local planner
+    (plan_3d's ``local_planner``); the 3D planner ignores the planar-only `local_planner`, `global_options`.
 
     local_planner: the integration of eq. 10a-b, a callable with :func:`~.local.run_local`'s
     signature (None: run_local, the C++ planner); the tests and benchmarks/bench_planner.py pass
@@ -371,7 +384,8 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     if uses_3d(sc, planner, flight_level):
         return _plan_3d(sc, planner, variant, revert, reverted, via=via, settings=settings,
                         compute_metrics=compute_metrics, settle_fraction=settle_fraction,
-                        adaptive_margin=adaptive_margin, flight_level=flight_level, route=route)
+                        adaptive_margin=adaptive_margin, flight_level=flight_level, route=route,
+                        local_planner=local_planner_3d)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
     _, body_shapes = _robot(am)
@@ -424,24 +438,7 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
         return _Attempt(opts, path, approach, u_via, s_via, np.array(s), np.array(z), np.array(u), info, geom,
                         sc.target, float(st.margin))
 
-    # Candidate routes (docs/planner.md "Route selection"): start and goal joined to every edge
-    # near them (the default) and, unless that plan reaches the target keeping d', joined to their
-    # nearest edge only; the better plan wins (reaching the target collision-free first, then
-    # clearance up to d', then the shorter end-effector path). Where neither reaches the target
-    # because the local planner stalls away from it, the graph pieces round the stall are costed
-    # as blocked and the search runs again (route repair, up to ROUTE_REPAIRS times).
-    base = dict(global_options or {})
-    best = attempt(base)
-    tries = 1
-    if route_selection and body_aware and not best.clear and base.get("attach_reach", 1.0) > 0.0:
-        best = max(best, attempt({**base, "attach_reach": 0.0}), key=_Attempt.rank)
-        tries += 1
-    for _ in range(ROUTE_REPAIRS if route_selection and body_aware else 0):
-        if best.ok or best.end_error <= ROUTE_REPAIR_RADIUS:
-            break
-        stall = (float(best.end[0]), float(best.end[1]), ROUTE_REPAIR_RADIUS)
-        best = max(best, attempt({**best.opts, "avoid": [*best.opts.get("avoid", ()), stall]}), key=_Attempt.rank)
-        tries += 1
+    best, tries = _select_route(attempt, dict(global_options or {}), route_selection and body_aware)
     t_global = t_check + spent[0]
     t_local = t_global + spent[1]
     timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
@@ -456,6 +453,30 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
             p.s, p.eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
             obst_shapes, sc.target, timing["planning_s"], sc.duration)
     return p
+
+
+def _select_route(attempt, base: dict, select: bool):
+    """(best attempt, attempts made) over the candidate routes (docs/planner.md "Route selection").
+
+    Start and goal joined to every edge near them (the default) and, unless that plan reaches the
+    target keeping d', joined to their nearest edge only; the better plan wins (reaching the target
+    collision-free first, then clearance up to d', then the shorter end-effector path). Where neither
+    reaches the target because the local planner stalls away from it, the graph pieces round the
+    stall are costed as blocked and the search runs again (route repair, up to ROUTE_REPAIRS times).
+    select: False keeps the first route.
+    """
+    best = attempt(base)
+    tries = 1
+    if select and not best.clear and base.get("attach_reach", 1.0) > 0.0:
+        best = max(best, attempt({**base, "attach_reach": 0.0}), key=_Attempt.rank)
+        tries += 1
+    for _ in range(ROUTE_REPAIRS if select else 0):
+        if best.ok or best.end_error <= ROUTE_REPAIR_RADIUS:
+            break
+        stall = (float(best.end[0]), float(best.end[1]), ROUTE_REPAIR_RADIUS)
+        best = max(best, attempt({**best.opts, "avoid": [*best.opts.get("avoid", ()), stall]}), key=_Attempt.rank)
+        tries += 1
+    return best, tries
 
 
 def _variant_options(variant, revert, settings, via, adaptive_margin, body_aware, route_selection):
