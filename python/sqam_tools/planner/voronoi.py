@@ -16,6 +16,14 @@ groups are those of their members' closest-point proxies (so a concave union, a
 U-shaped shelf, keeps edges inside its opening). The local planner and the controller still see
 every member SQ.
 
+Large scenes (issue 21): the construction does not solve all n (n - 1) / 2 pairs. Every SQ
+has a bounding disc (centre c_i, radius r_i); a cell is clipped first by its nearest centres'
+half-planes, then by those of the SQs whose discs do not prove them redundant for it
+(``_Sites.unproven``), until none is left, so it is the cell that all n - 1 half-planes give;
+the touch groups need only the pairs whose discs come within the tolerance. Closest points are
+solved for O(n) pairs (k-d trees find the candidates), the diagram is the all-pairs one
+(python/tests/test_voronoi_scaling.py; docs/planner.md "Large scenes").
+
 Choices (documented in docs/planner.md):
 * Boundary segments that lie on the workspace border are not Voronoi edges; they are left out
   of the graph unless no path exists without them (then they are added with their length).
@@ -26,11 +34,14 @@ Choices (documented in docs/planner.md):
 """
 from __future__ import annotations
 
+import operator
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.spatial import cKDTree
 
 
 @dataclass
@@ -54,21 +65,33 @@ class GlobalPath:
     used_border: bool                      # True if workspace-border edges were needed
 
 
-def _clip(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
-    """Sutherland-Hodgman clip of a convex polygon to n.x <= c."""
-    if len(poly) == 0:
-        return poly
+def _clip_pts(pts: list, nx: float, ny: float, c: float) -> list:
+    """Sutherland-Hodgman clip of a convex polygon ((x, y) floats, in order) to nx x + ny y <= c.
+
+    Plain floats: on the few vertices of a cell, far faster than numpy calls."""
+    m = len(pts)
+    f = [x * nx + y * ny - c for x, y in pts]
+    if all(v <= 0 for v in f):
+        return pts
     out = []
-    m = len(poly)
     for k in range(m):
-        p, q = poly[k], poly[(k + 1) % m]
-        fp, fq = n @ p - c, n @ q - c
+        fp, fq = f[k], f[k + 1 - m]
         if fp <= 0:
-            out.append(p)
+            out.append(pts[k])
         if fp * fq < 0:
             t = fp / (fp - fq)
-            out.append(p + t * (q - p))
-    return np.array(out) if out else np.zeros((0, 2))
+            (px, py), (qx, qy) = pts[k], pts[k + 1 - m]
+            out.append((px + t * (qx - px), py + t * (qy - py)))
+    return out
+
+
+def _clip(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
+    """Sutherland-Hodgman clip of a convex polygon to n.x <= c (the same arithmetic, so the same
+    bits, as numpy's n @ p - c and p + t (q - p) vertex by vertex)."""
+    if len(poly) == 0:
+        return poly
+    out = _clip_pts(poly.tolist(), float(n[0]), float(n[1]), float(c))
+    return np.array(out, float).reshape(-1, 2)
 
 
 WALL = -2  # edge label of the bisector with workspace side k: WALL - k (k = 0..3: xmin, xmax, ymin, ymax)
@@ -116,6 +139,217 @@ def _wall_halfplanes(shapes, poses, ws, n_boundary: int = 64) -> dict:
     return out
 
 
+#: [x workspace scale] margin by which the bounding discs must prove a half-plane redundant for a
+#: cell (it then keeps >= half of it from every point of the cell): far above round-off, and above
+#: the 1e-9 to which :func:`_shared_edges` matches a side to its half-plane
+REDUNDANCY_SLACK = 1e-6
+#: up to this many SQs every pair is solved (each cell needs about that many), without k-d trees
+SMALL = 9
+
+
+def _disc_radius(sq, T) -> float:
+    """Radius of the disc about the pose's translation holding the posed 2D SQ.
+
+    The boundary point of angle w is (a1 |cos w|^eps, a2 |sin w|^eps) up to signs, at distance
+    sqrt(a1^2 |cos w|^(2 eps) + a2^2 |sin w|^(2 eps)) from the centre: at most max(a1, a2) for
+    eps >= 1 (|cos w|^(2 eps) <= cos^2 w) and at most hypot(a1, a2) for eps < 1 (each power <= 1).
+    The SQ is star-shaped about its centre, so all of it (boundary, witness points, centre) is in
+    the disc; the pose's 2x2 block stretches it by at most its spectral norm."""
+    a = np.abs(np.asarray(sq.a, float).ravel()[:2])
+    eps = float(np.asarray(sq.eps, float).ravel()[0])
+    r = float(a.max()) if eps >= 1.0 else float(np.hypot(a[0], a[1]))
+    return r * float(np.linalg.norm(np.asarray(T, float)[:2, :2], 2)) * (1.0 + 1e-9) + 1e-12
+
+
+class _Sites:
+    """The obstacles' bounding discs (centres in k-d trees, one per radius class of a factor 2, so
+    a query near small discs is not widened by a large one) and their pairwise closest points and
+    half-planes, solved on first use and cached."""
+
+    def __init__(self, shapes, poses, backend):
+        self.shapes, self.poses, self.backend = shapes, poses, backend
+        self.centres = np.array([np.asarray(T, float)[:2, 2] for T in poses]).reshape(-1, 2)
+        self.radii = np.array([_disc_radius(sq, T) for sq, T in zip(shapes, poses)])
+        self.gid = np.zeros(len(shapes), int)    # group of each SQ (set once the groups are known)
+        self.solved: dict = {}                   # (i, j), i < j -> (distance, p_i, p_j)
+        self.planes: dict = {}                   # (i, j), i < j -> (n, c): cell i is n.x <= c
+        self.floats: dict = {}                   # (i, j) -> (n0, n1, c) of cell i (either order)
+        self.classes, self.tree = [], None
+        if len(shapes) > SMALL:
+            cls = np.floor(np.log2(np.maximum(self.radii, 1e-300)))
+            self.classes = [(cKDTree(self.centres[idx]), idx, float(self.radii[idx].max()))
+                            for idx in (np.nonzero(cls == k)[0] for k in np.unique(cls))]
+            self.tree = cKDTree(self.centres)
+
+    def closest(self, i: int, j: int):
+        """(distance, p_i, p_j) of the SQs i < j: their 2D closest points (the witness points and
+        minus the penetration when they overlap)."""
+        if (i, j) not in self.solved:
+            r = self.backend.closest_points(self.shapes[i], self.poses[i], self.shapes[j], self.poses[j])
+            d = -float(r.penetration) if str(r.status) == "intersecting" else float(r.distance)
+            self.solved[(i, j)] = (d, np.asarray(r.point_a, float), np.asarray(r.point_b, float))
+        return self.solved[(i, j)]
+
+    def plane(self, i: int, j: int):
+        """The half-plane (n, c) between the SQs i < j, cell i being n.x <= c: the proxy bisector
+        HP_ij between groups, the centre-offset normal through the witness midpoint in one."""
+        if (i, j) not in self.planes:
+            _, pi, pj = self.closest(i, j)
+            if self.gid[i] != self.gid[j]:
+                self.planes[(i, j)] = (pj - pi, 0.5 * (pj @ pj - pi @ pi))
+            else:
+                n = self.centres[j] - self.centres[i]
+                self.planes[(i, j)] = (n, float(n @ (0.5 * (pi + pj))))
+        return self.planes[(i, j)]
+
+    def side(self, i: int, j: int):
+        """(n0, n1, c) as floats: cell i is n0 x + n1 y <= c (the pair's plane, negated if i > j)."""
+        if (i, j) not in self.floats:
+            n, c = self.plane(min(i, j), max(i, j))
+            n0, n1, c = float(n[0]), float(n[1]), float(c)
+            self.floats[(i, j)] = (n0, n1, c) if i < j else (-n0, -n1, -c)
+        return self.floats[(i, j)]
+
+    def near(self, points, reach) -> np.ndarray:
+        """Sorted SQ indices: every j with |points[k] - c_j| - r_j <= reach[k] for some k (and
+        possibly others: the caller tests them)."""
+        found = [np.zeros(0, int)]
+        for tree, idx, rmax in self.classes:
+            found += [idx[hits] for hits in tree.query_ball_point(points, np.asarray(reach) + rmax) if hits]
+        return np.unique(np.concatenate(found))
+
+    def touching(self, tol: float, slack: float) -> list:
+        """The pairs i < j at closest-point distance <= tol, in order. Only pairs whose discs
+        come within tol + slack are solved: the closest points of the others lie in discs
+        farther apart. With few SQs every pair is solved (the cells need them all)."""
+        m = len(self.radii)
+        if m <= SMALL:
+            pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
+        else:
+            found = [np.zeros((0, 2), int)]
+            for a, (ta, ia, ra) in enumerate(self.classes):   # class pairs: the k-d trees' own pair searches
+                for tb, ib, rb in self.classes[a:]:
+                    r = ra + rb + tol + slack
+                    if tb is ta:
+                        ij = ta.query_pairs(r, output_type="ndarray").reshape(-1, 2)
+                    else:
+                        sdm = ta.sparse_distance_matrix(tb, r, output_type="ndarray")
+                        ij = np.c_[sdm["i"], sdm["j"]].astype(int)
+                    found.append(np.c_[ia[ij[:, 0]], ib[ij[:, 1]]])
+            ij = np.sort(np.concatenate(found), axis=1)
+            gap = np.linalg.norm(self.centres[ij[:, 1]] - self.centres[ij[:, 0]], axis=1) - self.radii[ij].sum(axis=1)
+            pairs = sorted(set(map(tuple, ij[gap <= tol + slack].tolist())))
+        return [(i, j) for i, j in pairs if self.closest(i, j)[0] <= tol]
+
+    def unproven(self, i: int, poly: np.ndarray, slack: float) -> np.ndarray:
+        """The j != i whose half-plane the discs cannot prove to hold the convex polygon `poly`
+        (a superset of cell i) with margin: |v - c_j| - r_j >= |v - c_i| + r_i + slack at every
+        vertex v. Where that holds, v is at least slack / 2 inside the half-plane, whatever the
+        pair's points p_i, p_j in the two discs: between groups, |v - p_j| - |v - p_i| >= slack
+        and v's distance to the bisector HP_ij is (|v-p_j|^2 - |v-p_i|^2) / (2 |p_j - p_i|) >=
+        slack / 2 (as |v-p_j| + |v-p_i| >= |p_j - p_i|); in one group (the line normal to
+        u = (c_j - c_i) / D through m = (p_i + p_j) / 2), u.(v - (c_i + c_j) / 2) =
+        (|v-c_i|^2 - |v-c_j|^2) / (2 D) <= -(r_i + r_j + slack) / 2 (as |v-c_j| + |v-c_i| >= D)
+        and m is within (r_i + r_j) / 2 of (c_i + c_j) / 2. The polygon is the convex hull of its
+        vertices, so the half-plane holds all of it, and any smaller cell, with that margin."""
+        reach = np.linalg.norm(poly - self.centres[i], axis=1) + self.radii[i] + slack
+        js = self.near(poly, reach)
+        js = js[js != i]
+        D = np.linalg.norm(poly[:, None, :] - self.centres[js][None], axis=2) - self.radii[js]
+        return js[~np.all(D >= reach[:, None], axis=0)]
+
+
+def _clip_by(pts: list, i: int, js, sites: _Sites) -> list:
+    """pts clipped to cell i's side of the half-planes between i and each j of js, in order."""
+    for j in js:
+        pts = _clip_pts(pts, *sites.side(i, j))
+    return pts
+
+
+def _cell(i: int, rect: np.ndarray, sites: _Sites, slack: float, k_start: int = 8, batch: int = 4):
+    """Cell of SQ i (before a lone group's walls) and the j whose half-planes made it.
+
+    Clipped by the half-planes of its k_start nearest centres, then, a few nearest first, of the
+    j that the discs do not prove redundant for the polygon so far (:meth:`_Sites.unproven`),
+    until none is left: the cell is then the workspace clipped by all n - 1 half-planes, as the
+    all-pairs construction has it. After more than one round the clipping is redone in
+    increasing j (that construction's order: the same cell to round-off, which the proofs'
+    margin covers). Returns (polygon, the sorted j): every half-plane that may hold a side of
+    the cell is there."""
+    m = len(sites.radii)
+    if m <= max(SMALL, k_start + 1):   # all of them
+        keys = [j for j in range(m) if j != i]
+        return np.array(_clip_by([tuple(v) for v in rect.tolist()], i, keys, sites), float).reshape(-1, 2), keys
+    _, first = sites.tree.query(sites.centres[i], k_start + 1)
+    cand = {int(j) for j in np.atleast_1d(first) if j != i}
+    pts = _clip_by([tuple(v) for v in rect.tolist()], i, sorted(cand), sites)
+    rounds = 1
+    while pts:
+        new = np.array(sorted(set(sites.unproven(i, np.array(pts), slack).tolist()) - cand), dtype=int)
+        if not len(new):
+            break
+        # the nearest few first: their clips often prove the farther ones redundant
+        gap = np.linalg.norm(sites.centres[new] - sites.centres[i], axis=1) - sites.radii[new]
+        add = sorted(int(j) for j in new[np.argsort(gap, kind="stable")[:batch]])
+        pts = _clip_by(pts, i, add, sites)
+        cand.update(add)
+        rounds += 1
+    keys = sorted(cand)
+    if rounds > 1:
+        pts = _clip_by([tuple(v) for v in rect.tolist()], i, keys, sites)
+    return np.array(pts, float).reshape(-1, 2), keys
+
+
+class _PairMap(Mapping):
+    """``VoronoiDiagram.proxies`` (ring None) or ``.halfplanes``: the all-pairs construction's
+    dict, with its keys in its order ((i, j), i < j, members of different groups only for
+    proxies; then (i, WALL - k) of a lone group's walls for every i), each entry solved on first
+    access (the construction solves only the pairs it needs). Pickles as a plain dict."""
+
+    def __init__(self, sites: _Sites, ring: dict | None = None):
+        self._sites, self._ring, self._proxies = sites, ring or {}, ring is None
+
+    def __contains__(self, key) -> bool:
+        try:
+            i, j = (operator.index(k) for k in key)
+        except (TypeError, ValueError):
+            return False
+        m, gid = len(self._sites.radii), self._sites.gid
+        if not 0 <= i < m:
+            return False
+        if j < 0:
+            return not self._proxies and (0, j) in self._ring
+        return i < j < m and (not self._proxies or gid[i] != gid[j])
+
+    def __getitem__(self, key):
+        if key not in self:
+            raise KeyError(key)
+        i, j = (operator.index(k) for k in key)
+        if j < 0:
+            return self._ring[(0, j)]
+        if self._proxies:
+            return self._sites.closest(i, j)[1:]
+        return self._sites.plane(i, j)
+
+    def __iter__(self):
+        m, gid = len(self._sites.radii), self._sites.gid
+        for i in range(m):
+            yield from ((i, j) for j in range(i + 1, m) if not self._proxies or gid[i] != gid[j])
+        if not self._proxies:
+            yield from ((i, k) for i in range(m) for _, k in self._ring)
+
+    def __len__(self) -> int:
+        m = len(self._sites.radii)
+        same = sum(s * (s - 1) // 2 for s in np.bincount(self._sites.gid)) if self._proxies else 0
+        return m * (m - 1) // 2 - same + (0 if self._proxies else m * len(self._ring))
+
+    def __reduce__(self):
+        return dict, (list(self.items()),)
+
+    def __repr__(self) -> str:
+        return f"<{'proxies' if self._proxies else 'halfplanes'} of {len(self)} pairs, {len(self._sites.solved)} solved>"
+
+
 def build_voronoi(shapes, poses, workspace, backend, touch_tolerance: float = TOUCH_TOLERANCE) -> VoronoiDiagram:
     """Cells of the SQ-proxy Voronoi diagram of the groups of touching obstacles.
 
@@ -131,73 +365,61 @@ def build_voronoi(shapes, poses, workspace, backend, touch_tolerance: float = TO
     apply where. Its sides (``inner``) stay in the graph where they lie in free space (cells of
     non-concurrent bisectors leave slivers, and these sides keep the graph connected round
     them); the search drops their pieces inside the union or in the slot between two members.
+
+    Cost: closest points are solved only for the pairs whose bounding discs are near (touch
+    groups) and for the half-planes that the discs cannot prove redundant for a cell
+    (:func:`_cell`), O(n log n) for scenes of bounded density; the diagram is the same as with
+    all n (n - 1) / 2 pairs (docs/planner.md "Large scenes"). ``proxies`` and ``halfplanes``
+    still answer for every pair, solving the others on first access.
     """
     m = len(shapes)
     ws = np.asarray(workspace, dtype=float)
-    pair = {}
-    for i in range(m):
-        for j in range(i + 1, m):
-            r = backend.closest_points(shapes[i], poses[i], shapes[j], poses[j])
-            d = -float(r.penetration) if str(r.status) == "intersecting" else float(r.distance)
-            pair[(i, j)] = (d, np.asarray(r.point_a, float), np.asarray(r.point_b, float))
-    groups = _components(m, [ij for ij, (d, _, _) in pair.items() if d <= touch_tolerance])
-    gid = np.empty(m, int)
+    slack = REDUNDANCY_SLACK * max(1.0, np.abs(ws).max())
+    sites = _Sites(shapes, poses, backend)
+    groups = _components(m, sites.touching(touch_tolerance, slack))
     for g, members in enumerate(groups):
-        gid[members] = g
-    proxies, halfplanes = {}, {}
-    for (i, j), (d, pi, pj) in pair.items():
-        if gid[i] != gid[j]:
-            proxies[(i, j)] = (pi, pj)
-            halfplanes[(i, j)] = (pj - pi, 0.5 * (pj @ pj - pi @ pi))
-        else:
-            n = np.asarray(poses[j], float)[:2, 2] - np.asarray(poses[i], float)[:2, 2]
-            halfplanes[(i, j)] = (n, float(n @ (0.5 * (pi + pj))))
-    if len(groups) == 1:
-        ring = _wall_halfplanes(shapes, poses, ws)
-        for i in range(m):
-            for (_, k), hp in ring.items():
-                halfplanes[(i, k)] = hp
+        sites.gid[members] = g
+    ring = _wall_halfplanes(shapes, poses, ws) if len(groups) == 1 else {}
+    walls = [(k, n, c) for (_, k), (n, c) in ring.items()]
     rect = np.array([[ws[0], ws[2]], [ws[1], ws[2]], [ws[1], ws[3]], [ws[0], ws[3]]])
-    cells = []
+    cells, sides = [], []
     for i in range(m):
-        poly = rect.copy()
-        for (a, b), (n, c) in halfplanes.items():
-            if a == i:
-                poly = _clip(poly, n, c)
-            elif b == i:
-                poly = _clip(poly, -n, -c)
+        poly, keys = _cell(i, rect, sites, slack)
+        for _, n, c in walls:
+            poly = _clip(poly, n, c)
         cells.append(poly)
-    edges, edge_cells = _shared_edges(cells, halfplanes, ws)
+        sides.append([(j, *sites.plane(min(i, j), max(i, j))) for j in keys] + walls)
+    edges, edge_cells = _shared_edges(cells, sides, ws)
+    gid = sites.gid
     inner = (edge_cells[:, 1] >= 0) & (gid[edge_cells[:, 0]] == gid[np.maximum(edge_cells[:, 1], 0)])
-    return VoronoiDiagram(ws, proxies, halfplanes, cells, edges, edge_cells, groups, inner)
+    return VoronoiDiagram(ws, _PairMap(sites), _PairMap(sites, ring), cells, edges, edge_cells, groups, inner)
 
 
-def _shared_edges(cells, halfplanes, ws, tol=1e-9):
-    """Every cell side, labelled with the neighbouring cell (or -1 on the workspace border)."""
+def _shared_edges(cells, sides, ws, tol=1e-9):
+    """Every cell side, labelled with the neighbouring cell (or -1 on the workspace border).
+
+    sides[i]: the half-planes (other, n, c) of cell i in increasing other, a lone group's walls
+    last (the all-pairs dict's order); the first holding both ends of a side names it. Any
+    half-plane left out keeps >= slack / 2 from the cell (:meth:`_Sites.unproven`), far beyond tol."""
     edges, labels = [], []
     wscale = max(1.0, np.abs(ws).max())
     for i, poly in enumerate(cells):
-        k = len(poly)
-        if k == 0:
+        if not len(poly):
             continue
-        # the bisectors HP_ij of cell i, in dict order (first match wins, as before)
-        keys = [(a, b) for (a, b) in halfplanes if i in (a, b)]
-        if keys:
-            N = np.array([halfplanes[key][0] for key in keys])
-            C = np.array([halfplanes[key][1] for key in keys])
+        nxt = np.roll(poly, -1, axis=0)
+        other = np.full(len(poly), -1)
+        if sides[i]:
+            N = np.array([n for _, n, _ in sides[i]])
+            C = np.array([c for _, _, c in sides[i]])
             scale = np.maximum(np.linalg.norm(N, axis=1), 1e-300) * wscale
-        for s in range(k):
-            p, q = poly[s], poly[(s + 1) % k]
-            if np.linalg.norm(q - p) < 1e-12:
-                continue
-            other = -1
-            if keys:
-                hit = np.nonzero((np.abs(N @ p - C) <= tol * scale) & (np.abs(N @ q - C) <= tol * scale))[0]
-                if hit.size:
-                    a, b = keys[int(hit[0])]
-                    other = b if a == i else a
-            edges.append((p, q))
-            labels.append((i, other))
+            F = N[:, :1] * poly[:, 0] + N[:, 1:] * poly[:, 1]                  # (half-plane, vertex)
+            on = np.abs(F - C[:, None]) <= (tol * scale)[:, None]
+            hit = on & np.roll(on, -1, axis=1)
+            ids = np.array([o for o, _, _ in sides[i]])
+            other = np.where(hit.any(axis=0), ids[np.argmax(hit, axis=0)], -1)
+        for s in np.nonzero(np.linalg.norm(nxt - poly, axis=1) >= 1e-12)[0]:
+            edges.append((poly[s], nxt[s]))
+            labels.append((i, int(other[s])))
     return np.array(edges).reshape(-1, 2, 2), np.array(labels, dtype=int).reshape(-1, 2)
 
 
@@ -209,47 +431,89 @@ def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
     bisectors are not concurrent in general), so a vertex of one cell can lie inside another
     cell's side: such T-junctions are split so the graph is connected through them.
     """
-    nodes: list[np.ndarray] = []
-    grid: dict = {}  # hash grid of cell size tol: a merge candidate is in one of the 3x3 cells
-
-    def node(x):
-        cx, cy = int(np.floor(x[0] / tol)), int(np.floor(x[1] / tol))
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for k in grid.get((cx + dx, cy + dy), ()):
-                    if np.hypot(x[0] - nodes[k][0], x[1] - nodes[k][1]) <= tol:
-                        return k
-        nodes.append(np.asarray(x, float))
-        grid.setdefault((cx, cy), []).append(len(nodes) - 1)
-        return len(nodes) - 1
-
-    segs, flags = [], []
     inner = diagram.inner if diagram.inner is not None else np.zeros(len(diagram.edges), bool)
-    for (p, q), (a, b), fl in zip(diagram.edges, diagram.edge_cells, inner):
-        if b == -1 and not include_border:
-            continue
-        u, v = node(p), node(q)
-        if u != v:
-            segs.append((u, v))
-            flags.append(bool(fl))
+    keep = np.ones(len(diagram.edges), bool) if include_border else diagram.edge_cells[:, 1] != -1
+    ends = np.asarray(diagram.edges, float).reshape(-1, 2, 2)[keep]
+    of, nodes = _merge_points(ends.reshape(-1, 2), tol)
+    u, v = of[0::2], of[1::2]
+    segs = [(int(a), int(b)) for a, b in zip(u, v) if a != b]
+    flags = [bool(fl) for fl, a, b in zip(np.asarray(inner)[keep], u, v) if a != b]
     P = np.array(nodes) if nodes else np.zeros((0, 2))
-    # Split every segment at the nodes lying inside it (one pass: splitting adds no nodes).
-    out, out_flags = [], []
-    for (u, v), fl in zip(segs, flags):
-        d = P[v] - P[u]
-        L2 = d @ d
-        t = (P - P[u]) @ d / L2
-        off = np.abs((P[:, 0] - P[u, 0]) * d[1] - (P[:, 1] - P[u, 1]) * d[0]) / np.sqrt(L2)
-        inner = np.where((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
-        chain = [u] + [int(w) for w in inner[np.argsort(t[inner])]] + [v]
-        out += list(zip(chain[:-1], chain[1:]))
-        out_flags += [fl] * (len(chain) - 1)
-    inner_of: dict = {}  # a segment is inner only if every copy of it is
-    for (u, v), fl in zip(out, out_flags):
-        key = (min(u, v), max(u, v))
+    return (nodes, *_undirected(*_split_at_nodes(P, segs, flags, tol)))
+
+
+def _undirected(segs, flags):
+    """The distinct undirected segments (u < v, sorted) and, per segment, whether every copy of
+    it was flagged (inner)."""
+    inner_of: dict = {}
+    for (a, b), fl in zip(segs, flags):
+        key = (min(a, b), max(a, b))
         inner_of[key] = inner_of.get(key, True) and fl
     uniq = sorted(inner_of)
-    return nodes, uniq, np.array([inner_of[k] for k in uniq], bool)
+    return uniq, np.array([inner_of[k] for k in uniq], bool)
+
+
+def _merge_points(X: np.ndarray, tol: float):
+    """Points X in order, each merged into the first node within tol of it (a new node where
+    there is none): (node of every point, node coordinates: the first point of each).
+
+    The points within tol of each other (a k-d tree's pairs) form groups; where every group is a
+    clique (all its points within tol of each other: the copies of one cell vertex), a group is
+    one node, the first point in it, which is what merging point by point gives. Otherwise the
+    point-by-point merge (a hash grid of cell size tol: a candidate is in one of the 3x3 cells)."""
+    if len(X) == 0:
+        return np.zeros(0, int), []
+    pairs = cKDTree(X).query_pairs(2.0 * tol, output_type="ndarray")
+    pairs = pairs[np.hypot(X[pairs[:, 0], 0] - X[pairs[:, 1], 0], X[pairs[:, 0], 1] - X[pairs[:, 1], 1]) <= tol]
+    k, label = connected_components(coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                                               shape=(len(X), len(X))), directed=False)
+    size = np.bincount(label, minlength=k)
+    if np.all(np.bincount(label[pairs[:, 0]], minlength=k) == size * (size - 1) // 2):
+        first = np.full(k, len(X))
+        np.minimum.at(first, label, np.arange(len(X)))
+        order = np.argsort(first)                 # groups in the order of their first point
+        rank = np.empty(k, int)
+        rank[order] = np.arange(k)
+        return rank[label], [X[f].copy() for f in first[order]]
+    nodes: list[np.ndarray] = []
+    grid: dict = {}
+    of = np.empty(len(X), int)
+    for a, x in enumerate(X):
+        cx, cy = int(np.floor(x[0] / tol)), int(np.floor(x[1] / tol))
+        of[a] = next((kk for dx in (-1, 0, 1) for dy in (-1, 0, 1) for kk in grid.get((cx + dx, cy + dy), ())
+                      if np.hypot(x[0] - nodes[kk][0], x[1] - nodes[kk][1]) <= tol), len(nodes))
+        if of[a] == len(nodes):
+            nodes.append(np.asarray(x, float).copy())
+            grid.setdefault((cx, cy), []).append(len(nodes) - 1)
+    return of, nodes
+
+
+def _split_at_nodes(P, segs, flags, tol):
+    """Split every segment (u, v) at the nodes P lying inside it (within tol of it, strictly
+    between its ends; one pass: splitting adds no nodes). Such a node is within half the length
+    + tol of the segment's midpoint: a k-d tree query finds the candidates, tested as before."""
+    if not segs:
+        return [], []
+    S = np.asarray(segs)
+    pu, d = P[S[:, 0]], P[S[:, 1]] - P[S[:, 0]]
+    near = cKDTree(P).query_ball_point(pu + 0.5 * d, 0.5 * np.hypot(d[:, 0], d[:, 1]) + 2.0 * tol)
+    seg = np.repeat(np.arange(len(S)), [len(c) for c in near])
+    cand = np.fromiter((w for c in near for w in c), int, len(seg))
+    w = P[cand] - pu[seg]
+    L2 = d[seg, 0] * d[seg, 0] + d[seg, 1] * d[seg, 1]
+    t = (w[:, 0] * d[seg, 0] + w[:, 1] * d[seg, 1]) / L2
+    off = np.abs(w[:, 0] * d[seg, 1] - w[:, 1] * d[seg, 0]) / np.sqrt(L2)
+    on = np.nonzero((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
+    on = on[np.lexsort((t[on], seg[on]))]         # by segment, then along it
+    inside: dict = {}
+    for e, node in zip(seg[on].tolist(), cand[on].tolist()):
+        inside.setdefault(e, []).append(node)
+    out, out_flags = [], []
+    for e, ((u, v), fl) in enumerate(zip(segs, flags)):
+        chain = [u, *inside.get(e, ()), v]
+        out += list(zip(chain[:-1], chain[1:]))
+        out_flags += [fl] * (len(chain) - 1)
+    return out, out_flags
 
 
 def _edge_feet(nodes, segs, x, reach: float, allowed=None) -> np.ndarray:
