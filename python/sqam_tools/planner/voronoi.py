@@ -47,8 +47,9 @@ from scipy.spatial import cKDTree
 @dataclass
 class VoronoiDiagram:
     workspace: np.ndarray                  # [xmin, xmax, ymin, ymax]
-    proxies: dict                          # (i, j) -> (p_i, p_j): closest points, i < j in different groups
-    halfplanes: dict                       # (i, j) -> (n, c): cell i is n.x <= c (n = p_j - p_i)
+    proxies: Mapping                       # (i, j) -> (p_i, p_j): closest points, i < j in different groups
+    halfplanes: Mapping                    # (i, j) -> (n, c): cell i is n.x <= c (n = p_j - p_i)
+    #                                        (both: every pair, solved on first access; _PairMap)
     cells: list                            # cell polygons (k x 2), counter-clockwise, one per member
     edges: np.ndarray                      # (E, 2, 2) shared boundary segments
     edge_cells: np.ndarray                 # (E, 2) the two cells each segment separates
@@ -158,7 +159,10 @@ def _disc_radius(sq, T) -> float:
     a = np.abs(np.asarray(sq.a, float).ravel()[:2])
     eps = float(np.asarray(sq.eps, float).ravel()[0])
     r = float(a.max()) if eps >= 1.0 else float(np.hypot(a[0], a[1]))
-    return r * float(np.linalg.norm(np.asarray(T, float)[:2, :2], 2)) * (1.0 + 1e-9) + 1e-12
+    (a11, a12), (a21, a22) = np.asarray(T, float)[:2, :2]
+    f2 = a11 * a11 + a12 * a12 + a21 * a21 + a22 * a22     # largest singular value, closed form
+    s = np.sqrt(0.5 * (f2 + np.sqrt(max(f2 * f2 - 4.0 * (a11 * a22 - a12 * a21) ** 2, 0.0))))
+    return r * float(s) * (1.0 + 1e-9) + 1e-12
 
 
 class _Sites:
@@ -401,12 +405,12 @@ def _shared_edges(cells, sides, ws, tol=1e-9):
     sides[i]: the half-planes (other, n, c) of cell i in increasing other, a lone group's walls
     last (the all-pairs dict's order); the first holding both ends of a side names it. Any
     half-plane left out keeps >= slack / 2 from the cell (:meth:`_Sites.unproven`), far beyond tol."""
-    edges, labels = [], []
     wscale = max(1.0, np.abs(ws).max())
+    ps, qs, labels = [np.zeros((0, 2))], [np.zeros((0, 2))], [np.zeros((0, 2), int)]
     for i, poly in enumerate(cells):
         if not len(poly):
             continue
-        nxt = np.roll(poly, -1, axis=0)
+        nxt = np.concatenate((poly[1:], poly[:1]))
         other = np.full(len(poly), -1)
         if sides[i]:
             N = np.array([n for _, n, _ in sides[i]])
@@ -414,13 +418,17 @@ def _shared_edges(cells, sides, ws, tol=1e-9):
             scale = np.maximum(np.linalg.norm(N, axis=1), 1e-300) * wscale
             F = N[:, :1] * poly[:, 0] + N[:, 1:] * poly[:, 1]                  # (half-plane, vertex)
             on = np.abs(F - C[:, None]) <= (tol * scale)[:, None]
-            hit = on & np.roll(on, -1, axis=1)
-            ids = np.array([o for o, _, _ in sides[i]])
-            other = np.where(hit.any(axis=0), ids[np.argmax(hit, axis=0)], -1)
-        for s in np.nonzero(np.linalg.norm(nxt - poly, axis=1) >= 1e-12)[0]:
-            edges.append((poly[s], nxt[s]))
-            labels.append((i, int(other[s])))
-    return np.array(edges).reshape(-1, 2, 2), np.array(labels, dtype=int).reshape(-1, 2)
+            hit = on & np.concatenate((on[:, 1:], on[:, :1]), axis=1)
+            first = np.argmax(hit, axis=0)
+            other = np.where(hit[first, np.arange(len(poly))], np.array([o for o, _, _ in sides[i]])[first], -1)
+        d = nxt - poly
+        keep = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) >= 1e-12
+        ps.append(poly[keep])
+        qs.append(nxt[keep])
+        lab = np.full((int(keep.sum()), 2), i)
+        lab[:, 1] = other[keep]
+        labels.append(lab)
+    return np.stack([np.concatenate(ps), np.concatenate(qs)], axis=1), np.concatenate(labels).astype(int)
 
 
 def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
