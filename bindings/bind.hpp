@@ -19,6 +19,7 @@ void bind_geometry(py::module_& m);
 void bind_qp(py::module_& m);
 void bind_model(py::module_& m);
 void bind_planner(py::module_& m);
+void bind_whole_body(py::module_& m);
 void bind_control(py::module_& m);
 void bind_baselines(py::module_& m);
 void bind_sim(py::module_& m);
@@ -35,6 +36,24 @@ void bind_settings(py::module_& m, const char* pyname, const char* doc, Fn add_f
   py::list names;
   add_fields(cls, names);
   cls.attr("_fields") = py::tuple(names);
+}
+
+/// A local planner's potential evaluation (PotentialEval, WholeBodyEval) as a dict: W and its
+/// parts, grad, hess, hess_zu (copies; the caller includes pybind11/eigen.h), min_distance,
+/// active_pairs.
+template <class Eval>
+py::dict potential_dict(const Eval& e) {
+  py::dict d;
+  d["W"] = e.W;
+  d["W_px"] = e.W_px;
+  d["W_tgt"] = e.W_tgt;
+  d["W_post"] = e.W_post;
+  d["grad"] = e.grad;
+  d["hess"] = e.hess;
+  d["hess_zu"] = e.hess_zu;
+  d["min_distance"] = e.min_distance;
+  d["active_pairs"] = e.active_pairs;
+  return d;
 }
 
 /// Raise ValueError naming the context, the field (with index) and the offending value.
