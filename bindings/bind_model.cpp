@@ -1,4 +1,5 @@
-// Bindings of the aerial-manipulator model, kinematics, DOB inner loop, plant and closed loop.
+// Bindings of the aerial-manipulator model, kinematics and DOB inner loop (the plant and the
+// closed loops around it: bind_sim.cpp).
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
@@ -6,7 +7,6 @@
 #include <sqam/am_model.hpp>
 #include <sqam/dob.hpp>
 #include <sqam/kinematics.hpp>
-#include <sqam/simulator.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -18,37 +18,17 @@
 namespace sqam::bind {
 namespace {
 
-void raise_error(Error e, const char* context) {
-  if (e == Error::None) return;
-  std::ostringstream os;
-  os << context << ": " << to_string(e);
-  if (e == Error::GimbalLock) os << " (|cos(pitch)| below vehicle.gimbal_cos_min: Q(phi) is singular)";
-  throw py::value_error(os.str());
-}
-
 RobotFrame frame_of(const py::object& f) {
   if (py::isinstance<py::str>(f)) {
     const std::string s = f.cast<std::string>();
     if (s == "body") return RobotFrame::Body;
     if (s == "link1") return RobotFrame::Link1;
     if (s == "link2") return RobotFrame::Link2;
-    throw py::value_error("frame: expected 'body', 'link1' or 'link2', got '" + s + "'");
+    fail("frame: expected 'body', 'link1' or 'link2', got '", s, "'");
   }
   const int k = f.cast<int>();
-  if (k < 0 || k > 2) throw py::value_error("frame: expected 0 (body), 1 (link1) or 2 (link2)");
+  if (k < 0 || k > 2) fail("frame: expected 0 (body), 1 (link1) or 2 (link2), got ", k);
   return static_cast<RobotFrame>(k);
-}
-
-#define SQAM_DEF_FIELD(name) cls.def_readwrite(#name, &T::name);
-#define SQAM_NAME_FIELD(name) names.append(#name);
-
-template <class T, class Fn>
-void bind_settings(py::module_& m, const char* pyname, const char* doc, Fn add_fields) {
-  py::class_<T> cls(m, pyname, doc);
-  cls.def(py::init<>());
-  py::list names;
-  add_fields(cls, names);
-  cls.attr("_fields") = py::tuple(names);
 }
 
 AerialManipulator make_am(const AMSettings& s) {
@@ -56,11 +36,6 @@ AerialManipulator make_am(const AMSettings& s) {
   raise_if(am.init(s), "AMSettings");
   return am;
 }
-
-struct PyLoop {
-  py::array_t<double> t, q, q_dot, q_meas, theta, theta_d, T_cmd, T, tau, d_hat, d_ext;
-  py::array_t<std::int32_t> status, error;
-};
 
 // Registration in pieces, called in this order by bind_model.
 
@@ -91,16 +66,6 @@ void bind_model_settings(py::module_& m) {
     SQAM_PLANNER_FIELDS(SQAM_DEF_FIELD)
     SQAM_PLANNER_FIELDS(SQAM_NAME_FIELD)
   });
-  bind_settings<PlantSettings>(m, "PlantSettings", "Simulated-robot properties", [](auto& cls, py::list& names) {
-    using T = PlantSettings;
-    SQAM_PLANT_FIELDS(SQAM_DEF_FIELD)
-    SQAM_PLANT_FIELDS(SQAM_NAME_FIELD)
-  });
-  bind_settings<Scenario>(m, "Scenario", "Simulation scenario: mismatch, disturbances, noise", [](auto& cls, py::list& names) {
-    using T = Scenario;
-    SQAM_SCENARIO_FIELDS(SQAM_DEF_FIELD)
-    SQAM_SCENARIO_FIELDS(SQAM_NAME_FIELD)
-  });
   py::class_<AMSettings>(m, "AMSettings", "Everything config/am.yaml holds")
       .def(py::init<>())
       .def_readwrite("vehicle", &AMSettings::vehicle)
@@ -108,21 +73,22 @@ void bind_model_settings(py::module_& m) {
       .def_readwrite("arm", &AMSettings::arm)
       .def_readwrite("controller", &AMSettings::controller)
       .def_readwrite("planner", &AMSettings::planner)
-      .def_readwrite("plant", &AMSettings::plant)
       .def("validate", [](const AMSettings& s) { raise_if(validate(s), "AMSettings"); });
-  m.attr("AMSettings").attr("_fields") = py::make_tuple("vehicle", "propellers", "arm", "controller", "planner", "plant");
+  m.attr("AMSettings").attr("_fields") = py::make_tuple("vehicle", "propellers", "arm", "controller", "planner");
 }
 
-/// Rotation helpers and the model (AerialManipulatorCore).
-void bind_am_model(py::module_& m) {
+/// The rotation helpers (Euler angles ZYX).
+void bind_rotations(py::module_& m) {
   m.def("rotation_zyx", [](const py::handle& phi) { return Mat3(rotation_zyx(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
   m.def("euler_rate_matrix", [](const py::handle& phi) { return Mat3(euler_rate_matrix(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
   m.def("euler_rate_matrix_dot", [](const py::handle& phi, const py::handle& phid) {
     return Mat3(euler_rate_matrix_dot(finite_vec<3>(phi, "phi"), finite_vec<3>(phid, "phi_dot")));
   }, py::arg("phi"), py::arg("phi_dot"));
+}
 
-  py::class_<AerialManipulator>(m, "AerialManipulatorCore", "Model of eq. 1-2 and the robot geometry")
-      .def(py::init(&make_am), py::arg("settings"))
+/// AerialManipulatorCore: construction, the model's parameters and its dynamics (am_model.hpp).
+void def_dynamics(py::class_<AerialManipulator>& cls) {
+  cls.def(py::init(&make_am), py::arg("settings"))
       .def_property_readonly("settings", &AerialManipulator::settings)
       .def_property_readonly("mass", &AerialManipulator::mass)
       .def_property_readonly("inertia", [](const AerialManipulator& a) { return Mat3(a.inertia()); })
@@ -145,29 +111,26 @@ void bind_am_model(py::module_& m) {
         Vec6 out;
         raise_error(a.solve_mass(vec<3>(phi, "phi"), vec<6>(tau, "tau"), out), "solve_mass");
         return out;
-      }, py::arg("phi"), py::arg("tau"))
+      }, py::arg("phi"), py::arg("tau"));
+}
+
+/// AerialManipulatorCore: the kinematics (kinematics.hpp) and the planar model (planar_kinematics).
+void def_kinematics(py::class_<AerialManipulator>& cls) {
+  cls
       .def("body_poses", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
         std::array<Pose3, kNumRobotSQs> P;
         robot_sq_poses(a, finite_vec<6>(q, "q"), finite_vec<3>(th, "theta"), P);
-        py::array_t<double> out({kNumRobotSQs, 4, 4});
-        auto o = out.mutable_unchecked<3>();
-        for (int k = 0; k < kNumRobotSQs; ++k)
-          for (int i = 0; i < 4; ++i)
-            for (int j = 0; j < 4; ++j) o(k, i, j) = i < 3 ? (j < 3 ? P[k].R(i, j) : P[k].t[i]) : (j == 3 ? 1.0 : 0.0);
-        return out;
+        return pose_stack(P.data(), kNumRobotSQs);
       }, py::arg("q"), py::arg("theta"))
       .def("clearance", [](const AerialManipulator& a, const py::handle& q, const py::handle& th,
                            const std::vector<std::pair<Superquadric3, py::object>>& obs, double exact_below) {
         // robot_clearance at each row of q (N, 6), theta (N, 3)
         const Rows rq = as_rows(q, 6, "q"), rt = as_rows(th, 3, "theta");
-        if (rq.n != rt.n) throw py::value_error("clearance: q has " + std::to_string(rq.n) + " rows, theta " + std::to_string(rt.n));
+        if (rq.n != rt.n) fail("clearance: q has ", rq.n, " rows, theta ", rt.n);
         check_exact_below(exact_below, "clearance");
         std::vector<Superquadric3> S;
         std::vector<Pose3> P;
-        for (const auto& o : obs) {
-          S.push_back(o.first);
-          P.push_back(pose_of(o.second, "obstacle pose"));
-        }
+        obstacles_of(obs, "clearance: obstacles", S, P);
         ClearanceArrays out(rq.n);
         for (py::ssize_t k = 0; k < rq.n; ++k)
           out.set(k, robot_clearance(a, Eigen::Map<const Vec6>(rq.row(k, 6)), Eigen::Map<const Vec3>(rt.row(k, 3)),
@@ -186,6 +149,28 @@ void bind_am_model(py::module_& m) {
                                      vec<6>(qd, "q_dot"), vec<3>(thd, "theta_dot"), pk), "point_jacobian");
         return py::make_tuple(Vec3(pk.position), Mat39(pk.J), Vec3(pk.Jdot_xidot));
       }, py::arg("frame"), py::arg("r_local"), py::arg("q"), py::arg("theta"), py::arg("q_dot"), py::arg("theta_dot"))
+      .def("path_rows", [](const AerialManipulator& a, const py::handle& xi, const py::handle& d1, const py::handle& d2,
+                           const std::string& of) {
+        // path_force_rows / path_thrust_rows (kinematics.hpp) at each row of xi, d1, d2 (N, 9)
+        if (of != "force" && of != "thrust") fail("path_rows: of = '", of, "' must be 'force' or 'thrust'");
+        const Rows r0 = as_rows(xi, 9, "xi"), r1 = as_rows(d1, 9, "d1"), r2 = as_rows(d2, 9, "d2");
+        if (r1.n != r0.n || r2.n != r0.n)
+          fail("path_rows: xi, d1, d2 have ", r0.n, ", ", r1.n, ", ", r2.n, " rows");
+        py::array_t<double> A({r0.n, py::ssize_t(6)}), B({r0.n, py::ssize_t(6)}), C({r0.n, py::ssize_t(6)});
+        double *pa = A.mutable_data(), *pb = B.mutable_data(), *pc = C.mutable_data();
+        for (py::ssize_t k = 0; k < r0.n; ++k) {
+          Vec6 ra, rb, rc;
+          const Eigen::Map<const Vec9> x(r0.row(k, 9)), y(r1.row(k, 9)), z(r2.row(k, 9));
+          const Error e = of == "force" ? path_force_rows(a, x, y, z, ra, rb, rc) : path_thrust_rows(a, x, y, z, ra, rb, rc);
+          if (e != Error::None) raise_error(e, ("path_rows (row " + std::to_string(k) + ")").c_str());
+          Eigen::Map<Vec6>(pa + 6 * k) = ra;
+          Eigen::Map<Vec6>(pb + 6 * k) = rb;
+          Eigen::Map<Vec6>(pc + 6 * k) = rc;
+        }
+        return py::make_tuple(A, B, C);
+      }, py::arg("xi"), py::arg("d1"), py::arg("d2"), py::arg("of") = "thrust",
+         "The timing's rows along a path (kinematics.hpp path_force_rows / path_thrust_rows): (A, B, c), each "
+         "(N, 6), with the base force (of='force') or the rotor thrusts (of='thrust') = A u + B x + c")
       .def("arm_weight_wrench", [](const AerialManipulator& a, const py::handle& q, const py::handle& th) {
         KinematicsState ks;
         raise_error(kinematics_state(a, vec<6>(q, "q"), vec<3>(th, "theta"), Vec6::Zero(), Vec3::Zero(), ks),
@@ -196,12 +181,7 @@ void bind_am_model(py::module_& m) {
       .def("planar_poses", [](const AerialManipulator& a, const py::handle& z) {
         std::array<Pose2, kNumRobotSQs> P;
         planar_poses(a, finite_vec<5>(z, "z_sys"), P);
-        py::array_t<double> out({kNumRobotSQs, 3, 3});
-        auto o = out.mutable_unchecked<3>();
-        for (int k = 0; k < kNumRobotSQs; ++k)
-          for (int i = 0; i < 3; ++i)
-            for (int j = 0; j < 3; ++j) o(k, i, j) = i < 2 ? (j < 2 ? P[k].R(i, j) : P[k].t[i]) : (j == 2 ? 1.0 : 0.0);
-        return out;
+        return pose_stack(P.data(), kNumRobotSQs);
       }, py::arg("z_sys"))
       .def("planar_eef", [](const AerialManipulator& a, const py::handle& z) { return Vec3(planar_eef(a, finite_vec<5>(z, "z_sys"))); }, py::arg("z_sys"))
       .def("planar_point_jacobian", [](const AerialManipulator& a, const py::object& frame, const py::handle& r, const py::handle& z) {
@@ -244,92 +224,6 @@ void bind_dob(py::module_& m) {
       .def_property_readonly("p_dob", &DobController::p_dob);
 }
 
-/// The simulated plant.
-void bind_plant(py::module_& m) {
-  py::class_<PlantState>(m, "PlantState")
-      .def(py::init<>())
-      .def_readwrite("p", &PlantState::p)
-      .def_readwrite("v", &PlantState::v)
-      .def_readwrite("quat", &PlantState::quat)
-      .def_readwrite("omega", &PlantState::omega)
-      .def_readwrite("theta", &PlantState::theta)
-      .def_readwrite("theta_dot", &PlantState::theta_dot)
-      .def_readwrite("thrust", &PlantState::thrust)
-      .def("to_vector", [](const PlantState& s) { return PlantVector(pack(s)); })
-      .def_static("from_vector", [](const py::handle& x) { return unpack(finite_vec<25>(x, "x")); });
-
-  py::class_<Plant>(m, "Plant", "Simulated aerial manipulator (RK4, arm reaction, motors, servos, wind)")
-      .def(py::init([](const AerialManipulator& a, const Scenario& sc) {
-        Plant p;
-        raise_if(p.init(a, sc), "Plant");
-        return p;
-      }), py::arg("model"), py::arg("scenario"))
-      .def("reset", &Plant::reset, py::arg("state"))
-      .def_property_readonly("state", &Plant::state)
-      .def_property_readonly("time", &Plant::time)
-      .def_property_readonly("base_mass", &Plant::base_mass)
-      .def_property_readonly("base_inertia", [](const Plant& p) { return Mat3(p.base_inertia()); })
-      .def("derivative", [](const Plant& p, const py::handle& x, const py::handle& T, const py::handle& th, double t) {
-        return PlantVector(p.derivative(finite_vec<25>(x, "x"), vec<6>(T, "T_cmd"), vec<3>(th, "theta_d"), t));
-      }, py::arg("x"), py::arg("T_cmd"), py::arg("theta_d"), py::arg("t"))
-      .def("step", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
-        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step: dt must be > 0 and substeps >= 1");
-        p.step(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
-      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
-         "Advance by dt: classical RK4 of the rigid body, arm and servos, the rotor lag exact")
-      .def("step_rk4", [](Plant& p, const py::handle& T, const py::handle& th, double dt, int sub) {
-        if (!(dt > 0.0) || sub < 1) throw py::value_error("Plant.step_rk4: dt must be > 0 and substeps >= 1");
-        p.step_rk4(finite_vec<6>(T, "T_cmd"), finite_vec<3>(th, "theta_d"), dt, sub);
-      }, py::arg("T_cmd"), py::arg("theta_d"), py::arg("dt"), py::arg("substeps") = 1,
-         "Advance by dt with classical RK4 of all 25 states on derivative() (accuracy reference)")
-      .def("measure", [](Plant& p) {
-        Vec6 q, qd;
-        p.measure(q, qd);
-        return py::make_tuple(q, qd);
-      })
-      .def("disturbance", &Plant::disturbance, py::arg("t"))
-      .def("energy", &Plant::energy, py::arg("state"))
-      .def("linear_momentum", &Plant::linear_momentum, py::arg("state"))
-      .def("angular_momentum", &Plant::angular_momentum, py::arg("state"))
-      .def("hover_thrust", [](const Plant& p, const py::handle& phi) { return Vec6(p.hover_thrust(finite_vec<3>(phi, "phi"))); }, py::arg("phi"));
-}
-
-/// The DOB-only closed loop around the plant (simulator.hpp run_closed_loop).
-void bind_closed_loop(py::module_& m) {
-  m.def("run_closed_loop", [](Plant& plant, DobController& ctrl, const Arr& q_d, const Arr& qd_d, const Arr& th_d) {
-    const py::ssize_t n = q_d.ndim() == 2 ? q_d.shape(0) : -1;
-    if (n < 1 || q_d.shape(1) != 6) throw py::value_error("q_d: expected shape (n, 6)");
-    if (qd_d.ndim() != 2 || qd_d.shape(0) != n || qd_d.shape(1) != 6) throw py::value_error("q_dot_d: expected shape (n, 6)");
-    if (th_d.ndim() != 2 || th_d.shape(0) != n || th_d.shape(1) != 3) throw py::value_error("theta_d: expected shape (n, 3)");
-    for (const Arr* a : {&q_d, &qd_d, &th_d})
-      for (py::ssize_t i = 0; i < a->size(); ++i)
-        if (!std::isfinite(a->data()[i])) throw py::value_error("run_closed_loop: reference contains NaN or Inf");
-    PyLoop L;
-    L.t = py::array_t<double>(n);
-    auto m6 = [&] { return py::array_t<double>({n, py::ssize_t(6)}); };
-    auto m3 = [&] { return py::array_t<double>({n, py::ssize_t(3)}); };
-    L.q = m6(); L.q_dot = m6(); L.q_meas = m6(); L.theta = m3(); L.theta_d = m3();
-    L.T_cmd = m6(); L.T = m6(); L.tau = m6(); L.d_hat = m6(); L.d_ext = m3();
-    L.status = py::array_t<std::int32_t>(n);
-    L.error = py::array_t<std::int32_t>(n);
-    ClosedLoopLog log{L.t.mutable_data(), L.q.mutable_data(), L.q_dot.mutable_data(), L.q_meas.mutable_data(),
-                      L.theta.mutable_data(), L.theta_d.mutable_data(), L.T_cmd.mutable_data(), L.T.mutable_data(),
-                      L.tau.mutable_data(), L.d_hat.mutable_data(), L.d_ext.mutable_data(), L.status.mutable_data(),
-                      L.error.mutable_data()};
-    Status st;
-    {
-      py::gil_scoped_release nogil;
-      st = run_closed_loop(plant, ctrl, int(n), q_d.data(), qd_d.data(), th_d.data(), log);
-    }
-    py::dict d;
-    d["t"] = L.t; d["q"] = L.q; d["q_dot"] = L.q_dot; d["q_meas"] = L.q_meas; d["theta"] = L.theta;
-    d["theta_d"] = L.theta_d; d["T_cmd"] = L.T_cmd; d["T"] = L.T; d["tau"] = L.tau; d["d_hat"] = L.d_hat;
-    d["d_ext"] = L.d_ext; d["status"] = L.status; d["error"] = L.error; d["first_status"] = st;
-    return d;
-  }, py::arg("plant"), py::arg("controller"), py::arg("q_d"), py::arg("q_dot_d"), py::arg("theta_d"),
-     "Run the closed loop in C++ (one call); returns a dict of numpy logs.");
-}
-
 /// Timing helpers (benchmarks only; no test depends on them).
 void bind_model_timing(py::module_& m) {
   m.def("bench_inner_loop", [](DobController& ctrl, int n) {
@@ -370,10 +264,11 @@ void bind_model_timing(py::module_& m) {
 
 void bind_model(py::module_& m) {
   bind_model_settings(m);
-  bind_am_model(m);
+  bind_rotations(m);
+  py::class_<AerialManipulator> cls(m, "AerialManipulatorCore", "Model of eq. 1-2 and the robot geometry");
+  def_dynamics(cls);
+  def_kinematics(cls);
   bind_dob(m);
-  bind_plant(m);
-  bind_closed_loop(m);
   bind_model_timing(m);
 }
 

@@ -50,12 +50,12 @@ class ViaOptions:
 
 
 def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
-    """The C++ LocalPlannerSettings of a validated config: Table 2's d0, k_min, k_max, K_tgt from
+    """The C++ LocalPlannerSettings of a validated config: Table 2's d0, k_min, k_max, K_tgt, alpha from
     its ``planner:`` section, the rest from ``local_planner:`` (C++ defaults where the YAML is
     silent, sqam_tools.config.STRUCT_SECTIONS), then `overrides`."""
     p = cfg["planner"]
     st = _core.LocalPlannerSettings()
-    st.d0, st.k_min, st.k_max = p["d0"], p["k_min"], p["k_max"]
+    st.d0, st.k_min, st.k_max, st.alpha = p["d0"], p["k_min"], p["k_max"], p["alpha"]
     st.K_tgt = np.asarray(p["K_tgt"], float)
     for k, v in {**cfg.get("local_planner", {}), **overrides}.items():
         if k not in _core.LocalPlannerSettings._fields:
@@ -180,3 +180,19 @@ def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via,
 
 
 __all__ = ["ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "asdict"]
+
+
+def settle_schedule(s, n_path: int, solved: bool, settle_fraction: float) -> np.ndarray:
+    """Path parameters of a plan's samples: the settling samples after the first `n_path` (all at
+    s = 1 from the integrator) get the last `settle_fraction` of s, uniformly, so the controller's
+    targets move continuously into the settled state; the path phase is compressed to
+    [0, 1 - settle_fraction] and, when the plan solved, ends at s = 1 exactly (not to rounding).
+    Shared by the planar and the 3D planner."""
+    s_out = np.asarray(s, float).copy()
+    n_settle = len(s_out) - n_path
+    if solved:
+        s_out[n_path - 1] = 1.0
+    if n_settle > 0:
+        s_out[:n_path] *= 1.0 - settle_fraction
+        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
+    return s_out
