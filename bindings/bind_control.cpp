@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <string>
 #include <tuple>
 #include <vector>
 
@@ -19,6 +20,21 @@
 
 namespace sqam::bind {
 namespace {
+
+/// A scene in the controller's storage (PyController's arrays), validated by Controller::set_scene.
+void set_scene(PyController& p, const std::vector<std::pair<Superquadric3, py::object>>& obs, const char* context) {
+  if (obs.size() > std::size_t(kMaxSceneObstacles))
+    fail(context, ": at most ", kMaxSceneObstacles, " obstacles in a scene, got ", obs.size());
+  std::vector<Superquadric3> shapes;
+  std::vector<Pose3> poses;
+  obstacles_of(obs, (std::string(context) + ": obstacles").c_str(), shapes, poses);
+  std::vector<SceneBound> bounds(shapes.size());
+  const ObstacleScene scene{shapes.data(), poses.data(), bounds.data(), int(shapes.size())};
+  raise_if(p.c->set_scene(scene), context);  // on error the controller keeps its previous obstacles
+  p.scene_shapes.swap(shapes);  // the buffers move: the scene's pointers stay valid
+  p.scene_poses.swap(poses);
+  p.scene_bounds.swap(bounds);
+}
 
 py::dict info_dict(const ControlInfo& i) {
   py::dict d;
@@ -38,6 +54,9 @@ py::dict info_dict(const ControlInfo& i) {
   d["proxy_cold_solves"] = i.proxy_cold_solves;
   d["proxy_warm_solves"] = i.proxy_warm_solves;
   d["pairs_waiting"] = i.pairs_waiting;
+  d["scene_candidates"] = i.scene_candidates;
+  d["scene_entered"] = i.scene_entered;
+  d["scene_overflow"] = i.scene_overflow;
   d["reference_limited"] = i.reference_limited;
   d["bands_released"] = i.bands_released;
   d["thrust_limits_active"] = i.thrust_limits_active;
@@ -66,7 +85,8 @@ void bind_safety(py::module_& m) {
                                   SQAM_SAFETY_FIELDS(SQAM_NAME_FIELD)
                                   cls.def("validate", [](const T& s) { raise_if(validate(s), "SafetySettings"); });
                                 });
-  m.attr("MAX_OBSTACLES") = kMaxObstacles;
+  m.attr("MAX_OBSTACLES") = kMaxObstacles;              // slots in the QP (set_obstacles as a list)
+  m.attr("MAX_SCENE_OBSTACLES") = kMaxSceneObstacles;  // a scene (set_scene; set_obstacles beyond MAX_OBSTACLES)
   m.def("dob_error_gain", [](double eps, double a0, double a1, double rate_max, double range, double dt) {
     const double k = dob_error_gain(eps, a0, a1, rate_max, range, dt);
     if (std::isnan(k))
@@ -91,20 +111,35 @@ void def_controller_step(py::class_<PyController>& cls) {
         return p;
       }), py::arg("settings"), py::arg_v("safety", SafetySettings{}, "SafetySettings()"))
       .def("set_obstacles", [](PyController& p, const std::vector<std::pair<Superquadric3, py::object>>& obs) {
-        if (obs.size() > std::size_t(kMaxObstacles)) fail("set_obstacles: at most ", kMaxObstacles, " obstacles, got ", obs.size());
+        if (obs.size() > std::size_t(kMaxObstacles)) return set_scene(p, obs, "set_obstacles");
         std::vector<Obstacle> o(obs.size());
         for (std::size_t j = 0; j < obs.size(); ++j) {
           o[j].shape = obs[j].first;
           o[j].pose = pose_of<3>(obs[j].second, "set_obstacles: obstacles", {py::ssize_t(j)});
         }
         raise_if(p.c->set_obstacles(o.data(), int(o.size())), "set_obstacles");
-      }, py::arg("obstacles"), "List of (Superquadric3, 4x4 world pose).")
+      }, py::arg("obstacles"),
+         "List of (Superquadric3, 4x4 world pose): up to MAX_OBSTACLES as the controller's list (every obstacle in a "
+         "slot), more as a scene (set_scene: the nearby SQs selected each step).")
+      .def("set_scene", [](PyController& p, const std::vector<std::pair<Superquadric3, py::object>>& obs) {
+        set_scene(p, obs, "set_scene");
+      }, py::arg("obstacles"),
+         "List of (Superquadric3, 4x4 world pose), up to MAX_SCENE_OBSTACLES, as a scene: each step selects the SQs "
+         "that may need a row into the MAX_OBSTACLES slots (docs/controller.md \"Scenes\").")
+      .def_property_readonly("scene_mode", [](const PyController& p) { return p.c->scene_mode(); })
+      .def_property_readonly("selected", [](const PyController& p) {
+        std::vector<int> ids(std::size_t(p.c->num_obstacles()));
+        for (int s = 0; s < p.c->num_obstacles(); ++s) ids[std::size_t(s)] = p.c->obstacle_id(s);
+        return ids;
+      }, "The obstacles in the slots after the last step (their indices; a scene: the selection).")
       .def("set_obstacle_enabled", [](PyController& p, int j, bool on) {
+        if (p.c->scene_mode()) fail("set_obstacle_enabled: not with a scene (its slots are the selection's)");
         if (p.c->set_obstacle_enabled(j, on) != Error::None)
           fail<py::index_error>("set_obstacle_enabled: obstacle index ", j, " not in [0, ", p.c->num_obstacles(), ")");
       }, py::arg("obstacle"), py::arg("enabled"),
          "Enable/disable an obstacle slot (real-time safe; a disabled obstacle is ignored by step()).")
       .def("obstacle_enabled", [](const PyController& p, int j) {
+        if (p.c->scene_mode()) fail("obstacle_enabled: not with a scene (its slots are the selection's)");
         if (j < 0 || j >= p.c->num_obstacles()) fail<py::index_error>("obstacle index ", j, " not in [0, ", p.c->num_obstacles(), ")");
         return p.c->obstacle_enabled(j);
       }, py::arg("obstacle"))
@@ -139,6 +174,7 @@ void def_controller_step(py::class_<PyController>& cls) {
         if (!th_dot_t.is_none()) in.theta_dot_t = vec<3>(th_dot_t, "theta_dot_t");
         if (!th_ddot_t.is_none()) in.theta_ddot_t = vec<3>(th_ddot_t, "theta_ddot_t");
         std::vector<Pose3> P;
+        if (!poses.is_none() && p.c->scene_mode()) fail("obstacle_poses: not with a scene (its poses are static: set_scene again)");
         if (!poses.is_none()) {
           for (const auto& h : poses) P.push_back(unchecked_pose3(h, "obstacle_poses", py::ssize_t(P.size())));
           if (int(P.size()) != p.c->num_obstacles())
@@ -167,9 +203,10 @@ void def_controller_step(py::class_<PyController>& cls) {
 void def_controller_state(py::class_<PyController>& cls) {
   cls
       .def("pair", [](const PyController& p, int i, int j) {
-        if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= p.c->num_obstacles())
-          fail<py::index_error>("pair index (", i, ", ", j, ") not in [0, ", kNumRobotSQs, ") x [0, ", p.c->num_obstacles(), ")");
-        const PairTerms& t = p.c->pair(i, j);
+        if (i < 0 || i >= kNumRobotSQs || j < 0 || j >= p.obstacle_count())
+          fail<py::index_error>("pair index (", i, ", ", j, ") not in [0, ", kNumRobotSQs, ") x [0, ", p.obstacle_count(), ")");
+        const int slot = p.c->slot_of(j);  // a scene SQ not selected: not evaluated (default terms)
+        const PairTerms& t = slot >= 0 ? p.c->pair(i, slot) : PairTerms{};
         py::dict d;
         d["evaluated"] = t.evaluated;
         d["in_qp"] = t.in_qp;
@@ -195,7 +232,11 @@ void def_controller_state(py::class_<PyController>& cls) {
           if (P.soft[r]) r1[r] = P.penalty_l1(r), r2[r] = P.penalty_l2(r);
         std::vector<bool> soft(P.soft.begin(), P.soft.begin() + mm);
         std::vector<int> pairs(mm, -1);
-        for (int r = kThrustRows; r < mm; ++r) pairs[r] = p.c->row_pair(r);
+        for (int r = kThrustRows; r < mm; ++r) {  // pair index i * MAX_OBSTACLES + slot; its obstacle: row_obstacle
+          pairs[r] = p.c->row_pair(r);
+        }
+        std::vector<int> row_obstacle(mm, -1);
+        for (int r = kThrustRows; r < mm; ++r) row_obstacle[r] = p.c->obstacle_id(pairs[r] % kMaxObstacles);
         py::dict d;
         d["P_diag"] = Eigen::VectorXd(P.P.diagonal().head(n));
         d["q"] = Eigen::VectorXd(P.q.head(n));
@@ -205,6 +246,7 @@ void def_controller_state(py::class_<PyController>& cls) {
         d["rho_linear"] = r1;
         d["rho_quadratic"] = r2;
         d["row_pair"] = pairs;
+        d["row_obstacle"] = row_obstacle;  // the obstacle index (a scene's) of each HOCBF row, -1 for the thrust rows
         d["has_bounds"] = P.has_bounds;  // the attitude / altitude bands (hard, on q_dot_d's z, roll, pitch)
         d["lb"] = Eigen::VectorXd(P.lb.head(n));
         d["ub"] = Eigen::VectorXd(P.ub.head(n));
@@ -219,7 +261,8 @@ void def_controller_state(py::class_<PyController>& cls) {
       .def("resume", [](PyController& p) { p.c->resume(); }, "Leave Hold (references reset at the next step's state).")
       .def_property_readonly("error_bound_kappa", [](const PyController& p) { return Vec6(p.c->error_bound().kappa()); })
       .def_property_readonly("dt", [](const PyController& p) { return p.c->dt(); })
-      .def_property_readonly("num_obstacles", [](const PyController& p) { return p.c->num_obstacles(); })
+      .def_property_readonly("num_obstacles", [](const PyController& p) { return p.obstacle_count(); },
+                             "Obstacles set (a scene: its SQs; the slots in use: len(selected)).")
       .def_property_readonly("model", [](const PyController& p) { return p.c->model(); })
       .def_property_readonly("safety", [](const PyController& p) { return p.c->safety(); })
       .def("set_safety", [](PyController& p, const SafetySettings& s) { raise_if(p.c->set_safety(s), "set_safety"); },
@@ -228,8 +271,8 @@ void def_controller_state(py::class_<PyController>& cls) {
       .def_property("dob_enabled", [](const PyController& p) { return p.c->dob().dob_enabled(); },
                     [](PyController& p, bool on) { p.c->set_dob_enabled(on); })
       .def("obstacle_pose", [](const PyController& p, int j) {
-        if (j < 0 || j >= p.c->num_obstacles()) fail<py::index_error>("obstacle index ", j, " not in [0, ", p.c->num_obstacles(), ")");
-        return pose_array(p.c->obstacle(j).pose);
+        if (j < 0 || j >= p.obstacle_count()) fail<py::index_error>("obstacle index ", j, " not in [0, ", p.obstacle_count(), ")");
+        return pose_array(p.c->scene_mode() ? p.c->scene().poses[j] : p.c->obstacle(j).pose);
       });
 }
 

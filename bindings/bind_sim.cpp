@@ -178,6 +178,8 @@ SafetyOptions safety_options(const PyController& pc, py::ssize_t n, const py::ob
   o.ff.q_ddot_t = o.f_qdd.size() ? o.f_qdd.data() : nullptr;
   o.ff.theta_dot_t = o.f_thd.size() ? o.f_thd.data() : nullptr;
   o.ff.theta_ddot_t = o.f_thdd.size() ? o.f_thdd.data() : nullptr;
+  if (!appear.is_none() && pc.c->scene_mode())
+    fail("appear_time: not with a scene of more than MAX_OBSTACLES SQs (its slots are the selection's)");
   if (!appear.is_none()) {
     const Arr a = array_of(appear, "appear_time", {pc.c->num_obstacles()}, Entries::NoNaN);  // one time per obstacle; inf: never
     o.appear_time.assign(a.data(), a.data() + a.size());
@@ -228,6 +230,7 @@ void bind_safety_loop(py::module_& m) {
     L.col("timing_ns", 5, log.timing);
     L.col("mode", 2, log.mode);
     L.col("error_bound", 6, log.error_bound);
+    L.col("scene", 3, log.scene);
     py::array_t<double> tau_log(L.rows);
     o.gov.tau = tau_log.mutable_data();
     Status st;

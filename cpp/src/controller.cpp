@@ -142,6 +142,7 @@ ValidationError Controller::set_safety(const SafetySettings& safety) noexcept {
   bound_ = bound;
   qp_.settings().max_iterations = safety.qp_max_iterations;
   for (int j = 0; j < n_obs_; ++j) set_skip_distance(j);
+  if (scene_mode()) set_scene_bounds();  // d_h follows skip_h_keep
   pairs_.fill(PairState{});
   pair_point_.fill(Vec3::Zero());  // cold starts (pairs_); the last step's terms were those of the old settings
   qp_warm_ = false;
@@ -198,18 +199,32 @@ ValidationError Controller::init(const AMSettings& model, const SafetySettings& 
   return {};
 }
 
-ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) noexcept {
+namespace {
+
+ValidationError validate_obstacle(const Superquadric3& s, const Pose3& pose, int j) noexcept {
+  const ValidationError v = validate_pose(pose);
+  if (!v.ok()) return {v.code, "obstacle.pose", j, v.value};
+  const ValidationError vs = validate_superquadric(s.a(), s.eps1(), s.eps2());
+  if (!vs.ok()) return {vs.code, "obstacle.shape", j, vs.value};
+  return {};
+}
+
+}  // namespace
+
+ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count, const int* ids) noexcept {
   if (count < 0 || count > kMaxObstacles) return {Error::InvalidDimension, "obstacles", -1, double(count)};
   if (count > 0 && obstacles == nullptr) return {Error::InvalidDimension, "obstacles", -1, double(count)};
   for (int j = 0; j < count; ++j) {
-    const ValidationError v = validate_pose(obstacles[j].pose);
-    if (!v.ok()) return {v.code, "obstacle.pose", j, v.value};
-    const Superquadric3& s = obstacles[j].shape;
-    const ValidationError vs = validate_superquadric(s.a(), s.eps1(), s.eps2());
-    if (!vs.ok()) return {vs.code, "obstacle.shape", j, vs.value};
+    const ValidationError v = validate_obstacle(obstacles[j].shape, obstacles[j].pose, j);
+    if (!v.ok()) return v;
+    // ids: strictly increasing (the slots' order is the ids' order, file comment "Scenes")
+    if (ids && (ids[j] < 0 || ids[j] >= kMaxSceneObstacles || (j > 0 && ids[j] <= ids[j - 1])))
+      return {Error::InvalidParameter, "obstacle ids (strictly increasing, 0..65534)", j, double(ids[j])};
   }
+  scene_ = ObstacleScene{};
   for (int j = 0; j < count; ++j) {
     obs_[j] = obstacles[j];
+    obs_id_[j] = static_cast<std::uint16_t>(ids ? ids[j] : j);
     set_skip_distance(j);
   }
   n_obs_ = count;
@@ -220,8 +235,43 @@ ValidationError Controller::set_obstacles(const Obstacle* obstacles, int count) 
   return {};
 }
 
+ValidationError Controller::set_scene(const ObstacleScene& scene) noexcept {
+  const int n = scene.count;
+  if (n < 0 || n > kMaxSceneObstacles) return {Error::InvalidDimension, "scene.count", -1, double(n)};
+  if (scene.bounds == nullptr || (n > 0 && (scene.shapes == nullptr || scene.poses == nullptr)))
+    return {Error::InvalidDimension, "scene (shapes, poses and bounds arrays)", -1, double(n)};
+  for (int j = 0; j < n; ++j) {
+    const ValidationError v = validate_obstacle(scene.shapes[j], scene.poses[j], j);
+    if (!v.ok()) return v;
+  }
+  scene_ = scene;
+  set_scene_bounds();
+  n_obs_ = 0;  // the next step selects
+  obs_enabled_.fill(true);
+  pairs_.fill(PairState{});
+  pair_point_.fill(Vec3::Zero());
+  qp_warm_ = false;
+  return {};
+}
+
+void Controller::set_scene_bounds() noexcept {
+  // rho_j + d_h_j by the expressions of set_skip_distance (the pair test's obs_rho_ + obs_dh_).
+  for (int j = 0; j < scene_.count; ++j) {
+    const Superquadric3& s = scene_.shapes[j];
+    const double rho = s.a().norm();
+    scene_.bounds[j].centre = scene_.poses[j].t;
+    scene_.bounds[j].radius = rho + std::expm1(0.5 * safety_.skip_h_keep * s.eps1()) * rho;
+  }
+}
+
+int Controller::slot_of(int id) const noexcept {
+  for (int j = 0; j < n_obs_; ++j)
+    if (obs_id_[j] == id) return j;
+  return -1;
+}
+
 Error Controller::set_obstacle_enabled(int j, bool enabled) noexcept {
-  if (j < 0 || j >= n_obs_) return Error::InvalidDimension;
+  if (j < 0 || j >= n_obs_ || scene_mode()) return Error::InvalidDimension;
   if (enabled && !obs_enabled_[j])
     for (int i = 0; i < kNumRobotSQs; ++i) pairs_[i * kMaxObstacles + j].warm = false;  // cold start
   obs_enabled_[j] = enabled;
@@ -268,6 +318,8 @@ StepWorkBound Controller::work_bound() const noexcept {
   StepWorkBound b;
   int enabled = 0;
   for (int j = 0; j < n_obs_; ++j) enabled += obs_enabled_[j] ? 1 : 0;
+  if (scene_mode()) enabled = std::min(scene_.count, kMaxObstacles);  // any SQ may be selected
+  b.scene_tests = scene_mode() ? scene_.count : 0;
   const int pairs = kNumRobotSQs * enabled;
   const int cold = std::min(pairs, safety_.proxy_cold_budget);
   b.proxy_solves = pairs;
@@ -416,6 +468,10 @@ SQAM_NOINLINE bool Controller::accept_input(const ControlInput& in, DynamicsTerm
     fail(in, out, Status::InvalidInput, Error::NonFiniteInput);
     return false;
   }
+  if (in.obstacle_poses != nullptr && scene_mode()) {  // a scene's poses are its arrays'
+    fail(in, out, Status::InvalidInput, Error::InvalidDimension);
+    return false;
+  }
   if (in.obstacle_poses != nullptr) {
     for (int j = 0; j < n_obs_; ++j)
       if (!validate_pose(in.obstacle_poses[j]).ok()) {
@@ -451,7 +507,10 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
   ControlQP::Problem& P = qp_.problem();
   P.rho_linear[0] = safety_.slack_l1;  // every HOCBF row's slack penalties (ControlQP: shared)
   P.rho_quadratic[0] = safety_.slack_l2;
-  mark_live_pairs(d_skip);
+  // The slots (file comment "Scenes"), then the live pairs, both at this step's d_skip (read back
+  // from last_skip_: nothing of this frame lives across the calls, docs/firmware.md "Stack").
+  if (scene_mode()) select_scene(in.q, info);
+  mark_live_pairs(last_skip_);
   int m = kThrustRows;
   for (int i = 0; i < kNumRobotSQs; ++i) {
     robot_sq_pose(am_, ks, i, sq_pose_);
@@ -497,6 +556,128 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
   }
 }
 
+// The scene selection (controller.hpp "Scenes", docs/controller.md "Scenes: selecting the nearby
+// SQs"). Candidate: |p - c_j| <= reach + d_skip + kSceneSlack + rho_j + d_h_j, tested squared (no
+// sqrt, no transcendental: ~10 flops per SQ). The robot lies in the ball of radius reach about p,
+// each robot SQ's ball inside it, so an SQ that fails has every pair's ball gap
+// |c_i - c_j| - rho_i - rho_j >= |p - c_j| - reach - rho_j > d_skip + d_h_j: the skip rule of
+// mark_live_pairs (same d_skip, same step) would skip every one of its pairs. kSceneSlack covers
+// the rounding of the two tests (~1e-13 m at 100 m), so the implication holds in floating point.
+namespace {
+constexpr double kSceneSlack = 1e-6;  // [m]
+struct SceneCandidate {
+  double margin;  // |p - c_j| - (rho_j + d_h_j): the rule's margin, smaller = nearer
+  int id;
+};
+inline bool nearer(const SceneCandidate& x, const SceneCandidate& y) noexcept {
+  return x.margin < y.margin || (!(y.margin < x.margin) && x.id < y.id);
+}
+// A max-heap under nearer() (the farthest kept candidate on top), by hand: iterative, with no
+// comparator through a pointer, so the step's call graph stays closed (scripts/stack_usage.py).
+inline void sift_down(SceneCandidate* h, int n, int i) noexcept {
+  for (int c = 2 * i + 1; c < n; i = c, c = 2 * i + 1) {
+    if (c + 1 < n && nearer(h[c], h[c + 1])) ++c;  // the farther child
+    if (!nearer(h[i], h[c])) return;
+    std::swap(h[i], h[c]);
+  }
+}
+}  // namespace
+
+SQAM_NOINLINE void Controller::select_scene(const Vec6& q, ControlInfo& info) noexcept {
+  const double D = reach_ + last_skip_ + kSceneSlack;  // this step's d_skip
+  const SceneBound* b = scene_.bounds;
+  // The kept candidates: ascending id while they fit; on overflow a max-heap under nearer() (the
+  // farthest on top) that keeps the kMaxObstacles nearest, sorted back to id order at the end.
+  std::array<SceneCandidate, kMaxObstacles> keep;
+  int n_keep = 0, n_cand = 0;
+  for (int j = 0; j < scene_.count; ++j) {
+    const double dx = q[0] - b[j].centre[0], dy = q[1] - b[j].centre[1], dz = q[2] - b[j].centre[2];
+    const double R = D + b[j].radius, d2 = dx * dx + dy * dy + dz * dz;
+    if (!(d2 <= R * R)) continue;
+    ++n_cand;
+    const SceneCandidate c{std::sqrt(d2) - b[j].radius, j};
+    if (n_keep < kMaxObstacles) {
+      keep[n_keep++] = c;
+      if (n_keep == kMaxObstacles)
+        for (int i = kMaxObstacles / 2 - 1; i >= 0; --i) sift_down(keep.data(), kMaxObstacles, i);
+    } else if (nearer(c, keep[0])) {  // replaces the farthest kept
+      keep[0] = c;
+      sift_down(keep.data(), kMaxObstacles, 0);
+    }
+  }
+  if (n_keep == kMaxObstacles)  // back to id order (insertion sort of the 30)
+    for (int i = 1; i < n_keep; ++i)
+      for (int t = i; t > 0 && keep[t].id < keep[t - 1].id; --t) std::swap(keep[t], keep[t - 1]);
+  info.scene_candidates = n_cand;
+  info.scene_overflow = n_cand > kMaxObstacles;
+  // Old slot s -> new slot to[s] (-1: dropped), by a merge of the two ascending id lists; the map
+  // is increasing, so the kept slots move in place: leftward ones in increasing order, then
+  // rightward ones in decreasing order (no move overwrites a slot not yet moved).
+  std::array<std::int8_t, kMaxObstacles> to;
+  bool same = n_keep == n_obs_;
+  for (int s = 0, t = 0; s < n_obs_; ++s) {
+    while (t < n_keep && keep[t].id < obs_id_[s]) ++t;
+    to[s] = static_cast<std::int8_t>(t < n_keep && keep[t].id == obs_id_[s] ? t : -1);
+    same = same && to[s] == s;
+  }
+  if (same) return;
+  for (int s = 0; s < n_obs_; ++s)
+    if (to[s] >= 0 && to[s] < s) move_slot(s, to[s]);
+  for (int s = n_obs_ - 1; s >= 0; --s)
+    if (to[s] > s) move_slot(s, to[s]);
+  // The warm start's pair indices (kThrustRows + i kMaxObstacles + slot after a solve) follow.
+  if (qp_warm_) {
+    ControlQP::WarmStart& ws = res_.active_set;
+    int n = 0;
+    for (int e = 0; e < ws.size; ++e) {
+      int r = ws.rows[e];
+      if (r >= kThrustRows && r < kMaxRows) {
+        const int k = r - kThrustRows, ns = to[k % kMaxObstacles];
+        if (ns < 0) continue;  // its SQ left the selection: no row this step
+        r = kThrustRows + (k / kMaxObstacles) * kMaxObstacles + ns;
+      }
+      ws.rows[n] = static_cast<std::int16_t>(r);
+      ws.relaxed[n] = ws.relaxed[e];
+      ++n;
+    }
+    ws.size = n;
+  }
+  // New SQs into the slots no kept one took.
+  std::array<bool, kMaxObstacles> taken{};
+  for (int s = 0; s < n_obs_; ++s)
+    if (to[s] >= 0) taken[to[s]] = true;
+  for (int t = 0; t < n_keep; ++t)
+    if (!taken[t]) {
+      fill_slot(t, keep[t].id);
+      ++info.scene_entered;
+    }
+  n_obs_ = n_keep;
+}
+
+void Controller::move_slot(int from, int to) noexcept {
+  obs_[to] = obs_[from];
+  obs_rho_[to] = obs_rho_[from];
+  obs_dh_[to] = obs_dh_[from];
+  obs_enabled_[to] = obs_enabled_[from];
+  obs_id_[to] = obs_id_[from];
+  for (int i = 0; i < kNumRobotSQs; ++i) {
+    pairs_[i * kMaxObstacles + to] = pairs_[i * kMaxObstacles + from];
+    pair_point_[i * kMaxObstacles + to] = pair_point_[i * kMaxObstacles + from];
+  }
+}
+
+void Controller::fill_slot(int slot, int id) noexcept {
+  obs_[slot].shape = scene_.shapes[id];
+  obs_[slot].pose = scene_.poses[id];
+  obs_id_[slot] = static_cast<std::uint16_t>(id);
+  obs_enabled_[slot] = true;
+  set_skip_distance(slot);
+  for (int i = 0; i < kNumRobotSQs; ++i) {  // cold: as a skipped pair (dead, warm = false) of set_obstacles
+    pairs_[i * kMaxObstacles + slot] = PairState{};
+    pair_point_[i * kMaxObstacles + slot].setZero();
+  }
+}
+
 // One pair of barrier_rows: its proxy (the deep call chain: this frame and locate_proxy's are
 // the only ones of the controller on it), then the row (write_row, its own frame).
 bool Controller::pair_row(int i, int j, int m, const Vec6& u_q, const Vec6& b_err, ControlInfo& info) noexcept {
@@ -530,7 +711,7 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
     if (pt.h < info.h_min) {
       info.h_min = pt.h;
       info.h_min_robot = i;
-      info.h_min_obstacle = j;
+      info.h_min_obstacle = obs_id_[j];
     }
   } else {  // waiting for its cold solve, or the proxy failed: the conservative row
     ps.warm = false;
@@ -650,8 +831,10 @@ SQAM_NOINLINE bool Controller::locate_proxy(int i, int j, Vec3& delta_x, Control
   // Proxy refresh: every step while h <= h_keep; otherwise every proxy_refresh_period-th step
   // (staggered by pair), the point p(gamma_i) being held in between (gamma frozen, the
   // paper's own assumption for eq. 21) and h, Delta X evaluated at the current poses.
+  // The stagger is keyed by the obstacle's id, not its slot (file comment "Scenes"); with
+  // set_obstacles' default ids, id = slot.
   const bool refresh = !warm || pt.near || safety_.proxy_refresh_period <= 1 ||
-                       (step_count_ + k) % safety_.proxy_refresh_period == 0;
+                       (step_count_ + (k - j + obs_id_[j])) % safety_.proxy_refresh_period == 0;
   if (!refresh) {
     delta_x.noalias() = obs_[j].pose.R.transpose() * (sq_pose.R * point + sq_pose.t - obs_[j].pose.t);
     return true;

@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <memory>
 #include <new>
+#include <random>
 #include <vector>
 
 #include "test_support.hpp"
@@ -121,4 +122,54 @@ TEST_CASE("the faulted closed loop does not allocate: delay, dropout, rotor loss
   CHECK(plant->rotor_fault_active());
   CHECK(plant->servo_stuck_active());
   CHECK((st == Status::Solved || st == Status::SolvedRelaxed));
+}
+
+TEST_CASE("Controller::step with a 1,000-SQ scene does not allocate: selection churn and overflow") {
+  // set_scene (set-up) may allocate nothing either, but only the steps are counted. The vehicle
+  // sweeps through a seeded field with a dense cluster at x = 2 m (more candidates than slots).
+  auto ctrl = std::make_unique<Controller>();
+  REQUIRE(ctrl->init(AMSettings{}).ok());
+  const int n = 1000;
+  std::vector<Superquadric3> shapes(n);
+  std::vector<Pose3> poses(n);
+  std::vector<SceneBound> bounds(n);
+  std::mt19937_64 g(3);
+  auto U = [&g](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(g); };
+  for (int j = 0; j < n; ++j) {
+    const bool cluster = j % 10 == 0;  // 100 small SQs 0.9-2 m around (2, 0, 1)
+    const Vec3 d = Vec3(U(-1, 1), U(-1, 1), U(-1, 1)).normalized();
+    poses[j].t = cluster ? Vec3(2.0, 0.0, 1.0) + U(0.9, 2.0) * d : Vec3(U(-30, 30), U(-30, 30), U(-3, 5));
+    if (!cluster && std::fabs(poses[j].t[1]) < 2.0) poses[j].t[1] += 4.0;  // keep the sweep's line open
+    poses[j].R = rotation_zyx(Vec3(0.0, 0.0, U(-3, 3)));
+    REQUIRE(shapes[j].init(cluster ? Vec3(0.06, 0.06, 0.06) : Vec3(U(0.1, 0.5), U(0.1, 0.5), U(0.1, 0.8)), U(0.1, 1.0), U(0.1, 1.0)).ok());
+  }
+  REQUIRE(ctrl->set_scene(ObstacleScene{shapes.data(), poses.data(), bounds.data(), n}).ok());
+  Vec6 q0;
+  q0 << -3, 0, 1, 0, 0, 0;
+  REQUIRE(ctrl->reset(q0, Vec6::Zero(), Vec3::Zero(), Vec3::Zero()) == Error::None);
+  ControlInput in;
+  ControlOutput out;
+  int solved = 0, overflow = 0, entered = 0;
+  const int steps = std::max(600, g_cases);
+  g_news = 0;
+  g_counting = true;
+  for (int k = 0; k < steps; ++k) {
+    in.q = q0;
+    in.q[0] = -3.0 + 5.0 * k / steps;  // to x = 2: into the cluster
+    in.q_dot[0] = 1.0;
+    in.theta[0] = 0.8 * std::sin(3e-3 * k);
+    in.theta_dot[0] = 2.4 * std::cos(3e-3 * k);
+    in.q_t = in.q;
+    if (k % 97 == 0) in.q[2] = std::numeric_limits<double>::quiet_NaN();
+    const Status st = ctrl->step(in, out);
+    solved += st == Status::Solved || st == Status::SolvedRelaxed;
+    overflow += out.info.scene_overflow;
+    entered += out.info.scene_entered;
+  }
+  g_counting = false;
+  MESSAGE("steps " << steps << ": solved " << solved << ", overflow steps " << overflow << ", entries " << entered);
+  CHECK(g_news.load() == 0);
+  CHECK(solved > 0);
+  CHECK(overflow > 0);
+  CHECK(entered > 30);
 }

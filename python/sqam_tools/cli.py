@@ -189,7 +189,9 @@ def print_run_summary(s, files: dict | None = None) -> None:
           f"(rms {s.rms_tracking_error_m:.3f})")
     c = s.controller_step_ns
     print(f"  controller step p50 {c.p50 / 1e3:.1f} us  p99 {c.p99 / 1e3:.1f} us   statuses {list(s.statuses_seen)}"
-          + (f"  ({s.fallback_steps} steps on the thrust-only fallback)" if s.fallback_steps else ""))
+          + (f"  ({s.fallback_steps} steps on the thrust-only fallback)" if s.fallback_steps else "")
+          + (f"  ({s.scene_overflow_steps} steps with more nearby SQs than the controller's slots)"
+             if s.scene_overflow_steps else ""))
     print(f"  planning {s.planning_time_s * 1e3:.1f} ms, {s.simulated_s:.0f} s simulated in "
           f"{s.simulation_wall_s:.2f} s")
     for v in (files or {}).values():

@@ -7,7 +7,11 @@ theta_t)`` returns a dict with the six thrusts, the arm command and the internal
 Invalid inputs do not raise: the status says ``invalid_input`` and the thrusts are the safe
 command (controller.hpp). ``safety`` holds the :class:`_core.SafetySettings` fields (pair
 skipping, slack penalties, proxy iterations, disturbance bound); Table 2 gains come from the
-config's ``controller:`` section.
+config's ``controller:`` section. ``obstacles`` may hold more than ``_core.MAX_OBSTACLES`` (30)
+SQs, up to ``_core.MAX_SCENE_OBSTACLES``: the controller then holds them as a scene and selects
+the nearby ones into its 30 slots every step (docs/controller.md "Scenes: selecting the nearby
+SQs"; ``info['scene_candidates']``, ``info['scene_overflow']``); with 30 or fewer it holds them
+all, as before.
 
 ``simulate_controlled(...)`` runs plant + controller in one C++ call and returns numpy logs.
 The numpy + qpsolvers reference of one step is :mod:`sqam_tools.reference.control`.
@@ -62,8 +66,19 @@ class Controller:
 
     @property
     def num_obstacles(self) -> int:
-        """Obstacle slots set on the controller (the barrier pieces, ``set_obstacles``)."""
+        """Obstacles set on the controller (the barrier pieces, ``set_obstacles``; a scene: all its SQs)."""
         return self._core.num_obstacles
+
+    @property
+    def scene_mode(self) -> bool:
+        """True when the obstacles are a scene (more than ``_core.MAX_OBSTACLES``): the controller
+        selects the nearby ones every step."""
+        return self._core.scene_mode
+
+    @property
+    def selected(self) -> list:
+        """Indices of the obstacles in the controller's slots after the last step (a scene: the selection)."""
+        return self._core.selected
 
     @property
     def dt(self) -> float:
@@ -78,6 +93,7 @@ class Controller:
         self._core.dob_enabled = bool(on)
 
     def set_obstacles(self, obstacles) -> None:
+        """[(Superquadric, 4x4 pose)]: up to _core.MAX_OBSTACLES in the controller's slots, more as a scene."""
         self.obstacles = list(obstacles or ())
         self._core.set_obstacles(_obstacle_list(self.obstacles))
 
@@ -142,7 +158,8 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     gust_*, mass_error, noise, and the faults measurement_delay, dropout_start/_duration,
     rotor_fault_index/_time/_efficiency, servo_stuck_index/_time; sim/plant.hpp).
     safety: dict of _core.SafetySettings fields. appear_times: one time [s] per obstacle before
-    which the controller does not see it (an obstacle appearing mid-flight; inf = never), or None.
+    which the controller does not see it (an obstacle appearing mid-flight; inf = never), or None
+    (not with a scene of more than _core.MAX_OBSTACLES obstacles: its slots are the selection's).
     governor: None (target k at step k, `duration` s) or (error_full [m], error_stop [m], extra_s
     [s]): the targets' time governor (sim/closed_loop.hpp): the targets are read at a governed
     time that slows down while the measured position is more than error_full from its target
@@ -154,7 +171,8 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     h_pair, slack, status, error, rows (barrier rows, active rows, QP iterations), tracking
     (reference_limited, thrust_limits_active, outside_envelope per step), timing_ns
     (proxies, assembly, QP, inner loop, total), mode (supervisor mode 0 track / 1 hold and the
-    HoldReason code per step), error_bound (the margin's per-axis bound), worst_status.
+    HoldReason code per step), error_bound (the margin's per-axis bound), scene (per step the scene
+    selection's candidates, entries and overflow flag; zeros without a scene), worst_status.
     """
     ctrl = controller or Controller(config, obstacles, safety)
     am = ctrl.am
@@ -174,6 +192,9 @@ def simulate_controlled(config=None, *, duration, q_t, theta_t=None, obstacles=(
     ctrl.reset(q0, np.zeros(6), theta0, np.zeros(3), am.allocation(q0[3:]) @ T_hold if dob_warm_start else None)
     appear = None
     if appear_times is not None:
+        if ctrl.scene_mode:
+            raise ValueError(f"appear_times: not with a scene of {ctrl.num_obstacles} obstacles (more than "
+                             f"{_core.MAX_OBSTACLES}: the controller's slots are its selection's)")
         appear = np.asarray(appear_times, float).reshape(-1)
         if appear.shape != (ctrl.num_obstacles,):
             raise ValueError(f"appear_times: expected {ctrl.num_obstacles} times (one per obstacle), "

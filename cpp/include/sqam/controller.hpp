@@ -79,6 +79,24 @@
 /// and not in gimbal lock; else equal thrusts m g / (6 cos alpha_p) clamped. theta_d is held,
 /// theta_dot_d = 0, q_d and the DOB are not advanced. Never NaN.
 ///
+/// Scenes beyond kMaxObstacles (issue 21; docs/controller.md "Scenes: selecting the nearby SQs").
+/// set_scene() takes an ObstacleScene, a view over caller-owned arrays of kMaxSceneObstacles SQs
+/// at most (shapes, poses, and a SceneBound scratch array the controller writes at set-up), and
+/// validates every entry. Each step, before the pairs, select_scene scans the whole scene once
+/// (O(n), no allocation, no transcendental: a squared-distance test per SQ) and fills the
+/// kMaxObstacles slots with the SQs whose bounding ball, inflated by their d_h, is within
+/// reach + d_skip of the body origin: the same d_skip as the skip rule of this step, so an SQ left
+/// out is one whose every pair the skip rule would skip (the argument of "Pair skipping" applies
+/// as it is; the scan runs every step, like the rule's re-test, A3). The slots stay sorted by
+/// scene index; an SQ that stays selected keeps its pairs' state (a slot that shifts takes its
+/// proxies, flags and warm working-set entries along), a newly selected SQ starts cold (the
+/// cold-solve budget applies). Identity-keyed behaviour (the proxy refresh stagger, the QP row
+/// order, the reported h_min_obstacle) uses the obstacle's id (obstacle_id(j): the scene index;
+/// with set_obstacles the list index or the ids given), never the slot, so the commands equal
+/// those of a controller given only the nearby SQs (with their ids) bit for bit. More candidates
+/// than kMaxObstacles: the nearest kMaxObstacles by the rule's margin are kept and
+/// ControlInfo::scene_overflow is set (the others have no row: not covered by the argument).
+///
 /// Obstacles that appear mid-flight: set_obstacles() validates and copies every obstacle and
 /// cold-starts every pair (allocation-free but an O(kMaxPairs) reset and a step-time spike of
 /// cold proxies), so it belongs to set-up. Obstacles that become known later are set up in
@@ -125,7 +143,8 @@
 
 namespace sqam {
 
-constexpr int kMaxObstacles = 30;                          ///< obstacle SQs per controller
+constexpr int kMaxObstacles = 30;                          ///< obstacle SQs in the QP (slots) per controller
+constexpr int kMaxSceneObstacles = 65535;                  ///< SQs of a scene (set_scene): ids are 16-bit
 constexpr int kMaxPairs = kNumRobotSQs * kMaxObstacles;    ///< (robot SQ, obstacle) pairs
 constexpr int kControlVars = 9;                            ///< x = [q_dot_d; theta_ddot_d]
 constexpr int kThrustRows = 12;
@@ -291,6 +310,26 @@ struct Obstacle {
   Pose3 pose;   ///< obstacle frame -> F_W
 };
 
+/// What the scene selection reads of one scene SQ (caller-owned, written by Controller::set_scene
+/// and set_safety; 32 B): its bounding ball inflated by the distance d_h below which h <= h_keep
+/// is possible ("Pair skipping").
+struct SceneBound {
+  Vec3 centre = Vec3::Zero();  ///< the SQ's centre, its pose's origin, in F_W [m]
+  double radius = 0.0;         ///< rho_j + d_h_j = |a_j| (1 + expm1(skip_h_keep eps1_j / 2)) [m]
+};
+
+/// A scene of obstacle SQs in caller-owned storage (Controller::set_scene): the controller keeps
+/// the pointers, never copies or frees the arrays, which must outlive its use of them (until the
+/// next set_scene / set_obstacles). The shapes and poses are read-only and static while set (a
+/// moved obstacle: set_scene again); `bounds` is the controller's scratch (one controller per
+/// array).
+struct ObstacleScene {
+  const Superquadric3* shapes = nullptr;  ///< [count] obstacle shapes
+  const Pose3* poses = nullptr;           ///< [count] world poses, obstacle frame -> F_W
+  SceneBound* bounds = nullptr;           ///< [count] scratch written by set_scene and set_safety
+  int count = 0;                          ///< SQs, 0..kMaxSceneObstacles [-]
+};
+
 /// Inputs of one step. All vectors in SI units, frames as in MATH.md 1.
 struct ControlInput {
   Vec6 q = Vec6::Zero();            ///< measured [p; phi] [m; rad]
@@ -309,7 +348,9 @@ struct ControlInput {
   Vec6 q_ddot_t = Vec6::Zero();     ///< target acceleration [m/s^2; rad/s^2]
   Vec3 theta_dot_t = Vec3::Zero();  ///< target joint rates [rad/s]
   Vec3 theta_ddot_t = Vec3::Zero(); ///< target joint accelerations [rad/s^2]
-  /// num_obstacles() world poses for this step, or nullptr to keep the previous ones.
+  /// num_obstacles() world poses for this step, or nullptr to keep the previous ones. With a
+  /// scene (set_scene) it must be nullptr (InvalidInput / InvalidDimension otherwise): a scene's
+  /// poses are its arrays' (static; set_scene again to move one).
   const Pose3* obstacle_poses = nullptr;
 };
 
@@ -321,7 +362,7 @@ struct ControlInfo {
   CommandSource source = CommandSource::SafeThrust;  ///< which law produced the thrust command
   double h_min = 0.0;              ///< min h over the evaluated pairs (+inf if none) [-]
   int h_min_robot = -1;            ///< robot SQ of the pair achieving h_min (0..7)
-  int h_min_obstacle = -1;         ///< obstacle of that pair
+  int h_min_obstacle = -1;         ///< obstacle of that pair: its id (obstacle_id; a scene: the scene index)
   int pairs_evaluated = 0;         ///< pairs whose proxy was computed [-]
   int barrier_rows = 0;            ///< HOCBF rows in the QP [-]
   int active_rows = 0;             ///< QP working-set size at the solution [-]
@@ -333,6 +374,12 @@ struct ControlInfo {
   int proxy_warm_solves = 0;       ///< ... from the previous step's point (refreshes) [-]
   int pairs_waiting = 0;           ///< live cold pairs beyond proxy_cold_budget (or whose proxy failed) on a
                                    ///< conservative box-separation row this step (not in h_min) [-]
+  /// The scene selection (set_scene; all 0 / false with set_obstacles), docs/controller.md "Scenes":
+  int scene_candidates = 0;        ///< scene SQs within the selection distance this step [-]
+  int scene_entered = 0;           ///< of them, newly selected this step (their pairs start cold) [-]
+  /// More candidates than kMaxObstacles: the kMaxObstacles nearest by the rule's margin were
+  /// kept; the others have no row this step, so the skip argument does not cover them.
+  bool scene_overflow = false;
   /// Degraded tracking (Status stays the QP outcome; these say how far the command is from the
   /// tracking law, docs/controller.md "Far targets"):
   bool reference_limited = false;  ///< x_ref was scaled by ref_speed_max / ref_rate_max or the target tilt limited
@@ -361,6 +408,7 @@ struct StepWorkBound {
   int proxy_solves = 0;      ///< critical-proxy solves (cold + warm) [-]
   int proxy_iterations = 0;  ///< Newton iterations over all proxy solves [-]
   int qp_iterations = 0;     ///< QP working-set changes (first solve, without the bands, thrust-only fallback) [-]
+  int scene_tests = 0;       ///< scene SQs the selection tests (one squared-distance test each; set_scene) [-]
 };
 
 /// Command and internal references after one step.
@@ -401,12 +449,26 @@ class Controller {
  public:
   /// Validate the model and safety settings, build the DOB and the QP workspace. Obstacles: none.
   ValidationError init(const AMSettings& model, const SafetySettings& safety = {}) noexcept;
-  /// Set the obstacle SQs (shapes and initial poses), at most kMaxObstacles. Resets warm starts.
-  ValidationError set_obstacles(const Obstacle* obstacles, int count) noexcept;
+  /// Set the obstacle SQs (shapes and initial poses), at most kMaxObstacles, into slots 0..count-1.
+  /// ids: the obstacles' ids (obstacle_id; strictly increasing, 0..kMaxSceneObstacles-1), e.g. their
+  /// indices in a larger scene; nullptr: 0..count-1. Leaves scene mode. Resets warm starts.
+  ValidationError set_obstacles(const Obstacle* obstacles, int count, const int* ids = nullptr) noexcept;
+  /// Fly a scene of up to kMaxSceneObstacles SQs in caller-owned storage (file comment "Scenes"):
+  /// validates every shape and pose (O(count), set-up), writes scene.bounds, keeps the view. The
+  /// slots start empty (the next step selects); warm starts reset. count = 0 is an empty scene.
+  ValidationError set_scene(const ObstacleScene& scene) noexcept;
+  bool scene_mode() const noexcept { return scene_.bounds != nullptr; }
+  const ObstacleScene& scene() const noexcept { return scene_; }
   /// Enable or disable obstacle slot j (0 <= j < num_obstacles()); real-time safe (file comment).
-  /// set_obstacles() enables every slot. Returns Error::InvalidDimension for a bad j.
+  /// set_obstacles() enables every slot. Returns Error::InvalidDimension for a bad j, and in scene
+  /// mode (the slots are the selection's).
   Error set_obstacle_enabled(int j, bool enabled) noexcept;
   bool obstacle_enabled(int j) const noexcept { return j >= 0 && j < n_obs_ && obs_enabled_[j]; }
+  /// The id of the obstacle in slot j (0 <= j < num_obstacles()): its scene index, or its
+  /// set_obstacles id; -1 for a bad j.
+  int obstacle_id(int j) const noexcept { return j >= 0 && j < n_obs_ ? int(obs_id_[j]) : -1; }
+  /// The slot holding the obstacle with this id, -1 if none (a scene SQ that is not selected).
+  int slot_of(int id) const noexcept;
   /// Reset the references to the state (q_d = q, theta_d = theta, theta_dot_d = 0) and the DOB
   /// (at rest, or converged on the hold force tau_hold when given, dob.hpp).
   Error reset(const Vec6& q, const Vec6& q_dot, const Vec3& theta, const Vec3& theta_dot,
@@ -433,7 +495,7 @@ class Controller {
 
   bool initialized() const noexcept { return ready_; }
   double dt() const noexcept { return dt_; }
-  int num_obstacles() const noexcept { return n_obs_; }
+  int num_obstacles() const noexcept { return n_obs_; }  ///< slots in use (a scene: the SQs selected by the last step)
   const AerialManipulator& model() const noexcept { return am_; }
   const SafetySettings& safety() const noexcept { return safety_; }
   /// Replace the safety settings (a setup call, between flights): validated like init(); on
@@ -500,6 +562,11 @@ class Controller {
   // Proxies (eq. 13-14) and the HOCBF rows (eq. 21) of every live pair, in pair order.
   int barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInfo& info) noexcept;
   void mark_live_pairs(double d_skip) noexcept;  // PairState::todo, the cold budget
+  // Scene mode: the slots from this step's candidates (file comment "Scenes"); the slot moves.
+  void select_scene(const Vec6& q, ControlInfo& info) noexcept;  // q: the measured pose; d_skip: last_skip_
+  void move_slot(int from, int to) noexcept;
+  void fill_slot(int slot, int id) noexcept;
+  void set_scene_bounds() noexcept;  // scene_.bounds from the shapes, poses and safety_.skip_h_keep
   bool pair_row(int i, int j, int m, const Vec6& u_q, const Vec6& b_err, ControlInfo& info) noexcept;  // one pair of barrier_rows
   bool write_row(int i, int j, int m, bool solved, const Vec3& delta_x, const Vec6& u_q, const Vec6& b_err,
                  ControlInfo& info) noexcept;
@@ -534,6 +601,8 @@ class Controller {
   std::array<double, kMaxObstacles> obs_rho_{};     // bounding radius |a_j|
   std::array<double, kMaxObstacles> obs_dh_{};      // d_h of the file comment
   std::array<bool, kMaxObstacles> obs_enabled_{};   // slot seen by step()
+  std::array<std::uint16_t, kMaxObstacles> obs_id_{};  // slot -> the obstacle's id, ascending over 0..n_obs_-1
+  ObstacleScene scene_{};                           // scene mode when scene_.bounds (set_scene)
   std::array<double, kNumRobotSQs> robot_rho_{};
   std::array<Pose3, 2> link_sq_in_frame_{};        // link SQ k's pose in its link frame (discs: the model's)
   std::array<RobotFrame, kNumRobotSQs> sq_frame_{};

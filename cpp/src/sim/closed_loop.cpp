@@ -124,6 +124,11 @@ void LoopAdapter<Controller>::log(int k, const LoopLog& log) const noexcept {
     log.mode[2 * k + 1] = static_cast<std::int32_t>(info.hold_reason);
   }
   put(log.error_bound, k, info.error_bound);
+  if (log.scene) {
+    log.scene[3 * k] = info.scene_candidates;
+    log.scene[3 * k + 1] = info.scene_entered;
+    log.scene[3 * k + 2] = info.scene_overflow ? 1 : 0;
+  }
 }
 
 bool LoopAdapter<Controller>::next(int k) noexcept {

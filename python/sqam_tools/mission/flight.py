@@ -274,8 +274,9 @@ def barrier_obstacles(sc: Scenario, max_aspect: float) -> list:
     """The scene's obstacles as the controller's HOCBF sees them: [(Superquadric, 4x4 pose)], each
     obstacle as :func:`sqam_tools.geometry.barrier_pieces` gives it (long thin box-like SQs as
     three pieces whose union contains the obstacle; robot file ``barrier.obstacle_max_aspect``).
-    The planner, the timing and the independent checks keep the scene's own obstacles. Raises
-    ValueError when the pieces exceed the controller's capacity (_core.MAX_OBSTACLES)."""
+    The planner, the timing and the independent checks keep the scene's own obstacles. More than
+    _core.MAX_OBSTACLES pieces are flown as a scene (the controller selects the nearby ones each
+    step, docs/controller.md "Scenes"); raises ValueError beyond _core.MAX_SCENE_OBSTACLES."""
     from .. import _core
     from ..geometry import Superquadric, barrier_pieces
 
@@ -286,10 +287,10 @@ def barrier_obstacles(sc: Scenario, max_aspect: float) -> list:
             P = T.copy()
             P[:3, 3] = T[:3, :3] @ c + T[:3, 3]
             out.append((Superquadric(a, o.eps), P))
-    cap = int(_core.MAX_OBSTACLES)
+    cap = int(_core.MAX_SCENE_OBSTACLES)
     if len(out) > cap:
         raise ValueError(f"{sc.name}: {len(sc.obstacles)} obstacles give {len(out)} barrier SQs with "
-                         f"barrier.obstacle_max_aspect = {max_aspect!r}, more than the controller's {cap}")
+                         f"barrier.obstacle_max_aspect = {max_aspect!r}, more than a controller's scene holds ({cap})")
     return out
 
 

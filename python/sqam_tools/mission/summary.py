@@ -103,6 +103,7 @@ class MissionSummary(Mapping):
     preflight_barrier: BarrierPreflight | None  # the barrier's standoff along the targets (None: HOCBF off)
     statuses_seen: tuple              # controller Status names logged (sorted)
     fallback_steps: int               # steps whose full QP failed (iteration_limit / infeasible: thrust-only QP or hover)
+    scene_overflow_steps: int         # steps with more candidate SQs than the controller's slots (a scene; the nearest kept)
     variant: str                      # 'default' or 'paper' (sqam_tools.variant)
     reverted: tuple                   # deviation keys reverted (sqam_tools.variant.KEYS; all of them: 'paper')
     phases: list                      # [{'name', 't0', 't1'}] of the timed mission [s]
@@ -244,6 +245,7 @@ def summarize_run(r, seed: int, use_dob: bool, disturbance, check_every: int) ->
         preflight_barrier=r.pre_b,
         statuses_seen=tuple(statuses),
         fallback_steps=int(np.count_nonzero(failed)),
+        scene_overflow_steps=int(np.count_nonzero(np.asarray(log["scene"])[:, 2])) if "scene" in log else 0,
         variant=str((r.vr or {}).get("variant", "default")),
         reverted=tuple((r.vr or {}).get("reverted", ())),
         phases=r.phases,

@@ -13,8 +13,9 @@
 /// - run_safety_loop: the full safety-critical controller (Controller, controller.hpp) with the
 ///   sampled targets q_t[k], theta_t[k] (eq. 11) and, when given, their rates and accelerations
 ///   (feed-forward, ControlInput), a time governor of the targets and obstacles that appear
-///   mid-flight. Obstacles are those set on the controller (static poses). With `appear_time` (one
-///   time per obstacle slot [s]), slot j is disabled on the controller
+///   mid-flight. Obstacles are those set on the controller (static poses; a scene, set_scene, is
+///   selected from by the controller itself). With `appear_time` (one time per obstacle slot [s];
+///   not with a scene, whose slots are the selection's), slot j is disabled on the controller
 ///   (Controller::set_obstacle_enabled) at every period starting before appear_time[j] and enabled
 ///   from then on: an obstacle that appears mid-flight (a controller that learns of it late).
 /// Disturbances and faults come from the plant's PlantConditions. Logs go to caller-owned
@@ -58,6 +59,7 @@ struct LoopLog {
   std::int64_t* timing = nullptr;  ///< (n, 5) ns: proxies, assembly, QP, inner loop, total
   std::int32_t* mode = nullptr;    ///< (n, 2) info.mode (0 track, 1 hold), info.hold_reason (HoldReason)
   double* error_bound = nullptr;   ///< (n, 6) info.error_bound [m/s^2; rad/s^2]
+  std::int32_t* scene = nullptr;   ///< (n, 3) info.scene_candidates, scene_entered, scene_overflow (a scene: Controller::set_scene)
 };
 
 /// The DOB loop's references, row-major: (n, 6), (n, 6), (n, 3).
