@@ -507,8 +507,9 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
   ControlQP::Problem& P = qp_.problem();
   P.rho_linear[0] = safety_.slack_l1;  // every HOCBF row's slack penalties (ControlQP: shared)
   P.rho_quadratic[0] = safety_.slack_l2;
-  // The slots (file comment "Scenes"), then the live pairs, both at this step's d_skip (read back
-  // from last_skip_: nothing of this frame lives across the calls, docs/firmware.md "Stack").
+  // A scene's slots first (file comment "Scenes"), then the live pairs, both at this step's d_skip
+  // (read back from last_skip_, so that no register of this frame, which is on the proxies' chain,
+  // must live across the calls: docs/firmware.md "Stack").
   if (scene_mode()) select_scene(in.q, info);
   mark_live_pairs(last_skip_);
   int m = kThrustRows;
@@ -584,7 +585,7 @@ inline void sift_down(SceneCandidate* h, int n, int i) noexcept {
 }  // namespace
 
 SQAM_NOINLINE void Controller::select_scene(const Vec6& q, ControlInfo& info) noexcept {
-  const double D = reach_ + last_skip_ + kSceneSlack;  // this step's d_skip
+  const double D = reach_ + last_skip_ + kSceneSlack;  // last_skip_: this step's d_skip
   const SceneBound* b = scene_.bounds;
   // The kept candidates: ascending id while they fit; on overflow a max-heap under nearer() (the
   // farthest on top) that keeps the kMaxObstacles nearest, sorted back to id order at the end.

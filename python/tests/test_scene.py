@@ -150,6 +150,7 @@ def test_a_mission_with_more_than_30_barrier_sqs_flies_as_a_scene():
     # The posts never come near: the flight is lab's (the same plan when the far posts do not move
     # it; the lab pieces keep their indices, hence their ids).
     lab = mission.run("lab")
-    same_plan = np.array_equal(res.plan.targets, lab.plan.targets) if hasattr(res, "plan") else False
-    if same_plan:
+    same_targets = res.targets.q.shape == lab.targets.q.shape and np.array_equal(res.targets.q, lab.targets.q)
+    print(f"same timed targets as lab: {same_targets}")
+    if same_targets:
         assert np.array_equal(log["T_cmd"], lab.log["T_cmd"])

@@ -563,7 +563,7 @@ class Controller {
   int barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInfo& info) noexcept;
   void mark_live_pairs(double d_skip) noexcept;  // PairState::todo, the cold budget
   // Scene mode: the slots from this step's candidates (file comment "Scenes"); the slot moves.
-  void select_scene(const Vec6& q, ControlInfo& info) noexcept;  // q: the measured pose; d_skip: last_skip_
+  void select_scene(const Vec6& q, ControlInfo& info) noexcept;  // q: the measured pose; at last_skip_
   void move_slot(int from, int to) noexcept;
   void fill_slot(int slot, int id) noexcept;
   void set_scene_bounds() noexcept;  // scene_.bounds from the shapes, poses and safety_.skip_h_keep
