@@ -97,6 +97,13 @@ class Controller:
         self.obstacles = list(obstacles or ())
         self._core.set_obstacles(_obstacle_list(self.obstacles))
 
+    def set_scene(self, obstacles) -> None:
+        """[(Superquadric, 4x4 pose)] as a scene whatever their count (the per-step selection into
+        the controller's slots; ``set_obstacles`` does this beyond _core.MAX_OBSTACLES only)."""
+        obstacles = list(obstacles or ())
+        self._core.set_scene(_obstacle_list(obstacles))
+        self.obstacles = obstacles
+
     def reset(self, q, q_dot=None, theta=None, theta_dot=None, tau_hold=None) -> None:
         """References at the state (q_d = q, theta_d = theta, theta_dot_d = 0); DOB at rest or
         converged on tau_hold."""

@@ -12,7 +12,8 @@ import pytest
 
 import sqam_tools as st
 from sqam_tools import _core, mission
-from sqam_tools.scenario import load_scenario
+from sqam_tools.config import read_yaml
+from sqam_tools.scenario import load_scenario, scenario_path
 
 CUBOID_A = [0.2, 0.155, 0.515]
 GUST = {"gust_peak": 1.5, "gust_direction": [0, 1, 0], "gust_start": 3.0, "gust_duration": 3.0}
@@ -86,6 +87,7 @@ def test_a_400_sq_scene_flies_as_its_nearby_sqs(am):
 
 def test_the_bindings_report_the_selection_and_refuse_what_a_scene_cannot_do(am):
     field = _field(n=40)
+    field[7] = (st.Superquadric(CUBOID_A, [0.1, 0.1]), st.pose3([0.0, 0.85, 1.0]))  # beside rotor 2
     c = st.Controller(am, field)
     assert c.scene_mode and c.num_obstacles == 40 and c.selected == []
     c.reset([0, 0, 1, 0, 0, 0])
@@ -93,12 +95,14 @@ def test_the_bindings_report_the_selection_and_refuse_what_a_scene_cannot_do(am)
     info = out["info"]
     assert info["status"] == _core.Status.solved
     sel = c.selected
-    assert sel == sorted(sel) and {50 % 40} <= set(range(40))
+    assert sel == sorted(sel) and 7 in sel
     assert info["scene_candidates"] == len(sel) and info["scene_entered"] == len(sel) and not info["scene_overflow"]
     unselected = next(j for j in range(40) if j not in sel)
     assert c.pair(0, unselected)["evaluated"] is False
     rows = c.qp()
-    assert set(rows["row_obstacle"][12:]) <= set(sel) and rows["row_obstacle"][:12] == [-1] * 12
+    assert 7 in rows["row_obstacle"][12:] and set(rows["row_obstacle"][12:]) <= set(sel)
+    assert rows["row_obstacle"][:12] == [-1] * 12
+    assert c.pair(0, 7)["evaluated"] or c.pair(1, 7)["evaluated"] or c.pair(2, 7)["evaluated"]
     with pytest.raises(IndexError):
         c.pair(0, 40)
     with pytest.raises(ValueError, match="not with a scene"):
@@ -115,29 +119,25 @@ def test_the_bindings_report_the_selection_and_refuse_what_a_scene_cannot_do(am)
     assert c.scene_mode and c.num_obstacles == 40  # unchanged after the refused scene
     c.set_obstacles(field[:30])  # 30: a list again, every obstacle in a slot
     assert not c.scene_mode and c.num_obstacles == 30 and c.selected == list(range(30))
-    c.core.set_scene(field[:5])  # a scene of any size when asked for
+    c.set_scene(field[:5])  # a scene of any size when asked for
     assert c.scene_mode and c.num_obstacles == 5
 
 
 def _lab_with_far_posts(n_posts=30):
-    """The lab scenario with `n_posts` thin posts 4-7 m beyond its workspace: 34 obstacles, i.e.
-    more barrier SQs than the controller's 30 slots, none of them ever near the flight."""
-    sc = load_scenario("lab")
-    raw = {"name": "lab_posts", "workspace": sc.workspace.tolist(), "altitude": sc.altitude, "duration": sc.duration,
-           "start": list(sc.start), "target": list(sc.target),
-           "ring": {"center": list(sc.ring.center), "radius": sc.ring.radius, "axis_yaw": sc.ring.axis_yaw},
-           "obstacles": [{"name": o.name, "a": list(o.a), "eps": list(o.eps), "position": list(o.position),
-                          "yaw": o.yaw} for o in sc.obstacles]}
+    """The lab scenario file (its simulation block included) with `n_posts` thin posts 6.5 m
+    around it, beyond its workspace: 34 obstacles, i.e. more barrier SQs than the controller's 30
+    slots, none of them ever near the flight. The lab obstacles keep their indices (ids)."""
+    raw = copy.deepcopy(read_yaml(scenario_path("lab")))
+    raw["name"] = "lab_posts"
     for k in range(n_posts):
         ang = 2 * np.pi * k / n_posts
         raw["obstacles"].append({"name": f"post_{k}", "a": [0.05, 0.05, 0.8], "eps": [0.1, 1.0],
                                  "position": [-0.4 + 6.5 * np.cos(ang), 6.5 * np.sin(ang), 0.8], "yaw": 0.0})
-    return raw, sc
+    return raw
 
 
 def test_a_mission_with_more_than_30_barrier_sqs_flies_as_a_scene():
-    raw, lab_sc = _lab_with_far_posts()
-    sc = load_scenario(copy.deepcopy(raw))
+    sc = load_scenario(_lab_with_far_posts())
     pieces = mission.barrier_obstacles(sc, 3.0)
     assert len(pieces) > _core.MAX_OBSTACLES  # before issue 21: a ValueError
     res = mission.run(sc)
@@ -147,10 +147,10 @@ def test_a_mission_with_more_than_30_barrier_sqs_flies_as_a_scene():
           f"overflow steps {s.scene_overflow_steps}")
     assert s.safe and s.task_completed and s.scene_overflow_steps == 0
     assert log["scene"][:, 0].max() >= 1  # the selection ran (a list logs zeros)
-    # The posts never come near: the flight is lab's (the same plan when the far posts do not move
-    # it; the lab pieces keep their indices, hence their ids).
+    # The posts never come near: the flight is lab's, bit for bit (the planner gives the same timed
+    # targets, the lab pieces keep their indices, hence their ids; should a planner change let the
+    # far posts move the plan, this comparison must move to simulate_controlled on lab's targets).
     lab = mission.run("lab")
-    same_targets = res.targets.q.shape == lab.targets.q.shape and np.array_equal(res.targets.q, lab.targets.q)
-    print(f"same timed targets as lab: {same_targets}")
-    if same_targets:
-        assert np.array_equal(log["T_cmd"], lab.log["T_cmd"])
+    assert res.targets.q.shape == lab.targets.q.shape and np.array_equal(res.targets.q, lab.targets.q)
+    assert np.array_equal(log["T_cmd"], lab.log["T_cmd"]) and np.array_equal(log["h_pair"], lab.log["h_pair"])
+    assert not lab.log["scene"].any() and lab.summary.scene_overflow_steps == 0

@@ -120,7 +120,8 @@
 /// Real time: init()/set_obstacles() validate and may fail; step() is noexcept, does no I/O and
 /// does not allocate (counted by test_controller_noalloc; with SQAM_CHECK_RUNTIME_MALLOC Eigen
 /// asserts on any heap use inside step()). Capacity: kMaxObstacles obstacle SQs, i.e. at most
-/// kMaxRows = 12 + 8 kMaxObstacles = 252 rows and 9 variables: the QP is sized to exactly that.
+/// kMaxRows = 12 + 8 kMaxObstacles = 252 rows and 9 variables: the QP is sized to exactly that; a
+/// scene of up to kMaxSceneObstacles SQs in caller-owned storage is selected into those slots.
 ///
 /// Footprint: between steps each pair keeps only what the next step needs (its proxy point, 24 B,
 /// and one byte of flags); the per-step terms of a pair (Delta X, h, Jacobian A_DX, grad h, A_co,
@@ -128,7 +129,7 @@
 /// j) recomputes them for diagnostics from the last step's kinematic state with the same
 /// functions and expressions, so they are the terms of the row the QP saw (bit for bit where the
 /// compiler evaluates the same expression the same way; benchmarks/controller_fingerprint.cpp).
-/// sizeof(Controller) = 65,408 B with kMaxObstacles = 30 (docs/firmware.md).
+/// sizeof(Controller) = 65,456 B on the Cortex-M7 with kMaxObstacles = 30 (docs/firmware.md).
 
 #include <sqam/am_model.hpp>
 #include <sqam/dense_qp.hpp>
@@ -155,7 +156,7 @@ using Vec9 = Eigen::Matrix<double, 9, 1>;
 /// Outer-loop settings beyond Table 2 (ControllerSettings holds the paper's gains).
 struct SafetySettings {
   bool barrier_enabled = true;     ///< false: no HOCBF rows (proxies still evaluated for info)
-  bool skip_far_pairs = true;      ///< skip pairs beyond d_skip (see file comment)
+  bool skip_far_pairs = true;      ///< skip pairs beyond d_skip (see file comment; a scene's selection uses d_skip regardless)
   /// Hard HOCBF rows (eq. 21 as printed: a constraint of eq. 22, no slack). When the thrust rows
   /// and the barrier rows exclude each other the QP reports Infeasible and the step falls back to
   /// the thrust-only QP (ControlInfo status Infeasible, source ThrustOnlyQp: the barrier is lost
