@@ -21,7 +21,7 @@ targets=("$@")
 [ ${#targets[@]} -eq 0 ] && targets=(m7 aarch64)
 
 STACK_ROOTS=(--root 'step=sqam::Controller::step\(' --root 'init=sqam::Controller::init\('
-             --root 'set_obstacles=sqam::Controller::set_obstacles\('
+             --root 'set_obstacles=sqam::Controller::set_obstacles\(' --root 'set_scene=sqam::Controller::set_scene\('
              --root 'qp_solve=sqam::DenseQP<[^>]*>::solve\(' --root 'dob_step=sqam::DobController::step\('
              --root 'flight_step=sqam::FlightInterface::step\(')
 STACK_LIMITS=(--limit step=4096 --limit init=8192 --external-frame "${SQAM_EXTERNAL_FRAME:-256}")

@@ -188,6 +188,7 @@ ValidationError Controller::init(const AMSettings& model, const SafetySettings& 
   }
   reach_ = std::max(reach_, arm.mount.norm() + arm.link_lengths.sum() + std::max(robot_rho_[6], robot_rho_[7]));
   n_obs_ = 0;
+  scene_ = ObstacleScene{};  // no obstacles, no scene
   pairs_.fill(PairState{});
   pair_point_.fill(Vec3::Zero());
   qp_warm_ = false;

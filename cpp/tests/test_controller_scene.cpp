@@ -210,6 +210,13 @@ TEST_CASE("set_scene validates every entry; a scene refuses slot switches and pe
   in.obstacle_poses = poses;
   CHECK(c->step(in, out) == Status::InvalidInput);
   CHECK(out.info.error == Error::InvalidDimension);
+  // the closed loop refuses appear times with a scene (it would switch slots the selection owns)
+  Plant plant;
+  REQUIRE(plant.init(c->model(), PlantSettings{}, PlantConditions{}).ok());
+  plant.reset_at_rest(q);
+  const double qt[6] = {0, 0, 1, 0, 0, 0}, tht[3] = {0, 0, 0}, appear[1] = {0.0};
+  CHECK(run_safety_loop(plant, *c, 1, qt, tht, LoopLog{}, appear) == Status::InvalidInput);
+  CHECK(run_safety_loop(plant, *c, 1, qt, tht, LoopLog{}) == Status::Solved);
   // set_obstacles leaves scene mode; its ids must increase
   const Obstacle two[2] = {s.at(0), s.at(1)};
   const int bad_ids[2] = {5, 5}, ids[2] = {7, 900};
@@ -219,6 +226,10 @@ TEST_CASE("set_scene validates every entry; a scene refuses slot switches and pe
   CHECK(c->obstacle_id(1) == 900);
   CHECK(c->slot_of(900) == 1);
   CHECK(c->slot_of(5) == -1);
+  REQUIRE(c->set_scene(s.view()).ok());
+  REQUIRE(c->init(AMSettings{}).ok());  // init() forgets the scene
+  CHECK(!c->scene_mode());
+  CHECK(c->num_obstacles() == 0);
 }
 
 TEST_CASE("a scene of <= 30 SQs flies as set_obstacles, bit for bit (commands and counters)") {

@@ -50,6 +50,7 @@ void LoopAdapter<DobController>::log(int k, const LoopLog& log) const noexcept {
 // ---------------------------------------------------------------- Controller
 int LoopAdapter<Controller>::steps() const noexcept {
   if (in_.n < 1 || !in_.q_t || !in_.theta_t) return 0;
+  if (in_.appear_time && ctrl_.scene_mode()) return 0;  // a scene's slots are its selection's: no appear times
   const SafetyGovernor* g = in_.gov;
   if (!g) return in_.n;
   if (!(g->error_full >= 0.0 && g->error_stop > g->error_full && g->n_max >= in_.n)) return 0;

@@ -150,7 +150,8 @@ class LoopAdapter<Controller> {
  public:
   using Input = SafetyTargets;
   LoopAdapter(Controller& ctrl, const Input& in) noexcept : ctrl_(ctrl), in_(in) {}
-  /// 0 for invalid targets or an invalid governor (error_stop <= error_full or n_max < n).
+  /// 0 for invalid targets, an invalid governor (error_stop <= error_full or n_max < n), or appear
+  /// times with a scene (Controller::set_scene: its slots are the selection's).
   int steps() const noexcept;
   void begin(double t) noexcept;
   Status step(int k, const Vec6& q, const Vec6& q_dot, const PlantState& x) noexcept;
