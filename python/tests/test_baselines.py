@@ -212,15 +212,22 @@ def test_cli_bench_on_held_out_generated_scenes(tmp_path, capsys):
         v = sc["methods"][m]["summary"][k]
         return None if v is None else v["median"]
 
+    def succeeded(sc, m):
+        return sc["methods"][m]["summary"]["successes"] > 0
+
     for name, check in (
-            ("ellipse_closer", lambda sc: med(sc, "ellipse", "min_distance_m") < med(sc, "proposed", "min_distance_m")),
-            ("proposed_largest_clearance", lambda sc: all(med(sc, "proposed", "min_distance_m") >= med(sc, m, "min_distance_m")
-                                                          for m in ("ellipse", "mppi") if med(sc, m, "min_distance_m") is not None)),
+            ("ellipse_closer", lambda sc: med(sc, "ellipse", "min_distance_m") < med(sc, "proposed", "min_distance_m") - 1e-6),
+            ("proposed_largest_clearance", lambda sc: all(med(sc, "proposed", "min_distance_m") >= med(sc, m, "min_distance_m") - 1e-6
+                                                          for m in ("ellipse", "mppi")
+                                                          if med(sc, m, "min_distance_m") is not None and succeeded(sc, m))),
             ("mppi_slower_and_longer", lambda sc: med(sc, "mppi", "planning_time_s") > med(sc, "proposed", "planning_time_s")
              and med(sc, "mppi", "arc_length_m") > med(sc, "proposed", "arc_length_m"))):
         defined = [sc for sc in doc["scenarios"] if all(med(sc, m, "min_distance_m") is not None for m in ("proposed",))
                    and (name != "ellipse_closer" or med(sc, "ellipse", "min_distance_m") is not None)
-                   and (name != "mppi_slower_and_longer" or med(sc, "mppi", "arc_length_m") is not None)]
+                   and (name != "proposed_largest_clearance" or any(
+                       med(sc, m, "min_distance_m") is not None and succeeded(sc, m) for m in ("ellipse", "mppi")))
+                   and (name != "mppi_slower_and_longer" or (med(sc, "mppi", "arc_length_m") is not None
+                                                             and succeeded(sc, "mppi")))]
         assert h["orderings"][name]["of"] == len(defined), name
         assert h["orderings"][name]["holds"] == sum(bool(check(sc)) for sc in defined), name
     assert h["orderings"]["rrt_first_100x_slower"]["of"] == 0          # RRT* not run

@@ -128,14 +128,19 @@ def speed_ratios(doc: dict) -> dict:
     return out
 
 
+#: Min distances closer than this are a tie in the orderings [m]: where two methods' minimum is the
+#: target pose's own clearance (most generated scenes), their end poses differ by the planners'
+#: end tolerances, ~1e-9 m, which is no ordering.
+CLEARANCE_TIE = 1e-6
+
 #: The orderings of the paper's Table 1 checked per scene on held-out (generated) scenes: name ->
 #: (the methods it needs, what it says). Each is evaluated on the per-scene medians over seeds.
 ORDERINGS = {
-    "proposed_largest_clearance": (("proposed",), "proposed's min distance >= that of every other method with a path"),
+    "proposed_largest_clearance": (("proposed",), "proposed's min distance >= that of every other method with a path (ties within CLEARANCE_TIE count)"),
     "rrt_first_100x_slower": (("proposed", "rrt_star"), "RRT*'s time to its first solution >= 100 x proposed's planning time"),
     "rrt_budget_100x_slower": (("proposed", "rrt_star"), "RRT*'s time to its budget >= 100 x proposed's planning time"),
-    "mppi_slower_and_longer": (("proposed", "mppi"), "MPPI's planning time and arc length > proposed's"),
-    "ellipse_closer": (("proposed", "ellipse"), "the same-axes ellipse's min distance < proposed's (it cuts corners)"),
+    "mppi_slower_and_longer": (("proposed", "mppi"), "MPPI's planning time and arc length > proposed's (where an MPPI seed succeeded)"),
+    "ellipse_closer": (("proposed", "ellipse"), "the same-axes ellipse's min distance < proposed's by more than CLEARANCE_TIE (it cuts corners)"),
 }
 
 
@@ -147,6 +152,9 @@ def _median(doc: dict, m: str, key: str):
 def scene_orderings(doc: dict) -> dict:
     """{ordering: True / False / None (a method missing or without a path)} of one scene's doc."""
     md = {m: _median(doc, m, "min_distance_m") for m in doc["methods"]}
+    # "with a path": a method none of whose seeds succeeded (refused, collided, never reached) has
+    # no path to compare; its table row shows metrics over all seeds (marked *), which are not one.
+    ok = {m: (doc["methods"][m].get("summary") or {}).get("successes", 0) > 0 for m in doc["methods"]}
     t = {m: _median(doc, m, "planning_time_s") for m in doc["methods"]}
     L = {m: _median(doc, m, "arc_length_m") for m in doc["methods"]}
     ttf = _median(doc, "rrt_star", "time_to_first_s")
@@ -155,17 +163,17 @@ def scene_orderings(doc: dict) -> dict:
         if any(m not in doc["methods"] for m in needs) or md.get("proposed") is None:
             out[name] = None
         elif name == "proposed_largest_clearance":
-            others = [v for m, v in md.items() if m != "proposed" and v is not None]
-            out[name] = all(md["proposed"] >= v for v in others) if others else None
+            others = [v for m, v in md.items() if m != "proposed" and v is not None and ok[m]]
+            out[name] = all(md["proposed"] >= v - CLEARANCE_TIE for v in others) if others else None
         elif name == "rrt_first_100x_slower":
             out[name] = None if ttf is None or not t["proposed"] else bool(ttf >= 100.0 * t["proposed"])
         elif name == "rrt_budget_100x_slower":
             out[name] = None if t.get("rrt_star") is None or not t["proposed"] else bool(t["rrt_star"] >= 100.0 * t["proposed"])
         elif name == "mppi_slower_and_longer":
-            out[name] = None if L.get("mppi") is None or L.get("proposed") is None else \
+            out[name] = None if L.get("mppi") is None or L.get("proposed") is None or not ok["mppi"] else \
                 bool(t["mppi"] > t["proposed"] and L["mppi"] > L["proposed"])
         elif name == "ellipse_closer":
-            out[name] = None if md.get("ellipse") is None else bool(md["ellipse"] < md["proposed"])
+            out[name] = None if md.get("ellipse") is None else bool(md["ellipse"] < md["proposed"] - CLEARANCE_TIE)
     return out
 
 
