@@ -579,133 +579,195 @@ struct DistanceSolve {
   int iterations = 0;
 };
 
+/// Newton on f = |x_A - x_B|^2 / 2 over the two surfaces, each point the radial map of a direction
+/// in its body's frame and stepped in the tangent plane of its direction sphere: the bodies, their
+/// poses, the settings and the current points (A, B), shared by the pieces of one iteration
+/// (model, cap_step, search, expand, rescue); distance_newton runs the loop.
+template <class SQ>
+struct DistanceIteration {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  using Pose = typename SQ::Pose;
+  static constexpr int T = Ty::T;
+  static constexpr int N = 2 * T;  // joint tangent coordinates, A's first
+  using NVec = Eigen::Matrix<double, N, 1>;
+  using NMat = Eigen::Matrix<double, N, N>;
+
+  /// The local model at the current points: f, its gradient g and Hessian H.
+  struct Model {
+    double f;
+    NVec g;
+    NMat H;
+  };
+  /// The best trial of an iteration's line searches (the directions of its points).
+  struct Trial {
+    bool accepted = false;
+    double f_new = 0.0;
+    Vec na, nb;
+  };
+
+  const SQ& a;
+  const Pose& pa;
+  const SQ& b;
+  const Pose& pb;
+  const ProximitySettings& st;
+  const double L;
+  RadialPoint<SQ> A, B;
+
+  DistanceIteration(const SQ& sa, const Pose& qa, const SQ& sb, const Pose& qb, const ProximitySettings& s) noexcept
+      : a(sa), pa(qa), b(sb), pb(qb), st(s), L(std::max(sa.max_semi_axis(), sb.max_semi_axis())) {}
+
+  /// x_A - x_B in the world for local points ra, rb (an expression, evaluated where it is used).
+  auto gap(const Vec& ra, const Vec& rb) const noexcept { return (pa.R * ra + pa.t) - (pb.R * rb + pb.t); }
+  /// f at the surface points along directions ta, tb.
+  double objective(const Vec& ta, const Vec& tb) const noexcept {
+    return 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
+  }
+
+  /// The model at A, B: with delta = x_A - x_B and K = R * jac * basis each point's Jacobian in
+  /// tangent coordinates, g = (KA^T delta, -KB^T delta) and H the Gauss-Newton blocks plus each
+  /// radial map's curvature term in the diagonal blocks.
+  Model model() const noexcept {
+    Model m;
+    const Vec delta = gap(A.r, B.r);
+    m.f = 0.5 * delta.squaredNorm();
+    const Eigen::Matrix<double, Ty::D, T> KA = pa.R * A.jac * A.basis;
+    const Eigen::Matrix<double, Ty::D, T> KB = pb.R * B.jac * B.basis;
+    m.g.template head<T>() = KA.transpose() * delta;
+    m.g.template tail<T>() = -KB.transpose() * delta;
+    m.H.template topLeftCorner<T, T>() =
+        KA.transpose() * KA + A.basis.transpose() * radial_curvature(A, Vec(pa.R.transpose() * delta)) * A.basis;
+    m.H.template bottomRightCorner<T, T>() =
+        KB.transpose() * KB + B.basis.transpose() * radial_curvature(B, Vec(-(pb.R.transpose() * delta))) * B.basis;
+    m.H.template topRightCorner<T, T>() = -KA.transpose() * KB;
+    m.H.template bottomLeftCorner<T, T>() = -KB.transpose() * KA;
+    return m;
+  }
+
+  /// The largest multiple of step s within the caps of cap_step.
+  double step_limit(const NVec& s) const noexcept {
+    const double sa = s.template head<T>().norm(), sb = s.template tail<T>().norm();
+    return std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
+  }
+
+  /// Keep each body's step within half its current radius (the radial map is global, but
+  /// large steps waste line-search halvings). Returns step_limit of the step kept in s.
+  double cap_step(const Model& m, double shift, NVec& s) const noexcept {
+    double lim = step_limit(s);
+    if (lim < 1.0) {
+      s = capped_step<N>(m.H, m.g, shift, 0.5 * std::min(A.r.norm(), B.r.norm()));
+      lim = step_limit(s);
+      if (lim < 1.0) s *= lim;  // not reached: capped_step satisfies both caps
+    }
+    return lim;
+  }
+
+  /// Armijo backtracking along step `step`; keeps the trial in tr if it is the best so far.
+  void search(const Model& m, const NVec& step, double& alpha, Trial& tr) const noexcept {
+    const double slope = m.g.dot(step);
+    alpha = 1.0;
+    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+      const Vec ta = A.r + alpha * (A.basis * step.template head<T>());
+      const Vec tb = B.r + alpha * (B.basis * step.template tail<T>());
+      const double fn = objective(ta, tb);
+      if (fn <= m.f + 1e-4 * alpha * slope) {
+        if (!tr.accepted || fn < tr.f_new) {
+          tr.accepted = true;
+          tr.f_new = fn;
+          tr.na = ta;
+          tr.nb = tb;
+        }
+        return;
+      }
+    }
+  }
+
+  /// Linear convergence (see kLinearRate): try longer steps along s (x2, x4, ... up to al_max)
+  /// while they keep decreasing f.
+  void expand(const NVec& s, double al_max, Trial& tr) const noexcept {
+    for (double al = 2.0; al <= al_max; al *= 2.0) {
+      const Vec ta = A.r + al * (A.basis * s.template head<T>());
+      const Vec tb = B.r + al * (B.basis * s.template tail<T>());
+      const double fn = objective(ta, tb);
+      if (!(fn < tr.f_new)) break;
+      tr.f_new = fn;
+      tr.na = ta;
+      tr.nb = tb;
+    }
+  }
+
+  /// Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
+  /// joint step. Also try steepest descent and a Newton step of each body alone.
+  void rescue(const Model& m, double rmin, double gn, Trial& tr) const noexcept {
+    double al = 1.0, dec_blk = 0.0;
+    search(m, NVec(m.g * (-0.25 * rmin / gn)), al, tr);
+    NVec sa_only = NVec::Zero(), sb_only = NVec::Zero();
+    sa_only.template head<T>() =
+        newton_step<T>(m.H.template topLeftCorner<T, T>(), m.g.template head<T>(), dec_blk);
+    sb_only.template tail<T>() =
+        newton_step<T>(m.H.template bottomRightCorner<T, T>(), m.g.template tail<T>(), dec_blk);
+    const double na_len = sa_only.norm(), nb_len = sb_only.norm();
+    if (na_len > 0.5 * A.r.norm()) sa_only *= 0.5 * A.r.norm() / na_len;
+    if (nb_len > 0.5 * B.r.norm()) sb_only *= 0.5 * B.r.norm() / nb_len;
+    search(m, sa_only, al, tr);
+    search(m, sb_only, al, tr);
+  }
+};
+
 template <class SQ>
 DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                   const typename SQ::Pose& pb, const typename Types<SQ>::Vec& da,
                                   const typename Types<SQ>::Vec& db, const ProximitySettings& st) noexcept {
-  using Ty = Types<SQ>;
-  using Vec = typename Ty::Vec;
-  constexpr int T = Ty::T;
-  constexpr int N = 2 * T;
-  using NVec = Eigen::Matrix<double, N, 1>;
-  using NMat = Eigen::Matrix<double, N, N>;
+  using It = DistanceIteration<SQ>;
+  constexpr int N = It::N;
+  using NVec = typename It::NVec;
 
   DistanceSolve<SQ> out;
-  RadialPoint<SQ> A, B;
+  It nt(a, pa, b, pb, st);
+  RadialPoint<SQ>& A = nt.A;
+  RadialPoint<SQ>& B = nt.B;
   radial_point(a, da, A);
   radial_point(b, db, B);
-  const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
-  auto gap = [&](const Vec& ra, const Vec& rb) { return (pa.R * ra + pa.t) - (pb.R * rb + pb.t); };
+  const double L = nt.L;
 
   int it = 0;
   double dec_prev = -1.0;
   for (;; ++it) {
-    const Vec delta = gap(A.r, B.r);
-    const double f = 0.5 * delta.squaredNorm();
-    const Eigen::Matrix<double, Ty::D, T> KA = pa.R * A.jac * A.basis;
-    const Eigen::Matrix<double, Ty::D, T> KB = pb.R * B.jac * B.basis;
-    NVec g;
-    g.template head<T>() = KA.transpose() * delta;
-    g.template tail<T>() = -KB.transpose() * delta;
-    NMat H;
-    H.template topLeftCorner<T, T>() =
-        KA.transpose() * KA + A.basis.transpose() * radial_curvature(A, Vec(pa.R.transpose() * delta)) * A.basis;
-    H.template bottomRightCorner<T, T>() =
-        KB.transpose() * KB + B.basis.transpose() * radial_curvature(B, Vec(-(pb.R.transpose() * delta))) * B.basis;
-    H.template topRightCorner<T, T>() = -KA.transpose() * KB;
-    H.template bottomLeftCorner<T, T>() = -KB.transpose() * KA;
+    const typename It::Model m = nt.model();
     double dec = 0.0;
     double shift = 0.0;
-    NVec s = newton_step<N>(H, g, dec, &shift);
-    const double dnow = std::sqrt(2.0 * f);
+    NVec s = newton_step<N>(m.H, m.g, dec, &shift);
+    const double dnow = std::sqrt(2.0 * m.f);
     if (0.5 * dec <= st.tolerance * L * std::max(dnow, 1e-6 * L)) {
       out.converged = true;
       break;
     }
     if (it >= st.max_iterations) break;
-    // Keep each body's step within half its current radius (the radial map is global, but
-    // large steps waste line-search halvings).
-    auto step_limit = [&](const NVec& st_) {  // largest multiple of st_ within the caps
-      const double sa = st_.template head<T>().norm(), sb = st_.template tail<T>().norm();
-      return std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
-    };
-    double lim = step_limit(s);
-    if (lim < 1.0) {
-      s = capped_step<N>(H, g, shift, 0.5 * std::min(A.r.norm(), B.r.norm()));
-      lim = step_limit(s);
-      if (lim < 1.0) s *= lim;  // not reached: capped_step satisfies both caps
-    }
-    const double al_max = std::min(kMaxExpand, lim);  // expansion stays within the caps
-    bool accepted = false;
-    Vec na, nb;
-    double f_new = 0.0;
-    // Armijo backtracking along step `step`; keeps the trial if it is the best so far.
-    auto search = [&](const NVec& step, double& alpha) {
-      const double slope = g.dot(step);
-      alpha = 1.0;
-      for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
-        const Vec ta = A.r + alpha * (A.basis * step.template head<T>());
-        const Vec tb = B.r + alpha * (B.basis * step.template tail<T>());
-        const double fn = 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
-        if (fn <= f + 1e-4 * alpha * slope) {
-          if (!accepted || fn < f_new) {
-            accepted = true;
-            f_new = fn;
-            na = ta;
-            nb = tb;
-          }
-          return;
-        }
-      }
-    };
+    const double al_max = std::min(kMaxExpand, nt.cap_step(m, shift, s));  // expansion stays within the caps
+    typename It::Trial tr;
     double alpha = 1.0;
-    search(s, alpha);
+    nt.search(m, s, alpha, tr);
     // alpha >= 1: the full step was accepted (the line search only halves it).
-    if (accepted && alpha >= 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
-      // Linear convergence (see kLinearRate): try longer steps while they keep decreasing f.
-      for (double al = 2.0; al <= al_max; al *= 2.0) {
-        const Vec ta = A.r + al * (A.basis * s.template head<T>());
-        const Vec tb = B.r + al * (B.basis * s.template tail<T>());
-        const double fn = 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
-        if (!(fn < f_new)) break;
-        f_new = fn;
-        na = ta;
-        nb = tb;
-      }
-    }
+    if (tr.accepted && alpha >= 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) nt.expand(s, al_max, tr);
     dec_prev = dec;
     const double rmin = std::min(A.r.norm(), B.r.norm());
-    const double gn = g.norm();
+    const double gn = m.g.norm();
     // Crawl test from the second iteration on (see proxy_local).
-    if ((!accepted || (it > 0 && alpha * s.norm() < kKinkStep * rmin && gn * rmin > kKinkGradient * L * std::max(dnow, 1e-6 * L))) &&
-        gn > 0.0) {
-      // Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
-      // joint step. Also try steepest descent and a Newton step of each body alone.
-      double al = 1.0, dec_blk = 0.0;
-      search(NVec(g * (-0.25 * rmin / gn)), al);
-      NVec sa_only = NVec::Zero(), sb_only = NVec::Zero();
-      sa_only.template head<T>() =
-          newton_step<T>(H.template topLeftCorner<T, T>(), g.template head<T>(), dec_blk);
-      sb_only.template tail<T>() =
-          newton_step<T>(H.template bottomRightCorner<T, T>(), g.template tail<T>(), dec_blk);
-      const double na_len = sa_only.norm(), nb_len = sb_only.norm();
-      if (na_len > 0.5 * A.r.norm()) sa_only *= 0.5 * A.r.norm() / na_len;
-      if (nb_len > 0.5 * B.r.norm()) sb_only *= 0.5 * B.r.norm() / nb_len;
-      search(sa_only, al);
-      search(sb_only, al);
-    }
-    if (!accepted) {
+    if ((!tr.accepted || (it > 0 && alpha * s.norm() < kKinkStep * rmin && gn * rmin > kKinkGradient * L * std::max(dnow, 1e-6 * L))) &&
+        gn > 0.0)
+      nt.rescue(m, rmin, gn, tr);
+    if (!tr.accepted) {
       out.converged = true;  // stationary to rounding
       break;
     }
-    radial_point(a, na, A);
-    radial_point(b, nb, B);
+    radial_point(a, tr.na, A);
+    radial_point(b, tr.nb, B);
   }
   out.ra = A.r;
   out.rb = B.r;
   out.ga = A.ev.grad_h;
   out.gb = B.ev.grad_h;
-  out.dist = gap(A.r, B.r).norm();
+  out.dist = nt.gap(A.r, B.r).norm();
   out.iterations = it;
   return out;
 }

@@ -18,9 +18,7 @@ MAX_LINES = 120
 #: Files other engineers are changing now (issue 15 items 1-2); a function of theirs that still
 #: breaks the rule is listed here by (file, name) so that the list can only shrink: an entry that
 #: no longer violates fails the test too.
-KNOWN = {
-    ("cpp/src/proximity.cpp", "distance_newton"),                      # proximity's (branch fwmem / fwcold)
-}
+KNOWN: set = set()  # (file, name) pairs; a set, not {} (the stale check subtracts sets)
 
 
 # -- Python ------------------------------------------------------------------------------------
