@@ -31,22 +31,4 @@ void bind_settings(py::module_& m, const char* pyname, const char* doc, Fn add_f
   cls.attr("_fields") = py::tuple(names);
 }
 
-/// A local planner's potential evaluation (PotentialEval, WholeBodyEval) as a dict: W and its
-/// parts, grad, hess, hess_zu (copies; the caller includes pybind11/eigen.h), min_distance,
-/// active_pairs.
-template <class Eval>
-py::dict potential_dict(const Eval& e) {
-  py::dict d;
-  d["W"] = e.W;
-  d["W_px"] = e.W_px;
-  d["W_tgt"] = e.W_tgt;
-  d["W_post"] = e.W_post;
-  d["grad"] = e.grad;
-  d["hess"] = e.hess;
-  d["hess_zu"] = e.hess_zu;
-  d["min_distance"] = e.min_distance;
-  d["active_pairs"] = e.active_pairs;
-  return d;
-}
-
 }  // namespace sqam::bind

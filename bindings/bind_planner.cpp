@@ -12,6 +12,7 @@
 
 #include "arrays.hpp"
 #include "bind.hpp"
+#include "local_planner.hpp"
 
 namespace sqam::bind {
 namespace {
@@ -77,26 +78,15 @@ py::tuple run_py(PlanarPlanner& p, const py::handle& z0, const py::handle& u_via
   }
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (info.status == Status::InvalidInput) fail("PlanarPlanner.run: invalid input (s_via must be non-decreasing, all finite)");
-  const int k = info.samples;
-  py::array_t<double> so({k}), zo({k, 5}), uo({k, 3});
-  std::copy(s.begin(), s.begin() + k, so.mutable_data());
-  std::copy(z.begin(), z.begin() + 5 * k, zo.mutable_data());
-  std::copy(u.begin(), u.begin() + 3 * k, uo.mutable_data());
   py::dict d;
   d["status"] = info.status;
-  d["samples"] = info.samples;
-  d["steps"] = info.steps;
-  d["settle_steps"] = info.settle_steps;
-  d["evaluations"] = info.evaluations;
-  d["halvings"] = info.halvings;
-  d["levenberg"] = info.levenberg;
-  d["final_gradient"] = info.final_gradient;
-  d["min_distance"] = info.min_distance;
+  plan_info_fields(info, d);
   d["proxy_substeps"] = info.proxy_substeps;
   d["proxy_capped"] = info.proxy_capped;
   d["stalled"] = info.stalled;
   d["solve_time_s"] = secs;
-  return py::make_tuple(so, zo, uo, d);
+  const py::tuple out = samples_tuple<5, 3>(s, z, u, info.samples);
+  return py::make_tuple(out[0], out[1], out[2], d);
 }
 
 }  // namespace
@@ -121,19 +111,14 @@ void bind_planner(py::module_& m) {
     return py::make_tuple(k, dk, ddk);
   }, py::arg("settings"), py::arg("e"), "k(e), k'(e), k''(e) of the proxy springs");
 
-  py::class_<PlanarPlanner>(m, "PlanarPlanner", "Equilibrium-manifold local planner (eq. 9-10) over z_sys")
+  py::class_<PlanarPlanner> planner(m, "PlanarPlanner", "Equilibrium-manifold local planner (eq. 9-10) over z_sys");
+  def_evaluate<PlanarPlanner, PotentialEval, 5, 3>(
+      planner, "z_sys", "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies frozen");
+  planner
       .def(py::init(&make_planner), py::arg("am"), py::arg("settings"), py::arg("obstacle_shapes"), py::arg("obstacle_poses"))
       .def_property_readonly("obstacle_count", &PlanarPlanner::obstacle_count)
       .def_property_readonly("settings", &PlanarPlanner::settings)
       .def("reset", &PlanarPlanner::reset)
-      .def("evaluate", [](PlanarPlanner& p, const py::handle& z, const py::handle& u, int order, bool update) {
-        if (order < 0 || order > 2) fail("order must be 0, 1 or 2, got ", order);
-        PotentialEval e;
-        if (update) p.evaluate(finite_vec<5>(z, "z_sys"), finite_vec<3>(u, "u"), order, e);
-        else p.evaluate_frozen(finite_vec<5>(z, "z_sys"), finite_vec<3>(u, "u"), order, e);
-        return potential_dict(e);
-      }, py::arg("z_sys"), py::arg("u"), py::arg("order") = 2, py::arg("update_proxies") = true,
-         "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies frozen")
       .def("pairs", &pairs_dict, "the proxy pairs of the last evaluation (8 x m); gamma_*: the proxy parameters of eq. 10c (proxy_flow)")
       .def("init_proxies", [](PlanarPlanner& p, const py::handle& z) { p.init_proxies(finite_vec<5>(z, "z_sys")); },
            py::arg("z_sys"), "proxy_flow: every pair's proxies at its closest points at z (run() does this at z0)")

@@ -12,6 +12,7 @@
 
 #include "arrays.hpp"
 #include "bind.hpp"
+#include "local_planner.hpp"
 
 namespace sqam::bind {
 namespace {
@@ -63,23 +64,12 @@ py::tuple run_py(WholeBodyPlanner& p, const py::handle& z0, const py::handle& u_
     info = p.run(z, U.arr.data(), S.data(), static_cast<int>(U.n), capacity, s.data(), zo.data(), uo.data());
   }
   raise_if(info.input, "WholeBodyPlanner.run");
-  const py::ssize_t k = info.samples;
-  py::array_t<double> so(k), zz({k, py::ssize_t(7)}), uu({k, py::ssize_t(4)});
-  std::copy(s.begin(), s.begin() + k, so.mutable_data());
-  std::copy(zo.begin(), zo.begin() + 7 * k, zz.mutable_data());
-  std::copy(uo.begin(), uo.begin() + 4 * k, uu.mutable_data());
   py::dict d;
   d["status"] = std::string(to_string(info.status));
-  d["samples"] = info.samples;
+  plan_info_fields(info, d);
   d["path_samples"] = info.path_samples;
-  d["steps"] = info.steps;
-  d["settle_steps"] = info.settle_steps;
-  d["evaluations"] = info.evaluations;
-  d["halvings"] = info.halvings;
-  d["levenberg"] = info.levenberg;
-  d["final_gradient"] = info.final_gradient;
-  d["min_distance"] = info.min_distance;
-  return py::make_tuple(so, zz, uu, d);
+  const py::tuple out = samples_tuple<7, 4>(s, zo, uo, info.samples);
+  return py::make_tuple(out[0], out[1], out[2], d);
 }
 
 }  // namespace
@@ -94,22 +84,17 @@ void bind_whole_body(py::module_& m) {
                                      cls.def("validate", [](const T& s) { raise_if(validate(s), "WholeBodySettings"); },
                                              "Raise ValueError naming the first invalid field");
                                    });
-  py::class_<WholeBodyPlanner>(m, "WholeBodyPlanner", "The 3D equilibrium-manifold local planner (eq. 7-10) over "
-                                                      "z = [x, y, h, psi, theta1, theta2, theta3]")
+  py::class_<WholeBodyPlanner> planner(m, "WholeBodyPlanner", "The 3D equilibrium-manifold local planner (eq. 7-10) over "
+                                                               "z = [x, y, h, psi, theta1, theta2, theta3]");
+  def_evaluate<WholeBodyPlanner, WholeBodyEval, 7, 4>(
+      planner, "z", "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies as they are");
+  planner
       .def(py::init(&make_whole_body), py::arg("am"), py::arg("settings"), py::arg("whole_body"), py::arg("obstacles"),
            "obstacles: [(Superquadric3, 4x4 pose)]")
       .def_property_readonly("obstacle_count", &WholeBodyPlanner::obstacle_count)
       .def_property_readonly("settings", &WholeBodyPlanner::settings)
       .def_property_readonly("whole_body", &WholeBodyPlanner::whole_body_settings)
       .def("reset", &WholeBodyPlanner::reset, "forget every warm start")
-      .def("evaluate", [](WholeBodyPlanner& p, const py::handle& z, const py::handle& u, int order, bool update) {
-        if (order < 0 || order > 2) fail("order must be 0, 1 or 2, got ", order);
-        WholeBodyEval e;
-        if (update) p.evaluate(finite_vec<7>(z, "z"), finite_vec<4>(u, "u"), order, e);
-        else p.evaluate_frozen(finite_vec<7>(z, "z"), finite_vec<4>(u, "u"), order, e);
-        return potential_dict(e);
-      }, py::arg("z"), py::arg("u"), py::arg("order") = 2, py::arg("update_proxies") = true,
-         "W, d_z W, d2_zz W, d2_zu W at (z, u); update_proxies=False keeps the proxies as they are")
       .def("pairs", &pairs_tuple, "the proxy pairs of the last update: (robot SQ, obstacle, distance, point, normal)")
       .def("motion_bound", [](const WholeBodyPlanner& p, const py::handle& dz) {
         return p.motion_bound(finite_vec<7>(dz, "dz"));
