@@ -600,3 +600,181 @@ def test_paper_variant_plans_every_bundled_scene_with_the_paper_settings():
         plan("lab", variant="papr")
     with pytest.raises(ValueError, match="unknown deviation"):
         plan("lab", revert=("margine",))
+
+
+# ------------------------------------------------------------------- fast paths (issue 19's 2D speed item)
+# The planar planner's hot paths are vectorized / cached; each must give the bits of the
+# straightforward code it replaced (kept here as the reference), so the plans are unchanged.
+def _holders_loop(p, d, feet, extra):
+    out = []
+    for f in np.asarray(extra, float).reshape(-1, 2):
+        off = np.linalg.norm(p + np.clip(np.einsum("ka,ka->k", f - p, d) / np.maximum(
+            np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)[:, None] * d - f, axis=1)
+        hold = [int(kk) for kk in np.nonzero(off <= 1e-7)[0] if np.linalg.norm(feet[kk] - f) <= 1e-6]
+        out.append(hold[0] if hold else -1)
+    return out
+
+
+def _split_loop(nodes, segs, piece, flags):
+    S = np.asarray(segs)
+    N = np.asarray(nodes)
+    p, q = N[S[:, 0]], N[S[:, 1]]
+    k = np.maximum(1, np.ceil(np.linalg.norm(q - p, axis=1) / piece).astype(int))
+    out, base, new = [], len(nodes), []
+    for e in range(len(S)):
+        if k[e] == 1:
+            out.append((int(S[e, 0]), int(S[e, 1])))
+            continue
+        new.append(p[e] + np.arange(1, k[e])[:, None] / k[e] * (q[e] - p[e]))
+        chain = [int(S[e, 0]), *range(base, base + k[e] - 1), int(S[e, 1])]
+        base += k[e] - 1
+        out += list(zip(chain[:-1], chain[1:]))
+    if new:
+        nodes.extend(np.vstack(new))
+    return out, np.repeat(np.asarray(flags, bool), k)
+
+
+def _shared_edges_loop(cells, sides, ws, tol=1e-9):
+    wscale = max(1.0, np.abs(ws).max())
+    ps, qs, labels = [np.zeros((0, 2))], [np.zeros((0, 2))], [np.zeros((0, 2), int)]
+    for i, poly in enumerate(cells):
+        if not len(poly):
+            continue
+        nxt = np.concatenate((poly[1:], poly[:1]))
+        other = np.full(len(poly), -1)
+        if sides[i]:
+            N = np.array([n for _, n, _ in sides[i]])
+            C = np.array([c for _, _, c in sides[i]])
+            scale = np.maximum(np.linalg.norm(N, axis=1), 1e-300) * wscale
+            on = np.abs(N[:, :1] * poly[:, 0] + N[:, 1:] * poly[:, 1] - C[:, None]) <= (tol * scale)[:, None]
+            hit = on & np.concatenate((on[:, 1:], on[:, :1]), axis=1)
+            first = np.argmax(hit, axis=0)
+            other = np.where(hit[first, np.arange(len(poly))], np.array([o for o, _, _ in sides[i]])[first], -1)
+        d = nxt - poly
+        keep = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) >= 1e-12
+        ps.append(poly[keep])
+        qs.append(nxt[keep])
+        labels.append(np.c_[np.full(int(keep.sum()), i), other[keep]])
+    return np.stack([np.concatenate(ps), np.concatenate(qs)], axis=1), np.concatenate(labels).astype(int)
+
+
+def _random_scene(rng, n):
+    from sqam_tools.geometry import Superquadric
+    from sqam_tools.poses import pose2
+
+    shapes = [Superquadric(rng.uniform(0.05, 0.5, 2), [rng.uniform(0.2, 1.5)]) for _ in range(n)]
+    poses = [pose2(*rng.uniform(-6.0, 6.0, 2), rng.uniform(-np.pi, np.pi)) for _ in range(n)]
+    return shapes, np.array(poses)
+
+
+def test_voronoi_fast_paths_match_the_loops(plans, monkeypatch):
+    """Cell sides, node merging, T-junction splits, pieces, the start / goal attachments' holder
+    search and the search graph's cache: the bits of the per-cell / per-point loops and of the
+    k-d tree paths they replace, on the bundled diagrams and on larger random scenes."""
+    import importlib
+
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from sqam_tools import geometry
+
+    V = importlib.import_module("sqam_tools.planner.voronoi")
+    rng = np.random.default_rng(7)
+    diagrams = [p.path.diagram for p in plans.values()]
+    diagrams += [V.build_voronoi(*_random_scene(rng, n), [-7.0, 7.0, -7.0, 7.0], geometry) for n in (12, 40)]
+    for d in diagrams:
+        walls = [(k, *d.halfplanes[(0, k)]) for k in (-2, -3, -4, -5) if (0, k) in d.halfplanes]
+        sides = [[(j, *d.halfplanes[(min(i, j), max(i, j))]) for j in range(len(d.cells)) if j != i] + walls
+                 for i in range(len(d.cells))]
+        for a, b in zip(V._shared_edges(d.cells, sides, d.workspace), _shared_edges_loop(d.cells, sides, d.workspace)):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+        X = np.asarray(d.edges, float).reshape(-1, 2)
+        of, nodes = V._merge_points(X, 1e-7)
+        pairs = V.cKDTree(X).query_pairs(2e-7, output_type="ndarray")
+        pairs = pairs[np.hypot(*(X[pairs[:, 0]] - X[pairs[:, 1]]).T) <= 1e-7]
+        k, label = connected_components(coo_matrix((np.ones(len(pairs)), tuple(pairs.T)), shape=(len(X),) * 2))
+        first = np.full(k, len(X))
+        np.minimum.at(first, label, np.arange(len(X)))
+        rank = np.empty(k, int)
+        rank[np.argsort(first)] = np.arange(k)
+        assert np.array_equal(of, rank[label]) and np.array_equal(np.array(nodes), X[np.sort(first)])
+        for border in (False, True):
+            a = V._graph(d, border)
+            monkeypatch.setattr(V, "SPLIT_ALL_PAIRS", -1)  # the k-d tree candidates
+            b = V._graph(d, border)
+            monkeypatch.undo()
+            assert np.array_equal(np.array(a[0]), np.array(b[0])) and a[1] == b[1] and np.array_equal(a[2], b[2])
+        nodes, segs, inner = V._graph(d, True)
+        n2 = list(nodes)
+        for x, y in zip(V._split(nodes, list(segs), 0.1, inner), _split_loop(n2, list(segs), 0.1, inner)):
+            assert np.array_equal(np.asarray(x), np.asarray(y))
+        assert np.array_equal(np.array(nodes), np.array(n2))
+        S = np.asarray(segs)
+        N = np.asarray(nodes)
+        p, dd = N[S[:, 0]], N[S[:, 1]] - N[S[:, 0]]
+        x = rng.uniform(d.workspace[0], d.workspace[1], 2)
+        t = np.clip(np.einsum("ka,ka->k", x - p, dd) / np.maximum(np.einsum("ka,ka->k", dd, dd), 1e-300), 0.0, 1.0)
+        feet = p + t[:, None] * dd
+        extra = np.r_[feet[rng.choice(len(feet), 12)], rng.uniform(-1.0, 1.0, (5, 2))]
+        assert V._holders(p, dd, feet, extra) == _holders_loop(p, dd, feet, extra)
+
+
+def test_search_graph_cache_gives_the_same_paths():
+    """plan()'s route attempts share the search graph (voronoi.PathSearch `graphs`): the same
+    path as a fresh search, for both attachment options and a repair disc."""
+    import importlib
+
+    P = importlib.import_module("sqam_tools.planner.plan")
+    V = importlib.import_module("sqam_tools.planner.voronoi")
+    p = plan("corners", compute_metrics=False)
+    d, cfg = p.path.diagram, st.AerialManipulator(str(p.scenario.robot)).config
+    start, goal = p.path.points[0], p.scenario.target[:2]
+    graphs = {}
+    for opts in ({}, {"attach_reach": 0.0}, {"avoid": [(*p.path.points[len(p.path.points) // 2], 0.6)]}):
+        cost = P.body_path_cost(cfg, p.obstacle_shapes, p.obstacle_poses, **opts)
+        a, b = V.shortest_path(d, start, goal, cost, graphs=graphs), V.shortest_path(d, start, goal, cost)
+        assert np.array_equal(a.points, b.points) and a.length == b.length
+    assert list(graphs) == [0.1]
+
+
+def test_planner_fast_kernels_match_the_per_point_code(plans):
+    """The route cost's clearance / inside tests (all obstacles at once, in blocks of points),
+    the approach check's body poses and the end-effector poses: the bits of the code they replace."""
+    import importlib
+
+    from sqam_tools.geometry import Superquadric
+
+    P = importlib.import_module("sqam_tools.planner.plan")
+    rng = np.random.default_rng(3)
+    for p in plans.values():
+        cfg = st.AerialManipulator(str(p.scenario.robot)).config
+        sh, po = p.obstacle_shapes, p.obstacle_poses
+        cost = P.body_path_cost(cfg, sh, po, avoid=[(0.5, 0.5, 0.6)])
+        ws = p.scenario.workspace
+        pts = np.c_[rng.uniform(ws[0], ws[1], 3000), rng.uniform(ws[2], ws[3], 3000)]
+        pts[:50] = np.resize(po[:, :2, 2], (50, 2)) + rng.normal(0.0, 0.05, (50, 2))  # inside some
+        r_body, ref, ins = P.footprint_radius(cfg), np.full(len(pts), np.inf), np.zeros(len(pts), bool)
+        for s, T in zip(sh, po):
+            b = metrics.boundary(s, 32) @ T[:2, :2].T + T[:2, 2]
+            sq = Superquadric(s[:2], [s[2]])
+            lb = np.linalg.norm(pts - T[:2, 2], axis=1) - np.hypot(s[0], s[1])
+            near = lb < r_body
+            ref = np.minimum(ref, np.where(near, np.inf, lb))
+            dd = np.sqrt(((pts[near, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
+            inner = lb[near] < 0.0
+            if inner.any():
+                dd[inner] = np.where(sq.F(pts[near][inner], T) < 0.0, -1.0, dd[inner])
+            ref[near] = np.minimum(ref[near], dd)
+            if (lb < 0.0).any():
+                ins[lb < 0.0] |= sq.F(pts[lb < 0.0], T) < 0.0
+        inside = np.hypot(pts[:, 0] - 0.5, pts[:, 1] - 0.5) < 0.6
+        ref[inside] = np.minimum(ref[inside], 0.5 * r_body)
+        assert np.array_equal(cost.clearance(pts), ref) and np.array_equal(cost.inside(pts), ins) and ins.any()
+        z = p.z_sys
+        Z = P.body_poses_for_eef(cfg, pts[:40], p.scenario.target[2], z[-1, 3], z[-1, 4])
+        Zr = np.array([P.body_pose_for_eef(cfg, [x, y, p.scenario.target[2]], z[-1, 3], z[-1, 4]) for x, y in pts[:40]])
+        assert np.array_equal(Z, Zr)
+        g = PlanarKinematics.from_config(cfg)
+        Pz = g.sq_poses_many(z)
+        assert np.array_equal(g.eef_many(z), np.c_[Pz[:, 7, :2, 2] + 0.5 * g.lengths[1] * Pz[:, 7, :2, 0],
+                                                  z[:, 2] + z[:, 3] + z[:, 4]])

@@ -28,12 +28,27 @@ class PlanarKinematics:
         return cls(v["arm_length"] * np.c_[np.cos(az), np.sin(az)], np.asarray(arm["mount"], float)[:2],
                    np.asarray(arm["link_lengths"], float))
 
+    @staticmethod
+    def _rotation(a) -> np.ndarray:
+        return np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+
+    def _link2(self, Z):
+        """(link-2 heading, its direction, link-2 centre) of N states: sq_poses_many's arithmetic for
+        link 2 alone."""
+        a2 = Z[:, 2] + Z[:, 3] + Z[:, 4]
+        R0 = self._rotation(Z[:, 2])
+        j1 = Z[:, :2] + R0 @ self.mount
+        a1 = Z[:, 2] + Z[:, 3]
+        j2 = j1 + self.lengths[0] * np.stack([np.cos(a1), np.sin(a1)], -1)
+        e2 = np.stack([np.cos(a2), np.sin(a2)], -1)
+        return a2, e2, j2 + 0.5 * self.lengths[1] * e2
+
     def sq_poses_many(self, Z) -> np.ndarray:
         """(N, 8, 3, 3) planar poses of the robot SQs (propellers 0..5, link 1, link 2) for N states."""
         Z = np.asarray(Z, float)
         N = len(Z)
         ang = [Z[:, 2], Z[:, 2] + Z[:, 3], Z[:, 2] + Z[:, 3] + Z[:, 4]]
-        R = [np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2) for a in ang]
+        R = [self._rotation(a) for a in ang]
         j0 = Z[:, :2]
         j1 = j0 + R[0] @ self.mount
         j2 = j1 + self.lengths[0] * R[1][:, :, 0]
@@ -50,9 +65,9 @@ class PlanarKinematics:
     def eef_many(self, Z) -> np.ndarray:
         """(N, 3) end-effector poses [x, y, heading] for N states."""
         Z = np.asarray(Z, float)
-        P = self.sq_poses_many(Z)
-        tip = P[:, 7, :2, 2] + 0.5 * self.lengths[1] * P[:, 7, :2, 0]
-        return np.c_[tip, Z[:, 2] + Z[:, 3] + Z[:, 4]]
+        a2, e2, c2 = self._link2(Z)   # link 2 only (the tip is its far end), not all eight poses
+        tip = c2 + 0.5 * self.lengths[1] * e2
+        return np.c_[tip, a2]
 
 
 __all__ = ["PlanarKinematics"]

@@ -126,7 +126,8 @@ def approach_splice(points, target, length: float, clearance, body_ok, step: flo
     """The path with its end replaced by the straight approach along the target heading.
 
     points: (K, 2) path ending at the target; clearance(pts) -> distances of points to the
-    obstacles; body_ok(pts) -> True if the robot, end-effector at each of the points with the
+    obstacles (point by point: one call answers for the connector and the path part it
+    replaces); body_ok(pts) -> True if the robot, end-effector at each of the points with the
     target heading, keeps the margin (plan: the reach check's posture, whole-body check). The
     approach starts at a = target - length (cos h, sin h); the path is cut at its point c
     nearest to a and continues c -> a -> target. Returns (points, used): the original points
@@ -157,7 +158,9 @@ def approach_splice(points, target, length: float, clearance, body_ok, step: flo
 
     old = np.vstack([c, P[k + 1:]])
     old_s = np.vstack([sample(u, v) for u, v in zip(old[:-1], old[1:])])
-    if float(np.min(clearance(sample(c, a)))) < float(np.min(clearance(old_s))) - 1e-9:
+    new_s = sample(c, a)
+    cl = np.asarray(clearance(np.vstack([new_s, old_s])))  # one call: clearance is point by point
+    if float(np.min(cl[:len(new_s)])) < float(np.min(cl[len(new_s):])) - 1e-9:
         return P, False
     if not body_ok(sample(a, tgt[:2])):
         return P, False

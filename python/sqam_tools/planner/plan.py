@@ -137,6 +137,23 @@ def body_pose_for_eef(cfg, eef, theta1, theta3):
     return np.array([base[0], base[1], psi, theta1, theta3])
 
 
+def body_poses_for_eef(cfg, xy, heading, theta1, theta3) -> np.ndarray:
+    """(n, 5) :func:`body_pose_for_eef` of the end-effector poses [x, y, heading] for the n points
+    `xy` with one heading and joint angles: the same arithmetic, row by row."""
+    arm = cfg["arm"]
+    l1, l2 = arm["link_lengths"]
+    m = np.asarray(arm["mount"], float)[:2]
+    h = heading
+    o2 = np.asarray(xy, float).reshape(-1, 2) - l2 * np.array([np.cos(h), np.sin(h)])
+    h1 = h - theta3
+    o1 = o2 - l1 * np.array([np.cos(h1), np.sin(h1)])
+    psi = h1 - theta1
+    c, s = np.cos(psi), np.sin(psi)
+    base = o1 - np.array([c * m[0] - s * m[1], s * m[0] + c * m[1]])
+    n = len(base)
+    return np.c_[base, np.full(n, psi), np.full(n, theta1), np.full(n, theta3)]
+
+
 def reach_pose(cfg, target, is_free, grid: int = 13):
     """The first body pose z_sys with the end-effector on `target` for which is_free(z) holds,
     over a grid x grid set of (theta1, theta3) within the joint limits, smallest |theta| first;
@@ -232,26 +249,43 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     if arm_zone is None:
         arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
     bnd = [metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)]
+    bxy = [(b[:, 0].copy(), b[:, 1].copy()) for b in bnd]
     sqs = [Superquadric(sh[:2], [sh[2]]) for sh in np.asarray(obst_shapes).reshape(-1, 3)]
     centres = np.asarray(obst_poses).reshape(-1, 3, 3)[:, :2, 2]
     radii = np.hypot(np.asarray(obst_shapes).reshape(-1, 3)[:, 0], np.asarray(obst_shapes).reshape(-1, 3)[:, 1])
 
+    cx, cy = centres[:, 0].copy(), centres[:, 1].copy()
+    rows = max(1, (1 << 17) // max(1, len(radii)))  # points per block of the (point, obstacle) tables
+
+    def lower_bounds(px, py):
+        """(n, m) |p - c_j| - r_j, every obstacle's bounding-circle lower bound at every point
+        (sqrt(dx dx + dy dy): the bits of np.linalg.norm(p - c_j, axis=1))."""
+        dx, dy = px[:, None] - cx, py[:, None] - cy
+        return np.sqrt(dx * dx + dy * dy) - radii
+
+    def clearance_block(mid):
+        mx, my = mid[:, 0].copy(), mid[:, 1].copy()
+        lb = lower_bounds(mx, my)
+        near = lb < r_body
+        out = np.where(near, np.inf, lb).min(axis=1, initial=np.inf)
+        for j in np.nonzero(near.any(axis=0))[0]:
+            nj, bx, by = near[:, j], *bxy[j]
+            ex, ey = mx[nj, None] - bx[None], my[nj, None] - by[None]
+            d = np.sqrt((ex * ex + ey * ey).min(axis=1))
+            inner = lb[nj, j] < 0.0  # only points inside the bounding circle can be inside
+            if inner.any():
+                d[inner] = np.where(sqs[j].F(mid[nj][inner], obst_poses[j]) < 0.0, -1.0, d[inner])
+            out[nj] = np.minimum(out[nj], d)
+        return out
+
     def clearance(mid):
         """Distance to the nearest obstacle where it is below r_body (else a lower bound >= r_body);
         -1 inside an obstacle (a bisector between unions of SQs can cross a member: the global
-        search drops such pieces)."""
-        mid = np.asarray(mid, float)
+        search drops such pieces). Point by point (in blocks of points, all obstacles at once)."""
+        mid = np.asarray(mid, float).reshape(-1, 2)
         out = np.full(len(mid), np.inf)
-        for c, r, b, sq, T in zip(centres, radii, bnd, sqs, obst_poses):
-            lb = np.linalg.norm(mid - c, axis=1) - r   # bounding-circle lower bound
-            near = lb < r_body
-            out = np.minimum(out, np.where(near, np.inf, lb))
-            if near.any():
-                d = np.sqrt(((mid[near, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
-                inner = lb[near] < 0.0  # only points inside the bounding circle can be inside
-                if inner.any():
-                    d[inner] = np.where(sq.F(mid[near][inner], T) < 0.0, -1.0, d[inner])
-                out[near] = np.minimum(out[near], d)
+        for a in range(0, len(mid), rows):
+            out[a:a + rows] = clearance_block(mid[a:a + rows])
         for x, y, r in avoid:  # below the footprint (penalized), never negative (not dropped)
             inside = np.hypot(mid[:, 0] - x, mid[:, 1] - y) < r
             out[inside] = np.minimum(out[inside], 0.5 * r_body)
@@ -260,12 +294,14 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     def inside(pts):
         """clearance(pts) < 0 without the distances (the connector checks): inside an obstacle's
         bounding circle and F < 0 there (the same points and F evaluations as clearance's)."""
-        pts = np.asarray(pts, float)
+        pts = np.asarray(pts, float).reshape(-1, 2)
         out = np.zeros(len(pts), bool)
-        for c, r, sq, T in zip(centres, radii, sqs, obst_poses):
-            cand = np.linalg.norm(pts - c, axis=1) - r < 0.0
-            if cand.any():
-                out[cand] |= sq.F(pts[cand], T) < 0.0
+        for a in range(0, len(pts), rows):
+            blk = pts[a:a + rows]
+            cand = lower_bounds(blk[:, 0].copy(), blk[:, 1].copy()) < 0.0
+            hit = out[a:a + rows]
+            for j in np.nonzero(cand.any(axis=0))[0]:
+                hit[cand[:, j]] |= sqs[j].F(blk[cand[:, j]], obst_poses[j]) < 0.0
         return out
 
     return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach),
@@ -282,7 +318,7 @@ class _Attempt:
     def __init__(self, opts, path, approach, u_via, s_via, s, z, u, info, geom, target, margin):
         self.opts, self.path, self.approach, self.u_via, self.s_via = opts, path, approach, u_via, s_via
         self.s, self.z, self.u, self.info = s, z, u, info
-        eef = geom.eef_many(z)
+        self.eef = eef = geom.eef_many(z)
         self.end = eef[-1]
         ok, self.end_error, _ = metrics.reached(self.end, target)
         self.min_distance = float(info["min_distance"])
@@ -299,13 +335,14 @@ class _Attempt:
         return (0, -self.end_error, 0.0)
 
 
-def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok, body_aware=True):
+def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok, body_aware=True, graphs=None):
     """The global route (body-aware Dijkstra on the Voronoi graph, global_options `opts`; with
     body_aware False the paper's search, Euclidean weights on the Voronoi boundaries), its
-    straight approach and the via points of eq. 10a."""
+    straight approach and the via points of eq. 10a. graphs: the search graph's cache, shared
+    by the attempts on one diagram (:class:`.voronoi.PathSearch`)."""
     cost = body_path_cost(cfg, obst_shapes, obst_poses, **opts)
     try:
-        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost if body_aware else None)
+        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost if body_aware else None, graphs=graphs)
     except ValueError as exc:
         raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
                          f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
@@ -420,16 +457,17 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
 
     def body_ok(pts):
         """The robot in the reach check's posture, end-effector on pts with the target heading, keeps d'."""
-        Z = np.array([body_pose_for_eef(cfg, [x, y, sc.target[2]], z_reach[3], z_reach[4]) for x, y in pts])
+        Z = body_poses_for_eef(cfg, pts, sc.target[2], z_reach[3], z_reach[4])
         return bool(chk.min_distances(Z, 2.0 * st.margin).min() >= st.margin)
 
     spent = [0.0, 0.0]  # wall time of the global routes and of the local planner runs [s]
+    graphs = {}  # the search graph of the diagram, made by the first attempt (voronoi.PathSearch)
 
     def attempt(opts):
         """One global route (global_options `opts`) and the local planner along it."""
         ta = time.perf_counter()
         path, approach, u_via, s_via = _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok,
-                                              body_aware)
+                                              body_aware, graphs)
         tb = time.perf_counter()
         s, z, u, info = (local_planner or run_local)(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, st,
                                                      planner)
@@ -502,7 +540,7 @@ def _finish_plan(sc, best, geom, settle_fraction, timing, extra_info, body_shape
                                                    best.u, best.info)
 
     s_out, settle_shift = _settle_schedule(s, z, info, settle_fraction)
-    eef = geom.eef_many(z)
+    eef = best.eef
     poses = geom.sq_poses_many(z)
     info = dict(info)
     info["settle_shift_m"] = settle_shift

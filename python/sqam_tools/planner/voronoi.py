@@ -37,10 +37,11 @@ from __future__ import annotations
 import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
+from itertools import chain as _flat
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 
@@ -93,6 +94,11 @@ def _clip(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
         return poly
     out = _clip_pts(poly.tolist(), float(n[0]), float(n[1]), float(c))
     return np.array(out, float).reshape(-1, 2)
+
+
+def _seg_array(segs) -> np.ndarray:
+    """(n, 2) int array of a list of segments (u, v): ``np.array(segs)``, built faster."""
+    return np.fromiter(_flat.from_iterable(segs), int, 2 * len(segs)).reshape(-1, 2)
 
 
 WALL = -2  # edge label of the bisector with workspace side k: WALL - k (k = 0..3: xmin, xmax, ymin, ymax)
@@ -404,31 +410,40 @@ def _shared_edges(cells, sides, ws, tol=1e-9):
 
     sides[i]: the half-planes (other, n, c) of cell i in increasing other, a lone group's walls
     last (the all-pairs dict's order); the first holding both ends of a side names it. Any
-    half-plane left out keeps >= slack / 2 from the cell (:meth:`_Sites.unproven`), far beyond tol."""
+    half-plane left out keeps >= slack / 2 from the cell (:meth:`_Sites.unproven`), far beyond tol.
+    All cells at once: every vertex against its cell's half-planes (padded to the longest list)."""
     wscale = max(1.0, np.abs(ws).max())
-    ps, qs, labels = [np.zeros((0, 2))], [np.zeros((0, 2))], [np.zeros((0, 2), int)]
-    for i, poly in enumerate(cells):
-        if not len(poly):
-            continue
-        nxt = np.concatenate((poly[1:], poly[:1]))
-        other = np.full(len(poly), -1)
-        if sides[i]:
-            N = np.array([n for _, n, _ in sides[i]])
-            C = np.array([c for _, _, c in sides[i]])
-            scale = np.maximum(np.linalg.norm(N, axis=1), 1e-300) * wscale
-            F = N[:, :1] * poly[:, 0] + N[:, 1:] * poly[:, 1]                  # (half-plane, vertex)
-            on = np.abs(F - C[:, None]) <= (tol * scale)[:, None]
-            hit = on & np.concatenate((on[:, 1:], on[:, :1]), axis=1)
-            first = np.argmax(hit, axis=0)
-            other = np.where(hit[first, np.arange(len(poly))], np.array([o for o, _, _ in sides[i]])[first], -1)
-        d = nxt - poly
-        keep = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) >= 1e-12
-        ps.append(poly[keep])
-        qs.append(nxt[keep])
-        lab = np.full((int(keep.sum()), 2), i)
-        lab[:, 1] = other[keep]
-        labels.append(lab)
-    return np.stack([np.concatenate(ps), np.concatenate(qs)], axis=1), np.concatenate(labels).astype(int)
+    live = [i for i, poly in enumerate(cells) if len(poly)]
+    if not live:
+        return np.zeros((0, 2, 2)), np.zeros((0, 2), int)
+    nv = np.array([len(cells[i]) for i in live])
+    V = np.concatenate([np.asarray(cells[i], float).reshape(-1, 2) for i in live])
+    cell = np.repeat(np.arange(len(live)), nv)              # (position in live of) each vertex's cell
+    first_v = np.cumsum(nv) - nv
+    nxt = np.arange(len(V)) + 1
+    nxt[first_v + nv - 1] = first_v                          # the next vertex round its cell
+    other = np.full(len(V), -1)
+    ks = np.array([len(sides[i]) for i in live])
+    if ks.max() > 0:
+        flat = [sd for i in live for sd in sides[i]]
+        N = np.array([n for _, n, _ in flat], float).reshape(-1, 2)
+        C = np.array([c for _, _, c in flat], float)
+        O = np.array([o for o, _, _ in flat])
+        bound = tol * (np.maximum(np.linalg.norm(N, axis=1), 1e-300) * wscale)
+        slots = np.arange(ks.max())
+        valid = (slots < ks[:, None])[cell]                  # (vertex, slot): a half-plane of its cell
+        h = np.where(valid, (np.cumsum(ks) - ks)[cell, None] + slots, 0)
+        F = N[h, 0] * V[:, :1] + N[h, 1] * V[:, 1:]          # (vertex, slot)
+        on = (np.abs(F - C[h]) <= bound[h]) & valid
+        hit = on & on[nxt]
+        first = np.argmax(hit, axis=1)
+        at = np.arange(len(V))
+        other = np.where(hit[at, first], O[h[at, first]], -1)
+    Q = V[nxt]
+    d = Q - V
+    keep = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) >= 1e-12
+    labels = np.c_[np.asarray(live)[cell[keep]], other[keep]].astype(int)
+    return np.stack([V[keep], Q[keep]], axis=1), labels
 
 
 def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
@@ -473,16 +488,11 @@ def _merge_points(X: np.ndarray, tol: float):
         return np.zeros(0, int), []
     pairs = cKDTree(X).query_pairs(2.0 * tol, output_type="ndarray")
     pairs = pairs[np.hypot(X[pairs[:, 0], 0] - X[pairs[:, 1], 0], X[pairs[:, 0], 1] - X[pairs[:, 1], 1]) <= tol]
-    k, label = connected_components(coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
-                                               shape=(len(X), len(X))), directed=False)
+    first, label = np.unique(_first_of_group(len(X), pairs), return_inverse=True)  # groups by their first point
+    k = len(first)
     size = np.bincount(label, minlength=k)
     if np.all(np.bincount(label[pairs[:, 0]], minlength=k) == size * (size - 1) // 2):
-        first = np.full(k, len(X))
-        np.minimum.at(first, label, np.arange(len(X)))
-        order = np.argsort(first)                 # groups in the order of their first point
-        rank = np.empty(k, int)
-        rank[order] = np.arange(k)
-        return rank[label], [X[f].copy() for f in first[order]]
+        return label, [X[f].copy() for f in first]
     nodes: list[np.ndarray] = []
     grid: dict = {}
     of = np.empty(len(X), int)
@@ -496,17 +506,44 @@ def _merge_points(X: np.ndarray, tol: float):
     return of, nodes
 
 
+def _first_of_group(n: int, pairs) -> np.ndarray:
+    """The smallest index in the connected component of every point 0..n-1 of the graph with
+    the edges `pairs` (k, 2): the smallest label of the two ends spread along every edge, with
+    pointer jumping, until no edge changes a label."""
+    lab = np.arange(n)
+    a, b = pairs[:, 0], pairs[:, 1]
+    while len(a):
+        m = np.minimum(lab[a], lab[b])
+        new = lab.copy()
+        np.minimum.at(new, a, m)
+        np.minimum.at(new, b, m)
+        new = new[new]
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    return lab
+
+
+#: up to this many (segment, node) pairs :func:`_split_at_nodes` tests them all (no k-d tree)
+SPLIT_ALL_PAIRS = 1 << 15
+
+
 def _split_at_nodes(P, segs, flags, tol):
     """Split every segment (u, v) at the nodes P lying inside it (within tol of it, strictly
     between its ends; one pass: splitting adds no nodes). Such a node is within half the length
-    + tol of the segment's midpoint: a k-d tree query finds the candidates, tested as before."""
+    + tol of the segment's midpoint: a k-d tree query finds the candidates (in increasing node
+    order per segment), tested as before; on small graphs every (segment, node) pair is tested
+    (in the same order: the same nodes pass, as those outside the query's ball fail the test)."""
     if not segs:
         return [], []
-    S = np.asarray(segs)
+    S = _seg_array(segs)
     pu, d = P[S[:, 0]], P[S[:, 1]] - P[S[:, 0]]
-    near = cKDTree(P).query_ball_point(pu + 0.5 * d, 0.5 * np.hypot(d[:, 0], d[:, 1]) + 2.0 * tol)
-    seg = np.repeat(np.arange(len(S)), [len(c) for c in near])
-    cand = np.fromiter((w for c in near for w in c), int, len(seg))
+    if len(S) * len(P) <= SPLIT_ALL_PAIRS:
+        seg, cand = np.divmod(np.arange(len(S) * len(P)), len(P))
+    else:
+        near = cKDTree(P).query_ball_point(pu + 0.5 * d, 0.5 * np.hypot(d[:, 0], d[:, 1]) + 2.0 * tol)
+        seg = np.repeat(np.arange(len(S)), [len(c) for c in near])
+        cand = np.fromiter((w for c in near for w in c), int, len(seg))
     w = P[cand] - pu[seg]
     L2 = d[seg, 0] * d[seg, 0] + d[seg, 1] * d[seg, 1]
     t = (w[:, 0] * d[seg, 0] + w[:, 1] * d[seg, 1]) / L2
@@ -529,7 +566,7 @@ def _edge_feet(nodes, segs, x, reach: float, allowed=None) -> np.ndarray:
     mask) within `reach` [m] of x: (k, 2), nearest first."""
     if not segs or reach <= 0.0:
         return np.zeros((0, 2))
-    S = np.asarray(segs)
+    S = _seg_array(segs)
     N = np.asarray(nodes)
     p, d = N[S[:, 0]], N[S[:, 1]] - N[S[:, 0]]
     t = np.clip(np.einsum("ka,ka->k", x - p, d) / np.maximum(np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)
@@ -543,7 +580,7 @@ def _edge_feet(nodes, segs, x, reach: float, allowed=None) -> np.ndarray:
 
 
 def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: int = 16, tie: float = 1e-3,
-            extra=None):
+            extra=None, N=None):
     """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
     there, link x to the foot.
 
@@ -559,11 +596,13 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     cost weighs it; the graph search picks among them. Likewise when another segment is as near
     as the nearest, to `tie` [m], at a different place (feet more than `piece` apart: a target
     midway between two edges, as in a shelf), x is joined to all of them (otherwise the order of
-    the segments would decide). Returns the node index of x."""
+    the segments would decide). Returns the node index of x. N: ``np.array(nodes)`` when the
+    caller has it."""
     if not segs:
         raise ValueError("the Voronoi graph has no edges")
-    S = np.asarray(segs)
-    N = np.asarray(nodes)
+    S = _seg_array(segs)
+    if N is None or len(N) != len(nodes):
+        N = np.asarray(nodes)
     p, q = N[S[:, 0]], N[S[:, 1]]
     d = q - p
     t = np.clip(np.einsum("ka,ka->k", x - p, d) / np.maximum(np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)
@@ -579,12 +618,11 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     near = np.nonzero((dist <= dist[k] + tie) & (np.linalg.norm(feet - feet[k], axis=1) > piece))[0]
     near = np.r_[k, near]
     via = []  # the segments holding the `extra` points (x's foot on such a segment is that point)
-    for f in (np.zeros((0, 2)) if extra is None else np.asarray(extra, float).reshape(-1, 2)):
-        off = np.linalg.norm(p + np.clip(np.einsum("ka,ka->k", f - p, d) / np.maximum(
-            np.einsum("ka,ka->k", d, d), 1e-300), 0.0, 1.0)[:, None] * d - f, axis=1)
-        hold = [int(kk) for kk in np.nonzero(off <= 1e-7)[0] if np.linalg.norm(feet[kk] - f) <= 1e-6]
-        if hold and hold[0] not in near and hold[0] not in via:
-            via.append(hold[0])
+    taken = set(near.tolist())
+    for kk in _holders(p, d, feet, extra):
+        if kk >= 0 and kk not in taken:
+            via.append(kk)
+            taken.add(kk)
     free_k = free is not None and free(x, feet[k])
     if free is None or (len(near) == 1 and not via and free_k):
         foot = feet[k]
@@ -604,17 +642,63 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     if not cands:
         raise ValueError(f"no collision-free straight connection from {np.round(x, 3).tolist()} to the Voronoi graph")
     xi = len(nodes)
-    nodes.append(np.asarray(x, float))
-    drop = set(cands)
-    out = [sg for i, sg in enumerate(segs) if i not in drop]
-    for kk in cands:
+    x = np.asarray(x, float)
+    nodes.append(x)
+    out, at = [], 0
+    for kk in sorted(set(cands)):  # segs without the joined ones, in order
+        out += segs[at:kk]
+        at = kk + 1
+    out += segs[at:]
+    # each connector x -> foot split into pieces <= `piece` (:func:`_chain`'s nodes, computed at once)
+    ends = feet[cands]
+    n, inter = _chain_points(x, ends, piece)
+    at = 0
+    for kk, foot, nk in zip(cands, ends, n.tolist()):
         u, v = segs[kk]
         f = len(nodes)
-        nodes.append(feet[kk])
+        nodes.append(foot)
         out += [(u, f), (f, v)]
-        _chain(nodes, out, xi, f, piece)
+        nodes.extend(inter[at:at + nk - 1])
+        at += nk - 1
+        chain = [xi, *range(f + 1, f + nk), f]
+        out += list(zip(chain[:-1], chain[1:]))
     segs[:] = out
     return xi
+
+
+def _holders(p, d, feet, extra, box: float = 1e-6) -> list:
+    """For every point f of `extra` (in order): the first segment (p, p + d) that holds f, within
+    1e-7 (``np.linalg.norm(p + clip(((f - p) . d) / max(d . d, 1e-300), 0, 1) d - f)``), and on
+    which x's foot (`feet`) is f, within 1e-6; -1 if there is none. That test runs on the
+    (point, segment) pairs whose segment's bounding box, grown by `box` (far above the 1e-7),
+    holds the point: the others are farther than 1e-7 from the segment."""
+    E = np.zeros((0, 2)) if extra is None else np.asarray(extra, float).reshape(-1, 2)
+    out = [-1] * len(E)
+    if not (len(E) and len(p)):
+        return out
+    q = p + d
+    lo, hi = np.minimum(p, q) - box, np.maximum(p, q) + box
+    ex, ey = E[:, :1], E[:, 1:]
+    # (point, segment) pairs in the grown boxes, by point, then by segment
+    r, kk = np.nonzero((ex >= lo[:, 0]) & (ex <= hi[:, 0]) & (ey >= lo[:, 1]) & (ey <= hi[:, 1]))
+    if not len(r):
+        return out
+    f, pk, dk = E[r], p[kk], d[kk]
+    t = np.clip(np.einsum("ka,ka->k", f - pk, dk) / np.maximum(np.einsum("ka,ka->k", dk, dk), 1e-300), 0.0, 1.0)
+    ok = (np.linalg.norm(pk + t[:, None] * dk - f, axis=1) <= 1e-7) & (np.linalg.norm(feet[kk] - f, axis=1) <= 1e-6)
+    for ri, ki in zip(r[ok][::-1].tolist(), kk[ok][::-1].tolist()):  # the first segment of each point wins
+        out[ri] = ki
+    return out
+
+
+def _chain_points(x, ends, piece: float):
+    """(n, interior points): the straight segments x -> ends[i] split into n[i] pieces <= `piece`,
+    and their n[i] - 1 interior points, segment after segment (:func:`_chain`'s arithmetic)."""
+    D = ends - x
+    n = np.maximum(1, np.ceil(np.linalg.norm(D, axis=1) / piece).astype(int))
+    rep = np.repeat(np.arange(len(n)), n - 1)
+    j = np.arange(len(rep)) - np.repeat(np.cumsum(n - 1) - (n - 1), n - 1) + 1   # 1 .. n[i] - 1
+    return n, x + (j / n[rep])[:, None] * D[rep]
 
 
 def _first_free(free, x, feet, pool, limit: int) -> list:
@@ -646,26 +730,21 @@ def _split(nodes, segs, piece, flags=None):
     `flags` (one per segment) also returns the flag of every piece."""
     if not segs:
         return (segs, np.zeros(0, bool)) if flags is not None else segs
-    S = np.asarray(segs)
+    S = _seg_array(segs)
     N = np.asarray(nodes)
     p, q = N[S[:, 0]], N[S[:, 1]]
     k = np.maximum(1, np.ceil(np.linalg.norm(q - p, axis=1) / piece).astype(int))
-    out = []
-    base = len(nodes)
-    new = []
-    for e in range(len(S)):
-        ke = k[e]
-        if ke == 1:
-            out.append((int(S[e, 0]), int(S[e, 1])))
-            continue
-        t = np.arange(1, ke)[:, None] / ke
-        new.append(p[e] + t * (q[e] - p[e]))
-        ids = list(range(base, base + ke - 1))
-        base += ke - 1
-        chain = [int(S[e, 0])] + ids + [int(S[e, 1])]
-        out += list(zip(chain[:-1], chain[1:]))
-    if new:
-        nodes.extend(np.vstack(new))
+    # interior points j / k_e of every segment e, segment after segment (new nodes from len(nodes) on)
+    e = np.repeat(np.arange(len(S)), k - 1)
+    first = np.cumsum(k) - k                                # each segment's first piece
+    j = np.arange(len(e)) - np.repeat(np.cumsum(k - 1) - (k - 1), k - 1) + 1
+    ids = len(nodes) + np.arange(len(e))
+    a, b = np.empty(int(k.sum()), int), np.empty(int(k.sum()), int)
+    a[first], b[first + k - 1] = S[:, 0], S[:, 1]
+    a[first[e] + j], b[first[e] + j - 1] = ids, ids
+    if len(e):
+        nodes.extend(p[e] + (j / k[e])[:, None] * (q[e] - p[e]))
+    out = list(zip(a.tolist(), b.tolist()))
     return (out, np.repeat(np.asarray(flags, bool), k)) if flags is not None else out
 
 
@@ -747,55 +826,84 @@ def _connector_check(cost: PathCost, step: float = 0.02):
     return free
 
 
+def _search_graph(diagram: VoronoiDiagram, piece: float) -> tuple:
+    """(nodes, pieces, their inner flags, interior mask, unsplit edges, node array, inner
+    pieces): :class:`PathSearch`'s graph of a diagram (workspace border included) before any
+    attachment. The pieces are the segments split into pieces <= `piece`; interior: a piece
+    that start and goal may join (not on the border, not inner); unsplit edges: (nodes,
+    segments, Voronoi edge mask), the edges near start and goal are looked up on
+    (:func:`_edge_feet`); node array: ``np.array(nodes)``; inner pieces: the set of the inner
+    ones. Shared read-only: the searches copy the node and piece lists before attaching."""
+    nodes, segs, inner = _graph(diagram, True)
+    segs = list(segs)
+    if not segs:
+        raise ValueError("no path: start and goal are not connected in the Voronoi graph")
+    ws = diagram.workspace
+    P0 = np.array(nodes)
+    su, sv = _seg_array(segs).T
+    edge_ok = ~_on_border(P0, su, sv, ws) & ~inner
+    edges = (P0, list(segs), edge_ok)  # the unsplit Voronoi edges (the goal's `extra`)
+    segs, inner = _split(nodes, segs, piece, inner)
+    su, sv = _seg_array(segs).T
+    P = np.array(nodes)
+    # start and goal join Voronoi edges: not the border, not a side between two members
+    interior = ~_on_border(P, su, sv, ws) & ~inner
+    return nodes, segs, inner, interior, edges, P, frozenset(sg for sg, fl in zip(segs, inner) if fl)
+
+
+def _grown(nodes, P) -> np.ndarray:
+    """``np.array(nodes)`` from P, the array of its first len(P) nodes (nodes only grow)."""
+    if len(nodes) == len(P):
+        return P
+    return np.concatenate([P, np.array(nodes[len(P):], float).reshape(-1, 2)])
+
+
 class PathSearch:
     """Body-aware shortest paths (:func:`shortest_path` with a cost) from one start on one diagram
     to any number of goals: the graph, its pieces, the start's attachment and the clearance of
     every piece are made once, each goal adds its own attachment and the two Dijkstra searches.
     ``PathSearch(d, start, cost).to(goal)`` is ``shortest_path(d, start, goal, cost)`` (the same
     operations on the same numbers). Raises ValueError as shortest_path does (no edges, no free
-    connector from the start)."""
+    connector from the start).
 
-    def __init__(self, diagram: VoronoiDiagram, start, cost: PathCost):
+    graphs: a dict shared by the searches on one diagram (plan()'s route attempts): the graph and
+    its pieces, which depend on the diagram and ``cost.piece`` only, are made once
+    (:func:`_search_graph`) and kept there by piece length."""
+
+    def __init__(self, diagram: VoronoiDiagram, start, cost: PathCost, graphs: dict | None = None):
         self.diagram, self.cost = diagram, cost
         self.start = np.asarray(start, float)
         if not diagram.groups:  # no obstacle: the straight segment
             return
         ws = diagram.workspace
-        nodes, segs, inner = _graph(diagram, True)
-        segs = list(segs)
-        if not segs:
-            raise ValueError("no path: start and goal are not connected in the Voronoi graph")
-        P0 = np.array(nodes)
-        su, sv = np.array(segs).T
-        edge_ok = ~_on_border(P0, su, sv, ws) & ~inner
-        self._edges = (P0, list(segs), edge_ok)  # the unsplit Voronoi edges (the goal's `extra`)
-        extra_s = _edge_feet(nodes, segs, self.start, cost.attach_reach, edge_ok)
-        segs, inner = _split(nodes, segs, cost.piece, inner)
-        P0 = np.array(nodes)
-        su, sv = np.array(segs).T
-        # start and goal join Voronoi edges: not the border, not a side between two members
-        interior = ~_on_border(P0, su, sv, ws) & ~inner
+        g = None if graphs is None else graphs.get(cost.piece)
+        if g is None:
+            g = _search_graph(diagram, cost.piece)
+            if graphs is not None:
+                graphs[cost.piece] = g
+        nodes, segs, inner, interior, self._edges, P, inner_set = list(g[0]), list(g[1]), *g[2:]
+        P0, segs0, edge_ok = self._edges
+        extra_s = _edge_feet(P0, segs0, self.start, cost.attach_reach, edge_ok)
         self.free = _connector_check(cost)
         n_before = len(segs)
-        inner_set = {sg for sg, fl in zip(segs, inner) if fl}
         self.s = _attach(nodes, segs, self.start, interior if interior.any() else None, self.free, cost.piece,
-                         extra=extra_s)
+                         extra=extra_s, N=P)
+        P = _grown(nodes, P)
+        S = _seg_array(segs)
         if len(segs) == n_before + 2:
             interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
         else:  # joined at several segments: the masks of the new list
-            su, sv = np.array(segs).T
-            interior = ~_on_border(np.array(nodes), su, sv, ws) & ~np.array([sg in inner_set for sg in segs])
-        self.nodes, self.segs, self.interior = nodes, segs, interior
-        S = np.array(segs)
-        P = np.array(nodes)
+            interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~np.fromiter((sg in inner_set for sg in segs), bool,
+                                                                            len(segs))
+        self.nodes, self.segs, self.interior, self._P = nodes, segs, interior, P
         clear = np.asarray(cost.clearance(0.5 * (P[S[:, 0]] + P[S[:, 1]])))
         self._clear = dict(zip(segs, clear.tolist()))  # a piece's clearance (midpoint: its two nodes)
 
     def _clearance(self, P, S, segs):
         """cost.clearance at the pieces' midpoints; the start graph's pieces from the table."""
-        known = np.array([sg in self._clear for sg in segs], bool)
-        out = np.empty(len(segs))
-        out[known] = [self._clear[sg] for sg, k in zip(segs, known) if k]
+        table = self._clear
+        known = np.fromiter((sg in table for sg in segs), bool, len(segs))
+        out = np.fromiter((table.get(sg, 0.0) for sg in segs), float, len(segs))
         if not known.all():
             new = S[~known]
             out[~known] = np.asarray(self.cost.clearance(0.5 * (P[new[:, 0]] + P[new[:, 1]])))
@@ -810,12 +918,12 @@ class PathSearch:
         extra_g = _edge_feet(P0, segs0, goal, cost.attach_reach, edge_ok)
         nodes, segs, s = list(self.nodes), list(self.segs), self.s
         g = _attach(nodes, segs, goal, self.interior if self.interior.any() else None, self.free, cost.piece,
-                    extra=extra_g)
+                    extra=extra_g, N=self._P)
         if len(d.groups or ()) == 1:  # lone site: the straight segment is a candidate too
             _chain(nodes, segs, s, g, cost.piece)
         n = len(nodes)
-        P = np.array(nodes)
-        S = np.array(segs)
+        P = _grown(nodes, self._P)
+        S = _seg_array(segs)
         u, v = np.r_[S[:, 0], S[:, 1]], np.r_[S[:, 1], S[:, 0]]
         w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
         G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
@@ -852,20 +960,22 @@ def _dijkstra_path(P, u, v, w, s: int, g: int, diagram, used_border: bool):
     return GlobalPath(pts, length, diagram, used_border)
 
 
-def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = None) -> GlobalPath:
+def shortest_path(diagram: VoronoiDiagram, start, goal, cost: PathCost | None = None,
+                  graphs: dict | None = None) -> GlobalPath:
     """Shortest path on the cell-boundary graph from start to goal.
 
     With ``cost`` (:class:`PathCost`), segments are first split into pieces no longer than
     ``cost.piece`` [m], the workspace-border segments are part of the graph, start and goal are
     attached to their nearest Voronoi (non-border) segment, and the weights are body-aware
-    (:class:`PathSearch`, which also serves several goals from one start).
+    (:class:`PathSearch`, which also serves several goals from one start; `graphs`: its cache
+    of the graph, shared by searches on one diagram).
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     if not diagram.groups:  # no obstacle: the straight segment
         pts = np.array([start, goal])
         return GlobalPath(pts, float(np.linalg.norm(goal - start)), diagram, False)
     if cost is not None:
-        return PathSearch(diagram, start, cost).to(goal)
+        return PathSearch(diagram, start, cost, graphs).to(goal)
     for include_border in (False, True):
         nodes, segs, _ = _graph(diagram, include_border)
         segs = list(segs)
