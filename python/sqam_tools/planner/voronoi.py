@@ -897,13 +897,20 @@ class PathSearch:
                                                                             len(segs))
         self.nodes, self.segs, self.interior, self._P = nodes, segs, interior, P
         clear = np.asarray(cost.clearance(0.5 * (P[S[:, 0]] + P[S[:, 1]])))
-        self._clear = dict(zip(segs, clear.tolist()))  # a piece's clearance (midpoint: its two nodes)
+        # a piece's clearance (midpoint: its two nodes), looked up by its key u n + v (sorted)
+        key = S[:, 0] * len(nodes) + S[:, 1]
+        order = np.argsort(key, kind="stable")
+        self._keys, self._vals = key[order], clear[order]
 
     def _clearance(self, P, S, segs):
-        """cost.clearance at the pieces' midpoints; the start graph's pieces from the table."""
-        table = self._clear
-        known = np.fromiter((sg in table for sg in segs), bool, len(segs))
-        out = np.fromiter((table.get(sg, 0.0) for sg in segs), float, len(segs))
+        """cost.clearance at the pieces' midpoints; the start graph's pieces (both nodes among its
+        own, the same key) from its table."""
+        n = len(self.nodes)
+        old = (S[:, 0] < n) & (S[:, 1] < n)
+        key = np.where(old, S[:, 0] * n + S[:, 1], -1)
+        at = np.minimum(np.searchsorted(self._keys, key), len(self._keys) - 1)
+        known = old & (self._keys[at] == key)
+        out = np.where(known, self._vals[at], 0.0)
         if not known.all():
             new = S[~known]
             out[~known] = np.asarray(self.cost.clearance(0.5 * (P[new[:, 0]] + P[new[:, 1]])))
