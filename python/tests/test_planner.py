@@ -778,3 +778,35 @@ def test_planner_fast_kernels_match_the_per_point_code(plans):
         Pz = g.sq_poses_many(z)
         assert np.array_equal(g.eef_many(z), np.c_[Pz[:, 7, :2, 2] + 0.5 * g.lengths[1] * Pz[:, 7, :2, 0],
                                                   z[:, 2] + z[:, 3] + z[:, 4]])
+
+
+def test_path_search_interior_mask_matches_its_segments():
+    """PathSearch's `interior` mask (the pieces the goal may join: not on the workspace border,
+    not inner) is the mask of its own segment list after the start joined the graph, for starts
+    that join one segment (the split pops it from the middle of the list) and several."""
+    import importlib
+
+    P = importlib.import_module("sqam_tools.planner.plan")
+    V = importlib.import_module("sqam_tools.planner.voronoi")
+    p = plan("pillars", compute_metrics=False)
+    d, cfg = p.path.diagram, st.AerialManipulator(str(p.scenario.robot)).config
+    rng = np.random.default_rng(5)
+    ws = d.workspace
+    single = 0
+    for opts in ({}, {"attach_reach": 0.0}):
+        cost = P.body_path_cost(cfg, p.obstacle_shapes, p.obstacle_poses, **opts)
+        g = V._search_graph(d, cost.piece)
+        n_pieces = len(g[1])
+        inner_set = g[6]
+        for _ in range(40):
+            x = rng.uniform([ws[0], ws[2]], [ws[1], ws[3]])  # workspace [xmin, xmax, ymin, ymax]
+            try:
+                ps = V.PathSearch(d, x, cost, graphs={cost.piece: g})
+            except ValueError:
+                continue  # inside an obstacle / no free connector
+            single += len(ps.segs) == n_pieces + 2
+            Pn = np.asarray(ps.nodes)
+            S = np.array(ps.segs)
+            want = ~V._on_border(Pn, S[:, 0], S[:, 1], ws) & ~np.array([sg in inner_set for sg in ps.segs])
+            assert np.array_equal(ps.interior, want)
+    assert single > 0  # the one-segment join was exercised

@@ -885,16 +885,12 @@ class PathSearch:
         P0, segs0, edge_ok = self._edges
         extra_s = _edge_feet(P0, segs0, self.start, cost.attach_reach, edge_ok)
         self.free = _connector_check(cost)
-        n_before = len(segs)
         self.s = _attach(nodes, segs, self.start, interior if interior.any() else None, self.free, cost.piece,
                          extra=extra_s, N=P)
         P = _grown(nodes, P)
         S = _seg_array(segs)
-        if len(segs) == n_before + 2:
-            interior = np.r_[interior, np.ones(len(segs) - len(interior), bool)]
-        else:  # joined at several segments: the masks of the new list
-            interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~np.fromiter((sg in inner_set for sg in segs), bool,
-                                                                            len(segs))
+        # the masks of the new list (a one-segment join pops that segment from the middle of it)
+        interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~np.fromiter((sg in inner_set for sg in segs), bool, len(segs))
         self.nodes, self.segs, self.interior, self._P = nodes, segs, interior, P
         clear = np.asarray(cost.clearance(0.5 * (P[S[:, 0]] + P[S[:, 1]])))
         # a piece's clearance (midpoint: its two nodes), looked up by its key u n + v (sorted)
