@@ -51,6 +51,16 @@ ValidationError FlightInterface::set_settings(const FlightInterfaceSettings& set
   return {};
 }
 
+namespace {
+// An obstacle's world pose from NED to ENU; the obstacle's own frame is kept: R = T R_ned.
+Pose3 ned_enu_pose(const Pose3& ned) noexcept {
+  Pose3 p = ned;
+  p.t = ned_enu(ned.t);
+  for (int c = 0; c < 3; ++c) p.R.col(c) = ned_enu(ned.R.col(c));
+  return p;
+}
+}  // namespace
+
 ValidationError FlightInterface::set_obstacles(const Obstacle* obstacles, int count) noexcept {
   if (!ready_) return {Error::InvalidParameter, "flight interface (init() first)", -1, 0.0};
   if (count < 0 || count > kMaxObstacles) return {Error::InvalidDimension, "obstacles", -1, double(count)};
@@ -58,12 +68,21 @@ ValidationError FlightInterface::set_obstacles(const Obstacle* obstacles, int co
   Obstacle conv[kMaxObstacles];
   for (int j = 0; j < count; ++j) {
     conv[j] = obstacles[j];
-    if (set_.frame == FrameConvention::FrdNed) {  // the obstacle's own frame is kept: R = T R_ned
-      conv[j].pose.t = ned_enu(obstacles[j].pose.t);
-      for (int c = 0; c < 3; ++c) conv[j].pose.R.col(c) = ned_enu(obstacles[j].pose.R.col(c));
-    }
+    if (set_.frame == FrameConvention::FrdNed) conv[j].pose = ned_enu_pose(obstacles[j].pose);
   }
   return ctrl_.set_obstacles(conv, count);
+}
+
+ValidationError FlightInterface::set_scene(const ObstacleScene& scene, Pose3* model_poses) noexcept {
+  if (!ready_) return {Error::InvalidParameter, "flight interface (init() first)", -1, 0.0};
+  if (set_.frame != FrameConvention::FrdNed) return ctrl_.set_scene(scene);
+  if (scene.count < 0 || scene.count > kMaxSceneObstacles) return {Error::InvalidDimension, "scene.count", -1, double(scene.count)};
+  if (scene.count > 0 && (model_poses == nullptr || scene.poses == nullptr))
+    return {Error::InvalidDimension, scene.poses == nullptr ? "scene.poses" : "model_poses", -1, double(scene.count)};
+  for (int j = 0; j < scene.count; ++j) model_poses[j] = ned_enu_pose(scene.poses[j]);
+  ObstacleScene conv = scene;
+  conv.poses = model_poses;
+  return ctrl_.set_scene(conv);
 }
 
 void FlightInterface::world_vec(const Vec3& in, Vec3& out) const noexcept {

@@ -10,6 +10,8 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "alloc_counter.hpp"
 #include "test_support.hpp"
@@ -152,6 +154,57 @@ TEST_CASE("FRD/NED and FLU/ENU inputs give the same model input and command; the
     }
   }
   CHECK(compared > cases / 2);
+}
+
+TEST_CASE("a scene in NED: set_scene converts the poses into the caller's array; the same commands as in ENU") {
+  auto enu = make(FrameConvention::FluEnu), ned = make(FrameConvention::FrdNed);
+  // 60 SQs (beyond kMaxObstacles): a ring of crates 0.7-1.6 m round the states of random_state
+  // and a far field; their NED twins by the independent kT (the obstacles' own frames kept)
+  const int n = 60;
+  std::vector<Superquadric3> shapes(n);
+  std::vector<Pose3> poses(n), poses_ned(n), model_poses(n);
+  std::vector<SceneBound> be(n), bn(n);
+  for (int j = 0; j < n; ++j) {
+    REQUIRE(shapes[size_t(j)].init(Vec3(uniform(0.1, 0.3), uniform(0.1, 0.3), uniform(0.2, 0.6)), uniform(0.1, 1.0),
+                                   uniform(0.1, 1.0)).ok());
+    const double r = j < 30 ? uniform(2.7, 3.6) : uniform(8.0, 30.0), w = uniform(-kPi, kPi);
+    poses[size_t(j)].R = rotation_zyx(Vec3(uniform(-0.3, 0.3), uniform(-0.3, 0.3), uniform(-3.0, 3.0)));
+    poses[size_t(j)].t = Vec3(r * std::cos(w), r * std::sin(w), uniform(0.3, 2.0));
+    poses_ned[size_t(j)].R = kT * poses[size_t(j)].R;
+    poses_ned[size_t(j)].t = kT * poses[size_t(j)].t;
+  }
+  const ObstacleScene se{shapes.data(), poses.data(), be.data(), n}, sn{shapes.data(), poses_ned.data(), bn.data(), n};
+  const ValidationError missing = ned->set_scene(sn);
+  CHECK(missing.code == Error::InvalidDimension);
+  CHECK(std::string(missing.field) == "model_poses");
+  REQUIRE(enu->set_scene(se).ok());
+  REQUIRE(ned->set_scene(sn, model_poses.data()).ok());
+  for (int j = 0; j < n; ++j) {
+    CHECK((model_poses[size_t(j)].t - poses[size_t(j)].t).norm() <= 1e-15);
+    CHECK((model_poses[size_t(j)].R - poses[size_t(j)].R).norm() <= 1e-15);
+  }
+  const int cases = std::max(30, sqam_test::g_cases / 20);
+  int compared = 0;
+  for (int c = 0; c < cases; ++c) {
+    const TwinState s = random_state(0);
+    REQUIRE(enu->reset(s.enu) == FlightStatus::Ok);
+    REQUIRE(ned->reset(s.ned) == FlightStatus::Ok);
+    TwinState s1 = s;
+    s1.enu.timestamp_us = s1.ned.timestamp_us = kDtUs;
+    const Vec3 p_t = s.enu.position + Vec3(0.1, -0.1, 0.05);
+    ActuatorCommand a, b;
+    const FlightStatus fa = enu->step(s1.enu, hover_setpoint(p_t, 0.4, kDtUs, false), kDtUs, a);
+    const FlightStatus fb = ned->step(s1.ned, hover_setpoint(p_t, 0.4, kDtUs, true), kDtUs, b);
+    INFO("case ", c, " ", to_string(fa), " ", to_string(fb));
+    REQUIRE(fa == fb);
+    const ControlInfo &ia = enu->last_output().info, &ib = ned->last_output().info;
+    CHECK(ia.scene_candidates == ib.scene_candidates);
+    if (fa == FlightStatus::Ok || fa == FlightStatus::Degraded) {
+      CHECK((a.thrust - b.thrust).cwiseAbs().maxCoeff() <= 1e-6);  // as the set_obstacles case above
+      compared += ia.scene_candidates > 0;
+    }
+  }
+  CHECK(compared > cases / 3);  // the ring is within the selection's reach on most states
 }
 
 TEST_CASE("setpoint body rates and accelerations become the Euler rates and accelerations") {

@@ -34,7 +34,7 @@
 ///   ones latch Failsafe (safe thrusts only) until reset().
 ///
 /// step() is noexcept, allocation-free and bounded like Controller::step; init / set_settings /
-/// set_obstacles are setup calls that validate.
+/// set_obstacles / set_scene are setup calls that validate.
 #include <sqam/controller.hpp>
 
 #include <cstdint>
@@ -163,6 +163,12 @@ class FlightInterface {
                        const FlightInterfaceSettings& settings = {}) noexcept;
   /// Obstacles in the interface's world frame (converted once here).
   ValidationError set_obstacles(const Obstacle* obstacles, int count) noexcept;
+  /// A scene beyond kMaxObstacles SQs (Controller::set_scene, docs/controller.md "Scenes"), its
+  /// poses in the interface's world frame. FluEnu: the controller reads scene.poses itself.
+  /// FrdNed: the poses are converted once, here, into `model_poses` (caller-owned, scene.count
+  /// entries, outliving the scene's use like the scene's arrays), which the controller reads;
+  /// without it under FrdNed: InvalidDimension "model_poses". Nothing is copied into the interface.
+  ValidationError set_scene(const ObstacleScene& scene, Pose3* model_poses = nullptr) noexcept;
   /// Replace the interface settings (validated; nothing changes on error).
   ValidationError set_settings(const FlightInterfaceSettings& settings) noexcept;
   /// Replace the safety settings (Controller::set_safety).
