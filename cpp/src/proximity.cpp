@@ -183,6 +183,26 @@ Eigen::Matrix<double, n, 1> capped_step(const Eigen::Matrix<double, n, n>& H, co
   return g * (-cap / gn);  // not reached for finite input; steepest descent of length cap
 }
 
+/// A fixed unit direction off every coordinate plane (and off the diagonals).
+template <int D>
+Eigen::Matrix<double, D, 1> off_axis() noexcept {
+  if constexpr (D == 2) return Vec2(0.6, -0.8);
+  else return Vec3(0.48, -0.6, 0.64);
+}
+
+/// Below this many Newton iterations a solve is a truncated tracking step (the controller's warm
+/// proxy takes 1): no certificate fallback is run for it.
+constexpr int kMinFallbackBudget = 4;
+/// Newton steps on the scale of B in the critical proxy's fallback (proxy_by_scaling).
+constexpr int kScaleSteps = 10;
+constexpr double kScaleMargin = 1e-3;
+/// The critical proxy is Solved when B scaled to the proxy's level (N_B = e^(c h), c = eps1/2)
+/// and B scaled to the certified lower bound differ by at most kProxyTolerance *
+/// certificate_tolerance * L on B's largest semi-axis: (ln N - ln N_lower) N a_max. Near contact
+/// the scale search's closest points certify d(s) > 0 only down to d ~ 1e-9 L at kinked shapes,
+/// hence the factor (1e-8 L by default).
+constexpr double kProxyTolerance = 10.0;
+
 template <class SQ>
 bool finite_pose(const typename SQ::Pose& p) noexcept {
   return all_finite(p.R) && all_finite(p.t);
@@ -491,12 +511,252 @@ SQAM_NOINLINE int cold_starts(const SQ& a, const SQ& b, const typename Types<SQ>
   return n_starts;
 }
 
+// ----------------------------------------------------------------------------- certificates
+/// Support-function view of the pair (world frame): for a unit n (from A towards B),
+///   phi(n) = min_{y in B} n.y - max_{x in A} n.x = n.(t_B - t_A) - h_A(R_A^T n) - h_B(-R_B^T n)
+/// is a lower bound on the distance for every n, equal to it at the optimal normal (convex
+/// bodies, disjoint); h_A, h_B are the closed-form support functions (Superquadric*::support).
+template <class SQ>
+struct PairSupport {
+  using Vec = typename Types<SQ>::Vec;
+  const SQ& a;
+  const typename SQ::Pose& pa;
+  const SQ& b;
+  const typename SQ::Pose& pb;
+  double lower_bound(const Vec& n) const noexcept {
+    return n.dot(pb.t - pa.t) - a.support(Vec(pa.R.transpose() * n)) - b.support(Vec(-(pb.R.transpose() * n)));
+  }
+  /// Support points: xa maximizes v.x over A, xb minimizes v.y over B (world frame).
+  void points(const Vec& v, Vec& xa, Vec& xb) const noexcept {
+    Vec la, lb;
+    a.support(Vec(pa.R.transpose() * v), &la);
+    b.support(Vec(-(pb.R.transpose() * v)), &lb);
+    xa = pa.R * la + pa.t;
+    xb = pb.R * lb + pb.t;
+  }
+};
+
+/// GJK on the Minkowski difference C = B - A (Gilbert-Johnson-Keerthi), with the closest point of
+/// each simplex found by enumerating its faces. Used as the fallback of closest_points where the
+/// Newton iteration cannot converge: at the edges and vertices of eps = 2 shapes (and their
+/// near-2 neighbours) the gauge is not differentiable, while GJK needs only support points.
+/// Stops when the duality gap |v| - phi(v/|v|) is below `tol` [m].
+template <int D>
+struct GjkResult {
+  using Vec = Eigen::Matrix<double, D, 1>;
+  Vec xa = Vec::Zero(), xb = Vec::Zero();  // witnesses (convex combinations of support points)
+  double upper = 0.0;                      // |xb - xa| [m]
+  double lower = -std::numeric_limits<double>::infinity();  // best support-function bound [m]
+  Vec lower_dir = Vec::Zero();                              // the unit n of that bound
+  bool intersecting = false;               // the origin is in C (to rounding)
+  bool converged = false;
+  int iterations = 0;
+};
+
+template <int D>
+struct Simplex {
+  using Vec = Eigen::Matrix<double, D, 1>;
+  Vec z[D + 1], xa[D + 1], xb[D + 1];
+  int n = 0;
+  /// Replace the simplex by the face holding its point closest to the origin; v receives it.
+  /// Returns false if no face has a valid projection (not reached for finite input).
+  bool reduce(Vec& v, double* lam_out) noexcept {
+    double best = std::numeric_limits<double>::infinity();
+    int best_mask = 0;
+    double best_lam[D + 1] = {};
+    for (int mask = 1; mask < (1 << n); ++mask) {
+      int idx[D + 1], k = 0;
+      for (int i = 0; i < n; ++i)
+        if (mask & (1 << i)) idx[k++] = i;
+      double lam[D + 1] = {};
+      Vec cand;
+      if (k == 1) {
+        cand = z[idx[0]];
+        lam[0] = 1.0;
+      } else {
+        // min |z0 + E mu| over the affine hull: (E^T E) mu = -E^T z0, lambda_0 = 1 - sum mu
+        Eigen::Matrix<double, D, D> E = Eigen::Matrix<double, D, D>::Zero();
+        for (int j = 1; j < k; ++j) E.col(j - 1) = z[idx[j]] - z[idx[0]];
+        Eigen::Matrix<double, D, D> M = Eigen::Matrix<double, D, D>::Identity();
+        const int m = k - 1;
+        M.topLeftCorner(m, m) = E.leftCols(m).transpose() * E.leftCols(m);
+        const double det = M.determinant();
+        double scale = 1.0;
+        for (int j = 0; j < m; ++j) scale *= M(j, j);
+        if (!(det > 1e-13 * scale)) continue;  // degenerate face: its lower faces cover it
+        Eigen::Matrix<double, D, 1> rhs = Eigen::Matrix<double, D, 1>::Zero();
+        rhs.head(m) = -(E.leftCols(m).transpose() * z[idx[0]]);
+        const Eigen::Matrix<double, D, 1> mu = M.inverse() * rhs;
+        double sum = 0.0;
+        bool inside = true;
+        for (int j = 0; j < m; ++j) {
+          lam[j + 1] = mu[j];
+          sum += mu[j];
+          inside = inside && mu[j] > 0.0;
+        }
+        lam[0] = 1.0 - sum;
+        if (!inside || !(lam[0] > 0.0)) continue;
+        cand = z[idx[0]] + E.leftCols(m) * mu.head(m);
+        if (k == D + 1) cand.setZero();  // a full simplex with the origin inside
+      }
+      const double nn = cand.squaredNorm();
+      if (nn < best) {
+        best = nn;
+        best_mask = mask;
+        v = cand;
+        for (int j = 0; j < k; ++j) best_lam[j] = lam[j];
+      }
+    }
+    if (best_mask == 0) return false;
+    int k = 0;
+    for (int i = 0; i < n; ++i)
+      if (best_mask & (1 << i)) {
+        z[k] = z[i];
+        xa[k] = xa[i];
+        xb[k] = xb[i];
+        lam_out[k] = best_lam[k];
+        ++k;
+      }
+    n = k;
+    return true;
+  }
+};
+
+template <class SQ>
+GjkResult<SQ::Dim> gjk(const PairSupport<SQ>& ps, typename Types<SQ>::Vec v, double tol, int max_iterations) noexcept {
+  constexpr int D = SQ::Dim;
+  using Vec = typename Types<SQ>::Vec;
+  GjkResult<D> out;
+  Simplex<D> S;
+  double lam[D + 1] = {1.0};
+  if (!(v.squaredNorm() > 0.0)) v = Vec::Unit(0);
+  double best_upper = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < max_iterations; ++it) {
+    out.iterations = it + 1;
+    const double vn = v.norm();
+    Vec xa, xb;
+    ps.points(v, xa, xb);  // minimizes v.(y - x) over C
+    const Vec w = xb - xa;
+    const double lb = v.dot(w) / vn;
+    if (lb > out.lower) {
+      out.lower = lb;
+      out.lower_dir = v / vn;
+    }
+    if (S.n > 0 && vn - out.lower <= tol) {
+      out.converged = true;
+      break;
+    }
+    bool repeated = false;
+    for (int i = 0; i < S.n; ++i) repeated = repeated || (S.z[i] - w).squaredNorm() <= 1e-30 * w.squaredNorm();
+    if (repeated) break;  // no new support point: v is optimal to rounding
+    S.z[S.n] = w;
+    S.xa[S.n] = xa;
+    S.xb[S.n] = xb;
+    ++S.n;
+    Vec vnew = v;
+    if (!S.reduce(vnew, lam)) break;
+    const double un = vnew.norm();
+    v = vnew;
+    if (!(un < best_upper)) break;  // no strict progress: rounding level reached
+    best_upper = un;
+    if (S.n == D + 1 || un <= 1e-14 * (S.z[0].norm() + 1e-300)) {
+      out.intersecting = true;
+      break;
+    }
+  }
+  out.xa.setZero();
+  out.xb.setZero();
+  for (int i = 0; i < S.n; ++i) {
+    out.xa += lam[i] * S.xa[i];
+    out.xb += lam[i] * S.xb[i];
+  }
+  out.upper = (out.xb - out.xa).norm();
+  return out;
+}
+
 // ----------------------------------------------------------------------------- critical proxy
+template <class SQ>
+ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                                 const typename SQ::Pose& pb,
+                                                 const ProximityWarmStart<SQ::Dim>* warm,
+                                                 const ProximitySettings& st) noexcept;
+
+/// b scaled about its centre by s (same exponents).
+inline bool scaled(const Superquadric2& b, double s, Superquadric2& out) noexcept {
+  return out.init(s * b.a(), b.eps()).ok();
+}
+inline bool scaled(const Superquadric3& b, double s, Superquadric3& out) noexcept {
+  return out.init(s * b.a(), b.eps1(), b.eps2()).ok();
+}
+
+/// Outcome of the scale search below.
+template <class SQ>
+struct ScaleSearch {
+  typename Types<SQ>::Vec point_local = Types<SQ>::Vec::Zero();  // proxy on A's surface, A frame
+  double h = std::numeric_limits<double>::infinity();             // h_B there
+  double h_lower = -std::numeric_limits<double>::infinity();      // certified lower bound on min h_B
+  int iterations = 0;
+};
+
+/// The critical proxy as a distance problem (fallback of critical_proxy when B's centre is outside
+/// A): min over A of B's gauge N_B = G_B^(eps1/2) is the scale s* at which B, scaled about its
+/// centre, touches A (h = ln G_B = (2/eps1) ln N_B, eq. 14). d(s) = dist(A, s B) is convex and
+/// decreasing, with d'(s) = n.(x_B - t_B)/s at the closest points, so Newton's iteration on
+/// d(s) = 0 from a scale s < s* stays below s* and every certified disjoint solve at s proves
+/// min h_B >= (2/eps1) ln s. Each step is a certified closest_points solve (warm-started).
+template <class SQ>
+ScaleSearch<SQ> proxy_by_scaling(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                                 double s, const ProximitySettings& st) noexcept {
+  ScaleSearch<SQ> out;
+  const double cb = b.gauge_exponent();
+  const double tol = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis());
+  ProximityWarmStart<SQ::Dim> warm;
+  double s_lo = 0.0;
+  SQ bs;
+  double s_hi = std::numeric_limits<double>::infinity();  // a scale not proven below s*
+  double d_lo = 0.0;                                      // d(s_lo)
+  for (int k = 0; k < kScaleSteps && s > 0.0; ++k) {
+    if (!scaled(b, s, bs)) break;
+    const ClosestPointsResult<SQ::Dim> r = closest_points_impl(a, pa, bs, pb, warm.valid ? &warm : nullptr, st);
+    out.iterations += r.iterations;
+    // point_a is on A's surface whatever the status: an upper bound on the minimum
+    typename SQ::Eval e;
+    b.eval_world(pb, r.point_a, e, 0);
+    if (e.h < out.h) {
+      out.h = e.h;
+      out.point_local = pa.R.transpose() * (r.point_a - pa.t);
+    }
+    if (r.status != Status::Intersecting && r.lower_bound > 0.0) {
+      // disjoint, certified by the support-function bound: s < s*
+      warm = r.warm;
+      out.h_lower = std::log(s) / cb;
+      if (cb * (out.h - out.h_lower) * std::exp(cb * out.h) * b.max_semi_axis() <= tol) break;
+      // Next scale: the secant through the last two certified (s, d) (for a convex d its root
+      // stays below s*); the first step is half a Newton step (the closest points' normal, and
+      // so d'(s), is less accurate than d itself near an edge).
+      double next;
+      if (s_lo > 0.0 && d_lo > r.distance) {
+        next = s + r.distance * (s - s_lo) / (d_lo - r.distance);
+      } else {
+        const double slope = -r.normal.dot(r.point_b - pb.t) / s;  // -d'(s) > 0
+        if (!(slope > 0.0)) break;
+        next = s + 0.5 * r.distance / slope;
+      }
+      s_lo = s;
+      d_lo = r.distance;
+      s = std::min(next, s + 0.9 * (s_hi - s));  // inside the bracket
+    } else {
+      s_hi = s;  // past s* (or not proven below it): bisect towards the last certified scale
+      s = s_lo > 0.0 ? 0.5 * (s_lo + s_hi) : 0.5 * s;
+    }
+  }
+  return out;
+}
 template <class SQ>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
                                                  const typename Types<SQ>::Vec* warm,
-                                                 const ProximitySettings& st) noexcept {
+                                                 const ProximitySettings& st, bool scale_search = true) noexcept {
   using Ty = Types<SQ>;
   using Vec = typename Ty::Vec;
   using Mat = typename Ty::Mat;
@@ -549,7 +809,42 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
       dec = run.dec;
     }
   }
-  const int it = it_total;
+  int it = it_total;
+  // Certificate (not for truncated tracking solves): with B's centre outside A, min over A's
+  // surface of h_B = (1/c) ln N_B (c = eps1_B / 2) is the convex min of N_B over A, and for
+  // g = grad N_B at the proxy, N_B(x) >= g.(x - t_B) on all of A (gauge duality), so
+  //   min h_B >= (1/c) ln( g.(t_A - t_B) - h_A(-R_A^T g) ),
+  // with equality at the minimizer. Solved = within certificate_tolerance of it.
+  if (st.max_iterations >= kMinFallbackBudget) {
+    typename SQ::Eval eo;
+    a.eval_world(pa, pb.t, eo, 0);
+    if (eo.h > 0.0) {  // B's centre outside A
+      const double c = b.gauge_exponent();
+      typename SQ::Eval e;
+      b.eval(M * best_r + o, e, 1);
+      const Vec gw = pb.R * (c * std::exp(c * e.h) * e.grad_h);  // grad N_B, world frame
+      const double lower_n = gw.dot(pa.t - pb.t) - a.support(Vec(-(pa.R.transpose() * gw)));
+      const double lower = lower_n > 0.0 ? std::log(lower_n) / c : -std::numeric_limits<double>::infinity();
+      const double tol = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis());
+      auto certified = [&](double lo) { return c * (psi - lo) * std::exp(c * psi) * b.max_semi_axis() <= tol; };
+      if (certified(lower)) {
+        status = Status::Solved;
+      } else {
+        status = Status::IterationLimit;
+        if (scale_search && st.fallback_iterations > 0) {
+          // start clear of s* (near contact the closest points' normal is ill-determined)
+          const double s0 = (lower_n > 0.0 ? lower_n : 0.5 * std::exp(c * psi)) * (1.0 - kScaleMargin);
+          const ScaleSearch<SQ> sc = proxy_by_scaling(a, pa, b, pb, s0, st);
+          it += sc.iterations;
+          if (sc.h < psi) {
+            best_r = radial(a, sc.point_local);
+            psi = sc.h;
+          }
+          if (certified(std::max(lower, sc.h_lower))) status = Status::Solved;
+        }
+      }
+    }
+  }
 
   res.status = status;
   res.iterations = it;
@@ -737,18 +1032,36 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
       da = Vec::Unit(0);
       db = pb.R.transpose() * (-(pa.R * da));
     }
+    // Off the coordinate planes: for eps > 1 the gauge's curvature across a coordinate plane is
+    // unbounded, so a start exactly on one (an unrotated body, the other centre on its axis)
+    // gets no Newton step off it and stalls there.
+    da += (1e-2 * da.norm()) * off_axis<Ty::D>();
+    db += (1e-2 * db.norm()) * off_axis<Ty::D>();
   }
 
-  auto certify = [&](const DistanceSolve<SQ>& ds, Vec& normal) {
-    const Vec xa = pa.R * ds.ra + pa.t, xb = pb.R * ds.rb + pb.t;
-    const Vec u = xb - xa;
+  const PairSupport<SQ> ps{a, pa, b, pb};
+  const double tol = st.certificate_tolerance * L;
+  // Best support-function lower bound at a solve's points: along the gap vector, and along
+  // each body's outward normal (on a near-flat face of a small-eps shape the gap vector is
+  // tilted by the slack along the face, the face normal is not).
+  Vec lb_dir = Vec::Zero();  // unit n of the best bound (ClosestPointsResult::certificate)
+  auto lower_at = [&](const DistanceSolve<SQ>& ds, Vec& dir) {
+    const Vec u = (pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t);
     const double n = u.norm();
-    if (!(n > 1e-12 * L)) return false;
-    normal = u / n;
-    // normals from the solver's last kernel evaluations (grad h at the points)
-    const Vec na = pa.R * ds.ga.normalized();
-    const Vec nb = pb.R * ds.gb.normalized();
-    return na.dot(normal) >= 1.0 - 1e-6 && nb.dot(-normal) >= 1.0 - 1e-6;
+    double lb = -std::numeric_limits<double>::infinity();
+    auto offer = [&](const Vec& cand) {
+      const double v = ps.lower_bound(cand);
+      if (v > lb) {
+        lb = v;
+        dir = cand;
+      }
+    };
+    if (n > 0.0) offer(u / n);
+    if (ds.dist - lb <= tol) return lb;
+    if (ds.ga.squaredNorm() > 0.0) offer(Vec(pa.R * ds.ga.normalized()));
+    if (ds.dist - lb <= tol) return lb;
+    if (ds.gb.squaredNorm() > 0.0) offer(Vec(-(pb.R * ds.gb.normalized())));
+    return lb;
   };
   auto fill = [&](const DistanceSolve<SQ>& ds) {
     res.point_a = pa.R * ds.ra + pa.t;
@@ -756,22 +1069,67 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
     res.warm.dir_a = ds.ra;
     res.warm.dir_b = ds.rb;
     res.warm.valid = true;
+    res.distance = ds.dist;
+    res.normal = ds.dist > 0.0 ? Vec((res.point_b - res.point_a) / ds.dist) : Vec(pa.R * a.normal(ds.ra));
   };
 
   DistanceSolve<SQ> ds = distance_newton(a, pa, b, pb, da, db, st);
   res.iterations = ds.iterations;
-  Vec normal;
-  if (ds.converged && certify(ds, normal)) {
+  // Solved = certified: a support-function lower bound within tol of the distance between the
+  // two surface points (disjoint), or the two points touch to within tol.
+  double lb = lower_at(ds, lb_dir);
+  auto set_bound = [&](double value) {
+    res.lower_bound = value;
+    res.certificate = lb_dir;
+  };
+  // Two surface points that coincide do not certify anything: an overlapping pair's Newton solve
+  // can converge onto a point of the intersection curve (d ~ 0). Only a positive support-function
+  // bound within tol of d makes the pair disjoint here; touching and overlapping pairs go on to
+  // GJK and the critical-proxy classification below.
+  if (lb > 0.0 && ds.dist - lb <= tol) {
     fill(ds);
+    set_bound(lb);
     res.status = Status::Solved;
-    res.distance = ds.dist;
-    res.normal = normal;
     return res;
   }
+  // Fallback (not for truncated tracking solves, see ProximitySettings::fallback_iterations):
+  // GJK certifies disjointness or finds the overlap; its witnesses, projected radially onto the
+  // surfaces, restart the Newton iteration, and the better of the two surface pairs is kept.
+  if (st.fallback_iterations > 0 && (st.max_iterations >= kMinFallbackBudget || ds.converged)) {
+    const Vec v0 = ds.dist > 0.0 ? Vec((pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t)) : Vec(pb.t - pa.t);
+    const GjkResult<SQ::Dim> g = gjk(ps, v0, 0.25 * tol, st.fallback_iterations);
+    res.iterations += g.iterations;
+    if (!g.intersecting && g.lower > 0.0) {
+      const DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, Vec(pa.R.transpose() * (g.xa - pa.t)),
+                                                    Vec(pb.R.transpose() * (g.xb - pb.t)), st);
+      res.iterations += ds2.iterations;
+      const DistanceSolve<SQ>& best = (ds2.dist < ds.dist) ? ds2 : ds;
+      Vec dir2 = Vec::Zero();
+      const double lb2 = lower_at(best, dir2);
+      if (lb2 > g.lower) {
+        lb = lb2;
+        lb_dir = dir2;
+      } else {
+        lb = g.lower;
+        lb_dir = g.lower_dir;
+      }
+      fill(best);
+      set_bound(lb);
+      res.status = (best.dist - lb <= tol) ? Status::Solved : Status::IterationLimit;
+      return res;
+    }
+  }
+  Vec normal;
+  auto certify = [&](const DistanceSolve<SQ>& d2, Vec& nrm) {
+    const double l2 = lower_at(d2, lb_dir);
+    set_bound(l2);
+    if (d2.dist > 0.0) nrm = ((pb.R * d2.rb + pb.t) - (pa.R * d2.ra + pa.t)) / d2.dist;
+    return l2 > 0.0 && d2.dist - l2 <= tol;
+  };
 
   // Classify with the two critical proxies (A's surface in B, B's surface in A).
-  const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
-  const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
+  const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st, false);
+  const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st, false);
   res.iterations += cab.iterations + cba.iterations;
   // A centre inside the other body is an interior point of both: overlap. This also covers one
   // body wholly inside the other, where no surface point of either lies inside the other.
@@ -814,15 +1172,11 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   // 0.590 instead of 0.454 for a near-diamond A whose first solve stalled at its vertex).
   const DistanceSolve<SQ>& best = (ds2.dist < ds.dist) ? ds2 : ds;
   fill(best);
-  res.distance = best.dist;
   if (certify(best, normal)) {
-    res.normal = normal;
-    res.status = best.converged ? Status::Solved : Status::IterationLimit;
-  } else if (best.dist <= 1e-9 * L) {  // touching: normals undefined, distance ~ 0
-    res.normal = pa.R * a.normal(best.ra);
+    res.status = Status::Solved;
+  } else if (best.dist <= tol) {  // touching: normals undefined, distance ~ 0
     res.status = Status::Solved;
   } else {
-    res.normal = (res.point_b - res.point_a).normalized();
     res.status = Status::IterationLimit;
   }
   return res;

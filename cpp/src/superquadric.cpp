@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 
 namespace sqam {
 namespace {
@@ -103,6 +104,33 @@ inline double dspow_abs(double c, double e) noexcept {  // e |c|^(e-1)
   return e * std::pow(std::fmax(std::fabs(c), 1e-300), e - 1.0);
 }
 
+// Dual-norm kernel of the support functions: for y1, y2 >= 0, value = ||(y1, y2)||_q and the
+// maximizer (w1, w2) of y . w over the unit l_p ball (1/p + 1/q = 1): w_k = (y_k / value)^(q-1).
+// Ratios to the largest entry keep q up to inf (eps = 2) finite: t^q -> 0 or 1, and a tie
+// splits the weight (any convex combination of tied vertices is a maximizer).
+struct DualNorm {
+  double value, w1, w2;
+};
+inline DualNorm dual_norm(double y1, double y2, double q) noexcept {
+  const double m = max2(y1, y2);
+  if (!(m > 0.0)) return {0.0, 0.0, 0.0};
+  if (q == 2.0) {  // eps = 1: Euclidean
+    const double v = std::sqrt(y1 * y1 + y2 * y2), iv = 1.0 / v;
+    return {v, y1 * iv, y2 * iv};
+  }
+  const bool first = y1 >= y2;
+  const double t1 = first ? 1.0 : y1 / m, t2 = first ? y2 / m : 1.0;  // the larger is exactly 1
+  const double e1 = t1 < 1.0 ? std::pow(t1, q) : 1.0, e2 = t2 < 1.0 ? std::pow(t2, q) : 1.0;
+  const double S = e1 + e2;                          // in [1, 2]
+  const double root = std::isinf(q) ? 1.0 : std::pow(S, 1.0 / q);  // ||t||_q
+  // w_k = t_k^(q-1) / root^(q-1) = (e_k / t_k) * root / S
+  const double f = root / S;
+  return {m * root, t1 > 0.0 ? e1 / t1 * f : 0.0, t2 > 0.0 ? e2 / t2 * f : 0.0};
+}
+inline double dual_exponent(double eps) noexcept {
+  return eps >= 2.0 ? std::numeric_limits<double>::infinity() : 2.0 / (2.0 - eps);
+}
+
 template <class Mat>
 ValidationError validate_rotation(const Mat& R) noexcept {
   if (!all_finite(R)) return {Error::NonFiniteInput, "pose.R", -1, 0.0};
@@ -147,6 +175,7 @@ ValidationError Superquadric2::init(const Vec2& a, double eps) noexcept {
   eps_ = eps;
   p_ = 2.0 / eps;
   n_ = integer_exponent(p_);
+  q_ = dual_exponent(eps);
   // u^p <= e^kPowLog / 2 for the largest u; G >= (max u)^p normal.
   u_hi_ = std::exp((kPowLog - std::log(2.0)) / p_);
   u_lo_ = std::exp(-kPowLog / p_);
@@ -213,6 +242,13 @@ Vec2 Superquadric2::normal(const Vec2& x) const noexcept {
   return ev.grad_h.normalized();
 }
 
+double Superquadric2::support(const Vec2& v, Vec2* point) const noexcept {
+  const double y1 = a_[0] * v[0], y2 = a_[1] * v[1];
+  const DualNorm n = dual_norm(std::fabs(y1), std::fabs(y2), q_);
+  if (point) *point = Vec2(a_[0] * sgn(y1) * n.w1, a_[1] * sgn(y2) * n.w2);
+  return n.value;
+}
+
 // ------------------------------------------------------------------------------- 3D
 ValidationError Superquadric3::init(const Vec3& a, double eps1, double eps2) noexcept {
   const ValidationError err = validate_superquadric(a, eps1, eps2);
@@ -227,6 +263,8 @@ ValidationError Superquadric3::init(const Vec3& a, double eps1, double eps2) noe
   n1_ = integer_exponent(p1_);
   n2_ = integer_exponent(p2_);
   nr_ = integer_exponent(ratio_);
+  q1_ = dual_exponent(eps1);
+  q2_ = dual_exponent(eps2);
   // Transcendentals per point: log path 8 (3 ln u, 2 x (exp, ln) in the LSEs, exp for G);
   // power path 1 (ln G) + 2 per non-integer term of u1^p2, u2^p2, u3^p1, A^ratio (ratio = 1
   // is free). It wins unless both exponents are non-integers and eps1 != eps2.
@@ -337,6 +375,14 @@ Vec2 Superquadric3::gamma_of(const Vec3& p) const noexcept {
   const double g1 = std::atan2(sz, cg1);
   const double g2 = std::atan2(spow(p[1] * inv_a_[1], 1.0 / eps2_), spow(p[0] * inv_a_[0], 1.0 / eps2_));
   return {g1, g2};
+}
+double Superquadric3::support(const Vec3& v, Vec3* point) const noexcept {
+  const double y1 = a_[0] * v[0], y2 = a_[1] * v[1], y3 = a_[2] * v[2];
+  const DualNorm in = dual_norm(std::fabs(y1), std::fabs(y2), q2_);  // x-y level
+  const DualNorm out = dual_norm(in.value, std::fabs(y3), q1_);      // (rho, z) level
+  if (point)
+    *point = Vec3(a_[0] * sgn(y1) * in.w1 * out.w1, a_[1] * sgn(y2) * in.w2 * out.w1, a_[2] * sgn(y3) * out.w2);
+  return out.value;
 }
 Vec3 Superquadric3::normal(const Vec3& x) const noexcept {
   SQEval3 ev;

@@ -10,6 +10,8 @@
 #include <limits>
 #include <random>
 #include <utility>
+#include <sstream>
+#include <string>
 #include <vector>
 
 #include "test_support.hpp"
@@ -594,4 +596,156 @@ TEST_CASE("cold critical proxy reaches the global minimum (eps <= 1.8, deep over
   MESSAGE("cold proxy: worst iterations (all starts) ", worst_it);
   CHECK(overlapping > cases / 5);
   CHECK(cases - overlapping > cases / 5);
+}
+
+// ------------------------------------------------------------- the whole exponent range
+namespace {
+
+// Exponents over [0.1, 2] with the two ends and the neighbourhood of 2 (where the gauge loses
+// its smoothness) drawn often.
+double rand_eps_full() {
+  const double u = uniform(0, 1);
+  if (u < 0.2) return kEpsMin;
+  if (u < 0.45) return kEpsMax;
+  if (u < 0.6) return uniform(1.9, 2.0);
+  return uniform(kEpsMin, kEpsMax);
+}
+Superquadric3 rand_sq3_full() {
+  Superquadric3 s;
+  REQUIRE(s.init({uniform(0.05, 0.6), uniform(0.05, 0.6), uniform(0.05, 0.6)}, rand_eps_full(), rand_eps_full()).ok());
+  return s;
+}
+Superquadric2 rand_sq2_full() {
+  Superquadric2 s;
+  REQUIRE(s.init({uniform(0.05, 0.6), uniform(0.05, 0.6)}, rand_eps_full()).ok());
+  return s;
+}
+
+std::string describe(const Superquadric3& s, const Pose3& p) {
+  std::ostringstream os;
+  os.precision(17);
+  os << "a " << s.a().transpose() << " eps " << s.eps1() << " " << s.eps2() << " R " << Eigen::Map<const Eigen::Matrix<double, 9, 1>>(p.R.data()).transpose()
+     << " t " << p.t.transpose();
+  return os.str();
+}
+
+// phi(n) = min_B n.y - max_A n.x (a lower bound on the distance for every unit n), from the
+// support functions.
+template <class SQ, class P, class V>
+double support_gap_bound(const SQ& a, const P& pa, const SQ& b, const P& pb, const V& n) {
+  return n.dot(pb.t - pa.t) - a.support(V(pa.R.transpose() * n)) - b.support(V(-(pb.R.transpose() * n)));
+}
+
+}  // namespace
+
+TEST_CASE("support function: the maximum of v.x over dense surface samples, attained at its point") {
+  for (int c = 0; c < 40; ++c) {
+    const Superquadric3 s = rand_sq3_full();
+    const auto S = sample3(s, Pose3{}, 4000);
+    for (int k = 0; k < 10; ++k) {
+      Vec3 v(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+      if (k == 0) v = Vec3::Unit(c % 3);  // axis directions: ties at eps = 2
+      Vec3 x;
+      const double h = s.support(v, &x);
+      double best = -1e300;
+      for (const Vec3& p : S) best = std::max(best, v.dot(p));
+      CHECK(h >= best - 1e-12);                       // an upper bound of the samples
+      CHECK(h <= best + 0.05 * v.norm() * s.a().maxCoeff());  // and close to them
+      CHECK(std::fabs(v.dot(x) - h) <= 1e-12 * (1 + std::fabs(h)));
+      typename Superquadric3::Eval ev;
+      s.eval(x, ev, 0);
+      CHECK(ev.F <= 1e-9);  // the maximizer is in the body (on the surface)
+    }
+  }
+}
+
+TEST_CASE("closest points over eps in [0.1, 2]^2: every pair solved or intersecting, certified") {
+  const int cases = std::max(150, sqam_test::g_cases / 4);
+  int solved = 0, intersecting = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 a = rand_sq3_full(), b = rand_sq3_full();
+    Pose3 pa = rand_pose3(0.3), pb;
+    pb = rand_pose3(0.0);
+    const double L = std::max(a.a().maxCoeff(), b.a().maxCoeff());
+    if (c % 3 == 0) {  // unrotated, the other centre on an axis of A
+      pa.R.setIdentity();
+      pb.t = pa.t + Vec3::Unit(c % 9 / 3) * uniform(0.3, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    } else {
+      Vec3 u(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+      pb.t = pa.t + u.normalized() * uniform(0.3, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    }
+    const ClosestPoints3 r = closest_points(a, pa, b, pb);
+    INFO("case " << c << " eps A " << a.eps1() << "," << a.eps2() << " B " << b.eps1() << "," << b.eps2()
+                 << " status " << std::string(to_string(r.status)) << " d " << r.distance);
+    INFO(describe(a, pa) << " | " << describe(b, pb));
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    if (r.status == Status::Intersecting) {
+      ++intersecting;
+      continue;
+    }
+    ++solved;
+    typename Superquadric3::Eval ev;
+    a.eval_world(pa, r.point_a, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-9);
+    b.eval_world(pb, r.point_b, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-9);
+    CHECK(std::fabs((r.point_b - r.point_a).norm() - r.distance) <= 1e-12 * L);
+    // the certificate recomputed from the returned direction
+    if (r.distance > 1e-9 * L) {
+      CHECK(std::fabs(r.certificate.norm() - 1.0) <= 1e-12);
+      CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-8);
+      CHECK(std::fabs(support_gap_bound(a, pa, b, pb, r.certificate) - r.lower_bound) <= 1e-12);
+    }
+  }
+  CHECK(solved > cases / 5);
+  CHECK(intersecting > 0);
+}
+
+TEST_CASE("2D closest points over eps in [0.1, 2]: every pair solved or intersecting, certified") {
+  const int cases = std::max(300, sqam_test::g_cases / 2);
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric2 a = rand_sq2_full(), b = rand_sq2_full();
+    Pose2 pa = rand_pose2(0.3), pb = rand_pose2(0.0);
+    const double reach = uniform(0.3, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    if (c % 3 == 0) {
+      pa.R.setIdentity();
+      pb.t = pa.t + Vec2::Unit(c % 2) * reach;
+    } else {
+      const double t = uniform(-M_PI, M_PI);
+      pb.t = pa.t + Vec2(std::cos(t), std::sin(t)) * reach;
+    }
+    const ClosestPoints2 r = closest_points(a, pa, b, pb);
+    INFO("case " << c << " eps A " << a.eps() << " B " << b.eps() << " status " << std::string(to_string(r.status)));
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    if (r.status == Status::Solved && r.distance > 1e-9) CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-8);
+  }
+}
+
+TEST_CASE("critical proxy over eps in [0.1, 2]^2: on A's surface, mostly certified") {
+  // Known gap (docs/geometry.md): near contact with kinked shapes the scale search does not
+  // always certify within its step budget; those results are iteration_limit (never silent).
+  const int cases = std::max(100, sqam_test::g_cases / 6);
+  int solved = 0, total = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 a = rand_sq3_full(), b = rand_sq3_full();
+    Pose3 pa = rand_pose3(0.3), pb = rand_pose3(0.0);
+    Vec3 u(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+    if (c % 3 == 0) {
+      pa.R.setIdentity();
+      u = Vec3::Unit(c % 9 / 3);
+    }
+    pb.t = pa.t + u.normalized() * uniform(0.6, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    typename Superquadric3::Eval ev;
+    a.eval_world(pa, pb.t, ev, 0);
+    if (ev.h <= 0.0) continue;  // B's centre inside A: the certificate does not apply
+    const CriticalProxy3 r = critical_proxy(a, pa, b, pb);
+    INFO(describe(a, pa) << " | " << describe(b, pb));
+    CHECK((r.status == Status::Solved || r.status == Status::IterationLimit));
+    ++total;
+    solved += r.status == Status::Solved;
+    a.eval_world(pa, r.point, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-9);
+    CHECK(std::isfinite(r.h));
+  }
+  CHECK(solved >= 0.9 * total);
 }

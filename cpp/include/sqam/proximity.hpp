@@ -23,16 +23,17 @@
 /// and, for closest points, a Newton step of each body alone are tried too; the best is kept.
 /// Iterations are capped; nothing allocates; every function is noexcept.
 ///
-/// Known limits (python/tests/test_geometry.py, xfail): in 3D the critical proxy can still stop
-/// short of the minimum with an exponent near 2 (edges: the local Newton stalls there), and
-/// closest_points can stop at IterationLimit above the minimum for shapes with an exponent at 2.
-///
-/// closest_points certificate: at a converged pair, the outward normals of A at x_A and of B
-/// at x_B must be aligned with x_B - x_A and x_A - x_B (cosine >= 1 - 1e-6). For convex bodies
-/// this proves disjointness (the two tangent planes separate them). If the certificate fails,
-/// the two critical proxies (A's surface in B, B's surface in A) and a centre-in-body test
-/// classify the pair: a negative h, or a centre inside the other body (this catches one body
-/// wholly inside the other), means overlap.
+/// Certificates (docs/geometry.md): closest_points is Solved only when the distance between its
+/// two surface points is within certificate_tolerance * L of a support-function lower bound
+/// phi(n) = min_B n.y - max_A n.x (closed-form SQ support functions), reported as lower_bound
+/// with its direction `certificate`. When the Newton iterate is not certified (edges and vertices
+/// of eps -> 2 shapes), GJK with the exact support maps runs to the same gap and its witnesses
+/// restart Newton. Pairs GJK finds overlapping are classified with the two critical proxies
+/// (A's surface in B, B's surface in A) and a centre-in-body test (which catches one body wholly
+/// inside the other). The critical proxy (B's centre outside A) is certified by gauge duality,
+/// min h_B >= (1/c) ln(g.(t_A - t_B) - h_A(-R_A^T g)), g = grad N_B at the proxy, with a scale
+/// search (closest points between A and B scaled about its centre) as its fallback; uncertified
+/// results are IterationLimit. Truncated solves (max_iterations < 4) run no fallback.
 ///
 /// Penetration measure (when Intersecting): the largest radial depth — distance from the deepest
 /// proxy (or the contained centre) to the other body's surface along the ray from that body's
@@ -40,6 +41,8 @@
 
 #include <sqam/status.hpp>
 #include <sqam/superquadric.hpp>
+
+#include <limits>
 
 namespace sqam {
 
@@ -55,6 +58,8 @@ struct ProximitySettings {
   double tolerance = 1e-12;       ///< relative tolerance on the Newton decrement [-]
   int max_line_search = 30;       ///< backtracking halvings per iteration [-]
   bool compute_gamma = true;      ///< fill CriticalProxyResult::gamma (eq. 4 parameters; ~8 transcendentals)
+  double certificate_tolerance = 1e-9;  ///< duality gap for status Solved, relative to the largest semi-axis [-]
+  int fallback_iterations = 256;  ///< iterations of the certified fallback (GJK / scale search); 0: none [-]
 };
 
 /// Warm start: the surface points (in each SQ's own frame) of a previous answer.
@@ -75,7 +80,9 @@ struct ClosestPointsResult {
   Vec point_a = Vec::Zero();    ///< closest point on A's surface, world frame [m]
   Vec point_b = Vec::Zero();    ///< closest point on B's surface, world frame [m]
   Vec normal = Vec::Zero();     ///< unit vector from point_a to point_b (disjoint) [-]
-  int iterations = 0;           ///< Newton iterations used (all phases) [-]
+  int iterations = 0;           ///< Newton (and fallback GJK) iterations used, all phases [-]
+  double lower_bound = -std::numeric_limits<double>::infinity();  ///< certified: distance >= this [m]
+  Vec certificate = Vec::Zero();  ///< unit n (A -> B) with lower_bound = min_B n.y - max_A n.x [-]
   ProximityWarmStart<D> warm;   ///< feed back to the next call
 };
 

@@ -117,6 +117,10 @@ class Superquadric2 {
   double gamma_of(const Vec2& p) const noexcept;
   /// Unit outward normal at (or, by homogeneity, along the ray of) a point, local frame.
   Vec2 normal(const Vec2& x) const noexcept;
+  /// Support function max over the SQ of v . x (local frame, any v; 0 for v = 0) and, if
+  /// `point` is given, a maximizer on the surface. Closed form: the dual norm of the gauge,
+  /// an l_q norm of (a1 v1, a2 v2) with q = 2 / (2 - eps) (q = inf at eps = 2: the vertices).
+  double support(const Vec2& v, Vec2* point = nullptr) const noexcept;
 
  private:
   Vec2 a_{1.0, 1.0};
@@ -124,6 +128,7 @@ class Superquadric2 {
   double eps_ = 1.0;
   double p_ = 2.0;  // 2 / eps
   int n_ = 2;       // p_ if it is an integer, else 0 (power path by repeated squaring)
+  double q_ = 2.0;  // 2 / (2 - eps): dual exponent of the support function (inf at eps = 2)
   double u_lo_ = 0.0, u_hi_ = 0.0;  // power path range of max_k u_k
 };
 
@@ -161,6 +166,10 @@ class Superquadric3 {
   /// (g1, g2) of a surface point (inverse of surface()).
   Vec2 gamma_of(const Vec3& p) const noexcept;
   Vec3 normal(const Vec3& x) const noexcept;
+  /// Support function max over the SQ of v . x and (optionally) a maximizer on the surface.
+  /// The gauge is a nested l_p norm (inner p2 = 2/eps2 over x-y, outer p1 = 2/eps1), so the
+  /// support function is the nested l_q norm of a o v with q_k = 2 / (2 - eps_k).
+  double support(const Vec3& v, Vec3* point = nullptr) const noexcept;
 
  private:
   Vec3 a_{1.0, 1.0, 1.0};
@@ -169,6 +178,7 @@ class Superquadric3 {
   double p1_ = 2.0, p2_ = 2.0, ratio_ = 1.0;  // 2/eps1, 2/eps2, eps2/eps1
   int n1_ = 2, n2_ = 2, nr_ = 1;  // p1_, p2_, ratio_ if integers, else 0
   bool power_path_ = true;        // the power path is cheaper than the log path for this shape
+  double q1_ = 2.0, q2_ = 2.0;    // dual exponents 2 / (2 - eps_k) of the support function
   double u_lo_ = 0.0, u_lo_xy_ = 0.0, u_hi_ = 0.0;  // power path range (max u_k, max(u1, u2))
 };
 
