@@ -7,7 +7,9 @@
 #include <sqam/superquadric.hpp>
 
 #include <cmath>
+#include <cstdint>
 #include <optional>
+#include <vector>
 
 #include "arrays.hpp"
 #include "bind.hpp"
@@ -157,6 +159,23 @@ void bind_common(py::class_<SQ>& c) {
             });
           },
           py::arg("points"), py::arg("pose") = py::none())
+      .def(
+          "support",
+          [](const SQ& sq, const py::handle& v, const py::object& pose) {
+            const typename SQ::Pose p = pose_from<SQ>(pose, "pose");
+            const Rows r = as_rows(v, D, "directions");
+            py::array_t<double> val = out_array(r, {}), pts = out_array(r, {D});
+            double *pv = val.mutable_data(), *pp = pts.mutable_data();
+            for (py::ssize_t i = 0; i < r.n; ++i) {
+              const Vec vw = Eigen::Map<const Vec>(r.row(i, D));
+              Vec x;
+              pv[i] = sq.support(Vec(p.R.transpose() * vw), &x) + vw.dot(p.t);
+              Eigen::Map<Vec>(pp + i * D) = p.R * x + p.t;
+            }
+            return py::make_tuple(val, pts);
+          },
+          py::arg("directions"), py::arg("pose") = py::none(),
+          "Support function max over the SQ of v . x and a maximizer (world frame when posed).")
       .def_property_readonly("a", [](const SQ& sq) { return Vec(sq.a()); })
       .def_property_readonly("dim", [](const SQ&) { return D; });
 }
@@ -214,6 +233,8 @@ void bind_results(py::module_& m, const char* cp_name, const char* px_name) {
       .def_readonly("point_b", &CP::point_b)
       .def_readonly("normal", &CP::normal)
       .def_readonly("iterations", &CP::iterations)
+      .def_readonly("lower_bound", &CP::lower_bound)
+      .def_readonly("certificate", &CP::certificate)
       .def_property_readonly("warm_start", [](const CP& r) { return py::make_tuple(r.warm.dir_a, r.warm.dir_b); });
   py::class_<PX>(m, px_name)
       .def_readonly("status", &PX::status)
@@ -226,6 +247,188 @@ void bind_results(py::module_& m, const char* cp_name, const char* px_name) {
       .def_readonly("iterations", &PX::iterations)
       .def_readonly("decrement", &PX::decrement)
       .def_property_readonly("warm_start", [](const PX& r) { return r.point_local; });
+}
+
+/// Poses for a batch: (N, n, n) or one (n, n) shared by every pair. Each is validated (finite,
+/// last row, rotation) and a bad one raises ValueError naming its index.
+template <class SQ>
+struct PoseBatch {
+  std::vector<typename SQ::Pose> poses;
+  bool shared = false;
+  const typename SQ::Pose& operator[](py::ssize_t i) const { return poses[shared ? 0 : i]; }
+};
+
+template <class SQ>
+PoseBatch<SQ> pose_batch(const py::object& obj, const char* name, py::ssize_t& n) {
+  constexpr int m = SQ::Dim + 1;
+  PoseBatch<SQ> out;
+  const Arr arr = Arr::ensure(obj);
+  if (!arr) throw py::type_error(std::string(name) + ": expected an array of floats");
+  if (arr.ndim() == 2) {
+    out.shared = true;
+    out.poses.push_back(pose_from<SQ>(obj, name));
+    return out;
+  }
+  if (arr.ndim() != 3 || arr.shape(1) != m || arr.shape(2) != m) {
+    std::ostringstream os;
+    os << name << ": expected shape (N, " << m << ", " << m << ") or (" << m << ", " << m << ")";
+    throw py::value_error(os.str());
+  }
+  if (n >= 0 && arr.shape(0) != n) {
+    std::ostringstream os;
+    os << name << ": " << arr.shape(0) << " poses, but the other argument has " << n;
+    throw py::value_error(os.str());
+  }
+  n = arr.shape(0);
+  out.poses.resize(static_cast<size_t>(n));
+  const double* d = arr.data();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const double* T = d + i * m * m;
+    typename SQ::Pose& p = out.poses[static_cast<size_t>(i)];
+    bool ok = true;
+    for (int k = 0; k < m * m; ++k) ok = ok && std::isfinite(T[k]);
+    for (int j = 0; j < m - 1; ++j) ok = ok && std::fabs(T[(m - 1) * m + j]) <= 1e-12;
+    ok = ok && std::fabs(T[m * m - 1] - 1.0) <= 1e-12;
+    for (int r = 0; r < m - 1; ++r) {
+      for (int c = 0; c < m - 1; ++c) p.R(r, c) = T[r * m + c];
+      p.t[r] = T[r * m + m - 1];
+    }
+    if (!ok || !validate_pose(p).ok()) {
+      std::ostringstream os;
+      os << name << "[" << i << "]: not a finite homogeneous pose with a rotation (orthonormal, det +1)";
+      throw py::value_error(os.str());
+    }
+  }
+  return out;
+}
+
+ProximitySettings batch_settings(int max_iterations, double tolerance) {
+  if (max_iterations < 0) throw py::value_error("max_iterations must be >= 0");
+  if (!(tolerance > 0.0)) throw py::value_error("tolerance must be > 0");
+  ProximitySettings st;
+  st.max_iterations = max_iterations;
+  st.tolerance = tolerance;
+  return st;
+}
+
+/// Optional (N, D) warm-start rows; a row of zeros means "no warm start" for that pair.
+const double* warm_rows(const py::object& obj, py::ssize_t n, int D, const char* name, Arr& keep) {
+  if (obj.is_none()) return nullptr;
+  const Rows r = as_rows(obj, D, name);
+  if (r.n != n) {
+    std::ostringstream os;
+    os << name << ": " << r.n << " rows for " << n << " pairs";
+    throw py::value_error(os.str());
+  }
+  keep = r.arr;
+  return keep.data();
+}
+
+/// closest_points over N pairs in one call: arrays in, arrays out (a dict of them).
+template <class SQ>
+py::dict closest_many_py(const SQ& a, const py::object& pa, const SQ& b, const py::object& pb,
+                         const py::object& warm, int max_iterations, double tolerance) {
+  constexpr int D = SQ::Dim;
+  using Vec = Eigen::Matrix<double, D, 1>;
+  const ProximitySettings st = batch_settings(max_iterations, tolerance);
+  py::ssize_t n = -1;
+  const PoseBatch<SQ> A = pose_batch<SQ>(pa, "poses_a", n);
+  const PoseBatch<SQ> B = pose_batch<SQ>(pb, "poses_b", n);
+  if (n < 0) n = 1;
+  Arr keep_a, keep_b;
+  const double *wa = nullptr, *wb = nullptr;
+  if (!warm.is_none()) {
+    if (!py::isinstance<py::sequence>(warm) || py::len(warm) != 2)
+      throw py::value_error("warm_start: expected a pair (dir_a, dir_b) of (N, d) arrays as returned in .warm_start");
+    const py::sequence seq = warm;
+    wa = warm_rows(seq[0], n, D, "warm_start[0]", keep_a);
+    wb = warm_rows(seq[1], n, D, "warm_start[1]", keep_b);
+  }
+  py::array_t<std::int8_t> status(n);
+  py::array_t<std::int32_t> iters(n);
+  py::array_t<double> dist(n), pen(n), xa({n, py::ssize_t(D)}), xb({n, py::ssize_t(D)}), nrm({n, py::ssize_t(D)});
+  py::array_t<double> oa({n, py::ssize_t(D)}), ob({n, py::ssize_t(D)});
+  auto* ps = status.mutable_data();
+  auto* pi = iters.mutable_data();
+  double *pd = dist.mutable_data(), *pp = pen.mutable_data(), *pxa = xa.mutable_data(), *pxb = xb.mutable_data();
+  double *pn = nrm.mutable_data(), *poa = oa.mutable_data(), *pob = ob.mutable_data();
+  {
+    py::gil_scoped_release nogil;
+    for (py::ssize_t i = 0; i < n; ++i) {
+      ProximityWarmStart<D> w;
+      if (wa) {
+        w.dir_a = Eigen::Map<const Vec>(wa + i * D);
+        w.dir_b = Eigen::Map<const Vec>(wb + i * D);
+        w.valid = w.dir_a.squaredNorm() > 0.0 && w.dir_b.squaredNorm() > 0.0;
+      }
+      const ClosestPointsResult<D> r = closest_points(a, A[i], b, B[i], w.valid ? &w : nullptr, st);
+      ps[i] = static_cast<std::int8_t>(r.status);
+      pi[i] = r.iterations;
+      pd[i] = r.distance;
+      pp[i] = r.penetration;
+      Eigen::Map<Vec>(pxa + i * D) = r.point_a;
+      Eigen::Map<Vec>(pxb + i * D) = r.point_b;
+      Eigen::Map<Vec>(pn + i * D) = r.normal;
+      Eigen::Map<Vec>(poa + i * D) = r.warm.dir_a;
+      Eigen::Map<Vec>(pob + i * D) = r.warm.dir_b;
+    }
+  }
+  py::dict out;
+  out["status"] = status;
+  out["iterations"] = iters;
+  out["distance"] = dist;
+  out["penetration"] = pen;
+  out["point_a"] = xa;
+  out["point_b"] = xb;
+  out["normal"] = nrm;
+  out["warm_start"] = py::make_tuple(oa, ob);
+  return out;
+}
+
+/// critical_proxy over N pairs in one call.
+template <class SQ>
+py::dict proxy_many_py(const SQ& a, const py::object& pa, const SQ& b, const py::object& pb,
+                       const py::object& warm, int max_iterations, double tolerance) {
+  constexpr int D = SQ::Dim;
+  using Vec = Eigen::Matrix<double, D, 1>;
+  ProximitySettings st = batch_settings(max_iterations, tolerance);
+  st.compute_gamma = false;
+  py::ssize_t n = -1;
+  const PoseBatch<SQ> A = pose_batch<SQ>(pa, "poses_a", n);
+  const PoseBatch<SQ> B = pose_batch<SQ>(pb, "poses_b", n);
+  if (n < 0) n = 1;
+  Arr keep;
+  const double* w = warm_rows(warm, n, D, "warm_start", keep);
+  py::array_t<std::int8_t> status(n);
+  py::array_t<std::int32_t> iters(n);
+  py::array_t<double> h(n), x({n, py::ssize_t(D)}), xl({n, py::ssize_t(D)}), xib({n, py::ssize_t(D)});
+  auto* ps = status.mutable_data();
+  auto* pi = iters.mutable_data();
+  double *ph = h.mutable_data(), *px = x.mutable_data(), *pxl = xl.mutable_data(), *pxib = xib.mutable_data();
+  {
+    py::gil_scoped_release nogil;
+    for (py::ssize_t i = 0; i < n; ++i) {
+      Vec seed = Vec::Zero();
+      if (w) seed = Eigen::Map<const Vec>(w + i * D);
+      const CriticalProxyResult<D> r =
+          critical_proxy(a, A[i], b, B[i], seed.squaredNorm() > 0.0 ? &seed : nullptr, st);
+      ps[i] = static_cast<std::int8_t>(r.status);
+      pi[i] = r.iterations;
+      ph[i] = r.h;
+      Eigen::Map<Vec>(px + i * D) = r.point;
+      Eigen::Map<Vec>(pxl + i * D) = r.point_local;
+      Eigen::Map<Vec>(pxib + i * D) = r.point_in_b;
+    }
+  }
+  py::dict out;
+  out["status"] = status;
+  out["iterations"] = iters;
+  out["h"] = h;
+  out["point"] = x;
+  out["point_local"] = xl;
+  out["point_in_b"] = xib;
+  out["warm_start"] = xl;
+  return out;
 }
 
 }  // namespace
@@ -334,6 +537,23 @@ void bind_geometry(py::module_& m) {
         py::arg("tolerance") = 1e-12);
   m.def("closest_points", &closest_py<Superquadric3>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
         py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+  {
+    py::list names;
+    for (int k = 0; k <= static_cast<int>(Status::NotInitialized); ++k) names.append(to_string(static_cast<Status>(k)));
+    m.attr("STATUS_NAMES") = names;  // the int8 codes of the *_many results index this list
+  }
+  m.def("closest_points_many", &closest_many_py<Superquadric2>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
+        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+  m.def("closest_points_many", &closest_many_py<Superquadric3>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
+        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+  m.def("critical_proxy_many", &proxy_many_py<Superquadric2>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
+        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
+        py::arg("tolerance") = 1e-12);
+  m.def("critical_proxy_many", &proxy_many_py<Superquadric3>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
+        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
         py::arg("tolerance") = 1e-12);
   m.def("critical_proxy", &proxy_py<Superquadric2>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
         py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,

@@ -193,9 +193,11 @@ Eigen::Matrix<double, D, 1> off_axis() noexcept {
 /// Below this many Newton iterations a solve is a truncated tracking step (the controller's warm
 /// proxy takes 1): no certificate fallback is run for it.
 constexpr int kMinFallbackBudget = 4;
-/// Newton steps on the scale of B in the critical proxy's fallback (proxy_by_scaling).
+/// GJK runs (Dinkelbach steps on the scale of B) of the critical proxy's fallback (proxy_fallback).
 constexpr int kScaleSteps = 10;
-constexpr double kScaleMargin = 1e-3;
+/// First relative step back from the scale's lower bound when GJK cannot separate A and the scaled B
+/// (touching to rounding); x10 per further step back.
+constexpr double kScaleBackoff = 1e-7;
 /// The critical proxy is Solved when B scaled to the proxy's level (N_B = e^(c h), c = eps1/2)
 /// and B scaled to the certified lower bound differ by at most kProxyTolerance *
 /// certificate_tolerance * L on B's largest semi-axis: (ln N - ln N_lower) N a_max. Near contact
@@ -523,8 +525,9 @@ struct PairSupport {
   const typename SQ::Pose& pa;
   const SQ& b;
   const typename SQ::Pose& pb;
+  double sb = 1.0;  // B scaled about its centre by sb >= 0 (the critical proxy's fallback)
   double lower_bound(const Vec& n) const noexcept {
-    return n.dot(pb.t - pa.t) - a.support(Vec(pa.R.transpose() * n)) - b.support(Vec(-(pb.R.transpose() * n)));
+    return n.dot(pb.t - pa.t) - a.support(Vec(pa.R.transpose() * n)) - sb * b.support(Vec(-(pb.R.transpose() * n)));
   }
   /// Support points: xa maximizes v.x over A, xb minimizes v.y over B (world frame).
   void points(const Vec& v, Vec& xa, Vec& xb) const noexcept {
@@ -532,7 +535,7 @@ struct PairSupport {
     a.support(Vec(pa.R.transpose() * v), &la);
     b.support(Vec(-(pb.R.transpose() * v)), &lb);
     xa = pa.R * la + pa.t;
-    xb = pb.R * lb + pb.t;
+    xb = pb.R * (sb * lb) + pb.t;
   }
 };
 
@@ -660,7 +663,10 @@ GjkResult<SQ::Dim> gjk(const PairSupport<SQ>& ps, typename Types<SQ>::Vec v, dou
     if (!(un < best_upper)) break;  // no strict progress: rounding level reached
     best_upper = un;
     if (S.n == D + 1 || un <= 1e-14 * (S.z[0].norm() + 1e-300)) {
-      out.intersecting = true;
+      // The origin in the simplex (or within rounding of it) means overlap, unless a separating
+      // direction was already found (a positive support-function bound proves disjointness): then
+      // a flat simplex fooled the barycentric test and this is only the rounding level.
+      out.intersecting = !(out.lower > 0.0);
       break;
     }
   }
@@ -681,77 +687,119 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
                                                  const ProximityWarmStart<SQ::Dim>* warm,
                                                  const ProximitySettings& st) noexcept;
 
-/// b scaled about its centre by s (same exponents).
-inline bool scaled(const Superquadric2& b, double s, Superquadric2& out) noexcept {
-  return out.init(s * b.a(), b.eps()).ok();
-}
-inline bool scaled(const Superquadric3& b, double s, Superquadric3& out) noexcept {
-  return out.init(s * b.a(), b.eps1(), b.eps2()).ok();
+/// Lower bound on min over A of N_B (B's gauge about its centre, N_B = G_B^(eps1/2)) from a unit
+/// direction n (world, from B's centre towards A): for every x in A, N_B(x - t_B) >= n.(x - t_B) /
+/// h_B(R_B^T n) (gauge duality: N_B(z) = max_m m.z / h_B(m)), so
+///   min_A N_B >= [n.(t_A - t_B) - h_A(-R_A^T n)] / h_B(R_B^T n),
+/// with equality at the optimal n (convex A, B's centre outside A). 0 when the numerator is not
+/// positive (no information).
+template <class SQ>
+double proxy_lower_bound(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                         const typename Types<SQ>::Vec& n) noexcept {
+  using Vec = typename Types<SQ>::Vec;
+  const double nn = n.norm();
+  if (!(nn > 0.0)) return 0.0;
+  const Vec u = n / nn;
+  const double num = u.dot(pa.t - pb.t) - a.support(Vec(-(pa.R.transpose() * u)));
+  const double den = b.support(Vec(pb.R.transpose() * u));
+  return (num > 0.0 && den > 0.0) ? num / den : 0.0;
 }
 
-/// Outcome of the scale search below.
+/// The best proxy lower bound from the two normals at a proxy r (A frame): B's level-set normal
+/// (exact where B's gauge is smooth at the minimizer) and minus A's outward normal (exact where A is
+/// smooth there: a vertex or edge of B's level set touching a face of A).
 template <class SQ>
-struct ScaleSearch {
-  typename Types<SQ>::Vec point_local = Types<SQ>::Vec::Zero();  // proxy on A's surface, A frame
-  double h = std::numeric_limits<double>::infinity();             // h_B there
-  double h_lower = -std::numeric_limits<double>::infinity();      // certified lower bound on min h_B
+double proxy_lower_bound_at(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                            const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+                            const typename Types<SQ>::Vec& r) noexcept {
+  using Vec = typename Types<SQ>::Vec;
+  typename SQ::Eval eb, ea;
+  b.eval(M * r + o, eb, 1);
+  a.eval(r, ea, 1);
+  return std::max(proxy_lower_bound(a, pa, b, pb, Vec(pb.R * eb.grad_h)),
+                  proxy_lower_bound(a, pa, b, pb, Vec(-(pa.R * ea.grad_h))));
+}
+
+/// Outcome of the proxy's certified fallback.
+template <class SQ>
+struct ProxyFallback {
+  typename Types<SQ>::Vec r = Types<SQ>::Vec::Zero();  // best proxy on A's surface, A frame
+  double n_upper = std::numeric_limits<double>::infinity();  // N_B there
+  double n_lower = 0.0;                                      // certified: min_A N_B >= this
   int iterations = 0;
 };
 
-/// The critical proxy as a distance problem (fallback of critical_proxy when B's centre is outside
-/// A): min over A of B's gauge N_B = G_B^(eps1/2) is the scale s* at which B, scaled about its
-/// centre, touches A (h = ln G_B = (2/eps1) ln N_B, eq. 14). d(s) = dist(A, s B) is convex and
-/// decreasing, with d'(s) = n.(x_B - t_B)/s at the closest points, so Newton's iteration on
-/// d(s) = 0 from a scale s < s* stays below s* and every certified disjoint solve at s proves
-/// min h_B >= (2/eps1) ln s. Each step is a certified closest_points solve (warm-started).
+/// Fallback of critical_proxy when B's centre is outside A and the Newton proxy is not certified
+/// (edges and vertices of eps -> 2 shapes): Dinkelbach's iteration on s* = min_A N_B = max_n
+/// p(n) / h_B(n) (proxy_lower_bound). At a certified s <= s*, GJK between A and B scaled by s
+/// (disjoint or touching) returns the direction n maximizing p(n) - s h_B(n); the next s is
+/// p(n) / h_B(n), again a certified lower bound and >= s (superlinear on smooth pairs). GJK's witness
+/// on A, projected radially onto A's surface and polished by the proxy's Newton iteration, is the
+/// upper bound. Stops when the two meet within `tol_n` (in N units), when s stops growing, or after
+/// kScaleSteps GJK runs (each <= settings.fallback_iterations, each polish <= max_iterations).
 template <class SQ>
-ScaleSearch<SQ> proxy_by_scaling(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
-                                 double s, const ProximitySettings& st) noexcept {
-  ScaleSearch<SQ> out;
-  const double cb = b.gauge_exponent();
-  const double tol = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis());
-  ProximityWarmStart<SQ::Dim> warm;
-  double s_lo = 0.0;
-  SQ bs;
-  double s_hi = std::numeric_limits<double>::infinity();  // a scale not proven below s*
-  double d_lo = 0.0;                                      // d(s_lo)
-  for (int k = 0; k < kScaleSteps && s > 0.0; ++k) {
-    if (!scaled(b, s, bs)) break;
-    const ClosestPointsResult<SQ::Dim> r = closest_points_impl(a, pa, bs, pb, warm.valid ? &warm : nullptr, st);
-    out.iterations += r.iterations;
-    // point_a is on A's surface whatever the status: an upper bound on the minimum
+ProxyFallback<SQ> proxy_fallback(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                                 const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+                                 const typename Types<SQ>::Vec& r0, double n_upper, double n_lower, double tol_n,
+                                 const ProximitySettings& st) noexcept {
+  using Vec = typename Types<SQ>::Vec;
+  ProxyFallback<SQ> out;
+  out.r = r0;
+  out.n_upper = n_upper;
+  out.n_lower = std::max(n_lower, 0.0);
+  const double c = b.gauge_exponent();
+  const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+  auto n_of = [&](const Vec& r) {
     typename SQ::Eval e;
-    b.eval_world(pb, r.point_a, e, 0);
-    if (e.h < out.h) {
-      out.h = e.h;
-      out.point_local = pa.R.transpose() * (r.point_a - pa.t);
-    }
-    if (r.status != Status::Intersecting && r.lower_bound > 0.0) {
-      // disjoint, certified by the support-function bound: s < s*
-      warm = r.warm;
-      out.h_lower = std::log(s) / cb;
-      if (cb * (out.h - out.h_lower) * std::exp(cb * out.h) * b.max_semi_axis() <= tol) break;
-      // Next scale: the secant through the last two certified (s, d) (for a convex d its root
-      // stays below s*); the first step is half a Newton step (the closest points' normal, and
-      // so d'(s), is less accurate than d itself near an edge).
-      double next;
-      if (s_lo > 0.0 && d_lo > r.distance) {
-        next = s + r.distance * (s - s_lo) / (d_lo - r.distance);
-      } else {
-        const double slope = -r.normal.dot(r.point_b - pb.t) / s;  // -d'(s) > 0
-        if (!(slope > 0.0)) break;
-        next = s + 0.5 * r.distance / slope;
+    b.eval(M * r + o, e, 0);
+    return std::exp(c * e.h);
+  };
+  ProxyLocal<SQ> run;
+  double s = out.n_lower;
+  double backoff = kScaleBackoff;
+  Vec v = pb.t - (pa.R * r0 + pa.t);  // from A's proxy towards B's centre
+  for (int k = 0; k < kScaleSteps && out.n_upper - out.n_lower > tol_n; ++k) {
+    const PairSupport<SQ> ps{a, pa, b, pb, s};
+    const GjkResult<SQ::Dim> g = gjk(ps, v, 0.25 * st.certificate_tolerance * L, st.fallback_iterations);
+    out.iterations += g.iterations;
+    // Overlap at a certified s <= s*: touching to rounding; the witness (a point of A in s B, from
+    // the simplex's barycentric weights) is then a proxy with N_B <= s (to rounding).
+    const double s_new = g.intersecting ? s : proxy_lower_bound(a, pa, b, pb, Vec(-g.lower_dir));
+    out.n_lower = std::max(out.n_lower, s_new);
+    const Vec xa = pa.R.transpose() * (g.xa - pa.t);
+    if (xa.squaredNorm() > 0.0) {
+      const Vec rw = radial(a, xa);  // onto A's surface
+      double nw = n_of(rw);
+      Vec best = rw;
+      proxy_local(a, b, M, o, rw, st, run);  // polish on A's surface
+      out.iterations += run.it;
+      const double np = std::exp(c * run.psi);
+      if (np < nw) {
+        nw = np;
+        best = run.rp.r;
       }
-      s_lo = s;
-      d_lo = r.distance;
-      s = std::min(next, s + 0.9 * (s_hi - s));  // inside the bracket
-    } else {
-      s_hi = s;  // past s* (or not proven below it): bisect towards the last certified scale
-      s = s_lo > 0.0 ? 0.5 * (s_lo + s_hi) : 0.5 * s;
+      if (nw < out.n_upper) {
+        out.n_upper = nw;
+        out.r = best;
+        out.n_lower = std::max(out.n_lower, proxy_lower_bound_at(a, pa, b, pb, M, o, best));
+      }
     }
+    if (!(out.n_upper - out.n_lower > tol_n)) break;
+    if (g.intersecting || !(s_new > s) || (!g.converged && !(g.lower > 0.0))) {
+      // At (or within rounding of) touching GJK cannot separate the sets (flat simplices, a gap
+      // below its resolution): step back from s* by a relative backoff (x10 each time), where the
+      // sets are clearly apart and the next Dinkelbach step lands within GJK's gap of s*.
+      s = std::max(0.0, out.n_lower * (1.0 - backoff));
+      backoff *= 10.0;
+      continue;
+    }
+    s = s_new;
+    v = g.xb - g.xa;
+    if (!(v.squaredNorm() > 0.0)) v = pb.t - (pa.R * out.r + pa.t);
   }
   return out;
 }
+
 template <class SQ>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
@@ -810,37 +858,36 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     }
   }
   int it = it_total;
-  // Certificate (not for truncated tracking solves): with B's centre outside A, min over A's
-  // surface of h_B = (1/c) ln N_B (c = eps1_B / 2) is the convex min of N_B over A, and for
-  // g = grad N_B at the proxy, N_B(x) >= g.(x - t_B) on all of A (gauge duality), so
-  //   min h_B >= (1/c) ln( g.(t_A - t_B) - h_A(-R_A^T g) ),
-  // with equality at the minimizer. Solved = within certificate_tolerance of it.
+  // Certificate (not for truncated tracking solves, max_iterations < kMinFallbackBudget): with B's
+  // centre outside A, min over A's surface of h_B = (1/c) ln N_B (c = eps1_B / 2) is the convex
+  // min of N_B over A, bounded below by proxy_lower_bound; Solved = the proxy's N_B within tol_n of
+  // that bound, else the certified fallback (proxy_fallback), else IterationLimit. B's centre inside
+  // A (a deep overlap, the nonconvex case) has no certificate: the multi-start's local convergence.
   if (st.max_iterations >= kMinFallbackBudget) {
     typename SQ::Eval eo;
-    a.eval_world(pa, pb.t, eo, 0);
+    a.eval(M.transpose() * (-o), eo, 0);  // B's centre in A's frame
     if (eo.h > 0.0) {  // B's centre outside A
       const double c = b.gauge_exponent();
-      typename SQ::Eval e;
-      b.eval(M * best_r + o, e, 1);
-      const Vec gw = pb.R * (c * std::exp(c * e.h) * e.grad_h);  // grad N_B, world frame
-      const double lower_n = gw.dot(pa.t - pb.t) - a.support(Vec(-(pa.R.transpose() * gw)));
-      const double lower = lower_n > 0.0 ? std::log(lower_n) / c : -std::numeric_limits<double>::infinity();
-      const double tol = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis());
-      auto certified = [&](double lo) { return c * (psi - lo) * std::exp(c * psi) * b.max_semi_axis() <= tol; };
-      if (certified(lower)) {
+      const double n_upper = std::exp(c * psi);
+      const double n_lower = proxy_lower_bound_at(a, pa, b, pb, M, o, best_r);
+      // (N - N_lower) times B's largest semi-axis: how far B, scaled to the proxy's level, is from a
+      // scale certified not to touch A [m]
+      const double tol_n = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis()) /
+                           b.max_semi_axis();
+      if (n_upper - n_lower <= tol_n) {
         status = Status::Solved;
       } else {
         status = Status::IterationLimit;
         if (scale_search && st.fallback_iterations > 0) {
-          // start clear of s* (near contact the closest points' normal is ill-determined)
-          const double s0 = (lower_n > 0.0 ? lower_n : 0.5 * std::exp(c * psi)) * (1.0 - kScaleMargin);
-          const ScaleSearch<SQ> sc = proxy_by_scaling(a, pa, b, pb, s0, st);
-          it += sc.iterations;
-          if (sc.h < psi) {
-            best_r = radial(a, sc.point_local);
-            psi = sc.h;
+          const ProxyFallback<SQ> fb = proxy_fallback(a, pa, b, pb, M, o, best_r, n_upper, n_lower, tol_n, st);
+          it += fb.iterations;
+          if (fb.n_upper < n_upper) {
+            best_r = fb.r;
+            typename SQ::Eval e;
+            b.eval(M * best_r + o, e, 0);
+            psi = e.h;
           }
-          if (certified(std::max(lower, sc.h_lower))) status = Status::Solved;
+          if (fb.n_upper - fb.n_lower <= tol_n) status = Status::Solved;
         }
       }
     }

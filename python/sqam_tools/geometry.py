@@ -125,6 +125,11 @@ class Superquadric:
         """Unit outward normal (world frame if posed)."""
         return self._impl.normal(points, pose)
 
+    def support(self, directions, pose=None):
+        """Support function: (max over the SQ of v . x, a maximizer) for each direction v
+        (world frame when posed). Closed form: the dual (nested l_q) norm of the gauge."""
+        return self._impl.support(directions, pose)
+
 
 def _check_pair(sq_a, sq_b):
     for name, sq in (("sq_a", sq_a), ("sq_b", sq_b)):
@@ -150,6 +155,54 @@ def critical_proxy(sq_a, pose_a, sq_b, pose_b, warm_start=None, max_iterations: 
     """The point of SQ a's surface that minimizes G of SQ b, with its h value (eq. 13-14)."""
     _check_pair(sq_a, sq_b)
     return _core.critical_proxy(sq_a.core, pose_a, sq_b.core, pose_b, warm_start, max_iterations, tolerance)
+
+
+class BatchResult:
+    """Results of a ``*_many`` call: one numpy array per field, row i for pair i.
+
+    ``status`` is an array of status names (``solved``, ``intersecting``, ``iteration_limit``,
+    ...); ``status_code`` the raw int8 codes; ``warm_start`` feeds the next call's ``warm_start=``.
+    """
+
+    _NAMES = np.array(_core.STATUS_NAMES)
+
+    def __init__(self, fields: dict):
+        self.status_code = fields.pop("status")
+        self.__dict__.update(fields)
+
+    @property
+    def status(self):
+        return self._NAMES[self.status_code]
+
+    def __len__(self) -> int:
+        return len(self.status_code)
+
+
+def closest_points_many(sq_a, poses_a, sq_b, poses_b, warm_start=None, max_iterations: int = 40,
+                        tolerance: float = 1e-12):
+    """:func:`closest_points` for N pairs in one call.
+
+    ``poses_a`` / ``poses_b``: (N, d+1, d+1) homogeneous poses, or one (d+1, d+1) pose shared by
+    every pair. ``warm_start``: ``(dir_a, dir_b)`` of shape (N, d) from a previous call's
+    ``.warm_start`` (a zero row = cold start for that pair). Returns a :class:`BatchResult` with
+    ``distance``, ``penetration`` (N,), ``point_a``, ``point_b``, ``normal`` (N, d), ``status``,
+    ``iterations`` and ``warm_start``.
+    """
+    _check_pair(sq_a, sq_b)
+    return BatchResult(_core.closest_points_many(sq_a.core, poses_a, sq_b.core, poses_b, warm_start,
+                                                 max_iterations, tolerance))
+
+
+def critical_proxy_many(sq_a, poses_a, sq_b, poses_b, warm_start=None, max_iterations: int = 40,
+                        tolerance: float = 1e-12):
+    """:func:`critical_proxy` for N pairs in one call (poses and warm starts as in
+    :func:`closest_points_many`; ``warm_start`` is an (N, d) array of ``point_local`` rows).
+    Returns a :class:`BatchResult` with ``h`` (N,), ``point``, ``point_local``, ``point_in_b``
+    (N, d), ``status``, ``iterations`` and ``warm_start``."""
+    _check_pair(sq_a, sq_b)
+    return BatchResult(_core.critical_proxy_many(sq_a.core, poses_a, sq_b.core, poses_b, warm_start,
+                                                 max_iterations, tolerance))
+
 
 
 def set_clearance(shapes_a, poses_a, obstacles, exact_below: float = math.inf) -> dict:

@@ -466,7 +466,7 @@ XFAIL_CASES = 100
         (2, "smooth"),
         (2, "full"),
         (3, "smooth"),
-        pytest.param(3, "full", marks=pytest.mark.xfail(strict=True, reason=CLOSEST_3D_REASON)),
+        (3, "full"),  # was a strict xfail (CLOSEST_3D_REASON) before the certified GJK fallback
     ],
 )
 def test_closest_points_all_pairs_reach_global_minimum(dim, shapes, rng):
@@ -868,3 +868,148 @@ def test_critical_proxy_cold_start_deep_overlap_thin_b():
     for mod in (cpp, ref):
         px = mod.critical_proxy(mod.Superquadric(a_A, e_A), T_A, mod.Superquadric(a_B, e_B), T_B)
         assert px.h <= hmin + 1e-9 * (1 + abs(hmin)), (mod.__name__, px.h, hmin)
+
+
+# ============================================================================ full exponent range
+def full_range_pairs(rng, dim, n):
+    """n pairs over eps in [0.1, 2]^k with 0.1 and 2 in every run, a third unrotated with the
+    other centre exactly on an axis; centre distances from overlapping to well apart."""
+    out = []
+    for i in range(n):
+        shapes = []
+        for _ in range(2):
+            a = rng.uniform(0.05, 0.6, dim)
+            eps = rng.choice([0.1, 2.0, rng.uniform(1.9, 2.0), rng.uniform(0.1, 2.0)], size=dim - 1)
+            shapes.append((a, eps))
+        if i < 2:  # both ends in every run
+            shapes[0] = (shapes[0][0], np.full(dim - 1, 2.0))
+            shapes[1] = (shapes[1][0], np.full(dim - 1, 0.1))
+        TA = random_pose(rng, dim, scale=0.3)
+        reach = rng.uniform(0.3, 1.6) * (shapes[0][0].max() + shapes[1][0].max())
+        if i % 3 == 0:
+            TA[:dim, :dim] = np.eye(dim)
+            u = np.eye(dim)[i % dim]
+        else:
+            u = unit_directions(rng, 1, dim)[0]
+        TB = homogeneous(random_rotation(rng, dim), TA[:dim, dim] + u * reach)
+        out.append(((shapes[0][0], shapes[0][1], TA), (shapes[1][0], shapes[1][1], TB)))
+    return out
+
+
+def support_bound(ra, TA, rb, TB, n):
+    """phi(n) = min_B n.y - max_A n.x from the numpy reference's support function (independent
+    of the C++ one)."""
+    return float(-rb.support(-n, TB)[0] - ra.support(n, TA)[0])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_support_function_cpp_vs_numpy_and_samples(dim, rng):
+    for _ in range(20):
+        a = rng.uniform(0.05, 0.6, dim)
+        eps = rng.choice([0.1, 1.0, 1.95, 2.0, rng.uniform(0.1, 2.0)], size=dim - 1)
+        sc, sr = pair(a, eps)
+        T = random_pose(rng, dim, scale=0.5)
+        v = np.vstack([np.eye(dim), unit_directions(rng, 30, dim)])
+        hc, xc = sc.support(v, T)
+        hr, xr = sr.support(v, T)
+        check(f"{dim}D support: C++ vs numpy value", np.max(np.abs(hc - hr)), 1e-12)
+        check(f"{dim}D support: C++ vs numpy point", np.max(np.abs(xc - xr)), 1e-9)
+        assert np.allclose(np.sum(v * xc, axis=1), hc, atol=1e-12)
+        samples, res = surface_samples(a, eps, DENSITY[dim] * 2)
+        best = np.max(v @ to_world(T, samples).T, axis=1)
+        assert np.all(hr >= best - 1e-12), (a, eps)  # an upper bound of every sample
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_closest_points_full_range_solved_and_certified(dim, rng):
+    """Every result solved or intersecting; every solved distance within 1e-8 of a lower bound
+    computed from the numpy support function at the returned certificate direction."""
+    n = 120 if dim == 3 else 200
+    counts = {"solved": 0, "intersecting": 0}
+    for i, (A, B) in enumerate(full_range_pairs(rng, dim, n)):
+        (ca, TA, cb, TB), (ra, _, rb, _) = pair_objects(A, B)
+        res = cpp.closest_points(ca, TA, cb, TB)
+        st = str(res.status)
+        ctx = f"pair {i}: A={A[0]}, eps {A[1]}; B={B[0]}, eps {B[1]}; status {st}, distance {res.distance}"
+        assert st in counts, ctx
+        counts[st] += 1
+        if st == "solved" and res.distance > 1e-9:
+            lb = support_bound(ra, TA, rb, TB, np.asarray(res.certificate))
+            check(f"{dim}D full range: distance - support bound", res.distance - lb, 1e-8, ctx)
+            check(f"{dim}D full range: |F_A(point_a)|", abs(float(ca.F(res.point_a, TA))), 1e-9, ctx)
+            check(f"{dim}D full range: |F_B(point_b)|", abs(float(cb.F(res.point_b, TB))), 1e-9, ctx)
+    assert counts["solved"] > n // 5 and counts["intersecting"] > 0, counts
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_batched_calls_match_single_calls(dim, rng):
+    pairs = full_range_pairs(rng, dim, 12)
+    (a1, e1, _), (a2, e2, _) = pairs[0]
+    sa, sb = cpp.Superquadric(a1, e1), cpp.Superquadric(a2, e2)
+    PA = np.array([p[0][2] for p in pairs])
+    PB = np.array([p[1][2] for p in pairs])
+    many = cpp.closest_points_many(sa, PA, sb, PB)
+    assert len(many) == len(pairs)
+    for k in range(len(pairs)):
+        one = cpp.closest_points(sa, PA[k], sb, PB[k])
+        assert many.status[k] == str(one.status)
+        assert many.distance[k] == one.distance
+        assert np.array_equal(many.point_a[k], one.point_a) and np.array_equal(many.point_b[k], one.point_b)
+    # warm starts in and out: a small motion, warm answers agree with cold ones when solved
+    PB2 = PB.copy()
+    PB2[:, :dim, dim] += 1e-3
+    warm = cpp.closest_points_many(sa, PA, sb, PB2, warm_start=many.warm_start)
+    cold = cpp.closest_points_many(sa, PA, sb, PB2)
+    ok = (warm.status == "solved") & (cold.status == "solved")
+    assert np.all(np.abs(warm.distance[ok] - cold.distance[ok]) <= 1e-8)
+    # a shared pose broadcasts
+    shared = cpp.closest_points_many(sa, PA[0], sb, PB)
+    assert np.array_equal(shared.distance[0], many.distance[0])
+    px = cpp.critical_proxy_many(sa, PA, sb, PB)
+    for k in range(len(pairs)):
+        one = cpp.critical_proxy(sa, PA[k], sb, PB[k])
+        assert px.status[k] == str(one.status) and px.h[k] == one.h
+    pxw = cpp.critical_proxy_many(sa, PA, sb, PB2, warm_start=px.warm_start)
+    assert np.all(np.isfinite(pxw.h))
+    with pytest.raises(ValueError, match=r"poses_b: 11 poses, but the other argument has 12"):
+        cpp.closest_points_many(sa, PA, sb, PB[:11])
+    bad = PB.copy()
+    bad[3, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"poses_b\[3\]"):
+        cpp.closest_points_many(sa, PA, sb, bad)
+
+
+def test_coal_reference_ellipsoids_and_hulls(rng):
+    """coal (the maintained successor of hpp-fcl) as an outside reference: ellipsoid pairs exactly;
+    general SQs through the convex hulls of dense surface samples (inscribed, so the hull distance
+    bounds the true one from above, within the sampling error)."""
+    coal = pytest.importorskip("coal")
+
+    def tf(T):
+        return coal.Transform3s(np.asarray(T[:3, :3]), np.asarray(T[:3, 3]))
+
+    def dist(g1, T1, g2, T2):
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        return coal.distance(g1, tf(T1), g2, tf(T2), req, res)
+
+    for i, (A, B) in enumerate(full_range_pairs(rng, 3, 40)):
+        (a1, e1, TA), (a2, e2, TB) = A, B
+        # ellipsoids: same semi-axes, eps = 1
+        ea, eb = cpp.Superquadric(a1, [1.0, 1.0]), cpp.Superquadric(a2, [1.0, 1.0])
+        r = cpp.closest_points(ea, TA, eb, TB)
+        d_coal = dist(coal.Ellipsoid(*a1), TA, coal.Ellipsoid(*a2), TB)
+        if str(r.status) == "solved" and d_coal > 1e-6:
+            check("coal: ellipsoid distance |sqam - coal|", abs(r.distance - d_coal), 1e-6, f"pair {i}")
+        # general SQs: hulls of dense samples
+        ca, cb = cpp.Superquadric(a1, e1), cpp.Superquadric(a2, e2)
+        r = cpp.closest_points(ca, TA, cb, TB)
+        if str(r.status) != "solved":
+            continue
+        sa, res_a = surface_samples(a1, e1, 3)
+        sb, res_b = surface_samples(a2, e2, 3)
+        ha = coal.Convex.convexHull(np.ascontiguousarray(sa), False, "")
+        hb = coal.Convex.convexHull(np.ascontiguousarray(sb), False, "")
+        d_hull = dist(ha, TA, hb, TB)
+        if d_hull > 1e-6:
+            assert r.distance <= d_hull + 1e-7, f"pair {i}: sqam {r.distance} above the inscribed hulls' {d_hull}"
+            check("coal: hull distance - sqam (<= sampling error)", (d_hull - r.distance) / (res_a + res_b), 1.0, f"pair {i}")

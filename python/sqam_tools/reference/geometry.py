@@ -159,6 +159,29 @@ def _normalized(v):
     return np.where(sq > 0.0, v / np.sqrt(safe), v)
 
 
+def _dual_exponent(eps):
+    """q with 1/p + 1/q = 1 for p = 2/eps (inf at eps = 2)."""
+    return math.inf if eps >= 2.0 else 2.0 / (2.0 - eps)
+
+
+def _lq_norm(y, q):
+    """Row-wise ||y||_q of y >= 0 (N, k) and the maximizer w of y . w over the unit l_p ball:
+    w_k = (y_k / ||y||_q)^(q - 1) (ties at q = inf share the weight)."""
+    m = np.max(y, axis=1)
+    zero = ~(m > 0.0)  # a zero row: value 0, weights 0
+    t = np.where(zero[:, None], 0.0, y / np.where(zero, 1.0, m)[:, None])
+    t[zero, 0] = 1.0  # placeholder so every row has a largest entry 1; zeroed below
+    if math.isinf(q):
+        top = (t == 1.0).astype(float)
+        w = top / np.sum(top, axis=1, keepdims=True)
+        return m, np.where(zero[:, None], 0.0, w)
+    with np.errstate(divide="ignore"):
+        lt = np.where(t > 0.0, np.log(np.where(t > 0.0, t, 1.0)), -np.inf)
+    lnorm = np.log(np.sum(np.exp(q * lt), axis=1)) / q  # ln ||t||_q (>= 0)
+    w = np.exp((q - 1.0) * (lt - lnorm[:, None]))
+    return np.where(zero, 0.0, m * np.exp(lnorm)), np.where(zero[:, None], 0.0, w)
+
+
 class Superquadric:
     """A 2D (a1, a2, eps) or 3D (a1, a2, a3, eps1, eps2) superquadric (numpy reference)."""
 
@@ -403,6 +426,30 @@ class Superquadric:
         g = self._eval_local((x - t) @ R, 1)[3]
         out = _normalized(g) @ R.T
         return out[0] if single else out
+
+    # -- support function ---------------------------------------------------------------
+    def support(self, directions, pose=None):
+        """Support function max over the SQ of v . x and a maximizer, for each direction v.
+
+        Returns (values (N,), points (N, d)); world frame when posed (value of v . x with x in
+        the world). The gauge is a nested l_p norm of x / a (inner exponent 2/eps2 over x-y,
+        outer 2/eps1), so the support function is the nested l_q norm of a * v with
+        q = 2 / (2 - eps) (q = inf at eps = 2), evaluated here in log space.
+        """
+        v, single = _rows(directions, self.dim, "directions")
+        R, t = _pose_from(pose, self.dim, "pose")
+        y = (v @ R) * self.a  # local direction scaled by the semi-axes
+        ay = np.abs(y)
+        if self.dim == 2:
+            val, w = _lq_norm(ay, _dual_exponent(self.eps[0]))
+            u = np.sign(y) * w
+        else:
+            rho, w_in = _lq_norm(ay[:, :2], _dual_exponent(self.eps[1]))
+            val, w_out = _lq_norm(np.stack([rho, ay[:, 2]], axis=1), _dual_exponent(self.eps[0]))
+            u = np.sign(y) * np.concatenate([w_in * w_out[:, :1], w_out[:, 1:]], axis=1)
+        pts = (u * self.a) @ R.T + t
+        val = val + v @ t
+        return (val[0], pts[0]) if single else (val, pts)
 
     # -- single-point helpers for the proximity loops ------------------------------------
     def _eval1(self, x, order=2):
