@@ -327,3 +327,51 @@ def test_hocbf_keeps_the_vehicle_off_the_cuboid_under_a_gust_at_the_grasp(tmp_pa
     assert ab["results"]["hocbf_off"].summary["disturbance_overrides"] == gust
     doc = json.loads(Path(mission.save_ablation(ab, tmp_path)["ablation_json"]).read_text())
     assert doc["disturbances"]["gust_start"] == 38.0
+
+
+def test_mission_flies_from_a_zero_dob_start(flights):
+    """MissionOptions.dob_start = 'zero' (issue 18: the DOB's initial state an option): the
+    filters start at d^ = 0 instead of converged on the hold wrench; the take-off then carries the
+    estimation transient, and the mission still completes safely."""
+    base = flights["lab"][0]
+    cold = mission.run("lab", settle=1.0, mission={"dob_start": "zero"})
+    s0, s1 = base.summary, cold.summary
+    assert s1.mission_options["dob_start"] == "zero" and s0.mission_options["dob_start"] == "converged"
+    assert s1.safe and s1.task_completed and s1.min_h >= 0.0
+    def takeoff_error(res):
+        t1 = next(p["t1"] for p in res.phases if p["name"] == "takeoff")
+        k = np.asarray(res.log["t"]) < t1
+        return np.linalg.norm(np.asarray(res.log["q"])[k, :3] - np.asarray(res.log["q_t"])[k, :3], axis=1).max()
+
+    err_cold, err_base = takeoff_error(cold), takeoff_error(base)
+    assert err_cold > 2.0 * err_base, (err_cold, err_base)   # the transient is real ...
+    assert s1.max_tracking_error_m < 0.15                     # ... and bounded
+    with pytest.raises(ValueError, match=r"mission.dob_start = 'cold': expected one of converged, zero"):
+        mission.mission_options({"dob_start": "cold"})
+
+
+def test_a_stalled_governor_is_reported_as_a_blocked_stop():
+    """The targets' clock stopped for MissionOptions.governor_stall_s in a row (the vehicle held
+    off its targets: the supervisor's loc_target_error cannot see it, the governor keeps the
+    targets within governor_stop_m) counts as a stop, reason 'blocked', detected by the governor;
+    a shorter wait does not; the supervisor's own Hold, when earlier, wins."""
+    from sqam_tools.mission.checks import governor_stall, hold_report
+
+    dt = 1e-3
+    t = np.arange(30000) * dt
+    tau = t.copy()
+    tau[5000:17000] = tau[5000]              # stalled 12 s from t = 5 s
+    tau[17000:] = tau[5000] + (t[17000:] - t[17000])
+    q = np.zeros((len(t), 6))
+    q[:, 0] = np.minimum(t, 5.0) * 0.1       # it moved, then stayed
+    log = {"t": t, "target_time": tau, "q": q, "mode": np.zeros((len(t), 2), np.int32)}
+    assert governor_stall(log, 10.0) == 5000 and governor_stall(log, 14.0) is None and governor_stall(log, 0.0) is None
+    creep = dict(log, target_time=np.where((t >= 5.0) & (t < 17.0), tau + 0.02 * (t - 5.0), tau))  # 2 % of the rate
+    assert governor_stall(creep, 10.0) == 5000
+    h = hold_report(log, stall_s=10.0)
+    assert h.stopped and h.reason == "blocked" and h.detected_by == "governor" and h.t_s == pytest.approx(5.0)
+    assert h.drift_m == pytest.approx(0.0) and h.held_safely
+    assert not hold_report(log, stall_s=0.0).stopped
+    log["mode"][3000:, 0], log["mode"][3000:, 1] = 1, 2    # the supervisor held first (tracking_error)
+    h = hold_report(log, stall_s=10.0)
+    assert h.detected_by == "supervisor" and h.reason == "tracking_error" and h.t_s == pytest.approx(3.0)
