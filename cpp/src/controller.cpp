@@ -659,6 +659,9 @@ SQAM_NOINLINE bool Controller::locate_proxy(int i, int j, Vec3& delta_x, Control
   ProximitySettings ps;
   ps.max_iterations = warm ? safety_.proxy_iterations : safety_.proxy_cold_iterations;
   ps.compute_gamma = false;  // the rows need the point, not eq. 4's gamma
+  // No certified fallback (GJK on the scale of B, proximity.hpp) inside the step: the work bound
+  // counts Newton iterations only. The multi-start Newton proxy is what the step has always used.
+  ps.fallback_iterations = 0;
   const Vec3 seed = point;
   const CriticalProxy3 r =
       critical_proxy(am_.robot_sq(i), sq_pose, obs_[j].shape, obs_[j].pose, warm ? &seed : nullptr, ps);

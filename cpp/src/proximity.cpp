@@ -556,6 +556,31 @@ struct GjkResult {
   int iterations = 0;
 };
 
+/// Closest point to the origin of the affine hull of a facet (2D: segment z0 z1; 3D: triangle
+/// z0 z1 z2, z2 ignored in 2D) and its barycentric weights; false if the facet is degenerate or the
+/// point is not inside it (some weight <= 0).
+inline bool facet_projection(const Vec2& z0, const Vec2& z1, const Vec2&, Vec2& v, double* lam) noexcept {
+  const Vec2 t = z1 - z0;
+  const Vec2 n(-t[1], t[0]);
+  const double nn = n.squaredNorm();
+  if (!(nn > 0.0)) return false;
+  v = n * (n.dot(z0) / nn);
+  lam[1] = (v - z0).dot(t) / nn;
+  lam[0] = (z1 - v).dot(t) / nn;
+  return lam[0] > 0.0 && lam[1] > 0.0;
+}
+inline bool facet_projection(const Vec3& z0, const Vec3& z1, const Vec3& z2, Vec3& v, double* lam) noexcept {
+  const Vec3 n = (z1 - z0).cross(z2 - z0);
+  const double nn = n.squaredNorm();
+  if (!(nn > 1e-26 * (z1 - z0).squaredNorm() * (z2 - z0).squaredNorm())) return false;  // degenerate
+  v = n * (n.dot(z0) / nn);
+  const Vec3 a = z0 - v, b = z1 - v, c = z2 - v;
+  lam[0] = n.dot(b.cross(c)) / nn;
+  lam[1] = n.dot(c.cross(a)) / nn;
+  lam[2] = n.dot(a.cross(b)) / nn;
+  return lam[0] > 0.0 && lam[1] > 0.0 && lam[2] > 0.0;
+}
+
 template <int D>
 struct Simplex {
   using Vec = Eigen::Matrix<double, D, 1>;
@@ -576,6 +601,13 @@ struct Simplex {
       if (k == 1) {
         cand = z[idx[0]];
         lam[0] = 1.0;
+      } else if (k == D) {
+        // A facet (2D segment, 3D triangle): the closest point of its hull is along its normal,
+        // v = n (n.z0) / |n|^2, with n from differences of the points. Its direction is then exact
+        // to rounding however small |v| is against |z|; the Gram-matrix solve below loses
+        // eps |z|^2 / |v| of it, which near touching (|v| ~ 1e-7 |z|) turned v's direction by
+        // ~1e-4 and stalled GJK at gaps ~1e-7.
+        if (!facet_projection(z[idx[0]], z[idx[1]], z[idx[D - 1]], cand, lam)) continue;
       } else {
         // min |z0 + E mu| over the affine hull: (E^T E) mu = -E^T z0, lambda_0 = 1 - sum mu
         Eigen::Matrix<double, D, D> E = Eigen::Matrix<double, D, D>::Zero();
@@ -705,91 +737,113 @@ double proxy_lower_bound(const SQ& a, const typename SQ::Pose& pa, const SQ& b, 
   return (num > 0.0 && den > 0.0) ? num / den : 0.0;
 }
 
-/// The best proxy lower bound from the two normals at a proxy r (A frame): B's level-set normal
-/// (exact where B's gauge is smooth at the minimizer) and minus A's outward normal (exact where A is
-/// smooth there: a vertex or edge of B's level set touching a face of A).
+/// The best proxy lower bound found so far and its direction (CriticalProxyResult::certificate).
 template <class SQ>
-double proxy_lower_bound_at(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
-                            const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
-                            const typename Types<SQ>::Vec& r) noexcept {
-  using Vec = typename Types<SQ>::Vec;
-  typename SQ::Eval eb, ea;
-  b.eval(M * r + o, eb, 1);
-  a.eval(r, ea, 1);
-  return std::max(proxy_lower_bound(a, pa, b, pb, Vec(pb.R * eb.grad_h)),
-                  proxy_lower_bound(a, pa, b, pb, Vec(-(pa.R * ea.grad_h))));
-}
+struct ProxyBound {
+  double value = 0.0;                                       // min_A N_B >= value
+  typename Types<SQ>::Vec dir = Types<SQ>::Vec::Zero();     // its unit n (world, B's centre -> A)
+  void offer(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+             const typename Types<SQ>::Vec& n) noexcept {
+    const double v = proxy_lower_bound(a, pa, b, pb, n);
+    if (v > value) {
+      value = v;
+      dir = n.normalized();
+    }
+  }
+  /// Offer the two normals at a proxy r (A frame): B's level-set normal (exact where B's gauge is
+  /// smooth at the minimizer) and minus A's outward normal (exact where A is smooth there: a vertex
+  /// or edge of B's level set touching a face of A).
+  void offer_normals(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                     const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+                     const typename Types<SQ>::Vec& r) noexcept {
+    using Vec = typename Types<SQ>::Vec;
+    typename SQ::Eval eb, ea;
+    b.eval(M * r + o, eb, 1);
+    a.eval(r, ea, 1);
+    offer(a, pa, b, pb, Vec(pb.R * eb.grad_h));
+    offer(a, pa, b, pb, Vec(-(pa.R * ea.grad_h)));
+  }
+};
 
 /// Outcome of the proxy's certified fallback.
 template <class SQ>
 struct ProxyFallback {
   typename Types<SQ>::Vec r = Types<SQ>::Vec::Zero();  // best proxy on A's surface, A frame
   double n_upper = std::numeric_limits<double>::infinity();  // N_B there
-  double n_lower = 0.0;                                      // certified: min_A N_B >= this
+  ProxyBound<SQ> lower;                                      // certified: min_A N_B >= lower.value
   int iterations = 0;
 };
 
+/// Offer a point x (world) near A's surface as a proxy: projected radially onto A's surface and
+/// polished by the proxy's Newton iteration; the better of the two lowers fb.n_upper (and, at
+/// the new proxy, raises fb.lower through its two normals).
+template <class SQ>
+void offer_proxy(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                 const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o, const typename Types<SQ>::Vec& x,
+                 const ProximitySettings& st, ProxyLocal<SQ>& run, ProxyFallback<SQ>& fb) noexcept {
+  using Vec = typename Types<SQ>::Vec;
+  const Vec xa = pa.R.transpose() * (x - pa.t);
+  if (!(xa.squaredNorm() > 0.0)) return;
+  const double c = b.gauge_exponent();
+  const Vec rw = radial(a, xa);  // onto A's surface
+  typename SQ::Eval e;
+  b.eval(M * rw + o, e, 0);
+  double nw = std::exp(c * e.h);
+  Vec best = rw;
+  proxy_local(a, b, M, o, rw, st, run);
+  fb.iterations += run.it;
+  const double np = std::exp(c * run.psi);
+  if (np < nw) {
+    nw = np;
+    best = run.rp.r;
+  }
+  if (nw < fb.n_upper) {
+    fb.n_upper = nw;
+    fb.r = best;
+    fb.lower.offer_normals(a, pa, b, pb, M, o, best);
+  }
+}
+
 /// Fallback of critical_proxy when B's centre is outside A and the Newton proxy is not certified
 /// (edges and vertices of eps -> 2 shapes): Dinkelbach's iteration on s* = min_A N_B = max_n
-/// p(n) / h_B(n) (proxy_lower_bound). At a certified s <= s*, GJK between A and B scaled by s
-/// (disjoint or touching) returns the direction n maximizing p(n) - s h_B(n); the next s is
-/// p(n) / h_B(n), again a certified lower bound and >= s (superlinear on smooth pairs). GJK's witness
-/// on A, projected radially onto A's surface and polished by the proxy's Newton iteration, is the
-/// upper bound. Stops when the two meet within `tol_n` (in N units), when s stops growing, or after
-/// kScaleSteps GJK runs (each <= settings.fallback_iterations, each polish <= max_iterations).
+/// p(n) / q(n) (proxy_lower_bound: p(n) = n.(t_A - t_B) - h_A(-R_A^T n), q(n) = h_B(R_B^T n)). At a
+/// certified s <= s*, GJK between A and B scaled by s (disjoint or touching) returns the direction n
+/// maximizing p(n) - s q(n), their support gap; the next s is p(n) / q(n), again a certified lower
+/// bound and >= s (superlinear on smooth pairs). GJK's witness on A, projected radially onto A's
+/// surface and polished by the proxy's Newton iteration (offer_proxy), is the upper bound. Stops when
+/// the two meet within `tol_n` (in N units) or after kScaleSteps GJK runs (each <=
+/// settings.fallback_iterations, each polish <= max_iterations).
 template <class SQ>
 ProxyFallback<SQ> proxy_fallback(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
                                  const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
-                                 const typename Types<SQ>::Vec& r0, double n_upper, double n_lower, double tol_n,
-                                 const ProximitySettings& st) noexcept {
+                                 const typename Types<SQ>::Vec& r0, double n_upper, const ProxyBound<SQ>& lower,
+                                 double tol_n, const ProximitySettings& st) noexcept {
   using Vec = typename Types<SQ>::Vec;
   ProxyFallback<SQ> out;
   out.r = r0;
   out.n_upper = n_upper;
-  out.n_lower = std::max(n_lower, 0.0);
-  const double c = b.gauge_exponent();
+  out.lower = lower;
   const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
-  auto n_of = [&](const Vec& r) {
-    typename SQ::Eval e;
-    b.eval(M * r + o, e, 0);
-    return std::exp(c * e.h);
-  };
   ProxyLocal<SQ> run;
-  double s = out.n_lower;
+  double s = out.lower.value;
   double backoff = kScaleBackoff;
   Vec v = pb.t - (pa.R * r0 + pa.t);  // from A's proxy towards B's centre
-  for (int k = 0; k < kScaleSteps && out.n_upper - out.n_lower > tol_n; ++k) {
+  auto open = [&]() { return out.n_upper - out.lower.value > tol_n; };
+  for (int k = 0; k < kScaleSteps && open(); ++k) {
     const PairSupport<SQ> ps{a, pa, b, pb, s};
     const GjkResult<SQ::Dim> g = gjk(ps, v, 0.25 * st.certificate_tolerance * L, st.fallback_iterations);
     out.iterations += g.iterations;
-    // Overlap at a certified s <= s*: touching to rounding; the witness (a point of A in s B, from
-    // the simplex's barycentric weights) is then a proxy with N_B <= s (to rounding).
+    // Overlap at a certified s <= s*: touching to rounding (no new bound); the witness is still a
+    // point of A near s B's surface.
     const double s_new = g.intersecting ? s : proxy_lower_bound(a, pa, b, pb, Vec(-g.lower_dir));
-    out.n_lower = std::max(out.n_lower, s_new);
-    const Vec xa = pa.R.transpose() * (g.xa - pa.t);
-    if (xa.squaredNorm() > 0.0) {
-      const Vec rw = radial(a, xa);  // onto A's surface
-      double nw = n_of(rw);
-      Vec best = rw;
-      proxy_local(a, b, M, o, rw, st, run);  // polish on A's surface
-      out.iterations += run.it;
-      const double np = std::exp(c * run.psi);
-      if (np < nw) {
-        nw = np;
-        best = run.rp.r;
-      }
-      if (nw < out.n_upper) {
-        out.n_upper = nw;
-        out.r = best;
-        out.n_lower = std::max(out.n_lower, proxy_lower_bound_at(a, pa, b, pb, M, o, best));
-      }
-    }
-    if (!(out.n_upper - out.n_lower > tol_n)) break;
+    if (!g.intersecting) out.lower.offer(a, pa, b, pb, Vec(-g.lower_dir));
+    offer_proxy(a, pa, b, pb, M, o, g.xa, st, run, out);
+    if (!open()) break;
     if (g.intersecting || !(s_new > s) || (!g.converged && !(g.lower > 0.0))) {
-      // At (or within rounding of) touching GJK cannot separate the sets (flat simplices, a gap
-      // below its resolution): step back from s* by a relative backoff (x10 each time), where the
-      // sets are clearly apart and the next Dinkelbach step lands within GJK's gap of s*.
-      s = std::max(0.0, out.n_lower * (1.0 - backoff));
+      // At (or within rounding of) touching GJK cannot separate the sets: step back from s* by a
+      // relative backoff (x10 each time), where the sets are clearly apart and the next Dinkelbach
+      // step lands within GJK's gap of s*.
+      s = std::max(0.0, out.lower.value * (1.0 - backoff));
       backoff *= 10.0;
       continue;
     }
@@ -804,7 +858,7 @@ template <class SQ>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
                                                  const typename Types<SQ>::Vec* warm,
-                                                 const ProximitySettings& st, bool scale_search = true) noexcept {
+                                                 const ProximitySettings& st) noexcept {
   using Ty = Types<SQ>;
   using Vec = typename Ty::Vec;
   using Mat = typename Ty::Mat;
@@ -869,26 +923,28 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
     if (eo.h > 0.0) {  // B's centre outside A
       const double c = b.gauge_exponent();
       const double n_upper = std::exp(c * psi);
-      const double n_lower = proxy_lower_bound_at(a, pa, b, pb, M, o, best_r);
+      ProxyBound<SQ> lower;
+      lower.offer_normals(a, pa, b, pb, M, o, best_r);
       // (N - N_lower) times B's largest semi-axis: how far B, scaled to the proxy's level, is from a
       // scale certified not to touch A [m]
       const double tol_n = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis()) /
                            b.max_semi_axis();
-      if (n_upper - n_lower <= tol_n) {
-        status = Status::Solved;
-      } else {
-        status = Status::IterationLimit;
-        if (scale_search && st.fallback_iterations > 0) {
-          const ProxyFallback<SQ> fb = proxy_fallback(a, pa, b, pb, M, o, best_r, n_upper, n_lower, tol_n, st);
-          it += fb.iterations;
-          if (fb.n_upper < n_upper) {
-            best_r = fb.r;
-            typename SQ::Eval e;
-            b.eval(M * best_r + o, e, 0);
-            psi = e.h;
-          }
-          if (fb.n_upper - fb.n_lower <= tol_n) status = Status::Solved;
+      status = (n_upper - lower.value <= tol_n) ? Status::Solved : Status::IterationLimit;
+      if (status != Status::Solved && st.fallback_iterations > 0) {
+        const ProxyFallback<SQ> fb = proxy_fallback(a, pa, b, pb, M, o, best_r, n_upper, lower, tol_n, st);
+        it += fb.iterations;
+        if (fb.n_upper < n_upper) {
+          best_r = fb.r;
+          typename SQ::Eval e;
+          b.eval(M * best_r + o, e, 0);
+          psi = e.h;
         }
+        lower = fb.lower;
+        if (fb.n_upper - lower.value <= tol_n) status = Status::Solved;
+      }
+      if (lower.value > 0.0) {
+        res.h_lower = std::log(lower.value) / c;
+        res.certificate = lower.dir;
       }
     }
   }
@@ -1175,8 +1231,8 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   };
 
   // Classify with the two critical proxies (A's surface in B, B's surface in A).
-  const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st, false);
-  const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st, false);
+  const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
+  const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
   res.iterations += cab.iterations + cba.iterations;
   // A centre inside the other body is an interior point of both: overlap. This also covers one
   // body wholly inside the other, where no surface point of either lies inside the other.
@@ -1217,11 +1273,34 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   // Both are distances between actual surface points, so the smaller is the better answer; the
   // earlier rule also took ds2 whenever ds had not converged, even when ds2 was farther (seen:
   // 0.590 instead of 0.454 for a near-diamond A whose first solve stalled at its vertex).
-  const DistanceSolve<SQ>& best = (ds2.dist < ds.dist) ? ds2 : ds;
-  fill(best);
-  if (certify(best, normal)) {
+  // At (near) touching both solves stop short of the contact (the distance is not differentiable
+  // there, and GJK cannot resolve it), while each certified proxy is a point of one body on the
+  // other's surface to within its level: the proxy and its radial projection onto the other body
+  // are two surface points ~1e-12 apart (the Newton solves stopped at ~1e-9).
+  auto proxy_pair = [&](const Vec& ra, const Vec& rb) {
+    DistanceSolve<SQ> p;
+    p.ra = ra;
+    p.rb = rb;
+    typename SQ::Eval e;
+    a.eval(ra, e, 1);
+    p.ga = e.grad_h;
+    b.eval(rb, e, 1);
+    p.gb = e.grad_h;
+    p.dist = ((pb.R * rb + pb.t) - (pa.R * ra + pa.t)).norm();
+    return p;
+  };
+  const DistanceSolve<SQ> pab = proxy_pair(cab.point_local, b.surface_radial(cab.point_in_b));
+  const DistanceSolve<SQ> pba = proxy_pair(a.surface_radial(cba.point_in_b), cba.point_local);
+  const DistanceSolve<SQ>* best = (ds2.dist < ds.dist) ? &ds2 : &ds;
+  if (pab.dist < best->dist) best = &pab;
+  if (pba.dist < best->dist) best = &pba;
+  fill(*best);
+  if (certify(*best, normal)) {
     res.status = Status::Solved;
-  } else if (best.dist <= tol) {  // touching: normals undefined, distance ~ 0
+  } else if (best->dist <= kProxyTolerance * tol && cab.status == Status::Solved && cba.status == Status::Solved) {
+    // Touching: no direction certifies a gap this small (the normals are those of a contact), but
+    // the two certified proxies find no overlap, each to within its own tolerance (kProxyTolerance
+    // * certificate_tolerance * L, the same scale): the distance is within that of the gap found.
     res.status = Status::Solved;
   } else {
     res.status = Status::IterationLimit;

@@ -621,6 +621,13 @@ Superquadric2 rand_sq2_full() {
   return s;
 }
 
+std::string describe(const Superquadric2& s, const Pose2& p) {
+  std::ostringstream os;
+  os.precision(17);
+  os << "a " << s.a().transpose() << " eps " << s.eps() << " R " << Eigen::Map<const Eigen::Matrix<double, 4, 1>>(p.R.data()).transpose()
+     << " t " << p.t.transpose();
+  return os.str();
+}
 std::string describe(const Superquadric3& s, const Pose3& p) {
   std::ostringstream os;
   os.precision(17);
@@ -690,8 +697,8 @@ TEST_CASE("closest points over eps in [0.1, 2]^2: every pair solved or intersect
     b.eval_world(pb, r.point_b, ev, 0);
     CHECK(std::fabs(ev.F) <= 1e-9);
     CHECK(std::fabs((r.point_b - r.point_a).norm() - r.distance) <= 1e-12 * L);
-    // the certificate recomputed from the returned direction
-    if (r.distance > 1e-9 * L) {
+    // the certificate recomputed from the returned direction (beyond the touching band, proximity.hpp)
+    if (r.distance > 1e-8 * L) {
       CHECK(std::fabs(r.certificate.norm() - 1.0) <= 1e-12);
       CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-8);
       CHECK(std::fabs(support_gap_bound(a, pa, b, pb, r.certificate) - r.lower_bound) <= 1e-12);
@@ -717,15 +724,17 @@ TEST_CASE("2D closest points over eps in [0.1, 2]: every pair solved or intersec
     const ClosestPoints2 r = closest_points(a, pa, b, pb);
     INFO("case " << c << " eps A " << a.eps() << " B " << b.eps() << " status " << std::string(to_string(r.status)));
     REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
-    if (r.status == Status::Solved && r.distance > 1e-9) CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-8);
+    if (r.status == Status::Solved && r.distance > 1e-8 * std::max(a.max_semi_axis(), b.max_semi_axis()))
+      CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-8);
   }
 }
 
-TEST_CASE("critical proxy over eps in [0.1, 2]^2: on A's surface, mostly certified") {
-  // Known gap (docs/geometry.md): near contact with kinked shapes the scale search does not
-  // always certify within its step budget; those results are iteration_limit (never silent).
+TEST_CASE("critical proxy over eps in [0.1, 2]^2: every proxy with B's centre outside A certified") {
+  // Rotated and axis-aligned pairs, ends of the range drawn often (rand_eps_full). Solved means the
+  // proxy's N_B is within the tolerance of a gauge-duality lower bound; the bound is recomputed here
+  // from dense samples of A's surface, independently of the solver: no sample may lie below it.
   const int cases = std::max(100, sqam_test::g_cases / 6);
-  int solved = 0, total = 0;
+  int solved = 0, total = 0, worst_it = 0;
   for (int c = 0; c < cases; ++c) {
     const Superquadric3 a = rand_sq3_full(), b = rand_sq3_full();
     Pose3 pa = rand_pose3(0.3), pb = rand_pose3(0.0);
@@ -739,13 +748,118 @@ TEST_CASE("critical proxy over eps in [0.1, 2]^2: on A's surface, mostly certifi
     a.eval_world(pa, pb.t, ev, 0);
     if (ev.h <= 0.0) continue;  // B's centre inside A: the certificate does not apply
     const CriticalProxy3 r = critical_proxy(a, pa, b, pb);
+    INFO("case ", c, " h ", r.h, " h_lower ", r.h_lower, " status ", std::string(to_string(r.status)), " iterations ",
+         r.iterations);
     INFO(describe(a, pa) << " | " << describe(b, pb));
-    CHECK((r.status == Status::Solved || r.status == Status::IterationLimit));
+    CHECK(r.status == Status::Solved);
     ++total;
     solved += r.status == Status::Solved;
+    worst_it = std::max(worst_it, r.iterations);
     a.eval_world(pa, r.point, ev, 0);
     CHECK(std::fabs(ev.F) <= 1e-9);
-    CHECK(std::isfinite(r.h));
+    REQUIRE(std::isfinite(r.h));
+    REQUIRE(std::isfinite(r.h_lower));
+    // The bound recomputed from its direction (gauge duality with the support functions) ...
+    const double cb = b.gauge_exponent();
+    const Vec3 n = r.certificate;
+    CHECK(std::fabs(n.norm() - 1.0) <= 1e-12);
+    const double num = n.dot(pa.t - pb.t) - a.support(Vec3(-(pa.R.transpose() * n)));
+    const double den = b.support(Vec3(pb.R.transpose() * n));
+    REQUIRE(num > 0.0);
+    CHECK(std::fabs(std::log(num / den) / cb - r.h_lower) <= 1e-12 * (1.0 + std::fabs(r.h_lower)));
+    // ... within the tolerance of the proxy's h: B scaled to the two levels differs by <= 1e-8 L on
+    // B's largest semi-axis [m] ...
+    const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+    CHECK((std::exp(cb * r.h) - std::exp(cb * r.h_lower)) * b.max_semi_axis() <= 1e-8 * L);
+    // ... and below h_B at every dense sample of A's surface (the bound is a bound).
+    if (c % 4 == 0) {
+      double hs = std::numeric_limits<double>::infinity();
+      for (const Vec3& x : sample3(a, pa, 4000)) {
+        b.eval_world(pb, x, ev, 0);
+        hs = std::min(hs, ev.h);
+      }
+      CHECK(hs >= r.h_lower - 1e-9 * (1.0 + std::fabs(r.h_lower)));
+      CHECK((std::exp(cb * r.h) - std::exp(cb * hs)) * b.max_semi_axis() <= 1e-8 * L);  // nor above them
+    }
   }
-  CHECK(solved >= 0.9 * total);
+  MESSAGE("critical proxy, full range: ", solved, " of ", total, " certified; worst iterations ", worst_it);
+}
+
+// ------------------------------------------------------------- near contact, whole exponent range
+namespace {
+Superquadric2 rand_full(Superquadric2*) { return rand_sq2_full(); }
+Superquadric3 rand_full(Superquadric3*) { return rand_sq3_full(); }
+Pose2 rand_pose(Pose2*, double spread) { return rand_pose2(spread); }
+Pose3 rand_pose(Pose3*, double spread) { return rand_pose3(spread); }
+template <class V>
+V rand_unit() {
+  V u;
+  for (int k = 0; k < V::RowsAtCompileTime; ++k) u[k] = uniform(-1, 1);
+  return u.normalized();
+}
+
+/// Pairs over eps in [0.1, 2] brought to a prescribed gap: a certified disjoint pair is translated
+/// along its closest-points normal by d - delta. For convex bodies that leaves the two supporting
+/// planes separating them, so the new distance is delta (to the first solve's certified gap); for
+/// delta < 0 the distance is at most |delta| (the translated points are |delta| apart) and the pair
+/// overlaps unless both bodies have a vertex at the contact. Checked: closest points Solved with
+/// |distance - delta| <= 1e-8 m for delta > 0; touching (delta = 0) within 1e-8 m; and the two critical
+/// proxies (A in B, B in A) certified for delta >= 0, both positive exactly when the closest points
+/// are disjoint (at |delta| >= 1e-6 L).
+template <class SQ>
+void near_contact(int cases, int& n_solved, int& n_intersecting, int& n_proxies) {
+  using Vec = Eigen::Matrix<double, SQ::Dim, 1>;
+  using Pose = typename SQ::Pose;
+  const double deltas[] = {1e-3, 1e-6, 1e-9, 0.0, -1e-6, -1e-3};
+  for (int c = 0; c < cases; ++c) {
+    const SQ a = rand_full(static_cast<SQ*>(nullptr)), b = rand_full(static_cast<SQ*>(nullptr));
+    Pose pa = rand_pose(static_cast<Pose*>(nullptr), 0.3), pb = rand_pose(static_cast<Pose*>(nullptr), 0.0);
+    Vec u = rand_unit<Vec>();
+    if (c % 3 == 0) {  // axis-aligned
+      pa.R.setIdentity();
+      u = Vec::Unit(c % SQ::Dim);
+    }
+    const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+    pb.t = pa.t + u * 2.5 * (a.max_semi_axis() + b.max_semi_axis());  // clearly apart
+    const ClosestPointsResult<SQ::Dim> r0 = closest_points(a, pa, b, pb);
+    REQUIRE(r0.status == Status::Solved);
+    for (const double dl : deltas) {
+      const double delta = dl * L;
+      Pose pb2 = pb;
+      pb2.t = pb.t - (r0.distance - delta) * r0.normal;
+      const ClosestPointsResult<SQ::Dim> r = closest_points(a, pa, b, pb2);
+      INFO("case ", c, " dim ", SQ::Dim, " delta ", delta, " status ", std::string(to_string(r.status)), " d ", r.distance);
+      INFO(describe(a, pa) << " | " << describe(b, pb2));
+      if (delta > 0.0) {
+        CHECK(r.status == Status::Solved);
+        CHECK(std::fabs(r.distance - delta) <= 1e-8);
+      } else if (delta == 0.0) {
+        CHECK((r.status == Status::Solved || r.status == Status::Intersecting));
+        CHECK(std::fabs(r.distance) <= 1e-8);
+      } else {
+        CHECK((r.status == Status::Intersecting || (r.status == Status::Solved && r.distance <= -delta + 1e-8)));
+      }
+      n_solved += r.status == Status::Solved;
+      n_intersecting += r.status == Status::Intersecting;
+      // the critical proxies of the same pair, both ways; B's centre is outside A (and A's outside B)
+      // whenever delta >= 0
+      const CriticalProxyResult<SQ::Dim> pab = critical_proxy(a, pa, b, pb2), pba = critical_proxy(b, pb2, a, pa);
+      for (const CriticalProxyResult<SQ::Dim>* p : {&pab, &pba}) {
+        INFO("proxy h ", p->h, " h_lower ", p->h_lower, " status ", std::string(to_string(p->status)));
+        if (delta >= 0.0) CHECK(p->status == Status::Solved);
+        // the same classification as the closest points (a vertex on a vertex may slide past for delta < 0)
+        if (std::fabs(dl) >= 1e-6) CHECK((p->h > 0.0) == (r.status == Status::Solved && r.distance > 0.0));
+        ++n_proxies;
+      }
+    }
+  }
+}
+}  // namespace
+
+TEST_CASE("near contact over eps in [0.1, 2]: gaps down to 1e-9 L, touching and overlapping, 3D and 2D") {
+  int solved = 0, intersecting = 0, proxies = 0;
+  near_contact<Superquadric3>(std::max(60, sqam_test::g_cases / 8), solved, intersecting, proxies);
+  near_contact<Superquadric2>(std::max(60, sqam_test::g_cases / 8), solved, intersecting, proxies);
+  MESSAGE("near contact: ", solved, " closest points solved, ", intersecting, " intersecting, ", proxies, " proxies");
+  CHECK(intersecting > 0);
 }

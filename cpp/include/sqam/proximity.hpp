@@ -96,8 +96,14 @@ struct CriticalProxyResult {
   Vec point_local = Vec::Zero();   ///< proxy in A's own frame: p(gamma_A) of eq. 13 [m]
   Vec point_in_b = Vec::Zero();    ///< proxy in B's frame: Delta X of eq. 13 [m]
   Eigen::Matrix<double, D == 2 ? 1 : 2, 1> gamma;  ///< eq. 4 parameters of point_local
-  int iterations = 0;              ///< Newton iterations [-]
+  int iterations = 0;              ///< Newton (and fallback GJK) iterations, all phases [-]
   double decrement = 0.0;          ///< final Newton decrement (optimality measure) [-]
+  /// Certified: min of h_B over A's surface >= h_lower [-] (B's centre outside A and a solve of at least
+  /// 4 iterations; -inf otherwise). Solved means h - h_lower is within the tolerance (proximity.hpp).
+  double h_lower = -std::numeric_limits<double>::infinity();
+  /// Unit n (world, from B's centre towards A) with h_lower = (2/eps1_B) ln([n.(t_A - t_B) -
+  /// h_A(-R_A^T n)] / h_B(R_B^T n)), h_A, h_B the support functions (Superquadric*::support) [-]
+  Vec certificate = Vec::Zero();
 };
 
 using ClosestPoints2 = ClosestPointsResult<2>;
