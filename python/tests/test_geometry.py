@@ -933,7 +933,8 @@ def test_closest_points_full_range_solved_and_certified(dim, rng):
         ctx = f"pair {i}: A={A[0]}, eps {A[1]}; B={B[0]}, eps {B[1]}; status {st}, distance {res.distance}"
         assert st in counts, ctx
         counts[st] += 1
-        if st == "solved" and res.distance > 1e-9:
+        # beyond the touching band (1e-8 L: certified by the two critical proxies, proximity.hpp)
+        if st == "solved" and res.distance > 1e-8 * max(A[0].max(), B[0].max()):
             lb = support_bound(ra, TA, rb, TB, np.asarray(res.certificate))
             check(f"{dim}D full range: distance - support bound", res.distance - lb, 1e-8, ctx)
             check(f"{dim}D full range: |F_A(point_a)|", abs(float(ca.F(res.point_a, TA))), 1e-9, ctx)
