@@ -7,8 +7,8 @@ same run (issue 16: batched Python call <= 1 us per pair at N = 1000).
 Workloads (N pairs each, one call): "warm tracking" = B moving at 1 m/s and yawing at 0.3 rad/s
 past a fixed A, sampled at 1 kHz (the poses of bench_geometry.cpp), each pair warm-started from
 the previous call's answer for the same pair (the call is repeated on the trajectory shifted by
-one sample); "cold" = the same poses without warm starts. Prints the median over rounds of the
-per-pair time [us]. coal rows: coal.distance on the same poses (ellipsoids: coal.Ellipsoid;
+one sample); "cold" = the same poses without warm starts. Prints the median and p90 over rounds
+of the per-pair time [us] (a batched call cannot time its pairs one by one). coal rows: coal.distance on the same poses (ellipsoids: coal.Ellipsoid;
 boxes / cylinders: their hulls of dense surface samples, which coal's GJK handles as convex
 meshes), one Python call per pair (coal has no batched call). Nothing here is a test.
 """
@@ -31,19 +31,20 @@ def trajectory(n: int, shift: int = 0) -> np.ndarray:
     return T
 
 
-def per_pair_us(fn, n: int, rounds: int) -> float:
+def per_pair_us(fn, n: int, rounds: int) -> str:
+    """Median and p90 over rounds of the per-pair time of one call over N pairs [us]."""
     times = []
     for _ in range(rounds):
         t0 = time.perf_counter()
         fn()
         times.append((time.perf_counter() - t0) / n * 1e6)
-    return statistics.median(times)
+    return f"{statistics.median(times):6.2f}/{np.percentile(times, 90):6.2f}"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000)
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=11)
     args = ap.parse_args()
     n, rounds = args.n, args.rounds
     try:
@@ -57,8 +58,8 @@ def main() -> None:
     }
     PA = sq.pose3()
     T0, T1 = trajectory(n), trajectory(n, shift=1)
-    print(f"per-pair time [us], N = {n}, median of {rounds} rounds")
-    print(f"{'pair':<24} {'call':<34} {'cold':>8} {'warm':>8}")
+    print(f"per-pair time [us], N = {n}, median / p90 over {rounds} rounds")
+    print(f"{'pair':<24} {'call':<34} {'cold':>13} {'warm':>13}")
     for label, ((a1, e1), (a2, e2)) in pairs.items():
         A, B = sq.Superquadric(a1, e1), sq.Superquadric(a2, e2)
         c0 = sq.closest_points_many(A, PA, B, T0)
@@ -76,7 +77,7 @@ def main() -> None:
                                                     for k, T in enumerate(T1)]),
         }
         for name, (cold, warm) in rows.items():
-            print(f"{label:<24} {name:<34} {per_pair_us(cold, n, rounds):8.2f} {per_pair_us(warm, n, rounds):8.2f}")
+            print(f"{label:<24} {name:<34} {per_pair_us(cold, n, rounds):>13} {per_pair_us(warm, n, rounds):>13}")
         if coal is not None:
             if e1 == [1.0, 1.0] and e2 == [1.0, 1.0]:
                 ga, gb, kind = coal.Ellipsoid(*a1), coal.Ellipsoid(*a2), "Ellipsoid"
@@ -95,7 +96,7 @@ def main() -> None:
                     res.clear()
                     coal.distance(ga, tfa, gb, tf, req, res)
 
-            print(f"{label:<24} {'coal.distance (loop, ' + kind + ')':<34} {per_pair_us(coal_loop, n, rounds):8.2f} {'-':>8}")
+            print(f"{label:<24} {'coal.distance (loop, ' + kind + ')':<34} {per_pair_us(coal_loop, n, rounds):>13} {'-':>13}")
 
 
 if __name__ == "__main__":

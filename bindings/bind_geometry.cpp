@@ -246,6 +246,8 @@ void bind_results(py::module_& m, const char* cp_name, const char* px_name) {
       .def_readonly("gamma", &PX::gamma)
       .def_readonly("iterations", &PX::iterations)
       .def_readonly("decrement", &PX::decrement)
+      .def_readonly("h_lower", &PX::h_lower)
+      .def_readonly("certificate", &PX::certificate)
       .def_property_readonly("warm_start", [](const PX& r) { return r.point_local; });
 }
 
@@ -401,10 +403,11 @@ py::dict proxy_many_py(const SQ& a, const py::object& pa, const SQ& b, const py:
   const double* w = warm_rows(warm, n, D, "warm_start", keep);
   py::array_t<std::int8_t> status(n);
   py::array_t<std::int32_t> iters(n);
-  py::array_t<double> h(n), x({n, py::ssize_t(D)}), xl({n, py::ssize_t(D)}), xib({n, py::ssize_t(D)});
+  py::array_t<double> h(n), hl(n), x({n, py::ssize_t(D)}), xl({n, py::ssize_t(D)}), xib({n, py::ssize_t(D)});
   auto* ps = status.mutable_data();
   auto* pi = iters.mutable_data();
-  double *ph = h.mutable_data(), *px = x.mutable_data(), *pxl = xl.mutable_data(), *pxib = xib.mutable_data();
+  double *ph = h.mutable_data(), *phl = hl.mutable_data(), *px = x.mutable_data(), *pxl = xl.mutable_data(),
+         *pxib = xib.mutable_data();
   {
     py::gil_scoped_release nogil;
     for (py::ssize_t i = 0; i < n; ++i) {
@@ -415,6 +418,7 @@ py::dict proxy_many_py(const SQ& a, const py::object& pa, const SQ& b, const py:
       ps[i] = static_cast<std::int8_t>(r.status);
       pi[i] = r.iterations;
       ph[i] = r.h;
+      phl[i] = r.h_lower;
       Eigen::Map<Vec>(px + i * D) = r.point;
       Eigen::Map<Vec>(pxl + i * D) = r.point_local;
       Eigen::Map<Vec>(pxib + i * D) = r.point_in_b;
@@ -424,6 +428,7 @@ py::dict proxy_many_py(const SQ& a, const py::object& pa, const SQ& b, const py:
   out["status"] = status;
   out["iterations"] = iters;
   out["h"] = h;
+  out["h_lower"] = hl;
   out["point"] = x;
   out["point_local"] = xl;
   out["point_in_b"] = xib;
@@ -532,35 +537,22 @@ void bind_geometry(py::module_& m) {
     return out.dict("point_a", "point_b");
   }, py::arg("A"), py::arg("poses_a"), py::arg("B"), py::arg("exact_below"),
      "set_clearance (proximity.hpp) per frame: dict of distance (K,), pair (K, 2), point_a / point_b (K, 3), exact (K,)");
-  m.def("closest_points", &closest_py<Superquadric2>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
-        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
-  m.def("closest_points", &closest_py<Superquadric3>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
-        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
   {
     py::list names;
     for (int k = 0; k <= static_cast<int>(Status::NotInitialized); ++k) names.append(to_string(static_cast<Status>(k)));
     m.attr("STATUS_NAMES") = names;  // the int8 codes of the *_many results index this list
   }
-  m.def("closest_points_many", &closest_many_py<Superquadric2>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
-        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
-  m.def("closest_points_many", &closest_many_py<Superquadric3>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
-        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
-  m.def("critical_proxy_many", &proxy_many_py<Superquadric2>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
-        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
-  m.def("critical_proxy_many", &proxy_many_py<Superquadric3>, py::arg("sq_a"), py::arg("poses_a"), py::arg("sq_b"),
-        py::arg("poses_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
-  m.def("critical_proxy", &proxy_py<Superquadric2>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
-        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
-  m.def("critical_proxy", &proxy_py<Superquadric3>, py::arg("sq_a"), py::arg("pose_a"), py::arg("sq_b"),
-        py::arg("pose_b"), py::arg("warm_start") = py::none(), py::arg("max_iterations") = 40,
-        py::arg("tolerance") = 1e-12);
+  // Each proximity call in 2D and 3D (pybind11 overloads), with the same trailing arguments.
+  auto def_pair = [&m](const char* name, const char* pose_a, const char* pose_b, auto f2, auto f3) {
+    m.def(name, f2, py::arg("sq_a"), py::arg(pose_a), py::arg("sq_b"), py::arg(pose_b), py::arg("warm_start") = py::none(),
+          py::arg("max_iterations") = 40, py::arg("tolerance") = 1e-12);
+    m.def(name, f3, py::arg("sq_a"), py::arg(pose_a), py::arg("sq_b"), py::arg(pose_b), py::arg("warm_start") = py::none(),
+          py::arg("max_iterations") = 40, py::arg("tolerance") = 1e-12);
+  };
+  def_pair("closest_points", "pose_a", "pose_b", &closest_py<Superquadric2>, &closest_py<Superquadric3>);
+  def_pair("closest_points_many", "poses_a", "poses_b", &closest_many_py<Superquadric2>, &closest_many_py<Superquadric3>);
+  def_pair("critical_proxy_many", "poses_a", "poses_b", &proxy_many_py<Superquadric2>, &proxy_many_py<Superquadric3>);
+  def_pair("critical_proxy", "pose_a", "pose_b", &proxy_py<Superquadric2>, &proxy_py<Superquadric3>);
 }
 
 }  // namespace sqam::bind

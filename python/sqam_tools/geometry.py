@@ -197,7 +197,7 @@ def critical_proxy_many(sq_a, poses_a, sq_b, poses_b, warm_start=None, max_itera
                         tolerance: float = 1e-12):
     """:func:`critical_proxy` for N pairs in one call (poses and warm starts as in
     :func:`closest_points_many`; ``warm_start`` is an (N, d) array of ``point_local`` rows).
-    Returns a :class:`BatchResult` with ``h`` (N,), ``point``, ``point_local``, ``point_in_b``
+    Returns a :class:`BatchResult` with ``h``, ``h_lower`` (N,), ``point``, ``point_local``, ``point_in_b``
     (N, d), ``status``, ``iterations`` and ``warm_start``."""
     _check_pair(sq_a, sq_b)
     return BatchResult(_core.critical_proxy_many(sq_a.core, poses_a, sq_b.core, poses_b, warm_start,

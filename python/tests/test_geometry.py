@@ -943,6 +943,36 @@ def test_closest_points_full_range_solved_and_certified(dim, rng):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+def test_critical_proxy_full_range_certified(dim, rng):
+    """Issue 16: with B's centre outside A every full-range proxy is 'solved'; its bound h_lower,
+    recomputed from the returned direction with the numpy reference's support functions (gauge
+    duality: min_A N_B >= [n.(t_A - t_B) - h_A(-n)] / h_B(n)), is within the tolerance of h (B scaled
+    to the two levels differs by <= 1e-8 L) and below h_B at every dense sample of A's surface."""
+    n_checked = 0
+    for i, (A, B) in enumerate(full_range_pairs(rng, dim, 150 if dim == 3 else 300)):
+        (ca, TA, cb, TB), (ra, _, rb, _) = pair_objects(A, B)
+        tA, tB = TA[:dim, dim], TB[:dim, dim]
+        if float(ra.h(tB[None], TA)[0]) <= 0.0:
+            continue  # B's centre inside A: no certificate
+        px = cpp.critical_proxy(ca, TA, cb, TB)
+        ctx = f"pair {i}: A={A[0]}, eps {A[1]}; B={B[0]}, eps {B[1]}; h {px.h}, h_lower {px.h_lower}, status {px.status}"
+        assert str(px.status) == "solved", ctx
+        n = np.asarray(px.certificate)
+        p = -float(ra.support(-n, TA)[0][()]) - n @ tB  # n.(t_A - t_B) - h_A(-R_A^T n)
+        q = float(rb.support(n, TB)[0][()]) - n @ tB    # h_B(R_B^T n)
+        c = 0.5 * float(np.atleast_1d(B[1])[0])          # B's gauge exponent: N_B = e^(c h)
+        assert p > 0.0 and q > 0.0, ctx
+        check(f"{dim}D proxy: h_lower vs numpy support bound", abs(np.log(p / q) / c - px.h_lower) / (1 + abs(px.h)), 1e-9, ctx)
+        L = max(A[0].max(), B[0].max())
+        check(f"{dim}D proxy: (N_B(h) - N_B(h_lower)) a_B,max / L", (np.exp(c * px.h) - p / q) * B[0].max() / L, 1e-8, ctx)
+        if i % 3 == 0:
+            bf = Brute(A, B, DENSITY[dim])
+            assert float(bf.hb_on_a.min()) >= px.h_lower - 1e-9 * (1 + abs(px.h_lower)), ctx
+        n_checked += 1
+    assert n_checked > 50
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_batched_calls_match_single_calls(dim, rng):
     pairs = full_range_pairs(rng, dim, 12)
     (a1, e1, _), (a2, e2, _) = pairs[0]
