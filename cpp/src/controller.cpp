@@ -659,12 +659,11 @@ SQAM_NOINLINE bool Controller::locate_proxy(int i, int j, Vec3& delta_x, Control
   ProximitySettings ps;
   ps.max_iterations = warm ? safety_.proxy_iterations : safety_.proxy_cold_iterations;
   ps.compute_gamma = false;  // the rows need the point, not eq. 4's gamma
-  // No certified fallback (GJK on the scale of B, proximity.hpp) inside the step: the work bound
-  // counts Newton iterations only. The multi-start Newton proxy is what the step has always used.
-  ps.fallback_iterations = 0;
+  // No certified fallback (GJK on the scale of B, proximity.hpp) inside the step: its work and stack
+  // bounds count Newton solves only. The multi-start Newton proxy is what the step has always used.
   const Vec3 seed = point;
   const CriticalProxy3 r =
-      critical_proxy(am_.robot_sq(i), sq_pose, obs_[j].shape, obs_[j].pose, warm ? &seed : nullptr, ps);
+      critical_proxy_newton(am_.robot_sq(i), sq_pose, obs_[j].shape, obs_[j].pose, warm ? &seed : nullptr, ps);
   if (r.status == Status::InvalidInput || !std::isfinite(r.h) || !all_finite(r.point_local)) return false;
   info.proxy_iterations += r.iterations;
   if (warm) ++info.proxy_warm_solves;

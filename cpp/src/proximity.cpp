@@ -424,6 +424,12 @@ double gauge(const SQ& sq, const typename Types<SQ>::Vec& x) noexcept {
   return std::exp(sq.gauge_exponent() * ev.h);
 }
 
+/// gauge() in its own frame (critical_proxy_impl's stack, docs/firmware.md).
+template <class SQ>
+SQAM_NOINLINE double gauge_noinline(const SQ& sq, const typename Types<SQ>::Vec& x) noexcept {
+  return gauge(sq, x);
+}
+
 /// Newton iterations of ray_crossing (each one order-1 kernel call): quadratic convergence once
 /// close, and a seed needs only the crossing's neighbourhood (the proxy's Newton polishes it).
 constexpr int kRayIterations = 6;
@@ -658,7 +664,7 @@ struct Simplex {
 };
 
 template <class SQ>
-GjkResult<SQ::Dim> gjk(const PairSupport<SQ>& ps, typename Types<SQ>::Vec v, double tol, int max_iterations) noexcept {
+SQAM_NOINLINE GjkResult<SQ::Dim> gjk(const PairSupport<SQ>& ps, typename Types<SQ>::Vec v, double tol, int max_iterations) noexcept {
   constexpr int D = SQ::Dim;
   using Vec = typename Types<SQ>::Vec;
   GjkResult<D> out;
@@ -752,8 +758,9 @@ struct ProxyBound {
   }
   /// Offer the two normals at a proxy r (A frame): B's level-set normal (exact where B's gauge is
   /// smooth at the minimizer) and minus A's outward normal (exact where A is smooth there: a vertex
-  /// or edge of B's level set touching a face of A).
-  void offer_normals(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+  /// or edge of B's level set touching a face of A). Not inlined: its evaluations stay off
+  /// critical_proxy_impl's frame (docs/firmware.md "Stack").
+  SQAM_NOINLINE void offer_normals(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
                      const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
                      const typename Types<SQ>::Vec& r) noexcept {
     using Vec = typename Types<SQ>::Vec;
@@ -812,9 +819,11 @@ void offer_proxy(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const ty
 /// bound and >= s (superlinear on smooth pairs). GJK's witness on A, projected radially onto A's
 /// surface and polished by the proxy's Newton iteration (offer_proxy), is the upper bound. Stops when
 /// the two meet within `tol_n` (in N units) or after kScaleSteps GJK runs (each <=
-/// settings.fallback_iterations, each polish <= max_iterations).
+/// settings.fallback_iterations, each polish <= max_iterations). Not inlined, nor is gjk: the
+/// controller's step never runs it (fallback_iterations = 0) and its frames stay off
+/// critical_proxy_impl's (docs/firmware.md "Stack").
 template <class SQ>
-ProxyFallback<SQ> proxy_fallback(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+SQAM_NOINLINE ProxyFallback<SQ> proxy_fallback(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
                                  const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
                                  const typename Types<SQ>::Vec& r0, double n_upper, const ProxyBound<SQ>& lower,
                                  double tol_n, const ProximitySettings& st) noexcept {
@@ -854,7 +863,9 @@ ProxyFallback<SQ> proxy_fallback(const SQ& a, const typename SQ::Pose& pa, const
   return out;
 }
 
-template <class SQ>
+/// kFallback = false: no certified fallback in the call graph (critical_proxy_newton, the
+/// controller's step: its stack bound, docs/firmware.md, and work bound count the Newton solves only).
+template <class SQ, bool kFallback = true>
 CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
                                                  const typename Types<SQ>::Vec* warm,
@@ -918,9 +929,7 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
   // that bound, else the certified fallback (proxy_fallback), else IterationLimit. B's centre inside
   // A (a deep overlap, the nonconvex case) has no certificate: the multi-start's local convergence.
   if (st.max_iterations >= kMinFallbackBudget) {
-    typename SQ::Eval eo;
-    a.eval(M.transpose() * (-o), eo, 0);  // B's centre in A's frame
-    if (eo.h > 0.0) {  // B's centre outside A
+    if (gauge_noinline(a, Vec(M.transpose() * (-o))) > 1.0) {  // B's centre (in A's frame) outside A
       const double c = b.gauge_exponent();
       const double n_upper = std::exp(c * psi);
       ProxyBound<SQ> lower;
@@ -930,17 +939,19 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
       const double tol_n = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis()) /
                            b.max_semi_axis();
       status = (n_upper - lower.value <= tol_n) ? Status::Solved : Status::IterationLimit;
-      if (status != Status::Solved && st.fallback_iterations > 0) {
-        const ProxyFallback<SQ> fb = proxy_fallback(a, pa, b, pb, M, o, best_r, n_upper, lower, tol_n, st);
-        it += fb.iterations;
-        if (fb.n_upper < n_upper) {
-          best_r = fb.r;
-          typename SQ::Eval e;
-          b.eval(M * best_r + o, e, 0);
-          psi = e.h;
+      if constexpr (kFallback) {
+        if (status != Status::Solved && st.fallback_iterations > 0) {
+          const ProxyFallback<SQ> fb = proxy_fallback(a, pa, b, pb, M, o, best_r, n_upper, lower, tol_n, st);
+          it += fb.iterations;
+          if (fb.n_upper < n_upper) {
+            best_r = fb.r;
+            typename SQ::Eval e;
+            b.eval(M * best_r + o, e, 0);
+            psi = e.h;
+          }
+          lower = fb.lower;
+          if (fb.n_upper - lower.value <= tol_n) status = Status::Solved;
         }
-        lower = fb.lower;
-        if (fb.n_upper - lower.value <= tol_n) status = Status::Solved;
       }
       if (lower.value > 0.0) {
         res.h_lower = std::log(lower.value) / c;
@@ -1325,6 +1336,10 @@ CriticalProxy2 critical_proxy(const Superquadric2& a, const Pose2& pa, const Sup
 CriticalProxy3 critical_proxy(const Superquadric3& a, const Pose3& pa, const Superquadric3& b, const Pose3& pb,
                               const Vec3* warm, const ProximitySettings& st) noexcept {
   return critical_proxy_impl(a, pa, b, pb, warm, st);
+}
+CriticalProxy3 critical_proxy_newton(const Superquadric3& a, const Pose3& pa, const Superquadric3& b, const Pose3& pb,
+                                     const Vec3* warm, const ProximitySettings& st) noexcept {
+  return critical_proxy_impl<Superquadric3, false>(a, pa, b, pb, warm, st);
 }
 
 double box_distance_bound(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb) noexcept {

@@ -114,7 +114,7 @@ struct DualNorm {
 inline DualNorm dual_norm(double y1, double y2, double q) noexcept {
   const double m = max2(y1, y2);
   if (!(m > 0.0)) return {0.0, 0.0, 0.0};
-  if (q == 2.0) {  // eps = 1: Euclidean
+  if (detail::exactly_equal(q, 2.0)) {  // eps = 1: Euclidean
     const double v = std::sqrt(y1 * y1 + y2 * y2), iv = 1.0 / v;
     return {v, y1 * iv, y2 * iv};
   }
@@ -175,7 +175,6 @@ ValidationError Superquadric2::init(const Vec2& a, double eps) noexcept {
   eps_ = eps;
   p_ = 2.0 / eps;
   n_ = integer_exponent(p_);
-  q_ = dual_exponent(eps);
   // u^p <= e^kPowLog / 2 for the largest u; G >= (max u)^p normal.
   u_hi_ = std::exp((kPowLog - std::log(2.0)) / p_);
   u_lo_ = std::exp(-kPowLog / p_);
@@ -244,7 +243,9 @@ Vec2 Superquadric2::normal(const Vec2& x) const noexcept {
 
 double Superquadric2::support(const Vec2& v, Vec2* point) const noexcept {
   const double y1 = a_[0] * v[0], y2 = a_[1] * v[1];
-  const DualNorm n = dual_norm(std::fabs(y1), std::fabs(y2), q_);
+  // the dual exponent is recomputed (one division), not stored: sizeof(Superquadric3) counts 30 times
+  // in the Controller (issue 14's 64 KiB)
+  const DualNorm n = dual_norm(std::fabs(y1), std::fabs(y2), dual_exponent(eps_));
   if (point) *point = Vec2(a_[0] * sgn(y1) * n.w1, a_[1] * sgn(y2) * n.w2);
   return n.value;
 }
@@ -263,8 +264,6 @@ ValidationError Superquadric3::init(const Vec3& a, double eps1, double eps2) noe
   n1_ = integer_exponent(p1_);
   n2_ = integer_exponent(p2_);
   nr_ = integer_exponent(ratio_);
-  q1_ = dual_exponent(eps1);
-  q2_ = dual_exponent(eps2);
   // Transcendentals per point: log path 8 (3 ln u, 2 x (exp, ln) in the LSEs, exp for G);
   // power path 1 (ln G) + 2 per non-integer term of u1^p2, u2^p2, u3^p1, A^ratio (ratio = 1
   // is free). It wins unless both exponents are non-integers and eps1 != eps2.
@@ -378,8 +377,9 @@ Vec2 Superquadric3::gamma_of(const Vec3& p) const noexcept {
 }
 double Superquadric3::support(const Vec3& v, Vec3* point) const noexcept {
   const double y1 = a_[0] * v[0], y2 = a_[1] * v[1], y3 = a_[2] * v[2];
-  const DualNorm in = dual_norm(std::fabs(y1), std::fabs(y2), q2_);  // x-y level
-  const DualNorm out = dual_norm(in.value, std::fabs(y3), q1_);      // (rho, z) level
+  // dual exponents recomputed, not stored (see the 2D support)
+  const DualNorm in = dual_norm(std::fabs(y1), std::fabs(y2), dual_exponent(eps2_));  // x-y level
+  const DualNorm out = dual_norm(in.value, std::fabs(y3), dual_exponent(eps1_));      // (rho, z) level
   if (point)
     *point = Vec3(a_[0] * sgn(y1) * in.w1 * out.w1, a_[1] * sgn(y2) * in.w2 * out.w1, a_[2] * sgn(y3) * out.w2);
   return out.value;

@@ -88,8 +88,8 @@
 ///
 /// Work bound: a step does at most one critical-proxy solve per pair of an enabled obstacle
 /// (8 per obstacle), each at most kCriticalProxyColdStarts x proxy_cold_iterations Newton
-/// iterations (the step runs the proxy without its certified GJK fallback,
-/// ProximitySettings::fallback_iterations = 0) when cold (new pair, after set_obstacles / reset / set_safety / enabling, or back
+/// iterations (the step runs critical_proxy_newton: the proxy without its certified GJK
+/// fallback) when cold (new pair, after set_obstacles / reset / set_safety / enabling, or back
 /// from skipping) and proxy_iterations when warm (each iteration at most max_line_search + a few
 /// doubling h evaluations), and at most 3 qp_max_iterations QP working-set changes (the first
 /// solve, the same QP without the attitude / altitude bands when they made it infeasible, and,

@@ -178,5 +178,11 @@ CriticalProxy2 critical_proxy(const Superquadric2& a, const Pose2& pa, const Sup
 CriticalProxy3 critical_proxy(const Superquadric3& a, const Pose3& pa, const Superquadric3& b,
                               const Pose3& pb, const Vec3* warm_local = nullptr,
                               const ProximitySettings& settings = {}) noexcept;
+/// critical_proxy without the certified fallback (the multi-start / warm Newton solve and its
+/// certificate check only; no GJK in its call graph): the controller's step, whose stack and work
+/// bounds count Newton solves (controller.hpp "Work bound", docs/firmware.md).
+CriticalProxy3 critical_proxy_newton(const Superquadric3& a, const Pose3& pa, const Superquadric3& b,
+                                     const Pose3& pb, const Vec3* warm_local = nullptr,
+                                     const ProximitySettings& settings = {}) noexcept;
 
 }  // namespace sqam

@@ -128,7 +128,6 @@ class Superquadric2 {
   double eps_ = 1.0;
   double p_ = 2.0;  // 2 / eps
   int n_ = 2;       // p_ if it is an integer, else 0 (power path by repeated squaring)
-  double q_ = 2.0;  // 2 / (2 - eps): dual exponent of the support function (inf at eps = 2)
   double u_lo_ = 0.0, u_hi_ = 0.0;  // power path range of max_k u_k
 };
 
@@ -178,7 +177,6 @@ class Superquadric3 {
   double p1_ = 2.0, p2_ = 2.0, ratio_ = 1.0;  // 2/eps1, 2/eps2, eps2/eps1
   int n1_ = 2, n2_ = 2, nr_ = 1;  // p1_, p2_, ratio_ if integers, else 0
   bool power_path_ = true;        // the power path is cheaper than the log path for this shape
-  double q1_ = 2.0, q2_ = 2.0;    // dual exponents 2 / (2 - eps_k) of the support function
   double u_lo_ = 0.0, u_lo_xy_ = 0.0, u_hi_ = 0.0;  // power path range (max u_k, max(u1, u2))
 };
 
