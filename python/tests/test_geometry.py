@@ -400,6 +400,10 @@ def test_closest_points_classification_and_consistency(dim, rng, cases):
                 # vertices / edges converge slowly (see the xfails) and so are rounding-sensitive
                 assert rr.status == st, ctx
                 check(f"{dim}D closest: C++ vs ref penetration / L (eps > 1.8)", abs(rr.distance - res.distance) / L, 1e-6, ctx)
+            elif st == "intersecting":
+                # the penetration comes from the two critical proxies, certified (C++) to 1e-8 L
+                assert rr.status == st, ctx
+                check(f"{dim}D closest: C++ vs ref penetration / L", abs(rr.distance - res.distance) / L, 1e-8, ctx)
             else:
                 assert rr.status == st, ctx
                 check(f"{dim}D closest: C++ vs ref distance / L", abs(rr.distance - res.distance) / L, 1e-9, ctx)
@@ -550,7 +554,7 @@ def test_critical_proxy_solved_is_minimum_and_certifies_separation(dim, rng, cas
     critical_proxy_checks(dim, rng, cases, minimum="solved", shapes="smooth")
 
 
-@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.xfail(strict=True, reason=KINK_REASON))])
+@pytest.mark.parametrize("dim", [2, 3])  # 3D was a strict xfail (KINK_REASON) before the certified fallback
 def test_critical_proxy_full_range_is_minimum(dim, rng):
     """Every result, eps over the whole supported range [0.1, 2]."""
     critical_proxy_checks(dim, rng, 3 * XFAIL_CASES if dim == 2 else XFAIL_CASES, minimum="all", shapes="full")
