@@ -270,7 +270,8 @@ def test_adaptive_margin_options_are_validated():
 def test_straight_approach_along_the_target_heading(plans):
     """The last approach_length metres of the via points lie on the line that ends at the target
     along its heading (an independent line check), and the approach keeps more clearance than
-    the Voronoi end it replaces on lab (0.0315 -> 0.0467 m) and pillars."""
+    the Voronoi end it replaces on pillars (0.046 -> 0.065 m) and no less on lab (the goal joined
+    to every edge near it, its Voronoi end is already this line's clearance: 0.0467 m both)."""
     from sqam_tools.planner import ViaOptions
 
     L = ViaOptions().approach_length
@@ -287,10 +288,10 @@ def test_straight_approach_along_the_target_heading(plans):
         cross = rel[on, 0] * dirn[1] - rel[on, 1] * dirn[0]
         assert np.abs(cross).max() < 1e-9, name                     # on the line
         assert np.all(along[on] <= 1e-9), name                      # behind the target
-    for name in ("lab", "pillars"):
+    for name, gain in (("lab", -1e-9), ("pillars", 0.004)):
         off = plan(name, via=ViaOptions(approach_length=0.0))
         assert not off.info["straight_approach"]
-        assert plans[name].metrics["min_distance_m"] > off.metrics["min_distance_m"] + 0.004, name
+        assert plans[name].metrics["min_distance_m"] > off.metrics["min_distance_m"] + gain, name
         assert plans[name].metrics["reached"] and off.metrics["reached"]
 
 
@@ -390,3 +391,27 @@ def test_settings_defaults_agree_and_are_documented():
         text = doc.read_text()
         for f in _core.LocalPlannerSettings._fields:
             assert f in text, f
+
+
+def test_start_joins_every_nearby_edge_not_only_its_nearest():
+    """forest 2102's first draw (issue 13): the start end-effector's nearest Voronoi edge is the
+    bisector of two trunks 0.61 m apart (less than the vehicle), so with that edge alone
+    (attach_reach = 0, the old join) the route went back behind the start and round the workspace
+    border to the row's opening (12.2 m for a target 4.7 m away). Joined to every edge within
+    1.5 m by a free connector, it heads for the opening. Checked: the route stays ahead of the
+    start, is much shorter, and every point of it (connectors included) is outside every obstacle
+    (inside-outside function, not the planner's clearance)."""
+    from sqam_tools import scenes
+
+    d = scenes.generate_dict("forest", 2102, validate=False)
+    new, old = plan(d), plan(d, global_options={"attach_reach": 0.0})
+    assert old.path.points[:, 0].min() < -1.0            # the old route: behind the start (x < 0)
+    assert new.path.points[:, 0].min() > 0.0
+    assert new.path.length < 0.75 * old.path.length
+    assert new.metrics["reached"] and new.metrics["arc_length_m"] < old.metrics["arc_length_m"]
+    P = new.path.points
+    dense = np.vstack([P[k] + np.linspace(0, 1, 20)[:, None] * (P[k + 1] - P[k]) for k in range(len(P) - 1)])
+    for o, T in zip(new.obstacle_shapes, new.obstacle_poses):
+        assert np.all(st.Superquadric(o[:2], [o[2]]).F(dense, T) > 0.0)
+    with pytest.raises(ValueError, match="attach_reach"):
+        plan(d, global_options={"attach_reach": -1.0})

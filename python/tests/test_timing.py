@@ -71,6 +71,29 @@ def _samples(res, n):
     return (t, *tm.sample(res.path, res.progress, t))
 
 
+def test_thrust_rows_are_affine_in_u_and_x_against_the_reference_plant(timed, refm, am):
+    """The C++ rows (path_thrust_rows) at random points of a timed path and random (u, x): a u + b x
+    + c equals the thrusts the numpy reference plant needs for xi_dot = d1 sqrt(x), xi_ddot =
+    d1 u + d2 x (an independent dynamics), and the force rows through B(phi) give the same."""
+    rng = np.random.default_rng(7)
+    p, res = timed["gap"]
+    s = np.sort(rng.uniform(res.path.s[0], res.path.s[-1], 12))
+    xi, d1, d2 = res.path(s, 0), res.path(s, 1), res.path(s, 2)
+    a, b, c = tm.thrust_rows(am, xi, d1, d2)
+    A, B, C = tm.base_force_rows(am, xi, d1, d2)
+    u, x = rng.uniform(-0.02, 0.02, len(s)), rng.uniform(0.0, 0.01, len(s))
+    T = a * u[:, None] + b * x[:, None] + c
+    T_ref = reference_thrusts(refm, xi, d1 * np.sqrt(x)[:, None], d1 * u[:, None] + d2 * x[:, None])
+    np.testing.assert_allclose(T, T_ref, atol=1e-8)
+    alloc = np.array([am.allocation(phi) for phi in xi[:, 3:6]])
+    tau = A * u[:, None] + B * x[:, None] + C
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", alloc, T), tau, atol=1e-9)
+    with pytest.raises(ValueError, match="xi, d1, d2 have 12, 11, 12 rows"):
+        tm.thrust_rows(am, xi, d1[:-1], d2)
+    with pytest.raises(ValueError, match="of = 'torque'"):
+        am.core.path_rows(xi, d1, d2, "torque")
+
+
 @pytest.mark.parametrize("name", ["gap", "lab"])
 def test_timed_path_keeps_every_limit_checked_from_samples(timed, refm, am, name):
     p, res = timed[name]
@@ -195,3 +218,55 @@ def test_an_infeasible_margin_is_reported_not_flown(timed, am):
     lim = tm.TimingLimits.from_config(cfg, thrust_margin=6.5)  # hover needs ~5.9 N a rotor: T_min + 6.5 > hover
     with pytest.raises(ValueError, match=r"thrust_\d = .* at rest .*timing.thrust_margin = 6.5"):
         tm.time_path(am, tm.WholeBodyPath.from_plan(p, "cubic", lim), lim)
+
+
+@pytest.fixture(scope="module")
+def long_path(am):
+    """A generated forest path: long enough that TOPP-RA's stages span several fine grid points."""
+    lim = tm.TimingLimits.from_config(am.config)
+    return tm.WholeBodyPath.from_plan(plan(scenes.generate("forest", 1), compute_metrics=False), "cubic", lim), lim
+
+
+def test_coarse_stages_keep_every_fine_grid_row_exactly(long_path, am):
+    """With several fine grid points per TOPP-RA stage (timing.MAX_STAGES), the solution before
+    the stretch keeps every row at every fine point: u is constant on a stage and x = s_dot^2
+    linear, so the rows of _stage_rows are the fine points' own rows, not an approximation."""
+    path, lim = long_path
+    res = tm.time_path(am, path, lim)
+    n_f, n_st = res.info["grid_points"], res.info["stages"]
+    assert n_st <= tm.MAX_STAGES and (n_f - 1) / (n_st - 1) >= 3, (n_f, n_st)
+    prog = tm.TimedProgress(res.progress.s, res.progress.sd * res.info["stretch"])  # TOPP-RA's own solution
+    fine = np.linspace(path.s[0], path.s[-1], n_f)
+    assert np.all(np.isin(prog.s, fine))
+    a, b, c, lo, hi, x_max, _ = tm.limit_rows(am, path, fine, lim)
+    k = np.clip(np.searchsorted(prog.s, fine, side="right") - 1, 0, len(prog.u) - 1)
+    u = prog.u[k]
+    x = prog.sd[k] ** 2 + 2.0 * (fine - prog.s[k]) * u   # exact on a constant-u stage
+    np.testing.assert_allclose(np.interp(fine, prog.s, prog.sd ** 2), x, atol=1e-9)
+    v = a * u[:, None] + b * x[:, None] + c
+    room = hi - lo
+    first6 = np.arange(len(lo)) < 6
+    lo_t = np.where(first6, lo + tm.TIGHTEN * room, lo * (1 - tm.TIGHTEN))
+    hi_t = np.where(first6, hi - tm.TIGHTEN * room, hi * (1 - tm.TIGHTEN))
+    tol = 1e-6 * np.maximum(1.0, np.abs(hi_t))
+    assert np.all(v >= lo_t - tol) and np.all(v <= hi_t + tol), (np.min(v - lo_t), np.min(hi_t - v))
+    assert np.all(x <= x_max * (1 - tm.TIGHTEN) ** 2 * (1 + 1e-6) + 1e-12)
+    # and the stretched timing keeps the real limits on a dense sample (every 10 ms)
+    t = np.linspace(0.0, res.duration, int(res.duration / 0.01) + 1)
+    T = tm.thrusts_along(am, *tm.sample(res.path, res.progress, t))
+    t_lo, t_hi = lim.thrust_bounds
+    assert T.min() >= t_lo - 1e-9 and T.max() <= t_hi + 1e-9
+
+
+def test_a_sparsely_sampled_path_does_not_ring(long_path):
+    """400 samples of a 17 m path (about one per 45 mm knot interval) fitted as they come made the
+    least-squares spline interpolate and ring (|xi'| 50x the path's at the ends); the spline keeps
+    at least timing.SAMPLES_PER_KNOT samples per knot interval."""
+    path, lim = long_path
+    s = np.linspace(0.0, 1.0, 400)
+    sparse = tm.WholeBodyPath(s, path(s), "cubic", tm.KNOT_EVERY * lim.grid_step)
+    assert sparse.knot_intervals <= (400 - 1) // tm.SAMPLES_PER_KNOT
+    dense = np.linspace(0.0, 1.0, 20001)
+    peak, ref_peak = np.abs(sparse(dense, 1)).max(axis=0), np.abs(path(dense, 1)).max(axis=0)
+    assert np.all(peak <= 1.25 * ref_peak + 1e-6), (peak, ref_peak)
+    assert sparse.deviation["position_m"] < 0.02
