@@ -863,49 +863,15 @@ SQAM_NOINLINE ProxyFallback<SQ> proxy_fallback(const SQ& a, const typename SQ::P
   return out;
 }
 
-/// kFallback = false: no certified fallback in the call graph (critical_proxy_newton, the
-/// controller's step: its stack bound, docs/firmware.md, and work bound count the Newton solves only).
-template <class SQ, bool kFallback = true>
-CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
-                                                 const typename SQ::Pose& pb,
-                                                 const typename Types<SQ>::Vec* warm,
-                                                 const ProximitySettings& st) noexcept {
-  using Ty = Types<SQ>;
-  using Vec = typename Ty::Vec;
-  using Mat = typename Ty::Mat;
-
-  CriticalProxyResult<SQ::Dim> res;
-  res.gamma.setZero();
-  if (!finite_pose<SQ>(pa) || !finite_pose<SQ>(pb) || (warm && !all_finite(*warm))) {
-    res.status = Status::InvalidInput;
-    res.error = Error::NonFiniteInput;
-    return res;
-  }
-  const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
-  const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
-
-  // Starts: the warm point; cold, two families of seeds, each ranked by h_B at its surface point:
-  //  * A-centred: the direction to B's centre and the discrete local minima of h_B over a seed grid
-  //    of A-scaled directions (SeedGrid: one start per basin), best kProxyStarts;
-  //  * B-centred: rays from B's centre along a grid of B-scaled directions, each to its first
-  //    crossing with A's surface (ray_crossing), discrete local minima, best kRayStarts.
-  // min h_B over A's surface has several local minima when B is elongated or box-like (a thin B
-  // pointing at A makes the far side of A a second basin); the earlier single start from the
-  // best of 2D+1 seeds fell into them. The A-centred grid alone misses a basin narrower than its
-  // spacing: a thin B whose centre lies in A (a deep overlap) dips into A's surface only around
-  // where its long axis leaves A (seen: h -1.74 vs -2.67 at eps <= 1). Along a ray from B's centre
-  // h_B grows monotonically, so the global minimizer is the first crossing of some ray: the
-  // B-centred grid samples exactly the part of A's surface where it can lie, at B's own scale.
-  constexpr int kMaxStarts = kCriticalProxyColdStarts;
-  Vec starts[kMaxStarts];
-  int n_starts = 0;
-  if (warm && warm->squaredNorm() > 0.0) {
-    starts[0] = *warm;
-    n_starts = 1;
-  } else {
-    n_starts = cold_starts(a, b, M, o, starts);
-  }
-
+/// The Newton runs from the starts, the certificate and (kFallback) the certified fallback, into res
+/// (critical_proxy_impl). Not inlined: its frame (the runs' radial points) and cold_starts' (the seed
+/// grid's values) are siblings under critical_proxy_impl, never stacked (docs/firmware.md "Stack").
+template <class SQ, bool kFallback>
+SQAM_NOINLINE void proxy_solve(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                               const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
+                               const typename Types<SQ>::Vec* starts, int n_starts, const ProximitySettings& st,
+                               CriticalProxyResult<SQ::Dim>& res) noexcept {
+  using Vec = typename Types<SQ>::Vec;
   // The best run keeps only what the result reads (its point, not the whole RadialPoint).
   ProxyLocal<SQ> run;
   Vec best_r = Vec::Zero();
@@ -974,6 +940,53 @@ CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ:
       res.gamma = a.gamma_of(best_r);
     }
   }
+}
+
+/// kFallback = false: no certified fallback in the call graph (critical_proxy_newton, the
+/// controller's step: its stack bound, docs/firmware.md, and work bound count the Newton solves only).
+/// A script over two phases (cold_starts or the warm point, then proxy_solve), each in its own frame.
+template <class SQ, bool kFallback = true>
+CriticalProxyResult<SQ::Dim> critical_proxy_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
+                                                 const typename SQ::Pose& pb,
+                                                 const typename Types<SQ>::Vec* warm,
+                                                 const ProximitySettings& st) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  using Mat = typename Ty::Mat;
+
+  CriticalProxyResult<SQ::Dim> res;
+  res.gamma.setZero();
+  if (!finite_pose<SQ>(pa) || !finite_pose<SQ>(pb) || (warm && !all_finite(*warm))) {
+    res.status = Status::InvalidInput;
+    res.error = Error::NonFiniteInput;
+    return res;
+  }
+  const Mat M = pb.R.transpose() * pa.R;          // A local -> B local
+  const Vec o = pb.R.transpose() * (pa.t - pb.t);  // A's centre in B's frame
+
+  // Starts: the warm point; cold, two families of seeds, each ranked by h_B at its surface point:
+  //  * A-centred: the direction to B's centre and the discrete local minima of h_B over a seed grid
+  //    of A-scaled directions (SeedGrid: one start per basin), best kProxyStarts;
+  //  * B-centred: rays from B's centre along a grid of B-scaled directions, each to its first
+  //    crossing with A's surface (ray_crossing), discrete local minima, best kRayStarts.
+  // min h_B over A's surface has several local minima when B is elongated or box-like (a thin B
+  // pointing at A makes the far side of A a second basin); the earlier single start from the
+  // best of 2D+1 seeds fell into them. The A-centred grid alone misses a basin narrower than its
+  // spacing: a thin B whose centre lies in A (a deep overlap) dips into A's surface only around
+  // where its long axis leaves A (seen: h -1.74 vs -2.67 at eps <= 1). Along a ray from B's centre
+  // h_B grows monotonically, so the global minimizer is the first crossing of some ray: the
+  // B-centred grid samples exactly the part of A's surface where it can lie, at B's own scale.
+  constexpr int kMaxStarts = kCriticalProxyColdStarts;
+  Vec starts[kMaxStarts];
+  int n_starts = 0;
+  if (warm && warm->squaredNorm() > 0.0) {
+    starts[0] = *warm;
+    n_starts = 1;
+  } else {
+    n_starts = cold_starts(a, b, M, o, starts);
+  }
+
+  proxy_solve<SQ, kFallback>(a, pa, b, pb, M, o, starts, n_starts, st, res);
   return res;
 }
 
