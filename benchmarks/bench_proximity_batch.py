@@ -84,8 +84,9 @@ def main() -> None:
             else:
                 def hull(sqm):
                     g1, g2 = np.meshgrid(np.linspace(-np.pi / 2, np.pi / 2, 40), np.linspace(-np.pi, np.pi, 80))
-                    pts = np.array([sqm.surface(np.array([u, v])) for u, v in zip(g1.ravel(), g2.ravel())])
-                    return coal.Convex.convexHull(np.ascontiguousarray(pts), False, "")
+                    pts = coal.StdVec_Vec3s()  # coal's binding takes a std::vector of points
+                    pts.extend(np.asarray(sqm.surface(np.array([u, v])), dtype=float) for u, v in zip(g1.ravel(), g2.ravel()))
+                    return coal.Convex.convexHull(pts, False, "")
                 ga, gb, kind = hull(A), hull(B), "hull of 3200 samples"
             tfa = coal.Transform3s(np.eye(3), np.zeros(3))
             tfs = [coal.Transform3s(np.asarray(T[:3, :3]), np.asarray(T[:3, 3])) for T in T1]

@@ -417,9 +417,19 @@ def test_closest_points_classification_and_consistency(dim, rng, cases):
         assert str(warm.status) == str(cold.status) or "iteration_limit" in (str(warm.status), str(cold.status)), ctx
         if str(cold.status) == str(warm.status) == "solved":
             check(f"{dim}D closest: warm vs cold distance / L", abs(warm.distance - cold.distance) / L, 1e-9, ctx)
+            # certified independently of the C++ support function: the numpy one at its direction
+            lb = support_bound(ra, TA, rb, B2[2], np.asarray(warm.certificate))
+            if warm.distance > 1e-8 * L:  # beyond the touching band (see the full-range test)
+                check(f"{dim}D closest: warm distance - numpy support bound / L", (warm.distance - lb) / L, 1e-9, ctx)
             if i % 4 == 0:
                 rw = ref.closest_points(ra, TA, rb, B2[2], warm_start=res.warm_start)
-                check(f"{dim}D closest: C++ vs ref warm distance / L", abs(rw.distance - warm.distance) / L, 1e-9, ctx)
+                if rw.status == "iteration_limit":
+                    # the numpy port has no certified fallback: at eps -> 2 edges its Newton solve stops
+                    # above the minimum (seen: pair 8, +1.9e-6 m, while the C++ distance is 1.3e-10 m
+                    # above the numpy support bound), so only a converged answer is compared
+                    record(f"{dim}D closest: C++ vs ref warm distance / L (ref iteration_limit)", abs(rw.distance - warm.distance) / L, np.inf)
+                else:
+                    check(f"{dim}D closest: C++ vs ref warm distance / L", abs(rw.distance - warm.distance) / L, 1e-9, ctx)
     assert counts["disjoint"] > 0.2 * sum(counts.values()) and counts["intersecting"] > 0.1 * sum(counts.values()), counts
     assert counts["ambiguous"] <= 0.25 * sum(counts.values()), counts  # within the sampling resolution
 
@@ -1023,8 +1033,17 @@ def test_coal_reference_ellipsoids_and_hulls(rng):
     def tf(T):
         return coal.Transform3s(np.asarray(T[:3, :3]), np.asarray(T[:3, 3]))
 
+    def hull(points):
+        v = coal.StdVec_Vec3s()  # coal's binding takes a std::vector of points, not an array
+        v.extend(np.asarray(p, dtype=float) for p in points)
+        return coal.Convex.convexHull(v, False, "")
+
     def dist(g1, T1, g2, T2):
         req, res = coal.DistanceRequest(), coal.DistanceResult()
+        # coal's default GJK stops at a duality gap of 1e-6 *relative to the distance* (pair 0: coal
+        # 1.15e-6 m above sqam, whose distance is 1.5e-14 m above the numpy support bound); at 1e-12
+        # the two agree to ~1e-10 m (worst seen 2.7e-10 m)
+        req.gjk_tolerance = 1e-12
         return coal.distance(g1, tf(T1), g2, tf(T2), req, res)
 
     for i, (A, B) in enumerate(full_range_pairs(rng, 3, 40)):
@@ -1034,7 +1053,7 @@ def test_coal_reference_ellipsoids_and_hulls(rng):
         r = cpp.closest_points(ea, TA, eb, TB)
         d_coal = dist(coal.Ellipsoid(*a1), TA, coal.Ellipsoid(*a2), TB)
         if str(r.status) == "solved" and d_coal > 1e-6:
-            check("coal: ellipsoid distance |sqam - coal|", abs(r.distance - d_coal), 1e-6, f"pair {i}")
+            check("coal: ellipsoid distance |sqam - coal|", abs(r.distance - d_coal), 1e-8, f"pair {i}")
         # general SQs: hulls of dense samples
         ca, cb = cpp.Superquadric(a1, e1), cpp.Superquadric(a2, e2)
         r = cpp.closest_points(ca, TA, cb, TB)
@@ -1042,8 +1061,7 @@ def test_coal_reference_ellipsoids_and_hulls(rng):
             continue
         sa, res_a = surface_samples(a1, e1, 3)
         sb, res_b = surface_samples(a2, e2, 3)
-        ha = coal.Convex.convexHull(np.ascontiguousarray(sa), False, "")
-        hb = coal.Convex.convexHull(np.ascontiguousarray(sb), False, "")
+        ha, hb = hull(sa), hull(sb)
         d_hull = dist(ha, TA, hb, TB)
         if d_hull > 1e-6:
             assert r.distance <= d_hull + 1e-7, f"pair {i}: sqam {r.distance} above the inscribed hulls' {d_hull}"

@@ -489,6 +489,8 @@ class CriticalProxyResult:
     iterations: int = 0
     decrement: float = 0.0  #: final Newton decrement
     warm_start: np.ndarray = field(default=None)
+    #: certified: min of h_B over A's surface >= h_lower (B's centre outside A; -inf otherwise)
+    h_lower: float = -math.inf
 
 
 class _RadialPoint:
@@ -753,6 +755,27 @@ def _ray_crossing(a, c, w, n_c):
     return y if bool(np.all(np.isfinite(y))) and float(y @ y) > 0.0 else None
 
 
+#: A proxy solve of fewer Newton iterations is a truncated tracking step: no certificate.
+MIN_CERTIFIED_ITERATIONS = 4
+#: 'solved' = B scaled to the proxy's level and B scaled to the certified bound differ by at most
+#: this times B's largest semi-axis, relative to the pair's largest semi-axis (C++: kProxyTolerance
+#: * certificate_tolerance = 1e-8).
+PROXY_TOLERANCE = 1e-8
+
+
+def _proxy_lower_bound(a, Ra, ta, b, Rb, tb, n):
+    """Lower bound on min over A of N_B from a direction n (world, B's centre towards A), by gauge
+    duality N_B(z) = max_m m.z / h_B(m): [n.(t_A - t_B) - h_A(-R_A^T n)] / h_B(R_B^T n); 0 when
+    the numerator or denominator is not positive."""
+    nn = float(np.linalg.norm(n))
+    if not nn > 0.0:
+        return 0.0
+    u = n / nn
+    num = float(u @ (ta - tb)) - float(a.support(-(Ra.T @ u))[0])
+    den = float(b.support(Rb.T @ u)[0])
+    return num / den if num > 0.0 and den > 0.0 else 0.0
+
+
 def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
     D = a.dim
     M = Rb.T @ Ra  # A local -> B local
@@ -798,8 +821,18 @@ def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
     rp, psi, status, it, dec = best
     it = total_it
     r = rp.r
+    h_lower = -math.inf
+    if max_it >= MIN_CERTIFIED_ITERATIONS and _gauge(a, M.T @ (-o)) > 1.0:
+        # B's centre outside A: certified (or not) by gauge duality, see _proxy_lower_bound
+        n_lower = max(_proxy_lower_bound(a, Ra, ta, b, Rb, tb, Rb @ b._eval1(M @ r + o, 1)[1]),
+                      _proxy_lower_bound(a, Ra, ta, b, Rb, tb, -(Ra @ a._eval1(r, 1)[1])))
+        if n_lower > 0.0:
+            h_lower = math.log(n_lower) / b.gauge_exponent
+        tol_n = PROXY_TOLERANCE * max(a.max_semi_axis, b.max_semi_axis) / b.max_semi_axis
+        status = "solved" if math.exp(b.gauge_exponent * psi) - n_lower <= tol_n else "iteration_limit"
     return CriticalProxyResult(
         status=status,
+        h_lower=h_lower,
         h=psi,
         point=Ra @ r + ta,
         point_local=r.copy(),
