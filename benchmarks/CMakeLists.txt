@@ -10,3 +10,11 @@ target_link_libraries(bench_wcet PRIVATE sqam::sqam)
 # Not a benchmark: the closed loop's bit fingerprint (compare two trees, see its file comment).
 add_executable(controller_fingerprint controller_fingerprint.cpp)
 target_link_libraries(controller_fingerprint PRIVATE sqam::sim sqam::sqam)
+# sqam vs coal in one process (issue 16), when CMake finds coal (pip's coal: see the file comment).
+find_package(coal CONFIG QUIET)
+if(coal_FOUND)
+  add_executable(bench_proximity_coal bench_proximity_coal.cpp)
+  target_link_libraries(bench_proximity_coal PRIVATE sqam::sqam coal::coal)
+else()
+  message(STATUS "coal not found: bench_proximity_coal not built")
+endif()

@@ -11,24 +11,7 @@
 #include "geometry_timing.hpp"
 
 namespace {
-
-void report(const char* name, std::vector<double> v, const char* unit) {
-  std::sort(v.begin(), v.end());
-  auto pct = [&](double p) { return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1)))]; };
-  std::printf("%-44s median %9.1f  p90 %9.1f  p99 %9.1f  max %10.1f %s\n", name, pct(0.5), pct(0.9), pct(0.99),
-              v.back(), unit);
-}
-
-std::vector<sqam::Pose3> trajectory(int n) {
-  std::vector<sqam::Pose3> out(n);
-  for (int k = 0; k < n; ++k) {
-    const double t = 1e-3 * k;  // 1 kHz, 1 m/s relative motion, yawing at 0.3 rad/s
-    out[k].R = Eigen::AngleAxisd(0.3 * t, sqam::Vec3::UnitZ()).toRotationMatrix();
-    out[k].t = sqam::Vec3(0.8, -0.5 + t, 0.05);
-  }
-  return out;
-}
-
+using sqam::bench::report;
 }  // namespace
 
 int main() {
@@ -59,7 +42,7 @@ int main() {
   cuboid.init({0.2, 0.155, 0.515}, 0.1, 0.1);
   disc.init({0.1143, 0.1143, 0.01}, 0.1, 1.0);
   cyl.init({0.29, 0.29, 0.36}, 0.1, 1.0);
-  const auto traj = trajectory(5000);
+  const auto traj = bench::tracking_trajectory(5000);
   const Pose3 origin;
   report("proxy 1-iteration update [link box vs cuboid]", bench::time_proxy_tracking(link, origin, cuboid, traj, nullptr, &sink, 1), "ns");
   report("proxy 1-iteration update [disc vs cylinder]", bench::time_proxy_tracking(disc, origin, cyl, traj, nullptr, &sink, 1), "ns");

@@ -4,12 +4,35 @@
 #include <sqam/proximity.hpp>
 #include <sqam/superquadric.hpp>
 
+#include <Eigen/Geometry>
+
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <vector>
 
 namespace sqam::bench {
 
 using Clock = std::chrono::steady_clock;
+
+/// One `NAME median X p90 Y p99 Z max W UNIT` line (the format benchmarks/compare_bench.py parses).
+inline void report(const char* name, std::vector<double> v, const char* unit, int width = 44) {
+  std::sort(v.begin(), v.end());
+  auto pct = [&](double p) { return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1)))]; };
+  std::printf("%-*s median %9.1f  p90 %9.1f  p99 %9.1f  max %10.1f %s\n", width, name, pct(0.5), pct(0.9), pct(0.99),
+              v.back(), unit);
+}
+
+/// The tracking workload: B's poses at 1 kHz, moving at 1 m/s and yawing at 0.3 rad/s past A at the origin.
+inline std::vector<Pose3> tracking_trajectory(int n) {
+  std::vector<Pose3> out(n);
+  for (int k = 0; k < n; ++k) {
+    const double t = 1e-3 * k;
+    out[k].R = Eigen::AngleAxisd(0.3 * t, Vec3::UnitZ()).toRotationMatrix();
+    out[k].t = Vec3(0.8, -0.5 + t, 0.05);
+  }
+  return out;
+}
 
 /// Per-evaluation time of F + grad F + hess F (order-2 kernel plus the F-level products),
 /// measured over blocks of `block` points; returns one sample [ns/eval] per block.

@@ -57,7 +57,7 @@ m7() {
   else
     echo "sizeof(Controller) on Cortex-M7: $size B (issue 14: <= $CONTROLLER_MAX B): EXCEEDED (not asserted)"
   fi
-  echo "-- stack bound (GCC -fcallgraph-info=su, Cortex-M7 -O2; library callees charged 0 B)"
+  echo "-- stack bound (GCC -fcallgraph-info=su, Cortex-M7 -O2; library callees charged ${SQAM_EXTERNAL_FRAME:-256} B each)"
   python3 scripts/stack_usage.py "$B/CMakeFiles/sqam.dir" "${STACK_ROOTS[@]}" "${STACK_LIMITS[@]}" "${NO_ALLOC[@]}"
 }
 

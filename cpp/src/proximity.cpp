@@ -1132,6 +1132,110 @@ DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, cons
   return out;
 }
 
+// ----------------------------------------------------------------------------- ellipsoid pairs
+/// Every exponent exactly 1: the support function is Euclidean, h(n) = |diag(a) R^T n|.
+inline bool is_ellipsoid(const Superquadric2& s) noexcept { return detail::exactly_equal(s.eps(), 1.0); }
+inline bool is_ellipsoid(const Superquadric3& s) noexcept {
+  return detail::exactly_equal(s.eps1(), 1.0) && detail::exactly_equal(s.eps2(), 1.0);
+}
+
+/// Closest points of two ellipsoids (ellipses) by the dual problem: maximize
+///   f(n) = n.(t_B - t_A) - h_A(n) - h_B(-n),  h(n) = sqrt(n^T Q n), Q = R diag(a^2) R^T,
+/// the support-function lower bound, over unit n. f is concave on the unit ball and positively
+/// homogeneous, so for disjoint bodies every local maximum on the sphere with f > 0 is the global
+/// one (scaling a better point of the chord back to the sphere would beat a non-global one): no
+/// multi-start and no dependence on axis alignment. Its gradient is the gap of the two support
+/// points, grad f = x_B(n) - x_A(n) (x_A = t_A + Q_A n / h_A, x_B = t_B - Q_B n / h_B, both exactly on
+/// the surfaces), so every iterate carries the certificate: |grad f| - f(n) is the duality gap.
+/// Newton on the sphere (tangent step, Riemannian Hessian T^T (-hess f) T + f I), Armijo
+/// backtracking; D - 1 unknowns and no transcendental but sqrt (the primal solve has 2 (D - 1)
+/// unknowns and exp / log in every radial point). Returns true, with res filled and Solved, when the
+/// gap is within tol; false (overlap, touching to rounding, or no convergence in max_iterations)
+/// leaves res alone and the general solver runs. iterations receives the Newton iterations.
+template <class SQ>
+SQAM_NOINLINE bool ellipsoid_distance(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                                      typename Types<SQ>::Vec n, double tol, const ProximitySettings& st,
+                                      ClosestPointsResult<SQ::Dim>& res, int& iterations) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  using Mat = typename Ty::Mat;
+  constexpr int T = Ty::T;
+  using TVec = typename Ty::TVec;
+  using TMat = typename Ty::TMat;
+  const Mat QA = pa.R * a.a().array().square().matrix().asDiagonal() * pa.R.transpose();
+  const Mat QB = pb.R * b.a().array().square().matrix().asDiagonal() * pb.R.transpose();
+  const Vec c = pb.t - pa.t;
+  struct Point {
+    Vec n, ga, gb;  // unit n; Q_A n / h_A and Q_B n / h_B (support offsets)
+    double ha, hb, f;
+  };
+  auto at = [&](const Vec& m) {
+    Point p;
+    p.n = m.normalized();
+    const Vec qa = QA * p.n, qb = QB * p.n;
+    p.ha = std::sqrt(p.n.dot(qa));
+    p.hb = std::sqrt(p.n.dot(qb));
+    p.ga = qa / p.ha;
+    p.gb = qb / p.hb;
+    p.f = p.n.dot(c) - p.ha - p.hb;
+    return p;
+  };
+  if (!(n.squaredNorm() > 0.0)) n = Vec::Unit(0);
+  Point p = at(n), best = p;
+  double best_gap = std::numeric_limits<double>::infinity();  // of a point with f > 0
+  iterations = 0;
+  for (int it = 0;; ++it) {
+    const Vec g = c - p.ga - p.gb;  // grad f = x_B - x_A
+    const double gap = g.norm() - p.f;
+    if (p.f > 0.0 && gap < best_gap) {
+      best = p;
+      best_gap = gap;
+    }
+    // certified: polish while it is cheap (quadratic convergence), down to 1e-3 of the tolerance
+    if (best_gap <= 1e-3 * tol) break;
+    if (it >= st.max_iterations) break;
+    iterations = it + 1;
+    const Eigen::Matrix<double, Ty::D, T> B = tangent_basis<Ty::D>(p.n);
+    // -hess f = (Q_A - g_A g_A^T) / h_A + (Q_B - g_B g_B^T) / h_B (positive semidefinite; hess of
+    // sqrt(n^T Q n) is Q / h - (Q n)(Q n)^T / h^3)
+    const Mat Hn = (QA - p.ga * p.ga.transpose()) / p.ha + (QB - p.gb * p.gb.transpose()) / p.hb;
+    const TMat H = B.transpose() * Hn * B + p.f * TMat::Identity();
+    const TVec gt = -(B.transpose() * g);  // gradient of -f in the tangent plane
+    double dec = 0.0;
+    TVec s = newton_step<T>(H, gt, dec);
+    const double sn = s.norm();
+    if (sn > 0.5) s *= 0.5 / sn;  // at most ~0.5 rad a step
+    const double slope = gt.dot(s);  // < 0
+    bool accepted = false;
+    double alpha = 1.0;
+    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+      const Point q = at(Vec(p.n + alpha * (B * s)));
+      if (-q.f <= -p.f + 1e-4 * alpha * slope) {
+        p = q;
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) break;  // stationary to rounding
+  }
+  if (!(best_gap <= tol)) return false;
+  p = best;
+  const Vec xa = pa.t + p.ga, xb = pb.t - p.gb;
+  const Vec g = xb - xa;
+  res.status = Status::Solved;
+  res.distance = g.norm();
+  res.point_a = xa;
+  res.point_b = xb;
+  res.normal = g / res.distance;
+  res.iterations = iterations;
+  res.lower_bound = p.f;
+  res.certificate = p.n;
+  res.warm.dir_a = pa.R.transpose() * p.ga;
+  res.warm.dir_b = -(pb.R.transpose() * p.gb);
+  res.warm.valid = true;
+  return true;
+}
+
 template <class SQ>
 ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
@@ -1147,6 +1251,13 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
     return res;
   }
   const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+  int dual_iterations = 0;  // the ellipsoid pair's dual solve, when it did not certify
+  if (is_ellipsoid(a) && is_ellipsoid(b)) {
+    // the warm points' gap is the previous normal; cold: the centre direction
+    const bool w = warm && warm->valid;
+    const Vec n0 = w ? Vec((pb.R * warm->dir_b + pb.t) - (pa.R * warm->dir_a + pa.t)) : Vec(pb.t - pa.t);
+    if (ellipsoid_distance(a, pa, b, pb, n0, st.certificate_tolerance * L, st, res, dual_iterations)) return res;
+  }
   Vec da, db;
   if (warm && warm->valid && warm->dir_a.squaredNorm() > 0 && warm->dir_b.squaredNorm() > 0) {
     da = warm->dir_a;
@@ -1201,7 +1312,7 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
   };
 
   DistanceSolve<SQ> ds = distance_newton(a, pa, b, pb, da, db, st);
-  res.iterations = ds.iterations;
+  res.iterations = dual_iterations + ds.iterations;
   // Solved = certified: a support-function lower bound within tol of the distance between the
   // two surface points (disjoint), or the two points touch to within tol.
   double lb = lower_at(ds, lb_dir);

@@ -863,3 +863,82 @@ TEST_CASE("near contact over eps in [0.1, 2]: gaps down to 1e-9 L, touching and 
   MESSAGE("near contact: ", solved, " closest points solved, ", intersecting, " intersecting, ", proxies, " proxies");
   CHECK(intersecting > 0);
 }
+
+// Ellipsoid (ellipse) pairs take the dual solve (proximity.cpp ellipsoid_distance); the general
+// solver on the same shapes with eps = 1 - 1e-12 (not exactly 1: the primal Newton / GJK path) is
+// the reference. Rotated and axis-aligned (the other centre on an axis), disjoint, near contact
+// and overlapping; cold and warm (after a 1e-3 L motion).
+TEST_CASE("ellipsoid pairs: the dual solve agrees with the general solver and is certified, 3D and 2D") {
+  const int cases = std::max(200, sqam_test::g_cases / 4);
+  const double near_one = 1.0 - 1e-12;
+  int solved = 0, intersecting = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Vec3 aa(uniform(0.02, 0.6), uniform(0.02, 0.6), uniform(0.02, 0.6)), ab(uniform(0.02, 0.6), uniform(0.02, 0.6), uniform(0.02, 0.6));
+    Superquadric3 a, b, a_ref, b_ref;
+    REQUIRE(a.init(aa, 1.0, 1.0).ok());
+    REQUIRE(b.init(ab, 1.0, 1.0).ok());
+    REQUIRE(a_ref.init(aa, near_one, near_one).ok());
+    REQUIRE(b_ref.init(ab, near_one, near_one).ok());
+    Pose3 pa = rand_pose3(0.3), pb = rand_pose3(0.0);
+    const double L = std::max(aa.maxCoeff(), ab.maxCoeff());
+    const double reach = (c % 5 == 0 ? uniform(0.2, 0.6) : uniform(0.5, 1.6)) * (aa.maxCoeff() + ab.maxCoeff());
+    if (c % 3 == 0) {
+      pa.R.setIdentity();
+      pb.R.setIdentity();
+      pb.t = pa.t + Vec3::Unit(c % 9 / 3) * reach;
+    } else {
+      pb.t = pa.t + Vec3(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1)).normalized() * reach;
+    }
+    const ClosestPoints3 r = closest_points(a, pa, b, pb), g = closest_points(a_ref, pa, b_ref, pb);
+    INFO("case " << c << " " << describe(a, pa) << " | " << describe(b, pb) << " status " << std::string(to_string(r.status))
+                 << " d " << r.distance << " general " << std::string(to_string(g.status)) << " " << g.distance);
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    CHECK(r.status == g.status);
+    if (r.status == Status::Intersecting) {
+      ++intersecting;
+      continue;
+    }
+    ++solved;
+    CHECK(std::fabs(r.distance - g.distance) <= 1e-9 * L);
+    typename Superquadric3::Eval ev;
+    a.eval_world(pa, r.point_a, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-12);
+    b.eval_world(pb, r.point_b, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-12);
+    CHECK(std::fabs((r.point_b - r.point_a).norm() - r.distance) <= 1e-12 * L);
+    CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-9 * L);
+    CHECK(std::fabs(support_gap_bound(a, pa, b, pb, r.certificate) - r.lower_bound) <= 1e-12);
+    // warm after a small motion of B: same answer as cold
+    Pose3 pb2 = pb;
+    pb2.t += Vec3(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1)) * 1e-3 * L;
+    const ClosestPoints3 cold = closest_points(a, pa, b, pb2), warm = closest_points(a, pa, b, pb2, &r.warm);
+    CHECK(warm.status == cold.status);
+    if (warm.status == Status::Solved && cold.status == Status::Solved) {
+      CHECK(std::fabs(warm.distance - cold.distance) <= 1e-9 * L);
+      CHECK(warm.iterations <= 4);
+    }
+  }
+  CHECK(solved > cases / 3);
+  CHECK(intersecting > 0);
+  // 2D: ellipses against the general solver
+  for (int c = 0; c < cases; ++c) {
+    const Vec2 aa(uniform(0.02, 0.6), uniform(0.02, 0.6)), ab(uniform(0.02, 0.6), uniform(0.02, 0.6));
+    Superquadric2 a, b, a_ref, b_ref;
+    REQUIRE(a.init(aa, 1.0).ok());
+    REQUIRE(b.init(ab, 1.0).ok());
+    REQUIRE(a_ref.init(aa, near_one).ok());
+    REQUIRE(b_ref.init(ab, near_one).ok());
+    Pose2 pa = rand_pose2(0.3), pb = rand_pose2(0.0);
+    const double L = std::max(aa.maxCoeff(), ab.maxCoeff());
+    const double t = uniform(-M_PI, M_PI);
+    pb.t = pa.t + Vec2(std::cos(t), std::sin(t)) * uniform(0.2, 1.6) * (aa.maxCoeff() + ab.maxCoeff());
+    const ClosestPoints2 r = closest_points(a, pa, b, pb), g = closest_points(a_ref, pa, b_ref, pb);
+    INFO("2D case " << c << " " << describe(a, pa) << " | " << describe(b, pb));
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    CHECK(r.status == g.status);
+    if (r.status == Status::Solved) {
+      CHECK(std::fabs(r.distance - g.distance) <= 1e-9 * L);
+      CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-9 * L);
+    }
+  }
+}
