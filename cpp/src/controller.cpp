@@ -399,7 +399,7 @@ SQAM_NOINLINE bool Controller::inner_loop(const ControlInput& in, const Vec6& d_
   fill_output(o, x, out);
   out.info.error_bound = bound_.bound();  // the b that sized this step's margins
   bound_.step();                          // ... advanced with the filters
-  supervise(in, out.info, o.tau);  // loss-of-control supervisor (controller_supervisor.cpp)
+  supervise(in, out.info, o.tau, o.d_hat);  // loss-of-control supervisor (controller_supervisor.cpp)
   out.info.mode = mode_;
   out.info.hold_reason = hold_reason_;
   return true;
@@ -546,7 +546,7 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
   const double s = nrm > 1e-12 ? 1.0 / nrm : 1.0;
   for (int kk = 0; kk < 9; ++kk) P.G(m, kk) = s * pt.A_co[kk];
   P.h[m] = s * (pt.b_co - pt.sigma);
-  P.soft[m] = true;  // penalties: the shared pair (barrier_rows)
+  P.soft[m] = !safety_.barrier_hard;  // soft: penalties of the shared pair (barrier_rows); hard: eq. 21 as printed
   row_pair_[m] = static_cast<std::int16_t>(k);
   ps.in_qp = true;
   return true;
@@ -913,7 +913,7 @@ void Controller::integrate_references(const Vec9& x) noexcept {
   q_d_ += dt_ * x.head<6>();
   theta_dot_d_ += dt_ * x.tail<3>();
   theta_d_ += dt_ * theta_dot_d_;
-  // Joint limits: the servos clamp theta_d (simulator.hpp); holding theta_d inside keeps the
+  // Joint limits: the servos clamp theta_d (sim/plant.hpp); holding theta_d inside keeps the
   // assumption theta_ddot ~ theta_ddot_d of eq. 21 honest.
   for (int k = 0; k < 3; ++k) {
     if (theta_d_[k] > arm.joint_max[k]) {

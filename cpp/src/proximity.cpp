@@ -1001,133 +1001,195 @@ struct DistanceSolve {
   int iterations = 0;
 };
 
+/// Newton on f = |x_A - x_B|^2 / 2 over the two surfaces, each point the radial map of a direction
+/// in its body's frame and stepped in the tangent plane of its direction sphere: the bodies, their
+/// poses, the settings and the current points (A, B), shared by the pieces of one iteration
+/// (model, cap_step, search, expand, rescue); distance_newton runs the loop.
+template <class SQ>
+struct DistanceIteration {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  using Pose = typename SQ::Pose;
+  static constexpr int T = Ty::T;
+  static constexpr int N = 2 * T;  // joint tangent coordinates, A's first
+  using NVec = Eigen::Matrix<double, N, 1>;
+  using NMat = Eigen::Matrix<double, N, N>;
+
+  /// The local model at the current points: f, its gradient g and Hessian H.
+  struct Model {
+    double f;
+    NVec g;
+    NMat H;
+  };
+  /// The best trial of an iteration's line searches (the directions of its points).
+  struct Trial {
+    bool accepted = false;
+    double f_new = 0.0;
+    Vec na, nb;
+  };
+
+  const SQ& a;
+  const Pose& pa;
+  const SQ& b;
+  const Pose& pb;
+  const ProximitySettings& st;
+  const double L;
+  RadialPoint<SQ> A, B;
+
+  DistanceIteration(const SQ& sa, const Pose& qa, const SQ& sb, const Pose& qb, const ProximitySettings& s) noexcept
+      : a(sa), pa(qa), b(sb), pb(qb), st(s), L(std::max(sa.max_semi_axis(), sb.max_semi_axis())) {}
+
+  /// x_A - x_B in the world for local points ra, rb (an expression, evaluated where it is used).
+  auto gap(const Vec& ra, const Vec& rb) const noexcept { return (pa.R * ra + pa.t) - (pb.R * rb + pb.t); }
+  /// f at the surface points along directions ta, tb.
+  double objective(const Vec& ta, const Vec& tb) const noexcept {
+    return 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
+  }
+
+  /// The model at A, B: with delta = x_A - x_B and K = R * jac * basis each point's Jacobian in
+  /// tangent coordinates, g = (KA^T delta, -KB^T delta) and H the Gauss-Newton blocks plus each
+  /// radial map's curvature term in the diagonal blocks.
+  Model model() const noexcept {
+    Model m;
+    const Vec delta = gap(A.r, B.r);
+    m.f = 0.5 * delta.squaredNorm();
+    const Eigen::Matrix<double, Ty::D, T> KA = pa.R * A.jac * A.basis;
+    const Eigen::Matrix<double, Ty::D, T> KB = pb.R * B.jac * B.basis;
+    m.g.template head<T>() = KA.transpose() * delta;
+    m.g.template tail<T>() = -KB.transpose() * delta;
+    m.H.template topLeftCorner<T, T>() =
+        KA.transpose() * KA + A.basis.transpose() * radial_curvature(A, Vec(pa.R.transpose() * delta)) * A.basis;
+    m.H.template bottomRightCorner<T, T>() =
+        KB.transpose() * KB + B.basis.transpose() * radial_curvature(B, Vec(-(pb.R.transpose() * delta))) * B.basis;
+    m.H.template topRightCorner<T, T>() = -KA.transpose() * KB;
+    m.H.template bottomLeftCorner<T, T>() = -KB.transpose() * KA;
+    return m;
+  }
+
+  /// The largest multiple of step s within the caps of cap_step.
+  double step_limit(const NVec& s) const noexcept {
+    const double sa = s.template head<T>().norm(), sb = s.template tail<T>().norm();
+    return std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
+  }
+
+  /// Keep each body's step within half its current radius (the radial map is global, but
+  /// large steps waste line-search halvings). Returns step_limit of the step kept in s.
+  double cap_step(const Model& m, double shift, NVec& s) const noexcept {
+    double lim = step_limit(s);
+    if (lim < 1.0) {
+      s = capped_step<N>(m.H, m.g, shift, 0.5 * std::min(A.r.norm(), B.r.norm()));
+      lim = step_limit(s);
+      if (lim < 1.0) s *= lim;  // not reached: capped_step satisfies both caps
+    }
+    return lim;
+  }
+
+  /// Armijo backtracking along step `step`; keeps the trial in tr if it is the best so far.
+  void search(const Model& m, const NVec& step, double& alpha, Trial& tr) const noexcept {
+    const double slope = m.g.dot(step);
+    alpha = 1.0;
+    for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
+      const Vec ta = A.r + alpha * (A.basis * step.template head<T>());
+      const Vec tb = B.r + alpha * (B.basis * step.template tail<T>());
+      const double fn = objective(ta, tb);
+      if (fn <= m.f + 1e-4 * alpha * slope) {
+        if (!tr.accepted || fn < tr.f_new) {
+          tr.accepted = true;
+          tr.f_new = fn;
+          tr.na = ta;
+          tr.nb = tb;
+        }
+        return;
+      }
+    }
+  }
+
+  /// Linear convergence (see kLinearRate): try longer steps along s (x2, x4, ... up to al_max)
+  /// while they keep decreasing f.
+  void expand(const NVec& s, double al_max, Trial& tr) const noexcept {
+    for (double al = 2.0; al <= al_max; al *= 2.0) {
+      const Vec ta = A.r + al * (A.basis * s.template head<T>());
+      const Vec tb = B.r + al * (B.basis * s.template tail<T>());
+      const double fn = objective(ta, tb);
+      if (!(fn < tr.f_new)) break;
+      tr.f_new = fn;
+      tr.na = ta;
+      tr.nb = tb;
+    }
+  }
+
+  /// Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
+  /// joint step. Also try steepest descent and a Newton step of each body alone.
+  void rescue(const Model& m, double rmin, double gn, Trial& tr) const noexcept {
+    double al = 1.0, dec_blk = 0.0;
+    search(m, NVec(m.g * (-0.25 * rmin / gn)), al, tr);
+    NVec sa_only = NVec::Zero(), sb_only = NVec::Zero();
+    sa_only.template head<T>() =
+        newton_step<T>(m.H.template topLeftCorner<T, T>(), m.g.template head<T>(), dec_blk);
+    sb_only.template tail<T>() =
+        newton_step<T>(m.H.template bottomRightCorner<T, T>(), m.g.template tail<T>(), dec_blk);
+    const double na_len = sa_only.norm(), nb_len = sb_only.norm();
+    if (na_len > 0.5 * A.r.norm()) sa_only *= 0.5 * A.r.norm() / na_len;
+    if (nb_len > 0.5 * B.r.norm()) sb_only *= 0.5 * B.r.norm() / nb_len;
+    search(m, sa_only, al, tr);
+    search(m, sb_only, al, tr);
+  }
+};
+
 template <class SQ>
 DistanceSolve<SQ> distance_newton(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                   const typename SQ::Pose& pb, const typename Types<SQ>::Vec& da,
                                   const typename Types<SQ>::Vec& db, const ProximitySettings& st) noexcept {
-  using Ty = Types<SQ>;
-  using Vec = typename Ty::Vec;
-  constexpr int T = Ty::T;
-  constexpr int N = 2 * T;
-  using NVec = Eigen::Matrix<double, N, 1>;
-  using NMat = Eigen::Matrix<double, N, N>;
+  using It = DistanceIteration<SQ>;
+  constexpr int N = It::N;
+  using NVec = typename It::NVec;
 
   DistanceSolve<SQ> out;
-  RadialPoint<SQ> A, B;
+  It nt(a, pa, b, pb, st);
+  RadialPoint<SQ>& A = nt.A;
+  RadialPoint<SQ>& B = nt.B;
   radial_point(a, da, A);
   radial_point(b, db, B);
-  const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
-  auto gap = [&](const Vec& ra, const Vec& rb) { return (pa.R * ra + pa.t) - (pb.R * rb + pb.t); };
+  const double L = nt.L;
 
   int it = 0;
   double dec_prev = -1.0;
   for (;; ++it) {
-    const Vec delta = gap(A.r, B.r);
-    const double f = 0.5 * delta.squaredNorm();
-    const Eigen::Matrix<double, Ty::D, T> KA = pa.R * A.jac * A.basis;
-    const Eigen::Matrix<double, Ty::D, T> KB = pb.R * B.jac * B.basis;
-    NVec g;
-    g.template head<T>() = KA.transpose() * delta;
-    g.template tail<T>() = -KB.transpose() * delta;
-    NMat H;
-    H.template topLeftCorner<T, T>() =
-        KA.transpose() * KA + A.basis.transpose() * radial_curvature(A, Vec(pa.R.transpose() * delta)) * A.basis;
-    H.template bottomRightCorner<T, T>() =
-        KB.transpose() * KB + B.basis.transpose() * radial_curvature(B, Vec(-(pb.R.transpose() * delta))) * B.basis;
-    H.template topRightCorner<T, T>() = -KA.transpose() * KB;
-    H.template bottomLeftCorner<T, T>() = -KB.transpose() * KA;
+    const typename It::Model m = nt.model();
     double dec = 0.0;
     double shift = 0.0;
-    NVec s = newton_step<N>(H, g, dec, &shift);
-    const double dnow = std::sqrt(2.0 * f);
+    NVec s = newton_step<N>(m.H, m.g, dec, &shift);
+    const double dnow = std::sqrt(2.0 * m.f);
     if (0.5 * dec <= st.tolerance * L * std::max(dnow, 1e-6 * L)) {
       out.converged = true;
       break;
     }
     if (it >= st.max_iterations) break;
-    // Keep each body's step within half its current radius (the radial map is global, but
-    // large steps waste line-search halvings).
-    auto step_limit = [&](const NVec& st_) {  // largest multiple of st_ within the caps
-      const double sa = st_.template head<T>().norm(), sb = st_.template tail<T>().norm();
-      return std::min(sa > 0 ? 0.5 * A.r.norm() / sa : 1e300, sb > 0 ? 0.5 * B.r.norm() / sb : 1e300);
-    };
-    double lim = step_limit(s);
-    if (lim < 1.0) {
-      s = capped_step<N>(H, g, shift, 0.5 * std::min(A.r.norm(), B.r.norm()));
-      lim = step_limit(s);
-      if (lim < 1.0) s *= lim;  // not reached: capped_step satisfies both caps
-    }
-    const double al_max = std::min(kMaxExpand, lim);  // expansion stays within the caps
-    bool accepted = false;
-    Vec na, nb;
-    double f_new = 0.0;
-    // Armijo backtracking along step `step`; keeps the trial if it is the best so far.
-    auto search = [&](const NVec& step, double& alpha) {
-      const double slope = g.dot(step);
-      alpha = 1.0;
-      for (int ls = 0; ls < st.max_line_search; ++ls, alpha *= 0.5) {
-        const Vec ta = A.r + alpha * (A.basis * step.template head<T>());
-        const Vec tb = B.r + alpha * (B.basis * step.template tail<T>());
-        const double fn = 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
-        if (fn <= f + 1e-4 * alpha * slope) {
-          if (!accepted || fn < f_new) {
-            accepted = true;
-            f_new = fn;
-            na = ta;
-            nb = tb;
-          }
-          return;
-        }
-      }
-    };
+    const double al_max = std::min(kMaxExpand, nt.cap_step(m, shift, s));  // expansion stays within the caps
+    typename It::Trial tr;
     double alpha = 1.0;
-    search(s, alpha);
+    nt.search(m, s, alpha, tr);
     // alpha >= 1: the full step was accepted (the line search only halves it).
-    if (accepted && alpha >= 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) {
-      // Linear convergence (see kLinearRate): try longer steps while they keep decreasing f.
-      for (double al = 2.0; al <= al_max; al *= 2.0) {
-        const Vec ta = A.r + al * (A.basis * s.template head<T>());
-        const Vec tb = B.r + al * (B.basis * s.template tail<T>());
-        const double fn = 0.5 * gap(radial(a, ta), radial(b, tb)).squaredNorm();
-        if (!(fn < f_new)) break;
-        f_new = fn;
-        na = ta;
-        nb = tb;
-      }
-    }
+    if (tr.accepted && alpha >= 1.0 && dec_prev > 0.0 && dec > kLinearRate * dec_prev) nt.expand(s, al_max, tr);
     dec_prev = dec;
     const double rmin = std::min(A.r.norm(), B.r.norm());
-    const double gn = g.norm();
+    const double gn = m.g.norm();
     // Crawl test from the second iteration on (see proxy_local).
-    if ((!accepted || (it > 0 && alpha * s.norm() < kKinkStep * rmin && gn * rmin > kKinkGradient * L * std::max(dnow, 1e-6 * L))) &&
-        gn > 0.0) {
-      // Newton failed or crawled: near a vertex of an eps -> 2 shape one body's kink blocks the
-      // joint step. Also try steepest descent and a Newton step of each body alone.
-      double al = 1.0, dec_blk = 0.0;
-      search(NVec(g * (-0.25 * rmin / gn)), al);
-      NVec sa_only = NVec::Zero(), sb_only = NVec::Zero();
-      sa_only.template head<T>() =
-          newton_step<T>(H.template topLeftCorner<T, T>(), g.template head<T>(), dec_blk);
-      sb_only.template tail<T>() =
-          newton_step<T>(H.template bottomRightCorner<T, T>(), g.template tail<T>(), dec_blk);
-      const double na_len = sa_only.norm(), nb_len = sb_only.norm();
-      if (na_len > 0.5 * A.r.norm()) sa_only *= 0.5 * A.r.norm() / na_len;
-      if (nb_len > 0.5 * B.r.norm()) sb_only *= 0.5 * B.r.norm() / nb_len;
-      search(sa_only, al);
-      search(sb_only, al);
-    }
-    if (!accepted) {
+    if ((!tr.accepted || (it > 0 && alpha * s.norm() < kKinkStep * rmin && gn * rmin > kKinkGradient * L * std::max(dnow, 1e-6 * L))) &&
+        gn > 0.0)
+      nt.rescue(m, rmin, gn, tr);
+    if (!tr.accepted) {
       out.converged = true;  // stationary to rounding
       break;
     }
-    radial_point(a, na, A);
-    radial_point(b, nb, B);
+    radial_point(a, tr.na, A);
+    radial_point(b, tr.nb, B);
   }
   out.ra = A.r;
   out.rb = B.r;
   out.ga = A.ev.grad_h;
   out.gb = B.ev.grad_h;
-  out.dist = gap(A.r, B.r).norm();
+  out.dist = nt.gap(A.r, B.r).norm();
   out.iterations = it;
   return out;
 }
@@ -1236,6 +1298,203 @@ SQAM_NOINLINE bool ellipsoid_distance(const SQ& a, const typename SQ::Pose& pa, 
   return true;
 }
 
+/// The first Newton solve's start: the warm points, else the centre direction in each body's frame.
+template <class SQ>
+void start_directions(const typename SQ::Pose& pa, const typename SQ::Pose& pb, const ProximityWarmStart<SQ::Dim>* warm,
+                      typename Types<SQ>::Vec& da, typename Types<SQ>::Vec& db) noexcept {
+  using Ty = Types<SQ>;
+  using Vec = typename Ty::Vec;
+  if (warm && warm->valid && warm->dir_a.squaredNorm() > 0 && warm->dir_b.squaredNorm() > 0) {
+    da = warm->dir_a;
+    db = warm->dir_b;
+    return;
+  }
+  const Vec c = pb.t - pa.t;
+  da = pa.R.transpose() * c;
+  db = -(pb.R.transpose() * c);
+  if (da.squaredNorm() <= 0.0) {  // coincident centres (a squared norm is >= 0 or NaN)
+    da = Vec::Unit(0);
+    db = pb.R.transpose() * (-(pa.R * da));
+  }
+  // Off the coordinate planes: for eps > 1 the gauge's curvature across a coordinate plane is
+  // unbounded, so a start exactly on one (an unrotated body, the other centre on its axis)
+  // gets no Newton step off it and stalls there.
+  da += (1e-2 * da.norm()) * off_axis<Ty::D>();
+  db += (1e-2 * db.norm()) * off_axis<Ty::D>();
+}
+
+/// closest_points' answer and its certificate, shared by the phases of closest_points_impl: the
+/// pair, the tolerance tol = certificate_tolerance * L, and the result being filled.
+template <class SQ>
+struct DistanceAnswer {
+  using Vec = typename Types<SQ>::Vec;
+  using Pose = typename SQ::Pose;
+  const SQ& a;
+  const Pose& pa;
+  const SQ& b;
+  const Pose& pb;
+  const PairSupport<SQ> ps;
+  const double tol;
+  ClosestPointsResult<SQ::Dim>& res;
+  Vec lb_dir = Vec::Zero();  ///< unit n of the best bound (ClosestPointsResult::certificate)
+
+  DistanceAnswer(const SQ& sa, const Pose& qa, const SQ& sb, const Pose& qb, double t,
+                 ClosestPointsResult<SQ::Dim>& r) noexcept
+      : a(sa), pa(qa), b(sb), pb(qb), ps{sa, qa, sb, qb}, tol(t), res(r) {}
+
+  /// Best support-function lower bound at a solve's points (its direction in dir): along the gap
+  /// vector, and along each body's outward normal (on a near-flat face of a small-eps shape the
+  /// gap vector is tilted by the slack along the face, the face normal is not).
+  double lower_at(const DistanceSolve<SQ>& ds, Vec& dir) const noexcept {
+    const Vec u = (pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t);
+    const double n = u.norm();
+    double lb = -std::numeric_limits<double>::infinity();
+    auto offer = [&](const Vec& cand) {
+      const double v = ps.lower_bound(cand);
+      if (v > lb) {
+        lb = v;
+        dir = cand;
+      }
+    };
+    if (n > 0.0) offer(u / n);
+    if (ds.dist - lb <= tol) return lb;
+    if (ds.ga.squaredNorm() > 0.0) offer(Vec(pa.R * ds.ga.normalized()));
+    if (ds.dist - lb <= tol) return lb;
+    if (ds.gb.squaredNorm() > 0.0) offer(Vec(-(pb.R * ds.gb.normalized())));
+    return lb;
+  }
+  /// The answer at a solve's points.
+  void fill(const DistanceSolve<SQ>& ds) noexcept {
+    res.point_a = pa.R * ds.ra + pa.t;
+    res.point_b = pb.R * ds.rb + pb.t;
+    res.warm.dir_a = ds.ra;
+    res.warm.dir_b = ds.rb;
+    res.warm.valid = true;
+    res.distance = ds.dist;
+    res.normal = ds.dist > 0.0 ? Vec((res.point_b - res.point_a) / ds.dist) : Vec(pa.R * a.normal(ds.ra));
+  }
+  void set_bound(double value) noexcept {
+    res.lower_bound = value;
+    res.certificate = lb_dir;
+  }
+  /// Records the bound at d2; true when it certifies d2 (positive and within tol of its distance).
+  bool certify(const DistanceSolve<SQ>& d2) noexcept {
+    const double l2 = lower_at(d2, lb_dir);
+    set_bound(l2);
+    return l2 > 0.0 && d2.dist - l2 <= tol;
+  }
+
+  /// Fallback (not for truncated tracking solves, see ProximitySettings::fallback_iterations):
+  /// GJK certifies disjointness or finds the overlap; its witnesses, projected radially onto the
+  /// surfaces, restart the Newton iteration, and the better of the two surface pairs is kept.
+  /// True when it answered (disjoint: Solved, or IterationLimit above its bound).
+  bool gjk_fallback(const DistanceSolve<SQ>& ds, const ProximitySettings& st) noexcept {
+    const Vec v0 = ds.dist > 0.0 ? Vec((pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t)) : Vec(pb.t - pa.t);
+    const GjkResult<SQ::Dim> g = gjk(ps, v0, 0.25 * tol, st.fallback_iterations);
+    res.iterations += g.iterations;
+    if (g.intersecting || !(g.lower > 0.0)) return false;
+    const DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, Vec(pa.R.transpose() * (g.xa - pa.t)),
+                                                  Vec(pb.R.transpose() * (g.xb - pb.t)), st);
+    res.iterations += ds2.iterations;
+    const DistanceSolve<SQ>& best = (ds2.dist < ds.dist) ? ds2 : ds;
+    Vec dir2 = Vec::Zero();
+    const double lb2 = lower_at(best, dir2);
+    double lb = g.lower;
+    lb_dir = g.lower_dir;
+    if (lb2 > g.lower) {
+      lb = lb2;
+      lb_dir = dir2;
+    }
+    fill(best);
+    set_bound(lb);
+    res.status = (best.dist - lb <= tol) ? Status::Solved : Status::IterationLimit;
+    return true;
+  }
+
+  /// Classify with the two critical proxies (A's surface in B, B's surface in A), into cab / cba.
+  /// A centre inside the other body is an interior point of both: overlap. This also covers one
+  /// body wholly inside the other, where no surface point of either lies inside the other. True
+  /// (res filled, Intersecting) on overlap.
+  bool overlapping(const ProximitySettings& st, CriticalProxyResult<SQ::Dim>& cab,
+                   CriticalProxyResult<SQ::Dim>& cba) noexcept {
+    cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
+    cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
+    res.iterations += cab.iterations + cba.iterations;
+    auto centre_in = [](const SQ& body, const Pose& pose, const Vec& x) {
+      typename SQ::Eval e;
+      body.eval_world(pose, x, e, 0);
+      return e.h < 0.0;
+    };
+    const bool b_centre_in_a = centre_in(a, pa, pb.t), a_centre_in_b = centre_in(b, pb, pa.t);
+    if (!(cab.h < 0.0 || cba.h < 0.0 || b_centre_in_a || a_centre_in_b)) return false;
+    // Radial depth: distance from x to body's surface along the ray from body's centre.
+    auto depth = [](const SQ& body, const Pose& pose, const Vec& x) {
+      const Vec d = pose.R.transpose() * (x - pose.t);
+      const double dn = d.norm();
+      if (!(dn > 0.0)) return body.a().minCoeff();
+      return std::max(0.0, body.surface_radial(d).norm() - dn);
+    };
+    double pen = std::max(cab.h < 0.0 ? depth(b, pb, cab.point) : 0.0, cba.h < 0.0 ? depth(a, pa, cba.point) : 0.0);
+    if (b_centre_in_a) pen = std::max(pen, depth(a, pa, pb.t));
+    if (a_centre_in_b) pen = std::max(pen, depth(b, pb, pa.t));
+    res.status = Status::Intersecting;
+    res.penetration = pen;
+    res.distance = -pen;
+    res.point_a = cab.point;
+    res.point_b = cba.point;
+    typename SQ::Eval e;
+    b.eval_world(pb, cab.point, e, 1);
+    res.normal = (e.grad_h.squaredNorm() > 0) ? Vec(-e.grad_h.normalized()) : Vec::Zero();
+    res.warm.dir_a = cab.point_local;
+    res.warm.dir_b = cba.point_local;
+    res.warm.valid = true;
+    return true;
+  }
+
+  /// Disjoint (or touching) but the first solve did not certify: restart from the proxies and keep
+  /// the closest of the surface pairs found.
+  void restart_from_proxies(const DistanceSolve<SQ>& ds, const CriticalProxyResult<SQ::Dim>& cab,
+                            const CriticalProxyResult<SQ::Dim>& cba, const ProximitySettings& st) noexcept {
+    const DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, cab.point_local, cba.point_local, st);
+    res.iterations += ds2.iterations;
+    // Both are distances between actual surface points, so the smaller is the better answer; the
+    // earlier rule also took ds2 whenever ds had not converged, even when ds2 was farther (seen:
+    // 0.590 instead of 0.454 for a near-diamond A whose first solve stalled at its vertex).
+    // At (near) touching both solves stop short of the contact (the distance is not differentiable
+    // there, and GJK cannot resolve it), while each certified proxy is a point of one body on the
+    // other's surface to within its level: the proxy and its radial projection onto the other body
+    // are two surface points ~1e-12 apart (the Newton solves stopped at ~1e-9).
+    auto proxy_pair = [&](const Vec& ra, const Vec& rb) {
+      DistanceSolve<SQ> p;
+      p.ra = ra;
+      p.rb = rb;
+      typename SQ::Eval e;
+      a.eval(ra, e, 1);
+      p.ga = e.grad_h;
+      b.eval(rb, e, 1);
+      p.gb = e.grad_h;
+      p.dist = ((pb.R * rb + pb.t) - (pa.R * ra + pa.t)).norm();
+      return p;
+    };
+    const DistanceSolve<SQ> pab = proxy_pair(cab.point_local, b.surface_radial(cab.point_in_b));
+    const DistanceSolve<SQ> pba = proxy_pair(a.surface_radial(cba.point_in_b), cba.point_local);
+    const DistanceSolve<SQ>* best = (ds2.dist < ds.dist) ? &ds2 : &ds;
+    if (pab.dist < best->dist) best = &pab;
+    if (pba.dist < best->dist) best = &pba;
+    fill(*best);
+    if (certify(*best)) {
+      res.status = Status::Solved;
+    } else if (best->dist <= kProxyTolerance * tol && cab.status == Status::Solved && cba.status == Status::Solved) {
+      // Touching: no direction certifies a gap this small (the normals are those of a contact), but
+      // the two certified proxies find no overlap, each to within its own tolerance (kProxyTolerance
+      // * certificate_tolerance * L, the same scale): the distance is within that of the gap found.
+      res.status = Status::Solved;
+    } else {
+      res.status = Status::IterationLimit;
+    }
+  }
+};
+
 template <class SQ>
 ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ::Pose& pa, const SQ& b,
                                                  const typename SQ::Pose& pb,
@@ -1259,187 +1518,29 @@ ClosestPointsResult<SQ::Dim> closest_points_impl(const SQ& a, const typename SQ:
     if (ellipsoid_distance(a, pa, b, pb, n0, st.certificate_tolerance * L, st, res, dual_iterations)) return res;
   }
   Vec da, db;
-  if (warm && warm->valid && warm->dir_a.squaredNorm() > 0 && warm->dir_b.squaredNorm() > 0) {
-    da = warm->dir_a;
-    db = warm->dir_b;
-  } else {
-    const Vec c = pb.t - pa.t;
-    da = pa.R.transpose() * c;
-    db = -(pb.R.transpose() * c);
-    if (da.squaredNorm() <= 0.0) {  // coincident centres (a squared norm is >= 0 or NaN)
-      da = Vec::Unit(0);
-      db = pb.R.transpose() * (-(pa.R * da));
-    }
-    // Off the coordinate planes: for eps > 1 the gauge's curvature across a coordinate plane is
-    // unbounded, so a start exactly on one (an unrotated body, the other centre on its axis)
-    // gets no Newton step off it and stalls there.
-    da += (1e-2 * da.norm()) * off_axis<Ty::D>();
-    db += (1e-2 * db.norm()) * off_axis<Ty::D>();
-  }
+  start_directions<SQ>(pa, pb, warm, da, db);
+  DistanceAnswer<SQ> ans(a, pa, b, pb, st.certificate_tolerance * L, res);
 
-  const PairSupport<SQ> ps{a, pa, b, pb};
-  const double tol = st.certificate_tolerance * L;
-  // Best support-function lower bound at a solve's points: along the gap vector, and along
-  // each body's outward normal (on a near-flat face of a small-eps shape the gap vector is
-  // tilted by the slack along the face, the face normal is not).
-  Vec lb_dir = Vec::Zero();  // unit n of the best bound (ClosestPointsResult::certificate)
-  auto lower_at = [&](const DistanceSolve<SQ>& ds, Vec& dir) {
-    const Vec u = (pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t);
-    const double n = u.norm();
-    double lb = -std::numeric_limits<double>::infinity();
-    auto offer = [&](const Vec& cand) {
-      const double v = ps.lower_bound(cand);
-      if (v > lb) {
-        lb = v;
-        dir = cand;
-      }
-    };
-    if (n > 0.0) offer(u / n);
-    if (ds.dist - lb <= tol) return lb;
-    if (ds.ga.squaredNorm() > 0.0) offer(Vec(pa.R * ds.ga.normalized()));
-    if (ds.dist - lb <= tol) return lb;
-    if (ds.gb.squaredNorm() > 0.0) offer(Vec(-(pb.R * ds.gb.normalized())));
-    return lb;
-  };
-  auto fill = [&](const DistanceSolve<SQ>& ds) {
-    res.point_a = pa.R * ds.ra + pa.t;
-    res.point_b = pb.R * ds.rb + pb.t;
-    res.warm.dir_a = ds.ra;
-    res.warm.dir_b = ds.rb;
-    res.warm.valid = true;
-    res.distance = ds.dist;
-    res.normal = ds.dist > 0.0 ? Vec((res.point_b - res.point_a) / ds.dist) : Vec(pa.R * a.normal(ds.ra));
-  };
-
-  DistanceSolve<SQ> ds = distance_newton(a, pa, b, pb, da, db, st);
+  const DistanceSolve<SQ> ds = distance_newton(a, pa, b, pb, da, db, st);
   res.iterations = dual_iterations + ds.iterations;
   // Solved = certified: a support-function lower bound within tol of the distance between the
   // two surface points (disjoint), or the two points touch to within tol.
-  double lb = lower_at(ds, lb_dir);
-  auto set_bound = [&](double value) {
-    res.lower_bound = value;
-    res.certificate = lb_dir;
-  };
+  const double lb = ans.lower_at(ds, ans.lb_dir);
   // Two surface points that coincide do not certify anything: an overlapping pair's Newton solve
   // can converge onto a point of the intersection curve (d ~ 0). Only a positive support-function
   // bound within tol of d makes the pair disjoint here; touching and overlapping pairs go on to
   // GJK and the critical-proxy classification below.
-  if (lb > 0.0 && ds.dist - lb <= tol) {
-    fill(ds);
-    set_bound(lb);
+  if (lb > 0.0 && ds.dist - lb <= ans.tol) {
+    ans.fill(ds);
+    ans.set_bound(lb);
     res.status = Status::Solved;
     return res;
   }
-  // Fallback (not for truncated tracking solves, see ProximitySettings::fallback_iterations):
-  // GJK certifies disjointness or finds the overlap; its witnesses, projected radially onto the
-  // surfaces, restart the Newton iteration, and the better of the two surface pairs is kept.
-  if (st.fallback_iterations > 0 && (st.max_iterations >= kMinFallbackBudget || ds.converged)) {
-    const Vec v0 = ds.dist > 0.0 ? Vec((pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t)) : Vec(pb.t - pa.t);
-    const GjkResult<SQ::Dim> g = gjk(ps, v0, 0.25 * tol, st.fallback_iterations);
-    res.iterations += g.iterations;
-    if (!g.intersecting && g.lower > 0.0) {
-      const DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, Vec(pa.R.transpose() * (g.xa - pa.t)),
-                                                    Vec(pb.R.transpose() * (g.xb - pb.t)), st);
-      res.iterations += ds2.iterations;
-      const DistanceSolve<SQ>& best = (ds2.dist < ds.dist) ? ds2 : ds;
-      Vec dir2 = Vec::Zero();
-      const double lb2 = lower_at(best, dir2);
-      if (lb2 > g.lower) {
-        lb = lb2;
-        lb_dir = dir2;
-      } else {
-        lb = g.lower;
-        lb_dir = g.lower_dir;
-      }
-      fill(best);
-      set_bound(lb);
-      res.status = (best.dist - lb <= tol) ? Status::Solved : Status::IterationLimit;
-      return res;
-    }
-  }
-  Vec normal;
-  auto certify = [&](const DistanceSolve<SQ>& d2, Vec& nrm) {
-    const double l2 = lower_at(d2, lb_dir);
-    set_bound(l2);
-    if (d2.dist > 0.0) nrm = ((pb.R * d2.rb + pb.t) - (pa.R * d2.ra + pa.t)) / d2.dist;
-    return l2 > 0.0 && d2.dist - l2 <= tol;
-  };
-
-  // Classify with the two critical proxies (A's surface in B, B's surface in A).
-  const CriticalProxyResult<SQ::Dim> cab = critical_proxy_impl(a, pa, b, pb, static_cast<const Vec*>(nullptr), st);
-  const CriticalProxyResult<SQ::Dim> cba = critical_proxy_impl(b, pb, a, pa, static_cast<const Vec*>(nullptr), st);
-  res.iterations += cab.iterations + cba.iterations;
-  // A centre inside the other body is an interior point of both: overlap. This also covers one
-  // body wholly inside the other, where no surface point of either lies inside the other.
-  auto centre_in = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
-    typename SQ::Eval e;
-    body.eval_world(pose, x, e, 0);
-    return e.h < 0.0;
-  };
-  const bool b_centre_in_a = centre_in(a, pa, pb.t), a_centre_in_b = centre_in(b, pb, pa.t);
-  if (cab.h < 0.0 || cba.h < 0.0 || b_centre_in_a || a_centre_in_b) {
-    // Radial depth: distance from x to body's surface along the ray from body's centre.
-    auto depth = [](const SQ& body, const typename SQ::Pose& pose, const Vec& x) {
-      const Vec d = pose.R.transpose() * (x - pose.t);
-      const double dn = d.norm();
-      if (!(dn > 0.0)) return body.a().minCoeff();
-      return std::max(0.0, body.surface_radial(d).norm() - dn);
-    };
-    double pen = std::max(cab.h < 0.0 ? depth(b, pb, cab.point) : 0.0, cba.h < 0.0 ? depth(a, pa, cba.point) : 0.0);
-    if (b_centre_in_a) pen = std::max(pen, depth(a, pa, pb.t));
-    if (a_centre_in_b) pen = std::max(pen, depth(b, pb, pa.t));
-    res.status = Status::Intersecting;
-    res.penetration = pen;
-    res.distance = -pen;
-    res.point_a = cab.point;
-    res.point_b = cba.point;
-    typename SQ::Eval e;
-    b.eval_world(pb, cab.point, e, 1);
-    res.normal = (e.grad_h.squaredNorm() > 0) ? Vec(-e.grad_h.normalized()) : Vec::Zero();
-    res.warm.dir_a = cab.point_local;
-    res.warm.dir_b = cba.point_local;
-    res.warm.valid = true;
+  if (st.fallback_iterations > 0 && (st.max_iterations >= kMinFallbackBudget || ds.converged) &&
+      ans.gjk_fallback(ds, st))
     return res;
-  }
-
-  // Disjoint (or touching) but the first solve did not certify: restart from the proxies.
-  DistanceSolve<SQ> ds2 = distance_newton(a, pa, b, pb, cab.point_local, cba.point_local, st);
-  res.iterations += ds2.iterations;
-  // Both are distances between actual surface points, so the smaller is the better answer; the
-  // earlier rule also took ds2 whenever ds had not converged, even when ds2 was farther (seen:
-  // 0.590 instead of 0.454 for a near-diamond A whose first solve stalled at its vertex).
-  // At (near) touching both solves stop short of the contact (the distance is not differentiable
-  // there, and GJK cannot resolve it), while each certified proxy is a point of one body on the
-  // other's surface to within its level: the proxy and its radial projection onto the other body
-  // are two surface points ~1e-12 apart (the Newton solves stopped at ~1e-9).
-  auto proxy_pair = [&](const Vec& ra, const Vec& rb) {
-    DistanceSolve<SQ> p;
-    p.ra = ra;
-    p.rb = rb;
-    typename SQ::Eval e;
-    a.eval(ra, e, 1);
-    p.ga = e.grad_h;
-    b.eval(rb, e, 1);
-    p.gb = e.grad_h;
-    p.dist = ((pb.R * rb + pb.t) - (pa.R * ra + pa.t)).norm();
-    return p;
-  };
-  const DistanceSolve<SQ> pab = proxy_pair(cab.point_local, b.surface_radial(cab.point_in_b));
-  const DistanceSolve<SQ> pba = proxy_pair(a.surface_radial(cba.point_in_b), cba.point_local);
-  const DistanceSolve<SQ>* best = (ds2.dist < ds.dist) ? &ds2 : &ds;
-  if (pab.dist < best->dist) best = &pab;
-  if (pba.dist < best->dist) best = &pba;
-  fill(*best);
-  if (certify(*best, normal)) {
-    res.status = Status::Solved;
-  } else if (best->dist <= kProxyTolerance * tol && cab.status == Status::Solved && cba.status == Status::Solved) {
-    // Touching: no direction certifies a gap this small (the normals are those of a contact), but
-    // the two certified proxies find no overlap, each to within its own tolerance (kProxyTolerance
-    // * certificate_tolerance * L, the same scale): the distance is within that of the gap found.
-    res.status = Status::Solved;
-  } else {
-    res.status = Status::IterationLimit;
-  }
+  CriticalProxyResult<SQ::Dim> cab, cba;
+  if (!ans.overlapping(st, cab, cba)) ans.restart_from_proxies(ds, cab, cba, st);
   return res;
 }
 

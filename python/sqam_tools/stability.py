@@ -1,7 +1,7 @@
 """Local stability of the DOB inner loop (eq. 15) around a hover, with the plant's arm coupling.
 
 The controller's model (am_model.hpp) is the rigid base: M^(phi) = diag(m, Q^T J Q), C^, G^; the
-simulated plant (simulator.hpp) carries the arm as three point masses on servo-driven joints, so
+simulated plant (sim/plant.hpp) carries the arm as three point masses on servo-driven joints, so
 its inertia is coupled (the arm's centre of mass off the base origin couples translation and
 rotation) and its weight torque changes with the attitude; the motors lag (first order) and the
 plant may have a mass / inertia error. Eq. 15's disturbance observer is what absorbs all of that,

@@ -50,12 +50,12 @@ class ViaOptions:
 
 
 def local_settings(cfg: dict, **overrides) -> "_core.LocalPlannerSettings":
-    """The C++ LocalPlannerSettings of a validated config: Table 2's d0, k_min, k_max, K_tgt from
+    """The C++ LocalPlannerSettings of a validated config: Table 2's d0, k_min, k_max, K_tgt, alpha from
     its ``planner:`` section, the rest from ``local_planner:`` (C++ defaults where the YAML is
     silent, sqam_tools.config.STRUCT_SECTIONS), then `overrides`."""
     p = cfg["planner"]
     st = _core.LocalPlannerSettings()
-    st.d0, st.k_min, st.k_max = p["d0"], p["k_min"], p["k_max"]
+    st.d0, st.k_min, st.k_max, st.alpha = p["d0"], p["k_min"], p["k_max"], p["alpha"]
     st.K_tgt = np.asarray(p["K_tgt"], float)
     for k, v in {**cfg.get("local_planner", {}), **overrides}.items():
         if k not in _core.LocalPlannerSettings._fields:
@@ -126,7 +126,8 @@ def approach_splice(points, target, length: float, clearance, body_ok, step: flo
     """The path with its end replaced by the straight approach along the target heading.
 
     points: (K, 2) path ending at the target; clearance(pts) -> distances of points to the
-    obstacles; body_ok(pts) -> True if the robot, end-effector at each of the points with the
+    obstacles (point by point: one call answers for the connector and the path part it
+    replaces); body_ok(pts) -> True if the robot, end-effector at each of the points with the
     target heading, keeps the margin (plan: the reach check's posture, whole-body check). The
     approach starts at a = target - length (cos h, sin h); the path is cut at its point c
     nearest to a and continues c -> a -> target. Returns (points, used): the original points
@@ -157,7 +158,9 @@ def approach_splice(points, target, length: float, clearance, body_ok, step: flo
 
     old = np.vstack([c, P[k + 1:]])
     old_s = np.vstack([sample(u, v) for u, v in zip(old[:-1], old[1:])])
-    if float(np.min(clearance(sample(c, a)))) < float(np.min(clearance(old_s))) - 1e-9:
+    new_s = sample(c, a)
+    cl = np.asarray(clearance(np.vstack([new_s, old_s])))  # one call: clearance is point by point
+    if float(np.min(cl[:len(new_s)])) < float(np.min(cl[len(new_s):])) - 1e-9:
         return P, False
     if not body_ok(sample(a, tgt[:2])):
         return P, False
@@ -180,3 +183,19 @@ def run_local(am, cfg: dict, obstacle_shapes, obstacle_poses, z0, u_via, s_via,
 
 
 __all__ = ["ViaOptions", "approach_splice", "attracting_poses", "local_settings", "run_local", "asdict"]
+
+
+def settle_schedule(s, n_path: int, solved: bool, settle_fraction: float) -> np.ndarray:
+    """Path parameters of a plan's samples: the settling samples after the first `n_path` (all at
+    s = 1 from the integrator) get the last `settle_fraction` of s, uniformly, so the controller's
+    targets move continuously into the settled state; the path phase is compressed to
+    [0, 1 - settle_fraction] and, when the plan solved, ends at s = 1 exactly (not to rounding).
+    Shared by the planar and the 3D planner."""
+    s_out = np.asarray(s, float).copy()
+    n_settle = len(s_out) - n_path
+    if solved:
+        s_out[n_path - 1] = 1.0
+    if n_settle > 0:
+        s_out[:n_path] *= 1.0 - settle_fraction
+        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
+    return s_out

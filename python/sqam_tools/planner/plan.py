@@ -21,9 +21,10 @@ from ..model import AerialManipulator
 from ..scenario import Scenario, load_scenario
 from .flight_level import FlightLevel, PlanarObstacles, planar_obstacles
 from .kinematics import PlanarKinematics
-from .local import ViaOptions, approach_splice, attracting_poses, local_settings, run_local
+from .local import ViaOptions, approach_splice, attracting_poses, local_settings, run_local, settle_schedule
 from .voronoi import GlobalPath, PathCost, build_voronoi, shortest_path
 
+PLANNERS = ("2d", "3d", "auto")  # plan(planner=...), the scenario's planner key, sqam plan/run --planner
 ROBOT_SQ_NAMES = ("propeller_0", "propeller_1", "propeller_2", "propeller_3", "propeller_4", "propeller_5",
                   "link_1", "link_2")
 
@@ -47,19 +48,38 @@ class Plan:
     metrics: dict = field(default_factory=dict)
     altitude: float = 1.0
     duration: float = 30.0
+    #: The 3D planner's extra coordinates of each sample (planner="3d"; None for a planar plan,
+    #: whose height is `altitude` and theta2 = 0 throughout, eq. 11): vehicle height [m], pitch
+    #: joint theta2 [rad], end-effector height [m].
+    height: np.ndarray | None = None
+    theta2: np.ndarray | None = None
+    eef_height: np.ndarray | None = None
+    planner: str = "2d"
+    route3: np.ndarray | None = None   # (K, 3) the 3D global route of the end-effector (3D plans)
 
     def z_at(self, s):
         """z_sys at path parameters s (linear interpolation of the samples)."""
         s = np.clip(np.asarray(s, float), 0.0, 1.0)
         return np.stack([np.interp(s, self.s, self.z_sys[:, c]) for c in range(5)], axis=-1)
 
+    def whole_body(self) -> np.ndarray:
+        """(N, 9) the samples as whole-body poses xi = [x, y, h, 0, 0, psi, theta1, theta2, theta3]
+        (eq. 11's lift: h = the altitude and theta2 = 0 for a planar plan, the planned height and
+        pitch joint for a 3D one)."""
+        z = np.asarray(self.z_sys, float)
+        n = len(z)
+        h = np.full(n, self.altitude) if self.height is None else np.asarray(self.height, float)
+        t2 = np.zeros(n) if self.theta2 is None else np.asarray(self.theta2, float)
+        zero = np.zeros(n)
+        return np.c_[z[:, 0], z[:, 1], h, zero, zero, z[:, 2], z[:, 3], t2, z[:, 4]]
+
     def targets(self, t):
-        """eq. 11: q_t = [z1; z2; h_t; 0; 0; z3], theta_t = [z4; 0; z5] at s = t / T_d (clipped)."""
-        z = self.z_at(np.asarray(t, float) / self.duration)
-        zero = np.zeros(z.shape[:-1])
-        q = np.stack([z[..., 0], z[..., 1], np.full(z.shape[:-1], self.altitude), zero, zero, z[..., 2]], axis=-1)
-        th = np.stack([z[..., 3], zero, z[..., 4]], axis=-1)
-        return q, th
+        """eq. 11: q_t = [z1; z2; h_t; 0; 0; z3], theta_t = [z4; 0; z5] at s = t / T_d (clipped);
+        a 3D plan's height and theta2 in place of h_t and 0."""
+        s = np.clip(np.asarray(t, float) / self.duration, 0.0, 1.0)
+        xi = self.whole_body()
+        out = np.stack([np.interp(s, self.s, xi[:, c]) for c in range(9)], axis=-1)
+        return out[..., :6], out[..., 6:]
 
 
 def _robot(am: AerialManipulator) -> tuple[list, np.ndarray]:
@@ -115,6 +135,23 @@ def body_pose_for_eef(cfg, eef, theta1, theta3):
     c, s = np.cos(psi), np.sin(psi)
     base = o1 - np.array([c * m[0] - s * m[1], s * m[0] + c * m[1]])
     return np.array([base[0], base[1], psi, theta1, theta3])
+
+
+def body_poses_for_eef(cfg, xy, heading, theta1, theta3) -> np.ndarray:
+    """(n, 5) :func:`body_pose_for_eef` of the end-effector poses [x, y, heading] for the n points
+    `xy` with one heading and joint angles: the same arithmetic, row by row."""
+    arm = cfg["arm"]
+    l1, l2 = arm["link_lengths"]
+    m = np.asarray(arm["mount"], float)[:2]
+    h = heading
+    o2 = np.asarray(xy, float).reshape(-1, 2) - l2 * np.array([np.cos(h), np.sin(h)])
+    h1 = h - theta3
+    o1 = o2 - l1 * np.array([np.cos(h1), np.sin(h1)])
+    psi = h1 - theta1
+    c, s = np.cos(psi), np.sin(psi)
+    base = o1 - np.array([c * m[0] - s * m[1], s * m[0] + c * m[1]])
+    n = len(base)
+    return np.c_[base, np.full(n, psi), np.full(n, theta1), np.full(n, theta3)]
 
 
 def reach_pose(cfg, target, is_free, grid: int = 13):
@@ -212,32 +249,63 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     if arm_zone is None:
         arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
     bnd = [metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)]
+    bxy = [(b[:, 0].copy(), b[:, 1].copy()) for b in bnd]
     sqs = [Superquadric(sh[:2], [sh[2]]) for sh in np.asarray(obst_shapes).reshape(-1, 3)]
     centres = np.asarray(obst_poses).reshape(-1, 3, 3)[:, :2, 2]
     radii = np.hypot(np.asarray(obst_shapes).reshape(-1, 3)[:, 0], np.asarray(obst_shapes).reshape(-1, 3)[:, 1])
 
+    cx, cy = centres[:, 0].copy(), centres[:, 1].copy()
+    rows = max(1, (1 << 17) // max(1, len(radii)))  # points per block of the (point, obstacle) tables
+
+    def lower_bounds(px, py):
+        """(n, m) |p - c_j| - r_j, every obstacle's bounding-circle lower bound at every point
+        (sqrt(dx dx + dy dy): the bits of np.linalg.norm(p - c_j, axis=1))."""
+        dx, dy = px[:, None] - cx, py[:, None] - cy
+        return np.sqrt(dx * dx + dy * dy) - radii
+
+    def clearance_block(mid):
+        mx, my = mid[:, 0].copy(), mid[:, 1].copy()
+        lb = lower_bounds(mx, my)
+        near = lb < r_body
+        out = np.where(near, np.inf, lb).min(axis=1, initial=np.inf)
+        for j in np.nonzero(near.any(axis=0))[0]:
+            nj, bx, by = near[:, j], *bxy[j]
+            ex, ey = mx[nj, None] - bx[None], my[nj, None] - by[None]
+            d = np.sqrt((ex * ex + ey * ey).min(axis=1))
+            inner = lb[nj, j] < 0.0  # only points inside the bounding circle can be inside
+            if inner.any():
+                d[inner] = np.where(sqs[j].F(mid[nj][inner], obst_poses[j]) < 0.0, -1.0, d[inner])
+            out[nj] = np.minimum(out[nj], d)
+        return out
+
     def clearance(mid):
         """Distance to the nearest obstacle where it is below r_body (else a lower bound >= r_body);
         -1 inside an obstacle (a bisector between unions of SQs can cross a member: the global
-        search drops such pieces)."""
-        mid = np.asarray(mid, float)
+        search drops such pieces). Point by point (in blocks of points, all obstacles at once)."""
+        mid = np.asarray(mid, float).reshape(-1, 2)
         out = np.full(len(mid), np.inf)
-        for c, r, b, sq, T in zip(centres, radii, bnd, sqs, obst_poses):
-            lb = np.linalg.norm(mid - c, axis=1) - r   # bounding-circle lower bound
-            near = lb < r_body
-            out = np.minimum(out, np.where(near, np.inf, lb))
-            if near.any():
-                d = np.sqrt(((mid[near, None, :] - b[None]) ** 2).sum(-1).min(axis=1))
-                inner = lb[near] < 0.0  # only points inside the bounding circle can be inside
-                if inner.any():
-                    d[inner] = np.where(sq.F(mid[near][inner], T) < 0.0, -1.0, d[inner])
-                out[near] = np.minimum(out[near], d)
+        for a in range(0, len(mid), rows):
+            out[a:a + rows] = clearance_block(mid[a:a + rows])
         for x, y, r in avoid:  # below the footprint (penalized), never negative (not dropped)
             inside = np.hypot(mid[:, 0] - x, mid[:, 1] - y) < r
             out[inside] = np.minimum(out[inside], 0.5 * r_body)
         return out
 
-    return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach))
+    def inside(pts):
+        """clearance(pts) < 0 without the distances (the connector checks): inside an obstacle's
+        bounding circle and F < 0 there (the same points and F evaluations as clearance's)."""
+        pts = np.asarray(pts, float).reshape(-1, 2)
+        out = np.zeros(len(pts), bool)
+        for a in range(0, len(pts), rows):
+            blk = pts[a:a + rows]
+            cand = lower_bounds(blk[:, 0].copy(), blk[:, 1].copy()) < 0.0
+            hit = out[a:a + rows]
+            for j in np.nonzero(cand.any(axis=0))[0]:
+                hit[cand[:, j]] |= sqs[j].F(blk[cand[:, j]], obst_poses[j]) < 0.0
+        return out
+
+    return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach),
+                    inside=inside)
 
 
 ROUTE_REPAIRS = 2          # re-routes round a place where the local planner stalled
@@ -250,7 +318,7 @@ class _Attempt:
     def __init__(self, opts, path, approach, u_via, s_via, s, z, u, info, geom, target, margin):
         self.opts, self.path, self.approach, self.u_via, self.s_via = opts, path, approach, u_via, s_via
         self.s, self.z, self.u, self.info = s, z, u, info
-        eef = geom.eef_many(z)
+        self.eef = eef = geom.eef_many(z)
         self.end = eef[-1]
         ok, self.end_error, _ = metrics.reached(self.end, target)
         self.min_distance = float(info["min_distance"])
@@ -267,12 +335,14 @@ class _Attempt:
         return (0, -self.end_error, 0.0)
 
 
-def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok):
-    """The global route (body-aware Dijkstra on the Voronoi graph, global_options `opts`), its
-    straight approach and the via points of eq. 10a."""
+def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok, body_aware=True, graphs=None):
+    """The global route (body-aware Dijkstra on the Voronoi graph, global_options `opts`; with
+    body_aware False the paper's search, Euclidean weights on the Voronoi boundaries), its
+    straight approach and the via points of eq. 10a. graphs: the search graph's cache, shared
+    by the attempts on one diagram (:class:`.voronoi.PathSearch`)."""
     cost = body_path_cost(cfg, obst_shapes, obst_poses, **opts)
     try:
-        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost)
+        path = shortest_path(diagram, eef0[:2], sc.target[:2], cost=cost if body_aware else None, graphs=graphs)
     except ValueError as exc:
         raise ValueError(f"{sc.source}: no path from the start end-effector position {np.round(eef0[:2], 3).tolist()} "
                          f"to the target {np.round(sc.target[:2], 3).tolist()}: {exc}") from None
@@ -281,11 +351,53 @@ def _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok):
     return path, approach, u_via, s_via
 
 
+def uses_3d(sc, planner=None, flight_level: FlightLevel = FlightLevel()) -> bool:
+    """Whether plan() hands `sc` to the 3D planner: planner (or the scenario's ``planner`` key)
+    '3d', or 'auto' on a scene that is not prismatic (:func:`.plan3d.is_prismatic`)."""
+    which = planner if planner is not None else sc.planner
+    if which not in PLANNERS:
+        raise ValueError(f"planner = {which!r} must be one of {', '.join(PLANNERS)}")
+    if which == "2d":
+        return False
+    from . import plan3d
+
+    return which == "3d" or not plan3d.is_prismatic(sc, AerialManipulator(str(sc.robot)), flight_level)
+
+
+def _settle_schedule(s, z, info, settle_fraction):
+    """The planar plan's settling schedule (:func:`.local.settle_schedule`) and the base motion
+    while settling [m]."""
+    n_path = len(s) - int(info["settle_steps"])
+    settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
+    return settle_schedule(s, n_path, info["status"] == "solved", settle_fraction), settle_shift
+
+
+def _plan_3d(sc, planner, variant, revert, reverted, route=None, **kw) -> Plan:
+    """plan() of a scene planned in 3D (:func:`.plan3d.plan_3d`); a variant that changes the
+    planar planner of sec. 3 has no 3D counterpart and is refused, naming the way out."""
+    from . import plan3d
+    from .. import variant as variants
+
+    if variants.plan_options(variant, revert):
+        raise ValueError(f"variant = {variant!r} (reverted: {', '.join(reverted) or 'none'}) changes the planar "
+                         f"planner of sec. 3, but scene {sc.name!r} is planned in 3D (planner "
+                         f"{planner or sc.planner!r}): pass planner='2d' for the published method's planner")
+    return plan3d.plan_3d(sc, route=route or plan3d.Route3Options(), **kw)
+
+
 def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: dict | None = None,
          compute_metrics: bool = True, global_options: dict | None = None, settle_fraction: float = 0.05,
          adaptive_margin: AdaptiveMargin | None = AdaptiveMargin(),
-         flight_level: FlightLevel = FlightLevel()) -> Plan:
+         flight_level: FlightLevel = FlightLevel(), planner: str | None = None, route=None,
+         body_aware: bool = True, route_selection: bool = True, variant: str = "default", revert=(),
+         local_planner_3d=None) -> Plan:
     """Plan a scenario (bundled name, path, dict or Scenario).
+
+    planner: '2d' (the planar planner of sec. 3), '3d' (:mod:`.plan3d`: vehicle height and the
+    pitch joint in the state, layered route with a reach edge), 'auto' (3D unless the scene is
+    prismatic, :func:`.plan3d.is_prismatic`) or None (the scenario's ``planner`` key, default
+    '2d'). route, local_planner_3d: the 3D route's :class:`.plan3d.Route3Options`, local planner
+    (plan_3d's ``local_planner``); the 3D planner ignores the planar-only `local_planner`, `global_options`.
 
     local_planner: the integration of eq. 10a-b, a callable with :func:`~.local.run_local`'s
     signature (None: run_local, the C++ planner); the tests and benchmarks/bench_planner.py pass
@@ -294,8 +406,23 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     adaptive_margin: d' from the target clearance (:class:`AdaptiveMargin`); None, or an explicit
     ``settings={"margin": ...}``, keeps a fixed d'. flight_level: the robot's vertical band
     (:class:`FlightLevel`); the planner sees each obstacle's largest section inside it.
+    body_aware: False searches the Voronoi graph with Euclidean weights (sec. 3.2 as printed)
+    instead of the body-aware cost; route_selection: False keeps the first route (no second
+    candidate, no repair).
+
+    variant: 'default' or 'paper' (the published method, :mod:`sqam_tools.variant`); revert:
+    deviation keys of :data:`sqam_tools.variant.DEVIATIONS` reverted on top of it. Their options
+    apply where the caller leaves the argument at its default (``settings`` are merged, the
+    caller's keys winning).
     """
+    reverted, settings, via, adaptive_margin, body_aware, route_selection = _variant_options(
+        variant, revert, settings, via, adaptive_margin, body_aware, route_selection)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if uses_3d(sc, planner, flight_level):
+        return _plan_3d(sc, planner, variant, revert, reverted, via=via, settings=settings,
+                        compute_metrics=compute_metrics, settle_fraction=settle_fraction,
+                        adaptive_margin=adaptive_margin, flight_level=flight_level, route=route,
+                        local_planner=local_planner_3d)
     am = AerialManipulator(str(sc.robot))
     cfg = am.config
     _, body_shapes = _robot(am)
@@ -304,7 +431,10 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     st = local_settings(cfg, **(settings or {}))
 
     t0, c0 = time.perf_counter(), time.thread_time()
-    planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
+    # The checks below evaluate the planner at unrelated states: with eq. 10c's flowing proxies
+    # (state of the run) they use the closest points instead.
+    planner = _core.PlanarPlanner(am.core, local_settings(cfg, **{**(settings or {}), "proxy_flow": False}),
+                                  obst_shapes, obst_poses)
 
     def groups():
         return build_voronoi(obst, obst_poses, sc.workspace, geometry).groups
@@ -317,6 +447,8 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
     if adaptive_margin is not None and "margin" not in (settings or {}):
         st = local_settings(cfg, **{**(settings or {}), "margin": adaptive_margin.margin(c_t, cfg["local_planner"]["margin"])})
         planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
+    elif st.proxy_flow:
+        planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
     t_check = time.perf_counter()
     diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
     eef0 = np.asarray(am.planar_eef(sc.start), float)
@@ -325,15 +457,17 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
 
     def body_ok(pts):
         """The robot in the reach check's posture, end-effector on pts with the target heading, keeps d'."""
-        Z = np.array([body_pose_for_eef(cfg, [x, y, sc.target[2]], z_reach[3], z_reach[4]) for x, y in pts])
+        Z = body_poses_for_eef(cfg, pts, sc.target[2], z_reach[3], z_reach[4])
         return bool(chk.min_distances(Z, 2.0 * st.margin).min() >= st.margin)
 
     spent = [0.0, 0.0]  # wall time of the global routes and of the local planner runs [s]
+    graphs = {}  # the search graph of the diagram, made by the first attempt (voronoi.PathSearch)
 
     def attempt(opts):
         """One global route (global_options `opts`) and the local planner along it."""
         ta = time.perf_counter()
-        path, approach, u_via, s_via = _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok)
+        path, approach, u_via, s_via = _route(sc, cfg, diagram, eef0, obst_shapes, obst_poses, opts, vo, body_ok,
+                                              body_aware, graphs)
         tb = time.perf_counter()
         s, z, u, info = (local_planner or run_local)(am, cfg, obst_shapes, obst_poses, sc.start, u_via, s_via, st,
                                                      planner)
@@ -342,62 +476,76 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
         return _Attempt(opts, path, approach, u_via, s_via, np.array(s), np.array(z), np.array(u), info, geom,
                         sc.target, float(st.margin))
 
-    # Candidate routes (docs/planner.md "Route selection"): start and goal joined to every edge
-    # near them (the default) and, unless that plan reaches the target keeping d', joined to their
-    # nearest edge only; the better plan wins (reaching the target collision-free first, then
-    # clearance up to d', then the shorter end-effector path). Where neither reaches the target
-    # because the local planner stalls away from it, the graph pieces round the stall are costed
-    # as blocked and the search runs again (route repair, up to ROUTE_REPAIRS times).
-    base = dict(global_options or {})
+    best, tries = _select_route(attempt, dict(global_options or {}), route_selection and body_aware)
+    t_global = t_check + spent[0]
+    t_local = t_global + spent[1]
+    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
+              "planning_s": t_local - t0, "planning_cpu_s": time.thread_time() - c0}
+    info = {"margin_m": float(st.margin), "route_tries": tries, "target_clearance_m": c_t, "flight_band_m": po.band,
+            "obstacles_in_plane": po.names, "obstacles_out_of_plane": po.dropped,
+            "groups": tuple(tuple(po.names[k] for k in g) for g in diagram.groups), "variant": variant,
+            "reverted": reverted}
+    p = _finish_plan(sc, best, geom, settle_fraction, timing, info, body_shapes, obst_poses, obst_shapes)
+    if compute_metrics:
+        p.metrics = metrics.compute(
+            p.s, p.eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
+            obst_shapes, sc.target, timing["planning_s"], sc.duration)
+    return p
+
+
+def _select_route(attempt, base: dict, select: bool):
+    """(best attempt, attempts made) over the candidate routes (docs/planner.md "Route selection").
+
+    Start and goal joined to every edge near them (the default) and, unless that plan reaches the
+    target keeping d', joined to their nearest edge only; the better plan wins (reaching the target
+    collision-free first, then clearance up to d', then the shorter end-effector path). Where neither
+    reaches the target because the local planner stalls away from it, the graph pieces round the
+    stall are costed as blocked and the search runs again (route repair, up to ROUTE_REPAIRS times).
+    select: False keeps the first route.
+    """
     best = attempt(base)
     tries = 1
-    if not best.clear and base.get("attach_reach", 1.0) > 0.0:
+    if select and not best.clear and base.get("attach_reach", 1.0) > 0.0:
         best = max(best, attempt({**base, "attach_reach": 0.0}), key=_Attempt.rank)
         tries += 1
-    for _ in range(ROUTE_REPAIRS):
+    for _ in range(ROUTE_REPAIRS if select else 0):
         if best.ok or best.end_error <= ROUTE_REPAIR_RADIUS:
             break
         stall = (float(best.end[0]), float(best.end[1]), ROUTE_REPAIR_RADIUS)
         best = max(best, attempt({**best.opts, "avoid": [*best.opts.get("avoid", ()), stall]}), key=_Attempt.rank)
         tries += 1
+    return best, tries
+
+
+def _variant_options(variant, revert, settings, via, adaptive_margin, body_aware, route_selection):
+    """plan()'s arguments with a variant's options (sqam_tools.variant) where the caller left the
+    defaults; returns (reverted keys, settings, via, adaptive_margin, body_aware, route_selection)."""
+    from .. import variant as variants
+
+    reverted = variants.reverted(variant, revert)
+    if reverted:
+        vo = variants.plan_options(variant, revert)
+        settings = {**vo.get("settings", {}), **(settings or {})}
+        via = via or vo.get("via")
+        if "adaptive_margin" in vo:
+            adaptive_margin = None
+        body_aware = body_aware and vo.get("body_aware", True)
+        route_selection = route_selection and vo.get("route_selection", True)
+    return reverted, settings, via, adaptive_margin, body_aware, route_selection
+
+
+def _finish_plan(sc, best, geom, settle_fraction, timing, extra_info, body_shapes, obst_poses, obst_shapes) -> Plan:
+    """The Plan of the winning attempt: settling samples spread over the last `settle_fraction` of s."""
     path, approach, u_via, s_via, s, z, u, info = (best.path, best.approach, best.u_via, best.s_via, best.s, best.z,
                                                    best.u, best.info)
-    t_global = t_check + spent[0]
-    t_local = t_global + spent[1]
-    c_local = time.thread_time()
 
-    # The settling samples (all at s = 1 from the integrator) get the last `settle_fraction` of
-    # s, uniformly, so the controller's targets move continuously into the settled state; the
-    # path phase is compressed to [0, 1 - settle_fraction]. settle_shift_m: base motion while settling.
-    n_settle = int(info["settle_steps"])
-    n_path = len(s) - n_settle
-    settle_shift = float(np.linalg.norm(z[-1, :2] - z[n_path - 1, :2]))
-    s_out = np.asarray(s, float).copy()
-    if info["status"] == "solved":
-        s_out[n_path - 1] = 1.0  # the path phase ends at s = 1 (exactly, not to rounding)
-    if n_settle > 0:
-        s_out[:n_path] *= 1.0 - settle_fraction
-        s_out[n_path:] = 1.0 - settle_fraction + settle_fraction * np.arange(1, n_settle + 1) / n_settle
-    z_out, u_out = z, u
-    eef = geom.eef_many(z_out)
-    poses = geom.sq_poses_many(z_out)
-    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
-              "planning_s": t_local - t0, "planning_cpu_s": c_local - c0}
+    s_out, settle_shift = _settle_schedule(s, z, info, settle_fraction)
+    eef = best.eef
+    poses = geom.sq_poses_many(z)
     info = dict(info)
     info["settle_shift_m"] = settle_shift
-    info["margin_m"] = float(st.margin)
     info["straight_approach"] = bool(approach)
     info["route_options"] = {k: v for k, v in best.opts.items() if k in ("attach_reach", "avoid")}
-    info["route_tries"] = tries
-    info["target_clearance_m"] = c_t
-    info["flight_band_m"] = po.band
-    info["obstacles_in_plane"] = po.names
-    info["obstacles_out_of_plane"] = po.dropped
-    info["groups"] = tuple(tuple(po.names[k] for k in g) for g in diagram.groups)
-    p = Plan(sc, s_out, z_out, eef, u_out, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
-             timing, altitude=sc.altitude, duration=sc.duration)
-    if compute_metrics:
-        p.metrics = metrics.compute(
-            s_out, eef, lambda su: geom.sq_poses_many(p.z_at(su)), body_shapes, obst_poses,
-            obst_shapes, sc.target, timing["planning_s"], sc.duration)
-    return p
+    info.update(extra_info)
+    return Plan(sc, s_out, z, eef, u, poses, body_shapes, obst_poses, obst_shapes, path, u_via, s_via, info,
+                timing, altitude=sc.altitude, duration=sc.duration)
