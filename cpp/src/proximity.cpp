@@ -269,6 +269,7 @@ struct SeedGrid<3> {
 template <class SQ>
 struct ProxyLocal {
   RadialPoint<SQ> rp;
+  typename Types<SQ>::Vec grad_b;  // grad h_B at M rp.r + o (B frame), the last evaluation
   double psi = 0.0;
   Status status = Status::IterationLimit;
   int it = 0;
@@ -376,6 +377,7 @@ SQAM_NOINLINE void proxy_local(const SQ& a, const SQ& b, const typename Types<SQ
     radial_point(a, d_new, rp);
   }
 
+  out.grad_b = eb.grad_h;  // every exit is right after the evaluation at rp.r
   out.psi = psi;
   out.status = status;
   out.it = it;
@@ -534,6 +536,18 @@ struct PairSupport {
   double sb = 1.0;  // B scaled about its centre by sb >= 0 (the critical proxy's fallback)
   double lower_bound(const Vec& n) const noexcept {
     return n.dot(pb.t - pa.t) - a.support(Vec(pa.R.transpose() * n)) - sb * b.support(Vec(-(pb.R.transpose() * n)));
+  }
+  /// lower_bound along n = R_A ga, A's outward unit normal (local ga) at its surface point ra, with
+  /// one support function: a convex body's support along its normal at a boundary point is attained
+  /// there, h_A(ga) = ga.ra (Euler: grad N_A(ra).ra = N_A(ra) = 1).
+  double lower_bound_normal_a(const Vec& ga, const Vec& ra) const noexcept {
+    const Vec n = pa.R * ga;
+    return n.dot(pb.t - pa.t) - ga.dot(ra) - sb * b.support(Vec(-(pb.R.transpose() * n)));
+  }
+  /// lower_bound along n = -R_B gb, minus B's outward unit normal gb at its surface point rb: h_B(gb) = gb.rb.
+  double lower_bound_normal_b(const Vec& gb, const Vec& rb) const noexcept {
+    const Vec n = -(pb.R * gb);
+    return n.dot(pb.t - pa.t) - a.support(Vec(pa.R.transpose() * n)) - sb * gb.dot(rb);
   }
   /// Support points: xa maximizes v.x over A, xb minimizes v.y over B (world frame).
   void points(const Vec& v, Vec& xa, Vec& xb) const noexcept {
@@ -756,19 +770,51 @@ struct ProxyBound {
       dir = n.normalized();
     }
   }
-  /// Offer the two normals at a proxy r (A frame): B's level-set normal (exact where B's gauge is
-  /// smooth at the minimizer) and minus A's outward normal (exact where A is smooth there: a vertex
-  /// or edge of B's level set touching a face of A). Not inlined: its evaluations stay off
-  /// critical_proxy_impl's frame (docs/firmware.md "Stack").
+  /// Offer num / den (proxy_lower_bound's p(u) / q(u), 0 unless both are positive) along unit u.
+  void offer_ratio(double num, double den, const typename Types<SQ>::Vec& u) noexcept {
+    const double v = (num > 0.0 && den > 0.0) ? num / den : 0.0;
+    if (v > value) {
+      value = v;
+      dir = u;
+    }
+  }
+  /// Offer the two normals at a proxy r (A frame, on A's surface) from what a solve ends with: y = M r
+  /// + o (r in B's frame), s = N_B(y), B's gradient gb = grad h_B(y) and A's ga = grad h_A(r) (any
+  /// positive multiples of the gauges' gradients). Minus A's outward normal u2 = -R_A ga^ (exact where
+  /// A is smooth at the minimizer: a vertex or edge of B's level set touching a face of A) and B's
+  /// level-set normal u1 = R_B gb^ (exact where B's gauge is smooth there), each with one support
+  /// function: the other factor is the body's own support along its normal at a boundary point,
+  /// attained there (Euler, grad N.x = N): h_A(ga^) = ga^.r, h_B(gb^) = gb^.y / s (the level set
+  /// through y is s B). The second is skipped once value >= enough (the caller's certificate is
+  /// met). Not inlined (critical_proxy_impl's frame, docs/firmware.md "Stack").
+  SQAM_NOINLINE void offer_normals_at(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
+                                      const typename Types<SQ>::Vec& r, const typename Types<SQ>::Vec& y, double s,
+                                      const typename Types<SQ>::Vec& gb, const typename Types<SQ>::Vec& ga,
+                                      double enough = std::numeric_limits<double>::infinity()) noexcept {
+    using Vec = typename Types<SQ>::Vec;
+    if (ga.squaredNorm() > 0.0) {
+      const Vec g = ga.normalized();
+      const Vec u = -(pa.R * g);
+      offer_ratio(u.dot(pa.t - pb.t) - g.dot(r), b.support(Vec(pb.R.transpose() * u)), u);
+      if (value >= enough) return;
+    }
+    if (gb.squaredNorm() > 0.0 && s > 0.0) {
+      const Vec g = gb.normalized();
+      const Vec u = pb.R * g;
+      offer_ratio(u.dot(pa.t - pb.t) - a.support(Vec(-(pa.R.transpose() * u))), g.dot(y) / s, u);
+    }
+  }
+  /// offer_normals_at a proxy r on A's surface, evaluating both bodies there. Not inlined: its
+  /// evaluations stay off critical_proxy_impl's frame (docs/firmware.md "Stack").
   SQAM_NOINLINE void offer_normals(const SQ& a, const typename SQ::Pose& pa, const SQ& b, const typename SQ::Pose& pb,
                      const typename Types<SQ>::Mat& M, const typename Types<SQ>::Vec& o,
                      const typename Types<SQ>::Vec& r) noexcept {
     using Vec = typename Types<SQ>::Vec;
     typename SQ::Eval eb, ea;
-    b.eval(M * r + o, eb, 1);
+    const Vec y = M * r + o;
+    b.eval(y, eb, 1);
     a.eval(r, ea, 1);
-    offer(a, pa, b, pb, Vec(pb.R * eb.grad_h));
-    offer(a, pa, b, pb, Vec(-(pa.R * ea.grad_h)));
+    offer_normals_at(a, pa, b, pb, r, y, std::exp(b.gauge_exponent() * eb.h), Vec(eb.grad_h), Vec(ea.grad_h));
   }
 };
 
@@ -878,10 +924,12 @@ SQAM_NOINLINE void proxy_solve(const SQ& a, const typename SQ::Pose& pa, const S
   double psi = 0.0, dec = 0.0;
   Status status = Status::IterationLimit;
   int it_total = 0;
+  bool best_is_last = false;  // run still holds the best run's radial point and gradients
   for (int k = 0; k < n_starts; ++k) {
     proxy_local(a, b, M, o, starts[k], st, run);
     it_total += run.it;
-    if (k == 0 || run.psi < psi) {
+    best_is_last = k == 0 || run.psi < psi;
+    if (best_is_last) {
       best_r = run.rp.r;
       psi = run.psi;
       status = run.status;
@@ -894,16 +942,23 @@ SQAM_NOINLINE void proxy_solve(const SQ& a, const typename SQ::Pose& pa, const S
   // min of N_B over A, bounded below by proxy_lower_bound; Solved = the proxy's N_B within tol_n of
   // that bound, else the certified fallback (proxy_fallback), else IterationLimit. B's centre inside
   // A (a deep overlap, the nonconvex case) has no certificate: the multi-start's local convergence.
+  // A positive bound already proves B's centre outside A (at t_B inside A, p(n) <= 0 for every n), so
+  // the bound at the best run's normals comes first and B's centre is tested only where it is not positive.
   if (st.max_iterations >= kMinFallbackBudget) {
-    if (gauge_noinline(a, Vec(M.transpose() * (-o))) > 1.0) {  // B's centre (in A's frame) outside A
-      const double c = b.gauge_exponent();
-      const double n_upper = std::exp(c * psi);
-      ProxyBound<SQ> lower;
+    const double c = b.gauge_exponent();
+    const double n_upper = std::exp(c * psi);
+    // (N - N_lower) times B's largest semi-axis: how far B, scaled to the proxy's level, is from a
+    // scale certified not to touch A [m]
+    const double tol_n = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis()) /
+                         b.max_semi_axis();
+    ProxyBound<SQ> lower;
+    if (best_is_last) {  // the run's own last evaluations (A's gauge gradient at r, B's gradient at y)
+      lower.offer_normals_at(a, pa, b, pb, best_r, Vec(M * best_r + o), n_upper, run.grad_b, run.rp.grad_n,
+                             n_upper - tol_n);
+    } else {
       lower.offer_normals(a, pa, b, pb, M, o, best_r);
-      // (N - N_lower) times B's largest semi-axis: how far B, scaled to the proxy's level, is from a
-      // scale certified not to touch A [m]
-      const double tol_n = kProxyTolerance * st.certificate_tolerance * std::max(a.max_semi_axis(), b.max_semi_axis()) /
-                           b.max_semi_axis();
+    }
+    if (lower.value > 0.0 || gauge_noinline(a, Vec(M.transpose() * (-o))) > 1.0) {  // B's centre (in A's frame) outside A
       status = (n_upper - lower.value <= tol_n) ? Status::Solved : Status::IterationLimit;
       if constexpr (kFallback) {
         if (status != Status::Solved && st.fallback_iterations > 0) {
@@ -1342,25 +1397,32 @@ struct DistanceAnswer {
                  ClosestPointsResult<SQ::Dim>& r) noexcept
       : a(sa), pa(qa), b(sb), pb(qb), ps{sa, qa, sb, qb}, tol(t), res(r) {}
 
-  /// Best support-function lower bound at a solve's points (its direction in dir): along the gap
-  /// vector, and along each body's outward normal (on a near-flat face of a small-eps shape the
-  /// gap vector is tilted by the slack along the face, the face normal is not).
+  /// Best support-function lower bound at a solve's points (its direction in dir), stopping at the
+  /// first that certifies: along A's outward normal, along minus B's (one support function each: the
+  /// body's own support there is its point, PairSupport::lower_bound_normal_a / _b), then along the gap
+  /// vector (two). On a near-flat face of a small-eps shape the gap vector is tilted by the slack
+  /// along the face, the face normal is not.
   double lower_at(const DistanceSolve<SQ>& ds, Vec& dir) const noexcept {
-    const Vec u = (pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t);
-    const double n = u.norm();
     double lb = -std::numeric_limits<double>::infinity();
-    auto offer = [&](const Vec& cand) {
-      const double v = ps.lower_bound(cand);
+    auto keep = [&](double v, const Vec& cand) {
       if (v > lb) {
         lb = v;
         dir = cand;
       }
     };
-    if (n > 0.0) offer(u / n);
-    if (ds.dist - lb <= tol) return lb;
-    if (ds.ga.squaredNorm() > 0.0) offer(Vec(pa.R * ds.ga.normalized()));
-    if (ds.dist - lb <= tol) return lb;
-    if (ds.gb.squaredNorm() > 0.0) offer(Vec(-(pb.R * ds.gb.normalized())));
+    if (ds.ga.squaredNorm() > 0.0) {
+      const Vec g = ds.ga.normalized();
+      keep(ps.lower_bound_normal_a(g, ds.ra), Vec(pa.R * g));
+      if (ds.dist - lb <= tol) return lb;
+    }
+    if (ds.gb.squaredNorm() > 0.0) {
+      const Vec g = ds.gb.normalized();
+      keep(ps.lower_bound_normal_b(g, ds.rb), Vec(-(pb.R * g)));
+      if (ds.dist - lb <= tol) return lb;
+    }
+    const Vec u = (pb.R * ds.rb + pb.t) - (pa.R * ds.ra + pa.t);
+    const double n = u.norm();
+    if (n > 0.0) keep(ps.lower_bound(Vec(u / n)), Vec(u / n));
     return lb;
   }
   /// The answer at a solve's points.
