@@ -426,9 +426,17 @@ def test_ellipse_ablation_cuts_the_corners_of_the_bundled_corners_scene():
     res = {m: run_method(m, problem, 0) for m in ("proposed", "ellipse", "ellipse_circumscribed")}
     met = {m: evaluate(problem, r) for m, r in res.items()}
     for m, r in res.items():
-        cpp = float(problem.checker.min_distances(np.asarray(r.z_sys, float), 1.0).min())
-        # the polygons are inscribed (128 boundary samples): at a box corner they read up to ~2 mm long
-        assert cpp == pytest.approx(met[m]["min_distance_m"], abs=3e-3), m
+        z = np.asarray(r.z_sys, float)
+        cpp = float(problem.checker.min_distances(z, 1.0).min())
+        # the same poses polygonized (512 boundary samples, on the true boundaries): the samples'
+        # distance is never below the true one and exceeds it by at most half a sample spacing on each
+        # body (measured: 1e-5 m; the Table's 400 resampled poses read 0.08201 vs 0.07893 here)
+        n_b = 512
+        poly = float(metrics.signed_distances(problem.geom.sq_poses_many(z), problem.body_shapes,
+                                              problem.obstacle_poses, problem.obstacle_shapes, n_b).min())
+        spacing = max(float(np.linalg.norm(np.diff(np.vstack([b, b[:1]]), axis=0), axis=1).max())
+                      for b in (metrics.boundary(sh, n_b) for sh in [*problem.body_shapes, *problem.obstacle_shapes]))
+        assert -1e-9 <= poly - cpp <= spacing, (m, poly, cpp, spacing)
     assert met["proposed"]["success"] and met["proposed"]["min_distance_m"] > 0.03
     assert met["ellipse"]["reached"] and met["ellipse"]["min_distance_m"] < -0.01   # into the corners
     assert not met["ellipse"]["success"]

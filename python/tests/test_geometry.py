@@ -1028,7 +1028,7 @@ def test_coal_reference_ellipsoids_and_hulls(rng):
     """coal (the maintained successor of hpp-fcl) as an outside reference: ellipsoid pairs exactly;
     general SQs through the convex hulls of dense surface samples (inscribed, so the hull distance
     bounds the true one from above, within the sampling error)."""
-    coal = pytest.importorskip("coal")
+    import coal  # a test dependency (pyproject [test]): missing, this fails rather than skips
 
     def tf(T):
         return coal.Transform3s(np.asarray(T[:3, :3]), np.asarray(T[:3, 3]))

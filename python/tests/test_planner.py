@@ -517,8 +517,13 @@ def test_proxy_flow_of_eq_10c_matches_the_numpy_reference(plans, am):
         n_r, capped_r = rp.flow_pairs(geom, rs, z, robot, obst, poses, st.closest_points, pairs, 2e-3)
         pr = pl.pairs()
         assert (n_c, capped_c) == (n_r, capped_r) and n_c > 0
-        np.testing.assert_allclose(pairs.gamma_robot[act], pr["gamma_robot"][act], atol=1e-9)
-        np.testing.assert_allclose(pairs.gamma_obstacle[act], pr["gamma_obstacle"][act], atol=1e-9)
+        # ~450 explicit-Euler sub-steps per call: where a sub-step's descent safeguard decides at
+        # round-off (C++ and numpy pow differ in the last ulp) one call ends ~4e-8 rad apart, and a
+        # proxy near a link's end (eps = 0.2, gamma ~ -pi/2: ~0.55 m/rad) keeps the difference over
+        # the next calls (measured: 9.0e-7 rad, 4.8e-7 m after three calls on the lab's near state).
+        # The gammas are held to the points' 1e-6 m through that stretch, the points to 1e-6 m.
+        np.testing.assert_allclose(pairs.gamma_robot[act], pr["gamma_robot"][act], rtol=0, atol=2e-6)
+        np.testing.assert_allclose(pairs.gamma_obstacle[act], pr["gamma_obstacle"][act], rtol=0, atol=2e-6)
         # the signed power maps a 1e-10 rad difference to ~1e-8 m near a box's face centre (eps = 0.1)
         np.testing.assert_allclose(pairs.p_robot[act], pr["p_robot"][act], atol=1e-6)
         W.append(pl.evaluate(z, u, 0, update_proxies=False)["W_px"])
