@@ -10,6 +10,8 @@
 #include <limits>
 #include <random>
 #include <utility>
+#include <sstream>
+#include <string>
 #include <vector>
 
 #include "test_support.hpp"
@@ -594,4 +596,349 @@ TEST_CASE("cold critical proxy reaches the global minimum (eps <= 1.8, deep over
   MESSAGE("cold proxy: worst iterations (all starts) ", worst_it);
   CHECK(overlapping > cases / 5);
   CHECK(cases - overlapping > cases / 5);
+}
+
+// ------------------------------------------------------------- the whole exponent range
+namespace {
+
+// Exponents over [0.1, 2] with the two ends and the neighbourhood of 2 (where the gauge loses
+// its smoothness) drawn often.
+double rand_eps_full() {
+  const double u = uniform(0, 1);
+  if (u < 0.2) return kEpsMin;
+  if (u < 0.45) return kEpsMax;
+  if (u < 0.6) return uniform(1.9, 2.0);
+  return uniform(kEpsMin, kEpsMax);
+}
+Superquadric3 rand_sq3_full() {
+  Superquadric3 s;
+  REQUIRE(s.init({uniform(0.05, 0.6), uniform(0.05, 0.6), uniform(0.05, 0.6)}, rand_eps_full(), rand_eps_full()).ok());
+  return s;
+}
+Superquadric2 rand_sq2_full() {
+  Superquadric2 s;
+  REQUIRE(s.init({uniform(0.05, 0.6), uniform(0.05, 0.6)}, rand_eps_full()).ok());
+  return s;
+}
+
+std::string describe(const Superquadric2& s, const Pose2& p) {
+  std::ostringstream os;
+  os.precision(17);
+  os << "a " << s.a().transpose() << " eps " << s.eps() << " R " << Eigen::Map<const Eigen::Matrix<double, 4, 1>>(p.R.data()).transpose()
+     << " t " << p.t.transpose();
+  return os.str();
+}
+std::string describe(const Superquadric3& s, const Pose3& p) {
+  std::ostringstream os;
+  os.precision(17);
+  os << "a " << s.a().transpose() << " eps " << s.eps1() << " " << s.eps2() << " R " << Eigen::Map<const Eigen::Matrix<double, 9, 1>>(p.R.data()).transpose()
+     << " t " << p.t.transpose();
+  return os.str();
+}
+
+// phi(n) = min_B n.y - max_A n.x (a lower bound on the distance for every unit n), from the
+// support functions.
+template <class SQ, class P, class V>
+double support_gap_bound(const SQ& a, const P& pa, const SQ& b, const P& pb, const V& n) {
+  return n.dot(pb.t - pa.t) - a.support(V(pa.R.transpose() * n)) - b.support(V(-(pb.R.transpose() * n)));
+}
+
+}  // namespace
+
+TEST_CASE("support function: the maximum of v.x over dense surface samples, attained at its point") {
+  for (int c = 0; c < 40; ++c) {
+    const Superquadric3 s = rand_sq3_full();
+    const auto S = sample3(s, Pose3{}, 4000);
+    for (int k = 0; k < 10; ++k) {
+      Vec3 v(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+      if (k == 0) v = Vec3::Unit(c % 3);  // axis directions: ties at eps = 2
+      Vec3 x;
+      const double h = s.support(v, &x);
+      double best = -1e300;
+      for (const Vec3& p : S) best = std::max(best, v.dot(p));
+      CHECK(h >= best - 1e-12);                       // an upper bound of the samples
+      CHECK(h <= best + 0.05 * v.norm() * s.a().maxCoeff());  // and close to them
+      CHECK(std::fabs(v.dot(x) - h) <= 1e-12 * (1 + std::fabs(h)));
+      typename Superquadric3::Eval ev;
+      s.eval(x, ev, 0);
+      CHECK(ev.F <= 1e-9);  // the maximizer is in the body (on the surface)
+    }
+  }
+}
+
+TEST_CASE("closest points over eps in [0.1, 2]^2: every pair solved or intersecting, certified") {
+  const int cases = std::max(150, sqam_test::g_cases / 4);
+  int solved = 0, intersecting = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 a = rand_sq3_full(), b = rand_sq3_full();
+    Pose3 pa = rand_pose3(0.3), pb;
+    pb = rand_pose3(0.0);
+    const double L = std::max(a.a().maxCoeff(), b.a().maxCoeff());
+    if (c % 3 == 0) {  // unrotated, the other centre on an axis of A
+      pa.R.setIdentity();
+      pb.t = pa.t + Vec3::Unit(c % 9 / 3) * uniform(0.3, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    } else {
+      Vec3 u(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+      pb.t = pa.t + u.normalized() * uniform(0.3, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    }
+    const ClosestPoints3 r = closest_points(a, pa, b, pb);
+    INFO("case " << c << " eps A " << a.eps1() << "," << a.eps2() << " B " << b.eps1() << "," << b.eps2()
+                 << " status " << std::string(to_string(r.status)) << " d " << r.distance);
+    INFO(describe(a, pa) << " | " << describe(b, pb));
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    if (r.status == Status::Intersecting) {
+      ++intersecting;
+      continue;
+    }
+    ++solved;
+    typename Superquadric3::Eval ev;
+    a.eval_world(pa, r.point_a, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-9);
+    b.eval_world(pb, r.point_b, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-9);
+    CHECK(std::fabs((r.point_b - r.point_a).norm() - r.distance) <= 1e-12 * L);
+    // the certificate recomputed from the returned direction (beyond the touching band, proximity.hpp)
+    if (r.distance > 1e-8 * L) {
+      CHECK(std::fabs(r.certificate.norm() - 1.0) <= 1e-12);
+      CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-8);
+      CHECK(std::fabs(support_gap_bound(a, pa, b, pb, r.certificate) - r.lower_bound) <= 1e-12);
+    }
+  }
+  CHECK(solved > cases / 5);
+  CHECK(intersecting > 0);
+}
+
+TEST_CASE("2D closest points over eps in [0.1, 2]: every pair solved or intersecting, certified") {
+  const int cases = std::max(300, sqam_test::g_cases / 2);
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric2 a = rand_sq2_full(), b = rand_sq2_full();
+    Pose2 pa = rand_pose2(0.3), pb = rand_pose2(0.0);
+    const double reach = uniform(0.3, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    if (c % 3 == 0) {
+      pa.R.setIdentity();
+      pb.t = pa.t + Vec2::Unit(c % 2) * reach;
+    } else {
+      const double t = uniform(-M_PI, M_PI);
+      pb.t = pa.t + Vec2(std::cos(t), std::sin(t)) * reach;
+    }
+    const ClosestPoints2 r = closest_points(a, pa, b, pb);
+    INFO("case " << c << " eps A " << a.eps() << " B " << b.eps() << " status " << std::string(to_string(r.status)));
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    if (r.status == Status::Solved && r.distance > 1e-8 * std::max(a.max_semi_axis(), b.max_semi_axis()))
+      CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-8);
+  }
+}
+
+TEST_CASE("critical proxy over eps in [0.1, 2]^2: every proxy with B's centre outside A certified") {
+  // Rotated and axis-aligned pairs, ends of the range drawn often (rand_eps_full). Solved means the
+  // proxy's N_B is within the tolerance of a gauge-duality lower bound; the bound is recomputed here
+  // from dense samples of A's surface, independently of the solver: no sample may lie below it.
+  const int cases = std::max(100, sqam_test::g_cases / 6);
+  int solved = 0, total = 0, worst_it = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Superquadric3 a = rand_sq3_full(), b = rand_sq3_full();
+    Pose3 pa = rand_pose3(0.3), pb = rand_pose3(0.0);
+    Vec3 u(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+    if (c % 3 == 0) {
+      pa.R.setIdentity();
+      u = Vec3::Unit(c % 9 / 3);
+    }
+    pb.t = pa.t + u.normalized() * uniform(0.6, 1.6) * (a.a().maxCoeff() + b.a().maxCoeff());
+    typename Superquadric3::Eval ev;
+    a.eval_world(pa, pb.t, ev, 0);
+    if (ev.h <= 0.0) continue;  // B's centre inside A: the certificate does not apply
+    const CriticalProxy3 r = critical_proxy(a, pa, b, pb);
+    INFO("case ", c, " h ", r.h, " h_lower ", r.h_lower, " status ", std::string(to_string(r.status)), " iterations ",
+         r.iterations);
+    INFO(describe(a, pa) << " | " << describe(b, pb));
+    CHECK(r.status == Status::Solved);
+    ++total;
+    solved += r.status == Status::Solved;
+    worst_it = std::max(worst_it, r.iterations);
+    a.eval_world(pa, r.point, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-9);
+    REQUIRE(std::isfinite(r.h));
+    REQUIRE(std::isfinite(r.h_lower));
+    // The bound recomputed from its direction (gauge duality with the support functions) ...
+    const double cb = b.gauge_exponent();
+    const Vec3 n = r.certificate;
+    CHECK(std::fabs(n.norm() - 1.0) <= 1e-12);
+    const double num = n.dot(pa.t - pb.t) - a.support(Vec3(-(pa.R.transpose() * n)));
+    const double den = b.support(Vec3(pb.R.transpose() * n));
+    REQUIRE(num > 0.0);
+    CHECK(std::fabs(std::log(num / den) / cb - r.h_lower) <= 1e-12 * (1.0 + std::fabs(r.h_lower)));
+    // ... within the tolerance of the proxy's h: B scaled to the two levels differs by <= 1e-8 L on
+    // B's largest semi-axis [m] ...
+    const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+    CHECK((std::exp(cb * r.h) - std::exp(cb * r.h_lower)) * b.max_semi_axis() <= 1e-8 * L);
+    // ... and below h_B at every dense sample of A's surface (the bound is a bound).
+    if (c % 4 == 0) {
+      double hs = std::numeric_limits<double>::infinity();
+      for (const Vec3& x : sample3(a, pa, 4000)) {
+        b.eval_world(pb, x, ev, 0);
+        hs = std::min(hs, ev.h);
+      }
+      CHECK(hs >= r.h_lower - 1e-9 * (1.0 + std::fabs(r.h_lower)));
+      CHECK((std::exp(cb * r.h) - std::exp(cb * hs)) * b.max_semi_axis() <= 1e-8 * L);  // nor above them
+    }
+  }
+  MESSAGE("critical proxy, full range: ", solved, " of ", total, " certified; worst iterations ", worst_it);
+}
+
+// ------------------------------------------------------------- near contact, whole exponent range
+namespace {
+Superquadric2 rand_full(Superquadric2*) { return rand_sq2_full(); }
+Superquadric3 rand_full(Superquadric3*) { return rand_sq3_full(); }
+Pose2 rand_pose(Pose2*, double spread) { return rand_pose2(spread); }
+Pose3 rand_pose(Pose3*, double spread) { return rand_pose3(spread); }
+template <class V>
+V rand_unit() {
+  V u;
+  for (int k = 0; k < V::RowsAtCompileTime; ++k) u[k] = uniform(-1, 1);
+  return u.normalized();
+}
+
+/// Pairs over eps in [0.1, 2] brought to a prescribed gap: a certified disjoint pair is translated
+/// along its closest-points normal by d - delta. For convex bodies that leaves the two supporting
+/// planes separating them, so the new distance is delta (to the first solve's certified gap); for
+/// delta < 0 the distance is at most |delta| (the translated points are |delta| apart) and the pair
+/// overlaps unless both bodies have a vertex at the contact. Checked: closest points Solved with
+/// |distance - delta| <= 1e-8 m for delta > 0; touching (delta = 0) within 1e-8 m; and the two critical
+/// proxies (A in B, B in A) certified for delta >= 0, both positive exactly when the closest points
+/// are disjoint (at |delta| >= 1e-6 L).
+template <class SQ>
+void near_contact(int cases, int& n_solved, int& n_intersecting, int& n_proxies) {
+  using Vec = Eigen::Matrix<double, SQ::Dim, 1>;
+  using Pose = typename SQ::Pose;
+  const double deltas[] = {1e-3, 1e-6, 1e-9, 0.0, -1e-6, -1e-3};
+  for (int c = 0; c < cases; ++c) {
+    const SQ a = rand_full(static_cast<SQ*>(nullptr)), b = rand_full(static_cast<SQ*>(nullptr));
+    Pose pa = rand_pose(static_cast<Pose*>(nullptr), 0.3), pb = rand_pose(static_cast<Pose*>(nullptr), 0.0);
+    Vec u = rand_unit<Vec>();
+    if (c % 3 == 0) {  // axis-aligned
+      pa.R.setIdentity();
+      u = Vec::Unit(c % SQ::Dim);
+    }
+    const double L = std::max(a.max_semi_axis(), b.max_semi_axis());
+    pb.t = pa.t + u * 2.5 * (a.max_semi_axis() + b.max_semi_axis());  // clearly apart
+    const ClosestPointsResult<SQ::Dim> r0 = closest_points(a, pa, b, pb);
+    REQUIRE(r0.status == Status::Solved);
+    for (const double dl : deltas) {
+      const double delta = dl * L;
+      Pose pb2 = pb;
+      pb2.t = pb.t - (r0.distance - delta) * r0.normal;
+      const ClosestPointsResult<SQ::Dim> r = closest_points(a, pa, b, pb2);
+      INFO("case ", c, " dim ", SQ::Dim, " delta ", delta, " status ", std::string(to_string(r.status)), " d ", r.distance);
+      INFO(describe(a, pa) << " | " << describe(b, pb2));
+      if (delta > 0.0) {
+        CHECK(r.status == Status::Solved);
+        CHECK(std::fabs(r.distance - delta) <= 1e-8);
+      } else if (delta == 0.0) {
+        CHECK((r.status == Status::Solved || r.status == Status::Intersecting));
+        CHECK(std::fabs(r.distance) <= 1e-8);
+      } else {
+        CHECK((r.status == Status::Intersecting || (r.status == Status::Solved && r.distance <= -delta + 1e-8)));
+      }
+      n_solved += r.status == Status::Solved;
+      n_intersecting += r.status == Status::Intersecting;
+      // the critical proxies of the same pair, both ways; B's centre is outside A (and A's outside B)
+      // whenever delta >= 0
+      const CriticalProxyResult<SQ::Dim> pab = critical_proxy(a, pa, b, pb2), pba = critical_proxy(b, pb2, a, pa);
+      for (const CriticalProxyResult<SQ::Dim>* p : {&pab, &pba}) {
+        INFO("proxy h ", p->h, " h_lower ", p->h_lower, " status ", std::string(to_string(p->status)));
+        if (delta >= 0.0) CHECK(p->status == Status::Solved);
+        // the same classification as the closest points (a vertex on a vertex may slide past for delta < 0)
+        if (std::fabs(dl) >= 1e-6) CHECK((p->h > 0.0) == (r.status == Status::Solved && r.distance > 0.0));
+        ++n_proxies;
+      }
+    }
+  }
+}
+}  // namespace
+
+TEST_CASE("near contact over eps in [0.1, 2]: gaps down to 1e-9 L, touching and overlapping, 3D and 2D") {
+  int solved = 0, intersecting = 0, proxies = 0;
+  near_contact<Superquadric3>(std::max(60, sqam_test::g_cases / 8), solved, intersecting, proxies);
+  near_contact<Superquadric2>(std::max(60, sqam_test::g_cases / 8), solved, intersecting, proxies);
+  MESSAGE("near contact: ", solved, " closest points solved, ", intersecting, " intersecting, ", proxies, " proxies");
+  CHECK(intersecting > 0);
+}
+
+// Ellipsoid (ellipse) pairs take the dual solve (proximity.cpp ellipsoid_distance); the general
+// solver on the same shapes with eps = 1 - 1e-12 (not exactly 1: the primal Newton / GJK path) is
+// the reference. Rotated and axis-aligned (the other centre on an axis), disjoint, near contact
+// and overlapping; cold and warm (after a 1e-3 L motion).
+TEST_CASE("ellipsoid pairs: the dual solve agrees with the general solver and is certified, 3D and 2D") {
+  const int cases = std::max(200, sqam_test::g_cases / 4);
+  const double near_one = 1.0 - 1e-12;
+  int solved = 0, intersecting = 0;
+  for (int c = 0; c < cases; ++c) {
+    const Vec3 aa(uniform(0.02, 0.6), uniform(0.02, 0.6), uniform(0.02, 0.6)), ab(uniform(0.02, 0.6), uniform(0.02, 0.6), uniform(0.02, 0.6));
+    Superquadric3 a, b, a_ref, b_ref;
+    REQUIRE(a.init(aa, 1.0, 1.0).ok());
+    REQUIRE(b.init(ab, 1.0, 1.0).ok());
+    REQUIRE(a_ref.init(aa, near_one, near_one).ok());
+    REQUIRE(b_ref.init(ab, near_one, near_one).ok());
+    Pose3 pa = rand_pose3(0.3), pb = rand_pose3(0.0);
+    const double L = std::max(aa.maxCoeff(), ab.maxCoeff());
+    const double reach = (c % 5 == 0 ? uniform(0.2, 0.6) : uniform(0.5, 1.6)) * (aa.maxCoeff() + ab.maxCoeff());
+    if (c % 3 == 0) {
+      pa.R.setIdentity();
+      pb.R.setIdentity();
+      pb.t = pa.t + Vec3::Unit(c % 9 / 3) * reach;
+    } else {
+      pb.t = pa.t + Vec3(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1)).normalized() * reach;
+    }
+    const ClosestPoints3 r = closest_points(a, pa, b, pb), g = closest_points(a_ref, pa, b_ref, pb);
+    INFO("case " << c << " " << describe(a, pa) << " | " << describe(b, pb) << " status " << std::string(to_string(r.status))
+                 << " d " << r.distance << " general " << std::string(to_string(g.status)) << " " << g.distance);
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    CHECK(r.status == g.status);
+    if (r.status == Status::Intersecting) {
+      ++intersecting;
+      continue;
+    }
+    ++solved;
+    CHECK(std::fabs(r.distance - g.distance) <= 1e-9 * L);
+    typename Superquadric3::Eval ev;
+    a.eval_world(pa, r.point_a, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-12);
+    b.eval_world(pb, r.point_b, ev, 0);
+    CHECK(std::fabs(ev.F) <= 1e-12);
+    CHECK(std::fabs((r.point_b - r.point_a).norm() - r.distance) <= 1e-12 * L);
+    CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-9 * L);
+    CHECK(std::fabs(support_gap_bound(a, pa, b, pb, r.certificate) - r.lower_bound) <= 1e-12);
+    // warm after a small motion of B: same answer as cold
+    Pose3 pb2 = pb;
+    pb2.t += Vec3(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1)) * 1e-3 * L;
+    const ClosestPoints3 cold = closest_points(a, pa, b, pb2), warm = closest_points(a, pa, b, pb2, &r.warm);
+    CHECK(warm.status == cold.status);
+    if (warm.status == Status::Solved && cold.status == Status::Solved) {
+      CHECK(std::fabs(warm.distance - cold.distance) <= 1e-9 * L);
+      CHECK(warm.iterations <= 4);
+    }
+  }
+  CHECK(solved > cases / 3);
+  CHECK(intersecting > 0);
+  // 2D: ellipses against the general solver
+  for (int c = 0; c < cases; ++c) {
+    const Vec2 aa(uniform(0.02, 0.6), uniform(0.02, 0.6)), ab(uniform(0.02, 0.6), uniform(0.02, 0.6));
+    Superquadric2 a, b, a_ref, b_ref;
+    REQUIRE(a.init(aa, 1.0).ok());
+    REQUIRE(b.init(ab, 1.0).ok());
+    REQUIRE(a_ref.init(aa, near_one).ok());
+    REQUIRE(b_ref.init(ab, near_one).ok());
+    Pose2 pa = rand_pose2(0.3), pb = rand_pose2(0.0);
+    const double L = std::max(aa.maxCoeff(), ab.maxCoeff());
+    const double t = uniform(-M_PI, M_PI);
+    pb.t = pa.t + Vec2(std::cos(t), std::sin(t)) * uniform(0.2, 1.6) * (aa.maxCoeff() + ab.maxCoeff());
+    const ClosestPoints2 r = closest_points(a, pa, b, pb), g = closest_points(a_ref, pa, b_ref, pb);
+    INFO("2D case " << c << " " << describe(a, pa) << " | " << describe(b, pb));
+    REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+    CHECK(r.status == g.status);
+    if (r.status == Status::Solved) {
+      CHECK(std::fabs(r.distance - g.distance) <= 1e-9 * L);
+      CHECK(r.distance - support_gap_bound(a, pa, b, pb, r.certificate) <= 1e-9 * L);
+    }
+  }
 }

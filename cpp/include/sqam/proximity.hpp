@@ -23,16 +23,17 @@
 /// and, for closest points, a Newton step of each body alone are tried too; the best is kept.
 /// Iterations are capped; nothing allocates; every function is noexcept.
 ///
-/// Known limits (python/tests/test_geometry.py, xfail): in 3D the critical proxy can still stop
-/// short of the minimum with an exponent near 2 (edges: the local Newton stalls there), and
-/// closest_points can stop at IterationLimit above the minimum for shapes with an exponent at 2.
-///
-/// closest_points certificate: at a converged pair, the outward normals of A at x_A and of B
-/// at x_B must be aligned with x_B - x_A and x_A - x_B (cosine >= 1 - 1e-6). For convex bodies
-/// this proves disjointness (the two tangent planes separate them). If the certificate fails,
-/// the two critical proxies (A's surface in B, B's surface in A) and a centre-in-body test
-/// classify the pair: a negative h, or a centre inside the other body (this catches one body
-/// wholly inside the other), means overlap.
+/// Certificates (docs/geometry.md): closest_points is Solved only when the distance between its
+/// two surface points is within certificate_tolerance * L of a support-function lower bound
+/// phi(n) = min_B n.y - max_A n.x (closed-form SQ support functions), reported as lower_bound
+/// with its direction `certificate`. When the Newton iterate is not certified (edges and vertices
+/// of eps -> 2 shapes), GJK with the exact support maps runs to the same gap and its witnesses
+/// restart Newton. Pairs GJK finds overlapping are classified with the two critical proxies
+/// (A's surface in B, B's surface in A) and a centre-in-body test (which catches one body wholly
+/// inside the other). The critical proxy (B's centre outside A) is certified by gauge duality,
+/// min h_B >= (1/c) ln(g.(t_A - t_B) - h_A(-R_A^T g)), g = grad N_B at the proxy, with a scale
+/// search (closest points between A and B scaled about its centre) as its fallback; uncertified
+/// results are IterationLimit. Truncated solves (max_iterations < 4) run no fallback.
 ///
 /// Penetration measure (when Intersecting): the largest radial depth — distance from the deepest
 /// proxy (or the contained centre) to the other body's surface along the ray from that body's
@@ -40,6 +41,8 @@
 
 #include <sqam/status.hpp>
 #include <sqam/superquadric.hpp>
+
+#include <limits>
 
 namespace sqam {
 
@@ -55,6 +58,8 @@ struct ProximitySettings {
   double tolerance = 1e-12;       ///< relative tolerance on the Newton decrement [-]
   int max_line_search = 30;       ///< backtracking halvings per iteration [-]
   bool compute_gamma = true;      ///< fill CriticalProxyResult::gamma (eq. 4 parameters; ~8 transcendentals)
+  double certificate_tolerance = 1e-9;  ///< duality gap for status Solved, relative to the largest semi-axis [-]
+  int fallback_iterations = 256;  ///< iterations of the certified fallback (GJK / scale search); 0: none [-]
 };
 
 /// Warm start: the surface points (in each SQ's own frame) of a previous answer.
@@ -75,7 +80,9 @@ struct ClosestPointsResult {
   Vec point_a = Vec::Zero();    ///< closest point on A's surface, world frame [m]
   Vec point_b = Vec::Zero();    ///< closest point on B's surface, world frame [m]
   Vec normal = Vec::Zero();     ///< unit vector from point_a to point_b (disjoint) [-]
-  int iterations = 0;           ///< Newton iterations used (all phases) [-]
+  int iterations = 0;           ///< Newton (and fallback GJK) iterations used, all phases [-]
+  double lower_bound = -std::numeric_limits<double>::infinity();  ///< certified: distance >= this [m]
+  Vec certificate = Vec::Zero();  ///< unit n (A -> B) with lower_bound = min_B n.y - max_A n.x [-]
   ProximityWarmStart<D> warm;   ///< feed back to the next call
 };
 
@@ -89,8 +96,14 @@ struct CriticalProxyResult {
   Vec point_local = Vec::Zero();   ///< proxy in A's own frame: p(gamma_A) of eq. 13 [m]
   Vec point_in_b = Vec::Zero();    ///< proxy in B's frame: Delta X of eq. 13 [m]
   Eigen::Matrix<double, D == 2 ? 1 : 2, 1> gamma;  ///< eq. 4 parameters of point_local
-  int iterations = 0;              ///< Newton iterations [-]
+  int iterations = 0;              ///< Newton (and fallback GJK) iterations, all phases [-]
   double decrement = 0.0;          ///< final Newton decrement (optimality measure) [-]
+  /// Certified: min of h_B over A's surface >= h_lower [-] (B's centre outside A and a solve of at least
+  /// 4 iterations; -inf otherwise). Solved means h - h_lower is within the tolerance (proximity.hpp).
+  double h_lower = -std::numeric_limits<double>::infinity();
+  /// Unit n (world, from B's centre towards A) with h_lower = (2/eps1_B) ln([n.(t_A - t_B) -
+  /// h_A(-R_A^T n)] / h_B(R_B^T n)), h_A, h_B the support functions (Superquadric*::support) [-]
+  Vec certificate = Vec::Zero();
 };
 
 using ClosestPoints2 = ClosestPointsResult<2>;
@@ -165,5 +178,11 @@ CriticalProxy2 critical_proxy(const Superquadric2& a, const Pose2& pa, const Sup
 CriticalProxy3 critical_proxy(const Superquadric3& a, const Pose3& pa, const Superquadric3& b,
                               const Pose3& pb, const Vec3* warm_local = nullptr,
                               const ProximitySettings& settings = {}) noexcept;
+/// critical_proxy without the certified fallback (the multi-start / warm Newton solve and its
+/// certificate check only; no GJK in its call graph): the controller's step, whose stack and work
+/// bounds count Newton solves (controller.hpp "Work bound", docs/firmware.md).
+CriticalProxy3 critical_proxy_newton(const Superquadric3& a, const Pose3& pa, const Superquadric3& b,
+                                     const Pose3& pb, const Vec3* warm_local = nullptr,
+                                     const ProximitySettings& settings = {}) noexcept;
 
 }  // namespace sqam

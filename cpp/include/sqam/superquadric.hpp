@@ -117,6 +117,10 @@ class Superquadric2 {
   double gamma_of(const Vec2& p) const noexcept;
   /// Unit outward normal at (or, by homogeneity, along the ray of) a point, local frame.
   Vec2 normal(const Vec2& x) const noexcept;
+  /// Support function max over the SQ of v . x (local frame, any v; 0 for v = 0) and, if
+  /// `point` is given, a maximizer on the surface. Closed form: the dual norm of the gauge,
+  /// an l_q norm of (a1 v1, a2 v2) with q = 2 / (2 - eps) (q = inf at eps = 2: the vertices).
+  double support(const Vec2& v, Vec2* point = nullptr) const noexcept;
 
  private:
   Vec2 a_{1.0, 1.0};
@@ -161,6 +165,10 @@ class Superquadric3 {
   /// (g1, g2) of a surface point (inverse of surface()).
   Vec2 gamma_of(const Vec3& p) const noexcept;
   Vec3 normal(const Vec3& x) const noexcept;
+  /// Support function max over the SQ of v . x and (optionally) a maximizer on the surface.
+  /// The gauge is a nested l_p norm (inner p2 = 2/eps2 over x-y, outer p1 = 2/eps1), so the
+  /// support function is the nested l_q norm of a o v with q_k = 2 / (2 - eps_k).
+  double support(const Vec3& v, Vec3* point = nullptr) const noexcept;
 
  private:
   Vec3 a_{1.0, 1.0, 1.0};

@@ -159,6 +159,29 @@ def _normalized(v):
     return np.where(sq > 0.0, v / np.sqrt(safe), v)
 
 
+def _dual_exponent(eps):
+    """q with 1/p + 1/q = 1 for p = 2/eps (inf at eps = 2)."""
+    return math.inf if eps >= 2.0 else 2.0 / (2.0 - eps)
+
+
+def _lq_norm(y, q):
+    """Row-wise ||y||_q of y >= 0 (N, k) and the maximizer w of y . w over the unit l_p ball:
+    w_k = (y_k / ||y||_q)^(q - 1) (ties at q = inf share the weight)."""
+    m = np.max(y, axis=1)
+    zero = ~(m > 0.0)  # a zero row: value 0, weights 0
+    t = np.where(zero[:, None], 0.0, y / np.where(zero, 1.0, m)[:, None])
+    t[zero, 0] = 1.0  # placeholder so every row has a largest entry 1; zeroed below
+    if math.isinf(q):
+        top = (t == 1.0).astype(float)
+        w = top / np.sum(top, axis=1, keepdims=True)
+        return m, np.where(zero[:, None], 0.0, w)
+    with np.errstate(divide="ignore"):
+        lt = np.where(t > 0.0, np.log(np.where(t > 0.0, t, 1.0)), -np.inf)
+    lnorm = np.log(np.sum(np.exp(q * lt), axis=1)) / q  # ln ||t||_q (>= 0)
+    w = np.exp((q - 1.0) * (lt - lnorm[:, None]))
+    return np.where(zero, 0.0, m * np.exp(lnorm)), np.where(zero[:, None], 0.0, w)
+
+
 class Superquadric:
     """A 2D (a1, a2, eps) or 3D (a1, a2, a3, eps1, eps2) superquadric (numpy reference)."""
 
@@ -404,6 +427,30 @@ class Superquadric:
         out = _normalized(g) @ R.T
         return out[0] if single else out
 
+    # -- support function ---------------------------------------------------------------
+    def support(self, directions, pose=None):
+        """Support function max over the SQ of v . x and a maximizer, for each direction v.
+
+        Returns (values (N,), points (N, d)); world frame when posed (value of v . x with x in
+        the world). The gauge is a nested l_p norm of x / a (inner exponent 2/eps2 over x-y,
+        outer 2/eps1), so the support function is the nested l_q norm of a * v with
+        q = 2 / (2 - eps) (q = inf at eps = 2), evaluated here in log space.
+        """
+        v, single = _rows(directions, self.dim, "directions")
+        R, t = _pose_from(pose, self.dim, "pose")
+        y = (v @ R) * self.a  # local direction scaled by the semi-axes
+        ay = np.abs(y)
+        if self.dim == 2:
+            val, w = _lq_norm(ay, _dual_exponent(self.eps[0]))
+            u = np.sign(y) * w
+        else:
+            rho, w_in = _lq_norm(ay[:, :2], _dual_exponent(self.eps[1]))
+            val, w_out = _lq_norm(np.stack([rho, ay[:, 2]], axis=1), _dual_exponent(self.eps[0]))
+            u = np.sign(y) * np.concatenate([w_in * w_out[:, :1], w_out[:, 1:]], axis=1)
+        pts = (u * self.a) @ R.T + t
+        val = val + v @ t
+        return (val[0], pts[0]) if single else (val, pts)
+
     # -- single-point helpers for the proximity loops ------------------------------------
     def _eval1(self, x, order=2):
         h, G, F, g, H = self._eval_local(np.asarray(x, dtype=float).reshape(1, self.dim), order)
@@ -442,6 +489,8 @@ class CriticalProxyResult:
     iterations: int = 0
     decrement: float = 0.0  #: final Newton decrement
     warm_start: np.ndarray = field(default=None)
+    #: certified: min of h_B over A's surface >= h_lower (B's centre outside A; -inf otherwise)
+    h_lower: float = -math.inf
 
 
 class _RadialPoint:
@@ -706,6 +755,27 @@ def _ray_crossing(a, c, w, n_c):
     return y if bool(np.all(np.isfinite(y))) and float(y @ y) > 0.0 else None
 
 
+#: A proxy solve of fewer Newton iterations is a truncated tracking step: no certificate.
+MIN_CERTIFIED_ITERATIONS = 4
+#: 'solved' = B scaled to the proxy's level and B scaled to the certified bound differ by at most
+#: this times B's largest semi-axis, relative to the pair's largest semi-axis (C++: kProxyTolerance
+#: * certificate_tolerance = 1e-8).
+PROXY_TOLERANCE = 1e-8
+
+
+def _proxy_lower_bound(a, Ra, ta, b, Rb, tb, n):
+    """Lower bound on min over A of N_B from a direction n (world, B's centre towards A), by gauge
+    duality N_B(z) = max_m m.z / h_B(m): [n.(t_A - t_B) - h_A(-R_A^T n)] / h_B(R_B^T n); 0 when
+    the numerator or denominator is not positive."""
+    nn = float(np.linalg.norm(n))
+    if not nn > 0.0:
+        return 0.0
+    u = n / nn
+    num = float(u @ (ta - tb)) - float(a.support(-(Ra.T @ u))[0])
+    den = float(b.support(Rb.T @ u)[0])
+    return num / den if num > 0.0 and den > 0.0 else 0.0
+
+
 def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
     D = a.dim
     M = Rb.T @ Ra  # A local -> B local
@@ -751,8 +821,18 @@ def _proxy(a, Ra, ta, b, Rb, tb, warm, max_it, tol, max_ls):
     rp, psi, status, it, dec = best
     it = total_it
     r = rp.r
+    h_lower = -math.inf
+    if max_it >= MIN_CERTIFIED_ITERATIONS and _gauge(a, M.T @ (-o)) > 1.0:
+        # B's centre outside A: certified (or not) by gauge duality, see _proxy_lower_bound
+        n_lower = max(_proxy_lower_bound(a, Ra, ta, b, Rb, tb, Rb @ b._eval1(M @ r + o, 1)[1]),
+                      _proxy_lower_bound(a, Ra, ta, b, Rb, tb, -(Ra @ a._eval1(r, 1)[1])))
+        if n_lower > 0.0:
+            h_lower = math.log(n_lower) / b.gauge_exponent
+        tol_n = PROXY_TOLERANCE * max(a.max_semi_axis, b.max_semi_axis) / b.max_semi_axis
+        status = "solved" if math.exp(b.gauge_exponent * psi) - n_lower <= tol_n else "iteration_limit"
     return CriticalProxyResult(
         status=status,
+        h_lower=h_lower,
         h=psi,
         point=Ra @ r + ta,
         point_local=r.copy(),
