@@ -10,7 +10,15 @@ Scenario keys (YAML):
   resolved next to the scenario, then in the bundled config directory)
 * ``workspace: [xmin, xmax, ymin, ymax]`` [m], ``altitude`` (h_t [m], eq. 11; default the robot
   file's ``planner.hover_height``), ``duration`` (T_d [s]; default its ``planner.T_d``, 30 s)
-* ``obstacles``: list of ``{name, a: [a1, a2, a3], eps: [eps1, eps2], position: [x, y, z], yaw}``
+* ``obstacles``: list of ``{name, a: [a1, a2, a3], eps: [eps1, eps2], position: [x, y, z], yaw}``;
+  an entry may instead include the obstacles of another file, ``{include: shelf.yaml, position:
+  [x, y, z], yaw, prefix}``: the file's ``obstacles`` (an obstacle file holding only ``obstacles``
+  and optionally ``name``, or a scenario, whose other keys are not read) moved by the rotation
+  ``yaw`` about z and then the translation ``position`` (both default 0), each named
+  ``prefix/name`` (``prefix`` defaults to ``name`` of the entry, else the file's stem and the
+  entry's index). Paths resolve next to the including file, then in the bundled ``scenes/``
+  directory; included files may include others (a cycle is an error). So a warehouse is a list of
+  shelf files.
 * ``start: [x, y, psi, theta1, theta3]``, ``target: [x, y, heading]`` (end-effector, SE(2))
 * ``timing`` (optional): ``feasible`` (default: the fastest timing within the robot file's
   ``timing:`` limits, :mod:`sqam_tools.timing`) or ``paper`` (eq. 11's s = t / T_d)
@@ -197,9 +205,56 @@ def _resolve_robot(value: str, base: Path | None) -> Path:
     raise FileNotFoundError(f"robot file {value!r} not found (looked in {', '.join(map(str, candidates))})")
 
 
+def _obstacle_list(c: _Checker, entries: Any, base: Path | None, chain: tuple) -> list[Obstacle]:
+    """The validated obstacles of an ``obstacles`` list, includes expanded (``chain``: the files
+    being read, outermost first, for the cycle check)."""
+    if not isinstance(entries, list):
+        c.fail("obstacles", entries, "must be a list (may be empty: [])")
+    out = []
+    for i, o in enumerate(entries):
+        path = f"obstacles[{i}]"
+        if isinstance(o, dict) and "include" in o:
+            out.extend(_included(c, o, path, i, base, chain))
+            continue
+        o = c.mapping(o, path, {"name", "a", "eps", "position", "yaw"}, {"a", "eps", "position"})
+        out.append(Obstacle(
+            name=c.string(o.get("name", f"obstacle_{i}"), f"{path}.name"),
+            a=c.vector(o["a"], f"{path}.a", 3, lo=0.0, lo_open=True),
+            eps=c.vector(o["eps"], f"{path}.eps", 2, lo=EPS_MIN, hi=EPS_MAX),
+            position=c.vector(o["position"], f"{path}.position", 3),
+            yaw=c.number(o.get("yaw", 0.0), f"{path}.yaw"),
+        ))
+    return out
+
+
+def _included(c: _Checker, o: dict, path: str, i: int, base: Path | None, chain: tuple) -> list[Obstacle]:
+    """The obstacles of one ``{include, position, yaw, prefix, name}`` entry, placed and renamed."""
+    o = c.mapping(o, path, {"include", "position", "yaw", "prefix", "name"}, {"include"})
+    ref = c.string(o["include"], f"{path}.include")
+    p = Path(ref)
+    candidates = [p] if p.is_absolute() else ([base / p] if base else []) + [config_dir() / "scenes" / p]
+    f = next((q.resolve() for q in candidates if q.is_file()), None)
+    if f is None:
+        c.fail(f"{path}.include", ref, f"is not a file (looked in {', '.join(map(str, candidates))})")
+    if str(f) in chain:
+        c.fail(f"{path}.include", ref, f"includes itself (through {' -> '.join(Path(x).name for x in chain)})")
+    offset = c.vector(o.get("position", [0.0, 0.0, 0.0]), f"{path}.position", 3)
+    yaw = c.number(o.get("yaw", 0.0), f"{path}.yaw")
+    prefix = c.string(o.get("prefix", o.get("name", f"{f.stem}_{i}")), f"{path}.prefix")
+    raw = read_yaml(f)
+    inner = _Checker(f"{c.source}: {path}.include {f.name}")
+    if not isinstance(raw, dict) or "obstacles" not in raw:
+        inner.fail("<top>", raw if not isinstance(raw, dict) else sorted(raw), "must be a mapping with an 'obstacles' list")
+    cz, sz = math.cos(yaw), math.sin(yaw)
+    R = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    return [Obstacle(name=f"{prefix}/{ob.name}", a=ob.a, eps=ob.eps, position=R @ ob.position + offset, yaw=ob.yaw + yaw)
+            for ob in _obstacle_list(inner, raw["obstacles"], f.parent, chain + (str(f),))]
+
+
 def load_scenario(source: str | Path | dict) -> Scenario:
     """Load and validate a scenario (path, bundled name or dict)."""
     base: Path | None = None
+    chain_root = "<dict>"
     if isinstance(source, dict):
         raw, label = source, "<dict>"
     else:
@@ -207,6 +262,7 @@ def load_scenario(source: str | Path | dict) -> Scenario:
         if not p.is_file():
             raise FileNotFoundError(f"scenario {str(source)!r} not found (bundled: {', '.join(bundled_scenarios())})")
         label, base = p.name, p.parent
+        chain_root = str(p.resolve())
         raw = read_yaml(p)
     c = _Checker(label)
     top = c.mapping(raw, "", {"name", "robot", "workspace", "altitude", "duration", "obstacles", "start",
@@ -219,20 +275,7 @@ def load_scenario(source: str | Path | dict) -> Scenario:
         c.fail("workspace", top["workspace"], "must be [xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax")
     altitude = c.number(top.get("altitude", planner_cfg["hover_height"]), "altitude", lo=0.0, lo_open=True)
     duration = c.number(top.get("duration", planner_cfg["T_d"]), "duration", lo=0.0, lo_open=True)
-    if not isinstance(top["obstacles"], list):
-        c.fail("obstacles", top["obstacles"], "must be a list (may be empty: [])")
-    obstacles = []
-    for i, o in enumerate(top["obstacles"]):
-        path = f"obstacles[{i}]"
-        o = c.mapping(o, path, {"name", "a", "eps", "position", "yaw"}, {"a", "eps", "position"})
-        ob = Obstacle(
-            name=c.string(o.get("name", f"obstacle_{i}"), f"{path}.name"),
-            a=c.vector(o["a"], f"{path}.a", 3, lo=0.0, lo_open=True),
-            eps=c.vector(o["eps"], f"{path}.eps", 2, lo=EPS_MIN, hi=EPS_MAX),
-            position=c.vector(o["position"], f"{path}.position", 3),
-            yaw=c.number(o.get("yaw", 0.0), f"{path}.yaw"),
-        )
-        obstacles.append(ob)
+    obstacles = _obstacle_list(c, top["obstacles"], base, (chain_root,))
     names = [o.name for o in obstacles]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
