@@ -280,6 +280,53 @@ def generate(kind: str, seed: int, gap: float = 1.0, disturbance: bool = False, 
     return load_scenario(generate_dict(kind, seed, gap, disturbance, validate))
 
 
+def orchard_dict(seed: int, rows: int = 10, per_row: int = 20, row_spacing: float = 3.0,
+                 tree_spacing: tuple = (1.6, 2.2), cross: bool | None = None) -> dict:
+    """A large scene (issue 21): an orchard of ``rows`` x ``per_row`` trees, each a trunk (a vertical
+    cylinder, radius 0.08-0.15 m, 1.6-2.4 m high) under a canopy (an ellipsoid from 1.9 m up), i.e.
+    2 rows per_row SQs (400 by default). Rows run along x, ``row_spacing`` apart, trees
+    ``tree_spacing`` apart along a row with jitter; the vehicle starts at the origin in the aisle
+    between the middle rows and puts its end effector 4.6-5.4 m down the aisle, or (``cross``, by
+    default drawn from the seed) in the next aisle, passing between two trees of a row. The
+    workspace spans the whole orchard. Deterministic in ``seed``; not validated (a plan is the
+    caller's to make: at 400 SQs it is the scaling test itself)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"scenes: seed = {seed!r} must be an integer >= 0")
+    for key, v, lo in (("rows", rows, 2), ("per_row", per_row, 2)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"scenes: {key} = {v!r} must be an integer >= {lo}")
+    rng = np.random.default_rng([int(seed), 4243])
+    cross = bool(rng.uniform() < 0.5) if cross is None else bool(cross)
+    D = float(rng.uniform(4.6, 5.4))
+    side = 1.0 if rng.uniform() < 0.5 else -1.0
+    y0 = -(rows // 2 - 0.5) * row_spacing          # the middle aisle at y = 0
+    x0 = -float(rng.uniform(0.2, 1.0)) * tree_spacing[1] * min(4, per_row // 2)
+    obstacles = []
+    for r in range(rows):
+        x = x0 + float(rng.uniform(0.0, tree_spacing[0]))
+        for t in range(per_row):
+            y = y0 + r * row_spacing + float(rng.uniform(-0.1, 0.1))
+            rt, h = float(rng.uniform(0.08, 0.15)), float(rng.uniform(1.6, 2.4))
+            obstacles.append({"name": f"trunk_{r}_{t}", "a": [rt, rt, h / 2], "eps": list(_CYL),
+                              "position": [round(x, 4), round(y, 4), h / 2], "yaw": 0.0})
+            ca, cz = float(rng.uniform(0.5, 0.75)), float(rng.uniform(0.45, 0.7))
+            obstacles.append({"name": f"canopy_{r}_{t}", "a": [ca, ca, cz], "eps": [1.0, 1.0],
+                              "position": [round(x, 4), round(y, 4), round(1.9 + cz, 4)], "yaw": 0.0})
+            x += float(rng.uniform(*tree_spacing))
+    heading = float(rng.uniform(-0.3, 0.3))
+    tgt = [round(D, 4), round(side * row_spacing if cross else float(rng.uniform(-0.3, 0.3)), 4), round(heading, 4)]
+    xs = [o["position"][0] for o in obstacles]
+    ys = [o["position"][1] for o in obstacles]
+    ws = [min(xs + [0.0]) - 1.5, max(xs + [tgt[0]]) + 1.5, min(ys) - 1.5, max(ys) + 1.5]
+    from .config import load_config
+
+    mount_z = float(load_config(config_dir() / "am.yaml")["arm"]["mount"][2])
+    return {"name": f"orchard_{seed}", "robot": "am.yaml", "workspace": [round(v, 3) for v in ws],
+            "altitude": ALTITUDE, "duration": 30.0, "obstacles": obstacles, "start": [0.0, 0.0, 0.0, 0.0, 0.0],
+            "target": tgt, "ring": {"center": [tgt[0], tgt[1], ALTITUDE + mount_z], "radius": RING_RADIUS,
+                                    "axis_yaw": tgt[2]}}
+
+
 def to_yaml(sc: Scenario | dict, path: str | Path | None = None) -> str:
     """YAML text of a scenario (a Scenario or its dict); written to `path` when given. The file
     loads with :func:`sqam_tools.scenario.load_scenario` and flies with ``sqam run file.yaml``."""
