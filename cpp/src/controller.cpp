@@ -559,16 +559,20 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
 }
 
 // The scene selection (controller.hpp "Scenes", docs/controller.md "Scenes: selecting the nearby
-// SQs"). Candidate: |p - c_j| <= reach + d_skip + kSceneSlack + rho_j + d_h_j, tested squared (no
-// sqrt, no transcendental: ~10 flops per SQ). The robot lies in the ball of radius reach about p,
-// each robot SQ's ball inside it, so an SQ that fails has every pair's ball gap
-// |c_i - c_j| - rho_i - rho_j >= |p - c_j| - reach - rho_j > d_skip + d_h_j: the skip rule of
-// mark_live_pairs (same d_skip, same step) would skip every one of its pairs. kSceneSlack covers
-// the rounding of the two tests (~1e-13 m at 100 m), so the implication holds in floating point.
+// SQs"). Candidate: dist(p, box_j) <= reach + d_skip + kSceneSlack + d_h_j, box_j = the SQ's
+// bounding box [-a_j, a_j] in its pose (an SQ with eps <= 2 lies in it). Tested in two stages: the
+// bounding ball first, |p - c_j| <= reach + d_skip + kSceneSlack + rho_j + d_h_j squared (~10
+// flops, 32 B; the box lies in the ball, so an SQ that fails it fails the box test too), then the
+// box, d^2 = sum_k max(|R_j^T (p - c_j)|_k - a_jk, 0)^2 (~25 flops) for the SQs inside the ball:
+// elongated SQs (a shelf board, a wall) are near by their box, not by their ball. The robot lies
+// in the ball of radius reach about p, so an SQ that fails has, for every pair, a distance
+// >= dist(p, box_j) - reach > d_skip + d_h_j: the condition under which the skip rule of
+// mark_live_pairs (same d_skip, same step) skips a pair, whose argument (A1-A3) then covers it.
+// kSceneSlack covers the rounding of the tests (~1e-13 m at 100 m), so the bound holds in floating point.
 namespace {
 constexpr double kSceneSlack = 1e-6;  // [m]
 struct SceneCandidate {
-  double margin;  // |p - c_j| - (rho_j + d_h_j): the rule's margin, smaller = nearer
+  double margin;  // dist(p, box_j) - d_h_j: the rule's margin, smaller = nearer
   int id;
 };
 inline bool nearer(const SceneCandidate& x, const SceneCandidate& y) noexcept {
@@ -596,8 +600,18 @@ SQAM_NOINLINE void Controller::select_scene(const Vec6& q, ControlInfo& info) no
     const double dx = q[0] - b[j].centre[0], dy = q[1] - b[j].centre[1], dz = q[2] - b[j].centre[2];
     const double R = D + b[j].radius, d2 = dx * dx + dy * dy + dz * dz;
     if (!(d2 <= R * R)) continue;
+    // the box: the offset in the SQ's frame, its excess over the semi-axes
+    const Mat3& Rj = scene_.poses[j].R;
+    const Vec3& a = scene_.shapes[j].a();
+    const double dh = b[j].radius - a.norm();  // d_h_j (SceneBound: rho_j + d_h_j)
+    double e2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double e = std::fabs(Rj(0, k) * dx + Rj(1, k) * dy + Rj(2, k) * dz) - a[k];
+      if (e > 0.0) e2 += e * e;
+    }
+    if (!(e2 <= (D + dh) * (D + dh))) continue;
     ++n_cand;
-    const SceneCandidate c{std::sqrt(d2) - b[j].radius, j};
+    const SceneCandidate c{std::sqrt(e2) - dh, j};
     if (n_keep < kMaxObstacles) {
       keep[n_keep++] = c;
       if (n_keep == kMaxObstacles)

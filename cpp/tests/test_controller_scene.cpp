@@ -7,6 +7,8 @@
 #include <doctest/doctest.h>
 
 #include <sqam/controller.hpp>
+#include <sqam/kinematics.hpp>
+#include <sqam/proximity.hpp>
 #include <sqam/sim/closed_loop.hpp>
 
 #include <algorithm>
@@ -430,11 +432,14 @@ TEST_CASE("more candidates than slots: the nearest by the rule's margin are kept
   CHECK(out.info.scene_overflow);
   CHECK(out.info.scene_candidates > kMaxObstacles);
   REQUIRE(c->num_obstacles() == kMaxObstacles);
-  // Brute force: the kMaxObstacles smallest |p - c_j| - rho_j (1 + expm1(h_keep eps1 / 2)).
+  // Brute force: the kMaxObstacles smallest dist(p, box_j) - rho_j expm1(h_keep eps1 / 2), the
+  // box's distance as the clamped point (nearest point of the box, in its frame).
   std::vector<std::pair<double, int>> m;
   for (int j = 0; j < 300; ++j) {
-    const double rho = s.shapes[size_t(j)].a().norm();
-    m.emplace_back((s.poses[size_t(j)].t - q0.head<3>()).norm() - rho * std::exp(s.shapes[size_t(j)].eps1()), j);
+    const Vec3 a = s.shapes[size_t(j)].a();
+    const Vec3 local = s.poses[size_t(j)].R.transpose() * (q0.head<3>() - s.poses[size_t(j)].t);
+    const Vec3 nearest = local.cwiseMax(-a).cwiseMin(a);
+    m.emplace_back((local - nearest).norm() - a.norm() * std::expm1(s.shapes[size_t(j)].eps1()), j);
   }
   std::sort(m.begin(), m.end());
   std::vector<int> want;
@@ -448,4 +453,65 @@ TEST_CASE("more candidates than slots: the nearest by the rule's margin are kept
   // The work bound counts the scan.
   CHECK(c->work_bound().scene_tests == 300);
   CHECK(c->work_bound().proxy_solves == kMaxPairs);
+}
+
+TEST_CASE("elongated SQs are near by their box, not their ball; every SQ left out is beyond d_skip + d_h of the robot") {
+  // Shelf boards and walls (a thin, 2-3 m long) around the hover point at random poses: their
+  // balls (radius up to 1.6 m) reach the robot from far more SQs than their boxes do (300 SQs
+  // within 9 m: the balls would overflow the 30 slots on many states, the boxes do not). At random
+  // states, each step's selection is checked against closest points (certified, independent of the
+  // selection's bounds): every scene SQ left out is farther than d_skip + d_h_j from every robot SQ.
+  auto c = make_controller();
+  SceneArrays s;
+  std::mt19937_64 g(11);
+  auto U = [&g](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(g); };
+  const int n = 300;
+  for (int j = 0; j < n; ++j) {
+    const bool board = j % 2 == 0;
+    const Vec3 a = board ? Vec3(U(1.0, 1.4), U(0.3, 0.5), U(0.02, 0.04)) : Vec3(U(1.0, 1.5), U(0.04, 0.08), U(0.6, 1.0));
+    const double r = std::sqrt(U(1.2 * 1.2, 9.0 * 9.0)), w = U(-kPi, kPi);  // uniform in area
+    s.add(make_obstacle(a, U(0.1, 0.3), U(0.1, 0.5), Vec3(r * std::cos(w), r * std::sin(w), U(0.0, 2.5)),
+                        Vec3(U(-0.3, 0.3), U(-0.3, 0.3), U(-kPi, kPi))));
+  }
+  REQUIRE(c->set_scene(s.view()).ok());
+  const double h_keep = c->safety().skip_h_keep;
+  int checked = 0, ball_more = 0, ball_over = 0, box_over = 0;
+  for (int t = 0; t < 40; ++t) {
+    const Vec6 q = (Vec6() << U(-0.5, 0.5), U(-0.5, 0.5), U(0.8, 1.4), U(-0.2, 0.2), U(-0.2, 0.2), U(-kPi, kPi)).finished();
+    const Vec3 th(U(-1.0, 1.0), U(-0.5, 0.5), U(-1.0, 1.0));
+    REQUIRE(c->reset(q, Vec6::Zero(), th, Vec3::Zero()) == Error::None);
+    ControlInput in;
+    in.q = in.q_t = q;
+    in.theta = in.theta_t = th;
+    ControlOutput out;
+    REQUIRE(c->step(in, out) != Status::InvalidInput);
+    std::array<Pose3, kNumRobotSQs> rp;
+    robot_sq_poses(c->model(), q, th, rp);
+    std::set<int> sel;
+    for (int p = 0; p < c->num_obstacles(); ++p) sel.insert(c->obstacle_id(p));
+    int ball = 0;
+    for (int j = 0; j < n; ++j) {
+      const double rho = s.shapes[size_t(j)].a().norm(), dh = rho * std::expm1(0.5 * h_keep * s.shapes[size_t(j)].eps1());
+      ball += (s.poses[size_t(j)].t - q.head<3>()).norm() <= c->reach() + c->last_skip_distance() + rho + dh;
+      if (sel.count(j) || out.info.scene_overflow) continue;  // on overflow the bound is not claimed (the flag says so)
+      double d = 1e300;
+      for (int i = 0; i < kNumRobotSQs; ++i) {
+        const ClosestPoints3 r = closest_points(c->model().robot_sq(i), rp[size_t(i)], s.shapes[size_t(j)], s.poses[size_t(j)]);
+        REQUIRE((r.status == Status::Solved || r.status == Status::Intersecting));
+        d = std::min(d, r.distance);
+      }
+      INFO("state ", t, " SQ ", j);
+      CHECK(d > c->last_skip_distance() + dh);
+      ++checked;
+    }
+    ball_more += ball > out.info.scene_candidates;
+    ball_over += ball > kMaxObstacles;
+    box_over += out.info.scene_overflow;
+  }
+  MESSAGE(checked << " left-out SQs checked; states where the balls would admit more: " << ball_more
+                  << ", would overflow: " << ball_over << ", overflow by the boxes: " << box_over);
+  CHECK(ball_more > 20);        // the boxes select fewer than the balls would on most states
+  CHECK(ball_over >= 10);       // ... where the balls would have overflowed the slots
+  CHECK(box_over <= 2);         // ... and the boxes did not
+  CHECK(checked > 20 * (n - kMaxObstacles));
 }

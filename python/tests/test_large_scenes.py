@@ -46,3 +46,18 @@ def test_a_mission_through_a_400_sq_orchard_meets_the_bar(seed, cross):
     margin = min(s.thrust_min_N - T_MIN, T_MAX - s.thrust_max_N)
     assert s.max_tracking_error_m <= 0.05
     assert margin >= 0.1 * RANGE_N
+
+
+def test_the_warehouse_flies_with_every_near_sq_in_the_slots():
+    """config/scenes/warehouse.yaml (eight rack files, 41 SQs: boards 2.5 m long, 6 cm thick) flown
+    end to end with the racks as the controller's scene: the selection by bounding boxes keeps the
+    candidates within the 30 slots on every step (by bounding balls it overflowed on 26,072 of the
+    mission's steps), and the mission meets the bar."""
+    from sqam_tools.scenario import config_dir
+
+    s = mission.run(load_scenario(config_dir() / "scenes" / "warehouse.yaml"), settle=1.0).summary
+    assert s.scene_overflow_steps == 0
+    assert s.control_lost_at_s is None and s.safe and s.task_completed
+    assert s.min_h >= 0.0 and s.min_distance_m > 0.0
+    assert s.max_tracking_error_m <= 0.05
+    assert min(s.thrust_min_N - T_MIN, T_MAX - s.thrust_max_N) >= 0.1 * RANGE_N

@@ -524,6 +524,8 @@ class Controller {
   int row_pair(int r) const noexcept { return row_pair_[r]; }
   /// Current skip distance d_skip without the per-obstacle d_h term [m].
   double last_skip_distance() const noexcept { return last_skip_; }
+  /// The robot's reach about its body origin: every robot SQ lies in the ball of this radius [m].
+  double reach() const noexcept { return reach_; }
   /// Safe command for a measured attitude (see the file comment).
   Vec6 safe_thrust(const Vec3& phi) const noexcept;
 
