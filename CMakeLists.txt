@@ -55,11 +55,12 @@ configure_file(cmake/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/sqam/v
 # simulation (the plant and the closed loop around it, namespace sqam::sim) lives in its own folders,
 # cpp/src/sim and cpp/include/sqam/sim, and is its own library, sqam_sim (sqam::sim), which links
 # the core; the core never depends on it. The planar collision checker and local planner (the
-# benchmark's planning baselines, run before flight) and the 3D local planner (whole_body_planner,
-# offline planning) stay in sqam::sqam unless SQAM_RT_ONLY, which builds none of them.
+# benchmark's planning baselines, run before flight), the 3D local planner (whole_body_planner,
+# offline planning) and the global planner's Voronoi cells (voronoi_cells) stay in sqam::sqam unless
+# SQAM_RT_ONLY, which builds none of them.
 file(GLOB SQAM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cpp)
 file(GLOB SQAM_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/sim/*.cpp)
-set(SQAM_NON_RT_NAMES planar_collision planar_planner whole_body_planner)
+set(SQAM_NON_RT_NAMES planar_collision planar_planner whole_body_planner voronoi_cells)
 if(SQAM_RT_ONLY)
   foreach(name ${SQAM_NON_RT_NAMES})
     list(REMOVE_ITEM SQAM_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cpp)
@@ -164,7 +165,7 @@ else()
   set(_sqam_header_excludes)
   if(SQAM_RT_ONLY)
     list(APPEND _sqam_header_excludes PATTERN sim EXCLUDE)
-    foreach(name planar_collision planar_planner planar_scene whole_body_planner)
+    foreach(name planar_collision planar_planner planar_scene whole_body_planner voronoi_cells)
       list(APPEND _sqam_header_excludes PATTERN ${name}.hpp EXCLUDE)
     endforeach()
   endif()

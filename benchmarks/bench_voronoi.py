@@ -8,10 +8,12 @@ Run (after installing the package into a venv)::
 Scenes (seeded): ``field``, trunks (2D SQs a = 0.15 m, exponent uniform in [0.1, 2.0], random
 yaw) thrown at random with centres >= 0.45 m apart, one per square metre (the workspace grows
 with n, so the density is constant); ``lattice``, the same trunks on a square lattice of 1 m pitch
-(row by row: bisectors meet four at a point). Timed: ``build_voronoi`` (C++ closest-point kernels)
-and ``shortest_path`` (no cost: the graph of the cell sides, Dijkstra) between two corners of the
-workspace; the reference is the all-pairs construction (python/tests/voronoi_all_pairs.py, the
-code before issue 21) with its own graph, run up to --reference-max SQs (it is O(n^2)).
+(row by row: bisectors meet four at a point). Timed: ``build_voronoi`` (cells and sides in C++,
+``_core.VoronoiSites``) and ``shortest_path`` (no cost: the graph of the cell sides in C++,
+``_core.voronoi_graph``, Dijkstra) between two corners of the workspace; "py": the same with the
+Python cells (``native=False``) and the numpy graph (``_graph(..., native=False)``), the code before
+they moved to C++; the reference is the all-pairs construction (python/tests/voronoi_all_pairs.py,
+the code before issue 21) with its own graph, run up to --reference-max SQs (it is O(n^2)).
 
 Output per scene kind and n: thread-CPU median and p90 over the repeats [ms] (insensitive to other
 processes on shared cores), the wall-clock median, pairs solved, and the log-log slope of the new
@@ -21,6 +23,7 @@ shared cores; only ratios within one run mean anything.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -34,6 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python" / "tests")
 from voronoi_all_pairs import build_voronoi_all_pairs, graph_all_pairs  # noqa: E402  (the oracle, tests only)
 
 from sqam_tools.planner import voronoi  # noqa: E402
+
+_PY_GRAPH = functools.partial(voronoi._graph, native=False)  # the numpy graph (before the C++ one)
 
 
 def scene(kind: str, n: int, seed: int = 0):
@@ -83,8 +88,11 @@ def _row(kind, n, repeats, ref_max):
     reps = max(2, repeats if n <= 100 else repeats // 2 if n <= 400 else max(2, repeats // 4))
     cpu, wall, d = _time(lambda: build_voronoi(shapes, poses, ws, geometry), reps)
     pcpu, _, path = _time(lambda: _path(d, ws), reps)
+    py, _, _ = _time(lambda: build_voronoi(shapes, poses, ws, geometry, native=False), reps)
+    ppy, _, pypath = _time(lambda: _path(d, ws, _PY_GRAPH), reps)
     row = {"n": n, "new": np.median(cpu), "new90": np.percentile(cpu, 90), "wall": np.median(wall),
-           "path": np.median(pcpu), "solved": len(d.halfplanes._sites.solved), "len": path.length}
+           "path": np.median(pcpu), "solved": len(d.halfplanes._sites.solved), "len": path.length,
+           "py": np.median(py), "pathpy": np.median(ppy), "pylen": pypath.length}
     if n <= ref_max:
         rcpu, _, r = _time(lambda: build_voronoi_all_pairs(shapes, poses, ws, geometry), max(2, reps // 2))
         rp, _, rpath = _time(lambda: _path(r, ws, graph_all_pairs), max(2, reps // 2))
@@ -100,23 +108,28 @@ def main(argv=None):
     ap.add_argument("--reference-max", type=int, default=200, help="largest n run with the all-pairs reference")
     args = ap.parse_args(argv)
     build_voronoi(*scene("field", 16), geometry)  # warm-up (imports, caches)
-    print("thread-CPU ms: build_voronoi median / p90, new (all-pairs reference); shortest_path median; "
-          "pairs solved (all pairs n(n-1)/2)")
+    print("thread-CPU ms: build_voronoi median / p90, new (Python cells; all-pairs reference); shortest_path "
+          "median, new (numpy graph; all-pairs reference); pairs solved (all pairs n(n-1)/2)")
     for kind in args.kinds:
-        print(f"\n{kind:<8} {'n':>5} {'new p50':>9} {'new p90':>9} {'wall p50':>9} {'old p50':>9} {'old p90':>9}"
-              f" {'old/new':>7} {'path new':>9} {'path old':>9} {'solved':>7} {'all':>7}")
+        print(f"\n{kind:<8} {'n':>5} {'new p50':>9} {'new p90':>9} {'wall p50':>9} {'py p50':>9} {'py/new':>7}"
+              f" {'old p50':>9} {'old p90':>9} {'old/new':>7} {'path new':>9} {'path py':>9} {'path old':>9}"
+              f" {'solved':>7} {'all':>7}")
         rows = [_row(kind, n, args.repeats, args.reference_max) for n in args.sizes]
         for r in rows:
             old = (f"{r['old']:9.1f} {r['old90']:9.1f} {r['old'] / r['new']:7.1f}" if "old" in r else f"{'-':>9} {'-':>9} {'-':>7}")
             po = f"{r['oldpath']:9.1f}" if "old" in r else f"{'-':>9}"
-            same = "" if "old" not in r else ("" if abs(r["len"] - r["oldlen"]) <= 1e-9 * (1 + r["len"]) else "  PATH LENGTHS DIFFER")
-            print(f"{'':<8} {r['n']:5d} {r['new']:9.1f} {r['new90']:9.1f} {r['wall']:9.1f} {old} {r['path']:9.1f} {po}"
+            lens = [r["pylen"]] + ([r["oldlen"]] if "old" in r else [])
+            same = "" if all(abs(r["len"] - v) <= 1e-9 * (1 + r["len"]) for v in lens) else "  PATH LENGTHS DIFFER"
+            print(f"{'':<8} {r['n']:5d} {r['new']:9.1f} {r['new90']:9.1f} {r['wall']:9.1f} {r['py']:9.1f}"
+                  f" {r['py'] / r['new']:7.1f} {old} {r['path']:9.1f} {r['pathpy']:9.1f} {po}"
                   f" {r['solved']:7d} {r['n'] * (r['n'] - 1) // 2:7d}{same}")
         n = np.array([r["n"] for r in rows if r["n"] >= 16], float)
-        t = np.array([r["new"] for r in rows if r["n"] >= 16])
         if len(n) >= 2:
-            print(f"{'':<8} log-log slope of build_voronoi (new, n >= 16): {np.polyfit(np.log(n), np.log(t), 1)[0]:.2f}; "
-                  f"of shortest_path: {np.polyfit(np.log(n), np.log([r['path'] for r in rows if r['n'] >= 16]), 1)[0]:.2f}")
+            def slope(key):
+                return np.polyfit(np.log(n), np.log([r[key] for r in rows if r["n"] >= 16]), 1)[0]
+            print(f"{'':<8} log-log slope (n >= 16) of build_voronoi: new {slope('new'):.2f}, py {slope('py'):.2f}; "
+                  f"of shortest_path: new {slope('path'):.2f}, py {slope('pathpy'):.2f}; of both: new "
+                  f"{np.polyfit(np.log(n), np.log([r['new'] + r['path'] for r in rows if r['n'] >= 16]), 1)[0]:.2f}")
 
 
 if __name__ == "__main__":

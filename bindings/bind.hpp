@@ -12,6 +12,7 @@ void bind_geometry(py::module_& m);
 void bind_qp(py::module_& m);
 void bind_model(py::module_& m);
 void bind_planner(py::module_& m);
+void bind_voronoi(py::module_& m);
 void bind_whole_body(py::module_& m);
 void bind_control(py::module_& m);
 void bind_baselines(py::module_& m);

@@ -9,6 +9,7 @@ PYBIND11_MODULE(_core, m) {
   sqam::bind::bind_qp(m);
   sqam::bind::bind_model(m);
   sqam::bind::bind_planner(m);
+  sqam::bind::bind_voronoi(m);
   sqam::bind::bind_whole_body(m);  // after the planner, whose LocalPlannerSettings it takes
   sqam::bind::bind_control(m);
   sqam::bind::bind_sim(m);  // after the model and the controller, whose classes its functions take

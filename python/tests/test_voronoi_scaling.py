@@ -174,8 +174,9 @@ def test_the_cases_cover_what_they_claim(diagrams):
 
 
 def test_a_missing_half_plane_is_caught(diagrams, monkeypatch):
-    """The comparison can fail: the same construction with one needed neighbour dropped from one
-    cell differs from the all-pairs diagram."""
+    """The comparison can fail: the same construction (its Python form: the C++ one is compared with
+    it in test_voronoi_native.py) with one needed neighbour dropped from one cell differs from the
+    all-pairs diagram."""
     (shapes, poses, ws), ref, _ = diagrams[("field", 3)]
     i0, j0 = (int(v) for v in ref.edge_cells[np.nonzero(ref.edge_cells[:, 1] >= 0)[0][0]])
     cell = voronoi._cell
@@ -192,7 +193,7 @@ def test_a_missing_half_plane_is_caught(diagrams, monkeypatch):
         return poly, keys
 
     monkeypatch.setattr(voronoi, "_cell", dropped)
-    assert _differences(ref, build_voronoi(shapes, poses, ws, geometry))
+    assert _differences(ref, build_voronoi(shapes, poses, ws, geometry, native=False))
 
 
 @pytest.mark.parametrize("case", CASES[::3], ids=[f"{k}-{s}" for k, s in CASES[::3]])

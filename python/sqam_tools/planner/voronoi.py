@@ -44,6 +44,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from .. import _core, geometry
+
 
 @dataclass
 class VoronoiDiagram:
@@ -360,11 +362,12 @@ class _PairMap(Mapping):
         return f"<{'proxies' if self._proxies else 'halfplanes'} of {len(self)} pairs, {len(self._sites.solved)} solved>"
 
 
-def build_voronoi(shapes, poses, workspace, backend, touch_tolerance: float = TOUCH_TOLERANCE) -> VoronoiDiagram:
+def build_voronoi(shapes, poses, workspace, backend, touch_tolerance: float = TOUCH_TOLERANCE,
+                  native: bool | None = None) -> VoronoiDiagram:
     """Cells of the SQ-proxy Voronoi diagram of the groups of touching obstacles.
 
     shapes: list of 2D ``backend.Superquadric``; poses: matching 3x3 homogeneous poses;
-    backend: ``sqam_tools`` (C++ kernels) or ``sqam_tools.reference`` (numpy). Obstacles whose
+    backend: ``sqam_tools.geometry`` (C++ kernels) or ``sqam_tools.reference`` (numpy). Obstacles whose
     closest-point distance is <= touch_tolerance [m] (overlapping ones included) are one group.
 
     Every member SQ has a cell (the workspace clipped by one half-plane per other member); the
@@ -381,28 +384,75 @@ def build_voronoi(shapes, poses, workspace, backend, touch_tolerance: float = TO
     (:func:`_cell`), O(n log n) for scenes of bounded density; the diagram is the same as with
     all n (n - 1) / 2 pairs (docs/planner.md "Large scenes"). ``proxies`` and ``halfplanes``
     still answer for every pair, solving the others on first access.
+
+    native: the discs, closest points, cells and labelled sides in C++ (``_core.VoronoiSites``,
+    cpp/include/sqam/voronoi_cells.hpp: this module's construction, operation for operation);
+    False: in Python (:class:`_Sites`, :func:`_cell`, :func:`_shared_edges`: its reference);
+    None: C++ when the backend is ``sqam_tools.geometry``.
     """
     m = len(shapes)
     ws = np.asarray(workspace, dtype=float)
     slack = REDUNDANCY_SLACK * max(1.0, np.abs(ws).max())
-    sites = _Sites(shapes, poses, backend)
+    native = backend is geometry if native is None else bool(native)
+    sites = _NativeSites(shapes, poses) if native else _Sites(shapes, poses, backend)
     groups = _components(m, sites.touching(touch_tolerance, slack))
     for g, members in enumerate(groups):
         sites.gid[members] = g
     ring = _wall_halfplanes(shapes, poses, ws) if len(groups) == 1 else {}
     walls = [(k, n, c) for (_, k), (n, c) in ring.items()]
+    cells, edges, edge_cells = (_native_cells if native else _python_cells)(sites, ws, slack, walls)
+    gid = sites.gid
+    inner = (edge_cells[:, 1] >= 0) & (gid[edge_cells[:, 0]] == gid[np.maximum(edge_cells[:, 1], 0)])
+    return VoronoiDiagram(ws, _PairMap(sites), _PairMap(sites, ring), cells, edges, edge_cells, groups, inner)
+
+
+def _python_cells(sites: _Sites, ws, slack: float, walls: list) -> tuple:
+    """(cells, edges, edge_cells) in Python: :func:`_cell` per SQ, a lone group's walls, and
+    :func:`_shared_edges` (the reference of :func:`_native_cells`)."""
     rect = np.array([[ws[0], ws[2]], [ws[1], ws[2]], [ws[1], ws[3]], [ws[0], ws[3]]])
     cells, sides = [], []
-    for i in range(m):
+    for i in range(len(sites.radii)):
         poly, keys = _cell(i, rect, sites, slack)
         for _, n, c in walls:
             poly = _clip(poly, n, c)
         cells.append(poly)
         sides.append([(j, *sites.plane(min(i, j), max(i, j))) for j in keys] + walls)
-    edges, edge_cells = _shared_edges(cells, sides, ws)
-    gid = sites.gid
-    inner = (edge_cells[:, 1] >= 0) & (gid[edge_cells[:, 0]] == gid[np.maximum(edge_cells[:, 1], 0)])
-    return VoronoiDiagram(ws, _PairMap(sites), _PairMap(sites, ring), cells, edges, edge_cells, groups, inner)
+    return (cells, *_shared_edges(cells, sides, ws))
+
+
+class _NativeSites:
+    """:class:`_Sites`' interface over the C++ sites (``_core.VoronoiSites``): the same discs,
+    closest points and half-planes, solved and cached in C++."""
+
+    def __init__(self, shapes, poses):
+        P = np.asarray([np.asarray(T, float) for T in poses], float).reshape(-1, 3, 3)
+        self.core = _core.VoronoiSites([sq.core for sq in shapes], P)
+        self.centres, self.radii = self.core.centres, self.core.radii
+        self.gid = np.zeros(len(shapes), int)    # group of each SQ (sent to C++ before the cells)
+
+    def closest(self, i: int, j: int):
+        return self.core.closest(int(i), int(j))
+
+    def plane(self, i: int, j: int):
+        return self.core.plane(int(i), int(j))
+
+    def touching(self, tol: float, slack: float) -> list:
+        return [tuple(ij) for ij in self.core.touching(tol, slack).tolist()]
+
+    @property
+    def solved(self) -> dict:
+        """(i, j) -> (distance, p_i, p_j) of every pair solved so far, in order."""
+        ij, d, pi, pj = self.core.solved()
+        return {(a, b): (dd, p, q) for (a, b), dd, p, q in zip(ij.tolist(), d.tolist(), pi, pj)}
+
+
+def _native_cells(sites: _NativeSites, ws, slack: float, walls: list) -> tuple:
+    """(cells, edges, edge_cells) from C++ (:func:`_python_cells`' construction)."""
+    sites.core.set_groups(sites.gid)
+    W = np.array([[n[0], n[1], c] for _, n, c in walls], float).reshape(-1, 3)
+    out = sites.core.cells(ws, slack, W, np.array([k for k, _, _ in walls], int))
+    cells = np.split(out["vertices"], np.cumsum(out["counts"])[:-1]) if len(out["counts"]) else []
+    return cells, out["edges"], out["edge_cells"].astype(int)
 
 
 def _shared_edges(cells, sides, ws, tol=1e-9):
@@ -446,34 +496,39 @@ def _shared_edges(cells, sides, ws, tol=1e-9):
     return np.stack([V[keep], Q[keep]], axis=1), labels
 
 
-def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7):
+def _graph(diagram: VoronoiDiagram, include_border: bool, tol=1e-7, native: bool = True):
     """Nodes (merged segment end points), undirected segments between them and, per segment,
     whether it lies on a side between two members of one group (``diagram.inner``).
 
     Cells built from pairwise proxy bisectors need not meet at common vertices (three
     bisectors are not concurrent in general), so a vertex of one cell can lie inside another
     cell's side: such T-junctions are split so the graph is connected through them.
+    native: in C++ (``_core.voronoi_graph``); False: in numpy (its reference, the same graph).
     """
     inner = diagram.inner if diagram.inner is not None else np.zeros(len(diagram.edges), bool)
     keep = np.ones(len(diagram.edges), bool) if include_border else diagram.edge_cells[:, 1] != -1
+    if native:
+        P, S, flags = _core.voronoi_graph(np.asarray(diagram.edges, float).reshape(-1, 2, 2), inner, keep, tol)
+        return list(P), list(zip(S[:, 0].tolist(), S[:, 1].tolist())), flags
     ends = np.asarray(diagram.edges, float).reshape(-1, 2, 2)[keep]
     of, nodes = _merge_points(ends.reshape(-1, 2), tol)
     u, v = of[0::2], of[1::2]
-    segs = [(int(a), int(b)) for a, b in zip(u, v) if a != b]
-    flags = [bool(fl) for fl, a, b in zip(np.asarray(inner)[keep], u, v) if a != b]
+    ok = u != v
     P = np.array(nodes) if nodes else np.zeros((0, 2))
-    return (nodes, *_undirected(*_split_at_nodes(P, segs, flags, tol)))
+    return (nodes, *_undirected(*_split_at_nodes(P, np.c_[u[ok], v[ok]], np.asarray(inner, bool)[keep][ok], tol)))
 
 
 def _undirected(segs, flags):
-    """The distinct undirected segments (u < v, sorted) and, per segment, whether every copy of
-    it was flagged (inner)."""
-    inner_of: dict = {}
-    for (a, b), fl in zip(segs, flags):
-        key = (min(a, b), max(a, b))
-        inner_of[key] = inner_of.get(key, True) and fl
-    uniq = sorted(inner_of)
-    return uniq, np.array([inner_of[k] for k in uniq], bool)
+    """The distinct undirected segments (u < v, sorted; a list of int pairs) and, per segment,
+    whether every copy of it was flagged (inner). segs: (n, 2) array or list of pairs."""
+    S = segs if isinstance(segs, np.ndarray) else _seg_array(segs)
+    if not len(S):
+        return [], np.zeros(0, bool)
+    lo, hi = np.minimum(S[:, 0], S[:, 1]), np.maximum(S[:, 0], S[:, 1])
+    base = int(hi.max()) + 1
+    uniq, inv = np.unique(lo * base + hi, return_inverse=True)
+    unflagged = np.bincount(inv.ravel(), weights=~np.asarray(flags, bool), minlength=len(uniq)) > 0
+    return list(zip((uniq // base).tolist(), (uniq % base).tolist())), ~unflagged
 
 
 def _merge_points(X: np.ndarray, tol: float):
@@ -492,7 +547,7 @@ def _merge_points(X: np.ndarray, tol: float):
     k = len(first)
     size = np.bincount(label, minlength=k)
     if np.all(np.bincount(label[pairs[:, 0]], minlength=k) == size * (size - 1) // 2):
-        return label, [X[f].copy() for f in first]
+        return label, list(X[first])
     nodes: list[np.ndarray] = []
     grid: dict = {}
     of = np.empty(len(X), int)
@@ -528,37 +583,41 @@ def _first_of_group(n: int, pairs) -> np.ndarray:
 SPLIT_ALL_PAIRS = 1 << 15
 
 
-def _split_at_nodes(P, segs, flags, tol):
-    """Split every segment (u, v) at the nodes P lying inside it (within tol of it, strictly
-    between its ends; one pass: splitting adds no nodes). Such a node is within half the length
-    + tol of the segment's midpoint: a k-d tree query finds the candidates (in increasing node
-    order per segment), tested as before; on small graphs every (segment, node) pair is tested
-    (in the same order: the same nodes pass, as those outside the query's ball fail the test)."""
-    if not segs:
-        return [], []
-    S = _seg_array(segs)
+def _split_at_nodes(P, S, flags, tol):
+    """Split every segment (u, v) of S ((n, 2) node indices; flags: one per segment) at the nodes
+    P lying inside it (within tol of it, strictly between its ends; one pass: splitting adds no
+    nodes): (pieces (k, 2), their flags), segment after segment, along each. Such a node is
+    within half the length + tol of the segment's midpoint: a k-d tree query finds the
+    candidates (in increasing node order per segment), tested as before; on small graphs every
+    (segment, node) pair is tested (in the same order: the same nodes pass, as those outside the
+    query's ball fail the test)."""
+    if not len(S):
+        return np.zeros((0, 2), int), np.zeros(0, bool)
     pu, d = P[S[:, 0]], P[S[:, 1]] - P[S[:, 0]]
     if len(S) * len(P) <= SPLIT_ALL_PAIRS:
         seg, cand = np.divmod(np.arange(len(S) * len(P)), len(P))
     else:
         near = cKDTree(P).query_ball_point(pu + 0.5 * d, 0.5 * np.hypot(d[:, 0], d[:, 1]) + 2.0 * tol)
         seg = np.repeat(np.arange(len(S)), [len(c) for c in near])
-        cand = np.fromiter((w for c in near for w in c), int, len(seg))
+        cand = np.fromiter(_flat.from_iterable(near), int, len(seg))
     w = P[cand] - pu[seg]
     L2 = d[seg, 0] * d[seg, 0] + d[seg, 1] * d[seg, 1]
     t = (w[:, 0] * d[seg, 0] + w[:, 1] * d[seg, 1]) / L2
     off = np.abs(w[:, 0] * d[seg, 1] - w[:, 1] * d[seg, 0]) / np.sqrt(L2)
     on = np.nonzero((t > 1e-9) & (t < 1 - 1e-9) & (off <= tol))[0]
     on = on[np.lexsort((t[on], seg[on]))]         # by segment, then along it
-    inside: dict = {}
-    for e, node in zip(seg[on].tolist(), cand[on].tolist()):
-        inside.setdefault(e, []).append(node)
-    out, out_flags = [], []
-    for e, ((u, v), fl) in enumerate(zip(segs, flags)):
-        chain = [u, *inside.get(e, ()), v]
-        out += list(zip(chain[:-1], chain[1:]))
-        out_flags += [fl] * (len(chain) - 1)
-    return out, out_flags
+    # each segment's chain u, its inside nodes in order, v, chain after chain
+    cnt = np.bincount(seg[on], minlength=len(S))
+    L = cnt + 2
+    first = np.cumsum(L) - L
+    chain = np.empty(int(L.sum()), int)
+    chain[first], chain[first + L - 1] = S[:, 0], S[:, 1]
+    e = seg[on]
+    chain[first[e] + 1 + np.arange(len(on)) - (np.cumsum(cnt) - cnt)[e]] = cand[on]
+    starts = np.ones(len(chain), bool)
+    starts[first + L - 1] = False                 # a piece starts anywhere but at a chain's end
+    k = np.nonzero(starts)[0]
+    return np.c_[chain[k], chain[k + 1]], np.repeat(np.asarray(flags, bool), L - 1)
 
 
 def _edge_feet(nodes, segs, x, reach: float, allowed=None) -> np.ndarray:
