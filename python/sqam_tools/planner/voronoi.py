@@ -639,7 +639,7 @@ def _edge_feet(nodes, segs, x, reach: float, allowed=None) -> np.ndarray:
 
 
 def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: int = 16, tie: float = 1e-3,
-            extra=None, N=None):
+            extra=None, N=None, S=None):
     """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
     there, link x to the foot.
 
@@ -655,11 +655,12 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     cost weighs it; the graph search picks among them. Likewise when another segment is as near
     as the nearest, to `tie` [m], at a different place (feet more than `piece` apart: a target
     midway between two edges, as in a shelf), x is joined to all of them (otherwise the order of
-    the segments would decide). Returns the node index of x. N: ``np.array(nodes)`` when the
-    caller has it."""
+    the segments would decide). Returns the node index of x. N: ``np.array(nodes)``, S: the
+    (k, 2) array of `segs`, when the caller has them."""
     if not segs:
         raise ValueError("the Voronoi graph has no edges")
-    S = _seg_array(segs)
+    if S is None or len(S) != len(segs):
+        S = _seg_array(segs)
     if N is None or len(N) != len(nodes):
         N = np.asarray(nodes)
     p, q = N[S[:, 0]], N[S[:, 1]]
@@ -892,6 +893,7 @@ def _search_graph(diagram: VoronoiDiagram, piece: float) -> tuple:
     that start and goal may join (not on the border, not inner); unsplit edges: (nodes,
     segments, Voronoi edge mask), the edges near start and goal are looked up on
     (:func:`_edge_feet`); node array: ``np.array(nodes)``; inner pieces: the set of the inner
+    ones; then the pieces as an (k, 2) array and the sorted :func:`_piece_keys` of the inner
     ones. Shared read-only: the searches copy the node and piece lists before attaching."""
     nodes, segs, inner = _graph(diagram, True)
     segs = list(segs)
@@ -903,11 +905,17 @@ def _search_graph(diagram: VoronoiDiagram, piece: float) -> tuple:
     edge_ok = ~_on_border(P0, su, sv, ws) & ~inner
     edges = (P0, list(segs), edge_ok)  # the unsplit Voronoi edges (the goal's `extra`)
     segs, inner = _split(nodes, segs, piece, inner)
-    su, sv = _seg_array(segs).T
+    S = _seg_array(segs)
     P = np.array(nodes)
     # start and goal join Voronoi edges: not the border, not a side between two members
-    interior = ~_on_border(P, su, sv, ws) & ~inner
-    return nodes, segs, inner, interior, edges, P, frozenset(sg for sg, fl in zip(segs, inner) if fl)
+    interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~inner
+    return (nodes, segs, inner, interior, edges, P, frozenset(sg for sg, fl in zip(segs, inner) if fl), S,
+            np.sort(_piece_keys(S[inner])))
+
+
+def _piece_keys(S) -> np.ndarray:
+    """One integer per piece (u, v) of S (k, 2), in its orientation: u 2^32 + v."""
+    return (np.asarray(S, np.int64)[:, 0] << 32) + np.asarray(S, np.int64)[:, 1]
 
 
 def _grown(nodes, P) -> np.ndarray:
@@ -940,17 +948,21 @@ class PathSearch:
             g = _search_graph(diagram, cost.piece)
             if graphs is not None:
                 graphs[cost.piece] = g
-        nodes, segs, inner, interior, self._edges, P, inner_set = list(g[0]), list(g[1]), *g[2:]
+        nodes, segs, _, interior, self._edges, P, _, S0, inner_keys = list(g[0]), list(g[1]), *g[2:]
         P0, segs0, edge_ok = self._edges
         extra_s = _edge_feet(P0, segs0, self.start, cost.attach_reach, edge_ok)
         self.free = _connector_check(cost)
         self.s = _attach(nodes, segs, self.start, interior if interior.any() else None, self.free, cost.piece,
-                         extra=extra_s, N=P)
+                         extra=extra_s, N=P, S=S0)
         P = _grown(nodes, P)
         S = _seg_array(segs)
-        # the masks of the new list (a one-segment join pops that segment from the middle of it)
-        interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~np.fromiter((sg in inner_set for sg in segs), bool, len(segs))
-        self.nodes, self.segs, self.interior, self._P = nodes, segs, interior, P
+        # the masks of the new list (a one-segment join pops that segment from the middle of it;
+        # the new pieces hold a new node, so no key of theirs is an inner piece's)
+        key = _piece_keys(S)
+        at = np.minimum(np.searchsorted(inner_keys, key), max(len(inner_keys) - 1, 0))
+        was_inner = inner_keys[at] == key if len(inner_keys) else np.zeros(len(S), bool)
+        interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~was_inner
+        self.nodes, self.segs, self.interior, self._P, self._S = nodes, segs, interior, P, S
         clear = np.asarray(cost.clearance(0.5 * (P[S[:, 0]] + P[S[:, 1]])))
         # a piece's clearance (midpoint: its two nodes), looked up by its key u n + v (sorted)
         key = S[:, 0] * len(nodes) + S[:, 1]
@@ -980,7 +992,7 @@ class PathSearch:
         extra_g = _edge_feet(P0, segs0, goal, cost.attach_reach, edge_ok)
         nodes, segs, s = list(self.nodes), list(self.segs), self.s
         g = _attach(nodes, segs, goal, self.interior if self.interior.any() else None, self.free, cost.piece,
-                    extra=extra_g, N=self._P)
+                    extra=extra_g, N=self._P, S=self._S)
         if len(d.groups or ()) == 1:  # lone site: the straight segment is a candidate too
             _chain(nodes, segs, s, g, cost.piece)
         n = len(nodes)
