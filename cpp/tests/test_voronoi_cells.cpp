@@ -44,7 +44,7 @@ Scene random_scene(int n) {
 /// Groups of the touch pairs (union-find, smallest member first: voronoi.py _components' labels
 /// need not match, only the partition matters for the half-planes).
 std::vector<int> groups(int n, const std::vector<std::array<int, 2>>& pairs) {
-  std::vector<int> parent(size_t(n));
+  std::vector<int> parent(static_cast<size_t>(n));
   std::iota(parent.begin(), parent.end(), 0);
   auto root = [&](int a) {
     while (parent[size_t(a)] != a) a = parent[size_t(a)] = parent[size_t(parent[size_t(a)])];
@@ -54,7 +54,7 @@ std::vector<int> groups(int n, const std::vector<std::array<int, 2>>& pairs) {
     const int a = root(p[0]), b = root(p[1]);
     parent[size_t(std::max(a, b))] = std::min(a, b);
   }
-  std::vector<int> g(size_t(n));
+  std::vector<int> g(static_cast<size_t>(n));
   for (int k = 0; k < n; ++k) g[size_t(k)] = root(k);
   return g;
 }
