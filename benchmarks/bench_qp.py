@@ -70,6 +70,17 @@ def cbf_sequence(rng, n_col, K):
     return P, q, G, h
 
 
+def dump_sequence(path, P, q, G, h):
+    """The layout qp_timing.cpp reads: int64 K, n, m; per problem diag(P), q, G (row-major), h."""
+    K, m, n = G.shape
+    with open(path, "wb") as f:
+        np.array([K, n, m], dtype="<i8").tofile(f)
+        for k in range(K):
+            for a in (np.diag(P[k]), q[k], G[k].ravel(), h[k]):
+                np.asarray(a, dtype="<f8").tofile(f)
+    print(f"wrote {path} ({K} problems, n = {n}, m = {m})")
+
+
 def daqp_cold(P, q, G, h):
     K, m = h.shape
     blower = np.full(m, -1e30)
@@ -142,7 +153,14 @@ def main():
     ap.add_argument("--repeats", type=int, default=5, help="passes over the sequence")
     ap.add_argument("--rows", type=int, nargs="+", default=[24, 96], help="collision rows")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--dump", metavar="DIR", help="write the sequences to DIR/qp_seq_<m>.bin for "
+                    "benchmarks/qp_timing.cpp (C++ A/B timing of two builds) and exit")
     args = ap.parse_args()
+    if args.dump:
+        rng = np.random.default_rng(args.seed)
+        for n_col in args.rows:
+            dump_sequence(f"{args.dump}/qp_seq_{12 + n_col}.bin", *cbf_sequence(rng, n_col, args.problems))
+        return
     if daqp is None:
         raise SystemExit("daqp is not installed: pip install daqp")
     rng = np.random.default_rng(args.seed)

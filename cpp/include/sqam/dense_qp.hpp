@@ -217,7 +217,7 @@ class DenseQP {
   void add_fixed(int i, double a, const double* nt) noexcept;
   void sync_ft() noexcept;
   bool build(Result& out) noexcept;
-  void transform(int i) noexcept;
+  bool transform(int i, double* mi = nullptr) noexcept;
   double row_raw(int i, double* a) const noexcept;
   double row_m(int i, double* mi) const noexcept;
   double rho2(int i, double nrm2) const noexcept;
@@ -225,6 +225,8 @@ class DenseQP {
   /// Normalized rho1 of a transform()ed row (0 unless soft): rho1_i w_i.
   double rho1(int i) const noexcept { return rb_[i].kind == kSoft ? prob_.penalty_l1(i) * w_[i] : 0.0; }
   void primal_residuals() noexcept;
+  template <int NFix>
+  int residual_rows(int i, int& nc) noexcept;
   bool ensure_norm(int i) noexcept;
   Status reject(Result& out) noexcept;
   Status invalid_result(Result& out) noexcept;  // InvalidInput with a zero, finite result
@@ -291,6 +293,13 @@ class DenseQP {
     std::uint8_t normed : 1;
   };
   std::array<RowBits, kRowsMax> rb_{};
+  static RowBits row_bits(std::uint8_t kind, std::uint8_t normed) noexcept {
+    RowBits b{};
+    b.kind = kind & 3u;
+    b.normed = normed & 1u;
+    return b;
+  }
+  int n_off_ = 0;  // rows of G made kOff this solve (zero or non-finite): the fast passes assume none
   // The last solve's factor rows (a warm start reuses the leading positions whose rows are
   // bit-identical, with the same P): row indices and copies of their G rows, and P.
   int cache_n_ = 0;

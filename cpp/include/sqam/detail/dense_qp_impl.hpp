@@ -21,6 +21,7 @@
 #include <chrono>
 #endif
 #include <cmath>
+#include <cstring>
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
@@ -59,7 +60,10 @@ inline double dot(const double* a, const double* b, int n) noexcept {
 
 /// Four dot products a_r . b (rows a + r * stride, r = 0..3) at once, each in dot()'s order;
 /// the four independent chains overlap (the row residual pass is the solver's main cost).
-inline void dot4(const double* a, int stride, const double* b, int n, double* out) noexcept {
+/// NFix > 0: n = NFix known at compile time (the loop unrolls; same operations, same bits).
+template <int NFix = 0>
+inline void dot4(const double* a, int stride, const double* b, int n_rt, double* out) noexcept {
+  const int n = NFix > 0 ? NFix : n_rt;
   const double* a0 = a;
   const double* a1 = a + stride;
   const double* a2 = a + 2 * stride;
@@ -96,7 +100,9 @@ inline double dot(const double* a, const double* b, int n) noexcept {
   return r;
 }
 
-inline void dot4(const double* a, int stride, const double* b, int n, double* out) noexcept {
+template <int NFix = 0>
+inline void dot4(const double* a, int stride, const double* b, int n_rt, double* out) noexcept {
+  const int n = NFix > 0 ? NFix : n_rt;
   for (int r = 0; r < 4; ++r) out[r] = dot(a + r * stride, b, n);
 }
 #endif
@@ -184,7 +190,16 @@ ValidationError validate_core(const DenseQPProblem<NMax, MMax, RhoRows>& p, type
     }
   for (int j = 0; j < n; ++j)
     if (!detail::finite(p.q[j])) return VE{Error::NonFiniteInput, "q", j, p.q[j]};
-  for (int i = 0; i < p.m; ++i) {
+  // Without the row scan only soft rows are read: start at the first one (memchr: a bool is
+  // one byte, 0 or 1), and with shared penalties (RhoRows = 1) the first one is the only check.
+  static_assert(sizeof(bool) == 1, "soft flags are scanned as bytes");
+  int i0 = 0;
+  if (!rows) {
+    const void* first = std::memchr(p.soft.data(), 1, static_cast<std::size_t>(p.m));
+    i0 = first == nullptr ? p.m : int(static_cast<const bool*>(first) - p.soft.data());
+  }
+  const int i_end = !rows && RhoRows == 1 ? std::min(p.m, i0 + 1) : p.m;
+  for (int i = i0; i < i_end; ++i) {
     if (rows) {
       for (int j = 0; j < n; ++j)
         if (!detail::finite(p.G(i, j))) return VE{Error::NonFiniteInput, "G", i * n + j, p.G(i, j)};
@@ -280,21 +295,17 @@ bool DenseQP<NMax, MMax, RhoRows>::build(Result& out) noexcept {
   zero_row_infeasible_ = false;
   input_bad_ = false;
   rows_checked_ = false;
-  for (int i = 0; i < m; ++i) rb_[i].kind = p.soft[i] ? kSoft : kHard;
+  n_off_ = 0;
+  // Whole-byte stores (one per row; the bit-field members one by one were read-modify-writes).
+  for (int i = 0; i < m; ++i) rb_[i] = row_bits(p.soft[i] ? kSoft : kHard, 0);
   std::fill_n(state_.begin(), rows_, std::uint8_t(kInactive));
-  for (int i = 0; i < rows_; ++i) {
-    rb_[i].ready = kNotReady;
-    rb_[i].dep = 0;
-    if (i < m) rb_[i].normed = 0;
-  }
   if (p.has_bounds) {
     const double inf = std::numeric_limits<double>::infinity();
     for (int j = 0; j < n; ++j) {
       const int iu = m + j, il = m + n + j;
-      rb_[iu].kind = p.ub[j] >= inf ? kOff : kHard;  // ub = +inf: no upper bound
-      rb_[il].kind = p.lb[j] <= -inf ? kOff : kHard;
+      rb_[iu] = row_bits(p.ub[j] >= inf ? kOff : kHard, 1);  // ub = +inf: no upper bound
+      rb_[il] = row_bits(p.lb[j] <= -inf ? kOff : kHard, 1);
       gn2_[iu] = gn2_[il] = 1.0;
-      rb_[iu].normed = rb_[il].normed = 1;
     }
   }
   return true;
@@ -314,11 +325,13 @@ bool DenseQP<NMax, MMax, RhoRows>::ensure_norm(int i) noexcept {
   if (!detail::finite(g2) || !detail::finite(p.h[i])) {
     input_bad_ = true;
     rb_[i].kind = kOff;
+    ++n_off_;
     return false;
   }
   const double zero = set_.zero_row_tol;
   if (!(g2 > zero * zero)) {
     rb_[i].kind = kOff;
+    ++n_off_;
     if (p.h[i] < 0.0) (p.soft[i] ? zero_row_relaxed_ : zero_row_infeasible_) = true;
     return false;
   }
@@ -422,8 +435,8 @@ double DenseQP<NMax, MMax, RhoRows>::rho2(int i) const noexcept {
 
 // m_i' = L^-1 g_i', normalized to |m_i| = 1; d_i = (h_i + m_i v) / |m_i| (unnormalized m_i).
 template <int NMax, int MMax, int RhoRows>
-void DenseQP<NMax, MMax, RhoRows>::transform(int i) noexcept {
-  if (rb_[i].ready) return;
+bool DenseQP<NMax, MMax, RhoRows>::transform(int i, double* mi_out) noexcept {
+  if (rb_[i].ready) return false;
   const Problem& p = prob_;
   const int n = n_, m = p.m;
   double hi;
@@ -447,6 +460,10 @@ void DenseQP<NMax, MMax, RhoRows>::transform(int i) noexcept {
   lam_scale_ = std::max(lam_scale_, 1.0 + std::fabs(d_[i]));
   w_[i] = nrm;
   rb_[i].ready = kReadyTransformed;
+  // m_i as row_m() recomputes it (a * (1 / w_i), w_i = nrm: the same multiplications).
+  if (mi_out != nullptr)
+    for (int k = 0; k < n; ++k) mi_out[k] = mi[k];
+  return true;
 }
 
 // x = L^-T (u - v) and the residuals h_i - g_i x of every enabled row.
@@ -463,6 +480,10 @@ void DenseQP<NMax, MMax, RhoRows>::primal_residuals() noexcept {
   const double* G = p.G.data();
   const double* h = p.h.data();
   int i = 0;
+  if (n_off_ == 0) {
+    // No zero rows (the usual case): every row of G is enabled, no kind to read.
+    i = n == 9 ? residual_rows<9>(0, nc) : residual_rows<0>(0, nc);
+  }
   for (; i + 4 <= m; i += 4) {
     std::uint8_t kd[4], sa[4];
     for (int r = 0; r < 4; ++r) {
@@ -508,6 +529,44 @@ void DenseQP<NMax, MMax, RhoRows>::primal_residuals() noexcept {
     for (; k < m; ++k) acc[0] += res_[k] - res_[k];
     if (std::isnan(acc[0] + acc[1] + acc[2] + acc[3])) input_bad_ = true;  // the sum is 0 or NaN
   }
+}
+
+// Residuals h_i - g_i x of the rows of G from `i` on in blocks of four, appending the
+// candidates to cand_ from position nc; all rows enabled (n_off_ == 0). Returns the first row
+// not done (m rounded down to a block). NFix: n at compile time (0: n_).
+template <int NMax, int MMax, int RhoRows>
+template <int NFix>
+int DenseQP<NMax, MMax, RhoRows>::residual_rows(int i, int& nc_io) noexcept {
+  const Problem& p = prob_;
+  const int n = n_, m = p.m;
+  const double* G = p.G.data();
+  const double* h = p.h.data();
+  // x in a local copy: the stores to res_ and cand_ below cannot alias it, so it stays in registers.
+  double x[NMax];
+  for (int c = 0; c < n; ++c) x[c] = x_[c];
+  double* res = res_.data();
+  std::int16_t* cand = cand_.data();
+  const std::uint8_t* state = state_.data();
+  int nc = nc_io;
+  for (; i + 4 <= m; i += 4) {
+    double gx[4];
+    detail::dot4<NFix>(G + i * NMax, NMax, x, n, gx);
+    double v[4];
+    for (int r = 0; r < 4; ++r) v[r] = h[i + r] - gx[r];
+    for (int r = 0; r < 4; ++r) res[i + r] = v[r];
+    // A row is a candidate if it is violated or a soft row at its bound (state kAtBound = 2,
+    // kRelaxedQuad = 3: both have bit 1 set, so four states with no such bit need no test each).
+    std::uint32_t st4;
+    std::memcpy(&st4, state + i, 4);
+    const bool any_v = (v[0] < 0.0) | (v[1] < 0.0) | (v[2] < 0.0) | (v[3] < 0.0);
+    if (!any_v && (st4 & 0x02020202u) == 0u) continue;  // the usual case: four rows that hold
+    for (int r = 0; r < 4; ++r) {
+      cand[nc] = static_cast<std::int16_t>(i + r);
+      nc += (v[r] < 0.0) | (state[i + r] == kAtBound);
+    }
+  }
+  nc_io = nc;
+  return i;
 }
 
 template <int NMax, int MMax, int RhoRows>
@@ -567,10 +626,11 @@ void DenseQP<NMax, MMax, RhoRows>::refactor_working_set() noexcept {
 // Gram column of row i against the working set, forward-solved: returns the new pivot.
 template <int NMax, int MMax, int RhoRows>
 double DenseQP<NMax, MMax, RhoRows>::append_column(int i, double* y) noexcept {
-  transform(i);
   const int k = nf_;
   double* nt = Nt_.data() + k * NMax;
-  row_tilde(i, nt);
+  // A row transformed just now hands over m_i (row_tilde() would recompute the same bits).
+  if (!transform(i, nt)) row_tilde(i, nt);
+  else if (!metric_identity_) detail::forward(C_, nt, n_, false);
   {
     int p = 0;
     for (; p + 4 <= k; p += 4) detail::dot4(Nt_.data() + p * NMax, NMax, nt, n_, y + p);
@@ -1349,13 +1409,13 @@ int DenseQP<NMax, MMax, RhoRows>::row_duals(Result& out, KktTally& t) noexcept {
   const int n = n_, m = p.m;
   WarmStart& ws = out.active_set;
   int n_relaxed = 0;
-  for (int i = 0; i < m; ++i) {
+  auto visit = [&](int i) {
     const std::uint8_t sti = state_[i], kd = rb_[i].kind;
     if (sti == kInactive && kd == kHard) {
       t.primal = std::max(t.primal, -res_[i]);
-      continue;
+      return;
     }
-    if (sti == kInactive && kd == kSoft) continue;
+    if (sti == kInactive && kd == kSoft) return;
     const double* gi = p.G.data() + i * NMax;
     const double r = kd == kOff ? -p.h[i] : -res_[i];  // g_i x - h_i
     double l = 0.0;  // normalized multiplier
@@ -1389,6 +1449,34 @@ int DenseQP<NMax, MMax, RhoRows>::row_duals(Result& out, KktTally& t) noexcept {
     }
     out.slack[i] = s;
     t.compl_ = std::max(t.compl_, std::fabs(y * (r - s)));
+  };
+  if (n_off_ > 0 || n_quad_ > 0) {
+    for (int i = 0; i < m; ++i) visit(i);
+    return n_relaxed;
+  }
+  // Without zero rows and rows in the metric, a row adds something only if it is in the working
+  // set, at its bound or violated (an inactive row that holds has y = 0, and -res_i <= 0 leaves
+  // the primal residual as it is). The last residual pass listed the violated and at-bound rows
+  // in index order (cand_, the G rows first); merged with the sorted free rows, they are visited
+  // in the order of the pass over every row above, so every sum is the same.
+  int fr[NMax];
+  int nfr = 0;
+  for (int a = 0; a < nf_; ++a) {
+    const int i = fidx_[a];
+    if (i >= m) continue;
+    int b = nfr++;
+    for (; b > 0 && fr[b - 1] > i; --b) fr[b] = fr[b - 1];
+    fr[b] = i;
+  }
+  int c = 0, f = 0;
+  while (true) {
+    const int ic = c < nc_ && cand_[c] < m ? cand_[c] : m;
+    const int iff = f < nfr ? fr[f] : m;
+    const int i = std::min(ic, iff);
+    if (i >= m) break;
+    c += ic == i;
+    f += iff == i;
+    visit(i);
   }
   return n_relaxed;
 }
