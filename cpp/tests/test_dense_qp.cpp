@@ -6,6 +6,7 @@
 
 #include <sqam/dense_qp.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 
@@ -49,6 +50,88 @@ TEST_CASE("controller-shaped QPs (9 vars, diagonal P, 12 + 24..96 rows) satisfy 
     active_seen += r.info.active_set > 0;
   }
   CHECK(active_seen > g_cases / 2);  // the generator must exercise active rows
+}
+
+TEST_CASE("Info's KKT figures are those of the returned x, y, z and slack (soft, relaxed, zero rows, bounds, warm)") {
+  // The figures in Info are accumulated over the rows that can contribute (working set, rows at
+  // their bound or relaxed into the metric, violated rows, zero rows); recomputed here over every
+  // row from the problem data and the result alone.
+  auto s = make_solver();
+  QP::Result r;
+  int relaxed_seen = 0, quad_seen = 0, zero_seen = 0;
+  for (int c = 0; c < g_cases; ++c) {
+    const int n = uniform_int(1, 12);
+    const int m = uniform_int(1, 4 * n + 8);
+    general_qp(s->problem(), n, m, uniform_int(0, 1) == 0, uniform_int(0, 2) == 0);
+    QP::Problem& p = s->problem();
+    const bool quad = uniform_int(0, 1) == 0;
+    for (int i = 0; i < m; ++i) {
+      const int kind = uniform_int(0, 9);
+      if (kind < 3) {  // soft, cheap to relax: pushed past x_f so that some relax
+        p.soft[i] = true;
+        p.rho_linear[i] = std::pow(10.0, uniform(-2.0, 1.0));
+        p.rho_quadratic[i] = quad ? std::pow(10.0, uniform(-1.0, 2.0)) : 0.0;
+        p.h[i] -= uniform(0.0, 2.0) * p.G.row(i).head(n).norm();
+      } else if (kind == 3) {  // zero row: soft with any h, hard with h >= 0
+        p.G.row(i).setZero();
+        p.soft[i] = uniform_int(0, 1) == 0;
+        p.rho_linear[i] = 1.0;
+        p.h[i] = p.soft[i] ? uniform(-1.0, 1.0) : uniform(0.0, 1.0);
+        ++zero_seen;
+      }
+    }
+    for (int pass = 0; pass < 2; ++pass) {
+      if (pass == 1) {  // a warm start on drifted data
+        for (int j = 0; j < n; ++j) p.q[j] += 1e-3 * gauss();
+        for (int i = 0; i < m; ++i) p.h[i] += 1e-3 * gauss();
+      }
+      const Status st = pass == 0 ? s->solve(r) : s->solve_warm(r);
+      if (st != Status::Solved && st != Status::SolvedRelaxed) continue;
+      relaxed_seen += st == Status::SolvedRelaxed;
+      Eigen::VectorXd x = r.x.head(n);
+      Eigen::MatrixXd P = p.P.topLeftCorner(n, n);
+      if (p.diagonal_P) P = Eigen::MatrixXd(P.diagonal().asDiagonal());
+      else P = P.triangularView<Eigen::Lower>().toDenseMatrix() + P.triangularView<Eigen::StrictlyLower>().transpose().toDenseMatrix();
+      Eigen::VectorXd grad = P * x + p.q.head(n);
+      double scale = 1.0 + grad.cwiseAbs().maxCoeff();
+      double obj = 0.5 * x.dot(P * x) + p.q.head(n).dot(x), primal = 0.0, compl_ = 0.0, max_slack = 0.0;
+      double obj_scale = 1.0 + 0.5 * std::fabs(x.dot(P * x)) + std::fabs(p.q.head(n).dot(x));
+      for (int i = 0; i < m; ++i) {
+        const Eigen::VectorXd gi = p.G.row(i).head(n).transpose();
+        const double res = gi.dot(x) - p.h[i];
+        const double sl = r.slack[i];
+        grad += r.y[i] * gi;
+        scale += std::fabs(r.y[i]) * gi.cwiseAbs().sum();
+        if (p.soft[i]) {
+          quad_seen += sl > 0.0 && p.rho_quadratic[i] > 0.0;
+          obj += p.rho_linear[i] * sl + 0.5 * p.rho_quadratic[i] * sl * sl;
+          obj_scale += p.rho_linear[i] * sl + 0.5 * p.rho_quadratic[i] * sl * sl;
+          max_slack = std::max(max_slack, sl);
+        } else {
+          primal = std::max(primal, res);
+          CHECK(sl == 0.0);
+        }
+        compl_ = std::max(compl_, std::fabs(r.y[i] * (res - sl)));
+      }
+      if (p.has_bounds) {
+        grad += r.z.head(n);
+        for (int j = 0; j < n; ++j) {
+          primal = std::max({primal, x[j] - p.ub[j], p.lb[j] - x[j]});
+          if (r.z[j] != 0.0) compl_ = std::max(compl_, std::fabs(r.z[j] * (x[j] - (r.z[j] > 0.0 ? p.ub[j] : p.lb[j]))));
+        }
+      }
+      const double xs = 1.0 + x.cwiseAbs().maxCoeff() + p.h.head(m).cwiseAbs().maxCoeff();
+      INFO("case " << c << " pass " << pass << " n " << n << " m " << m << " status " << to_string(st));
+      CHECK(std::fabs(r.info.dual_residual - grad.cwiseAbs().maxCoeff()) <= 1e-12 * scale);
+      CHECK(std::fabs(r.info.primal_residual - primal) <= 1e-12 * xs * (1.0 + p.G.topLeftCorner(m, n).cwiseAbs().maxCoeff()));
+      CHECK(std::fabs(r.info.objective - obj) <= 1e-12 * obj_scale * (1.0 + x.cwiseAbs().maxCoeff()));
+      CHECK(r.info.max_slack == max_slack);
+      CHECK(std::fabs(r.info.complementarity - compl_) <= 1e-10 * scale * xs);
+    }
+  }
+  CHECK(relaxed_seen > 0);  // the generator must exercise relaxed rows, quadratic slacks and zero rows
+  CHECK(quad_seen > 0);
+  CHECK(zero_seen > 0);
 }
 
 TEST_CASE("general QPs: dense and diagonal P, n up to 16, m up to 256, bounds") {

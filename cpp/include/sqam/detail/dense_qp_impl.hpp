@@ -109,6 +109,21 @@ inline void dot4(const double* a, int stride, const double* b, int n_rt, double*
 
 inline bool finite(double v) noexcept { return std::isfinite(v); }
 
+/// For a 4-bit mask of flagged rows: the offsets 0..3 of its set bits, in order, as four int16
+/// (little-endian, unused lanes 0), and their count (the residual pass's compressed append).
+constexpr std::uint64_t cand_offsets(unsigned mk) noexcept {
+  std::uint64_t o = 0;
+  int lane = 0;
+  for (unsigned r = 0; r < 4; ++r)
+    if (mk & (1u << r)) o |= std::uint64_t(r) << (16 * lane++);
+  return o;
+}
+constexpr std::uint64_t kCandOffsets[16] = {
+    cand_offsets(0),  cand_offsets(1),  cand_offsets(2),  cand_offsets(3),  cand_offsets(4),  cand_offsets(5),
+    cand_offsets(6),  cand_offsets(7),  cand_offsets(8),  cand_offsets(9),  cand_offsets(10), cand_offsets(11),
+    cand_offsets(12), cand_offsets(13), cand_offsets(14), cand_offsets(15)};
+constexpr std::uint8_t kCandCount[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+
 /// Lower Cholesky P = L L' of the leading n x n block (lower triangle read). False if P is not
 /// numerically positive definite: a pivot below 1e-14 of its diagonal entry (condition ~1e14).
 /// Only the lower triangle of L's leading block is written (only the diagonal for a diagonal
@@ -184,10 +199,8 @@ ValidationError validate_core(const DenseQPProblem<NMax, MMax, RhoRows>& p, type
   if (p.m < 0 || p.m > MMax) return VE{Error::InvalidDimension, "m", -1, double(p.m)};
   const int n = p.n;
   for (int i = 0; i < n; ++i)
-    for (int j = 0; j <= i; ++j) {
-      if (p.diagonal_P && i != j) continue;
+    for (int j = p.diagonal_P ? i : 0; j <= i; ++j)  // a diagonal P: only the diagonal is read
       if (!detail::finite(p.P(i, j))) return VE{Error::NonFiniteInput, "P", i * n + j, p.P(i, j)};
-    }
   for (int j = 0; j < n; ++j)
     if (!detail::finite(p.q[j])) return VE{Error::NonFiniteInput, "q", j, p.q[j]};
   // Without the row scan only soft rows are read: start at the first one (memchr: a bool is
@@ -548,6 +561,28 @@ int DenseQP<NMax, MMax, RhoRows>::residual_rows(int i, int& nc_io) noexcept {
   std::int16_t* cand = cand_.data();
   const std::uint8_t* state = state_.data();
   int nc = nc_io;
+#if defined(__SSE2__)
+  for (; i + 4 <= m; i += 4) {
+    double gx[4];
+    detail::dot4<NFix>(G + i * NMax, NMax, x, n, gx);
+    const __m128d v01 = _mm_sub_pd(_mm_loadu_pd(h + i), _mm_loadu_pd(gx));
+    const __m128d v23 = _mm_sub_pd(_mm_loadu_pd(h + i + 2), _mm_loadu_pd(gx + 2));
+    _mm_storeu_pd(res + i, v01);
+    _mm_storeu_pd(res + i + 2, v23);
+    const __m128d zero = _mm_setzero_pd();
+    unsigned mk = unsigned(_mm_movemask_pd(_mm_cmplt_pd(v01, zero))) |
+                  (unsigned(_mm_movemask_pd(_mm_cmplt_pd(v23, zero))) << 2);
+    std::uint32_t st4;
+    std::memcpy(&st4, state + i, 4);
+    if ((st4 & 0x02020202u) != 0u)  // a soft row at its bound (kAtBound = 2; kRelaxedQuad = 3 is not one)
+      for (int r = 0; r < 4; ++r) mk |= unsigned(state[i + r] == kAtBound) << r;
+    // Compressed append of the flagged rows (offsets of the set bits, four int16 in one store;
+    // cand_ has room: nc <= i).
+    const std::uint64_t offs = detail::kCandOffsets[mk] + std::uint64_t(i) * 0x0001000100010001ull;
+    std::memcpy(cand + nc, &offs, 8);
+    nc += detail::kCandCount[mk];
+  }
+#endif
   for (; i + 4 <= m; i += 4) {
     double gx[4];
     detail::dot4<NFix>(G + i * NMax, NMax, x, n, gx);
