@@ -309,8 +309,18 @@ bool DenseQP<NMax, MMax, RhoRows>::build(Result& out) noexcept {
   input_bad_ = false;
   rows_checked_ = false;
   n_off_ = 0;
-  // Whole-byte stores (one per row; the bit-field members one by one were read-modify-writes).
-  for (int i = 0; i < m; ++i) rb_[i] = row_bits(p.soft[i] ? kSoft : kHard, 0);
+  // Whole-byte stores (the bit-field members one by one were read-modify-writes): the two
+  // possible bytes are formed once and selected per row (a loop the compiler vectorizes).
+  {
+    static_assert(sizeof(RowBits) == 1, "one flag byte a row");
+    const RowBits hard = row_bits(kHard, 0), soft = row_bits(kSoft, 0);
+    unsigned char hb, sb;
+    std::memcpy(&hb, &hard, 1);
+    std::memcpy(&sb, &soft, 1);
+    unsigned char* bits = reinterpret_cast<unsigned char*>(rb_.data());
+    const bool* is_soft = p.soft.data();
+    for (int i = 0; i < m; ++i) bits[i] = is_soft[i] ? sb : hb;
+  }
   std::fill_n(state_.begin(), rows_, std::uint8_t(kInactive));
   if (p.has_bounds) {
     const double inf = std::numeric_limits<double>::infinity();
@@ -1078,8 +1088,10 @@ Status DenseQP<NMax, MMax, RhoRows>::solve_impl(Result& out, const WarmStart* wa
       if (move_quadratic_row()) continue;
       // Zero rows with h < 0 hold for no x; one that was never violated along the way (only
       // possible for |g| x of the order of |h|) is still found here.
+      // (h first: most rows have h >= 0, and the test of a double needs no bit-field read.)
+      const double* h = prob_.h.data();
       for (int i = 0; i < prob_.m; ++i)
-        if (!rb_[i].normed && prob_.h[i] < 0.0) ensure_norm(i);
+        if (h[i] < 0.0 && !rb_[i].normed) ensure_norm(i);
       finish(out, Status::Solved, iters, true);
       return out.status;
     }
