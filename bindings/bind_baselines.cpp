@@ -7,6 +7,7 @@
 #include <sqam/planar_collision.hpp>
 
 #include <array>
+#include <limits>
 #include <memory>
 
 #include "arrays.hpp"
@@ -17,7 +18,7 @@ namespace {
 
 std::unique_ptr<PlanarCollisionChecker> make_checker(const AerialManipulator& am, const py::handle& shapes,
                                                      const py::handle& poses) {
-  const PlanarObstacles o = planar_obstacles(shapes, poses, kCollisionMaxObstacles, "PlanarCollisionChecker");
+  const PlanarObstacles o = planar_obstacles(shapes, poses, std::numeric_limits<int>::max(), "PlanarCollisionChecker");
   auto c = std::make_unique<PlanarCollisionChecker>();
   raise_if(c->init(am, o.shapes.data(), o.poses.data(), o.count()), "PlanarCollisionChecker");
   return c;

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -19,7 +20,7 @@ namespace {
 
 std::unique_ptr<PlanarPlanner> make_planner(const AerialManipulator& am, const LocalPlannerSettings& st,
                                             const py::handle& shapes, const py::handle& poses) {
-  const PlanarObstacles o = planar_obstacles(shapes, poses, kPlannerMaxObstacles, "PlanarPlanner");
+  const PlanarObstacles o = planar_obstacles(shapes, poses, std::numeric_limits<int>::max(), "PlanarPlanner");
   auto pl = std::make_unique<PlanarPlanner>();
   raise_if(pl->init(am, st, o.shapes.data(), o.poses.data(), o.count()), "PlanarPlanner");
   return pl;
@@ -92,7 +93,6 @@ py::tuple run_py(PlanarPlanner& p, const py::handle& z0, const py::handle& u_via
 }  // namespace
 
 void bind_planner(py::module_& m) {
-  m.attr("PLANNER_MAX_OBSTACLES") = kPlannerMaxObstacles;
   m.attr("PLANNER_MAX_VIA") = kPlannerMaxVia;
   m.attr("PLANNER_MAX_SAMPLES") = kPlannerMaxSamples;
 
@@ -119,6 +119,11 @@ void bind_planner(py::module_& m) {
       .def_property_readonly("obstacle_count", &PlanarPlanner::obstacle_count)
       .def_property_readonly("settings", &PlanarPlanner::settings)
       .def("reset", &PlanarPlanner::reset)
+      .def_property("spatial_index", &PlanarPlanner::spatial_index, &PlanarPlanner::set_spatial_index,
+                    "True (default): each proxy update visits only the obstacles the grid finds near the robot; False: "
+                    "every obstacle (the same pairs and sums; the tests' reference path)")
+      .def_property_readonly("visited_obstacles", &PlanarPlanner::visited_obstacles,
+                             "obstacles the last proxy update visited (the grid's candidates)")
       .def("pairs", &pairs_dict, "the proxy pairs of the last evaluation (8 x m); gamma_*: the proxy parameters of eq. 10c (proxy_flow)")
       .def("init_proxies", [](PlanarPlanner& p, const py::handle& z) { p.init_proxies(finite_vec<5>(z, "z_sys")); },
            py::arg("z_sys"), "proxy_flow: every pair's proxies at its closest points at z (run() does this at z0)")

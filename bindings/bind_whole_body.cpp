@@ -21,8 +21,6 @@ using Obstacles = std::vector<std::pair<Superquadric3, py::object>>;
 
 std::unique_ptr<WholeBodyPlanner> make_whole_body(const AerialManipulator& am, const LocalPlannerSettings& st,
                                                   const WholeBodySettings& wb, const Obstacles& obstacles) {
-  if (obstacles.size() > static_cast<size_t>(kWholeBodyMaxObstacles))
-    fail("WholeBodyPlanner: obstacles: at most ", kWholeBodyMaxObstacles, ", got ", obstacles.size());
   std::vector<Superquadric3> S;
   std::vector<Pose3> P;
   obstacles_of(obstacles, "WholeBodyPlanner: obstacle_poses", S, P);
@@ -75,7 +73,6 @@ py::tuple run_py(WholeBodyPlanner& p, const py::handle& z0, const py::handle& u_
 }  // namespace
 
 void bind_whole_body(py::module_& m) {
-  m.attr("WHOLE_BODY_MAX_OBSTACLES") = kWholeBodyMaxObstacles;
   bind_settings<WholeBodySettings>(m, "WholeBodySettings", "Settings of the 3D local planner beyond LocalPlannerSettings",
                                    [](auto& cls, py::list& names) {
                                      using T = WholeBodySettings;
@@ -95,6 +92,11 @@ void bind_whole_body(py::module_& m) {
       .def_property_readonly("settings", &WholeBodyPlanner::settings)
       .def_property_readonly("whole_body", &WholeBodyPlanner::whole_body_settings)
       .def("reset", &WholeBodyPlanner::reset, "forget every warm start")
+      .def_property("spatial_index", &WholeBodyPlanner::spatial_index, &WholeBodyPlanner::set_spatial_index,
+                    "True (default): each proxy update visits only the obstacles the grid finds near the robot; False: "
+                    "every obstacle (the same pairs in the same order; the tests' reference path)")
+      .def_property_readonly("visited_obstacles", &WholeBodyPlanner::visited_obstacles,
+                             "obstacles the last proxy update visited (the grid's candidates)")
       .def("pairs", &pairs_tuple, "the proxy pairs of the last update: (robot SQ, obstacle, distance, point, normal)")
       .def("motion_bound", [](const WholeBodyPlanner& p, const py::handle& dz) {
         return p.motion_bound(finite_vec<7>(dz, "dz"));

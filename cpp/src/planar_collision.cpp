@@ -4,19 +4,25 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <new>
 
 namespace sqam {
 
 ValidationError PlanarCollisionChecker::init(const AerialManipulator& am, const Superquadric2* obstacles,
                                              const Pose2* poses, int count) noexcept {
-  const ValidationError ev = validate_planar_obstacles(obstacles, poses, count, kCollisionMaxObstacles);
+  const ValidationError ev = validate_planar_obstacles(obstacles, poses, count, std::numeric_limits<int>::max());
   if (!ev.ok()) return ev;
   am_ = am;
-  m_ = count;
-  for (int j = 0; j < count; ++j) {
-    obs_[j] = obstacles[j];
-    obs_pose_[j] = poses[j];
+  m_ = 0;
+  try {  // set-up allocates the obstacles' storage
+    obs_.assign(obstacles, obstacles + count);
+    obs_pose_.assign(poses, poses + count);
+    obs_radius_.assign(static_cast<size_t>(count), 0.0);
+  } catch (const std::bad_alloc&) {
+    return ValidationError{Error::InvalidDimension, "obstacles", -1, static_cast<double>(count)};
   }
+  m_ = count;
   planar_bounds(am, obstacles, count, obs_radius_.data(), robot_radius_.data(), reach_);
   return {};
 }

@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <new>
 
 namespace sqam {
 namespace {
@@ -123,31 +125,50 @@ ValidationError validate(const LocalPlannerSettings& st) noexcept {
 
 ValidationError PlanarPlanner::init(const AerialManipulator& am, const LocalPlannerSettings& st,
                                     const Superquadric2* obstacles, const Pose2* poses, int count) noexcept {
-  auto bad = [](const char* field, double v, int idx = -1, Error code = Error::InvalidParameter) {
-    return ValidationError{code, field, idx, v};
-  };
-  if (count < 0 || count > kPlannerMaxObstacles) return bad("obstacles", count, -1, Error::InvalidDimension);
-  if (count > 0 && (!obstacles || !poses)) return bad("obstacles", count, -1, Error::InvalidDimension);
+  const int max_count = std::numeric_limits<int>::max() / kNumRobotSQs;  // slots fit an int: no capacity
+  if (count < 0 || count > max_count || (count > 0 && (!obstacles || !poses)))
+    return ValidationError{Error::InvalidDimension, "obstacles", -1, static_cast<double>(count)};
   const ValidationError es = validate(st);
   if (!es.ok()) return es;
-  const ValidationError ev = validate_planar_obstacles(obstacles, poses, count, kPlannerMaxObstacles);
+  const ValidationError ev = validate_planar_obstacles(obstacles, poses, count, max_count);
   if (!ev.ok()) return ev;
   am_ = am;
   s_ = st;
-  m_ = count;
-  for (int j = 0; j < count; ++j) {
-    obs_[j] = obstacles[j];
-    obs_pose_[j] = poses[j];
+  m_ = 0;
+  try {  // set-up allocates: the storage of the count obstacles, their pairs and the grid
+    obs_.assign(obstacles, obstacles + count);
+    obs_pose_.assign(poses, poses + count);
+    obs_radius_.assign(static_cast<size_t>(count), 0.0);
+    pairs_.assign(static_cast<size_t>(kNumRobotSQs) * static_cast<size_t>(count), ProxyPair{});
+    active_.assign(pairs_.size(), 0);
+    cand_.assign(static_cast<size_t>(count), 0);
+    planar_bounds(am, obstacles, count, obs_radius_.data(), robot_radius_.data(), reach_);
+    std::vector<double> x(static_cast<size_t>(count)), y(x.size()), r(x.size());
+    for (int j = 0; j < count; ++j) {
+      x[j] = poses[j].t.x();
+      y[j] = poses[j].t.y();
+      r[j] = obs_radius_[j] + cull_reach(j) + 1e-6;  // + 1 um: the rule decides at the boundary
+    }
+    grid_.build(x.data(), y.data(), r.data(), count);
+  } catch (const std::bad_alloc&) {
+    return ValidationError{Error::InvalidDimension, "obstacles", -1, static_cast<double>(count)};
   }
-  planar_bounds(am, obstacles, count, obs_radius_.data(), robot_radius_.data(), reach_);
+  m_ = count;
   reset();
   return {};
 }
 
 void PlanarPlanner::reset() noexcept {
-  for (auto& row : pairs_)
-    for (auto& p : row) p = ProxyPair{};
+  std::fill(pairs_.begin(), pairs_.end(), ProxyPair{});
+  n_active_ = 0;
   levenberg_count_ = 0;
+}
+
+double PlanarPlanner::cull_reach(int j) const noexcept {
+  const double L = s_.margin + s_.cull_distance;  // metric: culled iff lb > d' + cull_distance
+  if (!s_.paper_potential) return L;
+  // F_lb = (1 + lb / rho_j)^(2 / eps_j) - 1 <= L  <=>  lb <= rho_j ((1 + L)^(eps_j / 2) - 1)
+  return obs_radius_[j] * std::expm1(0.5 * obs_[j].eps() * std::log1p(L));
 }
 
 bool PlanarPlanner::culled(double lb, int j) const noexcept {
@@ -188,7 +209,7 @@ void PlanarPlanner::init_proxies(const Vec5& z) noexcept {
   planar_poses(am_, z, P);
   for (int i = 0; i < kNumRobotSQs; ++i)
     for (int j = 0; j < m_; ++j) {
-      ProxyPair& pp = pairs_[i][j];
+      ProxyPair& pp = pairs_[slot(i, j)];
       const ClosestPoints2 r = closest_points(am_.planar_sq(i), P[i], obs_[j], obs_pose_[j], nullptr);
       pp.gamma_robot = am_.planar_sq(i).gamma_of(P[i].R.transpose() * (r.point_a - P[i].t));
       pp.gamma_obstacle = obs_[j].gamma_of(obs_pose_[j].R.transpose() * (r.point_b - obs_pose_[j].t));
@@ -201,16 +222,20 @@ void PlanarPlanner::update_proxies(const Vec5& z) noexcept {
   std::array<Pose2, kNumRobotSQs> P;
   planar_poses(am_, z, P);
   const Joints J = joints(am_, z);
+  for (int k = 0; k < n_active_; ++k) pairs_[active_[k]].active = false;
+  n_active_ = 0;
+  // the obstacles that can hold a non-culled pair (ascending); the others are culled with every robot SQ
+  const int nc = n_cand_ = grid_.query_around(P, robot_radius_.data(), kNumRobotSQs, cand_.data());
   for (int i = 0; i < kNumRobotSQs; ++i) {
     const Superquadric2& sq = am_.planar_sq(i);
     const int f = static_cast<int>(frame_of_sq(i));
-    for (int j = 0; j < m_; ++j) {
-      ProxyPair& pp = pairs_[i][j];
+    for (int c = 0; c < nc; ++c) {
+      const int j = cand_[c];
+      ProxyPair& pp = pairs_[slot(i, j)];
       const double lb = (P[i].t - obs_pose_[j].t).norm() - robot_radius_[i] - obs_radius_[j];
-      if (culled(lb, j)) {
-        pp.active = false;
-        continue;
-      }
+      if (culled(lb, j)) continue;
+      active_[n_active_++] = slot(i, j);
+      pp.active = true;
       if (s_.proxy_flow) {  // eq. 10c: the proxies are state; place them at z
         if (!pp.gamma_valid) {  // first evaluation of this pair (outside run(), which initializes all)
           const ClosestPoints2 r = closest_points(sq, P[i], obs_[j], obs_pose_[j], nullptr);
@@ -218,19 +243,17 @@ void PlanarPlanner::update_proxies(const Vec5& z) noexcept {
           pp.gamma_obstacle = obs_[j].gamma_of(obs_pose_[j].R.transpose() * (r.point_b - obs_pose_[j].t));
           pp.gamma_valid = true;
         }
-        pp.active = true;
         place_flow_proxy(pp, i, j, P[i], J.j[f], J.R[f]);
         continue;
       }
       const ClosestPoints2 r = closest_points(sq, P[i], obs_[j], obs_pose_[j], pp.warm.valid ? &pp.warm : nullptr);
-      pp.active = true;
       pp.warm = r.warm;
       pp.distance = r.distance;
       pp.p_robot = r.point_a;
       Vec2 n = r.normal;
       if (!(n.squaredNorm() > 0.5)) {  // degenerate (touching at a kink): towards the obstacle centre
-        const Vec2 c = obs_pose_[j].t - r.point_a;
-        n = c.squaredNorm() > 0 ? Vec2(c.normalized()) : Vec2::UnitX();
+        const Vec2 cj = obs_pose_[j].t - r.point_a;
+        n = cj.squaredNorm() > 0 ? Vec2(cj.normalized()) : Vec2::UnitX();
       }
       pp.normal = n;
       pp.p_obstacle = pp.p_robot + pp.distance * n;
@@ -257,47 +280,46 @@ int PlanarPlanner::flow_proxies(const Vec5& z, double ds, int& capped) noexcept 
   if (!s_.proxy_flow || !(ds > 0.0)) return taken;
   std::array<Pose2, kNumRobotSQs> P;
   planar_poses(am_, z, P);
-  for (int i = 0; i < kNumRobotSQs; ++i) {
+  for (int a = 0; a < n_active_; ++a) {  // culled pairs: k = k_min, their flow is negligible
+    const int i = active_[a] / m_, j = active_[a] % m_;
     const Superquadric2& sq = am_.planar_sq(i);
-    for (int j = 0; j < m_; ++j) {
-      ProxyPair& pp = pairs_[i][j];
-      if (!pp.active || !pp.gamma_valid) continue;  // culled: k = k_min, its flow is negligible
-      double rem = ds;
-      int n = 0;
-      for (; rem > 0.0 && n < s_.proxy_substeps; ++n) {
-        const Vec2 pi = P[i].R * sq.surface(pp.gamma_robot) + P[i].t;
-        const Vec2 ti = P[i].R * flow_tangent(sq, pp.gamma_robot);
-        const Vec2 pj = obs_pose_[j].R * obs_[j].surface(pp.gamma_obstacle) + obs_pose_[j].t;
-        const Vec2 tj = obs_pose_[j].R * flow_tangent(obs_[j], pp.gamma_obstacle);
-        SQEval2 ev;
-        obs_[j].eval_world(obs_pose_[j], pi, ev, 1);
-        double k, dk, ddk;
-        proxy_stiffness(s_, ev.F - s_.margin, k, dk, ddk);
-        const Vec2 delta = pi - pj;
-        const double b = 0.5 * delta.squaredNorm();
-        const Vec2 gF = ev.grad_F();
-        const double ri = -s_.alpha * (dk * b * gF + k * delta).dot(ti);
-        const double rj = s_.alpha * k * delta.dot(tj);
-        const double motion = std::max(std::fabs(ri) * ti.norm(), std::fabs(rj) * tj.norm());  // [m per unit s]
-        double h = rem;
-        if (motion * h > s_.proxy_point_step) h = s_.proxy_point_step / motion;
-        if (!std::isfinite(h) || !std::isfinite(ri) || !std::isfinite(rj)) break;
-        // Descent safeguard of the explicit step (a gradient flow never raises W): halve h until
-        // the pair's W does not increase; a pair stationary to round-off stops for this step.
-        const double W0 = k * b;
-        bool ok = false;
-        for (int half = 0; half <= 8 && !ok; ++half, h *= 0.5)
-          ok = flow_energy(i, j, P[i], wrap_pi(pp.gamma_robot + h * ri), wrap_pi(pp.gamma_obstacle + h * rj)) <=
-               W0 + 1e-14 * std::fabs(W0);
-        if (!ok) break;
-        h *= 2.0;  // undo the loop's last halving
-        pp.gamma_robot = wrap_pi(pp.gamma_robot + h * ri);
-        pp.gamma_obstacle = wrap_pi(pp.gamma_obstacle + h * rj);
-        rem -= h;
-      }
-      taken += n;
-      if (rem > 0.0) ++capped;
+    ProxyPair& pp = pairs_[active_[a]];
+    if (!pp.gamma_valid) continue;
+    double rem = ds;
+    int n = 0;
+    for (; rem > 0.0 && n < s_.proxy_substeps; ++n) {
+      const Vec2 pi = P[i].R * sq.surface(pp.gamma_robot) + P[i].t;
+      const Vec2 ti = P[i].R * flow_tangent(sq, pp.gamma_robot);
+      const Vec2 pj = obs_pose_[j].R * obs_[j].surface(pp.gamma_obstacle) + obs_pose_[j].t;
+      const Vec2 tj = obs_pose_[j].R * flow_tangent(obs_[j], pp.gamma_obstacle);
+      SQEval2 ev;
+      obs_[j].eval_world(obs_pose_[j], pi, ev, 1);
+      double k, dk, ddk;
+      proxy_stiffness(s_, ev.F - s_.margin, k, dk, ddk);
+      const Vec2 delta = pi - pj;
+      const double b = 0.5 * delta.squaredNorm();
+      const Vec2 gF = ev.grad_F();
+      const double ri = -s_.alpha * (dk * b * gF + k * delta).dot(ti);
+      const double rj = s_.alpha * k * delta.dot(tj);
+      const double motion = std::max(std::fabs(ri) * ti.norm(), std::fabs(rj) * tj.norm());  // [m per unit s]
+      double h = rem;
+      if (motion * h > s_.proxy_point_step) h = s_.proxy_point_step / motion;
+      if (!std::isfinite(h) || !std::isfinite(ri) || !std::isfinite(rj)) break;
+      // Descent safeguard of the explicit step (a gradient flow never raises W): halve h until
+      // the pair's W does not increase; a pair stationary to round-off stops for this step.
+      const double W0 = k * b;
+      bool ok = false;
+      for (int half = 0; half <= 8 && !ok; ++half, h *= 0.5)
+        ok = flow_energy(i, j, P[i], wrap_pi(pp.gamma_robot + h * ri), wrap_pi(pp.gamma_obstacle + h * rj)) <=
+             W0 + 1e-14 * std::fabs(W0);
+      if (!ok) break;
+      h *= 2.0;  // undo the loop's last halving
+      pp.gamma_robot = wrap_pi(pp.gamma_robot + h * ri);
+      pp.gamma_obstacle = wrap_pi(pp.gamma_obstacle + h * rj);
+      rem -= h;
     }
+    taken += n;
+    if (rem > 0.0) ++capped;
   }
   update_proxies(z);
   return taken;
@@ -309,37 +331,35 @@ void PlanarPlanner::accumulate(const Vec5& z, const Vec3& u, int order, Potentia
   const Joints Jt = joints(am_, z);
   Vec2 p;
   Mat25 J;
-  // -- proxy potential W_px (frozen proxies)
-  for (int i = 0; i < kNumRobotSQs; ++i) {
+  // -- proxy potential W_px (frozen proxies): the active pairs, i-major, j ascending
+  for (int a = 0; a < n_active_; ++a) {
+    const int i = active_[a] / m_, j = active_[a] % m_;
     const RobotFrame frame = frame_of_sq(i);
-    for (int j = 0; j < m_; ++j) {
-      const ProxyPair& pp = pairs_[i][j];
-      if (!pp.active) continue;
-      ++out.active_pairs;
-      planar_point(am_, frame, pp.r_local, z, p, J);
-      if (s_.paper_potential) {
-        paper_pair(s_, obs_[j], obs_pose_[j], Jt, frame, pp, p, J, order, out);
-        continue;
-      }
-      const Vec2& n = pp.normal;
-      const double d = n.dot(pp.p_obstacle - p);
-      out.min_distance = std::min(out.min_distance, d);
-      const double e = d - s_.margin;
-      const Vec2 delta = p - (pp.p_obstacle - s_.margin * n);  // p_i - q_j
-      const double b = 0.5 * delta.squaredNorm();
-      double k, dk, ddk;
-      proxy_stiffness(s_, e, k, dk, ddk);
-      out.W_px += k * b;
-      if (order < 1) continue;
-      const Eigen::Matrix<double, 1, 5> nJ = n.transpose() * J;   // -d e / dz
-      const Eigen::Matrix<double, 1, 5> dJ = delta.transpose() * J;  // d b / dz
-      out.grad.noalias() += (-dk * b) * nJ.transpose() + k * dJ.transpose();
-      if (order < 2) continue;
-      out.hess.noalias() += (ddk * b) * nJ.transpose() * nJ;
-      out.hess.noalias() -= dk * (nJ.transpose() * dJ + dJ.transpose() * nJ);
-      out.hess.noalias() += k * J.transpose() * J;
-      add_point_curvature(Jt, frame, p, k * delta - dk * b * n, out.hess);
+    const ProxyPair& pp = pairs_[active_[a]];
+    ++out.active_pairs;
+    planar_point(am_, frame, pp.r_local, z, p, J);
+    if (s_.paper_potential) {
+      paper_pair(s_, obs_[j], obs_pose_[j], Jt, frame, pp, p, J, order, out);
+      continue;
     }
+    const Vec2& n = pp.normal;
+    const double d = n.dot(pp.p_obstacle - p);
+    out.min_distance = std::min(out.min_distance, d);
+    const double e = d - s_.margin;
+    const Vec2 delta = p - (pp.p_obstacle - s_.margin * n);  // p_i - q_j
+    const double b = 0.5 * delta.squaredNorm();
+    double k, dk, ddk;
+    proxy_stiffness(s_, e, k, dk, ddk);
+    out.W_px += k * b;
+    if (order < 1) continue;
+    const Eigen::Matrix<double, 1, 5> nJ = n.transpose() * J;   // -d e / dz
+    const Eigen::Matrix<double, 1, 5> dJ = delta.transpose() * J;  // d b / dz
+    out.grad.noalias() += (-dk * b) * nJ.transpose() + k * dJ.transpose();
+    if (order < 2) continue;
+    out.hess.noalias() += (ddk * b) * nJ.transpose() * nJ;
+    out.hess.noalias() -= dk * (nJ.transpose() * dJ + dJ.transpose() * nJ);
+    out.hess.noalias() += k * J.transpose() * J;
+    add_point_curvature(Jt, frame, p, k * delta - dk * b * n, out.hess);
   }
   // -- target potential W_tgt (eq. 8)
   const auto& arm = am_.settings().arm;

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <new>
+#include <vector>
 
 namespace sqam {
 namespace {
@@ -81,6 +83,17 @@ void eef_of(const Chain& c, const Vec7& z, Vec4& eef, Mat47* J) noexcept {
   J->row(3) << 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0;
 }
 
+/// Radius of the disc about the centre's (x, y) that holds the top view of the box R [-a, a]:
+/// the largest horizontal distance of its corners (the box is their hull).
+double top_view_radius(const Vec3& a, const Mat3& R) noexcept {
+  double r = 0.0;
+  for (int k = 0; k < 8; ++k) {
+    const Vec3 corner((k & 1 ? 1.0 : -1.0) * a[0], (k & 2 ? 1.0 : -1.0) * a[1], (k & 4 ? 1.0 : -1.0) * a[2]);
+    r = std::max(r, (R * corner).head<2>().norm());
+  }
+  return r;
+}
+
 }  // namespace
 
 ValidationError validate(const WholeBodySettings& s) noexcept {
@@ -98,7 +111,8 @@ void whole_body_eef(const AerialManipulator& am, const Vec7& z, Vec4& eef, Mat47
 ValidationError WholeBodyPlanner::init(const AerialManipulator& am, const LocalPlannerSettings& st,
                                        const WholeBodySettings& wb, const Superquadric3* obstacles,
                                        const Pose3* poses, int count) noexcept {
-  if (count < 0 || count > kWholeBodyMaxObstacles || (count > 0 && (!obstacles || !poses)))
+  const int max_count = std::numeric_limits<int>::max() / kNumRobotSQs;  // slots fit an int: no capacity
+  if (count < 0 || count > max_count || (count > 0 && (!obstacles || !poses)))
     return ValidationError{Error::InvalidDimension, "obstacles", -1, static_cast<double>(count)};
   const ValidationError es = validate(st);
   if (!es.ok()) return es;
@@ -108,15 +122,30 @@ ValidationError WholeBodyPlanner::init(const AerialManipulator& am, const LocalP
     const ValidationError e = validate_pose(poses[j]);
     if (!e.ok()) return ValidationError{e.code, "obstacle_poses", j, e.value};
   }
+  initialized_ = false;
   am_ = am;
   s_ = st;
   wb_ = wb;
-  m_ = count;
-  for (int j = 0; j < count; ++j) {
-    obs_[j] = obstacles[j];
-    obs_pose_[j] = poses[j];
-    obs_a_[j] = obstacles[j].a();
+  m_ = 0;
+  try {  // set-up allocates: the obstacles, the warm starts and pairs of 8 x count, the grid
+    obs_.assign(obstacles, obstacles + count);
+    obs_pose_.assign(poses, poses + count);
+    obs_a_.resize(static_cast<size_t>(count));
+    warm_.assign(static_cast<size_t>(kNumRobotSQs) * static_cast<size_t>(count), ProximityWarmStart<3>{});
+    pairs_.assign(warm_.size(), WholeBodyProxy{});
+    cand_.assign(static_cast<size_t>(count), 0);
+    std::vector<double> x(static_cast<size_t>(count)), y(x.size()), r(x.size());
+    for (int j = 0; j < count; ++j) {
+      obs_a_[j] = obstacles[j].a();
+      x[j] = poses[j].t.x();
+      y[j] = poses[j].t.y();
+      r[j] = top_view_radius(obstacles[j].a(), poses[j].R) + st.margin + st.cull_distance + 1e-6;  // + 1 um: the rule decides
+    }
+    grid_.build(x.data(), y.data(), r.data(), count);
+  } catch (const std::bad_alloc&) {
+    return ValidationError{Error::InvalidDimension, "obstacles", -1, static_cast<double>(count)};
   }
+  m_ = count;
   for (int i = 0; i < kNumRobotSQs; ++i) robot_radius_[i] = am.robot_sq(i).a().norm();
   const auto& arm = am.settings().arm;
   K_ << st.K_tgt[0], st.K_tgt[1], st.K_tgt[0], st.K_tgt[2];
@@ -127,27 +156,31 @@ ValidationError WholeBodyPlanner::init(const AerialManipulator& am, const LocalP
 }
 
 void WholeBodyPlanner::reset() noexcept {
-  for (auto& row : warm_)
-    for (auto& w : row) w = ProximityWarmStart<3>{};
+  std::fill(warm_.begin(), warm_.end(), ProximityWarmStart<3>{});
   n_pairs_ = 0;
 }
 
 void WholeBodyPlanner::update_proxies(const Vec7& z) noexcept {
   ++updates_;
   n_pairs_ = 0;
+  n_cand_ = 0;
   if (m_ == 0) return;
   Vec6 q;
   q << z[0], z[1], z[2], 0.0, 0.0, z[3];
   std::array<Pose3, kNumRobotSQs> P;
   robot_sq_poses(am_, q, z.segment<3>(4), P);
-  for (int j = 0; j < m_; ++j) {
+  // the obstacles that can hold a non-culled pair (ascending, the top view of the robot SQs' spheres);
+  // the others are culled with every robot SQ
+  n_cand_ = grid_.query_around(P, robot_radius_.data(), kNumRobotSQs, cand_.data());
+  for (int c = 0; c < n_cand_; ++c) {
+    const int j = cand_[c];
     const Pose3& T = obs_pose_[j];
     for (int i = 0; i < kNumRobotSQs; ++i) {
       // lower bound: the robot SQ's bounding sphere against the obstacle's box
       const Vec3 loc = T.R.transpose() * (P[i].t - T.t);
       const double lb = (loc.cwiseAbs() - obs_a_[j]).cwiseMax(0.0).norm() - robot_radius_[i];
       if (!(lb - s_.margin <= s_.cull_distance)) continue;
-      ProximityWarmStart<3>& w = warm_[i][j];
+      ProximityWarmStart<3>& w = warm_[static_cast<size_t>(j) * kNumRobotSQs + i];
       const ClosestPoints3 r = closest_points(am_.robot_sq(i), P[i], obs_[j], T, w.valid ? &w : nullptr);
       w = r.warm;
       WholeBodyProxy& pp = pairs_[n_pairs_++];
@@ -157,8 +190,8 @@ void WholeBodyPlanner::update_proxies(const Vec7& z) noexcept {
       pp.point = r.point_a;
       Vec3 n = r.normal;
       if (!(n.squaredNorm() > 0.5)) {  // degenerate: towards the obstacle centre
-        const Vec3 c = T.t - r.point_a;
-        n = c / std::max(c.norm(), 1e-300);
+        const Vec3 cj = T.t - r.point_a;
+        n = cj / std::max(cj.norm(), 1e-300);
       }
       pp.normal = n;
     }

@@ -176,7 +176,7 @@ TEST_CASE("init validates the obstacle count and poses") {
   const AerialManipulator am = make_am();
   Scene sc;
   PlanarCollisionChecker chk;
-  CHECK(chk.init(am, sc.sq, sc.pose, kCollisionMaxObstacles + 1).code == Error::InvalidDimension);
+  CHECK(chk.init(am, sc.sq, sc.pose, -1).code == Error::InvalidDimension);
   CHECK(chk.init(am, nullptr, nullptr, 2).code == Error::InvalidDimension);
   Pose2 bad = sc.pose[0];
   bad.t[0] = std::nan("");

@@ -146,10 +146,9 @@ TEST_CASE("invalid settings and inputs name the field") {
   LocalPlannerSettings st;
   st.margin = -1.0;
   CHECK(field(pl.init(am, st, WholeBodySettings{}, &w.sq, &w.pose, 1)) == "local_planner.margin");
-  const ValidationError too_many = pl.init(am, LocalPlannerSettings{}, WholeBodySettings{}, &w.sq, &w.pose,
-                                           kWholeBodyMaxObstacles + 1);
-  CHECK(field(too_many) == "obstacles");
-  CHECK(too_many.code == Error::InvalidDimension);
+  const ValidationError negative = pl.init(am, LocalPlannerSettings{}, WholeBodySettings{}, &w.sq, &w.pose, -1);
+  CHECK(field(negative) == "obstacles");
+  CHECK(negative.code == Error::InvalidDimension);
   Pose3 bad = w.pose;
   bad.R(0, 0) = 2.0;
   const ValidationError eb = pl.init(am, LocalPlannerSettings{}, WholeBodySettings{}, &w.sq, &bad, 1);
@@ -173,4 +172,70 @@ TEST_CASE("invalid settings and inputs name the field") {
   z0[3] = 0.0;
   CHECK(field(pl.run(z0, u, s, 2, 1, so, zo, uo).input) == "capacity");
   CHECK(field(pl.run(z0, u, s, 1, 4, so, zo, uo).input) == "u_via");
+}
+
+TEST_CASE("spatial index: the wall among 100 boxes, the culled evaluations and run() equal the all-obstacle ones") {
+  const AerialManipulator am = make_am();
+  Wall w;
+  std::vector<Superquadric3> sq{w.sq};
+  std::vector<Pose3> pose{w.pose};
+  for (int k = 0; static_cast<int>(sq.size()) < 100; ++k) {
+    const Vec3 c(1.3 * (k % 12 - 6) + sqam_test::uniform(-0.2, 0.2), 1.3 * (k / 12 - 5) + sqam_test::uniform(-0.2, 0.2),
+                 sqam_test::uniform(0.3, 1.8));
+    if (std::fabs(c.y()) < 1.2 && c.x() > -2.2 && c.x() < 2.2) continue;  // the corridor of the run
+    Superquadric3 q;
+    REQUIRE(q.init(Vec3(sqam_test::uniform(0.1, 0.4), sqam_test::uniform(0.1, 0.4), sqam_test::uniform(0.1, 0.6)),
+                   sqam_test::uniform(0.1, 2.0), sqam_test::uniform(0.1, 2.0))
+                .ok());
+    Pose3 P;
+    const double a = sqam_test::uniform(-kPi, kPi);
+    P.R << std::cos(a), -std::sin(a), 0.0, std::sin(a), std::cos(a), 0.0, 0.0, 0.0, 1.0;
+    P.t = c;
+    sq.push_back(q);
+    pose.push_back(P);
+  }
+  auto* on = new WholeBodyPlanner;
+  auto* off = new WholeBodyPlanner;
+  REQUIRE(on->init(am, LocalPlannerSettings{}, WholeBodySettings{}, sq.data(), pose.data(), 100).ok());
+  REQUIRE(off->init(am, LocalPlannerSettings{}, WholeBodySettings{}, sq.data(), pose.data(), 100).ok());
+  off->set_spatial_index(false);
+  int pairs = 0;
+  for (int c = 0; c < std::max(50, sqam_test::g_cases / 20); ++c) {
+    Vec7 z = random_state();
+    z.head<2>() = Vec2(sqam_test::uniform(-8.0, 8.0), sqam_test::uniform(-7.0, 7.0));
+    const Vec4 u(z[0] + 0.5, z[1], 1.1, 0.3);
+    WholeBodyEval a, b;
+    on->evaluate(z, u, 2, a);
+    off->evaluate(z, u, 2, b);
+    CHECK(a.W == b.W);
+    CHECK(a.grad == b.grad);
+    CHECK(a.hess == b.hess);
+    CHECK(a.min_distance == b.min_distance);
+    CHECK(a.active_pairs == b.active_pairs);
+    CHECK(on->visited_obstacles() < 30);
+    CHECK(off->visited_obstacles() == 100);
+    pairs += a.active_pairs;
+  }
+  CHECK(pairs > 0);
+  const Vec7 z0(-1.0, 0.0, 1.2, 0.0, 0.0, 0.0, 0.0);
+  Vec4 e0;
+  whole_body_eef(am, z0, e0);
+  constexpr int n = 80;
+  std::vector<double> u(4 * n), s(n), so(kPlannerMaxSamples), za(7 * kPlannerMaxSamples), zb(za.size()),
+      uo(4 * kPlannerMaxSamples);
+  for (int k = 0; k < n; ++k) {
+    const double t = k / double(n - 1);
+    for (int c = 0; c < 4; ++c) u[4 * k + c] = e0[c] + t * ((c == 0 ? 1.2 : c == 3 ? 0.0 : e0[c]) - e0[c]);
+    s[k] = t;
+  }
+  const long before = g_allocations.load();
+  const WholeBodyPlanInfo ia = on->run(z0, u.data(), s.data(), n, kPlannerMaxSamples, so.data(), za.data(), uo.data());
+  CHECK(g_allocations.load() == before);
+  const WholeBodyPlanInfo ib = off->run(z0, u.data(), s.data(), n, kPlannerMaxSamples, so.data(), zb.data(), uo.data());
+  CHECK(ia.status == Status::Solved);
+  CHECK(ia.samples == ib.samples);
+  CHECK(ia.evaluations == ib.evaluations);
+  CHECK(za == zb);
+  delete on;
+  delete off;
 }

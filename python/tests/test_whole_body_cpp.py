@@ -136,8 +136,7 @@ def test_invalid_inputs_name_the_field():
     T[0, 0] = 2.0
     with pytest.raises(ValueError, match=r"obstacle_poses\[0\]"):
         _core.WholeBodyPlanner(am.core, s, whole_body_settings(), [(obs[0][0], T)])
-    with pytest.raises(ValueError, match="obstacles"):
-        _core.WholeBodyPlanner(am.core, s, whole_body_settings(), obs[:1] * (_core.WHOLE_BODY_MAX_OBSTACLES + 1))
+    assert _core.WholeBodyPlanner(am.core, s, whole_body_settings(), obs[:1] * 65).obstacle_count == 65  # no capacity (issue 21)
     cpp = _core.WholeBodyPlanner(am.core, s, whole_body_settings(), obs)
     z0 = np.array([*sc.start[:2], sc.altitude, sc.start[2], sc.start[3], 0.0, sc.start[4]])
     u = np.array([[-0.5, 0.0, 1.08, 0.0], [0.0, 0.0, 1.08, 0.0]])

@@ -20,17 +20,18 @@
 /// interpolated along the shorter arc. One call per motion, so a Python planner crosses into
 /// C++ once per motion instead of once per state.
 ///
-/// init() validates; the queries are noexcept, allocation-free and bounded.
+/// init() validates and allocates the obstacles' storage (no capacity: the planner's checks of a
+/// large scene use it too, issue 21); the queries are noexcept, allocation-free and bounded.
 
 #include <sqam/am_model.hpp>
 #include <sqam/kinematics.hpp>
 #include <sqam/proximity.hpp>
 
 #include <array>
+#include <vector>
 
 namespace sqam {
 
-constexpr int kCollisionMaxObstacles = 64;  ///< obstacles per checker [-]
 constexpr int kMotionMaxSegments = 1 << 20;  ///< segments per check_motion call [-] (5 km at 5 mm)
 
 /// Step lengths of check_motion per z_sys component (OMPL: each subspace's longest valid segment).
@@ -74,9 +75,9 @@ class PlanarCollisionChecker {
  private:
   AerialManipulator am_;
   int m_ = 0;
-  std::array<Superquadric2, kCollisionMaxObstacles> obs_{};
-  std::array<Pose2, kCollisionMaxObstacles> obs_pose_{};
-  std::array<double, kCollisionMaxObstacles> obs_radius_{};
+  std::vector<Superquadric2> obs_;
+  std::vector<Pose2> obs_pose_;
+  std::vector<double> obs_radius_;
   std::array<double, kNumRobotSQs> robot_radius_{};
   double reach_ = 1.0;
 };

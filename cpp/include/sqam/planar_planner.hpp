@@ -40,22 +40,36 @@
 /// gap) from obstacle j, so F_j >= (1 + lb / rho_j)^(2 / eps_j) - 1 (rho_j the bounding radius;
 /// the gauge G^(eps/2) is homogeneous of degree 1, docs/controller.md "Pair skipping").
 ///
+/// Spatial index (issue 21): the rule above culls every pair with obstacle j once the distance
+/// between the robot SQ's centre and c_j exceeds r_i + r_j + L_j, L_j = d' + cull_distance
+/// (paper_potential: the lb at which F's bound reaches d' + cull_distance, rho_j ((1 + d' +
+/// cull_distance)^(eps_j / 2) - 1)). init() puts each obstacle's disc of radius r_j + L_j (+ 1 um)
+/// into a uniform grid (obstacle_grid.hpp), built once; each proxy update visits only the cells
+/// the robot SQs' bounding box overlaps and applies the same rule to the obstacles found, in
+/// increasing index. The evaluated pairs and the order of every sum are those of the loop over
+/// all obstacles, so the result is the same to the bit (tested with set_spatial_index(false));
+/// a step costs O(obstacles near the robot). Storage (obstacles, the 8 x m proxy pairs with their
+/// warm starts, the list of active pairs) is sized by init(): no obstacle capacity.
+/// init_proxies (proxy_flow, once per run) still solves every pair: its gammas are state.
+///
 /// Integration of eq. 10a-b: s in [0, 1] by arc-length fraction of the via-point polyline;
 /// explicit Euler steps with step control (see LocalPlannerSettings), then a settling phase at
 /// the final u (Newton steps with du = 0) until |d_z W| <= settle_tolerance.
 ///
-/// init() validates and may fail; evaluate() and run() are noexcept, allocation-free and
-/// bounded (fixed capacities below).
+/// init() validates, allocates and may fail; evaluate() and run() are noexcept, allocation-free
+/// and bounded (fixed capacities below, storage sized by init()).
 
 #include <sqam/am_model.hpp>
 #include <sqam/kinematics.hpp>
 #include <sqam/proximity.hpp>
 
+#include <sqam/obstacle_grid.hpp>
+
 #include <array>
+#include <vector>
 
 namespace sqam {
 
-constexpr int kPlannerMaxObstacles = 64;   ///< obstacles per planner [-]
 constexpr int kPlannerMaxVia = 2048;       ///< via points (attracting poses) per run [-]
 constexpr int kPlannerMaxSamples = 8192;   ///< stored integration samples per run [-]
 
@@ -143,7 +157,13 @@ class PlanarPlanner {
 
   int obstacle_count() const noexcept { return m_; }
   const LocalPlannerSettings& settings() const noexcept { return s_; }
-  const ProxyPair& pair(int robot_sq, int obstacle) const noexcept { return pairs_[robot_sq][obstacle]; }
+  const ProxyPair& pair(int robot_sq, int obstacle) const noexcept { return pairs_[slot(robot_sq, obstacle)]; }
+  /// Visit only the obstacles the grid finds near the robot (default), or every obstacle (the
+  /// reference path of the tests: the same pairs and sums). The next proxy update uses it.
+  void set_spatial_index(bool on) noexcept { grid_.set_all(!on); }
+  bool spatial_index() const noexcept { return !grid_.all(); }
+  /// Obstacles the last proxy update visited (the grid's candidates) [-].
+  int visited_obstacles() const noexcept { return n_cand_; }
   /// Forget every warm start (next evaluation starts the proximity solves cold).
   void reset() noexcept;
 
@@ -166,7 +186,9 @@ class PlanarPlanner {
 
  private:
   void update_proxies(const Vec5& z) noexcept;
+  int slot(int i, int j) const noexcept { return i * m_ + j; }
   bool culled(double lb, int j) const noexcept;  // the pair's contribution is below k_min's (file comment)
+  double cull_reach(int j) const noexcept;       // L_j: every pair with lb > L_j is culled (file comment) [m]
   void place_flow_proxy(ProxyPair& pp, int i, int j, const Pose2& P_i, const Vec2& joint, const Mat2& R_f) const noexcept;
   double flow_energy(int i, int j, const Pose2& P_i, double gi, double gj) const noexcept;  // W_ij at (gamma_i, gamma_j)
   void accumulate(const Vec5& z, const Vec3& u, int order, PotentialEval& out) const noexcept;
@@ -197,11 +219,16 @@ class PlanarPlanner {
   AerialManipulator am_;
   LocalPlannerSettings s_;
   int m_ = 0;
-  std::array<Superquadric2, kPlannerMaxObstacles> obs_{};
-  std::array<Pose2, kPlannerMaxObstacles> obs_pose_{};
-  std::array<double, kPlannerMaxObstacles> obs_radius_{};
+  std::vector<Superquadric2> obs_;
+  std::vector<Pose2> obs_pose_;
+  std::vector<double> obs_radius_;
   std::array<double, kNumRobotSQs> robot_radius_{};
-  std::array<std::array<ProxyPair, kPlannerMaxObstacles>, kNumRobotSQs> pairs_{};
+  std::vector<ProxyPair> pairs_;  // pair (i, j) at slot(i, j): 8 x m, warm starts kept while culled
+  std::vector<int> active_;       // slots of the pairs active at the last update, i-major, j ascending
+  int n_active_ = 0;
+  std::vector<int> cand_;         // the last update's candidate obstacles, ascending
+  int n_cand_ = 0;
+  ObstacleGrid grid_;
   double reach_ = 1.0;  // largest distance of a robot point from the body centre [m]
   int levenberg_count_ = 0;
 };

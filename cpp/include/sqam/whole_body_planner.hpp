@@ -37,6 +37,14 @@
 ///
 /// Culling: a pair whose lower bound (the robot SQ's bounding sphere against the obstacle's box)
 /// minus d' exceeds cull_distance is not evaluated. Pairs are kept in obstacle-major order.
+/// Spatial index (issue 21): the box's top view lies in the disc of radius rho_j (its corners'
+/// largest horizontal distance from the centre) about the centre's (x, y), and the distance to the
+/// box is at least the top-view distance, so a pair whose robot sphere centre is farther than
+/// r_i + rho_j + d' + cull_distance from c_j horizontally is culled; init() puts each obstacle's
+/// disc of radius rho_j + d' + cull_distance (+ 1 um) into a uniform grid (obstacle_grid.hpp, built once), and each proxy update
+/// applies the rule to the obstacles in the cells the robot SQs' bounding box (top view) overlaps,
+/// in increasing index: the pairs and their order are those of the loop over every obstacle (the
+/// same result to the bit, tested with set_spatial_index(false)). Storage is sized by init().
 ///
 /// Integration (eq. 10a-b, the reference's step control): along each via segment, explicit Euler
 /// steps z += h v with (d2_zz W) v = -(d2_zu W du/ds + eta d_z W) (Levenberg shift to mu_min),
@@ -45,20 +53,19 @@
 /// settling phase at the final u: Newton steps, the same bound, accepted only when no pair
 /// penetrates and W does not increase, until |d_z W| <= settle_tolerance.
 ///
-/// init() validates and may fail (the field named as config/am.yaml spells it); evaluate() and
-/// run() are noexcept, allocation-free and bounded (fixed capacities, max_steps).
+/// init() validates, allocates and may fail (the field named as config/am.yaml spells it);
+/// evaluate() and run() are noexcept, allocation-free and bounded (fixed capacities, max_steps).
 
 #include <sqam/am_model.hpp>
 #include <sqam/kinematics.hpp>
+#include <sqam/obstacle_grid.hpp>
 #include <sqam/planar_planner.hpp>
 #include <sqam/proximity.hpp>
 
 #include <array>
+#include <vector>
 
 namespace sqam {
-
-constexpr int kWholeBodyMaxObstacles = kPlannerMaxObstacles;                 ///< obstacles per planner [-]
-constexpr int kWholeBodyMaxPairs = kNumRobotSQs * kWholeBodyMaxObstacles;    ///< proxy pairs [-]
 
 using Vec4 = Eigen::Matrix<double, 4, 1>;
 using Vec7 = Eigen::Matrix<double, 7, 1>;
@@ -130,6 +137,12 @@ class WholeBodyPlanner {
   const WholeBodyProxy& pair(int k) const noexcept { return pairs_[k]; }
   /// Forget every warm start (the next update starts the closest-point solves cold).
   void reset() noexcept;
+  /// Visit only the obstacles the grid finds near the robot (default), or every obstacle (the
+  /// reference path of the tests: the same pairs in the same order).
+  void set_spatial_index(bool on) noexcept { grid_.set_all(!on); }
+  bool spatial_index() const noexcept { return !grid_.all(); }
+  /// Obstacles the last proxy update visited (the grid's candidates) [-].
+  int visited_obstacles() const noexcept { return n_cand_; }
 
   /// Re-solve the proxies at z (warm-started closest points).
   void update_proxies(const Vec7& z) noexcept;
@@ -163,13 +176,16 @@ class WholeBodyPlanner {
   WholeBodySettings wb_;
   bool initialized_ = false;
   int m_ = 0;
-  std::array<Superquadric3, kWholeBodyMaxObstacles> obs_{};
-  std::array<Pose3, kWholeBodyMaxObstacles> obs_pose_{};
-  std::array<Vec3, kWholeBodyMaxObstacles> obs_a_{};
+  std::vector<Superquadric3> obs_;
+  std::vector<Pose3> obs_pose_;
+  std::vector<Vec3> obs_a_;
   std::array<double, kNumRobotSQs> robot_radius_{};
-  std::array<std::array<ProximityWarmStart<3>, kWholeBodyMaxObstacles>, kNumRobotSQs> warm_{};
-  std::array<WholeBodyProxy, kWholeBodyMaxPairs> pairs_{};
+  std::vector<ProximityWarmStart<3>> warm_;  // pair (i, j) at j * 8 + i, kept while culled
+  std::vector<WholeBodyProxy> pairs_;        // the pairs of the last update (8 m slots)
   int n_pairs_ = 0;
+  std::vector<int> cand_;  // the last update's candidate obstacles, ascending
+  int n_cand_ = 0;
+  ObstacleGrid grid_;
   int updates_ = 0;      // proxy updates since the last run() began
   Vec4 K_ = Vec4::Zero();  // diag K of W_tgt
   double reach_ = 1.0;   // largest distance of a robot point from the body centre (step control) [m]

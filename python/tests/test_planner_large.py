@@ -1,0 +1,124 @@
+"""Large scenes (issue 21, the local planners): no obstacle capacity, culling by the spatial index.
+
+* The culled result equals the all-obstacle one to the bit (``spatial_index = False`` visits every
+  obstacle and applies the same pair rule): whole runs and evaluations of ``PlanarPlanner`` (metric
+  potential; the paper's with eq. 10c) and ``WholeBodyPlanner`` on 60-SQ scenes.
+* Plans on 100 and 400 SQs (lattice and field) reach the target with positive clearance
+  by ``sqam_tools.metrics`` (polygon distances, independent of the planner's proxies).
+Scenes: python/tests/large_scenes.py.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sqam_tools as st
+from sqam_tools import _core
+from sqam_tools.planner import plan
+from sqam_tools.planner.flight_level import planar_obstacles
+from sqam_tools.planner.local import local_settings
+from sqam_tools.planner.whole_body import whole_body_settings
+from sqam_tools.scenario import load_scenario
+
+from large_scenes import scene
+
+
+@pytest.fixture(scope="module")
+def field60():
+    sc = load_scenario(scene("field", 60, seed=3))
+    return sc, plan(sc)
+
+
+def _planar(sc, am, spatial_index, **settings):
+    po = planar_obstacles(sc, am)
+    pl = _core.PlanarPlanner(am.core, local_settings(am.config, **settings), po.shapes, po.poses)
+    pl.spatial_index = spatial_index
+    return pl
+
+
+def _same_eval(a: dict, b: dict):
+    for k in a:
+        assert np.array_equal(np.asarray(a[k]), np.asarray(b[k])), k
+
+
+def _same_run(a, b):
+    for x, y in zip(a[:3], b[:3]):
+        assert np.array_equal(x, y)
+    assert {k: v for k, v in a[3].items() if k != "solve_time_s"} == {k: v for k, v in b[3].items() if k != "solve_time_s"}
+
+
+@pytest.mark.parametrize("settings", [{}, {"paper_potential": True, "proxy_flow": True, "margin": 0.5, "k_post": 0.0}],
+                         ids=["metric", "paper-flow"])
+def test_planar_culled_run_equals_the_all_obstacle_run(field60, settings):
+    sc, p = field60
+    am = st.AerialManipulator(str(sc.robot))
+    settings = {"margin": p.info["margin_m"], **settings}
+    runs = []
+    for on in (True, False):
+        pl = _planar(sc, am, on, **settings)
+        assert pl.spatial_index is on and pl.obstacle_count == len(sc.obstacles)
+        runs.append(pl.run(sc.start, p.u_via, p.s_via))
+    _same_run(*runs)
+    assert runs[0][3]["steps"] > 100
+
+
+def test_planar_culled_evaluations_equal_and_visit_few_obstacles(field60):
+    sc, p = field60
+    am = st.AerialManipulator(str(sc.robot))
+    on, off = (_planar(sc, am, f, margin=p.info["margin_m"]) for f in (True, False))
+    rng = np.random.default_rng(21)
+    visited, active = [], 0
+    for k in rng.integers(0, len(p.z_sys), 80):
+        z = p.z_sys[k] + rng.normal(size=5) * [0.05, 0.05, 0.1, 0.1, 0.1]
+        u = p.u[k] + rng.normal(size=3) * 0.05
+        for order in (0, 2):
+            a, b = on.evaluate(z, u, order), off.evaluate(z, u, order)
+            _same_eval(a, b)
+        _same_eval(on.pairs(), off.pairs())
+        visited.append(on.visited_obstacles)
+        active += a["active_pairs"]
+        assert off.visited_obstacles == len(sc.obstacles)
+    assert active > 0
+    assert max(visited) <= 20 < len(sc.obstacles)  # the grid visits the neighbourhood only
+
+
+def test_whole_body_culled_equals_the_all_obstacle_planner(field60):
+    sc, p = field60
+    am = st.AerialManipulator(str(sc.robot))
+    s = local_settings(am.config, margin=p.info["margin_m"])
+    obs = [(o.sq3().core, o.pose3()) for o in sc.obstacles]
+    on, off = (_core.WholeBodyPlanner(am.core, s, whole_body_settings(), obs) for _ in range(2))
+    off.spatial_index = False
+    h = sc.altitude + float(am.config["arm"]["mount"][2])
+    u_via = np.c_[p.u_via[:, :2], np.full(len(p.u_via), h), p.u_via[:, 2]]
+    z0 = np.array([*sc.start[:2], sc.altitude, sc.start[2], sc.start[3], 0.0, sc.start[4]])
+    ra, rb = on.run(z0, u_via, p.s_via), off.run(z0, u_via, p.s_via)
+    _same_run(ra, rb)
+    assert ra[3]["steps"] > 100
+    rng = np.random.default_rng(5)
+    for z in ra[1][rng.integers(0, len(ra[1]), 40)]:
+        z = z + rng.normal(size=7) * 0.05
+        u = np.r_[z[:3] + rng.normal(size=3) * 0.3, 0.2]
+        _same_eval(on.evaluate(z, u), off.evaluate(z, u))
+        for x, y in zip(on.pairs(), off.pairs()):
+            assert np.array_equal(x, y)
+        assert on.visited_obstacles <= 20 and off.visited_obstacles == len(obs)
+
+
+def _reaches_clear(sc):
+    p = plan(sc)
+    assert p.metrics["reached"], p.metrics
+    assert p.metrics["min_distance_m"] > 0.0, p.metrics
+    return p
+
+
+@pytest.mark.parametrize("kind", ["lattice", "field"])
+def test_a_plan_on_100_sqs_reaches_the_target_with_clearance(kind):
+    p = _reaches_clear(load_scenario(scene(kind, 100)))
+    assert len(p.obstacle_shapes) == 100
+
+
+@pytest.mark.parametrize("kind", ["lattice", "field"])
+def test_a_plan_on_400_sqs_reaches_the_target_with_clearance(kind):
+    p = _reaches_clear(load_scenario(scene(kind, 400)))
+    assert len(p.obstacle_shapes) == 400
