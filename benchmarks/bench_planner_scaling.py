@@ -9,7 +9,8 @@ Scenes: python/tests/large_scenes.py (0.15 m trunks, a 1.5 m lattice or a random
 same density; the start and the target 5.4 m apart near the middle, so the path is the same
 length for every n). Timed: ``sqam_tools.planner.plan(scene, compute_metrics=False)`` and its
 ``Plan.timing`` parts, wall clock [ms], median over the repeats: ``checks`` (start, target, reach;
-the planner's construction), ``global`` (Voronoi diagram + graph search + via points),
+the planner's construction), ``global`` (Voronoi diagram + graph search with the body cost + via
+points, every route attempt) and its part ``voronoi`` (``build_voronoi``),
 ``local`` (the C++ local planner's runs, every route attempt) and their sum ``plan``. The
 named peer in the same run: the local planner's ``run()`` on the winning route alone, with the
 spatial index (``grid``) and visiting every obstacle (``all``, ``spatial_index = False``, the same
@@ -40,7 +41,7 @@ from sqam_tools.scenario import load_scenario
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python" / "tests"))
 from large_scenes import scene  # noqa: E402  (the seeded scenes, a test helper)
 
-PARTS = ("checks_s", "global_s", "local_s", "planning_s")
+PARTS = ("checks_s", "global_s", "voronoi_s", "local_s", "planning_s")
 
 
 def _local_runs(sc, p, am, repeats):
@@ -73,6 +74,7 @@ def _row(kind, n, repeats):
         for k in PARTS:
             times[k].append(p.timing[k])
     row = {k: 1e3 * float(np.median(v)) for k, v in times.items()}
+    row["search"] = row["global_s"] - row["voronoi_s"]
     geom = PlanarKinematics.from_config(am.config)
     m = metrics.compute(p.s, p.eef, lambda su: geom.sq_poses_many(p.z_at(su)), p.body_shapes, p.obstacle_poses,
                         p.obstacle_shapes, sc.target, p.timing["planning_s"], sc.duration)
@@ -97,17 +99,17 @@ def main(argv=None):
     print("wall ms, median over the repeats: plan = checks + global + local (Plan.timing); run() of the "
           "winning route with the grid / every obstacle; visited = obstacles per proxy update (grid)")
     for kind in args.kinds:
-        print(f"\n{kind:<8} {'n':>5} {'plan':>8} {'checks':>8} {'global':>8} {'local':>8} {'run grid':>9}"
+        print(f"\n{kind:<8} {'n':>5} {'plan':>8} {'checks':>8} {'global':>8} {'voronoi':>8} {'local':>8} {'run grid':>9}"
               f" {'run all':>8} {'us/eval':>7} {'visited':>7} {'steps':>6} {'tries':>5} {'min d':>7} {'ok':>3}")
         rows = []
         for n in args.sizes:
             r = _row(kind, n, args.repeats)
             rows.append(r)
-            print(f"{'':<8} {n:5d} {r['planning_s']:8.1f} {r['checks_s']:8.1f} {r['global_s']:8.1f} {r['local_s']:8.1f}"
+            print(f"{'':<8} {n:5d} {r['planning_s']:8.1f} {r['checks_s']:8.1f} {r['global_s']:8.1f} {r['voronoi_s']:8.1f} {r['local_s']:8.1f}"
                   f" {r['grid']:9.1f} {r['all']:8.1f} {r['per_eval']:7.2f} {r['visited']:7d} {r['steps']:6d} {r['tries']:5d}"
                   f" {r['dmin']:7.4f} {'yes' if r['ok'] else 'NO':>3}", flush=True)
         print(f"{'':<8} log-log slope (n >= 16): plan {_slope(rows, 'planning_s'):.2f}, checks {_slope(rows, 'checks_s'):.2f}, "
-              f"global {_slope(rows, 'global_s'):.2f}, local {_slope(rows, 'local_s'):.2f}, "
+              f"global {_slope(rows, 'global_s'):.2f} (voronoi {_slope(rows, 'voronoi_s'):.2f}, the rest {_slope(rows, 'search'):.2f}), local {_slope(rows, 'local_s'):.2f}, "
               f"run grid {_slope(rows, 'grid'):.2f}, run all {_slope(rows, 'all'):.2f}, us/eval {_slope(rows, 'per_eval'):.2f}")
 
 

@@ -451,6 +451,7 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
         planner = _core.PlanarPlanner(am.core, st, obst_shapes, obst_poses)
     t_check = time.perf_counter()
     diagram = build_voronoi(obst, obst_poses, sc.workspace, geometry)  # C++ proximity kernels
+    t_diagram = time.perf_counter()
     eef0 = np.asarray(am.planar_eef(sc.start), float)
     vo = via or ViaOptions()
     geom = PlanarKinematics.from_config(cfg)
@@ -477,10 +478,10 @@ def plan(scenario, local_planner=None, via: ViaOptions | None = None, settings: 
                         sc.target, float(st.margin))
 
     best, tries = _select_route(attempt, dict(global_options or {}), route_selection and body_aware)
-    t_global = t_check + spent[0]
+    t_global = t_diagram + spent[0]  # the diagram and the routes (the set-up between them is not timed)
     t_local = t_global + spent[1]
-    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "local_s": t_local - t_global,
-              "planning_s": t_local - t0, "planning_cpu_s": time.thread_time() - c0}
+    timing = {"checks_s": t_check - t0, "global_s": t_global - t_check, "voronoi_s": t_diagram - t_check,
+              "local_s": t_local - t_global, "planning_s": t_local - t0, "planning_cpu_s": time.thread_time() - c0}
     info = {"margin_m": float(st.margin), "route_tries": tries, "target_clearance_m": c_t, "flight_band_m": po.band,
             "obstacles_in_plane": po.names, "obstacles_out_of_plane": po.dropped,
             "groups": tuple(tuple(po.names[k] for k in g) for g in diagram.groups), "variant": variant,
