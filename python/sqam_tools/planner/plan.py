@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .. import _core, geometry, metrics
 from ..geometry import Superquadric
@@ -231,6 +232,119 @@ def target_clearance(chk, z_target, cutoff: float = 1.0) -> float:
     return float(chk.min_distances(np.asarray(z_target, float)[None], cutoff)[0])
 
 
+class ObstacleClearance:
+    """The body-aware cost's clearance of points to the obstacles (:func:`body_path_cost`), with a
+    k-d tree of the obstacles' bounding-circle centres (issue 21: O(points log n), not a table of
+    every point against every obstacle; the values to the bit of that table).
+
+    clearance(pts): per point the smallest of the bounding-circle lower bounds lb_j = |p - c_j| - r_j
+    (sqrt(dx dx + dy dy) - r_j) over the obstacles with lb_j >= r_near and of the polygonized
+    boundary distances (-1 inside, F < 0) of those with lb_j < r_near. Per radius class (a factor
+    2, one k-d tree each) the K nearest centres hold every such obstacle of the class and its
+    smallest far lb when the K-th centre distance minus the class's largest radius (less 1e-9 m) is
+    at least r_near and the smallest far lb found; a point where a class fails that is answered
+    from every obstacle. inside(pts): F < 0 for some obstacle whose bounding circle holds the point.
+    Boundaries are polygonized on first use (``metrics.boundary``, ``n_boundary`` points).
+    """
+
+    K = 16  # nearest centres per point
+
+    def __init__(self, shapes, poses, r_near: float, n_boundary: int = 32):
+        self.shapes = np.asarray(shapes, float).reshape(-1, 3)
+        self.poses = np.asarray(poses, float).reshape(-1, 3, 3)
+        self.r_near, self.n_boundary = float(r_near), int(n_boundary)
+        self.sqs = [Superquadric(sh[:2], [sh[2]]) for sh in self.shapes]
+        self.cx, self.cy = self.poses[:, 0, 2].copy(), self.poses[:, 1, 2].copy()
+        self.radii = np.hypot(self.shapes[:, 0], self.shapes[:, 1])
+        # one tree per radius class of a factor 2, so that one long wall does not weaken every bound
+        cls = np.floor(np.log2(self.radii / self.radii.min())).astype(int) if len(self.radii) else np.zeros(0, int)
+        self.classes = [(cKDTree(np.c_[self.cx[i], self.cy[i]]), i, float(self.radii[i].max()))
+                        for i in (np.nonzero(cls == c)[0] for c in np.unique(cls))]
+        self._bnd = {}
+
+    def _boundary(self, j: int):
+        if j not in self._bnd:
+            T = self.poses[j]
+            b = metrics.boundary(self.shapes[j], self.n_boundary) @ T[:2, :2].T + T[:2, 2]
+            self._bnd[j] = (b[:, 0].copy(), b[:, 1].copy())
+        return self._bnd[j]
+
+    def _lb(self, px, py, idx):
+        dx, dy = px[:, None] - self.cx[idx], py[:, None] - self.cy[idx]
+        return np.sqrt(dx * dx + dy * dy) - self.radii[idx]
+
+    def _pairs(self, mid):
+        """(far, rows, cols, lb): per point the smallest lb over the far obstacles, and the
+        (point, obstacle, lb) of every near pair."""
+        n, m = len(mid), len(self.radii)
+        far, ok, bounds, rows, cols, lbs = np.full(n, np.inf), np.ones(n, bool), [], [], [], []
+        for tree, members, r_max in self.classes:
+            k = min(self.K, len(members))
+            dist, loc = tree.query(mid, k=k)
+            idx = members[loc.reshape(n, k)]
+            lb = self._lb(mid[:, 0], mid[:, 1], idx)
+            near = lb < self.r_near
+            far = np.minimum(far, np.where(near, np.inf, lb).min(axis=1, initial=np.inf))
+            if k < len(members):  # the class's unvisited obstacles: lb >= bound
+                bounds.append(dist.reshape(n, k)[:, -1] - r_max - 1e-9)
+                ok &= bounds[-1] >= self.r_near
+            r, c = np.nonzero(near)
+            rows.append(r), cols.append(idx[r, c]), lbs.append(lb[r, c])
+        for bound in bounds:
+            ok &= bound >= far
+        rows, cols, lbs = np.concatenate(rows), np.concatenate(cols), np.concatenate(lbs)
+        keep = ok[rows]
+        rows, cols, lbs = [rows[keep]], [cols[keep]], [lbs[keep]]
+        redo = np.nonzero(~ok)[0]
+        every, step = np.arange(m), max(1, (1 << 17) // m)
+        for a in range(0, len(redo), step):  # blocks of the full table
+            r = redo[a:a + step]
+            full = self._lb(mid[r, 0], mid[r, 1], every)
+            nf = full < self.r_near
+            far[r] = np.where(nf, np.inf, full).min(axis=1, initial=np.inf)
+            rr, cc = np.nonzero(nf)
+            rows.append(r[rr]), cols.append(cc), lbs.append(full[rr, cc])
+        return far, np.concatenate(rows), np.concatenate(cols), np.concatenate(lbs)
+
+    def clearance(self, mid):
+        mid = np.asarray(mid, float).reshape(-1, 2)
+        if not self.classes or len(mid) == 0:
+            return np.full(len(mid), np.inf)
+        out, rows, cols, lbs = self._pairs(mid)
+        for j in np.unique(cols):
+            sel = cols == j
+            nj, lbj = rows[sel], lbs[sel]
+            bx, by = self._boundary(int(j))
+            ex, ey = mid[nj, 0, None] - bx[None], mid[nj, 1, None] - by[None]
+            d = np.sqrt((ex * ex + ey * ey).min(axis=1))
+            inner = lbj < 0.0  # only points inside the bounding circle can be inside
+            if inner.any():
+                d[inner] = np.where(self.sqs[j].F(mid[nj][inner], self.poses[j]) < 0.0, -1.0, d[inner])
+            out[nj] = np.minimum(out[nj], d)
+        return out
+
+    def inside(self, pts):
+        """clearance(pts) < 0 without the distances (the connector checks): inside an obstacle's
+        bounding circle and F < 0 there."""
+        pts = np.asarray(pts, float).reshape(-1, 2)
+        out = np.zeros(len(pts), bool)
+        if not self.classes or len(pts) == 0:
+            return out
+        rows, cols = [], []
+        for tree, members, r_max in self.classes:  # every circle that can hold a point
+            hits = tree.query_ball_point(pts, r_max + 1e-9)
+            rows.append(np.repeat(np.arange(len(pts)), [len(h) for h in hits]))
+            cols.append(members[np.fromiter((j for h in hits for j in h), int, len(rows[-1]))])
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        dx, dy = pts[rows, 0] - self.cx[cols], pts[rows, 1] - self.cy[cols]
+        cand = np.sqrt(dx * dx + dy * dy) - self.radii[cols] < 0.0
+        rows, cols = rows[cand], cols[cand]
+        for j in np.unique(cols):
+            r = rows[cols == j]
+            out[r] |= self.sqs[j].F(pts[r], self.poses[j]) < 0.0
+        return out
+
+
 def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, penalty: float = 100.0,
                    border_factor: float = 1.5, n_boundary: int = 32, attach_reach: float = 1.5, avoid=()) -> PathCost:
     """The global search's body-aware cost (voronoi.PathCost): min clearance = the vehicle's
@@ -248,64 +362,21 @@ def body_path_cost(cfg, obst_shapes, obst_poses, arm_zone: float | None = None, 
     r_body = footprint_radius(cfg)
     if arm_zone is None:
         arm_zone = 1.2 * float(sum(cfg["arm"]["link_lengths"]))
-    bnd = [metrics.boundary(sh, n_boundary) @ T[:2, :2].T + T[:2, 2] for sh, T in zip(obst_shapes, obst_poses)]
-    bxy = [(b[:, 0].copy(), b[:, 1].copy()) for b in bnd]
-    sqs = [Superquadric(sh[:2], [sh[2]]) for sh in np.asarray(obst_shapes).reshape(-1, 3)]
-    centres = np.asarray(obst_poses).reshape(-1, 3, 3)[:, :2, 2]
-    radii = np.hypot(np.asarray(obst_shapes).reshape(-1, 3)[:, 0], np.asarray(obst_shapes).reshape(-1, 3)[:, 1])
-
-    cx, cy = centres[:, 0].copy(), centres[:, 1].copy()
-    rows = max(1, (1 << 17) // max(1, len(radii)))  # points per block of the (point, obstacle) tables
-
-    def lower_bounds(px, py):
-        """(n, m) |p - c_j| - r_j, every obstacle's bounding-circle lower bound at every point
-        (sqrt(dx dx + dy dy): the bits of np.linalg.norm(p - c_j, axis=1))."""
-        dx, dy = px[:, None] - cx, py[:, None] - cy
-        return np.sqrt(dx * dx + dy * dy) - radii
-
-    def clearance_block(mid):
-        mx, my = mid[:, 0].copy(), mid[:, 1].copy()
-        lb = lower_bounds(mx, my)
-        near = lb < r_body
-        out = np.where(near, np.inf, lb).min(axis=1, initial=np.inf)
-        for j in np.nonzero(near.any(axis=0))[0]:
-            nj, bx, by = near[:, j], *bxy[j]
-            ex, ey = mx[nj, None] - bx[None], my[nj, None] - by[None]
-            d = np.sqrt((ex * ex + ey * ey).min(axis=1))
-            inner = lb[nj, j] < 0.0  # only points inside the bounding circle can be inside
-            if inner.any():
-                d[inner] = np.where(sqs[j].F(mid[nj][inner], obst_poses[j]) < 0.0, -1.0, d[inner])
-            out[nj] = np.minimum(out[nj], d)
-        return out
+    index = ObstacleClearance(obst_shapes, obst_poses, r_body, n_boundary)
 
     def clearance(mid):
         """Distance to the nearest obstacle where it is below r_body (else a lower bound >= r_body);
         -1 inside an obstacle (a bisector between unions of SQs can cross a member: the global
-        search drops such pieces). Point by point (in blocks of points, all obstacles at once)."""
+        search drops such pieces). Point by point (:class:`ObstacleClearance`)."""
         mid = np.asarray(mid, float).reshape(-1, 2)
-        out = np.full(len(mid), np.inf)
-        for a in range(0, len(mid), rows):
-            out[a:a + rows] = clearance_block(mid[a:a + rows])
+        out = index.clearance(mid)
         for x, y, r in avoid:  # below the footprint (penalized), never negative (not dropped)
             inside = np.hypot(mid[:, 0] - x, mid[:, 1] - y) < r
             out[inside] = np.minimum(out[inside], 0.5 * r_body)
         return out
 
-    def inside(pts):
-        """clearance(pts) < 0 without the distances (the connector checks): inside an obstacle's
-        bounding circle and F < 0 there (the same points and F evaluations as clearance's)."""
-        pts = np.asarray(pts, float).reshape(-1, 2)
-        out = np.zeros(len(pts), bool)
-        for a in range(0, len(pts), rows):
-            blk = pts[a:a + rows]
-            cand = lower_bounds(blk[:, 0].copy(), blk[:, 1].copy()) < 0.0
-            hit = out[a:a + rows]
-            for j in np.nonzero(cand.any(axis=0))[0]:
-                hit[cand[:, j]] |= sqs[j].F(blk[cand[:, j]], obst_poses[j]) < 0.0
-        return out
-
     return PathCost(clearance, r_body, arm_zone, penalty, border_factor, attach_reach=float(attach_reach),
-                    inside=inside)
+                    inside=index.inside)
 
 
 ROUTE_REPAIRS = 2          # re-routes round a place where the local planner stalled
