@@ -64,6 +64,29 @@ def _boundary(shape, n):
     return np.c_[np.interp(q, c, rr[:, 0]), np.interp(q, c, rr[:, 1])]
 
 
+def boundaries(shapes, n: int) -> np.ndarray:
+    """(K, n, 2) boundary points of K 2D SQs, each as :func:`boundary` (the same elementwise
+    operations on a (K, 8 n) grid, the arc-length interpolation row by row: the same values)."""
+    sh = np.asarray(shapes, float).reshape(-1, 3)
+    K, n = len(sh), int(n)
+    t = np.linspace(-np.pi, np.pi, 8 * n, endpoint=False)
+    d = np.c_[np.cos(t), np.sin(t)]
+    p = (2.0 / sh[:, 2])[:, None]
+    l1 = p * np.log(np.maximum(np.abs(d[None, :, 0]) / sh[:, 0, None], 1e-100))
+    l2 = p * np.log(np.maximum(np.abs(d[None, :, 1]) / sh[:, 1, None], 1e-100))
+    m = np.maximum(l1, l2)
+    lg = m + np.log(np.exp(l1 - m) + np.exp(l2 - m))
+    r = d[None] * np.exp(-0.5 * sh[:, 2, None] * lg)[:, :, None]
+    rr = np.concatenate([r, r[:, :1]], axis=1)
+    seg = np.linalg.norm(np.diff(rr, axis=1), axis=2)
+    out = np.empty((K, n, 2))
+    for k in range(K):
+        c = np.r_[0.0, np.cumsum(seg[k])]
+        q = np.linspace(0.0, c[-1], n, endpoint=False)
+        out[k, :, 0], out[k, :, 1] = np.interp(q, c, rr[k, :, 0]), np.interp(q, c, rr[k, :, 1])
+    return out
+
+
 def _to_world(T, pts):
     return pts @ T[:2, :2].T + T[:2, 2]
 

@@ -148,3 +148,23 @@ def test_the_indexed_body_cost_clearance_equals_the_full_table():
     assert (a < 0).any() and (a < r).any() and (a >= r).any()
     assert np.array_equal(fast.inside(pts), b < 0)
     assert fast.clearance(np.empty((0, 2))).shape == (0,) and not fast.inside(np.empty((0, 2))).any()
+
+
+def test_batched_boundaries_and_band_scales_equal_the_one_by_one_values():
+    """metrics.boundaries (the body cost's polygons of many SQs in one batch) and the array
+    band_scale of planar_obstacles give the values of the one-shape calls, bit for bit (the plans
+    do not move), on random shapes with the exponents' ends included."""
+    from sqam_tools import metrics
+    from sqam_tools.planner.flight_level import band_scale
+
+    rng = np.random.default_rng(4)
+    sh = np.c_[rng.uniform(0.05, 2.0, 300), rng.uniform(0.05, 2.0, 300), rng.uniform(0.1, 2.0, 300)]
+    sh[:3, 2] = [0.1, 1.0, 2.0]
+    for n in (32, 128):
+        B = metrics.boundaries(sh, n)
+        for k in range(len(sh)):
+            assert np.array_equal(B[k], metrics.boundary(sh[k], n)), (n, k)
+    a3, e1, zc = rng.uniform(0.05, 2.0, 300), rng.uniform(0.1, 2.0, 300), rng.uniform(-1.0, 4.0, 300)
+    S = band_scale(a3, e1, zc, 0.7, 1.3)
+    assert np.array_equal(S, [float(band_scale(a3[k], e1[k], zc[k], 0.7, 1.3)) for k in range(300)])
+    assert (S == 0).any() and (S == 1).any() and ((S > 0) & (S < 1)).any()

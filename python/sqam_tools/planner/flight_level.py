@@ -104,9 +104,14 @@ class PlanarObstacles:
 def planar_obstacles(sc, am, level: FlightLevel = FlightLevel()) -> PlanarObstacles:
     """The scenario's obstacles at its altitude (module doc)."""
     z_lo, z_hi = robot_band(am, sc.altitude, level)
+    obs = sc.obstacles
+    # every obstacle's section scale in one array operation (the same elementwise operations as
+    # one call per obstacle: the same values)
+    s_all = band_scale(np.array([o.a[2] for o in obs], float), np.array([o.eps[0] for o in obs], float),
+                       np.array([o.position[2] for o in obs], float), z_lo, z_hi).reshape(-1)
     keep, shapes, poses, scales, dropped = [], [], [], [], []
-    for j, o in enumerate(sc.obstacles):
-        s = float(band_scale(o.a[2], o.eps[0], o.position[2], z_lo, z_hi))
+    for j, o in enumerate(obs):
+        s = float(s_all[j])
         if s <= 0.0:
             dropped.append(o.name)
             continue

@@ -264,10 +264,18 @@ class ObstacleClearance:
 
     def _boundary(self, j: int):
         if j not in self._bnd:
-            T = self.poses[j]
-            b = metrics.boundary(self.shapes[j], self.n_boundary) @ T[:2, :2].T + T[:2, 2]
-            self._bnd[j] = (b[:, 0].copy(), b[:, 1].copy())
+            self._prefetch([j])
         return self._bnd[j]
+
+    def _prefetch(self, js):
+        """The world boundaries of obstacles js not polygonized yet, in one batch (metrics.boundaries)."""
+        new = [int(j) for j in js if int(j) not in self._bnd]
+        if not new:
+            return
+        for j, b in zip(new, metrics.boundaries(self.shapes[new], self.n_boundary)):
+            T = self.poses[j]
+            w = b @ T[:2, :2].T + T[:2, 2]
+            self._bnd[j] = (w[:, 0].copy(), w[:, 1].copy())
 
     def _lb(self, px, py, idx):
         dx, dy = px[:, None] - self.cx[idx], py[:, None] - self.cy[idx]
@@ -311,6 +319,7 @@ class ObstacleClearance:
         if not self.classes or len(mid) == 0:
             return np.full(len(mid), np.inf)
         out, rows, cols, lbs = self._pairs(mid)
+        self._prefetch(np.unique(cols))
         for j in np.unique(cols):
             sel = cols == j
             nj, lbj = rows[sel], lbs[sel]
