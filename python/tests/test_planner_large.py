@@ -127,8 +127,8 @@ def test_a_plan_on_400_sqs_reaches_the_target_with_clearance(kind):
 def test_the_indexed_body_cost_clearance_equals_the_full_table():
     """plan.ObstacleClearance (k-d trees per radius class, K nearest centres) against the same class
     visiting every obstacle (K >= n: the table of every point against every obstacle), to the bit,
-    with one long wall among the trunks (its own radius class) and with K = 2 (the bound fails
-    near clutter: those points take the full table)."""
+    with one long wall among the trunks (its own radius class), with K = 2 alone (the bound fails
+    near clutter: those points take the full table) and with K = 16 alone (one pass, not 2 then 16)."""
     from sqam_tools.planner.plan import ObstacleClearance
     from sqam_tools.model import AerialManipulator
     from sqam_tools.planner.plan import footprint_radius
@@ -139,12 +139,14 @@ def test_the_indexed_body_cost_clearance_equals_the_full_table():
     poses = np.concatenate([po.poses, np.array([[[1.0, 0.0, 10.0], [0.0, 1.0, 10.0], [0.0, 0.0, 1.0]]])])
     r = footprint_radius(AerialManipulator(str(sc.robot)).config)
     fast, few, full = (ObstacleClearance(shapes, poses, r) for _ in range(3))
-    few.K, full.K = 2, len(shapes)  # few: the K-nearest bound fails near clutter (those points take the table)
+    few.KS, full.KS = (2,), (len(shapes),)  # few: the K-nearest bound fails near clutter (those points take the table)
+    one = ObstacleClearance(shapes, poses, r)
+    one.KS = (16,)  # one pass of 16 (before the passes 2, 16)
     rng = np.random.default_rng(2)
     lo, hi = np.array(sc.workspace[::2]), np.array(sc.workspace[1::2])
     pts = np.vstack([rng.uniform(lo, hi, (3000, 2)), poses[:, :2, 2] + rng.normal(size=(len(poses), 2)) * 0.2])
     a, b = fast.clearance(pts), full.clearance(pts)
-    assert np.array_equal(a, b) and np.array_equal(few.clearance(pts), b)
+    assert np.array_equal(a, b) and np.array_equal(few.clearance(pts), b) and np.array_equal(one.clearance(pts), b)
     assert (a < 0).any() and (a < r).any() and (a >= r).any()
     assert np.array_equal(fast.inside(pts), b < 0)
     assert fast.clearance(np.empty((0, 2))).shape == (0,) and not fast.inside(np.empty((0, 2))).any()

@@ -242,18 +242,21 @@ class ObstacleClearance:
     boundary distances (-1 inside, F < 0) of those with lb_j < r_near. Per radius class (a factor
     2, one k-d tree each) the K nearest centres hold every such obstacle of the class and its
     smallest far lb when the K-th centre distance minus the class's largest radius (less 1e-9 m) is
-    at least r_near and the smallest far lb found; a point where a class fails that is answered
-    from every obstacle. inside(pts): F < 0 for some obstacle whose bounding circle holds the point.
+    at least r_near and the smallest far lb found (K = 2, then K = 16 for the points that failed:
+    ``KS``); a point where a class fails that in every pass is answered from every obstacle.
+    Superquadrics are made on first use too. inside(pts): F < 0 for some obstacle whose bounding circle holds the point.
     Boundaries are polygonized on first use (``metrics.boundary``, ``n_boundary`` points).
     """
 
-    K = 16  # nearest centres per point
+    #: nearest centres per point, pass after pass (issue 21: 2 answer almost every graph point of a
+    #: 1,000-SQ scene and cost a fraction of 16; the few left take 16, then the full table)
+    KS = (2, 16)
 
     def __init__(self, shapes, poses, r_near: float, n_boundary: int = 32):
         self.shapes = np.asarray(shapes, float).reshape(-1, 3)
         self.poses = np.asarray(poses, float).reshape(-1, 3, 3)
         self.r_near, self.n_boundary = float(r_near), int(n_boundary)
-        self.sqs = [Superquadric(sh[:2], [sh[2]]) for sh in self.shapes]
+        self._sqs = {}  # Superquadric of obstacle j, made on first use (few are ever near a point)
         self.cx, self.cy = self.poses[:, 0, 2].copy(), self.poses[:, 1, 2].copy()
         self.radii = np.hypot(self.shapes[:, 0], self.shapes[:, 1])
         # one tree per radius class of a factor 2, so that one long wall does not weaken every bound
@@ -261,6 +264,13 @@ class ObstacleClearance:
         self.classes = [(cKDTree(np.c_[self.cx[i], self.cy[i]]), i, float(self.radii[i].max()))
                         for i in (np.nonzero(cls == c)[0] for c in np.unique(cls))]
         self._bnd = {}
+
+    def _sq(self, j: int) -> Superquadric:
+        j = int(j)
+        if j not in self._sqs:
+            sh = self.shapes[j]
+            self._sqs[j] = Superquadric(sh[:2], [sh[2]])
+        return self._sqs[j]
 
     def _boundary(self, j: int):
         if j not in self._bnd:
@@ -281,13 +291,14 @@ class ObstacleClearance:
         dx, dy = px[:, None] - self.cx[idx], py[:, None] - self.cy[idx]
         return np.sqrt(dx * dx + dy * dy) - self.radii[idx]
 
-    def _pairs(self, mid):
-        """(far, rows, cols, lb): per point the smallest lb over the far obstacles, and the
-        (point, obstacle, lb) of every near pair."""
-        n, m = len(mid), len(self.radii)
+    def _knn(self, mid, K: int):
+        """The K-nearest pass of :meth:`_pairs` on the points mid: (far, ok, rows, cols, lb), ok
+        where every class's unvisited obstacles are proven far (lb >= r_near) and no nearer than
+        far; the near pairs of every point (ok or not)."""
+        n = len(mid)
         far, ok, bounds, rows, cols, lbs = np.full(n, np.inf), np.ones(n, bool), [], [], [], []
         for tree, members, r_max in self.classes:
-            k = min(self.K, len(members))
+            k = min(K, len(members))
             dist, loc = tree.query(mid, k=k)
             idx = members[loc.reshape(n, k)]
             lb = self._lb(mid[:, 0], mid[:, 1], idx)
@@ -300,10 +311,25 @@ class ObstacleClearance:
             rows.append(r), cols.append(idx[r, c]), lbs.append(lb[r, c])
         for bound in bounds:
             ok &= bound >= far
-        rows, cols, lbs = np.concatenate(rows), np.concatenate(cols), np.concatenate(lbs)
-        keep = ok[rows]
-        rows, cols, lbs = [rows[keep]], [cols[keep]], [lbs[keep]]
-        redo = np.nonzero(~ok)[0]
+        return far, ok, np.concatenate(rows), np.concatenate(cols), np.concatenate(lbs)
+
+    def _pairs(self, mid):
+        """(far, rows, cols, lb): per point the smallest lb over the far obstacles, and the
+        (point, obstacle, lb) of every near pair. The K-nearest passes of `KS` in turn, each on
+        the points the previous ones could not answer (the same exact values: a pass answers a
+        point only when its bound proves them), then the full table for the rest."""
+        m = len(self.radii)
+        far = np.full(len(mid), np.inf)
+        rows, cols, lbs = [], [], []
+        redo = np.arange(len(mid))
+        for K in self.KS:
+            if not len(redo):
+                break
+            f, ok, r, c, lb = self._knn(mid[redo], K)
+            far[redo] = f
+            keep = ok[r]
+            rows.append(redo[r[keep]]), cols.append(c[keep]), lbs.append(lb[keep])
+            redo = redo[~ok]
         every, step = np.arange(m), max(1, (1 << 17) // m)
         for a in range(0, len(redo), step):  # blocks of the full table
             r = redo[a:a + step]
@@ -328,7 +354,7 @@ class ObstacleClearance:
             d = np.sqrt((ex * ex + ey * ey).min(axis=1))
             inner = lbj < 0.0  # only points inside the bounding circle can be inside
             if inner.any():
-                d[inner] = np.where(self.sqs[j].F(mid[nj][inner], self.poses[j]) < 0.0, -1.0, d[inner])
+                d[inner] = np.where(self._sq(j).F(mid[nj][inner], self.poses[j]) < 0.0, -1.0, d[inner])
             out[nj] = np.minimum(out[nj], d)
         return out
 
@@ -350,7 +376,7 @@ class ObstacleClearance:
         rows, cols = rows[cand], cols[cand]
         for j in np.unique(cols):
             r = rows[cols == j]
-            out[r] |= self.sqs[j].F(pts[r], self.poses[j]) < 0.0
+            out[r] |= self._sq(j).F(pts[r], self.poses[j]) < 0.0
         return out
 
 
