@@ -80,9 +80,12 @@ def boundaries(shapes, n: int) -> np.ndarray:
     rr = np.concatenate([r, r[:, :1]], axis=1)
     seg = np.linalg.norm(np.diff(rr, axis=1), axis=2)
     out = np.empty((K, n, 2))
+    # the rows' running sums and sample points at once (a cumsum along a row adds in the order of
+    # the 1D cumsum; linspace with an array stop: arange(n) * (stop / n) + 0, as for each row)
+    C = np.concatenate([np.zeros((K, 1)), np.cumsum(seg, axis=1)], axis=1)
+    Q = np.linspace(0.0, C[:, -1], n, endpoint=False, axis=1)
     for k in range(K):
-        c = np.r_[0.0, np.cumsum(seg[k])]
-        q = np.linspace(0.0, c[-1], n, endpoint=False)
+        c, q = C[k], Q[k]
         out[k, :, 0], out[k, :, 1] = np.interp(q, c, rr[k, :, 0]), np.interp(q, c, rr[k, :, 1])
     return out
 

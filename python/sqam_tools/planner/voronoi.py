@@ -37,7 +37,7 @@ from __future__ import annotations
 import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
-from itertools import chain as _flat
+from itertools import chain as _flat, compress as _compress
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -639,7 +639,7 @@ def _edge_feet(nodes, segs, x, reach: float, allowed=None) -> np.ndarray:
 
 
 def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: int = 16, tie: float = 1e-3,
-            extra=None, N=None, S=None):
+            extra=None, N=None, S=None, log: dict | None = None):
     """Join point x to the graph at its nearest segment (among `allowed`, a mask): split it
     there, link x to the foot.
 
@@ -656,7 +656,9 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     as the nearest, to `tie` [m], at a different place (feet more than `piece` apart: a target
     midway between two edges, as in a shelf), x is joined to all of them (otherwise the order of
     the segments would decide). Returns the node index of x. N: ``np.array(nodes)``, S: the
-    (k, 2) array of `segs`, when the caller has them."""
+    (k, 2) array of `segs`, when the caller has them. log (a dict): gets ``removed``, the sorted
+    indices of the segments taken out; the others stay in order, the new ones follow them
+    (:func:`_joined`)."""
     if not segs:
         raise ValueError("the Voronoi graph has no edges")
     if S is None or len(S) != len(segs):
@@ -686,6 +688,8 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     free_k = free is not None and free(x, feet[k])
     if free is None or (len(near) == 1 and not via and free_k):
         foot = feet[k]
+        if log is not None:
+            log["removed"] = [k]
         u, v = segs.pop(k)
         f = len(nodes)
         nodes.append(foot)
@@ -705,6 +709,8 @@ def _attach(nodes, segs, x, allowed=None, free=None, piece: float = 0.1, k_alt: 
     x = np.asarray(x, float)
     nodes.append(x)
     out, at = [], 0
+    if log is not None:
+        log["removed"] = sorted(set(cands))
     for kk in sorted(set(cands)):  # segs without the joined ones, in order
         out += segs[at:kk]
         at = kk + 1
@@ -738,9 +744,14 @@ def _holders(p, d, feet, extra, box: float = 1e-6) -> list:
         return out
     q = p + d
     lo, hi = np.minimum(p, q) - box, np.maximum(p, q) + box
+    # the segments whose grown box meets the points' bounding box (in order), then the (point,
+    # segment) pairs in the grown boxes among them, by point, then by segment
+    cand = np.nonzero((hi[:, 0] >= E[:, 0].min()) & (lo[:, 0] <= E[:, 0].max())
+                      & (hi[:, 1] >= E[:, 1].min()) & (lo[:, 1] <= E[:, 1].max()))[0]
+    lo, hi = lo[cand], hi[cand]
     ex, ey = E[:, :1], E[:, 1:]
-    # (point, segment) pairs in the grown boxes, by point, then by segment
     r, kk = np.nonzero((ex >= lo[:, 0]) & (ex <= hi[:, 0]) & (ey >= lo[:, 1]) & (ey <= hi[:, 1]))
+    kk = cand[kk]
     if not len(r):
         return out
     f, pk, dk = E[r], p[kk], d[kk]
@@ -749,6 +760,17 @@ def _holders(p, d, feet, extra, box: float = 1e-6) -> list:
     for ri, ki in zip(r[ok][::-1].tolist(), kk[ok][::-1].tolist()):  # the first segment of each point wins
         out[ri] = ki
     return out
+
+
+def _joined(S, segs, log, P, ws, border):
+    """(S', border', k): the (k, 2) array of `segs` after an :func:`_attach` (its `log`) on the
+    segments S, and their border mask (:func:`_on_border`), from S and its mask `border`: the
+    kept rows in order, then the new segments (the last len(segs) - k), the only ones computed."""
+    rem = log["removed"]
+    k = len(S) - len(rem)
+    new = _seg_array(segs[k:])
+    return (np.concatenate([np.delete(S, rem, axis=0), new]),
+            np.concatenate([np.delete(border, rem), _on_border(P, new[:, 0], new[:, 1], ws)]), k)
 
 
 def _chain_points(x, ends, piece: float):
@@ -893,8 +915,8 @@ def _search_graph(diagram: VoronoiDiagram, piece: float) -> tuple:
     that start and goal may join (not on the border, not inner); unsplit edges: (nodes,
     segments, Voronoi edge mask), the edges near start and goal are looked up on
     (:func:`_edge_feet`); node array: ``np.array(nodes)``; inner pieces: the set of the inner
-    ones; then the pieces as an (k, 2) array and the sorted :func:`_piece_keys` of the inner
-    ones. Shared read-only: the searches copy the node and piece lists before attaching."""
+    ones; then the pieces as an (k, 2) array, the sorted :func:`_piece_keys` of the inner
+    ones and the pieces' border mask. Shared read-only: the searches copy the node and piece lists before attaching."""
     nodes, segs, inner = _graph(diagram, True)
     segs = list(segs)
     if not segs:
@@ -908,9 +930,10 @@ def _search_graph(diagram: VoronoiDiagram, piece: float) -> tuple:
     S = _seg_array(segs)
     P = np.array(nodes)
     # start and goal join Voronoi edges: not the border, not a side between two members
-    interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~inner
-    return (nodes, segs, inner, interior, edges, P, frozenset(sg for sg, fl in zip(segs, inner) if fl), S,
-            np.sort(_piece_keys(S[inner])))
+    border = _on_border(P, S[:, 0], S[:, 1], ws)
+    interior = ~border & ~inner
+    return (nodes, segs, inner, interior, edges, P, frozenset(_compress(segs, inner.tolist())), S,
+            np.sort(_piece_keys(S[inner])), border)
 
 
 def _piece_keys(S) -> np.ndarray:
@@ -948,40 +971,32 @@ class PathSearch:
             g = _search_graph(diagram, cost.piece)
             if graphs is not None:
                 graphs[cost.piece] = g
-        nodes, segs, _, interior, self._edges, P, _, S0, inner_keys = list(g[0]), list(g[1]), *g[2:]
+        nodes, segs, _, interior, self._edges, P, _, S0, inner_keys, border0 = list(g[0]), list(g[1]), *g[2:]
         P0, segs0, edge_ok = self._edges
         extra_s = _edge_feet(P0, segs0, self.start, cost.attach_reach, edge_ok)
         self.free = _connector_check(cost)
+        log = {}
         self.s = _attach(nodes, segs, self.start, interior if interior.any() else None, self.free, cost.piece,
-                         extra=extra_s, N=P, S=S0)
+                         extra=extra_s, N=P, S=S0, log=log)
         P = _grown(nodes, P)
-        S = _seg_array(segs)
-        # the masks of the new list (a one-segment join pops that segment from the middle of it;
-        # the new pieces hold a new node, so no key of theirs is an inner piece's)
+        # the array and masks of the new list (a one-segment join pops that segment from the middle
+        # of it; the new pieces hold a new node, so no key of theirs is an inner piece's)
+        S, border, _ = _joined(S0, segs, log, P, ws, border0)
         key = _piece_keys(S)
         at = np.minimum(np.searchsorted(inner_keys, key), max(len(inner_keys) - 1, 0))
         was_inner = inner_keys[at] == key if len(inner_keys) else np.zeros(len(S), bool)
-        interior = ~_on_border(P, S[:, 0], S[:, 1], ws) & ~was_inner
-        self.nodes, self.segs, self.interior, self._P, self._S = nodes, segs, interior, P, S
-        clear = np.asarray(cost.clearance(0.5 * (P[S[:, 0]] + P[S[:, 1]])))
-        # a piece's clearance (midpoint: its two nodes), looked up by its key u n + v (sorted)
-        key = S[:, 0] * len(nodes) + S[:, 1]
-        order = np.argsort(key, kind="stable")
-        self._keys, self._vals = key[order], clear[order]
+        interior = ~border & ~was_inner
+        self.nodes, self.segs, self.interior, self._P, self._S, self._border = nodes, segs, interior, P, S, border
+        # every piece's clearance (midpoint: its two nodes); a goal's search keeps those of the
+        # pieces its attachment keeps
+        self._clear = np.asarray(cost.clearance(0.5 * (P[S[:, 0]] + P[S[:, 1]])))
 
-    def _clearance(self, P, S, segs):
-        """cost.clearance at the pieces' midpoints; the start graph's pieces (both nodes among its
-        own, the same key) from its table."""
-        n = len(self.nodes)
-        old = (S[:, 0] < n) & (S[:, 1] < n)
-        key = np.where(old, S[:, 0] * n + S[:, 1], -1)
-        at = np.minimum(np.searchsorted(self._keys, key), len(self._keys) - 1)
-        known = old & (self._keys[at] == key)
-        out = np.where(known, self._vals[at], 0.0)
-        if not known.all():
-            new = S[~known]
-            out[~known] = np.asarray(self.cost.clearance(0.5 * (P[new[:, 0]] + P[new[:, 1]])))
-        return out
+    def _clearance(self, P, S, log, k):
+        """cost.clearance at the midpoints of S, the pieces after the goal's attachment (`log`, the
+        first k kept from the start graph's, in order): the kept ones' from the start graph's."""
+        new = S[k:]
+        fresh = np.asarray(self.cost.clearance(0.5 * (P[new[:, 0]] + P[new[:, 1]])))
+        return np.concatenate([np.delete(self._clear, log["removed"]), fresh])
 
     def to(self, goal) -> GlobalPath:
         goal = np.asarray(goal, float)
@@ -990,22 +1005,22 @@ class PathSearch:
             return GlobalPath(np.array([self.start, goal]), float(np.linalg.norm(goal - self.start)), d, False)
         P0, segs0, edge_ok = self._edges
         extra_g = _edge_feet(P0, segs0, goal, cost.attach_reach, edge_ok)
-        nodes, segs, s = list(self.nodes), list(self.segs), self.s
+        nodes, segs, s, log = list(self.nodes), list(self.segs), self.s, {}
         g = _attach(nodes, segs, goal, self.interior if self.interior.any() else None, self.free, cost.piece,
-                    extra=extra_g, N=self._P, S=self._S)
+                    extra=extra_g, N=self._P, S=self._S, log=log)
         if len(d.groups or ()) == 1:  # lone site: the straight segment is a candidate too
             _chain(nodes, segs, s, g, cost.piece)
         n = len(nodes)
         P = _grown(nodes, self._P)
-        S = _seg_array(segs)
+        S, border, k = _joined(self._S, segs, log, P, d.workspace, self._border)
         u, v = np.r_[S[:, 0], S[:, 1]], np.r_[S[:, 1], S[:, 0]]
         w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
         G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
         dg = dijkstra(G0, directed=True, indices=g)
-        clear = self._clearance(P, S, segs)
+        clear = self._clearance(P, S, log, k)
         clear = np.r_[clear, clear]
         blocked = (clear < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
-        w = w * np.where(blocked, cost.penalty, 1.0) * np.where(_on_border(P, u, v, d.workspace), cost.border_factor, 1.0)
+        w = w * np.where(blocked, cost.penalty, 1.0) * np.where(np.r_[border, border], cost.border_factor, 1.0)
         # pieces inside an obstacle (a bisector crossing a member of a concave union) or in a
         # slot narrower than the touch tolerance (between two members of one group) are dropped
         inside = clear < 0.5 * TOUCH_TOLERANCE
