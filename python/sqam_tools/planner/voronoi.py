@@ -1016,7 +1016,9 @@ class PathSearch:
         u, v = np.r_[S[:, 0], S[:, 1]], np.r_[S[:, 1], S[:, 0]]
         w = np.linalg.norm(P[u] - P[v], axis=1) + 1e-12  # zero-length edges must still exist
         G0 = coo_matrix((w, (u, v)), shape=(n, n)).tocsr()
-        dg = dijkstra(G0, directed=True, indices=g)
+        # the goal's graph distances only up to the arm zone (the one test below: scipy's limit
+        # keeps every distance <= it, the same values, and leaves the others inf, > it as they were)
+        dg = dijkstra(G0, directed=True, indices=g, limit=cost.arm_zone if cost.arm_zone >= 0.0 else 0.0)
         clear = self._clearance(P, S, log, k)
         clear = np.r_[clear, clear]
         blocked = (clear < cost.min_clearance) & (np.minimum(dg[u], dg[v]) > cost.arm_zone)
