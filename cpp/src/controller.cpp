@@ -523,6 +523,41 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
   return m;
 }
 
+namespace {
+
+// box_separation(a, pa, b, pb).distance to within +-tol (returned), from C = R_a^T R_b and the
+// centre offset in each frame (~80 flops; box_separation does 14 3x3 products): the same seven
+// candidate gaps, A's axis k: |d_A,k| - a_k - b.|C row k|, B's axis k: |d_B,k| - b_k - a.|C col k|,
+// the centre direction: |d| - (a.|d_A| + b.|d_B|) / |d|. box_separation evaluates them with
+// R^T R e_k where this has e_k (rotations are orthonormal to 1e-9, validate_rotation; the
+// robot's, products of computed rotations, to ~1e-15) and its dot products in another order and
+// scale (rounding ~1e-15 relative): every term differs by at most 1e-9 (|a|_1 + |b|_1) +
+// 1e-14 (|a|_1 + |b|_1 + |d|) [m], the max of the seven as well; tol is 100x that. A test that
+// decides only where |estimate - threshold| > tol decides as box_separation would, bit for bit.
+inline double box_gap_estimate(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb, double& tol) noexcept {
+  const Vec3 d = pa.t - pb.t;
+  Mat3 C;
+  Vec3 dA, dB;
+  for (int k = 0; k < 3; ++k) {
+    dA[k] = pa.R(0, k) * d[0] + pa.R(1, k) * d[1] + pa.R(2, k) * d[2];
+    dB[k] = pb.R(0, k) * d[0] + pb.R(1, k) * d[1] + pb.R(2, k) * d[2];
+    for (int m = 0; m < 3; ++m)
+      C(k, m) = pa.R(0, k) * pb.R(0, m) + pa.R(1, k) * pb.R(1, m) + pa.R(2, k) * pb.R(2, m);
+  }
+  double g = -std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 3; ++k) {
+    g = std::max(g, std::fabs(dA[k]) - a[k] - (b[0] * std::fabs(C(k, 0)) + b[1] * std::fabs(C(k, 1)) + b[2] * std::fabs(C(k, 2))));
+    g = std::max(g, std::fabs(dB[k]) - b[k] - (a[0] * std::fabs(C(0, k)) + a[1] * std::fabs(C(1, k)) + a[2] * std::fabs(C(2, k))));
+  }
+  const double dn = d.norm();
+  if (dn > 1e-12) g = std::max(g, dn - (a.dot(dA.cwiseAbs()) + b.dot(dB.cwiseAbs())) / dn);
+  const double sab = a.sum() + b.sum();
+  tol = 1e-7 * sab + 1e-12 * (sab + dn);
+  return g;
+}
+
+}  // namespace
+
 SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
   // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
   // proxy_cold_budget the smallest box-separation gaps are solved, the others wait (SafetySettings).
@@ -540,13 +575,27 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
       if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
       // The gap d_ij, a lower bound of the pair's distance: the bounding balls' (cheap), and when
       // that does not skip the pair, the boxes' separation (box_separation, >= the balls' gap).
+      // The box gap is needed by the skip test and, for a cold pair, by the budget's order; the
+      // test decides on box_gap_estimate where it is certain (box_gap_estimate), so its decisions
+      // are box_separation's own.
       const double far = d_skip + obs_dh_[j];
       gap[k] = (sq_pose.t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-      if (safety_.skip_far_pairs && gap[k] > far) continue;
-      gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose).distance;
-      if (safety_.skip_far_pairs && gap[k] > far) continue;
+      bool exact = false;
+      if (safety_.skip_far_pairs) {
+        if (gap[k] > far) continue;
+        double tol;
+        const double est = box_gap_estimate(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose, tol);
+        if (est > far + tol) continue;
+        if (!(est < far - tol)) {
+          gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose).distance;
+          exact = true;
+          if (gap[k] > far) continue;
+        }
+      }
       ps.todo = kPairSolve;
-      if (!ps.warm) cold[n_cold++] = static_cast<std::int16_t>(k);
+      if (ps.warm) continue;
+      if (!exact) gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose).distance;
+      cold[n_cold++] = static_cast<std::int16_t>(k);
     }
   }
   if (n_cold > safety_.proxy_cold_budget) {
