@@ -361,22 +361,39 @@ void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Err
 // J(r) and J_dot(r) xi_dot: J(r) = J(0) + sum_k r_k (J(e_k) - J(0)). The four point_kinematics
 // evaluations of a frame are done when the frame is first needed (once per step: pairs run in
 // frame order, controller.hpp).
-void Controller::FrameJacobians::at(RobotFrame f, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
-  if (frame != static_cast<int>(f)) {
-    point_kinematics(*ks, f, Vec3::Zero(), base);
-    for (int kk = 0; kk < 3; ++kk) {
-      PointKinematics pe;
-      point_kinematics(*ks, f, Vec3::Unit(kk), pe);
-      dJ[kk] = pe.J - base.J;
-      dx[kk] = pe.position - base.position;
-      db[kk] = pe.Jdot_xidot - base.Jdot_xidot;
-    }
-    frame = static_cast<int>(f);
+void Controller::FrameJacobians::compute(RobotFrame f) noexcept {
+  point_kinematics(*ks, f, Vec3::Zero(), base);
+  v0.noalias() = base.J * *xi;
+  for (int kk = 0; kk < 3; ++kk) {
+    PointKinematics pe;
+    point_kinematics(*ks, f, Vec3::Unit(kk), pe);
+    const Mat39 d = pe.J - base.J;  // first three columns exactly 0 (both the identity)
+    dJ[kk] = d.rightCols<6>();
+    dv[kk].noalias() = d * *xi;
+    dx[kk] = pe.position - base.position;
+    db[kk] = pe.Jdot_xidot - base.Jdot_xidot;
   }
-  J = base.J;
+  frame = static_cast<int>(f);
+}
+
+void Controller::FrameJacobians::at(RobotFrame f, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
+  if (frame != static_cast<int>(f)) compute(f);
+  J = base.J;  // the identity block stays exact: J(0)'s plus r_k times exact zeros
   jb = base.Jdot_xidot;
   for (int kk = 0; kk < 3; ++kk) {
-    J.noalias() += r_frame[kk] * dJ[kk];
+    J.rightCols<6>().noalias() += r_frame[kk] * dJ[kk];
+    jb.noalias() += r_frame[kk] * db[kk];
+  }
+}
+
+void Controller::FrameJacobians::velocity_at(RobotFrame f, const Vec3& r_frame, Mat36& J6, Vec3& v, Vec3& jb) noexcept {
+  if (frame != static_cast<int>(f)) compute(f);
+  J6 = base.J.rightCols<6>();
+  v = v0;
+  jb = base.Jdot_xidot;
+  for (int kk = 0; kk < 3; ++kk) {
+    J6.noalias() += r_frame[kk] * dJ[kk];
+    v.noalias() += r_frame[kk] * dv[kk];
     jb.noalias() += r_frame[kk] * db[kk];
   }
 }
@@ -504,7 +521,7 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
   last_xi_dot_ << in.q_dot, in.theta_dot;
   last_u_q_ = u_q;
   last_b_err_ = b_err;
-  frames_.reset(ks);
+  frames_.reset(ks, last_xi_dot_);
   ControlQP::Problem& P = qp_.problem();
   P.rho_linear[0] = safety_.slack_l1;  // every HOCBF row's slack penalties (ControlQP: shared)
   P.rho_quadratic[0] = safety_.slack_l2;
@@ -751,13 +768,14 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
   const int k = i * kMaxObstacles + j;
   PairState& ps = pairs_[k];
   PairTerms pt;  // this step's terms of the pair, not kept (file comment "Footprint")
+  Eigen::Matrix<double, 1, 9> g;  // grad h A_DX
   if (located) {
     ++info.pairs_evaluated;
     ps.warm = true;
     ps.evaluated = true;
     pt.point_local = pair_point_[k];
     pt.delta_x = delta_x;
-    barrier_terms(i, j, last_xi_dot_, frames_, pt);
+    barrier_terms(i, j, frames_, pt, g, false);
     ps.near = pt.h <= safety_.skip_h_keep;
     if (pt.h < info.h_min) {
       info.h_min = pt.h;
@@ -770,8 +788,9 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
     ps.conservative = true;
     ++info.pairs_waiting;
     box_terms(i, j, sq_pose_, last_xi_dot_, frames_, pt);
+    g.noalias() = pt.grad_h.transpose() * pt.A_dx;
   }
-  row_terms(u_q, b_err, pt);
+  row_terms(u_q, b_err, g, pt);
   if (!safety_.barrier_enabled) return false;
   ControlQP::Problem& P = qp_.problem();
   const double nrm = pt.A_co.norm();
@@ -790,12 +809,13 @@ PairTerms Controller::pair(int i, int j) const noexcept {
   Pose3 pa;
   robot_sq_pose(am_, last_ks_, i, pa);
   FrameJacobians frames;
-  frames.reset(last_ks_);
+  frames.reset(last_ks_, last_xi_dot_);
   recompute_terms(i, j, pa, frames, pt);
   return pt;
 }
 
-void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt) const noexcept {
+void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt,
+                                 bool with_A_dx) const noexcept {
   const int k = i * kMaxObstacles + j;
   const PairState& ps = pairs_[k];
   pt.evaluated = ps.evaluated;
@@ -811,9 +831,14 @@ void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& 
   }
   if (!ps.evaluated && !ps.conservative) return;
   pt.conservative = ps.conservative;
-  if (ps.conservative) box_terms(i, j, pa, last_xi_dot_, frames, pt);
-  else barrier_terms(i, j, last_xi_dot_, frames, pt);
-  row_terms(last_u_q_, last_b_err_, pt);
+  Eigen::Matrix<double, 1, 9> g;  // grad h A_DX, by write_row's expressions
+  if (ps.conservative) {
+    box_terms(i, j, pa, last_xi_dot_, frames, pt);
+    g.noalias() = pt.grad_h.transpose() * pt.A_dx;
+  } else {
+    barrier_terms(i, j, frames, pt, g, with_A_dx);
+  }
+  row_terms(last_u_q_, last_b_err_, g, pt);
 }
 
 void Controller::box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, FrameJacobians& frames,
@@ -908,23 +933,33 @@ SQAM_NOINLINE bool Controller::locate_proxy(int i, int j, Vec3& delta_x, Control
   return true;
 }
 
-void Controller::barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
-  // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (file comment).
+void Controller::barrier_terms(int i, int j, FrameJacobians& frames, PairTerms& pt, Eigen::Matrix<double, 1, 9>& g,
+                               bool with_A_dx) const noexcept {
+  // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (file comment). With
+  // A_DX = R_j^T J_i, b_DX = R_j^T J_dot_i xi_dot and n = R_j grad h (the gradient in F_W):
+  // Delta X_dot = R_j^T (J_i xi_dot), g = grad h A_DX = n^T J_i = [n^T, n^T J_i(:, 3:9)]; no 3x9
+  // product (J_i xi_dot comes from the frame's velocities, FrameJacobians).
   const Pose3& in_frame = sq_in_frame(i);
   const Vec3 r_frame = in_frame.R * pt.point_local + in_frame.t;
-  Mat39 J;
-  Vec3 jb;
-  frames.at(sq_frame_[i], r_frame, J, jb);
+  Mat36 J6;
+  Vec3 v, jb;
+  frames.velocity_at(sq_frame_[i], r_frame, J6, v, jb);
   const Mat3& Rj = obs_[j].pose.R;
-  pt.A_dx.noalias() = Rj.transpose() * J;  // A_DX = R_j^T J_i
   const Vec3 b_dx = Rj.transpose() * jb;   // b_DX = R_j^T J_dot_i xi_dot
+  const Vec3 dx_dot = Rj.transpose() * v;  // Delta X_dot = A_DX xi_dot
   SQEval3 ev;
   obs_[j].shape.eval(pt.delta_x, ev, 2);
   pt.h = ev.h;  // eq. 14
   pt.grad_h = ev.grad_h;
-  const Vec3 dx_dot = pt.A_dx * xi_dot;
   pt.h_dot = ev.grad_h.dot(dx_dot);
   pt.h_ddot_bias = ev.grad_h.dot(b_dx) + dx_dot.dot(ev.hess_h * dx_dot);
+  const Vec3 n = Rj * ev.grad_h;
+  g.head<3>() = n.transpose();
+  g.tail<6>().noalias() = n.transpose() * J6;
+  if (with_A_dx) {
+    pt.A_dx.leftCols<3>() = Rj.transpose();
+    pt.A_dx.rightCols<6>().noalias() = Rj.transpose() * J6;
+  }
 }
 
 void Controller::feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept {
@@ -1024,10 +1059,11 @@ void Controller::thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept 
   }
 }
 
-void Controller::row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept {
+void Controller::row_terms(const Vec6& u_q, const Vec6& b_err, const Eigen::Matrix<double, 1, 9>& g,
+                           PairTerms& pt) const noexcept {
+  // g = grad h A_DX (barrier_terms; box_terms)
   const ControllerSettings& c = am_.settings().controller;
   const double a = c.alpha_co;
-  const Eigen::Matrix<double, 1, 9> g = pt.grad_h.transpose() * pt.A_dx;  // grad h A_DX
   // b_co = grad h A_DX [u_q; 0] + grad h b_DX + DX_dot' hess h DX_dot + 2 a h_dot + a^2 h (eq. 21)
   pt.b_co = g.head<6>().dot(u_q) + pt.h_ddot_bias + 2.0 * a * pt.h_dot + a * a * pt.h;
   pt.A_co.head<6>() = -g.head<6>().cwiseProduct(c.Kd.transpose());
@@ -1123,7 +1159,7 @@ SQAM_NOINLINE bool Controller::solve_with_fallback(const ControlInput& in, int m
       const int k = row_pair_[r], i = k / kMaxObstacles;
       if (i != pose_of) robot_sq_pose(am_, last_ks_, i, pa), pose_of = i;
       PairTerms pt;
-      recompute_terms(i, k % kMaxObstacles, pa, frames_, pt);
+      recompute_terms(i, k % kMaxObstacles, pa, frames_, pt, false);  // the norm only
       const double nrm = pt.A_co.norm();
       out.info.slack = std::max(out.info.slack, res_.slack[r] * (nrm > 1e-12 ? nrm : 1.0));
     }

@@ -531,17 +531,28 @@ class Controller {
   // Attached-frame Jacobians of one step (controller.cpp): the frame of the pairs being written,
   // recomputed when the frame changes (pairs run robot SQ by robot SQ: the body's six discs, then
   // link 1, then link 2, so each frame is computed once per step, when first needed).
+  // J(r) = J(0) + sum_k r_k dJ_k is affine in the attached point r; J's first three columns are
+  // the identity for every r (dJ_k's are exactly 0: not stored), and the point's velocity
+  // J(r) xi_dot = v(0) + sum_k r_k dv_k is kept per frame too (barrier_terms: no 3x9 product per pair).
+  using Mat36 = Eigen::Matrix<double, 3, 6>;
   struct FrameJacobians {
-    void reset(const KinematicsState& state) noexcept {
+    void reset(const KinematicsState& state, const Vec9& xi_dot) noexcept {
       ks = &state;
+      xi = &xi_dot;
       frame = -1;
     }
     void at(RobotFrame f, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept;
+    // The rows' terms at r: J's last six columns, the velocity J(r) xi_dot and J_dot xi_dot.
+    void velocity_at(RobotFrame f, const Vec3& r_frame, Mat36& J6, Vec3& v, Vec3& jb) noexcept;
     Vec3 position(const Vec3& r_frame) const noexcept;  // x(r) in F_W of the frame of the last at()
+    void compute(RobotFrame f) noexcept;
     const KinematicsState* ks = nullptr;
+    const Vec9* xi = nullptr;
     int frame = -1;
     PointKinematics base;
-    Mat39 dJ[3];
+    Vec3 v0;       // J(0) xi_dot
+    Mat36 dJ[3];   // last six columns of J(e_k) - J(0)
+    Vec3 dv[3];    // (J(e_k) - J(0)) xi_dot
     Vec3 db[3];
     Vec3 dx[3];
   };
@@ -552,11 +563,13 @@ class Controller {
   void prepare(const ControlInput& in, Vec6& d_hat, Vec6& u_q, Vec6& w_arm, Vec6& a_ff, ControlInfo& info) noexcept;
   bool inner_loop(const ControlInput& in, const Vec6& d_hat, const Vec6& w_arm, const Vec6& a_ff, ControlOutput& out) noexcept;
   bool locate_proxy(int i, int j, Vec3& delta_x, ControlInfo& info) noexcept;
-  void barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
-  void row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept;
+  // The proxy row's terms and g = grad h A_DX (row_terms); with_A_dx: also pt.A_dx (pair()'s diagnostics).
+  void barrier_terms(int i, int j, FrameJacobians& frames, PairTerms& pt, Eigen::Matrix<double, 1, 9>& g,
+                     bool with_A_dx) const noexcept;
+  void row_terms(const Vec6& u_q, const Vec6& b_err, const Eigen::Matrix<double, 1, 9>& g, PairTerms& pt) const noexcept;
   void box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept;
   // The last step's terms of pair (i, j) (pair(), the norms of relaxed rows), pa = SQ i's pose.
-  void recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt) const noexcept;
+  void recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt, bool with_A_dx = true) const noexcept;
   void feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept;
   void set_cost(const ControlInput& in, const Vec6& v_ff, ControlInfo& info) noexcept;
   void hover_with_estimate(const DynamicsTerms& dyn, const Vec6& d_hat, const Vec6& w_arm, ControlOutput& out) const noexcept;
