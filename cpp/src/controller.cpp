@@ -542,16 +542,17 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
 
 namespace {
 
-// box_separation(a, pa, b, pb).distance to within +-tol (returned), from C = R_a^T R_b and the
+// box_separation(a, pa, b, pb).distance to within +-tol (below), from C = R_a^T R_b and the
 // centre offset in each frame (~80 flops; box_separation does 14 3x3 products): the same seven
 // candidate gaps, A's axis k: |d_A,k| - a_k - b.|C row k|, B's axis k: |d_B,k| - b_k - a.|C col k|,
 // the centre direction: |d| - (a.|d_A| + b.|d_B|) / |d|. box_separation evaluates them with
 // R^T R e_k where this has e_k (rotations are orthonormal to 1e-9, validate_rotation; the
 // robot's, products of computed rotations, to ~1e-15) and its dot products in another order and
 // scale (rounding ~1e-15 relative): every term differs by at most 1e-9 (|a|_1 + |b|_1) +
-// 1e-14 (|a|_1 + |b|_1 + |d|) [m], the max of the seven as well; tol is 100x that. A test that
+// 1e-14 (|a|_1 + |b|_1 + |d|) [m], the max of the seven as well; the tolerance is 100x that. A test that
 // decides only where |estimate - threshold| > tol decides as box_separation would, bit for bit.
-inline double box_gap_estimate(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb, double& tol) noexcept {
+// dn = |t_A - t_B| as box_separation computes it; tol = 1e-7 (|a|_1 + |b|_1) + 1e-12 (|a|_1 + |b|_1 + dn).
+inline double box_gap_estimate(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb, double dn) noexcept {
   const Vec3 d = pa.t - pb.t;
   Mat3 C;
   Vec3 dA, dB;
@@ -566,10 +567,7 @@ inline double box_gap_estimate(const Vec3& a, const Pose3& pa, const Vec3& b, co
     g = std::max(g, std::fabs(dA[k]) - a[k] - (b[0] * std::fabs(C(k, 0)) + b[1] * std::fabs(C(k, 1)) + b[2] * std::fabs(C(k, 2))));
     g = std::max(g, std::fabs(dB[k]) - b[k] - (a[0] * std::fabs(C(0, k)) + a[1] * std::fabs(C(1, k)) + a[2] * std::fabs(C(2, k))));
   }
-  const double dn = d.norm();
   if (dn > 1e-12) g = std::max(g, dn - (a.dot(dA.cwiseAbs()) + b.dot(dB.cwiseAbs())) / dn);
-  const double sab = a.sum() + b.sum();
-  tol = 1e-7 * sab + 1e-12 * (sab + dn);
   return g;
 }
 
@@ -600,11 +598,22 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
       bool exact = false;
       if (safety_.skip_far_pairs) {
         if (gap[k] > far) continue;
-        double tol;
-        const double est = box_gap_estimate(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose, tol);
-        if (est > far + tol) continue;
-        if (!(est < far - tol)) {
-          gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose).distance;
+        // Every candidate gap is at most |d| - min_k a_k - min_k b_k (a box's support along a unit
+        // axis is at least its smallest semi-axis; the axes are unit to 1e-9, so the computed gaps
+        // exceed that by at most 1e-9 (|d| + |a|_1 + |b|_1), 100x below this tolerance): below far
+        // by more, the pair is live without the estimate.
+        const Vec3& a = am_.robot_sq(i).a();
+        const Vec3& b = obs_[j].shape.a();
+        const double sab = a.sum() + b.sum(), dn = (sq_pose.t - obs_[j].pose.t).norm();
+        bool live = dn - a.minCoeff() - b.minCoeff() < far - 1e-7 * (sab + dn);
+        if (!live) {
+          const double tol = 1e-7 * sab + 1e-12 * (sab + dn);  // box_gap_estimate's
+          const double est = box_gap_estimate(a, sq_pose, b, obs_[j].pose, dn);
+          if (est > far + tol) continue;
+          live = est < far - tol;
+        }
+        if (!live) {  // within the tolerance of the threshold: box_separation decides
+          gap[k] = box_separation(a, sq_pose, b, obs_[j].pose).distance;
           exact = true;
           if (gap[k] > far) continue;
         }
