@@ -9,6 +9,8 @@ add_executable(bench_wcet bench_wcet.cpp)
 target_link_libraries(bench_wcet PRIVATE sqam::sqam)
 add_executable(bench_scene bench_scene.cpp)
 target_link_libraries(bench_scene PRIVATE sqam::sqam)
+add_executable(bench_step bench_step.cpp)
+target_link_libraries(bench_step PRIVATE sqam::sqam)
 # Not a benchmark: the closed loop's bit fingerprint (compare two trees, see its file comment).
 add_executable(controller_fingerprint controller_fingerprint.cpp)
 target_link_libraries(controller_fingerprint PRIVATE sqam::sim sqam::sqam)

@@ -130,6 +130,8 @@
 /// j) recomputes them for diagnostics from the last step's kinematic state with the same
 /// functions and expressions, so they are the terms of the row the QP saw (bit for bit where the
 /// compiler evaluates the same expression the same way; benchmarks/controller_fingerprint.cpp).
+/// The step's rows never form A_DX (barrier_terms: g = grad h A_DX = (R_j grad h)^T J_i); pair()
+/// forms it for its diagnostics from the same J_i.
 /// sizeof(Controller) = 65,456 B on the Cortex-M7 with kMaxObstacles = 30 (docs/firmware.md).
 
 #include <sqam/am_model.hpp>
