@@ -361,22 +361,39 @@ void Controller::fail(const ControlInput& in, ControlOutput& out, Status st, Err
 // J(r) and J_dot(r) xi_dot: J(r) = J(0) + sum_k r_k (J(e_k) - J(0)). The four point_kinematics
 // evaluations of a frame are done when the frame is first needed (once per step: pairs run in
 // frame order, controller.hpp).
-void Controller::FrameJacobians::at(RobotFrame f, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
-  if (frame != static_cast<int>(f)) {
-    point_kinematics(*ks, f, Vec3::Zero(), base);
-    for (int kk = 0; kk < 3; ++kk) {
-      PointKinematics pe;
-      point_kinematics(*ks, f, Vec3::Unit(kk), pe);
-      dJ[kk] = pe.J - base.J;
-      dx[kk] = pe.position - base.position;
-      db[kk] = pe.Jdot_xidot - base.Jdot_xidot;
-    }
-    frame = static_cast<int>(f);
+void Controller::FrameJacobians::compute(RobotFrame f) noexcept {
+  point_kinematics(*ks, f, Vec3::Zero(), base);
+  v0.noalias() = base.J * *xi;
+  for (int kk = 0; kk < 3; ++kk) {
+    PointKinematics pe;
+    point_kinematics(*ks, f, Vec3::Unit(kk), pe);
+    const Mat39 d = pe.J - base.J;  // first three columns exactly 0 (both the identity)
+    dJ[kk] = d.rightCols<6>();
+    dv[kk].noalias() = d * *xi;
+    dx[kk] = pe.position - base.position;
+    db[kk] = pe.Jdot_xidot - base.Jdot_xidot;
   }
-  J = base.J;
+  frame = static_cast<int>(f);
+}
+
+void Controller::FrameJacobians::at(RobotFrame f, const Vec3& r_frame, Mat39& J, Vec3& jb) noexcept {
+  if (frame != static_cast<int>(f)) compute(f);
+  J = base.J;  // the identity block stays exact: J(0)'s plus r_k times exact zeros
   jb = base.Jdot_xidot;
   for (int kk = 0; kk < 3; ++kk) {
-    J.noalias() += r_frame[kk] * dJ[kk];
+    J.rightCols<6>().noalias() += r_frame[kk] * dJ[kk];
+    jb.noalias() += r_frame[kk] * db[kk];
+  }
+}
+
+void Controller::FrameJacobians::velocity_at(RobotFrame f, const Vec3& r_frame, Mat36& J6, Vec3& v, Vec3& jb) noexcept {
+  if (frame != static_cast<int>(f)) compute(f);
+  J6 = base.J.rightCols<6>();
+  v = v0;
+  jb = base.Jdot_xidot;
+  for (int kk = 0; kk < 3; ++kk) {
+    J6.noalias() += r_frame[kk] * dJ[kk];
+    v.noalias() += r_frame[kk] * dv[kk];
     jb.noalias() += r_frame[kk] * db[kk];
   }
 }
@@ -504,7 +521,7 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
   last_xi_dot_ << in.q_dot, in.theta_dot;
   last_u_q_ = u_q;
   last_b_err_ = b_err;
-  frames_.reset(ks);
+  frames_.reset(ks, last_xi_dot_);
   ControlQP::Problem& P = qp_.problem();
   P.rho_linear[0] = safety_.slack_l1;  // every HOCBF row's slack penalties (ControlQP: shared)
   P.rho_quadratic[0] = safety_.slack_l2;
@@ -523,6 +540,39 @@ int Controller::barrier_rows(const ControlInput& in, const Vec6& u_q, ControlInf
   return m;
 }
 
+namespace {
+
+// box_separation(a, pa, b, pb).distance to within +-tol (below), from C = R_a^T R_b and the
+// centre offset in each frame (~80 flops; box_separation does 14 3x3 products): the same seven
+// candidate gaps, A's axis k: |d_A,k| - a_k - b.|C row k|, B's axis k: |d_B,k| - b_k - a.|C col k|,
+// the centre direction: |d| - (a.|d_A| + b.|d_B|) / |d|. box_separation evaluates them with
+// R^T R e_k where this has e_k (rotations are orthonormal to 1e-9, validate_rotation; the
+// robot's, products of computed rotations, to ~1e-15) and its dot products in another order and
+// scale (rounding ~1e-15 relative): every term differs by at most 1e-9 (|a|_1 + |b|_1) +
+// 1e-14 (|a|_1 + |b|_1 + |d|) [m], the max of the seven as well; the tolerance is 100x that. A test that
+// decides only where |estimate - threshold| > tol decides as box_separation would, bit for bit.
+// dn = |t_A - t_B| as box_separation computes it; tol = 1e-7 (|a|_1 + |b|_1) + 1e-12 (|a|_1 + |b|_1 + dn).
+inline double box_gap_estimate(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb, double dn) noexcept {
+  const Vec3 d = pa.t - pb.t;
+  Mat3 C;
+  Vec3 dA, dB;
+  for (int k = 0; k < 3; ++k) {
+    dA[k] = pa.R(0, k) * d[0] + pa.R(1, k) * d[1] + pa.R(2, k) * d[2];
+    dB[k] = pb.R(0, k) * d[0] + pb.R(1, k) * d[1] + pb.R(2, k) * d[2];
+    for (int m = 0; m < 3; ++m)
+      C(k, m) = pa.R(0, k) * pb.R(0, m) + pa.R(1, k) * pb.R(1, m) + pa.R(2, k) * pb.R(2, m);
+  }
+  double g = -std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 3; ++k) {
+    g = std::max(g, std::fabs(dA[k]) - a[k] - (b[0] * std::fabs(C(k, 0)) + b[1] * std::fabs(C(k, 1)) + b[2] * std::fabs(C(k, 2))));
+    g = std::max(g, std::fabs(dB[k]) - b[k] - (a[0] * std::fabs(C(0, k)) + a[1] * std::fabs(C(1, k)) + a[2] * std::fabs(C(2, k))));
+  }
+  if (dn > 1e-12) g = std::max(g, dn - (a.dot(dA.cwiseAbs()) + b.dot(dB.cwiseAbs())) / dn);
+  return g;
+}
+
+}  // namespace
+
 SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
   // Live pairs (slot enabled, not skipped), and the cold ones among them: beyond
   // proxy_cold_budget the smallest box-separation gaps are solved, the others wait (SafetySettings).
@@ -540,13 +590,38 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
       if (!obs_enabled_[j]) continue;  // a disabled slot is not seen yet (set_obstacle_enabled)
       // The gap d_ij, a lower bound of the pair's distance: the bounding balls' (cheap), and when
       // that does not skip the pair, the boxes' separation (box_separation, >= the balls' gap).
+      // The box gap is needed by the skip test and, for a cold pair, by the budget's order; the
+      // test decides on box_gap_estimate where it is certain (box_gap_estimate), so its decisions
+      // are box_separation's own.
       const double far = d_skip + obs_dh_[j];
       gap[k] = (sq_pose.t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
-      if (safety_.skip_far_pairs && gap[k] > far) continue;
-      gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose).distance;
-      if (safety_.skip_far_pairs && gap[k] > far) continue;
+      bool exact = false;
+      if (safety_.skip_far_pairs) {
+        if (gap[k] > far) continue;
+        // Every candidate gap is at most |d| - min_k a_k - min_k b_k (a box's support along a unit
+        // axis is at least its smallest semi-axis; the axes are unit to 1e-9, so the computed gaps
+        // exceed that by at most 1e-9 (|d| + |a|_1 + |b|_1), 100x below this tolerance): below far
+        // by more, the pair is live without the estimate.
+        const Vec3& a = am_.robot_sq(i).a();
+        const Vec3& b = obs_[j].shape.a();
+        const double sab = a.sum() + b.sum(), dn = (sq_pose.t - obs_[j].pose.t).norm();
+        bool live = dn - a.minCoeff() - b.minCoeff() < far - 1e-7 * (sab + dn);
+        if (!live) {
+          const double tol = 1e-7 * sab + 1e-12 * (sab + dn);  // box_gap_estimate's
+          const double est = box_gap_estimate(a, sq_pose, b, obs_[j].pose, dn);
+          if (est > far + tol) continue;
+          live = est < far - tol;
+        }
+        if (!live) {  // within the tolerance of the threshold: box_separation decides
+          gap[k] = box_separation(a, sq_pose, b, obs_[j].pose).distance;
+          exact = true;
+          if (gap[k] > far) continue;
+        }
+      }
       ps.todo = kPairSolve;
-      if (!ps.warm) cold[n_cold++] = static_cast<std::int16_t>(k);
+      if (ps.warm) continue;
+      if (!exact) gap[k] = box_separation(am_.robot_sq(i).a(), sq_pose, obs_[j].shape.a(), obs_[j].pose).distance;
+      cold[n_cold++] = static_cast<std::int16_t>(k);
     }
   }
   if (n_cold > safety_.proxy_cold_budget) {
@@ -716,13 +791,14 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
   const int k = i * kMaxObstacles + j;
   PairState& ps = pairs_[k];
   PairTerms pt;  // this step's terms of the pair, not kept (file comment "Footprint")
+  Eigen::Matrix<double, 1, 9> g;  // grad h A_DX
   if (located) {
     ++info.pairs_evaluated;
     ps.warm = true;
     ps.evaluated = true;
     pt.point_local = pair_point_[k];
     pt.delta_x = delta_x;
-    barrier_terms(i, j, last_xi_dot_, frames_, pt);
+    barrier_terms(i, j, frames_, pt, g, false);
     ps.near = pt.h <= safety_.skip_h_keep;
     if (pt.h < info.h_min) {
       info.h_min = pt.h;
@@ -735,8 +811,9 @@ SQAM_NOINLINE bool Controller::write_row(int i, int j, int m, bool located, cons
     ps.conservative = true;
     ++info.pairs_waiting;
     box_terms(i, j, sq_pose_, last_xi_dot_, frames_, pt);
+    g.noalias() = pt.grad_h.transpose() * pt.A_dx;
   }
-  row_terms(u_q, b_err, pt);
+  row_terms(u_q, b_err, g, pt);
   if (!safety_.barrier_enabled) return false;
   ControlQP::Problem& P = qp_.problem();
   const double nrm = pt.A_co.norm();
@@ -755,12 +832,13 @@ PairTerms Controller::pair(int i, int j) const noexcept {
   Pose3 pa;
   robot_sq_pose(am_, last_ks_, i, pa);
   FrameJacobians frames;
-  frames.reset(last_ks_);
+  frames.reset(last_ks_, last_xi_dot_);
   recompute_terms(i, j, pa, frames, pt);
   return pt;
 }
 
-void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt) const noexcept {
+void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& frames, PairTerms& pt,
+                                 bool with_A_dx) const noexcept {
   const int k = i * kMaxObstacles + j;
   const PairState& ps = pairs_[k];
   pt.evaluated = ps.evaluated;
@@ -776,9 +854,14 @@ void Controller::recompute_terms(int i, int j, const Pose3& pa, FrameJacobians& 
   }
   if (!ps.evaluated && !ps.conservative) return;
   pt.conservative = ps.conservative;
-  if (ps.conservative) box_terms(i, j, pa, last_xi_dot_, frames, pt);
-  else barrier_terms(i, j, last_xi_dot_, frames, pt);
-  row_terms(last_u_q_, last_b_err_, pt);
+  Eigen::Matrix<double, 1, 9> g;  // grad h A_DX, by write_row's expressions
+  if (ps.conservative) {
+    box_terms(i, j, pa, last_xi_dot_, frames, pt);
+    g.noalias() = pt.grad_h.transpose() * pt.A_dx;
+  } else {
+    barrier_terms(i, j, frames, pt, g, with_A_dx);
+  }
+  row_terms(last_u_q_, last_b_err_, g, pt);
 }
 
 void Controller::box_terms(int i, int j, const Pose3& sq, const Vec9& xi_dot, FrameJacobians& frames,
@@ -873,23 +956,33 @@ SQAM_NOINLINE bool Controller::locate_proxy(int i, int j, Vec3& delta_x, Control
   return true;
 }
 
-void Controller::barrier_terms(int i, int j, const Vec9& xi_dot, FrameJacobians& frames, PairTerms& pt) const noexcept {
-  // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (file comment).
+void Controller::barrier_terms(int i, int j, FrameJacobians& frames, PairTerms& pt, Eigen::Matrix<double, 1, 9>& g,
+                               bool with_A_dx) const noexcept {
+  // The proxy fixed in robot SQ i's body/link frame, then its Jacobian (file comment). With
+  // A_DX = R_j^T J_i, b_DX = R_j^T J_dot_i xi_dot and n = R_j grad h (the gradient in F_W):
+  // Delta X_dot = R_j^T (J_i xi_dot), g = grad h A_DX = n^T J_i = [n^T, n^T J_i(:, 3:9)]; no 3x9
+  // product (J_i xi_dot comes from the frame's velocities, FrameJacobians).
   const Pose3& in_frame = sq_in_frame(i);
   const Vec3 r_frame = in_frame.R * pt.point_local + in_frame.t;
-  Mat39 J;
-  Vec3 jb;
-  frames.at(sq_frame_[i], r_frame, J, jb);
+  Mat36 J6;
+  Vec3 v, jb;
+  frames.velocity_at(sq_frame_[i], r_frame, J6, v, jb);
   const Mat3& Rj = obs_[j].pose.R;
-  pt.A_dx.noalias() = Rj.transpose() * J;  // A_DX = R_j^T J_i
   const Vec3 b_dx = Rj.transpose() * jb;   // b_DX = R_j^T J_dot_i xi_dot
+  const Vec3 dx_dot = Rj.transpose() * v;  // Delta X_dot = A_DX xi_dot
   SQEval3 ev;
   obs_[j].shape.eval(pt.delta_x, ev, 2);
   pt.h = ev.h;  // eq. 14
   pt.grad_h = ev.grad_h;
-  const Vec3 dx_dot = pt.A_dx * xi_dot;
   pt.h_dot = ev.grad_h.dot(dx_dot);
   pt.h_ddot_bias = ev.grad_h.dot(b_dx) + dx_dot.dot(ev.hess_h * dx_dot);
+  const Vec3 n = Rj * ev.grad_h;
+  g.head<3>() = n.transpose();
+  g.tail<6>().noalias() = n.transpose() * J6;
+  if (with_A_dx) {
+    pt.A_dx.leftCols<3>() = Rj.transpose();
+    pt.A_dx.rightCols<6>().noalias() = Rj.transpose() * J6;
+  }
 }
 
 void Controller::feed_forward(const ControlInput& in, Vec6& v_ff, Vec6& a_ff) const noexcept {
@@ -989,10 +1082,11 @@ void Controller::thrust_rows(const DynamicsTerms& dyn, const Vec6& c0) noexcept 
   }
 }
 
-void Controller::row_terms(const Vec6& u_q, const Vec6& b_err, PairTerms& pt) const noexcept {
+void Controller::row_terms(const Vec6& u_q, const Vec6& b_err, const Eigen::Matrix<double, 1, 9>& g,
+                           PairTerms& pt) const noexcept {
+  // g = grad h A_DX (barrier_terms; box_terms)
   const ControllerSettings& c = am_.settings().controller;
   const double a = c.alpha_co;
-  const Eigen::Matrix<double, 1, 9> g = pt.grad_h.transpose() * pt.A_dx;  // grad h A_DX
   // b_co = grad h A_DX [u_q; 0] + grad h b_DX + DX_dot' hess h DX_dot + 2 a h_dot + a^2 h (eq. 21)
   pt.b_co = g.head<6>().dot(u_q) + pt.h_ddot_bias + 2.0 * a * pt.h_dot + a * a * pt.h;
   pt.A_co.head<6>() = -g.head<6>().cwiseProduct(c.Kd.transpose());
@@ -1088,7 +1182,7 @@ SQAM_NOINLINE bool Controller::solve_with_fallback(const ControlInput& in, int m
       const int k = row_pair_[r], i = k / kMaxObstacles;
       if (i != pose_of) robot_sq_pose(am_, last_ks_, i, pa), pose_of = i;
       PairTerms pt;
-      recompute_terms(i, k % kMaxObstacles, pa, frames_, pt);
+      recompute_terms(i, k % kMaxObstacles, pa, frames_, pt, false);  // the norm only
       const double nrm = pt.A_co.norm();
       out.info.slack = std::max(out.info.slack, res_.slack[r] * (nrm > 1e-12 ? nrm : 1.0));
     }
