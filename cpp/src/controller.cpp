@@ -552,7 +552,8 @@ namespace {
 // 1e-14 (|a|_1 + |b|_1 + |d|) [m], the max of the seven as well; the tolerance is 100x that. A test that
 // decides only where |estimate - threshold| > tol decides as box_separation would, bit for bit.
 // dn = |t_A - t_B| as box_separation computes it; tol = 1e-7 (|a|_1 + |b|_1) + 1e-12 (|a|_1 + |b|_1 + dn).
-inline double box_gap_estimate(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb, double dn) noexcept {
+// Not inlined: its locals stay out of mark_live_pairs' frame (a sibling of box_separation there: the M7 stack).
+SQAM_NOINLINE double box_gap_estimate(const Vec3& a, const Pose3& pa, const Vec3& b, const Pose3& pb, double dn) noexcept {
   const Vec3 d = pa.t - pb.t;
   Mat3 C;
   Vec3 dA, dB;
