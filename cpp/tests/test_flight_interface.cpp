@@ -75,6 +75,19 @@ std::unique_ptr<FlightInterface> make(FrameConvention f, int latch = 50) {
 
 constexpr std::uint64_t kDtUs = 1000;  // the default 1 kHz controller
 
+// Arm both interfaces at s (ENU and its NED twin) and step each once, a period later, towards the
+// same hover setpoint 0.1 / -0.1 / 0.05 m off (heading 0.4 rad), each in its own convention.
+void twin_step(FlightInterface& enu, FlightInterface& ned, const TwinState& s, ActuatorCommand& a,
+               ActuatorCommand& b, FlightStatus& fa, FlightStatus& fb) {
+  REQUIRE(enu.reset(s.enu) == FlightStatus::Ok);
+  REQUIRE(ned.reset(s.ned) == FlightStatus::Ok);
+  TwinState s1 = s;
+  s1.enu.timestamp_us = s1.ned.timestamp_us = kDtUs;
+  const Vec3 p_t = s.enu.position + Vec3(0.1, -0.1, 0.05);
+  fa = enu.step(s1.enu, hover_setpoint(p_t, 0.4, kDtUs, false), kDtUs, a);
+  fb = ned.step(s1.ned, hover_setpoint(p_t, 0.4, kDtUs, true), kDtUs, b);
+}
+
 }  // namespace
 
 TEST_CASE("settings are validated, naming the field; nothing changes on error") {
@@ -124,14 +137,9 @@ TEST_CASE("FRD/NED and FLU/ENU inputs give the same model input and command; the
   int compared = 0;
   for (int c = 0; c < cases; ++c) {
     const TwinState s = random_state(0);
-    REQUIRE(enu->reset(s.enu) == FlightStatus::Ok);
-    REQUIRE(ned->reset(s.ned) == FlightStatus::Ok);
-    TwinState s1 = s;
-    s1.enu.timestamp_us = s1.ned.timestamp_us = kDtUs;
-    const Vec3 p_t = s.enu.position + Vec3(0.1, -0.1, 0.05);
     ActuatorCommand a, b;
-    const FlightStatus fa = enu->step(s1.enu, hover_setpoint(p_t, 0.4, kDtUs, false), kDtUs, a);
-    const FlightStatus fb = ned->step(s1.ned, hover_setpoint(p_t, 0.4, kDtUs, true), kDtUs, b);
+    FlightStatus fa, fb;
+    twin_step(*enu, *ned, s, a, b, fa, fb);
     INFO("case ", c, " ", to_string(fa), " ", to_string(fb));
     REQUIRE(fa == fb);
     const ControlInput &ia = enu->last_input(), &ib = ned->last_input();
@@ -187,14 +195,9 @@ TEST_CASE("a scene in NED: set_scene converts the poses into the caller's array;
   int compared = 0;
   for (int c = 0; c < cases; ++c) {
     const TwinState s = random_state(0);
-    REQUIRE(enu->reset(s.enu) == FlightStatus::Ok);
-    REQUIRE(ned->reset(s.ned) == FlightStatus::Ok);
-    TwinState s1 = s;
-    s1.enu.timestamp_us = s1.ned.timestamp_us = kDtUs;
-    const Vec3 p_t = s.enu.position + Vec3(0.1, -0.1, 0.05);
     ActuatorCommand a, b;
-    const FlightStatus fa = enu->step(s1.enu, hover_setpoint(p_t, 0.4, kDtUs, false), kDtUs, a);
-    const FlightStatus fb = ned->step(s1.ned, hover_setpoint(p_t, 0.4, kDtUs, true), kDtUs, b);
+    FlightStatus fa, fb;
+    twin_step(*enu, *ned, s, a, b, fa, fb);
     INFO("case ", c, " ", to_string(fa), " ", to_string(fb));
     REQUIRE(fa == fb);
     const ControlInfo &ia = enu->last_output().info, &ib = ned->last_output().info;
