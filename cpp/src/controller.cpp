@@ -595,7 +595,8 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
       // test decides on box_gap_estimate where it is certain (box_gap_estimate), so its decisions
       // are box_separation's own.
       const double far = d_skip + obs_dh_[j];
-      gap[k] = (sq_pose.t - obs_[j].pose.t).norm() - robot_rho_[i] - obs_rho_[j];
+      const double dn = (sq_pose.t - obs_[j].pose.t).norm();  // box_separation's |t_A - t_B| too
+      gap[k] = dn - robot_rho_[i] - obs_rho_[j];
       bool exact = false;
       if (safety_.skip_far_pairs) {
         if (gap[k] > far) continue;
@@ -605,7 +606,7 @@ SQAM_NOINLINE void Controller::mark_live_pairs(double d_skip) noexcept {
         // by more, the pair is live without the estimate.
         const Vec3& a = am_.robot_sq(i).a();
         const Vec3& b = obs_[j].shape.a();
-        const double sab = a.sum() + b.sum(), dn = (sq_pose.t - obs_[j].pose.t).norm();
+        const double sab = a.sum() + b.sum();
         bool live = dn - a.minCoeff() - b.minCoeff() < far - 1e-7 * (sab + dn);
         if (!live) {
           const double tol = 1e-7 * sab + 1e-12 * (sab + dn);  // box_gap_estimate's
